@@ -1,0 +1,7 @@
+//! rayflow: hybrid irradiance-cache + adaptive path tracing as a staged SoA pipeline.
+//! The facade re-exports the workspace crates and assembles integrators from kernels.
+pub use rayflow_accel as accel;
+pub use rayflow_gi as gi;
+pub use rayflow_kernels as kernels;
+pub use rayflow_pipeline as pipeline;
+pub use rayflow_scenes as scenes;
