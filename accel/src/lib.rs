@@ -1,1 +1,171 @@
+//! rayflow-accel: acceleration structures for rayflow (DESIGN.md §4, §7).
+//!
+//! * [`triangle`]: the watertight ray/triangle test (Woop, Benthin, Wald 2013) with a
+//!   top-left tie-break on shared edges and vertices, used by every backend.
+//! * [`bvh2`]: binary BVH built by obvhs (PLOC), flattened into a GPU-ready layout
+//!   ([`Bvh2Node`], [`TriVerts`]) and traversed on the CPU by our own code (conservative,
+//!   NaN-safe slab test after Ize 2013).
+//! * [`brute`]: the brute-force reference.
+//! * [`offset`]: spawned-ray origin offsetting (Wächter & Binder).
+//!
+//! Every backend returns the same closest hit as brute force, with the same tie policy: among
+//! equal `t`, the smallest original triangle index wins.
 
+pub mod brute;
+pub mod bvh2;
+pub mod offset;
+pub mod ray;
+pub mod stats;
+pub mod triangle;
+
+pub use glam::Vec3;
+
+pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occluded, BruteAccel};
+pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, TriVerts, MAX_DEPTH};
+pub use offset::offset_ray_origin;
+pub use ray::{Hit, Ray, TraversalCounters};
+pub use stats::AccelStats;
+pub use triangle::{intersect_triangle, RayPrecomp};
+
+/// The one contract every backend implements.
+pub trait Accel: Send + Sync {
+    fn stats(&self) -> &AccelStats;
+    /// Closest hit with `t ∈ [tmin, tmax]`; ties go to the smallest original prim index.
+    fn intersect(&self, ray: &Ray) -> Hit;
+    /// Any hit with `t ∈ [tmin, tmax]`.
+    fn occluded(&self, ray: &Ray) -> bool;
+    fn intersect_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit;
+    fn occluded_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> bool;
+    /// The flat BVH2 behind this backend, if it is one (for GPU upload).
+    fn as_bvh2(&self) -> Option<&Bvh2> {
+        None
+    }
+}
+
+/// The available backends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AccelKind {
+    /// BVH2, obvhs `fast_build()`.
+    Bvh2Fast,
+    /// BVH2, obvhs `slow_build()` (spatial pre-splits).
+    Bvh2Hq,
+    /// Every triangle for every ray (reference).
+    Brute,
+}
+
+impl AccelKind {
+    /// `"bvh2"` (= fast), `"bvh2-fast"`, `"bvh2-hq"`, `"brute"`; case-insensitive.
+    pub fn parse(name: &str) -> Option<AccelKind> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "bvh2" | "bvh2-fast" | "bvh2_fast" | "bvh2fast" => Some(AccelKind::Bvh2Fast),
+            "bvh2-hq" | "bvh2_hq" | "bvh2hq" => Some(AccelKind::Bvh2Hq),
+            "brute" | "brute-force" | "brute_force" => Some(AccelKind::Brute),
+            _ => None,
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            AccelKind::Bvh2Fast => "bvh2",
+            AccelKind::Bvh2Hq => "bvh2-hq",
+            AccelKind::Brute => "brute",
+        }
+    }
+
+    pub fn all() -> &'static [AccelKind] {
+        &[AccelKind::Bvh2Fast, AccelKind::Bvh2Hq, AccelKind::Brute]
+    }
+}
+
+impl std::fmt::Display for AccelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Input errors, each naming the offending triangle.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AccelError {
+    #[error("triangle {triangle}: vertex index {index} out of range (mesh has {vertex_count} vertices)")]
+    IndexOutOfRange { triangle: usize, index: u32, vertex_count: usize },
+    #[error("triangle {triangle}: vertex {index} has a non-finite position {position:?}")]
+    NonFiniteVertex { triangle: usize, index: u32, position: [f32; 3] },
+    #[error("too many triangles: {0} (at most {max})", max = u32::MAX - 1)]
+    TooManyTriangles(usize),
+}
+
+/// Check every triangle's indices and vertex positions.
+pub fn validate_input(positions: &[Vec3], triangles: &[[u32; 3]]) -> Result<(), AccelError> {
+    if triangles.len() >= u32::MAX as usize {
+        return Err(AccelError::TooManyTriangles(triangles.len()));
+    }
+    for (i, t) in triangles.iter().enumerate() {
+        for &idx in t {
+            let Some(p) = positions.get(idx as usize) else {
+                return Err(AccelError::IndexOutOfRange {
+                    triangle: i,
+                    index: idx,
+                    vertex_count: positions.len(),
+                });
+            };
+            if !p.is_finite() {
+                return Err(AccelError::NonFiniteVertex { triangle: i, index: idx, position: p.to_array() });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Build a backend over an indexed triangle mesh.
+pub fn build_accel(
+    kind: AccelKind,
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+) -> Result<Box<dyn Accel>, AccelError> {
+    Ok(match kind {
+        AccelKind::Bvh2Fast => Box::new(Bvh2::build(Bvh2Quality::Fast, positions, triangles)?),
+        AccelKind::Bvh2Hq => Box::new(Bvh2::build(Bvh2Quality::High, positions, triangles)?),
+        AccelKind::Brute => Box::new(BruteAccel::build(positions, triangles)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::vec3;
+
+    #[test]
+    fn kinds_roundtrip() {
+        for &k in AccelKind::all() {
+            assert_eq!(AccelKind::parse(k.name()), Some(k));
+        }
+        assert_eq!(AccelKind::parse("bvh2"), Some(AccelKind::Bvh2Fast));
+        assert_eq!(AccelKind::parse("nope"), None);
+    }
+
+    #[test]
+    fn errors_name_the_triangle() {
+        let p = vec![vec3(0.0, 0.0, 0.0), vec3(1.0, 0.0, 0.0), vec3(0.0, f32::NAN, 0.0)];
+        let e = build_accel(AccelKind::Bvh2Fast, &p, &[[0, 1, 0], [0, 1, 2]]).err().unwrap();
+        assert!(matches!(e, AccelError::NonFiniteVertex { triangle: 1, index: 2, .. }), "{e}");
+        let e = build_accel(AccelKind::Brute, &p, &[[0, 1, 0], [0, 1, 0], [0, 7, 1]]).err().unwrap();
+        assert!(matches!(e, AccelError::IndexOutOfRange { triangle: 2, index: 7, .. }), "{e}");
+        assert!(e.to_string().contains("triangle 2"));
+    }
+
+    #[test]
+    fn empty_and_single() {
+        for &k in AccelKind::all() {
+            let a = build_accel(k, &[], &[]).unwrap();
+            let r = Ray::new(vec3(0.0, 0.0, -1.0), vec3(0.0, 0.0, 1.0));
+            assert!(!a.intersect(&r).is_hit());
+            assert!(!a.occluded(&r));
+            let p = [vec3(-1.0, -1.0, 0.0), vec3(1.0, -1.0, 0.0), vec3(0.0, 1.0, 0.0)];
+            let a = build_accel(k, &p, &[[0, 1, 2]]).unwrap();
+            let h = a.intersect(&r);
+            assert_eq!(h.prim, 0);
+            assert_eq!(h.t, 1.0);
+            assert!(a.occluded(&r));
+        }
+    }
+}

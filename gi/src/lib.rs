@@ -1,1 +1,4 @@
+//! Global illumination data structures: the adaptive tile scheduler's tiles and (later) the
+//! irradiance cache. Rays are traced by kernels; this crate holds the algorithms and data.
 
+pub mod tiles;

@@ -1,1 +1,20 @@
+//! The stages of rayflow's pipelines: raygen, traverse, intersect, shadow, shade, material,
+//! store (and, later, cache_lookup). Each module holds a stage's CPU kernel; its WGSL twin
+//! lives beside it.
 
+pub mod bsdf;
+pub mod camera;
+pub mod frame;
+pub mod intersect;
+pub mod lights;
+pub mod material;
+pub mod raygen;
+pub mod resources;
+pub mod sampler;
+pub mod shade;
+pub mod shadow;
+pub mod slots;
+pub mod store;
+pub mod traverse;
+
+pub use resources::{KernelSettings, SceneResources};

@@ -1,0 +1,305 @@
+//! Watertight ray/triangle intersection (Woop, Benthin, Wald, "Watertight Ray/Triangle
+//! Intersection", JCGT 2(1), 2013) with a deterministic top-left tie-break on shared edges and
+//! vertices.
+//!
+//! # The test
+//! Per ray (see [`RayPrecomp`]): `kz` is the axis of the largest `|dir|` component, `kx =
+//! kz+1 mod 3`, `ky = kx+1 mod 3`, and `kx`/`ky` are swapped when `dir[kz] < 0` so the winding
+//! seen in the projection is preserved. The shear `Sx = dx/dz`, `Sy = dy/dz`, `Sz = 1/dz` maps
+//! the ray onto the +z axis through the origin. Per triangle, the vertices are made relative to
+//! the ray origin, permuted and sheared:
+//!
+//! ```text
+//! A'x = A[kx] - Sx*A[kz]    A'y = A[ky] - Sy*A[kz]    (same for B, C)
+//! U = C'x*B'y - C'y*B'x   (edge B->C)   V = A'x*C'y - A'y*C'x   (edge C->A)
+//! W = B'x*A'y - B'y*A'x   (edge A->B)   det = U + V + W
+//! ```
+//!
+//! The ray hits iff `U, V, W` do not have mixed signs and `det != 0`. Then
+//! `T = U*Sz*A[kz] + V*Sz*B[kz] + W*Sz*C[kz]` and `t = T/det`, `u = V/det` (weight of B),
+//! `v = W/det` (weight of C).
+//!
+//! Why it is watertight: two triangles sharing the edge `PQ` compute the sheared coordinates of
+//! `P` and `Q` with the same operations from the same inputs, so they get the same bits; their
+//! edge functions for `PQ` are `fl(fl(Qx*Py) - fl(Qy*Px))` and its exact negation (products are
+//! commutative, and `fl(a-b) = -fl(b-a)`). Float rounding of a product is monotone, so a
+//! computed edge-function sign is either the exact sign (for the sheared, rounded vertex
+//! positions) or zero — never the wrong sign. The ray therefore cannot slip between two
+//! triangles: either one side is positive and the other negative, or both are exactly zero.
+//! All arithmetic is plain `*`/`-`/`+`: Rust never contracts to FMA, which would break the
+//! exact negation.
+//!
+//! # The tie-break (replacing WBW's double-precision fallback)
+//! When an edge function is exactly `0` the ray passes (as far as float arithmetic can tell)
+//! through that edge, and both triangles sharing it see a zero. Accepting both would count the
+//! crossing twice; rejecting both would leave a hole. Rule: orient the edge so that the
+//! triangle's interior lies on its LEFT in the sheared `(x', y')` plane, giving the edge vector
+//! `d`, and accept the zero iff `d` is a *top-left* edge:
+//!
+//! ```text
+//! top_left(d) = d.y > 0 || (d.y == 0 && d.x < 0)
+//! ```
+//!
+//! Orientation: with the definitions above, `det < 0` exactly when `A', B', C'` run
+//! counter-clockwise (interior left of `A->B`, `B->C`, `C->A`), so for `det < 0` we take
+//! `d = to - from` in winding order and for `det > 0` we take `d = from - to`. (Multiplying by
+//! the sign of `det` makes the rule independent of the mesh winding.)
+//!
+//! Derivation: `top_left(d)` is the sign of `cross(d, δ)` for the infinitesimal displacement
+//! `δ = (-1, -η)`, `0 < η << 1`: `cross(d, δ) = d.x*(-η) - d.y*(-1) = d.y - η d.x`, positive iff
+//! `d.y > 0` or (`d.y == 0` and `d.x < 0`). So the rule is "simulation of simplicity": a
+//! zero edge function is resolved as if the ray were moved by `δ`, which lands it strictly
+//! inside exactly one of the two triangles on either side of the edge (and strictly inside
+//! exactly one triangle of a vertex fan, since every incident edge is resolved by the same
+//! `δ`). Exactly one of `top_left(d)`, `top_left(-d)` holds for `d != 0`, and the two
+//! triangles sharing an edge compute `d` and `-d` (same bits up to sign) when they lie on
+//! opposite sides of the edge in the projection. At a silhouette fold they lie on the same
+//! side, compute the same `d`, and both or neither accept, which keeps crossing parity right.
+//! A zero-length projected edge (`d = 0`) is never accepted.
+//!
+//! # Range and degenerate cases
+//! * `det == 0` (ray in the triangle's plane, or a degenerate triangle) is a miss. A triangle
+//!   with a repeated vertex always misses (two of its edge functions are exact negations and
+//!   the third is exactly zero).
+//! * The returned `t` satisfies `tmin <= t <= tmax` and is finite. Unlike WBW, who compare the
+//!   scaled `T` against `det*tmax` to save a division, we divide first (only for rays that
+//!   passed the edge tests) and compare `t` itself: the scaled comparison with its sign
+//!   handling is not monotone in `tmax` under rounding, and the tie policy of the traversals
+//!   (equal `t` → smallest prim) needs "hit with `tmax = t_best`" to be decided by `t` alone.
+//! * A ray whose origin lies exactly on the triangle gets `t = ±0` or a tiny `t` of either
+//!   sign, depending on rounding: with `tmin = 0` it is reported iff the computed `t >= 0`
+//!   (an origin exactly in an axis-aligned triangle's plane gives `t = 0` exactly and hits).
+//!   Spawned rays must be offset with [`crate::offset_ray_origin`], not protected by `tmin`.
+//! * Zero direction components are fine (the shear divides by the largest component only); a
+//!   zero or non-finite direction never hits; NaN inputs never produce a hit.
+
+use glam::Vec3;
+
+use crate::ray::Ray;
+
+/// Per-ray constants of the watertight test.
+#[derive(Clone, Copy, Debug)]
+pub struct RayPrecomp {
+    pub(crate) kx: usize,
+    pub(crate) ky: usize,
+    pub(crate) kz: usize,
+    pub(crate) sx: f32,
+    pub(crate) sy: f32,
+    pub(crate) sz: f32,
+    /// Origin permuted: `(o[kx], o[ky], o[kz])`.
+    pub(crate) ox: f32,
+    pub(crate) oy: f32,
+    pub(crate) oz: f32,
+    pub(crate) valid: bool,
+}
+
+impl RayPrecomp {
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.dir;
+        let ad = d.abs();
+        // Largest |component|; ties resolve to the lower axis, deterministically.
+        let kz = if ad.x >= ad.y && ad.x >= ad.z {
+            0
+        } else if ad.y >= ad.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = if kz == 2 { 0 } else { kz + 1 };
+        let mut ky = if kx == 2 { 0 } else { kx + 1 };
+        let da = d.to_array();
+        if da[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let dz = da[kz];
+        let o = ray.origin.to_array();
+        let valid = dz != 0.0 && d.is_finite();
+        RayPrecomp {
+            kx,
+            ky,
+            kz,
+            sx: da[kx] / dz,
+            sy: da[ky] / dz,
+            sz: 1.0 / dz,
+            ox: o[kx],
+            oy: o[ky],
+            oz: o[kz],
+            valid,
+        }
+    }
+
+    /// `false` for a zero or non-finite direction: such a ray never hits anything.
+    #[inline]
+    pub fn is_valid(&self) -> bool {
+        self.valid
+    }
+}
+
+/// Watertight ray/triangle test. Returns `(t, u, v)` with the hit point
+/// `(1-u-v)*a + u*b + v*c`, or `None`. See the module documentation for the exact rules.
+#[inline]
+pub fn intersect_triangle(
+    p: &RayPrecomp,
+    a: Vec3,
+    b: Vec3,
+    c: Vec3,
+    tmin: f32,
+    tmax: f32,
+) -> Option<(f32, f32, f32)> {
+    let a = [a.x, a.y, a.z, 0.0];
+    let b = [b.x, b.y, b.z, 0.0];
+    let c = [c.x, c.y, c.z, 0.0];
+    intersect_tri_core(p, &a, &b, &c, tmin, tmax)
+}
+
+/// The test on vertices stored as `[x, y, z, w]` (`w` ignored), as in [`crate::TriVerts`].
+#[inline(always)]
+pub(crate) fn intersect_tri_core(
+    p: &RayPrecomp,
+    a: &[f32; 4],
+    b: &[f32; 4],
+    c: &[f32; 4],
+    tmin: f32,
+    tmax: f32,
+) -> Option<(f32, f32, f32)> {
+    // `& 3` lets the compiler drop the bounds checks (indices are 0..=2).
+    let (kx, ky, kz) = (p.kx & 3, p.ky & 3, p.kz & 3);
+    let (sx, sy) = (p.sx, p.sy);
+
+    // Origin-relative, permuted coordinates.
+    let az = a[kz] - p.oz;
+    let bz = b[kz] - p.oz;
+    let cz = c[kz] - p.oz;
+    // Sheared 2D coordinates. Two separate roundings (product, then difference): no FMA.
+    let ax = (a[kx] - p.ox) - sx * az;
+    let ay = (a[ky] - p.oy) - sy * az;
+    let bx = (b[kx] - p.ox) - sx * bz;
+    let by = (b[ky] - p.oy) - sy * bz;
+    let cx = (c[kx] - p.ox) - sx * cz;
+    let cy = (c[ky] - p.oy) - sy * cz;
+
+    // Edge functions.
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return None;
+    }
+    if (u == 0.0 || v == 0.0 || w == 0.0) && !top_left_accept(det, u, v, w, ax, ay, bx, by, cx, cy)
+    {
+        return None;
+    }
+
+    let sz = p.sz;
+    let t_scaled = u * (sz * az) + v * (sz * bz) + w * (sz * cz);
+    let t = t_scaled / det;
+    // NaN-safe: a NaN t fails `t >= tmin`. `t <= f32::MAX` rejects +inf even when tmax = inf.
+    if !(t >= tmin && t <= tmax && t <= f32::MAX) {
+        return None;
+    }
+    Some((t, v / det, w / det))
+}
+
+/// `true` if `d` is a top-left edge vector: `d.y > 0 || (d.y == 0 && d.x < 0)`.
+#[inline(always)]
+fn top_left(dx: f32, dy: f32) -> bool {
+    dy > 0.0 || (dy == 0.0 && dx < 0.0)
+}
+
+/// Resolve exactly-zero edge functions (see module docs). Every zero edge must be top-left
+/// when oriented with the interior on its left.
+#[cold]
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn top_left_accept(
+    det: f32,
+    u: f32,
+    v: f32,
+    w: f32,
+    ax: f32,
+    ay: f32,
+    bx: f32,
+    by: f32,
+    cx: f32,
+    cy: f32,
+) -> bool {
+    // det < 0: A',B',C' counter-clockwise, interior left of winding-order edges: d = to - from.
+    // det > 0: clockwise, reverse: d = from - to.
+    let ccw = det < 0.0;
+    let edge_ok = |e: f32, fx: f32, fy: f32, tx: f32, ty: f32| -> bool {
+        if e != 0.0 {
+            return true;
+        }
+        if ccw {
+            top_left(tx - fx, ty - fy)
+        } else {
+            top_left(fx - tx, fy - ty)
+        }
+    };
+    edge_ok(u, bx, by, cx, cy) && edge_ok(v, cx, cy, ax, ay) && edge_ok(w, ax, ay, bx, by)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::vec3;
+
+    #[test]
+    fn simple_hit_and_barycentrics() {
+        let ray = Ray::new(vec3(0.25, 0.25, -1.0), vec3(0.0, 0.0, 1.0));
+        let p = RayPrecomp::new(&ray);
+        let a = vec3(0.0, 0.0, 0.0);
+        let b = vec3(1.0, 0.0, 0.0);
+        let c = vec3(0.0, 1.0, 0.0);
+        let (t, u, v) = intersect_triangle(&p, a, b, c, 0.0, f32::INFINITY).unwrap();
+        assert_eq!(t, 1.0);
+        assert!((u - 0.25).abs() < 1e-7 && (v - 0.25).abs() < 1e-7);
+        // Reversed winding hits too (no culling), same barycentrics per vertex.
+        let (t2, u2, v2) = intersect_triangle(&p, a, c, b, 0.0, f32::INFINITY).unwrap();
+        assert_eq!(t2, 1.0);
+        assert!((u2 - 0.25).abs() < 1e-7 && (v2 - 0.25).abs() < 1e-7);
+        // Range.
+        assert!(intersect_triangle(&p, a, b, c, 0.0, 0.999).is_none());
+        assert!(intersect_triangle(&p, a, b, c, 1.001, 2.0).is_none());
+        assert!(intersect_triangle(&p, a, b, c, 1.0, 1.0).is_some());
+    }
+
+    #[test]
+    fn shared_edge_exactly_once() {
+        // Quad split along the diagonal x == y; rays exactly on the diagonal.
+        let q = [vec3(0.0, 0.0, 0.0), vec3(1.0, 0.0, 0.0), vec3(1.0, 1.0, 0.0), vec3(0.0, 1.0, 0.0)];
+        let t1 = [q[0], q[1], q[2]];
+        let t2 = [q[0], q[2], q[3]];
+        for i in 1..100 {
+            let s = i as f32 / 100.0;
+            for dir in [vec3(0.0, 0.0, 1.0), vec3(0.0, 0.0, -1.0), vec3(0.3, -0.2, 1.0)] {
+                let o = vec3(s, s, 0.0) - dir * 2.0;
+                let ray = Ray::new(o, dir);
+                let p = RayPrecomp::new(&ray);
+                let h1 = intersect_triangle(&p, t1[0], t1[1], t1[2], 0.0, f32::INFINITY);
+                let h2 = intersect_triangle(&p, t2[0], t2[1], t2[2], 0.0, f32::INFINITY);
+                assert_eq!(h1.is_some() as u32 + h2.is_some() as u32, 1, "s={s} dir={dir}");
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_and_zero_dir() {
+        let a = vec3(0.0, 0.0, 0.0);
+        let b = vec3(1.0, 0.0, 0.0);
+        let ray = Ray::new(vec3(0.0, 0.0, -1.0), vec3(0.0, 0.0, 1.0));
+        let p = RayPrecomp::new(&ray);
+        assert!(intersect_triangle(&p, a, a, b, 0.0, f32::INFINITY).is_none());
+        assert!(intersect_triangle(&p, a, a, a, 0.0, f32::INFINITY).is_none());
+        let zero = Ray::new(vec3(0.1, 0.1, 0.0), Vec3::ZERO);
+        let pz = RayPrecomp::new(&zero);
+        assert!(!pz.is_valid());
+        assert!(intersect_triangle(&pz, a, b, vec3(0.0, 1.0, 0.0), 0.0, f32::INFINITY).is_none());
+    }
+}

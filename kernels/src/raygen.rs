@@ -1,0 +1,113 @@
+//! raygen: camera rays for the work items of a batch (pinhole or thin lens).
+
+use glam::Vec4;
+use rayon::prelude::*;
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
+use rayflow_scenes::SceneFeatures;
+
+use crate::resources::SceneResources;
+use crate::sampler::{Sampler, DIM_LENS, DIM_PIXEL};
+use crate::slots::*;
+
+pub struct Raygen {
+    pub thin_lens: bool,
+}
+
+impl Raygen {
+    pub fn for_scene(features: &SceneFeatures) -> Raygen {
+        Raygen { thin_lens: features.has_aperture }
+    }
+}
+
+impl Stage<SceneResources> for Raygen {
+    fn name(&self) -> &'static str {
+        "raygen"
+    }
+    fn kind(&self) -> StageKind {
+        StageKind::Raygen
+    }
+    fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        vec![queue(WORK), u1(WORK, "sample")]
+    }
+    fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        vec![
+            u4(RAYS, "origin_tmin"),
+            u4(RAYS, "dir_tmax"),
+            u4(PATHS, "throughput"),
+            u4(PATHS, "radiance"),
+            u1(PATHS, "pixel"),
+            u1(PATHS, "sample"),
+            u1(PATHS, "depth"),
+            u1(PATHS, "flags"),
+            f1(PATHS, "bsdf_pdf"),
+            queue(LIVE),
+        ]
+    }
+    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+        Need::Yes
+    }
+    fn describe(&self) -> String {
+        if self.thin_lens { "thin lens".into() } else { "pinhole (aperture 0)".into() }
+    }
+
+    fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
+        let res = ctx.res;
+        let cam = &res.camera;
+        let n = {
+            let work = ctx.queue(WORK)?;
+            let samples = ctx.read::<u32>(WORK, "sample")?;
+            let (work, samples) = (&*work, &*samples);
+            let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
+            let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
+            let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
+            let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
+            let mut pix = ctx.write::<u32>(PATHS, "pixel")?;
+            let mut smp = ctx.write::<u32>(PATHS, "sample")?;
+            let mut depth = ctx.write::<u32>(PATHS, "depth")?;
+            let mut fl = ctx.write::<u32>(PATHS, "flags")?;
+            let mut pdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
+            let n = work.len();
+            let thin = self.thin_lens;
+            (
+                &mut org[..n],
+                &mut dir[..n],
+                &mut thr[..n],
+                &mut rad[..n],
+                &mut pix[..n],
+                &mut smp[..n],
+                &mut depth[..n],
+                &mut fl[..n],
+                &mut pdf[..n],
+            )
+                .into_par_iter()
+                .with_min_len(256)
+                .enumerate()
+                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd))| {
+                    let pixel = work[i];
+                    let sample = samples[i];
+                    let (px, py) = (pixel % cam.width, pixel / cam.width);
+                    let sampler = Sampler::new(res.settings.sampler, pixel, res.settings.seed);
+                    let jitter = sampler.get2(sample, DIM_PIXEL);
+                    let (origin, direction) = if thin {
+                        cam.thin_lens_ray(px, py, jitter, sampler.get2(sample, DIM_LENS))
+                    } else {
+                        cam.pinhole_ray(px, py, jitter)
+                    };
+                    *o = origin.extend(0.0);
+                    *d = direction.extend(f32::INFINITY);
+                    *t = Vec4::ONE;
+                    *r = Vec4::ZERO;
+                    *p = pixel;
+                    *s = sample;
+                    *dp = 0;
+                    *f = 0;
+                    *pd = 0.0;
+                });
+            n
+        };
+        let live: Vec<u32> = (0..n as u32).collect();
+        ctx.set_queue(LIVE, &live)?;
+        ctx.count(COUNT_PATHS, n as u64);
+        Ok(())
+    }
+}

@@ -1,0 +1,56 @@
+//! What the kernels read besides slots: the scene, its accel, lights, BSDFs, camera and the
+//! kernel settings resolved from the variant.
+
+use std::sync::Arc;
+
+use rayflow_accel::Accel;
+use rayflow_pipeline::{SamplerKind, Variant};
+use rayflow_scenes::Scene;
+
+use crate::bsdf::Bsdf;
+use crate::camera::CameraModel;
+use crate::lights::LightSampler;
+
+#[derive(Clone, Debug)]
+pub struct KernelSettings {
+    pub seed: u64,
+    pub sampler: SamplerKind,
+    pub max_depth: u32,
+    pub rr: bool,
+    pub rr_start_depth: u32,
+    pub shadow_rays: u32,
+    /// `direct`: no bounce after the first hit.
+    pub direct_only: bool,
+}
+
+impl KernelSettings {
+    pub fn from_variant(v: &Variant) -> KernelSettings {
+        KernelSettings {
+            seed: v.seed,
+            sampler: v.sampler.kind,
+            max_depth: v.path.max_depth,
+            rr: v.path.rr,
+            rr_start_depth: v.path.rr_start_depth,
+            shadow_rays: v.shadow.rays,
+            direct_only: v.integrator == "direct",
+        }
+    }
+}
+
+pub struct SceneResources {
+    pub scene: Arc<Scene>,
+    pub accel: Box<dyn Accel>,
+    pub lights: LightSampler,
+    pub bsdfs: Vec<Bsdf>,
+    pub camera: CameraModel,
+    pub settings: KernelSettings,
+}
+
+impl SceneResources {
+    pub fn new(scene: Arc<Scene>, accel: Box<dyn Accel>, width: u32, height: u32, settings: KernelSettings) -> Self {
+        let lights = LightSampler::new(&scene);
+        let bsdfs = scene.materials.iter().map(Bsdf::from_material).collect();
+        let camera = CameraModel::new(&scene.camera, width, height);
+        SceneResources { scene, accel, lights, bsdfs, camera, settings }
+    }
+}

@@ -1,0 +1,184 @@
+//! shade: emission at the hit (MIS-weighted against light sampling where both can reach an
+//! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
+
+use glam::{Vec3, Vec4};
+use rayon::prelude::*;
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_scenes::SceneFeatures;
+
+use crate::frame::Frame;
+use crate::intersect::NO_MATERIAL;
+use crate::resources::SceneResources;
+use crate::slots::*;
+
+pub struct Shade {
+    pub shadow_rays: u32,
+    /// Light sampling present (shadow stage kept).
+    pub direct: bool,
+    /// MIS between light and BSDF sampling (area lights that BSDF sampling can hit).
+    pub mis: bool,
+}
+
+impl Shade {
+    pub fn for_scene(f: &SceneFeatures, v: &Variant) -> Shade {
+        let direct = f.emissive_triangles > 0 || f.point_lights > 0;
+        // Only area emitters can be reached by BSDF sampling; point lights cannot.
+        let mis = direct && f.emissive_triangles > 0 && v.integrator != "direct";
+        Shade { shadow_rays: v.shadow.rays, direct, mis }
+    }
+}
+
+/// Power heuristic with sample counts (Veach): weight of a strategy with `n_a` samples of
+/// density `pa` against one with `n_b` of density `pb`.
+#[inline]
+pub fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
+    let a = n_a * pa;
+    let b = n_b * pb;
+    if a == 0.0 && b == 0.0 {
+        return 0.0;
+    }
+    if a.is_infinite() {
+        return 1.0;
+    }
+    (a * a) / (a * a + b * b)
+}
+
+impl Stage<SceneResources> for Shade {
+    fn name(&self) -> &'static str {
+        "shade"
+    }
+    fn kind(&self) -> StageKind {
+        StageKind::Shade
+    }
+    fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        let mut r = vec![
+            queue(LIVE),
+            u4(RAYS, "dir_tmax"),
+            f1(HITS, "t"),
+            u1(HITS, "prim"),
+            u4(SURFACE, "geo_normal"),
+            u4(SURFACE, "shading_normal"),
+            u1(SURFACE, "material"),
+            u4(PATHS, "throughput"),
+            u1(PATHS, "depth"),
+            u1(PATHS, "flags"),
+            f1(PATHS, "bsdf_pdf"),
+        ];
+        if self.direct {
+            r.extend([u4(SHADOW_RAYS, "dir_tmax"), u4(SHADOW_RAYS, "light"), u1(SHADOW_RAYS, "occluded")]);
+        }
+        r
+    }
+    fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        vec![u4(PATHS, "radiance")]
+    }
+    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+        Need::Yes
+    }
+    fn describe(&self) -> String {
+        match (self.direct, self.mis) {
+            (false, _) => "emission only (no lights to sample)".into(),
+            (true, true) => "emission + direct light, MIS (power heuristic) between light and BSDF sampling".into(),
+            (true, false) => "emission + direct light, no MIS (no emitter reachable by BSDF sampling)".into(),
+        }
+    }
+
+    fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
+        let res = ctx.res;
+        let scene = res.scene.as_ref();
+        let s_count = self.shadow_rays as usize;
+        let live = ctx.queue(LIVE)?;
+        let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
+        let t = ctx.read::<f32>(HITS, "t")?;
+        let prim = ctx.read::<u32>(HITS, "prim")?;
+        let ng = ctx.read::<Vec4>(SURFACE, "geo_normal")?;
+        let ns = ctx.read::<Vec4>(SURFACE, "shading_normal")?;
+        let mat = ctx.read::<u32>(SURFACE, "material")?;
+        let thr = ctx.read::<Vec4>(PATHS, "throughput")?;
+        let depth = ctx.read::<u32>(PATHS, "depth")?;
+        let pflags = ctx.read::<u32>(PATHS, "flags")?;
+        let bpdf = ctx.read::<f32>(PATHS, "bsdf_pdf")?;
+        let (live, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (&*live, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags, &*bpdf);
+        let shadow_refs = if self.direct {
+            Some((
+                ctx.read::<Vec4>(SHADOW_RAYS, "dir_tmax")?,
+                ctx.read::<Vec4>(SHADOW_RAYS, "light")?,
+                ctx.read::<u32>(SHADOW_RAYS, "occluded")?,
+            ))
+        } else {
+            None
+        };
+        let shadow = shadow_refs.as_ref().map(|(a, b, c)| (&**a, &**b, &**c));
+        let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
+        let rad = Scatter::new(&mut rad);
+        let mis = self.mis;
+        live.par_iter().with_min_len(128).for_each(|&p| {
+            let p = p as usize;
+            let m = mat[p];
+            if m == NO_MATERIAL {
+                return; // no environment light
+            }
+            let material = &scene.materials[m as usize];
+            let bsdf = &res.bsdfs[m as usize];
+            let d = rdir[p].truncate();
+            let wo = -d;
+            let n_geo = ng[p].truncate();
+            let mut l = Vec3::ZERO;
+            // Emission, front face only.
+            if material.is_emissive() {
+                let cos_l = -d.dot(n_geo);
+                if cos_l > 0.0 {
+                    let specular = pflags[p] & flags::SPECULAR != 0;
+                    let w = if depth[p] == 0 || specular || !mis {
+                        1.0
+                    } else {
+                        let pl = res.lights.pdf_triangle_hit(prim[p], t[p], cos_l);
+                        power_heuristic(1.0, bpdf[p], s_count as f32, pl)
+                    };
+                    l += material.ke * w;
+                }
+            }
+            // Direct light from the shadow rays.
+            if let Some((sdir, slight, socc)) = shadow {
+                if !bsdf.is_delta() {
+                    let mut n_sh = ns[p].truncate();
+                    if n_sh.dot(wo) < 0.0 {
+                        n_sh = -n_sh;
+                    }
+                    let frame = Frame::new(n_sh);
+                    let wo_l = frame.to_local(wo);
+                    for s in 0..s_count {
+                        let k = p * s_count + s;
+                        if socc[k] != 0 {
+                            continue;
+                        }
+                        let wi = sdir[k].truncate();
+                        let wi_l = frame.to_local(wi);
+                        let f = bsdf.eval(wo_l, wi_l);
+                        if f == Vec3::ZERO {
+                            continue;
+                        }
+                        let le = slight[k].truncate();
+                        let pl = slight[k].w;
+                        let c = if pl == 0.0 {
+                            // Delta light: radiance already holds I / (d² · selection pmf).
+                            f * le * wi_l.z
+                        } else {
+                            let w = if mis { power_heuristic(s_count as f32, pl, 1.0, bsdf.pdf(wo_l, wi_l)) } else { 1.0 };
+                            f * le * (wi_l.z * w / pl)
+                        };
+                        l += c / s_count as f32;
+                    }
+                }
+            }
+            if l != Vec3::ZERO {
+                // SAFETY: live queue indices are unique.
+                unsafe {
+                    let r = rad.get_mut(p);
+                    *r += (thr[p].truncate() * l).extend(0.0);
+                }
+            }
+        });
+        Ok(())
+    }
+}

@@ -1,0 +1,84 @@
+//! The slots of the path-tracing pipelines, declared once for both executors.
+
+use rayflow_pipeline::{col, uses, Capacity, ElemType::*, SlotDecl, SlotUse};
+
+pub const WORK: &str = "work";
+pub const LIVE: &str = "live";
+pub const RAYS: &str = "rays";
+pub const HITS: &str = "hits";
+pub const SURFACE: &str = "surface";
+pub const PATHS: &str = "paths";
+pub const SHADOW_RAYS: &str = "shadow_rays";
+pub const FILM: &str = "film";
+/// Per-path multiplicity name of the shadow-ray slot (shadow rays per shading point).
+pub const SHADOW_PER_PATH: &str = "shadow";
+
+/// Counters every pipeline reports.
+pub const COUNT_RAYS: &str = "rays_traced";
+pub const COUNT_SHADOW_RAYS: &str = "shadow_rays_traced";
+pub const COUNT_BAD_SAMPLES: &str = "bad_samples_dropped";
+pub const COUNT_PATHS: &str = "paths";
+
+pub fn declarations() -> Vec<SlotDecl> {
+    let mut work = SlotDecl::queue(WORK, Capacity::PathPool);
+    // items: pixel index; sample: the pixel's sample index.
+    work.columns.push(col("sample", U32));
+    vec![
+        work,
+        SlotDecl::queue(LIVE, Capacity::PathPool),
+        SlotDecl::stream(RAYS, Capacity::PathPool, &[col("origin_tmin", Vec4F32), col("dir_tmax", Vec4F32)]),
+        SlotDecl::stream(HITS, Capacity::PathPool, &[col("t", F32), col("prim", U32), col("bary", Vec2F32)]),
+        SlotDecl::stream(
+            SURFACE,
+            Capacity::PathPool,
+            &[col("position", Vec4F32), col("geo_normal", Vec4F32), col("shading_normal", Vec4F32), col("material", U32)],
+        ),
+        SlotDecl::stream(
+            PATHS,
+            Capacity::PathPool,
+            &[
+                col("throughput", Vec4F32),
+                col("radiance", Vec4F32),
+                col("pixel", U32),
+                col("sample", U32),
+                col("depth", U32),
+                col("flags", U32),
+                col("bsdf_pdf", F32),
+            ],
+        ),
+        SlotDecl::stream(
+            SHADOW_RAYS,
+            Capacity::PerPath(SHADOW_PER_PATH),
+            &[col("origin_tmin", Vec4F32), col("dir_tmax", Vec4F32), col("light", Vec4F32), col("occluded", U32)],
+        ),
+        SlotDecl::stream(
+            FILM,
+            Capacity::Pixels,
+            &[col("sum", Vec4F32), col("sum_odd", Vec4F32), col("sum_even", Vec4F32), col("count", U32)],
+        ),
+    ]
+}
+
+pub const fn u4(slot: &'static str, column: &'static str) -> SlotUse {
+    uses(slot, column, Vec4F32)
+}
+pub const fn u1(slot: &'static str, column: &'static str) -> SlotUse {
+    uses(slot, column, U32)
+}
+pub const fn f1(slot: &'static str, column: &'static str) -> SlotUse {
+    uses(slot, column, F32)
+}
+pub const fn f2(slot: &'static str, column: &'static str) -> SlotUse {
+    uses(slot, column, Vec2F32)
+}
+pub const fn queue(slot: &'static str) -> SlotUse {
+    uses(slot, "items", U32)
+}
+
+/// Path flag bits.
+pub mod flags {
+    /// The last bounce was a delta lobe: an emitter hit next counts fully (no MIS).
+    pub const SPECULAR: u32 = 1;
+    /// The path has ended (kept in the pool until the store stage).
+    pub const DONE: u32 = 2;
+}

@@ -1,0 +1,48 @@
+//! `SceneError`: every message names the file, and the line where it is known.
+
+use std::path::PathBuf;
+
+#[derive(thiserror::Error, Debug)]
+pub enum SceneError {
+    /// A file could not be read (missing, unreadable, bad gzip stream).
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A syntax or value error at a known line, e.g. `scene.obj:17: face index 9 out of range (8 vertices)`.
+    #[error("{file}:{line}: {msg}")]
+    Parse { file: String, line: usize, msg: String },
+    /// An error in a file where no line is known.
+    #[error("{file}: {msg}")]
+    File { file: String, msg: String },
+    /// An error inside a file that another file (a TOML scene) referred to.
+    #[error("{file}: {source}")]
+    In {
+        file: String,
+        #[source]
+        source: Box<SceneError>,
+    },
+    /// A spec that is neither a built-in nor an existing file or folder.
+    #[error("unknown scene '{spec}': not a built-in ({builtins}) and no such file or folder")]
+    UnknownScene { spec: String, builtins: String },
+    /// A scene that fails `Scene::validate`.
+    #[error("invalid scene '{scene}': {msg}")]
+    Invalid { scene: String, msg: String },
+}
+
+impl SceneError {
+    pub(crate) fn parse(file: &str, line: usize, msg: impl Into<String>) -> Self {
+        SceneError::Parse { file: file.to_string(), line, msg: msg.into() }
+    }
+    pub(crate) fn file(file: impl Into<String>, msg: impl Into<String>) -> Self {
+        SceneError::File { file: file.into(), msg: msg.into() }
+    }
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        SceneError::Io { path: path.into(), source }
+    }
+    pub(crate) fn within(self, file: impl Into<String>) -> Self {
+        SceneError::In { file: file.into(), source: Box::new(self) }
+    }
+}

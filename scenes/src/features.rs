@@ -1,0 +1,56 @@
+//! `SceneFeatures`: what a scene needs, for pruning pipeline stages.
+
+use crate::{MaterialKind, Scene};
+
+/// Facts about a scene that decide which pipeline stages it needs.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SceneFeatures {
+    pub triangle_count: usize,
+    /// Triangles whose material has `ke > 0`.
+    pub emissive_triangles: usize,
+    pub point_lights: usize,
+    /// Material kinds among the materials that triangles use.
+    pub has_diffuse: bool,
+    pub has_glossy: bool,
+    pub has_mirror: bool,
+    pub has_dielectric: bool,
+    /// A thin lens (aperture > 0).
+    pub has_aperture: bool,
+    /// Moving geometry or camera; always false for now.
+    pub has_motion: bool,
+    /// Per-vertex shading normals present.
+    pub has_shading_normals: bool,
+}
+
+pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
+    let g = &scene.geometry;
+    let mut used = vec![0usize; scene.materials.len()];
+    for &m in &g.tri_material {
+        if let Some(u) = used.get_mut(m as usize) {
+            *u += 1;
+        }
+    }
+    let mut f = SceneFeatures {
+        triangle_count: g.triangles.len(),
+        point_lights: scene.point_lights.len(),
+        has_aperture: scene.camera.aperture > 0.0,
+        has_motion: false,
+        has_shading_normals: !g.normals.is_empty(),
+        ..Default::default()
+    };
+    for (m, &n) in scene.materials.iter().zip(&used) {
+        if n == 0 {
+            continue;
+        }
+        if m.is_emissive() {
+            f.emissive_triangles += n;
+        }
+        match m.kind {
+            MaterialKind::Diffuse => f.has_diffuse = true,
+            MaterialKind::Glossy => f.has_glossy = true,
+            MaterialKind::Mirror => f.has_mirror = true,
+            MaterialKind::Dielectric => f.has_dielectric = true,
+        }
+    }
+    f
+}

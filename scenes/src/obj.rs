@@ -1,0 +1,127 @@
+//! Loading Wavefront OBJ (also gzip-compressed) with its MTL libraries: our line validator
+//! first (line-accurate errors, no panics), then tobj for the actual loading.
+
+use std::collections::HashMap;
+use std::io::Cursor;
+use std::path::Path;
+
+use crate::load::read_text;
+use crate::material::from_tobj;
+use crate::mtl_check::check_mtl;
+use crate::obj_check::{check_obj, sanitize};
+use crate::{Geometry, Material, ObjectInfo, SceneError, Vec3};
+
+/// What an OBJ file holds: world geometry (material and object ids index the two vectors).
+pub type ObjData = (Geometry, Vec<Material>, Vec<ObjectInfo>);
+
+/// Load an `.obj` or `.obj.gz` file (gzip is recognised by its magic bytes); `mtllib`
+/// paths resolve relative to the OBJ's folder.
+pub fn load_obj(path: &Path) -> Result<ObjData, SceneError> {
+    let text = read_text(path)?;
+    let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
+    let name = path.display().to_string();
+    let resolve = |lib: &str| -> Result<(String, String), SceneError> {
+        let p = dir.join(lib);
+        Ok((p.display().to_string(), read_text(&p)?))
+    };
+    parse_obj(&name, &text, &resolve, &name)
+}
+
+/// Load OBJ text held in memory; `mtl_files` are (name as in `mtllib`, text) pairs.
+/// `file_name` names the OBJ in error messages and in `ObjectInfo::source`.
+pub fn load_obj_str(file_name: &str, obj: &str, mtl_files: &[(&str, &str)]) -> Result<ObjData, SceneError> {
+    let resolve = |lib: &str| -> Result<(String, String), SceneError> {
+        match mtl_files.iter().find(|(n, _)| *n == lib) {
+            Some((n, t)) => Ok((n.to_string(), t.to_string())),
+            None => Err(SceneError::file(lib, "no such material library")),
+        }
+    };
+    parse_obj(file_name, obj, &resolve, file_name)
+}
+
+pub(crate) fn parse_obj(
+    file: &str,
+    text: &str,
+    resolve_mtl: &dyn Fn(&str) -> Result<(String, String), SceneError>,
+    source: &str,
+) -> Result<ObjData, SceneError> {
+    let check = check_obj(file, text)?;
+
+    // Material libraries: read and validated here, handed to tobj from memory.
+    let mut libs: HashMap<String, String> = HashMap::new();
+    for (line, lib) in &check.mtllibs {
+        if libs.contains_key(lib) {
+            continue;
+        }
+        let (lib_name, lib_text) = resolve_mtl(lib)
+            .map_err(|e| SceneError::parse(file, *line, format!("cannot read material library '{lib}': {e}")))?;
+        libs.insert(lib.clone(), check_mtl(&lib_name, &lib_text)?);
+    }
+
+    let sanitized;
+    let obj_text = if check.needs_sanitize {
+        sanitized = sanitize(text, &check);
+        &sanitized
+    } else {
+        text
+    };
+    let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true, ..Default::default() };
+    let (models, mats) = tobj::load_obj_buf(&mut Cursor::new(obj_text.as_bytes()), &options, |p| {
+        match libs.get(p.to_string_lossy().as_ref()) {
+            Some(t) => tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes())),
+            None => Err(tobj::LoadError::OpenFileFailed),
+        }
+    })
+    .map_err(|e| SceneError::file(file, format!("tobj: {e}")))?;
+    let tobj_materials = match mats {
+        Ok(m) => m,
+        Err(_) if check.mtllibs.is_empty() => Vec::new(),
+        Err(e) => return Err(SceneError::file(file, format!("tobj: {e}"))),
+    };
+
+    let mut materials: Vec<Material> = tobj_materials.iter().map(from_tobj).collect();
+    let mut default_material: Option<u32> = None;
+
+    // Each tobj model is homogeneous: all its vertices have normals, or none has.
+    let any_normals = models.iter().any(|m| !m.mesh.normals.is_empty() && !m.mesh.indices.is_empty());
+    let mut geometry = Geometry::default();
+    let mut objects: Vec<ObjectInfo> = Vec::new();
+    for model in &models {
+        let mesh = &model.mesh;
+        if mesh.indices.is_empty() {
+            continue;
+        }
+        let material = match mesh.material_id {
+            Some(id) if id < materials.len() => id as u32,
+            _ => *default_material.get_or_insert_with(|| {
+                materials.push(Material::default_grey());
+                (materials.len() - 1) as u32
+            }),
+        };
+        // Consecutive models of one name (tobj splits an object per material) are one object.
+        if objects.last().map(|o| o.name != model.name).unwrap_or(true) {
+            objects.push(ObjectInfo { name: model.name.clone(), source: source.to_string() });
+        }
+        let object = (objects.len() - 1) as u32;
+        let positions: Vec<Vec3> = mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let normals: Vec<Vec3> = if mesh.normals.len() == mesh.positions.len() {
+            mesh.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect()
+        } else {
+            Vec::new()
+        };
+        let triangles: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let mut piece = Geometry::from_mesh(positions, normals, triangles, material, object);
+        if any_normals && piece.normals.is_empty() {
+            piece = piece.with_flat_normals();
+        }
+        geometry.append(piece, 0, 0);
+    }
+    geometry.repair_normals();
+    if geometry.triangles.len() != check.triangles {
+        return Err(SceneError::file(
+            file,
+            format!("loaded {} triangles where the file has {} (internal error)", geometry.triangles.len(), check.triangles),
+        ));
+    }
+    Ok((geometry, materials, objects))
+}

@@ -1,0 +1,113 @@
+//! Command-line interface definitions (clap).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(name = "rayflow", version, about = "Hybrid irradiance-cache + adaptive path tracing renderer, a staged SoA pipeline on GPUs and CPUs")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a scene to PNG and/or EXR.
+    Render(RenderArgs),
+    /// Print the pruned stage graph for a scene and variant.
+    Graph(GraphArgs),
+}
+
+/// Flags that select and modify the variant; shared by every command that builds a graph.
+#[derive(Args, Debug, Clone, Default)]
+pub struct VariantArgs {
+    /// Variant TOML file.
+    #[arg(long)]
+    pub variant: Option<PathBuf>,
+    /// Override any variant key by its dotted path, e.g. --set shadow.rays=4.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Shorthand for --set integrator=NAME (path, direct).
+    #[arg(long)]
+    pub integrator: Option<String>,
+    /// Shorthand for --set backend=NAME (cpu, gpu, auto).
+    #[arg(long)]
+    pub backend: Option<String>,
+    /// Shorthand for --set accel=NAME (bvh2, bvh2-hq, brute).
+    #[arg(long)]
+    pub accel: Option<String>,
+    /// Shorthand for --set seed=S.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl VariantArgs {
+    /// The overrides in the order they apply: --set first, then the shorthands.
+    pub fn overrides(&self) -> Vec<String> {
+        let mut v = self.set.clone();
+        if let Some(x) = &self.integrator {
+            v.push(format!("integrator=\"{x}\""));
+        }
+        if let Some(x) = &self.backend {
+            v.push(format!("backend=\"{x}\""));
+        }
+        if let Some(x) = &self.accel {
+            v.push(format!("accel=\"{x}\""));
+        }
+        if let Some(x) = self.seed {
+            v.push(format!("seed={x}"));
+        }
+        v
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// A built-in name (cornell, cornell-teapot, furnace), a TOML scene file, a scene folder
+    /// (scene.obj + scene.mtl + camera.json) or a bare OBJ.
+    pub scene: String,
+    #[command(flatten)]
+    pub variant: VariantArgs,
+    /// Samples per pixel.
+    #[arg(long, conflicts_with = "time")]
+    pub spp: Option<u32>,
+    /// Time budget in seconds (instead of --spp).
+    #[arg(long)]
+    pub time: Option<f64>,
+    /// Film size WxH (default: the scene's).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Tonemapped sRGB PNG output.
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<PathBuf>,
+    /// Linear EXR output.
+    #[arg(long)]
+    pub exr: Option<PathBuf>,
+    /// PNG exposure in stops.
+    #[arg(long, default_value_t = 0.0)]
+    pub exposure: f32,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct GraphArgs {
+    pub scene: String,
+    #[command(flatten)]
+    pub variant: VariantArgs,
+    /// Also write Graphviz DOT to this file.
+    #[arg(long)]
+    pub dot: Option<PathBuf>,
+}
+
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}': expected WxH, e.g. 256x256"))?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("'{s}': width is not a number"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("'{s}': height is not a number"))?;
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("'{s}': width and height must be in 1..=16384"));
+    }
+    Ok((w, h))
+}

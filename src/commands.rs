@@ -1,0 +1,121 @@
+//! The CLI commands, as library functions so tests can call them.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use rayflow_pipeline::Variant;
+use serde_json::json;
+
+use crate::cli::{Cli, Command, GraphArgs, RenderArgs, VariantArgs};
+use crate::image_io;
+use crate::render::{render, Budget, RenderOptions};
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Render(a) => cmd_render(a),
+        Command::Graph(a) => cmd_graph(a),
+    }
+}
+
+/// The variant from --variant and the overrides.
+pub fn resolve_variant(a: &VariantArgs) -> Result<Variant> {
+    let base = match &a.variant {
+        Some(p) => Variant::load(p)?,
+        None => Variant::default(),
+    };
+    Ok(base.with_overrides(&a.overrides())?)
+}
+
+pub fn load_scene(spec: &str) -> Result<rayflow_scenes::Scene> {
+    Ok(rayflow_scenes::load_scene(spec)?)
+}
+
+fn cmd_graph(a: GraphArgs) -> Result<()> {
+    let variant = resolve_variant(&a.variant)?;
+    let scene = load_scene(&a.scene)?;
+    let graph = crate::integrators::build_graph(&scene.features(), &variant)?;
+    print!("{}", graph.to_text());
+    if let Some(p) = &a.dot {
+        std::fs::write(p, graph.to_dot()).with_context(|| format!("writing {}", p.display()))?;
+        println!("DOT written to {}", p.display());
+    }
+    Ok(())
+}
+
+fn cmd_render(a: RenderArgs) -> Result<()> {
+    let variant = resolve_variant(&a.variant)?;
+    let scene = Arc::new(load_scene(&a.scene)?);
+    let (width, height) = a.size.unwrap_or((scene.width, scene.height));
+    let budget = match (a.spp, a.time) {
+        (_, Some(t)) => {
+            anyhow::ensure!(t > 0.0 && t.is_finite(), "--time must be a positive number of seconds");
+            Budget::Seconds(t)
+        }
+        (Some(s), None) => {
+            anyhow::ensure!(s > 0, "--spp must be at least 1");
+            Budget::Spp(s)
+        }
+        (None, None) => Budget::Spp(64),
+    };
+    let opts = RenderOptions { width, height, budget, progress: !a.quiet, tile: 16 };
+    let report = render(scene.clone(), &variant, &opts)?;
+    let image = report.film.image();
+    let png = match (&a.output, &a.exr) {
+        (None, None) => Some(PathBuf::from(format!("{}.png", scene.name.replace(['/', ':'], "_")))),
+        (p, _) => p.clone(),
+    };
+    if let Some(p) = &png {
+        image_io::write_png(p, &image, a.exposure)?;
+    }
+    if let Some(p) = &a.exr {
+        image_io::write_exr(p, &image)?;
+    }
+    let sidecar_for: &Path = a.exr.as_deref().or(png.as_deref()).expect("an output");
+    let sidecar = image_io::sidecar_path(sidecar_for);
+    image_io::write_sidecar(&sidecar, &render_sidecar(&a.scene, &variant, &report, &image))?;
+    println!(
+        "rendered {} {}x{}: {:.1} spp in {:.2} s, {:.1} M rays ({:.1} Mrays/s), {} paths, backend {}, accel {} (built in {:.0} ms), {} bad samples dropped",
+        scene.name,
+        width,
+        height,
+        report.spp,
+        report.elapsed.as_secs_f64(),
+        report.rays_traced as f64 / 1e6,
+        report.mrays_per_s(),
+        report.paths,
+        report.backend,
+        report.accel.backend,
+        report.build_time.as_secs_f64() * 1e3,
+        report.bad_samples
+    );
+    for p in png.iter().chain(a.exr.iter()) {
+        println!("wrote {}", p.display());
+    }
+    println!("wrote {}", sidecar.display());
+    Ok(())
+}
+
+pub fn render_sidecar(scene: &str, variant: &Variant, r: &crate::render::RenderReport, image: &image_io::RgbImage) -> serde_json::Value {
+    json!({
+        "scene": scene,
+        "width": r.film.width,
+        "height": r.film.height,
+        "variant": serde_json::to_value(variant).unwrap_or(serde_json::Value::Null),
+        "variant_source": variant.source,
+        "spp": r.spp,
+        "seed": variant.seed,
+        "seconds": r.elapsed.as_secs_f64(),
+        "accel_build_seconds": r.build_time.as_secs_f64(),
+        "rays_traced": r.rays_traced,
+        "shadow_rays": r.shadow_rays,
+        "paths": r.paths,
+        "mrays_per_s": r.mrays_per_s(),
+        "bad_samples_dropped": r.bad_samples,
+        "backend": r.backend,
+        "accel": r.accel.backend,
+        "pool_bytes": r.pool_bytes,
+        "mean_luminance": image.mean_luminance(),
+        "stage_seconds": r.timings.stages.iter().map(|(n, d, c)| json!({"stage": n, "seconds": d.as_secs_f64(), "calls": c})).collect::<Vec<_>>(),
+    })
+}

@@ -1,0 +1,260 @@
+//! Image output and input (DESIGN.md §8): linear-RGB float images, OpenEXR read/write,
+//! tonemapped 8-bit sRGB PNG, raw RGB8 PNG for maps and heatmaps, and JSON sidecars.
+//!
+//! Conventions: [`RgbImage`] holds *linear* RGB, row-major, pixel (0,0) at the top left —
+//! the same conventions as the reference images in `shared/reference` (EXR, channels R,G,B).
+//!
+//! Tonemap used by [`write_png`] and by FLIP ([`crate::metrics::flip`]), see [`tonemap_srgb8`]:
+//! `v = clamp(x · 2^exposure, 0, 1)`, then the sRGB OETF (`12.92 v` for `v ≤ 0.0031308`,
+//! else `1.055 v^(1/2.4) − 0.055`), then `round(255 · v)`. Non-finite values: NaN → 0,
+//! +Inf → 255, −Inf → 0 (so a NaN pixel shows black and never panics).
+
+use std::path::{Path, PathBuf};
+
+/// Linear-RGB float image, row-major, (0,0) top-left; `data.len() == width * height`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<[f32; 3]>,
+}
+
+/// Rec. 709 / sRGB luminance weights (same as `shared/reference/README.md`).
+pub const LUMINANCE_WEIGHTS: [f64; 3] = [0.2126, 0.7152, 0.0722];
+
+/// Luminance 0.2126 R + 0.7152 G + 0.0722 B of one pixel, in f64.
+#[inline]
+pub fn luminance(p: [f32; 3]) -> f64 {
+    LUMINANCE_WEIGHTS[0] * p[0] as f64
+        + LUMINANCE_WEIGHTS[1] * p[1] as f64
+        + LUMINANCE_WEIGHTS[2] * p[2] as f64
+}
+
+/// True when all three channels are finite (no NaN, no ±Inf).
+#[inline]
+pub fn pixel_is_finite(p: [f32; 3]) -> bool {
+    p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+}
+
+impl RgbImage {
+    /// Black image of `width × height`.
+    pub fn new(width: u32, height: u32) -> Self {
+        RgbImage { width, height, data: vec![[0.0; 3]; width as usize * height as usize] }
+    }
+
+    /// Image whose pixel (x, y) is `f(x, y)`.
+    pub fn from_fn(width: u32, height: u32, mut f: impl FnMut(u32, u32) -> [f32; 3]) -> Self {
+        let mut data = Vec::with_capacity(width as usize * height as usize);
+        for y in 0..height {
+            for x in 0..width {
+                data.push(f(x, y));
+            }
+        }
+        RgbImage { width, height, data }
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> [f32; 3] {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    #[inline]
+    pub fn set(&mut self, x: u32, y: u32, v: [f32; 3]) {
+        let w = self.width as usize;
+        self.data[y as usize * w + x as usize] = v;
+    }
+
+    /// Mean over all pixels of 0.2126 R + 0.7152 G + 0.0722 B, accumulated in f64.
+    /// A NaN/Inf pixel makes the result NaN/Inf (use [`Self::count_nonfinite`] to check);
+    /// [`crate::metrics::compare`] reports a mean over the finite pixels instead.
+    /// Empty image: 0.
+    pub fn mean_luminance(&self) -> f64 {
+        if self.data.is_empty() {
+            return 0.0;
+        }
+        let sum: f64 = self.data.iter().map(|&p| luminance(p)).sum();
+        sum / self.data.len() as f64
+    }
+
+    /// Number of pixels with at least one NaN or ±Inf channel.
+    pub fn count_nonfinite(&self) -> u64 {
+        self.data.iter().filter(|&&p| !pixel_is_finite(p)).count() as u64
+    }
+
+    fn check_len(&self, path: &Path) -> Result<(), ImageError> {
+        let expected = self.width as usize * self.height as usize;
+        if self.data.len() != expected {
+            return Err(ImageError::BufferSize {
+                path: path.to_path_buf(),
+                width: self.width,
+                height: self.height,
+                expected,
+                got: self.data.len(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Errors of image I/O. Every variant names the file and says what went wrong.
+#[derive(thiserror::Error, Debug)]
+pub enum ImageError {
+    #[error("cannot read EXR file {}: {source}", path.display())]
+    ExrRead { path: PathBuf, source: exr::error::Error },
+    #[error("cannot write EXR file {}: {source}", path.display())]
+    ExrWrite { path: PathBuf, source: exr::error::Error },
+    #[error("cannot write PNG file {}: {source}", path.display())]
+    Png { path: PathBuf, source: image::ImageError },
+    #[error("cannot write JSON file {}: {source}", path.display())]
+    Json { path: PathBuf, source: serde_json::Error },
+    #[error("cannot write {}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error(
+        "cannot write {}: a {width}×{height} image needs {expected} elements, the buffer has {got}",
+        path.display()
+    )]
+    BufferSize { path: PathBuf, width: u32, height: u32, expected: usize, got: usize },
+}
+
+/// Writes `img` as an OpenEXR file with float32 channels R, G, B (no alpha), lossless
+/// compression. Reading it back with [`read_exr`] gives the same bits.
+pub fn write_exr(path: &Path, img: &RgbImage) -> Result<(), ImageError> {
+    img.check_len(path)?;
+    let w = img.width as usize;
+    exr::prelude::write_rgb_file(path, w, img.height as usize, |x, y| {
+        let p = img.data[y * w + x];
+        (p[0], p[1], p[2])
+    })
+    .map_err(|source| ImageError::ExrWrite { path: path.to_path_buf(), source })
+}
+
+/// Reads the R, G, B channels (any of f16/f32/u32 samples, converted to f32) of the first
+/// layer that has them, at the largest resolution level. Other channels (e.g. A) are ignored.
+/// Errors (missing file, not an EXR, truncated, no R/G/B channels) name the file.
+pub fn read_exr(path: &Path) -> Result<RgbImage, ImageError> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgb_channels(
+            |res: Vec2<usize>, _| RgbImage::new(res.width() as u32, res.height() as u32),
+            |img: &mut RgbImage, pos: Vec2<usize>, (r, g, b): (f32, f32, f32)| {
+                let w = img.width as usize;
+                img.data[pos.y() * w + pos.x()] = [r, g, b];
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|source| ImageError::ExrRead { path: path.to_path_buf(), source })?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
+/// sRGB OETF (linear → encoded) of a value already clamped to [0, 1].
+#[inline]
+pub fn srgb_oetf(v: f32) -> f32 {
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// 8-bit code of a linear value in [0, 1]: round(255 · OETF(v)), computed with `powf`.
+#[inline]
+fn srgb8_code_direct(v: f32) -> u8 {
+    (srgb_oetf(v) * 255.0 + 0.5) as u8
+}
+
+/// `T[k−1]` = the smallest f32 in [0, 1] whose code is ≥ k (k = 1..=255), found by bisection
+/// over the f32 bit patterns with [`srgb8_code_direct`]; the code of `v` is then the number of
+/// thresholds ≤ `v`, the same as the direct formula (tested) but without a `powf` per value.
+fn srgb8_thresholds() -> &'static [f32; 255] {
+    static T: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        std::array::from_fn(|i| {
+            let k = (i + 1) as u8;
+            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits()); // code(hi) = 255 >= k
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb8_code_direct(f32::from_bits(mid)) >= k {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            f32::from_bits(lo)
+        })
+    })
+}
+
+/// Tonemaps one linear value to 8-bit sRGB: `v = x · scale` clamped to [0,1], then
+/// round(255 · OETF(v)). NaN → 0, +Inf → 255, −Inf → 0.
+#[inline]
+pub fn tonemap_channel(x: f32, scale: f32) -> u8 {
+    tonemap_with(srgb8_thresholds(), x, scale)
+}
+
+#[inline]
+fn tonemap_with(thresholds: &[f32; 255], x: f32, scale: f32) -> u8 {
+    let v = x * scale;
+    if v.is_nan() {
+        return 0;
+    }
+    let v = v.clamp(0.0, 1.0);
+    thresholds.partition_point(|&t| t <= v) as u8
+}
+
+/// The tonemap of [`write_png`] (and of FLIP, with exposure 0) as a packed RGB8 buffer,
+/// row-major, `3 · width · height` bytes: each channel scaled by `2^exposure`, clamped to
+/// [0, 1], sRGB OETF, rounded to 8 bits.
+pub fn tonemap_srgb8(img: &RgbImage, exposure: f32) -> Vec<u8> {
+    use rayon::prelude::*;
+    let scale = exposure.exp2();
+    let th = srgb8_thresholds();
+    let mut out = vec![0u8; img.data.len() * 3];
+    out.par_chunks_mut(3 * 4096).zip(img.data.par_chunks(4096)).for_each(|(o, px)| {
+        for (o, p) in o.chunks_exact_mut(3).zip(px) {
+            o[0] = tonemap_with(th, p[0], scale);
+            o[1] = tonemap_with(th, p[1], scale);
+            o[2] = tonemap_with(th, p[2], scale);
+        }
+    });
+    out
+}
+
+/// Writes a tonemapped 8-bit sRGB PNG (see [`tonemap_srgb8`]); `exposure` in stops.
+pub fn write_png(path: &Path, img: &RgbImage, exposure: f32) -> Result<(), ImageError> {
+    img.check_len(path)?;
+    write_png_rgb8(path, img.width, img.height, &tonemap_srgb8(img, exposure))
+}
+
+/// Writes packed RGB8 bytes (`3 · w · h`, row-major, top row first) as a PNG unchanged.
+pub fn write_png_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), ImageError> {
+    let expected = 3 * w as usize * h as usize;
+    if rgb.len() != expected {
+        return Err(ImageError::BufferSize {
+            path: path.to_path_buf(),
+            width: w,
+            height: h,
+            expected,
+            got: rgb.len(),
+        });
+    }
+    image::save_buffer_with_format(path, rgb, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
+        .map_err(|source| ImageError::Png { path: path.to_path_buf(), source })
+}
+
+/// Writes `value` as pretty-printed JSON (with a trailing newline).
+pub fn write_sidecar(path: &Path, value: &serde_json::Value) -> Result<(), ImageError> {
+    let mut text = serde_json::to_string_pretty(value)
+        .map_err(|source| ImageError::Json { path: path.to_path_buf(), source })?;
+    text.push('\n');
+    std::fs::write(path, text).map_err(|source| ImageError::Io { path: path.to_path_buf(), source })
+}
+
+/// The sidecar of an image: same path with the extension replaced by `json`
+/// (`out.exr` → `out.json`, `dir/img` → `dir/img.json`).
+pub fn sidecar_path(image_path: &Path) -> PathBuf {
+    image_path.with_extension("json")
+}

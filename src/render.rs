@@ -1,0 +1,212 @@
+//! The render driver: builds the accel, the resources and the integrator's graph, feeds the
+//! CPU executor batches of work (pass by pass, tile by tile, Z-curve inside tiles), and
+//! turns the film into an image.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use glam::Vec4;
+use rayflow_accel::{build_accel, AccelKind, AccelStats};
+use rayflow_kernels::{slots, KernelSettings, SceneResources};
+use rayflow_pipeline::{Backend, CpuExecutor, Sizes, StageTimings, Variant};
+use rayflow_scenes::Scene;
+
+use crate::image_io::RgbImage;
+
+/// How long to render: a sample count per pixel or a wall-time budget.
+#[derive(Clone, Copy, Debug)]
+pub enum Budget {
+    Spp(u32),
+    Seconds(f64),
+}
+
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    pub width: u32,
+    pub height: u32,
+    pub budget: Budget,
+    pub progress: bool,
+    /// Screen tile size for the work order.
+    pub tile: u32,
+}
+
+/// The accumulated film: per-pixel sums as the store stage wrote them.
+#[derive(Clone, Debug)]
+pub struct Film {
+    pub width: u32,
+    pub height: u32,
+    pub sum: Vec<Vec4>,
+    pub sum_odd: Vec<Vec4>,
+    pub sum_even: Vec<Vec4>,
+    pub count: Vec<u32>,
+}
+
+impl Film {
+    fn mean_of(&self, sums: &[Vec4], counts: impl Fn(usize) -> f32) -> RgbImage {
+        let mut img = RgbImage::new(self.width, self.height);
+        for (i, px) in img.data.iter_mut().enumerate() {
+            let c = counts(i);
+            if c > 0.0 {
+                let m = sums[i] / c;
+                *px = [m.x, m.y, m.z];
+            }
+        }
+        img
+    }
+
+    /// The image: sum / count per pixel.
+    pub fn image(&self) -> RgbImage {
+        self.mean_of(&self.sum, |i| self.count[i] as f32)
+    }
+
+    /// Means of the odd- and of the even-indexed samples (for noise estimates).
+    pub fn odd_even_images(&self) -> (RgbImage, RgbImage) {
+        // Samples 0..count alternate even, odd: count/2 odd ones, the rest even.
+        let odd = self.mean_of(&self.sum_odd, |i| (self.count[i] / 2) as f32);
+        let even = self.mean_of(&self.sum_even, |i| (self.count[i] - self.count[i] / 2) as f32);
+        (odd, even)
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct RenderReport {
+    pub film: Film,
+    pub spp: f64,
+    pub elapsed: Duration,
+    pub build_time: Duration,
+    pub rays_traced: u64,
+    pub shadow_rays: u64,
+    pub paths: u64,
+    pub bad_samples: u64,
+    pub timings: StageTimings,
+    pub accel: AccelStats,
+    pub backend: &'static str,
+    pub pool_bytes: usize,
+    pub graph_text: String,
+}
+
+impl RenderReport {
+    pub fn mrays_per_s(&self) -> f64 {
+        self.rays_traced as f64 / self.elapsed.as_secs_f64().max(1e-9) / 1e6
+    }
+}
+
+/// Render `scene` with `variant`.
+pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    match variant.backend {
+        Backend::Cpu | Backend::Auto => {}
+        Backend::Gpu => bail!("backend 'gpu' is not available in this build yet; use --backend cpu"),
+    }
+    scene.validate().with_context(|| format!("scene '{}'", scene.name))?;
+    let features = scene.features();
+    let graph = crate::integrators::build_graph(&features, variant)?;
+    let graph_text = graph.to_text();
+    let kind = AccelKind::parse(&variant.accel).with_context(|| {
+        format!(
+            "{}: key 'accel': unknown accel '{}' (known: {})",
+            variant.source,
+            variant.accel,
+            AccelKind::all().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+        )
+    })?;
+    let t_build = Instant::now();
+    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
+        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
+    let build_time = t_build.elapsed();
+    let accel_stats = accel.stats().clone();
+    let (w, h) = (opts.width, opts.height);
+    let res = SceneResources::new(scene.clone(), accel, w, h, KernelSettings::from_variant(variant));
+
+    let pixels = (w * h) as usize;
+    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
+    let sizes = Sizes { path_pool: pool, pixels, per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)] };
+    let mut exec = CpuExecutor::new(graph, &sizes);
+    for c in [slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS] {
+        exec.store.add_counter(c);
+    }
+    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+
+    let total_items: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+        Budget::Seconds(_) => None,
+    };
+    let bar = progress_bar(opts, total_items);
+    let t0 = Instant::now();
+    let mut next: u64 = 0; // global work index: pass = next / pixels, pixel = order[next % pixels]
+    loop {
+        let remaining = match (opts.budget, total_items) {
+            (Budget::Spp(_), Some(t)) => t - next,
+            _ => u64::MAX,
+        };
+        if remaining == 0 {
+            break;
+        }
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s {
+                break;
+            }
+        }
+        let n = (pool as u64).min(remaining) as usize;
+        {
+            let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            for k in 0..n {
+                let g = next + k as u64;
+                items[k] = order[(g % pixels as u64) as usize];
+                samples[k] = (g / pixels as u64) as u32;
+            }
+        }
+        exec.store.set_queue_len(slots::WORK, n)?;
+        exec.run_batch(&res)?;
+        next += n as u64;
+        if let Some(b) = &bar {
+            match opts.budget {
+                Budget::Spp(_) => b.set_position(next),
+                Budget::Seconds(s) => b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64),
+            }
+        }
+    }
+    let elapsed = t0.elapsed();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let film = Film {
+        width: w,
+        height: h,
+        sum: exec.store.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
+        sum_odd: exec.store.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
+        sum_even: exec.store.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
+        count: exec.store.get::<u32>(slots::FILM, "count")?.to_vec(),
+    };
+    let film_bytes = pixels * (3 * 16 + 4);
+    Ok(RenderReport {
+        spp: next as f64 / pixels as f64,
+        film,
+        elapsed,
+        build_time,
+        rays_traced: exec.store.counter(slots::COUNT_RAYS),
+        shadow_rays: exec.store.counter(slots::COUNT_SHADOW_RAYS),
+        paths: exec.store.counter(slots::COUNT_PATHS),
+        bad_samples: exec.store.counter(slots::COUNT_BAD_SAMPLES),
+        timings: exec.timings.clone(),
+        accel: accel_stats,
+        backend: "cpu",
+        pool_bytes: exec.store.bytes() - film_bytes,
+        graph_text,
+    })
+}
+
+fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::ProgressBar> {
+    if !opts.progress {
+        return None;
+    }
+    let (len, style) = match total {
+        Some(t) => (t, "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% (eta {eta})"),
+        None => (1000, "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% of the time budget"),
+    };
+    let b = indicatif::ProgressBar::new(len);
+    b.set_style(indicatif::ProgressStyle::with_template(style).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    Some(b)
+}
