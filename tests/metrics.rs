@@ -20,7 +20,10 @@ fn tmp_dir(name: &str) -> PathBuf {
 
 fn close(got: f64, want: f64, rel: f64, what: &str) {
     let tol = rel * want.abs().max(1e-300);
-    assert!((got - want).abs() <= tol, "{what}: got {got:e}, want {want:e} (rel tol {rel:e})");
+    assert!(
+        (got - want).abs() <= tol,
+        "{what}: got {got:e}, want {want:e} (rel tol {rel:e})"
+    );
 }
 
 /// 4×2 reference with chosen values, row-major.
@@ -90,13 +93,23 @@ fn known_perturbation_gives_hand_computed_errors() {
     // relMSE terms: 0.01/(0+0.01) = 1, 0.01/(0.25+0.01) = 0.0384615, 0.01/(4+0.01) = 0.0024938
     // sum = 1.0409553, /24 = 0.0433731
     let want_rel = (d0 * d0 / (0.0 + 0.01) + d1 * d1 / (0.25 + 0.01) + d5 * d5 / (4.0 + 0.01)) / n;
-    close(want_rel, (1.0 + 0.01 / 0.26 + 0.01 / 4.01) / 24.0, 1e-6, "hand relMSE sanity");
+    close(
+        want_rel,
+        (1.0 + 0.01 / 0.26 + 0.01 / 4.01) / 24.0,
+        1e-6,
+        "hand relMSE sanity",
+    );
     close(rel_mse(&t, &r), want_rel, 1e-12, "rel_mse");
 
     // SMAPE terms: 0.1/(0.1+0+0.01) = 0.909091, 0.1/(0.6+0.5+0.01) = 0.0900901,
     // 0.1/(2.1+2+0.01) = 0.0243309; sum = 1.0235119, /24 = 0.0426463
     let want_smape = (d0 / (x0 + 0.0 + 0.01) + d1 / (x1 + 0.5 + 0.01) + d5 / (x5 + 2.0 + 0.01)) / n;
-    close(want_smape, (0.1 / 0.11 + 0.1 / 1.11 + 0.1 / 4.11) / 24.0, 1e-6, "hand SMAPE sanity");
+    close(
+        want_smape,
+        (0.1 / 0.11 + 0.1 / 1.11 + 0.1 / 4.11) / 24.0,
+        1e-6,
+        "hand SMAPE sanity",
+    );
     close(smape(&t, &r), want_smape, 1e-12, "smape");
 
     // compare() gives the same numbers, plus the luminances.
@@ -121,7 +134,12 @@ fn known_perturbation_gives_hand_computed_errors() {
     // the test adds d to R of pixels 0 and 5 and to G of pixel 1
     let want_lum_test = want_lum_ref + (0.2126 * 0.1 + 0.7152 * 0.1 + 0.2126 * 0.1) / 8.0;
     close(m.mean_lum_test, want_lum_test, 1e-6, "mean_lum_test");
-    close(r.mean_luminance(), want_lum_ref, 1e-6, "RgbImage::mean_luminance");
+    close(
+        r.mean_luminance(),
+        want_lum_ref,
+        1e-6,
+        "RgbImage::mean_luminance",
+    );
     assert!(m.flip > 0.0 && m.flip < 1.0, "flip {}", m.flip);
 }
 
@@ -131,17 +149,32 @@ fn errors_grow_with_the_perturbation() {
     let mut last = compare(&r, &r).unwrap();
     for &d in &[0.01f32, 0.03, 0.1, 0.3] {
         let t = RgbImage {
-            data: r.data.iter().enumerate().map(|(i, p)| {
-                let s = if i % 3 == 0 { d } else { 0.0 }; // every third pixel brighter
-                [p[0] + s, p[1] + s, p[2] + s]
-            }).collect(),
+            data: r
+                .data
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let s = if i % 3 == 0 { d } else { 0.0 }; // every third pixel brighter
+                    [p[0] + s, p[1] + s, p[2] + s]
+                })
+                .collect(),
             ..r.clone()
         };
         let m = compare(&t, &r).unwrap();
-        assert!(m.rmse > last.rmse, "rmse {} !> {} at d={d}", m.rmse, last.rmse);
+        assert!(
+            m.rmse > last.rmse,
+            "rmse {} !> {} at d={d}",
+            m.rmse,
+            last.rmse
+        );
         assert!(m.rel_mse > last.rel_mse, "rel_mse at d={d}");
         assert!(m.smape > last.smape, "smape at d={d}");
-        assert!(m.flip > last.flip, "flip {} !> {} at d={d}", m.flip, last.flip);
+        assert!(
+            m.flip > last.flip,
+            "flip {} !> {} at d={d}",
+            m.flip,
+            last.flip
+        );
         last = m;
     }
 }
@@ -150,16 +183,27 @@ fn errors_grow_with_the_perturbation() {
 fn flip_of_inverted_black_white_is_near_one() {
     // checkerboard of 64-pixel black/white squares against its inverse
     let a = RgbImage::from_fn(256, 256, |x, y| {
-        if ((x / 64) + (y / 64)) % 2 == 0 { [1.0; 3] } else { [0.0; 3] }
+        if ((x / 64) + (y / 64)) % 2 == 0 {
+            [1.0; 3]
+        } else {
+            [0.0; 3]
+        }
     });
     let b = RgbImage::from_fn(256, 256, |x, y| {
-        if ((x / 64) + (y / 64)) % 2 == 0 { [0.0; 3] } else { [1.0; 3] }
+        if ((x / 64) + (y / 64)) % 2 == 0 {
+            [0.0; 3]
+        } else {
+            [1.0; 3]
+        }
     });
     let f = flip(&a, &b);
     println!("FLIP of inverted 64-px checkerboard: {f}");
     assert!(f > 0.9, "flip of inverted checkerboard {f}");
     // uniform black vs uniform white: pure colour difference, maximal
-    let f = flip(&RgbImage::new(32, 32), &RgbImage::from_fn(32, 32, |_, _| [1.0; 3]));
+    let f = flip(
+        &RgbImage::new(32, 32),
+        &RgbImage::from_fn(32, 32, |_, _| [1.0; 3]),
+    );
     println!("FLIP of black vs white: {f}");
     assert!(f > 0.9, "flip black vs white {f}");
 }
@@ -168,7 +212,8 @@ fn flip_of_inverted_black_white_is_near_one() {
 fn textured(w: u32, h: u32, phase: f32) -> RgbImage {
     RgbImage::from_fn(w, h, |x, y| {
         let (fx, fy) = (x as f32, y as f32);
-        let hash = ((x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 1000) as f32 / 1000.0;
+        let hash =
+            ((x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 1000) as f32 / 1000.0;
         [
             0.5 + 0.5 * (0.11 * fx + phase).sin() * (0.07 * fy).cos(),
             0.3 * hash + 0.2 * ((fx + fy) * 0.03).sin().abs(),
@@ -200,7 +245,12 @@ fn assert_flip_matches_nvidia(test: &RgbImage, reference: &RgbImage, what: &str)
             worst = worst.max((a - b).abs());
         }
     }
-    assert_eq!(differ, 0, "{what}: {differ} of {} pixels differ from NVIDIA FLIP (max {worst:e})", mine.len());
+    assert_eq!(
+        differ,
+        0,
+        "{what}: {differ} of {} pixels differ from NVIDIA FLIP (max {worst:e})",
+        mine.len()
+    );
 }
 
 /// Deterministic pseudo-random noise in [0, scale).
@@ -220,9 +270,21 @@ fn flip_matches_nvidia_reference_implementation() {
     let ppd = flip_pixels_per_degree();
     assert!((ppd - 67.02).abs() < 0.01, "ppd {ppd}");
     // tall enough for several bands of rows; odd sizes; images smaller than the filters
-    assert_flip_matches_nvidia(&textured(173, 1201, 0.4), &textured(173, 1201, 0.0), "textured 173×1201");
-    assert_flip_matches_nvidia(&noise(64, 48, 1, 1.2), &noise(64, 48, 2, 1.2), "noise vs noise");
-    assert_flip_matches_nvidia(&noise(64, 48, 3, 0.3), &textured(64, 48, 0.0), "noise vs textured");
+    assert_flip_matches_nvidia(
+        &textured(173, 1201, 0.4),
+        &textured(173, 1201, 0.0),
+        "textured 173×1201",
+    );
+    assert_flip_matches_nvidia(
+        &noise(64, 48, 1, 1.2),
+        &noise(64, 48, 2, 1.2),
+        "noise vs noise",
+    );
+    assert_flip_matches_nvidia(
+        &noise(64, 48, 3, 0.3),
+        &textured(64, 48, 0.0),
+        "noise vs textured",
+    );
     assert_flip_matches_nvidia(&noise(5, 3, 4, 1.0), &noise(5, 3, 5, 1.0), "5×3");
     assert_flip_matches_nvidia(&noise(1, 1, 6, 1.0), &noise(1, 1, 7, 1.0), "1×1");
     assert_flip_matches_nvidia(&noise(1, 40, 8, 1.0), &noise(1, 40, 9, 1.0), "1×40");
@@ -234,9 +296,18 @@ fn flip_matches_nvidia_reference_implementation() {
         let r = read_exr(&path).unwrap();
         let n = noise(r.width, r.height, 10, 1.0);
         let t = RgbImage {
-            data: r.data.iter().zip(&n.data).map(|(p, q)| {
-                [p[0] * (0.5 + q[0]), p[1] * (0.5 + q[1]), p[2] * (0.5 + q[2])]
-            }).collect(),
+            data: r
+                .data
+                .iter()
+                .zip(&n.data)
+                .map(|(p, q)| {
+                    [
+                        p[0] * (0.5 + q[0]),
+                        p[1] * (0.5 + q[1]),
+                        p[2] * (0.5 + q[2]),
+                    ]
+                })
+                .collect(),
             ..r.clone()
         };
         assert_flip_matches_nvidia(&t, &r, "cornell_256 with noise");
@@ -250,10 +321,18 @@ fn tonemap_table_equals_direct_formula() {
     // the sRGB OETF written out here, independently of image_io
     let direct = |v: f32| -> u8 {
         let v = v.clamp(0.0, 1.0);
-        let s = if v <= 0.0031308 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
+        let s = if v <= 0.0031308 {
+            12.92 * v
+        } else {
+            1.055 * v.powf(1.0 / 2.4) - 0.055
+        };
         (s * 255.0 + 0.5) as u8
     };
-    let one = RgbImage { width: 1, height: 1, data: vec![[0.0; 3]] };
+    let one = RgbImage {
+        width: 1,
+        height: 1,
+        data: vec![[0.0; 3]],
+    };
     let _ = tonemap_srgb8(&one, 0.0);
     // every 97th f32 in [0, 1] (about 11 million values), plus values just above 1
     let mut bits = 0u32;
@@ -271,11 +350,19 @@ fn tonemap_table_equals_direct_formula() {
     for k in 1..=255u32 {
         // find a value with code k by scanning the inverse approximately
         let target = (k as f32 - 0.5) / 255.0;
-        let lin = if target <= 0.04045 { target / 12.92 } else { ((target + 0.055) / 1.055).powf(2.4) };
+        let lin = if target <= 0.04045 {
+            target / 12.92
+        } else {
+            ((target + 0.055) / 1.055).powf(2.4)
+        };
         let b = lin.to_bits();
         for d in 0..2000u32 {
             for v in [f32::from_bits(b.saturating_sub(d)), f32::from_bits(b + d)] {
-                assert_eq!(rayflow::image_io::tonemap_channel(v, 1.0), direct(v), "near code {k}: {v:e}");
+                assert_eq!(
+                    rayflow::image_io::tonemap_channel(v, 1.0),
+                    direct(v),
+                    "near code {k}: {v:e}"
+                );
             }
         }
     }
@@ -310,9 +397,17 @@ fn nonfinite_test_pixels_are_counted_not_fatal() {
     let x0 = 0.1f32 as f64;
     let x1 = (0.5f32 + 0.1) as f64;
     let x5 = (2.0f32 + 0.1) as f64;
-    let want_rel = ((x0 - 0.0).powi(2) / 0.01 + (x1 - 0.5).powi(2) / 0.26 + (x5 - 2.0).powi(2) / 4.01) / 18.0;
+    let want_rel =
+        ((x0 - 0.0).powi(2) / 0.01 + (x1 - 0.5).powi(2) / 0.26 + (x5 - 2.0).powi(2) / 4.01) / 18.0;
     close(m.rel_mse, want_rel, 1e-12, "rel_mse with NaN excluded");
-    for v in [m.rmse, m.rel_mse, m.smape, m.flip, m.mean_lum_test, m.mean_lum_ref] {
+    for v in [
+        m.rmse,
+        m.rel_mse,
+        m.smape,
+        m.flip,
+        m.mean_lum_test,
+        m.mean_lum_ref,
+    ] {
         assert!(v.is_finite(), "{m:?}");
     }
     // serialises (the bench writes it to JSON)
@@ -324,9 +419,21 @@ fn nonfinite_test_pixels_are_counted_not_fatal() {
     assert_eq!(&rgb[9..12], &HEATMAP_NONFINITE_RGB);
     assert_eq!(&rgb[21..24], &HEATMAP_NONFINITE_RGB);
     // all pixels non-finite: an error, not NaN
-    let all_nan = RgbImage { data: vec![[f32::NAN; 3]; 8], ..r.clone() };
+    let all_nan = RgbImage {
+        data: vec![[f32::NAN; 3]; 8],
+        ..r.clone()
+    };
     let e = compare(&all_nan, &r).unwrap_err();
-    assert!(matches!(e, MetricsError::NoFinitePixels { nonfinite_test: 8, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            MetricsError::NoFinitePixels {
+                nonfinite_test: 8,
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]
@@ -336,7 +443,10 @@ fn heatmap_scale() {
     assert_eq!(heatmap_color(0.0), lut[0]);
     assert_eq!(heatmap_color(1.0), lut[255]);
     assert_eq!(heatmap_color(100.0), lut[255]);
-    assert_eq!(heatmap_color(1e-3), lut[(255.0f64 * 2.0 / 5.0).round() as usize]);
+    assert_eq!(
+        heatmap_color(1e-3),
+        lut[(255.0f64 * 2.0 / 5.0).round() as usize]
+    );
     // identical images: all darkest
     let r = ref_4x2();
     let (_, _, rgb) = rel_mse_heatmap(&r, &r);
@@ -381,9 +491,11 @@ fn exr_round_trip_is_bit_exact() {
     write_exr(&path, &img).unwrap();
     let back = read_exr(&path).unwrap();
     assert_eq!((back.width, back.height), (37, 23));
-    let same = img.data.iter().zip(&back.data).all(|(a, b)| {
-        a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-    });
+    let same = img
+        .data
+        .iter()
+        .zip(&back.data)
+        .all(|(a, b)| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
     assert!(same, "EXR round trip changed bits");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -401,8 +513,20 @@ fn reference_exrs_read_with_right_sizes_and_luminance() {
     // the figures from the brief, checked against references.json as well
     let expect = [
         ("cornell_256_ref.exr", 256, 256, 0.136725, "cornell"),
-        ("cornell_teapot_256_ref.exr", 256, 256, 0.147013, "cornell_teapot"),
-        ("cornell_teapot_1024x768_ref.exr", 1024, 768, 0.110262, "cornell_teapot_1024x768"),
+        (
+            "cornell_teapot_256_ref.exr",
+            256,
+            256,
+            0.147013,
+            "cornell_teapot",
+        ),
+        (
+            "cornell_teapot_1024x768_ref.exr",
+            1024,
+            768,
+            0.110262,
+            "cornell_teapot_1024x768",
+        ),
     ];
     for (file, w, h, lum, key) in expect {
         let entry = &json[key];
@@ -420,7 +544,10 @@ fn reference_exrs_read_with_right_sizes_and_luminance() {
         assert_eq!(img.count_nonfinite(), 0, "{file}");
         let got = img.mean_luminance();
         println!("{file}: {w}×{h}, mean luminance {got:.6} (expected {lum})");
-        assert!((got - lum).abs() <= 1e-4 * lum, "{file}: mean luminance {got} vs {lum}");
+        assert!(
+            (got - lum).abs() <= 1e-4 * lum,
+            "{file}: mean luminance {got} vs {lum}"
+        );
     }
 }
 
@@ -463,12 +590,22 @@ fn png_and_sidecar_writing() {
 
     let (w, h, rgb) = rel_mse_heatmap(&img, &img);
     write_png_rgb8(&dir.join("heat.png"), w, h, &rgb).unwrap();
-    let msg = write_png_rgb8(&dir.join("short.png"), 4, 4, &[0u8; 5]).unwrap_err().to_string();
-    assert!(msg.contains("short.png") && msg.contains("48"), "message: {msg}");
-    let msg = write_png(&dir.join("no_such_dir").join("x.png"), &img, 0.0).unwrap_err().to_string();
+    let msg = write_png_rgb8(&dir.join("short.png"), 4, 4, &[0u8; 5])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("short.png") && msg.contains("48"),
+        "message: {msg}"
+    );
+    let msg = write_png(&dir.join("no_such_dir").join("x.png"), &img, 0.0)
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("x.png"), "message: {msg}");
 
-    assert_eq!(sidecar_path(Path::new("a/b/out.exr")), PathBuf::from("a/b/out.json"));
+    assert_eq!(
+        sidecar_path(Path::new("a/b/out.exr")),
+        PathBuf::from("a/b/out.json")
+    );
     assert_eq!(sidecar_path(Path::new("out")), PathBuf::from("out.json"));
     let sc = sidecar_path(&dir.join("out.exr"));
     let v = serde_json::json!({ "spp": 64, "metrics": compare(&img, &img).unwrap() });
@@ -480,15 +617,42 @@ fn png_and_sidecar_writing() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Timing on shared, noisy machines: the absolute bound is loose (it catches only gross
+/// regressions); the real check is a ratio measured in the same run (DESIGN.md §8), against
+/// NVIDIA's C++ FLIP alone on the same image: all our metrics together must take well under it.
 #[test]
 fn metrics_on_1920x1200_are_fast() {
     let r = textured(1920, 1200, 0.0);
     let t = textured(1920, 1200, 0.2);
-    let _ = compare(&t, &r).unwrap(); // warm up the thread pool
-    let t0 = std::time::Instant::now();
-    let m = compare(&t, &r).unwrap();
-    let dt = t0.elapsed().as_secs_f64();
-    println!("compare 1920×1200: {dt:.3} s on {} threads ({m:?})", rayon::current_num_threads());
-    // generous: the dev profile is optimised (opt-level 2/3) but shared machines are noisy
-    assert!(dt < 2.0, "compare on 1920×1200 took {dt} s");
+    let time = |f: &mut dyn FnMut()| {
+        let t0 = std::time::Instant::now();
+        f();
+        t0.elapsed().as_secs_f64()
+    };
+    let _ = compare(&t, &r).unwrap(); // warm up the thread pool and tables
+    let mut m = None;
+    let ours = (0..2)
+        .map(|_| time(&mut || m = Some(compare(&t, &r).unwrap())))
+        .fold(f64::MAX, f64::min);
+    let (r8, t8) = (tonemap_srgb8(&r, 0.0), tonemap_srgb8(&t, 0.0));
+    let cpp = time(&mut || {
+        let map = nv_flip::flip(
+            nv_flip::FlipImageRgb8::with_data(1920, 1200, &r8),
+            nv_flip::FlipImageRgb8::with_data(1920, 1200, &t8),
+            flip_pixels_per_degree(),
+        );
+        std::hint::black_box(map.to_vec());
+    });
+    println!(
+        "1920×1200: compare (rmse, relMSE, SMAPE, FLIP, luminance) {ours:.3} s on {} threads; \
+         NVIDIA C++ FLIP alone {cpp:.3} s; ratio {:.2}; {:?}",
+        rayon::current_num_threads(),
+        ours / cpp,
+        m.unwrap()
+    );
+    assert!(ours < 5.0, "compare on 1920×1200 took {ours} s");
+    assert!(
+        ours < cpp,
+        "compare {ours} s is slower than C++ FLIP alone ({cpp} s)"
+    );
 }
