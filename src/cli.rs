@@ -17,6 +17,22 @@ pub enum Command {
     Render(RenderArgs),
     /// Print the pruned stage graph for a scene and variant.
     Graph(GraphArgs),
+    /// Compare two EXR images: RMSE, relMSE, SMAPE, FLIP, mean luminance, heatmap.
+    Compare(CompareArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The test image.
+    pub test: PathBuf,
+    /// The reference image.
+    pub reference: PathBuf,
+    /// Write a per-pixel relMSE heatmap PNG (log scale, magma).
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Flags that select and modify the variant; shared by every command that builds a graph.

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use rayflow_pipeline::Variant;
 use serde_json::json;
 
-use crate::cli::{Cli, Command, GraphArgs, RenderArgs, VariantArgs};
+use crate::cli::{Cli, Command, CompareArgs, GraphArgs, RenderArgs, VariantArgs};
 use crate::image_io;
 use crate::render::{render, Budget, RenderOptions};
 
@@ -15,6 +15,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(a) => cmd_render(a),
         Command::Graph(a) => cmd_graph(a),
+        Command::Compare(a) => cmd_compare(a),
     }
 }
 
@@ -118,4 +119,36 @@ pub fn render_sidecar(scene: &str, variant: &Variant, r: &crate::render::RenderR
         "mean_luminance": image.mean_luminance(),
         "stage_seconds": r.timings.stages.iter().map(|(n, d, c)| json!({"stage": n, "seconds": d.as_secs_f64(), "calls": c})).collect::<Vec<_>>(),
     })
+}
+
+fn cmd_compare(a: CompareArgs) -> Result<()> {
+    let test = image_io::read_exr(&a.test)?;
+    let reference = image_io::read_exr(&a.reference)?;
+    let m = crate::metrics::compare(&test, &reference)
+        .map_err(|e| anyhow::anyhow!("{} vs {}: {e}", a.test.display(), a.reference.display()))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&m)?);
+    } else {
+        println!("test      {}", a.test.display());
+        println!("reference {}", a.reference.display());
+        println!("RMSE      {:.6e}", m.rmse);
+        println!("relMSE    {:.6e}", m.rel_mse);
+        println!("SMAPE     {:.6e}", m.smape);
+        println!("FLIP      {:.6}", m.flip);
+        println!(
+            "mean luminance: test {:.6}, reference {:.6} ({:+.3} %)",
+            m.mean_lum_test,
+            m.mean_lum_ref,
+            100.0 * (m.mean_lum_test - m.mean_lum_ref) / m.mean_lum_ref.max(1e-12)
+        );
+        if m.nonfinite_test > 0 || m.nonfinite_ref > 0 {
+            println!("non-finite pixels left out: test {}, reference {}", m.nonfinite_test, m.nonfinite_ref);
+        }
+    }
+    if let Some(p) = &a.heatmap {
+        let (w, h, rgb) = crate::metrics::rel_mse_heatmap(&test, &reference);
+        image_io::write_png_rgb8(p, w, h, &rgb)?;
+        println!("heatmap   {}", p.display());
+    }
+    Ok(())
 }

@@ -39,7 +39,11 @@ pub fn pixel_is_finite(p: [f32; 3]) -> bool {
 impl RgbImage {
     /// Black image of `width × height`.
     pub fn new(width: u32, height: u32) -> Self {
-        RgbImage { width, height, data: vec![[0.0; 3]; width as usize * height as usize] }
+        RgbImage {
+            width,
+            height,
+            data: vec![[0.0; 3]; width as usize * height as usize],
+        }
     }
 
     /// Image whose pixel (x, y) is `f(x, y)`.
@@ -50,7 +54,11 @@ impl RgbImage {
                 data.push(f(x, y));
             }
         }
-        RgbImage { width, height, data }
+        RgbImage {
+            width,
+            height,
+            data,
+        }
     }
 
     #[inline]
@@ -100,20 +108,41 @@ impl RgbImage {
 #[derive(thiserror::Error, Debug)]
 pub enum ImageError {
     #[error("cannot read EXR file {}: {source}", path.display())]
-    ExrRead { path: PathBuf, source: exr::error::Error },
+    ExrRead {
+        path: PathBuf,
+        source: exr::error::Error,
+    },
     #[error("cannot write EXR file {}: {source}", path.display())]
-    ExrWrite { path: PathBuf, source: exr::error::Error },
+    ExrWrite {
+        path: PathBuf,
+        source: exr::error::Error,
+    },
     #[error("cannot write PNG file {}: {source}", path.display())]
-    Png { path: PathBuf, source: image::ImageError },
+    Png {
+        path: PathBuf,
+        source: image::ImageError,
+    },
     #[error("cannot write JSON file {}: {source}", path.display())]
-    Json { path: PathBuf, source: serde_json::Error },
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
     #[error("cannot write {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error(
         "cannot write {}: a {width}×{height} image needs {expected} elements, the buffer has {got}",
         path.display()
     )]
-    BufferSize { path: PathBuf, width: u32, height: u32, expected: usize, got: usize },
+    BufferSize {
+        path: PathBuf,
+        width: u32,
+        height: u32,
+        expected: usize,
+        got: usize,
+    },
 }
 
 /// Writes `img` as an OpenEXR file with float32 channels R, G, B (no alpha), lossless
@@ -125,7 +154,10 @@ pub fn write_exr(path: &Path, img: &RgbImage) -> Result<(), ImageError> {
         let p = img.data[y * w + x];
         (p[0], p[1], p[2])
     })
-    .map_err(|source| ImageError::ExrWrite { path: path.to_path_buf(), source })
+    .map_err(|source| ImageError::ExrWrite {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Reads the R, G, B channels (any of f16/f32/u32 samples, converted to f32) of the first
@@ -146,7 +178,10 @@ pub fn read_exr(path: &Path) -> Result<RgbImage, ImageError> {
         .first_valid_layer()
         .all_attributes()
         .from_file(path)
-        .map_err(|source| ImageError::ExrRead { path: path.to_path_buf(), source })?;
+        .map_err(|source| ImageError::ExrRead {
+            path: path.to_path_buf(),
+            source,
+        })?;
     Ok(image.layer_data.channel_data.pixels)
 }
 
@@ -188,21 +223,60 @@ fn srgb8_thresholds() -> &'static [f32; 255] {
     })
 }
 
+/// Buckets of [0, 1] for the first guess of a code; each bucket spans less than one code step.
+const TONEMAP_BUCKETS: usize = 4096;
+
+struct TonemapTable {
+    /// `thresholds[k−1]`: smallest value whose code is ≥ k; `thresholds[255]` = +∞.
+    thresholds: [f32; 256],
+    /// Code of the lower end of each bucket (≤ the code of any value in the bucket).
+    start: Vec<u8>,
+}
+
+fn tonemap_table() -> &'static TonemapTable {
+    static T: std::sync::OnceLock<TonemapTable> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        let th = srgb8_thresholds();
+        let start: Vec<u8> = (0..TONEMAP_BUCKETS)
+            .map(|b| {
+                let lo = b as f32 / TONEMAP_BUCKETS as f32;
+                th.partition_point(|&t| t <= lo) as u8
+            })
+            .collect();
+        let mut thresholds = [f32::INFINITY; 256];
+        thresholds[..255].copy_from_slice(th);
+        // the bucket property the lookup relies on
+        for (b, &s) in start.iter().enumerate() {
+            let hi = (b + 1) as f32 / TONEMAP_BUCKETS as f32;
+            assert!(
+                th.partition_point(|&t| t < hi) <= s as usize + 1,
+                "tonemap bucket {b}"
+            );
+        }
+        TonemapTable { thresholds, start }
+    })
+}
+
 /// Tonemaps one linear value to 8-bit sRGB: `v = x · scale` clamped to [0,1], then
 /// round(255 · OETF(v)). NaN → 0, +Inf → 255, −Inf → 0.
 #[inline]
 pub fn tonemap_channel(x: f32, scale: f32) -> u8 {
-    tonemap_with(srgb8_thresholds(), x, scale)
+    tonemap_with(tonemap_table(), x, scale)
 }
 
 #[inline]
-fn tonemap_with(thresholds: &[f32; 255], x: f32, scale: f32) -> u8 {
+fn tonemap_with(t: &TonemapTable, x: f32, scale: f32) -> u8 {
     let v = x * scale;
     if v.is_nan() {
         return 0;
     }
     let v = v.clamp(0.0, 1.0);
-    thresholds.partition_point(|&t| t <= v) as u8
+    // v · 4096 rounds down to a bucket whose lower end is ≤ v (or to 4096 for v = 1)
+    let b = ((v * TONEMAP_BUCKETS as f32) as usize).min(TONEMAP_BUCKETS - 1);
+    // A bucket spans less than one code step (the OETF's steepest slope is 12.92·255 codes per
+    // unit, under 4096), so at most one threshold lies inside it.
+    let code = t.start[b] as usize;
+    (code + (v >= t.thresholds[code]) as usize) as u8
 }
 
 /// The tonemap of [`write_png`] (and of FLIP, with exposure 0) as a packed RGB8 buffer,
@@ -211,15 +285,17 @@ fn tonemap_with(thresholds: &[f32; 255], x: f32, scale: f32) -> u8 {
 pub fn tonemap_srgb8(img: &RgbImage, exposure: f32) -> Vec<u8> {
     use rayon::prelude::*;
     let scale = exposure.exp2();
-    let th = srgb8_thresholds();
+    let th = tonemap_table();
     let mut out = vec![0u8; img.data.len() * 3];
-    out.par_chunks_mut(3 * 4096).zip(img.data.par_chunks(4096)).for_each(|(o, px)| {
-        for (o, p) in o.chunks_exact_mut(3).zip(px) {
-            o[0] = tonemap_with(th, p[0], scale);
-            o[1] = tonemap_with(th, p[1], scale);
-            o[2] = tonemap_with(th, p[2], scale);
-        }
-    });
+    out.par_chunks_mut(3 * 4096)
+        .zip(img.data.par_chunks(4096))
+        .for_each(|(o, px)| {
+            for (o, p) in o.chunks_exact_mut(3).zip(px) {
+                o[0] = tonemap_with(th, p[0], scale);
+                o[1] = tonemap_with(th, p[1], scale);
+                o[2] = tonemap_with(th, p[2], scale);
+            }
+        });
     out
 }
 
@@ -241,16 +317,31 @@ pub fn write_png_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), Ima
             got: rgb.len(),
         });
     }
-    image::save_buffer_with_format(path, rgb, w, h, image::ColorType::Rgb8, image::ImageFormat::Png)
-        .map_err(|source| ImageError::Png { path: path.to_path_buf(), source })
+    image::save_buffer_with_format(
+        path,
+        rgb,
+        w,
+        h,
+        image::ColorType::Rgb8,
+        image::ImageFormat::Png,
+    )
+    .map_err(|source| ImageError::Png {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes `value` as pretty-printed JSON (with a trailing newline).
 pub fn write_sidecar(path: &Path, value: &serde_json::Value) -> Result<(), ImageError> {
-    let mut text = serde_json::to_string_pretty(value)
-        .map_err(|source| ImageError::Json { path: path.to_path_buf(), source })?;
+    let mut text = serde_json::to_string_pretty(value).map_err(|source| ImageError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
     text.push('\n');
-    std::fs::write(path, text).map_err(|source| ImageError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, text).map_err(|source| ImageError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// The sidecar of an image: same path with the extension replaced by `json`

@@ -10,7 +10,7 @@ use rayflow_scenes::{MaterialKind, SceneFeatures};
 use crate::frame::Frame;
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
-use crate::sampler::{bounce_dim, Sampler, BOUNCE_BSDF_UV, BOUNCE_LOBE, BOUNCE_RR};
+use crate::sampler::{bsdf_set, Sampler};
 use crate::slots::*;
 
 pub struct Material {
@@ -91,6 +91,15 @@ impl Stage<SceneResources> for Material {
         )
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(
+            rayflow_pipeline::GpuKernel::new("material", "material_kernel", LIVE)
+                .flag("RR", self.rr)
+                .const_u32("RR_START_DEPTH", self.rr_start_depth)
+                .const_u32("MAX_DEPTH", self.max_depth),
+        )
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let next: Vec<u32> = {
@@ -146,9 +155,8 @@ impl Stage<SceneResources> for Material {
                         let frame = Frame::new(n_sh);
                         let sampler = Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
                         let s = sample[p];
-                        let u_lobe = sampler.get(s, bounce_dim(d, BOUNCE_LOBE));
-                        let u = sampler.get2(s, bounce_dim(d, BOUNCE_BSDF_UV));
-                        let Some(bs) = bsdf.sample(frame.to_local(wo), u_lobe, u) else {
+                        let u = sampler.get4(s, bsdf_set(d));
+                        let Some(bs) = bsdf.sample(frame.to_local(wo), u[0], [u[1], u[2]]) else {
                             *pfl.get_mut(p) |= flags::DONE;
                             return None;
                         };
@@ -156,7 +164,7 @@ impl Stage<SceneResources> for Material {
                         let mut t = thr.get_mut(p).truncate() * bs.weight;
                         if rr && d + 1 >= rr_start {
                             let q = survival_probability(t);
-                            if sampler.get(s, bounce_dim(d, BOUNCE_RR)) >= q {
+                            if u[3] >= q {
                                 *pfl.get_mut(p) |= flags::DONE;
                                 return None;
                             }

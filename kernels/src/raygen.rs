@@ -6,7 +6,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 
 use crate::resources::SceneResources;
-use crate::sampler::{Sampler, DIM_LENS, DIM_PIXEL};
+use crate::sampler::{Sampler, SET_CAMERA};
 use crate::slots::*;
 
 pub struct Raygen {
@@ -50,6 +50,10 @@ impl Stage<SceneResources> for Raygen {
         if self.thin_lens { "thin lens".into() } else { "pinhole (aperture 0)".into() }
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new("raygen", "raygen_kernel", WORK).flag("THIN_LENS", self.thin_lens))
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let cam = &res.camera;
@@ -87,9 +91,10 @@ impl Stage<SceneResources> for Raygen {
                     let sample = samples[i];
                     let (px, py) = (pixel % cam.width, pixel / cam.width);
                     let sampler = Sampler::new(res.settings.sampler, pixel, res.settings.seed);
-                    let jitter = sampler.get2(sample, DIM_PIXEL);
+                    let u = sampler.get4(sample, SET_CAMERA);
+                    let jitter = [u[0], u[1]];
                     let (origin, direction) = if thin {
-                        cam.thin_lens_ray(px, py, jitter, sampler.get2(sample, DIM_LENS))
+                        cam.thin_lens_ray(px, py, jitter, [u[2], u[3]])
                     } else {
                         cam.pinhole_ray(px, py, jitter)
                     };

@@ -5,20 +5,22 @@
 
 use rayflow_pipeline::SamplerKind;
 
-/// Dimensions used before the first bounce: pixel jitter (2), lens (2), shutter time (1).
+/// Dimensions come in sets of four (sobol_burley's `sample_4d` computes a set for the price
+/// of one dimension; a set equals four scalar `sample(index, 4*set + k, seed)` calls, which
+/// is what the WGSL twin does).
+/// Set 0: pixel jitter x, y, lens x, y. Set 1: shutter time.
+pub const SET_CAMERA: u32 = 0;
+pub const SET_TIME: u32 = 1;
+pub const CAMERA_SETS: u32 = 2;
+/// Per bounce two sets: the light set [select, u, v, -] indexed by `sample*S + s` for the
+/// s-th of S shadow rays, and the BSDF set [lobe, u, v, roulette] indexed by `sample`.
+pub const SETS_PER_BOUNCE: u32 = 2;
+/// Legacy scalar dimension names (4*set + lane).
 pub const DIM_PIXEL: u32 = 0;
 pub const DIM_LENS: u32 = 2;
 pub const DIM_TIME: u32 = 4;
-pub const CAMERA_DIMS: u32 = 5;
-/// Per bounce: light select, light uv (2), BSDF lobe, BSDF direction (2), roulette.
-pub const DIMS_PER_BOUNCE: u32 = 7;
-pub const BOUNCE_LIGHT_SELECT: u32 = 0;
-pub const BOUNCE_LIGHT_UV: u32 = 1;
-pub const BOUNCE_LOBE: u32 = 3;
-pub const BOUNCE_BSDF_UV: u32 = 4;
-pub const BOUNCE_RR: u32 = 6;
 
-/// sobol_burley offers 256 dimensions and 2^16 sample indices.
+/// sobol_burley offers 256 dimensions (64 sets) and 2^16 sample indices.
 const SOBOL_DIMS: u32 = 256;
 const SOBOL_INDEX_BITS: u32 = 16;
 
@@ -79,10 +81,49 @@ impl Sampler {
     pub fn get2(&self, index: u32, dim: u32) -> [f32; 2] {
         [self.get(index, dim), self.get(index, dim + 1)]
     }
+
+    /// Four dimensions `4*set .. 4*set+3` at once; equal to four `get` calls.
+    #[inline]
+    pub fn get4(&self, index: u32, set: u32) -> [f32; 4] {
+        match self.kind {
+            SamplerKind::Sobol if set * 4 < SOBOL_DIMS => {
+                let block = index >> SOBOL_INDEX_BITS;
+                let seed = if block == 0 { self.seed } else { hash_combine(self.seed, block) };
+                sobol_burley::sample_4d(index & ((1 << SOBOL_INDEX_BITS) - 1), set, seed)
+            }
+            _ => [0, 1, 2, 3].map(|k| self.get(index, set * 4 + k)),
+        }
+    }
 }
 
-/// First dimension of bounce `depth`'s block.
+/// Light-sample set of bounce `depth`: [select, u, v, -].
 #[inline]
-pub fn bounce_dim(depth: u32, offset: u32) -> u32 {
-    CAMERA_DIMS + depth * DIMS_PER_BOUNCE + offset
+pub fn light_set(depth: u32) -> u32 {
+    CAMERA_SETS + depth * SETS_PER_BOUNCE
+}
+
+/// BSDF set of bounce `depth`: [lobe, u, v, roulette].
+#[inline]
+pub fn bsdf_set(depth: u32) -> u32 {
+    CAMERA_SETS + depth * SETS_PER_BOUNCE + 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn get4_equals_four_gets_for_both_kinds_and_past_the_sobol_range() {
+        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+            let s = Sampler::new(kind, 1234, 99);
+            for index in [0u32, 1, 7, 1000, 65535, 65536, 200_000] {
+                for set in [0u32, 1, 5, 63, 64, 100] {
+                    let v = s.get4(index, set);
+                    for k in 0..4 {
+                        assert_eq!(v[k as usize].to_bits(), s.get(index, set * 4 + k).to_bits());
+                    }
+                }
+            }
+        }
+    }
 }

@@ -1,7 +1,7 @@
 //! Building `Geometry`: appending pieces (reconciling shading normals), flat normals,
 //! transforms, bounds.
 
-use glam::{Affine3A, Mat3, Vec3A};
+use glam::{Affine3A, Mat3};
 
 use crate::{Geometry, Vec3};
 
@@ -106,7 +106,7 @@ impl Geometry {
         for n in &mut self.normals {
             *n = (normal_m * *n).try_normalize().unwrap_or(Vec3::Y);
         }
-        if Vec3A::from(m.matrix3.x_axis).cross(m.matrix3.y_axis.into()).dot(m.matrix3.z_axis.into()) < 0.0 {
+        if m.matrix3.x_axis.cross(m.matrix3.y_axis).dot(m.matrix3.z_axis) < 0.0 {
             for t in &mut self.triangles {
                 t.swap(1, 2);
             }

@@ -4,6 +4,54 @@
 //!
 //! Conventions (DESIGN §6): right-handed, y up; `Ke` is emitted from the front face only,
 //! front = counter-clockwise winding seen from the viewer; reflection is two-sided.
+//!
+//! MTL: `Kd` Lambert albedo; `Ks` > 0 → Glossy (GGX, α = sqrt(2/(Ns+2))); `illum 3`/`5` →
+//! Mirror (reflectance `Ks`, or 1 if zero); `illum 7` → Dielectric (`Ni`, default 1.5);
+//! precedence illum 7 > illum 3/5 > Ks > 0 > Diffuse. `Ke` emission. No `Kd`: grey 0.8 if the
+//! material gives no `Ks`/`Ke` either, else 0. Objects without a material: grey 0.8.
+//!
+//! TOML scene file (all tables deny unknown keys; paths relative to the file):
+//! ```toml
+//! name = "optional"                 # default: the file stem
+//! [camera]                          # optional: default the first built-in mesh's, else framed
+//! eye = [278, 273, -800]
+//! target = [278, 273, -799]
+//! up = [0, 1, 0]                    # optional
+//! vfov = 39.3                       # degrees, full vertical (alias vfov_deg); default 40
+//! aperture = 0.0                    # lens radius; optional
+//! focus_distance = 800              # optional, default |target - eye|
+//! shutter = [0, 0]                  # optional
+//! [film]                            # optional: default the built-in's, else 512x512
+//! width = 256
+//! height = 256
+//! [[mesh]]                          # exactly one of file / builtin / shape
+//! file = "scene.obj"                # .obj or .obj.gz
+//! # builtin = "cornell"
+//! # shape = "sphere", center = [..], radius = r, segments = 64, rings = 32, inward = false,
+//! #         smooth = true (radial shading normals)
+//! # shape = "box", min = [..], max = [..]
+//! name = "optional object name (prefix for file/builtin objects)"
+//! translate = [0, 0, 0]             # p' = translate + R · (scale ∘ p)
+//! rotate_y_deg = 0                  # or rotate = [ax, ay, az] degrees: x first, then y, then z
+//! scale = 1.0                       # scalar or [x, y, z]; a mirroring scale keeps front faces
+//! material = "name"                 # all triangles get the [material.name] table's material
+//! [material.name]                   # overrides every MTL material of that name, or defines
+//! kd = [0.6, 0.1, 0.1]              # one for `material = ...`; each key optional
+//! ks = [0.3, 0.3, 0.3]
+//! ns = 200
+//! ke = [0, 0, 0]
+//! ior = 1.5
+//! kind = "glossy"                   # diffuse|glossy|mirror|dielectric; default derived
+//! [[light]]
+//! type = "point"                    # position, intensity (W/sr)
+//! [[light]]
+//! type = "quad"                     # two emissive triangles facing cross(edge1, edge2)
+//! corner = [213, 548.7, 227]
+//! edge1 = [130, 0, 0]
+//! edge2 = [0, 0, 105]
+//! radiance = [17, 12, 4]
+//! ```
+//! A `[material.*]` table that neither overrides nor is used is an error (likely a typo).
 
 mod builtins;
 mod camera;
@@ -25,7 +73,7 @@ pub use builtins::{builtin, builtin_names, furnace};
 pub use error::SceneError;
 pub use features::SceneFeatures;
 pub use load::load_scene;
-pub use obj::{load_obj, load_obj_str};
+pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
 
 /// A thin-lens camera; `aperture == 0` is a pinhole.

@@ -6,7 +6,7 @@ use crate::obj_check::{lines, number};
 use crate::SceneError;
 
 /// Numbers of a statement, trailing `#` comment dropped.
-fn numbers<'a>(rest: &'a str, what: &str) -> Result<Vec<f32>, String> {
+fn numbers(rest: &str, what: &str) -> Result<Vec<f32>, String> {
     let content = rest.split('#').next().unwrap_or("");
     content.split_whitespace().map(|t| number(t, what)).collect()
 }

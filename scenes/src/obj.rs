@@ -11,6 +11,9 @@ use crate::mtl_check::check_mtl;
 use crate::obj_check::{check_obj, sanitize};
 use crate::{Geometry, Material, ObjectInfo, SceneError, Vec3};
 
+/// Finds a material library by its `mtllib` name: (name for messages, text).
+pub(crate) type MtlResolver<'a> = &'a dyn Fn(&str) -> Result<(String, String), SceneError>;
+
 /// What an OBJ file holds: world geometry (material and object ids index the two vectors).
 pub type ObjData = (Geometry, Vec<Material>, Vec<ObjectInfo>);
 
@@ -42,7 +45,7 @@ pub fn load_obj_str(file_name: &str, obj: &str, mtl_files: &[(&str, &str)]) -> R
 pub(crate) fn parse_obj(
     file: &str,
     text: &str,
-    resolve_mtl: &dyn Fn(&str) -> Result<(String, String), SceneError>,
+    resolve_mtl: MtlResolver<'_>,
     source: &str,
 ) -> Result<ObjData, SceneError> {
     let check = check_obj(file, text)?;
@@ -65,7 +68,7 @@ pub(crate) fn parse_obj(
     } else {
         text
     };
-    let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true, ..Default::default() };
+    let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let (models, mats) = tobj::load_obj_buf(&mut Cursor::new(obj_text.as_bytes()), &options, |p| {
         match libs.get(p.to_string_lossy().as_ref()) {
             Some(t) => tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes())),

@@ -4,12 +4,13 @@ use std::f32::consts::PI;
 
 use crate::Vec3;
 
-/// A closed, watertight UV sphere: `segments` around (≥ 3), `rings` latitude bands (≥ 2),
+/// A closed, watertight UV sphere: `segments` around (clamped to 3..=32768), `rings` latitude
+/// bands (clamped to 2..=32768),
 /// shared vertices, one vertex per pole; `2·segments·(rings−1)` triangles. Counter-clockwise
 /// (front) faces point outward, or towards the centre when `inward`.
 pub fn uv_sphere(center: Vec3, radius: f32, segments: u32, rings: u32, inward: bool) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let s = segments.max(3);
-    let r = rings.max(2);
+    let s = segments.clamp(3, 1 << 15);
+    let r = rings.clamp(2, 1 << 15);
     let mut positions = Vec::with_capacity((s * (r - 1) + 2) as usize);
     positions.push(center + Vec3::new(0.0, radius, 0.0));
     for i in 1..r {

@@ -284,11 +284,15 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             "sphere" => {
                 let radius = m.radius.ok_or_else(|| ctx.err(&span, "shape = \"sphere\" needs radius"))?;
                 let center = v3(m.center.unwrap_or([0.0; 3]));
-                if !(radius > 0.0 && radius.is_finite()) || !center.is_finite() {
+                if !(radius > 0.0 && radius.is_finite() && center.is_finite()) {
                     return Err(ctx.err(&span, "sphere radius must be finite and > 0, centre finite"));
                 }
+                let (segments, rings) = (m.segments.unwrap_or(64), m.rings.unwrap_or(32));
+                if !(3..=4096).contains(&segments) || !(2..=4096).contains(&rings) {
+                    return Err(ctx.err(&span, "sphere segments must be in 3..=4096 and rings in 2..=4096"));
+                }
                 let inward = m.inward.unwrap_or(false);
-                let (p, t) = uv_sphere(center, radius, m.segments.unwrap_or(64), m.rings.unwrap_or(32), inward);
+                let (p, t) = uv_sphere(center, radius, segments, rings, inward);
                 let n = if m.smooth.unwrap_or(true) {
                     let sign = if inward { -1.0 } else { 1.0 };
                     p.iter().map(|&q| sign * (q - center).normalize_or(Vec3::Y)).collect()

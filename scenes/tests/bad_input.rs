@@ -71,19 +71,19 @@ fn nan_and_inf_vertex() {
 fn mtl_bad_number() {
     let dir = common::temp_dir("badmtl");
     common::write(&dir, "bad.mtl", "# comment\nnewmtl red\nKd 0.5 abc 0.2\n");
-    let p = common::write(&dir, "m.obj", &format!("mtllib bad.mtl\n{TRI}usemtl red\nf 1 2 3\n"));
+    let p = common::write(&dir, "m.obj", format!("mtllib bad.mtl\n{TRI}usemtl red\nf 1 2 3\n"));
     let e = load_obj(&p).unwrap_err().to_string();
     assert_names(&e, "bad.mtl", 3);
     assert!(e.contains("abc"), "{e}");
     // Too few colour numbers (tobj itself would panic here) and a bad illum.
     common::write(&dir, "bad2.mtl", "newmtl red\nKs 0.5 0.5\n");
-    let p = common::write(&dir, "m2.obj", &format!("mtllib bad2.mtl\n{TRI}f 1 2 3\n"));
+    let p = common::write(&dir, "m2.obj", format!("mtllib bad2.mtl\n{TRI}f 1 2 3\n"));
     assert_names(&load_obj(&p).unwrap_err().to_string(), "bad2.mtl", 2);
     common::write(&dir, "bad3.mtl", "newmtl red\nKd 1 1 1\nillum two\n");
-    let p = common::write(&dir, "m3.obj", &format!("mtllib bad3.mtl\n{TRI}f 1 2 3\n"));
+    let p = common::write(&dir, "m3.obj", format!("mtllib bad3.mtl\n{TRI}f 1 2 3\n"));
     assert_names(&load_obj(&p).unwrap_err().to_string(), "bad3.mtl", 3);
     // A missing library names it and the OBJ line.
-    let p = common::write(&dir, "m4.obj", &format!("{TRI}mtllib nothere.mtl\nf 1 2 3\n"));
+    let p = common::write(&dir, "m4.obj", format!("{TRI}mtllib nothere.mtl\nf 1 2 3\n"));
     let e = load_obj(&p).unwrap_err().to_string();
     assert_names(&e, "m4.obj", 4);
     assert!(e.contains("nothere.mtl"), "{e}");

@@ -92,6 +92,20 @@ fn default_grey_without_material() {
 }
 
 #[test]
+fn mixed_normals_in_one_object() {
+    let text = "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nvn 1 1 1\nf 1//1 2//1 3//1\nf 1 3 4\nf 4//2 3//2 1//2\nf 1 2 4\n";
+    let (g, _, objs) = load_obj_str("mixed.obj", text, &[]).unwrap();
+    assert_eq!(objs.len(), 1);
+    assert_eq!(g.normals.len(), g.positions.len());
+    let n = |t: usize| g.triangles[t].map(|i| g.normals[i as usize]);
+    assert_eq!(n(0), [Vec3::Z; 3]);
+    assert_eq!(n(1), [Vec3::X; 3]);
+    let d = Vec3::ONE.normalize();
+    assert!(n(2).iter().all(|&v| (v - d).length() < 1e-6));
+    assert_eq!(n(3), [Vec3::NEG_Y; 3]);
+}
+
+#[test]
 fn mixed_normals_and_odd_statements() {
     // One object whose faces have normals, then not, then again; a polyline; vertex
     // colours; trailing comments; tabs.
@@ -137,7 +151,7 @@ fn gzip_and_relative_mtl() {
     let dir = common::temp_dir("gz");
     std::fs::create_dir_all(dir.join("sub")).unwrap();
     common::write(&dir, "sub/m.mtl", MTL);
-    let obj = format!("mtllib sub/m.mtl\nusemtl glossy\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n");
+    let obj = "mtllib sub/m.mtl\nusemtl glossy\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n".to_string();
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     enc.write_all(obj.as_bytes()).unwrap();
     let p = common::write(&dir, "q.obj.gz", enc.finish().unwrap());

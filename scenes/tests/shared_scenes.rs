@@ -58,6 +58,17 @@ fn conference() {
     assert!(f.emissive_triangles > 0);
     assert_eq!(s.geometry.normals.len(), s.geometry.positions.len());
     assert!(s.geometry.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
+    // The file's normals survive (they are smooth on its curved objects).
+    let g = &s.geometry;
+    let smooth = (0..g.triangles.len())
+        .filter(|&i| {
+            let [a, b, c] = s.triangle(i);
+            let f = (b - a).cross(c - a).normalize_or_zero();
+            g.triangles[i].iter().any(|&v| g.normals[v as usize].dot(f).abs() < 0.999)
+        })
+        .count();
+    println!("conference: {smooth} triangles with smooth normals");
+    assert!(smooth > 200_000, "{smooth}");
     // Every emitter (the luminaires) faces down.
     for i in 0..s.geometry.triangles.len() {
         if s.triangle_material(i).is_emissive() {

@@ -57,17 +57,18 @@ edge2 = [0, 0, 105]
 radiance = [17, 12, 4]
 "#;
 
-fn setup() -> std::path::PathBuf {
+fn setup() -> (common::TempDir, std::path::PathBuf) {
     let dir = common::temp_dir("toml");
     std::fs::create_dir_all(dir.join("box")).unwrap();
     common::write(&dir, "box/scene.obj", include_str!("../data/cornell/scene.obj"));
     common::write(&dir, "box/scene.mtl", include_str!("../data/cornell/scene.mtl"));
-    common::write(&dir, "scene.toml", SCENE)
+    let p = common::write(&dir, "scene.toml", SCENE);
+    (dir, p)
 }
 
 #[test]
 fn sphere_quad_light_and_override() {
-    let p = setup();
+    let (_dir, p) = setup();
     let s = load_scene(p.to_str().unwrap()).unwrap();
     let sphere_tris = 2 * 32 * 15;
     assert_eq!(s.name, "cornell_sphere");

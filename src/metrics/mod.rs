@@ -8,8 +8,8 @@
 //! * **SMAPE**  = mean |x − y| / (|x| + |y| + 0.01)                 (ε = [`SMAPE_EPS`] = 0.01;
 //!   no factor 2, so each term lies in [0, 1))
 //! * **FLIP**   = mean over pixels of the LDR-FLIP error map ([`ldr_flip`]: a Rust port of NVIDIA's
-//!   reference C++ FLIP, checked bit-exact against it through the `nv-flip` crate, about 10×
-//!   faster and multi-threaded) of the two images tonemapped exactly like
+//!   reference C++ FLIP, checked bit-exact against it through the `nv-flip` crate, about 2×
+//!   faster on one core and multi-threaded) of the two images tonemapped exactly like
 //!   [`crate::image_io::write_png`] with exposure 0 (clamp, sRGB OETF, 8 bit), at
 //!   [`flip_pixels_per_degree`] ≈ 67.02 (0.7 m from a 0.7 m wide 3840-pixel monitor).
 //!
@@ -82,11 +82,21 @@ pub enum MetricsError {
     #[error(
         "image sizes differ: test image is {test_w}×{test_h}, reference image is {ref_w}×{ref_h}"
     )]
-    SizeMismatch { test_w: u32, test_h: u32, ref_w: u32, ref_h: u32 },
+    SizeMismatch {
+        test_w: u32,
+        test_h: u32,
+        ref_w: u32,
+        ref_h: u32,
+    },
     #[error(
         "no pixel is finite in both images ({width}×{height}; {nonfinite_test} non-finite test pixels, {nonfinite_ref} non-finite reference pixels)"
     )]
-    NoFinitePixels { width: u32, height: u32, nonfinite_test: u64, nonfinite_ref: u64 },
+    NoFinitePixels {
+        width: u32,
+        height: u32,
+        nonfinite_test: u64,
+        nonfinite_ref: u64,
+    },
 }
 
 fn check_sizes(test: &RgbImage, reference: &RgbImage) -> Result<(), MetricsError> {
@@ -278,8 +288,10 @@ pub fn flip(test: &RgbImage, reference: &RgbImage) -> f64 {
     if map.is_empty() {
         return 0.0;
     }
-    let parts: Vec<f64> =
-        map.par_chunks(1 << 16).map(|c| c.iter().map(|&v| v as f64).sum::<f64>()).collect();
+    let parts: Vec<f64> = map
+        .par_chunks(1 << 16)
+        .map(|c| c.iter().map(|&v| v as f64).sum::<f64>())
+        .collect();
     parts.iter().sum::<f64>() / map.len() as f64
 }
 
@@ -303,7 +315,11 @@ pub fn heatmap_color(e: f64) -> [u8; 3] {
     if !e.is_finite() {
         return HEATMAP_NONFINITE_RGB;
     }
-    let l = if e > 0.0 { e.log10() } else { f64::NEG_INFINITY };
+    let l = if e > 0.0 {
+        e.log10()
+    } else {
+        f64::NEG_INFINITY
+    };
     let t = ((l - HEATMAP_LOG10_MIN) / (HEATMAP_LOG10_MAX - HEATMAP_LOG10_MIN)).clamp(0.0, 1.0);
     magma_lut()[(t * 255.0).round() as usize]
 }
@@ -316,11 +332,18 @@ pub fn rel_mse_heatmap(test: &RgbImage, reference: &RgbImage) -> (u32, u32, Vec<
     check_sizes_or_panic(test, reference);
     let mut out = vec![0u8; test.data.len() * 3];
     out.par_chunks_mut(3 * 4096)
-        .zip(test.data.par_chunks(4096).zip(reference.data.par_chunks(4096)))
+        .zip(
+            test.data
+                .par_chunks(4096)
+                .zip(reference.data.par_chunks(4096)),
+        )
         .for_each(|(o, (t, r))| {
             for (o, (&a, &b)) in o.chunks_exact_mut(3).zip(t.iter().zip(r)) {
                 let e = if pixel_is_finite(a) && pixel_is_finite(b) {
-                    (0..3).map(|c| rel_term(a[c] as f64, b[c] as f64)).sum::<f64>() / 3.0
+                    (0..3)
+                        .map(|c| rel_term(a[c] as f64, b[c] as f64))
+                        .sum::<f64>()
+                        / 3.0
                 } else {
                     f64::NAN
                 };
