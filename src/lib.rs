@@ -11,3 +11,4 @@ pub mod cli;
 pub mod commands;
 pub mod integrators;
 pub mod render;
+pub mod render_gpu;

@@ -95,8 +95,18 @@ impl RenderReport {
 /// Render `scene` with `variant`.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
     match variant.backend {
-        Backend::Cpu | Backend::Auto => {}
-        Backend::Gpu => bail!("backend 'gpu' is not available in this build yet; use --backend cpu"),
+        Backend::Cpu => {}
+        Backend::Gpu => {
+            eprintln!("backend gpu: rendering on the GPU executor");
+            return crate::render_gpu::render(scene, variant, opts);
+        }
+        Backend::Auto => match crate::render_gpu::auto_context() {
+            Some(ctx) => {
+                eprintln!("backend auto: using the GPU ({})", ctx.describe());
+                return crate::render_gpu::render_with(ctx, scene, variant, opts);
+            }
+            None => eprintln!("backend auto: no hardware GPU adapter, using the CPU"),
+        },
     }
     scene.validate().with_context(|| format!("scene '{}'", scene.name))?;
     let features = scene.features();

@@ -92,6 +92,7 @@ impl BruteAccel {
             max_depth: 0,
             sah_cost: triangles.len() as f32,
             triangles: triangles.len(),
+            cpu_bytes: 0,
         };
         Ok(BruteAccel { tris, stats })
     }

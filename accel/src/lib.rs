@@ -21,7 +21,7 @@ pub mod triangle;
 pub use glam::Vec3;
 
 pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occluded, BruteAccel};
-pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, TriVerts, MAX_DEPTH};
+pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
 pub use offset::offset_ray_origin;
 pub use ray::{Hit, Ray, TraversalCounters};
 pub use stats::AccelStats;

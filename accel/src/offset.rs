@@ -17,26 +17,38 @@ const INT_SCALE: f32 = 256.0;
 /// the ray leaves from the back face); it need not be normalised exactly, but should be of
 /// roughly unit length (the offset scales with it). Each coordinate is moved by
 /// `INT_SCALE * ng[i]` ULPs (`INT_SCALE = 256`) in the direction of `ng[i]`, by adding to the
-/// integer representation of the float (subtracting for negative coordinates, whose magnitude
-/// grows with the bit pattern). Coordinates with `|p[i]| < 1/32` use a plain float offset
-/// `p[i] + ng[i] / 65536` instead, because ULPs shrink to nothing near zero. The offset is thus
-/// relative to the magnitude of the coordinates, i.e. to the rounding error that the
-/// intersection point itself carries, and never a scene-scale epsilon.
+/// integer representation of the float (Wächter & Binder).
+///
+/// One change to their method: a coordinate is moved by at least `INT_SCALE * ng[i]` ULPs of
+/// the point's LARGEST coordinate. The rounding error of the next intersection test against
+/// the surface the ray leaves scales with the largest coordinate involved, not with the
+/// coordinate along the normal: a point on the wall x = 0 of a 550 mm box has x exactly 0,
+/// and W&B's near-zero float offset (1/65536) there is smaller than the error (~550·2⁻²⁴) of
+/// the `t` the watertight test computes for that wall, so rays found their own wall again
+/// (the Cornell box's x = 0 wall came out up to 13 % too dark). Points near the origin
+/// (largest coordinate < 1/32) keep W&B's float offset `ng[i] / 65536`. The offset stays
+/// relative to the point's magnitude — never a scene-scale epsilon.
 ///
 /// The ray spawned from the returned point should use `tmin = 0`.
 #[inline]
 pub fn offset_ray_origin(p: Vec3, ng: Vec3) -> Vec3 {
+    let m = p.abs().max_element();
+    let floor = if m < ORIGIN || !m.is_finite() {
+        FLOAT_SCALE
+    } else {
+        INT_SCALE * (f32::from_bits(m.to_bits() + 1) - m)
+    };
     #[inline(always)]
-    fn one(p: f32, n: f32) -> f32 {
-        if p.abs() < ORIGIN {
-            return p + FLOAT_SCALE * n;
-        }
+    fn one(p: f32, n: f32, floor: f32) -> f32 {
+        let by_float = p + floor * n;
         let of_i = (INT_SCALE * n) as i32; // saturating, NaN -> 0
         let bits = p.to_bits() as i32;
         let moved = if p < 0.0 { bits.wrapping_sub(of_i) } else { bits.wrapping_add(of_i) };
-        f32::from_bits(moved as u32)
+        let by_ulps = f32::from_bits(moved as u32);
+        // Whichever moves farther along n.
+        if n >= 0.0 { by_ulps.max(by_float) } else { by_ulps.min(by_float) }
     }
-    Vec3::new(one(p.x, ng.x), one(p.y, ng.y), one(p.z, ng.z))
+    Vec3::new(one(p.x, ng.x, floor), one(p.y, ng.y, floor), one(p.z, ng.z, floor))
 }
 
 #[cfg(test)]
@@ -56,5 +68,15 @@ mod tests {
                 assert!((q - p).length() <= 1e-4 * p.abs().max_element().max(1.0));
             }
         }
+    }
+
+    #[test]
+    fn a_zero_coordinate_beside_large_ones_moves_by_the_large_ones_ulps() {
+        // A point on the wall x = 0 of a 550-unit box.
+        let p = vec3(0.0, 300.0, 550.0);
+        let q = offset_ray_origin(p, vec3(1.0, 0.0, 0.0));
+        let ulp550 = f32::from_bits(550f32.to_bits() + 1) - 550.0;
+        assert!(q.x >= 256.0 * ulp550, "offset {} too small", q.x);
+        assert_eq!((q.y, q.z), (p.y, p.z));
     }
 }

@@ -10,6 +10,8 @@
 ///   `C_trav = C_isect = 1` and `A` the box surface area (all ratios 1 for a root of zero area).
 ///   The brute-force backend reports `triangles` (one "leaf" holding everything).
 /// * `triangles`: number of input triangles.
+/// * `cpu_bytes`: extra memory of CPU-only traversal structures (the BVH2's 4-wide view),
+///   not part of `bytes`.
 #[derive(Clone, Debug, Default)]
 pub struct AccelStats {
     pub backend: String,
@@ -20,17 +22,19 @@ pub struct AccelStats {
     pub max_depth: u32,
     pub sah_cost: f32,
     pub triangles: usize,
+    pub cpu_bytes: usize,
 }
 
 impl std::fmt::Display for AccelStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{}: {} tris, build {:.2} ms, {:.2} MiB, {} nodes ({} leaves), depth {}, SAH {:.2}",
+            "{}: {} tris, build {:.2} ms, {:.2} MiB (+{:.2} CPU), {} nodes ({} leaves), depth {}, SAH {:.2}",
             self.backend,
             self.triangles,
             self.build_ms,
             self.bytes as f64 / (1024.0 * 1024.0),
+            self.cpu_bytes as f64 / (1024.0 * 1024.0),
             self.nodes,
             self.leaves,
             self.max_depth,

@@ -6,7 +6,8 @@
 //! Per ray (see [`RayPrecomp`]): `kz` is the axis of the largest `|dir|` component, `kx =
 //! kz+1 mod 3`, `ky = kx+1 mod 3`, and `kx`/`ky` are swapped when `dir[kz] < 0` so the winding
 //! seen in the projection is preserved. The shear `Sx = dx/dz`, `Sy = dy/dz`, `Sz = 1/dz` maps
-//! the ray onto the +z axis through the origin. Per triangle, the vertices are made relative to
+//! the ray onto the +z axis through the origin (we compute `Sx = dx·Sz`, `Sy = dy·Sz`: any
+//! per-ray shear works, as long as every triangle uses the same one). Per triangle, the vertices are made relative to
 //! the ray origin, permuted and sheared:
 //!
 //! ```text
@@ -57,18 +58,36 @@
 //! side, compute the same `d`, and both or neither accept, which keeps crossing parity right.
 //! A zero-length projected edge (`d = 0`) is never accepted.
 //!
+//! # Degeneracy guard
+//! A computed edge-function sign is exact for the *rounded* sheared vertices, but those carry
+//! an absolute error of a few `u·M` (`u = 2⁻²⁴`, `M` the largest origin-relative coordinate of
+//! the triangle). For a zero-area triangle (a segment) crossed by the ray, or one whose line
+//! passes through the origin, the exact edge functions are all zero and the computed ones are
+//! rounding noise: they can pass the sign test and yield a `t` anywhere in the triangle's
+//! depth range, i.e. a "hit" far from where the ray meets it. So a triangle that passed the
+//! sign test is treated like `det == 0` (a miss) when
+//! `|det| <= u·(8·M·S + 4·Σ|products|)` with `S = Σ(|x'|+|y'|)` and the bound
+//! `M = max|z| + S` (`|A[kx]-o[kx]| <= |x'| + |z|` since `|Sx| <= 1`): the worst-case noise of
+//! `det` from those coordinate errors and from the edge-function products. This only drops triangles whose projected size is
+//! below ~50 ULPs of their distance from the ray origin (a few µrad as seen by the ray), and
+//! edge-on triangles at noise level; closed meshes of non-degenerate triangles seen from a
+//! normal distance are unaffected (the watertightness test checks it).
+//!
 //! # Range and degenerate cases
 //! * `det == 0` (ray in the triangle's plane, or a degenerate triangle) is a miss. A triangle
 //!   with a repeated vertex always misses (two of its edge functions are exact negations and
 //!   the third is exactly zero).
-//! * The returned `t` satisfies `tmin <= t <= tmax` and is finite. Unlike WBW, who compare the
+//! * The returned `t` satisfies `tmin <= t <= tmax` and is finite (checked before the
+//!   degeneracy guard and the tie-break, which only run for in-range candidates). Unlike WBW, who compare the
 //!   scaled `T` against `det*tmax` to save a division, we divide first (only for rays that
 //!   passed the edge tests) and compare `t` itself: the scaled comparison with its sign
 //!   handling is not monotone in `tmax` under rounding, and the tie policy of the traversals
 //!   (equal `t` → smallest prim) needs "hit with `tmax = t_best`" to be decided by `t` alone.
-//! * A ray whose origin lies exactly on the triangle gets `t = ±0` or a tiny `t` of either
-//!   sign, depending on rounding: with `tmin = 0` it is reported iff the computed `t >= 0`
-//!   (an origin exactly in an axis-aligned triangle's plane gives `t = 0` exactly and hits).
+//! * A ray whose origin lies exactly on the triangle gets a `t` of rounding size and either
+//!   sign: with `tmin = 0` it is reported iff the computed `t >= 0`. When the triangle lies
+//!   in the plane through the origin perpendicular to the ray's dominant axis `kz` (e.g. an
+//!   axis-aligned triangle, the origin in its plane, the largest direction component along
+//!   its normal), `T` is exactly 0, so `t = 0` and it is reported with `tmin = 0`.
 //!   Spawned rays must be offset with [`crate::offset_ray_origin`], not protected by `tmin`.
 //! * Zero direction components are fine (the shear divides by the largest component only); a
 //!   zero or non-finite direction never hits; NaN inputs never produce a hit.
@@ -119,8 +138,8 @@ impl RayPrecomp {
             kx,
             ky,
             kz,
-            sx: da[kx] / dz,
-            sy: da[ky] / dz,
+            sx: da[kx] * (1.0 / dz),
+            sy: da[ky] * (1.0 / dz),
             sz: 1.0 / dz,
             ox: o[kx],
             oy: o[ky],
@@ -180,19 +199,19 @@ pub(crate) fn intersect_tri_core(
     let cy = (c[ky] - p.oy) - sy * cz;
 
     // Edge functions.
-    let u = cx * by - cy * bx;
-    let v = ax * cy - ay * cx;
-    let w = bx * ay - by * ax;
+    let (p_cb, p_cb2) = (cx * by, cy * bx);
+    let (p_ac, p_ac2) = (ax * cy, ay * cx);
+    let (p_ba, p_ba2) = (bx * ay, by * ax);
+    let u = p_cb - p_cb2;
+    let v = p_ac - p_ac2;
+    let w = p_ba - p_ba2;
 
-    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+    // Mixed signs: a miss. (Non-short-circuit `|`/`&` keep this branch-free.)
+    if ((u < 0.0) | (v < 0.0) | (w < 0.0)) & ((u > 0.0) | (v > 0.0) | (w > 0.0)) {
         return None;
     }
     let det = u + v + w;
     if det == 0.0 {
-        return None;
-    }
-    if (u == 0.0 || v == 0.0 || w == 0.0) && !top_left_accept(det, u, v, w, ax, ay, bx, by, cx, cy)
-    {
         return None;
     }
 
@@ -203,7 +222,25 @@ pub(crate) fn intersect_tri_core(
     if !(t >= tmin && t <= tmax && t <= f32::MAX) {
         return None;
     }
+
+    // Degeneracy guard (module docs).
+    let zmax = fmax(fmax(az.abs(), bz.abs()), cz.abs());
+    let sum = ((ax.abs() + ay.abs()) + (bx.abs() + by.abs())) + (cx.abs() + cy.abs());
+    let prods = ((p_cb.abs() + p_cb2.abs()) + (p_ac.abs() + p_ac2.abs())) + (p_ba.abs() + p_ba2.abs());
+    const U: f32 = f32::EPSILON * 0.5;
+    if det.abs() <= U * (8.0 * (zmax + sum) * sum + 4.0 * prods) {
+        return None;
+    }
+    if (u == 0.0 || v == 0.0 || w == 0.0) && !zero_edge_accept(det, u, v, w, [ax, ay, bx, by, cx, cy]) {
+        return None;
+    }
     Some((t, v / det, w / det))
+}
+
+/// `max` without NaN handling (inputs here are never NaN when it matters).
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }
 
 /// `true` if `d` is a top-left edge vector: `d.y > 0 || (d.y == 0 && d.x < 0)`.
@@ -212,23 +249,12 @@ fn top_left(dx: f32, dy: f32) -> bool {
     dy > 0.0 || (dy == 0.0 && dx < 0.0)
 }
 
-/// Resolve exactly-zero edge functions (see module docs). Every zero edge must be top-left
+/// Resolve exactly-zero edge functions (see module docs): every zero edge must be top-left
 /// when oriented with the interior on its left.
 #[cold]
 #[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn top_left_accept(
-    det: f32,
-    u: f32,
-    v: f32,
-    w: f32,
-    ax: f32,
-    ay: f32,
-    bx: f32,
-    by: f32,
-    cx: f32,
-    cy: f32,
-) -> bool {
+fn zero_edge_accept(det: f32, u: f32, v: f32, w: f32, s: [f32; 6]) -> bool {
+    let [ax, ay, bx, by, cx, cy] = s;
     // det < 0: A',B',C' counter-clockwise, interior left of winding-order edges: d = to - from.
     // det > 0: clockwise, reverse: d = from - to.
     let ccw = det < 0.0;

@@ -20,7 +20,10 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
         if let Some(bvh) = accel.as_bvh2() {
             check_structure(bvh, mesh, kind == AccelKind::Bvh2Hq);
         }
-        let c = compare_with_brute(mesh, accel.as_ref(), &rays, &reference);
+        // The brute backend is the reference algorithm on another data layout: a subset of the
+        // rays is enough for big meshes (and keeps the test fast).
+        let n = if kind == AccelKind::Brute && mesh.triangles.len() > 5000 { 3000 } else { rays.len() };
+        let c = compare_with_brute(mesh, accel.as_ref(), &rays[..n], &reference[..n]);
         println!(
             "{:<22} {:<8} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
             mesh.name,

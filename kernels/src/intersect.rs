@@ -55,6 +55,10 @@ impl Stage<SceneResources> for Intersect {
         "hit attributes (triangle tests fused into traverse)".into()
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new("intersect", "intersect_kernel", LIVE))
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let scene = ctx.res.scene.as_ref();
         let live = ctx.queue(LIVE)?;

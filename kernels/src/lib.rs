@@ -5,6 +5,7 @@
 pub mod bsdf;
 pub mod camera;
 pub mod frame;
+pub mod gpu;
 pub mod intersect;
 pub mod lights;
 pub mod material;

@@ -83,6 +83,15 @@ impl Stage<SceneResources> for Shade {
         }
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(
+            rayflow_pipeline::GpuKernel::new("shade", "shade_kernel", LIVE)
+                .const_u32("SHADOW_RAYS", self.shadow_rays)
+                .flag("DIRECT", self.direct)
+                .flag("MIS", self.mis),
+        )
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let scene = res.scene.as_ref();

@@ -9,7 +9,7 @@ use rayflow_scenes::SceneFeatures;
 
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
-use crate::sampler::{bounce_dim, Sampler, BOUNCE_LIGHT_SELECT, BOUNCE_LIGHT_UV};
+use crate::sampler::{light_set, Sampler};
 use crate::slots::*;
 
 pub struct Shadow {
@@ -51,6 +51,10 @@ impl Stage<SceneResources> for Shadow {
     }
     fn describe(&self) -> String {
         format!("{} shadow ray{} per shading point, any-hit", self.rays_per_point, if self.rays_per_point == 1 { "" } else { "s" })
+    }
+
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new("shadow", "shadow_kernel", LIVE).const_u32("SHADOW_RAYS", self.rays_per_point))
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -97,9 +101,8 @@ impl Stage<SceneResources> for Shadow {
                     let mut origin = Vec4::ZERO;
                     let mut dir = Vec4::ZERO;
                     if usable {
-                        let u_sel = sampler.get(index, bounce_dim(depth[p], BOUNCE_LIGHT_SELECT));
-                        let u = sampler.get2(index, bounce_dim(depth[p], BOUNCE_LIGHT_UV));
-                        if let Some(ls) = res.lights.sample(scene, x, u_sel, u) {
+                        let u = sampler.get4(index, light_set(depth[p]));
+                        if let Some(ls) = res.lights.sample(scene, x, u[0], [u[1], u[2]]) {
                             // Reflection only: the light must be on wo's side of the surface.
                             if ls.wi.dot(n_front) > 0.0 {
                                 let o = offset_ray_origin(x, n_front);

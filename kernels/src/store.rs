@@ -30,6 +30,10 @@ impl Stage<SceneResources> for Store {
         "sum, odd/even sums, count; box filter of one pixel".into()
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new("store", "store_kernel", WORK))
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let n = ctx.queue(WORK)?.len();
         let rad = ctx.read::<Vec4>(PATHS, "radiance")?;

@@ -33,6 +33,10 @@ impl Stage<SceneResources> for Traverse {
         "fused: closest hit with watertight triangle tests".into()
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new("traverse", "traverse_kernel", LIVE))
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let accel = ctx.res.accel.as_ref();
         let live = ctx.queue(LIVE)?;

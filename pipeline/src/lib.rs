@@ -3,6 +3,7 @@
 //! concrete stage: kernels implement stages, the root crate assembles graphs.
 
 pub mod cpu;
+pub mod gpu;
 pub mod graph;
 pub mod scatter;
 pub mod slot;
@@ -11,6 +12,7 @@ pub mod store;
 pub mod variant;
 
 pub use cpu::{CpuExecutor, StageTimings};
+pub use gpu::{AdapterPolicy, GpuContext, GpuError, GpuExecutor, GpuOptions, GpuResourceSet};
 pub use graph::{BounceLoop, GraphSpec, Pruned, StageGraph};
 pub use scatter::Scatter;
 pub use slot::{col, uses, Capacity, ColumnDecl, Elem, ElemType, SlotDecl, SlotKind, SlotUse, Sizes};

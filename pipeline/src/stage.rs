@@ -59,11 +59,49 @@ pub enum Need {
 
 /// A GPU kernel a stage provides: its WGSL entry point and workgroup size. The GPU
 /// executor compiles it once and binds the stage's declared slots.
+///
+/// The module defines `fn ENTRY(i: u32)`, called once per item `i` of the `domain` queue
+/// (a grid-stride loop over the queue's length, dispatched indirectly). `flags` switch
+/// `// #if NAME` blocks of the module on; `consts` are prepended as `const NAME = VALUE;`
+/// (the stage's specialisation: shadow rays per point, MIS on or off, ...).
 #[derive(Clone, Debug)]
 pub struct GpuKernel {
     pub module: &'static str,
     pub entry: &'static str,
     pub workgroup_size: u32,
+    pub domain: &'static str,
+    pub flags: Vec<&'static str>,
+    pub consts: Vec<(&'static str, String)>,
+}
+
+impl GpuKernel {
+    pub fn new(module: &'static str, entry: &'static str, domain: &'static str) -> GpuKernel {
+        GpuKernel { module, entry, workgroup_size: 64, domain, flags: Vec::new(), consts: Vec::new() }
+    }
+
+    pub fn workgroup(mut self, size: u32) -> GpuKernel {
+        self.workgroup_size = size;
+        self
+    }
+
+    /// Turn `// #if NAME` on when `on`; also defines `const NAME = on;`.
+    pub fn flag(mut self, name: &'static str, on: bool) -> GpuKernel {
+        if on {
+            self.flags.push(name);
+        }
+        self.consts.push((name, on.to_string()));
+        self
+    }
+
+    pub fn const_u32(mut self, name: &'static str, v: u32) -> GpuKernel {
+        self.consts.push((name, format!("{v}u")));
+        self
+    }
+
+    pub fn const_f32(mut self, name: &'static str, v: f32) -> GpuKernel {
+        self.consts.push((name, format!("{v:?}f")));
+        self
+    }
 }
 
 /// One stage of the pipeline. `R` is the resources the kernels read besides slots (scene,

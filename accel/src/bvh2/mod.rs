@@ -4,13 +4,15 @@
 pub mod build;
 pub mod layout;
 pub mod traverse;
+pub mod wide;
 
 use std::time::Instant;
 
 use glam::Vec3;
-use obvhs::BvhBuildParams;
+
 
 pub use layout::{Bvh2Node, TriVerts};
+pub use obvhs::BvhBuildParams;
 use layout::NodePair;
 
 use crate::ray::{Hit, Ray, TraversalCounters};
@@ -45,6 +47,8 @@ pub struct Bvh2 {
     tris: Vec<TriVerts>,
     prim_ids: Vec<u32>,
     scene_abs_max: f32,
+    /// CPU-only 4-wide collapse of `pairs` (empty when the root is a leaf).
+    wide: Vec<wide::Node4>,
     stats: AccelStats,
 }
 
@@ -55,17 +59,29 @@ impl Bvh2 {
         positions: &[Vec3],
         triangles: &[[u32; 3]],
     ) -> Result<Bvh2, AccelError> {
+        let name = match quality {
+            Bvh2Quality::Fast => "bvh2",
+            Bvh2Quality::High => "bvh2-hq",
+        };
+        Self::build_with_params(name, quality.params(), positions, triangles)
+    }
+
+    /// Build with explicit obvhs parameters (for experiments); `name` goes to the stats.
+    pub fn build_with_params(
+        name: &str,
+        params: BvhBuildParams,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+    ) -> Result<Bvh2, AccelError> {
         let t0 = Instant::now();
         validate_input(positions, triangles)?;
-        let flat = build::build_flat(positions, triangles, quality.params());
+        let flat = build::build_flat(positions, triangles, params);
+        let wide = wide::collapse(bytemuck::cast_slice(&flat.pairs));
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
         let bytes = flat.pairs.len() * std::mem::size_of::<NodePair>()
             + flat.tris.len() * std::mem::size_of::<TriVerts>();
         let stats = AccelStats {
-            backend: match quality {
-                Bvh2Quality::Fast => "bvh2".to_string(),
-                Bvh2Quality::High => "bvh2-hq".to_string(),
-            },
+            backend: name.to_string(),
             build_ms,
             bytes,
             nodes: flat.nodes,
@@ -73,13 +89,14 @@ impl Bvh2 {
             max_depth: flat.max_depth,
             sah_cost: flat.sah_cost,
             triangles: triangles.len(),
+            cpu_bytes: wide.len() * std::mem::size_of::<wide::Node4>(),
         };
         let _ = (flat.obvhs_ms, flat.rebuilt_subtrees);
         let root = flat.pairs[0].0[0];
         let scene_abs_max = (0..3)
             .map(|k| root.min[k].abs().max(root.max[k].abs()))
             .fold(0.0f32, f32::max);
-        Ok(Bvh2 { pairs: flat.pairs, tris: flat.tris, prim_ids: flat.prim_ids, scene_abs_max, stats })
+        Ok(Bvh2 { pairs: flat.pairs, tris: flat.tris, prim_ids: flat.prim_ids, scene_abs_max, wide, stats })
     }
 
     /// All nodes; `nodes()[0]` is the root, `nodes()[1]` padding. Length is even.
@@ -114,6 +131,27 @@ impl Bvh2 {
         bytemuck::cast_slice(&self.tris)
     }
 
+    /// Closest hit by the binary traversal of `nodes()` (the GPU layout's algorithm); the
+    /// `Accel` methods use the 4-wide CPU view and return the same hits.
+    pub fn intersect_binary(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {
+        traverse::traverse::<false, true>(&self.view(), ray, c)
+    }
+
+    /// Any hit by the binary traversal of `nodes()`.
+    pub fn occluded_binary(&self, ray: &Ray, c: &mut TraversalCounters) -> bool {
+        traverse::traverse::<true, true>(&self.view(), ray, c).is_hit()
+    }
+
+    #[inline(always)]
+    fn run<const ANY: bool, const COUNT: bool>(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {
+        if self.wide.is_empty() {
+            traverse::traverse::<ANY, COUNT>(&self.view(), ray, c)
+        } else {
+            let v = wide::View4 { nodes: &self.wide, tris: &self.tris, scene_abs_max: self.scene_abs_max };
+            wide::traverse4::<ANY, COUNT>(&v, ray, c)
+        }
+    }
+
     #[inline(always)]
     fn view(&self) -> traverse::View<'_> {
         traverse::View { pairs: &self.pairs, tris: &self.tris, scene_abs_max: self.scene_abs_max }
@@ -126,20 +164,19 @@ impl Accel for Bvh2 {
     }
 
     fn intersect(&self, ray: &Ray) -> Hit {
-        traverse::traverse::<false, false>(&self.view(), ray, &mut TraversalCounters::default())
+        self.run::<false, false>(ray, &mut TraversalCounters::default())
     }
 
     fn occluded(&self, ray: &Ray) -> bool {
-        traverse::traverse::<true, false>(&self.view(), ray, &mut TraversalCounters::default())
-            .is_hit()
+        self.run::<true, false>(ray, &mut TraversalCounters::default()).is_hit()
     }
 
     fn intersect_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {
-        traverse::traverse::<false, true>(&self.view(), ray, c)
+        self.run::<false, true>(ray, c)
     }
 
     fn occluded_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> bool {
-        traverse::traverse::<true, true>(&self.view(), ray, c).is_hit()
+        self.run::<true, true>(ray, c).is_hit()
     }
 
     fn as_bvh2(&self) -> Option<&Bvh2> {

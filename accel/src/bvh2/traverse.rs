@@ -63,16 +63,18 @@ mod simd {
     impl SlabRay {
         #[inline(always)]
         pub(crate) fn new(ray: &Ray, scene_abs_max: f32) -> Self {
-            let d = ray.dir + glam::Vec3::ZERO; // -0 -> +0
-            let inv = glam::Vec3::ONE / d;
             let delta = box_dilation(ray, scene_abs_max);
             let (lo, hi) = (ray.origin + delta, ray.origin - delta);
             // SAFETY: SSE2 is part of the x86_64 baseline.
             unsafe {
+                // 1 / (d + 0): -0 -> +0, so zero components give +inf; lane 3: 1/1 then zeroed.
+                let d = _mm_add_ps(_mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0), _mm_setzero_ps());
+                let inv = _mm_div_ps(_mm_set1_ps(1.0), d);
+                let inv = _mm_and_ps(inv, _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0)));
                 SlabRay {
                     org_lo: _mm_setr_ps(lo.x, lo.y, lo.z, 0.0),
                     org_hi: _mm_setr_ps(hi.x, hi.y, hi.z, 0.0),
-                    inv: _mm_setr_ps(inv.x, inv.y, inv.z, 0.0),
+                    inv,
                     tmin: _mm_set1_ps(ray.tmin),
                     scale: _mm_set1_ps(SLAB_TFAR_SCALE),
                 }
@@ -221,6 +223,29 @@ impl View<'_> {
         debug_assert!((i as usize) < self.pairs.len() * 2 && i % 2 == 0);
         unsafe { self.pairs.get_unchecked((i >> 1) as usize) }
     }
+    /// Prefetch what visiting `n` will read first: its children pair, or its first triangles.
+    #[inline(always)]
+    fn prefetch_children(&self, n: &Bvh2Node, hit: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if hit {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            // SAFETY: prefetch never faults; the addresses are in bounds anyway.
+            unsafe {
+                let p = if n.count == 0 {
+                    self.pairs.as_ptr().add((n.left_or_first >> 1) as usize) as *const i8
+                } else {
+                    self.tris.as_ptr().add(n.left_or_first as usize) as *const i8
+                };
+                _mm_prefetch::<_MM_HINT_T0>(p);
+                if n.count > 1 {
+                    _mm_prefetch::<_MM_HINT_T0>(p.add(64));
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (n, hit);
+    }
+
     #[inline(always)]
     fn leaf_tris(&self, n: &Bvh2Node) -> &[TriVerts] {
         let first = n.left_or_first as usize;
@@ -238,6 +263,11 @@ struct Entry {
 
 /// Closest hit (ANY = false) or any hit (ANY = true; the returned Hit is then only a flag:
 /// `prim != MISS_PRIM` means occluded). COUNT enables the counters.
+///
+/// The loop tests sibling pairs: the current pair is tested, hit leaves are intersected at
+/// once (nearer first), the nearer hit inner child becomes the next pair and a farther hit
+/// child (leaf or inner) is pushed with its entry distance. A popped entry is skipped when its
+/// entry distance exceeds the current closest hit (inclusive, so equal-t ties are still seen).
 #[inline(always)]
 pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
     view: &View<'_>,
@@ -253,29 +283,23 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
     let tmin = ray.tmin;
     let mut tmax = ray.tmax;
 
-    if COUNT {
-        counters.node_visits += 1;
-    }
-    let mut node = view.node(0);
-    if !sr.hit1(node, tmax) {
-        return best;
-    }
-
-    let mut stack: [MaybeUninit<Entry>; MAX_DEPTH as usize] =
-        [const { MaybeUninit::uninit() }; MAX_DEPTH as usize];
-    let mut sp = 0usize;
-
-    loop {
-        if node.count != 0 {
-            let tris = view.leaf_tris(node);
+    // Intersect a leaf; returns true when an any-hit query is done.
+    macro_rules! leaf {
+        ($n:expr) => {{
+            let tris = view.leaf_tris($n);
             if COUNT {
                 counters.triangle_tests += tris.len() as u64;
             }
+            let mut done = false;
             for tri in tris {
-                if let Some((t, u, v)) = intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, tmin, tmax) {
+                if let Some((t, u, v)) =
+                    intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, tmin, tmax)
+                {
                     let prim = tri.prim();
                     if ANY {
-                        return Hit { t, prim, u, v };
+                        best = Hit { t, prim, u, v };
+                        done = true;
+                        break;
                     }
                     if Hit::is_better(t, prim, best.t, best.prim) {
                         best = Hit { t, prim, u, v };
@@ -283,31 +307,74 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
                     }
                 }
             }
-        } else {
-            let c = node.left_or_first;
-            if COUNT {
-                counters.node_visits += 2;
+            done
+        }};
+    }
+
+    if COUNT {
+        counters.node_visits += 1;
+    }
+    let root = view.node(0);
+    if !sr.hit1(root, tmax) {
+        return best;
+    }
+    if root.count != 0 {
+        leaf!(root);
+        return best;
+    }
+
+    let mut stack: [MaybeUninit<Entry>; MAX_DEPTH as usize] =
+        [const { MaybeUninit::uninit() }; MAX_DEPTH as usize];
+    let mut sp = 0usize;
+    // SAFETY (push/pop): depth <= MAX_DEPTH and at most one push per level; entries below
+    // `sp` were written.
+    macro_rules! push {
+        ($node:expr, $t:expr) => {{
+            debug_assert!(sp < MAX_DEPTH as usize);
+            unsafe { stack.get_unchecked_mut(sp).write(Entry { node: $node, tnear: $t }) };
+            sp += 1;
+        }};
+    }
+
+    let mut cur = root.left_or_first; // index of the pair to test
+    'outer: loop {
+        let pair = view.pair(cur);
+        if COUNT {
+            counters.node_visits += 2;
+        }
+        let (mask, ta, tb) = sr.hit2(pair, tmax);
+        let (a, b) = (&pair.0[0], &pair.0[1]);
+        view.prefetch_children(a, mask & 1 != 0);
+        view.prefetch_children(b, mask & 2 != 0);
+        if mask == 3 {
+            let (near, far, nid, fid, tfar) =
+                if ta <= tb { (a, b, cur, cur + 1, tb) } else { (b, a, cur + 1, cur, ta) };
+            let _ = nid;
+            if near.count == 0 {
+                push!(fid, tfar);
+                cur = near.left_or_first;
+                continue;
             }
-            let (mask, ta, tb) = sr.hit2(view.pair(c), tmax);
-            match mask {
-                3 => {
-                    let (near, far, tfar) = if ta <= tb { (c, c + 1, tb) } else { (c + 1, c, ta) };
-                    debug_assert!(sp < MAX_DEPTH as usize);
-                    // SAFETY: depth <= MAX_DEPTH and at most one push per level.
-                    unsafe { stack.get_unchecked_mut(sp).write(Entry { node: far, tnear: tfar }) };
-                    sp += 1;
-                    node = view.node(near);
+            if leaf!(near) {
+                return best;
+            }
+            if tfar <= tmax {
+                if far.count == 0 {
+                    cur = far.left_or_first;
                     continue;
                 }
-                1 => {
-                    node = view.node(c);
-                    continue;
+                if leaf!(far) {
+                    return best;
                 }
-                2 => {
-                    node = view.node(c + 1);
-                    continue;
-                }
-                _ => {}
+            }
+        } else if mask != 0 {
+            let c = if mask == 1 { a } else { b };
+            if c.count == 0 {
+                cur = c.left_or_first;
+                continue;
+            }
+            if leaf!(c) {
+                return best;
             }
         }
         // Pop the next entry that can still hold a hit at t <= tmax.
@@ -316,11 +383,16 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
                 return best;
             }
             sp -= 1;
-            // SAFETY: entries below sp were written.
             let e = unsafe { stack.get_unchecked(sp).assume_init() };
             if e.tnear <= tmax {
-                node = view.node(e.node);
-                break;
+                let n = view.node(e.node);
+                if n.count == 0 {
+                    cur = n.left_or_first;
+                    continue 'outer;
+                }
+                if leaf!(n) {
+                    return best;
+                }
             }
         }
     }

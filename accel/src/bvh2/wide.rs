@@ -1,0 +1,386 @@
+//! CPU-only 4-wide view of the BVH2, used by the CPU traversal (`Accel::intersect`/`occluded`).
+//!
+//! The GPU layout ([`super::layout`]) stays binary. For the CPU, the binary tree is collapsed
+//! into a BVH4 whose nodes hold the four child boxes in SoA form (one SSE register per bound
+//! plane), so one node test checks four boxes at once and the dependent chain of node fetches
+//! is about half as long as in the binary tree. It references the same triangle array
+//! (`tris()`) and the same (conservative) boxes as the binary nodes; the traversal applies the
+//! same NaN-safe, dilated, Ize-scaled slab test (see [`super::traverse`]) lane-wise, so it
+//! returns exactly the same hits as the binary traversal.
+//!
+//! Collapse: each BVH4 node starts from a binary inner node's two children and repeatedly
+//! opens the inner child of largest surface area until it has four children or only leaves.
+
+use std::mem::MaybeUninit;
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::ray::{Hit, Ray, TraversalCounters};
+use crate::triangle::{intersect_tri_core, RayPrecomp};
+
+use super::layout::{Bvh2Node, TriVerts};
+use super::traverse::box_dilation;
+use super::MAX_DEPTH;
+
+/// `count` of an empty lane.
+const EMPTY: u32 = u32::MAX;
+
+/// Four child boxes in SoA form plus their references. 128 bytes (two cache lines).
+/// Lane `i`: `count[i] == 0` → inner child, node index `child[i]`; `0 < count[i] < EMPTY` →
+/// leaf with `count[i]` triangles from `tris[child[i]]`; `EMPTY` → unused lane.
+#[repr(C, align(64))]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub(crate) struct Node4 {
+    /// lo_x, hi_x, lo_y, hi_y, lo_z, hi_z; four lanes each.
+    bounds: [[f32; 4]; 6],
+    child: [u32; 4],
+    count: [u32; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<Node4>() == 128);
+
+fn area(n: &Bvh2Node) -> f32 {
+    let d = [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]];
+    d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+}
+
+/// Collapse the binary nodes (root inner) into 4-wide nodes; node 0 is the root.
+pub(crate) fn collapse(nodes: &[Bvh2Node]) -> Vec<Node4> {
+    if nodes.is_empty() || nodes[0].count != 0 {
+        return Vec::new();
+    }
+    let mut out: Vec<Node4> = Vec::with_capacity(nodes.len() / 3 + 1);
+    out.push(Node4::zeroed());
+    // (binary inner node, output slot)
+    let mut stack: Vec<(u32, usize)> = vec![(0, 0)];
+    while let Some((bin, slot)) = stack.pop() {
+        let n = &nodes[bin as usize];
+        let mut kids: Vec<u32> = vec![n.left_or_first, n.left_or_first + 1];
+        while kids.len() < 4 {
+            let best = kids
+                .iter()
+                .enumerate()
+                .filter(|(_, &k)| nodes[k as usize].count == 0)
+                .max_by(|a, b| area(&nodes[*a.1 as usize]).total_cmp(&area(&nodes[*b.1 as usize])))
+                .map(|(i, _)| i);
+            let Some(i) = best else { break };
+            let k = kids.remove(i);
+            let c = nodes[k as usize].left_or_first;
+            kids.insert(i, c + 1);
+            kids.insert(i, c);
+        }
+        let mut node = Node4::zeroed();
+        for lane in 0..4 {
+            if lane < kids.len() {
+                let k = &nodes[kids[lane] as usize];
+                node.bounds[0][lane] = k.min[0];
+                node.bounds[1][lane] = k.max[0];
+                node.bounds[2][lane] = k.min[1];
+                node.bounds[3][lane] = k.max[1];
+                node.bounds[4][lane] = k.min[2];
+                node.bounds[5][lane] = k.max[2];
+                if k.count == 0 {
+                    let idx = out.len();
+                    out.push(Node4::zeroed());
+                    node.child[lane] = idx as u32;
+                    node.count[lane] = 0;
+                    stack.push((kids[lane], idx));
+                } else {
+                    node.child[lane] = k.left_or_first;
+                    node.count[lane] = k.count;
+                }
+            } else {
+                // Unused lane: any box (it is masked out), no reference.
+                node.child[lane] = 0;
+                node.count[lane] = EMPTY;
+            }
+        }
+        out[slot] = node;
+    }
+    // Depth-first slots were allocated in visiting order, so children follow parents.
+    out
+}
+
+#[derive(Clone, Copy)]
+struct Entry {
+    child: u32,
+    count: u32,
+    tnear: f32,
+}
+
+/// What the traversal needs.
+pub(crate) struct View4<'a> {
+    pub nodes: &'a [Node4],
+    pub tris: &'a [TriVerts],
+    pub scene_abs_max: f32,
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::*;
+    use std::arch::x86_64::*;
+
+    pub(crate) struct Slab4 {
+        o_lo: [__m128; 3],
+        o_hi: [__m128; 3],
+        inv: [__m128; 3],
+        tmin: __m128,
+        scale: __m128,
+    }
+
+    impl Slab4 {
+        #[inline(always)]
+        pub(crate) fn new(ray: &Ray, scene_abs_max: f32) -> Self {
+            let delta = box_dilation(ray, scene_abs_max);
+            let (lo, hi) = (ray.origin + delta, ray.origin - delta);
+            // SAFETY: SSE2 is part of the x86_64 baseline.
+            unsafe {
+                let d = _mm_add_ps(_mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0), _mm_setzero_ps());
+                let inv = _mm_div_ps(_mm_set1_ps(1.0), d);
+                let mut iv = [0.0f32; 4];
+                _mm_storeu_ps(iv.as_mut_ptr(), inv);
+                Slab4 {
+                    o_lo: [_mm_set1_ps(lo.x), _mm_set1_ps(lo.y), _mm_set1_ps(lo.z)],
+                    o_hi: [_mm_set1_ps(hi.x), _mm_set1_ps(hi.y), _mm_set1_ps(hi.z)],
+                    inv: [_mm_set1_ps(iv[0]), _mm_set1_ps(iv[1]), _mm_set1_ps(iv[2])],
+                    tmin: _mm_set1_ps(ray.tmin),
+                    scale: _mm_set1_ps(super::super::traverse::SLAB_TFAR_SCALE),
+                }
+            }
+        }
+
+        /// Lane mask of hit boxes and their entry distances.
+        #[inline(always)]
+        pub(crate) fn test(&self, n: &Node4, tmax: f32) -> (u32, [f32; 4]) {
+            unsafe {
+                let b = n.bounds.as_ptr() as *const f32;
+                let mut tn = self.tmin;
+                let mut tf = _mm_set1_ps(tmax);
+                for k in 0..3 {
+                    let lo = _mm_load_ps(b.add(8 * k));
+                    let hi = _mm_load_ps(b.add(8 * k + 4));
+                    let t0 = _mm_mul_ps(_mm_sub_ps(lo, self.o_lo[k]), self.inv[k]);
+                    let t1 = _mm_mul_ps(_mm_sub_ps(hi, self.o_hi[k]), self.inv[k]);
+                    let near = _mm_min_ps(t1, t0); // NaN -> t0
+                    let far = _mm_max_ps(t0, t1); // NaN -> t1
+                    tn = _mm_max_ps(near, tn); // NaN -> previous
+                    tf = _mm_min_ps(_mm_mul_ps(far, self.scale), tf); // NaN -> previous
+                }
+                let hit = _mm_movemask_ps(_mm_cmple_ps(tn, tf)) as u32;
+                let empty = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(
+                    _mm_load_si128(n.count.as_ptr() as *const __m128i),
+                    _mm_set1_epi32(-1),
+                ))) as u32;
+                let mut t = [0.0f32; 4];
+                _mm_storeu_ps(t.as_mut_ptr(), tn);
+                (hit & !empty, t)
+            }
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn prefetch(p: *const u8) {
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const i8) }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod simd {
+    use super::*;
+
+    #[inline(always)]
+    fn mn(a: f32, b: f32) -> f32 {
+        if a < b { a } else { b }
+    }
+    #[inline(always)]
+    fn mx(a: f32, b: f32) -> f32 {
+        if a > b { a } else { b }
+    }
+
+    pub(crate) struct Slab4 {
+        o_lo: [f32; 3],
+        o_hi: [f32; 3],
+        inv: [f32; 3],
+        tmin: f32,
+    }
+
+    impl Slab4 {
+        pub(crate) fn new(ray: &Ray, scene_abs_max: f32) -> Self {
+            let delta = box_dilation(ray, scene_abs_max);
+            let inv = glam::Vec3::ONE / (ray.dir + glam::Vec3::ZERO);
+            Slab4 {
+                o_lo: (ray.origin + delta).to_array(),
+                o_hi: (ray.origin - delta).to_array(),
+                inv: inv.to_array(),
+                tmin: ray.tmin,
+            }
+        }
+
+        pub(crate) fn test(&self, n: &Node4, tmax: f32) -> (u32, [f32; 4]) {
+            let mut mask = 0;
+            let mut out = [0.0; 4];
+            for lane in 0..4 {
+                let mut tn = self.tmin;
+                let mut tf = tmax;
+                for k in 0..3 {
+                    let t0 = (n.bounds[2 * k][lane] - self.o_lo[k]) * self.inv[k];
+                    let t1 = (n.bounds[2 * k + 1][lane] - self.o_hi[k]) * self.inv[k];
+                    tn = mx(mn(t1, t0), tn);
+                    tf = mn(mx(t0, t1) * super::super::traverse::SLAB_TFAR_SCALE, tf);
+                }
+                out[lane] = tn;
+                if tn <= tf && n.count[lane] != EMPTY {
+                    mask |= 1 << lane;
+                }
+            }
+            (mask, out)
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn prefetch(_p: *const u8) {}
+}
+
+use simd::{prefetch, Slab4};
+
+/// Closest hit (ANY = false) or any hit (ANY = true). Requires a non-empty `view.nodes`.
+#[inline(always)]
+pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
+    view: &View4<'_>,
+    ray: &Ray,
+    counters: &mut TraversalCounters,
+) -> Hit {
+    let pre = RayPrecomp::new(ray);
+    let mut best = Hit::miss();
+    if !pre.is_valid() {
+        return best;
+    }
+    let slab = Slab4::new(ray, view.scene_abs_max);
+    let tmin = ray.tmin;
+    let mut tmax = ray.tmax;
+
+    macro_rules! leaf {
+        ($first:expr, $count:expr) => {{
+            debug_assert!(($first + $count) as usize <= view.tris.len());
+            // SAFETY: leaf ranges come from our own flattener.
+            let tris = unsafe { view.tris.get_unchecked($first as usize..($first + $count) as usize) };
+            if COUNT {
+                counters.triangle_tests += tris.len() as u64;
+            }
+            let mut done = false;
+            for tri in tris {
+                if let Some((t, u, v)) =
+                    intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, tmin, tmax)
+                {
+                    let prim = tri.prim();
+                    if ANY {
+                        best = Hit { t, prim, u, v };
+                        done = true;
+                        break;
+                    }
+                    if Hit::is_better(t, prim, best.t, best.prim) {
+                        best = Hit { t, prim, u, v };
+                        tmax = t;
+                    }
+                }
+            }
+            done
+        }};
+    }
+
+    const STACK: usize = 3 * MAX_DEPTH as usize + 1;
+    let mut stack: [MaybeUninit<Entry>; STACK] = [const { MaybeUninit::uninit() }; STACK];
+    let mut sp = 0usize;
+    macro_rules! push {
+        ($e:expr) => {{
+            debug_assert!(sp < STACK);
+            // SAFETY: at most 3 pushes per level, depth <= MAX_DEPTH.
+            unsafe { stack.get_unchecked_mut(sp).write($e) };
+            sp += 1;
+        }};
+    }
+
+    let mut cur = 0u32;
+    'outer: loop {
+        debug_assert!((cur as usize) < view.nodes.len());
+        // SAFETY: child indices come from `collapse`.
+        let node = unsafe { view.nodes.get_unchecked(cur as usize) };
+        let (mask, tn) = slab.test(node, tmax);
+        if COUNT {
+            counters.node_visits += node.count.iter().filter(|&&c| c != EMPTY).count() as u64;
+        }
+        if mask == 0 {
+            // fall through to pop
+        } else if mask & (mask - 1) == 0 {
+            // One child.
+            let i = mask.trailing_zeros() as usize;
+            let (c, k) = (node.child[i], node.count[i]);
+            if k == 0 {
+                cur = c;
+                continue;
+            }
+            if leaf!(c, k) {
+                return best;
+            }
+        } else {
+            let i0 = mask.trailing_zeros() as usize;
+            let rest = mask & (mask - 1);
+            let (near, far_first) = if rest & (rest - 1) == 0 {
+                // Two children: push the farther.
+                let i1 = rest.trailing_zeros() as usize;
+                let (n, f) = if tn[i1] < tn[i0] { (i1, i0) } else { (i0, i1) };
+                push!(Entry { child: node.child[f], count: node.count[f], tnear: tn[f] });
+                (n, ())
+            } else {
+                // Three or four: insertion sort by entry distance, push all but the nearest,
+                // farthest first.
+                let mut order = [0usize; 4];
+                let mut n = 0;
+                let mut m = mask;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let mut j = n;
+                    while j > 0 && tn[order[j - 1]] > tn[i] {
+                        order[j] = order[j - 1];
+                        j -= 1;
+                    }
+                    order[j] = i;
+                    n += 1;
+                }
+                for j in (1..n).rev() {
+                    let i = order[j];
+                    push!(Entry { child: node.child[i], count: node.count[i], tnear: tn[i] });
+                }
+                (order[0], ())
+            };
+            let _ = far_first;
+            let (c, k) = (node.child[near], node.count[near]);
+            if k == 0 {
+                cur = c;
+                continue;
+            }
+            if leaf!(c, k) {
+                return best;
+            }
+        }
+        // Pop the next entry that can still hold a hit at t <= tmax.
+        loop {
+            if sp == 0 {
+                return best;
+            }
+            sp -= 1;
+            // SAFETY: entries below sp were written.
+            let e = unsafe { stack.get_unchecked(sp).assume_init() };
+            if e.tnear <= tmax {
+                if e.count == 0 {
+                    cur = e.child;
+                    continue 'outer;
+                }
+                if leaf!(e.child, e.count) {
+                    return best;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,246 @@
+//! Numerical corner cases: zero direction components (signed infinities in the slab test,
+//! origins exactly on slab planes), rays starting exactly on a triangle with tmin = 0,
+//! degenerate input, NaN-freedom, and self-intersection avoidance with offset_ray_origin.
+
+mod common;
+
+use common::*;
+use rayflow_accel::*;
+
+fn all_backends(m: &Mesh) -> Vec<Box<dyn Accel>> {
+    AccelKind::all().iter().map(|&k| build_accel(k, &m.positions, &m.triangles).unwrap()).collect()
+}
+
+fn assert_sane(h: &Hit, ray: &Ray) {
+    if h.is_hit() {
+        assert!(h.t.is_finite() && h.u.is_finite() && h.v.is_finite(), "{h:?} {ray:?}");
+        assert!(h.t >= ray.tmin && h.t <= ray.tmax, "{h:?} {ray:?}");
+        assert!(h.u >= -1e-6 && h.v >= -1e-6 && h.u + h.v <= 1.0 + 1e-6, "{h:?}");
+    } else {
+        assert_eq!(*h, Hit::miss());
+    }
+}
+
+/// Every backend agrees exactly with brute force on `rays`, and nothing is NaN.
+fn agree(m: &Mesh, rays: &[Ray]) -> (usize, usize) {
+    let backends = all_backends(m);
+    let mut hits = 0;
+    for ray in rays {
+        let want = brute_force_intersect(&m.positions, &m.triangles, ray);
+        let want_occ = brute_force_occluded(&m.positions, &m.triangles, ray);
+        assert_sane(&want, ray);
+        hits += want.is_hit() as usize;
+        for b in &backends {
+            let got = b.intersect(ray);
+            assert_eq!(got, want, "{} {ray:?}", b.stats().backend);
+            assert_eq!(b.occluded(ray), want_occ, "{} {ray:?}", b.stats().backend);
+        }
+    }
+    (rays.len(), hits)
+}
+
+#[test]
+fn zero_direction_components_and_origins_on_slab_planes() {
+    // A cube grid: all leaf boxes are flat or axis-aligned, so many rays lie exactly in box
+    // planes; origins are taken on the grid (exactly on those planes).
+    let m = cube_grid(4);
+    let mut rays = Vec::new();
+    let coords = [-3.0f32, -1.0, -0.5, 0.0, 0.25, 0.5, 1.0, 3.0];
+    let mut dirs = Vec::new();
+    for x in [-1.0f32, -0.0, 0.0, 1.0] {
+        for y in [-1.0f32, -0.0, 0.0, 1.0] {
+            for z in [-1.0f32, -0.0, 0.0, 1.0] {
+                if x != 0.0 || y != 0.0 || z != 0.0 {
+                    dirs.push(Vec3::new(x, y, z));
+                }
+            }
+        }
+    }
+    for &x in &coords {
+        for &y in &coords {
+            for &z in &coords {
+                for &d in &dirs {
+                    rays.push(Ray::new(Vec3::new(x, y, z), d));
+                }
+            }
+        }
+    }
+    let (n, hits) = agree(&m, &rays);
+    println!("cube grid: {n} rays, {hits} hits");
+    assert!(hits > n / 4);
+
+    // A single flat triangle: its box is flat in z, rays along the axes from its box planes.
+    let mut t = Mesh::default();
+    t.push_tri(Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0));
+    let mut rays = Vec::new();
+    for &x in &[0.0f32, 0.25, 0.5, 1.0] {
+        for &y in &[0.0f32, 0.25, 0.5, 1.0] {
+            for &z in &[-1.0f32, 0.0, 1.0] {
+                for &d in &dirs {
+                    rays.push(Ray::new(Vec3::new(x, y, z), d));
+                }
+            }
+        }
+    }
+    let (n, hits) = agree(&t, &rays);
+    println!("flat triangle: {n} rays, {hits} hits");
+    // Straight down the z axis through the interior: always hit at t = 1.
+    let h = build_accel(AccelKind::Bvh2Fast, &t.positions, &t.triangles)
+        .unwrap()
+        .intersect(&Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(-0.0, 0.0, -1.0)));
+    assert_eq!((h.prim, h.t), (0, 1.0));
+}
+
+#[test]
+fn rays_starting_on_a_triangle() {
+    // Axis-aligned triangle, origin exactly in its plane and inside, largest direction
+    // component along the normal: t = 0 exactly, a hit with tmin = 0 (documented rule), a
+    // miss with any tmin > 0.
+    let mut t = Mesh::default();
+    t.push_tri(Vec3::new(0.0, 0.0, 2.0), Vec3::new(1.0, 0.0, 2.0), Vec3::new(0.0, 1.0, 2.0));
+    let backends = all_backends(&t);
+    let mut rng = Rng::new(5);
+    for _ in 0..2000 {
+        let (a, b) = (rng.f() * 0.5, rng.f() * 0.5);
+        let o = Vec3::new(a, b, 2.0);
+        let mut d = rng.unit();
+        d.z = if d.z < 0.0 { -1.0 } else { 1.0 };
+        for bk in &backends {
+            let h = bk.intersect(&Ray::new(o, d));
+            assert_eq!((h.prim, h.t), (0, 0.0), "{}", bk.stats().backend);
+            assert!(bk.occluded(&Ray::new(o, d)));
+            assert!(!bk.intersect(&Ray::with_range(o, d, 1e-30, f32::INFINITY)).is_hit());
+        }
+    }
+    // Generic triangles, origin at a barycentric point (on the triangle up to rounding):
+    // hit at |t| ~ rounding or miss, never NaN, every backend identical to brute force.
+    let mut m = Mesh::default();
+    for _ in 0..200 {
+        let a = rng.in_box(Vec3::splat(-10.0), Vec3::splat(10.0));
+        m.push_tri(a, a + rng.unit() * 3.0, a + rng.unit() * 3.0);
+    }
+    let mut rays = Vec::new();
+    let mut hits_at_zero = 0;
+    for i in 0..4000 {
+        let [a, b, c] = m.tri(i % 200);
+        let (u, v) = (rng.f() * 0.5, rng.f() * 0.5);
+        let o = a * (1.0 - u - v) + b * u + c * v;
+        let ray = Ray::new(o, rng.unit());
+        let p = RayPrecomp::new(&ray);
+        if let Some((t, _, _)) = intersect_triangle(&p, a, b, c, 0.0, f32::INFINITY) {
+            // t is ill-conditioned for grazing directions, but the reported point must lie on
+            // the triangle's plane (up to rounding) and t must be tiny unless grazing.
+            let n = (b - a).cross(c - a).normalize();
+            let dist = n.dot(ray.at(t) - a).abs();
+            assert!(dist <= 1e-5, "t = {t}, off the plane by {dist}");
+            assert!(t * n.dot(ray.dir).abs() <= 1e-5, "t = {t}");
+            hits_at_zero += 1;
+        }
+        rays.push(ray);
+        // Starting exactly at a vertex.
+        rays.push(Ray::new(a, rng.unit()));
+    }
+    let (n, hits) = agree(&m, &rays);
+    println!("origins on triangles: {n} rays, {hits} hits, {hits_at_zero} self-hits at t~0");
+}
+
+#[test]
+fn degenerate_rays_and_triangles() {
+    let m = icosphere(2, Vec3::ZERO, 1.0);
+    let backends = all_backends(&m);
+    let bad = [
+        Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::ZERO),
+        Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(-0.0, 0.0, -0.0)),
+        Ray::new(Vec3::new(f32::NAN, 0.0, -3.0), Vec3::Z),
+        Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(f32::NAN, 0.0, 1.0)),
+        Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(0.0, f32::INFINITY, 1.0)),
+        Ray::with_range(Vec3::new(0.0, 0.0, -3.0), Vec3::Z, 5.0, 1.0), // tmin > tmax
+        Ray::with_range(Vec3::new(0.0, 0.0, -3.0), Vec3::Z, f32::NAN, f32::NAN),
+    ];
+    for r in &bad {
+        for b in &backends {
+            assert_eq!(b.intersect(r), Hit::miss(), "{} {r:?}", b.stats().backend);
+            assert!(!b.occluded(r));
+        }
+    }
+    // Extreme but valid directions: tiny, denormal and huge components.
+    let mut rays = Vec::new();
+    for d in [
+        Vec3::new(1e-30, 0.0, 1.0),
+        Vec3::new(1e-40, -1e-40, 1.0),
+        Vec3::new(1e30, 1e30, 1e30),
+        Vec3::new(1e-20, 1e-20, 1e-20),
+        Vec3::new(3e38, -3e38, 1.0),
+    ] {
+        for o in [Vec3::new(0.1, 0.2, -3.0), Vec3::new(0.0, 0.0, -3.0), Vec3::new(-1.0, 0.0, 0.0)] {
+            rays.push(Ray::new(o, d));
+            rays.push(Ray::new(o, -d));
+        }
+    }
+    agree(&m, &rays);
+
+    // Regression: a zero-area triangle (a segment) whose line passes through the ray origin;
+    // all edge functions are at noise level and one rounds to zero. It must not be "hit".
+    let mut seg = Mesh::default();
+    seg.push_tri(Vec3::new(0.375, 1.75, 2.25), Vec3::new(0.375, 1.75, 2.625), Vec3::new(0.375, 1.75, 2.125));
+    let ray = Ray::new(Vec3::new(0.375, 1.75, 4.625), Vec3::new(1.875, -1.0, -2.25));
+    assert!(!brute_force_intersect(&seg.positions, &seg.triangles, &ray).is_hit());
+    let mut rng = Rng::new(9);
+    let mut rays = Vec::new();
+    for _ in 0..20000 {
+        // Origins on the segment's line, random directions.
+        let o = Vec3::new(0.375, 1.75, rng.range(-5.0, 5.0));
+        rays.push(Ray::new(o, rng.unit()));
+    }
+    let (n, hits) = agree(&seg, &rays);
+    assert_eq!(hits, 0, "{n} rays from the line of a zero-area triangle");
+}
+
+#[test]
+fn offset_origin_avoids_self_intersection() {
+    let mut rng = Rng::new(7);
+    let mut total = 0usize;
+    let mut self_hits = 0usize;
+    let mut raw_self_hits = 0usize;
+    for scale_offset in [(1.0f32, 0.0f32), (1e-3, 0.0), (100.0, 1e5), (1.0, -3e4), (5.0, 1e3)] {
+        let (s, off) = scale_offset;
+        for _ in 0..20000 {
+            let base = Vec3::splat(off) + rng.in_box(Vec3::splat(-s), Vec3::splat(s));
+            let (a, b, c) = (base, base + rng.unit() * s, base + rng.unit() * s);
+            let ng = (b - a).cross(c - a);
+            if ng.length() < 1e-3 * s * s {
+                continue;
+            }
+            let ng = ng.normalize();
+            let (u, v) = (rng.f(), rng.f());
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let p = a * (1.0 - u - v) + b * u + c * v;
+            // Leave towards a random side.
+            let side = if rng.below(2) == 0 { ng } else { -ng };
+            let mut d = rng.unit();
+            if d.dot(side) < 0.0 {
+                d = -d;
+            }
+            if d.dot(side) < 1e-3 {
+                continue;
+            }
+            let o = offset_ray_origin(p, side);
+            assert!(o.is_finite());
+            // Relative to the coordinates, plus the fixed 1/65536 float step near zero.
+            let tol = 1e-3 * p.abs().max_element() + 2e-5;
+            assert!((o - p).length() < tol, "offset too large: {} at {p}", (o - p).length());
+            let pre = RayPrecomp::new(&Ray::new(o, d));
+            total += 1;
+            if intersect_triangle(&pre, a, b, c, 0.0, f32::INFINITY).is_some() {
+                self_hits += 1;
+            }
+            let raw = RayPrecomp::new(&Ray::new(p, d));
+            if intersect_triangle(&raw, a, b, c, 0.0, f32::INFINITY).is_some() {
+                raw_self_hits += 1;
+            }
+        }
+    }
+    println!("offset rays: {total}, self-hits with offset {self_hits}, without {raw_self_hits}");
+    assert_eq!(self_hits, 0);
+    assert!(raw_self_hits > total / 10, "the un-offset origin should self-intersect often");
+}

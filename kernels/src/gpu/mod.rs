@@ -1,0 +1,37 @@
+//! The GPU side of the kernels: the WGSL library (every `.wgsl` next to its CPU kernel), the
+//! Pod structs shared with it, and the upload of SceneResources into bind group 1.
+
+pub mod types;
+pub mod upload;
+
+use rayflow_pipeline::gpu::ShaderLibrary;
+
+/// Every WGSL module of the kernels, by name (file stem).
+pub const MODULES: &[(&str, &str)] = &[
+    ("scene", include_str!("../scene.wgsl")),
+    ("frame", include_str!("../frame.wgsl")),
+    ("sampler", include_str!("../sampler.wgsl")),
+    ("camera", include_str!("../camera.wgsl")),
+    ("offset", include_str!("../offset.wgsl")),
+    ("triangle", include_str!("../triangle.wgsl")),
+    ("bvh2", include_str!("../bvh2.wgsl")),
+    ("lights", include_str!("../lights.wgsl")),
+    ("bsdf", include_str!("../bsdf.wgsl")),
+    ("raygen", include_str!("../raygen.wgsl")),
+    ("traverse", include_str!("../traverse.wgsl")),
+    ("intersect", include_str!("../intersect.wgsl")),
+    ("shadow", include_str!("../shadow.wgsl")),
+    ("shade", include_str!("../shade.wgsl")),
+    ("material", include_str!("../material.wgsl")),
+    ("store", include_str!("../store.wgsl")),
+];
+
+pub fn library() -> ShaderLibrary {
+    let mut lib = ShaderLibrary::new();
+    for (name, src) in MODULES {
+        lib.add(name, *src);
+    }
+    lib
+}
+
+pub use upload::{upload, SceneTables};

@@ -1,0 +1,230 @@
+//! SceneResources on the GPU: the tables (built on the CPU, testable without a device) and
+//! their upload into bind group 1 as declared in scene.wgsl.
+
+use glam::Vec3;
+use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuResourceSet};
+use rayflow_pipeline::SamplerKind;
+use rayflow_scenes::{MaterialKind, Scene};
+
+use super::types::*;
+use crate::frame::luminance;
+use crate::resources::SceneResources;
+
+/// Everything bind group 1 holds, as Pod arrays.
+pub struct SceneTables {
+    pub scene: GpuScene,
+    pub sobol: Vec<[u32; 4]>,
+    pub nodes: Vec<Bvh2Node>,
+    pub tris: Vec<TriVerts>,
+    pub triangles: Vec<GpuTriangle>,
+    pub materials: Vec<GpuMaterial>,
+    pub lights: Vec<GpuLight>,
+}
+
+/// sobol_burley's direction vectors, bit-reversed, laid out as its REV_VECTORS:
+/// `table[(dim / 4) * 16 + k][dim % 4]`. Read back through `parts::sobol_rev` with a single
+/// index bit set (bit 31 - k selects vector k), so the table is the crate's own.
+pub fn sobol_table() -> Vec<[u32; 4]> {
+    let dims = sobol_burley::NUM_DIMENSIONS;
+    let mut t = vec![[0u32; 4]; (dims as usize / 4) * 16];
+    for d in 0..dims {
+        for k in 0..16u32 {
+            t[(d as usize / 4) * 16 + k as usize][d as usize % 4] = sobol_burley::parts::sobol_rev(1u32 << (31 - k), d);
+        }
+    }
+    t
+}
+
+/// The light CDF exactly as `LightSampler::new` builds it (f64 sums, f32 results), plus the
+/// per-triangle selection probability and area.
+pub fn light_table(scene: &Scene) -> (Vec<GpuLight>, Vec<f32>, Vec<f32>) {
+    let g = &scene.geometry;
+    let mut lights = Vec::new();
+    let mut power = Vec::new();
+    let mut tri_area = vec![0.0f32; g.triangles.len()];
+    for (i, t) in g.triangles.iter().enumerate() {
+        let m = &scene.materials[g.tri_material[i] as usize];
+        if !m.is_emissive() {
+            continue;
+        }
+        let [a, b, c] = [t[0], t[1], t[2]].map(|k| g.positions[k as usize]);
+        let area = 0.5 * (b - a).cross(c - a).length();
+        tri_area[i] = area;
+        let p = area * luminance(m.ke);
+        if p > 0.0 && p.is_finite() {
+            lights.push(GpuLight { kind: LIGHT_TRIANGLE, index: i as u32, ..Default::default() });
+            power.push(p as f64);
+        }
+    }
+    for (i, l) in scene.point_lights.iter().enumerate() {
+        let p = 4.0 * std::f64::consts::PI * luminance(l.intensity) as f64;
+        if p > 0.0 {
+            lights.push(GpuLight {
+                kind: LIGHT_POINT,
+                index: i as u32,
+                position: l.position.to_array(),
+                intensity: l.intensity.to_array(),
+                ..Default::default()
+            });
+            power.push(p);
+        }
+    }
+    let total: f64 = power.iter().sum();
+    let mut acc = 0.0f64;
+    for (l, p) in lights.iter_mut().zip(&power) {
+        acc += p;
+        l.cdf = (acc / total) as f32;
+        l.pmf = (p / total) as f32;
+    }
+    if let Some(last) = lights.last_mut() {
+        last.cdf = 1.0;
+    }
+    let mut tri_pmf = vec![0.0f32; g.triangles.len()];
+    for l in &lights {
+        if l.kind == LIGHT_TRIANGLE {
+            tri_pmf[l.index as usize] = l.pmf;
+        }
+    }
+    (lights, tri_pmf, tri_area)
+}
+
+fn kind_code(k: MaterialKind) -> u32 {
+    match k {
+        MaterialKind::Diffuse => 0,
+        MaterialKind::Glossy => 1,
+        MaterialKind::Mirror => 2,
+        MaterialKind::Dielectric => 3,
+    }
+}
+
+impl SceneTables {
+    pub fn build(res: &SceneResources) -> Result<SceneTables, String> {
+        let bvh = res.accel.as_bvh2().ok_or_else(|| {
+            format!("the GPU backend traverses a BVH2; accel '{}' has no GPU layout (use bvh2 or bvh2-hq)", res.accel.stats().backend)
+        })?;
+        let scene = res.scene.as_ref();
+        let g = &scene.geometry;
+        let (lights, tri_pmf, tri_area) = light_table(scene);
+        let has_normals = !g.normals.is_empty();
+        let triangles = g
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let p = |k: usize| g.positions[t[k] as usize].to_array();
+                let n = |k: usize| if has_normals { g.normals[t[k] as usize].to_array() } else { [0.0; 3] };
+                GpuTriangle {
+                    p0: p(0),
+                    p1: p(1),
+                    p2: p(2),
+                    n0: n(0),
+                    n1: n(1),
+                    n2: n(2),
+                    material: g.tri_material[i],
+                    light_pmf: tri_pmf[i],
+                    area: tri_area[i],
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let materials = res
+            .bsdfs
+            .iter()
+            .zip(&scene.materials)
+            .map(|(b, m)| GpuMaterial {
+                kd: b.kd.to_array(),
+                kind: kind_code(b.kind),
+                ks: b.ks.to_array(),
+                alpha: b.alpha,
+                ke: m.ke.to_array(),
+                ior: b.ior,
+                p_spec: b.p_spec,
+                emissive: m.is_emissive() as u32,
+                ..Default::default()
+            })
+            .collect::<Vec<_>>();
+        let c = &res.camera;
+        let v3 = |v: Vec3| v.to_array();
+        let camera = GpuCamera {
+            eye: v3(c.eye),
+            tan_half_x: c.tan_half_x,
+            forward: v3(c.forward),
+            tan_half_y: c.tan_half_y,
+            right: v3(c.right),
+            lens_radius: c.lens_radius,
+            up: v3(c.up),
+            focus_distance: c.focus_distance,
+            width: c.width,
+            height: c.height,
+            thin_lens: c.is_thin_lens() as u32,
+            _pad: 0,
+        };
+        let seed = res.settings.seed;
+        let gs = GpuScene {
+            camera,
+            seed_lo: seed as u32,
+            seed_hi: (seed >> 32) as u32,
+            sampler_kind: match res.settings.sampler {
+                SamplerKind::Sobol => 0,
+                SamplerKind::Independent => 1,
+            },
+            num_lights: lights.len() as u32,
+            num_triangles: g.triangles.len() as u32,
+            has_normals: has_normals as u32,
+            scene_abs_max: bvh.scene_abs_max(),
+            num_materials: materials.len() as u32,
+            one: 1.0,
+            ..Default::default()
+        };
+        Ok(SceneTables {
+            scene: gs,
+            sobol: sobol_table(),
+            nodes: bvh.nodes().to_vec(),
+            tris: bvh.tris().to_vec(),
+            triangles,
+            materials,
+            lights,
+        })
+    }
+
+    /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
+    pub fn upload(&self, ctx: &GpuContext) -> Result<GpuResourceSet, GpuError> {
+        use wgpu::BufferUsages as U;
+        let st = U::STORAGE;
+        let bufs = [
+            ctx.buffer_init("scene uniform", bytemuck::bytes_of(&self.scene), U::UNIFORM)?,
+            ctx.buffer_init("sobol table", bytemuck::cast_slice(&self.sobol), U::UNIFORM)?,
+            ctx.buffer_init("bvh2 nodes", bytemuck::cast_slice(&self.nodes), st)?,
+            ctx.buffer_init("bvh2 triangles", bytemuck::cast_slice(&self.tris), st)?,
+            ctx.buffer_init("triangles", bytemuck::cast_slice(&self.triangles), st)?,
+            ctx.buffer_init("materials", bytemuck::cast_slice(&self.materials), st)?,
+            ctx.buffer_init("lights", bytemuck::cast_slice(&self.lights), st)?,
+        ];
+        let kinds = [
+            BindKind::Uniform,
+            BindKind::Uniform,
+            BindKind::StorageRead,
+            BindKind::StorageRead,
+            BindKind::StorageRead,
+            BindKind::StorageRead,
+            BindKind::StorageRead,
+        ];
+        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("scene"), entries: &layout_entries(&kinds) });
+        let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("scene"), layout: &layout, entries: &entries });
+        ctx.check()?;
+        Ok(GpuResourceSet {
+            library: super::library(),
+            prelude: "scene".into(),
+            layout,
+            bind_group,
+            storage_buffers: 5,
+            bytes: bufs.iter().map(|b| b.size()).sum(),
+        })
+    }
+}
+
+/// Build the tables for `res` and upload them.
+pub fn upload(ctx: &GpuContext, res: &SceneResources) -> Result<GpuResourceSet, GpuError> {
+    SceneTables::build(res).map_err(GpuError::Other)?.upload(ctx)
+}

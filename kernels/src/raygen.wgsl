@@ -1,0 +1,33 @@
+// raygen: camera rays for the work items of a batch (mirrors raygen.rs). Work item i becomes
+// path i; every path goes onto the live queue.
+// #import scene
+// #import sampler
+// #import camera
+
+fn raygen_kernel(i: u32) {
+    let pixel = work_item(i);
+    let sample = work_sample(i);
+    let c = scene.camera;
+    let px = pixel % c.width;
+    let py = pixel / c.width;
+    let seed = pixel_seed(pixel);
+    let u = sampler_get4(seed, sample, SET_CAMERA);
+    let jitter = u.xy;
+    var ray: CameraRay;
+    if THIN_LENS {
+        ray = camera_thin_lens_ray(px, py, jitter, u.zw);
+    } else {
+        ray = camera_pinhole_ray(px, py, jitter);
+    }
+    set_rays_origin_tmin(i, vec4<f32>(ray.origin, 0.0));
+    set_rays_dir_tmax(i, vec4<f32>(ray.dir, f32_inf()));
+    set_paths_throughput(i, vec4<f32>(1.0));
+    set_paths_radiance(i, vec4<f32>(0.0));
+    set_paths_pixel(i, pixel);
+    set_paths_sample(i, sample);
+    set_paths_depth(i, 0u);
+    set_paths_flags(i, 0u);
+    set_paths_bsdf_pdf(i, 0.0);
+    live_push(i);
+    count_add(CNT_PATHS, 1u);
+}

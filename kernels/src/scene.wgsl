@@ -1,0 +1,117 @@
+// scene: the GPU resources every stage binds in group 1 (uploaded by kernels/src/gpu/upload.rs),
+// and the shared constants. The structs mirror the Pod structs of kernels/src/gpu/types.rs
+// (and accel's Bvh2Node / TriVerts); tests/gpu_layout.rs checks their layouts with naga.
+
+struct GpuCamera {
+    eye: vec3<f32>,
+    tan_half_x: f32,
+    forward: vec3<f32>,
+    tan_half_y: f32,
+    right: vec3<f32>,
+    lens_radius: f32,
+    up: vec3<f32>,
+    focus_distance: f32,
+    width: u32,
+    height: u32,
+    thin_lens: u32,
+    _pad: u32,
+}
+
+struct GpuScene {
+    camera: GpuCamera,
+    seed_lo: u32,
+    seed_hi: u32,
+    sampler_kind: u32,
+    num_lights: u32,
+    num_triangles: u32,
+    has_normals: u32,
+    scene_abs_max: f32,
+    num_materials: u32,
+    // 1.0, as a value the shader compiler cannot fold (see triangle.wgsl's mul_rn).
+    one: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// 256 Sobol dimensions in sets of 4, 16 direction vectors each (bit-reversed), as in
+// sobol_burley's REV_VECTORS: v[set * 16 + k][dim % 4].
+struct SobolTable {
+    v: array<vec4<u32>, 1024>,
+}
+
+struct Bvh2Node {
+    min: vec3<f32>,
+    left_or_first: u32,
+    max: vec3<f32>,
+    count: u32,
+}
+
+struct TriVerts {
+    v0: vec4<f32>,
+    v1: vec4<f32>,
+    v2: vec4<f32>,
+}
+
+// One triangle in the scene's original order: positions, per-vertex normals, material,
+// light selection probability and area (emitters only).
+struct GpuTriangle {
+    p0: vec3<f32>,
+    material: u32,
+    p1: vec3<f32>,
+    light_pmf: f32,
+    p2: vec3<f32>,
+    area: f32,
+    n0: vec3<f32>,
+    _pad0: u32,
+    n1: vec3<f32>,
+    _pad1: u32,
+    n2: vec3<f32>,
+    _pad2: u32,
+}
+
+struct GpuMaterial {
+    kd: vec3<f32>,
+    kind: u32,
+    ks: vec3<f32>,
+    alpha: f32,
+    ke: vec3<f32>,
+    ior: f32,
+    p_spec: f32,
+    emissive: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// One light of the power CDF: an emissive triangle (index) or a point light
+// (position, intensity).
+struct GpuLight {
+    position: vec3<f32>,
+    cdf: f32,
+    intensity: vec3<f32>,
+    pmf: f32,
+    kind: u32,
+    index: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(1) @binding(0) var<uniform> scene: GpuScene;
+@group(1) @binding(1) var<uniform> sobol_table: SobolTable;
+@group(1) @binding(2) var<storage, read> bvh_nodes: array<Bvh2Node>;
+@group(1) @binding(3) var<storage, read> bvh_tris: array<TriVerts>;
+@group(1) @binding(4) var<storage, read> triangles: array<GpuTriangle>;
+@group(1) @binding(5) var<storage, read> materials: array<GpuMaterial>;
+@group(1) @binding(6) var<storage, read> lights: array<GpuLight>;
+
+const NO_MATERIAL: u32 = 0xffffffffu;
+const MISS_PRIM: u32 = 0xffffffffu;
+const LIGHT_TRIANGLE: u32 = 0u;
+const LIGHT_POINT: u32 = 1u;
+const MAT_DIFFUSE: u32 = 0u;
+const MAT_GLOSSY: u32 = 1u;
+const MAT_MIRROR: u32 = 2u;
+const MAT_DIELECTRIC: u32 = 3u;
+// Path flags (kernels/src/slots.rs).
+const FLAG_SPECULAR: u32 = 1u;
+const FLAG_DONE: u32 = 2u;

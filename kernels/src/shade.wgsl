@@ -1,0 +1,85 @@
+// shade: emission at the hit (MIS-weighted against light sampling when MIS) and direct
+// light from the unoccluded shadow rays when DIRECT; adds to path radiance (mirrors shade.rs).
+// #import scene
+// #import frame
+// #import bsdf
+// #import lights
+
+fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
+    let a = n_a * pa;
+    let b = n_b * pb;
+    if a == 0.0 && b == 0.0 {
+        return 0.0;
+    }
+    if !is_finite(a) && a == a {
+        return 1.0;
+    }
+    return (a * a) / (a * a + b * b);
+}
+
+fn shade_kernel(i: u32) {
+    let p = live_item(i);
+    let m = surface_material(p);
+    if m == NO_MATERIAL {
+        return;
+    }
+    let mat = materials[m];
+    let d = rays_dir_tmax(p).xyz;
+    let wo = -d;
+    let n_geo = surface_geo_normal(p).xyz;
+    var l = vec3<f32>(0.0);
+    // Emission, front face only.
+    if mat.emissive != 0u {
+        let cos_l = -dot3(d, n_geo);
+        if cos_l > 0.0 {
+            let specular = (paths_flags(p) & FLAG_SPECULAR) != 0u;
+            var w = 1.0;
+            if MIS && !(paths_depth(p) == 0u || specular) {
+                let pl = light_pdf_triangle_hit(hits_prim(p), hits_t(p), cos_l);
+                w = power_heuristic(1.0, paths_bsdf_pdf(p), f32(SHADOW_RAYS), pl);
+            }
+            l += mat.ke * w;
+        }
+    }
+    // #if DIRECT
+    if !bsdf_is_delta(mat) {
+        var n_sh = surface_shading_normal(p).xyz;
+        if dot3(n_sh, wo) < 0.0 {
+            n_sh = -n_sh;
+        }
+        let fr = frame_new(n_sh);
+        let wo_l = to_local(fr, wo);
+        for (var s = 0u; s < SHADOW_RAYS; s++) {
+            let k = p * SHADOW_RAYS + s;
+            if shadow_rays_occluded(k) != 0u {
+                continue;
+            }
+            let wi = shadow_rays_dir_tmax(k).xyz;
+            let wi_l = to_local(fr, wi);
+            let f = bsdf_eval(mat, wo_l, wi_l);
+            if all(f == vec3<f32>(0.0)) {
+                continue;
+            }
+            let sl = shadow_rays_light(k);
+            let le = sl.xyz;
+            let pl = sl.w;
+            var c: vec3<f32>;
+            if pl == 0.0 {
+                // Delta light: radiance already holds I / (d^2 * selection pmf).
+                c = f * le * wi_l.z;
+            } else {
+                var w = 1.0;
+                if MIS {
+                    w = power_heuristic(f32(SHADOW_RAYS), pl, 1.0, bsdf_pdf(mat, wo_l, wi_l));
+                }
+                c = f * le * (wi_l.z * w / pl);
+            }
+            l += c / f32(SHADOW_RAYS);
+        }
+    }
+    // #endif
+    if any(l != vec3<f32>(0.0)) {
+        let r = paths_radiance(p);
+        set_paths_radiance(p, r + vec4<f32>(paths_throughput(p).xyz * l, 0.0));
+    }
+}

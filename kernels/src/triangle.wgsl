@@ -1,0 +1,137 @@
+// triangle: the watertight ray/triangle test (Woop, Benthin, Wald 2013) with the top-left
+// tie-break on exactly-zero edge functions; a line-by-line port of accel/src/triangle.rs
+// (see its documentation for the rules). Plain * and - only, and every product that feeds
+// a sum goes through mul_rn: a GPU driver may contract a*b - c into one FMA (the CPU never
+// does), which would break the exact negation between neighbouring triangles' edge functions.
+// #import scene
+// #import frame
+
+// a * b rounded on its own: times the uniform 1.0 (scene.one) that the compiler cannot fold,
+// so a following add can at most fuse as fma(a*b, 1, c) = round(round(a*b) + c).
+fn mul_rn(a: f32, b: f32) -> f32 {
+    return (a * b) * scene.one;
+}
+
+struct RayPre {
+    kx: u32,
+    ky: u32,
+    kz: u32,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+    ox: f32,
+    oy: f32,
+    oz: f32,
+    valid: bool,
+}
+
+fn ray_precomp(o: vec3<f32>, d: vec3<f32>) -> RayPre {
+    let ad = abs(d);
+    var kz = 2u;
+    if ad.x >= ad.y && ad.x >= ad.z {
+        kz = 0u;
+    } else if ad.y >= ad.z {
+        kz = 1u;
+    }
+    var kx = select(kz + 1u, 0u, kz == 2u);
+    var ky = select(kx + 1u, 0u, kx == 2u);
+    if d[kz] < 0.0 {
+        let t = kx;
+        kx = ky;
+        ky = t;
+    }
+    let dz = d[kz];
+    var r: RayPre;
+    r.kx = kx;
+    r.ky = ky;
+    r.kz = kz;
+    // Sx = dx * Sz, Sy = dy * Sz (any per-ray shear works if every triangle uses the same).
+    let rz = 1.0 / dz;
+    r.sx = d[kx] * rz;
+    r.sy = d[ky] * rz;
+    r.sz = rz;
+    r.ox = o[kx];
+    r.oy = o[ky];
+    r.oz = o[kz];
+    r.valid = dz != 0.0 && is_finite3(d);
+    return r;
+}
+
+struct TriHit {
+    hit: bool,
+    t: f32,
+    u: f32,
+    v: f32,
+}
+
+fn top_left(dx: f32, dy: f32) -> bool {
+    return dy > 0.0 || (dy == 0.0 && dx < 0.0);
+}
+
+fn edge_ok(ccw: bool, e: f32, fx: f32, fy: f32, tx: f32, ty: f32) -> bool {
+    if e != 0.0 {
+        return true;
+    }
+    if ccw {
+        return top_left(tx - fx, ty - fy);
+    }
+    return top_left(fx - tx, fy - ty);
+}
+
+fn max_rel(m: f32, p: RayPre, v: vec3<f32>) -> f32 {
+    return max(max(max(m, abs(v[p.kx] - p.ox)), abs(v[p.ky] - p.oy)), abs(v[p.kz] - p.oz));
+}
+
+// The degeneracy guard: |det| below the rounding noise of the sheared coordinates and of
+// the edge-function products means zero-area or edge-on at float precision: a miss.
+fn degenerate_at_float_precision(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, det: f32,
+    ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> bool {
+    let m = max_rel(max_rel(max_rel(0.0, p, a), p, b), p, c);
+    let sum = abs(ax) + abs(ay) + abs(bx) + abs(by) + abs(cx) + abs(cy);
+    let prods = abs(cx * by) + abs(cy * bx) + abs(ax * cy) + abs(ay * cx) + abs(bx * ay) + abs(by * ax);
+    let unit_roundoff = F32_EPSILON * 0.5;
+    return abs(det) <= unit_roundoff * (mul_rn(8.0 * m, sum) + mul_rn(4.0, prods));
+}
+
+fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin: f32, tmax: f32) -> TriHit {
+    var miss: TriHit;
+    miss.hit = false;
+    let az = a[p.kz] - p.oz;
+    let bz = b[p.kz] - p.oz;
+    let cz = c[p.kz] - p.oz;
+    let ax = (a[p.kx] - p.ox) - mul_rn(p.sx, az);
+    let ay = (a[p.ky] - p.oy) - mul_rn(p.sy, az);
+    let bx = (b[p.kx] - p.ox) - mul_rn(p.sx, bz);
+    let by = (b[p.ky] - p.oy) - mul_rn(p.sy, bz);
+    let cx = (c[p.kx] - p.ox) - mul_rn(p.sx, cz);
+    let cy = (c[p.ky] - p.oy) - mul_rn(p.sy, cz);
+
+    let u = mul_rn(cx, by) - mul_rn(cy, bx);
+    let v = mul_rn(ax, cy) - mul_rn(ay, cx);
+    let w = mul_rn(bx, ay) - mul_rn(by, ax);
+
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return miss;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return miss;
+    }
+    if degenerate_at_float_precision(p, a, b, c, det, ax, ay, bx, by, cx, cy) {
+        return miss;
+    }
+    if u == 0.0 || v == 0.0 || w == 0.0 {
+        let ccw = det < 0.0;
+        let ok = edge_ok(ccw, u, bx, by, cx, cy) && edge_ok(ccw, v, cx, cy, ax, ay) && edge_ok(ccw, w, ax, ay, bx, by);
+        if !ok {
+            return miss;
+        }
+    }
+    let sz = p.sz;
+    let t_scaled = mul_rn(u, sz * az) + mul_rn(v, sz * bz) + mul_rn(w, sz * cz);
+    let t = t_scaled / det;
+    if !(t >= tmin && t <= tmax && t <= F32_MAX) {
+        return miss;
+    }
+    return TriHit(true, t, v / det, w / det);
+}

@@ -1,0 +1,259 @@
+//! The GPU context: adapter selection, device with the adapter's limits, error capture.
+//!
+//! * [`AdapterPolicy::Any`] (`backend = "gpu"`) takes any Vulkan adapter, lavapipe included,
+//!   preferring a discrete GPU, then integrated, virtual, and CPU ones last.
+//! * [`AdapterPolicy::RealGpu`] (`backend = "auto"`) takes only a real GPU (discrete,
+//!   integrated or virtual); [`GpuContext::new`] returns `Ok(None)` when there is none, so the
+//!   caller runs on the CPU.
+//!
+//! `RAYFLOW_GPU_ADAPTER=<substring>` picks the adapter whose name contains it.
+//!
+//! The device is requested with the adapter's own limits (storage buffers per stage, binding
+//! and buffer sizes) and with the timestamp features where the adapter has them. wgpu's
+//! validation errors and device loss are captured (not panics) and surface as [`GpuError`]
+//! from [`GpuContext::check`] and [`GpuContext::wait`].
+
+use std::sync::{Arc, Mutex};
+
+use super::error::GpuError;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdapterPolicy {
+    /// Any Vulkan adapter, software rasterisers (lavapipe) included.
+    Any,
+    /// Only a hardware (or virtualised hardware) GPU.
+    RealGpu,
+}
+
+pub struct GpuContext {
+    pub instance: wgpu::Instance,
+    pub adapter: wgpu::Adapter,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    pub features: wgpu::Features,
+    errors: Arc<Mutex<Vec<String>>>,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+fn type_rank(t: wgpu::DeviceType) -> u32 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+fn is_real_gpu(t: wgpu::DeviceType) -> bool {
+    matches!(t, wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu)
+}
+
+/// One line per adapter: "name (type, backend)".
+fn describe(a: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", a.name, a.device_type, a.backend)
+}
+
+impl GpuContext {
+    /// Find an adapter for the policy and open a device on it. `Ok(None)`: no adapter matches
+    /// `RealGpu` (run on the CPU instead). For `Any`, a missing adapter is an error.
+    pub fn new(policy: AdapterPolicy) -> Result<Option<GpuContext>, GpuError> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = wgpu::Backends::VULKAN;
+        let instance = wgpu::Instance::new(desc);
+        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+        let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+        let wanted = std::env::var("RAYFLOW_GPU_ADAPTER").ok().filter(|s| !s.is_empty());
+        let mut candidates: Vec<wgpu::Adapter> = adapters
+            .into_iter()
+            .filter(|a| {
+                let info = a.get_info();
+                (policy == AdapterPolicy::Any || is_real_gpu(info.device_type))
+                    && wanted.as_ref().map(|w| info.name.to_lowercase().contains(&w.to_lowercase())).unwrap_or(true)
+            })
+            .collect();
+        candidates.sort_by_key(|a| type_rank(a.get_info().device_type));
+        let Some(adapter) = candidates.into_iter().next() else {
+            if policy == AdapterPolicy::RealGpu {
+                return Ok(None);
+            }
+            let filter = wanted.map(|w| format!(" whose name contains '{w}' (RAYFLOW_GPU_ADAPTER)")).unwrap_or_default();
+            return Err(GpuError::NoAdapter(format!(
+                "no Vulkan adapter{filter}; adapters seen: {}. Install a Vulkan driver (for a CPU fallback: apt-get install mesa-vulkan-drivers, which provides lavapipe)",
+                if seen.is_empty() { "none".to_string() } else { seen.join(", ") }
+            )));
+        };
+        Self::open(instance, adapter).map(Some)
+    }
+
+    /// Open a device on `adapter` with its full limits and the timestamp features it has.
+    pub fn open(instance: wgpu::Instance, adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let wanted = wgpu::Features::TIMESTAMP_QUERY
+            | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
+            | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
+        let mut features = adapter.features() & wanted;
+        if !features.contains(wgpu::Features::TIMESTAMP_QUERY) {
+            features = wgpu::Features::empty();
+        }
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("rayflow"),
+            required_features: features,
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| GpuError::Device { adapter: describe(&info), msg: e.to_string() })?;
+        let errors: Arc<Mutex<Vec<String>>> = Arc::default();
+        let lost: Arc<Mutex<Option<String>>> = Arc::default();
+        {
+            let errors = errors.clone();
+            device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                if let Ok(mut v) = errors.lock() {
+                    v.push(e.to_string());
+                }
+            }));
+            let lost = lost.clone();
+            device.set_device_lost_callback(move |reason, msg| {
+                if let Ok(mut l) = lost.lock() {
+                    *l = Some(format!("{reason:?}: {msg}"));
+                }
+            });
+        }
+        let features = device.features();
+        let limits = device.limits();
+        Ok(GpuContext { instance, adapter, device, queue, info, limits, features, errors, lost })
+    }
+
+    /// "name (type, backend)".
+    pub fn describe(&self) -> String {
+        describe(&self.info)
+    }
+
+    pub fn is_software(&self) -> bool {
+        !is_real_gpu(self.info.device_type)
+    }
+
+    /// Timestamp queries at pass boundaries are available.
+    pub fn has_timestamps(&self) -> bool {
+        self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Errors captured since the last check, or device loss.
+    pub fn check(&self) -> Result<(), GpuError> {
+        if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(GpuError::DeviceLost(l));
+        }
+        let errs: Vec<String> = self.errors.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default();
+        if !errs.is_empty() {
+            return Err(GpuError::Wgpu(errs.join("; ")));
+        }
+        Ok(())
+    }
+
+    /// Block until the queue is idle, then [`check`](Self::check).
+    pub fn wait(&self) -> Result<(), GpuError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::DeviceLost(format!("while waiting for the GPU: {e}")))?;
+        self.check()
+    }
+
+    /// A storage buffer of `size` bytes fits the adapter's limits (binding and buffer size).
+    pub fn check_storage_size(&self, name: &str, size: u64) -> Result<(), GpuError> {
+        let binding = self.limits.max_storage_buffer_binding_size;
+        if size > binding {
+            return Err(GpuError::TooLarge {
+                name: name.to_string(),
+                size,
+                limit: "max_storage_buffer_binding_size",
+                max: binding,
+            });
+        }
+        self.check_buffer_size(name, size)
+    }
+
+    pub fn check_buffer_size(&self, name: &str, size: u64) -> Result<(), GpuError> {
+        if size > self.limits.max_buffer_size {
+            return Err(GpuError::TooLarge { name: name.to_string(), size, limit: "max_buffer_size", max: self.limits.max_buffer_size });
+        }
+        Ok(())
+    }
+
+    pub fn check_uniform_size(&self, name: &str, size: u64) -> Result<(), GpuError> {
+        let max = self.limits.max_uniform_buffer_binding_size;
+        if size > max {
+            return Err(GpuError::TooLarge { name: name.to_string(), size, limit: "max_uniform_buffer_binding_size", max });
+        }
+        Ok(())
+    }
+
+    /// A buffer for `contents` (padded to 4 bytes and at least 16), after the size checks.
+    pub fn buffer_init(&self, name: &str, contents: &[u8], usage: wgpu::BufferUsages) -> Result<wgpu::Buffer, GpuError> {
+        let size = (contents.len().max(16) as u64).next_multiple_of(16);
+        if usage.contains(wgpu::BufferUsages::STORAGE) {
+            self.check_storage_size(name, size)?;
+        } else if usage.contains(wgpu::BufferUsages::UNIFORM) {
+            self.check_uniform_size(name, size)?;
+        }
+        self.check_buffer_size(name, size)?;
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(name), size, usage: usage | wgpu::BufferUsages::COPY_DST, mapped_at_creation: true });
+        {
+            let mut view = buf.get_mapped_range_mut(..).map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
+            let mut bytes = vec![0u8; size as usize];
+            bytes[..contents.len()].copy_from_slice(contents);
+            view.copy_from_slice(&bytes);
+        }
+        buf.unmap();
+        Ok(buf)
+    }
+
+    /// A zeroed buffer of `size` bytes, after the size checks.
+    pub fn buffer(&self, name: &str, size: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer, GpuError> {
+        let size = size.max(16).next_multiple_of(16);
+        if usage.contains(wgpu::BufferUsages::STORAGE) {
+            self.check_storage_size(name, size)?;
+        } else if usage.contains(wgpu::BufferUsages::UNIFORM) {
+            self.check_uniform_size(name, size)?;
+        }
+        self.check_buffer_size(name, size)?;
+        Ok(self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(name), size, usage, mapped_at_creation: false }))
+    }
+
+    /// Read `len` bytes of `buffer` from `offset` (the buffer needs COPY_SRC); waits.
+    pub fn read_buffer(&self, buffer: &wgpu::Buffer, offset: u64, len: u64) -> Result<Vec<u8>, GpuError> {
+        let len4 = len.next_multiple_of(4).max(4);
+        let staging = self.buffer("readback", len4, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        enc.copy_buffer_to_buffer(buffer, offset, &staging, 0, len4);
+        self.queue.submit([enc.finish()]);
+        let mut out = map_read(self, &staging, len4)?;
+        out.truncate(len as usize);
+        Ok(out)
+    }
+}
+
+/// Map a MAP_READ buffer's first `len` bytes and copy them out (waits for the GPU).
+pub fn map_read(ctx: &GpuContext, staging: &wgpu::Buffer, len: u64) -> Result<Vec<u8>, GpuError> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    staging.map_async(wgpu::MapMode::Read, 0..len, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.wait()?;
+    match rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(GpuError::Wgpu(format!("mapping a readback buffer: {e}"))),
+        Err(_) => return Err(GpuError::Wgpu("mapping a readback buffer: the callback never ran".into())),
+    }
+    let out = {
+        let view = staging.get_mapped_range(0..len).map_err(|e| GpuError::Wgpu(format!("reading a mapped buffer: {e}")))?;
+        view.to_vec()
+    };
+    staging.unmap();
+    Ok(out)
+}

@@ -1,0 +1,594 @@
+//! The GPU executor: compiles each stage of a validated graph once, allocates the slot
+//! arenas from the slot declarations, and runs batches wavefront style like the CPU
+//! executor, with the bounce loop on the GPU: stages dispatch indirectly over their queue,
+//! the writing stage appends with an atomic counter, a one-thread flip kernel turns the
+//! count into the next dispatch's arguments. The CPU reads the counters back only every
+//! `bounces_per_sync` bounces (empty dispatches in between cost next to nothing).
+//!
+//! Generic over the resources type like the CPU executor: the caller supplies a
+//! [`GpuResourceSet`] (bind group 1 and the WGSL that declares it) and knows what it holds.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::cpu::StageTimings;
+use crate::graph::StageGraph;
+use crate::slot::{Elem, Sizes, QUEUE_ITEMS};
+
+use super::arena::{entry_wgsl, ArenaKind, ArenaLayout};
+use super::compose::{validate_wgsl, ShaderLibrary};
+use super::context::{map_read, GpuContext};
+use super::error::GpuError;
+use super::timestamps::Timestamps;
+
+/// Longest the bounce loop may run before the executor calls it a runaway (as on the CPU).
+const MAX_LOOP_ITERATIONS: u64 = 1 << 16;
+
+#[derive(Clone, Debug)]
+pub struct GpuOptions {
+    /// Bounces dispatched between two reads of the loop queue's length.
+    pub bounces_per_sync: u32,
+    /// Create shader modules without runtime bounds checks (`ShaderRuntimeChecks::unchecked`).
+    pub trusted_shaders: bool,
+    /// Per-stage timestamp queries, where the adapter has them.
+    pub timestamps: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions { bounces_per_sync: 4, trusted_shaders: false, timestamps: true }
+    }
+}
+
+/// What the kernels read besides slots, on the GPU: bind group 1 and its WGSL.
+pub struct GpuResourceSet {
+    /// Every WGSL module a stage may import.
+    pub library: ShaderLibrary,
+    /// Module of `library` imported by every stage first: the group(1) declarations.
+    pub prelude: String,
+    pub layout: wgpu::BindGroupLayout,
+    pub bind_group: wgpu::BindGroup,
+    /// Storage buffers in group 1 (for the per-stage limit).
+    pub storage_buffers: u32,
+    /// Bytes of the buffers in group 1.
+    pub bytes: u64,
+}
+
+struct StagePipeline {
+    name: &'static str,
+    pipeline: wgpu::ComputePipeline,
+    /// Index of its indirect arguments in the indirect buffer.
+    dispatch_slot: u32,
+    /// Queues (indices into layout.queues) flipped after the stage.
+    flips: Vec<usize>,
+}
+
+pub struct GpuExecutor<R> {
+    pub graph: StageGraph<R>,
+    pub layout: ArenaLayout,
+    pub ctx: Arc<GpuContext>,
+    pub timings: StageTimings,
+    pub opts: GpuOptions,
+    arenas: Vec<wgpu::Buffer>,
+    counters: wgpu::Buffer,
+    counters_readback: wgpu::Buffer,
+    indirect: wgpu::Buffer,
+    batch: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    flip_bind_group: wgpu::BindGroup,
+    res: GpuResourceSet,
+    stages: Vec<StagePipeline>,
+    flips: Vec<Option<wgpu::ComputePipeline>>,
+    /// Indirect slots: (queue index, workgroup size, max workgroups).
+    dispatch: Vec<(usize, u32, u32)>,
+    timestamps: Option<Timestamps>,
+    stats: Vec<u64>,
+    queue_lens: Vec<u32>,
+    /// Bounce-loop iterations run, summed over batches.
+    pub loop_iterations: u64,
+    /// Submissions that waited for a counter readback.
+    pub syncs: u64,
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+/// Bind group layout entries for storage buffers and uniforms, in binding order.
+pub fn layout_entries(kinds: &[BindKind]) -> Vec<wgpu::BindGroupLayoutEntry> {
+    kinds
+        .iter()
+        .enumerate()
+        .map(|(i, k)| match k {
+            BindKind::StorageRead => storage_entry(i as u32, true),
+            BindKind::StorageReadWrite => storage_entry(i as u32, false),
+            BindKind::Uniform => uniform_entry(i as u32),
+        })
+        .collect()
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BindKind {
+    StorageRead,
+    StorageReadWrite,
+    Uniform,
+}
+
+/// Create a shader module and compute pipeline, catching wgpu's validation errors.
+pub fn create_pipeline(
+    ctx: &GpuContext,
+    label: &str,
+    source: &str,
+    entry: &str,
+    layout: &wgpu::PipelineLayout,
+    trusted: bool,
+) -> Result<wgpu::ComputePipeline, GpuError> {
+    let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let desc = wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) };
+    let module = if trusted {
+        // SAFETY: the WGSL was validated by naga above; the kernels index only within the
+        // ranges the executor allocates (switch: GpuOptions::trusted_shaders).
+        unsafe { ctx.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
+    } else {
+        ctx.device.create_shader_module(desc)
+    };
+    let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: wgpu::PipelineCompilationOptions::default(),
+        cache: None,
+    });
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(GpuError::Shader { stage: label.to_string(), msg: e.to_string() });
+    }
+    ctx.check()?;
+    Ok(pipeline)
+}
+
+
+/// The complete WGSL of one stage: its constants, the generated slot accessors, the
+/// resource prelude, its module (with imports and flags) and the generated entry point.
+#[allow(clippy::too_many_arguments)]
+pub fn compose_stage(
+    layout: &ArenaLayout,
+    k: &crate::stage::GpuKernel,
+    name: &str,
+    describe: &str,
+    reads: &[crate::slot::SlotUse],
+    writes: &[crate::slot::SlotUse],
+    wg: u32,
+    library: &ShaderLibrary,
+    prelude: &str,
+) -> Result<super::compose::Composed, GpuError> {
+    let mut src = format!("// stage '{name}' ({describe})\n");
+    for (c, v) in &k.consts {
+        src.push_str(&format!("const {c} = {v};\n"));
+    }
+    src.push_str(&layout.stage_wgsl(reads, writes)?);
+    src.push_str(&format!("// #import {prelude}\n// #import {}\n", k.module));
+    let all: Vec<_> = reads.iter().chain(writes.iter()).copied().collect();
+    src.push_str(&entry_wgsl(k.entry, k.domain, wg, &layout.queues_used(&all)));
+    library.compose_source(&format!("<generated for {name}>"), &src, &k.flags).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })
+}
+
+/// Compose and validate (naga) the WGSL of every stage of `graph`, without a device:
+/// (stage name, composed source) in execution order.
+pub fn compose_graph<R>(
+    graph: &StageGraph<R>,
+    sizes: &Sizes,
+    stats: &[&'static str],
+    library: &ShaderLibrary,
+    prelude: &str,
+) -> Result<Vec<(&'static str, super::compose::Composed)>, GpuError> {
+    let layout = ArenaLayout::new(&graph.slots, sizes, stats, u32::MAX as u64)?;
+    let mut out = Vec::new();
+    for i in 0..graph.order.len() {
+        let stage = graph.stage(i);
+        let name = stage.name();
+        let k = stage.gpu_kernel().ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
+        let c = compose_stage(&layout, &k, name, &stage.describe(), &stage.reads(), &stage.writes(), k.workgroup_size, library, prelude)?;
+        validate_wgsl(&c).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
+        out.push((name, c));
+    }
+    Ok(out)
+}
+
+impl<R> GpuExecutor<R> {
+    /// Compile every stage of `graph` and allocate its slots for `sizes`. `stats` are the
+    /// statistics the kernels may `count_add` to.
+    pub fn new(
+        ctx: Arc<GpuContext>,
+        graph: StageGraph<R>,
+        sizes: &Sizes,
+        stats: &[&'static str],
+        res: GpuResourceSet,
+        opts: GpuOptions,
+    ) -> Result<GpuExecutor<R>, GpuError> {
+        let limits = &ctx.limits;
+        let layout = ArenaLayout::new(&graph.slots, sizes, stats, limits.max_storage_buffer_binding_size)?;
+        let storage_needed = layout.arenas.len() as u32 + 1 + res.storage_buffers;
+        if storage_needed > limits.max_storage_buffers_per_shader_stage {
+            return Err(GpuError::TooManyBindings {
+                stage: "every stage".into(),
+                needed: storage_needed,
+                max: limits.max_storage_buffers_per_shader_stage,
+            });
+        }
+        let rw = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
+        let mut arenas = Vec::new();
+        for a in &layout.arenas {
+            arenas.push(ctx.buffer(&a.name, a.bytes, rw)?);
+        }
+        let counter_bytes = layout.counter_words() as u64 * 4;
+        let counters = ctx.buffer("counters", counter_bytes, rw)?;
+        let counters_readback = ctx.buffer("counters readback", counter_bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
+        let batch = ctx.buffer("batch params", 64, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)?;
+
+        // Group 0: arenas, counters, batch params.
+        let mut kinds = vec![BindKind::StorageReadWrite; layout.arenas.len() + 1];
+        kinds.push(BindKind::Uniform);
+        let bgl0 = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("slots"), entries: &layout_entries(&kinds) });
+        let mut entries: Vec<wgpu::BindGroupEntry> =
+            arenas.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+        entries.push(wgpu::BindGroupEntry { binding: layout.counters_binding(), resource: counters.as_entire_binding() });
+        entries.push(wgpu::BindGroupEntry { binding: layout.batch_binding(), resource: batch.as_entire_binding() });
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slots"), layout: &bgl0, entries: &entries });
+        let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("stages"),
+            bind_group_layouts: &[Some(&bgl0), Some(&res.layout)],
+            immediate_size: 0,
+        });
+
+        // Stages.
+        let max_groups = limits.max_compute_workgroups_per_dimension.max(1);
+        let mut dispatch: Vec<(usize, u32, u32)> = Vec::new();
+        let mut stages = Vec::new();
+        let mut flipped: Vec<usize> = Vec::new();
+        for i in 0..graph.order.len() {
+            let stage = graph.stage(i).clone();
+            let name = stage.name();
+            let k = stage.gpu_kernel().ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
+            let reads = stage.reads();
+            let writes = stage.writes();
+            let q = layout
+                .queues
+                .iter()
+                .position(|q| q.name == k.domain)
+                .ok_or_else(|| GpuError::Slot(format!("stage '{name}': domain '{}' is not a queue", k.domain)))?;
+            if !reads.iter().chain(writes.iter()).any(|u| u.slot == k.domain && u.column == QUEUE_ITEMS) {
+                return Err(GpuError::Slot(format!("stage '{name}' runs over queue '{}' but does not declare it", k.domain)));
+            }
+            let wg = k.workgroup_size.clamp(1, limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x));
+            let maxg = (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
+            let dispatch_slot = match dispatch.iter().position(|&(dq, dw, _)| dq == q && dw == wg) {
+                Some(s) => s as u32,
+                None => {
+                    dispatch.push((q, wg, maxg));
+                    dispatch.len() as u32 - 1
+                }
+            };
+            let mut flips = Vec::new();
+            for w in &writes {
+                if w.column == QUEUE_ITEMS {
+                    if let Some(qi) = layout.queues.iter().position(|q| q.name == w.slot) {
+                        if !flips.contains(&qi) {
+                            flips.push(qi);
+                        }
+                    }
+                }
+            }
+            flipped.extend(flips.iter().copied());
+            let composed = compose_stage(&layout, &k, name, &stage.describe(), &reads, &writes, wg, &res.library, &res.prelude)?;
+            validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
+            let pipeline = create_pipeline(&ctx, name, &composed.source, "rayflow_main", &pipeline_layout, opts.trusted_shaders)?;
+            stages.push(StagePipeline { name, pipeline, dispatch_slot, flips });
+        }
+
+        // Flip kernels, one per queue some stage writes.
+        let indirect = ctx.buffer(
+            "indirect args",
+            (dispatch.len().max(1) * 12) as u64,
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::COPY_DST,
+        )?;
+        let flip_bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("flip"),
+            entries: &layout_entries(&[BindKind::StorageReadWrite, BindKind::StorageReadWrite]),
+        });
+        let flip_bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("flip"),
+            layout: &flip_bgl,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: counters.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: indirect.as_entire_binding() },
+            ],
+        });
+        let flip_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("flip"),
+            bind_group_layouts: &[Some(&flip_bgl)],
+            immediate_size: 0,
+        });
+        let mut flips = Vec::new();
+        for (qi, q) in layout.queues.iter().enumerate() {
+            if !flipped.contains(&qi) {
+                flips.push(None);
+                continue;
+            }
+            let slots: Vec<(u32, u32, u32)> =
+                dispatch.iter().enumerate().filter(|(_, d)| d.0 == qi).map(|(s, d)| (s as u32, d.1, d.2)).collect();
+            let src = layout.flip_wgsl(q, &slots);
+            let label = format!("flip {}", q.name);
+            let composed = ShaderLibrary::new().compose_source(&label, &src, &[]).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
+            validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
+            flips.push(Some(create_pipeline(&ctx, &label, &src, "flip", &flip_layout, false)?));
+        }
+
+        let passes_per_chunk = (graph.order.len() as u32) * (opts.bounces_per_sync.max(1) + 1) + 4;
+        let timestamps = if opts.timestamps { Timestamps::new(&ctx, passes_per_chunk)? } else { None };
+        let nstats = layout.stats.len();
+        let nq = layout.queues.len();
+        ctx.check()?;
+        Ok(GpuExecutor {
+            graph,
+            layout,
+            ctx,
+            timings: StageTimings::default(),
+            opts,
+            arenas,
+            counters,
+            counters_readback,
+            indirect,
+            batch,
+            bind_group,
+            flip_bind_group,
+            res,
+            stages,
+            flips,
+            dispatch,
+            timestamps,
+            stats: vec![0; nstats],
+            queue_lens: vec![0; nq],
+            loop_iterations: 0,
+            syncs: 0,
+        })
+    }
+
+    /// Bytes of every buffer the executor holds on the GPU (slots, counters, resources).
+    pub fn gpu_bytes(&self) -> u64 {
+        let own: u64 = self.arenas.iter().map(|b| b.size()).sum::<u64>()
+            + self.counters.size()
+            + self.counters_readback.size()
+            + self.indirect.size()
+            + self.batch.size();
+        own + self.res.bytes
+    }
+
+    /// Bytes of the slot arenas alone.
+    pub fn slot_bytes(&self) -> u64 {
+        self.layout.bytes()
+    }
+
+    pub fn has_timestamps(&self) -> bool {
+        self.timestamps.is_some()
+    }
+
+    /// Write `data` into column `slot.column` from element 0 (queue items: the in side).
+    pub fn write_column<T: Elem>(&self, slot: &str, column: &str, data: &[T]) -> Result<(), GpuError> {
+        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+        if c.ty != T::TYPE {
+            return Err(GpuError::Slot(format!("column {slot}.{column} is {:?}, written as {:?}", c.ty, T::TYPE)));
+        }
+        if data.len() as u64 > c.len {
+            return Err(GpuError::Slot(format!("column {slot}.{column}: {} elements > capacity {}", data.len(), c.len)));
+        }
+        if data.is_empty() {
+            return Ok(());
+        }
+        let side = match self.layout.queue(slot) {
+            Some(q) if column == QUEUE_ITEMS => self.queue_parity(q.counter)?,
+            _ => 0,
+        };
+        self.ctx.queue.write_buffer(&self.arenas[c.arena], c.byte_offset(side, 0), bytemuck::cast_slice(data));
+        Ok(())
+    }
+
+    fn queue_parity(&self, _counter: u32) -> Result<u64, GpuError> {
+        // Queues the driver fills are never flipped by a stage, so their parity is 0.
+        Ok(0)
+    }
+
+    /// Read a whole column (queue items: side 0) back to the CPU. Waits for the GPU.
+    pub fn read_column<T: Elem>(&self, slot: &str, column: &str) -> Result<Vec<T>, GpuError> {
+        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+        if c.ty != T::TYPE {
+            return Err(GpuError::Slot(format!("column {slot}.{column} is {:?}, read as {:?}", c.ty, T::TYPE)));
+        }
+        let bytes = self.ctx.read_buffer(&self.arenas[c.arena], c.byte_offset(0, 0), c.len * c.ty.size() as u64)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// Zero a column (e.g. the film before a render).
+    pub fn clear_column(&self, slot: &str, column: &str) -> Result<(), GpuError> {
+        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
+        let bytes = (c.len * c.sides * c.ty.size() as u64).next_multiple_of(4);
+        enc.clear_buffer(&self.arenas[c.arena], c.byte_offset(0, 0), Some(bytes));
+        self.ctx.queue.submit([enc.finish()]);
+        Ok(())
+    }
+
+    /// Set a queue's length (its items written with [`write_column`](Self::write_column))
+    /// and the indirect arguments of the stages that run over it.
+    pub fn set_queue_len(&mut self, queue: &str, n: usize) -> Result<(), GpuError> {
+        let qi = self.layout.queues.iter().position(|q| q.name == queue).ok_or_else(|| GpuError::Slot(format!("{queue} is not a queue")))?;
+        let q = &self.layout.queues[qi];
+        if n as u64 > q.capacity {
+            return Err(GpuError::Slot(format!("queue {queue} overflow: {n} > capacity {}", q.capacity)));
+        }
+        let n = n as u32;
+        self.ctx.queue.write_buffer(&self.counters, q.counter as u64 * 4, bytemuck::cast_slice(&[n, 0u32]));
+        for (s, &(dq, wg, maxg)) in self.dispatch.iter().enumerate() {
+            if dq == qi {
+                let args = [n.div_ceil(wg).min(maxg), 1, 1];
+                self.ctx.queue.write_buffer(&self.indirect, s as u64 * 12, bytemuck::cast_slice(&args));
+            }
+        }
+        self.queue_lens[qi] = n;
+        Ok(())
+    }
+
+    /// The length of a queue as of the last counter readback.
+    pub fn queue_len(&self, queue: &str) -> usize {
+        self.layout.queues.iter().position(|q| q.name == queue).map(|i| self.queue_lens[i] as usize).unwrap_or(0)
+    }
+
+    /// The 16 user words of the per-batch uniform (`batch_word(k)` in WGSL).
+    pub fn set_batch_words(&self, words: &[u32]) -> Result<(), GpuError> {
+        if words.len() > 16 {
+            return Err(GpuError::Slot(format!("{} batch words, at most 16", words.len())));
+        }
+        let mut w = [0u32; 16];
+        w[..words.len()].copy_from_slice(words);
+        self.ctx.queue.write_buffer(&self.batch, 0, bytemuck::cast_slice(&w));
+        Ok(())
+    }
+
+    /// A statistic summed over everything run so far.
+    pub fn counter(&self, name: &str) -> u64 {
+        self.layout.stats.iter().position(|s| *s == name).map(|i| self.stats[i]).unwrap_or(0)
+    }
+
+    pub fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.layout.stats.iter().copied().zip(self.stats.iter().copied()).collect()
+    }
+
+    fn encode_stage(&mut self, enc: &mut wgpu::CommandEncoder, i: usize) {
+        let st = &self.stages[i];
+        let tw = match self.timestamps.as_mut() {
+            Some(t) => t.pass_writes(st.name),
+            None => None,
+        };
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(st.name), timestamp_writes: tw });
+        pass.set_pipeline(&st.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.res.bind_group, &[]);
+        pass.dispatch_workgroups_indirect(&self.indirect, st.dispatch_slot as u64 * 12);
+        for &q in &st.flips {
+            if let Some(f) = &self.flips[q] {
+                pass.set_pipeline(f);
+                pass.set_bind_group(0, &self.flip_bind_group, &[]);
+                pass.dispatch_workgroups(1, 1, 1);
+            }
+        }
+    }
+
+    /// Submit `enc` with a counters readback, wait, and fold the counters and timestamps in.
+    fn sync(&mut self, mut enc: wgpu::CommandEncoder) -> Result<(), GpuError> {
+        let words = self.layout.counter_words() as u64;
+        enc.copy_buffer_to_buffer(&self.counters, 0, &self.counters_readback, 0, words * 4);
+        let nstats = self.layout.stats.len() as u64;
+        if nstats > 0 {
+            enc.clear_buffer(&self.counters, self.layout.stats_base() as u64 * 4, Some(nstats * 4));
+        }
+        if let Some(t) = &self.timestamps {
+            t.resolve(&mut enc);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+        self.syncs += 1;
+        let bytes = map_read(&self.ctx, &self.counters_readback, words * 4)?;
+        let c: Vec<u32> = bytemuck::pod_collect_to_vec(&bytes);
+        for (qi, q) in self.layout.queues.iter().enumerate() {
+            let base = q.counter as usize;
+            self.queue_lens[qi] = c[base];
+            if c[base + 3] != 0 {
+                return Err(GpuError::Slot(format!("queue {} overflow: {} items pushed > capacity {}", q.name, c[base + 3], q.capacity)));
+            }
+        }
+        let sb = self.layout.stats_base() as usize;
+        for (i, s) in self.stats.iter_mut().enumerate() {
+            *s += c[sb + i] as u64;
+        }
+        if let Some(t) = self.timestamps.as_mut() {
+            let times = t.collect(&self.ctx)?;
+            for (name, secs) in times {
+                let d = Duration::from_secs_f64(secs);
+                match self.timings.stages.iter_mut().find(|(n, _, _)| *n == name) {
+                    Some(e) => {
+                        e.1 += d;
+                        e.2 += 1;
+                    }
+                    None => self.timings.stages.push((name, d, 1)),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn encoder(&self) -> wgpu::CommandEncoder {
+        self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") })
+    }
+
+    /// One batch: the stages before the loop, the loop until its queue empties (checked
+    /// every `bounces_per_sync` bounces), the rest. Call after filling the input queues.
+    pub fn run_batch(&mut self) -> Result<(), GpuError> {
+        let n = self.stages.len();
+        let Some((first, last, queue)) = self.graph.bounce else {
+            let mut enc = self.encoder();
+            for i in 0..n {
+                self.encode_stage(&mut enc, i);
+            }
+            return self.sync(enc);
+        };
+        let qi = self.layout.queues.iter().position(|q| q.name == queue).ok_or_else(|| GpuError::Slot(format!("bounce queue '{queue}' is not a queue")))?;
+        let k = self.opts.bounces_per_sync.max(1);
+        let mut enc = self.encoder();
+        for i in 0..first {
+            self.encode_stage(&mut enc, i);
+        }
+        let mut iterations = 0u64;
+        loop {
+            for _ in 0..k {
+                for i in first..=last {
+                    self.encode_stage(&mut enc, i);
+                }
+                iterations += 1;
+            }
+            self.sync(enc)?;
+            enc = self.encoder();
+            if self.queue_lens[qi] == 0 {
+                break;
+            }
+            if iterations > MAX_LOOP_ITERATIONS {
+                return Err(GpuError::Other(format!("bounce loop ran {MAX_LOOP_ITERATIONS} times: queue '{queue}' never empties")));
+            }
+        }
+        self.loop_iterations += iterations;
+        if last + 1 < n {
+            for i in last + 1..n {
+                self.encode_stage(&mut enc, i);
+            }
+            self.sync(enc)?;
+        }
+        Ok(())
+    }
+
+    /// Arena kind of a column (for tests and reports).
+    pub fn column_kind(&self, slot: &str, column: &str) -> Option<ArenaKind> {
+        self.layout.column(slot, column).map(|c| self.layout.arenas[c.arena].kind)
+    }
+}

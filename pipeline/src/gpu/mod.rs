@@ -1,0 +1,21 @@
+//! The GPU executor (wgpu): context and adapter selection, slot arenas generated from the
+//! slot declarations, a small WGSL composer, timestamp queries, and the executor that runs
+//! a stage graph with the bounce loop on the GPU. Generic over the resources type: the
+//! caller provides bind group 1 ([`GpuResourceSet`]).
+
+pub mod arena;
+pub mod compose;
+pub mod context;
+pub mod error;
+pub mod executor;
+pub mod probe;
+pub mod timestamps;
+
+pub use arena::{ArenaKind, ArenaLayout};
+pub use compose::{validate_wgsl, Composed, ShaderLibrary};
+pub use context::{AdapterPolicy, GpuContext};
+pub use error::GpuError;
+pub use executor::{compose_graph, compose_stage, layout_entries, BindKind, GpuExecutor, GpuOptions, GpuResourceSet};
+pub use probe::{run_probe, Probe};
+pub use bytemuck;
+pub use wgpu;

@@ -1,0 +1,238 @@
+//! The GPU render driver: the same work order, batches and report as `render::render`, run
+//! by the GPU executor. The scene is uploaded once (BVH2, triangles, materials, lights,
+//! camera, Sobol table), every stage compiled once; per batch the driver writes the work
+//! items (pixel, sample) and the store period, and the bounce loop runs on the GPU.
+//!
+//! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
+//! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
+//! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use glam::Vec4;
+use rayflow_accel::{build_accel, AccelKind};
+use rayflow_kernels::{gpu as kgpu, slots, KernelSettings, SceneResources};
+use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuExecutor, GpuOptions};
+use rayflow_pipeline::{Sizes, Variant};
+use rayflow_scenes::Scene;
+
+use crate::render::{Budget, Film, RenderOptions, RenderReport};
+
+/// Statistics the GPU kernels count.
+pub const STATS: &[&str] = &[slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS];
+
+/// What a GPU render reports beyond [`RenderReport`].
+#[derive(Clone, Debug)]
+pub struct GpuInfo {
+    pub adapter: String,
+    /// Sum of the sizes of every buffer the render allocated on the GPU (its peak: all are
+    /// allocated up front and live until the end).
+    pub gpu_bytes: u64,
+    pub slot_bytes: u64,
+    pub timestamps: bool,
+    pub loop_iterations: u64,
+    pub syncs: u64,
+}
+
+/// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.
+pub fn gpu_context() -> Result<Arc<GpuContext>> {
+    match GpuContext::new(AdapterPolicy::Any)? {
+        Some(c) => Ok(Arc::new(c)),
+        None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
+    }
+}
+
+/// A context for `backend = "auto"`: a real GPU only; None (use the CPU) when there is none
+/// or it cannot be opened (the reason goes to stderr).
+pub fn auto_context() -> Option<Arc<GpuContext>> {
+    match GpuContext::new(AdapterPolicy::RealGpu) {
+        Ok(Some(c)) => Some(Arc::new(c)),
+        Ok(None) => None,
+        Err(e) => {
+            eprintln!("backend auto: the GPU could not be opened ({e})");
+            None
+        }
+    }
+}
+
+fn env_flag(name: &str) -> bool {
+    std::env::var(name).map(|v| v == "1" || v.eq_ignore_ascii_case("true")).unwrap_or(false)
+}
+
+pub fn options_from_env() -> GpuOptions {
+    let mut o = GpuOptions { trusted_shaders: env_flag("RAYFLOW_GPU_TRUSTED"), ..GpuOptions::default() };
+    if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC").ok().and_then(|v| v.parse::<u32>().ok()) {
+        o.bounces_per_sync = k.clamp(1, 1024);
+    }
+    o
+}
+
+/// Render on any Vulkan adapter (`backend = "gpu"`).
+pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    render_with(gpu_context()?, scene, variant, opts)
+}
+
+/// Render on `ctx` with the environment's options; the GPU summary goes to stderr.
+pub fn render_with(ctx: Arc<GpuContext>, scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    let (report, info) = render_on(ctx, scene, variant, opts, &options_from_env())?;
+    eprintln!("{}", describe(&info, &report));
+    Ok(report)
+}
+
+/// Render with the executor on `ctx`.
+pub fn render_on(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<(RenderReport, GpuInfo)> {
+    scene.validate().with_context(|| format!("scene '{}'", scene.name))?;
+    let features = scene.features();
+    let graph = crate::integrators::build_graph(&features, variant)?;
+    let graph_text = graph.to_text();
+    let kind = AccelKind::parse(&variant.accel).with_context(|| {
+        format!(
+            "{}: key 'accel': unknown accel '{}' (known: {})",
+            variant.source,
+            variant.accel,
+            AccelKind::all().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+        )
+    })?;
+    let t_build = Instant::now();
+    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
+        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
+    let build_time = t_build.elapsed();
+    let accel_stats = accel.stats().clone();
+    let (w, h) = (opts.width, opts.height);
+    let res = SceneResources::new(scene.clone(), accel, w, h, KernelSettings::from_variant(variant));
+    let set = kgpu::upload(&ctx, &res).context("uploading the scene to the GPU")?;
+
+    let pixels = (w * h) as usize;
+    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
+    let sizes = Sizes { path_pool: pool, pixels, per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)] };
+    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts.clone()).context("building the GPU pipeline")?;
+    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+
+    let total_items: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+        Budget::Seconds(_) => None,
+    };
+    let bar = progress_bar(opts, total_items);
+    let t0 = Instant::now();
+    let mut next: u64 = 0;
+    let mut items = vec![0u32; pool];
+    let mut samples = vec![0u32; pool];
+    loop {
+        let remaining = match (opts.budget, total_items) {
+            (Budget::Spp(_), Some(t)) => t - next,
+            _ => u64::MAX,
+        };
+        if remaining == 0 {
+            break;
+        }
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s {
+                break;
+            }
+        }
+        let n = (pool as u64).min(remaining) as usize;
+        for k in 0..n {
+            let g = next + k as u64;
+            items[k] = order[(g % pixels as u64) as usize];
+            samples[k] = (g / pixels as u64) as u32;
+        }
+        exec.write_column(slots::WORK, "items", &items[..n])?;
+        exec.write_column(slots::WORK, "sample", &samples[..n])?;
+        exec.set_queue_len(slots::WORK, n)?;
+        // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
+        // of consecutive global work indices), and the first min(n, pixels) are distinct.
+        exec.set_batch_words(&[n.min(pixels) as u32])?;
+        exec.run_batch()?;
+        next += n as u64;
+        if let Some(b) = &bar {
+            match opts.budget {
+                Budget::Spp(_) => b.set_position(next),
+                Budget::Seconds(s) => b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64),
+            }
+        }
+    }
+    ctx.wait()?;
+    let elapsed = t0.elapsed();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let film = Film {
+        width: w,
+        height: h,
+        sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
+        sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
+        sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
+        count: exec.read_column::<u32>(slots::FILM, "count")?,
+    };
+    let film_bytes = (pixels * (3 * 16 + 4)) as u64;
+    let info = GpuInfo {
+        adapter: ctx.describe(),
+        gpu_bytes: exec.gpu_bytes(),
+        slot_bytes: exec.slot_bytes(),
+        timestamps: exec.has_timestamps(),
+        loop_iterations: exec.loop_iterations,
+        syncs: exec.syncs,
+    };
+    let timings = exec.timings.clone();
+    let report = RenderReport {
+        spp: next as f64 / pixels as f64,
+        film,
+        elapsed,
+        build_time,
+        rays_traced: exec.counter(slots::COUNT_RAYS),
+        shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
+        paths: exec.counter(slots::COUNT_PATHS),
+        bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
+        timings,
+        accel: accel_stats,
+        backend: "gpu",
+        pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
+        graph_text,
+    };
+    Ok((report, info))
+}
+
+/// One line for stderr: adapter, GPU memory, per-stage GPU time.
+pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let mut s = format!(
+        "gpu: {}; {:.1} MiB on the GPU ({:.1} MiB slots); {} bounce iterations, {} syncs",
+        info.adapter,
+        mib(info.gpu_bytes),
+        mib(info.slot_bytes),
+        info.loop_iterations,
+        info.syncs
+    );
+    if info.timestamps {
+        let total: Duration = report.timings.total();
+        s.push_str(&format!("; GPU time {:.1} ms:", total.as_secs_f64() * 1e3));
+        for (n, d, _) in &report.timings.stages {
+            s.push_str(&format!(" {n} {:.1}", d.as_secs_f64() * 1e3));
+        }
+    } else {
+        s.push_str("; no timestamp queries on this adapter");
+    }
+    s
+}
+
+fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::ProgressBar> {
+    if !opts.progress {
+        return None;
+    }
+    let (len, style) = match total {
+        Some(t) => (t, "{spinner} rendering on the GPU [{elapsed_precise}] {wide_bar} {percent}% (eta {eta})"),
+        None => (1000, "{spinner} rendering on the GPU [{elapsed_precise}] {wide_bar} {percent}% of the time budget"),
+    };
+    let b = indicatif::ProgressBar::new(len);
+    b.set_style(indicatif::ProgressStyle::with_template(style).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    Some(b)
+}

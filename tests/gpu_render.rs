@@ -1,0 +1,85 @@
+//! Whole images: the GPU path tracer against the CPU one with the same seed and variant.
+//!
+//! Bound (per image): with m the per-pixel mean luminance and v = (m_odd - m_even)^2 / 4
+//! its variance estimated from the odd/even sums, the difference of the image means must lie
+//! within 4 sigma, sigma^2 = (sum over pixels of v_gpu + v_cpu) / P^2; and per pixel
+//! |m_gpu - m_cpu| <= 5 sqrt(v_gpu + v_cpu) + 1e-3 (1 + m_cpu) must hold for at least 98% of
+//! the pixels. (With the same seed both backends draw the same samples, so the images agree
+//! far more closely than this; the bound also holds for independent renders.)
+
+mod gpu_common;
+
+use std::sync::Arc;
+
+use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::render_gpu::render_on;
+use rayflow::pipeline::gpu::GpuOptions;
+use rayflow::pipeline::Variant;
+
+fn opts(size: u32, spp: u32) -> RenderOptions {
+    RenderOptions { width: size, height: size, budget: Budget::Spp(spp), progress: false, tile: 16 }
+}
+
+fn lum(v: [f32; 3]) -> f64 {
+    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
+}
+
+/// (mean, variance of the mean) per pixel from the film's odd/even sums.
+fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    img.data.iter().zip(odd.data.iter().zip(&even.data)).map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0)).collect()
+}
+
+fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
+    assert_eq!(cpu.film.count, gpu.film.count, "{what}: sample counts per pixel");
+    let (c, g) = (stats(cpu), stats(gpu));
+    let p = c.len() as f64;
+    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
+    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
+    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
+    let bad = c.iter().zip(&g).filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0)).count();
+    eprintln!(
+        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
+        mean_g - mean_c,
+        c.len(),
+        cpu.rays_traced,
+        gpu.rays_traced
+    );
+    assert!((mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6, "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}", mean_g - mean_c, 4.0 * sigma);
+    assert!((bad as f64) <= 0.02 * p, "{what}: {bad} pixels outside the per-pixel bound");
+    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+    assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
+    let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
+    assert!(rel < 0.02, "{what}: rays traced cpu {} gpu {}", cpu.rays_traced, gpu.rays_traced);
+}
+
+fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin(scene).unwrap().unwrap());
+    let cpu = render(scene.clone(), &variant, &o).unwrap();
+    let (gpu, info) = render_on(ctx, scene, &variant, &o, &GpuOptions::default()).unwrap();
+    eprintln!("{what}: {}", rayflow::render_gpu::describe(&info, &gpu));
+    assert_eq!(gpu.backend, "gpu");
+    compare(what, &cpu, &gpu);
+}
+
+#[test]
+fn cornell_path_32x32_16spp_matches_cpu() {
+    run("cornell path", "cornell", Variant { seed: 7, ..Variant::default() }, opts(32, 16));
+}
+
+#[test]
+fn small_pool_many_batches_direct_4_shadow_rays_independent_sampler() {
+    // pool 256 < 1024 pixels: four batches per pass, so the store period is the batch size.
+    let v = Variant::default()
+        .with_overrides(&["pool.paths=256".into(), "shadow.rays=4".into(), "sampler.kind=\"independent\"".into(), "integrator=\"direct\"".into(), "seed=3".into()])
+        .unwrap();
+    run("cornell direct", "cornell", v, opts(32, 4));
+}
+
+#[test]
+fn no_roulette_max_depth_3_teapot() {
+    let v = Variant::default().with_overrides(&["path.rr=false".into(), "path.max_depth=3".into(), "seed=11".into()]).unwrap();
+    run("cornell-teapot depth 3", "cornell-teapot", v, opts(24, 4));
+}

@@ -1,0 +1,128 @@
+//! The WGSL watertight triangle test and the BVH2 traversal (closest and any hit) agree with
+//! the CPU on a few thousand random rays in the Cornell box: same hit/miss and prim, t within
+//! 1e-6 relative. Rays aimed exactly at triangle edges and vertices exercise the tie rule.
+
+mod gpu_common;
+
+use rayflow::accel::{intersect_triangle, Hit, Ray, RayPrecomp};
+use rayflow::kernels::gpu::SceneTables;
+use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
+use rayflow::pipeline::Variant;
+use rayflow::scenes::Vec3;
+
+use gpu_common::Rng;
+
+const PROBE: &str = r#"
+// #import bvh2
+@group(0) @binding(0) var<storage, read> rays: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> prims: array<u32>;
+@group(0) @binding(2) var<storage, read_write> output: array<vec4<u32>>;
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&prims) { return; }
+    let o = rays[2u * i];
+    let d = rays[2u * i + 1u];
+    // One triangle test against prims[i], the closest hit, and the any-hit flag.
+    let t = triangles[prims[i]];
+    let th = intersect_triangle(ray_precomp(o.xyz, d.xyz), t.p0, t.p1, t.p2, o.w, d.w);
+    output[3u * i] = vec4<u32>(select(0u, 1u, th.hit), bitcast<u32>(th.t), bitcast<u32>(th.u), bitcast<u32>(th.v));
+    let h = bvh_closest(o.xyz, o.w, d.xyz, d.w);
+    output[3u * i + 1u] = vec4<u32>(bitcast<u32>(h.t), h.prim, bitcast<u32>(h.u), bitcast<u32>(h.v));
+    output[3u * i + 2u] = vec4<u32>(select(0u, 1u, bvh_occluded(o.xyz, o.w, d.xyz, d.w)), 0u, 0u, 0u);
+}
+"#;
+
+fn rel(a: f32, b: f32) -> f32 {
+    if a == b { 0.0 } else { (a - b).abs() / a.abs().max(b.abs()) }
+}
+
+#[test]
+fn triangle_and_bvh_match_cpu() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let res = gpu_common::resources("cornell", 16, 16, &Variant::default());
+    let tables = SceneTables::build(&res).unwrap();
+    let set = tables.upload(&ctx).unwrap();
+    let scene = res.scene.as_ref();
+    let ntri = scene.geometry.triangles.len() as u32;
+    let root = tables.nodes[0];
+    let (lo, hi) = (Vec3::from(root.min), Vec3::from(root.max));
+    let mut rng = Rng(42);
+    let mut rays: Vec<Ray> = Vec::new();
+    let mut prims: Vec<u32> = Vec::new();
+    let rand_dir = |rng: &mut Rng| loop {
+        let v = Vec3::new(rng.unit() * 2.0 - 1.0, rng.unit() * 2.0 - 1.0, rng.unit() * 2.0 - 1.0);
+        if v.length_squared() > 1e-4 && v.length_squared() <= 1.0 {
+            return v.normalize();
+        }
+    };
+    for i in 0..4000u32 {
+        let prim = rng.next_u32() % ntri;
+        let [a, b, c] = scene.triangle(prim as usize);
+        let o = match i % 3 {
+            0 => res.camera.eye,
+            _ => lo + (hi - lo) * Vec3::new(rng.unit(), rng.unit(), rng.unit()),
+        };
+        // Aim at: a random interior point, an edge midpoint or a vertex of `prim`.
+        let target = match i % 5 {
+            0 => (a + b) * 0.5,
+            1 => a,
+            2 => (b + c) * 0.5,
+            _ => {
+                let (u, v) = (rng.unit(), rng.unit());
+                let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                a * (1.0 - u - v) + b * u + c * v
+            }
+        };
+        let d = if i % 11 == 0 { rand_dir(&mut rng) } else { target - o };
+        let tmax = if i % 13 == 0 { 0.5 + rng.unit() } else { f32::INFINITY };
+        rays.push(Ray { origin: o, tmin: 0.0, dir: d, tmax });
+        prims.push(prim);
+    }
+    let ray_data: Vec<[f32; 4]> = rays.iter().flat_map(|r| [r.origin.extend(r.tmin).to_array(), r.dir.extend(r.tmax).to_array()]).collect();
+    let out = run_probe(
+        &ctx,
+        &Probe {
+            source: set.library.compose_source("probe", PROBE, &[]).unwrap().source,
+            entry: "main",
+            inputs: vec![bytemuck::cast_slice(&ray_data).to_vec(), bytemuck::cast_slice(&prims).to_vec()],
+            output_bytes: rays.len() as u64 * 48,
+            workgroups: (rays.len() as u32).div_ceil(64),
+            resources: Some((&set.layout, &set.bind_group)),
+        },
+    )
+    .unwrap();
+    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let mut bad = Vec::new();
+    let (mut tri_hits, mut bvh_hits) = (0, 0);
+    for (i, r) in rays.iter().enumerate() {
+        let [a, b, c] = scene.triangle(prims[i] as usize);
+        let cpu_t = intersect_triangle(&RayPrecomp::new(r), a, b, c, r.tmin, r.tmax);
+        let g = out[3 * i];
+        match (cpu_t, g[0] != 0) {
+            (None, false) => {}
+            (Some((t, u, v)), true) => {
+                tri_hits += 1;
+                let (gt, gu, gv) = (f32::from_bits(g[1]), f32::from_bits(g[2]), f32::from_bits(g[3]));
+                if rel(t, gt) > 1e-6 || (u - gu).abs() > 1e-5 || (v - gv).abs() > 1e-5 {
+                    bad.push(format!("ray {i} triangle {}: cpu ({t}, {u}, {v}) gpu ({gt}, {gu}, {gv})", prims[i]));
+                }
+            }
+            (c, _) => bad.push(format!("ray {i} triangle {}: cpu {c:?}, gpu hit={} o={:?} d={:?}", prims[i], g[0], r.origin.to_array(), r.dir.to_array())),
+        }
+        let h: Hit = res.accel.intersect(r);
+        let g = out[3 * i + 1];
+        let (gt, gp) = (f32::from_bits(g[0]), g[1]);
+        if h.prim != gp || (h.is_hit() && rel(h.t, gt) > 1e-6) {
+            bad.push(format!("ray {i} closest: cpu (t {}, prim {}) gpu (t {gt}, prim {gp})", h.t, h.prim));
+        }
+        bvh_hits += h.is_hit() as u32;
+        let occ = res.accel.occluded(r);
+        if occ != (out[3 * i + 2][0] != 0) {
+            bad.push(format!("ray {i} any hit: cpu {occ} gpu {}", out[3 * i + 2][0]));
+        }
+    }
+    eprintln!("{} rays: {tri_hits} single-triangle hits, {bvh_hits} closest hits, {} mismatches", rays.len(), bad.len());
+    assert!(tri_hits > 1000 && bvh_hits > 3000, "the rays must exercise hits");
+    assert!(bad.is_empty(), "{} mismatches, e.g.\n{}", bad.len(), bad[..bad.len().min(12)].join("\n"));
+}

@@ -1,0 +1,86 @@
+//! Every WGSL module parses and validates with naga, alone (shared modules) and as the
+//! composed shader of every stage (with the generated slot accessors) for each
+//! specialisation the stages have; an undeclared column access does not compile. No device.
+
+use std::sync::Arc;
+
+use rayflow::integrators::build_graph;
+use rayflow::kernels::gpu::{library, MODULES};
+use rayflow::kernels::slots;
+use rayflow::pipeline::gpu::{compose_graph, compose_stage, validate_wgsl, ArenaLayout};
+use rayflow::pipeline::{Sizes, Variant};
+use rayflow::scenes::builtin;
+
+const SHARED: &[&str] = &["scene", "frame", "sampler", "camera", "offset", "triangle", "bvh2", "lights", "bsdf"];
+const STATS: &[&str] = &[slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS];
+
+fn sizes(v: &Variant) -> Sizes {
+    Sizes { path_pool: 1024, pixels: 256, per_path: vec![(slots::SHADOW_PER_PATH, v.shadow.rays as usize)] }
+}
+
+#[test]
+fn shared_modules_validate_alone() {
+    let lib = library();
+    for name in SHARED {
+        let c = lib.compose(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        validate_wgsl(&c).unwrap_or_else(|e| panic!("module {name}: {e}"));
+    }
+    // Every file is in the library.
+    assert_eq!(MODULES.len(), lib.names().count());
+}
+
+#[test]
+fn every_stage_validates_for_each_specialisation() {
+    let lib = library();
+    let cornell = builtin("cornell").unwrap().unwrap();
+    let mut thin = cornell.clone();
+    thin.camera.aperture = 0.05;
+    let furnace = builtin("furnace").unwrap().unwrap();
+    let base = Variant::default();
+    let cases: Vec<(&str, rayflow::scenes::Scene, Variant)> = vec![
+        ("cornell path", cornell.clone(), base.clone()),
+        ("cornell direct", cornell.clone(), base.with_overrides(&["integrator=direct".into()]).unwrap()),
+        ("cornell 4 shadow rays, no rr", cornell.clone(), base.with_overrides(&["shadow.rays=4".into(), "path.rr=false".into()]).unwrap()),
+        ("thin lens", thin, base.clone()),
+        ("furnace", furnace, base.clone()),
+    ];
+    let mut shaders = 0;
+    for (what, scene, v) in cases {
+        let g = build_graph(&scene.features(), &v).unwrap();
+        let stages = compose_graph(&g, &sizes(&v), STATS, &lib, "scene").unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(stages.len(), g.order.len());
+        shaders += stages.len();
+    }
+    assert!(shaders >= 25);
+}
+
+#[test]
+fn undeclared_column_does_not_compile() {
+    let lib = library();
+    let scene = builtin("cornell").unwrap().unwrap();
+    let v = Variant::default();
+    let g = build_graph(&scene.features(), &v).unwrap();
+    let layout = ArenaLayout::new(&g.slots, &sizes(&v), STATS, u32::MAX as u64).unwrap();
+    let i = g.stage_names().iter().position(|n| *n == "traverse").unwrap();
+    let st = Arc::clone(g.stage(i));
+    let k = st.gpu_kernel().unwrap();
+    // Drop the declaration of hits.t from the writes: the kernel's set_hits_t must not resolve.
+    let writes: Vec<_> = st.writes().into_iter().filter(|u| u.column != "t").collect();
+    let c = compose_stage(&layout, &k, "traverse", "", &st.reads(), &writes, 64, &lib, "scene").unwrap();
+    let e = validate_wgsl(&c).unwrap_err();
+    assert!(e.contains("set_hits_t"), "{e}");
+    assert!(e.contains("traverse:"), "the error names the module and line: {e}");
+}
+
+#[test]
+fn a_1080p_render_fits_the_default_eight_storage_buffers() {
+    // Default limits: 8 storage buffers per stage, 128 MiB per binding.
+    let scene = builtin("cornell").unwrap().unwrap();
+    let v = Variant::default();
+    let g = build_graph(&scene.features(), &v).unwrap();
+    let sizes = Sizes { path_pool: v.pool.paths, pixels: 1920 * 1080, per_path: vec![(slots::SHADOW_PER_PATH, 1)] };
+    let layout = ArenaLayout::new(&g.slots, &sizes, STATS, 128 << 20).unwrap();
+    // arenas + counters + the scene's five storage buffers (scene.wgsl).
+    let storage = layout.arenas.len() + 1 + 5;
+    assert!(storage <= 8, "{storage} storage buffers: {:?}", layout.arenas);
+}
