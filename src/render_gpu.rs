@@ -5,7 +5,9 @@
 //!
 //! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
 //! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
-//! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4).
+//! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4),
+//! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
+//! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -15,7 +17,7 @@ use glam::Vec4;
 use rayflow_accel::{build_accel, AccelKind};
 use rayflow_kernels::{gpu as kgpu, slots, KernelSettings, SceneResources};
 use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuExecutor, GpuOptions};
-use rayflow_pipeline::{Sizes, Variant};
+use rayflow_pipeline::{Sizes, TraversalScheme, Variant};
 use rayflow_scenes::Scene;
 
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
@@ -66,6 +68,9 @@ pub fn options_from_env() -> GpuOptions {
     if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC").ok().and_then(|v| v.parse::<u32>().ok()) {
         o.bounces_per_sync = k.clamp(1, 1024);
     }
+    if let Some(g) = std::env::var("RAYFLOW_GPU_PERSISTENT_GROUPS").ok().and_then(|v| v.parse::<u32>().ok()) {
+        o.persistent_groups = g.max(1);
+    }
     o
 }
 
@@ -113,7 +118,11 @@ pub fn render_on(
     let pixels = (w * h) as usize;
     let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
     let sizes = Sizes { path_pool: pool, pixels, per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)] };
-    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts.clone()).context("building the GPU pipeline")?;
+    if variant.traversal.scheme == TraversalScheme::Split {
+        eprintln!("traversal.scheme = split: not on the GPU yet (nor on the CPU); running the fused traversal");
+    }
+    let gpu_opts = GpuOptions { distribution: variant.traversal.distribution, ..gpu_opts.clone() };
+    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts).context("building the GPU pipeline")?;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
 
     let total_items: Option<u64> = match opts.budget {

@@ -46,5 +46,5 @@ fn furnace_without_roulette() {
 
 #[test]
 fn furnace_with_several_shadow_rays_and_independent_sampler() {
-    check(0.7, 1.0, &["shadow.rays=4", "sampler.kind=independent"], 8);
+    check(0.7, 1.0, &["shadow.rays=4", "sampler.kind=independent"], 32);
 }

@@ -55,10 +55,14 @@ fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
 }
 
 fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
+    run_with(what, scene, variant, o, GpuOptions::default())
+}
+
+fn run_with(what: &str, scene: &str, variant: Variant, o: RenderOptions, gpu_opts: GpuOptions) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = Arc::new(rayflow::scenes::builtin(scene).unwrap().unwrap());
     let cpu = render(scene.clone(), &variant, &o).unwrap();
-    let (gpu, info) = render_on(ctx, scene, &variant, &o, &GpuOptions::default()).unwrap();
+    let (gpu, info) = render_on(ctx, scene, &variant, &o, &gpu_opts).unwrap();
     eprintln!("{what}: {}", rayflow::render_gpu::describe(&info, &gpu));
     assert_eq!(gpu.backend, "gpu");
     compare(what, &cpu, &gpu);
@@ -82,4 +86,14 @@ fn small_pool_many_batches_direct_4_shadow_rays_independent_sampler() {
 fn no_roulette_max_depth_3_teapot() {
     let v = Variant::default().with_overrides(&["path.rr=false".into(), "path.max_depth=3".into(), "seed=11".into()]).unwrap();
     run("cornell-teapot depth 3", "cornell-teapot", v, opts(24, 4));
+}
+
+#[test]
+fn persistent_distributions_match_cpu() {
+    for (d, name) in [("persistent-static", "persistent static"), ("persistent-atomic", "persistent atomic")] {
+        let v = Variant::default().with_overrides(&[format!("traversal.distribution=\"{d}\""), "seed=5".into()]).unwrap();
+        // Few persistent workgroups, so that each loops over many items.
+        let g = GpuOptions { persistent_groups: 3, atomic_batch: 128, ..GpuOptions::default() };
+        run_with(name, "cornell", v, opts(24, 4), g);
+    }
 }

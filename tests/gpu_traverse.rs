@@ -126,3 +126,55 @@ fn triangle_and_bvh_match_cpu() {
     assert!(tri_hits > 1000 && bvh_hits > 3000, "the rays must exercise hits");
     assert!(bad.is_empty(), "{} mismatches, e.g.\n{}", bad.len(), bad[..bad.len().min(12)].join("\n"));
 }
+
+const OFFSET_PROBE: &str = r#"
+// #import offset
+@group(0) @binding(0) var<storage, read> input: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> output: array<vec4<f32>>;
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if 2u * i >= arrayLength(&input) { return; }
+    output[i] = vec4<f32>(offset_ray_origin(input[2u * i].xyz, input[2u * i + 1u].xyz), 0.0);
+}
+"#;
+
+#[test]
+fn ray_offset_matches_cpu_bit_exactly() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let mut rng = Rng(9);
+    let mut data: Vec<[f32; 4]> = Vec::new();
+    for i in 0..4000u32 {
+        let scale = [1e-3f32, 0.02, 1.0, 550.0, 1e5][i as usize % 5];
+        let mut p = [0.0f32; 3].map(|_| (rng.unit() * 2.0 - 1.0) * scale);
+        if i % 7 == 0 {
+            p[(i as usize / 7) % 3] = 0.0; // a coordinate exactly zero (the Cornell x = 0 wall)
+        }
+        let n = Vec3::new(rng.unit() * 2.0 - 1.0, rng.unit() * 2.0 - 1.0, rng.unit() * 2.0 - 1.0).normalize_or_zero();
+        data.push([p[0], p[1], p[2], 0.0]);
+        data.push(n.extend(0.0).to_array());
+    }
+    let lib = rayflow::kernels::gpu::library();
+    let out = run_probe(
+        &ctx,
+        &Probe {
+            source: lib.compose_source("probe", OFFSET_PROBE, &[]).unwrap().source,
+            entry: "main",
+            inputs: vec![bytemuck::cast_slice(&data).to_vec()],
+            output_bytes: data.len() as u64 / 2 * 16,
+            workgroups: (data.len() as u32 / 2).div_ceil(64),
+            resources: None,
+        },
+    )
+    .unwrap();
+    let out: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let mut bad = Vec::new();
+    for (i, g) in out.iter().enumerate() {
+        let (p, n) = (Vec3::from_slice(&data[2 * i][..3]), Vec3::from_slice(&data[2 * i + 1][..3]));
+        let c = rayflow::accel::offset_ray_origin(p, n);
+        if c.to_array().map(f32::to_bits) != [g[0], g[1], g[2]].map(f32::to_bits) {
+            bad.push(format!("p {p} n {n}: cpu {c} gpu {g:?}"));
+        }
+    }
+    assert!(bad.is_empty(), "{} of {} differ, e.g.\n{}", bad.len(), out.len(), bad[..bad.len().min(8)].join("\n"));
+}

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::gpu::{library, MODULES};
 use rayflow::kernels::slots;
-use rayflow::pipeline::gpu::{compose_graph, compose_stage, validate_wgsl, ArenaLayout};
+use rayflow::pipeline::gpu::{compose_graph, compose_stage, validate_wgsl, ArenaLayout, GpuOptions};
+use rayflow::pipeline::WorkDistribution;
 use rayflow::pipeline::{Sizes, Variant};
 use rayflow::scenes::builtin;
 
@@ -47,9 +48,12 @@ fn every_stage_validates_for_each_specialisation() {
     let mut shaders = 0;
     for (what, scene, v) in cases {
         let g = build_graph(&scene.features(), &v).unwrap();
-        let stages = compose_graph(&g, &sizes(&v), STATS, &lib, "scene").unwrap_or_else(|e| panic!("{what}: {e}"));
-        assert_eq!(stages.len(), g.order.len());
-        shaders += stages.len();
+        for distribution in [WorkDistribution::Plain, WorkDistribution::PersistentStatic, WorkDistribution::PersistentAtomic] {
+            let o = GpuOptions { distribution, ..GpuOptions::default() };
+            let stages = compose_graph(&g, &sizes(&v), STATS, &lib, "scene", &o).unwrap_or_else(|e| panic!("{what}, {distribution:?}: {e}"));
+            assert_eq!(stages.len(), g.order.len());
+            shaders += stages.len();
+        }
     }
     assert!(shaders >= 25);
 }
@@ -66,7 +70,7 @@ fn undeclared_column_does_not_compile() {
     let k = st.gpu_kernel().unwrap();
     // Drop the declaration of hits.t from the writes: the kernel's set_hits_t must not resolve.
     let writes: Vec<_> = st.writes().into_iter().filter(|u| u.column != "t").collect();
-    let c = compose_stage(&layout, &k, "traverse", "", &st.reads(), &writes, 64, &lib, "scene").unwrap();
+    let c = compose_stage(&layout, &k, "traverse", "", &st.reads(), &writes, 64, &lib, "scene", rayflow::pipeline::gpu::arena::Distribution::Plain).unwrap();
     let e = validate_wgsl(&c).unwrap_err();
     assert!(e.contains("set_hits_t"), "{e}");
     assert!(e.contains("traverse:"), "the error names the module and line: {e}");

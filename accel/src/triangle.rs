@@ -206,8 +206,9 @@ pub(crate) fn intersect_tri_core(
     let v = p_ac - p_ac2;
     let w = p_ba - p_ba2;
 
-    // Mixed signs: a miss. (Non-short-circuit `|`/`&` keep this branch-free.)
-    if ((u < 0.0) | (v < 0.0) | (w < 0.0)) & ((u > 0.0) | (v > 0.0) | (w > 0.0)) {
+    // Mixed signs: a miss. (min < 0 iff some < 0, max > 0 iff some > 0; -0.0 counts as 0.
+    // A NaN may slip through here but then fails the range test on t.)
+    if (fmin(fmin(u, v), w) < 0.0) & (fmax(fmax(u, v), w) > 0.0) {
         return None;
     }
     let det = u + v + w;
@@ -237,10 +238,16 @@ pub(crate) fn intersect_tri_core(
     Some((t, v / det, w / det))
 }
 
-/// `max` without NaN handling (inputs here are never NaN when it matters).
+/// `max` without NaN handling (`maxss`; inputs here are never NaN when it matters).
 #[inline(always)]
 fn fmax(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
+}
+
+/// `min` without NaN handling (`minss`).
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
 }
 
 /// `true` if `d` is a top-left edge vector: `d.y > 0 || (d.y == 0 && d.x < 0)`.

@@ -1,16 +1,25 @@
-// offset: spawned-ray origins moved off the surface along the geometric normal in integer
-// ULPs (Wächter & Binder; mirrors accel/src/offset.rs bit for bit).
+// offset: spawned-ray origins moved off the surface along the geometric normal (mirrors
+// accel/src/offset.rs bit for bit): each coordinate moves by 256 * n[i] ULPs of itself
+// (Wächter & Binder), but at least by 256 * n[i] ULPs of the point's largest coordinate
+// (1/65536 * n[i] near the origin), whichever moves farther along n.
 
-fn offset_coord(p: f32, n: f32) -> f32 {
-    if abs(p) < 1.0 / 32.0 {
-        return p + (1.0 / 65536.0) * n;
-    }
+fn offset_coord(p: f32, n: f32, floor: f32) -> f32 {
+    let by_float = p + floor * n;
     let of_i = i32(256.0 * n);
     let bits = bitcast<i32>(p);
-    let moved = select(bits + of_i, bits - of_i, p < 0.0);
-    return bitcast<f32>(moved);
+    let by_ulps = bitcast<f32>(select(bits + of_i, bits - of_i, p < 0.0));
+    if n >= 0.0 {
+        return max(by_ulps, by_float);
+    }
+    return min(by_ulps, by_float);
 }
 
 fn offset_ray_origin(p: vec3<f32>, ng: vec3<f32>) -> vec3<f32> {
-    return vec3<f32>(offset_coord(p.x, ng.x), offset_coord(p.y, ng.y), offset_coord(p.z, ng.z));
+    let a = abs(p);
+    let m = max(a.x, max(a.y, a.z));
+    var floor = 1.0 / 65536.0;
+    if m >= 1.0 / 32.0 && (bitcast<u32>(m) & 0x7f800000u) != 0x7f800000u {
+        floor = 256.0 * (bitcast<f32>(bitcast<u32>(m) + 1u) - m);
+    }
+    return vec3<f32>(offset_coord(p.x, ng.x, floor), offset_coord(p.y, ng.y, floor), offset_coord(p.z, ng.z, floor));
 }

@@ -78,19 +78,9 @@ fn edge_ok(ccw: bool, e: f32, fx: f32, fy: f32, tx: f32, ty: f32) -> bool {
     return top_left(fx - tx, fy - ty);
 }
 
-fn max_rel(m: f32, p: RayPre, v: vec3<f32>) -> f32 {
-    return max(max(max(m, abs(v[p.kx] - p.ox)), abs(v[p.ky] - p.oy)), abs(v[p.kz] - p.oz));
-}
-
-// The degeneracy guard: |det| below the rounding noise of the sheared coordinates and of
-// the edge-function products means zero-area or edge-on at float precision: a miss.
-fn degenerate_at_float_precision(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, det: f32,
-    ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> bool {
-    let m = max_rel(max_rel(max_rel(0.0, p, a), p, b), p, c);
-    let sum = abs(ax) + abs(ay) + abs(bx) + abs(by) + abs(cx) + abs(cy);
-    let prods = abs(cx * by) + abs(cy * bx) + abs(ax * cy) + abs(ay * cx) + abs(bx * ay) + abs(by * ax);
-    let unit_roundoff = F32_EPSILON * 0.5;
-    return abs(det) <= unit_roundoff * (mul_rn(8.0 * m, sum) + mul_rn(4.0, prods));
+// max without NaN handling (accel's fmax: a > b ? a : b).
+fn fmax_nn(a: f32, b: f32) -> f32 {
+    return select(b, a, a > b);
 }
 
 fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin: f32, tmax: f32) -> TriHit {
@@ -106,9 +96,15 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
     let cx = (c[p.kx] - p.ox) - mul_rn(p.sx, cz);
     let cy = (c[p.ky] - p.oy) - mul_rn(p.sy, cz);
 
-    let u = mul_rn(cx, by) - mul_rn(cy, bx);
-    let v = mul_rn(ax, cy) - mul_rn(ay, cx);
-    let w = mul_rn(bx, ay) - mul_rn(by, ax);
+    let p_cb = mul_rn(cx, by);
+    let p_cb2 = mul_rn(cy, bx);
+    let p_ac = mul_rn(ax, cy);
+    let p_ac2 = mul_rn(ay, cx);
+    let p_ba = mul_rn(bx, ay);
+    let p_ba2 = mul_rn(by, ax);
+    let u = p_cb - p_cb2;
+    let v = p_ac - p_ac2;
+    let w = p_ba - p_ba2;
 
     if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
         return miss;
@@ -117,7 +113,19 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
     if det == 0.0 {
         return miss;
     }
-    if degenerate_at_float_precision(p, a, b, c, det, ax, ay, bx, by, cx, cy) {
+    let sz = p.sz;
+    let t_scaled = mul_rn(u, sz * az) + mul_rn(v, sz * bz) + mul_rn(w, sz * cz);
+    let t = t_scaled / det;
+    if !(t >= tmin && t <= tmax && t <= F32_MAX) {
+        return miss;
+    }
+    // Degeneracy guard: |det| below the rounding noise of the sheared coordinates and of
+    // the edge-function products means zero-area or edge-on at float precision: a miss.
+    let zmax = fmax_nn(fmax_nn(abs(az), abs(bz)), abs(cz));
+    let sum = ((abs(ax) + abs(ay)) + (abs(bx) + abs(by))) + (abs(cx) + abs(cy));
+    let prods = ((abs(p_cb) + abs(p_cb2)) + (abs(p_ac) + abs(p_ac2))) + (abs(p_ba) + abs(p_ba2));
+    let unit_roundoff = F32_EPSILON * 0.5;
+    if abs(det) <= unit_roundoff * (mul_rn(8.0 * (zmax + sum), sum) + mul_rn(4.0, prods)) {
         return miss;
     }
     if u == 0.0 || v == 0.0 || w == 0.0 {
@@ -126,12 +134,6 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
         if !ok {
             return miss;
         }
-    }
-    let sz = p.sz;
-    let t_scaled = mul_rn(u, sz * az) + mul_rn(v, sz * bz) + mul_rn(w, sz * cz);
-    let t = t_scaled / det;
-    if !(t >= tmin && t <= tmax && t <= F32_MAX) {
-        return miss;
     }
     return TriHit(true, t, v / det, w / det);
 }

@@ -140,17 +140,23 @@ impl<R> GraphSpec<R> {
                     continue;
                 }
                 let writes_col = |j: usize| writes[j].iter().any(|w| w.slot == r.slot && w.column == r.column);
+                // Carried round the bounce loop from a later stage of the loop (the back edge);
+                // the first iteration reads what was written before the loop.
+                let carried = if in_loop(*i) {
+                    (k + 1..kept.len()).rev().find(|&j| in_loop(kept[j].0) && writes_col(j))
+                } else {
+                    None
+                };
+                if let Some(j) = carried {
+                    edges.entry((j, k, true)).or_default().push(r);
+                }
                 // Nearest upstream writer.
                 if let Some(j) = (0..k).rev().find(|&j| writes_col(j)) {
                     edges.entry((j, k, false)).or_default().push(r);
                     continue;
                 }
-                // Carried round the bounce loop from a later stage of the loop.
-                if in_loop(*i) {
-                    if let Some(j) = (k..kept.len()).rev().find(|&j| in_loop(kept[j].0) && writes_col(j)) {
-                        edges.entry((j, k, true)).or_default().push(r);
-                        continue;
-                    }
+                if carried.is_some() {
+                    continue;
                 }
                 if let Some(j) = (k + 1..kept.len()).find(|&j| writes_col(j)) {
                     return Err(PipelineError::Validation {

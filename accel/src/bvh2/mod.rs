@@ -48,7 +48,7 @@ pub struct Bvh2 {
     prim_ids: Vec<u32>,
     scene_abs_max: f32,
     /// CPU-only 4-wide collapse of `pairs` (empty when the root is a leaf).
-    wide: Vec<wide::Node4>,
+    wide: wide::Wide,
     stats: AccelStats,
 }
 
@@ -76,7 +76,7 @@ impl Bvh2 {
         let t0 = Instant::now();
         validate_input(positions, triangles)?;
         let flat = build::build_flat(positions, triangles, params);
-        let wide = wide::collapse(bytemuck::cast_slice(&flat.pairs));
+        let wide = wide::collapse(bytemuck::cast_slice(&flat.pairs), &flat.tris);
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
         let bytes = flat.pairs.len() * std::mem::size_of::<NodePair>()
             + flat.tris.len() * std::mem::size_of::<TriVerts>();
@@ -89,7 +89,7 @@ impl Bvh2 {
             max_depth: flat.max_depth,
             sah_cost: flat.sah_cost,
             triangles: triangles.len(),
-            cpu_bytes: wide.len() * std::mem::size_of::<wide::Node4>(),
+            cpu_bytes: wide.bytes(),
         };
         let _ = (flat.obvhs_ms, flat.rebuilt_subtrees);
         let root = flat.pairs[0].0[0];
@@ -144,10 +144,14 @@ impl Bvh2 {
 
     #[inline(always)]
     fn run<const ANY: bool, const COUNT: bool>(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {
-        if self.wide.is_empty() {
+        if self.wide.nodes.is_empty() {
             traverse::traverse::<ANY, COUNT>(&self.view(), ray, c)
         } else {
-            let v = wide::View4 { nodes: &self.wide, tris: &self.tris, scene_abs_max: self.scene_abs_max };
+            let v = wide::View4 {
+                nodes: &self.wide.nodes,
+                blocks: &self.wide.blocks,
+                scene_abs_max: self.scene_abs_max,
+            };
             wide::traverse4::<ANY, COUNT>(&v, ray, c)
         }
     }

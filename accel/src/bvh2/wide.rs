@@ -39,16 +39,70 @@ pub(crate) struct Node4 {
 
 const _: () = assert!(std::mem::size_of::<Node4>() == 128);
 
+/// Four triangles in SoA form: `v[vertex][axis]` holds that coordinate for the four lanes.
+/// Unused lanes are all-zero triangles (every edge function exactly 0, so `det == 0`: never
+/// hit) with prim `u32::MAX`. 160 bytes.
+#[repr(C, align(16))]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub(crate) struct Tri4 {
+    v: [[[f32; 4]; 3]; 3],
+    prim: [u32; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<Tri4>() == 160);
+
+impl Tri4 {
+    /// Lane `l` as the `[x, y, z, _]` arrays the scalar test takes.
+    #[inline(always)]
+    fn lane(&self, l: usize) -> [[f32; 4]; 3] {
+        let g = |vi: usize| [self.v[vi][0][l], self.v[vi][1][l], self.v[vi][2][l], 0.0];
+        [g(0), g(1), g(2)]
+    }
+}
+
+/// The CPU view: 4-wide nodes and SoA triangle blocks. Leaf lanes reference blocks:
+/// `child` = first block, `count` = number of triangles (blocks = ceil(count / 4)).
+pub(crate) struct Wide {
+    pub nodes: Vec<Node4>,
+    pub blocks: Vec<Tri4>,
+}
+
+impl Wide {
+    pub fn bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node4>() + self.blocks.len() * std::mem::size_of::<Tri4>()
+    }
+}
+
+fn push_blocks(blocks: &mut Vec<Tri4>, tris: &[TriVerts]) -> u32 {
+    let first = blocks.len() as u32;
+    for chunk in tris.chunks(4) {
+        let mut b = Tri4::zeroed();
+        b.prim = [u32::MAX; 4];
+        for (l, t) in chunk.iter().enumerate() {
+            for (vi, v) in [&t.v0, &t.v1, &t.v2].into_iter().enumerate() {
+                for k in 0..3 {
+                    b.v[vi][k][l] = v[k];
+                }
+            }
+            b.prim[l] = t.prim();
+        }
+        blocks.push(b);
+    }
+    first
+}
+
 fn area(n: &Bvh2Node) -> f32 {
     let d = [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]];
     d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 }
 
-/// Collapse the binary nodes (root inner) into 4-wide nodes; node 0 is the root.
-pub(crate) fn collapse(nodes: &[Bvh2Node]) -> Vec<Node4> {
+/// Collapse the binary nodes (root inner) into 4-wide nodes (node 0 is the root) and copy
+/// the leaves' triangles into SoA blocks.
+pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
     if nodes.is_empty() || nodes[0].count != 0 {
-        return Vec::new();
+        return Wide { nodes: Vec::new(), blocks: Vec::new() };
     }
+    let mut blocks: Vec<Tri4> = Vec::with_capacity(tris.len() / 3 + 1);
     let mut out: Vec<Node4> = Vec::with_capacity(nodes.len() / 3 + 1);
     out.push(Node4::zeroed());
     // (binary inner node, output slot)
@@ -86,7 +140,8 @@ pub(crate) fn collapse(nodes: &[Bvh2Node]) -> Vec<Node4> {
                     node.count[lane] = 0;
                     stack.push((kids[lane], idx));
                 } else {
-                    node.child[lane] = k.left_or_first;
+                    let (f, c) = (k.left_or_first as usize, k.count as usize);
+                    node.child[lane] = push_blocks(&mut blocks, &tris[f..f + c]);
                     node.count[lane] = k.count;
                 }
             } else {
@@ -97,8 +152,7 @@ pub(crate) fn collapse(nodes: &[Bvh2Node]) -> Vec<Node4> {
         }
         out[slot] = node;
     }
-    // Depth-first slots were allocated in visiting order, so children follow parents.
-    out
+    Wide { nodes: out, blocks }
 }
 
 #[derive(Clone, Copy)]
@@ -111,7 +165,7 @@ struct Entry {
 /// What the traversal needs.
 pub(crate) struct View4<'a> {
     pub nodes: &'a [Node4],
-    pub tris: &'a [TriVerts],
+    pub blocks: &'a [Tri4],
     pub scene_abs_max: f32,
 }
 
@@ -126,6 +180,66 @@ mod simd {
         inv: [__m128; 3],
         tmin: __m128,
         scale: __m128,
+    }
+
+    /// Per-ray constants of the 4-wide triangle prefilter.
+    pub(crate) struct Shear4 {
+        kx: usize,
+        ky: usize,
+        kz: usize,
+        ox: __m128,
+        oy: __m128,
+        oz: __m128,
+        sx: __m128,
+        sy: __m128,
+    }
+
+    impl Shear4 {
+        #[inline(always)]
+        pub(crate) fn new(p: &RayPrecomp) -> Self {
+            unsafe {
+                Shear4 {
+                    kx: p.kx & 3,
+                    ky: p.ky & 3,
+                    kz: p.kz & 3,
+                    ox: _mm_set1_ps(p.ox),
+                    oy: _mm_set1_ps(p.oy),
+                    oz: _mm_set1_ps(p.oz),
+                    sx: _mm_set1_ps(p.sx),
+                    sy: _mm_set1_ps(p.sy),
+                }
+            }
+        }
+
+        /// Lanes that pass the sign test with `det != 0`, computed with exactly the scalar
+        /// test's operations (so a lane the scalar test would accept is never dropped).
+        #[inline(always)]
+        pub(crate) fn candidates(&self, b: &Tri4) -> u32 {
+            unsafe {
+                let v = b.v.as_ptr() as *const [[f32; 4]; 3];
+                let ld = |vi: usize, k: usize| _mm_load_ps((*v.add(vi))[k].as_ptr());
+                let (kx, ky, kz) = (self.kx.min(2), self.ky.min(2), self.kz.min(2));
+                let az = _mm_sub_ps(ld(0, kz), self.oz);
+                let bz = _mm_sub_ps(ld(1, kz), self.oz);
+                let cz = _mm_sub_ps(ld(2, kz), self.oz);
+                let ax = _mm_sub_ps(_mm_sub_ps(ld(0, kx), self.ox), _mm_mul_ps(self.sx, az));
+                let ay = _mm_sub_ps(_mm_sub_ps(ld(0, ky), self.oy), _mm_mul_ps(self.sy, az));
+                let bx = _mm_sub_ps(_mm_sub_ps(ld(1, kx), self.ox), _mm_mul_ps(self.sx, bz));
+                let by = _mm_sub_ps(_mm_sub_ps(ld(1, ky), self.oy), _mm_mul_ps(self.sy, bz));
+                let cx = _mm_sub_ps(_mm_sub_ps(ld(2, kx), self.ox), _mm_mul_ps(self.sx, cz));
+                let cy = _mm_sub_ps(_mm_sub_ps(ld(2, ky), self.oy), _mm_mul_ps(self.sy, cz));
+                let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
+                let w_ = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
+                let v_ = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+                let zero = _mm_setzero_ps();
+                let mn = _mm_min_ps(_mm_min_ps(u, v_), w_);
+                let mx = _mm_max_ps(_mm_max_ps(u, v_), w_);
+                let mixed = _mm_and_ps(_mm_cmplt_ps(mn, zero), _mm_cmpgt_ps(mx, zero));
+                let det = _mm_add_ps(_mm_add_ps(u, v_), w_);
+                let ok = _mm_andnot_ps(mixed, _mm_cmpneq_ps(det, zero));
+                _mm_movemask_ps(ok) as u32
+            }
+        }
     }
 
     impl Slab4 {
@@ -167,10 +281,8 @@ mod simd {
                     tf = _mm_min_ps(_mm_mul_ps(far, self.scale), tf); // NaN -> previous
                 }
                 let hit = _mm_movemask_ps(_mm_cmple_ps(tn, tf)) as u32;
-                let empty = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(
-                    _mm_load_si128(n.count.as_ptr() as *const __m128i),
-                    _mm_set1_epi32(-1),
-                ))) as u32;
+                // EMPTY = u32::MAX is the only count with the sign bit set.
+                let empty = _mm_movemask_ps(_mm_load_ps(n.count.as_ptr() as *const f32)) as u32;
                 let mut t = [0.0f32; 4];
                 _mm_storeu_ps(t.as_mut_ptr(), tn);
                 (hit & !empty, t)
@@ -178,10 +290,6 @@ mod simd {
         }
     }
 
-    #[inline(always)]
-    pub(crate) fn prefetch(p: *const u8) {
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const i8) }
-    }
 }
 
 #[cfg(not(target_arch = "x86_64"))]
@@ -195,6 +303,18 @@ mod simd {
     #[inline(always)]
     fn mx(a: f32, b: f32) -> f32 {
         if a > b { a } else { b }
+    }
+
+    pub(crate) struct Shear4;
+
+    impl Shear4 {
+        pub(crate) fn new(_p: &RayPrecomp) -> Self {
+            Shear4
+        }
+        /// No prefilter: every real lane goes to the scalar test.
+        pub(crate) fn candidates(&self, b: &Tri4) -> u32 {
+            (0..4).filter(|&l| b.prim[l] != u32::MAX).fold(0, |m, l| m | (1 << l))
+        }
     }
 
     pub(crate) struct Slab4 {
@@ -237,13 +357,15 @@ mod simd {
         }
     }
 
-    #[inline(always)]
-    pub(crate) fn prefetch(_p: *const u8) {}
 }
 
-use simd::{prefetch, Slab4};
+use simd::{Shear4, Slab4};
 
 /// Closest hit (ANY = false) or any hit (ANY = true). Requires a non-empty `view.nodes`.
+///
+/// One loop over "current entries": an inner entry is tested (4 boxes at once) and continues
+/// with its nearest hit child, pushing the others farthest first; a leaf entry is intersected;
+/// then the next entry whose entry distance does not exceed the closest hit is popped.
 #[inline(always)]
 pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
     view: &View4<'_>,
@@ -256,37 +378,9 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
         return best;
     }
     let slab = Slab4::new(ray, view.scene_abs_max);
+    let shear = Shear4::new(&pre);
     let tmin = ray.tmin;
     let mut tmax = ray.tmax;
-
-    macro_rules! leaf {
-        ($first:expr, $count:expr) => {{
-            debug_assert!(($first + $count) as usize <= view.tris.len());
-            // SAFETY: leaf ranges come from our own flattener.
-            let tris = unsafe { view.tris.get_unchecked($first as usize..($first + $count) as usize) };
-            if COUNT {
-                counters.triangle_tests += tris.len() as u64;
-            }
-            let mut done = false;
-            for tri in tris {
-                if let Some((t, u, v)) =
-                    intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, tmin, tmax)
-                {
-                    let prim = tri.prim();
-                    if ANY {
-                        best = Hit { t, prim, u, v };
-                        done = true;
-                        break;
-                    }
-                    if Hit::is_better(t, prim, best.t, best.prim) {
-                        best = Hit { t, prim, u, v };
-                        tmax = t;
-                    }
-                }
-            }
-            done
-        }};
-    }
 
     const STACK: usize = 3 * MAX_DEPTH as usize + 1;
     let mut stack: [MaybeUninit<Entry>; STACK] = [const { MaybeUninit::uninit() }; STACK];
@@ -300,38 +394,31 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
         }};
     }
 
-    let mut cur = 0u32;
-    'outer: loop {
-        debug_assert!((cur as usize) < view.nodes.len());
-        // SAFETY: child indices come from `collapse`.
-        let node = unsafe { view.nodes.get_unchecked(cur as usize) };
-        let (mask, tn) = slab.test(node, tmax);
-        if COUNT {
-            counters.node_visits += node.count.iter().filter(|&&c| c != EMPTY).count() as u64;
-        }
-        if mask == 0 {
-            // fall through to pop
-        } else if mask & (mask - 1) == 0 {
-            // One child.
-            let i = mask.trailing_zeros() as usize;
-            let (c, k) = (node.child[i], node.count[i]);
-            if k == 0 {
-                cur = c;
-                continue;
+    let mut cur = Entry { child: 0, count: 0, tnear: tmin };
+    loop {
+        if cur.count == 0 {
+            debug_assert!((cur.child as usize) < view.nodes.len());
+            // SAFETY: child indices come from `collapse`.
+            let node = unsafe { view.nodes.get_unchecked(cur.child as usize) };
+            let (mask, tn) = slab.test(node, tmax);
+            if COUNT {
+                counters.node_visits += node.count.iter().filter(|&&c| c != EMPTY).count() as u64;
             }
-            if leaf!(c, k) {
-                return best;
-            }
-        } else {
-            let i0 = mask.trailing_zeros() as usize;
-            let rest = mask & (mask - 1);
-            let (near, far_first) = if rest & (rest - 1) == 0 {
-                // Two children: push the farther.
-                let i1 = rest.trailing_zeros() as usize;
-                let (n, f) = if tn[i1] < tn[i0] { (i1, i0) } else { (i0, i1) };
-                push!(Entry { child: node.child[f], count: node.count[f], tnear: tn[f] });
-                (n, ())
-            } else {
+            if mask != 0 {
+                let entry = |i: usize| Entry { child: node.child[i], count: node.count[i], tnear: tn[i] };
+                let i0 = mask.trailing_zeros() as usize;
+                let rest = mask & (mask - 1);
+                if rest == 0 {
+                    cur = entry(i0);
+                    continue;
+                }
+                if rest & (rest - 1) == 0 {
+                    let i1 = rest.trailing_zeros() as usize;
+                    let (n, f) = if tn[i1] < tn[i0] { (i1, i0) } else { (i0, i1) };
+                    push!(entry(f));
+                    cur = entry(n);
+                    continue;
+                }
                 // Three or four: insertion sort by entry distance, push all but the nearest,
                 // farthest first.
                 let mut order = [0usize; 4];
@@ -349,19 +436,37 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
                     n += 1;
                 }
                 for j in (1..n).rev() {
-                    let i = order[j];
-                    push!(Entry { child: node.child[i], count: node.count[i], tnear: tn[i] });
+                    push!(entry(order[j]));
                 }
-                (order[0], ())
-            };
-            let _ = far_first;
-            let (c, k) = (node.child[near], node.count[near]);
-            if k == 0 {
-                cur = c;
+                cur = entry(order[0]);
                 continue;
             }
-            if leaf!(c, k) {
-                return best;
+        } else {
+            let (first, count) = (cur.child as usize, cur.count as usize);
+            let nblocks = count.div_ceil(4);
+            debug_assert!(first + nblocks <= view.blocks.len());
+            // SAFETY: leaf ranges come from `collapse`.
+            let blocks = unsafe { view.blocks.get_unchecked(first..first + nblocks) };
+            if COUNT {
+                counters.triangle_tests += count as u64;
+            }
+            for b in blocks {
+                let mut m = shear.candidates(b);
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let [a, bb, c] = b.lane(l);
+                    if let Some((t, u, v)) = intersect_tri_core(&pre, &a, &bb, &c, tmin, tmax) {
+                        let prim = b.prim[l];
+                        if ANY {
+                            return Hit { t, prim, u, v };
+                        }
+                        if Hit::is_better(t, prim, best.t, best.prim) {
+                            best = Hit { t, prim, u, v };
+                            tmax = t;
+                        }
+                    }
+                }
             }
         }
         // Pop the next entry that can still hold a hit at t <= tmax.
@@ -373,13 +478,8 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
             // SAFETY: entries below sp were written.
             let e = unsafe { stack.get_unchecked(sp).assume_init() };
             if e.tnear <= tmax {
-                if e.count == 0 {
-                    cur = e.child;
-                    continue 'outer;
-                }
-                if leaf!(e.child, e.count) {
-                    return best;
-                }
+                cur = e;
+                break;
             }
         }
     }

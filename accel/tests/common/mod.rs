@@ -223,8 +223,15 @@ pub fn compare_with_brute(mesh: &Mesh, accel: &dyn Accel, rays: &[Ray], referenc
             let got_occ_c = accel.occluded_counted(ray, &mut c);
             let mut tie = false;
             let mut err = None;
+            // The binary traversal of the GPU layout must agree exactly with the CPU (4-wide) one.
+            let binary = accel.as_bvh2().map(|b| {
+                let mut c = TraversalCounters::default();
+                (b.intersect_binary(ray, &mut c), b.occluded_binary(ray, &mut c))
+            });
             if got != got_c || got_occ != got_occ_c {
                 err = Some(format!("counted differs from uncounted: {ray:?}"));
+            } else if binary.is_some_and(|(h, o)| h != got || o != got_occ) {
+                err = Some(format!("binary traversal {binary:?} vs 4-wide {got:?}/{got_occ}: {ray:?}"));
             } else if got.t.is_nan() || got.u.is_nan() || got.v.is_nan() {
                 err = Some(format!("NaN in hit {got:?} for {ray:?}"));
             } else if got_occ != want_occ {

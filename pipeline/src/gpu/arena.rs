@@ -323,7 +323,7 @@ impl ArenaLayout {
 
     /// The flip kernel of queue `q`: out side becomes in side, and the indirect arguments
     /// `(ceil(n / wg), 1, 1)` (capped at `max_groups`) are written for each `(slot, wg)`.
-    pub fn flip_wgsl(&self, q: &QueueLoc, dispatch: &[(u32, u32, u32)]) -> String {
+    pub fn flip_wgsl(&self, q: &QueueLoc, dispatch: &[(u32, u32, u32)], work_counters: &[u32]) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "@group(0) @binding(0) var<storage, read_write> counters: array<atomic<u32>>;");
         let _ = writeln!(s, "@group(0) @binding(1) var<storage, read_write> indirect: array<u32>;");
@@ -336,6 +336,9 @@ impl ArenaLayout {
         let _ = writeln!(s, "    atomicStore(&counters[q], m);");
         let _ = writeln!(s, "    atomicStore(&counters[q + 1u], 0u);");
         let _ = writeln!(s, "    atomicStore(&counters[q + 2u], 1u - atomicLoad(&counters[q + 2u]));");
+        for c in work_counters {
+            let _ = writeln!(s, "    atomicStore(&counters[{c}u], 0u);");
+        }
         for &(slot, wg, maxg) in dispatch {
             let _ = writeln!(s, "    indirect[{}u] = min((m + {}u) / {wg}u, {maxg}u);", slot * 3, wg - 1);
             let _ = writeln!(s, "    indirect[{}u] = 1u;", slot * 3 + 1);
@@ -346,17 +349,33 @@ impl ArenaLayout {
     }
 }
 
-/// The entry point wrapping a stage's `fn ENTRY(i: u32)`: a grid-stride loop over the
+/// How a stage's threads are given its items.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Distribution {
+    /// One thread per item (a grid-stride loop only when the queue outgrows the dispatch).
+    Plain,
+    /// Persistent threads, a static contiguous share of the items per workgroup (the paper).
+    PersistentStatic,
+    /// Persistent threads fetching batches of `batch` items from the atomic work counter
+    /// `counter` of the counters buffer (Aila & Laine); the counter is zeroed before each
+    /// dispatch by the flip of the domain queue.
+    PersistentAtomic { counter: u32, batch: u32 },
+}
+
+/// The entry point wrapping a stage's `fn ENTRY(i: u32)`: the distribution's loop over the
 /// domain queue's length, queue parities loaded once per thread, statistics summed per
 /// workgroup and added to the counters once.
-pub fn entry_wgsl(entry: &str, domain: &str, wg: u32, queues: &[&QueueLoc]) -> String {
+pub fn entry_wgsl(entry: &str, domain: &str, wg: u32, queues: &[&QueueLoc], dist: Distribution) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "// ---- generated entry point ----");
+    let _ = writeln!(s, "// ---- generated entry point ({dist:?}) ----");
     let _ = writeln!(s, "var<workgroup> wg_len: u32;");
+    if let Distribution::PersistentAtomic { .. } = dist {
+        let _ = writeln!(s, "var<workgroup> wg_next: u32;");
+    }
     let _ = writeln!(s, "@compute @workgroup_size({wg})");
     let _ = writeln!(
         s,
-        "fn rayflow_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32, @builtin(num_workgroups) nwg: vec3<u32>) {{"
+        "fn rayflow_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {{"
     );
     let _ = writeln!(s, "    for (var c = lid; c < NUM_STATS; c += {wg}u) {{ atomicStore(&wg_stats[c], 0u); }}");
     for q in queues {
@@ -364,8 +383,28 @@ pub fn entry_wgsl(entry: &str, domain: &str, wg: u32, queues: &[&QueueLoc]) -> S
     }
     let _ = writeln!(s, "    if lid == 0u {{ wg_len = {}_len(); }}", ident(domain));
     let _ = writeln!(s, "    let n = workgroupUniformLoad(&wg_len);");
-    let _ = writeln!(s, "    let stride = nwg.x * {wg}u;");
-    let _ = writeln!(s, "    for (var i = gid.x; i < n; i += stride) {{ {entry}(i); }}");
+    match dist {
+        Distribution::Plain => {
+            let _ = writeln!(s, "    let stride = nwg.x * {wg}u;");
+            let _ = writeln!(s, "    for (var i = gid.x; i < n; i += stride) {{ {entry}(i); }}");
+        }
+        Distribution::PersistentStatic => {
+            // Workgroup w owns items [w * share, (w + 1) * share), share a multiple of wg.
+            let _ = writeln!(s, "    let share = ((n + nwg.x * {wg}u - 1u) / (nwg.x * {wg}u)) * {wg}u;");
+            let _ = writeln!(s, "    let start = wid.x * share;");
+            let _ = writeln!(s, "    let end = min(start + share, n);");
+            let _ = writeln!(s, "    for (var i = start + lid; i < end; i += {wg}u) {{ {entry}(i); }}");
+        }
+        Distribution::PersistentAtomic { counter, batch } => {
+            let _ = writeln!(s, "    loop {{");
+            let _ = writeln!(s, "        if lid == 0u {{ wg_next = atomicAdd(&counters[{counter}u], {batch}u); }}");
+            let _ = writeln!(s, "        let base = workgroupUniformLoad(&wg_next);");
+            let _ = writeln!(s, "        if base >= n {{ break; }}");
+            let _ = writeln!(s, "        let end = min(base + {batch}u, n);");
+            let _ = writeln!(s, "        for (var i = base + lid; i < end; i += {wg}u) {{ {entry}(i); }}");
+            let _ = writeln!(s, "    }}");
+        }
+    }
     let _ = writeln!(s, "    workgroupBarrier();");
     let _ = writeln!(s, "    for (var c = lid; c < NUM_STATS; c += {wg}u) {{");
     let _ = writeln!(s, "        let v = atomicLoad(&wg_stats[c]);");

@@ -14,8 +14,10 @@ use std::time::Duration;
 use crate::cpu::StageTimings;
 use crate::graph::StageGraph;
 use crate::slot::{Elem, Sizes, QUEUE_ITEMS};
+use crate::stage::StageKind;
+use crate::variant::WorkDistribution;
 
-use super::arena::{entry_wgsl, ArenaKind, ArenaLayout};
+use super::arena::{entry_wgsl, ArenaKind, ArenaLayout, Distribution};
 use super::compose::{validate_wgsl, ShaderLibrary};
 use super::context::{map_read, GpuContext};
 use super::error::GpuError;
@@ -32,11 +34,37 @@ pub struct GpuOptions {
     pub trusted_shaders: bool,
     /// Per-stage timestamp queries, where the adapter has them.
     pub timestamps: bool,
+    /// Work distribution of the ray-tracing stages (traverse, intersect, shadow); the
+    /// other stages run plain.
+    pub distribution: WorkDistribution,
+    /// Workgroups of a persistent dispatch.
+    pub persistent_groups: u32,
+    /// Items a persistent-atomic workgroup fetches at once (a multiple of its size).
+    pub atomic_batch: u32,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
-        GpuOptions { bounces_per_sync: 4, trusted_shaders: false, timestamps: true }
+        GpuOptions {
+            bounces_per_sync: 4,
+            trusted_shaders: false,
+            timestamps: true,
+            distribution: WorkDistribution::Plain,
+            persistent_groups: 2048,
+            atomic_batch: 256,
+        }
+    }
+}
+
+/// The distribution a stage of `kind` runs with under `opts`.
+pub fn stage_distribution(kind: StageKind, opts: &GpuOptions, wg: u32, work_counter: u32) -> Distribution {
+    let tracing = matches!(kind, StageKind::Traverse | StageKind::Intersect | StageKind::Shadow);
+    match (tracing, opts.distribution) {
+        (false, _) | (true, WorkDistribution::Plain) => Distribution::Plain,
+        (true, WorkDistribution::PersistentStatic) => Distribution::PersistentStatic,
+        (true, WorkDistribution::PersistentAtomic) => {
+            Distribution::PersistentAtomic { counter: work_counter, batch: opts.atomic_batch.max(wg).next_multiple_of(wg) }
+        }
     }
 }
 
@@ -81,6 +109,8 @@ pub struct GpuExecutor<R> {
     flips: Vec<Option<wgpu::ComputePipeline>>,
     /// Indirect slots: (queue index, workgroup size, max workgroups).
     dispatch: Vec<(usize, u32, u32)>,
+    /// Persistent-atomic work counters: (domain queue, counter word).
+    work_counters: Vec<(usize, u32)>,
     timestamps: Option<Timestamps>,
     stats: Vec<u64>,
     queue_lens: Vec<u32>,
@@ -175,6 +205,7 @@ pub fn compose_stage(
     wg: u32,
     library: &ShaderLibrary,
     prelude: &str,
+    dist: Distribution,
 ) -> Result<super::compose::Composed, GpuError> {
     let mut src = format!("// stage '{name}' ({describe})\n");
     for (c, v) in &k.consts {
@@ -183,7 +214,7 @@ pub fn compose_stage(
     src.push_str(&layout.stage_wgsl(reads, writes)?);
     src.push_str(&format!("// #import {prelude}\n// #import {}\n", k.module));
     let all: Vec<_> = reads.iter().chain(writes.iter()).copied().collect();
-    src.push_str(&entry_wgsl(k.entry, k.domain, wg, &layout.queues_used(&all)));
+    src.push_str(&entry_wgsl(k.entry, k.domain, wg, &layout.queues_used(&all), dist));
     library.compose_source(&format!("<generated for {name}>"), &src, &k.flags).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })
 }
 
@@ -195,6 +226,7 @@ pub fn compose_graph<R>(
     stats: &[&'static str],
     library: &ShaderLibrary,
     prelude: &str,
+    opts: &GpuOptions,
 ) -> Result<Vec<(&'static str, super::compose::Composed)>, GpuError> {
     let layout = ArenaLayout::new(&graph.slots, sizes, stats, u32::MAX as u64)?;
     let mut out = Vec::new();
@@ -202,7 +234,8 @@ pub fn compose_graph<R>(
         let stage = graph.stage(i);
         let name = stage.name();
         let k = stage.gpu_kernel().ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
-        let c = compose_stage(&layout, &k, name, &stage.describe(), &stage.reads(), &stage.writes(), k.workgroup_size, library, prelude)?;
+        let dist = stage_distribution(stage.kind(), opts, k.workgroup_size, layout.counter_words() + i as u32);
+        let c = compose_stage(&layout, &k, name, &stage.describe(), &stage.reads(), &stage.writes(), k.workgroup_size, library, prelude, dist)?;
         validate_wgsl(&c).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
         out.push((name, c));
     }
@@ -235,7 +268,8 @@ impl<R> GpuExecutor<R> {
         for a in &layout.arenas {
             arenas.push(ctx.buffer(&a.name, a.bytes, rw)?);
         }
-        let counter_bytes = layout.counter_words() as u64 * 4;
+        // Counters: queues, statistics, then one work counter per stage (persistent-atomic).
+        let counter_bytes = (layout.counter_words() as u64 + graph.order.len() as u64) * 4;
         let counters = ctx.buffer("counters", counter_bytes, rw)?;
         let counters_readback = ctx.buffer("counters readback", counter_bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
         let batch = ctx.buffer("batch params", 64, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)?;
@@ -258,6 +292,7 @@ impl<R> GpuExecutor<R> {
         // Stages.
         let max_groups = limits.max_compute_workgroups_per_dimension.max(1);
         let mut dispatch: Vec<(usize, u32, u32)> = Vec::new();
+        let mut work_counters: Vec<(usize, u32)> = Vec::new();
         let mut stages = Vec::new();
         let mut flipped: Vec<usize> = Vec::new();
         for i in 0..graph.order.len() {
@@ -275,8 +310,16 @@ impl<R> GpuExecutor<R> {
                 return Err(GpuError::Slot(format!("stage '{name}' runs over queue '{}' but does not declare it", k.domain)));
             }
             let wg = k.workgroup_size.clamp(1, limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x));
-            let maxg = (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
-            let dispatch_slot = match dispatch.iter().position(|&(dq, dw, _)| dq == q && dw == wg) {
+            let work_counter = layout.counter_words() + i as u32;
+            let dist = stage_distribution(stage.kind(), &opts, wg, work_counter);
+            let mut maxg = (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
+            if dist != Distribution::Plain {
+                maxg = maxg.min(opts.persistent_groups.max(1));
+            }
+            if let Distribution::PersistentAtomic { .. } = dist {
+                work_counters.push((q, work_counter));
+            }
+            let dispatch_slot = match dispatch.iter().position(|&(dq, dw, dm)| dq == q && dw == wg && dm == maxg) {
                 Some(s) => s as u32,
                 None => {
                     dispatch.push((q, wg, maxg));
@@ -294,7 +337,7 @@ impl<R> GpuExecutor<R> {
                 }
             }
             flipped.extend(flips.iter().copied());
-            let composed = compose_stage(&layout, &k, name, &stage.describe(), &reads, &writes, wg, &res.library, &res.prelude)?;
+            let composed = compose_stage(&layout, &k, name, &stage.describe(), &reads, &writes, wg, &res.library, &res.prelude, dist)?;
             validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
             let pipeline = create_pipeline(&ctx, name, &composed.source, "rayflow_main", &pipeline_layout, opts.trusted_shaders)?;
             stages.push(StagePipeline { name, pipeline, dispatch_slot, flips });
@@ -331,7 +374,8 @@ impl<R> GpuExecutor<R> {
             }
             let slots: Vec<(u32, u32, u32)> =
                 dispatch.iter().enumerate().filter(|(_, d)| d.0 == qi).map(|(s, d)| (s as u32, d.1, d.2)).collect();
-            let src = layout.flip_wgsl(q, &slots);
+            let resets: Vec<u32> = work_counters.iter().filter(|w| w.0 == qi).map(|w| w.1).collect();
+            let src = layout.flip_wgsl(q, &slots, &resets);
             let label = format!("flip {}", q.name);
             let composed = ShaderLibrary::new().compose_source(&label, &src, &[]).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
             validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
@@ -360,6 +404,7 @@ impl<R> GpuExecutor<R> {
             stages,
             flips,
             dispatch,
+            work_counters,
             timestamps,
             stats: vec![0; nstats],
             queue_lens: vec![0; nq],
@@ -446,6 +491,11 @@ impl<R> GpuExecutor<R> {
             if dq == qi {
                 let args = [n.div_ceil(wg).min(maxg), 1, 1];
                 self.ctx.queue.write_buffer(&self.indirect, s as u64 * 12, bytemuck::cast_slice(&args));
+            }
+        }
+        for &(wq, c) in &self.work_counters {
+            if wq == qi {
+                self.ctx.queue.write_buffer(&self.counters, c as u64 * 4, bytemuck::bytes_of(&0u32));
             }
         }
         self.queue_lens[qi] = n;
