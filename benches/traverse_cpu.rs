@@ -33,7 +33,12 @@ fn ray_sets(scene: &Scene, accel: &dyn Accel, w: u32, h: u32) -> RaySets {
     let primary: Vec<Ray> = (0..w * h)
         .map(|i| {
             let (o, d) = cam.pinhole_ray(i % w, i / w, [unit(i * 2), unit(i * 2 + 1)]);
-            Ray { origin: o, tmin: 0.0, dir: d, tmax: f32::INFINITY }
+            Ray {
+                origin: o,
+                tmin: 0.0,
+                dir: d,
+                tmax: f32::INFINITY,
+            }
         })
         .collect();
     let mut shadow = Vec::new();
@@ -48,13 +53,27 @@ fn ray_sets(scene: &Scene, accel: &dyn Accel, w: u32, h: u32) -> RaySets {
         let o = offset_ray_origin(p, n);
         let k = i as u32 * 7 + 12345;
         let d = Frame::new(n).to_world(cosine_hemisphere([unit(k), unit(k + 1)]));
-        diffuse.push(Ray { origin: o, tmin: 0.0, dir: d.normalize(), tmax: f32::INFINITY });
+        diffuse.push(Ray {
+            origin: o,
+            tmin: 0.0,
+            dir: d.normalize(),
+            tmax: f32::INFINITY,
+        });
         if let Some(ls) = lights.sample(scene, p, unit(k + 2), [unit(k + 3), unit(k + 4)]) {
             let to = ls.point - o;
-            shadow.push(Ray { origin: o, tmin: 0.0, dir: to.normalize(), tmax: to.length() * 0.9999 });
+            shadow.push(Ray {
+                origin: o,
+                tmin: 0.0,
+                dir: to.normalize(),
+                tmax: to.length() * 0.9999,
+            });
         }
     }
-    RaySets { primary, shadow, diffuse }
+    RaySets {
+        primary,
+        shadow,
+        diffuse,
+    }
 }
 
 fn bench_scene(c: &mut Criterion, name: &str, spec: &str) {
@@ -65,18 +84,33 @@ fn bench_scene(c: &mut Criterion, name: &str, spec: &str) {
             return;
         }
     };
-    let accel = build_accel(AccelKind::Bvh2Fast, &scene.geometry.positions, &scene.geometry.triangles).expect("accel");
+    let accel = build_accel(
+        AccelKind::Bvh2Fast,
+        &scene.geometry.positions,
+        &scene.geometry.triangles,
+    )
+    .expect("accel");
     let sets = ray_sets(&scene, accel.as_ref(), 320, 240);
     let mut g = c.benchmark_group(format!("traverse_cpu/{name}"));
     g.sample_size(10);
-    for (kind, rays, any_hit) in [("primary", &sets.primary, false), ("shadow", &sets.shadow, true), ("diffuse", &sets.diffuse, false)] {
+    for (kind, rays, any_hit) in [
+        ("primary", &sets.primary, false),
+        ("shadow", &sets.shadow, true),
+        ("diffuse", &sets.diffuse, false),
+    ] {
         g.throughput(Throughput::Elements(rays.len() as u64));
         g.bench_with_input(BenchmarkId::new(kind, rays.len()), rays, |b, rays| {
             b.iter(|| {
                 if any_hit {
-                    rays.par_iter().with_min_len(256).filter(|r| accel.occluded(r)).count()
+                    rays.par_iter()
+                        .with_min_len(256)
+                        .filter(|r| accel.occluded(r))
+                        .count()
                 } else {
-                    rays.par_iter().with_min_len(256).filter(|r| accel.intersect(r).is_hit()).count()
+                    rays.par_iter()
+                        .with_min_len(256)
+                        .filter(|r| accel.intersect(r).is_hit())
+                        .count()
                 }
             })
         });
@@ -86,11 +120,17 @@ fn bench_scene(c: &mut Criterion, name: &str, spec: &str) {
 
 fn benches(c: &mut Criterion) {
     bench_scene(c, "cornell-teapot", "cornell-teapot");
-    let conf = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenes/conference"));
+    let conf = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/scenes/conference"
+    ));
     if conf.exists() {
         bench_scene(c, "conference", conf.to_str().unwrap());
     } else {
-        eprintln!("traverse_cpu: skipping conference: {} is absent", conf.display());
+        eprintln!(
+            "traverse_cpu: skipping conference: {} is absent",
+            conf.display()
+        );
     }
 }
 

@@ -5,7 +5,11 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
-#[command(name = "rayflow", version, about = "Hybrid irradiance-cache + adaptive path tracing renderer, a staged SoA pipeline on GPUs and CPUs")]
+#[command(
+    name = "rayflow",
+    version,
+    about = "Hybrid irradiance-cache + adaptive path tracing renderer, a staged SoA pipeline on GPUs and CPUs"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -119,9 +123,17 @@ pub struct GraphArgs {
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}': expected WxH, e.g. 256x256"))?;
-    let w: u32 = w.trim().parse().map_err(|_| format!("'{s}': width is not a number"))?;
-    let h: u32 = h.trim().parse().map_err(|_| format!("'{s}': height is not a number"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}': expected WxH, e.g. 256x256"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': width is not a number"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': height is not a number"))?;
     if w == 0 || h == 0 || w > 16384 || h > 16384 {
         return Err(format!("'{s}': width and height must be in 1..=16384"));
     }

@@ -50,7 +50,10 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     let (width, height) = a.size.unwrap_or((scene.width, scene.height));
     let budget = match (a.spp, a.time) {
         (_, Some(t)) => {
-            anyhow::ensure!(t > 0.0 && t.is_finite(), "--time must be a positive number of seconds");
+            anyhow::ensure!(
+                t > 0.0 && t.is_finite(),
+                "--time must be a positive number of seconds"
+            );
             Budget::Seconds(t)
         }
         (Some(s), None) => {
@@ -59,11 +62,20 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         }
         (None, None) => Budget::Spp(64),
     };
-    let opts = RenderOptions { width, height, budget, progress: !a.quiet, tile: 16 };
+    let opts = RenderOptions {
+        width,
+        height,
+        budget,
+        progress: !a.quiet,
+        tile: 16,
+    };
     let report = render(scene.clone(), &variant, &opts)?;
     let image = report.film.image();
     let png = match (&a.output, &a.exr) {
-        (None, None) => Some(PathBuf::from(format!("{}.png", scene.name.replace(['/', ':'], "_")))),
+        (None, None) => Some(PathBuf::from(format!(
+            "{}.png",
+            scene.name.replace(['/', ':'], "_")
+        ))),
         (p, _) => p.clone(),
     };
     if let Some(p) = &png {
@@ -74,7 +86,10 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     }
     let sidecar_for: &Path = a.exr.as_deref().or(png.as_deref()).expect("an output");
     let sidecar = image_io::sidecar_path(sidecar_for);
-    image_io::write_sidecar(&sidecar, &render_sidecar(&a.scene, &variant, &report, &image))?;
+    image_io::write_sidecar(
+        &sidecar,
+        &render_sidecar(&a.scene, &variant, &report, &image),
+    )?;
     println!(
         "rendered {} {}x{}: {:.1} spp in {:.2} s, {:.1} M rays ({:.1} Mrays/s), {} paths, backend {}, accel {} (built in {:.0} ms), {} bad samples dropped",
         scene.name,
@@ -97,7 +112,12 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn render_sidecar(scene: &str, variant: &Variant, r: &crate::render::RenderReport, image: &image_io::RgbImage) -> serde_json::Value {
+pub fn render_sidecar(
+    scene: &str,
+    variant: &Variant,
+    r: &crate::render::RenderReport,
+    image: &image_io::RgbImage,
+) -> serde_json::Value {
     json!({
         "scene": scene,
         "width": r.film.width,
@@ -142,7 +162,10 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
             100.0 * (m.mean_lum_test - m.mean_lum_ref) / m.mean_lum_ref.max(1e-12)
         );
         if m.nonfinite_test > 0 || m.nonfinite_ref > 0 {
-            println!("non-finite pixels left out: test {}, reference {}", m.nonfinite_test, m.nonfinite_ref);
+            println!(
+                "non-finite pixels left out: test {}, reference {}",
+                m.nonfinite_test, m.nonfinite_ref
+            );
         }
     }
     if let Some(p) = &a.heatmap {

@@ -64,7 +64,9 @@ impl Film {
     pub fn odd_even_images(&self) -> (RgbImage, RgbImage) {
         // Samples 0..count alternate even, odd: count/2 odd ones, the rest even.
         let odd = self.mean_of(&self.sum_odd, |i| (self.count[i] / 2) as f32);
-        let even = self.mean_of(&self.sum_even, |i| (self.count[i] - self.count[i] / 2) as f32);
+        let even = self.mean_of(&self.sum_even, |i| {
+            (self.count[i] - self.count[i] / 2) as f32
+        });
         (odd, even)
     }
 }
@@ -108,7 +110,9 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
             None => eprintln!("backend auto: no hardware GPU adapter, using the CPU"),
         },
     }
-    scene.validate().with_context(|| format!("scene '{}'", scene.name))?;
+    scene
+        .validate()
+        .with_context(|| format!("scene '{}'", scene.name))?;
     let features = scene.features();
     let graph = crate::integrators::build_graph(&features, variant)?;
     let graph_text = graph.to_text();
@@ -117,7 +121,11 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
             "{}: key 'accel': unknown accel '{}' (known: {})",
             variant.source,
             variant.accel,
-            AccelKind::all().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            AccelKind::all()
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
         )
     })?;
     let t_build = Instant::now();
@@ -126,13 +134,28 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
     let build_time = t_build.elapsed();
     let accel_stats = accel.stats().clone();
     let (w, h) = (opts.width, opts.height);
-    let res = SceneResources::new(scene.clone(), accel, w, h, KernelSettings::from_variant(variant));
+    let res = SceneResources::new(
+        scene.clone(),
+        accel,
+        w,
+        h,
+        KernelSettings::from_variant(variant),
+    );
 
     let pixels = (w * h) as usize;
     let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
-    let sizes = Sizes { path_pool: pool, pixels, per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)] };
+    let sizes = Sizes {
+        path_pool: pool,
+        pixels,
+        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+    };
     let mut exec = CpuExecutor::new(graph, &sizes);
-    for c in [slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS] {
+    for c in [
+        slots::COUNT_RAYS,
+        slots::COUNT_SHADOW_RAYS,
+        slots::COUNT_BAD_SAMPLES,
+        slots::COUNT_PATHS,
+    ] {
         exec.store.add_counter(c);
     }
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
@@ -173,7 +196,9 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
         if let Some(b) = &bar {
             match opts.budget {
                 Budget::Spp(_) => b.set_position(next),
-                Budget::Seconds(s) => b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64),
+                Budget::Seconds(s) => {
+                    b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64)
+                }
             }
         }
     }
@@ -212,11 +237,20 @@ fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::P
         return None;
     }
     let (len, style) = match total {
-        Some(t) => (t, "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% (eta {eta})"),
-        None => (1000, "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% of the time budget"),
+        Some(t) => (
+            t,
+            "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% (eta {eta})",
+        ),
+        None => (
+            1000,
+            "{spinner} rendering [{elapsed_precise}] {wide_bar} {percent}% of the time budget",
+        ),
     };
     let b = indicatif::ProgressBar::new(len);
-    b.set_style(indicatif::ProgressStyle::with_template(style).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    b.set_style(
+        indicatif::ProgressStyle::with_template(style)
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     Some(b)
 }

@@ -6,6 +6,7 @@
 //! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
 //! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
 //! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4),
+//! `RAYFLOW_GPU_TIMESTAMPS=0` turns the per-stage timestamp queries off,
 //! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
 //! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic).
 
@@ -23,7 +24,12 @@ use rayflow_scenes::Scene;
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
 
 /// Statistics the GPU kernels count.
-pub const STATS: &[&str] = &[slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS];
+pub const STATS: &[&str] = &[
+    slots::COUNT_RAYS,
+    slots::COUNT_SHADOW_RAYS,
+    slots::COUNT_BAD_SAMPLES,
+    slots::COUNT_PATHS,
+];
 
 /// What a GPU render reports beyond [`RenderReport`].
 #[derive(Clone, Debug)]
@@ -60,15 +66,29 @@ pub fn auto_context() -> Option<Arc<GpuContext>> {
 }
 
 fn env_flag(name: &str) -> bool {
-    std::env::var(name).map(|v| v == "1" || v.eq_ignore_ascii_case("true")).unwrap_or(false)
+    std::env::var(name)
+        .map(|v| v == "1" || v.eq_ignore_ascii_case("true"))
+        .unwrap_or(false)
 }
 
 pub fn options_from_env() -> GpuOptions {
-    let mut o = GpuOptions { trusted_shaders: env_flag("RAYFLOW_GPU_TRUSTED"), ..GpuOptions::default() };
-    if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC").ok().and_then(|v| v.parse::<u32>().ok()) {
+    let mut o = GpuOptions {
+        trusted_shaders: env_flag("RAYFLOW_GPU_TRUSTED"),
+        timestamps: std::env::var("RAYFLOW_GPU_TIMESTAMPS")
+            .map(|v| v != "0")
+            .unwrap_or(true),
+        ..GpuOptions::default()
+    };
+    if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC")
+        .ok()
+        .and_then(|v| v.parse::<u32>().ok())
+    {
         o.bounces_per_sync = k.clamp(1, 1024);
     }
-    if let Some(g) = std::env::var("RAYFLOW_GPU_PERSISTENT_GROUPS").ok().and_then(|v| v.parse::<u32>().ok()) {
+    if let Some(g) = std::env::var("RAYFLOW_GPU_PERSISTENT_GROUPS")
+        .ok()
+        .and_then(|v| v.parse::<u32>().ok())
+    {
         o.persistent_groups = g.max(1);
     }
     o
@@ -80,7 +100,12 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
 }
 
 /// Render on `ctx` with the environment's options; the GPU summary goes to stderr.
-pub fn render_with(ctx: Arc<GpuContext>, scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+pub fn render_with(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<RenderReport> {
     let (report, info) = render_on(ctx, scene, variant, opts, &options_from_env())?;
     eprintln!("{}", describe(&info, &report));
     Ok(report)
@@ -94,7 +119,9 @@ pub fn render_on(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, GpuInfo)> {
-    scene.validate().with_context(|| format!("scene '{}'", scene.name))?;
+    scene
+        .validate()
+        .with_context(|| format!("scene '{}'", scene.name))?;
     let features = scene.features();
     let graph = crate::integrators::build_graph(&features, variant)?;
     let graph_text = graph.to_text();
@@ -103,7 +130,11 @@ pub fn render_on(
             "{}: key 'accel': unknown accel '{}' (known: {})",
             variant.source,
             variant.accel,
-            AccelKind::all().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            AccelKind::all()
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
         )
     })?;
     let t_build = Instant::now();
@@ -112,17 +143,31 @@ pub fn render_on(
     let build_time = t_build.elapsed();
     let accel_stats = accel.stats().clone();
     let (w, h) = (opts.width, opts.height);
-    let res = SceneResources::new(scene.clone(), accel, w, h, KernelSettings::from_variant(variant));
+    let res = SceneResources::new(
+        scene.clone(),
+        accel,
+        w,
+        h,
+        KernelSettings::from_variant(variant),
+    );
     let set = kgpu::upload(&ctx, &res).context("uploading the scene to the GPU")?;
 
     let pixels = (w * h) as usize;
     let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
-    let sizes = Sizes { path_pool: pool, pixels, per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)] };
+    let sizes = Sizes {
+        path_pool: pool,
+        pixels,
+        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+    };
     if variant.traversal.scheme == TraversalScheme::Split {
         eprintln!("traversal.scheme = split: not on the GPU yet (nor on the CPU); running the fused traversal");
     }
-    let gpu_opts = GpuOptions { distribution: variant.traversal.distribution, ..gpu_opts.clone() };
-    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts).context("building the GPU pipeline")?;
+    let gpu_opts = GpuOptions {
+        distribution: variant.traversal.distribution,
+        ..gpu_opts.clone()
+    };
+    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts)
+        .context("building the GPU pipeline")?;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
 
     let total_items: Option<u64> = match opts.budget {
@@ -164,11 +209,13 @@ pub fn render_on(
         if let Some(b) = &bar {
             match opts.budget {
                 Budget::Spp(_) => b.set_position(next),
-                Budget::Seconds(s) => b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64),
+                Budget::Seconds(s) => {
+                    b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64)
+                }
             }
         }
     }
-    ctx.wait()?;
+    exec.finish()?;
     let elapsed = t0.elapsed();
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -241,7 +288,10 @@ fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::P
         None => (1000, "{spinner} rendering on the GPU [{elapsed_precise}] {wide_bar} {percent}% of the time budget"),
     };
     let b = indicatif::ProgressBar::new(len);
-    b.set_style(indicatif::ProgressStyle::with_template(style).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    b.set_style(
+        indicatif::ProgressStyle::with_template(style)
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     Some(b)
 }

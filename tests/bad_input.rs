@@ -13,19 +13,42 @@ fn tmp_dir(name: &str) -> PathBuf {
 
 /// Run `rayflow ARGS`, expect exit code 1 and every `needles` in stderr.
 fn expect_error(args: &[&str], needles: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_rayflow")).args(args).output().expect("run rayflow");
+    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args(args)
+        .output()
+        .expect("run rayflow");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "args {args:?}: exit {:?}, stderr:\n{stderr}", out.status.code());
-    assert!(!stderr.contains("panicked"), "args {args:?} panicked:\n{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "args {args:?}: exit {:?}, stderr:\n{stderr}",
+        out.status.code()
+    );
+    assert!(
+        !stderr.contains("panicked"),
+        "args {args:?} panicked:\n{stderr}"
+    );
     for n in needles {
-        assert!(stderr.contains(n), "args {args:?}: stderr lacks {n:?}:\n{stderr}");
+        assert!(
+            stderr.contains(n),
+            "args {args:?}: stderr lacks {n:?}:\n{stderr}"
+        );
     }
 }
 
 const CUBE_HEAD: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n";
 
 fn render_args(scene: &str) -> Vec<String> {
-    ["render", scene, "--spp", "1", "--size", "8x8", "--quiet", "-o"].iter().map(|s| s.to_string()).chain([std::env::temp_dir().join("rayflow-bad.png").display().to_string()]).collect()
+    [
+        "render", scene, "--spp", "1", "--size", "8x8", "--quiet", "-o",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([std::env::temp_dir()
+        .join("rayflow-bad.png")
+        .display()
+        .to_string()])
+    .collect()
 }
 
 fn expect_render_error(scene: &str, needles: &[&str]) {
@@ -70,7 +93,11 @@ fn mtl_with_bad_number_names_file_and_line() {
 fn toml_scene_with_unknown_key_names_file_and_key() {
     let d = tmp_dir("tomlkey");
     let p = d.join("s.toml");
-    std::fs::write(&p, "[camera]\neye = [0,0,5]\ntarget = [0,0,0]\nup = [0,1,0]\nvfov = 40\nfocal = 3\n").unwrap();
+    std::fs::write(
+        &p,
+        "[camera]\neye = [0,0,5]\ntarget = [0,0,0]\nup = [0,1,0]\nvfov = 40\nfocal = 3\n",
+    )
+    .unwrap();
     expect_render_error(p.to_str().unwrap(), &["s.toml", "focal"]);
 }
 
@@ -84,7 +111,10 @@ fn toml_scene_with_missing_mesh_names_both_files() {
 
 #[test]
 fn missing_scene_file_is_named() {
-    expect_render_error("/nonexistent/dir/scene.obj", &["/nonexistent/dir/scene.obj"]);
+    expect_render_error(
+        "/nonexistent/dir/scene.obj",
+        &["/nonexistent/dir/scene.obj"],
+    );
 }
 
 #[test]
@@ -92,7 +122,10 @@ fn variant_naming_unknown_stage_names_file_and_stage() {
     let d = tmp_dir("stage");
     let v = d.join("v.toml");
     std::fs::write(&v, "[graph]\nremove = [\"teleport\"]\n").unwrap();
-    expect_error(&["graph", "cornell", "--variant", v.to_str().unwrap()], &["v.toml", "teleport"]);
+    expect_error(
+        &["graph", "cornell", "--variant", v.to_str().unwrap()],
+        &["v.toml", "teleport"],
+    );
 }
 
 #[test]
@@ -108,20 +141,35 @@ fn variant_with_unknown_key_names_file_line_and_key() {
     let d = tmp_dir("vkey");
     let v = d.join("v.toml");
     std::fs::write(&v, "integrator = \"path\"\n[shadow]\nrayz = 4\n").unwrap();
-    expect_error(&["graph", "cornell", "--variant", v.to_str().unwrap()], &["v.toml:3", "rayz"]);
+    expect_error(
+        &["graph", "cornell", "--variant", v.to_str().unwrap()],
+        &["v.toml:3", "rayz"],
+    );
 }
 
 #[test]
 fn set_override_with_unknown_key_is_named() {
-    expect_error(&["graph", "cornell", "--set", "shadow.rayz=4"], &["shadow.rayz"]);
-    expect_error(&["graph", "cornell", "--set", "shadow.rays=1000"], &["shadow.rays"]);
-    expect_error(&["graph", "cornell", "--integrator", "teleport"], &["integrator", "teleport"]);
+    expect_error(
+        &["graph", "cornell", "--set", "shadow.rayz=4"],
+        &["shadow.rayz"],
+    );
+    expect_error(
+        &["graph", "cornell", "--set", "shadow.rays=1000"],
+        &["shadow.rays"],
+    );
+    expect_error(
+        &["graph", "cornell", "--integrator", "teleport"],
+        &["integrator", "teleport"],
+    );
 }
 
 #[test]
 fn removing_a_needed_stage_fails_validation_naming_stage_and_slot() {
     // Without shadow, shade reads shadow_rays that nothing writes.
-    expect_error(&["graph", "cornell", "--set", "graph.remove=[\"shadow\"]"], &["shade", "shadow_rays"]);
+    expect_error(
+        &["graph", "cornell", "--set", "graph.remove=[\"shadow\"]"],
+        &["shade", "shadow_rays"],
+    );
 }
 
 fn expect_render_error_with(extra: &[&str], needles: &[&str]) {

@@ -25,7 +25,10 @@ fn check(albedo: f32, le: f32, sets: &[&str], spp: u32) {
             "furnace a={albedo} {sets:?}: mean {mean} vs expected {expected}, bound {bound}"
         );
         // The bound must be tight enough to mean something.
-        assert!(bound < 0.02 * expected, "bound {bound} too loose for {expected}");
+        assert!(
+            bound < 0.02 * expected,
+            "bound {bound} too loose for {expected}"
+        );
     }
 }
 

@@ -8,7 +8,9 @@ use std::sync::Arc;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::gpu::upload;
 use rayflow::kernels::slots;
-use rayflow::pipeline::gpu::{wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions};
+use rayflow::pipeline::gpu::{
+    wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
+};
 use rayflow::pipeline::{Sizes, Variant};
 use rayflow::render_gpu::STATS;
 
@@ -16,8 +18,14 @@ use rayflow::render_gpu::STATS;
 fn device_has_the_adapter_limits() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let a = ctx.adapter.limits();
-    assert_eq!(ctx.limits.max_storage_buffers_per_shader_stage, a.max_storage_buffers_per_shader_stage);
-    assert_eq!(ctx.limits.max_storage_buffer_binding_size, a.max_storage_buffer_binding_size);
+    assert_eq!(
+        ctx.limits.max_storage_buffers_per_shader_stage,
+        a.max_storage_buffers_per_shader_stage
+    );
+    assert_eq!(
+        ctx.limits.max_storage_buffer_binding_size,
+        a.max_storage_buffer_binding_size
+    );
     assert_eq!(ctx.limits.max_buffer_size, a.max_buffer_size);
     assert!(ctx.limits.max_storage_buffers_per_shader_stage >= 8);
     eprintln!(
@@ -27,7 +35,11 @@ fn device_has_the_adapter_limits() {
         ctx.limits.max_storage_buffer_binding_size >> 20,
         ctx.has_timestamps()
     );
-    if ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+    if ctx
+        .adapter
+        .features()
+        .contains(wgpu::Features::TIMESTAMP_QUERY)
+    {
         assert!(ctx.has_timestamps());
     }
 }
@@ -38,7 +50,11 @@ fn auto_takes_only_a_real_gpu() {
     let real = GpuContext::new(AdapterPolicy::RealGpu).expect("no error");
     match real {
         Some(r) => assert!(!r.is_software(), "auto picked {}", r.describe()),
-        None => assert!(ctx.is_software(), "auto found no GPU but 'gpu' found {}", ctx.describe()),
+        None => assert!(
+            ctx.is_software(),
+            "auto found no GPU but 'gpu' found {}",
+            ctx.describe()
+        ),
     }
 }
 
@@ -46,11 +62,24 @@ fn auto_takes_only_a_real_gpu() {
 fn oversized_buffers_are_errors_naming_the_limit() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let too_big = ctx.limits.max_storage_buffer_binding_size + 16;
-    let e = ctx.buffer("huge", too_big, wgpu::BufferUsages::STORAGE).unwrap_err();
+    let e = ctx
+        .buffer("huge", too_big, wgpu::BufferUsages::STORAGE)
+        .unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, GpuError::TooLarge { .. }), "{msg}");
-    assert!(msg.contains("max_storage_buffer_binding_size") && msg.contains(&too_big.to_string()) && msg.contains("huge"), "{msg}");
-    let e = ctx.buffer("staging", ctx.limits.max_buffer_size + 16, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST).unwrap_err();
+    assert!(
+        msg.contains("max_storage_buffer_binding_size")
+            && msg.contains("huge")
+            && msg.contains(&ctx.limits.max_storage_buffer_binding_size.to_string()),
+        "{msg}"
+    );
+    let e = ctx
+        .buffer(
+            "staging",
+            ctx.limits.max_buffer_size + 16,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        )
+        .unwrap_err();
     assert!(e.to_string().contains("max_buffer_size"), "{e}");
 }
 
@@ -60,10 +89,19 @@ fn a_film_too_large_for_a_binding_is_an_error() {
     let v = Variant::default();
     let scene = rayflow::scenes::builtin("cornell").unwrap().unwrap();
     let g = build_graph(&scene.features(), &v).unwrap();
-    let sizes = Sizes { path_pool: 1024, pixels: 1 << 24, per_path: vec![(slots::SHADOW_PER_PATH, 1)] };
+    let sizes = Sizes {
+        path_pool: 1024,
+        pixels: 1 << 24,
+        per_path: vec![(slots::SHADOW_PER_PATH, 1)],
+    };
     let e = ArenaLayout::new(&g.slots, &sizes, STATS, 128 << 20).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("film.") && msg.contains("max_storage_buffer_binding_size") && msg.contains("268435456"), "{msg}");
+    assert!(
+        msg.contains("film.")
+            && msg.contains("max_storage_buffer_binding_size")
+            && msg.contains("268435456"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -73,10 +111,19 @@ fn executor_reports_a_too_large_pool() {
     let res = gpu_common::resources("cornell", 8, 8, &v);
     let g = build_graph(&res.scene.features(), &v).unwrap();
     let pool = (ctx.limits.max_storage_buffer_binding_size / 16) as usize + 1;
-    let sizes = Sizes { path_pool: pool, pixels: 64, per_path: vec![(slots::SHADOW_PER_PATH, 1)] };
+    let sizes = Sizes {
+        path_pool: pool,
+        pixels: 64,
+        per_path: vec![(slots::SHADOW_PER_PATH, 1)],
+    };
     let set = upload(&ctx, &res).unwrap();
-    let e = GpuExecutor::new(ctx.clone(), g, &sizes, STATS, set, GpuOptions::default()).err().expect("an error");
-    assert!(e.to_string().contains("max_storage_buffer_binding_size"), "{e}");
+    let e = GpuExecutor::new(ctx.clone(), g, &sizes, STATS, set, GpuOptions::default())
+        .err()
+        .expect("an error");
+    assert!(
+        e.to_string().contains("max_storage_buffer_binding_size"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -87,16 +134,24 @@ fn a_lost_device_is_an_error_not_a_panic() {
     let v = Variant::default();
     let res = gpu_common::resources("cornell", 8, 8, &v);
     let g = build_graph(&res.scene.features(), &v).unwrap();
-    let sizes = Sizes { path_pool: 64, pixels: 64, per_path: vec![(slots::SHADOW_PER_PATH, 1)] };
+    let sizes = Sizes {
+        path_pool: 64,
+        pixels: 64,
+        per_path: vec![(slots::SHADOW_PER_PATH, 1)],
+    };
     let set = upload(&ctx, &res).unwrap();
-    let mut exec = GpuExecutor::new(ctx.clone(), g, &sizes, STATS, set, GpuOptions::default()).unwrap();
+    let mut exec =
+        GpuExecutor::new(ctx.clone(), g, &sizes, STATS, set, GpuOptions::default()).unwrap();
     let items: Vec<u32> = (0..64).collect();
     exec.write_column(slots::WORK, "items", &items).unwrap();
-    exec.write_column(slots::WORK, "sample", &vec![0u32; 64]).unwrap();
+    exec.write_column(slots::WORK, "sample", &vec![0u32; 64])
+        .unwrap();
     exec.set_queue_len(slots::WORK, 64).unwrap();
     exec.run_batch().unwrap();
     ctx.device.destroy();
-    let r = exec.run_batch().and_then(|_| exec.read_column::<u32>(slots::FILM, "count").map(|_| ()));
+    let r = exec
+        .run_batch()
+        .and_then(|_| exec.read_column::<u32>(slots::FILM, "count").map(|_| ()));
     let e = r.expect_err("running on a destroyed device must fail");
     eprintln!("after destroy: {e}");
 }

@@ -24,8 +24,16 @@ fn pod_structs_match_naga_layout() {
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).unwrap();
     let expect: Vec<Expect> = vec![
-        ("Bvh2Node", size_of::<Bvh2Node>(), fields!(Bvh2Node; min, left_or_first, max, count)),
-        ("TriVerts", size_of::<TriVerts>(), fields!(TriVerts; v0, v1, v2)),
+        (
+            "Bvh2Node",
+            size_of::<Bvh2Node>(),
+            fields!(Bvh2Node; min, left_or_first, max, count),
+        ),
+        (
+            "TriVerts",
+            size_of::<TriVerts>(),
+            fields!(TriVerts; v0, v1, v2),
+        ),
         (
             "GpuCamera",
             size_of::<GpuCamera>(),
@@ -58,18 +66,40 @@ fn pod_structs_match_naga_layout() {
             .iter()
             .find(|(_, t)| t.name.as_deref() == Some(name))
             .unwrap_or_else(|| panic!("scene.wgsl declares no struct {name}"));
-        let naga::TypeInner::Struct { members: wm, span } = &ty.inner else { panic!("{name} is not a struct") };
-        assert_eq!(layouter[h].size as usize, size, "{name}: naga size {} vs Rust size {size}", layouter[h].size);
+        let naga::TypeInner::Struct { members: wm, span } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(
+            layouter[h].size as usize, size,
+            "{name}: naga size {} vs Rust size {size}",
+            layouter[h].size
+        );
         assert_eq!(*span as usize, size, "{name}: span");
         assert_eq!(wm.len(), members.len(), "{name}: member count");
         for (w, (rname, roff)) in wm.iter().zip(&members) {
             assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
-            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: naga offset {} vs Rust {roff}", w.offset);
+            assert_eq!(
+                w.offset as usize, *roff,
+                "{name}.{rname}: naga offset {} vs Rust {roff}",
+                w.offset
+            );
         }
         // Arrays of it have the Rust stride.
-        assert_eq!(layouter[h].to_stride() as usize, size, "{name}: array stride");
+        assert_eq!(
+            layouter[h].to_stride() as usize,
+            size,
+            "{name}: array stride"
+        );
     }
     // The Sobol table is 256 dimensions x 16 vectors.
-    let sob = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("SobolTable")).unwrap().0;
-    assert_eq!(layouter[sob].size as usize, rayflow::kernels::gpu::upload::sobol_table().len() * 16);
+    let sob = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("SobolTable"))
+        .unwrap()
+        .0;
+    assert_eq!(
+        layouter[sob].size as usize,
+        rayflow::kernels::gpu::upload::sobol_table().len() * 16
+    );
 }

@@ -11,13 +11,19 @@ mod gpu_common;
 
 use std::sync::Arc;
 
-use rayflow::render::{render, Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::pipeline::Variant;
+use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::render_gpu::render_on;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
-    RenderOptions { width: size, height: size, budget: Budget::Spp(spp), progress: false, tile: 16 }
+    RenderOptions {
+        width: size,
+        height: size,
+        budget: Budget::Spp(spp),
+        progress: false,
+        tile: 16,
+    }
 }
 
 fn lum(v: [f32; 3]) -> f64 {
@@ -28,17 +34,28 @@ fn lum(v: [f32; 3]) -> f64 {
 fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
     let img = r.film.image();
     let (odd, even) = r.film.odd_even_images();
-    img.data.iter().zip(odd.data.iter().zip(&even.data)).map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0)).collect()
+    img.data
+        .iter()
+        .zip(odd.data.iter().zip(&even.data))
+        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
+        .collect()
 }
 
 fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
-    assert_eq!(cpu.film.count, gpu.film.count, "{what}: sample counts per pixel");
+    assert_eq!(
+        cpu.film.count, gpu.film.count,
+        "{what}: sample counts per pixel"
+    );
     let (c, g) = (stats(cpu), stats(gpu));
     let p = c.len() as f64;
     let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
     let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
     let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c.iter().zip(&g).filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0)).count();
+    let bad = c
+        .iter()
+        .zip(&g)
+        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
+        .count();
     eprintln!(
         "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
         mean_g - mean_c,
@@ -46,12 +63,25 @@ fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
         cpu.rays_traced,
         gpu.rays_traced
     );
-    assert!((mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6, "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}", mean_g - mean_c, 4.0 * sigma);
-    assert!((bad as f64) <= 0.02 * p, "{what}: {bad} pixels outside the per-pixel bound");
+    assert!(
+        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
+        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
+        mean_g - mean_c,
+        4.0 * sigma
+    );
+    assert!(
+        (bad as f64) <= 0.02 * p,
+        "{what}: {bad} pixels outside the per-pixel bound"
+    );
     assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
     assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
     let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
-    assert!(rel < 0.02, "{what}: rays traced cpu {} gpu {}", cpu.rays_traced, gpu.rays_traced);
+    assert!(
+        rel < 0.02,
+        "{what}: rays traced cpu {} gpu {}",
+        cpu.rays_traced,
+        gpu.rays_traced
+    );
 }
 
 fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
@@ -70,30 +100,59 @@ fn run_with(what: &str, scene: &str, variant: Variant, o: RenderOptions, gpu_opt
 
 #[test]
 fn cornell_path_32x32_16spp_matches_cpu() {
-    run("cornell path", "cornell", Variant { seed: 7, ..Variant::default() }, opts(32, 16));
+    run(
+        "cornell path",
+        "cornell",
+        Variant {
+            seed: 7,
+            ..Variant::default()
+        },
+        opts(32, 16),
+    );
 }
 
 #[test]
 fn small_pool_many_batches_direct_4_shadow_rays_independent_sampler() {
     // pool 256 < 1024 pixels: four batches per pass, so the store period is the batch size.
     let v = Variant::default()
-        .with_overrides(&["pool.paths=256".into(), "shadow.rays=4".into(), "sampler.kind=\"independent\"".into(), "integrator=\"direct\"".into(), "seed=3".into()])
+        .with_overrides(&[
+            "pool.paths=256".into(),
+            "shadow.rays=4".into(),
+            "sampler.kind=\"independent\"".into(),
+            "integrator=\"direct\"".into(),
+            "seed=3".into(),
+        ])
         .unwrap();
     run("cornell direct", "cornell", v, opts(32, 4));
 }
 
 #[test]
 fn no_roulette_max_depth_3_teapot() {
-    let v = Variant::default().with_overrides(&["path.rr=false".into(), "path.max_depth=3".into(), "seed=11".into()]).unwrap();
+    let v = Variant::default()
+        .with_overrides(&[
+            "path.rr=false".into(),
+            "path.max_depth=3".into(),
+            "seed=11".into(),
+        ])
+        .unwrap();
     run("cornell-teapot depth 3", "cornell-teapot", v, opts(24, 4));
 }
 
 #[test]
 fn persistent_distributions_match_cpu() {
-    for (d, name) in [("persistent-static", "persistent static"), ("persistent-atomic", "persistent atomic")] {
-        let v = Variant::default().with_overrides(&[format!("traversal.distribution=\"{d}\""), "seed=5".into()]).unwrap();
+    for (d, name) in [
+        ("persistent-static", "persistent static"),
+        ("persistent-atomic", "persistent atomic"),
+    ] {
+        let v = Variant::default()
+            .with_overrides(&[format!("traversal.distribution=\"{d}\""), "seed=5".into()])
+            .unwrap();
         // Few persistent workgroups, so that each loops over many items.
-        let g = GpuOptions { persistent_groups: 3, atomic_batch: 128, ..GpuOptions::default() };
+        let g = GpuOptions {
+            persistent_groups: 3,
+            atomic_batch: 128,
+            ..GpuOptions::default()
+        };
         run_with(name, "cornell", v, opts(24, 4), g);
     }
 }

@@ -35,19 +35,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 #[test]
 fn sampler_matches_cpu_bit_exactly() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let variant = Variant { seed: 0x1234_5678_9abc_def0, ..Variant::default() };
+    let variant = Variant {
+        seed: 0x1234_5678_9abc_def0,
+        ..Variant::default()
+    };
     let res = gpu_common::resources("cornell", 16, 16, &variant);
     let set = SceneTables::build(&res).unwrap().upload(&ctx).unwrap();
     let mut rng = Rng(7);
     let mut q: Vec<[u32; 4]> = Vec::new();
     for i in 0..6000u32 {
         let index = match i % 4 {
-            0 => i,                         // small, consecutive
-            1 => rng.next_u32() & 0xffff,   // any index of the first block
-            2 => rng.next_u32() & 0x3ffff,  // later blocks (fresh scramble)
+            0 => i,                        // small, consecutive
+            1 => rng.next_u32() & 0xffff,  // any index of the first block
+            2 => rng.next_u32() & 0x3ffff, // later blocks (fresh scramble)
             _ => rng.next_u32(),
         };
-        let dim = if i % 7 == 0 { 250 + rng.next_u32() % 12 } else { rng.next_u32() % 64 };
+        let dim = if i % 7 == 0 {
+            250 + rng.next_u32() % 12
+        } else {
+            rng.next_u32() % 64
+        };
         let seed = rng.next_u32();
         let kind = if i % 5 == 0 { 1 } else { 0 };
         q.push([index, dim, seed, kind]);
@@ -56,14 +63,26 @@ fn sampler_matches_cpu_bit_exactly() {
         q.push([p * 37 + 11, 0, 0, 2]);
     }
     for i in 0..3000u32 {
-        let index = if i % 3 == 0 { i } else { rng.next_u32() & if i % 3 == 1 { 0xffff } else { 0x3ffff } };
-        let set = if i % 9 == 0 { 60 + rng.next_u32() % 8 } else { rng.next_u32() % 16 };
+        let index = if i % 3 == 0 {
+            i
+        } else {
+            rng.next_u32() & if i % 3 == 1 { 0xffff } else { 0x3ffff }
+        };
+        let set = if i % 9 == 0 {
+            60 + rng.next_u32() % 8
+        } else {
+            rng.next_u32() % 16
+        };
         q.push([index, set, rng.next_u32(), 3 + (i % 4 == 0) as u32]);
     }
     let out = run_probe(
         &ctx,
         &Probe {
-            source: set.library.compose_source("probe", PROBE, &[]).unwrap().source,
+            source: set
+                .library
+                .compose_source("probe", PROBE, &[])
+                .unwrap()
+                .source,
             entry: "main",
             inputs: vec![bytemuck::cast_slice(&q).to_vec()],
             output_bytes: q.len() as u64 * 16,
@@ -76,15 +95,39 @@ fn sampler_matches_cpu_bit_exactly() {
     let mut bad = Vec::new();
     for (k, (qq, got)) in q.iter().zip(&out).enumerate() {
         let [index, dim, seed, kind] = *qq;
-        let skind = if kind % 3 == 0 { SamplerKind::Sobol } else { SamplerKind::Independent };
+        let skind = if kind % 3 == 0 {
+            SamplerKind::Sobol
+        } else {
+            SamplerKind::Independent
+        };
         let want: [u32; 4] = match kind {
             2 => [pixel_seed(index, variant.seed), 0, 0, 0],
-            3 | 4 => Sampler { kind: if kind == 3 { SamplerKind::Sobol } else { SamplerKind::Independent }, seed }.get4(index, dim).map(f32::to_bits),
-            _ => [Sampler { kind: skind, seed }.get(index, dim).to_bits(), 0, 0, 0],
+            3 | 4 => Sampler {
+                kind: if kind == 3 {
+                    SamplerKind::Sobol
+                } else {
+                    SamplerKind::Independent
+                },
+                seed,
+            }
+            .get4(index, dim)
+            .map(f32::to_bits),
+            _ => [
+                Sampler { kind: skind, seed }.get(index, dim).to_bits(),
+                0,
+                0,
+                0,
+            ],
         };
         if want != *got {
             bad.push(format!("#{k} (index {index}, dim {dim}, seed {seed:#x}, kind {kind}): cpu {want:08x?} gpu {got:08x?}"));
         }
     }
-    assert!(bad.is_empty(), "{} of {} differ, e.g.\n{}", bad.len(), q.len(), bad[..bad.len().min(10)].join("\n"));
+    assert!(
+        bad.is_empty(),
+        "{} of {} differ, e.g.\n{}",
+        bad.len(),
+        q.len(),
+        bad[..bad.len().min(10)].join("\n")
+    );
 }

@@ -7,27 +7,46 @@ use std::sync::Arc;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::gpu::{library, MODULES};
 use rayflow::kernels::slots;
-use rayflow::pipeline::gpu::{compose_graph, compose_stage, validate_wgsl, ArenaLayout, GpuOptions};
+use rayflow::pipeline::gpu::{
+    compose_graph, compose_stage, validate_wgsl, ArenaLayout, GpuOptions,
+};
 use rayflow::pipeline::WorkDistribution;
 use rayflow::pipeline::{Sizes, Variant};
 use rayflow::scenes::builtin;
 
-const SHARED: &[&str] = &["scene", "frame", "sampler", "camera", "offset", "triangle", "bvh2", "lights", "bsdf"];
-const STATS: &[&str] = &[slots::COUNT_RAYS, slots::COUNT_SHADOW_RAYS, slots::COUNT_BAD_SAMPLES, slots::COUNT_PATHS];
+const SHARED: &[&str] = &[
+    "scene", "frame", "sampler", "camera", "offset", "triangle", "bvh2", "lights", "bsdf",
+];
+const STATS: &[&str] = &[
+    slots::COUNT_RAYS,
+    slots::COUNT_SHADOW_RAYS,
+    slots::COUNT_BAD_SAMPLES,
+    slots::COUNT_PATHS,
+];
 
 fn sizes(v: &Variant) -> Sizes {
-    Sizes { path_pool: 1024, pixels: 256, per_path: vec![(slots::SHADOW_PER_PATH, v.shadow.rays as usize)] }
+    Sizes {
+        path_pool: 1024,
+        pixels: 256,
+        per_path: vec![(slots::SHADOW_PER_PATH, v.shadow.rays as usize)],
+    }
 }
 
 #[test]
 fn shared_modules_validate_alone() {
     let lib = library();
     for name in SHARED {
-        let c = lib.compose(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let c = lib
+            .compose(name, &[])
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         validate_wgsl(&c).unwrap_or_else(|e| panic!("module {name}: {e}"));
     }
     // Every file is in the library.
-    assert_eq!(MODULES.len(), lib.names().count());
+    assert_eq!(
+        MODULES.len() + 1,
+        lib.names().count(),
+        "the .wgsl files plus the generated float_caps"
+    );
 }
 
 #[test]
@@ -40,17 +59,34 @@ fn every_stage_validates_for_each_specialisation() {
     let base = Variant::default();
     let cases: Vec<(&str, rayflow::scenes::Scene, Variant)> = vec![
         ("cornell path", cornell.clone(), base.clone()),
-        ("cornell direct", cornell.clone(), base.with_overrides(&["integrator=direct".into()]).unwrap()),
-        ("cornell 4 shadow rays, no rr", cornell.clone(), base.with_overrides(&["shadow.rays=4".into(), "path.rr=false".into()]).unwrap()),
+        (
+            "cornell direct",
+            cornell.clone(),
+            base.with_overrides(&["integrator=direct".into()]).unwrap(),
+        ),
+        (
+            "cornell 4 shadow rays, no rr",
+            cornell.clone(),
+            base.with_overrides(&["shadow.rays=4".into(), "path.rr=false".into()])
+                .unwrap(),
+        ),
         ("thin lens", thin, base.clone()),
         ("furnace", furnace, base.clone()),
     ];
     let mut shaders = 0;
     for (what, scene, v) in cases {
         let g = build_graph(&scene.features(), &v).unwrap();
-        for distribution in [WorkDistribution::Plain, WorkDistribution::PersistentStatic, WorkDistribution::PersistentAtomic] {
-            let o = GpuOptions { distribution, ..GpuOptions::default() };
-            let stages = compose_graph(&g, &sizes(&v), STATS, &lib, "scene", &o).unwrap_or_else(|e| panic!("{what}, {distribution:?}: {e}"));
+        for distribution in [
+            WorkDistribution::Plain,
+            WorkDistribution::PersistentStatic,
+            WorkDistribution::PersistentAtomic,
+        ] {
+            let o = GpuOptions {
+                distribution,
+                ..GpuOptions::default()
+            };
+            let stages = compose_graph(&g, &sizes(&v), STATS, &lib, "scene", &o)
+                .unwrap_or_else(|e| panic!("{what}, {distribution:?}: {e}"));
             assert_eq!(stages.len(), g.order.len());
             shaders += stages.len();
         }
@@ -65,15 +101,38 @@ fn undeclared_column_does_not_compile() {
     let v = Variant::default();
     let g = build_graph(&scene.features(), &v).unwrap();
     let layout = ArenaLayout::new(&g.slots, &sizes(&v), STATS, u32::MAX as u64).unwrap();
-    let i = g.stage_names().iter().position(|n| *n == "traverse").unwrap();
+    let i = g
+        .stage_names()
+        .iter()
+        .position(|n| *n == "traverse")
+        .unwrap();
     let st = Arc::clone(g.stage(i));
     let k = st.gpu_kernel().unwrap();
     // Drop the declaration of hits.t from the writes: the kernel's set_hits_t must not resolve.
-    let writes: Vec<_> = st.writes().into_iter().filter(|u| u.column != "t").collect();
-    let c = compose_stage(&layout, &k, "traverse", "", &st.reads(), &writes, 64, &lib, "scene", rayflow::pipeline::gpu::arena::Distribution::Plain).unwrap();
+    let writes: Vec<_> = st
+        .writes()
+        .into_iter()
+        .filter(|u| u.column != "t")
+        .collect();
+    let c = compose_stage(
+        &layout,
+        &k,
+        "traverse",
+        "",
+        &st.reads(),
+        &writes,
+        64,
+        &lib,
+        "scene",
+        rayflow::pipeline::gpu::arena::Distribution::Plain,
+    )
+    .unwrap();
     let e = validate_wgsl(&c).unwrap_err();
     assert!(e.contains("set_hits_t"), "{e}");
-    assert!(e.contains("traverse:"), "the error names the module and line: {e}");
+    assert!(
+        e.contains("traverse:"),
+        "the error names the module and line: {e}"
+    );
 }
 
 #[test]
@@ -82,9 +141,17 @@ fn a_1080p_render_fits_the_default_eight_storage_buffers() {
     let scene = builtin("cornell").unwrap().unwrap();
     let v = Variant::default();
     let g = build_graph(&scene.features(), &v).unwrap();
-    let sizes = Sizes { path_pool: v.pool.paths, pixels: 1920 * 1080, per_path: vec![(slots::SHADOW_PER_PATH, 1)] };
+    let sizes = Sizes {
+        path_pool: v.pool.paths,
+        pixels: 1920 * 1080,
+        per_path: vec![(slots::SHADOW_PER_PATH, 1)],
+    };
     let layout = ArenaLayout::new(&g.slots, &sizes, STATS, 128 << 20).unwrap();
     // arenas + counters + the scene's five storage buffers (scene.wgsl).
     let storage = layout.arenas.len() + 1 + 5;
-    assert!(storage <= 8, "{storage} storage buffers: {:?}", layout.arenas);
+    assert!(
+        storage <= 8,
+        "{storage} storage buffers: {:?}",
+        layout.arenas
+    );
 }

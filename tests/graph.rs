@@ -6,7 +6,8 @@ use std::sync::Arc;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::SceneResources;
 use rayflow::pipeline::{
-    col, uses, BounceLoop, Capacity, CpuCtx, ElemType, GraphSpec, Need, PipelineError, SlotDecl, Stage, StageKind, Variant,
+    col, uses, BounceLoop, Capacity, CpuCtx, ElemType, GraphSpec, Need, PipelineError, SlotDecl,
+    Stage, StageKind, Variant,
 };
 use rayflow::scenes::{load_scene, SceneFeatures};
 
@@ -40,8 +41,14 @@ impl Stage<()> for Fake {
 fn spec(stages: Vec<Fake>, bounce: Option<BounceLoop>) -> GraphSpec<()> {
     GraphSpec {
         name: "test".into(),
-        slots: vec![SlotDecl::stream("a", Capacity::PathPool, &[col("x", ElemType::F32)]), SlotDecl::stream("b", Capacity::PathPool, &[col("y", ElemType::U32)])],
-        stages: stages.into_iter().map(|s| Arc::new(s) as Arc<dyn Stage<()>>).collect(),
+        slots: vec![
+            SlotDecl::stream("a", Capacity::PathPool, &[col("x", ElemType::F32)]),
+            SlotDecl::stream("b", Capacity::PathPool, &[col("y", ElemType::U32)]),
+        ],
+        stages: stages
+            .into_iter()
+            .map(|s| Arc::new(s) as Arc<dyn Stage<()>>)
+            .collect(),
         bounce,
         inputs: vec![],
     }
@@ -60,52 +67,116 @@ fn err(spec: GraphSpec<()>) -> String {
 
 #[test]
 fn missing_writer_names_stage_and_slot() {
-    let e = err(spec(vec![Fake { name: "reader", reads: vec![uses("a", "x", ElemType::F32)], writes: vec![] }], None));
-    assert!(e.contains("reader") && e.contains("a.x") && e.contains("missing writer"), "{e}");
+    let e = err(spec(
+        vec![Fake {
+            name: "reader",
+            reads: vec![uses("a", "x", ElemType::F32)],
+            writes: vec![],
+        }],
+        None,
+    ));
+    assert!(
+        e.contains("reader") && e.contains("a.x") && e.contains("missing writer"),
+        "{e}"
+    );
 }
 
 #[test]
 fn type_mismatch_names_stage_and_slot() {
     let e = err(spec(
         vec![
-            Fake { name: "w", reads: vec![], writes: vec![uses("a", "x", ElemType::F32)] },
-            Fake { name: "r", reads: vec![uses("a", "x", ElemType::U32)], writes: vec![] },
+            Fake {
+                name: "w",
+                reads: vec![],
+                writes: vec![uses("a", "x", ElemType::F32)],
+            },
+            Fake {
+                name: "r",
+                reads: vec![uses("a", "x", ElemType::U32)],
+                writes: vec![],
+            },
         ],
         None,
     ));
-    assert!(e.contains("'r'") && e.contains("a.x") && e.contains("type mismatch"), "{e}");
+    assert!(
+        e.contains("'r'") && e.contains("a.x") && e.contains("type mismatch"),
+        "{e}"
+    );
 }
 
 #[test]
 fn cycle_outside_the_bounce_loop_is_an_error() {
     let stages = || {
         vec![
-            Fake { name: "first", reads: vec![uses("b", "y", ElemType::U32)], writes: vec![uses("a", "x", ElemType::F32)] },
-            Fake { name: "second", reads: vec![uses("a", "x", ElemType::F32)], writes: vec![uses("b", "y", ElemType::U32)] },
+            Fake {
+                name: "first",
+                reads: vec![uses("b", "y", ElemType::U32)],
+                writes: vec![uses("a", "x", ElemType::F32)],
+            },
+            Fake {
+                name: "second",
+                reads: vec![uses("a", "x", ElemType::F32)],
+                writes: vec![uses("b", "y", ElemType::U32)],
+            },
         ]
     };
     let e = err(spec(stages(), None));
-    assert!(e.contains("first") && e.contains("b.y") && e.contains("cycle"), "{e}");
+    assert!(
+        e.contains("first") && e.contains("b.y") && e.contains("cycle"),
+        "{e}"
+    );
     // The same feedback is fine when it is the declared bounce loop.
-    let ok = spec(stages(), Some(BounceLoop { first: "first", last: "second", queue: "b" })).build(&features(), &Variant::default());
+    let ok = spec(
+        stages(),
+        Some(BounceLoop {
+            first: "first",
+            last: "second",
+            queue: "b",
+        }),
+    )
+    .build(&features(), &Variant::default());
     assert!(ok.is_ok(), "{:?}", ok.err());
 }
 
 #[test]
 fn path_graph_keeps_all_stages_for_cornell() {
     let g = build_graph(&features(), &Variant::default()).unwrap();
-    assert_eq!(g.stage_names(), vec!["raygen", "traverse", "intersect", "shadow", "shade", "material", "store"]);
+    assert_eq!(
+        g.stage_names(),
+        vec![
+            "raygen",
+            "traverse",
+            "intersect",
+            "shadow",
+            "shade",
+            "material",
+            "store"
+        ]
+    );
     assert!(g.bounce.is_some());
     let dot = g.to_dot();
-    for s in ["raygen", "traverse", "intersect", "shadow", "shade", "material", "store"] {
+    for s in [
+        "raygen",
+        "traverse",
+        "intersect",
+        "shadow",
+        "shade",
+        "material",
+        "store",
+    ] {
         assert!(dot.contains(&format!("\"{s}\"")), "{dot}");
     }
-    assert!(dot.contains("style=dashed, color=red"), "the back edge must be drawn: {dot}");
+    assert!(
+        dot.contains("style=dashed, color=red"),
+        "the back edge must be drawn: {dot}"
+    );
 }
 
 #[test]
 fn direct_integrator_prunes_material_with_reason() {
-    let v = Variant::default().with_overrides(&["integrator=direct".into()]).unwrap();
+    let v = Variant::default()
+        .with_overrides(&["integrator=direct".into()])
+        .unwrap();
     let g = build_graph(&features(), &v).unwrap();
     assert!(!g.is_kept("material"));
     assert!(g.bounce.is_none());
@@ -122,7 +193,10 @@ fn scene_without_lights_prunes_shadow() {
     }
     let g = build_graph(&scene.features(), &Variant::default()).unwrap();
     assert!(!g.is_kept("shadow"));
-    assert!(g.pruned.iter().any(|p| p.stage == "shadow" && p.reason.contains("no emitters")));
+    assert!(g
+        .pruned
+        .iter()
+        .any(|p| p.stage == "shadow" && p.reason.contains("no emitters")));
 }
 
 #[test]
@@ -162,7 +236,14 @@ fn a_stage_touching_an_undeclared_column_is_stopped() {
     let mut s = spec(vec![], None);
     s.stages = vec![Arc::new(Sneaky)];
     let g = s.build(&features(), &Variant::default()).unwrap();
-    let mut ex = CpuExecutor::new(g, &Sizes { path_pool: 16, pixels: 16, per_path: vec![] });
+    let mut ex = CpuExecutor::new(
+        g,
+        &Sizes {
+            path_pool: 16,
+            pixels: 16,
+            per_path: vec![],
+        },
+    );
     let e = ex.run_batch(&()).unwrap_err().to_string();
     assert!(e.contains("sneaky") && e.contains("b.y"), "{e}");
 }

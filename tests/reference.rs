@@ -9,7 +9,9 @@ use rayflow::image_io::read_exr;
 use rayflow::metrics::rel_mse;
 
 fn check(scene: &str, reference: &str, spp: u32, peer_rel_mse: f64, mean_lum_ref: f64) {
-    let Some(ref_path) = common::shared_file(&format!("reference/{reference}")) else { return };
+    let Some(ref_path) = common::shared_file(&format!("reference/{reference}")) else {
+        return;
+    };
     let reference = read_exr(&ref_path).expect("reference");
     let r = common::render_scene(scene, &[], Some((reference.width, reference.height)), spp);
     let img = common::image(&r);
@@ -27,11 +29,24 @@ fn check(scene: &str, reference: &str, spp: u32, peer_rel_mse: f64, mean_lum_ref
     );
     // Local bias (a light leak, a dark seam) can hide in a good mean: compare 32×32 blocks.
     let worst = worst_block_deviation(&img, &reference, 32);
-    println!("{scene}: worst 32x32-block luminance deviation {:.2} %", 100.0 * worst);
-    assert!(worst < 0.04, "{scene}: a 32x32 block deviates by {:.1} % from the reference", 100.0 * worst);
+    println!(
+        "{scene}: worst 32x32-block luminance deviation {:.2} %",
+        100.0 * worst
+    );
+    assert!(
+        worst < 0.04,
+        "{scene}: a 32x32 block deviates by {:.1} % from the reference",
+        100.0 * worst
+    );
     assert_eq!(r.bad_samples, 0);
-    assert!(lum_err < 0.01, "{scene}: mean luminance {lum} vs {mean_lum_ref}");
-    assert!(e <= 1.5 * peer_rel_mse, "{scene}: relMSE {e} > 1.5 × {peer_rel_mse}");
+    assert!(
+        lum_err < 0.01,
+        "{scene}: mean luminance {lum} vs {mean_lum_ref}"
+    );
+    assert!(
+        e <= 1.5 * peer_rel_mse,
+        "{scene}: relMSE {e} > 1.5 × {peer_rel_mse}"
+    );
 }
 
 #[test]
@@ -41,11 +56,21 @@ fn cornell_matches_reference_at_64_spp() {
 
 #[test]
 fn cornell_teapot_matches_reference_at_256_spp() {
-    check("cornell-teapot", "cornell_teapot_256_ref.exr", 256, 3.47e-4, 0.147013);
+    check(
+        "cornell-teapot",
+        "cornell_teapot_256_ref.exr",
+        256,
+        3.47e-4,
+        0.147013,
+    );
 }
 
 /// Largest relative difference of block mean luminance, over blocks bright enough to judge.
-fn worst_block_deviation(t: &rayflow::image_io::RgbImage, r: &rayflow::image_io::RgbImage, b: u32) -> f64 {
+fn worst_block_deviation(
+    t: &rayflow::image_io::RgbImage,
+    r: &rayflow::image_io::RgbImage,
+    b: u32,
+) -> f64 {
     use rayflow::image_io::luminance;
     let mut worst: f64 = 0.0;
     for by in 0..t.height / b {

@@ -16,7 +16,9 @@ fn load_obj(path: &Path) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let text = if path.extension().is_some_and(|e| e == "gz") {
         let mut s = String::new();
-        flate2::read::GzDecoder::new(&bytes[..]).read_to_string(&mut s).unwrap();
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_string(&mut s)
+            .unwrap();
         s
     } else {
         String::from_utf8(bytes).unwrap()
@@ -47,25 +49,43 @@ fn load_obj(path: &Path) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
-/// Minimal camera.json reader (eye, target, up, vfov_deg, width, height).
-fn load_camera(path: &Path) -> Option<([f32; 3], [f32; 3], [f32; 3], f32, usize, usize)> {
+/// eye, target, up, vfov_deg, width, height
+type Camera = ([f32; 3], [f32; 3], [f32; 3], f32, usize, usize);
+
+/// Minimal camera.json reader.
+fn load_camera(path: &Path) -> Option<Camera> {
     let s = std::fs::read_to_string(path).ok()?;
     let nums = |key: &str| -> Vec<f32> {
         let i = s.find(&format!("\"{key}\"")).unwrap() + key.len() + 2;
         let rest = &s[i..];
         let rest = &rest[rest.find(':').unwrap() + 1..];
-        let end = rest.find(|c| c == ']' || c == ',' && !rest.trim_start().starts_with('[')).unwrap_or(rest.len());
-        let body = if rest.trim_start().starts_with('[') { &rest[rest.find('[').unwrap() + 1..rest.find(']').unwrap()] } else { &rest[..end] };
-        body.split(',').map(|x| x.trim().trim_end_matches('}').trim().parse().unwrap()).collect()
+        let end = rest
+            .find(|c| c == ']' || c == ',' && !rest.trim_start().starts_with('['))
+            .unwrap_or(rest.len());
+        let body = if rest.trim_start().starts_with('[') {
+            &rest[rest.find('[').unwrap() + 1..rest.find(']').unwrap()]
+        } else {
+            &rest[..end]
+        };
+        body.split(',')
+            .map(|x| x.trim().trim_end_matches('}').trim().parse().unwrap())
+            .collect()
     };
     let v3 = |k: &str| {
         let n = nums(k);
         [n[0], n[1], n[2]]
     };
-    Some((v3("eye"), v3("target"), v3("up"), nums("vfov_deg")[0], nums("width")[0] as usize, nums("height")[0] as usize))
+    Some((
+        v3("eye"),
+        v3("target"),
+        v3("up"),
+        nums("vfov_deg")[0],
+        nums("width")[0] as usize,
+        nums("height")[0] as usize,
+    ))
 }
 
-fn primary_rays(cam: ([f32; 3], [f32; 3], [f32; 3], f32, usize, usize), w: usize, h: usize) -> Vec<Ray> {
+fn primary_rays(cam: Camera, w: usize, h: usize) -> Vec<Ray> {
     let (eye, target, up, vfov, _, _) = cam;
     let eye = Vec3::from(eye);
     let f = (Vec3::from(target) - eye).normalize();
@@ -87,7 +107,10 @@ fn primary_rays(cam: ([f32; 3], [f32; 3], [f32; 3], f32, usize, usize), w: usize
 struct Rng(u64);
 impl Rng {
     fn f(&mut self) -> f32 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 40) as f32) * (1.0 / 16777216.0)
     }
 }
@@ -111,7 +134,9 @@ fn diffuse_rays(primary: &[Ray], accel: &dyn Accel, p: &[Vec3], t: &[[u32; 3]]) 
         // cosine-weighted about n
         let (u1, u2) = (rng.f(), rng.f());
         let (rr, phi) = (u1.sqrt(), 2.0 * std::f32::consts::PI * u2);
-        let tx = if n.x.abs() > 0.5 { Vec3::Y } else { Vec3::X }.cross(n).normalize();
+        let tx = if n.x.abs() > 0.5 { Vec3::Y } else { Vec3::X }
+            .cross(n)
+            .normalize();
         let ty = n.cross(tx);
         let d = tx * (rr * phi.cos()) + ty * (rr * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt();
         out.push(Ray::new(o, d));
@@ -147,7 +172,11 @@ fn bench(label: &str, accel: &dyn Accel, rays: &[Ray]) {
     let mut best = (f64::MAX, f64::MAX);
     let mut hits = 0;
     let quick = std::env::var("MRAYS_QUICK").is_ok();
-    let reps = if quick { 1 } else { (2_000_000 / rays.len()).clamp(1, 50) };
+    let reps = if quick {
+        1
+    } else {
+        (2_000_000 / rays.len()).clamp(1, 50)
+    };
     let rounds = if quick { 1 } else { 3 };
     for _ in 0..rounds {
         let c = Clock::start();
@@ -207,11 +236,18 @@ fn main() {
         };
         let (p, t) = load_obj(&shared.join(obj));
         let cam = load_camera(&shared.join(cam)).expect("camera");
-        let (w, h) = if s == "bunny" { (512, 512) } else { (cam.4, cam.5) };
+        let (w, h) = if s == "bunny" {
+            (512, 512)
+        } else {
+            (cam.4, cam.5)
+        };
         let mut cam = cam;
         if s == "bunny" {
             // look at the bunny
-            let (lo, hi) = p.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), v| (l.min(*v), h.max(*v)));
+            let (lo, hi) = p.iter().fold(
+                (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+                |(l, h), v| (l.min(*v), h.max(*v)),
+            );
             let c = (lo + hi) * 0.5;
             cam.0 = (c + Vec3::new(0.0, 0.0, (hi - lo).max_element() * 2.5)).to_array();
             cam.1 = c.to_array();
@@ -230,7 +266,9 @@ fn main() {
                 };
                 prm.max_prims_per_leaf = f[1].parse().unwrap();
                 prm.collapse_traversal_cost = f[2].parse().unwrap();
-                accels.push(Box::new(Bvh2::build_with_params(item, prm, &p, &t).unwrap()));
+                accels.push(Box::new(
+                    Bvh2::build_with_params(item, prm, &p, &t).unwrap(),
+                ));
             }
         } else {
             for kind in [AccelKind::Bvh2Fast, AccelKind::Bvh2Hq] {

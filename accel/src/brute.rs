@@ -20,10 +20,19 @@ pub fn brute_force_intersect(positions: &[Vec3], triangles: &[[u32; 3]], ray: &R
     }
     let mut tmax = ray.tmax;
     for (i, t) in triangles.iter().enumerate() {
-        let (a, b, c) = (positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]);
+        let (a, b, c) = (
+            positions[t[0] as usize],
+            positions[t[1] as usize],
+            positions[t[2] as usize],
+        );
         if let Some((th, u, v)) = intersect_triangle(&pre, a, b, c, ray.tmin, tmax) {
             if Hit::is_better(th, i as u32, best.t, best.prim) {
-                best = Hit { t: th, prim: i as u32, u, v };
+                best = Hit {
+                    t: th,
+                    prim: i as u32,
+                    u,
+                    v,
+                };
                 tmax = th;
             }
         }
@@ -38,21 +47,33 @@ pub fn brute_force_occluded(positions: &[Vec3], triangles: &[[u32; 3]], ray: &Ra
         return false;
     }
     triangles.iter().any(|t| {
-        let (a, b, c) = (positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]);
+        let (a, b, c) = (
+            positions[t[0] as usize],
+            positions[t[1] as usize],
+            positions[t[2] as usize],
+        );
         intersect_triangle(&pre, a, b, c, ray.tmin, ray.tmax).is_some()
     })
 }
 
 /// Every hit of the ray in `[tmin, tmax]`, as `(t, prim)` sorted by `t` then prim
 /// (for crossing-count tests).
-pub fn brute_force_all_hits(positions: &[Vec3], triangles: &[[u32; 3]], ray: &Ray) -> Vec<(f32, u32)> {
+pub fn brute_force_all_hits(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    ray: &Ray,
+) -> Vec<(f32, u32)> {
     let pre = RayPrecomp::new(ray);
     let mut out = Vec::new();
     if !pre.is_valid() {
         return out;
     }
     for (i, t) in triangles.iter().enumerate() {
-        let (a, b, c) = (positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]);
+        let (a, b, c) = (
+            positions[t[0] as usize],
+            positions[t[1] as usize],
+            positions[t[2] as usize],
+        );
         if let Some((th, _, _)) = intersect_triangle(&pre, a, b, c, ray.tmin, ray.tmax) {
             out.push((th, i as u32));
         }
@@ -109,7 +130,9 @@ impl BruteAccel {
             c.triangle_tests += self.tris.len() as u64;
         }
         for tri in &self.tris {
-            if let Some((t, u, v)) = intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, ray.tmin, tmax) {
+            if let Some((t, u, v)) =
+                intersect_tri_core(&pre, &tri.v0, &tri.v1, &tri.v2, ray.tmin, tmax)
+            {
                 let prim = tri.prim();
                 if ANY {
                     return Hit { t, prim, u, v };
@@ -132,7 +155,8 @@ impl Accel for BruteAccel {
         self.run::<false, false>(ray, &mut TraversalCounters::default())
     }
     fn occluded(&self, ray: &Ray) -> bool {
-        self.run::<true, false>(ray, &mut TraversalCounters::default()).is_hit()
+        self.run::<true, false>(ray, &mut TraversalCounters::default())
+            .is_hit()
     }
     fn intersect_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {
         self.run::<false, true>(ray, c)

@@ -3,8 +3,11 @@
 //! * [`triangle`]: the watertight ray/triangle test (Woop, Benthin, Wald 2013) with a
 //!   top-left tie-break on shared edges and vertices, used by every backend.
 //! * [`bvh2`]: binary BVH built by obvhs (PLOC), flattened into a GPU-ready layout
-//!   ([`Bvh2Node`], [`TriVerts`]) and traversed on the CPU by our own code (conservative,
-//!   NaN-safe slab test after Ize 2013).
+//!   ([`Bvh2Node`], [`TriVerts`]; [`Bvh2::intersect_binary`] traverses it exactly as a GPU
+//!   kernel would). The CPU hot path (`Accel::intersect`/`occluded`) traverses a 4-wide SSE
+//!   collapse of the same tree with SoA triangle blocks ([`bvh2::wide`]); both use the same
+//!   conservative, NaN-safe, dilated slab test (Ize 2013, [`bvh2::traverse`]) and return the
+//!   same hits.
 //! * [`brute`]: the brute-force reference.
 //! * [`offset`]: spawned-ray origin offsetting (Wächter & Binder).
 //!
@@ -86,10 +89,20 @@ impl std::fmt::Display for AccelKind {
 /// Input errors, each naming the offending triangle.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AccelError {
-    #[error("triangle {triangle}: vertex index {index} out of range (mesh has {vertex_count} vertices)")]
-    IndexOutOfRange { triangle: usize, index: u32, vertex_count: usize },
+    #[error(
+        "triangle {triangle}: vertex index {index} out of range (mesh has {vertex_count} vertices)"
+    )]
+    IndexOutOfRange {
+        triangle: usize,
+        index: u32,
+        vertex_count: usize,
+    },
     #[error("triangle {triangle}: vertex {index} has a non-finite position {position:?}")]
-    NonFiniteVertex { triangle: usize, index: u32, position: [f32; 3] },
+    NonFiniteVertex {
+        triangle: usize,
+        index: u32,
+        position: [f32; 3],
+    },
     #[error("too many triangles: {0} (at most {max})", max = u32::MAX - 1)]
     TooManyTriangles(usize),
 }
@@ -109,7 +122,11 @@ pub fn validate_input(positions: &[Vec3], triangles: &[[u32; 3]]) -> Result<(), 
                 });
             };
             if !p.is_finite() {
-                return Err(AccelError::NonFiniteVertex { triangle: i, index: idx, position: p.to_array() });
+                return Err(AccelError::NonFiniteVertex {
+                    triangle: i,
+                    index: idx,
+                    position: p.to_array(),
+                });
             }
         }
     }
@@ -145,11 +162,39 @@ mod tests {
 
     #[test]
     fn errors_name_the_triangle() {
-        let p = vec![vec3(0.0, 0.0, 0.0), vec3(1.0, 0.0, 0.0), vec3(0.0, f32::NAN, 0.0)];
-        let e = build_accel(AccelKind::Bvh2Fast, &p, &[[0, 1, 0], [0, 1, 2]]).err().unwrap();
-        assert!(matches!(e, AccelError::NonFiniteVertex { triangle: 1, index: 2, .. }), "{e}");
-        let e = build_accel(AccelKind::Brute, &p, &[[0, 1, 0], [0, 1, 0], [0, 7, 1]]).err().unwrap();
-        assert!(matches!(e, AccelError::IndexOutOfRange { triangle: 2, index: 7, .. }), "{e}");
+        let p = vec![
+            vec3(0.0, 0.0, 0.0),
+            vec3(1.0, 0.0, 0.0),
+            vec3(0.0, f32::NAN, 0.0),
+        ];
+        let e = build_accel(AccelKind::Bvh2Fast, &p, &[[0, 1, 0], [0, 1, 2]])
+            .err()
+            .unwrap();
+        assert!(
+            matches!(
+                e,
+                AccelError::NonFiniteVertex {
+                    triangle: 1,
+                    index: 2,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = build_accel(AccelKind::Brute, &p, &[[0, 1, 0], [0, 1, 0], [0, 7, 1]])
+            .err()
+            .unwrap();
+        assert!(
+            matches!(
+                e,
+                AccelError::IndexOutOfRange {
+                    triangle: 2,
+                    index: 7,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().contains("triangle 2"));
     }
 
@@ -160,7 +205,11 @@ mod tests {
             let r = Ray::new(vec3(0.0, 0.0, -1.0), vec3(0.0, 0.0, 1.0));
             assert!(!a.intersect(&r).is_hit());
             assert!(!a.occluded(&r));
-            let p = [vec3(-1.0, -1.0, 0.0), vec3(1.0, -1.0, 0.0), vec3(0.0, 1.0, 0.0)];
+            let p = [
+                vec3(-1.0, -1.0, 0.0),
+                vec3(1.0, -1.0, 0.0),
+                vec3(0.0, 1.0, 0.0),
+            ];
             let a = build_accel(k, &p, &[[0, 1, 2]]).unwrap();
             let h = a.intersect(&r);
             assert_eq!(h.prim, 0);

@@ -43,12 +43,24 @@ pub fn offset_ray_origin(p: Vec3, ng: Vec3) -> Vec3 {
         let by_float = p + floor * n;
         let of_i = (INT_SCALE * n) as i32; // saturating, NaN -> 0
         let bits = p.to_bits() as i32;
-        let moved = if p < 0.0 { bits.wrapping_sub(of_i) } else { bits.wrapping_add(of_i) };
+        let moved = if p < 0.0 {
+            bits.wrapping_sub(of_i)
+        } else {
+            bits.wrapping_add(of_i)
+        };
         let by_ulps = f32::from_bits(moved as u32);
         // Whichever moves farther along n.
-        if n >= 0.0 { by_ulps.max(by_float) } else { by_ulps.min(by_float) }
+        if n >= 0.0 {
+            by_ulps.max(by_float)
+        } else {
+            by_ulps.min(by_float)
+        }
     }
-    Vec3::new(one(p.x, ng.x, floor), one(p.y, ng.y, floor), one(p.z, ng.z, floor))
+    Vec3::new(
+        one(p.x, ng.x, floor),
+        one(p.y, ng.y, floor),
+        one(p.z, ng.z, floor),
+    )
 }
 
 #[cfg(test)]
@@ -58,8 +70,16 @@ mod tests {
 
     #[test]
     fn moves_along_normal() {
-        for p in [vec3(0.0, 0.0, 0.0), vec3(1e5, -1e5, 3.0), vec3(-0.01, 0.02, -7.5)] {
-            for n in [vec3(0.0, 1.0, 0.0), vec3(0.0, -1.0, 0.0), vec3(0.577, -0.577, 0.577)] {
+        for p in [
+            vec3(0.0, 0.0, 0.0),
+            vec3(1e5, -1e5, 3.0),
+            vec3(-0.01, 0.02, -7.5),
+        ] {
+            for n in [
+                vec3(0.0, 1.0, 0.0),
+                vec3(0.0, -1.0, 0.0),
+                vec3(0.577, -0.577, 0.577),
+            ] {
                 let q = offset_ray_origin(p, n);
                 assert!(q.is_finite());
                 let d = (q - p).dot(n);

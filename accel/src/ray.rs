@@ -19,13 +19,23 @@ impl Ray {
     /// A ray over `[0, +inf]`.
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3) -> Ray {
-        Ray { origin, tmin: 0.0, dir, tmax: f32::INFINITY }
+        Ray {
+            origin,
+            tmin: 0.0,
+            dir,
+            tmax: f32::INFINITY,
+        }
     }
 
     /// A ray over `[tmin, tmax]`.
     #[inline]
     pub fn with_range(origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Ray {
-        Ray { origin, tmin, dir, tmax }
+        Ray {
+            origin,
+            tmin,
+            dir,
+            tmax,
+        }
     }
 
     /// The point at parameter `t`.
@@ -55,7 +65,12 @@ impl Hit {
     /// A miss: `t = +inf`, `prim = MISS_PRIM`, `u = v = 0`.
     #[inline]
     pub fn miss() -> Hit {
-        Hit { t: f32::INFINITY, prim: Self::MISS_PRIM, u: 0.0, v: 0.0 }
+        Hit {
+            t: f32::INFINITY,
+            prim: Self::MISS_PRIM,
+            u: 0.0,
+            v: 0.0,
+        }
     }
 
     #[inline]

@@ -227,12 +227,15 @@ pub(crate) fn intersect_tri_core(
     // Degeneracy guard (module docs).
     let zmax = fmax(fmax(az.abs(), bz.abs()), cz.abs());
     let sum = ((ax.abs() + ay.abs()) + (bx.abs() + by.abs())) + (cx.abs() + cy.abs());
-    let prods = ((p_cb.abs() + p_cb2.abs()) + (p_ac.abs() + p_ac2.abs())) + (p_ba.abs() + p_ba2.abs());
+    let prods =
+        ((p_cb.abs() + p_cb2.abs()) + (p_ac.abs() + p_ac2.abs())) + (p_ba.abs() + p_ba2.abs());
     const U: f32 = f32::EPSILON * 0.5;
     if det.abs() <= U * (8.0 * (zmax + sum) * sum + 4.0 * prods) {
         return None;
     }
-    if (u == 0.0 || v == 0.0 || w == 0.0) && !zero_edge_accept(det, u, v, w, [ax, ay, bx, by, cx, cy]) {
+    if (u == 0.0 || v == 0.0 || w == 0.0)
+        && !zero_edge_accept(det, u, v, w, [ax, ay, bx, by, cx, cy])
+    {
         return None;
     }
     Some((t, v / det, w / det))
@@ -241,13 +244,21 @@ pub(crate) fn intersect_tri_core(
 /// `max` without NaN handling (`maxss`; inputs here are never NaN when it matters).
 #[inline(always)]
 fn fmax(a: f32, b: f32) -> f32 {
-    if a > b { a } else { b }
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// `min` without NaN handling (`minss`).
 #[inline(always)]
 fn fmin(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
+    if a < b {
+        a
+    } else {
+        b
+    }
 }
 
 /// `true` if `d` is a top-left edge vector: `d.y > 0 || (d.y == 0 && d.x < 0)`.
@@ -306,18 +317,31 @@ mod tests {
     #[test]
     fn shared_edge_exactly_once() {
         // Quad split along the diagonal x == y; rays exactly on the diagonal.
-        let q = [vec3(0.0, 0.0, 0.0), vec3(1.0, 0.0, 0.0), vec3(1.0, 1.0, 0.0), vec3(0.0, 1.0, 0.0)];
+        let q = [
+            vec3(0.0, 0.0, 0.0),
+            vec3(1.0, 0.0, 0.0),
+            vec3(1.0, 1.0, 0.0),
+            vec3(0.0, 1.0, 0.0),
+        ];
         let t1 = [q[0], q[1], q[2]];
         let t2 = [q[0], q[2], q[3]];
         for i in 1..100 {
             let s = i as f32 / 100.0;
-            for dir in [vec3(0.0, 0.0, 1.0), vec3(0.0, 0.0, -1.0), vec3(0.3, -0.2, 1.0)] {
+            for dir in [
+                vec3(0.0, 0.0, 1.0),
+                vec3(0.0, 0.0, -1.0),
+                vec3(0.3, -0.2, 1.0),
+            ] {
                 let o = vec3(s, s, 0.0) - dir * 2.0;
                 let ray = Ray::new(o, dir);
                 let p = RayPrecomp::new(&ray);
                 let h1 = intersect_triangle(&p, t1[0], t1[1], t1[2], 0.0, f32::INFINITY);
                 let h2 = intersect_triangle(&p, t2[0], t2[1], t2[2], 0.0, f32::INFINITY);
-                assert_eq!(h1.is_some() as u32 + h2.is_some() as u32, 1, "s={s} dir={dir}");
+                assert_eq!(
+                    h1.is_some() as u32 + h2.is_some() as u32,
+                    1,
+                    "s={s} dir={dir}"
+                );
             }
         }
     }

@@ -8,14 +8,23 @@ use common::*;
 use rayflow_accel::*;
 
 fn all_backends(m: &Mesh) -> Vec<Box<dyn Accel>> {
-    AccelKind::all().iter().map(|&k| build_accel(k, &m.positions, &m.triangles).unwrap()).collect()
+    AccelKind::all()
+        .iter()
+        .map(|&k| build_accel(k, &m.positions, &m.triangles).unwrap())
+        .collect()
 }
 
 fn assert_sane(h: &Hit, ray: &Ray) {
     if h.is_hit() {
-        assert!(h.t.is_finite() && h.u.is_finite() && h.v.is_finite(), "{h:?} {ray:?}");
+        assert!(
+            h.t.is_finite() && h.u.is_finite() && h.v.is_finite(),
+            "{h:?} {ray:?}"
+        );
         assert!(h.t >= ray.tmin && h.t <= ray.tmax, "{h:?} {ray:?}");
-        assert!(h.u >= -1e-6 && h.v >= -1e-6 && h.u + h.v <= 1.0 + 1e-6, "{h:?}");
+        assert!(
+            h.u >= -1e-6 && h.v >= -1e-6 && h.u + h.v <= 1.0 + 1e-6,
+            "{h:?}"
+        );
     } else {
         assert_eq!(*h, Hit::miss());
     }
@@ -71,7 +80,11 @@ fn zero_direction_components_and_origins_on_slab_planes() {
 
     // A single flat triangle: its box is flat in z, rays along the axes from its box planes.
     let mut t = Mesh::default();
-    t.push_tri(Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0));
+    t.push_tri(
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    );
     let mut rays = Vec::new();
     for &x in &[0.0f32, 0.25, 0.5, 1.0] {
         for &y in &[0.0f32, 0.25, 0.5, 1.0] {
@@ -87,7 +100,10 @@ fn zero_direction_components_and_origins_on_slab_planes() {
     // Straight down the z axis through the interior: always hit at t = 1.
     let h = build_accel(AccelKind::Bvh2Fast, &t.positions, &t.triangles)
         .unwrap()
-        .intersect(&Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(-0.0, 0.0, -1.0)));
+        .intersect(&Ray::new(
+            Vec3::new(0.25, 0.25, 1.0),
+            Vec3::new(-0.0, 0.0, -1.0),
+        ));
     assert_eq!((h.prim, h.t), (0, 1.0));
 }
 
@@ -97,7 +113,11 @@ fn rays_starting_on_a_triangle() {
     // component along the normal: t = 0 exactly, a hit with tmin = 0 (documented rule), a
     // miss with any tmin > 0.
     let mut t = Mesh::default();
-    t.push_tri(Vec3::new(0.0, 0.0, 2.0), Vec3::new(1.0, 0.0, 2.0), Vec3::new(0.0, 1.0, 2.0));
+    t.push_tri(
+        Vec3::new(0.0, 0.0, 2.0),
+        Vec3::new(1.0, 0.0, 2.0),
+        Vec3::new(0.0, 1.0, 2.0),
+    );
     let backends = all_backends(&t);
     let mut rng = Rng::new(5);
     for _ in 0..2000 {
@@ -109,7 +129,9 @@ fn rays_starting_on_a_triangle() {
             let h = bk.intersect(&Ray::new(o, d));
             assert_eq!((h.prim, h.t), (0, 0.0), "{}", bk.stats().backend);
             assert!(bk.occluded(&Ray::new(o, d)));
-            assert!(!bk.intersect(&Ray::with_range(o, d, 1e-30, f32::INFINITY)).is_hit());
+            assert!(!bk
+                .intersect(&Ray::with_range(o, d, 1e-30, f32::INFINITY))
+                .is_hit());
         }
     }
     // Generic triangles, origin at a barycentric point (on the triangle up to rounding):
@@ -153,7 +175,10 @@ fn degenerate_rays_and_triangles() {
         Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(-0.0, 0.0, -0.0)),
         Ray::new(Vec3::new(f32::NAN, 0.0, -3.0), Vec3::Z),
         Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(f32::NAN, 0.0, 1.0)),
-        Ray::new(Vec3::new(0.0, 0.0, -3.0), Vec3::new(0.0, f32::INFINITY, 1.0)),
+        Ray::new(
+            Vec3::new(0.0, 0.0, -3.0),
+            Vec3::new(0.0, f32::INFINITY, 1.0),
+        ),
         Ray::with_range(Vec3::new(0.0, 0.0, -3.0), Vec3::Z, 5.0, 1.0), // tmin > tmax
         Ray::with_range(Vec3::new(0.0, 0.0, -3.0), Vec3::Z, f32::NAN, f32::NAN),
     ];
@@ -172,7 +197,11 @@ fn degenerate_rays_and_triangles() {
         Vec3::new(1e-20, 1e-20, 1e-20),
         Vec3::new(3e38, -3e38, 1.0),
     ] {
-        for o in [Vec3::new(0.1, 0.2, -3.0), Vec3::new(0.0, 0.0, -3.0), Vec3::new(-1.0, 0.0, 0.0)] {
+        for o in [
+            Vec3::new(0.1, 0.2, -3.0),
+            Vec3::new(0.0, 0.0, -3.0),
+            Vec3::new(-1.0, 0.0, 0.0),
+        ] {
             rays.push(Ray::new(o, d));
             rays.push(Ray::new(o, -d));
         }
@@ -182,7 +211,11 @@ fn degenerate_rays_and_triangles() {
     // Regression: a zero-area triangle (a segment) whose line passes through the ray origin;
     // all edge functions are at noise level and one rounds to zero. It must not be "hit".
     let mut seg = Mesh::default();
-    seg.push_tri(Vec3::new(0.375, 1.75, 2.25), Vec3::new(0.375, 1.75, 2.625), Vec3::new(0.375, 1.75, 2.125));
+    seg.push_tri(
+        Vec3::new(0.375, 1.75, 2.25),
+        Vec3::new(0.375, 1.75, 2.625),
+        Vec3::new(0.375, 1.75, 2.125),
+    );
     let ray = Ray::new(Vec3::new(0.375, 1.75, 4.625), Vec3::new(1.875, -1.0, -2.25));
     assert!(!brute_force_intersect(&seg.positions, &seg.triangles, &ray).is_hit());
     let mut rng = Rng::new(9);
@@ -202,7 +235,13 @@ fn offset_origin_avoids_self_intersection() {
     let mut total = 0usize;
     let mut self_hits = 0usize;
     let mut raw_self_hits = 0usize;
-    for scale_offset in [(1.0f32, 0.0f32), (1e-3, 0.0), (100.0, 1e5), (1.0, -3e4), (5.0, 1e3)] {
+    for scale_offset in [
+        (1.0f32, 0.0f32),
+        (1e-3, 0.0),
+        (100.0, 1e5),
+        (1.0, -3e4),
+        (5.0, 1e3),
+    ] {
         let (s, off) = scale_offset;
         for _ in 0..20000 {
             let base = Vec3::splat(off) + rng.in_box(Vec3::splat(-s), Vec3::splat(s));
@@ -213,7 +252,11 @@ fn offset_origin_avoids_self_intersection() {
             }
             let ng = ng.normalize();
             let (u, v) = (rng.f(), rng.f());
-            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let (u, v) = if u + v > 1.0 {
+                (1.0 - u, 1.0 - v)
+            } else {
+                (u, v)
+            };
             let p = a * (1.0 - u - v) + b * u + c * v;
             // Leave towards a random side.
             let side = if rng.below(2) == 0 { ng } else { -ng };
@@ -228,7 +271,11 @@ fn offset_origin_avoids_self_intersection() {
             assert!(o.is_finite());
             // Relative to the coordinates, plus the fixed 1/65536 float step near zero.
             let tol = 1e-3 * p.abs().max_element() + 2e-5;
-            assert!((o - p).length() < tol, "offset too large: {} at {p}", (o - p).length());
+            assert!(
+                (o - p).length() < tol,
+                "offset too large: {} at {p}",
+                (o - p).length()
+            );
             let pre = RayPrecomp::new(&Ray::new(o, d));
             total += 1;
             if intersect_triangle(&pre, a, b, c, 0.0, f32::INFINITY).is_some() {
@@ -242,5 +289,43 @@ fn offset_origin_avoids_self_intersection() {
     }
     println!("offset rays: {total}, self-hits with offset {self_hits}, without {raw_self_hits}");
     assert_eq!(self_hits, 0);
-    assert!(raw_self_hits > total / 10, "the un-offset origin should self-intersect often");
+    assert!(
+        raw_self_hits > total / 10,
+        "the un-offset origin should self-intersect often"
+    );
+}
+
+#[test]
+fn deep_input_is_depth_bounded() {
+    // Triangles at exponentially growing distances: an agglomerative builder chains them,
+    // producing a very deep tree; the flattener must rebuild the deep parts balanced.
+    let mut m = Mesh::default();
+    for i in 0..300 {
+        let x = 1.3f32.powi(i) - 1.0;
+        let s = 0.01 * (1.0 + x * 0.01);
+        m.push_tri(
+            Vec3::new(x, 0.0, 0.0),
+            Vec3::new(x + s, 0.0, 0.0),
+            Vec3::new(x, s, 0.0),
+        );
+    }
+    for kind in [AccelKind::Bvh2Fast, AccelKind::Bvh2Hq] {
+        let a = build_accel(kind, &m.positions, &m.triangles).unwrap();
+        let rebuilt = a.as_bvh2().unwrap().rebuilt_subtrees();
+        println!("{} | rebuilt subtrees {rebuilt}", a.stats());
+        assert!(rebuilt > 0, "the input should exercise the depth fallback");
+        assert!(a.stats().max_depth <= MAX_DEPTH);
+        check_structure(a.as_bvh2().unwrap(), &m, kind == AccelKind::Bvh2Hq);
+    }
+    let rays = test_rays(&m, 4000, 77);
+    let reference = brute_reference(&m, &rays);
+    for kind in [AccelKind::Bvh2Fast, AccelKind::Bvh2Hq] {
+        let a = build_accel(kind, &m.positions, &m.triangles).unwrap();
+        let c = compare_with_brute(&m, a.as_ref(), &rays, &reference);
+        assert!(
+            c.failures.is_empty(),
+            "{:?}",
+            &c.failures[..c.failures.len().min(5)]
+        );
+    }
 }

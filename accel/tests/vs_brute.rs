@@ -22,7 +22,11 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
         }
         // The brute backend is the reference algorithm on another data layout: a subset of the
         // rays is enough for big meshes (and keeps the test fast).
-        let n = if kind == AccelKind::Brute && mesh.triangles.len() > 5000 { 3000 } else { rays.len() };
+        let n = if kind == AccelKind::Brute && mesh.triangles.len() > 5000 {
+            3000
+        } else {
+            rays.len()
+        };
         let c = compare_with_brute(mesh, accel.as_ref(), &rays[..n], &reference[..n]);
         println!(
             "{:<22} {:<8} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
@@ -38,7 +42,13 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
         for f in c.failures.iter().take(10) {
             println!("  FAIL {f}");
         }
-        assert!(c.failures.is_empty(), "{} / {}: {} failures", mesh.name, kind.name(), c.failures.len());
+        assert!(
+            c.failures.is_empty(),
+            "{} / {}: {} failures",
+            mesh.name,
+            kind.name(),
+            c.failures.len()
+        );
         assert!(c.hits > 0, "ray set produced no hits");
     }
 }
@@ -78,15 +88,33 @@ fn bunny() {
 fn grid_rays(n: usize, lo: f32, hi: f32, seed: u64) -> Vec<Ray> {
     let mut rng = Rng::new(seed);
     let snap = |x: f32| (x * 8.0).round() / 8.0;
-    let axes = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z];
+    let axes = [
+        Vec3::X,
+        Vec3::NEG_X,
+        Vec3::Y,
+        Vec3::NEG_Y,
+        Vec3::Z,
+        Vec3::NEG_Z,
+    ];
     (0..n)
         .map(|i| {
-            let o = Vec3::new(snap(rng.range(lo, hi)), snap(rng.range(lo, hi)), snap(rng.range(lo, hi)));
+            let o = Vec3::new(
+                snap(rng.range(lo, hi)),
+                snap(rng.range(lo, hi)),
+                snap(rng.range(lo, hi)),
+            );
             if i % 2 == 0 {
                 Ray::new(o, axes[rng.below(6)])
             } else {
-                let target = Vec3::new(snap(rng.range(lo, hi)), snap(rng.range(lo, hi)), snap(rng.range(lo, hi)));
-                Ray::new(o + Vec3::new(0.0, 0.0, 3.0), target - o - Vec3::new(0.0, 0.0, 3.0))
+                let target = Vec3::new(
+                    snap(rng.range(lo, hi)),
+                    snap(rng.range(lo, hi)),
+                    snap(rng.range(lo, hi)),
+                );
+                Ray::new(
+                    o + Vec3::new(0.0, 0.0, 3.0),
+                    target - o - Vec3::new(0.0, 0.0, 3.0),
+                )
             }
         })
         .collect()
@@ -95,7 +123,10 @@ fn grid_rays(n: usize, lo: f32, hi: f32, seed: u64) -> Vec<Ray> {
 #[test]
 fn stress_coplanar_overlapping() {
     let mut rng = Rng::new(10);
-    let mut m = Mesh { name: "coplanar_overlapping".into(), ..Default::default() };
+    let mut m = Mesh {
+        name: "coplanar_overlapping".into(),
+        ..Default::default()
+    };
     // Many overlapping triangles exactly in z = 0.25.
     for _ in 0..1500 {
         let p = |rng: &mut Rng| Vec3::new(rng.f(), rng.f(), 0.25);
@@ -105,10 +136,18 @@ fn stress_coplanar_overlapping() {
     // Exact duplicates (distinct indices, identical geometry): exact ties.
     for i in 0..300 {
         let [a, b, c] = m.tri(i * 5);
-        if i % 2 == 0 { m.push_tri(a, b, c) } else { m.push_tri(b, c, a) }
+        if i % 2 == 0 {
+            m.push_tri(a, b, c)
+        } else {
+            m.push_tri(b, c, a)
+        }
     }
     // Overlapping triangles in a tilted plane (coplanar up to rounding).
-    let (o, e1, e2) = (Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.3, 0.2), Vec3::new(-0.2, 1.0, 0.7));
+    let (o, e1, e2) = (
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.3, 0.2),
+        Vec3::new(-0.2, 1.0, 0.7),
+    );
     for _ in 0..1000 {
         let mut p = || o + e1 * rng.f() + e2 * rng.f();
         let (a, b, c) = (p(), p(), p());
@@ -121,15 +160,27 @@ fn stress_coplanar_overlapping() {
 #[test]
 fn stress_axis_planes() {
     let mut rng = Rng::new(20);
-    let mut m = Mesh { name: "axis_planes".into(), ..Default::default() };
+    let mut m = Mesh {
+        name: "axis_planes".into(),
+        ..Default::default()
+    };
     let snap = |x: f32| (x * 8.0).round() / 8.0;
     for i in 0..3000 {
         let axis = i % 3;
         let plane = snap(rng.range(0.0, 2.0));
         let size = if i % 5 == 0 { 1.0 } else { 0.25 };
-        let base = Vec3::new(rng.range(0.0, 2.0), rng.range(0.0, 2.0), rng.range(0.0, 2.0));
+        let base = Vec3::new(
+            rng.range(0.0, 2.0),
+            rng.range(0.0, 2.0),
+            rng.range(0.0, 2.0),
+        );
         let mut p = || {
-            let mut v = base + Vec3::new(rng.range(0.0, size), rng.range(0.0, size), rng.range(0.0, size));
+            let mut v = base
+                + Vec3::new(
+                    rng.range(0.0, size),
+                    rng.range(0.0, size),
+                    rng.range(0.0, size),
+                );
             if i % 2 == 0 {
                 v = Vec3::new(snap(v.x), snap(v.y), snap(v.z));
             }
@@ -146,16 +197,19 @@ fn stress_axis_planes() {
 #[test]
 fn stress_degenerate() {
     let mut rng = Rng::new(30);
-    let mut m = Mesh { name: "degenerate".into(), ..Default::default() };
+    let mut m = Mesh {
+        name: "degenerate".into(),
+        ..Default::default()
+    };
     for i in 0..3000 {
         let a = rng.in_box(Vec3::ZERO, Vec3::ONE);
         let b = a + rng.unit() * 0.2;
         let c = a + rng.unit() * 0.2;
         match i % 6 {
-            0 | 1 => m.push_tri(a, b, c),                      // ordinary
-            2 => m.push_tri(a, b, (a + b) * 0.5),              // collinear, zero area
-            3 => m.push_tri(a, a, b),                          // repeated vertex
-            4 => m.push_tri(a, a, a),                          // a point
+            0 | 1 => m.push_tri(a, b, c),         // ordinary
+            2 => m.push_tri(a, b, (a + b) * 0.5), // collinear, zero area
+            3 => m.push_tri(a, a, b),             // repeated vertex
+            4 => m.push_tri(a, a, a),             // a point
             _ => m.push_tri(a, b, a + (b - a) * 0.5 + rng.unit() * 1e-6), // needle sliver
         }
     }
@@ -176,7 +230,8 @@ fn stress_offset_1e5() {
     let big = icosphere(2, off + Vec3::new(200.0, 0.0, 0.0), 100.0);
     let n = m.positions.len() as u32;
     m.positions.extend_from_slice(&big.positions);
-    m.triangles.extend(big.triangles.iter().map(|t| [t[0] + n, t[1] + n, t[2] + n]));
+    m.triangles
+        .extend(big.triangles.iter().map(|t| [t[0] + n, t[1] + n, t[2] + n]));
     let mut rng = Rng::new(40);
     for _ in 0..2000 {
         let a = off + rng.in_box(Vec3::splat(-50.0), Vec3::splat(300.0));

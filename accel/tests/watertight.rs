@@ -30,7 +30,14 @@ struct Tally {
     bvh_mismatch: usize,
 }
 
-fn probes(mesh: &Mesh, center: Vec3, radius: f32, per_vertex: usize, per_edge: usize, seed: u64) -> Vec<Probe> {
+fn probes(
+    mesh: &Mesh,
+    center: Vec3,
+    radius: f32,
+    per_vertex: usize,
+    per_edge: usize,
+    seed: u64,
+) -> Vec<Probe> {
     let mut rng = Rng::new(seed);
     let mut incident: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
     for (i, t) in mesh.triangles.iter().enumerate() {
@@ -45,8 +52,15 @@ fn probes(mesh: &Mesh, center: Vec3, radius: f32, per_vertex: usize, per_edge: u
     let mut aim = |p: Vec3, allowed: &Vec<u32>, enter: bool, rng: &mut Rng| {
         let radial = (p - center).normalize();
         let w = (radial + rng.unit() * 0.35).normalize();
-        let o = if enter { p + w * (radius * rng.range(0.3, 3.0)) } else { center - w * (radius * rng.range(2.0, 4.0)) };
-        out.push(Probe { ray: Ray::new(o, p - o), allowed: allowed.clone() });
+        let o = if enter {
+            p + w * (radius * rng.range(0.3, 3.0))
+        } else {
+            center - w * (radius * rng.range(2.0, 4.0))
+        };
+        out.push(Probe {
+            ray: Ray::new(o, p - o),
+            allowed: allowed.clone(),
+        });
     };
     for (v, p) in mesh.positions.iter().enumerate() {
         for k in 0..per_vertex {
@@ -58,7 +72,11 @@ fn probes(mesh: &Mesh, center: Vec3, radius: f32, per_vertex: usize, per_edge: u
         let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
         let mid = (pa + pb) * 0.5;
         for k in 0..per_edge {
-            let p = if k % 3 == 0 { mid } else { pa + (pb - pa) * rng.range(0.05, 0.95) };
+            let p = if k % 3 == 0 {
+                mid
+            } else {
+                pa + (pb - pa) * rng.range(0.05, 0.95)
+            };
             aim(p, &tris, k % 2 == 0, &mut rng);
         }
     }
@@ -97,7 +115,10 @@ fn run(mesh: &Mesh, probes: &[Probe]) -> Tally {
             r
         })
         .collect();
-    let mut t = Tally { rays: probes.len(), ..Default::default() };
+    let mut t = Tally {
+        rays: probes.len(),
+        ..Default::default()
+    };
     for r in results {
         t.misses += r[0];
         t.single += r[1];
@@ -115,7 +136,10 @@ fn assert_clean(name: &str, t: &Tally) {
     assert_eq!(t.single, 0, "{name}: rays with a single crossing");
     assert_eq!(t.double_counts, 0, "{name}: double counts");
     assert_eq!(t.too_many, 0, "{name}: rays with more than two crossings");
-    assert_eq!(t.wrong_prim, 0, "{name}: aimed crossing reported by a non-incident triangle");
+    assert_eq!(
+        t.wrong_prim, 0,
+        "{name}: aimed crossing reported by a non-incident triangle"
+    );
     assert_eq!(t.bvh_mismatch, 0, "{name}: BVH closest hit differs");
 }
 
@@ -139,7 +163,10 @@ fn closed_meshes_are_watertight() {
     }
     let mut targets: Vec<(Vec3, Vec<u32>)> = cube.positions.iter().cloned().zip(incident).collect();
     for ((a, b), tris) in edges(&cube) {
-        targets.push(((cube.positions[a as usize] + cube.positions[b as usize]) * 0.5, tris));
+        targets.push((
+            (cube.positions[a as usize] + cube.positions[b as usize]) * 0.5,
+            tris,
+        ));
     }
     let mut axis_rays = 0;
     for (p, allowed) in targets {
@@ -151,10 +178,17 @@ fn closed_meshes_are_watertight() {
         let mut n = Vec3::ZERO;
         n[k] = p[k];
         for rep in 0..20 {
-            let (o, d) = if rep % 2 == 0 { (p + n * 3.0, -n) } else { (p - n * 5.0, n) };
+            let (o, d) = if rep % 2 == 0 {
+                (p + n * 3.0, -n)
+            } else {
+                (p - n * 5.0, n)
+            };
             // dir scaled so that the aimed point is at t = 1
             let dist = if rep % 2 == 0 { 3.0 } else { 5.0 };
-            p_cube.push(Probe { ray: Ray::new(o, d * dist), allowed: allowed.clone() });
+            p_cube.push(Probe {
+                ray: Ray::new(o, d * dist),
+                allowed: allowed.clone(),
+            });
             axis_rays += 1;
         }
     }
@@ -176,13 +210,17 @@ fn uv_sphere_with_poles() {
     let (nu, nv) = (40u32, 20u32);
     let center = Vec3::new(-2.5, 0.25, 7.0);
     let r = 0.8f32;
-    let mut m = Mesh { name: "uvsphere".into(), ..Default::default() };
+    let mut m = Mesh {
+        name: "uvsphere".into(),
+        ..Default::default()
+    };
     m.positions.push(center + Vec3::new(0.0, r, 0.0)); // north pole 0
     for j in 1..nv {
         let th = std::f32::consts::PI * j as f32 / nv as f32;
         for i in 0..nu {
             let ph = 2.0 * std::f32::consts::PI * i as f32 / nu as f32;
-            m.positions.push(center + Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()) * r);
+            m.positions
+                .push(center + Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()) * r);
         }
     }
     m.positions.push(center + Vec3::new(0.0, -r, 0.0)); // south pole
@@ -190,11 +228,17 @@ fn uv_sphere_with_poles() {
     let ring = |j: u32, i: u32| 1 + (j - 1) * nu + (i % nu);
     for i in 0..nu {
         m.triangles.push([0, ring(1, i + 1), ring(1, i)]);
-        m.triangles.push([south, ring(nv - 1, i), ring(nv - 1, i + 1)]);
+        m.triangles
+            .push([south, ring(nv - 1, i), ring(nv - 1, i + 1)]);
     }
     for j in 1..nv - 1 {
         for i in 0..nu {
-            let (a, b, c, d) = (ring(j, i), ring(j, i + 1), ring(j + 1, i + 1), ring(j + 1, i));
+            let (a, b, c, d) = (
+                ring(j, i),
+                ring(j, i + 1),
+                ring(j + 1, i + 1),
+                ring(j + 1, i),
+            );
             m.triangles.push([a, b, c]);
             m.triangles.push([a, c, d]);
         }

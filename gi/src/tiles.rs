@@ -29,7 +29,12 @@ pub fn tiles(width: u32, height: u32, size: u32) -> Vec<Tile> {
     let mut v = Vec::new();
     for y0 in (0..height).step_by(size as usize) {
         for x0 in (0..width).step_by(size as usize) {
-            v.push(Tile { x0, y0, w: size.min(width - x0), h: size.min(height - y0) });
+            v.push(Tile {
+                x0,
+                y0,
+                w: size.min(width - x0),
+                h: size.min(height - y0),
+            });
         }
     }
     v
@@ -37,14 +42,22 @@ pub fn tiles(width: u32, height: u32, size: u32) -> Vec<Tile> {
 
 /// Pixel indices (y·width + x) of a tile in Z-curve order.
 pub fn tile_pixels_morton(t: &Tile, width: u32) -> Vec<u32> {
-    let mut local: Vec<(u32, u32)> = (0..t.h).flat_map(|y| (0..t.w).map(move |x| (morton_encode(x, y), x + (y << 16)))).collect();
+    let mut local: Vec<(u32, u32)> = (0..t.h)
+        .flat_map(|y| (0..t.w).map(move |x| (morton_encode(x, y), x + (y << 16))))
+        .collect();
     local.sort_unstable_by_key(|&(m, _)| m);
-    local.into_iter().map(|(_, xy)| (t.y0 + (xy >> 16)) * width + t.x0 + (xy & 0xffff)).collect()
+    local
+        .into_iter()
+        .map(|(_, xy)| (t.y0 + (xy >> 16)) * width + t.x0 + (xy & 0xffff))
+        .collect()
 }
 
 /// Every pixel of the image, tile by tile, Z-curve order inside each tile.
 pub fn pixel_order(width: u32, height: u32, tile: u32) -> Vec<u32> {
-    tiles(width, height, tile).iter().flat_map(|t| tile_pixels_morton(t, width)).collect()
+    tiles(width, height, tile)
+        .iter()
+        .flat_map(|t| tile_pixels_morton(t, width))
+        .collect()
 }
 
 #[cfg(test)]

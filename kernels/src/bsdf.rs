@@ -38,8 +38,19 @@ pub struct BsdfSample {
 impl Bsdf {
     pub fn from_material(m: &Material) -> Bsdf {
         let (ld, ls) = (luminance(m.kd), luminance(m.ks));
-        let p_spec = if m.kind == MaterialKind::Glossy && ld + ls > 0.0 { ls / (ld + ls) } else { 0.0 };
-        Bsdf { kind: m.kind, kd: m.kd, ks: m.ks, alpha: m.alpha.max(1e-4), ior: m.ior, p_spec }
+        let p_spec = if m.kind == MaterialKind::Glossy && ld + ls > 0.0 {
+            ls / (ld + ls)
+        } else {
+            0.0
+        };
+        Bsdf {
+            kind: m.kind,
+            kd: m.kd,
+            ks: m.ks,
+            alpha: m.alpha.max(1e-4),
+            ior: m.ior,
+            p_spec,
+        }
     }
 
     /// True if every lobe is a delta (no light sampling at such a vertex).
@@ -56,7 +67,9 @@ impl Bsdf {
         }
         match self.kind {
             MaterialKind::Diffuse => self.kd * FRAC_1_PI,
-            MaterialKind::Glossy => self.kd * FRAC_1_PI + self.ks * ggx_reflection(wo, wi, self.alpha),
+            MaterialKind::Glossy => {
+                self.kd * FRAC_1_PI + self.ks * ggx_reflection(wo, wi, self.alpha)
+            }
             _ => Vec3::ZERO,
         }
     }
@@ -70,7 +83,8 @@ impl Bsdf {
         match self.kind {
             MaterialKind::Diffuse => wi.z * FRAC_1_PI,
             MaterialKind::Glossy => {
-                (1.0 - self.p_spec) * wi.z * FRAC_1_PI + self.p_spec * ggx_reflection_pdf(wo, wi, self.alpha)
+                (1.0 - self.p_spec) * wi.z * FRAC_1_PI
+                    + self.p_spec * ggx_reflection_pdf(wo, wi, self.alpha)
             }
             _ => 0.0,
         }
@@ -89,7 +103,12 @@ impl Bsdf {
                 if wi.z <= 0.0 {
                     return None;
                 }
-                Some(BsdfSample { wi, weight: self.kd, pdf: wi.z * FRAC_1_PI, delta: false })
+                Some(BsdfSample {
+                    wi,
+                    weight: self.kd,
+                    pdf: wi.z * FRAC_1_PI,
+                    delta: false,
+                })
             }
             MaterialKind::Glossy => {
                 if wo.z <= 0.0 {
@@ -109,14 +128,28 @@ impl Bsdf {
                     return None;
                 }
                 let f = self.eval(wo, wi);
-                Some(BsdfSample { wi, weight: f * (wi.z / pdf), pdf, delta: false })
+                Some(BsdfSample {
+                    wi,
+                    weight: f * (wi.z / pdf),
+                    pdf,
+                    delta: false,
+                })
             }
             MaterialKind::Mirror => {
                 if wo.z <= 0.0 {
                     return None;
                 }
-                let r = if self.ks.max_element() > 0.0 { self.ks } else { Vec3::ONE };
-                Some(BsdfSample { wi: Vec3::new(-wo.x, -wo.y, wo.z), weight: r, pdf: 0.0, delta: true })
+                let r = if self.ks.max_element() > 0.0 {
+                    self.ks
+                } else {
+                    Vec3::ONE
+                };
+                Some(BsdfSample {
+                    wi: Vec3::new(-wo.x, -wo.y, wo.z),
+                    weight: r,
+                    pdf: 0.0,
+                    delta: true,
+                })
             }
             MaterialKind::Dielectric => {
                 // Entering when wo is on the normal's side.
@@ -127,7 +160,12 @@ impl Bsdf {
                 let n = if entering { Vec3::Z } else { -Vec3::Z };
                 if u_lobe < f {
                     let wi = Vec3::new(-wo.x, -wo.y, wo.z);
-                    Some(BsdfSample { wi, weight: Vec3::ONE, pdf: 0.0, delta: true })
+                    Some(BsdfSample {
+                        wi,
+                        weight: Vec3::ONE,
+                        pdf: 0.0,
+                        delta: true,
+                    })
                 } else {
                     // Refraction (Snell), radiance scaled by 1/eta² (non-symmetric transport).
                     let sin2_t = (1.0 - cos_o * cos_o) / (eta * eta);
@@ -136,7 +174,12 @@ impl Bsdf {
                     }
                     let cos_t = (1.0 - sin2_t).sqrt();
                     let wi = -wo / eta + n * (cos_o / eta - cos_t);
-                    Some(BsdfSample { wi: wi.normalize(), weight: Vec3::splat(1.0 / (eta * eta)), pdf: 0.0, delta: true })
+                    Some(BsdfSample {
+                        wi: wi.normalize(),
+                        weight: Vec3::splat(1.0 / (eta * eta)),
+                        pdf: 0.0,
+                        delta: true,
+                    })
                 }
             }
         }
@@ -206,7 +249,11 @@ pub fn ggx_reflection_pdf(wo: Vec3, wi: Vec3, alpha: f32) -> f32 {
 pub fn sample_ggx_vndf(wo: Vec3, alpha: f32, u: [f32; 2]) -> Vec3 {
     let vh = Vec3::new(alpha * wo.x, alpha * wo.y, wo.z).normalize();
     let lensq = vh.x * vh.x + vh.y * vh.y;
-    let t1 = if lensq > 0.0 { Vec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { Vec3::X };
+    let t1 = if lensq > 0.0 {
+        Vec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt()
+    } else {
+        Vec3::X
+    };
     let t2 = vh.cross(t1);
     let r = u[0].sqrt();
     let phi = 2.0 * PI * u[1];

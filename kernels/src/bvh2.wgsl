@@ -36,7 +36,7 @@ struct SlabRay {
 fn slab_ray(o: vec3<f32>, d: vec3<f32>, tmin: f32) -> SlabRay {
     // -0 -> +0 so that a zero component gives +inf.
     let dz = select(d, vec3<f32>(0.0), d == vec3<f32>(0.0));
-    let inv = vec3<f32>(1.0) / dz;
+    let inv = vec3<f32>(rcp_rn(dz.x), rcp_rn(dz.y), rcp_rn(dz.z));
     let ao = abs(o);
     let m = max(ao.x, max(ao.y, ao.z)) + scene.scene_abs_max;
     let delta = vec3<f32>(m * (16.0 * F32_EPSILON));

@@ -38,7 +38,11 @@ impl CameraModel {
             width,
             height,
             lens_radius: c.aperture.max(0.0),
-            focus_distance: if c.focus_distance > 0.0 { c.focus_distance } else { (c.target - c.eye).length() },
+            focus_distance: if c.focus_distance > 0.0 {
+                c.focus_distance
+            } else {
+                (c.target - c.eye).length()
+            },
         }
     }
 
@@ -62,12 +66,20 @@ impl CameraModel {
 
     /// Thin-lens ray: the pinhole ray's point on the focal plane seen from a lens sample.
     #[inline]
-    pub fn thin_lens_ray(&self, px: u32, py: u32, jitter: [f32; 2], lens: [f32; 2]) -> (Vec3, Vec3) {
+    pub fn thin_lens_ray(
+        &self,
+        px: u32,
+        py: u32,
+        jitter: [f32; 2],
+        lens: [f32; 2],
+    ) -> (Vec3, Vec3) {
         let d = self.film_dir(px, py, jitter);
         // d has unit length along forward, so the focal plane is at t = focus_distance.
         let focus = self.eye + d * self.focus_distance;
         let disk = concentric_disk(lens);
-        let origin = self.eye + self.right * (disk[0] * self.lens_radius) + self.up * (disk[1] * self.lens_radius);
+        let origin = self.eye
+            + self.right * (disk[0] * self.lens_radius)
+            + self.up * (disk[1] * self.lens_radius);
         (origin, (focus - origin).normalize())
     }
 }

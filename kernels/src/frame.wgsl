@@ -8,6 +8,34 @@ const FRAC_PI_4: f32 = 0.785398163397448309615660845819875721;
 const F32_EPSILON: f32 = 1.1920928955078125e-7;
 const F32_MAX: f32 = 3.40282346638528859811704183484516925e38;
 
+// #import float_caps
+
+// 1 / b correctly rounded, as on the CPU. Where the driver's division is approximate and
+// fma is fused, one Newton step with an exact residual corrects it (Markstein); zero,
+// infinite and NaN operands keep the driver's result.
+fn rcp_rn(b: f32) -> f32 {
+    let y0 = 1.0 / b;
+    if DIV_EXACT || !FMA_FUSED {
+        return y0;
+    }
+    let e = fma(-b, y0, 1.0);
+    let y1 = fma(e, y0, y0);
+    return select(y0, y1, is_finite(y1));
+}
+
+// a / b correctly rounded, as on the CPU (same method: a quotient residual step with the
+// correctly rounded reciprocal).
+fn div_rn(a: f32, b: f32) -> f32 {
+    let q0 = a / b;
+    if DIV_EXACT || !FMA_FUSED {
+        return q0;
+    }
+    let y = rcp_rn(b);
+    let r = fma(-q0, b, a);
+    let q1 = fma(r, y, q0);
+    return select(q0, q1, is_finite(q1) && is_finite(y));
+}
+
 // +inf as a runtime value (a const-expression may not be infinite in WGSL).
 fn f32_inf() -> f32 {
     var bits = 0x7f800000u;

@@ -3,10 +3,10 @@
 //! here only the hit attributes are computed, once, for all later stages.
 
 use glam::{Vec2, Vec3, Vec4};
-use rayon::prelude::*;
 use rayflow_accel::Hit;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::{Scene, SceneFeatures};
+use rayon::prelude::*;
 
 use crate::resources::SceneResources;
 use crate::slots::*;
@@ -30,7 +30,11 @@ pub fn surface_at(scene: &Scene, prim: u32, u: f32, v: f32) -> (Vec3, Vec3, Vec3
     } else {
         let [na, nb, nc] = [tri[0], tri[1], tri[2]].map(|k| g.normals[k as usize]);
         let n = (na * w + nb * u + nc * v).normalize_or_zero();
-        if n == Vec3::ZERO { ng } else { n }
+        if n == Vec3::ZERO {
+            ng
+        } else {
+            n
+        }
     };
     (p, ng, ns, g.tri_material[prim as usize])
 }
@@ -43,10 +47,20 @@ impl Stage<SceneResources> for Intersect {
         StageKind::Intersect
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![queue(LIVE), f1(HITS, "t"), u1(HITS, "prim"), f2(HITS, "bary")]
+        vec![
+            queue(LIVE),
+            f1(HITS, "t"),
+            u1(HITS, "prim"),
+            f2(HITS, "bary"),
+        ]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![u4(SURFACE, "position"), u4(SURFACE, "geo_normal"), u4(SURFACE, "shading_normal"), u1(SURFACE, "material")]
+        vec![
+            u4(SURFACE, "position"),
+            u4(SURFACE, "geo_normal"),
+            u4(SURFACE, "shading_normal"),
+            u1(SURFACE, "material"),
+        ]
     }
     fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
         Need::Yes
@@ -56,7 +70,11 @@ impl Stage<SceneResources> for Intersect {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new("intersect", "intersect_kernel", LIVE))
+        Some(rayflow_pipeline::GpuKernel::new(
+            "intersect",
+            "intersect_kernel",
+            LIVE,
+        ))
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -70,7 +88,12 @@ impl Stage<SceneResources> for Intersect {
         let mut ng = ctx.write::<Vec4>(SURFACE, "geo_normal")?;
         let mut ns = ctx.write::<Vec4>(SURFACE, "shading_normal")?;
         let mut mat = ctx.write::<u32>(SURFACE, "material")?;
-        let (pos, ng, ns, mat) = (Scatter::new(&mut pos), Scatter::new(&mut ng), Scatter::new(&mut ns), Scatter::new(&mut mat));
+        let (pos, ng, ns, mat) = (
+            Scatter::new(&mut pos),
+            Scatter::new(&mut ng),
+            Scatter::new(&mut ns),
+            Scatter::new(&mut mat),
+        );
         live.par_iter().with_min_len(256).for_each(|&p| {
             let p = p as usize;
             // SAFETY: live queue indices are unique.

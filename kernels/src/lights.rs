@@ -85,7 +85,13 @@ impl LightSampler {
                 tri_pmf[*t as usize] = pmf[k];
             }
         }
-        LightSampler { lights, cdf, pmf, tri_pmf, tri_area }
+        LightSampler {
+            lights,
+            cdf,
+            pmf,
+            tri_pmf,
+            tri_area,
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -97,7 +103,9 @@ impl LightSampler {
     }
 
     pub fn has_area_lights(&self) -> bool {
-        self.lights.iter().any(|l| matches!(l, LightRef::Triangle(_)))
+        self.lights
+            .iter()
+            .any(|l| matches!(l, LightRef::Triangle(_)))
     }
 
     /// Pick a light by power: (light, its probability).
@@ -106,7 +114,10 @@ impl LightSampler {
         if self.lights.is_empty() {
             return None;
         }
-        let k = self.cdf.partition_point(|&c| c <= u).min(self.lights.len() - 1);
+        let k = self
+            .cdf
+            .partition_point(|&c| c <= u)
+            .min(self.lights.len() - 1);
         Some((self.lights[k], self.pmf[k]))
     }
 

@@ -2,10 +2,10 @@
 //! write the next bounce's rays, and compact the live queue (the bounce loop's back edge).
 
 use glam::{Vec3, Vec4};
-use rayon::prelude::*;
 use rayflow_accel::offset_ray_origin;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
+use rayon::prelude::*;
 
 use crate::frame::Frame;
 use crate::intersect::NO_MATERIAL;
@@ -35,7 +35,12 @@ impl Material {
         if f.has_dielectric {
             lobes.push("dielectric");
         }
-        Material { rr: v.path.rr, rr_start_depth: v.path.rr_start_depth, max_depth: v.path.max_depth, lobes: lobes.join("+") }
+        Material {
+            rr: v.path.rr,
+            rr_start_depth: v.path.rr_start_depth,
+            max_depth: v.path.max_depth,
+            lobes: lobes.join("+"),
+        }
     }
 }
 
@@ -85,8 +90,16 @@ impl Stage<SceneResources> for Material {
     fn describe(&self) -> String {
         format!(
             "{}; {}; max depth {}",
-            if self.lobes.is_empty() { "no materials" } else { &self.lobes },
-            if self.rr { format!("roulette from bounce {}", self.rr_start_depth) } else { "no roulette".into() },
+            if self.lobes.is_empty() {
+                "no materials"
+            } else {
+                &self.lobes
+            },
+            if self.rr {
+                format!("roulette from bounce {}", self.rr_start_depth)
+            } else {
+                "no roulette".into()
+            },
             self.max_depth
         )
     }
@@ -110,7 +123,8 @@ impl Stage<SceneResources> for Material {
             let mat = ctx.read::<u32>(SURFACE, "material")?;
             let pixel = ctx.read::<u32>(PATHS, "pixel")?;
             let sample = ctx.read::<u32>(PATHS, "sample")?;
-            let (live, pos, ng, ns, mat, pixel, sample) = (&*live, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample);
+            let (live, pos, ng, ns, mat, pixel, sample) =
+                (&*live, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample);
             let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
             let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
             let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
@@ -153,7 +167,8 @@ impl Stage<SceneResources> for Material {
                             n_sh = -n_sh;
                         }
                         let frame = Frame::new(n_sh);
-                        let sampler = Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
+                        let sampler =
+                            Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
                         let s = sample[p];
                         let u = sampler.get4(s, bsdf_set(d));
                         let Some(bs) = bsdf.sample(frame.to_local(wo), u[0], [u[1], u[2]]) else {

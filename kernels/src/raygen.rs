@@ -1,9 +1,9 @@
 //! raygen: camera rays for the work items of a batch (pinhole or thin lens).
 
 use glam::Vec4;
-use rayon::prelude::*;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
+use rayon::prelude::*;
 
 use crate::resources::SceneResources;
 use crate::sampler::{Sampler, SET_CAMERA};
@@ -15,7 +15,9 @@ pub struct Raygen {
 
 impl Raygen {
     pub fn for_scene(features: &SceneFeatures) -> Raygen {
-        Raygen { thin_lens: features.has_aperture }
+        Raygen {
+            thin_lens: features.has_aperture,
+        }
     }
 }
 
@@ -47,11 +49,18 @@ impl Stage<SceneResources> for Raygen {
         Need::Yes
     }
     fn describe(&self) -> String {
-        if self.thin_lens { "thin lens".into() } else { "pinhole (aperture 0)".into() }
+        if self.thin_lens {
+            "thin lens".into()
+        } else {
+            "pinhole (aperture 0)".into()
+        }
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new("raygen", "raygen_kernel", WORK).flag("THIN_LENS", self.thin_lens))
+        Some(
+            rayflow_pipeline::GpuKernel::new("raygen", "raygen_kernel", WORK)
+                .flag("THIN_LENS", self.thin_lens),
+        )
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {

@@ -47,10 +47,23 @@ pub struct SceneResources {
 }
 
 impl SceneResources {
-    pub fn new(scene: Arc<Scene>, accel: Box<dyn Accel>, width: u32, height: u32, settings: KernelSettings) -> Self {
+    pub fn new(
+        scene: Arc<Scene>,
+        accel: Box<dyn Accel>,
+        width: u32,
+        height: u32,
+        settings: KernelSettings,
+    ) -> Self {
         let lights = LightSampler::new(&scene);
         let bsdfs = scene.materials.iter().map(Bsdf::from_material).collect();
         let camera = CameraModel::new(&scene.camera, width, height);
-        SceneResources { scene, accel, lights, bsdfs, camera, settings }
+        SceneResources {
+            scene,
+            accel,
+            lights,
+            bsdfs,
+            camera,
+            settings,
+        }
     }
 }

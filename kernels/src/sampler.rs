@@ -49,7 +49,10 @@ pub fn u32_to_unit(x: u32) -> f32 {
 /// Per-pixel scramble seed from the render seed.
 #[inline]
 pub fn pixel_seed(pixel: u32, seed: u64) -> u32 {
-    hash_combine(hash_u32(pixel), (seed as u32) ^ hash_u32((seed >> 32) as u32))
+    hash_combine(
+        hash_u32(pixel),
+        (seed as u32) ^ hash_u32((seed >> 32) as u32),
+    )
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -60,7 +63,10 @@ pub struct Sampler {
 
 impl Sampler {
     pub fn new(kind: SamplerKind, pixel: u32, seed: u64) -> Self {
-        Sampler { kind, seed: pixel_seed(pixel, seed) }
+        Sampler {
+            kind,
+            seed: pixel_seed(pixel, seed),
+        }
     }
 
     /// The sample for (sample index, dimension), in [0,1).
@@ -70,7 +76,11 @@ impl Sampler {
             SamplerKind::Sobol if dim < SOBOL_DIMS => {
                 // Sample indices past 2^16 continue in a fresh scramble of the next block.
                 let block = index >> SOBOL_INDEX_BITS;
-                let seed = if block == 0 { self.seed } else { hash_combine(self.seed, block) };
+                let seed = if block == 0 {
+                    self.seed
+                } else {
+                    hash_combine(self.seed, block)
+                };
                 sobol_burley::sample(index & ((1 << SOBOL_INDEX_BITS) - 1), dim, seed)
             }
             _ => u32_to_unit(hash_combine(hash_combine(self.seed, index), dim)),
@@ -88,7 +98,11 @@ impl Sampler {
         match self.kind {
             SamplerKind::Sobol if set * 4 < SOBOL_DIMS => {
                 let block = index >> SOBOL_INDEX_BITS;
-                let seed = if block == 0 { self.seed } else { hash_combine(self.seed, block) };
+                let seed = if block == 0 {
+                    self.seed
+                } else {
+                    hash_combine(self.seed, block)
+                };
                 sobol_burley::sample_4d(index & ((1 << SOBOL_INDEX_BITS) - 1), set, seed)
             }
             _ => [0, 1, 2, 3].map(|k| self.get(index, set * 4 + k)),

@@ -2,9 +2,9 @@
 //! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
 
 use glam::{Vec3, Vec4};
-use rayon::prelude::*;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
+use rayon::prelude::*;
 
 use crate::frame::Frame;
 use crate::intersect::NO_MATERIAL;
@@ -24,7 +24,11 @@ impl Shade {
         let direct = f.emissive_triangles > 0 || f.point_lights > 0;
         // Only area emitters can be reached by BSDF sampling; point lights cannot.
         let mis = direct && f.emissive_triangles > 0 && v.integrator != "direct";
-        Shade { shadow_rays: v.shadow.rays, direct, mis }
+        Shade {
+            shadow_rays: v.shadow.rays,
+            direct,
+            mis,
+        }
     }
 }
 
@@ -65,7 +69,11 @@ impl Stage<SceneResources> for Shade {
             f1(PATHS, "bsdf_pdf"),
         ];
         if self.direct {
-            r.extend([u4(SHADOW_RAYS, "dir_tmax"), u4(SHADOW_RAYS, "light"), u1(SHADOW_RAYS, "occluded")]);
+            r.extend([
+                u4(SHADOW_RAYS, "dir_tmax"),
+                u4(SHADOW_RAYS, "light"),
+                u1(SHADOW_RAYS, "occluded"),
+            ]);
         }
         r
     }
@@ -78,8 +86,13 @@ impl Stage<SceneResources> for Shade {
     fn describe(&self) -> String {
         match (self.direct, self.mis) {
             (false, _) => "emission only (no lights to sample)".into(),
-            (true, true) => "emission + direct light, MIS (power heuristic) between light and BSDF sampling".into(),
-            (true, false) => "emission + direct light, no MIS (no emitter reachable by BSDF sampling)".into(),
+            (true, true) => {
+                "emission + direct light, MIS (power heuristic) between light and BSDF sampling"
+                    .into()
+            }
+            (true, false) => {
+                "emission + direct light, no MIS (no emitter reachable by BSDF sampling)".into()
+            }
         }
     }
 
@@ -107,7 +120,9 @@ impl Stage<SceneResources> for Shade {
         let depth = ctx.read::<u32>(PATHS, "depth")?;
         let pflags = ctx.read::<u32>(PATHS, "flags")?;
         let bpdf = ctx.read::<f32>(PATHS, "bsdf_pdf")?;
-        let (live, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (&*live, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags, &*bpdf);
+        let (live, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (
+            &*live, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags, &*bpdf,
+        );
         let shadow_refs = if self.direct {
             Some((
                 ctx.read::<Vec4>(SHADOW_RAYS, "dir_tmax")?,
@@ -173,7 +188,11 @@ impl Stage<SceneResources> for Shade {
                             // Delta light: radiance already holds I / (d² · selection pmf).
                             f * le * wi_l.z
                         } else {
-                            let w = if mis { power_heuristic(s_count as f32, pl, 1.0, bsdf.pdf(wo_l, wi_l)) } else { 1.0 };
+                            let w = if mis {
+                                power_heuristic(s_count as f32, pl, 1.0, bsdf.pdf(wo_l, wi_l))
+                            } else {
+                                1.0
+                            };
                             f * le * (wi_l.z * w / pl)
                         };
                         l += c / s_count as f32;

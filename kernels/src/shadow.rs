@@ -2,10 +2,10 @@
 //! shadows) and their occlusion by any-hit rays.
 
 use glam::{Vec3, Vec4};
-use rayon::prelude::*;
 use rayflow_accel::{offset_ray_origin, Ray};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
+use rayon::prelude::*;
 
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
@@ -40,7 +40,12 @@ impl Stage<SceneResources> for Shadow {
         ]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![u4(SHADOW_RAYS, "origin_tmin"), u4(SHADOW_RAYS, "dir_tmax"), u4(SHADOW_RAYS, "light"), u1(SHADOW_RAYS, "occluded")]
+        vec![
+            u4(SHADOW_RAYS, "origin_tmin"),
+            u4(SHADOW_RAYS, "dir_tmax"),
+            u4(SHADOW_RAYS, "light"),
+            u1(SHADOW_RAYS, "occluded"),
+        ]
     }
     fn needed(&self, f: &SceneFeatures, _: &Variant) -> Need {
         if f.emissive_triangles == 0 && f.point_lights == 0 {
@@ -50,11 +55,18 @@ impl Stage<SceneResources> for Shadow {
         }
     }
     fn describe(&self) -> String {
-        format!("{} shadow ray{} per shading point, any-hit", self.rays_per_point, if self.rays_per_point == 1 { "" } else { "s" })
+        format!(
+            "{} shadow ray{} per shading point, any-hit",
+            self.rays_per_point,
+            if self.rays_per_point == 1 { "" } else { "s" }
+        )
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new("shadow", "shadow_kernel", LIVE).const_u32("SHADOW_RAYS", self.rays_per_point))
+        Some(
+            rayflow_pipeline::GpuKernel::new("shadow", "shadow_kernel", LIVE)
+                .const_u32("SHADOW_RAYS", self.rays_per_point),
+        )
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -69,7 +81,9 @@ impl Stage<SceneResources> for Shadow {
         let pixel = ctx.read::<u32>(PATHS, "pixel")?;
         let sample = ctx.read::<u32>(PATHS, "sample")?;
         let depth = ctx.read::<u32>(PATHS, "depth")?;
-        let (live, rdir, pos, ng, mat, pixel, sample, depth) = (&*live, &*rdir, &*pos, &*ng, &*mat, &*pixel, &*sample, &*depth);
+        let (live, rdir, pos, ng, mat, pixel, sample, depth) = (
+            &*live, &*rdir, &*pos, &*ng, &*mat, &*pixel, &*sample, &*depth,
+        );
         let mut so = ctx.write::<Vec4>(SHADOW_RAYS, "origin_tmin")?;
         let mut sd = ctx.write::<Vec4>(SHADOW_RAYS, "dir_tmax")?;
         let mut sl = ctx.write::<Vec4>(SHADOW_RAYS, "light")?;
@@ -95,7 +109,9 @@ impl Stage<SceneResources> for Shadow {
                 let sampler = Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
                 for s in 0..s_count {
                     let k = p * s_count + s;
-                    let index = sample[p].wrapping_mul(s_count as u32).wrapping_add(s as u32);
+                    let index = sample[p]
+                        .wrapping_mul(s_count as u32)
+                        .wrapping_add(s as u32);
                     let mut occluded = 1u32;
                     let mut light = Vec4::ZERO;
                     let mut origin = Vec4::ZERO;
@@ -110,7 +126,12 @@ impl Stage<SceneResources> for Shadow {
                                 let dist = d.length();
                                 if dist > 0.0 && dist.is_finite() {
                                     let wi = d / dist;
-                                    let ray = Ray { origin: o, tmin: 0.0, dir: wi, tmax: dist * SHADOW_TMAX_SCALE };
+                                    let ray = Ray {
+                                        origin: o,
+                                        tmin: 0.0,
+                                        dir: wi,
+                                        tmax: dist * SHADOW_TMAX_SCALE,
+                                    };
                                     occluded = res.accel.occluded(&ray) as u32;
                                     traced += 1;
                                     origin = o.extend(0.0);

@@ -26,12 +26,25 @@ pub fn declarations() -> Vec<SlotDecl> {
     vec![
         work,
         SlotDecl::queue(LIVE, Capacity::PathPool),
-        SlotDecl::stream(RAYS, Capacity::PathPool, &[col("origin_tmin", Vec4F32), col("dir_tmax", Vec4F32)]),
-        SlotDecl::stream(HITS, Capacity::PathPool, &[col("t", F32), col("prim", U32), col("bary", Vec2F32)]),
+        SlotDecl::stream(
+            RAYS,
+            Capacity::PathPool,
+            &[col("origin_tmin", Vec4F32), col("dir_tmax", Vec4F32)],
+        ),
+        SlotDecl::stream(
+            HITS,
+            Capacity::PathPool,
+            &[col("t", F32), col("prim", U32), col("bary", Vec2F32)],
+        ),
         SlotDecl::stream(
             SURFACE,
             Capacity::PathPool,
-            &[col("position", Vec4F32), col("geo_normal", Vec4F32), col("shading_normal", Vec4F32), col("material", U32)],
+            &[
+                col("position", Vec4F32),
+                col("geo_normal", Vec4F32),
+                col("shading_normal", Vec4F32),
+                col("material", U32),
+            ],
         ),
         SlotDecl::stream(
             PATHS,
@@ -49,12 +62,22 @@ pub fn declarations() -> Vec<SlotDecl> {
         SlotDecl::stream(
             SHADOW_RAYS,
             Capacity::PerPath(SHADOW_PER_PATH),
-            &[col("origin_tmin", Vec4F32), col("dir_tmax", Vec4F32), col("light", Vec4F32), col("occluded", U32)],
+            &[
+                col("origin_tmin", Vec4F32),
+                col("dir_tmax", Vec4F32),
+                col("light", Vec4F32),
+                col("occluded", U32),
+            ],
         ),
         SlotDecl::stream(
             FILM,
             Capacity::Pixels,
-            &[col("sum", Vec4F32), col("sum_odd", Vec4F32), col("sum_even", Vec4F32), col("count", U32)],
+            &[
+                col("sum", Vec4F32),
+                col("sum_odd", Vec4F32),
+                col("sum_even", Vec4F32),
+                col("count", U32),
+            ],
         ),
     ]
 }

@@ -18,10 +18,20 @@ impl Stage<SceneResources> for Store {
         StageKind::Store
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![queue(WORK), u4(PATHS, "radiance"), u1(PATHS, "pixel"), u1(PATHS, "sample")]
+        vec![
+            queue(WORK),
+            u4(PATHS, "radiance"),
+            u1(PATHS, "pixel"),
+            u1(PATHS, "sample"),
+        ]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![u4(FILM, "sum"), u4(FILM, "sum_odd"), u4(FILM, "sum_even"), u1(FILM, "count")]
+        vec![
+            u4(FILM, "sum"),
+            u4(FILM, "sum_odd"),
+            u4(FILM, "sum_even"),
+            u1(FILM, "count"),
+        ]
     }
     fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
         Need::Yes
@@ -31,7 +41,11 @@ impl Stage<SceneResources> for Store {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new("store", "store_kernel", WORK))
+        Some(rayflow_pipeline::GpuKernel::new(
+            "store",
+            "store_kernel",
+            WORK,
+        ))
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {

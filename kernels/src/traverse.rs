@@ -3,10 +3,10 @@
 //! tests itself and returns the closest hit.
 
 use glam::{Vec2, Vec4};
-use rayon::prelude::*;
 use rayflow_accel::Ray;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
+use rayon::prelude::*;
 
 use crate::resources::SceneResources;
 use crate::slots::*;
@@ -34,7 +34,11 @@ impl Stage<SceneResources> for Traverse {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new("traverse", "traverse_kernel", LIVE))
+        Some(rayflow_pipeline::GpuKernel::new(
+            "traverse",
+            "traverse_kernel",
+            LIVE,
+        ))
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -46,11 +50,20 @@ impl Stage<SceneResources> for Traverse {
         let mut t = ctx.write::<f32>(HITS, "t")?;
         let mut prim = ctx.write::<u32>(HITS, "prim")?;
         let mut bary = ctx.write::<Vec2>(HITS, "bary")?;
-        let (t, prim, bary) = (Scatter::new(&mut t), Scatter::new(&mut prim), Scatter::new(&mut bary));
+        let (t, prim, bary) = (
+            Scatter::new(&mut t),
+            Scatter::new(&mut prim),
+            Scatter::new(&mut bary),
+        );
         live.par_iter().with_min_len(64).for_each(|&p| {
             let p = p as usize;
             let (o, d) = (org[p], dir[p]);
-            let ray = Ray { origin: o.truncate(), tmin: o.w, dir: d.truncate(), tmax: d.w };
+            let ray = Ray {
+                origin: o.truncate(),
+                tmin: o.w,
+                dir: d.truncate(),
+                tmax: d.w,
+            };
             let h = accel.intersect(&ray);
             // SAFETY: live queue indices are unique.
             unsafe {

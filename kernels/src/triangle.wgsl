@@ -46,7 +46,7 @@ fn ray_precomp(o: vec3<f32>, d: vec3<f32>) -> RayPre {
     r.ky = ky;
     r.kz = kz;
     // Sx = dx * Sz, Sy = dy * Sz (any per-ray shear works if every triangle uses the same).
-    let rz = 1.0 / dz;
+    let rz = rcp_rn(dz);
     r.sx = d[kx] * rz;
     r.sy = d[ky] * rz;
     r.sz = rz;
@@ -115,7 +115,7 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
     }
     let sz = p.sz;
     let t_scaled = mul_rn(u, sz * az) + mul_rn(v, sz * bz) + mul_rn(w, sz * cz);
-    let t = t_scaled / det;
+    let t = div_rn(t_scaled, det);
     if !(t >= tmin && t <= tmax && t <= F32_MAX) {
         return miss;
     }
@@ -135,5 +135,5 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
             return miss;
         }
     }
-    return TriHit(true, t, v / det, w / det);
+    return TriHit(true, t, div_rn(v, det), div_rn(w, det));
 }

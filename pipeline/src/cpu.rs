@@ -60,12 +60,24 @@ impl<R> CpuExecutor<R> {
         let n = graph.order.len();
         let reads = (0..n).map(|i| graph.stage(i).reads()).collect();
         let writes = (0..n).map(|i| graph.stage(i).writes()).collect();
-        CpuExecutor { graph, store, timings: StageTimings::default(), reads, writes }
+        CpuExecutor {
+            graph,
+            store,
+            timings: StageTimings::default(),
+            reads,
+            writes,
+        }
     }
 
     fn run_stage(&mut self, i: usize, res: &R) -> Result<(), PipelineError> {
         let stage = self.graph.stage(i).clone();
-        let ctx = CpuCtx { store: &self.store, res, stage: stage.name(), reads: &self.reads[i], writes: &self.writes[i] };
+        let ctx = CpuCtx {
+            store: &self.store,
+            res,
+            stage: stage.name(),
+            reads: &self.reads[i],
+            writes: &self.writes[i],
+        };
         let t0 = Instant::now();
         stage.run_cpu(&ctx)?;
         self.timings.add(stage.name(), t0.elapsed());

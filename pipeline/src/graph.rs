@@ -63,7 +63,11 @@ pub struct StageGraph<R> {
 
 impl<R> GraphSpec<R> {
     /// Prune by scene features and variant, then validate what is left.
-    pub fn build(self, features: &SceneFeatures, variant: &Variant) -> Result<StageGraph<R>, PipelineError> {
+    pub fn build(
+        self,
+        features: &SceneFeatures,
+        variant: &Variant,
+    ) -> Result<StageGraph<R>, PipelineError> {
         let names: BTreeSet<&str> = self.stages.iter().map(|s| s.name()).collect();
         for r in &variant.graph.remove {
             if !names.contains(r.as_str()) {
@@ -81,53 +85,90 @@ impl<R> GraphSpec<R> {
         let mut pruned = Vec::new();
         for (i, s) in self.stages.iter().enumerate() {
             if variant.graph.remove.iter().any(|r| r == s.name()) {
-                pruned.push(Pruned { stage: s.name(), reason: "removed by the variant (graph.remove)".into() });
+                pruned.push(Pruned {
+                    stage: s.name(),
+                    reason: "removed by the variant (graph.remove)".into(),
+                });
                 continue;
             }
             match s.needed(features, variant) {
                 Need::Yes => kept.push((i, s.clone())),
-                Need::No(reason) => pruned.push(Pruned { stage: s.name(), reason }),
+                Need::No(reason) => pruned.push(Pruned {
+                    stage: s.name(),
+                    reason,
+                }),
             }
         }
         let pos = |name: &str| self.stages.iter().position(|s| s.name() == name);
         let loop_range = match &self.bounce {
             Some(b) => {
-                let f = pos(b.first).ok_or_else(|| PipelineError::Graph(format!("bounce loop starts at unknown stage '{}'", b.first)))?;
-                let l = pos(b.last).ok_or_else(|| PipelineError::Graph(format!("bounce loop ends at unknown stage '{}'", b.last)))?;
+                let f = pos(b.first).ok_or_else(|| {
+                    PipelineError::Graph(format!(
+                        "bounce loop starts at unknown stage '{}'",
+                        b.first
+                    ))
+                })?;
+                let l = pos(b.last).ok_or_else(|| {
+                    PipelineError::Graph(format!("bounce loop ends at unknown stage '{}'", b.last))
+                })?;
                 let last_kept = kept.iter().any(|(i, _)| *i == l);
                 if f > l {
-                    return Err(PipelineError::Graph(format!("bounce loop {} -> {} runs backwards", b.last, b.first)));
+                    return Err(PipelineError::Graph(format!(
+                        "bounce loop {} -> {} runs backwards",
+                        b.last, b.first
+                    )));
                 }
-                if last_kept { Some((f, l, b.queue)) } else { None }
+                if last_kept {
+                    Some((f, l, b.queue))
+                } else {
+                    None
+                }
             }
             None => None,
         };
-        let in_loop = |i: usize| loop_range.map(|(f, l, _)| i >= f && i <= l).unwrap_or(false);
+        let in_loop = |i: usize| {
+            loop_range
+                .map(|(f, l, _)| i >= f && i <= l)
+                .unwrap_or(false)
+        };
 
         // Type and existence checks for every declared use.
         let slot_decl = |u: &SlotUse, stage: &str, what: &str| -> Result<(), PipelineError> {
-            let d = self.slots.iter().find(|d| d.name == u.slot).ok_or_else(|| PipelineError::Validation {
-                stage: stage.to_string(),
-                slot: u.to_string(),
-                msg: format!("{what} an undeclared slot"),
-            })?;
-            let c = d.column(u.column).ok_or_else(|| PipelineError::Validation {
-                stage: stage.to_string(),
-                slot: u.to_string(),
-                msg: format!("{what} a column that slot '{}' does not declare", d.name),
-            })?;
+            let d = self
+                .slots
+                .iter()
+                .find(|d| d.name == u.slot)
+                .ok_or_else(|| PipelineError::Validation {
+                    stage: stage.to_string(),
+                    slot: u.to_string(),
+                    msg: format!("{what} an undeclared slot"),
+                })?;
+            let c = d
+                .column(u.column)
+                .ok_or_else(|| PipelineError::Validation {
+                    stage: stage.to_string(),
+                    slot: u.to_string(),
+                    msg: format!("{what} a column that slot '{}' does not declare", d.name),
+                })?;
             if c.ty != u.ty {
                 return Err(PipelineError::Validation {
                     stage: stage.to_string(),
                     slot: u.to_string(),
-                    msg: format!("type mismatch: {what} it as {} but the slot declares {}", u.ty.wgsl(), c.ty.wgsl()),
+                    msg: format!(
+                        "type mismatch: {what} it as {} but the slot declares {}",
+                        u.ty.wgsl(),
+                        c.ty.wgsl()
+                    ),
                 });
             }
             Ok(())
         };
 
         let mut graph: DiGraph<Arc<dyn Stage<R>>, Flow> = DiGraph::new();
-        let nodes: Vec<NodeIndex> = kept.iter().map(|(_, s)| graph.add_node(s.clone())).collect();
+        let nodes: Vec<NodeIndex> = kept
+            .iter()
+            .map(|(_, s)| graph.add_node(s.clone()))
+            .collect();
         let writes: Vec<Vec<SlotUse>> = kept.iter().map(|(_, s)| s.writes()).collect();
         let mut edges: BTreeMap<(usize, usize, bool), Vec<SlotUse>> = BTreeMap::new();
         for (k, (i, s)) in kept.iter().enumerate() {
@@ -139,11 +180,17 @@ impl<R> GraphSpec<R> {
                 if self.inputs.contains(&r.slot) {
                     continue;
                 }
-                let writes_col = |j: usize| writes[j].iter().any(|w| w.slot == r.slot && w.column == r.column);
+                let writes_col = |j: usize| {
+                    writes[j]
+                        .iter()
+                        .any(|w| w.slot == r.slot && w.column == r.column)
+                };
                 // Carried round the bounce loop from a later stage of the loop (the back edge);
                 // the first iteration reads what was written before the loop.
                 let carried = if in_loop(*i) {
-                    (k + 1..kept.len()).rev().find(|&j| in_loop(kept[j].0) && writes_col(j))
+                    (k + 1..kept.len())
+                        .rev()
+                        .find(|&j| in_loop(kept[j].0) && writes_col(j))
                 } else {
                     None
                 };
@@ -176,12 +223,25 @@ impl<R> GraphSpec<R> {
             }
         }
         for ((a, b, back), cols) in edges {
-            graph.add_edge(nodes[a], nodes[b], Flow { columns: cols, back_edge: back });
+            graph.add_edge(
+                nodes[a],
+                nodes[b],
+                Flow {
+                    columns: cols,
+                    back_edge: back,
+                },
+            );
         }
         // The forward graph must be acyclic; its topological order is the dispatch order.
-        let forward = graph.filter_map(|_, n| Some(n.clone()), |_, e| if e.back_edge { None } else { Some(e.clone()) });
+        let forward = graph.filter_map(
+            |_, n| Some(n.clone()),
+            |_, e| if e.back_edge { None } else { Some(e.clone()) },
+        );
         let topo = petgraph::algo::toposort(&forward, None).map_err(|c| {
-            PipelineError::Graph(format!("cycle through stage '{}' outside the bounce loop", forward[c.node_id()].name()))
+            PipelineError::Graph(format!(
+                "cycle through stage '{}' outside the bounce loop",
+                forward[c.node_id()].name()
+            ))
         })?;
         // Stable order: declared order, which the edges respect by construction; toposort is
         // the check, the declared order keeps loop stages contiguous.
@@ -192,7 +252,15 @@ impl<R> GraphSpec<R> {
             let last = kept.iter().rposition(|(i, _)| *i <= l)?;
             Some((first, last, q))
         });
-        Ok(StageGraph { name: self.name, slots: self.slots, graph, order, bounce, pruned, inputs: self.inputs })
+        Ok(StageGraph {
+            name: self.name,
+            slots: self.slots,
+            graph,
+            order,
+            bounce,
+            pruned,
+            inputs: self.inputs,
+        })
     }
 }
 
@@ -226,7 +294,11 @@ impl<R> StageGraph<R> {
                 "  {:>2}. {:<13} {}{}",
                 i + 1,
                 st.name(),
-                if desc.is_empty() { String::new() } else { format!("({desc})") },
+                if desc.is_empty() {
+                    String::new()
+                } else {
+                    format!("({desc})")
+                },
                 mark
             );
             let r: BTreeSet<&str> = st.reads().iter().map(|u| u.slot).collect();
@@ -275,7 +347,11 @@ impl<R> StageGraph<R> {
                 "  \"{}\" [label=\"{}{}\"];",
                 st.name(),
                 st.name(),
-                if desc.is_empty() { String::new() } else { format!("\\n{}", desc.replace('"', "'")) }
+                if desc.is_empty() {
+                    String::new()
+                } else {
+                    format!("\\n{}", desc.replace('"', "'"))
+                }
             );
         }
         for e in self.graph.edge_indices() {
@@ -283,8 +359,19 @@ impl<R> StageGraph<R> {
             let f = &self.graph[e];
             let slots: BTreeSet<&str> = f.columns.iter().map(|c| c.slot).collect();
             let label = slots.into_iter().collect::<Vec<_>>().join(",");
-            let style = if f.back_edge { ", style=dashed, color=red, constraint=false" } else { "" };
-            let _ = writeln!(s, "  \"{}\" -> \"{}\" [label=\"{}\"{}];", self.graph[a].name(), self.graph[b].name(), label, style);
+            let style = if f.back_edge {
+                ", style=dashed, color=red, constraint=false"
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                s,
+                "  \"{}\" -> \"{}\" [label=\"{}\"{}];",
+                self.graph[a].name(),
+                self.graph[b].name(),
+                label,
+                style
+            );
         }
         for p in &self.pruned {
             let _ = writeln!(

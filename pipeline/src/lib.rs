@@ -15,7 +15,9 @@ pub use cpu::{CpuExecutor, StageTimings};
 pub use gpu::{AdapterPolicy, GpuContext, GpuError, GpuExecutor, GpuOptions, GpuResourceSet};
 pub use graph::{BounceLoop, GraphSpec, Pruned, StageGraph};
 pub use scatter::Scatter;
-pub use slot::{col, uses, Capacity, ColumnDecl, Elem, ElemType, SlotDecl, SlotKind, SlotUse, Sizes};
+pub use slot::{
+    col, uses, Capacity, ColumnDecl, Elem, ElemType, Sizes, SlotDecl, SlotKind, SlotUse,
+};
 pub use stage::{GpuKernel, Need, Stage, StageKind};
 pub use store::{CpuCtx, SlotStore};
 pub use variant::{Backend, SamplerKind, TraversalScheme, Variant, WorkDistribution};
@@ -23,11 +25,23 @@ pub use variant::{Backend, SamplerKind, TraversalScheme, Variant, WorkDistributi
 #[derive(thiserror::Error, Debug)]
 pub enum PipelineError {
     #[error("stage '{stage}', slot {slot}: {msg}")]
-    Validation { stage: String, slot: String, msg: String },
+    Validation {
+        stage: String,
+        slot: String,
+        msg: String,
+    },
     #[error("stage '{stage}' tried to {access} {slot}, which it does not declare")]
-    Undeclared { stage: String, access: String, slot: String },
+    Undeclared {
+        stage: String,
+        access: String,
+        slot: String,
+    },
     #[error("{file}: {}{msg}", if key.is_empty() { String::new() } else { format!("key '{key}': ") })]
-    Variant { file: String, key: String, msg: String },
+    Variant {
+        file: String,
+        key: String,
+        msg: String,
+    },
     #[error("graph: {0}")]
     Graph(String),
     #[error("slot: {0}")]

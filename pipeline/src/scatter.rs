@@ -20,7 +20,11 @@ unsafe impl<T: Send> Sync for Scatter<'_, T> {}
 
 impl<'a, T> Scatter<'a, T> {
     pub fn new(slice: &'a mut [T]) -> Self {
-        Scatter { ptr: slice.as_mut_ptr(), len: slice.len(), _borrow: PhantomData }
+        Scatter {
+            ptr: slice.as_mut_ptr(),
+            len: slice.len(),
+            _borrow: PhantomData,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -37,7 +41,11 @@ impl<'a, T> Scatter<'a, T> {
     /// No other thread may access element `i` while this call runs (queue indices are unique).
     #[inline]
     pub unsafe fn set(&self, i: usize, v: T) {
-        assert!(i < self.len, "scatter index {i} out of bounds ({})", self.len);
+        assert!(
+            i < self.len,
+            "scatter index {i} out of bounds ({})",
+            self.len
+        );
         unsafe { self.ptr.add(i).write(v) }
     }
 
@@ -48,7 +56,11 @@ impl<'a, T> Scatter<'a, T> {
     #[inline]
     #[allow(clippy::mut_from_ref)]
     pub unsafe fn get_mut(&self, i: usize) -> &mut T {
-        assert!(i < self.len, "scatter index {i} out of bounds ({})", self.len);
+        assert!(
+            i < self.len,
+            "scatter index {i} out of bounds ({})",
+            self.len
+        );
         unsafe { &mut *self.ptr.add(i) }
     }
 }

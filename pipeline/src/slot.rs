@@ -104,7 +104,12 @@ pub struct SlotDecl {
 
 impl SlotDecl {
     pub fn stream(name: &'static str, capacity: Capacity, columns: &[ColumnDecl]) -> Self {
-        SlotDecl { name, kind: SlotKind::Stream, capacity, columns: columns.to_vec() }
+        SlotDecl {
+            name,
+            kind: SlotKind::Stream,
+            capacity,
+            columns: columns.to_vec(),
+        }
     }
 
     /// A queue is a single `items: u32` column plus a length counter.
@@ -163,7 +168,12 @@ impl Sizes {
             Capacity::Pixels => self.pixels,
             Capacity::Fixed(n) => n,
             Capacity::PerPath(name) => {
-                let n = self.per_path.iter().find(|(k, _)| *k == name).map(|(_, n)| *n).unwrap_or(1);
+                let n = self
+                    .per_path
+                    .iter()
+                    .find(|(k, _)| *k == name)
+                    .map(|(_, n)| *n)
+                    .unwrap_or(1);
                 self.path_pool * n
             }
         }

@@ -76,7 +76,14 @@ pub struct GpuKernel {
 
 impl GpuKernel {
     pub fn new(module: &'static str, entry: &'static str, domain: &'static str) -> GpuKernel {
-        GpuKernel { module, entry, workgroup_size: 64, domain, flags: Vec::new(), consts: Vec::new() }
+        GpuKernel {
+            module,
+            entry,
+            workgroup_size: 64,
+            domain,
+            flags: Vec::new(),
+            consts: Vec::new(),
+        }
     }
 
     pub fn workgroup(mut self, size: u32) -> GpuKernel {

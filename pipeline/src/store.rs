@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use glam::Vec4;
 
-use crate::slot::{Elem, SlotDecl, SlotKind, SlotUse, Sizes, QUEUE_ITEMS};
+use crate::slot::{Elem, Sizes, SlotDecl, SlotKind, SlotUse, QUEUE_ITEMS};
 use crate::PipelineError;
 
 struct Column {
@@ -23,7 +23,11 @@ struct Column {
 impl Column {
     fn new(ty: crate::slot::ElemType, len: usize) -> Self {
         let words = (len * ty.size()).div_ceil(16);
-        Column { ty, len, data: RefCell::new(vec![Vec4::ZERO; words]) }
+        Column {
+            ty,
+            len,
+            data: RefCell::new(vec![Vec4::ZERO; words]),
+        }
     }
 }
 
@@ -48,7 +52,12 @@ impl SlotStore {
                 queue_len.insert(d.name, RefCell::new(0));
             }
         }
-        SlotStore { decls: decls.to_vec(), columns, queue_len, counters: HashMap::new() }
+        SlotStore {
+            decls: decls.to_vec(),
+            columns,
+            queue_len,
+            counters: HashMap::new(),
+        }
     }
 
     pub fn decls(&self) -> &[SlotDecl] {
@@ -65,7 +74,9 @@ impl SlotStore {
             .columns
             .keys()
             .find(|(s, c)| *s == slot && *c == column)
-            .ok_or_else(|| PipelineError::Slot(format!("no column {slot}.{column} is allocated")))?;
+            .ok_or_else(|| {
+                PipelineError::Slot(format!("no column {slot}.{column} is allocated"))
+            })?;
         let col = &self.columns[key];
         if col.ty != T::TYPE {
             return Err(PipelineError::Slot(format!(
@@ -80,21 +91,28 @@ impl SlotStore {
     /// Unchecked (by stage declarations) shared access: for drivers and tests.
     pub fn get<T: Elem>(&self, slot: &str, column: &str) -> Result<Ref<'_, [T]>, PipelineError> {
         let col = self.column::<T>(slot, column)?;
-        let b = col.data.try_borrow().map_err(|_| {
-            PipelineError::Slot(format!("column {slot}.{column} is being written"))
-        })?;
+        let b = col
+            .data
+            .try_borrow()
+            .map_err(|_| PipelineError::Slot(format!("column {slot}.{column} is being written")))?;
         let len = col.len;
         Ok(Ref::map(b, |v| &bytemuck::cast_slice::<Vec4, T>(v)[..len]))
     }
 
     /// Unchecked exclusive access: for drivers (filling the work slot) and tests.
-    pub fn get_mut<T: Elem>(&self, slot: &str, column: &str) -> Result<RefMut<'_, [T]>, PipelineError> {
+    pub fn get_mut<T: Elem>(
+        &self,
+        slot: &str,
+        column: &str,
+    ) -> Result<RefMut<'_, [T]>, PipelineError> {
         let col = self.column::<T>(slot, column)?;
         let b = col.data.try_borrow_mut().map_err(|_| {
             PipelineError::Slot(format!("column {slot}.{column} is already borrowed"))
         })?;
         let len = col.len;
-        Ok(RefMut::map(b, |v| &mut bytemuck::cast_slice_mut::<Vec4, T>(v)[..len]))
+        Ok(RefMut::map(b, |v| {
+            &mut bytemuck::cast_slice_mut::<Vec4, T>(v)[..len]
+        }))
     }
 
     pub fn capacity(&self, slot: &str) -> usize {
@@ -118,7 +136,9 @@ impl SlotStore {
             .get(queue)
             .ok_or_else(|| PipelineError::Slot(format!("{queue} is not a queue")))?;
         if len > cap {
-            return Err(PipelineError::Slot(format!("queue {queue} overflow: {len} > capacity {cap}")));
+            return Err(PipelineError::Slot(format!(
+                "queue {queue} overflow: {len} > capacity {cap}"
+            )));
         }
         *l.borrow_mut() = len;
         Ok(())
@@ -127,11 +147,15 @@ impl SlotStore {
     /// Queue items (the first `len` entries of its index column).
     pub fn queue(&self, queue: &str) -> Result<Ref<'_, [u32]>, PipelineError> {
         let len = self.queue_len(queue);
-        Ok(Ref::map(self.get::<u32>(queue, QUEUE_ITEMS)?, |s| &s[..len]))
+        Ok(Ref::map(self.get::<u32>(queue, QUEUE_ITEMS)?, |s| {
+            &s[..len]
+        }))
     }
 
     pub fn add_counter(&mut self, name: &'static str) {
-        self.counters.entry(name).or_insert_with(|| AtomicU64::new(0));
+        self.counters
+            .entry(name)
+            .or_insert_with(|| AtomicU64::new(0));
     }
 
     pub fn count(&self, name: &str, n: u64) {
@@ -141,11 +165,18 @@ impl SlotStore {
     }
 
     pub fn counter(&self, name: &str) -> u64 {
-        self.counters.get(name).map(|c| c.load(Ordering::Relaxed)).unwrap_or(0)
+        self.counters
+            .get(name)
+            .map(|c| c.load(Ordering::Relaxed))
+            .unwrap_or(0)
     }
 
     pub fn counters(&self) -> Vec<(&'static str, u64)> {
-        let mut v: Vec<_> = self.counters.iter().map(|(k, c)| (*k, c.load(Ordering::Relaxed))).collect();
+        let mut v: Vec<_> = self
+            .counters
+            .iter()
+            .map(|(k, c)| (*k, c.load(Ordering::Relaxed)))
+            .collect();
         v.sort();
         v
     }
@@ -161,7 +192,13 @@ pub struct CpuCtx<'a, R> {
 }
 
 impl<'a, R> CpuCtx<'a, R> {
-    fn check(&self, uses: &[SlotUse], slot: &str, column: &str, what: &str) -> Result<(), PipelineError> {
+    fn check(
+        &self,
+        uses: &[SlotUse],
+        slot: &str,
+        column: &str,
+        what: &str,
+    ) -> Result<(), PipelineError> {
         if uses.iter().any(|u| u.slot == slot && u.column == column) {
             Ok(())
         } else {
@@ -182,7 +219,11 @@ impl<'a, R> CpuCtx<'a, R> {
     }
 
     /// A column the stage declared it writes.
-    pub fn write<T: Elem>(&self, slot: &str, column: &str) -> Result<RefMut<'a, [T]>, PipelineError> {
+    pub fn write<T: Elem>(
+        &self,
+        slot: &str,
+        column: &str,
+    ) -> Result<RefMut<'a, [T]>, PipelineError> {
         self.check(self.writes, slot, column, "write")?;
         self.store.get_mut(slot, column)
     }

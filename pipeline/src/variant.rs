@@ -60,7 +60,11 @@ pub struct PathSettings {
 
 impl Default for PathSettings {
     fn default() -> Self {
-        PathSettings { max_depth: 1024, rr: true, rr_start_depth: 3 }
+        PathSettings {
+            max_depth: 1024,
+            rr: true,
+            rr_start_depth: 3,
+        }
     }
 }
 
@@ -101,7 +105,11 @@ pub struct TraversalSettings {
 
 impl Default for TraversalSettings {
     fn default() -> Self {
-        TraversalSettings { scheme: TraversalScheme::Fused, distribution: WorkDistribution::Plain, leaf_list: 8 }
+        TraversalSettings {
+            scheme: TraversalScheme::Fused,
+            distribution: WorkDistribution::Plain,
+            leaf_list: 8,
+        }
     }
 }
 
@@ -171,11 +179,18 @@ impl Variant {
             let (file, key) = match e.span() {
                 Some(sp) => {
                     let (l, c) = line_col(text, sp.start);
-                    (format!("{source}:{l}:{c}"), text[sp.clone()].trim().to_string())
+                    (
+                        format!("{source}:{l}:{c}"),
+                        text[sp.clone()].trim().to_string(),
+                    )
                 }
                 None => (source.to_string(), String::new()),
             };
-            PipelineError::Variant { file, key, msg: e.message().to_string() }
+            PipelineError::Variant {
+                file,
+                key,
+                msg: e.message().to_string(),
+            }
         })?;
         v.source = source.to_string();
         v.check()?;
@@ -198,7 +213,8 @@ impl Variant {
         if sets.is_empty() {
             return Ok(self.clone());
         }
-        let mut table = toml::Table::try_from(self).map_err(|e| PipelineError::Graph(format!("variant: {e}")))?;
+        let mut table = toml::Table::try_from(self)
+            .map_err(|e| PipelineError::Graph(format!("variant: {e}")))?;
         for s in sets {
             let (key, value) = s.split_once('=').ok_or_else(|| PipelineError::Variant {
                 file: "--set".into(),
@@ -217,7 +233,9 @@ impl Variant {
                 if i + 1 == parts.len() {
                     t.insert(p.to_string(), parsed.clone());
                 } else {
-                    let e = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                    let e = t
+                        .entry(p.to_string())
+                        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
                     t = e.as_table_mut().ok_or_else(|| PipelineError::Variant {
                         file: "--set".into(),
                         key: key.to_string(),
@@ -228,12 +246,21 @@ impl Variant {
             // Check each override on its own so the error names the key that is wrong.
             let trial: Result<Variant, _> = toml::Value::Table(table.clone()).try_into();
             if let Err(e) = trial {
-                return Err(PipelineError::Variant { file: "--set".into(), key: key.to_string(), msg: e.message().to_string() });
+                return Err(PipelineError::Variant {
+                    file: "--set".into(),
+                    key: key.to_string(),
+                    msg: e.message().to_string(),
+                });
             }
         }
-        let mut v: Variant = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| PipelineError::Variant { file: "--set".into(), key: String::new(), msg: e.message().to_string() })?;
+        let mut v: Variant =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| PipelineError::Variant {
+                    file: "--set".into(),
+                    key: String::new(),
+                    msg: e.message().to_string(),
+                })?;
         v.source = format!("{} + --set", self.source);
         v.check()?;
         Ok(v)
@@ -241,18 +268,36 @@ impl Variant {
 
     /// Range checks that serde cannot express.
     pub fn check(&self) -> Result<(), PipelineError> {
-        let err = |key: &str, msg: String| Err(PipelineError::Variant { file: self.source.clone(), key: key.into(), msg });
+        let err = |key: &str, msg: String| {
+            Err(PipelineError::Variant {
+                file: self.source.clone(),
+                key: key.into(),
+                msg,
+            })
+        };
         if !(1..=64).contains(&self.shadow.rays) {
-            return err("shadow.rays", format!("{} is out of range 1..=64", self.shadow.rays));
+            return err(
+                "shadow.rays",
+                format!("{} is out of range 1..=64", self.shadow.rays),
+            );
         }
         if self.path.max_depth == 0 || self.path.max_depth > 4096 {
-            return err("path.max_depth", format!("{} is out of range 1..=4096", self.path.max_depth));
+            return err(
+                "path.max_depth",
+                format!("{} is out of range 1..=4096", self.path.max_depth),
+            );
         }
         if self.pool.paths < 64 || self.pool.paths > (1 << 26) {
-            return err("pool.paths", format!("{} is out of range 64..=67108864", self.pool.paths));
+            return err(
+                "pool.paths",
+                format!("{} is out of range 64..=67108864", self.pool.paths),
+            );
         }
         if !(1..=64).contains(&self.traversal.leaf_list) {
-            return err("traversal.leaf_list", format!("{} is out of range 1..=64", self.traversal.leaf_list));
+            return err(
+                "traversal.leaf_list",
+                format!("{} is out of range 1..=64", self.traversal.leaf_list),
+            );
         }
         Ok(())
     }

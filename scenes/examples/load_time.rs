@@ -3,7 +3,9 @@
 
 fn cpu_seconds() -> f64 {
     // utime + stime from /proc/self/stat (clock ticks, 100 Hz on Linux); 0 elsewhere.
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
     let after = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
     let f: Vec<&str> = after.split_whitespace().collect();
     let ticks = |i: usize| f.get(i).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
@@ -20,6 +22,9 @@ fn main() {
             best = (best.0.min(t.0), best.1.min(t.1));
             std::hint::black_box(s);
         }
-        println!("{spec}: best of 3: wall {:.3} s, cpu {:.2} s", best.0, best.1);
+        println!(
+            "{spec}: best of 3: wall {:.3} s, cpu {:.2} s",
+            best.0, best.1
+        );
     }
 }

@@ -31,7 +31,9 @@ pub fn builtin(name: &str) -> Option<Result<Scene, SceneError>> {
             include_str!("../data/cornell_teapot/camera.json"),
         )),
         "furnace" => Some(Ok(furnace(0.5, 1.0))),
-        _ => name.strip_prefix("furnace:").map(|args| parse_furnace(name, args)),
+        _ => name
+            .strip_prefix("furnace:")
+            .map(|args| parse_furnace(name, args)),
     }
 }
 
@@ -41,12 +43,25 @@ fn embedded(name: &str, obj: &str, mtl: &str, camera: &str) -> Result<Scene, Sce
         if lib == "scene.mtl" {
             Ok((format!("builtin {name}/scene.mtl"), mtl.to_string()))
         } else {
-            Err(SceneError::file(lib, "no such material library in the built-in scene"))
+            Err(SceneError::file(
+                lib,
+                "no such material library in the built-in scene",
+            ))
         }
     };
     let (geometry, materials, objects) = parse_obj(&obj_file, obj, &resolve, "builtin")?;
-    let (camera, width, height) = parse_camera_json(&format!("builtin {name}/camera.json"), camera)?;
-    let scene = Scene { name: name.to_string(), camera, width, height, geometry, materials, objects, point_lights: Vec::new() };
+    let (camera, width, height) =
+        parse_camera_json(&format!("builtin {name}/camera.json"), camera)?;
+    let scene = Scene {
+        name: name.to_string(),
+        camera,
+        width,
+        height,
+        geometry,
+        materials,
+        objects,
+        point_lights: Vec::new(),
+    };
     scene.validate()?;
     Ok(scene)
 }
@@ -71,10 +86,16 @@ fn parse_furnace(spec: &str, args: &str) -> Result<Scene, SceneError> {
         return Err(SceneError::file(spec, format!("too many fields ({usage})")));
     }
     if !(0.0..1.0).contains(&albedo) {
-        return Err(SceneError::file(spec, format!("albedo {albedo} must be in [0, 1) for a finite radiance Le/(1-a)")));
+        return Err(SceneError::file(
+            spec,
+            format!("albedo {albedo} must be in [0, 1) for a finite radiance Le/(1-a)"),
+        ));
     }
     if le < 0.0 {
-        return Err(SceneError::file(spec, format!("emission {le} must be >= 0")));
+        return Err(SceneError::file(
+            spec,
+            format!("emission {le} must be >= 0"),
+        ));
     }
     let mut scene = furnace(albedo, le);
     scene.name = spec.to_string();
@@ -95,7 +116,10 @@ pub fn furnace(albedo: f32, le: f32) -> Scene {
         height: 32,
         geometry: Geometry::from_mesh(positions, Vec::new(), triangles, 0, 0),
         materials: vec![material],
-        objects: vec![ObjectInfo { name: "furnace_sphere".into(), source: "builtin".into() }],
+        objects: vec![ObjectInfo {
+            name: "furnace_sphere".into(),
+            source: "builtin".into(),
+        }],
         point_lights: Vec::new(),
     }
 }

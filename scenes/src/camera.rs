@@ -16,7 +16,15 @@ pub(crate) const DEFAULT_VFOV: f32 = 40.0;
 impl Camera {
     /// A pinhole camera focused on `target`, shutter [0, 0].
     pub fn look_at(eye: Vec3, target: Vec3, up: Vec3, vfov_deg: f32) -> Camera {
-        Camera { eye, target, up, vfov_deg, aperture: 0.0, focus_distance: (target - eye).length(), shutter: [0.0, 0.0] }
+        Camera {
+            eye,
+            target,
+            up,
+            vfov_deg,
+            aperture: 0.0,
+            focus_distance: (target - eye).length(),
+            shutter: [0.0, 0.0],
+        }
     }
 
     /// Unit forward (towards the target), right and up vectors of the image plane
@@ -51,7 +59,8 @@ fn default_up() -> [f32; 3] {
 
 /// Parse `camera.json` text: camera, width, height.
 pub(crate) fn parse_camera_json(file: &str, text: &str) -> Result<(Camera, u32, u32), SceneError> {
-    let c: CameraJson = serde_json::from_str(text).map_err(|e| SceneError::parse(file, e.line(), e.to_string()))?;
+    let c: CameraJson =
+        serde_json::from_str(text).map_err(|e| SceneError::parse(file, e.line(), e.to_string()))?;
     let mut cam = Camera::look_at(c.eye.into(), c.target.into(), c.up.into(), c.vfov_deg);
     cam.aperture = c.aperture;
     if let Some(f) = c.focus_distance {
@@ -74,7 +83,16 @@ pub(crate) fn auto_frame((lo, hi): (Vec3, Vec3), width: u32, height: u32) -> Cam
     let radius = ((hi - lo).length() * 0.5).max(1e-3);
     let aspect = width as f32 / height.max(1) as f32;
     let half_v = (DEFAULT_VFOV * 0.5).to_radians();
-    let half = if aspect < 1.0 { (half_v.tan() * aspect).atan() } else { half_v };
+    let half = if aspect < 1.0 {
+        (half_v.tan() * aspect).atan()
+    } else {
+        half_v
+    };
     let dist = radius * 1.05 / half.sin();
-    Camera::look_at(center + Vec3::new(0.0, 0.0, dist), center, Vec3::Y, DEFAULT_VFOV)
+    Camera::look_at(
+        center + Vec3::new(0.0, 0.0, dist),
+        center,
+        Vec3::Y,
+        DEFAULT_VFOV,
+    )
 }

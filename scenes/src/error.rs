@@ -13,7 +13,11 @@ pub enum SceneError {
     },
     /// A syntax or value error at a known line, e.g. `scene.obj:17: face index 9 out of range (8 vertices)`.
     #[error("{file}:{line}: {msg}")]
-    Parse { file: String, line: usize, msg: String },
+    Parse {
+        file: String,
+        line: usize,
+        msg: String,
+    },
     /// An error in a file where no line is known.
     #[error("{file}: {msg}")]
     File { file: String, msg: String },
@@ -34,15 +38,28 @@ pub enum SceneError {
 
 impl SceneError {
     pub(crate) fn parse(file: &str, line: usize, msg: impl Into<String>) -> Self {
-        SceneError::Parse { file: file.to_string(), line, msg: msg.into() }
+        SceneError::Parse {
+            file: file.to_string(),
+            line,
+            msg: msg.into(),
+        }
     }
     pub(crate) fn file(file: impl Into<String>, msg: impl Into<String>) -> Self {
-        SceneError::File { file: file.into(), msg: msg.into() }
+        SceneError::File {
+            file: file.into(),
+            msg: msg.into(),
+        }
     }
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        SceneError::Io { path: path.into(), source }
+        SceneError::Io {
+            path: path.into(),
+            source,
+        }
     }
     pub(crate) fn within(self, file: impl Into<String>) -> Self {
-        SceneError::In { file: file.into(), source: Box::new(self) }
+        SceneError::In {
+            file: file.into(),
+            source: Box::new(self),
+        }
     }
 }

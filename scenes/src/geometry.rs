@@ -12,9 +12,21 @@ pub(crate) fn face_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 
 impl Geometry {
     /// One mesh with a single material and object id.
-    pub fn from_mesh(positions: Vec<Vec3>, normals: Vec<Vec3>, triangles: Vec<[u32; 3]>, material: u32, object: u32) -> Geometry {
+    pub fn from_mesh(
+        positions: Vec<Vec3>,
+        normals: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+        material: u32,
+        object: u32,
+    ) -> Geometry {
         let n = triangles.len();
-        Geometry { positions, normals, triangles, tri_material: vec![material; n], tri_object: vec![object; n] }
+        Geometry {
+            positions,
+            normals,
+            triangles,
+            tri_material: vec![material; n],
+            tri_object: vec![object; n],
+        }
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -35,7 +47,13 @@ impl Geometry {
             normals.extend([n, n, n]);
             triangles.push([base, base + 1, base + 2]);
         }
-        Geometry { positions, normals, triangles, tri_material: self.tri_material, tri_object: self.tri_object }
+        Geometry {
+            positions,
+            normals,
+            triangles,
+            tri_material: self.tri_material,
+            tri_object: self.tri_object,
+        }
     }
 
     /// Append `other`, its material and object ids shifted by the given offsets. If exactly
@@ -55,9 +73,12 @@ impl Geometry {
         let base = self.positions.len() as u32;
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
-        self.tri_material.extend(other.tri_material.iter().map(|m| m + material_offset));
-        self.tri_object.extend(other.tri_object.iter().map(|o| o + object_offset));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+        self.tri_material
+            .extend(other.tri_material.iter().map(|m| m + material_offset));
+        self.tri_object
+            .extend(other.tri_object.iter().map(|o| o + object_offset));
     }
 
     /// Normalise the shading normals; a zero or non-finite one takes the face normal of a
@@ -106,7 +127,12 @@ impl Geometry {
         for n in &mut self.normals {
             *n = (normal_m * *n).try_normalize().unwrap_or(Vec3::Y);
         }
-        if m.matrix3.x_axis.cross(m.matrix3.y_axis).dot(m.matrix3.z_axis) < 0.0 {
+        if m.matrix3
+            .x_axis
+            .cross(m.matrix3.y_axis)
+            .dot(m.matrix3.z_axis)
+            < 0.0
+        {
             for t in &mut self.triangles {
                 t.swap(1, 2);
             }
@@ -115,7 +141,11 @@ impl Geometry {
 
     /// Axis-aligned bounds of the vertices used by triangles (None when there are none).
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
-        let mut it = self.triangles.iter().flatten().map(|&i| self.positions[i as usize]);
+        let mut it = self
+            .triangles
+            .iter()
+            .flatten()
+            .map(|&i| self.positions[i as usize]);
         let first = it.next()?;
         Some(it.fold((first, first), |(lo, hi), p| (lo.min(p), hi.max(p))))
     }

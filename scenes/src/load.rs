@@ -12,7 +12,9 @@ pub(crate) fn read_text(path: &Path) -> Result<String, SceneError> {
     let bytes = std::fs::read(path).map_err(|e| SceneError::io(path, e))?;
     let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::with_capacity(bytes.len() * 4);
-        flate2::read::MultiGzDecoder::new(&bytes[..]).read_to_end(&mut out).map_err(|e| SceneError::io(path, e))?;
+        flate2::read::MultiGzDecoder::new(&bytes[..])
+            .read_to_end(&mut out)
+            .map_err(|e| SceneError::io(path, e))?;
         out
     } else {
         bytes
@@ -26,7 +28,10 @@ pub(crate) fn read_text(path: &Path) -> Result<String, SceneError> {
 
 /// The file name without `.gz` and `.obj`/`.toml`.
 pub(crate) fn stem(path: &Path) -> String {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string());
     let name = name.strip_suffix(".gz").unwrap_or(&name);
     let name = name.rsplit_once('.').map(|(a, _)| a).unwrap_or(name);
     name.to_string()
@@ -55,9 +60,15 @@ pub fn load_scene(spec: &str) -> Result<Scene, SceneError> {
     } else if is_obj_path(path) {
         load_bare_obj(path, None)?
     } else if path.exists() {
-        return Err(SceneError::file(spec, "unsupported scene file (expected .toml, .obj, .obj.gz or a scene folder)"));
+        return Err(SceneError::file(
+            spec,
+            "unsupported scene file (expected .toml, .obj, .obj.gz or a scene folder)",
+        ));
     } else {
-        return Err(SceneError::UnknownScene { spec: spec.to_string(), builtins: builtins::builtin_names().join(", ") });
+        return Err(SceneError::UnknownScene {
+            spec: spec.to_string(),
+            builtins: builtins::builtin_names().join(", "),
+        });
     };
     scene.validate()?;
     Ok(scene)
@@ -69,29 +80,63 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
     let (camera, width, height) = match camera_json {
         Some(cj) => load_camera_json(cj)?,
         None => {
-            let bounds = geometry.bounds().ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
-            (auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1), DEFAULT_FILM.0, DEFAULT_FILM.1)
+            let bounds = geometry
+                .bounds()
+                .ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
+            (
+                auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1),
+                DEFAULT_FILM.0,
+                DEFAULT_FILM.1,
+            )
         }
     };
-    Ok(Scene { name: stem(path), camera, width, height, geometry, materials, objects, point_lights: Vec::new() })
+    Ok(Scene {
+        name: stem(path),
+        camera,
+        width,
+        height,
+        geometry,
+        materials,
+        objects,
+        point_lights: Vec::new(),
+    })
 }
 
 /// A folder like ../shared/scenes/cornell: `scene.obj(.gz)` or its only OBJ, `camera.json`
 /// if present.
 fn load_folder(dir: &Path) -> Result<Scene, SceneError> {
     let entries = std::fs::read_dir(dir).map_err(|e| SceneError::io(dir, e))?;
-    let mut objs: Vec<std::path::PathBuf> =
-        entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_file() && is_obj_path(p)).collect();
+    let mut objs: Vec<std::path::PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && is_obj_path(p))
+        .collect();
     objs.sort();
     let obj = match objs.iter().find(|p| stem(p) == "scene") {
         Some(p) => p.clone(),
         None if objs.len() == 1 => objs[0].clone(),
-        None if objs.is_empty() => return Err(SceneError::file(dir.display().to_string(), "scene folder holds no .obj or .obj.gz")),
-        None => {
-            let names: Vec<String> = objs.iter().map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect();
+        None if objs.is_empty() => {
             return Err(SceneError::file(
                 dir.display().to_string(),
-                format!("scene folder holds several OBJ files ({}) and no scene.obj: name one", names.join(", ")),
+                "scene folder holds no .obj or .obj.gz",
+            ))
+        }
+        None => {
+            let names: Vec<String> = objs
+                .iter()
+                .map(|p| {
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned()
+                })
+                .collect();
+            return Err(SceneError::file(
+                dir.display().to_string(),
+                format!(
+                    "scene folder holds several OBJ files ({}) and no scene.obj: name one",
+                    names.join(", ")
+                ),
             ));
         }
     };

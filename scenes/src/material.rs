@@ -22,14 +22,43 @@ impl Material {
 
     /// A material of the given kind; `alpha` follows from `ns`, a mirror with zero `ks`
     /// gets reflectance 1.
-    pub fn new(name: impl Into<String>, kind: MaterialKind, kd: Vec3, ks: Vec3, ns: f32, ke: Vec3, ior: f32) -> Material {
-        let ks = if kind == MaterialKind::Mirror && ks.max_element() <= 0.0 { Vec3::ONE } else { ks };
-        Material { name: name.into(), kind, kd, ks, ns, alpha: Material::alpha_from_ns(ns), ke, ior }
+    pub fn new(
+        name: impl Into<String>,
+        kind: MaterialKind,
+        kd: Vec3,
+        ks: Vec3,
+        ns: f32,
+        ke: Vec3,
+        ior: f32,
+    ) -> Material {
+        let ks = if kind == MaterialKind::Mirror && ks.max_element() <= 0.0 {
+            Vec3::ONE
+        } else {
+            ks
+        };
+        Material {
+            name: name.into(),
+            kind,
+            kd,
+            ks,
+            ns,
+            alpha: Material::alpha_from_ns(ns),
+            ke,
+            ior,
+        }
     }
 
     /// A Lambert material.
     pub fn diffuse(name: impl Into<String>, kd: Vec3) -> Material {
-        Material::new(name, MaterialKind::Diffuse, kd, Vec3::ZERO, DEFAULT_NS, Vec3::ZERO, DEFAULT_IOR)
+        Material::new(
+            name,
+            MaterialKind::Diffuse,
+            kd,
+            Vec3::ZERO,
+            DEFAULT_NS,
+            Vec3::ZERO,
+            DEFAULT_IOR,
+        )
     }
 
     /// The grey (Kd 0.8) given to objects without a material.
@@ -59,7 +88,11 @@ pub(crate) fn kind_illum(kind: MaterialKind) -> Option<u8> {
 
 /// Albedo when `Kd` is absent: grey for a material that says nothing else, black otherwise.
 pub(crate) fn default_kd(has_ks: bool, has_ke: bool) -> Vec3 {
-    if has_ks || has_ke { Vec3::ZERO } else { Vec3::splat(DEFAULT_GREY) }
+    if has_ks || has_ke {
+        Vec3::ZERO
+    } else {
+        Vec3::splat(DEFAULT_GREY)
+    }
 }
 
 pub(crate) fn from_tobj(m: &tobj::Material) -> Material {

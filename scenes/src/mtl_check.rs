@@ -8,7 +8,10 @@ use crate::SceneError;
 /// Numbers of a statement, trailing `#` comment dropped.
 fn numbers(rest: &str, what: &str) -> Result<Vec<f32>, String> {
     let content = rest.split('#').next().unwrap_or("");
-    content.split_whitespace().map(|t| number(t, what)).collect()
+    content
+        .split_whitespace()
+        .map(|t| number(t, what))
+        .collect()
 }
 
 fn one(rest: &str, what: &str) -> Result<f32, String> {
@@ -62,13 +65,17 @@ pub(crate) fn check_mtl(file: &str, text: &str) -> Result<String, SceneError> {
             }
             "illum" => {
                 let content = rest.split('#').next().unwrap_or("").trim();
-                let n: u8 = content.parse().map_err(|_| err(format!("bad illum '{content}' (expected an integer 0-10)")))?;
+                let n: u8 = content.parse().map_err(|_| {
+                    err(format!("bad illum '{content}' (expected an integer 0-10)"))
+                })?;
                 if n > 10 {
                     return Err(err(format!("bad illum {n} (expected 0-10)")));
                 }
                 out.push_str(&format!("illum {n}"));
             }
-            _ if kw.starts_with("map_") || matches!(kw, "bump" | "disp" | "decal" | "refl" | "norm") => {
+            _ if kw.starts_with("map_")
+                || matches!(kw, "bump" | "disp" | "decal" | "refl" | "norm") =>
+            {
                 if rest.trim().is_empty() {
                     return Err(err(format!("{kw} needs a file name")));
                 }

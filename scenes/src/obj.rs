@@ -32,7 +32,11 @@ pub fn load_obj(path: &Path) -> Result<ObjData, SceneError> {
 
 /// Load OBJ text held in memory; `mtl_files` are (name as in `mtllib`, text) pairs.
 /// `file_name` names the OBJ in error messages and in `ObjectInfo::source`.
-pub fn load_obj_str(file_name: &str, obj: &str, mtl_files: &[(&str, &str)]) -> Result<ObjData, SceneError> {
+pub fn load_obj_str(
+    file_name: &str,
+    obj: &str,
+    mtl_files: &[(&str, &str)],
+) -> Result<ObjData, SceneError> {
     let resolve = |lib: &str| -> Result<(String, String), SceneError> {
         match mtl_files.iter().find(|(n, _)| *n == lib) {
             Some((n, t)) => Ok((n.to_string(), t.to_string())),
@@ -56,8 +60,13 @@ pub(crate) fn parse_obj(
         if libs.contains_key(lib) {
             continue;
         }
-        let (lib_name, lib_text) = resolve_mtl(lib)
-            .map_err(|e| SceneError::parse(file, *line, format!("cannot read material library '{lib}': {e}")))?;
+        let (lib_name, lib_text) = resolve_mtl(lib).map_err(|e| {
+            SceneError::parse(
+                file,
+                *line,
+                format!("cannot read material library '{lib}': {e}"),
+            )
+        })?;
         libs.insert(lib.clone(), check_mtl(&lib_name, &lib_text)?);
     }
 
@@ -68,14 +77,22 @@ pub(crate) fn parse_obj(
     } else {
         text
     };
-    let options = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
-    let (models, mats) = tobj::load_obj_buf(&mut Cursor::new(obj_text.as_bytes()), &options, |p| {
-        match libs.get(p.to_string_lossy().as_ref()) {
-            Some(t) => tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes())),
-            None => Err(tobj::LoadError::OpenFileFailed),
-        }
-    })
-    .map_err(|e| SceneError::file(file, format!("tobj: {e}")))?;
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, mats) =
+        tobj::load_obj_buf(
+            &mut Cursor::new(obj_text.as_bytes()),
+            &options,
+            |p| match libs.get(p.to_string_lossy().as_ref()) {
+                Some(t) => tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes())),
+                None => Err(tobj::LoadError::OpenFileFailed),
+            },
+        )
+        .map_err(|e| SceneError::file(file, format!("tobj: {e}")))?;
     let tobj_materials = match mats {
         Ok(m) => m,
         Err(_) if check.mtllibs.is_empty() => Vec::new(),
@@ -86,7 +103,9 @@ pub(crate) fn parse_obj(
     let mut default_material: Option<u32> = None;
 
     // Each tobj model is homogeneous: all its vertices have normals, or none has.
-    let any_normals = models.iter().any(|m| !m.mesh.normals.is_empty() && !m.mesh.indices.is_empty());
+    let any_normals = models
+        .iter()
+        .any(|m| !m.mesh.normals.is_empty() && !m.mesh.indices.is_empty());
     let mut geometry = Geometry::default();
     let mut objects: Vec<ObjectInfo> = Vec::new();
     for model in &models {
@@ -103,16 +122,30 @@ pub(crate) fn parse_obj(
         };
         // Consecutive models of one name (tobj splits an object per material) are one object.
         if objects.last().map(|o| o.name != model.name).unwrap_or(true) {
-            objects.push(ObjectInfo { name: model.name.clone(), source: source.to_string() });
+            objects.push(ObjectInfo {
+                name: model.name.clone(),
+                source: source.to_string(),
+            });
         }
         let object = (objects.len() - 1) as u32;
-        let positions: Vec<Vec3> = mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let positions: Vec<Vec3> = mesh
+            .positions
+            .chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
         let normals: Vec<Vec3> = if mesh.normals.len() == mesh.positions.len() {
-            mesh.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect()
+            mesh.normals
+                .chunks_exact(3)
+                .map(|c| Vec3::new(c[0], c[1], c[2]))
+                .collect()
         } else {
             Vec::new()
         };
-        let triangles: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let triangles: Vec<[u32; 3]> = mesh
+            .indices
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
         let mut piece = Geometry::from_mesh(positions, normals, triangles, material, object);
         if any_normals && piece.normals.is_empty() {
             piece = piece.with_flat_normals();
@@ -123,7 +156,11 @@ pub(crate) fn parse_obj(
     if geometry.triangles.len() != check.triangles {
         return Err(SceneError::file(
             file,
-            format!("loaded {} triangles where the file has {} (internal error)", geometry.triangles.len(), check.triangles),
+            format!(
+                "loaded {} triangles where the file has {} (internal error)",
+                geometry.triangles.len(),
+                check.triangles
+            ),
         ));
     }
     Ok((geometry, materials, objects))

@@ -49,7 +49,10 @@ pub(crate) fn number(tok: &str, what: &str) -> Result<f32, String> {
 }
 
 /// Up to N numbers of a statement; returns how many there were, or an error for more.
-fn numbers<const N: usize>(toks: std::str::SplitWhitespace<'_>, what: &str) -> Result<([f32; N], usize), String> {
+fn numbers<const N: usize>(
+    toks: std::str::SplitWhitespace<'_>,
+    what: &str,
+) -> Result<([f32; N], usize), String> {
     let mut vals = [0.0f32; N];
     let mut n = 0;
     for tok in toks {
@@ -90,7 +93,11 @@ fn face_vertex(tok: &str, nv: usize, nvt: usize, nvn: usize) -> Result<bool, Str
         }
     }
     let v = &tok[..cut[0]];
-    let vt = if slashes >= 1 { &tok[cut[0] + 1..cut[1]] } else { "" };
+    let vt = if slashes >= 1 {
+        &tok[cut[0] + 1..cut[1]]
+    } else {
+        ""
+    };
     let vn = if slashes == 2 { &tok[cut[1] + 1..] } else { "" };
     if v.is_empty() {
         return Err(format!("bad face vertex '{tok}'"));
@@ -106,13 +113,20 @@ fn face_vertex(tok: &str, nv: usize, nvt: usize, nvn: usize) -> Result<bool, Str
 }
 
 pub(crate) fn check_obj(file: &str, text: &str) -> Result<ObjCheck, SceneError> {
-    let mut check = ObjCheck { mtllibs: Vec::new(), triangles: 0, needs_sanitize: false, splits: Vec::new() };
+    let mut check = ObjCheck {
+        mtllibs: Vec::new(),
+        triangles: 0,
+        needs_sanitize: false,
+        splits: Vec::new(),
+    };
     let (mut nv, mut nvt, mut nvn) = (0usize, 0usize, 0usize);
     // Whether the faces of the current object have normals (None: no face yet).
     let mut object_normals: Option<bool> = None;
     for (idx, line) in lines(text).enumerate() {
         let err = |msg: String| SceneError::parse(file, idx + 1, msg);
-        let Some(kw) = line.split_whitespace().next() else { continue };
+        let Some(kw) = line.split_whitespace().next() else {
+            continue;
+        };
         match kw {
             "v" | "vn" | "vt" | "f" => {
                 let (content, commented) = strip_comment(line);
@@ -123,17 +137,26 @@ pub(crate) fn check_obj(file: &str, text: &str) -> Result<ObjCheck, SceneError> 
                     "v" => {
                         let (p, n) = numbers::<6>(toks, "vertex").map_err(err)?;
                         match n {
-                            0..=2 => return Err(err(format!("vertex needs 3 coordinates, found {n}"))),
+                            0..=2 => {
+                                return Err(err(format!("vertex needs 3 coordinates, found {n}")))
+                            }
                             3 => {}
                             4 => {
                                 if p[3] == 0.0 {
                                     return Err(err("vertex weight w is zero".into()));
                                 }
-                                if !(p[0] / p[3]).is_finite() || !(p[1] / p[3]).is_finite() || !(p[2] / p[3]).is_finite() {
-                                    return Err(err("vertex divided by its weight w is not finite".into()));
+                                if !(p[0] / p[3]).is_finite()
+                                    || !(p[1] / p[3]).is_finite()
+                                    || !(p[2] / p[3]).is_finite()
+                                {
+                                    return Err(err(
+                                        "vertex divided by its weight w is not finite".into(),
+                                    ));
                                 }
                             }
-                            5 => return Err(err("vertex has 5 numbers (expected 3, 4 or 6)".into())),
+                            5 => {
+                                return Err(err("vertex has 5 numbers (expected 3, 4 or 6)".into()))
+                            }
                             _ => check.needs_sanitize = true, // x y z r g b: colours are dropped
                         }
                         nv += 1;
@@ -148,7 +171,9 @@ pub(crate) fn check_obj(file: &str, text: &str) -> Result<ObjCheck, SceneError> 
                     "vt" => {
                         let (_, n) = numbers::<3>(toks, "texture coordinate").map_err(err)?;
                         if n < 2 {
-                            return Err(err(format!("texture coordinate needs 2 or 3 numbers, found {n}")));
+                            return Err(err(format!(
+                                "texture coordinate needs 2 or 3 numbers, found {n}"
+                            )));
                         }
                         nvt += 1;
                     }

@@ -8,7 +8,13 @@ use crate::Vec3;
 /// bands (clamped to 2..=32768),
 /// shared vertices, one vertex per pole; `2·segments·(rings−1)` triangles. Counter-clockwise
 /// (front) faces point outward, or towards the centre when `inward`.
-pub fn uv_sphere(center: Vec3, radius: f32, segments: u32, rings: u32, inward: bool) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+pub fn uv_sphere(
+    center: Vec3,
+    radius: f32,
+    segments: u32,
+    rings: u32,
+    inward: bool,
+) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let s = segments.clamp(3, 1 << 15);
     let r = rings.clamp(2, 1 << 15);
     let mut positions = Vec::with_capacity((s * (r - 1) + 2) as usize);
@@ -32,7 +38,12 @@ pub fn uv_sphere(center: Vec3, radius: f32, segments: u32, rings: u32, inward: b
     }
     for i in 1..r - 1 {
         for j in 0..s {
-            let (a0, a1, b0, b1) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+            let (a0, a1, b0, b1) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
             tris.push([a0, a1, b1]);
             tris.push([a0, b1, b0]);
         }
@@ -71,7 +82,11 @@ pub fn box_mesh(min: Vec3, max: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     for (q, out) in faces {
         let n = (corner(q[1]) - corner(q[0])).cross(corner(q[2]) - corner(q[0]));
         // Keep the cycle if it is counter-clockwise seen from outside (also for min > max).
-        let q = if n.dot(out * (max - min).signum()) >= 0.0 { q } else { [q[0], q[3], q[2], q[1]] };
+        let q = if n.dot(out * (max - min).signum()) >= 0.0 {
+            q
+        } else {
+            [q[0], q[3], q[2], q[1]]
+        };
         tris.push([q[0], q[1], q[2]]);
         tris.push([q[0], q[2], q[3]]);
     }

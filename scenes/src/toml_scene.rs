@@ -14,7 +14,10 @@ use crate::camera::{auto_frame, DEFAULT_FILM, DEFAULT_VFOV};
 use crate::load::{read_text, stem};
 use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_NS};
 use crate::shapes::{box_mesh, uv_sphere};
-use crate::{builtins, obj, Camera, Geometry, Material, MaterialKind, ObjectInfo, PointLight, Scene, SceneError, Vec3};
+use crate::{
+    builtins, obj, Camera, Geometry, Material, MaterialKind, ObjectInfo, PointLight, Scene,
+    SceneError, Vec3,
+};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -131,7 +134,11 @@ struct LightSpec {
 
 /// 1-based line of a byte offset.
 fn line_at(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 struct Ctx<'a> {
@@ -150,23 +157,40 @@ fn v3(a: [f32; 3]) -> Vec3 {
     Vec3::from_array(a)
 }
 
-fn check_color(ctx: &Ctx, span: &Range<usize>, what: &str, c: Option<[f32; 3]>) -> Result<(), SceneError> {
+fn check_color(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    what: &str,
+    c: Option<[f32; 3]>,
+) -> Result<(), SceneError> {
     match c {
-        Some(c) if c.iter().any(|x| !x.is_finite() || *x < 0.0) => Err(ctx.err(span, format!("{what} must be finite and >= 0"))),
+        Some(c) if c.iter().any(|x| !x.is_finite() || *x < 0.0) => {
+            Err(ctx.err(span, format!("{what} must be finite and >= 0")))
+        }
         _ => Ok(()),
     }
 }
 
-fn check_material_spec(ctx: &Ctx, name: &str, spec: &Spanned<MaterialSpec>) -> Result<(), SceneError> {
+fn check_material_spec(
+    ctx: &Ctx,
+    name: &str,
+    spec: &Spanned<MaterialSpec>,
+) -> Result<(), SceneError> {
     let (m, span) = (spec.get_ref(), spec.span());
     for (what, c) in [("kd", m.kd), ("ks", m.ks), ("ke", m.ke)] {
         check_color(ctx, &span, &format!("material '{name}': {what}"), c)?;
     }
     if m.ns.is_some_and(|ns| !(ns >= 0.0 && ns.is_finite())) {
-        return Err(ctx.err(&span, format!("material '{name}': ns must be finite and >= 0")));
+        return Err(ctx.err(
+            &span,
+            format!("material '{name}': ns must be finite and >= 0"),
+        ));
     }
     if m.ior.is_some_and(|ior| !(ior > 0.0 && ior.is_finite())) {
-        return Err(ctx.err(&span, format!("material '{name}': ior must be finite and > 0")));
+        return Err(ctx.err(
+            &span,
+            format!("material '{name}': ior must be finite and > 0"),
+        ));
     }
     Ok(())
 }
@@ -174,16 +198,32 @@ fn check_material_spec(ctx: &Ctx, name: &str, spec: &Spanned<MaterialSpec>) -> R
 /// A material defined entirely by its TOML table.
 fn new_material(name: &str, m: &MaterialSpec) -> Material {
     let ks = m.ks.map(v3).unwrap_or(Vec3::ZERO);
-    let kd = m.kd.map(v3).unwrap_or_else(|| default_kd(m.ks.is_some(), m.ke.is_some()));
-    let kind = m.kind.map(MaterialKind::from).unwrap_or_else(|| derive_kind(None, ks));
-    Material::new(name, kind, kd, ks, m.ns.unwrap_or(DEFAULT_NS), m.ke.map(v3).unwrap_or(Vec3::ZERO), m.ior.unwrap_or(DEFAULT_IOR))
+    let kd =
+        m.kd.map(v3)
+            .unwrap_or_else(|| default_kd(m.ks.is_some(), m.ke.is_some()));
+    let kind = m
+        .kind
+        .map(MaterialKind::from)
+        .unwrap_or_else(|| derive_kind(None, ks));
+    Material::new(
+        name,
+        kind,
+        kd,
+        ks,
+        m.ns.unwrap_or(DEFAULT_NS),
+        m.ke.map(v3).unwrap_or(Vec3::ZERO),
+        m.ior.unwrap_or(DEFAULT_IOR),
+    )
 }
 
 /// An MTL material with the fields a TOML table gives replaced. Without `kind`, a mirror or
 /// dielectric stays one; otherwise the kind follows the new `ks`.
 fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
     let ks = m.ks.map(v3).unwrap_or(orig.ks);
-    let kind = m.kind.map(MaterialKind::from).unwrap_or_else(|| derive_kind(kind_illum(orig.kind), ks));
+    let kind = m
+        .kind
+        .map(MaterialKind::from)
+        .unwrap_or_else(|| derive_kind(kind_illum(orig.kind), ks));
     Material::new(
         orig.name.clone(),
         kind,
@@ -195,8 +235,13 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
     )
 }
 
-fn transform_of(ctx: &Ctx, span: &Range<usize>, m: &MeshSpec) -> Result<Option<Affine3A>, SceneError> {
-    if m.translate.is_none() && m.rotate.is_none() && m.rotate_y_deg.is_none() && m.scale.is_none() {
+fn transform_of(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    m: &MeshSpec,
+) -> Result<Option<Affine3A>, SceneError> {
+    if m.translate.is_none() && m.rotate.is_none() && m.rotate_y_deg.is_none() && m.scale.is_none()
+    {
         return Ok(None);
     }
     if m.rotate.is_some() && m.rotate_y_deg.is_some() {
@@ -212,7 +257,9 @@ fn transform_of(ctx: &Ctx, span: &Range<usize>, m: &MeshSpec) -> Result<Option<A
     }
     let r = match (m.rotate, m.rotate_y_deg) {
         (Some([ax, ay, az]), _) => {
-            Mat3::from_rotation_z(az.to_radians()) * Mat3::from_rotation_y(ay.to_radians()) * Mat3::from_rotation_x(ax.to_radians())
+            Mat3::from_rotation_z(az.to_radians())
+                * Mat3::from_rotation_y(ay.to_radians())
+                * Mat3::from_rotation_x(ax.to_radians())
         }
         (None, Some(y)) => Mat3::from_rotation_y(y.to_radians()),
         (None, None) => Mat3::IDENTITY,
@@ -227,7 +274,14 @@ fn transform_of(ctx: &Ctx, span: &Range<usize>, m: &MeshSpec) -> Result<Option<A
 
 /// Keys given that do not belong to this kind of mesh.
 fn stray_keys(m: &MeshSpec, kind: &str) -> Vec<&'static str> {
-    let sphere = [("center", m.center.is_some()), ("radius", m.radius.is_some()), ("segments", m.segments.is_some()), ("rings", m.rings.is_some()), ("inward", m.inward.is_some()), ("smooth", m.smooth.is_some())];
+    let sphere = [
+        ("center", m.center.is_some()),
+        ("radius", m.radius.is_some()),
+        ("segments", m.segments.is_some()),
+        ("rings", m.rings.is_some()),
+        ("inward", m.inward.is_some()),
+        ("smooth", m.smooth.is_some()),
+    ];
     let boxk = [("min", m.min.is_some()), ("max", m.max.is_some())];
     let mut out = Vec::new();
     if kind != "sphere" {
@@ -249,27 +303,57 @@ struct Piece {
 
 fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece, SceneError> {
     let (m, span) = (spec.get_ref(), spec.span());
-    let sources = [m.file.is_some(), m.builtin.is_some(), m.shape.is_some()].iter().filter(|&&b| b).count();
+    let sources = [m.file.is_some(), m.builtin.is_some(), m.shape.is_some()]
+        .iter()
+        .filter(|&&b| b)
+        .count();
     if sources != 1 {
-        return Err(ctx.err(&span, "a [[mesh]] needs exactly one of file, builtin or shape"));
+        return Err(ctx.err(
+            &span,
+            "a [[mesh]] needs exactly one of file, builtin or shape",
+        ));
     }
-    let kind = m.shape.as_deref().unwrap_or(if m.file.is_some() { "file" } else { "builtin" });
+    let kind = m
+        .shape
+        .as_deref()
+        .unwrap_or(if m.file.is_some() { "file" } else { "builtin" });
     let stray = stray_keys(m, kind);
     if !stray.is_empty() {
-        return Err(ctx.err(&span, format!("key(s) {} do not apply to this mesh ({kind})", stray.join(", "))));
+        return Err(ctx.err(
+            &span,
+            format!(
+                "key(s) {} do not apply to this mesh ({kind})",
+                stray.join(", ")
+            ),
+        ));
     }
     let mut piece = if let Some(file) = &m.file {
         let path = ctx.dir.join(file);
         if !path.is_file() {
-            return Err(ctx.err(&span, format!("mesh file '{file}' not found ({})", path.display())));
+            return Err(ctx.err(
+                &span,
+                format!("mesh file '{file}' not found ({})", path.display()),
+            ));
         }
-        let (geometry, materials, objects) = obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
-        Piece { geometry, materials, objects, view: None }
+        let (geometry, materials, objects) =
+            obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
+        Piece {
+            geometry,
+            materials,
+            objects,
+            view: None,
+        }
     } else if let Some(name) = &m.builtin {
         let scene = match builtins::builtin(name) {
             Some(s) => s.map_err(|e| e.within(ctx.file.clone()))?,
             None => {
-                return Err(ctx.err(&span, format!("unknown built-in '{name}' (built-ins: {})", builtins::builtin_names().join(", "))))
+                return Err(ctx.err(
+                    &span,
+                    format!(
+                        "unknown built-in '{name}' (built-ins: {})",
+                        builtins::builtin_names().join(", ")
+                    ),
+                ))
             }
         };
         Piece {
@@ -282,20 +366,29 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
         let shape = m.shape.as_deref().unwrap_or_default();
         let (positions, triangles, normals) = match shape {
             "sphere" => {
-                let radius = m.radius.ok_or_else(|| ctx.err(&span, "shape = \"sphere\" needs radius"))?;
+                let radius = m
+                    .radius
+                    .ok_or_else(|| ctx.err(&span, "shape = \"sphere\" needs radius"))?;
                 let center = v3(m.center.unwrap_or([0.0; 3]));
                 if !(radius > 0.0 && radius.is_finite() && center.is_finite()) {
-                    return Err(ctx.err(&span, "sphere radius must be finite and > 0, centre finite"));
+                    return Err(
+                        ctx.err(&span, "sphere radius must be finite and > 0, centre finite")
+                    );
                 }
                 let (segments, rings) = (m.segments.unwrap_or(64), m.rings.unwrap_or(32));
                 if !(3..=4096).contains(&segments) || !(2..=4096).contains(&rings) {
-                    return Err(ctx.err(&span, "sphere segments must be in 3..=4096 and rings in 2..=4096"));
+                    return Err(ctx.err(
+                        &span,
+                        "sphere segments must be in 3..=4096 and rings in 2..=4096",
+                    ));
                 }
                 let inward = m.inward.unwrap_or(false);
                 let (p, t) = uv_sphere(center, radius, segments, rings, inward);
                 let n = if m.smooth.unwrap_or(true) {
                     let sign = if inward { -1.0 } else { 1.0 };
-                    p.iter().map(|&q| sign * (q - center).normalize_or(Vec3::Y)).collect()
+                    p.iter()
+                        .map(|&q| sign * (q - center).normalize_or(Vec3::Y))
+                        .collect()
                 } else {
                     Vec::new()
                 };
@@ -307,12 +400,19 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 };
                 let (lo, hi) = (v3(lo), v3(hi));
                 if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all()) {
-                    return Err(ctx.err(&span, "box min must be finite and below max on every axis"));
+                    return Err(
+                        ctx.err(&span, "box min must be finite and below max on every axis")
+                    );
                 }
                 let (p, t) = box_mesh(lo, hi);
                 (p, t, Vec::new())
             }
-            other => return Err(ctx.err(&span, format!("unknown shape '{other}' (shapes: sphere, box)"))),
+            other => {
+                return Err(ctx.err(
+                    &span,
+                    format!("unknown shape '{other}' (shapes: sphere, box)"),
+                ))
+            }
         };
         Piece {
             geometry: Geometry::from_mesh(positions, normals, triangles, 0, 0),
@@ -339,24 +439,40 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
 
 /// Two emissive triangles (corner, corner+e1, corner+e1+e2, corner+e2), front face along
 /// cross(edge1, edge2).
-fn quad_light(ctx: &Ctx, span: &Range<usize>, l: &LightSpec) -> Result<(Geometry, Vec3), SceneError> {
-    let (Some(c), Some(e1), Some(e2), Some(radiance)) = (l.corner, l.edge1, l.edge2, l.radiance) else {
+fn quad_light(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    l: &LightSpec,
+) -> Result<(Geometry, Vec3), SceneError> {
+    let (Some(c), Some(e1), Some(e2), Some(radiance)) = (l.corner, l.edge1, l.edge2, l.radiance)
+    else {
         return Err(ctx.err(span, "a quad light needs corner, edge1, edge2 and radiance"));
     };
     let (c, e1, e2) = (v3(c), v3(e1), v3(e2));
     check_color(ctx, span, "quad light radiance", Some(radiance))?;
-    if !(c.is_finite() && e1.is_finite() && e2.is_finite()) || e1.cross(e2).length_squared() == 0.0 {
-        return Err(ctx.err(span, "quad light corner and edges must be finite, the edges not parallel"));
+    if !(c.is_finite() && e1.is_finite() && e2.is_finite()) || e1.cross(e2).length_squared() == 0.0
+    {
+        return Err(ctx.err(
+            span,
+            "quad light corner and edges must be finite, the edges not parallel",
+        ));
     }
     let positions = vec![c, c + e1, c + e1 + e2, c + e2];
-    Ok((Geometry::from_mesh(positions, Vec::new(), vec![[0, 1, 2], [0, 2, 3]], 0, 0), v3(radiance)))
+    Ok((
+        Geometry::from_mesh(positions, Vec::new(), vec![[0, 1, 2], [0, 2, 3]], 0, 0),
+        v3(radiance),
+    ))
 }
 
 pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let text = read_text(path)?;
     let file = path.display().to_string();
     let dir = path.parent().unwrap_or(Path::new(""));
-    let ctx = Ctx { file: file.clone(), text: &text, dir };
+    let ctx = Ctx {
+        file: file.clone(),
+        text: &text,
+        dir,
+    };
     let sf: SceneFile = toml::from_str(&text).map_err(|e| match e.span() {
         Some(span) => SceneError::parse(&file, line_at(&text, span.start), e.message().trim()),
         None => SceneError::file(&file, e.to_string()),
@@ -380,7 +496,10 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         match &spec.get_ref().material {
             Some(mname) => {
                 let Some((key, mspec)) = sf.material.get_key_value(mname) else {
-                    return Err(ctx.err(&spec.span(), format!("material '{mname}' is not defined by a [material.{mname}] table")));
+                    return Err(ctx.err(
+                        &spec.span(),
+                        format!("material '{mname}' is not defined by a [material.{mname}] table"),
+                    ));
                 };
                 used.insert(key.as_str());
                 let idx = *standalone.entry(key.as_str()).or_insert_with(|| {
@@ -404,7 +523,11 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         let (l, span) = (spec.get_ref(), spec.span());
         match l.kind.as_str() {
             "point" => {
-                if l.corner.is_some() || l.edge1.is_some() || l.edge2.is_some() || l.radiance.is_some() {
+                if l.corner.is_some()
+                    || l.edge1.is_some()
+                    || l.edge2.is_some()
+                    || l.radiance.is_some()
+                {
                     return Err(ctx.err(&span, "a point light takes position and intensity only"));
                 }
                 let (Some(p), Some(intensity)) = (l.position, l.intensity) else {
@@ -414,21 +537,35 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                 if !v3(p).is_finite() {
                     return Err(ctx.err(&span, "point light position must be finite"));
                 }
-                point_lights.push(PointLight { position: v3(p), intensity: v3(intensity) });
+                point_lights.push(PointLight {
+                    position: v3(p),
+                    intensity: v3(intensity),
+                });
             }
             "quad" => {
                 if l.position.is_some() || l.intensity.is_some() {
-                    return Err(ctx.err(&span, "a quad light takes corner, edge1, edge2 and radiance only"));
+                    return Err(ctx.err(
+                        &span,
+                        "a quad light takes corner, edge1, edge2 and radiance only",
+                    ));
                 }
                 let (g, radiance) = quad_light(&ctx, &span, l)?;
                 let name = l.name.clone().unwrap_or_else(|| format!("quad_light{i}"));
                 let mut m = Material::diffuse(name.clone(), Vec3::ZERO);
                 m.ke = radiance;
                 materials.push(m);
-                objects.push(ObjectInfo { name, source: file.clone() });
+                objects.push(ObjectInfo {
+                    name,
+                    source: file.clone(),
+                });
                 geometry.append(g, (materials.len() - 1) as u32, (objects.len() - 1) as u32);
             }
-            other => return Err(ctx.err(&span, format!("unknown light type '{other}' (types: point, quad)"))),
+            other => {
+                return Err(ctx.err(
+                    &span,
+                    format!("unknown light type '{other}' (types: point, quad)"),
+                ))
+            }
         }
     }
 
@@ -443,7 +580,10 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         }
     }
     if let Some((name, spec)) = sf.material.iter().find(|(n, _)| !used.contains(n.as_str())) {
-        return Err(ctx.err(&spec.span(), format!("material '{name}' overrides no material of the meshes and no mesh uses it")));
+        return Err(ctx.err(
+            &spec.span(),
+            format!("material '{name}' overrides no material of the meshes and no mesh uses it"),
+        ));
     }
 
     let (width, height) = match &sf.film {
@@ -452,7 +592,12 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     };
     let camera = match &sf.camera {
         Some(c) => {
-            let mut cam = Camera::look_at(v3(c.eye), v3(c.target), c.up.map(v3).unwrap_or(Vec3::Y), c.vfov.unwrap_or(DEFAULT_VFOV));
+            let mut cam = Camera::look_at(
+                v3(c.eye),
+                v3(c.target),
+                c.up.map(v3).unwrap_or(Vec3::Y),
+                c.vfov.unwrap_or(DEFAULT_VFOV),
+            );
             cam.aperture = c.aperture.unwrap_or(0.0);
             if let Some(f) = c.focus_distance {
                 cam.focus_distance = f;
@@ -464,9 +609,22 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         }
         None => match view {
             Some(v) => v.0,
-            None => auto_frame(geometry.bounds().unwrap_or((Vec3::ZERO, Vec3::ONE)), width, height),
+            None => auto_frame(
+                geometry.bounds().unwrap_or((Vec3::ZERO, Vec3::ONE)),
+                width,
+                height,
+            ),
         },
     };
     geometry.repair_normals();
-    Ok(Scene { name: sf.name.unwrap_or_else(|| stem(path)), camera, width, height, geometry, materials, objects, point_lights })
+    Ok(Scene {
+        name: sf.name.unwrap_or_else(|| stem(path)),
+        camera,
+        width,
+        height,
+        geometry,
+        materials,
+        objects,
+        point_lights,
+    })
 }

@@ -7,7 +7,12 @@ fn finite3(v: Vec3) -> bool {
 }
 
 pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
-    let bad = |msg: String| Err(SceneError::Invalid { scene: s.name.clone(), msg });
+    let bad = |msg: String| {
+        Err(SceneError::Invalid {
+            scene: s.name.clone(),
+            msg,
+        })
+    };
     let g = &s.geometry;
     let c = &s.camera;
 
@@ -22,16 +27,28 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
         return bad("camera target equals eye, or up is parallel to the view direction".into());
     }
     if !(c.vfov_deg > 0.0 && c.vfov_deg < 180.0) {
-        return bad(format!("camera vfov {} must be in (0, 180) degrees", c.vfov_deg));
+        return bad(format!(
+            "camera vfov {} must be in (0, 180) degrees",
+            c.vfov_deg
+        ));
     }
     if !(c.aperture >= 0.0 && c.aperture.is_finite()) {
-        return bad(format!("camera aperture {} must be finite and >= 0", c.aperture));
+        return bad(format!(
+            "camera aperture {} must be finite and >= 0",
+            c.aperture
+        ));
     }
     if !(c.focus_distance > 0.0 && c.focus_distance.is_finite()) {
-        return bad(format!("camera focus distance {} must be finite and > 0", c.focus_distance));
+        return bad(format!(
+            "camera focus distance {} must be finite and > 0",
+            c.focus_distance
+        ));
     }
     if !(c.shutter[0].is_finite() && c.shutter[1].is_finite() && c.shutter[0] <= c.shutter[1]) {
-        return bad(format!("camera shutter {:?} must be finite with open <= close", c.shutter));
+        return bad(format!(
+            "camera shutter {:?} must be finite with open <= close",
+            c.shutter
+        ));
     }
 
     if g.triangles.is_empty() {
@@ -42,7 +59,11 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if !g.normals.is_empty() {
         if g.normals.len() != g.positions.len() {
-            return bad(format!("{} normals for {} vertices", g.normals.len(), g.positions.len()));
+            return bad(format!(
+                "{} normals for {} vertices",
+                g.normals.len(),
+                g.positions.len()
+            ));
         }
         if let Some(i) = g.normals.iter().position(|n| !finite3(*n)) {
             return bad(format!("normal {i} is not finite: {:?}", g.normals[i]));
@@ -62,27 +83,46 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             return bad(format!("triangle {i} {t:?} indexes past {nv} vertices"));
         }
         if g.tri_material[i] as usize >= s.materials.len() {
-            return bad(format!("triangle {i} has material {} of {}", g.tri_material[i], s.materials.len()));
+            return bad(format!(
+                "triangle {i} has material {} of {}",
+                g.tri_material[i],
+                s.materials.len()
+            ));
         }
         if g.tri_object[i] as usize >= s.objects.len() {
-            return bad(format!("triangle {i} has object {} of {}", g.tri_object[i], s.objects.len()));
+            return bad(format!(
+                "triangle {i} has object {} of {}",
+                g.tri_object[i],
+                s.objects.len()
+            ));
         }
     }
     for m in &s.materials {
         let ok_color = |v: Vec3| finite3(v) && v.min_element() >= 0.0;
         if !(ok_color(m.kd) && ok_color(m.ks) && ok_color(m.ke)) {
-            return bad(format!("material '{}': kd, ks, ke must be finite and >= 0", m.name));
+            return bad(format!(
+                "material '{}': kd, ks, ke must be finite and >= 0",
+                m.name
+            ));
         }
         if !(m.ns >= 0.0 && m.ns.is_finite() && m.alpha > 0.0 && m.alpha.is_finite()) {
-            return bad(format!("material '{}': ns {} / alpha {} out of range", m.name, m.ns, m.alpha));
+            return bad(format!(
+                "material '{}': ns {} / alpha {} out of range",
+                m.name, m.ns, m.alpha
+            ));
         }
         if !(m.ior > 0.0 && m.ior.is_finite()) {
-            return bad(format!("material '{}': ior {} must be finite and > 0", m.name, m.ior));
+            return bad(format!(
+                "material '{}': ior {} must be finite and > 0",
+                m.name, m.ior
+            ));
         }
     }
     for (i, l) in s.point_lights.iter().enumerate() {
         if !(finite3(l.position) && finite3(l.intensity) && l.intensity.min_element() >= 0.0) {
-            return bad(format!("point light {i} must have a finite position and a finite intensity >= 0"));
+            return bad(format!(
+                "point light {i} must have a finite position and a finite intensity >= 0"
+            ));
         }
     }
     Ok(())

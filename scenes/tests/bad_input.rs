@@ -11,7 +11,9 @@ fn obj_err(name: &str, text: &str) -> String {
     let dir = common::temp_dir("bad");
     let p = common::write(&dir, name, text);
     let e = load_obj(&p).expect_err("bad OBJ must not load").to_string();
-    let e2 = load_scene(p.to_str().unwrap()).expect_err("bad OBJ must not load").to_string();
+    let e2 = load_scene(p.to_str().unwrap())
+        .expect_err("bad OBJ must not load")
+        .to_string();
     assert_eq!(e, e2);
     e
 }
@@ -53,25 +55,56 @@ fn face_index_out_of_range() {
     assert_names(&e, "range.obj", 10);
     assert!(e.contains("face index 9 out of range (8 vertices)"), "{e}");
     // Relative indices too, and normals.
-    assert_names(&obj_err("rel.obj", &format!("{TRI}f -1 -2 -4\n")), "rel.obj", 4);
-    assert_names(&obj_err("vn.obj", &format!("{TRI}vn 0 0 1\nf 1//1 2//1 3//2\n")), "vn.obj", 5);
-    assert_names(&obj_err("zero.obj", &format!("{TRI}f 0 1 2\n")), "zero.obj", 4);
+    assert_names(
+        &obj_err("rel.obj", &format!("{TRI}f -1 -2 -4\n")),
+        "rel.obj",
+        4,
+    );
+    assert_names(
+        &obj_err("vn.obj", &format!("{TRI}vn 0 0 1\nf 1//1 2//1 3//2\n")),
+        "vn.obj",
+        5,
+    );
+    assert_names(
+        &obj_err("zero.obj", &format!("{TRI}f 0 1 2\n")),
+        "zero.obj",
+        4,
+    );
 }
 
 #[test]
 fn nan_and_inf_vertex() {
     let e = obj_err("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
     assert_names(&e, "nan.obj", 2);
-    assert_names(&obj_err("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n"), "inf.obj", 3);
-    assert_names(&obj_err("big.obj", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n"), "big.obj", 2);
-    assert_names(&obj_err("vn_nan.obj", &format!("{TRI}vn 0 NaN 1\nf 1//1 2//1 3//1\n")), "vn_nan.obj", 4);
+    assert_names(
+        &obj_err("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n"),
+        "inf.obj",
+        3,
+    );
+    assert_names(
+        &obj_err("big.obj", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n"),
+        "big.obj",
+        2,
+    );
+    assert_names(
+        &obj_err(
+            "vn_nan.obj",
+            &format!("{TRI}vn 0 NaN 1\nf 1//1 2//1 3//1\n"),
+        ),
+        "vn_nan.obj",
+        4,
+    );
 }
 
 #[test]
 fn mtl_bad_number() {
     let dir = common::temp_dir("badmtl");
     common::write(&dir, "bad.mtl", "# comment\nnewmtl red\nKd 0.5 abc 0.2\n");
-    let p = common::write(&dir, "m.obj", format!("mtllib bad.mtl\n{TRI}usemtl red\nf 1 2 3\n"));
+    let p = common::write(
+        &dir,
+        "m.obj",
+        format!("mtllib bad.mtl\n{TRI}usemtl red\nf 1 2 3\n"),
+    );
     let e = load_obj(&p).unwrap_err().to_string();
     assert_names(&e, "bad.mtl", 3);
     assert!(e.contains("abc"), "{e}");
@@ -83,7 +116,11 @@ fn mtl_bad_number() {
     let p = common::write(&dir, "m3.obj", format!("mtllib bad3.mtl\n{TRI}f 1 2 3\n"));
     assert_names(&load_obj(&p).unwrap_err().to_string(), "bad3.mtl", 3);
     // A missing library names it and the OBJ line.
-    let p = common::write(&dir, "m4.obj", format!("{TRI}mtllib nothere.mtl\nf 1 2 3\n"));
+    let p = common::write(
+        &dir,
+        "m4.obj",
+        format!("{TRI}mtllib nothere.mtl\nf 1 2 3\n"),
+    );
     let e = load_obj(&p).unwrap_err().to_string();
     assert_names(&e, "m4.obj", 4);
     assert!(e.contains("nothere.mtl"), "{e}");
@@ -91,30 +128,50 @@ fn mtl_bad_number() {
 
 #[test]
 fn missing_files_name_the_path() {
-    for spec in ["/nonexistent/rayflow/x.obj", "/nonexistent/rayflow/x.obj.gz", "/nonexistent/rayflow/scene.toml"] {
+    for spec in [
+        "/nonexistent/rayflow/x.obj",
+        "/nonexistent/rayflow/x.obj.gz",
+        "/nonexistent/rayflow/scene.toml",
+    ] {
         let e = load_scene(spec).unwrap_err().to_string();
         assert!(e.contains(spec), "{spec}: {e}");
     }
-    let e = load_obj(Path::new("/nonexistent/rayflow/y.obj")).unwrap_err().to_string();
+    let e = load_obj(Path::new("/nonexistent/rayflow/y.obj"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("/nonexistent/rayflow/y.obj"), "{e}");
 }
 
 #[test]
 fn toml_unknown_key() {
     let dir = common::temp_dir("badtoml");
-    let p = common::write(&dir, "unknown.toml", "[camera]\neye = [0, 0, 5]\ntarget = [0, 0, 0]\nfov = 40\n");
+    let p = common::write(
+        &dir,
+        "unknown.toml",
+        "[camera]\neye = [0, 0, 5]\ntarget = [0, 0, 0]\nfov = 40\n",
+    );
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
     assert!(e.contains("unknown.toml:"), "{e}");
     assert!(e.contains("fov"), "{e}");
-    assert!(e.contains(":4:") || e.contains(":2:") || e.contains(":1:"), "{e}");
+    assert!(
+        e.contains(":4:") || e.contains(":2:") || e.contains(":1:"),
+        "{e}"
+    );
 
     let p = common::write(&dir, "unknown2.toml", "[[mesh]]\nbuiltin = \"cornell\"\n\n[[mesh]]\nshape = \"box\"\nmin = [0,0,0]\nmax = [1,1,1]\ncolour = \"red\"\n");
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
     assert!(e.contains("unknown2.toml:") && e.contains("colour"), "{e}");
 
-    let p = common::write(&dir, "unknown3.toml", "[[mesh]]\nbuiltin = \"cornell\"\n[material.white]\nkd = [1, 1, 1]\nroughness = 0.3\n");
+    let p = common::write(
+        &dir,
+        "unknown3.toml",
+        "[[mesh]]\nbuiltin = \"cornell\"\n[material.white]\nkd = [1, 1, 1]\nroughness = 0.3\n",
+    );
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
-    assert!(e.contains("unknown3.toml:") && e.contains("roughness"), "{e}");
+    assert!(
+        e.contains("unknown3.toml:") && e.contains("roughness"),
+        "{e}"
+    );
 
     let p = common::write(&dir, "syntax.toml", "[camera\neye = [0, 0, 5]\n");
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
@@ -124,15 +181,25 @@ fn toml_unknown_key() {
 #[test]
 fn toml_missing_mesh_file() {
     let dir = common::temp_dir("badtoml2");
-    let p = common::write(&dir, "missing.toml", "[film]\nwidth = 8\nheight = 8\n\n[[mesh]]\nfile = \"no_such_mesh.obj\"\n");
+    let p = common::write(
+        &dir,
+        "missing.toml",
+        "[film]\nwidth = 8\nheight = 8\n\n[[mesh]]\nfile = \"no_such_mesh.obj\"\n",
+    );
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
-    assert!(e.contains("missing.toml") && e.contains("no_such_mesh.obj"), "{e}");
+    assert!(
+        e.contains("missing.toml") && e.contains("no_such_mesh.obj"),
+        "{e}"
+    );
     assert!(e.contains("missing.toml:5:"), "{e}");
     // A bad OBJ named by a TOML: both files named, the OBJ with its line.
     common::write(&dir, "bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
     let p = common::write(&dir, "badmesh.toml", "[[mesh]]\nfile = \"bad.obj\"\n");
     let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
-    assert!(e.contains("badmesh.toml") && e.contains("bad.obj:4:"), "{e}");
+    assert!(
+        e.contains("badmesh.toml") && e.contains("bad.obj:4:"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -152,7 +219,10 @@ fn garbage_never_panics() {
     let toml = "[camera]\neye = [278, 273, -800]\ntarget = [278, 273, -799]\nvfov = 39.3\n[film]\nwidth = 16\nheight = 16\n\
                 [[mesh]]\nfile = \"scene.obj\"\nscale = 2\n[[mesh]]\nshape = \"sphere\"\nradius = 50\nmaterial = \"g\"\n\
                 [material.g]\nks = [0.5, 0.5, 0.5]\nns = 100\n[[light]]\ntype = \"quad\"\ncorner = [0,0,0]\nedge1 = [1,0,0]\nedge2 = [0,0,1]\nradiance = [1,1,1]\n";
-    let tokens: &[&[u8]] = &[b" ", b"\n", b"/", b"-", b"0", b"9", b"1e40", b"nan", b"#", b"f ", b"v ", b"vn ", b"usemtl ", b"mtllib ", b"l 1 2 3", b"\xff", b"=", b"[", b"]", b"\"", b".", b"\r"];
+    let tokens: &[&[u8]] = &[
+        b" ", b"\n", b"/", b"-", b"0", b"9", b"1e40", b"nan", b"#", b"f ", b"v ", b"vn ",
+        b"usemtl ", b"mtllib ", b"l 1 2 3", b"\xff", b"=", b"[", b"]", b"\"", b".", b"\r",
+    ];
     let mutate = |rng: &mut common::Rng, src: &[u8]| -> Vec<u8> {
         let mut b = src.to_vec();
         for _ in 0..1 + rng.below(6) {

@@ -7,7 +7,12 @@ fn camera_json(rel: &str) -> serde_json::Value {
 }
 
 fn v3(v: &serde_json::Value) -> Vec3 {
-    let a: Vec<f32> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
+    let a: Vec<f32> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() as f32)
+        .collect();
     Vec3::new(a[0], a[1], a[2])
 }
 
@@ -18,7 +23,13 @@ fn check_camera(name: &str, json: &str) {
     assert_eq!(s.camera.target, v3(&j["target"]));
     assert_eq!(s.camera.up, v3(&j["up"]));
     assert_eq!(s.camera.vfov_deg, j["vfov_deg"].as_f64().unwrap() as f32);
-    assert_eq!((s.width, s.height), (j["width"].as_u64().unwrap() as u32, j["height"].as_u64().unwrap() as u32));
+    assert_eq!(
+        (s.width, s.height),
+        (
+            j["width"].as_u64().unwrap() as u32,
+            j["height"].as_u64().unwrap() as u32
+        )
+    );
     assert_eq!((s.width, s.height), (256, 256));
     assert_eq!(s.camera.aperture, 0.0);
     assert_eq!(s.camera.shutter, [0.0, 0.0]);
@@ -82,14 +93,22 @@ fn cornell_teapot() {
     let f = s.features();
     assert_eq!(f.triangle_count, 16282);
     assert_eq!(f.emissive_triangles, 2);
-    assert!(f.has_diffuse && !f.has_glossy && !f.has_mirror && !f.has_dielectric && !f.has_shading_normals);
+    assert!(
+        f.has_diffuse
+            && !f.has_glossy
+            && !f.has_mirror
+            && !f.has_dielectric
+            && !f.has_shading_normals
+    );
     assert!(s.objects.iter().any(|o| o.name == "teapot"));
     assert_eq!(load_scene("cornell_teapot").unwrap().geometry, s.geometry);
 }
 
 #[test]
 fn builtins_equal_the_shared_files() {
-    let Some(shared) = common::shared_scenes() else { return };
+    let Some(shared) = common::shared_scenes() else {
+        return;
+    };
     for (b, folder) in [("cornell", "cornell"), ("cornell-teapot", "cornell_teapot")] {
         let a = load_scene(b).unwrap();
         let f = load_scene(shared.join(folder).to_str().unwrap()).unwrap();
@@ -119,7 +138,14 @@ fn furnace_features_and_params() {
     assert_eq!(s.materials[0].ke, Vec3::splat(2.5));
     assert_eq!(s.materials[0].kind, MaterialKind::Diffuse);
 
-    for bad in ["furnace:abc:1", "furnace:0.5:x", "furnace:1.0:1", "furnace:0.5:1:3", "furnace:-0.1:1", "furnace:nan:1"] {
+    for bad in [
+        "furnace:abc:1",
+        "furnace:0.5:x",
+        "furnace:1.0:1",
+        "furnace:0.5:1:3",
+        "furnace:-0.1:1",
+        "furnace:nan:1",
+    ] {
         let e = load_scene(bad).unwrap_err().to_string();
         assert!(e.contains(bad), "{bad}: {e}");
     }

@@ -10,14 +10,20 @@ fn furnace_is_closed_and_faces_inward() {
     assert!(g.triangles.len() >= 2000);
     common::assert_closed(&g.triangles);
     for (i, p) in g.positions.iter().enumerate() {
-        assert!((p.length() - 1.0).abs() < 1e-5, "vertex {i} off the unit sphere: {p}");
+        assert!(
+            (p.length() - 1.0).abs() < 1e-5,
+            "vertex {i} off the unit sphere: {p}"
+        );
     }
     for i in 0..g.triangles.len() {
         let [a, b, c] = s.triangle(i);
         let n = (b - a).cross(c - a);
         let centroid = (a + b + c) / 3.0;
         assert!(n.length() > 0.0, "triangle {i} is degenerate");
-        assert!(n.normalize().dot(centroid.normalize()) < -0.9, "triangle {i} does not face the centre");
+        assert!(
+            n.normalize().dot(centroid.normalize()) < -0.9,
+            "triangle {i} does not face the centre"
+        );
         let m = s.triangle_material(i);
         assert_eq!((m.kd, m.ke), (Vec3::splat(0.5), Vec3::ONE));
     }
@@ -34,7 +40,10 @@ fn uv_sphere_outward_and_watertight() {
         for tri in &t {
             let [a, b, d] = tri.map(|i| p[i as usize]);
             let n = (b - a).cross(d - a);
-            assert!(n.dot((a + b + d) / 3.0 - c) > 0.0, "sphere {seg}x{rings} has an inward triangle");
+            assert!(
+                n.dot((a + b + d) / 3.0 - c) > 0.0,
+                "sphere {seg}x{rings} has an inward triangle"
+            );
         }
     }
 }

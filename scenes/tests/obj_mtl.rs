@@ -40,25 +40,46 @@ fn quads(names: &[&str]) -> String {
     let mut s = String::from("mtllib m.mtl\n");
     for (i, n) in names.iter().enumerate() {
         let z = i as f32;
-        s += &format!("o obj_{n}\nusemtl {n}\nv 0 0 {z}\nv 1 0 {z}\nv 1 1 {z}\nv 0 1 {z}\nf -4 -3 -2 -1\n");
+        s += &format!(
+            "o obj_{n}\nusemtl {n}\nv 0 0 {z}\nv 1 0 {z}\nv 1 1 {z}\nv 0 1 {z}\nf -4 -3 -2 -1\n"
+        );
     }
     s
 }
 
 fn find<'a>(ms: &'a [Material], name: &str) -> &'a Material {
-    ms.iter().find(|m| m.name == name).unwrap_or_else(|| panic!("no material {name}"))
+    ms.iter()
+        .find(|m| m.name == name)
+        .unwrap_or_else(|| panic!("no material {name}"))
 }
 
 #[test]
 fn mtl_mapping() {
-    let names = ["diffuse", "glossy", "tiny_ks", "mirror", "mirror5", "glass", "glass_default", "emitter", "grey_scalar"];
+    let names = [
+        "diffuse",
+        "glossy",
+        "tiny_ks",
+        "mirror",
+        "mirror5",
+        "glass",
+        "glass_default",
+        "emitter",
+        "grey_scalar",
+    ];
     let (g, ms, objs) = load_obj_str("t.obj", &quads(&names), &[("m.mtl", MTL)]).unwrap();
     assert_eq!(g.triangles.len(), 2 * names.len());
     assert_eq!(objs.len(), names.len());
     assert_eq!(objs[1].name, "obj_glossy");
     assert_eq!(objs[1].source, "t.obj");
     let d = find(&ms, "diffuse");
-    assert_eq!((d.kind, d.kd, d.ks), (MaterialKind::Diffuse, Vec3::new(0.5, 0.25, 0.125), Vec3::ZERO));
+    assert_eq!(
+        (d.kind, d.kd, d.ks),
+        (
+            MaterialKind::Diffuse,
+            Vec3::new(0.5, 0.25, 0.125),
+            Vec3::ZERO
+        )
+    );
     let gl = find(&ms, "glossy");
     assert_eq!(gl.kind, MaterialKind::Glossy);
     assert_eq!((gl.ks, gl.ns), (Vec3::splat(0.4), 98.0));
@@ -67,7 +88,10 @@ fn mtl_mapping() {
     let m = find(&ms, "mirror");
     assert_eq!((m.kind, m.ks), (MaterialKind::Mirror, Vec3::ONE));
     let m5 = find(&ms, "mirror5");
-    assert_eq!((m5.kind, m5.ks), (MaterialKind::Mirror, Vec3::new(0.9, 0.8, 0.7)));
+    assert_eq!(
+        (m5.kind, m5.ks),
+        (MaterialKind::Mirror, Vec3::new(0.9, 0.8, 0.7))
+    );
     let glass = find(&ms, "glass");
     assert_eq!((glass.kind, glass.ior), (MaterialKind::Dielectric, 1.33));
     assert_eq!(find(&ms, "glass_default").ior, 1.5);
@@ -84,10 +108,18 @@ fn mtl_mapping() {
 
 #[test]
 fn default_grey_without_material() {
-    let (g, ms, _) = load_obj_str("t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nusemtl unknown_name\nf 3 2 1\n", &[]).unwrap();
+    let (g, ms, _) = load_obj_str(
+        "t.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nusemtl unknown_name\nf 3 2 1\n",
+        &[],
+    )
+    .unwrap();
     assert_eq!(g.triangles.len(), 2);
     assert_eq!(ms.len(), 1);
-    assert_eq!((ms[0].kd, ms[0].kind), (Vec3::splat(0.8), MaterialKind::Diffuse));
+    assert_eq!(
+        (ms[0].kd, ms[0].kind),
+        (Vec3::splat(0.8), MaterialKind::Diffuse)
+    );
     assert!(g.normals.is_empty());
 }
 
@@ -130,14 +162,24 @@ f 1 2 4
     let (g, ms, objs) = load_obj_str("mixed.obj", text, &[("m.mtl", MTL)]).unwrap();
     assert_eq!(g.triangles.len(), 4);
     assert_eq!(g.normals.len(), g.positions.len());
-    assert_eq!(objs.iter().map(|o| o.name.as_str()).collect::<Vec<_>>(), ["thing", "other"]);
+    assert_eq!(
+        objs.iter().map(|o| o.name.as_str()).collect::<Vec<_>>(),
+        ["thing", "other"]
+    );
     assert_eq!(&g.tri_object, &[0, 0, 0, 1]);
-    assert!(g.tri_material[..3].iter().all(|&m| ms[m as usize].name == "diffuse"));
+    assert!(g.tri_material[..3]
+        .iter()
+        .all(|&m| ms[m as usize].name == "diffuse"));
     // Normals: given ones normalised, missing ones are the face normal.
     let t = g.triangles[0];
     assert!(t.iter().all(|&i| g.normals[i as usize] == Vec3::Z));
     let t = g.triangles[1]; // f 1 3 4: (0,0,0) (0,1,0) (0,0,1): normal +x
-    assert!(t.iter().all(|&i| (g.normals[i as usize] - Vec3::X).length() < 1e-6), "{:?}", t.map(|i| g.normals[i as usize]));
+    assert!(
+        t.iter()
+            .all(|&i| (g.normals[i as usize] - Vec3::X).length() < 1e-6),
+        "{:?}",
+        t.map(|i| g.normals[i as usize])
+    );
     assert_eq!(g.positions[g.triangles[1][2] as usize], Vec3::Z);
     let t = g.triangles[2];
     assert!(t.iter().all(|&i| g.normals[i as usize] == Vec3::X));
@@ -151,7 +193,8 @@ fn gzip_and_relative_mtl() {
     let dir = common::temp_dir("gz");
     std::fs::create_dir_all(dir.join("sub")).unwrap();
     common::write(&dir, "sub/m.mtl", MTL);
-    let obj = "mtllib sub/m.mtl\nusemtl glossy\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n".to_string();
+    let obj = "mtllib sub/m.mtl\nusemtl glossy\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n"
+        .to_string();
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
     enc.write_all(obj.as_bytes()).unwrap();
     let p = common::write(&dir, "q.obj.gz", enc.finish().unwrap());
@@ -180,11 +223,19 @@ fn scene_folder() {
     let s = load_scene(dir.to_str().unwrap()).unwrap();
     assert_eq!(s.geometry.triangles.len(), 46);
     assert_eq!((s.width, s.height), (512, 512)); // no camera.json: framed
-    common::write(&dir, "camera.json", include_str!("../data/cornell/camera.json"));
+    common::write(
+        &dir,
+        "camera.json",
+        include_str!("../data/cornell/camera.json"),
+    );
     let s = load_scene(dir.to_str().unwrap()).unwrap();
     assert_eq!((s.width, s.height), (256, 256));
     assert_eq!(s.camera, load_scene("cornell").unwrap().camera);
-    common::write(&dir, "camera.json", "{\n \"eye\": [0, 0, 0],\n \"target\": [0, 0, 1],\n \"fov\": 3\n}");
+    common::write(
+        &dir,
+        "camera.json",
+        "{\n \"eye\": [0, 0, 0],\n \"target\": [0, 0, 1],\n \"fov\": 3\n}",
+    );
     let e = load_scene(dir.to_str().unwrap()).unwrap_err().to_string();
     assert!(e.contains("camera.json:4:") && e.contains("fov"), "{e}");
 }

@@ -11,7 +11,12 @@ fn load(rel: &str) -> Option<(Scene, f64)> {
     let t = Instant::now();
     let s = load_scene(p.to_str().unwrap()).unwrap_or_else(|e| panic!("{rel}: {e}"));
     let secs = t.elapsed().as_secs_f64();
-    println!("{rel}: {} triangles, {} vertices, loaded in {:.3} s", s.geometry.triangles.len(), s.geometry.positions.len(), secs);
+    println!(
+        "{rel}: {} triangles, {} vertices, loaded in {:.3} s",
+        s.geometry.triangles.len(),
+        s.geometry.positions.len(),
+        secs
+    );
     s.validate().unwrap();
     Some((s, secs))
 }
@@ -36,20 +41,32 @@ fn counts() {
 
 #[test]
 fn single_mesh_models_are_grey_and_framed() {
-    for rel in ["bunny/bunny.obj.gz", "dragon/dragon_res2.obj.gz", "teapot/teapot.obj"] {
+    for rel in [
+        "bunny/bunny.obj.gz",
+        "dragon/dragon_res2.obj.gz",
+        "teapot/teapot.obj",
+    ] {
         let Some((s, _)) = load(rel) else { return };
         assert_eq!((s.width, s.height), (512, 512));
-        assert!(s.materials.iter().all(|m| m.kd == rayflow_scenes::Vec3::splat(0.8) && m.kind == MaterialKind::Diffuse));
+        assert!(s
+            .materials
+            .iter()
+            .all(|m| m.kd == rayflow_scenes::Vec3::splat(0.8) && m.kind == MaterialKind::Diffuse));
         let (lo, hi) = s.geometry.bounds().unwrap();
         let c = (lo + hi) / 2.0;
-        assert!(s.camera.eye.z > hi.z && (s.camera.target - c).length() < 1e-5, "{rel}");
+        assert!(
+            s.camera.eye.z > hi.z && (s.camera.target - c).length() < 1e-5,
+            "{rel}"
+        );
         assert!(s.features().emissive_triangles == 0);
     }
 }
 
 #[test]
 fn conference() {
-    let Some((s, secs)) = load("conference") else { return };
+    let Some((s, secs)) = load("conference") else {
+        return;
+    };
     assert_eq!((s.width, s.height), (1000, 676));
     assert_eq!(s.camera.vfov_deg, 36.4);
     let f = s.features();
@@ -57,14 +74,20 @@ fn conference() {
     assert!(f.has_diffuse && f.has_shading_normals);
     assert!(f.emissive_triangles > 0);
     assert_eq!(s.geometry.normals.len(), s.geometry.positions.len());
-    assert!(s.geometry.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
+    assert!(s
+        .geometry
+        .normals
+        .iter()
+        .all(|n| (n.length() - 1.0).abs() < 1e-4));
     // The file's normals survive (they are smooth on its curved objects).
     let g = &s.geometry;
     let smooth = (0..g.triangles.len())
         .filter(|&i| {
             let [a, b, c] = s.triangle(i);
             let f = (b - a).cross(c - a).normalize_or_zero();
-            g.triangles[i].iter().any(|&v| g.normals[v as usize].dot(f).abs() < 0.999)
+            g.triangles[i]
+                .iter()
+                .any(|&v| g.normals[v as usize].dot(f).abs() < 0.999)
         })
         .count();
     println!("conference: {smooth} triangles with smooth normals");

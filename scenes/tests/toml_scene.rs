@@ -60,8 +60,16 @@ radiance = [17, 12, 4]
 fn setup() -> (common::TempDir, std::path::PathBuf) {
     let dir = common::temp_dir("toml");
     std::fs::create_dir_all(dir.join("box")).unwrap();
-    common::write(&dir, "box/scene.obj", include_str!("../data/cornell/scene.obj"));
-    common::write(&dir, "box/scene.mtl", include_str!("../data/cornell/scene.mtl"));
+    common::write(
+        &dir,
+        "box/scene.obj",
+        include_str!("../data/cornell/scene.obj"),
+    );
+    common::write(
+        &dir,
+        "box/scene.mtl",
+        include_str!("../data/cornell/scene.mtl"),
+    );
     let p = common::write(&dir, "scene.toml", SCENE);
     (dir, p)
 }
@@ -75,16 +83,31 @@ fn sphere_quad_light_and_override() {
     assert_eq!(s.geometry.triangles.len(), 46 + sphere_tris + 12 + 2);
     assert_eq!((s.width, s.height), (64, 48));
     let c = &s.camera;
-    assert_eq!((c.eye, c.target, c.up, c.vfov_deg, c.aperture), (Vec3::new(278.0, 273.0, -800.0), Vec3::new(278.0, 273.0, -799.0), Vec3::Y, 39.3, 2.5));
+    assert_eq!(
+        (c.eye, c.target, c.up, c.vfov_deg, c.aperture),
+        (
+            Vec3::new(278.0, 273.0, -800.0),
+            Vec3::new(278.0, 273.0, -799.0),
+            Vec3::Y,
+            39.3,
+            2.5
+        )
+    );
     assert_eq!(c.focus_distance, 1.0);
     assert_eq!(c.shutter, [0.0, 0.0]);
     assert_eq!(s.point_lights.len(), 1);
-    assert_eq!((s.point_lights[0].position, s.point_lights[0].intensity), (Vec3::new(0.0, 5.0, 0.0), Vec3::splat(10.0)));
+    assert_eq!(
+        (s.point_lights[0].position, s.point_lights[0].intensity),
+        (Vec3::new(0.0, 5.0, 0.0), Vec3::splat(10.0))
+    );
 
     // The override replaced kd of the MTL's white and kept it diffuse.
     let white: Vec<_> = s.materials.iter().filter(|m| m.name == "white").collect();
     assert_eq!(white.len(), 1);
-    assert_eq!((white[0].kd, white[0].kind), (Vec3::splat(0.5), MaterialKind::Diffuse));
+    assert_eq!(
+        (white[0].kd, white[0].kind),
+        (Vec3::splat(0.5), MaterialKind::Diffuse)
+    );
     // The sphere's triangles use glossy_red.
     let sphere_obj = s.objects.iter().position(|o| o.name == "sphere1").unwrap() as u32;
     let mut n_sphere = 0;
@@ -92,7 +115,16 @@ fn sphere_quad_light_and_override() {
         if s.geometry.tri_object[i] == sphere_obj {
             n_sphere += 1;
             let m = s.triangle_material(i);
-            assert_eq!((m.name.as_str(), m.kind, m.kd, m.ks, m.ns), ("glossy_red", MaterialKind::Glossy, Vec3::new(0.6, 0.1, 0.1), Vec3::splat(0.3), 200.0));
+            assert_eq!(
+                (m.name.as_str(), m.kind, m.kd, m.ks, m.ns),
+                (
+                    "glossy_red",
+                    MaterialKind::Glossy,
+                    Vec3::new(0.6, 0.1, 0.1),
+                    Vec3::splat(0.3),
+                    200.0
+                )
+            );
             assert!((m.alpha - (2.0f32 / 202.0).sqrt()).abs() < 1e-7);
             // Smooth normals: radial and outward.
             for &v in &s.geometry.triangles[i] {
@@ -105,19 +137,31 @@ fn sphere_quad_light_and_override() {
     assert_eq!(n_sphere, sphere_tris);
 
     // Quad light: two triangles facing -y with the given radiance.
-    let quad: Vec<usize> = (0..s.geometry.triangles.len()).filter(|&i| s.triangle_material(i).ke == Vec3::new(17.0, 12.0, 4.0) && s.triangle(i)[0].y == 548.7).collect();
+    let quad: Vec<usize> = (0..s.geometry.triangles.len())
+        .filter(|&i| {
+            s.triangle_material(i).ke == Vec3::new(17.0, 12.0, 4.0) && s.triangle(i)[0].y == 548.7
+        })
+        .collect();
     assert_eq!(quad.len(), 2);
-    let area: f32 = quad.iter().map(|&i| {
-        let [a, b, c] = s.triangle(i);
-        let n = (b - a).cross(c - a);
-        assert!(n.normalize().dot(Vec3::NEG_Y) > 0.9999, "quad light faces {n}");
-        n.length() / 2.0
-    }).sum();
+    let area: f32 = quad
+        .iter()
+        .map(|&i| {
+            let [a, b, c] = s.triangle(i);
+            let n = (b - a).cross(c - a);
+            assert!(
+                n.normalize().dot(Vec3::NEG_Y) > 0.9999,
+                "quad light faces {n}"
+            );
+            n.length() / 2.0
+        })
+        .sum();
     assert!((area - 130.0 * 105.0).abs() < 1e-2);
 
     // The mirrored box (scale z = -1) still faces outward.
     let box_obj = s.objects.iter().position(|o| o.name == "box2").unwrap() as u32;
-    let tris: Vec<usize> = (0..s.geometry.triangles.len()).filter(|&i| s.geometry.tri_object[i] == box_obj).collect();
+    let tris: Vec<usize> = (0..s.geometry.triangles.len())
+        .filter(|&i| s.geometry.tri_object[i] == box_obj)
+        .collect();
     assert_eq!(tris.len(), 12);
     let centre = Vec3::new(10.0 + 1.0, 20.0 + 1.0, 30.0 - 1.5);
     for &i in &tris {
@@ -160,7 +204,10 @@ fn transforms_and_builtin_mesh() {
         let expect = Vec3::new(q.z, q.y, -q.x) + Vec3::new(1.0, 2.0, 3.0); // +90° about y
         assert!((a - expect).length() < 1e-3, "{a} vs {expect}");
         let m = s.triangle_material(46 + i);
-        assert_eq!((m.name.as_str(), m.kind, m.ks), ("mirror", MaterialKind::Mirror, Vec3::ONE));
+        assert_eq!(
+            (m.name.as_str(), m.kind, m.ks),
+            ("mirror", MaterialKind::Mirror, Vec3::ONE)
+        );
     }
     // The override of "light" changed only ke, on the built-in's light.
     let light = s.materials.iter().find(|m| m.name == "light").unwrap();
@@ -168,7 +215,9 @@ fn transforms_and_builtin_mesh() {
     let f = s.features();
     assert!(f.has_mirror && f.has_diffuse && !f.has_glossy);
     assert_eq!(f.emissive_triangles, 2);
-    assert!(s.objects[..cornell.objects.len()].iter().all(|o| o.source == "builtin"));
+    assert!(s.objects[..cornell.objects.len()]
+        .iter()
+        .all(|o| o.source == "builtin"));
 }
 
 #[test]
@@ -190,6 +239,9 @@ fn toml_semantic_errors_name_the_line() {
         let name = format!("e{i}.toml");
         let p = common::write(&dir, &name, text);
         let e = load_scene(p.to_str().unwrap()).unwrap_err().to_string();
-        assert!(e.contains(&format!("{name}:{line}:")) && e.contains(word), "case {i}: {e}");
+        assert!(
+            e.contains(&format!("{name}:{line}:")) && e.contains(word),
+            "case {i}: {e}"
+        );
     }
 }

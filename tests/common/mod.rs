@@ -25,13 +25,21 @@ pub fn shared_file(rel: &str) -> Option<PathBuf> {
 }
 
 pub fn variant(sets: &[&str]) -> Variant {
-    Variant::default().with_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).expect("variant")
+    Variant::default()
+        .with_overrides(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+        .expect("variant")
 }
 
 pub fn render_scene(spec: &str, sets: &[&str], size: Option<(u32, u32)>, spp: u32) -> RenderReport {
     let scene = Arc::new(rayflow::scenes::load_scene(spec).expect("scene"));
     let (width, height) = size.unwrap_or((scene.width, scene.height));
-    let opts = RenderOptions { width, height, budget: Budget::Spp(spp), progress: false, tile: 16 };
+    let opts = RenderOptions {
+        width,
+        height,
+        budget: Budget::Spp(spp),
+        progress: false,
+        tile: 16,
+    };
     render(scene, &variant(sets), &opts).expect("render")
 }
 

@@ -9,7 +9,9 @@ use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
 static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
 
 fn in_ci() -> bool {
-    std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false)
+    std::env::var("CI")
+        .map(|v| v == "true" || v == "1")
+        .unwrap_or(false)
 }
 
 /// The shared context, or None (test skipped) when no adapter exists outside CI.
@@ -49,9 +51,24 @@ use rayflow::pipeline::Variant;
 
 /// SceneResources of a built-in scene with a BVH2, as the render driver builds them.
 pub fn resources(scene: &str, width: u32, height: u32, variant: &Variant) -> SceneResources {
-    let scene = Arc::new(rayflow::scenes::builtin(scene).expect("builtin").expect("scene"));
-    let accel = build_accel(AccelKind::Bvh2Fast, &scene.geometry.positions, &scene.geometry.triangles).expect("accel");
-    SceneResources::new(scene, accel, width, height, KernelSettings::from_variant(variant))
+    let scene = Arc::new(
+        rayflow::scenes::builtin(scene)
+            .expect("builtin")
+            .expect("scene"),
+    );
+    let accel = build_accel(
+        AccelKind::Bvh2Fast,
+        &scene.geometry.positions,
+        &scene.geometry.triangles,
+    )
+    .expect("accel");
+    SceneResources::new(
+        scene,
+        accel,
+        width,
+        height,
+        KernelSettings::from_variant(variant),
+    )
 }
 
 /// A small deterministic generator for test inputs (splitmix64).

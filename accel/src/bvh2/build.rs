@@ -73,7 +73,11 @@ fn obvhs_build(tris: &[Triangle], config: BvhBuildParams) -> ObBvh2 {
     bvh2.uses_spatial_splits = config.pre_split;
     let mut reinsertion = ReinsertionOptimizer::default();
     reinsertion.run(&mut bvh2, config.reinsertion_batch_ratio, None);
-    collapse(&mut bvh2, config.max_prims_per_leaf.clamp(1, 255), config.collapse_traversal_cost);
+    collapse(
+        &mut bvh2,
+        config.max_prims_per_leaf.clamp(1, 255),
+        config.collapse_traversal_cost,
+    );
     reinsertion.run(
         &mut bvh2,
         config.reinsertion_batch_ratio * config.post_collapse_reinsertion_batch_ratio_multiplier,
@@ -89,13 +93,19 @@ struct Bounds {
 }
 
 impl Bounds {
-    const EMPTY: Bounds = Bounds { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+    const EMPTY: Bounds = Bounds {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
     fn grow(&mut self, p: Vec3) {
         self.min = self.min.min(p);
         self.max = self.max.max(p);
     }
     fn union(&self, o: &Bounds) -> Bounds {
-        Bounds { min: self.min.min(o.min), max: self.max.max(o.max) }
+        Bounds {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
     }
     fn area(&self) -> f32 {
         let d = (self.max - self.min).max(Vec3::ZERO);
@@ -105,7 +115,11 @@ impl Bounds {
 
 /// Surface area of a node box (0 for an empty one).
 fn node_area(n: &Bvh2Node) -> f32 {
-    Bounds { min: n.min.into(), max: n.max.into() }.area()
+    Bounds {
+        min: n.min.into(),
+        max: n.max.into(),
+    }
+    .area()
 }
 
 fn tri_bounds(t: &Triangle) -> Bounds {
@@ -141,7 +155,11 @@ enum Task {
     /// Flatten obvhs node `ob` into output node `out`.
     Ob { ob: u32, out: usize, depth: u32 },
     /// Build a balanced subtree over these original prim indices into output node `out`.
-    Balanced { prims: Vec<u32>, out: usize, depth: u32 },
+    Balanced {
+        prims: Vec<u32>,
+        out: usize,
+        depth: u32,
+    },
 }
 
 struct Flattener<'a> {
@@ -157,7 +175,7 @@ struct Flattener<'a> {
 impl Flattener<'_> {
     fn alloc_pair(&mut self) -> usize {
         let j = self.nodes.len();
-        debug_assert!(j % 2 == 0);
+        debug_assert!(j.is_multiple_of(2));
         self.nodes.push(Bvh2Node::default());
         self.nodes.push(Bvh2Node::default());
         j
@@ -206,9 +224,15 @@ impl Flattener<'_> {
         }
         let cmin = Vec3::from(clip.min);
         let cmax = Vec3::from(clip.max);
-        let mag = cmin.abs().max(cmax.abs()).max(full.min.abs().max(full.max.abs()));
+        let mag = cmin
+            .abs()
+            .max(cmax.abs())
+            .max(full.min.abs().max(full.max.abs()));
         let pad = mag * (16.0 * f32::EPSILON) + Vec3::splat(f32::MIN_POSITIVE);
-        Bounds { min: full.min.max(cmin - pad), max: full.max.min(cmax + pad) }
+        Bounds {
+            min: full.min.max(cmin - pad),
+            max: full.max.min(cmax + pad),
+        }
     }
 }
 
@@ -226,7 +250,11 @@ fn flatten<'a>(ob: &ObBvh2, ob_tris: &'a [Triangle]) -> (Flattener<'a>, usize) {
     f.alloc_pair(); // root + padding
     let h = heights(ob);
     let mut rebuilt = 0usize;
-    let mut stack = vec![Task::Ob { ob: 0, out: 0, depth: 0 }];
+    let mut stack = vec![Task::Ob {
+        ob: 0,
+        out: 0,
+        depth: 0,
+    }];
     while let Some(task) = stack.pop() {
         match task {
             Task::Ob { ob: n, out, depth } => {
@@ -262,11 +290,23 @@ fn flatten<'a>(ob: &ObBvh2, ob_tris: &'a [Triangle]) -> (Flattener<'a>, usize) {
                     f.nodes[out].left_or_first = j as u32;
                     f.nodes[out].count = 0;
                     // Right first so the left subtree is laid out first (depth-first order).
-                    stack.push(Task::Ob { ob: node.first_index + 1, out: j + 1, depth: depth + 1 });
-                    stack.push(Task::Ob { ob: node.first_index, out: j, depth: depth + 1 });
+                    stack.push(Task::Ob {
+                        ob: node.first_index + 1,
+                        out: j + 1,
+                        depth: depth + 1,
+                    });
+                    stack.push(Task::Ob {
+                        ob: node.first_index,
+                        out: j,
+                        depth: depth + 1,
+                    });
                 }
             }
-            Task::Balanced { mut prims, out, depth } => {
+            Task::Balanced {
+                mut prims,
+                out,
+                depth,
+            } => {
                 if prims.len() <= FALLBACK_LEAF {
                     let b = f.bounds_of(&prims);
                     f.emit_leaf(out, &mut prims, b, depth);
@@ -291,14 +331,24 @@ fn flatten<'a>(ob: &ObBvh2, ob_tris: &'a [Triangle]) -> (Flattener<'a>, usize) {
                 };
                 let mid = prims.len() / 2;
                 prims.select_nth_unstable_by(mid, |&a, &b| {
-                    centroid(a)[axis].total_cmp(&centroid(b)[axis]).then(a.cmp(&b))
+                    centroid(a)[axis]
+                        .total_cmp(&centroid(b)[axis])
+                        .then(a.cmp(&b))
                 });
                 let right = prims.split_off(mid);
                 let j = f.alloc_pair();
                 f.nodes[out].left_or_first = j as u32;
                 f.nodes[out].count = 0;
-                stack.push(Task::Balanced { prims: right, out: j + 1, depth: depth + 1 });
-                stack.push(Task::Balanced { prims, out: j, depth: depth + 1 });
+                stack.push(Task::Balanced {
+                    prims: right,
+                    out: j + 1,
+                    depth: depth + 1,
+                });
+                stack.push(Task::Balanced {
+                    prims,
+                    out: j,
+                    depth: depth + 1,
+                });
             }
         }
     }
@@ -324,24 +374,45 @@ fn refit(nodes: &mut [Bvh2Node]) {
 /// SAH cost with C_trav = 1, C_isect = 1, areas relative to the root box.
 fn sah_cost(nodes: &[Bvh2Node]) -> f32 {
     let root_area = node_area(&nodes[0]);
-    let inv = if root_area > 0.0 { 1.0 / root_area as f64 } else { 0.0 };
+    let inv = if root_area > 0.0 {
+        1.0 / root_area as f64
+    } else {
+        0.0
+    };
     let mut cost = 0.0f64;
     for (i, n) in nodes.iter().enumerate() {
         if i == 1 {
             continue;
         }
-        let rel = if inv > 0.0 { node_area(n) as f64 * inv } else { 1.0 };
-        cost += if n.is_leaf() { rel * n.count as f64 } else { rel };
+        let rel = if inv > 0.0 {
+            node_area(n) as f64 * inv
+        } else {
+            1.0
+        };
+        cost += if n.is_leaf() {
+            rel * n.count as f64
+        } else {
+            rel
+        };
     }
     cost as f32
 }
 
 /// Build and flatten. Inputs must be validated (finite, in range) by the caller.
-pub(crate) fn build_flat(positions: &[Vec3], triangles: &[[u32; 3]], config: BvhBuildParams) -> Flat {
+pub(crate) fn build_flat(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    config: BvhBuildParams,
+) -> Flat {
     if triangles.is_empty() {
         // One never-hit degenerate triangle in a root leaf (see layout docs).
         let mut pairs = vec![NodePair::default()];
-        pairs[0].0[0] = Bvh2Node { min: [0.0; 3], left_or_first: 0, max: [0.0; 3], count: 1 };
+        pairs[0].0[0] = Bvh2Node {
+            min: [0.0; 3],
+            left_or_first: 0,
+            max: [0.0; 3],
+            count: 1,
+        };
         return Flat {
             pairs,
             tris: vec![TriVerts::new([0.0; 3], [0.0; 3], [0.0; 3], u32::MAX)],
@@ -367,13 +438,22 @@ pub(crate) fn build_flat(positions: &[Vec3], triangles: &[[u32; 3]], config: Bvh
     let obvhs_ms = t0.elapsed().as_secs_f64() * 1e3;
 
     let (f, rebuilt) = flatten(&ob, &ob_tris);
-    let Flattener { mut nodes, tris, prim_ids, leaves, max_depth, .. } = f;
+    let Flattener {
+        mut nodes,
+        tris,
+        prim_ids,
+        leaves,
+        max_depth,
+        ..
+    } = f;
     refit(&mut nodes);
     let sah = sah_cost(&nodes);
     let node_count = nodes.len() - 1;
     debug_assert!(nodes.len() % 2 == 0);
-    let pairs: Vec<NodePair> =
-        nodes.chunks_exact(2).map(|c| NodePair([c[0], c[1]])).collect();
+    let pairs: Vec<NodePair> = nodes
+        .chunks_exact(2)
+        .map(|c| NodePair([c[0], c[1]]))
+        .collect();
     Flat {
         pairs,
         tris,

@@ -1,5 +1,11 @@
 //! Binary BVH: built by obvhs, flattened into our GPU-friendly layout ([`layout`]), traversed
-//! by our own CPU code ([`traverse`]).
+//! by our own CPU code: [`traverse`] walks the binary layout (the reference for GPU kernels,
+//! [`Bvh2::intersect_binary`]); [`wide`] is the CPU hot path over a 4-wide collapse.
+//!
+//! GPU kernels that want the same answers as the CPU must use the same slab test
+//! ([`traverse`] module docs: `inv = 1/(d+0)`, NaN-dropping min/max, `tfar *= 1+4·2⁻²³`,
+//! boxes dilated by [`traverse::box_dilation`]), the same triangle test and the same tie
+//! policy.
 
 pub mod build;
 pub mod layout;
@@ -10,10 +16,9 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-
+use layout::NodePair;
 pub use layout::{Bvh2Node, TriVerts};
 pub use obvhs::BvhBuildParams;
-use layout::NodePair;
 
 use crate::ray::{Hit, Ray, TraversalCounters};
 use crate::stats::AccelStats;
@@ -49,6 +54,7 @@ pub struct Bvh2 {
     scene_abs_max: f32,
     /// CPU-only 4-wide collapse of `pairs` (empty when the root is a leaf).
     wide: wide::Wide,
+    rebuilt_subtrees: usize,
     stats: AccelStats,
 }
 
@@ -91,12 +97,26 @@ impl Bvh2 {
             triangles: triangles.len(),
             cpu_bytes: wide.bytes(),
         };
-        let _ = (flat.obvhs_ms, flat.rebuilt_subtrees);
+        let _ = flat.obvhs_ms;
         let root = flat.pairs[0].0[0];
         let scene_abs_max = (0..3)
             .map(|k| root.min[k].abs().max(root.max[k].abs()))
             .fold(0.0f32, f32::max);
-        Ok(Bvh2 { pairs: flat.pairs, tris: flat.tris, prim_ids: flat.prim_ids, scene_abs_max, wide, stats })
+        Ok(Bvh2 {
+            pairs: flat.pairs,
+            tris: flat.tris,
+            prim_ids: flat.prim_ids,
+            scene_abs_max,
+            wide,
+            rebuilt_subtrees: flat.rebuilt_subtrees,
+            stats,
+        })
+    }
+
+    /// Diagnostics: how many too-deep obvhs subtrees were rebuilt balanced to respect
+    /// [`MAX_DEPTH`].
+    pub fn rebuilt_subtrees(&self) -> usize {
+        self.rebuilt_subtrees
     }
 
     /// All nodes; `nodes()[0]` is the root, `nodes()[1]` padding. Length is even.
@@ -152,13 +172,17 @@ impl Bvh2 {
                 blocks: &self.wide.blocks,
                 scene_abs_max: self.scene_abs_max,
             };
-            wide::traverse4::<ANY, COUNT>(&v, ray, c)
+            wide::traverse4_dispatch::<ANY, COUNT>(&v, ray, c)
         }
     }
 
     #[inline(always)]
     fn view(&self) -> traverse::View<'_> {
-        traverse::View { pairs: &self.pairs, tris: &self.tris, scene_abs_max: self.scene_abs_max }
+        traverse::View {
+            pairs: &self.pairs,
+            tris: &self.tris,
+            scene_abs_max: self.scene_abs_max,
+        }
     }
 }
 
@@ -172,7 +196,8 @@ impl Accel for Bvh2 {
     }
 
     fn occluded(&self, ray: &Ray) -> bool {
-        self.run::<true, false>(ray, &mut TraversalCounters::default()).is_hit()
+        self.run::<true, false>(ray, &mut TraversalCounters::default())
+            .is_hit()
     }
 
     fn intersect_counted(&self, ray: &Ray, c: &mut TraversalCounters) -> Hit {

@@ -68,7 +68,10 @@ mod simd {
             // SAFETY: SSE2 is part of the x86_64 baseline.
             unsafe {
                 // 1 / (d + 0): -0 -> +0, so zero components give +inf; lane 3: 1/1 then zeroed.
-                let d = _mm_add_ps(_mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0), _mm_setzero_ps());
+                let d = _mm_add_ps(
+                    _mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0),
+                    _mm_setzero_ps(),
+                );
                 let inv = _mm_div_ps(_mm_set1_ps(1.0), d);
                 let inv = _mm_and_ps(inv, _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0)));
                 SlabRay {
@@ -142,11 +145,19 @@ mod simd {
     /// SSE semantics: `a < b ? a : b`, `a > b ? a : b` (NaN yields the second operand).
     #[inline(always)]
     fn mn(a: f32, b: f32) -> f32 {
-        if a < b { a } else { b }
+        if a < b {
+            a
+        } else {
+            b
+        }
     }
     #[inline(always)]
     fn mx(a: f32, b: f32) -> f32 {
-        if a > b { a } else { b }
+        if a > b {
+            a
+        } else {
+            b
+        }
     }
 
     #[derive(Clone, Copy)]
@@ -216,11 +227,16 @@ impl View<'_> {
     fn node(&self, i: u32) -> &Bvh2Node {
         debug_assert!((i as usize) < self.pairs.len() * 2);
         // SAFETY: indices come from our own flattener; every child/triangle index is in range.
-        unsafe { self.pairs.get_unchecked((i >> 1) as usize).0.get_unchecked((i & 1) as usize) }
+        unsafe {
+            self.pairs
+                .get_unchecked((i >> 1) as usize)
+                .0
+                .get_unchecked((i & 1) as usize)
+        }
     }
     #[inline(always)]
     fn pair(&self, i: u32) -> &NodePair {
-        debug_assert!((i as usize) < self.pairs.len() * 2 && i % 2 == 0);
+        debug_assert!((i as usize) < self.pairs.len() * 2 && i.is_multiple_of(2));
         unsafe { self.pairs.get_unchecked((i >> 1) as usize) }
     }
     /// Prefetch what visiting `n` will read first: its children pair, or its first triangles.
@@ -331,7 +347,12 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
     macro_rules! push {
         ($node:expr, $t:expr) => {{
             debug_assert!(sp < MAX_DEPTH as usize);
-            unsafe { stack.get_unchecked_mut(sp).write(Entry { node: $node, tnear: $t }) };
+            unsafe {
+                stack.get_unchecked_mut(sp).write(Entry {
+                    node: $node,
+                    tnear: $t,
+                })
+            };
             sp += 1;
         }};
     }
@@ -347,8 +368,11 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
         view.prefetch_children(a, mask & 1 != 0);
         view.prefetch_children(b, mask & 2 != 0);
         if mask == 3 {
-            let (near, far, nid, fid, tfar) =
-                if ta <= tb { (a, b, cur, cur + 1, tb) } else { (b, a, cur + 1, cur, ta) };
+            let (near, far, nid, fid, tfar) = if ta <= tb {
+                (a, b, cur, cur + 1, tb)
+            } else {
+                (b, a, cur + 1, cur, ta)
+            };
             let _ = nid;
             if near.count == 0 {
                 push!(fid, tfar);

@@ -3,10 +3,15 @@
 //! The GPU layout ([`super::layout`]) stays binary. For the CPU, the binary tree is collapsed
 //! into a BVH4 whose nodes hold the four child boxes in SoA form (one SSE register per bound
 //! plane), so one node test checks four boxes at once and the dependent chain of node fetches
-//! is about half as long as in the binary tree. It references the same triangle array
-//! (`tris()`) and the same (conservative) boxes as the binary nodes; the traversal applies the
-//! same NaN-safe, dilated, Ize-scaled slab test (see [`super::traverse`]) lane-wise, so it
-//! returns exactly the same hits as the binary traversal.
+//! is about half as long as in the binary tree. It uses the same (conservative) boxes as the
+//! binary nodes and applies the same NaN-safe, dilated, Ize-scaled slab test (see
+//! [`super::traverse`]) lane-wise.
+//!
+//! Leaves reference copies of their triangles in SoA blocks of four ([`Tri4`]). A block is
+//! first run through a 4-wide prefilter that computes the watertight test's edge functions
+//! with exactly the scalar operations and keeps the lanes that pass the sign test with
+//! `det != 0`; only those lanes go through the scalar [`crate::triangle`] test. So the result
+//! is bit-identical to the binary traversal and to brute force.
 //!
 //! Collapse: each BVH4 node starts from a binary inner node's two children and repeatedly
 //! opens the inner child of largest surface area until it has four children or only leaves.
@@ -69,7 +74,8 @@ pub(crate) struct Wide {
 
 impl Wide {
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<Node4>() + self.blocks.len() * std::mem::size_of::<Tri4>()
+        self.nodes.len() * std::mem::size_of::<Node4>()
+            + self.blocks.len() * std::mem::size_of::<Tri4>()
     }
 }
 
@@ -80,8 +86,8 @@ fn push_blocks(blocks: &mut Vec<Tri4>, tris: &[TriVerts]) -> u32 {
         b.prim = [u32::MAX; 4];
         for (l, t) in chunk.iter().enumerate() {
             for (vi, v) in [&t.v0, &t.v1, &t.v2].into_iter().enumerate() {
-                for k in 0..3 {
-                    b.v[vi][k][l] = v[k];
+                for (k, &x) in v[..3].iter().enumerate() {
+                    b.v[vi][k][l] = x;
                 }
             }
             b.prim[l] = t.prim();
@@ -92,7 +98,11 @@ fn push_blocks(blocks: &mut Vec<Tri4>, tris: &[TriVerts]) -> u32 {
 }
 
 fn area(n: &Bvh2Node) -> f32 {
-    let d = [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]];
+    let d = [
+        n.max[0] - n.min[0],
+        n.max[1] - n.min[1],
+        n.max[2] - n.min[2],
+    ];
     d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 }
 
@@ -100,7 +110,10 @@ fn area(n: &Bvh2Node) -> f32 {
 /// the leaves' triangles into SoA blocks.
 pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
     if nodes.is_empty() || nodes[0].count != 0 {
-        return Wide { nodes: Vec::new(), blocks: Vec::new() };
+        return Wide {
+            nodes: Vec::new(),
+            blocks: Vec::new(),
+        };
     }
     let mut blocks: Vec<Tri4> = Vec::with_capacity(tris.len() / 3 + 1);
     let mut out: Vec<Node4> = Vec::with_capacity(nodes.len() / 3 + 1);
@@ -216,7 +229,7 @@ mod simd {
         #[inline(always)]
         pub(crate) fn candidates(&self, b: &Tri4) -> u32 {
             unsafe {
-                let v = b.v.as_ptr() as *const [[f32; 4]; 3];
+                let v = b.v.as_ptr();
                 let ld = |vi: usize, k: usize| _mm_load_ps((*v.add(vi))[k].as_ptr());
                 let (kx, ky, kz) = (self.kx.min(2), self.ky.min(2), self.kz.min(2));
                 let az = _mm_sub_ps(ld(0, kz), self.oz);
@@ -249,7 +262,10 @@ mod simd {
             let (lo, hi) = (ray.origin + delta, ray.origin - delta);
             // SAFETY: SSE2 is part of the x86_64 baseline.
             unsafe {
-                let d = _mm_add_ps(_mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0), _mm_setzero_ps());
+                let d = _mm_add_ps(
+                    _mm_setr_ps(ray.dir.x, ray.dir.y, ray.dir.z, 1.0),
+                    _mm_setzero_ps(),
+                );
                 let inv = _mm_div_ps(_mm_set1_ps(1.0), d);
                 let mut iv = [0.0f32; 4];
                 _mm_storeu_ps(iv.as_mut_ptr(), inv);
@@ -289,7 +305,6 @@ mod simd {
             }
         }
     }
-
 }
 
 #[cfg(not(target_arch = "x86_64"))]
@@ -298,11 +313,19 @@ mod simd {
 
     #[inline(always)]
     fn mn(a: f32, b: f32) -> f32 {
-        if a < b { a } else { b }
+        if a < b {
+            a
+        } else {
+            b
+        }
     }
     #[inline(always)]
     fn mx(a: f32, b: f32) -> f32 {
-        if a > b { a } else { b }
+        if a > b {
+            a
+        } else {
+            b
+        }
     }
 
     pub(crate) struct Shear4;
@@ -313,7 +336,9 @@ mod simd {
         }
         /// No prefilter: every real lane goes to the scalar test.
         pub(crate) fn candidates(&self, b: &Tri4) -> u32 {
-            (0..4).filter(|&l| b.prim[l] != u32::MAX).fold(0, |m, l| m | (1 << l))
+            (0..4)
+                .filter(|&l| b.prim[l] != u32::MAX)
+                .fold(0, |m, l| m | (1 << l))
         }
     }
 
@@ -356,7 +381,6 @@ mod simd {
             (mask, out)
         }
     }
-
 }
 
 use simd::{Shear4, Slab4};
@@ -394,7 +418,11 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
         }};
     }
 
-    let mut cur = Entry { child: 0, count: 0, tnear: tmin };
+    let mut cur = Entry {
+        child: 0,
+        count: 0,
+        tnear: tmin,
+    };
     loop {
         if cur.count == 0 {
             debug_assert!((cur.child as usize) < view.nodes.len());
@@ -405,7 +433,11 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
                 counters.node_visits += node.count.iter().filter(|&&c| c != EMPTY).count() as u64;
             }
             if mask != 0 {
-                let entry = |i: usize| Entry { child: node.child[i], count: node.count[i], tnear: tn[i] };
+                let entry = |i: usize| Entry {
+                    child: node.child[i],
+                    count: node.count[i],
+                    tnear: tn[i],
+                };
                 let i0 = mask.trailing_zeros() as usize;
                 let rest = mask & (mask - 1);
                 if rest == 0 {
@@ -483,4 +515,58 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
             }
         }
     }
+}
+
+/// Whether the AVX2 build of [`traverse4`] is used: CPU support detected at run time, unless
+/// the environment variable `RAYFLOW_ACCEL_NO_AVX2` is set (checked once).
+#[cfg(target_arch = "x86_64")]
+pub fn uses_avx2() -> bool {
+    use std::sync::atomic::{AtomicU8, Ordering};
+    static STATE: AtomicU8 = AtomicU8::new(0);
+    match STATE.load(Ordering::Relaxed) {
+        1 => false,
+        2 => true,
+        _ => {
+            let yes = std::env::var_os("RAYFLOW_ACCEL_NO_AVX2").is_none()
+                && std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("bmi1")
+                && std::arch::is_x86_feature_detected!("bmi2")
+                && std::arch::is_x86_feature_detected!("popcnt")
+                && std::arch::is_x86_feature_detected!("lzcnt");
+            STATE.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
+            yes
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+pub fn uses_avx2() -> bool {
+    false
+}
+
+/// [`traverse4`] compiled for AVX2 (VEX encoding, BMI) when [`uses_avx2`], else for the
+/// x86-64 baseline. Same operations either way (Rust never contracts `a*b+c` into an FMA, and
+/// no FMA feature is enabled), so the results are bit-identical.
+#[inline(always)]
+pub(crate) fn traverse4_dispatch<const ANY: bool, const COUNT: bool>(
+    view: &View4<'_>,
+    ray: &Ray,
+    counters: &mut TraversalCounters,
+) -> Hit {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,bmi1,bmi2,popcnt,lzcnt")]
+        unsafe fn avx2<const ANY: bool, const COUNT: bool>(
+            view: &View4<'_>,
+            ray: &Ray,
+            counters: &mut TraversalCounters,
+        ) -> Hit {
+            traverse4::<ANY, COUNT>(view, ray, counters)
+        }
+        if uses_avx2() {
+            // SAFETY: the features were detected at run time.
+            return unsafe { avx2::<ANY, COUNT>(view, ray, counters) };
+        }
+    }
+    traverse4::<ANY, COUNT>(view, ray, counters)
 }

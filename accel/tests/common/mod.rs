@@ -1,6 +1,6 @@
 //! Shared test helpers: a tiny OBJ reader, a deterministic RNG, mesh and ray generators,
 //! and the BVH-vs-brute comparison.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use std::io::Read;
 use std::path::Path;
@@ -31,7 +31,11 @@ impl Mesh {
     }
     pub fn tri(&self, i: usize) -> [Vec3; 3] {
         let t = self.triangles[i];
-        [self.positions[t[0] as usize], self.positions[t[1] as usize], self.positions[t[2] as usize]]
+        [
+            self.positions[t[0] as usize],
+            self.positions[t[1] as usize],
+            self.positions[t[2] as usize],
+        ]
     }
     pub fn push_tri(&mut self, a: Vec3, b: Vec3, c: Vec3) {
         let n = self.positions.len() as u32;
@@ -42,7 +46,10 @@ impl Mesh {
 
 /// Parse `v` and `f` lines (polygons fan-triangulated; `v/vt/vn` and negative indices ok).
 pub fn parse_obj(name: &str, text: &str) -> Mesh {
-    let mut m = Mesh { name: name.to_string(), ..Default::default() };
+    let mut m = Mesh {
+        name: name.to_string(),
+        ..Default::default()
+    };
     for line in text.lines() {
         let mut it = line.split_whitespace();
         match it.next() {
@@ -72,12 +79,17 @@ pub fn load_obj(path: &Path) -> Option<Mesh> {
     let bytes = std::fs::read(path).ok()?;
     let text = if path.extension().is_some_and(|e| e == "gz") {
         let mut s = String::new();
-        flate2::read::GzDecoder::new(&bytes[..]).read_to_string(&mut s).ok()?;
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_string(&mut s)
+            .ok()?;
         s
     } else {
         String::from_utf8(bytes).ok()?
     };
-    Some(parse_obj(&path.file_name().unwrap().to_string_lossy(), &text))
+    Some(parse_obj(
+        &path.file_name().unwrap().to_string_lossy(),
+        &text,
+    ))
 }
 
 /// PCG32, deterministic.
@@ -86,13 +98,17 @@ pub struct Rng(u64);
 
 impl Rng {
     pub fn new(seed: u64) -> Rng {
-        let mut r = Rng(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
+        let mut r = Rng(seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407));
         r.next_u32();
         r
     }
     pub fn next_u32(&mut self) -> u32 {
         let old = self.0;
-        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = old
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
         let rot = (old >> 59) as u32;
         xorshifted.rotate_right(rot)
@@ -105,11 +121,15 @@ impl Rng {
         a + (b - a) * self.f()
     }
     pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u32() as u64 * n as u64 >> 32) as usize
+        ((self.next_u32() as u64 * n as u64) >> 32) as usize
     }
     pub fn unit(&mut self) -> Vec3 {
         loop {
-            let v = Vec3::new(self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0));
+            let v = Vec3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
             let l = v.length_squared();
             if l > 1e-4 && l <= 1.0 {
                 return v / l.sqrt();
@@ -117,7 +137,11 @@ impl Rng {
         }
     }
     pub fn in_box(&mut self, lo: Vec3, hi: Vec3) -> Vec3 {
-        Vec3::new(self.range(lo.x, hi.x), self.range(lo.y, hi.y), self.range(lo.z, hi.z))
+        Vec3::new(
+            self.range(lo.x, hi.x),
+            self.range(lo.y, hi.y),
+            self.range(lo.z, hi.z),
+        )
     }
 }
 
@@ -132,7 +156,14 @@ pub fn test_rays(mesh: &Mesh, n: usize, seed: u64) -> Vec<Ray> {
     let (elo, ehi) = (lo - ext * 0.2, hi + ext * 0.2);
     let center = (lo + hi) * 0.5;
     let radius = ext.length();
-    let axes = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z];
+    let axes = [
+        Vec3::X,
+        Vec3::NEG_X,
+        Vec3::Y,
+        Vec3::NEG_Y,
+        Vec3::Z,
+        Vec3::NEG_Z,
+    ];
     let mut rays = Vec::with_capacity(n);
     for i in 0..n {
         let kind = i % 10;
@@ -197,20 +228,33 @@ fn rel_close(a: f32, b: f32, tol: f32) -> bool {
 }
 
 /// Brute-force closest hit and any-hit for every ray (computed once, shared by backends).
+/// Any-hit over [tmin, tmax] is "some triangle accepted", i.e. exactly "a closest hit exists";
+/// `brute_force_occluded` itself is checked against that on every 8th ray.
 pub fn brute_reference(mesh: &Mesh, rays: &[Ray]) -> Vec<(Hit, bool)> {
     use rayon::prelude::*;
     rays.par_iter()
-        .map(|ray| {
-            (
-                brute_force_intersect(&mesh.positions, &mesh.triangles, ray),
-                brute_force_occluded(&mesh.positions, &mesh.triangles, ray),
-            )
+        .enumerate()
+        .map(|(i, ray)| {
+            let h = brute_force_intersect(&mesh.positions, &mesh.triangles, ray);
+            if i % 8 == 0 {
+                assert_eq!(
+                    brute_force_occluded(&mesh.positions, &mesh.triangles, ray),
+                    h.is_hit(),
+                    "{ray:?}"
+                );
+            }
+            (h, h.is_hit())
         })
         .collect()
 }
 
 /// Compare closest and any hit of `accel` with the brute-force reference on every ray.
-pub fn compare_with_brute(mesh: &Mesh, accel: &dyn Accel, rays: &[Ray], reference: &[(Hit, bool)]) -> Compare {
+pub fn compare_with_brute(
+    mesh: &Mesh,
+    accel: &dyn Accel,
+    rays: &[Ray],
+    reference: &[(Hit, bool)],
+) -> Compare {
     use rayon::prelude::*;
     let results: Vec<(bool, bool, bool, Option<String>)> = rays
         .par_iter()
@@ -226,12 +270,17 @@ pub fn compare_with_brute(mesh: &Mesh, accel: &dyn Accel, rays: &[Ray], referenc
             // The binary traversal of the GPU layout must agree exactly with the CPU (4-wide) one.
             let binary = accel.as_bvh2().map(|b| {
                 let mut c = TraversalCounters::default();
-                (b.intersect_binary(ray, &mut c), b.occluded_binary(ray, &mut c))
+                (
+                    b.intersect_binary(ray, &mut c),
+                    b.occluded_binary(ray, &mut c),
+                )
             });
             if got != got_c || got_occ != got_occ_c {
                 err = Some(format!("counted differs from uncounted: {ray:?}"));
             } else if binary.is_some_and(|(h, o)| h != got || o != got_occ) {
-                err = Some(format!("binary traversal {binary:?} vs 4-wide {got:?}/{got_occ}: {ray:?}"));
+                err = Some(format!(
+                    "binary traversal {binary:?} vs 4-wide {got:?}/{got_occ}: {ray:?}"
+                ));
             } else if got.t.is_nan() || got.u.is_nan() || got.v.is_nan() {
                 err = Some(format!("NaN in hit {got:?} for {ray:?}"));
             } else if got_occ != want_occ {
@@ -267,7 +316,10 @@ pub fn compare_with_brute(mesh: &Mesh, accel: &dyn Accel, rays: &[Ray], referenc
             (want.is_hit(), tie, want_occ, err)
         })
         .collect();
-    let mut out = Compare { rays: rays.len(), ..Default::default() };
+    let mut out = Compare {
+        rays: rays.len(),
+        ..Default::default()
+    };
     for (h, t, o, e) in results {
         out.hits += h as usize;
         out.ties += t as usize;
@@ -284,7 +336,7 @@ pub fn compare_with_brute(mesh: &Mesh, accel: &dyn Accel, rays: &[Ray], referenc
 pub fn check_structure(bvh: &Bvh2, mesh: &Mesh, splits: bool) {
     let nodes = bvh.nodes();
     let tris = bvh.tris();
-    assert!(nodes.len() >= 2 && nodes.len() % 2 == 0);
+    assert!(nodes.len() >= 2 && nodes.len().is_multiple_of(2));
     assert_eq!(nodes[1], Bvh2Node::default(), "node 1 is padding");
     assert_eq!(tris.len(), bvh.prim_ids().len());
     let mut seen = vec![false; mesh.triangles.len()];
@@ -292,18 +344,20 @@ pub fn check_structure(bvh: &Bvh2, mesh: &Mesh, splits: bool) {
     let mut visited = 0usize;
     let mut leaves = 0usize;
     let mut max_depth = 0u32;
-    let contains = |outer: &Bvh2Node, p: Vec3| {
-        (0..3).all(|k| outer.min[k] <= p[k] && p[k] <= outer.max[k])
-    };
+    let contains =
+        |outer: &Bvh2Node, p: Vec3| (0..3).all(|k| outer.min[k] <= p[k] && p[k] <= outer.max[k]);
     while let Some((i, depth)) = stack.pop() {
         visited += 1;
         let n = nodes[i as usize];
         if n.count == 0 {
             let c = n.left_or_first;
-            assert!(c % 2 == 0 && c >= 2 && (c as usize) + 1 < nodes.len());
+            assert!(c.is_multiple_of(2) && c >= 2 && (c as usize) + 1 < nodes.len());
             for ch in [c, c + 1] {
                 let m = nodes[ch as usize];
-                assert!(contains(&n, m.min.into()) && contains(&n, m.max.into()), "child box outside parent");
+                assert!(
+                    contains(&n, m.min.into()) && contains(&n, m.max.into()),
+                    "child box outside parent"
+                );
                 stack.push((ch, depth + 1));
             }
         } else {
@@ -320,7 +374,10 @@ pub fn check_structure(bvh: &Bvh2, mesh: &Mesh, splits: bool) {
                 assert_eq!([t.v2[0], t.v2[1], t.v2[2]], c.to_array());
                 if splits {
                     let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
-                    assert!((0..3).all(|k| lo[k] <= n.max[k] && n.min[k] <= hi[k]), "leaf box misses its triangle");
+                    assert!(
+                        (0..3).all(|k| lo[k] <= n.max[k] && n.min[k] <= hi[k]),
+                        "leaf box misses its triangle"
+                    );
                 } else {
                     for p in [a, b, c] {
                         assert!(contains(&n, p), "triangle {prim} outside its leaf box");
@@ -347,9 +404,18 @@ pub fn icosphere(level: u32, center: Vec3, radius: f32) -> Mesh {
     use std::collections::HashMap;
     let t = (1.0 + 5.0f64.sqrt()) / 2.0;
     let mut v: Vec<[f64; 3]> = vec![
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ];
     let norm = |p: [f64; 3]| {
         let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
@@ -359,10 +425,26 @@ pub fn icosphere(level: u32, center: Vec3, radius: f32) -> Mesh {
         *p = norm(*p);
     }
     let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-        [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-        [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..level {
         let mut cache: HashMap<(u32, u32), u32> = HashMap::new();
@@ -370,7 +452,11 @@ pub fn icosphere(level: u32, center: Vec3, radius: f32) -> Mesh {
             let key = (a.min(b), a.max(b));
             *cache.entry(key).or_insert_with(|| {
                 let (p, q) = (v[a as usize], v[b as usize]);
-                v.push(norm([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]));
+                v.push(norm([
+                    (p[0] + q[0]) / 2.0,
+                    (p[1] + q[1]) / 2.0,
+                    (p[2] + q[2]) / 2.0,
+                ]));
                 (v.len() - 1) as u32
             })
         };
@@ -397,7 +483,10 @@ pub fn icosphere(level: u32, center: Vec3, radius: f32) -> Mesh {
 /// consistently wound (outward normals).
 pub fn cube_grid(n: u32) -> Mesh {
     use std::collections::HashMap;
-    let mut m = Mesh { name: format!("cube_grid{n}"), ..Default::default() };
+    let mut m = Mesh {
+        name: format!("cube_grid{n}"),
+        ..Default::default()
+    };
     let mut index: HashMap<[i32; 3], u32> = HashMap::new();
     let mut vid = |g: [i32; 3], m: &mut Mesh| -> u32 {
         *index.entry(g).or_insert_with(|| {

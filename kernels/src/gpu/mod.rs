@@ -1,6 +1,7 @@
 //! The GPU side of the kernels: the WGSL library (every `.wgsl` next to its CPU kernel), the
 //! Pod structs shared with it, and the upload of SceneResources into bind group 1.
 
+pub mod float_caps;
 pub mod types;
 pub mod upload;
 
@@ -26,11 +27,18 @@ pub const MODULES: &[(&str, &str)] = &[
     ("store", include_str!("../store.wgsl")),
 ];
 
+/// The library with the assumed float behaviour ([`float_caps::FloatCaps::ASSUMED`]); an
+/// upload replaces module `float_caps` with what the device was probed to do.
 pub fn library() -> ShaderLibrary {
+    library_for(float_caps::FloatCaps::ASSUMED)
+}
+
+pub fn library_for(caps: float_caps::FloatCaps) -> ShaderLibrary {
     let mut lib = ShaderLibrary::new();
     for (name, src) in MODULES {
         lib.add(name, *src);
     }
+    lib.add("float_caps", caps.wgsl());
     lib
 }
 

@@ -29,7 +29,8 @@ pub fn sobol_table() -> Vec<[u32; 4]> {
     let mut t = vec![[0u32; 4]; (dims as usize / 4) * 16];
     for d in 0..dims {
         for k in 0..16u32 {
-            t[(d as usize / 4) * 16 + k as usize][d as usize % 4] = sobol_burley::parts::sobol_rev(1u32 << (31 - k), d);
+            t[(d as usize / 4) * 16 + k as usize][d as usize % 4] =
+                sobol_burley::parts::sobol_rev(1u32 << (31 - k), d);
         }
     }
     t
@@ -52,7 +53,11 @@ pub fn light_table(scene: &Scene) -> (Vec<GpuLight>, Vec<f32>, Vec<f32>) {
         tri_area[i] = area;
         let p = area * luminance(m.ke);
         if p > 0.0 && p.is_finite() {
-            lights.push(GpuLight { kind: LIGHT_TRIANGLE, index: i as u32, ..Default::default() });
+            lights.push(GpuLight {
+                kind: LIGHT_TRIANGLE,
+                index: i as u32,
+                ..Default::default()
+            });
             power.push(p as f64);
         }
     }
@@ -112,7 +117,13 @@ impl SceneTables {
             .enumerate()
             .map(|(i, t)| {
                 let p = |k: usize| g.positions[t[k] as usize].to_array();
-                let n = |k: usize| if has_normals { g.normals[t[k] as usize].to_array() } else { [0.0; 3] };
+                let n = |k: usize| {
+                    if has_normals {
+                        g.normals[t[k] as usize].to_array()
+                    } else {
+                        [0.0; 3]
+                    }
+                };
                 GpuTriangle {
                     p0: p(0),
                     p1: p(1),
@@ -209,12 +220,29 @@ impl SceneTables {
             BindKind::StorageRead,
             BindKind::StorageRead,
         ];
-        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("scene"), entries: &layout_entries(&kinds) });
-        let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
-        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("scene"), layout: &layout, entries: &entries });
+        let layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("scene"),
+                entries: &layout_entries(&kinds),
+            });
+        let entries: Vec<wgpu::BindGroupEntry> = bufs
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene"),
+            layout: &layout,
+            entries: &entries,
+        });
         ctx.check()?;
+        let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library(),
+            library: super::library_for(caps),
             prelude: "scene".into(),
             layout,
             bind_group,
@@ -226,5 +254,7 @@ impl SceneTables {
 
 /// Build the tables for `res` and upload them.
 pub fn upload(ctx: &GpuContext, res: &SceneResources) -> Result<GpuResourceSet, GpuError> {
-    SceneTables::build(res).map_err(GpuError::Other)?.upload(ctx)
+    SceneTables::build(res)
+        .map_err(GpuError::Other)?
+        .upload(ctx)
 }

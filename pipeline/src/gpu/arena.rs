@@ -16,7 +16,7 @@
 
 use std::fmt::Write as _;
 
-use crate::slot::{ElemType, SlotDecl, SlotKind, SlotUse, Sizes, QUEUE_ITEMS};
+use crate::slot::{ElemType, Sizes, SlotDecl, SlotKind, SlotUse, QUEUE_ITEMS};
 
 use super::error::GpuError;
 
@@ -30,7 +30,11 @@ pub enum ArenaKind {
 
 impl ArenaKind {
     fn of(ty: ElemType) -> ArenaKind {
-        if ty.size() == 16 { ArenaKind::Vec4 } else { ArenaKind::Words }
+        if ty.size() == 16 {
+            ArenaKind::Vec4
+        } else {
+            ArenaKind::Words
+        }
     }
 }
 
@@ -90,7 +94,9 @@ pub struct ArenaLayout {
 
 /// WGSL identifier for a slot/column name.
 pub fn ident(s: &str) -> String {
-    s.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect()
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
 }
 
 pub fn upper(s: &str) -> String {
@@ -98,17 +104,30 @@ pub fn upper(s: &str) -> String {
 }
 
 impl ArenaLayout {
-    pub fn new(decls: &[SlotDecl], sizes: &Sizes, stats: &[&'static str], max_binding: u64) -> Result<ArenaLayout, GpuError> {
+    pub fn new(
+        decls: &[SlotDecl],
+        sizes: &Sizes,
+        stats: &[&'static str],
+        max_binding: u64,
+    ) -> Result<ArenaLayout, GpuError> {
         let mut arenas: Vec<Arena> = Vec::new();
         let mut columns = Vec::new();
         let mut queues = Vec::new();
         for d in decls {
             let n = sizes.resolve(d.capacity) as u64;
             if d.kind == SlotKind::Queue {
-                queues.push(QueueLoc { name: d.name, capacity: n, counter: queues.len() as u32 * QUEUE_WORDS });
+                queues.push(QueueLoc {
+                    name: d.name,
+                    capacity: n,
+                    counter: queues.len() as u32 * QUEUE_WORDS,
+                });
             }
             for c in &d.columns {
-                let sides = if d.kind == SlotKind::Queue && c.name == QUEUE_ITEMS { 2 } else { 1 };
+                let sides = if d.kind == SlotKind::Queue && c.name == QUEUE_ITEMS {
+                    2
+                } else {
+                    1
+                };
                 let kind = ArenaKind::of(c.ty);
                 let bytes = (n.max(1) * sides * c.ty.size() as u64).next_multiple_of(16);
                 if bytes > max_binding {
@@ -119,7 +138,10 @@ impl ArenaLayout {
                         max: max_binding,
                     });
                 }
-                let a = match arenas.iter().rposition(|a| a.kind == kind && a.bytes + bytes <= max_binding) {
+                let a = match arenas
+                    .iter()
+                    .rposition(|a| a.kind == kind && a.bytes + bytes <= max_binding)
+                {
                     Some(a) => a,
                     None => {
                         let k = arenas.iter().filter(|a| a.kind == kind).count();
@@ -127,24 +149,43 @@ impl ArenaLayout {
                             ArenaKind::Words => format!("arena_w{k}"),
                             ArenaKind::Vec4 => format!("arena_v{k}"),
                         };
-                        arenas.push(Arena { kind, name, bytes: 0 });
+                        arenas.push(Arena {
+                            kind,
+                            name,
+                            bytes: 0,
+                        });
                         arenas.len() - 1
                     }
                 };
                 let unit = if kind == ArenaKind::Words { 4 } else { 16 };
                 let base = arenas[a].bytes / unit;
                 arenas[a].bytes += bytes;
-                columns.push(ColumnLoc { slot: d.name, column: c.name, ty: c.ty, arena: a, base, len: n, sides });
+                columns.push(ColumnLoc {
+                    slot: d.name,
+                    column: c.name,
+                    ty: c.ty,
+                    arena: a,
+                    base,
+                    len: n,
+                    sides,
+                });
             }
         }
         for a in &mut arenas {
             a.bytes = a.bytes.max(16);
         }
-        Ok(ArenaLayout { arenas, columns, queues, stats: stats.to_vec() })
+        Ok(ArenaLayout {
+            arenas,
+            columns,
+            queues,
+            stats: stats.to_vec(),
+        })
     }
 
     pub fn column(&self, slot: &str, column: &str) -> Option<&ColumnLoc> {
-        self.columns.iter().find(|c| c.slot == slot && c.column == column)
+        self.columns
+            .iter()
+            .find(|c| c.slot == slot && c.column == column)
     }
 
     pub fn queue(&self, name: &str) -> Option<&QueueLoc> {
@@ -152,7 +193,10 @@ impl ArenaLayout {
     }
 
     pub fn stat_index(&self, name: &str) -> Option<u32> {
-        self.stats.iter().position(|s| *s == name).map(|i| self.stats_base() + i as u32)
+        self.stats
+            .iter()
+            .position(|s| *s == name)
+            .map(|i| self.stats_base() + i as u32)
     }
 
     pub fn stats_base(&self) -> u32 {
@@ -180,18 +224,36 @@ impl ArenaLayout {
     /// writes `writes`.
     pub fn stage_wgsl(&self, reads: &[SlotUse], writes: &[SlotUse]) -> Result<String, GpuError> {
         let mut s = String::new();
-        let _ = writeln!(s, "// ---- generated by rayflow-pipeline: slot bindings and accessors ----");
+        let _ = writeln!(
+            s,
+            "// ---- generated by rayflow-pipeline: slot bindings and accessors ----"
+        );
         for (i, a) in self.arenas.iter().enumerate() {
             let ty = match a.kind {
                 ArenaKind::Words => "array<u32>",
                 ArenaKind::Vec4 => "array<vec4<u32>>",
             };
-            let _ = writeln!(s, "@group(0) @binding({i}) var<storage, read_write> {}: {ty};", a.name);
+            let _ = writeln!(
+                s,
+                "@group(0) @binding({i}) var<storage, read_write> {}: {ty};",
+                a.name
+            );
         }
-        let _ = writeln!(s, "@group(0) @binding({}) var<storage, read_write> counters: array<atomic<u32>>;", self.counters_binding());
+        let _ = writeln!(
+            s,
+            "@group(0) @binding({}) var<storage, read_write> counters: array<atomic<u32>>;",
+            self.counters_binding()
+        );
         let _ = writeln!(s, "struct BatchParams {{ words: array<vec4<u32>, 4> }}");
-        let _ = writeln!(s, "@group(0) @binding({}) var<uniform> batch: BatchParams;", self.batch_binding());
-        let _ = writeln!(s, "fn batch_word(k: u32) -> u32 {{ return batch.words[k >> 2u][k & 3u]; }}");
+        let _ = writeln!(
+            s,
+            "@group(0) @binding({}) var<uniform> batch: BatchParams;",
+            self.batch_binding()
+        );
+        let _ = writeln!(
+            s,
+            "fn batch_word(k: u32) -> u32 {{ return batch.words[k >> 2u][k & 3u]; }}"
+        );
         // Statistics.
         let _ = writeln!(s, "const NUM_STATS: u32 = {}u;", self.stats.len().max(1));
         let _ = writeln!(s, "const STATS_BASE: u32 = {}u;", self.stats_base());
@@ -199,16 +261,28 @@ impl ArenaLayout {
             let _ = writeln!(s, "const CNT_{}: u32 = {i}u;", upper(st));
         }
         let _ = writeln!(s, "var<workgroup> wg_stats: array<atomic<u32>, NUM_STATS>;");
-        let _ = writeln!(s, "fn count_add(c: u32, n: u32) {{ if n != 0u {{ atomicAdd(&wg_stats[c], n); }} }}");
+        let _ = writeln!(
+            s,
+            "fn count_add(c: u32, n: u32) {{ if n != 0u {{ atomicAdd(&wg_stats[c], n); }} }}"
+        );
 
         let mut seen: Vec<(&str, &str)> = Vec::new();
         let mut set_seen: Vec<(&str, &str)> = Vec::new();
         let mut queue_used: Vec<&str> = Vec::new();
         let mut queue_fns: Vec<(&str, bool)> = Vec::new();
-        for (u, write) in reads.iter().map(|u| (u, false)).chain(writes.iter().map(|u| (u, true))) {
-            let c = self.column(u.slot, u.column).ok_or_else(|| GpuError::Slot(format!("no column {}.{} is allocated", u.slot, u.column)))?;
+        for (u, write) in reads
+            .iter()
+            .map(|u| (u, false))
+            .chain(writes.iter().map(|u| (u, true)))
+        {
+            let c = self.column(u.slot, u.column).ok_or_else(|| {
+                GpuError::Slot(format!("no column {}.{} is allocated", u.slot, u.column))
+            })?;
             if c.ty != u.ty {
-                return Err(GpuError::Slot(format!("column {}.{} is {:?}, used as {:?}", u.slot, u.column, c.ty, u.ty)));
+                return Err(GpuError::Slot(format!(
+                    "column {}.{} is {:?}, used as {:?}",
+                    u.slot, u.column, c.ty, u.ty
+                )));
             }
             if let Some(q) = self.queue(u.slot).filter(|_| u.column == QUEUE_ITEMS) {
                 if !queue_used.contains(&q.name) {
@@ -301,7 +375,10 @@ impl ArenaLayout {
         let _ = writeln!(s, "const {up}_CAPACITY: u32 = {}u;", q.capacity);
         let _ = writeln!(s, "const {up}_ITEMS_BASE: u32 = {}u;", c.base);
         let _ = writeln!(s, "var<private> {n}_parity: u32;");
-        let _ = writeln!(s, "fn {n}_len() -> u32 {{ return atomicLoad(&counters[Q_{up}]); }}");
+        let _ = writeln!(
+            s,
+            "fn {n}_len() -> u32 {{ return atomicLoad(&counters[Q_{up}]); }}"
+        );
     }
 
     fn queue_read(&self, s: &mut String, q: &QueueLoc, c: &ColumnLoc) {
@@ -323,24 +400,47 @@ impl ArenaLayout {
 
     /// The flip kernel of queue `q`: out side becomes in side, and the indirect arguments
     /// `(ceil(n / wg), 1, 1)` (capped at `max_groups`) are written for each `(slot, wg)`.
-    pub fn flip_wgsl(&self, q: &QueueLoc, dispatch: &[(u32, u32, u32)], work_counters: &[u32]) -> String {
+    pub fn flip_wgsl(
+        &self,
+        q: &QueueLoc,
+        dispatch: &[(u32, u32, u32)],
+        work_counters: &[u32],
+    ) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "@group(0) @binding(0) var<storage, read_write> counters: array<atomic<u32>>;");
-        let _ = writeln!(s, "@group(0) @binding(1) var<storage, read_write> indirect: array<u32>;");
+        let _ = writeln!(
+            s,
+            "@group(0) @binding(0) var<storage, read_write> counters: array<atomic<u32>>;"
+        );
+        let _ = writeln!(
+            s,
+            "@group(0) @binding(1) var<storage, read_write> indirect: array<u32>;"
+        );
         let _ = writeln!(s, "@compute @workgroup_size(1)");
         let _ = writeln!(s, "fn flip() {{");
         let _ = writeln!(s, "    let q = {}u;", q.counter);
         let _ = writeln!(s, "    let n = atomicLoad(&counters[q + 1u]);");
-        let _ = writeln!(s, "    if n > {}u {{ atomicMax(&counters[q + 3u], n); }}", q.capacity);
+        let _ = writeln!(
+            s,
+            "    if n > {}u {{ atomicMax(&counters[q + 3u], n); }}",
+            q.capacity
+        );
         let _ = writeln!(s, "    let m = min(n, {}u);", q.capacity);
         let _ = writeln!(s, "    atomicStore(&counters[q], m);");
         let _ = writeln!(s, "    atomicStore(&counters[q + 1u], 0u);");
-        let _ = writeln!(s, "    atomicStore(&counters[q + 2u], 1u - atomicLoad(&counters[q + 2u]));");
+        let _ = writeln!(
+            s,
+            "    atomicStore(&counters[q + 2u], 1u - atomicLoad(&counters[q + 2u]));"
+        );
         for c in work_counters {
             let _ = writeln!(s, "    atomicStore(&counters[{c}u], 0u);");
         }
         for &(slot, wg, maxg) in dispatch {
-            let _ = writeln!(s, "    indirect[{}u] = min((m + {}u) / {wg}u, {maxg}u);", slot * 3, wg - 1);
+            let _ = writeln!(
+                s,
+                "    indirect[{}u] = min((m + {}u) / {wg}u, {maxg}u);",
+                slot * 3,
+                wg - 1
+            );
             let _ = writeln!(s, "    indirect[{}u] = 1u;", slot * 3 + 1);
             let _ = writeln!(s, "    indirect[{}u] = 1u;", slot * 3 + 2);
         }
@@ -365,7 +465,13 @@ pub enum Distribution {
 /// The entry point wrapping a stage's `fn ENTRY(i: u32)`: the distribution's loop over the
 /// domain queue's length, queue parities loaded once per thread, statistics summed per
 /// workgroup and added to the counters once.
-pub fn entry_wgsl(entry: &str, domain: &str, wg: u32, queues: &[&QueueLoc], dist: Distribution) -> String {
+pub fn entry_wgsl(
+    entry: &str,
+    domain: &str,
+    wg: u32,
+    queues: &[&QueueLoc],
+    dist: Distribution,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "// ---- generated entry point ({dist:?}) ----");
     let _ = writeln!(s, "var<workgroup> wg_len: u32;");
@@ -377,38 +483,68 @@ pub fn entry_wgsl(entry: &str, domain: &str, wg: u32, queues: &[&QueueLoc], dist
         s,
         "fn rayflow_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {{"
     );
-    let _ = writeln!(s, "    for (var c = lid; c < NUM_STATS; c += {wg}u) {{ atomicStore(&wg_stats[c], 0u); }}");
+    let _ = writeln!(
+        s,
+        "    for (var c = lid; c < NUM_STATS; c += {wg}u) {{ atomicStore(&wg_stats[c], 0u); }}"
+    );
     for q in queues {
-        let _ = writeln!(s, "    {}_parity = atomicLoad(&counters[Q_{} + 2u]);", ident(q.name), upper(q.name));
+        let _ = writeln!(
+            s,
+            "    {}_parity = atomicLoad(&counters[Q_{} + 2u]);",
+            ident(q.name),
+            upper(q.name)
+        );
     }
-    let _ = writeln!(s, "    if lid == 0u {{ wg_len = {}_len(); }}", ident(domain));
+    let _ = writeln!(
+        s,
+        "    if lid == 0u {{ wg_len = {}_len(); }}",
+        ident(domain)
+    );
     let _ = writeln!(s, "    let n = workgroupUniformLoad(&wg_len);");
     match dist {
         Distribution::Plain => {
             let _ = writeln!(s, "    let stride = nwg.x * {wg}u;");
-            let _ = writeln!(s, "    for (var i = gid.x; i < n; i += stride) {{ {entry}(i); }}");
+            let _ = writeln!(
+                s,
+                "    for (var i = gid.x; i < n; i += stride) {{ {entry}(i); }}"
+            );
         }
         Distribution::PersistentStatic => {
             // Workgroup w owns items [w * share, (w + 1) * share), share a multiple of wg.
-            let _ = writeln!(s, "    let share = ((n + nwg.x * {wg}u - 1u) / (nwg.x * {wg}u)) * {wg}u;");
+            let _ = writeln!(
+                s,
+                "    let share = ((n + nwg.x * {wg}u - 1u) / (nwg.x * {wg}u)) * {wg}u;"
+            );
             let _ = writeln!(s, "    let start = wid.x * share;");
             let _ = writeln!(s, "    let end = min(start + share, n);");
-            let _ = writeln!(s, "    for (var i = start + lid; i < end; i += {wg}u) {{ {entry}(i); }}");
+            let _ = writeln!(
+                s,
+                "    for (var i = start + lid; i < end; i += {wg}u) {{ {entry}(i); }}"
+            );
         }
         Distribution::PersistentAtomic { counter, batch } => {
             let _ = writeln!(s, "    loop {{");
-            let _ = writeln!(s, "        if lid == 0u {{ wg_next = atomicAdd(&counters[{counter}u], {batch}u); }}");
+            let _ = writeln!(
+                s,
+                "        if lid == 0u {{ wg_next = atomicAdd(&counters[{counter}u], {batch}u); }}"
+            );
             let _ = writeln!(s, "        let base = workgroupUniformLoad(&wg_next);");
             let _ = writeln!(s, "        if base >= n {{ break; }}");
             let _ = writeln!(s, "        let end = min(base + {batch}u, n);");
-            let _ = writeln!(s, "        for (var i = base + lid; i < end; i += {wg}u) {{ {entry}(i); }}");
+            let _ = writeln!(
+                s,
+                "        for (var i = base + lid; i < end; i += {wg}u) {{ {entry}(i); }}"
+            );
             let _ = writeln!(s, "    }}");
         }
     }
     let _ = writeln!(s, "    workgroupBarrier();");
     let _ = writeln!(s, "    for (var c = lid; c < NUM_STATS; c += {wg}u) {{");
     let _ = writeln!(s, "        let v = atomicLoad(&wg_stats[c]);");
-    let _ = writeln!(s, "        if v != 0u {{ atomicAdd(&counters[STATS_BASE + c], v); }}");
+    let _ = writeln!(
+        s,
+        "        if v != 0u {{ atomicAdd(&counters[STATS_BASE + c], v); }}"
+    );
     let _ = writeln!(s, "    }}");
     let _ = writeln!(s, "}}");
     s

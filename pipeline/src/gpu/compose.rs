@@ -91,7 +91,12 @@ impl ShaderLibrary {
     }
 
     /// Compose free-standing source (named `origin` in the line map) against this library.
-    pub fn compose_source(&self, origin: &str, source: &str, flags: &[&str]) -> Result<Composed, String> {
+    pub fn compose_source(
+        &self,
+        origin: &str,
+        source: &str,
+        flags: &[&str],
+    ) -> Result<Composed, String> {
         let mut out = Composed::default();
         let mut done = Vec::new();
         let mut stack = vec![origin.to_string()];
@@ -99,7 +104,14 @@ impl ShaderLibrary {
         Ok(out)
     }
 
-    fn emit(&self, name: &str, flags: &[&str], out: &mut Composed, done: &mut Vec<String>, stack: &mut Vec<String>) -> Result<(), String> {
+    fn emit(
+        &self,
+        name: &str,
+        flags: &[&str],
+        out: &mut Composed,
+        done: &mut Vec<String>,
+        stack: &mut Vec<String>,
+    ) -> Result<(), String> {
         if done.iter().any(|d| d == name) {
             return Ok(());
         }
@@ -120,7 +132,15 @@ impl ShaderLibrary {
         Ok(())
     }
 
-    fn emit_text(&self, name: &str, src: &str, flags: &[&str], out: &mut Composed, done: &mut Vec<String>, stack: &mut Vec<String>) -> Result<(), String> {
+    fn emit_text(
+        &self,
+        name: &str,
+        src: &str,
+        flags: &[&str],
+        out: &mut Composed,
+        done: &mut Vec<String>,
+        stack: &mut Vec<String>,
+    ) -> Result<(), String> {
         // (active, this branch taken) per open #if.
         let mut conds: Vec<(bool, bool)> = Vec::new();
         let active = |c: &[(bool, bool)]| c.iter().all(|(a, _)| *a);
@@ -168,10 +188,16 @@ impl ShaderLibrary {
 pub fn validate_wgsl(composed: &Composed) -> Result<wgpu::naga::Module, String> {
     use wgpu::naga;
     let module = naga::front::wgsl::parse_str(&composed.source).map_err(|e| {
-        let loc = e.location(&composed.source).map(|l| composed.origin(l.line_number as usize)).unwrap_or_default();
+        let loc = e
+            .location(&composed.source)
+            .map(|l| composed.origin(l.line_number as usize))
+            .unwrap_or_default();
         format!("{loc}: {}", e.emit_to_string(&composed.source))
     })?;
-    let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
+    let mut v = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    );
     v.validate(&module).map_err(|e| {
         let loc = e
             .location(&composed.source)
@@ -198,7 +224,10 @@ mod tests {
         assert!(c.source.find("fn a()").unwrap() < c.source.find("fn b()").unwrap());
         let c = lib.compose("c", &[]).unwrap();
         assert!(!c.source.contains("X1") && c.source.contains("X0") && c.source.contains("NX"));
-        assert!(lib.compose("nope", &[]).unwrap_err().contains("unknown WGSL module 'nope'"));
+        assert!(lib
+            .compose("nope", &[])
+            .unwrap_err()
+            .contains("unknown WGSL module 'nope'"));
         lib.add("cyc1", "// #import cyc2\n");
         lib.add("cyc2", "// #import cyc1\n");
         assert!(lib.compose("cyc1", &[]).unwrap_err().contains("cycle"));

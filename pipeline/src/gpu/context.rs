@@ -48,7 +48,12 @@ fn type_rank(t: wgpu::DeviceType) -> u32 {
 }
 
 fn is_real_gpu(t: wgpu::DeviceType) -> bool {
-    matches!(t, wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu)
+    matches!(
+        t,
+        wgpu::DeviceType::DiscreteGpu
+            | wgpu::DeviceType::IntegratedGpu
+            | wgpu::DeviceType::VirtualGpu
+    )
 }
 
 /// One line per adapter: "name (type, backend)".
@@ -65,13 +70,18 @@ impl GpuContext {
         let instance = wgpu::Instance::new(desc);
         let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
         let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
-        let wanted = std::env::var("RAYFLOW_GPU_ADAPTER").ok().filter(|s| !s.is_empty());
+        let wanted = std::env::var("RAYFLOW_GPU_ADAPTER")
+            .ok()
+            .filter(|s| !s.is_empty());
         let mut candidates: Vec<wgpu::Adapter> = adapters
             .into_iter()
             .filter(|a| {
                 let info = a.get_info();
                 (policy == AdapterPolicy::Any || is_real_gpu(info.device_type))
-                    && wanted.as_ref().map(|w| info.name.to_lowercase().contains(&w.to_lowercase())).unwrap_or(true)
+                    && wanted
+                        .as_ref()
+                        .map(|w| info.name.to_lowercase().contains(&w.to_lowercase()))
+                        .unwrap_or(true)
             })
             .collect();
         candidates.sort_by_key(|a| type_rank(a.get_info().device_type));
@@ -79,7 +89,9 @@ impl GpuContext {
             if policy == AdapterPolicy::RealGpu {
                 return Ok(None);
             }
-            let filter = wanted.map(|w| format!(" whose name contains '{w}' (RAYFLOW_GPU_ADAPTER)")).unwrap_or_default();
+            let filter = wanted
+                .map(|w| format!(" whose name contains '{w}' (RAYFLOW_GPU_ADAPTER)"))
+                .unwrap_or_default();
             return Err(GpuError::NoAdapter(format!(
                 "no Vulkan adapter{filter}; adapters seen: {}. Install a Vulkan driver (for a CPU fallback: apt-get install mesa-vulkan-drivers, which provides lavapipe)",
                 if seen.is_empty() { "none".to_string() } else { seen.join(", ") }
@@ -107,8 +119,11 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
-            .map_err(|e| GpuError::Device { adapter: describe(&info), msg: e.to_string() })?;
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&desc)).map_err(|e| GpuError::Device {
+                adapter: describe(&info),
+                msg: e.to_string(),
+            })?;
         let errors: Arc<Mutex<Vec<String>>> = Arc::default();
         let lost: Arc<Mutex<Option<String>>> = Arc::default();
         {
@@ -127,7 +142,17 @@ impl GpuContext {
         }
         let features = device.features();
         let limits = device.limits();
-        Ok(GpuContext { instance, adapter, device, queue, info, limits, features, errors, lost })
+        Ok(GpuContext {
+            instance,
+            adapter,
+            device,
+            queue,
+            info,
+            limits,
+            features,
+            errors,
+            lost,
+        })
     }
 
     /// "name (type, backend)".
@@ -149,7 +174,11 @@ impl GpuContext {
         if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
             return Err(GpuError::DeviceLost(l));
         }
-        let errs: Vec<String> = self.errors.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default();
+        let errs: Vec<String> = self
+            .errors
+            .lock()
+            .map(|mut v| std::mem::take(&mut *v))
+            .unwrap_or_default();
         if !errs.is_empty() {
             return Err(GpuError::Wgpu(errs.join("; ")));
         }
@@ -180,7 +209,12 @@ impl GpuContext {
 
     pub fn check_buffer_size(&self, name: &str, size: u64) -> Result<(), GpuError> {
         if size > self.limits.max_buffer_size {
-            return Err(GpuError::TooLarge { name: name.to_string(), size, limit: "max_buffer_size", max: self.limits.max_buffer_size });
+            return Err(GpuError::TooLarge {
+                name: name.to_string(),
+                size,
+                limit: "max_buffer_size",
+                max: self.limits.max_buffer_size,
+            });
         }
         Ok(())
     }
@@ -188,13 +222,23 @@ impl GpuContext {
     pub fn check_uniform_size(&self, name: &str, size: u64) -> Result<(), GpuError> {
         let max = self.limits.max_uniform_buffer_binding_size;
         if size > max {
-            return Err(GpuError::TooLarge { name: name.to_string(), size, limit: "max_uniform_buffer_binding_size", max });
+            return Err(GpuError::TooLarge {
+                name: name.to_string(),
+                size,
+                limit: "max_uniform_buffer_binding_size",
+                max,
+            });
         }
         Ok(())
     }
 
     /// A buffer for `contents` (padded to 4 bytes and at least 16), after the size checks.
-    pub fn buffer_init(&self, name: &str, contents: &[u8], usage: wgpu::BufferUsages) -> Result<wgpu::Buffer, GpuError> {
+    pub fn buffer_init(
+        &self,
+        name: &str,
+        contents: &[u8],
+        usage: wgpu::BufferUsages,
+    ) -> Result<wgpu::Buffer, GpuError> {
         let size = (contents.len().max(16) as u64).next_multiple_of(16);
         if usage.contains(wgpu::BufferUsages::STORAGE) {
             self.check_storage_size(name, size)?;
@@ -202,9 +246,16 @@ impl GpuContext {
             self.check_uniform_size(name, size)?;
         }
         self.check_buffer_size(name, size)?;
-        let buf = self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(name), size, usage: usage | wgpu::BufferUsages::COPY_DST, mapped_at_creation: true });
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(name),
+            size,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: true,
+        });
         {
-            let mut view = buf.get_mapped_range_mut(..).map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
+            let mut view = buf
+                .get_mapped_range_mut(..)
+                .map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
             let mut bytes = vec![0u8; size as usize];
             bytes[..contents.len()].copy_from_slice(contents);
             view.copy_from_slice(&bytes);
@@ -214,7 +265,12 @@ impl GpuContext {
     }
 
     /// A zeroed buffer of `size` bytes, after the size checks.
-    pub fn buffer(&self, name: &str, size: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer, GpuError> {
+    pub fn buffer(
+        &self,
+        name: &str,
+        size: u64,
+        usage: wgpu::BufferUsages,
+    ) -> Result<wgpu::Buffer, GpuError> {
         let size = size.max(16).next_multiple_of(16);
         if usage.contains(wgpu::BufferUsages::STORAGE) {
             self.check_storage_size(name, size)?;
@@ -222,14 +278,32 @@ impl GpuContext {
             self.check_uniform_size(name, size)?;
         }
         self.check_buffer_size(name, size)?;
-        Ok(self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(name), size, usage, mapped_at_creation: false }))
+        Ok(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(name),
+            size,
+            usage,
+            mapped_at_creation: false,
+        }))
     }
 
     /// Read `len` bytes of `buffer` from `offset` (the buffer needs COPY_SRC); waits.
-    pub fn read_buffer(&self, buffer: &wgpu::Buffer, offset: u64, len: u64) -> Result<Vec<u8>, GpuError> {
+    pub fn read_buffer(
+        &self,
+        buffer: &wgpu::Buffer,
+        offset: u64,
+        len: u64,
+    ) -> Result<Vec<u8>, GpuError> {
         let len4 = len.next_multiple_of(4).max(4);
-        let staging = self.buffer("readback", len4, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        let staging = self.buffer(
+            "readback",
+            len4,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        )?;
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("readback"),
+            });
         enc.copy_buffer_to_buffer(buffer, offset, &staging, 0, len4);
         self.queue.submit([enc.finish()]);
         let mut out = map_read(self, &staging, len4)?;
@@ -248,10 +322,16 @@ pub fn map_read(ctx: &GpuContext, staging: &wgpu::Buffer, len: u64) -> Result<Ve
     match rx.recv() {
         Ok(Ok(())) => {}
         Ok(Err(e)) => return Err(GpuError::Wgpu(format!("mapping a readback buffer: {e}"))),
-        Err(_) => return Err(GpuError::Wgpu("mapping a readback buffer: the callback never ran".into())),
+        Err(_) => {
+            return Err(GpuError::Wgpu(
+                "mapping a readback buffer: the callback never ran".into(),
+            ))
+        }
     }
     let out = {
-        let view = staging.get_mapped_range(0..len).map_err(|e| GpuError::Wgpu(format!("reading a mapped buffer: {e}")))?;
+        let view = staging
+            .get_mapped_range(0..len)
+            .map_err(|e| GpuError::Wgpu(format!("reading a mapped buffer: {e}")))?;
         view.to_vec()
     };
     staging.unmap();

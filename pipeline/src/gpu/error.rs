@@ -11,9 +11,18 @@ pub enum GpuError {
     DeviceLost(String),
     /// A buffer larger than an adapter limit.
     #[error("buffer '{name}' needs {size} bytes ({}), more than the adapter's {limit} of {max} bytes ({})", mib(*size), mib(*max))]
-    TooLarge { name: String, size: u64, limit: &'static str, max: u64 },
+    TooLarge {
+        name: String,
+        size: u64,
+        limit: &'static str,
+        max: u64,
+    },
     #[error("stage '{stage}' needs {needed} storage buffers, more than the adapter's max_storage_buffers_per_shader_stage = {max}")]
-    TooManyBindings { stage: String, needed: u32, max: u32 },
+    TooManyBindings {
+        stage: String,
+        needed: u32,
+        max: u32,
+    },
     /// WGSL that does not compose, parse or validate; the message has the source location.
     #[error("shader for '{stage}': {msg}")]
     Shader { stage: String, msg: String },

@@ -25,6 +25,24 @@ use super::timestamps::Timestamps;
 
 /// Longest the bounce loop may run before the executor calls it a runaway (as on the CPU).
 const MAX_LOOP_ITERATIONS: u64 = 1 << 16;
+/// Longest chunk of bounces between two readbacks.
+const MAX_CHUNK: u32 = 64;
+
+/// Bounces to dispatch before the next readback: with `live` paths left after a chunk of
+/// `k` bounces that started with `prev` (None: the first chunk, length unknown), the
+/// per-bounce survival r = (live / prev)^(1/k) predicts ln(2 live) / -ln(r) bounces until
+/// the queue is empty; one more for safety, at least `k0`, at most MAX_CHUNK.
+pub fn next_chunk(k: u32, prev: Option<u32>, live: u32, k0: u32) -> u32 {
+    let Some(prev) = prev.filter(|&p| p > live) else {
+        return (k * 2).clamp(k0, MAX_CHUNK);
+    };
+    let r = (live as f64 / prev as f64).powf(1.0 / k as f64);
+    let left = ((2.0 * live as f64).ln() / -r.ln()).ceil();
+    if !left.is_finite() {
+        return MAX_CHUNK;
+    }
+    (left as u32 + 1).clamp(k0, MAX_CHUNK)
+}
 
 #[derive(Clone, Debug)]
 pub struct GpuOptions {
@@ -57,14 +75,23 @@ impl Default for GpuOptions {
 }
 
 /// The distribution a stage of `kind` runs with under `opts`.
-pub fn stage_distribution(kind: StageKind, opts: &GpuOptions, wg: u32, work_counter: u32) -> Distribution {
-    let tracing = matches!(kind, StageKind::Traverse | StageKind::Intersect | StageKind::Shadow);
+pub fn stage_distribution(
+    kind: StageKind,
+    opts: &GpuOptions,
+    wg: u32,
+    work_counter: u32,
+) -> Distribution {
+    let tracing = matches!(
+        kind,
+        StageKind::Traverse | StageKind::Intersect | StageKind::Shadow
+    );
     match (tracing, opts.distribution) {
         (false, _) | (true, WorkDistribution::Plain) => Distribution::Plain,
         (true, WorkDistribution::PersistentStatic) => Distribution::PersistentStatic,
-        (true, WorkDistribution::PersistentAtomic) => {
-            Distribution::PersistentAtomic { counter: work_counter, batch: opts.atomic_batch.max(wg).next_multiple_of(wg) }
-        }
+        (true, WorkDistribution::PersistentAtomic) => Distribution::PersistentAtomic {
+            counter: work_counter,
+            batch: opts.atomic_batch.max(wg).next_multiple_of(wg),
+        },
     }
 }
 
@@ -124,7 +151,11 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
         count: None,
     }
 }
@@ -133,7 +164,11 @@ fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
         count: None,
     }
 }
@@ -168,29 +203,39 @@ pub fn create_pipeline(
     trusted: bool,
 ) -> Result<wgpu::ComputePipeline, GpuError> {
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let desc = wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) };
+    let desc = wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    };
     let module = if trusted {
         // SAFETY: the WGSL was validated by naga above; the kernels index only within the
         // ranges the executor allocates (switch: GpuOptions::trusted_shaders).
-        unsafe { ctx.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
+        unsafe {
+            ctx.device
+                .create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
+        }
     } else {
         ctx.device.create_shader_module(desc)
     };
-    let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(label),
-        layout: Some(layout),
-        module: &module,
-        entry_point: Some(entry),
-        compilation_options: wgpu::PipelineCompilationOptions::default(),
-        cache: None,
-    });
+    let pipeline = ctx
+        .device
+        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: Some(layout),
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            cache: None,
+        });
     if let Some(e) = pollster::block_on(scope.pop()) {
-        return Err(GpuError::Shader { stage: label.to_string(), msg: e.to_string() });
+        return Err(GpuError::Shader {
+            stage: label.to_string(),
+            msg: e.to_string(),
+        });
     }
     ctx.check()?;
     Ok(pipeline)
 }
-
 
 /// The complete WGSL of one stage: its constants, the generated slot accessors, the
 /// resource prelude, its module (with imports and flags) and the generated entry point.
@@ -214,8 +259,19 @@ pub fn compose_stage(
     src.push_str(&layout.stage_wgsl(reads, writes)?);
     src.push_str(&format!("// #import {prelude}\n// #import {}\n", k.module));
     let all: Vec<_> = reads.iter().chain(writes.iter()).copied().collect();
-    src.push_str(&entry_wgsl(k.entry, k.domain, wg, &layout.queues_used(&all), dist));
-    library.compose_source(&format!("<generated for {name}>"), &src, &k.flags).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })
+    src.push_str(&entry_wgsl(
+        k.entry,
+        k.domain,
+        wg,
+        &layout.queues_used(&all),
+        dist,
+    ));
+    library
+        .compose_source(&format!("<generated for {name}>"), &src, &k.flags)
+        .map_err(|msg| GpuError::Shader {
+            stage: name.to_string(),
+            msg,
+        })
 }
 
 /// Compose and validate (naga) the WGSL of every stage of `graph`, without a device:
@@ -233,10 +289,31 @@ pub fn compose_graph<R>(
     for i in 0..graph.order.len() {
         let stage = graph.stage(i);
         let name = stage.name();
-        let k = stage.gpu_kernel().ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
-        let dist = stage_distribution(stage.kind(), opts, k.workgroup_size, layout.counter_words() + i as u32);
-        let c = compose_stage(&layout, &k, name, &stage.describe(), &stage.reads(), &stage.writes(), k.workgroup_size, library, prelude, dist)?;
-        validate_wgsl(&c).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
+        let k = stage
+            .gpu_kernel()
+            .ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
+        let dist = stage_distribution(
+            stage.kind(),
+            opts,
+            k.workgroup_size,
+            layout.counter_words() + i as u32,
+        );
+        let c = compose_stage(
+            &layout,
+            &k,
+            name,
+            &stage.describe(),
+            &stage.reads(),
+            &stage.writes(),
+            k.workgroup_size,
+            library,
+            prelude,
+            dist,
+        )?;
+        validate_wgsl(&c).map_err(|msg| GpuError::Shader {
+            stage: name.to_string(),
+            msg,
+        })?;
         out.push((name, c));
     }
     Ok(out)
@@ -254,7 +331,12 @@ impl<R> GpuExecutor<R> {
         opts: GpuOptions,
     ) -> Result<GpuExecutor<R>, GpuError> {
         let limits = &ctx.limits;
-        let layout = ArenaLayout::new(&graph.slots, sizes, stats, limits.max_storage_buffer_binding_size)?;
+        let layout = ArenaLayout::new(
+            &graph.slots,
+            sizes,
+            stats,
+            limits.max_storage_buffer_binding_size,
+        )?;
         let storage_needed = layout.arenas.len() as u32 + 1 + res.storage_buffers;
         if storage_needed > limits.max_storage_buffers_per_shader_stage {
             return Err(GpuError::TooManyBindings {
@@ -263,7 +345,9 @@ impl<R> GpuExecutor<R> {
                 max: limits.max_storage_buffers_per_shader_stage,
             });
         }
-        let rw = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
+        let rw = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC;
         let mut arenas = Vec::new();
         for a in &layout.arenas {
             arenas.push(ctx.buffer(&a.name, a.bytes, rw)?);
@@ -271,23 +355,54 @@ impl<R> GpuExecutor<R> {
         // Counters: queues, statistics, then one work counter per stage (persistent-atomic).
         let counter_bytes = (layout.counter_words() as u64 + graph.order.len() as u64) * 4;
         let counters = ctx.buffer("counters", counter_bytes, rw)?;
-        let counters_readback = ctx.buffer("counters readback", counter_bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)?;
-        let batch = ctx.buffer("batch params", 64, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)?;
+        let counters_readback = ctx.buffer(
+            "counters readback",
+            counter_bytes,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        )?;
+        let batch = ctx.buffer(
+            "batch params",
+            64,
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        )?;
 
         // Group 0: arenas, counters, batch params.
         let mut kinds = vec![BindKind::StorageReadWrite; layout.arenas.len() + 1];
         kinds.push(BindKind::Uniform);
-        let bgl0 = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("slots"), entries: &layout_entries(&kinds) });
-        let mut entries: Vec<wgpu::BindGroupEntry> =
-            arenas.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
-        entries.push(wgpu::BindGroupEntry { binding: layout.counters_binding(), resource: counters.as_entire_binding() });
-        entries.push(wgpu::BindGroupEntry { binding: layout.batch_binding(), resource: batch.as_entire_binding() });
-        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("slots"), layout: &bgl0, entries: &entries });
-        let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("stages"),
-            bind_group_layouts: &[Some(&bgl0), Some(&res.layout)],
-            immediate_size: 0,
+        let bgl0 = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("slots"),
+                entries: &layout_entries(&kinds),
+            });
+        let mut entries: Vec<wgpu::BindGroupEntry> = arenas
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        entries.push(wgpu::BindGroupEntry {
+            binding: layout.counters_binding(),
+            resource: counters.as_entire_binding(),
         });
+        entries.push(wgpu::BindGroupEntry {
+            binding: layout.batch_binding(),
+            resource: batch.as_entire_binding(),
+        });
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("slots"),
+            layout: &bgl0,
+            entries: &entries,
+        });
+        let pipeline_layout = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("stages"),
+                bind_group_layouts: &[Some(&bgl0), Some(&res.layout)],
+                immediate_size: 0,
+            });
 
         // Stages.
         let max_groups = limits.max_compute_workgroups_per_dimension.max(1);
@@ -298,28 +413,51 @@ impl<R> GpuExecutor<R> {
         for i in 0..graph.order.len() {
             let stage = graph.stage(i).clone();
             let name = stage.name();
-            let k = stage.gpu_kernel().ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
+            let k = stage
+                .gpu_kernel()
+                .ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
             let reads = stage.reads();
             let writes = stage.writes();
             let q = layout
                 .queues
                 .iter()
                 .position(|q| q.name == k.domain)
-                .ok_or_else(|| GpuError::Slot(format!("stage '{name}': domain '{}' is not a queue", k.domain)))?;
-            if !reads.iter().chain(writes.iter()).any(|u| u.slot == k.domain && u.column == QUEUE_ITEMS) {
-                return Err(GpuError::Slot(format!("stage '{name}' runs over queue '{}' but does not declare it", k.domain)));
+                .ok_or_else(|| {
+                    GpuError::Slot(format!(
+                        "stage '{name}': domain '{}' is not a queue",
+                        k.domain
+                    ))
+                })?;
+            if !reads
+                .iter()
+                .chain(writes.iter())
+                .any(|u| u.slot == k.domain && u.column == QUEUE_ITEMS)
+            {
+                return Err(GpuError::Slot(format!(
+                    "stage '{name}' runs over queue '{}' but does not declare it",
+                    k.domain
+                )));
             }
-            let wg = k.workgroup_size.clamp(1, limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x));
+            let wg = k.workgroup_size.clamp(
+                1,
+                limits
+                    .max_compute_invocations_per_workgroup
+                    .min(limits.max_compute_workgroup_size_x),
+            );
             let work_counter = layout.counter_words() + i as u32;
             let dist = stage_distribution(stage.kind(), &opts, wg, work_counter);
-            let mut maxg = (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
+            let mut maxg =
+                (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
             if dist != Distribution::Plain {
                 maxg = maxg.min(opts.persistent_groups.max(1));
             }
             if let Distribution::PersistentAtomic { .. } = dist {
                 work_counters.push((q, work_counter));
             }
-            let dispatch_slot = match dispatch.iter().position(|&(dq, dw, dm)| dq == q && dw == wg && dm == maxg) {
+            let dispatch_slot = match dispatch
+                .iter()
+                .position(|&(dq, dw, dm)| dq == q && dw == wg && dm == maxg)
+            {
                 Some(s) => s as u32,
                 None => {
                     dispatch.push((q, wg, maxg));
@@ -337,53 +475,118 @@ impl<R> GpuExecutor<R> {
                 }
             }
             flipped.extend(flips.iter().copied());
-            let composed = compose_stage(&layout, &k, name, &stage.describe(), &reads, &writes, wg, &res.library, &res.prelude, dist)?;
-            validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: name.to_string(), msg })?;
-            let pipeline = create_pipeline(&ctx, name, &composed.source, "rayflow_main", &pipeline_layout, opts.trusted_shaders)?;
-            stages.push(StagePipeline { name, pipeline, dispatch_slot, flips });
+            let composed = compose_stage(
+                &layout,
+                &k,
+                name,
+                &stage.describe(),
+                &reads,
+                &writes,
+                wg,
+                &res.library,
+                &res.prelude,
+                dist,
+            )?;
+            validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+                stage: name.to_string(),
+                msg,
+            })?;
+            let pipeline = create_pipeline(
+                &ctx,
+                name,
+                &composed.source,
+                "rayflow_main",
+                &pipeline_layout,
+                opts.trusted_shaders,
+            )?;
+            stages.push(StagePipeline {
+                name,
+                pipeline,
+                dispatch_slot,
+                flips,
+            });
         }
 
         // Flip kernels, one per queue some stage writes.
         let indirect = ctx.buffer(
             "indirect args",
             (dispatch.len().max(1) * 12) as u64,
-            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::COPY_DST,
+            wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::INDIRECT
+                | wgpu::BufferUsages::COPY_DST,
         )?;
-        let flip_bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("flip"),
-            entries: &layout_entries(&[BindKind::StorageReadWrite, BindKind::StorageReadWrite]),
-        });
+        let flip_bgl = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("flip"),
+                entries: &layout_entries(&[BindKind::StorageReadWrite, BindKind::StorageReadWrite]),
+            });
         let flip_bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("flip"),
             layout: &flip_bgl,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: counters.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: indirect.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: counters.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: indirect.as_entire_binding(),
+                },
             ],
         });
-        let flip_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("flip"),
-            bind_group_layouts: &[Some(&flip_bgl)],
-            immediate_size: 0,
-        });
+        let flip_layout = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("flip"),
+                bind_group_layouts: &[Some(&flip_bgl)],
+                immediate_size: 0,
+            });
         let mut flips = Vec::new();
         for (qi, q) in layout.queues.iter().enumerate() {
             if !flipped.contains(&qi) {
                 flips.push(None);
                 continue;
             }
-            let slots: Vec<(u32, u32, u32)> =
-                dispatch.iter().enumerate().filter(|(_, d)| d.0 == qi).map(|(s, d)| (s as u32, d.1, d.2)).collect();
-            let resets: Vec<u32> = work_counters.iter().filter(|w| w.0 == qi).map(|w| w.1).collect();
+            let slots: Vec<(u32, u32, u32)> = dispatch
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| d.0 == qi)
+                .map(|(s, d)| (s as u32, d.1, d.2))
+                .collect();
+            let resets: Vec<u32> = work_counters
+                .iter()
+                .filter(|w| w.0 == qi)
+                .map(|w| w.1)
+                .collect();
             let src = layout.flip_wgsl(q, &slots, &resets);
             let label = format!("flip {}", q.name);
-            let composed = ShaderLibrary::new().compose_source(&label, &src, &[]).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
-            validate_wgsl(&composed).map_err(|msg| GpuError::Shader { stage: label.clone(), msg })?;
-            flips.push(Some(create_pipeline(&ctx, &label, &src, "flip", &flip_layout, false)?));
+            let composed = ShaderLibrary::new()
+                .compose_source(&label, &src, &[])
+                .map_err(|msg| GpuError::Shader {
+                    stage: label.clone(),
+                    msg,
+                })?;
+            validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+                stage: label.clone(),
+                msg,
+            })?;
+            flips.push(Some(create_pipeline(
+                &ctx,
+                &label,
+                &src,
+                "flip",
+                &flip_layout,
+                false,
+            )?));
         }
 
-        let passes_per_chunk = (graph.order.len() as u32) * (opts.bounces_per_sync.max(1) + 1) + 4;
-        let timestamps = if opts.timestamps { Timestamps::new(&ctx, passes_per_chunk)? } else { None };
+        let queries_per_sync = (MAX_CHUNK + 2) * graph.order.len() as u32 * 2 + 8;
+        let timestamps = if opts.timestamps {
+            Timestamps::new(&ctx, queries_per_sync)?
+        } else {
+            None
+        };
         let nstats = layout.stats.len();
         let nq = layout.queues.len();
         ctx.check()?;
@@ -433,13 +636,29 @@ impl<R> GpuExecutor<R> {
     }
 
     /// Write `data` into column `slot.column` from element 0 (queue items: the in side).
-    pub fn write_column<T: Elem>(&self, slot: &str, column: &str, data: &[T]) -> Result<(), GpuError> {
-        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+    pub fn write_column<T: Elem>(
+        &self,
+        slot: &str,
+        column: &str,
+        data: &[T],
+    ) -> Result<(), GpuError> {
+        let c = self
+            .layout
+            .column(slot, column)
+            .ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
         if c.ty != T::TYPE {
-            return Err(GpuError::Slot(format!("column {slot}.{column} is {:?}, written as {:?}", c.ty, T::TYPE)));
+            return Err(GpuError::Slot(format!(
+                "column {slot}.{column} is {:?}, written as {:?}",
+                c.ty,
+                T::TYPE
+            )));
         }
         if data.len() as u64 > c.len {
-            return Err(GpuError::Slot(format!("column {slot}.{column}: {} elements > capacity {}", data.len(), c.len)));
+            return Err(GpuError::Slot(format!(
+                "column {slot}.{column}: {} elements > capacity {}",
+                data.len(),
+                c.len
+            )));
         }
         if data.is_empty() {
             return Ok(());
@@ -448,7 +667,11 @@ impl<R> GpuExecutor<R> {
             Some(q) if column == QUEUE_ITEMS => self.queue_parity(q.counter)?,
             _ => 0,
         };
-        self.ctx.queue.write_buffer(&self.arenas[c.arena], c.byte_offset(side, 0), bytemuck::cast_slice(data));
+        self.ctx.queue.write_buffer(
+            &self.arenas[c.arena],
+            c.byte_offset(side, 0),
+            bytemuck::cast_slice(data),
+        );
         Ok(())
     }
 
@@ -459,18 +682,37 @@ impl<R> GpuExecutor<R> {
 
     /// Read a whole column (queue items: side 0) back to the CPU. Waits for the GPU.
     pub fn read_column<T: Elem>(&self, slot: &str, column: &str) -> Result<Vec<T>, GpuError> {
-        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+        let c = self
+            .layout
+            .column(slot, column)
+            .ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
         if c.ty != T::TYPE {
-            return Err(GpuError::Slot(format!("column {slot}.{column} is {:?}, read as {:?}", c.ty, T::TYPE)));
+            return Err(GpuError::Slot(format!(
+                "column {slot}.{column} is {:?}, read as {:?}",
+                c.ty,
+                T::TYPE
+            )));
         }
-        let bytes = self.ctx.read_buffer(&self.arenas[c.arena], c.byte_offset(0, 0), c.len * c.ty.size() as u64)?;
+        let bytes = self.ctx.read_buffer(
+            &self.arenas[c.arena],
+            c.byte_offset(0, 0),
+            c.len * c.ty.size() as u64,
+        )?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
     /// Zero a column (e.g. the film before a render).
     pub fn clear_column(&self, slot: &str, column: &str) -> Result<(), GpuError> {
-        let c = self.layout.column(slot, column).ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
-        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
+        let c = self
+            .layout
+            .column(slot, column)
+            .ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("clear"),
+            });
         let bytes = (c.len * c.sides * c.ty.size() as u64).next_multiple_of(4);
         enc.clear_buffer(&self.arenas[c.arena], c.byte_offset(0, 0), Some(bytes));
         self.ctx.queue.submit([enc.finish()]);
@@ -480,22 +722,42 @@ impl<R> GpuExecutor<R> {
     /// Set a queue's length (its items written with [`write_column`](Self::write_column))
     /// and the indirect arguments of the stages that run over it.
     pub fn set_queue_len(&mut self, queue: &str, n: usize) -> Result<(), GpuError> {
-        let qi = self.layout.queues.iter().position(|q| q.name == queue).ok_or_else(|| GpuError::Slot(format!("{queue} is not a queue")))?;
+        let qi = self
+            .layout
+            .queues
+            .iter()
+            .position(|q| q.name == queue)
+            .ok_or_else(|| GpuError::Slot(format!("{queue} is not a queue")))?;
         let q = &self.layout.queues[qi];
         if n as u64 > q.capacity {
-            return Err(GpuError::Slot(format!("queue {queue} overflow: {n} > capacity {}", q.capacity)));
+            return Err(GpuError::Slot(format!(
+                "queue {queue} overflow: {n} > capacity {}",
+                q.capacity
+            )));
         }
         let n = n as u32;
-        self.ctx.queue.write_buffer(&self.counters, q.counter as u64 * 4, bytemuck::cast_slice(&[n, 0u32]));
+        self.ctx.queue.write_buffer(
+            &self.counters,
+            q.counter as u64 * 4,
+            bytemuck::cast_slice(&[n, 0u32]),
+        );
         for (s, &(dq, wg, maxg)) in self.dispatch.iter().enumerate() {
             if dq == qi {
                 let args = [n.div_ceil(wg).min(maxg), 1, 1];
-                self.ctx.queue.write_buffer(&self.indirect, s as u64 * 12, bytemuck::cast_slice(&args));
+                self.ctx.queue.write_buffer(
+                    &self.indirect,
+                    s as u64 * 12,
+                    bytemuck::cast_slice(&args),
+                );
             }
         }
         for &(wq, c) in &self.work_counters {
             if wq == qi {
-                self.ctx.queue.write_buffer(&self.counters, c as u64 * 4, bytemuck::bytes_of(&0u32));
+                self.ctx.queue.write_buffer(
+                    &self.counters,
+                    c as u64 * 4,
+                    bytemuck::bytes_of(&0u32),
+                );
             }
         }
         self.queue_lens[qi] = n;
@@ -504,36 +766,103 @@ impl<R> GpuExecutor<R> {
 
     /// The length of a queue as of the last counter readback.
     pub fn queue_len(&self, queue: &str) -> usize {
-        self.layout.queues.iter().position(|q| q.name == queue).map(|i| self.queue_lens[i] as usize).unwrap_or(0)
+        self.layout
+            .queues
+            .iter()
+            .position(|q| q.name == queue)
+            .map(|i| self.queue_lens[i] as usize)
+            .unwrap_or(0)
     }
 
     /// The 16 user words of the per-batch uniform (`batch_word(k)` in WGSL).
     pub fn set_batch_words(&self, words: &[u32]) -> Result<(), GpuError> {
         if words.len() > 16 {
-            return Err(GpuError::Slot(format!("{} batch words, at most 16", words.len())));
+            return Err(GpuError::Slot(format!(
+                "{} batch words, at most 16",
+                words.len()
+            )));
         }
         let mut w = [0u32; 16];
         w[..words.len()].copy_from_slice(words);
-        self.ctx.queue.write_buffer(&self.batch, 0, bytemuck::cast_slice(&w));
+        self.ctx
+            .queue
+            .write_buffer(&self.batch, 0, bytemuck::cast_slice(&w));
         Ok(())
     }
 
     /// A statistic summed over everything run so far.
     pub fn counter(&self, name: &str) -> u64 {
-        self.layout.stats.iter().position(|s| *s == name).map(|i| self.stats[i]).unwrap_or(0)
+        self.layout
+            .stats
+            .iter()
+            .position(|s| *s == name)
+            .map(|i| self.stats[i])
+            .unwrap_or(0)
     }
 
     pub fn counters(&self) -> Vec<(&'static str, u64)> {
-        self.layout.stats.iter().copied().zip(self.stats.iter().copied()).collect()
+        self.layout
+            .stats
+            .iter()
+            .copied()
+            .zip(self.stats.iter().copied())
+            .collect()
     }
 
-    fn encode_stage(&mut self, enc: &mut wgpu::CommandEncoder, i: usize) {
+    /// Encode stages `range` in order: in one compute pass (timestamps between the
+    /// dispatches) where the adapter writes timestamps inside passes or timing is off, else
+    /// one pass per stage with timestamps at its ends.
+    fn encode_stages(
+        &mut self,
+        enc: &mut wgpu::CommandEncoder,
+        range: std::ops::RangeInclusive<usize>,
+    ) {
+        if range.is_empty() {
+            return;
+        }
+        let one_pass = self.timestamps.is_none()
+            || self
+                .ctx
+                .features
+                .contains(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES);
+        if !one_pass {
+            for i in range {
+                let name = self.stages[i].name;
+                let tw = self.timestamps.as_mut().and_then(|t| t.pass_writes(name));
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(name),
+                    timestamp_writes: tw,
+                });
+                self.dispatch_stage(&mut pass, i);
+            }
+            return;
+        }
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("stages"),
+            timestamp_writes: None,
+        });
+        let mut prev = None;
+        if let Some(t) = self.timestamps.as_mut() {
+            if let Some(q) = t.alloc() {
+                pass.write_timestamp(&t.set, q);
+                prev = Some(q);
+            }
+        }
+        for i in range {
+            self.dispatch_stage(&mut pass, i);
+            if let (Some(t), Some(a)) = (self.timestamps.as_mut(), prev) {
+                prev = t.alloc();
+                if let Some(b) = prev {
+                    pass.write_timestamp(&t.set, b);
+                    t.interval(a, b, self.stages[i].name);
+                }
+            }
+        }
+    }
+
+    /// Stage `i`'s dispatch over its queue, then the flips of the queues it wrote.
+    fn dispatch_stage(&self, pass: &mut wgpu::ComputePass<'_>, i: usize) {
         let st = &self.stages[i];
-        let tw = match self.timestamps.as_mut() {
-            Some(t) => t.pass_writes(st.name),
-            None => None,
-        };
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(st.name), timestamp_writes: tw });
         pass.set_pipeline(&st.pipeline);
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.res.bind_group, &[]);
@@ -553,7 +882,11 @@ impl<R> GpuExecutor<R> {
         enc.copy_buffer_to_buffer(&self.counters, 0, &self.counters_readback, 0, words * 4);
         let nstats = self.layout.stats.len() as u64;
         if nstats > 0 {
-            enc.clear_buffer(&self.counters, self.layout.stats_base() as u64 * 4, Some(nstats * 4));
+            enc.clear_buffer(
+                &self.counters,
+                self.layout.stats_base() as u64 * 4,
+                Some(nstats * 4),
+            );
         }
         if let Some(t) = &self.timestamps {
             t.resolve(&mut enc);
@@ -566,7 +899,12 @@ impl<R> GpuExecutor<R> {
             let base = q.counter as usize;
             self.queue_lens[qi] = c[base];
             if c[base + 3] != 0 {
-                return Err(GpuError::Slot(format!("queue {} overflow: {} items pushed > capacity {}", q.name, c[base + 3], q.capacity)));
+                return Err(GpuError::Slot(format!(
+                    "queue {} overflow: {} items pushed > capacity {}",
+                    q.name,
+                    c[base + 3],
+                    q.capacity
+                )));
             }
         }
         let sb = self.layout.stats_base() as usize;
@@ -590,55 +928,95 @@ impl<R> GpuExecutor<R> {
     }
 
     fn encoder(&self) -> wgpu::CommandEncoder {
-        self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") })
+        self.ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("batch"),
+            })
     }
 
-    /// One batch: the stages before the loop, the loop until its queue empties (checked
-    /// every `bounces_per_sync` bounces), the rest. Call after filling the input queues.
+    /// One batch: the stages before the loop, the loop until its queue empties, the rest.
+    /// Call after filling the input queues. The loop queue's length is read back after a
+    /// chunk of bounces whose length adapts: `bounces_per_sync` at first, then as many as
+    /// the decay of the live count over the last chunk predicts are left (an empty bounce
+    /// costs far less than a readback). The stages after the loop are submitted without a
+    /// wait; [`finish`](Self::finish) collects what they counted.
     pub fn run_batch(&mut self) -> Result<(), GpuError> {
         let n = self.stages.len();
         let Some((first, last, queue)) = self.graph.bounce else {
             let mut enc = self.encoder();
-            for i in 0..n {
-                self.encode_stage(&mut enc, i);
-            }
+            self.encode_stages(&mut enc, 0..=n - 1);
             return self.sync(enc);
         };
-        let qi = self.layout.queues.iter().position(|q| q.name == queue).ok_or_else(|| GpuError::Slot(format!("bounce queue '{queue}' is not a queue")))?;
-        let k = self.opts.bounces_per_sync.max(1);
+        let qi = self
+            .layout
+            .queues
+            .iter()
+            .position(|q| q.name == queue)
+            .ok_or_else(|| GpuError::Slot(format!("bounce queue '{queue}' is not a queue")))?;
+        let k0 = self.opts.bounces_per_sync.max(1);
+        let mut k = k0;
         let mut enc = self.encoder();
-        for i in 0..first {
-            self.encode_stage(&mut enc, i);
+        if first > 0 {
+            self.encode_stages(&mut enc, 0..=first - 1);
         }
         let mut iterations = 0u64;
+        let mut prev_live: Option<u32> = None;
         loop {
             for _ in 0..k {
-                for i in first..=last {
-                    self.encode_stage(&mut enc, i);
-                }
-                iterations += 1;
+                self.encode_stages(&mut enc, first..=last);
             }
+            iterations += k as u64;
             self.sync(enc)?;
             enc = self.encoder();
-            if self.queue_lens[qi] == 0 {
+            let live = self.queue_lens[qi];
+            if live == 0 {
                 break;
             }
             if iterations > MAX_LOOP_ITERATIONS {
-                return Err(GpuError::Other(format!("bounce loop ran {MAX_LOOP_ITERATIONS} times: queue '{queue}' never empties")));
+                return Err(GpuError::Other(format!(
+                    "bounce loop ran {MAX_LOOP_ITERATIONS} times: queue '{queue}' never empties"
+                )));
             }
+            k = next_chunk(k, prev_live, live, k0);
+            prev_live = Some(live);
         }
         self.loop_iterations += iterations;
         if last + 1 < n {
-            for i in last + 1..n {
-                self.encode_stage(&mut enc, i);
-            }
-            self.sync(enc)?;
+            self.encode_stages(&mut enc, last + 1..=n - 1);
+            self.ctx.queue.submit([enc.finish()]);
         }
         Ok(())
     }
 
+    /// Wait for everything submitted and fold in the counters it left (call before reading
+    /// statistics after the last batch).
+    pub fn finish(&mut self) -> Result<(), GpuError> {
+        let enc = self.encoder();
+        self.sync(enc)
+    }
+
     /// Arena kind of a column (for tests and reports).
     pub fn column_kind(&self, slot: &str, column: &str) -> Option<ArenaKind> {
-        self.layout.column(slot, column).map(|c| self.layout.arenas[c.arena].kind)
+        self.layout
+            .column(slot, column)
+            .map(|c| self.layout.arenas[c.arena].kind)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_chunk;
+
+    #[test]
+    fn chunks_grow_as_the_queue_drains() {
+        assert_eq!(next_chunk(4, None, 1000, 4), 8);
+        // Halving per bounce from 2^16: about 17 bounces left.
+        let k = next_chunk(4, Some(1 << 20), 1 << 16, 4);
+        assert!((17..=19).contains(&k), "{k}");
+        // Barely draining: the longest chunk.
+        assert_eq!(next_chunk(4, Some(1001), 1000, 4), super::MAX_CHUNK);
+        // Never below the configured chunk.
+        assert_eq!(next_chunk(4, Some(1 << 20), 1, 4), 4);
     }
 }

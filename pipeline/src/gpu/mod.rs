@@ -12,10 +12,12 @@ pub mod probe;
 pub mod timestamps;
 
 pub use arena::{ArenaKind, ArenaLayout};
+pub use bytemuck;
 pub use compose::{validate_wgsl, Composed, ShaderLibrary};
 pub use context::{AdapterPolicy, GpuContext};
 pub use error::GpuError;
-pub use executor::{compose_graph, compose_stage, layout_entries, BindKind, GpuExecutor, GpuOptions, GpuResourceSet};
+pub use executor::{
+    compose_graph, compose_stage, layout_entries, BindKind, GpuExecutor, GpuOptions, GpuResourceSet,
+};
 pub use probe::{run_probe, Probe};
-pub use bytemuck;
 pub use wgpu;

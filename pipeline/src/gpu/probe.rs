@@ -21,24 +21,57 @@ pub struct Probe<'a> {
 pub fn run_probe(ctx: &GpuContext, p: &Probe<'_>) -> Result<Vec<u8>, GpuError> {
     let mut kinds = vec![BindKind::StorageRead; p.inputs.len()];
     kinds.push(BindKind::StorageReadWrite);
-    let bgl = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("probe"), entries: &layout_entries(&kinds) });
+    let bgl = ctx
+        .device
+        .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("probe"),
+            entries: &layout_entries(&kinds),
+        });
     let mut bufs = Vec::new();
     for (i, d) in p.inputs.iter().enumerate() {
         bufs.push(ctx.buffer_init(&format!("probe input {i}"), d, wgpu::BufferUsages::STORAGE)?);
     }
-    let out = ctx.buffer("probe output", p.output_bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC)?;
+    let out = ctx.buffer(
+        "probe output",
+        p.output_bytes,
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+    )?;
     bufs.push(out);
-    let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
-    let bg = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("probe"), layout: &bgl, entries: &entries });
+    let entries: Vec<wgpu::BindGroupEntry> = bufs
+        .iter()
+        .enumerate()
+        .map(|(i, b)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    let bg = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("probe"),
+        layout: &bgl,
+        entries: &entries,
+    });
     let mut layouts = vec![Some(&bgl)];
     if let Some((l, _)) = p.resources {
         layouts.push(Some(l));
     }
-    let pl = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("probe"), bind_group_layouts: &layouts, immediate_size: 0 });
+    let pl = ctx
+        .device
+        .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("probe"),
+            bind_group_layouts: &layouts,
+            immediate_size: 0,
+        });
     let pipeline = create_pipeline(ctx, "probe", &p.source, p.entry, &pl, false)?;
-    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("probe") });
+    let mut enc = ctx
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("probe"),
+        });
     {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("probe"), timestamp_writes: None });
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("probe"),
+            timestamp_writes: None,
+        });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bg, &[]);
         if let Some((_, g)) = p.resources {

@@ -24,8 +24,14 @@ impl Drop for TempDir {
 
 pub fn temp_dir(tag: &str) -> TempDir {
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-    let dir = std::env::temp_dir().join(format!("rayflow-scenes-{tag}-{}-{n}-{nanos}", std::process::id()));
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let dir = std::env::temp_dir().join(format!(
+        "rayflow-scenes-{tag}-{}-{n}-{nanos}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&dir).unwrap();
     TempDir(dir)
 }
@@ -79,6 +85,10 @@ pub fn assert_closed(tris: &[[u32; 3]]) {
     }
     for (&(a, b), &n) in &directed {
         assert_eq!(n, 1, "directed edge {a}->{b} used {n} times");
-        assert_eq!(directed.get(&(b, a)).copied().unwrap_or(0), 1, "edge {a}-{b} has no opposite half-edge");
+        assert_eq!(
+            directed.get(&(b, a)).copied().unwrap_or(0),
+            1,
+            "edge {a}-{b} has no opposite half-edge"
+        );
     }
 }
