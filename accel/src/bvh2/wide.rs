@@ -444,6 +444,17 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
                     cur = entry(i0);
                     continue;
                 }
+                if ANY {
+                    // Any hit: order does not matter; push the others as they come.
+                    let mut m = rest;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        push!(entry(i));
+                    }
+                    cur = entry(i0);
+                    continue;
+                }
                 if rest & (rest - 1) == 0 {
                     let i1 = rest.trailing_zeros() as usize;
                     let (n, f) = if tn[i1] < tn[i0] { (i1, i0) } else { (i0, i1) };
