@@ -4,7 +4,13 @@
 //! (Cornell teapot, 16k tris), `conference` (275k), `bunny` (69k); default: teapot conference.
 //! Rays: primary rays from the scene camera (`camera.json`), and incoherent diffuse rays
 //! (cosine-distributed about the geometric normal, origin offset with offset_ray_origin) from
-//! the primary hits. Each set is traced single-threaded, closest hit and any hit.
+//! the primary hits. Each set is traced single-threaded, closest hit and any hit, best of 3.
+//! Mrays/s/core uses this thread's CPU time (so a loaded machine does not count other
+//! processes' time slices against us); "wall" uses wall time.
+//!
+//! Knobs: `MRAYS_QUICK=1` (one pass, for valgrind), `TUNE="slow:8:3,fast:4:1"` (build with
+//! obvhs preset fast|med|slow|vslow, max leaf size, collapse traversal cost instead of the two
+//! AccelKinds), `RAYFLOW_ACCEL_NO_AVX2=1` (baseline-SSE build of the traversal).
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
