@@ -6,6 +6,7 @@
 //! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
 //! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
 //! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4),
+//! `RAYFLOW_GPU_BVH=stackless` traverses the escape-index layout instead of the stack one,
 //! `RAYFLOW_GPU_TIMESTAMPS=0` turns the per-stage timestamp queries off,
 //! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
 //! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic).
@@ -65,6 +66,15 @@ pub fn auto_context() -> Option<Arc<GpuContext>> {
     }
 }
 
+/// `RAYFLOW_GPU_BVH=stack|stackless`: the GPU layout of the BVH2 (default: stack).
+pub fn gpu_layout() -> Result<kgpu::BvhLayout> {
+    match std::env::var("RAYFLOW_GPU_BVH") {
+        Ok(v) if !v.is_empty() => kgpu::BvhLayout::parse(&v)
+            .with_context(|| format!("RAYFLOW_GPU_BVH='{v}': expected 'stack' or 'stackless'")),
+        _ => Ok(kgpu::BvhLayout::Stack),
+    }
+}
+
 fn env_flag(name: &str) -> bool {
     std::env::var(name)
         .map(|v| v == "1" || v.eq_ignore_ascii_case("true"))
@@ -111,13 +121,25 @@ pub fn render_with(
     Ok(report)
 }
 
-/// Render with the executor on `ctx`.
+/// Render with the executor on `ctx` (BVH layout from `RAYFLOW_GPU_BVH`).
 pub fn render_on(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
     variant: &Variant,
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
+) -> Result<(RenderReport, GpuInfo)> {
+    render_on_layout(ctx, scene, variant, opts, gpu_opts, gpu_layout()?)
+}
+
+/// Render with the executor on `ctx` and the BVH laid out as `layout`.
+pub fn render_on_layout(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+    layout: kgpu::BvhLayout,
 ) -> Result<(RenderReport, GpuInfo)> {
     scene
         .validate()
@@ -150,7 +172,7 @@ pub fn render_on(
         h,
         KernelSettings::from_variant(variant),
     );
-    let set = kgpu::upload(&ctx, &res).context("uploading the scene to the GPU")?;
+    let set = kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
 
     let pixels = (w * h) as usize;
     let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
@@ -177,14 +199,20 @@ pub fn render_on(
     let bar = progress_bar(opts, total_items);
     let t0 = Instant::now();
     let mut next: u64 = 0;
-    let mut items = vec![0u32; pool];
-    let mut samples = vec![0u32; pool];
+    // Work of the batch about to run, and of the next one, filled on another thread while
+    // the GPU runs the current batch.
+    let (mut items, mut samples) = (vec![0u32; pool], vec![0u32; pool]);
+    let (mut next_items, mut next_samples) = (vec![0u32; pool], vec![0u32; pool]);
+    let batch_len = |next: u64| -> usize {
+        match total_items {
+            Some(t) => (pool as u64).min(t.saturating_sub(next)) as usize,
+            None => pool,
+        }
+    };
+    fill_work(&order, next, batch_len(next), &mut items, &mut samples);
     loop {
-        let remaining = match (opts.budget, total_items) {
-            (Budget::Spp(_), Some(t)) => t - next,
-            _ => u64::MAX,
-        };
-        if remaining == 0 {
+        let n = batch_len(next);
+        if n == 0 {
             break;
         }
         if let Budget::Seconds(s) = opts.budget {
@@ -192,20 +220,22 @@ pub fn render_on(
                 break;
             }
         }
-        let n = (pool as u64).min(remaining) as usize;
-        for k in 0..n {
-            let g = next + k as u64;
-            items[k] = order[(g % pixels as u64) as usize];
-            samples[k] = (g / pixels as u64) as u32;
-        }
         exec.write_column(slots::WORK, "items", &items[..n])?;
         exec.write_column(slots::WORK, "sample", &samples[..n])?;
         exec.set_queue_len(slots::WORK, n)?;
         // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
         // of consecutive global work indices), and the first min(n, pixels) are distinct.
         exec.set_batch_words(&[n.min(pixels) as u32])?;
-        exec.run_batch()?;
-        next += n as u64;
+        let after = next + n as u64;
+        let m = batch_len(after);
+        let ran = std::thread::scope(|sc| {
+            sc.spawn(|| fill_work(&order, after, m, &mut next_items, &mut next_samples));
+            exec.run_batch()
+        });
+        ran?;
+        std::mem::swap(&mut items, &mut next_items);
+        std::mem::swap(&mut samples, &mut next_samples);
+        next = after;
         if let Some(b) = &bar {
             match opts.budget {
                 Budget::Spp(_) => b.set_position(next),
@@ -254,6 +284,22 @@ pub fn render_on(
         graph_text,
     };
     Ok((report, info))
+}
+
+/// Work items `next .. next + n` of the render's global order: pixel `order[g % P]`, sample
+/// `g / P` (the CPU driver's layout), without a division per item.
+fn fill_work(order: &[u32], next: u64, n: usize, items: &mut [u32], samples: &mut [u32]) {
+    let p = order.len() as u64;
+    let (mut j, mut s) = ((next % p) as usize, (next / p) as u32);
+    for k in 0..n {
+        items[k] = order[j];
+        samples[k] = s;
+        j += 1;
+        if j == order.len() {
+            j = 0;
+            s += 1;
+        }
+    }
 }
 
 /// One line for stderr: adapter, GPU memory, per-stage GPU time.

@@ -11,10 +11,11 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::pipeline::Variant;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on;
+use rayflow::render_gpu::render_on_layout;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
     RenderOptions {
@@ -89,10 +90,21 @@ fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
 }
 
 fn run_with(what: &str, scene: &str, variant: Variant, o: RenderOptions, gpu_opts: GpuOptions) {
+    run_layout(what, scene, variant, o, gpu_opts, BvhLayout::Stack)
+}
+
+fn run_layout(
+    what: &str,
+    scene: &str,
+    variant: Variant,
+    o: RenderOptions,
+    gpu_opts: GpuOptions,
+    layout: BvhLayout,
+) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = Arc::new(rayflow::scenes::builtin(scene).unwrap().unwrap());
     let cpu = render(scene.clone(), &variant, &o).unwrap();
-    let (gpu, info) = render_on(ctx, scene, &variant, &o, &gpu_opts).unwrap();
+    let (gpu, info) = render_on_layout(ctx, scene, &variant, &o, &gpu_opts, layout).unwrap();
     eprintln!("{what}: {}", rayflow::render_gpu::describe(&info, &gpu));
     assert_eq!(gpu.backend, "gpu");
     compare(what, &cpu, &gpu);
@@ -155,4 +167,20 @@ fn persistent_distributions_match_cpu() {
         };
         run_with(name, "cornell", v, opts(24, 4), g);
     }
+}
+
+#[test]
+fn stackless_bvh_layout_matches_cpu() {
+    let v = Variant {
+        seed: 13,
+        ..Variant::default()
+    };
+    run_layout(
+        "stackless",
+        "cornell-teapot",
+        v,
+        opts(24, 4),
+        GpuOptions::default(),
+        BvhLayout::Stackless,
+    );
 }

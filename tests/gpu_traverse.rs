@@ -8,7 +8,7 @@
 mod gpu_common;
 
 use rayflow::accel::{intersect_triangle, Hit, Ray, RayPrecomp};
-use rayflow::kernels::gpu::SceneTables;
+use rayflow::kernels::gpu::{BvhLayout, SceneTables};
 use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
 use rayflow::pipeline::Variant;
 use rayflow::scenes::Vec3;
@@ -47,13 +47,22 @@ fn rel(a: f32, b: f32) -> f32 {
 
 #[test]
 fn triangle_and_bvh_match_cpu() {
+    check_layout(BvhLayout::Stack);
+}
+
+#[test]
+fn stackless_layout_matches_cpu() {
+    check_layout(BvhLayout::Stackless);
+}
+
+fn check_layout(layout: BvhLayout) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let res = gpu_common::resources("cornell", 16, 16, &Variant::default());
-    let tables = SceneTables::build(&res).unwrap();
+    let tables = SceneTables::build_with(&res, layout).unwrap();
     let set = tables.upload(&ctx).unwrap();
     let scene = res.scene.as_ref();
     let ntri = scene.geometry.triangles.len() as u32;
-    let root = tables.nodes[0];
+    let root = tables.nodes[0]; // the root's box in both layouts
     let (lo, hi) = (Vec3::from(root.min), Vec3::from(root.max));
     let mut rng = Rng(42);
     let mut rays: Vec<Ray> = Vec::new();
@@ -209,7 +218,7 @@ fn triangle_and_bvh_match_cpu() {
     }
     let edge_rays = (0..rays.len()).filter(|i| i % 5 < 3 && i % 11 != 0).count();
     eprintln!(
-        "{caps:?}: {} rays: {tri_hits} single-triangle hits, {bvh_hits} closest hits, shear differs on {pre_diff}; {} mismatches on interior rays, {} on {edge_rays} edge/vertex rays",
+        "{layout:?}, {caps:?}: {} rays: {tri_hits} single-triangle hits, {bvh_hits} closest hits, shear differs on {pre_diff}; {} mismatches on interior rays, {} on {edge_rays} edge/vertex rays",
         rays.len(),
         bad.len(),
         bad_edge.len()

@@ -43,9 +43,9 @@ fn shared_modules_validate_alone() {
     }
     // Every file is in the library.
     assert_eq!(
-        MODULES.len() + 1,
+        MODULES.len() + 2,
         lib.names().count(),
-        "the .wgsl files plus the generated float_caps"
+        "the .wgsl files plus the generated float_caps and bvh_layout"
     );
 }
 
@@ -74,6 +74,24 @@ fn every_stage_validates_for_each_specialisation() {
         ("furnace", furnace, base.clone()),
     ];
     let mut shaders = 0;
+    // The other generated variants of the library: stackless BVH, fused-FMA division.
+    let caps = rayflow::kernels::gpu::float_caps::FloatCaps {
+        fma_fused: true,
+        div_exact: false,
+    };
+    let other =
+        rayflow::kernels::gpu::library_for(caps, rayflow::kernels::gpu::BvhLayout::Stackless);
+    let g = build_graph(&cornell.features(), &base).unwrap();
+    shaders += compose_graph(
+        &g,
+        &sizes(&base),
+        STATS,
+        &other,
+        "scene",
+        &GpuOptions::default(),
+    )
+    .unwrap()
+    .len();
     for (what, scene, v) in cases {
         let g = build_graph(&scene.features(), &v).unwrap();
         for distribution in [

@@ -271,7 +271,7 @@ fn top_left(dx: f32, dy: f32) -> bool {
 /// when oriented with the interior on its left.
 #[cold]
 #[inline(never)]
-fn zero_edge_accept(det: f32, u: f32, v: f32, w: f32, s: [f32; 6]) -> bool {
+pub(crate) fn zero_edge_accept(det: f32, u: f32, v: f32, w: f32, s: [f32; 6]) -> bool {
     let [ax, ay, bx, by, cx, cy] = s;
     // det < 0: A',B',C' counter-clockwise, interior left of winding-order edges: d = to - from.
     // det > 0: clockwise, reverse: d = from - to.

@@ -287,6 +287,49 @@ fn offset_origin_avoids_self_intersection() {
             }
         }
     }
+    // Axis-aligned walls through zero beside large coordinates (the Cornell box's x = 0 wall):
+    // the coordinate along the normal is exactly 0 while the test's rounding scales with the
+    // large ones.
+    for axis in 0..3 {
+        for (lo, hi) in [(0.0f32, 550.0f32), (-300.0, 300.0), (0.0, 1.0)] {
+            let mk = |u: f32, v: f32| {
+                let mut p = Vec3::ZERO;
+                p[(axis + 1) % 3] = u;
+                p[(axis + 2) % 3] = v;
+                p
+            };
+            let (a, b, c) = (mk(lo, lo), mk(hi, lo), mk(lo, hi));
+            let mut ng = Vec3::ZERO;
+            ng[axis] = 1.0;
+            for _ in 0..5000 {
+                let (u, v) = (rng.f(), rng.f());
+                let (u, v) = if u + v > 1.0 {
+                    (1.0 - u, 1.0 - v)
+                } else {
+                    (u, v)
+                };
+                let p = a * (1.0 - u - v) + b * u + c * v;
+                let side = if rng.below(2) == 0 { ng } else { -ng };
+                let mut d = rng.unit();
+                if d.dot(side) < 0.0 {
+                    d = -d;
+                }
+                if d.dot(side) < 1e-3 {
+                    continue;
+                }
+                let o = offset_ray_origin(p, side);
+                total += 1;
+                let pre = RayPrecomp::new(&Ray::new(o, d));
+                if intersect_triangle(&pre, a, b, c, 0.0, f32::INFINITY).is_some() {
+                    self_hits += 1;
+                }
+                let raw = RayPrecomp::new(&Ray::new(p, d));
+                if intersect_triangle(&raw, a, b, c, 0.0, f32::INFINITY).is_some() {
+                    raw_self_hits += 1;
+                }
+            }
+        }
+    }
     println!("offset rays: {total}, self-hits with offset {self_hits}, without {raw_self_hits}");
     assert_eq!(self_hits, 0);
     assert!(

@@ -5,6 +5,7 @@
 // #import scene
 // #import frame
 // #import triangle
+// #import bvh_layout
 
 const BVH_MAX_DEPTH: u32 = 64u;
 // 1 + 2*gamma_3 rounded up: 1 + 4 * f32::EPSILON.
@@ -149,10 +150,63 @@ fn bvh_trace(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax_in: f32, any_hit: bool)
     return best;
 }
 
+const THREAD_END: u32 = 0xffffffffu;
+const THREAD_INNER: u32 = 0xffffffffu;
+
+// The stackless layout (kernels/src/gpu/threaded.rs): depth-first nodes with escape indices
+// in left_or_first; count is THREAD_INNER or a leaf piece (first << 5 | (n - 1)). Same hits.
+fn bvh_trace_stackless(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax_in: f32, any_hit: bool) -> Hit {
+    var best = Hit(f32_inf(), MISS_PRIM, 0.0, 0.0);
+    let pre = ray_precomp(o, d);
+    if !pre.valid {
+        return best;
+    }
+    let sr = slab_ray(o, d, tmin);
+    var tmax = tmax_in;
+    var i = 0u;
+    loop {
+        if i == THREAD_END {
+            break;
+        }
+        let node = bvh_nodes[i];
+        let r = box_range(sr, node.min, node.max, tmax);
+        if r.x <= r.y {
+            if node.count == THREAD_INNER {
+                i += 1u;
+                continue;
+            }
+            let first = node.count >> 5u;
+            let end = first + (node.count & 31u) + 1u;
+            for (var k = first; k < end; k++) {
+                let tri = bvh_tris[k];
+                let h = intersect_triangle(pre, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, tmin, tmax);
+                if h.hit {
+                    let prim = bitcast<u32>(tri.v0.w);
+                    if any_hit {
+                        return Hit(h.t, prim, h.u, h.v);
+                    }
+                    if hit_is_better(h.t, prim, best.t, best.prim) {
+                        best = Hit(h.t, prim, h.u, h.v);
+                        tmax = h.t;
+                    }
+                }
+            }
+        }
+        i = node.left_or_first;
+    }
+    return best;
+}
+
 fn bvh_closest(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax: f32) -> Hit {
+    if BVH_STACKLESS {
+        return bvh_trace_stackless(o, tmin, d, tmax, false);
+    }
     return bvh_trace(o, tmin, d, tmax, false);
 }
 
 fn bvh_occluded(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax: f32) -> bool {
+    if BVH_STACKLESS {
+        return bvh_trace_stackless(o, tmin, d, tmax, true).prim != MISS_PRIM;
+    }
     return bvh_trace(o, tmin, d, tmax, true).prim != MISS_PRIM;
 }

@@ -7,11 +7,11 @@
 //! binary nodes and applies the same NaN-safe, dilated, Ize-scaled slab test (see
 //! [`super::traverse`]) lane-wise.
 //!
-//! Leaves reference copies of their triangles in SoA blocks of four ([`Tri4`]). A block is
-//! first run through a 4-wide prefilter that computes the watertight test's edge functions
-//! with exactly the scalar operations and keeps the lanes that pass the sign test with
-//! `det != 0`; only those lanes go through the scalar [`crate::triangle`] test. So the result
-//! is bit-identical to the binary traversal and to brute force.
+//! Leaves reference copies of their triangles in SoA blocks of four (`Tri4`), tested four
+//! at a time by an SSE transcription of the watertight test that performs exactly the scalar
+//! [`crate::triangle`] operations in the same order (lanes with an exactly-zero edge function
+//! go through the scalar tie-break). So the result is bit-identical to the binary traversal
+//! and to brute force, which the tests check.
 //!
 //! Collapse: each BVH4 node starts from a binary inner node's two children and repeatedly
 //! opens the inner child of largest surface area until it has four children or only leaves.
@@ -21,7 +21,7 @@ use std::mem::MaybeUninit;
 use bytemuck::{Pod, Zeroable};
 
 use crate::ray::{Hit, Ray, TraversalCounters};
-use crate::triangle::{intersect_tri_core, RayPrecomp};
+use crate::triangle::RayPrecomp;
 
 use super::layout::{Bvh2Node, TriVerts};
 use super::traverse::box_dilation;
@@ -58,11 +58,29 @@ const _: () = assert!(std::mem::size_of::<Tri4>() == 160);
 
 impl Tri4 {
     /// Lane `l` as the `[x, y, z, _]` arrays the scalar test takes.
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
     #[inline(always)]
     fn lane(&self, l: usize) -> [[f32; 4]; 3] {
         let g = |vi: usize| [self.v[vi][0][l], self.v[vi][1][l], self.v[vi][2][l], 0.0];
         [g(0), g(1), g(2)]
     }
+}
+
+/// Result of testing one [`Tri4`]: accepted lanes with their `(t, u, v)`.
+pub(crate) struct BlockHits {
+    pub mask: u32,
+    pub t: [f32; 4],
+    pub u: [f32; 4],
+    pub v: [f32; 4],
+}
+
+impl BlockHits {
+    pub const NONE: BlockHits = BlockHits {
+        mask: 0,
+        t: [0.0; 4],
+        u: [0.0; 4],
+        v: [0.0; 4],
+    };
 }
 
 /// The CPU view: 4-wide nodes and SoA triangle blocks. Leaf lanes reference blocks:
@@ -205,6 +223,7 @@ mod simd {
         oz: __m128,
         sx: __m128,
         sy: __m128,
+        sz: __m128,
     }
 
     impl Shear4 {
@@ -220,14 +239,18 @@ mod simd {
                     oz: _mm_set1_ps(p.oz),
                     sx: _mm_set1_ps(p.sx),
                     sy: _mm_set1_ps(p.sy),
+                    sz: _mm_set1_ps(p.sz),
                 }
             }
         }
 
-        /// Lanes that pass the sign test with `det != 0`, computed with exactly the scalar
-        /// test's operations (so a lane the scalar test would accept is never dropped).
+        /// The whole watertight test on four triangles, with exactly the scalar test's
+        /// operations in the same order (SSE `min`/`max`/`div` match the scalar `fmin`/`fmax`
+        /// and `/` bit for bit, and no FMA is ever formed), so the result is identical to
+        /// [`intersect_tri_core`] lane by lane. Lanes with an exactly-zero edge function are
+        /// resolved by the scalar tie-break.
         #[inline(always)]
-        pub(crate) fn candidates(&self, b: &Tri4) -> u32 {
+        pub(crate) fn test(&self, b: &Tri4, tmin: f32, tmax: f32) -> BlockHits {
             unsafe {
                 let v = b.v.as_ptr();
                 let ld = |vi: usize, k: usize| _mm_load_ps((*v.add(vi))[k].as_ptr());
@@ -241,16 +264,98 @@ mod simd {
                 let by = _mm_sub_ps(_mm_sub_ps(ld(1, ky), self.oy), _mm_mul_ps(self.sy, bz));
                 let cx = _mm_sub_ps(_mm_sub_ps(ld(2, kx), self.ox), _mm_mul_ps(self.sx, cz));
                 let cy = _mm_sub_ps(_mm_sub_ps(ld(2, ky), self.oy), _mm_mul_ps(self.sy, cz));
-                let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
-                let w_ = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
-                let v_ = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+                let (p_cb, p_cb2) = (_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
+                let (p_ac, p_ac2) = (_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+                let (p_ba, p_ba2) = (_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
+                let u = _mm_sub_ps(p_cb, p_cb2);
+                let v_ = _mm_sub_ps(p_ac, p_ac2);
+                let w_ = _mm_sub_ps(p_ba, p_ba2);
                 let zero = _mm_setzero_ps();
                 let mn = _mm_min_ps(_mm_min_ps(u, v_), w_);
                 let mx = _mm_max_ps(_mm_max_ps(u, v_), w_);
                 let mixed = _mm_and_ps(_mm_cmplt_ps(mn, zero), _mm_cmpgt_ps(mx, zero));
                 let det = _mm_add_ps(_mm_add_ps(u, v_), w_);
                 let ok = _mm_andnot_ps(mixed, _mm_cmpneq_ps(det, zero));
-                _mm_movemask_ps(ok) as u32
+                if _mm_movemask_ps(ok) == 0 {
+                    return BlockHits::NONE;
+                }
+                // t = (u*(sz*az) + v*(sz*bz) + w*(sz*cz)) / det, range [tmin, min(tmax, MAX)].
+                let ts = _mm_add_ps(
+                    _mm_add_ps(
+                        _mm_mul_ps(u, _mm_mul_ps(self.sz, az)),
+                        _mm_mul_ps(v_, _mm_mul_ps(self.sz, bz)),
+                    ),
+                    _mm_mul_ps(w_, _mm_mul_ps(self.sz, cz)),
+                );
+                let t = _mm_div_ps(ts, det);
+                let inr = _mm_and_ps(
+                    _mm_and_ps(
+                        _mm_cmpge_ps(t, _mm_set1_ps(tmin)),
+                        _mm_cmple_ps(t, _mm_set1_ps(tmax)),
+                    ),
+                    _mm_cmple_ps(t, _mm_set1_ps(f32::MAX)),
+                );
+                let ok = _mm_and_ps(ok, inr);
+                if _mm_movemask_ps(ok) == 0 {
+                    return BlockHits::NONE;
+                }
+                // Degeneracy guard.
+                let abs = |x: __m128| _mm_andnot_ps(_mm_set1_ps(-0.0), x);
+                let zmax = _mm_max_ps(_mm_max_ps(abs(az), abs(bz)), abs(cz));
+                let sum = _mm_add_ps(
+                    _mm_add_ps(_mm_add_ps(abs(ax), abs(ay)), _mm_add_ps(abs(bx), abs(by))),
+                    _mm_add_ps(abs(cx), abs(cy)),
+                );
+                let prods = _mm_add_ps(
+                    _mm_add_ps(
+                        _mm_add_ps(abs(p_cb), abs(p_cb2)),
+                        _mm_add_ps(abs(p_ac), abs(p_ac2)),
+                    ),
+                    _mm_add_ps(abs(p_ba), abs(p_ba2)),
+                );
+                let thr = _mm_mul_ps(
+                    _mm_set1_ps(f32::EPSILON * 0.5),
+                    _mm_add_ps(
+                        _mm_mul_ps(_mm_mul_ps(_mm_set1_ps(8.0), _mm_add_ps(zmax, sum)), sum),
+                        _mm_mul_ps(_mm_set1_ps(4.0), prods),
+                    ),
+                );
+                let ok = _mm_andnot_ps(_mm_cmple_ps(abs(det), thr), ok);
+                let okm = _mm_movemask_ps(ok) as u32;
+                if okm == 0 {
+                    return BlockHits::NONE;
+                }
+                let zr = _mm_or_ps(
+                    _mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v_, zero)),
+                    _mm_cmpeq_ps(w_, zero),
+                );
+                let zm = okm & _mm_movemask_ps(zr) as u32;
+                let mut accept = okm & !zm;
+                let st = |x: __m128| {
+                    let mut a = [0.0f32; 4];
+                    _mm_storeu_ps(a.as_mut_ptr(), x);
+                    a
+                };
+                if zm != 0 {
+                    let (uu, vv, ww, dd) = (st(u), st(v_), st(w_), st(det));
+                    let (sax, say, sbx, sby, scx, scy) =
+                        (st(ax), st(ay), st(bx), st(by), st(cx), st(cy));
+                    let mut m = zm;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let s6 = [sax[l], say[l], sbx[l], sby[l], scx[l], scy[l]];
+                        if crate::triangle::zero_edge_accept(dd[l], uu[l], vv[l], ww[l], s6) {
+                            accept |= 1 << l;
+                        }
+                    }
+                }
+                BlockHits {
+                    mask: accept,
+                    t: st(t),
+                    u: st(_mm_div_ps(v_, det)),
+                    v: st(_mm_div_ps(w_, det)),
+                }
             }
         }
     }
@@ -494,20 +599,28 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
                 counters.triangle_tests += count as u64;
             }
             for b in blocks {
-                let mut m = shear.candidates(b);
+                let r = shear.test(b, tmin, tmax);
+                let mut m = r.mask;
                 while m != 0 {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let [a, bb, c] = b.lane(l);
-                    if let Some((t, u, v)) = intersect_tri_core(&pre, &a, &bb, &c, tmin, tmax) {
-                        let prim = b.prim[l];
-                        if ANY {
-                            return Hit { t, prim, u, v };
-                        }
-                        if Hit::is_better(t, prim, best.t, best.prim) {
-                            best = Hit { t, prim, u, v };
-                            tmax = t;
-                        }
+                    let (t, prim) = (r.t[l], b.prim[l]);
+                    if ANY {
+                        return Hit {
+                            t,
+                            prim,
+                            u: r.u[l],
+                            v: r.v[l],
+                        };
+                    }
+                    if Hit::is_better(t, prim, best.t, best.prim) {
+                        best = Hit {
+                            t,
+                            prim,
+                            u: r.u[l],
+                            v: r.v[l],
+                        };
+                        tmax = t;
                     }
                 }
             }
@@ -528,7 +641,7 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
     }
 }
 
-/// Whether the AVX2 build of [`traverse4`] is used: CPU support detected at run time, unless
+/// Whether the AVX2 build of the 4-wide traversal is used: CPU support detected at run time, unless
 /// the environment variable `RAYFLOW_ACCEL_NO_AVX2` is set (checked once).
 #[cfg(target_arch = "x86_64")]
 pub fn uses_avx2() -> bool {

@@ -12,6 +12,7 @@ use crate::resources::SceneResources;
 
 /// Everything bind group 1 holds, as Pod arrays.
 pub struct SceneTables {
+    pub layout: super::BvhLayout,
     pub scene: GpuScene,
     pub sobol: Vec<[u32; 4]>,
     pub nodes: Vec<Bvh2Node>,
@@ -103,7 +104,15 @@ fn kind_code(k: MaterialKind) -> u32 {
 }
 
 impl SceneTables {
+    /// The tables with accel's BVH2 layout.
     pub fn build(res: &SceneResources) -> Result<SceneTables, String> {
+        Self::build_with(res, super::BvhLayout::Stack)
+    }
+
+    pub fn build_with(
+        res: &SceneResources,
+        layout: super::BvhLayout,
+    ) -> Result<SceneTables, String> {
         let bvh = res.accel.as_bvh2().ok_or_else(|| {
             format!("the GPU backend traverses a BVH2; accel '{}' has no GPU layout (use bvh2 or bvh2-hq)", res.accel.stats().backend)
         })?;
@@ -187,10 +196,15 @@ impl SceneTables {
             one: 1.0,
             ..Default::default()
         };
+        let nodes = match layout {
+            super::BvhLayout::Stack => bvh.nodes().to_vec(),
+            super::BvhLayout::Stackless => super::threaded::thread_bvh2(bvh.nodes())?,
+        };
         Ok(SceneTables {
+            layout,
             scene: gs,
             sobol: sobol_table(),
-            nodes: bvh.nodes().to_vec(),
+            nodes,
             tris: bvh.tris().to_vec(),
             triangles,
             materials,
@@ -242,7 +256,7 @@ impl SceneTables {
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library_for(caps),
+            library: super::library_for(caps, self.layout),
             prelude: "scene".into(),
             layout,
             bind_group,
@@ -254,7 +268,15 @@ impl SceneTables {
 
 /// Build the tables for `res` and upload them.
 pub fn upload(ctx: &GpuContext, res: &SceneResources) -> Result<GpuResourceSet, GpuError> {
-    SceneTables::build(res)
+    upload_with(ctx, res, super::BvhLayout::Stack)
+}
+
+pub fn upload_with(
+    ctx: &GpuContext,
+    res: &SceneResources,
+    layout: super::BvhLayout,
+) -> Result<GpuResourceSet, GpuError> {
+    SceneTables::build_with(res, layout)
         .map_err(GpuError::Other)?
         .upload(ctx)
 }
