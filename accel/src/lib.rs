@@ -18,6 +18,7 @@ pub mod brute;
 pub mod bvh2;
 pub mod offset;
 pub mod ray;
+pub mod rayset;
 pub mod stats;
 pub mod triangle;
 
@@ -27,6 +28,7 @@ pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occlude
 pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
 pub use offset::offset_ray_origin;
 pub use ray::{Hit, Ray, TraversalCounters};
+pub use rayset::{RaySet, RaySetError};
 pub use stats::AccelStats;
 pub use triangle::{intersect_triangle, RayPrecomp};
 
