@@ -91,31 +91,40 @@ fn bench_scene(c: &mut Criterion, name: &str, spec: &str) {
     )
     .expect("accel");
     let sets = ray_sets(&scene, accel.as_ref(), 320, 240);
-    let mut g = c.benchmark_group(format!("traverse_cpu/{name}"));
-    g.sample_size(10);
-    for (kind, rays, any_hit) in [
-        ("primary", &sets.primary, false),
-        ("shadow", &sets.shadow, true),
-        ("diffuse", &sets.diffuse, false),
-    ] {
-        g.throughput(Throughput::Elements(rays.len() as u64));
-        g.bench_with_input(BenchmarkId::new(kind, rays.len()), rays, |b, rays| {
-            b.iter(|| {
-                if any_hit {
-                    rays.par_iter()
-                        .with_min_len(256)
-                        .filter(|r| accel.occluded(r))
-                        .count()
-                } else {
-                    rays.par_iter()
-                        .with_min_len(256)
-                        .filter(|r| accel.intersect(r).is_hit())
-                        .count()
-                }
-            })
-        });
+    // The BVH2 (which made the rays) and the SAH kd-tree on the same rays.
+    let kd = build_accel(
+        AccelKind::KdTree,
+        &scene.geometry.positions,
+        &scene.geometry.triangles,
+    )
+    .expect("kd-tree");
+    for (backend, accel) in [("bvh2", &accel), ("kdtree", &kd)] {
+        let mut g = c.benchmark_group(format!("traverse_cpu/{name}/{backend}"));
+        g.sample_size(10);
+        for (kind, rays, any_hit) in [
+            ("primary", &sets.primary, false),
+            ("shadow", &sets.shadow, true),
+            ("diffuse", &sets.diffuse, false),
+        ] {
+            g.throughput(Throughput::Elements(rays.len() as u64));
+            g.bench_with_input(BenchmarkId::new(kind, rays.len()), rays, |b, rays| {
+                b.iter(|| {
+                    if any_hit {
+                        rays.par_iter()
+                            .with_min_len(256)
+                            .filter(|r| accel.occluded(r))
+                            .count()
+                    } else {
+                        rays.par_iter()
+                            .with_min_len(256)
+                            .filter(|r| accel.intersect(r).is_hit())
+                            .count()
+                    }
+                })
+            });
+        }
+        g.finish();
     }
-    g.finish();
 }
 
 fn benches(c: &mut Criterion) {

@@ -23,6 +23,64 @@ pub enum Command {
     Graph(GraphArgs),
     /// Compare two EXR images: RMSE, relMSE, SMAPE, FLIP, mean luminance, heatmap.
     Compare(CompareArgs),
+    /// Render or extend a reference image (unbiased path, CPU, resumable).
+    Reference(ReferenceArgs),
+    /// Run a benchmark suite: variants × budgets against references; CSV, JSON, plots, summary.
+    Bench(BenchArgs),
+    /// Accel studies: backends on identical rays (`study accel`), build scaling (`study build`).
+    Study(crate::study::StudyArgs),
+    /// Stress suite: generated scenes that try to break intersection, accels, offsets, film.
+    Stress(crate::stress::StressArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ReferenceArgs {
+    /// A built-in name, a TOML scene file, a scene folder or an OBJ (as for `render`).
+    pub scene: String,
+    /// Samples per pixel to add.
+    #[arg(long, conflicts_with = "time", required_unless_present = "time")]
+    pub spp: Option<u32>,
+    /// Seconds to render (whole passes; at least one).
+    #[arg(long)]
+    pub time: Option<f64>,
+    /// Output EXR; its .film (raw sums) and .json (sidecar) go next to it. If it exists with
+    /// the same scene, camera, size and seed stream, samples are added to it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Film size WxH (default: the scene's).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Seed of the sample stream (default: the reference stream, distinct from render seeds).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override a path-tracing key, e.g. --set path.max_depth=64 (integrator stays `path`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// The suite TOML (see benches/suites/).
+    pub suite: PathBuf,
+    /// Output folder: results.csv, results.json, summary.md, plots/, images/, references/.
+    #[arg(long, required_unless_present = "dry_run")]
+    pub out: Option<PathBuf>,
+    /// Skip runs whose variant this build cannot run (reason in the summary) instead of
+    /// failing before anything runs.
+    #[arg(long)]
+    pub skip_invalid: bool,
+    /// Reference cache folder (default: the suite's reference_dir, else OUT/references).
+    #[arg(long)]
+    pub references: Option<PathBuf>,
+    /// Check the suite and list the runs (and what would be skipped, and why); render nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -107,6 +165,13 @@ pub struct RenderArgs {
     /// PNG exposure in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,
+    /// direct+cache: also write a PNG of the cache's record positions over the image
+    /// (dots coloured by the cache pass that placed them).
+    #[arg(long)]
+    pub cache_records: Option<PathBuf>,
+    /// Adaptive renders: write the samples-per-pixel map as a PNG (magma, log scale).
+    #[arg(long)]
+    pub sample_map: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,

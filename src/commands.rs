@@ -16,6 +16,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => cmd_render(a),
         Command::Graph(a) => cmd_graph(a),
         Command::Compare(a) => cmd_compare(a),
+        Command::Reference(a) => crate::reference::cmd_reference(a),
+        Command::Bench(a) => crate::bench::cmd_bench(a),
+        Command::Study(a) => crate::study::run(a),
+        Command::Stress(a) => crate::stress::cmd_stress(a),
     }
 }
 
@@ -69,8 +73,68 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         progress: !a.quiet,
         tile: 16,
     };
-    let report = render(scene.clone(), &variant, &opts)?;
+    anyhow::ensure!(
+        a.sample_map.is_none() || variant.adaptive.enabled,
+        "--sample-map needs an adaptive render (--set adaptive.enabled=true)"
+    );
+    let mut adaptive = None;
+    let (report, cache) = if variant.adaptive.enabled && variant.integrator == "path" {
+        let ad = crate::render_adaptive::render_adaptive(scene.clone(), &variant, &opts)?;
+        let r = ad.report.clone();
+        adaptive = Some(ad);
+        (r, None)
+    } else if variant.integrator == "direct+cache" {
+        let (r, c) = crate::render_cache::render_with_cache(scene.clone(), &variant, &opts)?;
+        (r, Some(c))
+    } else {
+        anyhow::ensure!(
+            a.cache_records.is_none(),
+            "--cache-records needs --integrator direct+cache"
+        );
+        (render(scene.clone(), &variant, &opts)?, None)
+    };
     let image = report.film.image();
+    if let Some(ad) = &adaptive {
+        println!(
+            "adaptive: {} passes, {} tiles ({} converged, {} at the sample cap, {} unfinished), TMAX {}, samples per pixel {}..{}",
+            ad.passes,
+            ad.tiles,
+            ad.converged,
+            ad.capped,
+            ad.unfinished,
+            ad.tmax,
+            ad.sample_map.iter().min().unwrap_or(&0),
+            ad.sample_map.iter().max().unwrap_or(&0)
+        );
+        if let Some(p) = &a.sample_map {
+            let rgb = crate::render_adaptive::sample_map_rgb8(&ad.sample_map);
+            image_io::write_png_rgb8(p, width, height, &rgb)?;
+            println!("wrote {}", p.display());
+        }
+    }
+    if let Some(c) = &cache {
+        let r = &c.report;
+        println!(
+            "cache: {} records ({}), build {:.3} s = placement {:.3} + gathering {:.3} + structure {:.3} + miss lookups {:.3}; passes (new records, miss fraction): {}",
+            r.records,
+            r.lookup,
+            r.total_s,
+            r.placement_s,
+            r.gathering_s,
+            r.structure_s,
+            r.miss_lookups_s,
+            r.passes
+                .iter()
+                .map(|p| format!("({}, {:.4})", p.new_records, p.miss_fraction))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        if let Some(p) = &a.cache_records {
+            let rgb = crate::render_cache::records_overlay(&image, c, a.exposure);
+            image_io::write_png_rgb8(p, image.width, image.height, &rgb)?;
+            println!("wrote {}", p.display());
+        }
+    }
     let png = match (&a.output, &a.exr) {
         (None, None) => Some(PathBuf::from(format!(
             "{}.png",
@@ -86,10 +150,18 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     }
     let sidecar_for: &Path = a.exr.as_deref().or(png.as_deref()).expect("an output");
     let sidecar = image_io::sidecar_path(sidecar_for);
-    image_io::write_sidecar(
-        &sidecar,
-        &render_sidecar(&a.scene, &variant, &report, &image),
-    )?;
+    let mut sidecar_json = render_sidecar(&a.scene, &variant, &report, &image);
+    if let (Some(c), Some(obj)) = (&cache, sidecar_json.as_object_mut()) {
+        obj.insert("cache".into(), serde_json::to_value(&c.report)?);
+    }
+    // The GPU's summary (adapter, peak memory, pool, syncs, per-stage GPU times).
+    if let (Some(g), Some(obj)) = (
+        crate::render_gpu::take_last_info(),
+        sidecar_json.as_object_mut(),
+    ) {
+        obj.insert("gpu".into(), g.to_json(&report));
+    }
+    image_io::write_sidecar(&sidecar, &sidecar_json)?;
     println!(
         "rendered {} {}x{}: {:.1} spp in {:.2} s, {:.1} M rays ({:.1} Mrays/s), {} paths, backend {}, accel {} (built in {:.0} ms), {} bad samples dropped",
         scene.name,

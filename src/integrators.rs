@@ -1,17 +1,30 @@
-//! Integrators assembled as graphs of kernels: `path` (unbiased, all bounces) and `direct`
-//! (emission + direct light at the first hit).
+//! Integrators assembled as graphs of kernels: `path` (unbiased, all bounces), `direct`
+//! (emission + direct light at the first hit) and `direct+cache` (direct light plus the
+//! irradiance cache at the first hit); and the cache's own passes (G-buffer, gather), which
+//! are graphs of the same kernels.
 
 use std::sync::Arc;
 
+use rayflow_gi::cache::{IrradianceCache, LookupKind, SectorLayout, WardParams};
 use rayflow_kernels::{
-    intersect::Intersect, material::Material, raygen::Raygen, shade::Shade, shadow::Shadow, slots,
-    store::Store, traverse::Traverse, SceneResources,
+    cache_lookup::CacheLookup,
+    gather::{GatherHit, GatherRaygen, GatherReduce, GATHER_FIRST_DEPTH},
+    gbuffer::GBufferStore,
+    intersect::Intersect,
+    material::Material,
+    raygen::Raygen,
+    shade::Shade,
+    shadow::Shadow,
+    slots,
+    store::Store,
+    traverse::Traverse,
+    SceneResources,
 };
 use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph, Variant};
 use rayflow_scenes::SceneFeatures;
 
 /// Integrator names this build knows.
-pub const INTEGRATORS: &[&str] = &["path", "direct"];
+pub const INTEGRATORS: &[&str] = &["path", "direct", "direct+cache"];
 
 /// The pipeline graph of the variant's integrator for a scene, validated and pruned.
 pub fn build_graph(
@@ -19,6 +32,12 @@ pub fn build_graph(
     variant: &Variant,
 ) -> Result<StageGraph<SceneResources>, PipelineError> {
     variant.check_name("integrator", &variant.integrator, INTEGRATORS)?;
+    if variant.integrator == "direct+cache" {
+        // The cache is built at render time; the graph alone shows an empty one.
+        let kind = lookup_kind(variant)?;
+        let cache = IrradianceCache::empty(kind, ward_params(variant));
+        return build_direct_cache_graph(features, variant, Arc::new(cache));
+    }
     let spec = GraphSpec {
         name: format!("{} integrator", variant.integrator),
         slots: slots::declarations(),
@@ -41,4 +60,141 @@ pub fn build_graph(
         inputs: vec![slots::WORK, slots::FILM],
     };
     spec.build(features, variant)
+}
+
+/// The variant's `cache.lookup` structure.
+pub fn lookup_kind(variant: &Variant) -> Result<LookupKind, PipelineError> {
+    variant.check_name("cache.lookup", &variant.cache.lookup, &LookupKind::names())?;
+    Ok(LookupKind::parse(&variant.cache.lookup).expect("checked"))
+}
+
+pub fn ward_params(variant: &Variant) -> WardParams {
+    WardParams {
+        accuracy: variant.cache.accuracy,
+        behind_tolerance: variant.cache.behind_tolerance,
+    }
+}
+
+pub fn sector_layout(variant: &Variant) -> SectorLayout {
+    SectorLayout {
+        m: variant.cache.sectors_theta,
+        n: variant.cache.sectors_phi,
+    }
+}
+
+fn cache_slots() -> Vec<rayflow_pipeline::SlotDecl> {
+    let mut s = slots::declarations();
+    s.extend(slots::cache_declarations());
+    s
+}
+
+/// The variant for the cache's own passes: the user's stage removals name stages of the
+/// render graph, not of these.
+fn pass_variant(variant: &Variant) -> Variant {
+    let mut v = variant.clone();
+    v.graph.remove.clear();
+    v
+}
+
+/// Light sampling present: emitters or point lights.
+fn has_lights(f: &SceneFeatures) -> bool {
+    f.emissive_triangles > 0 || f.point_lights > 0
+}
+
+/// `direct+cache`: emission and light-sampled direct light at the first hit (no MIS: no
+/// BSDF-sampled bounce follows), plus the cache's indirect irradiance there. No bounce loop.
+pub fn build_direct_cache_graph(
+    features: &SceneFeatures,
+    variant: &Variant,
+    cache: Arc<IrradianceCache>,
+) -> Result<StageGraph<SceneResources>, PipelineError> {
+    let spec = GraphSpec {
+        name: "direct+cache integrator".into(),
+        slots: cache_slots(),
+        stages: vec![
+            Arc::new(Raygen::for_scene(features)),
+            Arc::new(Traverse),
+            Arc::new(Intersect),
+            Arc::new(Shadow {
+                rays_per_point: variant.shadow.rays,
+            }),
+            Arc::new(Shade {
+                shadow_rays: variant.shadow.rays,
+                direct: has_lights(features),
+                mis: false,
+            }),
+            Arc::new(CacheLookup { cache }),
+            Arc::new(Store),
+        ],
+        bounce: None,
+        inputs: vec![slots::WORK, slots::FILM],
+    };
+    spec.build(features, variant)
+}
+
+/// The cache's G-buffer pass: one camera ray per pixel, its first hit kept per pixel.
+pub fn build_gbuffer_graph(
+    features: &SceneFeatures,
+    variant: &Variant,
+) -> Result<StageGraph<SceneResources>, PipelineError> {
+    let spec = GraphSpec {
+        name: "cache G-buffer pass".into(),
+        slots: cache_slots(),
+        stages: vec![
+            Arc::new(Raygen::for_scene(features)),
+            Arc::new(Traverse),
+            Arc::new(Intersect),
+            Arc::new(GBufferStore),
+        ],
+        bounce: None,
+        inputs: vec![slots::WORK],
+    };
+    spec.build(features, &pass_variant(variant))
+}
+
+/// The cache's gather pass: sector rays from the records, traced and shaded by the same
+/// stages as `path` (direct light by shadow rays with MIS, further bounces path traced to
+/// `cache.gather_depth`), reduced per record into irradiance and gradients.
+pub fn build_gather_graph(
+    features: &SceneFeatures,
+    variant: &Variant,
+    include_emitted: bool,
+) -> Result<StageGraph<SceneResources>, PipelineError> {
+    let c = &variant.cache;
+    let layout = sector_layout(variant);
+    let spec = GraphSpec {
+        name: "cache gather pass".into(),
+        slots: cache_slots(),
+        stages: vec![
+            Arc::new(GatherRaygen {
+                layout,
+                include_emitted,
+            }),
+            Arc::new(Traverse),
+            Arc::new(Intersect),
+            Arc::new(GatherHit),
+            Arc::new(Shadow {
+                rays_per_point: variant.shadow.rays,
+            }),
+            Arc::new(Shade {
+                shadow_rays: variant.shadow.rays,
+                direct: has_lights(features),
+                mis: features.emissive_triangles > 0,
+            }),
+            Arc::new(Material {
+                rr: c.gather_rr,
+                rr_start_depth: GATHER_FIRST_DEPTH + variant.path.rr_start_depth,
+                max_depth: GATHER_FIRST_DEPTH + c.gather_depth,
+                lobes: Material::for_scene(features, variant).lobes,
+            }),
+            Arc::new(GatherReduce { layout }),
+        ],
+        bounce: Some(BounceLoop {
+            first: "traverse",
+            last: "material",
+            queue: slots::LIVE,
+        }),
+        inputs: vec![slots::WORK, slots::GATHER_POINTS],
+    };
+    spec.build(features, &pass_variant(variant))
 }

@@ -94,8 +94,54 @@ impl RenderReport {
     }
 }
 
+/// Where a render starts: a continuation of an earlier render of the same scene, camera,
+/// size and seed stream (a resumable reference). The default starts from scratch.
+#[derive(Clone, Debug, Default)]
+pub struct Resume {
+    /// Sample index (pass) of the first sample this render takes; earlier passes are in `film`.
+    pub start_sample: u32,
+    /// The film sums of passes `0..start_sample`, which this render adds to. Its sums must
+    /// be the raw f32 sums (not means) for the result to equal one uninterrupted render.
+    pub film: Option<Film>,
+    /// With a time budget, finish the pass in progress when time runs out, so every pixel
+    /// has the same sample count (a reference must not have uneven pixels).
+    pub whole_passes: bool,
+}
+
 /// Render `scene` with `variant`.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    render_resumed(scene, variant, opts, &Resume::default())
+}
+
+/// Render `scene` with `variant`, continuing from `resume` (CPU backend only when resuming).
+/// `opts.budget` counts the *new* samples; the report's film holds all of them and the
+/// report's `spp` counts only the new ones.
+pub fn render_resumed(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    resume: &Resume,
+) -> Result<RenderReport> {
+    let resuming = resume.start_sample > 0 || resume.film.is_some() || resume.whole_passes;
+    if resuming && variant.backend != Backend::Cpu {
+        anyhow::bail!(
+            "{}: key 'backend': resuming a render (a reference) needs backend cpu",
+            variant.source
+        );
+    }
+    if variant.adaptive.enabled && !resuming {
+        if variant.backend == Backend::Gpu {
+            bail!(
+                "{}: key 'adaptive.enabled': adaptive rendering runs on the CPU backend only for now",
+                variant.source
+            );
+        }
+        return crate::render_adaptive::render(scene, variant, opts);
+    }
+    if variant.integrator == "direct+cache" && !resuming {
+        // The cache is built before the render: its own driver.
+        return crate::render_cache::render(scene, variant, opts);
+    }
     match variant.backend {
         Backend::Cpu => {}
         Backend::Gpu => {
@@ -159,28 +205,48 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
         exec.store.add_counter(c);
     }
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+    if let Some(f) = &resume.film {
+        load_film(&mut exec, f, w, h)?;
+    }
 
+    let first: u64 = resume.start_sample as u64 * pixels as u64;
     let total_items: Option<u64> = match opts.budget {
         Budget::Spp(s) => Some(s as u64 * pixels as u64),
         Budget::Seconds(_) => None,
     };
     let bar = progress_bar(opts, total_items);
     let t0 = Instant::now();
-    let mut next: u64 = 0; // global work index: pass = next / pixels, pixel = order[next % pixels]
+    // global work index: pass = next / pixels, pixel = order[next % pixels]
+    let mut next: u64 = first;
+    // With whole passes, the end of the pass in progress once the time budget is spent.
+    let mut pass_end: Option<u64> = None;
     loop {
         let remaining = match (opts.budget, total_items) {
-            (Budget::Spp(_), Some(t)) => t - next,
-            _ => u64::MAX,
+            (Budget::Spp(_), Some(t)) => first + t - next,
+            _ => pass_end.map_or(u64::MAX, |e| e - next),
         };
         if remaining == 0 {
             break;
         }
-        if let Budget::Seconds(s) = opts.budget {
+        if let (Budget::Seconds(s), None) = (opts.budget, pass_end) {
             if t0.elapsed().as_secs_f64() >= s {
-                break;
+                if !resume.whole_passes || (next - first) % pixels as u64 == 0 && next > first {
+                    break;
+                }
+                let p = pixels as u64;
+                pass_end = Some(if next == first {
+                    first + p
+                } else {
+                    next.div_ceil(p) * p
+                });
+                continue;
             }
         }
-        let n = (pool as u64).min(remaining) as usize;
+        let n = match (opts.budget, pass_end) {
+            (Budget::Seconds(s), None) => time_budget_batch(s, t0.elapsed(), next - first, pool),
+            _ => pool,
+        };
+        let n = (n as u64).min(remaining) as usize;
         {
             let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
             let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
@@ -195,7 +261,7 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
         next += n as u64;
         if let Some(b) = &bar {
             match opts.budget {
-                Budget::Spp(_) => b.set_position(next),
+                Budget::Spp(_) => b.set_position(next - first),
                 Budget::Seconds(s) => {
                     b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64)
                 }
@@ -216,7 +282,7 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
     };
     let film_bytes = pixels * (3 * 16 + 4);
     Ok(RenderReport {
-        spp: next as f64 / pixels as f64,
+        spp: (next - first) as f64 / pixels as f64,
         film,
         elapsed,
         build_time,
@@ -230,6 +296,56 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
         pool_bytes: exec.store.bytes() - film_bytes,
         graph_text,
     })
+}
+
+/// Paths in the next batch under a time budget of `budget` seconds, `done` paths after
+/// `elapsed`: the budget is only checked between batches, so a batch is kept to about a
+/// eighth of the budget (and to the time left) at the rate measured so far, or a full
+/// pool of 131072 paths would overrun a 0.1 s budget several times on a small CPU. The first
+/// batch, before any rate is known, is 1024 paths.
+fn time_budget_batch(budget: f64, elapsed: Duration, done: u64, pool: usize) -> usize {
+    const FIRST: usize = 1024;
+    let t = elapsed.as_secs_f64();
+    if done == 0 || t <= 0.0 {
+        return FIRST.min(pool);
+    }
+    let rate = done as f64 / t;
+    let slice = (budget / 8.0).min((budget - t).max(0.0)).max(1e-3);
+    ((rate * slice) as usize).clamp(256.min(pool), pool)
+}
+
+/// Copies an earlier render's film sums into the executor's film slot.
+fn load_film(exec: &mut CpuExecutor<SceneResources>, f: &Film, w: u32, h: u32) -> Result<()> {
+    let n = (w * h) as usize;
+    if f.width != w
+        || f.height != h
+        || [
+            f.sum.len(),
+            f.sum_odd.len(),
+            f.sum_even.len(),
+            f.count.len(),
+        ] != [n; 4]
+    {
+        bail!(
+            "resuming: the earlier film is {}x{} with {} pixels, this render is {w}x{h}",
+            f.width,
+            f.height,
+            f.count.len()
+        );
+    }
+    exec.store
+        .get_mut::<Vec4>(slots::FILM, "sum")?
+        .copy_from_slice(&f.sum);
+    exec.store
+        .get_mut::<Vec4>(slots::FILM, "sum_odd")?
+        .copy_from_slice(&f.sum_odd);
+    exec.store
+        .get_mut::<Vec4>(slots::FILM, "sum_even")?
+        .copy_from_slice(&f.sum_even);
+    exec.store
+        .get_mut::<u32>(slots::FILM, "count")?
+        .copy_from_slice(&f.count);
+    Ok(())
 }
 
 fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::ProgressBar> {

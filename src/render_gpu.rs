@@ -5,9 +5,13 @@
 //!
 //! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
 //! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
-//! `RAYFLOW_GPU_SYNC=K` reads the loop queue's length back every K bounces (default 4),
-//! `RAYFLOW_GPU_BVH=stackless` traverses the escape-index layout instead of the stack one,
-//! `RAYFLOW_GPU_TIMESTAMPS=0` turns the per-stage timestamp queries off,
+//! `RAYFLOW_GPU_SYNC=K` starts the first batch's bounce loop with chunks of K bounces
+//! between readbacks (default 4; later batches start with the bounces the last one needed),
+//! `RAYFLOW_GPU_TIMESTAMPS=1` turns the per-stage timestamp queries on (off by default:
+//! a query between every two dispatches costs GPU time),
+//! `RAYFLOW_GPU_POOL=N` sets the path pool (default: the variant's `pool.paths`, except on a
+//! hardware GPU with `pool.paths` left at its default, where the pool is as large as
+//! `RAYFLOW_GPU_POOL_MIB` (default 2048) MiB of slots and the adapter's limits allow),
 //! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
 //! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic).
 
@@ -18,8 +22,11 @@ use anyhow::{Context, Result};
 use glam::Vec4;
 use rayflow_accel::{build_accel, AccelKind};
 use rayflow_kernels::{gpu as kgpu, slots, KernelSettings, SceneResources};
-use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuExecutor, GpuOptions};
-use rayflow_pipeline::{Sizes, TraversalScheme, Variant};
+use rayflow_pipeline::gpu::{
+    wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
+};
+use rayflow_pipeline::variant::PoolSettings;
+use rayflow_pipeline::{Backend, Sizes, TraversalScheme, Variant};
 use rayflow_scenes::Scene;
 
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
@@ -36,13 +43,66 @@ pub const STATS: &[&str] = &[
 #[derive(Clone, Debug)]
 pub struct GpuInfo {
     pub adapter: String,
-    /// Sum of the sizes of every buffer the render allocated on the GPU (its peak: all are
-    /// allocated up front and live until the end).
+    /// Sum of the sizes of every buffer the render allocated on the GPU: all are allocated
+    /// up front and live until the end.
     pub gpu_bytes: u64,
+    /// Peak GPU memory: `gpu_bytes` and the largest readback buffer of the film (one film
+    /// column at a time is read back at the end).
+    pub peak_bytes: u64,
     pub slot_bytes: u64,
+    /// Paths in flight per batch, and how it was chosen.
+    pub pool: usize,
+    pub pool_source: &'static str,
+    pub batches: u64,
     pub timestamps: bool,
+    /// Bounce iterations dispatched, and those of them that had live paths.
     pub loop_iterations: u64,
+    pub loop_iterations_needed: u64,
+    /// Waits for a readback of the counters.
     pub syncs: u64,
+}
+
+impl GpuInfo {
+    /// The `gpu` object of the JSON sidecar.
+    pub fn to_json(&self, report: &RenderReport) -> serde_json::Value {
+        let stages: Vec<serde_json::Value> = report
+            .timings
+            .stages
+            .iter()
+            .map(|(n, d, c)| serde_json::json!({"stage": n, "gpu_seconds": d.as_secs_f64(), "dispatches": c}))
+            .collect();
+        serde_json::json!({
+            "adapter": self.adapter,
+            "gpu_bytes": self.gpu_bytes,
+            "peak_gpu_bytes": self.peak_bytes,
+            "slot_bytes": self.slot_bytes,
+            "pool_paths": self.pool,
+            "pool_source": self.pool_source,
+            "batches": self.batches,
+            "loop_iterations": self.loop_iterations,
+            "loop_iterations_needed": self.loop_iterations_needed,
+            "syncs": self.syncs,
+            "paths_per_s": report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9),
+            "timestamps": self.timestamps,
+            "gpu_stage_seconds_total": if self.timestamps { Some(report.timings.total().as_secs_f64()) } else { None },
+            "gpu_stage_seconds": stages,
+        })
+    }
+}
+
+/// The summary of the last GPU render of this process, for the CLI's sidecar (the render
+/// entry points return the backend-neutral [`RenderReport`]).
+static LAST_INFO: std::sync::Mutex<Option<GpuInfo>> = std::sync::Mutex::new(None);
+
+/// Take the summary of the last GPU render (None after a CPU render).
+pub fn take_last_info() -> Option<GpuInfo> {
+    LAST_INFO.lock().ok().and_then(|mut g| g.take())
+}
+
+fn set_last_info(info: &GpuInfo) {
+    if let Ok(mut g) = LAST_INFO.lock() {
+        *g = Some(info.clone());
+    }
 }
 
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.
@@ -66,13 +126,9 @@ pub fn auto_context() -> Option<Arc<GpuContext>> {
     }
 }
 
-/// `RAYFLOW_GPU_BVH=stack|stackless`: the GPU layout of the BVH2 (default: stack).
-pub fn gpu_layout() -> Result<kgpu::BvhLayout> {
-    match std::env::var("RAYFLOW_GPU_BVH") {
-        Ok(v) if !v.is_empty() => kgpu::BvhLayout::parse(&v)
-            .with_context(|| format!("RAYFLOW_GPU_BVH='{v}': expected 'stack' or 'stackless'")),
-        _ => Ok(kgpu::BvhLayout::Stack),
-    }
+/// The GPU layout of the accel structure: the variant's `traversal.layout`.
+pub fn gpu_layout(variant: &Variant) -> Result<kgpu::BvhLayout> {
+    kgpu::BvhLayout::from_variant(variant).map_err(anyhow::Error::msg)
 }
 
 fn env_flag(name: &str) -> bool {
@@ -81,12 +137,21 @@ fn env_flag(name: &str) -> bool {
         .unwrap_or(false)
 }
 
+fn env_number(name: &str) -> Result<Option<u64>> {
+    match std::env::var(name) {
+        Ok(v) if !v.trim().is_empty() => v
+            .trim()
+            .parse::<u64>()
+            .map(Some)
+            .with_context(|| format!("{name}='{v}': expected a whole number")),
+        _ => Ok(None),
+    }
+}
+
 pub fn options_from_env() -> GpuOptions {
     let mut o = GpuOptions {
         trusted_shaders: env_flag("RAYFLOW_GPU_TRUSTED"),
-        timestamps: std::env::var("RAYFLOW_GPU_TIMESTAMPS")
-            .map(|v| v != "0")
-            .unwrap_or(true),
+        timestamps: env_flag("RAYFLOW_GPU_TIMESTAMPS"),
         ..GpuOptions::default()
     };
     if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC")
@@ -104,24 +169,52 @@ pub fn options_from_env() -> GpuOptions {
     o
 }
 
-/// Render on any Vulkan adapter (`backend = "gpu"`).
+/// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    render_with(gpu_context()?, scene, variant, opts)
+    let (report, info) = render_on(gpu_context()?, scene, variant, opts, &options_from_env())?;
+    eprintln!("{}", describe(&info, &report));
+    set_last_info(&info);
+    Ok(report)
 }
 
-/// Render on `ctx` with the environment's options; the GPU summary goes to stderr.
+/// Render on `ctx` for `backend = "auto"`: a render the GPU refuses (a buffer over the
+/// adapter's limits, too many bindings) runs on the CPU instead, and says so; other
+/// failures (a lost device) are errors.
 pub fn render_with(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<RenderReport> {
-    let (report, info) = render_on(ctx, scene, variant, opts, &options_from_env())?;
-    eprintln!("{}", describe(&info, &report));
-    Ok(report)
+    match render_on(ctx, scene.clone(), variant, opts, &options_from_env()) {
+        Ok((report, info)) => {
+            eprintln!("{}", describe(&info, &report));
+            set_last_info(&info);
+            Ok(report)
+        }
+        Err(e) if is_refusal(&e) => {
+            eprintln!("backend auto: the GPU cannot take this render ({e:#}); using the CPU");
+            let cpu = Variant {
+                backend: Backend::Cpu,
+                ..variant.clone()
+            };
+            crate::render::render(scene, &cpu, opts)
+        }
+        Err(e) => Err(e),
+    }
 }
 
-/// Render with the executor on `ctx` (BVH layout from `RAYFLOW_GPU_BVH`).
+/// A render the GPU cannot take at all (over its limits), as opposed to one that failed.
+pub fn is_refusal(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<GpuError>(),
+            Some(GpuError::TooLarge { .. } | GpuError::TooManyBindings { .. })
+        )
+    })
+}
+
+/// Render with the executor on `ctx` (BVH layout from the variant's `traversal.layout`).
 pub fn render_on(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
@@ -129,11 +222,33 @@ pub fn render_on(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, GpuInfo)> {
-    render_on_layout(ctx, scene, variant, opts, gpu_opts, gpu_layout()?)
+    render_on_layout(ctx, scene, variant, opts, gpu_opts, gpu_layout(variant)?)
 }
 
 /// Render with the executor on `ctx` and the BVH laid out as `layout`.
 pub fn render_on_layout(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+    layout: kgpu::BvhLayout,
+) -> Result<(RenderReport, GpuInfo)> {
+    render_layout_inner(ctx.clone(), scene, variant, opts, gpu_opts, layout).map_err(|e| {
+        // A failure on a lost device is the loss's consequence: say so first (a poll
+        // delivers the device-lost callback).
+        let _ = ctx.device.poll(wgpu::PollType::Poll);
+        match ctx.lost() {
+            Some(why) => e.context(GpuError::DeviceLost(format!(
+                "{why} (on {}; the render cannot go on)",
+                ctx.describe()
+            ))),
+            None => e,
+        }
+    })
+}
+
+fn render_layout_inner(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
     variant: &Variant,
@@ -175,7 +290,18 @@ pub fn render_on_layout(
     let set = kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
 
     let pixels = (w * h) as usize;
-    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
+    let total_items: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+        Budget::Seconds(_) => None,
+    };
+    let (pool, pool_source) = choose_pool(
+        &ctx,
+        &graph.slots,
+        variant,
+        pixels,
+        total_items,
+        set.storage_buffers,
+    )?;
     let sizes = Sizes {
         path_pool: pool,
         pixels,
@@ -189,13 +315,13 @@ pub fn render_on_layout(
         ..gpu_opts.clone()
     };
     let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts)
-        .context("building the GPU pipeline")?;
+        .with_context(|| format!("building the GPU pipeline for a pool of {pool} paths"))?;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+    // A pool of whole passes holds the same pixels in every batch: its work items are
+    // written once (sample index = pass within the batch) and each batch only moves the
+    // sample base (batch word 1) on by the passes before it.
+    let whole_passes = pool % pixels == 0;
 
-    let total_items: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
-        Budget::Seconds(_) => None,
-    };
     let bar = progress_bar(opts, total_items);
     let t0 = Instant::now();
     let mut next: u64 = 0;
@@ -210,6 +336,11 @@ pub fn render_on_layout(
         }
     };
     fill_work(&order, next, batch_len(next), &mut items, &mut samples);
+    if whole_passes {
+        exec.write_column(slots::WORK, "items", &items)?;
+        exec.write_column(slots::WORK, "sample", &samples)?;
+    }
+    let mut batches = 0u64;
     loop {
         let n = batch_len(next);
         if n == 0 {
@@ -220,21 +351,37 @@ pub fn render_on_layout(
                 break;
             }
         }
-        exec.write_column(slots::WORK, "items", &items[..n])?;
-        exec.write_column(slots::WORK, "sample", &samples[..n])?;
-        exec.set_queue_len(slots::WORK, n)?;
         // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
         // of consecutive global work indices), and the first min(n, pixels) are distinct.
-        exec.set_batch_words(&[n.min(pixels) as u32])?;
+        let period = n.min(pixels) as u32;
         let after = next + n as u64;
-        let m = batch_len(after);
-        let ran = std::thread::scope(|sc| {
-            sc.spawn(|| fill_work(&order, after, m, &mut next_items, &mut next_samples));
+        if whole_passes {
+            let base =
+                u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
+            exec.set_queue_len(slots::WORK, n)?;
+            exec.set_batch_words(&[period, base])?;
             exec.run_batch()
-        });
-        ran?;
-        std::mem::swap(&mut items, &mut next_items);
-        std::mem::swap(&mut samples, &mut next_samples);
+        } else {
+            exec.write_column(slots::WORK, "items", &items[..n])?;
+            exec.write_column(slots::WORK, "sample", &samples[..n])?;
+            exec.set_queue_len(slots::WORK, n)?;
+            exec.set_batch_words(&[period, 0])?;
+            let m = batch_len(after);
+            let ran = std::thread::scope(|sc| {
+                sc.spawn(|| fill_work(&order, after, m, &mut next_items, &mut next_samples));
+                exec.run_batch()
+            });
+            std::mem::swap(&mut items, &mut next_items);
+            std::mem::swap(&mut samples, &mut next_samples);
+            ran
+        }
+        .with_context(|| {
+            format!(
+                "GPU batch {batches} (work items {next}..{after}) on {}",
+                ctx.describe()
+            )
+        })?;
+        batches += 1;
         next = after;
         if let Some(b) = &bar {
             match opts.budget {
@@ -245,7 +392,8 @@ pub fn render_on_layout(
             }
         }
     }
-    exec.finish()?;
+    exec.finish()
+        .with_context(|| format!("finishing the GPU render on {}", ctx.describe()))?;
     let elapsed = t0.elapsed();
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -262,9 +410,14 @@ pub fn render_on_layout(
     let info = GpuInfo {
         adapter: ctx.describe(),
         gpu_bytes: exec.gpu_bytes(),
+        peak_bytes: exec.gpu_bytes() + pixels as u64 * 16,
         slot_bytes: exec.slot_bytes(),
+        pool,
+        pool_source,
+        batches,
         timestamps: exec.has_timestamps(),
         loop_iterations: exec.loop_iterations,
+        loop_iterations_needed: exec.loop_iterations_needed,
         syncs: exec.syncs,
     };
     let timings = exec.timings.clone();
@@ -284,6 +437,66 @@ pub fn render_on_layout(
         graph_text,
     };
     Ok((report, info))
+}
+
+/// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
+/// adapter or when set away from its default; else, on a hardware GPU, as many paths as
+/// `RAYFLOW_GPU_POOL_MIB` MiB of slots hold, no more than the render's work, within the
+/// adapter's binding and buffer limits, and a multiple of the pixels when it holds a pass.
+fn choose_pool(
+    ctx: &GpuContext,
+    decls: &[rayflow_pipeline::SlotDecl],
+    variant: &Variant,
+    pixels: usize,
+    total_items: Option<u64>,
+    resource_buffers: u32,
+) -> Result<(usize, &'static str)> {
+    let small = |p: usize| p.min(pixels.max(64) * 64).max(64);
+    if let Some(n) = env_number("RAYFLOW_GPU_POOL")? {
+        anyhow::ensure!(n >= 1, "RAYFLOW_GPU_POOL must be at least 1");
+        return Ok((n as usize, "RAYFLOW_GPU_POOL"));
+    }
+    if ctx.is_software() || variant.pool.paths != PoolSettings::default().paths {
+        return Ok((small(variant.pool.paths), "variant pool.paths"));
+    }
+    let budget = env_number("RAYFLOW_GPU_POOL_MIB")?.unwrap_or(2048) << 20;
+    let per_path = |n: usize| -> Option<ArenaLayout> {
+        let sizes = Sizes {
+            path_pool: n,
+            pixels,
+            per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+        };
+        let l = ArenaLayout::new(
+            decls,
+            &sizes,
+            STATS,
+            ctx.limits.max_storage_buffer_binding_size,
+        )
+        .ok()?;
+        let fits = l.arenas.len() as u32 + 1 + resource_buffers
+            <= ctx.limits.max_storage_buffers_per_shader_stage
+            && l.arenas
+                .iter()
+                .all(|a| a.bytes <= ctx.limits.max_buffer_size);
+        fits.then_some(l)
+    };
+    let probe = 1usize << 16;
+    let Some(l) = per_path(probe) else {
+        return Ok((small(variant.pool.paths), "variant pool.paths"));
+    };
+    let film = per_path(0).map(|f| f.bytes()).unwrap_or(0);
+    let bytes_per_path = (l.bytes().saturating_sub(film) / probe as u64).max(1);
+    let mut n = (budget / bytes_per_path).clamp(64, 1 << 26) as usize;
+    if let Some(t) = total_items {
+        n = n.min(t.max(64) as usize);
+    }
+    while n > 64 && per_path(n).is_none() {
+        n /= 2;
+    }
+    if n >= pixels {
+        n -= n % pixels;
+    }
+    Ok((n.max(64), "sized from the GPU memory budget"))
 }
 
 /// Work items `next .. next + n` of the render's global order: pixel `order[g % P]`, sample
@@ -306,12 +519,17 @@ fn fill_work(order: &[u32], next: u64, n: usize, items: &mut [u32], samples: &mu
 pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
     let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
     let mut s = format!(
-        "gpu: {}; {:.1} MiB on the GPU ({:.1} MiB slots); {} bounce iterations, {} syncs",
+        "gpu: {}; peak {:.1} MiB on the GPU ({:.1} MiB slots); pool {} paths ({}), {} batches, {} bounce iterations ({} with paths), {} syncs; {:.1} M paths/s",
         info.adapter,
-        mib(info.gpu_bytes),
+        mib(info.peak_bytes),
         mib(info.slot_bytes),
+        info.pool,
+        info.pool_source,
+        info.batches,
         info.loop_iterations,
-        info.syncs
+        info.loop_iterations_needed,
+        info.syncs,
+        report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9) / 1e6,
     );
     if info.timestamps {
         let total: Duration = report.timings.total();
@@ -320,7 +538,7 @@ pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
             s.push_str(&format!(" {n} {:.1}", d.as_secs_f64() * 1e3));
         }
     } else {
-        s.push_str("; no timestamp queries on this adapter");
+        s.push_str("; per-stage GPU times: off (RAYFLOW_GPU_TIMESTAMPS=1, where the adapter has timestamp queries)");
     }
     s
 }

@@ -103,3 +103,45 @@ fn pod_structs_match_naga_layout() {
         rayflow::kernels::gpu::upload::sobol_table().len() * 16
     );
 }
+
+/// The ray tracer's uniform (raytrace.wgsl) and the CWBVH node words cwbvh.wgsl decodes.
+#[test]
+fn tracer_params_and_cwbvh_nodes_match_wgsl() {
+    use rayflow::kernels::gpu::raytrace::{TraceParams, WGSL};
+    let mut lib = library();
+    lib.add("raytrace", WGSL);
+    let src = "const ANY_HIT: bool = false;\nconst LEAF_K: u32 = 8u;\n// #import raytrace\n";
+    let module = validate_wgsl(&lib.compose_source("layout test", src, &[]).unwrap()).unwrap();
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let (h, ty) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("TraceParams"))
+        .expect("raytrace.wgsl declares TraceParams");
+    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+        panic!("TraceParams is not a struct")
+    };
+    assert_eq!(layouter[h].size as usize, size_of::<TraceParams>());
+    let rust = fields!(TraceParams; ray_base, ray_count, chunk, _pad);
+    for (w, (name, off)) in members.iter().zip(&rust) {
+        assert_eq!(w.name.as_deref(), Some(*name));
+        assert_eq!(w.offset as usize, *off, "TraceParams.{name}");
+    }
+    // cwbvh.wgsl reads obvhs' CwBvhNode as five vec4<u32>: (p, e | imask << 24),
+    // (child base, prim base, meta 0..4, meta 4..8), then (lo, hi) bytes for x, y, z.
+    use rayflow::kernels::gpu::cwbvh::CwBvhNode;
+    assert_eq!(size_of::<CwBvhNode>(), 80);
+    assert_eq!(offset_of!(CwBvhNode, p), 0);
+    assert_eq!(offset_of!(CwBvhNode, e), 12);
+    assert_eq!(offset_of!(CwBvhNode, imask), 15);
+    assert_eq!(offset_of!(CwBvhNode, child_base_idx), 16);
+    assert_eq!(offset_of!(CwBvhNode, primitive_base_idx), 20);
+    assert_eq!(offset_of!(CwBvhNode, child_meta), 24);
+    assert_eq!(offset_of!(CwBvhNode, child_min_x), 32);
+    assert_eq!(offset_of!(CwBvhNode, child_max_x), 40);
+    assert_eq!(offset_of!(CwBvhNode, child_min_y), 48);
+    assert_eq!(offset_of!(CwBvhNode, child_max_y), 56);
+    assert_eq!(offset_of!(CwBvhNode, child_min_z), 64);
+    assert_eq!(offset_of!(CwBvhNode, child_max_z), 72);
+}

@@ -184,3 +184,130 @@ fn stackless_bvh_layout_matches_cpu() {
         BvhLayout::Stackless,
     );
 }
+
+/// The reference image box-filtered down by `f` (a pixel of the small film covers f×f
+/// pixels of the reference, and the renderers' pixel filter is a box of one pixel).
+fn downsample(r: &rayflow::image_io::RgbImage, f: u32) -> rayflow::image_io::RgbImage {
+    let mut out = rayflow::image_io::RgbImage::new(r.width / f, r.height / f);
+    for y in 0..out.height {
+        for x in 0..out.width {
+            let mut s = [0.0f64; 3];
+            for dy in 0..f {
+                for dx in 0..f {
+                    let p = r.get(x * f + dx, y * f + dy);
+                    for c in 0..3 {
+                        s[c] += p[c] as f64;
+                    }
+                }
+            }
+            let n = (f * f) as f64;
+            out.data[(y * out.width + x) as usize] =
+                [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
+        }
+    }
+    out
+}
+
+/// The foundation's Cornell reference test (tests/reference.rs) on the GPU backend, small
+/// enough for lavapipe: the Cornell box at 64×64 (the 256×256 reference box-filtered by 4)
+/// and 32 spp. Bounds: mean luminance within 1 % + 4 sigma of the reference's, every 8×8
+/// block (32×32 of the reference) within 4 % + 4 sigma, and relMSE no more than 1.5× what
+/// the image's own variance (odd/even passes) predicts for an unbiased render plus the
+/// reference's own error (its relMSE at 16,384 spp, about 1.9e-4 × 1024 / 16384).
+#[test]
+fn cornell_reference_on_the_gpu_backend() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let path = std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/reference/cornell_256_ref.exr"
+    ));
+    if !path.exists() {
+        eprintln!("skipping: {} is absent", path.display());
+        return;
+    }
+    let reference = downsample(&rayflow::image_io::read_exr(&path).unwrap(), 4);
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let v = Variant {
+        seed: 1,
+        ..Variant::default()
+    };
+    let o = RenderOptions {
+        width: reference.width,
+        height: reference.height,
+        ..opts(64, 32)
+    };
+    let (r, info) =
+        render_on_layout(ctx, scene, &v, &o, &GpuOptions::default(), BvhLayout::Stack).unwrap();
+    eprintln!(
+        "cornell reference: {}",
+        rayflow::render_gpu::describe(&info, &r)
+    );
+    assert_eq!(r.bad_samples, 0);
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    // Per pixel and channel: variance of the mean from the odd/even pass means.
+    let var: Vec<[f64; 3]> = odd
+        .data
+        .iter()
+        .zip(&even.data)
+        .map(|(o, e)| std::array::from_fn(|c| ((o[c] - e[c]) as f64).powi(2) / 4.0))
+        .collect();
+    let p = img.data.len() as f64;
+    let predicted = img
+        .data
+        .iter()
+        .zip(&reference.data)
+        .zip(&var)
+        .map(|((_, y), v)| {
+            (0..3)
+                .map(|c| v[c] / ((y[c] as f64).powi(2) + 0.01))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / (3.0 * p);
+    let reference_error = 1.87e-4 * 1024.0 / 16384.0;
+    let e = rayflow::metrics::rel_mse(&img, &reference);
+    let lum_var: Vec<f64> = var
+        .iter()
+        .map(|v| lum([v[0] as f32, v[1] as f32, v[2] as f32]))
+        .collect();
+    let sigma = |idx: &mut dyn Iterator<Item = usize>| -> f64 {
+        // Luminance is linear: var(lum) <= (sum of weights) * sum w var, a safe upper bound.
+        idx.map(|i| lum_var[i]).sum::<f64>().sqrt()
+    };
+    let (lt, lr) = (img.mean_luminance(), reference.mean_luminance());
+    let sig = sigma(&mut (0..img.data.len())) / p;
+    eprintln!(
+        "cornell on the GPU {}x{} at 32 spp: relMSE {e:.3e} (unbiased prediction {predicted:.3e}), mean luminance {lt:.6} vs {lr:.6} ({:+.3} %, sigma {:.3} %)",
+        img.width,
+        img.height,
+        100.0 * (lt - lr) / lr,
+        100.0 * sig / lr
+    );
+    assert!(
+        (lt - lr).abs() <= 0.01 * lr + 4.0 * sig,
+        "mean luminance {lt} vs reference {lr}"
+    );
+    let b = 8;
+    for by in 0..img.height / b {
+        for bx in 0..img.width / b {
+            let idx: Vec<usize> = (by * b..(by + 1) * b)
+                .flat_map(|y| (bx * b..(bx + 1) * b).map(move |x| (y * img.width + x) as usize))
+                .collect();
+            let st: f64 = idx.iter().map(|&i| lum(img.data[i])).sum();
+            let sr: f64 = idx.iter().map(|&i| lum(reference.data[i])).sum();
+            if sr <= 0.02 * idx.len() as f64 {
+                continue;
+            }
+            let s = sigma(&mut idx.iter().copied());
+            assert!(
+                (st - sr).abs() <= 0.04 * sr + 4.0 * s,
+                "block ({bx}, {by}): luminance {st:.4} vs reference {sr:.4} (sigma {s:.4})"
+            );
+        }
+    }
+    assert!(
+        e <= 1.5 * predicted + reference_error,
+        "relMSE {e:.3e} > 1.5 × the unbiased prediction {predicted:.3e} + the reference's own {reference_error:.1e}"
+    );
+}

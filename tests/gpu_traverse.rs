@@ -16,7 +16,7 @@ use rayflow::scenes::Vec3;
 use gpu_common::Rng;
 
 const PROBE: &str = r#"
-// #import bvh2
+// #import accel
 @group(0) @binding(0) var<storage, read> rays: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> prims: array<u32>;
 @group(0) @binding(2) var<storage, read_write> output: array<vec4<u32>>;
@@ -55,6 +55,11 @@ fn stackless_layout_matches_cpu() {
     check_layout(BvhLayout::Stackless);
 }
 
+#[test]
+fn cwbvh_layout_matches_cpu() {
+    check_layout(BvhLayout::Cwbvh);
+}
+
 fn check_layout(layout: BvhLayout) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let res = gpu_common::resources("cornell", 16, 16, &Variant::default());
@@ -62,8 +67,13 @@ fn check_layout(layout: BvhLayout) {
     let set = tables.upload(&ctx).unwrap();
     let scene = res.scene.as_ref();
     let ntri = scene.geometry.triangles.len() as u32;
-    let root = tables.nodes[0]; // the root's box in both layouts
-    let (lo, hi) = (Vec3::from(root.min), Vec3::from(root.max));
+    let (lo, hi) = scene
+        .geometry
+        .positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
     let mut rng = Rng(42);
     let mut rays: Vec<Ray> = Vec::new();
     let mut prims: Vec<u32> = Vec::new();

@@ -15,7 +15,20 @@ use rayflow::pipeline::{Sizes, Variant};
 use rayflow::scenes::builtin;
 
 const SHARED: &[&str] = &[
-    "scene", "frame", "sampler", "camera", "offset", "triangle", "bvh2", "lights", "bsdf",
+    "scene",
+    "frame",
+    "sampler",
+    "camera",
+    "offset",
+    "triangle",
+    "bvh2",
+    "lights",
+    "bsdf",
+    "slab",
+    "bvh2_stackless",
+    "cwbvh",
+    "kdtree",
+    "accel",
 ];
 const STATS: &[&str] = &[
     slots::COUNT_RAYS,
@@ -43,9 +56,9 @@ fn shared_modules_validate_alone() {
     }
     // Every file is in the library.
     assert_eq!(
-        MODULES.len() + 2,
+        MODULES.len() + 3,
         lib.names().count(),
-        "the .wgsl files plus the generated float_caps and bvh_layout"
+        "the .wgsl files plus the generated float_caps, walk_stack and bvh_layout"
     );
 }
 

@@ -8,6 +8,8 @@
 //!   collapse of the same tree with SoA triangle blocks ([`bvh2::wide`]); both use the same
 //!   conservative, NaN-safe, dilated slab test (Ize 2013, [`bvh2::traverse`]) and return the
 //!   same hits.
+//! * [`kdtree`]: the paper's SAH kd-tree (Wald & Havran O(N log N) build, 8-byte nodes,
+//!   stack traversal), with or without perfect splits.
 //! * [`brute`]: the brute-force reference.
 //! * [`offset`]: spawned-ray origin offsetting (Wächter & Binder).
 //!
@@ -16,6 +18,7 @@
 
 pub mod brute;
 pub mod bvh2;
+pub mod kdtree;
 pub mod offset;
 pub mod ray;
 pub mod rayset;
@@ -26,6 +29,7 @@ pub use glam::Vec3;
 
 pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occluded, BruteAccel};
 pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
+pub use kdtree::{KdBuildParams, KdNode, KdTree, KD_MAX_DEPTH};
 pub use offset::offset_ray_origin;
 pub use ray::{Hit, Ray, TraversalCounters};
 pub use rayset::{RaySet, RaySetError};
@@ -45,6 +49,10 @@ pub trait Accel: Send + Sync {
     fn as_bvh2(&self) -> Option<&Bvh2> {
         None
     }
+    /// The kd-tree behind this backend, if it is one (for GPU upload).
+    fn as_kdtree(&self) -> Option<&KdTree> {
+        None
+    }
 }
 
 /// The available backends.
@@ -56,15 +64,22 @@ pub enum AccelKind {
     Bvh2Hq,
     /// Every triangle for every ray (reference).
     Brute,
+    /// SAH kd-tree (Wald & Havran), triangles referenced by their boxes.
+    KdTree,
+    /// SAH kd-tree with perfect splits (triangles clipped to the cells).
+    KdTreeClip,
 }
 
 impl AccelKind {
-    /// `"bvh2"` (= fast), `"bvh2-fast"`, `"bvh2-hq"`, `"brute"`; case-insensitive.
+    /// `"bvh2"` (= fast), `"bvh2-fast"`, `"bvh2-hq"`, `"brute"`, `"kdtree"`, `"kdtree-clip"`;
+    /// case-insensitive.
     pub fn parse(name: &str) -> Option<AccelKind> {
         match name.trim().to_ascii_lowercase().as_str() {
             "bvh2" | "bvh2-fast" | "bvh2_fast" | "bvh2fast" => Some(AccelKind::Bvh2Fast),
             "bvh2-hq" | "bvh2_hq" | "bvh2hq" => Some(AccelKind::Bvh2Hq),
             "brute" | "brute-force" | "brute_force" => Some(AccelKind::Brute),
+            "kdtree" | "kd-tree" | "kd" => Some(AccelKind::KdTree),
+            "kdtree-clip" | "kdtree_clip" | "kd-tree-clip" => Some(AccelKind::KdTreeClip),
             _ => None,
         }
     }
@@ -74,11 +89,19 @@ impl AccelKind {
             AccelKind::Bvh2Fast => "bvh2",
             AccelKind::Bvh2Hq => "bvh2-hq",
             AccelKind::Brute => "brute",
+            AccelKind::KdTree => "kdtree",
+            AccelKind::KdTreeClip => "kdtree-clip",
         }
     }
 
     pub fn all() -> &'static [AccelKind] {
-        &[AccelKind::Bvh2Fast, AccelKind::Bvh2Hq, AccelKind::Brute]
+        &[
+            AccelKind::Bvh2Fast,
+            AccelKind::Bvh2Hq,
+            AccelKind::Brute,
+            AccelKind::KdTree,
+            AccelKind::KdTreeClip,
+        ]
     }
 }
 
@@ -145,6 +168,21 @@ pub fn build_accel(
         AccelKind::Bvh2Fast => Box::new(Bvh2::build(Bvh2Quality::Fast, positions, triangles)?),
         AccelKind::Bvh2Hq => Box::new(Bvh2::build(Bvh2Quality::High, positions, triangles)?),
         AccelKind::Brute => Box::new(BruteAccel::build(positions, triangles)?),
+        AccelKind::KdTree => Box::new(KdTree::build(
+            "kdtree",
+            KdBuildParams::default(),
+            positions,
+            triangles,
+        )?),
+        AccelKind::KdTreeClip => Box::new(KdTree::build(
+            "kdtree-clip",
+            KdBuildParams {
+                perfect_splits: true,
+                ..KdBuildParams::default()
+            },
+            positions,
+            triangles,
+        )?),
     })
 }
 

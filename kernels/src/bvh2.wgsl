@@ -1,212 +1,141 @@
-// bvh2: closest-hit and any-hit traversal of accel's flat BVH2 (Bvh2Node / TriVerts), a
-// port of accel/src/bvh2/traverse.rs: near child first, a stack of MAX_DEPTH entries,
-// both children of a node tested together, the conservative NaN-safe slab test (Ize 2013)
-// with the same box dilation, and the same tie policy (equal t: smallest prim).
+// bvh2: the walk of accel's flat BVH2 (Bvh2Node, two vec4 words per node in bvh_nodes;
+// TriVerts in bvh_tris), a port of accel/src/bvh2/traverse.rs: near child first, both
+// children of a node tested together, a stack as deep as the tree (walk_stack; accel bounds
+// the depth), the dilated slab test of slab.wgsl.
+//
+// Every layout module exports the same walk interface, which accel.wgsl (closest and any
+// hit) and the split scheme of kernels/src/gpu/raytrace.rs build on:
+//   struct TravWalk; const WALK_SIZE (vec2 words of a saved walk);
+//   walk_start(w, sr, tmax); walk_next_leaf(w, sr, tmax) -> (first tri, count), count 0 = done;
+//   walk_used(w) -> words in use; walk_get(w, k) / walk_set(w, k, v): save and restore
+//   (word 0 first: after walk_set(w, 0, v) alone, walk_used must be right).
+// A leaf is a range of bvh_tris; the caller tests it and may lower tmax before the next call.
 // #import scene
 // #import frame
-// #import triangle
-// #import bvh_layout
+// #import slab
+// #import walk_stack
 
-const BVH_MAX_DEPTH: u32 = 64u;
-// 1 + 2*gamma_3 rounded up: 1 + 4 * f32::EPSILON.
-const SLAB_TFAR_SCALE: f32 = 1.000000476837158203125;
+// `TravWalk.node` when the next call has to pop.
+const WALK_POP: u32 = 0xffffffffu;
 
-struct Hit {
-    t: f32,
-    prim: u32,
-    u: f32,
-    v: f32,
-}
-
-// SSE semantics: a < b ? a : b and a > b ? a : b (a NaN operand yields the second one).
-fn min_sse(a: f32, b: f32) -> f32 {
-    return select(b, a, a < b);
-}
-
-fn max_sse(a: f32, b: f32) -> f32 {
-    return select(b, a, a > b);
-}
-
-struct SlabRay {
+struct Bvh2Box {
     lo: vec3<f32>,
+    // Inner: index of the first of the two children; leaf: first triangle.
+    link: u32,
     hi: vec3<f32>,
-    inv: vec3<f32>,
-    tmin: f32,
+    // 0 for an inner node, else the leaf's triangle count.
+    count: u32,
 }
 
-fn slab_ray(o: vec3<f32>, d: vec3<f32>, tmin: f32) -> SlabRay {
-    // -0 -> +0 so that a zero component gives +inf.
-    let dz = select(d, vec3<f32>(0.0), d == vec3<f32>(0.0));
-    let inv = vec3<f32>(rcp_rn(dz.x), rcp_rn(dz.y), rcp_rn(dz.z));
-    let ao = abs(o);
-    let m = max(ao.x, max(ao.y, ao.z)) + scene.scene_abs_max;
-    let delta = vec3<f32>(m * (16.0 * F32_EPSILON));
-    return SlabRay(o + delta, o - delta, inv, tmin);
+fn bvh2_node(i: u32) -> Bvh2Box {
+    let a = bvh_nodes[2u * i];
+    let b = bvh_nodes[2u * i + 1u];
+    return Bvh2Box(bitcast<vec3<f32>>(a.xyz), a.w, bitcast<vec3<f32>>(b.xyz), b.w);
 }
 
-// (tnear, tfar) of a box; it is hit iff tnear <= tfar.
-fn box_range(sr: SlabRay, bmin: vec3<f32>, bmax: vec3<f32>, tmax: f32) -> vec2<f32> {
-    let t0 = (bmin - sr.lo) * sr.inv;
-    let t1 = (bmax - sr.hi) * sr.inv;
-    let nx = max_sse(min_sse(t1.x, t0.x), sr.tmin);
-    let ny = max_sse(min_sse(t1.y, t0.y), sr.tmin);
-    let nz = max_sse(min_sse(t1.z, t0.z), sr.tmin);
-    let fx = min_sse(max_sse(t0.x, t1.x) * SLAB_TFAR_SCALE, tmax);
-    let fy = min_sse(max_sse(t0.y, t1.y) * SLAB_TFAR_SCALE, tmax);
-    let fz = min_sse(max_sse(t0.z, t1.z) * SLAB_TFAR_SCALE, tmax);
-    return vec2<f32>(max_sse(max_sse(nx, ny), nz), min_sse(min_sse(fx, fy), fz));
+struct TravWalk {
+    node: u32,
+    sp: u32,
+    // (node, bitcast tnear) of the far children still to visit (WALK_STACK entries; the
+    // generated walk_stack module sizes it to the tree's depth, which bounds it).
+    stack: WalkStack,
 }
 
-fn hit_is_better(t: f32, prim: u32, best_t: f32, best_prim: u32) -> bool {
-    return t < best_t || (t == best_t && prim < best_prim);
+const WALK_SIZE: u32 = 1u + WALK_STACK;
+
+fn walk_start(w: ptr<function, TravWalk>, sr: SlabRay, tmax: f32) {
+    (*w).sp = 0u;
+    let root = bvh2_node(0u);
+    let r = box_range(sr, root.lo, root.hi, tmax);
+    (*w).node = select(WALK_POP, 0u, r.x <= r.y);
 }
 
-// Closest hit (any_hit = false) or the first hit found (any_hit = true: prim != MISS_PRIM
-// means occluded) with t in [tmin, tmax].
-fn bvh_trace(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax_in: f32, any_hit: bool) -> Hit {
-    var best = Hit(f32_inf(), MISS_PRIM, 0.0, 0.0);
-    let pre = ray_precomp(o, d);
-    if !pre.valid {
-        return best;
-    }
-    let sr = slab_ray(o, d, tmin);
-    var tmax = tmax_in;
-    var node = bvh_nodes[0];
-    let root = box_range(sr, node.min, node.max, tmax);
-    if !(root.x <= root.y) {
-        return best;
-    }
-    var stack_node: array<u32, BVH_MAX_DEPTH>;
-    var stack_t: array<f32, BVH_MAX_DEPTH>;
-    var sp = 0u;
+// The next stack entry that can still hold a hit at t <= tmax, into `node`; false when none.
+fn bvh2_pop(w: ptr<function, TravWalk>, tmax: f32) -> bool {
     loop {
-        if node.count != 0u {
-            let first = node.left_or_first;
-            let end = first + node.count;
-            for (var k = first; k < end; k++) {
-                let tri = bvh_tris[k];
-                let h = intersect_triangle(pre, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, tmin, tmax);
-                if h.hit {
-                    let prim = bitcast<u32>(tri.v0.w);
-                    if any_hit {
-                        return Hit(h.t, prim, h.u, h.v);
-                    }
-                    if hit_is_better(h.t, prim, best.t, best.prim) {
-                        best = Hit(h.t, prim, h.u, h.v);
-                        tmax = h.t;
-                    }
-                }
-            }
-        } else {
-            let c = node.left_or_first;
-            let na = bvh_nodes[c];
-            let nb = bvh_nodes[c + 1u];
-            let ra = box_range(sr, na.min, na.max, tmax);
-            let rb = box_range(sr, nb.min, nb.max, tmax);
-            let hit_a = ra.x <= ra.y;
-            let hit_b = rb.x <= rb.y;
-            if hit_a && hit_b {
-                var far = c + 1u;
-                var tfar = rb.x;
-                node = na;
-                if !(ra.x <= rb.x) {
-                    far = c;
-                    tfar = ra.x;
-                    node = nb;
-                }
-                if sp < BVH_MAX_DEPTH {
-                    stack_node[sp] = far;
-                    stack_t[sp] = tfar;
-                    sp += 1u;
-                }
-                continue;
-            }
-            if hit_a {
-                node = na;
-                continue;
-            }
-            if hit_b {
-                node = nb;
-                continue;
-            }
+        if (*w).sp == 0u {
+            return false;
         }
-        // Pop the next entry that can still hold a hit at t <= tmax.
-        var found = false;
-        loop {
-            if sp == 0u {
-                break;
-            }
-            sp -= 1u;
-            if stack_t[sp] <= tmax {
-                node = bvh_nodes[stack_node[sp]];
-                found = true;
-                break;
-            }
-        }
-        if !found {
-            break;
+        (*w).sp -= 1u;
+        let e = stack_get(w, (*w).sp);
+        if bitcast<f32>(e.y) <= tmax {
+            (*w).node = e.x;
+            return true;
         }
     }
-    return best;
+    return false;
 }
 
-const THREAD_END: u32 = 0xffffffffu;
-const THREAD_INNER: u32 = 0xffffffffu;
-
-// The stackless layout (kernels/src/gpu/threaded.rs): depth-first nodes with escape indices
-// in left_or_first; count is THREAD_INNER or a leaf piece (first << 5 | (n - 1)). Same hits.
-fn bvh_trace_stackless(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax_in: f32, any_hit: bool) -> Hit {
-    var best = Hit(f32_inf(), MISS_PRIM, 0.0, 0.0);
-    let pre = ray_precomp(o, d);
-    if !pre.valid {
-        return best;
+fn walk_next_leaf(w: ptr<function, TravWalk>, sr: SlabRay, tmax: f32) -> vec2<u32> {
+    if (*w).node == WALK_POP && !bvh2_pop(w, tmax) {
+        return vec2<u32>(0u);
     }
-    let sr = slab_ray(o, d, tmin);
-    var tmax = tmax_in;
-    var i = 0u;
+    var n = bvh2_node((*w).node);
     loop {
-        if i == THREAD_END {
-            break;
+        if n.count != 0u {
+            // The pop waits for the next call, which sees the tmax this leaf leaves.
+            (*w).node = WALK_POP;
+            return vec2<u32>(n.link, n.count);
         }
-        let node = bvh_nodes[i];
-        let r = box_range(sr, node.min, node.max, tmax);
-        if r.x <= r.y {
-            if node.count == THREAD_INNER {
-                i += 1u;
-                continue;
+        let c = n.link;
+        let na = bvh2_node(c);
+        let nb = bvh2_node(c + 1u);
+        let ra = box_range(sr, na.lo, na.hi, tmax);
+        let rb = box_range(sr, nb.lo, nb.hi, tmax);
+        let hit_a = ra.x <= ra.y;
+        let hit_b = rb.x <= rb.y;
+        if hit_a && hit_b {
+            let a_first = ra.x <= rb.x;
+            let far = select(c, c + 1u, a_first);
+            let tfar = select(ra.x, rb.x, a_first);
+            if (*w).sp < WALK_STACK {
+                stack_set(w, (*w).sp, vec2<u32>(far, bitcast<u32>(tfar)));
+                (*w).sp += 1u;
             }
-            let first = node.count >> 5u;
-            let end = first + (node.count & 31u) + 1u;
-            for (var k = first; k < end; k++) {
-                let tri = bvh_tris[k];
-                let h = intersect_triangle(pre, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, tmin, tmax);
-                if h.hit {
-                    let prim = bitcast<u32>(tri.v0.w);
-                    if any_hit {
-                        return Hit(h.t, prim, h.u, h.v);
-                    }
-                    if hit_is_better(h.t, prim, best.t, best.prim) {
-                        best = Hit(h.t, prim, h.u, h.v);
-                        tmax = h.t;
-                    }
-                }
+            if a_first {
+                (*w).node = c;
+                n = na;
+            } else {
+                (*w).node = c + 1u;
+                n = nb;
             }
+            continue;
         }
-        i = node.left_or_first;
+        if hit_a {
+            (*w).node = c;
+            n = na;
+            continue;
+        }
+        if hit_b {
+            (*w).node = c + 1u;
+            n = nb;
+            continue;
+        }
+        if !bvh2_pop(w, tmax) {
+            (*w).node = WALK_POP;
+            return vec2<u32>(0u);
+        }
+        n = bvh2_node((*w).node);
     }
-    return best;
+    return vec2<u32>(0u);
 }
 
-fn bvh_closest(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax: f32) -> Hit {
-    if BVH_STACKLESS {
-        return bvh_trace_stackless(o, tmin, d, tmax, false);
-    }
-    return bvh_trace(o, tmin, d, tmax, false);
+fn walk_used(w: ptr<function, TravWalk>) -> u32 {
+    return 1u + (*w).sp;
 }
 
-fn bvh_occluded(o: vec3<f32>, tmin: f32, d: vec3<f32>, tmax: f32) -> bool {
-    if BVH_STACKLESS {
-        return bvh_trace_stackless(o, tmin, d, tmax, true).prim != MISS_PRIM;
+fn walk_get(w: ptr<function, TravWalk>, k: u32) -> vec2<u32> {
+    if k == 0u {
+        return vec2<u32>((*w).node, (*w).sp);
     }
-    return bvh_trace(o, tmin, d, tmax, true).prim != MISS_PRIM;
+    return stack_get(w, k - 1u);
+}
+
+fn walk_set(w: ptr<function, TravWalk>, k: u32, v: vec2<u32>) {
+    if k == 0u {
+        (*w).node = v.x;
+        (*w).sp = v.y;
+    } else {
+        stack_set(w, k - 1u, v);
+    }
 }

@@ -3,8 +3,11 @@
 //! lives beside it.
 
 pub mod bsdf;
+pub mod cache_lookup;
 pub mod camera;
 pub mod frame;
+pub mod gather;
+pub mod gbuffer;
 pub mod gpu;
 pub mod intersect;
 pub mod lights;

@@ -1,12 +1,14 @@
 // raygen: camera rays for the work items of a batch (mirrors raygen.rs). Work item i becomes
-// path i; every path goes onto the live queue.
+// path i; every path goes onto the live queue. Batch word 1 is added to the item's sample
+// index: a driver whose batches are whole passes writes the items once and moves on by
+// passes (0 when the items carry their own sample index).
 // #import scene
 // #import sampler
 // #import camera
 
 fn raygen_kernel(i: u32) {
     let pixel = work_item(i);
-    let sample = work_sample(i);
+    let sample = work_sample(i) + batch_word(1u);
     let c = scene.camera;
     let px = pixel % c.width;
     let py = pixel / c.width;

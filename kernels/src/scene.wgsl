@@ -98,7 +98,9 @@ struct GpuLight {
 
 @group(1) @binding(0) var<uniform> scene: GpuScene;
 @group(1) @binding(1) var<uniform> sobol_table: SobolTable;
-@group(1) @binding(2) var<storage, read> bvh_nodes: array<Bvh2Node>;
+// The accel layout's node words (Bvh2Node as two vec4s, CwBvhNode as five, ...): each
+// layout module (bvh2.wgsl, bvh2_stackless.wgsl, cwbvh.wgsl) decodes its own.
+@group(1) @binding(2) var<storage, read> bvh_nodes: array<vec4<u32>>;
 @group(1) @binding(3) var<storage, read> bvh_tris: array<TriVerts>;
 @group(1) @binding(4) var<storage, read> triangles: array<GpuTriangle>;
 @group(1) @binding(5) var<storage, read> materials: array<GpuMaterial>;

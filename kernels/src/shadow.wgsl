@@ -4,7 +4,7 @@
 // #import sampler
 // #import lights
 // #import offset
-// #import bvh2
+// #import accel
 
 const SHADOW_TMAX_SCALE: f32 = 1.0 - 1e-4;
 

@@ -105,3 +105,61 @@ pub mod flags {
     /// The path has ended (kept in the pool until the store stage).
     pub const DONE: u32 = 2;
 }
+
+// Irradiance-cache slots (issue 5). Declared apart from `declarations()` so the graphs
+// without a cache allocate nothing for them.
+
+/// Per pixel: first-hit position (w: pixel footprint), normals facing the camera, material.
+pub const GBUFFER: &str = "gbuffer";
+/// Per gather record of a batch (driver input): position (w: footprint), shading and
+/// geometric normals facing the gathered side, the record's sampler id.
+pub const GATHER_POINTS: &str = "gather_points";
+/// Per gather path: distance to the first gather hit (infinite for a miss).
+pub const GATHER_HITS: &str = "gather_hits";
+/// Per gather record of a batch: irradiance (w: harmonic mean distance) and the rotation
+/// and translation gradients of each channel.
+pub const GATHERED: &str = "gathered";
+/// Per camera path: 1 where the cache lookup found no valid record.
+pub const CACHE_QUERIES: &str = "cache_queries";
+pub const COUNT_CACHE_LOOKUPS: &str = "cache_lookups";
+pub const COUNT_CACHE_MISSES: &str = "cache_misses";
+
+pub fn cache_declarations() -> Vec<SlotDecl> {
+    vec![
+        SlotDecl::stream(
+            GBUFFER,
+            Capacity::Pixels,
+            &[
+                col("position", Vec4F32),
+                col("shading_normal", Vec4F32),
+                col("geo_normal", Vec4F32),
+                col("material", U32),
+            ],
+        ),
+        SlotDecl::stream(
+            GATHER_POINTS,
+            Capacity::PathPool,
+            &[
+                col("position", Vec4F32),
+                col("shading_normal", Vec4F32),
+                col("geo_normal", Vec4F32),
+                col("id", U32),
+            ],
+        ),
+        SlotDecl::stream(GATHER_HITS, Capacity::PathPool, &[col("distance", F32)]),
+        SlotDecl::stream(
+            GATHERED,
+            Capacity::PathPool,
+            &[
+                col("irradiance", Vec4F32),
+                col("rot_r", Vec4F32),
+                col("rot_g", Vec4F32),
+                col("rot_b", Vec4F32),
+                col("trans_r", Vec4F32),
+                col("trans_g", Vec4F32),
+                col("trans_b", Vec4F32),
+            ],
+        ),
+        SlotDecl::stream(CACHE_QUERIES, Capacity::PathPool, &[col("miss", U32)]),
+    ]
+}

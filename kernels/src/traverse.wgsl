@@ -1,6 +1,6 @@
-// traverse (fused scheme): closest hit through the BVH2 with the watertight triangle test,
-// for every live ray (mirrors traverse.rs).
-// #import bvh2
+// traverse (fused scheme): closest hit through the GPU accel layout (accel.wgsl) with the
+// watertight triangle test, for every live ray (mirrors traverse.rs).
+// #import accel
 
 fn traverse_kernel(i: u32) {
     let p = live_item(i);

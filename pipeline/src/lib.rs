@@ -20,7 +20,10 @@ pub use slot::{
 };
 pub use stage::{GpuKernel, Need, Stage, StageKind};
 pub use store::{CpuCtx, SlotStore};
-pub use variant::{Backend, SamplerKind, TraversalScheme, Variant, WorkDistribution};
+pub use variant::{
+    AdaptiveSettings, Backend, ConvergenceCriterion, SamplerKind, TraversalLayout, TraversalScheme,
+    Variant, WorkDistribution,
+};
 
 #[derive(thiserror::Error, Debug)]
 pub enum PipelineError {

@@ -37,6 +37,21 @@ pub enum WorkDistribution {
     PersistentAtomic,
 }
 
+/// How the accel structure is laid out for GPU traversal (`traversal.layout`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum TraversalLayout {
+    /// Binary BVH, near child first, short stack.
+    #[default]
+    Stack,
+    /// Binary BVH with escape indices (no stack).
+    Stackless,
+    /// obvhs' compressed wide BVH8 (Ylitie et al. 2017).
+    Cwbvh,
+    /// The SAH kd-tree.
+    Kdtree,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum SamplerKind {
@@ -101,6 +116,8 @@ pub struct TraversalSettings {
     pub distribution: WorkDistribution,
     /// Candidate leaves per ray per traverse pass in the split scheme.
     pub leaf_list: u32,
+    /// GPU layout of the accel structure.
+    pub layout: TraversalLayout,
 }
 
 impl Default for TraversalSettings {
@@ -109,6 +126,7 @@ impl Default for TraversalSettings {
             scheme: TraversalScheme::Fused,
             distribution: WorkDistribution::Plain,
             leaf_list: 8,
+            layout: TraversalLayout::Stack,
         }
     }
 }
@@ -124,6 +142,233 @@ pub struct SamplerSettings {
 pub struct GraphSettings {
     /// Stages to remove from the integrator's graph (the graph is validated after).
     pub remove: Vec<String>,
+}
+
+/// Adaptive path tracing (DESIGN §5): the tile scheduler and its convergence test. Off by
+/// default; `adaptive.enabled = true` turns the `path` integrator adaptive (the `hybrid`
+/// integrator is always adaptive).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveSettings {
+    pub enabled: bool,
+    /// Tile edge in pixels.
+    pub tile: u32,
+    /// Tiles in flight; 0 = from `memory_mb` and the path state size.
+    pub tmax: u32,
+    /// Memory budget for the path state of the tiles in flight, MiB.
+    pub memory_mb: u32,
+    /// Paths per pixel per pass at the start (doubles when few tiles stay active).
+    pub rays_per_pixel: u32,
+    pub max_rays_per_pixel: u32,
+    /// Passes before a tile may stop.
+    pub min_passes: u32,
+    /// Hard cap on samples per pixel when the budget is a time (`--spp N` sets the cap).
+    pub max_spp: u32,
+    /// Threshold of the convergence criterion.
+    pub epsilon: f32,
+    pub criterion: ConvergenceCriterion,
+}
+
+impl Default for AdaptiveSettings {
+    fn default() -> Self {
+        AdaptiveSettings {
+            enabled: false,
+            tile: 16,
+            tmax: 0,
+            memory_mb: 256,
+            rays_per_pixel: 4,
+            max_rays_per_pixel: 64,
+            min_passes: 4,
+            max_spp: 4096,
+            epsilon: 0.01,
+            criterion: ConvergenceCriterion::OddEven,
+        }
+    }
+}
+
+/// `odd-even`: the paper's largest |odd mean − even mean| over the tile's pixels;
+/// `normalised`: the tile mean of |I − A| / √I (Dammertz et al. 2010).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConvergenceCriterion {
+    #[default]
+    OddEven,
+    Normalised,
+}
+
+impl AdaptiveSettings {
+    fn check<E>(&self, err: &dyn Fn(&str, String) -> Result<(), E>) -> Result<(), E> {
+        let ranges: [(&str, u32, u32, u32); 6] = [
+            ("adaptive.tile", self.tile, 1, 256),
+            ("adaptive.rays_per_pixel", self.rays_per_pixel, 1, 4096),
+            (
+                "adaptive.max_rays_per_pixel",
+                self.max_rays_per_pixel,
+                1,
+                4096,
+            ),
+            ("adaptive.min_passes", self.min_passes, 1, 1 << 20),
+            ("adaptive.max_spp", self.max_spp, 2, 1 << 24),
+            ("adaptive.memory_mb", self.memory_mb, 1, 1 << 20),
+        ];
+        for (key, v, lo, hi) in ranges {
+            if !(lo..=hi).contains(&v) {
+                return err(key, format!("{v} is out of range {lo}..={hi}"));
+            }
+        }
+        if self.max_rays_per_pixel < self.rays_per_pixel {
+            return err(
+                "adaptive.max_rays_per_pixel",
+                format!(
+                    "{} is below adaptive.rays_per_pixel = {}",
+                    self.max_rays_per_pixel, self.rays_per_pixel
+                ),
+            );
+        }
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
+            return err(
+                "adaptive.epsilon",
+                format!("{} must be finite and > 0", self.epsilon),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Irradiance-cache settings (`[cache]`): lookup structure, gather sectors, radius bounds,
+/// placement thresholds and the pass loop.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CacheSettings {
+    /// Lookup structure: `octree` (the paper's multiple-reference octree), `kdtree`
+    /// (Wang et al.), `hashgrid` (multi-level hash grid of validity spheres), `brute`.
+    pub lookup: String,
+    /// Gather sectors: M strata in θ (uniform in cos²θ) by N in φ.
+    pub sectors_theta: u32,
+    pub sectors_phi: u32,
+    /// Ward's accuracy a: a record is valid where d/R + sqrt(1 − n·nᵢ) < a.
+    pub accuracy: f32,
+    /// Validity radius bounds, in pixel footprints at the record.
+    pub rmin: f32,
+    pub rmax: f32,
+    /// Bounces path traced beyond the first gather hit.
+    pub gather_depth: u32,
+    /// Russian roulette in the gather paths.
+    pub gather_rr: bool,
+    /// Cache passes repeat until the misses of a lookup pass over the G-buffer fall below
+    /// this fraction of the covered pixels...
+    pub miss_fraction: f32,
+    /// ...or this many passes ran.
+    pub max_passes: u32,
+    /// Placement quadtree: initial quad side and smallest quad, in pixels.
+    pub quad_size: u32,
+    pub quad_min: u32,
+    /// Subdivide where a quad corner lies more than this many pixel footprints off another
+    /// corner's tangent plane, or normals differ by more than 1 − cos.
+    pub position_threshold: f32,
+    pub normal_threshold: f32,
+    /// Ward's behind test tolerance, in validity radii.
+    pub behind_tolerance: f32,
+}
+
+impl Default for CacheSettings {
+    fn default() -> Self {
+        CacheSettings {
+            lookup: "octree".into(),
+            sectors_theta: 16,
+            sectors_phi: 48,
+            accuracy: 0.4,
+            rmin: 2.0,
+            rmax: 64.0,
+            gather_depth: 32,
+            gather_rr: true,
+            miss_fraction: 0.005,
+            max_passes: 8,
+            quad_size: 32,
+            quad_min: 2,
+            position_threshold: 8.0,
+            normal_threshold: 0.02,
+            behind_tolerance: 0.05,
+        }
+    }
+}
+
+impl CacheSettings {
+    fn check(
+        &self,
+        err: &dyn Fn(&str, String) -> Result<(), PipelineError>,
+    ) -> Result<(), PipelineError> {
+        let m = self.sectors_theta * self.sectors_phi.max(1);
+        if !(1..=256).contains(&self.sectors_theta) || !(3..=1024).contains(&self.sectors_phi) {
+            return err(
+                "cache.sectors_theta",
+                format!(
+                    "{}×{} sectors: theta must be in 1..=256 and phi in 3..=1024",
+                    self.sectors_theta, self.sectors_phi
+                ),
+            );
+        }
+        if m > 65536 {
+            return err(
+                "cache.sectors_phi",
+                format!("{m} sectors per record is more than 65536"),
+            );
+        }
+        if !(self.accuracy > 0.0 && self.accuracy <= 4.0) {
+            return err(
+                "cache.accuracy",
+                format!("{} is out of range (0, 4]", self.accuracy),
+            );
+        }
+        if !(self.rmin > 0.0 && self.rmin.is_finite())
+            || !(self.rmax >= self.rmin && self.rmax.is_finite())
+        {
+            return err(
+                "cache.rmin",
+                format!(
+                    "need 0 < rmin <= rmax (finite), got rmin {} rmax {}",
+                    self.rmin, self.rmax
+                ),
+            );
+        }
+        if self.gather_depth > 1024 {
+            return err(
+                "cache.gather_depth",
+                format!("{} is out of range 0..=1024", self.gather_depth),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.miss_fraction) {
+            return err(
+                "cache.miss_fraction",
+                format!("{} is out of range [0, 1]", self.miss_fraction),
+            );
+        }
+        if !(1..=64).contains(&self.max_passes) {
+            return err(
+                "cache.max_passes",
+                format!("{} is out of range 1..=64", self.max_passes),
+            );
+        }
+        if !(1..=1024).contains(&self.quad_size) || !(1..=self.quad_size).contains(&self.quad_min) {
+            return err(
+                "cache.quad_size",
+                format!(
+                    "need 1 <= quad_min <= quad_size <= 1024, got {} and {}",
+                    self.quad_min, self.quad_size
+                ),
+            );
+        }
+        if !(self.position_threshold > 0.0)
+            || !(self.normal_threshold >= 0.0)
+            || !(self.behind_tolerance >= 0.0)
+        {
+            return err(
+                "cache.position_threshold",
+                "position_threshold must be > 0, normal_threshold and behind_tolerance >= 0".into(),
+            );
+        }
+        Ok(())
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -144,6 +389,8 @@ pub struct Variant {
     pub pool: PoolSettings,
     pub traversal: TraversalSettings,
     pub graph: GraphSettings,
+    pub cache: CacheSettings,
+    pub adaptive: AdaptiveSettings,
 }
 
 impl Default for Variant {
@@ -160,6 +407,8 @@ impl Default for Variant {
             pool: PoolSettings::default(),
             traversal: TraversalSettings::default(),
             graph: GraphSettings::default(),
+            cache: CacheSettings::default(),
+            adaptive: AdaptiveSettings::default(),
         }
     }
 }
@@ -299,6 +548,8 @@ impl Variant {
                 format!("{} is out of range 1..=64", self.traversal.leaf_list),
             );
         }
+        self.cache.check(&err)?;
+        self.adaptive.check(&err)?;
         Ok(())
     }
 

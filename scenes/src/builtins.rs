@@ -31,6 +31,7 @@ pub fn builtin(name: &str) -> Option<Result<Scene, SceneError>> {
             include_str!("../data/cornell_teapot/camera.json"),
         )),
         "furnace" => Some(Ok(furnace(0.5, 1.0))),
+        _ if name.starts_with("stress:") => Some(crate::stress::stress_scene(name)),
         _ => name
             .strip_prefix("furnace:")
             .map(|args| parse_furnace(name, args)),

@@ -64,6 +64,7 @@ mod mtl_check;
 mod obj;
 mod obj_check;
 mod shapes;
+pub mod stress;
 mod toml_scene;
 mod validate;
 

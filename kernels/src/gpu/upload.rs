@@ -15,7 +15,11 @@ pub struct SceneTables {
     pub layout: super::BvhLayout,
     pub scene: GpuScene,
     pub sobol: Vec<[u32; 4]>,
-    pub nodes: Vec<Bvh2Node>,
+    /// The layout's node words (`bvh_nodes`): Bvh2Node as two vec4s (stack, stackless),
+    /// CwBvhNode as five (cwbvh).
+    pub nodes: Vec<[u32; 4]>,
+    /// Stack entries the layout's walk needs for this tree (its depth; 1 when stackless).
+    pub walk_stack: u32,
     pub tris: Vec<TriVerts>,
     pub triangles: Vec<GpuTriangle>,
     pub materials: Vec<GpuMaterial>,
@@ -113,11 +117,9 @@ impl SceneTables {
         res: &SceneResources,
         layout: super::BvhLayout,
     ) -> Result<SceneTables, String> {
-        let bvh = res.accel.as_bvh2().ok_or_else(|| {
-            format!("the GPU backend traverses a BVH2; accel '{}' has no GPU layout (use bvh2 or bvh2-hq)", res.accel.stats().backend)
-        })?;
         let scene = res.scene.as_ref();
         let g = &scene.geometry;
+        let (nodes, tris, scene_abs_max, walk_stack) = layout_tables(res, layout)?;
         let (lights, tri_pmf, tri_area) = light_table(scene);
         let has_normals = !g.normals.is_empty();
         let triangles = g
@@ -191,25 +193,27 @@ impl SceneTables {
             num_lights: lights.len() as u32,
             num_triangles: g.triangles.len() as u32,
             has_normals: has_normals as u32,
-            scene_abs_max: bvh.scene_abs_max(),
+            scene_abs_max,
             num_materials: materials.len() as u32,
             one: 1.0,
             ..Default::default()
-        };
-        let nodes = match layout {
-            super::BvhLayout::Stack => bvh.nodes().to_vec(),
-            super::BvhLayout::Stackless => super::threaded::thread_bvh2(bvh.nodes())?,
         };
         Ok(SceneTables {
             layout,
             scene: gs,
             sobol: sobol_table(),
             nodes,
-            tris: bvh.tris().to_vec(),
+            walk_stack,
+            tris,
             triangles,
             materials,
             lights,
         })
+    }
+
+    /// Bytes of the accel layout on the GPU (node words and triangles).
+    pub fn accel_bytes(&self) -> u64 {
+        (self.nodes.len() * 16 + self.tris.len() * std::mem::size_of::<TriVerts>()) as u64
     }
 
     /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
@@ -264,6 +268,40 @@ impl SceneTables {
             bytes: bufs.iter().map(|b| b.size()).sum(),
         })
     }
+}
+
+/// The accel layout's node words, its triangles and the slab test's dilation scale. The
+/// BVH2 layouts re-lay `res.accel` (which must be a BVH2); the CWBVH is built from the
+/// scene's triangles.
+fn layout_tables(
+    res: &SceneResources,
+    layout: super::BvhLayout,
+) -> Result<(Vec<[u32; 4]>, Vec<TriVerts>, f32, u32), String> {
+    let words = |n: &[Bvh2Node]| bytemuck::cast_slice::<Bvh2Node, [u32; 4]>(n).to_vec();
+    if layout == super::BvhLayout::Kdtree {
+        let kd = res.accel.as_kdtree().ok_or_else(|| {
+            format!(
+                "the GPU 'kdtree' layout needs a kd-tree accel; accel '{}' is none (use accel = \"kdtree\")",
+                res.accel.stats().backend
+            )
+        })?;
+        let t = super::kdtree::kdtree_tables(kd);
+        return Ok((t.node_words, t.tris, t.scene_abs_max, t.walk_stack));
+    }
+    if layout == super::BvhLayout::Cwbvh {
+        let g = &res.scene.geometry;
+        let cw = super::cwbvh::build_cwbvh(&g.positions, &g.triangles)?;
+        return Ok((cw.node_words, cw.tris, cw.scene_abs_max, cw.depth));
+    }
+    let bvh = res.accel.as_bvh2().ok_or_else(|| {
+        format!("the GPU '{}' layout re-lays a BVH2; accel '{}' is none (use bvh2 or bvh2-hq, or traversal.layout = \"cwbvh\")", layout.name(), res.accel.stats().backend)
+    })?;
+    let (nodes, stack) = match layout {
+        super::BvhLayout::Stackless => (words(&super::threaded::thread_bvh2(bvh.nodes())?), 1),
+        // A near-first walk pushes at most one far child per level.
+        _ => (words(bvh.nodes()), res.accel.stats().max_depth.max(1)),
+    };
+    Ok((nodes, bvh.tris().to_vec(), bvh.scene_abs_max(), stack))
 }
 
 /// Build the tables for `res` and upload them.

@@ -80,8 +80,11 @@ pub struct QueueLoc {
     pub counter: u32,
 }
 
-/// Words per queue in the counters buffer: in_len, out_len, parity, overflow.
-pub const QUEUE_WORDS: u32 = 4;
+/// Words per queue in the counters buffer: in_len, out_len, parity, overflow,
+/// nonempty_flips.
+pub const QUEUE_WORDS: u32 = 5;
+/// Offset of `nonempty_flips` among a queue's words.
+pub const QUEUE_NONEMPTY_FLIPS: u32 = 4;
 
 #[derive(Clone, Debug)]
 pub struct ArenaLayout {
@@ -426,6 +429,10 @@ impl ArenaLayout {
         );
         let _ = writeln!(s, "    let m = min(n, {}u);", q.capacity);
         let _ = writeln!(s, "    atomicStore(&counters[q], m);");
+        let _ = writeln!(
+            s,
+            "    if m > 0u {{ atomicAdd(&counters[q + {QUEUE_NONEMPTY_FLIPS}u], 1u); }}"
+        );
         let _ = writeln!(s, "    atomicStore(&counters[q + 1u], 0u);");
         let _ = writeln!(
             s,

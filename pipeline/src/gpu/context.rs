@@ -6,10 +6,14 @@
 //!   integrated or virtual); [`GpuContext::new`] returns `Ok(None)` when there is none, so the
 //!   caller runs on the CPU.
 //!
-//! `RAYFLOW_GPU_ADAPTER=<substring>` picks the adapter whose name contains it.
+//! `RAYFLOW_GPU_ADAPTER=<substring>` picks the adapter whose name contains it (for `RealGpu`
+//! too: an adapter named on purpose is taken even when it is a software one).
 //!
 //! The device is requested with the adapter's own limits (storage buffers per stage, binding
-//! and buffer sizes) and with the timestamp features where the adapter has them. wgpu's
+//! and buffer sizes) and with the timestamp features where the adapter has them.
+//! `RAYFLOW_GPU_MAX_BINDING=<bytes>` and `RAYFLOW_GPU_MAX_BUFFER=<bytes>` request lower
+//! `max_storage_buffer_binding_size` / `max_buffer_size` (to see how a render meets a small
+//! GPU's limits on a big one; the tests use them). wgpu's
 //! validation errors and device loss are captured (not panics) and surface as [`GpuError`]
 //! from [`GpuContext::check`] and [`GpuContext::wait`].
 
@@ -77,7 +81,7 @@ impl GpuContext {
             .into_iter()
             .filter(|a| {
                 let info = a.get_info();
-                (policy == AdapterPolicy::Any || is_real_gpu(info.device_type))
+                (policy == AdapterPolicy::Any || is_real_gpu(info.device_type) || wanted.is_some())
                     && wanted
                         .as_ref()
                         .map(|w| info.name.to_lowercase().contains(&w.to_lowercase()))
@@ -103,7 +107,7 @@ impl GpuContext {
     /// Open a device on `adapter` with its full limits and the timestamp features it has.
     pub fn open(instance: wgpu::Instance, adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
         let info = adapter.get_info();
-        let limits = adapter.limits();
+        let limits = lowered_limits(adapter.limits())?;
         let wanted = wgpu::Features::TIMESTAMP_QUERY
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
@@ -167,6 +171,11 @@ impl GpuContext {
     /// Timestamp queries at pass boundaries are available.
     pub fn has_timestamps(&self) -> bool {
         self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Why the device was lost, if it was (a failure after that is its consequence).
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|l| l.clone())
     }
 
     /// Errors captured since the last check, or device loss.
@@ -310,6 +319,31 @@ impl GpuContext {
         out.truncate(len as usize);
         Ok(out)
     }
+}
+
+/// The adapter's limits, with the binding and buffer sizes lowered where
+/// `RAYFLOW_GPU_MAX_BINDING` / `RAYFLOW_GPU_MAX_BUFFER` ask for less.
+fn lowered_limits(mut limits: wgpu::Limits) -> Result<wgpu::Limits, GpuError> {
+    let read =
+        |name: &str| -> Result<Option<u64>, GpuError> {
+            match std::env::var(name) {
+                Ok(v) if !v.trim().is_empty() => v.trim().parse::<u64>().map(Some).map_err(|_| {
+                    GpuError::Other(format!("{name}='{v}': expected a number of bytes"))
+                }),
+                _ => Ok(None),
+            }
+        };
+    if let Some(b) = read("RAYFLOW_GPU_MAX_BINDING")? {
+        limits.max_storage_buffer_binding_size =
+            limits.max_storage_buffer_binding_size.min(b.max(16));
+    }
+    if let Some(b) = read("RAYFLOW_GPU_MAX_BUFFER")? {
+        limits.max_buffer_size = limits.max_buffer_size.min(b.max(16));
+        limits.max_storage_buffer_binding_size = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+    }
+    Ok(limits)
 }
 
 /// Map a MAP_READ buffer's first `len` bytes and copy them out (waits for the GPU).

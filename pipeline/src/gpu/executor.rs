@@ -2,8 +2,11 @@
 //! arenas from the slot declarations, and runs batches wavefront style like the CPU
 //! executor, with the bounce loop on the GPU: stages dispatch indirectly over their queue,
 //! the writing stage appends with an atomic counter, a one-thread flip kernel turns the
-//! count into the next dispatch's arguments. The CPU reads the counters back only every
-//! `bounces_per_sync` bounces (empty dispatches in between cost next to nothing).
+//! count into the next dispatch's arguments. The CPU reads the counters back once per chunk
+//! of bounces: the first batch starts with `bounces_per_sync` and lets the chunks grow with
+//! the decay of the live count; later batches start with as many bounces as the last batch
+//! needed (the flip counts them on the GPU), so a batch usually costs one readback (empty
+//! dispatches past the end of the loop cost next to nothing).
 //!
 //! Generic over the resources type like the CPU executor: the caller supplies a
 //! [`GpuResourceSet`] (bind group 1 and the WGSL that declares it) and knows what it holds.
@@ -17,7 +20,7 @@ use crate::slot::{Elem, Sizes, QUEUE_ITEMS};
 use crate::stage::StageKind;
 use crate::variant::WorkDistribution;
 
-use super::arena::{entry_wgsl, ArenaKind, ArenaLayout, Distribution};
+use super::arena::{entry_wgsl, ArenaKind, ArenaLayout, Distribution, QUEUE_NONEMPTY_FLIPS};
 use super::compose::{validate_wgsl, ShaderLibrary};
 use super::context::{map_read, GpuContext};
 use super::error::GpuError;
@@ -25,8 +28,10 @@ use super::timestamps::Timestamps;
 
 /// Longest the bounce loop may run before the executor calls it a runaway (as on the CPU).
 const MAX_LOOP_ITERATIONS: u64 = 1 << 16;
-/// Longest chunk of bounces between two readbacks.
+/// Longest chunk of bounces between two readbacks while the loop's length is unknown.
 const MAX_CHUNK: u32 = 64;
+/// Longest first chunk of a batch whose length is known from the batch before.
+const MAX_LEARNED_CHUNK: u32 = 256;
 
 /// Bounces to dispatch before the next readback: with `live` paths left after a chunk of
 /// `k` bounces that started with `prev` (None: the first chunk, length unknown), the
@@ -50,7 +55,8 @@ pub struct GpuOptions {
     pub bounces_per_sync: u32,
     /// Create shader modules without runtime bounds checks (`ShaderRuntimeChecks::unchecked`).
     pub trusted_shaders: bool,
-    /// Per-stage timestamp queries, where the adapter has them.
+    /// Per-stage timestamp queries, where the adapter has them (a query between every two
+    /// dispatches: off unless asked for, as it costs GPU time on some drivers).
     pub timestamps: bool,
     /// Work distribution of the ray-tracing stages (traverse, intersect, shadow); the
     /// other stages run plain.
@@ -66,7 +72,7 @@ impl Default for GpuOptions {
         GpuOptions {
             bounces_per_sync: 4,
             trusted_shaders: false,
-            timestamps: true,
+            timestamps: false,
             distribution: WorkDistribution::Plain,
             persistent_groups: 2048,
             atomic_batch: 256,
@@ -141,8 +147,15 @@ pub struct GpuExecutor<R> {
     timestamps: Option<Timestamps>,
     stats: Vec<u64>,
     queue_lens: Vec<u32>,
-    /// Bounce-loop iterations run, summed over batches.
+    /// Bounce-loop iterations dispatched, summed over batches.
     pub loop_iterations: u64,
+    /// Bounce-loop iterations that had live paths, summed over batches (the rest were
+    /// empty dispatches past the end of a batch's loop).
+    pub loop_iterations_needed: u64,
+    /// Per queue: flips that left items, since the queue's count was last reset.
+    nonempty_flips: Vec<u32>,
+    /// Bounces the last batch's loop needed (the first chunk of the next batch).
+    learned_bounces: Option<u32>,
     /// Submissions that waited for a counter readback.
     pub syncs: u64,
 }
@@ -581,7 +594,8 @@ impl<R> GpuExecutor<R> {
             )?));
         }
 
-        let queries_per_sync = (MAX_CHUNK + 2) * graph.order.len() as u32 * 2 + 8;
+        let queries_per_sync = ((MAX_LEARNED_CHUNK + 2) * graph.order.len() as u32 * 2 + 8)
+            .min(wgpu::QUERY_SET_MAX_QUERIES);
         let timestamps = if opts.timestamps {
             Timestamps::new(&ctx, queries_per_sync)?
         } else {
@@ -612,6 +626,9 @@ impl<R> GpuExecutor<R> {
             stats: vec![0; nstats],
             queue_lens: vec![0; nq],
             loop_iterations: 0,
+            loop_iterations_needed: 0,
+            nonempty_flips: vec![0; nq],
+            learned_bounces: None,
             syncs: 0,
         })
     }
@@ -898,6 +915,7 @@ impl<R> GpuExecutor<R> {
         for (qi, q) in self.layout.queues.iter().enumerate() {
             let base = q.counter as usize;
             self.queue_lens[qi] = c[base];
+            self.nonempty_flips[qi] = c[base + QUEUE_NONEMPTY_FLIPS as usize];
             if c[base + 3] != 0 {
                 return Err(GpuError::Slot(format!(
                     "queue {} overflow: {} items pushed > capacity {}",
@@ -937,10 +955,12 @@ impl<R> GpuExecutor<R> {
 
     /// One batch: the stages before the loop, the loop until its queue empties, the rest.
     /// Call after filling the input queues. The loop queue's length is read back after a
-    /// chunk of bounces whose length adapts: `bounces_per_sync` at first, then as many as
-    /// the decay of the live count over the last chunk predicts are left (an empty bounce
-    /// costs far less than a readback). The stages after the loop are submitted without a
-    /// wait; [`finish`](Self::finish) collects what they counted.
+    /// chunk of bounces. The first chunk is as long as the last batch's loop needed (a
+    /// little more), so most batches take one readback; the first batch of a render starts
+    /// with `bounces_per_sync` and later chunks are as long as the decay of the live count
+    /// over the last chunk predicts is left (an empty bounce costs far less than a
+    /// readback). The stages after the loop are submitted without a wait;
+    /// [`finish`](Self::finish) collects what they counted.
     pub fn run_batch(&mut self) -> Result<(), GpuError> {
         let n = self.stages.len();
         let Some((first, last, queue)) = self.graph.bounce else {
@@ -954,8 +974,16 @@ impl<R> GpuExecutor<R> {
             .iter()
             .position(|q| q.name == queue)
             .ok_or_else(|| GpuError::Slot(format!("bounce queue '{queue}' is not a queue")))?;
+        let flips_word = (self.layout.queues[qi].counter + QUEUE_NONEMPTY_FLIPS) as u64 * 4;
+        self.ctx
+            .queue
+            .write_buffer(&self.counters, flips_word, bytemuck::bytes_of(&0u32));
         let k0 = self.opts.bounces_per_sync.max(1);
-        let mut k = k0;
+        let max_chunk = self.max_chunk(last + 1 - first);
+        let mut k = match self.learned_bounces {
+            Some(l) => (l + l / 16 + 1).clamp(k0, max_chunk),
+            None => k0.min(max_chunk),
+        };
         let mut enc = self.encoder();
         if first > 0 {
             self.encode_stages(&mut enc, 0..=first - 1);
@@ -978,15 +1006,35 @@ impl<R> GpuExecutor<R> {
                     "bounce loop ran {MAX_LOOP_ITERATIONS} times: queue '{queue}' never empties"
                 )));
             }
-            k = next_chunk(k, prev_live, live, k0);
+            k = next_chunk(k, prev_live, live, k0).min(max_chunk);
             prev_live = Some(live);
         }
+        // The loop's queue was flipped non-empty once per bounce that had paths: by the
+        // stage before the loop and by every bounce but the last.
+        let needed = self.nonempty_flips[qi];
+        self.learned_bounces = Some(needed.max(1));
         self.loop_iterations += iterations;
+        self.loop_iterations_needed += needed as u64;
         if last + 1 < n {
             self.encode_stages(&mut enc, last + 1..=n - 1);
             self.ctx.queue.submit([enc.finish()]);
         }
         Ok(())
+    }
+
+    /// Longest chunk of bounces of `stages` stages that one readback's timestamp queries
+    /// can time (all of MAX_LEARNED_CHUNK without timestamps).
+    fn max_chunk(&self, stages: usize) -> u32 {
+        match &self.timestamps {
+            None => MAX_LEARNED_CHUNK,
+            Some(t) => {
+                let per_bounce = 2 * stages as u32 + 1;
+                (t.capacity()
+                    .saturating_sub(8 + 4 * self.stages.len() as u32)
+                    / per_bounce)
+                    .clamp(1, MAX_LEARNED_CHUNK)
+            }
+        }
     }
 
     /// Wait for everything submitted and fold in the counters it left (call before reading

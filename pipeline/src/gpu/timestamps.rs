@@ -51,6 +51,11 @@ impl Timestamps {
         }))
     }
 
+    /// Queries the set holds per collect.
+    pub fn capacity(&self) -> u32 {
+        self.capacity
+    }
+
     /// The next query index, or None when the set is full until the next collect.
     pub fn alloc(&mut self) -> Option<u32> {
         (self.next < self.capacity).then(|| {

@@ -1,0 +1,112 @@
+//! cache_lookup: indirect diffuse light from the irradiance cache at each live hit with a
+//! diffuse lobe: radiance += throughput · (Kd/π) · E(p, n), E interpolated from the valid
+//! records (Ward's weights, gradients). A hit where no record is valid is a miss: it adds
+//! nothing, is flagged in `cache_queries.miss` and counted, so the driver can turn misses
+//! into records of the next cache pass.
+
+use std::f32::consts::FRAC_1_PI;
+use std::sync::Arc;
+
+use glam::Vec4;
+use rayflow_gi::cache::IrradianceCache;
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_scenes::{MaterialKind, SceneFeatures};
+use rayon::prelude::*;
+
+use crate::intersect::NO_MATERIAL;
+use crate::resources::SceneResources;
+use crate::slots::*;
+
+pub struct CacheLookup {
+    pub cache: Arc<IrradianceCache>,
+}
+
+impl Stage<SceneResources> for CacheLookup {
+    fn name(&self) -> &'static str {
+        "cache_lookup"
+    }
+    fn kind(&self) -> StageKind {
+        StageKind::CacheLookup
+    }
+    fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        vec![
+            queue(LIVE),
+            u4(RAYS, "dir_tmax"),
+            u4(SURFACE, "position"),
+            u4(SURFACE, "shading_normal"),
+            u1(SURFACE, "material"),
+            u4(PATHS, "throughput"),
+        ]
+    }
+    fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
+        vec![u4(PATHS, "radiance"), u1(CACHE_QUERIES, "miss")]
+    }
+    fn needed(&self, f: &SceneFeatures, _: &Variant) -> Need {
+        if f.has_diffuse || f.has_glossy {
+            Need::Yes
+        } else {
+            Need::No("no material has a diffuse lobe: nothing to look up".into())
+        }
+    }
+    fn describe(&self) -> String {
+        format!(
+            "{}, {} records, a = {}",
+            self.cache.index.describe(),
+            self.cache.records.len(),
+            self.cache.params.accuracy
+        )
+    }
+
+    fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
+        let res = ctx.res;
+        let live = ctx.queue(LIVE)?;
+        let dir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
+        let pos = ctx.read::<Vec4>(SURFACE, "position")?;
+        let ns = ctx.read::<Vec4>(SURFACE, "shading_normal")?;
+        let mat = ctx.read::<u32>(SURFACE, "material")?;
+        let thr = ctx.read::<Vec4>(PATHS, "throughput")?;
+        let (live, dir, pos, ns, mat, thr) = (&*live, &*dir, &*pos, &*ns, &*mat, &*thr);
+        let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
+        let mut miss = ctx.write::<u32>(CACHE_QUERIES, "miss")?;
+        let (rad, miss) = (Scatter::new(&mut rad), Scatter::new(&mut miss));
+        let cache = self.cache.as_ref();
+        let (lookups, misses) = live
+            .par_iter()
+            .with_min_len(64)
+            .map(|&p| {
+                let p = p as usize;
+                let m = mat[p];
+                // SAFETY: live queue indices are unique.
+                unsafe { miss.set(p, 0) };
+                if m == NO_MATERIAL {
+                    return (0u64, 0u64);
+                }
+                let bsdf = &res.bsdfs[m as usize];
+                if !matches!(bsdf.kind, MaterialKind::Diffuse | MaterialKind::Glossy) {
+                    return (0, 0);
+                }
+                let wo = -dir[p].truncate();
+                let mut n = ns[p].truncate();
+                if n.dot(wo) < 0.0 {
+                    n = -n;
+                }
+                match cache.lookup(pos[p].truncate(), n) {
+                    Some(e) => {
+                        let l = thr[p].truncate() * bsdf.kd * FRAC_1_PI * e.irradiance;
+                        // SAFETY: as above.
+                        unsafe { *rad.get_mut(p) += l.extend(0.0) };
+                        (1, 0)
+                    }
+                    None => {
+                        // SAFETY: as above.
+                        unsafe { miss.set(p, 1) };
+                        (1, 1)
+                    }
+                }
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        ctx.count(COUNT_CACHE_LOOKUPS, lookups);
+        ctx.count(COUNT_CACHE_MISSES, misses);
+        Ok(())
+    }
+}

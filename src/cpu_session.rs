@@ -1,0 +1,169 @@
+//! One CPU render session: the scene's accel and kernel resources, an executor for an
+//! integrator's graph, and the film. Every CPU driver (progressive, adaptive, cache passes)
+//! builds one and feeds it (pixel, sample) work items; only the order and the stopping rule
+//! differ between drivers.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use glam::Vec4;
+use rayflow_accel::{build_accel, AccelKind, AccelStats};
+use rayflow_kernels::{slots, KernelSettings, SceneResources};
+use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph, Variant};
+use rayflow_scenes::Scene;
+
+use crate::render::{Film, RenderReport};
+
+/// Validate the scene, build the variant's accel over it and the kernels' resources at
+/// `width`×`height`. Returns the resources and the accel build time.
+pub fn scene_resources(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    width: u32,
+    height: u32,
+) -> Result<(SceneResources, Duration)> {
+    scene
+        .validate()
+        .with_context(|| format!("scene '{}'", scene.name))?;
+    let kind = AccelKind::parse(&variant.accel).with_context(|| {
+        format!(
+            "{}: key 'accel': unknown accel '{}' (known: {})",
+            variant.source,
+            variant.accel,
+            AccelKind::all()
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })?;
+    let t = Instant::now();
+    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
+        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
+    let build = t.elapsed();
+    Ok((
+        SceneResources::new(
+            scene,
+            accel,
+            width,
+            height,
+            KernelSettings::from_variant(variant),
+        ),
+        build,
+    ))
+}
+
+/// Paths in flight: the variant's pool, but never more than 64 per pixel of the image.
+pub fn pool_size(variant: &Variant, pixels: usize) -> usize {
+    variant.pool.paths.min(pixels.max(64) * 64).max(64)
+}
+
+pub struct CpuSession {
+    pub res: SceneResources,
+    pub exec: CpuExecutor<SceneResources>,
+    pub pool: usize,
+    pub width: u32,
+    pub height: u32,
+    pub build_time: Duration,
+    pub accel: AccelStats,
+    pub graph_text: String,
+}
+
+impl CpuSession {
+    /// A session for `graph` over resources built by [`scene_resources`].
+    pub fn new(
+        res: SceneResources,
+        (width, height): (u32, u32),
+        build_time: Duration,
+        graph: StageGraph<SceneResources>,
+        variant: &Variant,
+    ) -> CpuSession {
+        let pixels = (width * height) as usize;
+        let pool = pool_size(variant, pixels);
+        let graph_text = graph.to_text();
+        let sizes = Sizes {
+            path_pool: pool,
+            pixels,
+            per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+        };
+        let mut exec = CpuExecutor::new(graph, &sizes);
+        for c in [
+            slots::COUNT_RAYS,
+            slots::COUNT_SHADOW_RAYS,
+            slots::COUNT_BAD_SAMPLES,
+            slots::COUNT_PATHS,
+        ] {
+            exec.store.add_counter(c);
+        }
+        let accel = res.accel.stats().clone();
+        CpuSession {
+            res,
+            exec,
+            pool,
+            width,
+            height,
+            build_time,
+            accel,
+            graph_text,
+        }
+    }
+
+    /// Trace `items` (pixel, sample index) in pool-sized batches, in the given order.
+    pub fn trace(&mut self, items: &[(u32, u32)]) -> Result<()> {
+        for chunk in items.chunks(self.pool) {
+            {
+                let mut px = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
+                let mut sm = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+                for (k, &(p, s)) in chunk.iter().enumerate() {
+                    px[k] = p;
+                    sm[k] = s;
+                }
+            }
+            self.exec.store.set_queue_len(slots::WORK, chunk.len())?;
+            self.exec.run_batch(&self.res)?;
+        }
+        Ok(())
+    }
+
+    /// The film's odd and even sums (for per-tile convergence), borrowed.
+    pub fn with_odd_even<T>(&self, f: impl FnOnce(&[Vec4], &[Vec4]) -> T) -> Result<T> {
+        let odd = self.exec.store.get::<Vec4>(slots::FILM, "sum_odd")?;
+        let even = self.exec.store.get::<Vec4>(slots::FILM, "sum_even")?;
+        Ok(f(&odd, &even))
+    }
+
+    pub fn film(&self) -> Result<Film> {
+        let s = &self.exec.store;
+        Ok(Film {
+            width: self.width,
+            height: self.height,
+            sum: s.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
+            sum_odd: s.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
+            sum_even: s.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
+            count: s.get::<u32>(slots::FILM, "count")?.to_vec(),
+        })
+    }
+
+    /// The report of what this session traced: `spp` is the mean samples per pixel.
+    pub fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        let pixels = (self.width * self.height) as usize;
+        let film_bytes = pixels * (3 * 16 + 4);
+        let s = &self.exec.store;
+        Ok(RenderReport {
+            spp,
+            film: self.film()?,
+            elapsed,
+            build_time: self.build_time,
+            rays_traced: s.counter(slots::COUNT_RAYS),
+            shadow_rays: s.counter(slots::COUNT_SHADOW_RAYS),
+            paths: s.counter(slots::COUNT_PATHS),
+            bad_samples: s.counter(slots::COUNT_BAD_SAMPLES),
+            timings: self.exec.timings.clone(),
+            accel: self.accel.clone(),
+            backend: "cpu",
+            pool_bytes: s.bytes().saturating_sub(film_bytes),
+            graph_text: self.graph_text.clone(),
+        })
+    }
+}

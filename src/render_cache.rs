@@ -1,0 +1,524 @@
+//! The irradiance-cache driver and the `direct+cache` render.
+//!
+//! Building the cache: a G-buffer pass (camera rays through raygen/traverse/intersect,
+//! first hits kept per pixel), screen-space quadtree placement, then cache passes: gather
+//! the new records (sector rays through the ordinary stages), neighbour-clamp all radii,
+//! rebuild the lookup structure, look up every usable G-buffer pixel, and turn the misses
+//! (thinned to a screen grid) into the next pass's records, until the misses fall below
+//! `cache.miss_fraction` or `cache.max_passes` ran. Every ray goes through the kernels.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use glam::{Vec3, Vec4};
+use rayflow_accel::{build_accel, AccelKind};
+use rayflow_gi::cache::{
+    clamp::clamp_neighbours, clamp_radius, place, thin_misses, GBufferView, IrradianceCache,
+    PlacementParams, Record,
+};
+use rayflow_gi::tiles::morton_encode;
+use rayflow_kernels::{intersect::NO_MATERIAL, slots, KernelSettings, SceneResources};
+use rayflow_pipeline::{Backend, CpuExecutor, Sizes, Variant};
+use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::image_io::RgbImage;
+use crate::integrators;
+use crate::render::{Budget, Film, RenderOptions, RenderReport};
+
+/// Choices of the cache build that are not variant settings.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CacheBuildOptions {
+    /// Count emission at the first gather hit: the records then hold the full incident
+    /// irradiance (the furnace test), not the indirect part a renderer adds to its
+    /// light-sampled direct light.
+    pub include_emitted: bool,
+}
+
+/// One cache pass.
+#[derive(Clone, Debug, Serialize)]
+pub struct CachePass {
+    pub new_records: usize,
+    pub records: usize,
+    /// Usable G-buffer pixels where the lookup found no valid record after this pass.
+    pub misses: usize,
+    pub miss_fraction: f64,
+}
+
+/// What building the cache did and how long each part took.
+#[derive(Clone, Debug, Serialize)]
+pub struct CacheReport {
+    pub lookup: &'static str,
+    pub records: usize,
+    pub passes: Vec<CachePass>,
+    /// G-buffer pass, quadtree placement and miss thinning.
+    pub placement_s: f64,
+    /// Gather passes (tracing and reduction).
+    pub gathering_s: f64,
+    /// Neighbour clamping and building the lookup structure.
+    pub structure_s: f64,
+    /// The lookup passes over the G-buffer that find the misses.
+    pub miss_lookups_s: f64,
+    pub total_s: f64,
+    pub gather_rays: u64,
+    pub structure_bytes: usize,
+    pub usable_pixels: usize,
+    pub structure: String,
+}
+
+/// The per-pixel first hits of the G-buffer pass.
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub position: Vec<Vec3>,
+    pub footprint: Vec<f32>,
+    pub shading_normal: Vec<Vec3>,
+    pub geo_normal: Vec<Vec3>,
+    pub usable: Vec<bool>,
+}
+
+pub struct BuiltCache {
+    pub cache: Arc<IrradianceCache>,
+    pub report: CacheReport,
+    /// The pixel each record was placed at, and the pass that placed it.
+    pub record_pixels: Vec<(u32, u32)>,
+    pub gbuffer: GBuffer,
+}
+
+/// Sampler ids of gather paths: apart from camera pixels so their scrambles differ.
+const GATHER_ID_BASE: u32 = 0x4000_0000;
+
+fn sizes(variant: &Variant, pool: usize, pixels: usize) -> Sizes {
+    Sizes {
+        path_pool: pool,
+        pixels,
+        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+    }
+}
+
+fn add_counters(exec: &mut CpuExecutor<SceneResources>) {
+    for c in [
+        slots::COUNT_RAYS,
+        slots::COUNT_SHADOW_RAYS,
+        slots::COUNT_BAD_SAMPLES,
+        slots::COUNT_PATHS,
+        slots::COUNT_CACHE_LOOKUPS,
+        slots::COUNT_CACHE_MISSES,
+    ] {
+        exec.store.add_counter(c);
+    }
+}
+
+/// The G-buffer pass: one camera ray per pixel (sample 0 of its sequence).
+fn gbuffer_pass(
+    res: &SceneResources,
+    features: &SceneFeatures,
+    variant: &Variant,
+) -> Result<GBuffer> {
+    let (w, h) = (res.camera.width, res.camera.height);
+    let pixels = (w * h) as usize;
+    let graph = integrators::build_gbuffer_graph(features, variant)?;
+    let pool = variant.pool.paths.min(pixels).max(64);
+    let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, pixels));
+    add_counters(&mut exec);
+    let mut next = 0usize;
+    while next < pixels {
+        let n = pool.min(pixels - next);
+        {
+            let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            for k in 0..n {
+                items[k] = (next + k) as u32;
+                samples[k] = 0;
+            }
+        }
+        exec.store.set_queue_len(slots::WORK, n)?;
+        exec.run_batch(res)?;
+        next += n;
+    }
+    let pos = exec.store.get::<Vec4>(slots::GBUFFER, "position")?;
+    let ns = exec.store.get::<Vec4>(slots::GBUFFER, "shading_normal")?;
+    let ng = exec.store.get::<Vec4>(slots::GBUFFER, "geo_normal")?;
+    let mat = exec.store.get::<u32>(slots::GBUFFER, "material")?;
+    let usable = mat
+        .iter()
+        .map(|&m| {
+            m != NO_MATERIAL
+                && matches!(
+                    res.bsdfs[m as usize].kind,
+                    MaterialKind::Diffuse | MaterialKind::Glossy
+                )
+        })
+        .collect();
+    Ok(GBuffer {
+        width: w,
+        height: h,
+        position: pos.iter().map(|p| p.truncate()).collect(),
+        footprint: pos.iter().map(|p| p.w).collect(),
+        shading_normal: ns.iter().map(|n| n.truncate()).collect(),
+        geo_normal: ng.iter().map(|n| n.truncate()).collect(),
+        usable,
+    })
+}
+
+/// Runs the gather graph over record candidates (G-buffer pixels) in batches of whole
+/// records and returns their records (radius clamped to the footprint bounds).
+struct Gatherer {
+    exec: CpuExecutor<SceneResources>,
+    per_record: usize,
+    records_per_batch: usize,
+}
+
+impl Gatherer {
+    fn new(features: &SceneFeatures, variant: &Variant, opts: &CacheBuildOptions) -> Result<Self> {
+        let graph = integrators::build_gather_graph(features, variant, opts.include_emitted)?;
+        let per_record = integrators::sector_layout(variant).count();
+        let records_per_batch = (variant.pool.paths / per_record).max(1);
+        let pool = records_per_batch * per_record;
+        let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, 1));
+        add_counters(&mut exec);
+        Ok(Gatherer {
+            exec,
+            per_record,
+            records_per_batch,
+        })
+    }
+
+    fn gather(
+        &mut self,
+        res: &SceneResources,
+        g: &GBuffer,
+        pixels: &[u32],
+        first_id: u32,
+        variant: &Variant,
+    ) -> Result<Vec<Record>> {
+        let c = &variant.cache;
+        let mut out = Vec::with_capacity(pixels.len());
+        for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
+            {
+                let st = &self.exec.store;
+                let mut gp = st.get_mut::<Vec4>(slots::GATHER_POINTS, "position")?;
+                let mut gs = st.get_mut::<Vec4>(slots::GATHER_POINTS, "shading_normal")?;
+                let mut gg = st.get_mut::<Vec4>(slots::GATHER_POINTS, "geo_normal")?;
+                let mut gid = st.get_mut::<u32>(slots::GATHER_POINTS, "id")?;
+                let mut items = st.get_mut::<u32>(slots::WORK, "items")?;
+                let mut samples = st.get_mut::<u32>(slots::WORK, "sample")?;
+                for (r, &px) in chunk.iter().enumerate() {
+                    let px = px as usize;
+                    gp[r] = g.position[px].extend(g.footprint[px]);
+                    gs[r] = g.shading_normal[px].extend(0.0);
+                    gg[r] = g.geo_normal[px].extend(0.0);
+                    gid[r] = GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32;
+                    for s in 0..self.per_record {
+                        items[r * self.per_record + s] = r as u32;
+                        samples[r * self.per_record + s] = s as u32;
+                    }
+                }
+            }
+            self.exec
+                .store
+                .set_queue_len(slots::WORK, chunk.len() * self.per_record)?;
+            self.exec.run_batch(res)?;
+            let cols: Vec<_> = rayflow_kernels::gather::GATHERED_COLUMNS
+                .iter()
+                .map(|name| self.exec.store.get::<Vec4>(slots::GATHERED, name))
+                .collect::<Result<_, _>>()?;
+            for (r, &px) in chunk.iter().enumerate() {
+                let px = px as usize;
+                let e = cols[0][r];
+                let fp = g.footprint[px];
+                let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
+                let v = |k: usize| cols[k][r].truncate();
+                out.push(Record::new(
+                    g.position[px],
+                    g.shading_normal[px],
+                    fp,
+                    e.truncate(),
+                    e.w,
+                    radius,
+                    [v(1), v(2), v(3)],
+                    [v(4), v(5), v(6)],
+                ));
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Pixel indices in Z-curve order (so thinned misses spread evenly).
+fn morton_sorted(width: u32, mut pixels: Vec<u32>) -> Vec<u32> {
+    pixels.sort_by_key(|&p| morton_encode(p % width, p / width));
+    pixels
+}
+
+/// Build the irradiance cache for the camera of `res` (its film size).
+pub fn build_cache(
+    res: &SceneResources,
+    features: &SceneFeatures,
+    variant: &Variant,
+    opts: &CacheBuildOptions,
+) -> Result<BuiltCache> {
+    let c = &variant.cache;
+    let kind = integrators::lookup_kind(variant)?;
+    let params = integrators::ward_params(variant);
+    let t_all = Instant::now();
+    let mut placement = Duration::ZERO;
+    let mut gathering = Duration::ZERO;
+    let mut structure = Duration::ZERO;
+    let mut miss_lookups = Duration::ZERO;
+
+    let t = Instant::now();
+    let g = gbuffer_pass(res, features, variant)?;
+    let view = GBufferView {
+        width: g.width,
+        height: g.height,
+        position: &g.position,
+        footprint: &g.footprint,
+        normal: &g.shading_normal,
+        usable: &g.usable,
+    };
+    let pp = PlacementParams {
+        quad_size: c.quad_size,
+        min_size: c.quad_min,
+        position_threshold: c.position_threshold,
+        normal_threshold: c.normal_threshold,
+    };
+    let mut candidates = place(&view, &pp);
+    placement += t.elapsed();
+    let usable_pixels = g.usable.iter().filter(|&&u| u).count();
+
+    let mut gatherer = Gatherer::new(features, variant, opts)?;
+    let mut records: Vec<Record> = Vec::new();
+    let mut record_pixels: Vec<(u32, u32)> = Vec::new();
+    let mut passes = Vec::new();
+    let mut cache = Arc::new(IrradianceCache::empty(kind, params));
+    for pass in 0..c.max_passes {
+        if candidates.is_empty() {
+            break;
+        }
+        let t = Instant::now();
+        let new = gatherer.gather(res, &g, &candidates, records.len() as u32, variant)?;
+        gathering += t.elapsed();
+        record_pixels.extend(candidates.iter().map(|&p| (p, pass)));
+        let new_records = new.len();
+        records.extend(new);
+
+        let t = Instant::now();
+        clamp_neighbours(&mut records);
+        cache = Arc::new(IrradianceCache::new(records.clone(), kind, params));
+        structure += t.elapsed();
+
+        let t = Instant::now();
+        let misses: Vec<u32> = (0..g.usable.len() as u32)
+            .into_par_iter()
+            .filter(|&i| {
+                let i = i as usize;
+                g.usable[i] && cache.lookup(g.position[i], g.shading_normal[i]).is_none()
+            })
+            .collect();
+        miss_lookups += t.elapsed();
+        let miss_fraction = misses.len() as f64 / usable_pixels.max(1) as f64;
+        passes.push(CachePass {
+            new_records,
+            records: records.len(),
+            misses: misses.len(),
+            miss_fraction,
+        });
+        if miss_fraction < c.miss_fraction as f64 {
+            break;
+        }
+        let t = Instant::now();
+        // Coarse first, then finer: one new record per spacing² pixels of misses.
+        let spacing = (c.quad_size >> (pass + 3)).max(1);
+        candidates = thin_misses(g.width, g.height, &morton_sorted(g.width, misses), spacing);
+        placement += t.elapsed();
+    }
+    let report = CacheReport {
+        lookup: kind.name(),
+        records: records.len(),
+        passes,
+        placement_s: placement.as_secs_f64(),
+        gathering_s: gathering.as_secs_f64(),
+        structure_s: structure.as_secs_f64(),
+        miss_lookups_s: miss_lookups.as_secs_f64(),
+        total_s: t_all.elapsed().as_secs_f64(),
+        gather_rays: gatherer.exec.store.counter(slots::COUNT_RAYS),
+        structure_bytes: cache.index.bytes(),
+        usable_pixels,
+        structure: cache.index.describe(),
+    };
+    Ok(BuiltCache {
+        cache,
+        report,
+        record_pixels,
+        gbuffer: g,
+    })
+}
+
+/// Scene resources for a CPU render of `scene` at the options' size.
+pub fn scene_resources(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    width: u32,
+    height: u32,
+) -> Result<(SceneResources, Duration)> {
+    scene
+        .validate()
+        .with_context(|| format!("scene '{}'", scene.name))?;
+    let kind = AccelKind::parse(&variant.accel).with_context(|| {
+        format!(
+            "{}: key 'accel': unknown accel '{}'",
+            variant.source, variant.accel
+        )
+    })?;
+    let t = Instant::now();
+    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
+        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
+    let build = t.elapsed();
+    Ok((
+        SceneResources::new(
+            scene,
+            accel,
+            width,
+            height,
+            KernelSettings::from_variant(variant),
+        ),
+        build,
+    ))
+}
+
+/// `direct+cache`: build the cache, then render direct light plus the cache lookup at the
+/// first hit. The report's `elapsed` includes the cache build.
+pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    Ok(render_with_cache(scene, variant, opts)?.0)
+}
+
+pub fn render_with_cache(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<(RenderReport, BuiltCache)> {
+    if variant.backend != Backend::Cpu {
+        bail!(
+            "{}: key 'backend': integrator direct+cache runs on the CPU backend only (the GPU cache passes are not written yet)",
+            variant.source
+        );
+    }
+    let features = scene.features();
+    let (w, h) = (opts.width, opts.height);
+    let (res, build_time) = scene_resources(scene.clone(), variant, w, h)?;
+    let accel_stats = res.accel.stats().clone();
+    let t0 = Instant::now();
+    let built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
+    let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
+    let graph_text = graph.to_text();
+    let pixels = (w * h) as usize;
+    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
+    let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, pixels));
+    add_counters(&mut exec);
+    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+    let total: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+        Budget::Seconds(_) => None,
+    };
+    let t_render = Instant::now();
+    let mut next: u64 = 0;
+    loop {
+        let remaining = total.map_or(u64::MAX, |t| t - next);
+        if remaining == 0 {
+            break;
+        }
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s {
+                break;
+            }
+        }
+        let n = (pool as u64).min(remaining) as usize;
+        {
+            let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            for k in 0..n {
+                let gidx = next + k as u64;
+                items[k] = order[(gidx % pixels as u64) as usize];
+                samples[k] = (gidx / pixels as u64) as u32;
+            }
+        }
+        exec.store.set_queue_len(slots::WORK, n)?;
+        exec.run_batch(&res)?;
+        next += n as u64;
+    }
+    let render_s = t_render.elapsed().as_secs_f64();
+    let elapsed = t0.elapsed();
+    let lookups = exec.store.counter(slots::COUNT_CACHE_LOOKUPS);
+    let misses = exec.store.counter(slots::COUNT_CACHE_MISSES);
+    if opts.progress {
+        eprintln!(
+            "cache: {} records ({} lookup) built in {:.3} s, render {:.2} s, {} of {} render lookups missed ({:.3} %)",
+            built.report.records,
+            built.report.lookup,
+            built.report.total_s,
+            render_s,
+            misses,
+            lookups,
+            100.0 * misses as f64 / lookups.max(1) as f64
+        );
+    }
+    let film = Film {
+        width: w,
+        height: h,
+        sum: exec.store.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
+        sum_odd: exec.store.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
+        sum_even: exec.store.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
+        count: exec.store.get::<u32>(slots::FILM, "count")?.to_vec(),
+    };
+    let film_bytes = pixels * (3 * 16 + 4);
+    let report = RenderReport {
+        spp: next as f64 / pixels as f64,
+        film,
+        elapsed,
+        build_time,
+        rays_traced: exec.store.counter(slots::COUNT_RAYS) + built.report.gather_rays,
+        shadow_rays: exec.store.counter(slots::COUNT_SHADOW_RAYS),
+        paths: exec.store.counter(slots::COUNT_PATHS),
+        bad_samples: exec.store.counter(slots::COUNT_BAD_SAMPLES),
+        timings: exec.timings.clone(),
+        accel: accel_stats,
+        backend: "cpu",
+        pool_bytes: exec.store.bytes() - film_bytes,
+        graph_text,
+    };
+    Ok((report, built))
+}
+
+/// The image with each record drawn as a dot at the pixel it was placed at, coloured by
+/// the pass that placed it (placement: red; miss passes: yellow, green, cyan, blue, ...).
+pub fn records_overlay(image: &RgbImage, built: &BuiltCache, exposure: f32) -> Vec<u8> {
+    const COLOURS: [[u8; 3]; 6] = [
+        [255, 40, 40],
+        [255, 220, 0],
+        [40, 230, 40],
+        [0, 220, 255],
+        [60, 90, 255],
+        [230, 60, 255],
+    ];
+    let mut rgb = crate::image_io::tonemap_srgb8(image, exposure);
+    // Darken the image so the dots stand out.
+    for v in rgb.iter_mut() {
+        *v = (*v as u32 * 3 / 5) as u8;
+    }
+    let (w, h) = (image.width as i64, image.height as i64);
+    for &(px, pass) in &built.record_pixels {
+        let (x, y) = ((px % image.width) as i64, (px / image.width) as i64);
+        let c = COLOURS[(pass as usize).min(COLOURS.len() - 1)];
+        for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let (xx, yy) = (x + dx, y + dy);
+            if xx >= 0 && yy >= 0 && xx < w && yy < h {
+                let i = ((yy * w + xx) * 3) as usize;
+                rgb[i..i + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    rgb
+}

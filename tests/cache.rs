@@ -1,0 +1,231 @@
+//! The irradiance cache end to end: built through the kernels (G-buffer, placement,
+//! gather passes) and checked in the furnace (exact), against brute-force lookups, for the
+//! neighbour-clamping invariant after every pass, and in `direct+cache` renders of the
+//! Cornell box against the reference.
+
+mod common;
+
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+use rayflow::gi::cache::{clamp::invariant_violation, IrradianceCache, LookupKind};
+use rayflow::image_io::{read_exr, RgbImage};
+use rayflow::metrics::rel_mse;
+use rayflow::render::{Budget, RenderOptions};
+use rayflow::render_cache::{build_cache, scene_resources, BuiltCache, CacheBuildOptions};
+
+fn build(spec: &str, sets: &[&str], size: (u32, u32), opts: CacheBuildOptions) -> BuiltCache {
+    let scene = Arc::new(rayflow::scenes::load_scene(spec).expect("scene"));
+    let variant = common::variant(sets);
+    let features = scene.features();
+    let (res, _) = scene_resources(scene, &variant, size.0, size.1).expect("resources");
+    build_cache(&res, &features, &variant, &opts).expect("cache")
+}
+
+const FULL: CacheBuildOptions = CacheBuildOptions {
+    include_emitted: true,
+};
+
+#[test]
+fn furnace_of_pure_emission_gives_pi_l_exactly_and_zero_gradients() {
+    // Albedo 0: every gather ray sees exactly Le whatever the estimator, so E = πLe to
+    // float rounding and the gradients vanish (translation exactly: all differences are 0).
+    let le = 1.5f32;
+    let c = build(
+        &format!("furnace:0:{le}"),
+        &["cache.gather_rr=false"],
+        (32, 32),
+        FULL,
+    );
+    assert!(c.report.records > 0);
+    let want = PI * le;
+    for r in &c.cache.records {
+        let e = r.irradiance();
+        assert!(
+            (e - glam::Vec3::splat(want)).abs().max_element() <= 1e-5 * want,
+            "irradiance {e:?}, expected {want}"
+        );
+        for ch in 0..3 {
+            assert_eq!(r.trans_grad(ch), glam::Vec3::ZERO);
+            assert!(
+                r.rot_grad(ch).length() <= 1e-5 * want,
+                "{:?}",
+                r.rot_grad(ch)
+            );
+        }
+    }
+    // And every lookup over the G-buffer returns πL.
+    let g = &c.gbuffer;
+    let mut hits = 0;
+    for i in 0..g.usable.len() {
+        if let Some(e) = c.cache.lookup(g.position[i], g.shading_normal[i]) {
+            hits += 1;
+            assert!((e.irradiance.x - want).abs() <= 1e-5 * want);
+        }
+    }
+    assert!(hits > 0);
+}
+
+#[test]
+fn furnace_with_bounces_gives_pi_l_without_roulette() {
+    // Albedo 0.5, Le 1: L = 2 everywhere. Without roulette and 40 bounces (0.5^40 ≈ 1e-12)
+    // the gather paths see L up to the MIS estimator's noise on the tessellated sphere,
+    // where light and BSDF sampling are not exactly proportional on the flat facets.
+    let c = build(
+        "furnace",
+        &["cache.gather_rr=false", "cache.gather_depth=40"],
+        (16, 16),
+        FULL,
+    );
+    let want = PI * 2.0;
+    let mut worst = 0.0f32;
+    for r in &c.cache.records {
+        worst = worst.max(
+            (r.irradiance() - glam::Vec3::splat(want))
+                .abs()
+                .max_element()
+                / want,
+        );
+    }
+    println!(
+        "furnace 0.5: {} records, worst relative irradiance error {worst:.2e}",
+        c.report.records
+    );
+    assert!(worst < 2e-3, "worst relative error {worst}");
+}
+
+#[test]
+fn every_lookup_equals_brute_force_on_the_cornell_cache() {
+    let c = build("cornell", &[], (64, 64), CacheBuildOptions::default());
+    let records = c.cache.records.clone();
+    assert!(records.len() > 50, "{} records", records.len());
+    let params = c.cache.params;
+    let brute = IrradianceCache::new(records.clone(), LookupKind::Brute, params);
+    let g = &c.gbuffer;
+    let mut s = 2024u32;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 17;
+        s ^= s << 5;
+        s as f32 / u32::MAX as f32
+    };
+    let mut queries = Vec::new();
+    for _ in 0..20000 {
+        let i = ((rnd() * g.usable.len() as f32) as usize).min(g.usable.len() - 1);
+        if !g.usable[i] {
+            continue;
+        }
+        let jitter = glam::Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 8.0 * g.footprint[i];
+        let n = (g.shading_normal[i]
+            + glam::Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 0.3)
+            .normalize();
+        queries.push((g.position[i] + jitter, n));
+    }
+    let want: Vec<_> = queries.iter().map(|q| brute.lookup(q.0, q.1)).collect();
+    let hits = want.iter().filter(|w| w.is_some()).count();
+    assert!(
+        hits > queries.len() / 4 && hits < queries.len(),
+        "{hits} of {}",
+        queries.len()
+    );
+    for kind in [LookupKind::Octree, LookupKind::KdTree, LookupKind::HashGrid] {
+        let cache = IrradianceCache::new(records.clone(), kind, params);
+        for (q, w) in queries.iter().zip(&want) {
+            assert_eq!(cache.lookup(q.0, q.1), *w, "{} at {q:?}", kind.name());
+        }
+    }
+}
+
+#[test]
+fn neighbour_clamping_holds_after_every_pass() {
+    // Builds are deterministic, so stopping after k passes shows the records after batch k.
+    let mut previous = 0;
+    for passes in 1..=4 {
+        let c = build(
+            "cornell",
+            &[
+                &format!("cache.max_passes={passes}"),
+                "cache.miss_fraction=0",
+            ],
+            (48, 48),
+            CacheBuildOptions::default(),
+        );
+        assert_eq!(
+            invariant_violation(&c.cache.records),
+            None,
+            "after pass {passes}"
+        );
+        assert!(c.report.records >= previous);
+        previous = c.report.records;
+    }
+}
+
+#[test]
+fn misses_fall_over_the_passes() {
+    let c = build(
+        "cornell",
+        &["cache.miss_fraction=0.001"],
+        (64, 64),
+        CacheBuildOptions::default(),
+    );
+    let p = &c.report.passes;
+    println!("{p:?}");
+    assert!(p.len() >= 2, "placement alone should leave misses at 64x64");
+    assert!(p.last().unwrap().miss_fraction < p[0].miss_fraction);
+}
+
+/// 2×2 box average: a render at half the reference's size has the average of four
+/// reference pixels as its expected value (one-pixel box filter, uniform jitter).
+fn downsample2(img: &RgbImage) -> RgbImage {
+    RgbImage::from_fn(img.width / 2, img.height / 2, |x, y| {
+        let mut s = [0.0f32; 3];
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let p = img.get(2 * x + dx, 2 * y + dy);
+            for c in 0..3 {
+                s[c] += 0.25 * p[c];
+            }
+        }
+        s
+    })
+}
+
+#[test]
+fn direct_plus_cache_matches_the_cornell_reference_with_every_lookup() {
+    let Some(ref_path) = common::shared_file("reference/cornell_256_ref.exr") else {
+        return;
+    };
+    let reference = downsample2(&read_exr(&ref_path).expect("reference"));
+    let scene = Arc::new(rayflow::scenes::load_scene("cornell").expect("scene"));
+    let opts = RenderOptions {
+        width: 128,
+        height: 128,
+        budget: Budget::Spp(32),
+        progress: false,
+        tile: 16,
+    };
+    let mut images = Vec::new();
+    for lookup in ["octree", "kdtree", "hashgrid"] {
+        let v = common::variant(&["integrator=direct+cache", &format!("cache.lookup={lookup}")]);
+        let r = rayflow::render::render(scene.clone(), &v, &opts).expect("render");
+        let img = r.film.image();
+        let e = rel_mse(&img, &reference);
+        let lum = img.mean_luminance();
+        let lum_ref = reference.mean_luminance();
+        println!(
+            "direct+cache {lookup} 128x128 32 spp: relMSE {e:.3e}, mean luminance {lum:.5} vs {lum_ref:.5} ({:+.2} %)",
+            100.0 * (lum - lum_ref) / lum_ref
+        );
+        // Bound: at 32 spp the direct light's noise alone is ~1e-3 here; the cache's bias
+        // adds ~1e-3 (measured: see the report); 4e-3 fails on a cache that is off by 10 %.
+        assert!(e < 4e-3, "{lookup}: relMSE {e}");
+        assert!(
+            (lum - lum_ref).abs() < 0.02 * lum_ref,
+            "{lookup}: mean luminance {lum} vs {lum_ref}"
+        );
+        assert_eq!(r.bad_samples, 0);
+        images.push(img);
+    }
+    // Same records, same sums in the same order: the three images are identical.
+    assert_eq!(images[0].data, images[1].data);
+    assert_eq!(images[0].data, images[2].data);
+}

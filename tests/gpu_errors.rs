@@ -1,0 +1,225 @@
+//! GPU failures are messages, never panics: a missing adapter, a scene or a slot buffer over
+//! the adapter's limits (forced small with RAYFLOW_GPU_MAX_BINDING / RAYFLOW_GPU_MAX_BUFFER,
+//! which lower the limits the device is requested with), a lost device. Through the CLI
+//! (exit code and message) where the environment decides, in process for the lost device.
+//! `backend = "auto"` takes the CPU when the GPU cannot take the render, and says so.
+
+mod gpu_common;
+
+use std::process::{Command, Output};
+use std::sync::Arc;
+
+use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
+use rayflow::pipeline::Variant;
+use rayflow::render::{Budget, RenderOptions};
+
+/// `rayflow render SCENE --size 16x16 --spp 1 ARGS` with `env`, into a fresh temp folder.
+fn render_cli(scene: &str, args: &[&str], env: &[(&str, &str)]) -> (Output, String, String) {
+    let dir = std::env::temp_dir().join(format!(
+        "rayflow-gpu-errors-{}-{}",
+        std::process::id(),
+        args.join("_").replace(['/', '=', '"', ' '], "")
+            + &env.iter().map(|e| e.0).collect::<String>()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_rayflow"));
+    cmd.args([
+        "render", scene, "--size", "16x16", "--spp", "1", "--quiet", "-o",
+    ])
+    .arg(dir.join("out.png"))
+    .args(args);
+    for var in [
+        "RAYFLOW_GPU_ADAPTER",
+        "RAYFLOW_GPU_MAX_BINDING",
+        "RAYFLOW_GPU_MAX_BUFFER",
+        "RAYFLOW_GPU_POOL",
+    ] {
+        cmd.env_remove(var);
+    }
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let out = cmd.output().expect("running rayflow");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    eprintln!(
+        "--- rayflow render {scene} {args:?} {env:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
+        out.status
+    );
+    (out, stdout, stderr)
+}
+
+fn no_panic(stderr: &str) {
+    assert!(
+        !stderr.contains("panicked"),
+        "a panic instead of an error: {stderr}"
+    );
+}
+
+/// The adapter the GPU tests run on (lavapipe in CI), to name it with RAYFLOW_GPU_ADAPTER.
+fn adapter_name() -> Option<String> {
+    gpu_common::context().map(|c| c.info.name.clone())
+}
+
+#[test]
+fn backend_gpu_without_an_adapter_exits_1_with_a_message() {
+    let (out, _, err) = render_cli(
+        "cornell",
+        &["--backend", "gpu"],
+        &[("RAYFLOW_GPU_ADAPTER", "no-such-adapter-xyz")],
+    );
+    no_panic(&err);
+    assert_eq!(out.status.code(), Some(1), "exit code");
+    assert!(
+        err.contains("no Vulkan adapter whose name contains 'no-such-adapter-xyz'"),
+        "message: {err}"
+    );
+}
+
+#[test]
+fn backend_auto_without_an_adapter_takes_the_cpu_and_says_so() {
+    let (out, stdout, err) = render_cli(
+        "cornell",
+        &["--backend", "auto"],
+        &[("RAYFLOW_GPU_ADAPTER", "no-such-adapter-xyz")],
+    );
+    no_panic(&err);
+    assert!(out.status.success(), "exit code {:?}", out.status);
+    assert!(
+        err.contains("backend auto: no hardware GPU adapter, using the CPU"),
+        "message: {err}"
+    );
+    assert!(stdout.contains("backend cpu"), "stdout: {stdout}");
+}
+
+#[test]
+fn backend_auto_takes_the_gpu_only_when_it_says_so() {
+    // Lavapipe (CI) is no hardware GPU: auto takes the CPU. On a machine with a GPU it
+    // takes the GPU. Either way the report and the message agree.
+    let (out, stdout, err) = render_cli("cornell", &["--backend", "auto"], &[]);
+    no_panic(&err);
+    assert!(out.status.success(), "exit code {:?}", out.status);
+    let said_gpu = err.contains("backend auto: using the GPU");
+    let said_cpu = err.contains("using the CPU");
+    assert!(said_gpu != said_cpu, "auto must say which it took: {err}");
+    assert_eq!(stdout.contains("backend gpu"), said_gpu, "stdout: {stdout}");
+}
+
+#[test]
+fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
+    let Some(name) = adapter_name() else { return };
+    // 4 KiB per binding: the teapot's triangles (about 0.2 MiB) cannot be bound.
+    let env = [
+        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
+        ("RAYFLOW_GPU_MAX_BINDING", "4096"),
+    ];
+    let (out, _, err) = render_cli("cornell-teapot", &["--backend", "gpu"], &env);
+    no_panic(&err);
+    assert_eq!(out.status.code(), Some(1), "exit code");
+    assert!(
+        err.contains("uploading the scene to the GPU")
+            && err
+                .contains("more than the adapter's max_storage_buffer_binding_size of 4096 bytes"),
+        "message: {err}"
+    );
+    assert!(err.contains("needs "), "the size: {err}");
+
+    // auto: the same render on the CPU, with the reason.
+    let (out, stdout, err) = render_cli("cornell-teapot", &["--backend", "auto"], &env);
+    no_panic(&err);
+    assert!(out.status.success(), "exit code {:?}", out.status);
+    assert!(
+        err.contains("backend auto: the GPU cannot take this render")
+            && err.contains("max_storage_buffer_binding_size")
+            && err.contains("using the CPU"),
+        "message: {err}"
+    );
+    assert!(stdout.contains("backend cpu"), "stdout: {stdout}");
+}
+
+#[test]
+fn slot_buffer_over_the_binding_limit_is_refused_naming_the_column() {
+    let Some(name) = adapter_name() else { return };
+    // The Cornell box fits in 64 KiB bindings; a pool of 65536 paths does not (one vec4
+    // column of it is 1 MiB).
+    let env = [
+        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
+        ("RAYFLOW_GPU_MAX_BINDING", "65536"),
+        ("RAYFLOW_GPU_POOL", "65536"),
+    ];
+    let (out, _, err) = render_cli("cornell", &["--backend", "gpu"], &env);
+    no_panic(&err);
+    assert_eq!(out.status.code(), Some(1), "exit code");
+    assert!(
+        err.contains("a pool of 65536 paths")
+            && err.contains("column ")
+            && err.contains("max_storage_buffer_binding_size of 65536 bytes"),
+        "message: {err}"
+    );
+    let (out, stdout, err) = render_cli("cornell", &["--backend", "auto"], &env);
+    no_panic(&err);
+    assert!(out.status.success(), "exit code {:?}", out.status);
+    assert!(
+        err.contains("the GPU cannot take this render") && err.contains("using the CPU"),
+        "message: {err}"
+    );
+    assert!(stdout.contains("backend cpu"), "stdout: {stdout}");
+}
+
+#[test]
+fn buffer_over_max_buffer_size_is_refused() {
+    let Some(name) = adapter_name() else { return };
+    let env = [
+        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
+        ("RAYFLOW_GPU_MAX_BUFFER", "8192"),
+    ];
+    let (out, _, err) = render_cli("cornell-teapot", &["--backend", "gpu"], &env);
+    no_panic(&err);
+    assert_eq!(out.status.code(), Some(1), "exit code");
+    // Lowering max_buffer_size lowers the binding limit with it: either names 8192 bytes.
+    assert!(
+        err.contains("of 8192 bytes")
+            && (err.contains("max_buffer_size") || err.contains("max_storage_buffer_binding_size")),
+        "message: {err}"
+    );
+}
+
+#[test]
+fn lost_device_is_an_error_not_a_panic() {
+    if gpu_common::context().is_none() {
+        return;
+    }
+    // A device of its own, destroyed before the render: every later use of it fails.
+    let ctx = match GpuContext::new(AdapterPolicy::Any) {
+        Ok(Some(c)) => Arc::new(c),
+        other => panic!("a second device on the test adapter: {:?}", other.err()),
+    };
+    ctx.device.destroy();
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let opts = RenderOptions {
+        width: 16,
+        height: 16,
+        budget: Budget::Spp(1),
+        progress: false,
+        tile: 16,
+    };
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        rayflow::render_gpu::render_on(
+            ctx.clone(),
+            scene,
+            &Variant::default(),
+            &opts,
+            &Default::default(),
+        )
+    }));
+    let r = r.expect("the render panicked on a lost device");
+    let e = match r {
+        Ok(_) => panic!("a render on a destroyed device succeeded"),
+        Err(e) => format!("{e:#}"),
+    };
+    eprintln!("lost device: {e}");
+    assert!(
+        e.starts_with("the GPU device was lost"),
+        "unclear message: {e}"
+    );
+}
