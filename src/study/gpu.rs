@@ -120,6 +120,7 @@ pub fn run(
                     distribution,
                     leaf_list: a.leaf_list,
                     repetitions: a.repetitions.max(1),
+                    warmup_seconds: a.warmup,
                     ..TraceConfig::default()
                 };
                 let label = cfg.label();

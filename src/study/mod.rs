@@ -91,6 +91,11 @@ pub struct AccelStudyArgs {
     /// GPU: leaves per ray per traverse pass of the split scheme.
     #[arg(long, default_value_t = 8)]
     pub leaf_list: u32,
+    /// GPU: seconds of untimed tracing before the timed runs of each configuration, so the
+    /// clocks have ramped up (one trace takes about a millisecond; at idle clocks it runs
+    /// several times slower and the table would measure the power state, not the kernel).
+    #[arg(long, default_value_t = 0.3)]
+    pub warmup: f64,
     /// GPU: the BVH2 backend the stack and stackless layouts flatten.
     #[arg(long, default_value = "bvh2")]
     pub gpu_bvh: String,
@@ -393,6 +398,7 @@ mod tests {
             schemes: vec!["fused".into()],
             distributions: vec!["plain".into()],
             leaf_list: 8,
+            warmup: 0.0,
             gpu_bvh: "bvh2".into(),
         }
     }
