@@ -308,7 +308,7 @@ fn render_layout_inner(
         per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
     };
     if variant.traversal.scheme == TraversalScheme::Split {
-        eprintln!("traversal.scheme = split: not on the GPU yet (nor on the CPU); running the fused traversal");
+        eprintln!("traversal.scheme = split: the split scheme runs in the ray-set tracer (`rayflow study accel --device gpu`), not yet in the render graph; this render uses the fused traversal");
     }
     let gpu_opts = GpuOptions {
         distribution: variant.traversal.distribution,
