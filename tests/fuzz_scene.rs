@@ -87,3 +87,25 @@ fn seed_scene_renders() {
     assert!(rayflow::scenes::load_scene(dir.join("scene.toml").to_str().unwrap()).is_ok());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Found by the fuzzer: a scene file without meshes failed validation with an error that
+/// named the scene but not the file.
+#[test]
+fn scene_file_without_meshes_names_the_file() {
+    let dir = std::env::temp_dir().join(format!("rayflow-fuzz-nomesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("scene.toml");
+    std::fs::write(
+        &p,
+        "[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\nup = [0, 1, 0]\nvfov = 40\n",
+    )
+    .unwrap();
+    let e = rayflow::scenes::load_scene(p.to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("scene.toml") && e.contains("no triangles"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -70,7 +70,11 @@ pub fn load_scene(spec: &str) -> Result<Scene, SceneError> {
             builtins: builtins::builtin_names().join(", "),
         });
     };
-    scene.validate()?;
+    // A scene read from a file that fails validation names the file it came from.
+    scene.validate().map_err(|e| SceneError::In {
+        file: spec.to_string(),
+        source: Box::new(e),
+    })?;
     Ok(scene)
 }
 
