@@ -5,13 +5,14 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use glam::Vec4;
-use rayflow_accel::{build_accel, AccelKind, AccelStats};
-use rayflow_kernels::{slots, KernelSettings, SceneResources};
-use rayflow_pipeline::{Backend, CpuExecutor, Sizes, StageTimings, Variant};
+use rayflow_accel::AccelStats;
+use rayflow_kernels::{slots, SceneResources};
+use rayflow_pipeline::{Backend, CpuExecutor, StageTimings, Variant};
 use rayflow_scenes::Scene;
 
+use crate::cpu_session::CpuSession;
 use crate::image_io::RgbImage;
 
 /// How long to render: a sample count per pixel or a wall-time budget.
@@ -156,57 +157,15 @@ pub fn render_resumed(
             None => eprintln!("backend auto: no hardware GPU adapter, using the CPU"),
         },
     }
-    scene
-        .validate()
-        .with_context(|| format!("scene '{}'", scene.name))?;
-    let features = scene.features();
-    let graph = crate::integrators::build_graph(&features, variant)?;
-    let graph_text = graph.to_text();
-    let kind = AccelKind::parse(&variant.accel).with_context(|| {
-        format!(
-            "{}: key 'accel': unknown accel '{}' (known: {})",
-            variant.source,
-            variant.accel,
-            AccelKind::all()
-                .iter()
-                .map(|k| k.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    })?;
-    let t_build = Instant::now();
-    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
-        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
-    let build_time = t_build.elapsed();
-    let accel_stats = accel.stats().clone();
     let (w, h) = (opts.width, opts.height);
-    let res = SceneResources::new(
-        scene.clone(),
-        accel,
-        w,
-        h,
-        KernelSettings::from_variant(variant),
-    );
-
+    let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
+    let graph = crate::integrators::build_graph(&scene.features(), variant)?;
+    let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
     let pixels = (w * h) as usize;
-    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
-    let sizes = Sizes {
-        path_pool: pool,
-        pixels,
-        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
-    };
-    let mut exec = CpuExecutor::new(graph, &sizes);
-    for c in [
-        slots::COUNT_RAYS,
-        slots::COUNT_SHADOW_RAYS,
-        slots::COUNT_BAD_SAMPLES,
-        slots::COUNT_PATHS,
-    ] {
-        exec.store.add_counter(c);
-    }
+    let pool = session.pool;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
     if let Some(f) = &resume.film {
-        load_film(&mut exec, f, w, h)?;
+        load_film(&mut session.exec, f, w, h)?;
     }
 
     let first: u64 = resume.start_sample as u64 * pixels as u64;
@@ -248,16 +207,16 @@ pub fn render_resumed(
         };
         let n = (n as u64).min(remaining) as usize;
         {
-            let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
-            let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            let mut items = session.exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut samples = session.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
             for k in 0..n {
                 let g = next + k as u64;
                 items[k] = order[(g % pixels as u64) as usize];
                 samples[k] = (g / pixels as u64) as u32;
             }
         }
-        exec.store.set_queue_len(slots::WORK, n)?;
-        exec.run_batch(&res)?;
+        session.exec.store.set_queue_len(slots::WORK, n)?;
+        session.exec.run_batch(&session.res)?;
         next += n as u64;
         if let Some(b) = &bar {
             match opts.budget {
@@ -272,30 +231,7 @@ pub fn render_resumed(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let film = Film {
-        width: w,
-        height: h,
-        sum: exec.store.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
-        sum_odd: exec.store.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
-        sum_even: exec.store.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
-        count: exec.store.get::<u32>(slots::FILM, "count")?.to_vec(),
-    };
-    let film_bytes = pixels * (3 * 16 + 4);
-    Ok(RenderReport {
-        spp: (next - first) as f64 / pixels as f64,
-        film,
-        elapsed,
-        build_time,
-        rays_traced: exec.store.counter(slots::COUNT_RAYS),
-        shadow_rays: exec.store.counter(slots::COUNT_SHADOW_RAYS),
-        paths: exec.store.counter(slots::COUNT_PATHS),
-        bad_samples: exec.store.counter(slots::COUNT_BAD_SAMPLES),
-        timings: exec.timings.clone(),
-        accel: accel_stats,
-        backend: "cpu",
-        pool_bytes: exec.store.bytes() - film_bytes,
-        graph_text,
-    })
+    session.report((next - first) as f64 / pixels as f64, elapsed)
 }
 
 /// Paths in the next batch under a time budget of `budget` seconds, `done` paths after

@@ -10,15 +10,14 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use glam::{Vec3, Vec4};
-use rayflow_accel::{build_accel, AccelKind};
 use rayflow_gi::cache::{
     clamp::clamp_neighbours, clamp_radius, place, thin_misses, GBufferView, IrradianceCache,
     PlacementParams, Record,
 };
 use rayflow_gi::tiles::morton_encode;
-use rayflow_kernels::{intersect::NO_MATERIAL, slots, KernelSettings, SceneResources};
+use rayflow_kernels::{intersect::NO_MATERIAL, slots, SceneResources};
 use rayflow_pipeline::{Backend, CpuExecutor, Sizes, Variant};
 use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
 use rayon::prelude::*;
@@ -357,37 +356,7 @@ pub fn build_cache(
     })
 }
 
-/// Scene resources for a CPU render of `scene` at the options' size.
-pub fn scene_resources(
-    scene: Arc<Scene>,
-    variant: &Variant,
-    width: u32,
-    height: u32,
-) -> Result<(SceneResources, Duration)> {
-    scene
-        .validate()
-        .with_context(|| format!("scene '{}'", scene.name))?;
-    let kind = AccelKind::parse(&variant.accel).with_context(|| {
-        format!(
-            "{}: key 'accel': unknown accel '{}'",
-            variant.source, variant.accel
-        )
-    })?;
-    let t = Instant::now();
-    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
-        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
-    let build = t.elapsed();
-    Ok((
-        SceneResources::new(
-            scene,
-            accel,
-            width,
-            height,
-            KernelSettings::from_variant(variant),
-        ),
-        build,
-    ))
-}
+pub use crate::cpu_session::scene_resources;
 
 /// `direct+cache`: build the cache, then render direct light plus the cache lookup at the
 /// first hit. The report's `elapsed` includes the cache build.
