@@ -20,8 +20,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_accel::{build_accel, AccelKind};
-use rayflow_kernels::{gpu as kgpu, slots, KernelSettings, SceneResources};
+use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{
     wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
@@ -256,37 +255,12 @@ fn render_layout_inner(
     gpu_opts: &GpuOptions,
     layout: kgpu::BvhLayout,
 ) -> Result<(RenderReport, GpuInfo)> {
-    scene
-        .validate()
-        .with_context(|| format!("scene '{}'", scene.name))?;
+    let (w, h) = (opts.width, opts.height);
+    let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
+    let accel_stats = res.accel.stats().clone();
     let features = scene.features();
     let graph = crate::integrators::build_graph(&features, variant)?;
     let graph_text = graph.to_text();
-    let kind = AccelKind::parse(&variant.accel).with_context(|| {
-        format!(
-            "{}: key 'accel': unknown accel '{}' (known: {})",
-            variant.source,
-            variant.accel,
-            AccelKind::all()
-                .iter()
-                .map(|k| k.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    })?;
-    let t_build = Instant::now();
-    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
-        .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
-    let build_time = t_build.elapsed();
-    let accel_stats = accel.stats().clone();
-    let (w, h) = (opts.width, opts.height);
-    let res = SceneResources::new(
-        scene.clone(),
-        accel,
-        w,
-        h,
-        KernelSettings::from_variant(variant),
-    );
     let set = kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
 
     let pixels = (w * h) as usize;

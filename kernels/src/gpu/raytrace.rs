@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use rayflow_accel::{Hit, RaySet};
 use rayflow_pipeline::gpu::arena::{entry_wgsl, Distribution};
-use rayflow_pipeline::gpu::executor::create_pipeline;
+use rayflow_pipeline::gpu::executor::{create_pipeline, create_pipeline_with};
 use rayflow_pipeline::gpu::timestamps::Timestamps;
 use rayflow_pipeline::gpu::{layout_entries, validate_wgsl, BindKind, GpuContext, GpuError};
 use rayflow_pipeline::gpu::{wgpu, GpuResourceSet};
@@ -277,8 +277,8 @@ fn module_const(m: &wgpu::naga::Module, name: &str) -> Option<u32> {
     })
 }
 
-/// executor::create_pipeline with workgroup memory left uninitialised (the kernels write
-/// every workgroup word before reading it: the stack, and the entry point's counters).
+/// Tracing kernels leave workgroup memory uninitialised: they write every workgroup word
+/// (the stack, the entry point's counters) before reading it.
 fn tracing_pipeline(
     ctx: &GpuContext,
     label: &str,
@@ -286,42 +286,7 @@ fn tracing_pipeline(
     layout: &wgpu::PipelineLayout,
     trusted: bool,
 ) -> Result<wgpu::ComputePipeline, GpuError> {
-    let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let desc = wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(source.into()),
-    };
-    let module = if trusted {
-        // SAFETY: validated by naga; the kernels index only the buffers this tracer sizes
-        // for them (switch: TraceConfig::trusted_shaders).
-        unsafe {
-            ctx.device
-                .create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
-        }
-    } else {
-        ctx.device.create_shader_module(desc)
-    };
-    let pipeline = ctx
-        .device
-        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(label),
-            layout: Some(layout),
-            module: &module,
-            entry_point: Some("rayflow_main"),
-            compilation_options: wgpu::PipelineCompilationOptions {
-                zero_initialize_workgroup_memory: false,
-                ..Default::default()
-            },
-            cache: None,
-        });
-    if let Some(e) = pollster::block_on(scope.pop()) {
-        return Err(GpuError::Shader {
-            stage: label.to_string(),
-            msg: e.to_string(),
-        });
-    }
-    ctx.check()?;
-    Ok(pipeline)
+    create_pipeline_with(ctx, label, source, "rayflow_main", layout, trusted, false)
 }
 
 impl GpuTracer {

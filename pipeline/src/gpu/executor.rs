@@ -215,6 +215,20 @@ pub fn create_pipeline(
     layout: &wgpu::PipelineLayout,
     trusted: bool,
 ) -> Result<wgpu::ComputePipeline, GpuError> {
+    create_pipeline_with(ctx, label, source, entry, layout, trusted, true)
+}
+
+/// [`create_pipeline`], choosing whether workgroup memory is zero-initialised (kernels that
+/// write every workgroup word before reading it may skip the clear).
+pub fn create_pipeline_with(
+    ctx: &GpuContext,
+    label: &str,
+    source: &str,
+    entry: &str,
+    layout: &wgpu::PipelineLayout,
+    trusted: bool,
+    zero_initialize_workgroup_memory: bool,
+) -> Result<wgpu::ComputePipeline, GpuError> {
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let desc = wgpu::ShaderModuleDescriptor {
         label: Some(label),
@@ -237,7 +251,10 @@ pub fn create_pipeline(
             layout: Some(layout),
             module: &module,
             entry_point: Some(entry),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                zero_initialize_workgroup_memory,
+                ..Default::default()
+            },
             cache: None,
         });
     if let Some(e) = pollster::block_on(scope.pop()) {
