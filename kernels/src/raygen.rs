@@ -32,18 +32,7 @@ impl Stage<SceneResources> for Raygen {
         vec![queue(WORK), u1(WORK, "sample")]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![
-            u4(RAYS, "origin_tmin"),
-            u4(RAYS, "dir_tmax"),
-            u4(PATHS, "throughput"),
-            u4(PATHS, "radiance"),
-            u1(PATHS, "pixel"),
-            u1(PATHS, "sample"),
-            u1(PATHS, "depth"),
-            u1(PATHS, "flags"),
-            f1(PATHS, "bsdf_pdf"),
-            queue(LIVE),
-        ]
+        path_start_writes()
     }
     fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
         Need::Yes

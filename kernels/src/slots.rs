@@ -163,3 +163,20 @@ pub fn cache_declarations() -> Vec<SlotDecl> {
         SlotDecl::stream(CACHE_QUERIES, Capacity::PathPool, &[col("miss", U32)]),
     ]
 }
+
+/// What a stage that starts paths writes: the first rays, the path state, and the live
+/// queue (camera raygen and the cache's gather raygen).
+pub fn path_start_writes() -> Vec<SlotUse> {
+    vec![
+        u4(RAYS, "origin_tmin"),
+        u4(RAYS, "dir_tmax"),
+        u4(PATHS, "throughput"),
+        u4(PATHS, "radiance"),
+        u1(PATHS, "pixel"),
+        u1(PATHS, "sample"),
+        u1(PATHS, "depth"),
+        u1(PATHS, "flags"),
+        f1(PATHS, "bsdf_pdf"),
+        queue(LIVE),
+    ]
+}
