@@ -118,6 +118,9 @@ pub struct VariantArgs {
     /// Shorthand for --set seed=S.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Shorthand for --set gpus=N|all: spread a GPU render over N devices (issue 10).
+    #[arg(long)]
+    pub gpus: Option<String>,
 }
 
 impl VariantArgs {
@@ -135,6 +138,9 @@ impl VariantArgs {
         }
         if let Some(x) = self.seed {
             v.push(format!("seed={x}"));
+        }
+        if let Some(x) = &self.gpus {
+            v.push(format!("gpus=\"{x}\""));
         }
         v
     }

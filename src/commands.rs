@@ -83,13 +83,28 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         let r = ad.report.clone();
         adaptive = Some(ad);
         (r, None)
+    } else if variant.integrator == "hybrid" {
+        let hy = crate::render_hybrid::render_hybrid(scene.clone(), &variant, &opts)?;
+        println!(
+            "hybrid: {} cache records, cache {:.2} s of {:.2} s; miss passes (lookups missed, new records): {}",
+            hy.built.cache.records.len(),
+            hy.cache_seconds,
+            hy.report.elapsed.as_secs_f64(),
+            hy.miss_passes
+                .iter()
+                .map(|m| format!("({:.4}, {})", m.miss_fraction, m.new_records))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        adaptive = hy.adaptive;
+        (hy.report, Some(hy.built))
     } else if variant.integrator == "direct+cache" {
         let (r, c) = crate::render_cache::render_with_cache(scene.clone(), &variant, &opts)?;
         (r, Some(c))
     } else {
         anyhow::ensure!(
             a.cache_records.is_none(),
-            "--cache-records needs --integrator direct+cache"
+            "--cache-records needs --integrator direct+cache or hybrid"
         );
         (render(scene.clone(), &variant, &opts)?, None)
     };

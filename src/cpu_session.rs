@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_accel::{build_accel, AccelKind, AccelStats};
+use rayflow_accel::{AccelKind, AccelStats};
 use rayflow_kernels::{slots, KernelSettings, SceneResources};
 use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph, Variant};
 use rayflow_scenes::Scene;
@@ -39,7 +39,8 @@ pub fn scene_resources(
         )
     })?;
     let t = Instant::now();
-    let accel = build_accel(kind, &scene.geometry.positions, &scene.geometry.triangles)
+    // Flat `kind` for a scene without instances; two-level over `kind` otherwise.
+    let accel = rayflow_kernels::motion::build_scene_accel(kind, &scene)
         .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
     let build = t.elapsed();
     Ok((
@@ -93,6 +94,8 @@ impl CpuSession {
             slots::COUNT_SHADOW_RAYS,
             slots::COUNT_BAD_SAMPLES,
             slots::COUNT_PATHS,
+            slots::COUNT_CACHE_LOOKUPS,
+            slots::COUNT_CACHE_MISSES,
         ] {
             exec.store.add_counter(c);
         }

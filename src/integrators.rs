@@ -3,7 +3,7 @@
 //! irradiance cache at the first hit); and the cache's own passes (G-buffer, gather), which
 //! are graphs of the same kernels.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use rayflow_gi::cache::{IrradianceCache, LookupKind, SectorLayout, WardParams};
 use rayflow_kernels::{
@@ -12,6 +12,7 @@ use rayflow_kernels::{
     gbuffer::GBufferStore,
     intersect::Intersect,
     material::Material,
+    miss_log::{MissLog, MissPoint},
     raygen::Raygen,
     shade::Shade,
     shadow::Shadow,
@@ -24,7 +25,7 @@ use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph, Variant
 use rayflow_scenes::SceneFeatures;
 
 /// Integrator names this build knows.
-pub const INTEGRATORS: &[&str] = &["path", "direct", "direct+cache"];
+pub const INTEGRATORS: &[&str] = &["path", "direct", "direct+cache", "hybrid"];
 
 /// The pipeline graph of the variant's integrator for a scene, validated and pruned.
 pub fn build_graph(
@@ -38,7 +39,12 @@ pub fn build_graph(
         let cache = IrradianceCache::empty(kind, ward_params(variant));
         return build_direct_cache_graph(features, variant, Arc::new(cache));
     }
-    let spec = GraphSpec {
+    if variant.integrator == "hybrid" {
+        let kind = lookup_kind(variant)?;
+        let cache = IrradianceCache::empty(kind, ward_params(variant));
+        return build_hybrid_graph(features, variant, Arc::new(cache), None);
+    }
+    let mut spec = GraphSpec {
         name: format!("{} integrator", variant.integrator),
         slots: slots::declarations(),
         stages: vec![
@@ -59,6 +65,8 @@ pub fn build_graph(
         }),
         inputs: vec![slots::WORK, slots::FILM],
     };
+    // traversal.scheme = split: traverse/intersect with a leaf list (kernels::traverse).
+    rayflow_kernels::traverse::apply_scheme(&mut spec, variant);
     spec.build(features, variant)
 }
 
@@ -122,11 +130,56 @@ pub fn build_direct_cache_graph(
                 shadow_rays: variant.shadow.rays,
                 direct: has_lights(features),
                 mis: false,
+                hybrid: false,
             }),
             Arc::new(CacheLookup { cache }),
             Arc::new(Store),
         ],
         bounce: None,
+        inputs: vec![slots::WORK, slots::FILM],
+    };
+    spec.build(features, variant)
+}
+
+/// `hybrid` (the paper's renderer): camera paths with light-sampled direct light at every
+/// vertex (`shadow.rays` per vertex for soft shadows) and the irradiance cache for the
+/// indirect light of diffuse lobes: a cache hit ends a diffuse path and lets a glossy one
+/// continue through its glossy lobe only; mirror and glass bounces continue as in `path`;
+/// a miss continues as in `path` (all lobes), so it costs samples, not energy. The lookup
+/// runs before shade so shade can weight light samples against the continuation that
+/// material then takes. `miss_log` (the driver's miss passes) records the misses.
+pub fn build_hybrid_graph(
+    features: &SceneFeatures,
+    variant: &Variant,
+    cache: Arc<IrradianceCache>,
+    miss_log: Option<Arc<Mutex<Vec<MissPoint>>>>,
+) -> Result<StageGraph<SceneResources>, PipelineError> {
+    let mut stages: Vec<Arc<dyn rayflow_pipeline::Stage<SceneResources>>> = vec![
+        Arc::new(Raygen::for_scene(features)),
+        Arc::new(Traverse),
+        Arc::new(Intersect),
+        Arc::new(Shadow {
+            rays_per_point: variant.shadow.rays,
+        }),
+        Arc::new(CacheLookup { cache }),
+    ];
+    if let Some(log) = miss_log {
+        stages.push(Arc::new(MissLog { log }));
+    }
+    stages.extend([
+        Arc::new(Shade::for_scene(features, variant)) as Arc<dyn rayflow_pipeline::Stage<_>>,
+        Arc::new(Material::for_scene(features, variant)),
+        Arc::new(Store),
+    ]);
+    let spec = GraphSpec {
+        name: "hybrid integrator".into(),
+        slots: cache_slots(),
+        stages,
+        bounce: Some(BounceLoop {
+            first: "traverse",
+            last: "material",
+            queue: slots::LIVE,
+        }),
         inputs: vec![slots::WORK, slots::FILM],
     };
     spec.build(features, variant)
@@ -180,12 +233,14 @@ pub fn build_gather_graph(
                 shadow_rays: variant.shadow.rays,
                 direct: has_lights(features),
                 mis: features.emissive_triangles > 0,
+                hybrid: false,
             }),
             Arc::new(Material {
                 rr: c.gather_rr,
                 rr_start_depth: GATHER_FIRST_DEPTH + variant.path.rr_start_depth,
                 max_depth: GATHER_FIRST_DEPTH + c.gather_depth,
                 lobes: Material::for_scene(features, variant).lobes,
+                hybrid: false,
             }),
             Arc::new(GatherReduce { layout }),
         ],

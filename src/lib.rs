@@ -18,5 +18,6 @@ pub mod render;
 pub mod render_adaptive;
 pub mod render_cache;
 pub mod render_gpu;
+pub mod render_hybrid;
 pub mod stress;
 pub mod study;

@@ -130,13 +130,12 @@ pub fn render_resumed(
             variant.source
         );
     }
+    if variant.integrator == "hybrid" && !resuming {
+        // The cache is built first; adaptive or not, its own driver.
+        return crate::render_hybrid::render(scene, variant, opts);
+    }
     if variant.adaptive.enabled && !resuming {
-        if variant.backend == Backend::Gpu {
-            bail!(
-                "{}: key 'adaptive.enabled': adaptive rendering runs on the CPU backend only for now",
-                variant.source
-            );
-        }
+        // Adaptive on any backend (render_adaptive picks the CPU or the GPU session).
         return crate::render_adaptive::render(scene, variant, opts);
     }
     if variant.integrator == "direct+cache" && !resuming {
@@ -161,6 +160,17 @@ pub fn render_resumed(
     let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
     let graph = crate::integrators::build_graph(&scene.features(), variant)?;
     let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
+    render_passes(&mut session, opts, resume)
+}
+
+/// Whole passes over the image (every pixel one sample per pass, tiles in Z-curve order)
+/// through `session`'s graph until `opts.budget` is spent, continuing from `resume`.
+pub fn render_passes(
+    session: &mut CpuSession,
+    opts: &RenderOptions,
+    resume: &Resume,
+) -> Result<RenderReport> {
+    let (w, h) = (opts.width, opts.height);
     let pixels = (w * h) as usize;
     let pool = session.pool;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);

@@ -3,6 +3,9 @@
 //! computed from the film's odd/even sums of the tiles of the pass only (on the GPU the same
 //! reduction runs on the device and only the per-tile array comes back).
 //!
+//! With `--backend gpu` (or `auto` on a real GPU) the same loop runs on the GPU session,
+//! with the tile statistics on the device ([`gpu`]).
+//!
 //! Budgets: `--spp N` is the hard cap per pixel (tiles that converge earlier stop earlier);
 //! `--time T` stops after the pass that crosses T, with `adaptive.max_spp` as the cap.
 
@@ -14,8 +17,10 @@ use rayflow_gi::adaptive::{
     tile_error, tmax_from_budget, Criterion, PixelSums, SchedulerSettings, TileEnd, TileScheduler,
 };
 use rayflow_kernels::SceneResources;
-use rayflow_pipeline::{ConvergenceCriterion, StageGraph, Variant};
+use rayflow_pipeline::{Backend, ConvergenceCriterion, StageGraph, Variant};
 use rayflow_scenes::Scene;
+
+pub mod gpu;
 
 use crate::cpu_session::{scene_resources, CpuSession};
 use crate::render::{Budget, RenderOptions, RenderReport};
@@ -80,11 +85,34 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
     Ok(render_adaptive(scene, variant, opts)?.report)
 }
 
+/// Render adaptively on the variant's backend (`gpu`: any Vulkan adapter; `auto`: a real
+/// GPU when there is one, else the CPU).
 pub fn render_adaptive(
     scene: Arc<Scene>,
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<AdaptiveReport> {
+    let ctx = match variant.backend {
+        Backend::Cpu => None,
+        Backend::Gpu => Some(crate::render_gpu::gpu_context()?),
+        Backend::Auto => crate::render_gpu::auto_context(),
+    };
+    if let Some(ctx) = ctx {
+        // `gpus` other than 1: one session per device, tiles shared out (issue 10).
+        let ctxs = if variant.gpu_count() == rayflow_pipeline::variant::GpuCount::N(1) {
+            vec![ctx]
+        } else {
+            crate::render_gpu::multi::contexts(variant)?
+        };
+        let (ad, infos) = gpu::render_adaptive_devices(&ctxs, scene, variant, opts)?;
+        for info in &infos {
+            eprintln!("{}", crate::render_gpu::describe(info, &ad.report));
+        }
+        if let Some(i) = infos.first() {
+            crate::render_gpu::set_last_info(i);
+        }
+        return Ok(ad);
+    }
     let features = scene.features();
     let graph = crate::integrators::build_graph(&features, variant)?;
     let (res, build_time) = scene_resources(scene, variant, opts.width, opts.height)?;

@@ -10,7 +10,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use glam::{Vec3, Vec4};
 use rayflow_gi::cache::{
     clamp::clamp_neighbours, clamp_radius, place, thin_misses, GBufferView, IrradianceCache,
@@ -26,6 +26,8 @@ use serde::Serialize;
 use crate::image_io::RgbImage;
 use crate::integrators;
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
+
+pub mod gpu;
 
 /// Choices of the cache build that are not variant settings.
 #[derive(Clone, Copy, Debug, Default)]
@@ -87,7 +89,7 @@ pub struct BuiltCache {
 }
 
 /// Sampler ids of gather paths: apart from camera pixels so their scrambles differ.
-const GATHER_ID_BASE: u32 = 0x4000_0000;
+pub(crate) const GATHER_ID_BASE: u32 = 0x4000_0000;
 
 fn sizes(variant: &Variant, pool: usize, pixels: usize) -> Sizes {
     Sizes {
@@ -176,7 +178,8 @@ impl Gatherer {
         let per_record = integrators::sector_layout(variant).count();
         let records_per_batch = (variant.pool.paths / per_record).max(1);
         let pool = records_per_batch * per_record;
-        let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, 1));
+        // `pixels` = records per batch: the capacity of the `gathered` slot.
+        let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, records_per_batch));
         add_counters(&mut exec);
         Ok(Gatherer {
             exec,
@@ -193,7 +196,6 @@ impl Gatherer {
         first_id: u32,
         variant: &Variant,
     ) -> Result<Vec<Record>> {
-        let c = &variant.cache;
         let mut out = Vec::with_capacity(pixels.len());
         for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
             {
@@ -224,25 +226,85 @@ impl Gatherer {
                 .iter()
                 .map(|name| self.exec.store.get::<Vec4>(slots::GATHERED, name))
                 .collect::<Result<_, _>>()?;
-            for (r, &px) in chunk.iter().enumerate() {
-                let px = px as usize;
-                let e = cols[0][r];
-                let fp = g.footprint[px];
-                let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
-                let v = |k: usize| cols[k][r].truncate();
-                out.push(Record::new(
-                    g.position[px],
-                    g.shading_normal[px],
-                    fp,
-                    e.truncate(),
-                    e.w,
-                    radius,
-                    [v(1), v(2), v(3)],
-                    [v(4), v(5), v(6)],
-                ));
-            }
+            let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
+            assemble_records(&cols, g, chunk, variant, &mut out);
         }
         Ok(out)
+    }
+}
+
+/// Records from a gather batch's `gathered` columns (record r of the batch = `chunk[r]`):
+/// position and normal from the G-buffer, radius clamped to [rmin, rmax] footprints.
+fn assemble_records(
+    cols: &[&[Vec4]],
+    g: &GBuffer,
+    chunk: &[u32],
+    variant: &Variant,
+    out: &mut Vec<Record>,
+) {
+    let c = &variant.cache;
+    for (r, &px) in chunk.iter().enumerate() {
+        let px = px as usize;
+        let e = cols[0][r];
+        let fp = g.footprint[px];
+        let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
+        let v = |k: usize| cols[k][r].truncate();
+        out.push(Record::new(
+            g.position[px],
+            g.shading_normal[px],
+            fp,
+            e.truncate(),
+            e.w,
+            radius,
+            [v(1), v(2), v(3)],
+            [v(4), v(5), v(6)],
+        ));
+    }
+}
+
+/// The traced passes of a cache build, on the CPU or on the GPU (`gpu::GpuPasses`); the
+/// rest of the build (placement, clamping, structure, miss lookups) is shared.
+pub trait CachePasses {
+    /// One camera ray per pixel, the first hits kept.
+    fn gbuffer(&mut self) -> Result<GBuffer>;
+    /// The records gathered at G-buffer pixels `pixels`, numbered from `first_id`.
+    fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>>;
+    /// Rays the gathers traced so far.
+    fn gather_rays(&self) -> u64;
+    /// The usable G-buffer pixels where `cache` has no valid record, ascending.
+    fn misses(&mut self, cache: &IrradianceCache, g: &GBuffer) -> Result<Vec<u32>> {
+        Ok(cpu_misses(cache, g))
+    }
+}
+
+/// [`CachePasses::misses`] on the CPU threads.
+pub fn cpu_misses(cache: &IrradianceCache, g: &GBuffer) -> Vec<u32> {
+    (0..g.usable.len() as u32)
+        .into_par_iter()
+        .filter(|&i| {
+            let i = i as usize;
+            g.usable[i] && cache.lookup(g.position[i], g.shading_normal[i]).is_none()
+        })
+        .collect()
+}
+
+struct CpuPasses<'a> {
+    res: &'a SceneResources,
+    features: &'a SceneFeatures,
+    variant: &'a Variant,
+    gatherer: Gatherer,
+}
+
+impl CachePasses for CpuPasses<'_> {
+    fn gbuffer(&mut self) -> Result<GBuffer> {
+        gbuffer_pass(self.res, self.features, self.variant)
+    }
+    fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>> {
+        self.gatherer
+            .gather(self.res, g, pixels, first_id, self.variant)
+    }
+    fn gather_rays(&self) -> u64 {
+        self.gatherer.exec.store.counter(slots::COUNT_RAYS)
     }
 }
 
@@ -252,13 +314,24 @@ fn morton_sorted(width: u32, mut pixels: Vec<u32>) -> Vec<u32> {
     pixels
 }
 
-/// Build the irradiance cache for the camera of `res` (its film size).
+/// Build the irradiance cache for the camera of `res` (its film size), on the CPU.
 pub fn build_cache(
     res: &SceneResources,
     features: &SceneFeatures,
     variant: &Variant,
     opts: &CacheBuildOptions,
 ) -> Result<BuiltCache> {
+    let mut tracer = CpuPasses {
+        res,
+        features,
+        variant,
+        gatherer: Gatherer::new(features, variant, opts)?,
+    };
+    build_cache_with(&mut tracer, variant)
+}
+
+/// Build the cache with `passes` tracing the G-buffer and the gathers.
+pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Result<BuiltCache> {
     let c = &variant.cache;
     let kind = integrators::lookup_kind(variant)?;
     let params = integrators::ward_params(variant);
@@ -269,7 +342,7 @@ pub fn build_cache(
     let mut miss_lookups = Duration::ZERO;
 
     let t = Instant::now();
-    let g = gbuffer_pass(res, features, variant)?;
+    let g = tracer.gbuffer()?;
     let view = GBufferView {
         width: g.width,
         height: g.height,
@@ -288,7 +361,6 @@ pub fn build_cache(
     placement += t.elapsed();
     let usable_pixels = g.usable.iter().filter(|&&u| u).count();
 
-    let mut gatherer = Gatherer::new(features, variant, opts)?;
     let mut records: Vec<Record> = Vec::new();
     let mut record_pixels: Vec<(u32, u32)> = Vec::new();
     let mut passes = Vec::new();
@@ -298,7 +370,7 @@ pub fn build_cache(
             break;
         }
         let t = Instant::now();
-        let new = gatherer.gather(res, &g, &candidates, records.len() as u32, variant)?;
+        let new = tracer.gather(&g, &candidates, records.len() as u32)?;
         gathering += t.elapsed();
         record_pixels.extend(candidates.iter().map(|&p| (p, pass)));
         let new_records = new.len();
@@ -310,13 +382,7 @@ pub fn build_cache(
         structure += t.elapsed();
 
         let t = Instant::now();
-        let misses: Vec<u32> = (0..g.usable.len() as u32)
-            .into_par_iter()
-            .filter(|&i| {
-                let i = i as usize;
-                g.usable[i] && cache.lookup(g.position[i], g.shading_normal[i]).is_none()
-            })
-            .collect();
+        let misses = tracer.misses(&cache, &g)?;
         miss_lookups += t.elapsed();
         let miss_fraction = misses.len() as f64 / usable_pixels.max(1) as f64;
         passes.push(CachePass {
@@ -343,7 +409,7 @@ pub fn build_cache(
         structure_s: structure.as_secs_f64(),
         miss_lookups_s: miss_lookups.as_secs_f64(),
         total_s: t_all.elapsed().as_secs_f64(),
-        gather_rays: gatherer.exec.store.counter(slots::COUNT_RAYS),
+        gather_rays: tracer.gather_rays(),
         structure_bytes: cache.index.bytes(),
         usable_pixels,
         structure: cache.index.describe(),
@@ -354,6 +420,57 @@ pub fn build_cache(
         record_pixels,
         gbuffer: g,
     })
+}
+
+/// Records gathered at arbitrary points (the hybrid integrator's cache misses): each
+/// "pixel" of `points` (any width × height) is one point; `first_id` continues the record
+/// numbering of the cache they join (it picks their gather sample sequences).
+pub fn gather_at(
+    res: &SceneResources,
+    features: &SceneFeatures,
+    variant: &Variant,
+    points: &GBuffer,
+    first_id: u32,
+) -> Result<Vec<Record>> {
+    let mut gatherer = Gatherer::new(features, variant, &CacheBuildOptions::default())?;
+    let pixels: Vec<u32> = (0..points.position.len() as u32).collect();
+    gatherer.gather(res, points, &pixels, first_id, variant)
+}
+
+/// Lookup cost per query of each structure over the cache's records on one CPU thread,
+/// queried at every usable G-buffer pixel in pixel order (`RAYFLOW_CACHE_LOOKUP_COST=1`;
+/// best of 3 rounds). Lines for stderr.
+pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
+    use rayflow_gi::cache::LookupKind;
+    let g = &built.gbuffer;
+    let queries: Vec<(Vec3, Vec3)> = (0..g.usable.len())
+        .filter(|&i| g.usable[i])
+        .map(|i| (g.position[i], g.shading_normal[i]))
+        .collect();
+    let mut lines = Vec::new();
+    for kind in LookupKind::ALL {
+        let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
+        let mut best = f64::INFINITY;
+        let mut hits = 0usize;
+        for _ in 0..3 {
+            let t0 = Instant::now();
+            hits = queries
+                .iter()
+                .filter(|&&(p, n)| cache.lookup(p, n).is_some())
+                .count();
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        lines.push(format!(
+            "lookup cost {:>8}: cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
+            kind.name(),
+            best * 1e9 / queries.len().max(1) as f64,
+            queries.len(),
+            hits,
+            cache.records.len(),
+            cache.index.bytes() as f64 / 1024.0
+        ));
+    }
+    lines
 }
 
 pub use crate::cpu_session::scene_resources;
@@ -369,11 +486,31 @@ pub fn render_with_cache(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<(RenderReport, BuiltCache)> {
-    if variant.backend != Backend::Cpu {
-        bail!(
-            "{}: key 'backend': integrator direct+cache runs on the CPU backend only (the GPU cache passes are not written yet)",
-            variant.source
-        );
+    match variant.backend {
+        Backend::Cpu => {}
+        Backend::Gpu => {
+            let ctx = crate::render_gpu::gpu_context()?;
+            return gpu::render_on(
+                ctx,
+                scene,
+                variant,
+                opts,
+                &crate::render_gpu::options_from_env(),
+                gpu::BuildOn::Gpu,
+            );
+        }
+        Backend::Auto => {
+            if let Some(ctx) = crate::render_gpu::auto_context() {
+                return gpu::render_on(
+                    ctx,
+                    scene,
+                    variant,
+                    opts,
+                    &crate::render_gpu::options_from_env(),
+                    gpu::BuildOn::Gpu,
+                );
+            }
+        }
     }
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);
@@ -381,6 +518,11 @@ pub fn render_with_cache(
     let accel_stats = res.accel.stats().clone();
     let t0 = Instant::now();
     let built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
+    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+        for line in cpu_lookup_cost(&built) {
+            eprintln!("{line}");
+        }
+    }
     let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
     let graph_text = graph.to_text();
     let pixels = (w * h) as usize;

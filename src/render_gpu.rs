@@ -30,6 +30,8 @@ use rayflow_scenes::Scene;
 
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
 
+pub mod multi;
+
 /// Statistics the GPU kernels count.
 pub const STATS: &[&str] = &[
     slots::COUNT_RAYS,
@@ -98,7 +100,7 @@ pub fn take_last_info() -> Option<GpuInfo> {
     LAST_INFO.lock().ok().and_then(|mut g| g.take())
 }
 
-fn set_last_info(info: &GpuInfo) {
+pub(crate) fn set_last_info(info: &GpuInfo) {
     if let Ok(mut g) = LAST_INFO.lock() {
         *g = Some(info.clone());
     }
@@ -170,6 +172,19 @@ pub fn options_from_env() -> GpuOptions {
 
 /// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
+        let ctxs = multi::contexts(variant)?;
+        let (report, infos) =
+            multi::render_devices(&ctxs, scene, variant, opts, &options_from_env())?;
+        for info in &infos {
+            eprintln!("{}", describe(info, &report));
+        }
+        eprintln!("gpus: {} devices, films merged on the host", infos.len());
+        if let Some(i) = infos.first() {
+            set_last_info(i);
+        }
+        return Ok(report);
+    }
     let (report, info) = render_on(gpu_context()?, scene, variant, opts, &options_from_env())?;
     eprintln!("{}", describe(&info, &report));
     set_last_info(&info);
@@ -256,40 +271,21 @@ fn render_layout_inner(
     layout: kgpu::BvhLayout,
 ) -> Result<(RenderReport, GpuInfo)> {
     let (w, h) = (opts.width, opts.height);
-    let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
-    let accel_stats = res.accel.stats().clone();
-    let features = scene.features();
-    let graph = crate::integrators::build_graph(&features, variant)?;
-    let graph_text = graph.to_text();
-    let set = kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
-
     let pixels = (w * h) as usize;
     let total_items: Option<u64> = match opts.budget {
         Budget::Spp(s) => Some(s as u64 * pixels as u64),
         Budget::Seconds(_) => None,
     };
-    let (pool, pool_source) = choose_pool(
-        &ctx,
-        &graph.slots,
+    let mut session = GpuSession::new(
+        ctx.clone(),
+        scene,
         variant,
-        pixels,
+        (w, h),
+        gpu_opts,
+        layout,
         total_items,
-        set.storage_buffers,
     )?;
-    let sizes = Sizes {
-        path_pool: pool,
-        pixels,
-        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
-    };
-    if variant.traversal.scheme == TraversalScheme::Split {
-        eprintln!("traversal.scheme = split: the split scheme runs in the ray-set tracer (`rayflow study accel --device gpu`), not yet in the render graph; this render uses the fused traversal");
-    }
-    let gpu_opts = GpuOptions {
-        distribution: variant.traversal.distribution,
-        ..gpu_opts.clone()
-    };
-    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts)
-        .with_context(|| format!("building the GPU pipeline for a pool of {pool} paths"))?;
+    let pool = session.pool;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
     // A pool of whole passes holds the same pixels in every batch: its work items are
     // written once (sample index = pass within the batch) and each batch only moves the
@@ -310,6 +306,7 @@ fn render_layout_inner(
         }
     };
     fill_work(&order, next, batch_len(next), &mut items, &mut samples);
+    let exec = &mut session.exec;
     if whole_passes {
         exec.write_column(slots::WORK, "items", &items)?;
         exec.write_column(slots::WORK, "sample", &samples)?;
@@ -366,51 +363,201 @@ fn render_layout_inner(
             }
         }
     }
-    exec.finish()
+    session.batches = batches;
+    session
+        .exec
+        .finish()
         .with_context(|| format!("finishing the GPU render on {}", ctx.describe()))?;
     let elapsed = t0.elapsed();
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let film = Film {
-        width: w,
-        height: h,
-        sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
-        sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
-        sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
-        count: exec.read_column::<u32>(slots::FILM, "count")?,
-    };
-    let film_bytes = (pixels * (3 * 16 + 4)) as u64;
-    let info = GpuInfo {
-        adapter: ctx.describe(),
-        gpu_bytes: exec.gpu_bytes(),
-        peak_bytes: exec.gpu_bytes() + pixels as u64 * 16,
-        slot_bytes: exec.slot_bytes(),
-        pool,
-        pool_source,
-        batches,
-        timestamps: exec.has_timestamps(),
-        loop_iterations: exec.loop_iterations,
-        loop_iterations_needed: exec.loop_iterations_needed,
-        syncs: exec.syncs,
-    };
-    let timings = exec.timings.clone();
-    let report = RenderReport {
-        spp: next as f64 / pixels as f64,
-        film,
-        elapsed,
-        build_time,
-        rays_traced: exec.counter(slots::COUNT_RAYS),
-        shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
-        paths: exec.counter(slots::COUNT_PATHS),
-        bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
-        timings,
-        accel: accel_stats,
-        backend: "gpu",
-        pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
-        graph_text,
-    };
-    Ok((report, info))
+    session.report(next as f64 / pixels as f64, elapsed)
+}
+
+/// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated
+/// for a pool of paths. Drivers feed it batches of (pixel, sample) work items
+/// ([`run_items`](Self::run_items) or the executor directly) and read the film at the end.
+pub struct GpuSession {
+    pub ctx: Arc<GpuContext>,
+    pub exec: GpuExecutor<rayflow_kernels::SceneResources>,
+    pub pool: usize,
+    pub pool_source: &'static str,
+    pub width: u32,
+    pub height: u32,
+    pub batches: u64,
+    build_time: Duration,
+    accel_stats: rayflow_accel::AccelStats,
+    graph_text: String,
+}
+
+impl GpuSession {
+    /// Build the resources, the graph of the variant's integrator, the upload and the
+    /// executor; `total_items` (work items of the whole render, if known) caps the pool.
+    pub fn new(
+        ctx: Arc<GpuContext>,
+        scene: Arc<Scene>,
+        variant: &Variant,
+        (w, h): (u32, u32),
+        gpu_opts: &GpuOptions,
+        layout: kgpu::BvhLayout,
+        total_items: Option<u64>,
+    ) -> Result<GpuSession> {
+        let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
+        let accel_stats = res.accel.stats().clone();
+        let features = scene.features();
+        let graph = crate::integrators::build_graph(&features, variant)?;
+        let graph_text = graph.to_text();
+        let set =
+            kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
+        let pixels = (w * h) as usize;
+        let per_path = per_path_sizes(variant, &set)?;
+        let (pool, pool_source) = choose_pool(
+            &ctx,
+            &graph.slots,
+            variant,
+            &per_path,
+            pixels,
+            total_items,
+            set.storage_buffers,
+        )?;
+        let sizes = Sizes {
+            path_pool: pool,
+            pixels,
+            per_path,
+        };
+        let gpu_opts = GpuOptions {
+            distribution: variant.traversal.distribution,
+            ..gpu_opts.clone()
+        };
+        let exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts)
+            .with_context(|| format!("building the GPU pipeline for a pool of {pool} paths"))?;
+        Ok(GpuSession {
+            ctx,
+            exec,
+            pool,
+            pool_source,
+            width: w,
+            height: h,
+            batches: 0,
+            build_time,
+            accel_stats,
+            graph_text,
+        })
+    }
+
+    /// Trace one batch: `items[i]` pixel, `samples[i]` its sample index (at most `pool`
+    /// items), laid out so that items k and k + `period` share a pixel and the first
+    /// `period` are distinct (0: every item a different pixel). The film accumulates.
+    pub fn run_items(&mut self, items: &[u32], samples: &[u32], period: u32) -> Result<()> {
+        anyhow::ensure!(
+            items.len() == samples.len() && items.len() <= self.pool,
+            "a GPU batch of {} items for a pool of {}",
+            items.len(),
+            self.pool
+        );
+        if items.is_empty() {
+            return Ok(());
+        }
+        let exec = &mut self.exec;
+        exec.write_column(slots::WORK, "items", items)?;
+        exec.write_column(slots::WORK, "sample", samples)?;
+        exec.set_queue_len(slots::WORK, items.len())?;
+        exec.set_batch_words(&[period, 0])?;
+        exec.run_batch().with_context(|| {
+            format!(
+                "GPU batch {} ({} work items) on {}",
+                self.batches,
+                items.len(),
+                self.ctx.describe()
+            )
+        })?;
+        self.batches += 1;
+        Ok(())
+    }
+
+    /// The film as it is on the GPU now (waits for the GPU).
+    pub fn film(&self) -> Result<Film> {
+        let exec = &self.exec;
+        Ok(Film {
+            width: self.width,
+            height: self.height,
+            sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
+            sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
+            sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
+            count: exec.read_column::<u32>(slots::FILM, "count")?,
+        })
+    }
+
+    /// The summary, after [`GpuExecutor::finish`].
+    pub fn info(&self) -> GpuInfo {
+        let exec = &self.exec;
+        let pixels = (self.width * self.height) as u64;
+        GpuInfo {
+            adapter: self.ctx.describe(),
+            gpu_bytes: exec.gpu_bytes(),
+            peak_bytes: exec.gpu_bytes() + pixels * 16,
+            slot_bytes: exec.slot_bytes(),
+            pool: self.pool,
+            pool_source: self.pool_source,
+            batches: self.batches,
+            timestamps: exec.has_timestamps(),
+            loop_iterations: exec.loop_iterations,
+            loop_iterations_needed: exec.loop_iterations_needed,
+            syncs: exec.syncs,
+        }
+    }
+
+    /// The render's report with `film` (default: the session's own film) after everything
+    /// ran; `spp` and `elapsed` from the driver.
+    pub fn report_with(
+        &self,
+        film: Film,
+        spp: f64,
+        elapsed: Duration,
+    ) -> Result<(RenderReport, GpuInfo)> {
+        let exec = &self.exec;
+        let pixels = (self.width * self.height) as usize;
+        let film_bytes = (pixels * (3 * 16 + 4)) as u64;
+        let report = RenderReport {
+            spp,
+            film,
+            elapsed,
+            build_time: self.build_time,
+            rays_traced: exec.counter(slots::COUNT_RAYS),
+            shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
+            paths: exec.counter(slots::COUNT_PATHS),
+            bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
+            timings: exec.timings.clone(),
+            accel: self.accel_stats.clone(),
+            backend: "gpu",
+            pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
+            graph_text: self.graph_text.clone(),
+        };
+        Ok((report, self.info()))
+    }
+
+    pub fn report(&self, spp: f64, elapsed: Duration) -> Result<(RenderReport, GpuInfo)> {
+        self.report_with(self.film()?, spp, elapsed)
+    }
+}
+
+/// Per-path multiplicities of the slots: shadow rays per shading point and, for the split
+/// scheme, the words of a saved walk (the layout's WALK_SIZE) and of a leaf list.
+pub fn per_path_sizes(
+    variant: &Variant,
+    set: &rayflow_pipeline::GpuResourceSet,
+) -> Result<Vec<(&'static str, usize)>> {
+    let mut v = vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)];
+    if variant.traversal.scheme == TraversalScheme::Split {
+        let walk = kgpu::raytrace::walk_size(set).context("the split scheme's walk size")?;
+        v.push((slots::WALK_WORDS_PER_PATH, 2 * walk as usize));
+        v.push((
+            slots::LEAF_WORDS_PER_PATH,
+            2 * variant.traversal.leaf_list as usize,
+        ));
+    }
+    Ok(v)
 }
 
 /// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
@@ -421,6 +568,7 @@ fn choose_pool(
     ctx: &GpuContext,
     decls: &[rayflow_pipeline::SlotDecl],
     variant: &Variant,
+    per_path: &[(&'static str, usize)],
     pixels: usize,
     total_items: Option<u64>,
     resource_buffers: u32,
@@ -438,7 +586,7 @@ fn choose_pool(
         let sizes = Sizes {
             path_pool: n,
             pixels,
-            per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
+            per_path: per_path.to_vec(),
         };
         let l = ArenaLayout::new(
             decls,

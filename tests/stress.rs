@@ -16,8 +16,7 @@ fn small(scenes: &[&str], backend: StressBackend) -> StressOptions {
         backend,
         rays: 2000,
         leak_rays: 4000,
-        // Below ~1e-5 rad grazing rays leak (see the ignored test below).
-        min_grazing: 1e-4,
+        min_grazing: 1e-6,
         brute_rays: 200,
         scenes: scenes.iter().map(|s| s.to_string()).collect(),
         render_size: (24, 24),
@@ -71,14 +70,27 @@ fn bounded_stress_pass_on_the_cpu() {
         assert!(ulp < none, "{spec}: int-ULP {ulp} vs none {none}");
         assert!(ulp < eps, "{spec}: int-ULP {ulp} vs eps {eps}");
     }
+    // Beside triangles 2e6 across, an offset scaled by the point alone (~1) is far below the
+    // intersection error against the huge triangle (it scales with its vertices): the
+    // vertex floor of offset_ray_origin_tri is why int-ULP does not self-hit there.
+    let s = rep
+        .scenes
+        .iter()
+        .find(|s| s.spec == "stress:huge-tiny")
+        .unwrap();
+    let point_only = s.self_hit(OffsetMethod::IntegerUlpPoint).unwrap().rate();
+    let ulp = s.self_hit(OffsetMethod::IntegerUlp).unwrap().rate();
+    assert!(
+        point_only > 0.02,
+        "huge-tiny: int-ULP |p| self-hits only {point_only}"
+    );
+    assert!(ulp <= 0.001, "huge-tiny: int-ULP self-hits {ulp}");
 }
 
-/// Known failure, found by this suite: grazing rays that cross a face of the closed grid box
-/// at 1e-6..1e-5 rad escape it, with brute force too (so it is the triangle test, not the
-/// traversal), most likely its degeneracy guard (accel/src/triangle.rs), which drops
-/// triangles seen that edge-on. `rayflow stress` (default --min-grazing 1e-6) reports them.
+/// Found by this suite: grazing rays that crossed a face of the closed grid box at
+/// 1e-6..1e-5 rad escaped it, with brute force too: the triangle test's old degeneracy guard
+/// dropped those thin edge-on crossings (accel/src/triangle.rs, "Edge-on crossings").
 #[test]
-#[ignore = "grazing rays below ~1e-5 rad leak through the watertight test (accel/src/triangle.rs)"]
 fn grazing_rays_down_to_1e_6_rad_do_not_leak() {
     let mut opts = small(&["stress:grazing"], StressBackend::Cpu);
     opts.min_grazing = 1e-6;
@@ -109,6 +121,7 @@ fn gpu_column_agrees_with_the_cpu() {
             "stress:offset:1e7",
             "stress:zfight:500",
             "stress:closed-mesh",
+            "stress:grazing",
         ],
         StressBackend::Gpu,
     );

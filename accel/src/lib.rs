@@ -24,17 +24,19 @@ pub mod ray;
 pub mod rayset;
 pub mod stats;
 pub mod triangle;
+pub mod two_level;
 
 pub use glam::Vec3;
 
 pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occluded, BruteAccel};
 pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
 pub use kdtree::{KdBuildParams, KdNode, KdTree, KD_MAX_DEPTH};
-pub use offset::offset_ray_origin;
+pub use offset::{offset_ray_origin, offset_ray_origin_tri, tri_abs_max};
 pub use ray::{Hit, Ray, TraversalCounters};
 pub use rayset::{RaySet, RaySetError};
 pub use stats::AccelStats;
 pub use triangle::{intersect_triangle, RayPrecomp};
+pub use two_level::{InstanceMotion, InstancePose, MeshInput, TwoLevel, TwoLevelInstance};
 
 /// The one contract every backend implements.
 pub trait Accel: Send + Sync {
@@ -51,6 +53,23 @@ pub trait Accel: Send + Sync {
     }
     /// The kd-tree behind this backend, if it is one (for GPU upload).
     fn as_kdtree(&self) -> Option<&KdTree> {
+        None
+    }
+    /// Closest hit for a ray at `time` (moving geometry: [`TwoLevel`]); a static backend
+    /// ignores the time.
+    fn intersect_at(&self, ray: &Ray, _time: f32) -> Hit {
+        self.intersect(ray)
+    }
+    /// Any hit for a ray at `time`; a static backend ignores the time.
+    fn occluded_at(&self, ray: &Ray, _time: f32) -> bool {
+        self.occluded(ray)
+    }
+    /// [`Accel::intersect_at`] with work counters.
+    fn intersect_at_counted(&self, ray: &Ray, _time: f32, c: &mut TraversalCounters) -> Hit {
+        self.intersect_counted(ray, c)
+    }
+    /// The two-level structure behind this backend, if it is one (for GPU upload).
+    fn as_two_level(&self) -> Option<&TwoLevel> {
         None
     }
 }
@@ -130,6 +149,9 @@ pub enum AccelError {
     },
     #[error("too many triangles: {0} (at most {max})", max = u32::MAX - 1)]
     TooManyTriangles(usize),
+    /// A two-level accel's instance that names a missing mesh or has an unusable pose.
+    #[error("{0}")]
+    BadInstance(String),
 }
 
 /// Check every triangle's indices and vertex positions.

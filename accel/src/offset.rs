@@ -10,6 +10,22 @@ const ORIGIN: f32 = 1.0 / 32.0;
 const FLOAT_SCALE: f32 = 1.0 / 65536.0;
 /// Integer (ULP) offset scale.
 const INT_SCALE: f32 = 256.0;
+/// ULPs of the hit triangle's largest vertex coordinate that the offset covers at least
+/// ([`offset_ray_origin_tri`]).
+const TRI_SCALE: f32 = 32.0;
+
+/// One ULP of a positive finite `m`.
+#[inline(always)]
+fn ulp(m: f32) -> f32 {
+    f32::from_bits(m.to_bits() + 1) - m
+}
+
+/// The largest absolute vertex coordinate of a triangle: the scale of the rounding error
+/// of intersection tests against it (the argument [`offset_ray_origin_tri`] takes).
+#[inline]
+pub fn tri_abs_max(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+    a.abs().max(b.abs()).max(c.abs()).max_element()
+}
 
 /// Move a surface point `p` off its surface along the geometric normal `ng`.
 ///
@@ -29,15 +45,40 @@ const INT_SCALE: f32 = 256.0;
 /// (largest coordinate < 1/32) keep W&B's float offset `ng[i] / 65536`. The offset stays
 /// relative to the point's magnitude — never a scene-scale epsilon.
 ///
-/// The ray spawned from the returned point should use `tmin = 0`.
+/// The ray spawned from the returned point should use `tmin = 0`. Prefer
+/// [`offset_ray_origin_tri`] where the hit triangle is known: beside a triangle much larger
+/// than `|p|` this offset is too small (see there); this one equals
+/// `offset_ray_origin_tri(p, ng, 0.0)`.
 #[inline]
 pub fn offset_ray_origin(p: Vec3, ng: Vec3) -> Vec3 {
+    offset_ray_origin_tri(p, ng, 0.0)
+}
+
+/// [`offset_ray_origin`] that also covers the rounding error of the triangle the point lies
+/// on: every coordinate moves by at least `32 · ng[i]` ULPs of `vertex_abs_max` (the hit
+/// triangle's largest absolute vertex coordinate, [`tri_abs_max`]; pass 0 when unknown).
+///
+/// Why: the watertight test works on vertex coordinates relative to the ray origin, so its
+/// error when the spawned ray is tested against the triangle it leaves scales with the
+/// triangle's vertices, not with the point: a sheared coordinate is off by up to `~7u·M`
+/// (`u = 2⁻²⁴`, `M = max|v - o|`), which moves the plane at the origin by as much, and `t`
+/// (a weighted mean of depths `~M` that cancel) by a few `u·M` more, `~16u·M ≈ 8–16` ULPs of
+/// `M` in all. A point near the origin on a ground triangle 2e6 across (`stress:huge-tiny`)
+/// has `|p| ~ 1`, so 256 ULPs of `|p|` are ~1e-4 while the error is ~0.1: 15 % of the
+/// spawned rays found their own triangle again. `32` ULPs is twice that bound. For triangles
+/// of the point's own size the floor from `|p|` (256 ULPs) is larger, so the offset is
+/// unchanged there.
+#[inline]
+pub fn offset_ray_origin_tri(p: Vec3, ng: Vec3, vertex_abs_max: f32) -> Vec3 {
     let m = p.abs().max_element();
-    let floor = if m < ORIGIN || !m.is_finite() {
+    let mut floor = if m < ORIGIN || !m.is_finite() {
         FLOAT_SCALE
     } else {
-        INT_SCALE * (f32::from_bits(m.to_bits() + 1) - m)
+        INT_SCALE * ulp(m)
     };
+    if vertex_abs_max >= ORIGIN && vertex_abs_max.is_finite() {
+        floor = floor.max(TRI_SCALE * ulp(vertex_abs_max));
+    }
     #[inline(always)]
     fn one(p: f32, n: f32, floor: f32) -> f32 {
         let by_float = p + floor * n;

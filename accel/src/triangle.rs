@@ -59,19 +59,43 @@
 //! A zero-length projected edge (`d = 0`) is never accepted.
 //!
 //! # Degeneracy guard
-//! A computed edge-function sign is exact for the *rounded* sheared vertices, but those carry
-//! an absolute error of a few `u·M` (`u = 2⁻²⁴`, `M` the largest origin-relative coordinate of
-//! the triangle). For a zero-area triangle (a segment) crossed by the ray, or one whose line
-//! passes through the origin, the exact edge functions are all zero and the computed ones are
-//! rounding noise: they can pass the sign test and yield a `t` anywhere in the triangle's
-//! depth range, i.e. a "hit" far from where the ray meets it. So a triangle that passed the
-//! sign test is treated like `det == 0` (a miss) when
-//! `|det| <= u·(8·M·S + 4·Σ|products|)` with `S = Σ(|x'|+|y'|)` and the bound
-//! `M = max|z| + S` (`|A[kx]-o[kx]| <= |x'| + |z|` since `|Sx| <= 1`): the worst-case noise of
-//! `det` from those coordinate errors and from the edge-function products. This only drops triangles whose projected size is
-//! below ~50 ULPs of their distance from the ray origin (a few µrad as seen by the ray), and
-//! edge-on triangles at noise level; closed meshes of non-degenerate triangles seen from a
-//! normal distance are unaffected (the watertightness test checks it).
+//! A computed edge-function sign is exact for the *rounded* sheared vertices. For a triangle
+//! that is degenerate in 3D (a segment, or a needle narrower than rounding noise), the
+//! exact edge functions are all zero or noise: when the ray passes near the segment's line
+//! (e.g. an origin on that line), the computed ones can pass the sign test and give a `t`
+//! anywhere in the segment's depth range, a "hit" where the ray meets nothing. So a
+//! candidate (after the sign and range tests) is dropped when the triangle is degenerate in
+//! 3D at float precision: with `e1 = B-A`, `e2 = C-A` and the six products of `e1 × e2`,
+//! `|n|₁ <= 8u·Σ|products|` (`u = 2⁻²⁴`; the computed cross product of exactly collinear
+//! float vertices is below `~3u·Σ|products|`). This depends on the vertices alone, so it
+//! drops the same triangles for every ray: a zero-area triangle removes no area from the
+//! mesh, and every other triangle keeps the plain Woop test.
+//!
+//! Nothing else is rejected. An earlier guard also dropped every candidate whose `det` was
+//! within its rounding noise from the sheared coordinates (`~u·depth·size`); a thin, real
+//! edge-on crossing (a closed box hit at 1e-6 rad) is below that bound, and since the bound
+//! differs between the two triangles of a shared edge, rays escaped between them (the
+//! `stress:grazing` leaks, with brute force too). Watertightness needs no such guard: shared
+//! edges get the same bits on both sides, so some triangle always claims the crossing.
+//! Rejecting ray origins within rounding noise of the plane was left out for the same
+//! reason (a per-triangle bound, so neighbours would disagree).
+//!
+//! # Edge-on crossings (noise-level projections)
+//! When `|det| <= u·(8·M·S + 4·Σ|products|)` (`S = Σ(|x'|+|y'|)`, `M = max|z| + S`: the
+//! worst-case noise of `det` from the sheared coordinates and the products), the projection
+//! is at rounding-noise level: the ray grazes the triangle (or passes within noise of it),
+//! and which of the neighbouring triangles claims the crossing is decided by rounding. The
+//! claim is kept, but its `t = T/det` is a convex combination of the vertex depths from
+//! noisy weights: the point can lie beyond the triangle's bounding box by up to the box's
+//! size, where a BVH's box test would not look for it, so BVH and brute force would disagree
+//! on the closest hit. Such a claim gets the `t` where the ray crosses the triangle's plane
+//! (`noisy_hit_t`; the same for coplanar neighbours, and negative for a spawned ray leaving
+//! the plane, so no self-hit), clamped to the range in which the ray
+//! passes through the triangle's box dilated by `8ε·(max|o| + max|v|)` (the ray passes
+//! within the sheared-coordinate error `~7u·M` of a triangle that claims it, so the range is
+//! not empty), half the traversals' box dilation: the traversals then never cull it. The
+//! range test applies to the clamped `t` (a test on the raw `t` would make the result
+//! depend on the order in which triangles are tested). Other candidates are unchanged.
 //!
 //! # Range and degenerate cases
 //! * `det == 0` (ray in the triangle's plane, or a degenerate triangle) is a miss. A triangle
@@ -218,19 +242,23 @@ pub(crate) fn intersect_tri_core(
 
     let sz = p.sz;
     let t_scaled = u * (sz * az) + v * (sz * bz) + w * (sz * cz);
-    let t = t_scaled / det;
+    let mut t = t_scaled / det;
+    // A projection at rounding-noise level (module docs, "Edge-on crossings"): `t` is not
+    // accurate, put it where the ray passes the triangle.
+    let zmax = fmax(fmax(az.abs(), bz.abs()), cz.abs());
+    let sum = ((ax.abs() + ay.abs()) + (bx.abs() + by.abs())) + (cx.abs() + cy.abs());
+    let prods =
+        ((p_cb.abs() + p_cb2.abs()) + (p_ac.abs() + p_ac2.abs())) + (p_ba.abs() + p_ba2.abs());
+    if det.abs() <= NOISE_U * (8.0 * (zmax + sum) * sum + 4.0 * prods) {
+        t = noisy_hit_t(p, a, b, c, t)?;
+    }
     // NaN-safe: a NaN t fails `t >= tmin`. `t <= f32::MAX` rejects +inf even when tmax = inf.
     if !(t >= tmin && t <= tmax && t <= f32::MAX) {
         return None;
     }
 
     // Degeneracy guard (module docs).
-    let zmax = fmax(fmax(az.abs(), bz.abs()), cz.abs());
-    let sum = ((ax.abs() + ay.abs()) + (bx.abs() + by.abs())) + (cx.abs() + cy.abs());
-    let prods =
-        ((p_cb.abs() + p_cb2.abs()) + (p_ac.abs() + p_ac2.abs())) + (p_ba.abs() + p_ba2.abs());
-    const U: f32 = f32::EPSILON * 0.5;
-    if det.abs() <= U * (8.0 * (zmax + sum) * sum + 4.0 * prods) {
+    if degenerate_in_3d(a, b, c) {
         return None;
     }
     if (u == 0.0 || v == 0.0 || w == 0.0)
@@ -239,6 +267,109 @@ pub(crate) fn intersect_tri_core(
         return None;
     }
     Some((t, v / det, w / det))
+}
+
+/// Unit roundoff `u = 2⁻²⁴` of the noise bound on `det` (module docs).
+pub(crate) const NOISE_U: f32 = f32::EPSILON * 0.5;
+
+/// Dilation of the triangle's box for [`noisy_hit_t`], per unit of
+/// `max|origin| + max|vertex|`: `8ε = 16u`, twice the worst sheared-coordinate error
+/// (`~7u·M`) and half the traversals' box dilation (`16ε`, [`crate::bvh2::traverse`]), so
+/// a clamped `t` lies inside every enclosing box the traversals test.
+pub(crate) const NOISY_BOX_DILATION: f32 = 8.0 * f32::EPSILON;
+
+/// `t` of a candidate whose projection is at rounding-noise level (module docs,
+/// "Edge-on crossings"): where the ray crosses the triangle's plane (the given `t` if that
+/// is not finite), clamped to the range in which the ray (as the test
+/// models it, `(sx·z, sy·z, z)` in origin-relative permuted coordinates, `t = z·sz`) lies in
+/// the triangle's bounding box dilated by `NOISY_BOX_DILATION · (max|o| + max|v|)`; `None`
+/// when it never does (or `t` is NaN). Plain operations in a fixed order (triangle.wgsl
+/// mirrors them).
+#[cold]
+#[inline(never)]
+pub(crate) fn noisy_hit_t(
+    p: &RayPrecomp,
+    a: &[f32; 4],
+    b: &[f32; 4],
+    c: &[f32; 4],
+    t: f32,
+) -> Option<f32> {
+    if t.is_nan() {
+        return None;
+    }
+    let (kx, ky, kz) = (p.kx & 3, p.ky & 3, p.kz & 3);
+    let vmax = fmax(
+        fmax(
+            fmax(fmax(a[0].abs(), a[1].abs()), a[2].abs()),
+            fmax(fmax(b[0].abs(), b[1].abs()), b[2].abs()),
+        ),
+        fmax(fmax(c[0].abs(), c[1].abs()), c[2].abs()),
+    );
+    let omax = fmax(fmax(p.ox.abs(), p.oy.abs()), p.oz.abs());
+    let dil = NOISY_BOX_DILATION * (omax + vmax);
+    // Box of the origin-relative coordinates along axis k of the vertices, dilated.
+    let range = |k: usize, o: f32| -> (f32, f32) {
+        let (ra, rb, rc) = (a[k] - o, b[k] - o, c[k] - o);
+        (fmin(fmin(ra, rb), rc) - dil, fmax(fmax(ra, rb), rc) + dil)
+    };
+    // Where the ray crosses the triangle's plane, in the test's model of the ray: accurate
+    // where the noisy weights are not (it is the same for coplanar neighbours, and negative
+    // for a ray leaving the plane: no self-hit). The raw `t` when the plane gives none.
+    let rel = |v: &[f32; 4]| [v[kx] - p.ox, v[ky] - p.oy, v[kz] - p.oz];
+    let (ra, rb, rc) = (rel(a), rel(b), rel(c));
+    let e1 = [rb[0] - ra[0], rb[1] - ra[1], rb[2] - ra[2]];
+    let e2 = [rc[0] - ra[0], rc[1] - ra[1], rc[2] - ra[2]];
+    let n = [
+        e1[1] * e2[2] - e1[2] * e2[1],
+        e1[2] * e2[0] - e1[0] * e2[2],
+        e1[0] * e2[1] - e1[1] * e2[0],
+    ];
+    let num = (n[0] * ra[0] + n[1] * ra[1]) + n[2] * ra[2];
+    let den = (n[0] * p.sx + n[1] * p.sy) + n[2];
+    let t_plane = (num / den) * p.sz;
+    let t = if t_plane.is_finite() { t_plane } else { t };
+    let (zlo, zhi) = range(kz, p.oz);
+    let (mut lo, mut hi) = (zlo, zhi);
+    // sheared ray coordinate s·z within [rlo, rhi]
+    for (s, (rlo, rhi)) in [(p.sx, range(kx, p.ox)), (p.sy, range(ky, p.oy))] {
+        if s > 0.0 {
+            lo = fmax(lo, rlo / s);
+            hi = fmin(hi, rhi / s);
+        } else if s < 0.0 {
+            lo = fmax(lo, rhi / s);
+            hi = fmin(hi, rlo / s);
+        } else if !(rlo <= 0.0 && 0.0 <= rhi) {
+            return None;
+        }
+    }
+    if !(lo <= hi) {
+        return None;
+    }
+    let sz = p.sz;
+    let (tlo, thi) = if sz > 0.0 {
+        (lo * sz, hi * sz)
+    } else {
+        (hi * sz, lo * sz)
+    };
+    Some(fmin(fmax(t, tlo), thi))
+}
+
+/// The guard's bound: `8u` with `u = 2⁻²⁴` (module docs, "Degeneracy guard").
+pub(crate) const DEGENERATE_3D: f32 = 4.0 * f32::EPSILON;
+
+/// `true` if the triangle is degenerate in 3D at float precision: the L1 norm of the
+/// computed `(B-A) × (C-A)` is at most `8u` times the sum of its six products' magnitudes.
+/// Plain `*`, `-`, `+` in a fixed order (mirrored by the 4-wide test and triangle.wgsl).
+#[inline(always)]
+pub(crate) fn degenerate_in_3d(a: &[f32; 4], b: &[f32; 4], c: &[f32; 4]) -> bool {
+    let (e1x, e1y, e1z) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+    let (e2x, e2y, e2z) = (c[0] - a[0], c[1] - a[1], c[2] - a[2]);
+    let (px, px2) = (e1y * e2z, e1z * e2y);
+    let (py, py2) = (e1z * e2x, e1x * e2z);
+    let (pz, pz2) = (e1x * e2y, e1y * e2x);
+    let n = ((px - px2).abs() + (py - py2).abs()) + (pz - pz2).abs();
+    let prods = ((px.abs() + px2.abs()) + (py.abs() + py2.abs())) + (pz.abs() + pz2.abs());
+    n <= DEGENERATE_3D * prods
 }
 
 /// `max` without NaN handling (`maxss`; inputs here are never NaN when it matters).

@@ -372,3 +372,90 @@ fn deep_input_is_depth_bounded() {
         );
     }
 }
+
+/// A huge triangle beside small geometry (`stress:huge-tiny`): points near the origin on
+/// ground and wall triangles 2e6 across, spawned rays leaving them in random directions.
+/// The point's magnitude (~1) says nothing about the intersection error against a triangle
+/// whose vertices are ~1e6 (it scales with those), so `offset_ray_origin` self-hits often;
+/// `offset_ray_origin_tri` with the triangle's vertex magnitude must not.
+#[test]
+fn offset_beside_huge_triangles_uses_the_vertex_magnitude() {
+    let big = 1e6f32;
+    let tris = [
+        [
+            Vec3::new(-big, 0.0, -big),
+            Vec3::new(0.0, 0.0, big),
+            Vec3::new(big, 0.0, -big),
+        ],
+        [
+            Vec3::new(-big, -big, -5.0),
+            Vec3::new(big, -big, -5.0),
+            Vec3::new(0.0, big, -5.0),
+        ],
+        // Not axis-aligned: a tilted huge triangle through the region near the origin.
+        [
+            Vec3::new(-big, -big * 0.3, -big),
+            Vec3::new(big * 0.2, big * 0.5, big),
+            Vec3::new(big, -big * 0.2, -big * 0.7),
+        ],
+    ];
+    let mut rng = Rng::new(21);
+    let (mut total, mut plain_hits, mut tri_hits) = (0usize, 0usize, 0usize);
+    let mut by_scale = vec![0usize; 10];
+    for [a, b, c] in tris {
+        let ng = (b - a).cross(c - a).normalize();
+        let vmax = tri_abs_max(a, b, c);
+        for _ in 0..20000 {
+            // A camera-like ray from near the origin hits the triangle; the intersect
+            // stage's point from its barycentrics.
+            let o = rng.in_box(Vec3::new(-2.0, 0.5, -3.0), Vec3::new(2.0, 3.0, 6.0));
+            let ray = Ray::new(o, rng.unit());
+            let pre = RayPrecomp::new(&ray);
+            let Some((_, u, v)) = intersect_triangle(&pre, a, b, c, 0.0, f32::INFINITY) else {
+                continue;
+            };
+            let p = a * (1.0 - u - v) + b * u + c * v;
+            if p.abs().max_element() > 50.0 {
+                continue;
+            }
+            let side = if ray.dir.dot(ng) < 0.0 { ng } else { -ng };
+            let mut d = rng.unit();
+            if d.dot(side) < 0.0 {
+                d = -d;
+            }
+            if d.dot(side) < 1e-3 {
+                continue;
+            }
+            total += 1;
+            let hits = |origin: Vec3| {
+                intersect_triangle(
+                    &RayPrecomp::new(&Ray::new(origin, d)),
+                    a,
+                    b,
+                    c,
+                    0.0,
+                    f32::INFINITY,
+                )
+                .is_some()
+            };
+            plain_hits += hits(offset_ray_origin(p, side)) as usize;
+            tri_hits += hits(offset_ray_origin_tri(p, side, vmax)) as usize;
+            for (j, n) in by_scale.iter_mut().enumerate() {
+                // 32 ULPs of vmax·2^(j-5) ~ 2^j ULPs of vmax.
+                let scaled = vmax * 2f32.powi(j as i32 - 5);
+                *n += hits(offset_ray_origin_tri(p, side, scaled)) as usize;
+            }
+        }
+    }
+    println!(
+        "huge triangles: {total} spawned rays, self-hits {plain_hits} with offset_ray_origin, \
+         {tri_hits} with offset_ray_origin_tri; by ULPs of the vertex magnitude \
+         (1, 2, 4, ..): {by_scale:?}"
+    );
+    assert!(total >= 15000, "{total}");
+    assert_eq!(tri_hits, 0);
+    assert!(
+        plain_hits > total / 20,
+        "offset_ray_origin should self-hit often here: {plain_hits} of {total}"
+    );
+}

@@ -247,3 +247,99 @@ fn uv_sphere_with_poles() {
     let t = run(&m, &pr);
     assert_clean("uvsphere", &t);
 }
+
+/// Grazing rays from inside closed grid boxes (the `stress:grazing` case): a point on an edge
+/// of a face triangle, the origin a distance `L` back along a tangent of the face and `δ`
+/// under it, `δ/L` log-uniform in [1e-7, 1e-2] rad. Every ray must leave the box: brute
+/// force reports an odd number of crossings (one, or three where rounding folds the
+/// projected mesh), and every backend reports exactly brute force's closest hit. The old
+/// degeneracy guard (|det| against the noise of the sheared coordinates) dropped these thin
+/// edge-on crossings below ~1e-5 rad and let the rays escape; without the clamp of noisy
+/// `t`s to the triangle's box, the BVH culled claims that brute force reported.
+#[test]
+fn grazing_rays_do_not_escape_closed_boxes() {
+    let rot = glam::Quat::from_euler(
+        glam::EulerRot::XYZ,
+        25f32.to_radians(),
+        35f32.to_radians(),
+        15f32.to_radians(),
+    );
+    let mut escaped_total = 0;
+    let mut rays_total = 0;
+    for (n, half, center, rot) in [
+        (
+            32u32,
+            30.0f32,
+            Vec3::new(50.0, 16.0, 50.0),
+            glam::Quat::IDENTITY,
+        ),
+        (24, 10.0, Vec3::new(50.0, 65.0, 50.0), rot),
+        (8, 1.0, Vec3::ZERO, glam::Quat::IDENTITY),
+        // Far from the origin, axis-aligned (rotated vertices there round off the face planes
+        // by more than the smallest δ, which would put origins outside).
+        (16, 2.0, Vec3::splat(1e5), glam::Quat::IDENTITY),
+    ] {
+        let mut m = cube_grid(n);
+        for p in m.positions.iter_mut() {
+            *p = center + rot * (*p * half);
+        }
+        let backends: Vec<Box<dyn Accel>> = AccelKind::all()
+            .iter()
+            .map(|&k| build_accel(k, &m.positions, &m.triangles).unwrap())
+            .collect();
+        let mut rng = Rng::new(11 + n as u64);
+        let mut rays = Vec::new();
+        while rays.len() < 10_000 {
+            let [a, b, c] = m.tri(rng.below(m.triangles.len()));
+            let Some(nrm) = (b - a).cross(c - a).try_normalize() else {
+                continue;
+            };
+            let v = [a, b, c];
+            let k = rng.below(3);
+            let e = v[k] + (v[(k + 1) % 3] - v[k]) * rng.f();
+            let (t1, t2) = nrm.any_orthonormal_pair();
+            let tangent = (t1 * rng.range(-1.0, 1.0) + t2 * rng.range(-1.0, 1.0)).normalize();
+            let l = half * rng.range(0.01, 0.5);
+            let delta = l * 10f32.powf(-rng.range(2.0, 7.0));
+            // Outward normals (cube_grid winding): inside is -nrm.
+            let o = e - tangent * l - nrm * delta;
+            let local = rot.inverse() * (o - center);
+            if local.abs().max_element() < half * (1.0 - 1e-5) {
+                rays.push(Ray::new(o, e - o));
+            }
+        }
+        let escaped: usize = rays
+            .par_iter()
+            .map(|r| {
+                let want = brute_force_intersect(&m.positions, &m.triangles, r);
+                for bk in &backends {
+                    let got = bk.intersect(r);
+                    assert_eq!(
+                        got,
+                        want,
+                        "{} differs from brute force: {r:?}",
+                        bk.stats().backend
+                    );
+                    assert_eq!(
+                        bk.occluded(r),
+                        want.is_hit(),
+                        "{} {r:?}",
+                        bk.stats().backend
+                    );
+                }
+                let crossings = brute_force_all_hits(&m.positions, &m.triangles, r).len();
+                (crossings % 2 == 0) as usize
+            })
+            .sum();
+        println!(
+            "grid {n} at {center}: {} grazing rays, {escaped} escaped",
+            rays.len()
+        );
+        escaped_total += escaped;
+        rays_total += rays.len();
+    }
+    assert_eq!(
+        escaped_total, 0,
+        "{escaped_total} of {rays_total} rays escaped"
+    );
+}

@@ -186,6 +186,70 @@ impl Bsdf {
     }
 }
 
+/// The lobes of a Glossy BSDF evaluated apart, for the hybrid integrator: its diffuse lobe
+/// is covered by the irradiance cache (and by light sampling alone), its glossy lobe by the
+/// path continuing through it (light sampling MIS-weighted against glossy-only sampling).
+impl Bsdf {
+    /// Kd/π on the reflection side (Diffuse and Glossy), else 0.
+    #[inline]
+    pub fn eval_diffuse_lobe(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        if wo.z <= 0.0 || wi.z <= 0.0 {
+            return Vec3::ZERO;
+        }
+        match self.kind {
+            MaterialKind::Diffuse | MaterialKind::Glossy => self.kd * FRAC_1_PI,
+            _ => Vec3::ZERO,
+        }
+    }
+
+    /// The GGX lobe alone (Glossy only): f − Kd/π.
+    #[inline]
+    pub fn eval_glossy_lobe(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        if self.kind != MaterialKind::Glossy || wo.z <= 0.0 || wi.z <= 0.0 {
+            return Vec3::ZERO;
+        }
+        self.ks * ggx_reflection(wo, wi, self.alpha)
+    }
+
+    /// True if the BSDF has a glossy lobe worth continuing a path through.
+    #[inline]
+    pub fn has_glossy_lobe(&self) -> bool {
+        self.kind == MaterialKind::Glossy && self.ks.max_element() > 0.0
+    }
+
+    /// Solid-angle pdf of [`Bsdf::sample_glossy_lobe`].
+    #[inline]
+    pub fn glossy_lobe_pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        if !self.has_glossy_lobe() || wo.z <= 0.0 || wi.z <= 0.0 {
+            return 0.0;
+        }
+        ggx_reflection_pdf(wo, wi, self.alpha)
+    }
+
+    /// Sample the glossy lobe only (VNDF), weight = f_glossy·cos θi / pdf.
+    #[inline]
+    pub fn sample_glossy_lobe(&self, wo: Vec3, u: [f32; 2]) -> Option<BsdfSample> {
+        if !self.has_glossy_lobe() || wo.z <= 0.0 {
+            return None;
+        }
+        let h = sample_ggx_vndf(wo, self.alpha, u);
+        let wi = 2.0 * wo.dot(h) * h - wo;
+        if wi.z <= 0.0 {
+            return None;
+        }
+        let pdf = self.glossy_lobe_pdf(wo, wi);
+        if pdf <= 0.0 {
+            return None;
+        }
+        Some(BsdfSample {
+            wi,
+            weight: self.eval_glossy_lobe(wo, wi) * (wi.z / pdf),
+            pdf,
+            delta: false,
+        })
+    }
+}
+
 /// Unpolarised Fresnel reflectance of a dielectric interface; eta = n_t / n_i.
 #[inline]
 pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {

@@ -57,6 +57,15 @@ impl Stage<SceneResources> for CacheLookup {
         )
     }
 
+    /// cache_lookup.wgsl; the cache's tables are bound in group 1 after the scene's
+    /// (kernels/src/gpu/cache.rs), so the driver uploads them with the scene.
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(
+            rayflow_pipeline::GpuKernel::new("cache_lookup", "cache_lookup_kernel", LIVE)
+                .flag("CACHE_STAGE", true),
+        )
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let live = ctx.queue(LIVE)?;

@@ -69,6 +69,21 @@ impl Stage<SceneResources> for GatherRaygen {
         )
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        let first_flags = if self.include_emitted {
+            flags::SPECULAR
+        } else {
+            0
+        };
+        Some(
+            rayflow_pipeline::GpuKernel::new("gather", "gather_raygen_kernel", WORK)
+                .flag("GATHER_RAYGEN", true)
+                .const_u32("SECT_M", self.layout.m)
+                .const_u32("SECT_N", self.layout.n)
+                .const_u32("FIRST_FLAGS", first_flags),
+        )
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let n = {
@@ -167,6 +182,13 @@ impl Stage<SceneResources> for GatherHit {
         "distance to the first gather hit".into()
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(
+            rayflow_pipeline::GpuKernel::new("gather", "gather_hit_kernel", LIVE)
+                .flag("GATHER_HIT", true),
+        )
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let live = ctx.queue(LIVE)?;
         let t = ctx.read::<f32>(HITS, "t")?;
@@ -226,6 +248,17 @@ impl Stage<SceneResources> for GatherReduce {
     }
     fn describe(&self) -> String {
         "sector radiance -> irradiance, harmonic mean distance, rotation and translation gradients (Ward & Heckbert)".into()
+    }
+
+    /// One thread per record (the domain is the work queue; threads past the records
+    /// return).
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(
+            rayflow_pipeline::GpuKernel::new("gather", "gather_reduce_kernel", WORK)
+                .flag("GATHER_REDUCE", true)
+                .const_u32("SECT_M", self.layout.m)
+                .const_u32("SECT_N", self.layout.n),
+        )
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {

@@ -49,6 +49,14 @@ impl Stage<SceneResources> for GBufferStore {
         "first hit per pixel: position + footprint, normals facing the camera, material".into()
     }
 
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        Some(rayflow_pipeline::GpuKernel::new(
+            "gbuffer",
+            "gbuffer_kernel",
+            WORK,
+        ))
+    }
+
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let cam = &ctx.res.camera;
         // World size of a pixel per unit distance along the ray.

@@ -1,5 +1,8 @@
 // intersect: hit attributes (position from barycentrics, geometric and shading normals,
-// material) for every live ray (mirrors intersect.rs's surface_at).
+// material) for every resolved ray (mirrors intersect.rs's surface_at). `split` (flag
+// SPLIT): first the watertight tests over the ray's leaf list (accel.wgsl's test_leaf);
+// rays whose walk has ended are resolved and pushed to the live queue, the others go to
+// trav_pending for another traverse round.
 // #import scene
 // #import frame
 
@@ -25,8 +28,8 @@ fn surface_at(prim: u32, u: f32, v: f32) -> Surface {
     return Surface(p, ng, ns, tri.material);
 }
 
-fn intersect_kernel(i: u32) {
-    let p = live_item(i);
+// The surface record of ray p's hit.
+fn resolve_surface(p: u32) {
     let prim = hits_prim(p);
     if prim == MISS_PRIM {
         set_surface_material(p, NO_MATERIAL);
@@ -39,3 +42,41 @@ fn intersect_kernel(i: u32) {
     set_surface_shading_normal(p, vec4<f32>(s.ns, 0.0));
     set_surface_material(p, s.material);
 }
+
+// #if !SPLIT
+fn intersect_kernel(i: u32) {
+    resolve_surface(live_item(i));
+}
+// #else
+// #import accel
+// slots::split::WALK_DONE.
+const WALK_DONE: u32 = 0x80000000u;
+
+fn intersect_split_kernel(i: u32) {
+    let p = leaf_queue_item(i);
+    let lc = trav_leaf_count(p);
+    let n = lc & 0xffffu;
+    if n > 0u {
+        let o = rays_origin_tmin(p);
+        let d = rays_dir_tmax(p);
+        let pre = ray_precomp(o.xyz, d.xyz);
+        let b = hits_bary(p);
+        var best = Hit(hits_t(p), hits_prim(p), b.x, b.y);
+        var tmax = select(d.w, best.t, best.prim != MISS_PRIM);
+        let lbase = p * 2u * LEAF_K;
+        for (var j = 0u; j < n; j++) {
+            let leaf = vec2<u32>(leaves_words(lbase + 2u * j), leaves_words(lbase + 2u * j + 1u));
+            tmax = test_leaf(pre, leaf, o.w, tmax, false, &best);
+        }
+        set_hits_t(p, best.t);
+        set_hits_prim(p, best.prim);
+        set_hits_bary(p, vec2<f32>(best.u, best.v));
+    }
+    if (lc & WALK_DONE) == 0u {
+        trav_pending_push(p);
+        return;
+    }
+    resolve_surface(p);
+    live_push(p);
+}
+// #endif

@@ -8,6 +8,7 @@ use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
 use crate::frame::Frame;
+use crate::hybrid::{continuation, Continuation};
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::sampler::{bsdf_set, Sampler};
@@ -18,6 +19,10 @@ pub struct Material {
     pub rr_start_depth: u32,
     pub max_depth: u32,
     pub lobes: String,
+    /// Hybrid integrator: continue as [`crate::hybrid::continuation`] says from the cache
+    /// lookup's miss flag (a diffuse cache hit ends the path, a glossy one continues
+    /// through its glossy lobe only).
+    pub hybrid: bool,
 }
 
 impl Material {
@@ -40,6 +45,7 @@ impl Material {
             rr_start_depth: v.path.rr_start_depth,
             max_depth: v.path.max_depth,
             lobes: lobes.join("+"),
+            hybrid: v.integrator == "hybrid" && (f.has_diffuse || f.has_glossy),
         }
     }
 }
@@ -58,7 +64,7 @@ impl Stage<SceneResources> for Material {
         StageKind::Material
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
-        vec![
+        let mut r = vec![
             queue(LIVE),
             u4(RAYS, "dir_tmax"),
             u4(SURFACE, "position"),
@@ -67,7 +73,11 @@ impl Stage<SceneResources> for Material {
             u1(SURFACE, "material"),
             u1(PATHS, "pixel"),
             u1(PATHS, "sample"),
-        ]
+        ];
+        if self.hybrid {
+            r.push(u1(CACHE_QUERIES, "miss"));
+        }
+        r
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
@@ -89,11 +99,16 @@ impl Stage<SceneResources> for Material {
     }
     fn describe(&self) -> String {
         format!(
-            "{}; {}; max depth {}",
+            "{}{}; {}; max depth {}",
             if self.lobes.is_empty() {
                 "no materials"
             } else {
                 &self.lobes
+            },
+            if self.hybrid {
+                " (hybrid: a cache hit ends diffuse paths, glossy ones continue by their glossy lobe, misses by all lobes)"
+            } else {
+                ""
             },
             if self.rr {
                 format!("roulette from bounce {}", self.rr_start_depth)
@@ -105,6 +120,10 @@ impl Stage<SceneResources> for Material {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        if self.hybrid {
+            // The hybrid continuation needs the cache lookup's miss flags, a CPU stage.
+            return None;
+        }
         Some(
             rayflow_pipeline::GpuKernel::new("material", "material_kernel", LIVE)
                 .flag("RR", self.rr)
@@ -125,6 +144,12 @@ impl Stage<SceneResources> for Material {
             let sample = ctx.read::<u32>(PATHS, "sample")?;
             let (live, pos, ng, ns, mat, pixel, sample) =
                 (&*live, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample);
+            let miss_ref = if self.hybrid {
+                Some(ctx.read::<u32>(CACHE_QUERIES, "miss")?)
+            } else {
+                None
+            };
+            let miss = miss_ref.as_deref();
             let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
             let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
             let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
@@ -171,7 +196,17 @@ impl Stage<SceneResources> for Material {
                             Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
                         let s = sample[p];
                         let u = sampler.get4(s, bsdf_set(d));
-                        let Some(bs) = bsdf.sample(frame.to_local(wo), u[0], [u[1], u[2]]) else {
+                        let cont = match miss {
+                            Some(m) => continuation(bsdf, m[p] == 0),
+                            None => Continuation::Full,
+                        };
+                        let wo_l = frame.to_local(wo);
+                        let sampled = match cont {
+                            Continuation::Full => bsdf.sample(wo_l, u[0], [u[1], u[2]]),
+                            Continuation::GlossyLobe => bsdf.sample_glossy_lobe(wo_l, [u[1], u[2]]),
+                            Continuation::End => None,
+                        };
+                        let Some(bs) = sampled else {
                             *pfl.get_mut(p) |= flags::DONE;
                             return None;
                         };

@@ -1,22 +1,32 @@
-//! raygen: camera rays for the work items of a batch (pinhole or thin lens).
+//! raygen: camera rays for the work items of a batch (pinhole or thin lens), and each
+//! path's shutter time.
 
 use glam::Vec4;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::motion::shutter_time;
 use crate::resources::SceneResources;
-use crate::sampler::{Sampler, SET_CAMERA};
+use crate::sampler::{Sampler, DIM_TIME, SET_CAMERA};
 use crate::slots::*;
 
 pub struct Raygen {
     pub thin_lens: bool,
+    /// Moving instances under an open shutter: each path draws its time (dimension
+    /// `DIM_TIME`, so a static scene's sample sequences stay as they were); otherwise every
+    /// path gets the shutter-open time without a draw.
+    pub motion: bool,
+    /// Instances in the scene: the accel is two-level (for `describe`).
+    pub instances: usize,
 }
 
 impl Raygen {
     pub fn for_scene(features: &SceneFeatures) -> Raygen {
         Raygen {
             thin_lens: features.has_aperture,
+            motion: features.has_motion,
+            instances: features.instances,
         }
     }
 }
@@ -38,17 +48,26 @@ impl Stage<SceneResources> for Raygen {
         Need::Yes
     }
     fn describe(&self) -> String {
-        if self.thin_lens {
-            "thin lens".into()
+        let lens = if self.thin_lens {
+            "thin lens"
         } else {
-            "pinhole (aperture 0)".into()
-        }
+            "pinhole (aperture 0)"
+        };
+        let time = match (self.motion, self.instances) {
+            (true, n) => format!("shutter time per path, two-level accel over {n} instances"),
+            (false, 0) => "no motion: no time sampling, flat accel".into(),
+            (false, n) => {
+                format!("no motion: no time sampling, two-level accel over {n} static instances")
+            }
+        };
+        format!("{lens}; {time}")
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
         Some(
             rayflow_pipeline::GpuKernel::new("raygen", "raygen_kernel", WORK)
-                .flag("THIN_LENS", self.thin_lens),
+                .flag("THIN_LENS", self.thin_lens)
+                .flag("MOTION", self.motion),
         )
     }
 
@@ -68,8 +87,10 @@ impl Stage<SceneResources> for Raygen {
             let mut depth = ctx.write::<u32>(PATHS, "depth")?;
             let mut fl = ctx.write::<u32>(PATHS, "flags")?;
             let mut pdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
+            let mut time = ctx.write::<f32>(PATHS, "time")?;
             let n = work.len();
             let thin = self.thin_lens;
+            let (motion, shutter) = (self.motion, res.scene.camera.shutter);
             (
                 &mut org[..n],
                 &mut dir[..n],
@@ -80,11 +101,12 @@ impl Stage<SceneResources> for Raygen {
                 &mut depth[..n],
                 &mut fl[..n],
                 &mut pdf[..n],
+                &mut time[..n],
             )
                 .into_par_iter()
                 .with_min_len(256)
                 .enumerate()
-                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd))| {
+                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, tm))| {
                     let pixel = work[i];
                     let sample = samples[i];
                     let (px, py) = (pixel % cam.width, pixel / cam.width);
@@ -105,6 +127,11 @@ impl Stage<SceneResources> for Raygen {
                     *dp = 0;
                     *f = 0;
                     *pd = 0.0;
+                    *tm = if motion {
+                        shutter_time(shutter, sampler.get(sample, DIM_TIME))
+                    } else {
+                        shutter[0]
+                    };
                 });
             n
         };

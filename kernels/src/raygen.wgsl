@@ -30,6 +30,9 @@ fn raygen_kernel(i: u32) {
     set_paths_depth(i, 0u);
     set_paths_flags(i, 0u);
     set_paths_bsdf_pdf(i, 0.0);
+    // Path time (raygen.rs): the GPU renders static scenes only (an accel with instances
+    // has no GPU layout yet, upload stops there), where the time is unused.
+    set_paths_time(i, 0.0);
     live_push(i);
     count_add(CNT_PATHS, 1u);
 }

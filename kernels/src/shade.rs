@@ -7,6 +7,7 @@ use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
 use crate::frame::Frame;
+use crate::hybrid::{continuation, Continuation};
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::slots::*;
@@ -17,6 +18,11 @@ pub struct Shade {
     pub direct: bool,
     /// MIS between light and BSDF sampling (area lights that BSDF sampling can hit).
     pub mis: bool,
+    /// Hybrid integrator: the cache lookup ran before this stage, and the path continues
+    /// as [`crate::hybrid::continuation`] says, so light samples are MIS-weighted against
+    /// that continuation's pdf (none after a diffuse cache hit, the glossy lobe's after a
+    /// glossy one).
+    pub hybrid: bool,
 }
 
 impl Shade {
@@ -28,6 +34,7 @@ impl Shade {
             shadow_rays: v.shadow.rays,
             direct,
             mis,
+            hybrid: v.integrator == "hybrid" && (f.has_diffuse || f.has_glossy),
         }
     }
 }
@@ -75,6 +82,9 @@ impl Stage<SceneResources> for Shade {
                 u1(SHADOW_RAYS, "occluded"),
             ]);
         }
+        if self.hybrid {
+            r.push(u1(CACHE_QUERIES, "miss"));
+        }
         r
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
@@ -84,6 +94,34 @@ impl Stage<SceneResources> for Shade {
         Need::Yes
     }
     fn describe(&self) -> String {
+        let s = self.describe_lights();
+        if self.hybrid {
+            format!("{s}; light samples weighted against the hybrid continuation (cache hit: diffuse lobe ends, glossy lobe continues)")
+        } else {
+            s
+        }
+    }
+
+    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
+        if self.hybrid {
+            // The hybrid continuation needs the cache lookup's miss flags, a CPU stage.
+            return None;
+        }
+        Some(
+            rayflow_pipeline::GpuKernel::new("shade", "shade_kernel", LIVE)
+                .const_u32("SHADOW_RAYS", self.shadow_rays)
+                .flag("DIRECT", self.direct)
+                .flag("MIS", self.mis),
+        )
+    }
+
+    fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
+        self.shade_cpu(ctx)
+    }
+}
+
+impl Shade {
+    fn describe_lights(&self) -> String {
         match (self.direct, self.mis) {
             (false, _) => "emission only (no lights to sample)".into(),
             (true, true) => {
@@ -96,16 +134,7 @@ impl Stage<SceneResources> for Shade {
         }
     }
 
-    fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(
-            rayflow_pipeline::GpuKernel::new("shade", "shade_kernel", LIVE)
-                .const_u32("SHADOW_RAYS", self.shadow_rays)
-                .flag("DIRECT", self.direct)
-                .flag("MIS", self.mis),
-        )
-    }
-
-    fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
+    fn shade_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
         let res = ctx.res;
         let scene = res.scene.as_ref();
         let s_count = self.shadow_rays as usize;
@@ -133,6 +162,12 @@ impl Stage<SceneResources> for Shade {
             None
         };
         let shadow = shadow_refs.as_ref().map(|(a, b, c)| (&**a, &**b, &**c));
+        let miss_ref = if self.hybrid {
+            Some(ctx.read::<u32>(CACHE_QUERIES, "miss")?)
+        } else {
+            None
+        };
+        let miss = miss_ref.as_deref();
         let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
         let rad = Scatter::new(&mut rad);
         let mis = self.mis;
@@ -171,6 +206,10 @@ impl Stage<SceneResources> for Shade {
                     }
                     let frame = Frame::new(n_sh);
                     let wo_l = frame.to_local(wo);
+                    let cont = match miss {
+                        Some(m) => continuation(bsdf, m[p] == 0),
+                        None => Continuation::Full,
+                    };
                     for s in 0..s_count {
                         let k = p * s_count + s;
                         if socc[k] != 0 {
@@ -187,13 +226,27 @@ impl Stage<SceneResources> for Shade {
                         let c = if pl == 0.0 {
                             // Delta light: radiance already holds I / (d² · selection pmf).
                             f * le * wi_l.z
+                        } else if !mis {
+                            f * le * (wi_l.z / pl)
                         } else {
-                            let w = if mis {
-                                power_heuristic(s_count as f32, pl, 1.0, bsdf.pdf(wo_l, wi_l))
-                            } else {
-                                1.0
-                            };
-                            f * le * (wi_l.z * w / pl)
+                            // Weight against the strategy that exists at this vertex: the
+                            // continuation's pdf (none once the cache ended the path).
+                            // `Full` keeps path's expression, so a hybrid render whose
+                            // lookups all miss is path's, bit for bit.
+                            let w_light =
+                                |p_bsdf: f32| power_heuristic(s_count as f32, pl, 1.0, p_bsdf);
+                            match cont {
+                                Continuation::Full => {
+                                    f * le * (wi_l.z * w_light(bsdf.pdf(wo_l, wi_l)) / pl)
+                                }
+                                Continuation::End => f * le * (wi_l.z / pl),
+                                Continuation::GlossyLobe => {
+                                    let fw = bsdf.eval_diffuse_lobe(wo_l, wi_l)
+                                        + bsdf.eval_glossy_lobe(wo_l, wi_l)
+                                            * w_light(bsdf.glossy_lobe_pdf(wo_l, wi_l));
+                                    fw * le * (wi_l.z / pl)
+                                }
+                            }
                         };
                         l += c / s_count as f32;
                     }

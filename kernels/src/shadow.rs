@@ -37,6 +37,7 @@ impl Stage<SceneResources> for Shadow {
             u1(PATHS, "pixel"),
             u1(PATHS, "sample"),
             u1(PATHS, "depth"),
+            f1(PATHS, "time"),
         ]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
@@ -81,8 +82,9 @@ impl Stage<SceneResources> for Shadow {
         let pixel = ctx.read::<u32>(PATHS, "pixel")?;
         let sample = ctx.read::<u32>(PATHS, "sample")?;
         let depth = ctx.read::<u32>(PATHS, "depth")?;
-        let (live, rdir, pos, ng, mat, pixel, sample, depth) = (
-            &*live, &*rdir, &*pos, &*ng, &*mat, &*pixel, &*sample, &*depth,
+        let time = ctx.read::<f32>(PATHS, "time")?;
+        let (live, rdir, pos, ng, mat, pixel, sample, depth, time) = (
+            &*live, &*rdir, &*pos, &*ng, &*mat, &*pixel, &*sample, &*depth, &*time,
         );
         let mut so = ctx.write::<Vec4>(SHADOW_RAYS, "origin_tmin")?;
         let mut sd = ctx.write::<Vec4>(SHADOW_RAYS, "dir_tmax")?;
@@ -132,7 +134,8 @@ impl Stage<SceneResources> for Shadow {
                                         dir: wi,
                                         tmax: dist * SHADOW_TMAX_SCALE,
                                     };
-                                    occluded = res.accel.occluded(&ray) as u32;
+                                    // At the path's time; a static accel ignores it.
+                                    occluded = res.accel.occluded_at(&ray, time[p]) as u32;
                                     traced += 1;
                                     origin = o.extend(0.0);
                                     dir = wi.extend(ray.tmax);

@@ -57,6 +57,9 @@ pub fn declarations() -> Vec<SlotDecl> {
                 col("depth", U32),
                 col("flags", U32),
                 col("bsdf_pdf", F32),
+                // Shutter time of the path (motion.rs): every ray of the path sees the
+                // scene at it.
+                col("time", F32),
             ],
         ),
         SlotDecl::stream(
@@ -117,7 +120,7 @@ pub const GATHER_POINTS: &str = "gather_points";
 /// Per gather path: distance to the first gather hit (infinite for a miss).
 pub const GATHER_HITS: &str = "gather_hits";
 /// Per gather record of a batch: irradiance (w: harmonic mean distance) and the rotation
-/// and translation gradients of each channel.
+/// and translation gradients of each channel. Capacity `Pixels`: see cache_declarations.
 pub const GATHERED: &str = "gathered";
 /// Per camera path: 1 where the cache lookup found no valid record.
 pub const CACHE_QUERIES: &str = "cache_queries";
@@ -147,9 +150,12 @@ pub fn cache_declarations() -> Vec<SlotDecl> {
             ],
         ),
         SlotDecl::stream(GATHER_HITS, Capacity::PathPool, &[col("distance", F32)]),
+        // One element per record of a batch: the gather drivers size `pixels` (unused
+        // otherwise by the gather graph) to the records per batch, so reading the results
+        // back moves records, not the whole path pool (render_cache.rs, render_cache/gpu.rs).
         SlotDecl::stream(
             GATHERED,
-            Capacity::PathPool,
+            Capacity::Pixels,
             &[
                 col("irradiance", Vec4F32),
                 col("rot_r", Vec4F32),
@@ -177,6 +183,50 @@ pub fn path_start_writes() -> Vec<SlotUse> {
         u1(PATHS, "depth"),
         u1(PATHS, "flags"),
         f1(PATHS, "bsdf_pdf"),
+        f1(PATHS, "time"),
         queue(LIVE),
+    ]
+}
+
+// Split traversal (traversal.scheme = "split"): declared apart from `declarations()` so the
+// fused graphs allocate nothing for them.
+
+/// Queue of rays with a fresh leaf list to test (traverse -> intersect).
+pub const LEAF_QUEUE: &str = "leaf_queue";
+/// Queue of rays whose walk is unfinished (intersect -> requeue -> traverse).
+pub const TRAV_PENDING: &str = "trav_pending";
+/// Per path: the saved walk, `2 * WALK_SIZE` words (the layout module's WALK_SIZE vec2s).
+pub const WALKS: &str = "walks";
+/// Per path: the candidate leaves of the last traverse round, 2 words (first, count) each.
+pub const LEAVES: &str = "leaves";
+/// Per path: leaves in the list (low 16 bits) and [`split::WALK_DONE`].
+pub const TRAV: &str = "trav";
+/// Per-path multiplicities of [`WALKS`] and [`LEAVES`] (words per path).
+pub const WALK_WORDS_PER_PATH: &str = "walk_words";
+pub const LEAF_WORDS_PER_PATH: &str = "leaf_words";
+
+/// Bits of the split scheme's per-path words and queue items.
+pub mod split {
+    /// `trav.leaf_count`: the walk has ended (no leaf is left after this list).
+    pub const WALK_DONE: u32 = 1 << 31;
+    /// A live-queue item whose walk goes on (set by requeue): traverse restores the walk.
+    pub const CONTINUE: u32 = 1 << 31;
+}
+
+pub fn split_declarations() -> Vec<SlotDecl> {
+    vec![
+        SlotDecl::queue(LEAF_QUEUE, Capacity::PathPool),
+        SlotDecl::queue(TRAV_PENDING, Capacity::PathPool),
+        SlotDecl::stream(
+            WALKS,
+            Capacity::PerPath(WALK_WORDS_PER_PATH),
+            &[col("words", U32)],
+        ),
+        SlotDecl::stream(
+            LEAVES,
+            Capacity::PerPath(LEAF_WORDS_PER_PATH),
+            &[col("words", U32)],
+        ),
+        SlotDecl::stream(TRAV, Capacity::PathPool, &[col("leaf_count", U32)]),
     ]
 }

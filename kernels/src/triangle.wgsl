@@ -78,9 +78,101 @@ fn edge_ok(ccw: bool, e: f32, fx: f32, fy: f32, tx: f32, ty: f32) -> bool {
     return top_left(fx - tx, fy - ty);
 }
 
-// max without NaN handling (accel's fmax: a > b ? a : b).
+// max / min without NaN handling (accel's fmax / fmin: a > b ? a : b, a < b ? a : b).
 fn fmax_nn(a: f32, b: f32) -> f32 {
     return select(b, a, a > b);
+}
+
+fn fmin_nn(a: f32, b: f32) -> f32 {
+    return select(b, a, a < b);
+}
+
+fn is_nan_bits(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7fffffffu) > 0x7f800000u;
+}
+
+struct NoisyT {
+    hit: bool,
+    t: f32,
+}
+
+// accel's noisy_hit_t: the t where the ray (sx*z, sy*z, z), t = z*sz, crosses the triangle's
+// plane (the given t if not finite), clamped to where the ray is inside the triangle's box
+// dilated by 8 eps * (max|o| + max|v|); no hit if it never is. Same operations, same order.
+fn noisy_hit_t(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, t_in: f32) -> NoisyT {
+    var none: NoisyT;
+    none.hit = false;
+    if is_nan_bits(t_in) {
+        return none;
+    }
+    let ra = vec3<f32>(a[p.kx] - p.ox, a[p.ky] - p.oy, a[p.kz] - p.oz);
+    let rb = vec3<f32>(b[p.kx] - p.ox, b[p.ky] - p.oy, b[p.kz] - p.oz);
+    let rc = vec3<f32>(c[p.kx] - p.ox, c[p.ky] - p.oy, c[p.kz] - p.oz);
+    let e1 = rb - ra;
+    let e2 = rc - ra;
+    let n = vec3<f32>(
+        mul_rn(e1.y, e2.z) - mul_rn(e1.z, e2.y),
+        mul_rn(e1.z, e2.x) - mul_rn(e1.x, e2.z),
+        mul_rn(e1.x, e2.y) - mul_rn(e1.y, e2.x),
+    );
+    let num = (mul_rn(n.x, ra.x) + mul_rn(n.y, ra.y)) + mul_rn(n.z, ra.z);
+    let den = (mul_rn(n.x, p.sx) + mul_rn(n.y, p.sy)) + n.z;
+    let t_plane = mul_rn(div_rn(num, den), p.sz);
+    var t = t_in;
+    if is_finite(t_plane) {
+        t = t_plane;
+    }
+    let vmax = fmax_nn(
+        fmax_nn(
+            fmax_nn(fmax_nn(abs(a.x), abs(a.y)), abs(a.z)),
+            fmax_nn(fmax_nn(abs(b.x), abs(b.y)), abs(b.z)),
+        ),
+        fmax_nn(fmax_nn(abs(c.x), abs(c.y)), abs(c.z)),
+    );
+    let omax = fmax_nn(fmax_nn(abs(p.ox), abs(p.oy)), abs(p.oz));
+    let dil = (8.0 * F32_EPSILON) * (omax + vmax);
+    var lo = fmin_nn(fmin_nn(ra.z, rb.z), rc.z) - dil;
+    var hi = fmax_nn(fmax_nn(ra.z, rb.z), rc.z) + dil;
+    for (var k = 0u; k < 2u; k++) {
+        let s = select(p.sy, p.sx, k == 0u);
+        let rlo = fmin_nn(fmin_nn(ra[k], rb[k]), rc[k]) - dil;
+        let rhi = fmax_nn(fmax_nn(ra[k], rb[k]), rc[k]) + dil;
+        if s > 0.0 {
+            lo = fmax_nn(lo, div_rn(rlo, s));
+            hi = fmin_nn(hi, div_rn(rhi, s));
+        } else if s < 0.0 {
+            lo = fmax_nn(lo, div_rn(rhi, s));
+            hi = fmin_nn(hi, div_rn(rlo, s));
+        } else if !(rlo <= 0.0 && 0.0 <= rhi) {
+            return none;
+        }
+    }
+    if !(lo <= hi) {
+        return none;
+    }
+    var tlo = mul_rn(hi, p.sz);
+    var thi = mul_rn(lo, p.sz);
+    if p.sz > 0.0 {
+        tlo = mul_rn(lo, p.sz);
+        thi = mul_rn(hi, p.sz);
+    }
+    return NoisyT(true, fmin_nn(fmax_nn(t, tlo), thi));
+}
+
+// accel's degenerate_in_3d: |(B-A) x (C-A)|_1 <= 8u * (sum of its six |products|); the
+// same operations in the same order (mul_rn keeps the products from fusing into the - ).
+fn degenerate_in_3d(a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> bool {
+    let e1 = b - a;
+    let e2 = c - a;
+    let px = mul_rn(e1.y, e2.z);
+    let px2 = mul_rn(e1.z, e2.y);
+    let py = mul_rn(e1.z, e2.x);
+    let py2 = mul_rn(e1.x, e2.z);
+    let pz = mul_rn(e1.x, e2.y);
+    let pz2 = mul_rn(e1.y, e2.x);
+    let n = (abs(px - px2) + abs(py - py2)) + abs(pz - pz2);
+    let prods = ((abs(px) + abs(px2)) + (abs(py) + abs(py2))) + (abs(pz) + abs(pz2));
+    return n <= (4.0 * F32_EPSILON) * prods;
 }
 
 fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin: f32, tmax: f32) -> TriHit {
@@ -115,17 +207,25 @@ fn intersect_triangle(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, tmin:
     }
     let sz = p.sz;
     let t_scaled = mul_rn(u, sz * az) + mul_rn(v, sz * bz) + mul_rn(w, sz * cz);
-    let t = div_rn(t_scaled, det);
-    if !(t >= tmin && t <= tmax && t <= F32_MAX) {
-        return miss;
-    }
-    // Degeneracy guard: |det| below the rounding noise of the sheared coordinates and of
-    // the edge-function products means zero-area or edge-on at float precision: a miss.
+    var t = div_rn(t_scaled, det);
+    // A projection at rounding-noise level (accel/src/triangle.rs, "Edge-on crossings"):
+    // t is where the ray crosses the plane, clamped to the triangle's dilated box.
     let zmax = fmax_nn(fmax_nn(abs(az), abs(bz)), abs(cz));
     let sum = ((abs(ax) + abs(ay)) + (abs(bx) + abs(by))) + (abs(cx) + abs(cy));
     let prods = ((abs(p_cb) + abs(p_cb2)) + (abs(p_ac) + abs(p_ac2))) + (abs(p_ba) + abs(p_ba2));
     let unit_roundoff = F32_EPSILON * 0.5;
     if abs(det) <= unit_roundoff * (mul_rn(8.0 * (zmax + sum), sum) + mul_rn(4.0, prods)) {
+        let nt = noisy_hit_t(p, a, b, c, t);
+        if !nt.hit {
+            return miss;
+        }
+        t = nt.t;
+    }
+    if !(t >= tmin && t <= tmax && t <= F32_MAX) {
+        return miss;
+    }
+    // Degeneracy guard: only triangles degenerate in 3D at float precision are dropped.
+    if degenerate_in_3d(a, b, c) {
         return miss;
     }
     if u == 0.0 || v == 0.0 || w == 0.0 {

@@ -391,6 +391,28 @@ pub struct Variant {
     pub graph: GraphSettings,
     pub cache: CacheSettings,
     pub adaptive: AdaptiveSettings,
+    /// GPUs of a GPU render (issue 10): `"1"`, a count, or `"all"` (every hardware GPU).
+    pub gpus: String,
+}
+
+/// The variant's `gpus` key: how many devices a GPU render spreads over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GpuCount {
+    All,
+    N(usize),
+}
+
+impl GpuCount {
+    pub fn parse(s: &str) -> Option<GpuCount> {
+        let t = s.trim();
+        if t.eq_ignore_ascii_case("all") {
+            return Some(GpuCount::All);
+        }
+        t.parse::<usize>()
+            .ok()
+            .filter(|&n| (1..=64).contains(&n))
+            .map(GpuCount::N)
+    }
 }
 
 impl Default for Variant {
@@ -409,6 +431,7 @@ impl Default for Variant {
             graph: GraphSettings::default(),
             cache: CacheSettings::default(),
             adaptive: AdaptiveSettings::default(),
+            gpus: "1".into(),
         }
     }
 }
@@ -550,7 +573,18 @@ impl Variant {
         }
         self.cache.check(&err)?;
         self.adaptive.check(&err)?;
+        if GpuCount::parse(&self.gpus).is_none() {
+            return err(
+                "gpus",
+                format!("'{}': expected a count in 1..=64 or \"all\"", self.gpus),
+            );
+        }
         Ok(())
+    }
+
+    /// The `gpus` key, parsed (checked by [`check`](Self::check)).
+    pub fn gpu_count(&self) -> GpuCount {
+        GpuCount::parse(&self.gpus).unwrap_or(GpuCount::N(1))
     }
 
     /// Check a name-valued key against the names the caller knows (integrators, accels).

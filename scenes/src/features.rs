@@ -16,8 +16,10 @@ pub struct SceneFeatures {
     pub has_dielectric: bool,
     /// A thin lens (aperture > 0).
     pub has_aperture: bool,
-    /// Moving geometry or camera; always false for now.
+    /// Moving instances under a shutter interval of non-zero length: rays need a time.
     pub has_motion: bool,
+    /// Triangles placed by instances (static or moving): a two-level accel.
+    pub instances: usize,
     /// Per-vertex shading normals present.
     pub has_shading_normals: bool,
 }
@@ -34,7 +36,8 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
         triangle_count: g.triangles.len(),
         point_lights: scene.point_lights.len(),
         has_aperture: scene.camera.aperture > 0.0,
-        has_motion: false,
+        has_motion: g.instancing.has_motion() && scene.camera.shutter[1] > scene.camera.shutter[0],
+        instances: g.instancing.instances.len(),
         has_shading_normals: !g.normals.is_empty(),
         ..Default::default()
     };

@@ -26,6 +26,7 @@ impl Geometry {
             triangles,
             tri_material: vec![material; n],
             tri_object: vec![object; n],
+            instancing: Default::default(),
         }
     }
 
@@ -53,6 +54,7 @@ impl Geometry {
             triangles,
             tri_material: self.tri_material,
             tri_object: self.tri_object,
+            instancing: self.instancing,
         }
     }
 
@@ -71,6 +73,11 @@ impl Geometry {
             *self = std::mem::take(self).with_flat_normals();
         }
         let base = self.positions.len() as u32;
+        let prim_offset = self.triangles.len() as u32;
+        self.instancing.append(
+            std::mem::take(&mut other.instancing),
+            [prim_offset, material_offset, object_offset],
+        );
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
         self.triangles

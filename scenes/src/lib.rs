@@ -20,7 +20,7 @@
 //! vfov = 39.3                       # degrees, full vertical (alias vfov_deg); default 40
 //! aperture = 0.0                    # lens radius; optional
 //! focus_distance = 800              # optional, default |target - eye|
-//! shutter = [0, 0]                  # optional
+//! shutter = [0, 0]                  # optional; [open, close], close >= open
 //! [film]                            # optional: default the built-in's, else 512x512
 //! width = 256
 //! height = 256
@@ -35,6 +35,10 @@
 //! rotate_y_deg = 0                  # or rotate = [ax, ay, az] degrees: x first, then y, then z
 //! scale = 1.0                       # scalar or [x, y, z]; a mirroring scale keeps front faces
 //! material = "name"                 # all triangles get the [material.name] table's material
+//! prototype = false                 # true: placed only by [[instance]] tables (needs name)
+//! [[instance]]                      # a placement of a prototype mesh (see toml_instance.rs)
+//! mesh = "name"                     # translate / rotate | rotate_y_deg / scale (> 0): pose at
+//! [instance.close]                  # shutter open; close: pose at shutter close (moving)
 //! [material.name]                   # overrides every MTL material of that name, or defines
 //! kd = [0.6, 0.1, 0.1]              # one for `material = ...`; each key optional
 //! ks = [0.3, 0.3, 0.3]
@@ -58,6 +62,7 @@ mod camera;
 mod error;
 mod features;
 mod geometry;
+mod instance;
 mod load;
 mod material;
 mod mtl_check;
@@ -65,6 +70,7 @@ mod obj;
 mod obj_check;
 mod shapes;
 pub mod stress;
+mod toml_instance;
 mod toml_scene;
 mod validate;
 
@@ -73,6 +79,7 @@ pub use glam::{Vec2, Vec3};
 pub use builtins::{builtin, builtin_names, furnace};
 pub use error::SceneError;
 pub use features::SceneFeatures;
+pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
 pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
@@ -139,6 +146,9 @@ pub struct Geometry {
     pub tri_material: Vec<u32>,
     /// Per triangle, index into `Scene::objects`.
     pub tri_object: Vec<u32>,
+    /// Triangles placed by `[[instance]]` tables: their local meshes and poses (the
+    /// triangles above are those instances flattened at shutter open).
+    pub instancing: Instancing,
 }
 
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -14,6 +14,7 @@ use crate::camera::{auto_frame, DEFAULT_FILM, DEFAULT_VFOV};
 use crate::load::{read_text, stem};
 use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_NS};
 use crate::shapes::{box_mesh, uv_sphere};
+use crate::toml_instance::{check_moving_emitters, place_instances, InstanceSpec, Prototypes};
 use crate::{
     builtins, obj, Camera, Geometry, Material, MaterialKind, ObjectInfo, PointLight, Scene,
     SceneError, Vec3,
@@ -23,7 +24,7 @@ use crate::{
 #[serde(deny_unknown_fields)]
 struct SceneFile {
     name: Option<String>,
-    camera: Option<CameraSpec>,
+    camera: Option<Spanned<CameraSpec>>,
     film: Option<FilmSpec>,
     #[serde(default)]
     mesh: Vec<Spanned<MeshSpec>>,
@@ -31,6 +32,8 @@ struct SceneFile {
     material: BTreeMap<String, Spanned<MaterialSpec>>,
     #[serde(default)]
     light: Vec<Spanned<LightSpec>>,
+    #[serde(default)]
+    instance: Vec<Spanned<InstanceSpec>>,
 }
 
 #[derive(Deserialize)]
@@ -53,9 +56,9 @@ struct FilmSpec {
     height: u32,
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Clone)]
 #[serde(untagged)]
-enum Scale {
+pub(crate) enum Scale {
     Uniform(f32),
     Axes([f32; 3]),
 }
@@ -83,6 +86,8 @@ struct MeshSpec {
     rotate: Option<[f32; 3]>,
     scale: Option<Scale>,
     material: Option<String>,
+    /// Placed only by `[[instance]]` tables (toml_instance.rs).
+    prototype: Option<bool>,
 }
 
 #[derive(Deserialize, Clone, Copy, PartialEq)]
@@ -141,19 +146,19 @@ fn line_at(text: &str, offset: usize) -> usize {
         + 1
 }
 
-struct Ctx<'a> {
+pub(crate) struct Ctx<'a> {
     file: String,
     text: &'a str,
     dir: &'a Path,
 }
 
 impl Ctx<'_> {
-    fn err(&self, span: &Range<usize>, msg: impl Into<String>) -> SceneError {
+    pub(crate) fn err(&self, span: &Range<usize>, msg: impl Into<String>) -> SceneError {
         SceneError::parse(&self.file, line_at(self.text, span.start), msg)
     }
 }
 
-fn v3(a: [f32; 3]) -> Vec3 {
+pub(crate) fn v3(a: [f32; 3]) -> Vec3 {
     Vec3::from_array(a)
 }
 
@@ -487,13 +492,14 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let mut view: Option<(Camera, u32, u32)> = None;
     let mut used: HashSet<&str> = HashSet::new();
     let mut standalone: HashMap<&str, u32> = HashMap::new();
+    let mut prototypes = Prototypes::default();
 
     for (i, spec) in sf.mesh.iter().enumerate() {
         let piece = load_mesh(&ctx, i, spec)?;
         view = view.or(piece.view);
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);
-        match &spec.get_ref().material {
+        let (mut g, material_offset) = match &spec.get_ref().material {
             Some(mname) => {
                 let Some((key, mspec)) = sf.material.get_key_value(mname) else {
                     return Err(ctx.err(
@@ -508,15 +514,23 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                 });
                 let mut g = piece.geometry;
                 g.tri_material.iter_mut().for_each(|m| *m = 0);
-                geometry.append(g, idx, object_offset);
+                (g, idx)
             }
             None => {
                 let offset = materials.len() as u32;
                 materials.extend(piece.materials);
-                geometry.append(piece.geometry, offset, object_offset);
+                (piece.geometry, offset)
             }
+        };
+        if spec.get_ref().prototype == Some(true) {
+            g.tri_material.iter_mut().for_each(|m| *m += material_offset);
+            g.tri_object.iter_mut().for_each(|o| *o += object_offset);
+            prototypes.add(&ctx, &spec.span(), spec.get_ref().name.as_deref(), g)?;
+        } else {
+            geometry.append(g, material_offset, object_offset);
         }
     }
+    place_instances(&ctx, &sf.instance, &mut prototypes, &mut geometry)?;
 
     let mut point_lights = Vec::new();
     for (i, spec) in sf.light.iter().enumerate() {
@@ -591,7 +605,8 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         None => view.map(|v| (v.1, v.2)).unwrap_or(DEFAULT_FILM),
     };
     let camera = match &sf.camera {
-        Some(c) => {
+        Some(spanned) => {
+            let c = spanned.get_ref();
             let mut cam = Camera::look_at(
                 v3(c.eye),
                 v3(c.target),
@@ -603,6 +618,15 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                 cam.focus_distance = f;
             }
             if let Some(s) = c.shutter {
+                if !(s[0].is_finite() && s[1].is_finite() && s[1] >= s[0]) {
+                    return Err(ctx.err(
+                        &spanned.span(),
+                        format!(
+                            "camera shutter [{}, {}] must be finite with close >= open",
+                            s[0], s[1]
+                        ),
+                    ));
+                }
                 cam.shutter = s;
             }
             cam
@@ -616,7 +640,11 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
             ),
         },
     };
+    check_moving_emitters(&ctx, &sf.instance, &geometry, &materials)?;
     geometry.repair_normals();
+    for mesh in &mut geometry.instancing.meshes {
+        mesh.repair_normals();
+    }
     Ok(Scene {
         name: sf.name.unwrap_or_else(|| stem(path)),
         camera,

@@ -32,6 +32,12 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             c.vfov_deg
         ));
     }
+    let [open, close] = c.shutter;
+    if !(open.is_finite() && close.is_finite() && close >= open) {
+        return bad(format!(
+            "camera shutter [{open}, {close}] must be finite with close >= open"
+        ));
+    }
     if !(c.aperture >= 0.0 && c.aperture.is_finite()) {
         return bad(format!(
             "camera aperture {} must be finite and >= 0",

@@ -80,6 +80,7 @@ fn cornell() {
             has_dielectric: false,
             has_aperture: false,
             has_motion: false,
+            instances: 0,
             has_shading_normals: false,
         }
     );

@@ -405,7 +405,7 @@ pub fn run_scene(
         .iter()
         .map(|&m| checks::self_hits(reference.as_ref(), &spawns, m))
         .collect();
-    rays_traced += 3 * spawns.len() as u64;
+    rays_traced += OffsetMethod::ALL.len() as u64 * spawns.len() as u64;
     drop(reference);
     drop(brute_accel);
 

@@ -2,7 +2,9 @@
 //! on, the rays from inside closed meshes (leaks), and the rays spawned from surface points
 //! (self-intersection, per offset method).
 
-use rayflow_accel::{offset_ray_origin, Hit, Ray, RaySet, Vec3};
+use rayflow_accel::{
+    offset_ray_origin, offset_ray_origin_tri, tri_abs_max, Hit, Ray, RaySet, Vec3,
+};
 use rayflow_kernels::camera::CameraModel;
 use rayflow_scenes::stress::{ClosedMesh, Region, StressRng};
 use rayflow_scenes::Scene;
@@ -14,7 +16,11 @@ pub enum OffsetMethod {
     None,
     /// The point moved by a fixed scene-unit epsilon along the normal.
     Epsilon,
-    /// `offset_ray_origin` (Wächter & Binder integer-ULP offset).
+    /// `offset_ray_origin`: the integer-ULP offset scaled by the point's magnitude only (what
+    /// `IntegerUlp` was before the vertex floor; beside huge triangles it self-hits).
+    IntegerUlpPoint,
+    /// `offset_ray_origin_tri` (Wächter & Binder integer-ULP offset, at least 32 ULPs of
+    /// the triangle's largest vertex coordinate).
     IntegerUlp,
 }
 
@@ -23,9 +29,10 @@ pub enum OffsetMethod {
 pub const FIXED_EPSILON: f32 = 1e-4;
 
 impl OffsetMethod {
-    pub const ALL: [OffsetMethod; 3] = [
+    pub const ALL: [OffsetMethod; 4] = [
         OffsetMethod::None,
         OffsetMethod::Epsilon,
+        OffsetMethod::IntegerUlpPoint,
         OffsetMethod::IntegerUlp,
     ];
 
@@ -33,16 +40,19 @@ impl OffsetMethod {
         match self {
             OffsetMethod::None => "none",
             OffsetMethod::Epsilon => "eps 1e-4",
+            OffsetMethod::IntegerUlpPoint => "int-ULP |p|",
             OffsetMethod::IntegerUlp => "int-ULP",
         }
     }
 
-    /// The origin of a ray leaving `p` towards the side `side` (a unit normal).
-    pub fn origin(self, p: Vec3, side: Vec3) -> Vec3 {
+    /// The origin of a ray leaving `p` towards the side `side` (a unit normal), on a
+    /// triangle whose largest absolute vertex coordinate is `vertex_abs_max`.
+    pub fn origin(self, p: Vec3, side: Vec3, vertex_abs_max: f32) -> Vec3 {
         match self {
             OffsetMethod::None => p,
             OffsetMethod::Epsilon => p + side * FIXED_EPSILON,
-            OffsetMethod::IntegerUlp => offset_ray_origin(p, side),
+            OffsetMethod::IntegerUlpPoint => offset_ray_origin(p, side),
+            OffsetMethod::IntegerUlp => offset_ray_origin_tri(p, side, vertex_abs_max),
         }
     }
 }
@@ -280,6 +290,8 @@ pub struct Spawn {
     pub dir: Vec3,
     /// The geometric normal on the side `dir` leaves towards.
     pub side: Vec3,
+    /// The triangle's largest absolute vertex coordinate (`tri_abs_max`).
+    pub vertex_abs_max: f32,
 }
 
 /// `n` spawn points: alternately the hit points of the mixed set's hits (barycentrics as
@@ -308,11 +320,13 @@ pub fn spawns(scene: &Scene, hits: &[Hit], n: usize, seed: u64) -> Vec<Spawn> {
         };
         let dir = rng.unit();
         let side = if dir.dot(ng) < 0.0 { -ng } else { ng };
+        let [a, b, c] = tri(scene, prim as usize);
         out.push(Spawn {
             prim,
             point: point_at(scene, prim as usize, u, v),
             dir,
             side,
+            vertex_abs_max: tri_abs_max(a, b, c),
         });
     }
     out
@@ -323,7 +337,10 @@ pub fn spawn_rays(spawns: &[Spawn], method: OffsetMethod) -> RaySet {
     let mut set = RaySet::new(format!("stress-spawn {}", method.name()));
     set.rays.reserve(spawns.len());
     for s in spawns {
-        set.push(&Ray::new(method.origin(s.point, s.side), s.dir));
+        set.push(&Ray::new(
+            method.origin(s.point, s.side, s.vertex_abs_max),
+            s.dir,
+        ));
     }
     set
 }

@@ -58,6 +58,7 @@ fn cells(r: &SceneResult) -> Vec<String> {
         nan,
         percent(r.self_hit(OffsetMethod::None)),
         percent(r.self_hit(OffsetMethod::Epsilon)),
+        percent(r.self_hit(OffsetMethod::IntegerUlpPoint)),
         percent(r.self_hit(OffsetMethod::IntegerUlp)),
         leaks,
         format!(
@@ -71,13 +72,14 @@ fn cells(r: &SceneResult) -> Vec<String> {
     ]
 }
 
-const HEADER: [&str; 10] = [
+const HEADER: [&str; 11] = [
     "scene",
     "tris",
     "rays",
     "NaN/Inf made→film",
     "self-hit none",
     "eps 1e-4",
+    "int-ULP |p|",
     "int-ULP",
     "leaks",
     "mismatches",
@@ -88,8 +90,8 @@ const HEADER: [&str; 10] = [
 pub fn row_line(r: &SceneResult) -> String {
     let c = cells(r);
     format!(
-        "{}: {} tris, {} rays, NaN/Inf {}, self-hits none {} eps {} ulp {}, leaks {}, mismatches {}, {} ({:.1} s)",
-        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], r.seconds
+        "{}: {} tris, {} rays, NaN/Inf {}, self-hits none {} eps {} ulp|p| {} ulp {}, leaks {}, mismatches {}, {} ({:.1} s)",
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], r.seconds
     )
 }
 
@@ -129,7 +131,7 @@ fn notes(rep: &StressReport) -> String {
         "\nper scene: {} mixed rays through every backend (closest and any hit, bit-exact against \
          the reference), the first 'brute N' of them through brute force; {} spawned rays per offset \
          method (none: the surface point; eps: moved {FIXED_EPSILON} scene units along the normal; \
-         int-ULP: offset_ray_origin); {} rays from inside the closed meshes (grazing ones down to {:.0e} rad); a {}x{} render at {} spp \
+         int-ULP |p|: offset_ray_origin, 256 ULPs of the point; int-ULP: offset_ray_origin_tri, also at          least 32 ULPs of the triangle's largest vertex coordinate); {} rays from inside the closed meshes (grazing ones down to {:.0e} rad); a {}x{} render at {} spp \
          (NaN/Inf samples made → non-finite values reaching the film). {:.1} s in all.",
         rep.rays, rep.rays, rep.leak_rays, rep.min_grazing, rep.render_size.0, rep.render_size.1, rep.render_spp, rep.seconds
     );

@@ -10,7 +10,8 @@
 //! Leaves reference copies of their triangles in SoA blocks of four (`Tri4`), tested four
 //! at a time by an SSE transcription of the watertight test that performs exactly the scalar
 //! [`crate::triangle`] operations in the same order (lanes with an exactly-zero edge function
-//! go through the scalar tie-break). So the result is bit-identical to the binary traversal
+//! go through the scalar tie-break, lanes with a noise-level `det` through the scalar
+//! `noisy_hit_t`). So the result is bit-identical to the binary traversal
 //! and to brute force, which the tests check.
 //!
 //! Collapse: each BVH4 node starts from a binary inner node's two children and repeatedly
@@ -57,8 +58,8 @@ pub(crate) struct Tri4 {
 const _: () = assert!(std::mem::size_of::<Tri4>() == 160);
 
 impl Tri4 {
-    /// Lane `l` as the `[x, y, z, _]` arrays the scalar test takes.
-    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+    /// Lane `l` as the `[x, y, z, _]` arrays the scalar test takes (the cold lanes of the
+    /// 4-wide test, and every lane without SSE).
     #[inline(always)]
     fn lane(&self, l: usize) -> [[f32; 4]; 3] {
         let g = |vi: usize| [self.v[vi][0][l], self.v[vi][1][l], self.v[vi][2][l], 0.0];
@@ -224,6 +225,8 @@ mod simd {
         sx: __m128,
         sy: __m128,
         sz: __m128,
+        /// The scalar constants, for the cold lanes (`noisy_hit_t`).
+        pre: RayPrecomp,
     }
 
     impl Shear4 {
@@ -240,6 +243,7 @@ mod simd {
                     sx: _mm_set1_ps(p.sx),
                     sy: _mm_set1_ps(p.sy),
                     sz: _mm_set1_ps(p.sz),
+                    pre: *p,
                 }
             }
         }
@@ -288,18 +292,7 @@ mod simd {
                     _mm_mul_ps(w_, _mm_mul_ps(self.sz, cz)),
                 );
                 let t = _mm_div_ps(ts, det);
-                let inr = _mm_and_ps(
-                    _mm_and_ps(
-                        _mm_cmpge_ps(t, _mm_set1_ps(tmin)),
-                        _mm_cmple_ps(t, _mm_set1_ps(tmax)),
-                    ),
-                    _mm_cmple_ps(t, _mm_set1_ps(f32::MAX)),
-                );
-                let ok = _mm_and_ps(ok, inr);
-                if _mm_movemask_ps(ok) == 0 {
-                    return BlockHits::NONE;
-                }
-                // Degeneracy guard.
+                // Noise-level projections (crate::triangle, "Edge-on crossings").
                 let abs = |x: __m128| _mm_andnot_ps(_mm_set1_ps(-0.0), x);
                 let zmax = _mm_max_ps(_mm_max_ps(abs(az), abs(bz)), abs(cz));
                 let sum = _mm_add_ps(
@@ -314,14 +307,72 @@ mod simd {
                     _mm_add_ps(abs(p_ba), abs(p_ba2)),
                 );
                 let thr = _mm_mul_ps(
-                    _mm_set1_ps(f32::EPSILON * 0.5),
+                    _mm_set1_ps(crate::triangle::NOISE_U),
                     _mm_add_ps(
                         _mm_mul_ps(_mm_mul_ps(_mm_set1_ps(8.0), _mm_add_ps(zmax, sum)), sum),
                         _mm_mul_ps(_mm_set1_ps(4.0), prods),
                     ),
                 );
-                let ok = _mm_andnot_ps(_mm_cmple_ps(abs(det), thr), ok);
-                let okm = _mm_movemask_ps(ok) as u32;
+                let noisy = _mm_and_ps(ok, _mm_cmple_ps(abs(det), thr));
+                // t in [tmin, min(tmax, MAX)] (noisy lanes: after clamping, below).
+                let inr = _mm_and_ps(
+                    _mm_and_ps(
+                        _mm_cmpge_ps(t, _mm_set1_ps(tmin)),
+                        _mm_cmple_ps(t, _mm_set1_ps(tmax)),
+                    ),
+                    _mm_cmple_ps(t, _mm_set1_ps(f32::MAX)),
+                );
+                let noisy_m = _mm_movemask_ps(noisy) as u32;
+                let mut okm = _mm_movemask_ps(_mm_and_ps(ok, inr)) as u32 & !noisy_m;
+                if okm | noisy_m == 0 {
+                    return BlockHits::NONE;
+                }
+                let st = |x: __m128| {
+                    let mut a = [0.0f32; 4];
+                    _mm_storeu_ps(a.as_mut_ptr(), x);
+                    a
+                };
+                let mut tt = st(t);
+                let mut m = noisy_m;
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let [va, vb, vc] = b.lane(l);
+                    if let Some(tc) = crate::triangle::noisy_hit_t(&self.pre, &va, &vb, &vc, tt[l])
+                    {
+                        if tc >= tmin && tc <= tmax && tc <= f32::MAX {
+                            tt[l] = tc;
+                            okm |= 1 << l;
+                        }
+                    }
+                }
+                if okm == 0 {
+                    return BlockHits::NONE;
+                }
+                // Degeneracy guard: degenerate in 3D (crate::triangle::degenerate_in_3d).
+                let (e1x, e1y, e1z) = (
+                    _mm_sub_ps(ld(1, 0), ld(0, 0)),
+                    _mm_sub_ps(ld(1, 1), ld(0, 1)),
+                    _mm_sub_ps(ld(1, 2), ld(0, 2)),
+                );
+                let (e2x, e2y, e2z) = (
+                    _mm_sub_ps(ld(2, 0), ld(0, 0)),
+                    _mm_sub_ps(ld(2, 1), ld(0, 1)),
+                    _mm_sub_ps(ld(2, 2), ld(0, 2)),
+                );
+                let (px, px2) = (_mm_mul_ps(e1y, e2z), _mm_mul_ps(e1z, e2y));
+                let (py, py2) = (_mm_mul_ps(e1z, e2x), _mm_mul_ps(e1x, e2z));
+                let (pz, pz2) = (_mm_mul_ps(e1x, e2y), _mm_mul_ps(e1y, e2x));
+                let n = _mm_add_ps(
+                    _mm_add_ps(abs(_mm_sub_ps(px, px2)), abs(_mm_sub_ps(py, py2))),
+                    abs(_mm_sub_ps(pz, pz2)),
+                );
+                let prods3 = _mm_add_ps(
+                    _mm_add_ps(_mm_add_ps(abs(px), abs(px2)), _mm_add_ps(abs(py), abs(py2))),
+                    _mm_add_ps(abs(pz), abs(pz2)),
+                );
+                let thr3 = _mm_mul_ps(_mm_set1_ps(crate::triangle::DEGENERATE_3D), prods3);
+                okm &= !(_mm_movemask_ps(_mm_cmple_ps(n, thr3)) as u32);
                 if okm == 0 {
                     return BlockHits::NONE;
                 }
@@ -331,11 +382,6 @@ mod simd {
                 );
                 let zm = okm & _mm_movemask_ps(zr) as u32;
                 let mut accept = okm & !zm;
-                let st = |x: __m128| {
-                    let mut a = [0.0f32; 4];
-                    _mm_storeu_ps(a.as_mut_ptr(), x);
-                    a
-                };
                 if zm != 0 {
                     let (uu, vv, ww, dd) = (st(u), st(v_), st(w_), st(det));
                     let (sax, say, sbx, sby, scx, scy) =
@@ -352,7 +398,7 @@ mod simd {
                 }
                 BlockHits {
                     mask: accept,
-                    t: st(t),
+                    t: tt,
                     u: st(_mm_div_ps(v_, det)),
                     v: st(_mm_div_ps(w_, det)),
                 }

@@ -5,3 +5,7 @@ pub mod scheduler;
 
 pub use convergence::{luminance, tile_error, Criterion, PixelSums};
 pub use scheduler::{tmax_from_budget, Pass, SchedulerSettings, TileEnd, TileScheduler, TileState};
+
+/// The GPU kernel of [`convergence::tile_error`] (both criteria; bindings and layout in its
+/// header), for drivers that keep the film on the device.
+pub const TILE_STATS_WGSL: &str = include_str!("convergence.wgsl");

@@ -6,9 +6,11 @@
 
 use glam::{IVec3, Vec3};
 
-use super::index::{bounding_cube, LookupKind, RecordIndex, Sphere};
+use super::index::{bounding_cube, IndexView, LookupKind, RecordIndex, Sphere};
 
-const MAX_LEVELS: usize = 24;
+/// Most levels a grid has (the GPU table holds this many level scales).
+pub const MAX_LEVELS: usize = 24;
+pub const EMPTY_SLOT: u32 = EMPTY;
 const EMPTY: u32 = u32::MAX;
 
 /// A table slot as the GPU reads it: the cell (level in `key.w`) and its record range.
@@ -25,6 +27,8 @@ pub struct HashGrid {
     pub origin: Vec3,
     /// Cell side of level 0; level ℓ has side `cell0 · 2^ℓ`.
     pub cell0: f32,
+    /// 1 / cell0 (see [`HashGrid::level_scale`]).
+    pub inv_cell0: f32,
     /// Levels that hold at least one sphere, ascending.
     pub levels: Vec<u32>,
     pub slots: Vec<HashSlot>,
@@ -44,9 +48,18 @@ pub fn hash_cell(c: IVec3, level: u32) -> u32 {
 }
 
 impl HashGrid {
+    /// Cells per unit length on `level`: 1 / (cell0 · 2^level), a power-of-two scaling of
+    /// 1 / cell0, so the GPU (which reads these scales from its table) quantises with the
+    /// same multiplication and finds the same cells bit for bit (a division would not be
+    /// correctly rounded there).
     #[inline]
-    fn cell_of(&self, p: Vec3, level: u32) -> IVec3 {
-        ((p - self.origin) / (self.cell0 * (1u32 << level) as f32))
+    pub fn level_scale(&self, level: u32) -> f32 {
+        self.inv_cell0 * (1.0 / (1u64 << level) as f32)
+    }
+
+    #[inline]
+    pub fn cell_of(&self, p: Vec3, level: u32) -> IVec3 {
+        ((p - self.origin) * self.level_scale(level))
             .floor()
             .as_ivec3()
     }
@@ -67,6 +80,7 @@ impl HashGrid {
         let mut grid = HashGrid {
             origin,
             cell0,
+            inv_cell0: 1.0 / cell0,
             levels: Vec::new(),
             slots: Vec::new(),
             items: Vec::new(),
@@ -162,6 +176,10 @@ impl RecordIndex for HashGrid {
 
     fn bytes(&self) -> usize {
         self.slots.len() * std::mem::size_of::<HashSlot>() + self.items.len() * 4
+    }
+
+    fn view(&self) -> IndexView<'_> {
+        IndexView::HashGrid(self)
     }
 
     fn describe(&self) -> String {

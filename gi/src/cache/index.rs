@@ -59,6 +59,16 @@ pub trait RecordIndex: Send + Sync {
     /// Bytes of the structure (not counting the records).
     fn bytes(&self) -> usize;
     fn describe(&self) -> String;
+    /// The concrete structure, for flattening it into GPU tables.
+    fn view(&self) -> IndexView<'_>;
+}
+
+/// A lookup structure by its concrete type (what the GPU upload flattens).
+pub enum IndexView<'a> {
+    Brute,
+    Octree(&'a MultiRefOctree),
+    KdTree(&'a RecordKdTree),
+    HashGrid(&'a HashGrid),
 }
 
 /// Build the structure of `kind` over the spheres.
@@ -94,6 +104,9 @@ impl RecordIndex for BruteIndex {
     }
     fn describe(&self) -> String {
         format!("scan over {} records", self.spheres.len())
+    }
+    fn view(&self) -> IndexView<'_> {
+        IndexView::Brute
     }
 }
 

@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::index::{LookupKind, RecordIndex, Sphere};
+use super::index::{IndexView, LookupKind, RecordIndex, Sphere};
 
 const LEAF_SIZE: usize = 4;
 /// Depth bound of the stack a lookup needs (a median split halves the records).
@@ -131,6 +131,10 @@ impl RecordIndex for RecordKdTree {
 
     fn bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<KdNode>() + self.items.len() * 4
+    }
+
+    fn view(&self) -> IndexView<'_> {
+        IndexView::KdTree(self)
     }
 
     fn describe(&self) -> String {

@@ -9,9 +9,10 @@
 
 use glam::{UVec3, Vec3};
 
-use super::index::{bounding_cube, LookupKind, RecordIndex, Sphere};
+use super::index::{bounding_cube, IndexView, LookupKind, RecordIndex, Sphere};
 
-const DEPTH: u32 = 20;
+/// Levels below the root: points are quantised to 2^DEPTH cells per axis.
+pub const DEPTH: u32 = 20;
 
 /// A node as the GPU reads it: children stored contiguously for the octants set in
 /// `child_mask`, the records in `refs[ref_start .. ref_start + ref_count]`.
@@ -116,9 +117,16 @@ impl MultiRefOctree {
     }
 }
 
+/// Quantisation cells per unit length for a cube of `side` (the GPU table stores this
+/// value, so both sides quantise with the same multiplication).
+#[inline]
+pub fn quantise_scale(side: f32) -> f32 {
+    (1u32 << DEPTH) as f32 / side
+}
+
 #[inline]
 fn quantise(origin: Vec3, side: f32, p: Vec3) -> UVec3 {
-    let scale = (1u32 << DEPTH) as f32 / side;
+    let scale = quantise_scale(side);
     let q = ((p - origin) * scale).floor();
     let max = ((1u32 << DEPTH) - 1) as f32;
     q.clamp(Vec3::ZERO, Vec3::splat(max)).as_uvec3()
@@ -161,6 +169,10 @@ impl RecordIndex for MultiRefOctree {
 
     fn bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<OctreeNode>() + self.refs.len() * 4
+    }
+
+    fn view(&self) -> IndexView<'_> {
+        IndexView::Octree(self)
     }
 
     fn describe(&self) -> String {

@@ -1,6 +1,7 @@
 //! The GPU side of the kernels: the WGSL library (every `.wgsl` next to its CPU kernel), the
 //! Pod structs shared with it, and the upload of SceneResources into bind group 1.
 
+pub mod cache;
 pub mod cwbvh;
 pub mod float_caps;
 pub mod kdtree;
@@ -34,6 +35,9 @@ pub const MODULES: &[(&str, &str)] = &[
     ("shade", include_str!("../shade.wgsl")),
     ("material", include_str!("../material.wgsl")),
     ("store", include_str!("../store.wgsl")),
+    ("cache_lookup", include_str!("../cache_lookup.wgsl")),
+    ("gbuffer", include_str!("../gbuffer.wgsl")),
+    ("gather", include_str!("../gather.wgsl")),
 ];
 
 /// The library with the assumed float behaviour ([`float_caps::FloatCaps::ASSUMED`]); an

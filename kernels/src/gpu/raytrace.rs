@@ -733,3 +733,26 @@ impl GpuTracer {
         Ok(out)
     }
 }
+
+/// WALK_SIZE (vec2 words of a saved walk) of the accel layout a resource set's library
+/// composes, read from the validated WGSL: the split scheme of the render graph sizes its
+/// `walks` slot with it.
+pub fn walk_size(set: &GpuResourceSet) -> Result<u32, GpuError> {
+    let src = set
+        .library
+        .compose_source(
+            "walk size probe",
+            &format!("// #import {}\n// #import accel\n", set.prelude),
+            &[],
+        )
+        .map_err(|msg| GpuError::Shader {
+            stage: "walk size probe".into(),
+            msg,
+        })?;
+    let module = validate_wgsl(&src).map_err(|msg| GpuError::Shader {
+        stage: "walk size probe".into(),
+        msg,
+    })?;
+    module_const(&module, "WALK_SIZE")
+        .ok_or_else(|| GpuError::Other("the accel layout module declares no WALK_SIZE".into()))
+}

@@ -218,18 +218,37 @@ impl SceneTables {
 
     /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
     pub fn upload(&self, ctx: &GpuContext) -> Result<GpuResourceSet, GpuError> {
+        self.upload_with_extra(ctx, Vec::new(), &[])
+    }
+
+    /// Upload into bind group 1 with `extra` buffers bound after the scene's seven
+    /// (bindings 7, 8, ...), which the modules that use them declare themselves, and
+    /// `extra_words` appended to `bvh_nodes` after the layout's node words (from word
+    /// `self.nodes.len()`). The irradiance cache (kernels/src/gpu/cache.rs) puts its tables
+    /// there: new bindings crashed lavapipe (Mesa 22.3) in a render stage.
+    pub fn upload_with_extra(
+        &self,
+        ctx: &GpuContext,
+        extra: Vec<(wgpu::Buffer, BindKind)>,
+        extra_words: &[[u32; 4]],
+    ) -> Result<GpuResourceSet, GpuError> {
         use wgpu::BufferUsages as U;
         let st = U::STORAGE;
-        let bufs = [
+        let nodes: std::borrow::Cow<[[u32; 4]]> = if extra_words.is_empty() {
+            std::borrow::Cow::Borrowed(&self.nodes)
+        } else {
+            std::borrow::Cow::Owned([self.nodes.as_slice(), extra_words].concat())
+        };
+        let mut bufs = vec![
             ctx.buffer_init("scene uniform", bytemuck::bytes_of(&self.scene), U::UNIFORM)?,
             ctx.buffer_init("sobol table", bytemuck::cast_slice(&self.sobol), U::UNIFORM)?,
-            ctx.buffer_init("bvh2 nodes", bytemuck::cast_slice(&self.nodes), st)?,
+            ctx.buffer_init("bvh2 nodes", bytemuck::cast_slice(&nodes), st)?,
             ctx.buffer_init("bvh2 triangles", bytemuck::cast_slice(&self.tris), st)?,
             ctx.buffer_init("triangles", bytemuck::cast_slice(&self.triangles), st)?,
             ctx.buffer_init("materials", bytemuck::cast_slice(&self.materials), st)?,
             ctx.buffer_init("lights", bytemuck::cast_slice(&self.lights), st)?,
         ];
-        let kinds = [
+        let mut kinds = vec![
             BindKind::Uniform,
             BindKind::Uniform,
             BindKind::StorageRead,
@@ -238,6 +257,14 @@ impl SceneTables {
             BindKind::StorageRead,
             BindKind::StorageRead,
         ];
+        let extra_storage = extra
+            .iter()
+            .filter(|(_, k)| *k != BindKind::Uniform)
+            .count() as u32;
+        for (b, k) in extra {
+            bufs.push(b);
+            kinds.push(k);
+        }
         let layout = ctx
             .device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -264,7 +291,7 @@ impl SceneTables {
             prelude: "scene".into(),
             layout,
             bind_group,
-            storage_buffers: 5,
+            storage_buffers: 5 + extra_storage,
             bytes: bufs.iter().map(|b| b.size()).sum(),
         })
     }

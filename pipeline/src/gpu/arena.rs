@@ -408,6 +408,7 @@ impl ArenaLayout {
         q: &QueueLoc,
         dispatch: &[(u32, u32, u32)],
         work_counters: &[u32],
+        count_nonempty: bool,
     ) -> String {
         let mut s = String::new();
         let _ = writeln!(
@@ -429,10 +430,12 @@ impl ArenaLayout {
         );
         let _ = writeln!(s, "    let m = min(n, {}u);", q.capacity);
         let _ = writeln!(s, "    atomicStore(&counters[q], m);");
-        let _ = writeln!(
-            s,
-            "    if m > 0u {{ atomicAdd(&counters[q + {QUEUE_NONEMPTY_FLIPS}u], 1u); }}"
-        );
+        if count_nonempty {
+            let _ = writeln!(
+                s,
+                "    if m > 0u {{ atomicAdd(&counters[q + {QUEUE_NONEMPTY_FLIPS}u], 1u); }}"
+            );
+        }
         let _ = writeln!(s, "    atomicStore(&counters[q + 1u], 0u);");
         let _ = writeln!(
             s,

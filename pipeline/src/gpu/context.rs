@@ -104,6 +104,62 @@ impl GpuContext {
         Self::open(instance, adapter).map(Some)
     }
 
+    /// Another device on this context's adapter (a second `request_device`): a logical
+    /// device with its own queue and memory, how a render over several devices is tested
+    /// on one adapter (lavapipe).
+    pub fn open_logical(&self) -> Result<GpuContext, GpuError> {
+        Self::open(self.instance.clone(), self.adapter.clone())
+    }
+
+    /// Devices for a render over several GPUs (`--gpus`): one per hardware adapter (or
+    /// any Vulkan adapter for `AdapterPolicy::Any` when there is no hardware one), at most
+    /// `n` of them (None: all). Asking for more than there are is an error naming what was
+    /// found, unless `RAYFLOW_GPU_LOGICAL_DEVICES=1`, which opens the rest as logical
+    /// devices on the first adapter (for tests).
+    pub fn open_many(policy: AdapterPolicy, n: Option<usize>) -> Result<Vec<GpuContext>, GpuError> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = wgpu::Backends::VULKAN;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+        adapters.sort_by_key(|a| type_rank(a.get_info().device_type));
+        let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+        let real: Vec<wgpu::Adapter> = adapters
+            .iter()
+            .filter(|a| is_real_gpu(a.get_info().device_type))
+            .cloned()
+            .collect();
+        let usable = if !real.is_empty() || policy == AdapterPolicy::RealGpu {
+            real
+        } else {
+            adapters.into_iter().take(1).collect()
+        };
+        let Some(first) = usable.first().cloned() else {
+            return Err(GpuError::NoAdapter(format!(
+                "no adapter for a render over several GPUs; adapters seen: {}",
+                if seen.is_empty() {
+                    "none".to_string()
+                } else {
+                    seen.join(", ")
+                }
+            )));
+        };
+        let want = n.unwrap_or(usable.len()).max(1);
+        let logical = std::env::var("RAYFLOW_GPU_LOGICAL_DEVICES").is_ok_and(|v| v == "1");
+        if want > usable.len() && !logical {
+            return Err(GpuError::NoAdapter(format!(
+                "{want} GPUs asked for, {} found ({}); RAYFLOW_GPU_LOGICAL_DEVICES=1 opens the rest as logical devices on the first",
+                usable.len(),
+                seen.join(", ")
+            )));
+        }
+        let mut out = Vec::new();
+        for k in 0..want {
+            let a = usable.get(k).cloned().unwrap_or_else(|| first.clone());
+            out.push(Self::open(instance.clone(), a)?);
+        }
+        Ok(out)
+    }
+
     /// Open a device on `adapter` with its full limits and the timestamp features it has.
     pub fn open(instance: wgpu::Instance, adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
         let info = adapter.get_info();

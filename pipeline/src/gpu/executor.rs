@@ -120,8 +120,9 @@ struct StagePipeline {
     pipeline: wgpu::ComputePipeline,
     /// Index of its indirect arguments in the indirect buffer.
     dispatch_slot: u32,
-    /// Queues (indices into layout.queues) flipped after the stage.
-    flips: Vec<usize>,
+    /// Queues (indices into layout.queues) flipped after the stage, and whether the flip
+    /// counts a bounce (`nonempty_flips`; false for a mid-loop flip of the loop's queue).
+    flips: Vec<(usize, bool)>,
 }
 
 pub struct GpuExecutor<R> {
@@ -139,7 +140,8 @@ pub struct GpuExecutor<R> {
     flip_bind_group: wgpu::BindGroup,
     res: GpuResourceSet,
     stages: Vec<StagePipeline>,
-    flips: Vec<Option<wgpu::ComputePipeline>>,
+    /// Per queue: the flip kernel that counts non-empty flips, and the one that does not.
+    flips: Vec<[Option<wgpu::ComputePipeline>; 2]>,
     /// Indirect slots: (queue index, workgroup size, max workgroups).
     dispatch: Vec<(usize, u32, u32)>,
     /// Persistent-atomic work counters: (domain queue, counter word).
@@ -349,6 +351,41 @@ pub fn compose_graph<R>(
     Ok(out)
 }
 
+/// Whether stage `i + 1` also appends to `queue` in the same part of the graph (both in the
+/// bounce loop or both outside it): then `queue` is flipped once, after the later one (the
+/// split scheme's requeue appends to the live queue after material).
+fn next_stage_appends<R>(graph: &StageGraph<R>, i: usize, queue: &str) -> bool {
+    if i + 1 >= graph.order.len() {
+        return false;
+    }
+    let in_loop = |k: usize| graph.bounce.is_some_and(|(f, l, _)| k >= f && k <= l);
+    in_loop(i) == in_loop(i + 1)
+        && graph
+            .stage(i + 1)
+            .writes()
+            .iter()
+            .any(|w| w.slot == queue && w.column == QUEUE_ITEMS)
+}
+
+/// Whether stage `i`'s flip of `queue` marks a bounce: every flip but one of the loop's
+/// queue by a loop stage before the loop's last writer of it (the split scheme's intersect
+/// hands the resolved rays on through the live queue mid-loop).
+fn counts_iteration<R>(graph: &StageGraph<R>, i: usize, queue: &str) -> bool {
+    let Some((f, l, q)) = graph.bounce else {
+        return true;
+    };
+    if q != queue || i < f || i > l {
+        return true;
+    }
+    !(i + 1..=l).any(|k| {
+        graph
+            .stage(k)
+            .writes()
+            .iter()
+            .any(|w| w.slot == queue && w.column == QUEUE_ITEMS)
+    })
+}
+
 impl<R> GpuExecutor<R> {
     /// Compile every stage of `graph` and allocate its slots for `sizes`. `stats` are the
     /// statistics the kernels may `count_add` to.
@@ -439,7 +476,7 @@ impl<R> GpuExecutor<R> {
         let mut dispatch: Vec<(usize, u32, u32)> = Vec::new();
         let mut work_counters: Vec<(usize, u32)> = Vec::new();
         let mut stages = Vec::new();
-        let mut flipped: Vec<usize> = Vec::new();
+        let mut flipped: Vec<(usize, bool)> = Vec::new();
         for i in 0..graph.order.len() {
             let stage = graph.stage(i).clone();
             let name = stage.name();
@@ -498,8 +535,10 @@ impl<R> GpuExecutor<R> {
             for w in &writes {
                 if w.column == QUEUE_ITEMS {
                     if let Some(qi) = layout.queues.iter().position(|q| q.name == w.slot) {
-                        if !flips.contains(&qi) {
-                            flips.push(qi);
+                        if !flips.iter().any(|&(f, _)| f == qi)
+                            && !next_stage_appends(&graph, i, w.slot)
+                        {
+                            flips.push((qi, counts_iteration(&graph, i, w.slot)));
                         }
                     }
                 }
@@ -574,41 +613,44 @@ impl<R> GpuExecutor<R> {
             });
         let mut flips = Vec::new();
         for (qi, q) in layout.queues.iter().enumerate() {
-            if !flipped.contains(&qi) {
-                flips.push(None);
-                continue;
-            }
-            let slots: Vec<(u32, u32, u32)> = dispatch
-                .iter()
-                .enumerate()
-                .filter(|(_, d)| d.0 == qi)
-                .map(|(s, d)| (s as u32, d.1, d.2))
-                .collect();
-            let resets: Vec<u32> = work_counters
-                .iter()
-                .filter(|w| w.0 == qi)
-                .map(|w| w.1)
-                .collect();
-            let src = layout.flip_wgsl(q, &slots, &resets);
-            let label = format!("flip {}", q.name);
-            let composed = ShaderLibrary::new()
-                .compose_source(&label, &src, &[])
-                .map_err(|msg| GpuError::Shader {
+            let mut kernels: [Option<wgpu::ComputePipeline>; 2] = [None, None];
+            for (v, counting) in [true, false].into_iter().enumerate() {
+                if !flipped.contains(&(qi, counting)) {
+                    continue;
+                }
+                let slots: Vec<(u32, u32, u32)> = dispatch
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, d)| d.0 == qi)
+                    .map(|(s, d)| (s as u32, d.1, d.2))
+                    .collect();
+                let resets: Vec<u32> = work_counters
+                    .iter()
+                    .filter(|w| w.0 == qi)
+                    .map(|w| w.1)
+                    .collect();
+                let src = layout.flip_wgsl(q, &slots, &resets, counting);
+                let label = format!("flip {}", q.name);
+                let composed = ShaderLibrary::new()
+                    .compose_source(&label, &src, &[])
+                    .map_err(|msg| GpuError::Shader {
+                        stage: label.clone(),
+                        msg,
+                    })?;
+                validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
                     stage: label.clone(),
                     msg,
                 })?;
-            validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
-                stage: label.clone(),
-                msg,
-            })?;
-            flips.push(Some(create_pipeline(
-                &ctx,
-                &label,
-                &src,
-                "flip",
-                &flip_layout,
-                false,
-            )?));
+                kernels[v] = Some(create_pipeline(
+                    &ctx,
+                    &label,
+                    &src,
+                    "flip",
+                    &flip_layout,
+                    false,
+                )?);
+            }
+            flips.push(kernels);
         }
 
         let queries_per_sync = ((MAX_LEARNED_CHUNK + 2) * graph.order.len() as u32 * 2 + 8)
@@ -901,8 +943,8 @@ impl<R> GpuExecutor<R> {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.res.bind_group, &[]);
         pass.dispatch_workgroups_indirect(&self.indirect, st.dispatch_slot as u64 * 12);
-        for &q in &st.flips {
-            if let Some(f) = &self.flips[q] {
+        for &(q, counting) in &st.flips {
+            if let Some(f) = &self.flips[q][usize::from(!counting)] {
                 pass.set_pipeline(f);
                 pass.set_bind_group(0, &self.flip_bind_group, &[]);
                 pass.dispatch_workgroups(1, 1, 1);
@@ -1059,6 +1101,15 @@ impl<R> GpuExecutor<R> {
     pub fn finish(&mut self) -> Result<(), GpuError> {
         let enc = self.encoder();
         self.sync(enc)
+    }
+
+    /// The buffer that holds column `slot.column` and the column's first element in the
+    /// arena's units (words or vec4s), for kernels outside the graph that read the slots
+    /// in place (the adaptive driver's tile statistics read the film).
+    pub fn column_buffer(&self, slot: &str, column: &str) -> Option<(&wgpu::Buffer, u64)> {
+        self.layout
+            .column(slot, column)
+            .map(|c| (&self.arenas[c.arena], c.base))
     }
 
     /// Arena kind of a column (for tests and reports).

@@ -1,0 +1,440 @@
+//! The irradiance cache on the GPU: the records, the lookup structure and its parameters
+//! flattened into words that cache_lookup.wgsl reads from `bvh_nodes` (group 1 binding 2)
+//! after the accel layout's node words; the parameters ([`GpuCacheParams`]) are the last
+//! [`PARAM_WORDS`] words of the buffer, so a shader finds them from `arrayLength`.
+//!
+//! (Why no bindings of their own: on lavapipe, Mesa 22.3, a render stage that touched a
+//! tenth storage buffer or a uniform at group 1 binding 7 aborted with "stack smashing
+//! detected" inside the driver; with no new binding the render's group 1 is unchanged.)
+//!
+//! Words (vec4<u32> each), from `params.records_base`: each [`Record`] as its nine vec4s
+//! (the layout of cache_lookup.wgsl's `CacheRecord`); then, from `params.index_base`, the
+//! structure's nodes and, from `index_base + items_base`, its record indices four to a word:
+//! - octree: one word per [`OctreeNode`] (child_base, child_mask, ref_start, ref_count);
+//! - kd-tree: two words per [`KdNode`] (lo bits, a), (hi bits, b);
+//! - hash grid: two words per [`HashSlot`] (key), (start, count, 0, 0); the per-level
+//!   quantisation scales are in the uniform (`levels`).
+//!
+//! [`OctreeNode`]: rayflow_gi::cache::octree::OctreeNode
+//! [`KdNode`]: rayflow_gi::cache::kdtree::KdNode
+//! [`HashSlot`]: rayflow_gi::cache::hashgrid::HashSlot
+
+use bytemuck::{Pod, Zeroable};
+use rayflow_gi::cache::hashgrid::MAX_LEVELS;
+use rayflow_gi::cache::octree::quantise_scale;
+use rayflow_gi::cache::{IndexView, IrradianceCache, LookupKind, Record};
+use rayflow_pipeline::gpu::{BindKind, GpuContext, GpuError};
+
+/// vec4 words per record.
+pub const RECORD_WORDS: usize = std::mem::size_of::<Record>() / 16;
+
+/// Group-1 binding the cache's words live in (`bvh_nodes`, scene.wgsl).
+pub const CACHE_WORDS_BINDING: u32 = 2;
+/// vec4 words of [`GpuCacheParams`] at the end of the words.
+pub const PARAM_WORDS: usize = std::mem::size_of::<GpuCacheParams>() / 16;
+
+/// `params.kind` values (cache_lookup.wgsl's CACHE_* constants).
+pub fn kind_code(k: LookupKind) -> u32 {
+    match k {
+        LookupKind::Brute => 0,
+        LookupKind::Octree => 1,
+        LookupKind::KdTree => 2,
+        LookupKind::HashGrid => 3,
+    }
+}
+
+/// The lookup's parameters (the last words). Mirrors `CacheParams` of cache_lookup.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GpuCacheParams {
+    pub kind: u32,
+    pub num_records: u32,
+    /// Hash grid: occupied levels in `levels`.
+    pub num_levels: u32,
+    /// Hash grid: table size − 1.
+    pub slot_mask: u32,
+    pub accuracy: f32,
+    pub behind_tolerance: f32,
+    /// Octree: side of its cube.
+    pub octree_side: f32,
+    /// Octree: quantisation cells per unit length (`octree::quantise_scale`).
+    pub octree_scale: f32,
+    /// Octree or hash grid origin.
+    pub origin: [f32; 3],
+    /// Record indices: from word `index_base + items_base`.
+    pub items_base: u32,
+    /// First word of the records in `bvh_nodes`.
+    pub records_base: u32,
+    /// First word of the structure's nodes in `bvh_nodes`.
+    pub index_base: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    /// Hash grid: (level, bits of its scale, 0, 0) per occupied level.
+    pub levels: [[u32; 4]; MAX_LEVELS],
+}
+
+/// The cache as the GPU reads it.
+pub struct CacheTables {
+    pub params: GpuCacheParams,
+    pub records: Vec<Record>,
+    pub index: Vec<[u32; 4]>,
+}
+
+fn pack_items(index: &mut Vec<[u32; 4]>, items: &[u32]) {
+    for c in items.chunks(4) {
+        let mut w = [0u32; 4];
+        w[..c.len()].copy_from_slice(c);
+        index.push(w);
+    }
+}
+
+impl CacheTables {
+    pub fn build(cache: &IrradianceCache) -> CacheTables {
+        let mut params = GpuCacheParams {
+            kind: kind_code(cache.kind()),
+            num_records: cache.records.len() as u32,
+            accuracy: cache.params.accuracy,
+            behind_tolerance: cache.params.behind_tolerance,
+            ..Zeroable::zeroed()
+        };
+        let mut index: Vec<[u32; 4]> = Vec::new();
+        let f = |x: f32| x.to_bits();
+        match cache.index.view() {
+            IndexView::Brute => {}
+            IndexView::Octree(o) => {
+                params.origin = o.origin.to_array();
+                params.octree_side = o.side;
+                params.octree_scale = quantise_scale(o.side);
+                index.extend(
+                    o.nodes
+                        .iter()
+                        .map(|n| [n.child_base, n.child_mask, n.ref_start, n.ref_count]),
+                );
+                params.items_base = index.len() as u32;
+                pack_items(&mut index, &o.refs);
+            }
+            IndexView::KdTree(k) => {
+                for n in &k.nodes {
+                    index.push([f(n.lo[0]), f(n.lo[1]), f(n.lo[2]), n.a]);
+                    index.push([f(n.hi[0]), f(n.hi[1]), f(n.hi[2]), n.b]);
+                }
+                params.items_base = index.len() as u32;
+                pack_items(&mut index, &k.items);
+            }
+            IndexView::HashGrid(g) => {
+                params.origin = g.origin.to_array();
+                params.num_levels = g.levels.len() as u32;
+                params.slot_mask = g.slots.len() as u32 - 1;
+                for (k, &l) in g.levels.iter().enumerate() {
+                    params.levels[k] = [l, f(g.level_scale(l)), 0, 0];
+                }
+                for s in &g.slots {
+                    index.push(s.key.map(|k| k as u32));
+                    index.push([s.start, s.count, 0, 0]);
+                }
+                params.items_base = index.len() as u32;
+                pack_items(&mut index, &g.items);
+            }
+        }
+        // wgpu buffers may not be empty.
+        if index.is_empty() {
+            index.push([0; 4]);
+        }
+        let mut records = cache.records.clone();
+        if records.is_empty() {
+            records.push(Record::zeroed());
+        }
+        CacheTables {
+            params,
+            records,
+            index,
+        }
+    }
+
+    /// Bytes of the tables on the GPU.
+    pub fn bytes(&self) -> u64 {
+        (std::mem::size_of::<GpuCacheParams>()
+            + self.records.len() * std::mem::size_of::<Record>()
+            + self.index.len() * 16) as u64
+    }
+
+    /// The words for a buffer where they start at word `base`: records, the structure,
+    /// then the parameters.
+    pub fn words_at(&self, base: u32) -> Vec<[u32; 4]> {
+        let mut w: Vec<[u32; 4]> = bytemuck::cast_slice(&self.records).to_vec();
+        w.extend_from_slice(&self.index);
+        let p = self.params_at(base);
+        w.extend_from_slice(bytemuck::cast_slice(bytemuck::bytes_of(&p)));
+        w
+    }
+
+    /// The parameters for words that start at word `base` of `bvh_nodes`.
+    pub fn params_at(&self, base: u32) -> GpuCacheParams {
+        GpuCacheParams {
+            records_base: base,
+            index_base: base + (self.records.len() * RECORD_WORDS) as u32,
+            ..self.params
+        }
+    }
+
+    /// Upload the scene's tables with the cache's words after the accel's node words.
+    pub fn upload_with_scene(
+        &self,
+        ctx: &GpuContext,
+        scene: &super::SceneTables,
+    ) -> Result<rayflow_pipeline::gpu::GpuResourceSet, GpuError> {
+        let base = scene.nodes.len() as u32;
+        scene.upload_with_extra(ctx, Vec::new(), &self.words_at(base))
+    }
+}
+
+/// Batch queries outside the render graph: (position, normal) in, (irradiance, record
+/// count) out — what the GPU tests compare with the CPU and the lookup-cost measurement
+/// times. Group 0: queries, results; group 1: the cache's words at binding 2, as in a render.
+const QUERY_WGSL: &str = "\
+@group(0) @binding(0) var<storage, read> cache_queries_in: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> cache_results: array<vec4<f32>>;
+struct QueryCount { n: u32, repeats: u32, _p0: u32, _p1: u32 }
+@group(0) @binding(2) var<uniform> query_count: QueryCount;
+// #import cache_lookup
+@compute @workgroup_size(64)
+fn cache_query_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let stride = groups.x * 64u;
+    for (var i = gid.x; i < query_count.n; i += stride) {
+        let p = cache_queries_in[2u * i].xyz;
+        let n = cache_queries_in[2u * i + 1u].xyz;
+        let r = cache_lookup(p, n);
+        cache_results[i] = vec4<f32>(r.irradiance, bitcast<f32>(r.records));
+    }
+}
+";
+
+/// One lookup's result on the GPU.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuLookup {
+    pub irradiance: [f32; 3],
+    /// Records that contributed; 0 = a miss.
+    pub records: u32,
+}
+
+/// The cache uploaded with the batch-query pipeline.
+pub struct CacheQueryKernel {
+    ctx: std::sync::Arc<GpuContext>,
+    pipeline: wgpu::ComputePipeline,
+    query_layout: wgpu::BindGroupLayout,
+    cache_layout: Option<wgpu::BindGroupLayout>,
+    cache_group: wgpu::BindGroup,
+    pub table_bytes: u64,
+}
+
+/// What a timed batch did.
+#[derive(Clone, Debug)]
+pub struct QueryTiming {
+    pub results: Vec<GpuLookup>,
+    /// Best wall time of one dispatch over all queries (submit to completion), seconds.
+    pub best_seconds: f64,
+}
+
+impl CacheQueryKernel {
+    pub fn new(
+        ctx: std::sync::Arc<GpuContext>,
+        tables: &CacheTables,
+    ) -> Result<CacheQueryKernel, GpuError> {
+        let words = ctx.buffer_init(
+            "cache words",
+            bytemuck::cast_slice(&tables.words_at(0)),
+            wgpu::BufferUsages::STORAGE,
+        )?;
+        let cache_layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("cache tables"),
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: CACHE_WORDS_BINDING,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }],
+            });
+        let cache_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache tables"),
+            layout: &cache_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: CACHE_WORDS_BINDING,
+                resource: words.as_entire_binding(),
+            }],
+        });
+        let mut k = Self::on_group(ctx, &cache_layout, cache_group, tables.bytes())?;
+        k.cache_layout = Some(cache_layout);
+        Ok(k)
+    }
+
+    /// Replace the cache this kernel looks up in (a kernel made by [`Self::new`]; the
+    /// pipeline is kept, so a cache build can query every pass's cache without compiling).
+    pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
+        let layout = self.cache_layout.as_ref().ok_or_else(|| {
+            GpuError::Other("set_tables needs a query kernel made by CacheQueryKernel::new".into())
+        })?;
+        let words = self.ctx.buffer_init(
+            "cache words",
+            bytemuck::cast_slice(&tables.words_at(0)),
+            wgpu::BufferUsages::STORAGE,
+        )?;
+        self.cache_group = self
+            .ctx
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cache tables"),
+                layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: CACHE_WORDS_BINDING,
+                    resource: words.as_entire_binding(),
+                }],
+            });
+        self.table_bytes = tables.bytes();
+        Ok(())
+    }
+
+    /// The query kernel with group 1 = `group` (of `layout`), which must hold the cache at
+    /// binding 2 (e.g. the render's scene group from [`CacheTables::upload_with_scene`]).
+    pub fn on_group(
+        ctx: std::sync::Arc<GpuContext>,
+        layout: &wgpu::BindGroupLayout,
+        cache_group: wgpu::BindGroup,
+        table_bytes: u64,
+    ) -> Result<CacheQueryKernel, GpuError> {
+        use rayflow_pipeline::gpu::executor::create_pipeline;
+        use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
+        let lib = super::library();
+        let composed = lib
+            .compose_source("<cache query kernel>", QUERY_WGSL, &[])
+            .map_err(GpuError::Other)?;
+        validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+            stage: "cache query".into(),
+            msg,
+        })?;
+        let query_layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("cache queries"),
+                entries: &layout_entries(&[
+                    BindKind::StorageRead,
+                    BindKind::StorageReadWrite,
+                    BindKind::Uniform,
+                ]),
+            });
+        let pl = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("cache queries"),
+                bind_group_layouts: &[Some(&query_layout), Some(layout)],
+                immediate_size: 0,
+            });
+        let pipeline = create_pipeline(
+            &ctx,
+            "cache query",
+            &composed.source,
+            "cache_query_main",
+            &pl,
+            false,
+        )?;
+        Ok(CacheQueryKernel {
+            table_bytes,
+            ctx,
+            pipeline,
+            query_layout,
+            cache_layout: None,
+            cache_group,
+        })
+    }
+
+    /// Look up every (position, normal) pair.
+    pub fn lookup(&self, queries: &[([f32; 3], [f32; 3])]) -> Result<Vec<GpuLookup>, GpuError> {
+        Ok(self.lookup_timed(queries, 0)?.results)
+    }
+
+    /// Look up every pair once, then `repeats` more times, timing each dispatch.
+    pub fn lookup_timed(
+        &self,
+        queries: &[([f32; 3], [f32; 3])],
+        repeats: u32,
+    ) -> Result<QueryTiming, GpuError> {
+        use wgpu::BufferUsages as U;
+        let ctx = &self.ctx;
+        let n = queries.len();
+        let mut words: Vec<[f32; 4]> = Vec::with_capacity(2 * n.max(1));
+        for (p, nrm) in queries {
+            words.push([p[0], p[1], p[2], 0.0]);
+            words.push([nrm[0], nrm[1], nrm[2], 0.0]);
+        }
+        if words.is_empty() {
+            words.push([0.0; 4]);
+        }
+        let qbuf = ctx.buffer_init("cache queries", bytemuck::cast_slice(&words), U::STORAGE)?;
+        let out_bytes = (n.max(1) * 16) as u64;
+        let rbuf = ctx.buffer("cache results", out_bytes, U::STORAGE | U::COPY_SRC)?;
+        let count = [n as u32, 0, 0, 0];
+        let cbuf = ctx.buffer_init("query count", bytemuck::cast_slice(&count), U::UNIFORM)?;
+        let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache queries"),
+            layout: &self.query_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: qbuf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: rbuf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: cbuf.as_entire_binding(),
+                },
+            ],
+        });
+        let groups = (n as u32)
+            .div_ceil(64)
+            .clamp(1, ctx.limits.max_compute_workgroups_per_dimension);
+        let mut best = f64::INFINITY;
+        for _ in 0..=repeats {
+            let mut enc = ctx
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("cache queries"),
+                });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("cache queries"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &group, &[]);
+                pass.set_bind_group(1, &self.cache_group, &[]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+            let t0 = std::time::Instant::now();
+            ctx.queue.submit([enc.finish()]);
+            ctx.wait()?;
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        ctx.check()?;
+        let bytes = ctx.read_buffer(&rbuf, 0, (n * 16) as u64)?;
+        let raw: &[[f32; 4]] = bytemuck::cast_slice(&bytes);
+        let results = raw
+            .iter()
+            .map(|r| GpuLookup {
+                irradiance: [r[0], r[1], r[2]],
+                records: r[3].to_bits(),
+            })
+            .collect();
+        Ok(QueryTiming {
+            results,
+            best_seconds: best,
+        })
+    }
+}

@@ -1,0 +1,493 @@
+//! The irradiance cache on the GPU executor.
+//!
+//! Building: [`GpuPasses`] runs the cache's G-buffer pass (raygen, traverse, intersect,
+//! gbuffer) and its gather passes (gather_raygen, traverse, intersect, gather_hit, shadow,
+//! shade, material, gather_reduce) on the GPU; placement, neighbour clamping, the lookup
+//! structure and the miss lookups stay on the CPU (`build_cache_with`).
+//!
+//! Rendering: `direct+cache` with the cache's records and lookup structure uploaded with the
+//! scene's tables (kernels/src/gpu/cache.rs); the graph — raygen, traverse, intersect,
+//! shadow, shade, cache_lookup, store — runs in batches in the CPU driver's work order, so
+//! both backends take the same samples.
+//!
+//! `RAYFLOW_CACHE_BUILDS=N` builds the cache N times (timing: the first build runs with
+//! cold shader caches and idle clocks) and renders with the last;
+//! `RAYFLOW_CACHE_LOOKUP_COST=1` prints the lookup cost per query of each structure on the
+//! GPU and on one CPU thread, queried at every usable G-buffer pixel.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use glam::Vec4;
+use rayflow_kernels::gpu::cache::CacheTables;
+use rayflow_kernels::{gpu as kgpu, slots};
+use rayflow_pipeline::gpu::{GpuContext, GpuExecutor, GpuOptions};
+use rayflow_pipeline::Variant;
+use rayflow_scenes::Scene;
+
+use glam::Vec3;
+use rayflow_gi::cache::Record;
+use rayflow_kernels::intersect::NO_MATERIAL;
+use rayflow_kernels::SceneResources;
+use rayflow_scenes::MaterialKind;
+
+use super::{
+    assemble_records, build_cache, build_cache_with, sizes, BuiltCache, CacheBuildOptions,
+    CachePasses, GBuffer,
+};
+use crate::integrators;
+use crate::render::{Budget, Film, RenderOptions, RenderReport};
+
+/// Statistics the direct+cache kernels count on the GPU.
+pub const CACHE_STATS: &[&str] = &[
+    slots::COUNT_RAYS,
+    slots::COUNT_SHADOW_RAYS,
+    slots::COUNT_BAD_SAMPLES,
+    slots::COUNT_PATHS,
+    slots::COUNT_CACHE_LOOKUPS,
+    slots::COUNT_CACHE_MISSES,
+];
+
+/// Where the cache of a GPU render is built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BuildOn {
+    Cpu,
+    Gpu,
+}
+
+/// Paths per GPU batch of the cache passes: the variant's pool on a software adapter, else
+/// 2^21 (a whole 1024×768 G-buffer in one batch, ~2700 records of 768 sectors per gather).
+fn pass_pool(ctx: &GpuContext, variant: &Variant) -> usize {
+    if ctx.is_software() {
+        variant.pool.paths
+    } else {
+        1 << 21
+    }
+}
+
+/// The cache's G-buffer and gather passes on the GPU executor.
+pub struct GpuPasses<'a> {
+    res: &'a SceneResources,
+    variant: &'a Variant,
+    gbuffer: GpuExecutor<SceneResources>,
+    gbuffer_pool: usize,
+    gather: GpuExecutor<SceneResources>,
+    per_record: usize,
+    records_per_batch: usize,
+    /// Work items of a full gather batch are the same every batch: written once.
+    gather_items_written: bool,
+    gbuffer_items_written: bool,
+    /// The miss lookups' query kernel (compiled once, its tables swapped every pass).
+    queries: Option<rayflow_kernels::gpu::cache::CacheQueryKernel>,
+    ctx: Arc<GpuContext>,
+}
+
+fn upload_scene(
+    ctx: &GpuContext,
+    res: &SceneResources,
+    variant: &Variant,
+) -> Result<rayflow_pipeline::gpu::GpuResourceSet> {
+    let layout = crate::render_gpu::gpu_layout(variant)?;
+    kgpu::upload_with(ctx, res, layout).context("uploading the scene to the GPU")
+}
+
+impl<'a> GpuPasses<'a> {
+    /// Compile both passes' stages and allocate their slots (not part of the build time).
+    pub fn new(
+        ctx: Arc<GpuContext>,
+        res: &'a SceneResources,
+        variant: &'a Variant,
+        opts: &CacheBuildOptions,
+        gpu_opts: &GpuOptions,
+    ) -> Result<GpuPasses<'a>> {
+        let features = res.scene.features();
+        let pixels = (res.camera.width * res.camera.height) as usize;
+        let pool = pass_pool(&ctx, variant);
+        let gbuffer_pool = pool.min(pixels).max(64);
+        let gbuffer = GpuExecutor::new(
+            ctx.clone(),
+            integrators::build_gbuffer_graph(&features, variant)?,
+            &sizes(variant, gbuffer_pool, pixels),
+            CACHE_STATS,
+            upload_scene(&ctx, res, variant)?,
+            gpu_opts.clone(),
+        )
+        .context("building the cache's G-buffer pass on the GPU")?;
+        let per_record = integrators::sector_layout(variant).count();
+        let records_per_batch = (pool / per_record).max(1);
+        let gather = GpuExecutor::new(
+            ctx.clone(),
+            integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
+            // `pixels` = records per batch: the capacity of the `gathered` slot.
+            &sizes(variant, records_per_batch * per_record, records_per_batch),
+            CACHE_STATS,
+            upload_scene(&ctx, res, variant)?,
+            gpu_opts.clone(),
+        )
+        .context("building the cache's gather pass on the GPU")?;
+        Ok(GpuPasses {
+            res,
+            variant,
+            gbuffer,
+            gbuffer_pool,
+            gather,
+            per_record,
+            records_per_batch,
+            gather_items_written: false,
+            gbuffer_items_written: false,
+            queries: None,
+            ctx,
+        })
+    }
+}
+
+impl CachePasses for GpuPasses<'_> {
+    fn gbuffer(&mut self) -> Result<GBuffer> {
+        let (w, h) = (self.res.camera.width, self.res.camera.height);
+        let pixels = (w * h) as usize;
+        let exec = &mut self.gbuffer;
+        let mut next = 0usize;
+        let mut items = vec![0u32; self.gbuffer_pool.min(pixels)];
+        let samples = vec![0u32; self.gbuffer_pool.min(pixels)];
+        while next < pixels {
+            let n = self.gbuffer_pool.min(pixels - next);
+            // One batch holds the whole G-buffer (a hardware GPU): its items never change.
+            if !(self.gbuffer_items_written && n == pixels) {
+                for (k, it) in items[..n].iter_mut().enumerate() {
+                    *it = (next + k) as u32;
+                }
+                exec.write_column(slots::WORK, "items", &items[..n])?;
+                exec.write_column(slots::WORK, "sample", &samples[..n])?;
+                self.gbuffer_items_written = n == pixels;
+            }
+            exec.set_queue_len(slots::WORK, n)?;
+            exec.set_batch_words(&[0, 0])?;
+            exec.run_batch()
+                .with_context(|| format!("cache G-buffer batch at pixel {next}"))?;
+            next += n;
+        }
+        let pos = exec.read_column::<Vec4>(slots::GBUFFER, "position")?;
+        let ns = exec.read_column::<Vec4>(slots::GBUFFER, "shading_normal")?;
+        let ng = exec.read_column::<Vec4>(slots::GBUFFER, "geo_normal")?;
+        let mat = exec.read_column::<u32>(slots::GBUFFER, "material")?;
+        let bsdfs = &self.res.bsdfs;
+        let usable = mat
+            .iter()
+            .map(|&m| {
+                m != NO_MATERIAL
+                    && matches!(
+                        bsdfs[m as usize].kind,
+                        MaterialKind::Diffuse | MaterialKind::Glossy
+                    )
+            })
+            .collect();
+        let v3 = |v: &[Vec4]| -> Vec<Vec3> { v.iter().map(|p| p.truncate()).collect() };
+        Ok(GBuffer {
+            width: w,
+            height: h,
+            position: v3(&pos),
+            footprint: pos.iter().map(|p| p.w).collect(),
+            shading_normal: v3(&ns),
+            geo_normal: v3(&ng),
+            usable,
+        })
+    }
+
+    fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>> {
+        let per = self.per_record;
+        let mut out = Vec::with_capacity(pixels.len());
+        for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
+            let exec = &mut self.gather;
+            let mut gp = Vec::with_capacity(chunk.len());
+            let mut gs = Vec::with_capacity(chunk.len());
+            let mut gg = Vec::with_capacity(chunk.len());
+            let mut gid = Vec::with_capacity(chunk.len());
+            for (r, &px) in chunk.iter().enumerate() {
+                let px = px as usize;
+                gp.push(g.position[px].extend(g.footprint[px]));
+                gs.push(g.shading_normal[px].extend(0.0));
+                gg.push(g.geo_normal[px].extend(0.0));
+                gid.push(
+                    super::GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32,
+                );
+            }
+            exec.write_column(slots::GATHER_POINTS, "position", &gp)?;
+            exec.write_column(slots::GATHER_POINTS, "shading_normal", &gs)?;
+            exec.write_column(slots::GATHER_POINTS, "geo_normal", &gg)?;
+            exec.write_column(slots::GATHER_POINTS, "id", &gid)?;
+            // Item i = (record i / per, sector i % per) for every batch: a shorter last
+            // batch uses a prefix of the full batch's items.
+            if !self.gather_items_written {
+                let all = self.records_per_batch * per;
+                let items: Vec<u32> = (0..all).map(|i| (i / per) as u32).collect();
+                let samples: Vec<u32> = (0..all).map(|i| (i % per) as u32).collect();
+                exec.write_column(slots::WORK, "items", &items)?;
+                exec.write_column(slots::WORK, "sample", &samples)?;
+                self.gather_items_written = true;
+            }
+            exec.set_queue_len(slots::WORK, chunk.len() * per)?;
+            exec.set_batch_words(&[0, 0])?;
+            exec.run_batch()
+                .with_context(|| format!("cache gather batch {b}"))?;
+            let cols: Vec<Vec<Vec4>> = rayflow_kernels::gather::GATHERED_COLUMNS
+                .iter()
+                .map(|name| exec.read_column::<Vec4>(slots::GATHERED, name))
+                .collect::<Result<_, _>>()?;
+            let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
+            assemble_records(&cols, g, chunk, self.variant, &mut out);
+        }
+        Ok(out)
+    }
+
+    fn gather_rays(&self) -> u64 {
+        self.gather.counter(slots::COUNT_RAYS)
+    }
+
+    /// The miss lookups on the GPU (cache_lookup.wgsl through the batch query kernel).
+    fn misses(
+        &mut self,
+        cache: &rayflow_gi::cache::IrradianceCache,
+        g: &GBuffer,
+    ) -> Result<Vec<u32>> {
+        let tables = CacheTables::build(cache);
+        match self.queries.as_mut() {
+            Some(k) => k.set_tables(&tables)?,
+            None => {
+                self.queries = Some(rayflow_kernels::gpu::cache::CacheQueryKernel::new(
+                    self.ctx.clone(),
+                    &tables,
+                )?)
+            }
+        }
+        let idx: Vec<u32> = (0..g.usable.len() as u32)
+            .filter(|&i| g.usable[i as usize])
+            .collect();
+        let q: Vec<([f32; 3], [f32; 3])> = idx
+            .iter()
+            .map(|&i| {
+                let i = i as usize;
+                (g.position[i].to_array(), g.shading_normal[i].to_array())
+            })
+            .collect();
+        let r = self.queries.as_ref().expect("made above").lookup(&q)?;
+        Ok(idx
+            .iter()
+            .zip(&r)
+            .filter(|(_, l)| l.records == 0)
+            .map(|(&i, _)| i)
+            .collect())
+    }
+}
+
+/// Build the cache with its traced passes on the GPU (`builds` times; the last is kept).
+pub fn build_cache_gpu(
+    ctx: Arc<GpuContext>,
+    res: &SceneResources,
+    variant: &Variant,
+    opts: &CacheBuildOptions,
+    gpu_opts: &GpuOptions,
+    builds: u32,
+) -> Result<BuiltCache> {
+    let mut passes = GpuPasses::new(ctx, res, variant, opts, gpu_opts)?;
+    let mut built = build_cache_with(&mut passes, variant)?;
+    for _ in 1..builds {
+        eprintln!(
+            "cache build on the GPU: {} records in {:.4} s (placement {:.4}, gathering {:.4}, structure {:.4}, miss lookups {:.4})",
+            built.report.records,
+            built.report.total_s,
+            built.report.placement_s,
+            built.report.gathering_s,
+            built.report.structure_s,
+            built.report.miss_lookups_s
+        );
+        built = build_cache_with(&mut passes, variant)?;
+    }
+    Ok(built)
+}
+
+/// Lookup cost per query of each structure over the cache's records, at the usable
+/// G-buffer pixels: GPU (best of 5 dispatches, wall time from submit to completion) and CPU
+/// (one thread). Lines for stderr.
+pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<String>> {
+    use rayflow_gi::cache::{IrradianceCache, LookupKind};
+    let g = &built.gbuffer;
+    let queries: Vec<(Vec3, Vec3)> = (0..g.usable.len())
+        .filter(|&i| g.usable[i])
+        .map(|i| (g.position[i], g.shading_normal[i]))
+        .collect();
+    let flat: Vec<([f32; 3], [f32; 3])> = queries
+        .iter()
+        .map(|(p, n)| (p.to_array(), n.to_array()))
+        .collect();
+    let mut lines = Vec::new();
+    for kind in LookupKind::ALL {
+        if kind == LookupKind::Brute && built.cache.records.len() > 20000 {
+            continue;
+        }
+        let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
+        let tables = CacheTables::build(&cache);
+        let k = rayflow_kernels::gpu::cache::CacheQueryKernel::new(ctx.clone(), &tables)?;
+        let t = k.lookup_timed(&flat, 5)?;
+        let gpu_hits = t.results.iter().filter(|r| r.records > 0).count();
+        let t0 = Instant::now();
+        let mut cpu_hits = 0usize;
+        for &(p, n) in &queries {
+            cpu_hits += cache.lookup(p, n).is_some() as usize;
+        }
+        let cpu_s = t0.elapsed().as_secs_f64();
+        let q = queries.len().max(1) as f64;
+        lines.push(format!(
+            "lookup cost {:>8}: gpu {:.2} ns/query ({:.3} ms for {} queries, {} hits), cpu one thread {:.0} ns/query ({} hits); {} records, structure {:.1} KiB",
+            kind.name(),
+            t.best_seconds * 1e9 / q,
+            t.best_seconds * 1e3,
+            queries.len(),
+            gpu_hits,
+            cpu_s * 1e9 / q,
+            cpu_hits,
+            cache.records.len(),
+            cache.index.bytes() as f64 / 1024.0
+        ));
+    }
+    Ok(lines)
+}
+
+/// Render `direct+cache` on `ctx`; the cache is built first (its time is in `elapsed`),
+/// where `build` says.
+pub fn render_on(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+    build: BuildOn,
+) -> Result<(RenderReport, BuiltCache)> {
+    let features = scene.features();
+    let (w, h) = (opts.width, opts.height);
+    let (res, build_time) = super::scene_resources(scene.clone(), variant, w, h)?;
+    let accel_stats = res.accel.stats().clone();
+    let builds = std::env::var("RAYFLOW_CACHE_BUILDS")
+        .ok()
+        .and_then(|v| v.trim().parse::<u32>().ok())
+        .unwrap_or(1)
+        .max(1);
+    let t0 = Instant::now();
+    let built = match build {
+        BuildOn::Cpu => build_cache(&res, &features, variant, &CacheBuildOptions::default())?,
+        BuildOn::Gpu => build_cache_gpu(
+            ctx.clone(),
+            &res,
+            variant,
+            &CacheBuildOptions::default(),
+            gpu_opts,
+            builds,
+        )?,
+    };
+    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+        for line in lookup_cost(&ctx, &built)? {
+            eprintln!("{line}");
+        }
+    }
+    let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
+    let graph_text = graph.to_text();
+    let layout = crate::render_gpu::gpu_layout(variant)?;
+    let tables = kgpu::SceneTables::build_with(&res, layout).map_err(anyhow::Error::msg)?;
+    let cache_tables = CacheTables::build(&built.cache);
+    let set = cache_tables
+        .upload_with_scene(&ctx, &tables)
+        .context("uploading the scene and the irradiance cache to the GPU")?;
+    let pixels = (w * h) as usize;
+    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
+    let gpu_opts = GpuOptions {
+        distribution: variant.traversal.distribution,
+        ..gpu_opts.clone()
+    };
+    let mut exec = GpuExecutor::new(
+        ctx.clone(),
+        graph,
+        &sizes(variant, pool, pixels),
+        CACHE_STATS,
+        set,
+        gpu_opts,
+    )
+    .with_context(|| format!("building the direct+cache GPU pipeline for {pool} paths"))?;
+    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
+    let total: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+        Budget::Seconds(_) => None,
+    };
+    let (mut items, mut samples) = (vec![0u32; pool], vec![0u32; pool]);
+    let t_render = Instant::now();
+    let mut next: u64 = 0;
+    loop {
+        let remaining = total.map_or(u64::MAX, |t| t - next);
+        if remaining == 0 {
+            break;
+        }
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s {
+                break;
+            }
+        }
+        let n = (pool as u64).min(remaining) as usize;
+        for k in 0..n {
+            let g = next + k as u64;
+            items[k] = order[(g % pixels as u64) as usize];
+            samples[k] = (g / pixels as u64) as u32;
+        }
+        exec.write_column(slots::WORK, "items", &items[..n])?;
+        exec.write_column(slots::WORK, "sample", &samples[..n])?;
+        exec.set_queue_len(slots::WORK, n)?;
+        // Store period: the first min(n, pixels) items of a batch are distinct pixels.
+        exec.set_batch_words(&[n.min(pixels) as u32, 0])?;
+        exec.run_batch()
+            .with_context(|| format!("direct+cache GPU batch at work item {next}"))?;
+        next += n as u64;
+    }
+    exec.finish()?;
+    let render_s = t_render.elapsed().as_secs_f64();
+    let elapsed = t0.elapsed();
+    let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
+    let misses = exec.counter(slots::COUNT_CACHE_MISSES);
+    if opts.progress {
+        eprintln!(
+            "cache (gpu render on {}, {} slot arenas): {} records ({} lookup, {:.1} KiB on the GPU) built in {:.3} s, render {:.3} s, {} of {} render lookups missed ({:.3} %)",
+            ctx.describe(),
+            exec.layout.arenas.len(),
+            built.report.records,
+            built.report.lookup,
+            cache_tables.bytes() as f64 / 1024.0,
+            built.report.total_s,
+            render_s,
+            misses,
+            lookups,
+            100.0 * misses as f64 / lookups.max(1) as f64
+        );
+    }
+    let film = Film {
+        width: w,
+        height: h,
+        sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
+        sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
+        sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
+        count: exec.read_column::<u32>(slots::FILM, "count")?,
+    };
+    let film_bytes = (pixels * (3 * 16 + 4)) as u64;
+    let report = RenderReport {
+        spp: next as f64 / pixels as f64,
+        film,
+        elapsed,
+        build_time,
+        rays_traced: exec.counter(slots::COUNT_RAYS) + built.report.gather_rays,
+        shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
+        paths: exec.counter(slots::COUNT_PATHS),
+        bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
+        timings: exec.timings.clone(),
+        accel: accel_stats,
+        backend: "gpu",
+        pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
+        graph_text,
+    };
+    Ok((report, built))
+}

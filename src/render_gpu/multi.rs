@@ -1,0 +1,181 @@
+//! A render over several devices (issue 10, `--gpus N|all`): one [`GpuSession`] per device,
+//! each with its own copy of the scene, accel and slots. The image is cut into units of
+//! whole tiles; a device that has room (has finished its last unit) takes the next unit
+//! from a shared counter and traces every sample of its pixels, in ascending sample order.
+//! Each pixel is traced on one device only and its samples are added in the order a single
+//! device adds them, so the films merge on the host by addition (the other devices hold
+//! exact zeros there) into the image one device gives, bit for bit, whatever the number of
+//! devices or which device took which unit: seeds depend on pixel and sample only.
+//! Adaptive renders share tiles the same way, pass by pass
+//! (`render_adaptive::gpu::render_adaptive_devices`).
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use glam::Vec4;
+use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuOptions};
+use rayflow_pipeline::variant::GpuCount;
+use rayflow_pipeline::Variant;
+use rayflow_scenes::Scene;
+
+use super::{GpuInfo, GpuSession};
+use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render_adaptive::gpu::layer_batches;
+
+/// The devices of the variant's `gpus` key.
+pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
+    let n = match variant.gpu_count() {
+        GpuCount::All => None,
+        GpuCount::N(n) => Some(n),
+    };
+    Ok(GpuContext::open_many(AdapterPolicy::Any, n)?
+        .into_iter()
+        .map(Arc::new)
+        .collect())
+}
+
+/// Units of work: runs of consecutive tiles, about eight per device (so a faster device
+/// takes more of them), each as its pixels (Z order inside a tile).
+fn units(w: u32, h: u32, tile: u32, devices: usize) -> Vec<Vec<u32>> {
+    let tiles = rayflow_gi::tiles::tiles(w, h, tile);
+    let per = tiles.len().div_ceil(8 * devices.max(1)).max(1);
+    tiles
+        .chunks(per)
+        .map(|c| {
+            c.iter()
+                .flat_map(|t| rayflow_gi::tiles::tile_pixels_morton(t, w))
+                .collect()
+        })
+        .collect()
+}
+
+/// Render `scene` at `opts.budget` samples per pixel over `ctxs`.
+pub fn render_devices(
+    ctxs: &[Arc<GpuContext>],
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<(RenderReport, Vec<GpuInfo>)> {
+    anyhow::ensure!(!ctxs.is_empty(), "a GPU render needs a device");
+    let Budget::Spp(spp) = opts.budget else {
+        anyhow::bail!(
+            "{}: key 'gpus': a render over several GPUs takes --spp (a time budget would cut the units unevenly)",
+            variant.source
+        );
+    };
+    let (w, h) = (opts.width, opts.height);
+    let layout = super::gpu_layout(variant)?;
+    let units = units(w, h, opts.tile, ctxs.len());
+    let per_device = (spp as u64 * (w * h) as u64).div_ceil(ctxs.len() as u64);
+    let mut sessions = Vec::new();
+    for ctx in ctxs {
+        sessions.push(GpuSession::new(
+            ctx.clone(),
+            scene.clone(),
+            variant,
+            (w, h),
+            gpu_opts,
+            layout,
+            Some(per_device),
+        )?);
+    }
+    let next = AtomicUsize::new(0);
+    let t0 = Instant::now();
+    let results: Vec<Result<()>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = sessions
+            .iter_mut()
+            .map(|session| {
+                let (next, units) = (&next, &units);
+                sc.spawn(move || -> Result<()> {
+                    let mut batches = Vec::new();
+                    loop {
+                        let u = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(px) = units.get(u) else {
+                            break;
+                        };
+                        batches.clear();
+                        layer_batches(px, &vec![0; px.len()], spp, session.pool, &mut batches);
+                        for (items, samples, period) in &batches {
+                            session.run_items(items, samples, *period)?;
+                        }
+                    }
+                    let d = session.ctx.describe();
+                    session
+                        .exec
+                        .finish()
+                        .with_context(|| format!("finishing the GPU render on {d}"))?;
+                    Ok(())
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
+            })
+            .collect()
+    });
+    for r in results {
+        r?;
+    }
+    merged_report(&sessions, spp as f64, t0.elapsed())
+}
+
+/// The report of a render over `sessions`: their films added, their counters and stage
+/// times summed.
+pub fn merged_report(
+    sessions: &[GpuSession],
+    spp: f64,
+    elapsed: Duration,
+) -> Result<(RenderReport, Vec<GpuInfo>)> {
+    let first = sessions.first().context("no session")?;
+    let mut film: Film = first.film()?;
+    for s in &sessions[1..] {
+        let f = s.film()?;
+        let add = |a: &mut Vec<Vec4>, b: &[Vec4]| a.iter_mut().zip(b).for_each(|(x, y)| *x += *y);
+        add(&mut film.sum, &f.sum);
+        add(&mut film.sum_odd, &f.sum_odd);
+        add(&mut film.sum_even, &f.sum_even);
+        film.count
+            .iter_mut()
+            .zip(&f.count)
+            .for_each(|(x, y)| *x += *y);
+    }
+    let (mut report, _) = first.report_with(film, spp, elapsed)?;
+    let mut infos = vec![first.info()];
+    for s in &sessions[1..] {
+        let (r, info) = s.report_with(empty_film(), spp, elapsed)?;
+        report.rays_traced += r.rays_traced;
+        report.shadow_rays += r.shadow_rays;
+        report.paths += r.paths;
+        report.bad_samples += r.bad_samples;
+        report.pool_bytes += r.pool_bytes;
+        for (n, d, c) in r.timings.stages {
+            match report.timings.stages.iter_mut().find(|e| e.0 == n) {
+                Some(e) => {
+                    e.1 += d;
+                    e.2 += c;
+                }
+                None => report.timings.stages.push((n, d, c)),
+            }
+        }
+        infos.push(info);
+    }
+    Ok((report, infos))
+}
+
+/// A film of no pixels (the other sessions' reports only lend their counters).
+fn empty_film() -> Film {
+    Film {
+        width: 0,
+        height: 0,
+        sum: Vec::new(),
+        sum_odd: Vec::new(),
+        sum_even: Vec::new(),
+        count: Vec::new(),
+    }
+}

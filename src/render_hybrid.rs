@@ -1,0 +1,272 @@
+//! The hybrid renderer (issue 6, the paper's complete method): the irradiance cache for the
+//! indirect light of diffuse lobes, (adaptive) path tracing for everything else.
+//!
+//! 1. Build the cache from the camera's G-buffer (screen-space placement, cache passes
+//!    until the G-buffer's misses fall below `cache.miss_fraction`): `render_cache`.
+//! 2. Miss passes: render one sample per pixel with the hybrid graph, logging where the
+//!    lookup missed (points seen through mirrors, glass and glossy reflections, which the
+//!    G-buffer never saw); thin them to one per few footprints and gather them as the next
+//!    batch of records (batched insertion, neighbour clamping, lookup structure rebuilt),
+//!    until misses fall below `cache.miss_fraction` of the lookups or `cache.max_passes`.
+//! 3. The render: the hybrid graph through the adaptive tile scheduler when
+//!    `adaptive.enabled`, else whole passes. Misses left continue as path-traced paths, so
+//!    they cost samples, never energy.
+//!
+//! A time budget (`--time T`) covers all three: the render gets what the cache left.
+
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use glam::Vec3;
+use rayflow_gi::cache::{clamp::clamp_neighbours, IrradianceCache, Record};
+use rayflow_kernels::{miss_log::MissPoint, slots, SceneResources};
+use rayflow_pipeline::{Backend, Variant};
+use rayflow_scenes::{Scene, SceneFeatures};
+use serde::Serialize;
+
+use crate::cpu_session::{scene_resources, CpuSession};
+use crate::integrators;
+use crate::render::{render_passes, Budget, RenderOptions, RenderReport, Resume};
+use crate::render_adaptive::{render_graph, AdaptiveReport};
+use crate::render_cache::{build_cache, gather_at, BuiltCache, CacheBuildOptions, GBuffer};
+
+/// One miss pass of the hybrid cache build.
+#[derive(Clone, Debug, Serialize)]
+pub struct MissPass {
+    /// Lookups of the one-sample render and how many missed.
+    pub lookups: u64,
+    pub misses: u64,
+    pub miss_fraction: f64,
+    /// Records gathered from the thinned misses (0 on the last pass when it converged).
+    pub new_records: usize,
+    pub records: usize,
+    pub seconds: f64,
+}
+
+pub struct HybridOutcome {
+    /// The render; `elapsed` includes the cache build and the miss passes.
+    pub report: RenderReport,
+    /// The cache as built from the G-buffer (its `cache` is the final one, with the miss
+    /// passes' records).
+    pub built: BuiltCache,
+    pub miss_passes: Vec<MissPass>,
+    /// Cache build plus miss passes.
+    pub cache_seconds: f64,
+    pub adaptive: Option<AdaptiveReport>,
+}
+
+pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    Ok(render_hybrid(scene, variant, opts)?.report)
+}
+
+pub fn render_hybrid(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<HybridOutcome> {
+    if variant.backend != Backend::Cpu {
+        bail!(
+            "{}: key 'backend': integrator hybrid runs on the CPU backend only (its cache lookup and miss-aware shade/material stages have no GPU kernels yet)",
+            variant.source
+        );
+    }
+    let features = scene.features();
+    let (w, h) = (opts.width, opts.height);
+    let (res, build_time) = scene_resources(scene, variant, w, h)?;
+    let t0 = Instant::now();
+    let mut built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
+    let (res, miss_passes) = miss_passes(res, &features, variant, opts, &mut built, t0)?;
+    let cache_seconds = t0.elapsed().as_secs_f64();
+    if opts.progress {
+        eprintln!(
+            "hybrid: cache {} records in {:.2} s ({} G-buffer passes, {} miss passes: {})",
+            built.cache.records.len(),
+            cache_seconds,
+            built.report.passes.len(),
+            miss_passes.len(),
+            miss_passes
+                .iter()
+                .map(|m| format!("{:.4} missed, +{}", m.miss_fraction, m.new_records))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+
+    let graph = integrators::build_hybrid_graph(&features, variant, built.cache.clone(), None)?;
+    let mut render_opts = opts.clone();
+    if let Budget::Seconds(s) = opts.budget {
+        // The render gets what the cache left (at least one pass's worth of a moment).
+        render_opts.budget = Budget::Seconds((s - cache_seconds).max(1e-3));
+    }
+    let (mut report, adaptive) = if variant.adaptive.enabled {
+        let ad = render_graph(res, build_time, graph, variant, &render_opts)?;
+        (ad.report.clone(), Some(ad))
+    } else {
+        let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
+        (
+            render_passes(&mut session, &render_opts, &Resume::default())?,
+            None,
+        )
+    };
+    report.elapsed += Duration::from_secs_f64(cache_seconds);
+    let mut adaptive = adaptive;
+    if let Some(ad) = &mut adaptive {
+        ad.report.elapsed = report.elapsed;
+    }
+    Ok(HybridOutcome {
+        report,
+        built,
+        miss_passes,
+        cache_seconds,
+        adaptive,
+    })
+}
+
+/// Step 2: one-sample hybrid renders that log their misses, gathered as new records.
+fn miss_passes(
+    res: SceneResources,
+    features: &SceneFeatures,
+    variant: &Variant,
+    opts: &RenderOptions,
+    built: &mut BuiltCache,
+    t0: Instant,
+) -> Result<(SceneResources, Vec<MissPass>)> {
+    let c = &variant.cache;
+    let (w, h) = (opts.width, opts.height);
+    let kind = integrators::lookup_kind(variant)?;
+    let params = integrators::ward_params(variant);
+    let mut records: Vec<Record> = built.cache.records.clone();
+    let mut passes = Vec::new();
+    let mut res = Some(res);
+    // The G-buffer passes count against the same cap.
+    let left = c
+        .max_passes
+        .saturating_sub(built.report.passes.len() as u32)
+        .max(1);
+    for pass in 0..left {
+        if let Budget::Seconds(s) = opts.budget {
+            // Never let the cache take more than half a time budget.
+            if t0.elapsed().as_secs_f64() > 0.5 * s {
+                break;
+            }
+        }
+        let t = Instant::now();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let graph = integrators::build_hybrid_graph(
+            features,
+            variant,
+            built.cache.clone(),
+            Some(log.clone()),
+        )?;
+        let mut session = CpuSession::new(
+            res.take().expect("resources"),
+            (w, h),
+            Duration::ZERO,
+            graph,
+            variant,
+        );
+        // Sample indices past any the render takes, so the pass does not correlate with it.
+        let sample = 0x00F0_0000 + pass;
+        let items: Vec<(u32, u32)> = (0..w * h).map(|p| (p, sample)).collect();
+        session.trace(&items)?;
+        let lookups = session.exec.store.counter(slots::COUNT_CACHE_LOOKUPS);
+        let misses = session.exec.store.counter(slots::COUNT_CACHE_MISSES);
+        res = Some(session.res);
+        let miss_fraction = misses as f64 / lookups.max(1) as f64;
+        let points = std::mem::take(&mut *log.lock().expect("miss log"));
+        let mut mp = MissPass {
+            lookups,
+            misses,
+            miss_fraction,
+            new_records: 0,
+            records: records.len(),
+            seconds: 0.0,
+        };
+        if miss_fraction < c.miss_fraction as f64 || points.is_empty() {
+            mp.seconds = t.elapsed().as_secs_f64();
+            passes.push(mp);
+            break;
+        }
+        let chosen = thin_miss_points(&points, c.rmin.max(1.0) * 2.0);
+        let gbuf = GBuffer {
+            width: chosen.len() as u32,
+            height: 1,
+            position: chosen.iter().map(|m| m.position).collect(),
+            footprint: chosen.iter().map(|m| m.footprint).collect(),
+            shading_normal: chosen.iter().map(|m| m.shading_normal).collect(),
+            geo_normal: chosen.iter().map(|m| m.geo_normal).collect(),
+            usable: vec![true; chosen.len()],
+        };
+        let new = gather_at(
+            res.as_ref().expect("resources"),
+            features,
+            variant,
+            &gbuf,
+            records.len() as u32,
+        )?;
+        mp.new_records = new.len();
+        records.extend(new);
+        clamp_neighbours(&mut records);
+        built.cache = Arc::new(IrradianceCache::new(records.clone(), kind, params));
+        mp.records = records.len();
+        mp.seconds = t.elapsed().as_secs_f64();
+        passes.push(mp);
+    }
+    Ok((res.expect("resources"), passes))
+}
+
+/// One miss per cell of `spacing` footprints (cells sized by each point's own footprint,
+/// quantised to powers of two so nearby points share a grid) and per normal octant, in a
+/// deterministic order: the batch of new records covers the missed regions without
+/// gathering thousands of near-duplicates.
+pub fn thin_miss_points(points: &[MissPoint], spacing: f32) -> Vec<MissPoint> {
+    let mut sorted: Vec<MissPoint> = points.to_vec();
+    // The log's order depends on thread scheduling: sort first.
+    sorted.sort_by(|a, b| {
+        let ka = [a.position.x, a.position.y, a.position.z];
+        let kb = [b.position.x, b.position.y, b.position.z];
+        ka.partial_cmp(&kb).unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut seen = HashSet::new();
+    sorted
+        .into_iter()
+        .filter(|m| {
+            let level = (m.footprint * spacing).max(1e-30).log2().ceil() as i32;
+            let cell = 2f32.powi(level);
+            let q = (m.position / cell).floor();
+            let octant = normal_octant(m.shading_normal);
+            seen.insert((level, q.x as i64, q.y as i64, q.z as i64, octant))
+        })
+        .collect()
+}
+
+fn normal_octant(n: Vec3) -> u8 {
+    (n.x >= 0.0) as u8 | ((n.y >= 0.0) as u8) << 1 | ((n.z >= 0.0) as u8) << 2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn miss(x: f32, fp: f32) -> MissPoint {
+        MissPoint {
+            position: Vec3::new(x, 0.0, 0.0),
+            shading_normal: Vec3::Z,
+            geo_normal: Vec3::Z,
+            footprint: fp,
+        }
+    }
+
+    #[test]
+    fn thinning_keeps_one_miss_per_cell_and_is_order_independent() {
+        let pts: Vec<MissPoint> = (0..1000).map(|i| miss(i as f32 * 0.001, 0.01)).collect();
+        // Cells of 0.01·4 → 0.0625 (next power of two): 1.0 / 0.0625 = 16 cells.
+        let kept = thin_miss_points(&pts, 4.0);
+        assert_eq!(kept.len(), 16);
+        let mut rev = pts.clone();
+        rev.reverse();
+        assert_eq!(thin_miss_points(&rev, 4.0), kept);
+    }
+}

@@ -1,0 +1,438 @@
+//! The irradiance cache on the GPU (kernels/src/cache_lookup.wgsl, kernels/src/gpu/cache.rs):
+//! the tables' layouts against naga, and each lookup structure's GPU results against a CPU
+//! scan over all records on random queries.
+//!
+//! Tolerance: irradiance per channel within 1e-4 relative (floor 1e-4 absolute): the GPU
+//! sums its candidates in visiting order, the CPU in index order, and GPU sqrt / dot may
+//! round differently. Hit/miss decisions and record counts must be identical, except at a
+//! documented tie: a query where some record sits on its validity boundary (Ward's error
+//! within 1e-5 of a, or the behind test within 1e-5·R of its threshold), where one ULP
+//! decides; such ties must stay below 0.1 % of the queries.
+
+mod gpu_common;
+
+use std::mem::{offset_of, size_of};
+
+use glam::Vec3;
+use rayflow::gi::cache::weights::ward_error;
+use rayflow::gi::cache::{IrradianceCache, LookupKind, Record, WardParams};
+use rayflow::kernels::gpu::cache::{CacheQueryKernel, CacheTables, GpuCacheParams, GpuLookup};
+use rayflow::pipeline::gpu::validate_wgsl;
+use rayflow::pipeline::gpu::wgpu::naga;
+
+use gpu_common::Rng;
+
+/// Records on two planes and a sphere, radii over two decades, random gradients.
+fn random_records(n: usize, rng: &mut Rng) -> Vec<Record> {
+    (0..n)
+        .map(|i| {
+            let mut r = || rng.unit();
+            let (p, nrm) = match i % 3 {
+                0 => (Vec3::new(r(), r(), 0.0), Vec3::Z),
+                1 => (Vec3::new(0.0, r(), r()), Vec3::X),
+                _ => {
+                    let d = Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize();
+                    (Vec3::splat(0.5) + d * 0.2, d)
+                }
+            };
+            let radius = 0.005 * 100f32.powf(r());
+            let g = |k: f32| [Vec3::new(k, -k, 0.5 * k); 3];
+            let (e, rg, tg) = (Vec3::new(r(), r(), r()), g(r() - 0.5), g(r() - 0.5));
+            Record::new(p, nrm, 0.001, e, radius, radius, rg, tg)
+        })
+        .collect()
+}
+
+fn random_queries(records: &[Record], n: usize, rng: &mut Rng) -> Vec<(Vec3, Vec3)> {
+    (0..n)
+        .map(|i| {
+            let r = &records[(rng.unit() * (records.len() - 1) as f32) as usize];
+            let mut v = || Vec3::new(rng.unit(), rng.unit(), rng.unit());
+            let p = if i % 4 == 0 {
+                v() * 1.2 - 0.1
+            } else {
+                r.position() + (v() - 0.5) * r.radius()
+            };
+            let n = (r.normal() + (v() - 0.5) * 0.2).normalize();
+            (p, n)
+        })
+        .collect()
+}
+
+/// Some record sits on its validity boundary at (p, n).
+fn at_validity_boundary(records: &[Record], p: Vec3, n: Vec3, params: &WardParams) -> bool {
+    records.iter().any(|r| {
+        let e = ward_error(r, p, n);
+        let behind = (p - r.position()).dot((n + r.normal()) * 0.5);
+        (e - params.accuracy).abs() <= 1e-5
+            || (e < params.accuracy
+                && (behind + params.behind_tolerance * r.radius()).abs() <= 1e-5 * r.radius())
+    })
+}
+
+#[test]
+fn cache_structs_match_naga_layout() {
+    let lib = rayflow::kernels::gpu::library();
+    let composed = lib.compose("cache_lookup", &[]).unwrap();
+    let module = validate_wgsl(&composed).unwrap();
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let expect: Vec<(&str, usize, Vec<(&str, usize)>)> = vec![
+        (
+            "CacheRecord",
+            size_of::<Record>(),
+            vec![
+                ("position_radius", offset_of!(Record, position_radius)),
+                ("normal_footprint", offset_of!(Record, normal_footprint)),
+                ("irradiance", offset_of!(Record, irradiance)),
+                ("rot_grad", offset_of!(Record, rot_grad)),
+                ("trans_grad", offset_of!(Record, trans_grad)),
+            ],
+        ),
+        (
+            "CacheParams",
+            size_of::<GpuCacheParams>(),
+            vec![
+                ("kind", offset_of!(GpuCacheParams, kind)),
+                ("num_records", offset_of!(GpuCacheParams, num_records)),
+                ("num_levels", offset_of!(GpuCacheParams, num_levels)),
+                ("slot_mask", offset_of!(GpuCacheParams, slot_mask)),
+                ("accuracy", offset_of!(GpuCacheParams, accuracy)),
+                (
+                    "behind_tolerance",
+                    offset_of!(GpuCacheParams, behind_tolerance),
+                ),
+                ("octree_side", offset_of!(GpuCacheParams, octree_side)),
+                ("octree_scale", offset_of!(GpuCacheParams, octree_scale)),
+                ("origin", offset_of!(GpuCacheParams, origin)),
+                ("items_base", offset_of!(GpuCacheParams, items_base)),
+                ("records_base", offset_of!(GpuCacheParams, records_base)),
+                ("index_base", offset_of!(GpuCacheParams, index_base)),
+                ("_pad0", offset_of!(GpuCacheParams, _pad0)),
+                ("_pad1", offset_of!(GpuCacheParams, _pad1)),
+                ("levels", offset_of!(GpuCacheParams, levels)),
+            ],
+        ),
+    ];
+    for (name, size, members) in expect {
+        let (h, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("cache_lookup.wgsl declares no struct {name}"));
+        let naga::TypeInner::Struct { members: wm, .. } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(layouter[h].size as usize, size, "{name}: size");
+        assert_eq!(wm.len(), members.len(), "{name}: member count");
+        for (w, (rname, roff)) in wm.iter().zip(&members) {
+            assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
+            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: offset");
+        }
+    }
+}
+
+/// Compare the GPU's results with the CPU scan; returns (hits, ties).
+fn compare(
+    kind: LookupKind,
+    records: &[Record],
+    queries: &[(Vec3, Vec3)],
+    gpu: &[GpuLookup],
+    params: &WardParams,
+) -> (usize, usize) {
+    let brute = IrradianceCache::new(records.to_vec(), LookupKind::Brute, *params);
+    let (mut hits, mut ties) = (0, 0);
+    for (k, (&(p, n), g)) in queries.iter().zip(gpu).enumerate() {
+        let want = brute.lookup(p, n);
+        let count = want.map_or(0, |w| w.records);
+        if count != g.records {
+            assert!(
+                at_validity_boundary(records, p, n, params),
+                "{}: query {k} at {p:?} n {n:?}: cpu {want:?}, gpu {g:?}, and no record is at its validity boundary",
+                kind.name()
+            );
+            ties += 1;
+            continue;
+        }
+        let Some(w) = want else { continue };
+        hits += 1;
+        for c in 0..3 {
+            let (a, b) = (w.irradiance[c], g.irradiance[c]);
+            assert!(
+                (a - b).abs() <= 1e-4 * a.abs().max(1.0),
+                "{}: query {k} channel {c}: cpu {a} gpu {b}",
+                kind.name()
+            );
+        }
+    }
+    (hits, ties)
+}
+
+#[test]
+fn every_gpu_lookup_equals_the_cpu_scan_on_random_queries() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let mut rng = Rng(11);
+    let records = random_records(3000, &mut rng);
+    let queries = random_queries(&records, 4000, &mut rng);
+    let params = WardParams::default();
+    let flat: Vec<([f32; 3], [f32; 3])> = queries
+        .iter()
+        .map(|(p, n)| (p.to_array(), n.to_array()))
+        .collect();
+    for kind in LookupKind::ALL {
+        let cache = IrradianceCache::new(records.clone(), kind, params);
+        let k = CacheQueryKernel::new(ctx.clone(), &CacheTables::build(&cache)).unwrap();
+        let gpu = k.lookup(&flat).unwrap();
+        let (hits, ties) = compare(kind, &records, &queries, &gpu, &params);
+        eprintln!(
+            "{}: {hits} hits of {} queries agree, {ties} ties at the validity boundary ({})",
+            kind.name(),
+            queries.len(),
+            cache.index.describe()
+        );
+        assert!(
+            hits > 1000 && hits < 3800,
+            "{}: the test must exercise hits and misses: {hits}",
+            kind.name()
+        );
+        assert!(ties * 1000 <= queries.len(), "{}: {ties} ties", kind.name());
+    }
+}
+
+#[test]
+fn an_empty_cache_misses_on_the_gpu() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    for kind in LookupKind::ALL {
+        let cache = IrradianceCache::empty(kind, WardParams::default());
+        let k = CacheQueryKernel::new(ctx.clone(), &CacheTables::build(&cache)).unwrap();
+        let r = k
+            .lookup(&[([0.0; 3], [0.0, 0.0, 1.0]), ([0.5; 3], [1.0, 0.0, 0.0])])
+            .unwrap();
+        assert!(r.iter().all(|l| l.records == 0), "{}: {r:?}", kind.name());
+    }
+}
+
+fn lum(v: [f32; 3]) -> f64 {
+    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
+}
+
+/// (mean, variance of the mean) per pixel from the film's odd/even sums.
+fn pixel_stats(r: &rayflow::render::RenderReport) -> Vec<(f64, f64)> {
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    img.data
+        .iter()
+        .zip(odd.data.iter().zip(&even.data))
+        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
+        .collect()
+}
+
+/// The statistical bound of tests/gpu_render.rs: image means within 4 sigma (sigma from the
+/// odd/even variance estimates), and per pixel |m_gpu − m_cpu| ≤ 5 sqrt(v_gpu + v_cpu) +
+/// 1e-3 (1 + m_cpu) for at least 98 % of the pixels.
+fn assert_images_agree(
+    what: &str,
+    cpu: &rayflow::render::RenderReport,
+    gpu: &rayflow::render::RenderReport,
+) {
+    assert_eq!(cpu.film.count, gpu.film.count, "{what}: samples per pixel");
+    let (c, g) = (pixel_stats(cpu), pixel_stats(gpu));
+    let p = c.len() as f64;
+    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
+    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
+    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
+    let bad = c
+        .iter()
+        .zip(&g)
+        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
+        .count();
+    eprintln!(
+        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound",
+        mean_g - mean_c,
+        c.len()
+    );
+    assert!(
+        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
+        "{what}: means differ by {:.3e} > 4 sigma = {:.3e}",
+        mean_g - mean_c,
+        4.0 * sigma
+    );
+    assert!(
+        (bad as f64) <= 0.02 * p,
+        "{what}: {bad} pixels out of bound"
+    );
+    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+    assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
+}
+
+#[test]
+fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
+    use rayflow::pipeline::gpu::GpuOptions;
+    use rayflow::pipeline::Variant;
+    use rayflow::render::{Budget, RenderOptions};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = std::sync::Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let o = RenderOptions {
+        width: 48,
+        height: 48,
+        budget: Budget::Spp(8),
+        progress: false,
+        tile: 16,
+    };
+    for lookup in ["octree", "kdtree", "hashgrid"] {
+        let v = Variant::default()
+            .with_overrides(&[
+                "integrator=\"direct+cache\"".into(),
+                format!("cache.lookup=\"{lookup}\""),
+                "seed=7".into(),
+            ])
+            .unwrap();
+        let (cpu, cpu_cache) =
+            rayflow::render_cache::render_with_cache(scene.clone(), &v, &o).unwrap();
+        let (gpu, gpu_cache) = rayflow::render_cache::gpu::render_on(
+            ctx.clone(),
+            scene.clone(),
+            &v,
+            &o,
+            &GpuOptions::default(),
+            rayflow::render_cache::gpu::BuildOn::Cpu,
+        )
+        .unwrap();
+        assert_eq!(gpu.backend, "gpu");
+        assert_eq!(cpu_cache.report.records, gpu_cache.report.records);
+        assert!(cpu_cache.report.records > 10, "{lookup}: a cache was built");
+        assert_images_agree(&format!("cornell direct+cache {lookup}"), &cpu, &gpu);
+        // The cache adds light: the GPU image is brighter than direct light alone would be.
+        let direct = rayflow::render::render(
+            scene.clone(),
+            &v.with_overrides(&["integrator=\"direct\"".into()]).unwrap(),
+            &o,
+        )
+        .unwrap();
+        let mean = |r: &rayflow::render::RenderReport| {
+            pixel_stats(r).iter().map(|x| x.0).sum::<f64>() / (48.0 * 48.0)
+        };
+        assert!(
+            mean(&gpu) > 1.1 * mean(&direct),
+            "{lookup}: the GPU cache lookup adds indirect light: {} vs direct {}",
+            mean(&gpu),
+            mean(&direct)
+        );
+    }
+}
+
+#[test]
+fn the_lookup_reads_the_cache_through_the_render_scene_group() {
+    use rayflow::kernels::gpu::SceneTables;
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let v = rayflow::pipeline::Variant::default();
+    let res = gpu_common::resources("cornell", 16, 16, &v);
+    let mut rng = Rng(5);
+    let records = random_records(600, &mut rng);
+    let queries = random_queries(&records, 1000, &mut rng);
+    let params = WardParams::default();
+    let cache = IrradianceCache::new(records.clone(), LookupKind::HashGrid, params);
+    let tables = CacheTables::build(&cache);
+    let set = tables
+        .upload_with_scene(&ctx, &SceneTables::build(&res).unwrap())
+        .unwrap();
+    let k = CacheQueryKernel::on_group(ctx.clone(), &set.layout, set.bind_group, 0).unwrap();
+    let flat: Vec<_> = queries
+        .iter()
+        .map(|(p, n)| (p.to_array(), n.to_array()))
+        .collect();
+    let gpu = k.lookup(&flat).unwrap();
+    let (hits, ties) = compare(LookupKind::HashGrid, &records, &queries, &gpu, &params);
+    assert!(hits > 100 && ties <= 1, "{hits} hits, {ties} ties");
+}
+
+/// The cache build with its G-buffer and gather passes on the GPU gives the CPU's records:
+/// the G-buffer exactly (same hits), so the same placement; then the first pass's records
+/// at the same points with the same sector samples. Irradiance may differ by the GPU's
+/// sin/cos/sqrt rounding in the sector directions (which moves gather rays slightly), so
+/// the bound is statistical: the records' mean luminance within 2 %, 95 % of the records
+/// within 10 % (floor 1e-3) of the CPU's; radii (harmonic distances) likewise.
+#[test]
+fn gpu_built_records_agree_with_cpu_built_ones() {
+    use rayflow::pipeline::gpu::GpuOptions;
+    use rayflow::render_cache::{build_cache, CacheBuildOptions};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let v = rayflow::pipeline::Variant::default()
+        .with_overrides(&[
+            "cache.sectors_theta=8".into(),
+            "cache.sectors_phi=24".into(),
+            "seed=3".into(),
+        ])
+        .unwrap();
+    let res = gpu_common::resources("cornell", 32, 32, &v);
+    let features = res.scene.features();
+    let o = CacheBuildOptions::default();
+    let cpu = build_cache(&res, &features, &v, &o).unwrap();
+    let gpu = rayflow::render_cache::gpu::build_cache_gpu(
+        ctx.clone(),
+        &res,
+        &v,
+        &o,
+        &GpuOptions::default(),
+        1,
+    )
+    .unwrap();
+    let (gc, gg) = (&cpu.gbuffer, &gpu.gbuffer);
+    assert_eq!(gc.usable, gg.usable, "usable G-buffer pixels");
+    for i in 0..gc.usable.len() {
+        if !gc.usable[i] {
+            continue;
+        }
+        assert_eq!(gc.position[i], gg.position[i], "pixel {i}: position");
+        assert_eq!(
+            gc.shading_normal[i], gg.shading_normal[i],
+            "pixel {i}: normal"
+        );
+        assert_eq!(
+            gc.geo_normal[i], gg.geo_normal[i],
+            "pixel {i}: geometric normal"
+        );
+        assert!(
+            (gc.footprint[i] - gg.footprint[i]).abs() <= 1e-6 * gc.footprint[i],
+            "pixel {i}: footprint {} vs {}",
+            gc.footprint[i],
+            gg.footprint[i]
+        );
+    }
+    let first =
+        |b: &rayflow::render_cache::BuiltCache| b.record_pixels.iter().filter(|p| p.1 == 0).count();
+    let n = first(&cpu);
+    assert_eq!(n, first(&gpu), "first-pass records (same placement)");
+    assert!(n > 50, "{n} records");
+    let l = |e: Vec3| 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
+    let (mut sum_c, mut sum_g, mut close, mut radius_close) = (0.0f64, 0.0f64, 0, 0);
+    for k in 0..n {
+        let (a, b) = (&cpu.cache.records[k], &gpu.cache.records[k]);
+        assert_eq!(a.position(), b.position(), "record {k}: position");
+        assert_eq!(a.normal(), b.normal(), "record {k}: normal");
+        let (ea, eb) = (l(a.irradiance()), l(b.irradiance()));
+        sum_c += ea as f64;
+        sum_g += eb as f64;
+        if (ea - eb).abs() <= 0.1 * ea.max(1e-3) {
+            close += 1;
+        }
+        let (ha, hb) = (a.harmonic_distance(), b.harmonic_distance());
+        if (ha - hb).abs() <= 0.1 * ha || ha == hb {
+            radius_close += 1;
+        }
+    }
+    eprintln!(
+        "{n} first-pass records: mean luminance cpu {:.5} gpu {:.5}; {close} within 10 %, {radius_close} harmonic distances within 10 %; records cpu {} gpu {}",
+        sum_c / n as f64,
+        sum_g / n as f64,
+        cpu.report.records,
+        gpu.report.records
+    );
+    assert!(((sum_g - sum_c) / sum_c).abs() < 0.02, "mean irradiance");
+    assert!(close * 100 >= n * 95, "{close} of {n} records within 10 %");
+    assert!(
+        radius_close * 100 >= n * 95,
+        "{radius_close} of {n} radii within 10 %"
+    );
+    assert!(gpu.report.gather_rays > 0);
+}
