@@ -438,8 +438,8 @@ pub fn gather_at(
 }
 
 /// Lookup cost per query of each structure over the cache's records on one CPU thread,
-/// queried at every usable G-buffer pixel in pixel order (`RAYFLOW_CACHE_LOOKUP_COST=1`;
-/// best of 3 rounds). Lines for stderr.
+/// queried at the usable G-buffer pixels in pixel order (every k-th, at most 65536;
+/// `RAYFLOW_CACHE_LOOKUP_COST=1`; best of 3 rounds). Lines for stderr.
 pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
     use rayflow_gi::cache::LookupKind;
     let g = &built.gbuffer;
@@ -447,6 +447,9 @@ pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
         .filter(|&i| g.usable[i])
         .map(|i| (g.position[i], g.shading_normal[i]))
         .collect();
+    // Every k-th query, at most 65536 (the brute-force scan over a big cache is slow).
+    let stride = queries.len().div_ceil(65536).max(1);
+    let queries: Vec<(Vec3, Vec3)> = queries.into_iter().step_by(stride).collect();
     let mut lines = Vec::new();
     for kind in LookupKind::ALL {
         let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);

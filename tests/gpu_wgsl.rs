@@ -186,3 +186,43 @@ fn a_1080p_render_fits_the_default_eight_storage_buffers() {
         layout.arenas
     );
 }
+
+#[test]
+fn cache_graphs_validate_for_both_float_libraries() {
+    // direct+cache (cache_lookup), the cache's G-buffer pass (gbuffer) and its gather pass
+    // (gather_raygen, gather_hit, gather_reduce), emitted light on and off (issue 5).
+    use rayflow::integrators::{build_direct_cache_graph, build_gather_graph, build_gbuffer_graph};
+    let cornell = builtin("cornell").unwrap().unwrap();
+    let f = cornell.features();
+    let v = Variant::default();
+    let caps = rayflow::kernels::gpu::float_caps::FloatCaps {
+        fma_fused: true,
+        div_exact: false,
+    };
+    let libs = [
+        library(),
+        rayflow::kernels::gpu::library_for(caps, rayflow::kernels::gpu::BvhLayout::Stack),
+    ];
+    let empty = std::sync::Arc::new(rayflow::gi::cache::IrradianceCache::empty(
+        rayflow::gi::cache::LookupKind::Octree,
+        rayflow::gi::cache::WardParams::default(),
+    ));
+    let stats: Vec<&str> = STATS
+        .iter()
+        .copied()
+        .chain([slots::COUNT_CACHE_LOOKUPS, slots::COUNT_CACHE_MISSES])
+        .collect();
+    let graphs = [
+        build_direct_cache_graph(&f, &v, empty).unwrap(),
+        build_gbuffer_graph(&f, &v).unwrap(),
+        build_gather_graph(&f, &v, false).unwrap(),
+        build_gather_graph(&f, &v, true).unwrap(),
+    ];
+    for lib in &libs {
+        for g in &graphs {
+            let stages = compose_graph(g, &sizes(&v), &stats, lib, "scene", &GpuOptions::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", g.to_text()));
+            assert_eq!(stages.len(), g.order.len());
+        }
+    }
+}

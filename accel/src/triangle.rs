@@ -91,9 +91,11 @@
 //! on the closest hit. Such a claim gets the `t` where the ray crosses the triangle's plane
 //! (`noisy_hit_t`; the same for coplanar neighbours, and negative for a spawned ray leaving
 //! the plane, so no self-hit), clamped to the range in which the ray
-//! passes through the triangle's box dilated by `8ε·(max|o| + max|v|)` (the ray passes
+//! passes through the triangle's box dilated by `8ε·M` (`M = max|v - o|`; the ray passes
 //! within the sheared-coordinate error `~7u·M` of a triangle that claims it, so the range is
-//! not empty), half the traversals' box dilation: the traversals then never cull it. The
+//! not empty), below the traversals' box dilation: the traversals then never cull it. A ray
+//! that lies in the triangle's plane beside it (all edge functions exactly 0 in exact
+//! arithmetic; found at 1e7 where coordinates are integers) misses the box: no hit. The
 //! range test applies to the clamped `t` (a test on the raw `t` would make the result
 //! depend on the order in which triangles are tested). Other candidates are unchanged.
 //!
@@ -272,17 +274,17 @@ pub(crate) fn intersect_tri_core(
 /// Unit roundoff `u = 2⁻²⁴` of the noise bound on `det` (module docs).
 pub(crate) const NOISE_U: f32 = f32::EPSILON * 0.5;
 
-/// Dilation of the triangle's box for [`noisy_hit_t`], per unit of
-/// `max|origin| + max|vertex|`: `8ε = 16u`, twice the worst sheared-coordinate error
-/// (`~7u·M`) and half the traversals' box dilation (`16ε`, [`crate::bvh2::traverse`]), so
-/// a clamped `t` lies inside every enclosing box the traversals test.
+/// Dilation of the triangle's box for [`noisy_hit_t`], per unit of `M = max|v - o|` (the
+/// largest origin-relative vertex coordinate): `8ε = 16u`, twice the worst sheared-coordinate
+/// error (`~7u·M`), and below the traversals' box dilation (`16ε·(max|o| + max|scene|)`,
+/// [`crate::bvh2::traverse`]), so a clamped `t` lies inside every enclosing box they test.
 pub(crate) const NOISY_BOX_DILATION: f32 = 8.0 * f32::EPSILON;
 
 /// `t` of a candidate whose projection is at rounding-noise level (module docs,
 /// "Edge-on crossings"): where the ray crosses the triangle's plane (the given `t` if that
 /// is not finite), clamped to the range in which the ray (as the test
 /// models it, `(sx·z, sy·z, z)` in origin-relative permuted coordinates, `t = z·sz`) lies in
-/// the triangle's bounding box dilated by `NOISY_BOX_DILATION · (max|o| + max|v|)`; `None`
+/// the triangle's bounding box dilated by `NOISY_BOX_DILATION · max|v - o|`; `None`
 /// when it never does (or `t` is NaN). Plain operations in a fixed order (triangle.wgsl
 /// mirrors them).
 #[cold]
@@ -298,25 +300,12 @@ pub(crate) fn noisy_hit_t(
         return None;
     }
     let (kx, ky, kz) = (p.kx & 3, p.ky & 3, p.kz & 3);
-    let vmax = fmax(
-        fmax(
-            fmax(fmax(a[0].abs(), a[1].abs()), a[2].abs()),
-            fmax(fmax(b[0].abs(), b[1].abs()), b[2].abs()),
-        ),
-        fmax(fmax(c[0].abs(), c[1].abs()), c[2].abs()),
-    );
-    let omax = fmax(fmax(p.ox.abs(), p.oy.abs()), p.oz.abs());
-    let dil = NOISY_BOX_DILATION * (omax + vmax);
-    // Box of the origin-relative coordinates along axis k of the vertices, dilated.
-    let range = |k: usize, o: f32| -> (f32, f32) {
-        let (ra, rb, rc) = (a[k] - o, b[k] - o, c[k] - o);
-        (fmin(fmin(ra, rb), rc) - dil, fmax(fmax(ra, rb), rc) + dil)
-    };
+    // Origin-relative, permuted (kx, ky, kz) vertex coordinates.
+    let rel = |v: &[f32; 4]| [v[kx] - p.ox, v[ky] - p.oy, v[kz] - p.oz];
+    let (ra, rb, rc) = (rel(a), rel(b), rel(c));
     // Where the ray crosses the triangle's plane, in the test's model of the ray: accurate
     // where the noisy weights are not (it is the same for coplanar neighbours, and negative
     // for a ray leaving the plane: no self-hit). The raw `t` when the plane gives none.
-    let rel = |v: &[f32; 4]| [v[kx] - p.ox, v[ky] - p.oy, v[kz] - p.oz];
-    let (ra, rb, rc) = (rel(a), rel(b), rel(c));
     let e1 = [rb[0] - ra[0], rb[1] - ra[1], rb[2] - ra[2]];
     let e2 = [rc[0] - ra[0], rc[1] - ra[1], rc[2] - ra[2]];
     let n = [
@@ -328,10 +317,20 @@ pub(crate) fn noisy_hit_t(
     let den = (n[0] * p.sx + n[1] * p.sy) + n[2];
     let t_plane = (num / den) * p.sz;
     let t = if t_plane.is_finite() { t_plane } else { t };
-    let (zlo, zhi) = range(kz, p.oz);
-    let (mut lo, mut hi) = (zlo, zhi);
-    // sheared ray coordinate s·z within [rlo, rhi]
-    for (s, (rlo, rhi)) in [(p.sx, range(kx, p.ox)), (p.sy, range(ky, p.oy))] {
+    // The triangle's box in these coordinates, dilated by the sheared-coordinate error
+    // bound, which scales with the origin-relative coordinates.
+    let amax = |r: &[f32; 3]| fmax(fmax(r[0].abs(), r[1].abs()), r[2].abs());
+    let m_rel = fmax(fmax(amax(&ra), amax(&rb)), amax(&rc));
+    let dil = NOISY_BOX_DILATION * m_rel;
+    let range = |k: usize| -> (f32, f32) {
+        (
+            fmin(fmin(ra[k], rb[k]), rc[k]) - dil,
+            fmax(fmax(ra[k], rb[k]), rc[k]) + dil,
+        )
+    };
+    let (mut lo, mut hi) = range(2);
+    // The ray's sheared coordinates s·z within [rlo, rhi].
+    for (s, (rlo, rhi)) in [(p.sx, range(0)), (p.sy, range(1))] {
         if s > 0.0 {
             lo = fmax(lo, rlo / s);
             hi = fmin(hi, rhi / s);

@@ -91,6 +91,10 @@ fn is_nan_bits(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7fffffffu) > 0x7f800000u;
 }
 
+fn amax3(r: vec3<f32>) -> f32 {
+    return fmax_nn(fmax_nn(abs(r.x), abs(r.y)), abs(r.z));
+}
+
 struct NoisyT {
     hit: bool,
     t: f32,
@@ -98,7 +102,7 @@ struct NoisyT {
 
 // accel's noisy_hit_t: the t where the ray (sx*z, sy*z, z), t = z*sz, crosses the triangle's
 // plane (the given t if not finite), clamped to where the ray is inside the triangle's box
-// dilated by 8 eps * (max|o| + max|v|); no hit if it never is. Same operations, same order.
+// dilated by 8 eps * max|v - o|; no hit if it never is. Same operations, same order.
 fn noisy_hit_t(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, t_in: f32) -> NoisyT {
     var none: NoisyT;
     none.hit = false;
@@ -122,15 +126,8 @@ fn noisy_hit_t(p: RayPre, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, t_in: f32) -
     if is_finite(t_plane) {
         t = t_plane;
     }
-    let vmax = fmax_nn(
-        fmax_nn(
-            fmax_nn(fmax_nn(abs(a.x), abs(a.y)), abs(a.z)),
-            fmax_nn(fmax_nn(abs(b.x), abs(b.y)), abs(b.z)),
-        ),
-        fmax_nn(fmax_nn(abs(c.x), abs(c.y)), abs(c.z)),
-    );
-    let omax = fmax_nn(fmax_nn(abs(p.ox), abs(p.oy)), abs(p.oz));
-    let dil = (8.0 * F32_EPSILON) * (omax + vmax);
+    let m_rel = fmax_nn(fmax_nn(amax3(ra), amax3(rb)), amax3(rc));
+    let dil = (8.0 * F32_EPSILON) * m_rel;
     var lo = fmin_nn(fmin_nn(ra.z, rb.z), rc.z) - dil;
     var hi = fmax_nn(fmax_nn(ra.z, rb.z), rc.z) + dil;
     for (var k = 0u; k < 2u; k++) {

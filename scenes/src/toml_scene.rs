@@ -523,7 +523,9 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
             }
         };
         if spec.get_ref().prototype == Some(true) {
-            g.tri_material.iter_mut().for_each(|m| *m += material_offset);
+            g.tri_material
+                .iter_mut()
+                .for_each(|m| *m += material_offset);
             g.tri_object.iter_mut().for_each(|o| *o += object_offset);
             prototypes.add(&ctx, &spec.span(), spec.get_ref().name.as_deref(), g)?;
         } else {

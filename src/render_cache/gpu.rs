@@ -307,8 +307,9 @@ pub fn build_cache_gpu(
 }
 
 /// Lookup cost per query of each structure over the cache's records, at the usable
-/// G-buffer pixels: GPU (best of 5 dispatches, wall time from submit to completion) and CPU
-/// (one thread). Lines for stderr.
+/// G-buffer pixels: GPU (best of 5 dispatches over all of them, wall time from submit to
+/// completion; the brute-force scan over at most 65536 of them) and CPU (one thread, best of
+/// 2 rounds over at most 65536 of them). Lines for stderr.
 pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<String>> {
     use rayflow_gi::cache::{IrradianceCache, LookupKind};
     let g = &built.gbuffer;
@@ -320,31 +321,41 @@ pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<Stri
         .iter()
         .map(|(p, n)| (p.to_array(), n.to_array()))
         .collect();
+    // The CPU (and the brute-force scan on the GPU) take every k-th query, at most 65536.
+    let stride = queries.len().div_ceil(65536).max(1);
+    let sub: Vec<(Vec3, Vec3)> = queries.iter().copied().step_by(stride).collect();
+    let sub_flat: Vec<([f32; 3], [f32; 3])> = flat.iter().copied().step_by(stride).collect();
     let mut lines = Vec::new();
     for kind in LookupKind::ALL {
-        if kind == LookupKind::Brute && built.cache.records.len() > 20000 {
-            continue;
-        }
         let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
         let tables = CacheTables::build(&cache);
         let k = rayflow_kernels::gpu::cache::CacheQueryKernel::new(ctx.clone(), &tables)?;
-        let t = k.lookup_timed(&flat, 5)?;
+        let gq = if kind == LookupKind::Brute {
+            &sub_flat
+        } else {
+            &flat
+        };
+        let t = k.lookup_timed(gq, 5)?;
         let gpu_hits = t.results.iter().filter(|r| r.records > 0).count();
-        let t0 = Instant::now();
+        let mut cpu_s = f64::INFINITY;
         let mut cpu_hits = 0usize;
-        for &(p, n) in &queries {
-            cpu_hits += cache.lookup(p, n).is_some() as usize;
+        for _ in 0..2 {
+            let t0 = Instant::now();
+            cpu_hits = sub
+                .iter()
+                .filter(|&&(p, n)| cache.lookup(p, n).is_some())
+                .count();
+            cpu_s = cpu_s.min(t0.elapsed().as_secs_f64());
         }
-        let cpu_s = t0.elapsed().as_secs_f64();
-        let q = queries.len().max(1) as f64;
         lines.push(format!(
-            "lookup cost {:>8}: gpu {:.2} ns/query ({:.3} ms for {} queries, {} hits), cpu one thread {:.0} ns/query ({} hits); {} records, structure {:.1} KiB",
+            "lookup cost {:>8}: gpu {:.2} ns/query ({:.3} ms for {} queries, {} hits), cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
             kind.name(),
-            t.best_seconds * 1e9 / q,
+            t.best_seconds * 1e9 / gq.len().max(1) as f64,
             t.best_seconds * 1e3,
-            queries.len(),
+            gq.len(),
             gpu_hits,
-            cpu_s * 1e9 / q,
+            cpu_s * 1e9 / sub.len().max(1) as f64,
+            sub.len(),
             cpu_hits,
             cache.records.len(),
             cache.index.bytes() as f64 / 1024.0

@@ -119,6 +119,14 @@ impl SceneTables {
     ) -> Result<SceneTables, String> {
         let scene = res.scene.as_ref();
         let g = &scene.geometry;
+        if res.accel.as_two_level().is_some() {
+            return Err(format!(
+                "scene '{}' has {} instances: the GPU has no two-level accel walk yet \
+                 (issue 9); render it with --backend cpu",
+                scene.name,
+                g.instancing.instances.len()
+            ));
+        }
         let (nodes, tris, scene_abs_max, walk_stack) = layout_tables(res, layout)?;
         let (lights, tri_pmf, tri_area) = light_table(scene);
         let has_normals = !g.normals.is_empty();

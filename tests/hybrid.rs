@@ -1,0 +1,184 @@
+//! The hybrid integrator (issue 6): the cache for indirect diffuse light, path tracing for
+//! glossy, specular and missed lobes, light sampling at every vertex.
+//!
+//! - With a cache whose every lookup misses it must be `path`, bit for bit (the MIS
+//!   weights and continuations reduce to path's exactly).
+//! - Against the independent references: Cornell box with the teapot, and the glossy
+//!   Cornell box (a glossy block and sphere; reference path-traced by rayflow on the GPU).
+//! - Depth of field works in it: with a thin lens it agrees with `path` with the same lens
+//!   far better than with a pinhole.
+
+mod common;
+
+use std::sync::Arc;
+
+use rayflow::cpu_session::{scene_resources, CpuSession};
+use rayflow::gi::cache::IrradianceCache;
+use rayflow::image_io::{read_exr, RgbImage};
+use rayflow::integrators;
+use rayflow::metrics::rel_mse;
+use rayflow::render::{Budget, RenderOptions, RenderReport};
+use rayflow::scenes::Scene;
+
+const GLOSSY: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/scenes/data/cornell_glossy/scene.toml"
+);
+
+fn load(spec: &str) -> Arc<Scene> {
+    Arc::new(rayflow::scenes::load_scene(spec).expect("scene"))
+}
+
+fn opts(size: u32, spp: u32) -> RenderOptions {
+    RenderOptions {
+        width: size,
+        height: size,
+        budget: Budget::Spp(spp),
+        progress: false,
+        tile: 16,
+    }
+}
+
+fn render(scene: Arc<Scene>, sets: &[&str], size: u32, spp: u32) -> RenderReport {
+    rayflow::render::render(scene, &common::variant(sets), &opts(size, spp)).expect("render")
+}
+
+/// n×n box average: a render at 1/n of the reference's size has the average of n×n
+/// reference pixels as its expected value (one-pixel box filter, uniform jitter).
+fn downsample(img: &RgbImage, n: u32) -> RgbImage {
+    let (w, h) = (img.width / n, img.height / n);
+    let mut out = RgbImage::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = [0f32; 3];
+            for dy in 0..n {
+                for dx in 0..n {
+                    let p = img.data[((y * n + dy) * img.width + x * n + dx) as usize];
+                    for c in 0..3 {
+                        s[c] += p[c];
+                    }
+                }
+            }
+            out.data[(y * w + x) as usize] = s.map(|v| v / (n * n) as f32);
+        }
+    }
+    out
+}
+
+/// Standard error of an image's mean luminance from its odd/even halves: the two halves
+/// are independent estimates, so Var(mean) ≈ (L_odd − L_even)² / 4 per pixel, summed.
+fn mean_luminance_stderr(r: &RenderReport) -> f64 {
+    let (odd, even) = r.film.odd_even_images();
+    let lum = |p: [f32; 3]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+    let n = odd.data.len() as f64;
+    let var: f64 = odd
+        .data
+        .iter()
+        .zip(&even.data)
+        .map(|(&o, &e)| (lum(o) - lum(e)).powi(2) / 4.0)
+        .sum();
+    var.sqrt() / n
+}
+
+#[test]
+fn hybrid_whose_lookups_all_miss_is_path_bit_for_bit() {
+    for spec in ["cornell-teapot", GLOSSY] {
+        let scene = load(spec);
+        let features = scene.features();
+        let size = 24;
+        let work: Vec<(u32, u32)> = (0..4)
+            .flat_map(|s| (0..size * size).map(move |p| (p, s)))
+            .collect();
+        let run = |graph| {
+            let v = common::variant(&[]);
+            let (res, t) = scene_resources(scene.clone(), &v, size, size).expect("resources");
+            let mut session = CpuSession::new(res, (size, size), t, graph, &v);
+            session.trace(&work).expect("trace");
+            session.film().expect("film")
+        };
+        let path = run(integrators::build_graph(&features, &common::variant(&[])).unwrap());
+        let hv = common::variant(&["integrator=hybrid"]);
+        let empty = Arc::new(IrradianceCache::empty(
+            integrators::lookup_kind(&hv).unwrap(),
+            integrators::ward_params(&hv),
+        ));
+        let graph = integrators::build_hybrid_graph(&features, &hv, empty, None).unwrap();
+        assert!(graph.to_text().contains("cache_lookup"), "{}", graph.to_text());
+        let hybrid = run(graph);
+        assert_eq!(path.count, hybrid.count);
+        let same = path
+            .sum
+            .iter()
+            .zip(&hybrid.sum)
+            .filter(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits))
+            .count();
+        assert_eq!(
+            same,
+            path.sum.len(),
+            "{spec}: {} of {} pixels differ between path and an all-miss hybrid",
+            path.sum.len() - same,
+            path.sum.len()
+        );
+    }
+}
+
+/// The hybrid image against a reference: relMSE below `max_rel_mse` and the mean
+/// luminance within the cache's stated bias (1.5 %) plus three standard errors.
+fn check_against(name: &str, r: &RenderReport, reference: &RgbImage, max_rel_mse: f64) {
+    let img = r.film.image();
+    let e = rel_mse(&img, reference);
+    let (l, lr) = (img.mean_luminance(), reference.mean_luminance());
+    let tol = 0.015 * lr + 3.0 * mean_luminance_stderr(r);
+    eprintln!(
+        "{name}: relMSE {e:.3e}, mean luminance {l:.5} vs {lr:.5} (tolerance {tol:.5}), {:.0} spp",
+        r.spp
+    );
+    assert!(e < max_rel_mse, "{name}: relMSE {e:.3e} ≥ {max_rel_mse:.1e}");
+    assert!(
+        (l - lr).abs() < tol,
+        "{name}: mean luminance {l:.5}, reference {lr:.5}"
+    );
+}
+
+#[test]
+fn hybrid_matches_the_cornell_teapot_reference() {
+    let Some(p) = common::shared_file("reference/cornell_teapot_256_ref.exr") else {
+        return;
+    };
+    let reference = downsample(&read_exr(&p).expect("reference"), 4);
+    let r = render(load("cornell-teapot"), &["integrator=hybrid"], 64, 64);
+    check_against("cornell-teapot hybrid 64x64", &r, &reference, 2.5e-3);
+}
+
+#[test]
+fn hybrid_matches_the_glossy_cornell_reference() {
+    let p = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/cornell_glossy_128_ref.exr"
+    );
+    let reference = downsample(&read_exr(std::path::Path::new(p)).expect("reference"), 2);
+    let r = render(load(GLOSSY), &["integrator=hybrid"], 64, 64);
+    check_against("cornell-glossy hybrid 64x64", &r, &reference, 4e-3);
+}
+
+#[test]
+fn depth_of_field_works_in_hybrid() {
+    let lens = |aperture: f32| {
+        let mut s = rayflow::scenes::load_scene("cornell-teapot").expect("scene");
+        // Focused on the back wall: the teapot in front is blurred.
+        s.camera.aperture = aperture;
+        s.camera.focus_distance = 1350.0;
+        Arc::new(s)
+    };
+    let size = 32;
+    let path_lens = render(lens(40.0), &[], size, 512).film.image();
+    let path_pinhole = render(lens(0.0), &[], size, 512).film.image();
+    let hybrid_lens = render(lens(40.0), &["integrator=hybrid"], size, 128).film.image();
+    let near = rel_mse(&hybrid_lens, &path_lens);
+    let far = rel_mse(&hybrid_lens, &path_pinhole);
+    eprintln!("hybrid thin lens vs path thin lens {near:.3e}, vs path pinhole {far:.3e}");
+    assert!(
+        near * 3.0 < far,
+        "hybrid with a thin lens: relMSE {near:.3e} against path with the lens, {far:.3e} against a pinhole"
+    );
+}
