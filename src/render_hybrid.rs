@@ -13,12 +13,15 @@
 //!    they cost samples, never energy.
 //!
 //! A time budget (`--time T`) covers all three: the render gets what the cache left.
+//!
+//! `backend = "gpu"` (and `auto` on a hardware GPU): [`gpu`], the cache built and the
+//! render run on the GPU executor.
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use glam::Vec3;
 use rayflow_gi::cache::{clamp::clamp_neighbours, IrradianceCache, Record};
 use rayflow_kernels::{miss_log::MissPoint, slots, SceneResources};
@@ -31,6 +34,8 @@ use crate::integrators;
 use crate::render::{render_passes, Budget, RenderOptions, RenderReport, Resume};
 use crate::render_adaptive::{render_graph, AdaptiveReport};
 use crate::render_cache::{build_cache, gather_at, BuiltCache, CacheBuildOptions, GBuffer};
+
+pub mod gpu;
 
 /// One miss pass of the hybrid cache build.
 #[derive(Clone, Debug, Serialize)]
@@ -66,11 +71,23 @@ pub fn render_hybrid(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<HybridOutcome> {
-    if variant.backend != Backend::Cpu {
-        bail!(
-            "{}: key 'backend': integrator hybrid runs on the CPU backend only (its cache lookup and miss-aware shade/material stages have no GPU kernels yet)",
-            variant.source
-        );
+    match variant.backend {
+        Backend::Cpu => {}
+        Backend::Gpu => {
+            eprintln!("backend gpu: hybrid on the GPU executor");
+            let ctx = crate::render_gpu::gpu_context()?;
+            let gpu_opts = crate::render_gpu::options_from_env();
+            return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
+        }
+        Backend::Auto => match crate::render_gpu::auto_context() {
+            Some(ctx) if !variant.adaptive.enabled => {
+                eprintln!("backend auto: hybrid on the GPU ({})", ctx.describe());
+                let gpu_opts = crate::render_gpu::options_from_env();
+                return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
+            }
+            Some(_) => eprintln!("backend auto: adaptive hybrid runs on the CPU"),
+            None => eprintln!("backend auto: no hardware GPU adapter, hybrid on the CPU"),
+        },
     }
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);

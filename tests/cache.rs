@@ -73,7 +73,14 @@ fn furnace_with_bounces_gives_pi_l_without_roulette() {
     // where light and BSDF sampling are not exactly proportional on the flat facets.
     let c = build(
         "furnace",
-        &["cache.gather_rr=false", "cache.gather_depth=40"],
+        // 16×48 sectors (not the default 8×24): the MIS noise the bound allows is that of
+        // 768 gather rays per record.
+        &[
+            "cache.gather_rr=false",
+            "cache.gather_depth=40",
+            "cache.sectors_theta=16",
+            "cache.sectors_phi=48",
+        ],
         (16, 16),
         FULL,
     );

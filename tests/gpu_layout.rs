@@ -145,3 +145,49 @@ fn tracer_params_and_cwbvh_nodes_match_wgsl() {
     assert_eq!(offset_of!(CwBvhNode, child_min_z), 64);
     assert_eq!(offset_of!(CwBvhNode, child_max_z), 72);
 }
+
+/// two_level.wgsl's instance record and top-level node (read as TlBox) against their Pod
+/// structs (kernels/src/gpu/two_level.rs, accel's TopNode).
+#[test]
+fn two_level_records_match_wgsl() {
+    use rayflow::accel::two_level::TopNode;
+    use rayflow::kernels::gpu::two_level::GpuInstance;
+    let module = validate_wgsl(&library().compose("two_level", &[]).unwrap()).unwrap();
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let expect: Vec<Expect> = vec![
+        (
+            "GpuInstance",
+            size_of::<GpuInstance>(),
+            fields!(GpuInstance; open_translate, root, open_rotate, open_scale, first_prim, close_translate, moving, close_rotate, close_scale, _pad0, shutter, _pad1),
+        ),
+        (
+            "TlBox",
+            size_of::<TopNode>(),
+            vec![
+                ("lo", offset_of!(TopNode, lo)),
+                ("link", offset_of!(TopNode, index)),
+                ("hi", offset_of!(TopNode, hi)),
+                ("count", offset_of!(TopNode, count)),
+            ],
+        ),
+    ];
+    for (name, size, members) in expect {
+        let (h, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("two_level.wgsl declares no struct {name}"));
+        let naga::TypeInner::Struct { members: wm, .. } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(layouter[h].size as usize, size, "{name}: size");
+        assert_eq!(wm.len(), members.len(), "{name}: member count");
+        for (w, (rname, roff)) in wm.iter().zip(&members) {
+            assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
+            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: offset");
+        }
+    }
+    // Seven vec4 words per instance, as tl_instance reads them.
+    assert_eq!(size_of::<GpuInstance>(), 7 * 16);
+}

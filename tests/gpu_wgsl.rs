@@ -29,6 +29,9 @@ const SHARED: &[&str] = &[
     "cwbvh",
     "kdtree",
     "accel",
+    "pose",
+    "accel_at",
+    "two_level",
 ];
 const STATS: &[&str] = &[
     slots::COUNT_RAYS,
@@ -56,9 +59,9 @@ fn shared_modules_validate_alone() {
     }
     // Every file is in the library.
     assert_eq!(
-        MODULES.len() + 3,
+        MODULES.len() + 4,
         lib.names().count(),
-        "the .wgsl files plus the generated float_caps, walk_stack and bvh_layout"
+        "the .wgsl files plus the generated float_caps, walk_stack, bvh_layout and two_level_layout"
     );
 }
 
@@ -212,6 +215,19 @@ fn cache_graphs_validate_for_both_float_libraries() {
         .copied()
         .chain([slots::COUNT_CACHE_LOOKUPS, slots::COUNT_CACHE_MISSES])
         .collect();
+    // The hybrid integrator's graph (shade and material with HYBRID), on a glossy scene
+    // so the glossy-lobe continuation is compiled too.
+    let glossy = rayflow::scenes::load_scene(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/data/cornell_glossy/scene.toml"
+    ))
+    .unwrap();
+    let hv = v.with_overrides(&["integrator=hybrid".into()]).unwrap();
+    let hybrid_graphs = [
+        rayflow::integrators::build_hybrid_graph(&f, &hv, empty.clone(), None).unwrap(),
+        rayflow::integrators::build_hybrid_graph(&glossy.features(), &hv, empty.clone(), None)
+            .unwrap(),
+    ];
     let graphs = [
         build_direct_cache_graph(&f, &v, empty).unwrap(),
         build_gbuffer_graph(&f, &v).unwrap(),
@@ -219,7 +235,7 @@ fn cache_graphs_validate_for_both_float_libraries() {
         build_gather_graph(&f, &v, true).unwrap(),
     ];
     for lib in &libs {
-        for g in &graphs {
+        for g in graphs.iter().chain(&hybrid_graphs) {
             let stages = compose_graph(g, &sizes(&v), &stats, lib, "scene", &GpuOptions::default())
                 .unwrap_or_else(|e| panic!("{}: {e}", g.to_text()));
             assert_eq!(stages.len(), g.order.len());

@@ -171,3 +171,71 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
     let wi = -wo / eta + n * (cos_o / eta - cos_t);
     return BsdfSample(true, normalize3(wi), vec3<f32>(1.0 / (eta * eta)), 0.0, true);
 }
+
+// The lobes of a glossy BSDF apart, for the hybrid integrator (mirrors bsdf.rs
+// eval_diffuse_lobe, eval_glossy_lobe, has_glossy_lobe, glossy_lobe_pdf, sample_glossy_lobe):
+// the cache covers the diffuse lobe, the path continues through the glossy one.
+fn bsdf_eval_diffuse_lobe(m: GpuMaterial, wo: vec3<f32>, wi: vec3<f32>) -> vec3<f32> {
+    if wo.z <= 0.0 || wi.z <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    if m.kind == MAT_DIFFUSE || m.kind == MAT_GLOSSY {
+        return m.kd * FRAC_1_PI;
+    }
+    return vec3<f32>(0.0);
+}
+
+fn bsdf_eval_glossy_lobe(m: GpuMaterial, wo: vec3<f32>, wi: vec3<f32>) -> vec3<f32> {
+    if m.kind != MAT_GLOSSY || wo.z <= 0.0 || wi.z <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    return m.ks * ggx_reflection(wo, wi, m.alpha);
+}
+
+fn bsdf_has_glossy_lobe(m: GpuMaterial) -> bool {
+    return m.kind == MAT_GLOSSY && max_element3(m.ks) > 0.0;
+}
+
+fn bsdf_glossy_lobe_pdf(m: GpuMaterial, wo: vec3<f32>, wi: vec3<f32>) -> f32 {
+    if !bsdf_has_glossy_lobe(m) || wo.z <= 0.0 || wi.z <= 0.0 {
+        return 0.0;
+    }
+    return ggx_reflection_pdf(wo, wi, m.alpha);
+}
+
+fn bsdf_sample_glossy_lobe(m: GpuMaterial, wo: vec3<f32>, u: vec2<f32>) -> BsdfSample {
+    var out: BsdfSample;
+    out.ok = false;
+    out.delta = false;
+    out.pdf = 0.0;
+    if !bsdf_has_glossy_lobe(m) || wo.z <= 0.0 {
+        return out;
+    }
+    let h = sample_ggx_vndf(wo, m.alpha, u);
+    let wi = 2.0 * dot3(wo, h) * h - wo;
+    if wi.z <= 0.0 {
+        return out;
+    }
+    let pdf = bsdf_glossy_lobe_pdf(m, wo, wi);
+    if pdf <= 0.0 {
+        return out;
+    }
+    return BsdfSample(true, wi, bsdf_eval_glossy_lobe(m, wo, wi) * (wi.z / pdf), pdf, false);
+}
+
+// The hybrid continuation (mirrors kernels/src/hybrid.rs `continuation`): a diffuse hit the
+// cache answered ends the path, a glossy one continues through its glossy lobe (or ends
+// without one), everything else (and every miss) samples all lobes as `path` does.
+const CONT_FULL: u32 = 0u;
+const CONT_GLOSSY_LOBE: u32 = 1u;
+const CONT_END: u32 = 2u;
+
+fn hybrid_continuation(m: GpuMaterial, cache_hit: bool) -> u32 {
+    if cache_hit && m.kind == MAT_DIFFUSE {
+        return CONT_END;
+    }
+    if cache_hit && m.kind == MAT_GLOSSY {
+        return select(CONT_END, CONT_GLOSSY_LOBE, bsdf_has_glossy_lobe(m));
+    }
+    return CONT_FULL;
+}

@@ -5,6 +5,7 @@
 // trav_pending for another traverse round.
 // #import scene
 // #import frame
+// #import accel_at
 
 struct Surface {
     p: vec3<f32>,
@@ -36,7 +37,15 @@ fn resolve_surface(p: u32) {
         return;
     }
     let b = hits_bary(p);
-    let s = surface_at(prim, b.x, b.y);
+    var s = surface_at(prim, b.x, b.y);
+    // A moving instance's triangle at the path's time (accel_at's prim_motion; the
+    // flattened tables hold it at shutter open).
+    let m = prim_motion(prim, paths_time(p));
+    if m.moved {
+        s.p = motion_point(m, s.p);
+        s.ng = motion_normal(m, s.ng);
+        s.ns = motion_normal(m, s.ns);
+    }
     set_surface_position(p, vec4<f32>(s.p, hits_t(p)));
     set_surface_geo_normal(p, vec4<f32>(s.ng, 0.0));
     set_surface_shading_normal(p, vec4<f32>(s.ns, 0.0));

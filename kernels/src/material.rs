@@ -120,13 +120,11 @@ impl Stage<SceneResources> for Material {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        if self.hybrid {
-            // The hybrid continuation needs the cache lookup's miss flags, a CPU stage.
-            return None;
-        }
+        // HYBRID: continue as `cache_queries.miss` says (kernels/src/material.wgsl).
         Some(
             rayflow_pipeline::GpuKernel::new("material", "material_kernel", LIVE)
                 .flag("RR", self.rr)
+                .flag("HYBRID", self.hybrid)
                 .const_u32("RR_START_DEPTH", self.rr_start_depth)
                 .const_u32("MAX_DEPTH", self.max_depth),
         )

@@ -1,5 +1,6 @@
 // material: sample the BSDF at each live hit, update throughput, Russian roulette, write the
 // next bounce's ray, and append survivors to the next live queue (mirrors material.rs).
+// With HYBRID the path continues as the cache lookup's miss flag says (hybrid_continuation).
 // #import scene
 // #import frame
 // #import sampler
@@ -35,7 +36,20 @@ fn material_kernel(i: u32) {
     let seed = pixel_seed(paths_pixel(p));
     let s = paths_sample(p);
     let u = sampler_get4(seed, s, bsdf_set(d));
+    // #if HYBRID
+    // The hybrid continuation after the cache lookup (kernels/src/hybrid.rs).
+    let cont = hybrid_continuation(bsdf, cache_queries_miss(p) == 0u);
+    var bs: BsdfSample;
+    if cont == CONT_FULL {
+        bs = bsdf_sample(bsdf, to_local(fr, wo), u.x, u.yz);
+    } else if cont == CONT_GLOSSY_LOBE {
+        bs = bsdf_sample_glossy_lobe(bsdf, to_local(fr, wo), u.yz);
+    } else {
+        bs.ok = false;
+    }
+    // #else
     let bs = bsdf_sample(bsdf, to_local(fr, wo), u.x, u.yz);
+    // #endif
     if !bs.ok {
         end_path(p);
         return;

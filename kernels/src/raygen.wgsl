@@ -5,6 +5,10 @@
 // #import scene
 // #import sampler
 // #import camera
+// #import two_level_layout
+
+// sampler.rs's DIM_TIME: the shutter-time dimension of a path's first sample.
+const DIM_TIME: u32 = 4u;
 
 fn raygen_kernel(i: u32) {
     let pixel = work_item(i);
@@ -30,9 +34,13 @@ fn raygen_kernel(i: u32) {
     set_paths_depth(i, 0u);
     set_paths_flags(i, 0u);
     set_paths_bsdf_pdf(i, 0.0);
-    // Path time (raygen.rs): the GPU renders static scenes only (an accel with instances
-    // has no GPU layout yet, upload stops there), where the time is unused.
-    set_paths_time(i, 0.0);
+    // Path time (raygen.rs): drawn over the shutter (TL_SHUTTER, gpu/two_level.rs) with
+    // moving instances; otherwise unused by the walks (a flat accel or static instances).
+    var time = TL_SHUTTER.x;
+    if MOTION {
+        time = TL_SHUTTER.x + (TL_SHUTTER.y - TL_SHUTTER.x) * sampler_get(seed, sample, DIM_TIME);
+    }
+    set_paths_time(i, time);
     live_push(i);
     count_add(CNT_PATHS, 1u);
 }

@@ -103,15 +103,14 @@ impl Stage<SceneResources> for Shade {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        if self.hybrid {
-            // The hybrid continuation needs the cache lookup's miss flags, a CPU stage.
-            return None;
-        }
+        // HYBRID: weights against the continuation read from `cache_queries.miss`
+        // (kernels/src/shade.wgsl, hybrid_continuation in bsdf.wgsl).
         Some(
             rayflow_pipeline::GpuKernel::new("shade", "shade_kernel", LIVE)
                 .const_u32("SHADOW_RAYS", self.shadow_rays)
                 .flag("DIRECT", self.direct)
-                .flag("MIS", self.mis),
+                .flag("MIS", self.mis)
+                .flag("HYBRID", self.hybrid),
         )
     }
 

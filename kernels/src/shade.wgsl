@@ -1,5 +1,7 @@
 // shade: emission at the hit (MIS-weighted against light sampling when MIS) and direct
 // light from the unoccluded shadow rays when DIRECT; adds to path radiance (mirrors shade.rs).
+// With HYBRID (the hybrid integrator) light samples are MIS-weighted against the
+// continuation material takes after the cache lookup (kernels/src/hybrid.rs).
 // #import scene
 // #import frame
 // #import bsdf
@@ -49,6 +51,10 @@ fn shade_kernel(i: u32) {
         }
         let fr = frame_new(n_sh);
         let wo_l = to_local(fr, wo);
+        var cont = CONT_FULL;
+        // #if HYBRID
+        cont = hybrid_continuation(mat, cache_queries_miss(p) == 0u);
+        // #endif
         for (var s = 0u; s < SHADOW_RAYS; s++) {
             let k = p * SHADOW_RAYS + s;
             if shadow_rays_occluded(k) != 0u {
@@ -69,10 +75,34 @@ fn shade_kernel(i: u32) {
                 c = f * le * wi_l.z;
             } else {
                 var w = 1.0;
+                // #if HYBRID
+                // `Full` keeps path's expression (a hybrid render whose lookups all miss is
+                // path's, bit for bit); `End`: no strategy competes; `GlossyLobe`: only
+                // the glossy lobe's part is weighted, against glossy-only sampling.
+                if MIS && cont == CONT_END {
+                    c = f * le * (wi_l.z / pl);
+                } else if MIS && cont == CONT_GLOSSY_LOBE {
+                    let wg = power_heuristic(
+                        f32(SHADOW_RAYS),
+                        pl,
+                        1.0,
+                        bsdf_glossy_lobe_pdf(mat, wo_l, wi_l),
+                    );
+                    let fw = bsdf_eval_diffuse_lobe(mat, wo_l, wi_l)
+                        + bsdf_eval_glossy_lobe(mat, wo_l, wi_l) * wg;
+                    c = fw * le * (wi_l.z / pl);
+                } else {
+                    if MIS {
+                        w = power_heuristic(f32(SHADOW_RAYS), pl, 1.0, bsdf_pdf(mat, wo_l, wi_l));
+                    }
+                    c = f * le * (wi_l.z * w / pl);
+                }
+                // #else
                 if MIS {
                     w = power_heuristic(f32(SHADOW_RAYS), pl, 1.0, bsdf_pdf(mat, wo_l, wi_l));
                 }
                 c = f * le * (wi_l.z * w / pl);
+                // #endif
             }
             l += c / f32(SHADOW_RAYS);
         }

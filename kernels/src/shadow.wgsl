@@ -5,6 +5,7 @@
 // #import lights
 // #import offset
 // #import accel
+// #import accel_at
 
 const SHADOW_TMAX_SCALE: f32 = 1.0 - 1e-4;
 
@@ -41,7 +42,7 @@ fn shadow_kernel(i: u32) {
                 if dist > 0.0 && is_finite(dist) {
                     let wi = d / dist;
                     let tmax = dist * SHADOW_TMAX_SCALE;
-                    occluded = select(0u, 1u, bvh_occluded(o, 0.0, wi, tmax));
+                    occluded = select(0u, 1u, bvh_occluded_at(o, 0.0, wi, tmax, paths_time(p)));
                     traced += 1u;
                     origin = vec4<f32>(o, 0.0);
                     dir = vec4<f32>(wi, tmax);

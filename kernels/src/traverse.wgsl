@@ -4,6 +4,7 @@
 // into the ray's leaf list and is saved (walks.words) for the next round; requeue_kernel
 // sends the rays intersect left unresolved back into the live queue, marked CONTINUE.
 // #import accel
+// #import accel_at
 
 // slots::split::CONTINUE (live items) and WALK_DONE (trav.leaf_count).
 const CONTINUE: u32 = 0x80000000u;
@@ -19,13 +20,18 @@ fn traverse_kernel(i: u32) {
     let p = live_item(i);
     let o = rays_origin_tmin(p);
     let d = rays_dir_tmax(p);
-    let h = bvh_closest(o.xyz, o.w, d.xyz, d.w);
+    // At the path's shutter time (accel_at: a flat accel ignores it).
+    let h = bvh_closest_at(o.xyz, o.w, d.xyz, d.w, paths_time(p));
     set_hits_t(p, h.t);
     set_hits_prim(p, h.prim);
     set_hits_bary(p, vec2<f32>(h.u, h.v));
     count_add(CNT_RAYS_TRACED, 1u);
 }
 // #else
+// #import two_level_layout
+// The split scheme saves and resumes a flat accel's walk; a scene with instances (its
+// two-level walk, two_level.wgsl, runs whole) takes traversal.scheme = "fused".
+const_assert TL_TOP_NODES == 0u;
 
 fn traverse_split_kernel(i: u32) {
     let item = live_item(i);

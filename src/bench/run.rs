@@ -562,6 +562,12 @@ fn render_measuring_cache(
         let cache = (built.report.total_s, built.report.records as u64);
         return Ok((report, Some(cache)));
     }
+    if v.integrator == "hybrid" {
+        // Build time here covers the G-buffer cache passes and the miss passes.
+        let hy = crate::render_hybrid::render_hybrid(scene.clone(), v, opts)?;
+        let cache = (hy.cache_seconds, hy.built.cache.records.len() as u64);
+        return Ok((hy.report, Some(cache)));
+    }
     Ok((render(scene.clone(), v, opts)?, None))
 }
 

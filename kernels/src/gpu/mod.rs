@@ -7,6 +7,7 @@ pub mod float_caps;
 pub mod kdtree;
 pub mod raytrace;
 pub mod threaded;
+pub mod two_level;
 pub mod types;
 pub mod upload;
 
@@ -26,6 +27,9 @@ pub const MODULES: &[(&str, &str)] = &[
     ("cwbvh", include_str!("../cwbvh.wgsl")),
     ("kdtree", include_str!("../kdtree.wgsl")),
     ("accel", include_str!("../accel.wgsl")),
+    ("pose", include_str!("../pose.wgsl")),
+    ("accel_at", include_str!("../accel_at.wgsl")),
+    ("two_level", include_str!("../two_level.wgsl")),
     ("lights", include_str!("../lights.wgsl")),
     ("bsdf", include_str!("../bsdf.wgsl")),
     ("raygen", include_str!("../raygen.wgsl")),
@@ -65,6 +69,22 @@ pub fn library_for(caps: float_caps::FloatCaps, layout: BvhLayout) -> ShaderLibr
             m = layout.module()
         ),
     );
+    lib.add("two_level_layout", two_level::layout_wgsl(0, 0, 0, 0, 1, 1, [0.0; 2]));
+    lib
+}
+
+/// [`library_for`] for a scene: with `two_level_layout` (a scene with instances, see
+/// [`two_level::TwoLevelTables::layout_wgsl`]), module `accel_at` is the two-level walk.
+pub fn library_for_scene(
+    caps: float_caps::FloatCaps,
+    layout: BvhLayout,
+    two_level_layout: Option<&str>,
+) -> ShaderLibrary {
+    let mut lib = library_for(caps, layout);
+    if let Some(consts) = two_level_layout {
+        lib.add("two_level_layout", consts);
+        lib.add("accel_at", include_str!("../two_level.wgsl"));
+    }
     lib
 }
 

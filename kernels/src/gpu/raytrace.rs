@@ -301,6 +301,14 @@ impl GpuTracer {
         let mut cfg = cfg;
         cfg.workgroup_stack &= cfg.layout != BvhLayout::Stackless;
         let tables = SceneTables::build_with(res, cfg.layout).map_err(GpuError::Other)?;
+        if tables.two_level_layout.is_some() {
+            // Its kernels walk a flat accel; the two-level walk is the render stages' only.
+            return Err(GpuError::Other(format!(
+                "scene '{}' has instances: the GPU ray tracer walks a flat accel only \
+                 (render it with --backend gpu, or place the meshes without [[instance]])",
+                res.scene.name
+            )));
+        }
         let accel_bytes = tables.accel_bytes();
         let memory = if cfg.workgroup_stack {
             let bytes = tables.walk_stack as u64 * cfg.workgroup_size as u64 * 8;

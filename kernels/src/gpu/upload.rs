@@ -21,6 +21,9 @@ pub struct SceneTables {
     /// Stack entries the layout's walk needs for this tree (its depth; 1 when stackless).
     pub walk_stack: u32,
     pub tris: Vec<TriVerts>,
+    /// The generated `two_level_layout` module of a scene with instances (its accel is a
+    /// two-level structure, walked by two_level.wgsl); None for a flat accel.
+    pub two_level_layout: Option<String>,
     pub triangles: Vec<GpuTriangle>,
     pub materials: Vec<GpuMaterial>,
     pub lights: Vec<GpuLight>,
@@ -119,15 +122,27 @@ impl SceneTables {
     ) -> Result<SceneTables, String> {
         let scene = res.scene.as_ref();
         let g = &scene.geometry;
-        if res.accel.as_two_level().is_some() {
-            return Err(format!(
-                "scene '{}' has {} instances: the GPU has no two-level accel walk yet \
-                 (issue 9); render it with --backend cpu",
-                scene.name,
-                g.instancing.instances.len()
-            ));
-        }
-        let (nodes, tris, scene_abs_max, walk_stack) = layout_tables(res, layout)?;
+        let (nodes, tris, scene_abs_max, walk_stack, two_level_layout) =
+            match res.accel.as_two_level() {
+                Some(tl) => {
+                    if layout != super::BvhLayout::Stack {
+                        return Err(format!(
+                            "scene '{}' has {} instances: the GPU two-level walk takes \
+                             traversal.layout = \"stack\", not '{}'",
+                            scene.name,
+                            g.instancing.instances.len(),
+                            layout.name()
+                        ));
+                    }
+                    let t = super::two_level::TwoLevelTables::build(tl)?;
+                    let consts = t.layout_wgsl();
+                    (t.node_words, t.tris, t.scene_abs_max, 1, Some(consts))
+                }
+                None => {
+                    let (n, t, m, w) = layout_tables(res, layout)?;
+                    (n, t, m, w, None)
+                }
+            };
         let (lights, tri_pmf, tri_area) = light_table(scene);
         let has_normals = !g.normals.is_empty();
         let triangles = g
@@ -213,6 +228,7 @@ impl SceneTables {
             nodes,
             walk_stack,
             tris,
+            two_level_layout,
             triangles,
             materials,
             lights,
@@ -295,7 +311,11 @@ impl SceneTables {
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library_for(caps, self.layout),
+            library: super::library_for_scene(
+                caps,
+                self.layout,
+                self.two_level_layout.as_deref(),
+            ),
             prelude: "scene".into(),
             layout,
             bind_group,

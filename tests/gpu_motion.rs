@@ -1,0 +1,342 @@
+//! The GPU two-level walk (kernels/src/two_level.wgsl) against the CPU's TwoLevel on a
+//! scene of moving instances (translation, rotation by slerp, scale) over static geometry:
+//! * closest and any hit on random rays at random shutter times: the same hit/miss and prim,
+//!   t within 1e-4 relative. The rays aim at triangle interiors at the time of the ray
+//!   (at least 5% of the barycentric range from two edges); the poses at mid-shutter use
+//!   glam's slerp polynomials on both sides (pose.wgsl) but may round differently, so a ray
+//!   may still land on the other side of an edge: at most 0.1% of the rays may disagree
+//!   (none on lavapipe).
+//! * a moving-scene render on the GPU agrees with the CPU render of the same seed within
+//!   the statistical bound of tests/gpu_render.rs.
+
+mod gpu_common;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use rayflow::accel::Ray;
+use rayflow::kernels::gpu::SceneTables;
+use rayflow::pipeline::gpu::{bytemuck, run_probe, GpuOptions, Probe};
+use rayflow::pipeline::Variant;
+use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::scenes::{load_scene, Scene, Vec3};
+
+use gpu_common::Rng;
+
+const MOVING: &str = r#"
+[camera]
+eye = [0, 2, 8]
+target = [0, 0.5, 0]
+vfov = 40
+shutter = [0.25, 1.25]
+[film]
+width = 32
+height = 32
+[material.floor]
+kd = [0.6, 0.6, 0.6]
+[material.red]
+kd = [0.8, 0.2, 0.2]
+[material.blue]
+kd = [0.2, 0.3, 0.8]
+[[mesh]]
+shape = "box"
+min = [-5, -1, -5]
+max = [5, 0, 5]
+material = "floor"
+[[mesh]]
+shape = "sphere"
+radius = 0.6
+segments = 24
+rings = 12
+smooth = false
+name = "ball"
+material = "red"
+prototype = true
+[[mesh]]
+shape = "box"
+min = [-0.5, -0.5, -0.5]
+max = [0.5, 0.5, 0.5]
+name = "cube"
+material = "blue"
+prototype = true
+[[instance]]
+mesh = "ball"
+translate = [-2, 0.6, 0]
+[instance.close]
+translate = [-0.5, 1.2, 0.5]
+[[instance]]
+mesh = "cube"
+translate = [1.5, 0.6, 0]
+[instance.close]
+translate = [1.5, 0.9, 0]
+rotate = [30, 120, 0]
+scale = [1.5, 0.7, 1]
+[[instance]]
+mesh = "ball"
+translate = [0, 0.5, -2]
+scale = 0.7
+[[light]]
+type = "point"
+position = [0, 5, 3]
+intensity = [30, 30, 30]
+"#;
+
+/// The scene, from a file of its own per caller (the tests run in parallel).
+fn moving_scene(name: &str) -> Scene {
+    let dir = std::env::temp_dir().join(format!("rayflow-gpu-motion-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p: PathBuf = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, MOVING).unwrap();
+    load_scene(p.to_str().unwrap()).expect("scene")
+}
+
+const PROBE: &str = r#"
+// #import accel_at
+@group(0) @binding(0) var<storage, read> rays: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> times: array<f32>;
+@group(0) @binding(2) var<storage, read_write> output: array<vec4<u32>>;
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&times) { return; }
+    let o = rays[2u * i];
+    let d = rays[2u * i + 1u];
+    let h = bvh_closest_at(o.xyz, o.w, d.xyz, d.w, times[i]);
+    let occ = bvh_occluded_at(o.xyz, o.w, d.xyz, d.w, times[i]);
+    output[i] = vec4<u32>(bitcast<u32>(h.t), h.prim, select(0u, 1u, occ), 0u);
+}
+"#;
+
+fn rel(a: f32, b: f32) -> f32 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+#[test]
+fn two_level_walk_matches_cpu_at_random_times() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(moving_scene("walk"));
+    assert!(scene.features().has_motion);
+    let (res, _) =
+        rayflow::render_cache::scene_resources(scene.clone(), &Variant::default(), 32, 32).unwrap();
+    let tl = res.accel.as_two_level().expect("a two-level accel");
+    assert!(tl.instances().iter().any(|i| i.motion.is_moving()));
+    let tables = SceneTables::build(&res).unwrap();
+    assert!(tables.two_level_layout.is_some());
+    let set = tables.upload(&ctx).unwrap();
+    let ntri = scene.geometry.triangles.len() as u32;
+    let shutter = scene.camera.shutter;
+    let mut rng = Rng(9);
+    let (mut rays, mut times) = (Vec::new(), Vec::new());
+    for i in 0..6000u32 {
+        let time = shutter[0] + (shutter[1] - shutter[0]) * rng.unit();
+        let prim = rng.next_u32() % ntri;
+        let (u, v) = (0.05 + 0.45 * rng.unit(), 0.05 + 0.45 * rng.unit());
+        let (target, ..) = rayflow::kernels::motion::surface_at_time(&scene, prim, u, v, time);
+        let origin = match i % 3 {
+            0 => scene.camera.eye,
+            _ => Vec3::new(
+                rng.unit() * 12.0 - 6.0,
+                rng.unit() * 4.0 - 0.5,
+                rng.unit() * 12.0 - 6.0,
+            ),
+        };
+        let tmax = if i % 7 == 0 {
+            0.3 + rng.unit()
+        } else {
+            f32::INFINITY
+        };
+        rays.push(Ray {
+            origin,
+            tmin: 0.0,
+            dir: target - origin,
+            tmax,
+        });
+        times.push(time);
+    }
+    let ray_data: Vec<[f32; 4]> = rays
+        .iter()
+        .flat_map(|r| {
+            [
+                r.origin.extend(r.tmin).to_array(),
+                r.dir.extend(r.tmax).to_array(),
+            ]
+        })
+        .collect();
+    let out = run_probe(
+        &ctx,
+        &Probe {
+            source: set
+                .library
+                .compose_source("probe", PROBE, &[])
+                .unwrap()
+                .source,
+            entry: "main",
+            inputs: vec![
+                bytemuck::cast_slice(&ray_data).to_vec(),
+                bytemuck::cast_slice(&times).to_vec(),
+            ],
+            output_bytes: rays.len() as u64 * 16,
+            workgroups: (rays.len() as u32).div_ceil(64),
+            resources: Some((&set.layout, &set.bind_group)),
+        },
+    )
+    .unwrap();
+    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let (mut bad, mut hits, mut moving_hits, mut occluded) = (Vec::new(), 0, 0, 0);
+    for (i, (r, &time)) in rays.iter().zip(&times).enumerate() {
+        let cpu = res.accel.intersect_at(r, time);
+        let cpu_occ = res.accel.occluded_at(r, time);
+        let (gt, gprim, gocc) = (f32::from_bits(out[i][0]), out[i][1], out[i][2] != 0);
+        occluded += cpu_occ as u32;
+        if cpu_occ != gocc {
+            bad.push(format!(
+                "ray {i} at {time}: occluded cpu {cpu_occ} gpu {gocc}"
+            ));
+        }
+        if cpu.is_hit() != (gprim != u32::MAX) || (cpu.is_hit() && cpu.prim != gprim) {
+            bad.push(format!(
+                "ray {i} at {time}: cpu prim {} t {} gpu prim {gprim} t {gt}",
+                cpu.prim, cpu.t
+            ));
+        } else if cpu.is_hit() {
+            hits += 1;
+            let inst = &scene.geometry.instancing;
+            if inst
+                .instance_of(cpu.prim)
+                .is_some_and(|k| inst.instances[k].is_moving())
+            {
+                moving_hits += 1;
+            }
+            if rel(cpu.t, gt) > 1e-4 {
+                bad.push(format!("ray {i}: t cpu {} gpu {gt}", cpu.t));
+            }
+        }
+    }
+    eprintln!(
+        "{} rays: {hits} closest hits ({moving_hits} on moving instances), {occluded} occluded, {} disagree",
+        rays.len(),
+        bad.len()
+    );
+    for b in bad.iter().take(10) {
+        eprintln!("  {b}");
+    }
+    assert!(
+        hits > 3000 && moving_hits > 500,
+        "the rays do not test the walk"
+    );
+    assert!(
+        bad.len() * 1000 <= rays.len(),
+        "{} of {} rays disagree",
+        bad.len(),
+        rays.len()
+    );
+}
+
+fn lum(v: [f32; 3]) -> f64 {
+    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
+}
+
+/// (mean, variance of the mean) per pixel from the film's odd/even sums.
+fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    img.data
+        .iter()
+        .zip(odd.data.iter().zip(&even.data))
+        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
+        .collect()
+}
+
+/// tests/gpu_render.rs's bound: image means within 4 sigma, 98% of the pixels within
+/// 5 sqrt(v_gpu + v_cpu) + 1e-3 (1 + m_cpu).
+fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
+    assert_eq!(cpu.film.count, gpu.film.count, "{what}: sample counts");
+    let (c, g) = (stats(cpu), stats(gpu));
+    let p = c.len() as f64;
+    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
+    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
+    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
+    let bad = c
+        .iter()
+        .zip(&g)
+        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
+        .count();
+    eprintln!(
+        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (sigma {sigma:.2e}); {bad} of {} pixels outside the bound",
+        c.len()
+    );
+    assert!(
+        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
+        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
+        mean_g - mean_c,
+        4.0 * sigma
+    );
+    assert!(
+        (bad as f64) <= 0.02 * p,
+        "{what}: {bad} pixels outside the bound"
+    );
+    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+}
+
+#[test]
+fn moving_scene_render_matches_cpu() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(moving_scene("render"));
+    let o = RenderOptions {
+        width: 32,
+        height: 32,
+        budget: Budget::Spp(16),
+        progress: false,
+        tile: 16,
+    };
+    let variant = Variant::default();
+    let cpu = render(scene.clone(), &variant, &o).unwrap();
+    let (gpu, _) = rayflow::render_gpu::render_on_layout(
+        ctx,
+        scene.clone(),
+        &variant,
+        &o,
+        &GpuOptions::default(),
+        rayflow::kernels::gpu::BvhLayout::Stack,
+    )
+    .unwrap();
+    assert_eq!(gpu.backend, "gpu");
+    compare("moving scene", &cpu, &gpu);
+    // The bound has power: the same scene at rest (shutter closed at open) differs.
+    let mut still = (*scene).clone();
+    still.camera.shutter = [still.camera.shutter[0]; 2];
+    let at_rest = render(Arc::new(still), &variant, &o).unwrap();
+    let (a, b) = (stats(&at_rest), stats(&gpu));
+    let off = a
+        .iter()
+        .zip(&b)
+        .filter(|(a, b)| (a.0 - b.0).abs() > 5.0 * (a.1 + b.1).sqrt() + 1e-3 * (1.0 + a.0))
+        .count();
+    assert!(
+        off > 10,
+        "only {off} pixels tell the moving scene from the still one"
+    );
+}
+
+#[test]
+fn other_layouts_refuse_an_instanced_scene_naming_the_key() {
+    let scene = Arc::new(moving_scene("layouts"));
+    let (res, _) =
+        rayflow::render_cache::scene_resources(scene, &Variant::default(), 32, 32).unwrap();
+    for layout in [
+        rayflow::kernels::gpu::BvhLayout::Stackless,
+        rayflow::kernels::gpu::BvhLayout::Cwbvh,
+    ] {
+        let err = SceneTables::build_with(&res, layout)
+            .err()
+            .expect("an error");
+        assert!(
+            err.contains("instances") && err.contains("traversal.layout"),
+            "{err}"
+        );
+    }
+}
