@@ -171,7 +171,7 @@ pub fn build_hybrid_graph(
         Arc::new(Material::for_scene(features, variant)),
         Arc::new(Store),
     ]);
-    let spec = GraphSpec {
+    let mut spec = GraphSpec {
         name: "hybrid integrator".into(),
         slots: cache_slots(),
         stages,
@@ -182,6 +182,8 @@ pub fn build_hybrid_graph(
         }),
         inputs: vec![slots::WORK, slots::FILM],
     };
+    // traversal.scheme = split: as in `path`.
+    rayflow_kernels::traverse::apply_scheme(&mut spec, variant);
     spec.build(features, variant)
 }
 

@@ -1,11 +1,11 @@
 //! The GPU two-level walk (kernels/src/two_level.wgsl) against the CPU's TwoLevel on a
 //! scene of moving instances (translation, rotation by slerp, scale) over static geometry:
 //! * closest and any hit on random rays at random shutter times: the same hit/miss and prim,
-//!   t within 1e-4 relative. The rays aim at triangle interiors at the time of the ray
+//!   t within 1e-5 relative. The rays aim at triangle interiors at the time of the ray
 //!   (at least 5% of the barycentric range from two edges); the poses at mid-shutter use
 //!   glam's slerp polynomials on both sides (pose.wgsl) but may round differently, so a ray
 //!   may still land on the other side of an edge: at most 0.1% of the rays may disagree
-//!   (none on lavapipe).
+//!   (on lavapipe none, and every t is bit-identical).
 //! * a moving-scene render on the GPU agrees with the CPU render of the same seed within
 //!   the statistical bound of tests/gpu_render.rs.
 
@@ -187,6 +187,7 @@ fn two_level_walk_matches_cpu_at_random_times() {
     .unwrap();
     let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
     let (mut bad, mut hits, mut moving_hits, mut occluded) = (Vec::new(), 0, 0, 0);
+    let mut worst_t = 0.0f32;
     for (i, (r, &time)) in rays.iter().zip(&times).enumerate() {
         let cpu = res.accel.intersect_at(r, time);
         let cpu_occ = res.accel.occluded_at(r, time);
@@ -211,13 +212,14 @@ fn two_level_walk_matches_cpu_at_random_times() {
             {
                 moving_hits += 1;
             }
-            if rel(cpu.t, gt) > 1e-4 {
+            worst_t = worst_t.max(rel(cpu.t, gt));
+            if rel(cpu.t, gt) > 1e-5 {
                 bad.push(format!("ray {i}: t cpu {} gpu {gt}", cpu.t));
             }
         }
     }
     eprintln!(
-        "{} rays: {hits} closest hits ({moving_hits} on moving instances), {occluded} occluded, {} disagree",
+        "{} rays: {hits} closest hits ({moving_hits} on moving instances), {occluded} occluded, {} disagree, worst relative t difference {worst_t:.2e}",
         rays.len(),
         bad.len()
     );
