@@ -243,9 +243,9 @@ pub struct CacheSettings {
     /// Lookup structure: `octree` (the paper's multiple-reference octree), `kdtree`
     /// (Wang et al.), `hashgrid` (multi-level hash grid of validity spheres), `brute`.
     pub lookup: String,
-    /// Gather sectors: M strata in θ (uniform in cos²θ) by N in φ. Default 8×24: at equal
-    /// time (hybrid, `--time 20`, 256×256 on 2 cores) it beat 16×48, whose gather took
-    /// nearly the whole budget, and 12×36, which left too few samples for glossy noise.
+    /// Gather sectors: M strata in θ (uniform in cos²θ) by N in φ. Default 12×36: at equal
+    /// time (hybrid, `--time 20`, 256×256 on 2 idle cores) it beat 16×48, whose gather took
+    /// most of the budget, and 8×24, whose noisier records left blotches (relMSE floor).
     pub sectors_theta: u32,
     pub sectors_phi: u32,
     /// Ward's accuracy a: a record is valid where d/R + sqrt(1 − n·nᵢ) < a.
@@ -277,8 +277,8 @@ impl Default for CacheSettings {
     fn default() -> Self {
         CacheSettings {
             lookup: "octree".into(),
-            sectors_theta: 8,
-            sectors_phi: 24,
+            sectors_theta: 12,
+            sectors_phi: 36,
             accuracy: 0.4,
             rmin: 2.0,
             rmax: 64.0,
