@@ -103,7 +103,11 @@ fn hybrid_whose_lookups_all_miss_is_path_bit_for_bit() {
             integrators::ward_params(&hv),
         ));
         let graph = integrators::build_hybrid_graph(&features, &hv, empty, None).unwrap();
-        assert!(graph.to_text().contains("cache_lookup"), "{}", graph.to_text());
+        assert!(
+            graph.to_text().contains("cache_lookup"),
+            "{}",
+            graph.to_text()
+        );
         let hybrid = run(graph);
         assert_eq!(path.count, hybrid.count);
         let same = path
@@ -133,7 +137,10 @@ fn check_against(name: &str, r: &RenderReport, reference: &RgbImage, max_rel_mse
         "{name}: relMSE {e:.3e}, mean luminance {l:.5} vs {lr:.5} (tolerance {tol:.5}), {:.0} spp",
         r.spp
     );
-    assert!(e < max_rel_mse, "{name}: relMSE {e:.3e} ≥ {max_rel_mse:.1e}");
+    assert!(
+        e < max_rel_mse,
+        "{name}: relMSE {e:.3e} ≥ {max_rel_mse:.1e}"
+    );
     assert!(
         (l - lr).abs() < tol,
         "{name}: mean luminance {l:.5}, reference {lr:.5}"
@@ -173,7 +180,9 @@ fn depth_of_field_works_in_hybrid() {
     let size = 32;
     let path_lens = render(lens(40.0), &[], size, 512).film.image();
     let path_pinhole = render(lens(0.0), &[], size, 512).film.image();
-    let hybrid_lens = render(lens(40.0), &["integrator=hybrid"], size, 128).film.image();
+    let hybrid_lens = render(lens(40.0), &["integrator=hybrid"], size, 128)
+        .film
+        .image();
     let near = rel_mse(&hybrid_lens, &path_lens);
     let far = rel_mse(&hybrid_lens, &path_pinhole);
     eprintln!("hybrid thin lens vs path thin lens {near:.3e}, vs path pinhole {far:.3e}");

@@ -69,7 +69,10 @@ pub fn library_for(caps: float_caps::FloatCaps, layout: BvhLayout) -> ShaderLibr
             m = layout.module()
         ),
     );
-    lib.add("two_level_layout", two_level::layout_wgsl(0, 0, 0, 0, 1, 1, [0.0; 2]));
+    lib.add(
+        "two_level_layout",
+        two_level::layout_wgsl(0, 0, 0, 0, 1, 1, [0.0; 2]),
+    );
     lib
 }
 

@@ -311,11 +311,7 @@ impl SceneTables {
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library_for_scene(
-                caps,
-                self.layout,
-                self.two_level_layout.as_deref(),
-            ),
+            library: super::library_for_scene(caps, self.layout, self.two_level_layout.as_deref()),
             prelude: "scene".into(),
             layout,
             bind_group,
