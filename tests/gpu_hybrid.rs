@@ -18,7 +18,7 @@ use rayflow::cpu_session::{scene_resources, CpuSession};
 use rayflow::gi::cache::IrradianceCache;
 use rayflow::integrators;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::render::{render_passes, Budget, RenderOptions, RenderReport, Resume};
+use rayflow::render::{render_passes, Budget, RenderOptions, Resume};
 use rayflow::render_cache::{build_cache, CacheBuildOptions};
 use rayflow::render_hybrid::gpu::render_with_cache;
 use rayflow::scenes::Scene;
@@ -40,63 +40,6 @@ fn opts(size: u32, spp: u32) -> RenderOptions {
         progress: false,
         tile: 16,
     }
-}
-
-fn lum(v: [f32; 3]) -> f64 {
-    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
-}
-
-/// (mean, variance of the mean) per pixel from the film's odd/even sums.
-fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
-    let img = r.film.image();
-    let (odd, even) = r.film.odd_even_images();
-    img.data
-        .iter()
-        .zip(odd.data.iter().zip(&even.data))
-        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
-        .collect()
-}
-
-/// tests/gpu_render.rs's bound: image means within 4 sigma, and per pixel
-/// |m_gpu - m_cpu| <= 5 sqrt(v_gpu + v_cpu) + 1e-3 (1 + m_cpu) for at least 98 % of pixels.
-fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
-    assert_eq!(cpu.film.count, gpu.film.count, "{what}: sample counts");
-    let (c, g) = (stats(cpu), stats(gpu));
-    let p = c.len() as f64;
-    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
-    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
-    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c
-        .iter()
-        .zip(&g)
-        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
-        .count();
-    eprintln!(
-        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
-        mean_g - mean_c,
-        c.len(),
-        cpu.rays_traced,
-        gpu.rays_traced
-    );
-    assert!(
-        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
-        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
-        mean_g - mean_c,
-        4.0 * sigma
-    );
-    assert!(
-        (bad as f64) <= 0.02 * p,
-        "{what}: {bad} pixels outside the per-pixel bound"
-    );
-    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
-    assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
-    let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
-    assert!(
-        rel < 0.02,
-        "{what}: rays traced cpu {} gpu {}",
-        cpu.rays_traced,
-        gpu.rays_traced
-    );
 }
 
 #[test]
@@ -192,7 +135,7 @@ fn gpu_hybrid_matches_cpu_hybrid_with_the_same_cache() {
             misses * 2 < lookups,
             "{spec}: {misses} of {lookups} lookups missed"
         );
-        compare(&format!("{spec} hybrid {size}x{size}"), &cpu, &gpu);
+        gpu_common::compare_renders(&format!("{spec} hybrid {size}x{size}"), &cpu, &gpu);
     }
 }
 
@@ -211,7 +154,10 @@ fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
     let cpu = rayflow::render_hybrid::render_hybrid(scene, &cv, &o).expect("cpu hybrid");
     // Different caches (GPU gather and no miss passes on the GPU), same estimator: the
     // image means agree within the cache's bias (1.5 % each) plus 4 sigma.
-    let (c, g) = (stats(&cpu.report), stats(&gpu.report));
+    let (c, g) = (
+        gpu_common::stats(&cpu.report),
+        gpu_common::stats(&gpu.report),
+    );
     let p = c.len() as f64;
     let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
     let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;

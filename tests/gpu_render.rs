@@ -14,7 +14,7 @@ use std::sync::Arc;
 use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::pipeline::Variant;
-use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::render::{render, Budget, RenderOptions};
 use rayflow::render_gpu::render_on_layout;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
@@ -25,64 +25,6 @@ fn opts(size: u32, spp: u32) -> RenderOptions {
         progress: false,
         tile: 16,
     }
-}
-
-fn lum(v: [f32; 3]) -> f64 {
-    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
-}
-
-/// (mean, variance of the mean) per pixel from the film's odd/even sums.
-fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
-    let img = r.film.image();
-    let (odd, even) = r.film.odd_even_images();
-    img.data
-        .iter()
-        .zip(odd.data.iter().zip(&even.data))
-        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
-        .collect()
-}
-
-fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
-    assert_eq!(
-        cpu.film.count, gpu.film.count,
-        "{what}: sample counts per pixel"
-    );
-    let (c, g) = (stats(cpu), stats(gpu));
-    let p = c.len() as f64;
-    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
-    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
-    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c
-        .iter()
-        .zip(&g)
-        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
-        .count();
-    eprintln!(
-        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
-        mean_g - mean_c,
-        c.len(),
-        cpu.rays_traced,
-        gpu.rays_traced
-    );
-    assert!(
-        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
-        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
-        mean_g - mean_c,
-        4.0 * sigma
-    );
-    assert!(
-        (bad as f64) <= 0.02 * p,
-        "{what}: {bad} pixels outside the per-pixel bound"
-    );
-    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
-    assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
-    let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
-    assert!(
-        rel < 0.02,
-        "{what}: rays traced cpu {} gpu {}",
-        cpu.rays_traced,
-        gpu.rays_traced
-    );
 }
 
 fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
@@ -107,7 +49,7 @@ fn run_layout(
     let (gpu, info) = render_on_layout(ctx, scene, &variant, &o, &gpu_opts, layout).unwrap();
     eprintln!("{what}: {}", rayflow::render_gpu::describe(&info, &gpu));
     assert_eq!(gpu.backend, "gpu");
-    compare(what, &cpu, &gpu);
+    gpu_common::compare_renders(what, &cpu, &gpu);
 }
 
 #[test]
@@ -269,7 +211,7 @@ fn cornell_reference_on_the_gpu_backend() {
     let e = rayflow::metrics::rel_mse(&img, &reference);
     let lum_var: Vec<f64> = var
         .iter()
-        .map(|v| lum([v[0] as f32, v[1] as f32, v[2] as f32]))
+        .map(|v| gpu_common::lum([v[0] as f32, v[1] as f32, v[2] as f32]))
         .collect();
     let sigma = |idx: &mut dyn Iterator<Item = usize>| -> f64 {
         // Luminance is linear: var(lum) <= (sum of weights) * sum w var, a safe upper bound.
@@ -294,8 +236,11 @@ fn cornell_reference_on_the_gpu_backend() {
             let idx: Vec<usize> = (by * b..(by + 1) * b)
                 .flat_map(|y| (bx * b..(bx + 1) * b).map(move |x| (y * img.width + x) as usize))
                 .collect();
-            let st: f64 = idx.iter().map(|&i| lum(img.data[i])).sum();
-            let sr: f64 = idx.iter().map(|&i| lum(reference.data[i])).sum();
+            let st: f64 = idx.iter().map(|&i| gpu_common::lum(img.data[i])).sum();
+            let sr: f64 = idx
+                .iter()
+                .map(|&i| gpu_common::lum(reference.data[i]))
+                .sum();
             if sr <= 0.02 * idx.len() as f64 {
                 continue;
             }

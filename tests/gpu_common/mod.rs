@@ -5,6 +5,7 @@
 use std::sync::{Arc, OnceLock};
 
 use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
+use rayflow::render::RenderReport;
 
 static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
 
@@ -88,4 +89,65 @@ impl Rng {
     pub fn unit(&mut self) -> f32 {
         (self.next_u32() >> 8) as f32 / (1u32 << 24) as f32
     }
+}
+
+pub fn lum(v: [f32; 3]) -> f64 {
+    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
+}
+
+/// (mean, variance of the mean) per pixel from the film's odd/even sums.
+pub fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    img.data
+        .iter()
+        .zip(odd.data.iter().zip(&even.data))
+        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
+        .collect()
+}
+
+/// GPU render against CPU render for the same seed: image means within 4 sigma, per pixel
+/// |m_gpu − m_cpu| ≤ 5·sqrt(v_gpu + v_cpu) + 1e-3·(1 + m_cpu) for at least 98 % of pixels,
+/// equal paths and rays within 2 %.
+pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
+    assert_eq!(
+        cpu.film.count, gpu.film.count,
+        "{what}: sample counts per pixel"
+    );
+    let (c, g) = (stats(cpu), stats(gpu));
+    let p = c.len() as f64;
+    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
+    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
+    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
+    let bad = c
+        .iter()
+        .zip(&g)
+        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
+        .count();
+    eprintln!(
+        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
+        mean_g - mean_c,
+        c.len(),
+        cpu.rays_traced,
+        gpu.rays_traced
+    );
+    assert!(
+        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
+        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
+        mean_g - mean_c,
+        4.0 * sigma
+    );
+    assert!(
+        (bad as f64) <= 0.02 * p,
+        "{what}: {bad} pixels outside the per-pixel bound"
+    );
+    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+    assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
+    let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
+    assert!(
+        rel < 0.02,
+        "{what}: rays traced cpu {} gpu {}",
+        cpu.rays_traced,
+        gpu.rays_traced
+    );
 }
