@@ -32,7 +32,8 @@ grep -v -e '^prototype' -e '^\[\[instance' -e '^mesh = ' $T > $P
 log=$OUT/motion.txt
 : > $log
 nproc >> $log
-for round in 1 2; do
+# MOTION_CPU=0 skips the CPU half; ROUNDS sets the interleaved rounds (default 2).
+for round in $(seq $([ "${MOTION_CPU:-1}" = 1 ] && echo ${ROUNDS:-2} || echo 0)); do
   k=0
   for scene in $P $T; do
     k=$((k+1))
@@ -40,8 +41,8 @@ for round in 1 2; do
     timeout 40 $B render $scene --size 500x338 --spp 4 --quiet --exr /tmp/m$k.exr 2>&1 | grep -E "rendered|error" >> $log
   done
 done
-echo "=== flat vs one identity instance (expected RMSE 0: bit-identical)" >> $log
-timeout 20 $B compare /tmp/m2.exr /tmp/m1.exr 2>&1 | grep -E "RMSE|error" >> $log
+[ "${MOTION_CPU:-1}" = 1 ] && echo "=== flat vs one identity instance (expected RMSE 0: bit-identical)" >> $log
+[ "${MOTION_CPU:-1}" = 1 ] && timeout 20 $B compare /tmp/m2.exr /tmp/m1.exr 2>&1 | grep -E "RMSE|error" >> $log
 # helper "motion-gpu": the same on the GPU (two_level.wgsl: top level over instance bounds,
 # ray into the instance at its time, BVH2 walk of the mesh), then a moving scene: the room
 # (static, its own identity instance) and a sphere that moves 0.7 and turns 90 degrees
@@ -77,7 +78,7 @@ translate = [7.0, 1.3, -4.6]
 translate = [6.4, 1.4, -4.2]
 rotate_y_deg = 90
 TOML
-for round in 1 2; do
+for round in $(seq ${ROUNDS:-2}); do
   k=0
   for scene in $P $T; do
     k=$((k+1))
@@ -91,7 +92,7 @@ timeout 20 $B compare /tmp/g2.exr /tmp/g1.exr 2>&1 | grep -E "RMSE|error" >> $lo
 # cost of motion over a static two-level accel; interleaved, first runs compile shaders.
 M0=/tmp/conference_moving_closed.toml
 sed -e 's/^shutter = \[0, 1\]/shutter = [0, 0]/' -e 's/^name = "conference-moving"/name = "conference-moving-closed"/' $M > $M0
-for round in 1 2; do
+for round in $(seq ${ROUNDS:-2}); do
   for scene in $M0 $M; do
     echo "=== gpu round $round: sphere in the room, 2 instances: $scene" >> $log
     timeout 25 $B render $scene --backend gpu --size ${GPU_SIZE:-1000x676} --spp ${GPU_SPP:-64} --quiet --exr /tmp/g3.exr 2>&1 | grep -E "rendered|error" >> $log
