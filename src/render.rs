@@ -199,7 +199,11 @@ pub fn render_passes(
         }
         if let (Budget::Seconds(s), None) = (opts.budget, pass_end) {
             if t0.elapsed().as_secs_f64() >= s {
-                if !resume.whole_passes || (next - first) % pixels as u64 == 0 && next > first {
+                // A time budget always finishes the first pass: every pixel gets a sample,
+                // however short the budget (a hybrid render's is what its cache build left).
+                let first_pass_done = next >= first + pixels as u64;
+                if first_pass_done && (!resume.whole_passes || (next - first) % pixels as u64 == 0)
+                {
                     break;
                 }
                 let p = pixels as u64;

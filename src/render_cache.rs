@@ -77,6 +77,9 @@ pub struct GBuffer {
     pub footprint: Vec<f32>,
     pub shading_normal: Vec<Vec3>,
     pub geo_normal: Vec<Vec3>,
+    /// Per pixel, the hit triangle's largest absolute vertex coordinate (the G-buffer's
+    /// `geo_normal.w`): gather rays leaving the point offset by at least its ULPs.
+    pub tri_scale: Vec<f32>,
     pub usable: Vec<bool>,
 }
 
@@ -160,6 +163,7 @@ fn gbuffer_pass(
         footprint: pos.iter().map(|p| p.w).collect(),
         shading_normal: ns.iter().map(|n| n.truncate()).collect(),
         geo_normal: ng.iter().map(|n| n.truncate()).collect(),
+        tri_scale: ng.iter().map(|n| n.w).collect(),
         usable,
     })
 }
@@ -210,7 +214,7 @@ impl Gatherer {
                     let px = px as usize;
                     gp[r] = g.position[px].extend(g.footprint[px]);
                     gs[r] = g.shading_normal[px].extend(0.0);
-                    gg[r] = g.geo_normal[px].extend(0.0);
+                    gg[r] = g.geo_normal[px].extend(g.tri_scale[px]);
                     gid[r] = GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32;
                     for s in 0..self.per_record {
                         items[r * self.per_record + s] = r as u32;

@@ -214,6 +214,7 @@ fn miss_passes(
             footprint: chosen.iter().map(|m| m.footprint).collect(),
             shading_normal: chosen.iter().map(|m| m.shading_normal).collect(),
             geo_normal: chosen.iter().map(|m| m.geo_normal).collect(),
+            tri_scale: chosen.iter().map(|m| m.tri_scale).collect(),
             usable: vec![true; chosen.len()],
         };
         let new = gather_at(
@@ -272,6 +273,7 @@ mod tests {
             position: Vec3::new(x, 0.0, 0.0),
             shading_normal: Vec3::Z,
             geo_normal: Vec3::Z,
+            tri_scale: 0.0,
             footprint: fp,
         }
     }

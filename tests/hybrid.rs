@@ -191,3 +191,23 @@ fn depth_of_field_works_in_hybrid() {
         "hybrid with a thin lens: relMSE {near:.3e} against path with the lens, {far:.3e} against a pinhole"
     );
 }
+
+/// A time budget shorter than the cache build (what the bench's smallest budgets are on big
+/// scenes) still renders one whole pass: every pixel has a sample, none is left black.
+#[test]
+fn time_budget_shorter_than_the_cache_still_renders_every_pixel() {
+    let o = RenderOptions {
+        budget: Budget::Seconds(1e-4),
+        ..opts(48, 1)
+    };
+    // 2304 pixels: more than the first batch of a time budget (1024 paths).
+    for sets in [&["integrator=hybrid"][..], &["integrator=path"][..]] {
+        let r = rayflow::render::render(load("cornell-teapot"), &common::variant(sets), &o)
+            .expect("render");
+        let empty = r.film.count.iter().filter(|&&c| c == 0).count();
+        assert_eq!(
+            empty, 0,
+            "{sets:?}: {empty} of 2304 pixels without a sample"
+        );
+    }
+}

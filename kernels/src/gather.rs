@@ -14,7 +14,7 @@
 //! power heuristic gives the emitter it hits weight 0 (light sampling takes all of it).
 
 use glam::{Vec3, Vec4};
-use rayflow_accel::{offset_ray_origin, Hit};
+use rayflow_accel::{offset_ray_origin_tri, Hit};
 use rayflow_gi::cache::{reduce, SectorLayout};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
@@ -133,7 +133,8 @@ impl Stage<SceneResources> for GatherRaygen {
                     let local = layout.direction(sector, [u[0], u[1]]);
                     let ns = gs[rec].truncate();
                     let wi = Frame::new(ns).to_world(local).normalize();
-                    let origin = offset_ray_origin(gp[rec].truncate(), gg[rec].truncate());
+                    let origin =
+                        offset_ray_origin_tri(gp[rec].truncate(), gg[rec].truncate(), gg[rec].w);
                     *o = origin.extend(0.0);
                     *d = wi.extend(f32::INFINITY);
                     *t = Vec4::ONE;

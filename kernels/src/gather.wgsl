@@ -31,9 +31,10 @@ fn gather_raygen_kernel(i: u32) {
     let u = sampler_get4(pixel_seed(id), sector, SET_CAMERA);
     let local = sector_direction(sector, u.xy);
     let wi = normalize3(to_world(frame_new(gather_points_shading_normal(rec).xyz), local));
-    let origin = offset_ray_origin(
+    let origin = offset_ray_origin_tri(
         gather_points_position(rec).xyz,
         gather_points_geo_normal(rec).xyz,
+        gather_points_geo_normal(rec).w,
     );
     set_rays_origin_tmin(i, vec4<f32>(origin, 0.0));
     set_rays_dir_tmax(i, vec4<f32>(wi, f32_inf()));

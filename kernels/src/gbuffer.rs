@@ -102,7 +102,7 @@ impl Stage<SceneResources> for GBufferStore {
                 }
                 gp.set(px, pos[i].truncate().extend(t[i] * angular));
                 gs.set(px, s.extend(0.0));
-                gg.set(px, g.extend(0.0));
+                gg.set(px, g.extend(ng[i].w));
                 gm.set(px, mat[i]);
             }
         });

@@ -26,6 +26,6 @@ fn gbuffer_kernel(i: u32) {
     }
     set_gbuffer_position(px, vec4<f32>(surface_position(i).xyz, hits_t(i) * angular));
     set_gbuffer_shading_normal(px, vec4<f32>(s, 0.0));
-    set_gbuffer_geo_normal(px, vec4<f32>(g, 0.0));
+    set_gbuffer_geo_normal(px, vec4<f32>(g, surface_geo_normal(i).w));
     set_gbuffer_material(px, m);
 }

@@ -40,6 +40,20 @@ pub fn surface_at(scene: &Scene, prim: u32, u: f32, v: f32) -> (Vec3, Vec3, Vec3
     (p, ng, ns, g.tri_material[prim as usize])
 }
 
+/// The largest absolute vertex coordinate of triangle `prim` as the flattened tables hold it
+/// (a moving instance's at shutter open, as the GPU's `triangles` table): the scale of the
+/// rounding error of intersection tests against that triangle, which the offset of rays
+/// spawned from it must cover ([`rayflow_accel::offset_ray_origin_tri`]). The surface record
+/// carries it in `geo_normal.w`; beside a triangle much larger than the hit point's
+/// coordinates (a ground plane 2e6 across) the point's own magnitude is far too small a
+/// scale, and 15 % of the rays leaving it hit it again.
+pub fn tri_scale(scene: &Scene, prim: u32) -> f32 {
+    let g = &scene.geometry;
+    let tri = g.triangles[prim as usize];
+    let [a, b, c] = [tri[0], tri[1], tri[2]].map(|k| g.positions[k as usize]);
+    rayflow_accel::tri_abs_max(a, b, c)
+}
+
 impl Stage<SceneResources> for Intersect {
     fn name(&self) -> &'static str {
         "intersect"
@@ -116,7 +130,7 @@ fn surfaces(ctx: &CpuCtx<'_, SceneResources>, items: &[u32]) -> Result<(), Pipel
             let (x, g, s, m) =
                 crate::motion::surface_at_time(scene, prim[p], bary[p].x, bary[p].y, time[p]);
             pos.set(p, x.extend(t[p]));
-            ng.set(p, g.extend(0.0));
+            ng.set(p, g.extend(tri_scale(scene, prim[p])));
             ns.set(p, s.extend(0.0));
             mat.set(p, m);
         }

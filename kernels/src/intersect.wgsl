@@ -29,6 +29,14 @@ fn surface_at(prim: u32, u: f32, v: f32) -> Surface {
     return Surface(p, ng, ns, tri.material);
 }
 
+// intersect.rs's tri_scale: the largest absolute vertex coordinate of the triangle (the
+// flattened table's, shutter open), kept in geo_normal.w for the spawned rays' offset.
+fn tri_scale(prim: u32) -> f32 {
+    let tri = triangles[prim];
+    let m = max(max(abs(tri.p0), abs(tri.p1)), abs(tri.p2));
+    return max(max(m.x, m.y), m.z);
+}
+
 // The surface record of ray p's hit.
 fn resolve_surface(p: u32) {
     let prim = hits_prim(p);
@@ -47,7 +55,7 @@ fn resolve_surface(p: u32) {
         s.ns = motion_normal(m, s.ns);
     }
     set_surface_position(p, vec4<f32>(s.p, hits_t(p)));
-    set_surface_geo_normal(p, vec4<f32>(s.ng, 0.0));
+    set_surface_geo_normal(p, vec4<f32>(s.ng, tri_scale(prim)));
     set_surface_shading_normal(p, vec4<f32>(s.ns, 0.0));
     set_surface_material(p, s.material);
 }

@@ -2,7 +2,7 @@
 //! write the next bounce's rays, and compact the live queue (the bounce loop's back edge).
 
 use glam::{Vec3, Vec4};
-use rayflow_accel::offset_ray_origin;
+use rayflow_accel::offset_ray_origin_tri;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
@@ -224,7 +224,7 @@ impl Stage<SceneResources> for Material {
                         }
                         // Leave the surface on the side the new direction goes.
                         let n_off = if wi.dot(n_geo) < 0.0 { -n_geo } else { n_geo };
-                        let o = offset_ray_origin(x, n_off);
+                        let o = offset_ray_origin_tri(x, n_off, ng[p].w);
                         org.set(p, o.extend(0.0));
                         dir.set(p, wi.extend(f32::INFINITY));
                         thr.set(p, t.extend(0.0));

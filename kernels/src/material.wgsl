@@ -70,7 +70,7 @@ fn material_kernel(i: u32) {
     }
     // Leave the surface on the side the new direction goes.
     let n_off = select(n_geo, -n_geo, dot3(wi, n_geo) < 0.0);
-    let o = offset_ray_origin(x, n_off);
+    let o = offset_ray_origin_tri(x, n_off, surface_geo_normal(p).w);
     set_rays_origin_tmin(p, vec4<f32>(o, 0.0));
     set_rays_dir_tmax(p, vec4<f32>(wi, f32_inf()));
     set_paths_throughput(p, vec4<f32>(t, 0.0));

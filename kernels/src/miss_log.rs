@@ -22,6 +22,9 @@ pub struct MissPoint {
     pub shading_normal: Vec3,
     /// Geometric normal on the same side.
     pub geo_normal: Vec3,
+    /// The hit triangle's largest absolute vertex coordinate (intersect's `tri_scale`), for
+    /// the offset of the gather rays a record here spawns.
+    pub tri_scale: f32,
     /// World size of a pixel at the point's distance from the eye (a lower bound of the
     /// footprint seen along a reflected path, which is longer).
     pub footprint: f32,
@@ -97,6 +100,7 @@ impl Stage<SceneResources> for MissLog {
                     position: x,
                     shading_normal: s,
                     geo_normal: g,
+                    tri_scale: ng[p].w,
                     footprint,
                 })
             })

@@ -2,7 +2,7 @@
 //! shadows) and their occlusion by any-hit rays.
 
 use glam::{Vec3, Vec4};
-use rayflow_accel::{offset_ray_origin, Ray};
+use rayflow_accel::{offset_ray_origin_tri, Ray};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
@@ -123,7 +123,7 @@ impl Stage<SceneResources> for Shadow {
                         if let Some(ls) = res.lights.sample(scene, x, u[0], [u[1], u[2]]) {
                             // Reflection only: the light must be on wo's side of the surface.
                             if ls.wi.dot(n_front) > 0.0 {
-                                let o = offset_ray_origin(x, n_front);
+                                let o = offset_ray_origin_tri(x, n_front, ng[p].w);
                                 let d: Vec3 = ls.point - o;
                                 let dist = d.length();
                                 if dist > 0.0 && dist.is_finite() {

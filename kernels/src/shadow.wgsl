@@ -36,7 +36,7 @@ fn shadow_kernel(i: u32) {
             let ls = light_sample(x, u.x, u.yz);
             // Reflection only: the light must be on wo's side of the surface.
             if ls.ok && dot3(ls.wi, n_front) > 0.0 {
-                let o = offset_ray_origin(x, n_front);
+                let o = offset_ray_origin_tri(x, n_front, surface_geo_normal(p).w);
                 let d = ls.point - o;
                 let dist = length3(d);
                 if dist > 0.0 && is_finite(dist) {

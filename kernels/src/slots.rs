@@ -40,6 +40,9 @@ pub fn declarations() -> Vec<SlotDecl> {
             SURFACE,
             Capacity::PathPool,
             &[
+                // position.w: the hit's t; geo_normal.w: the hit triangle's largest
+                // absolute vertex coordinate (intersect's tri_scale), the scale the
+                // offsets of rays spawned there cover.
                 col("position", Vec4F32),
                 col("geo_normal", Vec4F32),
                 col("shading_normal", Vec4F32),

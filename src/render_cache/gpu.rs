@@ -190,6 +190,7 @@ impl CachePasses for GpuPasses<'_> {
             footprint: pos.iter().map(|p| p.w).collect(),
             shading_normal: v3(&ns),
             geo_normal: v3(&ng),
+            tri_scale: ng.iter().map(|n| n.w).collect(),
             usable,
         })
     }
@@ -207,7 +208,7 @@ impl CachePasses for GpuPasses<'_> {
                 let px = px as usize;
                 gp.push(g.position[px].extend(g.footprint[px]));
                 gs.push(g.shading_normal[px].extend(0.0));
-                gg.push(g.geo_normal[px].extend(0.0));
+                gg.push(g.geo_normal[px].extend(g.tri_scale[px]));
                 gid.push(
                     super::GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32,
                 );
