@@ -318,7 +318,8 @@ fn render_layout_inner(
             break;
         }
         if let Budget::Seconds(s) = opts.budget {
-            if t0.elapsed().as_secs_f64() >= s {
+            // A time budget always finishes the first pass (every pixel gets a sample).
+            if t0.elapsed().as_secs_f64() >= s && next >= pixels as u64 {
                 break;
             }
         }
@@ -403,13 +404,58 @@ impl GpuSession {
         layout: kgpu::BvhLayout,
         total_items: Option<u64>,
     ) -> Result<GpuSession> {
-        let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
+        let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
+        Self::from_resources(
+            ctx,
+            (&res, build_time),
+            variant,
+            gpu_opts,
+            layout,
+            total_items,
+            None,
+        )
+    }
+
+    /// A session over resources already built (`build_time` their accel build; the image
+    /// is the resources' camera's): the graph of the variant's integrator, or with `cache`
+    /// the hybrid graph (integrators::build_hybrid_graph) with the cache's records and
+    /// structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the
+    /// cache's lookup/miss counters (render_cache::gpu::CACHE_STATS), as
+    /// render_hybrid::gpu::render_with_cache builds them.
+    pub fn from_resources(
+        ctx: Arc<GpuContext>,
+        (res, build_time): (&rayflow_kernels::SceneResources, Duration),
+        variant: &Variant,
+        gpu_opts: &GpuOptions,
+        layout: kgpu::BvhLayout,
+        total_items: Option<u64>,
+        cache: Option<Arc<rayflow_gi::cache::IrradianceCache>>,
+    ) -> Result<GpuSession> {
+        let (w, h) = (res.camera.width, res.camera.height);
         let accel_stats = res.accel.stats().clone();
-        let features = scene.features();
-        let graph = crate::integrators::build_graph(&features, variant)?;
+        let features = res.scene.features();
+        let (graph, set, stats) = match cache {
+            None => (
+                crate::integrators::build_graph(&features, variant)?,
+                kgpu::upload_with(&ctx, res, layout).context("uploading the scene to the GPU")?,
+                STATS,
+            ),
+            Some(cache) => {
+                let graph = crate::integrators::build_hybrid_graph(
+                    &features,
+                    variant,
+                    cache.clone(),
+                    None,
+                )?;
+                let tables =
+                    kgpu::SceneTables::build_with(res, layout).map_err(anyhow::Error::msg)?;
+                let set = kgpu::cache::CacheTables::build(&cache)
+                    .upload_with_scene(&ctx, &tables)
+                    .context("uploading the scene and the irradiance cache to the GPU")?;
+                (graph, set, crate::render_cache::gpu::CACHE_STATS)
+            }
+        };
         let graph_text = graph.to_text();
-        let set =
-            kgpu::upload_with(&ctx, &res, layout).context("uploading the scene to the GPU")?;
         let pixels = (w * h) as usize;
         let per_path = per_path_sizes(variant, &set)?;
         let (pool, pool_source) = choose_pool(
@@ -430,7 +476,7 @@ impl GpuSession {
             distribution: variant.traversal.distribution,
             ..gpu_opts.clone()
         };
-        let exec = GpuExecutor::new(ctx.clone(), graph, &sizes, STATS, set, gpu_opts)
+        let exec = GpuExecutor::new(ctx.clone(), graph, &sizes, stats, set, gpu_opts)
             .with_context(|| format!("building the GPU pipeline for a pool of {pool} paths"))?;
         Ok(GpuSession {
             ctx,

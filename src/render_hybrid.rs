@@ -80,12 +80,15 @@ pub fn render_hybrid(
             return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
         }
         Backend::Auto => match crate::render_gpu::auto_context() {
-            Some(ctx) if !variant.adaptive.enabled => {
-                eprintln!("backend auto: hybrid on the GPU ({})", ctx.describe());
+            Some(ctx) => {
+                let what = match variant.adaptive.enabled {
+                    true => "adaptive hybrid",
+                    false => "hybrid",
+                };
+                eprintln!("backend auto: {what} on the GPU ({})", ctx.describe());
                 let gpu_opts = crate::render_gpu::options_from_env();
                 return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
             }
-            Some(_) => eprintln!("backend auto: adaptive hybrid runs on the CPU"),
             None => eprintln!("backend auto: no hardware GPU adapter, hybrid on the CPU"),
         },
     }

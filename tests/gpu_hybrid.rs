@@ -8,6 +8,10 @@
 //!   teapot box (diffuse ends) and the glossy box (glossy-lobe continuations).
 //! - The whole `--backend gpu` driver (cache built on the GPU) renders and agrees with the
 //!   CPU hybrid within the cache's bias.
+//! - Adaptive hybrid on the GPU (the adaptive GPU driver over a session of the hybrid graph
+//!   with the cache uploaded) against adaptive hybrid on the CPU with the same cache and
+//!   seed: the same sample map, images within the statistical bound; and the whole
+//!   `--backend gpu` driver with `adaptive.enabled` renders, with its sample map.
 
 mod common;
 mod gpu_common;
@@ -19,8 +23,9 @@ use rayflow::gi::cache::IrradianceCache;
 use rayflow::integrators;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render_passes, Budget, RenderOptions, Resume};
+use rayflow::render_adaptive::render_graph;
 use rayflow::render_cache::{build_cache, CacheBuildOptions};
-use rayflow::render_hybrid::gpu::render_with_cache;
+use rayflow::render_hybrid::gpu::{render_adaptive_with_cache, render_with_cache};
 use rayflow::scenes::Scene;
 
 const GLOSSY: &str = concat!(
@@ -170,5 +175,136 @@ fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
     assert!(
         (mean_g - mean_c).abs() <= 0.03 * mean_c + 4.0 * sigma,
         "GPU-built hybrid mean {mean_g:.5} vs CPU {mean_c:.5}"
+    );
+}
+
+/// Adaptive hybrid settings: tiles of 8 (16 of them at 32x32), TMAX 6, epsilon 0.02.
+fn adaptive_hybrid_variant(backend: &str) -> rayflow::pipeline::Variant {
+    common::variant(&[
+        "integrator=hybrid",
+        "seed=17",
+        &format!("backend={backend}"),
+        "adaptive.enabled=true",
+        "adaptive.tile=8",
+        "adaptive.tmax=6",
+        "adaptive.rays_per_pixel=2",
+        "adaptive.min_passes=2",
+        "adaptive.epsilon=0.02",
+    ])
+}
+
+/// Adaptive hybrid (cornell 32x32, tiles of 8, TMAX 6 of 16, spp cap 64, epsilon 0.02) for
+/// seed 17 with one CPU-built cache, on the CPU (render_adaptive::render_graph over the
+/// hybrid graph) and on the GPU (render_adaptive_with_cache): the scheduler sees the
+/// statistics of each tile's film, so the sample maps agree pixel for pixel unless a
+/// tile's error lies within float rounding of epsilon on one backend only; the images
+/// agree within compare_renders' bound.
+#[test]
+fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = load("cornell");
+    let features = scene.features();
+    let size = 32;
+    let o = RenderOptions {
+        tile: 8,
+        ..opts(size, 64)
+    };
+    let v = adaptive_hybrid_variant("cpu");
+    let (res, t) = scene_resources(scene.clone(), &v, size, size).expect("resources");
+    let built = build_cache(&res, &features, &v, &CacheBuildOptions::default()).expect("cache");
+    assert!(
+        !built.cache.records.is_empty(),
+        "an empty cache tests nothing"
+    );
+    let (gpu, info) = render_adaptive_with_cache(
+        ctx.clone(),
+        &res,
+        t,
+        built.cache.clone(),
+        &v,
+        &o,
+        &GpuOptions::default(),
+    )
+    .expect("gpu adaptive hybrid");
+    assert_eq!(gpu.report.backend, "gpu");
+    assert!(
+        gpu.report.graph_text.contains("cache_lookup"),
+        "{}",
+        gpu.report.graph_text
+    );
+    let graph =
+        integrators::build_hybrid_graph(&features, &v, built.cache.clone(), None).expect("graph");
+    let cpu = render_graph(res, t, graph, &v, &o).expect("cpu adaptive hybrid");
+    let (min, max) = (
+        *cpu.sample_map.iter().min().unwrap(),
+        *cpu.sample_map.iter().max().unwrap(),
+    );
+    eprintln!(
+        "adaptive hybrid: {} records; cpu {} passes, {} converged, {} capped, spp {min}..{max}; gpu {} passes, {} converged, {} capped, pool {}",
+        built.cache.records.len(),
+        cpu.passes,
+        cpu.converged,
+        cpu.capped,
+        gpu.passes,
+        gpu.converged,
+        gpu.capped,
+        info.pool
+    );
+    assert!(min < max, "the adaptive render spent samples unevenly");
+    assert!(
+        cpu.converged > 0 && cpu.capped > 0,
+        "tiles converge and tiles cap"
+    );
+    let differ = cpu
+        .sample_map
+        .iter()
+        .zip(&gpu.sample_map)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(differ, 0, "{differ} pixels with other sample counts");
+    assert_eq!(cpu.passes, gpu.passes);
+    let counted: u64 = gpu.report.film.count.iter().map(|&c| c as u64).sum();
+    let mapped: u64 = gpu.sample_map.iter().map(|&c| c as u64).sum();
+    assert_eq!(counted, mapped, "the film counts the sample map's samples");
+    gpu_common::compare_renders(
+        &format!("adaptive hybrid {size}x{size}"),
+        &cpu.report,
+        &gpu.report,
+    );
+}
+
+#[test]
+fn backend_gpu_adaptive_hybrid_renders_with_a_sample_map() {
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let scene = load("cornell");
+    let size = 32;
+    let o = RenderOptions {
+        tile: 8,
+        ..opts(size, 32)
+    };
+    let v = adaptive_hybrid_variant("gpu");
+    let out = rayflow::render_hybrid::render_hybrid(scene, &v, &o)
+        .expect("adaptive hybrid on the GPU no longer errors");
+    assert_eq!(out.report.backend, "gpu");
+    assert!(!out.built.cache.records.is_empty());
+    assert_eq!(out.report.bad_samples, 0);
+    let ad = out.adaptive.expect("the adaptive report");
+    assert_eq!(ad.sample_map.len(), (size * size) as usize);
+    assert_eq!(ad.report.elapsed, out.report.elapsed);
+    let counted: u64 = out.report.film.count.iter().map(|&c| c as u64).sum();
+    let mapped: u64 = ad.sample_map.iter().map(|&c| c as u64).sum();
+    assert_eq!(counted, mapped);
+    assert!(ad.sample_map.iter().all(|&n| (2..=32).contains(&n)));
+    assert!(
+        out.report.elapsed.as_secs_f64() >= out.cache_seconds,
+        "elapsed includes the cache"
+    );
+    eprintln!(
+        "backend gpu adaptive hybrid: {} records, {} passes, {} converged, {} capped, spp {:.2}",
+        out.built.cache.records.len(),
+        ad.passes,
+        ad.converged,
+        ad.capped,
+        out.report.spp
     );
 }

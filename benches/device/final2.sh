@@ -5,9 +5,9 @@ for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig
 export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 export RAYFLOW_SCENES=$PWD/.gpu/scenes
 mkdir -p ../shared/scenes ../shared/reference
-ln -sfn $PWD/.gpu/scenes/conference ../shared/scenes/conference
-ln -sfn $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
-ln -sf $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
+[ -e ../shared/scenes/conference ] || ln -s $PWD/.gpu/scenes/conference ../shared/scenes/conference
+[ -e ../shared/scenes/dragon ] || ln -s $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
+[ -e ../shared/reference/cornell_teapot_1024x768_ref.exr ] || ln -s $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
 B=.gpu/bin/rayflow
 REFS=/tmp/refs; mkdir -p $REFS
 L=$OUT/paper_log.txt

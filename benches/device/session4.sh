@@ -2,27 +2,32 @@
 # Lead's one-call batch (session 4, ~10 device minutes left): the figures still missing, most
 # important first, each step capped, the whole batch stopping new steps after $LIMIT s.
 # Needs .gpu/bin/rayflow (stripped release build of this tree), .gpu/scenes/{conference,dragon},
-# .gpu/cornell_teapot_1024x768_ref.exr; carry [".gl", ".gpu"]. Results in $OUT/*.txt.
+# .gpu/cornell_teapot_1024x768_ref.exr; carry [".gl", ".gpu"]. Results: $OUT/results.tgz and $OUT/summary.txt.
 set -u
 LIMIT=${LIMIT:-430}
-for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig
+[ -n "${NO_PREFIX:-}" ] || { for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig; }
 export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 export RAYFLOW_SCENES=$PWD/.gpu/scenes
 mkdir -p ../shared/scenes ../shared/reference
-ln -sfn $PWD/.gpu/scenes/conference ../shared/scenes/conference
-ln -sfn $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
-ln -sf $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
-B=.gpu/bin/rayflow
+# The suites name ../shared (absent on the device): link the carried copies, never over a real one.
+[ -e ../shared/scenes/conference ] || ln -s $PWD/.gpu/scenes/conference ../shared/scenes/conference
+[ -e ../shared/scenes/dragon ] || ln -s $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
+[ -e ../shared/reference/cornell_teapot_1024x768_ref.exr ] || ln -s $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
+B=${B:-.gpu/bin/rayflow}
+# Everything goes to $RES, packed into $OUT/results.tgz after every step (at most 8 files
+# come back, and a call cut off at its limit still returns the last pack).
+RES=/tmp/res; mkdir -p $RES
+pack() { tar czf $OUT/results.tgz -C $RES . 2>/dev/null; grep -hE "^===|^rc=|^real|relMSE|rel_mse|records|Mrays|paths/s|^cache|^hybrid|^rendered|lookup cost|leak|NaN|mismatch|self-hit|Maximum resident|peak" $RES/*.txt > $OUT/summary.txt 2>/dev/null; }
 REF=.gpu/cornell_teapot_1024x768_ref.exr
-{ nvidia-smi -L; nproc; date -u; } > $OUT/machine.txt 2>&1
+{ nvidia-smi -L; nproc; date -u; } > $RES/machine.txt 2>&1
 # step NAME LOG CAP CMD...: runs CMD under `time` and a cap, unless the batch is past LIMIT.
 step() {
-  local name=$1 log=$OUT/$2 cap=$3; shift 3
+  local name=$1 log=$RES/$2 cap=$3; shift 3
   if (( SECONDS > LIMIT )); then echo "=== $name: SKIPPED (batch at ${SECONDS}s)" >> $log; return; fi
   echo "=== $name [t=${SECONDS}s]: $*" >> $log
-  ( time timeout $cap "$@" ) >> $log 2>&1; echo "rc=$?" >> $log
+  ( time timeout $cap "$@" ) >> $log 2>&1; echo "rc=$?" >> $log; pack
 }
-cmpi() { local log=$OUT/$1; shift; echo "=== compare $*" >> $log; timeout 20 $B compare "$@" >> $log 2>&1; }
+cmpi() { local log=$RES/$1; shift; echo "=== compare $*" >> $log; timeout 20 $B compare "$@" >> $log 2>&1; }
 R="--backend gpu --quiet"
 # 1. Issue 5: GPU cache build (3 builds; the last one's line), lookup cost per structure.
 for s in "teapot cornell-teapot" "dragon $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz"; do
@@ -35,31 +40,33 @@ step hybrid64_cold hybrid.txt 30 $B $T --integrator hybrid --spp 64 --exr /tmp/h
 step hybrid64 hybrid.txt 30 $B $T --integrator hybrid --spp 64 --exr /tmp/h64.exr
 step hybrid16 hybrid.txt 30 $B $T --integrator hybrid --spp 16 --exr /tmp/h16.exr
 step hybrid4 hybrid.txt 30 $B $T --integrator hybrid --spp 4 --exr /tmp/h4.exr
+step hybrid_adaptive hybrid.txt 30 $B $T --integrator hybrid --spp 64 --set adaptive.enabled=true --exr /tmp/ha.exr --sample-map $RES/teapot_hybrid_adaptive_map.png
 step path64 hybrid.txt 30 $B $T --integrator path --spp 64 --exr /tmp/p64.exr
 step path256 hybrid.txt 30 $B $T --integrator path --spp 256 --exr /tmp/p256.exr
-for i in h64 h16 h4 p64 p256; do cmpi hybrid.txt /tmp/$i.exr $REF; done
-cmpi hybrid.txt /tmp/h16.exr $REF --heatmap $OUT/teapot_hybrid16_heat.png
+for i in h64 h16 h4 ha p64 p256; do cmpi hybrid.txt /tmp/$i.exr $REF; done
+cmpi hybrid.txt /tmp/h16.exr $REF --heatmap $RES/teapot_hybrid16_heat.png
 # 3. Issue 6: Conference room 1920x1200, reference from `path` on the GPU with its own seed.
 C="render $RAYFLOW_SCENES/conference --size 1920x1200 $R"
 step conf_ref conference.txt 70 $B $C --spp 2048 --seed 7777 --exr /tmp/conf_ref.exr
 step conf_hybrid4 conference.txt 40 $B $C --integrator hybrid --spp 4 --exr /tmp/ch4.exr
 step conf_hybrid16 conference.txt 40 $B $C --integrator hybrid --spp 16 --exr /tmp/ch16.exr
+step conf_hybrid_adaptive conference.txt 40 $B $C --integrator hybrid --spp 16 --set adaptive.enabled=true --exr /tmp/cha.exr
 step conf_path64 conference.txt 30 $B $C --spp 64 --exr /tmp/cp64.exr
 step conf_path256 conference.txt 40 $B $C --spp 256 --exr /tmp/cp256.exr
-for i in ch4 ch16 cp64 cp256; do cmpi conference.txt /tmp/$i.exr /tmp/conf_ref.exr; done
-cmpi conference.txt /tmp/ch16.exr /tmp/conf_ref.exr --heatmap $OUT/conf_hybrid16_heat.png
+for i in ch4 ch16 cha cp64 cp256; do cmpi conference.txt /tmp/$i.exr /tmp/conf_ref.exr; done
+cmpi conference.txt /tmp/ch16.exr /tmp/conf_ref.exr --heatmap $RES/conf_hybrid16_heat.png
 # 4. Issue 8: stress at 10^6 mixed rays / 10^7 leak rays, and a 10M-triangle GPU render.
 step stress_closed stress.txt 35 $B stress --backend gpu --rays 1000000 --leak-rays 10000000 --scenes stress:grazing,stress:closed-mesh --out /tmp/s1
 step stress_rest stress.txt 35 $B stress --backend gpu --rays 1000000 --leak-rays 10000000 --scenes stress:room,stress:offset:1e5,stress:offset:1e7,stress:scale:1e-4,stress:scale:1e4,stress:needles,stress:zfight:5000,stress:tiny-light,stress:nested-glass,stress:big:200000 --out /tmp/s2
 step big1e7 stress.txt 30 /usr/bin/time -v $B render stress:big:1e7 --backend gpu --size 1280x720 --spp 16 -o /tmp/big.png
 # 5. Issue 7: the paper's comparison on the teapot (all GPU variants).
 step paper_teapot bench.txt 110 $B bench benches/suites/paper-gpu-teapot.toml --out /tmp/pt --quiet
-cp /tmp/pt/summary.md $OUT/paper_teapot_summary.md 2>/dev/null
-(cd /tmp/pt 2>/dev/null && tar czf $OUT/paper_teapot.tgz summary.md results.csv plots 2>/dev/null)
+cp /tmp/pt/summary.md $RES/paper_teapot_summary.md 2>/dev/null
+(cd /tmp/pt 2>/dev/null && tar czf $RES/paper_teapot.tgz summary.md results.csv plots 2>/dev/null)
 # 6. Issue 9 (GPU half of motion.sh) and issue 3 (split vs fused in the render graph).
-step motion motion_step.txt 60 env MOTION_CPU=0 ROUNDS=1 GPU_SPP=64 bash benches/device/motion.sh
+step motion motion_step.txt 60 env OUT=$RES MOTION_CPU=0 ROUNDS=1 GPU_SPP=64 bash benches/device/motion.sh
 E="render cornell-teapot --size 1024x768 $R --spp 64"
 step fused exec.txt 20 $B $E --set traversal.scheme=fused --exr /tmp/ef.exr
 step split8 exec.txt 20 $B $E --set traversal.scheme=split --set traversal.leaf_list=8 --exr /tmp/es.exr
 cmpi exec.txt /tmp/es.exr /tmp/ef.exr
-echo "=== batch done at ${SECONDS}s" >> $OUT/machine.txt
+echo "=== batch done at ${SECONDS}s" >> $RES/machine.txt; pack

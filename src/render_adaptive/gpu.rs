@@ -321,6 +321,32 @@ pub fn render_adaptive_devices(
             None,
         )?);
     }
+    render_adaptive_sessions(sessions, variant, opts)
+}
+
+/// The adaptive loop over sessions already built, one per device, each with the same
+/// graph (the variant's own: [`render_adaptive_devices`]; the hybrid graph with its cache
+/// uploaded: `render_hybrid::gpu::render_adaptive_with_cache`) and an empty film of
+/// `opts.width` × `opts.height`.
+pub fn render_adaptive_sessions(
+    mut sessions: Vec<GpuSession>,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<(AdaptiveReport, Vec<GpuInfo>)> {
+    anyhow::ensure!(
+        !sessions.is_empty(),
+        "an adaptive GPU render needs a device"
+    );
+    let (w, h) = (opts.width, opts.height);
+    for s in &sessions {
+        anyhow::ensure!(
+            (s.width, s.height) == (w, h),
+            "a GPU session of {}x{} for an adaptive render of {w}x{h}",
+            s.width,
+            s.height
+        );
+    }
+    let ctxs: Vec<Arc<GpuContext>> = sessions.iter().map(|s| s.ctx.clone()).collect();
     let a = &variant.adaptive;
     let mut settings = scheduler_settings(variant, opts.budget, 1);
     if a.tmax == 0 {
@@ -333,7 +359,7 @@ pub fn render_adaptive_devices(
     let tmax = settings.tmax;
     let mut sched = TileScheduler::new(w, h, settings);
     let mut stats = Vec::new();
-    for ctx in ctxs {
+    for ctx in &ctxs {
         stats.push(GpuTileStats::new(ctx.clone(), sched.tiles.len())?);
     }
     let mut owner: Vec<Option<usize>> = vec![None; sched.tiles.len()];

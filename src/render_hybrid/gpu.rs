@@ -14,8 +14,10 @@
 //!    binding), whole passes in the CPU driver's work order (pixel `order[g % P]`, sample
 //!    `g / P`), so both backends take the same samples.
 //!
-//! Adaptive hybrid is not on the GPU: the adaptive GPU driver (src/render_adaptive/gpu.rs)
-//! builds the variant's own graph in its sessions and has no cache upload.
+//!    With `adaptive.enabled` the render is the adaptive GPU driver
+//!    (render_adaptive::gpu::render_adaptive_sessions: the same tile scheduler as the CPU,
+//!    tile statistics on the device) over a session of the hybrid graph with the cache
+//!    uploaded ([`GpuSession::from_resources`] with the cache): [`render_adaptive_with_cache`].
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -34,8 +36,10 @@ use super::{miss_passes, HybridOutcome};
 use crate::cpu_session::scene_resources;
 use crate::integrators;
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render_adaptive::AdaptiveReport;
 use crate::render_cache::gpu::{build_cache_gpu, CACHE_STATS};
 use crate::render_cache::CacheBuildOptions;
+use crate::render_gpu::{GpuInfo, GpuSession};
 
 /// Paths per batch on a hardware GPU when `pool.paths` is at its default: whole passes of
 /// up to 2^20 paths (one 1024×768 pass per batch).
@@ -49,12 +53,6 @@ pub fn render_hybrid_gpu(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<HybridOutcome> {
-    if variant.adaptive.enabled {
-        bail!(
-            "{}: key 'adaptive.enabled': adaptive hybrid runs on the CPU backend only (the adaptive GPU driver has no cache upload); use backend cpu or adaptive.enabled = false",
-            variant.source
-        );
-    }
     if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
         bail!(
             "{}: key 'gpus': hybrid on the GPU runs on one device (the multi-device driver has no cache upload); use gpus = \"1\"",
@@ -98,24 +96,91 @@ pub fn render_hybrid_gpu(
     if let Budget::Seconds(s) = opts.budget {
         render_opts.budget = Budget::Seconds((s - cache_seconds).max(1e-3));
     }
-    let mut report = render_with_cache(
-        ctx,
-        &res,
-        build_time,
-        built.cache.clone(),
-        variant,
-        &render_opts,
-        gpu_opts,
-    )?;
+    let (mut report, mut adaptive) = if variant.adaptive.enabled {
+        let (ad, info) = render_adaptive_with_cache(
+            ctx,
+            &res,
+            build_time,
+            built.cache.clone(),
+            variant,
+            &render_opts,
+            gpu_opts,
+        )?;
+        eprintln!("{}", crate::render_gpu::describe(&info, &ad.report));
+        crate::render_gpu::set_last_info(&info);
+        (ad.report.clone(), Some(ad))
+    } else {
+        let report = render_with_cache(
+            ctx,
+            &res,
+            build_time,
+            built.cache.clone(),
+            variant,
+            &render_opts,
+            gpu_opts,
+        )?;
+        (report, None)
+    };
     report.elapsed += Duration::from_secs_f64(cache_seconds);
     report.rays_traced += built.report.gather_rays;
+    if let Some(ad) = &mut adaptive {
+        ad.report.elapsed = report.elapsed;
+        ad.report.rays_traced = report.rays_traced;
+    }
     Ok(HybridOutcome {
         report,
         built,
         miss_passes,
         cache_seconds,
-        adaptive: None,
+        adaptive,
     })
+}
+
+/// Adaptive render of the hybrid graph on `ctx` with `cache` (uploaded with the scene):
+/// the adaptive GPU driver over one session built from `res`. `elapsed` is the render's
+/// own time (the caller adds the cache's).
+pub fn render_adaptive_with_cache(
+    ctx: Arc<GpuContext>,
+    res: &SceneResources,
+    build_time: Duration,
+    cache: Arc<IrradianceCache>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<(AdaptiveReport, GpuInfo)> {
+    anyhow::ensure!(
+        (res.camera.width, res.camera.height) == (opts.width, opts.height),
+        "resources for {}x{}, an adaptive hybrid render of {}x{}",
+        res.camera.width,
+        res.camera.height,
+        opts.width,
+        opts.height
+    );
+    let records = cache.records.len();
+    let session = GpuSession::from_resources(
+        ctx.clone(),
+        (res, build_time),
+        variant,
+        gpu_opts,
+        crate::render_gpu::gpu_layout(variant)?,
+        None,
+        Some(cache),
+    )
+    .context("building the adaptive hybrid GPU session")?;
+    let (ad, mut infos) =
+        crate::render_adaptive::gpu::render_adaptive_sessions(vec![session], variant, opts)
+            .with_context(|| format!("adaptive hybrid render on {}", ctx.describe()))?;
+    if opts.progress {
+        eprintln!(
+            "hybrid (gpu adaptive on {}): {records} records, {} passes, {} of {} tiles converged, render {:.3} s",
+            ctx.describe(),
+            ad.passes,
+            ad.converged,
+            ad.tiles,
+            ad.report.elapsed.as_secs_f64()
+        );
+    }
+    Ok((ad, infos.remove(0)))
 }
 
 /// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
@@ -212,7 +277,8 @@ pub fn render_with_cache(
             break;
         }
         if let Budget::Seconds(s) = opts.budget {
-            if t0.elapsed().as_secs_f64() >= s {
+            // A time budget always finishes the first pass (every pixel gets a sample).
+            if t0.elapsed().as_secs_f64() >= s && next >= pixels as u64 {
                 break;
             }
         }
