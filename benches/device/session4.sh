@@ -60,7 +60,7 @@ step stress_closed stress.txt 35 $B stress --backend gpu --rays 1000000 --leak-r
 step stress_rest stress.txt 35 $B stress --backend gpu --rays 1000000 --leak-rays 10000000 --scenes stress:room,stress:offset:1e5,stress:offset:1e7,stress:scale:1e-4,stress:scale:1e4,stress:needles,stress:zfight:5000,stress:tiny-light,stress:nested-glass,stress:big:200000 --out /tmp/s2
 step big1e7 stress.txt 30 /usr/bin/time -v $B render stress:big:1e7 --backend gpu --size 1280x720 --spp 16 -o /tmp/big.png
 # 5. Issue 7: the paper's comparison on the teapot (all GPU variants).
-step paper_teapot bench.txt 110 $B bench benches/suites/paper-gpu-teapot.toml --out /tmp/pt --quiet
+step paper_teapot bench.txt 90 $B bench benches/suites/paper-gpu-teapot.toml --out /tmp/pt --quiet
 cp /tmp/pt/summary.md $RES/paper_teapot_summary.md 2>/dev/null
 (cd /tmp/pt 2>/dev/null && tar czf $RES/paper_teapot.tgz summary.md results.csv plots 2>/dev/null)
 # 6. Issue 9 (GPU half of motion.sh) and issue 3 (split vs fused in the render graph).
