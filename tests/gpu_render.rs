@@ -256,3 +256,22 @@ fn cornell_reference_on_the_gpu_backend() {
         "relMSE {e:.3e} > 1.5 × the unbiased prediction {predicted:.3e} + the reference's own {reference_error:.1e}"
     );
 }
+
+/// A time budget shorter than one batch still finishes the first pass on the GPU: with a
+/// pool of 256 paths and 2304 pixels, nine batches, every pixel with a sample.
+#[test]
+fn time_budget_finishes_the_first_pass() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let v = Variant::default()
+        .with_overrides(&["pool.paths=256".to_string()])
+        .unwrap();
+    let o = RenderOptions {
+        budget: rayflow::render::Budget::Seconds(1e-6),
+        ..opts(48, 1)
+    };
+    let (r, _) =
+        render_on_layout(ctx, scene, &v, &o, &GpuOptions::default(), BvhLayout::Stack).unwrap();
+    let empty = r.film.count.iter().filter(|&&c| c == 0).count();
+    assert_eq!(empty, 0, "{empty} of 2304 pixels without a sample");
+}
