@@ -80,6 +80,30 @@ pub fn scheduler_settings(
     }
 }
 
+/// The scheduler for a render: progressive rounds under a time budget (every tile gets
+/// its minimum passes before the budget may stop the render, then the cap doubles round by
+/// round; see `gi::adaptive::scheduler`), the paper's sample-budgeted scheduler otherwise.
+pub fn new_scheduler(
+    width: u32,
+    height: u32,
+    settings: SchedulerSettings,
+    budget: Budget,
+) -> TileScheduler {
+    let sched = TileScheduler::new(width, height, settings);
+    match budget {
+        Budget::Seconds(_) => sched.progressive(),
+        Budget::Spp(_) => sched,
+    }
+}
+
+/// A time budget stops the render once it is spent and the first round is done.
+pub fn time_is_up(sched: &TileScheduler, budget: Budget, t0: Instant) -> bool {
+    match budget {
+        Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && sched.first_round_done(),
+        Budget::Spp(_) => false,
+    }
+}
+
 /// Render `scene` adaptively with the variant's integrator graph.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
     Ok(render_adaptive(scene, variant, opts)?.report)
@@ -131,7 +155,7 @@ pub fn render_graph(
     let bytes_per_path = (session.exec.store.bytes() / session.pool.max(1)) as u64;
     let settings = scheduler_settings(variant, opts.budget, bytes_per_path);
     let tmax = settings.tmax;
-    let mut sched = TileScheduler::new(opts.width, opts.height, settings);
+    let mut sched = new_scheduler(opts.width, opts.height, settings, opts.budget);
     let t0 = Instant::now();
     let mut work = Vec::new();
     let mut total_samples = 0u64;
@@ -161,10 +185,8 @@ pub fn render_graph(
                 .collect::<Vec<f32>>()
         })?;
         sched.finish_pass(&pass, &errors);
-        if let Budget::Seconds(s) = opts.budget {
-            if t0.elapsed().as_secs_f64() >= s {
-                break;
-            }
+        if time_is_up(&sched, opts.budget, t0) {
+            break;
         }
     }
     let elapsed = t0.elapsed();

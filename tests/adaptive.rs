@@ -128,3 +128,34 @@ fn adaptive_render_is_deterministic_and_respects_the_cap() {
         "same seed, same image"
     );
 }
+
+/// A time budget spent long before every tile had its turn (TMAX 2 of 15 tiles, 1e-4 s)
+/// still gives every tile its minimum passes (progressive rounds); the paper's
+/// sample-budgeted scheduler left most tiles black here (relMSE 0.18 at 1024x768 in 10 s).
+#[test]
+fn time_budget_gives_every_tile_its_minimum_passes() {
+    let scene = Arc::new(rayflow::scenes::load_scene("cornell").unwrap());
+    let variant = common::variant(&[
+        "adaptive.enabled=true",
+        "adaptive.tmax=2",
+        "adaptive.rays_per_pixel=2",
+        "adaptive.min_passes=2",
+    ]);
+    let o = RenderOptions {
+        budget: Budget::Seconds(1e-4),
+        ..options(80, 48, 1)
+    };
+    let r = render_adaptive(scene, &variant, &o).unwrap();
+    let least = *r.sample_map.iter().min().unwrap();
+    assert!(
+        least >= 4,
+        "a pixel with {least} samples (the first round gives 2 x 2)"
+    );
+    assert!(r.report.film.count.iter().all(|&c| c >= 4));
+    // ... and the spent budget stopped the render after that round.
+    let most = *r.sample_map.iter().max().unwrap();
+    assert_eq!(
+        most, 4,
+        "the budget was spent, yet a pixel has {most} samples"
+    );
+}

@@ -217,3 +217,32 @@ fn gpu_adaptive_sample_map_equals_cpu() {
         assert_eq!(cpu.report.film.count, gpu.report.film.count);
     }
 }
+
+/// The GPU adaptive driver under a time budget far too short for its tiles (TMAX 4 of 20):
+/// progressive rounds give every tile its minimum passes first, as on the CPU.
+#[test]
+fn gpu_time_budget_gives_every_tile_its_minimum_passes() {
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let o = RenderOptions {
+        width: 80,
+        height: 64,
+        budget: Budget::Seconds(1e-4),
+        progress: false,
+        tile: 16,
+    };
+    let r = render_adaptive(scene, &adaptive_variant(Backend::Gpu, "odd-even"), &o).unwrap();
+    assert_eq!(r.report.backend, "gpu");
+    let least = *r.sample_map.iter().min().unwrap();
+    assert!(
+        least >= 4,
+        "a pixel with {least} samples (the first round gives 2 x 2)"
+    );
+    assert!(r.report.film.count.iter().all(|&c| c >= 4));
+    // ... and the spent budget stopped the render after that round.
+    let most = *r.sample_map.iter().max().unwrap();
+    assert_eq!(
+        most, 4,
+        "the budget was spent, yet a pixel has {most} samples"
+    );
+}

@@ -21,7 +21,7 @@ use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use super::{scheduler_settings, AdaptiveReport};
-use crate::render::{Budget, RenderOptions};
+use crate::render::RenderOptions;
 use crate::render_gpu::{GpuInfo, GpuSession};
 
 /// convergence.wgsl's `TileStatsParams` uniform.
@@ -357,7 +357,7 @@ pub fn render_adaptive_sessions(
         settings.tmax = (pools / per_tile.max(1)).max(1);
     }
     let tmax = settings.tmax;
-    let mut sched = TileScheduler::new(w, h, settings);
+    let mut sched = super::new_scheduler(w, h, settings, opts.budget);
     let mut stats = Vec::new();
     for ctx in &ctxs {
         stats.push(GpuTileStats::new(ctx.clone(), sched.tiles.len())?);
@@ -423,10 +423,8 @@ pub fn render_adaptive_sessions(
             }
         }
         sched.finish_pass(&pass, &errors);
-        if let Budget::Seconds(s) = opts.budget {
-            if t0.elapsed().as_secs_f64() >= s {
-                break;
-            }
+        if super::time_is_up(&sched, opts.budget, t0) {
+            break;
         }
     }
     for s in sessions.iter_mut() {

@@ -5,6 +5,13 @@
 //! When fewer than TMAX/2 tiles stay active (no tiles left to fill the slots), the
 //! rays per pixel double, so the device stays busy while the last tiles converge.
 //!
+//! Under a time budget the scheduler runs in progressive rounds ([`TileScheduler::progressive`]):
+//! the paper budgets in samples, and with TMAX tiles in flight a time budget would run out
+//! with tiles never started (black). Round 1 caps every tile at its minimum passes, so the
+//! whole image gets samples first; each later round doubles the cap and brings back the
+//! tiles that hit it (converged tiles stay done), up to `max_spp`. The driver stops at the
+//! budget only once round 1 is done ([`TileScheduler::first_round_done`]).
+//!
 //! The scheduler only decides; the driver traces the work items, computes the per-tile
 //! errors (on the device: only the small per-tile array comes back) and reports them.
 
@@ -108,6 +115,9 @@ pub struct TileScheduler {
     passes: u32,
     width: u32,
     height: u32,
+    /// Progressive rounds: the final cap (`settings.max_spp` is the current round's).
+    final_cap: Option<u32>,
+    rounds_done: u32,
 }
 
 impl TileScheduler {
@@ -132,7 +142,54 @@ impl TileScheduler {
             passes: 0,
             width,
             height,
+            final_cap: None,
+            rounds_done: 0,
         }
+    }
+
+    /// Progressive rounds for a time budget (module doc): the first round's cap is the
+    /// minimum passes at the starting rays per pixel, each next round's twice the last,
+    /// up to the settings' `max_spp`.
+    pub fn progressive(mut self) -> TileScheduler {
+        let last = self.settings.max_spp.max(1);
+        let first = (self.settings.min_passes.max(1) * self.rays_per_pixel).clamp(1, last);
+        self.final_cap = Some(last);
+        self.settings.max_spp = first;
+        self
+    }
+
+    /// Whether every tile has had its first round (always true outside progressive mode
+    /// once the scheduler is done; a time budget may stop the render only after this).
+    pub fn first_round_done(&self) -> bool {
+        self.rounds_done > 0 || self.is_done()
+    }
+
+    /// Rounds completed (progressive mode).
+    pub fn rounds(&self) -> u32 {
+        self.rounds_done
+    }
+
+    /// Progressive mode, every tile ended: raise the cap and bring back the capped tiles.
+    /// False when there is no next round (not progressive, at the final cap, or no tile
+    /// was capped).
+    fn next_round(&mut self) -> bool {
+        let Some(last) = self.final_cap else {
+            return false;
+        };
+        self.rounds_done += 1;
+        if self.settings.max_spp >= last {
+            return false;
+        }
+        self.settings.max_spp = (self.settings.max_spp.saturating_mul(2)).min(last);
+        for (i, t) in self.tiles.iter_mut().enumerate() {
+            if t.end == Some(TileEnd::Capped) {
+                t.end = None;
+                self.pending.push_back(i);
+            }
+        }
+        // Each round starts at the starting rays per pixel (the doubling is per round).
+        self.rays_per_pixel = self.settings.rays_per_pixel.max(1);
+        !self.pending.is_empty()
     }
 
     pub fn is_done(&self) -> bool {
@@ -161,6 +218,9 @@ impl TileScheduler {
             }
         }
         if self.active.is_empty() {
+            if self.next_round() {
+                return self.next_pass();
+            }
             return None;
         }
         let cap = self.settings.max_spp.max(1);
@@ -299,6 +359,84 @@ mod tests {
             assert!(guard < 100_000, "scheduler does not terminate");
         }
         sched
+    }
+
+    /// Passes with noise that never converges (epsilon 0) until `stop` says so; the paths
+    /// traced.
+    fn run_until(sched: &mut TileScheduler, mut stop: impl FnMut(&TileScheduler) -> bool) -> u64 {
+        let mut paths = 0;
+        while let Some(pass) = sched.next_pass() {
+            paths += pass.paths(sched);
+            let errors = vec![1.0; pass.tiles.len()];
+            sched.finish_pass(&pass, &errors);
+            if stop(sched) {
+                break;
+            }
+        }
+        paths
+    }
+
+    #[test]
+    fn progressive_rounds_cover_every_tile_before_a_time_budget_may_stop() {
+        // 16 tiles, 2 in flight, nothing converges (epsilon 0).
+        let settings = SchedulerSettings {
+            tmax: 2,
+            rays_per_pixel: 2,
+            min_passes: 2,
+            max_spp: 64,
+            epsilon: 0.0,
+            ..Default::default()
+        };
+        let mut sched = TileScheduler::new(64, 64, settings.clone()).progressive();
+        assert_eq!(
+            sched.settings.max_spp, 4,
+            "round 1 cap = min passes x rays per pixel"
+        );
+        let paths = run_until(&mut sched, |s| s.first_round_done());
+        assert!(
+            sched.tiles.iter().all(|t| t.samples == 4),
+            "round 1: 4 spp everywhere"
+        );
+        assert_eq!(paths, 64 * 64 * 4);
+        // The paper's scheduler stopped after the same work: most tiles never started.
+        let mut plain = TileScheduler::new(64, 64, settings);
+        let mut done = 0;
+        run_until(&mut plain, |s| {
+            done = s.tiles.iter().map(|t| t.samples as u64 * 256).sum::<u64>();
+            done >= paths
+        });
+        let unstarted = plain.tiles.iter().filter(|t| t.samples == 0).count();
+        assert!(unstarted >= 14, "{unstarted} of 16 tiles without samples");
+        // Run on: rounds 8, 16, 32, 64, and every tile ends capped at the final cap.
+        run_until(&mut sched, |_| false);
+        assert_eq!(sched.rounds(), 5, "rounds at caps 4, 8, 16, 32, 64");
+        assert!(sched
+            .tiles
+            .iter()
+            .all(|t| t.samples == 64 && t.end == Some(TileEnd::Capped)));
+    }
+
+    #[test]
+    fn progressive_rounds_leave_converged_tiles_alone() {
+        let settings = SchedulerSettings {
+            rays_per_pixel: 2,
+            min_passes: 2,
+            max_spp: 64,
+            ..Default::default()
+        };
+        // Tile 0 constant (converges in round 1), the others noisy.
+        let mut sched = TileScheduler::new(32, 16, settings).progressive();
+        while let Some(pass) = sched.next_pass() {
+            let errors: Vec<f32> = pass
+                .tiles
+                .iter()
+                .map(|&(t, _)| if t == 0 { 0.0 } else { 1.0 })
+                .collect();
+            sched.finish_pass(&pass, &errors);
+        }
+        assert_eq!(sched.tiles[0].end, Some(TileEnd::Converged));
+        assert_eq!(sched.tiles[0].samples, 4);
+        assert_eq!(sched.tiles[1].samples, 64);
     }
 
     #[test]
