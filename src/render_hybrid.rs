@@ -71,8 +71,19 @@ pub fn render_hybrid(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<HybridOutcome> {
+    // `gpus` other than 1: the cache built once, one session per device (issue 10).
+    let several = variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1);
     match variant.backend {
         Backend::Cpu => {}
+        Backend::Gpu if several => {
+            let ctxs = crate::render_gpu::multi::contexts(variant)?;
+            eprintln!(
+                "backend gpu: hybrid on the GPU executor over {} devices",
+                ctxs.len()
+            );
+            let gpu_opts = crate::render_gpu::options_from_env();
+            return gpu::render_hybrid_devices(&ctxs, scene, variant, opts, &gpu_opts);
+        }
         Backend::Gpu => {
             eprintln!("backend gpu: hybrid on the GPU executor");
             let ctx = crate::render_gpu::gpu_context()?;
@@ -87,6 +98,11 @@ pub fn render_hybrid(
                 };
                 eprintln!("backend auto: {what} on the GPU ({})", ctx.describe());
                 let gpu_opts = crate::render_gpu::options_from_env();
+                if several {
+                    drop(ctx);
+                    let ctxs = crate::render_gpu::multi::contexts(variant)?;
+                    return gpu::render_hybrid_devices(&ctxs, scene, variant, opts, &gpu_opts);
+                }
                 return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
             }
             None => eprintln!("backend auto: no hardware GPU adapter, hybrid on the CPU"),

@@ -1,6 +1,8 @@
 //! Renders over several devices (issue 10), on lavapipe with logical devices (a second
 //! `request_device` on the same adapter): the image must be the one a single device gives,
-//! bit for bit, for uniform and adaptive renders, whatever the number of devices.
+//! bit for bit, for uniform and adaptive renders, whatever the number of devices; for the
+//! hybrid integrator (cache built once, uploaded to every device) the image over N devices
+//! is the one a single device gives through the same multi-device driver.
 
 mod gpu_common;
 
@@ -12,6 +14,9 @@ use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::render_adaptive::gpu::render_adaptive_devices;
 use rayflow::render_gpu::multi::render_devices;
 use rayflow::render_gpu::render_on;
+use rayflow::render_hybrid::gpu::{
+    render_adaptive_with_cache_devices, render_hybrid_devices, render_with_cache_devices,
+};
 
 fn opts(w: u32, h: u32, spp: u32) -> RenderOptions {
     RenderOptions {
@@ -111,6 +116,126 @@ fn adaptive_over_two_logical_devices_equals_one() {
     assert_eq!(one.sample_map, two.sample_map, "sample maps");
     assert_eq!(one.passes, two.passes);
     assert_same_film("adaptive 2 devices", &one.report, &two.report);
+}
+
+/// Plain hybrid, cornell 32x32 (tiles of 16: 4 units), 4 spp, a pool of 512 paths (two
+/// batches a unit), gathers of 4x12 sectors (a quick cache): the whole driver over one device through the multi-device driver
+/// (cache built on it), then with that cache over two logical devices (uploaded to both):
+/// the same film bit for bit. A time budget is refused before the cache is built.
+#[test]
+fn hybrid_over_two_logical_devices_equals_one() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let mut v = Variant::default()
+        .with_overrides(&[
+            "seed=31".into(),
+            "integrator=hybrid".into(),
+            "pool.paths=512".into(),
+            "cache.sectors_theta=4".into(),
+            "cache.sectors_phi=12".into(),
+        ])
+        .unwrap();
+    v.backend = Backend::Gpu;
+    let o = opts(32, 32, 4);
+    let g = GpuOptions::default();
+    let whole = render_hybrid_devices(&devices(&ctx, 1), scene.clone(), &v, &o, &g).unwrap();
+    let cache = whole.built.cache.clone();
+    assert!(!cache.records.is_empty(), "an empty cache tests nothing");
+    assert!(
+        whole.report.graph_text.contains("cache_lookup"),
+        "{}",
+        whole.report.graph_text
+    );
+    assert_eq!(whole.report.bad_samples, 0);
+    assert_eq!(whole.report.spp, 4.0);
+    // Its elapsed time includes the cache's, its rays the cache's gather rays.
+    assert!(whole.cache_seconds > 0.0);
+    assert!(whole.report.elapsed.as_secs_f64() >= whole.cache_seconds);
+    let mut one = whole.report.clone();
+    one.rays_traced -= whole.built.report.gather_rays;
+    let (res, t) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 32, 32).unwrap();
+    let (two, infos) =
+        render_with_cache_devices(&devices(&ctx, 2), &res, t, cache.clone(), &v, &o, &g).unwrap();
+    let batches: Vec<u64> = infos.iter().map(|i| i.batches).collect();
+    eprintln!(
+        "hybrid: {} records, {} rays; batches per device {batches:?}",
+        cache.records.len(),
+        one.rays_traced
+    );
+    assert!(
+        batches.iter().all(|&b| b > 0),
+        "both devices took work ({batches:?})"
+    );
+    assert_same_film("hybrid 2 devices", &one, &two);
+
+    let timed = RenderOptions {
+        budget: Budget::Seconds(1.0),
+        ..o.clone()
+    };
+    let e = match render_hybrid_devices(&devices(&ctx, 2), scene, &v, &timed, &g) {
+        Ok(_) => panic!("a time budget over several GPUs was taken"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(e.contains("--spp"), "{e}");
+}
+
+/// Adaptive hybrid, cornell 32x32 (tiles of 8), one GPU-built cache (gathers of 4x12
+/// sectors) uploaded to each
+/// device: one and two devices give the same sample map and the same film.
+#[test]
+fn adaptive_hybrid_over_two_logical_devices_equals_one() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let mut v = Variant::default()
+        .with_overrides(&[
+            "seed=37".into(),
+            "integrator=hybrid".into(),
+            "cache.sectors_theta=4".into(),
+            "cache.sectors_phi=12".into(),
+            "adaptive.enabled=true".into(),
+            "adaptive.tile=8".into(),
+            "adaptive.tmax=6".into(),
+            "adaptive.rays_per_pixel=2".into(),
+            "adaptive.min_passes=2".into(),
+            "adaptive.epsilon=0.05".into(),
+        ])
+        .unwrap();
+    v.backend = Backend::Gpu;
+    let o = opts(32, 32, 32);
+    let g = GpuOptions::default();
+    let (res, t) = rayflow::cpu_session::scene_resources(scene, &v, 32, 32).unwrap();
+    let built = rayflow::render_cache::gpu::build_cache_gpu(
+        ctx.clone(),
+        &res,
+        &v,
+        &rayflow::render_cache::CacheBuildOptions::default(),
+        &g,
+        1,
+    )
+    .unwrap();
+    let cache = built.cache.clone();
+    assert!(!cache.records.is_empty(), "an empty cache tests nothing");
+    let (one, _) =
+        render_adaptive_with_cache_devices(&devices(&ctx, 1), &res, t, cache.clone(), &v, &o, &g)
+            .unwrap();
+    let (two, infos) =
+        render_adaptive_with_cache_devices(&devices(&ctx, 2), &res, t, cache, &v, &o, &g).unwrap();
+    eprintln!(
+        "adaptive hybrid: {} records, {} passes, {} converged, {} capped; batches per device {:?}",
+        built.cache.records.len(),
+        one.passes,
+        one.converged,
+        one.capped,
+        infos.iter().map(|i| i.batches).collect::<Vec<_>>()
+    );
+    assert!(
+        infos.iter().all(|i| i.batches > 0),
+        "both devices traced tiles"
+    );
+    assert!(one.report.graph_text.contains("cache_lookup"));
+    assert_eq!(one.sample_map, two.sample_map, "sample maps");
+    assert_eq!(one.passes, two.passes);
+    assert_same_film("adaptive hybrid 2 devices", &one.report, &two.report);
 }
 
 #[test]

@@ -7,7 +7,9 @@
 //! exact zeros there) into the image one device gives, bit for bit, whatever the number of
 //! devices or which device took which unit: seeds depend on pixel and sample only.
 //! Adaptive renders share tiles the same way, pass by pass
-//! (`render_adaptive::gpu::render_adaptive_devices`).
+//! (`render_adaptive::gpu::render_adaptive_devices`). The hybrid integrator runs both
+//! drivers over sessions of its graph with the cache, built once, uploaded to each device
+//! (`render_hybrid::gpu::render_hybrid_devices`, through [`render_sessions`]).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -51,7 +53,26 @@ fn units(w: u32, h: u32, tile: u32, devices: usize) -> Vec<Vec<u32>> {
         .collect()
 }
 
-/// Render `scene` at `opts.budget` samples per pixel over `ctxs`.
+/// The samples per pixel of a render over several devices: `opts.budget` must be
+/// `--spp` (a time budget would cut the units unevenly).
+pub fn spp_budget(variant: &Variant, opts: &RenderOptions) -> Result<u32> {
+    match opts.budget {
+        Budget::Spp(spp) => Ok(spp),
+        Budget::Seconds(_) => anyhow::bail!(
+            "{}: key 'gpus': a render over several GPUs takes --spp (a time budget would cut the units unevenly)",
+            variant.source
+        ),
+    }
+}
+
+/// Work items per device of a render of `spp` samples per pixel at `w` × `h` over
+/// `devices` devices (caps each session's pool).
+pub fn work_per_device(spp: u32, w: u32, h: u32, devices: usize) -> u64 {
+    (spp as u64 * (w * h) as u64).div_ceil(devices.max(1) as u64)
+}
+
+/// Render `scene` at `opts.budget` samples per pixel over `ctxs`: one session of the
+/// variant's integrator graph per device, then [`render_sessions`].
 pub fn render_devices(
     ctxs: &[Arc<GpuContext>],
     scene: Arc<Scene>,
@@ -60,16 +81,10 @@ pub fn render_devices(
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, Vec<GpuInfo>)> {
     anyhow::ensure!(!ctxs.is_empty(), "a GPU render needs a device");
-    let Budget::Spp(spp) = opts.budget else {
-        anyhow::bail!(
-            "{}: key 'gpus': a render over several GPUs takes --spp (a time budget would cut the units unevenly)",
-            variant.source
-        );
-    };
+    let spp = spp_budget(variant, opts)?;
     let (w, h) = (opts.width, opts.height);
     let layout = super::gpu_layout(variant)?;
-    let units = units(w, h, opts.tile, ctxs.len());
-    let per_device = (spp as u64 * (w * h) as u64).div_ceil(ctxs.len() as u64);
+    let per_device = work_per_device(spp, w, h, ctxs.len());
     let mut sessions = Vec::new();
     for ctx in ctxs {
         sessions.push(GpuSession::new(
@@ -82,6 +97,32 @@ pub fn render_devices(
             Some(per_device),
         )?);
     }
+    render_sessions(&mut sessions, variant, opts)
+}
+
+/// The tile-unit driver over sessions already built, one per device, each with the same
+/// graph (the variant's own: [`render_devices`]; the hybrid graph with its cache uploaded:
+/// `render_hybrid::gpu::render_with_cache_devices`) and an empty film of `opts.width` ×
+/// `opts.height`: every pixel gets `opts.budget` samples (`--spp` only), the films are
+/// merged on the host. The sessions stay with the caller (their counters, after
+/// [`GpuExecutor::finish`](rayflow_pipeline::gpu::GpuExecutor::finish)).
+pub fn render_sessions(
+    sessions: &mut [GpuSession],
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<(RenderReport, Vec<GpuInfo>)> {
+    anyhow::ensure!(!sessions.is_empty(), "a GPU render needs a device");
+    let spp = spp_budget(variant, opts)?;
+    let (w, h) = (opts.width, opts.height);
+    for s in sessions.iter() {
+        anyhow::ensure!(
+            (s.width, s.height) == (w, h),
+            "a GPU session of {}x{} for a render of {w}x{h}",
+            s.width,
+            s.height
+        );
+    }
+    let units = units(w, h, opts.tile, sessions.len());
     let next = AtomicUsize::new(0);
     let t0 = Instant::now();
     let results: Vec<Result<()>> = std::thread::scope(|sc| {
@@ -122,7 +163,7 @@ pub fn render_devices(
     for r in results {
         r?;
     }
-    merged_report(&sessions, spp as f64, t0.elapsed())
+    merged_report(sessions, spp as f64, t0.elapsed())
 }
 
 /// The report of a render over `sessions`: their films added, their counters and stage

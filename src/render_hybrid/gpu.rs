@@ -18,11 +18,17 @@
 //!    (render_adaptive::gpu::render_adaptive_sessions: the same tile scheduler as the CPU,
 //!    tile statistics on the device) over a session of the hybrid graph with the cache
 //!    uploaded ([`GpuSession::from_resources`] with the cache): [`render_adaptive_with_cache`].
+//! 4. Several devices (issue 10, `--gpus N`): [`render_hybrid_devices`]. The cache is built
+//!    once, on the first device; every device gets its own session (scene, accel and cache
+//!    uploaded); plain renders go through the multi-device tile-unit driver
+//!    (render_gpu::multi::render_sessions), adaptive ones through the adaptive driver over
+//!    all the sessions; the films are merged on the host, and the image is the same for
+//!    the same seed whatever the number of devices.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use glam::Vec4;
 use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::gpu::cache::CacheTables;
@@ -45,7 +51,10 @@ use crate::render_gpu::{GpuInfo, GpuSession};
 /// up to 2^20 paths (one 1024×768 pass per batch).
 const HARDWARE_POOL: usize = 1 << 20;
 
-/// The whole hybrid render on `ctx`: cache built on the GPU, then the render.
+/// The whole hybrid render on `ctx`: cache built on the GPU, then the render (the
+/// single-device drivers: [`render_with_cache`], [`render_adaptive_with_cache`]). The
+/// variant's `gpus` key is `render_hybrid`'s routing: a count other than 1 goes to
+/// [`render_hybrid_devices`].
 pub fn render_hybrid_gpu(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
@@ -53,18 +62,126 @@ pub fn render_hybrid_gpu(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<HybridOutcome> {
-    if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
-        bail!(
-            "{}: key 'gpus': hybrid on the GPU runs on one device (the multi-device driver has no cache upload); use gpus = \"1\"",
-            variant.source
-        );
+    with_gpu_cache(
+        ctx.clone(),
+        scene,
+        variant,
+        opts,
+        gpu_opts,
+        |res, build_time, cache, render_opts| {
+            if variant.adaptive.enabled {
+                let (ad, info) = render_adaptive_with_cache(
+                    ctx,
+                    res,
+                    build_time,
+                    cache,
+                    variant,
+                    render_opts,
+                    gpu_opts,
+                )?;
+                eprintln!("{}", crate::render_gpu::describe(&info, &ad.report));
+                crate::render_gpu::set_last_info(&info);
+                Ok((ad.report.clone(), Some(ad)))
+            } else {
+                let report =
+                    render_with_cache(ctx, res, build_time, cache, variant, render_opts, gpu_opts)?;
+                Ok((report, None))
+            }
+        },
+    )
+}
+
+/// The whole hybrid render over `ctxs` (issue 10, `--gpus N`): the cache built once, on the
+/// first device, then one session per device with its own copy of the scene, accel and
+/// cache ([`GpuSession::from_resources`] with the cache), the render through the
+/// multi-device drivers ([`render_with_cache_devices`], [`render_adaptive_with_cache_devices`]):
+/// tiles go to whichever device has room, the films are merged on the host, and the image
+/// is the same for the same seed whatever the number of devices (the single-device driver
+/// of [`render_hybrid_gpu`] orders its work differently). A plain render takes `--spp`
+/// only, as the multi-device path driver does.
+pub fn render_hybrid_devices(
+    ctxs: &[Arc<GpuContext>],
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<HybridOutcome> {
+    let first = ctxs
+        .first()
+        .context("a hybrid render over several GPUs needs a device")?
+        .clone();
+    if !variant.adaptive.enabled {
+        // Refuse a time budget before the cache is built.
+        crate::render_gpu::multi::spp_budget(variant, opts)?;
     }
+    with_gpu_cache(
+        first,
+        scene,
+        variant,
+        opts,
+        gpu_opts,
+        |res, build_time, cache, render_opts| {
+            let (report, adaptive, infos) = if variant.adaptive.enabled {
+                let (ad, infos) = render_adaptive_with_cache_devices(
+                    ctxs,
+                    res,
+                    build_time,
+                    cache,
+                    variant,
+                    render_opts,
+                    gpu_opts,
+                )?;
+                (ad.report.clone(), Some(ad), infos)
+            } else {
+                let (report, infos) = render_with_cache_devices(
+                    ctxs,
+                    res,
+                    build_time,
+                    cache,
+                    variant,
+                    render_opts,
+                    gpu_opts,
+                )?;
+                (report, None, infos)
+            };
+            for info in &infos {
+                eprintln!("{}", crate::render_gpu::describe(info, &report));
+            }
+            eprintln!(
+                "gpus: {} devices, one cache uploaded to each, films merged on the host",
+                infos.len()
+            );
+            if let Some(i) = infos.first() {
+                crate::render_gpu::set_last_info(i);
+            }
+            Ok((report, adaptive))
+        },
+    )
+}
+
+/// Resources, the cache built on `ctx` (and the miss passes when asked for), then
+/// `render` (resources, their build time, the cache, the options with the cache's time
+/// taken off a time budget → the report and, adaptive, its adaptive report); the
+/// outcome's `elapsed` includes the cache's time and its rays the gather's.
+fn with_gpu_cache(
+    ctx: Arc<GpuContext>,
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+    render: impl FnOnce(
+        &SceneResources,
+        Duration,
+        Arc<IrradianceCache>,
+        &RenderOptions,
+    ) -> Result<(RenderReport, Option<AdaptiveReport>)>,
+) -> Result<HybridOutcome> {
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);
     let (res, build_time) = scene_resources(scene, variant, w, h)?;
     let t0 = Instant::now();
     let mut built = build_cache_gpu(
-        ctx.clone(),
+        ctx,
         &res,
         variant,
         &CacheBuildOptions::default(),
@@ -96,31 +213,7 @@ pub fn render_hybrid_gpu(
     if let Budget::Seconds(s) = opts.budget {
         render_opts.budget = Budget::Seconds((s - cache_seconds).max(1e-3));
     }
-    let (mut report, mut adaptive) = if variant.adaptive.enabled {
-        let (ad, info) = render_adaptive_with_cache(
-            ctx,
-            &res,
-            build_time,
-            built.cache.clone(),
-            variant,
-            &render_opts,
-            gpu_opts,
-        )?;
-        eprintln!("{}", crate::render_gpu::describe(&info, &ad.report));
-        crate::render_gpu::set_last_info(&info);
-        (ad.report.clone(), Some(ad))
-    } else {
-        let report = render_with_cache(
-            ctx,
-            &res,
-            build_time,
-            built.cache.clone(),
-            variant,
-            &render_opts,
-            gpu_opts,
-        )?;
-        (report, None)
-    };
+    let (mut report, mut adaptive) = render(&res, build_time, built.cache.clone(), &render_opts)?;
     report.elapsed += Duration::from_secs_f64(cache_seconds);
     report.rays_traced += built.report.gather_rays;
     if let Some(ad) = &mut adaptive {
@@ -148,39 +241,149 @@ pub fn render_adaptive_with_cache(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(AdaptiveReport, GpuInfo)> {
+    let (ad, mut infos) = render_adaptive_with_cache_devices(
+        &[ctx],
+        res,
+        build_time,
+        cache,
+        variant,
+        opts,
+        gpu_opts,
+    )?;
+    Ok((ad, infos.remove(0)))
+}
+
+/// One hybrid-graph session per device, each with the scene from `res` and `cache`
+/// uploaded (`total`: work items per device, when known, caps the pool).
+fn hybrid_sessions(
+    ctxs: &[Arc<GpuContext>],
+    (res, build_time): (&SceneResources, Duration),
+    cache: Arc<IrradianceCache>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+    total: Option<u64>,
+) -> Result<Vec<GpuSession>> {
     anyhow::ensure!(
         (res.camera.width, res.camera.height) == (opts.width, opts.height),
-        "resources for {}x{}, an adaptive hybrid render of {}x{}",
+        "resources for {}x{}, a hybrid render of {}x{}",
         res.camera.width,
         res.camera.height,
         opts.width,
         opts.height
     );
+    anyhow::ensure!(!ctxs.is_empty(), "a hybrid render needs a device");
+    let layout = crate::render_gpu::gpu_layout(variant)?;
+    ctxs.iter()
+        .map(|ctx| {
+            GpuSession::from_resources(
+                ctx.clone(),
+                (res, build_time),
+                variant,
+                gpu_opts,
+                layout,
+                total,
+                Some(cache.clone()),
+            )
+            .with_context(|| format!("building the hybrid GPU session on {}", ctx.describe()))
+        })
+        .collect()
+}
+
+/// Adaptive render of the hybrid graph over `ctxs` with `cache`: one session per device
+/// built from `res` with the cache uploaded, the adaptive GPU driver over them
+/// (render_adaptive::gpu::render_adaptive_sessions: tiles shared out, films merged).
+/// `elapsed` is the render's own time (the caller adds the cache's).
+pub fn render_adaptive_with_cache_devices(
+    ctxs: &[Arc<GpuContext>],
+    res: &SceneResources,
+    build_time: Duration,
+    cache: Arc<IrradianceCache>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<(AdaptiveReport, Vec<GpuInfo>)> {
     let records = cache.records.len();
-    let session = GpuSession::from_resources(
-        ctx.clone(),
+    let sessions = hybrid_sessions(
+        ctxs,
         (res, build_time),
+        cache,
         variant,
+        opts,
         gpu_opts,
-        crate::render_gpu::gpu_layout(variant)?,
         None,
-        Some(cache),
-    )
-    .context("building the adaptive hybrid GPU session")?;
-    let (ad, mut infos) =
-        crate::render_adaptive::gpu::render_adaptive_sessions(vec![session], variant, opts)
-            .with_context(|| format!("adaptive hybrid render on {}", ctx.describe()))?;
+    )?;
+    let on = devices_text(ctxs);
+    let (ad, infos) =
+        crate::render_adaptive::gpu::render_adaptive_sessions(sessions, variant, opts)
+            .with_context(|| format!("adaptive hybrid render on {on}"))?;
     if opts.progress {
         eprintln!(
-            "hybrid (gpu adaptive on {}): {records} records, {} passes, {} of {} tiles converged, render {:.3} s",
-            ctx.describe(),
+            "hybrid (gpu adaptive on {on}): {records} records, {} passes, {} of {} tiles converged, render {:.3} s",
             ad.passes,
             ad.converged,
             ad.tiles,
             ad.report.elapsed.as_secs_f64()
         );
     }
-    Ok((ad, infos.remove(0)))
+    Ok((ad, infos))
+}
+
+/// Plain render of the hybrid graph over `ctxs` with `cache` at `opts.budget` samples per
+/// pixel (`--spp`): one session per device built from `res` with the cache uploaded, the
+/// multi-device tile-unit driver over them (render_gpu::multi::render_sessions). The image
+/// is the same whatever the number of devices; it is not [`render_with_cache`]'s bit for
+/// bit (another work order). `elapsed` is the render's own time (the caller adds the
+/// cache's).
+pub fn render_with_cache_devices(
+    ctxs: &[Arc<GpuContext>],
+    res: &SceneResources,
+    build_time: Duration,
+    cache: Arc<IrradianceCache>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    gpu_opts: &GpuOptions,
+) -> Result<(RenderReport, Vec<GpuInfo>)> {
+    use crate::render_gpu::multi;
+    let spp = multi::spp_budget(variant, opts)?;
+    let per_device = multi::work_per_device(spp, opts.width, opts.height, ctxs.len());
+    let records = cache.records.len();
+    let mut sessions = hybrid_sessions(
+        ctxs,
+        (res, build_time),
+        cache,
+        variant,
+        opts,
+        gpu_opts,
+        Some(per_device),
+    )?;
+    let on = devices_text(ctxs);
+    let (report, infos) = multi::render_sessions(&mut sessions, variant, opts)
+        .with_context(|| format!("hybrid render on {on}"))?;
+    if opts.progress {
+        let count = |c: &str| sessions.iter().map(|s| s.exec.counter(c)).sum::<u64>();
+        let (lookups, misses) = (
+            count(slots::COUNT_CACHE_LOOKUPS),
+            count(slots::COUNT_CACHE_MISSES),
+        );
+        eprintln!(
+            "hybrid (gpu render on {on}): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
+            records,
+            report.elapsed.as_secs_f64(),
+            misses,
+            lookups,
+            100.0 * misses as f64 / lookups.max(1) as f64
+        );
+    }
+    Ok((report, infos))
+}
+
+/// The devices of a render, for messages: the one's name, or how many.
+fn devices_text(ctxs: &[Arc<GpuContext>]) -> String {
+    match ctxs {
+        [one] => one.describe(),
+        many => format!("{} devices ({})", many.len(), many[0].describe()),
+    }
 }
 
 /// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
