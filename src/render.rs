@@ -202,7 +202,8 @@ pub fn render_passes(
                 // A time budget always finishes the first pass: every pixel gets a sample,
                 // however short the budget (a hybrid render's is what its cache build left).
                 let first_pass_done = next >= first + pixels as u64;
-                if first_pass_done && (!resume.whole_passes || (next - first) % pixels as u64 == 0)
+                if first_pass_done
+                    && (!resume.whole_passes || (next - first).is_multiple_of(pixels as u64))
                 {
                     break;
                 }

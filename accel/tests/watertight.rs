@@ -328,7 +328,7 @@ fn grazing_rays_do_not_escape_closed_boxes() {
                     );
                 }
                 let crossings = brute_force_all_hits(&m.positions, &m.triangles, r).len();
-                (crossings % 2 == 0) as usize
+                crossings.is_multiple_of(2) as usize
             })
             .sum();
         println!(
