@@ -3,32 +3,8 @@
 # important first, each step capped, the whole batch stopping new steps after $LIMIT s.
 # Needs .gpu/bin/rayflow (stripped release build of this tree), .gpu/scenes/{conference,dragon},
 # .gpu/cornell_teapot_1024x768_ref.exr; carry [".gl", ".gpu"]. Results: $OUT/results.tgz and $OUT/summary.txt.
-set -u
 LIMIT=${LIMIT:-430}
-[ -n "${NO_PREFIX:-}" ] || { for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig; }
-export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
-export RAYFLOW_SCENES=$PWD/.gpu/scenes
-mkdir -p ../shared/scenes ../shared/reference
-# The suites name ../shared (absent on the device): link the carried copies, never over a real one.
-[ -e ../shared/scenes/conference ] || ln -s $PWD/.gpu/scenes/conference ../shared/scenes/conference
-[ -e ../shared/scenes/dragon ] || ln -s $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
-[ -e ../shared/reference/cornell_teapot_1024x768_ref.exr ] || ln -s $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
-B=${B:-.gpu/bin/rayflow}
-# Everything goes to $RES, packed into $OUT/results.tgz after every step (at most 8 files
-# come back, and a call cut off at its limit still returns the last pack).
-RES=/tmp/res; mkdir -p $RES
-pack() { tar czf $OUT/results.tgz -C $RES . 2>/dev/null; grep -hE "^===|^rc=|^real|relMSE|rel_mse|records|Mrays|paths/s|^cache|^hybrid|^rendered|lookup cost|leak|NaN|mismatch|self-hit|Maximum resident|peak" $RES/*.txt > $OUT/summary.txt 2>/dev/null; }
-REF=.gpu/cornell_teapot_1024x768_ref.exr
-{ nvidia-smi -L; nproc; date -u; } > $RES/machine.txt 2>&1
-# step NAME LOG CAP CMD...: runs CMD under `time` and a cap, unless the batch is past LIMIT.
-step() {
-  local name=$1 log=$RES/$2 cap=$3; shift 3
-  if (( SECONDS > LIMIT )); then echo "=== $name: SKIPPED (batch at ${SECONDS}s)" >> $log; return; fi
-  echo "=== $name [t=${SECONDS}s]: $*" >> $log
-  ( time timeout $cap "$@" ) >> $log 2>&1; echo "rc=$?" >> $log; pack
-}
-cmpi() { local log=$RES/$1; shift; echo "=== compare $*" >> $log; timeout 20 $B compare "$@" >> $log 2>&1; }
-R="--backend gpu --quiet"
+source benches/device/prelude.sh
 # 1. Issue 5: GPU cache build (3 builds; the last one's line), lookup cost per structure.
 for s in "teapot cornell-teapot" "dragon $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz"; do
   set -- $s
