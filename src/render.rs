@@ -22,6 +22,27 @@ pub enum Budget {
     Seconds(f64),
 }
 
+impl Budget {
+    /// What is left of a time budget after `spent` seconds (of a cache build, say): at
+    /// least a moment, since a time budget always renders its first pass anyway.
+    pub fn after(self, spent: f64) -> Budget {
+        match self {
+            Budget::Seconds(s) => Budget::Seconds((s - spent).max(1e-3)),
+            b => b,
+        }
+    }
+
+    /// Whether a time budget started at `t0` is spent with `done` work items of a
+    /// `pixels`-pixel image traced: its seconds have passed and the first pass is done
+    /// (every pixel has a sample, however short the budget). Never for a sample budget.
+    pub fn time_spent(self, t0: Instant, done: u64, pixels: usize) -> bool {
+        match self {
+            Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && done >= pixels as u64,
+            Budget::Spp(_) => false,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
     pub width: u32,

@@ -317,11 +317,8 @@ fn render_layout_inner(
         if n == 0 {
             break;
         }
-        if let Budget::Seconds(s) = opts.budget {
-            // A time budget always finishes the first pass (every pixel gets a sample).
-            if t0.elapsed().as_secs_f64() >= s && next >= pixels as u64 {
-                break;
-            }
+        if opts.budget.time_spent(t0, next, pixels) {
+            break;
         }
         // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
         // of consecutive global work indices), and the first min(n, pixels) are distinct.

@@ -132,10 +132,8 @@ pub fn render_hybrid(
 
     let graph = integrators::build_hybrid_graph(&features, variant, built.cache.clone(), None)?;
     let mut render_opts = opts.clone();
-    if let Budget::Seconds(s) = opts.budget {
-        // The render gets what the cache left (at least one pass's worth of a moment).
-        render_opts.budget = Budget::Seconds((s - cache_seconds).max(1e-3));
-    }
+    // The render gets what the cache left.
+    render_opts.budget = opts.budget.after(cache_seconds);
     let (mut report, adaptive) = if variant.adaptive.enabled {
         let ad = render_graph(res, build_time, graph, variant, &render_opts)?;
         (ad.report.clone(), Some(ad))

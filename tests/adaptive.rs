@@ -146,16 +146,5 @@ fn time_budget_gives_every_tile_its_minimum_passes() {
         ..options(80, 48, 1)
     };
     let r = render_adaptive(scene, &variant, &o).unwrap();
-    let least = *r.sample_map.iter().min().unwrap();
-    assert!(
-        least >= 4,
-        "a pixel with {least} samples (the first round gives 2 x 2)"
-    );
-    assert!(r.report.film.count.iter().all(|&c| c >= 4));
-    // ... and the spent budget stopped the render after that round.
-    let most = *r.sample_map.iter().max().unwrap();
-    assert_eq!(
-        most, 4,
-        "the budget was spent, yet a pixel has {most} samples"
-    );
+    common::assert_first_round_only(&r, 4);
 }

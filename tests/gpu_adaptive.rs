@@ -2,6 +2,7 @@
 //! (gi/src/adaptive/convergence.wgsl) against the CPU's `tile_error` on the same film, and
 //! a whole GPU adaptive render against the CPU one for the same seed.
 
+mod common;
 mod gpu_common;
 
 use std::mem::{offset_of, size_of};
@@ -233,16 +234,5 @@ fn gpu_time_budget_gives_every_tile_its_minimum_passes() {
     };
     let r = render_adaptive(scene, &adaptive_variant(Backend::Gpu, "odd-even"), &o).unwrap();
     assert_eq!(r.report.backend, "gpu");
-    let least = *r.sample_map.iter().min().unwrap();
-    assert!(
-        least >= 4,
-        "a pixel with {least} samples (the first round gives 2 x 2)"
-    );
-    assert!(r.report.film.count.iter().all(|&c| c >= 4));
-    // ... and the spent budget stopped the render after that round.
-    let most = *r.sample_map.iter().max().unwrap();
-    assert_eq!(
-        most, 4,
-        "the budget was spent, yet a pixel has {most} samples"
-    );
+    common::assert_first_round_only(&r, 4);
 }

@@ -1,14 +1,7 @@
 #!/usr/bin/env bash
 # Lead's batch 2 (session 3): GPU references for conference and dragon, then the paper suite.
-set -u
-for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig
-export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
-export RAYFLOW_SCENES=$PWD/.gpu/scenes
-mkdir -p ../shared/scenes ../shared/reference
-[ -e ../shared/scenes/conference ] || ln -s $PWD/.gpu/scenes/conference ../shared/scenes/conference
-[ -e ../shared/scenes/dragon ] || ln -s $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
-[ -e ../shared/reference/cornell_teapot_1024x768_ref.exr ] || ln -s $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
-B=.gpu/bin/rayflow
+LIMIT=${LIMIT:-600}
+source benches/device/prelude.sh  # loaders, ../shared links, $B
 REFS=/tmp/refs; mkdir -p $REFS
 L=$OUT/paper_log.txt
 { nvidia-smi -L; date; } > $L 2>&1

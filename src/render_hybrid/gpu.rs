@@ -210,9 +210,7 @@ fn with_gpu_cache(
         );
     }
     let mut render_opts = opts.clone();
-    if let Budget::Seconds(s) = opts.budget {
-        render_opts.budget = Budget::Seconds((s - cache_seconds).max(1e-3));
-    }
+    render_opts.budget = opts.budget.after(cache_seconds);
     let (mut report, mut adaptive) = render(&res, build_time, built.cache.clone(), &render_opts)?;
     report.elapsed += Duration::from_secs_f64(cache_seconds);
     report.rays_traced += built.report.gather_rays;
@@ -479,11 +477,8 @@ pub fn render_with_cache(
         if n == 0 {
             break;
         }
-        if let Budget::Seconds(s) = opts.budget {
-            // A time budget always finishes the first pass (every pixel gets a sample).
-            if t0.elapsed().as_secs_f64() >= s && next >= pixels as u64 {
-                break;
-            }
+        if opts.budget.time_spent(t0, next, pixels) {
+            break;
         }
         // Store period: the first min(n, pixels) items of a batch are distinct pixels.
         let period = n.min(pixels) as u32;

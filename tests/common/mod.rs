@@ -46,3 +46,20 @@ pub fn render_scene(spec: &str, sets: &[&str], size: Option<(u32, u32)>, spp: u3
 pub fn image(r: &RenderReport) -> RgbImage {
     r.film.image()
 }
+
+/// An adaptive render stopped by a spent time budget right after its first progressive
+/// round: every pixel has exactly that round's `first_round` samples (none left black, none
+/// traced past the budget), and the film agrees with the sample map.
+pub fn assert_first_round_only(r: &rayflow::render_adaptive::AdaptiveReport, first_round: u32) {
+    let least = *r.sample_map.iter().min().unwrap();
+    assert!(
+        least >= first_round,
+        "a pixel with {least} samples (the first round gives {first_round})"
+    );
+    assert!(r.report.film.count.iter().all(|&c| c >= first_round));
+    let most = *r.sample_map.iter().max().unwrap();
+    assert_eq!(
+        most, first_round,
+        "the budget was spent, yet a pixel has {most} samples"
+    );
+}
