@@ -10,6 +10,8 @@ for s in "teapot cornell-teapot" "dragon $RAYFLOW_SCENES/dragon/dragon_res2.obj.
   set -- $s
   step cache_$1 cache.txt 40 env RAYFLOW_CACHE_BUILDS=3 RAYFLOW_CACHE_LOOKUP_COST=1 $B render $2 --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_$1.exr
 done
+FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
+step cache_teapot_fast cache.txt 30 env RAYFLOW_CACHE_BUILDS=3 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 $FAST --exr /tmp/c_fast.exr
 # 2. Issue 6: hybrid against path on the teapot at 1024x768.
 T="render cornell-teapot --size 1024x768 $R"
 step hybrid64_cold hybrid.txt 30 $B $T --integrator hybrid --spp 64 --exr /tmp/h64c.exr
@@ -17,9 +19,12 @@ step hybrid64 hybrid.txt 30 $B $T --integrator hybrid --spp 64 --exr /tmp/h64.ex
 step hybrid16 hybrid.txt 30 $B $T --integrator hybrid --spp 16 --exr /tmp/h16.exr
 step hybrid4 hybrid.txt 30 $B $T --integrator hybrid --spp 4 --exr /tmp/h4.exr
 step hybrid_adaptive hybrid.txt 30 $B $T --integrator hybrid --spp 64 --set adaptive.enabled=true --exr /tmp/ha.exr --sample-map $RES/teapot_hybrid_adaptive_map.png
+step hybrid_fast4 hybrid.txt 30 $B $T --integrator hybrid --spp 4 $FAST --exr /tmp/hf4.exr
+step hybrid_fast16 hybrid.txt 30 $B $T --integrator hybrid --spp 16 $FAST --exr /tmp/hf16.exr
+step path32 hybrid.txt 30 $B $T --integrator path --spp 32 --exr /tmp/p32.exr
 step path64 hybrid.txt 30 $B $T --integrator path --spp 64 --exr /tmp/p64.exr
 step path256 hybrid.txt 30 $B $T --integrator path --spp 256 --exr /tmp/p256.exr
-for i in h64 h16 h4 ha p64 p256; do cmpi hybrid.txt /tmp/$i.exr $REF; done
+for i in h64 h16 h4 ha hf4 hf16 p32 p64 p256; do cmpi hybrid.txt /tmp/$i.exr $REF; done
 cmpi hybrid.txt /tmp/h16.exr $REF --heatmap $RES/teapot_hybrid16_heat.png
 # 3. Issue 6: Conference room 1920x1200, reference from `path` on the GPU with its own seed.
 C="render $RAYFLOW_SCENES/conference --size 1920x1200 $R"
