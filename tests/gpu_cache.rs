@@ -18,7 +18,6 @@ use rayflow::gi::cache::weights::ward_error;
 use rayflow::gi::cache::{IrradianceCache, LookupKind, Record, WardParams};
 use rayflow::kernels::gpu::cache::{CacheQueryKernel, CacheTables, GpuCacheParams, GpuLookup};
 use rayflow::pipeline::gpu::validate_wgsl;
-use rayflow::pipeline::gpu::wgpu::naga;
 
 use gpu_common::Rng;
 
@@ -75,9 +74,7 @@ fn cache_structs_match_naga_layout() {
     let lib = rayflow::kernels::gpu::library();
     let composed = lib.compose("cache_lookup", &[]).unwrap();
     let module = validate_wgsl(&composed).unwrap();
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(module.to_ctx()).unwrap();
-    let expect: Vec<(&str, usize, Vec<(&str, usize)>)> = vec![
+    let expect: Vec<gpu_common::StructLayout> = vec![
         (
             "CacheRecord",
             size_of::<Record>(),
@@ -114,22 +111,7 @@ fn cache_structs_match_naga_layout() {
             ],
         ),
     ];
-    for (name, size, members) in expect {
-        let (h, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("cache_lookup.wgsl declares no struct {name}"));
-        let naga::TypeInner::Struct { members: wm, .. } = &ty.inner else {
-            panic!("{name} is not a struct")
-        };
-        assert_eq!(layouter[h].size as usize, size, "{name}: size");
-        assert_eq!(wm.len(), members.len(), "{name}: member count");
-        for (w, (rname, roff)) in wm.iter().zip(&members) {
-            assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
-            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: offset");
-        }
-    }
+    gpu_common::assert_structs_match_naga(&module, "cache_lookup.wgsl", &expect);
 }
 
 /// Compare the GPU's results with the CPU scan; returns (hits, ties).
@@ -212,56 +194,13 @@ fn an_empty_cache_misses_on_the_gpu() {
     }
 }
 
-fn lum(v: [f32; 3]) -> f64 {
-    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
-}
-
-/// (mean, variance of the mean) per pixel from the film's odd/even sums.
-fn pixel_stats(r: &rayflow::render::RenderReport) -> Vec<(f64, f64)> {
-    let img = r.film.image();
-    let (odd, even) = r.film.odd_even_images();
-    img.data
-        .iter()
-        .zip(odd.data.iter().zip(&even.data))
-        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
-        .collect()
-}
-
-/// The statistical bound of tests/gpu_render.rs: image means within 4 sigma (sigma from the
-/// odd/even variance estimates), and per pixel |m_gpu − m_cpu| ≤ 5 sqrt(v_gpu + v_cpu) +
-/// 1e-3 (1 + m_cpu) for at least 98 % of the pixels.
-fn assert_images_agree(
+/// The statistical bound of tests/gpu_render.rs on the image, and the same paths.
+fn assert_images_and_paths_agree(
     what: &str,
     cpu: &rayflow::render::RenderReport,
     gpu: &rayflow::render::RenderReport,
 ) {
-    assert_eq!(cpu.film.count, gpu.film.count, "{what}: samples per pixel");
-    let (c, g) = (pixel_stats(cpu), pixel_stats(gpu));
-    let p = c.len() as f64;
-    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
-    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
-    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c
-        .iter()
-        .zip(&g)
-        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
-        .count();
-    eprintln!(
-        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound",
-        mean_g - mean_c,
-        c.len()
-    );
-    assert!(
-        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
-        "{what}: means differ by {:.3e} > 4 sigma = {:.3e}",
-        mean_g - mean_c,
-        4.0 * sigma
-    );
-    assert!(
-        (bad as f64) <= 0.02 * p,
-        "{what}: {bad} pixels out of bound"
-    );
-    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+    gpu_common::assert_images_agree(what, cpu, gpu);
     assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
 }
 
@@ -301,7 +240,7 @@ fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
         assert_eq!(gpu.backend, "gpu");
         assert_eq!(cpu_cache.report.records, gpu_cache.report.records);
         assert!(cpu_cache.report.records > 10, "{lookup}: a cache was built");
-        assert_images_agree(&format!("cornell direct+cache {lookup}"), &cpu, &gpu);
+        assert_images_and_paths_agree(&format!("cornell direct+cache {lookup}"), &cpu, &gpu);
         // The cache adds light: the GPU image is brighter than direct light alone would be.
         let direct = rayflow::render::render(
             scene.clone(),
@@ -310,7 +249,7 @@ fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
         )
         .unwrap();
         let mean = |r: &rayflow::render::RenderReport| {
-            pixel_stats(r).iter().map(|x| x.0).sum::<f64>() / (48.0 * 48.0)
+            gpu_common::stats(r).iter().map(|x| x.0).sum::<f64>() / (48.0 * 48.0)
         };
         assert!(
             mean(&gpu) > 1.1 * mean(&direct),

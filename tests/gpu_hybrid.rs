@@ -22,38 +22,18 @@ use rayflow::cpu_session::{scene_resources, CpuSession};
 use rayflow::gi::cache::IrradianceCache;
 use rayflow::integrators;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::render::{render_passes, Budget, RenderOptions, Resume};
+use rayflow::render::{render_passes, RenderOptions, Resume};
 use rayflow::render_adaptive::render_graph;
 use rayflow::render_cache::{build_cache, CacheBuildOptions};
 use rayflow::render_hybrid::gpu::{render_adaptive_with_cache, render_with_cache};
-use rayflow::scenes::Scene;
-
-const GLOSSY: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/scenes/data/cornell_glossy/scene.toml"
-);
-
-fn load(spec: &str) -> Arc<Scene> {
-    Arc::new(rayflow::scenes::load_scene(spec).expect("scene"))
-}
-
-fn opts(size: u32, spp: u32) -> RenderOptions {
-    RenderOptions {
-        width: size,
-        height: size,
-        budget: Budget::Spp(spp),
-        progress: false,
-        tile: 16,
-    }
-}
 
 #[test]
 fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    for spec in ["cornell-teapot", GLOSSY] {
-        let scene = load(spec);
+    for spec in ["cornell-teapot", common::GLOSSY_BOX] {
+        let scene = common::scene_arc(spec);
         let size = 24;
-        let o = opts(size, 4);
+        let o = common::spp_options(size, size, 4);
         let pv = common::variant(&[]);
         let (path, _) = rayflow::render_gpu::render_on(
             ctx.clone(),
@@ -98,11 +78,11 @@ fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
 #[test]
 fn gpu_hybrid_matches_cpu_hybrid_with_the_same_cache() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    for (spec, size) in [("cornell-teapot", 32), (GLOSSY, 32)] {
-        let scene = load(spec);
+    for (spec, size) in [("cornell-teapot", 32), (common::GLOSSY_BOX, 32)] {
+        let scene = common::scene_arc(spec);
         let features = scene.features();
         let v = common::variant(&["integrator=hybrid"]);
-        let o = opts(size, 16);
+        let o = common::spp_options(size, size, 16);
         let (res, t) = scene_resources(scene.clone(), &v, size, size).expect("resources");
         let built = build_cache(&res, &features, &v, &CacheBuildOptions::default()).expect("cache");
         assert!(
@@ -147,9 +127,9 @@ fn gpu_hybrid_matches_cpu_hybrid_with_the_same_cache() {
 #[test]
 fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
     let Some(_ctx) = gpu_or_skip!() else { return };
-    let scene = load("cornell-teapot");
+    let scene = common::scene_arc("cornell-teapot");
     let size = 32;
-    let o = opts(size, 16);
+    let o = common::spp_options(size, size, 16);
     let gv = common::variant(&["integrator=hybrid", "backend=gpu"]);
     let gpu = rayflow::render_hybrid::render_hybrid(scene.clone(), &gv, &o).expect("gpu hybrid");
     assert_eq!(gpu.report.backend, "gpu");
@@ -202,12 +182,12 @@ fn adaptive_hybrid_variant(backend: &str) -> rayflow::pipeline::Variant {
 #[test]
 fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let scene = load("cornell");
+    let scene = common::scene_arc("cornell");
     let features = scene.features();
     let size = 32;
     let o = RenderOptions {
         tile: 8,
-        ..opts(size, 64)
+        ..common::spp_options(size, size, 64)
     };
     let v = adaptive_hybrid_variant("cpu");
     let (res, t) = scene_resources(scene.clone(), &v, size, size).expect("resources");
@@ -276,11 +256,11 @@ fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
 #[test]
 fn backend_gpu_adaptive_hybrid_renders_with_a_sample_map() {
     let Some(_ctx) = gpu_or_skip!() else { return };
-    let scene = load("cornell");
+    let scene = common::scene_arc("cornell");
     let size = 32;
     let o = RenderOptions {
         tile: 8,
-        ..opts(size, 32)
+        ..common::spp_options(size, size, 32)
     };
     let v = adaptive_hybrid_variant("gpu");
     let out = rayflow::render_hybrid::render_hybrid(scene, &v, &o)

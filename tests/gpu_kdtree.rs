@@ -14,11 +14,10 @@ use rayflow::accel::{build_accel, AccelKind, Ray};
 use rayflow::kernels::gpu::kdtree::kdtree_tables;
 use rayflow::kernels::gpu::{walk_stack_wgsl, BvhLayout, SceneTables, StackMemory};
 use rayflow::kernels::{KernelSettings, SceneResources};
-use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
 use rayflow::pipeline::Variant;
 use rayflow::scenes::Vec3;
 
-use gpu_common::Rng;
+use gpu_common::{relative_diff, Rng};
 
 const PROBE: &str = r#"
 // #import accel
@@ -76,25 +75,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 "#;
 
-fn rel(a: f32, b: f32) -> f32 {
-    if a == b {
-        0.0
-    } else {
-        (a - b).abs() / a.abs().max(b.abs())
-    }
-}
-
 /// Rays for a scene: (ray, aimed exactly at an edge or vertex).
 fn rays_for(res: &SceneResources, n: usize) -> Vec<(Ray, bool)> {
     let scene = res.scene.as_ref();
     let ntri = scene.geometry.triangles.len() as u32;
-    let (lo, hi) = scene
-        .geometry
-        .positions
-        .iter()
-        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(*p), hi.max(*p))
-        });
+    let (lo, hi) = gpu_common::vertex_bounds(&scene.geometry.positions);
     let mut rng = Rng(7);
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
@@ -178,32 +163,7 @@ fn check(scene_name: &str, kind: AccelKind, n: usize) {
     );
 
     let rays = rays_for(&res, n);
-    let ray_data: Vec<[f32; 4]> = rays
-        .iter()
-        .flat_map(|(r, _)| {
-            [
-                r.origin.extend(r.tmin).to_array(),
-                r.dir.extend(r.tmax).to_array(),
-            ]
-        })
-        .collect();
-    let out = run_probe(
-        &ctx,
-        &Probe {
-            source: set
-                .library
-                .compose_source("probe", PROBE, &[])
-                .unwrap()
-                .source,
-            entry: "main",
-            inputs: vec![bytemuck::cast_slice(&ray_data).to_vec()],
-            output_bytes: rays.len() as u64 * 48,
-            workgroups: (rays.len() as u32).div_ceil(64),
-            resources: Some((&set.layout, &set.bind_group)),
-        },
-    )
-    .unwrap();
-    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let out = gpu_common::run_ray_probe(&ctx, &set, PROBE, rays.iter().map(|(r, _)| r), &[], 3);
     let (mut bad, mut bad_edge, mut hits) = (Vec::new(), Vec::new(), 0);
     for (i, (r, edge)) in rays.iter().enumerate() {
         let bad = if *edge { &mut bad_edge } else { &mut bad };
@@ -212,7 +172,7 @@ fn check(scene_name: &str, kind: AccelKind, n: usize) {
         hits += h.is_hit() as usize;
         let [g0, g1, g2] = [out[3 * i], out[3 * i + 1], out[3 * i + 2]];
         let (gt, gp) = (f32::from_bits(g0[0]), g0[1]);
-        if h.prim != gp || (h.is_hit() && rel(h.t, gt) > 1e-6) {
+        if h.prim != gp || (h.is_hit() && relative_diff(h.t, gt) > 1e-6) {
             bad.push(format!(
                 "ray {i} closest: cpu (t {}, prim {}) gpu (t {gt}, prim {gp}) {r:?}",
                 h.t, h.prim
@@ -240,25 +200,7 @@ fn check(scene_name: &str, kind: AccelKind, n: usize) {
         bad_edge.len()
     );
     assert!(hits * 3 > rays.len(), "the rays must exercise hits");
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, e.g.\n{}",
-        bad.len(),
-        bad[..bad.len().min(12)].join("\n")
-    );
-    assert!(
-        bad_edge.len() * 100 <= edge_rays,
-        "{} mismatches on edge rays, e.g.\n{}",
-        bad_edge.len(),
-        bad_edge[..bad_edge.len().min(12)].join("\n")
-    );
-    if ctx.is_software() {
-        assert!(
-            bad_edge.is_empty(),
-            "lavapipe computes like the CPU: no edge-ray mismatch expected, e.g.\n{}",
-            bad_edge[..bad_edge.len().min(12)].join("\n")
-        );
-    }
+    gpu_common::assert_ray_mismatches(&ctx, &bad, &bad_edge, edge_rays);
 }
 
 #[test]

@@ -1,6 +1,8 @@
 //! Every Pod struct shared with WGSL has the size and member offsets that naga's layouter
 //! computes for its WGSL declaration (scene.wgsl).
 
+mod gpu_common;
+
 use std::mem::{offset_of, size_of};
 
 use rayflow::kernels::gpu::library;
@@ -8,8 +10,7 @@ use rayflow::kernels::gpu::types::*;
 use rayflow::pipeline::gpu::validate_wgsl;
 use rayflow::pipeline::gpu::wgpu::naga;
 
-/// (struct name, Rust size, [(member, Rust offset)]).
-type Expect = (&'static str, usize, Vec<(&'static str, usize)>);
+use gpu_common::StructLayout as Expect;
 
 macro_rules! fields {
     ($t:ty; $($f:ident),* $(,)?) => {
@@ -153,8 +154,6 @@ fn two_level_records_match_wgsl() {
     use rayflow::accel::two_level::TopNode;
     use rayflow::kernels::gpu::two_level::GpuInstance;
     let module = validate_wgsl(&library().compose("two_level", &[]).unwrap()).unwrap();
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(module.to_ctx()).unwrap();
     let expect: Vec<Expect> = vec![
         (
             "GpuInstance",
@@ -172,22 +171,7 @@ fn two_level_records_match_wgsl() {
             ],
         ),
     ];
-    for (name, size, members) in expect {
-        let (h, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("two_level.wgsl declares no struct {name}"));
-        let naga::TypeInner::Struct { members: wm, .. } = &ty.inner else {
-            panic!("{name} is not a struct")
-        };
-        assert_eq!(layouter[h].size as usize, size, "{name}: size");
-        assert_eq!(wm.len(), members.len(), "{name}: member count");
-        for (w, (rname, roff)) in wm.iter().zip(&members) {
-            assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
-            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: offset");
-        }
-    }
+    gpu_common::assert_structs_match_naga(&module, "two_level.wgsl", &expect);
     // Seven vec4 words per instance, as tl_instance reads them.
     assert_eq!(size_of::<GpuInstance>(), 7 * 16);
 }

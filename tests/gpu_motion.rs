@@ -9,19 +9,19 @@
 //! * a moving-scene render on the GPU agrees with the CPU render of the same seed within
 //!   the statistical bound of tests/gpu_render.rs.
 
+mod common;
 mod gpu_common;
 
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use rayflow::accel::Ray;
 use rayflow::kernels::gpu::SceneTables;
-use rayflow::pipeline::gpu::{bytemuck, run_probe, GpuOptions, Probe};
+use rayflow::pipeline::gpu::{bytemuck, GpuOptions};
 use rayflow::pipeline::Variant;
-use rayflow::render::{render, Budget, RenderOptions, RenderReport};
-use rayflow::scenes::{load_scene, Scene, Vec3};
+use rayflow::render::render;
+use rayflow::scenes::{Scene, Vec3};
 
-use gpu_common::Rng;
+use gpu_common::{relative_diff, Rng};
 
 const MOVING: &str = r#"
 [camera]
@@ -83,11 +83,7 @@ intensity = [30, 30, 30]
 
 /// The scene, from a file of its own per caller (the tests run in parallel).
 fn moving_scene(name: &str) -> Scene {
-    let dir = std::env::temp_dir().join(format!("rayflow-gpu-motion-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p: PathBuf = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, MOVING).unwrap();
-    load_scene(p.to_str().unwrap()).expect("scene")
+    common::load_scene_text(name, MOVING)
 }
 
 const PROBE: &str = r#"
@@ -106,14 +102,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     output[i] = vec4<u32>(bitcast<u32>(h.t), h.prim, select(0u, 1u, occ), 0u);
 }
 "#;
-
-fn rel(a: f32, b: f32) -> f32 {
-    if a == b {
-        0.0
-    } else {
-        (a - b).abs() / a.abs().max(b.abs())
-    }
-}
 
 #[test]
 fn two_level_walk_matches_cpu_at_random_times() {
@@ -157,35 +145,8 @@ fn two_level_walk_matches_cpu_at_random_times() {
         });
         times.push(time);
     }
-    let ray_data: Vec<[f32; 4]> = rays
-        .iter()
-        .flat_map(|r| {
-            [
-                r.origin.extend(r.tmin).to_array(),
-                r.dir.extend(r.tmax).to_array(),
-            ]
-        })
-        .collect();
-    let out = run_probe(
-        &ctx,
-        &Probe {
-            source: set
-                .library
-                .compose_source("probe", PROBE, &[])
-                .unwrap()
-                .source,
-            entry: "main",
-            inputs: vec![
-                bytemuck::cast_slice(&ray_data).to_vec(),
-                bytemuck::cast_slice(&times).to_vec(),
-            ],
-            output_bytes: rays.len() as u64 * 16,
-            workgroups: (rays.len() as u32).div_ceil(64),
-            resources: Some((&set.layout, &set.bind_group)),
-        },
-    )
-    .unwrap();
-    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let times_in: &[u8] = bytemuck::cast_slice(&times);
+    let out = gpu_common::run_ray_probe(&ctx, &set, PROBE, &rays, &[times_in], 1);
     let (mut bad, mut hits, mut moving_hits, mut occluded) = (Vec::new(), 0, 0, 0);
     let mut worst_t = 0.0f32;
     for (i, (r, &time)) in rays.iter().zip(&times).enumerate() {
@@ -212,8 +173,8 @@ fn two_level_walk_matches_cpu_at_random_times() {
             {
                 moving_hits += 1;
             }
-            worst_t = worst_t.max(rel(cpu.t, gt));
-            if rel(cpu.t, gt) > 1e-5 {
+            worst_t = worst_t.max(relative_diff(cpu.t, gt));
+            if relative_diff(cpu.t, gt) > 1e-5 {
                 bad.push(format!("ray {i}: t cpu {} gpu {gt}", cpu.t));
             }
         }
@@ -238,63 +199,11 @@ fn two_level_walk_matches_cpu_at_random_times() {
     );
 }
 
-fn lum(v: [f32; 3]) -> f64 {
-    0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
-}
-
-/// (mean, variance of the mean) per pixel from the film's odd/even sums.
-fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
-    let img = r.film.image();
-    let (odd, even) = r.film.odd_even_images();
-    img.data
-        .iter()
-        .zip(odd.data.iter().zip(&even.data))
-        .map(|(m, (o, e))| (lum(*m), (lum(*o) - lum(*e)).powi(2) / 4.0))
-        .collect()
-}
-
-/// tests/gpu_render.rs's bound: image means within 4 sigma, 98% of the pixels within
-/// 5 sqrt(v_gpu + v_cpu) + 1e-3 (1 + m_cpu).
-fn compare(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
-    assert_eq!(cpu.film.count, gpu.film.count, "{what}: sample counts");
-    let (c, g) = (stats(cpu), stats(gpu));
-    let p = c.len() as f64;
-    let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
-    let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
-    let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c
-        .iter()
-        .zip(&g)
-        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
-        .count();
-    eprintln!(
-        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (sigma {sigma:.2e}); {bad} of {} pixels outside the bound",
-        c.len()
-    );
-    assert!(
-        (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
-        "{what}: image means differ by {:.3e} > 4 sigma = {:.3e}",
-        mean_g - mean_c,
-        4.0 * sigma
-    );
-    assert!(
-        (bad as f64) <= 0.02 * p,
-        "{what}: {bad} pixels outside the bound"
-    );
-    assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
-}
-
 #[test]
 fn moving_scene_render_matches_cpu() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = Arc::new(moving_scene("render"));
-    let o = RenderOptions {
-        width: 32,
-        height: 32,
-        budget: Budget::Spp(16),
-        progress: false,
-        tile: 16,
-    };
+    let o = common::spp_options(32, 32, 16);
     let variant = Variant::default();
     let cpu = render(scene.clone(), &variant, &o).unwrap();
     let (gpu, _) = rayflow::render_gpu::render_on_layout(
@@ -307,17 +216,13 @@ fn moving_scene_render_matches_cpu() {
     )
     .unwrap();
     assert_eq!(gpu.backend, "gpu");
-    compare("moving scene", &cpu, &gpu);
+    gpu_common::assert_images_agree("moving scene", &cpu, &gpu);
     // The bound has power: the same scene at rest (shutter closed at open) differs.
     let mut still = (*scene).clone();
     still.camera.shutter = [still.camera.shutter[0]; 2];
     let at_rest = render(Arc::new(still), &variant, &o).unwrap();
-    let (a, b) = (stats(&at_rest), stats(&gpu));
-    let off = a
-        .iter()
-        .zip(&b)
-        .filter(|(a, b)| (a.0 - b.0).abs() > 5.0 * (a.1 + b.1).sqrt() + 1e-3 * (1.0 + a.0))
-        .count();
+    let off =
+        gpu_common::pixels_outside_bound(&gpu_common::stats(&at_rest), &gpu_common::stats(&gpu));
     assert!(
         off > 10,
         "only {off} pixels tell the moving scene from the still one"

@@ -4,6 +4,7 @@
 //! hybrid integrator (cache built once, uploaded to every device) the image over N devices
 //! is the one a single device gives through the same multi-device driver.
 
+mod common;
 mod gpu_common;
 
 use std::sync::Arc;
@@ -12,20 +13,54 @@ use rayflow::pipeline::gpu::{GpuContext, GpuOptions};
 use rayflow::pipeline::{Backend, Variant};
 use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::render_adaptive::gpu::render_adaptive_devices;
+use rayflow::render_adaptive::AdaptiveReport;
 use rayflow::render_gpu::multi::render_devices;
 use rayflow::render_gpu::render_on;
 use rayflow::render_hybrid::gpu::{
     render_adaptive_with_cache_devices, render_hybrid_devices, render_with_cache_devices,
 };
 
-fn opts(w: u32, h: u32, spp: u32) -> RenderOptions {
-    RenderOptions {
-        width: w,
-        height: h,
-        budget: Budget::Spp(spp),
-        progress: false,
-        tile: 16,
-    }
+/// Adaptive settings that converge some pixels within a few passes of 2 rays a pixel.
+const QUICK_ADAPTIVE: [&str; 5] = [
+    "adaptive.enabled=true",
+    "adaptive.tmax=6",
+    "adaptive.rays_per_pixel=2",
+    "adaptive.min_passes=2",
+    "adaptive.epsilon=0.05",
+];
+
+/// Gathers of 4x12 sectors: a quick irradiance cache.
+const QUICK_CACHE: [&str; 2] = ["cache.sectors_theta=4", "cache.sectors_phi=12"];
+
+/// The variant of these overrides on the GPU backend, as the multi-device drivers take it.
+fn gpu_variant(sets: &[&str]) -> Variant {
+    let mut v = common::variant(sets);
+    v.backend = Backend::Gpu;
+    v
+}
+
+/// One device's adaptive render against two devices': both devices traced tiles, and the
+/// sample map, the number of passes and the film are the same.
+fn assert_same_adaptive(
+    what: &str,
+    one: &AdaptiveReport,
+    two: &AdaptiveReport,
+    infos: &[rayflow::render_gpu::GpuInfo],
+) {
+    eprintln!(
+        "{what}: {} passes, {} converged, {} capped; batches per device {:?}",
+        one.passes,
+        one.converged,
+        one.capped,
+        infos.iter().map(|i| i.batches).collect::<Vec<_>>()
+    );
+    assert!(
+        infos.iter().all(|i| i.batches > 0),
+        "{what}: both devices traced tiles"
+    );
+    assert_eq!(one.sample_map, two.sample_map, "{what}: sample maps");
+    assert_eq!(one.passes, two.passes, "{what}: passes");
+    assert_same_film(&format!("{what} 2 devices"), &one.report, &two.report);
 }
 
 fn devices(ctx: &Arc<GpuContext>, n: usize) -> Vec<Arc<GpuContext>> {
@@ -60,11 +95,9 @@ fn assert_same_film(what: &str, a: &RenderReport, b: &RenderReport) {
 #[test]
 fn two_logical_devices_give_the_single_device_image() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let scene = Arc::new(rayflow::scenes::builtin("cornell-teapot").unwrap().unwrap());
-    let v = Variant::default()
-        .with_overrides(&["seed=23".into(), "pool.paths=512".into()])
-        .unwrap();
-    let o = opts(72, 40, 6);
+    let scene = common::scene_arc("cornell-teapot");
+    let v = common::variant(&["seed=23", "pool.paths=512"]);
+    let o = common::spp_options(72, 40, 6);
     let g = GpuOptions::default();
     let (single, _) = render_on(ctx.clone(), scene.clone(), &v, &o, &g).unwrap();
     for n in [1, 2, 3] {
@@ -86,36 +119,13 @@ fn two_logical_devices_give_the_single_device_image() {
 #[test]
 fn adaptive_over_two_logical_devices_equals_one() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
-    let mut v = Variant::default()
-        .with_overrides(&[
-            "seed=29".into(),
-            "adaptive.enabled=true".into(),
-            "adaptive.tmax=6".into(),
-            "adaptive.rays_per_pixel=2".into(),
-            "adaptive.min_passes=2".into(),
-            "adaptive.epsilon=0.05".into(),
-        ])
-        .unwrap();
-    v.backend = Backend::Gpu;
-    let o = opts(80, 48, 32);
+    let scene = common::scene_arc("cornell");
+    let v = gpu_variant(&[&["seed=29"][..], &QUICK_ADAPTIVE].concat());
+    let o = common::spp_options(80, 48, 32);
     let (one, _) = render_adaptive_devices(&devices(&ctx, 1), scene.clone(), &v, &o).unwrap();
     let (two, infos) = render_adaptive_devices(&devices(&ctx, 2), scene, &v, &o).unwrap();
-    eprintln!(
-        "adaptive: {} passes, {} converged, {} capped; batches per device {:?}",
-        one.passes,
-        one.converged,
-        one.capped,
-        infos.iter().map(|i| i.batches).collect::<Vec<_>>()
-    );
-    assert!(
-        infos.iter().all(|i| i.batches > 0),
-        "both devices traced tiles"
-    );
     assert!(one.converged > 0 && one.sample_map.iter().min() < one.sample_map.iter().max());
-    assert_eq!(one.sample_map, two.sample_map, "sample maps");
-    assert_eq!(one.passes, two.passes);
-    assert_same_film("adaptive 2 devices", &one.report, &two.report);
+    assert_same_adaptive("adaptive", &one, &two, &infos);
 }
 
 /// Plain hybrid, cornell 32x32 (tiles of 16: 4 units), 4 spp, a pool of 512 paths (two
@@ -125,18 +135,15 @@ fn adaptive_over_two_logical_devices_equals_one() {
 #[test]
 fn hybrid_over_two_logical_devices_equals_one() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
-    let mut v = Variant::default()
-        .with_overrides(&[
-            "seed=31".into(),
-            "integrator=hybrid".into(),
-            "pool.paths=512".into(),
-            "cache.sectors_theta=4".into(),
-            "cache.sectors_phi=12".into(),
-        ])
-        .unwrap();
-    v.backend = Backend::Gpu;
-    let o = opts(32, 32, 4);
+    let scene = common::scene_arc("cornell");
+    let v = gpu_variant(
+        &[
+            &["seed=31", "integrator=hybrid", "pool.paths=512"][..],
+            &QUICK_CACHE,
+        ]
+        .concat(),
+    );
+    let o = common::spp_options(32, 32, 4);
     let g = GpuOptions::default();
     let whole = render_hybrid_devices(&devices(&ctx, 1), scene.clone(), &v, &o, &g).unwrap();
     let cache = whole.built.cache.clone();
@@ -185,23 +192,16 @@ fn hybrid_over_two_logical_devices_equals_one() {
 #[test]
 fn adaptive_hybrid_over_two_logical_devices_equals_one() {
     let Some(ctx) = gpu_or_skip!() else { return };
-    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
-    let mut v = Variant::default()
-        .with_overrides(&[
-            "seed=37".into(),
-            "integrator=hybrid".into(),
-            "cache.sectors_theta=4".into(),
-            "cache.sectors_phi=12".into(),
-            "adaptive.enabled=true".into(),
-            "adaptive.tile=8".into(),
-            "adaptive.tmax=6".into(),
-            "adaptive.rays_per_pixel=2".into(),
-            "adaptive.min_passes=2".into(),
-            "adaptive.epsilon=0.05".into(),
-        ])
-        .unwrap();
-    v.backend = Backend::Gpu;
-    let o = opts(32, 32, 32);
+    let scene = common::scene_arc("cornell");
+    let v = gpu_variant(
+        &[
+            &["seed=37", "integrator=hybrid", "adaptive.tile=8"][..],
+            &QUICK_CACHE,
+            &QUICK_ADAPTIVE,
+        ]
+        .concat(),
+    );
+    let o = common::spp_options(32, 32, 32);
     let g = GpuOptions::default();
     let (res, t) = rayflow::cpu_session::scene_resources(scene, &v, 32, 32).unwrap();
     let built = rayflow::render_cache::gpu::build_cache_gpu(
@@ -220,22 +220,9 @@ fn adaptive_hybrid_over_two_logical_devices_equals_one() {
             .unwrap();
     let (two, infos) =
         render_adaptive_with_cache_devices(&devices(&ctx, 2), &res, t, cache, &v, &o, &g).unwrap();
-    eprintln!(
-        "adaptive hybrid: {} records, {} passes, {} converged, {} capped; batches per device {:?}",
-        built.cache.records.len(),
-        one.passes,
-        one.converged,
-        one.capped,
-        infos.iter().map(|i| i.batches).collect::<Vec<_>>()
-    );
-    assert!(
-        infos.iter().all(|i| i.batches > 0),
-        "both devices traced tiles"
-    );
+    eprintln!("adaptive hybrid: {} records", built.cache.records.len());
     assert!(one.report.graph_text.contains("cache_lookup"));
-    assert_eq!(one.sample_map, two.sample_map, "sample maps");
-    assert_eq!(one.passes, two.passes);
-    assert_same_film("adaptive hybrid 2 devices", &one.report, &two.report);
+    assert_same_adaptive("adaptive hybrid", &one, &two, &infos);
 }
 
 #[test]

@@ -5,7 +5,6 @@ mod gpu_common;
 
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::kernels::sampler::{pixel_seed, Sampler};
-use rayflow::pipeline::gpu::{run_probe, Probe};
 use rayflow::pipeline::{SamplerKind, Variant};
 
 use gpu_common::Rng;
@@ -75,23 +74,14 @@ fn sampler_matches_cpu_bit_exactly() {
         };
         q.push([index, set, rng.next_u32(), 3 + (i % 4 == 0) as u32]);
     }
-    let out = run_probe(
+    let out = gpu_common::run_scene_probe(
         &ctx,
-        &Probe {
-            source: set
-                .library
-                .compose_source("probe", PROBE, &[])
-                .unwrap()
-                .source,
-            entry: "main",
-            inputs: vec![bytemuck::cast_slice(&q).to_vec()],
-            output_bytes: q.len() as u64 * 16,
-            workgroups: (q.len() as u32).div_ceil(64),
-            resources: Some((&set.layout, &set.bind_group)),
-        },
-    )
-    .unwrap();
-    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+        &set,
+        PROBE,
+        vec![bytemuck::cast_slice(&q).to_vec()],
+        q.len(),
+        1,
+    );
     let mut bad = Vec::new();
     for (k, (qq, got)) in q.iter().zip(&out).enumerate() {
         let [index, dim, seed, kind] = *qq;

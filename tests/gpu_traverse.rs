@@ -13,7 +13,7 @@ use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
 use rayflow::pipeline::Variant;
 use rayflow::scenes::Vec3;
 
-use gpu_common::Rng;
+use gpu_common::{relative_diff, Rng};
 
 const PROBE: &str = r#"
 // #import accel
@@ -37,14 +37,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 "#;
 
-fn rel(a: f32, b: f32) -> f32 {
-    if a == b {
-        0.0
-    } else {
-        (a - b).abs() / a.abs().max(b.abs())
-    }
-}
-
 #[test]
 fn triangle_and_bvh_match_cpu() {
     check_layout(BvhLayout::Stack);
@@ -67,13 +59,7 @@ fn check_layout(layout: BvhLayout) {
     let set = tables.upload(&ctx).unwrap();
     let scene = res.scene.as_ref();
     let ntri = scene.geometry.triangles.len() as u32;
-    let (lo, hi) = scene
-        .geometry
-        .positions
-        .iter()
-        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(*p), hi.max(*p))
-        });
+    let (lo, hi) = gpu_common::vertex_bounds(&scene.geometry.positions);
     let mut rng = Rng(42);
     let mut rays: Vec<Ray> = Vec::new();
     let mut prims: Vec<u32> = Vec::new();
@@ -127,35 +113,8 @@ fn check_layout(layout: BvhLayout) {
         });
         prims.push(prim);
     }
-    let ray_data: Vec<[f32; 4]> = rays
-        .iter()
-        .flat_map(|r| {
-            [
-                r.origin.extend(r.tmin).to_array(),
-                r.dir.extend(r.tmax).to_array(),
-            ]
-        })
-        .collect();
-    let out = run_probe(
-        &ctx,
-        &Probe {
-            source: set
-                .library
-                .compose_source("probe", PROBE, &[])
-                .unwrap()
-                .source,
-            entry: "main",
-            inputs: vec![
-                bytemuck::cast_slice(&ray_data).to_vec(),
-                bytemuck::cast_slice(&prims).to_vec(),
-            ],
-            output_bytes: rays.len() as u64 * 48,
-            workgroups: (rays.len() as u32).div_ceil(64),
-            resources: Some((&set.layout, &set.bind_group)),
-        },
-    )
-    .unwrap();
-    let out: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&out);
+    let prims_in: &[u8] = bytemuck::cast_slice(&prims);
+    let out = gpu_common::run_ray_probe(&ctx, &set, PROBE, &rays, &[prims_in], 3);
     let caps = rayflow::kernels::gpu::float_caps::probe(&ctx).unwrap();
     let mut bad = Vec::new();
     let mut bad_edge = Vec::new();
@@ -193,7 +152,7 @@ fn check_layout(layout: BvhLayout) {
                     f32::from_bits(g[2]),
                     f32::from_bits(g[3]),
                 );
-                if rel(t, gt) > 1e-6 || (u - gu).abs() > 1e-5 || (v - gv).abs() > 1e-5 {
+                if relative_diff(t, gt) > 1e-6 || (u - gu).abs() > 1e-5 || (v - gv).abs() > 1e-5 {
                     bad.push(format!(
                         "ray {i} triangle {}: cpu ({t}, {u}, {v}) gpu ({gt}, {gu}, {gv})",
                         prims[i]
@@ -211,7 +170,7 @@ fn check_layout(layout: BvhLayout) {
         let h: Hit = res.accel.intersect(r);
         let g = out[3 * i + 1];
         let (gt, gp) = (f32::from_bits(g[0]), g[1]);
-        if h.prim != gp || (h.is_hit() && rel(h.t, gt) > 1e-6) {
+        if h.prim != gp || (h.is_hit() && relative_diff(h.t, gt) > 1e-6) {
             bad.push(format!(
                 "ray {i} closest: cpu (t {}, prim {}) gpu (t {gt}, prim {gp})",
                 h.t, h.prim
@@ -240,24 +199,7 @@ fn check_layout(layout: BvhLayout) {
         tri_hits > 1000 && bvh_hits > 3000,
         "the rays must exercise hits"
     );
-    assert!(
-        bad.is_empty(),
-        "{} mismatches, e.g.\n{}",
-        bad.len(),
-        bad[..bad.len().min(12)].join("\n")
-    );
-    assert!(
-        bad_edge.len() * 100 <= edge_rays,
-        "{} mismatches on edge rays, e.g.\n{}",
-        bad_edge.len(),
-        bad_edge[..bad_edge.len().min(12)].join("\n")
-    );
-    if ctx.is_software() {
-        assert!(
-            bad_edge.is_empty(),
-            "lavapipe computes like the CPU: no edge-ray mismatch expected"
-        );
-    }
+    gpu_common::assert_ray_mismatches(&ctx, &bad, &bad_edge, edge_rays);
 }
 
 const OFFSET_PROBE: &str = r#"

@@ -20,27 +20,13 @@ use rayflow::metrics::rel_mse;
 use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::scenes::Scene;
 
-const GLOSSY: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/scenes/data/cornell_glossy/scene.toml"
-);
-
-fn load(spec: &str) -> Arc<Scene> {
-    Arc::new(rayflow::scenes::load_scene(spec).expect("scene"))
-}
-
-fn opts(size: u32, spp: u32) -> RenderOptions {
-    RenderOptions {
-        width: size,
-        height: size,
-        budget: Budget::Spp(spp),
-        progress: false,
-        tile: 16,
-    }
-}
-
 fn render(scene: Arc<Scene>, sets: &[&str], size: u32, spp: u32) -> RenderReport {
-    rayflow::render::render(scene, &common::variant(sets), &opts(size, spp)).expect("render")
+    rayflow::render::render(
+        scene,
+        &common::variant(sets),
+        &common::spp_options(size, size, spp),
+    )
+    .expect("render")
 }
 
 /// n×n box average: a render at 1/n of the reference's size has the average of n×n
@@ -82,8 +68,8 @@ fn mean_luminance_stderr(r: &RenderReport) -> f64 {
 
 #[test]
 fn hybrid_whose_lookups_all_miss_is_path_bit_for_bit() {
-    for spec in ["cornell-teapot", GLOSSY] {
-        let scene = load(spec);
+    for spec in ["cornell-teapot", common::GLOSSY_BOX] {
+        let scene = common::scene_arc(spec);
         let features = scene.features();
         let size = 24;
         let work: Vec<(u32, u32)> = (0..4)
@@ -153,7 +139,12 @@ fn hybrid_matches_the_cornell_teapot_reference() {
         return;
     };
     let reference = downsample(&read_exr(&p).expect("reference"), 4);
-    let r = render(load("cornell-teapot"), &["integrator=hybrid"], 64, 64);
+    let r = render(
+        common::scene_arc("cornell-teapot"),
+        &["integrator=hybrid"],
+        64,
+        64,
+    );
     check_against("cornell-teapot hybrid 64x64", &r, &reference, 2.5e-3);
 }
 
@@ -164,7 +155,12 @@ fn hybrid_matches_the_glossy_cornell_reference() {
         "/tests/data/cornell_glossy_128_ref.exr"
     );
     let reference = downsample(&read_exr(std::path::Path::new(p)).expect("reference"), 2);
-    let r = render(load(GLOSSY), &["integrator=hybrid"], 64, 64);
+    let r = render(
+        common::scene_arc(common::GLOSSY_BOX),
+        &["integrator=hybrid"],
+        64,
+        64,
+    );
     check_against("cornell-glossy hybrid 64x64", &r, &reference, 4e-3);
 }
 
@@ -198,12 +194,16 @@ fn depth_of_field_works_in_hybrid() {
 fn time_budget_shorter_than_the_cache_still_renders_every_pixel() {
     let o = RenderOptions {
         budget: Budget::Seconds(1e-4),
-        ..opts(48, 1)
+        ..common::spp_options(48, 48, 1)
     };
     // 2304 pixels: more than the first batch of a time budget (1024 paths).
     for sets in [&["integrator=hybrid"][..], &["integrator=path"][..]] {
-        let r = rayflow::render::render(load("cornell-teapot"), &common::variant(sets), &o)
-            .expect("render");
+        let r = rayflow::render::render(
+            common::scene_arc("cornell-teapot"),
+            &common::variant(sets),
+            &o,
+        )
+        .expect("render");
         let empty = r.film.count.iter().filter(|&&c| c == 0).count();
         assert_eq!(
             empty, 0,

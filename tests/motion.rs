@@ -11,34 +11,15 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use glam::Vec3;
 use rayflow::kernels::camera::CameraModel;
-use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::render::{render, RenderReport};
 use rayflow::scenes::{load_scene, Scene};
 
-fn write_scene(name: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rayflow-motion-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn load(name: &str, text: &str) -> Scene {
-    load_scene(write_scene(name, text).to_str().unwrap()).expect("scene")
-}
-
 fn render_spp(scene: Scene, sets: &[&str], spp: u32) -> RenderReport {
-    let opts = RenderOptions {
-        width: scene.width,
-        height: scene.height,
-        budget: Budget::Spp(spp),
-        progress: false,
-        tile: 16,
-    };
+    let opts = common::spp_options(scene.width, scene.height, spp);
     render(Arc::new(scene), &common::variant(sets), &opts).expect("render")
 }
 
@@ -153,7 +134,7 @@ radiance = [1, 1, 1]
 
 #[test]
 fn moving_sphere_matches_analytic_coverage() {
-    let scene = load("sphere", SPHERE);
+    let scene = common::load_scene_text("sphere", SPHERE);
     let f = scene.features();
     assert!(f.has_motion && f.instances == 1, "{f:?}");
     let (w, h) = (scene.width, scene.height);
@@ -233,7 +214,7 @@ intensity = [10, 10, 10]
 
 #[test]
 fn moving_shadow_matches_analytic_visibility() {
-    let scene = load("shadow", SHADOW);
+    let scene = common::load_scene_text("shadow", SHADOW);
     let (w, h) = (scene.width, scene.height);
     let cam = CameraModel::new(&scene.camera, w, h);
     let spp = 256;
@@ -331,12 +312,12 @@ fn same_bits(what: &str, r: &RenderReport, reference: &[u32]) {
 #[test]
 fn static_scenes_render_bit_identically_with_motion_support() {
     let sets = ["shadow.rays=2"];
-    let plain = load("plain", &plain_scene("0, 0", ""));
+    let plain = common::load_scene_text("plain", &plain_scene("0, 0", ""));
     assert_eq!(plain.features().instances, 0);
     let flat = plain.geometry.clone();
     let reference = bits(&render_spp(plain, &sets, 6));
     // An open shutter changes nothing without motion.
-    let shutter = load("plain_shutter", &plain_scene("0, 1", ""));
+    let shutter = common::load_scene_text("plain_shutter", &plain_scene("0, 1", ""));
     assert!(!shutter.features().has_motion);
     same_bits("open shutter", &render_spp(shutter, &sets, 6), &reference);
     // The sphere as a prototype placed by an identity instance: the two-level accel and
@@ -345,7 +326,7 @@ fn static_scenes_render_bit_identically_with_motion_support() {
         "0, 1",
         "prototype = true\nname = \"ball\"\n[[instance]]\nmesh = \"ball\"",
     );
-    let inst = load("plain_instance", &inst);
+    let inst = common::load_scene_text("plain_instance", &inst);
     assert_eq!(inst.features().instances, 1);
     assert!(!inst.features().has_motion);
     let g = &inst.geometry;
@@ -363,13 +344,17 @@ fn static_scenes_render_bit_identically_with_motion_support() {
         "prototype = true\nname = \"ball\"\n[[instance]]\nmesh = \"ball\"\ntranslate = [0.1, 0, 0]",
     );
     assert_ne!(
-        bits(&render_spp(load("plain_moved", &moved), &sets, 6)),
+        bits(&render_spp(
+            common::load_scene_text("plain_moved", &moved),
+            &sets,
+            6
+        )),
         reference
     );
 }
 
 fn load_err(name: &str, text: &str) -> String {
-    let p = write_scene(name, text);
+    let p = common::write_temp_scene(name, text);
     match load_scene(p.to_str().unwrap()) {
         Ok(_) => panic!("{name}: expected an error"),
         Err(e) => {

@@ -7,6 +7,44 @@ use std::sync::Arc;
 use rayflow::image_io::RgbImage;
 use rayflow::pipeline::Variant;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
+use rayflow::scenes::Scene;
+
+/// The glossy Cornell box (a glossy block and sphere): the scene of the glossy-lobe tests.
+pub const GLOSSY_BOX: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/scenes/data/cornell_glossy/scene.toml"
+);
+
+/// A scene by spec (built-in name or file), in the Arc the renderers take.
+pub fn scene_arc(spec: &str) -> Arc<Scene> {
+    Arc::new(rayflow::scenes::load_scene(spec).expect("scene"))
+}
+
+/// Options for a fixed budget of `spp` samples per pixel, tiles of 16, no progress output.
+pub fn spp_options(width: u32, height: u32, spp: u32) -> RenderOptions {
+    RenderOptions {
+        width,
+        height,
+        budget: Budget::Spp(spp),
+        progress: false,
+        tile: 16,
+    }
+}
+
+/// Writes scene text to `<name>.toml` in a per-process temp folder (the tests run in
+/// parallel, so each caller names its own file; load errors then name that file).
+pub fn write_temp_scene(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rayflow-test-scenes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A scene from its TOML text, through [`write_temp_scene`] (load_scene reads files).
+pub fn load_scene_text(name: &str, text: &str) -> Scene {
+    rayflow::scenes::load_scene(write_temp_scene(name, text).to_str().unwrap()).expect("scene")
+}
 
 /// ../shared beside the clone (also in CI).
 pub fn shared_dir() -> PathBuf {
@@ -33,14 +71,7 @@ pub fn variant(sets: &[&str]) -> Variant {
 pub fn render_scene(spec: &str, sets: &[&str], size: Option<(u32, u32)>, spp: u32) -> RenderReport {
     let scene = Arc::new(rayflow::scenes::load_scene(spec).expect("scene"));
     let (width, height) = size.unwrap_or((scene.width, scene.height));
-    let opts = RenderOptions {
-        width,
-        height,
-        budget: Budget::Spp(spp),
-        progress: false,
-        tile: 16,
-    };
-    render(scene, &variant(sets), &opts).expect("render")
+    render(scene, &variant(sets), &spp_options(width, height, spp)).expect("render")
 }
 
 pub fn image(r: &RenderReport) -> RgbImage {

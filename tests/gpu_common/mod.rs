@@ -4,8 +4,13 @@
 
 use std::sync::{Arc, OnceLock};
 
-use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
+use rayflow::accel::Ray;
+use rayflow::pipeline::gpu::wgpu::naga;
+use rayflow::pipeline::gpu::{
+    bytemuck, run_probe, AdapterPolicy, GpuContext, GpuResourceSet, Probe,
+};
 use rayflow::render::RenderReport;
+use rayflow::scenes::Vec3;
 
 static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
 
@@ -106,10 +111,19 @@ pub fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// GPU render against CPU render for the same seed: image means within 4 sigma, per pixel
-/// |m_gpu − m_cpu| ≤ 5·sqrt(v_gpu + v_cpu) + 1e-3·(1 + m_cpu) for at least 98 % of pixels,
-/// equal paths and rays within 2 %.
-pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
+/// How many pixels lie outside the per-pixel bound of tests/gpu_render.rs,
+/// |m_b − m_a| > 5·sqrt(v_a + v_b) + 1e-3·(1 + m_a), `a` being the reference's stats.
+pub fn pixels_outside_bound(a: &[(f64, f64)], b: &[(f64, f64)]) -> usize {
+    a.iter()
+        .zip(b)
+        .filter(|(a, b)| (b.0 - a.0).abs() > 5.0 * (a.1 + b.1).sqrt() + 1e-3 * (1.0 + a.0))
+        .count()
+}
+
+/// The image half of tests/gpu_render.rs's bound, for tests whose paths or rays may differ:
+/// equal sample counts, image means within 4 sigma, at least 98 % of the pixels within
+/// [`pixels_outside_bound`]'s bound, and no non-finite GPU sample.
+pub fn assert_images_agree(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
     assert_eq!(
         cpu.film.count, gpu.film.count,
         "{what}: sample counts per pixel"
@@ -119,17 +133,11 @@ pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
     let mean_c = c.iter().map(|x| x.0).sum::<f64>() / p;
     let mean_g = g.iter().map(|x| x.0).sum::<f64>() / p;
     let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
-    let bad = c
-        .iter()
-        .zip(&g)
-        .filter(|(c, g)| (g.0 - c.0).abs() > 5.0 * (c.1 + g.1).sqrt() + 1e-3 * (1.0 + c.0))
-        .count();
+    let bad = pixels_outside_bound(&c, &g);
     eprintln!(
-        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound; rays cpu {} gpu {}",
+        "{what}: mean luminance cpu {mean_c:.6} gpu {mean_g:.6} (diff {:.2e}, sigma {sigma:.2e}); {bad} of {} pixels outside the per-pixel bound",
         mean_g - mean_c,
-        c.len(),
-        cpu.rays_traced,
-        gpu.rays_traced
+        c.len()
     );
     assert!(
         (mean_g - mean_c).abs() <= 4.0 * sigma + 1e-6,
@@ -142,6 +150,16 @@ pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
         "{what}: {bad} pixels outside the per-pixel bound"
     );
     assert_eq!(gpu.bad_samples, 0, "{what}: non-finite samples");
+}
+
+/// GPU render against CPU render for the same seed: [`assert_images_agree`], then equal
+/// paths and rays within 2 %.
+pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
+    eprintln!(
+        "{what}: rays cpu {} gpu {}",
+        cpu.rays_traced, gpu.rays_traced
+    );
+    assert_images_agree(what, cpu, gpu);
     assert_eq!(cpu.paths, gpu.paths, "{what}: paths");
     let rel = (gpu.rays_traced as f64 - cpu.rays_traced as f64).abs() / cpu.rays_traced as f64;
     assert!(
@@ -150,4 +168,134 @@ pub fn compare_renders(what: &str, cpu: &RenderReport, gpu: &RenderReport) {
         cpu.rays_traced,
         gpu.rays_traced
     );
+}
+
+/// Relative difference of two floats, 0 when they are equal (so that two infinities agree).
+pub fn relative_diff(a: f32, b: f32) -> f32 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+/// Axis-aligned bounds (lo, hi) of a scene's vertices: where the ray tests draw origins.
+pub fn vertex_bounds(positions: &[Vec3]) -> (Vec3, Vec3) {
+    positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        })
+}
+
+/// Rays as the probes read them: two vec4 per ray, (origin, tmin) and (dir, tmax).
+pub fn ray_words<'a>(rays: impl IntoIterator<Item = &'a Ray>) -> Vec<[f32; 4]> {
+    rays.into_iter()
+        .flat_map(|r| {
+            [
+                r.origin.extend(r.tmin).to_array(),
+                r.dir.extend(r.tmax).to_array(),
+            ]
+        })
+        .collect()
+}
+
+/// Runs a probe composed from `set`'s library with `set` as bind group 1: one thread per
+/// item (workgroups of 64, as every probe declares), `out_words` vec4<u32> out per item.
+pub fn run_scene_probe(
+    ctx: &GpuContext,
+    set: &GpuResourceSet,
+    wgsl: &str,
+    inputs: Vec<Vec<u8>>,
+    items: usize,
+    out_words: usize,
+) -> Vec<[u32; 4]> {
+    let out = run_probe(
+        ctx,
+        &Probe {
+            source: set
+                .library
+                .compose_source("probe", wgsl, &[])
+                .unwrap()
+                .source,
+            entry: "main",
+            inputs,
+            output_bytes: (items * out_words) as u64 * 16,
+            workgroups: (items as u32).div_ceil(64),
+            resources: Some((&set.layout, &set.bind_group)),
+        },
+    )
+    .unwrap();
+    bytemuck::pod_collect_to_vec(&out)
+}
+
+/// [`run_scene_probe`] for a ray probe: the rays at binding 0 as [`ray_words`], then
+/// `per_ray` (one entry per ray each) at the next bindings; one thread per ray.
+pub fn run_ray_probe<'a>(
+    ctx: &GpuContext,
+    set: &GpuResourceSet,
+    wgsl: &str,
+    rays: impl IntoIterator<Item = &'a Ray>,
+    per_ray: &[&[u8]],
+    out_words: usize,
+) -> Vec<[u32; 4]> {
+    let words = ray_words(rays);
+    let mut inputs = vec![bytemuck::cast_slice(&words).to_vec()];
+    inputs.extend(per_ray.iter().map(|b| b.to_vec()));
+    run_scene_probe(ctx, set, wgsl, inputs, words.len() / 2, out_words)
+}
+
+/// The verdict of the ray-against-CPU tests: no mismatch on interior rays, at most 1 % on
+/// rays aimed exactly at edges or vertices (the tie rule), and none at all on lavapipe.
+pub fn assert_ray_mismatches(
+    ctx: &GpuContext,
+    bad: &[String],
+    bad_edge: &[String],
+    edge_rays: usize,
+) {
+    assert!(
+        bad.is_empty(),
+        "{} mismatches, e.g.\n{}",
+        bad.len(),
+        bad[..bad.len().min(12)].join("\n")
+    );
+    assert!(
+        bad_edge.len() * 100 <= edge_rays,
+        "{} mismatches on edge rays, e.g.\n{}",
+        bad_edge.len(),
+        bad_edge[..bad_edge.len().min(12)].join("\n")
+    );
+    if ctx.is_software() {
+        assert!(
+            bad_edge.is_empty(),
+            "lavapipe computes like the CPU: no edge-ray mismatch expected, e.g.\n{}",
+            bad_edge[..bad_edge.len().min(12)].join("\n")
+        );
+    }
+}
+
+/// (struct name, Rust size, [(member, Rust offset)]) of a Pod struct shared with WGSL.
+pub type StructLayout = (&'static str, usize, Vec<(&'static str, usize)>);
+
+/// Each struct's size, member names and offsets in `module` (composed from `wgsl_file`) are
+/// naga's layout of it: the check that keeps Rust's Pod structs in step with the WGSL.
+pub fn assert_structs_match_naga(module: &naga::Module, wgsl_file: &str, expect: &[StructLayout]) {
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    for (name, size, members) in expect {
+        let (h, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(*name))
+            .unwrap_or_else(|| panic!("{wgsl_file} declares no struct {name}"));
+        let naga::TypeInner::Struct { members: wm, .. } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(layouter[h].size as usize, *size, "{name}: size");
+        assert_eq!(wm.len(), members.len(), "{name}: member count");
+        for (w, (rname, roff)) in wm.iter().zip(members) {
+            assert_eq!(w.name.as_deref(), Some(*rname), "{name}: member order");
+            assert_eq!(w.offset as usize, *roff, "{name}.{rname}: offset");
+        }
+    }
 }
