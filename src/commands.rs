@@ -130,11 +130,12 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     if let Some(c) = &cache {
         let r = &c.report;
         println!(
-            "cache: {} records ({}), build {:.3} s = placement {:.3} + gathering {:.3} + structure {:.3} + miss lookups {:.3}; passes (new records, miss fraction): {}",
+            "cache: {} records ({}), build {:.3} s = placement {:.3} (G-buffer {:.3}) + gathering {:.3} + structure {:.3} + miss lookups {:.3}; passes (new records, miss fraction): {}",
             r.records,
             r.lookup,
             r.total_s,
             r.placement_s,
+            r.gbuffer_s,
             r.gathering_s,
             r.structure_s,
             r.miss_lookups_s,

@@ -56,6 +56,9 @@ pub struct CacheReport {
     pub passes: Vec<CachePass>,
     /// G-buffer pass, quadtree placement and miss thinning.
     pub placement_s: f64,
+    /// The G-buffer pass alone (tracing and, on the GPU, reading it back): part of
+    /// `placement_s`.
+    pub gbuffer_s: f64,
     /// Gather passes (tracing and reduction).
     pub gathering_s: f64,
     /// Neighbour clamping and building the lookup structure.
@@ -313,9 +316,15 @@ impl CachePasses for CpuPasses<'_> {
 }
 
 /// Pixel indices in Z-curve order (so thinned misses spread evenly).
-fn morton_sorted(width: u32, mut pixels: Vec<u32>) -> Vec<u32> {
-    pixels.sort_by_key(|&p| morton_encode(p % width, p / width));
-    pixels
+fn morton_sorted(width: u32, pixels: Vec<u32>) -> Vec<u32> {
+    // Keys computed once (a comparator-side encode costs 2 log n encodes per pixel); pixel
+    // indices are unique, so an unstable sort gives the same order as a stable one.
+    let mut keyed: Vec<(u32, u32)> = pixels
+        .into_par_iter()
+        .map(|p| (morton_encode(p % width, p / width), p))
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, p)| p).collect()
 }
 
 /// Build the irradiance cache for the camera of `res` (its film size), on the CPU.
@@ -339,6 +348,8 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
     let c = &variant.cache;
     let kind = integrators::lookup_kind(variant)?;
     let params = integrators::ward_params(variant);
+    // RAYFLOW_CACHE_PROFILE=1: a line per cache pass (where a build's time goes).
+    let profile = std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0");
     let t_all = Instant::now();
     let mut placement = Duration::ZERO;
     let mut gathering = Duration::ZERO;
@@ -347,6 +358,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
 
     let t = Instant::now();
     let g = tracer.gbuffer()?;
+    let gbuffer_s = t.elapsed().as_secs_f64();
     let view = GBufferView {
         width: g.width,
         height: g.height,
@@ -363,6 +375,13 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
     };
     let mut candidates = place(&view, &pp);
     placement += t.elapsed();
+    if profile {
+        eprintln!(
+            "cache G-buffer {gbuffer_s:.4} s, quadtree placement {:.4} s ({} candidates)",
+            t.elapsed().as_secs_f64() - gbuffer_s,
+            candidates.len()
+        );
+    }
     let usable_pixels = g.usable.iter().filter(|&&u| u).count();
 
     let mut records: Vec<Record> = Vec::new();
@@ -375,6 +394,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         }
         let t = Instant::now();
         let new = tracer.gather(&g, &candidates, records.len() as u32)?;
+        let gather_s = t.elapsed().as_secs_f64();
         gathering += t.elapsed();
         record_pixels.extend(candidates.iter().map(|&p| (p, pass)));
         let new_records = new.len();
@@ -382,12 +402,21 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
 
         let t = Instant::now();
         clamp_neighbours(&mut records);
+        let clamp_s = t.elapsed().as_secs_f64();
         cache = Arc::new(IrradianceCache::new(records.clone(), kind, params));
         structure += t.elapsed();
 
-        let t = Instant::now();
+        let t1 = Instant::now();
         let misses = tracer.misses(&cache, &g)?;
-        miss_lookups += t.elapsed();
+        miss_lookups += t1.elapsed();
+        if profile {
+            eprintln!(
+                "cache pass {pass}: {new_records} records gathered in {:.4} s, clamp {clamp_s:.4} s, structure {:.4} s, miss lookups {:.4} s",
+                gather_s,
+                (t1 - t).as_secs_f64() - clamp_s,
+                t1.elapsed().as_secs_f64()
+            );
+        }
         let miss_fraction = misses.len() as f64 / usable_pixels.max(1) as f64;
         passes.push(CachePass {
             new_records,
@@ -409,6 +438,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         records: records.len(),
         passes,
         placement_s: placement.as_secs_f64(),
+        gbuffer_s,
         gathering_s: gathering.as_secs_f64(),
         structure_s: structure.as_secs_f64(),
         miss_lookups_s: miss_lookups.as_secs_f64(),
@@ -441,6 +471,26 @@ pub fn gather_at(
     gatherer.gather(res, points, &pixels, first_id, variant)
 }
 
+/// The best of `repetitions` timings of `queries` looked up one after another on this thread
+/// (the lookup cost without thread scheduling), and how many found a valid record.
+pub fn time_cpu_lookups(
+    cache: &IrradianceCache,
+    queries: &[(Vec3, Vec3)],
+    repetitions: usize,
+) -> (f64, usize) {
+    let mut best = f64::INFINITY;
+    let mut hits = 0usize;
+    for _ in 0..repetitions {
+        let t0 = Instant::now();
+        hits = queries
+            .iter()
+            .filter(|&&(p, n)| cache.lookup(p, n).is_some())
+            .count();
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    (best, hits)
+}
+
 /// Lookup cost per query of each structure over the cache's records on one CPU thread,
 /// queried at the usable G-buffer pixels in pixel order (every k-th, at most 65536;
 /// `RAYFLOW_CACHE_LOOKUP_COST=1`; best of 3 rounds). Lines for stderr.
@@ -457,16 +507,7 @@ pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
     let mut lines = Vec::new();
     for kind in LookupKind::ALL {
         let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
-        let mut best = f64::INFINITY;
-        let mut hits = 0usize;
-        for _ in 0..3 {
-            let t0 = Instant::now();
-            hits = queries
-                .iter()
-                .filter(|&&(p, n)| cache.lookup(p, n).is_some())
-                .count();
-            best = best.min(t0.elapsed().as_secs_f64());
-        }
+        let (best, hits) = time_cpu_lookups(&cache, &queries, 3);
         lines.push(format!(
             "lookup cost {:>8}: cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
             kind.name(),

@@ -19,7 +19,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glam::Vec4;
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{
     wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
@@ -521,15 +520,7 @@ impl GpuSession {
 
     /// The film as it is on the GPU now (waits for the GPU).
     pub fn film(&self) -> Result<Film> {
-        let exec = &self.exec;
-        Ok(Film {
-            width: self.width,
-            height: self.height,
-            sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
-            sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
-            sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
-            count: exec.read_column::<u32>(slots::FILM, "count")?,
-        })
+        read_film(&self.exec, self.width, self.height)
     }
 
     /// The summary, after [`GpuExecutor::finish`].
@@ -723,4 +714,20 @@ fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::P
     );
     b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     Some(b)
+}
+
+/// The film slot of a GPU executor read back (waits for the GPU): the sums, odd/even sums
+/// and counts of a `width`×`height` render.
+pub fn read_film<R>(exec: &GpuExecutor<R>, width: u32, height: u32) -> Result<Film> {
+    let f = slots::FILM;
+    let cols =
+        exec.read_columns_bytes(&[(f, "sum"), (f, "sum_odd"), (f, "sum_even"), (f, "count")])?;
+    Ok(Film {
+        width,
+        height,
+        sum: bytemuck::pod_collect_to_vec(&cols[0]),
+        sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
+        sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
+        count: bytemuck::pod_collect_to_vec(&cols[3]),
+    })
 }

@@ -104,27 +104,11 @@ fn cache_level(k: u32) -> vec4<u32> {
     return bvh_nodes[cache.params_base + 4u + k];
 }
 
-// Record i, from its nine words.
-fn cache_record(i: u32) -> CacheRecord {
-    let b = cache.records_base + 9u * i;
-    let w = array<vec4<f32>, 9>(
-        bitcast<vec4<f32>>(bvh_nodes[b]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 1u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 2u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 3u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 4u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 5u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 6u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 7u]),
-        bitcast<vec4<f32>>(bvh_nodes[b + 8u]),
-    );
-    return CacheRecord(
-        w[0],
-        w[1],
-        w[2],
-        array<vec4<f32>, 3>(w[3], w[4], w[5]),
-        array<vec4<f32>, 3>(w[6], w[7], w[8]),
-    );
+// Word k (0..9) of record i: position_radius, normal_footprint, irradiance, rot_grad[0..3],
+// trans_grad[0..3] (the CacheRecord layout). cache_visit reads words as its tests pass, so a
+// candidate rejected by the sphere test costs one load, not nine.
+fn cache_record_word(i: u32, k: u32) -> vec4<f32> {
+    return bitcast<vec4<f32>>(bvh_nodes[cache.records_base + 9u * i + k]);
 }
 
 // Word k of the lookup structure.
@@ -151,16 +135,16 @@ fn cache_item(k: u32) -> u32 {
 // One candidate: the sphere pre-test, Ward's weight with the behind test, the extrapolated
 // irradiance (weights.rs valid_weight, in_front, extrapolate).
 fn cache_visit(acc: ptr<function, CacheSum>, i: u32, p: vec3<f32>, n: vec3<f32>) {
-    let r = cache_record(i);
-    let pi = r.position_radius.xyz;
-    let radius = r.position_radius.w;
+    let position_radius = cache_record_word(i, 0u);
+    let pi = position_radius.xyz;
+    let radius = position_radius.w;
     let a = cache.accuracy;
     let dp = p - pi;
     let d2 = dot3(dp, dp);
     if d2 > a * a * radius * radius {
         return;
     }
-    let ni = r.normal_footprint.xyz;
+    let ni = cache_record_word(i, 1u).xyz;
     let e = sqrt(d2) / radius + sqrt(max(1.0 - dot3(n, ni), 0.0));
     if !(e < a) {
         return;
@@ -170,10 +154,11 @@ fn cache_visit(acc: ptr<function, CacheSum>, i: u32, p: vec3<f32>, n: vec3<f32>)
     }
     let w = 1.0 / max(e, 1e-6);
     let rot = cross3(ni, n);
+    let irradiance = cache_record_word(i, 2u);
     let ex = vec3<f32>(
-        r.irradiance.x + dot3(rot, r.rot_grad[0].xyz) + dot3(dp, r.trans_grad[0].xyz),
-        r.irradiance.y + dot3(rot, r.rot_grad[1].xyz) + dot3(dp, r.trans_grad[1].xyz),
-        r.irradiance.z + dot3(rot, r.rot_grad[2].xyz) + dot3(dp, r.trans_grad[2].xyz),
+        irradiance.x + dot3(rot, cache_record_word(i, 3u).xyz) + dot3(dp, cache_record_word(i, 6u).xyz),
+        irradiance.y + dot3(rot, cache_record_word(i, 4u).xyz) + dot3(dp, cache_record_word(i, 7u).xyz),
+        irradiance.z + dot3(rot, cache_record_word(i, 5u).xyz) + dot3(dp, cache_record_word(i, 8u).xyz),
     );
     (*acc).sum += max(ex, vec3<f32>(0.0)) * w;
     (*acc).wsum += w;

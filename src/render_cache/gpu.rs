@@ -25,6 +25,7 @@ use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{GpuContext, GpuExecutor, GpuOptions};
 use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
+use rayon::prelude::*;
 
 use glam::Vec3;
 use rayflow_gi::cache::Record;
@@ -37,7 +38,7 @@ use super::{
     CachePasses, GBuffer,
 };
 use crate::integrators;
-use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render::{Budget, RenderOptions, RenderReport};
 
 /// Statistics the direct+cache kernels count on the GPU.
 pub const CACHE_STATS: &[&str] = &[
@@ -56,13 +57,15 @@ pub enum BuildOn {
     Gpu,
 }
 
-/// Paths per GPU batch of the cache passes: the variant's pool on a software adapter, else
-/// 2^21 (a whole 1024×768 G-buffer in one batch, ~2700 records of 768 sectors per gather).
-fn pass_pool(ctx: &GpuContext, variant: &Variant) -> usize {
+/// Paths per GPU batch of the cache passes, largest first: the variant's pool on a software
+/// adapter; else 2^23 (a 1024×768 pass of ~19,000 records of 432 sectors in one batch: on
+/// an H200 each extra batch cost a bounce loop's tail and a readback, ~10 ms), then
+/// smaller where the adapter's buffer limits refuse it.
+fn pass_pools(ctx: &GpuContext, variant: &Variant) -> Vec<usize> {
     if ctx.is_software() {
-        variant.pool.paths
+        vec![variant.pool.paths]
     } else {
-        1 << 21
+        vec![1 << 23, 1 << 22, 1 << 21]
     }
 }
 
@@ -80,7 +83,14 @@ pub struct GpuPasses<'a> {
     gbuffer_items_written: bool,
     /// The miss lookups' query kernel (compiled once, its tables swapped every pass).
     queries: Option<rayflow_kernels::gpu::cache::CacheQueryKernel>,
+    /// The usable G-buffer pixels and their queries, uploaded once per G-buffer.
+    miss_queries: Option<(Vec<u32>, rayflow_kernels::gpu::cache::QueryBatch)>,
     ctx: Arc<GpuContext>,
+}
+
+/// `RAYFLOW_CACHE_PROFILE=1`: where the GPU cache passes spend their time.
+fn profiling() -> bool {
+    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
 }
 
 fn upload_scene(
@@ -103,8 +113,8 @@ impl<'a> GpuPasses<'a> {
     ) -> Result<GpuPasses<'a>> {
         let features = res.scene.features();
         let pixels = (res.camera.width * res.camera.height) as usize;
-        let pool = pass_pool(&ctx, variant);
-        let gbuffer_pool = pool.min(pixels).max(64);
+        let pools = pass_pools(&ctx, variant);
+        let gbuffer_pool = pools[pools.len() - 1].min(pixels).max(64);
         let gbuffer = GpuExecutor::new(
             ctx.clone(),
             integrators::build_gbuffer_graph(&features, variant)?,
@@ -115,17 +125,32 @@ impl<'a> GpuPasses<'a> {
         )
         .context("building the cache's G-buffer pass on the GPU")?;
         let per_record = integrators::sector_layout(variant).count();
-        let records_per_batch = (pool / per_record).max(1);
-        let gather = GpuExecutor::new(
-            ctx.clone(),
-            integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
-            // `pixels` = records per batch: the capacity of the `gathered` slot.
-            &sizes(variant, records_per_batch * per_record, records_per_batch),
-            CACHE_STATS,
-            upload_scene(&ctx, res, variant)?,
-            gpu_opts.clone(),
-        )
-        .context("building the cache's gather pass on the GPU")?;
+        let mut made = None;
+        for (k, &pool) in pools.iter().enumerate() {
+            let records_per_batch = (pool / per_record).max(1);
+            let exec = GpuExecutor::new(
+                ctx.clone(),
+                integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
+                // `pixels` = records per batch: the capacity of the `gathered` slot.
+                &sizes(variant, records_per_batch * per_record, records_per_batch),
+                CACHE_STATS,
+                upload_scene(&ctx, res, variant)?,
+                gpu_opts.clone(),
+            );
+            match exec {
+                Ok(e) => {
+                    made = Some((e, records_per_batch));
+                    break;
+                }
+                // Too big for the adapter's limits: try the next smaller pool.
+                Err(_) if k + 1 < pools.len() => {}
+                Err(e) => {
+                    return Err(anyhow::Error::new(e))
+                        .context("building the cache's gather pass on the GPU")
+                }
+            }
+        }
+        let (gather, records_per_batch) = made.expect("the last pool returns or errs");
         Ok(GpuPasses {
             res,
             variant,
@@ -137,6 +162,7 @@ impl<'a> GpuPasses<'a> {
             gather_items_written: false,
             gbuffer_items_written: false,
             queries: None,
+            miss_queries: None,
             ctx,
         })
     }
@@ -144,6 +170,7 @@ impl<'a> GpuPasses<'a> {
 
 impl CachePasses for GpuPasses<'_> {
     fn gbuffer(&mut self) -> Result<GBuffer> {
+        self.miss_queries = None;
         let (w, h) = (self.res.camera.width, self.res.camera.height);
         let pixels = (w * h) as usize;
         let exec = &mut self.gbuffer;
@@ -167,13 +194,21 @@ impl CachePasses for GpuPasses<'_> {
                 .with_context(|| format!("cache G-buffer batch at pixel {next}"))?;
             next += n;
         }
-        let pos = exec.read_column::<Vec4>(slots::GBUFFER, "position")?;
-        let ns = exec.read_column::<Vec4>(slots::GBUFFER, "shading_normal")?;
-        let ng = exec.read_column::<Vec4>(slots::GBUFFER, "geo_normal")?;
-        let mat = exec.read_column::<u32>(slots::GBUFFER, "material")?;
+        let t_read = Instant::now();
+        let gb = slots::GBUFFER;
+        let cols = exec.read_columns_bytes(&[
+            (gb, "position"),
+            (gb, "shading_normal"),
+            (gb, "geo_normal"),
+            (gb, "material"),
+        ])?;
+        let pos: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[0]);
+        let ns: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[1]);
+        let ng: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[2]);
+        let mat: Vec<u32> = bytemuck::pod_collect_to_vec(&cols[3]);
         let bsdfs = &self.res.bsdfs;
         let usable = mat
-            .iter()
+            .par_iter()
             .map(|&m| {
                 m != NO_MATERIAL
                     && matches!(
@@ -182,7 +217,13 @@ impl CachePasses for GpuPasses<'_> {
                     )
             })
             .collect();
-        let v3 = |v: &[Vec4]| -> Vec<Vec3> { v.iter().map(|p| p.truncate()).collect() };
+        let v3 = |v: &[Vec4]| -> Vec<Vec3> { v.par_iter().map(|p| p.truncate()).collect() };
+        if profiling() {
+            eprintln!(
+                "cache G-buffer on the GPU: read back and unpacked in {:.4} s",
+                t_read.elapsed().as_secs_f64()
+            );
+        }
         Ok(GBuffer {
             width: w,
             height: h,
@@ -229,14 +270,28 @@ impl CachePasses for GpuPasses<'_> {
             }
             exec.set_queue_len(slots::WORK, chunk.len() * per)?;
             exec.set_batch_words(&[0, 0])?;
+            let t_run = Instant::now();
             exec.run_batch()
                 .with_context(|| format!("cache gather batch {b}"))?;
-            let cols: Vec<Vec<Vec4>> = rayflow_kernels::gather::GATHERED_COLUMNS
+            let run_s = t_run.elapsed().as_secs_f64();
+            let names: Vec<(&str, &str)> = rayflow_kernels::gather::GATHERED_COLUMNS
                 .iter()
-                .map(|name| exec.read_column::<Vec4>(slots::GATHERED, name))
-                .collect::<Result<_, _>>()?;
+                .map(|&name| (slots::GATHERED, name))
+                .collect();
+            let cols: Vec<Vec<Vec4>> = exec
+                .read_columns_bytes(&names)?
+                .iter()
+                .map(|b| bytemuck::pod_collect_to_vec(b))
+                .collect();
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             assemble_records(&cols, g, chunk, self.variant, &mut out);
+            if profiling() {
+                eprintln!(
+                    "cache gather batch {b}: {} records, run {run_s:.4} s, read back and assembled {:.4} s",
+                    chunk.len(),
+                    t_run.elapsed().as_secs_f64() - run_s
+                );
+            }
         }
         Ok(out)
     }
@@ -261,17 +316,24 @@ impl CachePasses for GpuPasses<'_> {
                 )?)
             }
         }
-        let idx: Vec<u32> = (0..g.usable.len() as u32)
-            .filter(|&i| g.usable[i as usize])
-            .collect();
-        let q: Vec<([f32; 3], [f32; 3])> = idx
-            .iter()
-            .map(|&i| {
-                let i = i as usize;
-                (g.position[i].to_array(), g.shading_normal[i].to_array())
-            })
-            .collect();
-        let r = self.queries.as_ref().expect("made above").lookup(&q)?;
+        let kernel = self.queries.as_ref().expect("made above");
+        // The G-buffer is the same every pass of a build: its queries go up once (and are
+        // dropped when `gbuffer` traces a new one).
+        if self.miss_queries.is_none() {
+            let idx: Vec<u32> = (0..g.usable.len() as u32)
+                .filter(|&i| g.usable[i as usize])
+                .collect();
+            let q: Vec<([f32; 3], [f32; 3])> = idx
+                .iter()
+                .map(|&i| {
+                    let i = i as usize;
+                    (g.position[i].to_array(), g.shading_normal[i].to_array())
+                })
+                .collect();
+            self.miss_queries = Some((idx, kernel.prepare(&q)?));
+        }
+        let (idx, batch) = self.miss_queries.as_ref().expect("prepared above");
+        let r = kernel.run(batch, 0)?.results;
         Ok(idx
             .iter()
             .zip(&r)
@@ -338,16 +400,7 @@ pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<Stri
         };
         let t = k.lookup_timed(gq, 5)?;
         let gpu_hits = t.results.iter().filter(|r| r.records > 0).count();
-        let mut cpu_s = f64::INFINITY;
-        let mut cpu_hits = 0usize;
-        for _ in 0..2 {
-            let t0 = Instant::now();
-            cpu_hits = sub
-                .iter()
-                .filter(|&&(p, n)| cache.lookup(p, n).is_some())
-                .count();
-            cpu_s = cpu_s.min(t0.elapsed().as_secs_f64());
-        }
+        let (cpu_s, cpu_hits) = super::time_cpu_lookups(&cache, &sub, 2);
         lines.push(format!(
             "lookup cost {:>8}: gpu {:.2} ns/query ({:.3} ms for {} queries, {} hits), cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
             kind.name(),
@@ -477,14 +530,7 @@ pub fn render_on(
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    let film = Film {
-        width: w,
-        height: h,
-        sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
-        sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
-        sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
-        count: exec.read_column::<u32>(slots::FILM, "count")?,
-    };
+    let film = crate::render_gpu::read_film(&exec, w, h)?;
     let film_bytes = (pixels * (3 * 16 + 4)) as u64;
     let report = RenderReport {
         spp: next as f64 / pixels as f64,

@@ -29,7 +29,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glam::Vec4;
 use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::gpu::cache::CacheTables;
 use rayflow_kernels::{gpu as kgpu, slots, SceneResources};
@@ -41,7 +40,7 @@ use rayflow_scenes::Scene;
 use super::{miss_passes, HybridOutcome};
 use crate::cpu_session::scene_resources;
 use crate::integrators;
-use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::render_adaptive::AdaptiveReport;
 use crate::render_cache::gpu::{build_cache_gpu, CACHE_STATS};
 use crate::render_cache::CacheBuildOptions;
@@ -516,14 +515,7 @@ pub fn render_with_cache(
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    let film = Film {
-        width: w,
-        height: h,
-        sum: exec.read_column::<Vec4>(slots::FILM, "sum")?,
-        sum_odd: exec.read_column::<Vec4>(slots::FILM, "sum_odd")?,
-        sum_even: exec.read_column::<Vec4>(slots::FILM, "sum_even")?,
-        count: exec.read_column::<u32>(slots::FILM, "count")?,
-    };
+    let film = crate::render_gpu::read_film(&exec, w, h)?;
     let film_bytes = (pixels * (3 * 16 + 4)) as u64;
     Ok(RenderReport {
         spp: next as f64 / pixels as f64,

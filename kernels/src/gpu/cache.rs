@@ -227,6 +227,14 @@ pub struct CacheQueryKernel {
     pub table_bytes: u64,
 }
 
+/// Queries uploaded for [`CacheQueryKernel::run`], with their result buffer.
+pub struct QueryBatch {
+    n: usize,
+    group: wgpu::BindGroup,
+    results: wgpu::Buffer,
+    _buffers: [wgpu::Buffer; 2],
+}
+
 /// What a timed batch did.
 #[derive(Clone, Debug)]
 pub struct QueryTiming {
@@ -357,12 +365,9 @@ impl CacheQueryKernel {
         Ok(self.lookup_timed(queries, 0)?.results)
     }
 
-    /// Look up every pair once, then `repeats` more times, timing each dispatch.
-    pub fn lookup_timed(
-        &self,
-        queries: &[([f32; 3], [f32; 3])],
-        repeats: u32,
-    ) -> Result<QueryTiming, GpuError> {
+    /// Upload `queries` once, to be looked up with [`Self::run`] against whatever tables the
+    /// kernel holds then (a cache build queries the same G-buffer every pass).
+    pub fn prepare(&self, queries: &[([f32; 3], [f32; 3])]) -> Result<QueryBatch, GpuError> {
         use wgpu::BufferUsages as U;
         let ctx = &self.ctx;
         let n = queries.len();
@@ -397,6 +402,19 @@ impl CacheQueryKernel {
                 },
             ],
         });
+        Ok(QueryBatch {
+            n,
+            group,
+            results: rbuf,
+            _buffers: [qbuf, cbuf],
+        })
+    }
+
+    /// Look up a prepared batch in the current tables, `1 + repeats` dispatches (each timed),
+    /// then read the results back.
+    pub fn run(&self, batch: &QueryBatch, repeats: u32) -> Result<QueryTiming, GpuError> {
+        let ctx = &self.ctx;
+        let n = batch.n;
         let groups = (n as u32)
             .div_ceil(64)
             .clamp(1, ctx.limits.max_compute_workgroups_per_dimension);
@@ -413,7 +431,7 @@ impl CacheQueryKernel {
                     timestamp_writes: None,
                 });
                 pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &group, &[]);
+                pass.set_bind_group(0, &batch.group, &[]);
                 pass.set_bind_group(1, &self.cache_group, &[]);
                 pass.dispatch_workgroups(groups, 1, 1);
             }
@@ -423,7 +441,7 @@ impl CacheQueryKernel {
             best = best.min(t0.elapsed().as_secs_f64());
         }
         ctx.check()?;
-        let bytes = ctx.read_buffer(&rbuf, 0, (n * 16) as u64)?;
+        let bytes = ctx.read_buffer(&batch.results, 0, (n * 16) as u64)?;
         let raw: &[[f32; 4]] = bytemuck::cast_slice(&bytes);
         let results = raw
             .iter()
@@ -436,5 +454,14 @@ impl CacheQueryKernel {
             results,
             best_seconds: best,
         })
+    }
+
+    /// Look up every pair once, then `repeats` more times, timing each dispatch.
+    pub fn lookup_timed(
+        &self,
+        queries: &[([f32; 3], [f32; 3])],
+        repeats: u32,
+    ) -> Result<QueryTiming, GpuError> {
+        self.run(&self.prepare(queries)?, repeats)
     }
 }

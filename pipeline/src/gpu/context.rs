@@ -358,10 +358,29 @@ impl GpuContext {
         offset: u64,
         len: u64,
     ) -> Result<Vec<u8>, GpuError> {
-        let len4 = len.next_multiple_of(4).max(4);
+        Ok(self
+            .read_buffers(&[(buffer, offset, len)])?
+            .pop()
+            .expect("one range read"))
+    }
+
+    /// Read several `(buffer, offset, len)` ranges with one staging buffer, one submit and
+    /// one map: a readback costs a round trip to the GPU and a mappable allocation, so the
+    /// columns a pass returns together are fetched together. Waits.
+    pub fn read_buffers(
+        &self,
+        ranges: &[(&wgpu::Buffer, u64, u64)],
+    ) -> Result<Vec<Vec<u8>>, GpuError> {
+        // Copies land at 4-byte aligned offsets of the staging buffer.
+        let mut at = Vec::with_capacity(ranges.len());
+        let mut total = 0u64;
+        for &(_, _, len) in ranges {
+            at.push(total);
+            total += len.next_multiple_of(4).max(4);
+        }
         let staging = self.buffer(
             "readback",
-            len4,
+            total.max(4),
             wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         )?;
         let mut enc = self
@@ -369,11 +388,22 @@ impl GpuContext {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("readback"),
             });
-        enc.copy_buffer_to_buffer(buffer, offset, &staging, 0, len4);
+        for (&(buffer, offset, len), &dst) in ranges.iter().zip(&at) {
+            enc.copy_buffer_to_buffer(
+                buffer,
+                offset,
+                &staging,
+                dst,
+                len.next_multiple_of(4).max(4),
+            );
+        }
         self.queue.submit([enc.finish()]);
-        let mut out = map_read(self, &staging, len4)?;
-        out.truncate(len as usize);
-        Ok(out)
+        let all = map_read(self, &staging, total.max(4))?;
+        Ok(ranges
+            .iter()
+            .zip(&at)
+            .map(|(&(_, _, len), &dst)| all[dst as usize..(dst + len) as usize].to_vec())
+            .collect())
     }
 }
 

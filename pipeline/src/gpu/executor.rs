@@ -777,6 +777,24 @@ impl<R> GpuExecutor<R> {
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
+    /// Several whole columns read back in one round trip (see [`GpuContext::read_buffers`]),
+    /// as raw bytes in the order asked; cast each with `bytemuck`. Waits for the GPU.
+    pub fn read_columns_bytes(&self, columns: &[(&str, &str)]) -> Result<Vec<Vec<u8>>, GpuError> {
+        let mut ranges = Vec::with_capacity(columns.len());
+        for &(slot, column) in columns {
+            let c = self
+                .layout
+                .column(slot, column)
+                .ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+            ranges.push((
+                &self.arenas[c.arena],
+                c.byte_offset(0, 0),
+                c.len * c.ty.size() as u64,
+            ));
+        }
+        self.ctx.read_buffers(&ranges)
+    }
+
     /// Zero a column (e.g. the film before a render).
     pub fn clear_column(&self, slot: &str, column: &str) -> Result<(), GpuError> {
         let c = self
