@@ -78,8 +78,6 @@ pub struct GpuPasses<'a> {
     gather: GpuExecutor<SceneResources>,
     per_record: usize,
     records_per_batch: usize,
-    /// Work items of a full gather batch are the same every batch: written once.
-    gather_items_written: bool,
     gbuffer_items_written: bool,
     /// The miss lookups' query kernel (compiled once, its tables swapped every pass).
     queries: Option<rayflow_kernels::gpu::cache::CacheQueryKernel>,
@@ -87,6 +85,14 @@ pub struct GpuPasses<'a> {
     miss_queries: Option<(Vec<u32>, rayflow_kernels::gpu::cache::QueryBatch)>,
     ctx: Arc<GpuContext>,
 }
+
+/// The G-buffer columns placement reads, in the order `gbuffer` unpacks them.
+const GBUFFER_COLUMNS: [(&str, &str); 4] = [
+    (slots::GBUFFER, "position"),
+    (slots::GBUFFER, "shading_normal"),
+    (slots::GBUFFER, "geo_normal"),
+    (slots::GBUFFER, "material"),
+];
 
 /// `RAYFLOW_CACHE_PROFILE=1`: where the GPU cache passes spend their time.
 fn profiling() -> bool {
@@ -151,7 +157,7 @@ impl<'a> GpuPasses<'a> {
             }
         }
         let (gather, records_per_batch) = made.expect("the last pool returns or errs");
-        Ok(GpuPasses {
+        let mut passes = GpuPasses {
             res,
             variant,
             gbuffer,
@@ -159,20 +165,45 @@ impl<'a> GpuPasses<'a> {
             gather,
             per_record,
             records_per_batch,
-            gather_items_written: false,
             gbuffer_items_written: false,
-            queries: None,
+            // The miss lookups' kernel, compiled here (on an empty cache) rather than in the
+            // first build.
+            queries: Some(rayflow_kernels::gpu::cache::CacheQueryKernel::new(
+                ctx.clone(),
+                &CacheTables::build(&rayflow_gi::cache::IrradianceCache::empty(
+                    integrators::lookup_kind(variant)?,
+                    integrators::ward_params(variant),
+                )),
+            )?),
             miss_queries: None,
             ctx,
-        })
+        };
+        passes.write_gather_items()?;
+        // The G-buffer's readback buffer, allocated here rather than in the first build.
+        let bytes = passes.gbuffer.columns_bytes(&GBUFFER_COLUMNS);
+        passes.ctx.reserve_readback(bytes)?;
+        Ok(passes)
+    }
+
+    /// Item i of every gather batch = (record i / per, sector i % per): written once, at
+    /// set-up (a full batch's 2^23 items are 64 MiB to upload); a shorter last batch uses a
+    /// prefix.
+    fn write_gather_items(&mut self) -> Result<()> {
+        let per = self.per_record;
+        let all = self.records_per_batch * per;
+        let items: Vec<u32> = (0..all).into_par_iter().map(|i| (i / per) as u32).collect();
+        let samples: Vec<u32> = (0..all).into_par_iter().map(|i| (i % per) as u32).collect();
+        self.gather.write_column(slots::WORK, "items", &items)?;
+        self.gather.write_column(slots::WORK, "sample", &samples)?;
+        Ok(())
     }
 }
 
 impl CachePasses for GpuPasses<'_> {
     fn gbuffer(&mut self) -> Result<GBuffer> {
         self.miss_queries = None;
-        let (w, h) = (self.res.camera.width, self.res.camera.height);
-        let pixels = (w * h) as usize;
+        let (w_px, h_px) = (self.res.camera.width, self.res.camera.height);
+        let pixels = (w_px * h_px) as usize;
         let exec = &mut self.gbuffer;
         let mut next = 0usize;
         let mut items = vec![0u32; self.gbuffer_pool.min(pixels)];
@@ -195,45 +226,45 @@ impl CachePasses for GpuPasses<'_> {
             next += n;
         }
         let t_read = Instant::now();
-        let gb = slots::GBUFFER;
-        let cols = exec.read_columns_bytes(&[
-            (gb, "position"),
-            (gb, "shading_normal"),
-            (gb, "geo_normal"),
-            (gb, "material"),
-        ])?;
-        let pos: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[0]);
-        let ns: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[1]);
-        let ng: Vec<Vec4> = bytemuck::pod_collect_to_vec(&cols[2]);
-        let mat: Vec<u32> = bytemuck::pod_collect_to_vec(&cols[3]);
         let bsdfs = &self.res.bsdfs;
-        let usable = mat
-            .par_iter()
-            .map(|&m| {
-                m != NO_MATERIAL
-                    && matches!(
-                        bsdfs[m as usize].kind,
-                        MaterialKind::Diffuse | MaterialKind::Glossy
-                    )
-            })
-            .collect();
-        let v3 = |v: &[Vec4]| -> Vec<Vec3> { v.par_iter().map(|p| p.truncate()).collect() };
+        // Unpacked straight from the mapped staging buffer, in parallel: on an H200 the
+        // copies of the 41 MB G-buffer took longer than tracing it.
+        let g = exec.read_columns_with(&GBUFFER_COLUMNS, |cols| {
+            let pos: &[[f32; 4]] = bytemuck::cast_slice(cols[0]);
+            let ns: &[[f32; 4]] = bytemuck::cast_slice(cols[1]);
+            let ng: &[[f32; 4]] = bytemuck::cast_slice(cols[2]);
+            let mat: &[u32] = bytemuck::cast_slice(cols[3]);
+            let xyz = |v: &[[f32; 4]]| -> Vec<Vec3> {
+                v.par_iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect()
+            };
+            let w = |v: &[[f32; 4]]| -> Vec<f32> { v.par_iter().map(|p| p[3]).collect() };
+            GBuffer {
+                width: w_px,
+                height: h_px,
+                position: xyz(pos),
+                footprint: w(pos),
+                shading_normal: xyz(ns),
+                geo_normal: xyz(ng),
+                tri_scale: w(ng),
+                usable: mat
+                    .par_iter()
+                    .map(|&m| {
+                        m != NO_MATERIAL
+                            && matches!(
+                                bsdfs[m as usize].kind,
+                                MaterialKind::Diffuse | MaterialKind::Glossy
+                            )
+                    })
+                    .collect(),
+            }
+        })?;
         if profiling() {
             eprintln!(
                 "cache G-buffer on the GPU: read back and unpacked in {:.4} s",
                 t_read.elapsed().as_secs_f64()
             );
         }
-        Ok(GBuffer {
-            width: w,
-            height: h,
-            position: v3(&pos),
-            footprint: pos.iter().map(|p| p.w).collect(),
-            shading_normal: v3(&ns),
-            geo_normal: v3(&ng),
-            tri_scale: ng.iter().map(|n| n.w).collect(),
-            usable,
-        })
+        Ok(g)
     }
 
     fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>> {
@@ -258,16 +289,6 @@ impl CachePasses for GpuPasses<'_> {
             exec.write_column(slots::GATHER_POINTS, "shading_normal", &gs)?;
             exec.write_column(slots::GATHER_POINTS, "geo_normal", &gg)?;
             exec.write_column(slots::GATHER_POINTS, "id", &gid)?;
-            // Item i = (record i / per, sector i % per) for every batch: a shorter last
-            // batch uses a prefix of the full batch's items.
-            if !self.gather_items_written {
-                let all = self.records_per_batch * per;
-                let items: Vec<u32> = (0..all).map(|i| (i / per) as u32).collect();
-                let samples: Vec<u32> = (0..all).map(|i| (i % per) as u32).collect();
-                exec.write_column(slots::WORK, "items", &items)?;
-                exec.write_column(slots::WORK, "sample", &samples)?;
-                self.gather_items_written = true;
-            }
             exec.set_queue_len(slots::WORK, chunk.len() * per)?;
             exec.set_batch_words(&[0, 0])?;
             let t_run = Instant::now();
@@ -278,11 +299,12 @@ impl CachePasses for GpuPasses<'_> {
                 .iter()
                 .map(|&name| (slots::GATHERED, name))
                 .collect();
-            let cols: Vec<Vec<Vec4>> = exec
-                .read_columns_bytes(&names)?
-                .iter()
-                .map(|b| bytemuck::pod_collect_to_vec(b))
-                .collect();
+            let cols: Vec<Vec<Vec4>> = exec.read_columns_with(&names, |views| {
+                views
+                    .iter()
+                    .map(|b| bytemuck::pod_collect_to_vec(b))
+                    .collect()
+            })?;
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             assemble_records(&cols, g, chunk, self.variant, &mut out);
             if profiling() {
@@ -321,10 +343,11 @@ impl CachePasses for GpuPasses<'_> {
         // dropped when `gbuffer` traces a new one).
         if self.miss_queries.is_none() {
             let idx: Vec<u32> = (0..g.usable.len() as u32)
+                .into_par_iter()
                 .filter(|&i| g.usable[i as usize])
                 .collect();
             let q: Vec<([f32; 3], [f32; 3])> = idx
-                .iter()
+                .par_iter()
                 .map(|&i| {
                     let i = i as usize;
                     (g.position[i].to_array(), g.shading_normal[i].to_array())

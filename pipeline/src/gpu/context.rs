@@ -39,6 +39,9 @@ pub struct GpuContext {
     pub features: wgpu::Features,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
+    /// The readback staging buffer, kept and grown: a fresh mappable buffer per readback
+    /// cost a host allocation and its zeroing (tens of ms for a 1024×768 G-buffer).
+    staging: Mutex<Option<wgpu::Buffer>>,
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -212,6 +215,7 @@ impl GpuContext {
             features,
             errors,
             lost,
+            staging: Mutex::new(None),
         })
     }
 
@@ -365,12 +369,44 @@ impl GpuContext {
     }
 
     /// Read several `(buffer, offset, len)` ranges with one staging buffer, one submit and
-    /// one map: a readback costs a round trip to the GPU and a mappable allocation, so the
-    /// columns a pass returns together are fetched together. Waits.
+    /// one map: a readback costs a round trip to the GPU, so the columns a pass returns
+    /// together are fetched together. Waits.
     pub fn read_buffers(
         &self,
         ranges: &[(&wgpu::Buffer, u64, u64)],
     ) -> Result<Vec<Vec<u8>>, GpuError> {
+        self.read_buffers_with(ranges, |views| views.iter().map(|v| v.to_vec()).collect())
+    }
+
+    /// Make sure the staging buffer holds `bytes` (so the first readback of a build does
+    /// not pay for allocating it).
+    pub fn reserve_readback(&self, bytes: u64) -> Result<(), GpuError> {
+        self.staging_buffer(bytes).map(|_| ())
+    }
+
+    fn staging_buffer(&self, bytes: u64) -> Result<wgpu::Buffer, GpuError> {
+        let mut slot = self.staging.lock().unwrap_or_else(|e| e.into_inner());
+        match slot.as_ref() {
+            Some(b) if b.size() >= bytes => Ok(b.clone()),
+            _ => {
+                let b = self.buffer(
+                    "readback",
+                    bytes.next_power_of_two().max(1 << 16),
+                    wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                )?;
+                *slot = Some(b.clone());
+                Ok(b)
+            }
+        }
+    }
+
+    /// [`Self::read_buffers`] without the copies: `f` gets each range's bytes in the mapped
+    /// staging buffer (4-byte aligned) and returns what it builds from them.
+    pub fn read_buffers_with<R>(
+        &self,
+        ranges: &[(&wgpu::Buffer, u64, u64)],
+        f: impl FnOnce(&[&[u8]]) -> R,
+    ) -> Result<R, GpuError> {
         // Copies land at 4-byte aligned offsets of the staging buffer.
         let mut at = Vec::with_capacity(ranges.len());
         let mut total = 0u64;
@@ -378,32 +414,28 @@ impl GpuContext {
             at.push(total);
             total += len.next_multiple_of(4).max(4);
         }
-        let staging = self.buffer(
-            "readback",
-            total.max(4),
-            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        )?;
+        let total = total.max(4);
+        // One readback at a time owns the staging buffer (the lock spans copy and map).
+        let staging = self.staging_buffer(total)?;
+        let _guard = self.staging.lock().unwrap_or_else(|e| e.into_inner());
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("readback"),
             });
         for (&(buffer, offset, len), &dst) in ranges.iter().zip(&at) {
-            enc.copy_buffer_to_buffer(
-                buffer,
-                offset,
-                &staging,
-                dst,
-                len.next_multiple_of(4).max(4),
-            );
+            let len4 = len.next_multiple_of(4).max(4);
+            enc.copy_buffer_to_buffer(buffer, offset, &staging, dst, len4);
         }
         self.queue.submit([enc.finish()]);
-        let all = map_read(self, &staging, total.max(4))?;
-        Ok(ranges
-            .iter()
-            .zip(&at)
-            .map(|(&(_, _, len), &dst)| all[dst as usize..(dst + len) as usize].to_vec())
-            .collect())
+        map_read_with(self, &staging, total, |all| {
+            let views: Vec<&[u8]> = ranges
+                .iter()
+                .zip(&at)
+                .map(|(&(_, _, len), &dst)| &all[dst as usize..(dst + len) as usize])
+                .collect();
+            f(&views)
+        })
     }
 }
 
@@ -434,6 +466,16 @@ fn lowered_limits(mut limits: wgpu::Limits) -> Result<wgpu::Limits, GpuError> {
 
 /// Map a MAP_READ buffer's first `len` bytes and copy them out (waits for the GPU).
 pub fn map_read(ctx: &GpuContext, staging: &wgpu::Buffer, len: u64) -> Result<Vec<u8>, GpuError> {
+    map_read_with(ctx, staging, len, |bytes| bytes.to_vec())
+}
+
+/// Map `len` bytes of `staging` for reading, hand them to `f`, unmap. Waits for the GPU.
+pub fn map_read_with<R>(
+    ctx: &GpuContext,
+    staging: &wgpu::Buffer,
+    len: u64,
+    f: impl FnOnce(&[u8]) -> R,
+) -> Result<R, GpuError> {
     let (tx, rx) = std::sync::mpsc::channel();
     staging.map_async(wgpu::MapMode::Read, 0..len, move |r| {
         let _ = tx.send(r);
@@ -452,7 +494,7 @@ pub fn map_read(ctx: &GpuContext, staging: &wgpu::Buffer, len: u64) -> Result<Ve
         let view = staging
             .get_mapped_range(0..len)
             .map_err(|e| GpuError::Wgpu(format!("reading a mapped buffer: {e}")))?;
-        view.to_vec()
+        f(&view)
     };
     staging.unmap();
     Ok(out)

@@ -780,6 +780,16 @@ impl<R> GpuExecutor<R> {
     /// Several whole columns read back in one round trip (see [`GpuContext::read_buffers`]),
     /// as raw bytes in the order asked; cast each with `bytemuck`. Waits for the GPU.
     pub fn read_columns_bytes(&self, columns: &[(&str, &str)]) -> Result<Vec<Vec<u8>>, GpuError> {
+        self.read_columns_with(columns, |views| views.iter().map(|v| v.to_vec()).collect())
+    }
+
+    /// Several whole columns in one round trip, handed to `f` as their bytes in the mapped
+    /// staging buffer (4-byte aligned), without copies. Waits for the GPU.
+    pub fn read_columns_with<T>(
+        &self,
+        columns: &[(&str, &str)],
+        f: impl FnOnce(&[&[u8]]) -> T,
+    ) -> Result<T, GpuError> {
         let mut ranges = Vec::with_capacity(columns.len());
         for &(slot, column) in columns {
             let c = self
@@ -792,7 +802,16 @@ impl<R> GpuExecutor<R> {
                 c.len * c.ty.size() as u64,
             ));
         }
-        self.ctx.read_buffers(&ranges)
+        self.ctx.read_buffers_with(&ranges, f)
+    }
+
+    /// Bytes of the columns' whole length (for [`GpuContext::reserve_readback`]).
+    pub fn columns_bytes(&self, columns: &[(&str, &str)]) -> u64 {
+        columns
+            .iter()
+            .filter_map(|&(slot, column)| self.layout.column(slot, column))
+            .map(|c| (c.len * c.ty.size() as u64).next_multiple_of(4))
+            .sum()
     }
 
     /// Zero a column (e.g. the film before a render).
