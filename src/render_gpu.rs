@@ -137,7 +137,7 @@ fn env_flag(name: &str) -> bool {
         .unwrap_or(false)
 }
 
-fn env_number(name: &str) -> Result<Option<u64>> {
+pub(crate) fn env_number(name: &str) -> Result<Option<u64>> {
     match std::env::var(name) {
         Ok(v) if !v.trim().is_empty() => v
             .trim()

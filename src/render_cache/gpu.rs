@@ -60,7 +60,8 @@ pub enum BuildOn {
 /// Paths per GPU batch of the cache passes, largest first: the variant's pool on a software
 /// adapter; else 2^23 (a 1024×768 pass of ~19,000 records of 432 sectors in one batch: on
 /// an H200 each extra batch cost a bounce loop's tail and a readback, ~10 ms), then
-/// smaller where the adapter's buffer limits refuse it.
+/// smaller where the adapter's buffer limits refuse it or its slots exceed the GPU memory
+/// budget.
 fn pass_pools(ctx: &GpuContext, variant: &Variant) -> Vec<usize> {
     if ctx.is_software() {
         vec![variant.pool.paths]
@@ -131,6 +132,8 @@ impl<'a> GpuPasses<'a> {
         )
         .context("building the cache's G-buffer pass on the GPU")?;
         let per_record = integrators::sector_layout(variant).count();
+        // The gather's slots obey the render's GPU memory budget (RAYFLOW_GPU_POOL_MIB).
+        let budget = crate::render_gpu::env_number("RAYFLOW_GPU_POOL_MIB")?.unwrap_or(2048) << 20;
         let mut made = None;
         for (k, &pool) in pools.iter().enumerate() {
             let records_per_batch = (pool / per_record).max(1);
@@ -144,6 +147,7 @@ impl<'a> GpuPasses<'a> {
                 gpu_opts.clone(),
             );
             match exec {
+                Ok(e) if e.slot_bytes() > budget && k + 1 < pools.len() => {}
                 Ok(e) => {
                     made = Some((e, records_per_batch));
                     break;
