@@ -21,7 +21,7 @@ step path48 hybrid.txt 20 $B $T --integrator path --spp 48 --exr /tmp/p48.exr
 for i in h2 h4 h8 hf2 hf4 hf8 p48; do cmpi hybrid.txt /tmp/$i.exr $REF; done
 cmpi hybrid.txt /tmp/hf8.exr $REF --heatmap $RES/teapot_hybrid_fast8_heat.png; pack
 # 3. Issue 8: the GPU stress scenes the first batch did not reach.
-step stress_last stress.txt 45 $B stress --backend gpu --rays 1000000 --leak-rays 10000000 --scenes stress:zfight:5000,stress:tiny-light,stress:nested-glass,stress:big:200000 --out /tmp/s3
+step stress_last stress.txt 45 $B stress --backend gpu --rays 1000000 --leak-rays 10000000 --scenes stress:huge-tiny,stress:zfight:5000,stress:tiny-light,stress:nested-glass,stress:big:200000 --out /tmp/s3
 # 4. Issue 6: the Conference room 1920x1200 with the fast cache, against a 1024-spp GPU reference.
 C="render $RAYFLOW_SCENES/conference --size 1920x1200 $R"
 step conf_ref conference.txt 35 $B $C --spp 1024 --seed 7777 --exr /tmp/conf_ref.exr
