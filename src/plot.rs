@@ -31,9 +31,11 @@ fn ensure_font() -> Result<()> {
     }
 }
 
-/// A distinct colour per series index (Tableau 10, then repeating).
+/// A distinct colour per series index: Tableau 10, then the ten lighter Tableau 20 hues
+/// (a suite plot has up to ~15 variants; with Tableau 10 alone the 11th line took the 1st
+/// line's colour), then repeating.
 pub fn series_colour(i: usize) -> RGBColor {
-    const TAB10: [(u8, u8, u8); 10] = [
+    const TAB20: [(u8, u8, u8); 20] = [
         (31, 119, 180),
         (255, 127, 14),
         (44, 160, 44),
@@ -44,8 +46,18 @@ pub fn series_colour(i: usize) -> RGBColor {
         (127, 127, 127),
         (188, 189, 34),
         (23, 190, 207),
+        (174, 199, 232),
+        (255, 187, 120),
+        (152, 223, 138),
+        (255, 152, 150),
+        (197, 176, 213),
+        (196, 156, 148),
+        (247, 182, 210),
+        (199, 199, 199),
+        (219, 219, 141),
+        (158, 218, 229),
     ];
-    let (r, g, b) = TAB10[i % TAB10.len()];
+    let (r, g, b) = TAB20[i % TAB20.len()];
     RGBColor(r, g, b)
 }
 
@@ -493,6 +505,22 @@ mod tests {
         assert_eq!(format_tick(200.0), "200");
         assert_eq!(format_tick(12.3), "12.3");
         assert_eq!(format_tick(1.5e-5), "1.5e-5");
+    }
+
+    #[test]
+    fn twenty_series_get_twenty_distinct_colours() {
+        // The paper suites plot 13–15 variants on one chart: none may share a colour.
+        let c: Vec<(u8, u8, u8)> = (0..20)
+            .map(|i| {
+                let RGBColor(r, g, b) = series_colour(i);
+                (r, g, b)
+            })
+            .collect();
+        for i in 0..c.len() {
+            for j in i + 1..c.len() {
+                assert_ne!(c[i], c[j], "series {i} and {j} share a colour");
+            }
+        }
     }
 
     fn png_has_text_pixels(path: &Path) -> usize {
