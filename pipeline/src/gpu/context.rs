@@ -490,12 +490,12 @@ pub fn map_read_with<R>(
             ))
         }
     }
-    let out = {
-        let view = staging
-            .get_mapped_range(0..len)
-            .map_err(|e| GpuError::Wgpu(format!("reading a mapped buffer: {e}")))?;
-        f(&view)
+    // Unmapped on every path: the staging buffer is kept, and a buffer left mapped would
+    // fail every later readback.
+    let out = match staging.get_mapped_range(0..len) {
+        Ok(view) => Ok(f(&view)),
+        Err(e) => Err(GpuError::Wgpu(format!("reading a mapped buffer: {e}"))),
     };
     staging.unmap();
-    Ok(out)
+    out
 }
