@@ -195,26 +195,12 @@ fn gpu_adaptive_sample_map_equals_cpu() {
         let gpu =
             render_adaptive(scene.clone(), &adaptive_variant(Backend::Gpu, crit), &o).unwrap();
         assert_eq!(gpu.report.backend, "gpu");
-        let min = *cpu.sample_map.iter().min().unwrap();
-        let max = *cpu.sample_map.iter().max().unwrap();
         eprintln!(
-            "{crit}: cpu {} passes, {} converged, {} capped, spp {min}..{max}; gpu {} passes, {} converged, {} capped",
+            "{crit}: cpu {} passes, {} converged, {} capped; gpu {} passes, {} converged, {} capped",
             cpu.passes, cpu.converged, cpu.capped, gpu.passes, gpu.converged, gpu.capped
         );
-        assert!(
-            min < max,
-            "{crit}: the adaptive render spent samples unevenly"
-        );
-        let differ = cpu
-            .sample_map
-            .iter()
-            .zip(&gpu.sample_map)
-            .filter(|(a, b)| a != b)
-            .count();
-        assert_eq!(
-            differ, 0,
-            "{crit}: {differ} pixels with other sample counts"
-        );
+        let (min, max) = gpu_common::assert_same_sample_maps(crit, &cpu, &gpu);
+        eprintln!("{crit}: spp {min}..{max}");
         assert_eq!(cpu.report.film.count, gpu.report.film.count);
     }
 }

@@ -215,10 +215,7 @@ fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
     let graph =
         integrators::build_hybrid_graph(&features, &v, built.cache.clone(), None).expect("graph");
     let cpu = render_graph(res, t, graph, &v, &o).expect("cpu adaptive hybrid");
-    let (min, max) = (
-        *cpu.sample_map.iter().min().unwrap(),
-        *cpu.sample_map.iter().max().unwrap(),
-    );
+    let (min, max) = gpu_common::assert_same_sample_maps("adaptive hybrid", &cpu, &gpu);
     eprintln!(
         "adaptive hybrid: {} records; cpu {} passes, {} converged, {} capped, spp {min}..{max}; gpu {} passes, {} converged, {} capped, pool {}",
         built.cache.records.len(),
@@ -230,18 +227,10 @@ fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
         gpu.capped,
         info.pool
     );
-    assert!(min < max, "the adaptive render spent samples unevenly");
     assert!(
         cpu.converged > 0 && cpu.capped > 0,
         "tiles converge and tiles cap"
     );
-    let differ = cpu
-        .sample_map
-        .iter()
-        .zip(&gpu.sample_map)
-        .filter(|(a, b)| a != b)
-        .count();
-    assert_eq!(differ, 0, "{differ} pixels with other sample counts");
     assert_eq!(cpu.passes, gpu.passes);
     let counted: u64 = gpu.report.film.count.iter().map(|&c| c as u64).sum();
     let mapped: u64 = gpu.sample_map.iter().map(|&c| c as u64).sum();

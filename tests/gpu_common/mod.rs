@@ -299,3 +299,30 @@ pub fn assert_structs_match_naga(module: &naga::Module, wgsl_file: &str, expect:
         }
     }
 }
+
+/// The GPU adaptive render spent its samples as the CPU one did: an uneven sample map (the
+/// test must exercise convergence) and the same count in every pixel. Returns the CPU map's
+/// (min, max) spp for the caller's log line.
+pub fn assert_same_sample_maps(
+    what: &str,
+    cpu: &rayflow::render_adaptive::AdaptiveReport,
+    gpu: &rayflow::render_adaptive::AdaptiveReport,
+) -> (u32, u32) {
+    let min = *cpu.sample_map.iter().min().expect("a sample map");
+    let max = *cpu.sample_map.iter().max().expect("a sample map");
+    assert!(
+        min < max,
+        "{what}: the adaptive render spent samples unevenly"
+    );
+    let differ = cpu
+        .sample_map
+        .iter()
+        .zip(&gpu.sample_map)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        differ, 0,
+        "{what}: {differ} pixels with other sample counts"
+    );
+    (min, max)
+}
