@@ -343,13 +343,18 @@ pub fn build_cache(
     build_cache_with(&mut tracer, variant)
 }
 
+/// `RAYFLOW_CACHE_PROFILE=1`: a line per cache pass and for the G-buffer (where a build's
+/// time goes), on the CPU and the GPU.
+pub(crate) fn profiling() -> bool {
+    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
+}
+
 /// Build the cache with `passes` tracing the G-buffer and the gathers.
 pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Result<BuiltCache> {
     let c = &variant.cache;
     let kind = integrators::lookup_kind(variant)?;
     let params = integrators::ward_params(variant);
-    // RAYFLOW_CACHE_PROFILE=1: a line per cache pass (where a build's time goes).
-    let profile = std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0");
+    let profile = profiling();
     let t_all = Instant::now();
     let mut placement = Duration::ZERO;
     let mut gathering = Duration::ZERO;

@@ -34,8 +34,8 @@ use rayflow_kernels::SceneResources;
 use rayflow_scenes::MaterialKind;
 
 use super::{
-    assemble_records, build_cache, build_cache_with, sizes, BuiltCache, CacheBuildOptions,
-    CachePasses, GBuffer,
+    assemble_records, build_cache, build_cache_with, profiling, sizes, BuiltCache,
+    CacheBuildOptions, CachePasses, GBuffer,
 };
 use crate::integrators;
 use crate::render::{Budget, RenderOptions, RenderReport};
@@ -81,7 +81,7 @@ pub struct GpuPasses<'a> {
     records_per_batch: usize,
     gbuffer_items_written: bool,
     /// The miss lookups' query kernel (compiled once, its tables swapped every pass).
-    queries: Option<rayflow_kernels::gpu::cache::CacheQueryKernel>,
+    queries: rayflow_kernels::gpu::cache::CacheQueryKernel,
     /// The usable G-buffer pixels and their queries, uploaded once per G-buffer.
     miss_queries: Option<(Vec<u32>, rayflow_kernels::gpu::cache::QueryBatch)>,
     ctx: Arc<GpuContext>,
@@ -94,11 +94,6 @@ const GBUFFER_COLUMNS: [(&str, &str); 4] = [
     (slots::GBUFFER, "geo_normal"),
     (slots::GBUFFER, "material"),
 ];
-
-/// `RAYFLOW_CACHE_PROFILE=1`: where the GPU cache passes spend their time.
-fn profiling() -> bool {
-    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
-}
 
 fn upload_scene(
     ctx: &GpuContext,
@@ -172,13 +167,13 @@ impl<'a> GpuPasses<'a> {
             gbuffer_items_written: false,
             // The miss lookups' kernel, compiled here (on an empty cache) rather than in the
             // first build.
-            queries: Some(rayflow_kernels::gpu::cache::CacheQueryKernel::new(
+            queries: rayflow_kernels::gpu::cache::CacheQueryKernel::new(
                 ctx.clone(),
                 &CacheTables::build(&rayflow_gi::cache::IrradianceCache::empty(
                     integrators::lookup_kind(variant)?,
                     integrators::ward_params(variant),
                 )),
-            )?),
+            )?,
             miss_queries: None,
             ctx,
         };
@@ -332,17 +327,8 @@ impl CachePasses for GpuPasses<'_> {
         cache: &rayflow_gi::cache::IrradianceCache,
         g: &GBuffer,
     ) -> Result<Vec<u32>> {
-        let tables = CacheTables::build(cache);
-        match self.queries.as_mut() {
-            Some(k) => k.set_tables(&tables)?,
-            None => {
-                self.queries = Some(rayflow_kernels::gpu::cache::CacheQueryKernel::new(
-                    self.ctx.clone(),
-                    &tables,
-                )?)
-            }
-        }
-        let kernel = self.queries.as_ref().expect("made above");
+        self.queries.set_tables(&CacheTables::build(cache))?;
+        let kernel = &self.queries;
         // The G-buffer is the same every pass of a build: its queries go up once (and are
         // dropped when `gbuffer` traces a new one).
         if self.miss_queries.is_none() {
