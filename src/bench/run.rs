@@ -331,6 +331,16 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
     // Variants innermost: the runs of one budget and repetition go round all the variants
     // before the next, so a burst of load on this shared machine hits every variant alike
     // rather than the few that happened to run then.
+    let results_of = |runs: &[RunRecord]| BenchResults {
+        suite: suite.name.clone(),
+        suite_file: suite.file.display().to_string(),
+        baseline: suite.baseline.clone(),
+        metric: suite.metric.clone(),
+        repetitions: suite.repetitions,
+        error_levels: suite.error_levels.clone(),
+        references: ref_records.clone(),
+        runs: runs.to_vec(),
+    };
     let mut runs = Vec::new();
     for (si, (s, scene)) in suite.scenes.iter().zip(&scenes).enumerate() {
         let (w, h) = film_size(s, scene);
@@ -372,20 +382,16 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                 }
             }
         }
+        // The files are rewritten after every scene but the last, so a bench that is cut
+        // off (a device call's time limit, a shared machine's kill) keeps the finished scenes.
+        if si + 1 < suite.scenes.len() {
+            super::output::write_all(&results_of(&runs), suite, out)?;
+        }
     }
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let results = BenchResults {
-        suite: suite.name.clone(),
-        suite_file: suite.file.display().to_string(),
-        baseline: suite.baseline.clone(),
-        metric: suite.metric.clone(),
-        repetitions: suite.repetitions,
-        error_levels: suite.error_levels.clone(),
-        references: ref_records,
-        runs,
-    };
+    let results = results_of(&runs);
     super::output::write_all(&results, suite, out)?;
     Ok(results)
 }
