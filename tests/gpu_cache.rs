@@ -375,3 +375,74 @@ fn gpu_built_records_agree_with_cpu_built_ones() {
     );
     assert!(gpu.report.gather_rays > 0);
 }
+
+/// The cache build's miss lookups on the GPU (`CacheMissKernel`, reading the G-buffer where
+/// the G-buffer pass left it, one bit per pixel back) find the same pixels as the CPU's
+/// lookups over the read-back G-buffer, for each lookup structure and for caches from
+/// empty to complete; a 45×37 film so the last word of bits is partial. Mismatches are
+/// allowed only at validity-boundary ties (below 0.1 % of the usable pixels).
+#[test]
+fn gpu_miss_lookups_find_the_cpu_misses() {
+    use rayflow::pipeline::gpu::GpuOptions;
+    use rayflow::render_cache::gpu::{build_cache_gpu, GpuPasses};
+    use rayflow::render_cache::{cpu_misses, CacheBuildOptions, CachePasses};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let v = rayflow::pipeline::Variant::default()
+        .with_overrides(&[
+            "cache.sectors_theta=4".into(),
+            "cache.sectors_phi=12".into(),
+            "cache.quad_size=16".into(),
+        ])
+        .unwrap();
+    let res = gpu_common::resources("cornell-teapot", 45, 37, &v);
+    let o = CacheBuildOptions::default();
+    let gopts = GpuOptions::default();
+    let built = build_cache_gpu(ctx.clone(), &res, &v, &o, &gopts, 1).unwrap();
+    let all = &built.cache.records;
+    assert!(all.len() > 20, "{} records", all.len());
+    let mut passes = GpuPasses::new(ctx.clone(), &res, &v, &o, &gopts).unwrap();
+    let g = passes.gbuffer().unwrap();
+    let usable = g.usable.iter().filter(|&&u| u).count();
+    assert!(usable > 1000, "{usable} usable pixels");
+    for kind in LookupKind::ALL {
+        for n in [0, all.len() / 8, all.len() / 2, all.len()] {
+            let records = all[..n].to_vec();
+            let cache = IrradianceCache::new(records.clone(), kind, built.cache.params);
+            let gpu = passes.misses(&cache, &g).unwrap();
+            let cpu = cpu_misses(&cache, &g);
+            assert!(gpu.windows(2).all(|w| w[0] < w[1]), "GPU misses ascending");
+            let (gs, cs): (
+                std::collections::BTreeSet<u32>,
+                std::collections::BTreeSet<u32>,
+            ) = (gpu.iter().copied().collect(), cpu.iter().copied().collect());
+            let mut ties = 0;
+            for &i in gs.symmetric_difference(&cs) {
+                let i = i as usize;
+                assert!(g.usable[i], "{kind:?} {n} records: pixel {i} is not usable");
+                let (p, nrm) = (g.position[i], g.shading_normal[i]);
+                assert!(
+                    at_validity_boundary(&records, p, nrm, &built.cache.params),
+                    "{kind:?}, {n} records: pixel {i} is a miss on the {} only",
+                    if gs.contains(&(i as u32)) {
+                        "GPU"
+                    } else {
+                        "CPU"
+                    }
+                );
+                ties += 1;
+            }
+            assert!(ties * 1000 <= usable, "{kind:?} {n} records: {ties} ties");
+            if n == 0 {
+                assert_eq!(
+                    gpu.len(),
+                    usable,
+                    "an empty cache misses every usable pixel"
+                );
+            }
+            eprintln!(
+                "{kind:?}, {n} records: {} misses of {usable}, {ties} ties",
+                gpu.len()
+            );
+        }
+    }
+}

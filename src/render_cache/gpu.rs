@@ -1,9 +1,10 @@
 //! The irradiance cache on the GPU executor.
 //!
 //! Building: [`GpuPasses`] runs the cache's G-buffer pass (raygen, traverse, intersect,
-//! gbuffer) and its gather passes (gather_raygen, traverse, intersect, gather_hit, shadow,
-//! shade, material, gather_reduce) on the GPU; placement, neighbour clamping, the lookup
-//! structure and the miss lookups stay on the CPU (`build_cache_with`).
+//! gbuffer), its gather passes (gather_raygen, traverse, intersect, gather_hit, shadow,
+//! shade, material, gather_reduce) and its miss lookups (over the G-buffer where that pass
+//! left it) on the GPU; placement, neighbour clamping and the lookup structure stay on the
+//! CPU (`build_cache_with`).
 //!
 //! Rendering: `direct+cache` with the cache's records and lookup structure uploaded with the
 //! scene's tables (kernels/src/gpu/cache.rs); the graph — raygen, traverse, intersect,
@@ -20,9 +21,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_kernels::gpu::cache::CacheTables;
+use rayflow_kernels::gpu::cache::{CacheMissKernel, CacheTables};
 use rayflow_kernels::{gpu as kgpu, slots};
-use rayflow_pipeline::gpu::{GpuContext, GpuExecutor, GpuOptions};
+use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
 use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 use rayon::prelude::*;
@@ -80,10 +81,9 @@ pub struct GpuPasses<'a> {
     per_record: usize,
     records_per_batch: usize,
     gbuffer_items_written: bool,
-    /// The miss lookups' query kernel (compiled once, its tables swapped every pass).
-    queries: rayflow_kernels::gpu::cache::CacheQueryKernel,
-    /// The usable G-buffer pixels and their queries, uploaded once per G-buffer.
-    miss_queries: Option<(Vec<u32>, rayflow_kernels::gpu::cache::QueryBatch)>,
+    /// The miss lookups (compiled once; they read the G-buffer where the G-buffer pass
+    /// left it, and the tables are swapped every pass).
+    miss_kernel: CacheMissKernel,
     ctx: Arc<GpuContext>,
 }
 
@@ -165,16 +165,8 @@ impl<'a> GpuPasses<'a> {
             per_record,
             records_per_batch,
             gbuffer_items_written: false,
-            // The miss lookups' kernel, compiled here (on an empty cache) rather than in the
-            // first build.
-            queries: rayflow_kernels::gpu::cache::CacheQueryKernel::new(
-                ctx.clone(),
-                &CacheTables::build(&rayflow_gi::cache::IrradianceCache::empty(
-                    integrators::lookup_kind(variant)?,
-                    integrators::ward_params(variant),
-                )),
-            )?,
-            miss_queries: None,
+            // Compiled here rather than in the first build.
+            miss_kernel: CacheMissKernel::new(ctx.clone())?,
             ctx,
         };
         passes.write_gather_items()?;
@@ -200,7 +192,6 @@ impl<'a> GpuPasses<'a> {
 
 impl CachePasses for GpuPasses<'_> {
     fn gbuffer(&mut self) -> Result<GBuffer> {
-        self.miss_queries = None;
         let (w_px, h_px) = (self.res.camera.width, self.res.camera.height);
         let pixels = (w_px * h_px) as usize;
         let exec = &mut self.gbuffer;
@@ -257,6 +248,15 @@ impl CachePasses for GpuPasses<'_> {
                     .collect(),
             }
         })?;
+        // The miss lookups read this G-buffer on the GPU, where the pass left it.
+        let column = |c: &str| {
+            let found = exec
+                .column_buffer(slots::GBUFFER, c)
+                .filter(|_| exec.column_kind(slots::GBUFFER, c) == Some(ArenaKind::Vec4));
+            found.with_context(|| format!("the G-buffer has no vec4 column {c}"))
+        };
+        self.miss_kernel
+            .set_gbuffer(column("position")?, column("shading_normal")?, &g.usable)?;
         if profiling() {
             eprintln!(
                 "cache G-buffer on the GPU: read back and unpacked in {:.4} s",
@@ -321,38 +321,15 @@ impl CachePasses for GpuPasses<'_> {
         self.gather.counter(slots::COUNT_RAYS)
     }
 
-    /// The miss lookups on the GPU (cache_lookup.wgsl through the batch query kernel).
+    /// The miss lookups on the GPU (cache_lookup.wgsl over the G-buffer in place; one bit
+    /// per pixel comes back).
     fn misses(
         &mut self,
         cache: &rayflow_gi::cache::IrradianceCache,
-        g: &GBuffer,
+        _g: &GBuffer,
     ) -> Result<Vec<u32>> {
-        self.queries.set_tables(&CacheTables::build(cache))?;
-        let kernel = &self.queries;
-        // The G-buffer is the same every pass of a build: its queries go up once (and are
-        // dropped when `gbuffer` traces a new one).
-        if self.miss_queries.is_none() {
-            let idx: Vec<u32> = (0..g.usable.len() as u32)
-                .into_par_iter()
-                .filter(|&i| g.usable[i as usize])
-                .collect();
-            let q: Vec<([f32; 3], [f32; 3])> = idx
-                .par_iter()
-                .map(|&i| {
-                    let i = i as usize;
-                    (g.position[i].to_array(), g.shading_normal[i].to_array())
-                })
-                .collect();
-            self.miss_queries = Some((idx, kernel.prepare(&q)?));
-        }
-        let (idx, batch) = self.miss_queries.as_ref().expect("prepared above");
-        let r = kernel.run(batch, 0)?.results;
-        Ok(idx
-            .iter()
-            .zip(&r)
-            .filter(|(_, l)| l.records == 0)
-            .map(|(&i, _)| i)
-            .collect())
+        self.miss_kernel.set_tables(&CacheTables::build(cache))?;
+        Ok(self.miss_kernel.misses()?)
     }
 }
 

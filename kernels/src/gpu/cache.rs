@@ -465,3 +465,260 @@ impl CacheQueryKernel {
         self.run(&self.prepare(queries)?, repeats)
     }
 }
+
+/// The cache build's miss lookups, GPU-resident: every usable pixel of the G-buffer is
+/// looked up straight from the G-buffer pass's slot columns (no queries made or uploaded on
+/// the host) and a miss sets the pixel's bit, so one bit per pixel comes back instead of a
+/// result per query. Group 0: the position and shading-normal arenas, the usable bits, the
+/// miss bits, the parameters; group 1: the cache's words at binding 2, as in a render.
+const MISS_WGSL: &str = "\
+@group(0) @binding(0) var<storage, read> miss_positions: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> miss_normals: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> miss_usable: array<u32>;
+@group(0) @binding(3) var<storage, read_write> miss_bits: array<atomic<u32>>;
+struct MissParams { pixels: u32, position_base: u32, normal_base: u32, _p0: u32 }
+@group(0) @binding(4) var<uniform> miss_params: MissParams;
+// #import cache_lookup
+@compute @workgroup_size(64)
+fn cache_miss_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let stride = groups.x * 64u;
+    for (var i = gid.x; i < miss_params.pixels; i += stride) {
+        let bit = 1u << (i & 31u);
+        if ((miss_usable[i >> 5u] & bit) == 0u) {
+            continue;
+        }
+        let p = miss_positions[miss_params.position_base + i].xyz;
+        let n = miss_normals[miss_params.normal_base + i].xyz;
+        if (cache_lookup(p, n).records == 0u) {
+            atomicOr(&miss_bits[i >> 5u], bit);
+        }
+    }
+}
+";
+
+fn entry(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: b.as_entire_binding(),
+    }
+}
+
+/// `MissParams` of [`MISS_WGSL`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuMissParams {
+    pub pixels: u32,
+    /// First element of the position column in its vec4 arena.
+    pub position_base: u32,
+    /// First element of the shading-normal column in its vec4 arena.
+    pub normal_base: u32,
+    pub _p0: u32,
+}
+
+/// A G-buffer column where the miss kernel reads it: the vec4 arena and the column's first
+/// element in it (`GpuExecutor::column_buffer`).
+pub type ColumnRef<'a> = (&'a wgpu::Buffer, u64);
+
+/// The G-buffer a [`CacheMissKernel`] looks up: its bind group and the miss bits.
+struct MissFrame {
+    pixels: usize,
+    group: wgpu::BindGroup,
+    bits: wgpu::Buffer,
+    _buffers: [wgpu::Buffer; 2],
+}
+
+/// The miss lookups of a cache build on the GPU: [`Self::set_gbuffer`] once per G-buffer,
+/// [`Self::set_tables`] and [`Self::misses`] every pass.
+pub struct CacheMissKernel {
+    ctx: std::sync::Arc<GpuContext>,
+    pipeline: wgpu::ComputePipeline,
+    miss_layout: wgpu::BindGroupLayout,
+    cache_layout: wgpu::BindGroupLayout,
+    cache_group: Option<wgpu::BindGroup>,
+    frame: Option<MissFrame>,
+}
+
+impl CacheMissKernel {
+    /// Compile the kernel (at set-up, not in a build's time).
+    pub fn new(ctx: std::sync::Arc<GpuContext>) -> Result<CacheMissKernel, GpuError> {
+        use rayflow_pipeline::gpu::executor::create_pipeline;
+        use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
+        let composed = super::library()
+            .compose_source("<cache miss kernel>", MISS_WGSL, &[])
+            .map_err(GpuError::Other)?;
+        validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+            stage: "cache misses".into(),
+            msg,
+        })?;
+        let miss_layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("cache misses"),
+                entries: &layout_entries(&[
+                    BindKind::StorageRead,
+                    BindKind::StorageRead,
+                    BindKind::StorageRead,
+                    BindKind::StorageReadWrite,
+                    BindKind::Uniform,
+                ]),
+            });
+        let cache_layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("cache tables"),
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: CACHE_WORDS_BINDING,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }],
+            });
+        let pl = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("cache misses"),
+                bind_group_layouts: &[Some(&miss_layout), Some(&cache_layout)],
+                immediate_size: 0,
+            });
+        let pipeline = create_pipeline(
+            &ctx,
+            "cache misses",
+            &composed.source,
+            "cache_miss_main",
+            &pl,
+            false,
+        )?;
+        Ok(CacheMissKernel {
+            ctx,
+            pipeline,
+            miss_layout,
+            cache_layout,
+            cache_group: None,
+            frame: None,
+        })
+    }
+
+    /// Look up this G-buffer from now on: `position` and `normal` are its columns on the
+    /// GPU (vec4 arenas; xyz are read), `usable` the pixels that take a lookup.
+    pub fn set_gbuffer(
+        &mut self,
+        position: ColumnRef<'_>,
+        normal: ColumnRef<'_>,
+        usable: &[bool],
+    ) -> Result<(), GpuError> {
+        use wgpu::BufferUsages as U;
+        let ctx = &self.ctx;
+        let pixels = usable.len();
+        let words = pixels.div_ceil(32).max(1);
+        let mut bits = vec![0u32; words];
+        for (i, _) in usable.iter().enumerate().filter(|(_, &u)| u) {
+            bits[i >> 5] |= 1 << (i & 31);
+        }
+        let base = |c: ColumnRef<'_>, what: &str| {
+            u32::try_from(c.1).map_err(|_| {
+                GpuError::Other(format!("the G-buffer {what} column starts past 2^32 words"))
+            })
+        };
+        let params = GpuMissParams {
+            pixels: u32::try_from(pixels)
+                .map_err(|_| GpuError::Other(format!("{pixels} G-buffer pixels")))?,
+            position_base: base(position, "position")?,
+            normal_base: base(normal, "shading-normal")?,
+            _p0: 0,
+        };
+        let usable_buf =
+            ctx.buffer_init("cache usable bits", bytemuck::cast_slice(&bits), U::STORAGE)?;
+        let miss_bits = ctx.buffer(
+            "cache miss bits",
+            (words * 4) as u64,
+            U::STORAGE | U::COPY_SRC | U::COPY_DST,
+        )?;
+        let pbuf = ctx.buffer_init("cache miss params", bytemuck::bytes_of(&params), U::UNIFORM)?;
+        let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache misses"),
+            layout: &self.miss_layout,
+            entries: &[
+                entry(0, position.0),
+                entry(1, normal.0),
+                entry(2, &usable_buf),
+                entry(3, &miss_bits),
+                entry(4, &pbuf),
+            ],
+        });
+        self.frame = Some(MissFrame {
+            pixels,
+            group,
+            bits: miss_bits,
+            _buffers: [usable_buf, pbuf],
+        });
+        Ok(())
+    }
+
+    /// Look up in `tables` from now on.
+    pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
+        let words = self.ctx.buffer_init(
+            "cache words",
+            bytemuck::cast_slice(&tables.words_at(0)),
+            wgpu::BufferUsages::STORAGE,
+        )?;
+        self.cache_group = Some(
+            self.ctx
+                .device
+                .create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("cache tables"),
+                    layout: &self.cache_layout,
+                    entries: &[wgpu::BindGroupEntry {
+                        binding: CACHE_WORDS_BINDING,
+                        resource: words.as_entire_binding(),
+                    }],
+                }),
+        );
+        Ok(())
+    }
+
+    /// The usable pixels of the G-buffer where the tables hold no valid record, ascending
+    /// (after everything submitted so far, e.g. the G-buffer pass).
+    pub fn misses(&self) -> Result<Vec<u32>, GpuError> {
+        let (Some(frame), Some(cache_group)) = (&self.frame, &self.cache_group) else {
+            return Err(GpuError::Other(
+                "cache miss lookups need set_gbuffer and set_tables first".into(),
+            ));
+        };
+        let ctx = &self.ctx;
+        let groups = (frame.pixels as u32)
+            .div_ceil(64)
+            .clamp(1, ctx.limits.max_compute_workgroups_per_dimension);
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cache misses"),
+            });
+        enc.clear_buffer(&frame.bits, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cache misses"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &frame.group, &[]);
+            pass.set_bind_group(1, cache_group, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+        ctx.queue.submit([enc.finish()]);
+        let bytes = ctx.read_buffer(&frame.bits, 0, frame.bits.size())?;
+        let words: &[u32] = bytemuck::cast_slice(&bytes);
+        let mut out = Vec::new();
+        for (w, &bits) in words.iter().enumerate() {
+            let mut b = bits;
+            while b != 0 {
+                out.push((w as u32) << 5 | b.trailing_zeros());
+                b &= b - 1;
+            }
+        }
+        Ok(out)
+    }
+}
