@@ -75,6 +75,10 @@ pub struct BenchArgs {
     /// Reference cache folder (default: the suite's reference_dir, else OUT/references).
     #[arg(long)]
     pub references: Option<PathBuf>,
+    /// Run only these scenes of the suite (labels, comma-separated), e.g. to spread a long
+    /// suite over several calls of a time-limited machine.
+    #[arg(long, value_delimiter = ',')]
+    pub scenes: Option<Vec<String>>,
     /// Check the suite and list the runs (and what would be skipped, and why); render nothing.
     #[arg(long)]
     pub dry_run: bool,

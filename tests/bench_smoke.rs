@@ -295,3 +295,22 @@ fn unknown_integrator_is_skipped_with_reason_and_references_are_reused() {
     assert_eq!(again.references[0].spp, Some(16));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn scene_filter_keeps_the_named_scenes_and_names_an_unknown_one() {
+    let paper = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("benches/suites/paper.toml");
+    let mut suite = Suite::load(&paper).unwrap();
+    let all = suite.run_count();
+    suite.keep_scenes(&["dragon".into()]).unwrap();
+    assert_eq!(suite.scenes.len(), 1);
+    assert_eq!(suite.scenes[0].label, "dragon");
+    assert_eq!(suite.run_count() * 3, all);
+    let e = format!(
+        "{:#}",
+        suite.keep_scenes(&["conference".into()]).unwrap_err()
+    );
+    assert!(
+        e.contains("paper.toml") && e.contains("'conference'") && e.contains("dragon"),
+        "{e}"
+    );
+}

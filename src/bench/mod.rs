@@ -14,7 +14,10 @@ pub use suite::Suite;
 
 /// `rayflow bench`.
 pub fn cmd_bench(a: crate::cli::BenchArgs) -> anyhow::Result<()> {
-    let suite = Suite::load(&a.suite)?;
+    let mut suite = Suite::load(&a.suite)?;
+    if let Some(names) = &a.scenes {
+        suite.keep_scenes(names)?;
+    }
     let opts = BenchOptions {
         progress: !a.quiet,
         skip_invalid: a.skip_invalid,

@@ -507,6 +507,23 @@ impl Suite {
     }
 
     /// Runs the suite asks for: scenes × variants × budgets × repetitions.
+    /// Keep only the scenes labelled `labels` (in the suite's order); a label the suite
+    /// lacks is an error that lists the labels it has.
+    pub fn keep_scenes(&mut self, labels: &[String]) -> anyhow::Result<()> {
+        for l in labels {
+            if !self.scenes.iter().any(|s| &s.label == l) {
+                let have: Vec<&str> = self.scenes.iter().map(|s| s.label.as_str()).collect();
+                anyhow::bail!(
+                    "{}: --scenes: the suite has no scene '{l}' (its scenes: {})",
+                    self.file.display(),
+                    have.join(", ")
+                );
+            }
+        }
+        self.scenes.retain(|s| labels.contains(&s.label));
+        Ok(())
+    }
+
     pub fn run_count(&self) -> usize {
         self.scenes.len() * self.variants.len() * self.budgets.len() * self.repetitions as usize
     }
