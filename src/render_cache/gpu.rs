@@ -290,6 +290,12 @@ impl CachePasses for GpuPasses<'_> {
             exec.write_column(slots::GATHER_POINTS, "id", &gid)?;
             exec.set_queue_len(slots::WORK, chunk.len() * per)?;
             exec.set_batch_words(&[0, 0])?;
+            let before = (
+                exec.loop_iterations,
+                exec.loop_iterations_needed,
+                exec.syncs,
+            );
+            let stage_before = exec.timings.clone();
             let t_run = Instant::now();
             exec.run_batch()
                 .with_context(|| format!("cache gather batch {b}"))?;
@@ -307,10 +313,27 @@ impl CachePasses for GpuPasses<'_> {
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             assemble_records(&cols, g, chunk, self.variant, &mut out);
             if profiling() {
+                // Where a gather's fixed cost goes: bounce iterations (the roulette tail of
+                // the gather paths), readbacks, and with RAYFLOW_GPU_TIMESTAMPS=1 the GPU
+                // time of each stage in this batch.
+                let mut stages = String::new();
+                for (name, d, _) in &exec.timings.stages {
+                    let was = stage_before
+                        .stages
+                        .iter()
+                        .find(|(n, _, _)| n == name)
+                        .map_or(0.0, |e| e.1.as_secs_f64());
+                    stages.push_str(&format!(" {name} {:.2}", (d.as_secs_f64() - was) * 1e3));
+                }
                 eprintln!(
-                    "cache gather batch {b}: {} records, run {run_s:.4} s, read back and assembled {:.4} s",
+                    "cache gather batch {b}: {} records ({} paths), run {run_s:.4} s, read back and assembled {:.4} s; {} bounce iterations ({} with paths), {} syncs{}",
                     chunk.len(),
-                    t_run.elapsed().as_secs_f64() - run_s
+                    chunk.len() * per,
+                    t_run.elapsed().as_secs_f64() - run_s,
+                    exec.loop_iterations - before.0,
+                    exec.loop_iterations_needed - before.1,
+                    exec.syncs - before.2,
+                    if stages.is_empty() { String::new() } else { format!("; GPU ms:{stages}") }
                 );
             }
         }
