@@ -12,6 +12,7 @@ mkdir -p $RES/paper_b && ( cd /tmp/paper_b 2>/dev/null && cp -r summary.md resul
 FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 step cache_teapot cache.txt 30 $P RAYFLOW_CACHE_LOOKUP_COST=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_t.exr
+step cache_teapot_ts cache.txt 30 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 RAYFLOW_GPU_TIMESTAMPS=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_tts.exr
 step cache_teapot_fast cache.txt 30 $P $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 $FAST --exr /tmp/c_tf.exr
 step cache_dragon cache.txt 30 $P $B render $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_d.exr
 T="render cornell-teapot --size 1024x768 $R"
