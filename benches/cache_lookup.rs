@@ -3,12 +3,20 @@
 //! queried at every usable G-buffer point (one query per pixel, in pixel order, on one
 //! thread). A closest-hit traversal of the same pixels' primary rays is the yardstick the
 //! paper used ("an octree lookup costs as much as tracing a ray").
+//!
+//! `cache_build/*`: the host work of every cache pass (neighbour clamping and the octree
+//! build) on ~27k synthetic records, each next to the previous implementation (kept below
+//! as `old_*`) so one run gives the ratio.
 
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rayflow::accel::Ray;
-use rayflow::gi::cache::{IrradianceCache, LookupKind};
+use criterion::BatchSize;
+use glam::{UVec3, Vec3};
+use rayflow::gi::cache::clamp::clamp_neighbours;
+use rayflow::gi::cache::octree::{MultiRefOctree, OctreeNode, DEPTH};
+use rayflow::gi::cache::{spheres, IrradianceCache, LookupKind, Record, Sphere, WardParams};
 use rayflow::render_cache::{build_cache, scene_resources, CacheBuildOptions};
 
 fn bench(c: &mut Criterion) {
@@ -76,5 +84,248 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// ~27k records shaped like a real cache: three planes (floor, two walls) and a curved
+/// surface, radii log-uniform over two decades, and 1% huge (most of the scene).
+fn synthetic_records(n: usize) -> Vec<Record> {
+    let mut s = 0x9e37_79b9u32;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 17;
+        s ^= s << 5;
+        s as f32 / u32::MAX as f32
+    };
+    (0..n)
+        .map(|i| {
+            let (p, nrm) = match i % 4 {
+                0 => (Vec3::new(rnd(), 0.0, rnd()), Vec3::Y),
+                1 => (Vec3::new(0.0, rnd(), rnd()), Vec3::X),
+                2 => (Vec3::new(rnd(), rnd(), 0.0), Vec3::Z),
+                _ => {
+                    // A torus-like bump standing on the floor.
+                    let (u, v) = (rnd() * std::f32::consts::TAU, rnd() * std::f32::consts::TAU);
+                    let d = Vec3::new(v.cos() * u.cos(), v.sin(), v.cos() * u.sin());
+                    let c = Vec3::new(0.5 + 0.2 * u.cos(), 0.15, 0.5 + 0.2 * u.sin());
+                    (c + d * 0.08, d)
+                }
+            };
+            let r = if rnd() < 0.01 {
+                0.5 + rnd()
+            } else {
+                0.002 * 100f32.powf(rnd())
+            };
+            Record::new(
+                p,
+                nrm,
+                0.001,
+                Vec3::ONE,
+                r,
+                r,
+                [Vec3::ZERO; 3],
+                [Vec3::ZERO; 3],
+            )
+        })
+        .collect()
+}
+
+fn bench_build(c: &mut Criterion) {
+    let raw = synthetic_records(27_000);
+    let mut clamped = raw.clone();
+    clamp_neighbours(&mut clamped);
+    let mut old = raw.clone();
+    old_clamp_neighbours(&mut old);
+    assert!(
+        old.iter().zip(&clamped).all(|(a, b)| a == b),
+        "the old and new clamps must agree"
+    );
+    let sph = spheres(&clamped, &WardParams::default());
+    {
+        let (a, b) = (MultiRefOctree::build(&sph), old_octree_build(&sph));
+        assert!(a.nodes == b.nodes && a.refs == b.refs, "old and new octrees differ");
+        eprintln!(
+            "cache_build: {} records, octree {} nodes {} refs",
+            raw.len(),
+            a.nodes.len(),
+            a.refs.len()
+        );
+    }
+    let mut group = c.benchmark_group("cache_build");
+    group.sample_size(20);
+    group.warm_up_time(std::time::Duration::from_millis(500));
+    group.measurement_time(std::time::Duration::from_secs(3));
+    group.bench_function(BenchmarkId::new("clamp", "new"), |b| {
+        b.iter_batched_ref(|| raw.clone(), |r| clamp_neighbours(r), BatchSize::LargeInput)
+    });
+    group.bench_function(BenchmarkId::new("clamp", "old"), |b| {
+        b.iter_batched_ref(|| raw.clone(), |r| old_clamp_neighbours(r), BatchSize::LargeInput)
+    });
+    group.bench_function(BenchmarkId::new("octree", "new"), |b| {
+        b.iter(|| MultiRefOctree::build(&sph).refs.len())
+    });
+    group.bench_function(BenchmarkId::new("octree", "old"), |b| {
+        b.iter(|| old_octree_build(&sph).refs.len())
+    });
+    group.finish();
+}
+
+/// The previous clamp (uniform grid at the median radius, visiting every cell within Rᵢ).
+fn old_clamp_neighbours(records: &mut [Record]) {
+    use rayon::prelude::*;
+    let n = records.len();
+    if n < 2 {
+        return;
+    }
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for r in records.iter() {
+        lo = lo.min(r.position());
+        hi = hi.max(r.position());
+    }
+    let mut radii: Vec<f32> = records.iter().map(|r| r.radius()).collect();
+    let mid = radii.len() / 2;
+    let median = *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    let extent = (hi - lo).max_element().max(1e-20);
+    let cell = median.max(extent / 64.0).max(1e-20);
+    let dims = ((hi - lo) / cell).floor().as_ivec3() + 1;
+    let cells = (dims.x * dims.y * dims.z) as usize;
+    let cell_of = |p: Vec3| {
+        ((p - lo) / cell)
+            .floor()
+            .as_ivec3()
+            .clamp(glam::IVec3::ZERO, dims - 1)
+    };
+    let key = |c: glam::IVec3| ((c.z * dims.y + c.y) * dims.x + c.x) as usize;
+    let mut start = vec![0u32; cells + 1];
+    for r in records.iter() {
+        start[key(cell_of(r.position())) + 1] += 1;
+    }
+    for i in 0..cells {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut items = vec![0u32; n];
+    for (i, r) in records.iter().enumerate() {
+        let k = key(cell_of(r.position()));
+        items[fill[k] as usize] = i as u32;
+        fill[k] += 1;
+    }
+    let recs = &*records;
+    let new_r: Vec<f32> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let p = recs[i].position();
+            let mut r = recs[i].radius();
+            let (a, b) = (cell_of(p - r), cell_of(p + r));
+            for z in a.z..=b.z {
+                for y in a.y..=b.y {
+                    for x in a.x..=b.x {
+                        let c = key(glam::IVec3::new(x, y, z));
+                        for &j in &items[start[c] as usize..start[c + 1] as usize] {
+                            let q = &recs[j as usize];
+                            let cand = q.radius() + (p - q.position()).length();
+                            if cand < r {
+                                r = cand;
+                            }
+                        }
+                    }
+                }
+            }
+            r
+        })
+        .collect();
+    for (rec, r) in records.iter_mut().zip(new_r) {
+        rec.set_radius(r);
+    }
+}
+
+/// The previous octree build (a `Vec` of references per node, one root walk per cell).
+fn old_octree_build(spheres: &[Sphere]) -> MultiRefOctree {
+    struct BuildNode {
+        children: [u32; 8],
+        refs: Vec<u32>,
+    }
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for s in spheres {
+        lo = lo.min(s.centre - s.radius);
+        hi = hi.max(s.centre + s.radius);
+    }
+    let (origin, side) = if spheres.is_empty() {
+        (Vec3::ZERO, 1.0)
+    } else {
+        (lo, ((hi - lo).max_element() * (1.0 + 1e-4)).max(1e-20))
+    };
+    let quantise = |p: Vec3| -> UVec3 {
+        let scale = (1u32 << DEPTH) as f32 / side;
+        let q = ((p - origin) * scale).floor();
+        let max = ((1u32 << DEPTH) - 1) as f32;
+        q.clamp(Vec3::ZERO, Vec3::splat(max)).as_uvec3()
+    };
+    let mut nodes = vec![BuildNode {
+        children: [u32::MAX; 8],
+        refs: Vec::new(),
+    }];
+    let mut max_level = 0;
+    for (i, s) in spheres.iter().enumerate() {
+        let ratio = side / (2.0 * s.radius).max(side * 1e-30);
+        let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
+        max_level = max_level.max(level);
+        let lo = quantise(s.centre - s.radius) >> (DEPTH - level);
+        let hi = quantise(s.centre + s.radius) >> (DEPTH - level);
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let mut node = 0usize;
+                    for l in 1..=level {
+                        let sh = level - l;
+                        let oct = (((x >> sh) & 1) | (((y >> sh) & 1) << 1) | (((z >> sh) & 1) << 2))
+                            as usize;
+                        if nodes[node].children[oct] == u32::MAX {
+                            nodes[node].children[oct] = nodes.len() as u32;
+                            nodes.push(BuildNode {
+                                children: [u32::MAX; 8],
+                                refs: Vec::new(),
+                            });
+                        }
+                        node = nodes[node].children[oct] as usize;
+                    }
+                    nodes[node].refs.push(i as u32);
+                }
+            }
+        }
+    }
+    let mut flat = Vec::with_capacity(nodes.len());
+    let mut refs = Vec::new();
+    let mut order = vec![0u32];
+    let mut head = 0;
+    flat.push(OctreeNode::default());
+    while head < order.len() {
+        let b = &nodes[order[head] as usize];
+        let mut mask = 0u32;
+        let base = order.len() as u32;
+        for (oct, &c) in b.children.iter().enumerate() {
+            if c != u32::MAX {
+                mask |= 1 << oct;
+                order.push(c);
+                flat.push(OctreeNode::default());
+            }
+        }
+        flat[head] = OctreeNode {
+            child_base: if mask == 0 { 0 } else { base },
+            child_mask: mask,
+            ref_start: refs.len() as u32,
+            ref_count: b.refs.len() as u32,
+        };
+        refs.extend_from_slice(&b.refs);
+        head += 1;
+    }
+    MultiRefOctree {
+        origin,
+        side,
+        nodes: flat,
+        refs,
+        max_level,
+    }
+}
+
+criterion_group!(benches, bench_build, bench);
 criterion_main!(benches);

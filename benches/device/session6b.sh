@@ -20,9 +20,13 @@ for n in 4 6 8; do
   step hybrid$n hybrid.txt 20 env RAYFLOW_CACHE_PROFILE=1 $B $T --integrator hybrid --spp $n --exr /tmp/h$n.exr
 done
 step hybrid_fast6 hybrid.txt 20 $B $T --integrator hybrid --spp 6 $FAST --exr /tmp/hf6.exr
+step hybrid_fast4 hybrid.txt 20 $B $T --integrator hybrid --spp 4 $FAST --exr /tmp/hf4.exr
+S824="--set cache.sectors_theta=8 --set cache.sectors_phi=24"
+step hybrid_s824_6 hybrid.txt 20 env RAYFLOW_CACHE_PROFILE=1 $B $T --integrator hybrid --spp 6 $S824 --exr /tmp/hs6.exr
+step hybrid_s824_4 hybrid.txt 20 $B $T --integrator hybrid --spp 4 $S824 --exr /tmp/hs4.exr
 for t in 0.1 0.12 0.15; do step hybrid_t$t hybrid.txt 20 $B $T --integrator hybrid --time $t --exr /tmp/ht$t.exr; done
 for t in 0.1 0.2; do step path_t$t hybrid.txt 20 $B $T --integrator path --time $t --exr /tmp/pt$t.exr; done
-for i in h4 h6 h8 hf6 ht0.1 ht0.12 ht0.15 pt0.1 pt0.2; do cmpi hybrid.txt /tmp/$i.exr $REF; done
+for i in h4 h6 h8 hf6 hf4 hs6 hs4 ht0.1 ht0.12 ht0.15 pt0.1 pt0.2; do cmpi hybrid.txt /tmp/$i.exr $REF; done
 cmpi hybrid.txt /tmp/h6.exr $REF --heatmap $RES/teapot_hybrid6_heat.png
 C="render ../shared/scenes/conference --size 1920x1200 $R"
 step conf_ref conference.txt 60 $B $C --integrator path --spp 1024 --seed 7777 --exr /tmp/conf_ref.exr

@@ -9,34 +9,29 @@ use super::record::Record;
 
 /// One pass Rᵢ ← minⱼ (Rⱼ + |pᵢ − pⱼ|) over the current radii is the fixed point: a chain
 /// i ← j ← k is never tighter than k directly (triangle inequality), so afterwards every
-/// pair satisfies the invariant. Neighbours are found in a uniform grid of the positions.
+/// pair satisfies the invariant.
+///
+/// The minimum is found by branch and bound in a k-d tree of the positions whose nodes
+/// know their smallest radius: a node none of whose records can beat the current Rᵢ is
+/// skipped. A grid (even one searched in growing rings) must pick one cell size, and with
+/// radii spanning decades either the small records wade through crowded cells or the large
+/// ones through thousands of empty ones; the tree's bound adapts to both.
 pub fn clamp_neighbours(records: &mut [Record]) {
     let n = records.len();
     if n < 2 {
         return;
     }
-    let grid = PointGrid::new(records);
-    let new_r: Vec<f32> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let p = records[i].position();
-            let mut r = records[i].radius();
-            // Only neighbours closer than Rᵢ can lower it.
-            grid.for_each_within(p, r, |j| {
-                let q = &records[j as usize];
-                let cand = q.radius() + (p - q.position()).length();
-                if cand < r {
-                    r = cand;
-                }
-            });
-            r
-        })
+    let tree = PointTree::new(records);
+    // In tree order, so neighbouring queries walk the same nodes.
+    let new_r: Vec<f32> = tree
+        .points
+        .par_iter()
+        .map(|pt| tree.min_reach(pt.position, pt.radius))
         .collect();
-    for (rec, r) in records.iter_mut().zip(new_r) {
-        rec.set_radius(r);
+    for (pt, r) in tree.points.iter().zip(new_r) {
+        records[pt.index as usize].set_radius(r);
     }
 }
-
 /// The first pair (i, j) that breaks Rᵢ ≤ Rⱼ + |pᵢ − pⱼ| (with a relative float
 /// tolerance), by brute force over all pairs: the tests' check.
 pub fn invariant_violation(records: &[Record]) -> Option<(usize, usize)> {
@@ -52,113 +47,212 @@ pub fn invariant_violation(records: &[Record]) -> Option<(usize, usize)> {
     None
 }
 
-/// Record positions bucketed in a uniform grid (cell: the median radius), for radius
-/// queries during clamping.
-struct PointGrid {
-    origin: Vec3,
-    cell: f32,
-    dims: [i32; 3],
-    start: Vec<u32>,
-    items: Vec<u32>,
+/// A record as the tree stores it, in tree order.
+#[derive(Clone, Copy)]
+struct Point {
+    position: Vec3,
+    radius: f32,
+    index: u32,
 }
 
-impl PointGrid {
-    fn new(records: &[Record]) -> PointGrid {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for r in records {
-            lo = lo.min(r.position());
-            hi = hi.max(r.position());
+/// Bounds of a subtree: its points' box and smallest radius.
+#[derive(Clone, Copy)]
+struct Bounds {
+    lo: Vec3,
+    hi: Vec3,
+    min_radius: f32,
+}
+
+/// Points at most in a leaf.
+const LEAF: usize = 8;
+
+/// A balanced k-d tree over the record positions, stored implicitly: node k covers a range
+/// of `points`, split at its middle, with children 2k+1 and 2k+2 (so only bounds are kept).
+struct PointTree {
+    points: Vec<Point>,
+    nodes: Vec<Bounds>,
+}
+
+impl PointTree {
+    fn new(records: &[Record]) -> PointTree {
+        let mut points: Vec<Point> = records
+            .iter()
+            .enumerate()
+            .map(|(i, r)| Point {
+                position: r.position(),
+                radius: r.radius(),
+                index: i as u32,
+            })
+            .collect();
+        let mut leaves = 1usize;
+        while points.len().div_ceil(leaves) > LEAF {
+            leaves *= 2;
         }
-        let mut radii: Vec<f32> = records.iter().map(|r| r.radius()).collect();
-        let mid = radii.len() / 2;
-        let median = *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
-        let extent = (hi - lo).max_element().max(1e-20);
-        // At most ~64 cells a side, at least the median radius.
-        let cell = median.max(extent / 64.0).max(1e-20);
-        let dims = ((hi - lo) / cell).floor().as_ivec3() + 1;
-        let dims = [dims.x, dims.y, dims.z];
-        let cells = (dims[0] * dims[1] * dims[2]) as usize;
-        let key = |p: Vec3| {
-            let c = ((p - lo) / cell).floor().as_ivec3();
-            let c = c.clamp(glam::IVec3::ZERO, glam::IVec3::from(dims) - 1);
-            ((c.z * dims[1] + c.y) * dims[0] + c.x) as usize
+        let empty = Bounds {
+            lo: Vec3::ZERO,
+            hi: Vec3::ZERO,
+            min_radius: 0.0,
         };
-        let mut count = vec![0u32; cells + 1];
-        for r in records {
-            count[key(r.position()) + 1] += 1;
-        }
-        for i in 0..cells {
-            count[i + 1] += count[i];
-        }
-        let mut fill = count.clone();
-        let mut items = vec![0u32; records.len()];
-        for (i, r) in records.iter().enumerate() {
-            let k = key(r.position());
-            items[fill[k] as usize] = i as u32;
-            fill[k] += 1;
-        }
-        PointGrid {
-            origin: lo,
-            cell,
-            dims,
-            start: count,
-            items,
-        }
+        let mut nodes = vec![empty; 2 * leaves - 1];
+        build(&mut points, &mut nodes, 0);
+        PointTree { points, nodes }
     }
 
-    fn for_each_within(&self, p: Vec3, r: f32, mut f: impl FnMut(u32)) {
-        let d = glam::IVec3::from(self.dims);
-        let lo = ((p - r - self.origin) / self.cell)
-            .floor()
-            .as_ivec3()
-            .clamp(glam::IVec3::ZERO, d - 1);
-        let hi = ((p + r - self.origin) / self.cell)
-            .floor()
-            .as_ivec3()
-            .clamp(glam::IVec3::ZERO, d - 1);
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    let c = ((z * d.y + y) * d.x + x) as usize;
-                    for &i in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
-                        f(i);
-                    }
+    /// minⱼ (Rⱼ + |p − pⱼ|), starting from r (record i's own term, Rᵢ + 0): the same f32
+    /// expression per candidate as a scan over all j, so the same bits.
+    fn min_reach(&self, p: Vec3, mut r: f32) -> f32 {
+        // (node, first point, end); depth ≤ log₂(n/LEAF)+1 so a small stack does.
+        let mut stack: [(u32, u32, u32); 64] = [(0, 0, 0); 64];
+        let mut top = 1usize;
+        stack[0] = (0, 0, self.points.len() as u32);
+        while top > 0 {
+            top -= 1;
+            let (mut node, mut lo, mut hi) = stack[top];
+            loop {
+                if self.bound(node, p) >= r {
+                    break;
                 }
+                if (hi - lo) as usize <= LEAF {
+                    for q in &self.points[lo as usize..hi as usize] {
+                        let cand = q.radius + (p - q.position).length();
+                        if cand < r {
+                            r = cand;
+                        }
+                    }
+                    break;
+                }
+                let mid = lo + (hi - lo) / 2;
+                let (a, b) = (2 * node + 1, 2 * node + 2);
+                // Nearer child first: it is likelier to lower r and prune the other.
+                let (near, far) = if self.bound(a, p) <= self.bound(b, p) {
+                    ((a, lo, mid), (b, mid, hi))
+                } else {
+                    ((b, mid, hi), (a, lo, mid))
+                };
+                stack[top] = far;
+                top += 1;
+                (node, lo, hi) = near;
             }
         }
+        r
     }
+
+    /// A value no candidate of the node's subtree computes below. Per axis the gap to the
+    /// box is formed by the same rounded subtraction as a point's offset, and rounding is
+    /// monotone, so each |component| — and hence `length()` and the sum with Rⱼ ≥
+    /// min_radius — is no larger than the point's own: skipping on `bound ≥ r` is exact.
+    #[inline]
+    fn bound(&self, node: u32, p: Vec3) -> f32 {
+        let b = &self.nodes[node as usize];
+        let gap = (b.lo - p).max(p - b.hi).max(Vec3::ZERO);
+        b.min_radius + gap.length()
+    }
+}
+
+/// Bounds of `points` into `nodes[node]`, then split at the middle along the widest axis.
+fn build(points: &mut [Point], nodes: &mut [Bounds], node: usize) {
+    let mut b = Bounds {
+        lo: Vec3::splat(f32::INFINITY),
+        hi: Vec3::splat(f32::NEG_INFINITY),
+        min_radius: f32::INFINITY,
+    };
+    for q in points.iter() {
+        b.lo = b.lo.min(q.position);
+        b.hi = b.hi.max(q.position);
+        // f32::min skips NaN: a NaN radius gives a NaN candidate, which never wins.
+        b.min_radius = b.min_radius.min(q.radius);
+    }
+    nodes[node] = b;
+    if points.len() <= LEAF {
+        return;
+    }
+    let axis = (b.hi - b.lo).max_position();
+    let mid = points.len() / 2;
+    points.select_nth_unstable_by(mid, |x, y| x.position[axis].total_cmp(&y.position[axis]));
+    let (left, right) = points.split_at_mut(mid);
+    build(left, nodes, 2 * node + 1);
+    build(right, nodes, 2 * node + 2);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn clamping_establishes_the_invariant_on_random_records() {
-        let mut s = 12345u32;
-        let mut rnd = || {
+    fn xorshift(seed: u32) -> impl FnMut() -> f32 {
+        let mut s = seed.max(1);
+        move || {
             s ^= s << 13;
             s ^= s >> 17;
             s ^= s << 5;
             s as f32 / u32::MAX as f32
-        };
-        let mut recs: Vec<Record> = (0..600)
+        }
+    }
+
+    fn record(p: Vec3, r: f32) -> Record {
+        Record::new(
+            p,
+            Vec3::Z,
+            0.001,
+            Vec3::ONE,
+            r,
+            r,
+            [Vec3::ZERO; 3],
+            [Vec3::ZERO; 3],
+        )
+    }
+
+    fn random_records() -> Vec<Record> {
+        let mut rnd = xorshift(12345);
+        (0..600)
             .map(|_| {
                 let p = Vec3::new(rnd(), rnd(), rnd() * 0.2);
                 let r = 0.002 + rnd().powi(3) * 0.3;
-                Record::new(
-                    p,
-                    Vec3::Z,
-                    0.001,
-                    Vec3::ONE,
-                    r,
-                    r,
-                    [Vec3::ZERO; 3],
-                    [Vec3::ZERO; 3],
-                )
+                record(p, r)
             })
-            .collect();
+            .collect()
+    }
+
+    /// The definition, over all pairs, with the expression `clamp_neighbours` must match.
+    fn clamp_reference(records: &[Record]) -> Vec<f32> {
+        records
+            .iter()
+            .map(|rec| {
+                let p = rec.position();
+                let mut r = rec.radius();
+                for q in records {
+                    let cand = q.radius() + (p - q.position()).length();
+                    if cand < r {
+                        r = cand;
+                    }
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// Bit-exact agreement with the reference; returns how many radii it lowered.
+    fn assert_matches_reference(mut recs: Vec<Record>) -> usize {
+        let want = clamp_reference(&recs);
+        let before: Vec<f32> = recs.iter().map(|r| r.radius()).collect();
+        clamp_neighbours(&mut recs);
+        for (i, (r, w)) in recs.iter().zip(&want).enumerate() {
+            assert_eq!(
+                r.radius().to_bits(),
+                w.to_bits(),
+                "record {i}: {} vs reference {}",
+                r.radius(),
+                w
+            );
+        }
+        recs.iter()
+            .zip(before)
+            .filter(|(r, b)| r.radius() != *b)
+            .count()
+    }
+
+    #[test]
+    fn clamping_establishes_the_invariant_on_random_records() {
+        let mut recs = random_records();
         assert!(
             invariant_violation(&recs).is_some(),
             "the test data must need clamping"
@@ -170,5 +264,75 @@ mod tests {
         for (r, b) in recs.iter().zip(before) {
             assert!(r.radius() <= b);
         }
+    }
+
+    #[test]
+    fn clamping_equals_the_brute_force_minimum_on_random_records() {
+        assert!(assert_matches_reference(random_records()) > 50);
+    }
+
+    #[test]
+    fn clamping_equals_the_brute_force_minimum_with_radii_over_four_decades_in_clusters() {
+        let mut rnd = xorshift(777);
+        let centres: Vec<Vec3> = (0..6)
+            .map(|_| Vec3::new(rnd(), rnd(), rnd()) * 10.0 - 5.0)
+            .collect();
+        let recs: Vec<Record> = (0..2500)
+            .map(|i| {
+                // Tight clusters, a sparse background, and a few huge records.
+                let p = if i % 5 == 0 {
+                    Vec3::new(rnd(), rnd(), rnd()) * 12.0 - 6.0
+                } else {
+                    let c = centres[i % centres.len()];
+                    c + (Vec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05 * (1 + i % 3) as f32
+                };
+                let r = if i % 97 == 0 {
+                    20.0 + rnd() * 10.0
+                } else {
+                    1e-4 * 1e4f32.powf(rnd())
+                };
+                record(p, r)
+            })
+            .collect();
+        assert!(assert_matches_reference(recs) > 500);
+    }
+
+    #[test]
+    fn clamping_equals_the_brute_force_minimum_on_degenerate_layouts() {
+        // All records at one point: every radius becomes the smallest.
+        let one_point: Vec<Record> = (0..50)
+            .map(|i| record(Vec3::new(0.3, -2.0, 7.0), 0.01 + i as f32 * 0.37))
+            .collect();
+        assert_eq!(assert_matches_reference(one_point.clone()), 49);
+        let mut c = one_point;
+        clamp_neighbours(&mut c);
+        assert!(c.iter().all(|r| r.radius() == 0.01));
+        // Two records, and two identical ones.
+        assert_eq!(
+            assert_matches_reference(vec![
+                record(Vec3::ZERO, 5.0),
+                record(Vec3::new(1.0, 0.0, 0.0), 0.5)
+            ]),
+            1
+        );
+        assert_eq!(
+            assert_matches_reference(vec![record(Vec3::ONE, 2.0), record(Vec3::ONE, 2.0)]),
+            0
+        );
+        // Records on a line (a flat box in two axes), with repeats, radii growing along it.
+        let mut rnd = xorshift(31);
+        let line: Vec<Record> = (0..700)
+            .map(|i| {
+                let t = (i / 2) as f32 * 0.013;
+                record(Vec3::new(1.0, 2.0, 3.0) + Vec3::new(0.6, -0.8, 0.0) * t, 0.001 + rnd() * t)
+            })
+            .collect();
+        assert!(assert_matches_reference(line) > 100);
+        // An axis-aligned line, and a single record.
+        let axis: Vec<Record> = (0..300)
+            .map(|i| record(Vec3::new(0.0, 0.0, i as f32 * 0.01), 1.0 / (1 + i % 7) as f32))
+            .collect();
+        assert!(assert_matches_reference(axis) > 50);
+        assert_eq!(assert_matches_reference(vec![record(Vec3::X, 1.0)]), 0);
     }
 }
