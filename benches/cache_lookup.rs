@@ -10,10 +10,10 @@
 
 use std::sync::Arc;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use rayflow::accel::Ray;
 use criterion::BatchSize;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::{UVec3, Vec3};
+use rayflow::accel::Ray;
 use rayflow::gi::cache::clamp::clamp_neighbours;
 use rayflow::gi::cache::octree::{MultiRefOctree, OctreeNode, DEPTH};
 use rayflow::gi::cache::{spheres, IrradianceCache, LookupKind, Record, Sphere, WardParams};
@@ -140,7 +140,10 @@ fn bench_build(c: &mut Criterion) {
     let sph = spheres(&clamped, &WardParams::default());
     {
         let (a, b) = (MultiRefOctree::build(&sph), old_octree_build(&sph));
-        assert!(a.nodes == b.nodes && a.refs == b.refs, "old and new octrees differ");
+        assert!(
+            a.nodes == b.nodes && a.refs == b.refs,
+            "old and new octrees differ"
+        );
         eprintln!(
             "cache_build: {} records, octree {} nodes {} refs",
             raw.len(),
@@ -153,10 +156,18 @@ fn bench_build(c: &mut Criterion) {
     group.warm_up_time(std::time::Duration::from_millis(500));
     group.measurement_time(std::time::Duration::from_secs(3));
     group.bench_function(BenchmarkId::new("clamp", "new"), |b| {
-        b.iter_batched_ref(|| raw.clone(), |r| clamp_neighbours(r), BatchSize::LargeInput)
+        b.iter_batched_ref(
+            || raw.clone(),
+            |r| clamp_neighbours(r),
+            BatchSize::LargeInput,
+        )
     });
     group.bench_function(BenchmarkId::new("clamp", "old"), |b| {
-        b.iter_batched_ref(|| raw.clone(), |r| old_clamp_neighbours(r), BatchSize::LargeInput)
+        b.iter_batched_ref(
+            || raw.clone(),
+            |r| old_clamp_neighbours(r),
+            BatchSize::LargeInput,
+        )
     });
     group.bench_function(BenchmarkId::new("octree", "new"), |b| {
         b.iter(|| MultiRefOctree::build(&sph).refs.len())
@@ -277,8 +288,9 @@ fn old_octree_build(spheres: &[Sphere]) -> MultiRefOctree {
                     let mut node = 0usize;
                     for l in 1..=level {
                         let sh = level - l;
-                        let oct = (((x >> sh) & 1) | (((y >> sh) & 1) << 1) | (((z >> sh) & 1) << 2))
-                            as usize;
+                        let oct = (((x >> sh) & 1)
+                            | (((y >> sh) & 1) << 1)
+                            | (((z >> sh) & 1) << 2)) as usize;
                         if nodes[node].children[oct] == u32::MAX {
                             nodes[node].children[oct] = nodes.len() as u32;
                             nodes.push(BuildNode {

@@ -79,6 +79,9 @@ pub struct BenchArgs {
     /// suite over several calls of a time-limited machine.
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
+    /// Repetitions of every run (default: the suite's `repetitions`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub repetitions: Option<u32>,
     /// Check the suite and list the runs (and what would be skipped, and why); render nothing.
     #[arg(long)]
     pub dry_run: bool,

@@ -18,6 +18,9 @@ pub fn cmd_bench(a: crate::cli::BenchArgs) -> anyhow::Result<()> {
     if let Some(names) = &a.scenes {
         suite.keep_scenes(names)?;
     }
+    if let Some(r) = a.repetitions {
+        suite.repetitions = r;
+    }
     let opts = BenchOptions {
         progress: !a.quiet,
         skip_invalid: a.skip_invalid,
