@@ -64,7 +64,7 @@ struct Bounds {
 }
 
 /// Points at most in a leaf.
-const LEAF: usize = 8;
+const LEAF: usize = 16;
 
 /// A balanced k-d tree over the record positions, stored implicitly: node k covers a range
 /// of `points`, split at its middle, with children 2k+1 and 2k+2 (so only bounds are kept).
@@ -94,24 +94,40 @@ impl PointTree {
             min_radius: 0.0,
         };
         let mut nodes = vec![empty; 2 * leaves - 1];
-        build(&mut points, &mut nodes, 0);
+        // Top down, one level at a time: the nodes of a level own disjoint ranges of
+        // `points`, so each level's bounds and splits run in parallel.
+        let mut level: Vec<(usize, &mut [Point])> = vec![(0, &mut points[..])];
+        while !level.is_empty() {
+            let bounds: Vec<Bounds> = level
+                .par_iter_mut()
+                .with_min_len(16)
+                .map(|(_, pts)| split(pts))
+                .collect();
+            let mut next = Vec::with_capacity(2 * level.len());
+            for ((node, pts), b) in level.into_iter().zip(bounds) {
+                nodes[node] = b;
+                if pts.len() > LEAF {
+                    let (left, right) = pts.split_at_mut(pts.len() / 2);
+                    next.push((2 * node + 1, left));
+                    next.push((2 * node + 2, right));
+                }
+            }
+            level = next;
+        }
         PointTree { points, nodes }
     }
 
     /// minⱼ (Rⱼ + |p − pⱼ|), starting from r (record i's own term, Rᵢ + 0): the same f32
     /// expression per candidate as a scan over all j, so the same bits.
     fn min_reach(&self, p: Vec3, mut r: f32) -> f32 {
-        // (node, first point, end); depth ≤ log₂(n/LEAF)+1 so a small stack does.
-        let mut stack: [(u32, u32, u32); 64] = [(0, 0, 0); 64];
-        let mut top = 1usize;
-        stack[0] = (0, 0, self.points.len() as u32);
-        while top > 0 {
-            top -= 1;
-            let (mut node, mut lo, mut hi) = stack[top];
-            loop {
-                if self.bound(node, p) >= r {
-                    break;
-                }
+        // (bound, node, first point, end); depth ≤ log₂(n/LEAF)+1 so a small stack does.
+        let mut stack = [(0f32, 0u32, 0u32, 0u32); 64];
+        let mut top = 0usize;
+        let (mut node, mut lo, mut hi) = (0u32, 0u32, self.points.len() as u32);
+        let mut bound = self.bound(0, p);
+        loop {
+            // r only shrinks, so a bound computed earlier still decides.
+            if bound < r {
                 if (hi - lo) as usize <= LEAF {
                     for q in &self.points[lo as usize..hi as usize] {
                         let cand = q.radius + (p - q.position).length();
@@ -119,22 +135,28 @@ impl PointTree {
                             r = cand;
                         }
                     }
-                    break;
-                }
-                let mid = lo + (hi - lo) / 2;
-                let (a, b) = (2 * node + 1, 2 * node + 2);
-                // Nearer child first: it is likelier to lower r and prune the other.
-                let (near, far) = if self.bound(a, p) <= self.bound(b, p) {
-                    ((a, lo, mid), (b, mid, hi))
                 } else {
-                    ((b, mid, hi), (a, lo, mid))
-                };
-                stack[top] = far;
-                top += 1;
-                (node, lo, hi) = near;
+                    let mid = lo + (hi - lo) / 2;
+                    let (a, b) = (2 * node + 1, 2 * node + 2);
+                    let (ba, bb) = (self.bound(a, p), self.bound(b, p));
+                    // Nearer child first: it is likelier to lower r and prune the other.
+                    let (near, far) = if ba <= bb {
+                        ((ba, a, lo, mid), (bb, b, mid, hi))
+                    } else {
+                        ((bb, b, mid, hi), (ba, a, lo, mid))
+                    };
+                    stack[top] = far;
+                    top += 1;
+                    (bound, node, lo, hi) = near;
+                    continue;
+                }
             }
+            if top == 0 {
+                return r;
+            }
+            top -= 1;
+            (bound, node, lo, hi) = stack[top];
         }
-        r
     }
 
     /// A value no candidate of the node's subtree computes below. Per axis the gap to the
@@ -149,8 +171,9 @@ impl PointTree {
     }
 }
 
-/// Bounds of `points` into `nodes[node]`, then split at the middle along the widest axis.
-fn build(points: &mut [Point], nodes: &mut [Bounds], node: usize) {
+/// The bounds of `points`; unless they make a leaf, also partitions them about the middle
+/// along the widest axis (the children's halves).
+fn split(points: &mut [Point]) -> Bounds {
     let mut b = Bounds {
         lo: Vec3::splat(f32::INFINITY),
         hi: Vec3::splat(f32::NEG_INFINITY),
@@ -162,16 +185,16 @@ fn build(points: &mut [Point], nodes: &mut [Bounds], node: usize) {
         // f32::min skips NaN: a NaN radius gives a NaN candidate, which never wins.
         b.min_radius = b.min_radius.min(q.radius);
     }
-    nodes[node] = b;
-    if points.len() <= LEAF {
-        return;
+    if points.len() > LEAF {
+        let mid = points.len() / 2;
+        // One comparator per axis, so the selection's inner loop does not branch on it.
+        match (b.hi - b.lo).max_position() {
+            0 => points.select_nth_unstable_by(mid, |a, b| a.position.x.total_cmp(&b.position.x)),
+            1 => points.select_nth_unstable_by(mid, |a, b| a.position.y.total_cmp(&b.position.y)),
+            _ => points.select_nth_unstable_by(mid, |a, b| a.position.z.total_cmp(&b.position.z)),
+        };
     }
-    let axis = (b.hi - b.lo).max_position();
-    let mid = points.len() / 2;
-    points.select_nth_unstable_by(mid, |x, y| x.position[axis].total_cmp(&y.position[axis]));
-    let (left, right) = points.split_at_mut(mid);
-    build(left, nodes, 2 * node + 1);
-    build(right, nodes, 2 * node + 2);
+    b
 }
 
 #[cfg(test)]
@@ -324,13 +347,21 @@ mod tests {
         let line: Vec<Record> = (0..700)
             .map(|i| {
                 let t = (i / 2) as f32 * 0.013;
-                record(Vec3::new(1.0, 2.0, 3.0) + Vec3::new(0.6, -0.8, 0.0) * t, 0.001 + rnd() * t)
+                record(
+                    Vec3::new(1.0, 2.0, 3.0) + Vec3::new(0.6, -0.8, 0.0) * t,
+                    0.001 + rnd() * t,
+                )
             })
             .collect();
         assert!(assert_matches_reference(line) > 100);
         // An axis-aligned line, and a single record.
         let axis: Vec<Record> = (0..300)
-            .map(|i| record(Vec3::new(0.0, 0.0, i as f32 * 0.01), 1.0 / (1 + i % 7) as f32))
+            .map(|i| {
+                record(
+                    Vec3::new(0.0, 0.0, i as f32 * 0.01),
+                    1.0 / (1 + i % 7) as f32,
+                )
+            })
             .collect();
         assert!(assert_matches_reference(axis) > 50);
         assert_eq!(assert_matches_reference(vec![record(Vec3::X, 1.0)]), 0);

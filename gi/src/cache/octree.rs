@@ -34,147 +34,164 @@ pub struct MultiRefOctree {
     pub max_level: u32,
 }
 
-/// Children of a node during the build (`u32::MAX`: none); its records are kept apart as
-/// (node, record) pairs, so a node costs no allocation.
-type BuildChildren = [u32; 8];
-
-/// Where one sphere is referenced: its level and the range of cells at that level.
-#[derive(Clone, Copy)]
-struct Placement {
-    level: u32,
-    lo: UVec3,
-    hi: UVec3,
-}
-
 impl MultiRefOctree {
     #[inline]
     fn quantise(&self, p: Vec3) -> UVec3 {
         quantise(self.origin, self.side, p)
     }
 
+    /// Nodes are named by locational codes (a 1 bit, then the octant of each level from the
+    /// root down), so the breadth-first order the GPU tables use, with children by octant,
+    /// is simply the codes' numeric order. The build sorts (cell, record) references by
+    /// code and derives the nodes from them level by level, instead of walking a pointer
+    /// tree per reference (a cache miss per level) and keeping a `Vec` per node.
     pub fn build(spheres: &[Sphere]) -> MultiRefOctree {
         let (origin, side) = bounding_cube(spheres);
-        // Each sphere's level and cells depend on it alone: computed in parallel.
-        let placements: Vec<Placement> = spheres
+        // Each sphere's cells depend on it alone: found in parallel, in record order.
+        let cells_of = |s: &Sphere| {
+            // Deepest level whose cell side (side / 2^L) is at least the diameter.
+            let ratio = side / (2.0 * s.radius).max(side * 1e-30);
+            let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
+            let lo = quantise(origin, side, s.centre - s.radius) >> (DEPTH - level);
+            let hi = quantise(origin, side, s.centre + s.radius) >> (DEPTH - level);
+            (level, lo, hi)
+        };
+        let max_level = spheres.par_iter().map(|s| cells_of(s).0).max().unwrap_or(0);
+        let mut pairs: Vec<(u64, u32)> = spheres
             .par_iter()
+            .enumerate()
             .with_min_len(1024)
-            .map(|s| {
-                // Deepest level whose cell side (side / 2^L) is at least the diameter.
-                let ratio = side / (2.0 * s.radius).max(side * 1e-30);
-                let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
-                Placement {
-                    level,
-                    lo: quantise(origin, side, s.centre - s.radius) >> (DEPTH - level),
-                    hi: quantise(origin, side, s.centre + s.radius) >> (DEPTH - level),
-                }
+            .flat_map_iter(|(i, s)| {
+                let (level, lo, hi) = cells_of(s);
+                (lo.z..=hi.z).flat_map(move |z| {
+                    (lo.y..=hi.y).flat_map(move |y| {
+                        (lo.x..=hi.x).map(move |x| (code(level, UVec3::new(x, y, z)), i as u32))
+                    })
+                })
             })
             .collect();
-        let max_level = placements.iter().map(|p| p.level).max().unwrap_or(0);
+        // Stable, so each node's references stay in record order.
+        radix_sort(&mut pairs, 3 * max_level + 1);
 
-        let mut children: Vec<BuildChildren> = Vec::with_capacity(2 * spheres.len() + 1);
-        children.push([u32::MAX; 8]);
-        // (build node, record) in record order: a stable sort by node later keeps each
-        // node's references in record order.
-        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(2 * spheres.len());
-        for (i, pl) in placements.iter().enumerate() {
-            // The cells of one sphere (2×2×2 at most) share the path down to where their
-            // coordinates first differ: walk that part once.
-            let differ = (pl.lo.x ^ pl.hi.x) | (pl.lo.y ^ pl.hi.y) | (pl.lo.z ^ pl.hi.z);
-            let shared = pl.level - (u32::BITS - differ.leading_zeros()).min(pl.level);
-            let top = descend(&mut children, 0, pl.lo, pl.level, 0, shared);
-            for z in pl.lo.z..=pl.hi.z {
-                for y in pl.lo.y..=pl.hi.y {
-                    for x in pl.lo.x..=pl.hi.x {
-                        let node = descend(
-                            &mut children,
-                            top,
-                            UVec3::new(x, y, z),
-                            pl.level,
-                            shared,
-                            pl.level,
-                        );
-                        pairs.push((node, i as u32));
-                    }
-                }
-            }
+        // The codes of each level: the referenced ones and the parents of the level below.
+        let mut levels: Vec<Vec<u64>> = vec![Vec::new(); max_level as usize + 1];
+        let level_start = |l: u32| pairs.partition_point(|p| p.0 < 1u64 << (3 * l));
+        for l in (0..=max_level).rev() {
+            let referenced = pairs[level_start(l)..level_start(l + 1)]
+                .iter()
+                .map(|p| p.0);
+            let parents = levels
+                .get(l as usize + 1)
+                .into_iter()
+                .flatten()
+                .map(|c| c >> 3);
+            levels[l as usize] = merge_unique(referenced, parents);
         }
+        levels[0] = vec![1]; // the root, even when empty
 
-        // Flatten breadth first so each node's children are contiguous.
-        let mut flat = Vec::with_capacity(children.len());
-        let mut order = Vec::with_capacity(children.len());
-        let mut flat_of = vec![0u32; children.len()];
-        order.push(0u32);
-        let mut head = 0;
-        while head < order.len() {
-            let b = &children[order[head] as usize];
-            let mut mask = 0u32;
-            let base = order.len() as u32;
-            for (oct, &c) in b.iter().enumerate() {
-                if c != u32::MAX {
-                    mask |= 1 << oct;
-                    flat_of[c as usize] = order.len() as u32;
-                    order.push(c);
+        let mut nodes = Vec::with_capacity(levels.iter().map(Vec::len).sum());
+        let mut next_ref = 0usize;
+        let mut level_base = 0usize;
+        for l in 0..=max_level as usize {
+            let below: &[u64] = levels.get(l + 1).map_or(&[], Vec::as_slice);
+            let below_base = level_base + levels[l].len();
+            let mut child = 0usize;
+            for &c in &levels[l] {
+                let first_child = child;
+                let mut mask = 0u32;
+                while child < below.len() && below[child] >> 3 == c {
+                    mask |= 1 << (below[child] & 7);
+                    child += 1;
                 }
+                let ref_start = next_ref;
+                while next_ref < pairs.len() && pairs[next_ref].0 == c {
+                    next_ref += 1;
+                }
+                nodes.push(OctreeNode {
+                    child_base: if mask == 0 {
+                        0
+                    } else {
+                        (below_base + first_child) as u32
+                    },
+                    child_mask: mask,
+                    ref_start: ref_start as u32,
+                    ref_count: (next_ref - ref_start) as u32,
+                });
             }
-            flat.push(OctreeNode {
-                child_base: if mask == 0 { 0 } else { base },
-                child_mask: mask,
-                ref_start: 0,
-                ref_count: 0,
-            });
-            head += 1;
-        }
-        // References by a counting sort on the flat node.
-        for &(node, _) in &pairs {
-            flat[flat_of[node as usize] as usize].ref_count += 1;
-        }
-        let mut next = 0u32;
-        for n in flat.iter_mut() {
-            n.ref_start = next;
-            next += n.ref_count;
-        }
-        let mut fill: Vec<u32> = flat.iter().map(|n| n.ref_start).collect();
-        let mut refs = vec![0u32; pairs.len()];
-        for &(node, i) in &pairs {
-            let f = &mut fill[flat_of[node as usize] as usize];
-            refs[*f as usize] = i;
-            *f += 1;
+            level_base = below_base;
         }
         MultiRefOctree {
             origin,
             side,
-            nodes: flat,
-            refs,
+            nodes,
+            refs: pairs.into_iter().map(|p| p.1).collect(),
             max_level,
         }
     }
 }
 
-/// From `node` at level `from`, follow (creating as needed) the path of the cell `c` of
-/// level `level` down to level `to`; returns the node reached.
+/// The locational code of cell `c` of `level`: a 1 bit, then per level from the root the
+/// octant (x | y << 1 | z << 2) taken.
 #[inline]
-fn descend(
-    children: &mut Vec<BuildChildren>,
-    mut node: u32,
-    c: UVec3,
-    level: u32,
-    from: u32,
-    to: u32,
-) -> u32 {
-    for l in from + 1..=to {
-        let sh = level - l;
-        let oct = (((c.x >> sh) & 1) | (((c.y >> sh) & 1) << 1) | (((c.z >> sh) & 1) << 2)) as usize;
-        let next = children[node as usize][oct];
-        node = if next == u32::MAX {
-            let new = children.len() as u32;
-            children[node as usize][oct] = new;
-            children.push([u32::MAX; 8]);
-            new
-        } else {
-            next
-        };
+fn code(level: u32, c: UVec3) -> u64 {
+    // Each coordinate's bits spread to every third bit.
+    fn spread(v: u32) -> u64 {
+        let mut x = v as u64 & 0x1f_ffff;
+        x = (x | x << 32) & 0x001f_0000_0000_ffff;
+        x = (x | x << 16) & 0x001f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
     }
-    node
+    1u64 << (3 * level) | spread(c.x) | spread(c.y) << 1 | spread(c.z) << 2
+}
+
+/// Stable LSD radix sort by the low `bits` bits of the key.
+fn radix_sort(pairs: &mut Vec<(u64, u32)>, bits: u32) {
+    const DIGIT: u32 = 11;
+    let mut tmp = vec![(0u64, 0u32); pairs.len()];
+    let mut shift = 0;
+    while shift < bits {
+        let digit = |k: u64| ((k >> shift) & ((1 << DIGIT) - 1)) as usize;
+        let mut start = vec![0usize; 1 << DIGIT];
+        for p in pairs.iter() {
+            start[digit(p.0)] += 1;
+        }
+        // A digit all keys share moves nothing.
+        if !start.contains(&pairs.len()) {
+            let mut sum = 0;
+            for s in start.iter_mut() {
+                (*s, sum) = (sum, sum + *s);
+            }
+            for &p in pairs.iter() {
+                let d = &mut start[digit(p.0)];
+                tmp[*d] = p;
+                *d += 1;
+            }
+            std::mem::swap(pairs, &mut tmp);
+        }
+        shift += DIGIT;
+    }
+}
+
+/// The sorted union, without repeats, of two ascending sequences.
+fn merge_unique(a: impl Iterator<Item = u64>, b: impl Iterator<Item = u64>) -> Vec<u64> {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    let mut out: Vec<u64> = Vec::new();
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(&x), Some(&y)) if x <= y => a.next(),
+            (Some(_), Some(_)) => b.next(),
+            (Some(_), None) => a.next(),
+            (None, Some(_)) => b.next(),
+            (None, None) => return out,
+        };
+        let v = next.unwrap();
+        if out.last() != Some(&v) {
+            out.push(v);
+        }
+    }
 }
 
 /// Quantisation cells per unit length for a cube of `side` (the GPU table stores this
@@ -367,7 +384,11 @@ mod tests {
         for (n, seed) in [(5000, 3), (20000, 11), (300, 5)] {
             let spheres = random_spheres(n, seed);
             let tree = MultiRefOctree::build(&spheres);
-            assert!(tree.max_level >= 15 && tree.refs.len() > n, "{}", tree.describe());
+            assert!(
+                tree.max_level >= 15 && tree.refs.len() > n,
+                "{}",
+                tree.describe()
+            );
             assert_same_as_reference(&spheres);
         }
         assert_same_as_reference(&[]);
