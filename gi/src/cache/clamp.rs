@@ -32,6 +32,7 @@ pub fn clamp_neighbours(records: &mut [Record]) {
         records[pt.index as usize].set_radius(r);
     }
 }
+
 /// The first pair (i, j) that breaks Rᵢ ≤ Rⱼ + |pᵢ − pⱼ| (with a relative float
 /// tolerance), by brute force over all pairs: the tests' check.
 pub fn invariant_violation(records: &[Record]) -> Option<(usize, usize)> {
@@ -126,8 +127,10 @@ impl PointTree {
         let (mut node, mut lo, mut hi) = (0u32, 0u32, self.points.len() as u32);
         let mut bound = self.bound(0, p);
         loop {
-            // r only shrinks, so a bound computed earlier still decides.
-            if bound < r {
+            // r only shrinks, so a bound computed earlier still decides; a NaN bound (from
+            // infinities) prunes nothing.
+            let pruned = bound >= r;
+            if !pruned {
                 if (hi - lo) as usize <= LEAF {
                     for q in &self.points[lo as usize..hi as usize] {
                         let cand = q.radius + (p - q.position).length();
@@ -179,10 +182,13 @@ fn split(points: &mut [Point]) -> Bounds {
         hi: Vec3::splat(f32::NEG_INFINITY),
         min_radius: f32::INFINITY,
     };
+    // f32::min and max skip NaN (glam's Vec3::min does not: one NaN would reset the box
+    // past the points before it). A NaN coordinate or radius gives a NaN candidate, which
+    // never wins, so leaving it out of the bounds is exact.
     for q in points.iter() {
-        b.lo = b.lo.min(q.position);
-        b.hi = b.hi.max(q.position);
-        // f32::min skips NaN: a NaN radius gives a NaN candidate, which never wins.
+        let p = q.position;
+        b.lo = Vec3::new(b.lo.x.min(p.x), b.lo.y.min(p.y), b.lo.z.min(p.z));
+        b.hi = Vec3::new(b.hi.x.max(p.x), b.hi.y.max(p.y), b.hi.z.max(p.z));
         b.min_radius = b.min_radius.min(q.radius);
     }
     if points.len() > LEAF {
@@ -365,5 +371,26 @@ mod tests {
             .collect();
         assert!(assert_matches_reference(axis) > 50);
         assert_eq!(assert_matches_reference(vec![record(Vec3::X, 1.0)]), 0);
+    }
+
+    #[test]
+    fn clamping_equals_the_brute_force_minimum_with_nan_and_infinite_values() {
+        let mut rnd = xorshift(4242);
+        let recs: Vec<Record> = (0..400)
+            .map(|i| {
+                let mut p = Vec3::new(rnd(), rnd(), rnd());
+                let mut r = 0.01 + rnd() * 0.5;
+                match i % 37 {
+                    0 => p.y = f32::NAN,
+                    1 => r = f32::NAN,
+                    2 => p.x = f32::INFINITY,
+                    3 => r = f32::INFINITY,
+                    4 => p.z = f32::NEG_INFINITY,
+                    _ => {}
+                }
+                record(p, r)
+            })
+            .collect();
+        assert!(assert_matches_reference(recs) > 100);
     }
 }

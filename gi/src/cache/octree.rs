@@ -56,20 +56,33 @@ impl MultiRefOctree {
             let hi = quantise(origin, side, s.centre + s.radius) >> (DEPTH - level);
             (level, lo, hi)
         };
-        let max_level = spheres.par_iter().map(|s| cells_of(s).0).max().unwrap_or(0);
-        let mut pairs: Vec<(u64, u32)> = spheres
-            .par_iter()
+        const CHUNK: usize = 2048;
+        let chunks: Vec<(Vec<(u64, u32)>, u32)> = spheres
+            .par_chunks(CHUNK)
             .enumerate()
-            .with_min_len(1024)
-            .flat_map_iter(|(i, s)| {
-                let (level, lo, hi) = cells_of(s);
-                (lo.z..=hi.z).flat_map(move |z| {
-                    (lo.y..=hi.y).flat_map(move |y| {
-                        (lo.x..=hi.x).map(move |x| (code(level, UVec3::new(x, y, z)), i as u32))
-                    })
-                })
+            .map(|(k, chunk)| {
+                let mut out = Vec::with_capacity(4 * chunk.len());
+                let mut max_level = 0;
+                for (i, s) in chunk.iter().enumerate() {
+                    let i = (k * CHUNK + i) as u32;
+                    let (level, lo, hi) = cells_of(s);
+                    max_level = max_level.max(level);
+                    for z in lo.z..=hi.z {
+                        for y in lo.y..=hi.y {
+                            for x in lo.x..=hi.x {
+                                out.push((code(level, UVec3::new(x, y, z)), i));
+                            }
+                        }
+                    }
+                }
+                (out, max_level)
             })
             .collect();
+        let max_level = chunks.iter().map(|c| c.1).max().unwrap_or(0);
+        let mut pairs: Vec<(u64, u32)> = Vec::with_capacity(chunks.iter().map(|c| c.0.len()).sum());
+        for (c, _) in &chunks {
+            pairs.extend_from_slice(c);
+        }
         // Stable, so each node's references stay in record order.
         radix_sort(&mut pairs, 3 * max_level + 1);
 
@@ -149,7 +162,7 @@ fn code(level: u32, c: UVec3) -> u64 {
 
 /// Stable LSD radix sort by the low `bits` bits of the key.
 fn radix_sort(pairs: &mut Vec<(u64, u32)>, bits: u32) {
-    const DIGIT: u32 = 11;
+    const DIGIT: u32 = 8;
     let mut tmp = vec![(0u64, 0u32); pairs.len()];
     let mut shift = 0;
     while shift < bits {
@@ -398,5 +411,11 @@ mod tests {
         };
         assert_same_as_reference(&[one]);
         assert_same_as_reference(&[one; 40]);
+        // Negative and NaN radii (no cells, or level 0) are placed as before too.
+        let mut odd = random_spheres(500, 9);
+        odd[10].radius = -0.01;
+        odd[20].radius = f32::NAN;
+        odd[30].radius = f32::INFINITY;
+        assert_same_as_reference(&odd);
     }
 }
