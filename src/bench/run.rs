@@ -216,12 +216,13 @@ fn film_size(s: &SuiteScene, scene: &Scene) -> (u32, u32) {
     s.size.unwrap_or((scene.width, scene.height))
 }
 
+/// (scene label, variant name, `Ok` or the reason the run would be skipped).
+pub type PlannedRun = (String, String, std::result::Result<(), String>);
+
 /// The plan without running it: per scene and variant, the overrides and whether it can
 /// run here (`Err` = the reason it would be skipped). Fails only on a scene that does not
 /// load or a base variant file that does not parse.
-pub fn check_suite(
-    suite: &Suite,
-) -> Result<Vec<(String, String, std::result::Result<(), String>)>> {
+pub fn check_suite(suite: &Suite) -> Result<Vec<PlannedRun>> {
     let (planned, _) = plan(suite, true)?;
     Ok(planned
         .iter()
