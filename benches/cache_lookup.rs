@@ -12,11 +12,11 @@ use std::sync::Arc;
 
 use criterion::BatchSize;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use glam::{UVec3, Vec3};
+use glam::Vec3;
 use rayflow::accel::Ray;
 use rayflow::gi::cache::clamp::clamp_neighbours;
-use rayflow::gi::cache::octree::{MultiRefOctree, OctreeNode, DEPTH};
-use rayflow::gi::cache::{spheres, IrradianceCache, LookupKind, Record, Sphere, WardParams};
+use rayflow::gi::cache::octree::{build_reference, MultiRefOctree};
+use rayflow::gi::cache::{spheres, IrradianceCache, LookupKind, Record, WardParams};
 use rayflow::render_cache::{build_cache, scene_resources, CacheBuildOptions};
 
 fn bench(c: &mut Criterion) {
@@ -139,7 +139,7 @@ fn bench_build(c: &mut Criterion) {
     );
     let sph = spheres(&clamped, &WardParams::default());
     {
-        let (a, b) = (MultiRefOctree::build(&sph), old_octree_build(&sph));
+        let (a, b) = (MultiRefOctree::build(&sph), build_reference(&sph));
         assert!(
             a.nodes == b.nodes && a.refs == b.refs,
             "old and new octrees differ"
@@ -173,7 +173,7 @@ fn bench_build(c: &mut Criterion) {
         b.iter(|| MultiRefOctree::build(&sph).refs.len())
     });
     group.bench_function(BenchmarkId::new("octree", "old"), |b| {
-        b.iter(|| old_octree_build(&sph).refs.len())
+        b.iter(|| build_reference(&sph).refs.len())
     });
     group.finish();
 }
@@ -245,97 +245,6 @@ fn old_clamp_neighbours(records: &mut [Record]) {
         .collect();
     for (rec, r) in records.iter_mut().zip(new_r) {
         rec.set_radius(r);
-    }
-}
-
-/// The previous octree build (a `Vec` of references per node, one root walk per cell).
-fn old_octree_build(spheres: &[Sphere]) -> MultiRefOctree {
-    struct BuildNode {
-        children: [u32; 8],
-        refs: Vec<u32>,
-    }
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for s in spheres {
-        lo = lo.min(s.centre - s.radius);
-        hi = hi.max(s.centre + s.radius);
-    }
-    let (origin, side) = if spheres.is_empty() {
-        (Vec3::ZERO, 1.0)
-    } else {
-        (lo, ((hi - lo).max_element() * (1.0 + 1e-4)).max(1e-20))
-    };
-    let quantise = |p: Vec3| -> UVec3 {
-        let scale = (1u32 << DEPTH) as f32 / side;
-        let q = ((p - origin) * scale).floor();
-        let max = ((1u32 << DEPTH) - 1) as f32;
-        q.clamp(Vec3::ZERO, Vec3::splat(max)).as_uvec3()
-    };
-    let mut nodes = vec![BuildNode {
-        children: [u32::MAX; 8],
-        refs: Vec::new(),
-    }];
-    let mut max_level = 0;
-    for (i, s) in spheres.iter().enumerate() {
-        let ratio = side / (2.0 * s.radius).max(side * 1e-30);
-        let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
-        max_level = max_level.max(level);
-        let lo = quantise(s.centre - s.radius) >> (DEPTH - level);
-        let hi = quantise(s.centre + s.radius) >> (DEPTH - level);
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    let mut node = 0usize;
-                    for l in 1..=level {
-                        let sh = level - l;
-                        let oct = (((x >> sh) & 1)
-                            | (((y >> sh) & 1) << 1)
-                            | (((z >> sh) & 1) << 2)) as usize;
-                        if nodes[node].children[oct] == u32::MAX {
-                            nodes[node].children[oct] = nodes.len() as u32;
-                            nodes.push(BuildNode {
-                                children: [u32::MAX; 8],
-                                refs: Vec::new(),
-                            });
-                        }
-                        node = nodes[node].children[oct] as usize;
-                    }
-                    nodes[node].refs.push(i as u32);
-                }
-            }
-        }
-    }
-    let mut flat = Vec::with_capacity(nodes.len());
-    let mut refs = Vec::new();
-    let mut order = vec![0u32];
-    let mut head = 0;
-    flat.push(OctreeNode::default());
-    while head < order.len() {
-        let b = &nodes[order[head] as usize];
-        let mut mask = 0u32;
-        let base = order.len() as u32;
-        for (oct, &c) in b.children.iter().enumerate() {
-            if c != u32::MAX {
-                mask |= 1 << oct;
-                order.push(c);
-                flat.push(OctreeNode::default());
-            }
-        }
-        flat[head] = OctreeNode {
-            child_base: if mask == 0 { 0 } else { base },
-            child_mask: mask,
-            ref_start: refs.len() as u32,
-            ref_count: b.refs.len() as u32,
-        };
-        refs.extend_from_slice(&b.refs);
-        head += 1;
-    }
-    MultiRefOctree {
-        origin,
-        side,
-        nodes: flat,
-        refs,
-        max_level,
     }
 }
 

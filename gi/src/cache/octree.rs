@@ -275,86 +275,88 @@ impl RecordIndex for MultiRefOctree {
     }
 }
 
+/// The build as it was before references became (node, record) pairs: one `Vec` of
+/// references per node and a walk from the root per cell. The GPU tables are built from
+/// `nodes` and `refs`, so the current build must reproduce it exactly.
+/// Kept (hidden) as the reference the tests and `benches/cache_lookup.rs` compare against.
+#[doc(hidden)]
+pub fn build_reference(spheres: &[Sphere]) -> MultiRefOctree {
+    struct BuildNode {
+        children: [u32; 8],
+        refs: Vec<u32>,
+    }
+    let (origin, side) = bounding_cube(spheres);
+    let mut nodes = vec![BuildNode {
+        children: [u32::MAX; 8],
+        refs: Vec::new(),
+    }];
+    let mut max_level = 0;
+    for (i, s) in spheres.iter().enumerate() {
+        let ratio = side / (2.0 * s.radius).max(side * 1e-30);
+        let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
+        max_level = max_level.max(level);
+        let lo = quantise(origin, side, s.centre - s.radius) >> (DEPTH - level);
+        let hi = quantise(origin, side, s.centre + s.radius) >> (DEPTH - level);
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let mut node = 0usize;
+                    for l in 1..=level {
+                        let sh = level - l;
+                        let oct = (((x >> sh) & 1)
+                            | (((y >> sh) & 1) << 1)
+                            | (((z >> sh) & 1) << 2)) as usize;
+                        if nodes[node].children[oct] == u32::MAX {
+                            nodes[node].children[oct] = nodes.len() as u32;
+                            nodes.push(BuildNode {
+                                children: [u32::MAX; 8],
+                                refs: Vec::new(),
+                            });
+                        }
+                        node = nodes[node].children[oct] as usize;
+                    }
+                    nodes[node].refs.push(i as u32);
+                }
+            }
+        }
+    }
+    let mut flat = Vec::with_capacity(nodes.len());
+    let mut refs = Vec::new();
+    let mut order = vec![0u32];
+    let mut head = 0;
+    flat.push(OctreeNode::default());
+    while head < order.len() {
+        let b = &nodes[order[head] as usize];
+        let mut mask = 0u32;
+        let base = order.len() as u32;
+        for (oct, &c) in b.children.iter().enumerate() {
+            if c != u32::MAX {
+                mask |= 1 << oct;
+                order.push(c);
+                flat.push(OctreeNode::default());
+            }
+        }
+        flat[head] = OctreeNode {
+            child_base: if mask == 0 { 0 } else { base },
+            child_mask: mask,
+            ref_start: refs.len() as u32,
+            ref_count: b.refs.len() as u32,
+        };
+        refs.extend_from_slice(&b.refs);
+        head += 1;
+    }
+    MultiRefOctree {
+        origin,
+        side,
+        nodes: flat,
+        refs,
+        max_level,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The build as it was before references became (node, record) pairs: one `Vec` of
-    /// references per node and a walk from the root per cell. The GPU tables are built from
-    /// `nodes` and `refs`, so the current build must reproduce it exactly.
-    fn build_reference(spheres: &[Sphere]) -> MultiRefOctree {
-        struct BuildNode {
-            children: [u32; 8],
-            refs: Vec<u32>,
-        }
-        let (origin, side) = bounding_cube(spheres);
-        let mut nodes = vec![BuildNode {
-            children: [u32::MAX; 8],
-            refs: Vec::new(),
-        }];
-        let mut max_level = 0;
-        for (i, s) in spheres.iter().enumerate() {
-            let ratio = side / (2.0 * s.radius).max(side * 1e-30);
-            let level = (ratio.log2().floor().max(0.0) as u32).min(DEPTH);
-            max_level = max_level.max(level);
-            let lo = quantise(origin, side, s.centre - s.radius) >> (DEPTH - level);
-            let hi = quantise(origin, side, s.centre + s.radius) >> (DEPTH - level);
-            for z in lo.z..=hi.z {
-                for y in lo.y..=hi.y {
-                    for x in lo.x..=hi.x {
-                        let mut node = 0usize;
-                        for l in 1..=level {
-                            let sh = level - l;
-                            let oct =
-                                (((x >> sh) & 1) | (((y >> sh) & 1) << 1) | (((z >> sh) & 1) << 2))
-                                    as usize;
-                            if nodes[node].children[oct] == u32::MAX {
-                                nodes[node].children[oct] = nodes.len() as u32;
-                                nodes.push(BuildNode {
-                                    children: [u32::MAX; 8],
-                                    refs: Vec::new(),
-                                });
-                            }
-                            node = nodes[node].children[oct] as usize;
-                        }
-                        nodes[node].refs.push(i as u32);
-                    }
-                }
-            }
-        }
-        let mut flat = Vec::with_capacity(nodes.len());
-        let mut refs = Vec::new();
-        let mut order = vec![0u32];
-        let mut head = 0;
-        flat.push(OctreeNode::default());
-        while head < order.len() {
-            let b = &nodes[order[head] as usize];
-            let mut mask = 0u32;
-            let base = order.len() as u32;
-            for (oct, &c) in b.children.iter().enumerate() {
-                if c != u32::MAX {
-                    mask |= 1 << oct;
-                    order.push(c);
-                    flat.push(OctreeNode::default());
-                }
-            }
-            flat[head] = OctreeNode {
-                child_base: if mask == 0 { 0 } else { base },
-                child_mask: mask,
-                ref_start: refs.len() as u32,
-                ref_count: b.refs.len() as u32,
-            };
-            refs.extend_from_slice(&b.refs);
-            head += 1;
-        }
-        MultiRefOctree {
-            origin,
-            side,
-            nodes: flat,
-            refs,
-            max_level,
-        }
-    }
 
     fn assert_same_as_reference(spheres: &[Sphere]) {
         let (a, b) = (MultiRefOctree::build(spheres), build_reference(spheres));
