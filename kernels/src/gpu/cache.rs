@@ -188,6 +188,43 @@ impl CacheTables {
     }
 }
 
+/// The bind group layout of a kernel's group 1 outside a render: the cache's words at
+/// binding 2, as the render's scene group holds them.
+fn tables_layout(ctx: &GpuContext) -> wgpu::BindGroupLayout {
+    ctx.device
+        .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("cache tables"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: CACHE_WORDS_BINDING,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: true },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        })
+}
+
+/// `tables` uploaded as a group of [`tables_layout`] (the words start at word 0).
+fn tables_group(
+    ctx: &GpuContext,
+    layout: &wgpu::BindGroupLayout,
+    tables: &CacheTables,
+) -> Result<wgpu::BindGroup, GpuError> {
+    let words = ctx.buffer_init(
+        "cache words",
+        bytemuck::cast_slice(&tables.words_at(0)),
+        wgpu::BufferUsages::STORAGE,
+    )?;
+    Ok(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("cache tables"),
+        layout,
+        entries: &[entry(CACHE_WORDS_BINDING, &words)],
+    }))
+}
+
 /// Batch queries outside the render graph: (position, normal) in, (irradiance, record
 /// count) out — what the GPU tests compare with the CPU and the lookup-cost measurement
 /// times. Group 0: queries, results; group 1: the cache's words at binding 2, as in a render.
@@ -248,34 +285,8 @@ impl CacheQueryKernel {
         ctx: std::sync::Arc<GpuContext>,
         tables: &CacheTables,
     ) -> Result<CacheQueryKernel, GpuError> {
-        let words = ctx.buffer_init(
-            "cache words",
-            bytemuck::cast_slice(&tables.words_at(0)),
-            wgpu::BufferUsages::STORAGE,
-        )?;
-        let cache_layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("cache tables"),
-                entries: &[wgpu::BindGroupLayoutEntry {
-                    binding: CACHE_WORDS_BINDING,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                }],
-            });
-        let cache_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache tables"),
-            layout: &cache_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: CACHE_WORDS_BINDING,
-                resource: words.as_entire_binding(),
-            }],
-        });
+        let cache_layout = tables_layout(&ctx);
+        let cache_group = tables_group(&ctx, &cache_layout, tables)?;
         let mut k = Self::on_group(ctx, &cache_layout, cache_group, tables.bytes())?;
         k.cache_layout = Some(cache_layout);
         Ok(k)
@@ -287,22 +298,7 @@ impl CacheQueryKernel {
         let layout = self.cache_layout.as_ref().ok_or_else(|| {
             GpuError::Other("set_tables needs a query kernel made by CacheQueryKernel::new".into())
         })?;
-        let words = self.ctx.buffer_init(
-            "cache words",
-            bytemuck::cast_slice(&tables.words_at(0)),
-            wgpu::BufferUsages::STORAGE,
-        )?;
-        self.cache_group = self
-            .ctx
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("cache tables"),
-                layout,
-                entries: &[wgpu::BindGroupEntry {
-                    binding: CACHE_WORDS_BINDING,
-                    resource: words.as_entire_binding(),
-                }],
-            });
+        self.cache_group = tables_group(&self.ctx, layout, tables)?;
         self.table_bytes = tables.bytes();
         Ok(())
     }
@@ -562,21 +558,7 @@ impl CacheMissKernel {
                     BindKind::Uniform,
                 ]),
             });
-        let cache_layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("cache tables"),
-                entries: &[wgpu::BindGroupLayoutEntry {
-                    binding: CACHE_WORDS_BINDING,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                }],
-            });
+        let cache_layout = tables_layout(&ctx);
         let pl = ctx
             .device
             .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -660,23 +642,7 @@ impl CacheMissKernel {
 
     /// Look up in `tables` from now on.
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
-        let words = self.ctx.buffer_init(
-            "cache words",
-            bytemuck::cast_slice(&tables.words_at(0)),
-            wgpu::BufferUsages::STORAGE,
-        )?;
-        self.cache_group = Some(
-            self.ctx
-                .device
-                .create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("cache tables"),
-                    layout: &self.cache_layout,
-                    entries: &[wgpu::BindGroupEntry {
-                        binding: CACHE_WORDS_BINDING,
-                        resource: words.as_entire_binding(),
-                    }],
-                }),
-        );
+        self.cache_group = Some(tables_group(&self.ctx, &self.cache_layout, tables)?);
         Ok(())
     }
 
