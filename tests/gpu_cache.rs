@@ -112,6 +112,24 @@ fn cache_structs_match_naga_layout() {
         ),
     ];
     gpu_common::assert_structs_match_naga(&module, "cache_lookup.wgsl", &expect);
+
+    // The miss kernel's parameters.
+    use rayflow::kernels::gpu::cache::{GpuMissParams, MISS_WGSL};
+    let composed = lib
+        .compose_source("<cache miss kernel>", MISS_WGSL, &[])
+        .unwrap();
+    let module = validate_wgsl(&composed).unwrap();
+    let expect: Vec<gpu_common::StructLayout> = vec![(
+        "MissParams",
+        size_of::<GpuMissParams>(),
+        vec![
+            ("pixels", offset_of!(GpuMissParams, pixels)),
+            ("position_base", offset_of!(GpuMissParams, position_base)),
+            ("normal_base", offset_of!(GpuMissParams, normal_base)),
+            ("_p0", offset_of!(GpuMissParams, _p0)),
+        ],
+    )];
+    gpu_common::assert_structs_match_naga(&module, "kernels/src/gpu/cache.rs (MISS_WGSL)", &expect);
 }
 
 /// Compare the GPU's results with the CPU scan; returns (hits, ties).

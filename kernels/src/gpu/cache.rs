@@ -467,7 +467,7 @@ impl CacheQueryKernel {
 /// the host) and a miss sets the pixel's bit, so one bit per pixel comes back instead of a
 /// result per query. Group 0: the position and shading-normal arenas, the usable bits, the
 /// miss bits, the parameters; group 1: the cache's words at binding 2, as in a render.
-const MISS_WGSL: &str = "\
+pub const MISS_WGSL: &str = "\
 @group(0) @binding(0) var<storage, read> miss_positions: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> miss_normals: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> miss_usable: array<u32>;
