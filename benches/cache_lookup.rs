@@ -16,7 +16,7 @@ use glam::Vec3;
 use rayflow::accel::Ray;
 use rayflow::gi::cache::clamp::clamp_neighbours;
 use rayflow::gi::cache::octree::{build_reference, MultiRefOctree};
-use rayflow::gi::cache::{spheres, IrradianceCache, LookupKind, Record, WardParams};
+use rayflow::gi::cache::{spheres, xorshift_unit, IrradianceCache, LookupKind, Record, WardParams};
 use rayflow::render_cache::{build_cache, scene_resources, CacheBuildOptions};
 
 fn bench(c: &mut Criterion) {
@@ -87,13 +87,7 @@ fn bench(c: &mut Criterion) {
 /// ~27k records shaped like a real cache: three planes (floor, two walls) and a curved
 /// surface, radii log-uniform over two decades, and 1% huge (most of the scene).
 fn synthetic_records(n: usize) -> Vec<Record> {
-    let mut s = 0x9e37_79b9u32;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 17;
-        s ^= s << 5;
-        s as f32 / u32::MAX as f32
-    };
+    let mut rnd = xorshift_unit(0x9e37_79b9u32);
     (0..n)
         .map(|i| {
             let (p, nrm) = match i % 4 {

@@ -109,13 +109,7 @@ fn every_lookup_equals_brute_force_on_the_cornell_cache() {
     let params = c.cache.params;
     let brute = IrradianceCache::new(records.clone(), LookupKind::Brute, params);
     let g = &c.gbuffer;
-    let mut s = 2024u32;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 17;
-        s ^= s << 5;
-        s as f32 / u32::MAX as f32
-    };
+    let mut rnd = rayflow::gi::cache::xorshift_unit(2024u32);
     let mut queries = Vec::new();
     for _ in 0..20000 {
         let i = ((rnd() * g.usable.len() as f32) as usize).min(g.usable.len() - 1);

@@ -207,15 +207,7 @@ fn split(points: &mut [Point]) -> Bounds {
 mod tests {
     use super::*;
 
-    fn xorshift(seed: u32) -> impl FnMut() -> f32 {
-        let mut s = seed.max(1);
-        move || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        }
-    }
+    use crate::cache::xorshift_unit as xorshift;
 
     fn record(p: Vec3, r: f32) -> Record {
         Record::new(

@@ -93,19 +93,26 @@ pub fn spheres(records: &[Record], params: &WardParams) -> Vec<Sphere> {
         .collect()
 }
 
+/// A fixed-seed stream of uniforms in [0, 1] (xorshift32) for the tests' and benches' random
+/// records and queries: one generator, so their data stay reproducible. Seed 0 counts as 1.
+#[doc(hidden)]
+pub fn xorshift_unit(seed: u32) -> impl FnMut() -> f32 {
+    let mut s = seed.max(1);
+    move || {
+        s ^= s << 13;
+        s ^= s >> 17;
+        s ^= s << 5;
+        s as f32 / u32::MAX as f32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     /// Random records on a few planes and a sphere, with radii over two decades.
     fn random_records(n: usize, seed: u32) -> Vec<Record> {
-        let mut s = seed.max(1);
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        };
+        let mut rnd = xorshift_unit(seed);
         (0..n)
             .map(|i| {
                 let (p, nrm) = match i % 3 {
@@ -137,13 +144,7 @@ mod tests {
         let records = random_records(3000, 7);
         let params = WardParams::default();
         let brute = IrradianceCache::new(records.clone(), LookupKind::Brute, params);
-        let mut s = 99u32;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        };
+        let mut rnd = xorshift_unit(99u32);
         let queries: Vec<(Vec3, Vec3)> = (0..20000)
             .map(|i| {
                 // Queries near records (so most hit) and anywhere in the box.

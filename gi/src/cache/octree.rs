@@ -369,13 +369,7 @@ mod tests {
     }
 
     fn random_spheres(n: usize, seed: u32) -> Vec<Sphere> {
-        let mut s = seed.max(1);
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        };
+        let mut rnd = crate::cache::xorshift_unit(seed);
         (0..n)
             .map(|i| {
                 let centre = match i % 3 {
