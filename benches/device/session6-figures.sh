@@ -7,6 +7,8 @@ P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 step cache_teapot cache.txt 30 $P RAYFLOW_CACHE_LOOKUP_COST=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_t.exr
 step cache_teapot_ts cache.txt 30 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 RAYFLOW_GPU_TIMESTAMPS=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_tts.exr
 step cache_teapot_fast cache.txt 30 $P $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 $FAST --exr /tmp/c_tf.exr
+# Diagnostic (session 7): how much of a gather pass is the roulette tail of gather_depth 32.
+step cache_teapot_depth8 cache.txt 20 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.gather_depth=8 --exr /tmp/c_t8.exr
 step cache_dragon cache.txt 30 $P $B render $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_d.exr
 T="render cornell-teapot --size 1024x768 $R"
 for n in 4 6 8; do
@@ -26,3 +28,5 @@ step conf_ref conference.txt 60 $B $C --integrator path --spp 1024 --seed 7777 -
 step conf_path128 conference.txt 20 $B $C --integrator path --spp 128 --exr /tmp/conf_p128.exr
 step conf_hybrid16 conference.txt 30 env RAYFLOW_CACHE_PROFILE=1 $B $C --integrator hybrid --spp 16 --exr /tmp/conf_h16.exr
 for i in conf_p128 conf_h16; do cmpi conference.txt /tmp/$i.exr /tmp/conf_ref.exr; done
+# The 1920x1200 reference comes back (gzipped, in 15 MB pieces) for the CPU's Conference figure.
+[ -f /tmp/conf_ref.exr ] && gzip -1 -c /tmp/conf_ref.exr | split -b 15M - $OUT/conf_ref.exr.gz.
