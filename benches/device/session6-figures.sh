@@ -24,7 +24,7 @@ for t in 0.1 0.2; do step path_t$t hybrid.txt 20 $B $T --integrator path --time 
 for i in h4 h6 h8 hf6 hf4 hs6 hs4 ht0.1 ht0.12 ht0.15 pt0.1 pt0.2; do cmpi hybrid.txt /tmp/$i.exr $REF; done
 cmpi hybrid.txt /tmp/h6.exr $REF --heatmap $RES/teapot_hybrid6_heat.png
 C="render ../shared/scenes/conference --size 1920x1200 $R"
-step conf_ref conference.txt 75 $B $C --integrator path --spp 2048 --seed 7777 --exr /tmp/conf_ref.exr
+step conf_ref conference.txt 120 $B $C --integrator path --spp 2048 --seed 7777 --exr /tmp/conf_ref.exr
 step conf_path128 conference.txt 20 $B $C --integrator path --spp 128 --exr /tmp/conf_p128.exr
 step conf_hybrid16 conference.txt 30 env RAYFLOW_CACHE_PROFILE=1 $B $C --integrator hybrid --spp 16 --exr /tmp/conf_h16.exr
 for i in conf_p128 conf_h16; do cmpi conference.txt /tmp/$i.exr /tmp/conf_ref.exr; done
