@@ -204,6 +204,7 @@ impl Gatherer {
         variant: &Variant,
     ) -> Result<Vec<Record>> {
         let mut out = Vec::with_capacity(pixels.len());
+        self.exec.live_per_bounce.clear();
         for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
             {
                 let st = &self.exec.store;
@@ -236,8 +237,32 @@ impl Gatherer {
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             assemble_records(&cols, g, chunk, variant, &mut out);
         }
+        if profiling() {
+            eprintln!("cache gather: {}", describe_decay(&self.exec.live_per_bounce));
+        }
         Ok(out)
     }
+}
+
+/// The live-path count per bounce of a gather, and the roulette tail: the bounces that start
+/// with under 1 % of the first bounce's paths, and their share of all path segments (on a
+/// GPU each bounce costs a few dispatches however few paths it holds).
+fn describe_decay(live: &[u64]) -> String {
+    let first = live.first().copied().unwrap_or(0);
+    let total: u64 = live.iter().sum();
+    let tail: Vec<u64> = live
+        .iter()
+        .copied()
+        .filter(|&n| n * 100 < first)
+        .collect();
+    let counts: Vec<String> = live.iter().map(|n| n.to_string()).collect();
+    format!(
+        "live paths per bounce [{}]; {} bounces, the last {} with < 1 % of the first bounce's paths, carrying {:.2} % of the {total} path segments",
+        counts.join(" "),
+        live.len(),
+        tail.len(),
+        100.0 * tail.iter().sum::<u64>() as f64 / total.max(1) as f64
+    )
 }
 
 /// Records from a gather batch's `gathered` columns (record r of the batch = `chunk[r]`):

@@ -50,6 +50,9 @@ pub struct CpuExecutor<R> {
     pub graph: StageGraph<R>,
     pub store: SlotStore,
     pub timings: StageTimings,
+    /// Paths in the loop queue at the start of each bounce, summed over batches: the decay
+    /// of the live count (how much of a pass is the roulette tail).
+    pub live_per_bounce: Vec<u64>,
     reads: Vec<Vec<crate::slot::SlotUse>>,
     writes: Vec<Vec<crate::slot::SlotUse>>,
 }
@@ -64,6 +67,7 @@ impl<R> CpuExecutor<R> {
             graph,
             store,
             timings: StageTimings::default(),
+            live_per_bounce: Vec::new(),
             reads,
             writes,
         }
@@ -98,6 +102,10 @@ impl<R> CpuExecutor<R> {
         }
         let mut iterations = 0;
         while self.store.queue_len(queue) > 0 {
+            if self.live_per_bounce.len() <= iterations {
+                self.live_per_bounce.push(0);
+            }
+            self.live_per_bounce[iterations] += self.store.queue_len(queue) as u64;
             for i in first..=last {
                 self.run_stage(i, res)?;
             }
