@@ -238,7 +238,10 @@ impl Gatherer {
             assemble_records(&cols, g, chunk, variant, &mut out);
         }
         if profiling() {
-            eprintln!("cache gather: {}", describe_decay(&self.exec.live_per_bounce));
+            eprintln!(
+                "cache gather: {}",
+                describe_decay(&self.exec.live_per_bounce)
+            );
         }
         Ok(out)
     }
@@ -250,11 +253,7 @@ impl Gatherer {
 fn describe_decay(live: &[u64]) -> String {
     let first = live.first().copied().unwrap_or(0);
     let total: u64 = live.iter().sum();
-    let tail: Vec<u64> = live
-        .iter()
-        .copied()
-        .filter(|&n| n * 100 < first)
-        .collect();
+    let tail: Vec<u64> = live.iter().copied().filter(|&n| n * 100 < first).collect();
     let counts: Vec<String> = live.iter().map(|n| n.to_string()).collect();
     format!(
         "live paths per bounce [{}]; {} bounces, the last {} with < 1 % of the first bounce's paths, carrying {:.2} % of the {total} path segments",
