@@ -43,12 +43,12 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuScene",
             size_of::<GpuScene>(),
-            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, _pad0, _pad1, _pad2),
+            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2),
         ),
         (
             "GpuTriangle",
             size_of::<GpuTriangle>(),
-            fields!(GpuTriangle; p0, material, p1, light_pmf, p2, area, n0, _pad0, n1, _pad1, n2, _pad2),
+            fields!(GpuTriangle; p0, material, p1, light_pmf, p2, area, n0, light_trail, n1, _pad1, n2, _pad2),
         ),
         (
             "GpuMaterial",
@@ -58,7 +58,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuLight",
             size_of::<GpuLight>(),
-            fields!(GpuLight; position, cdf, intensity, pmf, kind, index, _pad0, _pad1),
+            fields!(GpuLight; center, radius, axis, phi, intensity, cdf, cos_theta_o, cos_theta_e, pmf, kind, index, second, _pad0, _pad1),
         ),
     ];
     for (name, size, members) in expect {

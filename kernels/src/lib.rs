@@ -11,6 +11,7 @@ pub mod gbuffer;
 pub mod gpu;
 pub mod hybrid;
 pub mod intersect;
+pub mod light_bvh;
 pub mod lights;
 pub mod material;
 pub mod miss_log;

@@ -1,11 +1,15 @@
-//! Light sampling: emissive triangles chosen by power (area × luminance of Ke) and point
-//! lights by power (4π × luminance of intensity), from one CDF.
+//! Light sampling: emissive triangles (power: area × luminance of Ke) and point lights
+//! (power: 4π × luminance of intensity), picked by `lights.sampler`: `power` from one CDF,
+//! `bvh` by importance at the shading point from a light BVH ([`crate::light_bvh`]).
+//! The GPU table (kernels/src/gpu/upload.rs) is encoded from this sampler, and
+//! lights.wgsl mirrors the selection.
 
 use glam::Vec3;
+use rayflow_pipeline::variant::LightSamplerKind;
 use rayflow_scenes::Scene;
 
 use crate::frame::{luminance, uniform_triangle};
-
+use crate::light_bvh::{LightBounds, LightBvh};
 #[derive(Clone, Copy, Debug)]
 pub enum LightRef {
     /// Index into the scene's triangles.
@@ -30,68 +34,82 @@ pub struct LightSample {
     pub delta: bool,
 }
 
+/// `tri_light` of a triangle that is no light.
+pub const NOT_A_LIGHT: u32 = u32::MAX;
+
 pub struct LightSampler {
+    kind: LightSamplerKind,
     lights: Vec<LightRef>,
     /// Inclusive prefix sums of power, normalised to end at 1.
     cdf: Vec<f32>,
+    /// Selection probability of each light by power.
     pmf: Vec<f32>,
-    /// Selection probability of each emissive triangle (0 for the others), for MIS.
-    tri_pmf: Vec<f32>,
+    /// Per scene triangle: its index in `lights`, or [`NOT_A_LIGHT`] (for MIS).
+    tri_light: Vec<u32>,
+    /// Per scene triangle: its area (emissive triangles only).
     tri_area: Vec<f32>,
+    /// The light BVH over `lights` (same order), with `bvh` only.
+    bvh: Option<LightBvh>,
 }
 
 impl LightSampler {
+    /// The `power` sampler.
     pub fn new(scene: &Scene) -> LightSampler {
+        Self::with_kind(scene, LightSamplerKind::Power)
+    }
+
+    pub fn with_kind(scene: &Scene, kind: LightSamplerKind) -> LightSampler {
         let g = &scene.geometry;
         let mut lights = Vec::new();
         let mut power = Vec::new();
+        let mut bounds = Vec::new();
         let mut tri_area = vec![0.0; g.triangles.len()];
+        let mut tri_light = vec![NOT_A_LIGHT; g.triangles.len()];
         for (i, t) in g.triangles.iter().enumerate() {
             let m = &scene.materials[g.tri_material[i] as usize];
             if !m.is_emissive() {
                 continue;
             }
-            let [a, b, c] = [t[0], t[1], t[2]].map(|k| g.positions[k as usize]);
-            let area = 0.5 * (b - a).cross(c - a).length();
+            let verts = [t[0], t[1], t[2]].map(|k| g.positions[k as usize]);
+            let [a, b, c] = verts;
+            let cross = (b - a).cross(c - a);
+            let area = 0.5 * cross.length();
             tri_area[i] = area;
             let p = area * luminance(m.ke);
+            // Zero-area (and overflowing) triangles emit nothing and are no lights.
             if p > 0.0 && p.is_finite() {
+                tri_light[i] = lights.len() as u32;
                 lights.push(LightRef::Triangle(i as u32));
                 power.push(p as f64);
+                bounds.push(LightBounds::triangle(verts, cross.normalize(), p));
             }
         }
         for (i, l) in scene.point_lights.iter().enumerate() {
             let p = 4.0 * std::f64::consts::PI * luminance(l.intensity) as f64;
-            if p > 0.0 {
+            if p > 0.0 && p.is_finite() {
                 lights.push(LightRef::Point(i as u32));
                 power.push(p);
+                bounds.push(LightBounds::point(l.position, p as f32));
             }
         }
-        let total: f64 = power.iter().sum();
-        let mut cdf = Vec::with_capacity(power.len());
-        let mut pmf = Vec::with_capacity(power.len());
-        let mut acc = 0.0f64;
-        for p in &power {
-            acc += p;
-            cdf.push((acc / total) as f32);
-            pmf.push((p / total) as f32);
-        }
-        if let Some(last) = cdf.last_mut() {
-            *last = 1.0;
-        }
-        let mut tri_pmf = vec![0.0; g.triangles.len()];
-        for (k, l) in lights.iter().enumerate() {
-            if let LightRef::Triangle(t) = l {
-                tri_pmf[*t as usize] = pmf[k];
-            }
-        }
+        let (cdf, pmf) = power_cdf(&power);
+        let bvh = match kind {
+            LightSamplerKind::Power => None,
+            LightSamplerKind::Bvh => Some(LightBvh::build(&bounds)),
+        };
         LightSampler {
+            kind,
             lights,
             cdf,
             pmf,
-            tri_pmf,
+            tri_light,
             tri_area,
+            bvh,
         }
+    }
+
+    pub fn kind(&self) -> LightSamplerKind {
+        self.kind
     }
 
     pub fn is_empty(&self) -> bool {
@@ -108,26 +126,63 @@ impl LightSampler {
             .any(|l| matches!(l, LightRef::Triangle(_)))
     }
 
-    /// Pick a light by power: (light, its probability).
+    /// The lights, in selection order (index = light index).
+    pub fn lights(&self) -> &[LightRef] {
+        &self.lights
+    }
+
+    /// The power CDF and pmf per light.
+    pub fn power_cdf(&self) -> (&[f32], &[f32]) {
+        (&self.cdf, &self.pmf)
+    }
+
+    /// Per scene triangle: its light index or [`NOT_A_LIGHT`], and its area.
+    pub fn triangle_tables(&self) -> (&[u32], &[f32]) {
+        (&self.tri_light, &self.tri_area)
+    }
+
+    /// The light BVH (`bvh` sampler only).
+    pub fn bvh(&self) -> Option<&LightBvh> {
+        self.bvh.as_ref()
+    }
+
+    /// Pick a light for a sample at `p`: (light index, its probability). None where there
+    /// is no light, or (`bvh`) none can reach `p`.
     #[inline]
-    pub fn select(&self, u: f32) -> Option<(LightRef, f32)> {
+    pub fn select(&self, p: Vec3, u: f32) -> Option<(u32, f32)> {
         if self.lights.is_empty() {
             return None;
+        }
+        if let Some(bvh) = &self.bvh {
+            return bvh.select(p, u);
         }
         let k = self
             .cdf
             .partition_point(|&c| c <= u)
             .min(self.lights.len() - 1);
-        Some((self.lights[k], self.pmf[k]))
+        Some((k as u32, self.pmf[k]))
     }
 
-    /// Solid-angle pdf with which light sampling would have produced a hit on emissive
-    /// triangle `tri` at distance `dist` with cosine `cos_light` at the light.
+    /// The probability with which [`select`](Self::select) picks light `k` at `p`.
     #[inline]
-    pub fn pdf_triangle_hit(&self, tri: u32, dist: f32, cos_light: f32) -> f32 {
-        let p = self.tri_pmf[tri as usize];
+    pub fn selection_pmf(&self, p: Vec3, k: u32) -> f32 {
+        match &self.bvh {
+            Some(bvh) => bvh.pmf(p, k),
+            None => self.pmf.get(k as usize).copied().unwrap_or(0.0),
+        }
+    }
+
+    /// Solid-angle pdf with which light sampling at `from` would have produced a hit on
+    /// emissive triangle `tri` at distance `dist` with cosine `cos_light` at the light.
+    #[inline]
+    pub fn pdf_triangle_hit(&self, from: Vec3, tri: u32, dist: f32, cos_light: f32) -> f32 {
+        let k = self.tri_light[tri as usize];
         let area = self.tri_area[tri as usize];
-        if p == 0.0 || cos_light <= 0.0 || area <= 0.0 {
+        if k == NOT_A_LIGHT || cos_light <= 0.0 || area <= 0.0 {
+            return 0.0;
+        }
+        let p = self.selection_pmf(from, k);
+        if p == 0.0 {
             return 0.0;
         }
         p * dist * dist / (cos_light * area)
@@ -137,8 +192,8 @@ impl LightSampler {
     /// (back of a one-sided emitter, zero distance).
     #[inline]
     pub fn sample(&self, scene: &Scene, p: Vec3, u_sel: f32, u: [f32; 2]) -> Option<LightSample> {
-        let (light, pmf) = self.select(u_sel)?;
-        match light {
+        let (k, pmf) = self.select(p, u_sel)?;
+        match self.lights[k as usize] {
             LightRef::Triangle(t) => {
                 let g = &scene.geometry;
                 let tri = g.triangles[t as usize];
@@ -191,4 +246,22 @@ impl LightSampler {
             }
         }
     }
+}
+
+/// Inclusive prefix sums of `power` normalised to end at exactly 1 (f64 sums, f32
+/// results), and each light's share.
+fn power_cdf(power: &[f64]) -> (Vec<f32>, Vec<f32>) {
+    let total: f64 = power.iter().sum();
+    let mut acc = 0.0f64;
+    let mut cdf = Vec::with_capacity(power.len());
+    let mut pmf = Vec::with_capacity(power.len());
+    for p in power {
+        acc += p;
+        cdf.push((acc / total) as f32);
+        pmf.push((p / total) as f32);
+    }
+    if let Some(last) = cdf.last_mut() {
+        *last = 1.0;
+    }
+    (cdf, pmf)
 }

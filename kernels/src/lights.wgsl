@@ -1,7 +1,15 @@
-// lights: emissive triangles and point lights chosen by power from one CDF (mirrors
-// lights.rs; the table is built by kernels/src/gpu/upload.rs exactly as LightSampler::new).
+// lights: emissive triangles and point lights, picked as scene.light_sampler says: by power
+// from one CDF, or by importance at the shading point down the light BVH (mirrors lights.rs
+// and light_bvh.rs with the same arithmetic; the table is encoded from the CPU's
+// LightSampler by kernels/src/gpu/upload.rs: records 0..num_lights are the lights, the
+// BVH's interior nodes follow, scene.light_root is the root).
 // #import scene
 // #import frame
+
+// light_bvh.rs's ZERO_MARGIN, IMPORTANCE_MAX and ONE_MINUS_EPSILON (0x3f7fffff).
+const LIGHT_ZERO_MARGIN: f32 = 1e-5;
+const LIGHT_IMPORTANCE_MAX: f32 = 1e30;
+const LIGHT_ONE_MINUS_EPSILON: f32 = 0.99999994;
 
 struct LightSample {
     ok: bool,
@@ -14,8 +22,15 @@ struct LightSample {
     delta: bool,
 }
 
+// A picked light: its record and selection probability (ok false: none can reach p).
+struct LightChoice {
+    ok: bool,
+    light: u32,
+    pmf: f32,
+}
+
 // partition_point(|c| c <= u), clamped to the last light.
-fn light_select(u: f32) -> u32 {
+fn light_select_power(u: f32) -> u32 {
     var lo = 0u;
     var hi = scene.num_lights;
     while lo < hi {
@@ -29,12 +44,148 @@ fn light_select(u: f32) -> u32 {
     return min(lo, scene.num_lights - 1u);
 }
 
-fn light_pdf_triangle_hit(tri: u32, dist: f32, cos_light: f32) -> f32 {
-    let t = triangles[tri];
-    let p = t.light_pmf;
-    let area = t.area;
-    if p == 0.0 || cos_light <= 0.0 || area <= 0.0 {
+fn light_safe_sqrt(x: f32) -> f32 {
+    return sqrt(max(x, 0.0));
+}
+
+// cos(θa − θb), 1 when θa < θb (pbrt's cosSubClamped).
+fn light_cos_sub_clamped(sin_a: f32, cos_a: f32, sin_b: f32, cos_b: f32) -> f32 {
+    if cos_a > cos_b {
+        return 1.0;
+    }
+    return cos_a * cos_b + sin_a * sin_b;
+}
+
+// sin(θa − θb), 0 when θa < θb (pbrt's sinSubClamped).
+fn light_sin_sub_clamped(sin_a: f32, cos_a: f32, sin_b: f32, cos_b: f32) -> f32 {
+    if cos_a > cos_b {
         return 0.0;
+    }
+    return sin_a * cos_b - cos_a * sin_b;
+}
+
+// LightNode::importance: pbrt-v4's LightBounds::Importance without a normal.
+fn light_importance(n: GpuLight, p: vec3<f32>) -> f32 {
+    let d = p - n.center;
+    let d2 = dot3(d, d);
+    if !(d2 >= 0.0) {
+        return 0.0; // p is NaN
+    }
+    let r2 = n.radius * n.radius;
+    var cos_w = 1.0;
+    if d2 > 0.0 {
+        cos_w = clamp(dot3(n.axis, d) / sqrt(d2), -1.0, 1.0);
+    }
+    let sin_w = light_safe_sqrt(1.0 - cos_w * cos_w);
+    var cos_b = -1.0;
+    var sin_b = 0.0;
+    if d2 > r2 {
+        let sin2 = r2 / d2;
+        cos_b = light_safe_sqrt(1.0 - sin2);
+        sin_b = sqrt(sin2);
+    }
+    let sin_o = light_safe_sqrt(1.0 - n.cos_theta_o * n.cos_theta_o);
+    let cos_x = light_cos_sub_clamped(sin_w, cos_w, sin_o, n.cos_theta_o);
+    let sin_x = light_sin_sub_clamped(sin_w, cos_w, sin_o, n.cos_theta_o);
+    let cos_p = light_cos_sub_clamped(sin_x, cos_x, sin_b, cos_b);
+    if cos_p <= n.cos_theta_e - LIGHT_ZERO_MARGIN {
+        return 0.0;
+    }
+    let importance = n.phi * max(cos_p, LIGHT_ZERO_MARGIN) / max(d2, r2);
+    if importance > 0.0 {
+        return min(importance, LIGHT_IMPORTANCE_MAX);
+    }
+    return 0.0;
+}
+
+// LightBvh::select: descend choosing a child by importance, rescaling u.
+fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
+    var out: LightChoice;
+    out.ok = false;
+    var node = scene.light_root;
+    if node < scene.num_lights {
+        out.ok = light_importance(lights[node], p) > 0.0;
+        out.light = node;
+        out.pmf = 1.0;
+        return out;
+    }
+    var u = u_in;
+    var pmf = 1.0;
+    while node >= scene.num_lights {
+        let c0 = lights[node].index;
+        let c1 = lights[node].second;
+        let i0 = light_importance(lights[c0], p);
+        let i1 = light_importance(lights[c1], p);
+        let total = i0 + i1;
+        if total == 0.0 {
+            return out;
+        }
+        let p0 = i0 / total;
+        if i1 == 0.0 || (i0 > 0.0 && u < p0) {
+            u = min(u / p0, LIGHT_ONE_MINUS_EPSILON);
+            pmf *= p0;
+            node = c0;
+        } else {
+            u = clamp((u - p0) / (1.0 - p0), 0.0, LIGHT_ONE_MINUS_EPSILON);
+            pmf *= i1 / total;
+            node = c1;
+        }
+    }
+    out.ok = true;
+    out.light = node;
+    out.pmf = pmf;
+    return out;
+}
+
+// LightBvh::pmf: the probability light_select_bvh picks the light with bit trail `trail`.
+fn light_bvh_pmf(p: vec3<f32>, trail_in: u32) -> f32 {
+    var trail = trail_in;
+    var node = scene.light_root;
+    var pmf = 1.0;
+    while node >= scene.num_lights {
+        let c0 = lights[node].index;
+        let c1 = lights[node].second;
+        let i0 = light_importance(lights[c0], p);
+        let i1 = light_importance(lights[c1], p);
+        let total = i0 + i1;
+        if total == 0.0 {
+            return 0.0;
+        }
+        let second = (trail & 1u) == 1u;
+        pmf *= select(i0, i1, second) / total;
+        node = select(c0, c1, second);
+        trail = trail >> 1u;
+    }
+    return pmf;
+}
+
+// LightSampler::select.
+fn light_select(p: vec3<f32>, u: f32) -> LightChoice {
+    if scene.light_sampler == LIGHT_SAMPLER_BVH {
+        return light_select_bvh(p, u);
+    }
+    var out: LightChoice;
+    out.ok = true;
+    out.light = light_select_power(u);
+    out.pmf = lights[out.light].pmf;
+    return out;
+}
+
+// LightSampler::pdf_triangle_hit: the solid-angle pdf of light sampling at `origin` for a hit
+// on emissive triangle `tri` at `dist` with cosine `cos_light` at the light.
+fn light_pdf_triangle_hit(origin: vec3<f32>, tri: u32, dist: f32, cos_light: f32) -> f32 {
+    let t = triangles[tri];
+    let area = t.area;
+    // light_pmf (by power) is 0 exactly for the triangles that are no light.
+    if t.light_pmf == 0.0 || cos_light <= 0.0 || area <= 0.0 {
+        return 0.0;
+    }
+    var p = t.light_pmf;
+    if scene.light_sampler == LIGHT_SAMPLER_BVH {
+        p = light_bvh_pmf(origin, t.light_trail);
+        if p == 0.0 {
+            return 0.0;
+        }
     }
     return p * dist * dist / (cos_light * area);
 }
@@ -45,8 +196,12 @@ fn light_sample(p: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
     if scene.num_lights == 0u {
         return out;
     }
-    let l = lights[light_select(u_sel)];
-    let pmf = l.pmf;
+    let choice = light_select(p, u_sel);
+    if !choice.ok {
+        return out;
+    }
+    let l = lights[choice.light];
+    let pmf = choice.pmf;
     if l.kind == LIGHT_TRIANGLE {
         let tri = triangles[l.index];
         let a = tri.p0;
@@ -77,7 +232,8 @@ fn light_sample(p: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
         out.delta = false;
         return out;
     }
-    let d = l.position - p;
+    // A point light's position is its record's center.
+    let d = l.center - p;
     let dist2 = dot3(d, d);
     if dist2 <= 0.0 {
         return out;
@@ -88,7 +244,7 @@ fn light_sample(p: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
     out.dist = dist;
     out.radiance = l.intensity / (dist2 * pmf);
     out.pdf = 0.0;
-    out.point = l.position;
+    out.point = l.center;
     out.delta = true;
     return out;
 }

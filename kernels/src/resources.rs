@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use rayflow_accel::Accel;
+use rayflow_pipeline::variant::LightSamplerKind;
 use rayflow_pipeline::{SamplerKind, Variant};
 use rayflow_scenes::Scene;
 
@@ -19,6 +20,8 @@ pub struct KernelSettings {
     pub rr: bool,
     pub rr_start_depth: u32,
     pub shadow_rays: u32,
+    /// How light samples pick their light (`lights.sampler`).
+    pub light_sampler: LightSamplerKind,
     /// `direct`: no bounce after the first hit.
     pub direct_only: bool,
 }
@@ -32,6 +35,7 @@ impl KernelSettings {
             rr: v.path.rr,
             rr_start_depth: v.path.rr_start_depth,
             shadow_rays: v.shadow.rays,
+            light_sampler: v.lights.sampler,
             direct_only: v.integrator == "direct",
         }
     }
@@ -54,7 +58,7 @@ impl SceneResources {
         height: u32,
         settings: KernelSettings,
     ) -> Self {
-        let lights = LightSampler::new(&scene);
+        let lights = LightSampler::with_kind(&scene, settings.light_sampler);
         let bsdfs = scene.materials.iter().map(Bsdf::from_material).collect();
         let camera = CameraModel::new(&scene.camera, width, height);
         SceneResources {

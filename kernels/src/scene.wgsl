@@ -29,8 +29,9 @@ struct GpuScene {
     num_materials: u32,
     // 1.0, as a value the shader compiler cannot fold (see triangle.wgsl's mul_rn).
     one: f32,
-    _pad0: u32,
-    _pad1: u32,
+    // lights.sampler: LIGHT_SAMPLER_POWER or LIGHT_SAMPLER_BVH; the light BVH's root record.
+    light_sampler: u32,
+    light_root: u32,
     _pad2: u32,
 }
 
@@ -54,7 +55,7 @@ struct TriVerts {
 }
 
 // One triangle in the scene's original order: positions, per-vertex normals, material,
-// light selection probability and area (emitters only).
+// light selection probability by power, area and bit trail in the light BVH (emitters only).
 struct GpuTriangle {
     p0: vec3<f32>,
     material: u32,
@@ -63,7 +64,7 @@ struct GpuTriangle {
     p2: vec3<f32>,
     area: f32,
     n0: vec3<f32>,
-    _pad0: u32,
+    light_trail: u32,
     n1: vec3<f32>,
     _pad1: u32,
     n2: vec3<f32>,
@@ -83,15 +84,23 @@ struct GpuMaterial {
     _pad1: u32,
 }
 
-// One light of the power CDF: an emissive triangle (index) or a point light
-// (position, intensity).
+// One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the
+// lights with their power CDF, the light BVH's interior nodes (LIGHT_NODE) follow; every
+// record carries the bounds light_importance reads (light_bvh.rs's LightNode).
 struct GpuLight {
-    position: vec3<f32>,
-    cdf: f32,
+    center: vec3<f32>,
+    radius: f32,
+    axis: vec3<f32>,
+    phi: f32,
     intensity: vec3<f32>,
+    cdf: f32,
+    cos_theta_o: f32,
+    cos_theta_e: f32,
     pmf: f32,
     kind: u32,
+    // A light's triangle / point-light index; a node's first child record.
     index: u32,
+    second: u32,
     _pad0: u32,
     _pad1: u32,
 }
@@ -110,6 +119,9 @@ const NO_MATERIAL: u32 = 0xffffffffu;
 const MISS_PRIM: u32 = 0xffffffffu;
 const LIGHT_TRIANGLE: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
+const LIGHT_NODE: u32 = 2u;
+const LIGHT_SAMPLER_POWER: u32 = 0u;
+const LIGHT_SAMPLER_BVH: u32 = 1u;
 const MAT_DIFFUSE: u32 = 0u;
 const MAT_GLOSSY: u32 = 1u;
 const MAT_MIRROR: u32 = 2u;

@@ -64,6 +64,7 @@ impl Stage<SceneResources> for Shade {
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         let mut r = vec![
             queue(LIVE),
+            u4(RAYS, "origin_tmin"),
             u4(RAYS, "dir_tmax"),
             f1(HITS, "t"),
             u1(HITS, "prim"),
@@ -138,6 +139,7 @@ impl Shade {
         let scene = res.scene.as_ref();
         let s_count = self.shadow_rays as usize;
         let live = ctx.queue(LIVE)?;
+        let rorg = ctx.read::<Vec4>(RAYS, "origin_tmin")?;
         let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
         let t = ctx.read::<f32>(HITS, "t")?;
         let prim = ctx.read::<u32>(HITS, "prim")?;
@@ -148,8 +150,9 @@ impl Shade {
         let depth = ctx.read::<u32>(PATHS, "depth")?;
         let pflags = ctx.read::<u32>(PATHS, "flags")?;
         let bpdf = ctx.read::<f32>(PATHS, "bsdf_pdf")?;
-        let (live, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (
-            &*live, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags, &*bpdf,
+        let (live, rorg, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (
+            &*live, &*rorg, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags,
+            &*bpdf,
         );
         let shadow_refs = if self.direct {
             Some((
@@ -190,7 +193,10 @@ impl Shade {
                     let w = if depth[p] == 0 || specular || !mis {
                         1.0
                     } else {
-                        let pl = res.lights.pdf_triangle_hit(prim[p], t[p], cos_l);
+                        // The selection pmf at the vertex the ray left (bvh: it depends
+                        // on that point).
+                        let from = rorg[p].truncate();
+                        let pl = res.lights.pdf_triangle_hit(from, prim[p], t[p], cos_l);
                         power_heuristic(1.0, bpdf[p], s_count as f32, pl)
                     };
                     l += material.ke * w;

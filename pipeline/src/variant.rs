@@ -96,6 +96,24 @@ impl Default for ShadowSettings {
     }
 }
 
+/// How light sampling picks the light of a sample (`lights.sampler`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LightSamplerKind {
+    /// By power, from one global CDF (the shading point is ignored).
+    #[default]
+    Power,
+    /// By importance at the shading point, descending a light BVH (pbrt-v4's
+    /// `BVHLightSampler`): near lights facing the point are picked more often.
+    Bvh,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LightSettings {
+    pub sampler: LightSamplerKind,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PoolSettings {
@@ -388,6 +406,7 @@ pub struct Variant {
     pub sampler: SamplerSettings,
     pub path: PathSettings,
     pub shadow: ShadowSettings,
+    pub lights: LightSettings,
     pub pool: PoolSettings,
     pub traversal: TraversalSettings,
     pub graph: GraphSettings,
@@ -428,6 +447,7 @@ impl Default for Variant {
             sampler: SamplerSettings::default(),
             path: PathSettings::default(),
             shadow: ShadowSettings::default(),
+            lights: LightSettings::default(),
             pool: PoolSettings::default(),
             traversal: TraversalSettings::default(),
             graph: GraphSettings::default(),

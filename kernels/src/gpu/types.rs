@@ -38,8 +38,10 @@ pub struct GpuScene {
     pub num_materials: u32,
     /// 1.0, a value the shader compiler cannot fold (triangle.wgsl's `mul_rn`).
     pub one: f32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// `lights.sampler`: [`LIGHT_SAMPLER_POWER`] or [`LIGHT_SAMPLER_BVH`].
+    pub light_sampler: u32,
+    /// The light BVH's root record in `lights` (bvh only).
+    pub light_root: u32,
     pub _pad2: u32,
 }
 
@@ -56,7 +58,8 @@ pub struct GpuTriangle {
     /// Area (emissive triangles only, as LightSampler keeps it).
     pub area: f32,
     pub n0: [f32; 3],
-    pub _pad0: u32,
+    /// The light's bit trail in the light BVH (emissive triangles, bvh only).
+    pub light_trail: u32,
     pub n1: [f32; 3],
     pub _pad1: u32,
     pub n2: [f32; 3],
@@ -80,26 +83,46 @@ pub struct GpuMaterial {
     pub _pad1: u32,
 }
 
-/// One entry of the light CDF.
+/// One record of the light table: records 0..num_lights are the lights (in the order of
+/// `LightSampler::lights`, with their power CDF), the light BVH's interior nodes follow
+/// (bvh only). Every record carries the bounds importance reads (`LightNode`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuLight {
-    pub position: [f32; 3],
-    pub cdf: f32,
+    /// Bounding sphere; a point light's position (radius 0).
+    pub center: [f32; 3],
+    pub radius: f32,
+    /// Emission cone axis and bounded power.
+    pub axis: [f32; 3],
+    pub phi: f32,
+    /// A point light's intensity.
     pub intensity: [f32; 3],
+    /// Power CDF (inclusive prefix sum), lights only.
+    pub cdf: f32,
+    pub cos_theta_o: f32,
+    pub cos_theta_e: f32,
+    /// Selection probability by power, lights only.
     pub pmf: f32,
-    /// 0: triangle `index`, 1: point light (position, intensity).
+    /// [`LIGHT_TRIANGLE`], [`LIGHT_POINT`] or [`LIGHT_NODE`].
     pub kind: u32,
+    /// A light's triangle or point-light index; a node's first child record.
     pub index: u32,
+    /// A node's second child record.
+    pub second: u32,
     pub _pad0: u32,
     pub _pad1: u32,
 }
 
 pub const LIGHT_TRIANGLE: u32 = 0;
 pub const LIGHT_POINT: u32 = 1;
+/// An interior node of the light BVH.
+pub const LIGHT_NODE: u32 = 2;
+
+pub const LIGHT_SAMPLER_POWER: u32 = 0;
+pub const LIGHT_SAMPLER_BVH: u32 = 1;
 
 const _: () = assert!(std::mem::size_of::<GpuCamera>() == 80);
 const _: () = assert!(std::mem::size_of::<GpuScene>() == 128);
 const _: () = assert!(std::mem::size_of::<GpuTriangle>() == 96);
 const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 64);
-const _: () = assert!(std::mem::size_of::<GpuLight>() == 48);
+const _: () = assert!(std::mem::size_of::<GpuLight>() == 80);

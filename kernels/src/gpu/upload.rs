@@ -7,8 +7,10 @@ use rayflow_pipeline::SamplerKind;
 use rayflow_scenes::{MaterialKind, Scene};
 
 use super::types::*;
-use crate::frame::luminance;
+use crate::light_bvh::LightNode;
+use crate::lights::{LightRef, LightSampler, NOT_A_LIGHT};
 use crate::resources::SceneResources;
+use rayflow_pipeline::variant::LightSamplerKind;
 
 /// Everything bind group 1 holds, as Pod arrays.
 pub struct SceneTables {
@@ -44,61 +46,97 @@ pub fn sobol_table() -> Vec<[u32; 4]> {
     t
 }
 
-/// The light CDF exactly as `LightSampler::new` builds it (f64 sums, f32 results), plus the
-/// per-triangle selection probability and area.
-pub fn light_table(scene: &Scene) -> (Vec<GpuLight>, Vec<f32>, Vec<f32>) {
-    let g = &scene.geometry;
-    let mut lights = Vec::new();
-    let mut power = Vec::new();
-    let mut tri_area = vec![0.0f32; g.triangles.len()];
-    for (i, t) in g.triangles.iter().enumerate() {
-        let m = &scene.materials[g.tri_material[i] as usize];
-        if !m.is_emissive() {
-            continue;
-        }
-        let [a, b, c] = [t[0], t[1], t[2]].map(|k| g.positions[k as usize]);
-        let area = 0.5 * (b - a).cross(c - a).length();
-        tri_area[i] = area;
-        let p = area * luminance(m.ke);
-        if p > 0.0 && p.is_finite() {
-            lights.push(GpuLight {
-                kind: LIGHT_TRIANGLE,
-                index: i as u32,
-                ..Default::default()
-            });
-            power.push(p as f64);
-        }
+/// The light table of bind group 1, encoded from the CPU's [`LightSampler`] (one builder
+/// for both): the records (lights, then the BVH's interior nodes) and per scene triangle
+/// its power pmf, area and bit trail, as lights.wgsl reads them.
+pub struct LightTable {
+    pub records: Vec<GpuLight>,
+    pub tri_pmf: Vec<f32>,
+    pub tri_area: Vec<f32>,
+    pub tri_trail: Vec<u32>,
+    /// [`LIGHT_SAMPLER_POWER`] or [`LIGHT_SAMPLER_BVH`].
+    pub sampler: u32,
+    pub root: u32,
+}
+
+pub fn light_table(scene: &Scene, sampler: &LightSampler) -> LightTable {
+    let (cdf, pmf) = sampler.power_cdf();
+    let (tri_light, tri_area) = sampler.triangle_tables();
+    let bvh = sampler.bvh();
+    let node = |k: usize| bvh.map(|b| b.nodes[k]);
+    let mut records: Vec<GpuLight> = sampler
+        .lights()
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let mut r = node(k).map(node_record).unwrap_or_default();
+            r.cdf = cdf[k];
+            r.pmf = pmf[k];
+            match *l {
+                LightRef::Triangle(t) => {
+                    r.kind = LIGHT_TRIANGLE;
+                    r.index = t;
+                }
+                LightRef::Point(i) => {
+                    let pl = &scene.point_lights[i as usize];
+                    r.kind = LIGHT_POINT;
+                    r.index = i;
+                    r.center = pl.position.to_array();
+                    r.intensity = pl.intensity.to_array();
+                }
+            }
+            r
+        })
+        .collect();
+    if let Some(b) = bvh {
+        records.extend(b.nodes[records.len()..].iter().map(|n| GpuLight {
+            kind: LIGHT_NODE,
+            index: n.children[0],
+            second: n.children[1],
+            ..node_record(*n)
+        }));
     }
-    for (i, l) in scene.point_lights.iter().enumerate() {
-        let p = 4.0 * std::f64::consts::PI * luminance(l.intensity) as f64;
-        if p > 0.0 {
-            lights.push(GpuLight {
-                kind: LIGHT_POINT,
-                index: i as u32,
-                position: l.position.to_array(),
-                intensity: l.intensity.to_array(),
-                ..Default::default()
-            });
-            power.push(p);
-        }
+    let tri_pmf = tri_light
+        .iter()
+        .map(|&k| {
+            if k == NOT_A_LIGHT {
+                0.0
+            } else {
+                pmf[k as usize]
+            }
+        })
+        .collect();
+    let tri_trail = tri_light
+        .iter()
+        .map(|&k| match bvh {
+            Some(b) if k != NOT_A_LIGHT => b.trails[k as usize],
+            _ => 0,
+        })
+        .collect();
+    LightTable {
+        records,
+        tri_pmf,
+        tri_area: tri_area.to_vec(),
+        tri_trail,
+        sampler: match sampler.kind() {
+            LightSamplerKind::Power => LIGHT_SAMPLER_POWER,
+            LightSamplerKind::Bvh => LIGHT_SAMPLER_BVH,
+        },
+        root: bvh.map_or(0, |b| b.root),
     }
-    let total: f64 = power.iter().sum();
-    let mut acc = 0.0f64;
-    for (l, p) in lights.iter_mut().zip(&power) {
-        acc += p;
-        l.cdf = (acc / total) as f32;
-        l.pmf = (p / total) as f32;
+}
+
+/// The bounds importance reads, as a record.
+fn node_record(n: LightNode) -> GpuLight {
+    GpuLight {
+        center: n.center.to_array(),
+        radius: n.radius,
+        axis: n.w.to_array(),
+        phi: n.phi,
+        cos_theta_o: n.cos_theta_o,
+        cos_theta_e: n.cos_theta_e,
+        ..Default::default()
     }
-    if let Some(last) = lights.last_mut() {
-        last.cdf = 1.0;
-    }
-    let mut tri_pmf = vec![0.0f32; g.triangles.len()];
-    for l in &lights {
-        if l.kind == LIGHT_TRIANGLE {
-            tri_pmf[l.index as usize] = l.pmf;
-        }
-    }
-    (lights, tri_pmf, tri_area)
 }
 
 fn kind_code(k: MaterialKind) -> u32 {
@@ -143,7 +181,7 @@ impl SceneTables {
                     (n, t, m, w, None)
                 }
             };
-        let (lights, tri_pmf, tri_area) = light_table(scene);
+        let lt = light_table(scene, &res.lights);
         let has_normals = !g.normals.is_empty();
         let triangles = g
             .triangles
@@ -166,8 +204,9 @@ impl SceneTables {
                     n1: n(1),
                     n2: n(2),
                     material: g.tri_material[i],
-                    light_pmf: tri_pmf[i],
-                    area: tri_area[i],
+                    light_pmf: lt.tri_pmf[i],
+                    area: lt.tri_area[i],
+                    light_trail: lt.tri_trail[i],
                     ..Default::default()
                 }
             })
@@ -213,12 +252,14 @@ impl SceneTables {
                 SamplerKind::Sobol => 0,
                 SamplerKind::Independent => 1,
             },
-            num_lights: lights.len() as u32,
+            num_lights: res.lights.len() as u32,
             num_triangles: g.triangles.len() as u32,
             has_normals: has_normals as u32,
             scene_abs_max,
             num_materials: materials.len() as u32,
             one: 1.0,
+            light_sampler: lt.sampler,
+            light_root: lt.root,
             ..Default::default()
         };
         Ok(SceneTables {
@@ -231,7 +272,7 @@ impl SceneTables {
             two_level_layout,
             triangles,
             materials,
-            lights,
+            lights: lt.records,
         })
     }
 
