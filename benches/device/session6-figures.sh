@@ -7,9 +7,10 @@ P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 step cache_teapot cache.txt 30 $P RAYFLOW_CACHE_LOOKUP_COST=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_t.exr
 step cache_teapot_ts cache.txt 30 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 RAYFLOW_GPU_TIMESTAMPS=1 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_tts.exr
 step cache_teapot_fast cache.txt 30 $P $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 $FAST --exr /tmp/c_tf.exr
-# Diagnostic (session 7): how much of a gather pass is the roulette tail of gather_depth 32.
+# Diagnostic (session 7): the gather pass at gather_depth 8 and at the old default 32 (the
+# default is 12 since session 7: the roulette tail beyond it is near-empty bounces).
 step cache_teapot_depth8 cache.txt 20 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.gather_depth=8 --exr /tmp/c_t8.exr
-step cache_teapot_depth12 cache.txt 20 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.gather_depth=12 --exr /tmp/c_t12.exr
+step cache_teapot_depth32 cache.txt 20 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.gather_depth=32 --exr /tmp/c_t32.exr
 step cache_dragon cache.txt 30 $P $B render $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_d.exr
 T="render cornell-teapot --size 1024x768 $R"
 for n in 4 6 8; do

@@ -271,7 +271,11 @@ pub struct CacheSettings {
     /// Validity radius bounds, in pixel footprints at the record.
     pub rmin: f32,
     pub rmax: f32,
-    /// Bounces path traced beyond the first gather hit.
+    /// Bounces path traced beyond the first gather hit. Default 12: beyond it the energy is
+    /// 0.002 % of the image (direct+cache, cornell-teapot 256², 16 spp, mean luminance
+    /// 0.146715 against 0.146718 at 32; Conference room 160×108: 0.001 %), while the
+    /// roulette tail of 32 held under 1 % of the paths in 25 of its 33 bounces (0.5 % of the
+    /// path segments), each bounce a round of dispatches on the GPU however few paths it has.
     pub gather_depth: u32,
     /// Russian roulette in the gather paths.
     pub gather_rr: bool,
@@ -300,7 +304,7 @@ impl Default for CacheSettings {
             accuracy: 0.4,
             rmin: 2.0,
             rmax: 64.0,
-            gather_depth: 32,
+            gather_depth: 12,
             gather_rr: true,
             miss_fraction: 0.005,
             max_passes: 8,
