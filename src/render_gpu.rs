@@ -105,12 +105,36 @@ pub(crate) fn set_last_info(info: &GpuInfo) {
     }
 }
 
+/// The one context of a process that runs many renders (`rayflow bench`), once
+/// [`share_gpu_context`] asked for it: on an H200 a bench that opened a fresh Vulkan instance
+/// and device per run found no adapter at all after 29 runs.
+static SHARED_CONTEXT: std::sync::Mutex<Option<Arc<GpuContext>>> = std::sync::Mutex::new(None);
+static SHARE_CONTEXT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// From now on `gpu_context` hands out one shared context (each render still has its own
+/// buffers and pipelines); single renders and the tests keep a fresh one each.
+pub fn share_gpu_context() {
+    SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.
 pub fn gpu_context() -> Result<Arc<GpuContext>> {
-    match GpuContext::new(AdapterPolicy::Any)? {
-        Some(c) => Ok(Arc::new(c)),
-        None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
+    let shared = SHARE_CONTEXT.load(std::sync::atomic::Ordering::Relaxed);
+    if shared {
+        if let Some(c) = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone()) {
+            return Ok(c);
+        }
     }
+    let ctx = match GpuContext::new(AdapterPolicy::Any)? {
+        Some(c) => Arc::new(c),
+        None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
+    };
+    if shared {
+        if let Ok(mut g) = SHARED_CONTEXT.lock() {
+            *g = Some(ctx.clone());
+        }
+    }
+    Ok(ctx)
 }
 
 /// A context for `backend = "auto"`: a real GPU only; None (use the CPU) when there is none

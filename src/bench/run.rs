@@ -307,6 +307,7 @@ fn references(
 
 /// Runs a suite into `out`: results.csv, results.json, plots/, images/, summary.md.
 pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<BenchResults> {
+    crate::render_gpu::share_gpu_context();
     let skip_invalid = opts.skip_invalid || suite.skip_invalid;
     let (planned, scenes) = plan(suite, skip_invalid)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
