@@ -604,3 +604,33 @@ fn assert_blocks_agree(
     assert!(beyond4 <= 1 && worst <= 6.0, "{what}: blocks differ");
     assert_eq!(c.bad_samples, 0, "{what}: non-finite samples");
 }
+
+/// A scene without lights (every emitter switched off) renders on the GPU as on the CPU:
+/// the lights binding still holds one whole record (a 16-byte placeholder was refused by
+/// validation against the 80-byte GpuLight, on the H200 with the dragon OBJ).
+#[test]
+fn gpu_renders_a_scene_without_lights() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let mut scene = rayflow::scenes::load_scene("cornell").expect("cornell");
+    for m in &mut scene.materials {
+        m.ke = Vec3::ZERO;
+    }
+    assert!(LightSampler::new(&scene).is_empty());
+    let scene = Arc::new(scene);
+    for sampler in ["power", "bvh"] {
+        let variant = common::variant(&[&format!("lights.sampler={sampler}"), "seed=5"]);
+        let o = options(16, 2);
+        let cpu = render(scene.clone(), &variant, &o).unwrap();
+        let (gpu, _) = rayflow::render_gpu::render_on_layout(
+            ctx.clone(),
+            scene.clone(),
+            &variant,
+            &o,
+            &Default::default(),
+            rayflow::kernels::gpu::BvhLayout::Stack,
+        )
+        .unwrap_or_else(|e| panic!("{sampler}: a scene without lights on the GPU: {e:#}"));
+        assert_eq!(gpu.backend, "gpu");
+        gpu_common::compare_renders(&format!("no lights, {sampler}"), &cpu, &gpu);
+    }
+}

@@ -304,6 +304,13 @@ impl SceneTables {
         } else {
             std::borrow::Cow::Owned([self.nodes.as_slice(), extra_words].concat())
         };
+        // An array binding needs one whole element even where the scene has no lights (the
+        // shaders read none there: num_lights = 0).
+        let lights: std::borrow::Cow<[GpuLight]> = if self.lights.is_empty() {
+            std::borrow::Cow::Owned(vec![GpuLight::default()])
+        } else {
+            std::borrow::Cow::Borrowed(&self.lights)
+        };
         let mut bufs = vec![
             ctx.buffer_init("scene uniform", bytemuck::bytes_of(&self.scene), U::UNIFORM)?,
             ctx.buffer_init("sobol table", bytemuck::cast_slice(&self.sobol), U::UNIFORM)?,
@@ -311,7 +318,7 @@ impl SceneTables {
             ctx.buffer_init("bvh2 triangles", bytemuck::cast_slice(&self.tris), st)?,
             ctx.buffer_init("triangles", bytemuck::cast_slice(&self.triangles), st)?,
             ctx.buffer_init("materials", bytemuck::cast_slice(&self.materials), st)?,
-            ctx.buffer_init("lights", bytemuck::cast_slice(&self.lights), st)?,
+            ctx.buffer_init("lights", bytemuck::cast_slice(&lights), st)?,
         ];
         let mut kinds = vec![
             BindKind::Uniform,
