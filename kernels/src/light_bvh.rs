@@ -317,6 +317,16 @@ impl LightBvh {
         ((self.nodes.len() - 1) as u32, union)
     }
 
+    /// An interior node's two children and their importance at `p`: the one step that
+    /// [`select`](Self::select) and [`pmf`](Self::pmf) both take at every level.
+    fn children_importance(&self, node: u32, p: Vec3) -> ([u32; 2], [f32; 2]) {
+        let children = self.nodes[node as usize].children;
+        (
+            children,
+            children.map(|c| self.nodes[c as usize].importance(p)),
+        )
+    }
+
     /// Pick a light at `p` with `u` in [0, 1): (light index, its probability). None where
     /// no light can reach `p` (pbrt returns no sample there too).
     pub fn select(&self, p: Vec3, u: f32) -> Option<(u32, f32)> {
@@ -330,9 +340,7 @@ impl LightBvh {
         let mut u = u;
         let mut pmf = 1.0f32;
         while !self.is_leaf(node) {
-            let [c0, c1] = self.nodes[node as usize].children;
-            let i0 = self.nodes[c0 as usize].importance(p);
-            let i1 = self.nodes[c1 as usize].importance(p);
+            let ([c0, c1], [i0, i1]) = self.children_importance(node, p);
             let total = i0 + i1;
             if total == 0.0 {
                 return None;
@@ -361,9 +369,7 @@ impl LightBvh {
         let mut node = self.root;
         let mut pmf = 1.0f32;
         while !self.is_leaf(node) {
-            let [c0, c1] = self.nodes[node as usize].children;
-            let i0 = self.nodes[c0 as usize].importance(p);
-            let i1 = self.nodes[c1 as usize].importance(p);
+            let ([c0, c1], [i0, i1]) = self.children_importance(node, p);
             let total = i0 + i1;
             if total == 0.0 {
                 return 0.0;

@@ -98,6 +98,19 @@ fn light_importance(n: GpuLight, p: vec3<f32>) -> f32 {
     return 0.0;
 }
 
+// LightBvh::children_importance: an interior node's two children and their importance at
+// p, the step light_select_bvh and light_bvh_pmf both take at every level.
+struct LightChildren {
+    nodes: vec2<u32>,
+    importance: vec2<f32>,
+}
+
+fn light_children(node: u32, p: vec3<f32>) -> LightChildren {
+    let c0 = lights[node].index;
+    let c1 = lights[node].second;
+    return LightChildren(vec2<u32>(c0, c1), vec2<f32>(light_importance(lights[c0], p), light_importance(lights[c1], p)));
+}
+
 // LightBvh::select: descend choosing a child by importance, rescaling u.
 fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
     var out: LightChoice;
@@ -112,10 +125,11 @@ fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
     var u = u_in;
     var pmf = 1.0;
     while node >= scene.num_lights {
-        let c0 = lights[node].index;
-        let c1 = lights[node].second;
-        let i0 = light_importance(lights[c0], p);
-        let i1 = light_importance(lights[c1], p);
+        let ch = light_children(node, p);
+        let c0 = ch.nodes.x;
+        let c1 = ch.nodes.y;
+        let i0 = ch.importance.x;
+        let i1 = ch.importance.y;
         let total = i0 + i1;
         if total == 0.0 {
             return out;
@@ -143,10 +157,11 @@ fn light_bvh_pmf(p: vec3<f32>, trail_in: u32) -> f32 {
     var node = scene.light_root;
     var pmf = 1.0;
     while node >= scene.num_lights {
-        let c0 = lights[node].index;
-        let c1 = lights[node].second;
-        let i0 = light_importance(lights[c0], p);
-        let i1 = light_importance(lights[c1], p);
+        let ch = light_children(node, p);
+        let c0 = ch.nodes.x;
+        let c1 = ch.nodes.y;
+        let i0 = ch.importance.x;
+        let i1 = ch.importance.y;
         let total = i0 + i1;
         if total == 0.0 {
             return 0.0;
