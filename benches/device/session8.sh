@@ -27,4 +27,7 @@ step conf_suite bench.txt 200 $B bench benches/suites/conference-gpu-hybrid.toml
 mkdir -p $RES/conf_suite && ( cd /tmp/conf_suite 2>/dev/null && cp -r summary.md results.csv plots $RES/conf_suite/ 2>/dev/null )
 step teapot_passes bench.txt $(( LIMIT - SECONDS > 40 ? LIMIT - SECONDS : 40 )) $B bench benches/suites/teapot-gpu-passes.toml --out /tmp/tp --quiet
 mkdir -p $RES/teapot_passes && ( cd /tmp/tp 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_passes/ 2>/dev/null )
+# Last, if time is left: lookup cost per query on the Conference cache (206k records; the
+# CPU brute-force scan alone takes tens of seconds).
+step lookup_conference cache.txt 90 env RAYFLOW_CACHE_LOOKUP_COST=1 $B $C --integrator direct+cache --spp 1 --set lights.sampler=bvh --exr /tmp/c_c2.exr
 echo "=== batch done at ${SECONDS}s" >> $RES/machine.txt; pack
