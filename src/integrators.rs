@@ -104,6 +104,15 @@ fn pass_variant(variant: &Variant) -> Variant {
     v
 }
 
+/// The variant the gather pass runs with: `shadow.rays` is the gather's own
+/// `cache.shadow_rays` (shadow rays per gather hit), so the render's soft-shadow setting
+/// does not multiply the cache build.
+pub fn gather_variant(variant: &Variant) -> Variant {
+    let mut v = pass_variant(variant);
+    v.shadow.rays = variant.cache.shadow_rays;
+    v
+}
+
 /// Light sampling present: emitters or point lights.
 fn has_lights(f: &SceneFeatures) -> bool {
     f.emissive_triangles > 0 || f.point_lights > 0
@@ -215,6 +224,7 @@ pub fn build_gather_graph(
     variant: &Variant,
     include_emitted: bool,
 ) -> Result<StageGraph<SceneResources>, PipelineError> {
+    let variant = &gather_variant(variant);
     let c = &variant.cache;
     let layout = sector_layout(variant);
     let spec = GraphSpec {
@@ -253,5 +263,5 @@ pub fn build_gather_graph(
         }),
         inputs: vec![slots::WORK, slots::GATHER_POINTS],
     };
-    spec.build(features, &pass_variant(variant))
+    spec.build(features, variant)
 }

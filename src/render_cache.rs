@@ -185,8 +185,10 @@ impl Gatherer {
         let per_record = integrators::sector_layout(variant).count();
         let records_per_batch = (variant.pool.paths / per_record).max(1);
         let pool = records_per_batch * per_record;
-        // `pixels` = records per batch: the capacity of the `gathered` slot.
-        let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, records_per_batch));
+        // `pixels` = records per batch: the capacity of the `gathered` slot; shadow rays
+        // per path are the gather's own (`cache.shadow_rays`).
+        let gv = integrators::gather_variant(variant);
+        let mut exec = CpuExecutor::new(graph, &sizes(&gv, pool, records_per_batch));
         add_counters(&mut exec);
         Ok(Gatherer {
             exec,

@@ -23,7 +23,7 @@ C="render ../shared/scenes/conference --size 1920x1200 $R"
 step conf_ref conference.txt 120 $B $C --integrator path --spp 2048 --seed 7777 --exr /tmp/conf_ref.exr
 [ -f /tmp/conf_ref.exr ] && { ln -sf /tmp/conf_ref.exr ../shared/reference/conference_1920x1200_ref.exr; gzip -1 -c /tmp/conf_ref.exr | split -b 15M - $OUT/conf_ref.exr.gz.; }
 step cache_conference cache.txt 40 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B $C --integrator direct+cache --spp 1 --set lights.sampler=bvh --exr /tmp/c_c.exr
-step conf_suite bench.txt 200 $B bench benches/suites/conference-gpu-hybrid.toml --out /tmp/conf_suite --quiet
+step conf_suite bench.txt 240 $B bench benches/suites/conference-gpu-hybrid.toml --out /tmp/conf_suite --quiet
 mkdir -p $RES/conf_suite && ( cd /tmp/conf_suite 2>/dev/null && cp -r summary.md results.csv plots $RES/conf_suite/ 2>/dev/null )
 step teapot_passes bench.txt $(( LIMIT - SECONDS > 40 ? LIMIT - SECONDS : 40 )) $B bench benches/suites/teapot-gpu-passes.toml --out /tmp/tp --quiet
 mkdir -p $RES/teapot_passes && ( cd /tmp/tp 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_passes/ 2>/dev/null )

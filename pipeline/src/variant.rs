@@ -277,6 +277,11 @@ pub struct CacheSettings {
     /// roulette tail of 32 held under 1 % of the paths in 25 of its 33 bounces (0.5 % of the
     /// path segments), each bounce a round of dispatches on the GPU however few paths it has.
     pub gather_depth: u32,
+    /// Shadow rays per gather hit, independent of `shadow.rays` (the render's): a record
+    /// averages M×N gather paths, so several shadow rays per hit only multiply the gather's
+    /// cost (Conference room on an H200, `shadow.rays=4`: the cache took 2.58 s instead of
+    /// 1.69 s), while in the render they are what softens the shadows' noise.
+    pub shadow_rays: u32,
     /// Russian roulette in the gather paths.
     pub gather_rr: bool,
     /// Cache passes repeat until the misses of a lookup pass over the G-buffer fall below
@@ -305,6 +310,7 @@ impl Default for CacheSettings {
             rmin: 2.0,
             rmax: 64.0,
             gather_depth: 12,
+            shadow_rays: 1,
             gather_rr: true,
             miss_fraction: 0.005,
             max_passes: 8,
@@ -359,6 +365,12 @@ impl CacheSettings {
             return err(
                 "cache.gather_depth",
                 format!("{} is out of range 0..=1024", self.gather_depth),
+            );
+        }
+        if !(1..=64).contains(&self.shadow_rays) {
+            return err(
+                "cache.shadow_rays",
+                format!("{} is out of range 1..=64", self.shadow_rays),
             );
         }
         if !(0.0..=1.0).contains(&self.miss_fraction) {

@@ -129,14 +129,16 @@ impl<'a> GpuPasses<'a> {
         let per_record = integrators::sector_layout(variant).count();
         // The gather's slots obey the render's GPU memory budget (RAYFLOW_GPU_POOL_MIB).
         let budget = crate::render_gpu::env_number("RAYFLOW_GPU_POOL_MIB")?.unwrap_or(2048) << 20;
+        let gather_variant = integrators::gather_variant(variant);
         let mut made = None;
         for (k, &pool) in pools.iter().enumerate() {
             let records_per_batch = (pool / per_record).max(1);
             let exec = GpuExecutor::new(
                 ctx.clone(),
                 integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
-                // `pixels` = records per batch: the capacity of the `gathered` slot.
-                &sizes(variant, records_per_batch * per_record, records_per_batch),
+                // `pixels` = records per batch: the capacity of the `gathered` slot;
+                // shadow rays per path are the gather's own (`cache.shadow_rays`).
+                &sizes(&gather_variant, records_per_batch * per_record, records_per_batch),
                 CACHE_STATS,
                 upload_scene(&ctx, res, variant)?,
                 gpu_opts.clone(),

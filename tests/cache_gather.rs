@@ -1,0 +1,101 @@
+//! The gather pass's own shadow-ray count (`cache.shadow_rays`, variant.rs): the render's
+//! `shadow.rays` (soft shadows) must not change the cache — the records are bit-identical
+//! on the CPU and on the GPU — while more gather shadow rays change the records and keep
+//! their irradiance unbiased (the per-record differences average to zero within 4 standard
+//! errors).
+
+mod gpu_common;
+
+use rayflow::gi::cache::Record;
+use rayflow::pipeline::gpu::GpuOptions;
+use rayflow::pipeline::Variant;
+use rayflow::render_cache::{build_cache, gpu::build_cache_gpu, BuiltCache, CacheBuildOptions};
+
+fn variant(extra: &[&str]) -> Variant {
+    let mut sets: Vec<String> = ["cache.sectors_theta=4", "cache.sectors_phi=12", "seed=5"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    Variant::default().with_overrides(&sets).expect("variant")
+}
+
+fn cpu_cache(v: &Variant) -> BuiltCache {
+    let res = gpu_common::resources("cornell", 24, 24, v);
+    let features = res.scene.features();
+    build_cache(&res, &features, v, &CacheBuildOptions::default()).expect("cache")
+}
+
+fn assert_same_records(a: &[Record], b: &[Record], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: record count");
+    assert!(a.len() > 20, "{what}: only {} records", a.len());
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        assert_eq!(x.position(), y.position(), "{what}: record {k} position");
+        assert_eq!(x.irradiance(), y.irradiance(), "{what}: record {k} irradiance");
+        assert_eq!(x.radius(), y.radius(), "{what}: record {k} radius");
+    }
+}
+
+#[test]
+fn the_renders_shadow_rays_do_not_change_the_cpu_cache() {
+    let one = cpu_cache(&variant(&[]));
+    let four = cpu_cache(&variant(&["shadow.rays=4"]));
+    assert_same_records(&one.cache.records, &four.cache.records, "cpu, shadow.rays 1 vs 4");
+    assert_eq!(one.report.gather_rays, four.report.gather_rays, "gather rays");
+}
+
+#[test]
+fn more_gather_shadow_rays_change_the_records_but_not_their_mean() {
+    let one = cpu_cache(&variant(&[]));
+    let four = cpu_cache(&variant(&["cache.shadow_rays=4"]));
+    // Same placement pass: the first pass's records sit at the same pixels.
+    let first = |b: &BuiltCache| b.record_pixels.iter().filter(|p| p.1 == 0).count();
+    let n = first(&one).min(first(&four));
+    assert!(n > 20, "{n} first-pass records");
+    let lum = |r: &Record| {
+        let e = r.irradiance();
+        0.2126 * e.x as f64 + 0.7152 * e.y as f64 + 0.0722 * e.z as f64
+    };
+    let d: Vec<f64> = (0..n)
+        .map(|k| {
+            let (a, b) = (&one.cache.records[k], &four.cache.records[k]);
+            assert_eq!(a.position(), b.position(), "record {k}: same placement");
+            lum(a) - lum(b)
+        })
+        .collect();
+    let differing = d.iter().filter(|x| **x != 0.0).count();
+    assert!(
+        differing * 2 > n,
+        "cache.shadow_rays=4 left {} of {n} records unchanged",
+        n - differing
+    );
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let se = (var / n as f64).sqrt();
+    let mean_e = (0..n).map(|k| lum(&one.cache.records[k])).sum::<f64>() / n as f64;
+    eprintln!("{n} records: mean irradiance {mean_e:.5}, mean difference {mean:.2e} ± {se:.2e}");
+    assert!(
+        mean.abs() <= 4.0 * se + 1e-9,
+        "mean difference {mean:.3e} beyond 4 standard errors ({se:.3e})"
+    );
+}
+
+#[test]
+fn the_renders_shadow_rays_do_not_change_the_gpu_cache() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let gpu = |v: &Variant| {
+        let res = gpu_common::resources("cornell", 24, 24, v);
+        build_cache_gpu(
+            ctx.clone(),
+            &res,
+            v,
+            &CacheBuildOptions::default(),
+            &GpuOptions::default(),
+            1,
+        )
+        .expect("gpu cache")
+    };
+    let one = gpu(&variant(&[]));
+    let four = gpu(&variant(&["shadow.rays=4"]));
+    assert_same_records(&one.cache.records, &four.cache.records, "gpu, shadow.rays 1 vs 4");
+}
