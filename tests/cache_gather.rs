@@ -31,7 +31,11 @@ fn assert_same_records(a: &[Record], b: &[Record], what: &str) {
     assert!(a.len() > 20, "{what}: only {} records", a.len());
     for (k, (x, y)) in a.iter().zip(b).enumerate() {
         assert_eq!(x.position(), y.position(), "{what}: record {k} position");
-        assert_eq!(x.irradiance(), y.irradiance(), "{what}: record {k} irradiance");
+        assert_eq!(
+            x.irradiance(),
+            y.irradiance(),
+            "{what}: record {k} irradiance"
+        );
         assert_eq!(x.radius(), y.radius(), "{what}: record {k} radius");
     }
 }
@@ -40,8 +44,15 @@ fn assert_same_records(a: &[Record], b: &[Record], what: &str) {
 fn the_renders_shadow_rays_do_not_change_the_cpu_cache() {
     let one = cpu_cache(&variant(&[]));
     let four = cpu_cache(&variant(&["shadow.rays=4"]));
-    assert_same_records(&one.cache.records, &four.cache.records, "cpu, shadow.rays 1 vs 4");
-    assert_eq!(one.report.gather_rays, four.report.gather_rays, "gather rays");
+    assert_same_records(
+        &one.cache.records,
+        &four.cache.records,
+        "cpu, shadow.rays 1 vs 4",
+    );
+    assert_eq!(
+        one.report.gather_rays, four.report.gather_rays,
+        "gather rays"
+    );
 }
 
 #[test]
@@ -97,5 +108,9 @@ fn the_renders_shadow_rays_do_not_change_the_gpu_cache() {
     };
     let one = gpu(&variant(&[]));
     let four = gpu(&variant(&["shadow.rays=4"]));
-    assert_same_records(&one.cache.records, &four.cache.records, "gpu, shadow.rays 1 vs 4");
+    assert_same_records(
+        &one.cache.records,
+        &four.cache.records,
+        "gpu, shadow.rays 1 vs 4",
+    );
 }

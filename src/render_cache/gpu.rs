@@ -138,7 +138,11 @@ impl<'a> GpuPasses<'a> {
                 integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
                 // `pixels` = records per batch: the capacity of the `gathered` slot;
                 // shadow rays per path are the gather's own (`cache.shadow_rays`).
-                &sizes(&gather_variant, records_per_batch * per_record, records_per_batch),
+                &sizes(
+                    &gather_variant,
+                    records_per_batch * per_record,
+                    records_per_batch,
+                ),
                 CACHE_STATS,
                 upload_scene(&ctx, res, variant)?,
                 gpu_opts.clone(),
