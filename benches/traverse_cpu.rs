@@ -59,7 +59,7 @@ fn ray_sets(scene: &Scene, accel: &dyn Accel, w: u32, h: u32) -> RaySets {
             dir: d.normalize(),
             tmax: f32::INFINITY,
         });
-        if let Some(ls) = lights.sample(scene, p, unit(k + 2), [unit(k + 3), unit(k + 4)]) {
+        if let Some(ls) = lights.sample(scene, p, n, unit(k + 2), [unit(k + 3), unit(k + 4)]) {
             let to = ls.point - o;
             shadow.push(Ray {
                 origin: o,

@@ -76,3 +76,74 @@ pub fn luminance(c: Vec3) -> f32 {
 pub fn reflect(wo: Vec3, n: Vec3) -> Vec3 {
     2.0 * wo.dot(n) * n - wo
 }
+
+/// [`pack_normal`]'s code for "no normal" (a camera ray's origin): the light BVH's
+/// importance then has no cosine term at the receiver.
+pub const NO_NORMAL: u32 = 0;
+
+/// Steps of a packed coordinate: 2^-15, so that packing and unpacking are exact (the WGSL
+/// twin in frame.wgsl gets the same code from the same normal).
+const NORMAL_STEPS: f32 = 32768.0;
+
+/// 1 for x ≥ 0 (−0.0 included), −1 below (pbrt's SignNotZero up to the sign of −0.0).
+#[inline]
+fn sign_not_zero(x: f32) -> f32 {
+    if x >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+#[inline]
+fn quantise_coordinate(v: f32) -> u32 {
+    let q = (v * NORMAL_STEPS + 0.5)
+        .floor()
+        .clamp(-(NORMAL_STEPS - 1.0), NORMAL_STEPS - 1.0);
+    (q as i32 + NORMAL_STEPS as i32) as u32
+}
+
+/// A direction in one `u32` (the path's `prev_normal`): the octahedral map, 16 bits a
+/// coordinate in steps of 2^-15, codes 1..=65535 (so a code is never [`NO_NORMAL`]).
+/// Zero or non-finite: [`NO_NORMAL`]. The only rounding is the division by the L1 norm
+/// (correctly rounded on both sides), so CPU and WGSL give the same code.
+#[inline]
+pub fn pack_normal(n: Vec3) -> u32 {
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    if !(l1 > 0.0 && l1.is_finite()) {
+        return NO_NORMAL;
+    }
+    let (mut x, mut y) = (n.x / l1, n.y / l1);
+    if n.z < 0.0 {
+        let (ax, ay) = (x.abs(), y.abs());
+        x = (1.0 - ay) * sign_not_zero(x);
+        y = (1.0 - ax) * sign_not_zero(y);
+    }
+    quantise_coordinate(x) | quantise_coordinate(y) << 16
+}
+
+/// The unit direction of a [`pack_normal`] code (within about 3e-5 rad of the packed one);
+/// [`NO_NORMAL`] gives zero. Exact up to the final normalisation.
+#[inline]
+pub fn unpack_normal(code: u32) -> Vec3 {
+    if code == NO_NORMAL {
+        return Vec3::ZERO;
+    }
+    let coord = |c: u32| (c as i32 - NORMAL_STEPS as i32) as f32 * (1.0 / NORMAL_STEPS);
+    let (mut x, mut y) = (coord(code & 0xffff), coord(code >> 16));
+    let z = 1.0 - x.abs() - y.abs();
+    if z < 0.0 {
+        let (ax, ay) = (x.abs(), y.abs());
+        x = (1.0 - ay) * sign_not_zero(x);
+        y = (1.0 - ax) * sign_not_zero(y);
+    }
+    let v = Vec3::new(x, y, z);
+    v * (1.0 / (v.x * v.x + v.y * v.y + v.z * v.z).sqrt())
+}
+
+/// The normal that light selection sees for shading normal `n`: what [`pack_normal`]
+/// keeps of it, so that selection and the MIS pmf recomputed from the packed code agree.
+#[inline]
+pub fn selection_normal(n: Vec3) -> Vec3 {
+    unpack_normal(pack_normal(n))
+}

@@ -148,3 +148,59 @@ fn uniform_triangle(u: vec2<f32>) -> vec2<f32> {
     let su = sqrt(u.x);
     return vec2<f32>(1.0 - su, u.y * su);
 }
+
+// frame.rs's NO_NORMAL, pack_normal, unpack_normal, selection_normal: the octahedral
+// normal of PATHS.prev_normal, 16 bits a coordinate in steps of 2^-15 (same codes as the
+// CPU: the division by the L1 norm is correctly rounded, the rest exact).
+const NO_NORMAL: u32 = 0u;
+const NORMAL_STEPS: f32 = 32768.0;
+
+fn sign_not_zero(x: f32) -> f32 {
+    return select(-1.0, 1.0, x >= 0.0);
+}
+
+fn quantise_coordinate(v: f32) -> u32 {
+    let q = clamp(floor(v * NORMAL_STEPS + 0.5), -(NORMAL_STEPS - 1.0), NORMAL_STEPS - 1.0);
+    return u32(i32(q) + 32768);
+}
+
+fn pack_normal(n: vec3<f32>) -> u32 {
+    let l1 = abs(n.x) + abs(n.y) + abs(n.z);
+    if !(l1 > 0.0 && is_finite(l1)) {
+        return NO_NORMAL;
+    }
+    var x = div_rn(n.x, l1);
+    var y = div_rn(n.y, l1);
+    if n.z < 0.0 {
+        let ax = abs(x);
+        let ay = abs(y);
+        x = (1.0 - ay) * sign_not_zero(x);
+        y = (1.0 - ax) * sign_not_zero(y);
+    }
+    return quantise_coordinate(x) | (quantise_coordinate(y) << 16u);
+}
+
+fn unpack_coordinate(c: u32) -> f32 {
+    return f32(i32(c) - 32768) * (1.0 / NORMAL_STEPS);
+}
+
+fn unpack_normal(code: u32) -> vec3<f32> {
+    if code == NO_NORMAL {
+        return vec3<f32>(0.0);
+    }
+    var x = unpack_coordinate(code & 0xffffu);
+    var y = unpack_coordinate(code >> 16u);
+    let z = 1.0 - abs(x) - abs(y);
+    if z < 0.0 {
+        let ax = abs(x);
+        let ay = abs(y);
+        x = (1.0 - ay) * sign_not_zero(x);
+        y = (1.0 - ax) * sign_not_zero(y);
+    }
+    let v = vec3<f32>(x, y, z);
+    return v * rcp_rn(sqrt(dot3(v, v)));
+}
+
+fn selection_normal(n: vec3<f32>) -> vec3<f32> {
+    return unpack_normal(pack_normal(n));
+}

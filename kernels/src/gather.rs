@@ -20,7 +20,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, V
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
-use crate::frame::Frame;
+use crate::frame::{pack_normal, Frame};
 use crate::resources::SceneResources;
 use crate::sampler::{Sampler, SET_CAMERA};
 use crate::slots::*;
@@ -103,6 +103,7 @@ impl Stage<SceneResources> for GatherRaygen {
             let mut depth = ctx.write::<u32>(PATHS, "depth")?;
             let mut fl = ctx.write::<u32>(PATHS, "flags")?;
             let mut pdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
+            let mut prev_n = ctx.write::<u32>(PATHS, "prev_normal")?;
             let n = work.len();
             let layout = self.layout;
             let first_flags = if self.include_emitted {
@@ -120,11 +121,12 @@ impl Stage<SceneResources> for GatherRaygen {
                 &mut depth[..n],
                 &mut fl[..n],
                 &mut pdf[..n],
+                &mut prev_n[..n],
             )
                 .into_par_iter()
                 .with_min_len(256)
                 .enumerate()
-                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd))| {
+                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, pn))| {
                     let rec = work[i] as usize;
                     let sector = samples[i];
                     let id = gid[rec];
@@ -144,6 +146,8 @@ impl Stage<SceneResources> for GatherRaygen {
                     *dp = GATHER_FIRST_DEPTH;
                     *f = first_flags;
                     *pd = 0.0;
+                    // The record is the vertex the gather ray leaves.
+                    *pn = pack_normal(ns);
                 });
             n
         };

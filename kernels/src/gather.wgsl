@@ -46,6 +46,8 @@ fn gather_raygen_kernel(i: u32) {
     set_paths_flags(i, FIRST_FLAGS);
     set_paths_bsdf_pdf(i, 0.0);
     set_paths_time(i, 0.0);
+    // The record is the vertex the gather ray leaves (gather.rs).
+    set_paths_prev_normal(i, pack_normal(gather_points_shading_normal(rec).xyz));
     live_push(i);
     count_add(CNT_PATHS, 1u);
 }

@@ -8,12 +8,17 @@
 //!   per leaf. Where the SAOH has nothing to go by (every candidate costs 0: lights on a
 //!   line or at one point) or would make the tree deeper than [`MAX_DEPTH`], the split is
 //!   the median along the widest centroid axis.
-//! * Importance is pbrt's `LightBounds::Importance` with the shading point only, no normal:
-//!   the MIS weight in shade recomputes the pmf at the previous vertex, whose normal the
-//!   pipeline does not carry. Two deviations: the distance is clamped below by the bounding
-//!   sphere's radius squared (pbrt clamps by half the diagonal's length, not squared), and
-//!   the zero test keeps [`ZERO_MARGIN`] of slack, so that rounding never declares a light
-//!   that can reach the point unreachable (that would bias the estimate).
+//! * Importance is pbrt's `LightBounds::Importance(p, n)`: with the receiver's normal `n`
+//!   it is multiplied by the bound cos(max(0, θi − θb)) on the cosine at the receiver (θi
+//!   between `n` and the direction to the node's centre, θb the half-angle of its bounding
+//!   sphere seen from `p`); `n = 0` (a camera ray's origin) leaves that term out. The MIS
+//!   weight in shade recomputes the pmf at the previous vertex from the path's
+//!   `prev_normal` (octahedral, frame.rs `pack_normal`), so selection uses that quantised
+//!   normal too (`selection_normal`). Three deviations: the distance is clamped below by the
+//!   bounding sphere's radius squared (pbrt clamps by half the diagonal's length, not
+//!   squared), the zero test keeps [`ZERO_MARGIN`] of slack, and both cosine factors are
+//!   floored at [`ZERO_MARGIN`], so that rounding (or the quantised normal) never declares
+//!   a light that can reach the point unreachable (that would bias the estimate).
 //! * Each light's root-to-leaf child choices are kept as a bit trail (bit i: level i took
 //!   the second child), so [`LightBvh::pmf`] recomputes the selection probability of a
 //!   light hit by BSDF sampling without a search; the depth limit keeps it in a `u32`.
@@ -215,19 +220,23 @@ impl LightNode {
         }
     }
 
-    /// pbrt-v4's `LightBounds::Importance(p, n = 0)`: φ cos θ' / d², θ' the smallest angle
-    /// between the emission cone and the direction to `p` over the node's bounding sphere;
-    /// 0 where no light below can reach `p`. Finite and ≥ 0 for every `p` (NaN gives 0).
+    /// pbrt-v4's `LightBounds::Importance(p, n)`: φ cos θ' / d², θ' the smallest angle
+    /// between the emission cone and the direction to `p` over the node's bounding sphere,
+    /// times (for a non-zero `n`, unit) cos(max(0, θi − θb)), θi the angle between `n` and
+    /// the direction from the centre to `p` (|cos|: either side of the surface), θb the
+    /// sphere's half-angle seen from `p`; 0 where no light below can reach `p`. Finite and
+    /// ≥ 0 for every `p` and `n` (a NaN `p` gives 0, a NaN `n` the cosine floor).
     #[inline]
-    pub fn importance(&self, p: Vec3) -> f32 {
+    pub fn importance(&self, p: Vec3, n: Vec3) -> f32 {
         let d = p - self.center;
         let d2 = dot3(d, d);
         if d2.is_nan() {
             return 0.0; // p is NaN
         }
         let r2 = self.radius * self.radius;
+        let len = d2.sqrt();
         let cos_w = if d2 > 0.0 {
-            (dot3(self.w, d) / d2.sqrt()).clamp(-1.0, 1.0)
+            (dot3(self.w, d) / len).clamp(-1.0, 1.0)
         } else {
             1.0
         };
@@ -246,7 +255,27 @@ impl LightNode {
         if cos_p <= self.cos_theta_e - ZERO_MARGIN {
             return 0.0;
         }
-        let importance = self.phi * cos_p.max(ZERO_MARGIN) / d2.max(r2);
+        let mut importance = self.phi * cos_p.max(ZERO_MARGIN) / d2.max(r2);
+        if n != Vec3::ZERO {
+            // From inside the sphere (cos_b = −1, and at d = 0) the bound is 1.
+            let cos_i = if d2 > 0.0 {
+                let c = (dot3(n, d) / len).abs();
+                if c > 1.0 {
+                    1.0
+                } else {
+                    c
+                }
+            } else {
+                1.0
+            };
+            let sin_i = safe_sqrt(1.0 - cos_i * cos_i);
+            let cos_pi = cos_sub_clamped(sin_i, cos_i, sin_b, cos_b);
+            importance *= if cos_pi > ZERO_MARGIN {
+                cos_pi
+            } else {
+                ZERO_MARGIN
+            };
+        }
         if importance > 0.0 {
             importance.min(IMPORTANCE_MAX)
         } else {
@@ -317,30 +346,31 @@ impl LightBvh {
         ((self.nodes.len() - 1) as u32, union)
     }
 
-    /// An interior node's two children and their importance at `p`: the one step that
-    /// [`select`](Self::select) and [`pmf`](Self::pmf) both take at every level.
-    fn children_importance(&self, node: u32, p: Vec3) -> ([u32; 2], [f32; 2]) {
+    /// An interior node's two children and their importance at `p` (normal `n`): the one
+    /// step that [`select`](Self::select) and [`pmf`](Self::pmf) both take at every level.
+    fn children_importance(&self, node: u32, p: Vec3, n: Vec3) -> ([u32; 2], [f32; 2]) {
         let children = self.nodes[node as usize].children;
         (
             children,
-            children.map(|c| self.nodes[c as usize].importance(p)),
+            children.map(|c| self.nodes[c as usize].importance(p, n)),
         )
     }
 
-    /// Pick a light at `p` with `u` in [0, 1): (light index, its probability). None where
-    /// no light can reach `p` (pbrt returns no sample there too).
-    pub fn select(&self, p: Vec3, u: f32) -> Option<(u32, f32)> {
+    /// Pick a light at `p` with receiver normal `n` (unit, or zero for none) and `u` in
+    /// [0, 1): (light index, its probability). None where no light can reach `p` (pbrt
+    /// returns no sample there too).
+    pub fn select(&self, p: Vec3, n: Vec3, u: f32) -> Option<(u32, f32)> {
         if self.num_lights == 0 {
             return None;
         }
         let mut node = self.root;
         if self.is_leaf(node) {
-            return (self.nodes[node as usize].importance(p) > 0.0).then_some((node, 1.0));
+            return (self.nodes[node as usize].importance(p, n) > 0.0).then_some((node, 1.0));
         }
         let mut u = u;
         let mut pmf = 1.0f32;
         while !self.is_leaf(node) {
-            let ([c0, c1], [i0, i1]) = self.children_importance(node, p);
+            let ([c0, c1], [i0, i1]) = self.children_importance(node, p, n);
             let total = i0 + i1;
             if total == 0.0 {
                 return None;
@@ -359,9 +389,9 @@ impl LightBvh {
         Some((node, pmf))
     }
 
-    /// The probability with which [`select`](Self::select) picks `light` at `p`, walked
-    /// from the root along the light's bit trail.
-    pub fn pmf(&self, p: Vec3, light: u32) -> f32 {
+    /// The probability with which [`select`](Self::select) picks `light` at `p` with
+    /// normal `n`, walked from the root along the light's bit trail.
+    pub fn pmf(&self, p: Vec3, n: Vec3, light: u32) -> f32 {
         if light >= self.num_lights {
             return 0.0;
         }
@@ -369,7 +399,7 @@ impl LightBvh {
         let mut node = self.root;
         let mut pmf = 1.0f32;
         while !self.is_leaf(node) {
-            let ([c0, c1], [i0, i1]) = self.children_importance(node, p);
+            let ([c0, c1], [i0, i1]) = self.children_importance(node, p, n);
             let total = i0 + i1;
             if total == 0.0 {
                 return 0.0;
@@ -382,20 +412,21 @@ impl LightBvh {
         pmf
     }
 
-    /// Every light's selection probability at `p` by enumerating the tree in f64 (the
-    /// reference that [`select`](Self::select) and [`pmf`](Self::pmf) are tested against),
+    /// Every light's selection probability at `p` (normal `n`) by enumerating the tree in
+    /// f64 (the reference that [`select`](Self::select) and [`pmf`](Self::pmf) are tested
+    /// against),
     /// and the probability that `select` returns None: a node both of whose children have
     /// importance 0 ends the descent, as in pbrt (no light below it can reach `p`, so the
     /// pmfs then sum to less than 1 without bias).
-    pub fn enumerate(&self, p: Vec3) -> (Vec<f64>, f64) {
-        let n = self.num_lights as usize;
-        let mut prob = vec![0.0f64; n];
+    pub fn enumerate(&self, p: Vec3, n: Vec3) -> (Vec<f64>, f64) {
+        let count = self.num_lights as usize;
+        let mut prob = vec![0.0f64; count];
         let mut none = 0.0f64;
-        if n == 0 {
+        if count == 0 {
             return (prob, 1.0);
         }
         if self.is_leaf(self.root) {
-            if self.nodes[self.root as usize].importance(p) > 0.0 {
+            if self.nodes[self.root as usize].importance(p, n) > 0.0 {
                 prob[self.root as usize] = 1.0;
             } else {
                 none = 1.0;
@@ -409,8 +440,8 @@ impl LightBvh {
                 continue;
             }
             let [c0, c1] = self.nodes[node as usize].children;
-            let i0 = self.nodes[c0 as usize].importance(p) as f64;
-            let i1 = self.nodes[c1 as usize].importance(p) as f64;
+            let i0 = self.nodes[c0 as usize].importance(p, n) as f64;
+            let i1 = self.nodes[c1 as usize].importance(p, n) as f64;
             if i0 + i1 > 0.0 {
                 stack.push((c0, reach * i0 / (i0 + i1)));
                 stack.push((c1, reach * i1 / (i0 + i1)));
@@ -556,23 +587,23 @@ mod tests {
     #[test]
     fn importance_is_zero_behind_a_one_sided_emitter_only() {
         let node = LightNode::new(&tri(Vec3::ZERO, Vec3::Y, 1.0, 1.0), [0, 0]);
-        assert!(node.importance(Vec3::new(0.3, 2.0, 0.2)) > 0.0);
-        assert_eq!(node.importance(Vec3::new(0.3, -2.0, 0.2)), 0.0);
+        assert!(node.importance(Vec3::new(0.3, 2.0, 0.2), Vec3::ZERO) > 0.0);
+        assert_eq!(node.importance(Vec3::new(0.3, -2.0, 0.2), Vec3::ZERO), 0.0);
         // In the plane, beside it: the bounding sphere still sees the front.
-        assert!(node.importance(Vec3::new(5.0, 0.0, 0.0)) > 0.0);
+        assert!(node.importance(Vec3::new(5.0, 0.0, 0.0), Vec3::ZERO) > 0.0);
         // On the light itself and at its centre: finite.
         for p in [Vec3::ZERO, node.center] {
-            let i = node.importance(p);
+            let i = node.importance(p, Vec3::ZERO);
             assert!(i.is_finite() && i > 0.0, "{i}");
         }
-        assert_eq!(node.importance(Vec3::NAN), 0.0);
+        assert_eq!(node.importance(Vec3::NAN, Vec3::ZERO), 0.0);
     }
 
     #[test]
     fn a_point_light_is_important_everywhere_and_finite_on_itself() {
         let node = LightNode::new(&LightBounds::point(Vec3::ONE, 10.0), [0, 0]);
         for p in [Vec3::ZERO, -Vec3::ONE * 100.0, Vec3::ONE] {
-            let i = node.importance(p);
+            let i = node.importance(p, Vec3::ZERO);
             assert!(i > 0.0 && i <= IMPORTANCE_MAX, "{p}: {i}");
         }
     }
@@ -609,16 +640,24 @@ mod tests {
         let bvh = LightBvh::build(&bounds);
         assert_eq!(bvh.nodes.len(), 2 * bounds.len() - 1);
         assert!(bvh.depth() <= MAX_DEPTH);
-        for k in 0..20 {
+        for k in 0..40 {
             let p = Vec3::new(rnd(), rnd(), rnd()) * 12.0 - 1.0;
-            let (exact, none) = bvh.enumerate(p);
-            let sum: f64 = (0..bounds.len() as u32).map(|l| bvh.pmf(p, l) as f64).sum();
+            // Half the points without a normal, half with a random one.
+            let n = if k % 2 == 0 {
+                Vec3::ZERO
+            } else {
+                crate::frame::selection_normal(Vec3::new(rnd(), rnd(), rnd()) - 0.5)
+            };
+            let (exact, none) = bvh.enumerate(p, n);
+            let sum: f64 = (0..bounds.len() as u32)
+                .map(|l| bvh.pmf(p, n, l) as f64)
+                .sum();
             assert!(
                 (sum + none - 1.0).abs() < 1e-4,
                 "point {k}: pmfs sum to {sum}, no sample {none}"
             );
             for (l, e) in exact.iter().enumerate() {
-                let pmf = bvh.pmf(p, l as u32) as f64;
+                let pmf = bvh.pmf(p, n, l as u32) as f64;
                 assert!((pmf - e).abs() <= 1e-5 * e, "light {l}: {pmf} vs {e}");
             }
         }
@@ -630,19 +669,91 @@ mod tests {
         let bvh = LightBvh::build(&bounds);
         assert!(bvh.depth() <= ceil_log2(5000));
         let p = Vec3::ZERO;
-        let (k, pmf) = bvh.select(p, 0.7).unwrap();
-        assert!((pmf - bvh.pmf(p, k)).abs() <= 1e-6 * pmf);
+        let (k, pmf) = bvh.select(p, Vec3::Y, 0.7).unwrap();
+        assert!((pmf - bvh.pmf(p, Vec3::Y, k)).abs() <= 1e-6 * pmf);
         assert!((pmf * 5000.0 - 1.0).abs() < 0.05, "{pmf}");
     }
 
     #[test]
     fn empty_and_single_light_trees() {
         let empty = LightBvh::build(&[]);
-        assert!(empty.select(Vec3::ZERO, 0.5).is_none());
-        assert_eq!(empty.pmf(Vec3::ZERO, 0), 0.0);
+        let z = Vec3::ZERO;
+        assert!(empty.select(Vec3::ZERO, z, 0.5).is_none());
+        assert_eq!(empty.pmf(Vec3::ZERO, z, 0), 0.0);
         let one = LightBvh::build(&[tri(Vec3::ZERO, Vec3::Y, 1.0, 1.0)]);
-        assert_eq!(one.select(Vec3::Y, 0.5), Some((0, 1.0)));
-        assert_eq!(one.select(-Vec3::Y, 0.5), None);
-        assert_eq!(one.pmf(Vec3::Y, 0), 1.0);
+        assert_eq!(one.select(Vec3::Y, z, 0.5), Some((0, 1.0)));
+        assert_eq!(one.select(Vec3::Y, Vec3::X, 0.5), Some((0, 1.0)));
+        assert_eq!(one.select(-Vec3::Y, z, 0.5), None);
+        assert_eq!(one.pmf(Vec3::Y, z, 0), 1.0);
+    }
+
+    #[test]
+    fn the_normal_scales_importance_by_the_bound_on_the_receiver_cosine() {
+        // A small light straight above p: with n facing it the factor is 1, with n
+        // perpendicular to the direction it is cos(90° − θb) = sin θb (small, > 0); the
+        // sign of n does not matter (|cos θi|).
+        let node = LightNode::new(&tri(Vec3::ZERO, -Vec3::Y, 0.1, 1.0), [0, 0]);
+        let p = Vec3::new(0.0, -10.0, 0.0);
+        let none = node.importance(p, Vec3::ZERO);
+        assert!(none > 0.0);
+        assert_eq!(node.importance(p, Vec3::Y), none);
+        assert_eq!(node.importance(p, -Vec3::Y), none);
+        let d = p - node.center;
+        let sin_b = node.radius / d.length();
+        let grazing = node.importance(p, Vec3::X);
+        assert!(
+            (grazing / none - sin_b).abs() < 1e-3 * sin_b,
+            "{grazing} / {none} vs sin θb {sin_b}"
+        );
+        // Half-way: cos(45° − θb).
+        let n = Vec3::new(1.0, 1.0, 0.0).normalize();
+        let cos_i = (d.normalize().dot(n)).abs();
+        let want = (cos_i.acos() - sin_b.asin()).max(0.0).cos();
+        let got = node.importance(p, n) / none;
+        assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+        // Inside the bounding sphere: no cosine term.
+        let inside = node.center + Vec3::new(0.01, 0.0, 0.0);
+        assert_eq!(
+            node.importance(inside, Vec3::X),
+            node.importance(inside, Vec3::ZERO)
+        );
+        // A point light in the plane of n keeps the floor, never 0; NaN normals too.
+        let point = LightNode::new(&LightBounds::point(Vec3::X, 1.0), [0, 0]);
+        let i = point.importance(Vec3::ZERO, Vec3::Y);
+        assert!(i > 0.0 && i <= ZERO_MARGIN * 1.0001, "{i}");
+        let i = point.importance(Vec3::ZERO, Vec3::NAN);
+        assert!(i > 0.0 && i.is_finite(), "{i}");
+    }
+
+    #[test]
+    fn packed_normals_round_trip_within_their_steps() {
+        use crate::frame::{pack_normal, unpack_normal, NO_NORMAL};
+        assert_eq!(pack_normal(Vec3::ZERO), NO_NORMAL);
+        assert_eq!(pack_normal(Vec3::NAN), NO_NORMAL);
+        assert_eq!(pack_normal(Vec3::splat(f32::INFINITY)), NO_NORMAL);
+        assert_eq!(unpack_normal(NO_NORMAL), Vec3::ZERO);
+        let mut s = 7u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        let mut axes = vec![Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z];
+        axes.push(Vec3::new(-0.0, -0.0, -1.0));
+        for k in 0..20000 {
+            let n = if k < axes.len() {
+                axes[k]
+            } else {
+                Vec3::new(rnd(), rnd(), rnd()).normalize()
+            };
+            let code = pack_normal(n);
+            assert_ne!(code, NO_NORMAL);
+            let m = unpack_normal(code);
+            assert!((m.length() - 1.0).abs() < 1e-6, "{n}: {m}");
+            assert!(m.dot(n) > 0.0 && m.cross(n).length() < 1e-4, "{n} -> {m}");
+            // Idempotent: a normal that is already quantised keeps its code.
+            assert_eq!(pack_normal(m), code, "{n} -> {m}");
+        }
     }
 }

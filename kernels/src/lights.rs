@@ -1,6 +1,7 @@
 //! Light sampling: emissive triangles (power: area × luminance of Ke) and point lights
 //! (power: 4π × luminance of intensity), picked by `lights.sampler`: `power` from one CDF,
-//! `bvh` by importance at the shading point from a light BVH ([`crate::light_bvh`]).
+//! `bvh` by importance at the shading point and its normal from a light BVH
+//! ([`crate::light_bvh`]).
 //! The GPU table (kernels/src/gpu/upload.rs) is encoded from this sampler, and
 //! lights.wgsl mirrors the selection.
 
@@ -146,15 +147,16 @@ impl LightSampler {
         self.bvh.as_ref()
     }
 
-    /// Pick a light for a sample at `p`: (light index, its probability). None where there
-    /// is no light, or (`bvh`) none can reach `p`.
+    /// Pick a light for a sample at `p` with receiver normal `n` (unit, or zero for none;
+    /// `bvh` only, the power CDF ignores it): (light index, its probability). None where
+    /// there is no light, or (`bvh`) none can reach `p`.
     #[inline]
-    pub fn select(&self, p: Vec3, u: f32) -> Option<(u32, f32)> {
+    pub fn select(&self, p: Vec3, n: Vec3, u: f32) -> Option<(u32, f32)> {
         if self.lights.is_empty() {
             return None;
         }
         if let Some(bvh) = &self.bvh {
-            return bvh.select(p, u);
+            return bvh.select(p, n, u);
         }
         let k = self
             .cdf
@@ -163,36 +165,53 @@ impl LightSampler {
         Some((k as u32, self.pmf[k]))
     }
 
-    /// The probability with which [`select`](Self::select) picks light `k` at `p`.
+    /// The probability with which [`select`](Self::select) picks light `k` at `p` with
+    /// normal `n`.
     #[inline]
-    pub fn selection_pmf(&self, p: Vec3, k: u32) -> f32 {
+    pub fn selection_pmf(&self, p: Vec3, n: Vec3, k: u32) -> f32 {
         match &self.bvh {
-            Some(bvh) => bvh.pmf(p, k),
+            Some(bvh) => bvh.pmf(p, n, k),
             None => self.pmf.get(k as usize).copied().unwrap_or(0.0),
         }
     }
 
-    /// Solid-angle pdf with which light sampling at `from` would have produced a hit on
-    /// emissive triangle `tri` at distance `dist` with cosine `cos_light` at the light.
+    /// Solid-angle pdf with which light sampling at `from` (normal `n`, as selection saw
+    /// it there) would have produced a hit on emissive triangle `tri` at distance `dist`
+    /// with cosine `cos_light` at the light.
     #[inline]
-    pub fn pdf_triangle_hit(&self, from: Vec3, tri: u32, dist: f32, cos_light: f32) -> f32 {
+    pub fn pdf_triangle_hit(
+        &self,
+        from: Vec3,
+        n: Vec3,
+        tri: u32,
+        dist: f32,
+        cos_light: f32,
+    ) -> f32 {
         let k = self.tri_light[tri as usize];
         let area = self.tri_area[tri as usize];
         if k == NOT_A_LIGHT || cos_light <= 0.0 || area <= 0.0 {
             return 0.0;
         }
-        let p = self.selection_pmf(from, k);
+        let p = self.selection_pmf(from, n, k);
         if p == 0.0 {
             return 0.0;
         }
         p * dist * dist / (cos_light * area)
     }
 
-    /// Sample a light point as seen from `p`. Returns None where the light gives nothing
-    /// (back of a one-sided emitter, zero distance).
+    /// Sample a light point as seen from `p` with receiver normal `n` (for selection; zero
+    /// for none). Returns None where the light gives nothing (back of a one-sided emitter,
+    /// zero distance).
     #[inline]
-    pub fn sample(&self, scene: &Scene, p: Vec3, u_sel: f32, u: [f32; 2]) -> Option<LightSample> {
-        let (k, pmf) = self.select(p, u_sel)?;
+    pub fn sample(
+        &self,
+        scene: &Scene,
+        p: Vec3,
+        n: Vec3,
+        u_sel: f32,
+        u: [f32; 2],
+    ) -> Option<LightSample> {
+        let (k, pmf) = self.select(p, n, u_sel)?;
         match self.lights[k as usize] {
             LightRef::Triangle(t) => {
                 let g = &scene.geometry;

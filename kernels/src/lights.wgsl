@@ -1,8 +1,8 @@
 // lights: emissive triangles and point lights, picked as scene.light_sampler says: by power
-// from one CDF, or by importance at the shading point down the light BVH (mirrors lights.rs
-// and light_bvh.rs with the same arithmetic; the table is encoded from the CPU's
-// LightSampler by kernels/src/gpu/upload.rs: records 0..num_lights are the lights, the
-// BVH's interior nodes follow, scene.light_root is the root).
+// from one CDF, or by importance at the shading point and its normal down the light BVH
+// (mirrors lights.rs and light_bvh.rs with the same arithmetic; the table is encoded from
+// the CPU's LightSampler by kernels/src/gpu/upload.rs: records 0..num_lights are the
+// lights, the BVH's interior nodes follow, scene.light_root is the root).
 // #import scene
 // #import frame
 
@@ -64,17 +64,19 @@ fn light_sin_sub_clamped(sin_a: f32, cos_a: f32, sin_b: f32, cos_b: f32) -> f32 
     return sin_a * cos_b - cos_a * sin_b;
 }
 
-// LightNode::importance: pbrt-v4's LightBounds::Importance without a normal.
-fn light_importance(n: GpuLight, p: vec3<f32>) -> f32 {
-    let d = p - n.center;
+// LightNode::importance: pbrt-v4's LightBounds::Importance(p, n), with the receiver's
+// cosine bound cos(max(0, θi − θb)) where nrm is not zero (same operations as the CPU).
+fn light_importance(node: GpuLight, p: vec3<f32>, nrm: vec3<f32>) -> f32 {
+    let d = p - node.center;
     let d2 = dot3(d, d);
     if !(d2 >= 0.0) {
         return 0.0; // p is NaN
     }
-    let r2 = n.radius * n.radius;
+    let r2 = node.radius * node.radius;
+    let len = sqrt(d2);
     var cos_w = 1.0;
     if d2 > 0.0 {
-        cos_w = clamp(dot3(n.axis, d) / sqrt(d2), -1.0, 1.0);
+        cos_w = clamp(dot3(node.axis, d) / len, -1.0, 1.0);
     }
     let sin_w = light_safe_sqrt(1.0 - cos_w * cos_w);
     var cos_b = -1.0;
@@ -84,14 +86,25 @@ fn light_importance(n: GpuLight, p: vec3<f32>) -> f32 {
         cos_b = light_safe_sqrt(1.0 - sin2);
         sin_b = sqrt(sin2);
     }
-    let sin_o = light_safe_sqrt(1.0 - n.cos_theta_o * n.cos_theta_o);
-    let cos_x = light_cos_sub_clamped(sin_w, cos_w, sin_o, n.cos_theta_o);
-    let sin_x = light_sin_sub_clamped(sin_w, cos_w, sin_o, n.cos_theta_o);
+    let sin_o = light_safe_sqrt(1.0 - node.cos_theta_o * node.cos_theta_o);
+    let cos_x = light_cos_sub_clamped(sin_w, cos_w, sin_o, node.cos_theta_o);
+    let sin_x = light_sin_sub_clamped(sin_w, cos_w, sin_o, node.cos_theta_o);
     let cos_p = light_cos_sub_clamped(sin_x, cos_x, sin_b, cos_b);
-    if cos_p <= n.cos_theta_e - LIGHT_ZERO_MARGIN {
+    if cos_p <= node.cos_theta_e - LIGHT_ZERO_MARGIN {
         return 0.0;
     }
-    let importance = n.phi * max(cos_p, LIGHT_ZERO_MARGIN) / max(d2, r2);
+    var importance = node.phi * max(cos_p, LIGHT_ZERO_MARGIN) / max(d2, r2);
+    if any(nrm != vec3<f32>(0.0)) {
+        // From inside the sphere (cos_b = −1, and at d = 0) the bound is 1.
+        var cos_i = 1.0;
+        if d2 > 0.0 {
+            let c = abs(dot3(nrm, d) / len);
+            cos_i = select(c, 1.0, c > 1.0);
+        }
+        let sin_i = light_safe_sqrt(1.0 - cos_i * cos_i);
+        let cos_pi = light_cos_sub_clamped(sin_i, cos_i, sin_b, cos_b);
+        importance *= select(LIGHT_ZERO_MARGIN, cos_pi, cos_pi > LIGHT_ZERO_MARGIN);
+    }
     if importance > 0.0 {
         return min(importance, LIGHT_IMPORTANCE_MAX);
     }
@@ -99,25 +112,28 @@ fn light_importance(n: GpuLight, p: vec3<f32>) -> f32 {
 }
 
 // LightBvh::children_importance: an interior node's two children and their importance at
-// p, the step light_select_bvh and light_bvh_pmf both take at every level.
+// p (normal nrm), the step light_select_bvh and light_bvh_pmf both take at every level.
 struct LightChildren {
     nodes: vec2<u32>,
     importance: vec2<f32>,
 }
 
-fn light_children(node: u32, p: vec3<f32>) -> LightChildren {
+fn light_children(node: u32, p: vec3<f32>, nrm: vec3<f32>) -> LightChildren {
     let c0 = lights[node].index;
     let c1 = lights[node].second;
-    return LightChildren(vec2<u32>(c0, c1), vec2<f32>(light_importance(lights[c0], p), light_importance(lights[c1], p)));
+    return LightChildren(
+        vec2<u32>(c0, c1),
+        vec2<f32>(light_importance(lights[c0], p, nrm), light_importance(lights[c1], p, nrm)),
+    );
 }
 
 // LightBvh::select: descend choosing a child by importance, rescaling u.
-fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
+fn light_select_bvh(p: vec3<f32>, nrm: vec3<f32>, u_in: f32) -> LightChoice {
     var out: LightChoice;
     out.ok = false;
     var node = scene.light_root;
     if node < scene.num_lights {
-        out.ok = light_importance(lights[node], p) > 0.0;
+        out.ok = light_importance(lights[node], p, nrm) > 0.0;
         out.light = node;
         out.pmf = 1.0;
         return out;
@@ -125,7 +141,7 @@ fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
     var u = u_in;
     var pmf = 1.0;
     while node >= scene.num_lights {
-        let ch = light_children(node, p);
+        let ch = light_children(node, p, nrm);
         let c0 = ch.nodes.x;
         let c1 = ch.nodes.y;
         let i0 = ch.importance.x;
@@ -152,12 +168,12 @@ fn light_select_bvh(p: vec3<f32>, u_in: f32) -> LightChoice {
 }
 
 // LightBvh::pmf: the probability light_select_bvh picks the light with bit trail `trail`.
-fn light_bvh_pmf(p: vec3<f32>, trail_in: u32) -> f32 {
+fn light_bvh_pmf(p: vec3<f32>, nrm: vec3<f32>, trail_in: u32) -> f32 {
     var trail = trail_in;
     var node = scene.light_root;
     var pmf = 1.0;
     while node >= scene.num_lights {
-        let ch = light_children(node, p);
+        let ch = light_children(node, p, nrm);
         let c0 = ch.nodes.x;
         let c1 = ch.nodes.y;
         let i0 = ch.importance.x;
@@ -174,10 +190,10 @@ fn light_bvh_pmf(p: vec3<f32>, trail_in: u32) -> f32 {
     return pmf;
 }
 
-// LightSampler::select.
-fn light_select(p: vec3<f32>, u: f32) -> LightChoice {
+// LightSampler::select (nrm: the receiver normal, zero for none; power ignores it).
+fn light_select(p: vec3<f32>, nrm: vec3<f32>, u: f32) -> LightChoice {
     if scene.light_sampler == LIGHT_SAMPLER_BVH {
-        return light_select_bvh(p, u);
+        return light_select_bvh(p, nrm, u);
     }
     var out: LightChoice;
     out.ok = true;
@@ -186,9 +202,10 @@ fn light_select(p: vec3<f32>, u: f32) -> LightChoice {
     return out;
 }
 
-// LightSampler::pdf_triangle_hit: the solid-angle pdf of light sampling at `origin` for a hit
-// on emissive triangle `tri` at `dist` with cosine `cos_light` at the light.
-fn light_pdf_triangle_hit(origin: vec3<f32>, tri: u32, dist: f32, cos_light: f32) -> f32 {
+// LightSampler::pdf_triangle_hit: the solid-angle pdf of light sampling at `origin` (normal
+// `nrm` as selection saw it there) for a hit on emissive triangle `tri` at `dist` with
+// cosine `cos_light` at the light.
+fn light_pdf_triangle_hit(origin: vec3<f32>, nrm: vec3<f32>, tri: u32, dist: f32, cos_light: f32) -> f32 {
     let t = triangles[tri];
     let area = t.area;
     // light_pmf (by power) is 0 exactly for the triangles that are no light.
@@ -197,7 +214,7 @@ fn light_pdf_triangle_hit(origin: vec3<f32>, tri: u32, dist: f32, cos_light: f32
     }
     var p = t.light_pmf;
     if scene.light_sampler == LIGHT_SAMPLER_BVH {
-        p = light_bvh_pmf(origin, t.light_trail);
+        p = light_bvh_pmf(origin, nrm, t.light_trail);
         if p == 0.0 {
             return 0.0;
         }
@@ -205,13 +222,13 @@ fn light_pdf_triangle_hit(origin: vec3<f32>, tri: u32, dist: f32, cos_light: f32
     return p * dist * dist / (cos_light * area);
 }
 
-fn light_sample(p: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
+fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
     var out: LightSample;
     out.ok = false;
     if scene.num_lights == 0u {
         return out;
     }
-    let choice = light_select(p, u_sel);
+    let choice = light_select(p, nrm, u_sel);
     if !choice.ok {
         return out;
     }

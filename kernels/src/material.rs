@@ -7,7 +7,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, V
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
-use crate::frame::Frame;
+use crate::frame::{pack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
@@ -87,6 +87,7 @@ impl Stage<SceneResources> for Material {
             u1(PATHS, "depth"),
             u1(PATHS, "flags"),
             f1(PATHS, "bsdf_pdf"),
+            u1(PATHS, "prev_normal"),
             queue(LIVE),
         ]
     }
@@ -154,13 +155,15 @@ impl Stage<SceneResources> for Material {
             let mut depth = ctx.write::<u32>(PATHS, "depth")?;
             let mut pfl = ctx.write::<u32>(PATHS, "flags")?;
             let mut bpdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
-            let (org, dir, thr, depth, pfl, bpdf) = (
+            let mut prev_n = ctx.write::<u32>(PATHS, "prev_normal")?;
+            let (org, dir, thr, depth, pfl, bpdf, prev_n) = (
                 Scatter::new(&mut org),
                 Scatter::new(&mut dir),
                 Scatter::new(&mut thr),
                 Scatter::new(&mut depth),
                 Scatter::new(&mut pfl),
                 Scatter::new(&mut bpdf),
+                Scatter::new(&mut prev_n),
             );
             let (rr, rr_start, max_depth) = (self.rr, self.rr_start_depth, self.max_depth);
             live.par_iter()
@@ -231,6 +234,9 @@ impl Stage<SceneResources> for Material {
                         depth.set(p, d + 1);
                         pfl.set(p, if bs.delta { flags::SPECULAR } else { 0 });
                         bpdf.set(p, bs.pdf);
+                        // The shading normal as the shadow stage's light selection saw
+                        // it here (the sign does not matter to the importance).
+                        prev_n.set(p, pack_normal(ns[p].truncate()));
                         Some(pi)
                     }
                 })

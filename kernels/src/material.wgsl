@@ -77,5 +77,7 @@ fn material_kernel(i: u32) {
     set_paths_depth(p, d + 1u);
     set_paths_flags(p, select(0u, FLAG_SPECULAR, bs.delta));
     set_paths_bsdf_pdf(p, bs.pdf);
+    // The shading normal as the shadow kernel's light selection saw it (material.rs).
+    set_paths_prev_normal(p, pack_normal(surface_shading_normal(p).xyz));
     live_push(p);
 }

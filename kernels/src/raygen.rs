@@ -6,6 +6,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::frame::NO_NORMAL;
 use crate::motion::shutter_time;
 use crate::resources::SceneResources;
 use crate::sampler::{Sampler, DIM_TIME, SET_CAMERA};
@@ -88,6 +89,7 @@ impl Stage<SceneResources> for Raygen {
             let mut fl = ctx.write::<u32>(PATHS, "flags")?;
             let mut pdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
             let mut time = ctx.write::<f32>(PATHS, "time")?;
+            let mut prev_n = ctx.write::<u32>(PATHS, "prev_normal")?;
             let n = work.len();
             let thin = self.thin_lens;
             let (motion, shutter) = (self.motion, res.scene.camera.shutter);
@@ -102,11 +104,12 @@ impl Stage<SceneResources> for Raygen {
                 &mut fl[..n],
                 &mut pdf[..n],
                 &mut time[..n],
+                &mut prev_n[..n],
             )
                 .into_par_iter()
                 .with_min_len(256)
                 .enumerate()
-                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, tm))| {
+                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, tm, pn))| {
                     let pixel = work[i];
                     let sample = samples[i];
                     let (px, py) = (pixel % cam.width, pixel / cam.width);
@@ -127,6 +130,8 @@ impl Stage<SceneResources> for Raygen {
                     *dp = 0;
                     *f = 0;
                     *pd = 0.0;
+                    // A camera ray leaves no surface: light selection had no normal.
+                    *pn = NO_NORMAL;
                     *tm = if motion {
                         shutter_time(shutter, sampler.get(sample, DIM_TIME))
                     } else {

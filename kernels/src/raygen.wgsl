@@ -34,6 +34,8 @@ fn raygen_kernel(i: u32) {
     set_paths_depth(i, 0u);
     set_paths_flags(i, 0u);
     set_paths_bsdf_pdf(i, 0.0);
+    // A camera ray leaves no surface: light selection had no normal.
+    set_paths_prev_normal(i, 0u);
     // Path time (raygen.rs): drawn over the shutter (TL_SHUTTER, gpu/two_level.rs) with
     // moving instances; otherwise unused by the walks (a flat accel or static instances).
     var time = TL_SHUTTER.x;

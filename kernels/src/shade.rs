@@ -6,7 +6,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, V
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
-use crate::frame::Frame;
+use crate::frame::{unpack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
@@ -75,6 +75,7 @@ impl Stage<SceneResources> for Shade {
             u1(PATHS, "depth"),
             u1(PATHS, "flags"),
             f1(PATHS, "bsdf_pdf"),
+            u1(PATHS, "prev_normal"),
         ];
         if self.direct {
             r.extend([
@@ -150,9 +151,10 @@ impl Shade {
         let depth = ctx.read::<u32>(PATHS, "depth")?;
         let pflags = ctx.read::<u32>(PATHS, "flags")?;
         let bpdf = ctx.read::<f32>(PATHS, "bsdf_pdf")?;
-        let (live, rorg, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf) = (
+        let prev_n = ctx.read::<u32>(PATHS, "prev_normal")?;
+        let (live, rorg, rdir, t, prim, ng, ns, mat, thr, depth, pflags, bpdf, prev_n) = (
             &*live, &*rorg, &*rdir, &*t, &*prim, &*ng, &*ns, &*mat, &*thr, &*depth, &*pflags,
-            &*bpdf,
+            &*bpdf, &*prev_n,
         );
         let shadow_refs = if self.direct {
             Some((
@@ -194,9 +196,12 @@ impl Shade {
                         1.0
                     } else {
                         // The selection pmf at the vertex the ray left (bvh: it depends
-                        // on that point).
+                        // on that point and its normal, as shadow selected there).
                         let from = rorg[p].truncate();
-                        let pl = res.lights.pdf_triangle_hit(from, prim[p], t[p], cos_l);
+                        let n_from = unpack_normal(prev_n[p]);
+                        let pl = res
+                            .lights
+                            .pdf_triangle_hit(from, n_from, prim[p], t[p], cos_l);
                         power_heuristic(1.0, bpdf[p], s_count as f32, pl)
                     };
                     l += material.ke * w;

@@ -37,9 +37,11 @@ fn shade_kernel(i: u32) {
             let specular = (paths_flags(p) & FLAG_SPECULAR) != 0u;
             var w = 1.0;
             if MIS && !(paths_depth(p) == 0u || specular) {
-                // The selection pmf at the vertex the ray left (bvh: it depends on it).
+                // The selection pmf at the vertex the ray left (bvh: it depends on it and
+                // on its normal, as the shadow kernel selected there).
                 let origin = rays_origin_tmin(p).xyz;
-                let pl = light_pdf_triangle_hit(origin, hits_prim(p), hits_t(p), cos_l);
+                let n_from = unpack_normal(paths_prev_normal(p));
+                let pl = light_pdf_triangle_hit(origin, n_from, hits_prim(p), hits_t(p), cos_l);
                 w = power_heuristic(1.0, paths_bsdf_pdf(p), f32(SHADOW_RAYS), pl);
             }
             l += mat.ke * w;

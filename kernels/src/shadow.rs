@@ -7,6 +7,7 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::frame::selection_normal;
 use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::sampler::{light_set, Sampler};
@@ -33,6 +34,7 @@ impl Stage<SceneResources> for Shadow {
             u4(RAYS, "dir_tmax"),
             u4(SURFACE, "position"),
             u4(SURFACE, "geo_normal"),
+            u4(SURFACE, "shading_normal"),
             u1(SURFACE, "material"),
             u1(PATHS, "pixel"),
             u1(PATHS, "sample"),
@@ -78,13 +80,14 @@ impl Stage<SceneResources> for Shadow {
         let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
         let pos = ctx.read::<Vec4>(SURFACE, "position")?;
         let ng = ctx.read::<Vec4>(SURFACE, "geo_normal")?;
+        let ns = ctx.read::<Vec4>(SURFACE, "shading_normal")?;
         let mat = ctx.read::<u32>(SURFACE, "material")?;
         let pixel = ctx.read::<u32>(PATHS, "pixel")?;
         let sample = ctx.read::<u32>(PATHS, "sample")?;
         let depth = ctx.read::<u32>(PATHS, "depth")?;
         let time = ctx.read::<f32>(PATHS, "time")?;
-        let (live, rdir, pos, ng, mat, pixel, sample, depth, time) = (
-            &*live, &*rdir, &*pos, &*ng, &*mat, &*pixel, &*sample, &*depth, &*time,
+        let (live, rdir, pos, ng, ns, mat, pixel, sample, depth, time) = (
+            &*live, &*rdir, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample, &*depth, &*time,
         );
         let mut so = ctx.write::<Vec4>(SHADOW_RAYS, "origin_tmin")?;
         let mut sd = ctx.write::<Vec4>(SHADOW_RAYS, "dir_tmax")?;
@@ -108,6 +111,14 @@ impl Stage<SceneResources> for Shadow {
                 let wo = -rdir[p].truncate();
                 let n = ng[p].truncate();
                 let n_front = if n.dot(wo) < 0.0 { -n } else { n };
+                // The receiver normal of light selection: the shading normal as material
+                // packs it into the path's prev_normal, so that the MIS pmf at an emitter
+                // hit of the next bounce is the one drawn with here.
+                let n_sel = if usable {
+                    selection_normal(ns[p].truncate())
+                } else {
+                    Vec3::ZERO
+                };
                 let sampler = Sampler::new(res.settings.sampler, pixel[p], res.settings.seed);
                 for s in 0..s_count {
                     let k = p * s_count + s;
@@ -120,7 +131,7 @@ impl Stage<SceneResources> for Shadow {
                     let mut dir = Vec4::ZERO;
                     if usable {
                         let u = sampler.get4(index, light_set(depth[p]));
-                        if let Some(ls) = res.lights.sample(scene, x, u[0], [u[1], u[2]]) {
+                        if let Some(ls) = res.lights.sample(scene, x, n_sel, u[0], [u[1], u[2]]) {
                             // Reflection only: the light must be on wo's side of the surface.
                             if ls.wi.dot(n_front) > 0.0 {
                                 let o = offset_ray_origin_tri(x, n_front, ng[p].w);

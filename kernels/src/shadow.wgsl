@@ -20,6 +20,12 @@ fn shadow_kernel(i: u32) {
     let wo = -rays_dir_tmax(p).xyz;
     let n = surface_geo_normal(p).xyz;
     let n_front = select(n, -n, dot3(n, wo) < 0.0);
+    // The receiver normal of light selection: the shading normal as material packs it into
+    // prev_normal (shadow.rs), so the MIS pmf at the next bounce's emitter hit is this one.
+    var n_sel = vec3<f32>(0.0);
+    if usable {
+        n_sel = selection_normal(surface_shading_normal(p).xyz);
+    }
     let seed = pixel_seed(paths_pixel(p));
     let depth = paths_depth(p);
     let smp = paths_sample(p);
@@ -33,7 +39,7 @@ fn shadow_kernel(i: u32) {
         var dir = vec4<f32>(0.0);
         if usable {
             let u = sampler_get4(seed, index, light_set(depth));
-            let ls = light_sample(x, u.x, u.yz);
+            let ls = light_sample(x, n_sel, u.x, u.yz);
             // Reflection only: the light must be on wo's side of the surface.
             if ls.ok && dot3(ls.wi, n_front) > 0.0 {
                 let o = offset_ray_origin_tri(x, n_front, surface_geo_normal(p).w);

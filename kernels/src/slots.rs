@@ -63,6 +63,10 @@ pub fn declarations() -> Vec<SlotDecl> {
                 // Shutter time of the path (motion.rs): every ray of the path sees the
                 // scene at it.
                 col("time", F32),
+                // Shading normal of the vertex the path's ray left, packed
+                // (frame.rs pack_normal; NO_NORMAL for a camera ray): the light BVH's
+                // selection pmf for the MIS weight at an emitter hit needs it.
+                col("prev_normal", U32),
             ],
         ),
         SlotDecl::stream(
@@ -187,6 +191,7 @@ pub fn path_start_writes() -> Vec<SlotUse> {
         u1(PATHS, "flags"),
         f1(PATHS, "bsdf_pdf"),
         f1(PATHS, "time"),
+        u1(PATHS, "prev_normal"),
         queue(LIVE),
     ]
 }

@@ -147,7 +147,7 @@ pub fn generate(
                     let target = if lights.is_empty() {
                         virtual_light(u[1], u[2])
                     } else {
-                        match lights.sample(scene, p.point, u[0], [u[1], u[2]]) {
+                        match lights.sample(scene, p.point, p.normal, u[0], [u[1], u[2]]) {
                             Some(ls) => ls.point,
                             None => continue,
                         }
