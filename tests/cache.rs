@@ -66,11 +66,20 @@ fn furnace_of_pure_emission_gives_pi_l_exactly_and_zero_gradients() {
     assert!(hits > 0);
 }
 
-#[test]
-fn furnace_with_bounces_gives_pi_l_without_roulette() {
-    // Albedo 0.5, Le 1: L = 2 everywhere. Without roulette and 40 bounces (0.5^40 ≈ 1e-12)
-    // the gather paths see L up to the MIS estimator's noise on the tessellated sphere,
-    // where light and BSDF sampling are not exactly proportional on the flat facets.
+/// The relative irradiance errors of a furnace cache's records.
+struct FurnaceErrors {
+    records: usize,
+    worst: f64,
+    /// Mean signed error and its standard error (the records' gathers are independent).
+    mean: f64,
+    sigma_mean: f64,
+}
+
+/// Albedo 0.5, Le 1: L = 2 everywhere. Without roulette and 40 bounces (0.5^40 ≈ 1e-12)
+/// the gather paths see L up to the MIS estimator's noise on the tessellated sphere, where
+/// light and BSDF sampling are not exactly proportional on the flat facets. The records'
+/// relative irradiance errors with light selection `sampler`.
+fn furnace_with_bounces(sampler: &str) -> FurnaceErrors {
     let c = build(
         "furnace",
         // 16×48 sectors (not the default 8×24): the MIS noise the bound allows is that of
@@ -80,25 +89,73 @@ fn furnace_with_bounces_gives_pi_l_without_roulette() {
             "cache.gather_depth=40",
             "cache.sectors_theta=16",
             "cache.sectors_phi=48",
+            &format!("lights.sampler={sampler}"),
         ],
         (16, 16),
         FULL,
     );
     let want = PI * 2.0;
-    let mut worst = 0.0f32;
-    for r in &c.cache.records {
-        worst = worst.max(
-            (r.irradiance() - glam::Vec3::splat(want))
-                .abs()
-                .max_element()
-                / want,
-        );
-    }
+    let errors: Vec<f64> = c
+        .cache
+        .records
+        .iter()
+        .flat_map(|r| (0..3).map(move |ch| ((r.irradiance()[ch] - want) / want) as f64))
+        .collect();
+    let n = c.cache.records.len();
+    // The channels of a record are the same estimate (grey furnace): the mean over records.
+    let per_record: Vec<f64> = errors
+        .chunks(3)
+        .map(|e| e.iter().sum::<f64>() / 3.0)
+        .collect();
+    let mean = per_record.iter().sum::<f64>() / n as f64;
+    let var = per_record.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0);
+    let e = FurnaceErrors {
+        records: n,
+        worst: errors.iter().fold(0.0, |m: f64, e| m.max(e.abs())),
+        mean,
+        sigma_mean: (var / n as f64).sqrt(),
+    };
     println!(
-        "furnace 0.5: {} records, worst relative irradiance error {worst:.2e}",
-        c.report.records
+        "furnace 0.5, lights.sampler={sampler}: {} records, worst relative irradiance error {:.2e}, mean {:+.2e} ± {:.1e}, rms {:.2e}",
+        e.records,
+        e.worst,
+        e.mean,
+        e.sigma_mean,
+        (var + mean * mean).sqrt()
     );
-    assert!(worst < 2e-3, "worst relative error {worst}");
+    e
+}
+
+#[test]
+fn furnace_with_bounces_gives_pi_l_without_roulette() {
+    let e = furnace_with_bounces("power");
+    assert!(e.worst < 2e-3, "power: worst relative error {}", e.worst);
+}
+
+/// The furnace with the light BVH is unbiased: the records' mean error is within 4 sigma
+/// of zero.
+#[test]
+fn furnace_with_bounces_is_unbiased_with_the_light_bvh() {
+    let e = furnace_with_bounces("bvh");
+    assert!(
+        e.mean.abs() <= 4.0 * e.sigma_mean,
+        "bvh: mean relative error {:+.3e}, sigma {:.2e}",
+        e.mean,
+        e.sigma_mean
+    );
+}
+
+/// The power sampler's bound with the light BVH: not met. Its importance, pbrt-v4's with
+/// the receiver's cosine bound, over-samples the facets next to the receiver (the points lie
+/// on the emitting sphere; near facets' bounds give cos ≈ 1 where the cosines are ≈ 0), while
+/// the power sampler's area sampling is almost exactly proportional to the integrand on a
+/// sphere: worst error 4.2e-3 (rms 1.8e-3 over four seeds, power's 0.6e-3; before the
+/// cosine term 3.9e-3, rms 1.8e-3 too); 4× the gather rays halve it (noise, no bias).
+#[test]
+#[ignore = "known: the light BVH's variance in the furnace is ~10x power's (see the comment)"]
+fn furnace_with_bounces_gives_pi_l_with_the_light_bvh() {
+    let e = furnace_with_bounces("bvh");
+    assert!(e.worst < 2e-3, "bvh: worst relative error {}", e.worst);
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! `lights.sampler = "bvh"`: importance-based light selection from a light BVH
-//! (kernels/src/light_bvh.rs). Its pmfs are those `select` draws with and sum to one (less
-//! the probability that no light can reach the point), a light that cannot reach the point
-//! is never chosen, the one-sample direct-light estimator agrees with the power sampler's
+//! (kernels/src/light_bvh.rs), at a point with or without the receiver's normal. Its pmfs
+//! are those `select` draws with and sum to one (less the probability that no light can
+//! reach the point), a light that cannot reach the point is never chosen, the one-sample direct-light estimator agrees with the power sampler's
 //! and is less noisy in the Conference room, the WGSL twin picks the same light with the
 //! same pmf, and a GPU path render with it agrees with the CPU's.
 
@@ -11,6 +11,7 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind};
+use rayflow::kernels::frame::{pack_normal, selection_normal, unpack_normal};
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::kernels::lights::{LightRef, LightSampler};
 use rayflow::kernels::{KernelSettings, SceneResources};
@@ -160,37 +161,38 @@ fn triangle_normal(scene: &Scene, t: u32) -> ([Vec3; 3], Vec3) {
     (v, (v[1] - v[0]).cross(v[2] - v[0]).normalize())
 }
 
-/// The pmf checks at `p`: the bit-trail pmf equals the tree enumerated in f64, the pmfs and
-/// the no-sample probability sum to 1, `select` over 20000 strata of u_sel picks each light
-/// as often as its pmf says, and every light it cannot pick is one that cannot reach `p`.
-fn check_pmfs_at(what: &str, scene: &Scene, lights: &LightSampler, p: Vec3) -> f64 {
+/// The pmf checks at `p` with receiver normal `nrm` (zero: none): the bit-trail pmf equals
+/// the tree enumerated in f64, the pmfs and the no-sample probability sum to 1, `select`
+/// over 20000 strata of u_sel picks each light as often as its pmf says, and every light it
+/// cannot pick is one that cannot reach `p`.
+fn check_pmfs_at(what: &str, scene: &Scene, lights: &LightSampler, p: Vec3, nrm: Vec3) -> f64 {
     let bvh = lights.bvh().expect("bvh sampler");
-    let (exact, none) = bvh.enumerate(p);
+    let (exact, none) = bvh.enumerate(p, nrm);
     let n = lights.len();
     let mut sum = 0.0f64;
     for (k, &e) in exact.iter().enumerate() {
-        let pmf = lights.selection_pmf(p, k as u32) as f64;
+        let pmf = lights.selection_pmf(p, nrm, k as u32) as f64;
         assert!(
             (pmf - e).abs() <= 1e-5 * e + 1e-12,
-            "{what} at {p}: light {k}: bit-trail pmf {pmf} vs enumerated {e}"
+            "{what} at {p} n {nrm}: light {k}: bit-trail pmf {pmf} vs enumerated {e}"
         );
         sum += pmf;
     }
     assert!(
         (sum + none - 1.0).abs() < 1e-4,
-        "{what} at {p}: pmfs sum to {sum} + no-sample {none}"
+        "{what} at {p} n {nrm}: pmfs sum to {sum} + no-sample {none}"
     );
     const STRATA: usize = 20000;
     let mut count = vec![0usize; n];
     let mut misses = 0usize;
     for s in 0..STRATA {
         let u = (s as f32 + 0.5) / STRATA as f32;
-        match lights.select(p, u) {
+        match lights.select(p, nrm, u) {
             Some((k, pmf)) => {
                 let e = exact[k as usize];
                 assert!(
                     (pmf as f64 - e).abs() <= 1e-5 * e,
-                    "{what} at {p}: select's pmf {pmf} for light {k} vs {e}"
+                    "{what} at {p} n {nrm}: select's pmf {pmf} for light {k} vs {e}"
                 );
                 count[k as usize] += 1;
             }
@@ -202,7 +204,7 @@ fn check_pmfs_at(what: &str, scene: &Scene, lights: &LightSampler, p: Vec3) -> f
         let freq = c as f64 / STRATA as f64;
         assert!(
             (freq - exact[k]).abs() <= tol,
-            "{what} at {p}: light {k} picked with frequency {freq}, pmf {}",
+            "{what} at {p} n {nrm}: light {k} picked with frequency {freq}, pmf {}",
             exact[k]
         );
         if exact[k] == 0.0 {
@@ -214,7 +216,7 @@ fn check_pmfs_at(what: &str, scene: &Scene, lights: &LightSampler, p: Vec3) -> f
     assert_eq!(
         misses > 0,
         none > tol,
-        "{what} at {p}: {misses} misses, no-sample {none}"
+        "{what} at {p} n {nrm}: {misses} misses, no-sample {none}"
     );
     none
 }
@@ -252,25 +254,33 @@ fn check_pmfs(what: &str, scene: &Scene, points: usize) {
         lights.len(),
         bvh.depth()
     );
-    let mut none_sum = 0.0;
-    let mut pts: Vec<Vec3> = surface_points(scene, points, 5)
-        .into_iter()
-        .map(|(p, _)| p)
-        .collect();
+    let mut none_sum = [0.0; 3];
+    let mut pts = surface_points(scene, points, 5);
     // Points on the lights themselves (and their centres) too.
     for (k, l) in lights.lights().iter().enumerate().step_by(7).take(6) {
         if let LightRef::Triangle(t) = l {
-            let v = scene.triangle(*t as usize);
-            pts.push((v[0] + v[1] + v[2]) / 3.0);
-            pts.push(v[k % 3]);
+            let (v, n) = triangle_normal(scene, *t);
+            pts.push(((v[0] + v[1] + v[2]) / 3.0, n));
+            pts.push((v[k % 3], -n));
         }
     }
-    for p in &pts {
-        none_sum += check_pmfs_at(what, scene, &lights, *p);
+    // Each point without a normal, with its surface's (as the shadow stage quantises it)
+    // and with a random one.
+    let mut rng = Rng(31);
+    for (p, n) in &pts {
+        let random = Vec3::new(rng.unit(), rng.unit(), rng.unit()) - Vec3::splat(0.5);
+        for (j, nrm) in [Vec3::ZERO, selection_normal(*n), selection_normal(random)]
+            .into_iter()
+            .enumerate()
+        {
+            none_sum[j] += check_pmfs_at(what, scene, &lights, *p, nrm);
+        }
     }
     eprintln!(
-        "{what}: mean probability of no sample {:.4}",
-        none_sum / pts.len() as f64
+        "{what}: mean probability of no sample {:.4} (no normal), {:.4} (surface), {:.4} (random)",
+        none_sum[0] / pts.len() as f64,
+        none_sum[1] / pts.len() as f64,
+        none_sum[2] / pts.len() as f64
     );
 }
 
@@ -285,7 +295,8 @@ fn pmfs_match_select_in_the_conference_room() {
     check_pmfs("conference", &scene, 40);
 }
 
-/// One light sample, unoccluded, Lambertian (albedo 1) at (p, n): E[Le f cos / pdf].
+/// One light sample, unoccluded, Lambertian (albedo 1) at (p, n): E[Le f cos / pdf]; the
+/// light is selected with `n` as the shadow stage quantises it.
 fn direct_estimate(
     scene: &Scene,
     lights: &LightSampler,
@@ -296,10 +307,11 @@ fn direct_estimate(
 ) -> (f64, f64) {
     let mut rng = Rng(seed);
     let (mut sum, mut sum2) = (0.0f64, 0.0f64);
+    let n_sel = selection_normal(n);
     for _ in 0..samples {
         let (us, u0, u1) = (rng.unit(), rng.unit(), rng.unit());
         let mut c = 0.0f64;
-        if let Some(ls) = lights.sample(scene, p, us, [u0, u1]) {
+        if let Some(ls) = lights.sample(scene, p, n_sel, us, [u0, u1]) {
             let cos = ls.wi.dot(n);
             if cos > 0.0 {
                 let le = gpu_common::lum(ls.radiance.to_array());
@@ -365,9 +377,9 @@ fn bvh_estimator_agrees_with_power_and_is_less_noisy_in_the_conference_room() {
     );
 }
 
-/// Set below what was measured: a mean ratio of 3.39 over the 20 lit points of 24 (the
-/// importance ignores the normal at p, so a few points, lit by a near light behind their
-/// surface, do worse: the smallest ratio was 0.31).
+/// Set below what was measured: a mean ratio of 5.47 over the 20 lit points of 24 with the
+/// receiver's cosine bound in the importance (3.39 without it); a few points still do worse
+/// than power (the smallest ratio was 0.19).
 const VARIANCE_GAIN_BOUND: f64 = 2.0;
 
 #[test]
@@ -407,21 +419,28 @@ const SELECT_PROBE: &str = r#"
 // #import lights
 @group(0) @binding(0) var<storage, read> input: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> trails: array<vec4<u32>>;
-@group(0) @binding(2) var<storage, read_write> output: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read> normals: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> output: array<vec4<u32>>;
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if i >= arrayLength(&input) { return; }
     let q = input[i];
-    let c = light_select(q.xyz, q.w);
-    let walked = light_bvh_pmf(q.xyz, trails[i].x);
-    output[i] = vec4<u32>(select(0u, 1u, c.ok), c.light, bitcast<u32>(c.pmf), bitcast<u32>(walked));
+    // trails[i].y: the normal packed on the CPU (0: none), as shade reads prev_normal.
+    let n = unpack_normal(trails[i].y);
+    let c = light_select(q.xyz, n, q.w);
+    let walked = light_bvh_pmf(q.xyz, n, trails[i].x);
+    output[2u * i] = vec4<u32>(select(0u, 1u, c.ok), c.light, bitcast<u32>(c.pmf), bitcast<u32>(walked));
+    output[2u * i + 1u] = vec4<u32>(pack_normal(normals[i].xyz), bitcast<vec3<u32>>(n));
 }
 "#;
 
-/// The WGSL selection at (p, u_sel) against the CPU's: same light, pmf within 1e-5, and
-/// the bit-trail walk for a random light within 1e-5. A pick may differ only where u_sel
-/// falls within rounding of a child boundary: at most 0.2 % of the points.
+/// The WGSL selection at (p, n, u_sel) against the CPU's, a quarter of the points without a
+/// normal, the others with their surface's or a random one: same light, pmf within 1e-5,
+/// and the bit-trail walk for a random light within 1e-5. A pick may differ only where
+/// u_sel falls within rounding of a child boundary: at most 0.2 % of the points. The WGSL
+/// `pack_normal` gives the CPU's code for every normal, and `unpack_normal` its direction
+/// within 1e-6.
 fn gpu_select_matches_cpu(what: &str, scene: Scene, points: usize) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let res = bvh_resources(scene);
@@ -433,6 +452,7 @@ fn gpu_select_matches_cpu(what: &str, scene: Scene, points: usize) {
     let mut rng = Rng(17);
     let mut input = Vec::new();
     let mut trail_of = Vec::new();
+    let mut normals = Vec::new();
     let mut light_of = Vec::new();
     let pts = surface_points(&res.scene, points, 23);
     for (i, (p, n)) in pts.iter().enumerate() {
@@ -440,7 +460,14 @@ fn gpu_select_matches_cpu(what: &str, scene: Scene, points: usize) {
         input.push([p.x, p.y, p.z, rng.unit()]);
         let k = rng.next_u32() % lights.len() as u32;
         light_of.push(k);
-        trail_of.push([bvh.trails[k as usize], 0, 0, 0]);
+        let raw = match i % 4 {
+            0 => Vec3::ZERO,
+            1 => *n,
+            2 => -*n * 3.0,
+            _ => Vec3::new(rng.unit(), rng.unit(), rng.unit()) - Vec3::splat(0.5),
+        };
+        normals.push([raw.x, raw.y, raw.z, 0.0]);
+        trail_of.push([bvh.trails[k as usize], pack_normal(raw), 0, 0]);
     }
     let out = gpu_common::run_scene_probe(
         &ctx,
@@ -449,47 +476,63 @@ fn gpu_select_matches_cpu(what: &str, scene: Scene, points: usize) {
         vec![
             bytemuck::cast_slice(&input).to_vec(),
             bytemuck::cast_slice(&trail_of).to_vec(),
+            bytemuck::cast_slice(&normals).to_vec(),
         ],
         input.len(),
-        1,
+        2,
     );
     let mut picks_differ = 0;
     let mut bad = Vec::new();
     for (i, q) in input.iter().enumerate() {
         let p = Vec3::new(q[0], q[1], q[2]);
-        let [ok, light, pmf_bits, walked_bits] = out[i];
+        let code = trail_of[i][1];
+        let nrm = unpack_normal(code);
+        let [ok, light, pmf_bits, walked_bits] = out[2 * i];
+        let [gpu_code, mx, my, mz] = out[2 * i + 1];
+        if gpu_code != code {
+            bad.push(format!(
+                "normal {:?}: packed cpu {code:#x} gpu {gpu_code:#x}",
+                normals[i]
+            ));
+        }
+        let gpu_n = Vec3::new(f32::from_bits(mx), f32::from_bits(my), f32::from_bits(mz));
+        if (gpu_n - nrm).abs().max_element() > 1e-6 {
+            bad.push(format!("code {code:#x}: unpacked cpu {nrm} gpu {gpu_n}"));
+        }
         let (gpu_pmf, gpu_walked) = (f32::from_bits(pmf_bits), f32::from_bits(walked_bits));
-        let cpu_walked = lights.selection_pmf(p, light_of[i]);
+        let cpu_walked = lights.selection_pmf(p, nrm, light_of[i]);
         if gpu_common::relative_diff(cpu_walked, gpu_walked) > 1e-5 {
             bad.push(format!(
-                "{p}: light {} walked pmf cpu {cpu_walked} gpu {gpu_walked}",
+                "{p} n {nrm}: light {} walked pmf cpu {cpu_walked} gpu {gpu_walked}",
                 light_of[i]
             ));
         }
-        match lights.select(p, q[3]) {
+        match lights.select(p, nrm, q[3]) {
             Some((k, pmf)) if ok == 1 && k == light => {
                 if gpu_common::relative_diff(pmf, gpu_pmf) > 1e-5 {
-                    bad.push(format!("{p}: light {k} pmf cpu {pmf} gpu {gpu_pmf}"));
+                    bad.push(format!(
+                        "{p} n {nrm}: light {k} pmf cpu {pmf} gpu {gpu_pmf}"
+                    ));
                 }
             }
             None if ok == 0 => {}
             cpu => {
                 picks_differ += 1;
                 eprintln!(
-                    "{what}: {p} u {}: cpu {cpu:?}, gpu ok {ok} light {light} pmf {gpu_pmf}",
+                    "{what}: {p} n {nrm} u {}: cpu {cpu:?}, gpu ok {ok} light {light} pmf {gpu_pmf}",
                     q[3]
                 );
             }
         }
     }
     eprintln!(
-        "{what}: {} points, {picks_differ} picks differ, {} pmf mismatches",
+        "{what}: {} points, {picks_differ} picks differ, {} mismatches",
         input.len(),
         bad.len()
     );
     assert!(
         bad.is_empty(),
-        "{what}: {} pmf mismatches, e.g.\n{}",
+        "{what}: {} mismatches, e.g.\n{}",
         bad.len(),
         bad[..bad.len().min(10)].join("\n")
     );
