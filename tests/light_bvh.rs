@@ -384,12 +384,12 @@ const VARIANCE_GAIN_BOUND: f64 = 2.0;
 
 #[test]
 fn unknown_sampler_is_an_error_naming_the_key() {
-    assert_eq!(Variant::default().lights.sampler, LightSamplerKind::Power);
-    let v = common::variant(&["lights.sampler=bvh"]);
-    assert_eq!(v.lights.sampler, LightSamplerKind::Bvh);
+    assert_eq!(Variant::default().lights.sampler, LightSamplerKind::Bvh);
+    let v = common::variant(&["lights.sampler=power"]);
+    assert_eq!(v.lights.sampler, LightSamplerKind::Power);
     assert_eq!(
         KernelSettings::from_variant(&v).light_sampler,
-        LightSamplerKind::Bvh
+        LightSamplerKind::Power
     );
     let err = Variant::default()
         .with_overrides(&["lights.sampler=nearest".to_string()])

@@ -101,10 +101,14 @@ impl Default for ShadowSettings {
 #[serde(rename_all = "lowercase")]
 pub enum LightSamplerKind {
     /// By power, from one global CDF (the shading point is ignored).
-    #[default]
     Power,
-    /// By importance at the shading point, descending a light BVH (pbrt-v4's
-    /// `BVHLightSampler`): near lights facing the point are picked more often.
+    /// By importance at the shading point and its normal, descending a light BVH (pbrt-v4's
+    /// `BVHLightSampler`): near lights facing the point are picked more often. The default,
+    /// as in pbrt-v4: with many lights it halves the error at equal samples (Conference
+    /// room `path` 1.13e-2 → 6.0e-3, `hybrid` 7.9e-3 → 2.7e-3, 250×169, 16 spp) and with one
+    /// light it matches power; only where the receivers lie on a tessellated emitter (the
+    /// furnace) does power's area sampling do better (README, "Light selection").
+    #[default]
     Bvh,
 }
 
