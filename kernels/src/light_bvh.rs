@@ -700,7 +700,9 @@ mod tests {
         assert_eq!(node.importance(p, -Vec3::Y), none);
         let d = p - node.center;
         let sin_b = node.radius / d.length();
-        let grazing = node.importance(p, Vec3::X);
+        // Perpendicular to the direction to the node's centre (the triangle's bounding box
+        // is not centred on the axis, so X is not quite perpendicular to it).
+        let grazing = node.importance(p, d.cross(Vec3::Z).normalize());
         assert!(
             (grazing / none - sin_b).abs() < 1e-3 * sin_b,
             "{grazing} / {none} vs sin θb {sin_b}"
