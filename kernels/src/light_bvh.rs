@@ -689,18 +689,21 @@ mod tests {
 
     #[test]
     fn the_normal_scales_importance_by_the_bound_on_the_receiver_cosine() {
-        // A small light straight above p: with n facing it the factor is 1, with n
-        // perpendicular to the direction it is cos(90° − θb) = sin θb (small, > 0); the
+        // A small light above p: with n along the direction to it the factor is 1, with n
+        // perpendicular to that direction it is cos(90° − θb) = sin θb (small, > 0); the
         // sign of n does not matter (|cos θi|).
         let node = LightNode::new(&tri(Vec3::ZERO, -Vec3::Y, 0.1, 1.0), [0, 0]);
         let p = Vec3::new(0.0, -10.0, 0.0);
         let none = node.importance(p, Vec3::ZERO);
         assert!(none > 0.0);
-        assert_eq!(node.importance(p, Vec3::Y), none);
-        assert_eq!(node.importance(p, -Vec3::Y), none);
         let d = p - node.center;
+        let along = d.normalize();
+        let facing = node.importance(p, along);
+        assert!((facing / none - 1.0).abs() < 1e-6, "{facing} vs {none}");
+        assert_eq!(node.importance(p, -along), facing);
         let sin_b = node.radius / d.length();
-        let grazing = node.importance(p, Vec3::X);
+        let perpendicular = along.any_orthonormal_vector();
+        let grazing = node.importance(p, perpendicular);
         assert!(
             (grazing / none - sin_b).abs() < 1e-3 * sin_b,
             "{grazing} / {none} vs sin θb {sin_b}"
