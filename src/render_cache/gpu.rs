@@ -357,8 +357,25 @@ impl CachePasses for GpuPasses<'_> {
         cache: &rayflow_gi::cache::IrradianceCache,
         _g: &GBuffer,
     ) -> Result<Vec<u32>> {
-        self.miss_kernel.set_tables(&CacheTables::build(cache))?;
-        Ok(self.miss_kernel.misses()?)
+        let t = Instant::now();
+        let tables = CacheTables::build(cache);
+        let built_s = t.elapsed().as_secs_f64();
+        self.miss_kernel.set_tables(&tables)?;
+        let uploaded_s = t.elapsed().as_secs_f64();
+        let misses = self.miss_kernel.misses()?;
+        if profiling() {
+            // Where a pass's miss lookups go: flattening the structure on the host, the
+            // upload (new buffers and bind group), the lookup kernel with the read-back.
+            eprintln!(
+                "cache miss lookups: tables {:.4} s ({:.1} MiB), upload {:.4} s, lookups and read-back {:.4} s ({} misses)",
+                built_s,
+                tables.bytes() as f64 / (1 << 20) as f64,
+                uploaded_s - built_s,
+                t.elapsed().as_secs_f64() - uploaded_s,
+                misses.len()
+            );
+        }
+        Ok(misses)
     }
 }
 
