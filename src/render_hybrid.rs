@@ -3,11 +3,12 @@
 //!
 //! 1. Build the cache from the camera's G-buffer (screen-space placement, cache passes
 //!    until the G-buffer's misses fall below `cache.miss_fraction`): `render_cache`.
-//! 2. Miss passes: render one sample per pixel with the hybrid graph, logging where the
-//!    lookup missed (points seen through mirrors, glass and glossy reflections, which the
-//!    G-buffer never saw); thin them to one per few footprints and gather them as the next
-//!    batch of records (batched insertion, neighbour clamping, lookup structure rebuilt),
-//!    until misses fall below `cache.miss_fraction` of the lookups or `cache.max_passes`.
+//! 2. Miss passes (`cache.render_miss_passes`, default 0): render one sample per pixel with
+//!    the hybrid graph, logging where the lookup missed (points seen through mirrors, glass
+//!    and glossy reflections, which the G-buffer never saw); thin them to one per few
+//!    footprints and gather them as the next batch of records (batched insertion, neighbour
+//!    clamping, lookup structure rebuilt), until misses fall below `cache.miss_fraction` of
+//!    the lookups or that many passes ran.
 //! 3. The render: the hybrid graph through the adaptive tile scheduler when
 //!    `adaptive.enabled`, else whole passes. Misses left continue as path-traced paths, so
 //!    they cost samples, never energy.
@@ -174,12 +175,7 @@ fn miss_passes(
     let mut records: Vec<Record> = built.cache.records.clone();
     let mut passes = Vec::new();
     let mut res = Some(res);
-    // The G-buffer passes count against the same cap.
-    let left = c
-        .max_passes
-        .saturating_sub(built.report.passes.len() as u32)
-        .max(1);
-    for pass in 0..left {
+    for pass in 0..c.render_miss_passes {
         if let Budget::Seconds(s) = opts.budget {
             // Never let the cache take more than half a time budget.
             if t0.elapsed().as_secs_f64() > 0.5 * s {

@@ -164,6 +164,56 @@ fn hybrid_matches_the_glossy_cornell_reference() {
     check_against("cornell-glossy hybrid 64x64", &r, &reference, 4e-3);
 }
 
+/// The render's miss passes are opt-in (`cache.render_miss_passes`): by default none runs
+/// and the misses continue as paths; asked for, they log the glossy box's misses (points
+/// seen in its glossy block and sphere), gather them as records, and the image still
+/// agrees with the reference.
+#[test]
+fn render_miss_passes_run_only_when_asked_and_keep_the_image() {
+    let p = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/cornell_glossy_128_ref.exr"
+    );
+    let reference = downsample(&read_exr(std::path::Path::new(p)).expect("reference"), 2);
+    let run = |sets: &[&str]| {
+        rayflow::render_hybrid::render_hybrid(
+            common::scene_arc(common::GLOSSY_BOX),
+            &common::variant(sets),
+            &common::spp_options(64, 64, 64),
+        )
+        .expect("hybrid render")
+    };
+    let plain = run(&["integrator=hybrid"]);
+    assert!(
+        plain.miss_passes.is_empty(),
+        "default: no miss passes, got {}",
+        plain.miss_passes.len()
+    );
+    let built = plain.built.report.records;
+    assert_eq!(plain.built.cache.records.len(), built);
+
+    let with = run(&["integrator=hybrid", "cache.render_miss_passes=2"]);
+    let passes = &with.miss_passes;
+    assert!(
+        !passes.is_empty() && passes.len() <= 2,
+        "asked for 2 miss passes, ran {}",
+        passes.len()
+    );
+    assert!(passes[0].misses > 0, "the glossy box has misses to log");
+    let added: usize = passes.iter().map(|m| m.new_records).sum();
+    assert!(added > 0, "the miss passes added no records");
+    assert_eq!(
+        with.built.cache.records.len(),
+        with.built.report.records + added
+    );
+    check_against(
+        "cornell-glossy hybrid with miss passes 64x64",
+        &with.report,
+        &reference,
+        4e-3,
+    );
+}
+
 #[test]
 fn depth_of_field_works_in_hybrid() {
     let lens = |aperture: f32| {

@@ -9,7 +9,7 @@
 #  - `--integrator hybrid --backend gpu --spp 64` (cache built on the GPU, no miss passes on
 #    the GPU; run twice, the second is the warm one), and at --spp 16;
 #  - `--integrator path --backend gpu --spp 256`;
-#  - hybrid 64 spp with RAYFLOW_HYBRID_MISS_PASSES=1 (miss passes on the CPU, 16 cores);
+#  - hybrid 64 spp with cache.render_miss_passes=8 (miss passes on the CPU, 16 cores);
 #  each with its time ("hybrid (gpu): cache N records in X s" = cache build without shader
 #  set-up; "hybrid (gpu render ...): render Y s"; "rendered ... in T s" = cache + render) and
 #  `rayflow compare` (relMSE, etc.).
@@ -36,8 +36,8 @@ run hybrid16 $B $T --integrator hybrid --spp 16 --exr /tmp/hg_hybrid16.exr
 run path256 $B $T --integrator path --spp 256 --exr /tmp/hg_path256.exr
 # The CPU miss passes between the GPU cache build and the GPU render (records where the
 # G-buffer never looked: through the glass and mirror); their time is in "cache ... in X s".
-echo "=== hybrid64_misspasses: RAYFLOW_HYBRID_MISS_PASSES=1" >> $log
-( time RAYFLOW_HYBRID_MISS_PASSES=1 timeout 40 $B $T --integrator hybrid --spp 64 --exr /tmp/hg_hybrid64_mp.exr ) >> $log 2>&1
+echo "=== hybrid64_misspasses: cache.render_miss_passes=8" >> $log
+( time timeout 40 $B $T --integrator hybrid --set cache.render_miss_passes=8 --spp 64 --exr /tmp/hg_hybrid64_mp.exr ) >> $log 2>&1
 echo "rc=$?" >> $log
 cmp hybrid64 /tmp/hg_hybrid64.exr --heatmap $OUT/hybrid-gpu-heatmap.png
 cmp hybrid16 /tmp/hg_hybrid16.exr

@@ -293,6 +293,15 @@ pub struct CacheSettings {
     pub miss_fraction: f32,
     /// ...or this many passes ran.
     pub max_passes: u32,
+    /// `hybrid` only: one-sample renders before the render proper that log where the lookup
+    /// missed (points seen through glossy, mirror and glass bounces, which the G-buffer
+    /// never saw) and gather them as new records, at most this many (stopping once misses
+    /// fall below `miss_fraction` of the lookups). Default 0: a miss continues as a path,
+    /// unbiased, and on the CPU (2 cores, `--spp 32`) these passes cost more than they
+    /// saved — the Conference room at 160×108 took 16.1 s to relMSE 3.4e-3 with them
+    /// (+7,052 records) against 6.7 s to 1.2e-3 without; cornell-teapot 256², 16 spp, 7.95 s
+    /// to 5.4e-4 against 5.81 s to 5.7e-4.
+    pub render_miss_passes: u32,
     /// Placement quadtree: initial quad side and smallest quad, in pixels.
     pub quad_size: u32,
     pub quad_min: u32,
@@ -318,6 +327,7 @@ impl Default for CacheSettings {
             gather_rr: true,
             miss_fraction: 0.005,
             max_passes: 8,
+            render_miss_passes: 0,
             quad_size: 32,
             quad_min: 2,
             position_threshold: 8.0,
@@ -387,6 +397,12 @@ impl CacheSettings {
             return err(
                 "cache.max_passes",
                 format!("{} is out of range 1..=64", self.max_passes),
+            );
+        }
+        if self.render_miss_passes > 64 {
+            return err(
+                "cache.render_miss_passes",
+                format!("{} is out of range 0..=64", self.render_miss_passes),
             );
         }
         if !(1..=1024).contains(&self.quad_size) || !(1..=self.quad_size).contains(&self.quad_min) {

@@ -3,11 +3,11 @@
 //! 1. The cache is built on the GPU (its G-buffer and gather passes:
 //!    `render_cache::gpu::build_cache_gpu`).
 //! 2. The miss passes (one-sample renders logging lookup misses, gathered as new records)
-//!    are CPU stages (`miss_log` has no GPU kernel) and are skipped by default: a miss
-//!    continues as a path-traced path (kernels/src/hybrid.rs), so the image stays
-//!    unbiased where the cache has no records, it only costs more samples there.
-//!    `RAYFLOW_HYBRID_MISS_PASSES=1` runs them on a CPU session between the GPU build and
-//!    the render (slow: a whole one-sample CPU render per pass).
+//!    are CPU stages (`miss_log` has no GPU kernel), as many as
+//!    `cache.render_miss_passes` (default 0: a miss continues as a path-traced path,
+//!    kernels/src/hybrid.rs, so the image stays unbiased where the cache has no records,
+//!    it only costs more samples there); they run on a CPU session between the GPU build
+//!    and the render (slow: a whole one-sample CPU render per pass).
 //! 3. The render: the hybrid graph (raygen, traverse, intersect, shadow, cache_lookup,
 //!    shade, material, store; shade and material with HYBRID) with the cache's records and
 //!    structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs, no new
@@ -188,12 +188,7 @@ fn with_gpu_cache(
         1,
     )
     .context("building the irradiance cache on the GPU")?;
-    let (res, miss_passes) = if std::env::var("RAYFLOW_HYBRID_MISS_PASSES").is_ok_and(|v| v == "1")
-    {
-        miss_passes(res, &features, variant, opts, &mut built, t0)?
-    } else {
-        (res, Vec::new())
-    };
+    let (res, miss_passes) = miss_passes(res, &features, variant, opts, &mut built, t0)?;
     // The cache's time is its build (and miss passes), not the compilation of its passes'
     // shaders: the render's time leaves out its pipeline set-up too, as render_gpu's does.
     let wall_seconds = t0.elapsed().as_secs_f64();
