@@ -263,3 +263,46 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// An error and its causes on one line, each cause once: many of our errors already embed
+/// their source in their own message (`file: what the OS said`), and anyhow's `{:#}` would
+/// repeat it (`…: No such file or directory (os error 2): No such file or directory …`).
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod error_message_tests {
+    use super::error_message;
+
+    #[derive(thiserror::Error, Debug)]
+    #[error("cannot read {path}: {source}")]
+    struct Read {
+        path: String,
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn each_cause_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Read {
+            path: "a.exr".into(),
+            source: io,
+        })
+        .context("comparing images");
+        assert_eq!(
+            error_message(&e),
+            "comparing images: cannot read a.exr: no such file"
+        );
+    }
+}

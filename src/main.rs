@@ -7,7 +7,7 @@ fn main() -> ExitCode {
     match rayflow::commands::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", rayflow::commands::error_message(&e));
             ExitCode::from(1)
         }
     }

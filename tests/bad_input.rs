@@ -109,6 +109,25 @@ fn toml_scene_with_missing_mesh_names_both_files() {
     expect_render_error(p.to_str().unwrap(), &["s.toml", "nowhere.obj"]);
 }
 
+/// `rayflow compare` with a missing image names it and says the OS's reason once (the error
+/// chain used to repeat it three times).
+#[test]
+fn missing_image_is_named_and_its_cause_said_once() {
+    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args(["compare", "/nonexistent/a.exr", "/nonexistent/b.exr"])
+        .output()
+        .expect("run rayflow");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr:\n{stderr}");
+    assert!(stderr.contains("/nonexistent/a.exr"), "stderr:\n{stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .expect("an error line");
+    let cause = "(os error 2)";
+    assert_eq!(line.matches(cause).count(), 1, "the cause once: {line}");
+}
+
 #[test]
 fn missing_scene_file_is_named() {
     expect_render_error(
