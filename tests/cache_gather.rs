@@ -114,3 +114,50 @@ fn the_renders_shadow_rays_do_not_change_the_gpu_cache() {
         "gpu, shadow.rays 1 vs 4",
     );
 }
+
+/// The GPU gather's largest batch, 2^23 paths (render_cache/gpu.rs `pass_pools`), fits the
+/// default 2 GiB slot budget with the default sectors, so a teapot cache pass (12.9k
+/// records × 432 sectors = 5.6M paths) is one batch: per-record inputs (`gather_points`)
+/// are sized by records, not paths (at one element per path they made it 292 B a path,
+/// and the batch fell back to 2^22).
+#[test]
+fn the_largest_gpu_gather_batch_fits_the_default_slot_budget() {
+    use rayflow::pipeline::gpu::ArenaLayout;
+    use rayflow::pipeline::Sizes;
+    let v = Variant::default()
+        .with_overrides(&["integrator=direct+cache".to_string()])
+        .expect("variant");
+    let res = gpu_common::resources("cornell-teapot", 32, 32, &v);
+    let features = res.scene.features();
+    let graph = rayflow::integrators::build_gather_graph(&features, &v, false).expect("graph");
+    let per_record = rayflow::integrators::sector_layout(&v).count();
+    let pool = 1usize << 23;
+    let records = pool / per_record;
+    let gv = rayflow::integrators::gather_variant(&v);
+    let sizes = Sizes {
+        path_pool: records * per_record,
+        pixels: records,
+        per_path: vec![(
+            rayflow::kernels::slots::SHADOW_PER_PATH,
+            gv.shadow.rays as usize,
+        )],
+    };
+    let layout = ArenaLayout::new(
+        &graph.slots,
+        &sizes,
+        rayflow::render_cache::gpu::CACHE_STATS,
+        u32::MAX as u64,
+    )
+    .expect("layout");
+    let bytes = layout.bytes();
+    eprintln!(
+        "gather batch of {} paths ({records} records): {:.1} MiB of slots, {:.1} B a path",
+        records * per_record,
+        bytes as f64 / (1 << 20) as f64,
+        bytes as f64 / (records * per_record) as f64
+    );
+    assert!(
+        bytes <= 2048 << 20,
+        "{bytes} B of slots for a 2^23-path gather batch: over the 2 GiB default budget"
+    );
+}

@@ -146,9 +146,12 @@ pub fn cache_declarations() -> Vec<SlotDecl> {
                 col("material", U32),
             ],
         ),
+        // Per record, like `gathered` (capacity `Pixels` = records per batch): at one
+        // element per path its 52 B were a sixth of a gather path's 292 B, enough to keep a
+        // 2^23-path gather batch out of the 2 GiB slot budget.
         SlotDecl::stream(
             GATHER_POINTS,
-            Capacity::PathPool,
+            Capacity::Pixels,
             &[
                 col("position", Vec4F32),
                 col("shading_normal", Vec4F32),
