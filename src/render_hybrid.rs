@@ -169,6 +169,10 @@ fn miss_passes(
     t0: Instant,
 ) -> Result<(SceneResources, Vec<MissPass>)> {
     let c = &variant.cache;
+    if c.render_miss_passes == 0 {
+        // The default: nothing to copy or rebuild.
+        return Ok((res, Vec::new()));
+    }
     let (w, h) = (opts.width, opts.height);
     let kind = integrators::lookup_kind(variant)?;
     let params = integrators::ward_params(variant);
