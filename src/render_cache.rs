@@ -371,6 +371,35 @@ pub fn build_cache(
 
 /// `RAYFLOW_CACHE_PROFILE=1`: a line per cache pass and for the G-buffer (where a build's
 /// time goes), on the CPU and the GPU.
+/// The records' validity radii in pixel footprints at their points (`footprints`, one per
+/// record) against the [rmin, rmax] bounds, as one profile line; None when they do not pair.
+pub(crate) fn radius_profile(
+    records: &[Record],
+    footprints: &[f32],
+    c: &rayflow_pipeline::variant::CacheSettings,
+) -> Option<String> {
+    if records.is_empty() || records.len() != footprints.len() {
+        return None;
+    }
+    let mut r: Vec<f32> = records
+        .iter()
+        .zip(footprints)
+        .map(|(rec, fp)| rec.radius() / fp)
+        .collect();
+    r.sort_by(f32::total_cmp);
+    let at = |q: f64| r[((r.len() - 1) as f64 * q) as usize];
+    let at_max = r.iter().filter(|&&x| x >= c.rmax * 0.999).count();
+    let at_min = r.iter().filter(|&&x| x <= c.rmin * 1.001).count();
+    Some(format!(
+        "{} new records, radius in footprints p10 {:.1} median {:.1} p90 {:.1} max {:.1}; {at_min} at rmin, {at_max} at rmax",
+        r.len(),
+        at(0.1),
+        at(0.5),
+        at(0.9),
+        at(1.0)
+    ))
+}
+
 pub(crate) fn profiling() -> bool {
     std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
 }
@@ -429,6 +458,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         gathering += t.elapsed();
         record_pixels.extend(candidates.iter().map(|&p| (p, pass)));
         let new_records = new.len();
+        let new_radii = if profile { new.clone() } else { Vec::new() };
         records.extend(new);
 
         let t = Instant::now();
@@ -441,6 +471,14 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         let misses = tracer.misses(&cache, &g)?;
         miss_lookups += t1.elapsed();
         if profile {
+            // Radii as gathered (before this pass's neighbour clamping shrinks them).
+            let fp: Vec<f32> = candidates
+                .iter()
+                .map(|&p| g.footprint[p as usize])
+                .collect();
+            if let Some(line) = radius_profile(&new_radii, &fp, c) {
+                eprintln!("cache pass {pass}: {line}");
+            }
             eprintln!(
                 "cache pass {pass}: {new_records} records gathered in {:.4} s, clamp {clamp_s:.4} s, structure {:.4} s, miss lookups {:.4} s",
                 gather_s,

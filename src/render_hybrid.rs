@@ -242,26 +242,11 @@ fn miss_passes(
             records.len() as u32,
         )?;
         mp.new_records = new.len();
-        if crate::render_cache::profiling() && new.len() == chosen.len() {
-            // The new records' validity radii in pixel footprints at their points, against
-            // the [rmin, rmax] bounds (what the low-resolution harm of these passes hinges on).
-            let mut r: Vec<f32> = new
-                .iter()
-                .zip(&chosen)
-                .map(|(rec, m)| rec.radius() / m.footprint)
-                .collect();
-            r.sort_by(f32::total_cmp);
-            let at = |q: f64| r[((r.len() - 1) as f64 * q) as usize];
-            let at_max = r.iter().filter(|&&x| x >= c.rmax * 0.999).count();
-            let at_min = r.iter().filter(|&&x| x <= c.rmin * 1.001).count();
-            eprintln!(
-                "hybrid miss pass {pass}: {} new records, radius in footprints p10 {:.1} median {:.1} p90 {:.1} max {:.1}; {at_min} at rmin, {at_max} at rmax",
-                r.len(),
-                at(0.1),
-                at(0.5),
-                at(0.9),
-                at(1.0)
-            );
+        if crate::render_cache::profiling() {
+            let footprints: Vec<f32> = chosen.iter().map(|m| m.footprint).collect();
+            if let Some(line) = crate::render_cache::radius_profile(&new, &footprints, c) {
+                eprintln!("hybrid miss pass {pass}: {line}");
+            }
         }
         records.extend(new);
         clamp_neighbours(&mut records);
