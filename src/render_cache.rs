@@ -371,6 +371,10 @@ pub fn build_cache(
 
 /// `RAYFLOW_CACHE_PROFILE=1`: a line per cache pass and for the G-buffer (where a build's
 /// time goes), on the CPU and the GPU.
+pub(crate) fn profiling() -> bool {
+    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
+}
+
 /// The records' validity radii in pixel footprints at their points (`footprints`, one per
 /// record) against the [rmin, rmax] bounds, as one profile line; None when they do not pair.
 pub(crate) fn radius_profile(
@@ -398,10 +402,6 @@ pub(crate) fn radius_profile(
         at(0.9),
         at(1.0)
     ))
-}
-
-pub(crate) fn profiling() -> bool {
-    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
 }
 
 /// Build the cache with `passes` tracing the G-buffer and the gathers.
@@ -458,7 +458,16 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         gathering += t.elapsed();
         record_pixels.extend(candidates.iter().map(|&p| (p, pass)));
         let new_records = new.len();
-        let new_radii = if profile { new.clone() } else { Vec::new() };
+        // Radii as gathered (before this pass's neighbour clamping shrinks them).
+        let radius_line = if profile {
+            let fp: Vec<f32> = candidates
+                .iter()
+                .map(|&p| g.footprint[p as usize])
+                .collect();
+            radius_profile(&new, &fp, c)
+        } else {
+            None
+        };
         records.extend(new);
 
         let t = Instant::now();
@@ -471,12 +480,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         let misses = tracer.misses(&cache, &g)?;
         miss_lookups += t1.elapsed();
         if profile {
-            // Radii as gathered (before this pass's neighbour clamping shrinks them).
-            let fp: Vec<f32> = candidates
-                .iter()
-                .map(|&p| g.footprint[p as usize])
-                .collect();
-            if let Some(line) = radius_profile(&new_radii, &fp, c) {
+            if let Some(line) = &radius_line {
                 eprintln!("cache pass {pass}: {line}");
             }
             eprintln!(
