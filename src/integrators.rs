@@ -249,7 +249,7 @@ pub fn build_gather_graph(
             }),
             Arc::new(Material {
                 rr: c.gather_rr,
-                rr_start_depth: GATHER_FIRST_DEPTH + variant.path.rr_start_depth,
+                rr_start_depth: GATHER_FIRST_DEPTH + c.gather_rr_start,
                 max_depth: GATHER_FIRST_DEPTH + c.gather_depth,
                 lobes: Material::for_scene(features, variant).lobes,
                 hybrid: false,

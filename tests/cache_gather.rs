@@ -2,7 +2,7 @@
 //! `shadow.rays` (soft shadows) must not change the cache — the records are bit-identical
 //! on the CPU and on the GPU — while more gather shadow rays change the records and keep
 //! their irradiance unbiased (the per-record differences average to zero within 4 standard
-//! errors).
+//! errors). The gather's roulette (`cache.gather_rr_start`) is likewise its own.
 
 mod gpu_common;
 
@@ -55,40 +55,74 @@ fn the_renders_shadow_rays_do_not_change_the_cpu_cache() {
     );
 }
 
-#[test]
-fn more_gather_shadow_rays_change_the_records_but_not_their_mean() {
-    let one = cpu_cache(&variant(&[]));
-    let four = cpu_cache(&variant(&["cache.shadow_rays=4"]));
-    // Same placement pass: the first pass's records sit at the same pixels.
+/// `other` changes most first-pass records of `one` (same placement) and leaves their mean
+/// irradiance where it was: the per-record luminance differences average to zero within 4
+/// standard errors.
+fn assert_changed_but_unbiased(one: &BuiltCache, other: &BuiltCache, what: &str) {
     let first = |b: &BuiltCache| b.record_pixels.iter().filter(|p| p.1 == 0).count();
-    let n = first(&one).min(first(&four));
-    assert!(n > 20, "{n} first-pass records");
+    let n = first(one).min(first(other));
+    assert!(n > 20, "{what}: {n} first-pass records");
     let lum = |r: &Record| {
         let e = r.irradiance();
         0.2126 * e.x as f64 + 0.7152 * e.y as f64 + 0.0722 * e.z as f64
     };
     let d: Vec<f64> = (0..n)
         .map(|k| {
-            let (a, b) = (&one.cache.records[k], &four.cache.records[k]);
-            assert_eq!(a.position(), b.position(), "record {k}: same placement");
+            let (a, b) = (&one.cache.records[k], &other.cache.records[k]);
+            assert_eq!(
+                a.position(),
+                b.position(),
+                "{what}: record {k}: same placement"
+            );
             lum(a) - lum(b)
         })
         .collect();
     let differing = d.iter().filter(|x| **x != 0.0).count();
     assert!(
         differing * 2 > n,
-        "cache.shadow_rays=4 left {} of {n} records unchanged",
+        "{what} left {} of {n} records unchanged",
         n - differing
     );
     let mean = d.iter().sum::<f64>() / n as f64;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     let se = (var / n as f64).sqrt();
     let mean_e = (0..n).map(|k| lum(&one.cache.records[k])).sum::<f64>() / n as f64;
-    eprintln!("{n} records: mean irradiance {mean_e:.5}, mean difference {mean:.2e} ± {se:.2e}");
+    eprintln!(
+        "{what}: {n} records: mean irradiance {mean_e:.5}, mean difference {mean:.2e} ± {se:.2e}"
+    );
     assert!(
         mean.abs() <= 4.0 * se + 1e-9,
-        "mean difference {mean:.3e} beyond 4 standard errors ({se:.3e})"
+        "{what}: mean difference {mean:.3e} beyond 4 standard errors ({se:.3e})"
     );
+}
+
+#[test]
+fn more_gather_shadow_rays_change_the_records_but_not_their_mean() {
+    let one = cpu_cache(&variant(&[]));
+    let four = cpu_cache(&variant(&["cache.shadow_rays=4"]));
+    assert_changed_but_unbiased(&one, &four, "cache.shadow_rays=4");
+}
+
+/// The gather's roulette starts at `cache.gather_rr_start`, not at the render's
+/// `path.rr_start_depth`: changing the render's leaves the records bit-identical, while an
+/// earlier gather roulette traces fewer gather rays for records of the same mean.
+#[test]
+fn the_gather_roulette_has_its_own_start_and_stays_unbiased() {
+    let default = cpu_cache(&variant(&[]));
+    let render_rr = cpu_cache(&variant(&["path.rr_start_depth=1"]));
+    assert_same_records(
+        &default.cache.records,
+        &render_rr.cache.records,
+        "cpu, path.rr_start_depth 3 vs 1",
+    );
+    let early = cpu_cache(&variant(&["cache.gather_rr_start=1"]));
+    assert!(
+        early.report.gather_rays * 10 < default.report.gather_rays * 9,
+        "cache.gather_rr_start=1 traced {} gather rays, the default {}",
+        early.report.gather_rays,
+        default.report.gather_rays
+    );
+    assert_changed_but_unbiased(&default, &early, "cache.gather_rr_start=1");
 }
 
 #[test]

@@ -288,6 +288,11 @@ pub struct CacheSettings {
     pub shadow_rays: u32,
     /// Russian roulette in the gather paths.
     pub gather_rr: bool,
+    /// First bounce after the gather hit at which roulette may end a gather path (the
+    /// render's own is `path.rr_start_depth`). A record averages M×N gather paths, so the
+    /// noise roulette adds to the second and later bounces' small share of its irradiance
+    /// averages out, while the segments it saves are most of the gather's cost.
+    pub gather_rr_start: u32,
     /// Cache passes repeat until the misses of a lookup pass over the G-buffer fall below
     /// this fraction of the covered pixels...
     pub miss_fraction: f32,
@@ -325,6 +330,7 @@ impl Default for CacheSettings {
             gather_depth: 12,
             shadow_rays: 1,
             gather_rr: true,
+            gather_rr_start: 3,
             miss_fraction: 0.005,
             max_passes: 8,
             render_miss_passes: 0,
@@ -379,6 +385,12 @@ impl CacheSettings {
             return err(
                 "cache.gather_depth",
                 format!("{} is out of range 0..=1024", self.gather_depth),
+            );
+        }
+        if self.gather_rr_start > 1024 {
+            return err(
+                "cache.gather_rr_start",
+                format!("{} is out of range 0..=1024", self.gather_rr_start),
             );
         }
         if !(1..=64).contains(&self.shadow_rays) {

@@ -22,6 +22,7 @@ const KEYS: &[&str] = &[
     "path.max_depth",
     "path.rr",
     "path.rr_start_depth",
+    "cache.gather_rr_start",
     "shadow.rays",
     "pool.paths",
     "traversal.scheme",
