@@ -11,6 +11,9 @@ source benches/device/prelude.sh
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 step cache_dragon cache.txt 40 $P $B render $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_d.exr
 step cache_teapot cache.txt 30 $P $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_t.exr
+# Session 10: quads stopping at 8 pixels (cache.quad_min=8; 2 is the default).
+step cache_teapot_q8 cache.txt 30 $P $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.quad_min=8 --exr /tmp/c_t8.exr
+step cache_dragon_q8 cache.txt 40 $P $B render $RAYFLOW_SCENES/dragon/dragon_res2.obj.gz --integrator direct+cache $R --spp 1 --size 1024x768 --set cache.quad_min=8 --exr /tmp/c_d8.exr
 # Diagnostic: a 4 GiB slot budget lets a gather pass run as one 2^23-path batch (2 GiB: two).
 step cache_teapot_pool4g cache.txt 30 $P RAYFLOW_GPU_POOL_MIB=4096 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_t4.exr
 REFS=/tmp/refs; mkdir -p $REFS
@@ -23,6 +26,7 @@ C="render ../shared/scenes/conference --size 1920x1200 $R"
 step conf_ref conference.txt 120 $B $C --integrator path --spp 2048 --seed 7777 --exr /tmp/conf_ref.exr
 [ -f /tmp/conf_ref.exr ] && { ln -sf /tmp/conf_ref.exr ../shared/reference/conference_1920x1200_ref.exr; gzip -1 -c /tmp/conf_ref.exr | split -b 15M - $OUT/conf_ref.exr.gz.; }
 step cache_conference cache.txt 40 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B $C --integrator direct+cache --spp 1 --set lights.sampler=bvh --exr /tmp/c_c.exr
+step cache_conference_q8 cache.txt 30 env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=2 $B $C --integrator direct+cache --spp 1 --set lights.sampler=bvh --set cache.quad_min=8 --exr /tmp/c_c8.exr
 step conf_suite bench.txt 240 $B bench benches/suites/conference-gpu-hybrid.toml --out /tmp/conf_suite --quiet
 mkdir -p $RES/conf_suite && ( cd /tmp/conf_suite 2>/dev/null && cp -r summary.md results.csv plots $RES/conf_suite/ 2>/dev/null )
 step teapot_passes bench.txt $(( LIMIT - SECONDS > 40 ? LIMIT - SECONDS : 40 )) $B bench benches/suites/teapot-gpu-passes.toml --out /tmp/tp --quiet
