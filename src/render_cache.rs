@@ -429,7 +429,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
     };
     let pp = PlacementParams {
         quad_size: c.quad_size,
-        min_size: c.quad_min,
+        min_size: c.min_quad(g.width, g.height),
         position_threshold: c.position_threshold,
         normal_threshold: c.normal_threshold,
     };
@@ -502,7 +502,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         }
         let t = Instant::now();
         // Coarse first, then finer: one new record per spacing² pixels of misses.
-        let spacing = (c.quad_size >> (pass + 3)).max(1);
+        let spacing = c.miss_spacing(pass, g.width, g.height);
         candidates = thin_misses(g.width, g.height, &morton_sorted(g.width, misses), spacing);
         placement += t.elapsed();
     }

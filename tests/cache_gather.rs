@@ -2,7 +2,8 @@
 //! `shadow.rays` (soft shadows) must not change the cache — the records are bit-identical
 //! on the CPU and on the GPU — while more gather shadow rays change the records and keep
 //! their irradiance unbiased (the per-record differences average to zero within 4 standard
-//! errors). The gather's roulette (`cache.gather_rr_start`) is likewise its own.
+//! errors). The gather's roulette (`cache.gather_rr_start`) is likewise its own, and the
+//! placement's smallest quad and miss cells scale with the film (`cache.quad_min = 0`).
 
 mod gpu_common;
 
@@ -193,5 +194,56 @@ fn the_largest_gpu_gather_batch_fits_the_default_slot_budget() {
     assert!(
         bytes <= 2048 << 20,
         "{bytes} B of slots for a 2^23-path gather batch: over the 2 GiB default budget"
+    );
+}
+
+/// `cache.quad_min = 0` (the default) scales the placement with the film: two-pixel quads
+/// and one-pixel miss cells below 600 rows, as before, 8-pixel quads and 4-pixel cells at
+/// 1920×1200; an explicit value is used as it is (with one-pixel miss cells).
+#[test]
+fn the_default_smallest_quad_scales_with_the_film() {
+    let auto = Variant::default().cache;
+    assert_eq!(auto.quad_min, 0, "auto is the default");
+    for (w, h, quad, cells) in [
+        (160, 108, 2, [4, 2, 1, 1]),
+        (256, 256, 2, [4, 2, 1, 1]),
+        (1024, 768, 4, [4, 2, 2, 2]),
+        (1920, 1200, 8, [4, 4, 4, 4]),
+    ] {
+        assert_eq!(auto.min_quad(w, h), quad, "{w}x{h}: smallest quad");
+        let got: Vec<u32> = (0..4).map(|p| auto.miss_spacing(p, w, h)).collect();
+        assert_eq!(got, cells, "{w}x{h}: miss cells per pass");
+    }
+    let two = variant(&["cache.quad_min=2"]).cache;
+    assert_eq!(two.min_quad(1920, 1200), 2);
+    assert_eq!(two.miss_spacing(2, 1920, 1200), 1);
+    let err = Variant::default()
+        .with_overrides(&["cache.quad_min=64".to_string()])
+        .expect_err("quad_min above quad_size");
+    assert!(err.to_string().contains("cache.quad_size"), "{err}");
+}
+
+/// The driver places with the scaled quad: at 640×600 (scale 2) the default's first pass is
+/// the explicit `quad_min=4`'s, and sparser than `quad_min=2`'s.
+#[test]
+fn the_cache_driver_places_with_the_scaled_quad() {
+    let first_pass = |extra: &[&str]| {
+        let mut sets = vec!["cache.max_passes=1"];
+        sets.extend_from_slice(extra);
+        let v = variant(&sets);
+        let res = gpu_common::resources("cornell", 640, 600, &v);
+        let features = res.scene.features();
+        let built = build_cache(&res, &features, &v, &CacheBuildOptions::default()).expect("cache");
+        built.record_pixels
+    };
+    let auto = first_pass(&[]);
+    let four = first_pass(&["cache.quad_min=4"]);
+    let two = first_pass(&["cache.quad_min=2"]);
+    assert_eq!(auto, four, "auto at 640x600 is quad_min=4");
+    assert!(
+        two.len() > auto.len(),
+        "quad_min=2 placed {} records, auto {}",
+        two.len(),
+        auto.len()
     );
 }

@@ -307,7 +307,8 @@ pub struct CacheSettings {
     /// (+7,052 records) against 6.7 s to 1.2e-3 without; cornell-teapot 256², 16 spp, 7.95 s
     /// to 5.4e-4 against 5.81 s to 5.7e-4.
     pub render_miss_passes: u32,
-    /// Placement quadtree: initial quad side and smallest quad, in pixels.
+    /// Placement quadtree: initial quad side and smallest quad, in pixels. `quad_min = 0`
+    /// (the default) scales with the film: [`CacheSettings::min_quad`].
     pub quad_size: u32,
     pub quad_min: u32,
     /// Subdivide where a quad corner lies more than this many pixel footprints off another
@@ -335,7 +336,7 @@ impl Default for CacheSettings {
             max_passes: 8,
             render_miss_passes: 0,
             quad_size: 32,
-            quad_min: 2,
+            quad_min: 0,
             position_threshold: 8.0,
             normal_threshold: 0.02,
             behind_tolerance: 0.05,
@@ -343,7 +344,44 @@ impl Default for CacheSettings {
     }
 }
 
+/// Rows (of the film's shorter side) per unit of [`CacheSettings::film_scale`].
+pub const CACHE_SCALE_ROWS: u32 = 300;
+
 impl CacheSettings {
+    /// The placement's scale for a film of `width`×`height`: 1 up to 300 pixels on the
+    /// shorter side, then one more per 300. Record spacing in pixels is what the quadtree
+    /// and the miss thinning control, and a record's gather costs the same M×N paths at
+    /// any resolution, so at fixed pixel spacings the cache grows with the pixel count
+    /// while the detail it resolves only gets finer in world space: the Conference room at
+    /// 1920×1200 placed 129k first-pass records with 2-pixel quads against 17k with 8-pixel
+    /// ones, for misses of 16.5 % against 18.9 % (session 10, CPU).
+    pub fn film_scale(width: u32, height: u32) -> u32 {
+        (width.min(height) / CACHE_SCALE_ROWS).max(1)
+    }
+
+    /// The smallest placement quad: `quad_min`, or for 0 two pixels per [`film_scale`](Self::film_scale)
+    /// (2 up to 599 rows, 8 at 1920×1200), never more than `quad_size`.
+    pub fn min_quad(&self, width: u32, height: u32) -> u32 {
+        if self.quad_min > 0 {
+            self.quad_min
+        } else {
+            (2 * Self::film_scale(width, height)).min(self.quad_size)
+        }
+    }
+
+    /// The screen cell within which a cache pass's misses are thinned to one new record:
+    /// `quad_size / 8` after the first pass, halving with each further one, down to one
+    /// pixel per [`film_scale`](Self::film_scale) (1 below 600 rows, 4 at 1920×1200) while
+    /// `quad_min` is auto.
+    pub fn miss_spacing(&self, pass: u32, width: u32, height: u32) -> u32 {
+        let floor = if self.quad_min > 0 {
+            1
+        } else {
+            Self::film_scale(width, height)
+        };
+        (self.quad_size >> (pass + 3).min(31)).max(floor)
+    }
+
     fn check(
         &self,
         err: &dyn Fn(&str, String) -> Result<(), PipelineError>,
@@ -417,11 +455,11 @@ impl CacheSettings {
                 format!("{} is out of range 0..=64", self.render_miss_passes),
             );
         }
-        if !(1..=1024).contains(&self.quad_size) || !(1..=self.quad_size).contains(&self.quad_min) {
+        if !(1..=1024).contains(&self.quad_size) || !(0..=self.quad_size).contains(&self.quad_min) {
             return err(
                 "cache.quad_size",
                 format!(
-                    "need 1 <= quad_min <= quad_size <= 1024, got {} and {}",
+                    "need 0 (auto) <= quad_min <= quad_size <= 1024, got {} and {}",
                     self.quad_min, self.quad_size
                 ),
             );
