@@ -289,9 +289,10 @@ pub struct CacheSettings {
     /// Russian roulette in the gather paths.
     pub gather_rr: bool,
     /// First bounce after the gather hit at which roulette may end a gather path (the
-    /// render's own is `path.rr_start_depth`). A record averages M×N gather paths, so the
-    /// noise roulette adds to the second and later bounces' small share of its irradiance
-    /// averages out, while the segments it saves are most of the gather's cost.
+    /// render's own is `path.rr_start_depth`). Default 3. At 1 the gathers trace about a
+    /// third fewer segments: the Conference room's error stays the same (160×108) or
+    /// drops with the cheaper cache (1920×1200), but the bright, high-albedo Cornell
+    /// teapot keeps its records' extra noise (hybrid at 256², 20 s: 9.5e-5 against 3.9e-5).
     pub gather_rr_start: u32,
     /// Cache passes repeat until the misses of a lookup pass over the G-buffer fall below
     /// this fraction of the covered pixels...
