@@ -22,7 +22,11 @@ fn variant(extra: &[&str]) -> Variant {
 }
 
 fn cpu_cache(v: &Variant) -> BuiltCache {
-    let res = gpu_common::resources("cornell", 24, 24, v);
+    cpu_cache_at(v, 24, 24)
+}
+
+fn cpu_cache_at(v: &Variant, width: u32, height: u32) -> BuiltCache {
+    let res = gpu_common::resources("cornell", width, height, v);
     let features = res.scene.features();
     build_cache(&res, &features, v, &CacheBuildOptions::default()).expect("cache")
 }
@@ -230,11 +234,7 @@ fn the_cache_driver_places_with_the_scaled_quad() {
     let first_pass = |extra: &[&str]| {
         let mut sets = vec!["cache.max_passes=1"];
         sets.extend_from_slice(extra);
-        let v = variant(&sets);
-        let res = gpu_common::resources("cornell", 640, 600, &v);
-        let features = res.scene.features();
-        let built = build_cache(&res, &features, &v, &CacheBuildOptions::default()).expect("cache");
-        built.record_pixels
+        cpu_cache_at(&variant(&sets), 640, 600).record_pixels
     };
     let auto = first_pass(&[]);
     let four = first_pass(&["cache.quad_min=4"]);
