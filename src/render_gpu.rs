@@ -13,7 +13,9 @@
 //! hardware GPU with `pool.paths` left at its default, where the pool is as large as
 //! `RAYFLOW_GPU_POOL_MIB` (default 2048) MiB of slots and the adapter's limits allow),
 //! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
-//! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic).
+//! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic),
+//! `RAYFLOW_GPU_BATCH_LOG=1` prints every batch's wall time (where a short time budget goes:
+//! the first batches of a render run on idle clocks and cold caches).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -159,6 +161,22 @@ fn env_flag(name: &str) -> bool {
     std::env::var(name)
         .map(|v| v == "1" || v.eq_ignore_ascii_case("true"))
         .unwrap_or(false)
+}
+
+/// `RAYFLOW_GPU_BATCH_LOG=1`: print each batch's wall time.
+pub(crate) fn batch_log_enabled() -> bool {
+    env_flag("RAYFLOW_GPU_BATCH_LOG")
+}
+
+/// One line of the batch log: batch `index` of `n` work items started at `t_batch`, the
+/// render at `t0`.
+pub(crate) fn log_batch(index: u64, n: usize, pixels: usize, t_batch: Instant, t0: Instant) {
+    eprintln!(
+        "gpu batch {index}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
+        n as f64 / pixels as f64,
+        t_batch.elapsed().as_secs_f64(),
+        t0.elapsed().as_secs_f64()
+    );
 }
 
 pub(crate) fn env_number(name: &str) -> Result<Option<u64>> {
@@ -335,6 +353,7 @@ fn render_layout_inner(
         exec.write_column(slots::WORK, "sample", &samples)?;
     }
     let mut batches = 0u64;
+    let batch_log = batch_log_enabled();
     loop {
         let n = batch_len(next);
         if n == 0 {
@@ -343,6 +362,7 @@ fn render_layout_inner(
         if opts.budget.time_spent(t0, next, pixels) {
             break;
         }
+        let t_batch = Instant::now();
         // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
         // of consecutive global work indices), and the first min(n, pixels) are distinct.
         let period = n.min(pixels) as u32;
@@ -373,6 +393,9 @@ fn render_layout_inner(
                 ctx.describe()
             )
         })?;
+        if batch_log {
+            log_batch(batches, n, pixels, t_batch, t0);
+        }
         batches += 1;
         next = after;
         if let Some(b) = &bar {

@@ -6,13 +6,20 @@
 #  2. teapot-gpu-1e3.toml again with that default (issue 6: hybrid < 0.1 s).
 #  3. paper.toml's dragon part (issue 7: the paper suite at full sizes on the GPU; the teapot
 #     and Conference parts ran in session 11), with its 4096-spp reference.
-#  4. If time is left, conference-gpu-1e3.toml with the default (needs the 2048-spp reference).
+#  4. The batch log of a short path and hybrid render (where a 0.1-s budget goes).
+#  5. If time is left, conference-gpu-1e3.toml with the default (needs the 2048-spp reference).
 LIMIT=${LIMIT:-280}
 source benches/device/prelude.sh
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 T="--integrator direct+cache $R --spp 1 --size 1024x768"
 step cache_teapot cache.txt 20 $P $B render cornell-teapot $T --exr /tmp/c_t.exr
 step cache_teapot_mf005 cache.txt 20 $P $B render cornell-teapot $T --set cache.miss_fraction=0.005 --set cache.quad_size=32 --exr /tmp/c_t5.exr
+# Where a short GPU time budget goes: every batch's wall time (RAYFLOW_GPU_BATCH_LOG=1).
+BL="env RAYFLOW_GPU_BATCH_LOG=1 RAYFLOW_CACHE_PROFILE=1"
+step batchlog_path batch.txt 20 $BL $B render cornell-teapot $R --size 1024x768 --time 0.4 --exr /tmp/bl_p.exr
+cmpi batch.txt /tmp/bl_p.exr $REF
+step batchlog_hybrid batch.txt 20 $BL $B render cornell-teapot $R --integrator hybrid --size 1024x768 --time 0.15 --exr /tmp/bl_h.exr
+cmpi batch.txt /tmp/bl_h.exr $REF
 step teapot_1e3 bench.txt 70 $B bench benches/suites/teapot-gpu-1e3.toml --out /tmp/t1e3 --quiet
 mkdir -p $RES/teapot_1e3 && ( cd /tmp/t1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_1e3/ 2>/dev/null )
 REFS=/tmp/refs; mkdir -p $REFS

@@ -466,6 +466,8 @@ pub fn render_with_cache(
     }
     let t0 = Instant::now();
     let mut next: u64 = 0;
+    let batch_log = crate::render_gpu::batch_log_enabled();
+    let mut batches = 0u64;
     loop {
         let n = total.map_or(pool as u64, |t| (pool as u64).min(t - next)) as usize;
         if n == 0 {
@@ -474,6 +476,7 @@ pub fn render_with_cache(
         if opts.budget.time_spent(t0, next, pixels) {
             break;
         }
+        let t_batch = Instant::now();
         // Store period: the first min(n, pixels) items of a batch are distinct pixels.
         let period = n.min(pixels) as u32;
         if whole_passes {
@@ -491,6 +494,10 @@ pub fn render_with_cache(
         exec.run_batch().with_context(|| {
             format!("hybrid GPU batch at work item {next} on {}", ctx.describe())
         })?;
+        if batch_log {
+            crate::render_gpu::log_batch(batches, n, pixels, t_batch, t0);
+        }
+        batches += 1;
         next += n as u64;
     }
     exec.finish()

@@ -531,6 +531,9 @@ pub struct CacheMissKernel {
     miss_layout: wgpu::BindGroupLayout,
     cache_layout: wgpu::BindGroupLayout,
     cache_group: Option<wgpu::BindGroup>,
+    /// The tables' words, kept from pass to pass and grown by doubling: on an H200 a new
+    /// 3 MiB buffer every pass (allocation and a mapped upload) took 5–10 ms.
+    words: Option<wgpu::Buffer>,
     frame: Option<MissFrame>,
 }
 
@@ -580,6 +583,7 @@ impl CacheMissKernel {
             miss_layout,
             cache_layout,
             cache_group: None,
+            words: None,
             frame: None,
         })
     }
@@ -641,8 +645,45 @@ impl CacheMissKernel {
     }
 
     /// Look up in `tables` from now on.
+    ///
+    /// The words go into one buffer that lives across passes (written with
+    /// `queue.write_buffer`, replaced by one twice as large when they outgrow it); the bind
+    /// group binds exactly their length, because cache_lookup.wgsl finds the parameters
+    /// at the end from `arrayLength`.
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
-        self.cache_group = Some(tables_group(&self.ctx, &self.cache_layout, tables)?);
+        let words = tables.words_at(0);
+        let bytes = (words.len() * 16) as u64;
+        let fits = self.words.as_ref().is_some_and(|b| b.size() >= bytes);
+        if !fits {
+            // Doubling, but never past the binding limit where the words themselves fit.
+            let limit = self.ctx.limits.max_storage_buffer_binding_size as u64;
+            let capacity = bytes.next_power_of_two().max(1 << 16).min(limit.max(bytes));
+            self.words = Some(self.ctx.buffer(
+                "cache words",
+                capacity,
+                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            )?);
+        }
+        let buffer = self.words.as_ref().expect("allocated above");
+        self.ctx
+            .queue
+            .write_buffer(buffer, 0, bytemuck::cast_slice(&words));
+        self.cache_group = Some(
+            self.ctx
+                .device
+                .create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("cache tables"),
+                    layout: &self.cache_layout,
+                    entries: &[wgpu::BindGroupEntry {
+                        binding: CACHE_WORDS_BINDING,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer,
+                            offset: 0,
+                            size: std::num::NonZeroU64::new(bytes),
+                        }),
+                    }],
+                }),
+        );
         Ok(())
     }
 
