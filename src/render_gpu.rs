@@ -32,6 +32,9 @@ use rayflow_scenes::Scene;
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
 
 pub mod multi;
+mod timed_batches;
+
+pub use timed_batches::TimedBatches;
 
 /// Statistics the GPU kernels count.
 pub const STATS: &[&str] = &[
@@ -346,6 +349,8 @@ fn render_layout_inner(
             None => pool,
         }
     };
+    // Under a time budget a pool of whole passes runs in batches sized to the time left.
+    let mut sizer = TimedBatches::new(opts.budget, pool, pixels);
     fill_work(&order, next, batch_len(next), &mut items, &mut samples);
     let exec = &mut session.exec;
     if whole_passes {
@@ -355,7 +360,7 @@ fn render_layout_inner(
     let mut batches = 0u64;
     let batch_log = batch_log_enabled();
     loop {
-        let n = batch_len(next);
+        let n = batch_len(next).min(sizer.next_len(t0.elapsed().as_secs_f64()));
         if n == 0 {
             break;
         }
@@ -393,6 +398,7 @@ fn render_layout_inner(
                 ctx.describe()
             )
         })?;
+        sizer.record(n, t_batch.elapsed().as_secs_f64());
         if batch_log {
             log_batch(batches, n, pixels, t_batch, t0);
         }

@@ -275,3 +275,52 @@ fn time_budget_finishes_the_first_pass() {
     let empty = r.film.count.iter().filter(|&&c| c == 0).count();
     assert_eq!(empty, 0, "{empty} of 2304 pixels without a sample");
 }
+
+/// Under a time budget a pool of whole passes runs in batches sized to the time left
+/// (`TimedBatches`: one pass, then up to twice the last batch): the batches still cover
+/// whole passes in order, so the film is exactly the film of a sample budget of as many
+/// samples per pixel, and a budget far shorter than one pool's time does not run the pool.
+#[test]
+fn a_timed_render_in_sized_batches_equals_the_sample_render() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    // 24×24 = 576 pixels, a pool of 64 passes.
+    let v = Variant::default()
+        .with_overrides(&["pool.paths=36864".to_string()])
+        .unwrap();
+    let timed = RenderOptions {
+        budget: Budget::Seconds(0.4),
+        ..opts(24, 1)
+    };
+    let (t, _) = render_on_layout(
+        ctx.clone(),
+        scene.clone(),
+        &v,
+        &timed,
+        &GpuOptions::default(),
+        BvhLayout::Stack,
+    )
+    .unwrap();
+    assert!(
+        t.spp >= 1.0 && t.spp.fract() == 0.0,
+        "whole passes, at least one: {} spp",
+        t.spp
+    );
+    let (s, _) = render_on_layout(
+        ctx,
+        scene,
+        &v,
+        &opts(24, t.spp as u32),
+        &GpuOptions::default(),
+        BvhLayout::Stack,
+    )
+    .unwrap();
+    assert_eq!(s.spp, t.spp);
+    assert_eq!(t.film.count, s.film.count, "sample counts per pixel");
+    assert_eq!(t.film.sum, s.film.sum, "the film sums of {} spp", t.spp);
+    eprintln!(
+        "timed render: {} spp in {:.3} s",
+        t.spp,
+        t.elapsed.as_secs_f64()
+    );
+}
