@@ -329,6 +329,21 @@ fn render_layout_inner(
         layout,
         total_items,
     )?;
+    let (next, elapsed) = run_batches(&mut session, opts, total_items)?;
+    session.report(next as f64 / pixels as f64, elapsed)
+}
+
+/// The render loop over a session: batches of the global work order (pixel `order[g % P]`,
+/// sample `g / P`) until `opts.budget` is spent, or `total_items` traced; then the
+/// executor finishes. Returns the work items traced and the loop's wall time.
+pub(crate) fn run_batches(
+    session: &mut GpuSession,
+    opts: &RenderOptions,
+    total_items: Option<u64>,
+) -> Result<(u64, Duration)> {
+    let ctx = session.ctx.clone();
+    let (w, h) = (session.width, session.height);
+    let pixels = (w * h) as usize;
     let pool = session.pool;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
     // A pool of whole passes holds the same pixels in every batch: its work items are
@@ -422,7 +437,7 @@ fn render_layout_inner(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    session.report(next as f64 / pixels as f64, elapsed)
+    Ok((next, elapsed))
 }
 
 /// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated

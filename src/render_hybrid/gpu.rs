@@ -11,8 +11,10 @@
 //! 3. The render: the hybrid graph (raygen, traverse, intersect, shadow, cache_lookup,
 //!    shade, material, store; shade and material with HYBRID) with the cache's records and
 //!    structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs, no new
-//!    binding), whole passes in the CPU driver's work order (pixel `order[g % P]`, sample
-//!    `g / P`), so both backends take the same samples.
+//!    binding), run by render_gpu's batch loop (`run_batches`: the pool sized from the GPU
+//!    memory budget, batches sized to a time budget's remaining time) in the CPU driver's
+//!    work order (pixel `order[g % P]`, sample `g / P`), so both backends take the same
+//!    samples.
 //!
 //!    With `adaptive.enabled` the render is the adaptive GPU driver
 //!    (render_adaptive::gpu::render_adaptive_sessions: the same tile scheduler as the CPU,
@@ -30,25 +32,18 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use rayflow_gi::cache::IrradianceCache;
-use rayflow_kernels::gpu::cache::CacheTables;
-use rayflow_kernels::{gpu as kgpu, slots, SceneResources};
-use rayflow_pipeline::gpu::{GpuContext, GpuExecutor, GpuOptions};
-use rayflow_pipeline::variant::PoolSettings;
-use rayflow_pipeline::{Sizes, Variant};
+use rayflow_kernels::{slots, SceneResources};
+use rayflow_pipeline::gpu::{GpuContext, GpuOptions};
+use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use super::{miss_passes, HybridOutcome};
 use crate::cpu_session::scene_resources;
-use crate::integrators;
 use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::render_adaptive::AdaptiveReport;
-use crate::render_cache::gpu::{build_cache_gpu, CACHE_STATS};
+use crate::render_cache::gpu::build_cache_gpu;
 use crate::render_cache::CacheBuildOptions;
 use crate::render_gpu::{GpuInfo, GpuSession};
-
-/// Paths per batch on a hardware GPU when `pool.paths` is at its default: whole passes of
-/// up to 2^20 paths (one 1024×768 pass per batch).
-const HARDWARE_POOL: usize = 1 << 20;
 
 /// The whole hybrid render on `ctx`: cache built on the GPU, then the render (the
 /// single-device drivers: [`render_with_cache`], [`render_adaptive_with_cache`]). The
@@ -378,39 +373,11 @@ fn devices_text(ctxs: &[Arc<GpuContext>]) -> String {
     }
 }
 
-/// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
-/// adapter or when set away from its default; else [`HARDWARE_POOL`]; a multiple of the
-/// pixels when it holds a pass, and no more than the render's work.
-fn pool_size(
-    ctx: &GpuContext,
-    variant: &Variant,
-    pixels: usize,
-    total: Option<u64>,
-) -> Result<usize> {
-    if let Ok(v) = std::env::var("RAYFLOW_GPU_POOL") {
-        let n: usize = v
-            .trim()
-            .parse()
-            .with_context(|| format!("RAYFLOW_GPU_POOL={v:?} is not a number of paths"))?;
-        anyhow::ensure!(n >= 1, "RAYFLOW_GPU_POOL must be at least 1");
-        return Ok(n);
-    }
-    let small = |p: usize| p.min(pixels.max(64) * 64).max(64);
-    if ctx.is_software() || variant.pool.paths != PoolSettings::default().paths {
-        return Ok(small(variant.pool.paths));
-    }
-    let mut n = HARDWARE_POOL;
-    if let Some(t) = total {
-        n = n.min(t.max(64) as usize);
-    }
-    if n >= pixels {
-        n -= n % pixels;
-    }
-    Ok(n.max(64))
-}
-
-/// Render the hybrid graph on `ctx` with `cache` (uploaded with the scene). `elapsed` is
-/// the render's own time (the caller adds the cache's).
+/// Render the hybrid graph on `ctx` with `cache` (uploaded with the scene): a
+/// [`GpuSession`] with the cache (its pool sized from the GPU memory budget, as a `path`
+/// render's) and render_gpu's batch loop (the same global work order; under a time budget
+/// batches sized to the time left). `elapsed` is the render's own time (the caller adds
+/// the cache's).
 pub fn render_with_cache(
     ctx: Arc<GpuContext>,
     res: &SceneResources,
@@ -420,118 +387,39 @@ pub fn render_with_cache(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<RenderReport> {
-    let features = res.scene.features();
-    let (w, h) = (opts.width, opts.height);
-    let pixels = (w * h) as usize;
-    let graph = integrators::build_hybrid_graph(&features, variant, cache.clone(), None)?;
-    let graph_text = graph.to_text();
-    let layout = crate::render_gpu::gpu_layout(variant)?;
-    let tables = kgpu::SceneTables::build_with(res, layout).map_err(anyhow::Error::msg)?;
-    let cache_tables = CacheTables::build(&cache);
-    let set = cache_tables
-        .upload_with_scene(&ctx, &tables)
-        .context("uploading the scene and the irradiance cache to the GPU")?;
+    let pixels = (opts.width * opts.height) as usize;
     let total: Option<u64> = match opts.budget {
         Budget::Spp(s) => Some(s as u64 * pixels as u64),
         Budget::Seconds(_) => None,
     };
-    let pool = pool_size(&ctx, variant, pixels, total)?;
-    let sizes = Sizes {
-        path_pool: pool,
-        pixels,
-        per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
-    };
-    let gpu_opts = GpuOptions {
-        distribution: variant.traversal.distribution,
-        ..gpu_opts.clone()
-    };
-    let mut exec = GpuExecutor::new(ctx.clone(), graph, &sizes, CACHE_STATS, set, gpu_opts)
-        .with_context(|| format!("building the hybrid GPU pipeline for {pool} paths"))?;
-    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
-    // A pool of whole passes holds the same pixels every batch: items written once, each
-    // batch moves the sample base (batch word 1), as render_gpu does.
-    let whole_passes = pool % pixels == 0;
-    let (mut items, mut samples) = (vec![0u32; pool], vec![0u32; pool]);
-    let fill = |next: u64, n: usize, items: &mut [u32], samples: &mut [u32]| {
-        for k in 0..n {
-            let g = next + k as u64;
-            items[k] = order[(g % pixels as u64) as usize];
-            samples[k] = (g / pixels as u64) as u32;
-        }
-    };
-    if whole_passes {
-        fill(0, pool, &mut items, &mut samples);
-        exec.write_column(slots::WORK, "items", &items)?;
-        exec.write_column(slots::WORK, "sample", &samples)?;
-    }
-    let t0 = Instant::now();
-    let mut next: u64 = 0;
-    let batch_log = crate::render_gpu::batch_log_enabled();
-    let mut batches = 0u64;
-    loop {
-        let n = total.map_or(pool as u64, |t| (pool as u64).min(t - next)) as usize;
-        if n == 0 {
-            break;
-        }
-        if opts.budget.time_spent(t0, next, pixels) {
-            break;
-        }
-        let t_batch = Instant::now();
-        // Store period: the first min(n, pixels) items of a batch are distinct pixels.
-        let period = n.min(pixels) as u32;
-        if whole_passes {
-            let base =
-                u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, base])?;
-        } else {
-            fill(next, n, &mut items, &mut samples);
-            exec.write_column(slots::WORK, "items", &items[..n])?;
-            exec.write_column(slots::WORK, "sample", &samples[..n])?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, 0])?;
-        }
-        exec.run_batch().with_context(|| {
-            format!("hybrid GPU batch at work item {next} on {}", ctx.describe())
-        })?;
-        if batch_log {
-            crate::render_gpu::log_batch(batches, n, pixels, t_batch, t0);
-        }
-        batches += 1;
-        next += n as u64;
-    }
-    exec.finish()
-        .with_context(|| format!("finishing the hybrid GPU render on {}", ctx.describe()))?;
-    let elapsed = t0.elapsed();
-    let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
-    let misses = exec.counter(slots::COUNT_CACHE_MISSES);
+    let records = cache.records.len();
+    let mut sessions = hybrid_sessions(
+        std::slice::from_ref(&ctx),
+        (res, build_time),
+        cache,
+        variant,
+        opts,
+        gpu_opts,
+        total,
+    )?;
+    let mut session = sessions.remove(0);
+    let (next, elapsed) = crate::render_gpu::run_batches(&mut session, opts, total)
+        .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
     if opts.progress {
+        let exec = &session.exec;
+        let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
+        let misses = exec.counter(slots::COUNT_CACHE_MISSES);
         eprintln!(
-            "hybrid (gpu render on {}, pool {pool}): {} records ({:.1} KiB on the GPU), render {:.3} s, {} of {} lookups missed ({:.3} %)",
+            "hybrid (gpu render on {}, pool {}, {} batches): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
             ctx.describe(),
-            cache.records.len(),
-            cache_tables.bytes() as f64 / 1024.0,
+            session.pool,
+            session.batches,
+            records,
             elapsed.as_secs_f64(),
             misses,
             lookups,
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    let film = crate::render_gpu::read_film(&exec, w, h)?;
-    let film_bytes = (pixels * (3 * 16 + 4)) as u64;
-    Ok(RenderReport {
-        spp: next as f64 / pixels as f64,
-        film,
-        elapsed,
-        build_time,
-        rays_traced: exec.counter(slots::COUNT_RAYS),
-        shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
-        paths: exec.counter(slots::COUNT_PATHS),
-        bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
-        timings: exec.timings.clone(),
-        accel: res.accel.stats().clone(),
-        backend: "gpu",
-        pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
-        graph_text,
-    })
+    Ok(session.report(next as f64 / pixels as f64, elapsed)?.0)
 }
