@@ -20,6 +20,9 @@ step batchlog_path batch.txt 20 $BL $B render cornell-teapot $R --size 1024x768 
 cmpi batch.txt /tmp/bl_p.exr $REF
 step batchlog_hybrid batch.txt 20 $BL $B render cornell-teapot $R --integrator hybrid --size 1024x768 --time 0.15 --exr /tmp/bl_h.exr
 cmpi batch.txt /tmp/bl_h.exr $REF
+# The hybrid render in memory-budget pools (now) against one pass per batch (before).
+step hybrid16_pool batch.txt 20 $BL $B render cornell-teapot $R --integrator hybrid --size 1024x768 --spp 16 --exr /tmp/h16.exr
+step hybrid16_pass batch.txt 20 env RAYFLOW_GPU_POOL=786432 $BL $B render cornell-teapot $R --integrator hybrid --size 1024x768 --spp 16 --exr /tmp/h16p.exr
 step teapot_1e3 bench.txt 70 $B bench benches/suites/teapot-gpu-1e3.toml --out /tmp/t1e3 --quiet
 mkdir -p $RES/teapot_1e3 && ( cd /tmp/t1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_1e3/ 2>/dev/null )
 REFS=/tmp/refs; mkdir -p $REFS
