@@ -24,7 +24,9 @@ pub struct TimedBatches {
 impl TimedBatches {
     pub fn new(budget: Budget, pool: usize, pixels: usize) -> TimedBatches {
         let seconds = match budget {
-            Budget::Seconds(s) if pixels > 0 && pool > pixels && pool % pixels == 0 => Some(s),
+            Budget::Seconds(s) if pixels > 0 && pool > pixels && pool.is_multiple_of(pixels) => {
+                Some(s)
+            }
             _ => None,
         };
         TimedBatches {

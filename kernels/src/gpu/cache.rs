@@ -656,7 +656,7 @@ impl CacheMissKernel {
         let fits = self.words.as_ref().is_some_and(|b| b.size() >= bytes);
         if !fits {
             // Doubling, but never past the binding limit where the words themselves fit.
-            let limit = self.ctx.limits.max_storage_buffer_binding_size as u64;
+            let limit = self.ctx.limits.max_storage_buffer_binding_size;
             let capacity = bytes.next_power_of_two().max(1 << 16).min(limit.max(bytes));
             self.words = Some(self.ctx.buffer(
                 "cache words",
