@@ -352,7 +352,6 @@ pub(crate) fn run_batches(
     let whole_passes = pool % pixels == 0;
 
     let bar = progress_bar(opts, total_items);
-    let t0 = Instant::now();
     let mut next: u64 = 0;
     // Work of the batch about to run, and of the next one, filled on another thread while
     // the GPU runs the current batch.
@@ -366,11 +365,19 @@ pub(crate) fn run_batches(
     };
     // Under a time budget a pool of whole passes runs in batches sized to the time left.
     let mut sizer = TimedBatches::new(opts.budget, pool, pixels);
-    fill_work(&order, next, batch_len(next), &mut items, &mut samples);
     let exec = &mut session.exec;
     if whole_passes {
+        fill_work(&order, next, batch_len(next), &mut items, &mut samples);
         exec.write_column(slots::WORK, "items", &items)?;
         exec.write_column(slots::WORK, "sample", &samples)?;
+    }
+    // The clock starts after the whole-pass work items are written: they are the same for
+    // every batch (set-up, like the scene's upload), and filling and uploading a 2 GiB
+    // pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s budget's render.
+    // Batches of part of a pass fill their own items, and the first fill is timed.
+    let t0 = Instant::now();
+    if !whole_passes {
+        fill_work(&order, next, batch_len(next), &mut items, &mut samples);
     }
     let mut batches = 0u64;
     let batch_log = batch_log_enabled();
