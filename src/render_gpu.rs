@@ -491,8 +491,8 @@ impl GpuSession {
     /// is the resources' camera's): the graph of the variant's integrator, or with `cache`
     /// the hybrid graph (integrators::build_hybrid_graph) with the cache's records and
     /// structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the
-    /// cache's lookup/miss counters (render_cache::gpu::CACHE_STATS), as
-    /// render_hybrid::gpu::render_with_cache builds them.
+    /// cache's lookup/miss counters (render_cache::gpu::CACHE_STATS): the session of every
+    /// GPU `hybrid` render (render_hybrid::gpu: single-device, adaptive, several devices).
     pub fn from_resources(
         ctx: Arc<GpuContext>,
         (res, build_time): (&rayflow_kernels::SceneResources, Duration),
