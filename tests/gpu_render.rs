@@ -279,7 +279,7 @@ fn time_budget_finishes_the_first_pass() {
 /// Under a time budget a pool of whole passes runs in batches sized to the time left
 /// (`TimedBatches`: one pass, then up to twice the last batch): the batches still cover
 /// whole passes in order, so the film is exactly the film of a sample budget of as many
-/// samples per pixel, and a budget far shorter than one pool's time does not run the pool.
+/// samples per pixel.
 #[test]
 fn a_timed_render_in_sized_batches_equals_the_sample_render() {
     let Some(ctx) = gpu_or_skip!() else { return };

@@ -218,11 +218,29 @@ fn tables_group(
         bytemuck::cast_slice(&tables.words_at(0)),
         wgpu::BufferUsages::STORAGE,
     )?;
-    Ok(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+    Ok(words_group(ctx, layout, &words, None))
+}
+
+/// A group of [`tables_layout`] over `words`: `size` bytes of it from the start, or all of it.
+/// The binding's length matters: cache_lookup.wgsl finds the parameters at its end.
+fn words_group(
+    ctx: &GpuContext,
+    layout: &wgpu::BindGroupLayout,
+    words: &wgpu::Buffer,
+    size: Option<std::num::NonZeroU64>,
+) -> wgpu::BindGroup {
+    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("cache tables"),
         layout,
-        entries: &[entry(CACHE_WORDS_BINDING, &words)],
-    }))
+        entries: &[wgpu::BindGroupEntry {
+            binding: CACHE_WORDS_BINDING,
+            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: words,
+                offset: 0,
+                size,
+            }),
+        }],
+    })
 }
 
 /// Batch queries outside the render graph: (position, normal) in, (irradiance, record
@@ -651,8 +669,7 @@ impl CacheMissKernel {
     /// group binds exactly their length, because cache_lookup.wgsl finds the parameters
     /// at the end from `arrayLength`.
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
-        let words = tables.words_at(0);
-        let bytes = (words.len() * 16) as u64;
+        let bytes = tables.bytes();
         let fits = self.words.as_ref().is_some_and(|b| b.size() >= bytes);
         if !fits {
             // Doubling, but never past the binding limit where the words themselves fit.
@@ -665,25 +682,24 @@ impl CacheMissKernel {
             )?);
         }
         let buffer = self.words.as_ref().expect("allocated above");
-        self.ctx
-            .queue
-            .write_buffer(buffer, 0, bytemuck::cast_slice(&words));
-        self.cache_group = Some(
-            self.ctx
-                .device
-                .create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("cache tables"),
-                    layout: &self.cache_layout,
-                    entries: &[wgpu::BindGroupEntry {
-                        binding: CACHE_WORDS_BINDING,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer,
-                            offset: 0,
-                            size: std::num::NonZeroU64::new(bytes),
-                        }),
-                    }],
-                }),
+        // The layout of `words_at(0)`, written part by part rather than concatenated first.
+        let records: &[u8] = bytemuck::cast_slice(&tables.records);
+        let index: &[u8] = bytemuck::cast_slice(&tables.index);
+        let params = tables.params_at(0);
+        let queue = &self.ctx.queue;
+        queue.write_buffer(buffer, 0, records);
+        queue.write_buffer(buffer, records.len() as u64, index);
+        queue.write_buffer(
+            buffer,
+            (records.len() + index.len()) as u64,
+            bytemuck::bytes_of(&params),
         );
+        self.cache_group = Some(words_group(
+            &self.ctx,
+            &self.cache_layout,
+            buffer,
+            std::num::NonZeroU64::new(bytes),
+        ));
         Ok(())
     }
 
