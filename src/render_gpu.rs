@@ -122,6 +122,18 @@ pub fn share_gpu_context() {
     SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
+/// Wait until the shared context's queue is idle, so that the buffers of the renders that
+/// ended are freed now (wgpu frees a dropped buffer at a later poll, which would otherwise
+/// be the next render's first batch, on that render's clock). A no-op without one.
+pub fn settle_shared_gpu_context() -> Result<()> {
+    let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
+    if let Some(ctx) = ctx {
+        ctx.wait()
+            .with_context(|| format!("settling {} between renders", ctx.describe()))?;
+    }
+    Ok(())
+}
+
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.
 pub fn gpu_context() -> Result<Arc<GpuContext>> {
     let shared = SHARE_CONTEXT.load(std::sync::atomic::Ordering::Relaxed);

@@ -201,18 +201,30 @@ fn the_largest_gpu_gather_batch_fits_the_default_slot_budget() {
     );
 }
 
-/// `cache.quad_size = 0` and `cache.quad_min = 0` (the defaults) scale the placement with
-/// the film: 32-pixel initial quads, two-pixel smallest quads and one-pixel miss cells
-/// below 600 rows, as before; 128-, 8- and 4-pixel ones at 1920×1200. Explicit values are
-/// used as they are (with one-pixel miss cells for an explicit `quad_min`).
+/// `cache.quad_size = 0` and `cache.quad_min = 0` scale the placement with the film:
+/// 32-pixel initial quads, two-pixel smallest quads and one-pixel miss cells below 600
+/// rows; 128-, 8- and 4-pixel ones at 1920×1200. The defaults are 32 and 0: the smallest
+/// quad and the miss cells scale, the initial quad stays the paper's 32. Explicit values
+/// are used as they are (with one-pixel miss cells for an explicit `quad_min`).
 #[test]
 fn the_default_quads_scale_with_the_film() {
-    let auto = Variant::default().cache;
+    let defaults = Variant::default().cache;
     assert_eq!(
-        (auto.quad_size, auto.quad_min),
-        (0, 0),
-        "auto is the default"
+        (defaults.quad_size, defaults.quad_min),
+        (32, 0),
+        "the paper's initial quad, the scaled smallest one"
     );
+    for (w, h, quad, cells) in [
+        (256, 256, 2, [4, 2, 1, 1]),
+        (1024, 768, 4, [4, 2, 2, 2]),
+        (1920, 1200, 8, [4, 4, 4, 4]),
+    ] {
+        assert_eq!(defaults.top_quad(w, h), 32, "{w}x{h}: initial quad");
+        assert_eq!(defaults.min_quad(w, h), quad, "{w}x{h}: smallest quad");
+        let got: Vec<u32> = (0..4).map(|p| defaults.miss_spacing(p, w, h)).collect();
+        assert_eq!(got, cells, "{w}x{h}: miss cells per pass");
+    }
+    let auto = variant(&["cache.quad_size=0"]).cache;
     for (w, h, top, quad, cells) in [
         (160, 108, 32, 2, [4, 2, 1, 1]),
         (256, 256, 32, 2, [4, 2, 1, 1]),
@@ -230,7 +242,7 @@ fn the_default_quads_scale_with_the_film() {
     assert_eq!(old.min_quad(1920, 1200), 2);
     assert_eq!(old.miss_spacing(2, 1920, 1200), 1);
     // An explicit smallest quad under the automatic initial one.
-    let two = variant(&["cache.quad_min=2"]).cache;
+    let two = variant(&["cache.quad_size=0", "cache.quad_min=2"]).cache;
     assert_eq!(
         (two.top_quad(1920, 1200), two.min_quad(1920, 1200)),
         (128, 2)
@@ -241,7 +253,7 @@ fn the_default_quads_scale_with_the_film() {
     assert!(err.to_string().contains("cache.quad_size"), "{err}");
 }
 
-/// The driver places with the scaled quads: at 640×600 (scale 2) the default's first pass
+/// The driver places with the scaled quads: at 640×600 (scale 2) `quad_size=0`'s first pass
 /// is the explicit `quad_size=64`, `quad_min=4`'s, and sparser than the fixed 32/2's.
 #[test]
 fn the_cache_driver_places_with_the_scaled_quad() {
@@ -250,7 +262,7 @@ fn the_cache_driver_places_with_the_scaled_quad() {
         sets.extend_from_slice(extra);
         cpu_cache_at(&variant(&sets), 640, 600).record_pixels
     };
-    let auto = first_pass(&[]);
+    let auto = first_pass(&["cache.quad_size=0"]);
     let scaled = first_pass(&["cache.quad_size=64", "cache.quad_min=4"]);
     let fixed = first_pass(&["cache.quad_size=32", "cache.quad_min=2"]);
     assert_eq!(auto, scaled, "auto at 640x600 is quad_size=64, quad_min=4");

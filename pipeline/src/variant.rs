@@ -313,9 +313,14 @@ pub struct CacheSettings {
     /// (+7,052 records) against 6.7 s to 1.2e-3 without; cornell-teapot 256², 16 spp, 7.95 s
     /// to 5.4e-4 against 5.81 s to 5.7e-4.
     pub render_miss_passes: u32,
-    /// Placement quadtree: initial quad side and smallest quad, in pixels. 0 (the default
-    /// for both) scales them with the film: [`CacheSettings::top_quad`] and
-    /// [`CacheSettings::min_quad`].
+    /// Placement quadtree: initial quad side and smallest quad, in pixels; 0 scales them
+    /// with the film ([`CacheSettings::top_quad`], [`CacheSettings::min_quad`]). Defaults:
+    /// 32 (the paper's) and 0. Session 11 made the initial quad scale too (64 at 1024×768,
+    /// 128 at 1920×1200), which was cheaper on the teapot but on the Conference room left
+    /// a floor that more samples never lowered: `hybrid --time 2` on one H200 at 1000×676
+    /// against a 4096-spp reference, 4.9e-4 and 2.5e-3 (seeds 0, 2) with the scaled quads
+    /// against 8.0e-5, 1.1e-4 and 1.1e-4 (seeds 0, 2, 3) with 32; at 1920×1200
+    /// (`shadow.rays=4`) 2.1e-3 at 2 s against 4.0e-4 and 3.8e-4 at 1 s (session 13).
     pub quad_size: u32,
     pub quad_min: u32,
     /// Subdivide where a quad corner lies more than this many pixel footprints off another
@@ -342,7 +347,7 @@ impl Default for CacheSettings {
             miss_fraction: 0.02,
             max_passes: 8,
             render_miss_passes: 0,
-            quad_size: 0,
+            quad_size: 32,
             quad_min: 0,
             position_threshold: 8.0,
             normal_threshold: 0.02,
@@ -373,10 +378,11 @@ impl CacheSettings {
     /// The placement's initial quad: `quad_size`, or for 0 32 pixels per
     /// [`film_scale`](Self::film_scale) (32 up to 599 rows, 64 at 1024×768, 128 at
     /// 1920×1200). Flat regions keep the initial quads' records, so at a fixed 32 pixels
-    /// their count grew with the pixel count too: cornell-teapot at 1024×768 (CPU,
+    /// their count grows with the pixel count: cornell-teapot at 1024×768 (CPU,
     /// `hybrid --time 8` / `--time 20`, seeds 0 and 1) placed 19.4k records in 5.2–6.2 s
     /// with 32-pixel quads for 8.3–9.5e-4 / 4.4–5.8e-5, and 11.2k in 3.3–3.4 s with 64 for
-    /// 4.5e-4 / 4.2–4.4e-5 (session 11).
+    /// 4.5e-4 / 4.2–4.4e-5 (session 11). But sparse first records let a few noisy ones
+    /// dominate a lookup, which is why 32 is the default again (see `quad_size`).
     pub fn top_quad(&self, width: u32, height: u32) -> u32 {
         if self.quad_size > 0 {
             self.quad_size

@@ -367,7 +367,11 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             let mut v = v.clone();
                             v.seed = v.seed.wrapping_add(rep as u64);
                             let save = (rep == 0).then(|| image_paths(out, s, p.variant, budget));
-                            match measure(scene, &v, (w, h), budget, &ref_images[si], out, save) {
+                            let measured =
+                                measure(scene, &v, (w, h), budget, &ref_images[si], out, save);
+                            // The run's GPU buffers are freed here, off the next run's clock.
+                            crate::render_gpu::settle_shared_gpu_context()?;
+                            match measured {
                                 Ok(m) => fill(&mut rec, &v, m),
                                 Err(e) => {
                                     rec.status = "failed".into();

@@ -4,9 +4,12 @@
 //! one such batch takes tens of milliseconds, so a 0.06-s budget used to run a whole pool
 //! and stop far past its time. [`TimedBatches`] starts with one pass (every pixel gets a
 //! sample, and its time gives the rate), then gives each batch the whole passes that the
-//! remaining time holds at the last batch's rate: at least one, at most twice the last
-//! batch's (a rate measured on a short batch carries its fixed cost, and idle clocks slow
-//! the first ones), never more than the pool.
+//! remaining time holds at the last batch's rate per pass: at least one, never more than
+//! the pool. That rate folds the batch's fixed cost (the bounce loop's tail, its read-backs)
+//! into each pass, so it overestimates a longer batch and the batch ends inside the budget.
+//! Until session 13 a batch could also at most double the last one's passes; on an H200 a
+//! one-pass `path` batch at 1024×768 took 14.6 ms and an eight-pass one 24 ms, so the
+//! doubling steps (1, 2, 4, 8 passes) spent most of a 0.1-s budget on fixed costs.
 
 use crate::render::Budget;
 
@@ -55,7 +58,7 @@ impl TimedBatches {
         } else {
             pool_passes
         };
-        fit.clamp(1, (2 * last_passes).min(pool_passes)) * self.pixels
+        fit.clamp(1, pool_passes) * self.pixels
     }
 
     /// `n` work items took `seconds`.
@@ -85,19 +88,19 @@ mod tests {
     fn the_first_batch_is_one_pass_and_later_ones_fill_the_remaining_time() {
         let mut b = TimedBatches::new(Budget::Seconds(0.1), 11 * PX, PX);
         assert_eq!(b.next_len(0.0), PX, "one pass first");
-        // One pass took 10 ms: 90 ms are left, but a batch may only double.
-        b.record(PX, 0.010);
-        assert_eq!(b.next_len(0.010), 2 * PX);
-        b.record(2 * PX, 0.010);
-        // 5 ms a pass, 80 ms left: 16 passes fit, doubling allows 4.
-        assert_eq!(b.next_len(0.020), 4 * PX);
-        b.record(4 * PX, 0.020);
-        // 5 ms a pass, 60 ms left: 12 fit, 8 allowed by doubling, the pool holds 11.
-        assert_eq!(b.next_len(0.040), 8 * PX);
-        b.record(8 * PX, 0.040);
-        // 20 ms left: 4 passes.
-        assert_eq!(b.next_len(0.080), 4 * PX);
-        b.record(4 * PX, 0.020);
+        // One pass took 15 ms: 85 ms are left, 5 passes fit at that rate.
+        b.record(PX, 0.015);
+        assert_eq!(b.next_len(0.015), 5 * PX);
+        // 5 passes took 20 ms (4 ms a pass): 65 ms left hold 16, the pool 11.
+        b.record(5 * PX, 0.020);
+        assert_eq!(b.next_len(0.035), 11 * PX);
+        // 11 passes in 22 ms (2 ms a pass), 43 ms left: 21 fit, the pool again.
+        b.record(11 * PX, 0.022);
+        assert_eq!(b.next_len(0.057), 11 * PX);
+        b.record(11 * PX, 0.022);
+        // 21 ms left: 10 passes.
+        assert_eq!(b.next_len(0.079), 10 * PX);
+        b.record(10 * PX, 0.020);
         // Past the budget: one pass (the driver stops before running it).
         assert_eq!(b.next_len(0.101), PX);
     }
