@@ -367,6 +367,7 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             let mut v = v.clone();
                             v.seed = v.seed.wrapping_add(rep as u64);
                             let save = (rep == 0).then(|| image_paths(out, s, p.variant, budget));
+                            warm_up(suite, scene, &v, (w, h), budget)?;
                             let measured =
                                 measure(scene, &v, (w, h), budget, &ref_images[si], out, save);
                             // The run's GPU buffers are freed here, off the next run's clock.
@@ -474,6 +475,39 @@ struct Measured {
     metrics: crate::metrics::ErrorMetrics,
     image: Option<String>,
     heatmap: Option<String>,
+}
+
+/// The suite's untimed renders before a run: the same variant, size and budget kind (so
+/// the same pool is allocated), at most 0.1 s or the run's samples. In one bench process on
+/// an H200, `path` at 0.08 s after a `hybrid` run rendered 3 spp where alone it renders 15:
+/// each pass took 15–28 ms for several hundred milliseconds at full clocks, until the next
+/// run of the same shape (session 13). A warm-up takes that cost off the timed run, as a
+/// render of a warmed-up application would be.
+fn warm_up(
+    suite: &Suite,
+    scene: &Arc<Scene>,
+    v: &Variant,
+    (w, h): (u32, u32),
+    budget: &BudgetLevel,
+) -> Result<()> {
+    let runs = suite
+        .warmup
+        .unwrap_or(u32::from(v.backend == rayflow_pipeline::Backend::Gpu));
+    let opts = RenderOptions {
+        width: w,
+        height: h,
+        budget: match *budget {
+            BudgetLevel::Spp(n) => Budget::Spp(n),
+            BudgetLevel::Seconds(s) => Budget::Seconds(s.min(0.1)),
+        },
+        progress: false,
+        tile: 16,
+    };
+    for _ in 0..runs {
+        render_measuring_cache(scene, v, &opts).context("warm-up render")?;
+        crate::render_gpu::settle_shared_gpu_context()?;
+    }
+    Ok(())
 }
 
 fn measure(

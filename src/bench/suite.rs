@@ -8,6 +8,8 @@
 //! baseline = "path"          # the variant speed-ups are measured against
 //! metric = "rel_mse"         # rel_mse | rmse | smape | flip: the summary's error
 //! skip_invalid = false       # true: a run whose variant is unknown is skipped, not fatal
+//! # warmup = 1               # untimed renders of each run's variant before it (default:
+//! #                          # 1 for a GPU variant, 0 on the CPU)
 //! # error_levels = [1e-2, 1e-3]   # default: the baseline's errors at its budgets
 //! # reference_dir = "refs"        # default: OUT/references (relative to the suite file)
 //!
@@ -80,6 +82,8 @@ struct Header {
     error_levels: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
     reference_dir: Option<String>,
+    #[serde(default)]
+    warmup: Option<u32>,
 }
 
 fn one() -> Spanned<u32> {
@@ -195,6 +199,8 @@ pub struct Suite {
     pub skip_invalid: bool,
     pub error_levels: Option<Vec<f64>>,
     pub reference_dir: Option<PathBuf>,
+    /// Untimed renders before each run (None: 1 for a GPU variant, 0 on the CPU).
+    pub warmup: Option<u32>,
     pub scenes: Vec<SuiteScene>,
     pub variants: Vec<SuiteVariant>,
     pub budgets: Vec<BudgetLevel>,
@@ -492,6 +498,7 @@ impl Suite {
             skip_invalid: h.skip_invalid,
             error_levels: h.error_levels.as_ref().map(|l| l.get_ref().clone()),
             reference_dir: h.reference_dir.as_deref().map(resolve),
+            warmup: h.warmup,
             scenes,
             variants,
             budgets,
