@@ -382,6 +382,8 @@ pub(crate) fn run_batches(
         fill_work(&order, next, batch_len(next), &mut items, &mut samples);
         exec.write_column(slots::WORK, "items", &items)?;
         exec.write_column(slots::WORK, "sample", &samples)?;
+        ctx.flush_writes()
+            .with_context(|| format!("writing the work items on {}", ctx.describe()))?;
     }
     // The clock starts after the whole-pass work items are written: they are the same for
     // every batch (set-up, like the scene's upload), and filling and uploading a 2 GiB

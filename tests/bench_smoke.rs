@@ -314,3 +314,31 @@ fn scene_filter_keeps_the_named_scenes_and_names_an_unknown_one() {
         "{e}"
     );
 }
+
+/// `warmup = N` renders each run's variant N times off the clock first; the timed run's
+/// image is the one without warm-ups (the same seed), so its error is too.
+#[test]
+fn warm_up_renders_leave_the_timed_runs_images_unchanged() {
+    let dir = tmp_dir("warmup");
+    let plain = write_suite(&dir.join("plain"), MINI);
+    let warm = write_suite(
+        &dir.join("warm"),
+        &MINI.replace("name = \"mini\"", "name = \"mini\"\nwarmup = 2"),
+    );
+    let s_warm = Suite::load(&warm).unwrap();
+    assert_eq!(s_warm.warmup, Some(2));
+    assert_eq!(Suite::load(&plain).unwrap().warmup, None);
+    let opts = BenchOptions {
+        reference_dir: Some(dir.join("refs")),
+        ..BenchOptions::default()
+    };
+    let a = run_suite(&Suite::load(&plain).unwrap(), &dir.join("out_plain"), &opts).unwrap();
+    let b = run_suite(&s_warm, &dir.join("out_warm"), &opts).unwrap();
+    assert_eq!(a.runs.len(), b.runs.len());
+    for (x, y) in a.runs.iter().zip(&b.runs) {
+        assert_eq!(x.status, "ok");
+        assert_eq!((x.variant.as_str(), x.spp), (y.variant.as_str(), y.spp));
+        assert_eq!(x.rel_mse, y.rel_mse, "{}: the warm-ups changed the image", x.variant);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

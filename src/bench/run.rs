@@ -477,12 +477,12 @@ struct Measured {
     heatmap: Option<String>,
 }
 
-/// The suite's untimed renders before a run: the same variant, size and budget kind (so
-/// the same pool is allocated), at most 0.1 s or the run's samples. In one bench process on
-/// an H200, `path` at 0.08 s after a `hybrid` run rendered 3 spp where alone it renders 15:
-/// each pass took 15–28 ms for several hundred milliseconds at full clocks, until the next
-/// run of the same shape (session 13). A warm-up takes that cost off the timed run, as a
-/// render of a warmed-up application would be.
+/// The suite's untimed renders before a run (`warmup`, default 0): the same variant, size
+/// and budget kind (so the same pool is allocated), at most 0.1 s or the run's samples.
+/// Written for the slow batches that a GPU bench process shows after a `hybrid` run (an
+/// H100, session 13: `path` at 0.08 s renders 3 spp there, 15 alone, each batch taking
+/// 27 ms instead of 10–14 for several runs); one warm-up did not change them, so it is not
+/// the default. It still takes a first run's one-time costs off its clock.
 fn warm_up(
     suite: &Suite,
     scene: &Arc<Scene>,
@@ -490,9 +490,7 @@ fn warm_up(
     (w, h): (u32, u32),
     budget: &BudgetLevel,
 ) -> Result<()> {
-    let runs = suite
-        .warmup
-        .unwrap_or(u32::from(v.backend == rayflow_pipeline::Backend::Gpu));
+    let runs = suite.warmup.unwrap_or(0);
     let opts = RenderOptions {
         width: w,
         height: h,

@@ -8,8 +8,7 @@
 //! baseline = "path"          # the variant speed-ups are measured against
 //! metric = "rel_mse"         # rel_mse | rmse | smape | flip: the summary's error
 //! skip_invalid = false       # true: a run whose variant is unknown is skipped, not fatal
-//! # warmup = 1               # untimed renders of each run's variant before it (default:
-//! #                          # 1 for a GPU variant, 0 on the CPU)
+//! # warmup = 1               # untimed renders of each run's variant before it (default 0)
 //! # error_levels = [1e-2, 1e-3]   # default: the baseline's errors at its budgets
 //! # reference_dir = "refs"        # default: OUT/references (relative to the suite file)
 //!
@@ -199,7 +198,7 @@ pub struct Suite {
     pub skip_invalid: bool,
     pub error_levels: Option<Vec<f64>>,
     pub reference_dir: Option<PathBuf>,
-    /// Untimed renders before each run (None: 1 for a GPU variant, 0 on the CPU).
+    /// Untimed renders before each run (None: none).
     pub warmup: Option<u32>,
     pub scenes: Vec<SuiteScene>,
     pub variants: Vec<SuiteVariant>,

@@ -211,7 +211,7 @@ pub fn markdown(r: &BenchResults) -> String {
     let _ = writeln!(
         s,
         "Suite `{}`: {} runs ({ok} ok, {skipped} skipped, {failed} failed), {} repetition(s) each, error metric **{}** against each scene's reference, baseline variant `{}`. \
-         Times are wall seconds of the render (accel build excluded; on the GPU each run follows an untimed warm-up render of its variant unless the suite sets `warmup`), means over repetitions; errors are means over repetitions (± one standard deviation). \
+         Times are wall seconds of the render (accel build and any `warmup` renders excluded), means over repetitions; errors are means over repetitions (± one standard deviation). \
          CPU figures come from one shared machine: compare variants within this run, not across runs.\n",
         r.suite_file,
         r.runs.len(),

@@ -176,10 +176,33 @@ impl<'a> GpuPasses<'a> {
             ctx,
         };
         passes.write_gather_items()?;
+        // A gather path ends within the gather's depth: its loop length is known up front.
+        passes.gather.expect_bounces(variant.cache.gather_depth + 1);
+        passes.write_gbuffer_items()?;
         // The G-buffer's readback buffer, allocated here rather than in the first build.
         let bytes = passes.gbuffer.columns_bytes(&GBUFFER_COLUMNS);
         passes.ctx.reserve_readback(bytes)?;
+        // The items' upload happens here too, not in the first build's first submission.
+        passes
+            .ctx
+            .flush_writes()
+            .context("uploading the cache passes' work items")?;
         Ok(passes)
+    }
+
+    /// The G-buffer's items (item i = pixel i, sample 0), written once at set-up where one
+    /// batch holds the whole G-buffer (a hardware GPU); smaller pools write theirs per batch.
+    fn write_gbuffer_items(&mut self) -> Result<()> {
+        let pixels = (self.res.camera.width * self.res.camera.height) as usize;
+        if self.gbuffer_pool < pixels {
+            return Ok(());
+        }
+        let items: Vec<u32> = (0..pixels as u32).collect();
+        self.gbuffer.write_column(slots::WORK, "items", &items)?;
+        self.gbuffer
+            .write_column(slots::WORK, "sample", &vec![0u32; pixels])?;
+        self.gbuffer_items_written = true;
+        Ok(())
     }
 
     /// Item i of every gather batch = (record i / per, sector i % per): written once, at

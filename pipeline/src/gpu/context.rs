@@ -254,6 +254,14 @@ impl GpuContext {
         Ok(())
     }
 
+    /// Carry out the `queue.write_buffer` calls made so far and wait for them: wgpu only
+    /// stages those writes, and copies them at the next submission, which would otherwise be
+    /// a timed batch's (a render's whole-pass work items are 69 MB at 1024×768).
+    pub fn flush_writes(&self) -> Result<(), GpuError> {
+        self.queue.submit([]);
+        self.wait()
+    }
+
     /// Block until the queue is idle, then [`check`](Self::check).
     pub fn wait(&self) -> Result<(), GpuError> {
         self.device

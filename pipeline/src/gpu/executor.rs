@@ -702,6 +702,15 @@ impl<R> GpuExecutor<R> {
         own + self.res.bytes
     }
 
+    /// Start the next batch's loop with `bounces` bounces before its first readback, as if
+    /// the last batch had needed that many: for a loop whose length the caller knows (the
+    /// cache gather's is its depth), so that the first batch does not pay for finding it
+    /// out (on an H200 the teapot's first gather took 3 readbacks and 26 iterations, the
+    /// next ones 1 and 14).
+    pub fn expect_bounces(&mut self, bounces: u32) {
+        self.learned_bounces = Some(bounces.max(1));
+    }
+
     /// Bytes of the slot arenas alone.
     pub fn slot_bytes(&self) -> u64 {
         self.layout.bytes()
