@@ -122,16 +122,34 @@ pub fn share_gpu_context() {
     SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// Wait until the shared context's queue is idle, so that the buffers of the renders that
-/// ended are freed now (wgpu frees a dropped buffer at a later poll, which would otherwise
-/// be the next render's first batch, on that render's clock). A no-op without one.
-pub fn settle_shared_gpu_context() -> Result<()> {
+/// Between the runs of one process (`rayflow bench`): a tiny real submission, waited for,
+/// until three in a row come back within 2 ms (at most 3 s; `RAYFLOW_BENCH_SETTLE=0`: only
+/// wait for the queue). The first is what matters: it lets wgpu free the finished run's
+/// buffers now rather than during the next run's batches
+/// ([`GpuContext::probe_latency`]). Returns the seconds spent; a no-op without a shared
+/// context. In one bench process (session 13, an H200), `path` at 0.08 s after a cache
+/// build rendered 3 spp without it and 26 with it, settling in 0.4 ms.
+pub fn settle_shared_gpu_context() -> Result<f64> {
     let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
-    if let Some(ctx) = ctx {
-        ctx.wait()
-            .with_context(|| format!("settling {} between renders", ctx.describe()))?;
+    let Some(ctx) = ctx else {
+        return Ok(0.0);
+    };
+    let what = || format!("settling {} between renders", ctx.describe());
+    ctx.wait().with_context(what)?;
+    if std::env::var("RAYFLOW_BENCH_SETTLE").is_ok_and(|v| v == "0") || ctx.is_software() {
+        return Ok(0.0);
     }
-    Ok(())
+    let t = Instant::now();
+    let mut prompt = 0;
+    while prompt < 3 && t.elapsed().as_secs_f64() < 3.0 {
+        if ctx.probe_latency().with_context(what)? < 0.002 {
+            prompt += 1;
+        } else {
+            prompt = 0;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    Ok(t.elapsed().as_secs_f64())
 }
 
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.

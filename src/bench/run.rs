@@ -371,7 +371,10 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             let measured =
                                 measure(scene, &v, (w, h), budget, &ref_images[si], out, save);
                             // The run's GPU buffers are freed here, off the next run's clock.
-                            crate::render_gpu::settle_shared_gpu_context()?;
+                            let settled = crate::render_gpu::settle_shared_gpu_context()?;
+                            if crate::render_gpu::batch_log_enabled() {
+                                eprintln!("bench: GPU settled in {settled:.4} s");
+                            }
                             match measured {
                                 Ok(m) => fill(&mut rec, &v, m),
                                 Err(e) => {

@@ -256,10 +256,33 @@ impl GpuContext {
 
     /// Carry out the `queue.write_buffer` calls made so far and wait for them: wgpu only
     /// stages those writes, and copies them at the next submission, which would otherwise be
-    /// a timed batch's (a render's whole-pass work items are 69 MB at 1024×768).
+    /// a timed batch's (a render's whole-pass work items are 69 MB at 1024×768). The
+    /// submission is a real one (the latency probe), which also lets wgpu free the buffers
+    /// dropped since the last one (see [`probe_latency`](Self::probe_latency)).
     pub fn flush_writes(&self) -> Result<(), GpuError> {
-        self.queue.submit([]);
-        self.wait()
+        self.probe_latency().map(|_| ())
+    }
+
+    /// Seconds one tiny submission (a 256-byte clear) takes to come back: the queue's
+    /// latency when it is idle (tens of microseconds on a hardware GPU).
+    ///
+    /// A submission that completes is also when wgpu frees the buffers dropped before it.
+    /// Without one, the gigabytes of a finished render (or of a cache build's passes) were
+    /// freed while the next render's batches polled: on an H200 and an H100 each of its
+    /// read-backs then took about 15 ms longer for a few hundred milliseconds, and `path`
+    /// rendered 3 spp in 0.08 s where it renders 26 (session 13, `diag-batches2.toml`).
+    pub fn probe_latency(&self) -> Result<f64, GpuError> {
+        let probe = self.buffer("latency probe", 256, wgpu::BufferUsages::COPY_DST)?;
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("latency probe"),
+            });
+        enc.clear_buffer(&probe, 0, None);
+        let t = std::time::Instant::now();
+        self.queue.submit([enc.finish()]);
+        self.wait()?;
+        Ok(t.elapsed().as_secs_f64())
     }
 
     /// Block until the queue is idle, then [`check`](Self::check).
