@@ -338,7 +338,11 @@ fn warm_up_renders_leave_the_timed_runs_images_unchanged() {
     for (x, y) in a.runs.iter().zip(&b.runs) {
         assert_eq!(x.status, "ok");
         assert_eq!((x.variant.as_str(), x.spp), (y.variant.as_str(), y.spp));
-        assert_eq!(x.rel_mse, y.rel_mse, "{}: the warm-ups changed the image", x.variant);
+        assert_eq!(
+            x.rel_mse, y.rel_mse,
+            "{}: the warm-ups changed the image",
+            x.variant
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }
