@@ -379,7 +379,7 @@ pub(crate) fn run_batches(
     // A pool of whole passes holds the same pixels in every batch: its work items are
     // written once (sample index = pass within the batch) and each batch only moves the
     // sample base (batch word 1) on by the passes before it.
-    let whole_passes = pool % pixels == 0;
+    let whole_passes = pool.is_multiple_of(pixels);
 
     let bar = progress_bar(opts, total_items);
     let mut next: u64 = 0;

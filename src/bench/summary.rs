@@ -143,7 +143,7 @@ impl Reach {
     }
     fn text(&self) -> String {
         match self {
-            Reach::At(t) => format!("{}", secs(*t)),
+            Reach::At(t) => secs(*t),
             Reach::AtMost(t) => format!("≤ {}", secs(*t)),
             Reach::NotReached => "not reached".into(),
         }
