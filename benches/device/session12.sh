@@ -38,7 +38,6 @@ step conf_1e3 bench.txt $(( LIMIT - SECONDS > 40 ? LIMIT - SECONDS : 40 )) $B be
 mkdir -p $RES/conf_1e3 && ( cd /tmp/c1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/conf_1e3/ 2>/dev/null )
 # Images a person can look at (issue 6): the hybrid renders and heatmaps, one tgz each
 # (under 16 MiB, or left out), beside results.tgz.
-imgs() { local out=$OUT/$1 dir=$2; shift 2; [ -d $dir ] || return; ( cd $dir && find . "$@" -name '*.png' | head -8 | tar czf $out -T - ) 2>/dev/null; [ -f $out ] && (( $(stat -c %s $out) > 15000000 )) && rm -f $out; }
 imgs img_teapot.tgz /tmp/t1e3/images \( -name 'hybrid__0.1s*' -o -name 'hybrid__0.15s*' -o -name 'path__0.15s*' \)
 imgs img_dragon.tgz /tmp/paper_d/images -name '*hybrid*__1s*'
 imgs img_conf.tgz /tmp/c1e3/images -name '*mf0.05*__1s*'

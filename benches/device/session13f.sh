@@ -22,6 +22,5 @@ step conf_ref conference.txt 60 $B $C --integrator path --spp 2048 --seed 7777 -
 [ -f /tmp/conf_ref.exr ] && ln -sf /tmp/conf_ref.exr ../shared/reference/conference_1920x1200_ref.exr
 step conf_1e3 bench.txt $(( LIMIT - SECONDS > 40 ? LIMIT - SECONDS : 40 )) $B bench benches/suites/conference-gpu-1e3.toml --out /tmp/c1e3 --quiet
 mkdir -p $RES/conf_1e3 && ( cd /tmp/c1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/conf_1e3/ 2>/dev/null )
-imgs() { local out=$OUT/$1 dir=$2; shift 2; [ -d $dir ] || return; ( cd $dir && find . "$@" -name '*.png' | head -8 | tar czf $out -T - ) 2>/dev/null; [ -f $out ] && (( $(stat -c %s $out) > 15000000 )) && rm -f $out; }
 imgs img_teapot.tgz /tmp/t1e3/images \( -name 'hybrid_fast_cache__0.1s*' -o -name 'path__0.1s*' \)
 echo "=== batch done at ${SECONDS}s" >> $RES/machine.txt; pack
