@@ -122,13 +122,12 @@ pub fn share_gpu_context() {
     SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// Between the runs of one process (`rayflow bench`): a tiny real submission, waited for,
-/// until three in a row come back within 2 ms (at most 3 s; `RAYFLOW_BENCH_SETTLE=0`: only
-/// wait for the queue). The first is what matters: it lets wgpu free the finished run's
-/// buffers now rather than during the next run's batches
-/// ([`GpuContext::probe_latency`]). Returns the seconds spent; a no-op without a shared
-/// context. In one bench process (session 13, an H200), `path` at 0.08 s after a cache
-/// build rendered 3 spp without it and 26 with it, settling in 0.4 ms.
+/// Between the runs of one process (`rayflow bench`): wait for the shared context's queue,
+/// then one tiny real submission, waited for ([`GpuContext::probe_latency`]): it lets wgpu
+/// free the finished run's buffers now rather than during the next run's batches.
+/// `RAYFLOW_BENCH_SETTLE=0` only waits. Returns the probe's seconds; a no-op without a
+/// shared context. In one bench process (session 13, an H200), `path` at 0.08 s after a
+/// cache build rendered 3 spp without the probe and 26 with it (0.4–0.9 ms each).
 pub fn settle_shared_gpu_context() -> Result<f64> {
     let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
     let Some(ctx) = ctx else {
@@ -136,20 +135,10 @@ pub fn settle_shared_gpu_context() -> Result<f64> {
     };
     let what = || format!("settling {} between renders", ctx.describe());
     ctx.wait().with_context(what)?;
-    if std::env::var("RAYFLOW_BENCH_SETTLE").is_ok_and(|v| v == "0") || ctx.is_software() {
+    if std::env::var("RAYFLOW_BENCH_SETTLE").is_ok_and(|v| v == "0") {
         return Ok(0.0);
     }
-    let t = Instant::now();
-    let mut prompt = 0;
-    while prompt < 3 && t.elapsed().as_secs_f64() < 3.0 {
-        if ctx.probe_latency().with_context(what)? < 0.002 {
-            prompt += 1;
-        } else {
-            prompt = 0;
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
-    Ok(t.elapsed().as_secs_f64())
+    ctx.probe_latency().with_context(what)
 }
 
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.

@@ -370,10 +370,15 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             warm_up(suite, scene, &v, (w, h), budget)?;
                             let measured =
                                 measure(scene, &v, (w, h), budget, &ref_images[si], out, save);
-                            // The run's GPU buffers are freed here, off the next run's clock.
-                            let settled = crate::render_gpu::settle_shared_gpu_context()?;
-                            if crate::render_gpu::batch_log_enabled() {
-                                eprintln!("bench: GPU settled in {settled:.4} s");
+                            // The run's GPU buffers are freed here, off the next run's
+                            // clock. A GPU that cannot settle fails the next run, which
+                            // records why; this run's figures stand.
+                            match crate::render_gpu::settle_shared_gpu_context() {
+                                Ok(s) if crate::render_gpu::batch_log_enabled() => {
+                                    eprintln!("bench: GPU settled in {s:.4} s")
+                                }
+                                Ok(_) => {}
+                                Err(e) => eprintln!("bench: {e:#}"),
                             }
                             match measured {
                                 Ok(m) => fill(&mut rec, &v, m),
@@ -481,11 +486,10 @@ struct Measured {
 }
 
 /// The suite's untimed renders before a run (`warmup`, default 0): the same variant, size
-/// and budget kind (so the same pool is allocated), at most 0.1 s or the run's samples.
-/// Written for the slow batches that a GPU bench process shows after a `hybrid` run (an
-/// H100, session 13: `path` at 0.08 s renders 3 spp there, 15 alone, each batch taking
-/// 27 ms instead of 10–14 for several runs); one warm-up did not change them, so it is not
-/// the default. It still takes a first run's one-time costs off its clock.
+/// and budget kind (so the same pool is allocated), at most 0.1 s or the run's samples, to
+/// take one-time costs off a run's clock. Not the default: the slow short-budget batches it
+/// was tried on (session 13) came from the last run's buffers being freed during the next
+/// run, which a warm-up did not change and `settle_shared_gpu_context` does.
 fn warm_up(
     suite: &Suite,
     scene: &Arc<Scene>,
