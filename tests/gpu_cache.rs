@@ -464,3 +464,38 @@ fn gpu_miss_lookups_find_the_cpu_misses() {
         }
     }
 }
+
+/// A time budget that the cache build uses up still gets its first pass, on the CPU and the
+/// GPU: every pixel has a sample and the image is lit (it used to be black, 0 spp).
+#[test]
+fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
+    use rayflow::pipeline::{gpu::GpuOptions, Variant};
+    use rayflow::render::{Budget, RenderOptions};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let scene = std::sync::Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
+    let o = RenderOptions {
+        width: 24,
+        height: 24,
+        budget: Budget::Seconds(1e-6),
+        progress: false,
+        tile: 16,
+    };
+    let v = Variant::default()
+        .with_overrides(&["integrator=\"direct+cache\"".into()])
+        .unwrap();
+    let (cpu, _) = rayflow::render_cache::render_with_cache(scene.clone(), &v, &o).unwrap();
+    let (gpu, _) = rayflow::render_cache::gpu::render_on(
+        ctx,
+        scene,
+        &v,
+        &o,
+        &GpuOptions::default(),
+        rayflow::render_cache::gpu::BuildOn::Gpu,
+    )
+    .unwrap();
+    for (name, r) in [("cpu", &cpu), ("gpu", &gpu)] {
+        assert!(r.spp >= 1.0, "{name}: {} spp", r.spp);
+        let lit = gpu_common::stats(r).iter().filter(|x| x.0 > 0.0).count();
+        assert!(lit > 24 * 24 / 2, "{name}: only {lit} of 576 pixels lit");
+    }
+}

@@ -549,10 +549,10 @@ pub fn render_on(
         if remaining == 0 {
             break;
         }
-        if let Budget::Seconds(s) = opts.budget {
-            if t0.elapsed().as_secs_f64() >= s {
-                break;
-            }
+        // A budget the cache build used up still gets its first pass: every pixel a sample,
+        // as `path` and `hybrid` do (it used to render nothing, a black image).
+        if opts.budget.time_spent(t0, next, pixels) {
+            break;
         }
         let n = (pool as u64).min(remaining) as usize;
         for k in 0..n {
