@@ -134,10 +134,11 @@ pub fn settle_shared_gpu_context() -> Result<f64> {
         return Ok(0.0);
     };
     let what = || format!("settling {} between renders", ctx.describe());
-    ctx.wait().with_context(what)?;
     if std::env::var("RAYFLOW_BENCH_SETTLE").is_ok_and(|v| v == "0") {
+        ctx.wait().with_context(what)?;
         return Ok(0.0);
     }
+    // The probe waits for everything submitted before it too.
     ctx.probe_latency().with_context(what)
 }
 

@@ -27,6 +27,8 @@ step() {
 }
 cmpi() { local log=$RES/$1; shift; echo "=== compare $*" >> $log; timeout 20 $B compare "$@" >> $log 2>&1; }
 R="--backend gpu --quiet"
+# The suites' "fast cache" (teapot-gpu-1e3.toml): coarse placement, 8x24 gather sectors.
+FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
 # imgs OUTNAME DIR [find predicates]: up to 8 of DIR's PNGs into $OUT/OUTNAME (a tgz), left out
 # if over 15 MB (each file that comes back must stay under 16 MiB).
 imgs() { local out=$OUT/$1 dir=$2; shift 2; [ -d $dir ] || return; ( cd $dir && find . "$@" -name '*.png' | head -8 | tar czf $out -T - ) 2>/dev/null; [ -f $out ] && (( $(stat -c %s $out) > 15000000 )) && rm -f $out; }

@@ -10,7 +10,6 @@ LIMIT=${LIMIT:-270}
 source benches/device/prelude.sh
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 T="--integrator direct+cache $R --spp 1 --size 1024x768"
-FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
 step cache_teapot cache.txt 20 $P $B render cornell-teapot $T --exr /tmp/c_t.exr
 step cache_teapot_q2 cache.txt 20 $P $B render cornell-teapot $T --set cache.quad_min=2 --exr /tmp/c_t2.exr
 step cache_teapot_fast cache.txt 20 $P $B render cornell-teapot $T $FAST --exr /tmp/c_tf.exr

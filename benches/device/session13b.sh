@@ -16,7 +16,7 @@ for b in rayflow_before rayflow; do
 done
 kill $CL
 T="render cornell-teapot --size 1024x768 $R"
-F="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
+F=$FAST
 RAYFLOW_GPU_TIMESTAMPS=1 step ts_hyb stages.txt 20 $B $T --integrator hybrid --spp 4 $F
 RAYFLOW_GPU_TIMESTAMPS=1 step ts_path stages.txt 20 $B $T --integrator path --spp 4
 for c in "path01:--integrator path --time 0.1" "hyb01:--integrator hybrid --time 0.1" "hyb012:--integrator hybrid --time 0.12" "fast01:--integrator hybrid --time 0.1 $F" "fast01s2:--integrator hybrid --time 0.1 --seed 2 $F" "fast008:--integrator hybrid --time 0.08 $F"; do

@@ -10,7 +10,7 @@ top -b -H -d 0.2 -n 60 -p $(pgrep -f "bench benches/device/diag" | head -1) > $R
 wait $PB; grep -E "^\| .(path|hybrid)" /tmp/diag/summary.md >> $RES/diag.txt; pack
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 T="--integrator direct+cache $R --spp 1 --size 1024x768"
-F="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
+F=$FAST
 step cache_teapot cache.txt 20 $P $B render cornell-teapot $T --exr /tmp/c_t.exr
 step cache_teapot_fast cache.txt 20 $P $B render cornell-teapot $T $F --exr /tmp/c_tf.exr
 step cache_dragon cache.txt 30 $P $B render benches/suites/scenes/dragon.toml $T --exr /tmp/c_d.exr

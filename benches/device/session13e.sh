@@ -7,7 +7,7 @@ LIMIT=${LIMIT:-150}
 source benches/device/prelude.sh
 P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
 T="--integrator direct+cache $R --spp 1 --size 1024x768"
-F="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
+F=$FAST
 step cache_teapot cache.txt 20 $P $B render cornell-teapot $T --exr /tmp/c_t.exr
 step cache_teapot_fast cache.txt 20 $P $B render cornell-teapot $T $F --exr /tmp/c_tf.exr
 step cache_dragon cache.txt 30 $P $B render benches/suites/scenes/dragon.toml $T --exr /tmp/c_d.exr

@@ -10,7 +10,7 @@ step teapot_1e3 bench.txt 100 $B bench benches/suites/teapot-gpu-1e3.toml --out 
 mkdir -p $RES/teapot_1e3 && ( cd /tmp/t1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_1e3/ 2>/dev/null )
 unset RAYFLOW_GPU_BATCH_LOG
 H="render cornell-teapot --size 1024x768 $R"
-F="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
+F=$FAST
 for s in 1 2 3; do for t in 0.08 0.09 0.1; do
   n=fast_${t}_s$s; step $n solo.txt 20 $B $H --integrator hybrid --time $t --seed $s $F --exr /tmp/$n.exr; cmpi solo.txt /tmp/$n.exr $REF
 done; done

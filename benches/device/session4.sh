@@ -10,7 +10,6 @@ for s in "teapot cornell-teapot" "dragon $RAYFLOW_SCENES/dragon/dragon_res2.obj.
   set -- $s
   step cache_$1 cache.txt 40 env RAYFLOW_CACHE_BUILDS=3 RAYFLOW_CACHE_LOOKUP_COST=1 $B render $2 --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c_$1.exr
 done
-FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
 step cache_teapot_fast cache.txt 30 env RAYFLOW_CACHE_BUILDS=3 $B render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768 $FAST --exr /tmp/c_fast.exr
 # 2. Issue 6: hybrid against path on the teapot at 1024x768.
 T="render cornell-teapot --size 1024x768 $R"

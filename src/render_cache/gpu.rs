@@ -80,7 +80,6 @@ pub struct GpuPasses<'a> {
     gather: GpuExecutor<SceneResources>,
     per_record: usize,
     records_per_batch: usize,
-    gbuffer_items_written: bool,
     /// The miss lookups (compiled once; they read the G-buffer where the G-buffer pass
     /// left it, and the tables are swapped every pass).
     miss_kernel: CacheMissKernel,
@@ -170,7 +169,6 @@ impl<'a> GpuPasses<'a> {
             gather,
             per_record,
             records_per_batch,
-            gbuffer_items_written: false,
             // Compiled here rather than in the first build.
             miss_kernel: CacheMissKernel::new(ctx.clone())?,
             ctx,
@@ -201,7 +199,6 @@ impl<'a> GpuPasses<'a> {
         self.gbuffer.write_column(slots::WORK, "items", &items)?;
         self.gbuffer
             .write_column(slots::WORK, "sample", &vec![0u32; pixels])?;
-        self.gbuffer_items_written = true;
         Ok(())
     }
 
@@ -225,18 +222,19 @@ impl CachePasses for GpuPasses<'_> {
         let pixels = (w_px * h_px) as usize;
         let exec = &mut self.gbuffer;
         let mut next = 0usize;
-        let mut items = vec![0u32; self.gbuffer_pool.min(pixels)];
-        let samples = vec![0u32; self.gbuffer_pool.min(pixels)];
+        // One batch holds the whole G-buffer (a hardware GPU): its items were written at
+        // set-up (write_gbuffer_items). Smaller pools write each batch's.
+        let batched = self.gbuffer_pool < pixels;
+        let per_batch = if batched { self.gbuffer_pool } else { 0 };
+        let (mut items, samples) = (vec![0u32; per_batch], vec![0u32; per_batch]);
         while next < pixels {
             let n = self.gbuffer_pool.min(pixels - next);
-            // One batch holds the whole G-buffer (a hardware GPU): its items never change.
-            if !(self.gbuffer_items_written && n == pixels) {
+            if batched {
                 for (k, it) in items[..n].iter_mut().enumerate() {
                     *it = (next + k) as u32;
                 }
                 exec.write_column(slots::WORK, "items", &items[..n])?;
                 exec.write_column(slots::WORK, "sample", &samples[..n])?;
-                self.gbuffer_items_written = n == pixels;
             }
             exec.set_queue_len(slots::WORK, n)?;
             exec.set_batch_words(&[0, 0])?;
