@@ -13,10 +13,9 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use glam::{Vec3, Vec4};
 use rayflow_gi::cache::{
-    clamp::clamp_neighbours, clamp_radius, place, thin_misses, GBufferView, IrradianceCache,
-    PlacementParams, Record,
+    clamp::clamp_neighbours, clamp_radius, place, thin_misses_z_order, GBufferView,
+    IrradianceCache, PlacementParams, Record,
 };
-use rayflow_gi::tiles::morton_encode;
 use rayflow_kernels::{intersect::NO_MATERIAL, slots, SceneResources};
 use rayflow_pipeline::{Backend, CpuExecutor, Sizes, Variant};
 use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
@@ -341,18 +340,6 @@ impl CachePasses for CpuPasses<'_> {
     }
 }
 
-/// Pixel indices in Z-curve order (so thinned misses spread evenly).
-fn morton_sorted(width: u32, pixels: Vec<u32>) -> Vec<u32> {
-    // Keys computed once (a comparator-side encode costs 2 log n encodes per pixel); pixel
-    // indices are unique, so an unstable sort gives the same order as a stable one.
-    let mut keyed: Vec<(u32, u32)> = pixels
-        .into_par_iter()
-        .map(|p| (morton_encode(p % width, p / width), p))
-        .collect();
-    keyed.par_sort_unstable();
-    keyed.into_iter().map(|(_, p)| p).collect()
-}
-
 /// Build the irradiance cache for the camera of `res` (its film size), on the CPU.
 pub fn build_cache(
     res: &SceneResources,
@@ -503,7 +490,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         let t = Instant::now();
         // Coarse first, then finer: one new record per spacing² pixels of misses.
         let spacing = c.miss_spacing(pass, g.width, g.height);
-        candidates = thin_misses(g.width, g.height, &morton_sorted(g.width, misses), spacing);
+        candidates = thin_misses_z_order(g.width, g.height, &misses, spacing);
         placement += t.elapsed();
     }
     let report = CacheReport {

@@ -130,6 +130,35 @@ fn cache_structs_match_naga_layout() {
         ],
     )];
     gpu_common::assert_structs_match_naga(&module, "kernels/src/gpu/cache.rs (MISS_WGSL)", &expect);
+
+    // The G-buffer kernels' parameters.
+    use rayflow::kernels::gpu::gbuffer_io::{
+        GpuFillParams, GpuUsableParams, FILL_WGSL, USABLE_WGSL,
+    };
+    let usable = validate_wgsl(&lib.compose_source("<usable>", USABLE_WGSL, &[]).unwrap()).unwrap();
+    let expect: Vec<gpu_common::StructLayout> = vec![(
+        "UsableParams",
+        size_of::<GpuUsableParams>(),
+        vec![
+            ("pixels", offset_of!(GpuUsableParams, pixels)),
+            ("material_base", offset_of!(GpuUsableParams, material_base)),
+            ("materials", offset_of!(GpuUsableParams, materials)),
+            ("_p0", offset_of!(GpuUsableParams, _p0)),
+        ],
+    )];
+    gpu_common::assert_structs_match_naga(&usable, "gbuffer_io.rs (USABLE_WGSL)", &expect);
+    let fill = validate_wgsl(&lib.compose_source("<fill>", FILL_WGSL, &[]).unwrap()).unwrap();
+    let expect: Vec<gpu_common::StructLayout> = vec![(
+        "FillParams",
+        size_of::<GpuFillParams>(),
+        vec![
+            ("count", offset_of!(GpuFillParams, count)),
+            ("position_base", offset_of!(GpuFillParams, position_base)),
+            ("shading_base", offset_of!(GpuFillParams, shading_base)),
+            ("geo_base", offset_of!(GpuFillParams, geo_base)),
+        ],
+    )];
+    gpu_common::assert_structs_match_naga(&fill, "gbuffer_io.rs (FILL_WGSL)", &expect);
 }
 
 /// Compare the GPU's results with the CPU scan; returns (hits, ties).
@@ -345,15 +374,50 @@ fn gpu_built_records_agree_with_cpu_built_ones() {
             gc.shading_normal[i], gg.shading_normal[i],
             "pixel {i}: normal"
         );
-        assert_eq!(
-            gc.geo_normal[i], gg.geo_normal[i],
-            "pixel {i}: geometric normal"
-        );
         assert!(
             (gc.footprint[i] - gg.footprint[i]).abs() <= 1e-6 * gc.footprint[i],
             "pixel {i}: footprint {} vs {}",
             gc.footprint[i],
             gg.footprint[i]
+        );
+    }
+    // The geometric normals stay on the GPU: the gather points it fills from its G-buffer
+    // equal what the CPU's gather would write from the CPU's G-buffer.
+    let mut passes = rayflow::render_cache::gpu::GpuPasses::new(
+        ctx.clone(),
+        &res,
+        &v,
+        &o,
+        &GpuOptions::default(),
+    )
+    .unwrap();
+    rayflow::render_cache::CachePasses::gbuffer(&mut passes).unwrap();
+    let pixels: Vec<u32> = (0..gc.usable.len() as u32)
+        .filter(|&i| gc.usable[i as usize])
+        .step_by(3)
+        .collect();
+    assert!(pixels.len() > 100, "{} gather points", pixels.len());
+    let filled = passes.filled_gather_points(&pixels).unwrap();
+    for (&px, [p, s, n]) in pixels.iter().zip(&filled) {
+        let i = px as usize;
+        assert_eq!(
+            p.truncate(),
+            gc.position[i],
+            "pixel {i}: gather point position"
+        );
+        assert!(
+            (p.w - gc.footprint[i]).abs() <= 1e-6 * gc.footprint[i],
+            "pixel {i}: gather point footprint"
+        );
+        assert_eq!(
+            *s,
+            gc.shading_normal[i].extend(0.0),
+            "pixel {i}: shading normal"
+        );
+        assert_eq!(
+            *n,
+            gc.geo_normal[i].extend(gc.tri_scale[i]),
+            "pixel {i}: geometric normal and triangle scale"
         );
     }
     let first =

@@ -22,6 +22,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use glam::Vec4;
 use rayflow_kernels::gpu::cache::{CacheMissKernel, CacheTables};
+use rayflow_kernels::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
 use rayflow_pipeline::Variant;
@@ -30,7 +31,6 @@ use rayon::prelude::*;
 
 use glam::Vec3;
 use rayflow_gi::cache::Record;
-use rayflow_kernels::intersect::NO_MATERIAL;
 use rayflow_kernels::SceneResources;
 use rayflow_scenes::MaterialKind;
 
@@ -83,16 +83,38 @@ pub struct GpuPasses<'a> {
     /// The miss lookups (compiled once; they read the G-buffer where the G-buffer pass
     /// left it, and the tables are swapped every pass).
     miss_kernel: CacheMissKernel,
+    /// The usable bits and the gather points, made on the GPU from the G-buffer columns.
+    io: GBufferIo,
     ctx: Arc<GpuContext>,
 }
 
-/// The G-buffer columns placement reads, in the order `gbuffer` unpacks them.
-const GBUFFER_COLUMNS: [(&str, &str); 4] = [
+/// The G-buffer columns placement reads back (with the usable bits, `GBufferIo`).
+const GBUFFER_COLUMNS: [(&str, &str); 2] = [
     (slots::GBUFFER, "position"),
     (slots::GBUFFER, "shading_normal"),
-    (slots::GBUFFER, "geo_normal"),
-    (slots::GBUFFER, "material"),
 ];
+
+/// A G-buffer column of `kind` where a kernel outside the stages binds it.
+fn gbuffer_column<'e>(
+    exec: &'e GpuExecutor<SceneResources>,
+    column: &str,
+    kind: ArenaKind,
+) -> Result<(&'e rayflow_pipeline::gpu::wgpu::Buffer, u64)> {
+    exec.column_buffer(slots::GBUFFER, column)
+        .filter(|_| exec.column_kind(slots::GBUFFER, column) == Some(kind))
+        .with_context(|| format!("the G-buffer has no {kind:?} column {column}"))
+}
+
+/// A gather-point column's buffer and byte offset (the fill copies into it).
+fn gather_point_column<'e>(
+    exec: &'e GpuExecutor<SceneResources>,
+    column: &str,
+) -> Result<(&'e rayflow_pipeline::gpu::wgpu::Buffer, u64)> {
+    exec.column_bytes_at(slots::GATHER_POINTS, column)
+        .filter(|_| exec.column_kind(slots::GATHER_POINTS, column) == Some(ArenaKind::Vec4))
+        .map(|(b, at, _)| (b, at))
+        .with_context(|| format!("the gather points have no vec4 column {column}"))
+}
 
 fn upload_scene(
     ctx: &GpuContext,
@@ -161,6 +183,29 @@ impl<'a> GpuPasses<'a> {
             }
         }
         let (gather, records_per_batch) = made.expect("the last pool returns or errs");
+        let usable_kinds: Vec<bool> = res
+            .bsdfs
+            .iter()
+            .map(|b| matches!(b.kind, MaterialKind::Diffuse | MaterialKind::Glossy))
+            .collect();
+        let io = GBufferIo::new(
+            ctx.clone(),
+            pixels,
+            &GBufferColumns {
+                position: gbuffer_column(&gbuffer, "position", ArenaKind::Vec4)?,
+                shading_normal: gbuffer_column(&gbuffer, "shading_normal", ArenaKind::Vec4)?,
+                geo_normal: gbuffer_column(&gbuffer, "geo_normal", ArenaKind::Vec4)?,
+                material: gbuffer_column(&gbuffer, "material", ArenaKind::Words)?,
+            },
+            &usable_kinds,
+            &GatherPointColumns {
+                position: gather_point_column(&gather, "position")?,
+                shading_normal: gather_point_column(&gather, "shading_normal")?,
+                geo_normal: gather_point_column(&gather, "geo_normal")?,
+            },
+            records_per_batch,
+        )
+        .context("compiling the cache's G-buffer kernels")?;
         let mut passes = GpuPasses {
             res,
             variant,
@@ -171,6 +216,7 @@ impl<'a> GpuPasses<'a> {
             records_per_batch,
             // Compiled here rather than in the first build.
             miss_kernel: CacheMissKernel::new(ctx.clone())?,
+            io,
             ctx,
         };
         passes.write_gather_items()?;
@@ -178,7 +224,7 @@ impl<'a> GpuPasses<'a> {
         passes.gather.expect_bounces(variant.cache.gather_depth + 1);
         passes.write_gbuffer_items()?;
         // The G-buffer's readback buffer, allocated here rather than in the first build.
-        let bytes = passes.gbuffer.columns_bytes(&GBUFFER_COLUMNS);
+        let bytes = passes.gbuffer.columns_bytes(&GBUFFER_COLUMNS) + passes.io.usable_bits.size();
         passes.ctx.reserve_readback(bytes)?;
         // The items' upload happens here too, not in the first build's first submission.
         passes
@@ -216,6 +262,28 @@ impl<'a> GpuPasses<'a> {
     }
 }
 
+impl GpuPasses<'_> {
+    /// The gather points a batch at G-buffer pixels `pixels` gets (position with footprint,
+    /// shading normal, geometric normal with triangle scale), as the GPU filled them: for
+    /// the tests, which compare them with the CPU's G-buffer. Run [`CachePasses::gbuffer`]
+    /// first.
+    pub fn filled_gather_points(&mut self, pixels: &[u32]) -> Result<Vec<[Vec4; 3]>> {
+        self.io.fill_gather_points(pixels)?;
+        let names = ["position", "shading_normal", "geo_normal"].map(|c| (slots::GATHER_POINTS, c));
+        let cols: Vec<Vec<Vec4>> =
+            self.gather
+                .read_column_prefixes_with(&names, pixels.len(), |views| {
+                    views
+                        .iter()
+                        .map(|b| bytemuck::pod_collect_to_vec(b))
+                        .collect()
+                })?;
+        Ok((0..pixels.len())
+            .map(|r| [cols[0][r], cols[1][r], cols[2][r]])
+            .collect())
+    }
+}
+
 impl CachePasses for GpuPasses<'_> {
     fn gbuffer(&mut self) -> Result<GBuffer> {
         let (w_px, h_px) = (self.res.camera.width, self.res.camera.height);
@@ -243,47 +311,49 @@ impl CachePasses for GpuPasses<'_> {
             next += n;
         }
         let t_read = Instant::now();
-        let bsdfs = &self.res.bsdfs;
-        // Unpacked straight from the mapped staging buffer, in parallel: on an H200 the
-        // copies of the 41 MB G-buffer took longer than tracing it.
-        let g = exec.read_columns_with(&GBUFFER_COLUMNS, |cols| {
+        // Position and shading normal come back (32 B a pixel) with the usable bits made
+        // on the GPU; the geometric normals stay there (GBufferIo fills the gather points).
+        self.io.compute_usable_bits();
+        let range = |c: &str| {
+            exec.column_bytes_at(slots::GBUFFER, c)
+                .map(|(b, at, len)| (b, at, len.min(pixels as u64) * 16))
+                .with_context(|| format!("the G-buffer has no column {c}"))
+        };
+        let ranges = [
+            range("position")?,
+            range("shading_normal")?,
+            (&self.io.usable_bits, 0, pixels.div_ceil(32) as u64 * 4),
+        ];
+        // Unpacked straight from the mapped staging buffer, in parallel.
+        let g = self.ctx.read_buffers_with(&ranges, |cols| {
             let pos: &[[f32; 4]] = bytemuck::cast_slice(cols[0]);
             let ns: &[[f32; 4]] = bytemuck::cast_slice(cols[1]);
-            let ng: &[[f32; 4]] = bytemuck::cast_slice(cols[2]);
-            let mat: &[u32] = bytemuck::cast_slice(cols[3]);
+            let bits: &[u32] = bytemuck::cast_slice(cols[2]);
             let xyz = |v: &[[f32; 4]]| -> Vec<Vec3> {
                 v.par_iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect()
             };
-            let w = |v: &[[f32; 4]]| -> Vec<f32> { v.par_iter().map(|p| p[3]).collect() };
             GBuffer {
                 width: w_px,
                 height: h_px,
                 position: xyz(pos),
-                footprint: w(pos),
+                footprint: pos.par_iter().map(|p| p[3]).collect(),
                 shading_normal: xyz(ns),
-                geo_normal: xyz(ng),
-                tri_scale: w(ng),
-                usable: mat
-                    .par_iter()
-                    .map(|&m| {
-                        m != NO_MATERIAL
-                            && matches!(
-                                bsdfs[m as usize].kind,
-                                MaterialKind::Diffuse | MaterialKind::Glossy
-                            )
-                    })
+                geo_normal: Vec::new(),
+                tri_scale: Vec::new(),
+                usable: (0..pixels)
+                    .into_par_iter()
+                    .map(|i| bits[i >> 5] >> (i & 31) & 1 != 0)
                     .collect(),
             }
         })?;
         // The miss lookups read this G-buffer on the GPU, where the pass left it.
-        let column = |c: &str| {
-            let found = exec
-                .column_buffer(slots::GBUFFER, c)
-                .filter(|_| exec.column_kind(slots::GBUFFER, c) == Some(ArenaKind::Vec4));
-            found.with_context(|| format!("the G-buffer has no vec4 column {c}"))
-        };
-        self.miss_kernel
-            .set_gbuffer(column("position")?, column("shading_normal")?, &g.usable)?;
+        let exec = &self.gbuffer;
+        self.miss_kernel.set_gbuffer(
+            gbuffer_column(exec, "position", ArenaKind::Vec4)?,
+            gbuffer_column(exec, "shading_normal", ArenaKind::Vec4)?,
+            &self.io.usable_bits,
+            pixels,
+        )?;
         if profiling() {
             eprintln!(
                 "cache G-buffer on the GPU: read back and unpacked in {:.4} s",
@@ -297,23 +367,13 @@ impl CachePasses for GpuPasses<'_> {
         let per = self.per_record;
         let mut out = Vec::with_capacity(pixels.len());
         for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
+            // The points' positions and normals are copied from the G-buffer on the GPU.
+            self.io
+                .fill_gather_points(chunk)
+                .with_context(|| format!("cache gather batch {b}: its gather points"))?;
             let exec = &mut self.gather;
-            let mut gp = Vec::with_capacity(chunk.len());
-            let mut gs = Vec::with_capacity(chunk.len());
-            let mut gg = Vec::with_capacity(chunk.len());
-            let mut gid = Vec::with_capacity(chunk.len());
-            for (r, &px) in chunk.iter().enumerate() {
-                let px = px as usize;
-                gp.push(g.position[px].extend(g.footprint[px]));
-                gs.push(g.shading_normal[px].extend(0.0));
-                gg.push(g.geo_normal[px].extend(g.tri_scale[px]));
-                gid.push(
-                    super::GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32,
-                );
-            }
-            exec.write_column(slots::GATHER_POINTS, "position", &gp)?;
-            exec.write_column(slots::GATHER_POINTS, "shading_normal", &gs)?;
-            exec.write_column(slots::GATHER_POINTS, "geo_normal", &gg)?;
+            let first = super::GATHER_ID_BASE + first_id + (b * self.records_per_batch) as u32;
+            let gid: Vec<u32> = (0..chunk.len() as u32).map(|r| first + r).collect();
             exec.write_column(slots::GATHER_POINTS, "id", &gid)?;
             exec.set_queue_len(slots::WORK, chunk.len() * per)?;
             exec.set_batch_words(&[0, 0])?;
@@ -331,12 +391,13 @@ impl CachePasses for GpuPasses<'_> {
                 .iter()
                 .map(|&name| (slots::GATHERED, name))
                 .collect();
-            let cols: Vec<Vec<Vec4>> = exec.read_columns_with(&names, |views| {
-                views
-                    .iter()
-                    .map(|b| bytemuck::pod_collect_to_vec(b))
-                    .collect()
-            })?;
+            let cols: Vec<Vec<Vec4>> =
+                exec.read_column_prefixes_with(&names, chunk.len(), |views| {
+                    views
+                        .iter()
+                        .map(|b| bytemuck::pod_collect_to_vec(b))
+                        .collect()
+                })?;
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             assemble_records(&cols, g, chunk, self.variant, &mut out);
             if profiling() {

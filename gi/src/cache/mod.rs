@@ -16,7 +16,7 @@ use glam::Vec3;
 
 pub use gradients::{reduce, Gathered, SectorLayout};
 pub use index::{build_index, IndexView, LookupKind, RecordIndex, Sphere};
-pub use placement::{place, thin_misses, GBufferView, PlacementParams};
+pub use placement::{place, thin_misses, thin_misses_z_order, GBufferView, PlacementParams};
 pub use record::{clamp_radius, Record};
 pub use weights::{blend, Interpolated, WardParams};
 

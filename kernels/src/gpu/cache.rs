@@ -606,21 +606,24 @@ impl CacheMissKernel {
         })
     }
 
-    /// Look up this G-buffer from now on: `position` and `normal` are its columns on the
-    /// GPU (vec4 arenas; xyz are read), `usable` the pixels that take a lookup.
+    /// Look up this G-buffer of `pixels` pixels from now on: `position` and `normal` are
+    /// its columns on the GPU (vec4 arenas; xyz are read), `usable` one bit per pixel
+    /// where a lookup is made (`GBufferIo::usable_bits`).
     pub fn set_gbuffer(
         &mut self,
         position: ColumnRef<'_>,
         normal: ColumnRef<'_>,
-        usable: &[bool],
+        usable: &wgpu::Buffer,
+        pixels: usize,
     ) -> Result<(), GpuError> {
         use wgpu::BufferUsages as U;
         let ctx = &self.ctx;
-        let pixels = usable.len();
         let words = pixels.div_ceil(32).max(1);
-        let mut bits = vec![0u32; words];
-        for (i, _) in usable.iter().enumerate().filter(|(_, &u)| u) {
-            bits[i >> 5] |= 1 << (i & 31);
+        if usable.size() < (words * 4) as u64 {
+            return Err(GpuError::Other(format!(
+                "{} bytes of usable bits for {pixels} pixels",
+                usable.size()
+            )));
         }
         let base = |c: ColumnRef<'_>, what: &str| {
             u32::try_from(c.1).map_err(|_| {
@@ -634,8 +637,6 @@ impl CacheMissKernel {
             normal_base: base(normal, "shading-normal")?,
             _p0: 0,
         };
-        let usable_buf =
-            ctx.buffer_init("cache usable bits", bytemuck::cast_slice(&bits), U::STORAGE)?;
         let miss_bits = ctx.buffer(
             "cache miss bits",
             (words * 4) as u64,
@@ -648,7 +649,7 @@ impl CacheMissKernel {
             entries: &[
                 entry(0, position.0),
                 entry(1, normal.0),
-                entry(2, &usable_buf),
+                entry(2, usable),
                 entry(3, &miss_bits),
                 entry(4, &pbuf),
             ],
@@ -657,7 +658,7 @@ impl CacheMissKernel {
             pixels,
             group,
             bits: miss_bits,
-            _buffers: [usable_buf, pbuf],
+            _buffers: [usable.clone(), pbuf],
         });
         Ok(())
     }

@@ -4,6 +4,7 @@
 pub mod cache;
 pub mod cwbvh;
 pub mod float_caps;
+pub mod gbuffer_io;
 pub mod kdtree;
 pub mod raytrace;
 pub mod threaded;

@@ -814,6 +814,36 @@ impl<R> GpuExecutor<R> {
         self.ctx.read_buffers_with(&ranges, f)
     }
 
+    /// [`Self::read_columns_with`] over each column's first `elements` elements only (one
+    /// side): a gather batch of 5,760 records filled an eighth of its `gathered` columns,
+    /// and reading their whole capacity (4.9 MB) took 1.6–2.6 ms a pass on an H100 host.
+    pub fn read_column_prefixes_with<T>(
+        &self,
+        columns: &[(&str, &str)],
+        elements: usize,
+        f: impl FnOnce(&[&[u8]]) -> T,
+    ) -> Result<T, GpuError> {
+        let mut ranges = Vec::with_capacity(columns.len());
+        for &(slot, column) in columns {
+            let c = self
+                .layout
+                .column(slot, column)
+                .ok_or_else(|| GpuError::Slot(format!("no column {slot}.{column} is allocated")))?;
+            if elements as u64 > c.len {
+                return Err(GpuError::Slot(format!(
+                    "reading {elements} elements of {slot}.{column}, which holds {}",
+                    c.len
+                )));
+            }
+            ranges.push((
+                &self.arenas[c.arena],
+                c.byte_offset(0, 0),
+                elements as u64 * c.ty.size() as u64,
+            ));
+        }
+        self.ctx.read_buffers_with(&ranges, f)
+    }
+
     /// Bytes of the columns' whole length (for [`GpuContext::reserve_readback`]).
     pub fn columns_bytes(&self, columns: &[(&str, &str)]) -> u64 {
         columns
@@ -1156,6 +1186,14 @@ impl<R> GpuExecutor<R> {
         self.layout
             .column(slot, column)
             .map(|c| (&self.arenas[c.arena], c.base))
+    }
+
+    /// A column's arena buffer, the byte offset of its first element and its length in
+    /// elements (one side), for copies into or out of it outside the stages.
+    pub fn column_bytes_at(&self, slot: &str, column: &str) -> Option<(&wgpu::Buffer, u64, u64)> {
+        self.layout
+            .column(slot, column)
+            .map(|c| (&self.arenas[c.arena], c.byte_offset(0, 0), c.len))
     }
 
     /// Arena kind of a column (for tests and reports).

@@ -1,0 +1,382 @@
+//! The cache build's G-buffer between the GPU passes and the host, kept small.
+//!
+//! Placement on the host needs each pixel's position, footprint and shading normal and
+//! whether a record may sit there; the gathers need, at their records only, the geometric
+//! normal and the triangle scale too. Reading all four G-buffer columns back (52 B a pixel,
+//! 41 MB at 1024×768) and unpacking them took 7 ms of a 49 ms teapot build on an H100 host.
+//! So:
+//! - [`USABLE_WGSL`] turns the material column into one bit per pixel on the GPU (a
+//!   material of a diffuse or glossy kind), so the host reads position and shading normal
+//!   (32 B a pixel) and the bits, and the miss lookups use the same bits where they are;
+//! - [`FILL_WGSL`] copies the gather records' position, shading and geometric normals from
+//!   the G-buffer columns into the gather pass's `gather_points` columns, on the GPU, so
+//!   the geometric normals never leave it.
+//!
+//! The CPU mirror of both is plain indexing (render_cache.rs builds `gather_points` from
+//! the host G-buffer); tests/gpu_cache.rs checks that the two agree.
+
+use bytemuck::{Pod, Zeroable};
+use rayflow_pipeline::gpu::{BindKind, GpuContext, GpuError};
+
+use super::cache::ColumnRef;
+
+/// One bit per pixel, set where the pixel's material may hold a record.
+pub const USABLE_WGSL: &str = "\
+@group(0) @binding(0) var<storage, read> usable_materials_of_pixels: array<u32>;
+@group(0) @binding(1) var<storage, read> usable_kinds: array<u32>;
+@group(0) @binding(2) var<storage, read_write> usable_bits: array<u32>;
+struct UsableParams { pixels: u32, material_base: u32, materials: u32, _p0: u32 }
+@group(0) @binding(3) var<uniform> usable_params: UsableParams;
+// One thread per word of 32 pixels: no atomics, and no clear before.
+@compute @workgroup_size(64)
+fn usable_bits_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let words = (usable_params.pixels + 31u) / 32u;
+    let stride = groups.x * 64u;
+    for (var w = gid.x; w < words; w += stride) {
+        var bits = 0u;
+        for (var k = 0u; k < 32u; k++) {
+            let i = w * 32u + k;
+            if (i >= usable_params.pixels) {
+                break;
+            }
+            // NO_MATERIAL (a camera miss) is past every material.
+            let m = usable_materials_of_pixels[usable_params.material_base + i];
+            if (m < usable_params.materials && usable_kinds[m] != 0u) {
+                bits |= 1u << k;
+            }
+        }
+        usable_bits[w] = bits;
+    }
+}
+";
+
+/// Gather point r = G-buffer pixel `fill_pixels[r]`: position (w: footprint), shading normal,
+/// geometric normal (w: triangle scale), written as three runs of `count` vec4s.
+pub const FILL_WGSL: &str = "\
+@group(0) @binding(0) var<storage, read> fill_position: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> fill_shading: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> fill_geo: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> fill_pixels: array<u32>;
+@group(0) @binding(4) var<storage, read_write> fill_out: array<vec4<f32>>;
+struct FillParams { count: u32, position_base: u32, shading_base: u32, geo_base: u32 }
+@group(0) @binding(5) var<uniform> fill_params: FillParams;
+@compute @workgroup_size(64)
+fn gather_points_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let n = fill_params.count;
+    let stride = groups.x * 64u;
+    for (var r = gid.x; r < n; r += stride) {
+        let px = fill_pixels[r];
+        fill_out[r] = fill_position[fill_params.position_base + px];
+        fill_out[n + r] = fill_shading[fill_params.shading_base + px];
+        fill_out[2u * n + r] = fill_geo[fill_params.geo_base + px];
+    }
+}
+";
+
+/// `UsableParams` of [`USABLE_WGSL`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuUsableParams {
+    pub pixels: u32,
+    /// First element of the material column in its u32 arena.
+    pub material_base: u32,
+    /// Entries of `usable_kinds`.
+    pub materials: u32,
+    pub _p0: u32,
+}
+
+/// `FillParams` of [`FILL_WGSL`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuFillParams {
+    pub count: u32,
+    pub position_base: u32,
+    pub shading_base: u32,
+    pub geo_base: u32,
+}
+
+/// The G-buffer columns the kernels read (vec4 arenas, and the material's u32 arena).
+pub struct GBufferColumns<'a> {
+    pub position: ColumnRef<'a>,
+    pub shading_normal: ColumnRef<'a>,
+    pub geo_normal: ColumnRef<'a>,
+    pub material: ColumnRef<'a>,
+}
+
+/// The gather pass's `gather_points` columns the fill copies into (vec4 arenas; bytes).
+pub struct GatherPointColumns<'a> {
+    pub position: (&'a wgpu::Buffer, u64),
+    pub shading_normal: (&'a wgpu::Buffer, u64),
+    pub geo_normal: (&'a wgpu::Buffer, u64),
+}
+
+fn entry(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: b.as_entire_binding(),
+    }
+}
+
+fn base(c: ColumnRef<'_>, what: &str) -> Result<u32, GpuError> {
+    u32::try_from(c.1)
+        .map_err(|_| GpuError::Other(format!("the G-buffer {what} column starts past 2^32")))
+}
+
+fn pipeline(
+    ctx: &GpuContext,
+    label: &str,
+    source: &str,
+    entry_point: &str,
+    kinds: &[BindKind],
+) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout), GpuError> {
+    use rayflow_pipeline::gpu::executor::create_pipeline;
+    use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
+    let composed = super::library()
+        .compose_source(label, source, &[])
+        .map_err(GpuError::Other)?;
+    validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+        stage: label.into(),
+        msg,
+    })?;
+    let layout = ctx
+        .device
+        .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(label),
+            entries: &layout_entries(kinds),
+        });
+    let pl = ctx
+        .device
+        .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+    let p = create_pipeline(ctx, label, &composed.source, entry_point, &pl, false)?;
+    Ok((p, layout))
+}
+
+fn groups(ctx: &GpuContext, threads: u32) -> u32 {
+    threads
+        .div_ceil(64)
+        .clamp(1, ctx.limits.max_compute_workgroups_per_dimension)
+}
+
+/// The two kernels over one G-buffer and one gather pass, bound once at set-up.
+pub struct GBufferIo {
+    ctx: std::sync::Arc<GpuContext>,
+    pixels: usize,
+    usable_pipeline: wgpu::ComputePipeline,
+    usable_group: wgpu::BindGroup,
+    /// One bit per pixel (STORAGE | COPY_SRC): read back, and bound by the miss lookups.
+    pub usable_bits: wgpu::Buffer,
+    fill_pipeline: wgpu::ComputePipeline,
+    fill_group: wgpu::BindGroup,
+    fill_pixels: wgpu::Buffer,
+    fill_out: wgpu::Buffer,
+    fill_params: wgpu::Buffer,
+    /// Records one fill takes at most.
+    capacity: usize,
+    targets: [(wgpu::Buffer, u64); 3],
+    _buffers: [wgpu::Buffer; 2],
+}
+
+impl GBufferIo {
+    /// Compile and bind both kernels: `usable_kinds[m]` says whether material m may hold a
+    /// record; a fill takes at most `capacity` records.
+    pub fn new(
+        ctx: std::sync::Arc<GpuContext>,
+        pixels: usize,
+        gbuffer: &GBufferColumns<'_>,
+        usable_kinds: &[bool],
+        gather: &GatherPointColumns<'_>,
+        capacity: usize,
+    ) -> Result<GBufferIo, GpuError> {
+        use wgpu::BufferUsages as U;
+        let (usable_pipeline, usable_layout) = pipeline(
+            &ctx,
+            "cache usable bits",
+            USABLE_WGSL,
+            "usable_bits_main",
+            &[
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageReadWrite,
+                BindKind::Uniform,
+            ],
+        )?;
+        let (fill_pipeline, fill_layout) = pipeline(
+            &ctx,
+            "cache gather points",
+            FILL_WGSL,
+            "gather_points_main",
+            &[
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageReadWrite,
+                BindKind::Uniform,
+            ],
+        )?;
+        let pixels_u32 = u32::try_from(pixels)
+            .map_err(|_| GpuError::Other(format!("{pixels} G-buffer pixels")))?;
+        let kinds: Vec<u32> = usable_kinds.iter().map(|&u| u as u32).collect();
+        let kinds_buf = ctx.buffer_init(
+            "cache usable materials",
+            bytemuck::cast_slice(&kinds),
+            U::STORAGE,
+        )?;
+        let usable_params = GpuUsableParams {
+            pixels: pixels_u32,
+            material_base: base(gbuffer.material, "material")?,
+            materials: kinds.len() as u32,
+            _p0: 0,
+        };
+        let usable_params_buf = ctx.buffer_init(
+            "cache usable params",
+            bytemuck::bytes_of(&usable_params),
+            U::UNIFORM,
+        )?;
+        let usable_bits = ctx.buffer(
+            "cache usable bits",
+            (pixels.div_ceil(32).max(1) * 4) as u64,
+            U::STORAGE | U::COPY_SRC,
+        )?;
+        let usable_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache usable bits"),
+            layout: &usable_layout,
+            entries: &[
+                entry(0, gbuffer.material.0),
+                entry(1, &kinds_buf),
+                entry(2, &usable_bits),
+                entry(3, &usable_params_buf),
+            ],
+        });
+        let capacity = capacity.max(1);
+        let fill_pixels = ctx.buffer(
+            "cache gather pixels",
+            (capacity * 4) as u64,
+            U::STORAGE | U::COPY_DST,
+        )?;
+        let fill_out = ctx.buffer(
+            "cache gather points",
+            (capacity * 3 * 16) as u64,
+            U::STORAGE | U::COPY_SRC,
+        )?;
+        let fill_params = ctx.buffer(
+            "cache gather point params",
+            std::mem::size_of::<GpuFillParams>() as u64,
+            U::UNIFORM | U::COPY_DST,
+        )?;
+        let fill_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache gather points"),
+            layout: &fill_layout,
+            entries: &[
+                entry(0, gbuffer.position.0),
+                entry(1, gbuffer.shading_normal.0),
+                entry(2, gbuffer.geo_normal.0),
+                entry(3, &fill_pixels),
+                entry(4, &fill_out),
+                entry(5, &fill_params),
+            ],
+        });
+        let fill_bases = GpuFillParams {
+            count: 0,
+            position_base: base(gbuffer.position, "position")?,
+            shading_base: base(gbuffer.shading_normal, "shading-normal")?,
+            geo_base: base(gbuffer.geo_normal, "geometric-normal")?,
+        };
+        ctx.queue
+            .write_buffer(&fill_params, 0, bytemuck::bytes_of(&fill_bases));
+        Ok(GBufferIo {
+            ctx,
+            pixels,
+            usable_pipeline,
+            usable_group,
+            usable_bits,
+            fill_pipeline,
+            fill_group,
+            fill_pixels,
+            fill_out,
+            fill_params,
+            capacity,
+            targets: [
+                (gather.position.0.clone(), gather.position.1),
+                (gather.shading_normal.0.clone(), gather.shading_normal.1),
+                (gather.geo_normal.0.clone(), gather.geo_normal.1),
+            ],
+            _buffers: [kinds_buf, usable_params_buf],
+        })
+    }
+
+    /// Pixels of the G-buffer.
+    pub fn pixels(&self) -> usize {
+        self.pixels
+    }
+
+    /// Submit the usable bits' kernel (after the G-buffer pass, which was submitted first).
+    pub fn compute_usable_bits(&self) {
+        let words = self.pixels.div_ceil(32) as u32;
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cache usable bits"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cache usable bits"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.usable_pipeline);
+            pass.set_bind_group(0, &self.usable_group, &[]);
+            pass.dispatch_workgroups(groups(&self.ctx, words), 1, 1);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Submit the fill of the gather points at G-buffer pixels `pixels` (record r of the
+    /// batch = pixel `pixels[r]`) and its copy into the gather pass's columns.
+    pub fn fill_gather_points(&self, pixels: &[u32]) -> Result<(), GpuError> {
+        let n = pixels.len();
+        if n > self.capacity {
+            return Err(GpuError::Other(format!(
+                "{n} gather points for a fill of {}",
+                self.capacity
+            )));
+        }
+        if let Some(&bad) = pixels.iter().find(|&&p| p as usize >= self.pixels) {
+            return Err(GpuError::Other(format!(
+                "gather point at pixel {bad} of a {}-pixel G-buffer",
+                self.pixels
+            )));
+        }
+        if n == 0 {
+            return Ok(());
+        }
+        let q = &self.ctx.queue;
+        q.write_buffer(&self.fill_pixels, 0, bytemuck::cast_slice(pixels));
+        q.write_buffer(&self.fill_params, 0, bytemuck::bytes_of(&(n as u32)));
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cache gather points"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cache gather points"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.fill_pipeline);
+            pass.set_bind_group(0, &self.fill_group, &[]);
+            pass.dispatch_workgroups(groups(&self.ctx, n as u32), 1, 1);
+        }
+        let run = (n * 16) as u64;
+        for (k, (buffer, offset)) in self.targets.iter().enumerate() {
+            enc.copy_buffer_to_buffer(&self.fill_out, k as u64 * run, buffer, *offset, run);
+        }
+        q.submit([enc.finish()]);
+        Ok(())
+    }
+}
