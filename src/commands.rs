@@ -141,7 +141,10 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
             r.miss_lookups_s,
             r.passes
                 .iter()
-                .map(|p| format!("({}, {:.4})", p.new_records, p.miss_fraction))
+                .map(|p| match p.miss_fraction {
+                    Some(f) => format!("({}, {f:.4})", p.new_records),
+                    None => format!("({}, not looked up)", p.new_records),
+                })
                 .collect::<Vec<_>>()
                 .join(" ")
         );

@@ -42,9 +42,12 @@ pub struct CacheBuildOptions {
 pub struct CachePass {
     pub new_records: usize,
     pub records: usize,
-    /// Usable G-buffer pixels where the lookup found no valid record after this pass.
-    pub misses: usize,
-    pub miss_fraction: f64,
+    /// Usable G-buffer pixels where the lookup found no valid record after this pass; None
+    /// after the last pass `cache.max_passes` allows, whose misses no pass would place
+    /// records at (a render's lookup that misses continues as a path), so they are not
+    /// looked up: 1.5–2 ms of a 20-ms teapot build on an H200.
+    pub misses: Option<usize>,
+    pub miss_fraction: Option<f64>,
 }
 
 /// What building the cache did and how long each part took.
@@ -71,7 +74,9 @@ pub struct CacheReport {
     pub structure: String,
 }
 
-/// The per-pixel first hits of the G-buffer pass.
+/// The per-pixel first hits of the G-buffer pass. A cache built on the GPU leaves them
+/// there ([`GBuffer::size_only`]; `gpu::GpuPasses::read_gbuffer` fetches them for tests
+/// and the lookup-cost report), and `BuiltCache::gbuffer` is then empty but for its size.
 pub struct GBuffer {
     pub width: u32,
     pub height: u32,
@@ -83,6 +88,22 @@ pub struct GBuffer {
     /// `geo_normal.w`): gather rays leaving the point offset by at least its ULPs.
     pub tri_scale: Vec<f32>,
     pub usable: Vec<bool>,
+}
+
+impl GBuffer {
+    /// A G-buffer whose per-pixel columns stayed where its pass ran (on the GPU).
+    pub fn size_only(width: u32, height: u32) -> GBuffer {
+        GBuffer {
+            width,
+            height,
+            position: Vec::new(),
+            footprint: Vec::new(),
+            shading_normal: Vec::new(),
+            geo_normal: Vec::new(),
+            tri_scale: Vec::new(),
+            usable: Vec::new(),
+        }
+    }
 }
 
 pub struct BuiltCache {
@@ -236,7 +257,11 @@ impl Gatherer {
                 .map(|name| self.exec.store.get::<Vec4>(slots::GATHERED, name))
                 .collect::<Result<_, _>>()?;
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
-            assemble_records(&cols, g, chunk, variant, &mut out);
+            let at = |r: usize| {
+                let px = chunk[r] as usize;
+                (g.position[px], g.footprint[px], g.shading_normal[px])
+            };
+            assemble_records(&cols, at, chunk.len(), variant, &mut out);
         }
         if profiling() {
             eprintln!(
@@ -265,25 +290,25 @@ fn describe_decay(live: &[u64]) -> String {
     )
 }
 
-/// Records from a gather batch's `gathered` columns (record r of the batch = `chunk[r]`):
-/// position and normal from the G-buffer, radius clamped to [rmin, rmax] footprints.
+/// Records from a gather batch's `gathered` columns: record r of the batch sits at
+/// `at(r)` = (position, footprint, shading normal), its radius clamped to [rmin, rmax]
+/// footprints.
 fn assemble_records(
     cols: &[&[Vec4]],
-    g: &GBuffer,
-    chunk: &[u32],
+    at: impl Fn(usize) -> (Vec3, f32, Vec3),
+    n: usize,
     variant: &Variant,
     out: &mut Vec<Record>,
 ) {
     let c = &variant.cache;
-    for (r, &px) in chunk.iter().enumerate() {
-        let px = px as usize;
+    for r in 0..n {
+        let (position, fp, normal) = at(r);
         let e = cols[0][r];
-        let fp = g.footprint[px];
         let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
         let v = |k: usize| cols[k][r].truncate();
         out.push(Record::new(
-            g.position[px],
-            g.shading_normal[px],
+            position,
+            normal,
             fp,
             e.truncate(),
             e.w,
@@ -297,8 +322,26 @@ fn assemble_records(
 /// The traced passes of a cache build, on the CPU or on the GPU (`gpu::GpuPasses`); the
 /// rest of the build (placement, clamping, structure, miss lookups) is shared.
 pub trait CachePasses {
-    /// One camera ray per pixel, the first hits kept.
+    /// One camera ray per pixel, the first hits kept. Its per-pixel columns may stay
+    /// where the pass ran (`GpuPasses`: the G-buffer has only its size on the host, and
+    /// placement and gathers read it on the GPU).
     fn gbuffer(&mut self) -> Result<GBuffer>;
+    /// The first pass's record candidates: the quadtree over the G-buffer, in pixel order.
+    fn place(&mut self, g: &GBuffer, params: &PlacementParams) -> Result<Vec<u32>> {
+        let view = GBufferView {
+            width: g.width,
+            height: g.height,
+            position: &g.position,
+            footprint: &g.footprint,
+            normal: &g.shading_normal,
+            usable: &g.usable,
+        };
+        Ok(place(&view, params))
+    }
+    /// Pixels of the G-buffer that may hold a record (after [`Self::place`]).
+    fn usable_pixels(&self, g: &GBuffer) -> usize {
+        g.usable.iter().filter(|&&u| u).count()
+    }
     /// The records gathered at G-buffer pixels `pixels`, numbered from `first_id`.
     fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>>;
     /// Rays the gathers traced so far.
@@ -391,6 +434,17 @@ pub(crate) fn radius_profile(
     ))
 }
 
+/// The placement quadtree's settings for a `width`×`height` film.
+pub fn placement_params(variant: &Variant, width: u32, height: u32) -> PlacementParams {
+    let c = &variant.cache;
+    PlacementParams {
+        quad_size: c.top_quad(width, height),
+        min_size: c.min_quad(width, height),
+        position_threshold: c.position_threshold,
+        normal_threshold: c.normal_threshold,
+    }
+}
+
 /// Build the cache with `passes` tracing the G-buffer and the gathers.
 pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Result<BuiltCache> {
     let c = &variant.cache;
@@ -406,21 +460,8 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
     let t = Instant::now();
     let g = tracer.gbuffer()?;
     let gbuffer_s = t.elapsed().as_secs_f64();
-    let view = GBufferView {
-        width: g.width,
-        height: g.height,
-        position: &g.position,
-        footprint: &g.footprint,
-        normal: &g.shading_normal,
-        usable: &g.usable,
-    };
-    let pp = PlacementParams {
-        quad_size: c.top_quad(g.width, g.height),
-        min_size: c.min_quad(g.width, g.height),
-        position_threshold: c.position_threshold,
-        normal_threshold: c.normal_threshold,
-    };
-    let mut candidates = place(&view, &pp);
+    let pp = placement_params(variant, g.width, g.height);
+    let mut candidates = tracer.place(&g, &pp)?;
     placement += t.elapsed();
     if profile {
         eprintln!(
@@ -429,7 +470,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
             candidates.len()
         );
     }
-    let usable_pixels = g.usable.iter().filter(|&&u| u).count();
+    let usable_pixels = tracer.usable_pixels(&g);
 
     let mut records: Vec<Record> = Vec::new();
     let mut record_pixels: Vec<(u32, u32)> = Vec::new();
@@ -447,10 +488,7 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         let new_records = new.len();
         // Radii as gathered (before this pass's neighbour clamping shrinks them).
         let radius_line = if profile {
-            let fp: Vec<f32> = candidates
-                .iter()
-                .map(|&p| g.footprint[p as usize])
-                .collect();
+            let fp: Vec<f32> = new.iter().map(Record::footprint).collect();
             radius_profile(&new, &fp, c)
         } else {
             None
@@ -464,7 +502,12 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
         structure += t.elapsed();
 
         let t1 = Instant::now();
-        let misses = tracer.misses(&cache, &g)?;
+        let last = pass + 1 >= c.max_passes;
+        let misses = if last {
+            None
+        } else {
+            Some(tracer.misses(&cache, &g)?)
+        };
         miss_lookups += t1.elapsed();
         if profile {
             if let Some(line) = &radius_line {
@@ -477,14 +520,17 @@ pub fn build_cache_with(tracer: &mut dyn CachePasses, variant: &Variant) -> Resu
                 t1.elapsed().as_secs_f64()
             );
         }
-        let miss_fraction = misses.len() as f64 / usable_pixels.max(1) as f64;
+        let miss_fraction = misses
+            .as_ref()
+            .map(|m| m.len() as f64 / usable_pixels.max(1) as f64);
         passes.push(CachePass {
             new_records,
             records: records.len(),
-            misses: misses.len(),
+            misses: misses.as_ref().map(Vec::len),
             miss_fraction,
         });
-        if miss_fraction < c.miss_fraction as f64 {
+        let Some(misses) = misses else { break };
+        if miss_fraction.is_some_and(|f| f < c.miss_fraction as f64) {
             break;
         }
         let t = Instant::now();

@@ -229,7 +229,35 @@ fn misses_fall_over_the_passes() {
     let p = &c.report.passes;
     println!("{p:?}");
     assert!(p.len() >= 2, "placement alone should leave misses at 64x64");
-    assert!(p.last().unwrap().miss_fraction < p[0].miss_fraction);
+    let measured: Vec<f64> = p.iter().filter_map(|q| q.miss_fraction).collect();
+    assert!(measured.len() >= 2, "{p:?}");
+    assert!(measured.last().unwrap() < &measured[0]);
+}
+
+/// The last pass `cache.max_passes` allows looks up no misses (no pass would follow), and
+/// says so; the passes before it do.
+#[test]
+fn the_last_allowed_pass_skips_its_miss_lookups() {
+    for max in [1, 2] {
+        let c = build(
+            "cornell",
+            &[
+                "cache.miss_fraction=0.0001",
+                &format!("cache.max_passes={max}"),
+            ],
+            (64, 64),
+            CacheBuildOptions::default(),
+        );
+        let p = &c.report.passes;
+        assert_eq!(p.len(), max as usize, "{p:?}");
+        assert_eq!(p.last().unwrap().misses, None, "{p:?}");
+        assert!(
+            p[..p.len() - 1]
+                .iter()
+                .all(|q| q.misses.is_some_and(|m| m > 0)),
+            "{p:?}"
+        );
+    }
 }
 
 /// 2×2 box average: a render at half the reference's size has the average of four

@@ -159,6 +159,29 @@ fn cache_structs_match_naga_layout() {
         ],
     )];
     gpu_common::assert_structs_match_naga(&fill, "gbuffer_io.rs (FILL_WGSL)", &expect);
+    use rayflow::kernels::gpu::gbuffer_io::{GpuPlaceParams, PLACE_WGSL};
+    let place = validate_wgsl(&lib.compose_source("<place>", PLACE_WGSL, &[]).unwrap()).unwrap();
+    let expect: Vec<gpu_common::StructLayout> = vec![(
+        "PlaceParams",
+        size_of::<GpuPlaceParams>(),
+        vec![
+            ("width", offset_of!(GpuPlaceParams, width)),
+            ("height", offset_of!(GpuPlaceParams, height)),
+            ("quad_size", offset_of!(GpuPlaceParams, quad_size)),
+            ("min_size", offset_of!(GpuPlaceParams, min_size)),
+            (
+                "position_threshold",
+                offset_of!(GpuPlaceParams, position_threshold),
+            ),
+            (
+                "normal_threshold",
+                offset_of!(GpuPlaceParams, normal_threshold),
+            ),
+            ("position_base", offset_of!(GpuPlaceParams, position_base)),
+            ("normal_base", offset_of!(GpuPlaceParams, normal_base)),
+        ],
+    )];
+    gpu_common::assert_structs_match_naga(&place, "gbuffer_io.rs (PLACE_WGSL)", &expect);
 }
 
 /// Compare the GPU's results with the CPU scan; returns (hits, ties).
@@ -363,7 +386,18 @@ fn gpu_built_records_agree_with_cpu_built_ones() {
         1,
     )
     .unwrap();
-    let (gc, gg) = (&cpu.gbuffer, &gpu.gbuffer);
+    // The build leaves its G-buffer on the GPU; the same passes fetch it.
+    let mut passes = rayflow::render_cache::gpu::GpuPasses::new(
+        ctx.clone(),
+        &res,
+        &v,
+        &o,
+        &GpuOptions::default(),
+    )
+    .unwrap();
+    rayflow::render_cache::CachePasses::gbuffer(&mut passes).unwrap();
+    let host_g = passes.read_gbuffer().unwrap();
+    let (gc, gg) = (&cpu.gbuffer, &host_g);
     assert_eq!(gc.usable, gg.usable, "usable G-buffer pixels");
     for i in 0..gc.usable.len() {
         if !gc.usable[i] {
@@ -383,15 +417,6 @@ fn gpu_built_records_agree_with_cpu_built_ones() {
     }
     // The geometric normals stay on the GPU: the gather points it fills from its G-buffer
     // equal what the CPU's gather would write from the CPU's G-buffer.
-    let mut passes = rayflow::render_cache::gpu::GpuPasses::new(
-        ctx.clone(),
-        &res,
-        &v,
-        &o,
-        &GpuOptions::default(),
-    )
-    .unwrap();
-    rayflow::render_cache::CachePasses::gbuffer(&mut passes).unwrap();
     let pixels: Vec<u32> = (0..gc.usable.len() as u32)
         .filter(|&i| gc.usable[i as usize])
         .step_by(3)
@@ -483,7 +508,8 @@ fn gpu_miss_lookups_find_the_cpu_misses() {
     let all = &built.cache.records;
     assert!(all.len() > 20, "{} records", all.len());
     let mut passes = GpuPasses::new(ctx.clone(), &res, &v, &o, &gopts).unwrap();
-    let g = passes.gbuffer().unwrap();
+    passes.gbuffer().unwrap();
+    let g = passes.read_gbuffer().unwrap();
     let usable = g.usable.iter().filter(|&&u| u).count();
     assert!(usable > 1000, "{usable} usable pixels");
     for kind in LookupKind::ALL {
@@ -526,6 +552,55 @@ fn gpu_miss_lookups_find_the_cpu_misses() {
                 gpu.len()
             );
         }
+    }
+}
+
+/// The placement quadtree on the GPU (`GBufferIo::place`, reading the G-buffer where its
+/// pass left it) places the CPU's candidates over the same G-buffer, for initial quads of
+/// 8 to 64 pixels and thresholds that subdivide little or much, on a 61×45 film so the
+/// edge quads are partial; and counts the same usable pixels.
+#[test]
+fn gpu_placement_places_the_cpu_candidates() {
+    use rayflow::gi::cache::{place, GBufferView};
+    use rayflow::pipeline::gpu::GpuOptions;
+    use rayflow::render_cache::gpu::GpuPasses;
+    use rayflow::render_cache::{placement_params, CacheBuildOptions, CachePasses};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    for (quad, min, threshold) in [(16, 2, 8.0), (8, 1, 2.0), (64, 4, 16.0), (32, 0, 0.5)] {
+        let v = rayflow::pipeline::Variant::default()
+            .with_overrides(&[
+                "cache.sectors_theta=4".into(),
+                "cache.sectors_phi=12".into(),
+                format!("cache.quad_size={quad}"),
+                format!("cache.quad_min={min}"),
+                format!("cache.position_threshold={threshold}"),
+            ])
+            .unwrap();
+        let res = gpu_common::resources("cornell-teapot", 61, 45, &v);
+        let o = CacheBuildOptions::default();
+        let mut passes = GpuPasses::new(ctx.clone(), &res, &v, &o, &GpuOptions::default()).unwrap();
+        let size_only = passes.gbuffer().unwrap();
+        let pp = placement_params(&v, 61, 45);
+        let gpu = passes.place(&size_only, &pp).unwrap();
+        let g = passes.read_gbuffer().unwrap();
+        let view = GBufferView {
+            width: g.width,
+            height: g.height,
+            position: &g.position,
+            footprint: &g.footprint,
+            normal: &g.shading_normal,
+            usable: &g.usable,
+        };
+        let cpu = place(&view, &pp);
+        let what = format!("quad {quad}, min {min}, threshold {threshold}");
+        assert!(cpu.len() > 20, "{what}: {} candidates", cpu.len());
+        assert_eq!(gpu, cpu, "{what}: the GPU's candidates");
+        assert_eq!(
+            passes.usable_pixels(&size_only),
+            g.usable.iter().filter(|&&u| u).count(),
+            "{what}: usable pixels"
+        );
+        eprintln!("{what}: {} candidates", cpu.len());
     }
 }
 

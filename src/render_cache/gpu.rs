@@ -30,7 +30,7 @@ use rayflow_scenes::Scene;
 use rayon::prelude::*;
 
 use glam::Vec3;
-use rayflow_gi::cache::Record;
+use rayflow_gi::cache::{PlacementParams, Record};
 use rayflow_kernels::SceneResources;
 use rayflow_scenes::MaterialKind;
 
@@ -83,16 +83,13 @@ pub struct GpuPasses<'a> {
     /// The miss lookups (compiled once; they read the G-buffer where the G-buffer pass
     /// left it, and the tables are swapped every pass).
     miss_kernel: CacheMissKernel,
-    /// The usable bits and the gather points, made on the GPU from the G-buffer columns.
+    /// The usable bits, the placement and the gather points, made on the GPU from the
+    /// G-buffer columns.
     io: GBufferIo,
+    /// Usable pixels of the last placement.
+    usable: usize,
     ctx: Arc<GpuContext>,
 }
-
-/// The G-buffer columns placement reads back (with the usable bits, `GBufferIo`).
-const GBUFFER_COLUMNS: [(&str, &str); 2] = [
-    (slots::GBUFFER, "position"),
-    (slots::GBUFFER, "shading_normal"),
-];
 
 /// A G-buffer column of `kind` where a kernel outside the stages binds it.
 fn gbuffer_column<'e>(
@@ -188,9 +185,11 @@ impl<'a> GpuPasses<'a> {
             .iter()
             .map(|b| matches!(b.kind, MaterialKind::Diffuse | MaterialKind::Glossy))
             .collect();
+        let (w_px, h_px) = (res.camera.width, res.camera.height);
         let io = GBufferIo::new(
             ctx.clone(),
-            pixels,
+            w_px,
+            h_px,
             &GBufferColumns {
                 position: gbuffer_column(&gbuffer, "position", ArenaKind::Vec4)?,
                 shading_normal: gbuffer_column(&gbuffer, "shading_normal", ArenaKind::Vec4)?,
@@ -198,6 +197,7 @@ impl<'a> GpuPasses<'a> {
                 material: gbuffer_column(&gbuffer, "material", ArenaKind::Words)?,
             },
             &usable_kinds,
+            &super::placement_params(variant, w_px, h_px),
             &GatherPointColumns {
                 position: gather_point_column(&gather, "position")?,
                 shading_normal: gather_point_column(&gather, "shading_normal")?,
@@ -217,15 +217,19 @@ impl<'a> GpuPasses<'a> {
             // Compiled here rather than in the first build.
             miss_kernel: CacheMissKernel::new(ctx.clone())?,
             io,
+            usable: 0,
             ctx,
         };
         passes.write_gather_items()?;
         // A gather path ends within the gather's depth: its loop length is known up front.
         passes.gather.expect_bounces(variant.cache.gather_depth + 1);
         passes.write_gbuffer_items()?;
-        // The G-buffer's readback buffer, allocated here rather than in the first build.
-        let bytes = passes.gbuffer.columns_bytes(&GBUFFER_COLUMNS) + passes.io.usable_bits.size();
-        passes.ctx.reserve_readback(bytes)?;
+        // The readback buffer (the largest read is a full gather batch's records), allocated
+        // here rather than in the first build.
+        let per_batch = (rayflow_kernels::gather::GATHERED_COLUMNS.len() + 2) * 16;
+        passes
+            .ctx
+            .reserve_readback((passes.records_per_batch * per_batch) as u64)?;
         // The items' upload happens here too, not in the first build's first submission.
         passes
             .ctx
@@ -263,6 +267,46 @@ impl<'a> GpuPasses<'a> {
 }
 
 impl GpuPasses<'_> {
+    /// The whole G-buffer of the last [`CachePasses::gbuffer`] on the host (position,
+    /// footprint, shading normal, usable; not the geometric normals): for the tests and the
+    /// lookup-cost report, not the build, which leaves it on the GPU.
+    pub fn read_gbuffer(&self) -> Result<GBuffer> {
+        let (w_px, h_px) = (self.res.camera.width, self.res.camera.height);
+        let pixels = (w_px * h_px) as usize;
+        let exec = &self.gbuffer;
+        let range = |c: &str| {
+            exec.column_bytes_at(slots::GBUFFER, c)
+                .map(|(b, at, len)| (b, at, len.min(pixels as u64) * 16))
+                .with_context(|| format!("the G-buffer has no column {c}"))
+        };
+        let ranges = [
+            range("position")?,
+            range("shading_normal")?,
+            (&self.io.usable_bits, 0, pixels.div_ceil(32) as u64 * 4),
+        ];
+        Ok(self.ctx.read_buffers_with(&ranges, |cols| {
+            let pos: &[[f32; 4]] = bytemuck::cast_slice(cols[0]);
+            let ns: &[[f32; 4]] = bytemuck::cast_slice(cols[1]);
+            let bits: &[u32] = bytemuck::cast_slice(cols[2]);
+            let xyz = |v: &[[f32; 4]]| -> Vec<Vec3> {
+                v.par_iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect()
+            };
+            GBuffer {
+                width: w_px,
+                height: h_px,
+                position: xyz(pos),
+                footprint: pos.par_iter().map(|p| p[3]).collect(),
+                shading_normal: xyz(ns),
+                geo_normal: Vec::new(),
+                tri_scale: Vec::new(),
+                usable: (0..pixels)
+                    .into_par_iter()
+                    .map(|i| bits[i >> 5] >> (i & 31) & 1 != 0)
+                    .collect(),
+            }
+        })?)
+    }
+
     /// The gather points a batch at G-buffer pixels `pixels` gets (position with footprint,
     /// shading normal, geometric normal with triangle scale), as the GPU filled them: for
     /// the tests, which compare them with the CPU's G-buffer. Run [`CachePasses::gbuffer`]
@@ -310,43 +354,9 @@ impl CachePasses for GpuPasses<'_> {
                 .with_context(|| format!("cache G-buffer batch at pixel {next}"))?;
             next += n;
         }
-        let t_read = Instant::now();
-        // Position and shading normal come back (32 B a pixel) with the usable bits made
-        // on the GPU; the geometric normals stay there (GBufferIo fills the gather points).
+        // The usable bits, on the GPU; placement, the gathers and the miss lookups read the
+        // G-buffer there, so only its size is on the host.
         self.io.compute_usable_bits();
-        let range = |c: &str| {
-            exec.column_bytes_at(slots::GBUFFER, c)
-                .map(|(b, at, len)| (b, at, len.min(pixels as u64) * 16))
-                .with_context(|| format!("the G-buffer has no column {c}"))
-        };
-        let ranges = [
-            range("position")?,
-            range("shading_normal")?,
-            (&self.io.usable_bits, 0, pixels.div_ceil(32) as u64 * 4),
-        ];
-        // Unpacked straight from the mapped staging buffer, in parallel.
-        let g = self.ctx.read_buffers_with(&ranges, |cols| {
-            let pos: &[[f32; 4]] = bytemuck::cast_slice(cols[0]);
-            let ns: &[[f32; 4]] = bytemuck::cast_slice(cols[1]);
-            let bits: &[u32] = bytemuck::cast_slice(cols[2]);
-            let xyz = |v: &[[f32; 4]]| -> Vec<Vec3> {
-                v.par_iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect()
-            };
-            GBuffer {
-                width: w_px,
-                height: h_px,
-                position: xyz(pos),
-                footprint: pos.par_iter().map(|p| p[3]).collect(),
-                shading_normal: xyz(ns),
-                geo_normal: Vec::new(),
-                tri_scale: Vec::new(),
-                usable: (0..pixels)
-                    .into_par_iter()
-                    .map(|i| bits[i >> 5] >> (i & 31) & 1 != 0)
-                    .collect(),
-            }
-        })?;
-        // The miss lookups read this G-buffer on the GPU, where the pass left it.
         let exec = &self.gbuffer;
         self.miss_kernel.set_gbuffer(
             gbuffer_column(exec, "position", ArenaKind::Vec4)?,
@@ -354,16 +364,21 @@ impl CachePasses for GpuPasses<'_> {
             &self.io.usable_bits,
             pixels,
         )?;
-        if profiling() {
-            eprintln!(
-                "cache G-buffer on the GPU: read back and unpacked in {:.4} s",
-                t_read.elapsed().as_secs_f64()
-            );
-        }
-        Ok(g)
+        Ok(GBuffer::size_only(w_px, h_px))
     }
 
-    fn gather(&mut self, g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>> {
+    /// The quadtree on the GPU (`GBufferIo::place`): one bit per pixel comes back.
+    fn place(&mut self, _g: &GBuffer, _params: &PlacementParams) -> Result<Vec<u32>> {
+        let (candidates, usable) = self.io.place().context("cache placement on the GPU")?;
+        self.usable = usable;
+        Ok(candidates)
+    }
+
+    fn usable_pixels(&self, _g: &GBuffer) -> usize {
+        self.usable
+    }
+
+    fn gather(&mut self, _g: &GBuffer, pixels: &[u32], first_id: u32) -> Result<Vec<Record>> {
         let per = self.per_record;
         let mut out = Vec::with_capacity(pixels.len());
         for (b, chunk) in pixels.chunks(self.records_per_batch).enumerate() {
@@ -387,10 +402,14 @@ impl CachePasses for GpuPasses<'_> {
             exec.run_batch()
                 .with_context(|| format!("cache gather batch {b}"))?;
             let run_s = t_run.elapsed().as_secs_f64();
-            let names: Vec<(&str, &str)> = rayflow_kernels::gather::GATHERED_COLUMNS
+            // The records' irradiance and gradients, and their points as the fill made them
+            // (the G-buffer stays on the GPU).
+            let mut names: Vec<(&str, &str)> = rayflow_kernels::gather::GATHERED_COLUMNS
                 .iter()
                 .map(|&name| (slots::GATHERED, name))
                 .collect();
+            names.push((slots::GATHER_POINTS, "position"));
+            names.push((slots::GATHER_POINTS, "shading_normal"));
             let cols: Vec<Vec<Vec4>> =
                 exec.read_column_prefixes_with(&names, chunk.len(), |views| {
                     views
@@ -398,8 +417,10 @@ impl CachePasses for GpuPasses<'_> {
                         .map(|b| bytemuck::pod_collect_to_vec(b))
                         .collect()
                 })?;
+            let (points, normals) = (&cols[cols.len() - 2], &cols[cols.len() - 1]);
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
-            assemble_records(&cols, g, chunk, self.variant, &mut out);
+            let at = |r: usize| (points[r].truncate(), points[r].w, normals[r].truncate());
+            assemble_records(&cols, at, chunk.len(), self.variant, &mut out);
             if profiling() {
                 // Where a gather's fixed cost goes: bounce iterations (the roulette tail of
                 // the gather paths), readbacks, and with RAYFLOW_GPU_TIMESTAMPS=1 the GPU
@@ -472,6 +493,10 @@ pub fn build_cache_gpu(
 ) -> Result<BuiltCache> {
     let mut passes = GpuPasses::new(ctx, res, variant, opts, gpu_opts)?;
     let mut built = build_cache_with(&mut passes, variant)?;
+    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+        // The lookup-cost report queries at every usable pixel, on the host too.
+        built.gbuffer = passes.read_gbuffer()?;
+    }
     for _ in 1..builds {
         eprintln!(
             "cache build on the GPU: {} records in {:.4} s (placement {:.4}, gathering {:.4}, structure {:.4}, miss lookups {:.4})",

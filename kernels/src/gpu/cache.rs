@@ -734,15 +734,6 @@ impl CacheMissKernel {
         }
         ctx.queue.submit([enc.finish()]);
         let bytes = ctx.read_buffer(&frame.bits, 0, frame.bits.size())?;
-        let words: &[u32] = bytemuck::cast_slice(&bytes);
-        let mut out = Vec::new();
-        for (w, &bits) in words.iter().enumerate() {
-            let mut b = bits;
-            while b != 0 {
-                out.push((w as u32) << 5 | b.trailing_zeros());
-                b &= b - 1;
-            }
-        }
-        Ok(out)
+        Ok(super::gbuffer_io::set_bits(bytemuck::cast_slice(&bytes)))
     }
 }

@@ -8,12 +8,16 @@
 //! - [`USABLE_WGSL`] turns the material column into one bit per pixel on the GPU (a
 //!   material of a diffuse or glossy kind), so the host reads position and shading normal
 //!   (32 B a pixel) and the bits, and the miss lookups use the same bits where they are;
+//! - [`PLACE_WGSL`] is the placement quadtree (`rayflow_gi::cache::place`, one thread per
+//!   initial quad, the same stack walk), which marks its candidates in one bit per pixel:
+//!   so only the bits come back, not the G-buffer (32 B a pixel, which with its unpacking
+//!   took 3.3 ms of a teapot build on an H200 host, and the quadtree 1.3 ms more);
 //! - [`FILL_WGSL`] copies the gather records' position, shading and geometric normals from
 //!   the G-buffer columns into the gather pass's `gather_points` columns, on the GPU, so
-//!   the geometric normals never leave it.
+//!   the G-buffer never leaves it (the records' points come back with their irradiance).
 //!
-//! The CPU mirror of both is plain indexing (render_cache.rs builds `gather_points` from
-//! the host G-buffer); tests/gpu_cache.rs checks that the two agree.
+//! The CPU mirror of the fill is plain indexing (render_cache.rs builds `gather_points` from
+//! the host G-buffer); tests/gpu_cache.rs checks that each kernel agrees with the CPU.
 
 use bytemuck::{Pod, Zeroable};
 use rayflow_pipeline::gpu::{BindKind, GpuContext, GpuError};
@@ -72,6 +76,106 @@ fn gather_points_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(nu
     }
 }
 ";
+
+/// The placement quadtree of `rayflow_gi::cache::place` over the G-buffer on the GPU: one
+/// thread per initial quad walks its subdivision with the CPU's stack order and sets the
+/// bit of every usable leaf corner (so the candidates come back in pixel order, as the
+/// CPU's do). A stack of 64 holds 3 entries per level of at most 21 levels: quads up to
+/// 2^20 times the smallest.
+pub const PLACE_WGSL: &str = "\
+@group(0) @binding(0) var<storage, read> place_position: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> place_normal: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> place_usable: array<u32>;
+@group(0) @binding(3) var<storage, read_write> place_chosen: array<atomic<u32>>;
+struct PlaceParams {
+    width: u32, height: u32, quad_size: u32, min_size: u32,
+    position_threshold: f32, normal_threshold: f32, position_base: u32, normal_base: u32,
+}
+@group(0) @binding(4) var<uniform> place_params: PlaceParams;
+fn place_usable_at(i: u32) -> bool {
+    return ((place_usable[i >> 5u] >> (i & 31u)) & 1u) != 0u;
+}
+// Does the geometry vary enough between the quad's corners to subdivide? (placement.rs)
+fn place_varies(idx: array<u32, 4>) -> bool {
+    for (var k = 0u; k < 4u; k++) {
+        if (!place_usable_at(idx[k])) {
+            return true;
+        }
+    }
+    for (var a = 0u; a < 4u; a++) {
+        for (var b = a + 1u; b < 4u; b++) {
+            let pa = place_position[place_params.position_base + idx[a]];
+            let pb = place_position[place_params.position_base + idx[b]];
+            let na = place_normal[place_params.normal_base + idx[a]].xyz;
+            let nb = place_normal[place_params.normal_base + idx[b]].xyz;
+            let fp = 0.5 * (pa.w + pb.w);
+            let d = pb.xyz - pa.xyz;
+            let off_plane = max(abs(dot(d, na)), abs(dot(d, nb)));
+            if (off_plane > place_params.position_threshold * fp) {
+                return true;
+            }
+            if (1.0 - dot(na, nb) > place_params.normal_threshold) {
+                return true;
+            }
+        }
+    }
+    return false;
+}
+@compute @workgroup_size(64)
+fn place_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let w = place_params.width;
+    let h = place_params.height;
+    let size = place_params.quad_size;
+    let qw = (w + size - 1u) / size;
+    let quads = qw * ((h + size - 1u) / size);
+    var stack: array<vec3<u32>, 64>;
+    for (var q = gid.x; q < quads; q += groups.x * 64u) {
+        stack[0] = vec3<u32>((q % qw) * size, (q / qw) * size, size);
+        var top = 1u;
+        while (top > 0u) {
+            top -= 1u;
+            let e = stack[top];
+            let x = e.x;
+            let y = e.y;
+            let s = e.z;
+            let x1 = min(x + s, w - 1u);
+            let y1 = min(y + s, h - 1u);
+            let idx = array<u32, 4>(y * w + x, y * w + x1, y1 * w + x, y1 * w + x1);
+            if (s > place_params.min_size && place_varies(idx)) {
+                let half = s / 2u;
+                let d = array<vec2<u32>, 4>(vec2<u32>(0u, 0u), vec2<u32>(half, 0u), vec2<u32>(0u, half), vec2<u32>(half, half));
+                for (var k = 0u; k < 4u; k++) {
+                    if (x + d[k].x < w && y + d[k].y < h && top < 64u) {
+                        stack[top] = vec3<u32>(x + d[k].x, y + d[k].y, s - half);
+                        top += 1u;
+                    }
+                }
+                continue;
+            }
+            for (var k = 0u; k < 4u; k++) {
+                let i = idx[k];
+                if (place_usable_at(i)) {
+                    atomicOr(&place_chosen[i >> 5u], 1u << (i & 31u));
+                }
+            }
+        }
+    }
+}
+";
+
+/// `PlaceParams` of [`PLACE_WGSL`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuPlaceParams {
+    pub width: u32,
+    pub height: u32,
+    pub quad_size: u32,
+    pub min_size: u32,
+    pub position_threshold: f32,
+    pub normal_threshold: f32,
+    pub position_base: u32,
+    pub normal_base: u32,
+}
 
 /// `UsableParams` of [`USABLE_WGSL`].
 #[repr(C)]
@@ -169,6 +273,12 @@ pub struct GBufferIo {
     usable_group: wgpu::BindGroup,
     /// One bit per pixel (STORAGE | COPY_SRC): read back, and bound by the miss lookups.
     pub usable_bits: wgpu::Buffer,
+    place_pipeline: wgpu::ComputePipeline,
+    place_group: wgpu::BindGroup,
+    /// One bit per pixel: the placement's candidates.
+    chosen_bits: wgpu::Buffer,
+    /// Initial quads (one placement thread each).
+    quads: u32,
     fill_pipeline: wgpu::ComputePipeline,
     fill_group: wgpu::BindGroup,
     fill_pixels: wgpu::Buffer,
@@ -177,21 +287,34 @@ pub struct GBufferIo {
     /// Records one fill takes at most.
     capacity: usize,
     targets: [(wgpu::Buffer, u64); 3],
-    _buffers: [wgpu::Buffer; 2],
+    _buffers: [wgpu::Buffer; 3],
 }
 
 impl GBufferIo {
-    /// Compile and bind both kernels: `usable_kinds[m]` says whether material m may hold a
-    /// record; a fill takes at most `capacity` records.
+    /// Compile and bind the kernels for a `width`×`height` G-buffer: `usable_kinds[m]` says
+    /// whether material m may hold a record; `placement` is the quadtree's; a fill takes at
+    /// most `capacity` records.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: std::sync::Arc<GpuContext>,
-        pixels: usize,
+        width: u32,
+        height: u32,
         gbuffer: &GBufferColumns<'_>,
         usable_kinds: &[bool],
+        placement: &rayflow_gi::cache::PlacementParams,
         gather: &GatherPointColumns<'_>,
         capacity: usize,
     ) -> Result<GBufferIo, GpuError> {
         use wgpu::BufferUsages as U;
+        let pixels = width as usize * height as usize;
+        let size = placement.quad_size.max(1);
+        let min = placement.min_size.clamp(1, size);
+        // The kernel's stack holds 21 levels (see PLACE_WGSL).
+        if (size as u64) > (min as u64) << 20 {
+            return Err(GpuError::Other(format!(
+                "a placement quad of {size} pixels halves more than 20 times down to {min}"
+            )));
+        }
         let (usable_pipeline, usable_layout) = pipeline(
             &ctx,
             "cache usable bits",
@@ -252,6 +375,51 @@ impl GBufferIo {
                 entry(3, &usable_params_buf),
             ],
         });
+        let (place_pipeline, place_layout) = pipeline(
+            &ctx,
+            "cache placement",
+            PLACE_WGSL,
+            "place_main",
+            &[
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageRead,
+                BindKind::StorageReadWrite,
+                BindKind::Uniform,
+            ],
+        )?;
+        let place_params = GpuPlaceParams {
+            width,
+            height,
+            quad_size: size,
+            min_size: min,
+            position_threshold: placement.position_threshold,
+            normal_threshold: placement.normal_threshold,
+            position_base: base(gbuffer.position, "position")?,
+            normal_base: base(gbuffer.shading_normal, "shading-normal")?,
+        };
+        let place_params_buf = ctx.buffer_init(
+            "cache placement params",
+            bytemuck::bytes_of(&place_params),
+            U::UNIFORM,
+        )?;
+        let chosen_bits = ctx.buffer(
+            "cache candidate bits",
+            (pixels.div_ceil(32).max(1) * 4) as u64,
+            U::STORAGE | U::COPY_SRC | U::COPY_DST,
+        )?;
+        let place_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cache placement"),
+            layout: &place_layout,
+            entries: &[
+                entry(0, gbuffer.position.0),
+                entry(1, gbuffer.shading_normal.0),
+                entry(2, &usable_bits),
+                entry(3, &chosen_bits),
+                entry(4, &place_params_buf),
+            ],
+        });
+        let quads = width.div_ceil(size) * height.div_ceil(size);
         let capacity = capacity.max(1);
         let fill_pixels = ctx.buffer(
             "cache gather pixels",
@@ -294,6 +462,10 @@ impl GBufferIo {
             usable_pipeline,
             usable_group,
             usable_bits,
+            place_pipeline,
+            place_group,
+            chosen_bits,
+            quads,
             fill_pipeline,
             fill_group,
             fill_pixels,
@@ -305,7 +477,7 @@ impl GBufferIo {
                 (gather.shading_normal.0.clone(), gather.shading_normal.1),
                 (gather.geo_normal.0.clone(), gather.geo_normal.1),
             ],
-            _buffers: [kinds_buf, usable_params_buf],
+            _buffers: [kinds_buf, usable_params_buf, place_params_buf],
         })
     }
 
@@ -333,6 +505,40 @@ impl GBufferIo {
             pass.dispatch_workgroups(groups(&self.ctx, words), 1, 1);
         }
         self.ctx.queue.submit([enc.finish()]);
+    }
+
+    /// The placement over the G-buffer (after [`Self::compute_usable_bits`]): the record
+    /// candidates in pixel order, and the usable pixels' count. Waits for the GPU.
+    pub fn place(&self) -> Result<(Vec<u32>, usize), GpuError> {
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cache placement"),
+            });
+        enc.clear_buffer(&self.chosen_bits, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cache placement"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.place_pipeline);
+            pass.set_bind_group(0, &self.place_group, &[]);
+            pass.dispatch_workgroups(groups(&self.ctx, self.quads), 1, 1);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+        let words = self.pixels.div_ceil(32) as u64 * 4;
+        self.ctx.read_buffers_with(
+            &[(&self.chosen_bits, 0, words), (&self.usable_bits, 0, words)],
+            |views| {
+                let chosen: &[u32] = bytemuck::cast_slice(views[0]);
+                let usable: &[u32] = bytemuck::cast_slice(views[1]);
+                (
+                    set_bits(chosen),
+                    usable.iter().map(|w| w.count_ones() as usize).sum(),
+                )
+            },
+        )
     }
 
     /// Submit the fill of the gather points at G-buffer pixels `pixels` (record r of the
@@ -379,4 +585,17 @@ impl GBufferIo {
         q.submit([enc.finish()]);
         Ok(())
     }
+}
+
+/// The indices of the set bits, ascending (bit i of word w is index 32 w + i).
+pub fn set_bits(words: &[u32]) -> Vec<u32> {
+    let mut out = Vec::new();
+    for (w, &bits) in words.iter().enumerate() {
+        let mut b = bits;
+        while b != 0 {
+            out.push((w as u32) << 5 | b.trailing_zeros());
+            b &= b - 1;
+        }
+    }
+    out
 }
