@@ -88,6 +88,10 @@ pub struct GpuPasses<'a> {
     io: GBufferIo,
     /// Usable pixels of the last placement.
     usable: usize,
+    /// Gather rays of the set-up's warm-up.
+    warm_up_rays: u64,
+    /// In the warm-up (no profile lines).
+    priming: bool,
     ctx: Arc<GpuContext>,
 }
 
@@ -218,6 +222,8 @@ impl<'a> GpuPasses<'a> {
             miss_kernel: CacheMissKernel::new(ctx.clone())?,
             io,
             usable: 0,
+            warm_up_rays: 0,
+            priming: false,
             ctx,
         };
         passes.write_gather_items()?;
@@ -235,7 +241,31 @@ impl<'a> GpuPasses<'a> {
             .ctx
             .flush_writes()
             .context("uploading the cache passes' work items")?;
+        passes.warm_up().context("priming the cache passes")?;
         Ok(passes)
+    }
+
+    /// Run every kernel of a build once, at set-up: the G-buffer pass, the placement, a
+    /// one-record gather and the miss lookups over an empty cache. wgpu zero-fills a
+    /// buffer's unwritten ranges the first time a submission uses it, and the gather's
+    /// slots are gigabytes: on an H100 the first build of a process gathered its first
+    /// batch in 11.7 ms against 8.2 ms in the builds after it (session 14).
+    fn warm_up(&mut self) -> Result<()> {
+        self.priming = true;
+        let g = self.gbuffer()?;
+        let pp = super::placement_params(self.variant, g.width, g.height);
+        let candidates = self.place(&g, &pp)?;
+        if let Some(&px) = candidates.first() {
+            self.gather(&g, &[px], 0)?;
+        }
+        let kind = integrators::lookup_kind(self.variant)?;
+        let empty =
+            rayflow_gi::cache::IrradianceCache::empty(kind, integrators::ward_params(self.variant));
+        self.misses(&empty, &g)?;
+        // The build's ray count leaves these out.
+        self.warm_up_rays = self.gather.counter(slots::COUNT_RAYS);
+        self.priming = false;
+        Ok(())
     }
 
     /// The G-buffer's items (item i = pixel i, sample 0), written once at set-up where one
@@ -421,7 +451,7 @@ impl CachePasses for GpuPasses<'_> {
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             let at = |r: usize| (points[r].truncate(), points[r].w, normals[r].truncate());
             assemble_records(&cols, at, chunk.len(), self.variant, &mut out);
-            if profiling() {
+            if profiling() && !self.priming {
                 // Where a gather's fixed cost goes: bounce iterations (the roulette tail of
                 // the gather paths), readbacks, and with RAYFLOW_GPU_TIMESTAMPS=1 the GPU
                 // time of each stage in this batch.
@@ -450,7 +480,7 @@ impl CachePasses for GpuPasses<'_> {
     }
 
     fn gather_rays(&self) -> u64 {
-        self.gather.counter(slots::COUNT_RAYS)
+        self.gather.counter(slots::COUNT_RAYS) - self.warm_up_rays
     }
 
     /// The miss lookups on the GPU (cache_lookup.wgsl over the G-buffer in place; one bit
@@ -466,7 +496,7 @@ impl CachePasses for GpuPasses<'_> {
         self.miss_kernel.set_tables(&tables)?;
         let uploaded_s = t.elapsed().as_secs_f64();
         let misses = self.miss_kernel.misses()?;
-        if profiling() {
+        if profiling() && !self.priming {
             // Where a pass's miss lookups go: flattening the structure on the host, the
             // upload (new buffers and bind group), the lookup kernel with the read-back.
             eprintln!(
