@@ -208,6 +208,25 @@ pub enum BindKind {
     Uniform,
 }
 
+/// Zero the slot arenas in one submission at set-up: wgpu zero-fills the unwritten ranges
+/// of a buffer the first time a submission uses it, which put the clear of a render's
+/// slots (gigabytes for a cache's gather) inside its first timed batch; a clear marks them
+/// written. `RAYFLOW_GPU_CLEAR_SLOTS=0` leaves the zero-filling to wgpu (for comparison).
+fn clear_at_setup(ctx: &GpuContext, arenas: &[wgpu::Buffer]) {
+    if std::env::var("RAYFLOW_GPU_CLEAR_SLOTS").is_ok_and(|v| v == "0") {
+        return;
+    }
+    let mut enc = ctx
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("clear slots"),
+        });
+    for a in arenas {
+        enc.clear_buffer(a, 0, None);
+    }
+    ctx.queue.submit([enc.finish()]);
+}
+
 /// Create a shader module and compute pipeline, catching wgpu's validation errors.
 pub fn create_pipeline(
     ctx: &GpuContext,
@@ -662,6 +681,7 @@ impl<R> GpuExecutor<R> {
         };
         let nstats = layout.stats.len();
         let nq = layout.queues.len();
+        clear_at_setup(&ctx, &arenas);
         ctx.check()?;
         Ok(GpuExecutor {
             graph,

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Session 14, third batch (issue 5): the cache passes warmed up at set-up; first and third
+# builds of the one-pass settings, the hybrid render's error at short budgets with them,
+# and diag-batches.toml with the batch log (why runs after a `hybrid` in one bench process
+# are slow: teapot-gpu-1e3 rendered `path` 10 spp at 0.06 s, then 3 at 0.08 s), with and
+# without the executor's clear of its slots at set-up.
+LIMIT=${LIMIT:-240}
+source benches/device/prelude.sh
+C="render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768"
+P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
+RR1="--set cache.gather_rr_start=1"
+ONE="--set cache.max_passes=1"
+S824="--set cache.sectors_theta=8 --set cache.sectors_phi=24"
+step warm cache.txt 20 $B $C $FAST --exr /tmp/c.exr
+for c in "q32_8x24_1pass:$S824 $ONE" "fast_1pass:$FAST $ONE" "q32_8x24_rr1_1pass:$S824 $RR1 $ONE" "fast:$FAST" "defaults:"; do
+  for k in 1 2; do step ${c%%:*}_$k cache.txt 20 $P $B $C ${c#*:} --exr /tmp/c.exr; done
+done
+step dragon cache.txt 20 $P $B render benches/suites/scenes/dragon.toml --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c.exr
+H="render cornell-teapot --size 1024x768 $R"
+for s in 1 2 3; do for t in 0.06 0.07 0.08 0.1; do
+  n=one_${t}_s$s; step $n solo.txt 20 $B $H --integrator hybrid --time $t --seed $s $S824 $ONE --exr /tmp/$n.exr -o /tmp/$n.png; cmpi solo.txt /tmp/$n.exr $REF --heatmap /tmp/${n}_heatmap.png
+done; done
+for s in 1 2; do for t in 0.08 0.1; do
+  n=fast_${t}_s$s; step $n solo.txt 20 $B $H --integrator hybrid --time $t --seed $s $FAST --exr /tmp/$n.exr; cmpi solo.txt /tmp/$n.exr $REF
+done; done
+for t in 0.1 0.15 0.2; do n=path_$t; step $n solo.txt 20 $B $H --integrator path --time $t --seed 1 --exr /tmp/$n.exr; cmpi solo.txt /tmp/$n.exr $REF; done
+step diag bench.txt 60 env RAYFLOW_GPU_BATCH_LOG=1 $B bench benches/device/diag-batches.toml --out /tmp/diag --quiet
+mkdir -p $RES/diag && ( cd /tmp/diag 2>/dev/null && cp -r summary.md results.csv $RES/diag/ 2>/dev/null )
+# The same without the slots' clear at set-up (wgpu zero-fills them on first use instead).
+step diag_noclear bench.txt 60 env RAYFLOW_GPU_CLEAR_SLOTS=0 RAYFLOW_GPU_BATCH_LOG=1 $B bench benches/device/diag-batches.toml --out /tmp/diag0 --quiet
+mkdir -p $RES/diag_noclear && ( cd /tmp/diag0 2>/dev/null && cp -r summary.md results.csv $RES/diag_noclear/ 2>/dev/null )
+mkdir -p /tmp/pics && cp /tmp/one_0.08_s1.png /tmp/one_0.08_s1_heatmap.png /tmp/pics/ 2>/dev/null
+step records cache.txt 20 $B $C $S824 $ONE --cache-records /tmp/pics/one_pass_records.png -o /tmp/pics/one_pass_direct_cache.png
+imgs img.tgz /tmp/pics
+echo "=== batch done at ${SECONDS}s" >> $RES/machine.txt; pack
