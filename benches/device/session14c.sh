@@ -29,6 +29,8 @@ mkdir -p $RES/diag && ( cd /tmp/diag 2>/dev/null && cp -r summary.md results.csv
 # The same without the slots' clear at set-up (wgpu zero-fills them on first use instead).
 step diag_noclear bench.txt 60 env RAYFLOW_GPU_CLEAR_SLOTS=0 RAYFLOW_GPU_BATCH_LOG=1 $B bench benches/device/diag-batches.toml --out /tmp/diag0 --quiet
 mkdir -p $RES/diag_noclear && ( cd /tmp/diag0 2>/dev/null && cp -r summary.md results.csv $RES/diag_noclear/ 2>/dev/null )
+step teapot_1e3 bench.txt $(( LIMIT - SECONDS > 30 ? LIMIT - SECONDS : 30 )) $B bench benches/suites/teapot-gpu-1e3.toml --out /tmp/t1e3 --quiet
+mkdir -p $RES/teapot_1e3 && ( cd /tmp/t1e3 2>/dev/null && cp -r summary.md results.csv plots $RES/teapot_1e3/ 2>/dev/null )
 mkdir -p /tmp/pics && cp /tmp/one_0.08_s1.png /tmp/one_0.08_s1_heatmap.png /tmp/pics/ 2>/dev/null
 step records cache.txt 20 $B $C $S824 $ONE --cache-records /tmp/pics/one_pass_records.png -o /tmp/pics/one_pass_direct_cache.png
 imgs img.tgz /tmp/pics

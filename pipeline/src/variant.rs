@@ -302,7 +302,13 @@ pub struct CacheSettings {
     /// five seeds), 256² 2.9e-5 against 3.4e-5 (four), the glossy box 2.06e-4 against
     /// 2.24e-4 (two); the Conference room at 1920×1200, 100 s, 6.8e-4 against 9.9e-4.
     pub miss_fraction: f32,
-    /// ...or this many passes ran.
+    /// ...or this many passes ran. The last allowed pass looks up no misses (no pass would
+    /// place records at them). `max_passes = 1` is the quadtree's records alone, the
+    /// paper's placement without batched insertion: a render's lookup that misses continues
+    /// as a path, so it stays unbiased. On the H100 (session 14) cornell-teapot at 1024×768
+    /// with 8×24 sectors built its cache in one pass in 16 ms (5,875 records, 29 % of the
+    /// pixels missing) against 39 ms in two with the fast cache, and `hybrid --time 0.1`
+    /// gave 5.6–6.4e-4 against 4.6–4.8e-4.
     pub max_passes: u32,
     /// `hybrid` only: one-sample renders before the render proper that log where the lookup
     /// missed (points seen through glossy, mirror and glass bounces, which the G-buffer
