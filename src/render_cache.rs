@@ -301,9 +301,8 @@ fn assemble_records(
     out: &mut Vec<Record>,
 ) {
     let c = &variant.cache;
-    for r in 0..n {
+    for (r, &e) in cols[0][..n].iter().enumerate() {
         let (position, fp, normal) = at(r);
-        let e = cols[0][r];
         let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
         let v = |k: usize| cols[k][r].truncate();
         out.push(Record::new(
