@@ -31,9 +31,12 @@ use rayflow_scenes::Scene;
 
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
 
+mod clock_warmup;
 pub mod multi;
 mod timed_batches;
 
+pub(crate) use clock_warmup::warm_clocks_before_timing;
+pub use clock_warmup::{arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup};
 pub use timed_batches::TimedBatches;
 
 /// Statistics the GPU kernels count.
@@ -397,6 +400,7 @@ pub(crate) fn run_batches(
     // every batch (set-up, like the scene's upload), and filling and uploading a 2 GiB
     // pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s budget's render.
     // Batches of part of a pass fill their own items, and the first fill is timed.
+    warm_clocks_before_timing(&[ctx.as_ref()])?;
     let t0 = Instant::now();
     if !whole_passes {
         fill_work(&order, next, batch_len(next), &mut items, &mut samples);

@@ -155,3 +155,33 @@ fn a_lost_device_is_an_error_not_a_panic() {
     let e = r.expect_err("running on a destroyed device must fail");
     eprintln!("after destroy: {e}");
 }
+
+/// The clock warm-up's kernel compiles and runs, it stops at its time cap, and a software
+/// adapter skips it unless asked (lavapipe has no clocks to raise).
+#[test]
+fn the_clock_warmup_runs_until_settled_or_capped() {
+    use rayflow::pipeline::gpu::WarmClocks;
+    let Some(ctx) = gpu_or_skip!() else { return };
+    if ctx.is_software() {
+        let r = ctx.warm_clocks(WarmClocks::default()).expect("warm-up");
+        assert!(r.skipped && r.submissions == 0, "{r:?}");
+    }
+    let w = WarmClocks {
+        min_s: 0.0,
+        max_s: 0.05,
+        settled: 3,
+        tolerance: 0.5,
+        on_software: true,
+    };
+    let r = ctx.warm_clocks(w).expect("warm-up");
+    assert!(!r.skipped);
+    assert_eq!(r.times.len(), r.submissions as usize);
+    assert!(
+        r.submissions >= 1 && r.first_s > 0.0 && r.last_s > 0.0,
+        "{r:?}"
+    );
+    // It stops once the cap is passed: at most the cap plus the calibration's submissions.
+    let longest = r.times.iter().cloned().fold(0.0, f64::max);
+    assert!(r.seconds <= w.max_s + 8.0 * longest + 0.05, "{r:?}");
+    ctx.check().expect("no wgpu errors");
+}

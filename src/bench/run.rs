@@ -368,8 +368,12 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             v.seed = v.seed.wrapping_add(rep as u64);
                             let save = (rep == 0).then(|| image_paths(out, s, p.variant, budget));
                             warm_up(suite, scene, &v, (w, h), budget)?;
+                            // The run's first timed GPU loop warms the GPU's clocks first
+                            // (the CPU's work between runs lets them fall).
+                            crate::render_gpu::arm_clock_warmup();
                             let measured =
                                 measure(scene, &v, (w, h), budget, &ref_images[si], out, save);
+                            crate::render_gpu::disarm_clock_warmup();
                             // The run's GPU buffers are freed here, off the next run's
                             // clock. A GPU that cannot settle fails the next run, which
                             // records why; this run's figures stand.

@@ -363,6 +363,8 @@ pub fn render_adaptive_sessions(
         stats.push(GpuTileStats::new(ctx.clone(), sched.tiles.len())?);
     }
     let mut owner: Vec<Option<usize>> = vec![None; sched.tiles.len()];
+    let warm: Vec<&GpuContext> = ctxs.iter().map(|c| c.as_ref()).collect();
+    crate::render_gpu::warm_clocks_before_timing(&warm)?;
     let t0 = Instant::now();
     let mut total_samples = 0u64;
     while let Some(pass) = sched.next_pass() {

@@ -610,6 +610,7 @@ pub fn render_on(
         .and_then(|v| v.trim().parse::<u32>().ok())
         .unwrap_or(1)
         .max(1);
+    crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
     let t0 = Instant::now();
     let built = match build {
         BuildOn::Cpu => build_cache(&res, &features, variant, &CacheBuildOptions::default())?,

@@ -124,6 +124,8 @@ pub fn render_sessions(
     }
     let units = units(w, h, opts.tile, sessions.len());
     let next = AtomicUsize::new(0);
+    let warm: Vec<&GpuContext> = sessions.iter().map(|s| s.ctx.as_ref()).collect();
+    super::warm_clocks_before_timing(&warm)?;
     let t0 = Instant::now();
     let results: Vec<Result<()>> = std::thread::scope(|sc| {
         let handles: Vec<_> = sessions

@@ -173,6 +173,7 @@ fn with_gpu_cache(
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);
     let (res, build_time) = scene_resources(scene, variant, w, h)?;
+    crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
     let t0 = Instant::now();
     let mut built = build_cache_gpu(
         ctx,

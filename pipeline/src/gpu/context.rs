@@ -42,6 +42,8 @@ pub struct GpuContext {
     /// The readback staging buffer, kept and grown: a fresh mappable buffer per readback
     /// cost a host allocation and its zeroing (tens of ms for a 1024×768 G-buffer).
     staging: Mutex<Option<wgpu::Buffer>>,
+    /// The clock warm-up's kernel, made on first use (clock_warmup.rs).
+    pub(super) clock_warmup: std::sync::OnceLock<super::clock_warmup::ClockWarmupKernel>,
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -216,6 +218,7 @@ impl GpuContext {
             errors,
             lost,
             staging: Mutex::new(None),
+            clock_warmup: std::sync::OnceLock::new(),
         })
     }
 

@@ -4,6 +4,7 @@
 //! caller provides bind group 1 ([`GpuResourceSet`]).
 
 pub mod arena;
+pub mod clock_warmup;
 pub mod compose;
 pub mod context;
 pub mod error;
@@ -13,6 +14,7 @@ pub mod timestamps;
 
 pub use arena::{ArenaKind, ArenaLayout};
 pub use bytemuck;
+pub use clock_warmup::{ClockWarmupReport, WarmClocks};
 pub use compose::{validate_wgsl, Composed, ShaderLibrary};
 pub use context::{AdapterPolicy, GpuContext};
 pub use error::GpuError;
