@@ -638,3 +638,36 @@ fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
         assert!(lit > 24 * 24 / 2, "{name}: only {lit} of 576 pixels lit");
     }
 }
+
+/// A gather batch's loop length is known from the gather's depth, so the first batch of
+/// the first build reads its counters back once, as later ones do (the set-up's warm-up
+/// once left its own one-record loop length behind, and the first batch needed two).
+#[test]
+fn the_first_gather_batch_reads_back_once() {
+    use rayflow::pipeline::gpu::GpuOptions;
+    use rayflow::render_cache::gpu::GpuPasses;
+    use rayflow::render_cache::{placement_params, CacheBuildOptions, CachePasses};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let v = rayflow::pipeline::Variant::default()
+        .with_overrides(&[
+            "cache.sectors_theta=4".into(),
+            "cache.sectors_phi=12".into(),
+        ])
+        .unwrap();
+    let res = gpu_common::resources("cornell-teapot", 48, 36, &v);
+    let o = CacheBuildOptions::default();
+    let mut passes = GpuPasses::new(ctx.clone(), &res, &v, &o, &GpuOptions::default()).unwrap();
+    let g = passes.gbuffer().unwrap();
+    let candidates = passes.place(&g, &placement_params(&v, 48, 36)).unwrap();
+    assert!(candidates.len() > 10, "{} candidates", candidates.len());
+    for batch in 0..2 {
+        let before = passes.gather_syncs();
+        let records = passes.gather(&g, &candidates, 0).unwrap();
+        assert_eq!(records.len(), candidates.len());
+        assert_eq!(
+            passes.gather_syncs() - before,
+            1,
+            "gather {batch}: readbacks of one batch"
+        );
+    }
+}

@@ -227,8 +227,6 @@ impl<'a> GpuPasses<'a> {
             ctx,
         };
         passes.write_gather_items()?;
-        // A gather path ends within the gather's depth: its loop length is known up front.
-        passes.gather.expect_bounces(variant.cache.gather_depth + 1);
         passes.write_gbuffer_items()?;
         // The readback buffer (the largest read is a full gather batch's records), allocated
         // here rather than in the first build.
@@ -242,6 +240,11 @@ impl<'a> GpuPasses<'a> {
             .flush_writes()
             .context("uploading the cache passes' work items")?;
         passes.warm_up().context("priming the cache passes")?;
+        // A gather path ends within the gather's depth: its loop length is known up front.
+        // Set after the warm-up, whose one-record gather would otherwise teach the executor
+        // its own, shorter loop (the first build's first batch then took 33 bounce
+        // iterations and 2 readbacks against 14 and 1: 10.0 against 7.8 ms on an H100).
+        passes.gather.expect_bounces(variant.cache.gather_depth + 1);
         Ok(passes)
     }
 
@@ -297,6 +300,11 @@ impl<'a> GpuPasses<'a> {
 }
 
 impl GpuPasses<'_> {
+    /// The gather executor's counter readbacks so far (tests: one per batch).
+    pub fn gather_syncs(&self) -> u64 {
+        self.gather.syncs
+    }
+
     /// The whole G-buffer of the last [`CachePasses::gbuffer`] on the host (position,
     /// footprint, shading normal, usable; not the geometric normals): for the tests and the
     /// lookup-cost report, not the build, which leaves it on the GPU.
