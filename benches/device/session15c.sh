@@ -5,6 +5,13 @@
 # the warm-up forced on and off, to see whether a fresh process needs it.
 LIMIT=${LIMIT:-260}
 source benches/device/prelude.sh
+# The first build of a process with the gather's loop length set after the warm-up.
+C="render cornell-teapot --integrator direct+cache $R --spp 1 --size 1024x768"
+P="env RAYFLOW_CACHE_PROFILE=1 RAYFLOW_CACHE_BUILDS=3"
+S1="--set cache.sectors_theta=8 --set cache.sectors_phi=24 --set cache.max_passes=1"
+for k in 1 2; do step q32_8x24_1pass_$k cache.txt 20 $P $B $C $S1 --exr /tmp/c.exr; done
+step defaults cache.txt 20 $P $B $C --exr /tmp/c.exr
+step dragon cache.txt 20 $P $B render benches/suites/scenes/dragon.toml --integrator direct+cache $R --spp 1 --size 1024x768 --exr /tmp/c.exr
 ( nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu,clocks.sm,power.draw --format=csv -lms 100 > $RES/smi.csv 2>&1 ) &
 SMI=$!
 step t1e3_warm bench.txt 120 env RAYFLOW_GPU_BATCH_LOG=1 $B bench benches/suites/teapot-gpu-1e3.toml --out /tmp/t1e3 --quiet
