@@ -8,8 +8,13 @@
 //! renders 24. A process that starts a render sees full clocks (opening the device raises
 //! them), so a single `rayflow render` does not need this.
 //!
-//! [`GpuContext::warm_clocks`] submits a fixed arithmetic kernel back to back, each
-//! submission waited for and timed, until the times stop falling: the clocks are up.
+//! [`GpuContext::warm_clocks`] submits a small arithmetic kernel back to back, each
+//! submission waited for and timed, until the times stop falling or a time cap. What
+//! raises the clocks is the sustained activity: on the H200 of session 15 a submission
+//! took 1.0–1.8 ms, mostly the queue's round trip, so the times seldom settled within 3 %
+//! and the warm-ups ran 0.1–1 s (0.57 s on average, 28 s over teapot-gpu-1e3.toml's 49
+//! runs); the SM clock then stayed at 1980 MHz through the suite, where without them it
+//! sat at 345–885 MHz for 30 s, and `path` rendered 25 spp at 0.08 s instead of 3.
 
 use std::time::Instant;
 
