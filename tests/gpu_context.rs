@@ -164,7 +164,7 @@ fn the_clock_warmup_runs_until_settled_or_capped() {
     let Some(ctx) = gpu_or_skip!() else { return };
     if ctx.is_software() {
         let r = ctx.warm_clocks(WarmClocks::default()).expect("warm-up");
-        assert!(r.skipped && r.submissions == 0, "{r:?}");
+        assert!(r.skipped && r.times.is_empty(), "{r:?}");
     }
     let w = WarmClocks {
         min_s: 0.0,
@@ -175,9 +175,8 @@ fn the_clock_warmup_runs_until_settled_or_capped() {
     };
     let r = ctx.warm_clocks(w).expect("warm-up");
     assert!(!r.skipped);
-    assert_eq!(r.times.len(), r.submissions as usize);
     assert!(
-        r.submissions >= 1 && r.first_s > 0.0 && r.last_s > 0.0,
+        !r.times.is_empty() && r.first_s() > 0.0 && r.last_s() > 0.0,
         "{r:?}"
     );
     // It stops once the cap is passed: at most the cap plus the calibration's submissions.

@@ -72,10 +72,10 @@ pub(crate) fn warm_clocks_before_timing(ctxs: &[&GpuContext]) -> Result<()> {
             let ms: Vec<String> = r.times.iter().map(|t| format!("{:.2}", t * 1e3)).collect();
             eprintln!(
                 "gpu clocks warmed: {} submissions in {:.3} s, {:.2} -> {:.2} ms each ({} ms)",
-                r.submissions,
+                r.times.len(),
                 r.seconds,
-                r.first_s * 1e3,
-                r.last_s * 1e3,
+                r.first_s() * 1e3,
+                r.last_s() * 1e3,
                 ms.join(" ")
             );
         }

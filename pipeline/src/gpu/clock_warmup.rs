@@ -57,18 +57,26 @@ impl Default for WarmClocks {
     }
 }
 
-/// What a warm-up did: the first (calibrated) and last submission's seconds show how far
-/// the clocks rose (their ratio is about the clock ratio).
+/// What a warm-up did.
 #[derive(Clone, Debug, Default)]
 pub struct ClockWarmupReport {
-    pub submissions: u32,
+    /// Wall seconds, calibration included.
     pub seconds: f64,
-    pub first_s: f64,
-    pub last_s: f64,
-    /// Each timed submission's seconds, in order.
+    /// Each submission's seconds at the calibrated size, in order: the first and the last
+    /// show how far the clocks rose (their ratio is about the clock ratio).
     pub times: Vec<f64>,
     /// Skipped on a software adapter (it has no clocks to raise).
     pub skipped: bool,
+}
+
+impl ClockWarmupReport {
+    pub fn first_s(&self) -> f64 {
+        self.times.first().copied().unwrap_or(0.0)
+    }
+
+    pub fn last_s(&self) -> f64 {
+        self.times.last().copied().unwrap_or(0.0)
+    }
 }
 
 /// The warm-up kernel, made once per context.
@@ -204,10 +212,7 @@ impl GpuContext {
             times.push(kernel.run(self, iterations)?);
         }
         Ok(ClockWarmupReport {
-            submissions: times.len() as u32,
             seconds: t0.elapsed().as_secs_f64(),
-            first_s: times[0],
-            last_s: *times.last().unwrap_or(&0.0),
             times,
             skipped: false,
         })
