@@ -11,13 +11,11 @@
 
 mod gpu_common;
 
-use std::mem::{offset_of, size_of};
-
 use glam::Vec3;
 use rayflow::gi::cache::weights::ward_error;
 use rayflow::gi::cache::{IrradianceCache, LookupKind, Record, WardParams};
 use rayflow::kernels::gpu::cache::{CacheQueryKernel, CacheTables, GpuCacheParams, GpuLookup};
-use rayflow::pipeline::gpu::validate_wgsl;
+use rayflow::pipeline::gpu::{validate_wgsl, Composed};
 
 use gpu_common::Rng;
 
@@ -72,116 +70,99 @@ fn at_validity_boundary(records: &[Record], p: Vec3, n: Vec3, params: &WardParam
 #[test]
 fn cache_structs_match_naga_layout() {
     let lib = rayflow::kernels::gpu::library();
-    let composed = lib.compose("cache_lookup", &[]).unwrap();
-    let module = validate_wgsl(&composed).unwrap();
-    let expect: Vec<gpu_common::StructLayout> = vec![
-        (
-            "CacheRecord",
-            size_of::<Record>(),
-            vec![
-                ("position_radius", offset_of!(Record, position_radius)),
-                ("normal_footprint", offset_of!(Record, normal_footprint)),
-                ("irradiance", offset_of!(Record, irradiance)),
-                ("rot_grad", offset_of!(Record, rot_grad)),
-                ("trans_grad", offset_of!(Record, trans_grad)),
-            ],
-        ),
-        (
-            "CacheParams",
-            size_of::<GpuCacheParams>(),
-            vec![
-                ("kind", offset_of!(GpuCacheParams, kind)),
-                ("num_records", offset_of!(GpuCacheParams, num_records)),
-                ("num_levels", offset_of!(GpuCacheParams, num_levels)),
-                ("slot_mask", offset_of!(GpuCacheParams, slot_mask)),
-                ("accuracy", offset_of!(GpuCacheParams, accuracy)),
-                (
-                    "behind_tolerance",
-                    offset_of!(GpuCacheParams, behind_tolerance),
-                ),
-                ("octree_side", offset_of!(GpuCacheParams, octree_side)),
-                ("octree_scale", offset_of!(GpuCacheParams, octree_scale)),
-                ("origin", offset_of!(GpuCacheParams, origin)),
-                ("items_base", offset_of!(GpuCacheParams, items_base)),
-                ("records_base", offset_of!(GpuCacheParams, records_base)),
-                ("index_base", offset_of!(GpuCacheParams, index_base)),
-                ("_pad0", offset_of!(GpuCacheParams, _pad0)),
-                ("_pad1", offset_of!(GpuCacheParams, _pad1)),
-                ("levels", offset_of!(GpuCacheParams, levels)),
-            ],
-        ),
-    ];
-    gpu_common::assert_structs_match_naga(&module, "cache_lookup.wgsl", &expect);
-
-    // The miss kernel's parameters.
-    use rayflow::kernels::gpu::cache::{GpuMissParams, MISS_WGSL};
-    let composed = lib
-        .compose_source("<cache miss kernel>", MISS_WGSL, &[])
-        .unwrap();
-    let module = validate_wgsl(&composed).unwrap();
-    let expect: Vec<gpu_common::StructLayout> = vec![(
-        "MissParams",
-        size_of::<GpuMissParams>(),
-        vec![
-            ("pixels", offset_of!(GpuMissParams, pixels)),
-            ("position_base", offset_of!(GpuMissParams, position_base)),
-            ("normal_base", offset_of!(GpuMissParams, normal_base)),
-            ("_p0", offset_of!(GpuMissParams, _p0)),
-        ],
-    )];
-    gpu_common::assert_structs_match_naga(&module, "kernels/src/gpu/cache.rs (MISS_WGSL)", &expect);
-
-    // The G-buffer kernels' parameters.
-    use rayflow::kernels::gpu::gbuffer_io::{
-        GpuFillParams, GpuUsableParams, FILL_WGSL, USABLE_WGSL,
+    let check = |label: &str, wgsl: &Composed, expect: &[gpu_common::StructLayout]| {
+        let module = validate_wgsl(wgsl).unwrap();
+        gpu_common::assert_structs_match_naga(&module, label, expect);
     };
-    let usable = validate_wgsl(&lib.compose_source("<usable>", USABLE_WGSL, &[]).unwrap()).unwrap();
-    let expect: Vec<gpu_common::StructLayout> = vec![(
-        "UsableParams",
-        size_of::<GpuUsableParams>(),
-        vec![
-            ("pixels", offset_of!(GpuUsableParams, pixels)),
-            ("material_base", offset_of!(GpuUsableParams, material_base)),
-            ("materials", offset_of!(GpuUsableParams, materials)),
-            ("_p0", offset_of!(GpuUsableParams, _p0)),
-        ],
-    )];
-    gpu_common::assert_structs_match_naga(&usable, "gbuffer_io.rs (USABLE_WGSL)", &expect);
-    let fill = validate_wgsl(&lib.compose_source("<fill>", FILL_WGSL, &[]).unwrap()).unwrap();
-    let expect: Vec<gpu_common::StructLayout> = vec![(
-        "FillParams",
-        size_of::<GpuFillParams>(),
-        vec![
-            ("count", offset_of!(GpuFillParams, count)),
-            ("position_base", offset_of!(GpuFillParams, position_base)),
-            ("shading_base", offset_of!(GpuFillParams, shading_base)),
-            ("geo_base", offset_of!(GpuFillParams, geo_base)),
-        ],
-    )];
-    gpu_common::assert_structs_match_naga(&fill, "gbuffer_io.rs (FILL_WGSL)", &expect);
-    use rayflow::kernels::gpu::gbuffer_io::{GpuPlaceParams, PLACE_WGSL};
-    let place = validate_wgsl(&lib.compose_source("<place>", PLACE_WGSL, &[]).unwrap()).unwrap();
-    let expect: Vec<gpu_common::StructLayout> = vec![(
-        "PlaceParams",
-        size_of::<GpuPlaceParams>(),
-        vec![
-            ("width", offset_of!(GpuPlaceParams, width)),
-            ("height", offset_of!(GpuPlaceParams, height)),
-            ("quad_size", offset_of!(GpuPlaceParams, quad_size)),
-            ("min_size", offset_of!(GpuPlaceParams, min_size)),
-            (
-                "position_threshold",
-                offset_of!(GpuPlaceParams, position_threshold),
+    check(
+        "cache_lookup.wgsl",
+        &lib.compose("cache_lookup", &[]).unwrap(),
+        &[
+            struct_layout!(
+                "CacheRecord",
+                Record,
+                [
+                    position_radius,
+                    normal_footprint,
+                    irradiance,
+                    rot_grad,
+                    trans_grad
+                ]
             ),
-            (
-                "normal_threshold",
-                offset_of!(GpuPlaceParams, normal_threshold),
+            struct_layout!(
+                "CacheParams",
+                GpuCacheParams,
+                [
+                    kind,
+                    num_records,
+                    num_levels,
+                    slot_mask,
+                    accuracy,
+                    behind_tolerance,
+                    octree_side,
+                    octree_scale,
+                    origin,
+                    items_base,
+                    records_base,
+                    index_base,
+                    _pad0,
+                    _pad1,
+                    levels
+                ]
             ),
-            ("position_base", offset_of!(GpuPlaceParams, position_base)),
-            ("normal_base", offset_of!(GpuPlaceParams, normal_base)),
         ],
-    )];
-    gpu_common::assert_structs_match_naga(&place, "gbuffer_io.rs (PLACE_WGSL)", &expect);
+    );
+    // The miss kernel's and the G-buffer kernels' parameters.
+    use rayflow::kernels::gpu::cache::{GpuMissParams, MISS_WGSL};
+    use rayflow::kernels::gpu::gbuffer_io::{
+        GpuFillParams, GpuPlaceParams, GpuUsableParams, FILL_WGSL, PLACE_WGSL, USABLE_WGSL,
+    };
+    let composed = |label: &str, src: &str| lib.compose_source(label, src, &[]).unwrap();
+    check(
+        "kernels/src/gpu/cache.rs (MISS_WGSL)",
+        &composed("<cache miss kernel>", MISS_WGSL),
+        &[struct_layout!(
+            "MissParams",
+            GpuMissParams,
+            [pixels, position_base, normal_base, _p0]
+        )],
+    );
+    check(
+        "gbuffer_io.rs (USABLE_WGSL)",
+        &composed("<usable>", USABLE_WGSL),
+        &[struct_layout!(
+            "UsableParams",
+            GpuUsableParams,
+            [pixels, material_base, materials, _p0]
+        )],
+    );
+    check(
+        "gbuffer_io.rs (FILL_WGSL)",
+        &composed("<fill>", FILL_WGSL),
+        &[struct_layout!(
+            "FillParams",
+            GpuFillParams,
+            [count, position_base, shading_base, geo_base]
+        )],
+    );
+    check(
+        "gbuffer_io.rs (PLACE_WGSL)",
+        &composed("<place>", PLACE_WGSL),
+        &[struct_layout!(
+            "PlaceParams",
+            GpuPlaceParams,
+            [
+                width,
+                height,
+                quad_size,
+                min_size,
+                position_threshold,
+                normal_threshold,
+                position_base,
+                normal_base
+            ]
+        )],
+    );
 }
 
 /// Compare the GPU's results with the CPU scan; returns (hits, ties).

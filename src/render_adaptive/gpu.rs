@@ -16,7 +16,9 @@ use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{Criterion, Pass, TileEnd, TileScheduler, TILE_STATS_WGSL};
 use rayflow_kernels::slots;
 use rayflow_pipeline::gpu::executor::create_pipeline;
-use rayflow_pipeline::gpu::{bytemuck, layout_entries, wgpu, BindKind, GpuContext};
+use rayflow_pipeline::gpu::{
+    bytemuck, encode_dispatch, layout_entries, wgpu, BindKind, GpuContext,
+};
 use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
@@ -187,17 +189,8 @@ impl GpuTileStats {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("tile stats"),
             });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("tile stats"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &bg, &[]);
-            let groups =
-                (jobs.len() as u32).min(self.ctx.limits.max_compute_workgroups_per_dimension);
-            pass.dispatch_workgroups(groups, 1, 1);
-        }
+        let groups = (jobs.len() as u32).min(self.ctx.limits.max_compute_workgroups_per_dimension);
+        encode_dispatch(&mut enc, "tile stats", &self.pipeline, &[&bg], groups);
         q.submit([enc.finish()]);
         let bytes = self
             .ctx

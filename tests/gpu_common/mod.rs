@@ -277,6 +277,19 @@ pub fn assert_ray_mismatches(
 /// (struct name, Rust size, [(member, Rust offset)]) of a Pod struct shared with WGSL.
 pub type StructLayout = (&'static str, usize, Vec<(&'static str, usize)>);
 
+/// The [`StructLayout`] of Rust type `$ty` as WGSL struct `$wgsl`, whose members bear the
+/// Rust fields' names: `struct_layout!("FillParams", GpuFillParams, [count, position_base])`.
+#[macro_export]
+macro_rules! struct_layout {
+    ($wgsl:literal, $ty:ty, [$($field:ident),* $(,)?]) => {
+        (
+            $wgsl,
+            std::mem::size_of::<$ty>(),
+            vec![$((stringify!($field), std::mem::offset_of!($ty, $field))),*],
+        )
+    };
+}
+
 /// Each struct's size, member names and offsets in `module` (composed from `wgsl_file`) are
 /// naga's layout of it: the check that keeps Rust's Pod structs in step with the WGSL.
 pub fn assert_structs_match_naga(module: &naga::Module, wgsl_file: &str, expect: &[StructLayout]) {

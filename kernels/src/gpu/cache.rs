@@ -23,7 +23,7 @@ use bytemuck::{Pod, Zeroable};
 use rayflow_gi::cache::hashgrid::MAX_LEVELS;
 use rayflow_gi::cache::octree::quantise_scale;
 use rayflow_gi::cache::{IndexView, IrradianceCache, LookupKind, Record};
-use rayflow_pipeline::gpu::{BindKind, GpuContext, GpuError};
+use rayflow_pipeline::gpu::{encode_dispatch, BindKind, GpuContext, GpuError};
 
 /// vec4 words per record.
 pub const RECORD_WORDS: usize = std::mem::size_of::<Record>() / 16;
@@ -439,16 +439,13 @@ impl CacheQueryKernel {
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("cache queries"),
                 });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("cache queries"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &batch.group, &[]);
-                pass.set_bind_group(1, &self.cache_group, &[]);
-                pass.dispatch_workgroups(groups, 1, 1);
-            }
+            encode_dispatch(
+                &mut enc,
+                "cache queries",
+                &self.pipeline,
+                &[&batch.group, &self.cache_group],
+                groups,
+            );
             let t0 = std::time::Instant::now();
             ctx.queue.submit([enc.finish()]);
             ctx.wait()?;
@@ -722,16 +719,13 @@ impl CacheMissKernel {
                 label: Some("cache misses"),
             });
         enc.clear_buffer(&frame.bits, 0, None);
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("cache misses"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &frame.group, &[]);
-            pass.set_bind_group(1, cache_group, &[]);
-            pass.dispatch_workgroups(groups, 1, 1);
-        }
+        encode_dispatch(
+            &mut enc,
+            "cache misses",
+            &self.pipeline,
+            &[&frame.group, cache_group],
+            groups,
+        );
         ctx.queue.submit([enc.finish()]);
         let bytes = ctx.read_buffer(&frame.bits, 0, frame.bits.size())?;
         Ok(super::gbuffer_io::set_bits(bytemuck::cast_slice(&bytes)))

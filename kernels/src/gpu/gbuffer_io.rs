@@ -20,7 +20,7 @@
 //! the host G-buffer); tests/gpu_cache.rs checks that each kernel agrees with the CPU.
 
 use bytemuck::{Pod, Zeroable};
-use rayflow_pipeline::gpu::{BindKind, GpuContext, GpuError};
+use rayflow_pipeline::gpu::{encode_dispatch, BindKind, GpuContext, GpuError};
 
 use super::cache::ColumnRef;
 
@@ -495,15 +495,13 @@ impl GBufferIo {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cache usable bits"),
             });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("cache usable bits"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.usable_pipeline);
-            pass.set_bind_group(0, &self.usable_group, &[]);
-            pass.dispatch_workgroups(groups(&self.ctx, words), 1, 1);
-        }
+        encode_dispatch(
+            &mut enc,
+            "cache usable bits",
+            &self.usable_pipeline,
+            &[&self.usable_group],
+            groups(&self.ctx, words),
+        );
         self.ctx.queue.submit([enc.finish()]);
     }
 
@@ -517,15 +515,13 @@ impl GBufferIo {
                 label: Some("cache placement"),
             });
         enc.clear_buffer(&self.chosen_bits, 0, None);
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("cache placement"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.place_pipeline);
-            pass.set_bind_group(0, &self.place_group, &[]);
-            pass.dispatch_workgroups(groups(&self.ctx, self.quads), 1, 1);
-        }
+        encode_dispatch(
+            &mut enc,
+            "cache placement",
+            &self.place_pipeline,
+            &[&self.place_group],
+            groups(&self.ctx, self.quads),
+        );
         self.ctx.queue.submit([enc.finish()]);
         let words = self.pixels.div_ceil(32) as u64 * 4;
         self.ctx.read_buffers_with(
@@ -569,15 +565,13 @@ impl GBufferIo {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cache gather points"),
             });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("cache gather points"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.fill_pipeline);
-            pass.set_bind_group(0, &self.fill_group, &[]);
-            pass.dispatch_workgroups(groups(&self.ctx, n as u32), 1, 1);
-        }
+        encode_dispatch(
+            &mut enc,
+            "cache gather points",
+            &self.fill_pipeline,
+            &[&self.fill_group],
+            groups(&self.ctx, n as u32),
+        );
         let run = (n * 16) as u64;
         for (k, (buffer, offset)) in self.targets.iter().enumerate() {
             enc.copy_buffer_to_buffer(&self.fill_out, k as u64 * run, buffer, *offset, run);

@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use super::context::GpuContext;
 use super::error::GpuError;
-use super::executor::{create_pipeline, layout_entries, BindKind};
+use super::executor::{create_pipeline, encode_dispatch, layout_entries, BindKind};
 
 pub const CLOCK_WARMUP_WGSL: &str = include_str!("clock_warmup.wgsl");
 
@@ -148,15 +148,13 @@ impl ClockWarmupKernel {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("clock warm-up"),
             });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("clock warm-up"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.dispatch_workgroups(WORKGROUPS, 1, 1);
-        }
+        encode_dispatch(
+            &mut enc,
+            "clock warm-up",
+            &self.pipeline,
+            &[&self.bind_group],
+            WORKGROUPS,
+        );
         let t = Instant::now();
         ctx.queue.submit([enc.finish()]);
         ctx.wait()?;

@@ -227,6 +227,27 @@ fn clear_at_setup(ctx: &GpuContext, arenas: &[wgpu::Buffer]) {
     ctx.queue.submit([enc.finish()]);
 }
 
+/// Encode one compute pass of `pipeline` over `workgroups` (x) workgroups, with
+/// `groups[i]` at bind group i: the one-off kernels outside a stage graph (cache queries and
+/// misses, the G-buffer's bits and placement, tile statistics, probes, the clock warm-up).
+pub fn encode_dispatch(
+    enc: &mut wgpu::CommandEncoder,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    groups: &[&wgpu::BindGroup],
+    workgroups: u32,
+) {
+    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+        label: Some(label),
+        timestamp_writes: None,
+    });
+    pass.set_pipeline(pipeline);
+    for (i, g) in groups.iter().enumerate() {
+        pass.set_bind_group(i as u32, *g, &[]);
+    }
+    pass.dispatch_workgroups(workgroups, 1, 1);
+}
+
 /// Create a shader module and compute pipeline, catching wgpu's validation errors.
 pub fn create_pipeline(
     ctx: &GpuContext,

@@ -19,7 +19,8 @@ pub use compose::{validate_wgsl, Composed, ShaderLibrary};
 pub use context::{AdapterPolicy, GpuContext};
 pub use error::GpuError;
 pub use executor::{
-    compose_graph, compose_stage, layout_entries, BindKind, GpuExecutor, GpuOptions, GpuResourceSet,
+    compose_graph, compose_stage, encode_dispatch, layout_entries, BindKind, GpuExecutor,
+    GpuOptions, GpuResourceSet,
 };
 pub use probe::{run_probe, Probe};
 pub use wgpu;

@@ -3,7 +3,7 @@
 
 use super::context::GpuContext;
 use super::error::GpuError;
-use super::executor::{create_pipeline, layout_entries, BindKind};
+use super::executor::{create_pipeline, encode_dispatch, layout_entries, BindKind};
 
 pub struct Probe<'a> {
     /// Complete WGSL: inputs at `@group(0) @binding(0..k)` (storage, read), the output at
@@ -67,18 +67,11 @@ pub fn run_probe(ctx: &GpuContext, p: &Probe<'_>) -> Result<Vec<u8>, GpuError> {
         .create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("probe"),
         });
-    {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("probe"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&pipeline);
-        pass.set_bind_group(0, &bg, &[]);
-        if let Some((_, g)) = p.resources {
-            pass.set_bind_group(1, g, &[]);
-        }
-        pass.dispatch_workgroups(p.workgroups, 1, 1);
+    let mut groups = vec![&bg];
+    if let Some((_, g)) = p.resources {
+        groups.push(g);
     }
+    encode_dispatch(&mut enc, "probe", &pipeline, &groups, p.workgroups);
     ctx.queue.submit([enc.finish()]);
     ctx.wait()?;
     ctx.read_buffer(bufs.last().expect("output"), 0, p.output_bytes)
