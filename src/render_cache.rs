@@ -474,9 +474,79 @@ pub fn build_cache(
     build_cache_with(&mut tracer, variant, opts.time_limit)
 }
 
+/// The share of a build's time limit its first pass leaves for its tail (clamping, the
+/// structure, the miss lookups), before a pass has measured it: about what the tail took on
+/// an H100 (5.2 of 37 ms on the teapot at 1024x768).
+const FIRST_TAIL_RESERVE: f64 = 0.15;
+
 /// Whether `deadline` has passed.
 pub(crate) fn past(deadline: Option<Instant>) -> bool {
     deadline.is_some_and(|d| Instant::now() >= d)
+}
+
+/// A gather batch's wall time as a fixed part plus a part per record, fitted to the batches
+/// measured so far, so that a time-limited build sizes its next batch to end before the
+/// deadline. A GPU batch's fixed part is large (the bounce loop's roulette tail and the
+/// read-back: on an H100 2,048 records took 8.6 ms and 3,414 took 11.9 ms), so a rate
+/// through the origin oversizes the batch after a small one and a build overran its share
+/// by half.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct BatchCost {
+    /// (records, seconds) of every batch measured.
+    batches: Vec<(f64, f64)>,
+}
+
+impl BatchCost {
+    pub(crate) fn record(&mut self, records: usize, seconds: f64) {
+        if records > 0 {
+            self.batches.push((records as f64, seconds.max(0.0)));
+        }
+    }
+
+    /// (fixed seconds, seconds per record). One batch alone is split half and half (an
+    /// estimate that errs towards a smaller next batch); two or more batches of different
+    /// sizes give a least-squares line, its fixed part kept between zero and the fastest
+    /// batch's time.
+    fn fit(&self) -> Option<(f64, f64)> {
+        let n = self.batches.len() as f64;
+        let (sx, sy) = self.batches.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+        let (mx, my) = (sx / n.max(1.0), sy / n.max(1.0));
+        let sxx: f64 = self.batches.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
+        let fastest = self.batches.iter().map(|&(_, y)| y).fold(f64::INFINITY, f64::min);
+        let fixed = match self.batches.as_slice() {
+            [] => return None,
+            [(_, y)] => 0.5 * y,
+            _ if sxx > 0.0 => {
+                let sxy: f64 = self
+                    .batches
+                    .iter()
+                    .map(|&(x, y)| (x - mx) * (y - my))
+                    .sum();
+                (my - sxy / sxx * mx).clamp(0.0, fastest)
+            }
+            _ => 0.5 * my,
+        };
+        let per_record = self
+            .batches
+            .iter()
+            .map(|&(x, y)| (y - fixed).max(0.0) / x)
+            .fold(0.0, f64::max);
+        Some((fixed, per_record))
+    }
+
+    /// The most records a batch can take and still end within `seconds` (`None` before
+    /// any batch was measured); 0 when not even the fixed part fits.
+    pub(crate) fn records_within(&self, seconds: f64) -> Option<usize> {
+        let (fixed, per_record) = self.fit()?;
+        let left = seconds - fixed;
+        Some(if left <= 0.0 {
+            0
+        } else if per_record <= 0.0 {
+            usize::MAX
+        } else {
+            (left / per_record).floor().min(usize::MAX as f64 / 2.0) as usize
+        })
+    }
 }
 
 /// `RAYFLOW_CACHE_PROFILE=1`: a line per cache pass and for the G-buffer (where a build's
@@ -585,15 +655,27 @@ pub fn build_cache_with(
     // number, so a record re-placed where one was rejected gets fresh paths.
     let mut gathered = 0u32;
     let mut rejected = RejectedRecords::default();
+    // Under a time limit a pass's gathers end early enough to leave its tail (clamping,
+    // the structure, the miss lookups) inside the limit: the last pass's tail, or before
+    // any pass a share of the limit. Without the reserve a short budget's build ran half
+    // over its share on the GPU (teapot 1024x768: 37 ms for a 25-ms share).
+    let mut tail_reserve = time_limit.map(|l| l.mul_f64(FIRST_TAIL_RESERVE));
+    let mut time_limited = false;
     for pass in 0..c.max_passes {
-        if candidates.is_empty() || past(deadline) {
+        let gather_deadline = deadline.zip(tail_reserve).map(|(d, r)| d.checked_sub(r).unwrap_or(d));
+        if candidates.is_empty() {
+            break;
+        }
+        if past(gather_deadline) {
+            time_limited = true;
             break;
         }
         let t = Instant::now();
-        let new = tracer.gather(&g, &candidates, gathered, deadline)?;
+        let new = tracer.gather(&g, &candidates, gathered, gather_deadline)?;
         // A pass the deadline cut short gathered a prefix of its candidates.
         let done = new.len();
         let cut_short = done < candidates.len();
+        time_limited |= cut_short;
         candidates.truncate(done);
         gathered += done as u32;
         let gather_s = t.elapsed().as_secs_f64();
@@ -627,6 +709,9 @@ pub fn build_cache_with(
             Some(tracer.misses(&cache, &g)?)
         };
         miss_lookups += t1.elapsed();
+        if tail_reserve.is_some() {
+            tail_reserve = Some(t.elapsed());
+        }
         if profile {
             if let Some(line) = &radius_line {
                 eprintln!("cache pass {pass}: {line}");
@@ -660,7 +745,7 @@ pub fn build_cache_with(
         placement += t.elapsed();
     }
     let report = CacheReport {
-        time_limited: past(deadline),
+        time_limited,
         lookup: kind.name(),
         records: records.len(),
         rejected_records: rejected.count,
@@ -963,6 +1048,30 @@ pub fn records_overlay(image: &RgbImage, built: &BuiltCache, exposure: f32) -> V
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn batch_cost_splits_fixed_and_per_record_time_and_sizes_batches_to_the_time_left() {
+        let mut c = BatchCost::default();
+        assert_eq!(c.records_within(1.0), None, "no batch measured yet");
+        // One batch: half of it taken as fixed, so the next batch errs small.
+        c.record(2048, 0.008);
+        assert_eq!(c.records_within(0.004), Some(0));
+        assert_eq!(c.records_within(0.008), Some(2048));
+        // Two sizes on the line 4 ms + 2 us per record: the line is recovered.
+        let mut c = BatchCost::default();
+        c.record(1000, 0.006);
+        c.record(3000, 0.010);
+        assert_eq!(c.records_within(0.003), Some(0), "under the fixed part");
+        let n = c.records_within(0.014).unwrap();
+        assert!((4990..=5000).contains(&n), "{n}");
+        // A noisy line never gives a negative fixed part or a batch past the time.
+        let mut c = BatchCost::default();
+        c.record(1000, 0.002);
+        c.record(2000, 0.0021);
+        c.record(4000, 0.009);
+        let n = c.records_within(0.009).unwrap();
+        assert!(n <= 4000, "{n}");
+    }
+
     use super::*;
 
     /// A grazing gather hit's gradient (the flat Conference room's chair leg: 4760 per

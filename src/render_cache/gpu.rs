@@ -92,6 +92,8 @@ pub struct GpuPasses<'a> {
     warm_up_rays: u64,
     /// In the warm-up (no profile lines).
     priming: bool,
+    /// Gather batches' times, for sizing batches under a deadline (kept over the passes).
+    batch_cost: super::BatchCost,
     ctx: Arc<GpuContext>,
 }
 
@@ -224,6 +226,7 @@ impl<'a> GpuPasses<'a> {
             usable: 0,
             warm_up_rays: 0,
             priming: false,
+            batch_cost: Default::default(),
             ctx,
         };
         passes.write_gather_items()?;
@@ -425,12 +428,12 @@ impl CachePasses for GpuPasses<'_> {
     ) -> Result<Vec<Record>> {
         let per = self.per_record;
         let mut out = Vec::with_capacity(pixels.len());
-        // Under a deadline the batches are sized to the time left at the rate the earlier
-        // batches of this call ran: a small first batch, then as many records as fit. A
-        // gather batch's bounce loop runs its roulette tail whatever its size, so fixed
-        // small batches would make the whole build slower (2048-record batches took the
-        // Conference room's 0.51-s build to 0.82 s on an H100).
-        let t_start = Instant::now();
+        // Under a deadline each batch is sized to end before it, from the fixed and
+        // per-record cost of the batches measured so far (`BatchCost`, this pass's and the
+        // earlier passes'); the first batch of a build is small. A gather batch's bounce
+        // loop runs its roulette tail whatever its size, so fixed small batches would make
+        // the whole build slower (2048-record batches took the Conference room's 0.51-s
+        // build to 0.82 s on an H100).
         let (mut start, mut b) = (0usize, 0usize);
         while start < pixels.len() {
             if super::past(deadline) {
@@ -438,13 +441,19 @@ impl CachePasses for GpuPasses<'_> {
             }
             let size = match deadline {
                 None => self.records_per_batch,
-                Some(_) if start == 0 => self.records_per_batch.min(DEADLINE_FIRST_BATCH),
                 Some(d) => {
-                    let rate = start as f64 / t_start.elapsed().as_secs_f64().max(1e-6);
                     let left = d.saturating_duration_since(Instant::now()).as_secs_f64();
-                    ((rate * left) as usize).clamp(DEADLINE_FIRST_BATCH / 4, self.records_per_batch)
+                    match self.batch_cost.records_within(left) {
+                        None => self.records_per_batch.min(DEADLINE_FIRST_BATCH),
+                        // Too little time for a batch worth its fixed cost: stop here.
+                        Some(n) if n < DEADLINE_FIRST_BATCH / 4 && n < pixels.len() - start => {
+                            break
+                        }
+                        Some(n) => n.min(self.records_per_batch),
+                    }
                 }
             };
+            let t_batch = Instant::now();
             let chunk = &pixels[start..(start + size).min(pixels.len())];
             let offset = start;
             start += chunk.len();
@@ -488,6 +497,10 @@ impl CachePasses for GpuPasses<'_> {
             let cols: Vec<&[Vec4]> = cols.iter().map(|c| &c[..]).collect();
             let at = |r: usize| (points[r].truncate(), points[r].w, normals[r].truncate());
             assemble_records(&cols, at, chunk.len(), self.variant, &mut out);
+            if !self.priming {
+                self.batch_cost
+                    .record(chunk.len(), t_batch.elapsed().as_secs_f64());
+            }
             if profiling() && !self.priming {
                 // Where a gather's fixed cost goes: bounce iterations (the roulette tail of
                 // the gather paths), readbacks, and with RAYFLOW_GPU_TIMESTAMPS=1 the GPU
