@@ -43,8 +43,9 @@ pub struct ReferenceArgs {
     /// Seconds to render (whole passes; at least one).
     #[arg(long)]
     pub time: Option<f64>,
-    /// Output EXR; its .film (raw sums) and .json (sidecar) go next to it. If it exists with
-    /// the same scene, camera, size and seed stream, samples are added to it.
+    /// Output EXR, a name ending in .exr (default SCENE_WxH_ref.exr); its .film (raw sums)
+    /// and .json (sidecar) go next to it. If it exists with the same scene, camera, size and
+    /// seed stream, samples are added to it.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Film size WxH (default: the scene's).
@@ -96,7 +97,7 @@ pub struct CompareArgs {
     pub test: PathBuf,
     /// The reference image.
     pub reference: PathBuf,
-    /// Write a per-pixel relMSE heatmap PNG (log scale, magma).
+    /// Write a per-pixel relMSE heatmap image (.png, .jpg; log scale, magma).
     #[arg(long)]
     pub heatmap: Option<PathBuf>,
     /// Print the metrics as JSON.
@@ -113,19 +114,19 @@ pub struct VariantArgs {
     /// Override any variant key by its dotted path, e.g. --set shadow.rays=4.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Shorthand for --set integrator=NAME (path, direct).
+    /// Shorthand for --set integrator=NAME (path, direct, direct+cache, hybrid).
     #[arg(long)]
     pub integrator: Option<String>,
     /// Shorthand for --set backend=NAME (cpu, gpu, auto).
     #[arg(long)]
     pub backend: Option<String>,
-    /// Shorthand for --set accel=NAME (bvh2, bvh2-hq, brute).
+    /// Shorthand for --set accel=NAME (bvh2, bvh2-hq, kdtree, kdtree-clip, brute).
     #[arg(long)]
     pub accel: Option<String>,
     /// Shorthand for --set seed=S.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Shorthand for --set gpus=N|all: spread a GPU render over N devices (issue 10).
+    /// Shorthand for --set gpus=N|all: spread a GPU render over N devices.
     #[arg(long)]
     pub gpus: Option<String>,
 }
@@ -155,12 +156,13 @@ impl VariantArgs {
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// A built-in name (cornell, cornell-teapot, furnace), a TOML scene file, a scene folder
-    /// (scene.obj + scene.mtl + camera.json) or a bare OBJ.
+    /// A built-in name (cornell, cornell-teapot, furnace[:ALBEDO:LE], stress:KIND[:PARAM]), a
+    /// TOML scene file, a scene folder (scene.obj + scene.mtl + camera.json) or a bare OBJ
+    /// (.obj or .obj.gz).
     pub scene: String,
     #[command(flatten)]
     pub variant: VariantArgs,
-    /// Samples per pixel.
+    /// Samples per pixel (default 64 when --time is not given).
     #[arg(long, conflicts_with = "time")]
     pub spp: Option<u32>,
     /// Time budget in seconds (instead of --spp).
@@ -169,20 +171,22 @@ pub struct RenderArgs {
     /// Film size WxH (default: the scene's).
     #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
-    /// Tonemapped sRGB PNG output.
+    /// Tonemapped 8-bit sRGB image: NAME.png, or NAME.jpg / NAME.jpeg for a JPEG (default,
+    /// when neither -o nor --exr is given: SCENE.png).
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
-    /// Linear EXR output.
+    /// Linear float EXR output; the name must end in .exr.
     #[arg(long)]
     pub exr: Option<PathBuf>,
     /// PNG exposure in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,
-    /// direct+cache: also write a PNG of the cache's record positions over the image
-    /// (dots coloured by the cache pass that placed them).
+    /// direct+cache and hybrid: also write an image (.png, .jpg) of the cache's record
+    /// positions over the render (dots coloured by the cache pass that placed them).
     #[arg(long)]
     pub cache_records: Option<PathBuf>,
-    /// Adaptive renders: write the samples-per-pixel map as a PNG (magma, log scale).
+    /// Adaptive renders: write the samples-per-pixel map as an image (.png, .jpg; magma, log
+    /// scale).
     #[arg(long)]
     pub sample_map: Option<PathBuf>,
     /// No progress bar.
@@ -192,6 +196,7 @@ pub struct RenderArgs {
 
 #[derive(Args, Debug)]
 pub struct GraphArgs {
+    /// The scene, as for `render` (its features decide which stages stay in the graph).
     pub scene: String,
     #[command(flatten)]
     pub variant: VariantArgs,

@@ -48,7 +48,28 @@ fn cmd_graph(a: GraphArgs) -> Result<()> {
     Ok(())
 }
 
+/// The render's output names, checked before anything loads or renders: each flag writes one
+/// format, and a name whose extension asks for another is an error naming the flag and the
+/// path (PNG bytes under a `.jpg` name, EXR bytes under a `.png` one, are refused).
+pub fn check_render_outputs(a: &RenderArgs) -> Result<()> {
+    let ldr = [
+        ("-o/--output", &a.output),
+        ("--sample-map", &a.sample_map),
+        ("--cache-records", &a.cache_records),
+    ];
+    for (flag, path) in ldr {
+        if let Some(p) = path {
+            image_io::LdrFormat::from_path(p).map_err(|e| anyhow::anyhow!("{flag} {e}"))?;
+        }
+    }
+    if let Some(p) = &a.exr {
+        image_io::check_exr_path(p).map_err(|e| anyhow::anyhow!("--exr {e}"))?;
+    }
+    Ok(())
+}
+
 fn cmd_render(a: RenderArgs) -> Result<()> {
+    check_render_outputs(&a)?;
     let variant = resolve_variant(&a.variant)?;
     let scene = Arc::new(load_scene(&a.scene)?);
     let (width, height) = a.size.unwrap_or((scene.width, scene.height));
@@ -123,7 +144,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         );
         if let Some(p) = &a.sample_map {
             let rgb = crate::render_adaptive::sample_map_rgb8(&ad.sample_map);
-            image_io::write_png_rgb8(p, width, height, &rgb)?;
+            image_io::write_rgb8(p, width, height, &rgb)?;
             println!("wrote {}", p.display());
         }
     }
@@ -150,7 +171,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         );
         if let Some(p) = &a.cache_records {
             let rgb = crate::render_cache::records_overlay(&image, c, a.exposure);
-            image_io::write_png_rgb8(p, image.width, image.height, &rgb)?;
+            image_io::write_rgb8(p, image.width, image.height, &rgb)?;
             println!("wrote {}", p.display());
         }
     }
@@ -162,7 +183,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         (p, _) => p.clone(),
     };
     if let Some(p) = &png {
-        image_io::write_png(p, &image, a.exposure)?;
+        image_io::write_ldr(p, &image, a.exposure)?;
     }
     if let Some(p) = &a.exr {
         image_io::write_exr(p, &image)?;
@@ -233,6 +254,9 @@ pub fn render_sidecar(
 }
 
 fn cmd_compare(a: CompareArgs) -> Result<()> {
+    if let Some(p) = &a.heatmap {
+        image_io::LdrFormat::from_path(p).map_err(|e| anyhow::anyhow!("--heatmap {e}"))?;
+    }
     let test = image_io::read_exr(&a.test)?;
     let reference = image_io::read_exr(&a.reference)?;
     let m = crate::metrics::compare(&test, &reference)
@@ -265,7 +289,7 @@ fn cmd_compare(a: CompareArgs) -> Result<()> {
     }
     if let Some(p) = &a.heatmap {
         let (w, h, rgb) = crate::metrics::rel_mse_heatmap(&test, &reference);
-        image_io::write_png_rgb8(p, w, h, &rgb)?;
+        image_io::write_rgb8(p, w, h, &rgb)?;
         println!("heatmap   {}", p.display());
     }
     Ok(())

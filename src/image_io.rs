@@ -1,10 +1,16 @@
 //! Image output and input (DESIGN.md §8): linear-RGB float images, OpenEXR read/write,
-//! tonemapped 8-bit sRGB PNG, raw RGB8 PNG for maps and heatmaps, and JSON sidecars.
+//! tonemapped 8-bit sRGB PNG or JPEG, raw RGB8 images for maps and heatmaps, and JSON
+//! sidecars.
+//!
+//! File names decide formats, and a name that does not match is an error before anything is
+//! written: [`LdrFormat::from_path`] reads `.png`, `.jpg` and `.jpeg` (any case) for 8-bit
+//! images, [`check_exr_path`] wants `.exr`. The commands check their output names with them
+//! before they render.
 //!
 //! Conventions: [`RgbImage`] holds *linear* RGB, row-major, pixel (0,0) at the top left —
 //! the same conventions as the reference images in `shared/reference` (EXR, channels R,G,B).
 //!
-//! Tonemap used by [`write_png`] and by FLIP ([`crate::metrics::flip`]), see [`tonemap_srgb8`]:
+//! Tonemap used by [`write_ldr`] and by FLIP ([`crate::metrics::flip`]), see [`tonemap_srgb8`]:
 //! `v = clamp(x · 2^exposure, 0, 1)`, then the sRGB OETF (`12.92 v` for `v ≤ 0.0031308`,
 //! else `1.055 v^(1/2.4) − 0.055`), then `round(255 · v)`. Non-finite values: NaN → 0,
 //! +Inf → 255, −Inf → 0 (so a NaN pixel shows black and never panics).
@@ -117,8 +123,10 @@ pub enum ImageError {
         path: PathBuf,
         source: exr::error::Error,
     },
-    #[error("cannot write PNG file {}: {source}", path.display())]
-    Png {
+    #[error("cannot write {format} file {}: {source}", path.display())]
+    Encode {
+        /// "PNG" or "JPEG".
+        format: &'static str,
         path: PathBuf,
         source: image::ImageError,
     },
@@ -131,6 +139,14 @@ pub enum ImageError {
     Io {
         path: PathBuf,
         source: std::io::Error,
+    },
+    #[error("{}: {found}, expected {expected}", path.display())]
+    Extension {
+        path: PathBuf,
+        /// What the name ends with, in words ("extension '.bmp'", "no extension").
+        found: String,
+        /// The extensions accepted, in words.
+        expected: &'static str,
     },
     #[error(
         "cannot write {}: a {width}×{height} image needs {expected} elements, the buffer has {got}",
@@ -145,9 +161,74 @@ pub enum ImageError {
     },
 }
 
+/// The extension of `path` in words, for [`ImageError::Extension`].
+fn extension_found(path: &Path) -> String {
+    match path.extension() {
+        Some(e) => format!("extension '.{}'", e.to_string_lossy()),
+        None => "no extension".into(),
+    }
+}
+
+fn extension_is(path: &Path, names: &[&str]) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| names.iter().any(|n| e.eq_ignore_ascii_case(n)))
+}
+
+/// An EXR output's name must end in `.exr` (any case): [`write_exr`] writes nothing else.
+pub fn check_exr_path(path: &Path) -> Result<(), ImageError> {
+    if extension_is(path, &["exr"]) {
+        Ok(())
+    } else {
+        Err(ImageError::Extension {
+            path: path.to_path_buf(),
+            found: extension_found(path),
+            expected: ".exr",
+        })
+    }
+}
+
+/// The 8-bit formats an image name may ask for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LdrFormat {
+    Png,
+    /// Baseline JPEG at quality [`JPEG_QUALITY`].
+    Jpeg,
+}
+
+/// Quality (1–100) of the JPEGs [`write_rgb8`] writes.
+pub const JPEG_QUALITY: u8 = 95;
+
+impl LdrFormat {
+    /// The format an 8-bit image's name asks for: `.png`, or `.jpg` / `.jpeg` (any case);
+    /// any other name is an [`ImageError::Extension`].
+    pub fn from_path(path: &Path) -> Result<LdrFormat, ImageError> {
+        if extension_is(path, &["png"]) {
+            Ok(LdrFormat::Png)
+        } else if extension_is(path, &["jpg", "jpeg"]) {
+            Ok(LdrFormat::Jpeg)
+        } else {
+            Err(ImageError::Extension {
+                path: path.to_path_buf(),
+                found: extension_found(path),
+                expected: ".png, .jpg or .jpeg",
+            })
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LdrFormat::Png => "PNG",
+            LdrFormat::Jpeg => "JPEG",
+        }
+    }
+}
+
 /// Writes `img` as an OpenEXR file with float32 channels R, G, B (no alpha), lossless
-/// compression. Reading it back with [`read_exr`] gives the same bits.
+/// compression. Reading it back with [`read_exr`] gives the same bits. The name must end in
+/// `.exr` ([`check_exr_path`]).
 pub fn write_exr(path: &Path, img: &RgbImage) -> Result<(), ImageError> {
+    check_exr_path(path)?;
     img.check_len(path)?;
     let w = img.width as usize;
     exr::prelude::write_rgb_file(path, w, img.height as usize, |x, y| {
@@ -279,7 +360,7 @@ fn tonemap_with(t: &TonemapTable, x: f32, scale: f32) -> u8 {
     (code + (v >= t.thresholds[code]) as usize) as u8
 }
 
-/// The tonemap of [`write_png`] (and of FLIP, with exposure 0) as a packed RGB8 buffer,
+/// The tonemap of [`write_ldr`] (and of FLIP, with exposure 0) as a packed RGB8 buffer,
 /// row-major, `3 · width · height` bytes: each channel scaled by `2^exposure`, clamped to
 /// [0, 1], sRGB OETF, rounded to 8 bits.
 pub fn tonemap_srgb8(img: &RgbImage, exposure: f32) -> Vec<u8> {
@@ -299,14 +380,24 @@ pub fn tonemap_srgb8(img: &RgbImage, exposure: f32) -> Vec<u8> {
     out
 }
 
-/// Writes a tonemapped 8-bit sRGB PNG (see [`tonemap_srgb8`]); `exposure` in stops.
-pub fn write_png(path: &Path, img: &RgbImage, exposure: f32) -> Result<(), ImageError> {
+/// Writes a tonemapped 8-bit sRGB image (see [`tonemap_srgb8`]); `exposure` in stops. The
+/// format follows the name ([`LdrFormat::from_path`]): PNG, or JPEG for `.jpg` / `.jpeg`.
+pub fn write_ldr(path: &Path, img: &RgbImage, exposure: f32) -> Result<(), ImageError> {
+    LdrFormat::from_path(path)?;
     img.check_len(path)?;
-    write_png_rgb8(path, img.width, img.height, &tonemap_srgb8(img, exposure))
+    write_rgb8(path, img.width, img.height, &tonemap_srgb8(img, exposure))
 }
 
-/// Writes packed RGB8 bytes (`3 · w · h`, row-major, top row first) as a PNG unchanged.
-pub fn write_png_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), ImageError> {
+/// [`write_ldr`] for a name that must end in `.png`.
+pub fn write_png(path: &Path, img: &RgbImage, exposure: f32) -> Result<(), ImageError> {
+    require_png(path)?;
+    write_ldr(path, img, exposure)
+}
+
+/// Writes packed RGB8 bytes (`3 · w · h`, row-major, top row first) unchanged as a PNG, or
+/// as a JPEG when the name ends in `.jpg` / `.jpeg` ([`LdrFormat::from_path`]).
+pub fn write_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), ImageError> {
+    let format = LdrFormat::from_path(path)?;
     let expected = 3 * w as usize * h as usize;
     if rgb.len() != expected {
         return Err(ImageError::BufferSize {
@@ -317,18 +408,55 @@ pub fn write_png_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), Ima
             got: rgb.len(),
         });
     }
-    image::save_buffer_with_format(
-        path,
-        rgb,
-        w,
-        h,
-        image::ColorType::Rgb8,
-        image::ImageFormat::Png,
-    )
-    .map_err(|source| ImageError::Png {
+    let err = |source| ImageError::Encode {
+        format: format.name(),
         path: path.to_path_buf(),
         source,
-    })
+    };
+    match format {
+        LdrFormat::Png => image::save_buffer_with_format(
+            path,
+            rgb,
+            w,
+            h,
+            image::ColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(err),
+        LdrFormat::Jpeg => {
+            use image::ImageEncoder;
+            let file = std::fs::File::create(path).map_err(|source| ImageError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            let mut out = std::io::BufWriter::new(file);
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
+                .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
+                .map_err(err)?;
+            std::io::Write::flush(&mut out).map_err(|source| ImageError::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+        }
+    }
+}
+
+/// [`write_rgb8`] for a name that must end in `.png`.
+pub fn write_png_rgb8(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), ImageError> {
+    require_png(path)?;
+    write_rgb8(path, w, h, rgb)
+}
+
+fn require_png(path: &Path) -> Result<(), ImageError> {
+    if extension_is(path, &["png"]) {
+        Ok(())
+    } else {
+        Err(ImageError::Extension {
+            path: path.to_path_buf(),
+            found: extension_found(path),
+            expected: ".png",
+        })
+    }
 }
 
 /// Writes `value` as pretty-printed JSON (with a trailing newline).

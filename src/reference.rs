@@ -108,6 +108,7 @@ pub fn render_reference(
     add: AddSamples,
     progress: bool,
 ) -> Result<Reference> {
+    image_io::check_exr_path(out)?;
     let v = &spec.variant;
     ensure!(
         v.integrator == "path",
@@ -487,6 +488,7 @@ pub fn cmd_reference(a: crate::cli::ReferenceArgs) -> Result<()> {
             ))
         }
     };
+    image_io::check_exr_path(&out).map_err(|e| anyhow::anyhow!("--out {e}"))?;
     let r = render_reference(&spec, &out, add, !a.quiet)?;
     println!(
         "reference {}: {} spp ({} added{}), noise estimate relMSE {:.3e}, RMSE {:.3e}, mean luminance {:.6}",
