@@ -35,7 +35,12 @@ fn render(extra: &[&str]) -> Output {
 
 fn expect_refused(o: &Output, needles: &[&str]) {
     let e = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "exit {:?}, stderr:\n{e}", o.status.code());
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "exit {:?}, stderr:\n{e}",
+        o.status.code()
+    );
     assert!(!e.contains("panicked"), "panicked:\n{e}");
     for n in needles {
         assert!(e.contains(n), "stderr lacks {n:?}:\n{e}");
@@ -164,10 +169,18 @@ fn compare_and_reference_check_their_names() {
 fn the_writers_follow_the_name() {
     let d = tmp_dir("writers");
     let img = RgbImage::from_fn(5, 3, |x, _| [x as f32 * 0.2; 3]);
-    assert_eq!(LdrFormat::from_path(Path::new("a.PNG")).unwrap(), LdrFormat::Png);
-    assert_eq!(LdrFormat::from_path(Path::new("a.jpeg")).unwrap(), LdrFormat::Jpeg);
+    assert_eq!(
+        LdrFormat::from_path(Path::new("a.PNG")).unwrap(),
+        LdrFormat::Png
+    );
+    assert_eq!(
+        LdrFormat::from_path(Path::new("a.jpeg")).unwrap(),
+        LdrFormat::Jpeg
+    );
     for bad in ["a.exr", "a", "a.png.gz"] {
-        let e = LdrFormat::from_path(Path::new(bad)).unwrap_err().to_string();
+        let e = LdrFormat::from_path(Path::new(bad))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(bad) && e.contains(".png"), "{bad}: {e}");
     }
     assert!(check_exr_path(Path::new("a.exr")).is_ok());
@@ -218,6 +231,9 @@ fn help_lists_every_integrator_and_accel_the_code_accepts() {
     known.sort();
     assert_eq!(accels, known, "--accel's help");
     for word in ["issue", "session"] {
-        assert!(!help.contains(word), "render --help speaks of '{word}':\n{help}");
+        assert!(
+            !help.contains(word),
+            "render --help speaks of '{word}':\n{help}"
+        );
     }
 }
