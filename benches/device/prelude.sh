@@ -1,34 +1,59 @@
 #!/usr/bin/env bash
-# Shared prologue of the device batches (sourced by session4.sh and session4-quick.sh): the
-# loader prefix, the ../shared links the suites need, the result folder and its packing, and
-# the `step` / `cmpi` helpers. LIMIT (seconds) must be set before sourcing.
+# Sourced by run.sh on the device machine: the Vulkan loader, the ../shared links the suites
+# name, the result folder and its packing into $OUT, and `step`. Set LIMIT (seconds) first;
+# NO_PREFIX=1 skips unpacking the loader packages (a machine that has them, or a dry run here).
 set -u
-[ -n "${NO_PREFIX:-}" ] || { for f in .gl/*.deb; do dpkg -x $f / >/dev/null; done; ldconfig; }
-export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+: "${OUT:?OUT must name the folder whose files come back}"
+if [ -z "${NO_PREFIX:-}" ]; then
+  for f in .gl/*.deb; do dpkg -x "$f" / >/dev/null; done
+  ldconfig
+  export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+fi
+# `rayflow study` finds the carried scenes here.
 export RAYFLOW_SCENES=$PWD/.gpu/scenes
-mkdir -p ../shared/scenes ../shared/reference
 # The suites name ../shared (absent on the device): link the carried copies, never over a real one.
-[ -e ../shared/scenes/conference ] || ln -s $PWD/.gpu/scenes/conference ../shared/scenes/conference
-[ -e ../shared/scenes/dragon ] || ln -s $PWD/.gpu/scenes/dragon ../shared/scenes/dragon
-[ -e ../shared/reference/cornell_teapot_1024x768_ref.exr ] || ln -s $PWD/.gpu/cornell_teapot_1024x768_ref.exr ../shared/reference/cornell_teapot_1024x768_ref.exr
+mkdir -p ../shared/scenes ../shared/reference
+for s in conference dragon; do
+  [ -e ../shared/scenes/$s ] || [ ! -e .gpu/scenes/$s ] || ln -s "$PWD/.gpu/scenes/$s" ../shared/scenes/$s
+done
+REF=../shared/reference/cornell_teapot_1024x768_ref.exr
+[ -e $REF ] || [ ! -e .gpu/cornell_teapot_1024x768_ref.exr ] || ln -s "$PWD/.gpu/cornell_teapot_1024x768_ref.exr" $REF
+# The binary, and the flags of a quiet GPU render.
 B=${B:-.gpu/bin/rayflow}
-# Everything goes to $RES, packed into $OUT/results.tgz after every step (at most 8 files
-# come back, and a call cut off at its limit still returns the last pack).
-RES=/tmp/res; mkdir -p $RES
-pack() { tar czf $OUT/results.tgz -C $RES . 2>/dev/null; grep -hE "^===|^rc=|^real|relMSE|rel_mse|records|Mrays|paths/s|^cache|^hybrid|^rendered|lookup cost|leak|NaN|mismatch|self-hit|Maximum resident|peak" $RES/*.txt > $OUT/summary.txt 2>/dev/null; }
-REF=.gpu/cornell_teapot_1024x768_ref.exr
-{ nvidia-smi -L; nproc; date -u; } > $RES/machine.txt 2>&1
-# step NAME LOG CAP CMD...: runs CMD under `time` and a cap, unless the batch is past LIMIT.
-step() {
-  local name=$1 log=$RES/$2 cap=$3; shift 3
-  if (( SECONDS > LIMIT )); then echo "=== $name: SKIPPED (batch at ${SECONDS}s)" >> $log; return; fi
-  echo "=== $name [t=${SECONDS}s]: $*" >> $log
-  ( time timeout $cap "$@" ) >> $log 2>&1; echo "rc=$?" >> $log; pack
-}
-cmpi() { local log=$RES/$1; shift; echo "=== compare $*" >> $log; timeout 20 $B compare "$@" >> $log 2>&1; }
 R="--backend gpu --quiet"
-# The suites' "fast cache" (teapot-gpu-1e3.toml): coarse placement, 8x24 gather sectors.
-FAST="--set cache.quad_size=64 --set cache.position_threshold=16 --set cache.sectors_theta=8 --set cache.sectors_phi=24"
-# imgs OUTNAME DIR [find predicates]: up to 8 of DIR's PNGs into $OUT/OUTNAME (a tgz), left out
-# if over 15 MB (each file that comes back must stay under 16 MiB).
-imgs() { local out=$OUT/$1 dir=$2; shift 2; [ -d $dir ] || return; ( cd $dir && find . "$@" -name '*.png' | head -8 | tar czf $out -T - ) 2>/dev/null; [ -f $out ] && (( $(stat -c %s $out) > 15000000 )) && rm -f $out; }
+# Every step logs into $RES; after each, $RES is packed into $OUT/results.tgz without images,
+# EXRs and films (at most 8 files of 16 MiB come back, and a call cut off at its limit still
+# returns the last pack), and the lines worth a first look go to $OUT/summary.txt.
+RES=${RES:-/tmp/res}
+mkdir -p "$RES" "$OUT"
+pack() {
+  tar czf "$OUT/results.tgz" -C "$RES" --exclude='*.exr' --exclude='*.film' --exclude='images' . 2>/dev/null
+  grep -hE "^===|^rc=|^real|relMSE|rel_mse|records|Mrays|^cache|^hybrid|^rendered|lookup cost|leak|NaN|mismatch|Maximum resident|peak" \
+    "$RES"/*.txt > "$OUT/summary.txt" 2>/dev/null
+  return 0
+}
+# imgs NAME DIR [find predicates]: up to 8 of DIR's PNGs into $OUT/NAME (a tgz), dropped when
+# over 15 MB.
+imgs() {
+  local out=$OUT/$1 dir=$2; shift 2
+  [ -d "$dir" ] || return 0
+  ( cd "$dir" && find . "$@" -name '*.png' | head -8 | tar czf "$out" -T - ) 2>/dev/null
+  if [ -f "$out" ] && (( $(stat -c %s "$out") > 15000000 )); then rm -f "$out"; fi
+  return 0
+}
+{ nvidia-smi -L; nproc; date -u; } > "$RES/machine.txt" 2>&1
+# step LOG CAP COMMAND: runs the shell command under `time` and a cap of CAP seconds, logging
+# into $RES/LOG, unless the batch has run past LIMIT seconds; then packs.
+step() {
+  local log=$RES/$1 cap=$2 cmd=$3
+  if (( SECONDS > LIMIT )); then
+    echo "=== SKIPPED at ${SECONDS}s (past LIMIT=$LIMIT): $cmd" >> "$log"
+    return 0
+  fi
+  echo "=== [t=${SECONDS}s, cap ${cap}s] $cmd" >> "$log"
+  ( time timeout "$cap" bash -o pipefail -c "$cmd" ) >> "$log" 2>&1
+  echo "rc=$?" >> "$log"
+  pack
+}
+export B R RES REF OUT
+export -f pack imgs
