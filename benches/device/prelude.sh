@@ -9,9 +9,8 @@ if [ -z "${NO_PREFIX:-}" ]; then
   ldconfig
   export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 fi
-# `rayflow study` finds the carried scenes here.
-export RAYFLOW_SCENES=$PWD/.gpu/scenes
-# The suites name ../shared (absent on the device): link the carried copies, never over a real one.
+# The suites and `rayflow study` look in ../shared (absent on the device): link the carried
+# copies there, never over a real one.
 mkdir -p ../shared/scenes ../shared/reference
 for s in conference dragon; do
   [ -e ../shared/scenes/$s ] || [ ! -e .gpu/scenes/$s ] || ln -s "$PWD/.gpu/scenes/$s" ../shared/scenes/$s
