@@ -200,16 +200,27 @@ fn help_lists_every_integrator_and_accel_the_code_accepts() {
     let o = rayflow(&["render", "--help"]);
     assert!(o.status.success());
     let help = String::from_utf8_lossy(&o.stdout);
-    // The names a flag's help lists: "Shorthand for --set KEY=NAME (a, b, c)".
+    // The names a flag's help lists: "Shorthand for --set KEY=NAME (a, b, c)", on the flag's
+    // line or, in clap's long layout, on the lines below it up to the next flag.
     let listed = |flag: &str| -> Vec<String> {
-        let line = help
-            .lines()
-            .find(|l| l.trim_start().starts_with(flag))
+        let lines: Vec<&str> = help.lines().collect();
+        let at = lines
+            .iter()
+            .position(|l| l.trim_start().starts_with(flag))
             .unwrap_or_else(|| panic!("no {flag} in:\n{help}"));
-        let inner = line
+        let text = std::iter::once(lines[at])
+            .chain(
+                lines[at + 1..]
+                    .iter()
+                    .copied()
+                    .take_while(|l| !l.trim_start().starts_with('-')),
+            )
+            .collect::<Vec<_>>()
+            .join(" ");
+        let inner = text
             .split_once("NAME (")
             .and_then(|(_, r)| r.split_once(')'))
-            .unwrap_or_else(|| panic!("{flag}: no (list) in {line:?}"))
+            .unwrap_or_else(|| panic!("{flag}: no (list) in {text:?}"))
             .0;
         inner.split(", ").map(str::to_string).collect()
     };
