@@ -9,7 +9,7 @@ use serde_json::json;
 
 use crate::cli::{Cli, Command, CompareArgs, GraphArgs, RenderArgs, VariantArgs};
 use crate::image_io;
-use crate::render::{render, Budget, RenderOptions};
+use crate::render::{Budget, RenderOptions};
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
@@ -98,37 +98,28 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         a.sample_map.is_none() || variant.adaptive.enabled,
         "--sample-map needs an adaptive render (--set adaptive.enabled=true)"
     );
-    let mut adaptive = None;
-    let (report, cache) = if variant.adaptive.enabled && variant.integrator == "path" {
-        let ad = crate::render_adaptive::render_adaptive(scene.clone(), &variant, &opts)?;
-        let r = ad.report.clone();
-        adaptive = Some(ad);
-        (r, None)
-    } else if variant.integrator == "hybrid" {
-        let hy = crate::render_hybrid::render_hybrid(scene.clone(), &variant, &opts)?;
+    let integrator_has_cache = matches!(variant.integrator.as_str(), "direct+cache" | "hybrid");
+    anyhow::ensure!(
+        a.cache_records.is_none() || integrator_has_cache,
+        "--cache-records needs --integrator direct+cache or hybrid"
+    );
+    crate::render::check_combination(&variant)?;
+    let outcome = crate::render::render_outcome(scene.clone(), &variant, &opts)?;
+    let (report, adaptive) = (outcome.report, outcome.adaptive);
+    if let (Some(c), "hybrid") = (&outcome.cache, variant.integrator.as_str()) {
         println!(
             "hybrid: {} cache records, cache {:.2} s of {:.2} s; miss passes (lookups missed, new records): {}",
-            hy.built.cache.records.len(),
-            hy.cache_seconds,
-            hy.report.elapsed.as_secs_f64(),
-            hy.miss_passes
+            c.built.cache.records.len(),
+            c.seconds,
+            report.elapsed.as_secs_f64(),
+            c.miss_passes
                 .iter()
                 .map(|m| format!("({:.4}, {})", m.miss_fraction, m.new_records))
                 .collect::<Vec<_>>()
                 .join(" ")
         );
-        adaptive = hy.adaptive;
-        (hy.report, Some(hy.built))
-    } else if variant.integrator == "direct+cache" {
-        let (r, c) = crate::render_cache::render_with_cache(scene.clone(), &variant, &opts)?;
-        (r, Some(c))
-    } else {
-        anyhow::ensure!(
-            a.cache_records.is_none(),
-            "--cache-records needs --integrator direct+cache or hybrid"
-        );
-        (render(scene.clone(), &variant, &opts)?, None)
-    };
+    }
+    let cache = outcome.cache.map(|c| c.built);
     let image = report.film.image();
     if let Some(ad) = &adaptive {
         println!(

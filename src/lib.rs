@@ -5,6 +5,7 @@ pub use rayflow_gi as gi;
 pub use rayflow_kernels as kernels;
 pub use rayflow_pipeline as pipeline;
 pub use rayflow_scenes as scenes;
+pub mod batch_cost;
 pub mod bench;
 pub mod cli;
 pub mod commands;

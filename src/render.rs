@@ -9,11 +9,15 @@ use anyhow::{bail, Result};
 use glam::Vec4;
 use rayflow_accel::AccelStats;
 use rayflow_kernels::{slots, SceneResources};
+use rayflow_pipeline::variant::GpuCount;
 use rayflow_pipeline::{Backend, CpuExecutor, StageTimings, Variant};
 use rayflow_scenes::Scene;
 
 use crate::cpu_session::CpuSession;
 use crate::image_io::RgbImage;
+use crate::render_adaptive::AdaptiveReport;
+use crate::render_cache::BuiltCache;
+use crate::render_hybrid::MissPass;
 
 /// How long to render: a sample count per pixel or a wall-time budget.
 #[derive(Clone, Copy, Debug)]
@@ -130,14 +134,113 @@ pub struct Resume {
     pub whole_passes: bool,
 }
 
-/// Render `scene` with `variant`.
-pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    render_resumed(scene, variant, opts, &Resume::default())
+/// Everything a render made: its report, and what its integrator and driver made on the
+/// way (the irradiance cache of `direct+cache` and `hybrid`, the adaptive driver's tiles).
+pub struct RenderOutcome {
+    pub report: RenderReport,
+    pub cache: Option<CacheOutcome>,
+    pub adaptive: Option<AdaptiveReport>,
 }
 
-/// Render `scene` with `variant`, continuing from `resume` (CPU backend only when resuming).
-/// `opts.budget` counts the *new* samples; the report's film holds all of them and the
-/// report's `spp` counts only the new ones.
+/// The cache a render built before its samples.
+pub struct CacheOutcome {
+    pub built: BuiltCache,
+    /// The hybrid's miss passes (none for `direct+cache`).
+    pub miss_passes: Vec<MissPass>,
+    /// The build and the miss passes, part of the report's `elapsed`.
+    pub seconds: f64,
+}
+
+/// Render `scene` with `variant`.
+pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
+    Ok(render_outcome(scene, variant, opts)?.report)
+}
+
+/// The one dispatch of a render over integrator × adaptive × backend × device count, used
+/// by `rayflow render`, `bench` and `study`: the integrator picks its driver (the cache
+/// first for `direct+cache` and `hybrid`), the driver its backend and devices. A
+/// combination without a driver is an error ([`check_combination`]), never a render of
+/// something else.
+pub fn render_outcome(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<RenderOutcome> {
+    check_combination(variant)?;
+    match variant.integrator.as_str() {
+        "hybrid" => {
+            let hy = crate::render_hybrid::render_hybrid(scene, variant, opts)?;
+            Ok(RenderOutcome {
+                report: hy.report,
+                cache: Some(CacheOutcome {
+                    built: hy.built,
+                    miss_passes: hy.miss_passes,
+                    seconds: hy.cache_seconds,
+                }),
+                adaptive: hy.adaptive,
+            })
+        }
+        "direct+cache" => {
+            let (report, built) = crate::render_cache::render_with_cache(scene, variant, opts)?;
+            let seconds = built.report.total_s;
+            Ok(RenderOutcome {
+                report,
+                cache: Some(CacheOutcome {
+                    built,
+                    miss_passes: Vec::new(),
+                    seconds,
+                }),
+                adaptive: None,
+            })
+        }
+        _ if variant.adaptive.enabled => {
+            let ad = crate::render_adaptive::render_adaptive(scene, variant, opts)?;
+            Ok(RenderOutcome {
+                report: ad.report.clone(),
+                cache: None,
+                adaptive: Some(ad),
+            })
+        }
+        _ => Ok(RenderOutcome {
+            report: render_resumed(scene, variant, opts, &Resume::default())?,
+            cache: None,
+            adaptive: None,
+        }),
+    }
+}
+
+/// The combinations of integrator, adaptive sampling, backend and device count that have
+/// no driver, as errors naming the keys.
+pub fn check_combination(v: &Variant) -> Result<()> {
+    let several = v.gpu_count() != GpuCount::N(1);
+    if several && v.backend == Backend::Cpu {
+        bail!(
+            "{}: keys 'gpus' and 'backend': gpus = {} needs backend gpu or auto (the CPU backend renders on one machine's cores)",
+            v.source,
+            v.gpus
+        );
+    }
+    if v.integrator == "direct+cache" {
+        if v.adaptive.enabled {
+            bail!(
+                "{}: keys 'integrator' and 'adaptive.enabled': direct+cache renders the cache's own image and has no adaptive driver (adaptive sampling with the cache is integrator hybrid)",
+                v.source
+            );
+        }
+        if several {
+            bail!(
+                "{}: keys 'integrator' and 'gpus': direct+cache renders on one device (integrator hybrid spreads a cached render over several)",
+                v.source
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Render `scene` with `variant`, continuing from `resume`: the plain (non-adaptive,
+/// cacheless) drivers, CPU backend only when resuming. `opts.budget` counts the *new*
+/// samples; the report's film holds all of them and the report's `spp` counts only the
+/// new ones.
 pub fn render_resumed(
     scene: Arc<Scene>,
     variant: &Variant,
@@ -145,23 +248,23 @@ pub fn render_resumed(
     resume: &Resume,
 ) -> Result<RenderReport> {
     let resuming = resume.start_sample > 0 || resume.film.is_some() || resume.whole_passes;
+    check_combination(variant)?;
     if resuming && variant.backend != Backend::Cpu {
         anyhow::bail!(
             "{}: key 'backend': resuming a render (a reference) needs backend cpu",
             variant.source
         );
     }
-    if variant.integrator == "hybrid" && !resuming {
-        // The cache is built first; adaptive or not, its own driver.
-        return crate::render_hybrid::render(scene, variant, opts);
-    }
-    if variant.adaptive.enabled && !resuming {
-        // Adaptive on any backend (render_adaptive picks the CPU or the GPU session).
-        return crate::render_adaptive::render(scene, variant, opts);
-    }
-    if variant.integrator == "direct+cache" && !resuming {
-        // The cache is built before the render: its own driver.
-        return crate::render_cache::render(scene, variant, opts);
+    if variant.adaptive.enabled || matches!(variant.integrator.as_str(), "hybrid" | "direct+cache")
+    {
+        anyhow::ensure!(
+            !resuming,
+            "{}: resuming a render (a reference) needs a plain path or direct render, not integrator {}{}",
+            variant.source,
+            variant.integrator,
+            if variant.adaptive.enabled { " with adaptive.enabled" } else { "" }
+        );
+        return Ok(render_outcome(scene, variant, opts)?.report);
     }
     match variant.backend {
         Backend::Cpu => {}

@@ -484,75 +484,14 @@ pub(crate) fn past(deadline: Option<Instant>) -> bool {
     deadline.is_some_and(|d| Instant::now() >= d)
 }
 
-/// A gather batch's wall time as a fixed part plus a part per record, fitted to the batches
-/// measured so far, so that a time-limited build sizes its next batch to end before the
-/// deadline. A GPU batch's fixed part is large (the bounce loop's roulette tail and the
-/// read-back: on an H100 2,048 records took 8.6 ms and 3,414 took 11.9 ms), so a rate
-/// through the origin oversizes the batch after a small one and a build overran its share
-/// by half.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct BatchCost {
-    /// (records, seconds) of every batch measured.
-    batches: Vec<(f64, f64)>,
-}
+/// The tracing target whose debug level turns the cache profile on (`rayflow --log
+/// rayflow::cache=debug`).
+pub const PROFILE_LOG: &str = "rayflow::cache";
 
-impl BatchCost {
-    pub(crate) fn record(&mut self, records: usize, seconds: f64) {
-        if records > 0 {
-            self.batches.push((records as f64, seconds.max(0.0)));
-        }
-    }
-
-    /// (fixed seconds, seconds per record). One batch alone is split half and half (an
-    /// estimate that errs towards a smaller next batch); two or more batches of different
-    /// sizes give a least-squares line, its fixed part kept between zero and the fastest
-    /// batch's time.
-    fn fit(&self) -> Option<(f64, f64)> {
-        let n = self.batches.len() as f64;
-        let (sx, sy) = self.batches.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
-        let (mx, my) = (sx / n.max(1.0), sy / n.max(1.0));
-        let sxx: f64 = self.batches.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
-        let fastest = self.batches.iter().map(|&(_, y)| y).fold(f64::INFINITY, f64::min);
-        let fixed = match self.batches.as_slice() {
-            [] => return None,
-            [(_, y)] => 0.5 * y,
-            _ if sxx > 0.0 => {
-                let sxy: f64 = self
-                    .batches
-                    .iter()
-                    .map(|&(x, y)| (x - mx) * (y - my))
-                    .sum();
-                (my - sxy / sxx * mx).clamp(0.0, fastest)
-            }
-            _ => 0.5 * my,
-        };
-        let per_record = self
-            .batches
-            .iter()
-            .map(|&(x, y)| (y - fixed).max(0.0) / x)
-            .fold(0.0, f64::max);
-        Some((fixed, per_record))
-    }
-
-    /// The most records a batch can take and still end within `seconds` (`None` before
-    /// any batch was measured); 0 when not even the fixed part fits.
-    pub(crate) fn records_within(&self, seconds: f64) -> Option<usize> {
-        let (fixed, per_record) = self.fit()?;
-        let left = seconds - fixed;
-        Some(if left <= 0.0 {
-            0
-        } else if per_record <= 0.0 {
-            usize::MAX
-        } else {
-            (left / per_record).floor().min(usize::MAX as f64 / 2.0) as usize
-        })
-    }
-}
-
-/// `RAYFLOW_CACHE_PROFILE=1`: a line per cache pass and for the G-buffer (where a build's
-/// time goes), on the CPU and the GPU.
+/// The cache profile: a line per cache pass and for the G-buffer (where a build's time
+/// goes), on the CPU and the GPU, while [`PROFILE_LOG`] is enabled at debug level.
 pub(crate) fn profiling() -> bool {
-    std::env::var_os("RAYFLOW_CACHE_PROFILE").is_some_and(|v| v != "0")
+    tracing::enabled!(target: PROFILE_LOG, tracing::Level::DEBUG)
 }
 
 /// The records' validity radii in pixel footprints at their points (`footprints`, one per
@@ -857,7 +796,7 @@ pub fn time_cpu_lookups(
 
 /// Lookup cost per query of each structure over the cache's records on one CPU thread,
 /// queried at the usable G-buffer pixels in pixel order (every k-th, at most 65536;
-/// `RAYFLOW_CACHE_LOOKUP_COST=1`; best of 3 rounds). Lines for stderr.
+/// `rayflow render --lookup-cost`; best of 3 rounds). Lines for stderr.
 pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
     use rayflow_gi::cache::LookupKind;
     let g = &built.gbuffer;
@@ -930,7 +869,7 @@ pub fn render_with_cache(
     let accel_stats = res.accel.stats().clone();
     let t0 = Instant::now();
     let built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
-    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+    if crate::setup::current().lookup_cost {
         for line in cpu_lookup_cost(&built) {
             eprintln!("{line}");
         }
@@ -1048,29 +987,6 @@ pub fn records_overlay(image: &RgbImage, built: &BuiltCache, exposure: f32) -> V
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn batch_cost_splits_fixed_and_per_record_time_and_sizes_batches_to_the_time_left() {
-        let mut c = BatchCost::default();
-        assert_eq!(c.records_within(1.0), None, "no batch measured yet");
-        // One batch: half of it taken as fixed, so the next batch errs small.
-        c.record(2048, 0.008);
-        assert_eq!(c.records_within(0.004), Some(0));
-        assert_eq!(c.records_within(0.008), Some(2048));
-        // Two sizes on the line 4 ms + 2 us per record: the line is recovered.
-        let mut c = BatchCost::default();
-        c.record(1000, 0.006);
-        c.record(3000, 0.010);
-        assert_eq!(c.records_within(0.003), Some(0), "under the fixed part");
-        let n = c.records_within(0.014).unwrap();
-        assert!((4990..=5000).contains(&n), "{n}");
-        // A noisy line never gives a negative fixed part or a batch past the time.
-        let mut c = BatchCost::default();
-        c.record(1000, 0.002);
-        c.record(2000, 0.0021);
-        c.record(4000, 0.009);
-        let n = c.records_within(0.009).unwrap();
-        assert!(n <= 4000, "{n}");
-    }
 
     use super::*;
 

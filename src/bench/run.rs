@@ -13,7 +13,7 @@ use serde::Serialize;
 use super::suite::{BudgetLevel, Suite, SuiteScene, SuiteVariant};
 use crate::image_io::{self, RgbImage};
 use crate::reference::{render_reference, AddSamples, ReferenceSpec};
-use crate::render::{render, Budget, RenderOptions, RenderReport};
+use crate::render::{Budget, RenderOptions, RenderReport};
 
 /// How [`run_suite`] runs.
 #[derive(Clone, Debug, Default)]
@@ -611,27 +611,19 @@ fn fill(rec: &mut RunRecord, v: &Variant, m: Measured) {
     rec.heatmap = m.heatmap;
 }
 
-/// Renders like [`render`], and where the integrator builds an irradiance cache first, also
-/// returns its build time and record count (`None` = no cache, written as null). The test
-/// mirrors `render_resumed`'s dispatch to the cache driver; a new cached integrator (the
-/// hybrid) adds its driver here.
+/// Renders through the one dispatch ([`crate::render::render_outcome`]) and, where the
+/// integrator builds an irradiance cache first, returns its build time and record count
+/// (`None` = no cache, written as null).
 fn render_measuring_cache(
     scene: &Arc<Scene>,
     v: &Variant,
     opts: &RenderOptions,
 ) -> Result<(RenderReport, Option<(f64, u64)>)> {
-    if v.integrator == "direct+cache" && !v.adaptive.enabled {
-        let (report, built) = crate::render_cache::render_with_cache(scene.clone(), v, opts)?;
-        let cache = (built.report.total_s, built.report.records as u64);
-        return Ok((report, Some(cache)));
-    }
-    if v.integrator == "hybrid" {
-        // Build time here covers the G-buffer cache passes and the miss passes.
-        let hy = crate::render_hybrid::render_hybrid(scene.clone(), v, opts)?;
-        let cache = (hy.cache_seconds, hy.built.cache.records.len() as u64);
-        return Ok((hy.report, Some(cache)));
-    }
-    Ok((render(scene.clone(), v, opts)?, None))
+    let outcome = crate::render::render_outcome(scene.clone(), v, opts)?;
+    let cache = outcome
+        .cache
+        .map(|c| (c.seconds, c.built.cache.records.len() as u64));
+    Ok((outcome.report, cache))
 }
 
 /// Peak resident set size of this process (Linux VmHWM), if known.

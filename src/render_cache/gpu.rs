@@ -11,10 +11,10 @@
 //! shadow, shade, cache_lookup, store — runs in batches in the CPU driver's work order, so
 //! both backends take the same samples.
 //!
-//! `RAYFLOW_CACHE_BUILDS=N` builds the cache N times (timing: the first build runs with
-//! cold shader caches and idle clocks) and renders with the last;
-//! `RAYFLOW_CACHE_LOOKUP_COST=1` prints the lookup cost per query of each structure on the
-//! GPU and on one CPU thread, queried at every usable G-buffer pixel.
+//! `rayflow render --cache-builds N` builds the cache N times (timing: the first build runs
+//! with cold shader caches and idle clocks) and renders with the last; `--lookup-cost`
+//! prints the lookup cost per query of each structure on the GPU and on one CPU thread,
+//! queried at every usable G-buffer pixel.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -93,7 +93,7 @@ pub struct GpuPasses<'a> {
     /// In the warm-up (no profile lines).
     priming: bool,
     /// Gather batches' times, for sizing batches under a deadline (kept over the passes).
-    batch_cost: super::BatchCost,
+    batch_cost: crate::batch_cost::BatchCost,
     ctx: Arc<GpuContext>,
 }
 
@@ -151,8 +151,8 @@ impl<'a> GpuPasses<'a> {
         )
         .context("building the cache's G-buffer pass on the GPU")?;
         let per_record = integrators::sector_layout(variant).count();
-        // The gather's slots obey the render's GPU memory budget (RAYFLOW_GPU_POOL_MIB).
-        let budget = crate::render_gpu::env_number("RAYFLOW_GPU_POOL_MIB")?.unwrap_or(2048) << 20;
+        // The gather's slots obey the render's GPU memory budget (`pool.gpu_mib`).
+        let budget = variant.pool.gpu_mib << 20;
         let gather_variant = integrators::gather_variant(variant);
         let mut made = None;
         for (k, &pool) in pools.iter().enumerate() {
@@ -443,7 +443,7 @@ impl CachePasses for GpuPasses<'_> {
                 None => self.records_per_batch,
                 Some(d) => {
                     let left = d.saturating_duration_since(Instant::now()).as_secs_f64();
-                    match self.batch_cost.records_within(left) {
+                    match self.batch_cost.units_within(left) {
                         None => self.records_per_batch.min(DEADLINE_FIRST_BATCH),
                         // Too little time for a batch worth its fixed cost: stop here.
                         Some(n) if n < DEADLINE_FIRST_BATCH / 4 && n < pixels.len() - start => {
@@ -503,7 +503,7 @@ impl CachePasses for GpuPasses<'_> {
             }
             if profiling() && !self.priming {
                 // Where a gather's fixed cost goes: bounce iterations (the roulette tail of
-                // the gather paths), readbacks, and with RAYFLOW_GPU_TIMESTAMPS=1 the GPU
+                // the gather paths), readbacks, and with --gpu-timestamps the GPU
                 // time of each stage in this batch.
                 let mut stages = String::new();
                 for (name, d, _) in &exec.timings.stages {
@@ -577,7 +577,7 @@ pub fn build_cache_gpu(
 ) -> Result<BuiltCache> {
     let mut passes = GpuPasses::new(ctx, res, variant, opts, gpu_opts)?;
     let mut built = build_cache_with(&mut passes, variant, opts.time_limit)?;
-    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+    if crate::setup::current().lookup_cost {
         // The lookup-cost report queries at every usable pixel, on the host too.
         built.gbuffer = passes.read_gbuffer()?;
     }
@@ -659,11 +659,7 @@ pub fn render_on(
     let (w, h) = (opts.width, opts.height);
     let (res, build_time) = super::scene_resources(scene.clone(), variant, w, h)?;
     let accel_stats = res.accel.stats().clone();
-    let builds = std::env::var("RAYFLOW_CACHE_BUILDS")
-        .ok()
-        .and_then(|v| v.trim().parse::<u32>().ok())
-        .unwrap_or(1)
-        .max(1);
+    let builds = crate::setup::current().cache_builds.max(1);
     crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
     let t0 = Instant::now();
     let built = match build {
@@ -677,7 +673,7 @@ pub fn render_on(
             builds,
         )?,
     };
-    if std::env::var("RAYFLOW_CACHE_LOOKUP_COST").is_ok_and(|v| v == "1") {
+    if crate::setup::current().lookup_cost {
         for line in lookup_cost(&ctx, &built)? {
             eprintln!("{line}");
         }

@@ -1,16 +1,16 @@
 //! Batch sizes of a GPU render under a time budget.
 //!
 //! A hardware GPU's pool holds several whole passes (11 at 1024×768 in 2 GiB of slots), and
-//! one such batch takes tens of milliseconds, so a 0.06-s budget used to run a whole pool
-//! and stop far past its time. [`TimedBatches`] starts with one pass (every pixel gets a
+//! one such batch takes tens of milliseconds, so a 0.06-s budget that ran a whole pool
+//! would stop far past its time. [`TimedBatches`] starts with one pass (every pixel gets a
 //! sample, and its time gives the rate), then gives each batch the whole passes that the
-//! remaining time holds at the last batch's rate per pass: at least one, never more than
-//! the pool. That rate folds the batch's fixed cost (the bounce loop's tail, its read-backs)
-//! into each pass, so it overestimates a longer batch and the batch ends inside the budget.
-//! Until session 13 a batch could also at most double the last one's passes; on an H200 a
-//! one-pass `path` batch at 1024×768 took 14.6 ms and an eight-pass one 24 ms, so the
-//! doubling steps (1, 2, 4, 8 passes) spent most of a 0.1-s budget on fixed costs.
+//! remaining time holds at the cost the batches so far ran at: a fixed part per batch (the
+//! bounce loop's tail, its syncs and read-backs) plus a part per pass ([`BatchCost`]). At
+//! least one pass, never more than the pool. A cost per pass alone (the fixed part folded
+//! in) gave a 256×256 render after a 20-ms cache build four one-pass batches of 7–10 ms
+//! each, where one batch of all four passes takes about as long as one.
 
+use crate::batch_cost::BatchCost;
 use crate::render::Budget;
 
 /// See the module documentation.
@@ -20,8 +20,8 @@ pub struct TimedBatches {
     pool: usize,
     /// The time budget, when the render has one and its pool holds several whole passes.
     seconds: Option<f64>,
-    /// The last batch: work items and wall seconds.
-    last: Option<(usize, f64)>,
+    /// The batches so far, in passes.
+    cost: BatchCost,
 }
 
 impl TimedBatches {
@@ -36,7 +36,7 @@ impl TimedBatches {
             pixels,
             pool,
             seconds,
-            last: None,
+            cost: BatchCost::default(),
         }
     }
 
@@ -46,24 +46,16 @@ impl TimedBatches {
         let Some(budget) = self.seconds else {
             return self.pool;
         };
-        let Some((n, secs)) = self.last else {
-            return self.pixels;
-        };
         let pool_passes = self.pool / self.pixels;
-        let last_passes = (n / self.pixels).max(1);
-        let per_pass = secs / last_passes as f64;
-        let remaining = budget - elapsed;
-        let fit = if per_pass > 0.0 {
-            (remaining / per_pass).floor().max(0.0) as usize
-        } else {
-            pool_passes
+        let Some(fit) = self.cost.units_within(budget - elapsed) else {
+            return self.pixels;
         };
         fit.clamp(1, pool_passes) * self.pixels
     }
 
     /// `n` work items took `seconds`.
     pub fn record(&mut self, n: usize, seconds: f64) {
-        self.last = Some((n, seconds));
+        self.cost.record((n / self.pixels).max(1), seconds);
     }
 }
 
@@ -88,19 +80,16 @@ mod tests {
     fn the_first_batch_is_one_pass_and_later_ones_fill_the_remaining_time() {
         let mut b = TimedBatches::new(Budget::Seconds(0.1), 11 * PX, PX);
         assert_eq!(b.next_len(0.0), PX, "one pass first");
-        // One pass took 15 ms: 85 ms are left, 5 passes fit at that rate.
-        b.record(PX, 0.015);
-        assert_eq!(b.next_len(0.015), 5 * PX);
-        // 5 passes took 20 ms (4 ms a pass): 65 ms left hold 16, the pool 11.
-        b.record(5 * PX, 0.020);
-        assert_eq!(b.next_len(0.035), 11 * PX);
-        // 11 passes in 22 ms (2 ms a pass), 43 ms left: 21 fit, the pool again.
-        b.record(11 * PX, 0.022);
-        assert_eq!(b.next_len(0.057), 11 * PX);
-        b.record(11 * PX, 0.022);
-        // 21 ms left: 10 passes.
-        assert_eq!(b.next_len(0.079), 10 * PX);
-        b.record(10 * PX, 0.020);
+        // One pass took 20 ms, taken as 10 ms fixed + 10 ms a pass: 80 ms left hold 7.
+        b.record(PX, 0.020);
+        assert_eq!(b.next_len(0.020), 7 * PX);
+        // 7 passes took 24 ms: the line through both is 19.33 ms + 0.67 ms a pass, the
+        // 56 ms left hold the whole pool.
+        b.record(7 * PX, 0.024);
+        assert_eq!(b.next_len(0.044), 11 * PX);
+        // Fixed costs dominate: 22 ms left hold one batch of 3 passes, not 1.
+        b.record(11 * PX, 0.026);
+        assert_eq!(b.next_len(0.078), 3 * PX);
         // Past the budget: one pass (the driver stops before running it).
         assert_eq!(b.next_len(0.101), PX);
     }
