@@ -10,7 +10,7 @@
 //!
 //! Knobs: `MRAYS_QUICK=1` (one pass, for valgrind), `TUNE="slow:8:3,fast:4:1"` (build with
 //! obvhs preset fast|med|slow|vslow, max leaf size, collapse traversal cost instead of the two
-//! AccelKinds), `RAYFLOW_ACCEL_NO_AVX2=1` (baseline-SSE build of the traversal).
+//! AccelKinds); `--features baseline-traversal` times the baseline-SSE build of the traversal.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

@@ -687,9 +687,10 @@ pub(crate) fn traverse4<const ANY: bool, const COUNT: bool>(
     }
 }
 
-/// Whether the AVX2 build of the 4-wide traversal is used: CPU support detected at run time, unless
-/// the environment variable `RAYFLOW_ACCEL_NO_AVX2` is set (checked once).
-#[cfg(target_arch = "x86_64")]
+/// Whether the AVX2 build of the 4-wide traversal is used: CPU support detected at run time
+/// (checked once), unless the crate is built with the `baseline-traversal` feature (to time
+/// the x86-64 baseline build against it).
+#[cfg(all(target_arch = "x86_64", not(feature = "baseline-traversal")))]
 pub fn uses_avx2() -> bool {
     use std::sync::atomic::{AtomicU8, Ordering};
     static STATE: AtomicU8 = AtomicU8::new(0);
@@ -697,8 +698,7 @@ pub fn uses_avx2() -> bool {
         1 => false,
         2 => true,
         _ => {
-            let yes = std::env::var_os("RAYFLOW_ACCEL_NO_AVX2").is_none()
-                && std::arch::is_x86_feature_detected!("avx2")
+            let yes = std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("bmi1")
                 && std::arch::is_x86_feature_detected!("bmi2")
                 && std::arch::is_x86_feature_detected!("popcnt")
@@ -709,7 +709,7 @@ pub fn uses_avx2() -> bool {
     }
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(any(not(target_arch = "x86_64"), feature = "baseline-traversal"))]
 pub fn uses_avx2() -> bool {
     false
 }
