@@ -532,6 +532,10 @@ mod tests {
             .count()
     }
 
+    /// Keep the charts this test writes (`rayflow_plot_PID` in the system's temp folder) to
+    /// look at them; a failing test keeps them anyway, as it never reaches the clean-up.
+    const KEEP_PLOTS: bool = false;
+
     #[test]
     fn all_three_charts_write_svg_and_png_with_text() {
         let dir = std::env::temp_dir().join(format!("rayflow_plot_{}", std::process::id()));
@@ -583,7 +587,7 @@ mod tests {
         }];
         let err = loglog_chart(dir.join("bad"), "t", "x", "y", &bad).unwrap_err();
         assert!(format!("{err:#}").contains("positive"), "{err:#}");
-        if std::env::var_os("RAYFLOW_KEEP_PLOTS").is_none() {
+        if !KEEP_PLOTS {
             std::fs::remove_dir_all(&dir).ok();
         }
     }

@@ -251,9 +251,10 @@ pub fn apply(text: &str, muts: &[Mutation]) -> String {
     s
 }
 
-/// Cases per fuzz property: `RAYFLOW_FUZZ_CASES`, else `default`.
+/// Cases per fuzz property: `default`, or for a longer run the count in proptest's own
+/// `PROPTEST_CASES` (the explicit `cases` of a test's `Config` would otherwise override it).
 pub fn cases(default: u32) -> u32 {
-    std::env::var("RAYFLOW_FUZZ_CASES")
+    std::env::var("PROPTEST_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)

@@ -4,7 +4,7 @@
 //! file (and, for a parse error, a line that exists). A panic fails the property.
 //!
 //! CI runs a bounded pass (the default case count); a longer run:
-//! `RAYFLOW_FUZZ_CASES=20000 cargo test --release -p rayflow-scenes --test fuzz`.
+//! `PROPTEST_CASES=20000 cargo test --release -p rayflow-scenes --test fuzz`.
 
 #[path = "../fuzz/mutate.rs"]
 mod mutate;
