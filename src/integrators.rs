@@ -66,7 +66,7 @@ pub fn build_graph(
         inputs: vec![slots::WORK, slots::FILM],
     };
     // traversal.scheme = split: traverse/intersect with a leaf list (kernels::traverse).
-    rayflow_kernels::traverse::apply_scheme(&mut spec, variant);
+    rayflow_kernels::scheme::apply_scheme(&mut spec, variant);
     spec.build(features, variant)
 }
 
@@ -210,7 +210,7 @@ pub fn build_hybrid_graph(
         inputs: vec![slots::WORK, slots::FILM],
     };
     // traversal.scheme = split: as in `path`.
-    rayflow_kernels::traverse::apply_scheme(&mut spec, variant);
+    rayflow_kernels::scheme::apply_scheme(&mut spec, variant);
     spec.build(features, variant)
 }
 

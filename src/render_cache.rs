@@ -16,7 +16,7 @@ use rayflow_gi::cache::{
     clamp::clamp_neighbours, clamp_radius, place, thin_misses_z_order, GBufferView,
     IrradianceCache, PlacementParams, Record,
 };
-use rayflow_kernels::{intersect::NO_MATERIAL, slots, SceneResources};
+use rayflow_kernels::{slots, slots::NO_MATERIAL, SceneResources};
 use rayflow_pipeline::{Backend, CpuExecutor, Sizes, Variant};
 use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
 use rayon::prelude::*;

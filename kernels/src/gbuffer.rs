@@ -8,7 +8,6 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, V
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
-use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::slots::*;
 

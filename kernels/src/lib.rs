@@ -19,10 +19,12 @@ pub mod motion;
 pub mod raygen;
 pub mod resources;
 pub mod sampler;
+pub mod scheme;
 pub mod shade;
 pub mod shadow;
 pub mod slots;
 pub mod store;
+pub mod surface;
 pub mod traverse;
 
 pub use resources::{KernelSettings, SceneResources};

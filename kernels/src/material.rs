@@ -9,7 +9,6 @@ use rayon::prelude::*;
 
 use crate::frame::{pack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
-use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::sampler::{bsdf_set, Sampler};
 use crate::slots::*;

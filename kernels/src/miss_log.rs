@@ -10,7 +10,6 @@ use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
-use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::slots::*;
 

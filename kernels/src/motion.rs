@@ -9,7 +9,7 @@ use rayflow_accel::{
 };
 use rayflow_scenes::{Instance, Pose, Scene};
 
-use crate::intersect::surface_at;
+use crate::surface::surface_at;
 
 fn pose(p: &Pose) -> InstancePose {
     InstancePose {

@@ -8,7 +8,6 @@ use rayon::prelude::*;
 
 use crate::frame::{unpack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
-use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::slots::*;
 

@@ -8,7 +8,6 @@ use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
 use crate::frame::selection_normal;
-use crate::intersect::NO_MATERIAL;
 use crate::resources::SceneResources;
 use crate::sampler::{light_set, Sampler};
 use crate::slots::*;

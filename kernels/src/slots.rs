@@ -241,3 +241,7 @@ pub fn split_declarations() -> Vec<SlotDecl> {
         SlotDecl::stream(TRAV, Capacity::PathPool, &[col("leaf_count", U32)]),
     ]
 }
+
+/// Material id a surface record holds for a ray that hit nothing (the `hit` slot's
+/// `material` column): every stage reading hits tests for it.
+pub const NO_MATERIAL: u32 = u32::MAX;

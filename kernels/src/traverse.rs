@@ -1,16 +1,13 @@
 //! traverse: walk the accel structure for every live ray. `fused` (the paper's uber-kernel,
 //! [`Traverse`]): the walk runs the watertight triangle tests itself and returns the closest
-//! hit. `split` ([`TraverseSplit`], [`Requeue`], [`apply_scheme`]): traverse writes up to K
+//! hit. `split` ([`TraverseSplit`], [`Requeue`], applied to a graph by [`crate::scheme::apply_scheme`]): traverse writes up to K
 //! candidate leaves per ray into a leaf list, intersect tests them, unresolved rays return
 //! to traverse.
 
 use glam::{Vec2, Vec4};
 use rayflow_accel::Ray;
-use std::sync::Arc;
 
-use rayflow_pipeline::{
-    CpuCtx, GraphSpec, Need, PipelineError, Scatter, Stage, StageKind, TraversalScheme, Variant,
-};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -217,33 +214,4 @@ impl Stage<SceneResources> for Requeue {
         ctx.set_queue(LIVE, &live)?;
         ctx.set_queue(TRAV_PENDING, &[])
     }
-}
-
-/// Turn a path graph spec into the variant's traversal scheme: for `split`, traverse and
-/// intersect become [`TraverseSplit`] and [`IntersectSplit`](crate::intersect::IntersectSplit),
-/// [`Requeue`] follows the bounce loop's last stage and ends the loop, and the split slots
-/// are declared. A spec without a bounce loop or a traverse stage is left as it is.
-pub fn apply_scheme(spec: &mut GraphSpec<SceneResources>, variant: &Variant) {
-    if variant.traversal.scheme != TraversalScheme::Split {
-        return;
-    }
-    let Some(bounce) = spec.bounce.as_mut() else {
-        return;
-    };
-    let pos = |stages: &[Arc<dyn Stage<SceneResources>>], n: &str| {
-        stages.iter().position(|s| s.name() == n)
-    };
-    let (Some(t), Some(i), Some(last)) = (
-        pos(&spec.stages, "traverse"),
-        pos(&spec.stages, "intersect"),
-        pos(&spec.stages, bounce.last),
-    ) else {
-        return;
-    };
-    let k = variant.traversal.leaf_list;
-    spec.stages[t] = Arc::new(TraverseSplit { leaf_list: k });
-    spec.stages[i] = Arc::new(crate::intersect::IntersectSplit { leaf_list: k });
-    spec.stages.insert(last + 1, Arc::new(Requeue));
-    bounce.last = "requeue";
-    spec.slots.extend(split_declarations());
 }
