@@ -1,4 +1,4 @@
-//! The hybrid renderer (issue 6, the paper's complete method): the irradiance cache for the
+//! The hybrid renderer (the paper's complete method): the irradiance cache for the
 //! indirect light of diffuse lobes, (adaptive) path tracing for everything else.
 //!
 //! 1. Build the cache from the camera's G-buffer (screen-space placement, cache passes
@@ -72,7 +72,7 @@ pub fn render_hybrid(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<HybridOutcome> {
-    // `gpus` other than 1: the cache built once, one session per device (issue 10).
+    // `gpus` other than 1: the cache built once, one session per device.
     let several = variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1);
     match variant.backend {
         Backend::Cpu => {}

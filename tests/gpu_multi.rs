@@ -17,7 +17,8 @@ use rayflow::render_adaptive::AdaptiveReport;
 use rayflow::render_gpu::multi::render_devices;
 use rayflow::render_gpu::render_on;
 use rayflow::render_hybrid::gpu::{
-    render_adaptive_with_cache_devices, render_hybrid_devices, render_with_cache_devices,
+    render_adaptive_with_cache_devices, render_hybrid_devices, render_hybrid_gpu,
+    render_with_cache_devices,
 };
 
 /// Adaptive settings that converge some pixels within a few passes of 2 rays a pixel.
@@ -146,6 +147,11 @@ fn hybrid_over_two_logical_devices_equals_one() {
     let o = common::spp_options(32, 32, 4);
     let g = GpuOptions::default();
     let whole = render_hybrid_devices(&devices(&ctx, 1), scene.clone(), &v, &o, &g).unwrap();
+    // The single-device driver (whole passes in the global work order) adds each pixel's
+    // samples in the same order: the same cache and the same film, bit for bit.
+    let single = render_hybrid_gpu(ctx.clone(), scene.clone(), &v, &o, &g).unwrap();
+    assert_eq!(single.built.cache.records.len(), whole.built.cache.records.len());
+    assert_same_film("hybrid, single-device driver", &single.report, &whole.report);
     let cache = whole.built.cache.clone();
     assert!(!cache.records.is_empty(), "an empty cache tests nothing");
     assert!(

@@ -20,7 +20,7 @@
 //!    (render_adaptive::gpu::render_adaptive_sessions: the same tile scheduler as the CPU,
 //!    tile statistics on the device) over a session of the hybrid graph with the cache
 //!    uploaded ([`GpuSession::from_resources`] with the cache): [`render_adaptive_with_cache`].
-//! 4. Several devices (issue 10, `--gpus N`): [`render_hybrid_devices`]. The cache is built
+//! 4. Several devices (`--gpus N`): [`render_hybrid_devices`]. The cache is built
 //!    once, on the first device; every device gets its own session (scene, accel and cache
 //!    uploaded); plain renders go through the multi-device tile-unit driver
 //!    (render_gpu::multi::render_sessions), adaptive ones through the adaptive driver over
@@ -84,14 +84,15 @@ pub fn render_hybrid_gpu(
     )
 }
 
-/// The whole hybrid render over `ctxs` (issue 10, `--gpus N`): the cache built once, on the
+/// The whole hybrid render over `ctxs` (`--gpus N`): the cache built once, on the
 /// first device, then one session per device with its own copy of the scene, accel and
 /// cache ([`GpuSession::from_resources`] with the cache), the render through the
 /// multi-device drivers ([`render_with_cache_devices`], [`render_adaptive_with_cache_devices`]):
 /// tiles go to whichever device has room, the films are merged on the host, and the image
-/// is the same for the same seed whatever the number of devices (the single-device driver
-/// of [`render_hybrid_gpu`] orders its work differently). A plain render takes `--spp`
-/// only, as the multi-device path driver does.
+/// is the same for the same seed whatever the number of devices, and the same as the
+/// single-device driver's ([`render_hybrid_gpu`]), bit for bit: every driver adds a pixel's
+/// samples in ascending sample order. A plain render takes `--spp` only, as the
+/// multi-device path driver does.
 pub fn render_hybrid_devices(
     ctxs: &[Arc<GpuContext>],
     scene: Arc<Scene>,
@@ -319,9 +320,9 @@ pub fn render_adaptive_with_cache_devices(
 /// Plain render of the hybrid graph over `ctxs` with `cache` at `opts.budget` samples per
 /// pixel (`--spp`): one session per device built from `res` with the cache uploaded, the
 /// multi-device tile-unit driver over them (render_gpu::multi::render_sessions). The image
-/// is the same whatever the number of devices; it is not [`render_with_cache`]'s bit for
-/// bit (another work order). `elapsed` is the render's own time (the caller adds the
-/// cache's).
+/// is the same whatever the number of devices, and [`render_with_cache`]'s bit for bit (its
+/// batches hold whole passes instead of tile units, but each pixel's samples are added in
+/// the same order). `elapsed` is the render's own time (the caller adds the cache's).
 pub fn render_with_cache_devices(
     ctxs: &[Arc<GpuContext>],
     res: &SceneResources,
