@@ -8,7 +8,7 @@
 //! the same hits.
 //!
 //! cargo run --release --example motion_instances -- [--scene conference] [--count 300000]
-//!     [--split objects|grid:4] [--accel bvh2] [--reps 3] [--out FILE]
+//!     [--split objects|grid:4] [--accel bvh2] [--reps 3] [--out FILE] [--scene-dir DIR]
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -111,7 +111,8 @@ fn main() -> Result<()> {
                 .with_context(|| format!("--{name} needs a value"))?,
         );
     }
-    let scene = load_study_scene(&arg(&opts, "scene", "conference"))?;
+    let scene_dir = opts.get("scene-dir").map(std::path::Path::new);
+    let scene = load_study_scene(&arg(&opts, "scene", "conference"), scene_dir)?;
     let count: usize = arg(&opts, "count", "300000").parse()?;
     let reps: usize = arg(&opts, "reps", "3").parse()?;
     let split = arg(&opts, "split", "objects");

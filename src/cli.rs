@@ -13,6 +13,74 @@ use clap::{Args, Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
+    /// Log filter, as RUST_LOG writes it: TARGET=LEVEL pairs or a bare level, comma-separated.
+    /// Targets: rayflow::gpu::batches (debug: each GPU batch's wall time, each clock
+    /// warm-up's submissions, the bench's settling between runs) and rayflow::cache (debug:
+    /// a line per cache pass, gather batch and miss lookup, where a build's time goes);
+    /// `--log rayflow=debug` turns both on. Lines go to stderr.
+    #[arg(long, global = true, value_name = "FILTER")]
+    pub log: Option<String>,
+}
+
+/// How GPU contexts are opened and the GPU executor runs, for every command that uses a GPU
+/// (global flags: they may stand before or after the command).
+#[derive(Args, Debug, Clone, Default)]
+pub struct GpuArgs {
+    /// Take the Vulkan adapter whose name contains TEXT (case-insensitive). With
+    /// `--backend auto` an adapter named on purpose is taken even when it is a software one.
+    #[arg(long, global = true, value_name = "TEXT")]
+    pub gpu_adapter: Option<String>,
+    /// Request the device with max_storage_buffer_binding_size lowered to BYTES (to see how
+    /// a render meets a small GPU's limits on a big one).
+    #[arg(long, global = true, value_name = "BYTES")]
+    pub gpu_max_binding: Option<u64>,
+    /// Request the device with max_buffer_size (and the binding size with it) lowered to
+    /// BYTES.
+    #[arg(long, global = true, value_name = "BYTES")]
+    pub gpu_max_buffer: Option<u64>,
+    /// With `--gpus N` and fewer than N adapters, open the rest as logical devices on the
+    /// first adapter (a render over several devices tested on one GPU) instead of failing.
+    #[arg(long, global = true)]
+    pub gpu_logical_devices: bool,
+    /// Create shader modules without runtime bounds checks.
+    #[arg(long, global = true)]
+    pub gpu_trusted_shaders: bool,
+    /// Bounces the first batch's loop dispatches between two reads of its queue length
+    /// (later batches start with the bounces the last one needed) [default: 4].
+    #[arg(long, global = true, value_name = "K",
+          value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub gpu_bounces_per_sync: Option<u32>,
+    /// Workgroups of a persistent dispatch (`traversal.distribution` persistent-static or
+    /// persistent-atomic) [default: 2048].
+    #[arg(long, global = true, value_name = "G",
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub gpu_persistent_groups: Option<u32>,
+    /// Per-stage GPU timestamp queries where the adapter has them (a query between every
+    /// two dispatches costs GPU time, so they are off unless asked for): per-stage times in
+    /// the "gpu:" line, the sidecar and the bench's results.
+    #[arg(long, global = true)]
+    pub gpu_timestamps: bool,
+    /// Leave the zero-filling of the slot buffers to wgpu, which does it at their first use
+    /// (inside the first timed batch), instead of clearing them at set-up (for comparison).
+    #[arg(long, global = true)]
+    pub gpu_no_clear_slots: bool,
+}
+
+/// The GPU clock warm-up before timed GPU loops (`render`, `bench`).
+#[derive(Args, Debug, Clone)]
+pub struct WarmClocksArgs {
+    /// When timed GPU loops first warm the GPU's clocks with a small kernel: `armed` (the
+    /// bench, before each measured run), `always` (single renders too) or `never`.
+    #[arg(long, value_enum, default_value_t = crate::setup::WarmClocksWhen::Armed)]
+    pub warm_clocks: crate::setup::WarmClocksWhen,
+    /// Shortest clock warm-up, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.1, value_parser = parse_seconds)]
+    pub warm_clocks_min: f64,
+    /// Longest clock warm-up, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, value_parser = parse_seconds)]
+    pub warm_clocks_max: f64,
 }
 
 #[derive(Subcommand, Debug)]
@@ -86,6 +154,13 @@ pub struct BenchArgs {
     /// Check the suite and list the runs (and what would be skipped, and why); render nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Between runs only wait for the GPU, without the tiny probe submission that lets wgpu
+    /// free the finished run's buffers then rather than during the next run (for
+    /// comparison).
+    #[arg(long)]
+    pub no_settle_probe: bool,
+    #[command(flatten)]
+    pub warm_clocks: WarmClocksArgs,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -189,6 +264,19 @@ pub struct RenderArgs {
     /// scale).
     #[arg(long)]
     pub sample_map: Option<PathBuf>,
+    /// direct+cache on the GPU: build the cache N times and render with the last (the first
+    /// build runs with cold shader caches and idle clocks; the earlier builds print their
+    /// times).
+    #[arg(long, value_name = "N", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub cache_builds: u32,
+    /// direct+cache: print the lookup cost per query of each lookup structure over the
+    /// cache's records, on the GPU and on one CPU thread, queried at the usable G-buffer
+    /// pixels.
+    #[arg(long)]
+    pub lookup_cost: bool,
+    #[command(flatten)]
+    pub warm_clocks: WarmClocksArgs,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -203,6 +291,14 @@ pub struct GraphArgs {
     /// Also write Graphviz DOT to this file.
     #[arg(long)]
     pub dot: Option<PathBuf>,
+}
+
+/// Seconds: a finite number, at least 0.
+pub fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("'{s}': expected seconds, a finite number >= 0")),
+    }
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {

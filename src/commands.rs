@@ -12,6 +12,7 @@ use crate::image_io;
 use crate::render::{Budget, RenderOptions};
 
 pub fn run(cli: Cli) -> Result<()> {
+    crate::setup::install(crate::setup::Setup::from_cli(&cli));
     match cli.command {
         Command::Render(a) => cmd_render(a),
         Command::Graph(a) => cmd_graph(a),

@@ -3,19 +3,13 @@
 //! camera, Sobol table), every stage compiled once; per batch the driver writes the work
 //! items (pixel, sample) and the store period, and the bounce loop runs on the GPU.
 //!
-//! Environment switches: `RAYFLOW_GPU_ADAPTER=<substring>` picks an adapter by name,
-//! `RAYFLOW_GPU_TRUSTED=1` creates shader modules without runtime bounds checks,
-//! `RAYFLOW_GPU_SYNC=K` starts the first batch's bounce loop with chunks of K bounces
-//! between readbacks (default 4; later batches start with the bounces the last one needed),
-//! `RAYFLOW_GPU_TIMESTAMPS=1` turns the per-stage timestamp queries on (off by default:
-//! a query between every two dispatches costs GPU time),
-//! `RAYFLOW_GPU_POOL=N` sets the path pool (default: the variant's `pool.paths`, except on a
-//! hardware GPU with `pool.paths` left at its default, where the pool is as large as
-//! `RAYFLOW_GPU_POOL_MIB` (default 2048) MiB of slots and the adapter's limits allow),
-//! `RAYFLOW_GPU_PERSISTENT_GROUPS=G` sets the workgroups of a persistent dispatch (the
-//! variant's `traversal.distribution` picks plain / persistent-static / persistent-atomic),
-//! `RAYFLOW_GPU_BATCH_LOG=1` prints every batch's wall time (where a short time budget goes:
-//! the first batches of a render run on idle clocks and cold caches).
+//! What the command line sets beyond the variant ([`crate::setup::Setup`], from the global
+//! `--gpu-*` flags) reaches the contexts opened here (adapter, lowered limits, logical
+//! devices) and the executor options of [`gpu_options`] (trusted shaders, bounces per sync,
+//! persistent workgroups, timestamps, slot clearing); the variant's `pool.gpu_paths` and
+//! `pool.gpu_mib` size the path pool (`choose_pool`). Each batch's wall time is a debug
+//! event of [`BATCH_LOG`] (where a short time budget goes: the first batches of a render
+//! run on idle clocks and cold caches).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -36,7 +30,9 @@ pub mod multi;
 mod timed_batches;
 
 pub(crate) use clock_warmup::warm_clocks_before_timing;
-pub use clock_warmup::{arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup};
+pub use clock_warmup::{
+    arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup, ClockWarmup, WarmClocksWhen,
+};
 pub use timed_batches::TimedBatches;
 
 /// Statistics the GPU kernels count.
@@ -128,16 +124,17 @@ pub fn share_gpu_context() {
 /// Between the runs of one process (`rayflow bench`): wait for the shared context's queue,
 /// then one tiny real submission, waited for ([`GpuContext::probe_latency`]): it lets wgpu
 /// free the finished run's buffers now rather than during the next run's batches.
-/// `RAYFLOW_BENCH_SETTLE=0` only waits. Returns the probe's seconds; a no-op without a
-/// shared context. In one bench process (session 13, an H200), `path` at 0.08 s after a
-/// cache build rendered 3 spp without the probe and 26 with it (0.4–0.9 ms each).
-pub fn settle_shared_gpu_context() -> Result<f64> {
+/// Without `probe` (`rayflow bench --no-settle-probe`) it only waits. Returns the probe's
+/// seconds; a no-op without a shared context. In one bench process (an H200), `path` at
+/// 0.08 s after a cache build rendered 3 spp without the probe and 26 with it (0.4–0.9 ms
+/// each).
+pub fn settle_shared_gpu_context(probe: bool) -> Result<f64> {
     let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
     let Some(ctx) = ctx else {
         return Ok(0.0);
     };
     let what = || format!("settling {} between renders", ctx.describe());
-    if std::env::var("RAYFLOW_BENCH_SETTLE").is_ok_and(|v| v == "0") {
+    if !probe {
         ctx.wait().with_context(what)?;
         return Ok(0.0);
     }
@@ -145,7 +142,8 @@ pub fn settle_shared_gpu_context() -> Result<f64> {
     ctx.probe_latency().with_context(what)
 }
 
-/// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error.
+/// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error;
+/// opened with the installed setup's [`ContextOptions`](rayflow_pipeline::gpu::ContextOptions).
 pub fn gpu_context() -> Result<Arc<GpuContext>> {
     let shared = SHARE_CONTEXT.load(std::sync::atomic::Ordering::Relaxed);
     if shared {
@@ -153,7 +151,8 @@ pub fn gpu_context() -> Result<Arc<GpuContext>> {
             return Ok(c);
         }
     }
-    let ctx = match GpuContext::new(AdapterPolicy::Any)? {
+    let options = crate::setup::current().context;
+    let ctx = match GpuContext::with_options(AdapterPolicy::Any, &options)? {
         Some(c) => Arc::new(c),
         None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
     };
@@ -166,9 +165,10 @@ pub fn gpu_context() -> Result<Arc<GpuContext>> {
 }
 
 /// A context for `backend = "auto"`: a real GPU only; None (use the CPU) when there is none
-/// or it cannot be opened (the reason goes to stderr).
+/// or it cannot be opened (the reason goes to stderr). Opened with the installed setup's
+/// context options, as [`gpu_context`].
 pub fn auto_context() -> Option<Arc<GpuContext>> {
-    match GpuContext::new(AdapterPolicy::RealGpu) {
+    match GpuContext::with_options(AdapterPolicy::RealGpu, &crate::setup::current().context) {
         Ok(Some(c)) => Some(Arc::new(c)),
         Ok(None) => None,
         Err(e) => {
@@ -183,21 +183,21 @@ pub fn gpu_layout(variant: &Variant) -> Result<kgpu::BvhLayout> {
     kgpu::BvhLayout::from_variant(variant).map_err(anyhow::Error::msg)
 }
 
-fn env_flag(name: &str) -> bool {
-    std::env::var(name)
-        .map(|v| v == "1" || v.eq_ignore_ascii_case("true"))
-        .unwrap_or(false)
-}
+/// The tracing target of the GPU batch log: each batch's wall time, each clock warm-up's
+/// submissions and the bench's settling between runs, as debug events (`rayflow --log
+/// rayflow::gpu::batches=debug`).
+pub const BATCH_LOG: &str = "rayflow::gpu::batches";
 
-/// `RAYFLOW_GPU_BATCH_LOG=1`: print each batch's wall time.
+/// Whether the batch log is on (its lines cost a format per batch only then).
 pub(crate) fn batch_log_enabled() -> bool {
-    env_flag("RAYFLOW_GPU_BATCH_LOG")
+    tracing::enabled!(target: BATCH_LOG, tracing::Level::DEBUG)
 }
 
 /// One line of the batch log: batch `index` of `n` work items started at `t_batch`, the
 /// render at `t0`.
 pub(crate) fn log_batch(index: u64, n: usize, pixels: usize, t_batch: Instant, t0: Instant) {
-    eprintln!(
+    tracing::debug!(
+        target: BATCH_LOG,
         "gpu batch {index}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
         n as f64 / pixels as f64,
         t_batch.elapsed().as_secs_f64(),
@@ -205,36 +205,15 @@ pub(crate) fn log_batch(index: u64, n: usize, pixels: usize, t_batch: Instant, t
     );
 }
 
-pub(crate) fn env_number(name: &str) -> Result<Option<u64>> {
-    match std::env::var(name) {
-        Ok(v) if !v.trim().is_empty() => v
-            .trim()
-            .parse::<u64>()
-            .map(Some)
-            .with_context(|| format!("{name}='{v}': expected a whole number")),
-        _ => Ok(None),
-    }
+/// The GPU executor's options the installed setup gives (the global `--gpu-*` flags); each
+/// render sets `distribution` from its variant.
+pub fn gpu_options() -> GpuOptions {
+    crate::setup::current().executor
 }
 
+/// [`gpu_options`], under the name the hybrid driver calls it by.
 pub fn options_from_env() -> GpuOptions {
-    let mut o = GpuOptions {
-        trusted_shaders: env_flag("RAYFLOW_GPU_TRUSTED"),
-        timestamps: env_flag("RAYFLOW_GPU_TIMESTAMPS"),
-        ..GpuOptions::default()
-    };
-    if let Some(k) = std::env::var("RAYFLOW_GPU_SYNC")
-        .ok()
-        .and_then(|v| v.parse::<u32>().ok())
-    {
-        o.bounces_per_sync = k.clamp(1, 1024);
-    }
-    if let Some(g) = std::env::var("RAYFLOW_GPU_PERSISTENT_GROUPS")
-        .ok()
-        .and_then(|v| v.parse::<u32>().ok())
-    {
-        o.persistent_groups = g.max(1);
-    }
-    o
+    gpu_options()
 }
 
 /// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
@@ -242,7 +221,7 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
     if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
         let ctxs = multi::contexts(variant)?;
         let (report, infos) =
-            multi::render_devices(&ctxs, scene, variant, opts, &options_from_env())?;
+            multi::render_devices(&ctxs, scene, variant, opts, &gpu_options())?;
         for info in &infos {
             eprintln!("{}", describe(info, &report));
         }
@@ -252,7 +231,7 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
         }
         return Ok(report);
     }
-    let (report, info) = render_on(gpu_context()?, scene, variant, opts, &options_from_env())?;
+    let (report, info) = render_on(gpu_context()?, scene, variant, opts, &gpu_options())?;
     eprintln!("{}", describe(&info, &report));
     set_last_info(&info);
     Ok(report)
@@ -267,7 +246,7 @@ pub fn render_with(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<RenderReport> {
-    match render_on(ctx, scene.clone(), variant, opts, &options_from_env()) {
+    match render_on(ctx, scene.clone(), variant, opts, &gpu_options()) {
         Ok((report, info)) => {
             eprintln!("{}", describe(&info, &report));
             set_last_info(&info);
@@ -695,9 +674,9 @@ pub fn per_path_sizes(
     Ok(v)
 }
 
-/// The path pool: `RAYFLOW_GPU_POOL` if set; the variant's `pool.paths` on a software
-/// adapter or when set away from its default; else, on a hardware GPU, as many paths as
-/// `RAYFLOW_GPU_POOL_MIB` MiB of slots hold, no more than the render's work, within the
+/// The path pool: the variant's `pool.gpu_paths` if set (not 0); its `pool.paths` on a
+/// software adapter or when set away from its default; else, on a hardware GPU, as many
+/// paths as `pool.gpu_mib` MiB of slots hold, no more than the render's work, within the
 /// adapter's binding and buffer limits, and a multiple of the pixels when it holds a pass.
 fn choose_pool(
     ctx: &GpuContext,
@@ -709,14 +688,13 @@ fn choose_pool(
     resource_buffers: u32,
 ) -> Result<(usize, &'static str)> {
     let small = |p: usize| p.min(pixels.max(64) * 64).max(64);
-    if let Some(n) = env_number("RAYFLOW_GPU_POOL")? {
-        anyhow::ensure!(n >= 1, "RAYFLOW_GPU_POOL must be at least 1");
-        return Ok((n as usize, "RAYFLOW_GPU_POOL"));
+    if variant.pool.gpu_paths > 0 {
+        return Ok((variant.pool.gpu_paths, "variant pool.gpu_paths"));
     }
     if ctx.is_software() || variant.pool.paths != PoolSettings::default().paths {
         return Ok((small(variant.pool.paths), "variant pool.paths"));
     }
-    let budget = env_number("RAYFLOW_GPU_POOL_MIB")?.unwrap_or(2048) << 20;
+    let budget = variant.pool.gpu_mib << 20;
     let per_path = |n: usize| -> Option<ArenaLayout> {
         let sizes = Sizes {
             path_pool: n,
@@ -795,7 +773,7 @@ pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
             s.push_str(&format!(" {n} {:.1}", d.as_secs_f64() * 1e3));
         }
     } else {
-        s.push_str("; per-stage GPU times: off (RAYFLOW_GPU_TIMESTAMPS=1, where the adapter has timestamp queries)");
+        s.push_str("; per-stage GPU times: off (--gpu-timestamps, where the adapter has timestamp queries)");
     }
     s
 }

@@ -1,7 +1,7 @@
 //! GPU failures are messages, never panics: a missing adapter, a scene or a slot buffer over
-//! the adapter's limits (forced small with RAYFLOW_GPU_MAX_BINDING / RAYFLOW_GPU_MAX_BUFFER,
-//! which lower the limits the device is requested with), a lost device. Through the CLI
-//! (exit code and message) where the environment decides, in process for the lost device.
+//! the adapter's limits (forced small with `--gpu-max-binding` / `--gpu-max-buffer`, which
+//! lower the limits the device is requested with), a lost device. Through the CLI (exit
+//! code and message) where its flags decide, in process for the lost device.
 //! `backend = "auto"` takes the CPU when the GPU cannot take the render, and says so.
 
 mod gpu_common;
@@ -13,37 +13,26 @@ use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
 use rayflow::pipeline::Variant;
 use rayflow::render::{Budget, RenderOptions};
 
-/// `rayflow render SCENE --size 16x16 --spp 1 ARGS` with `env`, into a fresh temp folder.
-fn render_cli(scene: &str, args: &[&str], env: &[(&str, &str)]) -> (Output, String, String) {
+/// `rayflow render SCENE --size 16x16 --spp 1 ARGS`, into a fresh temp folder.
+fn render_cli(scene: &str, args: &[&str]) -> (Output, String, String) {
     let dir = std::env::temp_dir().join(format!(
         "rayflow-gpu-errors-{}-{}",
         std::process::id(),
         args.join("_").replace(['/', '=', '"', ' '], "")
-            + &env.iter().map(|e| e.0).collect::<String>()
     ));
     std::fs::create_dir_all(&dir).unwrap();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_rayflow"));
-    cmd.args([
-        "render", scene, "--size", "16x16", "--spp", "1", "--quiet", "-o",
-    ])
-    .arg(dir.join("out.png"))
-    .args(args);
-    for var in [
-        "RAYFLOW_GPU_ADAPTER",
-        "RAYFLOW_GPU_MAX_BINDING",
-        "RAYFLOW_GPU_MAX_BUFFER",
-        "RAYFLOW_GPU_POOL",
-    ] {
-        cmd.env_remove(var);
-    }
-    for (k, v) in env {
-        cmd.env(k, v);
-    }
-    let out = cmd.output().expect("running rayflow");
+    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args([
+            "render", scene, "--size", "16x16", "--spp", "1", "--quiet", "-o",
+        ])
+        .arg(dir.join("out.png"))
+        .args(args)
+        .output()
+        .expect("running rayflow");
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     eprintln!(
-        "--- rayflow render {scene} {args:?} {env:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
+        "--- rayflow render {scene} {args:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
         out.status
     );
     (out, stdout, stderr)
@@ -56,7 +45,7 @@ fn no_panic(stderr: &str) {
     );
 }
 
-/// The adapter the GPU tests run on (lavapipe in CI), to name it with RAYFLOW_GPU_ADAPTER.
+/// The adapter the GPU tests run on (lavapipe in CI), to name it with `--gpu-adapter`.
 fn adapter_name() -> Option<String> {
     gpu_common::context().map(|c| c.info.name.clone())
 }
@@ -65,8 +54,7 @@ fn adapter_name() -> Option<String> {
 fn backend_gpu_without_an_adapter_exits_1_with_a_message() {
     let (out, _, err) = render_cli(
         "cornell",
-        &["--backend", "gpu"],
-        &[("RAYFLOW_GPU_ADAPTER", "no-such-adapter-xyz")],
+        &["--backend", "gpu", "--gpu-adapter", "no-such-adapter-xyz"],
     );
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
@@ -80,8 +68,7 @@ fn backend_gpu_without_an_adapter_exits_1_with_a_message() {
 fn backend_auto_without_an_adapter_takes_the_cpu_and_says_so() {
     let (out, stdout, err) = render_cli(
         "cornell",
-        &["--backend", "auto"],
-        &[("RAYFLOW_GPU_ADAPTER", "no-such-adapter-xyz")],
+        &["--backend", "auto", "--gpu-adapter", "no-such-adapter-xyz"],
     );
     no_panic(&err);
     assert!(out.status.success(), "exit code {:?}", out.status);
@@ -96,7 +83,7 @@ fn backend_auto_without_an_adapter_takes_the_cpu_and_says_so() {
 fn backend_auto_takes_the_gpu_only_when_it_says_so() {
     // Lavapipe (CI) is no hardware GPU: auto takes the CPU. On a machine with a GPU it
     // takes the GPU. Either way the report and the message agree.
-    let (out, stdout, err) = render_cli("cornell", &["--backend", "auto"], &[]);
+    let (out, stdout, err) = render_cli("cornell", &["--backend", "auto"]);
     no_panic(&err);
     assert!(out.status.success(), "exit code {:?}", out.status);
     let said_gpu = err.contains("backend auto: using the GPU");
@@ -109,11 +96,8 @@ fn backend_auto_takes_the_gpu_only_when_it_says_so() {
 fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     let Some(name) = adapter_name() else { return };
     // 4 KiB per binding: the teapot's triangles (about 0.2 MiB) cannot be bound.
-    let env = [
-        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
-        ("RAYFLOW_GPU_MAX_BINDING", "4096"),
-    ];
-    let (out, _, err) = render_cli("cornell-teapot", &["--backend", "gpu"], &env);
+    let limits = ["--gpu-adapter", name.as_str(), "--gpu-max-binding", "4096"];
+    let (out, _, err) = render_cli("cornell-teapot", &[&["--backend", "gpu"], &limits[..]].concat());
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
     assert!(
@@ -125,7 +109,8 @@ fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     assert!(err.contains("needs "), "the size: {err}");
 
     // auto: the same render on the CPU, with the reason.
-    let (out, stdout, err) = render_cli("cornell-teapot", &["--backend", "auto"], &env);
+    let (out, stdout, err) =
+        render_cli("cornell-teapot", &[&["--backend", "auto"], &limits[..]].concat());
     no_panic(&err);
     assert!(out.status.success(), "exit code {:?}", out.status);
     assert!(
@@ -142,12 +127,15 @@ fn slot_buffer_over_the_binding_limit_is_refused_naming_the_column() {
     let Some(name) = adapter_name() else { return };
     // The Cornell box fits in 64 KiB bindings; a pool of 65536 paths does not (one vec4
     // column of it is 1 MiB).
-    let env = [
-        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
-        ("RAYFLOW_GPU_MAX_BINDING", "65536"),
-        ("RAYFLOW_GPU_POOL", "65536"),
+    let limits = [
+        "--gpu-adapter",
+        name.as_str(),
+        "--gpu-max-binding",
+        "65536",
+        "--set",
+        "pool.gpu_paths=65536",
     ];
-    let (out, _, err) = render_cli("cornell", &["--backend", "gpu"], &env);
+    let (out, _, err) = render_cli("cornell", &[&["--backend", "gpu"], &limits[..]].concat());
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
     assert!(
@@ -156,7 +144,7 @@ fn slot_buffer_over_the_binding_limit_is_refused_naming_the_column() {
             && err.contains("max_storage_buffer_binding_size of 65536 bytes"),
         "message: {err}"
     );
-    let (out, stdout, err) = render_cli("cornell", &["--backend", "auto"], &env);
+    let (out, stdout, err) = render_cli("cornell", &[&["--backend", "auto"], &limits[..]].concat());
     no_panic(&err);
     assert!(out.status.success(), "exit code {:?}", out.status);
     assert!(
@@ -169,11 +157,15 @@ fn slot_buffer_over_the_binding_limit_is_refused_naming_the_column() {
 #[test]
 fn buffer_over_max_buffer_size_is_refused() {
     let Some(name) = adapter_name() else { return };
-    let env = [
-        ("RAYFLOW_GPU_ADAPTER", name.as_str()),
-        ("RAYFLOW_GPU_MAX_BUFFER", "8192"),
+    let args = [
+        "--backend",
+        "gpu",
+        "--gpu-adapter",
+        name.as_str(),
+        "--gpu-max-buffer",
+        "8192",
     ];
-    let (out, _, err) = render_cli("cornell-teapot", &["--backend", "gpu"], &env);
+    let (out, _, err) = render_cli("cornell-teapot", &args);
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
     // Lowering max_buffer_size lowers the binding limit with it: either names 8192 bytes.

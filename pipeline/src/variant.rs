@@ -123,11 +123,24 @@ pub struct LightSettings {
 pub struct PoolSettings {
     /// Paths in flight: bounds the executor's memory, whatever the image size.
     pub paths: usize,
+    /// GPU renders (path, hybrid, adaptive): exactly this many paths in flight, within no
+    /// other bound (a pool over the adapter's limits is refused). 0 (the default) lets the
+    /// render choose: `paths` on a software adapter or when `paths` is set away from its
+    /// default, else on a hardware GPU as many as `gpu_mib` of slots hold.
+    pub gpu_paths: usize,
+    /// GPU memory budget for the slots, MiB: what sizes the path pool on a hardware GPU
+    /// (`gpu_paths = 0`, `paths` at its default), and the most the cache's gather pass
+    /// takes on the GPU. Default 2048.
+    pub gpu_mib: u64,
 }
 
 impl Default for PoolSettings {
     fn default() -> Self {
-        PoolSettings { paths: 1 << 17 }
+        PoolSettings {
+            paths: 1 << 17,
+            gpu_paths: 0,
+            gpu_mib: 2048,
+        }
     }
 }
 
@@ -767,6 +780,21 @@ impl Variant {
                 format!("{} is out of range 64..=67108864", self.pool.paths),
             );
         }
+        if self.pool.gpu_paths > (1 << 26) {
+            return err(
+                "pool.gpu_paths",
+                format!(
+                    "{} is out of range 0..=67108864 (0: chosen by the render)",
+                    self.pool.gpu_paths
+                ),
+            );
+        }
+        if !(1..=(1 << 20)).contains(&self.pool.gpu_mib) {
+            return err(
+                "pool.gpu_mib",
+                format!("{} is out of range 1..=1048576", self.pool.gpu_mib),
+            );
+        }
         if !(1..=64).contains(&self.traversal.leaf_list) {
             return err(
                 "traversal.leaf_list",
@@ -799,6 +827,33 @@ impl Variant {
                 key: key.into(),
                 msg: format!("unknown value '{value}' (known: {})", known.join(", ")),
             })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_pool_keys_default_set_and_check() {
+        let d = Variant::default();
+        assert_eq!((d.pool.gpu_paths, d.pool.gpu_mib), (0, 2048));
+        let v = d
+            .with_overrides(&["pool.gpu_paths=65536".into(), "pool.gpu_mib=4096".into()])
+            .unwrap();
+        assert_eq!((v.pool.gpu_paths, v.pool.gpu_mib), (65536, 4096));
+        let v = Variant::from_toml("[pool]\ngpu_paths = 1\ngpu_mib = 1\n", "t.toml").unwrap();
+        assert_eq!((v.pool.gpu_paths, v.pool.gpu_mib), (1, 1));
+        for (set, key) in [
+            ("pool.gpu_paths=67108865", "pool.gpu_paths"),
+            ("pool.gpu_mib=0", "pool.gpu_mib"),
+            ("pool.gpu_mib=1048577", "pool.gpu_mib"),
+        ] {
+            match d.with_overrides(&[set.into()]) {
+                Err(PipelineError::Variant { key: k, .. }) => assert_eq!(k, key, "{set}"),
+                other => panic!("{set}: {other:?}"),
+            }
         }
     }
 }

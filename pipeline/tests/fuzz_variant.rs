@@ -1,7 +1,7 @@
 //! Bounded fuzzing of the variant TOML and of `--set` overrides (issue 8). A mutated
 //! variant either parses into one that passes `check()` and survives a TOML round trip, or
 //! fails with an error that names the file (or the `--set` key). Never a panic.
-//! Longer run: `RAYFLOW_FUZZ_CASES=20000 cargo test --release -p rayflow-pipeline --test fuzz_variant`.
+//! Longer run: `PROPTEST_CASES=20000 cargo test --release -p rayflow-pipeline --test fuzz_variant`.
 
 #[path = "../../scenes/fuzz/mutate.rs"]
 mod mutate;
@@ -25,6 +25,8 @@ const KEYS: &[&str] = &[
     "cache.gather_rr_start",
     "shadow.rays",
     "pool.paths",
+    "pool.gpu_paths",
+    "pool.gpu_mib",
     "traversal.scheme",
     "traversal.distribution",
     "traversal.leaf_list",

@@ -25,6 +25,7 @@ pub fn cmd_bench(a: crate::cli::BenchArgs) -> anyhow::Result<()> {
         progress: !a.quiet,
         skip_invalid: a.skip_invalid,
         reference_dir: a.references.clone(),
+        settle_probe: !a.no_settle_probe,
     };
     eprintln!(
         "suite {}: {} scene(s) x {} variant(s) x {} budget(s) x {} repetition(s) = {} runs",

@@ -16,7 +16,7 @@ use crate::reference::{render_reference, AddSamples, ReferenceSpec};
 use crate::render::{Budget, RenderOptions, RenderReport};
 
 /// How [`run_suite`] runs.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct BenchOptions {
     /// Progress bars on stderr.
     pub progress: bool,
@@ -24,6 +24,20 @@ pub struct BenchOptions {
     pub skip_invalid: bool,
     /// Reference cache folder; overrides the suite's `reference_dir` (default OUT/references).
     pub reference_dir: Option<PathBuf>,
+    /// Between runs, after waiting for the shared GPU context, submit one tiny probe and
+    /// wait for it too (`render_gpu::settle_shared_gpu_context`); off only waits.
+    pub settle_probe: bool,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            progress: false,
+            skip_invalid: false,
+            reference_dir: None,
+            settle_probe: true,
+        }
+    }
 }
 
 /// One stage's time in one run.
@@ -371,7 +385,7 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             let mut v = v.clone();
                             v.seed = v.seed.wrapping_add(rep as u64);
                             let save = (rep == 0).then(|| image_paths(out, s, p.variant, budget));
-                            warm_up(suite, scene, &v, (w, h), budget)?;
+                            warm_up(suite, scene, &v, (w, h), budget, opts.settle_probe)?;
                             // The run's first timed GPU loop warms the GPU's clocks first
                             // (the CPU's work between runs lets them fall).
                             crate::render_gpu::arm_clock_warmup();
@@ -381,11 +395,12 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             // The run's GPU buffers are freed here, off the next run's
                             // clock. A GPU that cannot settle fails the next run, which
                             // records why; this run's figures stand.
-                            match crate::render_gpu::settle_shared_gpu_context() {
-                                Ok(s) if crate::render_gpu::batch_log_enabled() => {
-                                    eprintln!("bench: GPU settled in {s:.4} s")
-                                }
-                                Ok(_) => {}
+                            match crate::render_gpu::settle_shared_gpu_context(opts.settle_probe)
+                            {
+                                Ok(s) => tracing::debug!(
+                                    target: crate::render_gpu::BATCH_LOG,
+                                    "bench: GPU settled in {s:.4} s"
+                                ),
                                 Err(e) => eprintln!("bench: {e:#}"),
                             }
                             match measured {
@@ -506,6 +521,7 @@ fn warm_up(
     v: &Variant,
     (w, h): (u32, u32),
     budget: &BudgetLevel,
+    settle_probe: bool,
 ) -> Result<()> {
     let runs = suite.warmup.unwrap_or(0);
     let opts = RenderOptions {
@@ -520,7 +536,7 @@ fn warm_up(
     };
     for _ in 0..runs {
         render_measuring_cache(scene, v, &opts).context("warm-up render")?;
-        crate::render_gpu::settle_shared_gpu_context()?;
+        crate::render_gpu::settle_shared_gpu_context(settle_probe)?;
     }
     Ok(())
 }

@@ -301,7 +301,7 @@ pub fn render_adaptive_devices(
     anyhow::ensure!(!ctxs.is_empty(), "an adaptive GPU render needs a device");
     let (w, h) = (opts.width, opts.height);
     let layout = crate::render_gpu::gpu_layout(variant)?;
-    let gpu_opts = crate::render_gpu::options_from_env();
+    let gpu_opts = crate::render_gpu::gpu_options();
     let mut sessions = Vec::new();
     for ctx in ctxs {
         sessions.push(GpuSession::new(

@@ -4,9 +4,11 @@
 //! (a render's batches, or a hybrid's cache build, whose render then follows at once)
 //! takes the arm and warms the clocks off the clock, so a hybrid render warms once.
 //!
-//! `RAYFLOW_GPU_WARM_CLOCKS=0` never warms (to see the effect); `=1` warms single renders
-//! too. `RAYFLOW_GPU_WARM_CLOCKS_MIN` / `_MAX` (seconds) override the shortest and longest
-//! warm-up; with `RAYFLOW_GPU_BATCH_LOG=1` each warm-up prints its submissions' times.
+//! [`ClockWarmup`] (the installed [`Setup`](crate::setup::Setup)'s, from `--warm-clocks`,
+//! `--warm-clocks-min`, `--warm-clocks-max`) says when to warm: on an arm (the default),
+//! before every timed loop (single renders too), or never (to see the effect); and the
+//! shortest and longest warm-up. Each warm-up logs its submissions' times as a debug event
+//! of [`BATCH_LOG`](super::BATCH_LOG).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -22,17 +24,42 @@ pub fn clock_warmups_taken() -> u64 {
     TAKEN.load(Ordering::Relaxed)
 }
 
-fn setting() -> Option<bool> {
-    match std::env::var("RAYFLOW_GPU_WARM_CLOCKS").ok()?.trim() {
-        "0" => Some(false),
-        "1" => Some(true),
-        _ => None,
+/// When timed GPU loops warm the clocks first.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum WarmClocksWhen {
+    /// When armed ([`arm_clock_warmup`]: the bench, before each measured run).
+    #[default]
+    Armed,
+    /// Before every timed GPU loop, single renders too.
+    Always,
+    /// Never, armed or not.
+    Never,
+}
+
+/// The clock warm-up's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClockWarmup {
+    pub when: WarmClocksWhen,
+    /// Keep the GPU busy at least this many seconds.
+    pub min_s: f64,
+    /// Never longer than this many seconds.
+    pub max_s: f64,
+}
+
+impl Default for ClockWarmup {
+    fn default() -> Self {
+        let d = WarmClocks::default();
+        ClockWarmup {
+            when: WarmClocksWhen::Armed,
+            min_s: d.min_s,
+            max_s: d.max_s,
+        }
     }
 }
 
-/// The next timed GPU render warms the clocks first (unless `RAYFLOW_GPU_WARM_CLOCKS=0`).
+/// The next timed GPU render warms the clocks first (unless the warm-up is `never`).
 pub fn arm_clock_warmup() {
-    if setting() != Some(false) {
+    if crate::setup::current().warm_clocks.when != WarmClocksWhen::Never {
         ARMED.store(true, Ordering::Relaxed);
     }
 }
@@ -42,27 +69,24 @@ pub fn disarm_clock_warmup() {
     ARMED.store(false, Ordering::Relaxed);
 }
 
-fn seconds_from_env(key: &str, default: f64) -> f64 {
-    std::env::var(key)
-        .ok()
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .unwrap_or(default)
-}
-
 /// Called just before a timed GPU loop starts its clock: warms `ctxs` if armed (taking the
-/// arm) or if `RAYFLOW_GPU_WARM_CLOCKS=1`.
+/// arm) or if the warm-up is `always`.
 pub(crate) fn warm_clocks_before_timing(ctxs: &[&GpuContext]) -> Result<()> {
     let armed = ARMED.swap(false, Ordering::Relaxed);
-    if !(armed || setting() == Some(true)) {
+    let settings = crate::setup::current().warm_clocks;
+    let warm = match settings.when {
+        WarmClocksWhen::Armed => armed,
+        WarmClocksWhen::Always => true,
+        WarmClocksWhen::Never => false,
+    };
+    if !warm {
         return Ok(());
     }
     TAKEN.fetch_add(1, Ordering::Relaxed);
-    let d = WarmClocks::default();
     let w = WarmClocks {
-        min_s: seconds_from_env("RAYFLOW_GPU_WARM_CLOCKS_MIN", d.min_s),
-        max_s: seconds_from_env("RAYFLOW_GPU_WARM_CLOCKS_MAX", d.max_s),
-        ..d
+        min_s: settings.min_s,
+        max_s: settings.max_s.max(settings.min_s),
+        ..WarmClocks::default()
     };
     for ctx in ctxs {
         let r = ctx
@@ -70,7 +94,8 @@ pub(crate) fn warm_clocks_before_timing(ctxs: &[&GpuContext]) -> Result<()> {
             .with_context(|| format!("warming the clocks of {}", ctx.describe()))?;
         if super::batch_log_enabled() && !r.skipped {
             let ms: Vec<String> = r.times.iter().map(|t| format!("{:.2}", t * 1e3)).collect();
-            eprintln!(
+            tracing::debug!(
+                target: super::BATCH_LOG,
                 "gpu clocks warmed: {} submissions in {:.3} s, {:.2} -> {:.2} ms each ({} ms)",
                 r.times.len(),
                 r.seconds,

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuOptions};
+use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuError, GpuOptions};
 use rayflow_pipeline::variant::GpuCount;
 use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
@@ -26,16 +26,25 @@ use super::{GpuInfo, GpuSession};
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
 use crate::render_adaptive::gpu::layer_batches;
 
-/// The devices of the variant's `gpus` key.
+/// The devices of the variant's `gpus` key, opened with the installed setup's context
+/// options (`--gpu-logical-devices` makes up for missing adapters with logical devices).
 pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
     let n = match variant.gpu_count() {
         GpuCount::All => None,
         GpuCount::N(n) => Some(n),
     };
-    Ok(GpuContext::open_many(AdapterPolicy::Any, n)?
-        .into_iter()
-        .map(Arc::new)
-        .collect())
+    let options = crate::setup::current().context;
+    let ctxs = GpuContext::open_many(AdapterPolicy::Any, n, &options).map_err(|e| {
+        let hint = matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices;
+        let e = anyhow::Error::new(e);
+        match hint {
+            true => e.context(
+                "opening the GPUs (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
+            ),
+            false => e.context("opening the GPUs"),
+        }
+    })?;
+    Ok(ctxs.into_iter().map(Arc::new).collect())
 }
 
 /// Units of work: runs of consecutive tiles, about eight per device (so a faster device

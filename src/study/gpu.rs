@@ -93,7 +93,7 @@ pub fn run(
         );
     }
     let ctx = Arc::new(
-        GpuContext::new(AdapterPolicy::Any)
+        GpuContext::with_options(AdapterPolicy::Any, &crate::setup::current().context)
             .context("opening the GPU")?
             .context("no GPU adapter")?,
     );

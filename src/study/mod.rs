@@ -31,6 +31,8 @@ pub struct StudyArgs {
     pub what: StudyCommand,
 }
 
+// The accel study's flags outweigh the build study's; the command is parsed once.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand, Debug)]
 pub enum StudyCommand {
     /// Compare accel backends on identical ray sets (table, CSV, JSON, chart).
@@ -44,6 +46,10 @@ pub struct AccelStudyArgs {
     /// Scene: built-in, file or folder, or a test-scene name (conference, bunny, dragon, …).
     #[arg(long)]
     pub scene: String,
+    /// A scenes folder searched first for the test-scene names (then ./shared/scenes,
+    /// ../shared/scenes and the ones next to the workspace).
+    #[arg(long, value_name = "DIR")]
+    pub scene_dir: Option<PathBuf>,
     /// Backends, comma-separated; the first is the reference for the all-rays check.
     #[arg(
         long,
@@ -178,7 +184,7 @@ pub fn run_accel(a: &AccelStudyArgs) -> Result<AccelStudy> {
         bail!("--backends is empty");
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let scene = Arc::new(scenes::load_study_scene(&a.scene)?);
+    let scene = Arc::new(scenes::load_study_scene(&a.scene, a.scene_dir.as_deref())?);
     let g = &scene.geometry;
     eprintln!(
         "study: scene {} ({} triangles), {}",
@@ -385,6 +391,7 @@ mod tests {
     fn args(out: &Path) -> AccelStudyArgs {
         AccelStudyArgs {
             scene: "cornell".into(),
+            scene_dir: None,
             backends: vec!["bvh2".into(), "kdtree".into(), "kdtree-clip".into()],
             rays: vec!["primary".into(), "shadow".into(), "diffuse".into()],
             count: 3000,

@@ -1,9 +1,9 @@
 //! Scene names for the study: anything `rayflow render` accepts, plus the short names of the
 //! test scenes in `shared/scenes` (`conference`, `bunny`, `dragon` = `dragon_res2`, …),
-//! searched in `$RAYFLOW_SCENES`, `./shared/scenes`, `../shared/scenes` and next to the
-//! workspace.
+//! searched in the folder the caller names (`study accel --scene-dir DIR`),
+//! `./shared/scenes`, `../shared/scenes` and next to the workspace.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use rayflow_scenes::Scene;
@@ -19,11 +19,12 @@ const ALIASES: &[(&str, &str)] = &[
     ("teapot", "teapot/teapot.obj"),
 ];
 
-/// The folders searched for test scenes, in order.
-pub fn scene_roots() -> Vec<PathBuf> {
+/// The folders searched for test scenes, in order: `first` (if given), then the shared
+/// folders.
+pub fn scene_roots(first: Option<&Path>) -> Vec<PathBuf> {
     let mut roots = Vec::new();
-    if let Ok(r) = std::env::var("RAYFLOW_SCENES") {
-        roots.push(PathBuf::from(r));
+    if let Some(r) = first {
+        roots.push(r.to_path_buf());
     }
     roots.push(PathBuf::from("shared/scenes"));
     roots.push(PathBuf::from("../shared/scenes"));
@@ -38,8 +39,9 @@ pub fn scene_roots() -> Vec<PathBuf> {
     roots
 }
 
-/// Load `spec`: a built-in name or path first, then a short test-scene name.
-pub fn load_study_scene(spec: &str) -> Result<Scene> {
+/// Load `spec`: a built-in name or path first, then a short test-scene name searched in
+/// `scene_dir` and the shared folders ([`scene_roots`]).
+pub fn load_study_scene(spec: &str, scene_dir: Option<&Path>) -> Result<Scene> {
     let first = match rayflow_scenes::load_scene(spec) {
         Ok(s) => return Ok(s),
         Err(e) => e,
@@ -49,13 +51,13 @@ pub fn load_study_scene(spec: &str) -> Result<Scene> {
         .find(|(name, _)| *name == spec)
         .map(|(_, rel)| *rel)
         .unwrap_or(spec);
-    for root in scene_roots() {
+    for root in scene_roots(scene_dir) {
         let p = root.join(rel);
         if p.exists() {
             return Ok(rayflow_scenes::load_scene(&p.to_string_lossy())?);
         }
     }
-    let searched: Vec<String> = scene_roots()
+    let searched: Vec<String> = scene_roots(scene_dir)
         .iter()
         .map(|r| r.display().to_string())
         .collect();

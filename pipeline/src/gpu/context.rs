@@ -6,12 +6,12 @@
 //!   integrated or virtual); [`GpuContext::new`] returns `Ok(None)` when there is none, so the
 //!   caller runs on the CPU.
 //!
-//! `RAYFLOW_GPU_ADAPTER=<substring>` picks the adapter whose name contains it (for `RealGpu`
-//! too: an adapter named on purpose is taken even when it is a software one).
+//! [`ContextOptions::adapter`] picks the adapter whose name contains it (for `RealGpu` too:
+//! an adapter named on purpose is taken even when it is a software one).
 //!
 //! The device is requested with the adapter's own limits (storage buffers per stage, binding
 //! and buffer sizes) and with the timestamp features where the adapter has them.
-//! `RAYFLOW_GPU_MAX_BINDING=<bytes>` and `RAYFLOW_GPU_MAX_BUFFER=<bytes>` request lower
+//! [`ContextOptions::max_binding`] and [`ContextOptions::max_buffer`] request lower
 //! `max_storage_buffer_binding_size` / `max_buffer_size` (to see how a render meets a small
 //! GPU's limits on a big one; the tests use them). wgpu's
 //! validation errors and device loss are captured (not panics) and surface as [`GpuError`]
@@ -29,6 +29,24 @@ pub enum AdapterPolicy {
     RealGpu,
 }
 
+/// How a context is opened: which adapter, and device limits below the adapter's.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ContextOptions {
+    /// Take the adapter whose name contains this (case-insensitive). With
+    /// [`AdapterPolicy::RealGpu`] an adapter named on purpose is taken even when it is a
+    /// software one.
+    pub adapter: Option<String>,
+    /// Request the device with `max_storage_buffer_binding_size` at most this many bytes.
+    pub max_binding: Option<u64>,
+    /// Request the device with `max_buffer_size` at most this many bytes (the binding size
+    /// is lowered with it).
+    pub max_buffer: Option<u64>,
+    /// [`GpuContext::open_many`]: when more devices are asked for than there are adapters,
+    /// open the rest as logical devices on the first adapter (a render over several devices
+    /// tested on one GPU or on lavapipe) instead of failing.
+    pub logical_devices: bool,
+}
+
 pub struct GpuContext {
     pub instance: wgpu::Instance,
     pub adapter: wgpu::Adapter,
@@ -44,6 +62,8 @@ pub struct GpuContext {
     staging: Mutex<Option<wgpu::Buffer>>,
     /// The clock warm-up's kernel, made on first use (clock_warmup.rs).
     pub(super) clock_warmup: std::sync::OnceLock<super::clock_warmup::ClockWarmupKernel>,
+    /// The options the device was opened with (a logical device opens with the same).
+    options: ContextOptions,
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -71,17 +91,25 @@ fn describe(a: &wgpu::AdapterInfo) -> String {
 }
 
 impl GpuContext {
-    /// Find an adapter for the policy and open a device on it. `Ok(None)`: no adapter matches
-    /// `RealGpu` (run on the CPU instead). For `Any`, a missing adapter is an error.
+    /// Find an adapter for the policy and open a device on it with the default
+    /// [`ContextOptions`] (see [`with_options`](Self::with_options)).
     pub fn new(policy: AdapterPolicy) -> Result<Option<GpuContext>, GpuError> {
+        Self::with_options(policy, &ContextOptions::default())
+    }
+
+    /// Find an adapter for the policy (and `options.adapter`) and open a device on it.
+    /// `Ok(None)`: no adapter matches `RealGpu` (run on the CPU instead). For `Any`, a
+    /// missing adapter is an error.
+    pub fn with_options(
+        policy: AdapterPolicy,
+        options: &ContextOptions,
+    ) -> Result<Option<GpuContext>, GpuError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = wgpu::Backends::VULKAN;
         let instance = wgpu::Instance::new(desc);
         let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
         let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
-        let wanted = std::env::var("RAYFLOW_GPU_ADAPTER")
-            .ok()
-            .filter(|s| !s.is_empty());
+        let wanted = options.adapter.clone().filter(|s| !s.is_empty());
         let mut candidates: Vec<wgpu::Adapter> = adapters
             .into_iter()
             .filter(|a| {
@@ -99,29 +127,38 @@ impl GpuContext {
                 return Ok(None);
             }
             let filter = wanted
-                .map(|w| format!(" whose name contains '{w}' (RAYFLOW_GPU_ADAPTER)"))
+                .map(|w| format!(" whose name contains '{w}'"))
                 .unwrap_or_default();
             return Err(GpuError::NoAdapter(format!(
                 "no Vulkan adapter{filter}; adapters seen: {}. Install a Vulkan driver (for a CPU fallback: apt-get install mesa-vulkan-drivers, which provides lavapipe)",
                 if seen.is_empty() { "none".to_string() } else { seen.join(", ") }
             )));
         };
-        Self::open(instance, adapter).map(Some)
+        Self::open(instance, adapter, options).map(Some)
     }
 
     /// Another device on this context's adapter (a second `request_device`): a logical
     /// device with its own queue and memory, how a render over several devices is tested
     /// on one adapter (lavapipe).
     pub fn open_logical(&self) -> Result<GpuContext, GpuError> {
-        Self::open(self.instance.clone(), self.adapter.clone())
+        Self::open(self.instance.clone(), self.adapter.clone(), &self.options)
+    }
+
+    /// The options this context was opened with.
+    pub fn options(&self) -> &ContextOptions {
+        &self.options
     }
 
     /// Devices for a render over several GPUs (`--gpus`): one per hardware adapter (or
     /// any Vulkan adapter for `AdapterPolicy::Any` when there is no hardware one), at most
     /// `n` of them (None: all). Asking for more than there are is an error naming what was
-    /// found, unless `RAYFLOW_GPU_LOGICAL_DEVICES=1`, which opens the rest as logical
-    /// devices on the first adapter (for tests).
-    pub fn open_many(policy: AdapterPolicy, n: Option<usize>) -> Result<Vec<GpuContext>, GpuError> {
+    /// found, unless `options.logical_devices`, which opens the rest as logical devices on
+    /// the first adapter (for tests). Every device gets `options`' limits.
+    pub fn open_many(
+        policy: AdapterPolicy,
+        n: Option<usize>,
+        options: &ContextOptions,
+    ) -> Result<Vec<GpuContext>, GpuError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = wgpu::Backends::VULKAN;
         let instance = wgpu::Instance::new(desc);
@@ -149,10 +186,9 @@ impl GpuContext {
             )));
         };
         let want = n.unwrap_or(usable.len()).max(1);
-        let logical = std::env::var("RAYFLOW_GPU_LOGICAL_DEVICES").is_ok_and(|v| v == "1");
-        if want > usable.len() && !logical {
+        if want > usable.len() && !options.logical_devices {
             return Err(GpuError::NoAdapter(format!(
-                "{want} GPUs asked for, {} found ({}); RAYFLOW_GPU_LOGICAL_DEVICES=1 opens the rest as logical devices on the first",
+                "{want} GPUs asked for, {} found ({}); with logical devices allowed the rest open as logical devices on the first",
                 usable.len(),
                 seen.join(", ")
             )));
@@ -160,15 +196,20 @@ impl GpuContext {
         let mut out = Vec::new();
         for k in 0..want {
             let a = usable.get(k).cloned().unwrap_or_else(|| first.clone());
-            out.push(Self::open(instance.clone(), a)?);
+            out.push(Self::open(instance.clone(), a, options)?);
         }
         Ok(out)
     }
 
-    /// Open a device on `adapter` with its full limits and the timestamp features it has.
-    pub fn open(instance: wgpu::Instance, adapter: wgpu::Adapter) -> Result<GpuContext, GpuError> {
+    /// Open a device on `adapter` with its full limits (lowered where `options` asks) and
+    /// the timestamp features it has.
+    pub fn open(
+        instance: wgpu::Instance,
+        adapter: wgpu::Adapter,
+        options: &ContextOptions,
+    ) -> Result<GpuContext, GpuError> {
         let info = adapter.get_info();
-        let limits = lowered_limits(adapter.limits())?;
+        let limits = lowered_limits(adapter.limits(), options);
         let wanted = wgpu::Features::TIMESTAMP_QUERY
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
@@ -219,6 +260,7 @@ impl GpuContext {
             lost,
             staging: Mutex::new(None),
             clock_warmup: std::sync::OnceLock::new(),
+            options: options.clone(),
         })
     }
 
@@ -473,29 +515,20 @@ impl GpuContext {
     }
 }
 
-/// The adapter's limits, with the binding and buffer sizes lowered where
-/// `RAYFLOW_GPU_MAX_BINDING` / `RAYFLOW_GPU_MAX_BUFFER` ask for less.
-fn lowered_limits(mut limits: wgpu::Limits) -> Result<wgpu::Limits, GpuError> {
-    let read =
-        |name: &str| -> Result<Option<u64>, GpuError> {
-            match std::env::var(name) {
-                Ok(v) if !v.trim().is_empty() => v.trim().parse::<u64>().map(Some).map_err(|_| {
-                    GpuError::Other(format!("{name}='{v}': expected a number of bytes"))
-                }),
-                _ => Ok(None),
-            }
-        };
-    if let Some(b) = read("RAYFLOW_GPU_MAX_BINDING")? {
+/// The adapter's limits, with the binding and buffer sizes lowered where `options` asks for
+/// less (never below 16 bytes).
+fn lowered_limits(mut limits: wgpu::Limits, options: &ContextOptions) -> wgpu::Limits {
+    if let Some(b) = options.max_binding {
         limits.max_storage_buffer_binding_size =
             limits.max_storage_buffer_binding_size.min(b.max(16));
     }
-    if let Some(b) = read("RAYFLOW_GPU_MAX_BUFFER")? {
+    if let Some(b) = options.max_buffer {
         limits.max_buffer_size = limits.max_buffer_size.min(b.max(16));
         limits.max_storage_buffer_binding_size = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
     }
-    Ok(limits)
+    limits
 }
 
 /// Map a MAP_READ buffer's first `len` bytes and copy them out (waits for the GPU).

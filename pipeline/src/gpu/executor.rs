@@ -65,6 +65,9 @@ pub struct GpuOptions {
     pub persistent_groups: u32,
     /// Items a persistent-atomic workgroup fetches at once (a multiple of its size).
     pub atomic_batch: u32,
+    /// Zero the slot arenas in one submission at set-up (see `clear_at_setup`); off leaves
+    /// the zero-filling to wgpu, inside the first batch (for comparison).
+    pub clear_slots: bool,
 }
 
 impl Default for GpuOptions {
@@ -76,6 +79,7 @@ impl Default for GpuOptions {
             distribution: WorkDistribution::Plain,
             persistent_groups: 2048,
             atomic_batch: 256,
+            clear_slots: true,
         }
     }
 }
@@ -211,11 +215,8 @@ pub enum BindKind {
 /// Zero the slot arenas in one submission at set-up: wgpu zero-fills the unwritten ranges
 /// of a buffer the first time a submission uses it, which put the clear of a render's
 /// slots (gigabytes for a cache's gather) inside its first timed batch; a clear marks them
-/// written. `RAYFLOW_GPU_CLEAR_SLOTS=0` leaves the zero-filling to wgpu (for comparison).
+/// written. [`GpuOptions::clear_slots`] off leaves the zero-filling to wgpu (for comparison).
 fn clear_at_setup(ctx: &GpuContext, arenas: &[wgpu::Buffer]) {
-    if std::env::var("RAYFLOW_GPU_CLEAR_SLOTS").is_ok_and(|v| v == "0") {
-        return;
-    }
     let mut enc = ctx
         .device
         .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -702,7 +703,9 @@ impl<R> GpuExecutor<R> {
         };
         let nstats = layout.stats.len();
         let nq = layout.queues.len();
-        clear_at_setup(&ctx, &arenas);
+        if opts.clear_slots {
+            clear_at_setup(&ctx, &arenas);
+        }
         ctx.check()?;
         Ok(GpuExecutor {
             graph,
