@@ -250,7 +250,8 @@ fn time_budget_finishes_the_first_pass() {
 }
 
 /// Under a time budget a pool of whole passes runs in batches sized to the time left
-/// (`TimedBatches`: one pass, then up to twice the last batch): the batches still cover
+/// (`TimedBatches`: one pass, then as many as the time left holds at the fitted batch
+/// cost): the batches still cover
 /// whole passes in order, so the film is exactly the film of a sample budget of as many
 /// samples per pixel.
 #[test]
