@@ -6,6 +6,13 @@
 
 use glam::Vec3;
 
+/// The placement quadtree of [`place`] over the G-buffer on the GPU: one
+/// thread per initial quad walks its subdivision with the CPU's stack order and sets the
+/// bit of every usable leaf corner (so the candidates come back in pixel order, as the
+/// CPU's do). A stack of 64 holds 3 entries per level of at most 21 levels: quads up to
+/// 2^20 times the smallest.
+pub const PLACE_WGSL: &str = include_str!("placement.wgsl");
+
 /// The G-buffer as placement reads it: per pixel, the first-hit position, the pixel's
 /// world-space footprint, the shading normal facing the camera, and whether the pixel can
 /// hold a record (a diffuse hit).

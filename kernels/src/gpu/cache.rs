@@ -246,23 +246,7 @@ fn words_group(
 /// Batch queries outside the render graph: (position, normal) in, (irradiance, record
 /// count) out — what the GPU tests compare with the CPU and the lookup-cost measurement
 /// times. Group 0: queries, results; group 1: the cache's words at binding 2, as in a render.
-const QUERY_WGSL: &str = "\
-@group(0) @binding(0) var<storage, read> cache_queries_in: array<vec4<f32>>;
-@group(0) @binding(1) var<storage, read_write> cache_results: array<vec4<f32>>;
-struct QueryCount { n: u32, repeats: u32, _p0: u32, _p1: u32 }
-@group(0) @binding(2) var<uniform> query_count: QueryCount;
-// #import cache_lookup
-@compute @workgroup_size(64)
-fn cache_query_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let stride = groups.x * 64u;
-    for (var i = gid.x; i < query_count.n; i += stride) {
-        let p = cache_queries_in[2u * i].xyz;
-        let n = cache_queries_in[2u * i + 1u].xyz;
-        let r = cache_lookup(p, n);
-        cache_results[i] = vec4<f32>(r.irradiance, bitcast<f32>(r.records));
-    }
-}
-";
+const QUERY_WGSL: &str = include_str!("../cache_query.wgsl");
 
 /// One lookup's result on the GPU.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -482,30 +466,7 @@ impl CacheQueryKernel {
 /// the host) and a miss sets the pixel's bit, so one bit per pixel comes back instead of a
 /// result per query. Group 0: the position and shading-normal arenas, the usable bits, the
 /// miss bits, the parameters; group 1: the cache's words at binding 2, as in a render.
-pub const MISS_WGSL: &str = "\
-@group(0) @binding(0) var<storage, read> miss_positions: array<vec4<f32>>;
-@group(0) @binding(1) var<storage, read> miss_normals: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> miss_usable: array<u32>;
-@group(0) @binding(3) var<storage, read_write> miss_bits: array<atomic<u32>>;
-struct MissParams { pixels: u32, position_base: u32, normal_base: u32, _p0: u32 }
-@group(0) @binding(4) var<uniform> miss_params: MissParams;
-// #import cache_lookup
-@compute @workgroup_size(64)
-fn cache_miss_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let stride = groups.x * 64u;
-    for (var i = gid.x; i < miss_params.pixels; i += stride) {
-        let bit = 1u << (i & 31u);
-        if ((miss_usable[i >> 5u] & bit) == 0u) {
-            continue;
-        }
-        let p = miss_positions[miss_params.position_base + i].xyz;
-        let n = miss_normals[miss_params.normal_base + i].xyz;
-        if (cache_lookup(p, n).records == 0u) {
-            atomicOr(&miss_bits[i >> 5u], bit);
-        }
-    }
-}
-";
+pub const MISS_WGSL: &str = include_str!("../cache_miss.wgsl");
 
 fn entry(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     wgpu::BindGroupEntry {
