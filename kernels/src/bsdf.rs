@@ -25,14 +25,17 @@ pub struct Bsdf {
     pub p_spec: f32,
 }
 
-/// A sampled direction: wi (local), the BSDF value times |cos θi| over the pdf, and the pdf
-/// (0 for a delta lobe, which MIS treats as "specular").
+/// A sampled direction: wi (local), the BSDF value times |cos θi| over the pdf, the pdf
+/// (0 for a delta lobe, which MIS treats as "specular"), and the relative index of
+/// refraction η = n_t / n_i the direction crosses into (1 for every reflection; a
+/// refraction's weight carries the 1/η² that the roulette divides back out, material.rs).
 #[derive(Clone, Copy, Debug)]
 pub struct BsdfSample {
     pub wi: Vec3,
     pub weight: Vec3,
     pub pdf: f32,
     pub delta: bool,
+    pub eta: f32,
 }
 
 impl Bsdf {
@@ -108,6 +111,7 @@ impl Bsdf {
                     weight: self.kd,
                     pdf: wi.z * FRAC_1_PI,
                     delta: false,
+                    eta: 1.0,
                 })
             }
             MaterialKind::Glossy => {
@@ -133,6 +137,7 @@ impl Bsdf {
                     weight: f * (wi.z / pdf),
                     pdf,
                     delta: false,
+                    eta: 1.0,
                 })
             }
             MaterialKind::Mirror => {
@@ -149,6 +154,7 @@ impl Bsdf {
                     weight: r,
                     pdf: 0.0,
                     delta: true,
+                    eta: 1.0,
                 })
             }
             MaterialKind::Dielectric => {
@@ -165,6 +171,7 @@ impl Bsdf {
                         weight: Vec3::ONE,
                         pdf: 0.0,
                         delta: true,
+                        eta: 1.0,
                     })
                 } else {
                     // Refraction (Snell), radiance scaled by 1/eta² (non-symmetric transport).
@@ -179,6 +186,7 @@ impl Bsdf {
                         weight: Vec3::splat(1.0 / (eta * eta)),
                         pdf: 0.0,
                         delta: true,
+                        eta,
                     })
                 }
             }
@@ -246,6 +254,7 @@ impl Bsdf {
             weight: self.eval_glossy_lobe(wo, wi) * (wi.z / pdf),
             pdf,
             delta: false,
+            eta: 1.0,
         })
     }
 }

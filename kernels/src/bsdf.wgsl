@@ -4,12 +4,15 @@
 // #import scene
 // #import frame
 
+// eta: the relative index of refraction n_t / n_i the direction crosses into, 1 for every
+// reflection (bsdf.rs BsdfSample).
 struct BsdfSample {
     ok: bool,
     wi: vec3<f32>,
     weight: vec3<f32>,
     pdf: f32,
     delta: bool,
+    eta: f32,
 }
 
 fn bsdf_is_delta(m: GpuMaterial) -> bool {
@@ -113,6 +116,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
     out.ok = false;
     out.delta = false;
     out.pdf = 0.0;
+    out.eta = 1.0;
     if m.kind == MAT_DIFFUSE {
         if wo.z <= 0.0 {
             return out;
@@ -121,7 +125,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
         if wi.z <= 0.0 {
             return out;
         }
-        return BsdfSample(true, wi, m.kd, wi.z * FRAC_1_PI, false);
+        return BsdfSample(true, wi, m.kd, wi.z * FRAC_1_PI, false, 1.0);
     }
     if m.kind == MAT_GLOSSY {
         if wo.z <= 0.0 {
@@ -142,7 +146,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
             return out;
         }
         let f = bsdf_eval(m, wo, wi);
-        return BsdfSample(true, wi, f * (wi.z / pdf), pdf, false);
+        return BsdfSample(true, wi, f * (wi.z / pdf), pdf, false, 1.0);
     }
     if m.kind == MAT_MIRROR {
         if wo.z <= 0.0 {
@@ -152,7 +156,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
         if max_element3(m.ks) > 0.0 {
             r = m.ks;
         }
-        return BsdfSample(true, vec3<f32>(-wo.x, -wo.y, wo.z), r, 0.0, true);
+        return BsdfSample(true, vec3<f32>(-wo.x, -wo.y, wo.z), r, 0.0, true, 1.0);
     }
     // Dielectric: entering when wo is on the normal's side.
     let entering = wo.z > 0.0;
@@ -161,7 +165,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
     let f = fresnel_dielectric(cos_o, eta);
     let n = select(vec3<f32>(0.0, 0.0, -1.0), vec3<f32>(0.0, 0.0, 1.0), entering);
     if u_lobe < f {
-        return BsdfSample(true, vec3<f32>(-wo.x, -wo.y, wo.z), vec3<f32>(1.0), 0.0, true);
+        return BsdfSample(true, vec3<f32>(-wo.x, -wo.y, wo.z), vec3<f32>(1.0), 0.0, true, 1.0);
     }
     let sin2_t = (1.0 - cos_o * cos_o) / (eta * eta);
     if sin2_t >= 1.0 {
@@ -169,7 +173,7 @@ fn bsdf_sample(m: GpuMaterial, wo: vec3<f32>, u_lobe: f32, u: vec2<f32>) -> Bsdf
     }
     let cos_t = sqrt(1.0 - sin2_t);
     let wi = -wo / eta + n * (cos_o / eta - cos_t);
-    return BsdfSample(true, normalize3(wi), vec3<f32>(1.0 / (eta * eta)), 0.0, true);
+    return BsdfSample(true, normalize3(wi), vec3<f32>(1.0 / (eta * eta)), 0.0, true, eta);
 }
 
 // The lobes of a glossy BSDF apart, for the hybrid integrator (mirrors bsdf.rs
@@ -208,6 +212,7 @@ fn bsdf_sample_glossy_lobe(m: GpuMaterial, wo: vec3<f32>, u: vec2<f32>) -> BsdfS
     out.ok = false;
     out.delta = false;
     out.pdf = 0.0;
+    out.eta = 1.0;
     if !bsdf_has_glossy_lobe(m) || wo.z <= 0.0 {
         return out;
     }
@@ -220,7 +225,7 @@ fn bsdf_sample_glossy_lobe(m: GpuMaterial, wo: vec3<f32>, u: vec2<f32>) -> BsdfS
     if pdf <= 0.0 {
         return out;
     }
-    return BsdfSample(true, wi, bsdf_eval_glossy_lobe(m, wo, wi) * (wi.z / pdf), pdf, false);
+    return BsdfSample(true, wi, bsdf_eval_glossy_lobe(m, wo, wi) * (wi.z / pdf), pdf, false, 1.0);
 }
 
 // The hybrid continuation (mirrors kernels/src/hybrid.rs `continuation`): a diffuse hit the

@@ -97,6 +97,7 @@ impl Stage<SceneResources> for GatherRaygen {
             let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
             let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
             let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
+            let mut eta = ctx.write::<f32>(PATHS, "eta_scale")?;
             let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
             let mut pix = ctx.write::<u32>(PATHS, "pixel")?;
             let mut smp = ctx.write::<u32>(PATHS, "sample")?;
@@ -115,6 +116,7 @@ impl Stage<SceneResources> for GatherRaygen {
                 &mut org[..n],
                 &mut dir[..n],
                 &mut thr[..n],
+                &mut eta[..n],
                 &mut rad[..n],
                 &mut pix[..n],
                 &mut smp[..n],
@@ -126,7 +128,7 @@ impl Stage<SceneResources> for GatherRaygen {
                 .into_par_iter()
                 .with_min_len(256)
                 .enumerate()
-                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, pn))| {
+                .for_each(|(i, (o, d, t, es, r, p, s, dp, f, pd, pn))| {
                     let rec = work[i] as usize;
                     let sector = samples[i];
                     let id = gid[rec];
@@ -140,6 +142,7 @@ impl Stage<SceneResources> for GatherRaygen {
                     *o = origin.extend(0.0);
                     *d = wi.extend(f32::INFINITY);
                     *t = Vec4::ONE;
+                    *es = 1.0;
                     *r = Vec4::ZERO;
                     *p = id;
                     *s = sector;

@@ -39,6 +39,7 @@ fn gather_raygen_kernel(i: u32) {
     set_rays_origin_tmin(i, vec4<f32>(origin, 0.0));
     set_rays_dir_tmax(i, vec4<f32>(wi, f32_inf()));
     set_paths_throughput(i, vec4<f32>(1.0));
+    set_paths_eta_scale(i, 1.0);
     set_paths_radiance(i, vec4<f32>(0.0));
     set_paths_pixel(i, id);
     set_paths_sample(i, sector);

@@ -49,10 +49,33 @@ impl Material {
     }
 }
 
-/// Probability that a path survives roulette: its throughput's largest channel, capped.
+/// Probability that a path survives roulette, Mitsuba 3's rule (its `path` integrator:
+/// `rr_prob = min(max(throughput) · η², 0.95)`, η the product of the relative indices of
+/// refraction the path crossed): the largest channel of `throughput × eta_scale`, capped at
+/// 0.95.
+///
+/// `eta_scale` divides out the 1/η² that each refraction puts on the throughput (bsdf.rs):
+/// that factor is radiance compressed into the denser medium, not energy lost, so a path
+/// inside glass of η = 1.5 (throughput × 0.44) survives like one outside, and one that went
+/// in and out again (factor 1) like one that never refracted. pbrt-v4's PathIntegrator
+/// divides it out the same way (`rrBeta = beta * etaScale`). Judging by throughput alone
+/// killed paths inside glass 1/η² too eagerly and weighted the survivors up by as much.
+///
+/// The cap is Mitsuba's, where pbrt-v4 lets a path with `rrBeta` ≥ 1 go on surely: it keeps
+/// a 5 % end per bounce for paths that lose nothing (a mirror of reflectance 1, total
+/// internal reflection, where throughput × eta_scale stays 1), so the roulette, not only
+/// `path.max_depth`, ends them; the cost is a 1/0.95 weight on such paths' survivors.
 #[inline]
-pub fn survival_probability(throughput: Vec3) -> f32 {
-    throughput.max_element().min(0.95)
+pub fn survival_probability(throughput: Vec3, eta_scale: f32) -> f32 {
+    (throughput.max_element() * eta_scale).min(0.95)
+}
+
+/// A path's `eta_scale` after a bounce whose sample crossed into relative index `eta`
+/// (`BsdfSample::eta`: 1 for a reflection): times η², as pbrt-v4's `etaScale *= Sqr(bs->eta)`
+/// and Mitsuba 3's `eta *= bs.eta` (squared where it is used).
+#[inline]
+pub fn next_eta_scale(eta_scale: f32, eta: f32) -> f32 {
+    eta_scale * (eta * eta)
 }
 
 impl Stage<SceneResources> for Material {
@@ -83,6 +106,7 @@ impl Stage<SceneResources> for Material {
             u4(RAYS, "origin_tmin"),
             u4(RAYS, "dir_tmax"),
             u4(PATHS, "throughput"),
+            f1(PATHS, "eta_scale"),
             u1(PATHS, "depth"),
             u1(PATHS, "flags"),
             f1(PATHS, "bsdf_pdf"),
@@ -151,14 +175,16 @@ impl Stage<SceneResources> for Material {
             let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
             let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
             let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
+            let mut eta = ctx.write::<f32>(PATHS, "eta_scale")?;
             let mut depth = ctx.write::<u32>(PATHS, "depth")?;
             let mut pfl = ctx.write::<u32>(PATHS, "flags")?;
             let mut bpdf = ctx.write::<f32>(PATHS, "bsdf_pdf")?;
             let mut prev_n = ctx.write::<u32>(PATHS, "prev_normal")?;
-            let (org, dir, thr, depth, pfl, bpdf, prev_n) = (
+            let (org, dir, thr, eta, depth, pfl, bpdf, prev_n) = (
                 Scatter::new(&mut org),
                 Scatter::new(&mut dir),
                 Scatter::new(&mut thr),
+                Scatter::new(&mut eta),
                 Scatter::new(&mut depth),
                 Scatter::new(&mut pfl),
                 Scatter::new(&mut bpdf),
@@ -212,8 +238,11 @@ impl Stage<SceneResources> for Material {
                         };
                         let wi: Vec3 = frame.to_world(bs.wi).normalize();
                         let mut t = thr.get_mut(p).truncate() * bs.weight;
+                        // η² of this bounce's refraction (1 for a reflection) before the
+                        // roulette, which judges the new throughput.
+                        let es = next_eta_scale(*eta.get_mut(p), bs.eta);
                         if rr && d + 1 >= rr_start {
-                            let q = survival_probability(t);
+                            let q = survival_probability(t, es);
                             if u[3] >= q {
                                 *pfl.get_mut(p) |= flags::DONE;
                                 return None;
@@ -230,6 +259,7 @@ impl Stage<SceneResources> for Material {
                         org.set(p, o.extend(0.0));
                         dir.set(p, wi.extend(f32::INFINITY));
                         thr.set(p, t.extend(0.0));
+                        eta.set(p, es);
                         depth.set(p, d + 1);
                         pfl.set(p, if bs.delta { flags::SPECULAR } else { 0 });
                         bpdf.set(p, bs.pdf);
@@ -242,5 +272,73 @@ impl Stage<SceneResources> for Material {
                 .collect()
         };
         ctx.set_queue(LIVE, &next)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bsdf::Bsdf;
+
+    fn glass(ior: f32) -> Bsdf {
+        Bsdf {
+            kind: MaterialKind::Dielectric,
+            kd: Vec3::ZERO,
+            ks: Vec3::ZERO,
+            alpha: 1e-4,
+            ior,
+            p_spec: 0.0,
+        }
+    }
+
+    /// A path refracting into glass and out again, as the material stage updates it: the
+    /// survival probability inside and after equals that of a path that never refracted
+    /// with the same radiance-carrying throughput, although inside its throughput carries
+    /// the 1/η² of the refraction (0.44 for η = 1.5).
+    #[test]
+    fn refraction_does_not_change_the_survival_probability() {
+        let b = glass(1.5);
+        let t0 = Vec3::new(0.6, 0.5, 0.4);
+        let unrefracted = survival_probability(t0, 1.0);
+        assert_eq!(unrefracted, 0.6);
+        // Normal incidence from outside (wo.z > 0): Fresnel 0.04, so u_lobe 0.5 refracts.
+        let wo = Vec3::new(0.0, 0.0, 1.0);
+        let enter = b.sample(wo, 0.5, [0.5, 0.5]).expect("refraction");
+        assert!(enter.wi.z < 0.0, "the sample refracted into the glass");
+        assert_eq!(enter.eta, 1.5);
+        let (t_in, es_in) = (t0 * enter.weight, next_eta_scale(1.0, enter.eta));
+        assert!((t_in.max_element() - 0.6 / 2.25).abs() < 1e-6);
+        let inside = survival_probability(t_in, es_in);
+        assert!(
+            (inside - unrefracted).abs() < 1e-6,
+            "inside the glass: survival {inside}, the same throughput outside {unrefracted}"
+        );
+        // Judged by throughput alone it would be 1/η² of that.
+        assert!(inside > 2.2 * t_in.max_element());
+        // Out again at the far side at normal incidence: in that vertex's frame (z the
+        // outward normal) the viewer is inside, wo = -z, and the refraction leaves along +z.
+        let exit = b
+            .sample(Vec3::new(0.0, 0.0, -1.0), 0.5, [0.5, 0.5])
+            .expect("refraction out");
+        assert!(exit.wi.z > 0.0, "the sample left the glass");
+        assert!((exit.eta - 1.0 / 1.5).abs() < 1e-7);
+        let (t_out, es_out) = (t_in * exit.weight, next_eta_scale(es_in, exit.eta));
+        assert!((t_out - t0).abs().max_element() < 1e-6);
+        assert!((es_out - 1.0).abs() < 1e-6);
+        assert!((survival_probability(t_out, es_out) - unrefracted).abs() < 1e-6);
+    }
+
+    /// Reflections leave `eta_scale` alone; the cap of 0.95 holds whatever the product.
+    #[test]
+    fn reflections_keep_eta_scale_and_the_cap_holds() {
+        let b = glass(1.5);
+        let wo = Vec3::new(0.0, 0.0, 1.0);
+        // u_lobe below the Fresnel reflectance (0.04) reflects.
+        let r = b.sample(wo, 0.01, [0.5, 0.5]).expect("reflection");
+        assert!(r.wi.z > 0.0);
+        assert_eq!(r.eta, 1.0);
+        assert_eq!(next_eta_scale(2.25, r.eta), 2.25);
+        assert_eq!(survival_probability(Vec3::splat(0.5), 2.25), 0.95);
+        assert!((survival_probability(Vec3::splat(0.2), 2.25) - 0.45).abs() < 1e-6);
     }
 }

@@ -56,8 +56,11 @@ fn material_kernel(i: u32) {
     }
     let wi = normalize3(to_world(fr, bs.wi));
     var t = paths_throughput(p).xyz * bs.weight;
+    // η² of this bounce's refraction (1 for a reflection) before the roulette; survival on
+    // throughput × eta_scale, capped at 0.95 (material.rs survival_probability).
+    let es = paths_eta_scale(p) * (bs.eta * bs.eta);
     if RR && d + 1u >= RR_START_DEPTH {
-        let q = min(max_element3(t), 0.95);
+        let q = min(max_element3(t) * es, 0.95);
         if u.w >= q {
             end_path(p);
             return;
@@ -74,6 +77,7 @@ fn material_kernel(i: u32) {
     set_rays_origin_tmin(p, vec4<f32>(o, 0.0));
     set_rays_dir_tmax(p, vec4<f32>(wi, f32_inf()));
     set_paths_throughput(p, vec4<f32>(t, 0.0));
+    set_paths_eta_scale(p, es);
     set_paths_depth(p, d + 1u);
     set_paths_flags(p, select(0u, FLAG_SPECULAR, bs.delta));
     set_paths_bsdf_pdf(p, bs.pdf);

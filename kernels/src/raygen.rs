@@ -82,6 +82,7 @@ impl Stage<SceneResources> for Raygen {
             let mut org = ctx.write::<Vec4>(RAYS, "origin_tmin")?;
             let mut dir = ctx.write::<Vec4>(RAYS, "dir_tmax")?;
             let mut thr = ctx.write::<Vec4>(PATHS, "throughput")?;
+            let mut eta = ctx.write::<f32>(PATHS, "eta_scale")?;
             let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
             let mut pix = ctx.write::<u32>(PATHS, "pixel")?;
             let mut smp = ctx.write::<u32>(PATHS, "sample")?;
@@ -97,6 +98,7 @@ impl Stage<SceneResources> for Raygen {
                 &mut org[..n],
                 &mut dir[..n],
                 &mut thr[..n],
+                &mut eta[..n],
                 &mut rad[..n],
                 &mut pix[..n],
                 &mut smp[..n],
@@ -109,7 +111,7 @@ impl Stage<SceneResources> for Raygen {
                 .into_par_iter()
                 .with_min_len(256)
                 .enumerate()
-                .for_each(|(i, (o, d, t, r, p, s, dp, f, pd, tm, pn))| {
+                .for_each(|(i, (o, d, t, es, r, p, s, dp, f, pd, tm, pn))| {
                     let pixel = work[i];
                     let sample = samples[i];
                     let (px, py) = (pixel % cam.width, pixel / cam.width);
@@ -124,6 +126,7 @@ impl Stage<SceneResources> for Raygen {
                     *o = origin.extend(0.0);
                     *d = direction.extend(f32::INFINITY);
                     *t = Vec4::ONE;
+                    *es = 1.0;
                     *r = Vec4::ZERO;
                     *p = pixel;
                     *s = sample;

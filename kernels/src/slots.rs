@@ -54,6 +54,10 @@ pub fn declarations() -> Vec<SlotDecl> {
             Capacity::PathPool,
             &[
                 col("throughput", Vec4F32),
+                // Product of η² (η = n_t / n_i) over the path's refractions: throughput ×
+                // eta_scale is what the roulette judges (material.rs survival_probability),
+                // so a path inside glass is not judged by the 1/η² its radiance carries.
+                col("eta_scale", F32),
                 col("radiance", Vec4F32),
                 col("pixel", U32),
                 col("sample", U32),
@@ -187,6 +191,7 @@ pub fn path_start_writes() -> Vec<SlotUse> {
         u4(RAYS, "origin_tmin"),
         u4(RAYS, "dir_tmax"),
         u4(PATHS, "throughput"),
+        f1(PATHS, "eta_scale"),
         u4(PATHS, "radiance"),
         u1(PATHS, "pixel"),
         u1(PATHS, "sample"),
