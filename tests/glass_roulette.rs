@@ -1,4 +1,4 @@
-//! Russian roulette inside glass, on the CPU: the camera looks through three parallel glass
+//! Russian roulette inside glass, on the CPU and the GPU: the camera looks through three parallel glass
 //! panes (η = 1.5) at an emitter of radiance 1 that ends the paths it is hit by. With the
 //! default roulette (from bounce 3) a camera path is inside the second pane at its third
 //! bounce and inside the third at its fifth, each time with a throughput of 1/η² = 0.44: the
@@ -11,12 +11,18 @@
 //! the mean (from the odd/even sample halves; every pixel sees the emitter through the
 //! glass) is at most `MAX_VARIANCE_RATIO` times the roulette-off one. What is left of it is
 //! the 0.95 survival cap at each of the bounces 3 to 6 and the Fresnel reflections.
+//!
+//! The GPU backend (lavapipe in CI) is held to the same bounds with its own renders, and its
+//! roulette-on render to the CPU's at the same seed (tests/gpu_render.rs's bound, equal
+//! paths and rays within 2 %: the GPU's roulette ends the same paths).
 
 mod common;
+mod gpu_common;
 
-use std::sync::Arc;
-
+use rayflow::kernels::gpu::BvhLayout;
+use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, RenderReport};
+use rayflow::render_gpu::render_on_layout;
 
 const SIZE: u32 = 24;
 const SPP: u32 = 64;
@@ -26,50 +32,37 @@ const SPP: u32 = 64;
 /// and the survivors' 2.25-fold weight made every later end cost more).
 const MAX_VARIANCE_RATIO: f64 = 3.5;
 
-/// Three 10-unit panes at z = 100, 200, 300 across the view, the emitter at z = 500 facing
-/// the camera, nothing else (a path that misses everything carries no light).
-const SCENE: &str = r#"
-name = "glass-panes"
-[camera]
-eye = [0.0, 0.0, -100.0]
-target = [0.0, 0.0, 0.0]
-vfov = 20.0
-[[mesh]]
-shape = "box"
-min = [-150.0, -150.0, 100.0]
-max = [150.0, 150.0, 110.0]
-material = "glass"
-[[mesh]]
-shape = "box"
-min = [-150.0, -150.0, 200.0]
-max = [150.0, 150.0, 210.0]
-material = "glass"
-[[mesh]]
-shape = "box"
-min = [-150.0, -150.0, 300.0]
-max = [150.0, 150.0, 310.0]
-material = "glass"
-[material.glass]
-kind = "dielectric"
-ior = 1.5
-[[light]]
-type = "quad"
-corner = [-300.0, -300.0, 500.0]
-edge1 = [0.0, 600.0, 0.0]
-edge2 = [600.0, 0.0, 0.0]
-radiance = [1.0, 1.0, 1.0]
-"#;
+/// The scene: tests/data/glass_panes.toml.
+const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/glass_panes.toml");
 
-fn render_with(sets: &[&str]) -> RenderReport {
-    let scene = Arc::new(common::load_scene_text("glass_roulette", SCENE));
+fn variant(sets: &[&str]) -> rayflow::pipeline::Variant {
     let mut all = vec!["seed=5"];
     all.extend_from_slice(sets);
-    let r = render(
-        scene,
-        &common::variant(&all),
-        &common::spp_options(SIZE, SIZE, SPP),
+    common::variant(&all)
+}
+
+fn cpu_render(sets: &[&str]) -> RenderReport {
+    let o = common::spp_options(SIZE, SIZE, SPP);
+    let r = render(common::scene_arc(SCENE), &variant(sets), &o).expect("render");
+    assert_eq!(r.bad_samples, 0);
+    r
+}
+
+fn gpu_render(
+    ctx: &std::sync::Arc<rayflow::pipeline::gpu::GpuContext>,
+    sets: &[&str],
+) -> RenderReport {
+    let o = common::spp_options(SIZE, SIZE, SPP);
+    let (r, _) = render_on_layout(
+        ctx.clone(),
+        common::scene_arc(SCENE),
+        &variant(sets),
+        &o,
+        &GpuOptions::default(),
+        BvhLayout::Stack,
     )
-    .expect("render");
+    .expect("gpu render");
+    assert_eq!(r.backend, "gpu");
     assert_eq!(r.bad_samples, 0);
     r
 }
@@ -94,32 +87,44 @@ fn mean_luminance(r: &RenderReport) -> f64 {
     img.data.iter().map(|&p| lum(p)).sum::<f64>() / img.data.len() as f64
 }
 
-#[test]
-fn roulette_inside_glass_is_unbiased_and_adds_little_variance() {
-    let on = render_with(&[]);
-    let off = render_with(&["path.rr=false"]);
-    let (m_on, m_off) = (mean_luminance(&on), mean_luminance(&off));
-    let se = (common::mean_luminance_stderr(&on).powi(2)
-        + common::mean_luminance_stderr(&off).powi(2))
+/// The mean luminance of `on` (default roulette) and `off` (none) within 4 standard errors,
+/// and the per-pixel variance ratio within `MAX_VARIANCE_RATIO`.
+fn check(what: &str, on: &RenderReport, off: &RenderReport) {
+    let (m_on, m_off) = (mean_luminance(on), mean_luminance(off));
+    let se = (common::mean_luminance_stderr(on).powi(2)
+        + common::mean_luminance_stderr(off).powi(2))
     .sqrt();
-    let (v_on, v_off) = (mean_pixel_variance(&on), mean_pixel_variance(&off));
+    let (v_on, v_off) = (mean_pixel_variance(on), mean_pixel_variance(off));
     let ratio = v_on / v_off;
     eprintln!(
-        "mean luminance: roulette {m_on:.5}, none {m_off:.5} (se {se:.2e}); per-pixel \
+        "{what}: mean luminance: roulette {m_on:.5}, none {m_off:.5} (se {se:.2e}); per-pixel \
          variance {v_on:.3e} vs {v_off:.3e}: ratio {ratio:.3}; rays traced {} vs {}",
         on.rays_traced, off.rays_traced
     );
     // Six interfaces at 4 % Fresnel reflection each: most light comes through.
-    assert!(m_off > 0.6 && m_off < 0.9, "mean luminance {m_off}");
+    assert!(m_off > 0.6 && m_off < 0.9, "{what}: mean luminance {m_off}");
     assert!(
         (m_on - m_off).abs() <= 4.0 * se,
-        "roulette on {m_on} vs off {m_off}: more than 4 standard errors ({se:.3e}) apart"
+        "{what}: roulette on {m_on} vs off {m_off}: more than 4 standard errors ({se:.3e}) apart"
     );
     assert!(
         ratio <= MAX_VARIANCE_RATIO,
-        "the roulette's per-pixel variance is {ratio:.3}x the roulette-off one (bound \
+        "{what}: the roulette's per-pixel variance is {ratio:.3}x the roulette-off one (bound \
          {MAX_VARIANCE_RATIO}): paths inside glass are ended too eagerly"
     );
     // The roulette still ends paths.
-    assert!(on.rays_traced < off.rays_traced);
+    assert!(on.rays_traced < off.rays_traced, "{what}: rays traced");
+}
+
+#[test]
+fn roulette_inside_glass_is_unbiased_and_adds_little_variance() {
+    check("cpu", &cpu_render(&[]), &cpu_render(&["path.rr=false"]));
+}
+
+#[test]
+fn gpu_roulette_inside_glass_matches_the_cpu() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let on = gpu_render(&ctx, &[]);
+    check("gpu", &on, &gpu_render(&ctx, &["path.rr=false"]));
+    gpu_common::compare_renders("glass panes, roulette", &cpu_render(&[]), &on);
 }
