@@ -14,6 +14,7 @@ use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph, Variant};
 use rayflow_scenes::Scene;
 
 use crate::render::{Film, RenderReport};
+use crate::session::{Session, TimeLeft};
 
 /// Validate the scene, build the variant's accel over it and the kernels' resources at
 /// `width`×`height`. Returns the resources and the accel build time.
@@ -169,4 +170,93 @@ impl CpuSession {
             graph_text: self.graph_text.clone(),
         })
     }
+}
+
+impl Session for CpuSession {
+    fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    fn prepare(&mut self, _order: &[u32], _total: Option<u64>, _time: Option<f64>) -> Result<()> {
+        Ok(())
+    }
+
+    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
+        match time {
+            Some(t) => time_budget_batch(t, done, self.pool),
+            None => self.pool,
+        }
+    }
+
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
+        let pixels = order.len() as u64;
+        {
+            let mut items = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut samples = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            for k in 0..n {
+                let g = next + k as u64;
+                items[k] = order[(g % pixels) as usize];
+                samples[k] = (g / pixels) as u32;
+            }
+        }
+        self.exec.store.set_queue_len(slots::WORK, n)?;
+        self.exec.run_batch(&self.res)?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        Ok(())
+    }
+
+    fn load_film(&mut self, f: &Film) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        let n = (w * h) as usize;
+        if f.width != w
+            || f.height != h
+            || [
+                f.sum.len(),
+                f.sum_odd.len(),
+                f.sum_even.len(),
+                f.count.len(),
+            ] != [n; 4]
+        {
+            anyhow::bail!(
+                "resuming: the earlier film is {}x{} with {} pixels, this render is {w}x{h}",
+                f.width,
+                f.height,
+                f.count.len()
+            );
+        }
+        let st = &mut self.exec.store;
+        st.get_mut::<Vec4>(slots::FILM, "sum")?
+            .copy_from_slice(&f.sum);
+        st.get_mut::<Vec4>(slots::FILM, "sum_odd")?
+            .copy_from_slice(&f.sum_odd);
+        st.get_mut::<Vec4>(slots::FILM, "sum_even")?
+            .copy_from_slice(&f.sum_even);
+        st.get_mut::<u32>(slots::FILM, "count")?
+            .copy_from_slice(&f.count);
+        Ok(())
+    }
+
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        CpuSession::report(self, spp, elapsed)
+    }
+}
+
+/// Paths in the next CPU batch under a time budget, `done` paths in: the budget is only
+/// checked between batches, so a batch is kept to about an eighth of the budget (and to
+/// the time left) at the rate measured so far, or a full pool of 131072 paths would overrun
+/// a 0.1 s budget several times on a small CPU. The first batch, before any rate is known,
+/// is 1024 paths.
+fn time_budget_batch(t: TimeLeft, done: u64, pool: usize) -> usize {
+    const FIRST: usize = 1024;
+    if done == 0 || t.elapsed <= 0.0 {
+        return FIRST.min(pool);
+    }
+    let rate = done as f64 / t.elapsed;
+    let slice = (t.budget / 8.0)
+        .min((t.budget - t.elapsed).max(0.0))
+        .max(1e-3);
+    ((rate * slice) as usize).clamp(256.min(pool), pool)
 }

@@ -20,6 +20,7 @@ pub mod render_adaptive;
 pub mod render_cache;
 pub mod render_gpu;
 pub mod render_hybrid;
+pub mod session;
 pub mod setup;
 pub mod stress;
 pub mod study;

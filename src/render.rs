@@ -8,9 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Result};
 use glam::Vec4;
 use rayflow_accel::AccelStats;
-use rayflow_kernels::{slots, SceneResources};
 use rayflow_pipeline::variant::GpuCount;
-use rayflow_pipeline::{Backend, CpuExecutor, StageTimings, Variant};
+use rayflow_pipeline::{Backend, StageTimings, Variant};
 use rayflow_scenes::Scene;
 
 use crate::cpu_session::CpuSession;
@@ -18,6 +17,7 @@ use crate::image_io::RgbImage;
 use crate::render_adaptive::AdaptiveReport;
 use crate::render_cache::BuiltCache;
 use crate::render_hybrid::MissPass;
+use crate::session::{Session, TimeLeft};
 
 /// How long to render: a sample count per pixel or a wall-time budget.
 #[derive(Clone, Copy, Debug)]
@@ -287,26 +287,33 @@ pub fn render_resumed(
     render_passes(&mut session, opts, resume)
 }
 
-/// Whole passes over the image (every pixel one sample per pass, tiles in Z-curve order)
-/// through `session`'s graph until `opts.budget` is spent, continuing from `resume`.
-pub fn render_passes(
-    session: &mut CpuSession,
+/// The one render loop: whole passes over the image (every pixel one sample per pass, tiles
+/// in Z-curve order) through `session` until `opts.budget` is spent, continuing from
+/// `resume`, on whichever backend the session runs ([`Session`]).
+pub fn render_passes<S: Session + ?Sized>(
+    session: &mut S,
     opts: &RenderOptions,
     resume: &Resume,
 ) -> Result<RenderReport> {
-    let (w, h) = (opts.width, opts.height);
+    let (w, h) = session.size();
+    anyhow::ensure!(
+        (w, h) == (opts.width, opts.height),
+        "a session of {w}x{h} for a render of {}x{}",
+        opts.width,
+        opts.height
+    );
     let pixels = (w * h) as usize;
-    let pool = session.pool;
     let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
     if let Some(f) = &resume.film {
-        load_film(&mut session.exec, f, w, h)?;
+        session.load_film(f)?;
     }
 
     let first: u64 = resume.start_sample as u64 * pixels as u64;
-    let total_items: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
-        Budget::Seconds(_) => None,
+    let (total_items, time_budget) = match opts.budget {
+        Budget::Spp(s) => (Some(s as u64 * pixels as u64), None),
+        Budget::Seconds(s) => (None, Some(s)),
     };
+    session.prepare(&order, total_items, time_budget)?;
     let bar = progress_bar(opts, total_items);
     let t0 = Instant::now();
     // global work index: pass = next / pixels, pixel = order[next % pixels]
@@ -314,14 +321,14 @@ pub fn render_passes(
     // With whole passes, the end of the pass in progress once the time budget is spent.
     let mut pass_end: Option<u64> = None;
     loop {
-        let remaining = match (opts.budget, total_items) {
-            (Budget::Spp(_), Some(t)) => first + t - next,
-            _ => pass_end.map_or(u64::MAX, |e| e - next),
+        let remaining = match total_items {
+            Some(t) => first + t - next,
+            None => pass_end.map_or(u64::MAX, |e| e - next),
         };
         if remaining == 0 {
             break;
         }
-        if let (Budget::Seconds(s), None) = (opts.budget, pass_end) {
+        if let (Some(s), None) = (time_budget, pass_end) {
             if t0.elapsed().as_secs_f64() >= s {
                 // A time budget always finishes the first pass: every pixel gets a sample,
                 // however short the budget (a hybrid render's is what its cache build left).
@@ -340,22 +347,15 @@ pub fn render_passes(
                 continue;
             }
         }
-        let n = match (opts.budget, pass_end) {
-            (Budget::Seconds(s), None) => time_budget_batch(s, t0.elapsed(), next - first, pool),
-            _ => pool,
+        let time = match (time_budget, pass_end) {
+            (Some(budget), None) => Some(TimeLeft {
+                budget,
+                elapsed: t0.elapsed().as_secs_f64(),
+            }),
+            _ => None,
         };
-        let n = (n as u64).min(remaining) as usize;
-        {
-            let mut items = session.exec.store.get_mut::<u32>(slots::WORK, "items")?;
-            let mut samples = session.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
-            for k in 0..n {
-                let g = next + k as u64;
-                items[k] = order[(g % pixels as u64) as usize];
-                samples[k] = (g / pixels as u64) as u32;
-            }
-        }
-        session.exec.store.set_queue_len(slots::WORK, n)?;
-        session.exec.run_batch(&session.res)?;
+        let n = (session.next_batch(time, next - first) as u64).min(remaining) as usize;
+        session.trace_range(&order, next, n)?;
         next += n as u64;
         if let Some(b) = &bar {
             match opts.budget {
@@ -366,61 +366,12 @@ pub fn render_passes(
             }
         }
     }
+    session.finish()?;
     let elapsed = t0.elapsed();
     if let Some(b) = bar {
         b.finish_and_clear();
     }
     session.report((next - first) as f64 / pixels as f64, elapsed)
-}
-
-/// Paths in the next batch under a time budget of `budget` seconds, `done` paths after
-/// `elapsed`: the budget is only checked between batches, so a batch is kept to about a
-/// eighth of the budget (and to the time left) at the rate measured so far, or a full
-/// pool of 131072 paths would overrun a 0.1 s budget several times on a small CPU. The first
-/// batch, before any rate is known, is 1024 paths.
-fn time_budget_batch(budget: f64, elapsed: Duration, done: u64, pool: usize) -> usize {
-    const FIRST: usize = 1024;
-    let t = elapsed.as_secs_f64();
-    if done == 0 || t <= 0.0 {
-        return FIRST.min(pool);
-    }
-    let rate = done as f64 / t;
-    let slice = (budget / 8.0).min((budget - t).max(0.0)).max(1e-3);
-    ((rate * slice) as usize).clamp(256.min(pool), pool)
-}
-
-/// Copies an earlier render's film sums into the executor's film slot.
-fn load_film(exec: &mut CpuExecutor<SceneResources>, f: &Film, w: u32, h: u32) -> Result<()> {
-    let n = (w * h) as usize;
-    if f.width != w
-        || f.height != h
-        || [
-            f.sum.len(),
-            f.sum_odd.len(),
-            f.sum_even.len(),
-            f.count.len(),
-        ] != [n; 4]
-    {
-        bail!(
-            "resuming: the earlier film is {}x{} with {} pixels, this render is {w}x{h}",
-            f.width,
-            f.height,
-            f.count.len()
-        );
-    }
-    exec.store
-        .get_mut::<Vec4>(slots::FILM, "sum")?
-        .copy_from_slice(&f.sum);
-    exec.store
-        .get_mut::<Vec4>(slots::FILM, "sum_odd")?
-        .copy_from_slice(&f.sum_odd);
-    exec.store
-        .get_mut::<Vec4>(slots::FILM, "sum_even")?
-        .copy_from_slice(&f.sum_even);
-    exec.store
-        .get_mut::<u32>(slots::FILM, "count")?
-        .copy_from_slice(&f.count);
-    Ok(())
 }
 
 fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::ProgressBar> {

@@ -22,9 +22,10 @@ use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::cpu_session::CpuSession;
 use crate::image_io::RgbImage;
 use crate::integrators;
-use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render::{RenderOptions, RenderReport};
 
 pub mod gpu;
 
@@ -601,7 +602,9 @@ pub fn build_cache_with(
     let mut tail_reserve = time_limit.map(|l| l.mul_f64(FIRST_TAIL_RESERVE));
     let mut time_limited = false;
     for pass in 0..c.max_passes {
-        let gather_deadline = deadline.zip(tail_reserve).map(|(d, r)| d.checked_sub(r).unwrap_or(d));
+        let gather_deadline = deadline
+            .zip(tail_reserve)
+            .map(|(d, r)| d.checked_sub(r).unwrap_or(d));
         if candidates.is_empty() {
             break;
         }
@@ -866,7 +869,6 @@ pub fn render_with_cache(
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);
     let (res, build_time) = scene_resources(scene.clone(), variant, w, h)?;
-    let accel_stats = res.accel.stats().clone();
     let t0 = Instant::now();
     let built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
     if crate::setup::current().lookup_cost {
@@ -874,83 +876,29 @@ pub fn render_with_cache(
             eprintln!("{line}");
         }
     }
+    let cache_seconds = t0.elapsed().as_secs_f64();
     let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
-    let graph_text = graph.to_text();
-    let pixels = (w * h) as usize;
-    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
-    let mut exec = CpuExecutor::new(graph, &sizes(variant, pool, pixels));
-    add_counters(&mut exec);
-    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
-    let total: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
-        Budget::Seconds(_) => None,
-    };
-    let t_render = Instant::now();
-    let mut next: u64 = 0;
-    loop {
-        let remaining = total.map_or(u64::MAX, |t| t - next);
-        if remaining == 0 {
-            break;
-        }
-        // A budget the cache build used up still gets its first pass: every pixel a sample,
-        // as `path` and `hybrid` do (it used to render nothing, a black image).
-        if opts.budget.time_spent(t0, next, pixels) {
-            break;
-        }
-        let n = (pool as u64).min(remaining) as usize;
-        {
-            let mut items = exec.store.get_mut::<u32>(slots::WORK, "items")?;
-            let mut samples = exec.store.get_mut::<u32>(slots::WORK, "sample")?;
-            for k in 0..n {
-                let gidx = next + k as u64;
-                items[k] = order[(gidx % pixels as u64) as usize];
-                samples[k] = (gidx / pixels as u64) as u32;
-            }
-        }
-        exec.store.set_queue_len(slots::WORK, n)?;
-        exec.run_batch(&res)?;
-        next += n as u64;
-    }
-    let render_s = t_render.elapsed().as_secs_f64();
-    let elapsed = t0.elapsed();
-    let lookups = exec.store.counter(slots::COUNT_CACHE_LOOKUPS);
-    let misses = exec.store.counter(slots::COUNT_CACHE_MISSES);
+    let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
+    let mut render_opts = opts.clone();
+    // The render gets what the cache build left of a time budget.
+    render_opts.budget = opts.budget.after(cache_seconds);
+    let mut report = crate::render::render_passes(&mut session, &render_opts, &Default::default())?;
     if opts.progress {
+        let lookups = session.exec.store.counter(slots::COUNT_CACHE_LOOKUPS);
+        let misses = session.exec.store.counter(slots::COUNT_CACHE_MISSES);
         eprintln!(
             "cache: {} records ({} lookup) built in {:.3} s, render {:.2} s, {} of {} render lookups missed ({:.3} %)",
             built.report.records,
             built.report.lookup,
             built.report.total_s,
-            render_s,
+            report.elapsed.as_secs_f64(),
             misses,
             lookups,
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    let film = Film {
-        width: w,
-        height: h,
-        sum: exec.store.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
-        sum_odd: exec.store.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
-        sum_even: exec.store.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
-        count: exec.store.get::<u32>(slots::FILM, "count")?.to_vec(),
-    };
-    let film_bytes = pixels * (3 * 16 + 4);
-    let report = RenderReport {
-        spp: next as f64 / pixels as f64,
-        film,
-        elapsed,
-        build_time,
-        rays_traced: exec.store.counter(slots::COUNT_RAYS) + built.report.gather_rays,
-        shadow_rays: exec.store.counter(slots::COUNT_SHADOW_RAYS),
-        paths: exec.store.counter(slots::COUNT_PATHS),
-        bad_samples: exec.store.counter(slots::COUNT_BAD_SAMPLES),
-        timings: exec.timings.clone(),
-        accel: accel_stats,
-        backend: "cpu",
-        pool_bytes: exec.store.bytes() - film_bytes,
-        graph_text,
-    };
+    report.elapsed += Duration::from_secs_f64(cache_seconds);
+    report.rays_traced += built.report.gather_rays;
     Ok((report, built))
 }
 

@@ -220,8 +220,7 @@ pub fn options_from_env() -> GpuOptions {
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
     if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
         let ctxs = multi::contexts(variant)?;
-        let (report, infos) =
-            multi::render_devices(&ctxs, scene, variant, opts, &gpu_options())?;
+        let (report, infos) = multi::render_devices(&ctxs, scene, variant, opts, &gpu_options())?;
         for info in &infos {
             eprintln!("{}", describe(info, &report));
         }
@@ -331,125 +330,18 @@ fn render_layout_inner(
         layout,
         total_items,
     )?;
-    let (next, elapsed) = run_batches(&mut session, opts, total_items)?;
-    session.report(next as f64 / pixels as f64, elapsed)
+    let report = crate::render::render_passes(&mut session, opts, &Default::default())?;
+    Ok((report, session.info()))
 }
 
-/// The render loop over a session: batches of the global work order (pixel `order[g % P]`,
-/// sample `g / P`) until `opts.budget` is spent, or `total_items` traced; then the
-/// executor finishes. Returns the work items traced and the loop's wall time.
-pub(crate) fn run_batches(
-    session: &mut GpuSession,
-    opts: &RenderOptions,
-    total_items: Option<u64>,
-) -> Result<(u64, Duration)> {
-    let ctx = session.ctx.clone();
-    let (w, h) = (session.width, session.height);
-    let pixels = (w * h) as usize;
-    let pool = session.pool;
-    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
-    // A pool of whole passes holds the same pixels in every batch: its work items are
-    // written once (sample index = pass within the batch) and each batch only moves the
-    // sample base (batch word 1) on by the passes before it.
-    let whole_passes = pool.is_multiple_of(pixels);
-
-    let bar = progress_bar(opts, total_items);
-    let mut next: u64 = 0;
-    // Work of the batch about to run, and of the next one, filled on another thread while
-    // the GPU runs the current batch.
-    let (mut items, mut samples) = (vec![0u32; pool], vec![0u32; pool]);
-    let (mut next_items, mut next_samples) = (vec![0u32; pool], vec![0u32; pool]);
-    let batch_len = |next: u64| -> usize {
-        match total_items {
-            Some(t) => (pool as u64).min(t.saturating_sub(next)) as usize,
-            None => pool,
-        }
-    };
-    // Under a time budget a pool of whole passes runs in batches sized to the time left.
-    let mut sizer = TimedBatches::new(opts.budget, pool, pixels);
-    let exec = &mut session.exec;
-    if whole_passes {
-        fill_work(&order, next, batch_len(next), &mut items, &mut samples);
-        exec.write_column(slots::WORK, "items", &items)?;
-        exec.write_column(slots::WORK, "sample", &samples)?;
-        ctx.flush_writes()
-            .with_context(|| format!("writing the work items on {}", ctx.describe()))?;
-    }
-    // The clock starts after the whole-pass work items are written: they are the same for
-    // every batch (set-up, like the scene's upload), and filling and uploading a 2 GiB
-    // pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s budget's render.
-    // Batches of part of a pass fill their own items, and the first fill is timed.
-    warm_clocks_before_timing(&[ctx.as_ref()])?;
-    let t0 = Instant::now();
-    if !whole_passes {
-        fill_work(&order, next, batch_len(next), &mut items, &mut samples);
-    }
-    let mut batches = 0u64;
-    let batch_log = batch_log_enabled();
-    loop {
-        let n = batch_len(next).min(sizer.next_len(t0.elapsed().as_secs_f64()));
-        if n == 0 {
-            break;
-        }
-        if opts.budget.time_spent(t0, next, pixels) {
-            break;
-        }
-        let t_batch = Instant::now();
-        // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
-        // of consecutive global work indices), and the first min(n, pixels) are distinct.
-        let period = n.min(pixels) as u32;
-        let after = next + n as u64;
-        if whole_passes {
-            let base =
-                u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, base])?;
-            exec.run_batch()
-        } else {
-            exec.write_column(slots::WORK, "items", &items[..n])?;
-            exec.write_column(slots::WORK, "sample", &samples[..n])?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, 0])?;
-            let m = batch_len(after);
-            let ran = std::thread::scope(|sc| {
-                sc.spawn(|| fill_work(&order, after, m, &mut next_items, &mut next_samples));
-                exec.run_batch()
-            });
-            std::mem::swap(&mut items, &mut next_items);
-            std::mem::swap(&mut samples, &mut next_samples);
-            ran
-        }
-        .with_context(|| {
-            format!(
-                "GPU batch {batches} (work items {next}..{after}) on {}",
-                ctx.describe()
-            )
-        })?;
-        sizer.record(n, t_batch.elapsed().as_secs_f64());
-        if batch_log {
-            log_batch(batches, n, pixels, t_batch, t0);
-        }
-        batches += 1;
-        next = after;
-        if let Some(b) = &bar {
-            match opts.budget {
-                Budget::Spp(_) => b.set_position(next),
-                Budget::Seconds(s) => {
-                    b.set_position(((t0.elapsed().as_secs_f64() / s) * 1000.0).min(1000.0) as u64)
-                }
-            }
-        }
-    }
-    session.batches = batches;
-    session
-        .exec
-        .finish()
-        .with_context(|| format!("finishing the GPU render on {}", ctx.describe()))?;
-    let elapsed = t0.elapsed();
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
-    Ok((next, elapsed))
+/// The graph a [`GpuSession`] runs.
+pub enum SessionGraph {
+    /// The variant's integrator's own graph (`path`, `direct`).
+    Integrator,
+    /// The hybrid graph over this cache.
+    Hybrid(Arc<rayflow_gi::cache::IrradianceCache>),
+    /// The `direct+cache` graph over this cache.
+    DirectCache(Arc<rayflow_gi::cache::IrradianceCache>),
 }
 
 /// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated
@@ -466,6 +358,27 @@ pub struct GpuSession {
     build_time: Duration,
     accel_stats: rayflow_accel::AccelStats,
     graph_text: String,
+    /// The work of a render through [`render_passes`](crate::render::render_passes), from
+    /// [`Session::prepare`].
+    feed: Option<WorkFeed>,
+}
+
+/// How a [`GpuSession`] feeds the global work order to its device. A pool of whole passes
+/// holds the same pixels in every batch: its work items are written once (sample index =
+/// pass within the batch) and each batch only moves the sample base (batch word 1) on by
+/// the passes before it. A partial pool's next batch is filled on another thread while the
+/// GPU runs the current one.
+struct WorkFeed {
+    whole_passes: bool,
+    total: Option<u64>,
+    items: Vec<u32>,
+    samples: Vec<u32>,
+    next_items: Vec<u32>,
+    next_samples: Vec<u32>,
+    /// The first work item `items` holds, when it holds a batch's.
+    filled_from: Option<u64>,
+    sizer: TimedBatches,
+    t0: Instant,
 }
 
 impl GpuSession {
@@ -488,16 +401,17 @@ impl GpuSession {
             gpu_opts,
             layout,
             total_items,
-            None,
+            SessionGraph::Integrator,
         )
     }
 
     /// A session over resources already built (`build_time` their accel build; the image
-    /// is the resources' camera's): the graph of the variant's integrator, or with `cache`
-    /// the hybrid graph (integrators::build_hybrid_graph) with the cache's records and
-    /// structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the
-    /// cache's lookup/miss counters (render_cache::gpu::CACHE_STATS): the session of every
-    /// GPU `hybrid` render (render_hybrid::gpu: single-device, adaptive, several devices).
+    /// is the resources' camera's) for `graph` ([`SessionGraph`]): the variant's integrator
+    /// graph, or a cached integrator's graph with the cache's records and structure
+    /// uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the cache's
+    /// lookup/miss counters (render_cache::gpu::CACHE_STATS): the session of every GPU
+    /// `hybrid` render (render_hybrid::gpu: single-device, adaptive, several devices) and of
+    /// `direct+cache` (render_cache::gpu).
     pub fn from_resources(
         ctx: Arc<GpuContext>,
         (res, build_time): (&rayflow_kernels::SceneResources, Duration),
@@ -505,31 +419,34 @@ impl GpuSession {
         gpu_opts: &GpuOptions,
         layout: kgpu::BvhLayout,
         total_items: Option<u64>,
-        cache: Option<Arc<rayflow_gi::cache::IrradianceCache>>,
+        graph: SessionGraph,
     ) -> Result<GpuSession> {
         let (w, h) = (res.camera.width, res.camera.height);
         let accel_stats = res.accel.stats().clone();
         let features = res.scene.features();
-        let (graph, set, stats) = match cache {
-            None => (
+        let with_cache = |cache: &Arc<rayflow_gi::cache::IrradianceCache>| -> Result<_> {
+            let tables = kgpu::SceneTables::build_with(res, layout).map_err(anyhow::Error::msg)?;
+            kgpu::cache::CacheTables::build(cache)
+                .upload_with_scene(&ctx, &tables)
+                .context("uploading the scene and the irradiance cache to the GPU")
+        };
+        let cache_stats = crate::render_cache::gpu::CACHE_STATS;
+        let (graph, set, stats) = match graph {
+            SessionGraph::Integrator => (
                 crate::integrators::build_graph(&features, variant)?,
                 kgpu::upload_with(&ctx, res, layout).context("uploading the scene to the GPU")?,
                 STATS,
             ),
-            Some(cache) => {
-                let graph = crate::integrators::build_hybrid_graph(
-                    &features,
-                    variant,
-                    cache.clone(),
-                    None,
-                )?;
-                let tables =
-                    kgpu::SceneTables::build_with(res, layout).map_err(anyhow::Error::msg)?;
-                let set = kgpu::cache::CacheTables::build(&cache)
-                    .upload_with_scene(&ctx, &tables)
-                    .context("uploading the scene and the irradiance cache to the GPU")?;
-                (graph, set, crate::render_cache::gpu::CACHE_STATS)
-            }
+            SessionGraph::Hybrid(cache) => (
+                crate::integrators::build_hybrid_graph(&features, variant, cache.clone(), None)?,
+                with_cache(&cache)?,
+                cache_stats,
+            ),
+            SessionGraph::DirectCache(cache) => (
+                crate::integrators::build_direct_cache_graph(&features, variant, cache.clone())?,
+                with_cache(&cache)?,
+                cache_stats,
+            ),
         };
         let graph_text = graph.to_text();
         let pixels = (w * h) as usize;
@@ -565,6 +482,7 @@ impl GpuSession {
             build_time,
             accel_stats,
             graph_text,
+            feed: None,
         })
     }
 
@@ -653,6 +571,136 @@ impl GpuSession {
 
     pub fn report(&self, spp: f64, elapsed: Duration) -> Result<(RenderReport, GpuInfo)> {
         self.report_with(self.film()?, spp, elapsed)
+    }
+}
+
+impl crate::session::Session for GpuSession {
+    fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        let pixels = (self.width * self.height) as usize;
+        let pool = self.pool;
+        let budget = match time {
+            Some(s) => Budget::Seconds(s),
+            None => Budget::Spp(0),
+        };
+        let mut feed = WorkFeed {
+            whole_passes: pool.is_multiple_of(pixels),
+            total,
+            items: vec![0; pool],
+            samples: vec![0; pool],
+            next_items: vec![0; pool],
+            next_samples: vec![0; pool],
+            filled_from: None,
+            sizer: TimedBatches::new(budget, pool, pixels),
+            t0: Instant::now(),
+        };
+        if feed.whole_passes {
+            let n = feed.len_at(pool, 0);
+            fill_work(order, 0, n, &mut feed.items, &mut feed.samples);
+            self.exec.write_column(slots::WORK, "items", &feed.items)?;
+            self.exec
+                .write_column(slots::WORK, "sample", &feed.samples)?;
+            self.ctx
+                .flush_writes()
+                .with_context(|| format!("writing the work items on {}", self.ctx.describe()))?;
+        }
+        // The render's clock starts after the whole-pass work items are written: they are
+        // the same for every batch (set-up, like the scene's upload), and filling and
+        // uploading a 2 GiB pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s
+        // budget's render. A partial pool's batches fill their own items, inside the clock.
+        warm_clocks_before_timing(&[self.ctx.as_ref()])?;
+        feed.t0 = Instant::now();
+        self.feed = Some(feed);
+        Ok(())
+    }
+
+    fn next_batch(&self, time: Option<crate::session::TimeLeft>, _done: u64) -> usize {
+        match (time, &self.feed) {
+            (Some(t), Some(feed)) => feed.sizer.next_len(t.elapsed),
+            _ => self.pool,
+        }
+    }
+
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
+        let pixels = (self.width * self.height) as usize;
+        let pool = self.pool;
+        let feed = self
+            .feed
+            .as_mut()
+            .context("a GPU session traced work before it was prepared")?;
+        anyhow::ensure!(n <= pool, "a GPU batch of {n} items for a pool of {pool}");
+        let t_batch = Instant::now();
+        // Store period: items k and k + pixels of a batch share a pixel (the batch is a run
+        // of consecutive global work indices), and the first min(n, pixels) are distinct.
+        let period = n.min(pixels) as u32;
+        let after = next + n as u64;
+        let exec = &mut self.exec;
+        if feed.whole_passes {
+            let base =
+                u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
+            exec.set_queue_len(slots::WORK, n)?;
+            exec.set_batch_words(&[period, base])?;
+            exec.run_batch()
+        } else {
+            if feed.filled_from != Some(next) {
+                fill_work(order, next, n, &mut feed.items, &mut feed.samples);
+            }
+            exec.write_column(slots::WORK, "items", &feed.items[..n])?;
+            exec.write_column(slots::WORK, "sample", &feed.samples[..n])?;
+            exec.set_queue_len(slots::WORK, n)?;
+            exec.set_batch_words(&[period, 0])?;
+            let m = feed.len_at(pool, after);
+            let (next_items, next_samples) = (&mut feed.next_items, &mut feed.next_samples);
+            let ran = std::thread::scope(|sc| {
+                sc.spawn(|| fill_work(order, after, m, next_items, next_samples));
+                exec.run_batch()
+            });
+            std::mem::swap(&mut feed.items, &mut feed.next_items);
+            std::mem::swap(&mut feed.samples, &mut feed.next_samples);
+            feed.filled_from = Some(after);
+            ran
+        }
+        .with_context(|| {
+            format!(
+                "GPU batch {} (work items {next}..{after}) on {}",
+                self.batches,
+                self.ctx.describe()
+            )
+        })?;
+        feed.sizer.record(n, t_batch.elapsed().as_secs_f64());
+        if batch_log_enabled() {
+            log_batch(self.batches, n, pixels, t_batch, feed.t0);
+        }
+        self.batches += 1;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        self.exec
+            .finish()
+            .with_context(|| format!("finishing the GPU render on {}", self.ctx.describe()))
+    }
+
+    fn load_film(&mut self, _film: &Film) -> Result<()> {
+        anyhow::bail!("resuming a render (a reference) needs backend cpu")
+    }
+
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        Ok(GpuSession::report(self, spp, elapsed)?.0)
+    }
+}
+
+impl WorkFeed {
+    /// Work items of a full batch starting at global item `at`: the pool, or what a sample
+    /// budget has left.
+    fn len_at(&self, pool: usize, at: u64) -> usize {
+        match self.total {
+            Some(t) => (pool as u64).min(t.saturating_sub(at)) as usize,
+            None => pool,
+        }
     }
 }
 
@@ -776,23 +824,6 @@ pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
         s.push_str("; per-stage GPU times: off (--gpu-timestamps, where the adapter has timestamp queries)");
     }
     s
-}
-
-fn progress_bar(opts: &RenderOptions, total: Option<u64>) -> Option<indicatif::ProgressBar> {
-    if !opts.progress {
-        return None;
-    }
-    let (len, style) = match total {
-        Some(t) => (t, "{spinner} rendering on the GPU [{elapsed_precise}] {wide_bar} {percent}% (eta {eta})"),
-        None => (1000, "{spinner} rendering on the GPU [{elapsed_precise}] {wide_bar} {percent}% of the time budget"),
-    };
-    let b = indicatif::ProgressBar::new(len);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(style)
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
-    Some(b)
 }
 
 /// The film slot of a GPU executor read back (waits for the GPU): the sums, odd/even sums

@@ -27,6 +27,8 @@ use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
 use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
+
+use crate::render_gpu::{GpuSession, SessionGraph};
 use rayon::prelude::*;
 
 use glam::Vec3;
@@ -658,7 +660,6 @@ pub fn render_on(
     let features = scene.features();
     let (w, h) = (opts.width, opts.height);
     let (res, build_time) = super::scene_resources(scene.clone(), variant, w, h)?;
-    let accel_stats = res.accel.stats().clone();
     let builds = crate::setup::current().cache_builds.max(1);
     crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
     let t0 = Instant::now();
@@ -678,98 +679,44 @@ pub fn render_on(
             eprintln!("{line}");
         }
     }
-    let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
-    let graph_text = graph.to_text();
+    let cache_seconds = t0.elapsed().as_secs_f64();
     let layout = crate::render_gpu::gpu_layout(variant)?;
-    let tables = kgpu::SceneTables::build_with(&res, layout).map_err(anyhow::Error::msg)?;
-    let cache_tables = CacheTables::build(&built.cache);
-    let set = cache_tables
-        .upload_with_scene(&ctx, &tables)
-        .context("uploading the scene and the irradiance cache to the GPU")?;
-    let pixels = (w * h) as usize;
-    let pool = variant.pool.paths.min(pixels.max(64) * 64).max(64);
-    let gpu_opts = GpuOptions {
-        distribution: variant.traversal.distribution,
-        ..gpu_opts.clone()
-    };
-    let mut exec = GpuExecutor::new(
-        ctx.clone(),
-        graph,
-        &sizes(variant, pool, pixels),
-        CACHE_STATS,
-        set,
-        gpu_opts,
-    )
-    .with_context(|| format!("building the direct+cache GPU pipeline for {pool} paths"))?;
-    let order = rayflow_gi::tiles::pixel_order(w, h, opts.tile);
-    let total: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
+    let total = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * (w * h) as u64),
         Budget::Seconds(_) => None,
     };
-    let (mut items, mut samples) = (vec![0u32; pool], vec![0u32; pool]);
-    let t_render = Instant::now();
-    let mut next: u64 = 0;
-    loop {
-        let remaining = total.map_or(u64::MAX, |t| t - next);
-        if remaining == 0 {
-            break;
-        }
-        // A budget the cache build used up still gets its first pass: every pixel a sample,
-        // as `path` and `hybrid` do (it used to render nothing, a black image).
-        if opts.budget.time_spent(t0, next, pixels) {
-            break;
-        }
-        let n = (pool as u64).min(remaining) as usize;
-        for k in 0..n {
-            let g = next + k as u64;
-            items[k] = order[(g % pixels as u64) as usize];
-            samples[k] = (g / pixels as u64) as u32;
-        }
-        exec.write_column(slots::WORK, "items", &items[..n])?;
-        exec.write_column(slots::WORK, "sample", &samples[..n])?;
-        exec.set_queue_len(slots::WORK, n)?;
-        // Store period: the first min(n, pixels) items of a batch are distinct pixels.
-        exec.set_batch_words(&[n.min(pixels) as u32, 0])?;
-        exec.run_batch()
-            .with_context(|| format!("direct+cache GPU batch at work item {next}"))?;
-        next += n as u64;
-    }
-    exec.finish()?;
-    let render_s = t_render.elapsed().as_secs_f64();
-    let elapsed = t0.elapsed();
-    let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
-    let misses = exec.counter(slots::COUNT_CACHE_MISSES);
+    let mut session = GpuSession::from_resources(
+        ctx.clone(),
+        (&res, build_time),
+        variant,
+        gpu_opts,
+        layout,
+        total,
+        SessionGraph::DirectCache(built.cache.clone()),
+    )
+    .context("building the direct+cache GPU session")?;
+    let mut render_opts = opts.clone();
+    // The render gets what the cache build left of a time budget.
+    render_opts.budget = opts.budget.after(cache_seconds);
+    let mut report = crate::render::render_passes(&mut session, &render_opts, &Default::default())
+        .with_context(|| format!("direct+cache render on {}", ctx.describe()))?;
     if opts.progress {
+        let lookups = session.exec.counter(slots::COUNT_CACHE_LOOKUPS);
+        let misses = session.exec.counter(slots::COUNT_CACHE_MISSES);
         eprintln!(
-            "cache (gpu render on {}, {} slot arenas): {} records ({} lookup, {:.1} KiB on the GPU) built in {:.3} s, render {:.3} s, {} of {} render lookups missed ({:.3} %)",
+            "cache (gpu render on {}, pool {}): {} records ({} lookup) built in {:.3} s, render {:.3} s, {} of {} render lookups missed ({:.3} %)",
             ctx.describe(),
-            exec.layout.arenas.len(),
+            session.pool,
             built.report.records,
             built.report.lookup,
-            cache_tables.bytes() as f64 / 1024.0,
             built.report.total_s,
-            render_s,
+            report.elapsed.as_secs_f64(),
             misses,
             lookups,
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    let film = crate::render_gpu::read_film(&exec, w, h)?;
-    let film_bytes = (pixels * (3 * 16 + 4)) as u64;
-    let report = RenderReport {
-        spp: next as f64 / pixels as f64,
-        film,
-        elapsed,
-        build_time,
-        rays_traced: exec.counter(slots::COUNT_RAYS) + built.report.gather_rays,
-        shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
-        paths: exec.counter(slots::COUNT_PATHS),
-        bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
-        timings: exec.timings.clone(),
-        accel: accel_stats,
-        backend: "gpu",
-        pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
-        graph_text,
-    };
+    report.elapsed += std::time::Duration::from_secs_f64(cache_seconds);
+    report.rays_traced += built.report.gather_rays;
     Ok((report, built))
 }

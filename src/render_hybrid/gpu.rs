@@ -11,10 +11,10 @@
 //! 3. The render: the hybrid graph (raygen, traverse, intersect, shadow, cache_lookup,
 //!    shade, material, store; shade and material with HYBRID) with the cache's records and
 //!    structure uploaded behind the scene's node words (kernels/src/gpu/cache.rs, no new
-//!    binding), run by render_gpu's batch loop (`run_batches`: the pool sized from the GPU
-//!    memory budget, batches sized to a time budget's remaining time) in the CPU driver's
-//!    work order (pixel `order[g % P]`, sample `g / P`), so both backends take the same
-//!    samples.
+//!    binding), run by the one render loop (`render::render_passes` over the
+//!    [`GpuSession`]: the pool sized from the GPU memory budget, batches sized to a time
+//!    budget's remaining time) in the CPU's work order (pixel `order[g % P]`, sample
+//!    `g / P`), so both backends take the same samples.
 //!
 //!    With `adaptive.enabled` the render is the adaptive GPU driver
 //!    (render_adaptive::gpu::render_adaptive_sessions: the same tile scheduler as the CPU,
@@ -271,7 +271,7 @@ fn hybrid_sessions(
                 gpu_opts,
                 layout,
                 total,
-                Some(cache.clone()),
+                crate::render_gpu::SessionGraph::Hybrid(cache.clone()),
             )
             .with_context(|| format!("building the hybrid GPU session on {}", ctx.describe()))
         })
@@ -376,8 +376,8 @@ fn devices_text(ctxs: &[Arc<GpuContext>]) -> String {
 
 /// Render the hybrid graph on `ctx` with `cache` (uploaded with the scene): a
 /// [`GpuSession`] with the cache (its pool sized from the GPU memory budget, as a `path`
-/// render's) and render_gpu's batch loop (the same global work order; under a time budget
-/// batches sized to the time left). `elapsed` is the render's own time (the caller adds
+/// render's) and the one render loop (`render::render_passes`: the same global work order;
+/// under a time budget batches sized to the time left). `elapsed` is the render's own time (the caller adds
 /// the cache's).
 pub fn render_with_cache(
     ctx: Arc<GpuContext>,
@@ -404,7 +404,7 @@ pub fn render_with_cache(
         total,
     )?;
     let mut session = sessions.remove(0);
-    let (next, elapsed) = crate::render_gpu::run_batches(&mut session, opts, total)
+    let report = crate::render::render_passes(&mut session, opts, &Default::default())
         .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
     if opts.progress {
         let exec = &session.exec;
@@ -416,11 +416,11 @@ pub fn render_with_cache(
             session.pool,
             session.batches,
             records,
-            elapsed.as_secs_f64(),
+            report.elapsed.as_secs_f64(),
             misses,
             lookups,
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    Ok(session.report(next as f64 / pixels as f64, elapsed)?.0)
+    Ok(report)
 }

@@ -1,0 +1,56 @@
+//! A render session behind one trait: the scene's resources, an executor for one graph, the
+//! film. [`CpuSession`](crate::cpu_session::CpuSession) and
+//! [`GpuSession`](crate::render_gpu::GpuSession) implement it, and one loop,
+//! [`render_passes`](crate::render::render_passes), drives either through whole passes of
+//! the global work order (pixel `order[g % P]`, sample `g / P`) until its budget is spent:
+//! `path` and `direct`, `direct+cache` after its cache, and `hybrid` after its cache, on
+//! both backends. A session sizes its own batches (a CPU batch to a slice of the time
+//! budget at the measured rate, a GPU batch to whole passes at the fitted batch cost) and
+//! feeds its own device (the GPU writes a whole-pass pool's work items once and fills a
+//! partial pool's next batch while the current one runs).
+
+use std::time::Duration;
+
+use anyhow::Result;
+
+use crate::render::{Film, RenderReport};
+
+/// The time left to a batch: the budget in seconds and the seconds already spent.
+#[derive(Clone, Copy, Debug)]
+pub struct TimeLeft {
+    pub budget: f64,
+    pub elapsed: f64,
+}
+
+/// See the module documentation.
+pub trait Session {
+    /// The film's width and height.
+    fn size(&self) -> (u32, u32);
+
+    /// Before the render's clock starts: what every batch of a render over `order` shares
+    /// (`total`: the render's work items when its budget is a sample count).
+    fn prepare(
+        &mut self,
+        order: &[u32],
+        total: Option<u64>,
+        time_budget: Option<f64>,
+    ) -> Result<()>;
+
+    /// Work items of the next batch, `done` items into the render (the caller caps them by
+    /// what a sample budget has left). `time`: under a time budget, the time left to this
+    /// batch; `None` gives a whole pool.
+    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize;
+
+    /// Trace the global work items `next .. next + n` of `order`; the film accumulates.
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()>;
+
+    /// After the last batch: wait for the device.
+    fn finish(&mut self) -> Result<()>;
+
+    /// Start from an earlier render's film sums (a resumed reference).
+    fn load_film(&mut self, film: &Film) -> Result<()>;
+
+    /// The report of what the session traced: `spp` mean samples per pixel, `elapsed` the
+    /// render's time.
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport>;
+}
