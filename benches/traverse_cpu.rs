@@ -9,9 +9,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use rayflow::accel::{build_accel, offset_ray_origin, Accel, AccelKind, Ray};
 use rayflow::kernels::camera::CameraModel;
 use rayflow::kernels::frame::{cosine_hemisphere, Frame};
-use rayflow::kernels::surface::surface_at;
 use rayflow::kernels::lights::LightSampler;
 use rayflow::kernels::sampler::hash_u32;
+use rayflow::kernels::surface::surface_at;
 use rayflow::scenes::{load_scene, Scene};
 use rayon::prelude::*;
 

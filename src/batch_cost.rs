@@ -26,19 +26,22 @@ impl BatchCost {
     /// batch's time.
     fn fit(&self) -> Option<(f64, f64)> {
         let n = self.batches.len() as f64;
-        let (sx, sy) = self.batches.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+        let (sx, sy) = self
+            .batches
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
         let (mx, my) = (sx / n.max(1.0), sy / n.max(1.0));
         let sxx: f64 = self.batches.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
-        let fastest = self.batches.iter().map(|&(_, y)| y).fold(f64::INFINITY, f64::min);
+        let fastest = self
+            .batches
+            .iter()
+            .map(|&(_, y)| y)
+            .fold(f64::INFINITY, f64::min);
         let fixed = match self.batches.as_slice() {
             [] => return None,
             [(_, y)] => 0.5 * y,
             _ if sxx > 0.0 => {
-                let sxy: f64 = self
-                    .batches
-                    .iter()
-                    .map(|&(x, y)| (x - mx) * (y - my))
-                    .sum();
+                let sxy: f64 = self.batches.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();
                 (my - sxy / sxx * mx).clamp(0.0, fastest)
             }
             _ => 0.5 * my,

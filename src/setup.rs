@@ -58,7 +58,9 @@ impl Setup {
             timestamps: g.gpu_timestamps,
             clear_slots: !g.gpu_no_clear_slots,
             bounces_per_sync: g.gpu_bounces_per_sync.unwrap_or(defaults.bounces_per_sync),
-            persistent_groups: g.gpu_persistent_groups.unwrap_or(defaults.persistent_groups),
+            persistent_groups: g
+                .gpu_persistent_groups
+                .unwrap_or(defaults.persistent_groups),
             ..defaults
         };
         let mut s = Setup {
@@ -171,7 +173,14 @@ mod tests {
         assert!(e.trusted_shaders && e.timestamps && !e.clear_slots);
         assert_eq!((e.bounces_per_sync, e.persistent_groups), (16, 64));
         // Global flags apply to every command.
-        let s = setup(&["rayflow", "bench", "suite.toml", "--gpu-adapter", "x", "--dry-run"]);
+        let s = setup(&[
+            "rayflow",
+            "bench",
+            "suite.toml",
+            "--gpu-adapter",
+            "x",
+            "--dry-run",
+        ]);
         assert_eq!(s.context.adapter.as_deref(), Some("x"));
     }
 
@@ -200,12 +209,31 @@ mod tests {
                 max_s: 2.0,
             }
         );
-        let s = setup(&["rayflow", "bench", "s.toml", "--warm-clocks", "never", "--dry-run"]);
+        let s = setup(&[
+            "rayflow",
+            "bench",
+            "s.toml",
+            "--warm-clocks",
+            "never",
+            "--dry-run",
+        ]);
         assert_eq!(s.warm_clocks.when, WarmClocksWhen::Never);
         for bad in [
             &["rayflow", "render", "cornell", "--cache-builds", "0"][..],
-            &["rayflow", "render", "cornell", "--gpu-bounces-per-sync", "0"],
-            &["rayflow", "render", "cornell", "--gpu-bounces-per-sync", "1025"],
+            &[
+                "rayflow",
+                "render",
+                "cornell",
+                "--gpu-bounces-per-sync",
+                "0",
+            ],
+            &[
+                "rayflow",
+                "render",
+                "cornell",
+                "--gpu-bounces-per-sync",
+                "1025",
+            ],
             &["rayflow", "render", "cornell", "--warm-clocks-min", "-1"],
             &["rayflow", "render", "cornell", "--warm-clocks", "sometimes"],
             &["rayflow", "render", "cornell", "--gpu-max-binding", "lots"],

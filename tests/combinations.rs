@@ -9,18 +9,30 @@ use rayflow::render::{check_combination, render_outcome, RenderOutcome};
 
 fn outcome(sets: &[&str]) -> RenderOutcome {
     let v = common::variant(sets);
-    render_outcome(common::scene_arc("cornell"), &v, &common::spp_options(16, 16, 4))
-        .unwrap_or_else(|e| panic!("{sets:?}: {e:#}"))
+    render_outcome(
+        common::scene_arc("cornell"),
+        &v,
+        &common::spp_options(16, 16, 4),
+    )
+    .unwrap_or_else(|e| panic!("{sets:?}: {e:#}"))
 }
 
 fn refused(sets: &[&str]) -> String {
     let v = common::variant(sets);
     let e = check_combination(&v).expect_err(&format!("{sets:?} has no driver"));
-    let again = render_outcome(common::scene_arc("cornell"), &v, &common::spp_options(8, 8, 1))
-        .err()
-        .map(|e| format!("{e:#}"));
+    let again = render_outcome(
+        common::scene_arc("cornell"),
+        &v,
+        &common::spp_options(8, 8, 1),
+    )
+    .err()
+    .map(|e| format!("{e:#}"));
     let e = format!("{e:#}");
-    assert_eq!(again.as_deref(), Some(e.as_str()), "the render refuses the same way");
+    assert_eq!(
+        again.as_deref(),
+        Some(e.as_str()),
+        "the render refuses the same way"
+    );
     e
 }
 
@@ -34,7 +46,10 @@ fn every_integrator_renders_plain_and_adaptive_through_the_one_dispatch() {
             if integrator == "direct+cache" && adaptive {
                 continue; // refused: see below
             }
-            let mut sets = vec!["backend=\"cpu\"".to_string(), format!("integrator=\"{integrator}\"")];
+            let mut sets = vec![
+                "backend=\"cpu\"".to_string(),
+                format!("integrator=\"{integrator}\""),
+            ];
             sets.extend(QUICK_CACHE.iter().map(|s| s.to_string()));
             if adaptive {
                 sets.push(ADAPTIVE.into());
@@ -43,19 +58,29 @@ fn every_integrator_renders_plain_and_adaptive_through_the_one_dispatch() {
             let o = outcome(&sets);
             let what = format!("{integrator}, adaptive {adaptive}");
             let has_cache = matches!(integrator, "direct+cache" | "hybrid");
-            assert_eq!(o.cache.is_some(), has_cache, "{what}: the cache is reported");
+            assert_eq!(
+                o.cache.is_some(),
+                has_cache,
+                "{what}: the cache is reported"
+            );
             if let Some(c) = &o.cache {
                 assert!(c.built.cache.records.len() > 0, "{what}: records");
                 assert!(c.seconds > 0.0 && c.seconds <= o.report.elapsed.as_secs_f64());
             }
-            assert_eq!(o.adaptive.is_some(), adaptive, "{what}: the adaptive report");
+            assert_eq!(
+                o.adaptive.is_some(),
+                adaptive,
+                "{what}: the adaptive report"
+            );
             let img = o.report.film.image();
             assert!(
-                img.data.iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)),
+                img.data
+                    .iter()
+                    .all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)),
                 "{what}: finite image"
             );
-            let mean: f32 = img.data.iter().map(|p| p[0] + p[1] + p[2]).sum::<f32>()
-                / img.data.len() as f32;
+            let mean: f32 =
+                img.data.iter().map(|p| p[0] + p[1] + p[2]).sum::<f32>() / img.data.len() as f32;
             assert!(mean > 0.05, "{what}: the box is lit (mean {mean})");
             if !adaptive {
                 assert!(o.report.film.count.iter().all(|&c| c == 4), "{what}: 4 spp");
@@ -67,8 +92,15 @@ fn every_integrator_renders_plain_and_adaptive_through_the_one_dispatch() {
 #[test]
 fn combinations_without_a_driver_are_errors_naming_their_keys() {
     let e = refused(&["integrator=\"direct+cache\"", ADAPTIVE]);
-    assert!(e.contains("'integrator'") && e.contains("'adaptive.enabled'"), "{e}");
-    let e = refused(&["integrator=\"direct+cache\"", "backend=\"gpu\"", "gpus=\"2\""]);
+    assert!(
+        e.contains("'integrator'") && e.contains("'adaptive.enabled'"),
+        "{e}"
+    );
+    let e = refused(&[
+        "integrator=\"direct+cache\"",
+        "backend=\"gpu\"",
+        "gpus=\"2\"",
+    ]);
     assert!(e.contains("'gpus'"), "{e}");
     let e = refused(&["backend=\"cpu\"", "gpus=\"2\""]);
     assert!(e.contains("'gpus'") && e.contains("'backend'"), "{e}");

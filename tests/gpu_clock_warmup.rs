@@ -77,6 +77,10 @@ fn an_armed_gpu_run_warms_the_clocks_once() {
         "always: an unarmed path render warms once"
     );
     rayflow::render::render(scene, &v, &o).expect("second unarmed render, always warm");
-    assert_eq!(clock_warmups_taken(), before + 2, "always: every render warms");
+    assert_eq!(
+        clock_warmups_taken(),
+        before + 2,
+        "always: every render warms"
+    );
     install_warm_clocks(WarmClocksWhen::Armed);
 }

@@ -97,7 +97,10 @@ fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     let Some(name) = adapter_name() else { return };
     // 4 KiB per binding: the teapot's triangles (about 0.2 MiB) cannot be bound.
     let limits = ["--gpu-adapter", name.as_str(), "--gpu-max-binding", "4096"];
-    let (out, _, err) = render_cli("cornell-teapot", &[&["--backend", "gpu"], &limits[..]].concat());
+    let (out, _, err) = render_cli(
+        "cornell-teapot",
+        &[&["--backend", "gpu"], &limits[..]].concat(),
+    );
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
     assert!(
@@ -109,8 +112,10 @@ fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     assert!(err.contains("needs "), "the size: {err}");
 
     // auto: the same render on the CPU, with the reason.
-    let (out, stdout, err) =
-        render_cli("cornell-teapot", &[&["--backend", "auto"], &limits[..]].concat());
+    let (out, stdout, err) = render_cli(
+        "cornell-teapot",
+        &[&["--backend", "auto"], &limits[..]].concat(),
+    );
     no_panic(&err);
     assert!(out.status.success(), "exit code {:?}", out.status);
     assert!(

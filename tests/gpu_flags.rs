@@ -14,7 +14,15 @@ fn render_gpu(tag: &str, args: &[&str]) -> (Output, String, String) {
     std::fs::create_dir_all(&dir).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
         .args([
-            "render", "cornell", "--backend", "gpu", "--size", "16x16", "--spp", "2", "--quiet",
+            "render",
+            "cornell",
+            "--backend",
+            "gpu",
+            "--size",
+            "16x16",
+            "--spp",
+            "2",
+            "--quiet",
             "-o",
         ])
         .arg(dir.join("out.png"))
@@ -49,8 +57,7 @@ fn two_gpus_on_one_adapter_need_logical_devices() {
         "the error names the flag: {err}"
     );
     assert!(!err.contains("panicked"), "{err}");
-    let (out, stdout, err) =
-        render_gpu("gpus2-logical", &["--gpus", "2", "--gpu-logical-devices"]);
+    let (out, stdout, err) = render_gpu("gpus2-logical", &["--gpus", "2", "--gpu-logical-devices"]);
     assert!(out.status.success(), "exit code {:?}", out.status);
     assert!(err.contains("gpus: 2 devices"), "two devices: {err}");
     assert!(stdout.contains("backend gpu"), "stdout: {stdout}");

@@ -150,8 +150,15 @@ fn hybrid_over_two_logical_devices_equals_one() {
     // The single-device driver (whole passes in the global work order) adds each pixel's
     // samples in the same order: the same cache and the same film, bit for bit.
     let single = render_hybrid_gpu(ctx.clone(), scene.clone(), &v, &o, &g).unwrap();
-    assert_eq!(single.built.cache.records.len(), whole.built.cache.records.len());
-    assert_same_film("hybrid, single-device driver", &single.report, &whole.report);
+    assert_eq!(
+        single.built.cache.records.len(),
+        whole.built.cache.records.len()
+    );
+    assert_same_film(
+        "hybrid, single-device driver",
+        &single.report,
+        &whole.report,
+    );
     let cache = whole.built.cache.clone();
     assert!(!cache.records.is_empty(), "an empty cache tests nothing");
     assert!(

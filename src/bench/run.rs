@@ -395,8 +395,7 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             // The run's GPU buffers are freed here, off the next run's
                             // clock. A GPU that cannot settle fails the next run, which
                             // records why; this run's figures stand.
-                            match crate::render_gpu::settle_shared_gpu_context(opts.settle_probe)
-                            {
+                            match crate::render_gpu::settle_shared_gpu_context(opts.settle_probe) {
                                 Ok(s) => tracing::debug!(
                                     target: crate::render_gpu::BATCH_LOG,
                                     "bench: GPU settled in {s:.4} s"
