@@ -15,6 +15,7 @@ use rayflow_scenes::Scene;
 
 use crate::render::{Film, RenderReport};
 use crate::session::{Session, TimeLeft};
+use rayflow_gi::adaptive::{tile_error, Criterion, Pass, PixelSums, TileScheduler};
 
 /// Validate the scene, build the variant's accel over it and the kernels' resources at
 /// `width`×`height`. Returns the resources and the accel build time.
@@ -202,6 +203,49 @@ impl Session for CpuSession {
         self.exec.store.set_queue_len(slots::WORK, n)?;
         self.exec.run_batch(&self.res)?;
         Ok(())
+    }
+
+    fn pool(&self) -> usize {
+        self.pool
+    }
+
+    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64> {
+        let pass = Pass {
+            index: 0,
+            tiles: tiles.to_vec(),
+        };
+        let mut work = Vec::new();
+        sched.work_items(&pass, &mut work);
+        self.trace(&work)?;
+        Ok(work.len() as u64)
+    }
+
+    fn tile_errors(
+        &mut self,
+        sched: &TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: Criterion,
+    ) -> Result<Vec<f32>> {
+        self.with_odd_even(|odd, even| {
+            tiles
+                .iter()
+                .map(|&(t, k)| {
+                    let ts = &sched.tiles[t];
+                    let samples = ts.samples + k;
+                    tile_error(
+                        criterion,
+                        ts.pixels.iter().map(|&p| {
+                            let (o, e) = (odd[p as usize], even[p as usize]);
+                            PixelSums {
+                                sum_odd: [o.x, o.y, o.z],
+                                sum_even: [e.x, e.y, e.z],
+                                samples,
+                            }
+                        }),
+                    )
+                })
+                .collect()
+        })
     }
 
     fn finish(&mut self) -> Result<()> {

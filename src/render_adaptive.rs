@@ -1,10 +1,9 @@
-//! The adaptive CPU driver (issue 6): the tile scheduler of `gi::adaptive` decides which
-//! tiles trace how many paths per pass; the session traces them; the per-tile errors are
-//! computed from the film's odd/even sums of the tiles of the pass only (on the GPU the same
-//! reduction runs on the device and only the per-tile array comes back).
-//!
-//! With `--backend gpu` (or `auto` on a real GPU) the same loop runs on the GPU session,
-//! with the tile statistics on the device ([`gpu`]).
+//! Adaptive rendering: the tile scheduler of `gi::adaptive` decides which tiles trace how
+//! many paths per pass; one loop ([`adaptive_passes`]) hands each pass's tiles to the
+//! sessions ([`Session`]: the CPU's, or one GPU session per device); each traces its tiles
+//! and returns their errors, computed from the film's odd/even sums of those tiles only (on
+//! the GPU the same reduction runs on the device and only the per-tile array comes back,
+//! [`gpu`]).
 //!
 //! Budgets: `--spp N` is the hard cap per pixel (tiles that converge earlier stop earlier);
 //! `--time T` stops after the pass that crosses T, with `adaptive.max_spp` as the cap.
@@ -12,9 +11,9 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{
-    tile_error, tmax_from_budget, Criterion, PixelSums, SchedulerSettings, TileEnd, TileScheduler,
+    tmax_from_budget, Criterion, SchedulerSettings, TileEnd, TileScheduler,
 };
 use rayflow_kernels::SceneResources;
 use rayflow_pipeline::{Backend, ConvergenceCriterion, StageGraph, Variant};
@@ -24,6 +23,7 @@ pub mod gpu;
 
 use crate::cpu_session::{scene_resources, CpuSession};
 use crate::render::{Budget, RenderOptions, RenderReport};
+use crate::session::Session;
 
 /// What an adaptive render did besides the image.
 #[derive(Clone, Debug)]
@@ -122,7 +122,7 @@ pub fn render_adaptive(
         Backend::Auto => crate::render_gpu::auto_context(),
     };
     if let Some(ctx) = ctx {
-        // `gpus` other than 1: one session per device, tiles shared out (issue 10).
+        // `gpus` other than 1: one session per device, tiles shared out.
         let ctxs = if variant.gpu_count() == rayflow_pipeline::variant::GpuCount::N(1) {
             vec![ctx]
         } else {
@@ -143,7 +143,8 @@ pub fn render_adaptive(
     render_graph(res, build_time, graph, variant, opts)
 }
 
-/// The adaptive loop over any integrator graph whose input is (pixel, sample) work.
+/// The adaptive loop over any integrator graph whose input is (pixel, sample) work, on
+/// the CPU.
 pub fn render_graph(
     res: SceneResources,
     build_time: std::time::Duration,
@@ -154,54 +155,135 @@ pub fn render_graph(
     let mut session = CpuSession::new(res, (opts.width, opts.height), build_time, graph, variant);
     let bytes_per_path = (session.exec.store.bytes() / session.pool.max(1)) as u64;
     let settings = scheduler_settings(variant, opts.budget, bytes_per_path);
-    let tmax = settings.tmax;
-    let mut sched = new_scheduler(opts.width, opts.height, settings, opts.budget);
+    let run = adaptive_passes(
+        std::slice::from_mut(&mut session),
+        settings,
+        opts,
+        || Ok(()),
+    )?;
+    let pixels = (opts.width * opts.height) as f64;
+    let report = session.report(run.samples as f64 / pixels, run.elapsed)?;
+    Ok(run.into_report(report))
+}
+
+/// What a session returns from a pass: (index in the pass, error) of its tiles, and the
+/// work items it traced.
+type TileShare = (Vec<(usize, f32)>, u64);
+
+/// What [`adaptive_passes`] did: the scheduler at the end, the samples traced and the time.
+pub struct AdaptiveRun {
+    pub sched: TileScheduler,
+    pub samples: u64,
+    pub elapsed: std::time::Duration,
+}
+
+impl AdaptiveRun {
+    /// The adaptive report around the render's `report`.
+    pub fn into_report(self, report: RenderReport) -> AdaptiveReport {
+        let sched = &self.sched;
+        let count = |e: TileEnd| sched.tiles.iter().filter(|t| t.end == Some(e)).count();
+        AdaptiveReport {
+            sample_map: sched.sample_map(),
+            passes: sched.passes(),
+            tiles: sched.tiles.len(),
+            converged: count(TileEnd::Converged),
+            capped: count(TileEnd::Capped),
+            unfinished: sched.tiles.iter().filter(|t| t.end.is_none()).count(),
+            tmax: sched.settings.tmax,
+            report,
+        }
+    }
+}
+
+/// The one adaptive loop, over one session or several (one per GPU), each with the same
+/// graph and an empty film of `opts.width` × `opts.height`. The scheduler (one, on the
+/// host) picks each pass's tiles; a tile belongs to the session it was first handed to,
+/// the one with the fewest tiles of the pass so far, for as long as it is active, so its
+/// film and statistics stay there. Every pass the sessions trace their tiles at the same
+/// time and return their errors; the scheduler decides the next pass from all of them.
+/// Each pixel is traced by one session only, in ascending sample order, so the films add
+/// up to the image one session gives, whatever the number of sessions. `before_clock` runs
+/// just before the clock starts (the GPU's clock warm-up). The sessions are finished.
+pub fn adaptive_passes<S: Session + Send>(
+    sessions: &mut [S],
+    settings: SchedulerSettings,
+    opts: &RenderOptions,
+    before_clock: impl FnOnce() -> Result<()>,
+) -> Result<AdaptiveRun> {
+    anyhow::ensure!(!sessions.is_empty(), "an adaptive render needs a session");
+    let (w, h) = (opts.width, opts.height);
+    for s in sessions.iter() {
+        let (sw, sh) = s.size();
+        anyhow::ensure!(
+            (sw, sh) == (w, h),
+            "a session of {sw}x{sh} for an adaptive render of {w}x{h}"
+        );
+    }
+    let mut sched = new_scheduler(w, h, settings, opts.budget);
+    let mut owner: Vec<Option<usize>> = vec![None; sched.tiles.len()];
+    before_clock()?;
     let t0 = Instant::now();
-    let mut work = Vec::new();
-    let mut total_samples = 0u64;
+    let mut samples = 0u64;
     while let Some(pass) = sched.next_pass() {
-        sched.work_items(&pass, &mut work);
-        session.trace(&work)?;
-        total_samples += work.len() as u64;
+        // Each session's share of the pass: (index in the pass, tile, samples).
+        let mut share: Vec<Vec<(usize, usize, u32)>> = vec![Vec::new(); sessions.len()];
+        for (i, &(t, k)) in pass.tiles.iter().enumerate() {
+            let d = *owner[t].get_or_insert_with(|| {
+                (0..share.len())
+                    .min_by_key(|&d| share[d].len())
+                    .unwrap_or(0)
+            });
+            share[d].push((i, t, k));
+        }
         let crit = sched.settings.criterion;
-        let errors = session.with_odd_even(|odd, even| {
-            pass.tiles
-                .iter()
-                .map(|&(t, k)| {
-                    let ts = &sched.tiles[t];
-                    let samples = ts.samples + k;
-                    tile_error(
-                        crit,
-                        ts.pixels.iter().map(|&p| {
-                            let (o, e) = (odd[p as usize], even[p as usize]);
-                            PixelSums {
-                                sum_odd: [o.x, o.y, o.z],
-                                sum_even: [e.x, e.y, e.z],
-                                samples,
-                            }
-                        }),
-                    )
-                })
-                .collect::<Vec<f32>>()
-        })?;
+        let sched_ref = &sched;
+        let trace = |session: &mut S, mine: &[(usize, usize, u32)]| -> Result<TileShare> {
+            if mine.is_empty() {
+                return Ok((Vec::new(), 0));
+            }
+            let tiles: Vec<(usize, u32)> = mine.iter().map(|&(_, t, k)| (t, k)).collect();
+            let n = session.trace_tiles(sched_ref, &tiles)?;
+            let errors = session.tile_errors(sched_ref, &tiles, crit)?;
+            Ok((mine.iter().map(|m| m.0).zip(errors).collect(), n))
+        };
+        let trace = &trace;
+        let results: Vec<Result<TileShare>> = match &mut sessions[..] {
+            [one] => vec![trace(one, &share[0])],
+            many => std::thread::scope(|sc| {
+                let handles: Vec<_> = many
+                    .iter_mut()
+                    .zip(&share)
+                    .map(|(session, mine)| sc.spawn(move || trace(session, mine)))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join()
+                            .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
+                    })
+                    .collect()
+            }),
+        };
+        let mut errors = vec![f32::INFINITY; pass.tiles.len()];
+        for r in results {
+            let (errs, n) = r.with_context(|| format!("adaptive pass {}", pass.index))?;
+            samples += n;
+            for (i, e) in errs {
+                errors[i] = e;
+            }
+        }
         sched.finish_pass(&pass, &errors);
         if time_is_up(&sched, opts.budget, t0) {
             break;
         }
     }
-    let elapsed = t0.elapsed();
-    let pixels = (opts.width * opts.height) as f64;
-    let report = session.report(total_samples as f64 / pixels, elapsed)?;
-    let count = |e: TileEnd| sched.tiles.iter().filter(|t| t.end == Some(e)).count();
-    Ok(AdaptiveReport {
-        sample_map: sched.sample_map(),
-        passes: sched.passes(),
-        tiles: sched.tiles.len(),
-        converged: count(TileEnd::Converged),
-        capped: count(TileEnd::Capped),
-        unfinished: sched.tiles.iter().filter(|t| t.end.is_none()).count(),
-        tmax,
-        report,
+    for s in sessions.iter_mut() {
+        s.finish()?;
+    }
+    Ok(AdaptiveRun {
+        sched,
+        samples,
+        elapsed: t0.elapsed(),
     })
 }
 

@@ -361,6 +361,8 @@ pub struct GpuSession {
     /// The work of a render through [`render_passes`](crate::render::render_passes), from
     /// [`Session::prepare`].
     feed: Option<WorkFeed>,
+    /// The tile statistics of an adaptive render, made at its first pass.
+    tile_stats: Option<crate::render_adaptive::gpu::GpuTileStats>,
 }
 
 /// How a [`GpuSession`] feeds the global work order to its device. A pool of whole passes
@@ -483,6 +485,7 @@ impl GpuSession {
             accel_stats,
             graph_text,
             feed: None,
+            tile_stats: None,
         })
     }
 
@@ -676,6 +679,43 @@ impl crate::session::Session for GpuSession {
         }
         self.batches += 1;
         Ok(())
+    }
+
+    fn pool(&self) -> usize {
+        self.pool
+    }
+
+    fn trace_tiles(
+        &mut self,
+        sched: &rayflow_gi::adaptive::TileScheduler,
+        tiles: &[(usize, u32)],
+    ) -> Result<u64> {
+        let mut n = 0u64;
+        for (items, samples, period) in
+            crate::render_adaptive::gpu::tile_batches(sched, tiles, self.pool)
+        {
+            self.run_items(&items, &samples, period)?;
+            n += items.len() as u64;
+        }
+        Ok(n)
+    }
+
+    fn tile_errors(
+        &mut self,
+        sched: &rayflow_gi::adaptive::TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: rayflow_gi::adaptive::Criterion,
+    ) -> Result<Vec<f32>> {
+        use crate::render_adaptive::gpu::{tile_job, GpuTileStats};
+        // The statistics kernel and its buffers, made at the first pass for every tile.
+        let stats = match self.tile_stats.take() {
+            Some(s) => s,
+            None => GpuTileStats::new(self.ctx.clone(), sched.tiles.len())?,
+        };
+        let jobs: Vec<_> = tiles.iter().map(|&(t, k)| tile_job(sched, t, k)).collect();
+        let errors = stats.compute(self, &jobs, criterion);
+        self.tile_stats = Some(stats);
+        errors
     }
 
     fn finish(&mut self) -> Result<()> {

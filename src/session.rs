@@ -7,11 +7,16 @@
 //! both backends. A session sizes its own batches (a CPU batch to a slice of the time
 //! budget at the measured rate, a GPU batch to whole passes at the fitted batch cost) and
 //! feeds its own device (the GPU writes a whole-pass pool's work items once and fills a
-//! partial pool's next batch while the current one runs).
+//! partial pool's next batch while the current one runs). The adaptive loop,
+//! [`render_adaptive::adaptive_passes`](crate::render_adaptive::adaptive_passes), drives one
+//! session or several (one per GPU) through the tile scheduler's passes with the same
+//! trait: each session traces its tiles and returns their errors (computed on the host on
+//! the CPU, on the device on the GPU).
 
 use std::time::Duration;
 
 use anyhow::Result;
+use rayflow_gi::adaptive::{Criterion, TileScheduler};
 
 use crate::render::{Film, RenderReport};
 
@@ -43,6 +48,23 @@ pub trait Session {
 
     /// Trace the global work items `next .. next + n` of `order`; the film accumulates.
     fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()>;
+
+    /// Paths in flight.
+    fn pool(&self) -> usize;
+
+    /// Trace `tiles` ((tile, samples to take)) of `sched`, an adaptive pass or a device's
+    /// share of one: every pixel of a tile its next k samples, in ascending sample order.
+    /// Returns the work items traced.
+    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64>;
+
+    /// The error under `criterion` of each of `tiles` after [`trace_tiles`](Self::trace_tiles)
+    /// traced them, from the film's odd and even sums.
+    fn tile_errors(
+        &mut self,
+        sched: &TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: Criterion,
+    ) -> Result<Vec<f32>>;
 
     /// After the last batch: wait for the device.
     fn finish(&mut self) -> Result<()>;

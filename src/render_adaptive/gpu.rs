@@ -1,6 +1,6 @@
-//! Adaptive path tracing on the GPU (issue 6, `--backend gpu` with `adaptive.enabled`): the
-//! same tile scheduler as the CPU driver decides; the GPU session traces each pass's work;
-//! the tile statistics (both criteria of `gi::adaptive::convergence`) are computed on the
+//! Adaptive rendering on the GPU (`--backend gpu` with `adaptive.enabled`): the one
+//! adaptive loop ([`super::adaptive_passes`]) over GPU sessions, one per device; the GPU
+//! session traces its tiles of each pass; the tile statistics (both criteria of `gi::adaptive::convergence`) are computed on the
 //! device from the film's odd/even sums in place (gi/src/adaptive/convergence.wgsl), and
 //! only the per-tile error array comes back. The film is read once, at the end.
 //!
@@ -10,10 +10,9 @@
 //! and the store stage adds each pixel's samples in ascending order without atomics.
 
 use std::sync::Arc;
-use std::time::Instant;
 
 use anyhow::{Context, Result};
-use rayflow_gi::adaptive::{Criterion, Pass, TileEnd, TileScheduler, TILE_STATS_WGSL};
+use rayflow_gi::adaptive::{Criterion, Pass, TileScheduler, TILE_STATS_WGSL};
 use rayflow_kernels::slots;
 use rayflow_pipeline::gpu::executor::create_pipeline;
 use rayflow_pipeline::gpu::{
@@ -222,10 +221,6 @@ pub fn tile_job(sched: &TileScheduler, t: usize, k: u32) -> TileJob {
 /// One batch of a pass: pixels, sample indices, store period.
 pub type Batch = (Vec<u32>, Vec<u32>, u32);
 
-/// What a device returns from a pass: (index in the pass, error) of its tiles, and the
-/// samples it traced.
-type DeviceShare = (Vec<(usize, f32)>, u64);
-
 /// The batches of `pass` for a pool of `pool` paths: (items, samples, store period).
 pub fn pass_batches(sched: &TileScheduler, pass: &Pass, pool: usize) -> Vec<Batch> {
     tile_batches(sched, &pass.tiles, pool)
@@ -283,7 +278,7 @@ pub fn render_adaptive_gpu(
     Ok((ad, infos.remove(0)))
 }
 
-/// Adaptive render over one or several devices (issue 10). Each device holds its own
+/// Adaptive render over one or several devices. Each device holds its own
 /// session (scene, accel, slots, film). A tile belongs to the device it was first handed
 /// to, the one with the fewest tiles of the pass so far (it has room), for as long as it
 /// is active, so its film and its statistics stay on that device; every pass the devices
@@ -349,101 +344,15 @@ pub fn render_adaptive_sessions(
         let pools: usize = sessions.iter().map(|s| s.pool).sum();
         settings.tmax = (pools / per_tile.max(1)).max(1);
     }
-    let tmax = settings.tmax;
-    let mut sched = super::new_scheduler(w, h, settings, opts.budget);
-    let mut stats = Vec::new();
-    for ctx in &ctxs {
-        stats.push(GpuTileStats::new(ctx.clone(), sched.tiles.len())?);
-    }
-    let mut owner: Vec<Option<usize>> = vec![None; sched.tiles.len()];
     let warm: Vec<&GpuContext> = ctxs.iter().map(|c| c.as_ref()).collect();
-    crate::render_gpu::warm_clocks_before_timing(&warm)?;
-    let t0 = Instant::now();
-    let mut total_samples = 0u64;
-    while let Some(pass) = sched.next_pass() {
-        // Each device's share of the pass: (index in the pass, tile, samples).
-        let mut share: Vec<Vec<(usize, usize, u32)>> = vec![Vec::new(); ctxs.len()];
-        for (i, &(t, k)) in pass.tiles.iter().enumerate() {
-            let d = *owner[t].get_or_insert_with(|| {
-                (0..share.len())
-                    .min_by_key(|&d| share[d].len())
-                    .unwrap_or(0)
-            });
-            share[d].push((i, t, k));
-        }
-        let crit = sched.settings.criterion;
-        let sched_ref = &sched;
-        let results: Vec<Result<DeviceShare>> = std::thread::scope(|sc| {
-            let handles: Vec<_> = sessions
-                .iter_mut()
-                .zip(&stats)
-                .zip(&share)
-                .map(|((session, st), mine)| {
-                    sc.spawn(move || -> Result<DeviceShare> {
-                        if mine.is_empty() {
-                            return Ok((Vec::new(), 0));
-                        }
-                        let tiles: Vec<(usize, u32)> =
-                            mine.iter().map(|&(_, t, k)| (t, k)).collect();
-                        let mut n = 0u64;
-                        for (items, samples, period) in
-                            tile_batches(sched_ref, &tiles, session.pool)
-                        {
-                            session.run_items(&items, &samples, period)?;
-                            n += items.len() as u64;
-                        }
-                        let jobs: Vec<TileJob> = tiles
-                            .iter()
-                            .map(|&(t, k)| tile_job(sched_ref, t, k))
-                            .collect();
-                        let errors = st.compute(session, &jobs, crit)?;
-                        Ok((mine.iter().map(|m| m.0).zip(errors).collect(), n))
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
-                })
-                .collect()
-        });
-        let mut errors = vec![f32::INFINITY; pass.tiles.len()];
-        for r in results {
-            let (errs, n) = r.with_context(|| format!("adaptive pass {}", pass.index))?;
-            total_samples += n;
-            for (i, e) in errs {
-                errors[i] = e;
-            }
-        }
-        sched.finish_pass(&pass, &errors);
-        if super::time_is_up(&sched, opts.budget, t0) {
-            break;
-        }
-    }
-    for s in sessions.iter_mut() {
-        let d = s.ctx.describe();
-        s.exec
-            .finish()
-            .with_context(|| format!("finishing the GPU render on {d}"))?;
-    }
-    let elapsed = t0.elapsed();
+    let run = super::adaptive_passes(&mut sessions, settings, opts, || {
+        crate::render_gpu::warm_clocks_before_timing(&warm)
+    })?;
     let pixels = (w * h) as f64;
-    let (report, infos) =
-        crate::render_gpu::multi::merged_report(&sessions, total_samples as f64 / pixels, elapsed)?;
-    let count = |e: TileEnd| sched.tiles.iter().filter(|t| t.end == Some(e)).count();
-    Ok((
-        AdaptiveReport {
-            sample_map: sched.sample_map(),
-            passes: sched.passes(),
-            tiles: sched.tiles.len(),
-            converged: count(TileEnd::Converged),
-            capped: count(TileEnd::Capped),
-            unfinished: sched.tiles.iter().filter(|t| t.end.is_none()).count(),
-            tmax,
-            report,
-        },
-        infos,
-    ))
+    let (report, infos) = crate::render_gpu::multi::merged_report(
+        &sessions,
+        run.samples as f64 / pixels,
+        run.elapsed,
+    )?;
+    Ok((run.into_report(report), infos))
 }

@@ -257,7 +257,7 @@ impl<'a> GpuPasses<'a> {
     /// one-record gather and the miss lookups over an empty cache. wgpu zero-fills a
     /// buffer's unwritten ranges the first time a submission uses it, and the gather's
     /// slots are gigabytes: on an H100 the first build of a process gathered its first
-    /// batch in 11.7 ms against 8.2 ms in the builds after it (session 14).
+    /// batch in 11.7 ms against 8.2 ms in the builds after it.
     fn warm_up(&mut self) -> Result<()> {
         self.priming = true;
         let g = self.gbuffer()?;

@@ -1,4 +1,4 @@
-//! A render over several devices (issue 10, `--gpus N|all`): one [`GpuSession`] per device,
+//! A render over several devices (`--gpus N|all`): one [`GpuSession`] per device,
 //! each with its own copy of the scene, accel and slots. The image is cut into units of
 //! whole tiles; a device that has room (has finished its last unit) takes the next unit
 //! from a shared counter and traces every sample of its pixels, in ascending sample order.
