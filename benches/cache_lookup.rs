@@ -107,16 +107,7 @@ fn synthetic_records(n: usize) -> Vec<Record> {
             } else {
                 0.002 * 100f32.powf(rnd())
             };
-            Record::new(
-                p,
-                nrm,
-                0.001,
-                Vec3::ONE,
-                r,
-                r,
-                [Vec3::ZERO; 3],
-                [Vec3::ZERO; 3],
-            )
+            Record::new(p, nrm, 0.001, Vec3::ONE, r, r)
         })
         .collect()
 }

@@ -328,16 +328,8 @@ fn assemble_records(
         let irradiance = e.truncate();
         let trans =
             limit_translation_gradients([v(4), v(5), v(6)], irradiance, e.w, radius, c.accuracy);
-        let mut record = Record::new(
-            position,
-            normal,
-            fp,
-            irradiance,
-            e.w,
-            radius,
-            [v(1), v(2), v(3)],
-            trans,
-        );
+        let mut record = Record::new(position, normal, fp, irradiance, e.w, radius)
+            .with_gradients([v(1), v(2), v(3)], trans);
         record.set_rel_error(cols[1][r].w);
         out.push(record);
     }
@@ -975,16 +967,7 @@ mod tests {
     #[test]
     fn unreliable_records_are_rejected_and_counted() {
         let rec = |e: f32, err: f32| {
-            let mut r = Record::new(
-                Vec3::ZERO,
-                Vec3::Z,
-                0.01,
-                Vec3::splat(e),
-                1.0,
-                1.0,
-                [Vec3::ZERO; 3],
-                [Vec3::ZERO; 3],
-            );
+            let mut r = Record::new(Vec3::ZERO, Vec3::Z, 0.01, Vec3::splat(e), 1.0, 1.0);
             r.set_rel_error(err);
             r
         };

@@ -64,7 +64,7 @@ fn every_integrator_renders_plain_and_adaptive_through_the_one_dispatch() {
                 "{what}: the cache is reported"
             );
             if let Some(c) = &o.cache {
-                assert!(c.built.cache.records.len() > 0, "{what}: records");
+                assert!(!c.built.cache.records.is_empty(), "{what}: records");
                 assert!(c.seconds > 0.0 && c.seconds <= o.report.elapsed.as_secs_f64());
             }
             assert_eq!(

@@ -35,7 +35,7 @@ fn random_records(n: usize, rng: &mut Rng) -> Vec<Record> {
             let radius = 0.005 * 100f32.powf(r());
             let g = |k: f32| [Vec3::new(k, -k, 0.5 * k); 3];
             let (e, rg, tg) = (Vec3::new(r(), r(), r()), g(r() - 0.5), g(r() - 0.5));
-            Record::new(p, nrm, 0.001, e, radius, radius, rg, tg)
+            Record::new(p, nrm, 0.001, e, radius, radius).with_gradients(rg, tg)
         })
         .collect()
 }

@@ -142,7 +142,8 @@ fn surface_points(scene: &Scene, count: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
         }
         let [a, b, c] = scene.triangle(i);
         let n = (b - a).cross(c - a);
-        if !(n.length() > 0.0) {
+        // Degenerate (zero or NaN area): not a point to sample.
+        if n.length().is_nan() || n.length() <= 0.0 {
             continue;
         }
         let (u, v) = (rng.unit(), rng.unit());

@@ -118,6 +118,8 @@
 //! * Zero direction components are fine (the shear divides by the largest component only); a
 //!   zero or non-finite direction never hits; NaN inputs never produce a hit.
 
+use std::cmp::Ordering;
+
 use glam::Vec3;
 
 use crate::ray::Ray;
@@ -341,7 +343,8 @@ pub(crate) fn noisy_hit_t(
             return None;
         }
     }
-    if !(lo <= hi) {
+    // An empty interval, or a NaN bound.
+    if lo.partial_cmp(&hi).is_none_or(Ordering::is_gt) {
         return None;
     }
     let sz = p.sz;

@@ -493,8 +493,10 @@ impl CacheSettings {
                 format!("{} is out of range (0, 4]", self.accuracy),
             );
         }
-        if !(self.rmin > 0.0 && self.rmin.is_finite())
-            || !(self.rmax >= self.rmin && self.rmax.is_finite())
+        if !(self.rmin > 0.0
+            && self.rmin.is_finite()
+            && self.rmax >= self.rmin
+            && self.rmax.is_finite())
         {
             return err(
                 "cache.rmin",
@@ -571,9 +573,9 @@ impl CacheSettings {
                 format!("{} must be finite and >= 0", self.max_rel_error),
             );
         }
-        if !(self.position_threshold > 0.0)
-            || !(self.normal_threshold >= 0.0)
-            || !(self.behind_tolerance >= 0.0)
+        if !(self.position_threshold > 0.0
+            && self.normal_threshold >= 0.0
+            && self.behind_tolerance >= 0.0)
         {
             return err(
                 "cache.position_threshold",

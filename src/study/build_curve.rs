@@ -48,7 +48,7 @@ pub fn parse_size(s: &str) -> Result<usize> {
         .parse()
         .with_context(|| format!("--sizes: '{s}' is not a number (like 30k or 1M)"))?;
     let n = (v * mul).round();
-    if !(n >= 12.0 && n <= 50e6) {
+    if !(12.0..=50e6).contains(&n) {
         bail!("--sizes: '{s}' must be between 12 and 50M triangles");
     }
     Ok(n as usize)

@@ -264,7 +264,8 @@ impl Builder<'_> {
     /// The cheapest valid plane, or `None` when no split beats a leaf.
     fn find_split(&self, cell: &Aabb, ev: &Events, n: usize) -> Option<Split> {
         let area = cell.area();
-        if !(area > 0.0) {
+        // A NaN area is no cell to split either.
+        if area.is_nan() || area <= 0.0 {
             return None;
         }
         let (kt, ki) = (self.p.cost_traversal as f64, self.p.cost_intersect as f64);

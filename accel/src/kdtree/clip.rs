@@ -1,6 +1,8 @@
 //! Perfect splits: the bounding box of a triangle clipped to a cell (Sutherland–Hodgman in
 //! f64, rounded outward to f32), so the builder classifies what really lies in each child.
 
+use std::cmp::Ordering;
+
 /// Axis-aligned box, closed on both ends.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
@@ -23,9 +25,9 @@ impl Aabb {
     }
 
     pub fn grow(&mut self, p: [f32; 3]) {
-        for k in 0..3 {
-            self.min[k] = self.min[k].min(p[k]);
-            self.max[k] = self.max[k].max(p[k]);
+        for (k, x) in p.into_iter().enumerate() {
+            self.min[k] = self.min[k].min(x);
+            self.max[k] = self.max[k].max(x);
         }
     }
 
@@ -38,8 +40,13 @@ impl Aabb {
         b
     }
 
+    /// Empty when on some axis min > max, or min and max are not comparable (NaN).
     pub fn is_empty(&self) -> bool {
-        (0..3).any(|k| !(self.min[k] <= self.max[k]))
+        (0..3).any(|k| {
+            self.min[k]
+                .partial_cmp(&self.max[k])
+                .is_none_or(Ordering::is_gt)
+        })
     }
 
     /// `self ∩ o`, or `None` when empty.
@@ -107,10 +114,10 @@ pub fn clipped_bounds(v: &[[f32; 3]; 3], cell: &Aabb) -> Option<Aabb> {
     }
     let mut b = Aabb::EMPTY;
     for p in &poly {
-        for k in 0..3 {
+        for (k, &x) in p.iter().enumerate() {
             // Outward rounding, then never beyond the cell.
-            let lo = round_down(p[k]).max(cell.min[k]);
-            let hi = round_up(p[k]).min(cell.max[k]);
+            let lo = round_down(x).max(cell.min[k]);
+            let hi = round_up(x).min(cell.max[k]);
             b.min[k] = b.min[k].min(lo);
             b.max[k] = b.max[k].max(hi);
         }

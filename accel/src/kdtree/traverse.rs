@@ -24,6 +24,8 @@
 //! its entry distance exceeds `t_best`, which is exact pruning (no triangle in it can be
 //! nearer), and the traversal ends when the stack is empty.
 
+use std::cmp::Ordering;
+
 use glam::Vec3;
 
 use crate::bvh2::traverse::{box_dilation, SLAB_TFAR_SCALE};
@@ -91,7 +93,8 @@ pub(crate) fn traverse<const ANY: bool, const COUNT: bool>(
         tn = tn.max(mx(mn(t1, t0), ray.tmin));
         tf = tf.min(mn(mx(t0, t1) * SLAB_TFAR_SCALE, tmax));
     }
-    if !(tn <= tf) {
+    // Missed, or a NaN bound: nothing to walk.
+    if tn.partial_cmp(&tf).is_none_or(Ordering::is_gt) {
         return best;
     }
 

@@ -210,16 +210,7 @@ mod tests {
     use crate::cache::xorshift_unit as xorshift;
 
     fn record(p: Vec3, r: f32) -> Record {
-        Record::new(
-            p,
-            Vec3::Z,
-            0.001,
-            Vec3::ONE,
-            r,
-            r,
-            [Vec3::ZERO; 3],
-            [Vec3::ZERO; 3],
-        )
+        Record::new(p, Vec3::Z, 0.001, Vec3::ONE, r, r)
     }
 
     fn random_records() -> Vec<Record> {

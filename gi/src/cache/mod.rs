@@ -125,16 +125,8 @@ mod tests {
                 };
                 let r = 0.005 * 100f32.powf(rnd());
                 let g = |k: f32| [Vec3::new(k, -k, 0.5 * k); 3];
-                Record::new(
-                    p,
-                    nrm,
-                    0.001,
-                    Vec3::new(rnd(), rnd(), rnd()),
-                    r,
-                    r,
-                    g(rnd() - 0.5),
-                    g(rnd() - 0.5),
-                )
+                Record::new(p, nrm, 0.001, Vec3::new(rnd(), rnd(), rnd()), r, r)
+                    .with_gradients(g(rnd() - 0.5), g(rnd() - 0.5))
             })
             .collect()
     }

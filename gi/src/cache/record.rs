@@ -69,7 +69,8 @@ impl Record {
         self.rot_grad[0][3] = e;
     }
 
-    /// A record from its parts. `radius` is the validity radius R, already clamped.
+    /// A record from its parts, with zero gradients ([`Record::with_gradients`] sets them).
+    /// `radius` is the validity radius R, already clamped.
     pub fn new(
         position: Vec3,
         normal: Vec3,
@@ -77,16 +78,24 @@ impl Record {
         irradiance: Vec3,
         harmonic_distance: f32,
         radius: f32,
-        rot_grad: [Vec3; 3],
-        trans_grad: [Vec3; 3],
     ) -> Record {
         Record {
             position_radius: position.extend(radius).to_array(),
             normal_footprint: normal.extend(footprint).to_array(),
             irradiance: irradiance.extend(harmonic_distance).to_array(),
-            rot_grad: rot_grad.map(|g| g.extend(0.0).to_array()),
-            trans_grad: trans_grad.map(|g| g.extend(0.0).to_array()),
+            rot_grad: [[0.0; 4]; 3],
+            trans_grad: [[0.0; 4]; 3],
         }
+    }
+
+    /// The record with the rotation and translation gradients of each colour channel; the
+    /// w components (the relative error) are kept.
+    pub fn with_gradients(mut self, rot_grad: [Vec3; 3], trans_grad: [Vec3; 3]) -> Record {
+        for (c, (r, t)) in rot_grad.into_iter().zip(trans_grad).enumerate() {
+            self.rot_grad[c][..3].copy_from_slice(&r.to_array());
+            self.trans_grad[c][..3].copy_from_slice(&t.to_array());
+        }
+        self
     }
 }
 

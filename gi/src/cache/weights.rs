@@ -1,6 +1,8 @@
 //! Ward's interpolation: the weight of a record at a query point, the behind test, and the
 //! gradient-extrapolated irradiance (clamped at zero) blended over the valid records.
 
+use std::cmp::Ordering;
+
 use glam::Vec3;
 
 use super::record::Record;
@@ -53,7 +55,8 @@ pub fn in_front(r: &Record, p: Vec3, n: Vec3, params: &WardParams) -> bool {
 #[inline]
 pub fn valid_weight(r: &Record, p: Vec3, n: Vec3, params: &WardParams) -> Option<f32> {
     let e = ward_error(r, p, n);
-    if !(e < params.accuracy) || in_front(r, p, n, params) {
+    // Not below the accuracy, or not comparable to it (NaN): invalid.
+    if e.partial_cmp(&params.accuracy).is_none_or(Ordering::is_ge) || in_front(r, p, n, params) {
         return None;
     }
     // e = 0 (the query is the record itself): a large finite weight keeps sums finite.
@@ -120,16 +123,7 @@ mod tests {
     use super::*;
 
     fn rec(p: Vec3, n: Vec3, radius: f32, e: f32) -> Record {
-        Record::new(
-            p,
-            n,
-            0.01,
-            Vec3::splat(e),
-            radius,
-            radius,
-            [Vec3::ZERO; 3],
-            [Vec3::ZERO; 3],
-        )
+        Record::new(p, n, 0.01, Vec3::splat(e), radius, radius)
     }
 
     #[test]

@@ -177,8 +177,8 @@ impl SceneTables {
                     (t.node_words, t.tris, t.scene_abs_max, 1, Some(consts))
                 }
                 None => {
-                    let (n, t, m, w) = layout_tables(res, layout)?;
-                    (n, t, m, w, None)
+                    let t = layout_tables(res, layout)?;
+                    (t.node_words, t.tris, t.scene_abs_max, t.walk_stack, None)
                 }
             };
         let lt = light_table(scene, &res.lights);
@@ -369,13 +369,20 @@ impl SceneTables {
     }
 }
 
-/// The accel layout's node words, its triangles and the slab test's dilation scale. The
-/// BVH2 layouts re-lay `res.accel` (which must be a BVH2); the CWBVH is built from the
-/// scene's triangles.
-fn layout_tables(
-    res: &SceneResources,
-    layout: super::BvhLayout,
-) -> Result<(Vec<[u32; 4]>, Vec<TriVerts>, f32, u32), String> {
+/// What a one-level accel layout uploads ([`layout_tables`]).
+struct LayoutTables {
+    node_words: Vec<[u32; 4]>,
+    tris: Vec<TriVerts>,
+    /// The slab test's dilation scale.
+    scene_abs_max: f32,
+    /// The walk's stack depth.
+    walk_stack: u32,
+}
+
+/// The accel layout's node words, its triangles, the slab test's dilation scale and the
+/// walk's stack depth. The BVH2 layouts re-lay `res.accel` (which must be a BVH2); the
+/// CWBVH is built from the scene's triangles.
+fn layout_tables(res: &SceneResources, layout: super::BvhLayout) -> Result<LayoutTables, String> {
     let words = |n: &[Bvh2Node]| bytemuck::cast_slice::<Bvh2Node, [u32; 4]>(n).to_vec();
     if layout == super::BvhLayout::Kdtree {
         let kd = res.accel.as_kdtree().ok_or_else(|| {
@@ -385,12 +392,22 @@ fn layout_tables(
             )
         })?;
         let t = super::kdtree::kdtree_tables(kd);
-        return Ok((t.node_words, t.tris, t.scene_abs_max, t.walk_stack));
+        return Ok(LayoutTables {
+            node_words: t.node_words,
+            tris: t.tris,
+            scene_abs_max: t.scene_abs_max,
+            walk_stack: t.walk_stack,
+        });
     }
     if layout == super::BvhLayout::Cwbvh {
         let g = &res.scene.geometry;
         let cw = super::cwbvh::build_cwbvh(&g.positions, &g.triangles)?;
-        return Ok((cw.node_words, cw.tris, cw.scene_abs_max, cw.depth));
+        return Ok(LayoutTables {
+            node_words: cw.node_words,
+            tris: cw.tris,
+            scene_abs_max: cw.scene_abs_max,
+            walk_stack: cw.depth,
+        });
     }
     let bvh = res.accel.as_bvh2().ok_or_else(|| {
         format!("the GPU '{}' layout re-lays a BVH2; accel '{}' is none (use bvh2 or bvh2-hq, or traversal.layout = \"cwbvh\")", layout.name(), res.accel.stats().backend)
@@ -400,7 +417,12 @@ fn layout_tables(
         // A near-first walk pushes at most one far child per level.
         _ => (words(bvh.nodes()), res.accel.stats().max_depth.max(1)),
     };
-    Ok((nodes, bvh.tris().to_vec(), bvh.scene_abs_max(), stack))
+    Ok(LayoutTables {
+        node_words: nodes,
+        tris: bvh.tris().to_vec(),
+        scene_abs_max: bvh.scene_abs_max(),
+        walk_stack: stack,
+    })
 }
 
 /// Build the tables for `res` and upload them.
