@@ -1,4 +1,4 @@
-//! Adaptive `path` (issue 6): the tile scheduler spends samples where the image is noisy,
+//! Adaptive `path`: the tile scheduler spends samples where the image is noisy,
 //! stops early where it is not, and stays unbiased: its image agrees with the independent
 //! reference as a uniform render does.
 

@@ -244,7 +244,7 @@ fn the_default_quads_scale_with_the_film() {
         let got: Vec<u32> = (0..4).map(|p| auto.miss_spacing(p, w, h)).collect();
         assert_eq!(got, cells, "{w}x{h}: miss cells per pass");
     }
-    // The placement before session 10, at any size.
+    // A fixed placement at any size: 32-pixel initial and 2-pixel smallest quads.
     let old = variant(&["cache.quad_size=32", "cache.quad_min=2"]).cache;
     assert_eq!(old.top_quad(1920, 1200), 32);
     assert_eq!(old.min_quad(1920, 1200), 2);

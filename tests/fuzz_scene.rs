@@ -1,4 +1,4 @@
-//! Bounded fuzzing of the TOML scene loader end to end (issue 8): a mutated scene file (seed
+//! Bounded fuzzing of the TOML scene loader end to end: a mutated scene file (seed
 //! `scenes/fuzz/corpus/scene.toml`, which refers to `tri.obj` and `tri.mtl`) either loads,
 //! and then renders at 1 spp to an image with no NaN or Inf and no bad sample reaching the
 //! film, or fails with an error naming a file. Never a panic, never a silently wrong image.

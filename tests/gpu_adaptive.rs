@@ -1,4 +1,4 @@
-//! Adaptive path tracing on the GPU (issue 6): the tile statistics computed on the device
+//! Adaptive path tracing on the GPU: the tile statistics computed on the device
 //! (gi/src/adaptive/convergence.wgsl) against the CPU's `tile_error` on the same film, and
 //! a whole GPU adaptive render against the CPU one for the same seed.
 

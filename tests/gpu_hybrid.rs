@@ -1,4 +1,4 @@
-//! The hybrid integrator on the GPU executor (issue 6): shade and material with HYBRID
+//! The hybrid integrator on the GPU executor: shade and material with HYBRID
 //! (kernels/src/shade.wgsl, material.wgsl, the glossy-lobe functions of bsdf.wgsl).
 //!
 //! - With a cache whose every lookup misses, the GPU hybrid film is the GPU path film bit

@@ -1,4 +1,4 @@
-//! Renders over several devices (issue 10), on lavapipe with logical devices (a second
+//! Renders over several devices (`--gpus N`), on lavapipe with logical devices (a second
 //! `request_device` on the same adapter): the image must be the one a single device gives,
 //! bit for bit, for uniform and adaptive renders, whatever the number of devices; for the
 //! hybrid integrator (cache built once, uploaded to every device) the image over N devices

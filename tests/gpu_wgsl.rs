@@ -193,7 +193,7 @@ fn a_1080p_render_fits_the_default_eight_storage_buffers() {
 #[test]
 fn cache_graphs_validate_for_both_float_libraries() {
     // direct+cache (cache_lookup), the cache's G-buffer pass (gbuffer) and its gather pass
-    // (gather_raygen, gather_hit, gather_reduce), emitted light on and off (issue 5).
+    // (gather_raygen, gather_hit, gather_reduce), emitted light on and off.
     use rayflow::integrators::{build_direct_cache_graph, build_gather_graph, build_gbuffer_graph};
     let cornell = builtin("cornell").unwrap().unwrap();
     let f = cornell.features();

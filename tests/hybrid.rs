@@ -1,4 +1,4 @@
-//! The hybrid integrator (issue 6): the cache for indirect diffuse light, path tracing for
+//! The hybrid integrator: the cache for indirect diffuse light, path tracing for
 //! glossy, specular and missed lobes, light sampling at every vertex.
 //!
 //! - With a cache whose every lookup misses it must be `path`, bit for bit (the MIS

@@ -1,4 +1,4 @@
-//! The bounded stress pass (issue 8, DESIGN §7): every stress scene at small N on the CPU,
+//! The bounded stress pass (DESIGN §7): every stress scene at small N on the CPU,
 //! the GPU column on lavapipe, the path-state bound of big renders, and the CLI.
 //!
 //! Asserts: no NaN/Inf on the film, no leaks out of closed meshes, no mismatch between

@@ -107,7 +107,7 @@ pub enum LightSamplerKind {
     /// as in pbrt-v4: with many lights it halves the error at equal samples (Conference
     /// room `path` 1.13e-2 → 6.0e-3, `hybrid` 7.9e-3 → 2.7e-3, 250×169, 16 spp) and with one
     /// light it matches power; only where the receivers lie on a tessellated emitter (the
-    /// furnace) does power's area sampling do better (README, "Light selection").
+    /// furnace) does power's area sampling do better.
     #[default]
     Bvh,
 }
@@ -180,8 +180,9 @@ pub struct GraphSettings {
 }
 
 /// Adaptive path tracing (DESIGN §5): the tile scheduler and its convergence test. Off by
-/// default; `adaptive.enabled = true` turns the `path` integrator adaptive (the `hybrid`
-/// integrator is always adaptive).
+/// default: whole passes over the image. `adaptive.enabled = true` renders `path`,
+/// `direct` and `hybrid` (after its cache) through the tile scheduler instead;
+/// `direct+cache` has no adaptive driver and refuses it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdaptiveSettings {
@@ -308,20 +309,21 @@ pub struct CacheSettings {
     /// teapot keeps its records' extra noise (hybrid at 256², 20 s: 9.5e-5 against 3.9e-5).
     pub gather_rr_start: u32,
     /// Cache passes repeat until the misses of a lookup pass over the G-buffer fall below
-    /// this fraction of the covered pixels... Default 0.02 (0.005 before session 11): a
-    /// lookup that misses in the render continues as a path, unbiased, so the last passes'
-    /// few records mostly cost fixed per-pass work. On the CPU, `hybrid --time 20`:
-    /// cornell-teapot 1024×768 (2 passes instead of 3) 4.6e-5 against 6.2e-5 (means over
-    /// five seeds), 256² 2.9e-5 against 3.4e-5 (four), the glossy box 2.06e-4 against
-    /// 2.24e-4 (two); the Conference room at 1920×1200, 100 s, 6.8e-4 against 9.9e-4.
+    /// this fraction of the covered pixels... Default 0.02 rather than 0.005: a lookup
+    /// that misses in the render continues as a path, unbiased, so the last passes' few
+    /// records mostly cost fixed per-pass work. On the CPU, `hybrid --time 20`, 0.02
+    /// against 0.005: cornell-teapot 1024×768 (2 passes instead of 3) 4.6e-5 against
+    /// 6.2e-5 (means over five seeds), 256² 2.9e-5 against 3.4e-5 (four), the glossy box
+    /// 2.06e-4 against 2.24e-4 (two); the Conference room at 1920×1200, 100 s, 6.8e-4
+    /// against 9.9e-4.
     pub miss_fraction: f32,
     /// ...or this many passes ran. The last allowed pass looks up no misses (no pass would
     /// place records at them). `max_passes = 1` is the quadtree's records alone, the
     /// paper's placement without batched insertion: a render's lookup that misses continues
-    /// as a path, so it stays unbiased. On the H100 (session 14) cornell-teapot at 1024×768
-    /// with 8×24 sectors built its cache in one pass in 16 ms (5,875 records, 29 % of the
-    /// pixels missing) against 39 ms in two with the fast cache, and `hybrid --time 0.1`
-    /// gave 5.6–6.4e-4 against 4.6–4.8e-4.
+    /// as a path, so it stays unbiased. On an H100, cornell-teapot at 1024×768 with 8×24
+    /// sectors built its cache in one pass in 16 ms (5,875 records, 29 % of the pixels
+    /// missing) against 39 ms in two with the fast cache, and `hybrid --time 0.1` gave
+    /// 5.6–6.4e-4 against 4.6–4.8e-4.
     pub max_passes: u32,
     /// `hybrid` only: one-sample renders before the render proper that log where the lookup
     /// missed (points seen through glossy, mirror and glass bounces, which the G-buffer
@@ -334,12 +336,12 @@ pub struct CacheSettings {
     pub render_miss_passes: u32,
     /// Placement quadtree: initial quad side and smallest quad, in pixels; 0 scales them
     /// with the film ([`CacheSettings::top_quad`], [`CacheSettings::min_quad`]). Defaults:
-    /// 32 (the paper's) and 0. Session 11 made the initial quad scale too (64 at 1024×768,
-    /// 128 at 1920×1200), which was cheaper on the teapot but on the Conference room left
-    /// a floor that more samples never lowered: `hybrid --time 2` on one H200 at 1000×676
-    /// against a 4096-spp reference, 4.9e-4 and 2.5e-3 (seeds 0, 2) with the scaled quads
-    /// against 8.0e-5, 1.1e-4 and 1.1e-4 (seeds 0, 2, 3) with 32; at 1920×1200
-    /// (`shadow.rays=4`) 2.1e-3 at 2 s against 4.0e-4 and 3.8e-4 at 1 s (session 13).
+    /// 32 (the paper's) and 0. A film-scaled initial quad (`quad_size = 0`: 64 at
+    /// 1024×768, 128 at 1920×1200) is cheaper on the teapot but on the Conference room
+    /// leaves a floor that more samples never lower: `hybrid --time 2` on one H200 at
+    /// 1000×676 against a 4096-spp reference, 4.9e-4 and 2.5e-3 (seeds 0, 2) with the
+    /// scaled quads against 8.0e-5, 1.1e-4 and 1.1e-4 (seeds 0, 2, 3) with 32; at
+    /// 1920×1200 (`shadow.rays=4`) 2.1e-3 at 2 s against 4.0e-4 and 3.8e-4 at 1 s.
     pub quad_size: u32,
     pub quad_min: u32,
     /// Subdivide where a quad corner lies more than this many pixel footprints off another
@@ -422,7 +424,7 @@ impl CacheSettings {
     /// any resolution, so at fixed pixel spacings the cache grows with the pixel count
     /// while the detail it resolves only gets finer in world space: the Conference room at
     /// 1920×1200 placed 129k first-pass records with 2-pixel quads against 17k with 8-pixel
-    /// ones, for misses of 16.5 % against 18.9 % (session 10, CPU).
+    /// ones, for misses of 16.5 % against 18.9 % (CPU).
     pub fn film_scale(width: u32, height: u32) -> u32 {
         (width.min(height) / CACHE_SCALE_ROWS).max(1)
     }
@@ -433,8 +435,8 @@ impl CacheSettings {
     /// their count grows with the pixel count: cornell-teapot at 1024×768 (CPU,
     /// `hybrid --time 8` / `--time 20`, seeds 0 and 1) placed 19.4k records in 5.2–6.2 s
     /// with 32-pixel quads for 8.3–9.5e-4 / 4.4–5.8e-5, and 11.2k in 3.3–3.4 s with 64 for
-    /// 4.5e-4 / 4.2–4.4e-5 (session 11). But sparse first records let a few noisy ones
-    /// dominate a lookup, which is why 32 is the default again (see `quad_size`).
+    /// 4.5e-4 / 4.2–4.4e-5. But sparse first records let a few noisy ones dominate a
+    /// lookup, which is why `quad_size` defaults to 32 (see there).
     pub fn top_quad(&self, width: u32, height: u32) -> u32 {
         if self.quad_size > 0 {
             self.quad_size
@@ -592,7 +594,7 @@ pub struct Variant {
     /// Where the variant came from (file name or "defaults"), for error messages.
     #[serde(skip)]
     pub source: String,
-    /// `path`, `direct` (later issues add more).
+    /// `path`, `direct`, `direct+cache` or `hybrid`.
     pub integrator: String,
     pub backend: Backend,
     /// Acceleration structure backend, by name (`bvh2`, `bvh2-hq`, ...).
@@ -607,7 +609,7 @@ pub struct Variant {
     pub graph: GraphSettings,
     pub cache: CacheSettings,
     pub adaptive: AdaptiveSettings,
-    /// GPUs of a GPU render (issue 10): `"1"`, a count, or `"all"` (every hardware GPU).
+    /// GPUs of a GPU render: `"1"`, a count, or `"all"` (every hardware GPU).
     pub gpus: String,
 }
 

@@ -1,4 +1,4 @@
-//! Bounded fuzzing of the variant TOML and of `--set` overrides (issue 8). A mutated
+//! Bounded fuzzing of the variant TOML and of `--set` overrides. A mutated
 //! variant either parses into one that passes `check()` and survives a TOML round trip, or
 //! fails with an error that names the file (or the `--set` key). Never a panic.
 //! Longer run: `PROPTEST_CASES=20000 cargo test --release -p rayflow-pipeline --test fuzz_variant`.

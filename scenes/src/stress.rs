@@ -1,4 +1,4 @@
-//! Generated stress scenes (issue 8, DESIGN §7): built-ins named `stress:KIND[:PARAM]` that
+//! Generated stress scenes (DESIGN §7): built-ins named `stress:KIND[:PARAM]` that
 //! try to break the intersection test, the accel backends, ray offsetting and the shading
 //! arithmetic. Each has a camera and light, so it also renders, and a [`StressInfo`] naming
 //! its closed meshes and regions known to lie inside them (for the leak test).

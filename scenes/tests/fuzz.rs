@@ -1,4 +1,4 @@
-//! Bounded fuzzing of the OBJ and MTL loaders (issue 8): seeds from `scenes/fuzz/corpus/`,
+//! Bounded fuzzing of the OBJ and MTL loaders: seeds from `scenes/fuzz/corpus/`,
 //! structured mutations from `scenes/fuzz/mutate.rs`. Every outcome must be either a scene
 //! whose indices are in range and whose numbers are finite, or an error that names the
 //! file (and, for a parse error, a line that exists). A panic fails the property.

@@ -511,9 +511,9 @@ struct Measured {
 
 /// The suite's untimed renders before a run (`warmup`, default 0): the same variant, size
 /// and budget kind (so the same pool is allocated), at most 0.1 s or the run's samples, to
-/// take one-time costs off a run's clock. Not the default: the slow short-budget batches it
-/// was tried on (session 13) came from the last run's buffers being freed during the next
-/// run, which a warm-up did not change and `settle_shared_gpu_context` does.
+/// take one-time costs off a run's clock. Not the default: slow short-budget batches come
+/// from the last run's buffers being freed during the next run, which a warm-up does not
+/// change and `settle_shared_gpu_context` does.
 fn warm_up(
     suite: &Suite,
     scene: &Arc<Scene>,

@@ -3,14 +3,14 @@
 //! A GPU lowers its clocks when it idles and raises them again only after some time under
 //! load. In one `rayflow bench` process the CPU's work between runs (comparing, writing
 //! images) idles the GPU for about a second per run, and runs of 0.06–0.15 s then began at
-//! 345–975 MHz instead of 1980 (an H100, session 15: nvidia-smi sampled every 100 ms), so
+//! 345–975 MHz instead of 1980 (on an H100, nvidia-smi sampled every 100 ms), so
 //! each of their batches took 3–5× its time and `path` rendered 3 spp at 0.08 s where it
 //! renders 24. A process that starts a render sees full clocks (opening the device raises
 //! them), so a single `rayflow render` does not need this.
 //!
 //! [`GpuContext::warm_clocks`] submits a small arithmetic kernel back to back, each
 //! submission waited for and timed, until the times stop falling or a time cap. What
-//! raises the clocks is the sustained activity: on the H200 of session 15 a submission
+//! raises the clocks is the sustained activity: on an H200 a submission
 //! took 1.0–1.8 ms, mostly the queue's round trip, so the times seldom settled within 3 %
 //! and the warm-ups ran 0.1–1 s (0.57 s on average, 28 s over teapot-gpu-1e3.toml's 49
 //! runs); the SM clock then stayed at 1980 MHz through the suite, where without them it

@@ -315,7 +315,7 @@ impl GpuContext {
     /// Without one, the gigabytes of a finished render (or of a cache build's passes) were
     /// freed while the next render's batches polled: on an H200 and an H100 each of its
     /// read-backs then took about 15 ms longer for a few hundred milliseconds, and `path`
-    /// rendered 3 spp in 0.08 s where it renders 26 (session 13, `diag-batches2.toml`).
+    /// rendered 3 spp in 0.08 s where it renders 26.
     pub fn probe_latency(&self) -> Result<f64, GpuError> {
         let probe = self.buffer("latency probe", 256, wgpu::BufferUsages::COPY_DST)?;
         let mut enc = self
