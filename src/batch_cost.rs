@@ -7,6 +7,9 @@
 /// records took 8.6 ms and one of 3,414 took 11.9 ms; a one-pass 256x256 render took 9 ms
 /// and a 22-pass one 24 ms), so a cost per unit alone misjudges the batch after a small one:
 /// a cache build overran its share by half, and a short render ran one-pass batches.
+/// Batches a fit looks back over.
+const FIT_BATCHES: usize = 4;
+
 #[derive(Clone, Debug, Default)]
 pub struct BatchCost {
     /// (units, seconds) of every batch measured.
@@ -20,38 +23,36 @@ impl BatchCost {
         }
     }
 
-    /// (fixed seconds, seconds per unit). One batch alone is split half and half (an
-    /// estimate that errs towards a smaller next batch); two or more batches of different
-    /// sizes give a least-squares line, its fixed part kept between zero and the fastest
-    /// batch's time.
+    /// (fixed seconds, seconds per unit), from the latest batches: a least-squares line
+    /// through the last [`FIT_BATCHES`] of them, its fixed part kept between zero and the
+    /// fastest one's time. The first batch leaves the fit once two more have run: it runs
+    /// on cold caches and clocks (30 ms for a pass that then takes 8), and a line through
+    /// it told later batches that passes were dear. One batch alone, or batches whose line
+    /// does not rise with their size, are read as the latest batch split half and half, an
+    /// estimate that errs towards a smaller next batch.
     fn fit(&self) -> Option<(f64, f64)> {
-        let n = self.batches.len() as f64;
-        let (sx, sy) = self
-            .batches
-            .iter()
-            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
-        let (mx, my) = (sx / n.max(1.0), sy / n.max(1.0));
-        let sxx: f64 = self.batches.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
-        let fastest = self
-            .batches
-            .iter()
-            .map(|&(_, y)| y)
-            .fold(f64::INFINITY, f64::min);
-        let fixed = match self.batches.as_slice() {
-            [] => return None,
-            [(_, y)] => 0.5 * y,
-            _ if sxx > 0.0 => {
-                let sxy: f64 = self.batches.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();
-                (my - sxy / sxx * mx).clamp(0.0, fastest)
-            }
-            _ => 0.5 * my,
+        let settled = match self.batches.len() {
+            0 => return None,
+            1 | 2 => &self.batches[..],
+            _ => &self.batches[1..],
         };
-        let per_unit = self
-            .batches
-            .iter()
-            .map(|&(x, y)| (y - fixed).max(0.0) / x)
-            .fold(0.0, f64::max);
-        Some((fixed, per_unit))
+        let pts = &settled[settled.len().saturating_sub(FIT_BATCHES)..];
+        let &(last_x, last_y) = pts.last()?;
+        let halves = (0.5 * last_y, 0.5 * last_y / last_x);
+        if pts.len() < 2 {
+            return Some(halves);
+        }
+        let n = pts.len() as f64;
+        let (sx, sy) = pts.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+        let (mx, my) = (sx / n, sy / n);
+        let sxx: f64 = pts.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
+        let sxy: f64 = pts.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();
+        if sxx <= 0.0 || sxy <= 0.0 {
+            return Some(halves);
+        }
+        let per_unit = sxy / sxx;
+        let fastest = pts.iter().map(|&(_, y)| y).fold(f64::INFINITY, f64::min);
+        Some(((my - per_unit * mx).clamp(0.0, fastest), per_unit))
     }
 
     /// The most units a batch can take and still end within `seconds` (`None` before
@@ -95,5 +96,14 @@ mod tests {
         c.record(4000, 0.009);
         let n = c.units_within(0.009).unwrap();
         assert!(n <= 4000, "{n}");
+        // A cold first batch (30 ms for one unit, then 8 ms for three) does not make units
+        // dear: the latest batch, halved, says 4 ms fixed and 1.33 ms a unit.
+        let mut c = BatchCost::default();
+        c.record(1, 0.030);
+        c.record(3, 0.008);
+        assert_eq!(c.units_within(0.062), Some(43));
+        // Once two more batches ran, the cold one leaves the fit: 7.25 ms + 0.25 ms a unit.
+        c.record(11, 0.010);
+        assert_eq!(c.units_within(0.050), Some(171));
     }
 }
