@@ -841,7 +841,7 @@ pub fn render_with_cache(
                 scene,
                 variant,
                 opts,
-                &crate::render_gpu::options_from_env(),
+                &crate::render_gpu::gpu_options(),
                 gpu::BuildOn::Gpu,
             );
         }
@@ -852,7 +852,7 @@ pub fn render_with_cache(
                     scene,
                     variant,
                     opts,
-                    &crate::render_gpu::options_from_env(),
+                    &crate::render_gpu::gpu_options(),
                     gpu::BuildOn::Gpu,
                 );
             }

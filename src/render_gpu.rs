@@ -211,11 +211,6 @@ pub fn gpu_options() -> GpuOptions {
     crate::setup::current().executor
 }
 
-/// [`gpu_options`], under the name the hybrid driver calls it by.
-pub fn options_from_env() -> GpuOptions {
-    gpu_options()
-}
-
 /// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
     if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {

@@ -82,13 +82,13 @@ pub fn render_hybrid(
                 "backend gpu: hybrid on the GPU executor over {} devices",
                 ctxs.len()
             );
-            let gpu_opts = crate::render_gpu::options_from_env();
+            let gpu_opts = crate::render_gpu::gpu_options();
             return gpu::render_hybrid_devices(&ctxs, scene, variant, opts, &gpu_opts);
         }
         Backend::Gpu => {
             eprintln!("backend gpu: hybrid on the GPU executor");
             let ctx = crate::render_gpu::gpu_context()?;
-            let gpu_opts = crate::render_gpu::options_from_env();
+            let gpu_opts = crate::render_gpu::gpu_options();
             return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
         }
         Backend::Auto => match crate::render_gpu::auto_context() {
@@ -98,7 +98,7 @@ pub fn render_hybrid(
                     false => "hybrid",
                 };
                 eprintln!("backend auto: {what} on the GPU ({})", ctx.describe());
-                let gpu_opts = crate::render_gpu::options_from_env();
+                let gpu_opts = crate::render_gpu::gpu_options();
                 if several {
                     drop(ctx);
                     let ctxs = crate::render_gpu::multi::contexts(variant)?;
