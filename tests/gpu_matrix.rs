@@ -49,18 +49,6 @@ fn outcome(integrator: &str, adaptive: bool, backend: &str, gpus: u32) -> Render
     .unwrap_or_else(|e| panic!("{integrator}, adaptive {adaptive}, {backend} x{gpus}: {e:#}"))
 }
 
-fn assert_same_film(what: &str, a: &RenderReport, b: &RenderReport) {
-    assert_eq!(a.film.count, b.film.count, "{what}: sample counts");
-    for (name, x, y) in [
-        ("sum", &a.film.sum, &b.film.sum),
-        ("sum_odd", &a.film.sum_odd, &b.film.sum_odd),
-        ("sum_even", &a.film.sum_even, &b.film.sum_even),
-    ] {
-        let differ = x.iter().zip(y).filter(|(p, q)| p != q).count();
-        assert_eq!(differ, 0, "{what}: {differ} pixels of {name} differ");
-    }
-}
-
 /// Pixels whose means differ by more than float rounding (relative 1e-4 of the larger,
 /// plus 1e-6 absolute).
 fn pixels_beyond_rounding(a: &RenderReport, b: &RenderReport) -> usize {
@@ -96,7 +84,11 @@ fn every_integrator_plain_and_adaptive_on_cpu_and_one_or_two_gpus() {
             let one = outcome(integrator, adaptive, "gpu", 1);
             if integrator != "direct+cache" {
                 let two = outcome(integrator, adaptive, "gpu", 2);
-                assert_same_film(&format!("{what}: 1 and 2 GPUs"), &one.report, &two.report);
+                gpu_common::assert_same_film_bits(
+                    &format!("{what}: 1 and 2 GPUs"),
+                    &one.report,
+                    &two.report,
+                );
                 if let (Some(a), Some(b)) = (&one.adaptive, &two.adaptive) {
                     assert_eq!(a.sample_map, b.sample_map, "{what}: sample maps");
                 }

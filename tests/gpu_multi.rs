@@ -73,19 +73,7 @@ fn devices(ctx: &Arc<GpuContext>, n: usize) -> Vec<Arc<GpuContext>> {
 }
 
 fn assert_same_film(what: &str, a: &RenderReport, b: &RenderReport) {
-    assert_eq!(a.film.count, b.film.count, "{what}: sample counts");
-    for (name, x, y) in [
-        ("sum", &a.film.sum, &b.film.sum),
-        ("sum_odd", &a.film.sum_odd, &b.film.sum_odd),
-        ("sum_even", &a.film.sum_even, &b.film.sum_even),
-    ] {
-        let differ = x
-            .iter()
-            .zip(y.iter())
-            .filter(|(p, q)| p.to_array().map(f32::to_bits) != q.to_array().map(f32::to_bits))
-            .count();
-        assert_eq!(differ, 0, "{what}: film.{name} differs in {differ} pixels");
-    }
+    gpu_common::assert_same_film_bits(what, a, b);
     assert_eq!(a.rays_traced, b.rays_traced, "{what}: rays");
     assert_eq!(a.paths, b.paths, "{what}: paths");
 }

@@ -64,22 +64,7 @@ fn split_equals_fused(scene: &str, base: &[&str], k: u32) {
         si.loop_iterations_needed,
         fi.loop_iterations_needed
     );
-    assert_eq!(f.film.count, s.film.count, "sample counts");
-    let bits = |v: &[glam::Vec4]| -> Vec<[u32; 4]> {
-        v.iter().map(|x| x.to_array().map(f32::to_bits)).collect()
-    };
-    for (name, a, b) in [
-        ("sum", &f.film.sum, &s.film.sum),
-        ("sum_odd", &f.film.sum_odd, &s.film.sum_odd),
-        ("sum_even", &f.film.sum_even, &s.film.sum_even),
-    ] {
-        let (a, b) = (bits(a), bits(b));
-        let diff = a.iter().zip(&b).filter(|(x, y)| x != y).count();
-        assert_eq!(
-            diff, 0,
-            "film.{name}: {diff} pixels differ between fused and split"
-        );
-    }
+    gpu_common::assert_same_film_bits("fused and split", &f, &s);
     assert_eq!(f.rays_traced, s.rays_traced, "rays traced");
     assert_eq!(f.shadow_rays, s.shadow_rays, "shadow rays");
     assert_eq!(f.paths, s.paths, "paths");

@@ -100,6 +100,24 @@ pub fn lum(v: [f32; 3]) -> f64 {
     0.2126 * v[0] as f64 + 0.7152 * v[1] as f64 + 0.0722 * v[2] as f64
 }
 
+/// `a` and `b` hold the same film, bit for bit: the same sample counts and the same bits
+/// in every pixel of `sum`, `sum_odd` and `sum_even`.
+pub fn assert_same_film_bits(what: &str, a: &RenderReport, b: &RenderReport) {
+    assert_eq!(a.film.count, b.film.count, "{what}: sample counts");
+    for (name, x, y) in [
+        ("sum", &a.film.sum, &b.film.sum),
+        ("sum_odd", &a.film.sum_odd, &b.film.sum_odd),
+        ("sum_even", &a.film.sum_even, &b.film.sum_even),
+    ] {
+        let differ = x
+            .iter()
+            .zip(y.iter())
+            .filter(|(p, q)| p.to_array().map(f32::to_bits) != q.to_array().map(f32::to_bits))
+            .count();
+        assert_eq!(differ, 0, "{what}: film.{name} differs in {differ} pixels");
+    }
+}
+
 /// (mean, variance of the mean) per pixel from the film's odd/even sums.
 pub fn stats(r: &RenderReport) -> Vec<(f64, f64)> {
     let img = r.film.image();
