@@ -120,7 +120,7 @@ pub mod flags {
     pub const DONE: u32 = 2;
 }
 
-// Irradiance-cache slots (issue 5). Declared apart from `declarations()` so the graphs
+// Irradiance-cache slots. Declared apart from `declarations()` so the graphs
 // without a cache allocate nothing for them.
 
 /// Per pixel: first-hit position (w: pixel footprint), normals facing the camera, material.
