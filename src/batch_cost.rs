@@ -43,7 +43,9 @@ impl BatchCost {
             return Some(halves);
         }
         let n = pts.len() as f64;
-        let (sx, sy) = pts.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+        let (sx, sy) = pts
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
         let (mx, my) = (sx / n, sy / n);
         let sxx: f64 = pts.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
         let sxy: f64 = pts.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();

@@ -249,20 +249,7 @@ pub fn adaptive_passes<S: Session + Send>(
         let trace = &trace;
         let results: Vec<Result<TileShare>> = match &mut sessions[..] {
             [one] => vec![trace(one, &share[0])],
-            many => std::thread::scope(|sc| {
-                let handles: Vec<_> = many
-                    .iter_mut()
-                    .zip(&share)
-                    .map(|(session, mine)| sc.spawn(move || trace(session, mine)))
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join()
-                            .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
-                    })
-                    .collect()
-            }),
+            many => crate::session::on_each(many, |d, session| trace(session, &share[d])),
         };
         let mut errors = vec![f32::INFINITY; pass.tiles.len()];
         for r in results {

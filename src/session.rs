@@ -76,3 +76,26 @@ pub trait Session {
     /// render's time.
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport>;
 }
+
+/// Run `work` on every session at once, each on a thread of its own (one per device), and
+/// return their results in the sessions' order; a thread that panicked gives an error.
+pub fn on_each<S: Send, T: Send>(
+    sessions: &mut [S],
+    work: impl Fn(usize, &mut S) -> Result<T> + Sync,
+) -> Vec<Result<T>> {
+    let work = &work;
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = sessions
+            .iter_mut()
+            .enumerate()
+            .map(|(d, session)| sc.spawn(move || work(d, session)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
+            })
+            .collect()
+    })
+}

@@ -136,40 +136,24 @@ pub fn render_sessions(
     let warm: Vec<&GpuContext> = sessions.iter().map(|s| s.ctx.as_ref()).collect();
     super::warm_clocks_before_timing(&warm)?;
     let t0 = Instant::now();
-    let results: Vec<Result<()>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = sessions
-            .iter_mut()
-            .map(|session| {
-                let (next, units) = (&next, &units);
-                sc.spawn(move || -> Result<()> {
-                    let mut batches = Vec::new();
-                    loop {
-                        let u = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(px) = units.get(u) else {
-                            break;
-                        };
-                        batches.clear();
-                        layer_batches(px, &vec![0; px.len()], spp, session.pool, &mut batches);
-                        for (items, samples, period) in &batches {
-                            session.run_items(items, samples, *period)?;
-                        }
-                    }
-                    let d = session.ctx.describe();
-                    session
-                        .exec
-                        .finish()
-                        .with_context(|| format!("finishing the GPU render on {d}"))?;
-                    Ok(())
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a device thread panicked")))
-            })
-            .collect()
+    let results = crate::session::on_each(sessions, |_, session| -> Result<()> {
+        let mut batches = Vec::new();
+        loop {
+            let u = next.fetch_add(1, Ordering::Relaxed);
+            let Some(px) = units.get(u) else {
+                break;
+            };
+            batches.clear();
+            layer_batches(px, &vec![0; px.len()], spp, session.pool, &mut batches);
+            for (items, samples, period) in &batches {
+                session.run_items(items, samples, *period)?;
+            }
+        }
+        let d = session.ctx.describe();
+        session
+            .exec
+            .finish()
+            .with_context(|| format!("finishing the GPU render on {d}"))
     });
     for r in results {
         r?;
