@@ -2,7 +2,7 @@
 //! `scenes/fuzz/corpus/scene.toml`, which refers to `tri.obj` and `tri.mtl`) either loads,
 //! and then renders at 1 spp to an image with no NaN or Inf and no bad sample reaching the
 //! film, or fails with an error naming a file. Never a panic, never a silently wrong image.
-//! Longer run: `PROPTEST_CASES=5000 cargo test --release --test fuzz_scene`.
+//! Longer run: raise the count `config` is given below and run `cargo test --release --test fuzz_scene`.
 
 #[path = "../scenes/fuzz/mutate.rs"]
 mod mutate;
@@ -20,7 +20,7 @@ const MTL: &str = include_str!("../scenes/fuzz/corpus/tri.mtl");
 
 fn config(cases: u32) -> Config {
     Config {
-        cases: mutate::cases(cases),
+        cases,
         failure_persistence: None,
         ..Config::default()
     }

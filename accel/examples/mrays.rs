@@ -8,8 +8,8 @@
 //! Mrays/s/core uses this thread's CPU time (so a loaded machine does not count other
 //! processes' time slices against us); "wall" uses wall time.
 //!
-//! Knobs: `MRAYS_QUICK=1` (one pass, for valgrind), `TUNE="slow:8:3,fast:4:1"` (build with
-//! obvhs preset fast|med|slow|vslow, max leaf size, collapse traversal cost instead of the two
+//! Flags: `--quick` (one pass, for valgrind), `--tune slow:8:3,fast:4:1` (build with obvhs
+//! preset fast|med|slow|vslow, max leaf size, collapse traversal cost instead of the two
 //! AccelKinds); `--features baseline-traversal` times the baseline-SSE build of the traversal.
 
 use std::io::Read;
@@ -173,11 +173,10 @@ impl Clock {
     }
 }
 
-fn bench(label: &str, accel: &dyn Accel, rays: &[Ray]) {
+fn bench(label: &str, accel: &dyn Accel, rays: &[Ray], quick: bool) {
     // closest hit
     let mut best = (f64::MAX, f64::MAX);
     let mut hits = 0;
-    let quick = std::env::var("MRAYS_QUICK").is_ok();
     let reps = if quick {
         1
     } else {
@@ -228,7 +227,15 @@ fn bench(label: &str, accel: &dyn Accel, rays: &[Ray]) {
 
 fn main() {
     let shared = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/scenes"));
-    let mut scenes: Vec<String> = std::env::args().skip(1).collect();
+    let (mut scenes, mut quick, mut tune) = (Vec::new(), false, None);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--quick" => quick = true,
+            "--tune" => tune = Some(args.next().expect("--tune needs a spec")),
+            _ => scenes.push(a),
+        }
+    }
     if scenes.is_empty() {
         scenes = vec!["teapot".into(), "conference".into()];
     }
@@ -260,8 +267,8 @@ fn main() {
         }
         println!("{s}: {} triangles, {}x{} primary rays", t.len(), w, h);
         let mut accels: Vec<Box<dyn Accel>> = Vec::new();
-        if let Ok(spec) = std::env::var("TUNE") {
-            // TUNE="base:leaf:cost,..." base in fast|slow|vslow|med
+        if let Some(spec) = &tune {
+            // base:leaf:cost,... with base in fast|slow|vslow|med
             for item in spec.split(',') {
                 let f: Vec<&str> = item.split(':').collect();
                 let mut prm = match f[0] {
@@ -284,9 +291,9 @@ fn main() {
         for accel in accels {
             println!(" {}", accel.stats());
             let primary = primary_rays(cam, w, h);
-            bench("primary", accel.as_ref(), &primary);
+            bench("primary", accel.as_ref(), &primary, quick);
             let diffuse = diffuse_rays(&primary, accel.as_ref(), &p, &t);
-            bench("diffuse", accel.as_ref(), &diffuse);
+            bench("diffuse", accel.as_ref(), &diffuse, quick);
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Bounded fuzzing of the variant TOML and of `--set` overrides. A mutated
 //! variant either parses into one that passes `check()` and survives a TOML round trip, or
 //! fails with an error that names the file (or the `--set` key). Never a panic.
-//! Longer run: `PROPTEST_CASES=20000 cargo test --release -p rayflow-pipeline --test fuzz_variant`.
+//! Longer run: raise the count `config` is given below and run `cargo test --release -p rayflow-pipeline --test fuzz_variant`.
 
 #[path = "../../scenes/fuzz/mutate.rs"]
 mod mutate;
@@ -43,7 +43,7 @@ const KEYS: &[&str] = &[
 
 fn config(cases: u32) -> Config {
     Config {
-        cases: mutate::cases(cases),
+        cases,
         failure_persistence: None,
         ..Config::default()
     }

@@ -250,12 +250,3 @@ pub fn apply(text: &str, muts: &[Mutation]) -> String {
     }
     s
 }
-
-/// Cases per fuzz property: `default`, or for a longer run the count in proptest's own
-/// `PROPTEST_CASES` (the explicit `cases` of a test's `Config` would otherwise override it).
-pub fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}

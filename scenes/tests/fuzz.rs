@@ -4,7 +4,7 @@
 //! file (and, for a parse error, a line that exists). A panic fails the property.
 //!
 //! CI runs a bounded pass (the default case count); a longer run:
-//! `PROPTEST_CASES=20000 cargo test --release -p rayflow-scenes --test fuzz`.
+//! raise the count `config` is given below and run `cargo test --release -p rayflow-scenes --test fuzz`.
 
 #[path = "../fuzz/mutate.rs"]
 mod mutate;
@@ -66,7 +66,7 @@ fn check_obj(obj: &str, mtl: &str) -> Result<(), TestCaseError> {
 
 fn config(cases: u32) -> Config {
     Config {
-        cases: mutate::cases(cases),
+        cases,
         failure_persistence: None,
         ..Config::default()
     }
