@@ -6,36 +6,16 @@
 
 mod gpu_common;
 
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::Arc;
 
 use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
 use rayflow::pipeline::Variant;
 use rayflow::render::{Budget, RenderOptions};
 
-/// `rayflow render SCENE --size 16x16 --spp 1 ARGS`, into a fresh temp folder.
+/// `rayflow render SCENE --size 16x16 --spp 1 ARGS`: (output, stdout, stderr).
 fn render_cli(scene: &str, args: &[&str]) -> (Output, String, String) {
-    let dir = std::env::temp_dir().join(format!(
-        "rayflow-gpu-errors-{}-{}",
-        std::process::id(),
-        args.join("_").replace(['/', '=', '"', ' '], "")
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
-        .args([
-            "render", scene, "--size", "16x16", "--spp", "1", "--quiet", "-o",
-        ])
-        .arg(dir.join("out.png"))
-        .args(args)
-        .output()
-        .expect("running rayflow");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    eprintln!(
-        "--- rayflow render {scene} {args:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
-        out.status
-    );
-    (out, stdout, stderr)
+    gpu_common::render_cli("gpu-errors", scene, 1, args)
 }
 
 fn no_panic(stderr: &str) {

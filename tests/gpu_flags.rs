@@ -5,38 +5,12 @@
 
 mod gpu_common;
 
-use std::process::{Command, Output};
+use std::process::Output;
 
-/// `rayflow render cornell --backend gpu --size 16x16 --spp 2 ARGS`, into a fresh temp
-/// folder; (output, stdout, stderr).
+/// `rayflow render cornell --backend gpu --size 16x16 --spp 2 ARGS`: (output, stdout, stderr).
 fn render_gpu(tag: &str, args: &[&str]) -> (Output, String, String) {
-    let dir = std::env::temp_dir().join(format!("rayflow-gpu-flags-{}-{tag}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
-        .args([
-            "render",
-            "cornell",
-            "--backend",
-            "gpu",
-            "--size",
-            "16x16",
-            "--spp",
-            "2",
-            "--quiet",
-            "-o",
-        ])
-        .arg(dir.join("out.png"))
-        .args(args)
-        .output()
-        .expect("running rayflow");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    eprintln!(
-        "--- {tag} {args:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
-        out.status
-    );
-    std::fs::remove_dir_all(&dir).ok();
-    (out, stdout, stderr)
+    let args = [&["--backend", "gpu"][..], args].concat();
+    gpu_common::render_cli(&format!("gpu-flags-{tag}"), "cornell", 2, &args)
 }
 
 /// Whether this machine has two adapters for `--gpus 2` (then no logical device is needed).

@@ -357,3 +357,37 @@ pub fn assert_same_sample_maps(
     );
     (min, max)
 }
+
+/// `rayflow render SCENE --size 16x16 --spp SPP --quiet -o TMP/out.png ARGS` in a fresh
+/// temp folder named after `tag` (removed afterwards): (output, stdout, stderr), echoed to
+/// the test's log.
+pub fn render_cli(
+    tag: &str,
+    scene: &str,
+    spp: u32,
+    args: &[&str],
+) -> (std::process::Output, String, String) {
+    let dir = std::env::temp_dir().join(format!(
+        "rayflow-{tag}-{}-{}",
+        std::process::id(),
+        args.join("_").replace(['/', '=', '"', ' ', ':'], "")
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let spp = spp.to_string();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args([
+            "render", scene, "--size", "16x16", "--spp", &spp, "--quiet", "-o",
+        ])
+        .arg(dir.join("out.png"))
+        .args(args)
+        .output()
+        .expect("running rayflow");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    eprintln!(
+        "--- rayflow render {scene} {args:?}: {:?}\nstdout: {stdout}\nstderr: {stderr}",
+        out.status
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    (out, stdout, stderr)
+}
