@@ -104,7 +104,6 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         a.cache_records.is_none() || integrator_has_cache,
         "--cache-records needs --integrator direct+cache or hybrid"
     );
-    crate::render::check_combination(&variant)?;
     let outcome = crate::render::render_outcome(scene.clone(), &variant, &opts)?;
     let (report, adaptive) = (outcome.report, outcome.adaptive);
     if let (Some(c), "hybrid") = (&outcome.cache, variant.integrator.as_str()) {

@@ -202,7 +202,7 @@ pub fn render_outcome(
             })
         }
         _ => Ok(RenderOutcome {
-            report: render_resumed(scene, variant, opts, &Resume::default())?,
+            report: render_plain(scene, variant, opts, &Resume::default())?,
             cache: None,
             adaptive: None,
         }),
@@ -248,13 +248,6 @@ pub fn render_resumed(
     resume: &Resume,
 ) -> Result<RenderReport> {
     let resuming = resume.start_sample > 0 || resume.film.is_some() || resume.whole_passes;
-    check_combination(variant)?;
-    if resuming && variant.backend != Backend::Cpu {
-        anyhow::bail!(
-            "{}: key 'backend': resuming a render (a reference) needs backend cpu",
-            variant.source
-        );
-    }
     if variant.adaptive.enabled || matches!(variant.integrator.as_str(), "hybrid" | "direct+cache")
     {
         anyhow::ensure!(
@@ -266,6 +259,24 @@ pub fn render_resumed(
         );
         return Ok(render_outcome(scene, variant, opts)?.report);
     }
+    check_combination(variant)?;
+    if resuming && variant.backend != Backend::Cpu {
+        anyhow::bail!(
+            "{}: key 'backend': resuming a render (a reference) needs backend cpu",
+            variant.source
+        );
+    }
+    render_plain(scene, variant, opts, resume)
+}
+
+/// A plain (non-adaptive, cacheless) render on the variant's backend, its combination
+/// already checked.
+fn render_plain(
+    scene: Arc<Scene>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    resume: &Resume,
+) -> Result<RenderReport> {
     match variant.backend {
         Backend::Cpu => {}
         Backend::Gpu => {

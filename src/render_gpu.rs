@@ -580,27 +580,27 @@ impl crate::session::Session for GpuSession {
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
         let pixels = (self.width * self.height) as usize;
         let pool = self.pool;
-        let budget = match time {
-            Some(s) => Budget::Seconds(s),
-            None => Budget::Spp(0),
-        };
-        let mut feed = WorkFeed {
-            whole_passes: pool.is_multiple_of(pixels),
+        let whole_passes = pool.is_multiple_of(pixels);
+        // A whole-pass pool's items are written once, here; a partial pool keeps two sets
+        // on the host, the batch's and the next one's.
+        let host = if whole_passes { 0 } else { pool };
+        let feed = WorkFeed {
+            whole_passes,
             total,
-            items: vec![0; pool],
-            samples: vec![0; pool],
-            next_items: vec![0; pool],
-            next_samples: vec![0; pool],
+            items: vec![0; host],
+            samples: vec![0; host],
+            next_items: vec![0; host],
+            next_samples: vec![0; host],
             filled_from: None,
-            sizer: TimedBatches::new(budget, pool, pixels),
+            sizer: TimedBatches::new(time, pool, pixels),
             t0: Instant::now(),
         };
-        if feed.whole_passes {
+        if whole_passes {
             let n = feed.len_at(pool, 0);
-            fill_work(order, 0, n, &mut feed.items, &mut feed.samples);
-            self.exec.write_column(slots::WORK, "items", &feed.items)?;
-            self.exec
-                .write_column(slots::WORK, "sample", &feed.samples)?;
+            let (mut items, mut samples) = (vec![0; pool], vec![0; pool]);
+            fill_work(order, 0, n, &mut items, &mut samples);
+            self.exec.write_column(slots::WORK, "items", &items)?;
+            self.exec.write_column(slots::WORK, "sample", &samples)?;
             self.ctx
                 .flush_writes()
                 .with_context(|| format!("writing the work items on {}", self.ctx.describe()))?;
@@ -610,8 +610,10 @@ impl crate::session::Session for GpuSession {
         // uploading a 2 GiB pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s
         // budget's render. A partial pool's batches fill their own items, inside the clock.
         warm_clocks_before_timing(&[self.ctx.as_ref()])?;
-        feed.t0 = Instant::now();
-        self.feed = Some(feed);
+        self.feed = Some(WorkFeed {
+            t0: Instant::now(),
+            ..feed
+        });
         Ok(())
     }
 

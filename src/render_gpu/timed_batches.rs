@@ -11,7 +11,6 @@
 //! each, where one batch of all four passes takes about as long as one.
 
 use crate::batch_cost::BatchCost;
-use crate::render::Budget;
 
 /// See the module documentation.
 #[derive(Clone, Debug)]
@@ -25,13 +24,11 @@ pub struct TimedBatches {
 }
 
 impl TimedBatches {
-    pub fn new(budget: Budget, pool: usize, pixels: usize) -> TimedBatches {
-        let seconds = match budget {
-            Budget::Seconds(s) if pixels > 0 && pool > pixels && pool.is_multiple_of(pixels) => {
-                Some(s)
-            }
-            _ => None,
-        };
+    /// Batches of a render with `time_budget` seconds (`None`: a sample budget, every batch
+    /// the pool) over a pool of `pool` work items and `pixels` pixels.
+    pub fn new(time_budget: Option<f64>, pool: usize, pixels: usize) -> TimedBatches {
+        let whole_passes = pixels > 0 && pool > pixels && pool.is_multiple_of(pixels);
+        let seconds = time_budget.filter(|_| whole_passes);
         TimedBatches {
             pixels,
             pool,
@@ -67,18 +64,18 @@ mod tests {
 
     #[test]
     fn a_sample_budget_or_a_pool_of_one_pass_always_takes_the_pool() {
-        let b = TimedBatches::new(Budget::Spp(64), 11 * PX, PX);
+        let b = TimedBatches::new(None, 11 * PX, PX);
         assert_eq!(b.next_len(0.0), 11 * PX);
-        let b = TimedBatches::new(Budget::Seconds(0.1), PX, PX);
+        let b = TimedBatches::new(Some(0.1), PX, PX);
         assert_eq!(b.next_len(0.0), PX);
         // A pool of part of a pass (a big film): the pool, whatever the time.
-        let b = TimedBatches::new(Budget::Seconds(0.1), 700, PX);
+        let b = TimedBatches::new(Some(0.1), 700, PX);
         assert_eq!(b.next_len(0.05), 700);
     }
 
     #[test]
     fn the_first_batch_is_one_pass_and_later_ones_fill_the_remaining_time() {
-        let mut b = TimedBatches::new(Budget::Seconds(0.1), 11 * PX, PX);
+        let mut b = TimedBatches::new(Some(0.1), 11 * PX, PX);
         assert_eq!(b.next_len(0.0), PX, "one pass first");
         // One pass took 20 ms, taken as 10 ms fixed + 10 ms a pass: 80 ms left hold 7.
         b.record(PX, 0.020);
@@ -96,7 +93,7 @@ mod tests {
 
     #[test]
     fn a_long_budget_grows_to_the_whole_pool() {
-        let mut b = TimedBatches::new(Budget::Seconds(10.0), 11 * PX, PX);
+        let mut b = TimedBatches::new(Some(10.0), 11 * PX, PX);
         let mut n = b.next_len(0.0);
         for _ in 0..6 {
             b.record(n, 0.003 * (n / PX) as f64);
