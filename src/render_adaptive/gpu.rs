@@ -267,17 +267,6 @@ pub fn layer_batches(px: &[u32], base: &[u32], k: u32, pool: usize, out: &mut Ve
     }
 }
 
-/// Adaptive render of `scene` on `ctx` with the variant's integrator graph.
-pub fn render_adaptive_gpu(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<(AdaptiveReport, GpuInfo)> {
-    let (ad, mut infos) = render_adaptive_devices(&[ctx], scene, variant, opts)?;
-    Ok((ad, infos.remove(0)))
-}
-
 /// Adaptive render over one or several devices. Each device holds its own
 /// session (scene, accel, slots, film). A tile belongs to the device it was first handed
 /// to, the one with the fewest tiles of the pass so far (it has room), for as long as it
