@@ -121,6 +121,14 @@ pub fn gather_variant(variant: &Variant) -> Variant {
     v
 }
 
+/// The variant of the hybrid's path-traced samples (those from `cache.path_from` on): the
+/// same settings with `path`'s graph.
+pub fn path_variant(variant: &Variant) -> Variant {
+    let mut v = variant.clone();
+    v.integrator = "path".into();
+    v
+}
+
 /// Light sampling present: emitters or point lights.
 fn has_lights(f: &SceneFeatures) -> bool {
     f.emissive_triangles > 0 || f.point_lights > 0

@@ -86,6 +86,19 @@ impl Film {
         self.mean_of(&self.sum, |i| self.count[i] as f32)
     }
 
+    /// Add `other`'s samples (a film of the same size: another device's, or the same
+    /// render's later samples from another session).
+    pub fn add(&mut self, other: &Film) {
+        let add = |a: &mut Vec<Vec4>, b: &[Vec4]| a.iter_mut().zip(b).for_each(|(x, y)| *x += *y);
+        add(&mut self.sum, &other.sum);
+        add(&mut self.sum_odd, &other.sum_odd);
+        add(&mut self.sum_even, &other.sum_even);
+        self.count
+            .iter_mut()
+            .zip(&other.count)
+            .for_each(|(x, y)| *x += *y);
+    }
+
     /// Means of the odd- and of the even-indexed samples (for noise estimates).
     pub fn odd_even_images(&self) -> (RgbImage, RgbImage) {
         // Samples 0..count alternate even, odd: count/2 odd ones, the rest even.
@@ -115,6 +128,26 @@ pub struct RenderReport {
 }
 
 impl RenderReport {
+    /// Add the counters and stage times of `other`, a report of another session of the
+    /// same render (another device's, or the sessions before and after a hand-off); the
+    /// film is the caller's.
+    pub fn add_counters(&mut self, other: &RenderReport) {
+        self.rays_traced += other.rays_traced;
+        self.shadow_rays += other.shadow_rays;
+        self.paths += other.paths;
+        self.bad_samples += other.bad_samples;
+        self.pool_bytes += other.pool_bytes;
+        for (n, d, c) in &other.timings.stages {
+            match self.timings.stages.iter_mut().find(|e| e.0 == *n) {
+                Some(e) => {
+                    e.1 += *d;
+                    e.2 += *c;
+                }
+                None => self.timings.stages.push((n, *d, *c)),
+            }
+        }
+    }
+
     pub fn mrays_per_s(&self) -> f64 {
         self.rays_traced as f64 / self.elapsed.as_secs_f64().max(1e-9) / 1e6
     }

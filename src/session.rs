@@ -99,3 +99,110 @@ pub fn on_each<S: Send, T: Send>(
             .collect()
     })
 }
+
+/// A render handed from one session to another at a sample index: work items of samples
+/// `0 .. from` go to `first`, later ones to `second`, and the films add. The hybrid on
+/// the GPU renders its samples from `cache.path_from` on (where its lookup schedule stops
+/// looking the cache up) through path tracing's own graph: the hybrid graph would still
+/// run its cache-lookup stage and the hybrid shading at every bounce of those paths.
+/// Whole passes only (the one render loop); an adaptive render keeps one graph.
+pub struct HandOff<A, B> {
+    pub first: A,
+    pub second: B,
+    /// The first sample index `second` takes.
+    pub from: u32,
+    pixels: u64,
+}
+
+impl<A: Session, B: Session> HandOff<A, B> {
+    pub fn new(first: A, second: B, from: u32) -> Result<Self> {
+        anyhow::ensure!(
+            first.size() == second.size(),
+            "a hand-off from a {:?} session to a {:?} one",
+            first.size(),
+            second.size()
+        );
+        let (w, h) = first.size();
+        Ok(HandOff {
+            first,
+            second,
+            from,
+            pixels: w as u64 * h as u64,
+        })
+    }
+
+    /// The global work item where `second` takes over.
+    fn boundary(&self) -> u64 {
+        self.from as u64 * self.pixels
+    }
+}
+
+impl<A: Session, B: Session> Session for HandOff<A, B> {
+    fn size(&self) -> (u32, u32) {
+        self.first.size()
+    }
+
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        let b = self.boundary();
+        self.first.prepare(order, total.map(|t| t.min(b)), time)?;
+        self.second
+            .prepare(order, total.map(|t| t.saturating_sub(b)), time)
+    }
+
+    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
+        let b = self.boundary();
+        match done < b {
+            true => self.first.next_batch(time, done).min((b - done) as usize),
+            false => self.second.next_batch(time, done),
+        }
+    }
+
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
+        let b = self.boundary();
+        let end = next + n as u64;
+        if next < b {
+            self.first
+                .trace_range(order, next, (end.min(b) - next) as usize)?;
+        }
+        if end > b {
+            let start = next.max(b);
+            self.second
+                .trace_range(order, start, (end - start) as usize)?;
+        }
+        Ok(())
+    }
+
+    fn pool(&self) -> usize {
+        self.first.pool().max(self.second.pool())
+    }
+
+    fn trace_tiles(&mut self, _sched: &TileScheduler, _tiles: &[(usize, u32)]) -> Result<u64> {
+        anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
+    }
+
+    fn tile_errors(
+        &mut self,
+        _sched: &TileScheduler,
+        _tiles: &[(usize, u32)],
+        _criterion: Criterion,
+    ) -> Result<Vec<f32>> {
+        anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        self.first.finish()?;
+        self.second.finish()
+    }
+
+    fn load_film(&mut self, _film: &Film) -> Result<()> {
+        anyhow::bail!("a hand-off session does not resume a film")
+    }
+
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        let mut report = self.first.report(spp, elapsed)?;
+        let after = self.second.report(spp, elapsed)?;
+        report.film.add(&after.film);
+        report.add_counters(&after);
+        Ok(report)
+    }
+}

@@ -117,3 +117,37 @@ fn every_integrator_plain_and_adaptive_on_cpu_and_one_or_two_gpus() {
         }
     }
 }
+
+/// The GPU hybrid hands its samples from `cache.path_from` on to path tracing's own graph
+/// (`session::HandOff`); the CPU keeps one graph, whose lookup schedule stops looking the
+/// cache up there. Both take the same samples, so the images agree within float rounding.
+#[test]
+fn the_gpu_hybrids_hand_off_to_path_tracing_matches_the_cpus_one_graph() {
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let render = |backend: &str| {
+        let mut sets: Vec<String> = QUICK.iter().map(|s| s.to_string()).collect();
+        sets.extend([
+            "integrator=\"hybrid\"".to_string(),
+            format!("backend=\"{backend}\""),
+            "seed=43".into(),
+            "cache.path_from=6".into(),
+        ]);
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        render_outcome(
+            common::scene_arc("cornell"),
+            &common::variant(&sets),
+            &common::spp_options(SIZE, SIZE, 16),
+        )
+        .unwrap_or_else(|e| panic!("hybrid with a hand-off at sample 6, {backend}: {e:#}"))
+        .report
+    };
+    let (cpu, gpu) = (render("cpu"), render("gpu"));
+    assert_eq!(cpu.film.count, gpu.film.count, "samples per pixel");
+    assert_eq!(cpu.paths, gpu.paths, "paths");
+    assert_eq!(gpu.bad_samples, 0, "non-finite GPU samples");
+    let apart = pixels_beyond_rounding(&cpu, &gpu);
+    assert!(
+        apart <= PIXELS / 50,
+        "hybrid with a hand-off: {apart} of {PIXELS} pixels beyond float rounding of the CPU's"
+    );
+}

@@ -368,9 +368,8 @@ pub struct CacheSettings {
     /// the glossy box at 256², 64 spp, 4.2e-3 in 27.9 s against `hybrid`'s 1.2e-3 in 18.5 s
     /// and `path`'s 8.1e-3 in 13.9 s. The hand-off's point trades the middle budgets against
     /// the longest: on an H100, cornell-teapot 1024×768 at 1 s reached 2.1e-5 with 512 and
-    /// 5.7e-5 with 256, while at 4 s on the glossy box both stayed within 4–7 % of `path`
-    /// (the path samples run through the hybrid graph, a few per cent slower than `path`'s
-    /// own); see docs/hybrid.md.
+    /// 5.7e-5 with 256. On the GPU the samples from `path_from` on run through `path`'s own
+    /// graph; see docs/hybrid.md.
     pub final_gather_from: u32,
     pub path_from: u32,
     /// `hybrid` under a time budget: the most of it the cache build may take. Gathering

@@ -16,7 +16,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glam::Vec4;
 use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuError, GpuOptions};
 use rayflow_pipeline::variant::GpuCount;
 use rayflow_pipeline::Variant;
@@ -171,34 +170,13 @@ pub fn merged_report(
     let first = sessions.first().context("no session")?;
     let mut film: Film = first.film()?;
     for s in &sessions[1..] {
-        let f = s.film()?;
-        let add = |a: &mut Vec<Vec4>, b: &[Vec4]| a.iter_mut().zip(b).for_each(|(x, y)| *x += *y);
-        add(&mut film.sum, &f.sum);
-        add(&mut film.sum_odd, &f.sum_odd);
-        add(&mut film.sum_even, &f.sum_even);
-        film.count
-            .iter_mut()
-            .zip(&f.count)
-            .for_each(|(x, y)| *x += *y);
+        film.add(&s.film()?);
     }
     let (mut report, _) = first.report_with(film, spp, elapsed)?;
     let mut infos = vec![first.info()];
     for s in &sessions[1..] {
         let (r, info) = s.report_with(empty_film(), spp, elapsed)?;
-        report.rays_traced += r.rays_traced;
-        report.shadow_rays += r.shadow_rays;
-        report.paths += r.paths;
-        report.bad_samples += r.bad_samples;
-        report.pool_bytes += r.pool_bytes;
-        for (n, d, c) in r.timings.stages {
-            match report.timings.stages.iter_mut().find(|e| e.0 == n) {
-                Some(e) => {
-                    e.1 += d;
-                    e.2 += c;
-                }
-                None => report.timings.stages.push((n, d, c)),
-            }
-        }
+        report.add_counters(&r);
         infos.push(info);
     }
     Ok((report, infos))

@@ -379,6 +379,15 @@ fn devices_text(ctxs: &[Arc<GpuContext>]) -> String {
 /// render's) and the one render loop (`render::render_passes`: the same global work order;
 /// under a time budget batches sized to the time left). `elapsed` is the render's own time (the caller adds
 /// the cache's).
+/// The global work item where the hybrid hands its samples to path tracing's graph
+/// (`cache.path_from` whole passes of `pixels`), if it does.
+fn path_items(variant: &Variant, pixels: usize) -> Option<u64> {
+    match variant.cache.path_from {
+        0 => None,
+        from => Some(from as u64 * pixels as u64),
+    }
+}
+
 pub fn render_with_cache(
     ctx: Arc<GpuContext>,
     res: &SceneResources,
@@ -401,20 +410,54 @@ pub fn render_with_cache(
         variant,
         opts,
         gpu_opts,
-        total,
+        total.map(|t| t.min(path_items(variant, pixels).unwrap_or(u64::MAX))),
     )?;
-    let mut session = sessions.remove(0);
-    let report = crate::render::render_passes(&mut session, opts, &Default::default())
-        .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
+    let session = sessions.remove(0);
+    let hand_off = match (path_items(variant, pixels), total) {
+        (None, _) => None,
+        (Some(b), Some(t)) if t <= b => None,
+        (Some(b), _) => Some(b),
+    };
+    let (report, hybrid) = match hand_off {
+        None => {
+            let mut session = session;
+            let report = crate::render::render_passes(&mut session, opts, &Default::default())
+                .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
+            (report, session)
+        }
+        Some(b) => {
+            // Path tracing's own graph for the samples from `cache.path_from` on, set up
+            // before the render's clock starts, as the hybrid graph's session is.
+            let layout = crate::render_gpu::gpu_layout(variant)?;
+            let path = GpuSession::from_resources(
+                ctx.clone(),
+                (res, build_time),
+                &crate::integrators::path_variant(variant),
+                gpu_opts,
+                layout,
+                total.map(|t| t - b),
+                crate::render_gpu::SessionGraph::Integrator,
+            )
+            .with_context(|| format!("building the path session of the hand-off on {}", ctx.describe()))?;
+            let mut both = crate::session::HandOff::new(session, path, variant.cache.path_from)?;
+            let report = crate::render::render_passes(&mut both, opts, &Default::default())
+                .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
+            (report, both.first)
+        }
+    };
     if opts.progress {
-        let exec = &session.exec;
+        let exec = &hybrid.exec;
         let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
         let misses = exec.counter(slots::COUNT_CACHE_MISSES);
         eprintln!(
-            "hybrid (gpu render on {}, pool {}, {} batches): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
+            "hybrid (gpu render on {}, pool {}, {} batches{}): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
             ctx.describe(),
-            session.pool,
-            session.batches,
+            hybrid.pool,
+            hybrid.batches,
+            match hand_off {
+                Some(_) => format!(", path tracing from sample {}", variant.cache.path_from),
+                None => String::new(),
+            },
             records,
             report.elapsed.as_secs_f64(),
             misses,
