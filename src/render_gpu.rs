@@ -367,6 +367,9 @@ pub struct GpuSession {
 /// GPU runs the current one.
 struct WorkFeed {
     whole_passes: bool,
+    /// Pixels of a pass (the order's) and work items of a full batch.
+    pixels: usize,
+    pool: usize,
     total: Option<u64>,
     items: Vec<u32>,
     samples: Vec<u32>,
@@ -578,14 +581,23 @@ impl crate::session::Session for GpuSession {
     }
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
-        let pixels = (self.width * self.height) as usize;
-        let pool = self.pool;
+        // A pass is the order's pixels: the whole film, or a device's share of it
+        // (session::Devices). Batches of whole passes use the largest multiple of it that
+        // the pool holds.
+        let pixels = order.len();
+        anyhow::ensure!(pixels > 0, "a GPU render over no pixels");
+        let pool = match self.pool >= pixels {
+            true => self.pool - self.pool % pixels,
+            false => self.pool,
+        };
         let whole_passes = pool.is_multiple_of(pixels);
         // A whole-pass pool's items are written once, here; a partial pool keeps two sets
         // on the host, the batch's and the next one's.
         let host = if whole_passes { 0 } else { pool };
         let feed = WorkFeed {
             whole_passes,
+            pixels,
+            pool,
             total,
             items: vec![0; host],
             samples: vec![0; host],
@@ -620,17 +632,17 @@ impl crate::session::Session for GpuSession {
     fn next_batch(&self, time: Option<crate::session::TimeLeft>, _done: u64) -> usize {
         match (time, &self.feed) {
             (Some(t), Some(feed)) => feed.sizer.next_len(t.elapsed),
+            (None, Some(feed)) => feed.pool,
             _ => self.pool,
         }
     }
 
     fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
-        let pixels = (self.width * self.height) as usize;
-        let pool = self.pool;
         let feed = self
             .feed
             .as_mut()
             .context("a GPU session traced work before it was prepared")?;
+        let (pixels, pool) = (feed.pixels, feed.pool);
         anyhow::ensure!(n <= pool, "a GPU batch of {n} items for a pool of {pool}");
         let t_batch = Instant::now();
         // Store period: items k and k + pixels of a batch share a pixel (the batch is a run

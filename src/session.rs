@@ -33,7 +33,8 @@ pub trait Session {
     fn size(&self) -> (u32, u32);
 
     /// Before the render's clock starts: what every batch of a render over `order` shares
-    /// (`total`: the render's work items when its budget is a sample count).
+    /// (`total`: when its budget is a sample count, the global work item where the render
+    /// ends, its work items counted from the first).
     fn prepare(
         &mut self,
         order: &[u32],
@@ -143,10 +144,11 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
     }
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        // `total` is where the render's work ends (items are global indices): the first
+        // session's ends at the boundary at the latest.
         let b = self.boundary();
         self.first.prepare(order, total.map(|t| t.min(b)), time)?;
-        self.second
-            .prepare(order, total.map(|t| t.saturating_sub(b)), time)
+        self.second.prepare(order, total, time)
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
@@ -203,6 +205,200 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
         let after = self.second.report(spp, elapsed)?;
         report.film.add(&after.film);
         report.add_counters(&after);
+        Ok(report)
+    }
+}
+
+impl<S: Session + ?Sized> Session for Box<S> {
+    fn size(&self) -> (u32, u32) {
+        (**self).size()
+    }
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        (**self).prepare(order, total, time)
+    }
+    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
+        (**self).next_batch(time, done)
+    }
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
+        (**self).trace_range(order, next, n)
+    }
+    fn pool(&self) -> usize {
+        (**self).pool()
+    }
+    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64> {
+        (**self).trace_tiles(sched, tiles)
+    }
+    fn tile_errors(
+        &mut self,
+        sched: &TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: Criterion,
+    ) -> Result<Vec<f32>> {
+        (**self).tile_errors(sched, tiles, criterion)
+    }
+    fn finish(&mut self) -> Result<()> {
+        (**self).finish()
+    }
+    fn load_film(&mut self, film: &Film) -> Result<()> {
+        (**self).load_film(film)
+    }
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        (**self).report(spp, elapsed)
+    }
+}
+
+/// Runs of the global order per device: about eight per device, dealt out in turn, so
+/// that each device's share is spread over the image.
+const RUNS_PER_DEVICE: usize = 8;
+
+/// One render over several devices' sessions (`--gpus N`). Every pixel belongs to one
+/// device for the whole render: the global order is cut into runs of consecutive pixels
+/// (tiles in Z order), dealt to the devices in turn, and each device traces whole passes
+/// over its own pixels, all devices a batch of the same passes at once. A pixel's samples
+/// are thus added on one device in ascending sample order, as one device adds them, and
+/// the films add on the host (the other devices hold exact zeros there): the image is the
+/// single device's, bit for bit, whatever the number of devices.
+pub struct Devices<S> {
+    pub sessions: Vec<S>,
+    /// Each device's pixels, in the global order's order.
+    orders: Vec<Vec<u32>>,
+    /// `prefix[d][i]`: device d's pixels among the first i of the global order.
+    prefix: Vec<Vec<u32>>,
+}
+
+impl<S: Session + Send> Devices<S> {
+    pub fn new(sessions: Vec<S>) -> Result<Self> {
+        anyhow::ensure!(!sessions.is_empty(), "a render over no devices");
+        let size = sessions[0].size();
+        anyhow::ensure!(
+            sessions.iter().all(|s| s.size() == size),
+            "device sessions of different film sizes"
+        );
+        Ok(Devices {
+            sessions,
+            orders: Vec::new(),
+            prefix: Vec::new(),
+        })
+    }
+
+    /// Device `d`'s local work index of global work item `g` (`p` pixels in a pass).
+    fn local(&self, d: usize, g: u64, p: u64) -> u64 {
+        let own = self.orders[d].len() as u64;
+        (g / p) * own + self.prefix[d][(g % p) as usize] as u64
+    }
+}
+
+impl<S: Session + Send> Session for Devices<S> {
+    fn size(&self) -> (u32, u32) {
+        self.sessions[0].size()
+    }
+
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        let n = self.sessions.len();
+        let run = order.len().div_ceil(RUNS_PER_DEVICE * n).max(1);
+        self.orders = vec![Vec::new(); n];
+        self.prefix = vec![Vec::with_capacity(order.len() + 1); n];
+        for (i, &px) in order.iter().enumerate() {
+            for (d, pre) in self.prefix.iter_mut().enumerate() {
+                pre.push(self.orders[d].len() as u32);
+            }
+            self.orders[(i / run) % n].push(px);
+        }
+        for (d, pre) in self.prefix.iter_mut().enumerate() {
+            pre.push(self.orders[d].len() as u32);
+        }
+        let p = order.len() as u64;
+        let totals: Vec<Option<u64>> = (0..n)
+            .map(|d| total.map(|t| self.local(d, t, p)))
+            .collect();
+        let orders = &self.orders;
+        on_each(&mut self.sessions, |d, s| match orders[d].is_empty() {
+            true => Ok(()),
+            false => s.prepare(&orders[d], totals[d], time),
+        })
+        .into_iter()
+        .collect::<Result<Vec<()>>>()?;
+        Ok(())
+    }
+
+    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
+        // The passes every device's next batch holds (all take the same ones).
+        let p: u64 = self.orders.iter().map(|o| o.len() as u64).sum();
+        let passes = (0..self.sessions.len())
+            .filter(|&d| !self.orders[d].is_empty())
+            .map(|d| {
+                let own = self.orders[d].len();
+                self.sessions[d].next_batch(time, self.local(d, done, p)) / own
+            })
+            .min()
+            .unwrap_or(1);
+        match passes {
+            0 => {
+                // A device's pool holds less than its share of a pass: batches of the
+                // smallest pool, which no device's share of a range exceeds.
+                (0..self.sessions.len())
+                    .map(|d| self.sessions[d].next_batch(time, self.local(d, done, p)))
+                    .min()
+                    .unwrap_or(1)
+                    .max(1)
+            }
+            k => k * p as usize,
+        }
+    }
+
+    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
+        let p = order.len() as u64;
+        let ranges: Vec<(u64, usize)> = (0..self.sessions.len())
+            .map(|d| {
+                let a = self.local(d, next, p);
+                (a, (self.local(d, next + n as u64, p) - a) as usize)
+            })
+            .collect();
+        let orders = &self.orders;
+        on_each(&mut self.sessions, |d, s| match ranges[d] {
+            (_, 0) => Ok(()),
+            (a, m) => s.trace_range(&orders[d], a, m),
+        })
+        .into_iter()
+        .collect::<Result<Vec<()>>>()?;
+        Ok(())
+    }
+
+    fn pool(&self) -> usize {
+        self.sessions.iter().map(|s| s.pool()).sum()
+    }
+
+    fn trace_tiles(&mut self, _sched: &TileScheduler, _tiles: &[(usize, u32)]) -> Result<u64> {
+        anyhow::bail!("the adaptive loop shares its tiles among the devices' sessions itself")
+    }
+
+    fn tile_errors(
+        &mut self,
+        _sched: &TileScheduler,
+        _tiles: &[(usize, u32)],
+        _criterion: Criterion,
+    ) -> Result<Vec<f32>> {
+        anyhow::bail!("the adaptive loop shares its tiles among the devices' sessions itself")
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        on_each(&mut self.sessions, |_, s| s.finish())
+            .into_iter()
+            .collect::<Result<Vec<()>>>()?;
+        Ok(())
+    }
+
+    fn load_film(&mut self, _film: &Film) -> Result<()> {
+        anyhow::bail!("resuming a render over several devices")
+    }
+
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        let mut report = self.sessions[0].report(spp, elapsed)?;
+        for s in &self.sessions[1..] {
+            let r = s.report(spp, elapsed)?;
+            report.film.add(&r.film);
+            report.add_counters(&r);
+        }
         Ok(report)
     }
 }

@@ -120,7 +120,8 @@ fn adaptive_over_two_logical_devices_equals_one() {
 /// Plain hybrid, cornell 32x32 (tiles of 16: 4 units), 4 spp, a pool of 512 paths (two
 /// batches a unit), gathers of 4x12 sectors (a quick cache): the whole driver over one device through the multi-device driver
 /// (cache built on it), then with that cache over two logical devices (uploaded to both):
-/// the same film bit for bit. A time budget is refused before the cache is built.
+/// the same film bit for bit, with and without the hand-off to path tracing's graph; a
+/// time budget over two devices renders whole passes.
 #[test]
 fn hybrid_over_two_logical_devices_equals_one() {
     let Some(ctx) = gpu_or_skip!() else { return };
@@ -176,15 +177,35 @@ fn hybrid_over_two_logical_devices_equals_one() {
     );
     assert_same_film("hybrid 2 devices", &one, &two);
 
+
+    // The hand-off to path tracing's graph from sample 2 on: the same pixels on the same
+    // devices in both phases, so still the same film bit for bit.
+    let mut handed = v.clone();
+    handed.cache.path_from = 2;
+    let (one_h, _) =
+        render_with_cache_devices(&devices(&ctx, 1), &res, t, cache.clone(), &handed, &o, &g)
+            .unwrap();
+    let (two_h, _) =
+        render_with_cache_devices(&devices(&ctx, 2), &res, t, cache.clone(), &handed, &o, &g)
+            .unwrap();
+    assert_same_film("hybrid with a hand-off, 2 devices", &one_h, &two_h);
+    assert!(
+        one_h.graph_text.contains("cache_lookup"),
+        "the report is the hybrid graph's"
+    );
+
+    // A time budget over several devices: whole passes on both, every pixel alike.
     let timed = RenderOptions {
-        budget: Budget::Seconds(1.0),
+        budget: Budget::Seconds(0.5),
         ..o.clone()
     };
-    let e = match render_hybrid_devices(&devices(&ctx, 2), scene, &v, &timed, &g) {
-        Ok(_) => panic!("a time budget over several GPUs was taken"),
-        Err(e) => format!("{e:#}"),
-    };
-    assert!(e.contains("--spp"), "{e}");
+    let out = render_hybrid_devices(&devices(&ctx, 2), scene, &v, &timed, &g).unwrap();
+    let counts = &out.report.film.count;
+    assert!(counts[0] >= 1, "no sample in 0.5 s");
+    assert!(
+        counts.iter().all(|&c| c == counts[0]),
+        "a time budget over two devices left uneven pixels"
+    );
 }
 
 /// Adaptive hybrid, cornell 32x32 (tiles of 8), one GPU-built cache (gathers of 4x12

@@ -1,19 +1,15 @@
-//! A render over several devices (`--gpus N|all`): one [`GpuSession`] per device,
-//! each with its own copy of the scene, accel and slots. The image is cut into units of
-//! whole tiles; a device that has room (has finished its last unit) takes the next unit
-//! from a shared counter and traces every sample of its pixels, in ascending sample order.
-//! Each pixel is traced on one device only and its samples are added in the order a single
-//! device adds them, so the films merge on the host by addition (the other devices hold
-//! exact zeros there) into the image one device gives, bit for bit, whatever the number of
-//! devices or which device took which unit: seeds depend on pixel and sample only.
-//! Adaptive renders share tiles the same way, pass by pass
-//! (`render_adaptive::gpu::render_adaptive_devices`). The hybrid integrator runs both
-//! drivers over sessions of its graph with the cache, built once, uploaded to each device
-//! (`render_hybrid::gpu::render_hybrid_devices`, through [`render_sessions`]).
+//! A render over several devices (`--gpus N|all`): one [`GpuSession`] per device, each
+//! with its own copy of the scene, accel and slots, driven by the one render loop as one
+//! [`Devices`](crate::session::Devices) session: every pixel belongs to one device, which
+//! adds its samples in ascending sample order, so the films merge on the host by addition
+//! (the other devices hold exact zeros there) into the image one device gives, bit for
+//! bit: seeds depend on pixel and sample only. Adaptive renders share tiles pass by pass
+//! (`render_adaptive::adaptive_passes` over the sessions). The hybrid integrator runs
+//! both over sessions of its graph with the cache, built once, uploaded to each device
+//! (`render_hybrid::gpu::render_hybrid_devices`).
 
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuError, GpuOptions};
@@ -23,7 +19,6 @@ use rayflow_scenes::Scene;
 
 use super::{GpuInfo, GpuSession};
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
-use crate::render_adaptive::gpu::layer_batches;
 
 /// The devices of the variant's `gpus` key, opened with the installed setup's context
 /// options (`--gpu-logical-devices` makes up for missing adapters with logical devices).
@@ -46,41 +41,9 @@ pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
     Ok(ctxs.into_iter().map(Arc::new).collect())
 }
 
-/// Units of work: runs of consecutive tiles, about eight per device (so a faster device
-/// takes more of them), each as its pixels (Z order inside a tile).
-fn units(w: u32, h: u32, tile: u32, devices: usize) -> Vec<Vec<u32>> {
-    let tiles = rayflow_gi::tiles::tiles(w, h, tile);
-    let per = tiles.len().div_ceil(8 * devices.max(1)).max(1);
-    tiles
-        .chunks(per)
-        .map(|c| {
-            c.iter()
-                .flat_map(|t| rayflow_gi::tiles::tile_pixels_morton(t, w))
-                .collect()
-        })
-        .collect()
-}
-
-/// The samples per pixel of a render over several devices: `opts.budget` must be
-/// `--spp` (a time budget would cut the units unevenly).
-pub fn spp_budget(variant: &Variant, opts: &RenderOptions) -> Result<u32> {
-    match opts.budget {
-        Budget::Spp(spp) => Ok(spp),
-        Budget::Seconds(_) => anyhow::bail!(
-            "{}: key 'gpus': a render over several GPUs takes --spp (a time budget would cut the units unevenly)",
-            variant.source
-        ),
-    }
-}
-
-/// Work items per device of a render of `spp` samples per pixel at `w` × `h` over
-/// `devices` devices (caps each session's pool).
-pub fn work_per_device(spp: u32, w: u32, h: u32, devices: usize) -> u64 {
-    (spp as u64 * (w * h) as u64).div_ceil(devices.max(1) as u64)
-}
-
-/// Render `scene` at `opts.budget` samples per pixel over `ctxs`: one session of the
-/// variant's integrator graph per device, then [`render_sessions`].
+/// Render `scene` over `ctxs`: one session of the variant's integrator graph per device,
+/// driven by the one render loop as one [`Devices`](crate::session::Devices) session (each
+/// device traces whole passes over its own pixels; `--spp` or `--time`).
 pub fn render_devices(
     ctxs: &[Arc<GpuContext>],
     scene: Arc<Scene>,
@@ -89,10 +52,9 @@ pub fn render_devices(
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, Vec<GpuInfo>)> {
     anyhow::ensure!(!ctxs.is_empty(), "a GPU render needs a device");
-    let spp = spp_budget(variant, opts)?;
     let (w, h) = (opts.width, opts.height);
     let layout = super::gpu_layout(variant)?;
-    let per_device = work_per_device(spp, w, h, ctxs.len());
+    let per_device = work_per_device(opts, ctxs.len());
     let mut sessions = Vec::new();
     for ctx in ctxs {
         sessions.push(GpuSession::new(
@@ -102,62 +64,24 @@ pub fn render_devices(
             (w, h),
             gpu_opts,
             layout,
-            Some(per_device),
+            per_device,
         )?);
     }
-    render_sessions(&mut sessions, variant, opts)
+    let mut devices = crate::session::Devices::new(sessions)?;
+    let report = crate::render::render_passes(&mut devices, opts, &Default::default())?;
+    let infos = devices.sessions.iter().map(|s| s.info()).collect();
+    Ok((report, infos))
 }
 
-/// The tile-unit driver over sessions already built, one per device, each with the same
-/// graph (the variant's own: [`render_devices`]; the hybrid graph with its cache uploaded:
-/// `render_hybrid::gpu::render_with_cache_devices`) and an empty film of `opts.width` ×
-/// `opts.height`: every pixel gets `opts.budget` samples (`--spp` only), the films are
-/// merged on the host. The sessions stay with the caller (their counters, after
-/// [`GpuExecutor::finish`](rayflow_pipeline::gpu::GpuExecutor::finish)).
-pub fn render_sessions(
-    sessions: &mut [GpuSession],
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<(RenderReport, Vec<GpuInfo>)> {
-    anyhow::ensure!(!sessions.is_empty(), "a GPU render needs a device");
-    let spp = spp_budget(variant, opts)?;
-    let (w, h) = (opts.width, opts.height);
-    for s in sessions.iter() {
-        anyhow::ensure!(
-            (s.width, s.height) == (w, h),
-            "a GPU session of {}x{} for a render of {w}x{h}",
-            s.width,
-            s.height
-        );
-    }
-    let units = units(w, h, opts.tile, sessions.len());
-    let next = AtomicUsize::new(0);
-    let warm: Vec<&GpuContext> = sessions.iter().map(|s| s.ctx.as_ref()).collect();
-    super::warm_clocks_before_timing(&warm)?;
-    let t0 = Instant::now();
-    let results = crate::session::on_each(sessions, |_, session| -> Result<()> {
-        let mut batches = Vec::new();
-        loop {
-            let u = next.fetch_add(1, Ordering::Relaxed);
-            let Some(px) = units.get(u) else {
-                break;
-            };
-            batches.clear();
-            layer_batches(px, &vec![0; px.len()], spp, session.pool, &mut batches);
-            for (items, samples, period) in &batches {
-                session.run_items(items, samples, *period)?;
-            }
+/// Work items per device of a render of `opts.budget` over `devices` devices, when it is
+/// a sample count (caps each session's pool).
+pub fn work_per_device(opts: &RenderOptions, devices: usize) -> Option<u64> {
+    match opts.budget {
+        Budget::Spp(spp) => {
+            Some((spp as u64 * (opts.width * opts.height) as u64).div_ceil(devices.max(1) as u64))
         }
-        let d = session.ctx.describe();
-        session
-            .exec
-            .finish()
-            .with_context(|| format!("finishing the GPU render on {d}"))
-    });
-    for r in results {
-        r?;
+        Budget::Seconds(_) => None,
     }
-    merged_report(sessions, spp as f64, t0.elapsed())
 }
 
 /// The report of a render over `sessions`: their films added, their counters and stage

@@ -22,10 +22,11 @@
 //!    uploaded ([`GpuSession::from_resources`] with the cache): [`render_adaptive_with_cache`].
 //! 4. Several devices (`--gpus N`): [`render_hybrid_devices`]. The cache is built
 //!    once, on the first device; every device gets its own session (scene, accel and cache
-//!    uploaded); plain renders go through the multi-device tile-unit driver
-//!    (render_gpu::multi::render_sessions), adaptive ones through the adaptive driver over
-//!    all the sessions; the films are merged on the host, and the image is the same for
-//!    the same seed whatever the number of devices.
+//!    uploaded); plain renders go through the one render loop over them as one
+//!    `session::Devices` (with the hand-off to path tracing's graph, as on one device),
+//!    adaptive ones through the adaptive driver over all the sessions; the films are
+//!    merged on the host, and the image is the same for the same seed whatever the number
+//!    of devices.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -88,11 +89,10 @@ pub fn render_hybrid_gpu(
 /// first device, then one session per device with its own copy of the scene, accel and
 /// cache ([`GpuSession::from_resources`] with the cache), the render through the
 /// multi-device drivers ([`render_with_cache_devices`], [`render_adaptive_with_cache_devices`]):
-/// tiles go to whichever device has room, the films are merged on the host, and the image
-/// is the same for the same seed whatever the number of devices, and the same as the
-/// single-device driver's ([`render_hybrid_gpu`]), bit for bit: every driver adds a pixel's
-/// samples in ascending sample order. A plain render takes `--spp` only, as the
-/// multi-device path driver does.
+/// the films are merged on the host, and the image is the same for the same seed whatever
+/// the number of devices, and the same as the single-device driver's
+/// ([`render_hybrid_gpu`]), bit for bit: every driver adds a pixel's samples in ascending
+/// sample order.
 pub fn render_hybrid_devices(
     ctxs: &[Arc<GpuContext>],
     scene: Arc<Scene>,
@@ -104,10 +104,6 @@ pub fn render_hybrid_devices(
         .first()
         .context("a hybrid render over several GPUs needs a device")?
         .clone();
-    if !variant.adaptive.enabled {
-        // Refuse a time budget before the cache is built.
-        crate::render_gpu::multi::spp_budget(variant, opts)?;
-    }
     with_gpu_cache(
         first,
         scene,
@@ -317,12 +313,13 @@ pub fn render_adaptive_with_cache_devices(
     Ok((ad, infos))
 }
 
-/// Plain render of the hybrid graph over `ctxs` with `cache` at `opts.budget` samples per
-/// pixel (`--spp`): one session per device built from `res` with the cache uploaded, the
-/// multi-device tile-unit driver over them (render_gpu::multi::render_sessions). The image
-/// is the same whatever the number of devices, and [`render_with_cache`]'s bit for bit (its
-/// batches hold whole passes instead of tile units, but each pixel's samples are added in
-/// the same order). `elapsed` is the render's own time (the caller adds the cache's).
+/// Plain render of the hybrid graph over `ctxs` with `cache`: one session per device built
+/// from `res` with the cache uploaded, driven by the one render loop as one
+/// [`Devices`](crate::session::Devices) session (`--spp` or `--time`). The samples from
+/// `cache.path_from` on go to sessions of path tracing's own graph
+/// ([`HandOff`](crate::session::HandOff)), the same pixels on the same devices. The image
+/// is the same whatever the number of devices, bit for bit. `elapsed` is the render's own
+/// time (the caller adds the cache's).
 pub fn render_with_cache_devices(
     ctxs: &[Arc<GpuContext>],
     res: &SceneResources,
@@ -332,22 +329,63 @@ pub fn render_with_cache_devices(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, Vec<GpuInfo>)> {
-    use crate::render_gpu::multi;
-    let spp = multi::spp_budget(variant, opts)?;
-    let per_device = multi::work_per_device(spp, opts.width, opts.height, ctxs.len());
+    use crate::session::{Devices, HandOff};
+    let pixels = (opts.width * opts.height) as u64;
+    let total: Option<u64> = match opts.budget {
+        Budget::Spp(s) => Some(s as u64 * pixels),
+        Budget::Seconds(_) => None,
+    };
+    // The work item where path tracing's graph takes over, when the render gets there.
+    let hand_off = match (variant.cache.path_from, total) {
+        (0, _) => None,
+        (from, Some(t)) if t <= from as u64 * pixels => None,
+        (from, _) => Some(from as u64 * pixels),
+    };
+    let per_device = |t: u64| t.div_ceil(ctxs.len() as u64);
     let records = cache.records.len();
-    let mut sessions = hybrid_sessions(
+    let sessions = hybrid_sessions(
         ctxs,
         (res, build_time),
         cache,
         variant,
         opts,
         gpu_opts,
-        Some(per_device),
+        total.map(|t| per_device(t.min(hand_off.unwrap_or(u64::MAX)))),
     )?;
+    let mut hybrid = Devices::new(sessions)?;
     let on = devices_text(ctxs);
-    let (report, infos) = multi::render_sessions(&mut sessions, variant, opts)
-        .with_context(|| format!("hybrid render on {on}"))?;
+    let report = match hand_off {
+        None => crate::render::render_passes(&mut hybrid, opts, &Default::default()),
+        Some(b) => {
+            // Path tracing's sessions, set up before the render's clock starts, as the
+            // hybrid graph's are.
+            let layout = crate::render_gpu::gpu_layout(variant)?;
+            let path_variant = crate::integrators::path_variant(variant);
+            let path = ctxs
+                .iter()
+                .map(|ctx| {
+                    GpuSession::from_resources(
+                        ctx.clone(),
+                        (res, build_time),
+                        &path_variant,
+                        gpu_opts,
+                        layout,
+                        total.map(|t| per_device(t - b)),
+                        crate::render_gpu::SessionGraph::Integrator,
+                    )
+                    .with_context(|| {
+                        format!("building the hand-off's path session on {}", ctx.describe())
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let mut both = HandOff::new(hybrid, Devices::new(path)?, variant.cache.path_from)?;
+            let report = crate::render::render_passes(&mut both, opts, &Default::default());
+            hybrid = both.first;
+            report
+        }
+    }
+    .with_context(|| format!("hybrid render on {on}"))?;
+    let sessions = &hybrid.sessions;
     if opts.progress {
         let count = |c: &str| sessions.iter().map(|s| s.exec.counter(c)).sum::<u64>();
         let (lookups, misses) = (
@@ -355,15 +393,18 @@ pub fn render_with_cache_devices(
             count(slots::COUNT_CACHE_MISSES),
         );
         eprintln!(
-            "hybrid (gpu render on {on}): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
-            records,
+            "hybrid (gpu render on {on}, pool {}, {} batches{}): {records} records, render {:.3} s, {misses} of {lookups} lookups missed ({:.3} %)",
+            sessions.iter().map(|s| s.pool).sum::<usize>(),
+            sessions.iter().map(|s| s.batches).max().unwrap_or(0),
+            match hand_off {
+                Some(_) => format!(", path tracing from sample {}", variant.cache.path_from),
+                None => String::new(),
+            },
             report.elapsed.as_secs_f64(),
-            misses,
-            lookups,
             100.0 * misses as f64 / lookups.max(1) as f64
         );
     }
-    Ok((report, infos))
+    Ok((report, sessions.iter().map(|s| s.info()).collect()))
 }
 
 /// The devices of a render, for messages: the one's name, or how many.
@@ -374,20 +415,7 @@ fn devices_text(ctxs: &[Arc<GpuContext>]) -> String {
     }
 }
 
-/// Render the hybrid graph on `ctx` with `cache` (uploaded with the scene): a
-/// [`GpuSession`] with the cache (its pool sized from the GPU memory budget, as a `path`
-/// render's) and the one render loop (`render::render_passes`: the same global work order;
-/// under a time budget batches sized to the time left). `elapsed` is the render's own time (the caller adds
-/// the cache's).
-/// The global work item where the hybrid hands its samples to path tracing's graph
-/// (`cache.path_from` whole passes of `pixels`), if it does.
-fn path_items(variant: &Variant, pixels: usize) -> Option<u64> {
-    match variant.cache.path_from {
-        0 => None,
-        from => Some(from as u64 * pixels as u64),
-    }
-}
-
+/// [`render_with_cache_devices`] on one device.
 pub fn render_with_cache(
     ctx: Arc<GpuContext>,
     res: &SceneResources,
@@ -397,73 +425,10 @@ pub fn render_with_cache(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<RenderReport> {
-    let pixels = (opts.width * opts.height) as usize;
-    let total: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
-        Budget::Seconds(_) => None,
-    };
-    let records = cache.records.len();
-    let mut sessions = hybrid_sessions(
-        std::slice::from_ref(&ctx),
-        (res, build_time),
-        cache,
-        variant,
-        opts,
-        gpu_opts,
-        total.map(|t| t.min(path_items(variant, pixels).unwrap_or(u64::MAX))),
-    )?;
-    let session = sessions.remove(0);
-    let hand_off = match (path_items(variant, pixels), total) {
-        (None, _) => None,
-        (Some(b), Some(t)) if t <= b => None,
-        (Some(b), _) => Some(b),
-    };
-    let (report, hybrid) = match hand_off {
-        None => {
-            let mut session = session;
-            let report = crate::render::render_passes(&mut session, opts, &Default::default())
-                .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
-            (report, session)
-        }
-        Some(b) => {
-            // Path tracing's own graph for the samples from `cache.path_from` on, set up
-            // before the render's clock starts, as the hybrid graph's session is.
-            let layout = crate::render_gpu::gpu_layout(variant)?;
-            let path = GpuSession::from_resources(
-                ctx.clone(),
-                (res, build_time),
-                &crate::integrators::path_variant(variant),
-                gpu_opts,
-                layout,
-                total.map(|t| t - b),
-                crate::render_gpu::SessionGraph::Integrator,
-            )
-            .with_context(|| format!("building the path session of the hand-off on {}", ctx.describe()))?;
-            let mut both = crate::session::HandOff::new(session, path, variant.cache.path_from)?;
-            let report = crate::render::render_passes(&mut both, opts, &Default::default())
-                .with_context(|| format!("hybrid render on {}", ctx.describe()))?;
-            (report, both.first)
-        }
-    };
-    if opts.progress {
-        let exec = &hybrid.exec;
-        let lookups = exec.counter(slots::COUNT_CACHE_LOOKUPS);
-        let misses = exec.counter(slots::COUNT_CACHE_MISSES);
-        eprintln!(
-            "hybrid (gpu render on {}, pool {}, {} batches{}): {} records, render {:.3} s, {} of {} lookups missed ({:.3} %)",
-            ctx.describe(),
-            hybrid.pool,
-            hybrid.batches,
-            match hand_off {
-                Some(_) => format!(", path tracing from sample {}", variant.cache.path_from),
-                None => String::new(),
-            },
-            records,
-            report.elapsed.as_secs_f64(),
-            misses,
-            lookups,
-            100.0 * misses as f64 / lookups.max(1) as f64
-        );
+    let (report, infos) =
+        render_with_cache_devices(&[ctx], res, build_time, cache, variant, opts, gpu_opts)?;
+    if let Some(info) = infos.first() {
+        crate::render_gpu::set_last_info(info);
     }
     Ok(report)
 }
