@@ -711,12 +711,15 @@ def table(cpu_json, gpu_json):
     for name, c in cpu.items():
         g = gpu.get(name)
         peer = c["peer_rel_mse"]
-        ratio = lambda r: r["rel_mse"] / peer if peer > 0 else 0.0
+        def ratio(r):
+            if r is None:
+                return "–"
+            return f"{r['rel_mse'] / peer:.2f}" if peer > 0 else "(both 0)" if r["rel_mse"] == 0 else "∞"
+
         print(
             f"| {c['feature']} | `{name}` | {c['spp']} | {c['rel_mse']:.3e} | "
             + (f"{g['rel_mse']:.3e}" if g else "–")
-            + f" | {peer:.3e} | {ratio(c):.2f}, "
-            + (f"{ratio(g):.2f}" if g else "–")
+            + f" | {peer:.3e} | {ratio(c)}, {ratio(g)}"
             + f" | {c['ref_mean']:.5f} | {pct(c['mean'], c['ref_mean'])} | "
             + (pct(g["mean"], g["ref_mean"]) if g else "–")
             + f" | {pct(c['peer_mean'], c['ref_mean'])} |"
