@@ -151,7 +151,9 @@ fn check(e: &Entry, r: &Reference, report: &RenderReport, seconds: f64, backend:
         + r.info.ref_mean_luminance_stderr.powi(2))
     .sqrt();
     let tolerance = (MEAN_TOLERANCE * ref_mean).max(SIGMAS * sigma);
-    if !((mean - ref_mean).abs() <= tolerance) {
+    // Written so that a NaN fails each bound.
+    let mean_within = (mean - ref_mean).abs() <= tolerance;
+    if !mean_within {
         failures.push(format!(
             "{backend} {} ({}): mean luminance {mean:.5}, {}'s {ref_mean:.5} ({:+.2} %): outside \
              the tolerance {tolerance:.5} (max of 1 % and {SIGMAS} sigma = {sigma:.2e})",
@@ -162,7 +164,8 @@ fn check(e: &Entry, r: &Reference, report: &RenderReport, seconds: f64, backend:
         ));
     }
     let peer = r.info.peer_rel_mse;
-    if !(err <= MAX_REL_MSE_RATIO * peer + REL_MSE_FLOOR) {
+    let noise_within = err <= MAX_REL_MSE_RATIO * peer + REL_MSE_FLOOR;
+    if !noise_within {
         failures.push(format!(
             "{backend} {} ({}): relMSE {err:.3e} at {} spp is {:.2}x the peer's {peer:.3e} ({} at \
              the same spp; bound {MAX_REL_MSE_RATIO}x)",
@@ -175,7 +178,8 @@ fn check(e: &Entry, r: &Reference, report: &RenderReport, seconds: f64, backend:
     }
     if let Some(exact) = e.exact_mean {
         let bound = SIGMAS * r.info.ref_mean_luminance_stderr + 1e-4;
-        if !((ref_mean - exact).abs() <= bound) {
+        let exact_within = (ref_mean - exact).abs() <= bound;
+        if !exact_within {
             failures.push(format!(
                 "{} reference: mean luminance {ref_mean:.6}, the exact answer {exact} (bound {bound:.1e})",
                 e.name
