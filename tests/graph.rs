@@ -7,7 +7,7 @@ use rayflow::integrators::build_graph;
 use rayflow::kernels::SceneResources;
 use rayflow::pipeline::{
     col, uses, BounceLoop, Capacity, CpuCtx, ElemType, GraphSpec, Need, PipelineError, SlotDecl,
-    Stage, StageKind, Variant,
+    Stage, Variant,
 };
 use rayflow::scenes::{load_scene, SceneFeatures};
 
@@ -20,9 +20,6 @@ struct Fake {
 impl Stage<()> for Fake {
     fn name(&self) -> &'static str {
         self.name
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Shade
     }
     fn reads(&self) -> Vec<rayflow::pipeline::SlotUse> {
         self.reads.clone()
@@ -216,9 +213,6 @@ fn a_stage_touching_an_undeclared_column_is_stopped() {
     impl Stage<()> for Sneaky {
         fn name(&self) -> &'static str {
             "sneaky"
-        }
-        fn kind(&self) -> StageKind {
-            StageKind::Store
         }
         fn reads(&self) -> Vec<rayflow::pipeline::SlotUse> {
             vec![]

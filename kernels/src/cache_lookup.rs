@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use glam::Vec4;
 use rayflow_gi::cache::IrradianceCache;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
@@ -57,9 +57,6 @@ pub struct CacheLookup {
 impl Stage<SceneResources> for CacheLookup {
     fn name(&self) -> &'static str {
         "cache_lookup"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::CacheLookup
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![

@@ -16,7 +16,7 @@
 use glam::{Vec3, Vec4};
 use rayflow_accel::{offset_ray_origin_tri, Hit};
 use rayflow_gi::cache::{reduce, SectorLayout};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -36,9 +36,6 @@ pub struct GatherRaygen {
 impl Stage<SceneResources> for GatherRaygen {
     fn name(&self) -> &'static str {
         "gather_raygen"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Raygen
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
@@ -169,9 +166,6 @@ impl Stage<SceneResources> for GatherHit {
     fn name(&self) -> &'static str {
         "gather_hit"
     }
-    fn kind(&self) -> StageKind {
-        StageKind::Intersect
-    }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
             queue(LIVE),
@@ -193,7 +187,9 @@ impl Stage<SceneResources> for GatherHit {
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
         Some(
             rayflow_pipeline::GpuKernel::new("gather", "gather_hit_kernel", LIVE)
-                .flag("GATHER_HIT", true),
+                .flag("GATHER_HIT", true)
+                // With the intersect stage it follows.
+                .persistent(),
         )
     }
 
@@ -238,9 +234,6 @@ pub struct GatherReduce {
 impl Stage<SceneResources> for GatherReduce {
     fn name(&self) -> &'static str {
         "gather_reduce"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Store
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![

@@ -4,7 +4,7 @@
 
 use glam::Vec4;
 use rayflow_accel::Hit;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -16,9 +16,6 @@ pub struct GBufferStore;
 impl Stage<SceneResources> for GBufferStore {
     fn name(&self) -> &'static str {
         "gbuffer"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Store
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![

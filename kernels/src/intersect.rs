@@ -5,7 +5,7 @@
 
 use glam::{Vec2, Vec4};
 use rayflow_accel::Hit;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -18,9 +18,6 @@ pub struct Intersect;
 impl Stage<SceneResources> for Intersect {
     fn name(&self) -> &'static str {
         "intersect"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Intersect
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
@@ -47,11 +44,7 @@ impl Stage<SceneResources> for Intersect {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new(
-            "intersect",
-            "intersect_kernel",
-            LIVE,
-        ))
+        Some(rayflow_pipeline::GpuKernel::new("intersect", "intersect_kernel", LIVE).persistent())
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -112,9 +105,6 @@ impl Stage<SceneResources> for IntersectSplit {
     fn name(&self) -> &'static str {
         "intersect"
     }
-    fn kind(&self) -> StageKind {
-        StageKind::Intersect
-    }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
             queue(LEAF_QUEUE),
@@ -152,7 +142,8 @@ impl Stage<SceneResources> for IntersectSplit {
         Some(
             rayflow_pipeline::GpuKernel::new("intersect", "intersect_split_kernel", LEAF_QUEUE)
                 .flag("SPLIT", true)
-                .const_u32("LEAF_K", self.leaf_list),
+                .const_u32("LEAF_K", self.leaf_list)
+                .persistent(),
         )
     }
 

@@ -3,7 +3,7 @@
 
 use glam::{Vec3, Vec4};
 use rayflow_accel::offset_ray_origin_tri;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
@@ -81,9 +81,6 @@ pub fn next_eta_scale(eta_scale: f32, eta: f32) -> f32 {
 impl Stage<SceneResources> for Material {
     fn name(&self) -> &'static str {
         "material"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Material
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         let mut r = vec![

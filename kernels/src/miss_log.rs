@@ -6,7 +6,7 @@
 use std::sync::{Arc, Mutex};
 
 use glam::{Vec3, Vec4};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -36,9 +36,6 @@ pub struct MissLog {
 impl Stage<SceneResources> for MissLog {
     fn name(&self) -> &'static str {
         "miss_log"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::CacheLookup
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![

@@ -2,7 +2,7 @@
 //! path's shutter time.
 
 use glam::Vec4;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -35,9 +35,6 @@ impl Raygen {
 impl Stage<SceneResources> for Raygen {
     fn name(&self) -> &'static str {
         "raygen"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Raygen
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![queue(WORK), u1(WORK, "sample")]

@@ -2,7 +2,7 @@
 //! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
 
 use glam::{Vec3, Vec4};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -56,9 +56,6 @@ pub fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
 impl Stage<SceneResources> for Shade {
     fn name(&self) -> &'static str {
         "shade"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Shade
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         let mut r = vec![

@@ -3,7 +3,7 @@
 
 use glam::{Vec3, Vec4};
 use rayflow_accel::{offset_ray_origin_tri, Ray};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -23,9 +23,6 @@ pub const SHADOW_TMAX_SCALE: f32 = 1.0 - 1e-4;
 impl Stage<SceneResources> for Shadow {
     fn name(&self) -> &'static str {
         "shadow"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Shadow
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
@@ -67,7 +64,8 @@ impl Stage<SceneResources> for Shadow {
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
         Some(
             rayflow_pipeline::GpuKernel::new("shadow", "shadow_kernel", LIVE)
-                .const_u32("SHADOW_RAYS", self.rays_per_point),
+                .const_u32("SHADOW_RAYS", self.rays_per_point)
+                .persistent(),
         )
     }
 

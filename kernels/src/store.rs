@@ -2,7 +2,7 @@
 //! count. Non-finite samples are counted and dropped, never added.
 
 use glam::Vec4;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 
 use crate::resources::SceneResources;
@@ -13,9 +13,6 @@ pub struct Store;
 impl Stage<SceneResources> for Store {
     fn name(&self) -> &'static str {
         "store"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Store
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![

@@ -7,7 +7,7 @@
 use glam::{Vec2, Vec4};
 use rayflow_accel::Ray;
 
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, StageKind, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -19,9 +19,6 @@ pub struct Traverse;
 impl Stage<SceneResources> for Traverse {
     fn name(&self) -> &'static str {
         "traverse"
-    }
-    fn kind(&self) -> StageKind {
-        StageKind::Traverse
     }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
@@ -42,11 +39,7 @@ impl Stage<SceneResources> for Traverse {
     }
 
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
-        Some(rayflow_pipeline::GpuKernel::new(
-            "traverse",
-            "traverse_kernel",
-            LIVE,
-        ))
+        Some(rayflow_pipeline::GpuKernel::new("traverse", "traverse_kernel", LIVE).persistent())
     }
 
     fn run_cpu(&self, ctx: &CpuCtx<'_, SceneResources>) -> Result<(), PipelineError> {
@@ -108,9 +101,6 @@ impl Stage<SceneResources> for TraverseSplit {
     fn name(&self) -> &'static str {
         "traverse"
     }
-    fn kind(&self) -> StageKind {
-        StageKind::Traverse
-    }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![
             queue(LIVE),
@@ -148,7 +138,8 @@ impl Stage<SceneResources> for TraverseSplit {
         Some(
             rayflow_pipeline::GpuKernel::new("traverse", "traverse_split_kernel", LIVE)
                 .flag("SPLIT", true)
-                .const_u32("LEAF_K", self.leaf_list),
+                .const_u32("LEAF_K", self.leaf_list)
+                .persistent(),
         )
     }
 
@@ -180,9 +171,6 @@ impl Stage<SceneResources> for Requeue {
     fn name(&self) -> &'static str {
         "requeue"
     }
-    fn kind(&self) -> StageKind {
-        StageKind::Traverse
-    }
     fn reads(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![queue(TRAV_PENDING)]
     }
@@ -199,7 +187,9 @@ impl Stage<SceneResources> for Requeue {
     fn gpu_kernel(&self) -> Option<rayflow_pipeline::GpuKernel> {
         Some(
             rayflow_pipeline::GpuKernel::new("traverse", "requeue_kernel", TRAV_PENDING)
-                .flag("REQUEUE", true),
+                .flag("REQUEUE", true)
+                // With the walk it hands rays back to.
+                .persistent(),
         )
     }
 

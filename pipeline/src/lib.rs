@@ -18,7 +18,7 @@ pub use scatter::Scatter;
 pub use slot::{
     col, uses, Capacity, ColumnDecl, Elem, ElemType, Sizes, SlotDecl, SlotKind, SlotUse,
 };
-pub use stage::{GpuKernel, Need, Stage, StageKind};
+pub use stage::{GpuKernel, Need, Stage};
 pub use store::{CpuCtx, SlotStore};
 pub use variant::{
     AdaptiveSettings, Backend, ConvergenceCriterion, SamplerKind, TraversalLayout, TraversalScheme,

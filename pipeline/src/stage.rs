@@ -7,49 +7,6 @@ use crate::store::CpuCtx;
 use crate::variant::Variant;
 use crate::PipelineError;
 
-/// The eight stage kinds of the paper's renderer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum StageKind {
-    Raygen,
-    Traverse,
-    Intersect,
-    Shadow,
-    Shade,
-    Material,
-    Store,
-    CacheLookup,
-}
-
-impl StageKind {
-    pub const ALL: [StageKind; 8] = [
-        StageKind::Raygen,
-        StageKind::Traverse,
-        StageKind::Intersect,
-        StageKind::Shadow,
-        StageKind::Shade,
-        StageKind::Material,
-        StageKind::Store,
-        StageKind::CacheLookup,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            StageKind::Raygen => "raygen",
-            StageKind::Traverse => "traverse",
-            StageKind::Intersect => "intersect",
-            StageKind::Shadow => "shadow",
-            StageKind::Shade => "shade",
-            StageKind::Material => "material",
-            StageKind::Store => "store",
-            StageKind::CacheLookup => "cache_lookup",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<StageKind> {
-        StageKind::ALL.into_iter().find(|k| k.name() == s)
-    }
-}
-
 /// Whether a scene and variant need a stage, and why not when they don't.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Need {
@@ -63,7 +20,10 @@ pub enum Need {
 /// The module defines `fn ENTRY(i: u32)`, called once per item `i` of the `domain` queue
 /// (a grid-stride loop over the queue's length, dispatched indirectly). `flags` switch
 /// `// #if NAME` blocks of the module on; `consts` are prepended as `const NAME = VALUE;`
-/// (the stage's specialisation: shadow rays per point, MIS on or off, ...).
+/// (the stage's specialisation: shadow rays per point, MIS on or off, ...). `persistent`
+/// says the items are long and uneven (ray tracing), so the executor runs the kernel with
+/// the persistent-thread distribution its options ask for; other kernels run one thread
+/// per item.
 #[derive(Clone, Debug)]
 pub struct GpuKernel {
     pub module: &'static str,
@@ -72,6 +32,7 @@ pub struct GpuKernel {
     pub domain: &'static str,
     pub flags: Vec<&'static str>,
     pub consts: Vec<(&'static str, String)>,
+    pub persistent: bool,
 }
 
 impl GpuKernel {
@@ -83,7 +44,15 @@ impl GpuKernel {
             domain,
             flags: Vec::new(),
             consts: Vec::new(),
+            persistent: false,
         }
+    }
+
+    /// Long, uneven items (ray tracing): the kernel may run with persistent threads
+    /// ([`GpuOptions::distribution`](crate::gpu::GpuOptions)).
+    pub fn persistent(mut self) -> GpuKernel {
+        self.persistent = true;
+        self
     }
 
     pub fn workgroup(mut self, size: u32) -> GpuKernel {
@@ -115,7 +84,6 @@ impl GpuKernel {
 /// accel, lights, cache): the pipeline crate knows nothing concrete about them.
 pub trait Stage<R>: Send + Sync {
     fn name(&self) -> &'static str;
-    fn kind(&self) -> StageKind;
     /// Columns read. A stage in the bounce loop may read a column written later in the loop
     /// (carried round the back edge); elsewhere every read needs an upstream writer.
     fn reads(&self) -> Vec<SlotUse>;

@@ -17,7 +17,6 @@ use std::time::Duration;
 use crate::cpu::StageTimings;
 use crate::graph::StageGraph;
 use crate::slot::{Elem, Sizes, QUEUE_ITEMS};
-use crate::stage::StageKind;
 use crate::variant::WorkDistribution;
 
 use super::arena::{entry_wgsl, ArenaKind, ArenaLayout, Distribution, QUEUE_NONEMPTY_FLIPS};
@@ -58,8 +57,8 @@ pub struct GpuOptions {
     /// Per-stage timestamp queries, where the adapter has them (a query between every two
     /// dispatches: off unless asked for, as it costs GPU time on some drivers).
     pub timestamps: bool,
-    /// Work distribution of the ray-tracing stages (traverse, intersect, shadow); the
-    /// other stages run plain.
+    /// Work distribution of the kernels that declare themselves persistent
+    /// ([`GpuKernel::persistent`](crate::GpuKernel)); the others run plain.
     pub distribution: WorkDistribution,
     /// Workgroups of a persistent dispatch.
     pub persistent_groups: u32,
@@ -84,18 +83,15 @@ impl Default for GpuOptions {
     }
 }
 
-/// The distribution a stage of `kind` runs with under `opts`.
+/// The distribution a kernel runs with under `opts`: a persistent one only where the kernel
+/// asks for it.
 pub fn stage_distribution(
-    kind: StageKind,
+    persistent: bool,
     opts: &GpuOptions,
     wg: u32,
     work_counter: u32,
 ) -> Distribution {
-    let tracing = matches!(
-        kind,
-        StageKind::Traverse | StageKind::Intersect | StageKind::Shadow
-    );
-    match (tracing, opts.distribution) {
+    match (persistent, opts.distribution) {
         (false, _) | (true, WorkDistribution::Plain) => Distribution::Plain,
         (true, WorkDistribution::PersistentStatic) => Distribution::PersistentStatic,
         (true, WorkDistribution::PersistentAtomic) => Distribution::PersistentAtomic {
@@ -366,7 +362,7 @@ pub fn compose_graph<R>(
             .gpu_kernel()
             .ok_or_else(|| GpuError::NoKernel(name.to_string()))?;
         let dist = stage_distribution(
-            stage.kind(),
+            k.persistent,
             opts,
             k.workgroup_size,
             layout.counter_words() + i as u32,
@@ -553,7 +549,7 @@ impl<R> GpuExecutor<R> {
                     .min(limits.max_compute_workgroup_size_x),
             );
             let work_counter = layout.counter_words() + i as u32;
-            let dist = stage_distribution(stage.kind(), &opts, wg, work_counter);
+            let dist = stage_distribution(k.persistent, &opts, wg, work_counter);
             let mut maxg =
                 (layout.queues[q].capacity.div_ceil(wg as u64) as u32).clamp(1, max_groups);
             if dist != Distribution::Plain {
