@@ -22,7 +22,7 @@ use rayflow::render_cache::{build_cache, scene_resources, CacheBuildOptions};
 fn bench(c: &mut Criterion) {
     for scene_name in ["cornell", "cornell-teapot"] {
         let scene = Arc::new(rayflow::scenes::load_scene(scene_name).expect("scene"));
-        let variant = rayflow::pipeline::Variant::default();
+        let variant = rayflow::config::Variant::default();
         let features = scene.features();
         let (res, _) = scene_resources(scene, &variant, 256, 256).expect("resources");
         let built =

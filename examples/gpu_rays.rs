@@ -20,11 +20,12 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use rayflow::accel::{build_accel, AccelKind, Hit, RaySet};
+use rayflow::config::{TraversalScheme, Variant};
 use rayflow::kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
 use rayflow::kernels::gpu::BvhLayout;
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
-use rayflow::pipeline::{TraversalScheme, Variant, WorkDistribution};
+use rayflow::pipeline::WorkDistribution;
 use rayon::prelude::*;
 
 struct Args {

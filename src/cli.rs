@@ -3,6 +3,12 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use rayflow_kernels::config::{Backend, Integrator, Named};
+
+/// "Shorthand for --set KEY=NAME (a, b, c)": a shorthand flag's help, from the key's names.
+fn shorthand<T: Named>() -> String {
+    format!("Shorthand for --set {}=NAME ({})", T::KEY, T::list())
+}
 
 #[derive(Parser, Debug)]
 #[command(
@@ -189,11 +195,9 @@ pub struct VariantArgs {
     /// Override any variant key by its dotted path, e.g. --set shadow.rays=4.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Shorthand for --set integrator=NAME (path, direct, direct+cache, hybrid).
-    #[arg(long)]
+    #[arg(long, help = shorthand::<Integrator>())]
     pub integrator: Option<String>,
-    /// Shorthand for --set backend=NAME (cpu, gpu, auto).
-    #[arg(long)]
+    #[arg(long, help = shorthand::<Backend>())]
     pub backend: Option<String>,
     /// Shorthand for --set accel=NAME (bvh2, bvh2-hq, kdtree, kdtree-clip, brute).
     #[arg(long)]

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use rayflow_pipeline::Variant;
+use rayflow_kernels::config::{Integrator, Variant};
 use serde_json::json;
 
 use crate::cli::{Cli, Command, CompareArgs, GraphArgs, RenderArgs, VariantArgs};
@@ -99,14 +99,14 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         a.sample_map.is_none() || variant.adaptive.enabled,
         "--sample-map needs an adaptive render (--set adaptive.enabled=true)"
     );
-    let integrator_has_cache = matches!(variant.integrator.as_str(), "direct+cache" | "hybrid");
+    let integrator_has_cache = variant.integrator.has_cache();
     anyhow::ensure!(
         a.cache_records.is_none() || integrator_has_cache,
         "--cache-records needs --integrator direct+cache or hybrid"
     );
     let outcome = crate::render::render_outcome(scene.clone(), &variant, &opts)?;
     let (report, adaptive) = (outcome.report, outcome.adaptive);
-    if let (Some(c), "hybrid") = (&outcome.cache, variant.integrator.as_str()) {
+    if let (Some(c), Integrator::Hybrid) = (&outcome.cache, variant.integrator) {
         println!(
             "hybrid: {} cache records, cache {:.2} s of {:.2} s; miss passes (lookups missed, new records): {}",
             c.built.cache.records.len(),

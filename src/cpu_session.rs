@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use glam::Vec4;
 use rayflow_accel::{AccelKind, AccelStats};
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::{slots, KernelSettings, SceneResources};
-use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph, Variant};
+use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph};
 use rayflow_scenes::Scene;
 
 use crate::render::{Film, RenderReport};

@@ -5,7 +5,8 @@
 
 use std::sync::{Arc, Mutex};
 
-use rayflow_gi::cache::{IrradianceCache, LookupKind, SectorLayout, WardParams};
+use rayflow_gi::cache::{IrradianceCache, SectorLayout, WardParams};
+use rayflow_kernels::config::{Integrator, Variant};
 use rayflow_kernels::{
     cache_lookup::{CacheLookup, LookupSchedule},
     gather::{GatherHit, GatherRaygen, GatherReduce, GATHER_FIRST_DEPTH},
@@ -21,28 +22,43 @@ use rayflow_kernels::{
     traverse::Traverse,
     SceneResources,
 };
-use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph, Variant};
+use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph};
 use rayflow_scenes::SceneFeatures;
 
-/// Integrator names this build knows.
-pub const INTEGRATORS: &[&str] = &["path", "direct", "direct+cache", "hybrid"];
+/// A graph of the kernels, or why the variant cannot have it.
+pub type GraphResult = anyhow::Result<StageGraph<SceneResources>>;
 
-/// The pipeline graph of the variant's integrator for a scene, validated and pruned.
-pub fn build_graph(
+/// Build `spec` without the stages the variant removes (`graph.remove`): an unknown name is
+/// an error about that key.
+fn build(
+    spec: GraphSpec<SceneResources>,
     features: &SceneFeatures,
     variant: &Variant,
-) -> Result<StageGraph<SceneResources>, PipelineError> {
-    variant.check_name("integrator", &variant.integrator, INTEGRATORS)?;
-    if variant.integrator == "direct+cache" {
+) -> GraphResult {
+    spec.build(features, &variant.graph.remove)
+        .map_err(|e| match e {
+            PipelineError::UnknownStage { .. } => {
+                variant.error("graph.remove", e.to_string()).into()
+            }
+            e => e.into(),
+        })
+}
+
+/// The pipeline graph of the variant's integrator for a scene, validated and pruned.
+pub fn build_graph(features: &SceneFeatures, variant: &Variant) -> GraphResult {
+    let empty_cache = || {
+        Arc::new(IrradianceCache::empty(
+            variant.cache.lookup,
+            ward_params(variant),
+        ))
+    };
+    match variant.integrator {
         // The cache is built at render time; the graph alone shows an empty one.
-        let kind = lookup_kind(variant)?;
-        let cache = IrradianceCache::empty(kind, ward_params(variant));
-        return build_direct_cache_graph(features, variant, Arc::new(cache));
-    }
-    if variant.integrator == "hybrid" {
-        let kind = lookup_kind(variant)?;
-        let cache = IrradianceCache::empty(kind, ward_params(variant));
-        return build_hybrid_graph(features, variant, Arc::new(cache), None);
+        Integrator::DirectCache => {
+            return build_direct_cache_graph(features, variant, empty_cache())
+        }
+        Integrator::Hybrid => return build_hybrid_graph(features, variant, empty_cache(), None),
+        Integrator::Path | Integrator::Direct => {}
     }
     let mut spec = GraphSpec {
         name: format!("{} integrator", variant.integrator),
@@ -67,13 +83,7 @@ pub fn build_graph(
     };
     // traversal.scheme = split: traverse/intersect with a leaf list (kernels::traverse).
     rayflow_kernels::scheme::apply_scheme(&mut spec, variant);
-    spec.build(features, variant)
-}
-
-/// The variant's `cache.lookup` structure.
-pub fn lookup_kind(variant: &Variant) -> Result<LookupKind, PipelineError> {
-    variant.check_name("cache.lookup", &variant.cache.lookup, &LookupKind::names())?;
-    Ok(LookupKind::parse(&variant.cache.lookup).expect("checked"))
+    build(spec, features, variant)
 }
 
 pub fn ward_params(variant: &Variant) -> WardParams {
@@ -125,7 +135,7 @@ pub fn gather_variant(variant: &Variant) -> Variant {
 /// same settings with `path`'s graph.
 pub fn path_variant(variant: &Variant) -> Variant {
     let mut v = variant.clone();
-    v.integrator = "path".into();
+    v.integrator = Integrator::Path;
     v
 }
 
@@ -140,7 +150,7 @@ pub fn build_direct_cache_graph(
     features: &SceneFeatures,
     variant: &Variant,
     cache: Arc<IrradianceCache>,
-) -> Result<StageGraph<SceneResources>, PipelineError> {
+) -> GraphResult {
     let spec = GraphSpec {
         name: "direct+cache integrator".into(),
         slots: cache_slots(),
@@ -166,7 +176,7 @@ pub fn build_direct_cache_graph(
         bounce: None,
         inputs: vec![slots::WORK, slots::FILM],
     };
-    spec.build(features, variant)
+    build(spec, features, variant)
 }
 
 /// `hybrid` (the paper's renderer): camera paths with light-sampled direct light at every
@@ -182,7 +192,7 @@ pub fn build_hybrid_graph(
     variant: &Variant,
     cache: Arc<IrradianceCache>,
     miss_log: Option<Arc<Mutex<Vec<MissPoint>>>>,
-) -> Result<StageGraph<SceneResources>, PipelineError> {
+) -> GraphResult {
     let mut stages: Vec<Arc<dyn rayflow_pipeline::Stage<SceneResources>>> = vec![
         Arc::new(Raygen::for_scene(features)),
         Arc::new(Traverse),
@@ -219,14 +229,11 @@ pub fn build_hybrid_graph(
     };
     // traversal.scheme = split: as in `path`.
     rayflow_kernels::scheme::apply_scheme(&mut spec, variant);
-    spec.build(features, variant)
+    build(spec, features, variant)
 }
 
 /// The cache's G-buffer pass: one camera ray per pixel, its first hit kept per pixel.
-pub fn build_gbuffer_graph(
-    features: &SceneFeatures,
-    variant: &Variant,
-) -> Result<StageGraph<SceneResources>, PipelineError> {
+pub fn build_gbuffer_graph(features: &SceneFeatures, variant: &Variant) -> GraphResult {
     let spec = GraphSpec {
         name: "cache G-buffer pass".into(),
         slots: cache_slots(),
@@ -239,7 +246,7 @@ pub fn build_gbuffer_graph(
         bounce: None,
         inputs: vec![slots::WORK],
     };
-    spec.build(features, &pass_variant(variant))
+    build(spec, features, &pass_variant(variant))
 }
 
 /// The cache's gather pass: sector rays from the records, traced and shaded by the same
@@ -249,7 +256,7 @@ pub fn build_gather_graph(
     features: &SceneFeatures,
     variant: &Variant,
     include_emitted: bool,
-) -> Result<StageGraph<SceneResources>, PipelineError> {
+) -> GraphResult {
     let variant = &gather_variant(variant);
     let c = &variant.cache;
     let layout = sector_layout(variant);
@@ -279,6 +286,7 @@ pub fn build_gather_graph(
                 max_depth: GATHER_FIRST_DEPTH + c.gather_depth,
                 lobes: Material::for_scene(features, variant).lobes,
                 hybrid: false,
+                bounces: true,
             }),
             Arc::new(GatherReduce { layout }),
         ],
@@ -289,5 +297,5 @@ pub fn build_gather_graph(
         }),
         inputs: vec![slots::WORK, slots::GATHER_POINTS],
     };
-    spec.build(features, variant)
+    build(spec, features, variant)
 }

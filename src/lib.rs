@@ -3,6 +3,7 @@
 pub use rayflow_accel as accel;
 pub use rayflow_gi as gi;
 pub use rayflow_kernels as kernels;
+pub use rayflow_kernels::config;
 pub use rayflow_pipeline as pipeline;
 pub use rayflow_scenes as scenes;
 pub mod batch_cost;

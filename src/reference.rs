@@ -28,7 +28,7 @@ use std::time::Instant;
 
 use anyhow::{bail, ensure, Context, Result};
 use glam::Vec4;
-use rayflow_pipeline::{Backend, Variant};
+use rayflow_kernels::config::{Backend, Integrator, Variant};
 use rayflow_scenes::Scene;
 use serde_json::{json, Value};
 
@@ -111,7 +111,7 @@ pub fn render_reference(
     image_io::check_exr_path(out)?;
     let v = &spec.variant;
     ensure!(
-        v.integrator == "path",
+        v.integrator == Integrator::Path,
         "{}: key 'integrator': a reference needs the unbiased 'path' integrator, not '{}'",
         v.source,
         v.integrator

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Result};
 use glam::Vec4;
 use rayflow_accel::AccelStats;
-use rayflow_pipeline::variant::GpuCount;
-use rayflow_pipeline::{Backend, StageTimings, Variant};
+use rayflow_kernels::config::{Backend, GpuCount, Integrator, Variant};
+use rayflow_pipeline::StageTimings;
 use rayflow_scenes::Scene;
 
 use crate::cpu_session::CpuSession;
@@ -200,8 +200,8 @@ pub fn render_outcome(
     opts: &RenderOptions,
 ) -> Result<RenderOutcome> {
     check_combination(variant)?;
-    match variant.integrator.as_str() {
-        "hybrid" => {
+    match variant.integrator {
+        Integrator::Hybrid => {
             let hy = crate::render_hybrid::render_hybrid(scene, variant, opts)?;
             Ok(RenderOutcome {
                 report: hy.report,
@@ -213,7 +213,7 @@ pub fn render_outcome(
                 adaptive: hy.adaptive,
             })
         }
-        "direct+cache" => {
+        Integrator::DirectCache => {
             let (report, built) = crate::render_cache::render_with_cache(scene, variant, opts)?;
             let seconds = built.report.total_s;
             Ok(RenderOutcome {
@@ -253,7 +253,7 @@ pub fn check_combination(v: &Variant) -> Result<()> {
             v.gpus
         );
     }
-    if v.integrator == "direct+cache" {
+    if v.integrator == Integrator::DirectCache {
         if v.adaptive.enabled {
             bail!(
                 "{}: keys 'integrator' and 'adaptive.enabled': direct+cache renders the cache's own image and has no adaptive driver (adaptive sampling with the cache is integrator hybrid)",
@@ -281,8 +281,7 @@ pub fn render_resumed(
     resume: &Resume,
 ) -> Result<RenderReport> {
     let resuming = resume.start_sample > 0 || resume.film.is_some() || resume.whole_passes;
-    if variant.adaptive.enabled || matches!(variant.integrator.as_str(), "hybrid" | "direct+cache")
-    {
+    if variant.adaptive.enabled || variant.integrator.has_cache() {
         anyhow::ensure!(
             !resuming,
             "{}: resuming a render (a reference) needs a plain path or direct render, not integrator {}{}",

@@ -15,8 +15,9 @@ use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{
     tmax_from_budget, Criterion, SchedulerSettings, TileEnd, TileScheduler,
 };
+use rayflow_kernels::config::{Backend, ConvergenceCriterion, Variant};
 use rayflow_kernels::SceneResources;
-use rayflow_pipeline::{Backend, ConvergenceCriterion, StageGraph, Variant};
+use rayflow_pipeline::StageGraph;
 use rayflow_scenes::Scene;
 
 pub mod gpu;
@@ -123,7 +124,7 @@ pub fn render_adaptive(
     };
     if let Some(ctx) = ctx {
         // `gpus` other than 1: one session per device, tiles shared out.
-        let ctxs = if variant.gpu_count() == rayflow_pipeline::variant::GpuCount::N(1) {
+        let ctxs = if variant.gpu_count() == rayflow_kernels::config::GpuCount::N(1) {
             vec![ctx]
         } else {
             crate::render_gpu::multi::contexts(variant)?

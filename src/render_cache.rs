@@ -16,8 +16,9 @@ use rayflow_gi::cache::{
     clamp::clamp_neighbours, clamp_radius, place, thin_misses_z_order, GBufferView,
     IrradianceCache, PlacementParams, Record,
 };
+use rayflow_kernels::config::{Backend, Variant};
 use rayflow_kernels::{slots, slots::NO_MATERIAL, SceneResources};
-use rayflow_pipeline::{Backend, CpuExecutor, Sizes, Variant};
+use rayflow_pipeline::{CpuExecutor, Sizes};
 use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -492,7 +493,7 @@ pub(crate) fn profiling() -> bool {
 pub(crate) fn radius_profile(
     records: &[Record],
     footprints: &[f32],
-    c: &rayflow_pipeline::variant::CacheSettings,
+    c: &rayflow_kernels::config::CacheSettings,
 ) -> Option<String> {
     if records.is_empty() || records.len() != footprints.len() {
         return None;
@@ -554,7 +555,7 @@ pub fn build_cache_with(
     time_limit: Option<Duration>,
 ) -> Result<BuiltCache> {
     let c = &variant.cache;
-    let kind = integrators::lookup_kind(variant)?;
+    let kind = variant.cache.lookup;
     let params = integrators::ward_params(variant);
     let profile = profiling();
     let t_all = Instant::now();

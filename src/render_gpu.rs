@@ -15,12 +15,13 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use rayflow_kernels::config::PoolSettings;
+use rayflow_kernels::config::{Backend, TraversalScheme, Variant};
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{
     wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
-use rayflow_pipeline::variant::PoolSettings;
-use rayflow_pipeline::{Backend, Sizes, TraversalScheme, Variant};
+use rayflow_pipeline::Sizes;
 use rayflow_scenes::Scene;
 
 use crate::render::{Budget, Film, RenderOptions, RenderReport};
@@ -213,7 +214,7 @@ pub fn gpu_options() -> GpuOptions {
 
 /// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
 pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    if variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1) {
+    if variant.gpu_count() != rayflow_kernels::config::GpuCount::N(1) {
         let ctxs = multi::contexts(variant)?;
         let (report, infos) = multi::render_devices(&ctxs, scene, variant, opts, &gpu_options())?;
         for info in &infos {

@@ -25,8 +25,8 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use glam::Vec3;
 use rayflow_gi::cache::{clamp::clamp_neighbours, IrradianceCache, Record};
+use rayflow_kernels::config::{Backend, Variant};
 use rayflow_kernels::{miss_log::MissPoint, slots, SceneResources};
-use rayflow_pipeline::{Backend, Variant};
 use rayflow_scenes::{Scene, SceneFeatures};
 use serde::Serialize;
 
@@ -73,7 +73,7 @@ pub fn render_hybrid(
     opts: &RenderOptions,
 ) -> Result<HybridOutcome> {
     // `gpus` other than 1: the cache built once, one session per device.
-    let several = variant.gpu_count() != rayflow_pipeline::variant::GpuCount::N(1);
+    let several = variant.gpu_count() != rayflow_kernels::config::GpuCount::N(1);
     match variant.backend {
         Backend::Cpu => {}
         Backend::Gpu if several => {
@@ -188,7 +188,7 @@ fn miss_passes(
         return Ok((res, Vec::new()));
     }
     let (w, h) = (opts.width, opts.height);
-    let kind = integrators::lookup_kind(variant)?;
+    let kind = variant.cache.lookup;
     let params = integrators::ward_params(variant);
     let mut records: Vec<Record> = built.cache.records.clone();
     // Gather numbers continue past every gather of the build, rejected ones included.

@@ -7,9 +7,9 @@
 
 mod gpu_common;
 
+use rayflow::config::Variant;
 use rayflow::gi::cache::Record;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::pipeline::Variant;
 use rayflow::render_cache::{build_cache, gpu::build_cache_gpu, BuiltCache, CacheBuildOptions};
 
 /// 4×12 sectors (cheap gathers) and every record kept: the rejection of unreliable records,

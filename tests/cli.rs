@@ -225,9 +225,9 @@ fn help_lists_every_integrator_and_accel_the_code_accepts() {
         inner.split(", ").map(str::to_string).collect()
     };
     let integrators = listed("--integrator");
-    let mut known: Vec<String> = rayflow::integrators::INTEGRATORS
+    let mut known: Vec<String> = rayflow::config::Integrator::ALL
         .iter()
-        .map(|s| s.to_string())
+        .map(|s| s.name().to_string())
         .collect();
     let mut shown = integrators.clone();
     known.sort();

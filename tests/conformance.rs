@@ -233,7 +233,7 @@ fn run_suite(
     backend: &str,
     render: impl Fn(
         Arc<rayflow::scenes::Scene>,
-        &rayflow::pipeline::Variant,
+        &rayflow::config::Variant,
         &rayflow::render::RenderOptions,
     ) -> RenderReport,
 ) {

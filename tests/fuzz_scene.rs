@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use proptest::prelude::*;
 use proptest::test_runner::Config;
-use rayflow::pipeline::Variant;
+use rayflow::config::Variant;
 use rayflow::render::{render, Budget, RenderOptions};
 
 const SCENE: &str = include_str!("../scenes/fuzz/corpus/scene.toml");

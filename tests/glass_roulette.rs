@@ -35,7 +35,7 @@ const MAX_VARIANCE_RATIO: f64 = 3.5;
 /// The scene: tests/data/glass_panes.toml.
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/glass_panes.toml");
 
-fn variant(sets: &[&str]) -> rayflow::pipeline::Variant {
+fn variant(sets: &[&str]) -> rayflow::config::Variant {
     let mut all = vec!["seed=5"];
     all.extend_from_slice(sets);
     common::variant(&all)

@@ -8,13 +8,13 @@ mod gpu_common;
 use std::mem::{offset_of, size_of};
 use std::sync::Arc;
 
+use rayflow::config::{Backend, Variant};
 use rayflow::gi::adaptive::{
     tile_error, Criterion, PixelSums, SchedulerSettings, TileScheduler, TILE_STATS_WGSL,
 };
 use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::wgpu::naga;
 use rayflow::pipeline::gpu::{validate_wgsl, GpuOptions, ShaderLibrary};
-use rayflow::pipeline::{Backend, Variant};
 use rayflow::render::{Budget, RenderOptions};
 use rayflow::render_adaptive::gpu::{
     pass_batches, tile_job, GpuTileStats, TileJob, TileStatsParams,

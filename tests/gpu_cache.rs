@@ -257,8 +257,8 @@ fn assert_images_and_paths_agree(
 
 #[test]
 fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
+    use rayflow::config::Variant;
     use rayflow::pipeline::gpu::GpuOptions;
-    use rayflow::pipeline::Variant;
     use rayflow::render::{Budget, RenderOptions};
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = std::sync::Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
@@ -315,7 +315,7 @@ fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
 fn the_lookup_reads_the_cache_through_the_render_scene_group() {
     use rayflow::kernels::gpu::SceneTables;
     let Some(ctx) = gpu_or_skip!() else { return };
-    let v = rayflow::pipeline::Variant::default();
+    let v = rayflow::config::Variant::default();
     let res = gpu_common::resources("cornell", 16, 16, &v);
     let mut rng = Rng(5);
     let records = random_records(600, &mut rng);
@@ -347,7 +347,7 @@ fn gpu_built_records_agree_with_cpu_built_ones() {
     use rayflow::pipeline::gpu::GpuOptions;
     use rayflow::render_cache::{build_cache, CacheBuildOptions};
     let Some(ctx) = gpu_or_skip!() else { return };
-    let v = rayflow::pipeline::Variant::default()
+    let v = rayflow::config::Variant::default()
         .with_overrides(&[
             "cache.sectors_theta=8".into(),
             "cache.sectors_phi=24".into(),
@@ -488,7 +488,7 @@ fn gpu_miss_lookups_find_the_cpu_misses() {
     use rayflow::render_cache::gpu::{build_cache_gpu, GpuPasses};
     use rayflow::render_cache::{cpu_misses, CacheBuildOptions, CachePasses};
     let Some(ctx) = gpu_or_skip!() else { return };
-    let v = rayflow::pipeline::Variant::default()
+    let v = rayflow::config::Variant::default()
         .with_overrides(&[
             "cache.sectors_theta=4".into(),
             "cache.sectors_phi=12".into(),
@@ -561,7 +561,7 @@ fn gpu_placement_places_the_cpu_candidates() {
     use rayflow::render_cache::{placement_params, CacheBuildOptions, CachePasses};
     let Some(ctx) = gpu_or_skip!() else { return };
     for (quad, min, threshold) in [(16, 2, 8.0), (8, 1, 2.0), (64, 4, 16.0), (32, 0, 0.5)] {
-        let v = rayflow::pipeline::Variant::default()
+        let v = rayflow::config::Variant::default()
             .with_overrides(&[
                 "cache.sectors_theta=4".into(),
                 "cache.sectors_phi=12".into(),
@@ -602,7 +602,8 @@ fn gpu_placement_places_the_cpu_candidates() {
 /// GPU: every pixel has a sample and the image is lit (it used to be black, 0 spp).
 #[test]
 fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
-    use rayflow::pipeline::{gpu::GpuOptions, Variant};
+    use rayflow::config::Variant;
+    use rayflow::pipeline::gpu::GpuOptions;
     use rayflow::render::{Budget, RenderOptions};
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = std::sync::Arc::new(rayflow::scenes::builtin("cornell").unwrap().unwrap());
@@ -642,7 +643,7 @@ fn the_first_gather_batch_reads_back_once() {
     use rayflow::render_cache::gpu::GpuPasses;
     use rayflow::render_cache::{placement_params, CacheBuildOptions, CachePasses};
     let Some(ctx) = gpu_or_skip!() else { return };
-    let v = rayflow::pipeline::Variant::default()
+    let v = rayflow::config::Variant::default()
         .with_overrides(&[
             "cache.sectors_theta=4".into(),
             "cache.sectors_phi=12".into(),
@@ -673,7 +674,7 @@ fn a_spent_time_limit_stops_the_gpu_build_before_its_gathers() {
     use rayflow::pipeline::gpu::GpuOptions;
     use rayflow::render_cache::CacheBuildOptions;
     let Some(ctx) = gpu_or_skip!() else { return };
-    let v = rayflow::pipeline::Variant::default();
+    let v = rayflow::config::Variant::default();
     let res = gpu_common::resources("cornell", 32, 32, &v);
     let o = CacheBuildOptions {
         include_emitted: false,

@@ -5,13 +5,14 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::gpu::upload;
 use rayflow::kernels::slots;
 use rayflow::pipeline::gpu::{
     wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
-use rayflow::pipeline::{Sizes, Variant};
+use rayflow::pipeline::Sizes;
 use rayflow::render_gpu::STATS;
 
 #[test]

@@ -9,8 +9,8 @@ mod gpu_common;
 use std::process::Output;
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
-use rayflow::pipeline::Variant;
 use rayflow::render::{Budget, RenderOptions};
 
 /// `rayflow render SCENE --size 16x16 --spp 1 ARGS`: (output, stdout, stderr).

@@ -45,7 +45,7 @@ fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
         .expect("gpu path");
         let hv = common::variant(&["integrator=hybrid"]);
         let empty = Arc::new(IrradianceCache::empty(
-            integrators::lookup_kind(&hv).unwrap(),
+            hv.cache.lookup,
             integrators::ward_params(&hv),
         ));
         let (res, t) = scene_resources(scene.clone(), &hv, size, size).expect("resources");
@@ -159,7 +159,7 @@ fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
 }
 
 /// Adaptive hybrid settings: tiles of 8 (16 of them at 32x32), TMAX 6, epsilon 0.02.
-fn adaptive_hybrid_variant(backend: &str) -> rayflow::pipeline::Variant {
+fn adaptive_hybrid_variant(backend: &str) -> rayflow::config::Variant {
     common::variant(&[
         "integrator=hybrid",
         "seed=17",

@@ -11,10 +11,10 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind, Ray};
+use rayflow::config::Variant;
 use rayflow::kernels::gpu::kdtree::kdtree_tables;
 use rayflow::kernels::gpu::{walk_stack_wgsl, BvhLayout, SceneTables, StackMemory};
 use rayflow::kernels::{KernelSettings, SceneResources};
-use rayflow::pipeline::Variant;
 use rayflow::scenes::Vec3;
 
 use gpu_common::{relative_diff, Rng};

@@ -15,9 +15,9 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::Ray;
+use rayflow::config::Variant;
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::pipeline::gpu::{bytemuck, GpuOptions};
-use rayflow::pipeline::Variant;
 use rayflow::render::render;
 use rayflow::scenes::{Scene, Vec3};
 

@@ -9,8 +9,8 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use rayflow::config::{Backend, Variant};
 use rayflow::pipeline::gpu::{GpuContext, GpuOptions};
-use rayflow::pipeline::{Backend, Variant};
 use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::render_adaptive::gpu::render_adaptive_devices;
 use rayflow::render_adaptive::AdaptiveReport;
@@ -255,5 +255,5 @@ fn gpus_key_is_checked() {
     let ok = Variant::default()
         .with_overrides(&["gpus=\"all\"".into()])
         .unwrap();
-    assert_eq!(ok.gpu_count(), rayflow::pipeline::variant::GpuCount::All);
+    assert_eq!(ok.gpu_count(), rayflow::config::GpuCount::All);
 }

@@ -11,10 +11,11 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind, RaySet};
+use rayflow::config::{TraversalLayout, TraversalScheme, Variant};
 use rayflow::kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
 use rayflow::kernels::gpu::BvhLayout;
 use rayflow::kernels::{KernelSettings, SceneResources};
-use rayflow::pipeline::{TraversalLayout, TraversalScheme, Variant, WorkDistribution};
+use rayflow::pipeline::WorkDistribution;
 use rayflow::scenes::Scene;
 
 fn rel(a: f32, b: f32) -> f32 {

@@ -3,9 +3,9 @@
 
 mod gpu_common;
 
+use rayflow::config::{SamplerKind, Variant};
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::kernels::sampler::{pixel_seed, Sampler};
-use rayflow::pipeline::{SamplerKind, Variant};
 
 use gpu_common::Rng;
 use rayflow::pipeline::gpu::bytemuck;

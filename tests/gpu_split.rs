@@ -9,8 +9,8 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::pipeline::Variant;
 use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::render_gpu::{render_on, GpuInfo};
 

@@ -8,9 +8,9 @@
 mod gpu_common;
 
 use rayflow::accel::{intersect_triangle, Hit, Ray, RayPrecomp};
+use rayflow::config::Variant;
 use rayflow::kernels::gpu::{BvhLayout, SceneTables};
 use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
-use rayflow::pipeline::Variant;
 use rayflow::scenes::Vec3;
 
 use gpu_common::{relative_diff, Rng};

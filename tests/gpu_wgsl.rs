@@ -4,14 +4,15 @@
 
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::gpu::{library, MODULES};
 use rayflow::kernels::slots;
 use rayflow::pipeline::gpu::{
     compose_graph, compose_stage, validate_wgsl, ArenaLayout, GpuOptions,
 };
+use rayflow::pipeline::Sizes;
 use rayflow::pipeline::WorkDistribution;
-use rayflow::pipeline::{Sizes, Variant};
 use rayflow::scenes::builtin;
 
 const SHARED: &[&str] = &[

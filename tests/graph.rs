@@ -3,11 +3,12 @@
 
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::integrators::build_graph;
 use rayflow::kernels::SceneResources;
 use rayflow::pipeline::{
     col, uses, BounceLoop, Capacity, CpuCtx, ElemType, GraphSpec, Need, PipelineError, SlotDecl,
-    Stage, Variant,
+    Stage,
 };
 use rayflow::scenes::{load_scene, SceneFeatures};
 
@@ -27,7 +28,7 @@ impl Stage<()> for Fake {
     fn writes(&self) -> Vec<rayflow::pipeline::SlotUse> {
         self.writes.clone()
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn run_cpu(&self, _: &CpuCtx<'_, ()>) -> Result<(), PipelineError> {
@@ -56,7 +57,7 @@ fn features() -> SceneFeatures {
 }
 
 fn err(spec: GraphSpec<()>) -> String {
-    match spec.build(&features(), &Variant::default()) {
+    match spec.build(&features(), &[]) {
         Ok(_) => panic!("expected a validation error"),
         Err(e) => e.to_string(),
     }
@@ -131,7 +132,7 @@ fn cycle_outside_the_bounce_loop_is_an_error() {
             queue: "b",
         }),
     )
-    .build(&features(), &Variant::default());
+    .build(&features(), &[]);
     assert!(ok.is_ok(), "{:?}", ok.err());
 }
 
@@ -220,7 +221,7 @@ fn a_stage_touching_an_undeclared_column_is_stopped() {
         fn writes(&self) -> Vec<rayflow::pipeline::SlotUse> {
             vec![uses("a", "x", ElemType::F32)]
         }
-        fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+        fn needed(&self, _: &SceneFeatures) -> Need {
             Need::Yes
         }
         fn run_cpu(&self, ctx: &CpuCtx<'_, ()>) -> Result<(), PipelineError> {
@@ -229,7 +230,7 @@ fn a_stage_touching_an_undeclared_column_is_stopped() {
     }
     let mut s = spec(vec![], None);
     s.stages = vec![Arc::new(Sneaky)];
-    let g = s.build(&features(), &Variant::default()).unwrap();
+    let g = s.build(&features(), &[]).unwrap();
     let mut ex = CpuExecutor::new(
         g,
         &Sizes {

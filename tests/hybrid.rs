@@ -48,7 +48,7 @@ fn hybrid_whose_lookups_all_miss_is_path_bit_for_bit() {
         let path = run(integrators::build_graph(&features, &common::variant(&[])).unwrap());
         let hv = common::variant(&["integrator=hybrid"]);
         let empty = Arc::new(IrradianceCache::empty(
-            integrators::lookup_kind(&hv).unwrap(),
+            hv.cache.lookup,
             integrators::ward_params(&hv),
         ));
         let graph = integrators::build_hybrid_graph(&features, &hv, empty, None).unwrap();

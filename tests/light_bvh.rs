@@ -11,13 +11,13 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind};
+use rayflow::config::LightSamplerKind;
+use rayflow::config::Variant;
 use rayflow::kernels::frame::{pack_normal, selection_normal, unpack_normal};
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::kernels::lights::{LightRef, LightSampler};
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::pipeline::gpu::bytemuck;
-use rayflow::pipeline::variant::LightSamplerKind;
-use rayflow::pipeline::Variant;
 use rayflow::render::render;
 use rayflow::scenes::{PointLight, Scene, Vec3};
 

@@ -14,9 +14,9 @@ mod gpu_common;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::pipeline::Variant;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
 use rayflow::render_gpu::render_on_layout;
 

@@ -152,7 +152,7 @@ fn gpu_column_agrees_with_the_cpu() {
 fn big_renders_stream_through_a_bounded_path_pool() {
     use rayflow::render::{render, Budget, RenderOptions};
     let scene = Arc::new(rayflow::scenes::load_scene("stress:room").unwrap());
-    let variant = rayflow::pipeline::Variant::default()
+    let variant = rayflow::config::Variant::default()
         .with_overrides(&["integrator=\"direct\"".to_string()])
         .unwrap();
     let pool_at = |w: u32| {

@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use glam::Vec4;
 use rayflow_gi::cache::IrradianceCache;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
@@ -73,7 +73,7 @@ impl Stage<SceneResources> for CacheLookup {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![u4(PATHS, "radiance"), u1(CACHE_QUERIES, "miss")]
     }
-    fn needed(&self, f: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, f: &SceneFeatures) -> Need {
         if f.has_diffuse || f.has_glossy {
             Need::Yes
         } else {

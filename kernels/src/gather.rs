@@ -16,7 +16,7 @@
 use glam::{Vec3, Vec4};
 use rayflow_accel::{offset_ray_origin_tri, Hit};
 use rayflow_gi::cache::{reduce, SectorLayout};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -50,7 +50,7 @@ impl Stage<SceneResources> for GatherRaygen {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         path_start_writes()
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {
@@ -177,7 +177,7 @@ impl Stage<SceneResources> for GatherHit {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![f1(GATHER_HITS, "distance")]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {
@@ -246,7 +246,7 @@ impl Stage<SceneResources> for GatherReduce {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         GATHERED_COLUMNS.iter().map(|c| u4(GATHERED, c)).collect()
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

@@ -4,7 +4,7 @@
 
 use glam::Vec4;
 use rayflow_accel::Hit;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -38,7 +38,7 @@ impl Stage<SceneResources> for GBufferStore {
             u1(GBUFFER, "material"),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

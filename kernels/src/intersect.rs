@@ -5,7 +5,7 @@
 
 use glam::{Vec2, Vec4};
 use rayflow_accel::Hit;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -36,7 +36,7 @@ impl Stage<SceneResources> for Intersect {
             u1(SURFACE, "material"),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {
@@ -131,7 +131,7 @@ impl Stage<SceneResources> for IntersectSplit {
             queue(TRAV_PENDING),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

@@ -5,6 +5,7 @@
 pub mod bsdf;
 pub mod cache_lookup;
 pub mod camera;
+pub mod config;
 pub mod frame;
 pub mod gather;
 pub mod gbuffer;

@@ -5,8 +5,8 @@
 //! The GPU table (kernels/src/gpu/upload.rs) is encoded from this sampler, and
 //! lights.wgsl mirrors the selection.
 
+use crate::config::LightSamplerKind;
 use glam::Vec3;
-use rayflow_pipeline::variant::LightSamplerKind;
 use rayflow_scenes::Scene;
 
 use crate::frame::{luminance, uniform_triangle};

@@ -3,7 +3,9 @@
 
 use glam::{Vec3, Vec4};
 use rayflow_accel::offset_ray_origin_tri;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
+
+use crate::config::{Integrator, Variant};
 use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
@@ -22,6 +24,9 @@ pub struct Material {
     /// lookup's miss flag (a diffuse cache hit ends the path, a glossy one continues
     /// through its glossy lobe only).
     pub hybrid: bool,
+    /// Whether paths bounce at all: not for `direct`, whose paths end at the first hit
+    /// (the stage is then pruned).
+    pub bounces: bool,
 }
 
 impl Material {
@@ -44,7 +49,8 @@ impl Material {
             rr_start_depth: v.path.rr_start_depth,
             max_depth: v.path.max_depth,
             lobes: lobes.join("+"),
-            hybrid: v.integrator == "hybrid" && (f.has_diffuse || f.has_glossy),
+            hybrid: v.integrator == Integrator::Hybrid && (f.has_diffuse || f.has_glossy),
+            bounces: v.integrator != Integrator::Direct,
         }
     }
 }
@@ -111,8 +117,8 @@ impl Stage<SceneResources> for Material {
             queue(LIVE),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, v: &Variant) -> Need {
-        if v.integrator == "direct" {
+    fn needed(&self, _: &SceneFeatures) -> Need {
+        if !self.bounces {
             Need::No("integrator 'direct': paths end at the first hit, no bounce".into())
         } else {
             Need::Yes

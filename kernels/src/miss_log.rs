@@ -6,7 +6,7 @@
 use std::sync::{Arc, Mutex};
 
 use glam::{Vec3, Vec4};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -51,7 +51,7 @@ impl Stage<SceneResources> for MissLog {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         Vec::new()
     }
-    fn needed(&self, f: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, f: &SceneFeatures) -> Need {
         if f.has_diffuse || f.has_glossy {
             Need::Yes
         } else {

@@ -2,7 +2,7 @@
 //! path's shutter time.
 
 use glam::Vec4;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -42,7 +42,7 @@ impl Stage<SceneResources> for Raygen {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         path_start_writes()
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

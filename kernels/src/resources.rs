@@ -3,9 +3,8 @@
 
 use std::sync::Arc;
 
+use crate::config::{Integrator, LightSamplerKind, SamplerKind, Variant};
 use rayflow_accel::Accel;
-use rayflow_pipeline::variant::LightSamplerKind;
-use rayflow_pipeline::{SamplerKind, Variant};
 use rayflow_scenes::Scene;
 
 use crate::bsdf::Bsdf;
@@ -36,7 +35,7 @@ impl KernelSettings {
             rr_start_depth: v.path.rr_start_depth,
             shadow_rays: v.shadow.rays,
             light_sampler: v.lights.sampler,
-            direct_only: v.integrator == "direct",
+            direct_only: v.integrator == Integrator::Direct,
         }
     }
 }

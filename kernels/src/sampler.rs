@@ -3,7 +3,7 @@
 //! a pure function of (pixel, sample index, dimension, seed), so images do not depend on
 //! thread count or scheduling.
 
-use rayflow_pipeline::SamplerKind;
+use crate::config::SamplerKind;
 
 /// Dimensions come in sets of four (sobol_burley's `sample_4d` computes a set for the price
 /// of one dimension; a set equals four scalar `sample(index, 4*set + k, seed)` calls, which

@@ -3,7 +3,9 @@
 
 use std::sync::Arc;
 
-use rayflow_pipeline::{GraphSpec, Stage, TraversalScheme, Variant};
+use rayflow_pipeline::{GraphSpec, Stage};
+
+use crate::config::{TraversalScheme, Variant};
 
 use crate::intersect::IntersectSplit;
 use crate::resources::SceneResources;

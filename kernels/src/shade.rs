@@ -2,7 +2,9 @@
 //! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
 
 use glam::{Vec3, Vec4};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
+
+use crate::config::{Integrator, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -28,12 +30,12 @@ impl Shade {
     pub fn for_scene(f: &SceneFeatures, v: &Variant) -> Shade {
         let direct = f.emissive_triangles > 0 || f.point_lights > 0;
         // Only area emitters can be reached by BSDF sampling; point lights cannot.
-        let mis = direct && f.emissive_triangles > 0 && v.integrator != "direct";
+        let mis = direct && f.emissive_triangles > 0 && v.integrator != Integrator::Direct;
         Shade {
             shadow_rays: v.shadow.rays,
             direct,
             mis,
-            hybrid: v.integrator == "hybrid" && (f.has_diffuse || f.has_glossy),
+            hybrid: v.integrator == Integrator::Hybrid && (f.has_diffuse || f.has_glossy),
         }
     }
 }
@@ -88,7 +90,7 @@ impl Stage<SceneResources> for Shade {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![u4(PATHS, "radiance")]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

@@ -3,7 +3,7 @@
 
 use glam::{Vec3, Vec4};
 use rayflow_accel::{offset_ray_origin_tri, Ray};
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -46,7 +46,7 @@ impl Stage<SceneResources> for Shadow {
             u1(SHADOW_RAYS, "occluded"),
         ]
     }
-    fn needed(&self, f: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, f: &SceneFeatures) -> Need {
         if f.emissive_triangles == 0 && f.point_lights == 0 {
             Need::No("the scene has no emitters and no point lights: nothing to sample".into())
         } else {

@@ -2,7 +2,7 @@
 //! count. Non-finite samples are counted and dropped, never added.
 
 use glam::Vec4;
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Stage};
 use rayflow_scenes::SceneFeatures;
 
 use crate::resources::SceneResources;
@@ -30,7 +30,7 @@ impl Stage<SceneResources> for Store {
             u1(FILM, "count"),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

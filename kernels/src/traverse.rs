@@ -7,7 +7,7 @@
 use glam::{Vec2, Vec4};
 use rayflow_accel::Ray;
 
-use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage, Variant};
+use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
@@ -31,7 +31,7 @@ impl Stage<SceneResources> for Traverse {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![f1(HITS, "t"), u1(HITS, "prim"), f2(HITS, "bary")]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {
@@ -124,7 +124,7 @@ impl Stage<SceneResources> for TraverseSplit {
             queue(LEAF_QUEUE),
         ]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {
@@ -177,7 +177,7 @@ impl Stage<SceneResources> for Requeue {
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
         vec![queue(LIVE)]
     }
-    fn needed(&self, _: &SceneFeatures, _: &Variant) -> Need {
+    fn needed(&self, _: &SceneFeatures) -> Need {
         Need::Yes
     }
     fn describe(&self) -> String {

@@ -14,7 +14,6 @@ use rayflow_scenes::SceneFeatures;
 
 use crate::slot::{SlotDecl, SlotUse};
 use crate::stage::{Need, Stage};
-use crate::variant::Variant;
 use crate::PipelineError;
 
 /// The bounce loop: stages `first..=last` (by name) repeat while `queue` holds items.
@@ -62,36 +61,33 @@ pub struct StageGraph<R> {
 }
 
 impl<R> GraphSpec<R> {
-    /// Prune by scene features and variant, then validate what is left.
+    /// Remove the stages named in `remove` (the caller's choice, e.g. a setting), prune the
+    /// ones the scene does not need, then validate what is left.
     pub fn build(
         self,
         features: &SceneFeatures,
-        variant: &Variant,
+        remove: &[String],
     ) -> Result<StageGraph<R>, PipelineError> {
         let names: BTreeSet<&str> = self.stages.iter().map(|s| s.name()).collect();
-        for r in &variant.graph.remove {
+        for r in remove {
             if !names.contains(r.as_str()) {
-                return Err(PipelineError::Variant {
-                    file: variant.source.clone(),
-                    key: "graph.remove".into(),
-                    msg: format!(
-                        "unknown stage '{r}' (this integrator's stages: {})",
-                        names.iter().cloned().collect::<Vec<_>>().join(", ")
-                    ),
+                return Err(PipelineError::UnknownStage {
+                    stage: r.clone(),
+                    known: names.iter().map(|n| n.to_string()).collect(),
                 });
             }
         }
         let mut kept: Vec<(usize, Arc<dyn Stage<R>>)> = Vec::new();
         let mut pruned = Vec::new();
         for (i, s) in self.stages.iter().enumerate() {
-            if variant.graph.remove.iter().any(|r| r == s.name()) {
+            if remove.iter().any(|r| r == s.name()) {
                 pruned.push(Pruned {
                     stage: s.name(),
-                    reason: "removed by the variant (graph.remove)".into(),
+                    reason: "removed as asked, before validation".into(),
                 });
                 continue;
             }
-            match s.needed(features, variant) {
+            match s.needed(features) {
                 Need::Yes => kept.push((i, s.clone())),
                 Need::No(reason) => pruned.push(Pruned {
                     stage: s.name(),

@@ -1,6 +1,7 @@
 //! rayflow's pipeline framework: slots (SoA streams), the `Stage` trait, the stage graph
-//! (validation, pruning, DOT), variant configuration and the executors. It knows no
-//! concrete stage: kernels implement stages, the root crate assembles graphs.
+//! (validation, pruning, DOT) and the executors. It knows no concrete stage and no
+//! renderer setting: kernels implement stages (and hold the renderer's configuration),
+//! the root crate assembles graphs.
 
 pub mod cpu;
 pub mod gpu;
@@ -9,10 +10,11 @@ pub mod scatter;
 pub mod slot;
 pub mod stage;
 pub mod store;
-pub mod variant;
 
 pub use cpu::{CpuExecutor, StageTimings};
-pub use gpu::{AdapterPolicy, GpuContext, GpuError, GpuExecutor, GpuOptions, GpuResourceSet};
+pub use gpu::{
+    AdapterPolicy, GpuContext, GpuError, GpuExecutor, GpuOptions, GpuResourceSet, WorkDistribution,
+};
 pub use graph::{BounceLoop, GraphSpec, Pruned, StageGraph};
 pub use scatter::Scatter;
 pub use slot::{
@@ -20,10 +22,6 @@ pub use slot::{
 };
 pub use stage::{GpuKernel, Need, Stage};
 pub use store::{CpuCtx, SlotStore};
-pub use variant::{
-    AdaptiveSettings, Backend, ConvergenceCriterion, SamplerKind, TraversalLayout, TraversalScheme,
-    Variant, WorkDistribution,
-};
 
 #[derive(thiserror::Error, Debug)]
 pub enum PipelineError {
@@ -39,12 +37,9 @@ pub enum PipelineError {
         access: String,
         slot: String,
     },
-    #[error("{file}: {}{msg}", if key.is_empty() { String::new() } else { format!("key '{key}': ") })]
-    Variant {
-        file: String,
-        key: String,
-        msg: String,
-    },
+    /// A stage the caller asked to remove (`GraphSpec::build`) that the graph lacks.
+    #[error("unknown stage '{stage}' (this graph's stages: {})", known.join(", "))]
+    UnknownStage { stage: String, known: Vec<String> },
     #[error("graph: {0}")]
     Graph(String),
     #[error("slot: {0}")]

@@ -4,10 +4,9 @@ use rayflow_scenes::SceneFeatures;
 
 use crate::slot::SlotUse;
 use crate::store::CpuCtx;
-use crate::variant::Variant;
 use crate::PipelineError;
 
-/// Whether a scene and variant need a stage, and why not when they don't.
+/// Whether a scene needs a stage, and why not when it doesn't.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Need {
     Yes,
@@ -88,8 +87,9 @@ pub trait Stage<R>: Send + Sync {
     /// (carried round the back edge); elsewhere every read needs an upstream writer.
     fn reads(&self) -> Vec<SlotUse>;
     fn writes(&self) -> Vec<SlotUse>;
-    /// Pruning: does this scene and variant need the stage?
-    fn needed(&self, features: &SceneFeatures, variant: &Variant) -> Need;
+    /// Pruning: does this scene need the stage? (What the renderer's settings decide, the
+    /// stage was told when it was made.)
+    fn needed(&self, features: &SceneFeatures) -> Need;
     /// The specialisation this instance runs (e.g. "pinhole", "thin lens", "4 shadow rays").
     fn describe(&self) -> String {
         String::new()

@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use rayflow_accel::AccelKind;
-use rayflow_pipeline::{PipelineError, Variant};
+
+use rayflow_kernels::config::{ConfigError, Variant};
 use rayflow_scenes::Scene;
 use serde::Serialize;
 
@@ -200,12 +201,11 @@ fn resolve_variant(base: &Variant, v: &SuiteVariant) -> std::result::Result<Vari
     for (set, origin) in v.sets.iter().zip(&v.set_origins) {
         var = var
             .with_overrides(std::slice::from_ref(set))
-            .map_err(|e| match e {
-                PipelineError::Variant { key, msg, .. } => format!(
+            .map_err(|ConfigError { key, msg, .. }| {
+                format!(
                     "{origin}: variant '{}': override '{set}': key '{key}': {msg}",
                     v.name
-                ),
-                other => format!("{origin}: variant '{}': override '{set}': {other}", v.name),
+                )
             })?;
     }
     var.source = format!("{}: variant '{}'", v.at, v.name);
@@ -587,7 +587,7 @@ fn measure(
 
 fn fill(rec: &mut RunRecord, v: &Variant, m: Measured) {
     let r = &m.report;
-    rec.integrator = Some(v.integrator.clone());
+    rec.integrator = Some(v.integrator.name().to_string());
     rec.accel = Some(r.accel.backend.clone());
     rec.backend = Some(r.backend.to_string());
     rec.seed = Some(v.seed);

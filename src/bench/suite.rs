@@ -44,7 +44,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
-use rayflow_pipeline::Variant;
+use rayflow_kernels::config::Variant;
 use serde::Deserialize;
 use toml::Spanned;
 

@@ -13,12 +13,12 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{Criterion, Pass, TileScheduler, TILE_STATS_WGSL};
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::slots;
 use rayflow_pipeline::gpu::executor::create_pipeline;
 use rayflow_pipeline::gpu::{
     bytemuck, encode_dispatch, layout_entries, wgpu, BindKind, GpuContext,
 };
-use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use super::{scheduler_settings, AdaptiveReport};

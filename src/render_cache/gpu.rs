@@ -21,11 +21,11 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use glam::Vec4;
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::gpu::cache::{CacheMissKernel, CacheTables};
 use rayflow_kernels::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
-use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use crate::render_gpu::{GpuSession, SessionGraph};
@@ -266,9 +266,10 @@ impl<'a> GpuPasses<'a> {
         if let Some(&px) = candidates.first() {
             self.gather(&g, &[px], 0, None)?;
         }
-        let kind = integrators::lookup_kind(self.variant)?;
-        let empty =
-            rayflow_gi::cache::IrradianceCache::empty(kind, integrators::ward_params(self.variant));
+        let empty = rayflow_gi::cache::IrradianceCache::empty(
+            self.variant.cache.lookup,
+            integrators::ward_params(self.variant),
+        );
         self.misses(&empty, &g)?;
         // The build's ray count leaves these out.
         self.warm_up_rays = self.gather.counter(slots::COUNT_RAYS);

@@ -12,9 +12,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use rayflow_kernels::config::{GpuCount, Variant};
 use rayflow_pipeline::gpu::{AdapterPolicy, GpuContext, GpuError, GpuOptions};
-use rayflow_pipeline::variant::GpuCount;
-use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use super::{GpuInfo, GpuSession};

@@ -33,9 +33,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use rayflow_gi::cache::IrradianceCache;
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::{slots, SceneResources};
 use rayflow_pipeline::gpu::{GpuContext, GpuOptions};
-use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 
 use super::{miss_passes, HybridOutcome};

@@ -5,10 +5,10 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use rayflow_accel::{build_accel, AccelKind, Hit, RaySet};
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
 use rayflow_kernels::{KernelSettings, SceneResources};
 use rayflow_pipeline::gpu::GpuContext;
-use rayflow_pipeline::Variant;
 use rayflow_scenes::Scene;
 use serde::Serialize;
 

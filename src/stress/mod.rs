@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use rayflow_accel::{build_accel, AccelKind};
-use rayflow_pipeline::Variant;
+use rayflow_kernels::config::Variant;
 use rayflow_scenes::stress::{StressInfo, STRESS_SUITE};
 use rayflow_scenes::Scene;
 use serde::Serialize;

@@ -8,10 +8,11 @@ use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use rayflow_accel::{build_accel, AccelKind, RaySet};
+use rayflow_kernels::config::{TraversalScheme, Variant};
 use rayflow_kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
 use rayflow_kernels::gpu::BvhLayout;
 use rayflow_kernels::{KernelSettings, SceneResources};
-use rayflow_pipeline::{AdapterPolicy, GpuContext, TraversalScheme, Variant, WorkDistribution};
+use rayflow_pipeline::{AdapterPolicy, GpuContext, WorkDistribution};
 use rayflow_scenes::Scene;
 
 use super::compare::Answers;

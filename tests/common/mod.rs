@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use rayflow::config::Variant;
 use rayflow::image_io::RgbImage;
-use rayflow::pipeline::Variant;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
 use rayflow::scenes::Scene;
 

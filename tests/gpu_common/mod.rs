@@ -52,8 +52,8 @@ macro_rules! gpu_or_skip {
 }
 
 use rayflow::accel::{build_accel, AccelKind};
+use rayflow::config::Variant;
 use rayflow::kernels::{KernelSettings, SceneResources};
-use rayflow::pipeline::Variant;
 
 /// SceneResources of a built-in scene with a BVH2, as the render driver builds them.
 pub fn resources(scene: &str, width: u32, height: u32, variant: &Variant) -> SceneResources {

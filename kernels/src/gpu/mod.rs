@@ -198,8 +198,8 @@ impl BvhLayout {
     }
 
     /// The layout a variant asks for (`traversal.layout`); an error names the key.
-    pub fn from_variant(v: &rayflow_pipeline::Variant) -> Result<BvhLayout, String> {
-        use rayflow_pipeline::TraversalLayout as L;
+    pub fn from_variant(v: &crate::config::Variant) -> Result<BvhLayout, String> {
+        use crate::config::TraversalLayout as L;
         match v.traversal.layout {
             L::Stack => Ok(BvhLayout::Stack),
             L::Stackless => Ok(BvhLayout::Stackless),

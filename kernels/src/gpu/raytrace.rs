@@ -25,7 +25,9 @@ use rayflow_pipeline::gpu::executor::{create_pipeline, create_pipeline_with};
 use rayflow_pipeline::gpu::timestamps::Timestamps;
 use rayflow_pipeline::gpu::{layout_entries, validate_wgsl, BindKind, GpuContext, GpuError};
 use rayflow_pipeline::gpu::{wgpu, GpuResourceSet};
-use rayflow_pipeline::{TraversalScheme, Variant, WorkDistribution};
+use rayflow_pipeline::WorkDistribution;
+
+use crate::config::{TraversalScheme, Variant};
 
 use super::{walk_stack_wgsl, BvhLayout, SceneTables, StackMemory};
 use crate::resources::SceneResources;

@@ -1,16 +1,16 @@
 //! SceneResources on the GPU: the tables (built on the CPU, testable without a device) and
 //! their upload into bind group 1 as declared in scene.wgsl.
 
+use crate::config::SamplerKind;
 use glam::Vec3;
 use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuResourceSet};
-use rayflow_pipeline::SamplerKind;
 use rayflow_scenes::{MaterialKind, Scene};
 
 use super::types::*;
+use crate::config::LightSamplerKind;
 use crate::light_bvh::LightNode;
 use crate::lights::{LightRef, LightSampler, NOT_A_LIGHT};
 use crate::resources::SceneResources;
-use rayflow_pipeline::variant::LightSamplerKind;
 
 /// Everything bind group 1 holds, as Pod arrays.
 pub struct SceneTables {

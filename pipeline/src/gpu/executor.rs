@@ -17,7 +17,6 @@ use std::time::Duration;
 use crate::cpu::StageTimings;
 use crate::graph::StageGraph;
 use crate::slot::{Elem, Sizes, QUEUE_ITEMS};
-use crate::variant::WorkDistribution;
 
 use super::arena::{entry_wgsl, ArenaKind, ArenaLayout, Distribution, QUEUE_NONEMPTY_FLIPS};
 use super::compose::{validate_wgsl, ShaderLibrary};
@@ -46,6 +45,18 @@ pub fn next_chunk(k: u32, prev: Option<u32>, live: u32, k0: u32) -> u32 {
         return MAX_CHUNK;
     }
     (left as u32 + 1).clamp(k0, MAX_CHUNK)
+}
+
+/// How the kernels that declare themselves persistent spread their items over the GPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum WorkDistribution {
+    /// One thread per item.
+    #[default]
+    Plain,
+    /// Persistent threads, a static share of the items per workgroup (the paper).
+    PersistentStatic,
+    /// Persistent threads fetching batches from an atomic counter (Aila & Laine).
+    PersistentAtomic,
 }
 
 #[derive(Clone, Debug)]

@@ -20,7 +20,7 @@ pub use context::{AdapterPolicy, ContextOptions, GpuContext};
 pub use error::GpuError;
 pub use executor::{
     compose_graph, compose_stage, encode_dispatch, layout_entries, BindKind, GpuExecutor,
-    GpuOptions, GpuResourceSet,
+    GpuOptions, GpuResourceSet, WorkDistribution,
 };
 pub use probe::{run_probe, Probe};
 pub use wgpu;

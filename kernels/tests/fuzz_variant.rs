@@ -1,14 +1,14 @@
 //! Bounded fuzzing of the variant TOML and of `--set` overrides. A mutated
 //! variant either parses into one that passes `check()` and survives a TOML round trip, or
 //! fails with an error that names the file (or the `--set` key). Never a panic.
-//! Longer run: raise the count `config` is given below and run `cargo test --release -p rayflow-pipeline --test fuzz_variant`.
+//! Longer run: raise the count `config` is given below and run `cargo test --release -p rayflow-kernels --test fuzz_variant`.
 
 #[path = "../../scenes/fuzz/mutate.rs"]
 mod mutate;
 
 use proptest::prelude::*;
 use proptest::test_runner::Config;
-use rayflow_pipeline::Variant;
+use rayflow_kernels::config::Variant;
 
 const SEED: &str = include_str!("../../scenes/fuzz/corpus/variant.toml");
 

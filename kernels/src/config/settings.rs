@@ -1,66 +1,15 @@
-//! Variant configuration: which integrator, backend, accel, traversal scheme, sampler and
-//! settings a render uses. Read from TOML; unknown keys and out-of-range values are errors
-//! that name the key and the file.
+//! The variant's sections (`[path]`, `[shadow]`, `[cache]`, ...): their keys, defaults and
+//! range checks. Each default that was chosen by measurement says what it measured.
 
+use rayflow_gi::cache::LookupKind;
+use rayflow_pipeline::WorkDistribution;
 use serde::{Deserialize, Serialize};
 
-use crate::PipelineError;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Backend {
-    #[default]
-    Cpu,
-    Gpu,
-    Auto,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum TraversalScheme {
-    /// The paper's uber-kernel: traversal and triangle tests in one kernel.
-    #[default]
-    Fused,
-    /// traverse writes candidate leaves, intersect consumes them.
-    Split,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum WorkDistribution {
-    /// One thread per ray.
-    #[default]
-    Plain,
-    /// Persistent threads, a static share of tiles per workgroup (the paper).
-    PersistentStatic,
-    /// Persistent threads fetching batches from an atomic counter (Aila & Laine).
-    PersistentAtomic,
-}
-
-/// How the accel structure is laid out for GPU traversal (`traversal.layout`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum TraversalLayout {
-    /// Binary BVH, near child first, short stack.
-    #[default]
-    Stack,
-    /// Binary BVH with escape indices (no stack).
-    Stackless,
-    /// obvhs' compressed wide BVH8 (Ylitie et al. 2017).
-    Cwbvh,
-    /// The SAH kd-tree.
-    Kdtree,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum SamplerKind {
-    /// Owen-scrambled Sobol (Burley 2020), per-pixel scramble.
-    #[default]
-    Sobol,
-    /// Independent uniform random numbers from a counter-based hash.
-    Independent,
-}
+use super::named::{
+    serde_named, ConvergenceCriterion, LightSamplerKind, SamplerKind, TraversalLayout,
+    TraversalScheme,
+};
+use super::ConfigError;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -96,25 +45,10 @@ impl Default for ShadowSettings {
     }
 }
 
-/// How light sampling picks the light of a sample (`lights.sampler`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum LightSamplerKind {
-    /// By power, from one global CDF (the shading point is ignored).
-    Power,
-    /// By importance at the shading point and its normal, descending a light BVH (pbrt-v4's
-    /// `BVHLightSampler`): near lights facing the point are picked more often. The default,
-    /// as in pbrt-v4: with many lights it halves the error at equal samples (Conference
-    /// room `path` 1.13e-2 → 6.0e-3, `hybrid` 7.9e-3 → 2.7e-3, 250×169, 16 spp) and with one
-    /// light it matches power; only where the receivers lie on a tessellated emitter (the
-    /// furnace) does power's area sampling do better.
-    #[default]
-    Bvh,
-}
-
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct LightSettings {
+    /// `lights.sampler`.
     pub sampler: LightSamplerKind,
 }
 
@@ -148,6 +82,8 @@ impl Default for PoolSettings {
 #[serde(deny_unknown_fields, default)]
 pub struct TraversalSettings {
     pub scheme: TraversalScheme,
+    /// The executor's distribution of the tracing stages' work on the GPU.
+    #[serde(with = "serde_named")]
     pub distribution: WorkDistribution,
     /// Candidate leaves per ray per traverse pass in the split scheme.
     pub leaf_list: u32,
@@ -222,18 +158,11 @@ impl Default for AdaptiveSettings {
     }
 }
 
-/// `odd-even`: the paper's largest |odd mean − even mean| over the tile's pixels;
-/// `normalised`: the tile mean of |I − A| / √I (Dammertz et al. 2010).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum ConvergenceCriterion {
-    #[default]
-    OddEven,
-    Normalised,
-}
-
 impl AdaptiveSettings {
-    fn check<E>(&self, err: &dyn Fn(&str, String) -> Result<(), E>) -> Result<(), E> {
+    pub(super) fn check(
+        &self,
+        err: &dyn Fn(&str, String) -> Result<(), ConfigError>,
+    ) -> Result<(), ConfigError> {
         let ranges: [(&str, u32, u32, u32); 6] = [
             ("adaptive.tile", self.tile, 1, 256),
             ("adaptive.rays_per_pixel", self.rays_per_pixel, 1, 4096),
@@ -278,7 +207,8 @@ impl AdaptiveSettings {
 pub struct CacheSettings {
     /// Lookup structure: `octree` (the paper's multiple-reference octree), `kdtree`
     /// (Wang et al.), `hashgrid` (multi-level hash grid of validity spheres), `brute`.
-    pub lookup: String,
+    #[serde(with = "serde_named")]
+    pub lookup: LookupKind,
     /// Gather sectors: M strata in θ (uniform in cos²θ) by N in φ. Default 12×36: at equal
     /// time (hybrid, `--time 20`, 256×256 on 2 idle cores) it beat 16×48, whose gather took
     /// most of the budget, and 8×24, whose noisier records left blotches (relMSE floor).
@@ -383,7 +313,7 @@ pub struct CacheSettings {
 impl Default for CacheSettings {
     fn default() -> Self {
         CacheSettings {
-            lookup: "octree".into(),
+            lookup: LookupKind::Octree,
             sectors_theta: 12,
             sectors_phi: 36,
             accuracy: 0.4,
@@ -468,10 +398,10 @@ impl CacheSettings {
         (self.top_quad(width, height) >> (pass + 3).min(31)).max(floor)
     }
 
-    fn check(
+    pub(super) fn check(
         &self,
-        err: &dyn Fn(&str, String) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
+        err: &dyn Fn(&str, String) -> Result<(), ConfigError>,
+    ) -> Result<(), ConfigError> {
         let m = self.sectors_theta * self.sectors_phi.max(1);
         if !(1..=256).contains(&self.sectors_theta) || !(3..=1024).contains(&self.sectors_phi) {
             return err(
@@ -584,279 +514,5 @@ impl CacheSettings {
             );
         }
         Ok(())
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Variant {
-    /// Where the variant came from (file name or "defaults"), for error messages.
-    #[serde(skip)]
-    pub source: String,
-    /// `path`, `direct`, `direct+cache` or `hybrid`.
-    pub integrator: String,
-    pub backend: Backend,
-    /// Acceleration structure backend, by name (`bvh2`, `bvh2-hq`, ...).
-    pub accel: String,
-    pub seed: u64,
-    pub sampler: SamplerSettings,
-    pub path: PathSettings,
-    pub shadow: ShadowSettings,
-    pub lights: LightSettings,
-    pub pool: PoolSettings,
-    pub traversal: TraversalSettings,
-    pub graph: GraphSettings,
-    pub cache: CacheSettings,
-    pub adaptive: AdaptiveSettings,
-    /// GPUs of a GPU render: `"1"`, a count, or `"all"` (every hardware GPU).
-    pub gpus: String,
-}
-
-/// The variant's `gpus` key: how many devices a GPU render spreads over.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GpuCount {
-    All,
-    N(usize),
-}
-
-impl GpuCount {
-    pub fn parse(s: &str) -> Option<GpuCount> {
-        let t = s.trim();
-        if t.eq_ignore_ascii_case("all") {
-            return Some(GpuCount::All);
-        }
-        t.parse::<usize>()
-            .ok()
-            .filter(|&n| (1..=64).contains(&n))
-            .map(GpuCount::N)
-    }
-}
-
-impl Default for Variant {
-    fn default() -> Self {
-        Variant {
-            source: "defaults".into(),
-            integrator: "path".into(),
-            backend: Backend::Cpu,
-            accel: "bvh2".into(),
-            seed: 0,
-            sampler: SamplerSettings::default(),
-            path: PathSettings::default(),
-            shadow: ShadowSettings::default(),
-            lights: LightSettings::default(),
-            pool: PoolSettings::default(),
-            traversal: TraversalSettings::default(),
-            graph: GraphSettings::default(),
-            cache: CacheSettings::default(),
-            adaptive: AdaptiveSettings::default(),
-            gpus: "1".into(),
-        }
-    }
-}
-
-/// Line and column (1-based) of a byte offset.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1;
-    (line, col)
-}
-
-impl Variant {
-    /// Parse a variant file's text; `source` names the file in errors.
-    pub fn from_toml(text: &str, source: &str) -> Result<Variant, PipelineError> {
-        let mut v: Variant = toml::from_str(text).map_err(|e| {
-            let (file, key) = match e.span() {
-                Some(sp) => {
-                    let (l, c) = line_col(text, sp.start);
-                    (
-                        format!("{source}:{l}:{c}"),
-                        text[sp.clone()].trim().to_string(),
-                    )
-                }
-                None => (source.to_string(), String::new()),
-            };
-            PipelineError::Variant {
-                file,
-                key,
-                msg: e.message().to_string(),
-            }
-        })?;
-        v.source = source.to_string();
-        v.check()?;
-        Ok(v)
-    }
-
-    /// Read a variant file.
-    pub fn load(path: &std::path::Path) -> Result<Variant, PipelineError> {
-        let text = std::fs::read_to_string(path).map_err(|e| PipelineError::Variant {
-            file: path.display().to_string(),
-            key: String::new(),
-            msg: format!("cannot read: {e}"),
-        })?;
-        Variant::from_toml(&text, &path.display().to_string())
-    }
-
-    /// Apply `KEY=VALUE` overrides by dotted path (`shadow.rays=4`). VALUE is read as a TOML
-    /// value, or as a string when it is not one (`accel=bvh2`).
-    pub fn with_overrides(&self, sets: &[String]) -> Result<Variant, PipelineError> {
-        if sets.is_empty() {
-            return Ok(self.clone());
-        }
-        let mut table = toml::Table::try_from(self)
-            .map_err(|e| PipelineError::Graph(format!("variant: {e}")))?;
-        for s in sets {
-            let (key, value) = s.split_once('=').ok_or_else(|| PipelineError::Variant {
-                file: "--set".into(),
-                key: s.clone(),
-                msg: "expected KEY=VALUE".into(),
-            })?;
-            let key = key.trim();
-            let value = value.trim();
-            let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("x = {value}"))
-                .ok()
-                .and_then(|mut t| t.remove("x"))
-                .unwrap_or_else(|| toml::Value::String(value.to_string()));
-            let parts: Vec<&str> = key.split('.').collect();
-            let mut t = &mut table;
-            for (i, p) in parts.iter().enumerate() {
-                if i + 1 == parts.len() {
-                    t.insert(p.to_string(), parsed.clone());
-                } else {
-                    let e = t
-                        .entry(p.to_string())
-                        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-                    t = e.as_table_mut().ok_or_else(|| PipelineError::Variant {
-                        file: "--set".into(),
-                        key: key.to_string(),
-                        msg: format!("'{p}' is not a table"),
-                    })?;
-                }
-            }
-            // Check each override on its own so the error names the key that is wrong.
-            let trial: Result<Variant, _> = toml::Value::Table(table.clone()).try_into();
-            if let Err(e) = trial {
-                return Err(PipelineError::Variant {
-                    file: "--set".into(),
-                    key: key.to_string(),
-                    msg: e.message().to_string(),
-                });
-            }
-        }
-        let mut v: Variant =
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| PipelineError::Variant {
-                    file: "--set".into(),
-                    key: String::new(),
-                    msg: e.message().to_string(),
-                })?;
-        v.source = format!("{} + --set", self.source);
-        v.check()?;
-        Ok(v)
-    }
-
-    /// Range checks that serde cannot express.
-    pub fn check(&self) -> Result<(), PipelineError> {
-        let err = |key: &str, msg: String| {
-            Err(PipelineError::Variant {
-                file: self.source.clone(),
-                key: key.into(),
-                msg,
-            })
-        };
-        if !(1..=64).contains(&self.shadow.rays) {
-            return err(
-                "shadow.rays",
-                format!("{} is out of range 1..=64", self.shadow.rays),
-            );
-        }
-        if self.path.max_depth == 0 || self.path.max_depth > 4096 {
-            return err(
-                "path.max_depth",
-                format!("{} is out of range 1..=4096", self.path.max_depth),
-            );
-        }
-        if self.pool.paths < 64 || self.pool.paths > (1 << 26) {
-            return err(
-                "pool.paths",
-                format!("{} is out of range 64..=67108864", self.pool.paths),
-            );
-        }
-        if self.pool.gpu_paths > (1 << 26) {
-            return err(
-                "pool.gpu_paths",
-                format!(
-                    "{} is out of range 0..=67108864 (0: chosen by the render)",
-                    self.pool.gpu_paths
-                ),
-            );
-        }
-        if !(1..=(1 << 20)).contains(&self.pool.gpu_mib) {
-            return err(
-                "pool.gpu_mib",
-                format!("{} is out of range 1..=1048576", self.pool.gpu_mib),
-            );
-        }
-        if !(1..=64).contains(&self.traversal.leaf_list) {
-            return err(
-                "traversal.leaf_list",
-                format!("{} is out of range 1..=64", self.traversal.leaf_list),
-            );
-        }
-        self.cache.check(&err)?;
-        self.adaptive.check(&err)?;
-        if GpuCount::parse(&self.gpus).is_none() {
-            return err(
-                "gpus",
-                format!("'{}': expected a count in 1..=64 or \"all\"", self.gpus),
-            );
-        }
-        Ok(())
-    }
-
-    /// The `gpus` key, parsed (checked by [`check`](Self::check)).
-    pub fn gpu_count(&self) -> GpuCount {
-        GpuCount::parse(&self.gpus).unwrap_or(GpuCount::N(1))
-    }
-
-    /// Check a name-valued key against the names the caller knows (integrators, accels).
-    pub fn check_name(&self, key: &str, value: &str, known: &[&str]) -> Result<(), PipelineError> {
-        if known.contains(&value) {
-            Ok(())
-        } else {
-            Err(PipelineError::Variant {
-                file: self.source.clone(),
-                key: key.into(),
-                msg: format!("unknown value '{value}' (known: {})", known.join(", ")),
-            })
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn gpu_pool_keys_default_set_and_check() {
-        let d = Variant::default();
-        assert_eq!((d.pool.gpu_paths, d.pool.gpu_mib), (0, 2048));
-        let v = d
-            .with_overrides(&["pool.gpu_paths=65536".into(), "pool.gpu_mib=4096".into()])
-            .unwrap();
-        assert_eq!((v.pool.gpu_paths, v.pool.gpu_mib), (65536, 4096));
-        let v = Variant::from_toml("[pool]\ngpu_paths = 1\ngpu_mib = 1\n", "t.toml").unwrap();
-        assert_eq!((v.pool.gpu_paths, v.pool.gpu_mib), (1, 1));
-        for (set, key) in [
-            ("pool.gpu_paths=67108865", "pool.gpu_paths"),
-            ("pool.gpu_mib=0", "pool.gpu_mib"),
-            ("pool.gpu_mib=1048577", "pool.gpu_mib"),
-        ] {
-            match d.with_overrides(&[set.into()]) {
-                Err(PipelineError::Variant { key: k, .. }) => assert_eq!(k, key, "{set}"),
-                other => panic!("{set}: {other:?}"),
-            }
-        }
     }
 }
