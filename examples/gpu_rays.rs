@@ -1,10 +1,10 @@
 //! Measure the GPU ray-set tracer (kernels::gpu::raytrace) on a scene's primary, shadow and
-//! diffuse rays for every layout x scheme x distribution (and workgroup sizes, leaf lists,
+//! diffuse rays for every GPU accel x scheme x distribution (and workgroup sizes, leaf lists,
 //! trusted shaders), checking every answer against the CPU accel, and print a table of
 //! Mrays/s from the GPU timestamps (until `rayflow study` measures the same).
 //!
 //! cargo run --release --example gpu_rays -- --scene ../shared/scenes/conference \
-//!     [--width 1920 --height 1200] [--layouts stack,stackless,cwbvh,kdtree] [--schemes fused,split]
+//!     [--width 1920 --height 1200] [--accels bvh2,bvh2-stackless,cwbvh,kdtree] [--schemes fused,split]
 //!     [--dists plain,persistent-static,persistent-atomic] [--wg 64] [--leaf-list 8]
 //!     [--trusted 0] [--groups 0] [--wg-stack 0] [--reps 3] [--warmup 0.3] [--tile 0x0] [--out DIR]
 //!
@@ -20,9 +20,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use rayflow::accel::{build_accel, AccelKind, Hit, RaySet};
-use rayflow::config::{TraversalScheme, Variant};
+use rayflow::config::{Accel, TraversalScheme, Variant};
 use rayflow::kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::pipeline::gpu::{AdapterPolicy, GpuContext};
 use rayflow::pipeline::WorkDistribution;
@@ -175,11 +174,12 @@ fn main() -> Result<()> {
         None => bail!("no Vulkan adapter"),
     };
     eprintln!("adapter: {}", ctx.describe());
-    let layouts = a.list("layouts", "stack,stackless,cwbvh,kdtree", |s| {
-        BvhLayout::parse(s).with_context(|| format!("--layouts: unknown layout '{s}'"))
+    let accels = a.list("accels", "bvh2,bvh2-stackless,cwbvh,kdtree", |s| {
+        s.parse::<Accel>()
+            .map_err(|e| anyhow::anyhow!("--accels: {e}"))
     })?;
-    // The kdtree layout walks a kd-tree accel (built only when asked for).
-    let kd_res = if layouts.contains(&BvhLayout::Kdtree) {
+    // The kd-tree walk walks a kd-tree accel (built only when asked for).
+    let kd_res = if accels.iter().any(|x| x.cpu() == AccelKind::KdTree) {
         let t0 = Instant::now();
         let kd = build_accel(AccelKind::KdTree, &g.positions, &g.triangles)?;
         eprintln!("kd-tree built in {:.2} s", t0.elapsed().as_secs_f64());
@@ -208,7 +208,7 @@ fn main() -> Result<()> {
         "---|".repeat(sets.len())
     );
     println!("{}", table.trim_end());
-    for &layout in &layouts {
+    for &accel in &accels {
         for &sc in &schemes {
             for &d in &dists {
                 for &wg in &wgs {
@@ -224,7 +224,7 @@ fn main() -> Result<()> {
                                 .flat_map(|g| wg_stacks.iter().map(move |w| (g, w)))
                             {
                                 let cfg = TraceConfig {
-                                    layout,
+                                    accel,
                                     scheme: sc,
                                     distribution: d,
                                     leaf_list: k,
@@ -236,8 +236,8 @@ fn main() -> Result<()> {
                                     warmup_seconds: warmup,
                                     ..TraceConfig::default()
                                 };
-                                let r = match (layout, &kd_res) {
-                                    (BvhLayout::Kdtree, Some(k)) => k,
+                                let r = match &kd_res {
+                                    Some(k) if accel.cpu() == AccelKind::KdTree => k,
                                     _ => &res,
                                 };
                                 let row = measure(&ctx, r, &cfg, &sets, &cpu);

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
-use rayflow_kernels::config::{Backend, Integrator, Named};
+use rayflow_kernels::config::{Accel, Backend, Integrator, Named};
 
 /// "Shorthand for --set KEY=NAME (a, b, c)": a shorthand flag's help, from the key's names.
 fn shorthand<T: Named>() -> String {
@@ -199,8 +199,7 @@ pub struct VariantArgs {
     pub integrator: Option<String>,
     #[arg(long, help = shorthand::<Backend>())]
     pub backend: Option<String>,
-    /// Shorthand for --set accel=NAME (bvh2, bvh2-hq, kdtree, kdtree-clip, brute).
-    #[arg(long)]
+    #[arg(long, help = shorthand::<Accel>())]
     pub accel: Option<String>,
     /// Shorthand for --set seed=S.
     #[arg(long)]

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_accel::{AccelKind, AccelStats};
+use rayflow_accel::AccelStats;
 use rayflow_kernels::config::Variant;
 use rayflow_kernels::{slots, KernelSettings, SceneResources};
 use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph};
@@ -29,18 +29,7 @@ pub fn scene_resources(
     scene
         .validate()
         .with_context(|| format!("scene '{}'", scene.name))?;
-    let kind = AccelKind::parse(&variant.accel).with_context(|| {
-        format!(
-            "{}: key 'accel': unknown accel '{}' (known: {})",
-            variant.source,
-            variant.accel,
-            AccelKind::all()
-                .iter()
-                .map(|k| k.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    })?;
+    let kind = variant.accel.cpu();
     let t = Instant::now();
     // Flat `kind` for a scene without instances; two-level over `kind` otherwise.
     let accel = rayflow_kernels::motion::build_scene_accel(kind, &scene)

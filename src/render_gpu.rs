@@ -179,11 +179,6 @@ pub fn auto_context() -> Option<Arc<GpuContext>> {
     }
 }
 
-/// The GPU layout of the accel structure: the variant's `traversal.layout`.
-pub fn gpu_layout(variant: &Variant) -> Result<kgpu::BvhLayout> {
-    kgpu::BvhLayout::from_variant(variant).map_err(anyhow::Error::msg)
-}
-
 /// The tracing target of the GPU batch log: each batch's wall time, each clock warm-up's
 /// submissions and the bench's settling between runs, as debug events (`rayflow --log
 /// rayflow::gpu::batches=debug`).
@@ -269,7 +264,7 @@ pub fn is_refusal(e: &anyhow::Error) -> bool {
     })
 }
 
-/// Render with the executor on `ctx` (BVH layout from the variant's `traversal.layout`).
+/// Render with the executor on `ctx` (the accel's GPU walk from the variant's `accel`).
 pub fn render_on(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
@@ -277,19 +272,7 @@ pub fn render_on(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, GpuInfo)> {
-    render_on_layout(ctx, scene, variant, opts, gpu_opts, gpu_layout(variant)?)
-}
-
-/// Render with the executor on `ctx` and the BVH laid out as `layout`.
-pub fn render_on_layout(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-    gpu_opts: &GpuOptions,
-    layout: kgpu::BvhLayout,
-) -> Result<(RenderReport, GpuInfo)> {
-    render_layout_inner(ctx.clone(), scene, variant, opts, gpu_opts, layout).map_err(|e| {
+    render_on_inner(ctx.clone(), scene, variant, opts, gpu_opts).map_err(|e| {
         // A failure on a lost device is the loss's consequence: say so first (a poll
         // delivers the device-lost callback).
         let _ = ctx.device.poll(wgpu::PollType::Poll);
@@ -303,13 +286,12 @@ pub fn render_on_layout(
     })
 }
 
-fn render_layout_inner(
+fn render_on_inner(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
     variant: &Variant,
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
-    layout: kgpu::BvhLayout,
 ) -> Result<(RenderReport, GpuInfo)> {
     let (w, h) = (opts.width, opts.height);
     let pixels = (w * h) as usize;
@@ -317,15 +299,7 @@ fn render_layout_inner(
         Budget::Spp(s) => Some(s as u64 * pixels as u64),
         Budget::Seconds(_) => None,
     };
-    let mut session = GpuSession::new(
-        ctx.clone(),
-        scene,
-        variant,
-        (w, h),
-        gpu_opts,
-        layout,
-        total_items,
-    )?;
+    let mut session = GpuSession::new(ctx.clone(), scene, variant, (w, h), gpu_opts, total_items)?;
     let report = crate::render::render_passes(&mut session, opts, &Default::default())?;
     Ok((report, session.info()))
 }
@@ -391,7 +365,6 @@ impl GpuSession {
         variant: &Variant,
         (w, h): (u32, u32),
         gpu_opts: &GpuOptions,
-        layout: kgpu::BvhLayout,
         total_items: Option<u64>,
     ) -> Result<GpuSession> {
         let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
@@ -400,7 +373,6 @@ impl GpuSession {
             (&res, build_time),
             variant,
             gpu_opts,
-            layout,
             total_items,
             SessionGraph::Integrator,
         )
@@ -418,7 +390,6 @@ impl GpuSession {
         (res, build_time): (&rayflow_kernels::SceneResources, Duration),
         variant: &Variant,
         gpu_opts: &GpuOptions,
-        layout: kgpu::BvhLayout,
         total_items: Option<u64>,
         graph: SessionGraph,
     ) -> Result<GpuSession> {
@@ -426,7 +397,8 @@ impl GpuSession {
         let accel_stats = res.accel.stats().clone();
         let features = res.scene.features();
         let with_cache = |cache: &Arc<rayflow_gi::cache::IrradianceCache>| -> Result<_> {
-            let tables = kgpu::SceneTables::build_with(res, layout).map_err(anyhow::Error::msg)?;
+            let tables =
+                kgpu::SceneTables::build_with(res, variant.accel).map_err(anyhow::Error::msg)?;
             kgpu::cache::CacheTables::build(cache)
                 .upload_with_scene(&ctx, &tables)
                 .context("uploading the scene and the irradiance cache to the GPU")
@@ -435,7 +407,8 @@ impl GpuSession {
         let (graph, set, stats) = match graph {
             SessionGraph::Integrator => (
                 crate::integrators::build_graph(&features, variant)?,
-                kgpu::upload_with(&ctx, res, layout).context("uploading the scene to the GPU")?,
+                kgpu::upload_with(&ctx, res, variant.accel)
+                    .context("uploading the scene to the GPU")?,
                 STATS,
             ),
             SessionGraph::Hybrid(cache) => (

@@ -234,7 +234,7 @@ fn help_lists_every_integrator_and_accel_the_code_accepts() {
     shown.sort();
     assert_eq!(shown, known, "--integrator's help");
     let mut accels = listed("--accel");
-    let mut known: Vec<String> = rayflow_accel::AccelKind::all()
+    let mut known: Vec<String> = rayflow::config::Accel::ALL
         .iter()
         .map(|k| k.name().to_string())
         .collect();

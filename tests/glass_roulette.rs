@@ -19,10 +19,9 @@
 mod common;
 mod gpu_common;
 
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, RenderReport};
-use rayflow::render_gpu::render_on_layout;
+use rayflow::render_gpu::render_on;
 
 const SIZE: u32 = 24;
 const SPP: u32 = 64;
@@ -53,13 +52,12 @@ fn gpu_render(
     sets: &[&str],
 ) -> RenderReport {
     let o = common::spp_options(SIZE, SIZE, SPP);
-    let (r, _) = render_on_layout(
+    let (r, _) = render_on(
         ctx.clone(),
         common::scene_arc(SCENE),
         &variant(sets),
         &o,
         &GpuOptions::default(),
-        BvhLayout::Stack,
     )
     .expect("gpu render");
     assert_eq!(r.backend, "gpu");

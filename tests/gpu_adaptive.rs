@@ -12,7 +12,6 @@ use rayflow::config::{Backend, Variant};
 use rayflow::gi::adaptive::{
     tile_error, Criterion, PixelSums, SchedulerSettings, TileScheduler, TILE_STATS_WGSL,
 };
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::wgpu::naga;
 use rayflow::pipeline::gpu::{validate_wgsl, GpuOptions, ShaderLibrary};
 use rayflow::render::{Budget, RenderOptions};
@@ -89,16 +88,8 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
         ..Variant::default()
     };
     let (w, h) = (40, 24);
-    let mut session = GpuSession::new(
-        ctx.clone(),
-        scene,
-        &v,
-        (w, h),
-        &GpuOptions::default(),
-        BvhLayout::Stack,
-        None,
-    )
-    .unwrap();
+    let mut session =
+        GpuSession::new(ctx.clone(), scene, &v, (w, h), &GpuOptions::default(), None).unwrap();
     let settings = SchedulerSettings {
         tmax: 100,
         rays_per_pixel: 5,

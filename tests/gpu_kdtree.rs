@@ -11,9 +11,10 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind, Ray};
+use rayflow::config::Accel;
 use rayflow::config::Variant;
 use rayflow::kernels::gpu::kdtree::kdtree_tables;
-use rayflow::kernels::gpu::{walk_stack_wgsl, BvhLayout, SceneTables, StackMemory};
+use rayflow::kernels::gpu::{walk_stack_wgsl, SceneTables, StackMemory};
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::scenes::Vec3;
 
@@ -147,7 +148,7 @@ fn check(scene_name: &str, kind: AccelKind, n: usize) {
     );
     // The scene tables of the stack layout with the kd-tree's words, triangles and
     // dilation, and the library's layout module switched to kdtree.wgsl.
-    let mut tables = SceneTables::build_with(&res, BvhLayout::Stack).unwrap();
+    let mut tables = SceneTables::build_with(&res, Accel::Bvh2).unwrap();
     tables.nodes = kd_tables.node_words.clone();
     tables.tris = kd_tables.tris.clone();
     tables.scene.scene_abs_max = kd_tables.scene_abs_max;

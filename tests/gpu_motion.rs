@@ -206,15 +206,9 @@ fn moving_scene_render_matches_cpu() {
     let o = common::spp_options(32, 32, 16);
     let variant = Variant::default();
     let cpu = render(scene.clone(), &variant, &o).unwrap();
-    let (gpu, _) = rayflow::render_gpu::render_on_layout(
-        ctx,
-        scene.clone(),
-        &variant,
-        &o,
-        &GpuOptions::default(),
-        rayflow::kernels::gpu::BvhLayout::Stack,
-    )
-    .unwrap();
+    let (gpu, _) =
+        rayflow::render_gpu::render_on(ctx, scene.clone(), &variant, &o, &GpuOptions::default())
+            .unwrap();
     assert_eq!(gpu.backend, "gpu");
     gpu_common::assert_images_agree("moving scene", &cpu, &gpu);
     // The bound has power: the same scene at rest (shutter closed at open) differs.
@@ -230,19 +224,21 @@ fn moving_scene_render_matches_cpu() {
 }
 
 #[test]
-fn other_layouts_refuse_an_instanced_scene_naming_the_key() {
+fn other_walks_refuse_an_instanced_scene_naming_the_accels() {
     let scene = Arc::new(moving_scene("layouts"));
     let (res, _) =
         rayflow::render_cache::scene_resources(scene, &Variant::default(), 32, 32).unwrap();
-    for layout in [
-        rayflow::kernels::gpu::BvhLayout::Stackless,
-        rayflow::kernels::gpu::BvhLayout::Cwbvh,
+    for accel in [
+        rayflow::config::Accel::Bvh2Stackless,
+        rayflow::config::Accel::Cwbvh,
     ] {
-        let err = SceneTables::build_with(&res, layout)
+        let err = SceneTables::build_with(&res, accel)
             .err()
             .expect("an error");
         assert!(
-            err.contains("instances") && err.contains("traversal.layout"),
+            err.contains("instances")
+                && err.contains("bvh2 or bvh2-hq")
+                && err.contains(accel.name()),
             "{err}"
         );
     }

@@ -1,5 +1,6 @@
 //! The GPU ray-set tracer (kernels::gpu::raytrace) gives the CPU accel's answers for every
-//! layout (stack, stackless, cwbvh, kdtree) x scheme x distribution: closest hits with the same prim and t within 1e-6
+//! GPU walk (one accel each: bvh2, bvh2-stackless, cwbvh, kdtree) x scheme x distribution:
+//! closest hits with the same prim and t within 1e-6
 //! relative, the same any-hit answers, on the study's primary, diffuse and shadow rays in
 //! the Cornell box and the bunny. Ties need bit-identical arithmetic (see gpu_traverse.rs):
 //! none may differ on lavapipe, at most 0.1% of the rays on a hardware GPU. The split
@@ -11,9 +12,8 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::accel::{build_accel, AccelKind, RaySet};
-use rayflow::config::{TraversalLayout, TraversalScheme, Variant};
+use rayflow::config::{Accel, TraversalScheme, Variant};
 use rayflow::kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::pipeline::WorkDistribution;
 use rayflow::scenes::Scene;
@@ -48,7 +48,7 @@ fn ray_sets(res: &SceneResources, count: usize) -> Vec<RaySet> {
 
 fn configs() -> Vec<TraceConfig> {
     let mut v = Vec::new();
-    for layout in BvhLayout::ALL {
+    for accel in Accel::one_per_walk() {
         for scheme in [TraversalScheme::Fused, TraversalScheme::Split] {
             for distribution in [
                 WorkDistribution::Plain,
@@ -56,7 +56,7 @@ fn configs() -> Vec<TraceConfig> {
                 WorkDistribution::PersistentAtomic,
             ] {
                 v.push(TraceConfig {
-                    layout,
+                    accel,
                     scheme,
                     distribution,
                     leaf_list: 3,
@@ -79,7 +79,7 @@ fn check_scene(what: &str, scene: Scene, count: usize) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = Arc::new(scene);
     let res = &resources(scene.clone(), AccelKind::Bvh2Fast);
-    // The kdtree layout walks a kd-tree accel; the answers to match are the BVH2's.
+    // The kdtree walk walks a kd-tree accel; the answers to match are the BVH2's.
     let kd_res = &resources(scene, AccelKind::KdTree);
     let sets = ray_sets(res, count);
     // The CPU answers, once.
@@ -95,7 +95,7 @@ fn check_scene(what: &str, scene: Scene, count: usize) {
         .collect();
     let mut failures = Vec::new();
     for cfg in configs() {
-        let layout_res = if cfg.layout == BvhLayout::Kdtree {
+        let layout_res = if cfg.accel.cpu() == AccelKind::KdTree {
             kd_res
         } else {
             res
@@ -171,36 +171,45 @@ fn bunny_rays_match_cpu_for_every_configuration() {
 }
 
 #[test]
-fn layout_comes_from_the_variant_and_unknown_layouts_name_the_key() {
+fn the_walk_comes_from_the_accel_and_the_old_layout_key_says_the_new_name() {
     let v = Variant::default()
-        .with_overrides(&[
-            "traversal.layout=cwbvh".into(),
-            "traversal.scheme=split".into(),
-        ])
+        .with_overrides(&["accel=cwbvh".into(), "traversal.scheme=split".into()])
         .unwrap();
-    assert_eq!(v.traversal.layout, TraversalLayout::Cwbvh);
     let cfg = TraceConfig::from_variant(&v).unwrap();
     assert_eq!(
-        (cfg.layout, cfg.scheme),
-        (BvhLayout::Cwbvh, TraversalScheme::Split)
+        (cfg.accel, cfg.scheme),
+        (Accel::Cwbvh, TraversalScheme::Split)
     );
-    assert_eq!(Variant::default().traversal.layout, TraversalLayout::Stack);
+    assert_eq!(Variant::default().accel, Accel::Bvh2);
     let e = Variant::default()
-        .with_overrides(&["traversal.layout=octree".into()])
+        .with_overrides(&["accel=octree".into()])
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("traversal.layout") && e.contains("octree"),
+        e.contains("accel") && e.contains("octree") && e.contains("bvh2-stackless"),
         "{e}"
     );
-    let e = Variant::from_toml("[traversal]\nlayout = \"octree\"\n", "v.toml")
+    let e = Variant::default()
+        .with_overrides(&["accel=bvh2-hq".into(), "traversal.layout=stackless".into()])
         .unwrap_err()
         .to_string();
-    assert!(e.contains("v.toml:2") && e.contains("octree"), "{e}");
-    let kd = Variant::default()
-        .with_overrides(&["traversal.layout=kdtree".into()])
+    assert!(
+        e.contains("traversal.layout") && e.contains("accel = \"bvh2-hq-stackless\""),
+        "{e}"
+    );
+    let e = Variant::from_toml("[traversal]\nlayout = \"kdtree\"\n", "v.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("v.toml") && e.contains("accel = \"kdtree\""),
+        "{e}"
+    );
+    let brute = Variant::default()
+        .with_overrides(&["accel=brute".into()])
         .unwrap();
-    assert_eq!(BvhLayout::from_variant(&kd), Ok(BvhLayout::Kdtree));
+    assert!(TraceConfig::from_variant(&brute)
+        .unwrap_err()
+        .contains("CPU only"));
 }
 
 #[test]

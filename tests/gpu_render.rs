@@ -13,10 +13,9 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::config::Variant;
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, Budget, RenderOptions};
-use rayflow::render_gpu::render_on_layout;
+use rayflow::render_gpu::render_on;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
     RenderOptions {
@@ -33,21 +32,10 @@ fn run(what: &str, scene: &str, variant: Variant, o: RenderOptions) {
 }
 
 fn run_with(what: &str, scene: &str, variant: Variant, o: RenderOptions, gpu_opts: GpuOptions) {
-    run_layout(what, scene, variant, o, gpu_opts, BvhLayout::Stack)
-}
-
-fn run_layout(
-    what: &str,
-    scene: &str,
-    variant: Variant,
-    o: RenderOptions,
-    gpu_opts: GpuOptions,
-    layout: BvhLayout,
-) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let scene = Arc::new(rayflow::scenes::builtin(scene).unwrap().unwrap());
     let cpu = render(scene.clone(), &variant, &o).unwrap();
-    let (gpu, info) = render_on_layout(ctx, scene, &variant, &o, &gpu_opts, layout).unwrap();
+    let (gpu, info) = render_on(ctx, scene, &variant, &o, &gpu_opts).unwrap();
     eprintln!("{what}: {}", rayflow::render_gpu::describe(&info, &gpu));
     assert_eq!(gpu.backend, "gpu");
     gpu_common::compare_renders(what, &cpu, &gpu);
@@ -113,18 +101,18 @@ fn persistent_distributions_match_cpu() {
 }
 
 #[test]
-fn stackless_bvh_layout_matches_cpu() {
+fn stackless_bvh_walk_matches_cpu() {
     let v = Variant {
         seed: 13,
+        accel: rayflow::config::Accel::Bvh2Stackless,
         ..Variant::default()
     };
-    run_layout(
+    run_with(
         "stackless",
         "cornell-teapot",
         v,
         opts(24, 4),
         GpuOptions::default(),
-        BvhLayout::Stackless,
     );
 }
 
@@ -151,8 +139,7 @@ fn cornell_reference_on_the_gpu_backend() {
         height: reference.height,
         ..opts(64, 32)
     };
-    let (r, info) =
-        render_on_layout(ctx, scene, &v, &o, &GpuOptions::default(), BvhLayout::Stack).unwrap();
+    let (r, info) = render_on(ctx, scene, &v, &o, &GpuOptions::default()).unwrap();
     eprintln!(
         "cornell reference: {}",
         rayflow::render_gpu::describe(&info, &r)
@@ -243,8 +230,7 @@ fn time_budget_finishes_the_first_pass() {
         budget: rayflow::render::Budget::Seconds(1e-6),
         ..opts(48, 1)
     };
-    let (r, _) =
-        render_on_layout(ctx, scene, &v, &o, &GpuOptions::default(), BvhLayout::Stack).unwrap();
+    let (r, _) = render_on(ctx, scene, &v, &o, &GpuOptions::default()).unwrap();
     let empty = r.film.count.iter().filter(|&&c| c == 0).count();
     assert_eq!(empty, 0, "{empty} of 2304 pixels without a sample");
 }
@@ -266,13 +252,12 @@ fn a_timed_render_in_sized_batches_equals_the_sample_render() {
         budget: Budget::Seconds(0.4),
         ..opts(24, 1)
     };
-    let (t, _) = render_on_layout(
+    let (t, _) = render_on(
         ctx.clone(),
         scene.clone(),
         &v,
         &timed,
         &GpuOptions::default(),
-        BvhLayout::Stack,
     )
     .unwrap();
     assert!(
@@ -280,13 +265,12 @@ fn a_timed_render_in_sized_batches_equals_the_sample_render() {
         "whole passes, at least one: {} spp",
         t.spp
     );
-    let (s, _) = render_on_layout(
+    let (s, _) = render_on(
         ctx,
         scene,
         &v,
         &opts(24, t.spp as u32),
         &GpuOptions::default(),
-        BvhLayout::Stack,
     )
     .unwrap();
     assert_eq!(s.spp, t.spp);

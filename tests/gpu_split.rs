@@ -79,11 +79,7 @@ fn split_equals_fused_stack_bvh() {
 
 #[test]
 fn split_equals_fused_kdtree() {
-    split_equals_fused(
-        "cornell-teapot",
-        &["seed=5", "accel=\"kdtree\"", "traversal.layout=\"kdtree\""],
-        2,
-    );
+    split_equals_fused("cornell-teapot", &["seed=5", "accel=\"kdtree\""], 2);
 }
 
 #[test]

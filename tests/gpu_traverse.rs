@@ -8,8 +8,9 @@
 mod gpu_common;
 
 use rayflow::accel::{intersect_triangle, Hit, Ray, RayPrecomp};
+use rayflow::config::Accel;
 use rayflow::config::Variant;
-use rayflow::kernels::gpu::{BvhLayout, SceneTables};
+use rayflow::kernels::gpu::SceneTables;
 use rayflow::pipeline::gpu::{bytemuck, run_probe, Probe};
 use rayflow::scenes::Vec3;
 
@@ -39,23 +40,23 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 
 #[test]
 fn triangle_and_bvh_match_cpu() {
-    check_layout(BvhLayout::Stack);
+    check_walk(Accel::Bvh2);
 }
 
 #[test]
-fn stackless_layout_matches_cpu() {
-    check_layout(BvhLayout::Stackless);
+fn stackless_walk_matches_cpu() {
+    check_walk(Accel::Bvh2Stackless);
 }
 
 #[test]
-fn cwbvh_layout_matches_cpu() {
-    check_layout(BvhLayout::Cwbvh);
+fn cwbvh_walk_matches_cpu() {
+    check_walk(Accel::Cwbvh);
 }
 
-fn check_layout(layout: BvhLayout) {
+fn check_walk(accel: Accel) {
     let Some(ctx) = gpu_or_skip!() else { return };
     let res = gpu_common::resources("cornell", 16, 16, &Variant::default());
-    let tables = SceneTables::build_with(&res, layout).unwrap();
+    let tables = SceneTables::build_with(&res, accel).unwrap();
     let set = tables.upload(&ctx).unwrap();
     let scene = res.scene.as_ref();
     let ntri = scene.geometry.triangles.len() as u32;
@@ -187,7 +188,7 @@ fn check_layout(layout: BvhLayout) {
     }
     let edge_rays = (0..rays.len()).filter(|i| i % 5 < 3 && i % 11 != 0).count();
     eprintln!(
-        "{layout:?}, {caps:?}: {} rays: {tri_hits} single-triangle hits, {bvh_hits} closest hits, shear differs on {pre_diff}; {} mismatches on interior rays, {} on {edge_rays} edge/vertex rays",
+        "{accel}, {caps:?}: {} rays: {tri_hits} single-triangle hits, {bvh_hits} closest hits, shear differs on {pre_diff}; {} mismatches on interior rays, {} on {edge_rays} edge/vertex rays",
         rays.len(),
         bad.len(),
         bad_edge.len()

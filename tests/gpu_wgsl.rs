@@ -60,9 +60,9 @@ fn shared_modules_validate_alone() {
     }
     // Every file is in the library.
     assert_eq!(
-        MODULES.len() + 4,
+        MODULES.len() + rayflow::kernels::accels::walks().len() + 4,
         lib.names().count(),
-        "the .wgsl files plus the generated float_caps, walk_stack, bvh_layout and two_level_layout"
+        "the .wgsl files, the accels' walks, and the generated float_caps, walk_stack, bvh_layout and two_level_layout"
     );
 }
 
@@ -96,8 +96,10 @@ fn every_stage_validates_for_each_specialisation() {
         fma_fused: true,
         div_exact: false,
     };
-    let other =
-        rayflow::kernels::gpu::library_for(caps, rayflow::kernels::gpu::BvhLayout::Stackless);
+    let other = rayflow::kernels::gpu::library_for(
+        caps,
+        rayflow::config::Accel::Bvh2Stackless.gpu_walk().unwrap(),
+    );
     let g = build_graph(&cornell.features(), &base).unwrap();
     shaders += compose_graph(
         &g,
@@ -205,7 +207,7 @@ fn cache_graphs_validate_for_both_float_libraries() {
     };
     let libs = [
         library(),
-        rayflow::kernels::gpu::library_for(caps, rayflow::kernels::gpu::BvhLayout::Stack),
+        rayflow::kernels::gpu::library_for(caps, rayflow::kernels::gpu::default_walk()),
     ];
     let empty = std::sync::Arc::new(rayflow::gi::cache::IrradianceCache::empty(
         rayflow::gi::cache::LookupKind::Octree,

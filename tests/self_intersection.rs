@@ -15,10 +15,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use rayflow::config::Variant;
-use rayflow::kernels::gpu::BvhLayout;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on_layout;
+use rayflow::render_gpu::render_on;
 
 const SIZE: u32 = 64;
 
@@ -99,15 +98,7 @@ fn shadow_rays_leave_a_huge_triangle_cpu() {
 fn shadow_rays_leave_a_huge_triangle_gpu() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let (scene, variant, opts) = setup();
-    let (r, _) = render_on_layout(
-        ctx,
-        scene,
-        &variant,
-        &opts,
-        &GpuOptions::default(),
-        BvhLayout::Stack,
-    )
-    .unwrap();
+    let (r, _) = render_on(ctx, scene, &variant, &opts, &GpuOptions::default()).unwrap();
     assert_eq!(r.backend, "gpu");
     let black = black_pixels(&r);
     assert_eq!(

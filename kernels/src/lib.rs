@@ -2,6 +2,7 @@
 //! store (and, later, cache_lookup). Each module holds a stage's CPU kernel; its WGSL twin
 //! lives beside it.
 
+pub mod accels;
 pub mod bsdf;
 pub mod cache_lookup;
 pub mod camera;

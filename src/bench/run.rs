@@ -5,9 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use rayflow_accel::AccelKind;
 
-use rayflow_kernels::config::{ConfigError, Variant};
+use rayflow_kernels::config::{Backend, ConfigError, Variant};
 use rayflow_scenes::Scene;
 use serde::Serialize;
 
@@ -215,17 +214,10 @@ fn resolve_variant(base: &Variant, v: &SuiteVariant) -> std::result::Result<Vari
 /// Whether this build can run the variant on the scene: integrator graph and accel name.
 fn check_runnable(features: &rayflow_scenes::SceneFeatures, v: &Variant) -> Result<()> {
     crate::integrators::build_graph(features, v).map_err(|e| anyhow::anyhow!("{e}"))?;
-    if AccelKind::parse(&v.accel).is_none() {
-        bail!(
-            "{}: key 'accel': unknown accel '{}' (known: {})",
-            v.source,
-            v.accel,
-            AccelKind::all()
-                .iter()
-                .map(|k| k.name())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+    if v.backend == Backend::Gpu {
+        v.accel
+            .gpu_walk()
+            .map_err(|e| anyhow::anyhow!("{}: key 'accel': {e}", v.source))?;
     }
     Ok(())
 }

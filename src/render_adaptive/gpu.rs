@@ -284,7 +284,6 @@ pub fn render_adaptive_devices(
 ) -> Result<(AdaptiveReport, Vec<GpuInfo>)> {
     anyhow::ensure!(!ctxs.is_empty(), "an adaptive GPU render needs a device");
     let (w, h) = (opts.width, opts.height);
-    let layout = crate::render_gpu::gpu_layout(variant)?;
     let gpu_opts = crate::render_gpu::gpu_options();
     let mut sessions = Vec::new();
     for ctx in ctxs {
@@ -294,7 +293,6 @@ pub fn render_adaptive_devices(
             variant,
             (w, h),
             &gpu_opts,
-            layout,
             None,
         )?);
     }

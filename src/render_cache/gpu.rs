@@ -126,8 +126,7 @@ fn upload_scene(
     res: &SceneResources,
     variant: &Variant,
 ) -> Result<rayflow_pipeline::gpu::GpuResourceSet> {
-    let layout = crate::render_gpu::gpu_layout(variant)?;
-    kgpu::upload_with(ctx, res, layout).context("uploading the scene to the GPU")
+    kgpu::upload_with(ctx, res, variant.accel).context("uploading the scene to the GPU")
 }
 
 impl<'a> GpuPasses<'a> {
@@ -681,7 +680,6 @@ pub fn render_on(
         }
     }
     let cache_seconds = t0.elapsed().as_secs_f64();
-    let layout = crate::render_gpu::gpu_layout(variant)?;
     let total = match opts.budget {
         Budget::Spp(s) => Some(s as u64 * (w * h) as u64),
         Budget::Seconds(_) => None,
@@ -691,7 +689,6 @@ pub fn render_on(
         (&res, build_time),
         variant,
         gpu_opts,
-        layout,
         total,
         SessionGraph::DirectCache(built.cache.clone()),
     )

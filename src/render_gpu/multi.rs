@@ -52,7 +52,6 @@ pub fn render_devices(
 ) -> Result<(RenderReport, Vec<GpuInfo>)> {
     anyhow::ensure!(!ctxs.is_empty(), "a GPU render needs a device");
     let (w, h) = (opts.width, opts.height);
-    let layout = super::gpu_layout(variant)?;
     let per_device = work_per_device(opts, ctxs.len());
     let mut sessions = Vec::new();
     for ctx in ctxs {
@@ -62,7 +61,6 @@ pub fn render_devices(
             variant,
             (w, h),
             gpu_opts,
-            layout,
             per_device,
         )?);
     }

@@ -257,7 +257,6 @@ fn hybrid_sessions(
         opts.height
     );
     anyhow::ensure!(!ctxs.is_empty(), "a hybrid render needs a device");
-    let layout = crate::render_gpu::gpu_layout(variant)?;
     ctxs.iter()
         .map(|ctx| {
             GpuSession::from_resources(
@@ -265,7 +264,6 @@ fn hybrid_sessions(
                 (res, build_time),
                 variant,
                 gpu_opts,
-                layout,
                 total,
                 crate::render_gpu::SessionGraph::Hybrid(cache.clone()),
             )
@@ -359,7 +357,6 @@ pub fn render_with_cache_devices(
         Some(b) => {
             // Path tracing's sessions, set up before the render's clock starts, as the
             // hybrid graph's are.
-            let layout = crate::render_gpu::gpu_layout(variant)?;
             let path_variant = crate::integrators::path_variant(variant);
             let path = ctxs
                 .iter()
@@ -369,7 +366,6 @@ pub fn render_with_cache_devices(
                         (res, build_time),
                         &path_variant,
                         gpu_opts,
-                        layout,
                         total.map(|t| per_device(t - b)),
                         crate::render_gpu::SessionGraph::Integrator,
                     )

@@ -1,16 +1,15 @@
-//! GPU rows of the accel study: every GPU layout × traversal scheme × work distribution,
+//! GPU rows of the accel study: every GPU accel × traversal scheme × work distribution,
 //! through `kernels::gpu::raytrace::GpuTracer`, on the same saved rays. Answers are checked
 //! against the first backend's CPU answers (all rays) and brute force (the subsample).
-//! A configuration that fails (no adapter feature, a layout the tracer lacks) is reported
+//! A configuration that fails (no adapter feature, an accel the tracer lacks) is reported
 //! as an error line in `study.md` and on stderr, never as a row.
 
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use rayflow_accel::{build_accel, AccelKind, RaySet};
-use rayflow_kernels::config::{TraversalScheme, Variant};
+use rayflow_kernels::config::{Accel, Named, TraversalScheme, Variant};
 use rayflow_kernels::gpu::raytrace::{GpuTracer, RayQuery, TraceConfig};
-use rayflow_kernels::gpu::BvhLayout;
 use rayflow_kernels::{KernelSettings, SceneResources};
 use rayflow_pipeline::{AdapterPolicy, GpuContext, WorkDistribution};
 use rayflow_scenes::Scene;
@@ -19,50 +18,25 @@ use super::compare::Answers;
 use super::table::Row;
 use super::{cpu, rays, AccelStudyArgs};
 
-fn parse_scheme(s: &str) -> Result<TraversalScheme> {
-    match s.trim() {
-        "fused" => Ok(TraversalScheme::Fused),
-        "split" => Ok(TraversalScheme::Split),
-        o => bail!("--schemes: unknown scheme '{o}' (expected fused, split)"),
-    }
-}
-
-fn parse_distribution(s: &str) -> Result<WorkDistribution> {
-    match s.trim() {
-        "plain" => Ok(WorkDistribution::Plain),
-        "persistent-static" => Ok(WorkDistribution::PersistentStatic),
-        "persistent-atomic" => Ok(WorkDistribution::PersistentAtomic),
-        o => bail!(
-            "--distributions: unknown distribution '{o}' (expected plain, persistent-static, persistent-atomic)"
-        ),
-    }
-}
-
-/// The layouts asked for (default: all the tracer knows).
-fn layouts(a: &AccelStudyArgs) -> Result<Vec<BvhLayout>> {
-    if a.layouts.is_empty() {
-        return Ok(BvhLayout::ALL.to_vec());
-    }
-    a.layouts
+/// A comma-separated flag's names, each of `T`.
+fn parse_list<T: Named>(flag: &str, names: &[String]) -> Result<Vec<T>> {
+    names
         .iter()
-        .map(|l| {
-            BvhLayout::parse(l).with_context(|| {
-                format!(
-                    "--layouts: unknown GPU layout '{l}' (the tracer has {})",
-                    BvhLayout::ALL.map(|l| l.name()).join(", ")
-                )
-            })
-        })
+        .map(|s| T::parse_or_err(s).map_err(|e| anyhow::anyhow!("{flag}: {e}")))
         .collect()
 }
 
-/// The accel backend a layout flattens: the kd-tree for `kdtree`, else the BVH2 asked for.
-fn backend_for(layout: BvhLayout, gpu_bvh: AccelKind) -> AccelKind {
-    if layout.name() == "kdtree" {
-        AccelKind::KdTree
-    } else {
-        gpu_bvh
+/// The accels asked for (default: one per GPU walk), each one the GPU can walk.
+fn accels(a: &AccelStudyArgs) -> Result<Vec<Accel>> {
+    if a.gpu_accels.is_empty() {
+        return Ok(Accel::one_per_walk());
     }
+    let accels: Vec<Accel> = parse_list("--gpu-accels", &a.gpu_accels)?;
+    for x in &accels {
+        x.gpu_walk()
+            .map_err(|e| anyhow::anyhow!("--gpu-accels: {e}"))?;
+    }
+    Ok(accels)
 }
 
 pub fn run(
@@ -73,26 +47,10 @@ pub fn run(
     first: &[Answers],
     first_kind: AccelKind,
 ) -> Result<(Vec<Row>, Vec<String>)> {
-    let schemes: Vec<TraversalScheme> = a
-        .schemes
-        .iter()
-        .map(|s| parse_scheme(s))
-        .collect::<Result<_>>()?;
-    let dists: Vec<WorkDistribution> = a
-        .distributions
-        .iter()
-        .map(|s| parse_distribution(s))
-        .collect::<Result<_>>()?;
-    let gpu_bvh = AccelKind::parse(&a.gpu_bvh)
-        .filter(|k| matches!(k, AccelKind::Bvh2Fast | AccelKind::Bvh2Hq))
-        .with_context(|| format!("--gpu-bvh {}: expected bvh2 or bvh2-hq", a.gpu_bvh))?;
-    let layouts = layouts(a)?;
+    let schemes: Vec<TraversalScheme> = parse_list("--schemes", &a.schemes)?;
+    let dists: Vec<WorkDistribution> = parse_list("--distributions", &a.distributions)?;
+    let accels = accels(a)?;
     let mut errors = Vec::new();
-    if a.layouts.is_empty() && !BvhLayout::ALL.iter().any(|l| l.name() == "kdtree") {
-        errors.push(
-            "kdtree: the GPU tracer has no kdtree layout yet (kernels::gpu::BvhLayout lacks it), so no kd-tree GPU rows".to_string(),
-        );
-    }
     let ctx = Arc::new(
         GpuContext::with_options(AdapterPolicy::Any, &crate::setup::current().context)
             .context("opening the GPU")?
@@ -102,8 +60,8 @@ pub fn run(
     let settings = KernelSettings::from_variant(&Variant::default());
     let g = &scene.geometry;
     let mut rows = Vec::new();
-    for layout in layouts {
-        let kind = backend_for(layout, gpu_bvh);
+    for accel_name in accels {
+        let kind = accel_name.cpu();
         let accel = build_accel(kind, &g.positions, &g.triangles)?;
         let st = accel.stats().clone();
         let res = SceneResources::new(
@@ -116,7 +74,7 @@ pub fn run(
         for &scheme in &schemes {
             for &distribution in &dists {
                 let cfg = TraceConfig {
-                    layout,
+                    accel: accel_name,
                     scheme,
                     distribution,
                     leaf_list: a.leaf_list,

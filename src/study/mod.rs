@@ -81,9 +81,9 @@ pub struct AccelStudyArgs {
     /// Seed of the ray generation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// GPU: layouts (default: every layout the GPU tracer has).
+    /// GPU: accels (default: one per GPU walk: bvh2, bvh2-stackless, cwbvh, kdtree).
     #[arg(long, value_delimiter = ',')]
-    pub layouts: Vec<String>,
+    pub gpu_accels: Vec<String>,
     /// GPU: traversal schemes (fused, split).
     #[arg(long, value_delimiter = ',', default_value = "fused,split")]
     pub schemes: Vec<String>,
@@ -102,9 +102,6 @@ pub struct AccelStudyArgs {
     /// several times slower and the table would measure the power state, not the kernel).
     #[arg(long, default_value_t = 0.3)]
     pub warmup: f64,
-    /// GPU: the BVH2 backend the stack and stackless layouts flatten.
-    #[arg(long, default_value = "bvh2")]
-    pub gpu_bvh: String,
 }
 
 pub fn run(a: StudyArgs) -> Result<()> {
@@ -401,12 +398,11 @@ mod tests {
             brute_sample: 300,
             repetitions: 1,
             seed: 3,
-            layouts: vec![],
+            gpu_accels: vec![],
             schemes: vec!["fused".into()],
             distributions: vec!["plain".into()],
             leaf_list: 8,
             warmup: 0.0,
-            gpu_bvh: "bvh2".into(),
         }
     }
 

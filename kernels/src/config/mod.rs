@@ -13,9 +13,10 @@ mod settings;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::accels::Accel;
 pub use named::{
     serde_named, unknown, Backend, ConvergenceCriterion, Integrator, LightSamplerKind, Named,
-    SamplerKind, TraversalLayout, TraversalScheme,
+    SamplerKind, TraversalScheme,
 };
 pub use rayflow_gi::cache::LookupKind;
 pub use rayflow_pipeline::WorkDistribution;
@@ -41,8 +42,8 @@ pub struct Variant {
     pub source: String,
     pub integrator: Integrator,
     pub backend: Backend,
-    /// Acceleration structure backend, by name (`bvh2`, `bvh2-hq`, ...).
-    pub accel: String,
+    /// The accel: its CPU structure and its GPU walk ([`crate::accels`]).
+    pub accel: Accel,
     pub seed: u64,
     pub sampler: SamplerSettings,
     pub path: PathSettings,
@@ -124,7 +125,7 @@ impl Default for Variant {
             source: "defaults".into(),
             integrator: Integrator::Path,
             backend: Backend::Cpu,
-            accel: "bvh2".into(),
+            accel: Accel::Bvh2,
             seed: 0,
             sampler: SamplerSettings::default(),
             path: PathSettings::default(),
@@ -306,6 +307,23 @@ impl Variant {
             return err(
                 "traversal.leaf_list",
                 format!("{} is out of range 1..=64", self.traversal.leaf_list),
+            );
+        }
+        if let Some(old) = &self.traversal.layout {
+            let old = old
+                .as_str()
+                .map(str::to_string)
+                .unwrap_or_else(|| old.to_string());
+            let new = match Accel::from_old_layout(self.accel.name(), &old) {
+                Some(a) => format!("write accel = \"{a}\" instead"),
+                None => format!("the accels are {}", Accel::list()),
+            };
+            return err(
+                "traversal.layout",
+                format!(
+                    "the key is gone: `accel` names the GPU walk too ({new}; layout '{old}' with accel '{}')",
+                    self.accel
+                ),
             );
         }
         self.cache.check(&err)?;

@@ -206,21 +206,6 @@ named_enum! {
 }
 
 named_enum! {
-    /// How the accel structure is laid out for GPU traversal (`traversal.layout`).
-    pub enum TraversalLayout: "traversal.layout" {
-        /// Binary BVH, near child first, short stack.
-        #[default]
-        Stack = "stack",
-        /// Binary BVH with escape indices (no stack).
-        Stackless = "stackless",
-        /// obvhs' compressed wide BVH8 (Ylitie et al. 2017).
-        Cwbvh = "cwbvh",
-        /// The SAH kd-tree.
-        Kdtree = "kdtree",
-    }
-}
-
-named_enum! {
     /// The sampler (`sampler.kind`).
     pub enum SamplerKind: "sampler.kind" {
         /// Owen-scrambled Sobol (Burley 2020), per-pixel scramble.

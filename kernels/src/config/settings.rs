@@ -6,8 +6,7 @@ use rayflow_pipeline::WorkDistribution;
 use serde::{Deserialize, Serialize};
 
 use super::named::{
-    serde_named, ConvergenceCriterion, LightSamplerKind, SamplerKind, TraversalLayout,
-    TraversalScheme,
+    serde_named, ConvergenceCriterion, LightSamplerKind, SamplerKind, TraversalScheme,
 };
 use super::ConfigError;
 
@@ -87,8 +86,9 @@ pub struct TraversalSettings {
     pub distribution: WorkDistribution,
     /// Candidate leaves per ray per traverse pass in the split scheme.
     pub leaf_list: u32,
-    /// GPU layout of the accel structure.
-    pub layout: TraversalLayout,
+    /// The key the GPU walk had before `accel` named it: read only to say so.
+    #[serde(default, skip_serializing)]
+    pub layout: Option<toml::Value>,
 }
 
 impl Default for TraversalSettings {
@@ -97,7 +97,7 @@ impl Default for TraversalSettings {
             scheme: TraversalScheme::Fused,
             distribution: WorkDistribution::Plain,
             leaf_list: 8,
-            layout: TraversalLayout::Stack,
+            layout: None,
         }
     }
 }

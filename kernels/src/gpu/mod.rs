@@ -14,7 +14,10 @@ pub mod upload;
 
 use rayflow_pipeline::gpu::ShaderLibrary;
 
-/// Every WGSL module of the kernels, by name (file stem).
+use crate::accels::{Accel, GpuWalk};
+
+/// Every WGSL module of the kernels, by name (file stem), but the accels' walks, which
+/// come with their registry entries ([`crate::accels::walks`]).
 pub const MODULES: &[(&str, &str)] = &[
     ("scene", include_str!("../scene.wgsl")),
     ("frame", include_str!("../frame.wgsl")),
@@ -23,10 +26,6 @@ pub const MODULES: &[(&str, &str)] = &[
     ("offset", include_str!("../offset.wgsl")),
     ("triangle", include_str!("../triangle.wgsl")),
     ("slab", include_str!("../slab.wgsl")),
-    ("bvh2", include_str!("../bvh2.wgsl")),
-    ("bvh2_stackless", include_str!("../bvh2_stackless.wgsl")),
-    ("cwbvh", include_str!("../cwbvh.wgsl")),
-    ("kdtree", include_str!("../kdtree.wgsl")),
     ("accel", include_str!("../accel.wgsl")),
     ("pose", include_str!("../pose.wgsl")),
     ("accel_at", include_str!("../accel_at.wgsl")),
@@ -45,29 +44,41 @@ pub const MODULES: &[(&str, &str)] = &[
     ("gather", include_str!("../gather.wgsl")),
 ];
 
-/// The library with the assumed float behaviour ([`float_caps::FloatCaps::ASSUMED`]); an
-/// upload replaces module `float_caps` with what the device was probed to do.
+/// The library with the assumed float behaviour ([`float_caps::FloatCaps::ASSUMED`]) and
+/// the default accel's walk; an upload replaces module `float_caps` with what the device
+/// was probed to do.
 pub fn library() -> ShaderLibrary {
-    library_for(float_caps::FloatCaps::ASSUMED, BvhLayout::Stack)
+    library_for(float_caps::FloatCaps::ASSUMED, default_walk())
 }
 
-/// The library for a device's float behaviour and a BVH layout (generated modules
-/// `float_caps`, and `bvh_layout`, which imports the layout's walk module for accel.wgsl).
-pub fn library_for(caps: float_caps::FloatCaps, layout: BvhLayout) -> ShaderLibrary {
+/// The walk of the default accel.
+pub fn default_walk() -> &'static GpuWalk {
+    Accel::default()
+        .gpu_walk()
+        .expect("the default accel runs on the GPU")
+}
+
+/// The library for a device's float behaviour and an accel's walk: every module, every
+/// walk, and the generated `float_caps`, `walk_stack` (sized for the walk) and
+/// `bvh_layout`, which imports the walk's module for accel.wgsl.
+pub fn library_for(caps: float_caps::FloatCaps, walk: &GpuWalk) -> ShaderLibrary {
     let mut lib = ShaderLibrary::new();
     for (name, src) in MODULES {
         lib.add(name, *src);
     }
+    for w in crate::accels::walks() {
+        lib.add(w.module, w.wgsl);
+    }
     lib.add("float_caps", caps.wgsl());
     lib.add(
         "walk_stack",
-        walk_stack_wgsl(layout.max_stack(), StackMemory::Private),
+        walk_stack_wgsl(walk.max_stack, StackMemory::Private),
     );
     lib.add(
         "bvh_layout",
         format!(
-            "// bvh_layout: {layout:?}, walked by {m}.wgsl\n// #import {m}\n",
-            m = layout.module()
+            "// bvh_layout: walked by {m}.wgsl\n// #import {m}\n",
+            m = walk.module
         ),
     );
     lib.add(
@@ -81,10 +92,10 @@ pub fn library_for(caps: float_caps::FloatCaps, layout: BvhLayout) -> ShaderLibr
 /// [`two_level::TwoLevelTables::layout_wgsl`]), module `accel_at` is the two-level walk.
 pub fn library_for_scene(
     caps: float_caps::FloatCaps,
-    layout: BvhLayout,
+    walk: &GpuWalk,
     two_level_layout: Option<&str>,
 ) -> ShaderLibrary {
-    let mut lib = library_for(caps, layout);
+    let mut lib = library_for(caps, walk);
     if let Some(consts) = two_level_layout {
         lib.add("two_level_layout", consts);
         lib.add("accel_at", include_str!("../two_level.wgsl"));
@@ -131,81 +142,6 @@ pub fn walk_stack_wgsl(entries: u32, memory: StackMemory) -> String {
              fn stack_set(w: ptr<function, TravWalk>, k: u32, v: vec2<u32>) {{ walk_stack_mem[k * WALK_LANES + walk_lane] = v; }}\n",
             total = n * lanes
         ),
-    }
-}
-
-/// How the accel structure is laid out on the GPU (variant key `traversal.layout`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub enum BvhLayout {
-    /// accel's BVH2, near-first traversal with a stack of MAX_DEPTH entries.
-    #[default]
-    Stack,
-    /// accel's BVH2 depth-first with escape indices, no stack ([`threaded`]).
-    Stackless,
-    /// obvhs' compressed wide BVH8 ([`cwbvh`]).
-    Cwbvh,
-    /// accel's SAH kd-tree ([`kdtree`], walked by kdtree.wgsl); needs a kd-tree accel.
-    Kdtree,
-}
-
-impl BvhLayout {
-    pub const ALL: [BvhLayout; 4] = [
-        BvhLayout::Stack,
-        BvhLayout::Stackless,
-        BvhLayout::Cwbvh,
-        BvhLayout::Kdtree,
-    ];
-
-    pub fn parse(s: &str) -> Option<BvhLayout> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "stack" | "bvh2" => Some(BvhLayout::Stack),
-            "stackless" | "escape" | "threaded" => Some(BvhLayout::Stackless),
-            "cwbvh" => Some(BvhLayout::Cwbvh),
-            "kdtree" => Some(BvhLayout::Kdtree),
-            _ => None,
-        }
-    }
-
-    /// The variant's name of the layout.
-    pub fn name(self) -> &'static str {
-        match self {
-            BvhLayout::Stack => "stack",
-            BvhLayout::Stackless => "stackless",
-            BvhLayout::Cwbvh => "cwbvh",
-            BvhLayout::Kdtree => "kdtree",
-        }
-    }
-
-    /// Stack entries the layout's walk needs at most for any tree it accepts (accel's BVH2
-    /// depth bound; the CWBVH builder's check).
-    pub fn max_stack(self) -> u32 {
-        match self {
-            BvhLayout::Stack => rayflow_accel::MAX_DEPTH,
-            BvhLayout::Stackless => 1,
-            BvhLayout::Cwbvh => cwbvh::CW_STACK,
-            BvhLayout::Kdtree => kdtree::KD_MAX_STACK,
-        }
-    }
-
-    /// The WGSL module with the layout's walk (the interface described in bvh2.wgsl).
-    pub fn module(self) -> &'static str {
-        match self {
-            BvhLayout::Stack => "bvh2",
-            BvhLayout::Stackless => "bvh2_stackless",
-            BvhLayout::Cwbvh => "cwbvh",
-            BvhLayout::Kdtree => "kdtree",
-        }
-    }
-
-    /// The layout a variant asks for (`traversal.layout`); an error names the key.
-    pub fn from_variant(v: &crate::config::Variant) -> Result<BvhLayout, String> {
-        use crate::config::TraversalLayout as L;
-        match v.traversal.layout {
-            L::Stack => Ok(BvhLayout::Stack),
-            L::Stackless => Ok(BvhLayout::Stackless),
-            L::Cwbvh => Ok(BvhLayout::Cwbvh),
-            L::Kdtree => Ok(BvhLayout::Kdtree),
-        }
     }
 }
 

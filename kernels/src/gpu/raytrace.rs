@@ -1,6 +1,6 @@
 //! The GPU ray-set tracer: closest or any hit for every ray of an [`accel::RaySet`], with
-//! the accel contract the render stages call (accel.wgsl over the layout's walk), under a
-//! chosen layout, traversal scheme and work distribution, timed with timestamp queries.
+//! the accel contract the render stages call (accel.wgsl over the accel's GPU walk), under
+//! a chosen accel, traversal scheme and work distribution, timed with timestamp queries.
 //!
 //! * `fused`: one kernel, walk and triangle tests (accel.wgsl's `accel_trace`).
 //! * `split`: the walk stops after handing out up to `leaf_list` leaves per ray (saved walk
@@ -27,15 +27,16 @@ use rayflow_pipeline::gpu::{layout_entries, validate_wgsl, BindKind, GpuContext,
 use rayflow_pipeline::gpu::{wgpu, GpuResourceSet};
 use rayflow_pipeline::WorkDistribution;
 
-use crate::config::{TraversalScheme, Variant};
+use crate::config::{Accel, TraversalScheme, Variant};
 
-use super::{walk_stack_wgsl, BvhLayout, SceneTables, StackMemory};
+use super::{walk_stack_wgsl, SceneTables, StackMemory};
 use crate::resources::SceneResources;
 
 /// How the tracer runs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TraceConfig {
-    pub layout: BvhLayout,
+    /// The accel whose GPU walk traces ([`crate::accels`]).
+    pub accel: Accel,
     pub scheme: TraversalScheme,
     pub distribution: WorkDistribution,
     /// Leaves per ray per traverse pass (split), 1..=64.
@@ -58,15 +59,15 @@ pub struct TraceConfig {
     pub max_chunk: u32,
     /// The walk's stack in workgroup memory (not zero-initialised) instead of private
     /// memory (zero-initialised per walk, as WGSL initialises every `var`). Either way it
-    /// holds as many entries as the tree is deep. Ignored (turned off) for the stackless
-    /// layout, which has no stack.
+    /// holds as many entries as the tree is deep. Ignored (turned off) for a walk without
+    /// a stack (the stackless BVH2).
     pub workgroup_stack: bool,
 }
 
 impl Default for TraceConfig {
     fn default() -> Self {
         TraceConfig {
-            layout: BvhLayout::Stack,
+            accel: Accel::default(),
             scheme: TraversalScheme::Fused,
             distribution: WorkDistribution::Plain,
             leaf_list: 8,
@@ -84,10 +85,11 @@ impl Default for TraceConfig {
 }
 
 impl TraceConfig {
-    /// Layout, scheme, distribution and leaf list from a variant's `traversal` table.
+    /// Accel, scheme, distribution and leaf list from a variant.
     pub fn from_variant(v: &Variant) -> Result<TraceConfig, String> {
+        v.accel.gpu_walk()?;
         Ok(TraceConfig {
-            layout: BvhLayout::from_variant(v)?,
+            accel: v.accel,
             scheme: v.traversal.scheme,
             distribution: v.traversal.distribution,
             leaf_list: v.traversal.leaf_list,
@@ -95,7 +97,7 @@ impl TraceConfig {
         })
     }
 
-    /// "layout/scheme/distribution" (with K for split).
+    /// "accel/scheme/distribution" (with K for split).
     pub fn label(&self) -> String {
         let scheme = match self.scheme {
             TraversalScheme::Fused => "fused".to_string(),
@@ -111,7 +113,7 @@ impl TraceConfig {
         } else {
             ""
         };
-        format!("{}/{scheme}/{dist}{stack}", self.layout.name())
+        format!("{}/{scheme}/{dist}{stack}", self.accel.name())
     }
 
     fn groups(&self) -> u32 {
@@ -292,7 +294,7 @@ fn tracing_pipeline(
 }
 
 impl GpuTracer {
-    /// Upload `res`'s scene with `cfg.layout` and compile the flip kernels; the tracing
+    /// Upload `res`'s scene for `cfg.accel`'s walk and compile the flip kernels; the tracing
     /// kernels are compiled on the first trace of each query.
     pub fn new(
         ctx: Arc<GpuContext>,
@@ -301,8 +303,9 @@ impl GpuTracer {
     ) -> Result<GpuTracer, GpuError> {
         cfg.check()?;
         let mut cfg = cfg;
-        cfg.workgroup_stack &= cfg.layout != BvhLayout::Stackless;
-        let tables = SceneTables::build_with(res, cfg.layout).map_err(GpuError::Other)?;
+        let tables = SceneTables::build_with(res, cfg.accel).map_err(GpuError::Other)?;
+        let tables_walk = tables.walk;
+        cfg.workgroup_stack &= tables.walk.max_stack > 0;
         if tables.two_level_layout.is_some() {
             // Its kernels walk a flat accel; the two-level walk is the render stages' only.
             return Err(GpuError::Other(format!(
@@ -403,7 +406,7 @@ impl GpuTracer {
             flip_to_trav,
             kernels: Default::default(),
         };
-        // The layout's saved-walk size, from the WGSL itself.
+        // The walk's saved size, from the WGSL itself.
         let probe = t.source(RayQuery::Closest, "fused_one")?;
         let module = validate_wgsl(&probe).map_err(|msg| GpuError::Shader {
             stage: "raytrace".into(),
@@ -411,8 +414,8 @@ impl GpuTracer {
         })?;
         t.walk_size = module_const(&module, "WALK_SIZE").ok_or_else(|| {
             GpuError::Other(format!(
-                "layout module {}.wgsl declares no WALK_SIZE",
-                t.cfg.layout.module()
+                "walk module {}.wgsl declares no WALK_SIZE",
+                tables_walk.module
             ))
         })?;
         Ok(t)

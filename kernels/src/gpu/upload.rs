@@ -7,6 +7,7 @@ use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuR
 use rayflow_scenes::{MaterialKind, Scene};
 
 use super::types::*;
+use crate::accels::{Accel, GpuWalk};
 use crate::config::LightSamplerKind;
 use crate::light_bvh::LightNode;
 use crate::lights::{LightRef, LightSampler, NOT_A_LIGHT};
@@ -14,7 +15,8 @@ use crate::resources::SceneResources;
 
 /// Everything bind group 1 holds, as Pod arrays.
 pub struct SceneTables {
-    pub layout: super::BvhLayout,
+    /// The accel's GPU walk, which the tables are laid out for.
+    pub walk: &'static GpuWalk,
     pub scene: GpuScene,
     pub sobol: Vec<[u32; 4]>,
     /// The layout's node words (`bvh_nodes`): Bvh2Node as two vec4s (stack, stackless),
@@ -149,38 +151,43 @@ fn kind_code(k: MaterialKind) -> u32 {
 }
 
 impl SceneTables {
-    /// The tables with accel's BVH2 layout.
+    /// The tables for the default accel's walk.
     pub fn build(res: &SceneResources) -> Result<SceneTables, String> {
-        Self::build_with(res, super::BvhLayout::Stack)
+        Self::build_with(res, Accel::default())
     }
 
-    pub fn build_with(
-        res: &SceneResources,
-        layout: super::BvhLayout,
-    ) -> Result<SceneTables, String> {
+    /// The tables for `accel`'s GPU walk over the scene's accel (`res.accel`, which must be
+    /// the structure the walk lays out).
+    pub fn build_with(res: &SceneResources, accel: Accel) -> Result<SceneTables, String> {
+        let walk = accel.gpu_walk()?;
         let scene = res.scene.as_ref();
         let g = &scene.geometry;
-        let (nodes, tris, scene_abs_max, walk_stack, two_level_layout) =
-            match res.accel.as_two_level() {
-                Some(tl) => {
-                    if layout != super::BvhLayout::Stack {
-                        return Err(format!(
-                            "scene '{}' has {} instances: the GPU two-level walk takes \
-                             traversal.layout = \"stack\", not '{}'",
+        let (nodes, tris, scene_abs_max, walk_stack, two_level_layout) = match res
+            .accel
+            .as_two_level()
+        {
+            Some(tl) => {
+                if !walk.instances {
+                    return Err(format!(
+                            "scene '{}' has {} instances: the GPU two-level walk takes accel {}, not '{accel}'",
                             scene.name,
                             g.instancing.instances.len(),
-                            layout.name()
+                            Accel::on_gpu()
+                                .filter(|a| a.entry().gpu.is_some_and(|w| w.instances))
+                                .map(|a| a.name())
+                                .collect::<Vec<_>>()
+                                .join(" or "),
                         ));
-                    }
-                    let t = super::two_level::TwoLevelTables::build(tl)?;
-                    let consts = t.layout_wgsl();
-                    (t.node_words, t.tris, t.scene_abs_max, 1, Some(consts))
                 }
-                None => {
-                    let t = layout_tables(res, layout)?;
-                    (t.node_words, t.tris, t.scene_abs_max, t.walk_stack, None)
-                }
-            };
+                let t = super::two_level::TwoLevelTables::build(tl)?;
+                let consts = t.layout_wgsl();
+                (t.node_words, t.tris, t.scene_abs_max, 1, Some(consts))
+            }
+            None => {
+                let t = (walk.tables)(res)?;
+                (t.node_words, t.tris, t.scene_abs_max, t.walk_stack, None)
+            }
+        };
         let lt = light_table(scene, &res.lights);
         let has_normals = !g.normals.is_empty();
         let triangles = g
@@ -263,7 +270,7 @@ impl SceneTables {
             ..Default::default()
         };
         Ok(SceneTables {
-            layout,
+            walk,
             scene: gs,
             sobol: sobol_table(),
             nodes,
@@ -359,7 +366,7 @@ impl SceneTables {
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library_for_scene(caps, self.layout, self.two_level_layout.as_deref()),
+            library: super::library_for_scene(caps, self.walk, self.two_level_layout.as_deref()),
             prelude: "scene".into(),
             layout,
             bind_group,
@@ -369,73 +376,18 @@ impl SceneTables {
     }
 }
 
-/// What a one-level accel layout uploads ([`layout_tables`]).
-struct LayoutTables {
-    node_words: Vec<[u32; 4]>,
-    tris: Vec<TriVerts>,
-    /// The slab test's dilation scale.
-    scene_abs_max: f32,
-    /// The walk's stack depth.
-    walk_stack: u32,
-}
-
-/// The accel layout's node words, its triangles, the slab test's dilation scale and the
-/// walk's stack depth. The BVH2 layouts re-lay `res.accel` (which must be a BVH2); the
-/// CWBVH is built from the scene's triangles.
-fn layout_tables(res: &SceneResources, layout: super::BvhLayout) -> Result<LayoutTables, String> {
-    let words = |n: &[Bvh2Node]| bytemuck::cast_slice::<Bvh2Node, [u32; 4]>(n).to_vec();
-    if layout == super::BvhLayout::Kdtree {
-        let kd = res.accel.as_kdtree().ok_or_else(|| {
-            format!(
-                "the GPU 'kdtree' layout needs a kd-tree accel; accel '{}' is none (use accel = \"kdtree\")",
-                res.accel.stats().backend
-            )
-        })?;
-        let t = super::kdtree::kdtree_tables(kd);
-        return Ok(LayoutTables {
-            node_words: t.node_words,
-            tris: t.tris,
-            scene_abs_max: t.scene_abs_max,
-            walk_stack: t.walk_stack,
-        });
-    }
-    if layout == super::BvhLayout::Cwbvh {
-        let g = &res.scene.geometry;
-        let cw = super::cwbvh::build_cwbvh(&g.positions, &g.triangles)?;
-        return Ok(LayoutTables {
-            node_words: cw.node_words,
-            tris: cw.tris,
-            scene_abs_max: cw.scene_abs_max,
-            walk_stack: cw.depth,
-        });
-    }
-    let bvh = res.accel.as_bvh2().ok_or_else(|| {
-        format!("the GPU '{}' layout re-lays a BVH2; accel '{}' is none (use bvh2 or bvh2-hq, or traversal.layout = \"cwbvh\")", layout.name(), res.accel.stats().backend)
-    })?;
-    let (nodes, stack) = match layout {
-        super::BvhLayout::Stackless => (words(&super::threaded::thread_bvh2(bvh.nodes())?), 1),
-        // A near-first walk pushes at most one far child per level.
-        _ => (words(bvh.nodes()), res.accel.stats().max_depth.max(1)),
-    };
-    Ok(LayoutTables {
-        node_words: nodes,
-        tris: bvh.tris().to_vec(),
-        scene_abs_max: bvh.scene_abs_max(),
-        walk_stack: stack,
-    })
-}
-
 /// Build the tables for `res` and upload them.
 pub fn upload(ctx: &GpuContext, res: &SceneResources) -> Result<GpuResourceSet, GpuError> {
-    upload_with(ctx, res, super::BvhLayout::Stack)
+    upload_with(ctx, res, Accel::default())
 }
 
+/// Build the tables for `accel`'s walk over `res` and upload them.
 pub fn upload_with(
     ctx: &GpuContext,
     res: &SceneResources,
-    layout: super::BvhLayout,
+    accel: Accel,
 ) -> Result<GpuResourceSet, GpuError> {
-    SceneTables::build_with(res, layout)
+    SceneTables::build_with(res, accel)
         .map_err(GpuError::Other)?
         .upload(ctx)
 }
