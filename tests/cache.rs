@@ -187,7 +187,7 @@ fn every_lookup_equals_brute_force_on_the_cornell_cache() {
         "{hits} of {}",
         queries.len()
     );
-    for kind in [LookupKind::Octree, LookupKind::KdTree, LookupKind::HashGrid] {
+    for kind in LookupKind::ALL {
         let cache = IrradianceCache::new(records.clone(), kind, params);
         for (q, w) in queries.iter().zip(&want) {
             assert_eq!(cache.lookup(q.0, q.1), *w, "{} at {q:?}", kind.name());

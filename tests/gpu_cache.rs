@@ -93,21 +93,14 @@ fn cache_structs_match_naga_layout() {
                 "CacheParams",
                 GpuCacheParams,
                 [
-                    kind,
                     num_records,
-                    num_levels,
-                    slot_mask,
                     accuracy,
                     behind_tolerance,
-                    octree_side,
-                    octree_scale,
-                    origin,
                     items_base,
                     records_base,
                     index_base,
                     _pad0,
-                    _pad1,
-                    levels
+                    _pad1
                 ]
             ),
         ],
@@ -326,7 +319,14 @@ fn the_lookup_reads_the_cache_through_the_render_scene_group() {
     let set = tables
         .upload_with_scene(&ctx, &SceneTables::build(&res).unwrap())
         .unwrap();
-    let k = CacheQueryKernel::on_group(ctx.clone(), &set.layout, set.bind_group, 0).unwrap();
+    let k = CacheQueryKernel::on_group(
+        ctx.clone(),
+        LookupKind::HashGrid,
+        &set.layout,
+        set.bind_group,
+        0,
+    )
+    .unwrap();
     let flat: Vec<_> = queries
         .iter()
         .map(|(p, n)| (p.to_array(), n.to_array()))

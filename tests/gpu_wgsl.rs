@@ -58,11 +58,21 @@ fn shared_modules_validate_alone() {
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         validate_wgsl(&c).unwrap_or_else(|e| panic!("module {name}: {e}"));
     }
+    // The cache lookup, compiled for each structure's walk.
+    for kind in rayflow::gi::cache::LookupKind::ALL {
+        let c = rayflow::kernels::gpu::library_with_cache(kind)
+            .compose("cache_lookup", &[])
+            .unwrap_or_else(|e| panic!("cache_lookup, {}: {e}", kind.name()));
+        validate_wgsl(&c).unwrap_or_else(|e| panic!("cache_lookup, {}: {e}", kind.name()));
+    }
     // Every file is in the library.
     assert_eq!(
-        MODULES.len() + rayflow::kernels::accels::walks().len() + 4,
+        MODULES.len()
+            + rayflow::kernels::accels::walks().len()
+            + rayflow::gi::cache::LookupKind::ALL.len()
+            + 5,
         lib.names().count(),
-        "the .wgsl files, the accels' walks, and the generated float_caps, walk_stack, bvh_layout and two_level_layout"
+        "the .wgsl files, the accels' and the lookups' walks, and the generated float_caps, walk_stack, bvh_layout, two_level_layout and cache_walk"
     );
 }
 

@@ -15,6 +15,7 @@ pub mod hybrid;
 pub mod intersect;
 pub mod light_bvh;
 pub mod lights;
+pub mod lookups;
 pub mod material;
 pub mod miss_log;
 pub mod motion;

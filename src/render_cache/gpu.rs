@@ -222,7 +222,7 @@ impl<'a> GpuPasses<'a> {
             per_record,
             records_per_batch,
             // Compiled here rather than in the first build.
-            miss_kernel: CacheMissKernel::new(ctx.clone())?,
+            miss_kernel: CacheMissKernel::new(ctx.clone(), variant.cache.lookup)?,
             io,
             usable: 0,
             warm_up_rays: 0,

@@ -6,7 +6,8 @@
 
 use glam::{IVec3, Vec3};
 
-use super::index::{bounding_cube, IndexView, LookupKind, RecordIndex, Sphere};
+use super::index::{bounding_cube, RecordIndex, Sphere};
+use super::LookupKind;
 
 /// Most levels a grid has (the GPU table holds this many level scales).
 pub const MAX_LEVELS: usize = 24;
@@ -178,8 +179,8 @@ impl RecordIndex for HashGrid {
         self.slots.len() * std::mem::size_of::<HashSlot>() + self.items.len() * 4
     }
 
-    fn view(&self) -> IndexView<'_> {
-        IndexView::HashGrid(self)
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 
     fn describe(&self) -> String {

@@ -5,51 +5,13 @@
 
 use glam::Vec3;
 
-use super::hashgrid::HashGrid;
-use super::kdtree::RecordKdTree;
-use super::octree::MultiRefOctree;
+use super::LookupKind;
 
 /// A record's influence sphere: centre and radius a·R.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sphere {
     pub centre: Vec3,
     pub radius: f32,
-}
-
-/// The lookup structures, by their variant name (`cache.lookup`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum LookupKind {
-    /// Every record, no structure: the reference the others are tested against.
-    Brute,
-    Octree,
-    KdTree,
-    HashGrid,
-}
-
-impl LookupKind {
-    pub const ALL: [LookupKind; 4] = [
-        LookupKind::Brute,
-        LookupKind::Octree,
-        LookupKind::KdTree,
-        LookupKind::HashGrid,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            LookupKind::Brute => "brute",
-            LookupKind::Octree => "octree",
-            LookupKind::KdTree => "kdtree",
-            LookupKind::HashGrid => "hashgrid",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<LookupKind> {
-        LookupKind::ALL.into_iter().find(|k| k.name() == s)
-    }
-
-    pub fn names() -> Vec<&'static str> {
-        LookupKind::ALL.iter().map(|k| k.name()).collect()
-    }
 }
 
 pub trait RecordIndex: Send + Sync {
@@ -59,33 +21,21 @@ pub trait RecordIndex: Send + Sync {
     /// Bytes of the structure (not counting the records).
     fn bytes(&self) -> usize;
     fn describe(&self) -> String;
-    /// The concrete structure, for flattening it into GPU tables.
-    fn view(&self) -> IndexView<'_>;
-}
-
-/// A lookup structure by its concrete type (what the GPU upload flattens).
-pub enum IndexView<'a> {
-    Brute,
-    Octree(&'a MultiRefOctree),
-    KdTree(&'a RecordKdTree),
-    HashGrid(&'a HashGrid),
-}
-
-/// Build the structure of `kind` over the spheres.
-pub fn build_index(kind: LookupKind, spheres: &[Sphere]) -> Box<dyn RecordIndex> {
-    match kind {
-        LookupKind::Brute => Box::new(BruteIndex {
-            spheres: spheres.to_vec(),
-        }),
-        LookupKind::Octree => Box::new(MultiRefOctree::build(spheres)),
-        LookupKind::KdTree => Box::new(RecordKdTree::build(spheres)),
-        LookupKind::HashGrid => Box::new(HashGrid::build(spheres)),
-    }
+    /// The concrete structure (`downcast_ref`), for flattening it into GPU tables.
+    fn as_any(&self) -> &dyn std::any::Any;
 }
 
 /// The scan over all records (only a sphere test).
 pub struct BruteIndex {
     spheres: Vec<Sphere>,
+}
+
+impl BruteIndex {
+    pub fn build(spheres: &[Sphere]) -> BruteIndex {
+        BruteIndex {
+            spheres: spheres.to_vec(),
+        }
+    }
 }
 
 impl RecordIndex for BruteIndex {
@@ -105,8 +55,8 @@ impl RecordIndex for BruteIndex {
     fn describe(&self) -> String {
         format!("scan over {} records", self.spheres.len())
     }
-    fn view(&self) -> IndexView<'_> {
-        IndexView::Brute
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }
 

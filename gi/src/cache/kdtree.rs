@@ -4,7 +4,8 @@
 
 use glam::Vec3;
 
-use super::index::{IndexView, LookupKind, RecordIndex, Sphere};
+use super::index::{RecordIndex, Sphere};
+use super::LookupKind;
 
 const LEAF_SIZE: usize = 4;
 /// Depth bound of the stack a lookup needs (a median split halves the records).
@@ -133,8 +134,8 @@ impl RecordIndex for RecordKdTree {
         self.nodes.len() * std::mem::size_of::<KdNode>() + self.items.len() * 4
     }
 
-    fn view(&self) -> IndexView<'_> {
-        IndexView::KdTree(self)
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 
     fn describe(&self) -> String {

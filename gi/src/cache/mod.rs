@@ -1,6 +1,8 @@
 //! The irradiance cache (DESIGN §5): records with gradients, Ward interpolation, screen-space
 //! placement, neighbour clamping, and the swappable lookup structures. Rays are traced by
 //! the kernels (G-buffer and gather passes); this module holds the data and the algorithms.
+//! The lookup structures are declared, named and built here ([`LookupKind`],
+//! [`build_index`]); their contract is [`index::RecordIndex`].
 
 pub mod clamp;
 pub mod gradients;
@@ -15,10 +17,48 @@ pub mod weights;
 use glam::Vec3;
 
 pub use gradients::{reduce, relative_error, Gathered, SectorLayout, LUMINANCE};
-pub use index::{build_index, IndexView, LookupKind, RecordIndex, Sphere};
+pub use index::{BruteIndex, RecordIndex, Sphere};
 pub use placement::{place, thin_misses, thin_misses_z_order, GBufferView, PlacementParams};
 pub use record::{clamp_radius, Record};
 pub use weights::{blend, Interpolated, WardParams};
+
+/// The lookup structures, by their variant name (`cache.lookup`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum LookupKind {
+    /// Every record, no structure: the reference the others are tested against.
+    Brute,
+    Octree,
+    KdTree,
+    HashGrid,
+}
+
+impl LookupKind {
+    pub const ALL: [LookupKind; 4] = [
+        LookupKind::Brute,
+        LookupKind::Octree,
+        LookupKind::KdTree,
+        LookupKind::HashGrid,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LookupKind::Brute => "brute",
+            LookupKind::Octree => "octree",
+            LookupKind::KdTree => "kdtree",
+            LookupKind::HashGrid => "hashgrid",
+        }
+    }
+}
+
+/// Build the structure of `kind` over the spheres.
+pub fn build_index(kind: LookupKind, spheres: &[Sphere]) -> Box<dyn RecordIndex> {
+    match kind {
+        LookupKind::Brute => Box::new(BruteIndex::build(spheres)),
+        LookupKind::Octree => Box::new(octree::MultiRefOctree::build(spheres)),
+        LookupKind::KdTree => Box::new(kdtree::RecordKdTree::build(spheres)),
+        LookupKind::HashGrid => Box::new(hashgrid::HashGrid::build(spheres)),
+    }
+}
 
 /// Records, their lookup structure and the interpolation parameters.
 pub struct IrradianceCache {
@@ -156,7 +196,7 @@ mod tests {
             hits > 5000 && hits < 19000,
             "test must exercise hits and misses: {hits}"
         );
-        for kind in [LookupKind::Octree, LookupKind::KdTree, LookupKind::HashGrid] {
+        for kind in LookupKind::ALL {
             let c = IrradianceCache::new(records.clone(), kind, params);
             for (q, w) in queries.iter().zip(&want) {
                 assert_eq!(c.lookup(q.0, q.1), *w, "{} at {:?}", kind.name(), q);

@@ -10,7 +10,8 @@
 use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 
-use super::index::{bounding_cube, IndexView, LookupKind, RecordIndex, Sphere};
+use super::index::{bounding_cube, RecordIndex, Sphere};
+use super::LookupKind;
 
 /// Levels below the root: points are quantised to 2^DEPTH cells per axis.
 pub const DEPTH: u32 = 20;
@@ -261,8 +262,8 @@ impl RecordIndex for MultiRefOctree {
         self.nodes.len() * std::mem::size_of::<OctreeNode>() + self.refs.len() * 4
     }
 
-    fn view(&self) -> IndexView<'_> {
-        IndexView::Octree(self)
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 
     fn describe(&self) -> String {

@@ -9,20 +9,12 @@
 //!
 //! Words (vec4<u32> each), from `params.records_base`: each [`Record`] as its nine vec4s
 //! (the layout of cache_lookup.wgsl's `CacheRecord`); then, from `params.index_base`, the
-//! structure's nodes and, from `index_base + items_base`, its record indices four to a word:
-//! - octree: one word per [`OctreeNode`] (child_base, child_mask, ref_start, ref_count);
-//! - kd-tree: two words per [`KdNode`] (lo bits, a), (hi bits, b);
-//! - hash grid: two words per [`HashSlot`] (key), (start, count, 0, 0); the per-level
-//!   quantisation scales are in the uniform (`levels`).
-//!
-//! [`OctreeNode`]: rayflow_gi::cache::octree::OctreeNode
-//! [`KdNode`]: rayflow_gi::cache::kdtree::KdNode
-//! [`HashSlot`]: rayflow_gi::cache::hashgrid::HashSlot
+//! structure's own words as its registry entry lays them out ([`crate::lookups`]) and, from
+//! `index_base + items_base`, the record indices they point at, four to a word. A shader
+//! that reads them is compiled for the cache's structure (module `cache_walk`).
 
 use bytemuck::{Pod, Zeroable};
-use rayflow_gi::cache::hashgrid::MAX_LEVELS;
-use rayflow_gi::cache::octree::quantise_scale;
-use rayflow_gi::cache::{IndexView, IrradianceCache, LookupKind, Record};
+use rayflow_gi::cache::{IrradianceCache, LookupKind, Record};
 use rayflow_pipeline::gpu::{encode_dispatch, BindKind, GpuContext, GpuError};
 
 /// vec4 words per record.
@@ -33,48 +25,27 @@ pub const CACHE_WORDS_BINDING: u32 = 2;
 /// vec4 words of [`GpuCacheParams`] at the end of the words.
 pub const PARAM_WORDS: usize = std::mem::size_of::<GpuCacheParams>() / 16;
 
-/// `params.kind` values (cache_lookup.wgsl's CACHE_* constants).
-pub fn kind_code(k: LookupKind) -> u32 {
-    match k {
-        LookupKind::Brute => 0,
-        LookupKind::Octree => 1,
-        LookupKind::KdTree => 2,
-        LookupKind::HashGrid => 3,
-    }
-}
-
 /// The lookup's parameters (the last words). Mirrors `CacheParams` of cache_lookup.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct GpuCacheParams {
-    pub kind: u32,
     pub num_records: u32,
-    /// Hash grid: occupied levels in `levels`.
-    pub num_levels: u32,
-    /// Hash grid: table size − 1.
-    pub slot_mask: u32,
     pub accuracy: f32,
     pub behind_tolerance: f32,
-    /// Octree: side of its cube.
-    pub octree_side: f32,
-    /// Octree: quantisation cells per unit length (`octree::quantise_scale`).
-    pub octree_scale: f32,
-    /// Octree or hash grid origin.
-    pub origin: [f32; 3],
     /// Record indices: from word `index_base + items_base`.
     pub items_base: u32,
     /// First word of the records in `bvh_nodes`.
     pub records_base: u32,
-    /// First word of the structure's nodes in `bvh_nodes`.
+    /// First word of the structure's words in `bvh_nodes`.
     pub index_base: u32,
     pub _pad0: u32,
     pub _pad1: u32,
-    /// Hash grid: (level, bits of its scale, 0, 0) per occupied level.
-    pub levels: [[u32; 4]; MAX_LEVELS],
 }
 
 /// The cache as the GPU reads it.
 pub struct CacheTables {
+    /// The structure, whose walk the shaders that read the tables are compiled with.
+    pub lookup: LookupKind,
     pub params: GpuCacheParams,
     pub records: Vec<Record>,
     pub index: Vec<[u32; 4]>,
@@ -90,52 +61,17 @@ fn pack_items(index: &mut Vec<[u32; 4]>, items: &[u32]) {
 
 impl CacheTables {
     pub fn build(cache: &IrradianceCache) -> CacheTables {
+        let lookup = cache.kind();
         let mut params = GpuCacheParams {
-            kind: kind_code(cache.kind()),
             num_records: cache.records.len() as u32,
             accuracy: cache.params.accuracy,
             behind_tolerance: cache.params.behind_tolerance,
             ..Zeroable::zeroed()
         };
-        let mut index: Vec<[u32; 4]> = Vec::new();
-        let f = |x: f32| x.to_bits();
-        match cache.index.view() {
-            IndexView::Brute => {}
-            IndexView::Octree(o) => {
-                params.origin = o.origin.to_array();
-                params.octree_side = o.side;
-                params.octree_scale = quantise_scale(o.side);
-                index.extend(
-                    o.nodes
-                        .iter()
-                        .map(|n| [n.child_base, n.child_mask, n.ref_start, n.ref_count]),
-                );
-                params.items_base = index.len() as u32;
-                pack_items(&mut index, &o.refs);
-            }
-            IndexView::KdTree(k) => {
-                for n in &k.nodes {
-                    index.push([f(n.lo[0]), f(n.lo[1]), f(n.lo[2]), n.a]);
-                    index.push([f(n.hi[0]), f(n.hi[1]), f(n.hi[2]), n.b]);
-                }
-                params.items_base = index.len() as u32;
-                pack_items(&mut index, &k.items);
-            }
-            IndexView::HashGrid(g) => {
-                params.origin = g.origin.to_array();
-                params.num_levels = g.levels.len() as u32;
-                params.slot_mask = g.slots.len() as u32 - 1;
-                for (k, &l) in g.levels.iter().enumerate() {
-                    params.levels[k] = [l, f(g.level_scale(l)), 0, 0];
-                }
-                for s in &g.slots {
-                    index.push(s.key.map(|k| k as u32));
-                    index.push([s.start, s.count, 0, 0]);
-                }
-                params.items_base = index.len() as u32;
-                pack_items(&mut index, &g.items);
-            }
-        }
+        let t = (crate::lookups::entry(lookup).tables)(cache.index.as_ref());
+        let mut index = t.words;
+        params.items_base = index.len() as u32;
+        pack_items(&mut index, &t.items);
         // wgpu buffers may not be empty.
         if index.is_empty() {
             index.push([0; 4]);
@@ -145,6 +81,7 @@ impl CacheTables {
             records.push(Record::zeroed());
         }
         CacheTables {
+            lookup,
             params,
             records,
             index,
@@ -177,16 +114,45 @@ impl CacheTables {
         }
     }
 
-    /// Upload the scene's tables with the cache's words after the accel's node words.
+    /// Upload the scene's tables with the cache's words after the accel's node words; the
+    /// library's `cache_walk` walks this cache's structure.
     pub fn upload_with_scene(
         &self,
         ctx: &GpuContext,
         scene: &super::SceneTables,
     ) -> Result<rayflow_pipeline::gpu::GpuResourceSet, GpuError> {
         let base = scene.nodes.len() as u32;
-        scene.upload_with_extra(ctx, Vec::new(), &self.words_at(base))
+        let mut set = scene.upload_with_extra(ctx, Vec::new(), &self.words_at(base))?;
+        set.library
+            .add("cache_walk", crate::lookups::walk_module(self.lookup));
+        Ok(set)
     }
 }
+
+/// A kernel that looks up the cache, compiled for `lookup`'s structure: `source` composed
+/// with the library whose `cache_walk` walks it, entry point `entry`.
+fn lookup_pipeline(
+    ctx: &GpuContext,
+    lookup: LookupKind,
+    (label, source, entry): (&str, &str, &str),
+    layout: &wgpu::PipelineLayout,
+) -> Result<wgpu::ComputePipeline, GpuError> {
+    use rayflow_pipeline::gpu::executor::create_pipeline;
+    use rayflow_pipeline::gpu::validate_wgsl;
+    let composed = super::library_with_cache(lookup)
+        .compose_source(&format!("<{label} kernel>"), source, &[])
+        .map_err(GpuError::Other)?;
+    validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
+        stage: label.into(),
+        msg,
+    })?;
+    create_pipeline(ctx, label, &composed.source, entry, layout, false)
+}
+
+/// The query kernel's shader: label, source, entry point.
+const QUERY_KERNEL: (&str, &str, &str) = ("cache query", QUERY_WGSL, "cache_query_main");
+/// The miss kernel's shader: label, source, entry point.
+const MISS_KERNEL: (&str, &str, &str) = ("cache misses", MISS_WGSL, "cache_miss_main");
 
 /// The bind group layout of a kernel's group 1 outside a render: the cache's words at
 /// binding 2, as the render's scene group holds them.
@@ -259,7 +225,10 @@ pub struct GpuLookup {
 /// The cache uploaded with the batch-query pipeline.
 pub struct CacheQueryKernel {
     ctx: std::sync::Arc<GpuContext>,
+    /// The structure the pipeline walks.
+    lookup: LookupKind,
     pipeline: wgpu::ComputePipeline,
+    pipeline_layout: wgpu::PipelineLayout,
     query_layout: wgpu::BindGroupLayout,
     cache_layout: Option<wgpu::BindGroupLayout>,
     cache_group: wgpu::BindGroup,
@@ -289,40 +258,49 @@ impl CacheQueryKernel {
     ) -> Result<CacheQueryKernel, GpuError> {
         let cache_layout = tables_layout(&ctx);
         let cache_group = tables_group(&ctx, &cache_layout, tables)?;
-        let mut k = Self::on_group(ctx, &cache_layout, cache_group, tables.bytes())?;
+        let mut k = Self::on_group(
+            ctx,
+            tables.lookup,
+            &cache_layout,
+            cache_group,
+            tables.bytes(),
+        )?;
         k.cache_layout = Some(cache_layout);
         Ok(k)
     }
 
     /// Replace the cache this kernel looks up in (a kernel made by [`Self::new`]; the
-    /// pipeline is kept, so a cache build can query every pass's cache without compiling).
+    /// pipeline is kept while the structure stays the same, so a cache build can query
+    /// every pass's cache without compiling).
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
         let layout = self.cache_layout.as_ref().ok_or_else(|| {
             GpuError::Other("set_tables needs a query kernel made by CacheQueryKernel::new".into())
         })?;
+        if tables.lookup != self.lookup {
+            self.pipeline = lookup_pipeline(
+                &self.ctx,
+                tables.lookup,
+                QUERY_KERNEL,
+                &self.pipeline_layout,
+            )?;
+            self.lookup = tables.lookup;
+        }
         self.cache_group = tables_group(&self.ctx, layout, tables)?;
         self.table_bytes = tables.bytes();
         Ok(())
     }
 
-    /// The query kernel with group 1 = `group` (of `layout`), which must hold the cache at
-    /// binding 2 (e.g. the render's scene group from [`CacheTables::upload_with_scene`]).
+    /// The query kernel, compiled for `lookup`'s structure, with group 1 = `group` (of
+    /// `layout`), which must hold such a cache at binding 2 (e.g. the render's scene group
+    /// from [`CacheTables::upload_with_scene`]).
     pub fn on_group(
         ctx: std::sync::Arc<GpuContext>,
+        lookup: LookupKind,
         layout: &wgpu::BindGroupLayout,
         cache_group: wgpu::BindGroup,
         table_bytes: u64,
     ) -> Result<CacheQueryKernel, GpuError> {
-        use rayflow_pipeline::gpu::executor::create_pipeline;
-        use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
-        let lib = super::library();
-        let composed = lib
-            .compose_source("<cache query kernel>", QUERY_WGSL, &[])
-            .map_err(GpuError::Other)?;
-        validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
-            stage: "cache query".into(),
-            msg,
-        })?;
+        use rayflow_pipeline::gpu::layout_entries;
         let query_layout = ctx
             .device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -340,18 +318,13 @@ impl CacheQueryKernel {
                 bind_group_layouts: &[Some(&query_layout), Some(layout)],
                 immediate_size: 0,
             });
-        let pipeline = create_pipeline(
-            &ctx,
-            "cache query",
-            &composed.source,
-            "cache_query_main",
-            &pl,
-            false,
-        )?;
+        let pipeline = lookup_pipeline(&ctx, lookup, QUERY_KERNEL, &pl)?;
         Ok(CacheQueryKernel {
             table_bytes,
+            lookup,
             ctx,
             pipeline,
+            pipeline_layout: pl,
             query_layout,
             cache_layout: None,
             cache_group,
@@ -503,7 +476,10 @@ struct MissFrame {
 /// [`Self::set_tables`] and [`Self::misses`] every pass.
 pub struct CacheMissKernel {
     ctx: std::sync::Arc<GpuContext>,
+    /// The structure the pipeline walks.
+    lookup: LookupKind,
     pipeline: wgpu::ComputePipeline,
+    pipeline_layout: wgpu::PipelineLayout,
     miss_layout: wgpu::BindGroupLayout,
     cache_layout: wgpu::BindGroupLayout,
     cache_group: Option<wgpu::BindGroup>,
@@ -514,17 +490,12 @@ pub struct CacheMissKernel {
 }
 
 impl CacheMissKernel {
-    /// Compile the kernel (at set-up, not in a build's time).
-    pub fn new(ctx: std::sync::Arc<GpuContext>) -> Result<CacheMissKernel, GpuError> {
-        use rayflow_pipeline::gpu::executor::create_pipeline;
-        use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
-        let composed = super::library()
-            .compose_source("<cache miss kernel>", MISS_WGSL, &[])
-            .map_err(GpuError::Other)?;
-        validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
-            stage: "cache misses".into(),
-            msg,
-        })?;
+    /// Compile the kernel for `lookup`'s structure (at set-up, not in a build's time).
+    pub fn new(
+        ctx: std::sync::Arc<GpuContext>,
+        lookup: LookupKind,
+    ) -> Result<CacheMissKernel, GpuError> {
+        use rayflow_pipeline::gpu::layout_entries;
         let miss_layout = ctx
             .device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -545,17 +516,12 @@ impl CacheMissKernel {
                 bind_group_layouts: &[Some(&miss_layout), Some(&cache_layout)],
                 immediate_size: 0,
             });
-        let pipeline = create_pipeline(
-            &ctx,
-            "cache misses",
-            &composed.source,
-            "cache_miss_main",
-            &pl,
-            false,
-        )?;
+        let pipeline = lookup_pipeline(&ctx, lookup, MISS_KERNEL, &pl)?;
         Ok(CacheMissKernel {
             ctx,
+            lookup,
             pipeline,
+            pipeline_layout: pl,
             miss_layout,
             cache_layout,
             cache_group: None,
@@ -628,6 +594,12 @@ impl CacheMissKernel {
     /// group binds exactly their length, because cache_lookup.wgsl finds the parameters
     /// at the end from `arrayLength`.
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
+        if tables.lookup != self.lookup {
+            // Another structure than the one compiled for (at set-up): compile its walk.
+            self.pipeline =
+                lookup_pipeline(&self.ctx, tables.lookup, MISS_KERNEL, &self.pipeline_layout)?;
+            self.lookup = tables.lookup;
+        }
         let bytes = tables.bytes();
         let fits = self.words.as_ref().is_some_and(|b| b.size() >= bytes);
         if !fits {

@@ -14,6 +14,8 @@ pub mod upload;
 
 use rayflow_pipeline::gpu::ShaderLibrary;
 
+use rayflow_gi::cache::LookupKind;
+
 use crate::accels::{Accel, GpuWalk};
 
 /// Every WGSL module of the kernels, by name (file stem), but the accels' walks, which
@@ -69,6 +71,13 @@ pub fn library_for(caps: float_caps::FloatCaps, walk: &GpuWalk) -> ShaderLibrary
     for w in crate::accels::walks() {
         lib.add(w.module, w.wgsl);
     }
+    // Every lookup's walk, and a scan as the cache walk until a cache is uploaded (a scan
+    // reads any structure's tables right).
+    for &kind in &LookupKind::ALL {
+        let e = crate::lookups::entry(kind);
+        lib.add(e.module, e.wgsl);
+    }
+    lib.add("cache_walk", crate::lookups::walk_module(LookupKind::Brute));
     lib.add("float_caps", caps.wgsl());
     lib.add(
         "walk_stack",
@@ -85,6 +94,14 @@ pub fn library_for(caps: float_caps::FloatCaps, walk: &GpuWalk) -> ShaderLibrary
         "two_level_layout",
         two_level::layout_wgsl(0, 0, 0, 0, 1, 1, [0.0; 2]),
     );
+    lib
+}
+
+/// [`library`] with `cache_walk` walking `lookup`'s structure: for the kernels that look
+/// up a cache outside a render ([`cache`]).
+pub fn library_with_cache(lookup: LookupKind) -> ShaderLibrary {
+    let mut lib = library();
+    lib.add("cache_walk", crate::lookups::walk_module(lookup));
     lib
 }
 
