@@ -259,7 +259,11 @@ pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         matches!(
             c.downcast_ref::<GpuError>(),
-            Some(GpuError::TooLarge { .. } | GpuError::TooManyBindings { .. })
+            Some(
+                GpuError::TooLarge { .. }
+                    | GpuError::TooManyBindings { .. }
+                    | GpuError::SceneTooLarge(_)
+            )
         )
     })
 }

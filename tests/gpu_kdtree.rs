@@ -149,8 +149,8 @@ fn check(scene_name: &str, kind: AccelKind, n: usize) {
     // The scene tables of the stack layout with the kd-tree's words, triangles and
     // dilation, and the library's layout module switched to kdtree.wgsl.
     let mut tables = SceneTables::build_with(&res, Accel::Bvh2).unwrap();
-    tables.nodes = kd_tables.node_words.clone();
-    tables.tris = kd_tables.tris.clone();
+    tables.nodes = kd_tables.node_words.clone().into();
+    tables.tris = kd_tables.tris.clone().into();
     tables.scene.scene_abs_max = kd_tables.scene_abs_max;
     tables.walk_stack = kd_tables.walk_stack;
     let mut set = tables.upload(&ctx).unwrap();

@@ -28,7 +28,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let o = rays[2u * i];
     let d = rays[2u * i + 1u];
     // One triangle test against prims[i], the closest hit, and the any-hit flag.
-    let t = triangles[prims[i]];
+    let t = triangles_get(prims[i]);
     let th = intersect_triangle(ray_precomp(o.xyz, d.xyz), t.p0, t.p1, t.p2, o.w, d.w);
     output[3u * i] = vec4<u32>(select(0u, 1u, th.hit), bitcast<u32>(th.t), bitcast<u32>(th.u), bitcast<u32>(th.v));
     let h = bvh_closest(o.xyz, o.w, d.xyz, d.w);

@@ -70,9 +70,9 @@ fn shared_modules_validate_alone() {
         MODULES.len()
             + rayflow::kernels::accels::walks().len()
             + rayflow::gi::cache::LookupKind::ALL.len()
-            + 5,
+            + 6,
         lib.names().count(),
-        "the .wgsl files, the accels' and the lookups' walks, and the generated float_caps, walk_stack, bvh_layout, two_level_layout and cache_walk"
+        "the .wgsl files, the accels' and the lookups' walks, and the generated float_caps, walk_stack, bvh_layout, two_level_layout, cache_walk and scene_tables"
     );
 }
 

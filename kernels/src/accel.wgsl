@@ -15,7 +15,7 @@ fn test_leaf(pre: RayPre, leaf: vec2<u32>, tmin: f32, tmax_in: f32, any_hit: boo
     var tmax = tmax_in;
     let end = leaf.x + leaf.y;
     for (var k = leaf.x; k < end; k++) {
-        let tri = bvh_tris[k];
+        let tri = bvh_tris_get(k);
         let h = intersect_triangle(pre, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, tmin, tmax);
         if h.hit {
             let prim = bitcast<u32>(tri.v0.w);

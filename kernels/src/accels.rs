@@ -10,6 +10,8 @@
 //! of bvh2.wgsl; accel.wgsl builds the closest-hit and any-hit queries on it, and the split
 //! scheme saves and restores it.
 
+use std::borrow::Cow;
+
 use rayflow_accel::{AccelKind, Bvh2Node, TriVerts};
 
 use crate::gpu::{cwbvh, kdtree, threaded};
@@ -58,16 +60,17 @@ pub struct GpuWalk {
     pub max_stack: u32,
     /// Lays the scene's accel out for the walk: `bvh_nodes` words, `bvh_tris`, the slab
     /// test's dilation scale and the stack this tree needs.
-    pub tables: fn(&SceneResources) -> Result<LayoutTables, String>,
+    pub tables: for<'a> fn(&'a SceneResources) -> Result<LayoutTables<'a>, String>,
     /// Whether a scene with instances can run over it: the two-level walk
     /// (two_level.wgsl) walks its meshes with this module.
     pub instances: bool,
 }
 
-/// What a walk's tables hold ([`GpuWalk::tables`]).
-pub struct LayoutTables {
-    pub node_words: Vec<[u32; 4]>,
-    pub tris: Vec<TriVerts>,
+/// What a walk's tables hold ([`GpuWalk::tables`]): borrowed from the accel where it holds
+/// them as the walk reads them (a BVH2 walked with a stack), so the host keeps no second copy.
+pub struct LayoutTables<'a> {
+    pub node_words: Cow<'a, [[u32; 4]]>,
+    pub tris: Cow<'a, [TriVerts]>,
     /// The slab test's dilation scale.
     pub scene_abs_max: f32,
     /// The walk's stack depth for this tree.
@@ -232,43 +235,43 @@ fn bvh2_of(res: &SceneResources) -> Result<&rayflow_accel::Bvh2, String> {
     })
 }
 
-fn words(n: &[Bvh2Node]) -> Vec<[u32; 4]> {
-    bytemuck::cast_slice::<Bvh2Node, [u32; 4]>(n).to_vec()
+fn words(n: &[Bvh2Node]) -> &[[u32; 4]] {
+    bytemuck::cast_slice::<Bvh2Node, [u32; 4]>(n)
 }
 
-fn bvh2_stack_tables(res: &SceneResources) -> Result<LayoutTables, String> {
+fn bvh2_stack_tables(res: &SceneResources) -> Result<LayoutTables<'_>, String> {
     let bvh = bvh2_of(res)?;
     Ok(LayoutTables {
-        node_words: words(bvh.nodes()),
-        tris: bvh.tris().to_vec(),
+        node_words: Cow::Borrowed(words(bvh.nodes())),
+        tris: Cow::Borrowed(bvh.tris()),
         scene_abs_max: bvh.scene_abs_max(),
         // A near-first walk pushes at most one far child per level.
         walk_stack: res.accel.stats().max_depth.max(1),
     })
 }
 
-fn bvh2_stackless_tables(res: &SceneResources) -> Result<LayoutTables, String> {
+fn bvh2_stackless_tables(res: &SceneResources) -> Result<LayoutTables<'_>, String> {
     let bvh = bvh2_of(res)?;
     Ok(LayoutTables {
-        node_words: words(&threaded::thread_bvh2(bvh.nodes())?),
-        tris: bvh.tris().to_vec(),
+        node_words: Cow::Owned(words(&threaded::thread_bvh2(bvh.nodes())?).to_vec()),
+        tris: Cow::Borrowed(bvh.tris()),
         scene_abs_max: bvh.scene_abs_max(),
         walk_stack: 1,
     })
 }
 
-fn cwbvh_tables(res: &SceneResources) -> Result<LayoutTables, String> {
+fn cwbvh_tables(res: &SceneResources) -> Result<LayoutTables<'_>, String> {
     let g = &res.scene.geometry;
     let cw = cwbvh::build_cwbvh(&g.positions, &g.triangles)?;
     Ok(LayoutTables {
-        node_words: cw.node_words,
-        tris: cw.tris,
+        node_words: Cow::Owned(cw.node_words),
+        tris: Cow::Owned(cw.tris),
         scene_abs_max: cw.scene_abs_max,
         walk_stack: cw.depth,
     })
 }
 
-fn kdtree_tables(res: &SceneResources) -> Result<LayoutTables, String> {
+fn kdtree_tables(res: &SceneResources) -> Result<LayoutTables<'_>, String> {
     let kd = res.accel.as_kdtree().ok_or_else(|| {
         format!(
             "the GPU kd-tree walk needs a kd-tree; the scene's accel '{}' is none",
@@ -277,8 +280,8 @@ fn kdtree_tables(res: &SceneResources) -> Result<LayoutTables, String> {
     })?;
     let t = kdtree::kdtree_tables(kd);
     Ok(LayoutTables {
-        node_words: t.node_words,
-        tris: t.tris,
+        node_words: Cow::Owned(t.node_words),
+        tris: Cow::Owned(t.tris),
         scene_abs_max: t.scene_abs_max,
         walk_stack: t.walk_stack,
     })

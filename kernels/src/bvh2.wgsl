@@ -28,8 +28,8 @@ struct Bvh2Box {
 }
 
 fn bvh2_node(i: u32) -> Bvh2Box {
-    let a = bvh_nodes[2u * i];
-    let b = bvh_nodes[2u * i + 1u];
+    let a = bvh_nodes_get(2u * i);
+    let b = bvh_nodes_get(2u * i + 1u);
     return Bvh2Box(bitcast<vec3<f32>>(a.xyz), a.w, bitcast<vec3<f32>>(b.xyz), b.w);
 }
 

@@ -25,8 +25,8 @@ fn walk_next_leaf(w: ptr<function, TravWalk>, sr: SlabRay, tmax: f32) -> vec2<u3
         if i == THREAD_END {
             break;
         }
-        let a = bvh_nodes[2u * i];
-        let b = bvh_nodes[2u * i + 1u];
+        let a = bvh_nodes_get(2u * i);
+        let b = bvh_nodes_get(2u * i + 1u);
         let r = box_range(sr, bitcast<vec3<f32>>(a.xyz), bitcast<vec3<f32>>(b.xyz), tmax);
         if r.x <= r.y {
             if b.w == THREAD_INNER {

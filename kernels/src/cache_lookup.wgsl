@@ -48,9 +48,9 @@ const CACHE_PARAM_WORDS: u32 = 2u;
 var<private> cache: CacheParams;
 
 fn cache_load_params() {
-    let b = arrayLength(&bvh_nodes) - CACHE_PARAM_WORDS;
-    let w0 = bvh_nodes[b];
-    let w1 = bvh_nodes[b + 1u];
+    let b = bvh_nodes_len() - CACHE_PARAM_WORDS;
+    let w0 = bvh_nodes_get(b);
+    let w1 = bvh_nodes_get(b + 1u);
     cache = CacheParams(
         w0.x,
         bitcast<f32>(w0.y),
@@ -67,12 +67,12 @@ fn cache_load_params() {
 // trans_grad[0..3] (the CacheRecord layout). cache_visit reads words as its tests pass, so a
 // candidate rejected by the sphere test costs one load, not nine.
 fn cache_record_word(i: u32, k: u32) -> vec4<f32> {
-    return bitcast<vec4<f32>>(bvh_nodes[cache.records_base + 9u * i + k]);
+    return bitcast<vec4<f32>>(bvh_nodes_get(cache.records_base + 9u * i + k));
 }
 
 // Word k of the lookup structure.
 fn cache_index(k: u32) -> vec4<u32> {
-    return bvh_nodes[cache.index_base + k];
+    return bvh_nodes_get(cache.index_base + k);
 }
 
 struct CacheSum {
@@ -146,7 +146,7 @@ fn cache_lookup_kernel(i: u32) {
     if m == NO_MATERIAL {
         return;
     }
-    let mat = materials[m];
+    let mat = materials_get(m);
     if mat.kind != MAT_DIFFUSE && mat.kind != MAT_GLOSSY {
         return;
     }

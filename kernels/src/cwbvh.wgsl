@@ -47,11 +47,11 @@ fn cw_byte8(words: vec2<u32>, i: u32) -> u32 {
 // unary triangle count at their triangle offset (obvhs' CwBvhNode::intersect_ray layout).
 // Returns (hit bits, child base, triangle base, imask).
 fn cw_intersect(idx: u32, sr: SlabRay, tmax: f32, oct_inv4: u32) -> vec4<u32> {
-    let n0 = bvh_nodes[5u * idx];
-    let n1 = bvh_nodes[5u * idx + 1u];
-    let qx = bvh_nodes[5u * idx + 2u];
-    let qy = bvh_nodes[5u * idx + 3u];
-    let qz = bvh_nodes[5u * idx + 4u];
+    let n0 = bvh_nodes_get(5u * idx);
+    let n1 = bvh_nodes_get(5u * idx + 1u);
+    let qx = bvh_nodes_get(5u * idx + 2u);
+    let qy = bvh_nodes_get(5u * idx + 3u);
+    let qz = bvh_nodes_get(5u * idx + 4u);
     let p = bitcast<vec3<f32>>(n0.xyz);
     let ext = vec3<f32>(
         bitcast<f32>((n0.w & 0xffu) << 23u),

@@ -15,7 +15,7 @@ struct Surface {
 }
 
 fn surface_at(prim: u32, u: f32, v: f32) -> Surface {
-    let tri = triangles[prim];
+    let tri = triangles_get(prim);
     let w = 1.0 - u - v;
     let p = tri.p0 * w + tri.p1 * u + tri.p2 * v;
     let ng = normalize_or_zero3(cross3(tri.p1 - tri.p0, tri.p2 - tri.p0));
@@ -32,7 +32,7 @@ fn surface_at(prim: u32, u: f32, v: f32) -> Surface {
 // intersect.rs's tri_scale: the largest absolute vertex coordinate of the triangle (the
 // flattened table's, shutter open), kept in geo_normal.w for the spawned rays' offset.
 fn tri_scale(prim: u32) -> f32 {
-    let tri = triangles[prim];
+    let tri = triangles_get(prim);
     let m = max(max(abs(tri.p0), abs(tri.p1)), abs(tri.p2));
     return max(max(m.x, m.y), m.z);
 }

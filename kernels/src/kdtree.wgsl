@@ -44,14 +44,14 @@ fn kd_axis(v: vec3<f32>, k: u32) -> f32 {
 }
 
 fn kd_node(i: u32) -> vec2<u32> {
-    let w = bvh_nodes[2u + (i >> 1u)];
+    let w = bvh_nodes_get(2u + (i >> 1u));
     return select(w.xy, w.zw, (i & 1u) == 1u);
 }
 
 fn walk_start(w: ptr<function, TravWalk>, sr: SlabRay, tmax: f32) {
     (*w).sp = 0u;
-    let w0 = bvh_nodes[0];
-    let w1 = bvh_nodes[1];
+    let w0 = bvh_nodes_get(0);
+    let w1 = bvh_nodes_get(1);
     let lo = bitcast<vec3<f32>>(w0.xyz);
     let hi = bitcast<vec3<f32>>(w1.xyz);
     let r = box_range(sr, lo, hi, tmax);

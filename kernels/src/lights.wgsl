@@ -35,7 +35,7 @@ fn light_select_power(u: f32) -> u32 {
     var hi = scene.num_lights;
     while lo < hi {
         let mid = (lo + hi) / 2u;
-        if lights[mid].cdf <= u {
+        if lights_get(mid).cdf <= u {
             lo = mid + 1u;
         } else {
             hi = mid;
@@ -119,11 +119,11 @@ struct LightChildren {
 }
 
 fn light_children(node: u32, p: vec3<f32>, nrm: vec3<f32>) -> LightChildren {
-    let c0 = lights[node].index;
-    let c1 = lights[node].second;
+    let c0 = lights_get(node).index;
+    let c1 = lights_get(node).second;
     return LightChildren(
         vec2<u32>(c0, c1),
-        vec2<f32>(light_importance(lights[c0], p, nrm), light_importance(lights[c1], p, nrm)),
+        vec2<f32>(light_importance(lights_get(c0), p, nrm), light_importance(lights_get(c1), p, nrm)),
     );
 }
 
@@ -133,7 +133,7 @@ fn light_select_bvh(p: vec3<f32>, nrm: vec3<f32>, u_in: f32) -> LightChoice {
     out.ok = false;
     var node = scene.light_root;
     if node < scene.num_lights {
-        out.ok = light_importance(lights[node], p, nrm) > 0.0;
+        out.ok = light_importance(lights_get(node), p, nrm) > 0.0;
         out.light = node;
         out.pmf = 1.0;
         return out;
@@ -198,7 +198,7 @@ fn light_select(p: vec3<f32>, nrm: vec3<f32>, u: f32) -> LightChoice {
     var out: LightChoice;
     out.ok = true;
     out.light = light_select_power(u);
-    out.pmf = lights[out.light].pmf;
+    out.pmf = lights_get(out.light).pmf;
     return out;
 }
 
@@ -206,7 +206,7 @@ fn light_select(p: vec3<f32>, nrm: vec3<f32>, u: f32) -> LightChoice {
 // `nrm` as selection saw it there) for a hit on emissive triangle `tri` at `dist` with
 // cosine `cos_light` at the light.
 fn light_pdf_triangle_hit(origin: vec3<f32>, nrm: vec3<f32>, tri: u32, dist: f32, cos_light: f32) -> f32 {
-    let t = triangles[tri];
+    let t = triangles_get(tri);
     let area = t.area;
     // light_pmf (by power) is 0 exactly for the triangles that are no light.
     if t.light_pmf == 0.0 || cos_light <= 0.0 || area <= 0.0 {
@@ -232,10 +232,10 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel: f32, u: vec2<f32>) -> Light
     if !choice.ok {
         return out;
     }
-    let l = lights[choice.light];
+    let l = lights_get(choice.light);
     let pmf = choice.pmf;
     if l.kind == LIGHT_TRIANGLE {
-        let tri = triangles[l.index];
+        let tri = triangles_get(l.index);
         let a = tri.p0;
         let b = tri.p1;
         let c = tri.p2;
@@ -258,7 +258,7 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel: f32, u: vec2<f32>) -> Light
         out.ok = true;
         out.wi = wi;
         out.dist = dist;
-        out.radiance = materials[tri.material].ke;
+        out.radiance = materials_get(tri.material).ke;
         out.pdf = pmf * dist2 / (cos_l * area);
         out.point = q;
         out.delta = false;

@@ -19,7 +19,7 @@ fn material_kernel(i: u32) {
         end_path(p);
         return;
     }
-    let bsdf = materials[m];
+    let bsdf = materials_get(m);
     let wo = -rays_dir_tmax(p).xyz;
     let x = surface_position(p).xyz;
     let n_geo = surface_geo_normal(p).xyz;

@@ -107,13 +107,13 @@ struct GpuLight {
 
 @group(1) @binding(0) var<uniform> scene: GpuScene;
 @group(1) @binding(1) var<uniform> sobol_table: SobolTable;
-// The accel layout's node words (Bvh2Node as two vec4s, CwBvhNode as five, ...): each
-// layout module (bvh2.wgsl, bvh2_stackless.wgsl, cwbvh.wgsl) decodes its own.
-@group(1) @binding(2) var<storage, read> bvh_nodes: array<vec4<u32>>;
-@group(1) @binding(3) var<storage, read> bvh_tris: array<TriVerts>;
-@group(1) @binding(4) var<storage, read> triangles: array<GpuTriangle>;
-@group(1) @binding(5) var<storage, read> materials: array<GpuMaterial>;
-@group(1) @binding(6) var<storage, read> lights: array<GpuLight>;
+// The tables, read through their accessors (generated per scene by kernels/src/gpu/pages.rs,
+// a table over one storage binding in pages): bindings 2-6 hold
+//   bvh_nodes_get(i) -> vec4<u32>: the accel layout's node words (Bvh2Node as two vec4s,
+//     CwBvhNode as five, ...; each layout module decodes its own), bvh_nodes_len();
+//   bvh_tris_get(k) -> TriVerts; triangles_get(i) -> GpuTriangle;
+//   materials_get(m) -> GpuMaterial; lights_get(k) -> GpuLight.
+// #import scene_tables
 
 const NO_MATERIAL: u32 = 0xffffffffu;
 const MISS_PRIM: u32 = 0xffffffffu;

@@ -25,7 +25,7 @@ fn shade_kernel(i: u32) {
     if m == NO_MATERIAL {
         return;
     }
-    let mat = materials[m];
+    let mat = materials_get(m);
     let d = rays_dir_tmax(p).xyz;
     let wo = -d;
     let n_geo = surface_geo_normal(p).xyz;

@@ -14,7 +14,7 @@ fn shadow_kernel(i: u32) {
     let m = surface_material(p);
     var usable = m != NO_MATERIAL;
     if usable {
-        usable = !bsdf_kind_is_delta(materials[m].kind);
+        usable = !bsdf_kind_is_delta(materials_get(m).kind);
     }
     let x = surface_position(p).xyz;
     let wo = -rays_dir_tmax(p).xyz;

@@ -38,13 +38,13 @@ const TL_INSTANCE_WORDS: u32 = 7u;
 
 fn tl_instance(k: u32) -> GpuInstance {
     let b = TL_INSTANCES + TL_INSTANCE_WORDS * k;
-    let w0 = bvh_nodes[b];
-    let w1 = bvh_nodes[b + 1u];
-    let w2 = bvh_nodes[b + 2u];
-    let w3 = bvh_nodes[b + 3u];
-    let w4 = bvh_nodes[b + 4u];
-    let w5 = bvh_nodes[b + 5u];
-    let w6 = bvh_nodes[b + 6u];
+    let w0 = bvh_nodes_get(b);
+    let w1 = bvh_nodes_get(b + 1u);
+    let w2 = bvh_nodes_get(b + 2u);
+    let w3 = bvh_nodes_get(b + 3u);
+    let w4 = bvh_nodes_get(b + 4u);
+    let w5 = bvh_nodes_get(b + 5u);
+    let w6 = bvh_nodes_get(b + 6u);
     return GpuInstance(
         bitcast<vec3<f32>>(w0.xyz), w0.w,
         bitcast<vec4<f32>>(w1),
@@ -74,8 +74,8 @@ struct TlBox {
 }
 
 fn tl_node(i: u32) -> TlBox {
-    let a = bvh_nodes[2u * i];
-    let b = bvh_nodes[2u * i + 1u];
+    let a = bvh_nodes_get(2u * i);
+    let b = bvh_nodes_get(2u * i + 1u);
     return TlBox(bitcast<vec3<f32>>(a.xyz), a.w, bitcast<vec3<f32>>(b.xyz), b.w);
 }
 
@@ -104,7 +104,7 @@ fn tl_mesh_trace(inst: GpuInstance, pose: Pose, o: vec3<f32>, tmin: f32, d: vec3
         if n.count != 0u {
             let end = n.link + n.count;
             for (var k = n.link; k < end; k++) {
-                let tri = bvh_tris[k];
+                let tri = bvh_tris_get(k);
                 let h = intersect_triangle(pre, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, tmin, tmax);
                 if h.hit {
                     let prim = inst.first_prim + bitcast<u32>(tri.v0.w);
@@ -248,7 +248,7 @@ fn prim_motion(prim: u32, time: f32) -> PrimMotion {
     var hi = TL_MOVING;
     while lo < hi {
         let mid = (lo + hi) / 2u;
-        let e = bvh_nodes[TL_MOVING_AT + mid];
+        let e = bvh_nodes_get(TL_MOVING_AT + mid);
         if prim < e.x {
             hi = mid;
         } else if prim >= e.y {

@@ -122,7 +122,7 @@ impl CacheTables {
         scene: &super::SceneTables,
     ) -> Result<rayflow_pipeline::gpu::GpuResourceSet, GpuError> {
         let base = scene.nodes.len() as u32;
-        let mut set = scene.upload_with_extra(ctx, Vec::new(), &self.words_at(base))?;
+        let mut set = scene.upload_with_words(ctx, &self.words_at(base))?;
         set.library
             .add("cache_walk", crate::lookups::walk_module(self.lookup));
         Ok(set)
@@ -292,7 +292,8 @@ impl CacheQueryKernel {
 
     /// The query kernel, compiled for `lookup`'s structure, with group 1 = `group` (of
     /// `layout`), which must hold such a cache at binding 2 (e.g. the render's scene group
-    /// from [`CacheTables::upload_with_scene`]).
+    /// from [`CacheTables::upload_with_scene`], of a scene whose tables fit one binding
+    /// each: the kernel reads them as the default library's `scene_tables` declares them).
     pub fn on_group(
         ctx: std::sync::Arc<GpuContext>,
         lookup: LookupKind,

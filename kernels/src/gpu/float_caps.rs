@@ -42,7 +42,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 "#;
 
-/// Run the probe on `ctx`.
+/// Run the probe on `ctx`: 4096 cases, fewer where a storage binding holds fewer (a device
+/// opened with its binding lowered for a test).
 pub fn probe(ctx: &GpuContext) -> Result<FloatCaps, GpuError> {
     // Row 0: fma(1 + 2^-12, 1 + 2^-12, -(1 + 2^-11)) = 2^-24 fused, 0 when the product is
     // rounded first (1 + 2^-11 + 2^-24 ties to even 1 + 2^-11).
@@ -57,7 +58,8 @@ pub fn probe(ctx: &GpuContext) -> Result<FloatCaps, GpuError> {
         let ex = ((s & 0xf) as i32) - 8;
         (1.0 + m) * 2f32.powi(ex) * if s & 0x10 != 0 { -1.0 } else { 1.0 }
     };
-    for _ in 0..4095 {
+    let cases = (ctx.limits.max_storage_buffer_binding_size / 16).clamp(1, 4096);
+    for _ in 1..cases {
         q.push([next(), next(), next(), 0.0]);
     }
     let out = run_probe(

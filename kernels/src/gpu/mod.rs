@@ -6,6 +6,7 @@ pub mod cwbvh;
 pub mod float_caps;
 pub mod gbuffer_io;
 pub mod kdtree;
+pub mod pages;
 pub mod raytrace;
 pub mod threaded;
 pub mod two_level;
@@ -61,8 +62,9 @@ pub fn default_walk() -> &'static GpuWalk {
 }
 
 /// The library for a device's float behaviour and an accel's walk: every module, every
-/// walk, and the generated `float_caps`, `walk_stack` (sized for the walk) and
-/// `bvh_layout`, which imports the walk's module for accel.wgsl.
+/// walk, and the generated `float_caps`, `walk_stack` (sized for the walk), `bvh_layout`,
+/// which imports the walk's module for accel.wgsl, and `scene_tables` with every scene table
+/// in one page.
 pub fn library_for(caps: float_caps::FloatCaps, walk: &GpuWalk) -> ShaderLibrary {
     let mut lib = ShaderLibrary::new();
     for (name, src) in MODULES {
@@ -94,6 +96,7 @@ pub fn library_for(caps: float_caps::FloatCaps, walk: &GpuWalk) -> ShaderLibrary
         "two_level_layout",
         two_level::layout_wgsl(0, 0, 0, 0, 1, 1, [0.0; 2]),
     );
+    lib.add("scene_tables", pages::PagePlan::single([1; 5]).wgsl());
     lib
 }
 
@@ -105,14 +108,17 @@ pub fn library_with_cache(lookup: LookupKind) -> ShaderLibrary {
     lib
 }
 
-/// [`library_for`] for a scene: with `two_level_layout` (a scene with instances, see
-/// [`two_level::TwoLevelTables::layout_wgsl`]), module `accel_at` is the two-level walk.
+/// [`library_for`] for a scene: its tables as `plan` pages them (module `scene_tables`),
+/// and with `two_level_layout` (a scene with instances, see
+/// [`two_level::TwoLevelTables::layout_wgsl`]) module `accel_at` is the two-level walk.
 pub fn library_for_scene(
     caps: float_caps::FloatCaps,
     walk: &GpuWalk,
     two_level_layout: Option<&str>,
+    plan: &pages::PagePlan,
 ) -> ShaderLibrary {
     let mut lib = library_for(caps, walk);
+    lib.add("scene_tables", plan.wgsl());
     if let Some(consts) = two_level_layout {
         lib.add("two_level_layout", consts);
         lib.add("accel_at", include_str!("../two_level.wgsl"));

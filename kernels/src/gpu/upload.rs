@@ -1,11 +1,14 @@
 //! SceneResources on the GPU: the tables (built on the CPU, testable without a device) and
 //! their upload into bind group 1 as declared in scene.wgsl.
 
+use std::borrow::Cow;
+
 use crate::config::SamplerKind;
 use glam::Vec3;
 use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuResourceSet};
 use rayflow_scenes::{MaterialKind, Scene};
 
+use super::pages::{self, PagePlan};
 use super::types::*;
 use crate::accels::{Accel, GpuWalk};
 use crate::config::LightSamplerKind;
@@ -13,24 +16,78 @@ use crate::light_bvh::LightNode;
 use crate::lights::{LightRef, LightSampler, NOT_A_LIGHT};
 use crate::resources::SceneResources;
 
-/// Everything bind group 1 holds, as Pod arrays.
-pub struct SceneTables {
+/// Everything bind group 1 holds. The accel layout's tables borrow the accel's own arrays
+/// where the layout is the accel's (a BVH2 walked with a stack), and the scene's triangles are
+/// made page by page into the upload, so the host holds no second copy of the largest tables.
+pub struct SceneTables<'a> {
     /// The accel's GPU walk, which the tables are laid out for.
     pub walk: &'static GpuWalk,
     pub scene: GpuScene,
     pub sobol: Vec<[u32; 4]>,
     /// The layout's node words (`bvh_nodes`): Bvh2Node as two vec4s (stack, stackless),
     /// CwBvhNode as five (cwbvh).
-    pub nodes: Vec<[u32; 4]>,
+    pub nodes: Cow<'a, [[u32; 4]]>,
     /// Stack entries the layout's walk needs for this tree (its depth; 1 when stackless).
     pub walk_stack: u32,
-    pub tris: Vec<TriVerts>,
+    pub tris: Cow<'a, [TriVerts]>,
     /// The generated `two_level_layout` module of a scene with instances (its accel is a
     /// two-level structure, walked by two_level.wgsl); None for a flat accel.
     pub two_level_layout: Option<String>,
-    pub triangles: Vec<GpuTriangle>,
+    /// The scene's triangles (`triangles`), made on demand ([`SceneTables::triangle`]).
+    triangles: SceneTriangles<'a>,
     pub materials: Vec<GpuMaterial>,
     pub lights: Vec<GpuLight>,
+}
+
+/// What a [`GpuTriangle`] is made of: the geometry and the light sampler's per-triangle
+/// tables (light index, area) with the lights' power pmf and BVH bit trails.
+struct SceneTriangles<'a> {
+    geometry: &'a rayflow_scenes::Geometry,
+    tri_light: &'a [u32],
+    tri_area: &'a [f32],
+    light_pmf: &'a [f32],
+    light_trails: Option<&'a [u32]>,
+}
+
+impl SceneTriangles<'_> {
+    fn len(&self) -> usize {
+        self.geometry.triangles.len()
+    }
+
+    fn get(&self, i: usize) -> GpuTriangle {
+        let g = self.geometry;
+        let t = g.triangles[i];
+        let p = |k: usize| g.positions[t[k] as usize].to_array();
+        let n = |k: usize| {
+            if g.normals.is_empty() {
+                [0.0; 3]
+            } else {
+                g.normals[t[k] as usize].to_array()
+            }
+        };
+        let light = self.tri_light[i];
+        let (light_pmf, light_trail) = if light == NOT_A_LIGHT {
+            (0.0, 0)
+        } else {
+            (
+                self.light_pmf[light as usize],
+                self.light_trails.map_or(0, |tr| tr[light as usize]),
+            )
+        };
+        GpuTriangle {
+            p0: p(0),
+            p1: p(1),
+            p2: p(2),
+            n0: n(0),
+            n1: n(1),
+            n2: n(2),
+            material: g.tri_material[i],
+            light_pmf,
+            area: self.tri_area[i],
+            light_trail,
+            ..Default::default()
+        }
+    }
 }
 
 /// sobol_burley's direction vectors, bit-reversed, laid out as its REV_VECTORS:
@@ -48,22 +105,12 @@ pub fn sobol_table() -> Vec<[u32; 4]> {
     t
 }
 
-/// The light table of bind group 1, encoded from the CPU's [`LightSampler`] (one builder
-/// for both): the records (lights, then the BVH's interior nodes) and per scene triangle
-/// its power pmf, area and bit trail, as lights.wgsl reads them.
-pub struct LightTable {
-    pub records: Vec<GpuLight>,
-    pub tri_pmf: Vec<f32>,
-    pub tri_area: Vec<f32>,
-    pub tri_trail: Vec<u32>,
-    /// [`LIGHT_SAMPLER_POWER`] or [`LIGHT_SAMPLER_BVH`].
-    pub sampler: u32,
-    pub root: u32,
-}
-
-pub fn light_table(scene: &Scene, sampler: &LightSampler) -> LightTable {
+/// The light records of bind group 1, encoded from the CPU's [`LightSampler`] (one builder
+/// for both): the lights, then the BVH's interior nodes, as lights.wgsl reads them; with
+/// the sampler's code ([`LIGHT_SAMPLER_POWER`] or [`LIGHT_SAMPLER_BVH`]) and the BVH's root.
+/// Each triangle's pmf, area and bit trail go into its [`GpuTriangle`].
+pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u32, u32) {
     let (cdf, pmf) = sampler.power_cdf();
-    let (tri_light, tri_area) = sampler.triangle_tables();
     let bvh = sampler.bvh();
     let node = |k: usize| bvh.map(|b| b.nodes[k]);
     let mut records: Vec<GpuLight> = sampler
@@ -98,34 +145,11 @@ pub fn light_table(scene: &Scene, sampler: &LightSampler) -> LightTable {
             ..node_record(*n)
         }));
     }
-    let tri_pmf = tri_light
-        .iter()
-        .map(|&k| {
-            if k == NOT_A_LIGHT {
-                0.0
-            } else {
-                pmf[k as usize]
-            }
-        })
-        .collect();
-    let tri_trail = tri_light
-        .iter()
-        .map(|&k| match bvh {
-            Some(b) if k != NOT_A_LIGHT => b.trails[k as usize],
-            _ => 0,
-        })
-        .collect();
-    LightTable {
-        records,
-        tri_pmf,
-        tri_area: tri_area.to_vec(),
-        tri_trail,
-        sampler: match sampler.kind() {
-            LightSamplerKind::Power => LIGHT_SAMPLER_POWER,
-            LightSamplerKind::Bvh => LIGHT_SAMPLER_BVH,
-        },
-        root: bvh.map_or(0, |b| b.root),
-    }
+    let code = match sampler.kind() {
+        LightSamplerKind::Power => LIGHT_SAMPLER_POWER,
+        LightSamplerKind::Bvh => LIGHT_SAMPLER_BVH,
+    };
+    (records, code, bvh.map_or(0, |b| b.root))
 }
 
 /// The bounds importance reads, as a record.
@@ -150,15 +174,15 @@ fn kind_code(k: MaterialKind) -> u32 {
     }
 }
 
-impl SceneTables {
+impl<'a> SceneTables<'a> {
     /// The tables for the default accel's walk.
-    pub fn build(res: &SceneResources) -> Result<SceneTables, String> {
+    pub fn build(res: &'a SceneResources) -> Result<SceneTables<'a>, String> {
         Self::build_with(res, Accel::default())
     }
 
     /// The tables for `accel`'s GPU walk over the scene's accel (`res.accel`, which must be
     /// the structure the walk lays out).
-    pub fn build_with(res: &SceneResources, accel: Accel) -> Result<SceneTables, String> {
+    pub fn build_with(res: &'a SceneResources, accel: Accel) -> Result<SceneTables<'a>, String> {
         let walk = accel.gpu_walk()?;
         let scene = res.scene.as_ref();
         let g = &scene.geometry;
@@ -181,43 +205,29 @@ impl SceneTables {
                 }
                 let t = super::two_level::TwoLevelTables::build(tl)?;
                 let consts = t.layout_wgsl();
-                (t.node_words, t.tris, t.scene_abs_max, 1, Some(consts))
+                (
+                    Cow::Owned(t.node_words),
+                    Cow::Owned(t.tris),
+                    t.scene_abs_max,
+                    1,
+                    Some(consts),
+                )
             }
             None => {
                 let t = (walk.tables)(res)?;
                 (t.node_words, t.tris, t.scene_abs_max, t.walk_stack, None)
             }
         };
-        let lt = light_table(scene, &res.lights);
+        let (lights, light_sampler, light_root) = light_records(scene, &res.lights);
+        let (tri_light, tri_area) = res.lights.triangle_tables();
+        let triangles = SceneTriangles {
+            geometry: g,
+            tri_light,
+            tri_area,
+            light_pmf: res.lights.power_cdf().1,
+            light_trails: res.lights.bvh().map(|b| b.trails.as_slice()),
+        };
         let has_normals = !g.normals.is_empty();
-        let triangles = g
-            .triangles
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                let p = |k: usize| g.positions[t[k] as usize].to_array();
-                let n = |k: usize| {
-                    if has_normals {
-                        g.normals[t[k] as usize].to_array()
-                    } else {
-                        [0.0; 3]
-                    }
-                };
-                GpuTriangle {
-                    p0: p(0),
-                    p1: p(1),
-                    p2: p(2),
-                    n0: n(0),
-                    n1: n(1),
-                    n2: n(2),
-                    material: g.tri_material[i],
-                    light_pmf: lt.tri_pmf[i],
-                    area: lt.tri_area[i],
-                    light_trail: lt.tri_trail[i],
-                    ..Default::default()
-                }
-            })
-            .collect();
         let materials = res
             .bsdfs
             .iter()
@@ -265,8 +275,8 @@ impl SceneTables {
             scene_abs_max,
             num_materials: materials.len() as u32,
             one: 1.0,
-            light_sampler: lt.sampler,
-            light_root: lt.root,
+            light_sampler,
+            light_root,
             ..Default::default()
         };
         Ok(SceneTables {
@@ -279,7 +289,7 @@ impl SceneTables {
             two_level_layout,
             triangles,
             materials,
-            lights: lt.records,
+            lights,
         })
     }
 
@@ -288,61 +298,102 @@ impl SceneTables {
         (self.nodes.len() * 16 + self.tris.len() * std::mem::size_of::<TriVerts>()) as u64
     }
 
-    /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
-    pub fn upload(&self, ctx: &GpuContext) -> Result<GpuResourceSet, GpuError> {
-        self.upload_with_extra(ctx, Vec::new(), &[])
+    /// Triangle `i` of the scene as the `triangles` table holds it.
+    pub fn triangle(&self, i: usize) -> GpuTriangle {
+        self.triangles.get(i)
     }
 
-    /// Upload into bind group 1 with `extra` buffers bound after the scene's seven
-    /// (bindings 7, 8, ...), which the modules that use them declare themselves, and
-    /// `extra_words` appended to `bvh_nodes` after the layout's node words (from word
-    /// `self.nodes.len()`). The irradiance cache (kernels/src/gpu/cache.rs) puts its tables
-    /// there: new bindings crashed lavapipe (Mesa 22.3) in a render stage.
-    pub fn upload_with_extra(
+    /// The scene's triangles, as the `triangles` table holds them (a copy for the tests; the
+    /// upload makes them page by page).
+    pub fn triangles(&self) -> Vec<GpuTriangle> {
+        (0..self.triangles.len()).map(|i| self.triangles.get(i)).collect()
+    }
+
+    /// Element counts of the tables in [`pages::TABLES`] order, with `extra_words` node
+    /// words after the layout's.
+    pub fn table_lens(&self, extra_words: usize) -> [u64; 5] {
+        [
+            (self.nodes.len() + extra_words) as u64,
+            self.tris.len() as u64,
+            self.triangles.len() as u64,
+            self.materials.len() as u64,
+            self.lights.len() as u64,
+        ]
+    }
+
+    /// The tables' pages on `ctx` (its binding and buffer sizes), with `extra_words` node
+    /// words after the layout's.
+    pub fn page_plan(&self, ctx: &GpuContext, extra_words: usize) -> Result<PagePlan, GpuError> {
+        PagePlan::new(self.table_lens(extra_words), page_bytes(ctx))
+    }
+
+    /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
+    pub fn upload(&self, ctx: &GpuContext) -> Result<GpuResourceSet, GpuError> {
+        self.upload_with_words(ctx, &[])
+    }
+
+    /// Upload into bind group 1 with `extra_words` appended to `bvh_nodes` after the
+    /// layout's node words (from word `self.nodes.len()`). The irradiance cache
+    /// (kernels/src/gpu/cache.rs) puts its tables there: new bindings crashed lavapipe (Mesa
+    /// 22.3) in a render stage.
+    ///
+    /// Each table goes up in pages of the adapter's storage binding ([`PagePlan`]), written
+    /// straight into the mapped buffer; after every page of more than [`FLUSH_BYTES`] the
+    /// writes are carried out, so wgpu's staging copy of one page at a time is alive.
+    pub fn upload_with_words(
         &self,
         ctx: &GpuContext,
-        extra: Vec<(wgpu::Buffer, BindKind)>,
         extra_words: &[[u32; 4]],
     ) -> Result<GpuResourceSet, GpuError> {
         use wgpu::BufferUsages as U;
-        let st = U::STORAGE;
-        let nodes: std::borrow::Cow<[[u32; 4]]> = if extra_words.is_empty() {
-            std::borrow::Cow::Borrowed(&self.nodes)
-        } else {
-            std::borrow::Cow::Owned([self.nodes.as_slice(), extra_words].concat())
-        };
+        let plan = self.page_plan(ctx, extra_words.len())?;
         // An array binding needs one whole element even where the scene has no lights (the
         // shaders read none there: num_lights = 0).
-        let lights: std::borrow::Cow<[GpuLight]> = if self.lights.is_empty() {
-            std::borrow::Cow::Owned(vec![GpuLight::default()])
+        let no_light = [GpuLight::default()];
+        let lights: &[GpuLight] = if self.lights.is_empty() {
+            &no_light
         } else {
-            std::borrow::Cow::Borrowed(&self.lights)
+            &self.lights
         };
+        let sources: [Vec<&[u8]>; 5] = [
+            vec![
+                bytemuck::cast_slice(&self.nodes),
+                bytemuck::cast_slice(extra_words),
+            ],
+            vec![bytemuck::cast_slice(&self.tris)],
+            Vec::new(),
+            vec![bytemuck::cast_slice(&self.materials)],
+            vec![bytemuck::cast_slice(lights)],
+        ];
         let mut bufs = vec![
             ctx.buffer_init("scene uniform", bytemuck::bytes_of(&self.scene), U::UNIFORM)?,
             ctx.buffer_init("sobol table", bytemuck::cast_slice(&self.sobol), U::UNIFORM)?,
-            ctx.buffer_init("bvh2 nodes", bytemuck::cast_slice(&nodes), st)?,
-            ctx.buffer_init("bvh2 triangles", bytemuck::cast_slice(&self.tris), st)?,
-            ctx.buffer_init("triangles", bytemuck::cast_slice(&self.triangles), st)?,
-            ctx.buffer_init("materials", bytemuck::cast_slice(&self.materials), st)?,
-            ctx.buffer_init("lights", bytemuck::cast_slice(&lights), st)?,
         ];
-        let mut kinds = vec![
-            BindKind::Uniform,
-            BindKind::Uniform,
-            BindKind::StorageRead,
-            BindKind::StorageRead,
-            BindKind::StorageRead,
-            BindKind::StorageRead,
-            BindKind::StorageRead,
-        ];
-        let extra_storage = extra
-            .iter()
-            .filter(|(_, k)| *k != BindKind::Uniform)
-            .count() as u32;
-        for (b, k) in extra {
-            bufs.push(b);
-            kinds.push(k);
+        let mut kinds = vec![BindKind::Uniform, BindKind::Uniform];
+        for (t, k, _binding) in plan.bindings() {
+            let spec = &pages::TABLES[t];
+            let tp = &plan.tables[t];
+            let range = tp.range(k);
+            let elem = spec.elem_bytes as usize;
+            let (lo, hi) = (range.start as usize, range.end as usize);
+            let label = if tp.pages == 1 {
+                spec.label.to_string()
+            } else {
+                format!("{} page {k} of {}", spec.label, tp.pages)
+            };
+            let size = ((hi - lo) * elem) as u64;
+            let buf = ctx.buffer_with(&label, size, U::STORAGE, |dst| {
+                if t == pages::TRIANGLES {
+                    self.write_triangles(lo..hi, dst);
+                } else {
+                    copy_range(&sources[t], lo * elem, size as usize, dst);
+                }
+            })?;
+            if size > FLUSH_BYTES {
+                ctx.flush_writes()?;
+            }
+            bufs.push(buf);
+            kinds.push(BindKind::StorageRead);
         }
         let layout = ctx
             .device
@@ -366,13 +417,67 @@ impl SceneTables {
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
         Ok(GpuResourceSet {
-            library: super::library_for_scene(caps, self.walk, self.two_level_layout.as_deref()),
+            library: super::library_for_scene(
+                caps,
+                self.walk,
+                self.two_level_layout.as_deref(),
+                &plan,
+            ),
             prelude: "scene".into(),
             layout,
             bind_group,
-            storage_buffers: 5 + extra_storage,
+            storage_buffers: plan.storage_buffers(),
             bytes: bufs.iter().map(|b| b.size()).sum(),
         })
+    }
+
+    /// Triangles `range` into `dst` from its start: made in parallel, a chunk at a time,
+    /// into a small host buffer (the mapping is write-only).
+    fn write_triangles(&self, range: std::ops::Range<usize>, mut dst: wgpu::WriteOnly<'_, [u8]>) {
+        use rayon::prelude::*;
+        const CHUNK: usize = 1 << 16;
+        let mut chunk = vec![GpuTriangle::default(); CHUNK.min(range.len())];
+        let mut at = 0;
+        for lo in range.clone().step_by(CHUNK) {
+            let n = CHUNK.min(range.end - lo);
+            chunk[..n]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(k, t)| *t = self.triangles.get(lo + k));
+            let bytes: &[u8] = bytemuck::cast_slice(&chunk[..n]);
+            dst.slice(at..at + bytes.len()).copy_from_slice(bytes);
+            at += bytes.len();
+        }
+    }
+}
+
+/// A page larger than this has its writes carried out before the next one is made.
+pub const FLUSH_BYTES: u64 = 64 << 20;
+
+/// The largest page the adapter binds: its storage binding size, or its buffer size where
+/// that is smaller.
+pub fn page_bytes(ctx: &GpuContext) -> u64 {
+    ctx.limits
+        .max_storage_buffer_binding_size
+        .min(ctx.limits.max_buffer_size)
+}
+
+/// `len` bytes of the concatenation of `parts` from byte `from` (fewer where the parts end)
+/// into `dst` from its start.
+fn copy_range(parts: &[&[u8]], mut from: usize, len: usize, mut dst: wgpu::WriteOnly<'_, [u8]>) {
+    let mut at = 0;
+    for p in parts {
+        if from >= p.len() {
+            from -= p.len();
+            continue;
+        }
+        let n = (p.len() - from).min(len - at);
+        dst.slice(at..at + n).copy_from_slice(&p[from..from + n]);
+        at += n;
+        from = 0;
+        if at == len {
+            break;
+        }
     }
 }
 

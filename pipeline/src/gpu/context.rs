@@ -377,14 +377,29 @@ impl GpuContext {
         Ok(())
     }
 
-    /// A buffer for `contents` (padded to 4 bytes and at least 16), after the size checks.
+    /// A buffer for `contents` (padded to 16 bytes and at least 16), after the size checks.
     pub fn buffer_init(
         &self,
         name: &str,
         contents: &[u8],
         usage: wgpu::BufferUsages,
     ) -> Result<wgpu::Buffer, GpuError> {
-        let size = (contents.len().max(16) as u64).next_multiple_of(16);
+        self.buffer_with(name, contents.len() as u64, usage, |mut view| {
+            view.slice(..contents.len()).copy_from_slice(contents)
+        })
+    }
+
+    /// A buffer of `size` bytes (padded to 16 and at least 16), after the size checks, whose
+    /// contents `fill` writes straight into its mapping (write-only memory, zeroed before),
+    /// so the host makes no copy of them.
+    pub fn buffer_with(
+        &self,
+        name: &str,
+        size: u64,
+        usage: wgpu::BufferUsages,
+        fill: impl FnOnce(wgpu::WriteOnly<'_, [u8]>),
+    ) -> Result<wgpu::Buffer, GpuError> {
+        let size = size.max(16).next_multiple_of(16);
         if usage.contains(wgpu::BufferUsages::STORAGE) {
             self.check_storage_size(name, size)?;
         } else if usage.contains(wgpu::BufferUsages::UNIFORM) {
@@ -401,9 +416,7 @@ impl GpuContext {
             let mut view = buf
                 .get_mapped_range_mut(..)
                 .map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
-            let mut bytes = vec![0u8; size as usize];
-            bytes[..contents.len()].copy_from_slice(contents);
-            view.copy_from_slice(&bytes);
+            fill(view.slice(..));
         }
         buf.unmap();
         Ok(buf)

@@ -17,6 +17,10 @@ pub enum GpuError {
         limit: &'static str,
         max: u64,
     },
+    /// A scene whose tables cannot fit the device (the message names the table, what it
+    /// needs and the adapter's limit).
+    #[error("{0}")]
+    SceneTooLarge(String),
     #[error("stage '{stage}' needs {needed} storage buffers, more than the adapter's max_storage_buffers_per_shader_stage = {max}")]
     TooManyBindings {
         stage: String,
