@@ -72,7 +72,17 @@ pub fn check_render_outputs(a: &RenderArgs) -> Result<()> {
 fn cmd_render(a: RenderArgs) -> Result<()> {
     check_render_outputs(&a)?;
     let variant = resolve_variant(&a.variant)?;
+    // On the GPU a scene that cannot fit stops before it is generated (its size known from
+    // its name) or else before its accel is built.
+    let on_gpu = variant.backend == rayflow_kernels::config::Backend::Gpu;
+    let known = rayflow_scenes::known_size(&a.scene);
+    if let (true, Some(size)) = (on_gpu, &known) {
+        crate::render_gpu::preflight(&a.scene, size)?;
+    }
     let scene = Arc::new(load_scene(&a.scene)?);
+    if on_gpu && known.is_none() {
+        crate::render_gpu::preflight(&scene.name, &scene.size())?;
+    }
     let (width, height) = a.size.unwrap_or((scene.width, scene.height));
     let budget = match (a.spp, a.time) {
         (_, Some(t)) => {
@@ -239,6 +249,9 @@ pub fn render_sidecar(
         "backend": r.backend,
         "accel": r.accel.backend,
         "pool_bytes": r.pool_bytes,
+        // The process's peak resident set so far (Linux VmHWM): scene, accel build, upload
+        // and render; the GPU's memory is the `gpu` object's.
+        "peak_host_bytes": crate::stress::peak_rss_bytes(),
         "mean_luminance": image.mean_luminance(),
         "stage_seconds": r.timings.stages.iter().map(|(n, d, c)| json!({"stage": n, "seconds": d.as_secs_f64(), "calls": c})).collect::<Vec<_>>(),
     })

@@ -55,6 +55,12 @@ pub struct GpuInfo {
     /// column at a time is read back at the end).
     pub peak_bytes: u64,
     pub slot_bytes: u64,
+    /// Bytes of the scene's tables (bind group 1) and the storage buffers they take: one per
+    /// table, more where a table is split into pages of the adapter's binding.
+    pub table_bytes: u64,
+    pub table_buffers: u32,
+    /// The adapter's largest device-local memory heap, where Vulkan reports it.
+    pub device_local_bytes: Option<u64>,
     /// Paths in flight per batch, and how it was chosen.
     pub pool: usize,
     pub pool_source: &'static str,
@@ -81,6 +87,9 @@ impl GpuInfo {
             "gpu_bytes": self.gpu_bytes,
             "peak_gpu_bytes": self.peak_bytes,
             "slot_bytes": self.slot_bytes,
+            "scene_table_bytes": self.table_bytes,
+            "scene_storage_buffers": self.table_buffers,
+            "device_local_bytes": self.device_local_bytes,
             "pool_paths": self.pool,
             "pool_source": self.pool_source,
             "batches": self.batches,
@@ -177,6 +186,21 @@ pub fn auto_context() -> Option<Arc<GpuContext>> {
             None
         }
     }
+}
+
+/// Stop at once when a scene of `size` cannot fit the GPU a `backend = "gpu"` render would
+/// open (the installed setup's adapter and limits; [`kgpu::fit`]): before the scene is
+/// generated or its accel built. No adapter, or one that cannot be probed, is left to the
+/// render to report.
+pub fn preflight(scene: &str, size: &rayflow_scenes::SceneSize) -> Result<()> {
+    let options = crate::setup::current().context;
+    let Ok(Some(offer)) = GpuContext::probe_adapter(AdapterPolicy::Any, &options) else {
+        return Ok(());
+    };
+    let fit = kgpu::fit::DeviceFit::from_limits(&offer.limits, offer.device_memory);
+    kgpu::fit::check(scene, kgpu::fit::lower_bound_lens(size), &fit, true)
+        .with_context(|| format!("on {} ({:?})", offer.info.name, offer.info.device_type))?;
+    Ok(())
 }
 
 /// The tracing target of the GPU batch log: each batch's wall time, each clock warm-up's
@@ -371,6 +395,13 @@ impl GpuSession {
         gpu_opts: &GpuOptions,
         total_items: Option<u64>,
     ) -> Result<GpuSession> {
+        // Before the accel is built: a scene whose tables cannot fit the device stops here.
+        kgpu::fit::check(
+            &scene.name,
+            kgpu::fit::lower_bound_lens(&scene.size()),
+            &kgpu::fit::DeviceFit::of(&ctx),
+            true,
+        )?;
         let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
         Self::from_resources(
             ctx,
@@ -509,6 +540,9 @@ impl GpuSession {
             gpu_bytes: exec.gpu_bytes(),
             peak_bytes: exec.gpu_bytes() + pixels * 16,
             slot_bytes: exec.slot_bytes(),
+            table_bytes: exec.resources().bytes,
+            table_buffers: exec.resources().storage_buffers,
+            device_local_bytes: self.ctx.device_memory,
             pool: self.pool,
             pool_source: self.pool_source,
             batches: self.batches,
@@ -829,10 +863,12 @@ fn fill_work(order: &[u32], next: u64, n: usize, items: &mut [u32], samples: &mu
 pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
     let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
     let mut s = format!(
-        "gpu: {}; peak {:.1} MiB on the GPU ({:.1} MiB slots); pool {} paths ({}), {} batches, {} bounce iterations ({} with paths), {} syncs; {:.1} M paths/s",
+        "gpu: {}; peak {:.1} MiB on the GPU ({:.1} MiB slots, {:.1} MiB scene tables in {} storage buffers); pool {} paths ({}), {} batches, {} bounce iterations ({} with paths), {} syncs; {:.1} M paths/s",
         info.adapter,
         mib(info.peak_bytes),
         mib(info.slot_bytes),
+        mib(info.table_bytes),
+        info.table_buffers,
         info.pool,
         info.pool_source,
         info.batches,

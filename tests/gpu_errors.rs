@@ -73,9 +73,12 @@ fn backend_auto_takes_the_gpu_only_when_it_says_so() {
 }
 
 #[test]
-fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
-    let Some(name) = adapter_name() else { return };
-    // 4 KiB per binding: the teapot's triangles (about 0.2 MiB) cannot be bound.
+fn scene_over_the_bindings_is_refused_naming_the_table_and_the_limits() {
+    let Some(ctx) = gpu_common::context() else { return };
+    let name = ctx.info.name.clone();
+    // 4 KiB per binding: the teapot's 16,282 triangles (1.5 MiB) take 382 pages, more
+    // storage buffers than the adapter has. Refused after the scene is read, before its
+    // accel is built.
     let limits = ["--gpu-adapter", name.as_str(), "--gpu-max-binding", "4096"];
     let (out, _, err) = render_cli(
         "cornell-teapot",
@@ -83,13 +86,13 @@ fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     );
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
+    let max = ctx.limits.max_storage_buffers_per_shader_stage;
     assert!(
-        err.contains("uploading the scene to the GPU")
-            && err
-                .contains("more than the adapter's max_storage_buffer_binding_size of 4096 bytes"),
+        err.contains("cannot fit the GPU: table 'triangles' needs at least 1.5 MiB (16282 elements of 96 bytes)")
+            && err.contains("pages of the adapter's storage binding of 4 KiB (max_storage_buffer_binding_size)")
+            && err.contains(&format!("more than the adapter's max_storage_buffers_per_shader_stage = {max}")),
         "message: {err}"
     );
-    assert!(err.contains("needs "), "the size: {err}");
 
     // auto: the same render on the CPU, with the reason.
     let (out, stdout, err) = render_cli(
@@ -100,11 +103,41 @@ fn scene_over_the_binding_limit_is_refused_naming_the_limit_and_sizes() {
     assert!(out.status.success(), "exit code {:?}", out.status);
     assert!(
         err.contains("backend auto: the GPU cannot take this render")
-            && err.contains("max_storage_buffer_binding_size")
+            && err.contains("max_storage_buffers_per_shader_stage")
             && err.contains("using the CPU"),
         "message: {err}"
     );
     assert!(stdout.contains("backend cpu"), "stdout: {stdout}");
+}
+
+#[test]
+fn an_impossible_scene_fails_within_a_second_before_it_is_generated() {
+    let Some(ctx) = gpu_common::context() else { return };
+    let name = ctx.info.name.clone();
+    // 100 M triangles in 1 MiB bindings: 9.6 GB of scene triangles in 12,208 pages. The
+    // scene would take minutes and 10 GB to generate; its size is known from its name.
+    let t = std::time::Instant::now();
+    let (out, _, err) = render_cli(
+        "stress:big:100000000",
+        &[
+            "--backend",
+            "gpu",
+            "--gpu-adapter",
+            name.as_str(),
+            "--gpu-max-binding",
+            "1048576",
+        ],
+    );
+    let seconds = t.elapsed().as_secs_f64();
+    no_panic(&err);
+    assert_eq!(out.status.code(), Some(1), "exit code");
+    let max = ctx.limits.max_storage_buffers_per_shader_stage;
+    assert!(
+        err.contains("scene 'stress:big:100000000' cannot fit the GPU: table 'triangles' needs at least 8.9 GiB (99999924 elements of 96 bytes), 12208 pages of the adapter's storage binding of 1 MiB")
+            && err.contains(&format!("more than the adapter's max_storage_buffers_per_shader_stage = {max}")),
+        "message: {err}"
+    );
+    assert!(seconds < 1.0, "the refusal took {seconds:.2} s");
 }
 
 #[test]
@@ -153,10 +186,9 @@ fn buffer_over_max_buffer_size_is_refused() {
     let (out, _, err) = render_cli("cornell-teapot", &args);
     no_panic(&err);
     assert_eq!(out.status.code(), Some(1), "exit code");
-    // Lowering max_buffer_size lowers the binding limit with it: either names 8192 bytes.
+    // Lowering max_buffer_size lowers the binding limit with it: the pages are 8 KiB.
     assert!(
-        err.contains("of 8192 bytes")
-            && (err.contains("max_buffer_size") || err.contains("max_storage_buffer_binding_size")),
+        err.contains("pages of the adapter's storage binding of 8 KiB (max_storage_buffer_binding_size)"),
         "message: {err}"
     );
 }

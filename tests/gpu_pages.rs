@@ -360,3 +360,30 @@ fn every_table_reads_the_same_through_its_pages() {
     assert_eq!(split, [true; 5], "every table was read split into pages");
     assert!(cwbvh_nodes_split, "the CWBVH's node words were read split into pages");
 }
+
+#[test]
+fn the_sidecar_reports_peak_host_memory_and_the_paged_tables() {
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let dir = std::env::temp_dir().join(format!("rayflow-gpu-pages-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args(["render", "stress:big:20000", "--backend", "gpu", "--gpu-adapter"])
+        .arg(&ctx.info.name)
+        .args(["--gpu-max-binding", "262144", "--set", "pool.paths=64"])
+        .args(["--size", "16x16", "--spp", "1", "--quiet", "-o"])
+        .arg(dir.join("out.png"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(dir.join("out.json")).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&text).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let host = j["peak_host_bytes"].as_u64().unwrap();
+    let g = &j["gpu"];
+    let (tables, buffers) = (g["scene_table_bytes"].as_u64().unwrap(), g["scene_storage_buffers"].as_u64().unwrap());
+    eprintln!("peak host {host} bytes, tables {tables} bytes in {buffers} storage buffers, gpu {}", g["gpu_bytes"]);
+    // 19,924 triangles: 1.9 MB of scene triangles, 0.96 MB of layout triangles, the nodes.
+    assert!(tables > 2_900_000 && buffers == 19, "{tables} bytes, {buffers} buffers");
+    assert!(g["gpu_bytes"].as_u64().unwrap() > tables);
+    assert!(host > tables, "{host}");
+}

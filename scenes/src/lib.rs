@@ -170,7 +170,50 @@ pub struct Scene {
     pub point_lights: Vec<PointLight>,
 }
 
+/// The counts a scene's GPU tables grow with, known for some built-ins before the scene is
+/// generated ([`known_size`]), and from a loaded scene ([`Scene::size`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SceneSize {
+    /// Triangles, instances' flattened.
+    pub triangles: u64,
+    /// Triangles of the meshes placed by instances (their own space, each once); 0 without
+    /// instances.
+    pub mesh_triangles: u64,
+    pub emissive_triangles: u64,
+    pub point_lights: u64,
+    pub materials: u64,
+    pub instances: u64,
+}
+
+/// The size of the scene `spec` names without making it, where that is known: the
+/// generated `stress:big:N` scenes.
+pub fn known_size(spec: &str) -> Option<SceneSize> {
+    stress::known_size(spec)
+}
+
 impl Scene {
+    /// Its [`SceneSize`].
+    pub fn size(&self) -> SceneSize {
+        let g = &self.geometry;
+        SceneSize {
+            triangles: g.triangles.len() as u64,
+            mesh_triangles: g
+                .instancing
+                .meshes
+                .iter()
+                .map(|m| m.triangles.len() as u64)
+                .sum(),
+            emissive_triangles: g
+                .tri_material
+                .iter()
+                .filter(|&&m| self.materials[m as usize].is_emissive())
+                .count() as u64,
+            point_lights: self.point_lights.len() as u64,
+            materials: self.materials.len() as u64,
+            instances: g.instancing.instances.len() as u64,
+        }
+    }
+
     /// What this scene needs: see [`SceneFeatures`].
     pub fn features(&self) -> SceneFeatures {
         features::compute(self)

@@ -167,6 +167,23 @@ pub fn stress_scene_info(spec: &str) -> Result<(Scene, StressInfo), SceneError> 
     b.finish(spec)
 }
 
+/// The size of `stress:big:N` without generating it (None for any other spec, or a bad N).
+pub fn known_size(spec: &str) -> Option<crate::SceneSize> {
+    let arg = spec.strip_prefix("stress:big")?;
+    let arg = match arg {
+        "" => None,
+        a => Some(a.strip_prefix(':')?),
+    };
+    let n = count(spec, arg, "triangle count N", 1_000_000, 100, 100_000_000).ok()?;
+    let spheres = big_sphere_count(n) as u64;
+    Some(crate::SceneSize {
+        triangles: spheres * BIG_SPHERE_TRIS as u64 + 4,
+        emissive_triangles: 2,
+        materials: 2 + BIG_SPHERE_MATERIALS as u64,
+        ..Default::default()
+    })
+}
+
 fn number(spec: &str, arg: Option<&str>, what: &str, default: f32) -> Result<f32, SceneError> {
     match arg {
         None => Ok(default),
@@ -1082,11 +1099,21 @@ fn nested_glass_scene() -> Builder {
     b
 }
 
+/// Triangles of a sphere of `stress:big` (uv_sphere(8, 6)).
+const BIG_SPHERE_TRIS: usize = 80;
+/// Sphere materials of `stress:big` (beside the ground's and the sky light's).
+const BIG_SPHERE_MATERIALS: usize = 6;
+
+/// Spheres of `stress:big:n`.
+fn big_sphere_count(n: usize) -> usize {
+    ((n.saturating_sub(2)) / BIG_SPHERE_TRIS).max(1)
+}
+
 /// About `n` triangles: a ground quad and `(n - 2) / 80` spheres of 80 triangles on a
 /// jittered grid (16 of them, spread over the field, are their own objects and leak probes).
 fn big_scene(n: usize) -> Builder {
-    const SPHERE_TRIS: usize = 80; // uv_sphere(8, 6)
-    let count = ((n.saturating_sub(2)) / SPHERE_TRIS).max(1);
+    const SPHERE_TRIS: usize = BIG_SPHERE_TRIS;
+    let count = big_sphere_count(n);
     let side = (count as f64).sqrt().ceil() as usize;
     let spacing = 3.0f32;
     let extent = side as f32 * spacing;
@@ -1125,7 +1152,7 @@ fn big_scene(n: usize) -> Builder {
         1,
         light,
     );
-    let mats: Vec<u32> = (0..6)
+    let mats: Vec<u32> = (0..BIG_SPHERE_MATERIALS)
         .map(|i| {
             let c = Vec3::new(0.3 + 0.1 * (i % 3) as f32, 0.3 + 0.2 * (i % 2) as f32, 0.5);
             if i % 3 == 0 {
@@ -1258,6 +1285,17 @@ mod tests {
         // An icosphere of radius 15, 4 levels: the faces' planes are within 0.1 % of it.
         assert!(radius < 15.0 && radius > 14.9, "{radius}");
         assert!(s.objects[ico.surface as usize].name == "icosphere");
+    }
+
+    #[test]
+    fn big_scene_size_is_known_before_it_is_generated() {
+        for spec in ["stress:big:20000", "stress:big:1e3", "stress:big:100"] {
+            let (s, _) = stress_scene_info(spec).unwrap();
+            assert_eq!(known_size(spec), Some(s.size()), "{spec}");
+        }
+        assert_eq!(known_size("stress:big:12.5"), None);
+        assert_eq!(known_size("stress:bigger"), None);
+        assert_eq!(known_size("stress:room"), None);
     }
 
     #[test]

@@ -593,7 +593,7 @@ fn fill(rec: &mut RunRecord, v: &Variant, m: Measured) {
     rec.cache_records = m.cache.map(|c| c.1);
     rec.pool_bytes = Some(r.pool_bytes as u64);
     rec.accel_bytes = Some(r.accel.bytes as u64);
-    rec.peak_rss_bytes = peak_rss_bytes();
+    rec.peak_rss_bytes = crate::stress::peak_rss_bytes();
     rec.bad_samples = Some(r.bad_samples);
     rec.rmse = Some(m.metrics.rmse);
     rec.rel_mse = Some(m.metrics.rel_mse);
@@ -633,10 +633,3 @@ fn render_measuring_cache(
     Ok((outcome.report, cache))
 }
 
-/// Peak resident set size of this process (Linux VmHWM), if known.
-fn peak_rss_bytes() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}

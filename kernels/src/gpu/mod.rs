@@ -3,6 +3,7 @@
 
 pub mod cache;
 pub mod cwbvh;
+pub mod fit;
 pub mod float_caps;
 pub mod gbuffer_io;
 pub mod kdtree;

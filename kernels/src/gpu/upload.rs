@@ -37,6 +37,7 @@ pub struct SceneTables<'a> {
     triangles: SceneTriangles<'a>,
     pub materials: Vec<GpuMaterial>,
     pub lights: Vec<GpuLight>,
+    scene_name: &'a str,
 }
 
 /// What a [`GpuTriangle`] is made of: the geometry and the light sampler's per-triangle
@@ -290,6 +291,7 @@ impl<'a> SceneTables<'a> {
             triangles,
             materials,
             lights,
+            scene_name: &scene.name,
         })
     }
 
@@ -322,9 +324,15 @@ impl<'a> SceneTables<'a> {
     }
 
     /// The tables' pages on `ctx` (its binding and buffer sizes), with `extra_words` node
-    /// words after the layout's.
+    /// words after the layout's; an error where they cannot fit the device ([`fit::check`]:
+    /// the storage buffers per stage, the device-local memory).
     pub fn page_plan(&self, ctx: &GpuContext, extra_words: usize) -> Result<PagePlan, GpuError> {
-        PagePlan::new(self.table_lens(extra_words), page_bytes(ctx))
+        super::fit::check(
+            self.scene_name,
+            self.table_lens(extra_words),
+            &super::fit::DeviceFit::of(ctx),
+            false,
+        )
     }
 
     /// Upload into bind group 1 (scene.wgsl's bindings); `library` is composed in.
@@ -453,14 +461,6 @@ impl<'a> SceneTables<'a> {
 
 /// A page larger than this has its writes carried out before the next one is made.
 pub const FLUSH_BYTES: u64 = 64 << 20;
-
-/// The largest page the adapter binds: its storage binding size, or its buffer size where
-/// that is smaller.
-pub fn page_bytes(ctx: &GpuContext) -> u64 {
-    ctx.limits
-        .max_storage_buffer_binding_size
-        .min(ctx.limits.max_buffer_size)
-}
 
 /// `len` bytes of the concatenation of `parts` from byte `from` (fewer where the parts end)
 /// into `dst` from its start.

@@ -55,6 +55,9 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
     pub features: wgpu::Features,
+    /// The adapter's largest device-local memory heap, where Vulkan reports it
+    /// ([`device_local_memory`]).
+    pub device_memory: Option<u64>,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
     /// The readback staging buffer, kept and grown: a fresh mappable buffer per readback
@@ -64,6 +67,74 @@ pub struct GpuContext {
     pub(super) clock_warmup: std::sync::OnceLock<super::clock_warmup::ClockWarmupKernel>,
     /// The options the device was opened with (a logical device opens with the same).
     options: ContextOptions,
+}
+
+/// What an adapter offers a device ([`GpuContext::probe_adapter`]).
+#[derive(Clone, Debug)]
+pub struct AdapterOffer {
+    pub info: wgpu::AdapterInfo,
+    /// The limits a device would be requested with (lowered where the options ask).
+    pub limits: wgpu::Limits,
+    pub device_memory: Option<u64>,
+}
+
+/// The adapter for the policy (and `options.adapter`), with its instance. `Ok(None)`: none
+/// matches `RealGpu`; for `Any`, a missing adapter is an error naming what was seen.
+fn pick_adapter(
+    policy: AdapterPolicy,
+    options: &ContextOptions,
+) -> Result<Option<(wgpu::Instance, wgpu::Adapter)>, GpuError> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::VULKAN;
+    let instance = wgpu::Instance::new(desc);
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+    let wanted = options.adapter.clone().filter(|s| !s.is_empty());
+    let mut candidates: Vec<wgpu::Adapter> = adapters
+        .into_iter()
+        .filter(|a| {
+            let info = a.get_info();
+            (policy == AdapterPolicy::Any || is_real_gpu(info.device_type) || wanted.is_some())
+                && wanted
+                    .as_ref()
+                    .map(|w| info.name.to_lowercase().contains(&w.to_lowercase()))
+                    .unwrap_or(true)
+        })
+        .collect();
+    candidates.sort_by_key(|a| type_rank(a.get_info().device_type));
+    let Some(adapter) = candidates.into_iter().next() else {
+        if policy == AdapterPolicy::RealGpu {
+            return Ok(None);
+        }
+        let filter = wanted
+            .map(|w| format!(" whose name contains '{w}'"))
+            .unwrap_or_default();
+        return Err(GpuError::NoAdapter(format!(
+            "no Vulkan adapter{filter}; adapters seen: {}. Install a Vulkan driver (for a CPU fallback: apt-get install mesa-vulkan-drivers, which provides lavapipe)",
+            if seen.is_empty() { "none".to_string() } else { seen.join(", ") }
+        )));
+    };
+    Ok(Some((instance, adapter)))
+}
+
+/// The size of the adapter's largest device-local memory heap, from Vulkan's memory
+/// properties (wgpu does not report it); None where the adapter is not a Vulkan one.
+pub fn device_local_memory(adapter: &wgpu::Adapter) -> Option<u64> {
+    // SAFETY: the hal adapter is only read (its physical device's memory properties), while
+    // the wgpu adapter it belongs to is alive.
+    let hal = unsafe { adapter.as_hal::<wgpu::hal::api::Vulkan>() }?;
+    let props = unsafe {
+        hal.shared_instance()
+            .raw_instance()
+            .get_physical_device_memory_properties(hal.raw_physical_device())
+    };
+    // VK_MEMORY_HEAP_DEVICE_LOCAL_BIT
+    props
+        .memory_heaps_as_slice()
+        .iter()
+        .filter(|h| h.flags.as_raw() & 1 != 0)
+        .map(|h| h.size)
+        .max()
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -104,37 +175,24 @@ impl GpuContext {
         policy: AdapterPolicy,
         options: &ContextOptions,
     ) -> Result<Option<GpuContext>, GpuError> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::VULKAN;
-        let instance = wgpu::Instance::new(desc);
-        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
-        let seen: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
-        let wanted = options.adapter.clone().filter(|s| !s.is_empty());
-        let mut candidates: Vec<wgpu::Adapter> = adapters
-            .into_iter()
-            .filter(|a| {
-                let info = a.get_info();
-                (policy == AdapterPolicy::Any || is_real_gpu(info.device_type) || wanted.is_some())
-                    && wanted
-                        .as_ref()
-                        .map(|w| info.name.to_lowercase().contains(&w.to_lowercase()))
-                        .unwrap_or(true)
-            })
-            .collect();
-        candidates.sort_by_key(|a| type_rank(a.get_info().device_type));
-        let Some(adapter) = candidates.into_iter().next() else {
-            if policy == AdapterPolicy::RealGpu {
-                return Ok(None);
-            }
-            let filter = wanted
-                .map(|w| format!(" whose name contains '{w}'"))
-                .unwrap_or_default();
-            return Err(GpuError::NoAdapter(format!(
-                "no Vulkan adapter{filter}; adapters seen: {}. Install a Vulkan driver (for a CPU fallback: apt-get install mesa-vulkan-drivers, which provides lavapipe)",
-                if seen.is_empty() { "none".to_string() } else { seen.join(", ") }
-            )));
-        };
-        Self::open(instance, adapter, options).map(Some)
+        match pick_adapter(policy, options)? {
+            Some((instance, adapter)) => Self::open(instance, adapter, options).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    /// What a device [`with_options`](Self::with_options) would open offers, without
+    /// opening one: the adapter, the limits it would be requested with, its device-local
+    /// memory. For a check before anything is built (a scene's size against the limits).
+    pub fn probe_adapter(
+        policy: AdapterPolicy,
+        options: &ContextOptions,
+    ) -> Result<Option<AdapterOffer>, GpuError> {
+        Ok(pick_adapter(policy, options)?.map(|(_, adapter)| AdapterOffer {
+            info: adapter.get_info(),
+            limits: lowered_limits(adapter.limits(), options),
+            device_memory: device_local_memory(&adapter),
+        }))
     }
 
     /// Another device on this context's adapter (a second `request_device`): a logical
@@ -248,6 +306,7 @@ impl GpuContext {
         }
         let features = device.features();
         let limits = device.limits();
+        let device_memory = device_local_memory(&adapter);
         Ok(GpuContext {
             instance,
             adapter,
@@ -256,6 +315,7 @@ impl GpuContext {
             info,
             limits,
             features,
+            device_memory,
             errors,
             lost,
             staging: Mutex::new(None),

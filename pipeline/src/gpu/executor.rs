@@ -762,6 +762,11 @@ impl<R> GpuExecutor<R> {
         self.learned_bounces = Some(bounces.max(1));
     }
 
+    /// Bind group 1 (the resources' tables) as the executor binds it.
+    pub fn resources(&self) -> &GpuResourceSet {
+        &self.res
+    }
+
     /// Bytes of the slot arenas alone.
     pub fn slot_bytes(&self) -> u64 {
         self.layout.bytes()

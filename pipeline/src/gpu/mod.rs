@@ -16,7 +16,7 @@ pub use arena::{ArenaKind, ArenaLayout};
 pub use bytemuck;
 pub use clock_warmup::{ClockWarmupReport, WarmClocks};
 pub use compose::{validate_wgsl, Composed, ShaderLibrary};
-pub use context::{AdapterPolicy, ContextOptions, GpuContext};
+pub use context::{AdapterOffer, AdapterPolicy, ContextOptions, GpuContext};
 pub use error::GpuError;
 pub use executor::{
     compose_graph, compose_stage, encode_dispatch, layout_entries, BindKind, GpuExecutor,
