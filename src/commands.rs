@@ -80,6 +80,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         crate::render_gpu::preflight(&a.scene, size)?;
     }
     let scene = Arc::new(load_scene(&a.scene)?);
+    crate::memory::log("loading the scene");
     if on_gpu && known.is_none() {
         crate::render_gpu::preflight(&scene.name, &scene.size())?;
     }
@@ -251,7 +252,7 @@ pub fn render_sidecar(
         "pool_bytes": r.pool_bytes,
         // The process's peak resident set so far (Linux VmHWM): scene, accel build, upload
         // and render; the GPU's memory is the `gpu` object's.
-        "peak_host_bytes": crate::stress::peak_rss_bytes(),
+        "peak_host_bytes": crate::memory::peak_rss_bytes(),
         "mean_luminance": image.mean_luminance(),
         "stage_seconds": r.timings.stages.iter().map(|(n, d, c)| json!({"stage": n, "seconds": d.as_secs_f64(), "calls": c})).collect::<Vec<_>>(),
     })

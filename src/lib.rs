@@ -13,6 +13,7 @@ pub mod commands;
 pub mod cpu_session;
 pub mod image_io;
 pub mod integrators;
+pub mod memory;
 pub mod metrics;
 pub mod plot;
 pub mod reference;

@@ -403,14 +403,19 @@ impl GpuSession {
             true,
         )?;
         let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
-        Self::from_resources(
+        crate::memory::log("building the accel");
+        let session = Self::from_resources(
             ctx,
             (&res, build_time),
             variant,
             gpu_opts,
             total_items,
             SessionGraph::Integrator,
-        )
+        )?;
+        // The GPU has its own copy of everything the render reads.
+        drop(res);
+        crate::memory::log("dropping the host's accel");
+        Ok(session)
     }
 
     /// A session over resources already built (`build_time` their accel build; the image
@@ -457,6 +462,7 @@ impl GpuSession {
                 cache_stats,
             ),
         };
+        crate::memory::log("uploading the scene");
         let graph_text = graph.to_text();
         let pixels = (w * h) as usize;
         let per_path = per_path_sizes(variant, &set)?;

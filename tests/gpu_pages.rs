@@ -17,7 +17,9 @@ use rayflow::render::{Budget, RenderOptions, RenderReport};
 use rayflow::render_gpu::render_on_layout;
 use rayflow::scenes::Scene;
 
-/// A device on the tests' adapter with `max_storage_buffer_binding_size` lowered to `bytes`.
+/// A device on the tests' adapter with `max_storage_buffer_binding_size` lowered to `bytes`,
+/// filling its buffers through staging chunks of 1000 bytes (a multiple of no table's
+/// element) where they are larger.
 fn small_binding_context(bytes: u64) -> Arc<GpuContext> {
     let name = gpu_common::context().unwrap().info.name.clone();
     let options = ContextOptions {
@@ -25,9 +27,10 @@ fn small_binding_context(bytes: u64) -> Arc<GpuContext> {
         max_binding: Some(bytes),
         ..ContextOptions::default()
     };
-    let ctx = GpuContext::with_options(AdapterPolicy::Any, &options)
+    let mut ctx = GpuContext::with_options(AdapterPolicy::Any, &options)
         .unwrap()
         .expect("the tests' adapter");
+    ctx.fill_chunk = 1000;
     assert_eq!(ctx.limits.max_storage_buffer_binding_size, bytes);
     Arc::new(ctx)
 }
@@ -325,7 +328,11 @@ fn every_table_reads_the_same_through_its_pages() {
         let bindings = (8..18).map(|s| 1u64 << s).chain([96 << 10]);
         for binding in bindings {
             let small = small_binding_context(binding);
-            let plan = tables.page_plan(&small, 0).unwrap();
+            // Bindings too small for the scene's pages are refused (the render's slots take
+            // 3 storage buffers, the probe's 2).
+            let Ok(plan) = tables.page_plan(&small, 0) else {
+                continue;
+            };
             if !plan.is_paged() || plan.storage_buffers() + 2 > max {
                 continue;
             }

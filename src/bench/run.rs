@@ -593,7 +593,7 @@ fn fill(rec: &mut RunRecord, v: &Variant, m: Measured) {
     rec.cache_records = m.cache.map(|c| c.1);
     rec.pool_bytes = Some(r.pool_bytes as u64);
     rec.accel_bytes = Some(r.accel.bytes as u64);
-    rec.peak_rss_bytes = crate::stress::peak_rss_bytes();
+    rec.peak_rss_bytes = crate::memory::peak_rss_bytes();
     rec.bad_samples = Some(r.bad_samples);
     rec.rmse = Some(m.metrics.rmse);
     rec.rel_mse = Some(m.metrics.rel_mse);

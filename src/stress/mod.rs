@@ -218,13 +218,7 @@ impl StressReport {
     }
 }
 
-/// Peak resident set size of this process (Linux `VmHWM`), bytes.
-pub fn peak_rss_bytes() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
+pub use crate::memory::peak_rss_bytes;
 
 /// A scene and its stress description (a non-stress scene has no closed meshes).
 pub fn load(spec: &str) -> Result<(Scene, StressInfo)> {

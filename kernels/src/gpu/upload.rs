@@ -346,8 +346,9 @@ impl<'a> SceneTables<'a> {
     /// 22.3) in a render stage.
     ///
     /// Each table goes up in pages of the adapter's storage binding ([`PagePlan`]), written
-    /// straight into the mapped buffer; after every page of more than [`FLUSH_BYTES`] the
-    /// writes are carried out, so wgpu's staging copy of one page at a time is alive.
+    /// straight into the buffer's mapping or, for a large page, its staging chunks
+    /// ([`GpuContext::buffer_with`]): the host holds no copy of the tables beyond their
+    /// sources and at most one chunk of staging.
     pub fn upload_with_words(
         &self,
         ctx: &GpuContext,
@@ -390,16 +391,15 @@ impl<'a> SceneTables<'a> {
                 format!("{} page {k} of {}", spec.label, tp.pages)
             };
             let size = ((hi - lo) * elem) as u64;
-            let buf = ctx.buffer_with(&label, size, U::STORAGE, |dst| {
+            let buf = ctx.buffer_with(&label, size, U::STORAGE, |at, dst| {
+                let at = at as usize;
+                let n = dst.len().min(size as usize - at);
                 if t == pages::TRIANGLES {
-                    self.write_triangles(lo..hi, dst);
+                    self.write_triangles(lo, at, n, dst);
                 } else {
-                    copy_range(&sources[t], lo * elem, size as usize, dst);
+                    copy_range(&sources[t], lo * elem + at, n, dst);
                 }
             })?;
-            if size > FLUSH_BYTES {
-                ctx.flush_writes()?;
-            }
             bufs.push(buf);
             kinds.push(BindKind::StorageRead);
         }
@@ -439,28 +439,31 @@ impl<'a> SceneTables<'a> {
         })
     }
 
-    /// Triangles `range` into `dst` from its start: made in parallel, a chunk at a time,
-    /// into a small host buffer (the mapping is write-only).
-    fn write_triangles(&self, range: std::ops::Range<usize>, mut dst: wgpu::WriteOnly<'_, [u8]>) {
+    /// Bytes `at .. at + n` of the triangles from triangle `lo` on into `dst`: made in
+    /// parallel, a chunk at a time, into a small host buffer (the mapping is write-only).
+    fn write_triangles(&self, lo: usize, at: usize, n: usize, mut dst: wgpu::WriteOnly<'_, [u8]>) {
         use rayon::prelude::*;
         const CHUNK: usize = 1 << 16;
-        let mut chunk = vec![GpuTriangle::default(); CHUNK.min(range.len())];
-        let mut at = 0;
-        for lo in range.clone().step_by(CHUNK) {
-            let n = CHUNK.min(range.end - lo);
-            chunk[..n]
+        let elem = std::mem::size_of::<GpuTriangle>();
+        let mut chunk = vec![GpuTriangle::default(); CHUNK.min(n.div_ceil(elem) + 1)];
+        let mut b = at;
+        while b < at + n {
+            let first = b / elem;
+            let count = chunk.len().min((at + n - first * elem).div_ceil(elem));
+            chunk[..count]
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(k, t)| *t = self.triangles.get(lo + k));
-            let bytes: &[u8] = bytemuck::cast_slice(&chunk[..n]);
-            dst.slice(at..at + bytes.len()).copy_from_slice(bytes);
-            at += bytes.len();
+                .for_each(|(k, t)| *t = self.triangles.get(lo + first + k));
+            let bytes: &[u8] = bytemuck::cast_slice(&chunk[..count]);
+            let from = b - first * elem;
+            let take = (bytes.len() - from).min(at + n - b);
+            dst.slice(b - at..b - at + take)
+                .copy_from_slice(&bytes[from..from + take]);
+            b += take;
         }
     }
 }
 
-/// A page larger than this has its writes carried out before the next one is made.
-pub const FLUSH_BYTES: u64 = 64 << 20;
 
 /// `len` bytes of the concatenation of `parts` from byte `from` (fewer where the parts end)
 /// into `dst` from its start.

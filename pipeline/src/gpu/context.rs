@@ -58,6 +58,9 @@ pub struct GpuContext {
     /// The adapter's largest device-local memory heap, where Vulkan reports it
     /// ([`device_local_memory`]).
     pub device_memory: Option<u64>,
+    /// The largest piece of a buffer [`buffer_with`](Self::buffer_with) fills at once
+    /// ([`FILL_CHUNK`]; a test lowers it to fill through many chunks).
+    pub fill_chunk: u64,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
     /// The readback staging buffer, kept and grown: a fresh mappable buffer per readback
@@ -68,6 +71,9 @@ pub struct GpuContext {
     /// The options the device was opened with (a logical device opens with the same).
     options: ContextOptions,
 }
+
+/// The largest piece of a buffer [`GpuContext::buffer_with`] fills at once (64 MiB).
+pub const FILL_CHUNK: u64 = 64 << 20;
 
 /// What an adapter offers a device ([`GpuContext::probe_adapter`]).
 #[derive(Clone, Debug)]
@@ -316,6 +322,7 @@ impl GpuContext {
             limits,
             features,
             device_memory,
+            fill_chunk: FILL_CHUNK,
             errors,
             lost,
             staging: Mutex::new(None),
@@ -444,21 +451,29 @@ impl GpuContext {
         contents: &[u8],
         usage: wgpu::BufferUsages,
     ) -> Result<wgpu::Buffer, GpuError> {
-        self.buffer_with(name, contents.len() as u64, usage, |mut view| {
-            view.slice(..contents.len()).copy_from_slice(contents)
+        self.buffer_with(name, contents.len() as u64, usage, |at, mut view| {
+            let at = at as usize;
+            let n = view.len().min(contents.len() - at);
+            view.slice(..n).copy_from_slice(&contents[at..at + n])
         })
     }
 
     /// A buffer of `size` bytes (padded to 16 and at least 16), after the size checks, whose
-    /// contents `fill` writes straight into its mapping (write-only memory, zeroed before),
-    /// so the host makes no copy of them.
+    /// contents `fill(offset, dst)` writes straight into write-only memory (zeroed before)
+    /// from byte `offset` of the buffer, so the host makes no copy of them. Up to
+    /// [`fill_chunk`](Self::fill_chunk) bytes are one mapping of the buffer (`fill` called
+    /// once); a larger
+    /// buffer is filled a chunk at a time through staging buffers of that size, each
+    /// carried out before the next, so the host holds one chunk of it at a time beside the
+    /// caller's own data (wgpu's staging copy of a 2 GiB binding mapped whole was 2 GiB).
     pub fn buffer_with(
         &self,
         name: &str,
         size: u64,
         usage: wgpu::BufferUsages,
-        fill: impl FnOnce(wgpu::WriteOnly<'_, [u8]>),
+        mut fill: impl FnMut(u64, wgpu::WriteOnly<'_, [u8]>),
     ) -> Result<wgpu::Buffer, GpuError> {
+        let data = size;
         let size = size.max(16).next_multiple_of(16);
         if usage.contains(wgpu::BufferUsages::STORAGE) {
             self.check_storage_size(name, size)?;
@@ -466,19 +481,36 @@ impl GpuContext {
             self.check_uniform_size(name, size)?;
         }
         self.check_buffer_size(name, size)?;
+        let chunk = self.fill_chunk.max(4) & !3;
+        let chunked = size > chunk;
         let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(name),
             size,
             usage: usage | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: true,
+            mapped_at_creation: !chunked,
         });
-        {
-            let mut view = buf
-                .get_mapped_range_mut(..)
-                .map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
-            fill(view.slice(..));
+        if !chunked {
+            {
+                let mut view = buf
+                    .get_mapped_range_mut(..)
+                    .map_err(|e| GpuError::Wgpu(format!("mapping '{name}': {e}")))?;
+                fill(0, view.slice(..));
+            }
+            buf.unmap();
+            return Ok(buf);
         }
-        buf.unmap();
+        let mut at = 0;
+        while at < data {
+            let n = chunk.min(data - at).next_multiple_of(4);
+            let len = wgpu::BufferSize::new(n).expect("a chunk of bytes");
+            let mut view = self.queue.write_buffer_with(&buf, at, len).ok_or_else(|| {
+                GpuError::Wgpu(format!("writing '{name}' at byte {at}: {}", self.check().err().map(|e| e.to_string()).unwrap_or_default()))
+            })?;
+            fill(at, view.slice(..));
+            drop(view);
+            self.flush_writes()?;
+            at += n;
+        }
         Ok(buf)
     }
 
