@@ -31,8 +31,13 @@ pub fn scene_resources(
         .with_context(|| format!("scene '{}'", scene.name))?;
     let kind = variant.accel.cpu();
     let t = Instant::now();
-    // Flat `kind` for a scene without instances; two-level over `kind` otherwise.
-    let accel = rayflow_kernels::motion::build_scene_accel(kind, &scene)
+    // Flat `kind` for a scene without instances; two-level over `kind` otherwise. A GPU
+    // render's accel skips the CPU-only views (the GPU walks its own layout of it).
+    let user = match variant.backend {
+        rayflow_pipeline::Backend::Gpu => rayflow_accel::AccelUse::Gpu,
+        _ => rayflow_accel::AccelUse::Cpu,
+    };
+    let accel = rayflow_kernels::motion::build_scene_accel_for(kind, &scene, user)
         .map_err(|e| anyhow::anyhow!("building {}: {e}", kind.name()))?;
     let build = t.elapsed();
     Ok((

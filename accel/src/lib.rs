@@ -180,15 +180,37 @@ pub fn validate_input(positions: &[Vec3], triangles: &[[u32; 3]]) -> Result<(), 
     Ok(())
 }
 
-/// Build a backend over an indexed triangle mesh.
+/// Who traces the accel a build makes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AccelUse {
+    /// The CPU: every CPU-only view is built (the BVH2's 4-wide collapse).
+    #[default]
+    Cpu,
+    /// The GPU, from the accel's layout alone: CPU-only views are skipped (a BVH2's CPU
+    /// queries then walk the binary tree, with the same hits).
+    Gpu,
+}
+
+/// Build a backend over an indexed triangle mesh, for the CPU.
 pub fn build_accel(
     kind: AccelKind,
     positions: &[Vec3],
     triangles: &[[u32; 3]],
 ) -> Result<Box<dyn Accel>, AccelError> {
+    build_accel_for(kind, positions, triangles, AccelUse::Cpu)
+}
+
+/// Build a backend over an indexed triangle mesh for `user` ([`AccelUse`]).
+pub fn build_accel_for(
+    kind: AccelKind,
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    user: AccelUse,
+) -> Result<Box<dyn Accel>, AccelError> {
+    let bvh2 = |q: Bvh2Quality| Bvh2::build_for(q, positions, triangles, user);
     Ok(match kind {
-        AccelKind::Bvh2Fast => Box::new(Bvh2::build(Bvh2Quality::Fast, positions, triangles)?),
-        AccelKind::Bvh2Hq => Box::new(Bvh2::build(Bvh2Quality::High, positions, triangles)?),
+        AccelKind::Bvh2Fast => Box::new(bvh2(Bvh2Quality::Fast)?),
+        AccelKind::Bvh2Hq => Box::new(bvh2(Bvh2Quality::High)?),
         AccelKind::Brute => Box::new(BruteAccel::build(positions, triangles)?),
         AccelKind::KdTree => Box::new(KdTree::build(
             "kdtree",

@@ -15,8 +15,14 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
     let mut rays = test_rays(mesh, RAYS, seed);
     rays.extend(extra_rays);
     let reference = brute_reference(mesh, &rays);
-    for &kind in AccelKind::all() {
-        let accel = build_accel(kind, &mesh.positions, &mesh.triangles).unwrap();
+    // Every backend for the CPU, and the BVH2s built for the GPU too (without the 4-wide
+    // CPU view: their CPU queries walk the binary tree).
+    let builds = AccelKind::all()
+        .iter()
+        .map(|&k| (k, AccelUse::Cpu))
+        .chain([AccelKind::Bvh2Fast, AccelKind::Bvh2Hq].map(|k| (k, AccelUse::Gpu)));
+    for (kind, user) in builds {
+        let accel = build_accel_for(kind, &mesh.positions, &mesh.triangles, user).unwrap();
         if let Some(bvh) = accel.as_bvh2() {
             check_structure(bvh, mesh, kind == AccelKind::Bvh2Hq);
         }
@@ -29,7 +35,7 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
         };
         let c = compare_with_brute(mesh, accel.as_ref(), &rays[..n], &reference[..n]);
         println!(
-            "{:<22} {:<8} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
+            "{:<22} {:<8} {user:?} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
             mesh.name,
             kind.name(),
             c.rays,

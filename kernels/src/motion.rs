@@ -4,8 +4,8 @@
 
 use glam::Vec3;
 use rayflow_accel::{
-    build_accel, Accel, AccelError, AccelKind, InstanceMotion, InstancePose, MeshInput, TwoLevel,
-    TwoLevelInstance,
+    build_accel_for, Accel, AccelError, AccelKind, AccelUse, InstanceMotion, InstancePose,
+    MeshInput, TwoLevel, TwoLevelInstance,
 };
 use rayflow_scenes::{Instance, Pose, Scene};
 
@@ -38,9 +38,19 @@ pub fn shutter_time(shutter: [f32; 2], u: f32) -> f32 {
 /// (the static path, unchanged), else a [`TwoLevel`] whose bottom structures are the
 /// instances' meshes plus, as identity instances, each run of triangles no instance placed.
 pub fn build_scene_accel(kind: AccelKind, scene: &Scene) -> Result<Box<dyn Accel>, AccelError> {
+    build_scene_accel_for(kind, scene, AccelUse::Cpu)
+}
+
+/// [`build_scene_accel`] for `user`: a flat accel for the GPU skips its CPU-only views
+/// ([`AccelUse::Gpu`]); a two-level one is built for the CPU.
+pub fn build_scene_accel_for(
+    kind: AccelKind,
+    scene: &Scene,
+    user: AccelUse,
+) -> Result<Box<dyn Accel>, AccelError> {
     let g = &scene.geometry;
     if g.instancing.is_empty() {
-        return build_accel(kind, &g.positions, &g.triangles);
+        return build_accel_for(kind, &g.positions, &g.triangles, user);
     }
     Ok(Box::new(build_two_level(kind, scene)?))
 }

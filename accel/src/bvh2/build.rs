@@ -425,8 +425,9 @@ pub(crate) fn build_flat(
             rebuilt_subtrees: 0,
         };
     }
+    use rayon::prelude::*;
     let ob_tris: Vec<Triangle> = triangles
-        .iter()
+        .par_iter()
         .map(|t| Triangle {
             v0: positions[t[0] as usize].into(),
             v1: positions[t[1] as usize].into(),

@@ -52,24 +52,36 @@ pub struct Bvh2 {
     tris: Vec<TriVerts>,
     prim_ids: Vec<u32>,
     scene_abs_max: f32,
-    /// CPU-only 4-wide collapse of `pairs` (empty when the root is a leaf).
+    /// CPU-only 4-wide collapse of `pairs` (empty when the root is a leaf, or for a GPU
+    /// build).
     wide: wide::Wide,
     rebuilt_subtrees: usize,
     stats: AccelStats,
 }
 
 impl Bvh2 {
-    /// Validate the input and build.
+    /// Validate the input and build, for the CPU.
     pub fn build(
         quality: Bvh2Quality,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
     ) -> Result<Bvh2, AccelError> {
+        Self::build_for(quality, positions, triangles, crate::AccelUse::Cpu)
+    }
+
+    /// Validate the input and build for `user`: for the GPU without the 4-wide CPU view
+    /// (the CPU queries then walk the binary tree, with the same hits).
+    pub fn build_for(
+        quality: Bvh2Quality,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        user: crate::AccelUse,
+    ) -> Result<Bvh2, AccelError> {
         let name = match quality {
             Bvh2Quality::Fast => "bvh2",
             Bvh2Quality::High => "bvh2-hq",
         };
-        Self::build_with_params(name, quality.params(), positions, triangles)
+        Self::build_with_params_for(name, quality.params(), positions, triangles, user)
     }
 
     /// Build with explicit obvhs parameters (for experiments); `name` goes to the stats.
@@ -79,10 +91,23 @@ impl Bvh2 {
         positions: &[Vec3],
         triangles: &[[u32; 3]],
     ) -> Result<Bvh2, AccelError> {
+        Self::build_with_params_for(name, params, positions, triangles, crate::AccelUse::Cpu)
+    }
+
+    fn build_with_params_for(
+        name: &str,
+        params: BvhBuildParams,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        user: crate::AccelUse,
+    ) -> Result<Bvh2, AccelError> {
         let t0 = Instant::now();
         validate_input(positions, triangles)?;
         let flat = build::build_flat(positions, triangles, params);
-        let wide = wide::collapse(bytemuck::cast_slice(&flat.pairs), &flat.tris);
+        let wide = match user {
+            crate::AccelUse::Cpu => wide::collapse(bytemuck::cast_slice(&flat.pairs), &flat.tris),
+            crate::AccelUse::Gpu => wide::Wide::default(),
+        };
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
         let bytes = flat.pairs.len() * std::mem::size_of::<NodePair>()
             + flat.tris.len() * std::mem::size_of::<TriVerts>();

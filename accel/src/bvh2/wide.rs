@@ -86,6 +86,7 @@ impl BlockHits {
 
 /// The CPU view: 4-wide nodes and SoA triangle blocks. Leaf lanes reference blocks:
 /// `child` = first block, `count` = number of triangles (blocks = ceil(count / 4)).
+#[derive(Default)]
 pub(crate) struct Wide {
     pub nodes: Vec<Node4>,
     pub blocks: Vec<Tri4>,
