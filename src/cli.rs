@@ -23,9 +23,10 @@ pub struct Cli {
     pub gpu: GpuArgs,
     /// Log filter, as RUST_LOG writes it: TARGET=LEVEL pairs or a bare level, comma-separated.
     /// Targets: rayflow::gpu::batches (debug: each GPU batch's wall time, each clock
-    /// warm-up's submissions, the bench's settling between runs) and rayflow::cache (debug:
-    /// a line per cache pass, gather batch and miss lookup, where a build's time goes);
-    /// `--log rayflow=debug` turns both on. Lines go to stderr.
+    /// warm-up's submissions, the bench's settling between runs), rayflow::cache (debug:
+    /// a line per cache pass, gather batch and miss lookup, where a build's time goes) and
+    /// rayflow::memory (debug: the resident set and its peak after each step of a GPU
+    /// render's set-up); `--log rayflow=debug` turns them all on. Lines go to stderr.
     #[arg(long, global = true, value_name = "FILTER")]
     pub log: Option<String>,
 }
@@ -39,7 +40,8 @@ pub struct GpuArgs {
     #[arg(long, global = true, value_name = "TEXT")]
     pub gpu_adapter: Option<String>,
     /// Request the device with max_storage_buffer_binding_size lowered to BYTES (to see how
-    /// a render meets a small GPU's limits on a big one).
+    /// a render meets a small GPU's limits on a big one: the scene's tables split into pages
+    /// of at most BYTES).
     #[arg(long, global = true, value_name = "BYTES")]
     pub gpu_max_binding: Option<u64>,
     /// Request the device with max_buffer_size (and the binding size with it) lowered to

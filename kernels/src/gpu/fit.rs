@@ -25,6 +25,8 @@ pub struct DeviceFit {
     pub page_limit: &'static str,
     /// `max_storage_buffers_per_shader_stage`.
     pub max_storage_buffers: u32,
+    /// `max_bindings_per_bind_group`: the pages' binding numbers stay below it.
+    pub max_bindings: u32,
     /// The largest device-local memory heap, where the adapter reports one.
     pub device_memory: Option<u64>,
 }
@@ -48,6 +50,7 @@ impl DeviceFit {
             page_bytes,
             page_limit,
             max_storage_buffers: limits.max_storage_buffers_per_shader_stage,
+            max_bindings: limits.max_bindings_per_bind_group,
             device_memory,
         }
     }
@@ -135,6 +138,24 @@ pub fn check(
             fit.max_storage_buffers
         )));
     }
+    // Bindings 0..7 are the scene's own; a table's later pages follow.
+    let bindings = super::pages::FIRST_EXTRA_BINDING + buffers - TABLES.len() as u32;
+    if bindings > fit.max_bindings {
+        return Err(GpuError::SceneTooLarge(format!(
+            "scene '{scene}' cannot fit the GPU: table '{}' {needs} {} ({} elements of {} bytes), \
+             {} pages of the adapter's storage binding of {} ({}); the scene's tables need \
+             {bindings} bindings in their group, more than the adapter's \
+             max_bindings_per_bind_group = {}",
+            spec.label,
+            size_text(bytes),
+            tp.len,
+            spec.elem_bytes,
+            tp.pages,
+            size_text(fit.page_bytes),
+            fit.page_limit,
+            fit.max_bindings
+        )));
+    }
     if let Some(mem) = fit.device_memory {
         let total = plan.bytes();
         if total > mem {
@@ -167,7 +188,8 @@ mod tests {
     const H100: DeviceFit = DeviceFit {
         page_bytes: 2 << 30,
         page_limit: "max_storage_buffer_binding_size",
-        max_storage_buffers: 1 << 20,
+        max_storage_buffers: 1 << 19,
+        max_bindings: 1000,
         device_memory: Some(80 << 30),
     };
 
@@ -193,6 +215,7 @@ mod tests {
             page_bytes: 1 << 20,
             page_limit: "max_storage_buffer_binding_size",
             max_storage_buffers: 32,
+            max_bindings: 1000,
             device_memory: None,
         };
         let lens = lower_bound_lens(&big(1_000_000));
@@ -203,6 +226,16 @@ mod tests {
                 && e.contains("max_storage_buffers_per_shader_stage = 32"),
             "{e}"
         );
+        // An H100 opened with 4 MiB bindings: 2,289 pages, more bindings than a group has.
+        let e = check(
+            "s",
+            lower_bound_lens(&big(100_000_000)),
+            &DeviceFit { page_bytes: 4 << 20, ..H100 },
+            true,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("bindings in their group, more than the adapter's max_bindings_per_bind_group = 1000"), "{e}");
         let small = DeviceFit {
             device_memory: Some(1 << 30),
             ..H100
