@@ -74,7 +74,9 @@ fn backend_auto_takes_the_gpu_only_when_it_says_so() {
 
 #[test]
 fn scene_over_the_bindings_is_refused_naming_the_table_and_the_limits() {
-    let Some(ctx) = gpu_common::context() else { return };
+    let Some(ctx) = gpu_common::context() else {
+        return;
+    };
     let name = ctx.info.name.clone();
     // 4 KiB per binding: the teapot's 16,282 triangles (1.5 MiB) take 382 pages, more
     // storage buffers than the adapter has. Refused after the scene is read, before its
@@ -112,7 +114,9 @@ fn scene_over_the_bindings_is_refused_naming_the_table_and_the_limits() {
 
 #[test]
 fn an_impossible_scene_fails_within_a_second_before_it_is_generated() {
-    let Some(ctx) = gpu_common::context() else { return };
+    let Some(ctx) = gpu_common::context() else {
+        return;
+    };
     let name = ctx.info.name.clone();
     // 100 M triangles in 1 MiB bindings: 9.6 GB of scene triangles in 12,208 pages. The
     // scene would take minutes and 10 GB to generate; its size is known from its name.
@@ -188,7 +192,9 @@ fn buffer_over_max_buffer_size_is_refused() {
     assert_eq!(out.status.code(), Some(1), "exit code");
     // Lowering max_buffer_size lowers the binding limit with it: the pages are 8 KiB.
     assert!(
-        err.contains("pages of the adapter's storage binding of 8 KiB (max_storage_buffer_binding_size)"),
+        err.contains(
+            "pages of the adapter's storage binding of 8 KiB (max_storage_buffer_binding_size)"
+        ),
         "message: {err}"
     );
 }

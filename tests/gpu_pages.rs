@@ -64,7 +64,10 @@ fn assert_films_agree(what: &str, a: &RenderReport, b: &RenderReport) {
         identical += (p.map(f32::to_bits) == q.map(f32::to_bits)) as usize;
         for k in 0..3 {
             let d = gpu_common::relative_diff(p[k], q[k]);
-            assert!(d <= 1e-5, "{what}: a pixel differs by {d:e} ({p:?} vs {q:?})");
+            assert!(
+                d <= 1e-5,
+                "{what}: a pixel differs by {d:e} ({p:?} vs {q:?})"
+            );
         }
     }
     eprintln!(
@@ -72,7 +75,10 @@ fn assert_films_agree(what: &str, a: &RenderReport, b: &RenderReport) {
         a.film.sum.len(),
         a.rays_traced
     );
-    assert!(a.film.image().mean_luminance() > 0.0, "{what}: a black image");
+    assert!(
+        a.film.image().mean_luminance() > 0.0,
+        "{what}: a black image"
+    );
 }
 
 /// The plan the small device makes splits `tables`.
@@ -94,7 +100,10 @@ fn assert_paged(
         plan.storage_buffers()
     );
     for &t in split {
-        assert!(plan.tables[t].pages > 1, "{what}: table {t}: {pages:?} pages");
+        assert!(
+            plan.tables[t].pages > 1,
+            "{what}: table {t}: {pages:?} pages"
+        );
     }
 }
 
@@ -106,10 +115,20 @@ fn a_scene_split_over_pages_renders_the_unsplit_image_in_every_layout() {
     // node of 8 children) are a twelfth of the scene triangles': the teapot's split at a
     // 96 KiB binding, where its 16,000 triangles take 16 pages of 1024 (28 storage buffers
     // of lavapipe's 32).
-    let big = (common::scene_arc("stress:big:20000"), small_binding_context(256 << 10));
-    let teapot = (common::scene_arc("cornell-teapot"), small_binding_context(96 << 10));
+    let big = (
+        common::scene_arc("stress:big:20000"),
+        small_binding_context(256 << 10),
+    );
+    let teapot = (
+        common::scene_arc("cornell-teapot"),
+        small_binding_context(96 << 10),
+    );
     for layout in BvhLayout::ALL {
-        let accel = if layout == BvhLayout::Kdtree { "kdtree" } else { "bvh2" };
+        let accel = if layout == BvhLayout::Kdtree {
+            "kdtree"
+        } else {
+            "bvh2"
+        };
         let v = common::variant(&[
             &format!("accel=\"{accel}\""),
             &format!("traversal.layout=\"{}\"", layout.name()),
@@ -179,12 +198,22 @@ prototype = true
 fn a_scene_with_instances_split_over_pages_renders_the_unsplit_image() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let small = small_binding_context(16 << 10);
-    let scene = Arc::new(common::load_scene_text("gpu_pages_instances", &instances_scene(3)));
+    let scene = Arc::new(common::load_scene_text(
+        "gpu_pages_instances",
+        &instances_scene(3),
+    ));
     let v = common::variant(&["pool.paths=64", "seed=5"]);
     let what = "instances, two-level walk";
     // The scene's triangles hold every instance's (the layout's, each mesh's once): the
     // node words split too, they would need more storage buffers than lavapipe's 32.
-    assert_paged(what, &small, &scene, &v, BvhLayout::Stack, &[TRIS, TRIANGLES]);
+    assert_paged(
+        what,
+        &small,
+        &scene,
+        &v,
+        BvhLayout::Stack,
+        &[TRIS, TRIANGLES],
+    );
     let whole = render_with(ctx.clone(), &scene, &v, BvhLayout::Stack);
     let paged = render_with(small, &scene, &v, BvhLayout::Stack);
     assert_films_agree(what, &whole, &paged);
@@ -302,9 +331,21 @@ fn every_table_reads_the_same_through_its_pages() {
     let mut cwbvh_nodes_split = false;
     let scenes = [
         ("cornell", common::scene_arc("cornell"), BvhLayout::Cwbvh),
-        ("cornell-teapot", common::scene_arc("cornell-teapot"), BvhLayout::Stack),
-        ("cornell-teapot", common::scene_arc("cornell-teapot"), BvhLayout::Cwbvh),
-        ("many lights", Arc::new(many_lights_scene()), BvhLayout::Stackless),
+        (
+            "cornell-teapot",
+            common::scene_arc("cornell-teapot"),
+            BvhLayout::Stack,
+        ),
+        (
+            "cornell-teapot",
+            common::scene_arc("cornell-teapot"),
+            BvhLayout::Cwbvh,
+        ),
+        (
+            "many lights",
+            Arc::new(many_lights_scene()),
+            BvhLayout::Stackless,
+        ),
     ];
     for (spec, scene, layout) in scenes {
         let v = common::variant(&[]);
@@ -316,9 +357,18 @@ fn every_table_reads_the_same_through_its_pages() {
         let host: [(Vec<[u32; 4]>, usize); 5] = [
             (tables.nodes.to_vec(), 1),
             (words(bytemuck::cast_slice(&tables.tris)), 3),
-            (words(bytemuck::cast_slice::<GpuTriangle, u8>(&tables.triangles())), 6),
-            (words(bytemuck::cast_slice::<GpuMaterial, u8>(&tables.materials)), 4),
-            (words(bytemuck::cast_slice::<GpuLight, u8>(&tables.lights)), 5),
+            (
+                words(bytemuck::cast_slice::<GpuTriangle, u8>(&tables.triangles())),
+                6,
+            ),
+            (
+                words(bytemuck::cast_slice::<GpuMaterial, u8>(&tables.materials)),
+                4,
+            ),
+            (
+                words(bytemuck::cast_slice::<GpuLight, u8>(&tables.lights)),
+                5,
+            ),
         ];
         let mut want: Vec<u32> = host.iter().flat_map(|(w, per)| digest(w, *per)).collect();
         want.push(lens[NODES] as u32);
@@ -339,7 +389,11 @@ fn every_table_reads_the_same_through_its_pages() {
             let set = tables.upload(&small).unwrap();
             let n = *lens.iter().max().unwrap() as u32;
             let probe = Probe {
-                source: set.library.compose_source("digest", DIGEST, &[]).unwrap().source,
+                source: set
+                    .library
+                    .compose_source("digest", DIGEST, &[])
+                    .unwrap()
+                    .source,
                 entry: "main",
                 inputs: vec![bytemuck::cast_slice(&lens.map(|x| x as u32)).to_vec()],
                 output_bytes: 48,
@@ -365,7 +419,10 @@ fn every_table_reads_the_same_through_its_pages() {
         }
     }
     assert_eq!(split, [true; 5], "every table was read split into pages");
-    assert!(cwbvh_nodes_split, "the CWBVH's node words were read split into pages");
+    assert!(
+        cwbvh_nodes_split,
+        "the CWBVH's node words were read split into pages"
+    );
 }
 
 #[test]
@@ -374,23 +431,42 @@ fn the_sidecar_reports_peak_host_memory_and_the_paged_tables() {
     let dir = std::env::temp_dir().join(format!("rayflow-gpu-pages-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_rayflow"))
-        .args(["render", "stress:big:20000", "--backend", "gpu", "--gpu-adapter"])
+        .args([
+            "render",
+            "stress:big:20000",
+            "--backend",
+            "gpu",
+            "--gpu-adapter",
+        ])
         .arg(&ctx.info.name)
         .args(["--gpu-max-binding", "262144", "--set", "pool.paths=64"])
         .args(["--size", "16x16", "--spp", "1", "--quiet", "-o"])
         .arg(dir.join("out.png"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(dir.join("out.json")).unwrap();
     let j: serde_json::Value = serde_json::from_str(&text).unwrap();
     std::fs::remove_dir_all(&dir).ok();
     let host = j["peak_host_bytes"].as_u64().unwrap();
     let g = &j["gpu"];
-    let (tables, buffers) = (g["scene_table_bytes"].as_u64().unwrap(), g["scene_storage_buffers"].as_u64().unwrap());
-    eprintln!("peak host {host} bytes, tables {tables} bytes in {buffers} storage buffers, gpu {}", g["gpu_bytes"]);
+    let (tables, buffers) = (
+        g["scene_table_bytes"].as_u64().unwrap(),
+        g["scene_storage_buffers"].as_u64().unwrap(),
+    );
+    eprintln!(
+        "peak host {host} bytes, tables {tables} bytes in {buffers} storage buffers, gpu {}",
+        g["gpu_bytes"]
+    );
     // 19,924 triangles: 1.9 MB of scene triangles, 0.96 MB of layout triangles, the nodes.
-    assert!(tables > 2_900_000 && buffers == 19, "{tables} bytes, {buffers} buffers");
+    assert!(
+        tables > 2_900_000 && buffers == 19,
+        "{tables} bytes, {buffers} buffers"
+    );
     assert!(g["gpu_bytes"].as_u64().unwrap() > tables);
     assert!(host > tables, "{host}");
 }

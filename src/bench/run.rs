@@ -632,4 +632,3 @@ fn render_measuring_cache(
         .map(|c| (c.seconds, c.built.cache.records.len() as u64));
     Ok((outcome.report, cache))
 }
-

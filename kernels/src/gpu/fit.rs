@@ -85,7 +85,7 @@ pub fn size_text(b: u64) -> String {
         _ => return format!("{b} bytes"),
     };
     let x = b as f64 / unit as f64;
-    if b % unit == 0 || x >= 10.0 {
+    if b.is_multiple_of(unit) || x >= 10.0 {
         format!("{x:.0} {name}")
     } else {
         format!("{x:.1} {name}")
@@ -102,9 +102,9 @@ pub fn check(
     at_least: bool,
 ) -> Result<PagePlan, GpuError> {
     let plan = PagePlan::new(lens, fit.page_bytes).map_err(|e| match e {
-        GpuError::SceneTooLarge(m) => GpuError::SceneTooLarge(format!(
-            "scene '{scene}' cannot fit the GPU: {m}"
-        )),
+        GpuError::SceneTooLarge(m) => {
+            GpuError::SceneTooLarge(format!("scene '{scene}' cannot fit the GPU: {m}"))
+        }
         e => e,
     })?;
     let (needs, need) = if at_least {
@@ -195,7 +195,15 @@ mod tests {
 
     #[test]
     fn sizes_read_in_their_unit() {
-        let t = [80, 4096, 1_560_000, 1 << 20, 96_000_000, 9_600_000_000, 2 << 30];
+        let t = [
+            80,
+            4096,
+            1_560_000,
+            1 << 20,
+            96_000_000,
+            9_600_000_000,
+            2 << 30,
+        ];
         assert_eq!(
             t.map(size_text),
             ["80 bytes", "4 KiB", "1.5 MiB", "1 MiB", "92 MiB", "8.9 GiB", "2 GiB"]
@@ -204,8 +212,7 @@ mod tests {
 
     #[test]
     fn a_hundred_million_triangles_fit_an_h100_in_pages() {
-        let plan = check("big", lower_bound_lens(&big(100_000_000)), &H100, true)
-            .unwrap();
+        let plan = check("big", lower_bound_lens(&big(100_000_000)), &H100, true).unwrap();
         assert!(plan.tables[2].pages > 1 && plan.storage_buffers() < 32);
     }
 
@@ -219,7 +226,9 @@ mod tests {
             device_memory: None,
         };
         let lens = lower_bound_lens(&big(1_000_000));
-        let e = check("stress:big:1000000", lens, &lavapipe, true).unwrap_err().to_string();
+        let e = check("stress:big:1000000", lens, &lavapipe, true)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("scene 'stress:big:1000000' cannot fit the GPU: table 'triangles' needs at least 92 MiB")
                 && e.contains("123 pages of the adapter's storage binding of 1 MiB")
@@ -230,7 +239,10 @@ mod tests {
         let e = check(
             "s",
             lower_bound_lens(&big(100_000_000)),
-            &DeviceFit { page_bytes: 4 << 20, ..H100 },
+            &DeviceFit {
+                page_bytes: 4 << 20,
+                ..H100
+            },
             true,
         )
         .unwrap_err()

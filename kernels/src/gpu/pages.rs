@@ -207,7 +207,9 @@ impl PagePlan {
                 continue;
             }
             for &(_, k, b) in bindings.iter().filter(|(bt, _, _)| *bt == t) {
-                s += &format!("@group(1) @binding({b}) var<storage, read> {name}_p{k}: array<{elem}>;\n");
+                s += &format!(
+                    "@group(1) @binding({b}) var<storage, read> {name}_p{k}: array<{elem}>;\n"
+                );
             }
             let shift = tp.shift();
             s += &format!(
@@ -247,12 +249,15 @@ mod tests {
         let t = p.tables[TRIS];
         assert_eq!((t.page_elems, t.pages), (16, 7));
         assert_eq!(t.range(6), 96..100);
-        // 5 triangles of 96 bytes: 8 per page would be 768 bytes... they fit in one.
+        // 5 scene triangles of 96 bytes (480) fit one page.
         assert_eq!(p.tables[TRIANGLES].pages, 1);
         assert_eq!(p.tables[LIGHTS].len, 1, "an empty table binds one element");
         assert_eq!(p.storage_buffers(), 5 + 6);
         let b = p.bindings();
-        assert_eq!(&b[..5], &[(0, 0, 2), (1, 0, 3), (2, 0, 4), (3, 0, 5), (4, 0, 6)]);
+        assert_eq!(
+            &b[..5],
+            &[(0, 0, 2), (1, 0, 3), (2, 0, 4), (3, 0, 5), (4, 0, 6)]
+        );
         assert_eq!(b[5], (TRIS, 1, 7));
         assert_eq!(b[10], (TRIS, 6, 12));
         let w = p.wgsl();
@@ -265,10 +270,18 @@ mod tests {
     fn one_page_is_the_plain_binding() {
         let p = PagePlan::new([10, 100, 5, 1, 3], 1 << 20).unwrap();
         assert!(!p.is_paged());
-        assert_eq!(p, PagePlan { page_bytes: 1 << 20, ..PagePlan::single([10, 100, 5, 1, 3]) });
+        assert_eq!(
+            p,
+            PagePlan {
+                page_bytes: 1 << 20,
+                ..PagePlan::single([10, 100, 5, 1, 3])
+            }
+        );
         let w = p.wgsl();
         assert!(!w.contains("switch"));
-        assert!(w.contains("@group(1) @binding(4) var<storage, read> triangles: array<GpuTriangle>;"));
+        assert!(
+            w.contains("@group(1) @binding(4) var<storage, read> triangles: array<GpuTriangle>;")
+        );
         assert!(w.contains("return arrayLength(&bvh_nodes)"));
     }
 

@@ -308,7 +308,9 @@ impl<'a> SceneTables<'a> {
     /// The scene's triangles, as the `triangles` table holds them (a copy for the tests; the
     /// upload makes them page by page).
     pub fn triangles(&self) -> Vec<GpuTriangle> {
-        (0..self.triangles.len()).map(|i| self.triangles.get(i)).collect()
+        (0..self.triangles.len())
+            .map(|i| self.triangles.get(i))
+            .collect()
     }
 
     /// Element counts of the tables in [`pages::TABLES`] order, with `extra_words` node
@@ -463,7 +465,6 @@ impl<'a> SceneTables<'a> {
         }
     }
 }
-
 
 /// `len` bytes of the concatenation of `parts` from byte `from` (fewer where the parts end)
 /// into `dst` from its start.

@@ -194,11 +194,13 @@ impl GpuContext {
         policy: AdapterPolicy,
         options: &ContextOptions,
     ) -> Result<Option<AdapterOffer>, GpuError> {
-        Ok(pick_adapter(policy, options)?.map(|(_, adapter)| AdapterOffer {
-            info: adapter.get_info(),
-            limits: lowered_limits(adapter.limits(), options),
-            device_memory: device_local_memory(&adapter),
-        }))
+        Ok(
+            pick_adapter(policy, options)?.map(|(_, adapter)| AdapterOffer {
+                info: adapter.get_info(),
+                limits: lowered_limits(adapter.limits(), options),
+                device_memory: device_local_memory(&adapter),
+            }),
+        )
     }
 
     /// Another device on this context's adapter (a second `request_device`): a logical
@@ -504,7 +506,13 @@ impl GpuContext {
             let n = chunk.min(data - at).next_multiple_of(4);
             let len = wgpu::BufferSize::new(n).expect("a chunk of bytes");
             let mut view = self.queue.write_buffer_with(&buf, at, len).ok_or_else(|| {
-                GpuError::Wgpu(format!("writing '{name}' at byte {at}: {}", self.check().err().map(|e| e.to_string()).unwrap_or_default()))
+                GpuError::Wgpu(format!(
+                    "writing '{name}' at byte {at}: {}",
+                    self.check()
+                        .err()
+                        .map(|e| e.to_string())
+                        .unwrap_or_default()
+                ))
             })?;
             fill(at, view.slice(..));
             drop(view);
