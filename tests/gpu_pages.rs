@@ -470,3 +470,41 @@ fn the_sidecar_reports_peak_host_memory_and_the_paged_tables() {
     assert!(g["gpu_bytes"].as_u64().unwrap() > tables);
     assert!(host > tables, "{host}");
 }
+
+#[test]
+fn the_hybrid_reads_its_cache_through_the_pages_of_the_node_words() {
+    use rayflow::render_cache::{build_cache, CacheBuildOptions};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    // The cache's records and structure follow the layout's node words in their pages
+    // (cache_lookup.wgsl finds them from bvh_nodes_len()).
+    let small = small_binding_context(256 << 10);
+    let scene = common::scene_arc("stress:big:20000");
+    let v = common::variant(&["integrator=hybrid", "pool.paths=64", "seed=3"]);
+    let (res, t) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 24, 24).unwrap();
+    let built = build_cache(&res, &scene.features(), &v, &CacheBuildOptions::default()).unwrap();
+    assert!(!built.cache.records.is_empty());
+    let tables = SceneTables::build(&res).unwrap();
+    let words = rayflow::kernels::gpu::cache::CacheTables::build(&built.cache)
+        .words_at(tables.nodes.len() as u32);
+    let plan = tables.page_plan(&small, words.len()).unwrap();
+    assert!(plan.tables[NODES].pages > 1, "{:?}", plan.tables);
+    let o = common::spp_options(24, 24, 2);
+    let render = |c: &Arc<GpuContext>| {
+        rayflow::render_hybrid::gpu::render_with_cache(
+            c.clone(),
+            &res,
+            t,
+            built.cache.clone(),
+            &v,
+            &o,
+            &GpuOptions::default(),
+        )
+        .unwrap()
+    };
+    let (whole, paged) = (render(&ctx), render(&small));
+    assert_films_agree(
+        &format!("hybrid, {} cache records", built.cache.records.len()),
+        &whole,
+        &paged,
+    );
+}
