@@ -34,7 +34,7 @@ pub fn scene_resources(
     // Flat `kind` for a scene without instances; two-level over `kind` otherwise. A GPU
     // render's accel skips the CPU-only views (the GPU walks its own layout of it).
     let user = match variant.backend {
-        rayflow_pipeline::Backend::Gpu => rayflow_accel::AccelUse::Gpu,
+        rayflow_kernels::config::Backend::Gpu => rayflow_accel::AccelUse::Gpu,
         _ => rayflow_accel::AccelUse::Cpu,
     };
     let accel = rayflow_kernels::motion::build_scene_accel_for(kind, &scene, user)

@@ -2,19 +2,19 @@
 //! lowered (`ContextOptions::max_binding`, the `--gpu-max-binding` flag) splits the node
 //! words, the layout's triangles and the scene's triangles into several pages each, and
 //! renders the same image as the device with the adapter's own binding, with the same seed,
-//! for every GPU layout and for the two-level walk of a scene with instances.
+//! for every GPU walk (one accel each) and for the two-level walk of a scene with instances.
 
 mod common;
 mod gpu_common;
 
 use std::sync::Arc;
 
+use rayflow::config::{Accel, Variant};
 use rayflow::kernels::gpu::pages::{NODES, TRIANGLES, TRIS};
-use rayflow::kernels::gpu::{BvhLayout, SceneTables};
+use rayflow::kernels::gpu::SceneTables;
 use rayflow::pipeline::gpu::{AdapterPolicy, ContextOptions, GpuContext, GpuOptions};
-use rayflow::pipeline::Variant;
 use rayflow::render::{Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on_layout;
+use rayflow::render_gpu::render_on;
 use rayflow::scenes::Scene;
 
 /// A device on the tests' adapter with `max_storage_buffer_binding_size` lowered to `bytes`,
@@ -35,12 +35,7 @@ fn small_binding_context(bytes: u64) -> Arc<GpuContext> {
     Arc::new(ctx)
 }
 
-fn render_with(
-    ctx: Arc<GpuContext>,
-    scene: &Arc<Scene>,
-    v: &Variant,
-    layout: BvhLayout,
-) -> RenderReport {
+fn render_with(ctx: Arc<GpuContext>, scene: &Arc<Scene>, v: &Variant) -> RenderReport {
     let o = RenderOptions {
         width: 24,
         height: 24,
@@ -48,8 +43,7 @@ fn render_with(
         progress: false,
         tile: 16,
     };
-    let (r, _) =
-        render_on_layout(ctx, scene.clone(), v, &o, &GpuOptions::default(), layout).unwrap();
+    let (r, _) = render_on(ctx, scene.clone(), v, &o, &GpuOptions::default()).unwrap();
     r
 }
 
@@ -81,17 +75,10 @@ fn assert_films_agree(what: &str, a: &RenderReport, b: &RenderReport) {
     );
 }
 
-/// The plan the small device makes splits `tables`.
-fn assert_paged(
-    what: &str,
-    ctx: &GpuContext,
-    scene: &Arc<Scene>,
-    v: &Variant,
-    layout: BvhLayout,
-    split: &[usize],
-) {
+/// The plan the small device makes for the variant's accel splits `tables`.
+fn assert_paged(what: &str, ctx: &GpuContext, scene: &Arc<Scene>, v: &Variant, split: &[usize]) {
     let (res, _) = rayflow::cpu_session::scene_resources(scene.clone(), v, 24, 24).unwrap();
-    let tables = SceneTables::build_with(&res, layout).unwrap();
+    let tables = SceneTables::build_with(&res, v.accel).unwrap();
     let plan = tables.page_plan(ctx, 0).unwrap();
     let pages = [NODES, TRIS, TRIANGLES].map(|t| plan.tables[t].pages);
     eprintln!(
@@ -108,7 +95,7 @@ fn assert_paged(
 }
 
 #[test]
-fn a_scene_split_over_pages_renders_the_unsplit_image_in_every_layout() {
+fn a_scene_split_over_pages_renders_the_unsplit_image_in_every_walk() {
     let Some(ctx) = gpu_or_skip!() else { return };
     // stress:big:20000 (19,924 triangles: 1.9 MB of scene triangles, 0.96 MB of layout
     // triangles) in 192 KiB pages at a 256 KiB binding. The CWBVH's node words (80 bytes a
@@ -123,26 +110,20 @@ fn a_scene_split_over_pages_renders_the_unsplit_image_in_every_layout() {
         common::scene_arc("cornell-teapot"),
         small_binding_context(96 << 10),
     );
-    for layout in BvhLayout::ALL {
-        let accel = if layout == BvhLayout::Kdtree {
-            "kdtree"
-        } else {
-            "bvh2"
-        };
+    for accel in Accel::one_per_walk() {
         let v = common::variant(&[
-            &format!("accel=\"{accel}\""),
-            &format!("traversal.layout=\"{}\"", layout.name()),
+            &format!("accel=\"{}\"", accel.name()),
             "pool.paths=64",
             "seed=11",
         ]);
-        let (name, (scene, small)) = match layout {
-            BvhLayout::Cwbvh => ("cornell-teapot", &teapot),
+        let (name, (scene, small)) = match accel {
+            Accel::Cwbvh => ("cornell-teapot", &teapot),
             _ => ("stress:big:20000", &big),
         };
-        let what = format!("{name}, layout {}", layout.name());
-        assert_paged(&what, small, scene, &v, layout, &[NODES, TRIS, TRIANGLES]);
-        let whole = render_with(ctx.clone(), scene, &v, layout);
-        let paged = render_with(small.clone(), scene, &v, layout);
+        let what = format!("{name}, accel {}", accel.name());
+        assert_paged(&what, small, scene, &v, &[NODES, TRIS, TRIANGLES]);
+        let whole = render_with(ctx.clone(), scene, &v);
+        let paged = render_with(small.clone(), scene, &v);
         assert_films_agree(&what, &whole, &paged);
     }
 }
@@ -206,16 +187,9 @@ fn a_scene_with_instances_split_over_pages_renders_the_unsplit_image() {
     let what = "instances, two-level walk";
     // The scene's triangles hold every instance's (the layout's, each mesh's once): the
     // node words split too, they would need more storage buffers than lavapipe's 32.
-    assert_paged(
-        what,
-        &small,
-        &scene,
-        &v,
-        BvhLayout::Stack,
-        &[TRIS, TRIANGLES],
-    );
-    let whole = render_with(ctx.clone(), &scene, &v, BvhLayout::Stack);
-    let paged = render_with(small, &scene, &v, BvhLayout::Stack);
+    assert_paged(what, &small, &scene, &v, &[TRIS, TRIANGLES]);
+    let whole = render_with(ctx.clone(), &scene, &v);
+    let paged = render_with(small, &scene, &v);
     assert_films_agree(what, &whole, &paged);
 }
 
@@ -330,27 +304,27 @@ fn every_table_reads_the_same_through_its_pages() {
     let mut split = [false; 5];
     let mut cwbvh_nodes_split = false;
     let scenes = [
-        ("cornell", common::scene_arc("cornell"), BvhLayout::Cwbvh),
+        ("cornell", common::scene_arc("cornell"), Accel::Cwbvh),
         (
             "cornell-teapot",
             common::scene_arc("cornell-teapot"),
-            BvhLayout::Stack,
+            Accel::Bvh2,
         ),
         (
             "cornell-teapot",
             common::scene_arc("cornell-teapot"),
-            BvhLayout::Cwbvh,
+            Accel::Cwbvh,
         ),
         (
             "many lights",
             Arc::new(many_lights_scene()),
-            BvhLayout::Stackless,
+            Accel::Bvh2Stackless,
         ),
     ];
-    for (spec, scene, layout) in scenes {
-        let v = common::variant(&[]);
+    for (spec, scene, accel) in scenes {
+        let v = common::variant(&[&format!("accel=\"{}\"", accel.name())]);
         let (res, _) = rayflow::cpu_session::scene_resources(scene, &v, 16, 16).unwrap();
-        let tables = SceneTables::build_with(&res, layout).unwrap();
+        let tables = SceneTables::build_with(&res, accel).unwrap();
         let lens = tables.table_lens(0);
         let words = |x: &[u8]| -> Vec<[u32; 4]> { bytemuck::pod_collect_to_vec(x) };
         // Each table's elements as vec4 words, and the words per element.
@@ -404,7 +378,7 @@ fn every_table_reads_the_same_through_its_pages() {
             for (t, tp) in plan.tables.iter().enumerate() {
                 split[t] |= tp.pages > 1;
             }
-            cwbvh_nodes_split |= layout == BvhLayout::Cwbvh && plan.tables[NODES].pages > 1;
+            cwbvh_nodes_split |= accel == Accel::Cwbvh && plan.tables[NODES].pages > 1;
             assert_eq!(
                 &got[..11],
                 &want[..],
@@ -413,7 +387,7 @@ fn every_table_reads_the_same_through_its_pages() {
             );
             eprintln!(
                 "{spec} ({}), {binding} B bindings: pages {:?}, every element read the same",
-                layout.name(),
+                accel.name(),
                 plan.tables.map(|t| t.pages)
             );
         }
