@@ -308,9 +308,7 @@ impl<S: Session + Send> Session for Devices<S> {
             pre.push(self.orders[d].len() as u32);
         }
         let p = order.len() as u64;
-        let totals: Vec<Option<u64>> = (0..n)
-            .map(|d| total.map(|t| self.local(d, t, p)))
-            .collect();
+        let totals: Vec<Option<u64>> = (0..n).map(|d| total.map(|t| self.local(d, t, p))).collect();
         let orders = &self.orders;
         on_each(&mut self.sessions, |d, s| match orders[d].is_empty() {
             true => Ok(()),

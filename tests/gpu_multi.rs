@@ -177,7 +177,6 @@ fn hybrid_over_two_logical_devices_equals_one() {
     );
     assert_same_film("hybrid 2 devices", &one, &two);
 
-
     // The hand-off to path tracing's graph from sample 2 on: the same pixels on the same
     // devices in both phases, so still the same film bit for bit.
     let mut handed = v.clone();

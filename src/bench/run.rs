@@ -198,14 +198,14 @@ fn plan<'a>(suite: &'a Suite, skip_invalid: bool) -> Result<(Vec<Planned<'a>>, V
 fn resolve_variant(base: &Variant, v: &SuiteVariant) -> std::result::Result<Variant, String> {
     let mut var = base.clone();
     for (set, origin) in v.sets.iter().zip(&v.set_origins) {
-        var = var
-            .with_overrides(std::slice::from_ref(set))
-            .map_err(|ConfigError { key, msg, .. }| {
+        var = var.with_overrides(std::slice::from_ref(set)).map_err(
+            |ConfigError { key, msg, .. }| {
                 format!(
                     "{origin}: variant '{}': override '{set}': key '{key}': {msg}",
                     v.name
                 )
-            })?;
+            },
+        )?;
     }
     var.source = format!("{}: variant '{}'", v.at, v.name);
     Ok(var)
