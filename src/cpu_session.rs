@@ -204,7 +204,12 @@ impl Session for CpuSession {
         self.pool
     }
 
-    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64> {
+    fn trace_tiles(
+        &mut self,
+        sched: &TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: Criterion,
+    ) -> Result<(u64, Vec<f32>)> {
         let pass = Pass {
             index: 0,
             tiles: tiles.to_vec(),
@@ -212,16 +217,7 @@ impl Session for CpuSession {
         let mut work = Vec::new();
         sched.work_items(&pass, &mut work);
         self.trace(&work)?;
-        Ok(work.len() as u64)
-    }
-
-    fn tile_errors(
-        &mut self,
-        sched: &TileScheduler,
-        tiles: &[(usize, u32)],
-        criterion: Criterion,
-    ) -> Result<Vec<f32>> {
-        self.with_odd_even(|odd, even| {
+        let errors = self.with_odd_even(|odd, even| {
             tiles
                 .iter()
                 .map(|&(t, k)| {
@@ -240,7 +236,12 @@ impl Session for CpuSession {
                     )
                 })
                 .collect()
-        })
+        })?;
+        Ok((work.len() as u64, errors))
+    }
+
+    fn host_bytes_per_path(&self) -> Option<u64> {
+        Some((self.exec.store.bytes() / self.pool.max(1)) as u64)
     }
 
     fn finish(&mut self) -> Result<()> {
@@ -280,6 +281,9 @@ impl Session for CpuSession {
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         CpuSession::report(self, spp, elapsed)
+    }
+    fn counter(&self, name: &str) -> u64 {
+        self.exec.store.counter(name)
     }
 }
 

@@ -1,23 +1,29 @@
-//! The render driver: builds the accel, the resources and the integrator's graph, feeds the
-//! CPU executor batches of work (pass by pass, tile by tile, Z-curve inside tiles), and
-//! turns the film into an image.
+//! The render: one dispatch ([`render_outcome`]) over integrator × adaptive × backend ×
+//! device count, one driver over its steps ([`render_resources`]: the cache, the sessions,
+//! the loop) and the one loop of whole passes ([`render_passes`]); the adaptive loop is
+//! [`adaptive_passes`]. What a render made comes back as a [`RenderOutcome`].
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use glam::Vec4;
 use rayflow_accel::AccelStats;
+use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::config::{Backend, GpuCount, Integrator, Variant};
+use rayflow_kernels::{gpu as kgpu, slots, SceneResources};
+use rayflow_pipeline::gpu::{wgpu, GpuContext, GpuError, GpuOptions};
 use rayflow_pipeline::StageTimings;
 use rayflow_scenes::Scene;
 
-use crate::cpu_session::CpuSession;
+use crate::cpu_session::{scene_resources, CpuSession};
 use crate::image_io::RgbImage;
-use crate::render_adaptive::AdaptiveReport;
+use crate::integrators;
+use crate::render_adaptive::{adaptive_passes, AdaptiveReport};
 use crate::render_cache::BuiltCache;
+use crate::render_gpu::{GpuInfo, GpuSession, SessionGraph};
 use crate::render_hybrid::MissPass;
-use crate::session::{Session, TimeLeft};
+use crate::session::{Devices, HandOff, Session, TimeLeft};
 
 /// How long to render: a sample count per pixel or a wall-time budget.
 #[derive(Clone, Copy, Debug)]
@@ -173,6 +179,8 @@ pub struct RenderOutcome {
     pub report: RenderReport,
     pub cache: Option<CacheOutcome>,
     pub adaptive: Option<AdaptiveReport>,
+    /// The GPU summaries, one per device (none on the CPU).
+    pub gpu: Vec<GpuInfo>,
 }
 
 /// The cache a render built before its samples.
@@ -189,10 +197,79 @@ pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Res
     Ok(render_outcome(scene, variant, opts)?.report)
 }
 
+/// Where a render runs: the CPU's cores, or one GPU session per context (several: one
+/// [`Devices`] composite), with the executor options of the GPU sessions.
+pub enum Target {
+    Cpu,
+    Gpu {
+        ctxs: Vec<Arc<GpuContext>>,
+        options: GpuOptions,
+    },
+}
+
+impl Target {
+    /// The variant's `backend` and `gpus`: `gpu`, any Vulkan adapter (an error without
+    /// one); `auto`, a real GPU when there is one, else the CPU. The flag says whether
+    /// `auto` chose the GPU (a render the GPU refuses then falls back to the CPU).
+    pub fn of(variant: &Variant) -> Result<(Target, bool)> {
+        let several = variant.gpu_count() != GpuCount::N(1);
+        let gpus = |first: Arc<GpuContext>| -> Result<Target> {
+            let ctxs = match several {
+                true => {
+                    drop(first);
+                    crate::render_gpu::contexts(variant)?
+                }
+                false => vec![first],
+            };
+            Ok(Target::Gpu {
+                ctxs,
+                options: crate::render_gpu::gpu_options(),
+            })
+        };
+        match variant.backend {
+            Backend::Cpu => Ok((Target::Cpu, false)),
+            Backend::Gpu => {
+                let t = gpus(crate::render_gpu::gpu_context()?)?;
+                eprintln!("backend gpu: {} on {}", variant.integrator, t.describe());
+                Ok((t, false))
+            }
+            Backend::Auto => match crate::render_gpu::auto_context() {
+                Some(ctx) => {
+                    let t = gpus(ctx)?;
+                    eprintln!("backend auto: {} on {}", variant.integrator, t.describe());
+                    Ok((t, true))
+                }
+                None => {
+                    eprintln!("backend auto: no hardware GPU adapter, using the CPU");
+                    Ok((Target::Cpu, false))
+                }
+            },
+        }
+    }
+
+    /// One GPU with the installed setup's executor options.
+    pub fn gpu(ctx: Arc<GpuContext>) -> Target {
+        Target::Gpu {
+            ctxs: vec![ctx],
+            options: crate::render_gpu::gpu_options(),
+        }
+    }
+
+    /// The devices, for messages: the CPU, one adapter's name, or how many.
+    pub fn describe(&self) -> String {
+        match self {
+            Target::Cpu => "the CPU".into(),
+            Target::Gpu { ctxs, .. } => match &ctxs[..] {
+                [one] => one.describe(),
+                many => format!("{} GPUs ({})", many.len(), many[0].describe()),
+            },
+        }
+    }
+}
+
 /// The one dispatch of a render over integrator × adaptive × backend × device count, used
-/// by `rayflow render`, `bench` and `study`: the integrator picks its driver (the cache
-/// first for `direct+cache` and `hybrid`), the driver its backend and devices. A
-/// combination without a driver is an error ([`check_combination`]), never a render of
+/// by `rayflow render`, `bench` and `study`: the variant's [`Target`], then [`render_on`].
+/// A combination without a meaning is an error ([`check_combination`]), never a render of
 /// something else.
 pub fn render_outcome(
     scene: Arc<Scene>,
@@ -200,50 +277,22 @@ pub fn render_outcome(
     opts: &RenderOptions,
 ) -> Result<RenderOutcome> {
     check_combination(variant)?;
-    match variant.integrator {
-        Integrator::Hybrid => {
-            let hy = crate::render_hybrid::render_hybrid(scene, variant, opts)?;
-            Ok(RenderOutcome {
-                report: hy.report,
-                cache: Some(CacheOutcome {
-                    built: hy.built,
-                    miss_passes: hy.miss_passes,
-                    seconds: hy.cache_seconds,
-                }),
-                adaptive: hy.adaptive,
-            })
+    let (target, auto) = Target::of(variant)?;
+    match render_on(&target, scene.clone(), variant, opts) {
+        Err(e) if auto && crate::render_gpu::is_refusal(&e) => {
+            eprintln!("backend auto: the GPU cannot take this render ({e:#}); using the CPU");
+            let cpu = Variant {
+                backend: Backend::Cpu,
+                ..variant.clone()
+            };
+            render_on(&Target::Cpu, scene, &cpu, opts)
         }
-        Integrator::DirectCache => {
-            let (report, built) = crate::render_cache::render_with_cache(scene, variant, opts)?;
-            let seconds = built.report.total_s;
-            Ok(RenderOutcome {
-                report,
-                cache: Some(CacheOutcome {
-                    built,
-                    miss_passes: Vec::new(),
-                    seconds,
-                }),
-                adaptive: None,
-            })
-        }
-        _ if variant.adaptive.enabled => {
-            let ad = crate::render_adaptive::render_adaptive(scene, variant, opts)?;
-            Ok(RenderOutcome {
-                report: ad.report.clone(),
-                cache: None,
-                adaptive: Some(ad),
-            })
-        }
-        _ => Ok(RenderOutcome {
-            report: render_plain(scene, variant, opts, &Resume::default())?,
-            cache: None,
-            adaptive: None,
-        }),
+        r => r,
     }
 }
 
 /// The combinations of integrator, adaptive sampling, backend and device count that have
-/// no driver, as errors naming the keys.
+/// no meaning, as errors naming the keys.
 pub fn check_combination(v: &Variant) -> Result<()> {
     let several = v.gpu_count() != GpuCount::N(1);
     if several && v.backend == Backend::Cpu {
@@ -253,27 +302,18 @@ pub fn check_combination(v: &Variant) -> Result<()> {
             v.gpus
         );
     }
-    if v.integrator == Integrator::DirectCache {
-        if v.adaptive.enabled {
-            bail!(
-                "{}: keys 'integrator' and 'adaptive.enabled': direct+cache renders the cache's own image and has no adaptive driver (adaptive sampling with the cache is integrator hybrid)",
-                v.source
-            );
-        }
-        if several {
-            bail!(
-                "{}: keys 'integrator' and 'gpus': direct+cache renders on one device (integrator hybrid spreads a cached render over several)",
-                v.source
-            );
-        }
+    if v.integrator == Integrator::DirectCache && v.adaptive.enabled {
+        bail!(
+            "{}: keys 'integrator' and 'adaptive.enabled': direct+cache renders the cache's own image, which has no noise for adaptive sampling to follow (adaptive sampling with the cache is integrator hybrid)",
+            v.source
+        );
     }
     Ok(())
 }
 
-/// Render `scene` with `variant`, continuing from `resume`: the plain (non-adaptive,
-/// cacheless) drivers, CPU backend only when resuming. `opts.budget` counts the *new*
-/// samples; the report's film holds all of them and the report's `spp` counts only the
-/// new ones.
+/// Render `scene` with `variant`, continuing from `resume` (a resumable reference): plain
+/// `path` or `direct` on the CPU. `opts.budget` counts the *new* samples; the report's
+/// film holds all of them and the report's `spp` counts only the new ones.
 pub fn render_resumed(
     scene: Arc<Scene>,
     variant: &Variant,
@@ -281,53 +321,228 @@ pub fn render_resumed(
     resume: &Resume,
 ) -> Result<RenderReport> {
     let resuming = resume.start_sample > 0 || resume.film.is_some() || resume.whole_passes;
-    if variant.adaptive.enabled || variant.integrator.has_cache() {
-        anyhow::ensure!(
-            !resuming,
-            "{}: resuming a render (a reference) needs a plain path or direct render, not integrator {}{}",
-            variant.source,
-            variant.integrator,
-            if variant.adaptive.enabled { " with adaptive.enabled" } else { "" }
-        );
-        return Ok(render_outcome(scene, variant, opts)?.report);
+    if !resuming {
+        return render(scene, variant, opts);
     }
     check_combination(variant)?;
-    if resuming && variant.backend != Backend::Cpu {
-        anyhow::bail!(
-            "{}: key 'backend': resuming a render (a reference) needs backend cpu",
-            variant.source
-        );
-    }
-    render_plain(scene, variant, opts, resume)
+    anyhow::ensure!(
+        !variant.adaptive.enabled && !variant.integrator.has_cache(),
+        "{}: resuming a render (a reference) needs a plain path or direct render, not integrator {}{}",
+        variant.source,
+        variant.integrator,
+        if variant.adaptive.enabled { " with adaptive.enabled" } else { "" }
+    );
+    anyhow::ensure!(
+        variant.backend == Backend::Cpu,
+        "{}: key 'backend': resuming a render (a reference) needs backend cpu",
+        variant.source
+    );
+    let (res, build_time) = scene_resources(scene, variant, opts.width, opts.height)?;
+    let report = render_resources(&Target::Cpu, (res, build_time), None, variant, opts, resume)?;
+    Ok(report.report)
 }
 
-/// A plain (non-adaptive, cacheless) render on the variant's backend, its combination
-/// already checked.
-fn render_plain(
+/// Render `scene` with `variant` on `target`: the scene's resources (after a check that
+/// its tables fit each GPU), then [`render_resources`]. A failure on a lost device says so
+/// first.
+pub fn render_on(
+    target: &Target,
     scene: Arc<Scene>,
     variant: &Variant,
     opts: &RenderOptions,
-    resume: &Resume,
-) -> Result<RenderReport> {
-    match variant.backend {
-        Backend::Cpu => {}
-        Backend::Gpu => {
-            eprintln!("backend gpu: rendering on the GPU executor");
-            return crate::render_gpu::render(scene, variant, opts);
-        }
-        Backend::Auto => match crate::render_gpu::auto_context() {
-            Some(ctx) => {
-                eprintln!("backend auto: using the GPU ({})", ctx.describe());
-                return crate::render_gpu::render_with(ctx, scene, variant, opts);
-            }
-            None => eprintln!("backend auto: no hardware GPU adapter, using the CPU"),
-        },
+) -> Result<RenderOutcome> {
+    let ctxs: &[Arc<GpuContext>] = match target {
+        Target::Cpu => &[],
+        Target::Gpu { ctxs, .. } => ctxs,
+    };
+    for ctx in ctxs {
+        // Before the accel is built: a scene whose tables cannot fit the device stops here.
+        kgpu::fit::check(
+            &scene.name,
+            kgpu::fit::lower_bound_lens(&scene.size()),
+            &kgpu::fit::DeviceFit::of(ctx),
+            true,
+        )?;
     }
-    let (w, h) = (opts.width, opts.height);
-    let (res, build_time) = crate::cpu_session::scene_resources(scene.clone(), variant, w, h)?;
-    let graph = crate::integrators::build_graph(&scene.features(), variant)?;
-    let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
-    render_passes(&mut session, opts, resume)
+    let resources = scene_resources(scene, variant, opts.width, opts.height)?;
+    crate::memory::log("building the accel");
+    render_resources(target, resources, None, variant, opts, &Resume::default()).map_err(|e| {
+        for ctx in ctxs {
+            // A failure on a lost device is the loss's consequence (a poll delivers the
+            // device-lost callback).
+            let _ = ctx.device.poll(wgpu::PollType::Poll);
+            if let Some(why) = ctx.lost() {
+                return e.context(GpuError::DeviceLost(format!(
+                    "{why} (on {}; the render cannot go on)",
+                    ctx.describe()
+                )));
+            }
+        }
+        e
+    })
+}
+
+/// The render of `variant`'s integrator over resources already built (with their accel's
+/// build time) on `target`, every combination through the same steps:
+/// 1. `direct+cache` and `hybrid`: the irradiance cache, unless `cache` brings one built
+///    before, on the target's first device (the hybrid's miss passes after it); a time
+///    budget's render gets what the cache left.
+/// 2. The sessions: one per device of the target, each with the integrator's graph (and the
+///    cache uploaded); on several devices one [`Devices`] composite; a GPU hybrid hands its
+///    samples from `cache.path_from` on to path tracing's own graph ([`HandOff`]).
+/// 3. The loop: [`adaptive_passes`] with `adaptive.enabled`, else [`render_passes`]
+///    (continuing from `resume`).
+pub fn render_resources(
+    target: &Target,
+    (res, build_time): (SceneResources, Duration),
+    cache: Option<Arc<IrradianceCache>>,
+    variant: &Variant,
+    opts: &RenderOptions,
+    resume: &Resume,
+) -> Result<RenderOutcome> {
+    anyhow::ensure!(
+        (res.camera.width, res.camera.height) == (opts.width, opts.height),
+        "resources for {}x{}, a render of {}x{}",
+        res.camera.width,
+        res.camera.height,
+        opts.width,
+        opts.height
+    );
+    let (res, built) = match (variant.integrator.has_cache(), cache) {
+        (false, _) => (res, None),
+        (true, Some(c)) => (res, Some((c, None))),
+        (true, None) => {
+            let (res, outcome) = crate::render_cache::build_on(target, res, variant, opts)?;
+            (res, Some((outcome.built.cache.clone(), Some(outcome))))
+        }
+    };
+    let cache_seconds = built
+        .as_ref()
+        .and_then(|b| b.1.as_ref())
+        .map_or(0.0, |c| c.seconds);
+    let mut render_opts = opts.clone();
+    render_opts.budget = opts.budget.after(cache_seconds);
+    let graph = match (variant.integrator, built.as_ref()) {
+        (Integrator::Hybrid, Some((c, _))) => SessionGraph::Hybrid(c.clone()),
+        (Integrator::DirectCache, Some((c, _))) => SessionGraph::DirectCache(c.clone()),
+        _ => SessionGraph::Integrator,
+    };
+    let mut session = sessions(target, (res, build_time), graph, variant, &render_opts)?;
+    let adaptive = match variant.adaptive.enabled {
+        true => Some(adaptive_passes(&mut session, variant, &render_opts)?),
+        false => None,
+    };
+    let mut report = match &adaptive {
+        Some(ad) => ad.report.clone(),
+        None => render_passes(&mut session, &render_opts, resume)?,
+    };
+    let cache = built.and_then(|b| b.1);
+    if let Some(c) = &cache {
+        report.elapsed += Duration::from_secs_f64(c.seconds);
+        report.rays_traced += c.built.report.gather_rays;
+    }
+    let adaptive = adaptive.map(|mut ad| {
+        ad.report.elapsed = report.elapsed;
+        ad.report.rays_traced = report.rays_traced;
+        ad
+    });
+    if opts.progress && variant.integrator.has_cache() {
+        let (lookups, misses) = (
+            session.counter(slots::COUNT_CACHE_LOOKUPS),
+            session.counter(slots::COUNT_CACHE_MISSES),
+        );
+        eprintln!(
+            "{} on {}: {} records, cache {:.3} s, render {:.3} s, {misses} of {lookups} lookups missed ({:.3} %)",
+            variant.integrator,
+            target.describe(),
+            cache.as_ref().map_or(0, |c| c.built.cache.records.len()),
+            cache_seconds,
+            report.elapsed.as_secs_f64() - cache_seconds,
+            100.0 * misses as f64 / lookups.max(1) as f64
+        );
+    }
+    let gpu = session.gpu_infos();
+    for info in &gpu {
+        eprintln!("{}", crate::render_gpu::describe(info, &report));
+    }
+    if let Some(i) = gpu.first() {
+        crate::render_gpu::set_last_info(i);
+    }
+    Ok(RenderOutcome {
+        report,
+        cache,
+        adaptive,
+        gpu,
+    })
+}
+
+/// The session of a render on `target` with `graph`: a [`CpuSession`], one [`GpuSession`],
+/// or a [`Devices`] composite of one per GPU; a GPU hybrid whose render reaches
+/// `cache.path_from` is a [`HandOff`] to sessions of path tracing's own graph, set up here,
+/// before the render's clock, as the hybrid graph's are. The GPU sessions hold their own
+/// copies of everything, so the host's resources are dropped here.
+fn sessions(
+    target: &Target,
+    (res, build_time): (SceneResources, Duration),
+    graph: SessionGraph,
+    variant: &Variant,
+    opts: &RenderOptions,
+) -> Result<Box<dyn Session + Send>> {
+    let Target::Gpu { ctxs, options } = target else {
+        let features = res.scene.features();
+        let graph = match graph {
+            SessionGraph::Integrator => integrators::build_graph(&features, variant)?,
+            SessionGraph::Hybrid(c) => integrators::build_hybrid_graph(&features, variant, c, None)?,
+            SessionGraph::DirectCache(c) => {
+                integrators::build_direct_cache_graph(&features, variant, c)?
+            }
+        };
+        let size = (opts.width, opts.height);
+        return Ok(Box::new(CpuSession::new(res, size, build_time, graph, variant)));
+    };
+    let pixels = (opts.width * opts.height) as u64;
+    let total: Option<u64> = match opts.budget {
+        Budget::Spp(s) if !variant.adaptive.enabled => Some(s as u64 * pixels),
+        _ => None,
+    };
+    // The work item where path tracing's graph takes over, when a plain render gets there.
+    let from = variant.cache.path_from as u64 * pixels;
+    let hand_off = matches!(graph, SessionGraph::Hybrid(_))
+        && !variant.adaptive.enabled
+        && from > 0
+        && total.is_none_or(|t| t > from);
+    let make = |graph: &SessionGraph, v: &Variant, total: Option<u64>| -> Result<Box<dyn Session + Send>> {
+        let mut all = ctxs
+            .iter()
+            .map(|ctx| {
+                GpuSession::from_resources(
+                    ctx.clone(),
+                    (&res, build_time),
+                    v,
+                    options,
+                    total.map(|t| t.div_ceil(ctxs.len() as u64)),
+                    graph.clone(),
+                )
+                .with_context(|| format!("building the {} GPU session on {}", v.integrator, ctx.describe()))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(match all.len() {
+            1 => Box::new(all.remove(0)),
+            _ => Box::new(Devices::new(all)?),
+        })
+    };
+    let session = match hand_off {
+        false => make(&graph, variant, total)?,
+        true => {
+            let first = make(&graph, variant, total.map(|t| t.min(from)))?;
+            let path = integrators::path_variant(variant);
+            let second = make(&SessionGraph::Integrator, &path, total.map(|t| t - from))?;
+            Box::new(HandOff::new(first, second, variant.cache.path_from)?)
+        }
+    };
+    drop(res);
+    crate::memory::log("dropping the host's accel");
+    Ok(session)
 }
 
 /// The one render loop: whole passes over the image (every pixel one sample per pass, tiles

@@ -8,21 +8,16 @@
 //! Budgets: `--spp N` is the hard cap per pixel (tiles that converge earlier stop earlier);
 //! `--time T` stops after the pass that crosses T, with `adaptive.max_spp` as the cap.
 
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{
     tmax_from_budget, Criterion, SchedulerSettings, TileEnd, TileScheduler,
 };
-use rayflow_kernels::config::{Backend, ConvergenceCriterion, Variant};
-use rayflow_kernels::SceneResources;
-use rayflow_pipeline::StageGraph;
-use rayflow_scenes::Scene;
+use rayflow_kernels::config::{ConvergenceCriterion, Variant};
 
 pub mod gpu;
 
-use crate::cpu_session::{scene_resources, CpuSession};
 use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::session::Session;
 
@@ -105,173 +100,58 @@ pub fn time_is_up(sched: &TileScheduler, budget: Budget, t0: Instant) -> bool {
     }
 }
 
-/// Render `scene` adaptively with the variant's integrator graph.
-pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    Ok(render_adaptive(scene, variant, opts)?.report)
-}
-
-/// Render adaptively on the variant's backend (`gpu`: any Vulkan adapter; `auto`: a real
-/// GPU when there is one, else the CPU).
-pub fn render_adaptive(
-    scene: Arc<Scene>,
+/// The adaptive loop over `session` (one device's, or a [`Devices`](crate::session::Devices)
+/// composite that shares each pass's tiles among its devices) with an empty film of
+/// `opts.width` × `opts.height`: the scheduler (one, on the host) picks each pass's tiles,
+/// the session traces them and returns their errors, and the scheduler decides the next
+/// pass from them. TMAX (`adaptive.tmax` 0) comes from `adaptive.memory_mb` where the pool
+/// lives in host memory, else from the device's own pool: as many tiles as it holds at the
+/// starting rays per pixel. The session is finished.
+pub fn adaptive_passes<S: Session + ?Sized>(
+    session: &mut S,
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<AdaptiveReport> {
-    let ctx = match variant.backend {
-        Backend::Cpu => None,
-        Backend::Gpu => Some(crate::render_gpu::gpu_context()?),
-        Backend::Auto => crate::render_gpu::auto_context(),
-    };
-    if let Some(ctx) = ctx {
-        // `gpus` other than 1: one session per device, tiles shared out.
-        let ctxs = if variant.gpu_count() == rayflow_kernels::config::GpuCount::N(1) {
-            vec![ctx]
-        } else {
-            crate::render_gpu::multi::contexts(variant)?
-        };
-        let (ad, infos) = gpu::render_adaptive_devices(&ctxs, scene, variant, opts)?;
-        for info in &infos {
-            eprintln!("{}", crate::render_gpu::describe(info, &ad.report));
-        }
-        if let Some(i) = infos.first() {
-            crate::render_gpu::set_last_info(i);
-        }
-        return Ok(ad);
-    }
-    let features = scene.features();
-    let graph = crate::integrators::build_graph(&features, variant)?;
-    let (res, build_time) = scene_resources(scene, variant, opts.width, opts.height)?;
-    render_graph(res, build_time, graph, variant, opts)
-}
-
-/// The adaptive loop over any integrator graph whose input is (pixel, sample) work, on
-/// the CPU.
-pub fn render_graph(
-    res: SceneResources,
-    build_time: std::time::Duration,
-    graph: StageGraph<SceneResources>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<AdaptiveReport> {
-    let mut session = CpuSession::new(res, (opts.width, opts.height), build_time, graph, variant);
-    let bytes_per_path = (session.exec.store.bytes() / session.pool.max(1)) as u64;
-    let settings = scheduler_settings(variant, opts.budget, bytes_per_path);
-    let run = adaptive_passes(
-        std::slice::from_mut(&mut session),
-        settings,
-        opts,
-        || Ok(()),
-    )?;
-    let pixels = (opts.width * opts.height) as f64;
-    let report = session.report(run.samples as f64 / pixels, run.elapsed)?;
-    Ok(run.into_report(report))
-}
-
-/// What a session returns from a pass: (index in the pass, error) of its tiles, and the
-/// work items it traced.
-type TileShare = (Vec<(usize, f32)>, u64);
-
-/// What [`adaptive_passes`] did: the scheduler at the end, the samples traced and the time.
-pub struct AdaptiveRun {
-    pub sched: TileScheduler,
-    pub samples: u64,
-    pub elapsed: std::time::Duration,
-}
-
-impl AdaptiveRun {
-    /// The adaptive report around the render's `report`.
-    pub fn into_report(self, report: RenderReport) -> AdaptiveReport {
-        let sched = &self.sched;
-        let count = |e: TileEnd| sched.tiles.iter().filter(|t| t.end == Some(e)).count();
-        AdaptiveReport {
-            sample_map: sched.sample_map(),
-            passes: sched.passes(),
-            tiles: sched.tiles.len(),
-            converged: count(TileEnd::Converged),
-            capped: count(TileEnd::Capped),
-            unfinished: sched.tiles.iter().filter(|t| t.end.is_none()).count(),
-            tmax: sched.settings.tmax,
-            report,
-        }
-    }
-}
-
-/// The one adaptive loop, over one session or several (one per GPU), each with the same
-/// graph and an empty film of `opts.width` × `opts.height`. The scheduler (one, on the
-/// host) picks each pass's tiles; a tile belongs to the session it was first handed to,
-/// the one with the fewest tiles of the pass so far, for as long as it is active, so its
-/// film and statistics stay there. Every pass the sessions trace their tiles at the same
-/// time and return their errors; the scheduler decides the next pass from all of them.
-/// Each pixel is traced by one session only, in ascending sample order, so the films add
-/// up to the image one session gives, whatever the number of sessions. `before_clock` runs
-/// just before the clock starts (the GPU's clock warm-up). The sessions are finished.
-pub fn adaptive_passes<S: Session + Send>(
-    sessions: &mut [S],
-    settings: SchedulerSettings,
-    opts: &RenderOptions,
-    before_clock: impl FnOnce() -> Result<()>,
-) -> Result<AdaptiveRun> {
-    anyhow::ensure!(!sessions.is_empty(), "an adaptive render needs a session");
     let (w, h) = (opts.width, opts.height);
-    for s in sessions.iter() {
-        let (sw, sh) = s.size();
-        anyhow::ensure!(
-            (sw, sh) == (w, h),
-            "a session of {sw}x{sh} for an adaptive render of {w}x{h}"
-        );
+    let (sw, sh) = session.size();
+    anyhow::ensure!(
+        (sw, sh) == (w, h),
+        "a session of {sw}x{sh} for an adaptive render of {w}x{h}"
+    );
+    let a = &variant.adaptive;
+    let bytes_per_path = session.host_bytes_per_path();
+    let mut settings = scheduler_settings(variant, opts.budget, bytes_per_path.unwrap_or(1));
+    if a.tmax == 0 && bytes_per_path.is_none() {
+        let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
+        settings.tmax = (session.pool() / per_tile.max(1)).max(1);
     }
     let mut sched = new_scheduler(w, h, settings, opts.budget);
-    let mut owner: Vec<Option<usize>> = vec![None; sched.tiles.len()];
-    before_clock()?;
+    session.before_clock()?;
     let t0 = Instant::now();
     let mut samples = 0u64;
     while let Some(pass) = sched.next_pass() {
-        // Each session's share of the pass: (index in the pass, tile, samples).
-        let mut share: Vec<Vec<(usize, usize, u32)>> = vec![Vec::new(); sessions.len()];
-        for (i, &(t, k)) in pass.tiles.iter().enumerate() {
-            let d = *owner[t].get_or_insert_with(|| {
-                (0..share.len())
-                    .min_by_key(|&d| share[d].len())
-                    .unwrap_or(0)
-            });
-            share[d].push((i, t, k));
-        }
-        let crit = sched.settings.criterion;
-        let sched_ref = &sched;
-        let trace = |session: &mut S, mine: &[(usize, usize, u32)]| -> Result<TileShare> {
-            if mine.is_empty() {
-                return Ok((Vec::new(), 0));
-            }
-            let tiles: Vec<(usize, u32)> = mine.iter().map(|&(_, t, k)| (t, k)).collect();
-            let n = session.trace_tiles(sched_ref, &tiles)?;
-            let errors = session.tile_errors(sched_ref, &tiles, crit)?;
-            Ok((mine.iter().map(|m| m.0).zip(errors).collect(), n))
-        };
-        let trace = &trace;
-        let results: Vec<Result<TileShare>> = match &mut sessions[..] {
-            [one] => vec![trace(one, &share[0])],
-            many => crate::session::on_each(many, |d, session| trace(session, &share[d])),
-        };
-        let mut errors = vec![f32::INFINITY; pass.tiles.len()];
-        for r in results {
-            let (errs, n) = r.with_context(|| format!("adaptive pass {}", pass.index))?;
-            samples += n;
-            for (i, e) in errs {
-                errors[i] = e;
-            }
-        }
+        let (n, errors) = session
+            .trace_tiles(&sched, &pass.tiles, sched.settings.criterion)
+            .with_context(|| format!("adaptive pass {}", pass.index))?;
+        samples += n;
         sched.finish_pass(&pass, &errors);
         if time_is_up(&sched, opts.budget, t0) {
             break;
         }
     }
-    for s in sessions.iter_mut() {
-        s.finish()?;
-    }
-    Ok(AdaptiveRun {
-        sched,
-        samples,
-        elapsed: t0.elapsed(),
+    session.finish()?;
+    let elapsed = t0.elapsed();
+    let report = session.report(samples as f64 / (w * h) as f64, elapsed)?;
+    let count = |e: TileEnd| sched.tiles.iter().filter(|t| t.end == Some(e)).count();
+    Ok(AdaptiveReport {
+        sample_map: sched.sample_map(),
+        passes: sched.passes(),
+        tiles: sched.tiles.len(),
+        converged: count(TileEnd::Converged),
+        capped: count(TileEnd::Capped),
+        unfinished: sched.tiles.iter().filter(|t| t.end.is_none()).count(),
+        tmax: sched.settings.tmax,
+        report,
     })
 }
 

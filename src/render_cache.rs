@@ -10,23 +10,22 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use glam::{Vec3, Vec4};
 use rayflow_gi::cache::{
     clamp::clamp_neighbours, clamp_radius, place, thin_misses_z_order, GBufferView,
     IrradianceCache, PlacementParams, Record,
 };
-use rayflow_kernels::config::{Backend, Variant};
+use rayflow_kernels::config::{Integrator, Variant};
 use rayflow_kernels::{slots, slots::NO_MATERIAL, SceneResources};
 use rayflow_pipeline::{CpuExecutor, Sizes};
-use rayflow_scenes::{MaterialKind, Scene, SceneFeatures};
+use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::cpu_session::CpuSession;
 use crate::image_io::RgbImage;
 use crate::integrators;
-use crate::render::{RenderOptions, RenderReport};
+use crate::render::{CacheOutcome, RenderOptions, Target};
 
 pub mod gpu;
 
@@ -822,77 +821,70 @@ pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
 
 pub use crate::cpu_session::scene_resources;
 
-/// `direct+cache`: build the cache, then render direct light plus the cache lookup at the
-/// first hit. The report's `elapsed` includes the cache build.
-pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    Ok(render_with_cache(scene, variant, opts)?.0)
-}
-
-pub fn render_with_cache(
-    scene: Arc<Scene>,
+/// The cache of a `direct+cache` or `hybrid` render over `res` on `target` (the GPU's
+/// first device builds it): the G-buffer passes, then the hybrid's miss passes. Its
+/// `seconds` are the build's and the miss passes' own, not the compilation of their
+/// shaders (a render's time leaves out its pipeline set-up too). With `--lookup-cost`,
+/// the lookup structures' costs go to stderr.
+pub fn build_on(
+    target: &Target,
+    res: SceneResources,
     variant: &Variant,
     opts: &RenderOptions,
-) -> Result<(RenderReport, BuiltCache)> {
-    match variant.backend {
-        Backend::Cpu => {}
-        Backend::Gpu => {
-            let ctx = crate::render_gpu::gpu_context()?;
-            return gpu::render_on(
-                ctx,
-                scene,
-                variant,
-                opts,
-                &crate::render_gpu::gpu_options(),
-                gpu::BuildOn::Gpu,
-            );
-        }
-        Backend::Auto => {
-            if let Some(ctx) = crate::render_gpu::auto_context() {
-                return gpu::render_on(
-                    ctx,
-                    scene,
-                    variant,
-                    opts,
-                    &crate::render_gpu::gpu_options(),
-                    gpu::BuildOn::Gpu,
-                );
+) -> Result<(SceneResources, CacheOutcome)> {
+    let features = res.scene.features();
+    let build_opts = match variant.integrator {
+        Integrator::Hybrid => crate::render_hybrid::cache_options(variant, opts),
+        _ => CacheBuildOptions::default(),
+    };
+    let lookup_cost = crate::setup::current().lookup_cost;
+    let mut built = match target {
+        Target::Cpu => {
+            let built = build_cache(&res, &features, variant, &build_opts)?;
+            if lookup_cost {
+                cpu_lookup_cost(&built).iter().for_each(|l| eprintln!("{l}"));
             }
+            built
         }
-    }
-    let features = scene.features();
-    let (w, h) = (opts.width, opts.height);
-    let (res, build_time) = scene_resources(scene.clone(), variant, w, h)?;
-    let t0 = Instant::now();
-    let built = build_cache(&res, &features, variant, &CacheBuildOptions::default())?;
-    if crate::setup::current().lookup_cost {
-        for line in cpu_lookup_cost(&built) {
-            eprintln!("{line}");
+        Target::Gpu { ctxs, options } => {
+            let ctx = ctxs.first().context("a GPU render over no devices")?;
+            crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
+            let builds = crate::setup::current().cache_builds.max(1);
+            let built = gpu::build_cache_gpu(ctx.clone(), &res, variant, &build_opts, options, builds)
+                .context("building the irradiance cache on the GPU")?;
+            if lookup_cost {
+                gpu::lookup_cost(ctx, &built)?.iter().for_each(|l| eprintln!("{l}"));
+            }
+            built
         }
-    }
-    let cache_seconds = t0.elapsed().as_secs_f64();
-    let graph = integrators::build_direct_cache_graph(&features, variant, built.cache.clone())?;
-    let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
-    let mut render_opts = opts.clone();
-    // The render gets what the cache build left of a time budget.
-    render_opts.budget = opts.budget.after(cache_seconds);
-    let mut report = crate::render::render_passes(&mut session, &render_opts, &Default::default())?;
+    };
+    let (res, miss_passes) = match variant.integrator {
+        Integrator::Hybrid => crate::render_hybrid::miss_passes(res, &features, variant, opts, &mut built)?,
+        _ => (res, Vec::new()),
+    };
+    let seconds = built.report.total_s + miss_passes.iter().map(|m| m.seconds).sum::<f64>();
     if opts.progress {
-        let lookups = session.exec.store.counter(slots::COUNT_CACHE_LOOKUPS);
-        let misses = session.exec.store.counter(slots::COUNT_CACHE_MISSES);
         eprintln!(
-            "cache: {} records ({} lookup) built in {:.3} s, render {:.2} s, {} of {} render lookups missed ({:.3} %)",
-            built.report.records,
+            "cache: {} records ({} lookup) in {seconds:.4} s ({} G-buffer passes, {} miss passes: {})",
+            built.cache.records.len(),
             built.report.lookup,
-            built.report.total_s,
-            report.elapsed.as_secs_f64(),
-            misses,
-            lookups,
-            100.0 * misses as f64 / lookups.max(1) as f64
+            built.report.passes.len(),
+            miss_passes.len(),
+            miss_passes
+                .iter()
+                .map(|m| format!("{:.4} missed, +{}", m.miss_fraction, m.new_records))
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
-    report.elapsed += Duration::from_secs_f64(cache_seconds);
-    report.rays_traced += built.report.gather_rays;
-    Ok((report, built))
+    Ok((
+        res,
+        CacheOutcome {
+            built,
+            miss_passes,
+            seconds,
+        },
+    ))
 }
 
 /// The image with each record drawn as a dot at the pixel it was placed at, coloured by

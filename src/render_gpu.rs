@@ -16,18 +16,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use rayflow_kernels::config::PoolSettings;
-use rayflow_kernels::config::{Backend, TraversalScheme, Variant};
+use rayflow_kernels::config::{GpuCount, TraversalScheme, Variant};
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{
-    wgpu, AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
+    AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
 use rayflow_pipeline::Sizes;
 use rayflow_scenes::Scene;
 
-use crate::render::{Budget, Film, RenderOptions, RenderReport};
+use crate::render::{Film, RenderOptions, RenderReport};
 
 mod clock_warmup;
-pub mod multi;
 mod timed_batches;
 
 pub(crate) use clock_warmup::warm_clocks_before_timing;
@@ -174,6 +173,27 @@ pub fn gpu_context() -> Result<Arc<GpuContext>> {
     Ok(ctx)
 }
 
+/// The devices of the variant's `gpus` key, opened with the installed setup's context
+/// options (`--gpu-logical-devices` makes up for missing adapters with logical devices).
+pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
+    let n = match variant.gpu_count() {
+        GpuCount::All => None,
+        GpuCount::N(n) => Some(n),
+    };
+    let options = crate::setup::current().context;
+    let ctxs = GpuContext::open_many(AdapterPolicy::Any, n, &options).map_err(|e| {
+        let hint = matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices;
+        let e = anyhow::Error::new(e);
+        match hint {
+            true => e.context(
+                "opening the GPUs (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
+            ),
+            false => e.context("opening the GPUs"),
+        }
+    })?;
+    Ok(ctxs.into_iter().map(Arc::new).collect())
+}
+
 /// A context for `backend = "auto"`: a real GPU only; None (use the CPU) when there is none
 /// or it cannot be opened (the reason goes to stderr). Opened with the installed setup's
 /// context options, as [`gpu_context`].
@@ -231,53 +251,6 @@ pub fn gpu_options() -> GpuOptions {
     crate::setup::current().executor
 }
 
-/// Render on any Vulkan adapter (`backend = "gpu"`); the GPU summary goes to stderr.
-pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    if variant.gpu_count() != rayflow_kernels::config::GpuCount::N(1) {
-        let ctxs = multi::contexts(variant)?;
-        let (report, infos) = multi::render_devices(&ctxs, scene, variant, opts, &gpu_options())?;
-        for info in &infos {
-            eprintln!("{}", describe(info, &report));
-        }
-        eprintln!("gpus: {} devices, films merged on the host", infos.len());
-        if let Some(i) = infos.first() {
-            set_last_info(i);
-        }
-        return Ok(report);
-    }
-    let (report, info) = render_on(gpu_context()?, scene, variant, opts, &gpu_options())?;
-    eprintln!("{}", describe(&info, &report));
-    set_last_info(&info);
-    Ok(report)
-}
-
-/// Render on `ctx` for `backend = "auto"`: a render the GPU refuses (a buffer over the
-/// adapter's limits, too many bindings) runs on the CPU instead, and says so; other
-/// failures (a lost device) are errors.
-pub fn render_with(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<RenderReport> {
-    match render_on(ctx, scene.clone(), variant, opts, &gpu_options()) {
-        Ok((report, info)) => {
-            eprintln!("{}", describe(&info, &report));
-            set_last_info(&info);
-            Ok(report)
-        }
-        Err(e) if is_refusal(&e) => {
-            eprintln!("backend auto: the GPU cannot take this render ({e:#}); using the CPU");
-            let cpu = Variant {
-                backend: Backend::Cpu,
-                ..variant.clone()
-            };
-            crate::render::render(scene, &cpu, opts)
-        }
-        Err(e) => Err(e),
-    }
-}
-
 /// A render the GPU cannot take at all (over its limits), as opposed to one that failed.
 pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
@@ -292,7 +265,8 @@ pub fn is_refusal(e: &anyhow::Error) -> bool {
     })
 }
 
-/// Render with the executor on `ctx` (the accel's GPU walk from the variant's `accel`).
+/// Render `scene` with `variant` on `ctx` with the executor options `gpu_opts`
+/// ([`render::render_on`](crate::render::render_on) on that one device).
 pub fn render_on(
     ctx: Arc<GpuContext>,
     scene: Arc<Scene>,
@@ -300,39 +274,16 @@ pub fn render_on(
     opts: &RenderOptions,
     gpu_opts: &GpuOptions,
 ) -> Result<(RenderReport, GpuInfo)> {
-    render_on_inner(ctx.clone(), scene, variant, opts, gpu_opts).map_err(|e| {
-        // A failure on a lost device is the loss's consequence: say so first (a poll
-        // delivers the device-lost callback).
-        let _ = ctx.device.poll(wgpu::PollType::Poll);
-        match ctx.lost() {
-            Some(why) => e.context(GpuError::DeviceLost(format!(
-                "{why} (on {}; the render cannot go on)",
-                ctx.describe()
-            ))),
-            None => e,
-        }
-    })
-}
-
-fn render_on_inner(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-    gpu_opts: &GpuOptions,
-) -> Result<(RenderReport, GpuInfo)> {
-    let (w, h) = (opts.width, opts.height);
-    let pixels = (w * h) as usize;
-    let total_items: Option<u64> = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * pixels as u64),
-        Budget::Seconds(_) => None,
+    let target = crate::render::Target::Gpu {
+        ctxs: vec![ctx],
+        options: gpu_opts.clone(),
     };
-    let mut session = GpuSession::new(ctx.clone(), scene, variant, (w, h), gpu_opts, total_items)?;
-    let report = crate::render::render_passes(&mut session, opts, &Default::default())?;
-    Ok((report, session.info()))
+    let mut out = crate::render::render_on(&target, scene, variant, opts)?;
+    Ok((out.report, out.gpu.remove(0)))
 }
 
-/// The graph a [`GpuSession`] runs.
+/// The graph a session runs.
+#[derive(Clone)]
 pub enum SessionGraph {
     /// The variant's integrator's own graph (`path`, `direct`).
     Integrator,
@@ -716,24 +667,14 @@ impl crate::session::Session for GpuSession {
         &mut self,
         sched: &rayflow_gi::adaptive::TileScheduler,
         tiles: &[(usize, u32)],
-    ) -> Result<u64> {
+        criterion: rayflow_gi::adaptive::Criterion,
+    ) -> Result<(u64, Vec<f32>)> {
+        use crate::render_adaptive::gpu::{tile_batches, tile_job, GpuTileStats};
         let mut n = 0u64;
-        for (items, samples, period) in
-            crate::render_adaptive::gpu::tile_batches(sched, tiles, self.pool)
-        {
+        for (items, samples, period) in tile_batches(sched, tiles, self.pool) {
             self.run_items(&items, &samples, period)?;
             n += items.len() as u64;
         }
-        Ok(n)
-    }
-
-    fn tile_errors(
-        &mut self,
-        sched: &rayflow_gi::adaptive::TileScheduler,
-        tiles: &[(usize, u32)],
-        criterion: rayflow_gi::adaptive::Criterion,
-    ) -> Result<Vec<f32>> {
-        use crate::render_adaptive::gpu::{tile_job, GpuTileStats};
         // The statistics kernel and its buffers, made at the first pass for every tile.
         let stats = match self.tile_stats.take() {
             Some(s) => s,
@@ -742,7 +683,11 @@ impl crate::session::Session for GpuSession {
         let jobs: Vec<_> = tiles.iter().map(|&(t, k)| tile_job(sched, t, k)).collect();
         let errors = stats.compute(self, &jobs, criterion);
         self.tile_stats = Some(stats);
-        errors
+        Ok((n, errors?))
+    }
+
+    fn before_clock(&mut self) -> Result<()> {
+        warm_clocks_before_timing(&[self.ctx.as_ref()])
     }
 
     fn finish(&mut self) -> Result<()> {
@@ -757,6 +702,13 @@ impl crate::session::Session for GpuSession {
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         Ok(GpuSession::report(self, spp, elapsed)?.0)
+    }
+    fn counter(&self, name: &str) -> u64 {
+        self.exec.counter(name)
+    }
+
+    fn gpu_infos(&self) -> Vec<GpuInfo> {
+        vec![self.info()]
     }
 }
 

@@ -9,14 +9,12 @@
 //!    footprints and gather them as the next batch of records (batched insertion, neighbour
 //!    clamping, lookup structure rebuilt), until misses fall below `cache.miss_fraction` of
 //!    the lookups or that many passes ran.
-//! 3. The render: the hybrid graph through the adaptive tile scheduler when
-//!    `adaptive.enabled`, else whole passes. Misses left continue as path-traced paths, so
-//!    they cost samples, never energy.
+//! 3. The render (`render::render_resources`): the hybrid graph through whole passes or the
+//!    adaptive tile scheduler, on the CPU or the GPU. Misses left continue as path-traced
+//!    paths, so they cost samples, never energy; on the GPU the samples from
+//!    `cache.path_from` on go to path tracing's own graph.
 //!
 //! A time budget (`--time T`) covers all three: the render gets what the cache left.
-//!
-//! `backend = "gpu"` (and `auto` on a hardware GPU): [`gpu`], the cache built and the
-//! render run on the GPU executor.
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
@@ -25,18 +23,15 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use glam::Vec3;
 use rayflow_gi::cache::{clamp::clamp_neighbours, IrradianceCache, Record};
-use rayflow_kernels::config::{Backend, Variant};
+use rayflow_kernels::config::Variant;
 use rayflow_kernels::{miss_log::MissPoint, slots, SceneResources};
-use rayflow_scenes::{Scene, SceneFeatures};
+use rayflow_scenes::SceneFeatures;
 use serde::Serialize;
 
-use crate::cpu_session::{scene_resources, CpuSession};
+use crate::cpu_session::CpuSession;
 use crate::integrators;
-use crate::render::{render_passes, Budget, RenderOptions, RenderReport, Resume};
-use crate::render_adaptive::{render_graph, AdaptiveReport};
-use crate::render_cache::{build_cache, gather_at, BuiltCache, CacheBuildOptions, GBuffer};
-
-pub mod gpu;
+use crate::render::{Budget, RenderOptions};
+use crate::render_cache::{gather_at, BuiltCache, CacheBuildOptions, GBuffer};
 
 /// One miss pass of the hybrid cache build.
 #[derive(Clone, Debug, Serialize)]
@@ -49,114 +44,6 @@ pub struct MissPass {
     pub new_records: usize,
     pub records: usize,
     pub seconds: f64,
-}
-
-pub struct HybridOutcome {
-    /// The render; `elapsed` includes the cache build and the miss passes.
-    pub report: RenderReport,
-    /// The cache as built from the G-buffer (its `cache` is the final one, with the miss
-    /// passes' records).
-    pub built: BuiltCache,
-    pub miss_passes: Vec<MissPass>,
-    /// Cache build plus miss passes.
-    pub cache_seconds: f64,
-    pub adaptive: Option<AdaptiveReport>,
-}
-
-pub fn render(scene: Arc<Scene>, variant: &Variant, opts: &RenderOptions) -> Result<RenderReport> {
-    Ok(render_hybrid(scene, variant, opts)?.report)
-}
-
-pub fn render_hybrid(
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<HybridOutcome> {
-    // `gpus` other than 1: the cache built once, one session per device.
-    let several = variant.gpu_count() != rayflow_kernels::config::GpuCount::N(1);
-    match variant.backend {
-        Backend::Cpu => {}
-        Backend::Gpu if several => {
-            let ctxs = crate::render_gpu::multi::contexts(variant)?;
-            eprintln!(
-                "backend gpu: hybrid on the GPU executor over {} devices",
-                ctxs.len()
-            );
-            let gpu_opts = crate::render_gpu::gpu_options();
-            return gpu::render_hybrid_devices(&ctxs, scene, variant, opts, &gpu_opts);
-        }
-        Backend::Gpu => {
-            eprintln!("backend gpu: hybrid on the GPU executor");
-            let ctx = crate::render_gpu::gpu_context()?;
-            let gpu_opts = crate::render_gpu::gpu_options();
-            return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
-        }
-        Backend::Auto => match crate::render_gpu::auto_context() {
-            Some(ctx) => {
-                let what = match variant.adaptive.enabled {
-                    true => "adaptive hybrid",
-                    false => "hybrid",
-                };
-                eprintln!("backend auto: {what} on the GPU ({})", ctx.describe());
-                let gpu_opts = crate::render_gpu::gpu_options();
-                if several {
-                    drop(ctx);
-                    let ctxs = crate::render_gpu::multi::contexts(variant)?;
-                    return gpu::render_hybrid_devices(&ctxs, scene, variant, opts, &gpu_opts);
-                }
-                return gpu::render_hybrid_gpu(ctx, scene, variant, opts, &gpu_opts);
-            }
-            None => eprintln!("backend auto: no hardware GPU adapter, hybrid on the CPU"),
-        },
-    }
-    let features = scene.features();
-    let (w, h) = (opts.width, opts.height);
-    let (res, build_time) = scene_resources(scene, variant, w, h)?;
-    let t0 = Instant::now();
-    let mut built = build_cache(&res, &features, variant, &cache_options(variant, opts))?;
-    let (res, miss_passes) = miss_passes(res, &features, variant, opts, &mut built, t0)?;
-    let cache_seconds = t0.elapsed().as_secs_f64();
-    if opts.progress {
-        eprintln!(
-            "hybrid: cache {} records in {:.2} s ({} G-buffer passes, {} miss passes: {})",
-            built.cache.records.len(),
-            cache_seconds,
-            built.report.passes.len(),
-            miss_passes.len(),
-            miss_passes
-                .iter()
-                .map(|m| format!("{:.4} missed, +{}", m.miss_fraction, m.new_records))
-                .collect::<Vec<_>>()
-                .join("; ")
-        );
-    }
-
-    let graph = integrators::build_hybrid_graph(&features, variant, built.cache.clone(), None)?;
-    let mut render_opts = opts.clone();
-    // The render gets what the cache left.
-    render_opts.budget = opts.budget.after(cache_seconds);
-    let (mut report, adaptive) = if variant.adaptive.enabled {
-        let ad = render_graph(res, build_time, graph, variant, &render_opts)?;
-        (ad.report.clone(), Some(ad))
-    } else {
-        let mut session = CpuSession::new(res, (w, h), build_time, graph, variant);
-        (
-            render_passes(&mut session, &render_opts, &Resume::default())?,
-            None,
-        )
-    };
-    report.elapsed += Duration::from_secs_f64(cache_seconds);
-    let mut adaptive = adaptive;
-    if let Some(ad) = &mut adaptive {
-        ad.report.elapsed = report.elapsed;
-    }
-    Ok(HybridOutcome {
-        report,
-        built,
-        miss_passes,
-        cache_seconds,
-        adaptive,
-    })
 }
 
 /// The cache build's options for a hybrid render: under a time budget, the build may take
@@ -173,14 +60,14 @@ pub fn cache_options(variant: &Variant, opts: &RenderOptions) -> CacheBuildOptio
     }
 }
 
-/// Step 2: one-sample hybrid renders that log their misses, gathered as new records.
-fn miss_passes(
+/// Step 2: one-sample hybrid renders that log their misses, gathered as new records, on
+/// a CPU session (`miss_log` has no GPU kernel), whichever backend built the cache.
+pub(crate) fn miss_passes(
     res: SceneResources,
     features: &SceneFeatures,
     variant: &Variant,
     opts: &RenderOptions,
     built: &mut BuiltCache,
-    t0: Instant,
 ) -> Result<(SceneResources, Vec<MissPass>)> {
     let c = &variant.cache;
     if c.render_miss_passes == 0 {
@@ -199,7 +86,8 @@ fn miss_passes(
     for pass in 0..c.render_miss_passes {
         if let Budget::Seconds(s) = opts.budget {
             // Never let the cache take more than half a time budget.
-            if t0.elapsed().as_secs_f64() > 0.5 * s {
+            let spent = built.report.total_s + passes.iter().map(|m: &MissPass| m.seconds).sum::<f64>();
+            if spent > 0.5 * s {
                 break;
             }
         }

@@ -19,6 +19,7 @@ use anyhow::Result;
 use rayflow_gi::adaptive::{Criterion, TileScheduler};
 
 use crate::render::{Film, RenderReport};
+use crate::render_gpu::GpuInfo;
 
 /// The time left to a batch: the budget in seconds and the seconds already spent.
 #[derive(Clone, Copy, Debug)]
@@ -53,19 +54,27 @@ pub trait Session {
     /// Paths in flight.
     fn pool(&self) -> usize;
 
-    /// Trace `tiles` ((tile, samples to take)) of `sched`, an adaptive pass or a device's
-    /// share of one: every pixel of a tile its next k samples, in ascending sample order.
-    /// Returns the work items traced.
-    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64>;
-
-    /// The error under `criterion` of each of `tiles` after [`trace_tiles`](Self::trace_tiles)
-    /// traced them, from the film's odd and even sums.
-    fn tile_errors(
+    /// Trace `tiles` ((tile, samples to take)) of `sched`, an adaptive pass: every pixel of a
+    /// tile its next k samples, in ascending sample order. Returns the work items traced and
+    /// each tile's error under `criterion` from the film's odd and even sums after them.
+    fn trace_tiles(
         &mut self,
         sched: &TileScheduler,
         tiles: &[(usize, u32)],
         criterion: Criterion,
-    ) -> Result<Vec<f32>>;
+    ) -> Result<(u64, Vec<f32>)>;
+
+    /// Bytes of the pool per path in flight where the pool lives in host memory (sizes an
+    /// adaptive render's TMAX from `adaptive.memory_mb`); `None` where the device chose its
+    /// own pool, which then bounds TMAX.
+    fn host_bytes_per_path(&self) -> Option<u64> {
+        None
+    }
+
+    /// Just before a timed loop starts its clock (the GPU's clock warm-up).
+    fn before_clock(&mut self) -> Result<()> {
+        Ok(())
+    }
 
     /// After the last batch: wait for the device.
     fn finish(&mut self) -> Result<()>;
@@ -76,6 +85,14 @@ pub trait Session {
     /// The report of what the session traced: `spp` mean samples per pixel, `elapsed` the
     /// render's time.
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport>;
+
+    /// A statistics counter of the graph (`slots::COUNT_*`), summed over devices.
+    fn counter(&self, name: &str) -> u64;
+
+    /// The GPU summaries of the devices the session ran on (none on the CPU).
+    fn gpu_infos(&self) -> Vec<GpuInfo> {
+        Vec::new()
+    }
 }
 
 /// Run `work` on every session at once, each on a thread of its own (one per device), and
@@ -178,16 +195,12 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
         self.first.pool().max(self.second.pool())
     }
 
-    fn trace_tiles(&mut self, _sched: &TileScheduler, _tiles: &[(usize, u32)]) -> Result<u64> {
-        anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
-    }
-
-    fn tile_errors(
+    fn trace_tiles(
         &mut self,
         _sched: &TileScheduler,
         _tiles: &[(usize, u32)],
         _criterion: Criterion,
-    ) -> Result<Vec<f32>> {
+    ) -> Result<(u64, Vec<f32>)> {
         anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
     }
 
@@ -207,6 +220,13 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
         report.add_counters(&after);
         Ok(report)
     }
+    fn counter(&self, name: &str) -> u64 {
+        self.first.counter(name) + self.second.counter(name)
+    }
+
+    fn gpu_infos(&self) -> Vec<GpuInfo> {
+        self.first.gpu_infos()
+    }
 }
 
 impl<S: Session + ?Sized> Session for Box<S> {
@@ -225,16 +245,19 @@ impl<S: Session + ?Sized> Session for Box<S> {
     fn pool(&self) -> usize {
         (**self).pool()
     }
-    fn trace_tiles(&mut self, sched: &TileScheduler, tiles: &[(usize, u32)]) -> Result<u64> {
-        (**self).trace_tiles(sched, tiles)
-    }
-    fn tile_errors(
+    fn trace_tiles(
         &mut self,
         sched: &TileScheduler,
         tiles: &[(usize, u32)],
         criterion: Criterion,
-    ) -> Result<Vec<f32>> {
-        (**self).tile_errors(sched, tiles, criterion)
+    ) -> Result<(u64, Vec<f32>)> {
+        (**self).trace_tiles(sched, tiles, criterion)
+    }
+    fn host_bytes_per_path(&self) -> Option<u64> {
+        (**self).host_bytes_per_path()
+    }
+    fn before_clock(&mut self) -> Result<()> {
+        (**self).before_clock()
     }
     fn finish(&mut self) -> Result<()> {
         (**self).finish()
@@ -244,6 +267,12 @@ impl<S: Session + ?Sized> Session for Box<S> {
     }
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         (**self).report(spp, elapsed)
+    }
+    fn counter(&self, name: &str) -> u64 {
+        (**self).counter(name)
+    }
+    fn gpu_infos(&self) -> Vec<GpuInfo> {
+        (**self).gpu_infos()
     }
 }
 
@@ -264,6 +293,8 @@ pub struct Devices<S> {
     orders: Vec<Vec<u32>>,
     /// `prefix[d][i]`: device d's pixels among the first i of the global order.
     prefix: Vec<Vec<u32>>,
+    /// The device each tile of an adaptive render belongs to, once handed out.
+    owner: Vec<Option<usize>>,
 }
 
 impl<S: Session + Send> Devices<S> {
@@ -278,6 +309,7 @@ impl<S: Session + Send> Devices<S> {
             sessions,
             orders: Vec::new(),
             prefix: Vec::new(),
+            owner: Vec::new(),
         })
     }
 
@@ -366,17 +398,45 @@ impl<S: Session + Send> Session for Devices<S> {
         self.sessions.iter().map(|s| s.pool()).sum()
     }
 
-    fn trace_tiles(&mut self, _sched: &TileScheduler, _tiles: &[(usize, u32)]) -> Result<u64> {
-        anyhow::bail!("the adaptive loop shares its tiles among the devices' sessions itself")
+    fn trace_tiles(
+        &mut self,
+        sched: &TileScheduler,
+        tiles: &[(usize, u32)],
+        criterion: Criterion,
+    ) -> Result<(u64, Vec<f32>)> {
+        // Each device's share of the pass: (index in the pass, tile, samples). A tile stays
+        // with the device it was first handed to (the one with the fewest tiles of that pass
+        // so far) for as long as it is active, so its film and statistics stay there.
+        self.owner.resize(sched.tiles.len(), None);
+        let mut share: Vec<Vec<(usize, (usize, u32))>> = vec![Vec::new(); self.sessions.len()];
+        for (i, &(t, k)) in tiles.iter().enumerate() {
+            let d = *self.owner[t].get_or_insert_with(|| {
+                (0..share.len())
+                    .min_by_key(|&d| share[d].len())
+                    .unwrap_or(0)
+            });
+            share[d].push((i, (t, k)));
+        }
+        let results = on_each(&mut self.sessions, |d, s| {
+            let mine: Vec<(usize, u32)> = share[d].iter().map(|m| m.1).collect();
+            match mine.is_empty() {
+                true => Ok((0, Vec::new())),
+                false => s.trace_tiles(sched, &mine, criterion),
+            }
+        });
+        let (mut traced, mut errors) = (0, vec![f32::INFINITY; tiles.len()]);
+        for (d, r) in results.into_iter().enumerate() {
+            let (n, errs) = r?;
+            traced += n;
+            for (&(i, _), e) in share[d].iter().zip(errs) {
+                errors[i] = e;
+            }
+        }
+        Ok((traced, errors))
     }
 
-    fn tile_errors(
-        &mut self,
-        _sched: &TileScheduler,
-        _tiles: &[(usize, u32)],
-        _criterion: Criterion,
-    ) -> Result<Vec<f32>> {
-        anyhow::bail!("the adaptive loop shares its tiles among the devices' sessions itself")
+    fn before_clock(&mut self) -> Result<()> {
+        self.sessions.iter_mut().try_for_each(|s| s.before_clock())
     }
 
     fn finish(&mut self) -> Result<()> {
@@ -398,5 +458,12 @@ impl<S: Session + Send> Session for Devices<S> {
             report.add_counters(&r);
         }
         Ok(report)
+    }
+    fn counter(&self, name: &str) -> u64 {
+        self.sessions.iter().map(|s| s.counter(name)).sum()
+    }
+
+    fn gpu_infos(&self) -> Vec<GpuInfo> {
+        self.sessions.iter().flat_map(|s| s.gpu_infos()).collect()
     }
 }

@@ -10,7 +10,7 @@ use rayflow::gi::tiles::tiles;
 use rayflow::image_io::read_exr;
 use rayflow::metrics::rel_mse;
 use rayflow::render::{Budget, RenderOptions};
-use rayflow::render_adaptive::render_adaptive;
+use common::render_adaptive;
 
 fn options(w: u32, h: u32, spp: u32) -> RenderOptions {
     RenderOptions {

@@ -18,7 +18,7 @@ use rayflow::render::{Budget, RenderOptions};
 use rayflow::render_adaptive::gpu::{
     pass_batches, tile_job, GpuTileStats, TileJob, TileStatsParams,
 };
-use rayflow::render_adaptive::render_adaptive;
+use common::render_adaptive;
 use rayflow::render_gpu::GpuSession;
 
 #[test]

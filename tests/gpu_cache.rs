@@ -9,6 +9,7 @@
 //! within 1e-5 of a, or the behind test within 1e-5·R of its threshold), where one ULP
 //! decides; such ties must stay below 0.1 % of the queries.
 
+mod common;
 mod gpu_common;
 
 use glam::Vec3;
@@ -270,19 +271,18 @@ fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
                 "seed=7".into(),
             ])
             .unwrap();
-        let (cpu, cpu_cache) =
-            rayflow::render_cache::render_with_cache(scene.clone(), &v, &o).unwrap();
-        let (gpu, gpu_cache) = rayflow::render_cache::gpu::render_on(
-            ctx.clone(),
-            scene.clone(),
+        let cpu_out = rayflow::render::render_outcome(scene.clone(), &v, &o).unwrap();
+        let (cpu, cpu_cache) = (cpu_out.report, cpu_out.cache.unwrap().built);
+        // The same CPU-built cache on the GPU.
+        let gpu = common::render_with_cache(
+            &gpu_common::target(&ctx, &GpuOptions::default()),
+            &scene,
+            cpu_cache.cache.clone(),
             &v,
             &o,
-            &GpuOptions::default(),
-            rayflow::render_cache::gpu::BuildOn::Cpu,
         )
-        .unwrap();
+        .report;
         assert_eq!(gpu.backend, "gpu");
-        assert_eq!(cpu_cache.report.records, gpu_cache.report.records);
         assert!(cpu_cache.report.records > 10, "{lookup}: a cache was built");
         assert_images_and_paths_agree(&format!("cornell direct+cache {lookup}"), &cpu, &gpu);
         // The cache adds light: the GPU image is brighter than direct light alone would be.
@@ -617,16 +617,9 @@ fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
     let v = Variant::default()
         .with_overrides(&["integrator=\"direct+cache\"".into()])
         .unwrap();
-    let (cpu, _) = rayflow::render_cache::render_with_cache(scene.clone(), &v, &o).unwrap();
-    let (gpu, _) = rayflow::render_cache::gpu::render_on(
-        ctx,
-        scene,
-        &v,
-        &o,
-        &GpuOptions::default(),
-        rayflow::render_cache::gpu::BuildOn::Gpu,
-    )
-    .unwrap();
+    let cpu = rayflow::render::render(scene.clone(), &v, &o).unwrap();
+    let target = gpu_common::target(&ctx, &GpuOptions::default());
+    let gpu = rayflow::render::render_on(&target, scene, &v, &o).unwrap().report;
     for (name, r) in [("cpu", &cpu), ("gpu", &gpu)] {
         assert!(r.spp >= 1.0, "{name}: {} spp", r.spp);
         let lit = gpu_common::stats(r).iter().filter(|x| x.0 > 0.0).count();

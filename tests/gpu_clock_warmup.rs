@@ -38,8 +38,6 @@ fn an_armed_gpu_run_warms_the_clocks_once() {
         let before = clock_warmups_taken();
         let scene = common::scene_arc("cornell");
         let render = |scene| match what {
-            "hybrid" => rayflow::render_hybrid::render_hybrid(scene, &v, &o).map(|h| h.report),
-            "direct+cache" => rayflow::render_cache::render_with_cache(scene, &v, &o).map(|r| r.0),
             _ => rayflow::render::render(scene, &v, &o),
         };
         render(scene.clone()).expect("unarmed render");

@@ -22,10 +22,8 @@ use rayflow::cpu_session::{scene_resources, CpuSession};
 use rayflow::gi::cache::IrradianceCache;
 use rayflow::integrators;
 use rayflow::pipeline::gpu::GpuOptions;
-use rayflow::render::{render_passes, RenderOptions, Resume};
-use rayflow::render_adaptive::render_graph;
+use rayflow::render::{render_passes, RenderOptions, Resume, Target};
 use rayflow::render_cache::{build_cache, CacheBuildOptions};
-use rayflow::render_hybrid::gpu::{render_adaptive_with_cache, render_with_cache};
 
 #[test]
 fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
@@ -48,10 +46,8 @@ fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
             hv.cache.lookup,
             integrators::ward_params(&hv),
         ));
-        let (res, t) = scene_resources(scene.clone(), &hv, size, size).expect("resources");
-        let hybrid =
-            render_with_cache(ctx.clone(), &res, t, empty, &hv, &o, &GpuOptions::default())
-                .expect("gpu hybrid");
+        let target = gpu_common::target(&ctx, &GpuOptions::default());
+        let hybrid = common::render_with_cache(&target, &scene, empty, &hv, &o).report;
         assert!(
             hybrid.graph_text.contains("cache_lookup"),
             "{}",
@@ -89,16 +85,8 @@ fn gpu_hybrid_matches_cpu_hybrid_with_the_same_cache() {
             !built.cache.records.is_empty(),
             "{spec}: an empty cache tests nothing"
         );
-        let gpu = render_with_cache(
-            ctx.clone(),
-            &res,
-            t,
-            built.cache.clone(),
-            &v,
-            &o,
-            &GpuOptions::default(),
-        )
-        .expect("gpu hybrid");
+        let target = gpu_common::target(&ctx, &GpuOptions::default());
+        let gpu = common::render_with_cache(&target, &scene, built.cache.clone(), &v, &o).report;
         let graph = integrators::build_hybrid_graph(&features, &v, built.cache.clone(), None)
             .expect("graph");
         let mut session = CpuSession::new(res, (size, size), t, graph, &v);
@@ -131,12 +119,12 @@ fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
     let size = 32;
     let o = common::spp_options(size, size, 16);
     let gv = common::variant(&["integrator=hybrid", "backend=gpu"]);
-    let gpu = rayflow::render_hybrid::render_hybrid(scene.clone(), &gv, &o).expect("gpu hybrid");
+    let gpu = rayflow::render::render_outcome(scene.clone(), &gv, &o).expect("gpu hybrid");
     assert_eq!(gpu.report.backend, "gpu");
-    assert!(!gpu.built.cache.records.is_empty());
+    assert!(!gpu.cache.as_ref().unwrap().built.cache.records.is_empty());
     assert_eq!(gpu.report.bad_samples, 0);
     let cv = common::variant(&["integrator=hybrid"]);
-    let cpu = rayflow::render_hybrid::render_hybrid(scene, &cv, &o).expect("cpu hybrid");
+    let cpu = rayflow::render::render_outcome(scene, &cv, &o).expect("cpu hybrid");
     // Different caches (GPU gather and no miss passes on the GPU), same estimator: the
     // image means agree within the cache's bias (1.5 % each) plus 4 sigma.
     let (c, g) = (
@@ -149,8 +137,8 @@ fn backend_gpu_hybrid_builds_its_cache_on_the_gpu_and_renders() {
     let sigma = (c.iter().chain(&g).map(|x| x.1).sum::<f64>() / (p * p)).sqrt();
     eprintln!(
         "backend gpu hybrid: {} records (cpu {}), mean luminance {mean_g:.5} vs cpu {mean_c:.5}, sigma {sigma:.2e}",
-        gpu.built.cache.records.len(),
-        cpu.built.cache.records.len()
+        gpu.cache.as_ref().unwrap().built.cache.records.len(),
+        cpu.cache.as_ref().unwrap().built.cache.records.len()
     );
     assert!(
         (mean_g - mean_c).abs() <= 0.03 * mean_c + 4.0 * sigma,
@@ -196,25 +184,26 @@ fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
         !built.cache.records.is_empty(),
         "an empty cache tests nothing"
     );
-    let (gpu, info) = render_adaptive_with_cache(
-        ctx.clone(),
-        &res,
-        t,
-        built.cache.clone(),
-        &v,
-        &o,
-        &GpuOptions::default(),
-    )
-    .expect("gpu adaptive hybrid");
+    let target = gpu_common::target(&ctx, &GpuOptions::default());
+    let mut out = common::render_with_cache(&target, &scene, built.cache.clone(), &v, &o);
+    let (gpu, info) = (out.adaptive.expect("gpu adaptive hybrid"), out.gpu.remove(0));
     assert_eq!(gpu.report.backend, "gpu");
     assert!(
         gpu.report.graph_text.contains("cache_lookup"),
         "{}",
         gpu.report.graph_text
     );
-    let graph =
-        integrators::build_hybrid_graph(&features, &v, built.cache.clone(), None).expect("graph");
-    let cpu = render_graph(res, t, graph, &v, &o).expect("cpu adaptive hybrid");
+    let cpu = rayflow::render::render_resources(
+        &Target::Cpu,
+        (res, t),
+        Some(built.cache.clone()),
+        &v,
+        &o,
+        &Resume::default(),
+    )
+    .expect("cpu adaptive hybrid")
+    .adaptive
+    .expect("the adaptive report");
     let (min, max) = gpu_common::assert_same_sample_maps("adaptive hybrid", &cpu, &gpu);
     eprintln!(
         "adaptive hybrid: {} records; cpu {} passes, {} converged, {} capped, spp {min}..{max}; gpu {} passes, {} converged, {} capped, pool {}",
@@ -252,12 +241,13 @@ fn backend_gpu_adaptive_hybrid_renders_with_a_sample_map() {
         ..common::spp_options(size, size, 32)
     };
     let v = adaptive_hybrid_variant("gpu");
-    let out = rayflow::render_hybrid::render_hybrid(scene, &v, &o)
+    let out = rayflow::render::render_outcome(scene, &v, &o)
         .expect("adaptive hybrid on the GPU no longer errors");
     assert_eq!(out.report.backend, "gpu");
-    assert!(!out.built.cache.records.is_empty());
+    assert!(!out.cache.as_ref().unwrap().built.cache.records.is_empty());
     assert_eq!(out.report.bad_samples, 0);
-    let ad = out.adaptive.expect("the adaptive report");
+    let cache = out.cache.as_ref().unwrap();
+    let ad = out.adaptive.as_ref().expect("the adaptive report");
     assert_eq!(ad.sample_map.len(), (size * size) as usize);
     assert_eq!(ad.report.elapsed, out.report.elapsed);
     let counted: u64 = out.report.film.count.iter().map(|&c| c as u64).sum();
@@ -265,12 +255,12 @@ fn backend_gpu_adaptive_hybrid_renders_with_a_sample_map() {
     assert_eq!(counted, mapped);
     assert!(ad.sample_map.iter().all(|&n| (2..=32).contains(&n)));
     assert!(
-        out.report.elapsed.as_secs_f64() >= out.cache_seconds,
+        out.report.elapsed.as_secs_f64() >= cache.seconds,
         "elapsed includes the cache"
     );
     eprintln!(
         "backend gpu adaptive hybrid: {} records, {} passes, {} converged, {} capped, spp {:.2}",
-        out.built.cache.records.len(),
+        cache.built.cache.records.len(),
         ad.passes,
         ad.converged,
         ad.capped,

@@ -1,8 +1,9 @@
 //! Renders over several devices (`--gpus N`), on lavapipe with logical devices (a second
 //! `request_device` on the same adapter): the image must be the one a single device gives,
 //! bit for bit, for uniform and adaptive renders, whatever the number of devices; for the
-//! hybrid integrator (cache built once, uploaded to every device) the image over N devices
-//! is the one a single device gives through the same multi-device driver.
+//! hybrid integrator (cache built once, uploaded to every device) too, with and without the
+//! hand-off to path tracing's graph. Every render goes through the library's one driver
+//! (`render::render_on` / `render_resources` on a `Target` of N devices).
 
 mod common;
 mod gpu_common;
@@ -10,16 +11,12 @@ mod gpu_common;
 use std::sync::Arc;
 
 use rayflow::config::{Backend, Variant};
+use rayflow::gi::cache::IrradianceCache;
 use rayflow::pipeline::gpu::{GpuContext, GpuOptions};
-use rayflow::render::{Budget, RenderOptions, RenderReport};
-use rayflow::render_adaptive::gpu::render_adaptive_devices;
+use rayflow::render::{Budget, RenderOptions, RenderOutcome, RenderReport, Target};
 use rayflow::render_adaptive::AdaptiveReport;
-use rayflow::render_gpu::multi::render_devices;
 use rayflow::render_gpu::render_on;
-use rayflow::render_hybrid::gpu::{
-    render_adaptive_with_cache_devices, render_hybrid_devices, render_hybrid_gpu,
-    render_with_cache_devices,
-};
+use rayflow::scenes::Scene;
 
 /// Adaptive settings that converge some pixels within a few passes of 2 rays a pixel.
 const QUICK_ADAPTIVE: [&str; 5] = [
@@ -72,6 +69,26 @@ fn devices(ctx: &Arc<GpuContext>, n: usize) -> Vec<Arc<GpuContext>> {
     v
 }
 
+/// `v`'s render of `scene` over `n` devices (`ctx` and logical devices on its adapter)
+/// through the library's one driver, over `cache` when one is given.
+fn render_over(
+    ctx: &Arc<GpuContext>,
+    n: usize,
+    scene: &Arc<Scene>,
+    cache: Option<Arc<IrradianceCache>>,
+    v: &Variant,
+    o: &RenderOptions,
+) -> RenderOutcome {
+    let target = Target::Gpu {
+        ctxs: devices(ctx, n),
+        options: GpuOptions::default(),
+    };
+    match cache {
+        None => rayflow::render::render_on(&target, scene.clone(), v, o).unwrap(),
+        Some(c) => common::render_with_cache(&target, scene, c, v, o),
+    }
+}
+
 fn assert_same_film(what: &str, a: &RenderReport, b: &RenderReport) {
     gpu_common::assert_same_film_bits(what, a, b);
     assert_eq!(a.rays_traced, b.rays_traced, "{what}: rays");
@@ -90,7 +107,8 @@ fn two_logical_devices_give_the_single_device_image() {
     let g = GpuOptions::default();
     let (single, _) = render_on(ctx.clone(), scene.clone(), &v, &o, &g).unwrap();
     for n in [1, 2, 3] {
-        let (multi, infos) = render_devices(&devices(&ctx, n), scene.clone(), &v, &o, &g).unwrap();
+        let out = render_over(&ctx, n, &scene, None, &v, &o);
+        let (multi, infos) = (out.report, out.gpu);
         assert_eq!(infos.len(), n);
         let batches: Vec<u64> = infos.iter().map(|i| i.batches).collect();
         eprintln!("{n} devices: batches per device {batches:?}");
@@ -111,8 +129,9 @@ fn adaptive_over_two_logical_devices_equals_one() {
     let scene = common::scene_arc("cornell");
     let v = gpu_variant(&[&["seed=29"][..], &QUICK_ADAPTIVE].concat());
     let o = common::spp_options(80, 48, 32);
-    let (one, _) = render_adaptive_devices(&devices(&ctx, 1), scene.clone(), &v, &o).unwrap();
-    let (two, infos) = render_adaptive_devices(&devices(&ctx, 2), scene, &v, &o).unwrap();
+    let one = render_over(&ctx, 1, &scene, None, &v, &o).adaptive.unwrap();
+    let two = render_over(&ctx, 2, &scene, None, &v, &o);
+    let (two, infos) = (two.adaptive.unwrap(), two.gpu);
     assert!(one.converged > 0 && one.sample_map.iter().min() < one.sample_map.iter().max());
     assert_same_adaptive("adaptive", &one, &two, &infos);
 }
@@ -134,21 +153,17 @@ fn hybrid_over_two_logical_devices_equals_one() {
         .concat(),
     );
     let o = common::spp_options(32, 32, 4);
-    let g = GpuOptions::default();
-    let whole = render_hybrid_devices(&devices(&ctx, 1), scene.clone(), &v, &o, &g).unwrap();
-    // The single-device driver (whole passes in the global work order) adds each pixel's
-    // samples in the same order: the same cache and the same film, bit for bit.
-    let single = render_hybrid_gpu(ctx.clone(), scene.clone(), &v, &o, &g).unwrap();
+    let whole = render_over(&ctx, 1, &scene, None, &v, &o);
+    let built = &whole.cache.as_ref().unwrap().built;
+    // The CLI's dispatch (backend gpu, a device of its own) builds the same cache and the
+    // same film, bit for bit.
+    let single = rayflow::render::render_outcome(scene.clone(), &v, &o).unwrap();
     assert_eq!(
-        single.built.cache.records.len(),
-        whole.built.cache.records.len()
+        single.cache.as_ref().unwrap().built.cache.records.len(),
+        built.cache.records.len()
     );
-    assert_same_film(
-        "hybrid, single-device driver",
-        &single.report,
-        &whole.report,
-    );
-    let cache = whole.built.cache.clone();
+    assert_same_film("hybrid, the CLI's dispatch", &single.report, &whole.report);
+    let cache = built.cache.clone();
     assert!(!cache.records.is_empty(), "an empty cache tests nothing");
     assert!(
         whole.report.graph_text.contains("cache_lookup"),
@@ -158,13 +173,13 @@ fn hybrid_over_two_logical_devices_equals_one() {
     assert_eq!(whole.report.bad_samples, 0);
     assert_eq!(whole.report.spp, 4.0);
     // Its elapsed time includes the cache's, its rays the cache's gather rays.
-    assert!(whole.cache_seconds > 0.0);
-    assert!(whole.report.elapsed.as_secs_f64() >= whole.cache_seconds);
+    let cache_seconds = whole.cache.as_ref().unwrap().seconds;
+    assert!(cache_seconds > 0.0);
+    assert!(whole.report.elapsed.as_secs_f64() >= cache_seconds);
     let mut one = whole.report.clone();
-    one.rays_traced -= whole.built.report.gather_rays;
-    let (res, t) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 32, 32).unwrap();
-    let (two, infos) =
-        render_with_cache_devices(&devices(&ctx, 2), &res, t, cache.clone(), &v, &o, &g).unwrap();
+    one.rays_traced -= built.report.gather_rays;
+    let two = render_over(&ctx, 2, &scene, Some(cache.clone()), &v, &o);
+    let (two, infos) = (two.report, two.gpu);
     let batches: Vec<u64> = infos.iter().map(|i| i.batches).collect();
     eprintln!(
         "hybrid: {} records, {} rays; batches per device {batches:?}",
@@ -181,12 +196,8 @@ fn hybrid_over_two_logical_devices_equals_one() {
     // devices in both phases, so still the same film bit for bit.
     let mut handed = v.clone();
     handed.cache.path_from = 2;
-    let (one_h, _) =
-        render_with_cache_devices(&devices(&ctx, 1), &res, t, cache.clone(), &handed, &o, &g)
-            .unwrap();
-    let (two_h, _) =
-        render_with_cache_devices(&devices(&ctx, 2), &res, t, cache.clone(), &handed, &o, &g)
-            .unwrap();
+    let one_h = render_over(&ctx, 1, &scene, Some(cache.clone()), &handed, &o).report;
+    let two_h = render_over(&ctx, 2, &scene, Some(cache.clone()), &handed, &o).report;
     assert_same_film("hybrid with a hand-off, 2 devices", &one_h, &two_h);
     assert!(
         one_h.graph_text.contains("cache_lookup"),
@@ -198,7 +209,7 @@ fn hybrid_over_two_logical_devices_equals_one() {
         budget: Budget::Seconds(0.5),
         ..o.clone()
     };
-    let out = render_hybrid_devices(&devices(&ctx, 2), scene, &v, &timed, &g).unwrap();
+    let out = render_over(&ctx, 2, &scene, None, &v, &timed);
     let counts = &out.report.film.count;
     assert!(counts[0] >= 1, "no sample in 0.5 s");
     assert!(
@@ -224,7 +235,7 @@ fn adaptive_hybrid_over_two_logical_devices_equals_one() {
     );
     let o = common::spp_options(32, 32, 32);
     let g = GpuOptions::default();
-    let (res, t) = rayflow::cpu_session::scene_resources(scene, &v, 32, 32).unwrap();
+    let (res, _) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 32, 32).unwrap();
     let built = rayflow::render_cache::gpu::build_cache_gpu(
         ctx.clone(),
         &res,
@@ -236,11 +247,9 @@ fn adaptive_hybrid_over_two_logical_devices_equals_one() {
     .unwrap();
     let cache = built.cache.clone();
     assert!(!cache.records.is_empty(), "an empty cache tests nothing");
-    let (one, _) =
-        render_adaptive_with_cache_devices(&devices(&ctx, 1), &res, t, cache.clone(), &v, &o, &g)
-            .unwrap();
-    let (two, infos) =
-        render_adaptive_with_cache_devices(&devices(&ctx, 2), &res, t, cache, &v, &o, &g).unwrap();
+    let one = render_over(&ctx, 1, &scene, Some(cache.clone()), &v, &o).adaptive.unwrap();
+    let two = render_over(&ctx, 2, &scene, Some(cache), &v, &o);
+    let (two, infos) = (two.adaptive.unwrap(), two.gpu);
     eprintln!("adaptive hybrid: {} records", built.cache.records.len());
     assert!(one.report.graph_text.contains("cache_lookup"));
     assert_same_adaptive("adaptive hybrid", &one, &two, &infos);

@@ -454,7 +454,7 @@ fn the_hybrid_reads_its_cache_through_the_pages_of_the_node_words() {
     let small = small_binding_context(256 << 10);
     let scene = common::scene_arc("stress:big:20000");
     let v = common::variant(&["integrator=hybrid", "pool.paths=64", "seed=3"]);
-    let (res, t) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 24, 24).unwrap();
+    let (res, _) = rayflow::cpu_session::scene_resources(scene.clone(), &v, 24, 24).unwrap();
     let built = build_cache(&res, &scene.features(), &v, &CacheBuildOptions::default()).unwrap();
     assert!(!built.cache.records.is_empty());
     let tables = SceneTables::build(&res).unwrap();
@@ -464,16 +464,8 @@ fn the_hybrid_reads_its_cache_through_the_pages_of_the_node_words() {
     assert!(plan.tables[NODES].pages > 1, "{:?}", plan.tables);
     let o = common::spp_options(24, 24, 2);
     let render = |c: &Arc<GpuContext>| {
-        rayflow::render_hybrid::gpu::render_with_cache(
-            c.clone(),
-            &res,
-            t,
-            built.cache.clone(),
-            &v,
-            &o,
-            &GpuOptions::default(),
-        )
-        .unwrap()
+        let target = gpu_common::target(c, &GpuOptions::default());
+        common::render_with_cache(&target, &scene, built.cache.clone(), &v, &o).report
     };
     let (whole, paged) = (render(&ctx), render(&small));
     assert_films_agree(

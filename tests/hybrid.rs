@@ -139,7 +139,7 @@ fn render_miss_passes_run_only_when_asked_and_keep_the_image() {
     );
     let reference = common::downsample(&read_exr(std::path::Path::new(p)).expect("reference"), 2);
     let run = |sets: &[&str]| {
-        rayflow::render_hybrid::render_hybrid(
+        rayflow::render::render_outcome(
             common::scene_arc(common::GLOSSY_BOX),
             &common::variant(sets),
             &common::spp_options(64, 64, 64),
@@ -148,15 +148,15 @@ fn render_miss_passes_run_only_when_asked_and_keep_the_image() {
     };
     let plain = run(&["integrator=hybrid"]);
     assert!(
-        plain.miss_passes.is_empty(),
+        plain.cache.as_ref().unwrap().miss_passes.is_empty(),
         "default: no miss passes, got {}",
-        plain.miss_passes.len()
+        plain.cache.as_ref().unwrap().miss_passes.len()
     );
-    let built = plain.built.report.records;
-    assert_eq!(plain.built.cache.records.len(), built);
+    let built = plain.cache.as_ref().unwrap().built.report.records;
+    assert_eq!(plain.cache.as_ref().unwrap().built.cache.records.len(), built);
 
     let with = run(&["integrator=hybrid", "cache.render_miss_passes=2"]);
-    let passes = &with.miss_passes;
+    let passes = &with.cache.as_ref().unwrap().miss_passes;
     assert!(
         !passes.is_empty() && passes.len() <= 2,
         "asked for 2 miss passes, ran {}",
@@ -166,8 +166,8 @@ fn render_miss_passes_run_only_when_asked_and_keep_the_image() {
     let added: usize = passes.iter().map(|m| m.new_records).sum();
     assert!(added > 0, "the miss passes added no records");
     assert_eq!(
-        with.built.cache.records.len(),
-        with.built.report.records + added
+        with.cache.as_ref().unwrap().built.cache.records.len(),
+        with.cache.as_ref().unwrap().built.report.records + added
     );
     check_against(
         "cornell-glossy hybrid with miss passes 64x64",

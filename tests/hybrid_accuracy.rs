@@ -195,8 +195,8 @@ fn cache_furnace_on_the_cpu() {
     let scene = common::scene_arc("furnace");
     let v = common::variant(&["integrator=hybrid", "backend=cpu", "cache.gather_rr=false"]);
     let o = common::spp_options(16, 16, 16);
-    let out = rayflow::render_hybrid::render_hybrid(scene, &v, &o).expect("hybrid");
-    assert_furnace("cpu furnace", &out.built, &out.report);
+    let out = rayflow::render::render_outcome(scene, &v, &o).expect("hybrid");
+    assert_furnace("cpu furnace", &out.cache.as_ref().unwrap().built, &out.report);
 }
 
 #[test]
@@ -205,9 +205,9 @@ fn cache_furnace_on_the_gpu() {
     let scene = common::scene_arc("furnace");
     let v = common::variant(&["integrator=hybrid", "backend=gpu", "cache.gather_rr=false"]);
     let o = common::spp_options(16, 16, 16);
-    let out = rayflow::render_hybrid::render_hybrid(scene, &v, &o).expect("hybrid");
+    let out = rayflow::render::render_outcome(scene, &v, &o).expect("hybrid");
     assert_eq!(out.report.backend, "gpu");
-    assert_furnace("gpu furnace", &out.built, &out.report);
+    assert_furnace("gpu furnace", &out.cache.as_ref().unwrap().built, &out.report);
 }
 
 /// A box standing on a floor and a flat-shaded pillar: gather rays from the floor beside

@@ -13,17 +13,13 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use rayflow_gi::adaptive::{Criterion, Pass, TileScheduler, TILE_STATS_WGSL};
-use rayflow_kernels::config::Variant;
 use rayflow_kernels::slots;
 use rayflow_pipeline::gpu::executor::create_pipeline;
 use rayflow_pipeline::gpu::{
     bytemuck, encode_dispatch, layout_entries, wgpu, BindKind, GpuContext,
 };
-use rayflow_scenes::Scene;
 
-use super::{scheduler_settings, AdaptiveReport};
-use crate::render::RenderOptions;
-use crate::render_gpu::{GpuInfo, GpuSession};
+use crate::render_gpu::GpuSession;
 
 /// convergence.wgsl's `TileStatsParams` uniform.
 #[repr(C)]
@@ -265,81 +261,4 @@ pub fn layer_batches(px: &[u32], base: &[u32], k: u32, pool: usize, out: &mut Ve
         out.push((items, samples, n.min(p) as u32));
         g += n;
     }
-}
-
-/// Adaptive render over one or several devices. Each device holds its own
-/// session (scene, accel, slots, film). A tile belongs to the device it was first handed
-/// to, the one with the fewest tiles of the pass so far (it has room), for as long as it
-/// is active, so its film and its statistics stay on that device; every pass the devices
-/// trace their tiles at the same time, compute their tiles' errors and send them back;
-/// the scheduler (one, on the host) decides the next pass from all of them. At the end
-/// the films are added on the host: each pixel was traced on one device only, so the sum
-/// is that device's value exactly, and the image is the same whatever the number of
-/// devices (seeds depend on pixel and sample, never on the device).
-pub fn render_adaptive_devices(
-    ctxs: &[Arc<GpuContext>],
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<(AdaptiveReport, Vec<GpuInfo>)> {
-    anyhow::ensure!(!ctxs.is_empty(), "an adaptive GPU render needs a device");
-    let (w, h) = (opts.width, opts.height);
-    let gpu_opts = crate::render_gpu::gpu_options();
-    let mut sessions = Vec::new();
-    for ctx in ctxs {
-        sessions.push(GpuSession::new(
-            ctx.clone(),
-            scene.clone(),
-            variant,
-            (w, h),
-            &gpu_opts,
-            None,
-        )?);
-    }
-    render_adaptive_sessions(sessions, variant, opts)
-}
-
-/// The adaptive loop over sessions already built, one per device, each with the same
-/// graph (the variant's own: [`render_adaptive_devices`]; the hybrid graph with its cache
-/// uploaded: `render_hybrid::gpu::render_adaptive_with_cache`) and an empty film of
-/// `opts.width` × `opts.height`.
-pub fn render_adaptive_sessions(
-    mut sessions: Vec<GpuSession>,
-    variant: &Variant,
-    opts: &RenderOptions,
-) -> Result<(AdaptiveReport, Vec<GpuInfo>)> {
-    anyhow::ensure!(
-        !sessions.is_empty(),
-        "an adaptive GPU render needs a device"
-    );
-    let (w, h) = (opts.width, opts.height);
-    for s in &sessions {
-        anyhow::ensure!(
-            (s.width, s.height) == (w, h),
-            "a GPU session of {}x{} for an adaptive render of {w}x{h}",
-            s.width,
-            s.height
-        );
-    }
-    let ctxs: Vec<Arc<GpuContext>> = sessions.iter().map(|s| s.ctx.clone()).collect();
-    let a = &variant.adaptive;
-    let mut settings = scheduler_settings(variant, opts.budget, 1);
-    if a.tmax == 0 {
-        // TMAX from the GPUs' memory budget: as many tiles as the path pools hold at the
-        // starting rays per pixel.
-        let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
-        let pools: usize = sessions.iter().map(|s| s.pool).sum();
-        settings.tmax = (pools / per_tile.max(1)).max(1);
-    }
-    let warm: Vec<&GpuContext> = ctxs.iter().map(|c| c.as_ref()).collect();
-    let run = super::adaptive_passes(&mut sessions, settings, opts, || {
-        crate::render_gpu::warm_clocks_before_timing(&warm)
-    })?;
-    let pixels = (w * h) as f64;
-    let (report, infos) = crate::render_gpu::multi::merged_report(
-        &sessions,
-        run.samples as f64 / pixels,
-        run.elapsed,
-    )?;
-    Ok((run.into_report(report), infos))
 }

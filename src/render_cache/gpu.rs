@@ -26,9 +26,7 @@ use rayflow_kernels::gpu::cache::{CacheMissKernel, CacheTables};
 use rayflow_kernels::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
 use rayflow_kernels::{gpu as kgpu, slots};
 use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
-use rayflow_scenes::Scene;
 
-use crate::render_gpu::{GpuSession, SessionGraph};
 use rayon::prelude::*;
 
 use glam::Vec3;
@@ -37,11 +35,10 @@ use rayflow_kernels::SceneResources;
 use rayflow_scenes::MaterialKind;
 
 use super::{
-    assemble_records, build_cache, build_cache_with, profiling, sizes, BuiltCache,
+    assemble_records, build_cache_with, profiling, sizes, BuiltCache,
     CacheBuildOptions, CachePasses, GBuffer,
 };
 use crate::integrators;
-use crate::render::{Budget, RenderOptions, RenderReport};
 
 /// Statistics the direct+cache kernels count on the GPU.
 pub const CACHE_STATS: &[&str] = &[
@@ -52,13 +49,6 @@ pub const CACHE_STATS: &[&str] = &[
     slots::COUNT_CACHE_LOOKUPS,
     slots::COUNT_CACHE_MISSES,
 ];
-
-/// Where the cache of a GPU render is built.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BuildOn {
-    Cpu,
-    Gpu,
-}
 
 /// Paths per GPU batch of the cache passes, largest first: the variant's pool on a software
 /// adapter; else 2^23 (a 1024×768 pass of ~19,000 records of 432 sectors in one batch: on
@@ -645,76 +635,4 @@ pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<Stri
         ));
     }
     Ok(lines)
-}
-
-/// Render `direct+cache` on `ctx`; the cache is built first (its time is in `elapsed`),
-/// where `build` says.
-pub fn render_on(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-    gpu_opts: &GpuOptions,
-    build: BuildOn,
-) -> Result<(RenderReport, BuiltCache)> {
-    let features = scene.features();
-    let (w, h) = (opts.width, opts.height);
-    let (res, build_time) = super::scene_resources(scene.clone(), variant, w, h)?;
-    let builds = crate::setup::current().cache_builds.max(1);
-    crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
-    let t0 = Instant::now();
-    let built = match build {
-        BuildOn::Cpu => build_cache(&res, &features, variant, &CacheBuildOptions::default())?,
-        BuildOn::Gpu => build_cache_gpu(
-            ctx.clone(),
-            &res,
-            variant,
-            &CacheBuildOptions::default(),
-            gpu_opts,
-            builds,
-        )?,
-    };
-    if crate::setup::current().lookup_cost {
-        for line in lookup_cost(&ctx, &built)? {
-            eprintln!("{line}");
-        }
-    }
-    let cache_seconds = t0.elapsed().as_secs_f64();
-    let total = match opts.budget {
-        Budget::Spp(s) => Some(s as u64 * (w * h) as u64),
-        Budget::Seconds(_) => None,
-    };
-    let mut session = GpuSession::from_resources(
-        ctx.clone(),
-        (&res, build_time),
-        variant,
-        gpu_opts,
-        total,
-        SessionGraph::DirectCache(built.cache.clone()),
-    )
-    .context("building the direct+cache GPU session")?;
-    let mut render_opts = opts.clone();
-    // The render gets what the cache build left of a time budget.
-    render_opts.budget = opts.budget.after(cache_seconds);
-    let mut report = crate::render::render_passes(&mut session, &render_opts, &Default::default())
-        .with_context(|| format!("direct+cache render on {}", ctx.describe()))?;
-    if opts.progress {
-        let lookups = session.exec.counter(slots::COUNT_CACHE_LOOKUPS);
-        let misses = session.exec.counter(slots::COUNT_CACHE_MISSES);
-        eprintln!(
-            "cache (gpu render on {}, pool {}): {} records ({} lookup) built in {:.3} s, render {:.3} s, {} of {} render lookups missed ({:.3} %)",
-            ctx.describe(),
-            session.pool,
-            built.report.records,
-            built.report.lookup,
-            built.report.total_s,
-            report.elapsed.as_secs_f64(),
-            misses,
-            lookups,
-            100.0 * misses as f64 / lookups.max(1) as f64
-        );
-    }
-    report.elapsed += std::time::Duration::from_secs_f64(cache_seconds);
-    report.rays_traced += built.report.gather_rays;
-    Ok((report, built))
 }

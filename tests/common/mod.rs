@@ -138,3 +138,30 @@ pub fn mean_luminance_stderr(r: &RenderReport) -> f64 {
         .sum();
     var.sqrt() / n
 }
+
+/// `v`'s render of `scene` on `target` over a cache built before (the library's one
+/// driver, `render::render_resources`, over freshly built resources).
+pub fn render_with_cache(
+    target: &rayflow::render::Target,
+    scene: &Arc<Scene>,
+    cache: Arc<rayflow::gi::cache::IrradianceCache>,
+    v: &Variant,
+    o: &RenderOptions,
+) -> rayflow::render::RenderOutcome {
+    let res = rayflow::render_cache::scene_resources(scene.clone(), v, o.width, o.height)
+        .expect("resources");
+    rayflow::render::render_resources(target, res, Some(cache), v, o, &Default::default())
+        .expect("render with the cache")
+}
+
+/// An adaptive render (`adaptive.enabled`) through the CLI's dispatch, and its adaptive
+/// report.
+pub fn render_adaptive(
+    scene: Arc<Scene>,
+    v: &Variant,
+    o: &RenderOptions,
+) -> anyhow::Result<rayflow::render_adaptive::AdaptiveReport> {
+    let out = rayflow::render::render_outcome(scene, v, o)?;
+    out.adaptive
+        .ok_or_else(|| anyhow::anyhow!("{}: not an adaptive render", v.source))
+}

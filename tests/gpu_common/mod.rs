@@ -391,3 +391,12 @@ pub fn render_cli(
     std::fs::remove_dir_all(&dir).ok();
     (out, stdout, stderr)
 }
+
+/// A render target of `ctx` (or of `n` logical devices on its adapter: `devices`) with
+/// executor options `g`.
+pub fn target(ctx: &Arc<GpuContext>, g: &rayflow::pipeline::gpu::GpuOptions) -> rayflow::render::Target {
+    rayflow::render::Target::Gpu {
+        ctxs: vec![ctx.clone()],
+        options: g.clone(),
+    }
+}
