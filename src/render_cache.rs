@@ -769,56 +769,6 @@ pub fn gather_at(
     gatherer.gather(res, points, &pixels, first_id, variant, None)
 }
 
-/// The best of `repetitions` timings of `queries` looked up one after another on this thread
-/// (the lookup cost without thread scheduling), and how many found a valid record.
-pub fn time_cpu_lookups(
-    cache: &IrradianceCache,
-    queries: &[(Vec3, Vec3)],
-    repetitions: usize,
-) -> (f64, usize) {
-    let mut best = f64::INFINITY;
-    let mut hits = 0usize;
-    for _ in 0..repetitions {
-        let t0 = Instant::now();
-        hits = queries
-            .iter()
-            .filter(|&&(p, n)| cache.lookup(p, n).is_some())
-            .count();
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
-    (best, hits)
-}
-
-/// Lookup cost per query of each structure over the cache's records on one CPU thread,
-/// queried at the usable G-buffer pixels in pixel order (every k-th, at most 65536;
-/// `rayflow render --lookup-cost`; best of 3 rounds). Lines for stderr.
-pub fn cpu_lookup_cost(built: &BuiltCache) -> Vec<String> {
-    use rayflow_gi::cache::LookupKind;
-    let g = &built.gbuffer;
-    let queries: Vec<(Vec3, Vec3)> = (0..g.usable.len())
-        .filter(|&i| g.usable[i])
-        .map(|i| (g.position[i], g.shading_normal[i]))
-        .collect();
-    // Every k-th query, at most 65536 (the brute-force scan over a big cache is slow).
-    let stride = queries.len().div_ceil(65536).max(1);
-    let queries: Vec<(Vec3, Vec3)> = queries.into_iter().step_by(stride).collect();
-    let mut lines = Vec::new();
-    for kind in LookupKind::ALL {
-        let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
-        let (best, hits) = time_cpu_lookups(&cache, &queries, 3);
-        lines.push(format!(
-            "lookup cost {:>8}: cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
-            kind.name(),
-            best * 1e9 / queries.len().max(1) as f64,
-            queries.len(),
-            hits,
-            cache.records.len(),
-            cache.index.bytes() as f64 / 1024.0
-        ));
-    }
-    lines
-}
-
 pub use crate::cpu_session::scene_resources;
 
 /// The cache of a `direct+cache` or `hybrid` render over `res` on `target` (the GPU's
@@ -842,7 +792,7 @@ pub fn build_on(
         Target::Cpu => {
             let built = build_cache(&res, &features, variant, &build_opts)?;
             if lookup_cost {
-                cpu_lookup_cost(&built).iter().for_each(|l| eprintln!("{l}"));
+                crate::study::lookup_cost::cpu(&built).iter().for_each(|l| eprintln!("{l}"));
             }
             built
         }
@@ -853,7 +803,7 @@ pub fn build_on(
             let built = gpu::build_cache_gpu(ctx.clone(), &res, variant, &build_opts, options, builds)
                 .context("building the irradiance cache on the GPU")?;
             if lookup_cost {
-                gpu::lookup_cost(ctx, &built)?.iter().for_each(|l| eprintln!("{l}"));
+                crate::study::lookup_cost::gpu(ctx, &built)?.iter().for_each(|l| eprintln!("{l}"));
             }
             built
         }

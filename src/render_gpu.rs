@@ -1,7 +1,8 @@
-//! The GPU render driver: the same work order, batches and report as `render::render`, run
-//! by the GPU executor. The scene is uploaded once (BVH2, triangles, materials, lights,
-//! camera, Sobol table), every stage compiled once; per batch the driver writes the work
-//! items (pixel, sample) and the store period, and the bounce loop runs on the GPU.
+//! The GPU session: the same work order, batches and report as the CPU session, run by the
+//! GPU executor (the one driver, `render::render_resources`, makes one per device). The
+//! scene is uploaded once (its accel's tables, triangles, materials, lights, camera, Sobol
+//! table), every stage compiled once; per batch the session writes the work items (pixel,
+//! sample) and the store period, and the bounce loop runs on the GPU.
 //!
 //! What the command line sets beyond the variant ([`crate::setup::Setup`], from the global
 //! `--gpu-*` flags) reaches the contexts opened here (adapter, lowered limits, logical
@@ -373,9 +374,7 @@ impl GpuSession {
     /// is the resources' camera's) for `graph` ([`SessionGraph`]): the variant's integrator
     /// graph, or a cached integrator's graph with the cache's records and structure
     /// uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the cache's
-    /// lookup/miss counters (render_cache::gpu::CACHE_STATS): the session of every GPU
-    /// `hybrid` render (render_hybrid::gpu: single-device, adaptive, several devices) and of
-    /// `direct+cache` (render_cache::gpu).
+    /// lookup/miss counters (render_cache::gpu::CACHE_STATS).
     pub fn from_resources(
         ctx: Arc<GpuContext>,
         (res, build_time): (&rayflow_kernels::SceneResources, Duration),

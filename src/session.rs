@@ -8,10 +8,11 @@
 //! budget at the measured rate, a GPU batch to whole passes at the fitted batch cost) and
 //! feeds its own device (the GPU writes a whole-pass pool's work items once and fills a
 //! partial pool's next batch while the current one runs). The adaptive loop,
-//! [`render_adaptive::adaptive_passes`](crate::render_adaptive::adaptive_passes), drives one
-//! session or several (one per GPU) through the tile scheduler's passes with the same
-//! trait: each session traces its tiles and returns their errors (computed on the host on
-//! the CPU, on the device on the GPU).
+//! [`render_adaptive::adaptive_passes`](crate::render_adaptive::adaptive_passes), drives a
+//! session through the tile scheduler's passes with the same trait: it traces its tiles
+//! and returns their errors (computed on the host on the CPU, on the device on the GPU).
+//! Two composites make several sessions one: [`Devices`] (one per GPU) and [`HandOff`]
+//! (the GPU hybrid's later samples on path tracing's graph).
 
 use std::time::Duration;
 

@@ -96,14 +96,14 @@ fn combinations_without_a_driver_are_errors_naming_their_keys() {
         e.contains("'integrator'") && e.contains("'adaptive.enabled'"),
         "{e}"
     );
-    let e = refused(&[
+    let e = refused(&["backend=\"cpu\"", "gpus=\"2\""]);
+    assert!(e.contains("'gpus'") && e.contains("'backend'"), "{e}");
+    // The adaptive cached render is the hybrid's; a cached render spreads over several GPUs.
+    check_combination(&common::variant(&["integrator=\"hybrid\"", ADAPTIVE])).unwrap();
+    check_combination(&common::variant(&[
         "integrator=\"direct+cache\"",
         "backend=\"gpu\"",
         "gpus=\"2\"",
-    ]);
-    assert!(e.contains("'gpus'"), "{e}");
-    let e = refused(&["backend=\"cpu\"", "gpus=\"2\""]);
-    assert!(e.contains("'gpus'") && e.contains("'backend'"), "{e}");
-    // The adaptive cached render is the hybrid's, and it has a driver.
-    check_combination(&common::variant(&["integrator=\"hybrid\"", ADAPTIVE])).unwrap();
+    ]))
+    .unwrap();
 }

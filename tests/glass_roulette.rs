@@ -1,6 +1,6 @@
 //! Russian roulette inside glass, on the CPU and the GPU: the camera looks through three parallel glass
 //! panes (η = 1.5) at an emitter of radiance 1 that ends the paths it is hit by. With the
-//! default roulette (from bounce 3) a camera path is inside the second pane at its third
+//! roulette from bounce 3 (the test's setting; the default is 5) a camera path is inside the second pane at its third
 //! bounce and inside the third at its fifth, each time with a throughput of 1/η² = 0.44: the
 //! radiance compressed into the glass, not energy lost. The roulette judges throughput ×
 //! eta_scale (kernels/src/material.rs survival_probability), so those paths survive like
@@ -35,7 +35,8 @@ const MAX_VARIANCE_RATIO: f64 = 3.5;
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/glass_panes.toml");
 
 fn variant(sets: &[&str]) -> rayflow::config::Variant {
-    let mut all = vec!["seed=5"];
+    // Roulette from bounce 3, so that it judges paths inside the second and third panes.
+    let mut all = vec!["seed=5", "path.rr_start_depth=3"];
     all.extend_from_slice(sets);
     common::variant(&all)
 }

@@ -33,7 +33,7 @@ fn two_gpus_on_one_adapter_need_logical_devices() {
     assert!(!err.contains("panicked"), "{err}");
     let (out, stdout, err) = render_gpu("gpus2-logical", &["--gpus", "2", "--gpu-logical-devices"]);
     assert!(out.status.success(), "exit code {:?}", out.status);
-    assert!(err.contains("gpus: 2 devices"), "two devices: {err}");
+    assert!(err.contains("on 2 GPUs"), "two devices: {err}");
     assert!(stdout.contains("backend gpu"), "stdout: {stdout}");
 }
 

@@ -9,7 +9,7 @@
 //!   caches on each backend (the GPU's on the GPU), so this also holds their records to the
 //!   CPU's within rounding wherever a lookup lands.
 //! - `path` and `direct` trace the same number of paths on both.
-//! - `direct+cache` adaptive, or over several GPUs, is refused (tests/combinations.rs).
+//! - `direct+cache` adaptive is refused (tests/combinations.rs).
 
 mod common;
 mod gpu_common;
@@ -82,16 +82,14 @@ fn every_integrator_plain_and_adaptive_on_cpu_and_one_or_two_gpus() {
             let what = format!("{integrator}, adaptive {adaptive}");
             let cpu = outcome(integrator, adaptive, "cpu", 1);
             let one = outcome(integrator, adaptive, "gpu", 1);
-            if integrator != "direct+cache" {
-                let two = outcome(integrator, adaptive, "gpu", 2);
-                gpu_common::assert_same_film_bits(
-                    &format!("{what}: 1 and 2 GPUs"),
-                    &one.report,
-                    &two.report,
-                );
-                if let (Some(a), Some(b)) = (&one.adaptive, &two.adaptive) {
-                    assert_eq!(a.sample_map, b.sample_map, "{what}: sample maps");
-                }
+            let two = outcome(integrator, adaptive, "gpu", 2);
+            gpu_common::assert_same_film_bits(
+                &format!("{what}: 1 and 2 GPUs"),
+                &one.report,
+                &two.report,
+            );
+            if let (Some(a), Some(b)) = (&one.adaptive, &two.adaptive) {
+                assert_eq!(a.sample_map, b.sample_map, "{what}: sample maps");
             }
             assert_eq!(one.report.bad_samples, 0, "{what}: non-finite GPU samples");
             if let Some(a) = &cpu.adaptive {

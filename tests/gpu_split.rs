@@ -74,7 +74,10 @@ fn split_equals_fused(scene: &str, base: &[&str], k: u32) {
 #[test]
 fn split_equals_fused_stack_bvh() {
     split_equals_fused("cornell-teapot", &["seed=3"], 1);
-    split_equals_fused("cornell-teapot", &["seed=4"], 8);
+    // Paths of at most four bounces: with K = 8 only some rays come back to traverse, and
+    // a long roulette tail (one path's later bounces, one round each) would hide their
+    // extra rounds in the loop's count.
+    split_equals_fused("cornell-teapot", &["seed=4", "path.max_depth=4"], 8);
 }
 
 #[test]

@@ -6,10 +6,9 @@
 //! left it) on the GPU; placement, neighbour clamping and the lookup structure stay on the
 //! CPU (`build_cache_with`).
 //!
-//! Rendering: `direct+cache` with the cache's records and lookup structure uploaded with the
-//! scene's tables (kernels/src/gpu/cache.rs); the graph — raygen, traverse, intersect,
-//! shadow, shade, cache_lookup, store — runs in batches in the CPU driver's work order, so
-//! both backends take the same samples.
+//! Rendering (a GPU session of the cached integrator's graph, `render::render_resources`):
+//! the cache's records and lookup structure are uploaded with the scene's tables
+//! (kernels/src/gpu/cache.rs).
 //!
 //! `rayflow render --cache-builds N` builds the cache N times (timing: the first build runs
 //! with cold shader caches and idle clocks) and renders with the last; `--lookup-cost`
@@ -588,51 +587,3 @@ pub fn build_cache_gpu(
     Ok(built)
 }
 
-/// Lookup cost per query of each structure over the cache's records, at the usable
-/// G-buffer pixels: GPU (best of 5 dispatches over all of them, wall time from submit to
-/// completion; the brute-force scan over at most 65536 of them) and CPU (one thread, best of
-/// 2 rounds over at most 65536 of them). Lines for stderr.
-pub fn lookup_cost(ctx: &Arc<GpuContext>, built: &BuiltCache) -> Result<Vec<String>> {
-    use rayflow_gi::cache::{IrradianceCache, LookupKind};
-    let g = &built.gbuffer;
-    let queries: Vec<(Vec3, Vec3)> = (0..g.usable.len())
-        .filter(|&i| g.usable[i])
-        .map(|i| (g.position[i], g.shading_normal[i]))
-        .collect();
-    let flat: Vec<([f32; 3], [f32; 3])> = queries
-        .iter()
-        .map(|(p, n)| (p.to_array(), n.to_array()))
-        .collect();
-    // The CPU (and the brute-force scan on the GPU) take every k-th query, at most 65536.
-    let stride = queries.len().div_ceil(65536).max(1);
-    let sub: Vec<(Vec3, Vec3)> = queries.iter().copied().step_by(stride).collect();
-    let sub_flat: Vec<([f32; 3], [f32; 3])> = flat.iter().copied().step_by(stride).collect();
-    let mut lines = Vec::new();
-    for kind in LookupKind::ALL {
-        let cache = IrradianceCache::new(built.cache.records.clone(), kind, built.cache.params);
-        let tables = CacheTables::build(&cache);
-        let k = rayflow_kernels::gpu::cache::CacheQueryKernel::new(ctx.clone(), &tables)?;
-        let gq = if kind == LookupKind::Brute {
-            &sub_flat
-        } else {
-            &flat
-        };
-        let t = k.lookup_timed(gq, 5)?;
-        let gpu_hits = t.results.iter().filter(|r| r.records > 0).count();
-        let (cpu_s, cpu_hits) = super::time_cpu_lookups(&cache, &sub, 2);
-        lines.push(format!(
-            "lookup cost {:>8}: gpu {:.2} ns/query ({:.3} ms for {} queries, {} hits), cpu one thread {:.0} ns/query ({} queries, {} hits); {} records, structure {:.1} KiB",
-            kind.name(),
-            t.best_seconds * 1e9 / gq.len().max(1) as f64,
-            t.best_seconds * 1e3,
-            gq.len(),
-            gpu_hits,
-            cpu_s * 1e9 / sub.len().max(1) as f64,
-            sub.len(),
-            cpu_hits,
-            cache.records.len(),
-            cache.index.bytes() as f64 / 1024.0
-        ));
-    }
-    Ok(lines)
-}

@@ -10,6 +10,7 @@ pub mod build_curve;
 pub mod compare;
 pub mod cpu;
 pub mod gpu;
+pub mod lookup_cost;
 pub mod rays;
 pub mod scenes;
 pub mod table;

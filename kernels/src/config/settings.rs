@@ -17,7 +17,10 @@ pub struct PathSettings {
     pub max_depth: u32,
     /// Russian roulette on or off.
     pub rr: bool,
-    /// First bounce at which roulette may end a path.
+    /// First bounce at which roulette may end a path. Default 5, Mitsuba 3's `rr_depth`: at
+    /// equal time on the GPU it is within ±10 % of 3 on the shared Cornell scenes
+    /// (benches/suites/roulette.toml), and from 3 a smooth glass cube's furnace has 3.9x
+    /// Mitsuba's noise (docs/conformance.md).
     pub rr_start_depth: u32,
 }
 
@@ -26,7 +29,7 @@ impl Default for PathSettings {
         PathSettings {
             max_depth: 1024,
             rr: true,
-            rr_start_depth: 3,
+            rr_start_depth: 5,
         }
     }
 }
