@@ -492,13 +492,17 @@ fn sessions(
         let features = res.scene.features();
         let graph = match graph {
             SessionGraph::Integrator => integrators::build_graph(&features, variant)?,
-            SessionGraph::Hybrid(c) => integrators::build_hybrid_graph(&features, variant, c, None)?,
+            SessionGraph::Hybrid(c) => {
+                integrators::build_hybrid_graph(&features, variant, c, None)?
+            }
             SessionGraph::DirectCache(c) => {
                 integrators::build_direct_cache_graph(&features, variant, c)?
             }
         };
         let size = (opts.width, opts.height);
-        return Ok(Box::new(CpuSession::new(res, size, build_time, graph, variant)));
+        return Ok(Box::new(CpuSession::new(
+            res, size, build_time, graph, variant,
+        )));
     };
     let pixels = (opts.width * opts.height) as u64;
     let total: Option<u64> = match opts.budget {
@@ -511,7 +515,10 @@ fn sessions(
         && !variant.adaptive.enabled
         && from > 0
         && total.is_none_or(|t| t > from);
-    let make = |graph: &SessionGraph, v: &Variant, total: Option<u64>| -> Result<Box<dyn Session + Send>> {
+    let make = |graph: &SessionGraph,
+                v: &Variant,
+                total: Option<u64>|
+     -> Result<Box<dyn Session + Send>> {
         let mut all = ctxs
             .iter()
             .map(|ctx| {
@@ -523,7 +530,13 @@ fn sessions(
                     total.map(|t| t.div_ceil(ctxs.len() as u64)),
                     graph.clone(),
                 )
-                .with_context(|| format!("building the {} GPU session on {}", v.integrator, ctx.describe()))
+                .with_context(|| {
+                    format!(
+                        "building the {} GPU session on {}",
+                        v.integrator,
+                        ctx.describe()
+                    )
+                })
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(match all.len() {

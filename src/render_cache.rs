@@ -792,7 +792,9 @@ pub fn build_on(
         Target::Cpu => {
             let built = build_cache(&res, &features, variant, &build_opts)?;
             if lookup_cost {
-                crate::study::lookup_cost::cpu(&built).iter().for_each(|l| eprintln!("{l}"));
+                crate::study::lookup_cost::cpu(&built)
+                    .iter()
+                    .for_each(|l| eprintln!("{l}"));
             }
             built
         }
@@ -800,16 +802,21 @@ pub fn build_on(
             let ctx = ctxs.first().context("a GPU render over no devices")?;
             crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
             let builds = crate::setup::current().cache_builds.max(1);
-            let built = gpu::build_cache_gpu(ctx.clone(), &res, variant, &build_opts, options, builds)
-                .context("building the irradiance cache on the GPU")?;
+            let built =
+                gpu::build_cache_gpu(ctx.clone(), &res, variant, &build_opts, options, builds)
+                    .context("building the irradiance cache on the GPU")?;
             if lookup_cost {
-                crate::study::lookup_cost::gpu(ctx, &built)?.iter().for_each(|l| eprintln!("{l}"));
+                crate::study::lookup_cost::gpu(ctx, &built)?
+                    .iter()
+                    .for_each(|l| eprintln!("{l}"));
             }
             built
         }
     };
     let (res, miss_passes) = match variant.integrator {
-        Integrator::Hybrid => crate::render_hybrid::miss_passes(res, &features, variant, opts, &mut built)?,
+        Integrator::Hybrid => {
+            crate::render_hybrid::miss_passes(res, &features, variant, opts, &mut built)?
+        }
         _ => (res, Vec::new()),
     };
     let seconds = built.report.total_s + miss_passes.iter().map(|m| m.seconds).sum::<f64>();

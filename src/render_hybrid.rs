@@ -86,7 +86,8 @@ pub(crate) fn miss_passes(
     for pass in 0..c.render_miss_passes {
         if let Budget::Seconds(s) = opts.budget {
             // Never let the cache take more than half a time budget.
-            let spent = built.report.total_s + passes.iter().map(|m: &MissPass| m.seconds).sum::<f64>();
+            let spent =
+                built.report.total_s + passes.iter().map(|m: &MissPass| m.seconds).sum::<f64>();
             if spent > 0.5 * s {
                 break;
             }

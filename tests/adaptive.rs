@@ -6,11 +6,11 @@ mod common;
 
 use std::sync::Arc;
 
+use common::render_adaptive;
 use rayflow::gi::tiles::tiles;
 use rayflow::image_io::read_exr;
 use rayflow::metrics::rel_mse;
 use rayflow::render::{Budget, RenderOptions};
-use common::render_adaptive;
 
 fn options(w: u32, h: u32, spp: u32) -> RenderOptions {
     RenderOptions {

@@ -8,6 +8,7 @@ mod gpu_common;
 use std::mem::{offset_of, size_of};
 use std::sync::Arc;
 
+use common::render_adaptive;
 use rayflow::config::{Backend, Variant};
 use rayflow::gi::adaptive::{
     tile_error, Criterion, PixelSums, SchedulerSettings, TileScheduler, TILE_STATS_WGSL,
@@ -18,7 +19,6 @@ use rayflow::render::{Budget, RenderOptions};
 use rayflow::render_adaptive::gpu::{
     pass_batches, tile_job, GpuTileStats, TileJob, TileStatsParams,
 };
-use common::render_adaptive;
 use rayflow::render_gpu::GpuSession;
 
 #[test]

@@ -619,7 +619,9 @@ fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
         .unwrap();
     let cpu = rayflow::render::render(scene.clone(), &v, &o).unwrap();
     let target = gpu_common::target(&ctx, &GpuOptions::default());
-    let gpu = rayflow::render::render_on(&target, scene, &v, &o).unwrap().report;
+    let gpu = rayflow::render::render_on(&target, scene, &v, &o)
+        .unwrap()
+        .report;
     for (name, r) in [("cpu", &cpu), ("gpu", &gpu)] {
         assert!(r.spp >= 1.0, "{name}: {} spp", r.spp);
         let lit = gpu_common::stats(r).iter().filter(|x| x.0 > 0.0).count();

@@ -37,9 +37,7 @@ fn an_armed_gpu_run_warms_the_clocks_once() {
         let v = common::variant(set);
         let before = clock_warmups_taken();
         let scene = common::scene_arc("cornell");
-        let render = |scene| match what {
-            _ => rayflow::render::render(scene, &v, &o),
-        };
+        let render = |scene| rayflow::render::render(scene, &v, &o);
         render(scene.clone()).expect("unarmed render");
         assert_eq!(
             clock_warmups_taken(),

@@ -186,7 +186,10 @@ fn gpu_adaptive_hybrid_matches_cpu_adaptive_hybrid_with_the_same_cache() {
     );
     let target = gpu_common::target(&ctx, &GpuOptions::default());
     let mut out = common::render_with_cache(&target, &scene, built.cache.clone(), &v, &o);
-    let (gpu, info) = (out.adaptive.expect("gpu adaptive hybrid"), out.gpu.remove(0));
+    let (gpu, info) = (
+        out.adaptive.expect("gpu adaptive hybrid"),
+        out.gpu.remove(0),
+    );
     assert_eq!(gpu.report.backend, "gpu");
     assert!(
         gpu.report.graph_text.contains("cache_lookup"),

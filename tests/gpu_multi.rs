@@ -247,7 +247,9 @@ fn adaptive_hybrid_over_two_logical_devices_equals_one() {
     .unwrap();
     let cache = built.cache.clone();
     assert!(!cache.records.is_empty(), "an empty cache tests nothing");
-    let one = render_over(&ctx, 1, &scene, Some(cache.clone()), &v, &o).adaptive.unwrap();
+    let one = render_over(&ctx, 1, &scene, Some(cache.clone()), &v, &o)
+        .adaptive
+        .unwrap();
     let two = render_over(&ctx, 2, &scene, Some(cache), &v, &o);
     let (two, infos) = (two.adaptive.unwrap(), two.gpu);
     eprintln!("adaptive hybrid: {} records", built.cache.records.len());

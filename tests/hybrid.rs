@@ -153,7 +153,10 @@ fn render_miss_passes_run_only_when_asked_and_keep_the_image() {
         plain.cache.as_ref().unwrap().miss_passes.len()
     );
     let built = plain.cache.as_ref().unwrap().built.report.records;
-    assert_eq!(plain.cache.as_ref().unwrap().built.cache.records.len(), built);
+    assert_eq!(
+        plain.cache.as_ref().unwrap().built.cache.records.len(),
+        built
+    );
 
     let with = run(&["integrator=hybrid", "cache.render_miss_passes=2"]);
     let passes = &with.cache.as_ref().unwrap().miss_passes;

@@ -196,7 +196,11 @@ fn cache_furnace_on_the_cpu() {
     let v = common::variant(&["integrator=hybrid", "backend=cpu", "cache.gather_rr=false"]);
     let o = common::spp_options(16, 16, 16);
     let out = rayflow::render::render_outcome(scene, &v, &o).expect("hybrid");
-    assert_furnace("cpu furnace", &out.cache.as_ref().unwrap().built, &out.report);
+    assert_furnace(
+        "cpu furnace",
+        &out.cache.as_ref().unwrap().built,
+        &out.report,
+    );
 }
 
 #[test]
@@ -207,7 +211,11 @@ fn cache_furnace_on_the_gpu() {
     let o = common::spp_options(16, 16, 16);
     let out = rayflow::render::render_outcome(scene, &v, &o).expect("hybrid");
     assert_eq!(out.report.backend, "gpu");
-    assert_furnace("gpu furnace", &out.cache.as_ref().unwrap().built, &out.report);
+    assert_furnace(
+        "gpu furnace",
+        &out.cache.as_ref().unwrap().built,
+        &out.report,
+    );
 }
 
 /// A box standing on a floor and a flat-shaded pillar: gather rays from the floor beside

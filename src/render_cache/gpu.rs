@@ -34,8 +34,8 @@ use rayflow_kernels::SceneResources;
 use rayflow_scenes::MaterialKind;
 
 use super::{
-    assemble_records, build_cache_with, profiling, sizes, BuiltCache,
-    CacheBuildOptions, CachePasses, GBuffer,
+    assemble_records, build_cache_with, profiling, sizes, BuiltCache, CacheBuildOptions,
+    CachePasses, GBuffer,
 };
 use crate::integrators;
 
@@ -586,4 +586,3 @@ pub fn build_cache_gpu(
     }
     Ok(built)
 }
-

@@ -394,7 +394,10 @@ pub fn render_cli(
 
 /// A render target of `ctx` (or of `n` logical devices on its adapter: `devices`) with
 /// executor options `g`.
-pub fn target(ctx: &Arc<GpuContext>, g: &rayflow::pipeline::gpu::GpuOptions) -> rayflow::render::Target {
+pub fn target(
+    ctx: &Arc<GpuContext>,
+    g: &rayflow::pipeline::gpu::GpuOptions,
+) -> rayflow::render::Target {
     rayflow::render::Target::Gpu {
         ctxs: vec![ctx.clone()],
         options: g.clone(),
