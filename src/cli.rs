@@ -99,6 +99,8 @@ pub enum Command {
     Graph(GraphArgs),
     /// Compare two EXR images: RMSE, relMSE, SMAPE, FLIP, mean luminance, heatmap.
     Compare(CompareArgs),
+    /// Join the parts of a render (`render --part K/N`) into its image.
+    Merge(crate::parts::MergeArgs),
     /// Render or extend a reference image (unbiased path, CPU, resumable).
     Reference(ReferenceArgs),
     /// Run a benchmark suite: variants × budgets against references; CSV, JSON, plots, summary.
@@ -258,6 +260,12 @@ pub struct RenderArgs {
     /// Linear float EXR output; the name must end in .exr.
     #[arg(long)]
     pub exr: Option<PathBuf>,
+    /// Render part K of N of the image (K from 0: a Slurm array's SLURM_ARRAY_TASK_ID, a
+    /// Kubernetes indexed Job's JOB_COMPLETION_INDEX), with --spp and --exr: the partial
+    /// EXR, its film sums (.film) and its sidecar, which `rayflow merge` joins into the
+    /// one-process image, bit for bit.
+    #[arg(long, requires = "exr", requires = "spp")]
+    pub part: Option<crate::render::Part>,
     /// PNG exposure in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,

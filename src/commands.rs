@@ -17,6 +17,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => cmd_render(a),
         Command::Graph(a) => cmd_graph(a),
         Command::Compare(a) => cmd_compare(a),
+        Command::Merge(a) => crate::parts::cmd_merge(a),
         Command::Reference(a) => crate::reference::cmd_reference(a),
         Command::Bench(a) => crate::bench::cmd_bench(a),
         Command::Study(a) => crate::study::run(a),
@@ -105,6 +106,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         budget,
         progress: !a.quiet,
         tile: 16,
+        part: a.part,
     };
     anyhow::ensure!(
         a.sample_map.is_none() || variant.adaptive.enabled,
@@ -190,9 +192,17 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     if let Some(p) = &a.exr {
         image_io::write_exr(p, &image)?;
     }
+    if let (Some(_), Some(exr)) = (a.part, &a.exr) {
+        // The raw sums `rayflow merge` adds.
+        crate::reference::write_film(&crate::reference::film_path(exr), &report.film)?;
+        println!("wrote {}", crate::reference::film_path(exr).display());
+    }
     let sidecar_for: &Path = a.exr.as_deref().or(png.as_deref()).expect("an output");
     let sidecar = image_io::sidecar_path(sidecar_for);
     let mut sidecar_json = render_sidecar(&a.scene, &variant, &report, &image);
+    if let (Some(part), Some(obj)) = (a.part, sidecar_json.as_object_mut()) {
+        obj.insert("part".into(), crate::parts::part_json(part, &scene, &variant, &report));
+    }
     if let (Some(c), Some(obj)) = (&cache, sidecar_json.as_object_mut()) {
         obj.insert("cache".into(), serde_json::to_value(&c.report)?);
     }

@@ -15,6 +15,7 @@ pub mod image_io;
 pub mod integrators;
 pub mod memory;
 pub mod metrics;
+pub mod parts;
 pub mod plot;
 pub mod reference;
 pub mod render;

@@ -169,6 +169,7 @@ pub fn render_reference(
         budget,
         progress,
         tile: 16,
+        part: None,
     };
     let resume = Resume {
         start_sample: start,

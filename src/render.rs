@@ -61,6 +61,37 @@ pub struct RenderOptions {
     pub progress: bool,
     /// Screen tile size for the work order.
     pub tile: u32,
+    /// The share of the image this process renders (`--part K/N`); None: all of it.
+    pub part: Option<Part>,
+}
+
+/// Part `index` of `count` of an image (`--part K/N`, K from 0): the pixels that device
+/// `index` of `count` would trace ([`Devices`]: runs of the Z-ordered pixels dealt out in
+/// turn, so each part is spread over the image and costs about the same). The films of the
+/// parts add up to the one-process film bit for bit (`rayflow merge`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Part {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl std::str::FromStr for Part {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Part, String> {
+        let bad = || format!("'{s}': expected K/N with 0 <= K < N (the K-th of N parts, from 0)");
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        match index < count {
+            true => Ok(Part { index, count }),
+            false => Err(bad()),
+        }
+    }
+}
+
+impl std::fmt::Display for Part {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
 }
 
 /// The accumulated film: per-pixel sums as the store stage wrote them.
@@ -428,6 +459,14 @@ pub fn render_resources(
         _ => SessionGraph::Integrator,
     };
     let mut session = sessions(target, (res, build_time), graph, variant, &render_opts)?;
+    if let Some(part) = opts.part {
+        anyhow::ensure!(
+            !variant.adaptive.enabled && matches!(opts.budget, Budget::Spp(_)),
+            "{}: --part {part}: a render splits into parts with --spp and without adaptive.enabled (a time budget or the adaptive scheduler decides its samples from the whole image)",
+            variant.source
+        );
+        session = Box::new(Devices::part(session, part.index as usize, part.count as usize)?);
+    }
     let adaptive = match variant.adaptive.enabled {
         true => Some(adaptive_passes(&mut session, variant, &render_opts)?),
         false => None,

@@ -162,6 +162,8 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
     }
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        // A pass is the order's pixels: the whole film's, or a part's (`Devices::part`).
+        self.pixels = order.len() as u64;
         // `total` is where the render's work ends (items are global indices): the first
         // session's ends at the boundary at the latest.
         let b = self.boundary();
@@ -288,9 +290,17 @@ const RUNS_PER_DEVICE: usize = 8;
 /// are thus added on one device in ascending sample order, as one device adds them, and
 /// the films add on the host (the other devices hold exact zeros there): the image is the
 /// single device's, bit for bit, whatever the number of devices.
+///
+/// The same dealing makes a part of a render (`--part K/N`, [`Devices::part`]): one session
+/// that takes share K of N, the pixels device K of N would trace.
 pub struct Devices<S> {
     pub sessions: Vec<S>,
-    /// Each device's pixels, in the global order's order.
+    /// Shares the global order is dealt into, and the share each session takes.
+    shares: usize,
+    share_of: Vec<usize>,
+    /// Pixels of the global order (a pass).
+    pixels: u64,
+    /// Each session's pixels, in the global order's order.
     orders: Vec<Vec<u32>>,
     /// `prefix[d][i]`: device d's pixels among the first i of the global order.
     prefix: Vec<Vec<u32>>,
@@ -307,11 +317,24 @@ impl<S: Session + Send> Devices<S> {
             "device sessions of different film sizes"
         );
         Ok(Devices {
+            shares: sessions.len(),
+            share_of: (0..sessions.len()).collect(),
             sessions,
+            pixels: 0,
             orders: Vec::new(),
             prefix: Vec::new(),
             owner: Vec::new(),
         })
+    }
+
+    /// Share `index` of `count` through `session` alone: part `index` of a render split into
+    /// `count` parts.
+    pub fn part(session: S, index: usize, count: usize) -> Result<Self> {
+        anyhow::ensure!(index < count, "part {index} of {count}");
+        let mut d = Devices::new(vec![session])?;
+        d.shares = count;
+        d.share_of = vec![index];
+        Ok(d)
     }
 
     /// Device `d`'s local work index of global work item `g` (`p` pixels in a pass).
@@ -328,14 +351,22 @@ impl<S: Session + Send> Session for Devices<S> {
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
         let n = self.sessions.len();
-        let run = order.len().div_ceil(RUNS_PER_DEVICE * n).max(1);
+        let run = order.len().div_ceil(RUNS_PER_DEVICE * self.shares).max(1);
+        // The session taking each share, if one does.
+        let mut taker = vec![None; self.shares];
+        for (d, &s) in self.share_of.iter().enumerate() {
+            taker[s] = Some(d);
+        }
+        self.pixels = order.len() as u64;
         self.orders = vec![Vec::new(); n];
         self.prefix = vec![Vec::with_capacity(order.len() + 1); n];
         for (i, &px) in order.iter().enumerate() {
             for (d, pre) in self.prefix.iter_mut().enumerate() {
                 pre.push(self.orders[d].len() as u32);
             }
-            self.orders[(i / run) % n].push(px);
+            if let Some(d) = taker[(i / run) % self.shares] {
+                self.orders[d].push(px);
+            }
         }
         for (d, pre) in self.prefix.iter_mut().enumerate() {
             pre.push(self.orders[d].len() as u32);
@@ -354,7 +385,7 @@ impl<S: Session + Send> Session for Devices<S> {
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
         // The passes every device's next batch holds (all take the same ones).
-        let p: u64 = self.orders.iter().map(|o| o.len() as u64).sum();
+        let p = self.pixels;
         let passes = (0..self.sessions.len())
             .filter(|&d| !self.orders[d].is_empty())
             .map(|d| {
@@ -405,6 +436,10 @@ impl<S: Session + Send> Session for Devices<S> {
         tiles: &[(usize, u32)],
         criterion: Criterion,
     ) -> Result<(u64, Vec<f32>)> {
+        anyhow::ensure!(
+            self.shares == self.sessions.len(),
+            "an adaptive render does not split into parts (its scheduler decides from every tile)"
+        );
         // Each device's share of the pass: (index in the pass, tile, samples). A tile stays
         // with the device it was first handed to (the one with the fewest tiles of that pass
         // so far) for as long as it is active, so its film and statistics stay there.

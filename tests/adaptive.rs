@@ -19,6 +19,7 @@ fn options(w: u32, h: u32, spp: u32) -> RenderOptions {
         budget: Budget::Spp(spp),
         progress: false,
         tile: 16,
+        part: None,
     }
 }
 

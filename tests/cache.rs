@@ -274,6 +274,7 @@ fn direct_plus_cache_matches_the_cornell_reference_with_every_lookup() {
         budget: Budget::Spp(32),
         progress: false,
         tile: 16,
+        part: None,
     };
     let mut images = Vec::new();
     for lookup in ["octree", "kdtree", "hashgrid"] {

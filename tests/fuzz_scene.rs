@@ -37,6 +37,7 @@ fn check_scene(dir: &std::path::Path, text: &str) -> Result<(), TestCaseError> {
                 budget: Budget::Spp(1),
                 progress: false,
                 tile: 16,
+                part: None,
             };
             match render(Arc::new(scene), &Variant::default(), &opts) {
                 Ok(r) => {

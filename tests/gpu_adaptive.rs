@@ -179,6 +179,7 @@ fn gpu_adaptive_sample_map_equals_cpu() {
         budget: Budget::Spp(64),
         progress: false,
         tile: 16,
+        part: None,
     };
     for crit in ["odd-even", "normalised"] {
         let cpu =
@@ -208,6 +209,7 @@ fn gpu_time_budget_gives_every_tile_its_minimum_passes() {
         budget: Budget::Seconds(1e-4),
         progress: false,
         tile: 16,
+        part: None,
     };
     let r = render_adaptive(scene, &adaptive_variant(Backend::Gpu, "odd-even"), &o).unwrap();
     assert_eq!(r.report.backend, "gpu");

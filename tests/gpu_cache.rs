@@ -262,6 +262,7 @@ fn gpu_direct_cache_render_matches_the_cpu_for_each_lookup() {
         budget: Budget::Spp(8),
         progress: false,
         tile: 16,
+        part: None,
     };
     for lookup in ["octree", "kdtree", "hashgrid"] {
         let v = Variant::default()
@@ -613,6 +614,7 @@ fn direct_cache_with_a_spent_time_budget_still_renders_one_pass() {
         budget: Budget::Seconds(1e-6),
         progress: false,
         tile: 16,
+        part: None,
     };
     let v = Variant::default()
         .with_overrides(&["integrator=\"direct+cache\"".into()])

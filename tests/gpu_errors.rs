@@ -217,6 +217,7 @@ fn lost_device_is_an_error_not_a_panic() {
         budget: Budget::Spp(1),
         progress: false,
         tile: 16,
+        part: None,
     };
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         rayflow::render_gpu::render_on(

@@ -42,6 +42,7 @@ fn render_with(ctx: Arc<GpuContext>, scene: &Arc<Scene>, v: &Variant) -> RenderR
         budget: Budget::Spp(2),
         progress: false,
         tile: 16,
+        part: None,
     };
     let (r, _) = render_on(ctx, scene.clone(), v, &o, &GpuOptions::default()).unwrap();
     r

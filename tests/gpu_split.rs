@@ -21,6 +21,7 @@ fn opts(size: u32, spp: u32) -> RenderOptions {
         budget: Budget::Spp(spp),
         progress: false,
         tile: 16,
+        part: None,
     }
 }
 

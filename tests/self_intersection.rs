@@ -67,6 +67,7 @@ fn setup() -> (Arc<rayflow::scenes::Scene>, Variant, RenderOptions) {
         budget: Budget::Spp(1),
         progress: false,
         tile: 16,
+        part: None,
     };
     (scene, variant, opts)
 }

@@ -165,6 +165,7 @@ fn big_renders_stream_through_a_bounded_path_pool() {
                 budget: Budget::Spp(1),
                 progress: false,
                 tile: 16,
+                part: None,
             },
         )
         .unwrap();

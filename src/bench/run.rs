@@ -524,6 +524,7 @@ fn warm_up(
         },
         progress: false,
         tile: 16,
+        part: None,
     };
     for _ in 0..runs {
         render_measuring_cache(scene, v, &opts).context("warm-up render")?;
@@ -550,6 +551,7 @@ fn measure(
         },
         progress: false,
         tile: 16,
+        part: None,
     };
     let (report, cache) = render_measuring_cache(scene, v, &opts)?;
     let img = report.film.image();

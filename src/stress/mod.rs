@@ -249,6 +249,7 @@ pub fn render_check(
         budget: Budget::Spp(opts.render_spp),
         progress: false,
         tile: 16,
+        part: None,
     };
     let r = render(scene.clone(), variant, &ro)?;
     let f = &r.film;

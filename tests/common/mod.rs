@@ -28,6 +28,7 @@ pub fn spp_options(width: u32, height: u32, spp: u32) -> RenderOptions {
         budget: Budget::Spp(spp),
         progress: false,
         tile: 16,
+        part: None,
     }
 }
 

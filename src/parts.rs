@@ -1,0 +1,217 @@
+//! A render in parts and their merge: `rayflow render … --spp S --exr part_K.exr --part K/N`
+//! renders the pixels that device K of N would trace (`session::Devices::part`), and writes
+//! the partial EXR, its raw film sums (`.film`) and its sidecar, whose `part` object holds the
+//! part and the render's identity (the scene's fingerprint, the film size, the samples and
+//! the whole variant). `rayflow merge part_*.exr -o image.exr` checks that the parts belong to
+//! one render (one identity, every K of N exactly once, no pixel in two parts) before it
+//! writes anything, then adds their films: every pixel's samples were added on one part in
+//! ascending order and the other parts hold exact zeros there, so the merged image is the
+//! one-process render's, bit for bit.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use rayflow_kernels::config::Variant;
+use rayflow_scenes::Scene;
+use serde_json::{json, Value};
+
+use crate::image_io;
+use crate::reference::{film_path, read_film, scene_fingerprint, write_film};
+use crate::render::{Film, Part, RenderReport};
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The parts' EXR files (`render --part K/N --exr …`); each one's .film and .json lie
+    /// beside it.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// The merged image, a name ending in .exr; its .film and .json go beside it.
+    #[arg(short = 'o', long)]
+    pub output: PathBuf,
+}
+
+/// The `part` object of a part's sidecar.
+pub fn part_json(part: Part, scene: &Scene, variant: &Variant, report: &RenderReport) -> Value {
+    json!({
+        "index": part.index,
+        "count": part.count,
+        "identity": {
+            "scene_fingerprint": format!("{:016x}", scene_fingerprint(scene)),
+            "width": report.film.width,
+            "height": report.film.height,
+            "spp": report.spp,
+            "variant": serde_json::to_value(variant).unwrap_or(Value::Null),
+        },
+    })
+}
+
+/// One part as read back: its file, index, count and identity, and its film.
+struct PartFile {
+    exr: PathBuf,
+    index: u64,
+    count: u64,
+    identity: Value,
+    film: Film,
+}
+
+fn read_part(exr: &Path) -> Result<PartFile> {
+    let sidecar = image_io::sidecar_path(exr);
+    let text = std::fs::read_to_string(&sidecar)
+        .with_context(|| format!("{}: its sidecar {}", exr.display(), sidecar.display()))?;
+    let v: Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not JSON", sidecar.display()))?;
+    let Some(part) = v.get("part") else {
+        bail!(
+            "{}: not a part of a render (its sidecar {} has no 'part'; render with --part K/N)",
+            exr.display(),
+            sidecar.display()
+        );
+    };
+    let num = |k: &str| {
+        part.get(k)
+            .and_then(Value::as_u64)
+            .with_context(|| format!("{}: 'part.{k}' missing or not a count", sidecar.display()))
+    };
+    let (index, count) = (num("index")?, num("count")?);
+    let identity = part
+        .get("identity")
+        .cloned()
+        .with_context(|| format!("{}: 'part.identity' missing", sidecar.display()))?;
+    let film = read_film(&film_path(exr))
+        .with_context(|| format!("{}: its film sums", exr.display()))?;
+    Ok(PartFile {
+        exr: exr.to_path_buf(),
+        index,
+        count,
+        identity,
+        film,
+    })
+}
+
+/// The keys whose values differ between two identities, for the error.
+fn differences(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            for k in x.keys().chain(y.keys().filter(|k| !x.contains_key(*k))) {
+                let null = Value::Null;
+                let name = format!("{prefix}{k}");
+                differences(
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                    &format!("{name}."),
+                    out,
+                );
+            }
+        }
+        _ if a != b => out.push(format!("{} ({a} against {b})", prefix.trim_end_matches('.'))),
+        _ => {}
+    }
+}
+
+/// The film of the render the parts at `paths` make up, after checking that they belong to
+/// one render: one identity, every part of it exactly once, no pixel traced in two.
+pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
+    let first = read_part(paths.first().context("no parts to merge")?)?;
+    let mut seen: BTreeMap<u64, PathBuf> = BTreeMap::new();
+    let mut film = first.film.clone();
+    film.sum.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
+    film.sum_odd.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
+    film.sum_even.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
+    film.count.iter_mut().for_each(|c| *c = 0);
+    let identity = first.identity.clone();
+    let count = first.count;
+    let mut parts = vec![first];
+    for p in &paths[1..] {
+        parts.push(read_part(p)?);
+    }
+    for p in &parts {
+        if p.count != count || p.identity != identity {
+            let mut diff = Vec::new();
+            if p.count != count {
+                diff.push(format!("the part count ({} against {count})", p.count));
+            }
+            differences(&p.identity, &identity, "", &mut diff);
+            bail!(
+                "{}: not a part of the same render as {}: {}",
+                p.exr.display(),
+                parts[0].exr.display(),
+                diff.join(", ")
+            );
+        }
+        if p.index >= count {
+            bail!("{}: part {} of {count} is out of range", p.exr.display(), p.index);
+        }
+        if let Some(other) = seen.insert(p.index, p.exr.clone()) {
+            bail!(
+                "{}: part {}/{count} is given twice (also {})",
+                p.exr.display(),
+                p.index,
+                other.display()
+            );
+        }
+        let f = &p.film;
+        if (f.width, f.height) != (film.width, film.height) || f.count.len() != film.count.len() {
+            bail!(
+                "{}: a film of {}x{} in a render of {}x{}",
+                p.exr.display(),
+                f.width,
+                f.height,
+                film.width,
+                film.height
+            );
+        }
+        if let Some(i) = (0..f.count.len()).find(|&i| f.count[i] > 0 && film.count[i] > 0) {
+            bail!(
+                "{}: pixel ({}, {}) was traced by another part too",
+                p.exr.display(),
+                i as u32 % film.width,
+                i as u32 / film.width
+            );
+        }
+        film.add(f);
+    }
+    let missing: Vec<String> = (0..count)
+        .filter(|k| !seen.contains_key(k))
+        .map(|k| format!("{k}/{count}"))
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "{} parts given, {count} make the render: missing {}",
+            parts.len(),
+            missing.join(", ")
+        );
+    }
+    Ok((film, identity))
+}
+
+pub fn cmd_merge(a: MergeArgs) -> Result<()> {
+    // Nothing is written unless every check passes.
+    image_io::check_exr_path(&a.output).map_err(|e| anyhow::anyhow!("-o {e}"))?;
+    let (film, identity) = merge(&a.parts)?;
+    let image = film.image();
+    image_io::write_exr(&a.output, &image)?;
+    let film_file = film_path(&a.output);
+    write_film(&film_file, &film)?;
+    let sidecar = image_io::sidecar_path(&a.output);
+    image_io::write_sidecar(
+        &sidecar,
+        &json!({
+            "merged_parts": a.parts.len(),
+            "identity": identity,
+            "mean_luminance": image.mean_luminance(),
+        }),
+    )?;
+    println!(
+        "merged {} parts into {} ({}x{})",
+        a.parts.len(),
+        a.output.display(),
+        film.width,
+        film.height
+    );
+    for p in [&a.output, &film_file, &sidecar] {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
