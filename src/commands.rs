@@ -201,7 +201,10 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     let sidecar = image_io::sidecar_path(sidecar_for);
     let mut sidecar_json = render_sidecar(&a.scene, &variant, &report, &image);
     if let (Some(part), Some(obj)) = (a.part, sidecar_json.as_object_mut()) {
-        obj.insert("part".into(), crate::parts::part_json(part, &scene, &variant, &report));
+        obj.insert(
+            "part".into(),
+            crate::parts::part_json(part, &scene, &variant, &report),
+        );
     }
     if let (Some(c), Some(obj)) = (&cache, sidecar_json.as_object_mut()) {
         obj.insert("cache".into(), serde_json::to_value(&c.report)?);

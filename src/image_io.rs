@@ -230,15 +230,22 @@ impl LdrFormat {
 pub fn write_exr(path: &Path, img: &RgbImage) -> Result<(), ImageError> {
     check_exr_path(path)?;
     img.check_len(path)?;
+    use exr::prelude::*;
     let w = img.width as usize;
-    exr::prelude::write_rgb_file(path, w, img.height as usize, |x, y| {
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let p = img.data[y * w + x];
         (p[0], p[1], p[2])
-    })
-    .map_err(|source| ImageError::ExrWrite {
-        path: path.to_path_buf(),
-        source,
-    })
+    });
+    // Blocks compressed on one thread, in order: the same image gives the same file bytes
+    // whatever the thread count (parallel compression may write its blocks in any order).
+    Image::from_channels((w, img.height as usize), channels)
+        .write()
+        .non_parallel()
+        .to_file(path)
+        .map_err(|source| ImageError::ExrWrite {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 /// Reads the R, G, B channels (any of f16/f32/u32 samples, converted to f32) of the first

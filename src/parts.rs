@@ -60,8 +60,8 @@ fn read_part(exr: &Path) -> Result<PartFile> {
     let sidecar = image_io::sidecar_path(exr);
     let text = std::fs::read_to_string(&sidecar)
         .with_context(|| format!("{}: its sidecar {}", exr.display(), sidecar.display()))?;
-    let v: Value = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not JSON", sidecar.display()))?;
+    let v: Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", sidecar.display()))?;
     let Some(part) = v.get("part") else {
         bail!(
             "{}: not a part of a render (its sidecar {} has no 'part'; render with --part K/N)",
@@ -79,8 +79,8 @@ fn read_part(exr: &Path) -> Result<PartFile> {
         .get("identity")
         .cloned()
         .with_context(|| format!("{}: 'part.identity' missing", sidecar.display()))?;
-    let film = read_film(&film_path(exr))
-        .with_context(|| format!("{}: its film sums", exr.display()))?;
+    let film =
+        read_film(&film_path(exr)).with_context(|| format!("{}: its film sums", exr.display()))?;
     Ok(PartFile {
         exr: exr.to_path_buf(),
         index,
@@ -105,7 +105,10 @@ fn differences(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
                 );
             }
         }
-        _ if a != b => out.push(format!("{} ({a} against {b})", prefix.trim_end_matches('.'))),
+        _ if a != b => out.push(format!(
+            "{} ({a} against {b})",
+            prefix.trim_end_matches('.')
+        )),
         _ => {}
     }
 }
@@ -141,7 +144,11 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
             );
         }
         if p.index >= count {
-            bail!("{}: part {} of {count} is out of range", p.exr.display(), p.index);
+            bail!(
+                "{}: part {} of {count} is out of range",
+                p.exr.display(),
+                p.index
+            );
         }
         if let Some(other) = seen.insert(p.index, p.exr.clone()) {
             bail!(

@@ -80,7 +80,10 @@ impl std::str::FromStr for Part {
     fn from_str(s: &str) -> std::result::Result<Part, String> {
         let bad = || format!("'{s}': expected K/N with 0 <= K < N (the K-th of N parts, from 0)");
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        let (index, count) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
         match index < count {
             true => Ok(Part { index, count }),
             false => Err(bad()),
@@ -465,7 +468,11 @@ pub fn render_resources(
             "{}: --part {part}: a render splits into parts with --spp and without adaptive.enabled (a time budget or the adaptive scheduler decides its samples from the whole image)",
             variant.source
         );
-        session = Box::new(Devices::part(session, part.index as usize, part.count as usize)?);
+        session = Box::new(Devices::part(
+            session,
+            part.index as usize,
+            part.count as usize,
+        )?);
     }
     let adaptive = match variant.adaptive.enabled {
         true => Some(adaptive_passes(&mut session, variant, &render_opts)?),
