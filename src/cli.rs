@@ -164,6 +164,18 @@ pub struct BenchArgs {
     /// Check the suite and list the runs (and what would be skipped, and why); render nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Print the suite's runs as jobs, one command line each (`--run I` into OUT), for a
+    /// scheduler to run anywhere; render nothing.
+    #[arg(long, conflicts_with_all = ["run", "collect", "dry_run"])]
+    pub jobs: bool,
+    /// Run only run I of the suite (in the order of `--jobs`) and write its record to
+    /// OUT/runs/I.json.
+    #[arg(long, conflicts_with = "collect")]
+    pub run: Option<usize>,
+    /// Build results.csv, results.json, the plots and summary.md in OUT from the records the
+    /// jobs (`--run I`) wrote there; render no run.
+    #[arg(long)]
+    pub collect: bool,
     /// Between runs only wait for the GPU, without the tiny probe submission that lets wgpu
     /// free the finished run's buffers then rather than during the next run (for
     /// comparison).

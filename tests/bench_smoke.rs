@@ -346,3 +346,50 @@ fn warm_up_renders_leave_the_timed_runs_images_unchanged() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The suite as jobs (`--jobs`, `--run I`, `--collect`): each job runs one run into the
+/// shared folder, and the collected results are the one-process suite's, run for run (the
+/// same rows and images, so the same errors); a missing record names its run.
+#[test]
+fn the_suite_as_jobs_collects_to_the_one_process_results() {
+    let dir = tmp_dir("jobs");
+    let p = write_suite(&dir, MINI);
+    let suite = Suite::load(&p).unwrap();
+    let whole = run_suite(&suite, &dir.join("whole"), &BenchOptions::default()).unwrap();
+    let out = dir.join("jobs");
+    let lines = rayflow::bench::run::job_lines(&suite, &out, &[]);
+    assert_eq!(lines.len(), whole.runs.len());
+    assert!(lines[1].ends_with("--run 1 --quiet"), "{}", lines[1]);
+    let opts = |i: Option<usize>| BenchOptions {
+        reference_dir: Some(dir.join("whole/references")),
+        only_run: i,
+        ..BenchOptions::default()
+    };
+    // The last job alone first: its record is there, the others are missing.
+    run_suite(&suite, &out, &opts(Some(1))).unwrap();
+    let e = format!(
+        "{:#}",
+        rayflow::bench::run::collect(&suite, &out, &opts(None)).unwrap_err()
+    );
+    assert!(e.contains("runs 0 are missing"), "{e}");
+    run_suite(&suite, &out, &opts(Some(0))).unwrap();
+    let e = format!("{:#}", run_suite(&suite, &out, &opts(Some(2))).unwrap_err());
+    assert!(e.contains("--run 2") && e.contains("2 runs"), "{e}");
+    let jobs = rayflow::bench::run::collect(&suite, &out, &opts(None)).unwrap();
+    assert_eq!(jobs.runs.len(), whole.runs.len());
+    for (a, b) in whole.runs.iter().zip(&jobs.runs) {
+        assert_eq!(
+            (&a.scene, &a.variant, a.budget, a.rep, &a.status),
+            (&b.scene, &b.variant, b.budget, b.rep, &b.status)
+        );
+        assert_eq!(
+            a.rel_mse, b.rel_mse,
+            "{} {}: the same image",
+            a.scene, a.variant
+        );
+    }
+    for f in ["results.csv", "results.json", "summary.md"] {
+        assert!(out.join(f).exists(), "{f} collected");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

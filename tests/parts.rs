@@ -42,7 +42,10 @@ fn assert_parts_make_the_whole(what: &str, sets: &[&str], n: u32) {
         let overlap = (0..part.film.count.len())
             .filter(|&i| part.film.count[i] > 0 && sum.film.count[i] > 0)
             .count();
-        assert_eq!(overlap, 0, "{what}: part {k}/{n} overlaps the parts before it");
+        assert_eq!(
+            overlap, 0,
+            "{what}: part {k}/{n} overlaps the parts before it"
+        );
         sum.film.add(&part.film);
     }
     gpu_common::assert_same_film_bits(&format!("{what}, {n} parts"), &whole, &sum);
@@ -54,7 +57,10 @@ fn cpu_parts_add_up_to_the_whole_render_bit_for_bit() {
         assert_parts_make_the_whole("path", &["backend=\"cpu\"", "seed=11"], n);
     }
     let cached = |integrator: &str| {
-        let mut sets = vec!["backend=\"cpu\"".to_string(), format!("integrator=\"{integrator}\"")];
+        let mut sets = vec![
+            "backend=\"cpu\"".to_string(),
+            format!("integrator=\"{integrator}\""),
+        ];
         sets.extend(QUICK_CACHE.iter().map(|s| s.to_string()));
         sets
     };
@@ -73,7 +79,11 @@ fn cpu_parts_add_up_to_the_whole_render_bit_for_bit() {
 fn gpu_parts_add_up_to_the_whole_render_bit_for_bit() {
     let Some(_ctx) = gpu_or_skip!() else { return };
     assert_parts_make_the_whole("gpu path", &["backend=\"gpu\"", "seed=13"], 3);
-    let mut sets = vec!["backend=\"gpu\"", "integrator=\"hybrid\"", "cache.path_from=2"];
+    let mut sets = vec![
+        "backend=\"gpu\"",
+        "integrator=\"hybrid\"",
+        "cache.path_from=2",
+    ];
     sets.extend(QUICK_CACHE);
     // With the hand-off to path tracing's graph from sample 2 on.
     assert_parts_make_the_whole("gpu hybrid", &sets, 2);
@@ -114,7 +124,18 @@ fn rayflow(args: &[&str]) -> (bool, String) {
 
 fn render_cli(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let exr = dir.join(name);
-    let mut args = vec!["render", "cornell", "--backend", "cpu", "--size", "40x24", "--spp", "4", "--quiet", "--exr"];
+    let mut args = vec![
+        "render",
+        "cornell",
+        "--backend",
+        "cpu",
+        "--size",
+        "40x24",
+        "--spp",
+        "4",
+        "--quiet",
+        "--exr",
+    ];
     let exr_s = exr.to_string_lossy().into_owned();
     args.push(&exr_s);
     args.extend_from_slice(extra);
@@ -134,7 +155,14 @@ fn the_cli_merges_parts_into_the_one_process_exr_and_refuses_parts_of_other_rend
     let other_seed = render_cli(&dir, "seed.exr", &["--part", "2/3", "--seed", "5"]);
     let s = |p: &PathBuf| p.to_string_lossy().into_owned();
     let merged = dir.join("merged.exr");
-    let (ok, err) = rayflow(&["merge", &s(&parts[0]), &s(&parts[1]), &s(&parts[2]), "-o", &s(&merged)]);
+    let (ok, err) = rayflow(&[
+        "merge",
+        &s(&parts[0]),
+        &s(&parts[1]),
+        &s(&parts[2]),
+        "-o",
+        &s(&merged),
+    ]);
     assert!(ok, "merge: {err}");
     assert_eq!(
         std::fs::read(&merged).unwrap(),
@@ -144,9 +172,21 @@ fn the_cli_merges_parts_into_the_one_process_exr_and_refuses_parts_of_other_rend
     let bad = dir.join("bad.exr");
     for (what, list, names) in [
         ("a missing part", vec![&parts[0], &parts[1]], "missing 2/3"),
-        ("a part given twice", vec![&parts[0], &parts[1], &parts[1]], "p1.exr"),
-        ("another seed's part", vec![&parts[0], &parts[1], &other_seed], "seed.exr"),
-        ("a whole render", vec![&parts[0], &parts[1], &whole], "whole.exr"),
+        (
+            "a part given twice",
+            vec![&parts[0], &parts[1], &parts[1]],
+            "p1.exr",
+        ),
+        (
+            "another seed's part",
+            vec![&parts[0], &parts[1], &other_seed],
+            "seed.exr",
+        ),
+        (
+            "a whole render",
+            vec![&parts[0], &parts[1], &whole],
+            "whole.exr",
+        ),
     ] {
         let mut args = vec!["merge".to_string()];
         args.extend(list.iter().map(|p| s(p)));

@@ -26,6 +26,7 @@ pub fn cmd_bench(a: crate::cli::BenchArgs) -> anyhow::Result<()> {
         skip_invalid: a.skip_invalid,
         reference_dir: a.references.clone(),
         settle_probe: !a.no_settle_probe,
+        only_run: a.run,
     };
     eprintln!(
         "suite {}: {} scene(s) x {} variant(s) x {} budget(s) x {} repetition(s) = {} runs",
@@ -49,7 +50,47 @@ pub fn cmd_bench(a: crate::cli::BenchArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let r = run_suite(&suite, &out, &opts)?;
+    if a.jobs {
+        let mut flags = Vec::new();
+        if let Some(s) = &a.scenes {
+            flags.push(format!("--scenes {}", s.join(",")));
+        }
+        if let Some(r) = a.repetitions {
+            flags.push(format!("--repetitions {r}"));
+        }
+        if let Some(r) = &a.references {
+            flags.push(format!("--references {}", r.display()));
+        }
+        if a.skip_invalid {
+            flags.push("--skip-invalid".into());
+        }
+        for line in run::job_lines(&suite, &out, &flags) {
+            println!("{line}");
+        }
+        return Ok(());
+    }
+    if let Some(i) = a.run {
+        let r = run_suite(&suite, &out, &opts)?;
+        let rec = &r.runs[0];
+        println!(
+            "run {i}: {} | {} | {} {} rep {}: {}{}",
+            rec.scene,
+            rec.variant,
+            rec.budget_kind,
+            rec.budget,
+            rec.rep,
+            rec.status,
+            rec.reason
+                .as_deref()
+                .map(|r| format!(" ({r})"))
+                .unwrap_or_default()
+        );
+        return Ok(());
+    }
+    let r = match a.collect {
+        true => run::collect(&suite, &out, &opts)?,
+        false => run_suite(&suite, &out, &opts)?,
+    };
     let count = |s: &str| r.runs.iter().filter(|x| x.status == s).count();
     println!(
         "{} runs: {} ok, {} skipped, {} failed",

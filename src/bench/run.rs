@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 
 use rayflow_kernels::config::{Backend, ConfigError, Variant};
 use rayflow_scenes::Scene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::suite::{BudgetLevel, Suite, SuiteScene, SuiteVariant};
 use crate::image_io::{self, RgbImage};
@@ -27,6 +27,9 @@ pub struct BenchOptions {
     /// Between runs, after waiting for the shared GPU context, submit one tiny probe and
     /// wait for it too (`render_gpu::settle_shared_gpu_context`); off only waits.
     pub settle_probe: bool,
+    /// Run only the run of this index in the suite's order (`rayflow bench --run I`, one job
+    /// of [`job_lines`]) and write its record to OUT/runs/I.json for `--collect`.
+    pub only_run: Option<usize>,
 }
 
 impl Default for BenchOptions {
@@ -36,12 +39,13 @@ impl Default for BenchOptions {
             skip_invalid: false,
             reference_dir: None,
             settle_probe: true,
+            only_run: None,
         }
     }
 }
 
 /// One stage's time in one run.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StageTime {
     pub stage: String,
     pub seconds: f64,
@@ -50,7 +54,7 @@ pub struct StageTime {
 
 /// One row of results.csv / results.json. Optional fields are `null` where they do not
 /// apply (a skipped run, an integrator without a cache).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunRecord {
     pub scene: String,
     pub width: u32,
@@ -354,11 +358,17 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
         runs: runs.to_vec(),
     };
     let mut runs = Vec::new();
+    // The run's index in the suite's order (the jobs of `job_lines`).
+    let mut index = 0usize;
     for (si, (s, scene)) in suite.scenes.iter().zip(&scenes).enumerate() {
         let (w, h) = film_size(s, scene);
         for budget in &suite.budgets {
             for rep in 0..suite.repetitions {
                 for p in planned.iter().filter(|p| p.scene == si) {
+                    index += 1;
+                    if opts.only_run.is_some_and(|i| i != index - 1) {
+                        continue;
+                    }
                     if let Some(b) = &bar {
                         b.set_message(format!(
                             "{} | {} | {} | rep {rep}",
@@ -404,6 +414,14 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
                             }
                         }
                     }
+                    if opts.only_run.is_some() {
+                        let dir = out.join("runs");
+                        std::fs::create_dir_all(&dir)
+                            .with_context(|| format!("creating {}", dir.display()))?;
+                        let p = run_file(out, index - 1);
+                        std::fs::write(&p, serde_json::to_string_pretty(&rec)? + "\n")
+                            .with_context(|| format!("writing {}", p.display()))?;
+                    }
                     runs.push(rec);
                     if let Some(b) = &bar {
                         b.inc(1);
@@ -413,14 +431,89 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
         }
         // The files are rewritten after every scene but the last, so a bench that is cut
         // off (a device call's time limit, a shared machine's kill) keeps the finished scenes.
-        if si + 1 < suite.scenes.len() {
+        if si + 1 < suite.scenes.len() && opts.only_run.is_none() {
             super::output::write_all(&results_of(&runs), suite, out)?;
         }
     }
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    if let Some(i) = opts.only_run {
+        anyhow::ensure!(
+            !runs.is_empty(),
+            "{}: --run {i}: the suite has {index} runs (0 to {})",
+            suite.file.display(),
+            index.saturating_sub(1)
+        );
+        return Ok(results_of(&runs));
+    }
     let results = results_of(&runs);
+    super::output::write_all(&results, suite, out)?;
+    Ok(results)
+}
+
+/// Where `rayflow bench --run I` writes run I's record.
+fn run_file(out: &Path, index: usize) -> PathBuf {
+    out.join("runs").join(format!("{index:05}.json"))
+}
+
+/// The suite's runs as jobs, one command line each (`rayflow bench --jobs`): every job runs
+/// one run (`--run I`) into `out`, from any machine that sees `out`; `rayflow bench
+/// --collect` then builds the results from their records. `flags` are the options that
+/// shape the suite (`--scenes`, `--repetitions`, `--references`, `--skip-invalid`), repeated
+/// in every line so that the jobs' run indices are this suite's.
+pub fn job_lines(suite: &Suite, out: &Path, flags: &[String]) -> Vec<String> {
+    let flags: String = flags.iter().map(|f| format!(" {f}")).collect();
+    (0..suite.run_count())
+        .map(|i| {
+            format!(
+                "rayflow bench {} --out {}{flags} --run {i} --quiet",
+                suite.file.display(),
+                out.display()
+            )
+        })
+        .collect()
+}
+
+/// The results of a suite whose runs ran as jobs (`--run I` into `out`): every run's record,
+/// in the suite's order, with the references' records, written as `run_suite` writes them.
+/// A missing record is an error naming the run.
+pub fn collect(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<BenchResults> {
+    let (_, scenes) = plan(suite, true)?;
+    let ref_dir = opts
+        .reference_dir
+        .clone()
+        .or_else(|| suite.reference_dir.clone())
+        .unwrap_or_else(|| out.join("references"));
+    let (_, references) = references(suite, &scenes, &ref_dir, opts.progress)?;
+    let mut runs = Vec::new();
+    let mut missing = Vec::new();
+    for i in 0..suite.run_count() {
+        let p = run_file(out, i);
+        match std::fs::read_to_string(&p) {
+            Ok(text) => runs.push(
+                serde_json::from_str::<RunRecord>(&text)
+                    .with_context(|| format!("{}: not a run record", p.display()))?,
+            ),
+            Err(_) => missing.push(i.to_string()),
+        }
+    }
+    anyhow::ensure!(
+        missing.is_empty(),
+        "{}: the records of runs {} are missing (rayflow bench --run I)",
+        out.join("runs").display(),
+        missing.join(", ")
+    );
+    let results = BenchResults {
+        suite: suite.name.clone(),
+        suite_file: suite.file.display().to_string(),
+        baseline: suite.baseline.clone(),
+        metric: suite.metric.clone(),
+        repetitions: suite.repetitions,
+        error_levels: suite.error_levels.clone(),
+        references,
+        runs,
+    };
     super::output::write_all(&results, suite, out)?;
     Ok(results)
 }
