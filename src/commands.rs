@@ -33,8 +33,13 @@ pub fn resolve_variant(a: &VariantArgs) -> Result<Variant> {
     Ok(base.with_overrides(&a.overrides())?)
 }
 
+/// Load a scene and print, once, what its loader approximated or ignored.
 pub fn load_scene(spec: &str) -> Result<rayflow_scenes::Scene> {
-    Ok(rayflow_scenes::load_scene(spec)?)
+    let scene = rayflow_scenes::load_scene(spec)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(scene)
 }
 
 fn cmd_graph(a: GraphArgs) -> Result<()> {

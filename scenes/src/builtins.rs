@@ -62,6 +62,7 @@ fn embedded(name: &str, obj: &str, mtl: &str, camera: &str) -> Result<Scene, Sce
         materials,
         objects,
         point_lights: Vec::new(),
+        warnings: Vec::new(),
     };
     scene.validate()?;
     Ok(scene)
@@ -122,5 +123,6 @@ pub fn furnace(albedo: f32, le: f32) -> Scene {
             source: "builtin".into(),
         }],
         point_lights: Vec::new(),
+        warnings: Vec::new(),
     }
 }

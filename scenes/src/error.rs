@@ -31,9 +31,56 @@ pub enum SceneError {
     /// A spec that is neither a built-in nor an existing file or folder.
     #[error("unknown scene '{spec}': not a built-in ({builtins}) and no such file or folder")]
     UnknownScene { spec: String, builtins: String },
+    /// A glTF file that cannot be read as a scene: what is wrong, by [`GltfProblem`].
+    #[error("{file}: {what}")]
+    Gltf { file: String, what: GltfProblem },
     /// A scene that fails `Scene::validate`.
     #[error("invalid scene '{scene}': {msg}")]
     Invalid { scene: String, msg: String },
+}
+
+/// What is wrong with a glTF file; each names the buffer, image, accessor or mesh.
+#[derive(thiserror::Error, Debug, Clone, PartialEq)]
+pub enum GltfProblem {
+    /// The JSON or GLB container does not parse or validate, or a required part is missing.
+    #[error("{0}")]
+    Parse(String),
+    /// A buffer's file or data URI cannot be read, or holds fewer bytes than it claims.
+    #[error("buffer {index} ({uri}) cannot be read: {reason}")]
+    MissingBuffer {
+        index: usize,
+        uri: String,
+        reason: String,
+    },
+    /// An image's file or data cannot be read.
+    #[error("image {index} ({uri}) cannot be read: {reason}")]
+    MissingImage {
+        index: usize,
+        uri: String,
+        reason: String,
+    },
+    /// An image's bytes are not a PNG or JPEG image.
+    #[error("image {index} ({uri}) is not an image: {reason}")]
+    NotAnImage {
+        index: usize,
+        uri: String,
+        reason: String,
+    },
+    /// An accessor that reads outside its buffer view, has the wrong type, or holds an
+    /// index past the vertices.
+    #[error("accessor {index} ({what}) {reason}")]
+    Accessor {
+        index: usize,
+        what: String,
+        reason: String,
+    },
+    /// A primitive that is not a triangle list.
+    #[error("{mesh} primitive {primitive} has mode {mode}: only triangle lists (mode Triangles) are supported")]
+    NotTriangles {
+        mesh: String,
+        primitive: usize,
+        mode: String,
+    },
 }
 
 impl SceneError {

@@ -62,6 +62,7 @@ mod camera;
 mod error;
 mod features;
 mod geometry;
+mod gltf_scene;
 mod instance;
 mod load;
 mod material;
@@ -77,7 +78,7 @@ mod validate;
 pub use glam::{Vec2, Vec3};
 
 pub use builtins::{builtin, builtin_names, furnace};
-pub use error::SceneError;
+pub use error::{GltfProblem, SceneError};
 pub use features::SceneFeatures;
 pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
@@ -168,6 +169,9 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    /// What the loader approximated or ignored (a glTF material mapping, an unsupported
+    /// extension), one line each, for the CLI to print once.
+    pub warnings: Vec<String>,
 }
 
 /// The counts a scene's GPU tables grow with, known for some built-ins before the scene is

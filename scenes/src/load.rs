@@ -4,6 +4,7 @@ use std::io::Read;
 use std::path::Path;
 
 use crate::camera::{auto_frame, load_camera_json, DEFAULT_FILM};
+use crate::gltf_scene::{is_gltf_path, load_gltf};
 use crate::{builtins, obj, toml_scene, Scene, SceneError};
 
 /// Read a whole text file; gzip data (magic 1f 8b) is decompressed. Invalid UTF-8 is an
@@ -45,8 +46,8 @@ pub(crate) fn is_obj_path(path: &Path) -> bool {
 /// Load a scene from a user-given string: a built-in name (`cornell`, `cornell-teapot`,
 /// `furnace`, `furnace:ALBEDO:LE`), a TOML scene file (`*.toml`), a scene folder (an OBJ,
 /// `scene.obj` if there are several, and optionally `camera.json`), or a bare `.obj` /
-/// `.obj.gz` (camera framed on the bounding box from the +z side, 512×512). The scene is
-/// validated.
+/// `.obj.gz` (camera framed on the bounding box from the +z side, 512×512), or a glTF file
+/// (`.gltf`, `.glb`: its first perspective camera, else framed). The scene is validated.
 pub fn load_scene(spec: &str) -> Result<Scene, SceneError> {
     if let Some(scene) = builtins::builtin(spec) {
         return scene;
@@ -59,10 +60,12 @@ pub fn load_scene(spec: &str) -> Result<Scene, SceneError> {
         toml_scene::load_toml(path)?
     } else if is_obj_path(path) {
         load_bare_obj(path, None)?
+    } else if is_gltf_path(path) {
+        load_bare_gltf(path)?
     } else if path.exists() {
         return Err(SceneError::file(
             spec,
-            "unsupported scene file (expected .toml, .obj, .obj.gz or a scene folder)",
+            "unsupported scene file (expected .toml, .obj, .obj.gz, .gltf, .glb or a scene folder)",
         ));
     } else {
         return Err(SceneError::UnknownScene {
@@ -103,6 +106,37 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
         materials,
         objects,
         point_lights: Vec::new(),
+        warnings: Vec::new(),
+    })
+}
+
+/// A glTF file: its first perspective camera, or one framed on its bounds (512×512).
+fn load_bare_gltf(path: &Path) -> Result<Scene, SceneError> {
+    let data = load_gltf(path, glam::Affine3A::IDENTITY, None)?;
+    let (camera, width, height) = match data.view {
+        Some(v) => v,
+        None => {
+            let bounds = data
+                .geometry
+                .bounds()
+                .ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
+            (
+                auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1),
+                DEFAULT_FILM.0,
+                DEFAULT_FILM.1,
+            )
+        }
+    };
+    Ok(Scene {
+        name: stem(path),
+        camera,
+        width,
+        height,
+        geometry: data.geometry,
+        materials: data.materials,
+        objects: data.objects,
+        point_lights: data.point_lights,
+        warnings: data.warnings,
     })
 }
 

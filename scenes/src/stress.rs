@@ -411,6 +411,7 @@ impl Builder {
             materials: self.materials,
             objects: self.objects,
             point_lights: self.point_lights,
+            warnings: Vec::new(),
         };
         scene.validate()?;
         let closed = self

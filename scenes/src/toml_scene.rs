@@ -11,6 +11,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::camera::{auto_frame, DEFAULT_FILM, DEFAULT_VFOV};
+use crate::gltf_scene::{is_gltf_path, load_gltf};
 use crate::load::{read_text, stem};
 use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_NS};
 use crate::shapes::{box_mesh, uv_sphere};
@@ -86,6 +87,8 @@ struct MeshSpec {
     rotate: Option<[f32; 3]>,
     scale: Option<Scale>,
     material: Option<String>,
+    /// The glTF camera (by camera or node name) a glTF `file` gives the scene.
+    camera: Option<String>,
     /// Placed only by `[[instance]]` tables (toml_instance.rs).
     prototype: Option<bool>,
 }
@@ -298,6 +301,13 @@ fn stray_keys(m: &MeshSpec, kind: &str) -> Vec<&'static str> {
     if m.smooth.is_some() && kind != "sphere" && kind != "file" {
         out.push("smooth");
     }
+    let gltf_file = m
+        .file
+        .as_deref()
+        .is_some_and(|f| is_gltf_path(Path::new(f)));
+    if m.camera.is_some() && !gltf_file {
+        out.push("camera (a glTF file's camera)");
+    }
     out
 }
 
@@ -305,8 +315,10 @@ struct Piece {
     geometry: Geometry,
     materials: Vec<Material>,
     objects: Vec<ObjectInfo>,
-    /// Camera and film of a built-in.
+    /// Camera and film of a built-in or a glTF file.
     view: Option<(Camera, u32, u32)>,
+    point_lights: Vec<PointLight>,
+    warnings: Vec<String>,
 }
 
 fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece, SceneError> {
@@ -335,6 +347,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             ),
         ));
     }
+    let transform = transform_of(ctx, &span, m)?;
+    let mut transformed = false;
     let mut piece = if let Some(file) = &m.file {
         let path = ctx.dir.join(file);
         if !path.is_file() {
@@ -343,16 +357,44 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 format!("mesh file '{file}' not found ({})", path.display()),
             ));
         }
-        let (mut geometry, materials, objects) =
-            obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
-        if m.smooth == Some(false) {
-            geometry = geometry.with_flat_normals();
-        }
-        Piece {
-            geometry,
-            materials,
-            objects,
-            view: None,
+        if is_gltf_path(&path) {
+            // The transform goes in as the nodes' root, so instances keep their poses.
+            transformed = true;
+            let data = load_gltf(
+                &path,
+                transform.unwrap_or(Affine3A::IDENTITY),
+                m.camera.as_deref(),
+            )
+            .map_err(|e| e.within(ctx.file.clone()))?;
+            let mut geometry = data.geometry;
+            if m.smooth == Some(false) {
+                geometry = geometry.with_flat_normals();
+                for mesh in &mut geometry.instancing.meshes {
+                    *mesh = std::mem::take(mesh).with_flat_normals();
+                }
+            }
+            Piece {
+                geometry,
+                materials: data.materials,
+                objects: data.objects,
+                view: data.view,
+                point_lights: data.point_lights,
+                warnings: data.warnings,
+            }
+        } else {
+            let (mut geometry, materials, objects) =
+                obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
+            if m.smooth == Some(false) {
+                geometry = geometry.with_flat_normals();
+            }
+            Piece {
+                geometry,
+                materials,
+                objects,
+                view: None,
+                point_lights: Vec::new(),
+                warnings: Vec::new(),
+            }
         }
     } else if let Some(name) = &m.builtin {
         let scene = match builtins::builtin(name) {
@@ -372,6 +414,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             materials: scene.materials,
             objects: scene.objects,
             view: Some((scene.camera, scene.width, scene.height)),
+            point_lights: scene.point_lights,
+            warnings: scene.warnings,
         }
     } else {
         let shape = m.shape.as_deref().unwrap_or_default();
@@ -433,6 +477,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 source: ctx.file.clone(),
             }],
             view: None,
+            point_lights: Vec::new(),
+            warnings: Vec::new(),
         }
     };
     if let Some(name) = &m.name {
@@ -442,7 +488,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             }
         }
     }
-    if let Some(t) = transform_of(ctx, &span, m)? {
+    if let (Some(t), false) = (transform, transformed) {
         piece.geometry.transform(t);
     }
     Ok(piece)
@@ -499,10 +545,14 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let mut used: HashSet<&str> = HashSet::new();
     let mut standalone: HashMap<&str, u32> = HashMap::new();
     let mut prototypes = Prototypes::default();
+    let mut point_lights = Vec::new();
+    let mut warnings = Vec::new();
 
     for (i, spec) in sf.mesh.iter().enumerate() {
         let piece = load_mesh(&ctx, i, spec)?;
         view = view.or(piece.view);
+        point_lights.extend(piece.point_lights);
+        warnings.extend(piece.warnings);
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);
         let (mut g, material_offset) = match &spec.get_ref().material {
@@ -520,6 +570,10 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                 });
                 let mut g = piece.geometry;
                 g.tri_material.iter_mut().for_each(|m| *m = 0);
+                // (`append` shifts the instances' meshes by the offset as it does the rest.)
+                for mesh in &mut g.instancing.meshes {
+                    mesh.tri_material.iter_mut().for_each(|m| *m = 0);
+                }
                 (g, idx)
             }
             None => {
@@ -540,7 +594,6 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     }
     place_instances(&ctx, &sf.instance, &mut prototypes, &mut geometry)?;
 
-    let mut point_lights = Vec::new();
     for (i, spec) in sf.light.iter().enumerate() {
         let (l, span) = (spec.get_ref(), spec.span());
         match l.kind.as_str() {
@@ -662,5 +715,6 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         materials,
         objects,
         point_lights,
+        warnings,
     })
 }
