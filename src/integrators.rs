@@ -141,7 +141,7 @@ pub fn path_variant(variant: &Variant) -> Variant {
 
 /// Light sampling present: emitters or point lights.
 fn has_lights(f: &SceneFeatures) -> bool {
-    f.emissive_triangles > 0 || f.point_lights > 0
+    f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment
 }
 
 /// `direct+cache`: emission and light-sampled direct light at the first hit (no MIS: no

@@ -43,7 +43,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuScene",
             size_of::<GpuScene>(),
-            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2),
+            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2, env_radiance, env_kind, env_cos, env_sin, env_pmf, env_base, env_width, env_height, _pad3, _pad4),
         ),
         (
             "GpuTriangle",

@@ -2,6 +2,10 @@
 //! (power: 4π × luminance of intensity), picked by `lights.sampler`: `power` from one CDF,
 //! `bvh` by importance at the shading point and its normal from a light BVH
 //! ([`crate::light_bvh`]).
+//! An environment ([`crate::environment`]) is picked first, with probability 1/2 beside
+//! other lights and 1 alone (pbrt-v4's BVH light sampler gives its infinite lights the same
+//! share), the other lights by their sampler in the rest; a scene without an environment
+//! draws exactly as before.
 //! The GPU table (kernels/src/gpu/upload.rs) is encoded from this sampler, and
 //! lights.wgsl mirrors the selection.
 
@@ -9,6 +13,7 @@ use crate::config::LightSamplerKind;
 use glam::Vec3;
 use rayflow_scenes::Scene;
 
+use crate::environment::EnvLight;
 use crate::frame::{luminance, uniform_triangle};
 use crate::light_bvh::{LightBounds, LightBvh};
 #[derive(Clone, Copy, Debug)]
@@ -51,7 +56,14 @@ pub struct LightSampler {
     tri_area: Vec<f32>,
     /// The light BVH over `lights` (same order), with `bvh` only.
     bvh: Option<LightBvh>,
+    /// The scene's environment, if it emits.
+    env: Option<EnvLight>,
+    /// The probability of picking the environment (0 without one).
+    p_env: f32,
 }
+
+/// The largest f32 below 1.
+const ONE_MINUS_EPSILON: f32 = 0.99999994;
 
 impl LightSampler {
     /// The `power` sampler.
@@ -98,6 +110,16 @@ impl LightSampler {
             LightSamplerKind::Power => None,
             LightSamplerKind::Bvh => Some(LightBvh::build(&bounds)),
         };
+        let env = scene
+            .environment
+            .as_ref()
+            .filter(|e| !e.is_black())
+            .map(EnvLight::new);
+        let p_env = match (&env, lights.is_empty()) {
+            (None, _) => 0.0,
+            (Some(_), true) => 1.0,
+            (Some(_), false) => 0.5,
+        };
         LightSampler {
             kind,
             lights,
@@ -106,11 +128,33 @@ impl LightSampler {
             tri_light,
             tri_area,
             bvh,
+            env,
+            p_env,
         }
     }
 
     pub fn kind(&self) -> LightSamplerKind {
         self.kind
+    }
+
+    /// The environment light, where the scene has one that emits.
+    pub fn environment(&self) -> Option<&EnvLight> {
+        self.env.as_ref()
+    }
+
+    /// The probability that a light sample picks the environment.
+    pub fn environment_pmf(&self) -> f32 {
+        self.p_env
+    }
+
+    /// The solid-angle pdf with which light sampling draws direction `d` of the environment
+    /// (its selection probability included); 0 without one.
+    #[inline]
+    pub fn pdf_environment(&self, d: Vec3) -> f32 {
+        match &self.env {
+            Some(e) => self.p_env * e.pdf(d),
+            None => 0.0,
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -192,16 +236,20 @@ impl LightSampler {
         if k == NOT_A_LIGHT || cos_light <= 0.0 || area <= 0.0 {
             return 0.0;
         }
-        let p = self.selection_pmf(from, n, k);
+        let mut p = self.selection_pmf(from, n, k);
         if p == 0.0 {
             return 0.0;
+        }
+        if self.env.is_some() {
+            p *= 1.0 - self.p_env;
         }
         p * dist * dist / (cos_light * area)
     }
 
     /// Sample a light point as seen from `p` with receiver normal `n` (for selection; zero
     /// for none). Returns None where the light gives nothing (back of a one-sided emitter,
-    /// zero distance).
+    /// zero distance). An environment sample has `dist` infinite (its `point` is one unit
+    /// along `wi`).
     #[inline]
     pub fn sample(
         &self,
@@ -211,7 +259,26 @@ impl LightSampler {
         u_sel: f32,
         u: [f32; 2],
     ) -> Option<LightSample> {
-        let (k, pmf) = self.select(p, n, u_sel)?;
+        let mut u_sel = u_sel;
+        if let Some(env) = &self.env {
+            if u_sel < self.p_env {
+                let s = env.sample(u)?;
+                return Some(LightSample {
+                    wi: s.wi,
+                    dist: f32::INFINITY,
+                    radiance: s.radiance,
+                    pdf: self.p_env * s.pdf,
+                    point: p + s.wi,
+                    light_normal: -s.wi,
+                    delta: false,
+                });
+            }
+            u_sel = ((u_sel - self.p_env) / (1.0 - self.p_env)).min(ONE_MINUS_EPSILON);
+        }
+        let (k, mut pmf) = self.select(p, n, u_sel)?;
+        if self.env.is_some() {
+            pmf *= 1.0 - self.p_env;
+        }
         match self.lights[k as usize] {
             LightRef::Triangle(t) => {
                 let g = &scene.geometry;

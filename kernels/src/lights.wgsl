@@ -3,8 +3,13 @@
 // (mirrors lights.rs and light_bvh.rs with the same arithmetic; the table is encoded from
 // the CPU's LightSampler by kernels/src/gpu/upload.rs: records 0..num_lights are the
 // lights, the BVH's interior nodes follow, scene.light_root is the root).
+// With ENVIRONMENT (the library's flag for a scene whose environment emits) the environment
+// is picked first with probability scene.env_pmf, the other lights in the rest (lights.rs).
 // #import scene
 // #import frame
+// #if ENVIRONMENT
+// #import environment
+// #endif
 
 // light_bvh.rs's ZERO_MARGIN, IMPORTANCE_MAX and ONE_MINUS_EPSILON (0x3f7fffff).
 const LIGHT_ZERO_MARGIN: f32 = 1e-5;
@@ -20,6 +25,10 @@ struct LightSample {
     pdf: f32,
     point: vec3<f32>,
     delta: bool,
+    // #if ENVIRONMENT
+    // The environment: no point, the shadow ray is unbounded.
+    env: bool,
+    // #endif
 }
 
 // A picked light: its record and selection probability (ok false: none can reach p).
@@ -219,12 +228,35 @@ fn light_pdf_triangle_hit(origin: vec3<f32>, nrm: vec3<f32>, tri: u32, dist: f32
             return 0.0;
         }
     }
+    // #if ENVIRONMENT
+    p *= 1.0 - scene.env_pmf;
+    // #endif
     return p * dist * dist / (cos_light * area);
 }
 
-fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel: f32, u: vec2<f32>) -> LightSample {
+fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel_in: f32, u: vec2<f32>) -> LightSample {
     var out: LightSample;
     out.ok = false;
+    var u_sel = u_sel_in;
+    // #if ENVIRONMENT
+    out.env = false;
+    if u_sel < scene.env_pmf {
+        let es = env_sample(u);
+        if !es.ok {
+            return out;
+        }
+        out.ok = true;
+        out.env = true;
+        out.wi = es.wi;
+        out.dist = 1.0;
+        out.radiance = es.radiance;
+        out.pdf = scene.env_pmf * es.pdf;
+        out.point = p + es.wi;
+        out.delta = false;
+        return out;
+    }
+    u_sel = min((u_sel - scene.env_pmf) / (1.0 - scene.env_pmf), LIGHT_ONE_MINUS_EPSILON);
+    // #endif
     if scene.num_lights == 0u {
         return out;
     }
@@ -233,7 +265,10 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel: f32, u: vec2<f32>) -> Light
         return out;
     }
     let l = lights_get(choice.light);
-    let pmf = choice.pmf;
+    var pmf = choice.pmf;
+    // #if ENVIRONMENT
+    pmf *= 1.0 - scene.env_pmf;
+    // #endif
     if l.kind == LIGHT_TRIANGLE {
         let tri = triangles_get(l.index);
         let a = tri.p0;

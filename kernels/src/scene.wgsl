@@ -33,6 +33,18 @@ struct GpuScene {
     light_sampler: u32,
     light_root: u32,
     _pad2: u32,
+    // The environment (environment.wgsl): constant radiance or the map's scale, ENV_* kind,
+    // rotation, selection probability, and the map's words in bvh_nodes.
+    env_radiance: vec3<f32>,
+    env_kind: u32,
+    env_cos: f32,
+    env_sin: f32,
+    env_pmf: f32,
+    env_base: u32,
+    env_width: u32,
+    env_height: u32,
+    _pad3: u32,
+    _pad4: u32,
 }
 
 // 256 Sobol dimensions in sets of 4, 16 direction vectors each (bit-reversed), as in

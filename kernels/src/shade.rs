@@ -1,5 +1,6 @@
 //! shade: emission at the hit (MIS-weighted against light sampling where both can reach an
-//! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
+//! emitter), the environment along rays that missed (likewise), and direct light from the
+//! unoccluded shadow rays; adds to path radiance.
 
 use glam::{Vec3, Vec4};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
@@ -28,9 +29,12 @@ pub struct Shade {
 
 impl Shade {
     pub fn for_scene(f: &SceneFeatures, v: &Variant) -> Shade {
-        let direct = f.emissive_triangles > 0 || f.point_lights > 0;
-        // Only area emitters can be reached by BSDF sampling; point lights cannot.
-        let mis = direct && f.emissive_triangles > 0 && v.integrator != Integrator::Direct;
+        let direct = f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment;
+        // Only area emitters and the environment can be reached by BSDF sampling; point
+        // lights cannot.
+        let mis = direct
+            && (f.emissive_triangles > 0 || f.has_environment)
+            && v.integrator != Integrator::Direct;
         Shade {
             shadow_rays: v.shadow.rays,
             direct,
@@ -53,6 +57,29 @@ pub fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
         return 1.0;
     }
     (a * a) / (a * a + b * b)
+}
+
+/// The weight of the environment seen along a ray that missed: all of it after the camera
+/// or a delta bounce (no light sample was drawn there) and where no light sampling runs;
+/// the power heuristic against light sampling under MIS; none where light sampling alone
+/// takes the environment (light sampling without MIS). A gather ray that must not count
+/// emitted light carries BSDF pdf 0, so MIS gives it weight 0 as it does an emitter hit.
+#[inline]
+pub fn env_miss_weight(
+    unsampled: bool,
+    direct: bool,
+    mis: bool,
+    bsdf_pdf: f32,
+    shadow_rays: f32,
+    light_pdf: f32,
+) -> f32 {
+    if unsampled || !direct {
+        1.0
+    } else if mis {
+        power_heuristic(1.0, bsdf_pdf, shadow_rays, light_pdf)
+    } else {
+        0.0
+    }
 }
 
 impl Stage<SceneResources> for Shade {
@@ -173,11 +200,36 @@ impl Shade {
         let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
         let rad = Scatter::new(&mut rad);
         let mis = self.mis;
+        // (On the GPU the library's ENVIRONMENT flag compiles the same branch in.)
+        let env = res.lights.environment();
+        let direct = self.direct;
         live.par_iter().with_min_len(128).for_each(|&p| {
             let p = p as usize;
             let m = mat[p];
             if m == NO_MATERIAL {
-                return; // no environment light
+                // The ray left the scene: the environment's radiance, weighted against
+                // light sampling's choice of the same direction as an emitter hit is.
+                let Some(env) = env else { return };
+                let d = rdir[p].truncate();
+                let specular = pflags[p] & flags::SPECULAR != 0;
+                let w = env_miss_weight(
+                    depth[p] == 0 || specular,
+                    direct,
+                    mis,
+                    bpdf[p],
+                    s_count as f32,
+                    res.lights.pdf_environment(d),
+                );
+                if w == 0.0 {
+                    return;
+                }
+                let le = env.eval(d) * w;
+                // SAFETY: live queue indices are unique.
+                unsafe {
+                    let r = rad.get_mut(p);
+                    *r += (thr[p].truncate() * le).extend(0.0);
+                }
+                return;
             }
             let material = &scene.materials[m as usize];
             let bsdf = &res.bsdfs[m as usize];

@@ -23,6 +23,23 @@ fn shade_kernel(i: u32) {
     let p = live_item(i);
     let m = surface_material(p);
     if m == NO_MATERIAL {
+        // #if ENVIRONMENT
+        // The ray left the scene: the environment, weighted as env_miss_weight (shade.rs).
+        let dm = rays_dir_tmax(p).xyz;
+        var wm = 1.0;
+        let unsampled = paths_depth(p) == 0u || (paths_flags(p) & FLAG_SPECULAR) != 0u;
+        if DIRECT && !unsampled {
+            if MIS {
+                wm = power_heuristic(1.0, paths_bsdf_pdf(p), f32(SHADOW_RAYS), scene.env_pmf * env_pdf(dm));
+            } else {
+                wm = 0.0;
+            }
+        }
+        if wm != 0.0 {
+            let r = paths_radiance(p);
+            set_paths_radiance(p, r + vec4<f32>(paths_throughput(p).xyz * env_eval(dm) * wm, 0.0));
+        }
+        // #endif
         return;
     }
     let mat = materials_get(m);

@@ -47,8 +47,11 @@ impl Stage<SceneResources> for Shadow {
         ]
     }
     fn needed(&self, f: &SceneFeatures) -> Need {
-        if f.emissive_triangles == 0 && f.point_lights == 0 {
-            Need::No("the scene has no emitters and no point lights: nothing to sample".into())
+        if f.emissive_triangles == 0 && f.point_lights == 0 && !f.has_environment {
+            Need::No(
+                "the scene has no emitters, no point lights and no environment: nothing to sample"
+                    .into(),
+            )
         } else {
             Need::Yes
         }
@@ -132,15 +135,21 @@ impl Stage<SceneResources> for Shadow {
                             // Reflection only: the light must be on wo's side of the surface.
                             if ls.wi.dot(n_front) > 0.0 {
                                 let o = offset_ray_origin_tri(x, n_front, ng[p].w);
-                                let d: Vec3 = ls.point - o;
-                                let dist = d.length();
+                                // The environment lies beyond everything: its ray is
+                                // unbounded.
+                                let (wi, dist, tmax) = if ls.dist.is_infinite() {
+                                    (ls.wi, 1.0, f32::INFINITY)
+                                } else {
+                                    let d: Vec3 = ls.point - o;
+                                    let dist = d.length();
+                                    (d / dist, dist, dist * SHADOW_TMAX_SCALE)
+                                };
                                 if dist > 0.0 && dist.is_finite() {
-                                    let wi = d / dist;
                                     let ray = Ray {
                                         origin: o,
                                         tmin: 0.0,
                                         dir: wi,
-                                        tmax: dist * SHADOW_TMAX_SCALE,
+                                        tmax,
                                     };
                                     // At the path's time; a static accel ignores it.
                                     occluded = res.accel.occluded_at(&ray, time[p]) as u32;

@@ -44,10 +44,18 @@ fn shadow_kernel(i: u32) {
             if ls.ok && dot3(ls.wi, n_front) > 0.0 {
                 let o = offset_ray_origin_tri(x, n_front, surface_geo_normal(p).w);
                 let d = ls.point - o;
-                let dist = length3(d);
+                var dist = length3(d);
+                var wi = d / dist;
+                var tmax = dist * SHADOW_TMAX_SCALE;
+                // #if ENVIRONMENT
+                // The environment lies beyond everything: its ray is unbounded.
+                if ls.env {
+                    dist = 1.0;
+                    wi = ls.wi;
+                    tmax = f32_inf();
+                }
+                // #endif
                 if dist > 0.0 && is_finite(dist) {
-                    let wi = d / dist;
-                    let tmax = dist * SHADOW_TMAX_SCALE;
                     occluded = select(0u, 1u, bvh_occluded_at(o, 0.0, wi, tmax, paths_time(p)));
                     traced += 1u;
                     origin = vec4<f32>(o, 0.0);

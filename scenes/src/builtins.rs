@@ -63,6 +63,7 @@ fn embedded(name: &str, obj: &str, mtl: &str, camera: &str) -> Result<Scene, Sce
         objects,
         point_lights: Vec::new(),
         warnings: Vec::new(),
+        environment: None,
     };
     scene.validate()?;
     Ok(scene)
@@ -124,5 +125,6 @@ pub fn furnace(albedo: f32, le: f32) -> Scene {
         }],
         point_lights: Vec::new(),
         warnings: Vec::new(),
+        environment: None,
     }
 }

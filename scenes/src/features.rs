@@ -22,6 +22,8 @@ pub struct SceneFeatures {
     pub instances: usize,
     /// Per-vertex shading normals present.
     pub has_shading_normals: bool,
+    /// An environment that emits (rays that miss see it; light sampling picks it).
+    pub has_environment: bool,
 }
 
 pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
@@ -39,6 +41,7 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
         has_motion: g.instancing.has_motion() && scene.camera.shutter[1] > scene.camera.shutter[0],
         instances: g.instancing.instances.len(),
         has_shading_normals: !g.normals.is_empty(),
+        has_environment: scene.environment.as_ref().is_some_and(|e| !e.is_black()),
         ..Default::default()
     };
     for (m, &n) in scene.materials.iter().zip(&used) {

@@ -46,6 +46,11 @@
 //! ke = [0, 0, 0]
 //! ior = 1.5
 //! kind = "glossy"                   # diffuse|glossy|mirror|dielectric; default derived
+//! [environment]                     # optional: light from rays that leave the scene
+//! radiance = [1, 1, 1]              # constant radiance; with a map, its per-channel scale
+//! map = "sky.exr"                   # optional: equirectangular .exr or .hdr (environment.rs)
+//! scale = 1.0                       # optional multiplier
+//! rotation = 0                      # optional, degrees about +y
 //! [[light]]
 //! type = "point"                    # position, intensity (W/sr)
 //! [[light]]
@@ -59,6 +64,7 @@
 
 mod builtins;
 mod camera;
+mod environment;
 mod error;
 mod features;
 mod geometry;
@@ -78,6 +84,7 @@ mod validate;
 pub use glam::{Vec2, Vec3};
 
 pub use builtins::{builtin, builtin_names, furnace};
+pub use environment::{load_env_map, EnvMap, Environment};
 pub use error::{GltfProblem, SceneError};
 pub use features::SceneFeatures;
 pub use instance::{Instance, Instancing, Pose};
@@ -169,6 +176,9 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    /// Radiance from rays that leave the scene; None: black (the kernels that sample it are
+    /// then not compiled in).
+    pub environment: Option<Environment>,
     /// What the loader approximated or ignored (a glTF material mapping, an unsupported
     /// extension), one line each, for the CLI to print once.
     pub warnings: Vec<String>,

@@ -107,6 +107,7 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
         objects,
         point_lights: Vec::new(),
         warnings: Vec::new(),
+        environment: None,
     })
 }
 
@@ -137,6 +138,7 @@ fn load_bare_gltf(path: &Path) -> Result<Scene, SceneError> {
         objects: data.objects,
         point_lights: data.point_lights,
         warnings: data.warnings,
+        environment: None,
     })
 }
 

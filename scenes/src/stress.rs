@@ -412,6 +412,7 @@ impl Builder {
             objects: self.objects,
             point_lights: self.point_lights,
             warnings: Vec::new(),
+            environment: None,
         };
         scene.validate()?;
         let closed = self

@@ -17,8 +17,8 @@ use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_
 use crate::shapes::{box_mesh, uv_sphere};
 use crate::toml_instance::{check_moving_emitters, place_instances, InstanceSpec, Prototypes};
 use crate::{
-    builtins, obj, Camera, Geometry, Material, MaterialKind, ObjectInfo, PointLight, Scene,
-    SceneError, Vec3,
+    builtins, load_env_map, obj, Camera, Environment, Geometry, Material, MaterialKind, ObjectInfo,
+    PointLight, Scene, SceneError, Vec3,
 };
 
 #[derive(Deserialize)]
@@ -35,6 +35,16 @@ struct SceneFile {
     light: Vec<Spanned<LightSpec>>,
     #[serde(default)]
     instance: Vec<Spanned<InstanceSpec>>,
+    environment: Option<Spanned<EnvSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvSpec {
+    radiance: Option<[f32; 3]>,
+    map: Option<String>,
+    scale: Option<f32>,
+    rotation: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -241,6 +251,40 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         m.ke.map(v3).unwrap_or(orig.ke),
         m.ior.unwrap_or(orig.ior),
     )
+}
+
+fn environment_of(ctx: &Ctx, spec: &Spanned<EnvSpec>) -> Result<Environment, SceneError> {
+    let (e, span) = (spec.get_ref(), spec.span());
+    if e.radiance.is_none() && e.map.is_none() {
+        return Err(ctx.err(&span, "[environment] needs radiance or map"));
+    }
+    check_color(ctx, &span, "environment radiance", e.radiance)?;
+    let scale = e.scale.unwrap_or(1.0);
+    if !(scale >= 0.0 && scale.is_finite()) {
+        return Err(ctx.err(&span, "environment scale must be finite and >= 0"));
+    }
+    let rotation = e.rotation.unwrap_or(0.0);
+    if !rotation.is_finite() {
+        return Err(ctx.err(&span, "environment rotation must be finite"));
+    }
+    let map = match &e.map {
+        Some(file) => {
+            let path = ctx.dir.join(file);
+            if !path.is_file() {
+                return Err(ctx.err(
+                    &span,
+                    format!("environment map '{file}' not found ({})", path.display()),
+                ));
+            }
+            Some(load_env_map(&path).map_err(|err| err.within(ctx.file.clone()))?)
+        }
+        None => None,
+    };
+    Ok(Environment {
+        radiance: e.radiance.map(v3).unwrap_or(Vec3::ONE) * scale,
+        map,
+        rotation_deg: rotation,
+    })
 }
 
 fn transform_of(
@@ -702,6 +746,11 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         },
     };
     check_moving_emitters(&ctx, &sf.instance, &geometry, &materials)?;
+    let environment = sf
+        .environment
+        .as_ref()
+        .map(|e| environment_of(&ctx, e))
+        .transpose()?;
     geometry.repair_normals();
     for mesh in &mut geometry.instancing.meshes {
         mesh.repair_normals();
@@ -716,5 +765,6 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         objects,
         point_lights,
         warnings,
+        environment,
     })
 }

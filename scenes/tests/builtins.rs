@@ -82,6 +82,7 @@ fn cornell() {
             has_motion: false,
             instances: 0,
             has_shading_normals: false,
+            has_environment: false,
         }
     );
 }

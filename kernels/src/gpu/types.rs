@@ -43,6 +43,21 @@ pub struct GpuScene {
     /// The light BVH's root record in `lights` (bvh only).
     pub light_root: u32,
     pub _pad2: u32,
+    /// The environment's constant radiance, or its map's scale (environment.wgsl).
+    pub env_radiance: [f32; 3],
+    /// `environment::ENV_NONE`, `ENV_CONSTANT` or `ENV_MAP`.
+    pub env_kind: u32,
+    /// Cosine and sine of the environment's rotation about +y.
+    pub env_cos: f32,
+    pub env_sin: f32,
+    /// The probability that a light sample picks the environment.
+    pub env_pmf: f32,
+    /// The map's first word in `bvh_nodes`.
+    pub env_base: u32,
+    pub env_width: u32,
+    pub env_height: u32,
+    pub _pad3: u32,
+    pub _pad4: u32,
 }
 
 /// A triangle in the scene's original order.
@@ -122,7 +137,7 @@ pub const LIGHT_SAMPLER_POWER: u32 = 0;
 pub const LIGHT_SAMPLER_BVH: u32 = 1;
 
 const _: () = assert!(std::mem::size_of::<GpuCamera>() == 80);
-const _: () = assert!(std::mem::size_of::<GpuScene>() == 128);
+const _: () = assert!(std::mem::size_of::<GpuScene>() == 176);
 const _: () = assert!(std::mem::size_of::<GpuTriangle>() == 96);
 const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 64);
 const _: () = assert!(std::mem::size_of::<GpuLight>() == 80);

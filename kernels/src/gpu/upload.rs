@@ -37,6 +37,8 @@ pub struct SceneTables<'a> {
     triangles: SceneTriangles<'a>,
     pub materials: Vec<GpuMaterial>,
     pub lights: Vec<GpuLight>,
+    /// Words of the environment map at the end of `nodes` (0 without a map).
+    pub env_words: usize,
     scene_name: &'a str,
 }
 
@@ -219,6 +221,22 @@ impl<'a> SceneTables<'a> {
                 (t.node_words, t.tris, t.scene_abs_max, t.walk_stack, None)
             }
         };
+        // An environment map's words go after the layout's node words (a new binding crashed
+        // lavapipe, see upload_with_words); a scene without one keeps the accel's own array.
+        let env_map_words = res
+            .lights
+            .environment()
+            .map(|e| e.gpu_words())
+            .unwrap_or_default();
+        let env_words = env_map_words.len();
+        let env_base = nodes.len() as u32;
+        let nodes = if env_words == 0 {
+            nodes
+        } else {
+            let mut all = nodes.into_owned();
+            all.extend_from_slice(&env_map_words);
+            Cow::Owned(all)
+        };
         let (lights, light_sampler, light_root) = light_records(scene, &res.lights);
         let (tri_light, tri_area) = res.lights.triangle_tables();
         let triangles = SceneTriangles {
@@ -280,6 +298,24 @@ impl<'a> SceneTables<'a> {
             light_root,
             ..Default::default()
         };
+        let gs = match res.lights.environment() {
+            Some(e) => {
+                let (env_cos, env_sin) = e.rotation();
+                let (env_width, env_height) = e.map_size();
+                GpuScene {
+                    env_radiance: e.scale().to_array(),
+                    env_kind: e.kind_code(),
+                    env_cos,
+                    env_sin,
+                    env_pmf: res.lights.environment_pmf(),
+                    env_base,
+                    env_width,
+                    env_height,
+                    ..gs
+                }
+            }
+            None => gs,
+        };
         Ok(SceneTables {
             walk,
             scene: gs,
@@ -291,13 +327,20 @@ impl<'a> SceneTables<'a> {
             triangles,
             materials,
             lights,
+            env_words,
             scene_name: &scene.name,
         })
     }
 
     /// Bytes of the accel layout on the GPU (node words and triangles).
     pub fn accel_bytes(&self) -> u64 {
-        (self.nodes.len() * 16 + self.tris.len() * std::mem::size_of::<TriVerts>()) as u64
+        ((self.nodes.len() - self.env_words) * 16
+            + self.tris.len() * std::mem::size_of::<TriVerts>()) as u64
+    }
+
+    /// Bytes of the environment map on the GPU.
+    pub fn environment_bytes(&self) -> u64 {
+        (self.env_words * 16) as u64
     }
 
     /// Triangle `i` of the scene as the `triangles` table holds it.
@@ -426,13 +469,14 @@ impl<'a> SceneTables<'a> {
         });
         ctx.check()?;
         let caps = super::float_caps::probe(ctx)?;
+        let mut library =
+            super::library_for_scene(caps, self.walk, self.two_level_layout.as_deref(), &plan);
+        if self.scene.env_kind != crate::environment::ENV_NONE {
+            // Every kernel that samples lights or shades a miss compiles the environment in.
+            library.set_flag("ENVIRONMENT");
+        }
         Ok(GpuResourceSet {
-            library: super::library_for_scene(
-                caps,
-                self.walk,
-                self.two_level_layout.as_deref(),
-                &plan,
-            ),
+            library,
             prelude: "scene".into(),
             layout,
             bind_group,

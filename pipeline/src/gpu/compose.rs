@@ -8,6 +8,9 @@ use std::collections::BTreeMap;
 #[derive(Clone, Debug, Default)]
 pub struct ShaderLibrary {
     modules: BTreeMap<String, String>,
+    /// Flags true in every module composed from this library, beside each stage's own: what
+    /// the resources hold (a scene's environment) rather than what a stage was told.
+    flags: Vec<String>,
 }
 
 /// Composed WGSL plus, for each output line, the module and 1-based line it came from.
@@ -79,10 +82,34 @@ impl ShaderLibrary {
         for (k, v) in &other.modules {
             self.modules.insert(k.clone(), v.clone());
         }
+        for f in &other.flags {
+            self.set_flag(f);
+        }
     }
 
-    /// Compose module `root` with everything it imports; `flags` are the names that are true.
+    /// Turn `// #if NAME` on in every module this library composes.
+    pub fn set_flag(&mut self, name: &str) {
+        if !self.flags.iter().any(|f| f == name) {
+            self.flags.push(name.to_string());
+        }
+    }
+
+    /// The flags [`set_flag`](Self::set_flag) turned on.
+    pub fn flags(&self) -> &[String] {
+        &self.flags
+    }
+
+    /// A stage's flags with the library's.
+    fn with_flags<'a>(&'a self, flags: &[&'a str]) -> Vec<&'a str> {
+        let mut all = flags.to_vec();
+        all.extend(self.flags.iter().map(String::as_str));
+        all
+    }
+
+    /// Compose module `root` with everything it imports; `flags` (with the library's own)
+    /// are the names that are true.
     pub fn compose(&self, root: &str, flags: &[&str]) -> Result<Composed, String> {
+        let flags = &self.with_flags(flags)[..];
         let mut out = Composed::default();
         let mut done = Vec::new();
         let mut stack = Vec::new();
@@ -97,6 +124,7 @@ impl ShaderLibrary {
         source: &str,
         flags: &[&str],
     ) -> Result<Composed, String> {
+        let flags = &self.with_flags(flags)[..];
         let mut out = Composed::default();
         let mut done = Vec::new();
         let mut stack = vec![origin.to_string()];
