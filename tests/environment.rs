@@ -187,3 +187,25 @@ fn gpu_furnace_agrees_with_the_cpu() {
         gpu_common::compare_renders(&format!("gpu vs cpu {what}"), &cpu, &gpu);
     }
 }
+
+/// The hybrid integrator lights the sphere by light sampling (the environment included) and
+/// takes the indirect light from the irradiance cache, whose gathers see the environment but
+/// must not count it at their first hit (the renderer light-samples that): on a convex sphere
+/// the indirect light is zero, so the furnace holds only if the environment is counted once.
+#[test]
+fn hybrid_furnace_counts_the_environment_once_on_cpu_and_gpu() {
+    let s = furnace("hybrid", CONSTANT);
+    let hybrid = |backend: Backend| {
+        let mut v = common::variant(&["integrator=hybrid", "path.max_depth=8"]);
+        v.backend = backend;
+        render(
+            Arc::new(s.clone()),
+            &v,
+            &common::spp_options(SIZE, SIZE, 64),
+        )
+        .expect("render")
+    };
+    check_furnace("cpu hybrid", &hybrid(Backend::Cpu));
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    check_furnace("gpu hybrid", &hybrid(Backend::Gpu));
+}

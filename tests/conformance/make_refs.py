@@ -29,6 +29,12 @@ lens camera, shutter) into a Mitsuba scene that means the same:
 - lights: `Ke` and quad lights are `area` emitters of radiance Ke on the front
   (counter-clockwise) face only, their BSDF black unless the material has Kd; point lights
   are `point` emitters of intensity (W/sr) as given;
+- environment: `[environment]` becomes a `constant` emitter of radiance `radiance` × `scale`,
+  or an `envmap` of the map times that, turned about +y by `rotation` degrees (`to_world`;
+  both use u = atan2(x, -z)/2pi, v = acos(y)/pi in the environment's frame). rayflow holds a
+  texel's radiance over its whole cell where Mitsuba's `envmap` filters bilinearly, so
+  Mitsuba gets the map upsampled by nearest neighbour (x16): bilinear between equal texels is
+  the texel, but for seams one fine texel wide;
 - motion: a scene with moving instances is rendered as `frames` static frames at the
   instances' poses at the frame times (i + 1/2)/frames across the shutter (translation and
   scale linear, rotation by slerp along the shorter arc, as rayflow interpolates), each with
@@ -400,6 +406,9 @@ class Scene:
             close_pose = self.pose(inst.get("close", {}), open_pose) if "close" in inst else open_pose
             self.instances.append((prototypes[inst["mesh"]], open_pose, close_pose))
         self.lights = doc.get("light", [])
+        self.environment = doc.get("environment")
+        if self.environment and "map" in self.environment:
+            self.environment = dict(self.environment, map=os.path.join(base, self.environment["map"]))
         self.shutter = self.camera.get("shutter", [0.0, 0.0])
 
     @staticmethod
@@ -480,6 +489,28 @@ def write_obj(fn, mesh):
                 o.write("f " + " ".join(str(i + 1) for i in t) + "\n")
 
 
+ENV_UPSAMPLE = 16
+
+
+def write_sky_map(path, width=32, height=16):
+    """The conformance suite's sky (env_map.toml): a smooth blue-to-white gradient, a warm
+    ground below the horizon, and a broad warm sun blob; linear RGB, float EXR."""
+    img = np.zeros((height, width, 3), np.float32)
+    sun = np.array([math.sin(0.9) * math.sin(2.4), math.cos(0.9), -math.sin(0.9) * math.cos(2.4)])
+    for y in range(height):
+        th = math.pi * (y + 0.5) / height
+        for x in range(width):
+            ph = 2.0 * math.pi * (x + 0.5) / width
+            d = np.array([math.sin(th) * math.sin(ph), math.cos(th), -math.sin(th) * math.cos(ph)])
+            up = max(d[1], 0.0)
+            sky = np.array([0.35, 0.5, 0.9]) * (0.4 + 0.6 * up) + np.array([0.6, 0.6, 0.55]) * (1 - up) ** 3
+            if d[1] < 0:
+                sky = np.array([0.25, 0.2, 0.15]) * (1 + d[1] * 0.5)
+            blob = 6.0 * math.exp((np.dot(d, sun) - 1.0) / 0.08)
+            img[y, x] = sky + blob * np.array([1.0, 0.85, 0.6])
+    mi.Bitmap(img).write(path)
+
+
 def mitsuba_scene(scene, fraction, tmp):
     cam = scene.camera
     eye, target = cam["eye"], cam["target"]
@@ -507,6 +538,21 @@ def mitsuba_scene(scene, fraction, tmp):
             meshes.append(Mesh(pos, np.array([[0, 1, 2], [0, 2, 3]]), None, m))
         else:
             sys.exit(f"light type {light['type']} is not converted")
+    env = scene.environment
+    if env:
+        rad = np.asarray(env.get("radiance", [1.0, 1.0, 1.0]), float) * float(env.get("scale", 1.0))
+        if "map" in env:
+            img = np.array(mi.Bitmap(env["map"]).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32), dtype=np.float32)
+            img = np.repeat(np.repeat(img * rad.astype(np.float32), ENV_UPSAMPLE, axis=0), ENV_UPSAMPLE, axis=1)
+            fn = os.path.join(tmp, "environment.exr")
+            mi.Bitmap(img).write(fn)
+            d["environment"] = {
+                "type": "envmap",
+                "filename": fn,
+                "to_world": mi.ScalarTransform4f().rotate([0, 1, 0], float(env.get("rotation", 0.0))),
+            }
+        else:
+            d["environment"] = {"type": "constant", "radiance": rgb(rad)}
     for k, mesh in enumerate(meshes):
         fn = os.path.join(tmp, f"mesh{k}.obj")
         write_obj(fn, mesh)
@@ -738,9 +784,13 @@ def main():
     ap.add_argument("--peer-spp", type=int, default=64, help="--scene-file: the peers' spp")
     ap.add_argument("--frames", type=int, default=64)
     ap.add_argument("--check-bsdfs", action="store_true")
+    ap.add_argument("--sky-map", metavar="EXR", help="write the suite's sky map (env_map.toml) and stop")
     ap.add_argument("--peers-only", action="store_true", help="keep the references, render the peers again")
     ap.add_argument("--table", nargs="+", metavar="JSON", help="print docs/conformance.md's table from target/tmp/conformance-cpu.json [and -gpu.json]")
     a = ap.parse_args()
+    if a.sky_map:
+        write_sky_map(a.sky_map)
+        return
     if a.table:
         table(a.table[0], a.table[1] if len(a.table) > 1 else None)
         return
