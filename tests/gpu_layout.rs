@@ -43,7 +43,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuScene",
             size_of::<GpuScene>(),
-            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2, env_radiance, env_kind, env_cos, env_sin, env_pmf, env_base, env_width, env_height, _pad3, _pad4),
+            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2, env_radiance, env_kind, env_cos, env_sin, env_pmf, env_base, env_width, env_height, tex_base, uv_base),
         ),
         (
             "GpuTriangle",
@@ -53,7 +53,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuMaterial",
             size_of::<GpuMaterial>(),
-            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, _pad0, _pad1),
+            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, kd_texture, _pad1),
         ),
         (
             "GpuLight",

@@ -68,6 +68,9 @@ impl Stage<SceneResources> for CacheLookup {
             u4(PATHS, "throughput"),
             u1(PATHS, "sample"),
             u1(PATHS, "depth"),
+            // Texture coordinates of a textured material's hit.
+            u1(HITS, "prim"),
+            f2(HITS, "bary"),
         ]
     }
     fn writes(&self) -> Vec<rayflow_pipeline::SlotUse> {
@@ -119,6 +122,10 @@ impl Stage<SceneResources> for CacheLookup {
         let depth = ctx.read::<u32>(PATHS, "depth")?;
         let (live, dir, pos, ns, mat, thr) = (&*live, &*dir, &*pos, &*ns, &*mat, &*thr);
         let (sample, depth) = (&*sample, &*depth);
+        let prim = ctx.read::<u32>(HITS, "prim")?;
+        let bary = ctx.read::<glam::Vec2>(HITS, "bary")?;
+        let (prim, bary) = (&*prim, &*bary);
+        let scene = res.scene.as_ref();
         let schedule = self.schedule;
         let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
         let mut miss = ctx.write::<u32>(CACHE_QUERIES, "miss")?;
@@ -151,7 +158,8 @@ impl Stage<SceneResources> for CacheLookup {
                 }
                 match cache.lookup(pos[p].truncate(), n) {
                     Some(e) => {
-                        let l = thr[p].truncate() * bsdf.kd * FRAC_1_PI * e.irradiance;
+                        let kd = crate::texture::hit_kd(scene, m, prim[p], bary[p]);
+                        let l = thr[p].truncate() * kd * FRAC_1_PI * e.irradiance;
                         // SAFETY: as above.
                         unsafe { *rad.get_mut(p) += l.extend(0.0) };
                         (1, 0)

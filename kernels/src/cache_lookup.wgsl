@@ -19,6 +19,9 @@
 // #import scene
 // #import frame
 // #import cache_walk
+// #if TEXTURES
+// #import texture
+// #endif
 
 // Mirrors gi/src/cache/record.rs Record (nine vec4s).
 struct CacheRecord {
@@ -169,7 +172,11 @@ fn cache_lookup_kernel(i: u32) {
         count_add(CNT_CACHE_MISSES, 1u);
         return;
     }
-    let l = paths_throughput(p).xyz * mat.kd * FRAC_1_PI * r.irradiance;
+    var kd = mat.kd;
+    // #if TEXTURES
+    kd = texture_hit_kd(mat, hits_prim(p), hits_bary(p));
+    // #endif
+    let l = paths_throughput(p).xyz * kd * FRAC_1_PI * r.irradiance;
     set_paths_radiance(p, paths_radiance(p) + vec4<f32>(l, 0.0));
 }
 // #endif

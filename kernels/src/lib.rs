@@ -29,6 +29,7 @@ pub mod shadow;
 pub mod slots;
 pub mod store;
 pub mod surface;
+pub mod texture;
 pub mod traverse;
 
 pub use resources::{KernelSettings, SceneResources};

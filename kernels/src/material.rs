@@ -1,7 +1,7 @@
 //! material: sample the BSDF at each live hit, update throughput, apply Russian roulette,
 //! write the next bounce's rays, and compact the live queue (the bounce loop's back edge).
 
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use rayflow_accel::offset_ray_origin_tri;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 
@@ -14,6 +14,7 @@ use crate::hybrid::{continuation, Continuation};
 use crate::resources::SceneResources;
 use crate::sampler::{bsdf_set, Sampler};
 use crate::slots::*;
+use crate::texture::hit_kd;
 
 pub struct Material {
     pub rr: bool,
@@ -98,6 +99,9 @@ impl Stage<SceneResources> for Material {
             u1(SURFACE, "material"),
             u1(PATHS, "pixel"),
             u1(PATHS, "sample"),
+            // Texture coordinates of a textured material's hit.
+            u1(HITS, "prim"),
+            f2(HITS, "bary"),
         ];
         if self.hybrid {
             r.push(u1(CACHE_QUERIES, "miss"));
@@ -167,6 +171,10 @@ impl Stage<SceneResources> for Material {
             let mat = ctx.read::<u32>(SURFACE, "material")?;
             let pixel = ctx.read::<u32>(PATHS, "pixel")?;
             let sample = ctx.read::<u32>(PATHS, "sample")?;
+            let prim = ctx.read::<u32>(HITS, "prim")?;
+            let bary = ctx.read::<Vec2>(HITS, "bary")?;
+            let (prim, bary) = (&*prim, &*bary);
+            let scene = res.scene.as_ref();
             let (live, pos, ng, ns, mat, pixel, sample) =
                 (&*live, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample);
             let miss_ref = if self.hybrid {
@@ -206,7 +214,16 @@ impl Stage<SceneResources> for Material {
                             *pfl.get_mut(p) |= flags::DONE;
                             return None;
                         }
-                        let bsdf = &res.bsdfs[m as usize];
+                        let textured;
+                        let bsdf = if scene.materials[m as usize].kd_texture.is_some() {
+                            textured = crate::bsdf::Bsdf {
+                                kd: hit_kd(scene, m, prim[p], bary[p]),
+                                ..res.bsdfs[m as usize]
+                            };
+                            &textured
+                        } else {
+                            &res.bsdfs[m as usize]
+                        };
                         let wo = -dir.get_mut(p).truncate();
                         let x = pos[p].truncate();
                         let n_geo = ng[p].truncate();

@@ -6,6 +6,9 @@
 // #import sampler
 // #import bsdf
 // #import offset
+// #if TEXTURES
+// #import texture
+// #endif
 
 fn end_path(p: u32) {
     set_paths_flags(p, paths_flags(p) | FLAG_DONE);
@@ -19,7 +22,12 @@ fn material_kernel(i: u32) {
         end_path(p);
         return;
     }
+    // #if TEXTURES
+    var bsdf = materials_get(m);
+    bsdf.kd = texture_hit_kd(bsdf, hits_prim(p), hits_bary(p));
+    // #else
     let bsdf = materials_get(m);
+    // #endif
     let wo = -rays_dir_tmax(p).xyz;
     let x = surface_position(p).xyz;
     let n_geo = surface_geo_normal(p).xyz;

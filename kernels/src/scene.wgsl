@@ -43,8 +43,9 @@ struct GpuScene {
     env_base: u32,
     env_width: u32,
     env_height: u32,
-    _pad3: u32,
-    _pad4: u32,
+    // Texture headers and triangle texture coordinates in bvh_nodes (texture.wgsl).
+    tex_base: u32,
+    uv_base: u32,
 }
 
 // 256 Sobol dimensions in sets of 4, 16 direction vectors each (bit-reversed), as in
@@ -92,7 +93,8 @@ struct GpuMaterial {
     ior: f32,
     p_spec: f32,
     emissive: u32,
-    _pad0: u32,
+    // The texture multiplying kd: its index + 1, 0 for none (texture.wgsl).
+    kd_texture: u32,
     _pad1: u32,
 }
 

@@ -2,17 +2,19 @@
 //! emitter), the environment along rays that missed (likewise), and direct light from the
 //! unoccluded shadow rays; adds to path radiance.
 
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 
 use crate::config::{Integrator, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::bsdf::Bsdf;
 use crate::frame::{unpack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
 use crate::resources::SceneResources;
 use crate::slots::*;
+use crate::texture::hit_kd;
 
 pub struct Shade {
     pub shadow_rays: u32,
@@ -93,6 +95,8 @@ impl Stage<SceneResources> for Shade {
             u4(RAYS, "dir_tmax"),
             f1(HITS, "t"),
             u1(HITS, "prim"),
+            // Texture coordinates of a textured material's hit.
+            f2(HITS, "bary"),
             u4(SURFACE, "geo_normal"),
             u4(SURFACE, "shading_normal"),
             u1(SURFACE, "material"),
@@ -169,6 +173,8 @@ impl Shade {
         let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
         let t = ctx.read::<f32>(HITS, "t")?;
         let prim = ctx.read::<u32>(HITS, "prim")?;
+        let bary = ctx.read::<Vec2>(HITS, "bary")?;
+        let bary = &*bary;
         let ng = ctx.read::<Vec4>(SURFACE, "geo_normal")?;
         let ns = ctx.read::<Vec4>(SURFACE, "shading_normal")?;
         let mat = ctx.read::<u32>(SURFACE, "material")?;
@@ -232,7 +238,16 @@ impl Shade {
                 return;
             }
             let material = &scene.materials[m as usize];
-            let bsdf = &res.bsdfs[m as usize];
+            let textured;
+            let bsdf = if material.kd_texture.is_some() {
+                textured = Bsdf {
+                    kd: hit_kd(scene, m, prim[p], bary[p]),
+                    ..res.bsdfs[m as usize]
+                };
+                &textured
+            } else {
+                &res.bsdfs[m as usize]
+            };
             let d = rdir[p].truncate();
             let wo = -d;
             let n_geo = ng[p].truncate();

@@ -6,6 +6,9 @@
 // #import frame
 // #import bsdf
 // #import lights
+// #if TEXTURES
+// #import texture
+// #endif
 
 fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
     let a = n_a * pa;
@@ -42,7 +45,12 @@ fn shade_kernel(i: u32) {
         // #endif
         return;
     }
+    // #if TEXTURES
+    var mat = materials_get(m);
+    mat.kd = texture_hit_kd(mat, hits_prim(p), hits_bary(p));
+    // #else
     let mat = materials_get(m);
+    // #endif
     let d = rays_dir_tmax(p).xyz;
     let wo = -d;
     let n_geo = surface_geo_normal(p).xyz;

@@ -64,6 +64,7 @@ fn embedded(name: &str, obj: &str, mtl: &str, camera: &str) -> Result<Scene, Sce
         point_lights: Vec::new(),
         warnings: Vec::new(),
         environment: None,
+        textures: Vec::new(),
     };
     scene.validate()?;
     Ok(scene)
@@ -126,5 +127,6 @@ pub fn furnace(albedo: f32, le: f32) -> Scene {
         point_lights: Vec::new(),
         warnings: Vec::new(),
         environment: None,
+        textures: Vec::new(),
     }
 }

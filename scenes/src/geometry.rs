@@ -23,6 +23,7 @@ impl Geometry {
         Geometry {
             positions,
             normals,
+            uvs: Vec::new(),
             triangles,
             tri_material: vec![material; n],
             tri_object: vec![object; n],
@@ -39,6 +40,11 @@ impl Geometry {
     pub fn with_flat_normals(self) -> Geometry {
         let mut positions = Vec::with_capacity(self.triangles.len() * 3);
         let mut normals = Vec::with_capacity(self.triangles.len() * 3);
+        let mut uvs = Vec::with_capacity(if self.uvs.is_empty() {
+            0
+        } else {
+            self.triangles.len() * 3
+        });
         let mut triangles = Vec::with_capacity(self.triangles.len());
         for t in &self.triangles {
             let [a, b, c] = t.map(|i| self.positions[i as usize]);
@@ -46,11 +52,15 @@ impl Geometry {
             let base = positions.len() as u32;
             positions.extend([a, b, c]);
             normals.extend([n, n, n]);
+            if !self.uvs.is_empty() {
+                uvs.extend(t.map(|i| self.uvs[i as usize]));
+            }
             triangles.push([base, base + 1, base + 2]);
         }
         Geometry {
             positions,
             normals,
+            uvs,
             triangles,
             tri_material: self.tri_material,
             tri_object: self.tri_object,
@@ -72,6 +82,12 @@ impl Geometry {
         } else if self.normals.is_empty() && !other.normals.is_empty() {
             *self = std::mem::take(self).with_flat_normals();
         }
+        // Texture coordinates: a side without them gets (0, 0) at every vertex.
+        if !other.uvs.is_empty() && self.uvs.is_empty() {
+            self.uvs = vec![crate::Vec2::ZERO; self.positions.len()];
+        } else if other.uvs.is_empty() && !self.uvs.is_empty() {
+            other.uvs = vec![crate::Vec2::ZERO; other.positions.len()];
+        }
         let base = self.positions.len() as u32;
         let prim_offset = self.triangles.len() as u32;
         self.instancing.append(
@@ -80,6 +96,7 @@ impl Geometry {
         );
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
+        self.uvs.extend_from_slice(&other.uvs);
         self.triangles
             .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
         self.tri_material

@@ -21,7 +21,7 @@ use crate::error::GltfProblem;
 use crate::material::DEFAULT_IOR;
 use crate::{
     Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose, SceneError,
-    Vec3,
+    Texture, Vec2, Vec3, Wrap,
 };
 
 /// Extensions whose meaning the loader honours.
@@ -40,6 +40,8 @@ pub(crate) struct GltfData {
     pub point_lights: Vec<PointLight>,
     /// What was approximated or ignored, one line each.
     pub warnings: Vec<String>,
+    /// The textures the materials refer to.
+    pub textures: Vec<Texture>,
 }
 
 pub(crate) fn is_gltf_path(path: &Path) -> bool {
@@ -64,7 +66,7 @@ pub(crate) fn load_gltf(
         gltf::Gltf::from_slice(&bytes).map_err(|e| fail(GltfProblem::Parse(e.to_string())))?;
     let dir = path.parent().unwrap_or(Path::new(""));
     let buffers = read_buffers(&gltf, dir).map_err(&fail)?;
-    check_images(&gltf, dir, &buffers).map_err(&fail)?;
+    let images = read_images(&gltf, dir, &buffers).map_err(&fail)?;
 
     let mut warnings = Vec::new();
     let unsupported: BTreeSet<&str> = gltf
@@ -88,7 +90,13 @@ pub(crate) fn load_gltf(
         ));
     }
 
-    let (mut materials, material_notes) = map_materials(&gltf);
+    let mut texture_set = TextureSet {
+        images: &images,
+        made: Vec::new(),
+        textures: Vec::new(),
+    };
+    let (mut materials, material_notes) = map_materials(&gltf, &mut texture_set).map_err(&fail)?;
+    let textures = texture_set.textures;
     if !material_notes.is_empty() {
         warnings.push(format!(
             "{file}: materials approximated: {}",
@@ -214,6 +222,7 @@ pub(crate) fn load_gltf(
         view,
         point_lights,
         warnings,
+        textures,
     })
 }
 
@@ -378,7 +387,14 @@ fn decode_base64(s: &str) -> Option<Vec<u8>> {
 }
 
 /// Every image a texture refers to exists and is an image (its header decodes).
-fn check_images(gltf: &gltf::Gltf, dir: &Path, buffers: &[Vec<u8>]) -> Result<(), GltfProblem> {
+/// Every image's bytes, by index, after checking that each exists and is an image (its
+/// header decodes); (name for messages, bytes).
+fn read_images(
+    gltf: &gltf::Gltf,
+    dir: &Path,
+    buffers: &[Vec<u8>],
+) -> Result<Vec<(String, Vec<u8>)>, GltfProblem> {
+    let mut out = Vec::new();
     for image in gltf.images() {
         let i = image.index();
         let (label, bytes) = match image.source() {
@@ -418,8 +434,48 @@ fn check_images(gltf: &gltf::Gltf, dir: &Path, buffers: &[Vec<u8>]) -> Result<()
                 reason,
             });
         }
+        out.push((label, bytes));
     }
-    Ok(())
+    Ok(out)
+}
+
+fn wrap_of(m: gltf::texture::WrappingMode) -> Wrap {
+    match m {
+        gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+        gltf::texture::WrappingMode::ClampToEdge => Wrap::Clamp,
+        gltf::texture::WrappingMode::MirroredRepeat => Wrap::Mirror,
+    }
+}
+
+/// The scene's textures, made on first use from the glTF's (texture index, sRGB).
+struct TextureSet<'a> {
+    images: &'a [(String, Vec<u8>)],
+    made: Vec<((usize, bool), u32)>,
+    textures: Vec<Texture>,
+}
+
+impl TextureSet<'_> {
+    fn get(&mut self, t: &gltf::Texture, srgb: bool) -> Result<u32, GltfProblem> {
+        let key = (t.index(), srgb);
+        if let Some(&(_, i)) = self.made.iter().find(|(k, _)| *k == key) {
+            return Ok(i);
+        }
+        let image = t.source().index();
+        let (label, bytes) = &self.images[image];
+        let sampler = t.sampler();
+        let wrap = [wrap_of(sampler.wrap_s()), wrap_of(sampler.wrap_t())];
+        let tex = Texture::decode(label, bytes, srgb, wrap).map_err(|reason| {
+            GltfProblem::NotAnImage {
+                index: image,
+                uri: label.clone(),
+                reason,
+            }
+        })?;
+        let i = self.textures.len() as u32;
+        self.textures.push(tex);
+        self.made.push((key, i));
+        Ok(i)
+    }
 }
 
 fn view_bytes<'a>(view: &gltf::buffer::View, buffers: &'a [Vec<u8>]) -> Option<&'a [u8]> {
@@ -549,6 +605,36 @@ fn mesh_geometry(
             }
             None => Vec::new(),
         };
+        let uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(0)) {
+            Some(acc) => {
+                let kinds = [
+                    (DataType::F32, Dimensions::Vec2),
+                    (DataType::U8, Dimensions::Vec2),
+                    (DataType::U16, Dimensions::Vec2),
+                ];
+                check_accessor(&acc, &what("TEXCOORD_0"), &kinds, buffers)?;
+                if acc.count() != positions.len() {
+                    return Err(GltfProblem::Accessor {
+                        index: acc.index(),
+                        what: what("TEXCOORD_0"),
+                        reason: format!(
+                            "has {} elements where POSITION has {}",
+                            acc.count(),
+                            positions.len()
+                        ),
+                    });
+                }
+                reader
+                    .read_tex_coords(0)
+                    .ok_or_else(|| {
+                        GltfProblem::Parse(format!("{} is unreadable", what("TEXCOORD_0")))
+                    })?
+                    .into_f32()
+                    .map(Vec2::from_array)
+                    .collect()
+            }
+            None => Vec::new(),
+        };
         let indices: Vec<u32> = match prim.indices() {
             Some(acc) => {
                 let scalar = [
@@ -603,14 +689,18 @@ fn mesh_geometry(
             .material()
             .index()
             .map_or(default_material, |i| i as u32);
-        let piece = Geometry::from_mesh(positions, normals, triangles, material, object);
+        let mut piece = Geometry::from_mesh(positions, normals, triangles, material, object);
+        piece.uvs = uvs;
         geometry.append(piece, 0, 0);
     }
     Ok(geometry)
 }
 
 /// The glTF materials in order, and a note per kind of approximation made.
-fn map_materials(gltf: &gltf::Gltf) -> (Vec<Material>, BTreeSet<String>) {
+fn map_materials(
+    gltf: &gltf::Gltf,
+    textures: &mut TextureSet,
+) -> Result<(Vec<Material>, BTreeSet<String>), GltfProblem> {
     let mut notes = BTreeSet::new();
     let mut out = Vec::new();
     for m in gltf.materials() {
@@ -624,8 +714,21 @@ fn map_materials(gltf: &gltf::Gltf) -> (Vec<Material>, BTreeSet<String>) {
         let metallic = pbr.metallic_factor().clamp(0.0, 1.0);
         let roughness = pbr.roughness_factor().clamp(0.0, 1.0);
         let ke = Vec3::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
+        let base_texture = match pbr.base_color_texture() {
+            Some(info) => {
+                if info.tex_coord() != 0 {
+                    notes.insert("baseColorTexture reads TEXCOORD_0 whatever its texCoord".into());
+                }
+                Some(textures.get(&info.texture(), true)?)
+            }
+            None => None,
+        };
+        if base_texture.is_some() && metallic > 0.0 {
+            notes.insert(
+                "the specular colour of metals takes baseColorFactor, not baseColorTexture".into(),
+            );
+        }
         let textures = [
-            ("baseColorTexture", pbr.base_color_texture().is_some()),
             (
                 "metallicRoughnessTexture",
                 pbr.metallic_roughness_texture().is_some(),
@@ -650,7 +753,7 @@ fn map_materials(gltf: &gltf::Gltf) -> (Vec<Material>, BTreeSet<String>) {
             notes.insert("rough dielectrics (metallic 0, roughness 1) are Lambertian: their 4% specular is dropped".into());
             Material::diffuse(name, base)
         } else if metallic >= 1.0 && alpha < MIRROR_ALPHA {
-            let mut mat = Material::new(
+            Material::new(
                 name,
                 MaterialKind::Mirror,
                 Vec3::ZERO,
@@ -658,9 +761,7 @@ fn map_materials(gltf: &gltf::Gltf) -> (Vec<Material>, BTreeSet<String>) {
                 0.0,
                 Vec3::ZERO,
                 DEFAULT_IOR,
-            );
-            mat.alpha = 0.0;
-            mat
+            )
         } else {
             notes.insert(
                 "the specular lobe is GGX with F0 = mix(0.04, base, metallic) at every angle (no Fresnel), added to the diffuse base·(1-metallic)"
@@ -681,9 +782,12 @@ fn map_materials(gltf: &gltf::Gltf) -> (Vec<Material>, BTreeSet<String>) {
         };
         let mut material = material;
         material.ke = ke;
+        if material.kind != MaterialKind::Mirror {
+            material.kd_texture = base_texture;
+        }
         out.push(material);
     }
-    (out, notes)
+    Ok((out, notes))
 }
 
 /// The camera `name` asks for, else the first perspective camera in node order.

@@ -77,6 +77,7 @@ mod obj;
 mod obj_check;
 mod shapes;
 pub mod stress;
+mod texture;
 mod toml_instance;
 mod toml_scene;
 mod validate;
@@ -91,6 +92,7 @@ pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
 pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
+pub use texture::{srgb_to_linear, Texture, Wrap};
 
 /// A thin-lens camera; `aperture == 0` is a pinhole.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,6 +134,9 @@ pub struct Material {
     /// Emitted radiance from the front face (linear RGB).
     pub ke: Vec3,
     pub ior: f32,
+    /// Index into `Scene::textures` whose RGB multiplies `kd` at the hit's texture
+    /// coordinates.
+    pub kd_texture: Option<u32>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -148,6 +153,8 @@ pub struct Geometry {
     pub positions: Vec<Vec3>,
     /// Per-vertex unit shading normals: either empty or `positions.len()`.
     pub normals: Vec<Vec3>,
+    /// Per-vertex texture coordinates: either empty or `positions.len()`.
+    pub uvs: Vec<Vec2>,
     /// Indices into `positions` (and `normals`); counter-clockwise = front.
     pub triangles: Vec<[u32; 3]>,
     /// Per triangle, index into `Scene::materials`.
@@ -176,6 +183,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    /// The textures materials refer to.
+    pub textures: Vec<Texture>,
     /// Radiance from rays that leave the scene; None: black (the kernels that sample it are
     /// then not compiled in).
     pub environment: Option<Environment>,

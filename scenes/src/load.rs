@@ -108,6 +108,7 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
         point_lights: Vec::new(),
         warnings: Vec::new(),
         environment: None,
+        textures: Vec::new(),
     })
 }
 
@@ -139,6 +140,7 @@ fn load_bare_gltf(path: &Path) -> Result<Scene, SceneError> {
         point_lights: data.point_lights,
         warnings: data.warnings,
         environment: None,
+        textures: data.textures,
     })
 }
 

@@ -45,7 +45,14 @@ impl Material {
             alpha: Material::alpha_from_ns(ns),
             ke,
             ior,
+            kd_texture: None,
         }
+    }
+
+    /// This material with `kd` multiplied by texture `t` (None: untextured).
+    pub fn with_kd_texture(mut self, t: Option<u32>) -> Material {
+        self.kd_texture = t;
+        self
     }
 
     /// A Lambert material.

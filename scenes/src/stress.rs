@@ -413,6 +413,7 @@ impl Builder {
             point_lights: self.point_lights,
             warnings: Vec::new(),
             environment: None,
+            textures: Vec::new(),
         };
         scene.validate()?;
         let closed = self

@@ -18,7 +18,7 @@ use crate::shapes::{box_mesh, uv_sphere};
 use crate::toml_instance::{check_moving_emitters, place_instances, InstanceSpec, Prototypes};
 use crate::{
     builtins, load_env_map, obj, Camera, Environment, Geometry, Material, MaterialKind, ObjectInfo,
-    PointLight, Scene, SceneError, Vec3,
+    PointLight, Scene, SceneError, Texture, Vec3,
 };
 
 #[derive(Deserialize)]
@@ -251,6 +251,7 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         m.ke.map(v3).unwrap_or(orig.ke),
         m.ior.unwrap_or(orig.ior),
     )
+    .with_kd_texture(orig.kd_texture)
 }
 
 fn environment_of(ctx: &Ctx, spec: &Spanned<EnvSpec>) -> Result<Environment, SceneError> {
@@ -363,6 +364,7 @@ struct Piece {
     view: Option<(Camera, u32, u32)>,
     point_lights: Vec<PointLight>,
     warnings: Vec<String>,
+    textures: Vec<Texture>,
 }
 
 fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece, SceneError> {
@@ -424,6 +426,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 view: data.view,
                 point_lights: data.point_lights,
                 warnings: data.warnings,
+                textures: data.textures,
             }
         } else {
             let (mut geometry, materials, objects) =
@@ -438,6 +441,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 view: None,
                 point_lights: Vec::new(),
                 warnings: Vec::new(),
+                textures: Vec::new(),
             }
         }
     } else if let Some(name) = &m.builtin {
@@ -460,6 +464,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             view: Some((scene.camera, scene.width, scene.height)),
             point_lights: scene.point_lights,
             warnings: scene.warnings,
+            textures: scene.textures,
         }
     } else {
         let shape = m.shape.as_deref().unwrap_or_default();
@@ -523,6 +528,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             view: None,
             point_lights: Vec::new(),
             warnings: Vec::new(),
+            textures: Vec::new(),
         }
     };
     if let Some(name) = &m.name {
@@ -591,12 +597,19 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let mut prototypes = Prototypes::default();
     let mut point_lights = Vec::new();
     let mut warnings = Vec::new();
+    let mut textures: Vec<Texture> = Vec::new();
 
     for (i, spec) in sf.mesh.iter().enumerate() {
         let piece = load_mesh(&ctx, i, spec)?;
         view = view.or(piece.view);
         point_lights.extend(piece.point_lights);
         warnings.extend(piece.warnings);
+        let texture_offset = textures.len() as u32;
+        textures.extend(piece.textures);
+        let mut piece_materials = piece.materials;
+        for m in &mut piece_materials {
+            m.kd_texture = m.kd_texture.map(|t| t + texture_offset);
+        }
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);
         let (mut g, material_offset) = match &spec.get_ref().material {
@@ -622,7 +635,7 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
             }
             None => {
                 let offset = materials.len() as u32;
-                materials.extend(piece.materials);
+                materials.extend(piece_materials);
                 (piece.geometry, offset)
             }
         };
@@ -766,5 +779,6 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         point_lights,
         warnings,
         environment,
+        textures,
     })
 }

@@ -75,6 +75,13 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             return bad(format!("normal {i} is not finite: {:?}", g.normals[i]));
         }
     }
+    if !g.uvs.is_empty() && g.uvs.len() != g.positions.len() {
+        return bad(format!(
+            "{} texture coordinates for {} vertices",
+            g.uvs.len(),
+            g.positions.len()
+        ));
+    }
     let nt = g.triangles.len();
     if g.tri_material.len() != nt || g.tri_object.len() != nt {
         return bad(format!(
@@ -115,6 +122,14 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             return bad(format!(
                 "material '{}': ns {} / alpha {} out of range",
                 m.name, m.ns, m.alpha
+            ));
+        }
+        if m.kd_texture.is_some_and(|t| t as usize >= s.textures.len()) {
+            return bad(format!(
+                "material '{}': texture {:?} of {}",
+                m.name,
+                m.kd_texture,
+                s.textures.len()
             ));
         }
         if !(m.ior > 0.0 && m.ior.is_finite()) {

@@ -17,6 +17,9 @@ pub struct GltfWriter {
     materials: Vec<Value>,
     cameras: Vec<Value>,
     lights: Vec<Value>,
+    images: Vec<Value>,
+    textures: Vec<Value>,
+    samplers: Vec<Value>,
     roots: Vec<usize>,
     extensions: Vec<&'static str>,
 }
@@ -55,6 +58,41 @@ impl GltfWriter {
             "min": lo, "max": hi
         }));
         self.accessors.len() - 1
+    }
+
+    /// A VEC2 float accessor (texture coordinates).
+    pub fn vec2_accessor(&mut self, v: &[[f32; 2]]) -> usize {
+        let bytes: Vec<u8> = v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+        let view = self.push_bytes(&bytes, 34962);
+        self.accessors.push(json!({
+            "bufferView": view, "componentType": 5126, "count": v.len(), "type": "VEC2"
+        }));
+        self.accessors.len() - 1
+    }
+
+    /// A mesh of one triangle primitive with TEXCOORD_0.
+    pub fn mesh_uv(
+        &mut self,
+        name: &str,
+        positions: &[[f32; 3]],
+        uvs: &[[f32; 2]],
+        triangles: &[[u32; 3]],
+        material: Option<usize>,
+    ) -> usize {
+        let m = self.mesh(name, positions, None, triangles, material);
+        let uv = self.vec2_accessor(uvs);
+        self.meshes[m]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(uv);
+        m
+    }
+
+    /// A texture of image file `uri` with sampler wrap mode `wrap` (glTF's codes: 10497
+    /// repeat, 33071 clamp, 33648 mirrored repeat) on both axes.
+    pub fn texture(&mut self, uri: &str, wrap: u32) -> usize {
+        self.images.push(json!({ "uri": uri }));
+        self.samplers.push(json!({ "wrapS": wrap, "wrapT": wrap }));
+        self.textures
+            .push(json!({ "source": self.images.len() - 1, "sampler": self.samplers.len() - 1 }));
+        self.textures.len() - 1
     }
 
     pub fn index_accessor(&mut self, indices: &[u32]) -> usize {
@@ -150,6 +188,11 @@ impl GltfWriter {
         });
         if !self.materials.is_empty() {
             doc["materials"] = json!(self.materials);
+        }
+        if !self.images.is_empty() {
+            doc["images"] = json!(self.images);
+            doc["textures"] = json!(self.textures);
+            doc["samplers"] = json!(self.samplers);
         }
         if !self.cameras.is_empty() {
             doc["cameras"] = json!(self.cameras);

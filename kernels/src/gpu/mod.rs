@@ -35,6 +35,7 @@ pub const MODULES: &[(&str, &str)] = &[
     ("accel_at", include_str!("../accel_at.wgsl")),
     ("two_level", include_str!("../two_level.wgsl")),
     ("environment", include_str!("../environment.wgsl")),
+    ("texture", include_str!("../texture.wgsl")),
     ("lights", include_str!("../lights.wgsl")),
     ("bsdf", include_str!("../bsdf.wgsl")),
     ("raygen", include_str!("../raygen.wgsl")),

@@ -56,8 +56,10 @@ pub struct GpuScene {
     pub env_base: u32,
     pub env_width: u32,
     pub env_height: u32,
-    pub _pad3: u32,
-    pub _pad4: u32,
+    /// The texture headers' first word in `bvh_nodes` (texture.wgsl).
+    pub tex_base: u32,
+    /// The triangles' texture-coordinate words' first word in `bvh_nodes`.
+    pub uv_base: u32,
 }
 
 /// A triangle in the scene's original order.
@@ -94,7 +96,8 @@ pub struct GpuMaterial {
     pub ior: f32,
     pub p_spec: f32,
     pub emissive: u32,
-    pub _pad0: u32,
+    /// The texture multiplying `kd`: its index + 1, 0 for none.
+    pub kd_texture: u32,
     pub _pad1: u32,
 }
 

@@ -6,7 +6,7 @@ use std::borrow::Cow;
 use crate::config::SamplerKind;
 use glam::Vec3;
 use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuResourceSet};
-use rayflow_scenes::{MaterialKind, Scene};
+use rayflow_scenes::{MaterialKind, Scene, Wrap};
 
 use super::pages::{self, PagePlan};
 use super::types::*;
@@ -39,6 +39,9 @@ pub struct SceneTables<'a> {
     pub lights: Vec<GpuLight>,
     /// Words of the environment map at the end of `nodes` (0 without a map).
     pub env_words: usize,
+    /// Words of the textures and the triangles' texture coordinates after the map's (0
+    /// without a textured material).
+    pub texture_words: usize,
     scene_name: &'a str,
 }
 
@@ -155,6 +158,48 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
     (records, code, bvh.map_or(0, |b| b.root))
 }
 
+/// The words texture.wgsl reads from word `base` on, and where the triangles' texture
+/// coordinates start among them; nothing for a scene without a textured material.
+fn texture_words(scene: &Scene, base: u32) -> (Vec<[u32; 4]>, u32) {
+    if !scene.materials.iter().any(|m| m.kd_texture.is_some()) {
+        return (Vec::new(), 0);
+    }
+    let wrap_code = |w: Wrap| match w {
+        Wrap::Repeat => 0u32,
+        Wrap::Clamp => 1,
+        Wrap::Mirror => 2,
+    };
+    let texels: usize = scene.textures.iter().map(|t| t.texels.len()).sum();
+    let g = &scene.geometry;
+    let mut words = Vec::with_capacity(scene.textures.len() + texels + 2 * g.triangles.len());
+    let mut texel_base = base + scene.textures.len() as u32;
+    for t in &scene.textures {
+        words.push([
+            t.width,
+            t.height,
+            wrap_code(t.wrap[0]) | wrap_code(t.wrap[1]) << 4,
+            texel_base,
+        ]);
+        texel_base += t.texels.len() as u32;
+    }
+    for t in &scene.textures {
+        words.extend(t.texels.iter().map(|c| c.map(f32::to_bits)));
+    }
+    let uv_base = base + words.len() as u32;
+    let bits = |v: rayflow_scenes::Vec2| [v.x.to_bits(), v.y.to_bits()];
+    for tri in &g.triangles {
+        let [a, b, c] = if g.uvs.is_empty() {
+            [rayflow_scenes::Vec2::ZERO; 3]
+        } else {
+            tri.map(|k| g.uvs[k as usize])
+        };
+        let (a, b, c) = (bits(a), bits(b), bits(c));
+        words.push([a[0], a[1], b[0], b[1]]);
+        words.push([c[0], c[1], 0, 0]);
+    }
+    (words, uv_base)
+}
+
 /// The bounds importance reads, as a record.
 fn node_record(n: LightNode) -> GpuLight {
     GpuLight {
@@ -230,11 +275,15 @@ impl<'a> SceneTables<'a> {
             .unwrap_or_default();
         let env_words = env_map_words.len();
         let env_base = nodes.len() as u32;
-        let nodes = if env_words == 0 {
+        let tex_base = env_base + env_words as u32;
+        let (texture_table, uv_base) = texture_words(scene, tex_base);
+        let texture_words = texture_table.len();
+        let nodes = if env_words == 0 && texture_words == 0 {
             nodes
         } else {
             let mut all = nodes.into_owned();
             all.extend_from_slice(&env_map_words);
+            all.extend_from_slice(&texture_table);
             Cow::Owned(all)
         };
         let (lights, light_sampler, light_root) = light_records(scene, &res.lights);
@@ -260,6 +309,7 @@ impl<'a> SceneTables<'a> {
                 ior: b.ior,
                 p_spec: b.p_spec,
                 emissive: m.is_emissive() as u32,
+                kd_texture: m.kd_texture.map_or(0, |t| t + 1),
                 ..Default::default()
             })
             .collect::<Vec<_>>();
@@ -296,6 +346,8 @@ impl<'a> SceneTables<'a> {
             one: 1.0,
             light_sampler,
             light_root,
+            tex_base,
+            uv_base,
             ..Default::default()
         };
         let gs = match res.lights.environment() {
@@ -328,19 +380,25 @@ impl<'a> SceneTables<'a> {
             materials,
             lights,
             env_words,
+            texture_words,
             scene_name: &scene.name,
         })
     }
 
     /// Bytes of the accel layout on the GPU (node words and triangles).
     pub fn accel_bytes(&self) -> u64 {
-        ((self.nodes.len() - self.env_words) * 16
+        ((self.nodes.len() - self.env_words - self.texture_words) * 16
             + self.tris.len() * std::mem::size_of::<TriVerts>()) as u64
     }
 
     /// Bytes of the environment map on the GPU.
     pub fn environment_bytes(&self) -> u64 {
         (self.env_words * 16) as u64
+    }
+
+    /// Bytes of the textures and the triangles' texture coordinates on the GPU.
+    pub fn texture_bytes(&self) -> u64 {
+        (self.texture_words * 16) as u64
     }
 
     /// Triangle `i` of the scene as the `triangles` table holds it.
@@ -474,6 +532,10 @@ impl<'a> SceneTables<'a> {
         if self.scene.env_kind != crate::environment::ENV_NONE {
             // Every kernel that samples lights or shades a miss compiles the environment in.
             library.set_flag("ENVIRONMENT");
+        }
+        if self.texture_words > 0 {
+            // Shade and material look textured albedo up.
+            library.set_flag("TEXTURES");
         }
         Ok(GpuResourceSet {
             library,

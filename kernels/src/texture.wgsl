@@ -1,0 +1,60 @@
+// texture: a textured material's diffuse albedo at a hit (mirrors texture.rs). Compiled in
+// only where the library sets TEXTURES (a scene with a textured material). The words follow
+// the accel's (and an environment map's) in bvh_nodes: from scene.tex_base one header per
+// texture (width, height, wrap u | wrap v << 4, first texel word), each texel one word of
+// RGBA f32 bits (row-major, row 0 at v = 0); from scene.uv_base two words per triangle,
+// (uv0, uv1) and (uv2, 0, 0).
+// #import scene
+
+const WRAP_REPEAT: u32 = 0u;
+const WRAP_CLAMP: u32 = 1u;
+const WRAP_MIRROR: u32 = 2u;
+
+fn texture_wrap(i: i32, n: u32, wrap: u32) -> u32 {
+    let m = i32(n);
+    if wrap == WRAP_CLAMP {
+        return u32(clamp(i, 0, m - 1));
+    }
+    if wrap == WRAP_MIRROR {
+        let p = ((i % (2 * m)) + 2 * m) % (2 * m);
+        return u32(select(2 * m - 1 - p, p, p < m));
+    }
+    return u32(((i % m) + m) % m);
+}
+
+fn texture_texel(h: vec4<u32>, x: i32, y: i32) -> vec4<f32> {
+    let xi = texture_wrap(x, h.x, h.z & 15u);
+    let yi = texture_wrap(y, h.y, h.z >> 4u);
+    return bitcast<vec4<f32>>(bvh_nodes_get(h.w + yi * h.x + xi));
+}
+
+// sample_bilinear: texel centres at (i + 1/2) / size.
+fn texture_sample(t: u32, uv: vec2<f32>) -> vec4<f32> {
+    let h = bvh_nodes_get(scene.tex_base + t);
+    let x = uv.x * f32(h.x) - 0.5;
+    let y = uv.y * f32(h.y) - 0.5;
+    let x0 = floor(x);
+    let y0 = floor(y);
+    let fx = x - x0;
+    let fy = y - y0;
+    let i = i32(x0);
+    let j = i32(y0);
+    let top = mix(texture_texel(h, i, j), texture_texel(h, i + 1, j), fx);
+    let bottom = mix(texture_texel(h, i, j + 1), texture_texel(h, i + 1, j + 1), fx);
+    return mix(top, bottom, fy);
+}
+
+// hit_uv: the triangle's texture coordinates at barycentrics (u, v).
+fn texture_hit_uv(prim: u32, bary: vec2<f32>) -> vec2<f32> {
+    let w0 = bitcast<vec4<f32>>(bvh_nodes_get(scene.uv_base + 2u * prim));
+    let w1 = bitcast<vec4<f32>>(bvh_nodes_get(scene.uv_base + 2u * prim + 1u));
+    return w0.xy * (1.0 - bary.x - bary.y) + w0.zw * bary.x + w1.xy * bary.y;
+}
+
+// hit_kd: kd times the material's texture (kd_texture = texture index + 1; 0: none).
+fn texture_hit_kd(m: GpuMaterial, prim: u32, bary: vec2<f32>) -> vec3<f32> {
+    if m.kd_texture == 0u {
+        return m.kd;
+    }
+    return m.kd * texture_sample(m.kd_texture - 1u, texture_hit_uv(prim, bary)).xyz;
+}
