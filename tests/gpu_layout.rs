@@ -53,7 +53,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuMaterial",
             size_of::<GpuMaterial>(),
-            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, kd_texture, _pad1),
+            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, kd_texture, normal_texture),
         ),
         (
             "GpuLight",

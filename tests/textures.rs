@@ -141,3 +141,79 @@ fn a_checker_texture_under_repeat_renders_the_same_on_gpu_and_cpu() {
     let gpu = render_on(&s, Backend::Gpu, 16);
     gpu_common::compare_renders("gpu vs cpu, checker", &cpu, &gpu);
 }
+
+/// The floor quad lit by a point light off to the side: with a normal map (`normal_map`:
+/// its PNG), or with `normal` as every vertex's shading normal, or flat.
+fn lit_floor(dir: &Path, normal_map: Option<&str>, normal: Option<[f32; 3]>) -> Scene {
+    let mut w = GltfWriter::new();
+    let mut mat = json!({
+        "name": "floor",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.8, 0.8, 0.8, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 }
+    });
+    if let Some(uri) = normal_map {
+        let t = w.texture(uri, 10497);
+        mat["normalTexture"] = json!({ "index": t });
+    }
+    let m = w.material(mat);
+    let p = [
+        [-1.0, 0.0, -1.0],
+        [-1.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 0.0, -1.0],
+    ];
+    let uv = [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]];
+    let tris = [[0, 1, 2], [0, 2, 3]];
+    let mesh = match normal {
+        Some(n) => w.mesh("floor", &p, Some(&[n; 4]), &tris, Some(m)),
+        None => w.mesh_uv("floor", &p, &uv, &tris, Some(m)),
+    };
+    w.node(json!({ "mesh": mesh }), true);
+    w.write_gltf(dir, "floor");
+    let toml = format!(
+        "[camera]\neye = [0, 3, 0.01]\ntarget = [0, 0, 0]\nvfov = 40\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"floor.gltf\"\n[[light]]\ntype = \"point\"\nposition = [2, 1.5, 0.5]\nintensity = [6, 6, 6]\n"
+    );
+    std::fs::write(dir.join("scene.toml"), toml).unwrap();
+    load_scene(dir.join("scene.toml").to_str().unwrap()).expect("scene")
+}
+
+#[test]
+fn a_normal_mapped_plane_renders_as_its_geometric_equivalent() {
+    // One tangent-space normal everywhere: tilted towards +u (+x here) and, along -v
+    // (the map's +y), towards -z.
+    let code = [180u8, 150, 220];
+    let local = code.map(|c| c as f32 / 255.0 * 2.0 - 1.0);
+    // Tangent +x (increasing u), bitangent -z (decreasing v), normal +y.
+    let n = glam::Vec3::new(local[0], local[2], -local[1]).normalize();
+    let dir = tmp_dir("normal-map");
+    write_png(&dir.join("normal.png"), 4, 4, |_, _| code);
+    let mapped = lit_floor(&dir, Some("normal.png"), None);
+    assert!(mapped.materials.iter().any(|m| m.normal_texture.is_some()));
+    let twin = lit_floor(&tmp_dir("normal-twin"), None, Some(n.to_array()));
+    let flat = lit_floor(&tmp_dir("normal-flat"), None, None);
+    let spp = 16;
+    let (rm, rt, rf) = (
+        render_on(&mapped, Backend::Cpu, spp),
+        render_on(&twin, Backend::Cpu, spp),
+        render_on(&flat, Backend::Cpu, spp),
+    );
+    let d = max_rel_diff(&rm, &rt);
+    let mean = |r: &RenderReport| r.film.image().data.iter().map(|p| p[1] as f64).sum::<f64>();
+    eprintln!(
+        "normal map vs shading normals: largest relative pixel difference {d:.2e}; sums {:.4} / {:.4}, flat {:.4}",
+        mean(&rm),
+        mean(&rt),
+        mean(&rf)
+    );
+    assert!(
+        d < 1e-4,
+        "the normal-mapped plane differs from its twin by {d}"
+    );
+    assert!(
+        (mean(&rm) - mean(&rf)).abs() > 0.05 * mean(&rf),
+        "the normal map changes nothing"
+    );
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let g = render_on(&mapped, Backend::Gpu, spp);
+    gpu_common::compare_renders("gpu vs cpu, normal map", &rm, &g);
+}

@@ -83,6 +83,7 @@ fn surfaces(ctx: &CpuCtx<'_, SceneResources>, items: &[u32]) -> Result<(), Pipel
             // triangle exactly as surface_at gives it.
             let (x, g, s, m) =
                 crate::motion::surface_at_time(scene, prim[p], bary[p].x, bary[p].y, time[p]);
+            let s = crate::texture::normal_mapped(scene, m, prim[p], bary[p], s);
             pos.set(p, x.extend(t[p]));
             ng.set(p, g.extend(tri_scale(scene, prim[p])));
             ns.set(p, s.extend(0.0));

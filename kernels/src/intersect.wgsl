@@ -6,6 +6,9 @@
 // #import scene
 // #import frame
 // #import accel_at
+// #if TEXTURES
+// #import texture
+// #endif
 
 struct Surface {
     p: vec3<f32>,
@@ -54,6 +57,9 @@ fn resolve_surface(p: u32) {
         s.ng = motion_normal(m, s.ng);
         s.ns = motion_normal(m, s.ns);
     }
+    // #if TEXTURES
+    s.ns = texture_normal_mapped(materials_get(s.material), prim, b, s.ns);
+    // #endif
     set_surface_position(p, vec4<f32>(s.p, hits_t(p)));
     set_surface_geo_normal(p, vec4<f32>(s.ng, tri_scale(prim)));
     set_surface_shading_normal(p, vec4<f32>(s.ns, 0.0));

@@ -95,7 +95,8 @@ struct GpuMaterial {
     emissive: u32,
     // The texture multiplying kd: its index + 1, 0 for none (texture.wgsl).
     kd_texture: u32,
-    _pad1: u32,
+    // The normal map: its index + 1, 0 for none (texture.wgsl).
+    normal_texture: u32,
 }
 
 // One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the

@@ -1,7 +1,10 @@
 //! Texture lookups at a hit: the texture coordinates interpolated over the hit triangle's
 //! vertices (the hit's barycentrics, which a moving instance's local triangle shares), and
 //! a bilinear filter over the texels with the texture's wrap mode per axis. A material's
-//! `kd_texture` multiplies its `kd` there. texture.wgsl mirrors this file.
+//! `kd_texture` multiplies its `kd` there, and a normal map perturbs the shading normal in
+//! the tangent frame made from the triangle's positions and texture coordinates (generated
+//! tangents: the flattened triangle's, a moving instance's at shutter open). texture.wgsl
+//! mirrors this file.
 
 use glam::{Vec2, Vec3, Vec4};
 use rayflow_scenes::{Scene, Texture, Wrap};
@@ -64,6 +67,45 @@ pub fn hit_kd(scene: &Scene, m: u32, prim: u32, bary: Vec2) -> Vec3 {
             let tex = &scene.textures[t as usize];
             mat.kd * sample_bilinear(tex, hit_uv(scene, prim, bary)).truncate()
         }
+    }
+}
+
+/// The shading normal `ns` at a hit of flattened triangle `prim` perturbed by material `m`'s
+/// normal map, if it has one. The tangent runs along increasing u and the bitangent along
+/// decreasing v (glTF's +y up in a top-left-origin image), both orthogonalised against `ns`;
+/// a triangle whose texture coordinates span no area keeps `ns`.
+#[inline]
+pub fn normal_mapped(scene: &Scene, m: u32, prim: u32, bary: Vec2, ns: Vec3) -> Vec3 {
+    let Some(t) = scene.materials[m as usize].normal_texture else {
+        return ns;
+    };
+    let g = &scene.geometry;
+    if g.uvs.is_empty() {
+        return ns;
+    }
+    let tri = g.triangles[prim as usize];
+    let [a, b, c] = tri.map(|k| g.positions[k as usize]);
+    let [ua, ub, uc] = tri.map(|k| g.uvs[k as usize]);
+    let (dp1, dp2) = (b - a, c - a);
+    let (duv1, duv2) = (ub - ua, uc - ua);
+    let det = duv1.x * duv2.y - duv1.y * duv2.x;
+    if det == 0.0 || !det.is_finite() {
+        return ns;
+    }
+    let dpdu = (dp1 * duv2.y - dp2 * duv1.y) / det;
+    let dpdv = (dp2 * duv1.x - dp1 * duv2.x) / det;
+    let tangent = (dpdu - ns * ns.dot(dpdu)).normalize_or_zero();
+    let bitangent = (-dpdv - ns * ns.dot(-dpdv) - tangent * tangent.dot(-dpdv)).normalize_or_zero();
+    if tangent == Vec3::ZERO || bitangent == Vec3::ZERO {
+        return ns;
+    }
+    let texel = sample_bilinear(&scene.textures[t as usize], hit_uv(scene, prim, bary));
+    let local = texel.truncate() * 2.0 - Vec3::ONE;
+    let n = (tangent * local.x + bitangent * local.y + ns * local.z).normalize_or_zero();
+    if n == Vec3::ZERO {
+        ns
+    } else {
+        n
     }
 }
 

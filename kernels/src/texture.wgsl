@@ -5,6 +5,7 @@
 // RGBA f32 bits (row-major, row 0 at v = 0); from scene.uv_base two words per triangle,
 // (uv0, uv1) and (uv2, 0, 0).
 // #import scene
+// #import frame
 
 const WRAP_REPEAT: u32 = 0u;
 const WRAP_CLAMP: u32 = 1u;
@@ -57,4 +58,37 @@ fn texture_hit_kd(m: GpuMaterial, prim: u32, bary: vec2<f32>) -> vec3<f32> {
         return m.kd;
     }
     return m.kd * texture_sample(m.kd_texture - 1u, texture_hit_uv(prim, bary)).xyz;
+}
+
+// normal_mapped: the shading normal ns perturbed by the material's normal map
+// (normal_texture = index + 1; 0: none), in the tangent frame of the flattened triangle.
+fn texture_normal_mapped(m: GpuMaterial, prim: u32, bary: vec2<f32>, ns: vec3<f32>) -> vec3<f32> {
+    if m.normal_texture == 0u {
+        return ns;
+    }
+    let tri = triangles_get(prim);
+    let w0 = bitcast<vec4<f32>>(bvh_nodes_get(scene.uv_base + 2u * prim));
+    let w1 = bitcast<vec4<f32>>(bvh_nodes_get(scene.uv_base + 2u * prim + 1u));
+    let dp1 = tri.p1 - tri.p0;
+    let dp2 = tri.p2 - tri.p0;
+    let duv1 = w0.zw - w0.xy;
+    let duv2 = w1.xy - w0.xy;
+    let det = duv1.x * duv2.y - duv1.y * duv2.x;
+    if det == 0.0 || !is_finite(det) {
+        return ns;
+    }
+    let dpdu = (dp1 * duv2.y - dp2 * duv1.y) / det;
+    let dpdv = (dp2 * duv1.x - dp1 * duv2.x) / det;
+    let tangent = normalize_or_zero3(dpdu - ns * dot3(ns, dpdu));
+    let bitangent = normalize_or_zero3(-dpdv - ns * dot3(ns, -dpdv) - tangent * dot3(tangent, -dpdv));
+    if all(tangent == vec3<f32>(0.0)) || all(bitangent == vec3<f32>(0.0)) {
+        return ns;
+    }
+    let texel = texture_sample(m.normal_texture - 1u, texture_hit_uv(prim, bary));
+    let local = texel.xyz * 2.0 - vec3<f32>(1.0);
+    let n = normalize_or_zero3(tangent * local.x + bitangent * local.y + ns * local.z);
+    if all(n == vec3<f32>(0.0)) {
+        return ns;
+    }
+    return n;
 }

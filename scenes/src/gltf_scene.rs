@@ -723,6 +723,18 @@ fn map_materials(
             }
             None => None,
         };
+        let normal_texture = match m.normal_texture() {
+            Some(nt) => {
+                if nt.scale() != 1.0 {
+                    notes.insert("normalTexture scale is taken as 1".into());
+                }
+                if nt.tex_coord() != 0 {
+                    notes.insert("normalTexture reads TEXCOORD_0 whatever its texCoord".into());
+                }
+                Some(textures.get(&nt.texture(), false)?)
+            }
+            None => None,
+        };
         if base_texture.is_some() && metallic > 0.0 {
             notes.insert(
                 "the specular colour of metals takes baseColorFactor, not baseColorTexture".into(),
@@ -733,7 +745,6 @@ fn map_materials(
                 "metallicRoughnessTexture",
                 pbr.metallic_roughness_texture().is_some(),
             ),
-            ("normalTexture", m.normal_texture().is_some()),
             ("emissiveTexture", m.emissive_texture().is_some()),
             ("occlusionTexture", m.occlusion_texture().is_some()),
         ];
@@ -785,6 +796,7 @@ fn map_materials(
         if material.kind != MaterialKind::Mirror {
             material.kd_texture = base_texture;
         }
+        material.normal_texture = normal_texture;
         out.push(material);
     }
     Ok((out, notes))

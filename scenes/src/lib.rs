@@ -137,6 +137,9 @@ pub struct Material {
     /// Index into `Scene::textures` whose RGB multiplies `kd` at the hit's texture
     /// coordinates.
     pub kd_texture: Option<u32>,
+    /// Index into `Scene::textures` of a tangent-space normal map (linear RGB, +x along
+    /// increasing u, +y along decreasing v: glTF's convention) perturbing the shading normal.
+    pub normal_texture: Option<u32>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

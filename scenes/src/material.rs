@@ -46,12 +46,19 @@ impl Material {
             ke,
             ior,
             kd_texture: None,
+            normal_texture: None,
         }
     }
 
     /// This material with `kd` multiplied by texture `t` (None: untextured).
     pub fn with_kd_texture(mut self, t: Option<u32>) -> Material {
         self.kd_texture = t;
+        self
+    }
+
+    /// This material with shading normals perturbed by normal map `t` (None: none).
+    pub fn with_normal_texture(mut self, t: Option<u32>) -> Material {
+        self.normal_texture = t;
         self
     }
 

@@ -252,6 +252,7 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         m.ior.unwrap_or(orig.ior),
     )
     .with_kd_texture(orig.kd_texture)
+    .with_normal_texture(orig.normal_texture)
 }
 
 fn environment_of(ctx: &Ctx, spec: &Spanned<EnvSpec>) -> Result<Environment, SceneError> {
@@ -609,6 +610,7 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         let mut piece_materials = piece.materials;
         for m in &mut piece_materials {
             m.kd_texture = m.kd_texture.map(|t| t + texture_offset);
+            m.normal_texture = m.normal_texture.map(|t| t + texture_offset);
         }
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);

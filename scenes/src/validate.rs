@@ -124,11 +124,16 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
                 m.name, m.ns, m.alpha
             ));
         }
-        if m.kd_texture.is_some_and(|t| t as usize >= s.textures.len()) {
+        if [m.kd_texture, m.normal_texture]
+            .iter()
+            .flatten()
+            .any(|&t| t as usize >= s.textures.len())
+        {
             return bad(format!(
-                "material '{}': texture {:?} of {}",
+                "material '{}': texture {:?} / normal map {:?} of {}",
                 m.name,
                 m.kd_texture,
+                m.normal_texture,
                 s.textures.len()
             ));
         }

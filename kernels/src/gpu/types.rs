@@ -98,7 +98,8 @@ pub struct GpuMaterial {
     pub emissive: u32,
     /// The texture multiplying `kd`: its index + 1, 0 for none.
     pub kd_texture: u32,
-    pub _pad1: u32,
+    /// The normal map: its index + 1, 0 for none.
+    pub normal_texture: u32,
 }
 
 /// One record of the light table: records 0..num_lights are the lights (in the order of

@@ -161,7 +161,11 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
 /// The words texture.wgsl reads from word `base` on, and where the triangles' texture
 /// coordinates start among them; nothing for a scene without a textured material.
 fn texture_words(scene: &Scene, base: u32) -> (Vec<[u32; 4]>, u32) {
-    if !scene.materials.iter().any(|m| m.kd_texture.is_some()) {
+    if !scene
+        .materials
+        .iter()
+        .any(|m| m.kd_texture.is_some() || m.normal_texture.is_some())
+    {
         return (Vec::new(), 0);
     }
     let wrap_code = |w: Wrap| match w {
@@ -310,6 +314,7 @@ impl<'a> SceneTables<'a> {
                 p_spec: b.p_spec,
                 emissive: m.is_emissive() as u32,
                 kd_texture: m.kd_texture.map_or(0, |t| t + 1),
+                normal_texture: m.normal_texture.map_or(0, |t| t + 1),
                 ..Default::default()
             })
             .collect::<Vec<_>>();
