@@ -217,3 +217,67 @@ fn a_normal_mapped_plane_renders_as_its_geometric_equivalent() {
     let g = render_on(&mapped, Backend::Gpu, spp);
     gpu_common::compare_renders("gpu vs cpu, normal map", &rm, &g);
 }
+
+/// The same textured quad as OBJ/MTL (`map_Kd`, its `vt` in OBJ's v-up convention) and as
+/// glTF renders the same image; a `map_Kd` file that is missing or not an image is an error
+/// naming the OBJ, the material and the file.
+#[test]
+fn obj_map_kd_renders_as_the_gltf_texture_and_bad_maps_are_named() {
+    let dir = tmp_dir("obj");
+    // Four distinct texels: any flip or swap of u and v changes the image.
+    write_png(&dir.join("quad.png"), 2, 2, |x, y| match (x, y) {
+        (0, 0) => [250, 30, 30],
+        (1, 0) => [30, 250, 30],
+        (0, 1) => [30, 30, 250],
+        _ => [250, 250, 30],
+    });
+    let gltf = floor_scene(&dir, [1.0, 1.0, 1.0], Some(("quad.png", 33071)), 1.0);
+    let obj = "mtllib quad.mtl\nusemtl floor\n\
+               v -1 0 -1\nv -1 0 1\nv 1 0 1\nv 1 0 -1\n\
+               vt 0 1\nvt 0 0\nvt 1 0\nvt 1 1\n\
+               f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+    std::fs::write(dir.join("quad.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("quad.mtl"),
+        "newmtl floor\nKd 1 1 1\nmap_Kd quad.png\n",
+    )
+    .unwrap();
+    let toml = format!(
+        "[camera]\neye = [0, 3, 0.01]\ntarget = [0, 0, 0]\nvfov = 40\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"quad.obj\"\n[environment]\nradiance = [1, 1, 1]\n"
+    );
+    std::fs::write(dir.join("obj.toml"), toml).unwrap();
+    let mut objs = load_scene(dir.join("obj.toml").to_str().unwrap()).expect("scene");
+    assert_eq!(objs.textures.len(), 1);
+    // OBJ repeats where the glTF sampler clamps: the same at texel centres, not at the
+    // quad's border, so clamp here too.
+    objs.textures[0].wrap = gltf.textures[0].wrap;
+    let (a, b) = (
+        render_on(&gltf, Backend::Cpu, 8),
+        render_on(&objs, Backend::Cpu, 8),
+    );
+    let d = max_rel_diff(&a, &b);
+    eprintln!("OBJ map_Kd vs glTF baseColorTexture: largest relative pixel difference {d:.2e}");
+    assert!(d < 1e-4, "the OBJ and glTF quads differ by {d}");
+
+    std::fs::write(
+        dir.join("quad.mtl"),
+        "newmtl floor\nKd 1 1 1\nmap_Kd gone.png\n",
+    )
+    .unwrap();
+    let e = load_scene(dir.join("obj.toml").to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("quad.obj") && e.contains("material 'floor'") && e.contains("gone.png"),
+        "{e}"
+    );
+    std::fs::write(dir.join("gone.png"), "not a picture").unwrap();
+    let e = load_scene(dir.join("obj.toml").to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("gone.png") && e.contains("is not an image"),
+        "{e}"
+    );
+}

@@ -83,7 +83,7 @@ pub fn load_scene(spec: &str) -> Result<Scene, SceneError> {
 
 /// An OBJ with a camera.json (or a framed camera).
 fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, SceneError> {
-    let (geometry, materials, objects) = obj::load_obj(path)?;
+    let ((geometry, materials, objects), textures) = obj::load_obj_textured(path)?;
     let (camera, width, height) = match camera_json {
         Some(cj) => load_camera_json(cj)?,
         None => {
@@ -108,7 +108,7 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
         point_lights: Vec::new(),
         warnings: Vec::new(),
         environment: None,
-        textures: Vec::new(),
+        textures,
     })
 }
 

@@ -9,7 +9,7 @@ use crate::load::read_text;
 use crate::material::from_tobj;
 use crate::mtl_check::check_mtl;
 use crate::obj_check::{check_obj, sanitize};
-use crate::{Geometry, Material, ObjectInfo, SceneError, Vec3};
+use crate::{Geometry, Material, ObjectInfo, SceneError, Texture, Vec2, Vec3, Wrap};
 
 /// Finds a material library by its `mtllib` name: (name for messages, text).
 pub(crate) type MtlResolver<'a> = &'a dyn Fn(&str) -> Result<(String, String), SceneError>;
@@ -18,8 +18,18 @@ pub(crate) type MtlResolver<'a> = &'a dyn Fn(&str) -> Result<(String, String), S
 pub type ObjData = (Geometry, Vec<Material>, Vec<ObjectInfo>);
 
 /// Load an `.obj` or `.obj.gz` file (gzip is recognised by its magic bytes); `mtllib`
-/// paths resolve relative to the OBJ's folder.
+/// paths resolve relative to the OBJ's folder. Its texture maps are not read (see
+/// [`load_obj_textured`]).
 pub fn load_obj(path: &Path) -> Result<ObjData, SceneError> {
+    let ((geometry, mut materials, objects), _) = load_obj_maps(path)?;
+    for m in &mut materials {
+        m.kd_texture = None;
+        m.normal_texture = None;
+    }
+    Ok((geometry, materials, objects))
+}
+
+fn load_obj_maps(path: &Path) -> Result<(ObjData, Vec<MapNames>), SceneError> {
     let text = read_text(path)?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let name = path.display().to_string();
@@ -27,7 +37,65 @@ pub fn load_obj(path: &Path) -> Result<ObjData, SceneError> {
         let p = dir.join(lib);
         Ok((p.display().to_string(), read_text(&p)?))
     };
-    parse_obj(&name, &text, &resolve, &name)
+    parse_obj_maps(&name, &text, &resolve, &name)
+}
+
+/// [`load_obj`] with the materials' `map_Kd` (sRGB) and `norm` / `map_Bump` / `bump`
+/// (read as tangent-space normal maps, linear) read from files beside the OBJ: the
+/// materials refer to the returned textures. Texture coordinates follow OBJ's convention
+/// (v up), turned into rayflow's (v down, row 0 at v = 0) when read.
+pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), SceneError> {
+    let ((geometry, mut materials, objects), maps) = load_obj_maps(path)?;
+    let dir = path.parent().unwrap_or(Path::new(""));
+    let file = path.display().to_string();
+    let mut textures: Vec<Texture> = Vec::new();
+    let mut loaded: Vec<(String, bool, u32)> = Vec::new();
+    let mut get = |what: &str, mat: &str, name: &str, srgb: bool| -> Result<u32, SceneError> {
+        if let Some(&(_, _, i)) = loaded.iter().find(|(n, s, _)| n == name && *s == srgb) {
+            return Ok(i);
+        }
+        let p = dir.join(name);
+        let bytes = std::fs::read(&p).map_err(|e| {
+            SceneError::file(
+                &file,
+                format!(
+                    "material '{mat}': {what} '{name}' cannot be read ({}): {e}",
+                    p.display()
+                ),
+            )
+        })?;
+        let tex = Texture::decode(&p.display().to_string(), &bytes, srgb, [Wrap::Repeat; 2])
+            .map_err(|e| {
+                SceneError::file(
+                    &file,
+                    format!("material '{mat}': {what} '{name}' is not an image: {e}"),
+                )
+            })?;
+        let i = textures.len() as u32;
+        textures.push(tex);
+        loaded.push((name.to_string(), srgb, i));
+        Ok(i)
+    };
+    for (m, (kd, norm)) in materials.iter_mut().zip(&maps) {
+        if let Some(n) = kd {
+            m.kd_texture = Some(get("map_Kd", &m.name, n, true)?);
+        }
+        if let Some(n) = norm {
+            m.normal_texture = Some(get("normal map", &m.name, n, false)?);
+        }
+    }
+    Ok(((geometry, materials, objects), textures))
+}
+
+/// A material's map file names: (diffuse, normal).
+type MapNames = (Option<String>, Option<String>);
+
+/// The file of a map statement's value: its last word (options such as `-bm 1` come first).
+fn map_file(value: &Option<String>) -> Option<String> {
+    value
+        .as_deref()
+        .and_then(|v| v.split_whitespace().last())
+        .map(str::to_string)
 }
 
 /// Load OBJ text held in memory; `mtl_files` are (name as in `mtllib`, text) pairs.
@@ -52,6 +120,15 @@ pub(crate) fn parse_obj(
     resolve_mtl: MtlResolver<'_>,
     source: &str,
 ) -> Result<ObjData, SceneError> {
+    Ok(parse_obj_maps(file, text, resolve_mtl, source)?.0)
+}
+
+fn parse_obj_maps(
+    file: &str,
+    text: &str,
+    resolve_mtl: MtlResolver<'_>,
+    source: &str,
+) -> Result<(ObjData, Vec<MapNames>), SceneError> {
     let check = check_obj(file, text)?;
 
     // Material libraries: read and validated here, handed to tobj from memory.
@@ -100,6 +177,17 @@ pub(crate) fn parse_obj(
     };
 
     let mut materials: Vec<Material> = tobj_materials.iter().map(from_tobj).collect();
+    let mut maps: Vec<MapNames> = tobj_materials
+        .iter()
+        .map(|m| {
+            let norm = m
+                .unknown_param
+                .get("norm")
+                .cloned()
+                .or_else(|| m.normal_texture.clone());
+            (map_file(&m.diffuse_texture), map_file(&norm))
+        })
+        .collect();
     let mut default_material: Option<u32> = None;
 
     // Each tobj model is homogeneous: all its vertices have normals, or none has.
@@ -117,6 +205,7 @@ pub(crate) fn parse_obj(
             Some(id) if id < materials.len() => id as u32,
             _ => *default_material.get_or_insert_with(|| {
                 materials.push(Material::default_grey());
+                maps.push((None, None));
                 (materials.len() - 1) as u32
             }),
         };
@@ -147,6 +236,14 @@ pub(crate) fn parse_obj(
             .map(|c| [c[0], c[1], c[2]])
             .collect();
         let mut piece = Geometry::from_mesh(positions, normals, triangles, material, object);
+        if mesh.texcoords.len() == 2 * piece.positions.len() {
+            // OBJ's v runs up the image; rayflow's down from its first row.
+            piece.uvs = mesh
+                .texcoords
+                .chunks_exact(2)
+                .map(|c| Vec2::new(c[0], 1.0 - c[1]))
+                .collect();
+        }
         if any_normals && piece.normals.is_empty() {
             piece = piece.with_flat_normals();
         }
@@ -163,5 +260,5 @@ pub(crate) fn parse_obj(
             ),
         ));
     }
-    Ok((geometry, materials, objects))
+    Ok(((geometry, materials, objects), maps))
 }

@@ -430,8 +430,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 textures: data.textures,
             }
         } else {
-            let (mut geometry, materials, objects) =
-                obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
+            let ((mut geometry, materials, objects), textures) =
+                obj::load_obj_textured(&path).map_err(|e| e.within(ctx.file.clone()))?;
             if m.smooth == Some(false) {
                 geometry = geometry.with_flat_normals();
             }
@@ -442,7 +442,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 view: None,
                 point_lights: Vec::new(),
                 warnings: Vec::new(),
-                textures: Vec::new(),
+                textures,
             }
         }
     } else if let Some(name) = &m.builtin {
