@@ -281,3 +281,147 @@ fn obj_map_kd_renders_as_the_gltf_texture_and_bad_maps_are_named() {
         "{e}"
     );
 }
+
+/// A black quad (glTF, `alpha_mode` and base colour alpha `opacity`, `texture` its base
+/// texture) facing +z at z = 0 across [-1, 1]², its texture's u along +x and v down.
+fn cutout_quad(dir: &Path, alpha_mode: &str, opacity: f32, texture: Option<&str>) {
+    let mut w = GltfWriter::new();
+    let mut pbr = json!({ "baseColorFactor": [0.0, 0.0, 0.0, opacity], "metallicFactor": 0.0, "roughnessFactor": 1.0 });
+    if let Some(uri) = texture {
+        let t = w.texture(uri, 33071);
+        pbr["baseColorTexture"] = json!({ "index": t });
+    }
+    let m = w.material(json!({ "name": "leaf", "pbrMetallicRoughness": pbr, "alphaMode": alpha_mode, "doubleSided": true }));
+    let p = [
+        [-1.0, -1.0, 0.0],
+        [1.0, -1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [-1.0, 1.0, 0.0],
+    ];
+    let uv = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
+    let mesh = w.mesh_uv("leaf", &p, &uv, &[[0, 1, 2], [0, 2, 3]], Some(m));
+    w.node(json!({ "mesh": mesh }), true);
+    w.write_gltf(dir, "leaf");
+}
+
+/// The quad fills the view exactly (90° at distance 1) before a constant environment of 1.
+fn cutout_view(dir: &Path) -> Scene {
+    let toml = format!(
+        "[camera]\neye = [0, 0, 1]\ntarget = [0, 0, 0]\nvfov = 90\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"leaf.gltf\"\n[environment]\nradiance = [1, 1, 1]\n"
+    );
+    std::fs::write(dir.join("view.toml"), toml).unwrap();
+    load_scene(dir.join("view.toml").to_str().unwrap()).expect("scene")
+}
+
+/// The mean and its standard error of channel 1 over the whole image, from the odd/even
+/// sample sums.
+fn mean_and_sigma(r: &RenderReport) -> (f64, f64) {
+    let img = r.film.image();
+    let (odd, even) = r.film.odd_even_images();
+    let n = img.data.len() as f64;
+    let mean = img.data.iter().map(|p| p[1] as f64).sum::<f64>() / n;
+    let var = odd
+        .data
+        .iter()
+        .zip(&even.data)
+        .map(|(o, e)| (o[1] as f64 - e[1] as f64).powi(2) / 4.0)
+        .sum::<f64>()
+        / (n * n);
+    (mean, var.sqrt())
+}
+
+#[test]
+fn a_masked_quad_lets_through_exactly_its_cut_out_half() {
+    let dir = tmp_dir("mask");
+    // Alpha 0 on the left texel, 1 on the right: bilinear under clamp is below 0.5 exactly
+    // on the left half of the quad.
+    let img = image::RgbaImage::from_fn(2, 1, |x, _| {
+        image::Rgba([0, 0, 0, if x == 0 { 0 } else { 255 }])
+    });
+    img.save(dir.join("half.png")).unwrap();
+    cutout_quad(&dir, "MASK", 1.0, Some("half.png"));
+    let s = cutout_view(&dir);
+    assert!(s.features().has_cutouts);
+    let r = render_on(&s, Backend::Cpu, 4);
+    let img = r.film.image();
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            let v = img.data[(y * SIZE + x) as usize][1];
+            let want = if x < SIZE / 2 { 1.0 } else { 0.0 };
+            assert_eq!(v, want, "pixel ({x}, {y})");
+        }
+    }
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let g = render_on(&s, Backend::Gpu, 4);
+    assert_eq!(
+        g.film.image().data,
+        img.data,
+        "GPU and CPU cut the same half"
+    );
+}
+
+#[test]
+fn a_blended_quad_lets_through_one_minus_its_opacity_to_camera_and_shadow_rays() {
+    let opacity = 0.25;
+    // Camera rays: the environment through the quad, 1 - opacity of it on average.
+    let dir = tmp_dir("blend");
+    cutout_quad(&dir, "BLEND", opacity, None);
+    let s = cutout_view(&dir);
+    let r = render_on(&s, Backend::Cpu, 16);
+    let (mean, sigma) = mean_and_sigma(&r);
+    eprintln!(
+        "blend, camera rays: mean {mean:.5} (expected {}, sigma {sigma:.2e})",
+        1.0 - opacity
+    );
+    assert!(
+        (mean - (1.0 - opacity) as f64).abs() <= 4.5 * sigma,
+        "mean {mean}, sigma {sigma}"
+    );
+
+    // Shadow rays (and BSDF-sampled ones): a floor lit by a quad light through the quad,
+    // laid flat between them, against the same floor without it.
+    let lit = |with_quad: bool, name: &str| {
+        let d = tmp_dir(name);
+        cutout_quad(&d, "BLEND", opacity, None);
+        let quad = if with_quad {
+            "[[mesh]]\nfile = \"leaf.gltf\"\nrotate = [-90, 0, 0]\nscale = 8\ntranslate = [0, 1, 0]\n"
+        } else {
+            ""
+        };
+        let toml = format!(
+            "[camera]\neye = [0, 0.5, 0.01]\ntarget = [0, 0, 0]\nvfov = 60\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+             [[mesh]]\nshape = \"box\"\nmin = [-4, -0.1, -4]\nmax = [4, 0, 4]\nmaterial = \"floor\"\n{quad}\
+             [material.floor]\nkd = [0.8, 0.8, 0.8]\n\
+             [[light]]\ntype = \"quad\"\ncorner = [-0.5, 2, -0.5]\nedge1 = [1, 0, 0]\nedge2 = [0, 0, 1]\nradiance = [4, 4, 4]\n"
+        );
+        std::fs::write(d.join("lit.toml"), toml).unwrap();
+        load_scene(d.join("lit.toml").to_str().unwrap()).expect("scene")
+    };
+    let (shaded, open) = (lit(true, "blend-lit"), lit(false, "blend-open"));
+    let (rs, ro) = (
+        render_on(&shaded, Backend::Cpu, 64),
+        render_on(&open, Backend::Cpu, 64),
+    );
+    let ((ms, ss), (mo, so)) = (mean_and_sigma(&rs), mean_and_sigma(&ro));
+    let want = (1.0 - opacity) as f64 * mo;
+    let sigma = (ss * ss + ((1.0 - opacity) as f64 * so).powi(2)).sqrt();
+    eprintln!(
+        "blend, shadow rays: floor {ms:.5} vs {want:.5} = 0.75 x unshaded (sigma {sigma:.2e})"
+    );
+    assert!(
+        (ms - want).abs() <= 4.5 * sigma,
+        "floor {ms} vs {want}, sigma {sigma}"
+    );
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    gpu_common::compare_renders(
+        "gpu vs cpu, blended quad",
+        &r,
+        &render_on(&s, Backend::Gpu, 16),
+    );
+    gpu_common::compare_renders(
+        "gpu vs cpu, blended shadow",
+        &rs,
+        &render_on(&shaded, Backend::Gpu, 64),
+    );
+}

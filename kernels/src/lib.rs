@@ -7,6 +7,7 @@ pub mod bsdf;
 pub mod cache_lookup;
 pub mod camera;
 pub mod config;
+pub mod cutout;
 pub mod environment;
 pub mod frame;
 pub mod gather;

@@ -97,6 +97,11 @@ struct GpuMaterial {
     kd_texture: u32,
     // The normal map: its index + 1, 0 for none (texture.wgsl).
     normal_texture: u32,
+    // Alpha cut-outs (texture.wgsl): the opacity factor, ALPHA_* mode, MASK's cut-off.
+    opacity: f32,
+    alpha_mode: u32,
+    alpha_cutoff: f32,
+    _pad0: u32,
 }
 
 // One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the
@@ -137,6 +142,9 @@ const LIGHT_POINT: u32 = 1u;
 const LIGHT_NODE: u32 = 2u;
 const LIGHT_SAMPLER_POWER: u32 = 0u;
 const LIGHT_SAMPLER_BVH: u32 = 1u;
+const ALPHA_OPAQUE: u32 = 0u;
+const ALPHA_MASK: u32 = 1u;
+const ALPHA_BLEND: u32 = 2u;
 const MAT_DIFFUSE: u32 = 0u;
 const MAT_GLOSSY: u32 = 1u;
 const MAT_MIRROR: u32 = 2u;

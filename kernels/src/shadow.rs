@@ -76,6 +76,7 @@ impl Stage<SceneResources> for Shadow {
         let res = ctx.res;
         let scene = res.scene.as_ref();
         let s_count = self.rays_per_point as usize;
+        let cutouts = crate::cutout::scene_has_cutouts(scene);
         let live = ctx.queue(LIVE)?;
         let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
         let pos = ctx.read::<Vec4>(SURFACE, "position")?;
@@ -152,7 +153,16 @@ impl Stage<SceneResources> for Shadow {
                                         tmax,
                                     };
                                     // At the path's time; a static accel ignores it.
-                                    occluded = res.accel.occluded_at(&ray, time[p]) as u32;
+                                    occluded = if cutouts {
+                                        crate::cutout::occluded_opaque(
+                                            res.accel.as_ref(),
+                                            scene,
+                                            &ray,
+                                            time[p],
+                                        )
+                                    } else {
+                                        res.accel.occluded_at(&ray, time[p])
+                                    } as u32;
                                     traced += 1;
                                     origin = o.extend(0.0);
                                     dir = wi.extend(ray.tmax);

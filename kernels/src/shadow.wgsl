@@ -6,6 +6,9 @@
 // #import offset
 // #import accel
 // #import accel_at
+// #if ALPHA
+// #import texture
+// #endif
 
 const SHADOW_TMAX_SCALE: f32 = 1.0 - 1e-4;
 
@@ -56,7 +59,22 @@ fn shadow_kernel(i: u32) {
                 }
                 // #endif
                 if dist > 0.0 && is_finite(dist) {
-                    occluded = select(0u, 1u, bvh_occluded_at(o, 0.0, wi, tmax, paths_time(p)));
+                    var blocked = bvh_occluded_at(o, 0.0, wi, tmax, paths_time(p));
+                    // #if ALPHA
+                    // Something blocks: unless every hit cuts the ray out (cutout.rs
+                    // occluded_opaque).
+                    if blocked {
+                        var h = bvh_closest_at(o, 0.0, wi, tmax, paths_time(p));
+                        var passed = 0u;
+                        while h.prim != MISS_PRIM && passed < MAX_CUTOUTS
+                            && texture_passes_through(o, wi, h.prim, vec2<f32>(h.u, h.v)) {
+                            h = bvh_closest_at(o, cutout_next_up(h.t), wi, tmax, paths_time(p));
+                            passed += 1u;
+                        }
+                        blocked = h.prim != MISS_PRIM;
+                    }
+                    // #endif
+                    occluded = select(0u, 1u, blocked);
                     traced += 1u;
                     origin = vec4<f32>(o, 0.0);
                     dir = vec4<f32>(wi, tmax);

@@ -92,3 +92,41 @@ fn texture_normal_mapped(m: GpuMaterial, prim: u32, bary: vec2<f32>, ns: vec3<f3
     }
     return n;
 }
+
+// cutout.rs's cutout_hash: a uniform number in [0, 1) from a ray and a triangle.
+fn cutout_hash(o: vec3<f32>, d: vec3<f32>, prim: u32) -> f32 {
+    let a = bitcast<u32>(d.x) ^ bitcast<u32>(o.y);
+    let b = bitcast<u32>(d.y) ^ bitcast<u32>(o.x) ^ bitcast<u32>(d.z);
+    var h = (prim * 0x9e3779b9u) ^ a;
+    h ^= h >> 16u;
+    h *= 0x85ebca6bu;
+    h ^= b;
+    h ^= h >> 13u;
+    h *= 0xc2b2ae35u;
+    h ^= h >> 16u;
+    return f32(h >> 8u) / 16777216.0;
+}
+
+// cutout.rs's passes_through: whether the ray (o, d) passes its hit on prim at bary.
+fn texture_passes_through(o: vec3<f32>, d: vec3<f32>, prim: u32, bary: vec2<f32>) -> bool {
+    let m = materials_get(triangles_get(prim).material);
+    if m.alpha_mode == ALPHA_OPAQUE {
+        return false;
+    }
+    var opacity = m.opacity;
+    if m.kd_texture != 0u {
+        opacity *= texture_sample(m.kd_texture - 1u, texture_hit_uv(prim, bary)).w;
+    }
+    if m.alpha_mode == ALPHA_MASK {
+        return opacity < m.alpha_cutoff;
+    }
+    return cutout_hash(o, d, prim) >= opacity;
+}
+
+// cutout.rs's next_up: the smallest f32 above a non-negative t.
+fn cutout_next_up(t: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(max(t, 0.0)) + 1u);
+}
+
+// cutout.rs's MAX_CUTOUTS.
+const MAX_CUTOUTS: u32 = 64u;

@@ -53,6 +53,8 @@ impl Stage<SceneResources> for Traverse {
 /// The closest hit of every ray `items` names (the CPU body of both schemes).
 fn closest_hits(ctx: &CpuCtx<'_, SceneResources>, items: &[u32]) -> Result<(), PipelineError> {
     let accel = ctx.res.accel.as_ref();
+    let scene = ctx.res.scene.as_ref();
+    let cutouts = crate::cutout::scene_has_cutouts(scene);
     let org = ctx.read::<Vec4>(RAYS, "origin_tmin")?;
     let dir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
     let time = ctx.read::<f32>(PATHS, "time")?;
@@ -75,7 +77,11 @@ fn closest_hits(ctx: &CpuCtx<'_, SceneResources>, items: &[u32]) -> Result<(), P
             tmax: d.w,
         };
         // The path's shutter time; a static accel ignores it (motion.rs).
-        let h = accel.intersect_at(&ray, time[p]);
+        let h = if cutouts {
+            crate::cutout::closest_opaque(accel, scene, &ray, time[p])
+        } else {
+            accel.intersect_at(&ray, time[p])
+        };
         // SAFETY: queue indices are unique.
         unsafe {
             t.set(p, h.t);

@@ -5,6 +5,9 @@
 // sends the rays intersect left unresolved back into the live queue, marked CONTINUE.
 // #import accel
 // #import accel_at
+// #if ALPHA
+// #import texture
+// #endif
 
 // slots::split::CONTINUE (live items) and WALK_DONE (trav.leaf_count).
 const CONTINUE: u32 = 0x80000000u;
@@ -21,7 +24,18 @@ fn traverse_kernel(i: u32) {
     let o = rays_origin_tmin(p);
     let d = rays_dir_tmax(p);
     // At the path's shutter time (accel_at: a flat accel ignores it).
+    // #if ALPHA
+    // Trace on past hits that cut the ray out (cutout.rs closest_opaque).
+    var h = bvh_closest_at(o.xyz, o.w, d.xyz, d.w, paths_time(p));
+    var passed = 0u;
+    while h.prim != MISS_PRIM && passed < MAX_CUTOUTS
+        && texture_passes_through(o.xyz, d.xyz, h.prim, vec2<f32>(h.u, h.v)) {
+        h = bvh_closest_at(o.xyz, cutout_next_up(h.t), d.xyz, d.w, paths_time(p));
+        passed += 1u;
+    }
+    // #else
     let h = bvh_closest_at(o.xyz, o.w, d.xyz, d.w, paths_time(p));
+    // #endif
     set_hits_t(p, h.t);
     set_hits_prim(p, h.prim);
     set_hits_bary(p, vec2<f32>(h.u, h.v));

@@ -24,6 +24,8 @@ pub struct SceneFeatures {
     pub has_shading_normals: bool,
     /// An environment that emits (rays that miss see it; light sampling picks it).
     pub has_environment: bool,
+    /// A material that triangles use cuts rays out (`AlphaMode::Mask` or `Blend`).
+    pub has_cutouts: bool,
 }
 
 pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
@@ -50,6 +52,9 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
         }
         if m.is_emissive() {
             f.emissive_triangles += n;
+        }
+        if m.alpha_mode != crate::AlphaMode::Opaque {
+            f.has_cutouts = true;
         }
         match m.kind {
             MaterialKind::Diffuse => f.has_diffuse = true,

@@ -20,8 +20,8 @@ use crate::camera::DEFAULT_FILM;
 use crate::error::GltfProblem;
 use crate::material::DEFAULT_IOR;
 use crate::{
-    Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose, SceneError,
-    Texture, Vec2, Vec3, Wrap,
+    AlphaMode, Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose,
+    SceneError, Texture, Vec2, Vec3, Wrap,
 };
 
 /// Extensions whose meaning the loader honours.
@@ -668,7 +668,7 @@ fn mesh_geometry(
             }
             None => (0..positions.len() as u32).collect(),
         };
-        if indices.len() % 3 != 0 {
+        if !indices.len().is_multiple_of(3) {
             return Err(GltfProblem::Parse(format!(
                 "{} holds {} indices, not a multiple of 3",
                 what("triangles"),
@@ -709,7 +709,7 @@ fn map_materials(
             .map(str::to_string)
             .unwrap_or_else(|| format!("material{}", m.index().unwrap_or(0)));
         let pbr = m.pbr_metallic_roughness();
-        let [r, g, b, _alpha] = pbr.base_color_factor();
+        let [r, g, b, opacity] = pbr.base_color_factor();
         let base = Vec3::new(r, g, b);
         let metallic = pbr.metallic_factor().clamp(0.0, 1.0);
         let roughness = pbr.roughness_factor().clamp(0.0, 1.0);
@@ -753,12 +753,6 @@ fn map_materials(
                 notes.insert(format!("{t} ignored (factors only)"));
             }
         }
-        match m.alpha_mode() {
-            gltf::material::AlphaMode::Opaque => {}
-            mode => {
-                notes.insert(format!("alphaMode {mode:?} rendered opaque"));
-            }
-        }
         let alpha = roughness * roughness;
         let material = if metallic == 0.0 && roughness >= 1.0 {
             notes.insert("rough dielectrics (metallic 0, roughness 1) are Lambertian: their 4% specular is dropped".into());
@@ -797,6 +791,16 @@ fn map_materials(
             material.kd_texture = base_texture;
         }
         material.normal_texture = normal_texture;
+        material.opacity = opacity.clamp(0.0, 1.0);
+        material.alpha_mode = match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+            gltf::material::AlphaMode::Mask => AlphaMode::Mask(m.alpha_cutoff().unwrap_or(0.5)),
+            gltf::material::AlphaMode::Blend => {
+                notes
+                    .insert("alphaMode BLEND is a stochastic cut-out (no ordered blending)".into());
+                AlphaMode::Blend
+            }
+        };
         out.push(material);
     }
     Ok((out, notes))

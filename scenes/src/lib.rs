@@ -87,6 +87,7 @@ pub use glam::{Vec2, Vec3};
 pub use builtins::{builtin, builtin_names, furnace};
 pub use environment::{load_env_map, EnvMap, Environment};
 pub use error::{GltfProblem, SceneError};
+
 pub use features::SceneFeatures;
 pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
@@ -122,6 +123,18 @@ pub enum MaterialKind {
     Dielectric,
 }
 
+/// How a material's opacity (`Material::opacity` times its base texture's alpha) cuts it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum AlphaMode {
+    /// Opaque whatever the opacity.
+    #[default]
+    Opaque,
+    /// Rays pass through where the opacity is below the cut-off.
+    Mask(f32),
+    /// Rays pass through with probability 1 − opacity (a stochastic cut-out).
+    Blend,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
@@ -140,6 +153,9 @@ pub struct Material {
     /// Index into `Scene::textures` of a tangent-space normal map (linear RGB, +x along
     /// increasing u, +y along decreasing v: glTF's convention) perturbing the shading normal.
     pub normal_texture: Option<u32>,
+    /// The opacity factor (glTF's base colour alpha); what it does says `alpha_mode`.
+    pub opacity: f32,
+    pub alpha_mode: AlphaMode,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,6 +1,6 @@
 //! MTL → `Material` (DESIGN §6): kind precedence illum 7 > illum 3/5 > Ks > 0 > diffuse.
 
-use crate::{Material, MaterialKind, Vec3};
+use crate::{AlphaMode, Material, MaterialKind, Vec3};
 
 /// Default `Ns` when a material gives none.
 pub(crate) const DEFAULT_NS: f32 = 1.0;
@@ -47,6 +47,8 @@ impl Material {
             ior,
             kd_texture: None,
             normal_texture: None,
+            opacity: 1.0,
+            alpha_mode: AlphaMode::Opaque,
         }
     }
 

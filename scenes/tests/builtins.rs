@@ -83,6 +83,7 @@ fn cornell() {
             instances: 0,
             has_shading_normals: false,
             has_environment: false,
+            has_cutouts: false,
         }
     );
 }

@@ -53,7 +53,7 @@ pub const TABLES: [TableSpec; 5] = [
         name: "materials",
         label: "materials",
         elem: "GpuMaterial",
-        elem_bytes: 64,
+        elem_bytes: std::mem::size_of::<super::types::GpuMaterial>() as u64,
         binding: 5,
     },
     TableSpec {

@@ -100,7 +100,17 @@ pub struct GpuMaterial {
     pub kd_texture: u32,
     /// The normal map: its index + 1, 0 for none.
     pub normal_texture: u32,
+    /// The opacity factor, and how it cuts rays out: [`ALPHA_OPAQUE`], [`ALPHA_MASK`] (below
+    /// `alpha_cutoff`) or [`ALPHA_BLEND`] (stochastically).
+    pub opacity: f32,
+    pub alpha_mode: u32,
+    pub alpha_cutoff: f32,
+    pub _pad0: u32,
 }
+
+pub const ALPHA_OPAQUE: u32 = 0;
+pub const ALPHA_MASK: u32 = 1;
+pub const ALPHA_BLEND: u32 = 2;
 
 /// One record of the light table: records 0..num_lights are the lights (in the order of
 /// `LightSampler::lights`, with their power CDF), the light BVH's interior nodes follow
@@ -143,5 +153,5 @@ pub const LIGHT_SAMPLER_BVH: u32 = 1;
 const _: () = assert!(std::mem::size_of::<GpuCamera>() == 80);
 const _: () = assert!(std::mem::size_of::<GpuScene>() == 176);
 const _: () = assert!(std::mem::size_of::<GpuTriangle>() == 96);
-const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 64);
+const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 80);
 const _: () = assert!(std::mem::size_of::<GpuLight>() == 80);

@@ -6,7 +6,7 @@ use std::borrow::Cow;
 use crate::config::SamplerKind;
 use glam::Vec3;
 use rayflow_pipeline::gpu::{layout_entries, BindKind, GpuContext, GpuError, GpuResourceSet};
-use rayflow_scenes::{MaterialKind, Scene, Wrap};
+use rayflow_scenes::{AlphaMode, MaterialKind, Scene, Wrap};
 
 use super::pages::{self, PagePlan};
 use super::types::*;
@@ -315,6 +315,16 @@ impl<'a> SceneTables<'a> {
                 emissive: m.is_emissive() as u32,
                 kd_texture: m.kd_texture.map_or(0, |t| t + 1),
                 normal_texture: m.normal_texture.map_or(0, |t| t + 1),
+                opacity: m.opacity,
+                alpha_mode: match m.alpha_mode {
+                    AlphaMode::Opaque => ALPHA_OPAQUE,
+                    AlphaMode::Mask(_) => ALPHA_MASK,
+                    AlphaMode::Blend => ALPHA_BLEND,
+                },
+                alpha_cutoff: match m.alpha_mode {
+                    AlphaMode::Mask(c) => c,
+                    _ => 0.0,
+                },
                 ..Default::default()
             })
             .collect::<Vec<_>>();
@@ -537,6 +547,10 @@ impl<'a> SceneTables<'a> {
         if self.scene.env_kind != crate::environment::ENV_NONE {
             // Every kernel that samples lights or shades a miss compiles the environment in.
             library.set_flag("ENVIRONMENT");
+        }
+        if self.materials.iter().any(|m| m.alpha_mode != ALPHA_OPAQUE) {
+            // Traverse and shadow trace on through cut-out hits.
+            library.set_flag("ALPHA");
         }
         if self.texture_words > 0 {
             // Shade and material look textured albedo up.
