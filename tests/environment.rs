@@ -82,7 +82,7 @@ fn render_on(scene: &Scene, backend: Backend, spp: u32) -> RenderReport {
 fn assert_reads(what: &str, r: &RenderReport, pixels: &[usize], expected: [f32; 3]) {
     let img = r.film.image();
     let (odd, even) = r.film.odd_even_images();
-    for c in 0..3 {
+    for (c, &e) in expected.iter().enumerate() {
         let n = pixels.len() as f64;
         let mean: f64 = pixels.iter().map(|&i| img.data[i][c] as f64).sum::<f64>() / n;
         let var: f64 = pixels
@@ -91,7 +91,7 @@ fn assert_reads(what: &str, r: &RenderReport, pixels: &[usize], expected: [f32; 
             .sum::<f64>()
             / (n * n);
         let sigma = var.sqrt();
-        let e = expected[c] as f64;
+        let e = e as f64;
         eprintln!(
             "{what} channel {c}: mean {mean:.5} expected {e:.5} (diff {:+.2e}, sigma {sigma:.2e})",
             mean - e

@@ -30,7 +30,7 @@ impl GltfWriter {
     }
 
     fn push_bytes(&mut self, bytes: &[u8], target: u32) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -233,11 +233,11 @@ pub fn write_json(dir: &Path, file: &str, doc: &Value) -> PathBuf {
 
 pub fn write_glb(dir: &Path, name: &str, doc: &Value, bin: &[u8]) -> PathBuf {
     let mut j = serde_json::to_vec(doc).unwrap();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut b = bin.to_vec();
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
     let total = 12 + 8 + j.len() + 8 + b.len();

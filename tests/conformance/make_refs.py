@@ -29,6 +29,9 @@ lens camera, shutter) into a Mitsuba scene that means the same:
 - lights: `Ke` and quad lights are `area` emitters of radiance Ke on the front
   (counter-clockwise) face only, their BSDF black unless the material has Kd; point lights
   are `point` emitters of intensity (W/sr) as given;
+- textures: an OBJ's `vt` and its MTL's `map_Kd` (with Kd 1) become a `bitmap` reflectance
+  (sRGB decoded, bilinear, repeat), the OBJ written with its `vt` as read (both renderers turn
+  OBJ's v-up into v-down);
 - environment: `[environment]` becomes a `constant` emitter of radiance `radiance` × `scale`,
   or an `envmap` of the map times that, turned about +y by `rotation` degrees (`to_world`;
   both use u = atan2(x, -z)/2pi, v = acos(y)/pi in the environment's frame). rayflow holds a
@@ -204,8 +207,9 @@ def slerp(a, b, s):
 class Mesh:
     """World-space triangles of one material: positions, optional vertex normals, indices."""
 
-    def __init__(self, pos, tris, normals, material):
+    def __init__(self, pos, tris, normals, material, uvs=None):
         self.pos, self.tris, self.normals, self.material = pos, tris, normals, material
+        self.uvs = uvs
 
     def transformed(self, linear, translate):
         pos = self.pos @ linear.T + translate
@@ -216,7 +220,7 @@ class Mesh:
         tris = self.tris
         if np.linalg.det(linear) < 0:
             tris = tris[:, [0, 2, 1]]
-        return Mesh(pos, tris, normals, self.material)
+        return Mesh(pos, tris, normals, self.material, self.uvs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -282,18 +286,22 @@ def read_mtl(path):
             cur[t[0]] = float(t[1])
         elif cur is not None and t[0] == "illum":
             cur["illum"] = int(t[1])
+        elif cur is not None and t[0] == "map_Kd":
+            cur["map_Kd"] = os.path.join(os.path.dirname(path), t[-1])
     out = {}
     for name, m in mats.items():
         ks = m.get("Ks", [0.0] * 3)
         kd = m.get("Kd", default_kd("Ks" in m, "Ke" in m))
         ns = m.get("Ns", DEFAULT_NS)
         out[name] = material(name, derive_kind(m.get("illum"), ks), kd, ks, ns, m.get("Ke", [0.0] * 3), m.get("Ni", DEFAULT_IOR))
+        if "map_Kd" in m:
+            out[name]["map_kd"] = m["map_Kd"]
     return out
 
 
 def read_obj(path, smooth=True):
     """Triangles per `usemtl` material: [(material name or None, positions, normals, tris)]."""
-    verts, norms, groups, mtllib, cur = [], [], {}, None, None
+    verts, norms, texs, groups, mtllib, cur = [], [], [], {}, None, None
     for line in open(path):
         t = line.split()
         if not t or t[0].startswith("#"):
@@ -302,6 +310,8 @@ def read_obj(path, smooth=True):
             verts.append([float(x) for x in t[1:4]])
         elif t[0] == "vn":
             norms.append([float(x) for x in t[1:4]])
+        elif t[0] == "vt":
+            texs.append([float(x) for x in t[1:3]])
         elif t[0] == "mtllib":
             mtllib = os.path.join(os.path.dirname(path), t[1])
         elif t[0] == "usemtl":
@@ -316,28 +326,34 @@ def read_obj(path, smooth=True):
                 if len(parts) > 2 and parts[2]:
                     n = int(parts[2])
                     n = n - 1 if n > 0 else len(norms) + n
-                idx.append((v, n))
+                vt = None
+                if len(parts) > 1 and parts[1]:
+                    vt = int(parts[1])
+                    vt = vt - 1 if vt > 0 else len(texs) + vt
+                idx.append((v, n, vt))
             for k in range(1, len(idx) - 1):
                 groups.setdefault(cur, []).append((idx[0], idx[k], idx[k + 1]))
     mats = read_mtl(mtllib) if mtllib else {}
     out = []
     for name, faces in groups.items():
-        has_n = smooth and all(n is not None for f in faces for _, n in f)
-        keys, pos, nor, tris = {}, [], [], []
+        has_n = smooth and all(n is not None for f in faces for _, n, _ in f)
+        has_t = all(vt is not None for f in faces for _, _, vt in f)
+        keys, pos, nor, uv, tris = {}, [], [], [], []
         for f in faces:
             tri = []
-            for v, n in f:
-                key = (v, n if has_n else None)
+            for v, n, vt in f:
+                key = (v, n if has_n else None, vt if has_t else None)
                 if key not in keys:
                     keys[key] = len(pos)
                     pos.append(verts[v])
                     nor.append(norms[n] if has_n else [0, 0, 0])
+                    uv.append(texs[vt] if has_t else [0, 0])
                 tri.append(keys[key])
             tris.append(tri)
         normals = np.asarray(nor, float) if has_n else None
         if normals is not None:
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        out.append((name, np.asarray(pos, float), normals, np.asarray(tris, np.int64)))
+        out.append((name, np.asarray(pos, float), normals, np.asarray(tris, np.int64), np.asarray(uv, float) if has_t else None))
     return out, mats
 
 
@@ -375,9 +391,9 @@ class Scene:
                 pieces.append(Mesh(pos, tris, None, None))
             elif "file" in m:
                 groups, mats = read_obj(os.path.join(base, m["file"]), m.get("smooth", True))
-                for name, pos, normals, tris in groups:
+                for name, pos, normals, tris, uvs in groups:
                     mat = mats.get(name) or material(name or "default", "diffuse", [DEFAULT_GREY] * 3, [0] * 3, DEFAULT_NS, [0] * 3, DEFAULT_IOR)
-                    mesh = Mesh(pos, tris, normals, mat)
+                    mesh = Mesh(pos, tris, normals, mat, uvs)
                     pieces.append(mesh)
                     if "material" not in m:
                         mtl_meshes.append(mesh)
@@ -470,6 +486,12 @@ def mitsuba_bsdf(m):
             }
         else:
             inner = ggx(m["alpha"], m["ks"])
+    elif "map_kd" in m:
+        # rayflow: Kd times the sRGB-decoded texel, bilinear, repeat; Mitsuba's bitmap decodes
+        # sRGB itself (raw = false) and filters bilinearly. Kd must be 1 (no product here).
+        if min(m["kd"]) < 1.0 or max(m["kd"]) > 1.0:
+            sys.exit(f"material {m['name']}: map_Kd is converted with Kd 1 only")
+        inner = {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": m["map_kd"], "filter_type": "bilinear", "wrap_mode": "repeat"}}
     else:
         inner = {"type": "diffuse", "reflectance": rgb(m["kd"])}
     return {"type": "twosided", "bsdf": inner}
@@ -479,6 +501,19 @@ def write_obj(fn, mesh):
     with open(fn, "w") as o:
         for p in mesh.pos:
             o.write("v %.9g %.9g %.9g\n" % tuple(p))
+        if mesh.uvs is not None:
+            # OBJ's v, as read (rayflow and Mitsuba both turn it to v down).
+            for t in mesh.uvs:
+                o.write("vt %.9g %.9g\n" % tuple(t))
+            if mesh.normals is not None:
+                for n in mesh.normals:
+                    o.write("vn %.9g %.9g %.9g\n" % tuple(n))
+                for t in mesh.tris:
+                    o.write("f " + " ".join(f"{i + 1}/{i + 1}/{i + 1}" for i in t) + "\n")
+            else:
+                for t in mesh.tris:
+                    o.write("f " + " ".join(f"{i + 1}/{i + 1}" for i in t) + "\n")
+            return
         if mesh.normals is not None:
             for n in mesh.normals:
                 o.write("vn %.9g %.9g %.9g\n" % tuple(n))
@@ -509,6 +544,29 @@ def write_sky_map(path, width=32, height=16):
             blob = 6.0 * math.exp((np.dot(d, sun) - 1.0) / 0.08)
             img[y, x] = sky + blob * np.array([1.0, 0.85, 0.6])
     mi.Bitmap(img).write(path)
+
+
+def write_tiles_png(path, n=8):
+    """The suite's texture (textured.toml): n×n tiles of saturated colours, 8-bit sRGB PNG
+    (written by hand: zlib and the PNG chunks, so no imaging package is needed)."""
+    import struct
+    import zlib
+
+    rows = []
+    for y in range(n):
+        row = bytearray([0])
+        for x in range(n):
+            h = (x * 3 + y * 5) % 6
+            c = [(230, 60, 40), (240, 200, 40), (60, 180, 70), (40, 150, 220), (120, 60, 200), (235, 235, 235)][h]
+            row += bytes(c)
+        rows.append(bytes(row))
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", n, n, 8, 2, 0, 0, 0))
+    png += chunk(b"IDAT", zlib.compress(b"".join(rows))) + chunk(b"IEND", b"")
+    open(path, "wb").write(png)
 
 
 def mitsuba_scene(scene, fraction, tmp):
@@ -785,11 +843,15 @@ def main():
     ap.add_argument("--frames", type=int, default=64)
     ap.add_argument("--check-bsdfs", action="store_true")
     ap.add_argument("--sky-map", metavar="EXR", help="write the suite's sky map (env_map.toml) and stop")
+    ap.add_argument("--tiles-png", metavar="PNG", help="write the suite's texture (textured.toml) and stop")
     ap.add_argument("--peers-only", action="store_true", help="keep the references, render the peers again")
     ap.add_argument("--table", nargs="+", metavar="JSON", help="print docs/conformance.md's table from target/tmp/conformance-cpu.json [and -gpu.json]")
     a = ap.parse_args()
     if a.sky_map:
         write_sky_map(a.sky_map)
+        return
+    if a.tiles_png:
+        write_tiles_png(a.tiles_png)
         return
     if a.table:
         table(a.table[0], a.table[1] if len(a.table) > 1 else None)
