@@ -238,7 +238,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         var h = fnv(seed, vec4<u32>(bitcast<vec3<u32>>(m.kd), m.kind));
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(m.ks), bitcast<u32>(m.alpha)));
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(m.ke), bitcast<u32>(m.ior)));
-        h = fnv(h, vec4<u32>(bitcast<u32>(m.p_spec), m.emissive, m._pad0, m._pad1));
+        h = fnv(h, vec4<u32>(bitcast<u32>(m.p_spec), m.emissive, m.kd_texture, m.normal_texture));
+        h = fnv(h, vec4<u32>(bitcast<u32>(m.opacity), m.alpha_mode, bitcast<u32>(m.alpha_cutoff), m._pad0));
         add(3u, h);
     }
     if i < count[4] {
@@ -337,7 +338,7 @@ fn every_table_reads_the_same_through_its_pages() {
             ),
             (
                 words(bytemuck::cast_slice::<GpuMaterial, u8>(&tables.materials)),
-                4,
+                5,
             ),
             (
                 words(bytemuck::cast_slice::<GpuLight, u8>(&tables.lights)),
