@@ -7,6 +7,8 @@ pub mod bsdf;
 pub mod cache_lookup;
 pub mod camera;
 pub mod config;
+pub mod cutout;
+pub mod environment;
 pub mod frame;
 pub mod gather;
 pub mod gbuffer;
@@ -28,6 +30,7 @@ pub mod shadow;
 pub mod slots;
 pub mod store;
 pub mod surface;
+pub mod texture;
 pub mod traverse;
 
 pub use resources::{KernelSettings, SceneResources};

@@ -33,6 +33,19 @@ struct GpuScene {
     light_sampler: u32,
     light_root: u32,
     _pad2: u32,
+    // The environment (environment.wgsl): constant radiance or the map's scale, ENV_* kind,
+    // rotation, selection probability, and the map's words in bvh_nodes.
+    env_radiance: vec3<f32>,
+    env_kind: u32,
+    env_cos: f32,
+    env_sin: f32,
+    env_pmf: f32,
+    env_base: u32,
+    env_width: u32,
+    env_height: u32,
+    // Texture headers and triangle texture coordinates in bvh_nodes (texture.wgsl).
+    tex_base: u32,
+    uv_base: u32,
 }
 
 // 256 Sobol dimensions in sets of 4, 16 direction vectors each (bit-reversed), as in
@@ -80,8 +93,15 @@ struct GpuMaterial {
     ior: f32,
     p_spec: f32,
     emissive: u32,
+    // The texture multiplying kd: its index + 1, 0 for none (texture.wgsl).
+    kd_texture: u32,
+    // The normal map: its index + 1, 0 for none (texture.wgsl).
+    normal_texture: u32,
+    // Alpha cut-outs (texture.wgsl): the opacity factor, ALPHA_* mode, MASK's cut-off.
+    opacity: f32,
+    alpha_mode: u32,
+    alpha_cutoff: f32,
     _pad0: u32,
-    _pad1: u32,
 }
 
 // One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the
@@ -122,6 +142,9 @@ const LIGHT_POINT: u32 = 1u;
 const LIGHT_NODE: u32 = 2u;
 const LIGHT_SAMPLER_POWER: u32 = 0u;
 const LIGHT_SAMPLER_BVH: u32 = 1u;
+const ALPHA_OPAQUE: u32 = 0u;
+const ALPHA_MASK: u32 = 1u;
+const ALPHA_BLEND: u32 = 2u;
 const MAT_DIFFUSE: u32 = 0u;
 const MAT_GLOSSY: u32 = 1u;
 const MAT_MIRROR: u32 = 2u;

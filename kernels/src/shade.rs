@@ -1,17 +1,20 @@
 //! shade: emission at the hit (MIS-weighted against light sampling where both can reach an
-//! emitter) and direct light from the unoccluded shadow rays; adds to path radiance.
+//! emitter), the environment along rays that missed (likewise), and direct light from the
+//! unoccluded shadow rays; adds to path radiance.
 
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 
 use crate::config::{Integrator, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::bsdf::Bsdf;
 use crate::frame::{unpack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
 use crate::resources::SceneResources;
 use crate::slots::*;
+use crate::texture::hit_kd;
 
 pub struct Shade {
     pub shadow_rays: u32,
@@ -28,9 +31,12 @@ pub struct Shade {
 
 impl Shade {
     pub fn for_scene(f: &SceneFeatures, v: &Variant) -> Shade {
-        let direct = f.emissive_triangles > 0 || f.point_lights > 0;
-        // Only area emitters can be reached by BSDF sampling; point lights cannot.
-        let mis = direct && f.emissive_triangles > 0 && v.integrator != Integrator::Direct;
+        let direct = f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment;
+        // Only area emitters and the environment can be reached by BSDF sampling; point
+        // lights cannot.
+        let mis = direct
+            && (f.emissive_triangles > 0 || f.has_environment)
+            && v.integrator != Integrator::Direct;
         Shade {
             shadow_rays: v.shadow.rays,
             direct,
@@ -55,6 +61,29 @@ pub fn power_heuristic(n_a: f32, pa: f32, n_b: f32, pb: f32) -> f32 {
     (a * a) / (a * a + b * b)
 }
 
+/// The weight of the environment seen along a ray that missed: all of it after the camera
+/// or a delta bounce (no light sample was drawn there) and where no light sampling runs;
+/// the power heuristic against light sampling under MIS; none where light sampling alone
+/// takes the environment (light sampling without MIS). A gather ray that must not count
+/// emitted light carries BSDF pdf 0, so MIS gives it weight 0 as it does an emitter hit.
+#[inline]
+pub fn env_miss_weight(
+    unsampled: bool,
+    direct: bool,
+    mis: bool,
+    bsdf_pdf: f32,
+    shadow_rays: f32,
+    light_pdf: f32,
+) -> f32 {
+    if unsampled || !direct {
+        1.0
+    } else if mis {
+        power_heuristic(1.0, bsdf_pdf, shadow_rays, light_pdf)
+    } else {
+        0.0
+    }
+}
+
 impl Stage<SceneResources> for Shade {
     fn name(&self) -> &'static str {
         "shade"
@@ -66,6 +95,8 @@ impl Stage<SceneResources> for Shade {
             u4(RAYS, "dir_tmax"),
             f1(HITS, "t"),
             u1(HITS, "prim"),
+            // Texture coordinates of a textured material's hit.
+            f2(HITS, "bary"),
             u4(SURFACE, "geo_normal"),
             u4(SURFACE, "shading_normal"),
             u1(SURFACE, "material"),
@@ -142,6 +173,8 @@ impl Shade {
         let rdir = ctx.read::<Vec4>(RAYS, "dir_tmax")?;
         let t = ctx.read::<f32>(HITS, "t")?;
         let prim = ctx.read::<u32>(HITS, "prim")?;
+        let bary = ctx.read::<Vec2>(HITS, "bary")?;
+        let bary = &*bary;
         let ng = ctx.read::<Vec4>(SURFACE, "geo_normal")?;
         let ns = ctx.read::<Vec4>(SURFACE, "shading_normal")?;
         let mat = ctx.read::<u32>(SURFACE, "material")?;
@@ -173,14 +206,48 @@ impl Shade {
         let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
         let rad = Scatter::new(&mut rad);
         let mis = self.mis;
+        // (On the GPU the library's ENVIRONMENT flag compiles the same branch in.)
+        let env = res.lights.environment();
+        let direct = self.direct;
         live.par_iter().with_min_len(128).for_each(|&p| {
             let p = p as usize;
             let m = mat[p];
             if m == NO_MATERIAL {
-                return; // no environment light
+                // The ray left the scene: the environment's radiance, weighted against
+                // light sampling's choice of the same direction as an emitter hit is.
+                let Some(env) = env else { return };
+                let d = rdir[p].truncate();
+                let specular = pflags[p] & flags::SPECULAR != 0;
+                let w = env_miss_weight(
+                    depth[p] == 0 || specular,
+                    direct,
+                    mis,
+                    bpdf[p],
+                    s_count as f32,
+                    res.lights.pdf_environment(d),
+                );
+                if w == 0.0 {
+                    return;
+                }
+                let le = env.eval(d) * w;
+                // SAFETY: live queue indices are unique.
+                unsafe {
+                    let r = rad.get_mut(p);
+                    *r += (thr[p].truncate() * le).extend(0.0);
+                }
+                return;
             }
             let material = &scene.materials[m as usize];
-            let bsdf = &res.bsdfs[m as usize];
+            let textured;
+            let bsdf = if material.kd_texture.is_some() {
+                textured = Bsdf {
+                    kd: hit_kd(scene, m, prim[p], bary[p]),
+                    ..res.bsdfs[m as usize]
+                };
+                &textured
+            } else {
+                &res.bsdfs[m as usize]
+            };
             let d = rdir[p].truncate();
             let wo = -d;
             let n_geo = ng[p].truncate();

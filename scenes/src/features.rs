@@ -22,6 +22,10 @@ pub struct SceneFeatures {
     pub instances: usize,
     /// Per-vertex shading normals present.
     pub has_shading_normals: bool,
+    /// An environment that emits (rays that miss see it; light sampling picks it).
+    pub has_environment: bool,
+    /// A material that triangles use cuts rays out (`AlphaMode::Mask` or `Blend`).
+    pub has_cutouts: bool,
 }
 
 pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
@@ -39,6 +43,7 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
         has_motion: g.instancing.has_motion() && scene.camera.shutter[1] > scene.camera.shutter[0],
         instances: g.instancing.instances.len(),
         has_shading_normals: !g.normals.is_empty(),
+        has_environment: scene.environment.as_ref().is_some_and(|e| !e.is_black()),
         ..Default::default()
     };
     for (m, &n) in scene.materials.iter().zip(&used) {
@@ -47,6 +52,9 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
         }
         if m.is_emissive() {
             f.emissive_triangles += n;
+        }
+        if m.alpha_mode != crate::AlphaMode::Opaque {
+            f.has_cutouts = true;
         }
         match m.kind {
             MaterialKind::Diffuse => f.has_diffuse = true,

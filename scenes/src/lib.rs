@@ -46,6 +46,11 @@
 //! ke = [0, 0, 0]
 //! ior = 1.5
 //! kind = "glossy"                   # diffuse|glossy|mirror|dielectric; default derived
+//! [environment]                     # optional: light from rays that leave the scene
+//! radiance = [1, 1, 1]              # constant radiance; with a map, its per-channel scale
+//! map = "sky.exr"                   # optional: equirectangular .exr or .hdr (environment.rs)
+//! scale = 1.0                       # optional multiplier
+//! rotation = 0                      # optional, degrees about +y
 //! [[light]]
 //! type = "point"                    # position, intensity (W/sr)
 //! [[light]]
@@ -59,9 +64,11 @@
 
 mod builtins;
 mod camera;
+mod environment;
 mod error;
 mod features;
 mod geometry;
+mod gltf_scene;
 mod instance;
 mod load;
 mod material;
@@ -70,6 +77,7 @@ mod obj;
 mod obj_check;
 mod shapes;
 pub mod stress;
+mod texture;
 mod toml_instance;
 mod toml_scene;
 mod validate;
@@ -77,12 +85,15 @@ mod validate;
 pub use glam::{Vec2, Vec3};
 
 pub use builtins::{builtin, builtin_names, furnace};
-pub use error::SceneError;
+pub use environment::{load_env_map, EnvMap, Environment};
+pub use error::{GltfProblem, SceneError};
+
 pub use features::SceneFeatures;
 pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
 pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
+pub use texture::{srgb_to_linear, Texture, Wrap};
 
 /// A thin-lens camera; `aperture == 0` is a pinhole.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,6 +123,18 @@ pub enum MaterialKind {
     Dielectric,
 }
 
+/// How a material's opacity (`Material::opacity` times its base texture's alpha) cuts it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum AlphaMode {
+    /// Opaque whatever the opacity.
+    #[default]
+    Opaque,
+    /// Rays pass through where the opacity is below the cut-off.
+    Mask(f32),
+    /// Rays pass through with probability 1 − opacity (a stochastic cut-out).
+    Blend,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
@@ -124,6 +147,15 @@ pub struct Material {
     /// Emitted radiance from the front face (linear RGB).
     pub ke: Vec3,
     pub ior: f32,
+    /// Index into `Scene::textures` whose RGB multiplies `kd` at the hit's texture
+    /// coordinates.
+    pub kd_texture: Option<u32>,
+    /// Index into `Scene::textures` of a tangent-space normal map (linear RGB, +x along
+    /// increasing u, +y along decreasing v: glTF's convention) perturbing the shading normal.
+    pub normal_texture: Option<u32>,
+    /// The opacity factor (glTF's base colour alpha); what it does says `alpha_mode`.
+    pub opacity: f32,
+    pub alpha_mode: AlphaMode,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -140,6 +172,8 @@ pub struct Geometry {
     pub positions: Vec<Vec3>,
     /// Per-vertex unit shading normals: either empty or `positions.len()`.
     pub normals: Vec<Vec3>,
+    /// Per-vertex texture coordinates: either empty or `positions.len()`.
+    pub uvs: Vec<Vec2>,
     /// Indices into `positions` (and `normals`); counter-clockwise = front.
     pub triangles: Vec<[u32; 3]>,
     /// Per triangle, index into `Scene::materials`.
@@ -168,6 +202,14 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    /// The textures materials refer to.
+    pub textures: Vec<Texture>,
+    /// Radiance from rays that leave the scene; None: black (the kernels that sample it are
+    /// then not compiled in).
+    pub environment: Option<Environment>,
+    /// What the loader approximated or ignored (a glTF material mapping, an unsupported
+    /// extension), one line each, for the CLI to print once.
+    pub warnings: Vec<String>,
 }
 
 /// The counts a scene's GPU tables grow with, known for some built-ins before the scene is

@@ -1,6 +1,6 @@
 //! MTL → `Material` (DESIGN §6): kind precedence illum 7 > illum 3/5 > Ks > 0 > diffuse.
 
-use crate::{Material, MaterialKind, Vec3};
+use crate::{AlphaMode, Material, MaterialKind, Vec3};
 
 /// Default `Ns` when a material gives none.
 pub(crate) const DEFAULT_NS: f32 = 1.0;
@@ -45,7 +45,23 @@ impl Material {
             alpha: Material::alpha_from_ns(ns),
             ke,
             ior,
+            kd_texture: None,
+            normal_texture: None,
+            opacity: 1.0,
+            alpha_mode: AlphaMode::Opaque,
         }
+    }
+
+    /// This material with `kd` multiplied by texture `t` (None: untextured).
+    pub fn with_kd_texture(mut self, t: Option<u32>) -> Material {
+        self.kd_texture = t;
+        self
+    }
+
+    /// This material with shading normals perturbed by normal map `t` (None: none).
+    pub fn with_normal_texture(mut self, t: Option<u32>) -> Material {
+        self.normal_texture = t;
+        self
     }
 
     /// A Lambert material.

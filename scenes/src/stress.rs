@@ -411,6 +411,9 @@ impl Builder {
             materials: self.materials,
             objects: self.objects,
             point_lights: self.point_lights,
+            warnings: Vec::new(),
+            environment: None,
+            textures: Vec::new(),
         };
         scene.validate()?;
         let closed = self

@@ -11,13 +11,14 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::camera::{auto_frame, DEFAULT_FILM, DEFAULT_VFOV};
+use crate::gltf_scene::{is_gltf_path, load_gltf};
 use crate::load::{read_text, stem};
 use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_NS};
 use crate::shapes::{box_mesh, uv_sphere};
 use crate::toml_instance::{check_moving_emitters, place_instances, InstanceSpec, Prototypes};
 use crate::{
-    builtins, obj, Camera, Geometry, Material, MaterialKind, ObjectInfo, PointLight, Scene,
-    SceneError, Vec3,
+    builtins, load_env_map, obj, Camera, Environment, Geometry, Material, MaterialKind, ObjectInfo,
+    PointLight, Scene, SceneError, Texture, Vec3,
 };
 
 #[derive(Deserialize)]
@@ -34,6 +35,16 @@ struct SceneFile {
     light: Vec<Spanned<LightSpec>>,
     #[serde(default)]
     instance: Vec<Spanned<InstanceSpec>>,
+    environment: Option<Spanned<EnvSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvSpec {
+    radiance: Option<[f32; 3]>,
+    map: Option<String>,
+    scale: Option<f32>,
+    rotation: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -86,6 +97,8 @@ struct MeshSpec {
     rotate: Option<[f32; 3]>,
     scale: Option<Scale>,
     material: Option<String>,
+    /// The glTF camera (by camera or node name) a glTF `file` gives the scene.
+    camera: Option<String>,
     /// Placed only by `[[instance]]` tables (toml_instance.rs).
     prototype: Option<bool>,
 }
@@ -238,6 +251,42 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         m.ke.map(v3).unwrap_or(orig.ke),
         m.ior.unwrap_or(orig.ior),
     )
+    .with_kd_texture(orig.kd_texture)
+    .with_normal_texture(orig.normal_texture)
+}
+
+fn environment_of(ctx: &Ctx, spec: &Spanned<EnvSpec>) -> Result<Environment, SceneError> {
+    let (e, span) = (spec.get_ref(), spec.span());
+    if e.radiance.is_none() && e.map.is_none() {
+        return Err(ctx.err(&span, "[environment] needs radiance or map"));
+    }
+    check_color(ctx, &span, "environment radiance", e.radiance)?;
+    let scale = e.scale.unwrap_or(1.0);
+    if !(scale >= 0.0 && scale.is_finite()) {
+        return Err(ctx.err(&span, "environment scale must be finite and >= 0"));
+    }
+    let rotation = e.rotation.unwrap_or(0.0);
+    if !rotation.is_finite() {
+        return Err(ctx.err(&span, "environment rotation must be finite"));
+    }
+    let map = match &e.map {
+        Some(file) => {
+            let path = ctx.dir.join(file);
+            if !path.is_file() {
+                return Err(ctx.err(
+                    &span,
+                    format!("environment map '{file}' not found ({})", path.display()),
+                ));
+            }
+            Some(load_env_map(&path).map_err(|err| err.within(ctx.file.clone()))?)
+        }
+        None => None,
+    };
+    Ok(Environment {
+        radiance: e.radiance.map(v3).unwrap_or(Vec3::ONE) * scale,
+        map,
+        rotation_deg: rotation,
+    })
 }
 
 fn transform_of(
@@ -298,6 +347,13 @@ fn stray_keys(m: &MeshSpec, kind: &str) -> Vec<&'static str> {
     if m.smooth.is_some() && kind != "sphere" && kind != "file" {
         out.push("smooth");
     }
+    let gltf_file = m
+        .file
+        .as_deref()
+        .is_some_and(|f| is_gltf_path(Path::new(f)));
+    if m.camera.is_some() && !gltf_file {
+        out.push("camera (a glTF file's camera)");
+    }
     out
 }
 
@@ -305,8 +361,11 @@ struct Piece {
     geometry: Geometry,
     materials: Vec<Material>,
     objects: Vec<ObjectInfo>,
-    /// Camera and film of a built-in.
+    /// Camera and film of a built-in or a glTF file.
     view: Option<(Camera, u32, u32)>,
+    point_lights: Vec<PointLight>,
+    warnings: Vec<String>,
+    textures: Vec<Texture>,
 }
 
 fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece, SceneError> {
@@ -335,6 +394,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             ),
         ));
     }
+    let transform = transform_of(ctx, &span, m)?;
+    let mut transformed = false;
     let mut piece = if let Some(file) = &m.file {
         let path = ctx.dir.join(file);
         if !path.is_file() {
@@ -343,16 +404,46 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 format!("mesh file '{file}' not found ({})", path.display()),
             ));
         }
-        let (mut geometry, materials, objects) =
-            obj::load_obj(&path).map_err(|e| e.within(ctx.file.clone()))?;
-        if m.smooth == Some(false) {
-            geometry = geometry.with_flat_normals();
-        }
-        Piece {
-            geometry,
-            materials,
-            objects,
-            view: None,
+        if is_gltf_path(&path) {
+            // The transform goes in as the nodes' root, so instances keep their poses.
+            transformed = true;
+            let data = load_gltf(
+                &path,
+                transform.unwrap_or(Affine3A::IDENTITY),
+                m.camera.as_deref(),
+            )
+            .map_err(|e| e.within(ctx.file.clone()))?;
+            let mut geometry = data.geometry;
+            if m.smooth == Some(false) {
+                geometry = geometry.with_flat_normals();
+                for mesh in &mut geometry.instancing.meshes {
+                    *mesh = std::mem::take(mesh).with_flat_normals();
+                }
+            }
+            Piece {
+                geometry,
+                materials: data.materials,
+                objects: data.objects,
+                view: data.view,
+                point_lights: data.point_lights,
+                warnings: data.warnings,
+                textures: data.textures,
+            }
+        } else {
+            let ((mut geometry, materials, objects), textures) =
+                obj::load_obj_textured(&path).map_err(|e| e.within(ctx.file.clone()))?;
+            if m.smooth == Some(false) {
+                geometry = geometry.with_flat_normals();
+            }
+            Piece {
+                geometry,
+                materials,
+                objects,
+                view: None,
+                point_lights: Vec::new(),
+                warnings: Vec::new(),
+                textures,
+            }
         }
     } else if let Some(name) = &m.builtin {
         let scene = match builtins::builtin(name) {
@@ -372,6 +463,9 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             materials: scene.materials,
             objects: scene.objects,
             view: Some((scene.camera, scene.width, scene.height)),
+            point_lights: scene.point_lights,
+            warnings: scene.warnings,
+            textures: scene.textures,
         }
     } else {
         let shape = m.shape.as_deref().unwrap_or_default();
@@ -433,6 +527,9 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 source: ctx.file.clone(),
             }],
             view: None,
+            point_lights: Vec::new(),
+            warnings: Vec::new(),
+            textures: Vec::new(),
         }
     };
     if let Some(name) = &m.name {
@@ -442,7 +539,7 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             }
         }
     }
-    if let Some(t) = transform_of(ctx, &span, m)? {
+    if let (Some(t), false) = (transform, transformed) {
         piece.geometry.transform(t);
     }
     Ok(piece)
@@ -499,10 +596,22 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let mut used: HashSet<&str> = HashSet::new();
     let mut standalone: HashMap<&str, u32> = HashMap::new();
     let mut prototypes = Prototypes::default();
+    let mut point_lights = Vec::new();
+    let mut warnings = Vec::new();
+    let mut textures: Vec<Texture> = Vec::new();
 
     for (i, spec) in sf.mesh.iter().enumerate() {
         let piece = load_mesh(&ctx, i, spec)?;
         view = view.or(piece.view);
+        point_lights.extend(piece.point_lights);
+        warnings.extend(piece.warnings);
+        let texture_offset = textures.len() as u32;
+        textures.extend(piece.textures);
+        let mut piece_materials = piece.materials;
+        for m in &mut piece_materials {
+            m.kd_texture = m.kd_texture.map(|t| t + texture_offset);
+            m.normal_texture = m.normal_texture.map(|t| t + texture_offset);
+        }
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);
         let (mut g, material_offset) = match &spec.get_ref().material {
@@ -520,11 +629,15 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                 });
                 let mut g = piece.geometry;
                 g.tri_material.iter_mut().for_each(|m| *m = 0);
+                // (`append` shifts the instances' meshes by the offset as it does the rest.)
+                for mesh in &mut g.instancing.meshes {
+                    mesh.tri_material.iter_mut().for_each(|m| *m = 0);
+                }
                 (g, idx)
             }
             None => {
                 let offset = materials.len() as u32;
-                materials.extend(piece.materials);
+                materials.extend(piece_materials);
                 (piece.geometry, offset)
             }
         };
@@ -540,7 +653,6 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     }
     place_instances(&ctx, &sf.instance, &mut prototypes, &mut geometry)?;
 
-    let mut point_lights = Vec::new();
     for (i, spec) in sf.light.iter().enumerate() {
         let (l, span) = (spec.get_ref(), spec.span());
         match l.kind.as_str() {
@@ -649,6 +761,11 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         },
     };
     check_moving_emitters(&ctx, &sf.instance, &geometry, &materials)?;
+    let environment = sf
+        .environment
+        .as_ref()
+        .map(|e| environment_of(&ctx, e))
+        .transpose()?;
     geometry.repair_normals();
     for mesh in &mut geometry.instancing.meshes {
         mesh.repair_normals();
@@ -662,5 +779,8 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         materials,
         objects,
         point_lights,
+        warnings,
+        environment,
+        textures,
     })
 }

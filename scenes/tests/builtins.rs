@@ -82,6 +82,8 @@ fn cornell() {
             has_motion: false,
             instances: 0,
             has_shading_normals: false,
+            has_environment: false,
+            has_cutouts: false,
         }
     );
 }

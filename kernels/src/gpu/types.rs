@@ -43,6 +43,23 @@ pub struct GpuScene {
     /// The light BVH's root record in `lights` (bvh only).
     pub light_root: u32,
     pub _pad2: u32,
+    /// The environment's constant radiance, or its map's scale (environment.wgsl).
+    pub env_radiance: [f32; 3],
+    /// `environment::ENV_NONE`, `ENV_CONSTANT` or `ENV_MAP`.
+    pub env_kind: u32,
+    /// Cosine and sine of the environment's rotation about +y.
+    pub env_cos: f32,
+    pub env_sin: f32,
+    /// The probability that a light sample picks the environment.
+    pub env_pmf: f32,
+    /// The map's first word in `bvh_nodes`.
+    pub env_base: u32,
+    pub env_width: u32,
+    pub env_height: u32,
+    /// The texture headers' first word in `bvh_nodes` (texture.wgsl).
+    pub tex_base: u32,
+    /// The triangles' texture-coordinate words' first word in `bvh_nodes`.
+    pub uv_base: u32,
 }
 
 /// A triangle in the scene's original order.
@@ -79,9 +96,21 @@ pub struct GpuMaterial {
     pub ior: f32,
     pub p_spec: f32,
     pub emissive: u32,
+    /// The texture multiplying `kd`: its index + 1, 0 for none.
+    pub kd_texture: u32,
+    /// The normal map: its index + 1, 0 for none.
+    pub normal_texture: u32,
+    /// The opacity factor, and how it cuts rays out: [`ALPHA_OPAQUE`], [`ALPHA_MASK`] (below
+    /// `alpha_cutoff`) or [`ALPHA_BLEND`] (stochastically).
+    pub opacity: f32,
+    pub alpha_mode: u32,
+    pub alpha_cutoff: f32,
     pub _pad0: u32,
-    pub _pad1: u32,
 }
+
+pub const ALPHA_OPAQUE: u32 = 0;
+pub const ALPHA_MASK: u32 = 1;
+pub const ALPHA_BLEND: u32 = 2;
 
 /// One record of the light table: records 0..num_lights are the lights (in the order of
 /// `LightSampler::lights`, with their power CDF), the light BVH's interior nodes follow
@@ -122,7 +151,7 @@ pub const LIGHT_SAMPLER_POWER: u32 = 0;
 pub const LIGHT_SAMPLER_BVH: u32 = 1;
 
 const _: () = assert!(std::mem::size_of::<GpuCamera>() == 80);
-const _: () = assert!(std::mem::size_of::<GpuScene>() == 128);
+const _: () = assert!(std::mem::size_of::<GpuScene>() == 176);
 const _: () = assert!(std::mem::size_of::<GpuTriangle>() == 96);
-const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 64);
+const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 80);
 const _: () = assert!(std::mem::size_of::<GpuLight>() == 80);
