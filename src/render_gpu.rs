@@ -59,6 +59,10 @@ pub struct GpuInfo {
     /// table, more where a table is split into pages of the adapter's binding.
     pub table_bytes: u64,
     pub table_buffers: u32,
+    /// Of the tables' bytes: the textures (with the triangles' texture coordinates) and the
+    /// environment map; 0 where the scene has none.
+    pub texture_bytes: u64,
+    pub environment_bytes: u64,
     /// The adapter's largest device-local memory heap, where Vulkan reports it.
     pub device_local_bytes: Option<u64>,
     /// Paths in flight per batch, and how it was chosen.
@@ -89,6 +93,8 @@ impl GpuInfo {
             "slot_bytes": self.slot_bytes,
             "scene_table_bytes": self.table_bytes,
             "scene_storage_buffers": self.table_buffers,
+            "texture_bytes": self.texture_bytes,
+            "environment_bytes": self.environment_bytes,
             "device_local_bytes": self.device_local_bytes,
             "pool_paths": self.pool,
             "pool_source": self.pool_source,
@@ -307,6 +313,8 @@ pub struct GpuSession {
     pub batches: u64,
     build_time: Duration,
     accel_stats: rayflow_accel::AccelStats,
+    texture_bytes: u64,
+    environment_bytes: u64,
     graph_text: String,
     /// The work of a render through [`render_passes`](crate::render::render_passes), from
     /// [`Session::prepare`].
@@ -386,9 +394,11 @@ impl GpuSession {
         let (w, h) = (res.camera.width, res.camera.height);
         let accel_stats = res.accel.stats().clone();
         let features = res.scene.features();
+        let tables =
+            kgpu::SceneTables::build_with(res, variant.accel).map_err(anyhow::Error::msg)?;
+        let (texture_bytes, environment_bytes) =
+            (tables.texture_bytes(), tables.environment_bytes());
         let with_cache = |cache: &Arc<rayflow_gi::cache::IrradianceCache>| -> Result<_> {
-            let tables =
-                kgpu::SceneTables::build_with(res, variant.accel).map_err(anyhow::Error::msg)?;
             kgpu::cache::CacheTables::build(cache)
                 .upload_with_scene(&ctx, &tables)
                 .context("uploading the scene and the irradiance cache to the GPU")
@@ -397,7 +407,8 @@ impl GpuSession {
         let (graph, set, stats) = match graph {
             SessionGraph::Integrator => (
                 crate::integrators::build_graph(&features, variant)?,
-                kgpu::upload_with(&ctx, res, variant.accel)
+                tables
+                    .upload(&ctx)
                     .context("uploading the scene to the GPU")?,
                 STATS,
             ),
@@ -447,6 +458,8 @@ impl GpuSession {
             build_time,
             accel_stats,
             graph_text,
+            texture_bytes,
+            environment_bytes,
             feed: None,
             tile_stats: None,
         })
@@ -498,6 +511,8 @@ impl GpuSession {
             slot_bytes: exec.slot_bytes(),
             table_bytes: exec.resources().bytes,
             table_buffers: exec.resources().storage_buffers,
+            texture_bytes: self.texture_bytes,
+            environment_bytes: self.environment_bytes,
             device_local_bytes: self.ctx.device_memory,
             pool: self.pool,
             pool_source: self.pool_source,
