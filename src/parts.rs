@@ -118,11 +118,15 @@ fn differences(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
 pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
     let first = read_part(paths.first().context("no parts to merge")?)?;
     let mut seen: BTreeMap<u64, PathBuf> = BTreeMap::new();
-    let mut film = first.film.clone();
-    film.sum.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
-    film.sum_odd.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
-    film.sum_even.iter_mut().for_each(|s| *s = glam::Vec4::ZERO);
-    film.count.iter_mut().for_each(|c| *c = 0);
+    let n = first.film.count.len();
+    let mut film = Film {
+        width: first.film.width,
+        height: first.film.height,
+        sum: vec![glam::Vec4::ZERO; n],
+        sum_odd: vec![glam::Vec4::ZERO; n],
+        sum_even: vec![glam::Vec4::ZERO; n],
+        count: vec![0; n],
+    };
     let identity = first.identity.clone();
     let count = first.count;
     let mut parts = vec![first];

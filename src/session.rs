@@ -130,6 +130,7 @@ pub struct HandOff<A, B> {
     pub second: B,
     /// The first sample index `second` takes.
     pub from: u32,
+    /// Pixels of a pass, from the order [`Session::prepare`] gives.
     pixels: u64,
 }
 
@@ -141,12 +142,11 @@ impl<A: Session, B: Session> HandOff<A, B> {
             first.size(),
             second.size()
         );
-        let (w, h) = first.size();
         Ok(HandOff {
             first,
             second,
             from,
-            pixels: w as u64 * h as u64,
+            pixels: 0,
         })
     }
 

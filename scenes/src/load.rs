@@ -5,7 +5,7 @@ use std::path::Path;
 
 use crate::camera::{auto_frame, load_camera_json, DEFAULT_FILM};
 use crate::gltf_scene::{is_gltf_path, load_gltf};
-use crate::{builtins, obj, toml_scene, Scene, SceneError};
+use crate::{builtins, obj, toml_scene, Camera, Geometry, Scene, SceneError};
 
 /// Read a whole text file; gzip data (magic 1f 8b) is decompressed. Invalid UTF-8 is an
 /// error naming the line.
@@ -86,16 +86,7 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
     let ((geometry, materials, objects), textures) = obj::load_obj_textured(path)?;
     let (camera, width, height) = match camera_json {
         Some(cj) => load_camera_json(cj)?,
-        None => {
-            let bounds = geometry
-                .bounds()
-                .ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
-            (
-                auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1),
-                DEFAULT_FILM.0,
-                DEFAULT_FILM.1,
-            )
-        }
+        None => framed_on_bounds(path, &geometry)?,
     };
     Ok(Scene {
         name: stem(path),
@@ -112,22 +103,24 @@ fn load_bare_obj(path: &Path, camera_json: Option<&Path>) -> Result<Scene, Scene
     })
 }
 
+/// A camera framed on `geometry`'s bounds at the default film size, for files without one.
+fn framed_on_bounds(path: &Path, geometry: &Geometry) -> Result<(Camera, u32, u32), SceneError> {
+    let bounds = geometry
+        .bounds()
+        .ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
+    Ok((
+        auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1),
+        DEFAULT_FILM.0,
+        DEFAULT_FILM.1,
+    ))
+}
+
 /// A glTF file: its first perspective camera, or one framed on its bounds (512×512).
 fn load_bare_gltf(path: &Path) -> Result<Scene, SceneError> {
     let data = load_gltf(path, glam::Affine3A::IDENTITY, None)?;
     let (camera, width, height) = match data.view {
         Some(v) => v,
-        None => {
-            let bounds = data
-                .geometry
-                .bounds()
-                .ok_or_else(|| SceneError::file(path.display().to_string(), "no triangles"))?;
-            (
-                auto_frame(bounds, DEFAULT_FILM.0, DEFAULT_FILM.1),
-                DEFAULT_FILM.0,
-                DEFAULT_FILM.1,
-            )
-        }
+        None => framed_on_bounds(path, &data.geometry)?,
     };
     Ok(Scene {
         name: stem(path),

@@ -325,11 +325,7 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
     let skip_invalid = opts.skip_invalid || suite.skip_invalid;
     let (planned, scenes) = plan(suite, skip_invalid)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let ref_dir = opts
-        .reference_dir
-        .clone()
-        .or_else(|| suite.reference_dir.clone())
-        .unwrap_or_else(|| out.join("references"));
+    let ref_dir = reference_dir(suite, out, opts);
     let (ref_images, ref_records) = references(suite, &scenes, &ref_dir, opts.progress)?;
 
     let total = suite.run_count() as u64;
@@ -347,16 +343,7 @@ pub fn run_suite(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<Bench
     // Variants innermost: the runs of one budget and repetition go round all the variants
     // before the next, so a burst of load on this shared machine hits every variant alike
     // rather than the few that happened to run then.
-    let results_of = |runs: &[RunRecord]| BenchResults {
-        suite: suite.name.clone(),
-        suite_file: suite.file.display().to_string(),
-        baseline: suite.baseline.clone(),
-        metric: suite.metric.clone(),
-        repetitions: suite.repetitions,
-        error_levels: suite.error_levels.clone(),
-        references: ref_records.clone(),
-        runs: runs.to_vec(),
-    };
+    let results_of = |runs: &[RunRecord]| results(suite, ref_records.clone(), runs.to_vec());
     let mut runs = Vec::new();
     // The run's index in the suite's order (the jobs of `job_lines`).
     let mut index = 0usize;
@@ -480,11 +467,7 @@ pub fn job_lines(suite: &Suite, out: &Path, flags: &[String]) -> Vec<String> {
 /// A missing record is an error naming the run.
 pub fn collect(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<BenchResults> {
     let (_, scenes) = plan(suite, true)?;
-    let ref_dir = opts
-        .reference_dir
-        .clone()
-        .or_else(|| suite.reference_dir.clone())
-        .unwrap_or_else(|| out.join("references"));
+    let ref_dir = reference_dir(suite, out, opts);
     let (_, references) = references(suite, &scenes, &ref_dir, opts.progress)?;
     let mut runs = Vec::new();
     let mut missing = Vec::new();
@@ -504,7 +487,22 @@ pub fn collect(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<BenchRe
         out.join("runs").display(),
         missing.join(", ")
     );
-    let results = BenchResults {
+    let results = results(suite, references, runs);
+    super::output::write_all(&results, suite, out)?;
+    Ok(results)
+}
+
+/// The reference cache folder: the option's, else the suite's, else OUT/references.
+fn reference_dir(suite: &Suite, out: &Path, opts: &BenchOptions) -> PathBuf {
+    opts.reference_dir
+        .clone()
+        .or_else(|| suite.reference_dir.clone())
+        .unwrap_or_else(|| out.join("references"))
+}
+
+/// The suite's results over `runs`.
+fn results(suite: &Suite, references: Vec<ReferenceRecord>, runs: Vec<RunRecord>) -> BenchResults {
+    BenchResults {
         suite: suite.name.clone(),
         suite_file: suite.file.display().to_string(),
         baseline: suite.baseline.clone(),
@@ -513,9 +511,7 @@ pub fn collect(suite: &Suite, out: &Path, opts: &BenchOptions) -> Result<BenchRe
         error_levels: suite.error_levels.clone(),
         references,
         runs,
-    };
-    super::output::write_all(&results, suite, out)?;
-    Ok(results)
+    }
 }
 
 fn empty_record(
