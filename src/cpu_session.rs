@@ -14,7 +14,7 @@ use rayflow_kernels::{slots, KernelSettings, SceneResources};
 use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph};
 use rayflow_scenes::Scene;
 
-use crate::render::{Film, RenderReport};
+use crate::render::{Film, HandedOff, RenderReport};
 use crate::session::{Session, TimeLeft};
 use rayflow_gi::adaptive::{tile_error, Criterion, Pass, PixelSums, TileScheduler};
 
@@ -66,6 +66,16 @@ pub struct CpuSession {
     pub build_time: Duration,
     pub accel: AccelStats,
     pub graph_text: String,
+    /// Where the render hands off to path tracing ([`CpuSession::hand_off_at`]).
+    hand_off: Option<CpuHandOff>,
+}
+
+/// A hybrid render's hand-off on the CPU: one graph traces every sample (the lookup
+/// schedule stops looking the cache up from `from` on), and the film as it stood at the
+/// hand-off is kept, so the report can tell the samples after it apart (crate::film).
+struct CpuHandOff {
+    from: u32,
+    at_hand_off: Option<Film>,
 }
 
 impl CpuSession {
@@ -106,7 +116,17 @@ impl CpuSession {
             build_time,
             accel,
             graph_text,
+            hand_off: None,
         }
+    }
+
+    /// Keep the samples from sample index `from` on apart in the report's film, as a
+    /// hand-off to path tracing's own sessions does on the GPU.
+    pub fn hand_off_at(&mut self, from: u32) {
+        self.hand_off = Some(CpuHandOff {
+            from,
+            at_hand_off: None,
+        });
     }
 
     /// Trace `items` (pixel, sample index) in pool-sized batches, in the given order.
@@ -142,6 +162,7 @@ impl CpuSession {
             sum_odd: s.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
             sum_even: s.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
             count: s.get::<u32>(slots::FILM, "count")?.to_vec(),
+            handed_off: None,
         })
     }
 
@@ -150,9 +171,20 @@ impl CpuSession {
         let pixels = (self.width * self.height) as usize;
         let film_bytes = pixels * (3 * 16 + 4);
         let s = &self.exec.store;
+        let mut film = self.film()?;
+        if let Some(CpuHandOff {
+            from,
+            at_hand_off: Some(before),
+        }) = &self.hand_off
+        {
+            film.handed_off = Some(Box::new(HandedOff {
+                from: *from,
+                film: film.minus(before),
+            }));
+        }
         Ok(RenderReport {
             spp,
-            film: self.film()?,
+            film,
             elapsed,
             build_time: self.build_time,
             rays_traced: s.counter(slots::COUNT_RAYS),
@@ -186,6 +218,20 @@ impl Session for CpuSession {
 
     fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
         let pixels = order.len() as u64;
+        if let Some(h) = &self.hand_off {
+            let b = h.from as u64 * pixels;
+            if h.at_hand_off.is_none() && next + n as u64 > b {
+                if next < b {
+                    self.trace_range(order, next, (b - next) as usize)?;
+                }
+                let film = self.film()?;
+                if let Some(h) = &mut self.hand_off {
+                    h.at_hand_off = Some(film);
+                }
+                let start = next.max(b);
+                return self.trace_range(order, start, (next + n as u64 - start) as usize);
+            }
+        }
         {
             let mut items = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
             let mut samples = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;

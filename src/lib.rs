@@ -10,6 +10,7 @@ pub mod batch_cost;
 pub mod bench;
 pub mod cli;
 pub mod commands;
+pub mod film;
 pub mod cpu_session;
 pub mod image_io;
 pub mod integrators;

@@ -119,14 +119,8 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
     let first = read_part(paths.first().context("no parts to merge")?)?;
     let mut seen: BTreeMap<u64, PathBuf> = BTreeMap::new();
     let n = first.film.count.len();
-    let mut film = Film {
-        width: first.film.width,
-        height: first.film.height,
-        sum: vec![glam::Vec4::ZERO; n],
-        sum_odd: vec![glam::Vec4::ZERO; n],
-        sum_even: vec![glam::Vec4::ZERO; n],
-        count: vec![0; n],
-    };
+    let mut film = Film::empty(first.film.width, first.film.height);
+    anyhow::ensure!(film.count.len() == n, "{}: a film of {n} pixels", first.exr.display());
     let identity = first.identity.clone();
     let count = first.count;
     let mut parts = vec![first];

@@ -347,15 +347,12 @@ pub fn noise_estimate(film: &Film) -> (f64, f64) {
 }
 
 const FILM_MAGIC: &[u8; 8] = b"RFFILM01";
+const HANDED_OFF_MAGIC: &[u8; 8] = b"RFHAND01";
 
-/// Writes raw film sums: magic, width, height (u32 LE), then sum, sum_odd, sum_even as
-/// 4 × f32 LE per pixel, then count as u32 LE per pixel.
-pub fn write_film(path: &Path, f: &Film) -> Result<()> {
-    let n = f.count.len();
-    let mut bytes = Vec::with_capacity(16 + n * (3 * 16 + 4));
-    bytes.extend_from_slice(FILM_MAGIC);
-    bytes.extend_from_slice(&f.width.to_le_bytes());
-    bytes.extend_from_slice(&f.height.to_le_bytes());
+/// Bytes per pixel of a film's sums: sum, sum_odd, sum_even (4 × f32) and count (u32).
+const FILM_PIXEL_BYTES: usize = 3 * 16 + 4;
+
+fn film_sums(f: &Film, bytes: &mut Vec<u8>) {
     for col in [&f.sum, &f.sum_odd, &f.sum_even] {
         for v in col.iter() {
             for x in v.to_array() {
@@ -365,6 +362,24 @@ pub fn write_film(path: &Path, f: &Film) -> Result<()> {
     }
     for c in &f.count {
         bytes.extend_from_slice(&c.to_le_bytes());
+    }
+}
+
+/// Writes raw film sums: magic, width, height (u32 LE), then sum, sum_odd, sum_even as
+/// 4 × f32 LE per pixel, then count as u32 LE per pixel. A film with samples handed off
+/// ([`crate::film::HandedOff`]) continues with a second magic, the hand-off's sample index
+/// (u32 LE) and the handed-off samples' sums in the same layout.
+pub fn write_film(path: &Path, f: &Film) -> Result<()> {
+    let n = f.count.len();
+    let mut bytes = Vec::with_capacity(2 * (16 + n * FILM_PIXEL_BYTES));
+    bytes.extend_from_slice(FILM_MAGIC);
+    bytes.extend_from_slice(&f.width.to_le_bytes());
+    bytes.extend_from_slice(&f.height.to_le_bytes());
+    film_sums(f, &mut bytes);
+    if let Some(h) = &f.handed_off {
+        bytes.extend_from_slice(HANDED_OFF_MAGIC);
+        bytes.extend_from_slice(&h.from.to_le_bytes());
+        film_sums(&h.film, &mut bytes);
     }
     let tmp = path.with_extension("film.tmp");
     let mut file =
@@ -388,31 +403,44 @@ pub fn read_film(path: &Path) -> Result<Film> {
     let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
     let (w, h) = (u32_at(8), u32_at(12));
     let n = w as usize * h as usize;
-    if bytes.len() != 16 + n * (3 * 16 + 4) {
+    let one = 16 + n * FILM_PIXEL_BYTES;
+    let with_hand_off = one + 12 + n * FILM_PIXEL_BYTES;
+    let handed_off = bytes.len() == with_hand_off && &bytes[one..one + 8] == HANDED_OFF_MAGIC;
+    if bytes.len() != one && !handed_off {
         bail!(
-            "{}: a {w}x{h} film needs {} bytes, the file has {}",
+            "{}: a {w}x{h} film needs {one} bytes ({with_hand_off} with a hand-off), the file has {}",
             path.display(),
-            16 + n * 52,
             bytes.len()
         );
     }
     let f32_at = |o: usize| f32::from_bits(u32_at(o));
-    let vec4s = |base: usize| -> Vec<Vec4> {
-        (0..n)
-            .map(|i| {
-                let o = base + 16 * i;
-                Vec4::new(f32_at(o), f32_at(o + 4), f32_at(o + 8), f32_at(o + 12))
-            })
-            .collect()
+    let sums = |base: usize| -> Film {
+        let vec4s = |b: usize| -> Vec<Vec4> {
+            (0..n)
+                .map(|i| {
+                    let o = b + 16 * i;
+                    Vec4::new(f32_at(o), f32_at(o + 4), f32_at(o + 8), f32_at(o + 12))
+                })
+                .collect()
+        };
+        Film {
+            width: w,
+            height: h,
+            sum: vec4s(base),
+            sum_odd: vec4s(base + 16 * n),
+            sum_even: vec4s(base + 32 * n),
+            count: (0..n).map(|i| u32_at(base + 48 * n + 4 * i)).collect(),
+            handed_off: None,
+        }
     };
-    Ok(Film {
-        width: w,
-        height: h,
-        sum: vec4s(16),
-        sum_odd: vec4s(16 + 16 * n),
-        sum_even: vec4s(16 + 32 * n),
-        count: (0..n).map(|i| u32_at(16 + 48 * n + 4 * i)).collect(),
-    })
+    let mut film = sums(16);
+    if handed_off {
+        film.handed_off = Some(Box::new(crate::film::HandedOff {
+            from: u32_at(one + 8),
+            film: sums(one + 12),
+        }));
+    }
+    Ok(film)
 }
 
 /// FNV-1a over the scene's camera, geometry, materials and lights: a changed scene file
@@ -526,6 +554,7 @@ mod tests {
                 .map(|i| Vec4::new(1.0, f32::MIN_POSITIVE, 3.0, i as f32))
                 .collect(),
             count: (0..n as u32).collect(),
+            handed_off: None,
         };
         let p = std::env::temp_dir().join(format!("rayflow_film_{}.film", std::process::id()));
         write_film(&p, &f).unwrap();
@@ -534,6 +563,17 @@ mod tests {
         assert_eq!(f.sum_odd, g.sum_odd);
         assert_eq!(f.sum_even, g.sum_even);
         assert_eq!(f.count, g.count);
+        assert!(g.handed_off.is_none());
+        // With samples handed off: both sets of sums come back.
+        let mut f = f;
+        let mut tail = f.clone();
+        tail.count.iter_mut().for_each(|c| *c /= 2);
+        f.handed_off = Some(Box::new(crate::film::HandedOff { from: 7, film: tail }));
+        write_film(&p, &f).unwrap();
+        let g = read_film(&p).unwrap();
+        let (ft, gt) = (f.handed_off.as_ref().unwrap(), g.handed_off.as_ref().unwrap());
+        assert_eq!((ft.from, &ft.film.sum, &ft.film.count), (gt.from, &gt.film.sum, &gt.film.count));
+        assert_eq!(f.sum_even, g.sum_even);
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
         let e = format!("{:#}", read_film(&p).unwrap_err());
@@ -552,6 +592,7 @@ mod tests {
             sum_odd: vec![Vec4::new(1.2, 1.2, 1.2, 0.0)],
             sum_even: vec![Vec4::new(0.8, 0.8, 0.8, 0.0)],
             count: vec![2],
+            handed_off: None,
         };
         let (rmse, rel) = noise_estimate(&f);
         assert!((rmse - 0.2).abs() < 1e-6, "{rmse}");

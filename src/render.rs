@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use glam::Vec4;
 use rayflow_accel::AccelStats;
 use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::config::{Backend, GpuCount, Integrator, Variant};
@@ -17,7 +16,6 @@ use rayflow_pipeline::StageTimings;
 use rayflow_scenes::Scene;
 
 use crate::cpu_session::{scene_resources, CpuSession};
-use crate::image_io::RgbImage;
 use crate::integrators;
 use crate::render_adaptive::{adaptive_passes, AdaptiveReport};
 use crate::render_cache::BuiltCache;
@@ -97,58 +95,7 @@ impl std::fmt::Display for Part {
     }
 }
 
-/// The accumulated film: per-pixel sums as the store stage wrote them.
-#[derive(Clone, Debug)]
-pub struct Film {
-    pub width: u32,
-    pub height: u32,
-    pub sum: Vec<Vec4>,
-    pub sum_odd: Vec<Vec4>,
-    pub sum_even: Vec<Vec4>,
-    pub count: Vec<u32>,
-}
-
-impl Film {
-    fn mean_of(&self, sums: &[Vec4], counts: impl Fn(usize) -> f32) -> RgbImage {
-        let mut img = RgbImage::new(self.width, self.height);
-        for (i, px) in img.data.iter_mut().enumerate() {
-            let c = counts(i);
-            if c > 0.0 {
-                let m = sums[i] / c;
-                *px = [m.x, m.y, m.z];
-            }
-        }
-        img
-    }
-
-    /// The image: sum / count per pixel.
-    pub fn image(&self) -> RgbImage {
-        self.mean_of(&self.sum, |i| self.count[i] as f32)
-    }
-
-    /// Add `other`'s samples (a film of the same size: another device's, or the same
-    /// render's later samples from another session).
-    pub fn add(&mut self, other: &Film) {
-        let add = |a: &mut Vec<Vec4>, b: &[Vec4]| a.iter_mut().zip(b).for_each(|(x, y)| *x += *y);
-        add(&mut self.sum, &other.sum);
-        add(&mut self.sum_odd, &other.sum_odd);
-        add(&mut self.sum_even, &other.sum_even);
-        self.count
-            .iter_mut()
-            .zip(&other.count)
-            .for_each(|(x, y)| *x += *y);
-    }
-
-    /// Means of the odd- and of the even-indexed samples (for noise estimates).
-    pub fn odd_even_images(&self) -> (RgbImage, RgbImage) {
-        // Samples 0..count alternate even, odd: count/2 odd ones, the rest even.
-        let odd = self.mean_of(&self.sum_odd, |i| (self.count[i] / 2) as f32);
-        let even = self.mean_of(&self.sum_even, |i| {
-            (self.count[i] - self.count[i] / 2) as f32
-        });
-        (odd, even)
-    }
-}
+pub use crate::film::{Film, HandedOff};
 
 #[derive(Clone, Debug)]
 pub struct RenderReport {
@@ -534,6 +481,7 @@ fn sessions(
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<Box<dyn Session + Send>> {
+    let hybrid = matches!(graph, SessionGraph::Hybrid(_));
     let Target::Gpu { ctxs, options } = target else {
         let features = res.scene.features();
         let graph = match graph {
@@ -546,9 +494,11 @@ fn sessions(
             }
         };
         let size = (opts.width, opts.height);
-        return Ok(Box::new(CpuSession::new(
-            res, size, build_time, graph, variant,
-        )));
+        let mut session = CpuSession::new(res, size, build_time, graph, variant);
+        if hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
+            session.hand_off_at(variant.cache.path_from);
+        }
+        return Ok(Box::new(session));
     };
     let pixels = (opts.width * opts.height) as u64;
     let total: Option<u64> = match opts.budget {

@@ -874,5 +874,6 @@ pub fn read_film<R>(exec: &GpuExecutor<R>, width: u32, height: u32) -> Result<Fi
         sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
         sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
         count: bytemuck::pod_collect_to_vec(&cols[3]),
+        handed_off: None,
     })
 }

@@ -19,7 +19,7 @@ use std::time::Duration;
 use anyhow::Result;
 use rayflow_gi::adaptive::{Criterion, TileScheduler};
 
-use crate::render::{Film, RenderReport};
+use crate::render::{Film, HandedOff, RenderReport};
 use crate::render_gpu::GpuInfo;
 
 /// The time left to a batch: the budget in seconds and the seconds already spent.
@@ -219,8 +219,14 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         let mut report = self.first.report(spp, elapsed)?;
         let after = self.second.report(spp, elapsed)?;
-        report.film.add(&after.film);
         report.add_counters(&after);
+        report.film.add(&after.film);
+        // Kept apart as well, so that the image weighs the cache's samples and path
+        // tracing's by their errors (crate::film).
+        report.film.handed_off = Some(Box::new(HandedOff {
+            from: self.from,
+            film: after.film,
+        }));
         Ok(report)
     }
     fn counter(&self, name: &str) -> u64 {

@@ -133,6 +133,74 @@ fn the_hand_off_to_path_converges_to_the_reference() {
     assert!((lh - lr).abs() < tol, "mean {lh:.5} vs {lr:.5}");
 }
 
+/// After a hand-off the image weighs the cache's samples and path tracing's by their
+/// estimated errors (rayflow::film): on the reference it is at least as close as the plain
+/// mean of all samples, and as close as the better of the two estimates alone (within the
+/// weights' own estimation noise), on the CPU's one graph and the GPU's two sessions.
+fn the_hand_off_weighs_the_two_estimates(backend: &str) {
+    let Some(r) = reference("cornell_teapot_256_ref.exr", SIZE) else {
+        return;
+    };
+    let backend_key = format!("backend={backend}");
+    let sets = ["integrator=hybrid", &backend_key, "cache.path_from=16"];
+    let h = render("cornell-teapot", &sets, SIZE, 48);
+    let tail = h.film.handed_off.as_ref().expect("the samples after the hand-off");
+    assert_eq!(tail.from, 16);
+    assert!(tail.film.count.iter().all(|&c| c == 32), "{backend}: 32 samples after");
+    let weighted = rel_mse(&h.film.image(), &r);
+    let plain = rel_mse(&h.film.plain_image(), &r);
+    let cache_only = rel_mse(&h.film.before(tail).image(), &r);
+    let path_only = rel_mse(&tail.film.image(), &r);
+    eprintln!(
+        "{backend}: weighted {weighted:.3e}, plain mean {plain:.3e}, cache samples alone {cache_only:.3e}, path samples alone {path_only:.3e}"
+    );
+    assert!(weighted <= plain, "{backend}: weighted {weighted:.3e} > plain mean {plain:.3e}");
+    assert!(
+        weighted <= 1.1 * cache_only.min(path_only),
+        "{backend}: weighted {weighted:.3e}, the better estimate alone {:.3e}",
+        cache_only.min(path_only)
+    );
+
+    // A cache with Ward's accuracy at 3 (default 0.4), without the reliability
+    // test: an interpolation error that all 128 samples before the hand-off repeat. With
+    // 512 samples after it the error stands out of both halves' noise, and the weights let
+    // it fade where the plain mean keeps a fifth of it.
+    let coarse = [
+        "integrator=hybrid",
+        &backend_key,
+        "cache.path_from=128",
+        "cache.accuracy=3",
+        "cache.max_rel_error=0",
+    ];
+    let Some(r) = reference("cornell_teapot_256_ref.exr", 32) else {
+        return;
+    };
+    let h = render("cornell-teapot", &coarse, 32, 128 + 512);
+    let tail = h.film.handed_off.as_ref().expect("the samples after the hand-off");
+    let weighted = rel_mse(&h.film.image(), &r);
+    let plain = rel_mse(&h.film.plain_image(), &r);
+    let cache_only = rel_mse(&h.film.before(tail).image(), &r);
+    let path_only = rel_mse(&tail.film.image(), &r);
+    eprintln!(
+        "{backend}, coarse cache: weighted {weighted:.5e}, plain mean {plain:.5e}, cache samples alone {cache_only:.5e}, path samples alone {path_only:.5e}"
+    );
+    assert!(
+        weighted < plain.min(path_only),
+        "{backend}, coarse cache: weighted {weighted:.3e}, plain mean {plain:.3e}, path samples alone {path_only:.3e}"
+    );
+}
+
+#[test]
+fn cpu_the_hand_off_weighs_the_two_estimates() {
+    the_hand_off_weighs_the_two_estimates("cpu");
+}
+
+#[test]
+fn gpu_the_hand_off_weighs_the_two_estimates() {
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    the_hand_off_weighs_the_two_estimates("gpu");
+}
+
 /// The furnace (albedo 0.5, Le 1, L = 2 everywhere): a record holds the indirect part of
 /// its irradiance (the emitter it sees directly is light-sampled at the shading point), so
 /// π·(2 − 1) = π; each within 4 of its own estimated standard errors (plus float slack).
