@@ -20,9 +20,12 @@ pub const DIM_PIXEL: u32 = 0;
 pub const DIM_LENS: u32 = 2;
 pub const DIM_TIME: u32 = 4;
 
-/// sobol_burley offers 256 dimensions (64 sets) and 2^16 sample indices.
+/// Dimensions the Sobol branch answers (64 sets; more fall back to hashed numbers), and
+/// sobol_burley's 2^16 sample indices.
 const SOBOL_DIMS: u32 = 256;
 const SOBOL_INDEX_BITS: u32 = 16;
+/// Mixed into each dimension set's scramble seed (the WGSL twin uses the same).
+const SET_SEED_SALT: u32 = 0x68e3_1da4;
 
 /// 32-bit integer hash (lowbias32 by Chris Wellons): the WGSL twin uses the same constants.
 #[inline]
@@ -69,20 +72,35 @@ impl Sampler {
         }
     }
 
+    /// The Sobol scramble seed of dimension set `set` for sample `index`. Every set draws
+    /// Sobol's first four dimensions, each set with its own seed (padding, as Burley 2020
+    /// and sobol_burley prescribe): the first dimensions are the best stratified (0 and 1
+    /// a (0,2)-sequence), and the seeds decorrelate the sets. Sets drawn from Sobol's
+    /// dimensions 4·set .. 4·set + 3 under one seed made a path one 256-dimensional Sobol
+    /// point, whose higher dimensions are poorly stratified at small sample counts: a quad
+    /// light over a floor (tests/data/conformance/textured.toml) gave 2.6× independent
+    /// sampling's relMSE at 32 spp that way. Sample indices past 2^16 continue in a fresh
+    /// scramble of the next block.
+    #[inline]
+    fn set_seed(&self, index: u32, set: u32) -> u32 {
+        let block = index >> SOBOL_INDEX_BITS;
+        let seed = if block == 0 {
+            self.seed
+        } else {
+            hash_combine(self.seed, block)
+        };
+        hash_combine(seed, set ^ SET_SEED_SALT)
+    }
+
     /// The sample for (sample index, dimension), in [0,1).
     #[inline]
     pub fn get(&self, index: u32, dim: u32) -> f32 {
         match self.kind {
-            SamplerKind::Sobol if dim < SOBOL_DIMS => {
-                // Sample indices past 2^16 continue in a fresh scramble of the next block.
-                let block = index >> SOBOL_INDEX_BITS;
-                let seed = if block == 0 {
-                    self.seed
-                } else {
-                    hash_combine(self.seed, block)
-                };
-                sobol_burley::sample(index & ((1 << SOBOL_INDEX_BITS) - 1), dim, seed)
-            }
+            SamplerKind::Sobol if dim < SOBOL_DIMS => sobol_burley::sample(
+                index & ((1 << SOBOL_INDEX_BITS) - 1),
+                sobol_dim_of_lane(dim / 4, dim % 4),
+                self.set_seed(index, dim / 4),
+            ),
             _ => u32_to_unit(hash_combine(hash_combine(self.seed, index), dim)),
         }
     }
@@ -97,16 +115,27 @@ impl Sampler {
     pub fn get4(&self, index: u32, set: u32) -> [f32; 4] {
         match self.kind {
             SamplerKind::Sobol if set * 4 < SOBOL_DIMS => {
-                let block = index >> SOBOL_INDEX_BITS;
-                let seed = if block == 0 {
-                    self.seed
-                } else {
-                    hash_combine(self.seed, block)
-                };
-                sobol_burley::sample_4d(index & ((1 << SOBOL_INDEX_BITS) - 1), set, seed)
+                let v = sobol_burley::sample_4d(
+                    index & ((1 << SOBOL_INDEX_BITS) - 1),
+                    0,
+                    self.set_seed(index, set),
+                );
+                [0, 1, 2, 3].map(|lane| v[sobol_dim_of_lane(set, lane) as usize])
             }
             _ => [0, 1, 2, 3].map(|k| self.get(index, set * 4 + k)),
         }
+    }
+}
+
+/// The Sobol dimension (0..4) that lane `lane` of set `set` draws. Sobol's dimensions 0 and
+/// 1 are a (0,2)-sequence, 1 and 2 only a (1,2)-sequence (two points share an elementary
+/// box): the camera set's pixel jitter takes 0 and 1, and a bounce set's 2D point (lanes
+/// 1 and 2, after the light selection or the BSDF lobe) takes them too.
+#[inline]
+pub fn sobol_dim_of_lane(set: u32, lane: u32) -> u32 {
+    match set < CAMERA_SETS {
+        true => lane,
+        false => [2, 0, 1, 3][lane as usize & 3],
     }
 }
 
@@ -125,6 +154,52 @@ pub fn bsdf_set(depth: u32) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// How many of `n` = 2^m points fall in each elementary box of 2^a × 2^(m−a) (every
+    /// split of the unit square into n equal boxes): one each in a (0,m,2)-net.
+    fn worst_box_count(points: &[[f32; 2]]) -> usize {
+        let m = points.len().trailing_zeros();
+        let mut worst = 0;
+        for a in 0..=m {
+            let (nx, ny) = (1usize << a, 1usize << (m - a));
+            let mut count = vec![0usize; nx * ny];
+            for p in points {
+                let (x, y) = ((p[0] * nx as f32) as usize, (p[1] * ny as f32) as usize);
+                count[y.min(ny - 1) * nx + x.min(nx - 1)] += 1;
+            }
+            worst = worst.max(*count.iter().max().unwrap());
+        }
+        worst
+    }
+
+    /// The lanes that carry a 2D sample (the pixel jitter in lanes 0, 1; a light's or a
+    /// BSDF's point in lanes 1, 2) are (0,m,2)-nets at power-of-two sample counts, in every
+    /// set, not only the first: each set draws Sobol's first dimensions.
+    #[test]
+    fn every_sets_two_dimensional_samples_are_stratified() {
+        let s = Sampler::new(SamplerKind::Sobol, 77, 5);
+        for set in [SET_CAMERA, light_set(0), bsdf_set(0), light_set(3), bsdf_set(7)] {
+            let (a, b) = match set {
+                SET_CAMERA => (0usize, 1usize),
+                _ => (1, 2),
+            };
+            for n in [16u32, 32, 64] {
+                {
+                    let pts: Vec<[f32; 2]> = (0..n)
+                        .map(|i| {
+                            let v = s.get4(i, set);
+                            [v[a], v[b]]
+                        })
+                        .collect();
+                    assert_eq!(
+                        worst_box_count(&pts),
+                        1,
+                        "set {set}, lanes {a} and {b}, {n} points"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn get4_equals_four_gets_for_both_kinds_and_past_the_sobol_range() {

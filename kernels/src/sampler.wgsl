@@ -93,16 +93,30 @@ fn sobol_sample(index: u32, dim: u32, seed: u32) -> f32 {
     return bitcast<f32>((reverseBits(r) >> 9u) | 0x3f800000u) - 1.0;
 }
 
+// Sampler::set_seed: every set draws Sobol's first four dimensions under its own scramble
+// seed (padding), sample indices past 2^16 in a fresh scramble of the next block.
+fn sobol_set_seed(seed: u32, index: u32, dim_set: u32) -> u32 {
+    let block = index >> 16u;
+    var s = seed;
+    if block != 0u {
+        s = hash_combine(seed, block);
+    }
+    return hash_combine(s, dim_set ^ 0x68e31da4u);
+}
+
+// sampler::sobol_dim_of_lane: a bounce set's 2D point (lanes 1, 2) draws Sobol's dimensions
+// 0 and 1, the (0,2)-sequence; the camera sets keep lane = dimension.
+fn sobol_dim_of_lane(dim_set: u32, lane: u32) -> u32 {
+    if dim_set < CAMERA_SETS {
+        return lane;
+    }
+    return array<u32, 4>(2u, 0u, 1u, 3u)[lane & 3u];
+}
+
 // Sampler::get with an explicit kind (tests use both).
 fn sampler_get_kind(kind: u32, seed: u32, index: u32, dim: u32) -> f32 {
     if kind == SAMPLER_SOBOL && dim < SOBOL_DIMS {
-        // Sample indices past 2^16 continue in a fresh scramble of the next block.
-        let block = index >> 16u;
-        var s = seed;
-        if block != 0u {
-            s = hash_combine(seed, block);
-        }
-        return sobol_sample(index & 0xffffu, dim, s);
+        return sobol_sample(index & 0xffffu, sobol_dim_of_lane(dim >> 2u, dim & 3u), sobol_set_seed(seed, index, dim >> 2u));
     }
     return u32_to_unit(hash_combine(hash_combine(seed, index), dim));
 }
@@ -135,12 +149,11 @@ fn sobol_sample4(index: u32, dim_set: u32, seed: u32) -> vec4<f32> {
 // Sampler::get4 with an explicit kind: dimensions 4 set .. 4 set + 3.
 fn sampler_get4_kind(kind: u32, seed: u32, index: u32, dim_set: u32) -> vec4<f32> {
     if kind == SAMPLER_SOBOL && dim_set * 4u < SOBOL_DIMS {
-        let block = index >> 16u;
-        var s = seed;
-        if block != 0u {
-            s = hash_combine(seed, block);
+        let v = sobol_sample4(index & 0xffffu, 0u, sobol_set_seed(seed, index, dim_set));
+        if dim_set < CAMERA_SETS {
+            return v;
         }
-        return sobol_sample4(index & 0xffffu, dim_set, s);
+        return vec4<f32>(v.z, v.x, v.y, v.w);
     }
     let h = hash_combine(seed, index);
     let d = dim_set * 4u;
