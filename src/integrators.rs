@@ -1,16 +1,15 @@
 //! Integrators assembled as graphs of kernels: `path` (unbiased, all bounces), `direct`
-//! (emission + direct light at the first hit) and `direct+cache` (direct light plus the
-//! irradiance cache at the first hit); and the cache's own passes (G-buffer, gather), which
-//! are graphs of the same kernels.
+//! (emission + direct light at the first hit), `direct+cache` (direct light plus the
+//! irradiance cache at the first hit) and `hybrid`. The cache's own passes (G-buffer,
+//! gather) are graphs of the same kernels, declared with the cache build
+//! (`kernels::cache_build::graphs`) and re-exported here.
 
 use std::sync::{Arc, Mutex};
 
-use rayflow_gi::cache::{IrradianceCache, SectorLayout, WardParams};
+use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::config::{Integrator, Variant};
 use rayflow_kernels::{
     cache_lookup::{CacheLookup, LookupSchedule},
-    gather::{GatherHit, GatherRaygen, GatherReduce, GATHER_FIRST_DEPTH},
-    gbuffer::GBufferStore,
     intersect::Intersect,
     material::Material,
     miss_log::{MissLog, MissPoint},
@@ -23,6 +22,11 @@ use rayflow_kernels::{
     SceneResources,
 };
 use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph};
+
+pub use rayflow_kernels::cache_build::graphs::{
+    build_gather_graph, build_gbuffer_graph, gather_variant, sector_layout, ward_params,
+};
+use rayflow_kernels::cache_build::graphs::{cache_slots, has_lights};
 use rayflow_scenes::SceneFeatures;
 
 /// A graph of the kernels, or why the variant cannot have it.
@@ -86,13 +90,6 @@ pub fn build_graph(features: &SceneFeatures, variant: &Variant) -> GraphResult {
     build(spec, features, variant)
 }
 
-pub fn ward_params(variant: &Variant) -> WardParams {
-    WardParams {
-        accuracy: variant.cache.accuracy,
-        behind_tolerance: variant.cache.behind_tolerance,
-    }
-}
-
 /// The hybrid's [`LookupSchedule`]: `cache.final_gather_from`, `cache.path_from`.
 pub fn lookup_schedule(variant: &Variant) -> LookupSchedule {
     LookupSchedule {
@@ -101,47 +98,12 @@ pub fn lookup_schedule(variant: &Variant) -> LookupSchedule {
     }
 }
 
-pub fn sector_layout(variant: &Variant) -> SectorLayout {
-    SectorLayout {
-        m: variant.cache.sectors_theta,
-        n: variant.cache.sectors_phi,
-    }
-}
-
-fn cache_slots() -> Vec<rayflow_pipeline::SlotDecl> {
-    let mut s = slots::declarations();
-    s.extend(slots::cache_declarations());
-    s
-}
-
-/// The variant for the cache's own passes: the user's stage removals name stages of the
-/// render graph, not of these.
-fn pass_variant(variant: &Variant) -> Variant {
-    let mut v = variant.clone();
-    v.graph.remove.clear();
-    v
-}
-
-/// The variant the gather pass runs with: `shadow.rays` is the gather's own
-/// `cache.shadow_rays` (shadow rays per gather hit), so the render's soft-shadow setting
-/// does not multiply the cache build.
-pub fn gather_variant(variant: &Variant) -> Variant {
-    let mut v = pass_variant(variant);
-    v.shadow.rays = variant.cache.shadow_rays;
-    v
-}
-
 /// The variant of the hybrid's path-traced samples (those from `cache.path_from` on): the
 /// same settings with `path`'s graph.
 pub fn path_variant(variant: &Variant) -> Variant {
     let mut v = variant.clone();
     v.integrator = Integrator::Path;
     v
-}
-
-/// Light sampling present: emitters or point lights.
-fn has_lights(f: &SceneFeatures) -> bool {
-    f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment
 }
 
 /// `direct+cache`: emission and light-sampled direct light at the first hit (no MIS: no
@@ -229,73 +191,5 @@ pub fn build_hybrid_graph(
     };
     // traversal.scheme = split: as in `path`.
     rayflow_kernels::scheme::apply_scheme(&mut spec, variant);
-    build(spec, features, variant)
-}
-
-/// The cache's G-buffer pass: one camera ray per pixel, its first hit kept per pixel.
-pub fn build_gbuffer_graph(features: &SceneFeatures, variant: &Variant) -> GraphResult {
-    let spec = GraphSpec {
-        name: "cache G-buffer pass".into(),
-        slots: cache_slots(),
-        stages: vec![
-            Arc::new(Raygen::for_scene(features)),
-            Arc::new(Traverse),
-            Arc::new(Intersect),
-            Arc::new(GBufferStore),
-        ],
-        bounce: None,
-        inputs: vec![slots::WORK],
-    };
-    build(spec, features, &pass_variant(variant))
-}
-
-/// The cache's gather pass: sector rays from the records, traced and shaded by the same
-/// stages as `path` (direct light by shadow rays with MIS, further bounces path traced to
-/// `cache.gather_depth`), reduced per record into irradiance and gradients.
-pub fn build_gather_graph(
-    features: &SceneFeatures,
-    variant: &Variant,
-    include_emitted: bool,
-) -> GraphResult {
-    let variant = &gather_variant(variant);
-    let c = &variant.cache;
-    let layout = sector_layout(variant);
-    let spec = GraphSpec {
-        name: "cache gather pass".into(),
-        slots: cache_slots(),
-        stages: vec![
-            Arc::new(GatherRaygen {
-                layout,
-                include_emitted,
-            }),
-            Arc::new(Traverse),
-            Arc::new(Intersect),
-            Arc::new(GatherHit),
-            Arc::new(Shadow {
-                rays_per_point: variant.shadow.rays,
-            }),
-            Arc::new(Shade {
-                shadow_rays: variant.shadow.rays,
-                direct: has_lights(features),
-                mis: features.emissive_triangles > 0,
-                hybrid: false,
-            }),
-            Arc::new(Material {
-                rr: c.gather_rr,
-                rr_start_depth: GATHER_FIRST_DEPTH + c.gather_rr_start,
-                max_depth: GATHER_FIRST_DEPTH + c.gather_depth,
-                lobes: Material::for_scene(features, variant).lobes,
-                hybrid: false,
-                bounces: true,
-            }),
-            Arc::new(GatherReduce { layout }),
-        ],
-        bounce: Some(BounceLoop {
-            first: "traverse",
-            last: "material",
-            queue: slots::LIVE,
-        }),
-        inputs: vec![slots::WORK, slots::GATHER_POINTS],
-    };
     build(spec, features, variant)
 }

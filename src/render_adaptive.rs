@@ -3,7 +3,7 @@
 //! sessions ([`Session`]: the CPU's, or one GPU session per device); each traces its tiles
 //! and returns their errors, computed from the film's odd/even sums of those tiles only (on
 //! the GPU the same reduction runs on the device and only the per-tile array comes back,
-//! [`gpu`]).
+//! `kernels::gpu::tile_stats`).
 //!
 //! Budgets: `--spp N` is the hard cap per pixel (tiles that converge earlier stop earlier);
 //! `--time T` stops after the pass that crosses T, with `adaptive.max_spp` as the cap.
@@ -16,7 +16,14 @@ use rayflow_gi::adaptive::{
 };
 use rayflow_kernels::config::{ConvergenceCriterion, Variant};
 
-pub mod gpu;
+/// The GPU's tile statistics and the batching of a pass's tiles, where they live (kernels
+/// and gi), under the names the renderer's callers use.
+pub mod gpu {
+    pub use rayflow_gi::adaptive::{
+        layer_batches, pass_batches, tile_batches, tile_job, Batch, TileJob, TileStatsParams,
+    };
+    pub use rayflow_kernels::gpu::tile_stats::GpuTileStats;
+}
 
 use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::session::Session;

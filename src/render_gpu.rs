@@ -320,7 +320,7 @@ pub struct GpuSession {
     /// [`Session::prepare`].
     feed: Option<WorkFeed>,
     /// The tile statistics of an adaptive render, made at its first pass.
-    tile_stats: Option<crate::render_adaptive::gpu::GpuTileStats>,
+    tile_stats: Option<rayflow_kernels::gpu::tile_stats::GpuTileStats>,
 }
 
 /// How a [`GpuSession`] feeds the global work order to its device. A pool of whole passes
@@ -683,7 +683,8 @@ impl crate::session::Session for GpuSession {
         tiles: &[(usize, u32)],
         criterion: rayflow_gi::adaptive::Criterion,
     ) -> Result<(u64, Vec<f32>)> {
-        use crate::render_adaptive::gpu::{tile_batches, tile_job, GpuTileStats};
+        use rayflow_gi::adaptive::{tile_batches, tile_job};
+        use rayflow_kernels::gpu::tile_stats::GpuTileStats;
         let mut n = 0u64;
         for (items, samples, period) in tile_batches(sched, tiles, self.pool) {
             self.run_items(&items, &samples, period)?;
@@ -695,7 +696,7 @@ impl crate::session::Session for GpuSession {
             None => GpuTileStats::new(self.ctx.clone(), sched.tiles.len())?,
         };
         let jobs: Vec<_> = tiles.iter().map(|&(t, k)| tile_job(sched, t, k)).collect();
-        let errors = stats.compute(self, &jobs, criterion);
+        let errors = stats.compute(&self.exec, self.width, &jobs, criterion);
         self.tile_stats = Some(stats);
         Ok((n, errors?))
     }

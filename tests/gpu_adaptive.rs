@@ -111,7 +111,9 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
             .iter()
             .map(|&(t, k)| tile_job(&sched, t, k))
             .collect();
-        let gpu = stats.compute(&session, &jobs, crit).unwrap();
+        let gpu = stats
+            .compute(&session.exec, session.width, &jobs, crit)
+            .unwrap();
         let cpu: Vec<f32> = pass
             .tiles
             .iter()
@@ -142,7 +144,9 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
             );
         }
         let one: Vec<TileJob> = jobs.iter().map(|j| TileJob { samples: 1, ..*j }).collect();
-        let inf = stats.compute(&session, &one, crit).unwrap();
+        let inf = stats
+            .compute(&session.exec, session.width, &one, crit)
+            .unwrap();
         assert!(inf.iter().all(|e| e.is_infinite()), "{inf:?}");
     }
 }

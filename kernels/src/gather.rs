@@ -15,11 +15,13 @@
 
 use glam::{Vec3, Vec4};
 use rayflow_accel::{offset_ray_origin_tri, Hit};
-use rayflow_gi::cache::{reduce, SectorLayout};
+use rayflow_gi::cache::{clamp_radius, limit_translation_gradients, reduce, Record, SectorLayout};
+
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
+use crate::config::Variant;
 use crate::frame::{pack_normal, Frame};
 use crate::resources::SceneResources;
 use crate::sampler::{Sampler, SET_CAMERA};
@@ -225,6 +227,31 @@ pub const GATHERED_COLUMNS: [&str; 7] = [
     "trans_g",
     "trans_b",
 ];
+
+/// Records from a gather batch's `gathered` columns: record r of the batch sits at
+/// `at(r)` = (position, footprint, shading normal), its radius clamped to [rmin, rmax]
+/// footprints, its estimated relative error kept for `rayflow_gi::cache::reliable`.
+pub fn assemble_records(
+    cols: &[&[Vec4]],
+    at: impl Fn(usize) -> (Vec3, f32, Vec3),
+    n: usize,
+    variant: &Variant,
+    out: &mut Vec<Record>,
+) {
+    let c = &variant.cache;
+    for (r, &e) in cols[0][..n].iter().enumerate() {
+        let (position, fp, normal) = at(r);
+        let radius = clamp_radius(e.w, fp, c.rmin, c.rmax);
+        let v = |k: usize| cols[k][r].truncate();
+        let irradiance = e.truncate();
+        let trans =
+            limit_translation_gradients([v(4), v(5), v(6)], irradiance, e.w, radius, c.accuracy);
+        let mut record = Record::new(position, normal, fp, irradiance, e.w, radius)
+            .with_gradients([v(1), v(2), v(3)], trans);
+        record.set_rel_error(cols[1][r].w);
+        out.push(record);
+    }
+}
 
 /// Reduces each record's sectors (contiguous work items) into irradiance and gradients.
 pub struct GatherReduce {

@@ -2,14 +2,53 @@
 //! cache's lookup passes: position and the pixel's world-space footprint, shading and
 //! geometric normals turned to face the camera, material.
 
-use glam::Vec4;
+use glam::{Vec3, Vec4};
 use rayflow_accel::Hit;
 use rayflow_pipeline::{CpuCtx, Need, PipelineError, Scatter, Stage};
-use rayflow_scenes::SceneFeatures;
+use rayflow_scenes::{MaterialKind, SceneFeatures};
 use rayon::prelude::*;
 
 use crate::resources::SceneResources;
 use crate::slots::*;
+
+/// Whether a G-buffer pixel of a material of `kind` may hold a cache record: the CPU twin of
+/// gbuffer_usable.wgsl (diffuse and glossy surfaces; a mirror or glass takes no irradiance
+/// from the cache).
+pub fn usable_material(kind: MaterialKind) -> bool {
+    matches!(kind, MaterialKind::Diffuse | MaterialKind::Glossy)
+}
+
+/// The per-pixel first hits of the G-buffer pass. A cache built on the GPU leaves them
+/// there ([`GBuffer::size_only`]; `cache_build::gpu::GpuPasses::read_gbuffer` fetches them for tests
+/// and the lookup-cost report), and `BuiltCache::gbuffer` is then empty but for its size.
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub position: Vec<Vec3>,
+    pub footprint: Vec<f32>,
+    pub shading_normal: Vec<Vec3>,
+    pub geo_normal: Vec<Vec3>,
+    /// Per pixel, the hit triangle's largest absolute vertex coordinate (the G-buffer's
+    /// `geo_normal.w`): gather rays leaving the point offset by at least its ULPs.
+    pub tri_scale: Vec<f32>,
+    pub usable: Vec<bool>,
+}
+
+impl GBuffer {
+    /// A G-buffer whose per-pixel columns stayed where its pass ran (on the GPU).
+    pub fn size_only(width: u32, height: u32) -> GBuffer {
+        GBuffer {
+            width,
+            height,
+            position: Vec::new(),
+            footprint: Vec::new(),
+            shading_normal: Vec::new(),
+            geo_normal: Vec::new(),
+            tri_scale: Vec::new(),
+            usable: Vec::new(),
+        }
+    }
+}
 
 pub struct GBufferStore;
 

@@ -4,6 +4,7 @@
 
 pub mod accels;
 pub mod bsdf;
+pub mod cache_build;
 pub mod cache_lookup;
 pub mod camera;
 pub mod config;

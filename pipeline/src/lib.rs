@@ -3,6 +3,7 @@
 //! renderer setting: kernels implement stages (and hold the renderer's configuration),
 //! the root crate assembles graphs.
 
+pub mod batch_cost;
 pub mod cpu;
 pub mod gpu;
 pub mod graph;

@@ -44,6 +44,42 @@ impl Criterion {
     }
 }
 
+/// convergence.wgsl's `TileStatsParams` uniform.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TileStatsParams {
+    pub width: u32,
+    pub odd_base: u32,
+    pub even_base: u32,
+    pub tiles: u32,
+    pub criterion: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+/// convergence.wgsl's `TileJob`: one tile of the pass and the samples its pixels have.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TileJob {
+    pub x0: u32,
+    pub y0: u32,
+    pub w: u32,
+    pub h: u32,
+    pub samples: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+/// `TileStatsParams::criterion` of `c`.
+pub fn criterion_word(c: Criterion) -> u32 {
+    match c {
+        Criterion::OddEvenMax => 0,
+        Criterion::Normalised => 1,
+    }
+}
+
 /// Keeps the normalised criterion finite on black pixels.
 const NORMALISED_DELTA: f32 = 1e-4;
 

@@ -3,8 +3,13 @@
 pub mod convergence;
 pub mod scheduler;
 
-pub use convergence::{luminance, tile_error, Criterion, PixelSums};
-pub use scheduler::{tmax_from_budget, Pass, SchedulerSettings, TileEnd, TileScheduler, TileState};
+pub use convergence::{
+    criterion_word, luminance, tile_error, Criterion, PixelSums, TileJob, TileStatsParams,
+};
+pub use scheduler::{
+    layer_batches, pass_batches, tile_batches, tile_job, tmax_from_budget, Batch, Pass,
+    SchedulerSettings, TileEnd, TileScheduler, TileState,
+};
 
 /// The GPU kernel of [`convergence::tile_error`] (both criteria; bindings and layout in its
 /// header), for drivers that keep the film on the device.

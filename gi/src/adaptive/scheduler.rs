@@ -19,7 +19,7 @@ use std::collections::VecDeque;
 
 use crate::tiles::{tile_pixels_morton, tiles, Tile};
 
-use super::convergence::Criterion;
+use super::convergence::{Criterion, TileJob};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct SchedulerSettings {
@@ -296,6 +296,72 @@ impl TileScheduler {
             }
         }
         m
+    }
+}
+
+/// The job of tile `t` of `sched` after it has taken `k` more samples.
+pub fn tile_job(sched: &TileScheduler, t: usize, k: u32) -> TileJob {
+    let ts = &sched.tiles[t];
+    TileJob {
+        x0: ts.tile.x0,
+        y0: ts.tile.y0,
+        w: ts.tile.w,
+        h: ts.tile.h,
+        samples: ts.samples + k,
+        ..TileJob::default()
+    }
+}
+
+/// One batch of a pass: pixels, sample indices, store period.
+pub type Batch = (Vec<u32>, Vec<u32>, u32);
+
+/// The batches of `pass` for a pool of `pool` paths: (items, samples, store period).
+pub fn pass_batches(sched: &TileScheduler, pass: &Pass, pool: usize) -> Vec<Batch> {
+    tile_batches(sched, &pass.tiles, pool)
+}
+
+/// The batches of `tiles` ((tile, samples to take)) for a pool of `pool` paths: the tiles
+/// grouped by the samples they take (k), each group's items layer by layer (sample
+/// `samples_t + j` of every pixel of the group for j = 0..k), so items g and g + P (P = the
+/// group's pixels) share a pixel and a store adds each pixel's samples in ascending order
+/// without atomics.
+pub fn tile_batches(sched: &TileScheduler, tiles: &[(usize, u32)], pool: usize) -> Vec<Batch> {
+    let mut ks: Vec<u32> = tiles.iter().map(|&(_, k)| k).collect();
+    ks.sort_unstable();
+    ks.dedup();
+    let mut out = Vec::new();
+    for k in ks {
+        // The group's pixels and each one's first sample of the pass.
+        let (mut px, mut base) = (Vec::new(), Vec::new());
+        for &(t, tk) in tiles {
+            if tk == k {
+                let ts = &sched.tiles[t];
+                px.extend_from_slice(&ts.pixels);
+                base.extend(std::iter::repeat_n(ts.samples, ts.pixels.len()));
+            }
+        }
+        layer_batches(&px, &base, k, pool, &mut out);
+    }
+    out
+}
+
+/// Samples `base[i] .. base[i] + k` of every pixel `px[i]`, layer by layer (sample
+/// `base + j` of every pixel for j = 0..k), cut into batches of at most `pool` items with
+/// their store period (items g and g + P share a pixel, P = `px.len()`).
+pub fn layer_batches(px: &[u32], base: &[u32], k: u32, pool: usize, out: &mut Vec<Batch>) {
+    let p = px.len();
+    let total = p * k as usize;
+    let mut g = 0;
+    while g < total {
+        let n = pool.max(1).min(total - g);
+        let (mut items, mut samples) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for x in g..g + n {
+            let (layer, pos) = (x / p, x % p);
+            items.push(px[pos]);
+            samples.push(base[pos] + layer as u32);
+        }
+        out.push((items, samples, n.min(p) as u32));
+        g += n;
     }
 }
 

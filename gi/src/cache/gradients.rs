@@ -190,6 +190,44 @@ pub fn reduce(
     }
 }
 
+/// The translation gradients a record may extrapolate with. The gradient is measured at the
+/// scale of the gather's hit distances (their harmonic mean `harmonic`): a record whose
+/// radius the footprint bounds raised above that scale would carry it over distances it
+/// says nothing about, so it is scaled by harmonic / radius. A gather ray that grazes an
+/// adjacent facet at a crease hits at nearly zero distance and makes the gradient
+/// thousands of times the irradiance over the record's radius: extrapolated to a
+/// neighbouring pixel, that is a speck hundreds of times too bright that no sample count
+/// averages away. Then each channel's gradient is capped at Eᶜ / (a·R), so that within the
+/// record's influence sphere (radius a·R) the extrapolation stays within [0, 2E].
+pub fn limit_translation_gradients(
+    grad: [Vec3; 3],
+    irradiance: Vec3,
+    harmonic: f32,
+    radius: f32,
+    accuracy: f32,
+) -> [Vec3; 3] {
+    let scale = if harmonic < radius && radius > 0.0 {
+        (harmonic / radius).max(0.0)
+    } else {
+        1.0
+    };
+    let reach = accuracy * radius;
+    let mut out = grad;
+    for (c, g) in out.iter_mut().enumerate() {
+        let g2 = *g * scale;
+        let cap = irradiance[c].max(0.0) / reach;
+        let len = g2.length();
+        *g = if len > cap && len > 0.0 {
+            g2 * (cap / len)
+        } else if len.is_finite() {
+            g2
+        } else {
+            Vec3::ZERO
+        };
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -320,5 +358,39 @@ mod tests {
             );
             assert!(got.y.abs() < 0.02 * want, "no y dependence: {got:?}");
         }
+    }
+
+    /// A grazing gather hit's gradient (the flat Conference room's chair leg: 4760 per
+    /// metre on an irradiance of 0.044, radius raised to 0.0079 over a harmonic distance of
+    /// 3e-5) comes out scaled to the gather's scale and capped so that the extrapolation
+    /// over the influence sphere stays within [0, 2E]; a gradient at the gather's own scale
+    /// and within the cap is kept as it is.
+    #[test]
+    fn translation_gradients_are_limited_to_the_gathers_scale_and_the_cap() {
+        let e = Vec3::new(0.074, 0.044, 0.036);
+        let steep = [Vec3::new(4760.0, 0.0, 0.0); 3];
+        let g = limit_translation_gradients(steep, e, 3e-5, 0.0079, 0.4);
+        for c in 0..3 {
+            let reach = g[c].length() * 0.4 * 0.0079;
+            assert!(
+                reach <= e[c] * (1.0 + 1e-5),
+                "channel {c}: {reach} vs {}",
+                e[c]
+            );
+            assert!(g[c].x > 0.0, "the direction is kept");
+        }
+        let mild = [Vec3::new(0.5, -0.2, 0.1); 3];
+        assert_eq!(
+            limit_translation_gradients(mild, Vec3::ONE, 0.3, 0.2, 0.4),
+            mild
+        );
+        // Scaled by harmonic / radius where the footprint bounds raised the radius.
+        let g = limit_translation_gradients(mild, Vec3::ONE, 0.1, 0.2, 0.4);
+        assert!((g[0] - mild[0] * 0.5).length() < 1e-6);
+        let bad = [Vec3::splat(f32::NAN); 3];
+        assert_eq!(
+            limit_translation_gradients(bad, Vec3::ONE, 0.1, 0.2, 0.4),
+            [Vec3::ZERO; 3]
+        );
     }
 }

@@ -12,14 +12,18 @@ pub mod kdtree;
 pub mod octree;
 pub mod placement;
 pub mod record;
+pub mod reliability;
 pub mod weights;
 
 use glam::Vec3;
 
-pub use gradients::{reduce, relative_error, Gathered, SectorLayout, LUMINANCE};
+pub use gradients::{
+    limit_translation_gradients, reduce, relative_error, Gathered, SectorLayout, LUMINANCE,
+};
 pub use index::{BruteIndex, RecordIndex, Sphere};
 pub use placement::{place, thin_misses, thin_misses_z_order, GBufferView, PlacementParams};
 pub use record::{clamp_radius, Record};
+pub use reliability::{reliable, RejectedRecords};
 pub use weights::{blend, Interpolated, WardParams};
 
 /// The lookup structures, by their variant name (`cache.lookup`).

@@ -10,6 +10,7 @@ pub mod kdtree;
 pub mod pages;
 pub mod raytrace;
 pub mod threaded;
+pub mod tile_stats;
 pub mod two_level;
 pub mod types;
 pub mod upload;

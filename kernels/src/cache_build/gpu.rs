@@ -3,41 +3,33 @@
 //! Building: [`GpuPasses`] runs the cache's G-buffer pass (raygen, traverse, intersect,
 //! gbuffer), its gather passes (gather_raygen, traverse, intersect, gather_hit, shadow,
 //! shade, material, gather_reduce) and its miss lookups (over the G-buffer where that pass
-//! left it) on the GPU; placement, neighbour clamping and the lookup structure stay on the
-//! CPU (`build_cache_with`).
+//! left it) and its quadtree placement on the GPU; neighbour clamping and the lookup
+//! structure stay on the CPU (`build_cache_with`). The one-off kernels over the G-buffer (usable bits, placement,
+//! gather points) are `gpu::gbuffer_io`'s, the miss lookups `gpu::cache`'s.
 //!
-//! Rendering (a GPU session of the cached integrator's graph, `render::render_resources`):
-//! the cache's records and lookup structure are uploaded with the scene's tables
-//! (kernels/src/gpu/cache.rs).
-//!
-//! `rayflow render --cache-builds N` builds the cache N times (timing: the first build runs
-//! with cold shader caches and idle clocks) and renders with the last; `--lookup-cost`
-//! prints the lookup cost per query of each structure on the GPU and on one CPU thread,
-//! queried at every usable G-buffer pixel.
+//! A render then uploads the cache's records and lookup structure with the scene's tables
+//! (`gpu::cache::CacheTables`).
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use glam::Vec4;
-use rayflow_kernels::config::Variant;
-use rayflow_kernels::gpu::cache::{CacheMissKernel, CacheTables};
-use rayflow_kernels::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
-use rayflow_kernels::{gpu as kgpu, slots};
+use glam::{Vec3, Vec4};
+use rayflow_gi::cache::{IrradianceCache, PlacementParams, Record};
+use rayflow_pipeline::batch_cost::BatchCost;
 use rayflow_pipeline::gpu::{ArenaKind, GpuContext, GpuExecutor, GpuOptions};
-
 use rayon::prelude::*;
 
-use glam::Vec3;
-use rayflow_gi::cache::{PlacementParams, Record};
-use rayflow_kernels::SceneResources;
-use rayflow_scenes::MaterialKind;
-
 use super::{
-    assemble_records, build_cache_with, profiling, sizes, BuiltCache, CacheBuildOptions,
-    CachePasses, GBuffer,
+    build_cache_with, graphs, past, placement_params, profiling, sizes, BuiltCache,
+    CacheBuildOptions, CachePasses, GBuffer, GATHER_ID_BASE,
 };
-use crate::integrators;
+use crate::config::Variant;
+use crate::gather::{assemble_records, GATHERED_COLUMNS};
+use crate::gbuffer::usable_material;
+use crate::gpu::cache::{CacheMissKernel, CacheTables};
+use crate::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
+use crate::{gpu as kgpu, slots, SceneResources};
 
 /// Statistics the direct+cache kernels count on the GPU.
 pub const CACHE_STATS: &[&str] = &[
@@ -84,7 +76,7 @@ pub struct GpuPasses<'a> {
     /// In the warm-up (no profile lines).
     priming: bool,
     /// Gather batches' times, for sizing batches under a deadline (kept over the passes).
-    batch_cost: crate::batch_cost::BatchCost,
+    batch_cost: BatchCost,
     ctx: Arc<GpuContext>,
 }
 
@@ -93,7 +85,7 @@ fn gbuffer_column<'e>(
     exec: &'e GpuExecutor<SceneResources>,
     column: &str,
     kind: ArenaKind,
-) -> Result<(&'e rayflow_pipeline::gpu::wgpu::Buffer, u64)> {
+) -> Result<(&'e wgpu::Buffer, u64)> {
     exec.column_buffer(slots::GBUFFER, column)
         .filter(|_| exec.column_kind(slots::GBUFFER, column) == Some(kind))
         .with_context(|| format!("the G-buffer has no {kind:?} column {column}"))
@@ -103,7 +95,7 @@ fn gbuffer_column<'e>(
 fn gather_point_column<'e>(
     exec: &'e GpuExecutor<SceneResources>,
     column: &str,
-) -> Result<(&'e rayflow_pipeline::gpu::wgpu::Buffer, u64)> {
+) -> Result<(&'e wgpu::Buffer, u64)> {
     exec.column_bytes_at(slots::GATHER_POINTS, column)
         .filter(|_| exec.column_kind(slots::GATHER_POINTS, column) == Some(ArenaKind::Vec4))
         .map(|(b, at, _)| (b, at))
@@ -133,23 +125,23 @@ impl<'a> GpuPasses<'a> {
         let gbuffer_pool = pools[pools.len() - 1].min(pixels).max(64);
         let gbuffer = GpuExecutor::new(
             ctx.clone(),
-            integrators::build_gbuffer_graph(&features, variant)?,
+            graphs::build_gbuffer_graph(&features, variant)?,
             &sizes(variant, gbuffer_pool, pixels),
             CACHE_STATS,
             upload_scene(&ctx, res, variant)?,
             gpu_opts.clone(),
         )
         .context("building the cache's G-buffer pass on the GPU")?;
-        let per_record = integrators::sector_layout(variant).count();
+        let per_record = graphs::sector_layout(variant).count();
         // The gather's slots obey the render's GPU memory budget (`pool.gpu_mib`).
         let budget = variant.pool.gpu_mib << 20;
-        let gather_variant = integrators::gather_variant(variant);
+        let gather_variant = graphs::gather_variant(variant);
         let mut made = None;
         for (k, &pool) in pools.iter().enumerate() {
             let records_per_batch = (pool / per_record).max(1);
             let exec = GpuExecutor::new(
                 ctx.clone(),
-                integrators::build_gather_graph(&features, variant, opts.include_emitted)?,
+                graphs::build_gather_graph(&features, variant, opts.include_emitted)?,
                 // `pixels` = records per batch: the capacity of the `gathered` slot;
                 // shadow rays per path are the gather's own (`cache.shadow_rays`).
                 &sizes(
@@ -176,11 +168,7 @@ impl<'a> GpuPasses<'a> {
             }
         }
         let (gather, records_per_batch) = made.expect("the last pool returns or errs");
-        let usable_kinds: Vec<bool> = res
-            .bsdfs
-            .iter()
-            .map(|b| matches!(b.kind, MaterialKind::Diffuse | MaterialKind::Glossy))
-            .collect();
+        let usable_kinds: Vec<bool> = res.bsdfs.iter().map(|b| usable_material(b.kind)).collect();
         let (w_px, h_px) = (res.camera.width, res.camera.height);
         let io = GBufferIo::new(
             ctx.clone(),
@@ -193,7 +181,7 @@ impl<'a> GpuPasses<'a> {
                 material: gbuffer_column(&gbuffer, "material", ArenaKind::Words)?,
             },
             &usable_kinds,
-            &super::placement_params(variant, w_px, h_px),
+            &placement_params(variant, w_px, h_px),
             &GatherPointColumns {
                 position: gather_point_column(&gather, "position")?,
                 shading_normal: gather_point_column(&gather, "shading_normal")?,
@@ -223,7 +211,7 @@ impl<'a> GpuPasses<'a> {
         passes.write_gbuffer_items()?;
         // The readback buffer (the largest read is a full gather batch's records), allocated
         // here rather than in the first build.
-        let per_batch = (rayflow_kernels::gather::GATHERED_COLUMNS.len() + 2) * 16;
+        let per_batch = (GATHERED_COLUMNS.len() + 2) * 16;
         passes
             .ctx
             .reserve_readback((passes.records_per_batch * per_batch) as u64)?;
@@ -249,15 +237,13 @@ impl<'a> GpuPasses<'a> {
     fn warm_up(&mut self) -> Result<()> {
         self.priming = true;
         let g = self.gbuffer()?;
-        let pp = super::placement_params(self.variant, g.width, g.height);
+        let pp = placement_params(self.variant, g.width, g.height);
         let candidates = self.place(&g, &pp)?;
         if let Some(&px) = candidates.first() {
             self.gather(&g, &[px], 0, None)?;
         }
-        let empty = rayflow_gi::cache::IrradianceCache::empty(
-            self.variant.cache.lookup,
-            integrators::ward_params(self.variant),
-        );
+        let empty =
+            IrradianceCache::empty(self.variant.cache.lookup, graphs::ward_params(self.variant));
         self.misses(&empty, &g)?;
         // The build's ray count leaves these out.
         self.warm_up_rays = self.gather.counter(slots::COUNT_RAYS);
@@ -427,7 +413,7 @@ impl CachePasses for GpuPasses<'_> {
         // build to 0.82 s on an H100).
         let (mut start, mut b) = (0usize, 0usize);
         while start < pixels.len() {
-            if super::past(deadline) {
+            if past(deadline) {
                 break;
             }
             let size = match deadline {
@@ -454,7 +440,7 @@ impl CachePasses for GpuPasses<'_> {
                 .fill_gather_points(chunk)
                 .with_context(|| format!("cache gather batch {b}: its gather points"))?;
             let exec = &mut self.gather;
-            let first = super::GATHER_ID_BASE + first_id + offset as u32;
+            let first = GATHER_ID_BASE + first_id + offset as u32;
             let gid: Vec<u32> = (0..chunk.len() as u32).map(|r| first + r).collect();
             exec.write_column(slots::GATHER_POINTS, "id", &gid)?;
             exec.set_queue_len(slots::WORK, chunk.len() * per)?;
@@ -471,7 +457,7 @@ impl CachePasses for GpuPasses<'_> {
             let run_s = t_run.elapsed().as_secs_f64();
             // The records' irradiance and gradients, and their points as the fill made them
             // (the G-buffer stays on the GPU).
-            let mut names: Vec<(&str, &str)> = rayflow_kernels::gather::GATHERED_COLUMNS
+            let mut names: Vec<(&str, &str)> = GATHERED_COLUMNS
                 .iter()
                 .map(|&name| (slots::GATHERED, name))
                 .collect();
@@ -526,11 +512,7 @@ impl CachePasses for GpuPasses<'_> {
 
     /// The miss lookups on the GPU (cache_lookup.wgsl over the G-buffer in place; one bit
     /// per pixel comes back).
-    fn misses(
-        &mut self,
-        cache: &rayflow_gi::cache::IrradianceCache,
-        _g: &GBuffer,
-    ) -> Result<Vec<u32>> {
+    fn misses(&mut self, cache: &IrradianceCache, _g: &GBuffer) -> Result<Vec<u32>> {
         let t = Instant::now();
         let tables = CacheTables::build(cache);
         let built_s = t.elapsed().as_secs_f64();
@@ -557,7 +539,9 @@ impl CachePasses for GpuPasses<'_> {
 /// batches follow the rate it ran at).
 const DEADLINE_FIRST_BATCH: usize = 2048;
 
-/// Build the cache with its traced passes on the GPU (`builds` times; the last is kept).
+/// Build the cache with its traced passes on the GPU (`builds` times, each earlier build's
+/// times printed: the first build of a process runs with cold shader caches and idle clocks;
+/// the last is kept).
 pub fn build_cache_gpu(
     ctx: Arc<GpuContext>,
     res: &SceneResources,
@@ -566,23 +550,26 @@ pub fn build_cache_gpu(
     gpu_opts: &GpuOptions,
     builds: u32,
 ) -> Result<BuiltCache> {
-    let mut passes = GpuPasses::new(ctx, res, variant, opts, gpu_opts)?;
-    let mut built = build_cache_with(&mut passes, variant, opts.time_limit)?;
-    if crate::setup::current().lookup_cost {
-        // The lookup-cost report queries at every usable pixel, on the host too.
-        built.gbuffer = passes.read_gbuffer()?;
+    GpuPasses::new(ctx, res, variant, opts, gpu_opts)?.build(opts, builds)
+}
+
+impl GpuPasses<'_> {
+    /// Build the cache `builds` times with these passes (see [`build_cache_gpu`]).
+    pub fn build(&mut self, opts: &CacheBuildOptions, builds: u32) -> Result<BuiltCache> {
+        let variant = self.variant;
+        let mut built = build_cache_with(self, variant, opts.time_limit)?;
+        for _ in 1..builds {
+            eprintln!(
+                "cache build on the GPU: {} records in {:.4} s (placement {:.4}, gathering {:.4}, structure {:.4}, miss lookups {:.4})",
+                built.report.records,
+                built.report.total_s,
+                built.report.placement_s,
+                built.report.gathering_s,
+                built.report.structure_s,
+                built.report.miss_lookups_s
+            );
+            built = build_cache_with(self, variant, opts.time_limit)?;
+        }
+        Ok(built)
     }
-    for _ in 1..builds {
-        eprintln!(
-            "cache build on the GPU: {} records in {:.4} s (placement {:.4}, gathering {:.4}, structure {:.4}, miss lookups {:.4})",
-            built.report.records,
-            built.report.total_s,
-            built.report.placement_s,
-            built.report.gathering_s,
-            built.report.structure_s,
-            built.report.miss_lookups_s
-        );
-        built = build_cache_with(&mut passes, variant, opts.time_limit)?;
-    }
-    Ok(built)
 }
