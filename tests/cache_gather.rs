@@ -162,7 +162,7 @@ fn the_renders_shadow_rays_do_not_change_the_gpu_cache() {
     );
 }
 
-/// The GPU gather's largest batch, 2^23 paths (render_cache/gpu.rs `pass_pools`), fits the
+/// The GPU gather's largest batch, 2^23 paths (kernels/src/cache_build/gpu.rs `pass_pools`), fits the
 /// default 2 GiB slot budget with the default sectors, so a teapot cache pass (12.9k
 /// records × 432 sectors = 5.6M paths) is one batch: per-record inputs (`gather_points`)
 /// are sized by records, not paths (at one element per path they made it 292 B a path,

@@ -1,5 +1,5 @@
 // The cache build's miss lookups over the G-buffer in place: a usable pixel no record
-// covers sets its bit (the CPU build's misses, src/render_cache.rs).
+// covers sets its bit (the CPU twin: cache_build::cpu::cpu_misses).
 @group(0) @binding(0) var<storage, read> miss_positions: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> miss_normals: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> miss_usable: array<u32>;

@@ -1,5 +1,5 @@
 // Gather points from the G-buffer: record r's position, shading and geometric normals copied
-// from pixel fill_pixels[r] (the CPU gather's fill, src/render_cache.rs).
+// from pixel fill_pixels[r] (the CPU twin: GBuffer::gather_point, gbuffer.rs).
 @group(0) @binding(0) var<storage, read> fill_position: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> fill_shading: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> fill_geo: array<vec4<f32>>;

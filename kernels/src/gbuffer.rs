@@ -35,6 +35,16 @@ pub struct GBuffer {
 }
 
 impl GBuffer {
+    /// The gather point of pixel `px`: position (w: footprint), shading normal, geometric
+    /// normal (w: the triangle's scale). The CPU twin of gather_points.wgsl.
+    pub fn gather_point(&self, px: usize) -> [Vec4; 3] {
+        [
+            self.position[px].extend(self.footprint[px]),
+            self.shading_normal[px].extend(0.0),
+            self.geo_normal[px].extend(self.tri_scale[px]),
+        ]
+    }
+
     /// A G-buffer whose per-pixel columns stayed where its pass ran (on the GPU).
     pub fn size_only(width: u32, height: u32) -> GBuffer {
         GBuffer {

@@ -1,5 +1,5 @@
 // G-buffer usable bits: one bit per pixel, set where the pixel's material may hold an
-// irradiance record (the CPU build's GBuffer::usable, src/render_cache.rs).
+// irradiance record (the CPU twin: usable_material, gbuffer.rs).
 @group(0) @binding(0) var<storage, read> usable_materials_of_pixels: array<u32>;
 @group(0) @binding(1) var<storage, read> usable_kinds: array<u32>;
 @group(0) @binding(2) var<storage, read_write> usable_bits: array<u32>;

@@ -166,7 +166,7 @@ pub fn cache_declarations() -> Vec<SlotDecl> {
         SlotDecl::stream(GATHER_HITS, Capacity::PathPool, &[col("distance", F32)]),
         // One element per record of a batch: the gather drivers size `pixels` (unused
         // otherwise by the gather graph) to the records per batch, so reading the results
-        // back moves records, not the whole path pool (render_cache.rs, render_cache/gpu.rs).
+        // back moves records, not the whole path pool (cache_build/cpu.rs, cache_build/gpu.rs).
         SlotDecl::stream(
             GATHERED,
             Capacity::Pixels,

@@ -135,10 +135,7 @@ impl Gatherer {
                 let mut items = st.get_mut::<u32>(slots::WORK, "items")?;
                 let mut samples = st.get_mut::<u32>(slots::WORK, "sample")?;
                 for (r, &px) in chunk.iter().enumerate() {
-                    let px = px as usize;
-                    gp[r] = g.position[px].extend(g.footprint[px]);
-                    gs[r] = g.shading_normal[px].extend(0.0);
-                    gg[r] = g.geo_normal[px].extend(g.tri_scale[px]);
+                    [gp[r], gs[r], gg[r]] = g.gather_point(px as usize);
                     gid[r] = GATHER_ID_BASE + first_id + (b * self.records_per_batch + r) as u32;
                     for s in 0..self.per_record {
                         items[r * self.per_record + s] = r as u32;

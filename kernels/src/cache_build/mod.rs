@@ -90,6 +90,7 @@ pub struct CacheReport {
     pub structure: String,
 }
 
+/// A built cache with the build's report, where its records were placed and its G-buffer.
 pub struct BuiltCache {
     pub cache: Arc<IrradianceCache>,
     pub report: CacheReport,

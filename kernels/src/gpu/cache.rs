@@ -15,7 +15,8 @@
 
 use bytemuck::{Pod, Zeroable};
 use rayflow_gi::cache::{IrradianceCache, LookupKind, Record};
-use rayflow_pipeline::gpu::{encode_dispatch, BindKind, GpuContext, GpuError};
+use rayflow_pipeline::gpu::pass::ComputePass;
+use rayflow_pipeline::gpu::{Composed, GpuContext, GpuError};
 
 /// vec4 words per record.
 pub const RECORD_WORDS: usize = std::mem::size_of::<Record>() / 16;
@@ -129,24 +130,36 @@ impl CacheTables {
     }
 }
 
-/// A kernel that looks up the cache, compiled for `lookup`'s structure: `source` composed
-/// with the library whose `cache_walk` walks it, entry point `entry`.
-fn lookup_pipeline(
-    ctx: &GpuContext,
+/// `source` of a kernel that looks up the cache, composed with the library whose
+/// `cache_walk` walks `lookup`'s structure.
+fn lookup_source(
     lookup: LookupKind,
-    (label, source, entry): (&str, &str, &str),
-    layout: &wgpu::PipelineLayout,
-) -> Result<wgpu::ComputePipeline, GpuError> {
-    use rayflow_pipeline::gpu::executor::create_pipeline;
-    use rayflow_pipeline::gpu::validate_wgsl;
-    let composed = super::library_with_cache(lookup)
+    (label, source, _): (&str, &str, &str),
+) -> Result<Composed, GpuError> {
+    super::library_with_cache(lookup)
         .compose_source(&format!("<{label} kernel>"), source, &[])
-        .map_err(GpuError::Other)?;
-    validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
-        stage: label.into(),
-        msg,
-    })?;
-    create_pipeline(ctx, label, &composed.source, entry, layout, false)
+        .map_err(GpuError::Other)
+}
+
+/// A kernel that looks up the cache, compiled for `lookup`'s structure, with the cache's
+/// words at group 1 (`tables`).
+fn lookup_pass(
+    ctx: &std::sync::Arc<GpuContext>,
+    lookup: LookupKind,
+    kernel: (&str, &str, &str),
+    tables: &wgpu::BindGroupLayout,
+) -> Result<ComputePass, GpuError> {
+    let composed = lookup_source(lookup, kernel)?;
+    ComputePass::new(ctx.clone(), kernel.0, &composed, kernel.2, &[tables])
+}
+
+/// Compile `pass` again for `lookup`'s structure.
+fn recompile_for(
+    pass: &mut ComputePass,
+    lookup: LookupKind,
+    kernel: (&str, &str, &str),
+) -> Result<(), GpuError> {
+    pass.recompile(&lookup_source(lookup, kernel)?, kernel.2)
 }
 
 /// The query kernel's shader: label, source, entry point.
@@ -225,11 +238,9 @@ pub struct GpuLookup {
 /// The cache uploaded with the batch-query pipeline.
 pub struct CacheQueryKernel {
     ctx: std::sync::Arc<GpuContext>,
-    /// The structure the pipeline walks.
+    /// The structure the pass walks.
     lookup: LookupKind,
-    pipeline: wgpu::ComputePipeline,
-    pipeline_layout: wgpu::PipelineLayout,
-    query_layout: wgpu::BindGroupLayout,
+    pass: ComputePass,
     cache_layout: Option<wgpu::BindGroupLayout>,
     cache_group: wgpu::BindGroup,
     pub table_bytes: u64,
@@ -277,12 +288,7 @@ impl CacheQueryKernel {
             GpuError::Other("set_tables needs a query kernel made by CacheQueryKernel::new".into())
         })?;
         if tables.lookup != self.lookup {
-            self.pipeline = lookup_pipeline(
-                &self.ctx,
-                tables.lookup,
-                QUERY_KERNEL,
-                &self.pipeline_layout,
-            )?;
+            recompile_for(&mut self.pass, tables.lookup, QUERY_KERNEL)?;
             self.lookup = tables.lookup;
         }
         self.cache_group = tables_group(&self.ctx, layout, tables)?;
@@ -301,32 +307,12 @@ impl CacheQueryKernel {
         cache_group: wgpu::BindGroup,
         table_bytes: u64,
     ) -> Result<CacheQueryKernel, GpuError> {
-        use rayflow_pipeline::gpu::layout_entries;
-        let query_layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("cache queries"),
-                entries: &layout_entries(&[
-                    BindKind::StorageRead,
-                    BindKind::StorageReadWrite,
-                    BindKind::Uniform,
-                ]),
-            });
-        let pl = ctx
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("cache queries"),
-                bind_group_layouts: &[Some(&query_layout), Some(layout)],
-                immediate_size: 0,
-            });
-        let pipeline = lookup_pipeline(&ctx, lookup, QUERY_KERNEL, &pl)?;
+        let pass = lookup_pass(&ctx, lookup, QUERY_KERNEL, layout)?;
         Ok(CacheQueryKernel {
             table_bytes,
             lookup,
             ctx,
-            pipeline,
-            pipeline_layout: pl,
-            query_layout,
+            pass,
             cache_layout: None,
             cache_group,
         })
@@ -356,24 +342,11 @@ impl CacheQueryKernel {
         let rbuf = ctx.buffer("cache results", out_bytes, U::STORAGE | U::COPY_SRC)?;
         let count = [n as u32, 0, 0, 0];
         let cbuf = ctx.buffer_init("query count", bytemuck::cast_slice(&count), U::UNIFORM)?;
-        let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache queries"),
-            layout: &self.query_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: qbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: rbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: cbuf.as_entire_binding(),
-                },
-            ],
-        });
+        let group = self.pass.bind(&[
+            ("cache_queries_in", &qbuf),
+            ("cache_results", &rbuf),
+            ("query_count", &cbuf),
+        ])?;
         Ok(QueryBatch {
             n,
             group,
@@ -387,9 +360,7 @@ impl CacheQueryKernel {
     pub fn run(&self, batch: &QueryBatch, repeats: u32) -> Result<QueryTiming, GpuError> {
         let ctx = &self.ctx;
         let n = batch.n;
-        let groups = (n as u32)
-            .div_ceil(64)
-            .clamp(1, ctx.limits.max_compute_workgroups_per_dimension);
+        let groups = self.pass.workgroups(n as u32);
         let mut best = f64::INFINITY;
         for _ in 0..=repeats {
             let mut enc = ctx
@@ -397,13 +368,8 @@ impl CacheQueryKernel {
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("cache queries"),
                 });
-            encode_dispatch(
-                &mut enc,
-                "cache queries",
-                &self.pipeline,
-                &[&batch.group, &self.cache_group],
-                groups,
-            );
+            self.pass
+                .encode(&mut enc, &[&batch.group, &self.cache_group], groups);
             let t0 = std::time::Instant::now();
             ctx.queue.submit([enc.finish()]);
             ctx.wait()?;
@@ -442,13 +408,6 @@ impl CacheQueryKernel {
 /// miss bits, the parameters; group 1: the cache's words at binding 2, as in a render.
 pub const MISS_WGSL: &str = include_str!("../cache_miss.wgsl");
 
-fn entry(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: b.as_entire_binding(),
-    }
-}
-
 /// `MissParams` of [`MISS_WGSL`].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -477,11 +436,9 @@ struct MissFrame {
 /// [`Self::set_tables`] and [`Self::misses`] every pass.
 pub struct CacheMissKernel {
     ctx: std::sync::Arc<GpuContext>,
-    /// The structure the pipeline walks.
+    /// The structure the pass walks.
     lookup: LookupKind,
-    pipeline: wgpu::ComputePipeline,
-    pipeline_layout: wgpu::PipelineLayout,
-    miss_layout: wgpu::BindGroupLayout,
+    pass: ComputePass,
     cache_layout: wgpu::BindGroupLayout,
     cache_group: Option<wgpu::BindGroup>,
     /// The tables' words, kept from pass to pass and grown by doubling: on an H200 a new
@@ -496,34 +453,12 @@ impl CacheMissKernel {
         ctx: std::sync::Arc<GpuContext>,
         lookup: LookupKind,
     ) -> Result<CacheMissKernel, GpuError> {
-        use rayflow_pipeline::gpu::layout_entries;
-        let miss_layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("cache misses"),
-                entries: &layout_entries(&[
-                    BindKind::StorageRead,
-                    BindKind::StorageRead,
-                    BindKind::StorageRead,
-                    BindKind::StorageReadWrite,
-                    BindKind::Uniform,
-                ]),
-            });
         let cache_layout = tables_layout(&ctx);
-        let pl = ctx
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("cache misses"),
-                bind_group_layouts: &[Some(&miss_layout), Some(&cache_layout)],
-                immediate_size: 0,
-            });
-        let pipeline = lookup_pipeline(&ctx, lookup, MISS_KERNEL, &pl)?;
+        let pass = lookup_pass(&ctx, lookup, MISS_KERNEL, &cache_layout)?;
         Ok(CacheMissKernel {
             ctx,
             lookup,
-            pipeline,
-            pipeline_layout: pl,
-            miss_layout,
+            pass,
             cache_layout,
             cache_group: None,
             words: None,
@@ -568,17 +503,13 @@ impl CacheMissKernel {
             U::STORAGE | U::COPY_SRC | U::COPY_DST,
         )?;
         let pbuf = ctx.buffer_init("cache miss params", bytemuck::bytes_of(&params), U::UNIFORM)?;
-        let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache misses"),
-            layout: &self.miss_layout,
-            entries: &[
-                entry(0, position.0),
-                entry(1, normal.0),
-                entry(2, usable),
-                entry(3, &miss_bits),
-                entry(4, &pbuf),
-            ],
-        });
+        let group = self.pass.bind(&[
+            ("miss_positions", position.0),
+            ("miss_normals", normal.0),
+            ("miss_usable", usable),
+            ("miss_bits", &miss_bits),
+            ("miss_params", &pbuf),
+        ])?;
         self.frame = Some(MissFrame {
             pixels,
             group,
@@ -597,8 +528,7 @@ impl CacheMissKernel {
     pub fn set_tables(&mut self, tables: &CacheTables) -> Result<(), GpuError> {
         if tables.lookup != self.lookup {
             // Another structure than the one compiled for (at set-up): compile its walk.
-            self.pipeline =
-                lookup_pipeline(&self.ctx, tables.lookup, MISS_KERNEL, &self.pipeline_layout)?;
+            recompile_for(&mut self.pass, tables.lookup, MISS_KERNEL)?;
             self.lookup = tables.lookup;
         }
         let bytes = tables.bytes();
@@ -644,22 +574,15 @@ impl CacheMissKernel {
             ));
         };
         let ctx = &self.ctx;
-        let groups = (frame.pixels as u32)
-            .div_ceil(64)
-            .clamp(1, ctx.limits.max_compute_workgroups_per_dimension);
+        let groups = self.pass.workgroups(frame.pixels as u32);
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cache misses"),
             });
         enc.clear_buffer(&frame.bits, 0, None);
-        encode_dispatch(
-            &mut enc,
-            "cache misses",
-            &self.pipeline,
-            &[&frame.group, cache_group],
-            groups,
-        );
+        self.pass
+            .encode(&mut enc, &[&frame.group, cache_group], groups);
         ctx.queue.submit([enc.finish()]);
         let bytes = ctx.read_buffer(&frame.bits, 0, frame.bits.size())?;
         Ok(super::gbuffer_io::set_bits(bytemuck::cast_slice(&bytes)))

@@ -16,11 +16,13 @@
 //!   the G-buffer columns into the gather pass's `gather_points` columns, on the GPU, so
 //!   the G-buffer never leaves it (the records' points come back with their irradiance).
 //!
-//! The CPU mirror of the fill is plain indexing (render_cache.rs builds `gather_points` from
-//! the host G-buffer); tests/gpu_cache.rs checks that each kernel agrees with the CPU.
+//! Each is a [`ComputePass`] declared by its WGSL. The CPU twins: `gbuffer::usable_material`,
+//! `gi::cache::place`, `GBuffer::gather_point`; tests/gpu_cache.rs checks that each kernel
+//! agrees with the CPU.
 
 use bytemuck::{Pod, Zeroable};
-use rayflow_pipeline::gpu::{encode_dispatch, BindKind, GpuContext, GpuError};
+use rayflow_pipeline::gpu::pass::ComputePass;
+use rayflow_pipeline::gpu::{GpuContext, GpuError};
 
 use super::cache::ColumnRef;
 
@@ -84,72 +86,40 @@ pub struct GatherPointColumns<'a> {
     pub geo_normal: (&'a wgpu::Buffer, u64),
 }
 
-fn entry(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: b.as_entire_binding(),
-    }
-}
-
 fn base(c: ColumnRef<'_>, what: &str) -> Result<u32, GpuError> {
     u32::try_from(c.1)
         .map_err(|_| GpuError::Other(format!("the G-buffer {what} column starts past 2^32")))
 }
 
-fn pipeline(
-    ctx: &GpuContext,
+/// The pass of `source`'s entry point `entry`, composed with the kernels' library.
+fn pass(
+    ctx: &std::sync::Arc<GpuContext>,
     label: &str,
     source: &str,
-    entry_point: &str,
-    kinds: &[BindKind],
-) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout), GpuError> {
-    use rayflow_pipeline::gpu::executor::create_pipeline;
-    use rayflow_pipeline::gpu::{layout_entries, validate_wgsl};
+    entry: &str,
+) -> Result<ComputePass, GpuError> {
     let composed = super::library()
         .compose_source(label, source, &[])
         .map_err(GpuError::Other)?;
-    validate_wgsl(&composed).map_err(|msg| GpuError::Shader {
-        stage: label.into(),
-        msg,
-    })?;
-    let layout = ctx
-        .device
-        .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some(label),
-            entries: &layout_entries(kinds),
-        });
-    let pl = ctx
-        .device
-        .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some(label),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-    let p = create_pipeline(ctx, label, &composed.source, entry_point, &pl, false)?;
-    Ok((p, layout))
+    ComputePass::new(ctx.clone(), label, &composed, entry, &[])
 }
 
-fn groups(ctx: &GpuContext, threads: u32) -> u32 {
-    threads
-        .div_ceil(64)
-        .clamp(1, ctx.limits.max_compute_workgroups_per_dimension)
-}
-
-/// The two kernels over one G-buffer and one gather pass, bound once at set-up.
+/// The three kernels over one G-buffer and one gather pass (usable bits, placement, gather
+/// points), bound once at set-up.
 pub struct GBufferIo {
     ctx: std::sync::Arc<GpuContext>,
     pixels: usize,
-    usable_pipeline: wgpu::ComputePipeline,
+    usable_pass: ComputePass,
     usable_group: wgpu::BindGroup,
     /// One bit per pixel (STORAGE | COPY_SRC): read back, and bound by the miss lookups.
     pub usable_bits: wgpu::Buffer,
-    place_pipeline: wgpu::ComputePipeline,
+    place_pass: ComputePass,
     place_group: wgpu::BindGroup,
     /// One bit per pixel: the placement's candidates.
     chosen_bits: wgpu::Buffer,
     /// Initial quads (one placement thread each).
     quads: u32,
-    fill_pipeline: wgpu::ComputePipeline,
+    fill_pass: ComputePass,
     fill_group: wgpu::BindGroup,
     fill_pixels: wgpu::Buffer,
     fill_out: wgpu::Buffer,
@@ -185,32 +155,8 @@ impl GBufferIo {
                 "a placement quad of {size} pixels halves more than 20 times down to {min}"
             )));
         }
-        let (usable_pipeline, usable_layout) = pipeline(
-            &ctx,
-            "cache usable bits",
-            USABLE_WGSL,
-            "usable_bits_main",
-            &[
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageReadWrite,
-                BindKind::Uniform,
-            ],
-        )?;
-        let (fill_pipeline, fill_layout) = pipeline(
-            &ctx,
-            "cache gather points",
-            FILL_WGSL,
-            "gather_points_main",
-            &[
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageReadWrite,
-                BindKind::Uniform,
-            ],
-        )?;
+        let usable_pass = pass(&ctx, "cache usable bits", USABLE_WGSL, "usable_bits_main")?;
+        let fill_pass = pass(&ctx, "cache gather points", FILL_WGSL, "gather_points_main")?;
         let pixels_u32 = u32::try_from(pixels)
             .map_err(|_| GpuError::Other(format!("{pixels} G-buffer pixels")))?;
         let kinds: Vec<u32> = usable_kinds.iter().map(|&u| u as u32).collect();
@@ -235,29 +181,13 @@ impl GBufferIo {
             (pixels.div_ceil(32).max(1) * 4) as u64,
             U::STORAGE | U::COPY_SRC,
         )?;
-        let usable_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache usable bits"),
-            layout: &usable_layout,
-            entries: &[
-                entry(0, gbuffer.material.0),
-                entry(1, &kinds_buf),
-                entry(2, &usable_bits),
-                entry(3, &usable_params_buf),
-            ],
-        });
-        let (place_pipeline, place_layout) = pipeline(
-            &ctx,
-            "cache placement",
-            PLACE_WGSL,
-            "place_main",
-            &[
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageRead,
-                BindKind::StorageReadWrite,
-                BindKind::Uniform,
-            ],
-        )?;
+        let usable_group = usable_pass.bind(&[
+            ("usable_materials_of_pixels", gbuffer.material.0),
+            ("usable_kinds", &kinds_buf),
+            ("usable_bits", &usable_bits),
+            ("usable_params", &usable_params_buf),
+        ])?;
+        let place_pass = pass(&ctx, "cache placement", PLACE_WGSL, "place_main")?;
         let place_params = GpuPlaceParams {
             width,
             height,
@@ -278,17 +208,13 @@ impl GBufferIo {
             (pixels.div_ceil(32).max(1) * 4) as u64,
             U::STORAGE | U::COPY_SRC | U::COPY_DST,
         )?;
-        let place_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache placement"),
-            layout: &place_layout,
-            entries: &[
-                entry(0, gbuffer.position.0),
-                entry(1, gbuffer.shading_normal.0),
-                entry(2, &usable_bits),
-                entry(3, &chosen_bits),
-                entry(4, &place_params_buf),
-            ],
-        });
+        let place_group = place_pass.bind(&[
+            ("place_position", gbuffer.position.0),
+            ("place_normal", gbuffer.shading_normal.0),
+            ("place_usable", &usable_bits),
+            ("place_chosen", &chosen_bits),
+            ("place_params", &place_params_buf),
+        ])?;
         let quads = width.div_ceil(size) * height.div_ceil(size);
         let capacity = capacity.max(1);
         let fill_pixels = ctx.buffer(
@@ -306,18 +232,14 @@ impl GBufferIo {
             std::mem::size_of::<GpuFillParams>() as u64,
             U::UNIFORM | U::COPY_DST,
         )?;
-        let fill_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cache gather points"),
-            layout: &fill_layout,
-            entries: &[
-                entry(0, gbuffer.position.0),
-                entry(1, gbuffer.shading_normal.0),
-                entry(2, gbuffer.geo_normal.0),
-                entry(3, &fill_pixels),
-                entry(4, &fill_out),
-                entry(5, &fill_params),
-            ],
-        });
+        let fill_group = fill_pass.bind(&[
+            ("fill_position", gbuffer.position.0),
+            ("fill_shading", gbuffer.shading_normal.0),
+            ("fill_geo", gbuffer.geo_normal.0),
+            ("fill_pixels", &fill_pixels),
+            ("fill_out", &fill_out),
+            ("fill_params", &fill_params),
+        ])?;
         let fill_bases = GpuFillParams {
             count: 0,
             position_base: base(gbuffer.position, "position")?,
@@ -329,14 +251,14 @@ impl GBufferIo {
         Ok(GBufferIo {
             ctx,
             pixels,
-            usable_pipeline,
+            usable_pass,
             usable_group,
             usable_bits,
-            place_pipeline,
+            place_pass,
             place_group,
             chosen_bits,
             quads,
-            fill_pipeline,
+            fill_pass,
             fill_group,
             fill_pixels,
             fill_out,
@@ -365,12 +287,10 @@ impl GBufferIo {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cache usable bits"),
             });
-        encode_dispatch(
+        self.usable_pass.encode(
             &mut enc,
-            "cache usable bits",
-            &self.usable_pipeline,
             &[&self.usable_group],
-            groups(&self.ctx, words),
+            self.usable_pass.workgroups(words),
         );
         self.ctx.queue.submit([enc.finish()]);
     }
@@ -385,12 +305,10 @@ impl GBufferIo {
                 label: Some("cache placement"),
             });
         enc.clear_buffer(&self.chosen_bits, 0, None);
-        encode_dispatch(
+        self.place_pass.encode(
             &mut enc,
-            "cache placement",
-            &self.place_pipeline,
             &[&self.place_group],
-            groups(&self.ctx, self.quads),
+            self.place_pass.workgroups(self.quads),
         );
         self.ctx.queue.submit([enc.finish()]);
         let words = self.pixels.div_ceil(32) as u64 * 4;
@@ -435,12 +353,10 @@ impl GBufferIo {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cache gather points"),
             });
-        encode_dispatch(
+        self.fill_pass.encode(
             &mut enc,
-            "cache gather points",
-            &self.fill_pipeline,
             &[&self.fill_group],
-            groups(&self.ctx, n as u32),
+            self.fill_pass.workgroups(n as u32),
         );
         let run = (n * 16) as u64;
         for (k, (buffer, offset)) in self.targets.iter().enumerate() {

@@ -7,8 +7,8 @@
 use std::sync::Arc;
 
 use rayflow_gi::adaptive::{criterion_word, Criterion, TileJob, TileStatsParams, TILE_STATS_WGSL};
-use rayflow_pipeline::gpu::executor::create_pipeline;
-use rayflow_pipeline::gpu::{encode_dispatch, layout_entries, BindKind, GpuContext, GpuError};
+use rayflow_pipeline::gpu::pass::ComputePass;
+use rayflow_pipeline::gpu::{GpuContext, GpuError, ShaderLibrary};
 use rayflow_pipeline::GpuExecutor;
 
 use crate::slots;
@@ -16,8 +16,7 @@ use crate::slots;
 /// The tile-statistics kernel and its buffers, sized for `max_tiles` tiles per pass.
 pub struct GpuTileStats {
     ctx: Arc<GpuContext>,
-    pipeline: wgpu::ComputePipeline,
-    layout: wgpu::BindGroupLayout,
+    pass: ComputePass,
     jobs: wgpu::Buffer,
     errors: wgpu::Buffer,
     params: wgpu::Buffer,
@@ -26,34 +25,10 @@ pub struct GpuTileStats {
 
 impl GpuTileStats {
     pub fn new(ctx: Arc<GpuContext>, max_tiles: usize) -> Result<GpuTileStats, GpuError> {
-        use BindKind::*;
-        let layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("tile stats"),
-                entries: &layout_entries(&[
-                    StorageRead,
-                    StorageRead,
-                    StorageRead,
-                    StorageReadWrite,
-                    Uniform,
-                ]),
-            });
-        let pl = ctx
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("tile stats"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-        let pipeline = create_pipeline(
-            &ctx,
-            "tile stats",
-            TILE_STATS_WGSL,
-            "tile_stats",
-            &pl,
-            false,
-        )?;
+        let composed = ShaderLibrary::new()
+            .compose_source("convergence.wgsl", TILE_STATS_WGSL, &[])
+            .map_err(GpuError::Other)?;
+        let pass = ComputePass::new(ctx.clone(), "tile stats", &composed, "tile_stats", &[])?;
         let max_tiles = max_tiles.max(1);
         use wgpu::BufferUsages as U;
         let jobs = ctx.buffer(
@@ -73,8 +48,7 @@ impl GpuTileStats {
         )?;
         Ok(GpuTileStats {
             ctx,
-            pipeline,
-            layout,
+            pass,
             jobs,
             errors,
             params,
@@ -120,39 +94,26 @@ impl GpuTileStats {
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
         q.write_buffer(&self.jobs, 0, bytemuck::cast_slice(jobs));
 
-        let bg = self
-            .ctx
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("tile stats"),
-                layout: &self.layout,
-                entries: &[
-                    entry(0, odd_buf),
-                    entry(1, even_buf),
-                    entry(2, &self.jobs),
-                    entry(3, &self.errors),
-                    entry(4, &self.params),
-                ],
-            });
+        let bg = self.pass.bind(&[
+            ("film_odd", odd_buf),
+            ("film_even", even_buf),
+            ("jobs", &self.jobs),
+            ("errors", &self.errors),
+            ("params", &self.params),
+        ])?;
         let mut enc = self
             .ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("tile stats"),
             });
+        // One workgroup per tile.
         let groups = (jobs.len() as u32).min(self.ctx.limits.max_compute_workgroups_per_dimension);
-        encode_dispatch(&mut enc, "tile stats", &self.pipeline, &[&bg], groups);
+        self.pass.encode(&mut enc, &[&bg], groups);
         q.submit([enc.finish()]);
         let bytes = self
             .ctx
             .read_buffer(&self.errors, 0, jobs.len() as u64 * 4)?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
-    }
-}
-
-fn entry(i: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding: i,
-        resource: b.as_entire_binding(),
     }
 }

@@ -1,6 +1,7 @@
 //! The GPU executor (wgpu): context and adapter selection, slot arenas generated from the
 //! slot declarations, a small WGSL composer, timestamp queries, and the executor that runs
-//! a stage graph with the bounce loop on the GPU. Generic over the resources type: the
+//! a stage graph with the bounce loop on the GPU, and the compute passes outside a graph
+//! that are declared by their WGSL ([`pass`]). Generic over the resources type: the
 //! caller provides bind group 1 ([`GpuResourceSet`]).
 
 pub mod arena;
@@ -9,6 +10,7 @@ pub mod compose;
 pub mod context;
 pub mod error;
 pub mod executor;
+pub mod pass;
 pub mod probe;
 pub mod timestamps;
 
@@ -22,5 +24,6 @@ pub use executor::{
     compose_graph, compose_stage, encode_dispatch, layout_entries, BindKind, GpuExecutor,
     GpuOptions, GpuResourceSet, WorkDistribution,
 };
+pub use pass::{ComputePass, PassBinding};
 pub use probe::{run_probe, Probe};
 pub use wgpu;
