@@ -683,3 +683,49 @@ fn a_spent_time_limit_stops_the_gpu_build_before_its_gathers() {
     assert_eq!(built.report.records, 0);
     assert!(built.report.time_limited);
 }
+
+/// A compute pass (the cache build's kernels are ones) binds by the names its WGSL
+/// declares: a buffer it does not declare, or one of its bindings left out or given twice,
+/// is an error naming it, and a pass bound right runs (here: b = a + p.x).
+#[test]
+fn compute_passes_bind_by_the_names_their_wgsl_declares() {
+    use rayflow::pipeline::gpu::{wgpu, ComputePass, GpuError, ShaderLibrary};
+    let Some(ctx) = gpu_or_skip!() else { return };
+    let src = "@group(0) @binding(0) var<storage, read> a: array<u32>;\n\
+               @group(0) @binding(1) var<storage, read_write> b: array<u32>;\n\
+               @group(0) @binding(2) var<uniform> p: vec4<u32>;\n\
+               @compute @workgroup_size(64)\n\
+               fn add_main(@builtin(global_invocation_id) g: vec3<u32>) {\n\
+                   if (g.x < arrayLength(&a)) { b[g.x] = a[g.x] + p.x; }\n}\n";
+    let composed = ShaderLibrary::new()
+        .compose_source("add", src, &[])
+        .unwrap();
+    let pass = ComputePass::new(ctx.clone(), "add", &composed, "add_main", &[]).unwrap();
+    use wgpu::BufferUsages as U;
+    let input: Vec<u32> = (0..100).collect();
+    let a = ctx
+        .buffer_init("a", bytemuck::cast_slice(&input), U::STORAGE)
+        .unwrap();
+    let b = ctx.buffer("b", 400, U::STORAGE | U::COPY_SRC).unwrap();
+    let p = ctx
+        .buffer_init("p", bytemuck::cast_slice(&[7u32, 0, 0, 0]), U::UNIFORM)
+        .unwrap();
+    let err = |r: Result<wgpu::BindGroup, GpuError>| r.err().expect("an error").to_string();
+    let unknown = err(pass.bind(&[("a", &a), ("b", &b), ("p", &p), ("c", &a)]));
+    assert!(unknown.contains("no binding c"), "{unknown}");
+    let missing = err(pass.bind(&[("a", &a), ("b", &b)]));
+    assert!(
+        missing.contains("binding p must be given once"),
+        "{missing}"
+    );
+    let twice = err(pass.bind(&[("a", &a), ("a", &a), ("b", &b), ("p", &p)]));
+    assert!(twice.contains("binding a must be given once"), "{twice}");
+    let group = pass.bind(&[("p", &p), ("b", &b), ("a", &a)]).unwrap();
+    let mut enc = ctx
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+    pass.encode(&mut enc, &[&group], pass.workgroups(100));
+    ctx.queue.submit([enc.finish()]);
+    let out: Vec<u32> = bytemuck::pod_collect_to_vec(&ctx.read_buffer(&b, 0, 400).unwrap());
+    assert_eq!(out, (7..107).collect::<Vec<u32>>());
+}
