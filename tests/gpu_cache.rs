@@ -710,7 +710,7 @@ fn compute_passes_bind_by_the_names_their_wgsl_declares() {
     let p = ctx
         .buffer_init("p", bytemuck::cast_slice(&[7u32, 0, 0, 0]), U::UNIFORM)
         .unwrap();
-    let err = |r: Result<wgpu::BindGroup, GpuError>| r.err().expect("an error").to_string();
+    let err = |r: Result<wgpu::BindGroup, GpuError>| r.expect_err("an error").to_string();
     let unknown = err(pass.bind(&[("a", &a), ("b", &b), ("p", &p), ("c", &a)]));
     assert!(unknown.contains("no binding c"), "{unknown}");
     let missing = err(pass.bind(&[("a", &a), ("b", &b)]));
