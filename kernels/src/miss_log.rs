@@ -3,6 +3,7 @@
 //! cache pass (batched insertion). Runs after cache_lookup only in the hybrid's miss
 //! passes; the final render does not log.
 
+use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
 
 use glam::{Vec3, Vec4};
@@ -109,5 +110,60 @@ impl Stage<SceneResources> for MissLog {
             log.extend(found);
         }
         Ok(())
+    }
+}
+
+/// One miss per cell of `spacing` footprints (cells sized by each point's own footprint,
+/// quantised to powers of two so nearby points share a grid) and per normal octant, in a
+/// deterministic order: the batch of new records covers the missed regions without
+/// gathering thousands of near-duplicates.
+pub fn thin_miss_points(points: &[MissPoint], spacing: f32) -> Vec<MissPoint> {
+    let mut sorted: Vec<MissPoint> = points.to_vec();
+    // The log's order depends on thread scheduling: sort first.
+    sorted.sort_by(|a, b| {
+        let ka = [a.position.x, a.position.y, a.position.z];
+        let kb = [b.position.x, b.position.y, b.position.z];
+        ka.partial_cmp(&kb).unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut seen = HashSet::new();
+    sorted
+        .into_iter()
+        .filter(|m| {
+            let level = (m.footprint * spacing).max(1e-30).log2().ceil() as i32;
+            let cell = 2f32.powi(level);
+            let q = (m.position / cell).floor();
+            let octant = normal_octant(m.shading_normal);
+            seen.insert((level, q.x as i64, q.y as i64, q.z as i64, octant))
+        })
+        .collect()
+}
+
+fn normal_octant(n: Vec3) -> u8 {
+    (n.x >= 0.0) as u8 | ((n.y >= 0.0) as u8) << 1 | ((n.z >= 0.0) as u8) << 2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn miss(x: f32, fp: f32) -> MissPoint {
+        MissPoint {
+            position: Vec3::new(x, 0.0, 0.0),
+            shading_normal: Vec3::Z,
+            geo_normal: Vec3::Z,
+            tri_scale: 0.0,
+            footprint: fp,
+        }
+    }
+
+    #[test]
+    fn thinning_keeps_one_miss_per_cell_and_is_order_independent() {
+        let pts: Vec<MissPoint> = (0..1000).map(|i| miss(i as f32 * 0.001, 0.01)).collect();
+        // Cells of 0.01·4 → 0.0625 (next power of two): 1.0 / 0.0625 = 16 cells.
+        let kept = thin_miss_points(&pts, 4.0);
+        assert_eq!(kept.len(), 16);
+        let mut rev = pts.clone();
+        rev.reverse();
+        assert_eq!(thin_miss_points(&rev, 4.0), kept);
     }
 }

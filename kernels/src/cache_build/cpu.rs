@@ -21,7 +21,7 @@ use crate::gbuffer::usable_material;
 use crate::slots::{self, NO_MATERIAL};
 use crate::SceneResources;
 
-fn add_counters(exec: &mut CpuExecutor<SceneResources>) {
+pub(crate) fn add_counters(exec: &mut CpuExecutor<SceneResources>) {
     for c in [
         slots::COUNT_RAYS,
         slots::COUNT_SHADOW_RAYS,

@@ -28,6 +28,7 @@ use crate::slots;
 pub mod cpu;
 pub mod gpu;
 pub mod graphs;
+pub mod miss_passes;
 
 /// Choices of the cache build that are not variant settings.
 #[derive(Clone, Copy, Debug, Default)]
