@@ -114,6 +114,7 @@ impl BruteAccel {
             sah_cost: triangles.len() as f32,
             triangles: triangles.len(),
             cpu_bytes: 0,
+            build_phases: Vec::new(),
         };
         Ok(BruteAccel { tris, stats })
     }

@@ -12,6 +12,8 @@
 /// * `triangles`: number of input triangles.
 /// * `cpu_bytes`: extra memory of CPU-only traversal structures (the BVH2's 4-wide view),
 ///   not part of `bytes`.
+/// * `build_phases`: wall milliseconds of the build's phases in order (empty where a backend
+///   does not time them), so a build's time can be attributed.
 #[derive(Clone, Debug, Default)]
 pub struct AccelStats {
     pub backend: String,
@@ -23,6 +25,7 @@ pub struct AccelStats {
     pub sah_cost: f32,
     pub triangles: usize,
     pub cpu_bytes: usize,
+    pub build_phases: Vec<(&'static str, f64)>,
 }
 
 impl std::fmt::Display for AccelStats {
@@ -39,6 +42,15 @@ impl std::fmt::Display for AccelStats {
             self.leaves,
             self.max_depth,
             self.sah_cost
-        )
+        )?;
+        if !self.build_phases.is_empty() {
+            let phases: Vec<String> = self
+                .build_phases
+                .iter()
+                .map(|(name, ms)| format!("{name} {ms:.1}"))
+                .collect();
+            write!(f, " [ms: {}]", phases.join(", "))?;
+        }
+        Ok(())
     }
 }

@@ -103,11 +103,67 @@ impl Sampler {
                 } else {
                     hash_combine(self.seed, block)
                 };
-                sobol_burley::sample_4d(index & ((1 << SOBOL_INDEX_BITS) - 1), set, seed)
+                sobol_4d(index & ((1 << SOBOL_INDEX_BITS) - 1), set, seed)
             }
             _ => [0, 1, 2, 3].map(|k| self.get(index, set * 4 + k)),
         }
     }
+}
+
+/// XOR tables of the Sobol direction vectors, per 4-dimension set and per nibble of the
+/// scrambled 16-bit index: `[set][nibble][value]` is the XOR of the (bit-reversed, as
+/// sobol_burley keeps them) vectors of `value`'s set bits in that nibble, the nibble's top bit
+/// the lowest vector. Four loads replace sobol_burley's loop over the index's set bits, whose
+/// trip count is random (the index is scrambled first) and costs a mispredicted branch per
+/// sample. 64 sets × 4 nibbles × 16 values × 16 bytes = 64 KiB; a render touches the sets
+/// of its bounces only.
+type NibbleTables = [[[[u32; 4]; 16]; 4]; (SOBOL_DIMS / 4) as usize];
+
+fn nibble_tables() -> &'static NibbleTables {
+    static TABLES: std::sync::OnceLock<Box<NibbleTables>> = std::sync::OnceLock::new();
+    TABLES.get_or_init(|| {
+        let mut t: Box<NibbleTables> = Box::new([[[[0; 4]; 16]; 4]; (SOBOL_DIMS / 4) as usize]);
+        for (set, per_set) in t.iter_mut().enumerate() {
+            // Vector k (k = 0..16) is the sequence at the index whose k-th bit from the top
+            // alone is set.
+            let vector = |k: u32, lane: u32| {
+                sobol_burley::parts::sobol_rev(1u32 << (31 - k), set as u32 * 4 + lane)
+            };
+            for (nibble, values) in per_set.iter_mut().enumerate() {
+                for (value, entry) in values.iter_mut().enumerate() {
+                    for (lane, word) in entry.iter_mut().enumerate() {
+                        for b in 0..4u32 {
+                            if value & (8 >> b) != 0 {
+                                *word ^= vector(4 * nibble as u32 + b, lane as u32);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        t
+    })
+}
+
+/// `sobol_burley::sample_4d(index, set, seed)` (index < 2^16, set < 64), bit for bit: the
+/// same scrambles around a table lookup of the Sobol point ([`NibbleTables`]).
+#[inline]
+fn sobol_4d(index: u32, set: u32, seed: u32) -> [f32; 4] {
+    use sobol_burley::parts::{hash, hash_int4, owen_scramble_int4_rev, owen_scramble_rev, Int4};
+    debug_assert!(index < (1 << SOBOL_INDEX_BITS) && set < SOBOL_DIMS / 4);
+    let rev = owen_scramble_rev(index.reverse_bits(), hash(seed ^ 0x79c68e4a));
+    let t = &nibble_tables()[set as usize];
+    let nib = |q: usize| (rev >> (28 - 4 * q)) as usize & 0xf;
+    let (a, b, c, d) = (t[0][nib(0)], t[1][nib(1)], t[2][nib(2)], t[3][nib(3)]);
+    let sobol: Int4 = [0, 1, 2, 3].map(|l| a[l] ^ b[l] ^ c[l] ^ d[l]).into();
+    let scramble = {
+        let seed: Int4 = [seed.wrapping_mul(0x9c8f2d3b); 4].into();
+        let ds: Int4 = [set; 4].into();
+        seed ^ ds ^ [0x912f69ba, 0x174f18ab, 0x691e72ca, 0xb40cc1b8].into()
+    };
+    owen_scramble_int4_rev(sobol, hash_int4(scramble))
+        .reverse_bits()
+        .to_f32_norm()
 }
 
 /// Light-sample set of bounce `depth`: [select, u, v, -].
@@ -125,6 +181,34 @@ pub fn bsdf_set(depth: u32) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table lookup is sobol_burley's 4-d sample bit for bit, over every set, indices
+    /// with every bit pattern of the 16 and many seeds.
+    #[test]
+    fn table_sobol_equals_sobol_burley() {
+        let mut h = 1u32;
+        for set in 0..SOBOL_DIMS / 4 {
+            for k in 0..400u32 {
+                h = hash_u32(h.wrapping_add(k));
+                let index = match k {
+                    0 => 0,
+                    1 => 0xffff,
+                    2..=17 => 1 << (k - 2),
+                    _ => h & 0xffff,
+                };
+                let seed = hash_u32(h ^ 0x5bd1e995);
+                let want = sobol_burley::sample_4d(index, set, seed);
+                let got = sobol_4d(index, set, seed);
+                for l in 0..4 {
+                    assert_eq!(
+                        got[l].to_bits(),
+                        want[l].to_bits(),
+                        "set {set} index {index} seed {seed:#x} lane {l}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn get4_equals_four_gets_for_both_kinds_and_past_the_sobol_range() {

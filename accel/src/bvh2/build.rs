@@ -7,7 +7,10 @@ use std::time::Instant;
 use glam::{Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb,
-    bvh2::{leaf_collapser::collapse, reinsertion::ReinsertionOptimizer, Bvh2 as ObBvh2},
+    bvh2::{
+        leaf_collapser::collapse, node::Bvh2Node as ObNode, reinsertion::ReinsertionOptimizer,
+        Bvh2 as ObBvh2,
+    },
     ploc::PlocBuilder,
     splits::split_aabbs_preset,
     triangle::Triangle,
@@ -31,24 +34,46 @@ pub(crate) struct Flat {
     pub leaves: usize,
     pub max_depth: u32,
     pub sah_cost: f32,
-    pub obvhs_ms: f64,
+    /// Wall milliseconds of each phase, in order.
+    pub phases: Vec<(&'static str, f64)>,
     pub rebuilt_subtrees: usize,
 }
 
+/// obvhs' SAH leaf collapse (`obvhs::bvh2::leaf_collapser::collapse`): a node whose two
+/// children are leaves (after their own collapse) becomes one leaf when the pair holds at most
+/// `max_prims` primitives and `A(node)·(n − traversal_cost) ≤ A(left)·n_l + A(right)·n_r`.
+#[derive(Clone, Copy)]
+struct LeafCollapse {
+    max_prims: u32,
+    traversal_cost: f32,
+}
+
 /// Run obvhs' builder (the body of `obvhs::bvh2::builder::build_bvh2_from_tris`, minus its
-/// debug-only validation).
-fn obvhs_build(tris: &[Triangle], config: BvhBuildParams) -> ObBvh2 {
+/// debug-only validation). `aabbs` are the triangles' boxes. Where nothing runs after the
+/// leaf collapse (no post-collapse reinsertion), the collapse is returned for the flattening
+/// to apply in its own walk, which gives the same tree without obvhs' compaction pass over
+/// every node.
+fn obvhs_build(
+    tris: &[Triangle],
+    aabbs: &[Aabb],
+    config: BvhBuildParams,
+    phases: &mut Vec<(&'static str, f64)>,
+) -> (ObBvh2, Option<LeafCollapse>) {
+    let mut clock = Instant::now();
+    let mut lap = |name: &'static str, phases: &mut Vec<(&'static str, f64)>| {
+        phases.push((name, clock.elapsed().as_secs_f64() * 1e3));
+        clock = Instant::now();
+    };
     let mut bvh2 = if config.pre_split {
         let mut largest_half_area = 0.0f32;
         let mut avg_area = 0.0f32;
-        let mut aabbs = tris
+        let mut aabbs = aabbs
             .iter()
-            .map(|tri| {
-                let aabb = tri.aabb();
+            .map(|aabb| {
                 let half_area = aabb.half_area();
                 largest_half_area = half_area.max(largest_half_area);
                 avg_area += half_area;
-                aabb
+                *aabb
             })
             .collect::<Vec<_>>();
         let mut indices = (0..tris.len() as u32).collect::<Vec<_>>();
@@ -64,26 +89,132 @@ fn obvhs_build(tris: &[Triangle], config: BvhBuildParams) -> ObBvh2 {
     } else {
         PlocBuilder::with_capacity(tris.len()).build(
             config.ploc_search_distance,
-            tris,
+            aabbs,
             (0..tris.len() as u32).collect::<Vec<_>>(),
             config.sort_precision,
             config.search_depth_threshold,
         )
     };
     bvh2.uses_spatial_splits = config.pre_split;
+    lap("ploc", phases);
     let mut reinsertion = ReinsertionOptimizer::default();
     reinsertion.run(&mut bvh2, config.reinsertion_batch_ratio, None);
-    collapse(
-        &mut bvh2,
-        config.max_prims_per_leaf.clamp(1, 255),
-        config.collapse_traversal_cost,
-    );
-    reinsertion.run(
-        &mut bvh2,
-        config.reinsertion_batch_ratio * config.post_collapse_reinsertion_batch_ratio_multiplier,
-        None,
-    );
-    bvh2
+    lap("reinsert", phases);
+    let max_prims = config.max_prims_per_leaf.clamp(1, 255);
+    let post_ratio =
+        config.reinsertion_batch_ratio * config.post_collapse_reinsertion_batch_ratio_multiplier;
+    if post_ratio <= 0.0 {
+        // obvhs' collapse leaves these trees alone.
+        let skip = max_prims <= 1
+            || bvh2.nodes.len() as u32 <= max_prims * 2 + 1
+            || bvh2.primitive_indices.len() as u32 <= max_prims
+            || bvh2.nodes.is_empty()
+            || bvh2.nodes[0].is_leaf();
+        let fused = (!skip).then_some(LeafCollapse {
+            max_prims,
+            traversal_cost: config.collapse_traversal_cost,
+        });
+        return (bvh2, fused);
+    }
+    collapse(&mut bvh2, max_prims, config.collapse_traversal_cost);
+    lap("collapse", phases);
+    reinsertion.run(&mut bvh2, post_ratio, None);
+    lap("reinsert2", phases);
+    (bvh2, None)
+}
+
+/// The obvhs tree's reachable nodes laid out in the flattening's own order (a node's child
+/// pair is placed when the node is visited, the left subtree first): every later pass then
+/// reads memory front to back instead of chasing the reinsertion-scrambled obvhs indices, and
+/// children always follow their parent.
+struct DfsTree<'a> {
+    nodes: Vec<ObNode>,
+    prims: &'a [u32],
+    uses_splits: bool,
+}
+
+fn dfs_tree(ob: &ObBvh2) -> DfsTree<'_> {
+    let mut nodes: Vec<ObNode> = Vec::with_capacity(ob.nodes.len());
+    nodes.push(ob.nodes[0]);
+    let mut stack: Vec<(u32, usize)> = Vec::with_capacity(256);
+    stack.push((0, 0));
+    while let Some((n, i)) = stack.pop() {
+        let node = &ob.nodes[n as usize];
+        if node.is_leaf() {
+            continue;
+        }
+        let c = node.first_index;
+        let j = nodes.len();
+        nodes.push(ob.nodes[c as usize]);
+        nodes.push(ob.nodes[c as usize + 1]);
+        nodes[i].first_index = j as u32;
+        stack.push((c + 1, j + 1));
+        stack.push((c, j));
+    }
+    DfsTree {
+        nodes,
+        prims: &ob.primitive_indices,
+        uses_splits: ob.uses_spatial_splits,
+    }
+}
+
+/// Per node of a [`DfsTree`], after the leaf collapse (if any): the subtree height (edges to
+/// the deepest leaf) and the primitive count of a leaf (0: an inner node).
+struct Shape {
+    height: Vec<u32>,
+    leaf_prims: Vec<u32>,
+}
+
+fn shape(tree: &DfsTree<'_>, collapse: Option<LeafCollapse>) -> Shape {
+    let nodes = &tree.nodes;
+    let n = nodes.len();
+    let mut height = vec![0u32; n];
+    let mut leaf_prims = vec![0u32; n];
+    // Children follow their parent: one backward sweep sees them first.
+    for i in (0..n).rev() {
+        let node = &nodes[i];
+        if node.is_leaf() {
+            leaf_prims[i] = node.prim_count;
+            continue;
+        }
+        let c = node.first_index as usize;
+        let (l, r) = (leaf_prims[c], leaf_prims[c + 1]);
+        let total = l + r;
+        let collapses = collapse.is_some_and(|lc| {
+            if l == 0 || r == 0 || total > lc.max_prims {
+                return false;
+            }
+            let (left, right) = (&nodes[c], &nodes[c + 1]);
+            let collapse_cost = node.aabb().half_area() * (total as f32 - lc.traversal_cost);
+            let base_cost =
+                left.aabb().half_area() * l as f32 + right.aabb().half_area() * r as f32;
+            // Two single-primitive leaves (total 2) of the same (split) primitive; leaves
+            // keep obvhs' first index in the DFS tree.
+            let same_prim = left.first_index == right.first_index && total == 2;
+            collapse_cost <= base_cost || same_prim
+        });
+        if collapses {
+            leaf_prims[i] = total;
+        } else {
+            height[i] = 1 + height[c].max(height[c + 1]);
+        }
+    }
+    Shape { height, leaf_prims }
+}
+
+/// Appends the primitive indices under node `n` of `tree`, left subtree first.
+fn gather_prims(tree: &DfsTree<'_>, n: u32, out: &mut Vec<u32>) {
+    let mut s = vec![n];
+    while let Some(m) = s.pop() {
+        let mn = &tree.nodes[m as usize];
+        if mn.is_leaf() {
+            let first = mn.first_index as usize;
+            out.extend_from_slice(&tree.prims[first..first + mn.prim_count as usize]);
+        } else {
+            s.push(mn.first_index + 1);
+            s.push(mn.first_index);
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -128,27 +259,6 @@ fn tri_bounds(t: &Triangle) -> Bounds {
         b.grow(Vec3::from(v));
     }
     b
-}
-
-/// Subtree heights (edges to the deepest leaf) of every obvhs node reachable from the root.
-fn heights(ob: &ObBvh2) -> Vec<u32> {
-    let mut h = vec![0u32; ob.nodes.len()];
-    // Iterative post-order: push (node, expanded).
-    let mut stack: Vec<(u32, bool)> = vec![(0, false)];
-    while let Some((n, expanded)) = stack.pop() {
-        let node = &ob.nodes[n as usize];
-        if node.is_leaf() {
-            h[n as usize] = 0;
-        } else if expanded {
-            let c = node.first_index as usize;
-            h[n as usize] = 1 + h[c].max(h[c + 1]);
-        } else {
-            stack.push((n, true));
-            stack.push((node.first_index, false));
-            stack.push((node.first_index + 1, false));
-        }
-    }
-    h
 }
 
 enum Task {
@@ -237,19 +347,25 @@ impl Flattener<'_> {
 }
 
 /// Flatten an obvhs BVH2 into our layout.
-fn flatten<'a>(ob: &ObBvh2, ob_tris: &'a [Triangle]) -> (Flattener<'a>, usize) {
+fn flatten<'a>(
+    ob: &ObBvh2,
+    ob_tris: &'a [Triangle],
+    collapse: Option<LeafCollapse>,
+) -> (Flattener<'a>, usize) {
+    let tree = dfs_tree(ob);
     let mut f = Flattener {
         ob_tris,
-        nodes: Vec::with_capacity(ob.nodes.len() + 2),
-        tris: Vec::with_capacity(ob.primitive_indices.len()),
-        prim_ids: Vec::with_capacity(ob.primitive_indices.len()),
-        uses_splits: ob.uses_spatial_splits,
+        nodes: Vec::with_capacity(tree.nodes.len() + 2),
+        tris: Vec::with_capacity(tree.prims.len()),
+        prim_ids: Vec::with_capacity(tree.prims.len()),
+        uses_splits: tree.uses_splits,
         leaves: 0,
         max_depth: 0,
     };
     f.alloc_pair(); // root + padding
-    let h = heights(ob);
+    let Shape { height, leaf_prims } = shape(&tree, collapse);
     let mut rebuilt = 0usize;
+    let mut scratch: Vec<u32> = Vec::with_capacity(256);
     let mut stack = vec![Task::Ob {
         ob: 0,
         out: 0,
@@ -258,29 +374,16 @@ fn flatten<'a>(ob: &ObBvh2, ob_tris: &'a [Triangle]) -> (Flattener<'a>, usize) {
     while let Some(task) = stack.pop() {
         match task {
             Task::Ob { ob: n, out, depth } => {
-                let node = &ob.nodes[n as usize];
-                if node.is_leaf() {
-                    let first = node.first_index as usize;
-                    let mut prims =
-                        ob.primitive_indices[first..first + node.prim_count as usize].to_vec();
-                    let b = f.leaf_bounds(&prims, node.aabb());
-                    f.emit_leaf(out, &mut prims, b, depth);
-                } else if depth == REBUILD_DEPTH && h[n as usize] > MAX_DEPTH - REBUILD_DEPTH {
+                let node = &tree.nodes[n as usize];
+                if leaf_prims[n as usize] > 0 {
+                    scratch.clear();
+                    gather_prims(&tree, n, &mut scratch);
+                    let b = f.leaf_bounds(&scratch, node.aabb());
+                    f.emit_leaf(out, &mut scratch, b, depth);
+                } else if depth == REBUILD_DEPTH && height[n as usize] > MAX_DEPTH - REBUILD_DEPTH {
                     // Too tall: gather the subtree's primitives and rebuild it balanced.
                     let mut prims = Vec::new();
-                    let mut s = vec![n];
-                    while let Some(m) = s.pop() {
-                        let mn = &ob.nodes[m as usize];
-                        if mn.is_leaf() {
-                            let first = mn.first_index as usize;
-                            prims.extend_from_slice(
-                                &ob.primitive_indices[first..first + mn.prim_count as usize],
-                            );
-                        } else {
-                            s.push(mn.first_index);
-                            s.push(mn.first_index + 1);
-                        }
-                    }
+                    gather_prims(&tree, n, &mut prims);
                     prims.sort_unstable();
                     prims.dedup();
                     rebuilt += 1;
@@ -421,24 +524,29 @@ pub(crate) fn build_flat(
             leaves: 1,
             max_depth: 0,
             sah_cost: 1.0,
-            obvhs_ms: 0.0,
+            phases: Vec::new(),
             rebuilt_subtrees: 0,
         };
     }
     use rayon::prelude::*;
-    let ob_tris: Vec<Triangle> = triangles
+    let mut phases = Vec::new();
+    let mut clock = Instant::now();
+    let (ob_tris, aabbs): (Vec<Triangle>, Vec<Aabb>) = triangles
         .par_iter()
-        .map(|t| Triangle {
-            v0: positions[t[0] as usize].into(),
-            v1: positions[t[1] as usize].into(),
-            v2: positions[t[2] as usize].into(),
+        .map(|t| {
+            let tri = Triangle {
+                v0: positions[t[0] as usize].into(),
+                v1: positions[t[1] as usize].into(),
+                v2: positions[t[2] as usize].into(),
+            };
+            (tri, tri.aabb())
         })
-        .collect();
-    let t0 = Instant::now();
-    let ob = obvhs_build(&ob_tris, config);
-    let obvhs_ms = t0.elapsed().as_secs_f64() * 1e3;
-
-    let (f, rebuilt) = flatten(&ob, &ob_tris);
+        .unzip();
+    phases.push(("triangles", clock.elapsed().as_secs_f64() * 1e3));
+    let (ob, fused_collapse) = obvhs_build(&ob_tris, &aabbs, config, &mut phases);
+    drop(aabbs);
+    clock = Instant::now();
+    let (f, rebuilt) = flatten(&ob, &ob_tris, fused_collapse);
     let Flattener {
         mut nodes,
         tris,
@@ -455,6 +563,7 @@ pub(crate) fn build_flat(
         .chunks_exact(2)
         .map(|c| NodePair([c[0], c[1]]))
         .collect();
+    phases.push(("flatten", clock.elapsed().as_secs_f64() * 1e3));
     Flat {
         pairs,
         tris,
@@ -463,7 +572,7 @@ pub(crate) fn build_flat(
         leaves,
         max_depth,
         sah_cost: sah,
-        obvhs_ms,
+        phases,
         rebuilt_subtrees: rebuilt,
     }
 }

@@ -103,11 +103,17 @@ impl Bvh2 {
     ) -> Result<Bvh2, AccelError> {
         let t0 = Instant::now();
         validate_input(positions, triangles)?;
+        let mut phases = vec![("validate", t0.elapsed().as_secs_f64() * 1e3)];
         let flat = build::build_flat(positions, triangles, params);
+        phases.extend_from_slice(&flat.phases);
+        let t_wide = Instant::now();
         let wide = match user {
             crate::AccelUse::Cpu => wide::collapse(bytemuck::cast_slice(&flat.pairs), &flat.tris),
             crate::AccelUse::Gpu => wide::Wide::default(),
         };
+        if user == crate::AccelUse::Cpu {
+            phases.push(("wide", t_wide.elapsed().as_secs_f64() * 1e3));
+        }
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
         let bytes = flat.pairs.len() * std::mem::size_of::<NodePair>()
             + flat.tris.len() * std::mem::size_of::<TriVerts>();
@@ -121,8 +127,8 @@ impl Bvh2 {
             sah_cost: flat.sah_cost,
             triangles: triangles.len(),
             cpu_bytes: wide.bytes(),
+            build_phases: phases,
         };
-        let _ = flat.obvhs_ms;
         let root = flat.pairs[0].0[0];
         let scene_abs_max = (0..3)
             .map(|k| root.min[k].abs().max(root.max[k].abs()))

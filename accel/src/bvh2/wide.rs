@@ -142,20 +142,30 @@ pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
     let mut stack: Vec<(u32, usize)> = vec![(0, 0)];
     while let Some((bin, slot)) = stack.pop() {
         let n = &nodes[bin as usize];
-        let mut kids: Vec<u32> = vec![n.left_or_first, n.left_or_first + 1];
-        while kids.len() < 4 {
-            let best = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, &k)| nodes[k as usize].count == 0)
-                .max_by(|a, b| area(&nodes[*a.1 as usize]).total_cmp(&area(&nodes[*b.1 as usize])))
-                .map(|(i, _)| i);
+        let mut kids = [n.left_or_first, n.left_or_first + 1, 0, 0];
+        let mut len = 2usize;
+        while len < 4 {
+            // The inner child of largest area, the last of equals.
+            let mut best: Option<usize> = None;
+            for (i, &k) in kids[..len].iter().enumerate() {
+                let kn = &nodes[k as usize];
+                if kn.count != 0 {
+                    continue;
+                }
+                if best.is_none_or(|b| area(kn).total_cmp(&area(&nodes[kids[b] as usize])).is_ge())
+                {
+                    best = Some(i);
+                }
+            }
             let Some(i) = best else { break };
-            let k = kids.remove(i);
-            let c = nodes[k as usize].left_or_first;
-            kids.insert(i, c + 1);
-            kids.insert(i, c);
+            let c = nodes[kids[i] as usize].left_or_first;
+            // Replace kid i by its two children, in place.
+            kids.copy_within(i + 1..len, i + 2);
+            kids[i] = c;
+            kids[i + 1] = c + 1;
+            len += 1;
         }
+        let kids = &kids[..len];
         let mut node = Node4::zeroed();
         for lane in 0..4 {
             if lane < kids.len() {

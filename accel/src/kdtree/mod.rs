@@ -78,6 +78,7 @@ impl KdTree {
             sah_cost: built.sah_cost as f32,
             triangles: triangles.len(),
             cpu_bytes: built.leaf_prims.len() * 4,
+            build_phases: Vec::new(),
         };
         Ok(KdTree {
             nodes: built.nodes,
