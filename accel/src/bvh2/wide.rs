@@ -11,7 +11,8 @@
 //! at a time by an SSE transcription of the watertight test that performs exactly the scalar
 //! [`crate::triangle`] operations in the same order (lanes with an exactly-zero edge function
 //! go through the scalar tie-break, lanes with a noise-level `det` through the scalar
-//! `noisy_hit_t`). So the result is bit-identical to the binary traversal
+//! `noisy_hit_t`; the degeneracy guard, which depends on the triangle alone, is applied once
+//! when the blocks are built). So the result is bit-identical to the binary traversal
 //! and to brute force, which the tests check.
 //!
 //! Collapse: each BVH4 node starts from a binary inner node's two children and repeatedly
@@ -47,7 +48,9 @@ const _: () = assert!(std::mem::size_of::<Node4>() == 128);
 
 /// Four triangles in SoA form: `v[vertex][axis]` holds that coordinate for the four lanes.
 /// Unused lanes are all-zero triangles (every edge function exactly 0, so `det == 0`: never
-/// hit) with prim `u32::MAX`. 160 bytes.
+/// hit) with prim `u32::MAX`; so are the lanes of triangles degenerate in 3D
+/// ([`crate::triangle::degenerate_in_3d`], which the scalar test rejects for every ray),
+/// with their prim. 160 bytes.
 #[repr(C, align(16))]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub(crate) struct Tri4 {
@@ -105,12 +108,18 @@ fn push_blocks(blocks: &mut Vec<Tri4>, tris: &[TriVerts]) -> u32 {
         let mut b = Tri4::zeroed();
         b.prim = [u32::MAX; 4];
         for (l, t) in chunk.iter().enumerate() {
+            b.prim[l] = t.prim();
+            // The scalar test rejects a triangle degenerate in 3D whatever the ray; its lane
+            // stays all-zero, which the 4-wide test never accepts, so that test needs no
+            // per-ray degeneracy guard.
+            if crate::triangle::degenerate_in_3d(&t.v0, &t.v1, &t.v2) {
+                continue;
+            }
             for (vi, v) in [&t.v0, &t.v1, &t.v2].into_iter().enumerate() {
                 for (k, &x) in v[..3].iter().enumerate() {
                     b.v[vi][k][l] = x;
                 }
             }
-            b.prim[l] = t.prim();
         }
         blocks.push(b);
     }
@@ -357,33 +366,6 @@ mod simd {
                         }
                     }
                 }
-                if okm == 0 {
-                    return BlockHits::NONE;
-                }
-                // Degeneracy guard: degenerate in 3D (crate::triangle::degenerate_in_3d).
-                let (e1x, e1y, e1z) = (
-                    _mm_sub_ps(ld(1, 0), ld(0, 0)),
-                    _mm_sub_ps(ld(1, 1), ld(0, 1)),
-                    _mm_sub_ps(ld(1, 2), ld(0, 2)),
-                );
-                let (e2x, e2y, e2z) = (
-                    _mm_sub_ps(ld(2, 0), ld(0, 0)),
-                    _mm_sub_ps(ld(2, 1), ld(0, 1)),
-                    _mm_sub_ps(ld(2, 2), ld(0, 2)),
-                );
-                let (px, px2) = (_mm_mul_ps(e1y, e2z), _mm_mul_ps(e1z, e2y));
-                let (py, py2) = (_mm_mul_ps(e1z, e2x), _mm_mul_ps(e1x, e2z));
-                let (pz, pz2) = (_mm_mul_ps(e1x, e2y), _mm_mul_ps(e1y, e2x));
-                let n = _mm_add_ps(
-                    _mm_add_ps(abs(_mm_sub_ps(px, px2)), abs(_mm_sub_ps(py, py2))),
-                    abs(_mm_sub_ps(pz, pz2)),
-                );
-                let prods3 = _mm_add_ps(
-                    _mm_add_ps(_mm_add_ps(abs(px), abs(px2)), _mm_add_ps(abs(py), abs(py2))),
-                    _mm_add_ps(abs(pz), abs(pz2)),
-                );
-                let thr3 = _mm_mul_ps(_mm_set1_ps(crate::triangle::DEGENERATE_3D), prods3);
-                okm &= !(_mm_movemask_ps(_mm_cmple_ps(n, thr3)) as u32);
                 if okm == 0 {
                     return BlockHits::NONE;
                 }
