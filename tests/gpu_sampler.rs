@@ -1,5 +1,6 @@
 //! The WGSL sampler equals the CPU sampler bit for bit: Owen-scrambled Sobol (sobol_burley
-//! 0.5 ported), the independent hash sampler, and the per-pixel seed.
+//! 0.5 ported) as one sequence and padded, the independent hash sampler, and the per-pixel
+//! seed.
 
 mod gpu_common;
 
@@ -19,12 +20,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if i >= arrayLength(&input) { return; }
     let q = input[i];
-    // (index, dim, seed, kind): kind 0/1 get (Sobol / independent), 2 pixel_seed(index),
-    // 3/4 get4 (dim = set).
-    if q.w == 2u {
+    // (index, dim, seed, kind): kind 0/1/2 get (Sobol / independent / padded Sobol),
+    // 3 pixel_seed(index), 4/5/6 get4 (dim = set).
+    if q.w == 3u {
         output[i] = vec4<u32>(pixel_seed(q.x), 0u, 0u, 0u);
-    } else if q.w >= 3u {
-        output[i] = bitcast<vec4<u32>>(sampler_get4_kind(q.w - 3u, q.z, q.x, q.y));
+    } else if q.w >= 4u {
+        output[i] = bitcast<vec4<u32>>(sampler_get4_kind(q.w - 4u, q.z, q.x, q.y));
     } else {
         output[i] = vec4<u32>(bitcast<u32>(sampler_get_kind(q.w, q.z, q.x, q.y)), 0u, 0u, 0u);
     }
@@ -55,11 +56,11 @@ fn sampler_matches_cpu_bit_exactly() {
             rng.next_u32() % 64
         };
         let seed = rng.next_u32();
-        let kind = if i % 5 == 0 { 1 } else { 0 };
+        let kind = i % 3;
         q.push([index, dim, seed, kind]);
     }
     for p in 0..1000u32 {
-        q.push([p * 37 + 11, 0, 0, 2]);
+        q.push([p * 37 + 11, 0, 0, 3]);
     }
     for i in 0..3000u32 {
         let index = if i % 3 == 0 {
@@ -72,7 +73,7 @@ fn sampler_matches_cpu_bit_exactly() {
         } else {
             rng.next_u32() % 16
         };
-        q.push([index, set, rng.next_u32(), 3 + (i % 4 == 0) as u32]);
+        q.push([index, set, rng.next_u32(), 4 + i % 3]);
     }
     let out = gpu_common::run_scene_probe(
         &ctx,
@@ -85,25 +86,26 @@ fn sampler_matches_cpu_bit_exactly() {
     let mut bad = Vec::new();
     for (k, (qq, got)) in q.iter().zip(&out).enumerate() {
         let [index, dim, seed, kind] = *qq;
-        let skind = if kind % 3 == 0 {
-            SamplerKind::Sobol
-        } else {
-            SamplerKind::Independent
-        };
+        let kinds = [
+            SamplerKind::Sobol,
+            SamplerKind::Independent,
+            SamplerKind::PaddedSobol,
+        ];
         let want: [u32; 4] = match kind {
-            2 => [pixel_seed(index, variant.seed), 0, 0, 0],
-            3 | 4 => Sampler {
-                kind: if kind == 3 {
-                    SamplerKind::Sobol
-                } else {
-                    SamplerKind::Independent
-                },
+            3 => [pixel_seed(index, variant.seed), 0, 0, 0],
+            4..=6 => Sampler {
+                kind: kinds[kind as usize - 4],
                 seed,
             }
             .get4(index, dim)
             .map(f32::to_bits),
             _ => [
-                Sampler { kind: skind, seed }.get(index, dim).to_bits(),
+                Sampler {
+                    kind: kinds[kind as usize],
+                    seed,
+                }
+                .get(index, dim)
+                .to_bits(),
                 0,
                 0,
                 0,

@@ -72,24 +72,27 @@ impl Sampler {
         }
     }
 
-    /// The Sobol scramble seed of dimension set `set` for sample `index`. Every set draws
-    /// Sobol's first four dimensions, each set with its own seed (padding, as Burley 2020
-    /// and sobol_burley prescribe): the first dimensions are the best stratified (0 and 1
-    /// a (0,2)-sequence), and the seeds decorrelate the sets. Sets drawn from Sobol's
-    /// dimensions 4·set .. 4·set + 3 under one seed made a path one 256-dimensional Sobol
-    /// point, whose higher dimensions are poorly stratified at small sample counts: a quad
-    /// light over a floor (tests/data/conformance/textured.toml) gave 2.6× independent
-    /// sampling's relMSE at 32 spp that way. Sample indices past 2^16 continue in a fresh
-    /// scramble of the next block.
+    /// The Sobol scramble seed of sample `index`: sample indices past 2^16 continue in a
+    /// fresh scramble of the next block.
     #[inline]
-    fn set_seed(&self, index: u32, set: u32) -> u32 {
+    fn block_seed(&self, index: u32) -> u32 {
         let block = index >> SOBOL_INDEX_BITS;
-        let seed = if block == 0 {
+        if block == 0 {
             self.seed
         } else {
             hash_combine(self.seed, block)
-        };
-        hash_combine(seed, set ^ SET_SEED_SALT)
+        }
+    }
+
+    /// The padded sampler's scramble seed of dimension set `set`: every set draws Sobol's
+    /// first four dimensions, each set under its own seed (padding, as Burley 2020 and
+    /// sobol_burley describe it). The first dimensions are the best stratified (0 and 1 a
+    /// (0,2)-sequence) and the seeds decorrelate the sets; the one sequence of
+    /// [`SamplerKind::Sobol`] stratifies the sets together instead, which pays at a
+    /// thousand samples and costs at tens (docs/conformance.md).
+    #[inline]
+    fn set_seed(&self, index: u32, set: u32) -> u32 {
+        hash_combine(self.block_seed(index), set ^ SET_SEED_SALT)
     }
 
     /// The sample for (sample index, dimension), in [0,1).
@@ -97,6 +100,11 @@ impl Sampler {
     pub fn get(&self, index: u32, dim: u32) -> f32 {
         match self.kind {
             SamplerKind::Sobol if dim < SOBOL_DIMS => sobol_burley::sample(
+                index & ((1 << SOBOL_INDEX_BITS) - 1),
+                dim,
+                self.block_seed(index),
+            ),
+            SamplerKind::PaddedSobol if dim < SOBOL_DIMS => sobol_burley::sample(
                 index & ((1 << SOBOL_INDEX_BITS) - 1),
                 sobol_dim_of_lane(dim / 4, dim % 4),
                 self.set_seed(index, dim / 4),
@@ -114,7 +122,12 @@ impl Sampler {
     #[inline]
     pub fn get4(&self, index: u32, set: u32) -> [f32; 4] {
         match self.kind {
-            SamplerKind::Sobol if set * 4 < SOBOL_DIMS => {
+            SamplerKind::Sobol if set * 4 < SOBOL_DIMS => sobol_burley::sample_4d(
+                index & ((1 << SOBOL_INDEX_BITS) - 1),
+                set,
+                self.block_seed(index),
+            ),
+            SamplerKind::PaddedSobol if set * 4 < SOBOL_DIMS => {
                 let v = sobol_burley::sample_4d(
                     index & ((1 << SOBOL_INDEX_BITS) - 1),
                     0,
@@ -127,7 +140,8 @@ impl Sampler {
     }
 }
 
-/// The Sobol dimension (0..4) that lane `lane` of set `set` draws. Sobol's dimensions 0 and
+/// The Sobol dimension (0..4) that lane `lane` of set `set` draws in the padded sampler.
+/// Sobol's dimensions 0 and
 /// 1 are a (0,2)-sequence, 1 and 2 only a (1,2)-sequence (two points share an elementary
 /// box): the camera set's pixel jitter takes 0 and 1, and a bounce set's 2D point (lanes
 /// 1 and 2, after the light selection or the BSDF lobe) takes them too.
@@ -176,8 +190,8 @@ mod tests {
     /// BSDF's point in lanes 1, 2) are (0,m,2)-nets at power-of-two sample counts, in every
     /// set, not only the first: each set draws Sobol's first dimensions.
     #[test]
-    fn every_sets_two_dimensional_samples_are_stratified() {
-        let s = Sampler::new(SamplerKind::Sobol, 77, 5);
+    fn every_padded_sets_two_dimensional_samples_are_stratified() {
+        let s = Sampler::new(SamplerKind::PaddedSobol, 77, 5);
         for set in [SET_CAMERA, light_set(0), bsdf_set(0), light_set(3), bsdf_set(7)] {
             let (a, b) = match set {
                 SET_CAMERA => (0usize, 1usize),
@@ -203,7 +217,7 @@ mod tests {
 
     #[test]
     fn get4_equals_four_gets_for_both_kinds_and_past_the_sobol_range() {
-        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+        for kind in [SamplerKind::Sobol, SamplerKind::PaddedSobol, SamplerKind::Independent] {
             let s = Sampler::new(kind, 1234, 99);
             for index in [0u32, 1, 7, 1000, 65535, 65536, 200_000] {
                 for set in [0u32, 1, 5, 63, 64, 100] {

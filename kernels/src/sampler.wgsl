@@ -3,6 +3,7 @@
 // #import scene
 
 const SAMPLER_SOBOL: u32 = 0u;
+const SAMPLER_PADDED_SOBOL: u32 = 2u;
 const SAMPLER_INDEPENDENT: u32 = 1u;
 // Dimensions come in sets of four (sampler.rs): set 0 = pixel jitter x, y, lens x, y;
 // set 1 = shutter time; per bounce a light set [select, u, v, -] (indexed by
@@ -93,15 +94,19 @@ fn sobol_sample(index: u32, dim: u32, seed: u32) -> f32 {
     return bitcast<f32>((reverseBits(r) >> 9u) | 0x3f800000u) - 1.0;
 }
 
-// Sampler::set_seed: every set draws Sobol's first four dimensions under its own scramble
-// seed (padding), sample indices past 2^16 in a fresh scramble of the next block.
-fn sobol_set_seed(seed: u32, index: u32, dim_set: u32) -> u32 {
+// Sampler::block_seed: sample indices past 2^16 in a fresh scramble of the next block.
+fn sobol_block_seed(seed: u32, index: u32) -> u32 {
     let block = index >> 16u;
-    var s = seed;
     if block != 0u {
-        s = hash_combine(seed, block);
+        return hash_combine(seed, block);
     }
-    return hash_combine(s, dim_set ^ 0x68e31da4u);
+    return seed;
+}
+
+// Sampler::set_seed (padded): every set draws Sobol's first four dimensions under its own
+// scramble seed.
+fn sobol_set_seed(seed: u32, index: u32, dim_set: u32) -> u32 {
+    return hash_combine(sobol_block_seed(seed, index), dim_set ^ 0x68e31da4u);
 }
 
 // sampler::sobol_dim_of_lane: a bounce set's 2D point (lanes 1, 2) draws Sobol's dimensions
@@ -116,6 +121,9 @@ fn sobol_dim_of_lane(dim_set: u32, lane: u32) -> u32 {
 // Sampler::get with an explicit kind (tests use both).
 fn sampler_get_kind(kind: u32, seed: u32, index: u32, dim: u32) -> f32 {
     if kind == SAMPLER_SOBOL && dim < SOBOL_DIMS {
+        return sobol_sample(index & 0xffffu, dim, sobol_block_seed(seed, index));
+    }
+    if kind == SAMPLER_PADDED_SOBOL && dim < SOBOL_DIMS {
         return sobol_sample(index & 0xffffu, sobol_dim_of_lane(dim >> 2u, dim & 3u), sobol_set_seed(seed, index, dim >> 2u));
     }
     return u32_to_unit(hash_combine(hash_combine(seed, index), dim));
@@ -149,6 +157,9 @@ fn sobol_sample4(index: u32, dim_set: u32, seed: u32) -> vec4<f32> {
 // Sampler::get4 with an explicit kind: dimensions 4 set .. 4 set + 3.
 fn sampler_get4_kind(kind: u32, seed: u32, index: u32, dim_set: u32) -> vec4<f32> {
     if kind == SAMPLER_SOBOL && dim_set * 4u < SOBOL_DIMS {
+        return sobol_sample4(index & 0xffffu, dim_set, sobol_block_seed(seed, index));
+    }
+    if kind == SAMPLER_PADDED_SOBOL && dim_set * 4u < SOBOL_DIMS {
         let v = sobol_sample4(index & 0xffffu, 0u, sobol_set_seed(seed, index, dim_set));
         if dim_set < CAMERA_SETS {
             return v;

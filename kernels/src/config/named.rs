@@ -208,9 +208,15 @@ named_enum! {
 named_enum! {
     /// The sampler (`sampler.kind`).
     pub enum SamplerKind: "sampler.kind" {
-        /// Owen-scrambled Sobol (Burley 2020), per-pixel scramble.
+        /// Owen-scrambled Sobol (Burley 2020), per-pixel scramble: a path's sets of four
+        /// dimensions are consecutive dimensions of one sequence.
         #[default]
         Sobol = "sobol",
+        /// Owen-scrambled Sobol with padding: every set of four dimensions draws the
+        /// sequence's first four under its own seed, a bounce's 2D point the (0,2) pair.
+        /// Better stratified at tens of samples, worse at a thousand
+        /// (docs/conformance.md).
+        PaddedSobol = "padded-sobol",
         /// Independent uniform random numbers from a counter-based hash.
         Independent = "independent",
     }

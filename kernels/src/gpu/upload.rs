@@ -352,6 +352,7 @@ impl<'a> SceneTables<'a> {
             sampler_kind: match res.settings.sampler {
                 SamplerKind::Sobol => 0,
                 SamplerKind::Independent => 1,
+                SamplerKind::PaddedSobol => 2,
             },
             num_lights: res.lights.len() as u32,
             num_triangles: g.triangles.len() as u32,
