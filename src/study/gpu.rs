@@ -50,6 +50,40 @@ pub fn run(
     let schemes: Vec<TraversalScheme> = parse_list("--schemes", &a.schemes)?;
     let dists: Vec<WorkDistribution> = parse_list("--distributions", &a.distributions)?;
     let accels = accels(a)?;
+    let stacks: Vec<bool> = a
+        .stacks
+        .iter()
+        .map(|s| match s.trim().to_ascii_lowercase().as_str() {
+            "private" => Ok(false),
+            "workgroup" => Ok(true),
+            other => bail!("--stacks: unknown stack memory '{other}' (private, workgroup)"),
+        })
+        .collect::<Result<_>>()?;
+    let checks: Vec<bool> = a
+        .runtime_checks
+        .iter()
+        .map(|s| match s.trim().to_ascii_lowercase().as_str() {
+            "on" => Ok(false),
+            "off" => Ok(true),
+            other => bail!("--runtime-checks: unknown value '{other}' (on, off)"),
+        })
+        .collect::<Result<_>>()?;
+    if a.workgroup_sizes.is_empty() {
+        bail!("--workgroup-sizes: give at least one size");
+    }
+    // (scheme, distribution, workgroup stack, trusted shaders, workgroup size) of each row.
+    let mut configs = Vec::new();
+    for &scheme in &schemes {
+        for &distribution in &dists {
+            for &stack in &stacks {
+                for &trusted in &checks {
+                    for &wg in &a.workgroup_sizes {
+                        configs.push((scheme, distribution, stack, trusted, wg));
+                    }
+                }
+            }
+        }
+    }
     let mut errors = Vec::new();
     let ctx = Arc::new(
         GpuContext::with_options(AdapterPolicy::Any, &crate::setup::current().context)
@@ -71,88 +105,93 @@ pub fn run(
             scene.height,
             settings.clone(),
         );
-        for &scheme in &schemes {
-            for &distribution in &dists {
-                let cfg = TraceConfig {
-                    accel: accel_name,
-                    scheme,
-                    distribution,
-                    leaf_list: a.leaf_list,
-                    repetitions: a.repetitions.max(1),
-                    warmup_seconds: a.warmup,
-                    ..TraceConfig::default()
+        let has_stack = accel_name.gpu_walk().is_ok_and(|w| w.max_stack > 0);
+        for &(scheme, distribution, workgroup_stack, trusted_shaders, workgroup_size) in &configs {
+            // A walk without a stack has one row whatever --stacks says.
+            if workgroup_stack && !has_stack && stacks.contains(&false) {
+                continue;
+            }
+            let cfg = TraceConfig {
+                accel: accel_name,
+                scheme,
+                distribution,
+                leaf_list: a.leaf_list,
+                repetitions: a.repetitions.max(1),
+                warmup_seconds: a.warmup,
+                workgroup_stack,
+                trusted_shaders,
+                workgroup_size,
+                ..TraceConfig::default()
+            };
+            let label = cfg.label();
+            let mut tracer = match GpuTracer::new(ctx.clone(), &res, cfg) {
+                Ok(t) => t,
+                Err(e) => {
+                    let m = format!("{label}: {e}");
+                    eprintln!("study: GPU error: {m}");
+                    errors.push(m);
+                    continue;
+                }
+            };
+            for (si, set) in sets.iter().enumerate() {
+                let any = rays::is_any_hit(&set.kind);
+                let q = if any {
+                    RayQuery::Any
+                } else {
+                    RayQuery::Closest
                 };
-                let label = cfg.label();
-                let mut tracer = match GpuTracer::new(ctx.clone(), &res, cfg) {
-                    Ok(t) => t,
+                let out = match tracer.trace(set, q) {
+                    Ok(o) => o,
                     Err(e) => {
-                        let m = format!("{label}: {e}");
+                        let m = format!("{label} {}: {e}", set.kind);
                         eprintln!("study: GPU error: {m}");
                         errors.push(m);
                         continue;
                     }
                 };
-                for (si, set) in sets.iter().enumerate() {
-                    let any = rays::is_any_hit(&set.kind);
-                    let q = if any {
-                        RayQuery::Any
-                    } else {
-                        RayQuery::Closest
-                    };
-                    let out = match tracer.trace(set, q) {
-                        Ok(o) => o,
-                        Err(e) => {
-                            let m = format!("{label} {}: {e}", set.kind);
-                            eprintln!("study: GPU error: {m}");
-                            errors.push(m);
-                            continue;
-                        }
-                    };
-                    let got = if any {
-                        Answers::Any(out.occluded.clone())
-                    } else {
-                        Answers::Closest(out.hits.clone())
-                    };
-                    if got.len() != set.len() {
-                        errors.push(format!(
-                            "{label} {}: {} answers for {} rays",
-                            set.kind,
-                            got.len(),
-                            set.len()
-                        ));
-                        continue;
-                    }
-                    let (idx, bans) = &brute[si];
-                    let (vb, vf, total) =
-                        cpu::mismatches(scene, set, &got, bans, idx, first.get(si));
-                    let mrays = out.mrays_per_s(set.len());
-                    eprintln!(
-                        "study: {label} {} {mrays:.1} Mrays/s{}, mismatches {total}",
+                let got = if any {
+                    Answers::Any(out.occluded.clone())
+                } else {
+                    Answers::Closest(out.hits.clone())
+                };
+                if got.len() != set.len() {
+                    errors.push(format!(
+                        "{label} {}: {} answers for {} rays",
                         set.kind,
-                        if out.timestamps { "" } else { " (wall clock)" }
-                    );
-                    rows.push(Row {
-                        backend: kind.name().to_string(),
-                        device: "gpu".into(),
-                        config: label.clone(),
-                        ray_kind: set.kind.clone(),
-                        rays: set.len(),
-                        mrays_per_s: mrays,
-                        ratio_to_fastest: 0.0,
-                        build_ms: st.build_ms,
-                        bytes: out.accel_bytes,
-                        nodes: st.nodes,
-                        leaves: st.leaves,
-                        sah_cost: st.sah_cost as f64,
-                        depth: st.max_depth,
-                        steps_per_ray: None,
-                        tests_per_ray: None,
-                        mismatches: total,
-                        mismatches_vs_brute: vb,
-                        brute_sample: idx.len(),
-                        mismatches_vs_first: vf,
-                    });
+                        got.len(),
+                        set.len()
+                    ));
+                    continue;
                 }
+                let (idx, bans) = &brute[si];
+                let (vb, vf, total) = cpu::mismatches(scene, set, &got, bans, idx, first.get(si));
+                let mrays = out.mrays_per_s(set.len());
+                eprintln!(
+                    "study: {label} {} {mrays:.1} Mrays/s{}, mismatches {total}",
+                    set.kind,
+                    if out.timestamps { "" } else { " (wall clock)" }
+                );
+                rows.push(Row {
+                    backend: kind.name().to_string(),
+                    device: "gpu".into(),
+                    config: label.clone(),
+                    ray_kind: set.kind.clone(),
+                    rays: set.len(),
+                    mrays_per_s: mrays,
+                    ratio_to_fastest: 0.0,
+                    build_ms: st.build_ms,
+                    bytes: out.accel_bytes,
+                    nodes: st.nodes,
+                    leaves: st.leaves,
+                    sah_cost: st.sah_cost as f64,
+                    depth: st.max_depth,
+                    steps_per_ray: None,
+                    tests_per_ray: None,
+                    mismatches: total,
+                    mismatches_vs_brute: vb,
+                    brute_sample: idx.len(),
+                    mismatches_vs_first: vf,
+                });
             }
         }
     }

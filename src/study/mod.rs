@@ -98,6 +98,18 @@ pub struct AccelStudyArgs {
     /// GPU: leaves per ray per traverse pass of the split scheme.
     #[arg(long, default_value_t = 8)]
     pub leaf_list: u32,
+    /// GPU: where the walks keep their stack, comma-separated: private (a per-invocation
+    /// array, which WGSL zero-initialises when the invocation starts) or workgroup
+    /// (workgroup memory, left uninitialised).
+    #[arg(long, value_delimiter = ',', default_value = "private")]
+    pub stacks: Vec<String>,
+    /// GPU: shader runtime checks, comma-separated: on (wgpu's bounds checks) or off
+    /// (modules created trusted, `ShaderRuntimeChecks::unchecked`).
+    #[arg(long, value_delimiter = ',', default_value = "on")]
+    pub runtime_checks: Vec<String>,
+    /// GPU: workgroup sizes, comma-separated (powers of two in 8..=1024).
+    #[arg(long, value_delimiter = ',', default_value = "64")]
+    pub workgroup_sizes: Vec<u32>,
     /// GPU: seconds of untimed tracing before the timed runs of each configuration, so the
     /// clocks have ramped up (one trace takes about a millisecond; at idle clocks it runs
     /// several times slower and the table would measure the power state, not the kernel).

@@ -58,7 +58,8 @@ pub struct TraceConfig {
     /// Split: most rays per chunk (0: as many as the adapter's binding size allows).
     pub max_chunk: u32,
     /// The walk's stack in workgroup memory (not zero-initialised) instead of private
-    /// memory (zero-initialised per walk, as WGSL initialises every `var`). Either way it
+    /// memory (zero-initialised when the invocation starts, as WGSL initialises every
+    /// `var`). Either way it
     /// holds as many entries as the tree is deep. Ignored (turned off) for a walk without
     /// a stack (the stackless BVH2).
     pub workgroup_stack: bool,
@@ -113,7 +114,17 @@ impl TraceConfig {
         } else {
             ""
         };
-        format!("{}/{scheme}/{dist}{stack}", self.accel.name())
+        let wg = if self.workgroup_size == TraceConfig::default().workgroup_size {
+            String::new()
+        } else {
+            format!("/wg{}", self.workgroup_size)
+        };
+        let checks = if self.trusted_shaders {
+            "/unchecked"
+        } else {
+            ""
+        };
+        format!("{}/{scheme}/{dist}{stack}{wg}{checks}", self.accel.name())
     }
 
     fn groups(&self) -> u32 {

@@ -544,6 +544,14 @@ impl<'a> SceneTables<'a> {
         let caps = super::float_caps::probe(ctx)?;
         let mut library =
             super::library_for_scene(caps, self.walk, self.two_level_layout.as_deref(), &plan);
+        if self.two_level_layout.is_none() {
+            // The flat walk's stack as deep as this tree, not as any tree the accel builds:
+            // WGSL zero-fills it when an invocation starts.
+            library.add(
+                "walk_stack",
+                super::walk_stack_wgsl(self.walk_stack, super::StackMemory::Private),
+            );
+        }
         if self.scene.env_kind != crate::environment::ENV_NONE {
             // Every kernel that samples lights or shades a miss compiles the environment in.
             library.set_flag("ENVIRONMENT");
