@@ -55,6 +55,11 @@ pub struct GpuArgs {
     /// Create shader modules without runtime bounds checks.
     #[arg(long, global = true)]
     pub gpu_trusted_shaders: bool,
+    /// Leave the walk's stack uninitialised (WGSL zero-fills it when each invocation
+    /// starts): the render's kernels go to the driver as SPIR-V without that fill, which
+    /// needs the adapter's SPIR-V passthrough.
+    #[arg(long, global = true)]
+    pub gpu_uninit_stack: bool,
     /// Bounces the first batch's loop dispatches between two reads of its queue length
     /// (later batches start with the bounces the last one needed) [default: 4].
     #[arg(long, global = true, value_name = "K",

@@ -55,6 +55,11 @@ impl Setup {
         let defaults = GpuOptions::default();
         let executor = GpuOptions {
             trusted_shaders: g.gpu_trusted_shaders,
+            uninitialised_private: if g.gpu_uninit_stack {
+                vec![rayflow_kernels::gpu::WALK_STACK_VAR]
+            } else {
+                Vec::new()
+            },
             timestamps: g.gpu_timestamps,
             clear_slots: !g.gpu_no_clear_slots,
             bounces_per_sync: g.gpu_bounces_per_sync.unwrap_or(defaults.bounces_per_sync),
@@ -153,6 +158,7 @@ mod tests {
             "8192",
             "--gpu-logical-devices",
             "--gpu-trusted-shaders",
+            "--gpu-uninit-stack",
             "--gpu-timestamps",
             "--gpu-no-clear-slots",
             "--gpu-bounces-per-sync",
@@ -171,6 +177,10 @@ mod tests {
         );
         let e = &s.executor;
         assert!(e.trusted_shaders && e.timestamps && !e.clear_slots);
+        assert_eq!(
+            e.uninitialised_private,
+            [rayflow_kernels::gpu::WALK_STACK_VAR]
+        );
         assert_eq!((e.bounces_per_sync, e.persistent_groups), (16, 64));
         // Global flags apply to every command.
         let s = setup(&[

@@ -50,13 +50,17 @@ pub fn run(
     let schemes: Vec<TraversalScheme> = parse_list("--schemes", &a.schemes)?;
     let dists: Vec<WorkDistribution> = parse_list("--distributions", &a.distributions)?;
     let accels = accels(a)?;
-    let stacks: Vec<bool> = a
+    // (workgroup stack, uninitialised private stack) per --stacks value.
+    let stacks: Vec<(bool, bool)> = a
         .stacks
         .iter()
         .map(|s| match s.trim().to_ascii_lowercase().as_str() {
-            "private" => Ok(false),
-            "workgroup" => Ok(true),
-            other => bail!("--stacks: unknown stack memory '{other}' (private, workgroup)"),
+            "private" => Ok((false, false)),
+            "uninit" => Ok((false, true)),
+            "workgroup" => Ok((true, false)),
+            other => {
+                bail!("--stacks: unknown stack memory '{other}' (private, uninit, workgroup)")
+            }
         })
         .collect::<Result<_>>()?;
     let checks: Vec<bool> = a
@@ -108,7 +112,8 @@ pub fn run(
         let has_stack = accel_name.gpu_walk().is_ok_and(|w| w.max_stack > 0);
         for &(scheme, distribution, workgroup_stack, trusted_shaders, workgroup_size) in &configs {
             // A walk without a stack has one row whatever --stacks says.
-            if workgroup_stack && !has_stack && stacks.contains(&false) {
+            let (workgroup_stack, uninit_stack) = workgroup_stack;
+            if (workgroup_stack || uninit_stack) && !has_stack && stacks.contains(&(false, false)) {
                 continue;
             }
             let cfg = TraceConfig {
@@ -119,6 +124,7 @@ pub fn run(
                 repetitions: a.repetitions.max(1),
                 warmup_seconds: a.warmup,
                 workgroup_stack,
+                uninit_stack,
                 trusted_shaders,
                 workgroup_size,
                 ..TraceConfig::default()

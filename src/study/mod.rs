@@ -99,8 +99,9 @@ pub struct AccelStudyArgs {
     #[arg(long, default_value_t = 8)]
     pub leaf_list: u32,
     /// GPU: where the walks keep their stack, comma-separated: private (a per-invocation
-    /// array, which WGSL zero-initialises when the invocation starts) or workgroup
-    /// (workgroup memory, left uninitialised).
+    /// array, which WGSL zero-initialises when the invocation starts), uninit (the same
+    /// array left uninitialised: the kernel goes to the driver as SPIR-V, which needs the
+    /// adapter's passthrough feature) or workgroup (workgroup memory, left uninitialised).
     #[arg(long, value_delimiter = ',', default_value = "private")]
     pub stacks: Vec<String>,
     /// GPU: shader runtime checks, comma-separated: on (wgpu's bounds checks) or off

@@ -144,6 +144,10 @@ pub enum StackMemory {
     Workgroup { lanes: u32 },
 }
 
+/// The private stack's variable in the generated `walk_stack` module (a kernel may leave it
+/// uninitialised: [`raytrace::TraceConfig::uninit_stack`]).
+pub const WALK_STACK_VAR: &str = "walk_stack_mem";
+
 /// The generated `walk_stack` module: `WALK_STACK` entries of `vec2<u32>` per walk behind
 /// `stack_get(w, k)` / `stack_set(w, k, v)` on the layout's `TravWalk` (whose `stack`
 /// member is a `WalkStack`); the layouts' walks touch their stack only through these.

@@ -22,6 +22,7 @@ use std::time::Instant;
 use rayflow_accel::{Hit, RaySet};
 use rayflow_pipeline::gpu::arena::{entry_wgsl, Distribution};
 use rayflow_pipeline::gpu::executor::{create_pipeline, create_pipeline_with};
+use rayflow_pipeline::gpu::spirv::{create_pipeline_spirv, SpirvOptions};
 use rayflow_pipeline::gpu::timestamps::Timestamps;
 use rayflow_pipeline::gpu::{layout_entries, validate_wgsl, BindKind, GpuContext, GpuError};
 use rayflow_pipeline::gpu::{wgpu, GpuResourceSet};
@@ -63,6 +64,11 @@ pub struct TraceConfig {
     /// holds as many entries as the tree is deep. Ignored (turned off) for a walk without
     /// a stack (the stackless BVH2).
     pub workgroup_stack: bool,
+    /// The walk's private stack without WGSL's zero-fill at the start of each invocation:
+    /// the module goes to the driver as SPIR-V with that initialiser removed
+    /// (rayflow_pipeline's spirv.rs; needs `Features::PASSTHROUGH_SHADERS`). The walk writes
+    /// every entry before it reads it. Ignored with `workgroup_stack` or without a stack.
+    pub uninit_stack: bool,
 }
 
 impl Default for TraceConfig {
@@ -80,6 +86,7 @@ impl Default for TraceConfig {
             rounds_per_sync: 8,
             max_chunk: 0,
             workgroup_stack: false,
+            uninit_stack: false,
             warmup_seconds: 0.0,
         }
     }
@@ -111,6 +118,8 @@ impl TraceConfig {
         };
         let stack = if self.workgroup_stack {
             "/wg-stack"
+        } else if self.uninit_stack {
+            "/uninit-stack"
         } else {
             ""
         };
@@ -293,14 +302,30 @@ fn module_const(m: &wgpu::naga::Module, name: &str) -> Option<u32> {
 }
 
 /// Tracing kernels leave workgroup memory uninitialised: they write every workgroup word
-/// (the stack, the entry point's counters) before reading it.
+/// (the stack, the entry point's counters) before reading it; with `uninit_stack`, the
+/// private stack too (the walk_stack module's `walk_stack_mem`).
 fn tracing_pipeline(
     ctx: &GpuContext,
     label: &str,
     source: &str,
     layout: &wgpu::PipelineLayout,
     trusted: bool,
+    uninit_stack: bool,
 ) -> Result<wgpu::ComputePipeline, GpuError> {
+    if uninit_stack {
+        return create_pipeline_spirv(
+            ctx,
+            label,
+            source,
+            "rayflow_main",
+            layout,
+            &SpirvOptions {
+                trusted,
+                zero_initialize_workgroup_memory: false,
+                uninitialised: &[super::WALK_STACK_VAR],
+            },
+        );
+    }
     create_pipeline_with(ctx, label, source, "rayflow_main", layout, trusted, false)
 }
 
@@ -317,6 +342,7 @@ impl GpuTracer {
         let tables = SceneTables::build_with(res, cfg.accel).map_err(GpuError::Other)?;
         let tables_walk = tables.walk;
         cfg.workgroup_stack &= tables.walk.max_stack > 0;
+        cfg.uninit_stack &= tables.walk.max_stack > 0 && !cfg.workgroup_stack;
         if tables.two_level_layout.is_some() {
             // Its kernels walk a flat accel; the two-level walk is the render stages' only.
             return Err(GpuError::Other(format!(
@@ -496,6 +522,7 @@ impl GpuTracer {
             &src.source,
             &self.pipeline_layout,
             self.cfg.trusted_shaders,
+            self.cfg.uninit_stack,
         )
     }
 

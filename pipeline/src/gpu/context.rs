@@ -267,8 +267,8 @@ impl GpuContext {
         Ok(out)
     }
 
-    /// Open a device on `adapter` with its full limits (lowered where `options` asks) and
-    /// the timestamp features it has.
+    /// Open a device on `adapter` with its full limits (lowered where `options` asks), the
+    /// timestamp features it has and SPIR-V passthrough where it has it.
     pub fn open(
         instance: wgpu::Instance,
         adapter: wgpu::Adapter,
@@ -283,6 +283,9 @@ impl GpuContext {
         if !features.contains(wgpu::Features::TIMESTAMP_QUERY) {
             features = wgpu::Features::empty();
         }
+        // SPIR-V as naga writes it, for the kernels that leave a variable uninitialised
+        // (spirv.rs).
+        features |= adapter.features() & wgpu::Features::PASSTHROUGH_SHADERS;
         let desc = wgpu::DeviceDescriptor {
             label: Some("rayflow"),
             required_features: features,

@@ -78,6 +78,11 @@ pub struct GpuOptions {
     /// Zero the slot arenas in one submission at set-up (see `clear_at_setup`); off leaves
     /// the zero-filling to wgpu, inside the first batch (for comparison).
     pub clear_slots: bool,
+    /// Module-scope `var<private>` variables the stages leave uninitialised (a traversal
+    /// stack written before it is read): the stages then go to the driver as SPIR-V without
+    /// WGSL's zero-fill of those variables ([`super::spirv`]; the device needs SPIR-V
+    /// passthrough). Empty: the WGSL as it is.
+    pub uninitialised_private: Vec<&'static str>,
 }
 
 impl Default for GpuOptions {
@@ -90,6 +95,7 @@ impl Default for GpuOptions {
             persistent_groups: 2048,
             atomic_batch: 256,
             clear_slots: true,
+            uninitialised_private: Vec::new(),
         }
     }
 }
@@ -608,14 +614,29 @@ impl<R> GpuExecutor<R> {
                 stage: name.to_string(),
                 msg,
             })?;
-            let pipeline = create_pipeline(
-                &ctx,
-                name,
-                &composed.source,
-                "rayflow_main",
-                &pipeline_layout,
-                opts.trusted_shaders,
-            )?;
+            let pipeline = if opts.uninitialised_private.is_empty() {
+                create_pipeline(
+                    &ctx,
+                    name,
+                    &composed.source,
+                    "rayflow_main",
+                    &pipeline_layout,
+                    opts.trusted_shaders,
+                )?
+            } else {
+                super::spirv::create_pipeline_spirv(
+                    &ctx,
+                    name,
+                    &composed.source,
+                    "rayflow_main",
+                    &pipeline_layout,
+                    &super::spirv::SpirvOptions {
+                        trusted: opts.trusted_shaders,
+                        zero_initialize_workgroup_memory: true,
+                        uninitialised: &opts.uninitialised_private,
+                    },
+                )?
+            };
             stages.push(StagePipeline {
                 name,
                 pipeline,

@@ -1,5 +1,6 @@
 //! The GPU executor (wgpu): context and adapter selection, slot arenas generated from the
-//! slot declarations, a small WGSL composer, timestamp queries, and the executor that runs
+//! slot declarations, a small WGSL composer, timestamp queries, SPIR-V from naga for kernels
+//! that leave a variable uninitialised, and the executor that runs
 //! a stage graph with the bounce loop on the GPU. Generic over the resources type: the
 //! caller provides bind group 1 ([`GpuResourceSet`]).
 
@@ -10,6 +11,7 @@ pub mod context;
 pub mod error;
 pub mod executor;
 pub mod probe;
+pub mod spirv;
 pub mod timestamps;
 
 pub use arena::{ArenaKind, ArenaLayout};
