@@ -60,9 +60,8 @@ pub struct TraceConfig {
     pub max_chunk: u32,
     /// The walk's stack in workgroup memory (not zero-initialised) instead of private
     /// memory (zero-initialised when the invocation starts, as WGSL initialises every
-    /// `var`). Either way it
-    /// holds as many entries as the tree is deep. Ignored (turned off) for a walk without
-    /// a stack (the stackless BVH2).
+    /// `var`). Either way it holds as many entries as the tree is deep. Ignored (turned
+    /// off) for a walk without a stack (the stackless BVH2).
     pub workgroup_stack: bool,
     /// The walk's private stack without WGSL's zero-fill at the start of each invocation:
     /// the module goes to the driver as SPIR-V with that initialiser removed
