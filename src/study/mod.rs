@@ -416,6 +416,9 @@ mod tests {
             schemes: vec!["fused".into()],
             distributions: vec!["plain".into()],
             leaf_list: 8,
+            stacks: vec!["private".into()],
+            runtime_checks: vec!["on".into()],
+            workgroup_sizes: vec![64],
             warmup: 0.0,
         }
     }
