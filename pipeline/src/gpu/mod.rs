@@ -1,7 +1,8 @@
 //! The GPU executor (wgpu): context and adapter selection, slot arenas generated from the
-//! slot declarations, a small WGSL composer, timestamp queries, and the executor that runs
-//! a stage graph with the bounce loop on the GPU, and the compute passes outside a graph
-//! that are declared by their WGSL ([`pass`]). Generic over the resources type: the
+//! slot declarations, a small WGSL composer, timestamp queries, SPIR-V from naga for kernels
+//! that leave a variable uninitialised, the executor that runs a stage graph with the
+//! bounce loop on the GPU, and the compute passes outside a graph that are declared by
+//! their WGSL ([`pass`]). Generic over the resources type: the
 //! caller provides bind group 1 ([`GpuResourceSet`]).
 
 pub mod arena;
@@ -12,6 +13,7 @@ pub mod error;
 pub mod executor;
 pub mod pass;
 pub mod probe;
+pub mod spirv;
 pub mod timestamps;
 
 pub use arena::{ArenaKind, ArenaLayout};
