@@ -147,11 +147,13 @@ impl Film {
                 for y in by..(by + WEIGHT_BLOCK).min(ht) {
                     for x in bx..(bx + WEIGHT_BLOCK).min(w) {
                         let i = (y * w + x) as usize;
-                        let (Some(vh), Some(vp)) = (variance(&head, i, 0), variance(tail, i, h.from))
+                        let (Some(vh), Some(vp)) =
+                            (variance(&head, i, 0), variance(tail, i, h.from))
                         else {
                             continue;
                         };
-                        let d = head.sum[i] / head.count[i] as f32 - tail.sum[i] / tail.count[i] as f32;
+                        let d =
+                            head.sum[i] / head.count[i] as f32 - tail.sum[i] / tail.count[i] as f32;
                         let y = img.data[i];
                         let (mut dd, mut hh, mut pp) = (0.0, 0.0, 0.0);
                         for c in 0..3 {
@@ -290,7 +292,10 @@ mod tests {
         // Path's 48 samples alone: σ²/48 = 1/576 per pixel.
         let path_alone = (1.0 / 576.0) / (0.25 + REL_MSE_EPS);
         assert!(ew < ep, "biased cache: weighted {ew:.3e}, plain {ep:.3e}");
-        assert!(ew < 1.15 * path_alone, "weighted {ew:.3e}, path alone {path_alone:.3e}");
+        assert!(
+            ew < 1.15 * path_alone,
+            "weighted {ew:.3e}, path alone {path_alone:.3e}"
+        );
 
         // An unbiased cache: no block's difference exceeds the noise, and the image is the
         // plain mean.

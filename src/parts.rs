@@ -120,7 +120,11 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
     let mut seen: BTreeMap<u64, PathBuf> = BTreeMap::new();
     let n = first.film.count.len();
     let mut film = Film::empty(first.film.width, first.film.height);
-    anyhow::ensure!(film.count.len() == n, "{}: a film of {n} pixels", first.exr.display());
+    anyhow::ensure!(
+        film.count.len() == n,
+        "{}: a film of {n} pixels",
+        first.exr.display()
+    );
     let identity = first.identity.clone();
     let count = first.count;
     let mut parts = vec![first];

@@ -568,11 +568,20 @@ mod tests {
         let mut f = f;
         let mut tail = f.clone();
         tail.count.iter_mut().for_each(|c| *c /= 2);
-        f.handed_off = Some(Box::new(crate::film::HandedOff { from: 7, film: tail }));
+        f.handed_off = Some(Box::new(crate::film::HandedOff {
+            from: 7,
+            film: tail,
+        }));
         write_film(&p, &f).unwrap();
         let g = read_film(&p).unwrap();
-        let (ft, gt) = (f.handed_off.as_ref().unwrap(), g.handed_off.as_ref().unwrap());
-        assert_eq!((ft.from, &ft.film.sum, &ft.film.count), (gt.from, &gt.film.sum, &gt.film.count));
+        let (ft, gt) = (
+            f.handed_off.as_ref().unwrap(),
+            g.handed_off.as_ref().unwrap(),
+        );
+        assert_eq!(
+            (ft.from, &ft.film.sum, &ft.film.count),
+            (gt.from, &gt.film.sum, &gt.film.count)
+        );
         assert_eq!(f.sum_even, g.sum_even);
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();

@@ -144,9 +144,16 @@ fn the_hand_off_weighs_the_two_estimates(backend: &str) {
     let backend_key = format!("backend={backend}");
     let sets = ["integrator=hybrid", &backend_key, "cache.path_from=16"];
     let h = render("cornell-teapot", &sets, SIZE, 48);
-    let tail = h.film.handed_off.as_ref().expect("the samples after the hand-off");
+    let tail = h
+        .film
+        .handed_off
+        .as_ref()
+        .expect("the samples after the hand-off");
     assert_eq!(tail.from, 16);
-    assert!(tail.film.count.iter().all(|&c| c == 32), "{backend}: 32 samples after");
+    assert!(
+        tail.film.count.iter().all(|&c| c == 32),
+        "{backend}: 32 samples after"
+    );
     let weighted = rel_mse(&h.film.image(), &r);
     let plain = rel_mse(&h.film.plain_image(), &r);
     let cache_only = rel_mse(&h.film.before(tail).image(), &r);
@@ -154,7 +161,10 @@ fn the_hand_off_weighs_the_two_estimates(backend: &str) {
     eprintln!(
         "{backend}: weighted {weighted:.3e}, plain mean {plain:.3e}, cache samples alone {cache_only:.3e}, path samples alone {path_only:.3e}"
     );
-    assert!(weighted <= plain, "{backend}: weighted {weighted:.3e} > plain mean {plain:.3e}");
+    assert!(
+        weighted <= plain,
+        "{backend}: weighted {weighted:.3e} > plain mean {plain:.3e}"
+    );
     assert!(
         weighted <= 1.1 * cache_only.min(path_only),
         "{backend}: weighted {weighted:.3e}, the better estimate alone {:.3e}",
@@ -176,7 +186,11 @@ fn the_hand_off_weighs_the_two_estimates(backend: &str) {
         return;
     };
     let h = render("cornell-teapot", &coarse, 32, 128 + 512);
-    let tail = h.film.handed_off.as_ref().expect("the samples after the hand-off");
+    let tail = h
+        .film
+        .handed_off
+        .as_ref()
+        .expect("the samples after the hand-off");
     let weighted = rel_mse(&h.film.image(), &r);
     let plain = rel_mse(&h.film.plain_image(), &r);
     let cache_only = rel_mse(&h.film.before(tail).image(), &r);

@@ -192,7 +192,13 @@ mod tests {
     #[test]
     fn every_padded_sets_two_dimensional_samples_are_stratified() {
         let s = Sampler::new(SamplerKind::PaddedSobol, 77, 5);
-        for set in [SET_CAMERA, light_set(0), bsdf_set(0), light_set(3), bsdf_set(7)] {
+        for set in [
+            SET_CAMERA,
+            light_set(0),
+            bsdf_set(0),
+            light_set(3),
+            bsdf_set(7),
+        ] {
             let (a, b) = match set {
                 SET_CAMERA => (0usize, 1usize),
                 _ => (1, 2),
@@ -217,7 +223,11 @@ mod tests {
 
     #[test]
     fn get4_equals_four_gets_for_both_kinds_and_past_the_sobol_range() {
-        for kind in [SamplerKind::Sobol, SamplerKind::PaddedSobol, SamplerKind::Independent] {
+        for kind in [
+            SamplerKind::Sobol,
+            SamplerKind::PaddedSobol,
+            SamplerKind::Independent,
+        ] {
             let s = Sampler::new(kind, 1234, 99);
             for index in [0u32, 1, 7, 1000, 65535, 65536, 200_000] {
                 for set in [0u32, 1, 5, 63, 64, 100] {
