@@ -96,14 +96,7 @@ impl CpuSession {
             per_path: vec![(slots::SHADOW_PER_PATH, variant.shadow.rays as usize)],
         };
         let mut exec = CpuExecutor::new(graph, &sizes);
-        for c in [
-            slots::COUNT_RAYS,
-            slots::COUNT_SHADOW_RAYS,
-            slots::COUNT_BAD_SAMPLES,
-            slots::COUNT_PATHS,
-            slots::COUNT_CACHE_LOOKUPS,
-            slots::COUNT_CACHE_MISSES,
-        ] {
+        for c in slots::CACHE_COUNTERS {
             exec.store.add_counter(c);
         }
         let accel = res.accel.stats().clone();

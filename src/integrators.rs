@@ -21,16 +21,15 @@ use rayflow_kernels::{
     traverse::Traverse,
     SceneResources,
 };
-use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError, StageGraph};
+use rayflow_pipeline::{BounceLoop, GraphSpec, PipelineError};
 
+/// A graph of the kernels, or why the variant cannot have it.
+pub use rayflow_kernels::cache_build::graphs::GraphResult;
 pub use rayflow_kernels::cache_build::graphs::{
     build_gather_graph, build_gbuffer_graph, gather_variant, sector_layout, ward_params,
 };
 use rayflow_kernels::cache_build::graphs::{cache_slots, has_lights};
 use rayflow_scenes::SceneFeatures;
-
-/// A graph of the kernels, or why the variant cannot have it.
-pub type GraphResult = anyhow::Result<StageGraph<SceneResources>>;
 
 /// Build `spec` without the stages the variant removes (`graph.remove`): an unknown name is
 /// an error about that key.

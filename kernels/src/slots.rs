@@ -138,6 +138,17 @@ pub const CACHE_QUERIES: &str = "cache_queries";
 pub const COUNT_CACHE_LOOKUPS: &str = "cache_lookups";
 pub const COUNT_CACHE_MISSES: &str = "cache_misses";
 
+/// The counters of a render with the cache (the CPU store's and the GPU's statistics): rays,
+/// shadow rays, bad samples, paths, cache lookups and misses.
+pub const CACHE_COUNTERS: &[&str] = &[
+    COUNT_RAYS,
+    COUNT_SHADOW_RAYS,
+    COUNT_BAD_SAMPLES,
+    COUNT_PATHS,
+    COUNT_CACHE_LOOKUPS,
+    COUNT_CACHE_MISSES,
+];
+
 pub fn cache_declarations() -> Vec<SlotDecl> {
     vec![
         SlotDecl::stream(

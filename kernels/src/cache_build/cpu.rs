@@ -22,14 +22,7 @@ use crate::slots::{self, NO_MATERIAL};
 use crate::SceneResources;
 
 pub(crate) fn add_counters(exec: &mut CpuExecutor<SceneResources>) {
-    for c in [
-        slots::COUNT_RAYS,
-        slots::COUNT_SHADOW_RAYS,
-        slots::COUNT_BAD_SAMPLES,
-        slots::COUNT_PATHS,
-        slots::COUNT_CACHE_LOOKUPS,
-        slots::COUNT_CACHE_MISSES,
-    ] {
+    for c in slots::CACHE_COUNTERS {
         exec.store.add_counter(c);
     }
 }

@@ -32,14 +32,7 @@ use crate::gpu::gbuffer_io::{GBufferColumns, GBufferIo, GatherPointColumns};
 use crate::{gpu as kgpu, slots, SceneResources};
 
 /// Statistics the direct+cache kernels count on the GPU.
-pub const CACHE_STATS: &[&str] = &[
-    slots::COUNT_RAYS,
-    slots::COUNT_SHADOW_RAYS,
-    slots::COUNT_BAD_SAMPLES,
-    slots::COUNT_PATHS,
-    slots::COUNT_CACHE_LOOKUPS,
-    slots::COUNT_CACHE_MISSES,
-];
+pub const CACHE_STATS: &[&str] = slots::CACHE_COUNTERS;
 
 /// Paths per GPU batch of the cache passes, largest first: the variant's pool on a software
 /// adapter; else 2^23 (a 1024×768 pass of ~19,000 records of 432 sectors in one batch: on
