@@ -74,6 +74,10 @@ pub enum GltfProblem {
         what: String,
         reason: String,
     },
+    /// A `KHR_lights_punctual` light with a value out of range (a negative intensity, cone
+    /// angles out of order or range, a node whose transform gives no direction).
+    #[error("light {light}: {reason}")]
+    Light { light: String, reason: String },
     /// A primitive that is not a triangle list.
     #[error("{mesh} primitive {primitive} has mode {mode}: only triangle lists (mode Triangles) are supported")]
     NotTriangles {

@@ -9,6 +9,8 @@ pub struct SceneFeatures {
     /// Triangles whose material has `ke > 0`.
     pub emissive_triangles: usize,
     pub point_lights: usize,
+    pub spot_lights: usize,
+    pub directional_lights: usize,
     /// Material kinds among the materials that triangles use.
     pub has_diffuse: bool,
     pub has_glossy: bool,
@@ -28,6 +30,13 @@ pub struct SceneFeatures {
     pub has_cutouts: bool,
 }
 
+impl SceneFeatures {
+    /// Point, spot and directional lights: delta lights, which only light sampling reaches.
+    pub fn delta_lights(&self) -> usize {
+        self.point_lights + self.spot_lights + self.directional_lights
+    }
+}
+
 pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
     let g = &scene.geometry;
     let mut used = vec![0usize; scene.materials.len()];
@@ -39,6 +48,8 @@ pub(crate) fn compute(scene: &Scene) -> SceneFeatures {
     let mut f = SceneFeatures {
         triangle_count: g.triangles.len(),
         point_lights: scene.point_lights.len(),
+        spot_lights: scene.spot_lights.len(),
+        directional_lights: scene.directional_lights.len(),
         has_aperture: scene.camera.aperture > 0.0,
         has_motion: g.instancing.has_motion() && scene.camera.shutter[1] > scene.camera.shutter[0],
         instances: g.instancing.instances.len(),

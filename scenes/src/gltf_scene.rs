@@ -1,6 +1,6 @@
 //! glTF 2.0 (`.gltf` with its buffers, and `.glb`): triangle meshes under the node
-//! hierarchy, the first perspective camera (or a named one), `KHR_lights_punctual` point
-//! lights and metallic-roughness materials mapped onto rayflow's [`Material`]
+//! hierarchy, the first perspective camera (or a named one), `KHR_lights_punctual` point,
+//! spot and directional lights and metallic-roughness materials mapped onto rayflow's [`Material`]
 //! (docs/scenes.md gives the mapping).
 //!
 //! The `gltf` crate parses and validates the JSON; buffers and images are read here, and
@@ -20,8 +20,8 @@ use crate::camera::DEFAULT_FILM;
 use crate::error::GltfProblem;
 use crate::material::DEFAULT_IOR;
 use crate::{
-    AlphaMode, Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose,
-    SceneError, Texture, Vec2, Vec3, Wrap,
+    AlphaMode, Camera, DirectionalLight, Geometry, Instance, Material, MaterialKind, ObjectInfo,
+    PointLight, Pose, SceneError, SpotLight, Texture, Vec2, Vec3, Wrap,
 };
 
 /// Extensions whose meaning the loader honours.
@@ -38,6 +38,8 @@ pub(crate) struct GltfData {
     /// The chosen camera and the film it asks for (512 high, its aspect ratio if it has one).
     pub view: Option<(Camera, u32, u32)>,
     pub point_lights: Vec<PointLight>,
+    pub spot_lights: Vec<SpotLight>,
+    pub directional_lights: Vec<DirectionalLight>,
     /// What was approximated or ignored, one line each.
     pub warnings: Vec<String>,
     /// The textures the materials refer to.
@@ -146,7 +148,7 @@ pub(crate) fn load_gltf(
     }
 
     let view = pick_camera(&gltf, &placed, camera).map_err(&fail)?;
-    let point_lights = punctual_lights(&placed, &file, &mut warnings);
+    let lights = punctual_lights(&placed).map_err(&fail)?;
 
     // Meshes: each built once in its own space.
     let mut uses = vec![0usize; gltf.meshes().len()];
@@ -220,7 +222,9 @@ pub(crate) fn load_gltf(
         materials,
         objects,
         view,
-        point_lights,
+        point_lights: lights.point,
+        spot_lights: lights.spot,
+        directional_lights: lights.directional,
         warnings,
         textures,
     })
@@ -868,39 +872,79 @@ fn pick_camera(
     Ok(Some((camera, width, height)))
 }
 
-/// `KHR_lights_punctual` point lights at their nodes; spot and directional lights are
-/// skipped with a warning (rayflow's light sampler has point and area lights only).
-fn punctual_lights(
-    placed: &[(gltf::Node, Affine3A)],
-    file: &str,
-    warnings: &mut Vec<String>,
-) -> Vec<PointLight> {
-    let mut lights = Vec::new();
-    let mut skipped = Vec::new();
+/// The `KHR_lights_punctual` lights placed by the nodes.
+#[derive(Default)]
+struct PunctualLights {
+    point: Vec<PointLight>,
+    spot: Vec<SpotLight>,
+    directional: Vec<DirectionalLight>,
+}
+
+/// `KHR_lights_punctual` lights at their nodes: a light at the node's origin, spot and
+/// directional lights shining along its −z. glTF gives candela (lm/sr) and lux (lm/m²);
+/// rayflow's intensity (W/sr) and irradiance (W/m²) per channel take the same numbers,
+/// times the light's colour. A negative intensity, spot cone angles out of order or range,
+/// or a transform that maps −z to nothing are errors naming the light.
+fn punctual_lights(placed: &[(gltf::Node, Affine3A)]) -> Result<PunctualLights, GltfProblem> {
+    use gltf::khr_lights_punctual::Kind;
+    let mut lights = PunctualLights::default();
     for (node, world) in placed {
         let Some(light) = node.light() else { continue };
-        let label = light
-            .name()
-            .map(|n| format!("'{n}'"))
-            .unwrap_or_else(|| format!("light{}", light.index()));
+        let label = match light.name() {
+            Some(n) => format!("'{n}' (light {}, node {})", light.index(), node_label(node)),
+            None => format!("{} (node {})", light.index(), node_label(node)),
+        };
+        let bad = |reason: String| GltfProblem::Light {
+            light: label.clone(),
+            reason,
+        };
+        let intensity = light.intensity();
+        if !(intensity.is_finite() && intensity >= 0.0) {
+            return Err(bad(format!("intensity {intensity} must be finite and >= 0")));
+        }
+        let color = Vec3::from_array(light.color());
+        if !(color.is_finite() && color.min_element() >= 0.0) {
+            return Err(bad(format!(
+                "color [{}, {}, {}] must be finite and >= 0",
+                color.x, color.y, color.z
+            )));
+        }
+        let position = world.transform_point3(Vec3::ZERO);
+        // Scale does not shape the cone (the spec): only the axis's direction counts.
+        let direction = || {
+            world
+                .transform_vector3(-Vec3::Z)
+                .try_normalize()
+                .ok_or_else(|| bad("the node's transform maps −z to zero: no direction".into()))
+        };
         match light.kind() {
-            gltf::khr_lights_punctual::Kind::Point => lights.push(PointLight {
-                position: world.transform_point3(Vec3::ZERO),
-                // glTF gives candela (lm/sr); rayflow's intensity is radiometric W/sr per
-                // channel, taken as the same number.
-                intensity: Vec3::from_array(light.color()) * light.intensity(),
+            Kind::Point => lights.point.push(PointLight {
+                position,
+                intensity: color * intensity,
             }),
-            gltf::khr_lights_punctual::Kind::Spot { .. } => skipped.push(format!("spot {label}")),
-            gltf::khr_lights_punctual::Kind::Directional => {
-                skipped.push(format!("directional {label}"))
+            Kind::Spot {
+                inner_cone_angle,
+                outer_cone_angle,
+            } => {
+                crate::validate::spot_cone(inner_cone_angle, outer_cone_angle).map_err(|why| {
+                    bad(format!(
+                        "spot.innerConeAngle {inner_cone_angle}, outerConeAngle \
+                         {outer_cone_angle}: {why}"
+                    ))
+                })?;
+                lights.spot.push(SpotLight {
+                    position,
+                    direction: direction()?,
+                    intensity: color * intensity,
+                    inner_angle: inner_cone_angle,
+                    outer_angle: outer_cone_angle,
+                });
             }
+            Kind::Directional => lights.directional.push(DirectionalLight {
+                direction: direction()?,
+                irradiance: color * intensity,
+            }),
         }
     }
-    if !skipped.is_empty() {
-        warnings.push(format!(
-            "{file}: light(s) skipped, only point lights are supported: {}",
-            skipped.join(", ")
-        ));
-    }
-    lights
+    Ok(lights)
 }

@@ -1,6 +1,7 @@
 //! rayflow-scenes: the scene model (camera, materials, flattened world-space triangles,
-//! point lights), loaders for Wavefront OBJ/MTL (also `.obj.gz`), TOML scene files and scene
-//! folders, the built-in scenes, and `SceneFeatures` (what a scene needs from the pipeline).
+//! point, spot and directional lights), loaders for Wavefront OBJ/MTL (also `.obj.gz`), TOML
+//! scene files and scene folders, the built-in scenes, and `SceneFeatures` (what a scene
+//! needs from the pipeline).
 //!
 //! Conventions (DESIGN §6): right-handed, y up; `Ke` is emitted from the front face only,
 //! front = counter-clockwise winding seen from the viewer; reflection is two-sided.
@@ -53,6 +54,17 @@
 //! rotation = 0                      # optional, degrees about +y
 //! [[light]]
 //! type = "point"                    # position, intensity (W/sr)
+//! [[light]]
+//! type = "spot"                     # a point shining into a cone, glTF's smooth falloff
+//! position = [0, 5, 0]
+//! direction = [0, -1, 0]            # the way it shines (any length > 0)
+//! intensity = [100, 100, 100]       # W/sr on the axis
+//! inner_angle = 0                   # degrees from the axis: full intensity inside, optional
+//! outer_angle = 45                  # none beyond; 0 <= inner <= outer <= 90, outer > 0
+//! [[light]]
+//! type = "directional"              # parallel light from infinitely far
+//! direction = [0, -1, 0]            # the way the light travels (any length > 0)
+//! irradiance = [2, 2, 2]            # W/m² on a surface facing the light
 //! [[light]]
 //! type = "quad"                     # two emissive triangles facing cross(edge1, edge2)
 //! corner = [213, 548.7, 227]
@@ -165,6 +177,56 @@ pub struct PointLight {
     pub intensity: Vec3,
 }
 
+/// A point light that shines into a cone about `direction` (glTF's `KHR_lights_punctual`
+/// spot): `intensity` × [`SpotLight::falloff`] W/sr towards a direction at angle θ from the axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpotLight {
+    pub position: Vec3,
+    /// Unit axis of the cone, the way the light shines.
+    pub direction: Vec3,
+    /// Radiant intensity on the axis, W/sr per channel.
+    pub intensity: Vec3,
+    /// Angles from the axis, radians, 0 ≤ inner ≤ outer ≤ π/2 and outer > 0: full
+    /// intensity inside `inner_angle`, none beyond `outer_angle`.
+    pub inner_angle: f32,
+    pub outer_angle: f32,
+}
+
+impl SpotLight {
+    /// glTF's smooth falloff at cos θ from the axis: with s = 1 / (cos inner − cos outer)
+    /// and o = −cos outer · s (the spec's lightAngleScale and lightAngleOffset),
+    /// clamp(cos θ · s + o, 0, 1)². At inner = outer it is the step at the cone's edge (the
+    /// spec's 1e-3 floor on cos inner − cos outer is a real-time guard left out here).
+    pub fn falloff(&self, cos_theta: f32) -> f32 {
+        spot_falloff(cos_theta, self.outer_angle.cos(), self.inner_angle.cos())
+    }
+}
+
+/// [`SpotLight::falloff`] from the cones' cosines; the kernels evaluate the same
+/// operations (kernels/src/lights.rs, lights.wgsl).
+#[inline]
+pub fn spot_falloff(cos_theta: f32, cos_outer: f32, cos_inner: f32) -> f32 {
+    if cos_theta <= cos_outer {
+        0.0
+    } else if cos_theta >= cos_inner {
+        1.0
+    } else {
+        let scale = 1.0 / (cos_inner - cos_outer);
+        let offset = -cos_outer * scale;
+        let t = (cos_theta * scale + offset).clamp(0.0, 1.0);
+        t * t
+    }
+}
+
+/// Parallel light from infinitely far (glTF's `KHR_lights_punctual` directional).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DirectionalLight {
+    /// Unit direction the light travels, from the light into the scene.
+    pub direction: Vec3,
+    /// Irradiance on a surface facing the light, W/m² per channel.
+    pub irradiance: Vec3,
+}
+
 /// World-space geometry of the whole scene, flattened (transforms applied).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Geometry {
@@ -202,6 +264,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    pub spot_lights: Vec<SpotLight>,
+    pub directional_lights: Vec<DirectionalLight>,
     /// The textures materials refer to.
     pub textures: Vec<Texture>,
     /// Radiance from rays that leave the scene; None: black (the kernels that sample it are

@@ -411,6 +411,8 @@ impl Builder {
             materials: self.materials,
             objects: self.objects,
             point_lights: self.point_lights,
+            spot_lights: Vec::new(),
+            directional_lights: Vec::new(),
             warnings: Vec::new(),
             environment: None,
             textures: Vec::new(),

@@ -1,5 +1,5 @@
 //! TOML scene files: camera, film, meshes (OBJ files, built-ins, generated shapes) with
-//! transforms and material overrides, materials, point and quad lights. Every table denies
+//! transforms and material overrides, materials, point, spot, directional and quad lights. Every table denies
 //! unknown keys; errors name the file and the line. Paths are relative to the TOML file.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -17,8 +17,8 @@ use crate::material::{default_kd, derive_kind, kind_illum, DEFAULT_IOR, DEFAULT_
 use crate::shapes::{box_mesh, uv_sphere};
 use crate::toml_instance::{check_moving_emitters, place_instances, InstanceSpec, Prototypes};
 use crate::{
-    builtins, load_env_map, obj, Camera, Environment, Geometry, Material, MaterialKind, ObjectInfo,
-    PointLight, Scene, SceneError, Texture, Vec3,
+    builtins, load_env_map, obj, Camera, DirectionalLight, Environment, Geometry, Material,
+    MaterialKind, ObjectInfo, PointLight, Scene, SceneError, SpotLight, Texture, Vec3,
 };
 
 #[derive(Deserialize)]
@@ -140,9 +140,16 @@ struct LightSpec {
     #[serde(rename = "type")]
     kind: String,
     name: Option<String>,
-    // point
+    // point, spot
     position: Option<[f32; 3]>,
     intensity: Option<[f32; 3]>,
+    // spot, directional
+    direction: Option<[f32; 3]>,
+    // spot (degrees)
+    inner_angle: Option<f32>,
+    outer_angle: Option<f32>,
+    // directional
+    irradiance: Option<[f32; 3]>,
     // quad
     corner: Option<[f32; 3]>,
     edge1: Option<[f32; 3]>,
@@ -364,6 +371,8 @@ struct Piece {
     /// Camera and film of a built-in or a glTF file.
     view: Option<(Camera, u32, u32)>,
     point_lights: Vec<PointLight>,
+    spot_lights: Vec<SpotLight>,
+    directional_lights: Vec<DirectionalLight>,
     warnings: Vec<String>,
     textures: Vec<Texture>,
 }
@@ -426,6 +435,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 objects: data.objects,
                 view: data.view,
                 point_lights: data.point_lights,
+                spot_lights: data.spot_lights,
+                directional_lights: data.directional_lights,
                 warnings: data.warnings,
                 textures: data.textures,
             }
@@ -441,6 +452,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
                 objects,
                 view: None,
                 point_lights: Vec::new(),
+                spot_lights: Vec::new(),
+                directional_lights: Vec::new(),
                 warnings: Vec::new(),
                 textures,
             }
@@ -464,6 +477,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             objects: scene.objects,
             view: Some((scene.camera, scene.width, scene.height)),
             point_lights: scene.point_lights,
+            spot_lights: scene.spot_lights,
+            directional_lights: scene.directional_lights,
             warnings: scene.warnings,
             textures: scene.textures,
         }
@@ -528,6 +543,8 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
             }],
             view: None,
             point_lights: Vec::new(),
+            spot_lights: Vec::new(),
+            directional_lights: Vec::new(),
             warnings: Vec::new(),
             textures: Vec::new(),
         }
@@ -543,6 +560,122 @@ fn load_mesh(ctx: &Ctx, index: usize, spec: &Spanned<MeshSpec>) -> Result<Piece,
         piece.geometry.transform(t);
     }
     Ok(piece)
+}
+
+/// "light N" or "light 'name'" for errors.
+fn light_label(l: &LightSpec, index: usize) -> String {
+    match &l.name {
+        Some(n) => format!("light '{n}'"),
+        None => format!("light {index}"),
+    }
+}
+
+/// An error unless `l` sets only keys of `allowed` (besides type and name).
+fn only_keys(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    l: &LightSpec,
+    kind: &str,
+    allowed: &[&str],
+) -> Result<(), SceneError> {
+    let set = [
+        ("position", l.position.is_some()),
+        ("intensity", l.intensity.is_some()),
+        ("direction", l.direction.is_some()),
+        ("inner_angle", l.inner_angle.is_some()),
+        ("outer_angle", l.outer_angle.is_some()),
+        ("irradiance", l.irradiance.is_some()),
+        ("corner", l.corner.is_some()),
+        ("edge1", l.edge1.is_some()),
+        ("edge2", l.edge2.is_some()),
+        ("radiance", l.radiance.is_some()),
+    ];
+    let stray: Vec<&str> = set
+        .iter()
+        .filter(|(k, on)| *on && !allowed.contains(k))
+        .map(|(k, _)| *k)
+        .collect();
+    if stray.is_empty() {
+        Ok(())
+    } else {
+        Err(ctx.err(
+            span,
+            format!(
+                "a {kind} light takes {} only, not {}",
+                allowed.join(", "),
+                stray.join(", ")
+            ),
+        ))
+    }
+}
+
+/// A unit direction from a `direction` key: finite and not zero.
+fn light_direction(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    label: &str,
+    d: [f32; 3],
+) -> Result<Vec3, SceneError> {
+    let d = v3(d);
+    match d.try_normalize() {
+        Some(u) if d.is_finite() => Ok(u),
+        _ => Err(ctx.err(
+            span,
+            format!(
+                "{label}: direction [{}, {}, {}] must be finite and not zero",
+                d.x, d.y, d.z
+            ),
+        )),
+    }
+}
+
+fn spot_light(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    label: &str,
+    l: &LightSpec,
+) -> Result<SpotLight, SceneError> {
+    let (Some(p), Some(d), Some(intensity)) = (l.position, l.direction, l.intensity) else {
+        return Err(ctx.err(
+            span,
+            format!("{label}: a spot light needs position, direction and intensity"),
+        ));
+    };
+    check_color(ctx, span, &format!("{label}: intensity"), Some(intensity))?;
+    if !v3(p).is_finite() {
+        return Err(ctx.err(span, format!("{label}: position must be finite")));
+    }
+    let direction = light_direction(ctx, span, label, d)?;
+    let inner = l.inner_angle.unwrap_or(0.0);
+    let outer = l.outer_angle.unwrap_or(45.0);
+    crate::validate::spot_cone(inner.to_radians(), outer.to_radians())
+        .map_err(|why| ctx.err(span, format!("{label}: inner_angle {inner}, outer_angle {outer}: {why}")))?;
+    Ok(SpotLight {
+        position: v3(p),
+        direction,
+        intensity: v3(intensity),
+        inner_angle: inner.to_radians(),
+        outer_angle: outer.to_radians(),
+    })
+}
+
+fn directional_light(
+    ctx: &Ctx,
+    span: &Range<usize>,
+    label: &str,
+    l: &LightSpec,
+) -> Result<DirectionalLight, SceneError> {
+    let (Some(d), Some(irradiance)) = (l.direction, l.irradiance) else {
+        return Err(ctx.err(
+            span,
+            format!("{label}: a directional light needs direction and irradiance"),
+        ));
+    };
+    check_color(ctx, span, &format!("{label}: irradiance"), Some(irradiance))?;
+    Ok(DirectionalLight {
+        direction: light_direction(ctx, span, label, d)?,
+        irradiance: v3(irradiance),
+    })
 }
 
 /// Two emissive triangles (corner, corner+e1, corner+e1+e2, corner+e2), front face along
@@ -597,6 +730,8 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
     let mut standalone: HashMap<&str, u32> = HashMap::new();
     let mut prototypes = Prototypes::default();
     let mut point_lights = Vec::new();
+    let mut spot_lights = Vec::new();
+    let mut directional_lights = Vec::new();
     let mut warnings = Vec::new();
     let mut textures: Vec<Texture> = Vec::new();
 
@@ -604,6 +739,8 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         let piece = load_mesh(&ctx, i, spec)?;
         view = view.or(piece.view);
         point_lights.extend(piece.point_lights);
+        spot_lights.extend(piece.spot_lights);
+        directional_lights.extend(piece.directional_lights);
         warnings.extend(piece.warnings);
         let texture_offset = textures.len() as u32;
         textures.extend(piece.textures);
@@ -657,13 +794,7 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         let (l, span) = (spec.get_ref(), spec.span());
         match l.kind.as_str() {
             "point" => {
-                if l.corner.is_some()
-                    || l.edge1.is_some()
-                    || l.edge2.is_some()
-                    || l.radiance.is_some()
-                {
-                    return Err(ctx.err(&span, "a point light takes position and intensity only"));
-                }
+                only_keys(&ctx, &span, l, "point", &["position", "intensity"])?;
                 let (Some(p), Some(intensity)) = (l.position, l.intensity) else {
                     return Err(ctx.err(&span, "a point light needs position and intensity"));
                 };
@@ -676,13 +807,34 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
                     intensity: v3(intensity),
                 });
             }
+            "spot" => {
+                only_keys(
+                    &ctx,
+                    &span,
+                    l,
+                    "spot",
+                    &[
+                        "position",
+                        "direction",
+                        "intensity",
+                        "inner_angle",
+                        "outer_angle",
+                    ],
+                )?;
+                spot_lights.push(spot_light(&ctx, &span, &light_label(l, i), l)?);
+            }
+            "directional" => {
+                only_keys(&ctx, &span, l, "directional", &["direction", "irradiance"])?;
+                directional_lights.push(directional_light(&ctx, &span, &light_label(l, i), l)?);
+            }
             "quad" => {
-                if l.position.is_some() || l.intensity.is_some() {
-                    return Err(ctx.err(
-                        &span,
-                        "a quad light takes corner, edge1, edge2 and radiance only",
-                    ));
-                }
+                only_keys(
+                    &ctx,
+                    &span,
+                    l,
+                    "quad",
+                    &["corner", "edge1", "edge2", "radiance"],
+                )?;
                 let (g, radiance) = quad_light(&ctx, &span, l)?;
                 let name = l.name.clone().unwrap_or_else(|| format!("quad_light{i}"));
                 let mut m = Material::diffuse(name.clone(), Vec3::ZERO);
@@ -697,7 +849,7 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
             other => {
                 return Err(ctx.err(
                     &span,
-                    format!("unknown light type '{other}' (types: point, quad)"),
+                    format!("unknown light type '{other}' (types: point, spot, directional, quad)"),
                 ))
             }
         }
@@ -779,6 +931,8 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         materials,
         objects,
         point_lights,
+        spot_lights,
+        directional_lights,
         warnings,
         environment,
         textures,

@@ -151,5 +151,48 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             ));
         }
     }
+    let unit = |d: Vec3| finite3(d) && (d.length() - 1.0).abs() < 1e-4;
+    for (i, l) in s.spot_lights.iter().enumerate() {
+        if !(finite3(l.position) && finite3(l.intensity) && l.intensity.min_element() >= 0.0) {
+            return bad(format!(
+                "spot light {i} must have a finite position and a finite intensity >= 0"
+            ));
+        }
+        if !unit(l.direction) {
+            return bad(format!("spot light {i}: direction must be a unit vector"));
+        }
+        if let Err(why) = spot_cone(l.inner_angle, l.outer_angle) {
+            return bad(format!(
+                "spot light {i}: inner angle {} rad, outer angle {} rad: {why}",
+                l.inner_angle, l.outer_angle
+            ));
+        }
+    }
+    for (i, l) in s.directional_lights.iter().enumerate() {
+        if !(finite3(l.irradiance) && l.irradiance.min_element() >= 0.0) {
+            return bad(format!(
+                "directional light {i} must have a finite irradiance >= 0"
+            ));
+        }
+        if !unit(l.direction) {
+            return bad(format!("directional light {i}: direction must be a unit vector"));
+        }
+    }
     Ok(())
+}
+
+/// A spot light's cone in radians: 0 ≤ inner ≤ outer ≤ π/2 and outer > 0 (glTF's range,
+/// with inner = outer allowed: a hard-edged cone).
+pub(crate) fn spot_cone(inner: f32, outer: f32) -> Result<(), &'static str> {
+    if !(inner.is_finite() && outer.is_finite()) {
+        Err("the cone angles must be finite")
+    } else if !(outer > 0.0 && outer <= std::f32::consts::FRAC_PI_2 * (1.0 + 1e-6)) {
+        Err("the outer angle must be in (0, 90] degrees")
+    } else if !(inner >= 0.0) {
+        Err("the inner angle must be >= 0")
+    } else if inner > outer {
+        Err("the inner angle must not exceed the outer angle")
+    } else {
+        Ok(())
+    }
 }

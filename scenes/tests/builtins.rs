@@ -74,6 +74,8 @@ fn cornell() {
             triangle_count: 46,
             emissive_triangles: 2,
             point_lights: 0,
+            spot_lights: 0,
+            directional_lights: 0,
             has_diffuse: true,
             has_glossy: false,
             has_mirror: false,
