@@ -464,6 +464,13 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     }
     h.bytes(format!("{:?}", scene.materials).as_bytes());
     h.bytes(format!("{:?}", scene.point_lights).as_bytes());
+    // Only where present, so the keys of scenes without them stay as they were.
+    if !scene.spot_lights.is_empty() {
+        h.bytes(format!("{:?}", scene.spot_lights).as_bytes());
+    }
+    if !scene.directional_lights.is_empty() {
+        h.bytes(format!("{:?}", scene.directional_lights).as_bytes());
+    }
     h.0
 }
 

@@ -43,7 +43,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuScene",
             size_of::<GpuScene>(),
-            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, _pad2, env_radiance, env_kind, env_cos, env_sin, env_pmf, env_base, env_width, env_height, tex_base, uv_base),
+            fields!(GpuScene; camera, seed_lo, seed_hi, sampler_kind, num_lights, num_triangles, has_normals, scene_abs_max, num_materials, one, light_sampler, light_root, first_directional, env_radiance, env_kind, env_cos, env_sin, env_pmf, env_base, env_width, env_height, tex_base, uv_base, directional_pmf, _pad3, _pad4, _pad5),
         ),
         (
             "GpuTriangle",
@@ -58,7 +58,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuLight",
             size_of::<GpuLight>(),
-            fields!(GpuLight; center, radius, axis, phi, intensity, cdf, cos_theta_o, cos_theta_e, pmf, kind, index, second, _pad0, _pad1),
+            fields!(GpuLight; center, radius, axis, phi, intensity, cdf, cos_theta_o, cos_theta_e, pmf, kind, index, second, cos_outer, cos_inner),
         ),
     ];
     for (name, size, members) in expect {

@@ -84,6 +84,19 @@ impl LightBounds {
         }
     }
 
+    /// A spot light at `position` shining along `direction` (unit): pbrt-v4's
+    /// `SpotLight::Bounds`, θo the inner angle and θe the rest of the outer one.
+    pub fn spot(position: Vec3, direction: Vec3, inner: f32, outer: f32, phi: f32) -> LightBounds {
+        LightBounds {
+            lo: position,
+            hi: position,
+            phi,
+            w: direction,
+            cos_theta_o: inner.cos(),
+            cos_theta_e: (outer - inner).cos(),
+        }
+    }
+
     pub fn centroid(&self) -> Vec3 {
         (self.lo + self.hi) * 0.5
     }

@@ -1,7 +1,14 @@
-//! Light sampling: emissive triangles (power: area × luminance of Ke) and point lights
-//! (power: 4π × luminance of intensity), picked by `lights.sampler`: `power` from one CDF,
-//! `bvh` by importance at the shading point and its normal from a light BVH
-//! ([`crate::light_bvh`]).
+//! Light sampling: emissive triangles (power: area × luminance of Ke), point lights
+//! (power: 4π × luminance of intensity), spot lights (power: the intensity times the
+//! falloff's integral over the sphere, 2π((1 − cos inner) + (cos inner − cos outer)/3)) and
+//! directional lights (power: irradiance × π r², r the radius of the scene's bounding
+//! sphere), picked by `lights.sampler`: `power` from one CDF, `bvh` by importance at the
+//! shading point and its normal from a light BVH ([`crate::light_bvh`]). A directional
+//! light has no position, so the BVH holds the other lights and the directional ones are
+//! picked apart, uniformly, with probability n_dir / (n_dir + 1) (n_dir / n_dir without
+//! other lights), as pbrt-v4's `BVHLightSampler` picks its infinite lights.
+//! Point, spot and directional lights are delta lights: only light sampling reaches them,
+//! so they carry no MIS weight.
 //! An environment ([`crate::environment`]) is picked first, with probability 1/2 beside
 //! other lights and 1 alone (pbrt-v4's BVH light sampler gives its infinite lights the same
 //! share), the other lights by their sampler in the rest; a scene without an environment
@@ -11,7 +18,7 @@
 
 use crate::config::LightSamplerKind;
 use glam::Vec3;
-use rayflow_scenes::Scene;
+use rayflow_scenes::{spot_falloff, Scene};
 
 use crate::environment::EnvLight;
 use crate::frame::{luminance, uniform_triangle};
@@ -22,6 +29,10 @@ pub enum LightRef {
     Triangle(u32),
     /// Index into the scene's point lights.
     Point(u32),
+    /// Index into the scene's spot lights.
+    Spot(u32),
+    /// Index into the scene's directional lights.
+    Directional(u32),
 }
 
 /// One light sample seen from a shading point.
@@ -30,7 +41,8 @@ pub struct LightSample {
     /// Unit direction from the shading point to the light point.
     pub wi: Vec3,
     pub dist: f32,
-    /// Emitted radiance (area lights) or intensity / dist² (point lights).
+    /// Emitted radiance (area lights), intensity × falloff / dist² (point and spot lights) or
+    /// irradiance (directional lights); delta lights' divided by the selection probability.
     pub radiance: Vec3,
     /// Solid-angle pdf including the selection probability; 0 for a delta light.
     pub pdf: f32,
@@ -60,6 +72,11 @@ pub struct LightSampler {
     env: Option<EnvLight>,
     /// The probability of picking the environment (0 without one).
     p_env: f32,
+    /// The directional lights are `lights[first_directional..]`.
+    first_directional: u32,
+    /// `bvh` only: the probability of picking one of the directional lights, which the BVH
+    /// does not hold (0 without them).
+    p_directional: f32,
 }
 
 /// The largest f32 below 1.
@@ -105,10 +122,42 @@ impl LightSampler {
                 bounds.push(LightBounds::point(l.position, p as f32));
             }
         }
+        for (i, l) in scene.spot_lights.iter().enumerate() {
+            let p = spot_power(l.inner_angle, l.outer_angle) * luminance(l.intensity) as f64;
+            if p > 0.0 && p.is_finite() {
+                lights.push(LightRef::Spot(i as u32));
+                power.push(p);
+                bounds.push(LightBounds::spot(
+                    l.position,
+                    l.direction,
+                    l.inner_angle,
+                    l.outer_angle,
+                    p as f32,
+                ));
+            }
+        }
+        let first_directional = lights.len() as u32;
+        if !scene.directional_lights.is_empty() {
+            let r = scene_radius(scene) as f64;
+            let disc = std::f64::consts::PI * r * r;
+            for (i, l) in scene.directional_lights.iter().enumerate() {
+                let p = disc * luminance(l.irradiance) as f64;
+                if p > 0.0 && p.is_finite() {
+                    lights.push(LightRef::Directional(i as u32));
+                    power.push(p);
+                }
+            }
+        }
+        let num_directional = lights.len() as u32 - first_directional;
         let (cdf, pmf) = power_cdf(&power);
         let bvh = match kind {
             LightSamplerKind::Power => None,
             LightSamplerKind::Bvh => Some(LightBvh::build(&bounds)),
+        };
+        let p_directional = match (kind, num_directional, first_directional) {
+            (LightSamplerKind::Power, _, _) | (_, 0, _) => 0.0,
+            (_, _, 0) => 1.0,
+            (_, n, _) => n as f32 / (n + 1) as f32,
         };
         let env = scene
             .environment
@@ -130,7 +179,15 @@ impl LightSampler {
             bvh,
             env,
             p_env,
+            first_directional,
+            p_directional,
         }
+    }
+
+    /// The lights' indices of the directional lights (`first..len`), and (`bvh` only) the
+    /// probability of picking one of them (0 for `power`, whose CDF holds them).
+    pub fn directional(&self) -> (u32, f32) {
+        (self.first_directional, self.p_directional)
     }
 
     pub fn kind(&self) -> LightSamplerKind {
@@ -200,7 +257,18 @@ impl LightSampler {
             return None;
         }
         if let Some(bvh) = &self.bvh {
-            return bvh.select(p, n, u);
+            if self.p_directional == 0.0 {
+                return bvh.select(p, n, u);
+            }
+            let p_dir = self.p_directional;
+            if u < p_dir {
+                let count = self.lights.len() as u32 - self.first_directional;
+                let k = ((u / p_dir * count as f32) as u32).min(count - 1);
+                return Some((self.first_directional + k, p_dir / count as f32));
+            }
+            let u = ((u - p_dir) / (1.0 - p_dir)).min(ONE_MINUS_EPSILON);
+            let (k, pmf) = bvh.select(p, n, u)?;
+            return Some((k, pmf * (1.0 - p_dir)));
         }
         let k = self
             .cdf
@@ -214,7 +282,12 @@ impl LightSampler {
     #[inline]
     pub fn selection_pmf(&self, p: Vec3, n: Vec3, k: u32) -> f32 {
         match &self.bvh {
-            Some(bvh) => bvh.pmf(p, n, k),
+            Some(_) if k >= self.lights.len() as u32 => 0.0,
+            Some(_) if k >= self.first_directional => {
+                self.p_directional / (self.lights.len() as u32 - self.first_directional) as f32
+            }
+            Some(bvh) if self.p_directional == 0.0 => bvh.pmf(p, n, k),
+            Some(bvh) => bvh.pmf(p, n, k) * (1.0 - self.p_directional),
             None => self.pmf.get(k as usize).copied().unwrap_or(0.0),
         }
     }
@@ -330,8 +403,71 @@ impl LightSampler {
                     delta: true,
                 })
             }
+            LightRef::Spot(i) => {
+                let l = &scene.spot_lights[i as usize];
+                let d = l.position - p;
+                let dist2 = d.length_squared();
+                if dist2 <= 0.0 {
+                    return None;
+                }
+                let dist = dist2.sqrt();
+                let wi = d / dist;
+                // The cosine between the axis and the direction from the light to p.
+                let cos_theta = -dot3(wi, l.direction);
+                let falloff = spot_falloff(cos_theta, l.outer_angle.cos(), l.inner_angle.cos());
+                if falloff <= 0.0 {
+                    return None;
+                }
+                Some(LightSample {
+                    wi,
+                    dist,
+                    radiance: l.intensity * (falloff / (dist2 * pmf)),
+                    pdf: 0.0,
+                    point: l.position,
+                    light_normal: -wi,
+                    delta: true,
+                })
+            }
+            LightRef::Directional(i) => {
+                let l = &scene.directional_lights[i as usize];
+                // Beyond everything, as the environment is: the shadow ray is unbounded.
+                let wi = -l.direction;
+                Some(LightSample {
+                    wi,
+                    dist: f32::INFINITY,
+                    radiance: l.irradiance / pmf,
+                    pdf: 0.0,
+                    point: p + wi,
+                    light_normal: l.direction,
+                    delta: true,
+                })
+            }
         }
     }
+}
+
+/// The integral of a spot light's falloff over the sphere (its power per unit axial
+/// intensity): 2π(1 − cos inner) inside the inner cone plus 2π(cos inner − cos outer)/3 for
+/// the squared linear ramp in cos θ between the cones.
+pub fn spot_power(inner: f32, outer: f32) -> f64 {
+    let (ci, co) = ((inner as f64).cos(), (outer as f64).cos());
+    2.0 * std::f64::consts::PI * ((1.0 - ci) + (ci - co) / 3.0)
+}
+
+/// The radius of the scene's bounding sphere (half the diagonal of its triangles' box): a
+/// directional light's power is its irradiance over the disc it crosses.
+pub fn scene_radius(scene: &Scene) -> f32 {
+    match scene.geometry.bounds() {
+        Some((lo, hi)) => 0.5 * (hi - lo).length(),
+        None => 0.0,
+    }
+}
+
+/// x·x + y·y + z·z in the order WGSL's dot3 uses (frame.wgsl), so that the CPU and the GPU
+/// put the same points inside a spot light's cone.
+#[inline]
+fn dot3(a: Vec3, b: Vec3) -> f32 {
+    a.x * b.x + a.y * b.y + a.z * b.z
 }
 
 /// Inclusive prefix sums of `power` normalised to end at exactly 1 (f64 sums, f32

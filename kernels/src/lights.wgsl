@@ -1,10 +1,14 @@
-// lights: emissive triangles and point lights, picked as scene.light_sampler says: by power
+// lights: emissive triangles, point, spot and directional lights, picked as
+// scene.light_sampler says: by power
 // from one CDF, or by importance at the shading point and its normal down the light BVH
 // (mirrors lights.rs and light_bvh.rs with the same arithmetic; the table is encoded from
 // the CPU's LightSampler by kernels/src/gpu/upload.rs: records 0..num_lights are the
 // lights, the BVH's interior nodes follow, scene.light_root is the root).
 // With ENVIRONMENT (the library's flag for a scene whose environment emits) the environment
 // is picked first with probability scene.env_pmf, the other lights in the rest (lights.rs).
+// SPOT_LIGHTS and DIRECTIONAL_LIGHTS (set for a scene with such lights) compile their code
+// in; with bvh the directional lights, which the BVH does not hold, are picked apart with
+// probability scene.directional_pmf.
 // #import scene
 // #import frame
 // #if ENVIRONMENT
@@ -28,6 +32,10 @@ struct LightSample {
     // #if ENVIRONMENT
     // The environment: no point, the shadow ray is unbounded.
     env: bool,
+    // #endif
+    // #if DIRECTIONAL_LIGHTS
+    // A directional light: no point either, the shadow ray is unbounded.
+    distant: bool,
     // #endif
 }
 
@@ -199,9 +207,50 @@ fn light_bvh_pmf(p: vec3<f32>, nrm: vec3<f32>, trail_in: u32) -> f32 {
     return pmf;
 }
 
+// #if DIRECTIONAL_LIGHTS
+// LightSampler::select with bvh: a directional light (records first_directional..num_lights),
+// uniformly, with probability scene.directional_pmf, else the BVH with u rescaled.
+fn light_select_bvh_directional(p: vec3<f32>, nrm: vec3<f32>, u: f32) -> LightChoice {
+    let p_dir = scene.directional_pmf;
+    if u < p_dir {
+        let count = scene.num_lights - scene.first_directional;
+        var out: LightChoice;
+        out.ok = true;
+        out.light = scene.first_directional + min(u32(u / p_dir * f32(count)), count - 1u);
+        out.pmf = p_dir / f32(count);
+        return out;
+    }
+    var c = light_select_bvh(p, nrm, min((u - p_dir) / (1.0 - p_dir), LIGHT_ONE_MINUS_EPSILON));
+    c.pmf *= 1.0 - p_dir;
+    return c;
+}
+// #endif
+
+// #if SPOT_LIGHTS
+// rayflow_scenes::spot_falloff: glTF's clamp(cos θ · scale + offset, 0, 1)², the step where
+// inner = outer.
+fn light_spot_falloff(cos_theta: f32, cos_outer: f32, cos_inner: f32) -> f32 {
+    if cos_theta <= cos_outer {
+        return 0.0;
+    }
+    if cos_theta >= cos_inner {
+        return 1.0;
+    }
+    let scale = 1.0 / (cos_inner - cos_outer);
+    let offset = -cos_outer * scale;
+    let t = clamp(cos_theta * scale + offset, 0.0, 1.0);
+    return t * t;
+}
+// #endif
+
 // LightSampler::select (nrm: the receiver normal, zero for none; power ignores it).
 fn light_select(p: vec3<f32>, nrm: vec3<f32>, u: f32) -> LightChoice {
     if scene.light_sampler == LIGHT_SAMPLER_BVH {
+        // #if DIRECTIONAL_LIGHTS
+        if scene.directional_pmf > 0.0 {
+            return light_select_bvh_directional(p, nrm, u);
+        }
+        // #endif
         return light_select_bvh(p, nrm, u);
     }
     var out: LightChoice;
@@ -227,6 +276,11 @@ fn light_pdf_triangle_hit(origin: vec3<f32>, nrm: vec3<f32>, tri: u32, dist: f32
         if p == 0.0 {
             return 0.0;
         }
+        // #if DIRECTIONAL_LIGHTS
+        if scene.directional_pmf > 0.0 {
+            p *= 1.0 - scene.directional_pmf;
+        }
+        // #endif
     }
     // #if ENVIRONMENT
     p *= 1.0 - scene.env_pmf;
@@ -238,6 +292,9 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel_in: f32, u: vec2<f32>) -> Li
     var out: LightSample;
     out.ok = false;
     var u_sel = u_sel_in;
+    // #if DIRECTIONAL_LIGHTS
+    out.distant = false;
+    // #endif
     // #if ENVIRONMENT
     out.env = false;
     if u_sel < scene.env_pmf {
@@ -299,7 +356,21 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel_in: f32, u: vec2<f32>) -> Li
         out.delta = false;
         return out;
     }
-    // A point light's position is its record's center.
+    // #if DIRECTIONAL_LIGHTS
+    if l.kind == LIGHT_DIRECTIONAL {
+        // Beyond everything, as the environment is: the shadow ray is unbounded.
+        out.ok = true;
+        out.distant = true;
+        out.wi = -l.axis;
+        out.dist = 1.0;
+        out.radiance = l.intensity / pmf;
+        out.pdf = 0.0;
+        out.point = p - l.axis;
+        out.delta = true;
+        return out;
+    }
+    // #endif
+    // A point (or spot) light's position is its record's center.
     let d = l.center - p;
     let dist2 = dot3(d, d);
     if dist2 <= 0.0 {
@@ -310,6 +381,17 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel_in: f32, u: vec2<f32>) -> Li
     out.wi = d / dist;
     out.dist = dist;
     out.radiance = l.intensity / (dist2 * pmf);
+    // #if SPOT_LIGHTS
+    if l.kind == LIGHT_SPOT {
+        // The cosine between the axis and the direction from the light to p.
+        let falloff = light_spot_falloff(-dot3(out.wi, l.axis), l.cos_outer, l.cos_inner);
+        if falloff <= 0.0 {
+            out.ok = false;
+            return out;
+        }
+        out.radiance = l.intensity * (falloff / (dist2 * pmf));
+    }
+    // #endif
     out.pdf = 0.0;
     out.point = l.center;
     out.delta = true;

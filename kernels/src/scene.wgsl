@@ -32,7 +32,8 @@ struct GpuScene {
     // lights.sampler: LIGHT_SAMPLER_POWER or LIGHT_SAMPLER_BVH; the light BVH's root record.
     light_sampler: u32,
     light_root: u32,
-    _pad2: u32,
+    // The directional lights are records first_directional..num_lights.
+    first_directional: u32,
     // The environment (environment.wgsl): constant radiance or the map's scale, ENV_* kind,
     // rotation, selection probability, and the map's words in bvh_nodes.
     env_radiance: vec3<f32>,
@@ -46,6 +47,11 @@ struct GpuScene {
     // Texture headers and triangle texture coordinates in bvh_nodes (texture.wgsl).
     tex_base: u32,
     uv_base: u32,
+    // bvh only: the probability of picking a directional light (the BVH does not hold them).
+    directional_pmf: f32,
+    _pad3: u32,
+    _pad4: u32,
+    _pad5: u32,
 }
 
 // 256 Sobol dimensions in sets of 4, 16 direction vectors each (bit-reversed), as in
@@ -105,7 +111,8 @@ struct GpuMaterial {
 }
 
 // One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the
-// lights with their power CDF, the light BVH's interior nodes (LIGHT_NODE) follow; every
+// lights with their power CDF (a directional light: axis = the way it travels, intensity =
+// its irradiance), the light BVH's interior nodes (LIGHT_NODE) follow; every
 // record carries the bounds light_importance reads (light_bvh.rs's LightNode).
 struct GpuLight {
     center: vec3<f32>,
@@ -118,11 +125,13 @@ struct GpuLight {
     cos_theta_e: f32,
     pmf: f32,
     kind: u32,
-    // A light's triangle / point-light index; a node's first child record.
+    // A light's triangle / point-, spot- or directional-light index; a node's first child
+    // record.
     index: u32,
     second: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // A spot light's cone (its axis is `axis`): cosines of the outer and inner angles.
+    cos_outer: f32,
+    cos_inner: f32,
 }
 
 @group(1) @binding(0) var<uniform> scene: GpuScene;
@@ -140,6 +149,8 @@ const MISS_PRIM: u32 = 0xffffffffu;
 const LIGHT_TRIANGLE: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
 const LIGHT_NODE: u32 = 2u;
+const LIGHT_SPOT: u32 = 3u;
+const LIGHT_DIRECTIONAL: u32 = 4u;
 const LIGHT_SAMPLER_POWER: u32 = 0u;
 const LIGHT_SAMPLER_BVH: u32 = 1u;
 const ALPHA_OPAQUE: u32 = 0u;

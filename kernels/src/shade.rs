@@ -31,9 +31,9 @@ pub struct Shade {
 
 impl Shade {
     pub fn for_scene(f: &SceneFeatures, v: &Variant) -> Shade {
-        let direct = f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment;
-        // Only area emitters and the environment can be reached by BSDF sampling; point
-        // lights cannot.
+        let direct = f.emissive_triangles > 0 || f.delta_lights() > 0 || f.has_environment;
+        // Only area emitters and the environment can be reached by BSDF sampling; point,
+        // spot and directional lights cannot.
         let mis = direct
             && (f.emissive_triangles > 0 || f.has_environment)
             && v.integrator != Integrator::Direct;

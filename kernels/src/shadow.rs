@@ -47,9 +47,10 @@ impl Stage<SceneResources> for Shadow {
         ]
     }
     fn needed(&self, f: &SceneFeatures) -> Need {
-        if f.emissive_triangles == 0 && f.point_lights == 0 && !f.has_environment {
+        if f.emissive_triangles == 0 && f.delta_lights() == 0 && !f.has_environment {
             Need::No(
-                "the scene has no emitters, no point lights and no environment: nothing to sample"
+                "the scene has no emitters, no point, spot or directional lights and no \
+                 environment: nothing to sample"
                     .into(),
             )
         } else {
@@ -136,8 +137,8 @@ impl Stage<SceneResources> for Shadow {
                             // Reflection only: the light must be on wo's side of the surface.
                             if ls.wi.dot(n_front) > 0.0 {
                                 let o = offset_ray_origin_tri(x, n_front, ng[p].w);
-                                // The environment lies beyond everything: its ray is
-                                // unbounded.
+                                // The environment and directional lights lie beyond
+                                // everything: their rays are unbounded.
                                 let (wi, dist, tmax) = if ls.dist.is_infinite() {
                                     (ls.wi, 1.0, f32::INFINITY)
                                 } else {

@@ -58,6 +58,14 @@ fn shadow_kernel(i: u32) {
                     tmax = f32_inf();
                 }
                 // #endif
+                // #if DIRECTIONAL_LIGHTS
+                // So do directional lights.
+                if ls.distant {
+                    dist = 1.0;
+                    wi = ls.wi;
+                    tmax = f32_inf();
+                }
+                // #endif
                 if dist > 0.0 && is_finite(dist) {
                     var blocked = bvh_occluded_at(o, 0.0, wi, tmax, paths_time(p));
                     // #if ALPHA

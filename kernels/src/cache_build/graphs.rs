@@ -74,9 +74,9 @@ pub fn gather_variant(variant: &Variant) -> Variant {
     v
 }
 
-/// Light sampling present: emitters or point lights.
+/// Light sampling present: emitters, delta lights or an emitting environment.
 pub fn has_lights(f: &SceneFeatures) -> bool {
-    f.emissive_triangles > 0 || f.point_lights > 0 || f.has_environment
+    f.emissive_triangles > 0 || f.delta_lights() > 0 || f.has_environment
 }
 
 /// The cache's G-buffer pass: one camera ray per pixel, its first hit kept per pixel.

@@ -42,7 +42,8 @@ pub struct GpuScene {
     pub light_sampler: u32,
     /// The light BVH's root record in `lights` (bvh only).
     pub light_root: u32,
-    pub _pad2: u32,
+    /// The directional lights' first record: they are records `first_directional..num_lights`.
+    pub first_directional: u32,
     /// The environment's constant radiance, or its map's scale (environment.wgsl).
     pub env_radiance: [f32; 3],
     /// `environment::ENV_NONE`, `ENV_CONSTANT` or `ENV_MAP`.
@@ -60,6 +61,12 @@ pub struct GpuScene {
     pub tex_base: u32,
     /// The triangles' texture-coordinate words' first word in `bvh_nodes`.
     pub uv_base: u32,
+    /// `bvh` only: the probability of picking a directional light, which the light BVH does
+    /// not hold (0 without one, and for `power`, whose CDF holds them).
+    pub directional_pmf: f32,
+    pub _pad3: u32,
+    pub _pad4: u32,
+    pub _pad5: u32,
 }
 
 /// A triangle in the scene's original order.
@@ -121,10 +128,11 @@ pub struct GpuLight {
     /// Bounding sphere; a point light's position (radius 0).
     pub center: [f32; 3],
     pub radius: f32,
-    /// Emission cone axis and bounded power.
+    /// Emission cone axis and bounded power; a spot light's axis, the way a directional
+    /// light travels.
     pub axis: [f32; 3],
     pub phi: f32,
-    /// A point light's intensity.
+    /// A point or spot light's intensity (W/sr), a directional light's irradiance (W/m²).
     pub intensity: [f32; 3],
     /// Power CDF (inclusive prefix sum), lights only.
     pub cdf: f32,
@@ -132,26 +140,31 @@ pub struct GpuLight {
     pub cos_theta_e: f32,
     /// Selection probability by power, lights only.
     pub pmf: f32,
-    /// [`LIGHT_TRIANGLE`], [`LIGHT_POINT`] or [`LIGHT_NODE`].
+    /// [`LIGHT_TRIANGLE`], [`LIGHT_POINT`], [`LIGHT_SPOT`], [`LIGHT_DIRECTIONAL`] or
+    /// [`LIGHT_NODE`].
     pub kind: u32,
-    /// A light's triangle or point-light index; a node's first child record.
+    /// A light's index among the scene's triangles or lights of its kind; a node's first
+    /// child record.
     pub index: u32,
     /// A node's second child record.
     pub second: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// A spot light's cone: the cosines of its outer and inner angles.
+    pub cos_outer: f32,
+    pub cos_inner: f32,
 }
 
 pub const LIGHT_TRIANGLE: u32 = 0;
 pub const LIGHT_POINT: u32 = 1;
 /// An interior node of the light BVH.
 pub const LIGHT_NODE: u32 = 2;
+pub const LIGHT_SPOT: u32 = 3;
+pub const LIGHT_DIRECTIONAL: u32 = 4;
 
 pub const LIGHT_SAMPLER_POWER: u32 = 0;
 pub const LIGHT_SAMPLER_BVH: u32 = 1;
 
 const _: () = assert!(std::mem::size_of::<GpuCamera>() == 80);
-const _: () = assert!(std::mem::size_of::<GpuScene>() == 176);
+const _: () = assert!(std::mem::size_of::<GpuScene>() == 192);
 const _: () = assert!(std::mem::size_of::<GpuTriangle>() == 96);
 const _: () = assert!(std::mem::size_of::<GpuMaterial>() == 80);
 const _: () = assert!(std::mem::size_of::<GpuLight>() == 80);

@@ -114,11 +114,16 @@ pub fn sobol_table() -> Vec<[u32; 4]> {
 /// The light records of bind group 1, encoded from the CPU's [`LightSampler`] (one builder
 /// for both): the lights, then the BVH's interior nodes, as lights.wgsl reads them; with
 /// the sampler's code ([`LIGHT_SAMPLER_POWER`] or [`LIGHT_SAMPLER_BVH`]) and the BVH's root.
+/// The directional lights are the last lights, which the BVH does not hold, so its interior
+/// records (and their child links) sit after them, shifted by their count.
 /// Each triangle's pmf, area and bit trail go into its [`GpuTriangle`].
 pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u32, u32) {
     let (cdf, pmf) = sampler.power_cdf();
     let bvh = sampler.bvh();
-    let node = |k: usize| bvh.map(|b| b.nodes[k]);
+    let (first_directional, _) = sampler.directional();
+    let shift = sampler.len() as u32 - first_directional;
+    let node = |k: usize| bvh.filter(|_| k < first_directional as usize).map(|b| b.nodes[k]);
+    let record_of = |n: u32| if n >= first_directional { n + shift } else { n };
     let mut records: Vec<GpuLight> = sampler
         .lights()
         .iter()
@@ -139,15 +144,32 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
                     r.center = pl.position.to_array();
                     r.intensity = pl.intensity.to_array();
                 }
+                LightRef::Spot(i) => {
+                    let sl = &scene.spot_lights[i as usize];
+                    r.kind = LIGHT_SPOT;
+                    r.index = i;
+                    r.center = sl.position.to_array();
+                    r.axis = sl.direction.to_array();
+                    r.intensity = sl.intensity.to_array();
+                    r.cos_outer = sl.outer_angle.cos();
+                    r.cos_inner = sl.inner_angle.cos();
+                }
+                LightRef::Directional(i) => {
+                    let dl = &scene.directional_lights[i as usize];
+                    r.kind = LIGHT_DIRECTIONAL;
+                    r.index = i;
+                    r.axis = dl.direction.to_array();
+                    r.intensity = dl.irradiance.to_array();
+                }
             }
             r
         })
         .collect();
     if let Some(b) = bvh {
-        records.extend(b.nodes[records.len()..].iter().map(|n| GpuLight {
+        records.extend(b.nodes[first_directional as usize..].iter().map(|n| GpuLight {
             kind: LIGHT_NODE,
-            index: n.children[0],
-            second: n.children[1],
+            index: record_of(n.children[0]),
+            second: record_of(n.children[1]),
             ..node_record(*n)
         }));
     }
@@ -155,7 +177,12 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
         LightSamplerKind::Power => LIGHT_SAMPLER_POWER,
         LightSamplerKind::Bvh => LIGHT_SAMPLER_BVH,
     };
-    (records, code, bvh.map_or(0, |b| b.root))
+    (
+        records,
+        code,
+        bvh.filter(|b| b.num_lights() > 0)
+            .map_or(0, |b| record_of(b.root)),
+    )
 }
 
 /// The words texture.wgsl reads from word `base` on, and where the triangles' texture
@@ -362,6 +389,8 @@ impl<'a> SceneTables<'a> {
             one: 1.0,
             light_sampler,
             light_root,
+            first_directional: res.lights.directional().0,
+            directional_pmf: res.lights.directional().1,
             tex_base,
             uv_base,
             ..Default::default()
@@ -556,6 +585,13 @@ impl<'a> SceneTables<'a> {
         if self.scene.env_kind != crate::environment::ENV_NONE {
             // Every kernel that samples lights or shades a miss compiles the environment in.
             library.set_flag("ENVIRONMENT");
+        }
+        // Spot and directional lights' code only where the scene has them.
+        if self.lights.iter().any(|l| l.kind == LIGHT_SPOT) {
+            library.set_flag("SPOT_LIGHTS");
+        }
+        if self.lights.iter().any(|l| l.kind == LIGHT_DIRECTIONAL) {
+            library.set_flag("DIRECTIONAL_LIGHTS");
         }
         if self.materials.iter().any(|m| m.alpha_mode != ALPHA_OPAQUE) {
             // Traverse and shadow trace on through cut-out hits.
