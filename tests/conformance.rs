@@ -1,7 +1,7 @@
 //! The conformance suite: one small scene per feature (smooth glass entering, leaving and
 //! reflecting totally inside, mirrors, GGX at three roughnesses, two-sided Lambert, emitters
-//! seen from behind, point and quad lights, the thin lens, moving instances, a furnace per
-//! BSDF), each rendered with `path` at the suite's samples and a fixed seed on the CPU and on
+//! seen from behind, point, spot, directional and quad lights, the thin lens, moving
+//! instances, a furnace per BSDF), each rendered with `path` at the suite's samples and a fixed seed on the CPU and on
 //! the GPU (lavapipe in CI), and held against an independent renderer: Mitsuba 3's reference
 //! of the same scene in tests/data/conformance, made by tests/conformance/make_refs.py, which
 //! also rendered Mitsuba at the test's samples with other seeds (the peer).

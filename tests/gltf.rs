@@ -496,7 +496,7 @@ fn bad_gltf_files_are_errors_naming_the_file_and_what_is_wrong() {
 }
 
 #[test]
-fn unsupported_extensions_and_lights_are_named_in_warnings() {
+fn unsupported_extensions_are_named_in_warnings() {
     let dir = tmp_dir("warn");
     let mut w = small_scene();
     let spot = w.light(json!({ "type": "spot", "name": "torch", "intensity": 1.0, "spot": {} }));
@@ -514,8 +514,11 @@ fn unsupported_extensions_and_lights_are_named_in_warnings() {
     let s = load_scene(p.to_str().unwrap()).unwrap();
     let all = s.warnings.join("\n");
     assert!(all.contains("KHR_materials_sheen"), "{all}");
-    assert!(all.contains("spot 'torch'"), "{all}");
+    // A spot light is a light now (tests/lights.rs), with glTF's default cone.
+    assert!(!all.contains("torch"), "{all}");
     assert!(s.point_lights.is_empty());
+    assert_eq!(s.spot_lights.len(), 1);
+    assert_eq!(s.spot_lights[0].outer_angle, std::f32::consts::FRAC_PI_4);
 }
 
 fn rayflow(args: &[&str]) -> std::process::Output {

@@ -487,3 +487,213 @@ fn power_cdf(power: &[f64]) -> (Vec<f32>, Vec<f32>) {
     }
     (cdf, pmf)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayflow_scenes::{Camera, DirectionalLight, Geometry, PointLight, SpotLight};
+
+    fn scene_with(
+        points: Vec<PointLight>,
+        spots: Vec<SpotLight>,
+        dirs: Vec<DirectionalLight>,
+    ) -> Scene {
+        // One triangle, no emitter: the scene's bounds for the directional lights' power.
+        let geometry = Geometry::from_mesh(
+            vec![Vec3::new(-1.0, 0.0, -1.0), Vec3::new(1.0, 0.0, -1.0), Vec3::Z],
+            Vec::new(),
+            vec![[0, 1, 2]],
+            0,
+            0,
+        );
+        Scene {
+            name: "lights".into(),
+            camera: Camera::look_at(Vec3::new(0.0, 1.0, 5.0), Vec3::ZERO, Vec3::Y, 40.0),
+            width: 8,
+            height: 8,
+            geometry,
+            materials: vec![rayflow_scenes::Material::default_grey()],
+            objects: Vec::new(),
+            point_lights: points,
+            spot_lights: spots,
+            directional_lights: dirs,
+            textures: Vec::new(),
+            environment: None,
+            warnings: Vec::new(),
+        }
+    }
+
+    /// glTF's falloff in f64: clamp((cos θ − cos outer) / (cos inner − cos outer), 0, 1)².
+    fn falloff_f64(cos_theta: f64, inner: f64, outer: f64) -> f64 {
+        let (ci, co) = (inner.cos(), outer.cos());
+        if cos_theta >= ci {
+            return 1.0;
+        }
+        let t = ((cos_theta - co) / (ci - co)).clamp(0.0, 1.0);
+        t * t
+    }
+
+    /// The irradiance a spot light 2 above the plane y = 0, shining straight down, gives
+    /// points at angles θ from its axis: I · falloff(θ) · cos θ / d², with the falloff
+    /// smooth between 20° and 40° (both samplers).
+    #[test]
+    fn spot_irradiance_on_a_plane_follows_the_smooth_falloff() {
+        let (h, inner, outer) = (2.0f64, 20f64.to_radians(), 40f64.to_radians());
+        let intensity = Vec3::new(3.0, 2.0, 1.0);
+        let spot = SpotLight {
+            position: Vec3::new(0.0, h as f32, 0.0),
+            direction: -Vec3::Y,
+            intensity,
+            inner_angle: inner as f32,
+            outer_angle: outer as f32,
+        };
+        for kind in [LightSamplerKind::Power, LightSamplerKind::Bvh] {
+            let scene = scene_with(Vec::new(), vec![spot], Vec::new());
+            let lights = LightSampler::with_kind(&scene, kind);
+            assert_eq!(lights.len(), 1);
+            let mut lit = 0;
+            for deg in [0.0, 10.0, 19.0, 22.0, 25.0, 30.0, 35.0, 38.0, 39.5, 41.0, 60.0] {
+                let theta = (deg as f64).to_radians();
+                let r = h * theta.tan();
+                let x = Vec3::new((r * 0.6) as f32, 0.0, (r * 0.8) as f32);
+                let d2 = h * h + r * r;
+                let cos = h / d2.sqrt();
+                let want = falloff_f64(cos, inner, outer) * cos / d2;
+                let got = lights.sample(&scene, x, Vec3::Y, 0.5, [0.3, 0.7]);
+                if want == 0.0 {
+                    assert!(got.is_none(), "{kind:?}, {deg}°: lit beyond the outer cone");
+                    continue;
+                }
+                let ls = got.unwrap_or_else(|| panic!("{kind:?}, {deg}°: no sample"));
+                assert!(ls.delta && ls.pdf == 0.0);
+                let e = ls.radiance * ls.wi.dot(Vec3::Y);
+                for c in 0..3 {
+                    let want_c = want * intensity[c] as f64;
+                    let rel = (e[c] as f64 - want_c).abs() / want_c;
+                    assert!(
+                        rel < 2e-5,
+                        "{kind:?}, {deg}°, channel {c}: irradiance {} against {want_c} (rel {rel:.1e})",
+                        e[c]
+                    );
+                }
+                lit += 1;
+            }
+            assert_eq!(lit, 9);
+        }
+    }
+
+    /// The falloff's mid-ramp value (cos θ half-way between the cones' cosines) is 1/4, and
+    /// a hard cone (inner = outer) is the step.
+    #[test]
+    fn spot_falloff_is_the_square_of_a_ramp_in_cos_and_a_step_for_a_hard_cone() {
+        let (co, ci) = (40f32.to_radians().cos(), 20f32.to_radians().cos());
+        assert!((spot_falloff(0.5 * (co + ci), co, ci) - 0.25).abs() < 1e-5);
+        assert_eq!(spot_falloff(co, co, ci), 0.0);
+        assert_eq!(spot_falloff(ci, co, ci), 1.0);
+        let c = 30f32.to_radians().cos();
+        assert_eq!(spot_falloff(c + 1e-6, c, c), 1.0);
+        assert_eq!(spot_falloff(c, c, c), 0.0);
+    }
+
+    /// spot_power is the falloff's integral over the sphere (midpoint rule in cos θ).
+    #[test]
+    fn spot_power_is_the_falloffs_integral() {
+        for (inner, outer) in [(0.0f64, 45.0f64), (20.0, 40.0), (30.0, 30.0), (10.0, 90.0)] {
+            let (i, o) = (inner.to_radians(), outer.to_radians());
+            let n = 200_000;
+            let sum: f64 = (0..n)
+                .map(|k| falloff_f64(-1.0 + 2.0 * (k as f64 + 0.5) / n as f64, i, o))
+                .sum();
+            let numeric = 2.0 * std::f64::consts::PI * sum * 2.0 / n as f64;
+            let exact = spot_power(i as f32, o as f32);
+            assert!(
+                (numeric - exact).abs() < 1e-4 * exact,
+                "inner {inner}, outer {outer}: {numeric} against {exact}"
+            );
+        }
+    }
+
+    /// A directional light gives E · cos on any receiver, with an unbounded shadow ray.
+    #[test]
+    fn directional_light_gives_its_irradiance_times_the_cosine() {
+        let direction = Vec3::new(0.3, -1.0, -0.2).normalize();
+        let irradiance = Vec3::new(2.0, 1.5, 1.0);
+        let scene = scene_with(
+            Vec::new(),
+            Vec::new(),
+            vec![DirectionalLight {
+                direction,
+                irradiance,
+            }],
+        );
+        for kind in [LightSamplerKind::Power, LightSamplerKind::Bvh] {
+            let lights = LightSampler::with_kind(&scene, kind);
+            let ls = lights
+                .sample(&scene, Vec3::new(3.0, -2.0, 7.0), Vec3::Y, 0.9, [0.1, 0.2])
+                .unwrap();
+            assert!(ls.delta && ls.dist.is_infinite() && ls.pdf == 0.0);
+            assert_eq!(ls.wi, -direction);
+            let e = ls.radiance * ls.wi.dot(Vec3::Y);
+            assert!((e - irradiance * direction.y.abs()).abs().max_element() < 1e-6);
+        }
+    }
+
+    /// With the BVH, the directional lights are picked apart, each with probability
+    /// 1/(n + 1) beside the BVH's lights, and `selection_pmf` says what `select` returned;
+    /// with `power`, the CDF holds them by irradiance × π r².
+    #[test]
+    fn directional_lights_are_selected_apart_from_the_bvh_and_by_power() {
+        let dir = |d: Vec3, e: f32| DirectionalLight {
+            direction: d.normalize(),
+            irradiance: Vec3::splat(e),
+        };
+        let scene = scene_with(
+            vec![PointLight {
+                position: Vec3::new(0.0, 2.0, 0.0),
+                intensity: Vec3::splat(1.0),
+            }],
+            vec![SpotLight {
+                position: Vec3::new(1.0, 2.0, 0.0),
+                direction: -Vec3::Y,
+                intensity: Vec3::splat(4.0),
+                inner_angle: 0.3,
+                outer_angle: 0.5,
+            }],
+            vec![dir(-Vec3::Y, 1.0), dir(Vec3::new(1.0, -1.0, 0.0), 3.0)],
+        );
+        let bvh = LightSampler::with_kind(&scene, LightSamplerKind::Bvh);
+        assert_eq!(bvh.len(), 4);
+        assert_eq!(bvh.directional(), (2, 2.0 / 3.0));
+        let (p, n) = (Vec3::new(0.5, 0.0, 0.2), Vec3::Y);
+        let mut seen = [0.0f64; 4];
+        let m = 3000;
+        for k in 0..m {
+            let u = (k as f32 + 0.5) / m as f32;
+            let (light, pmf) = bvh.select(p, n, u).unwrap();
+            assert!((pmf - bvh.selection_pmf(p, n, light)).abs() < 1e-6);
+            seen[light as usize] += 1.0 / m as f64;
+        }
+        for k in [2, 3] {
+            assert!((seen[k] - 1.0 / 3.0).abs() < 1e-3, "directional {k}: {seen:?}");
+            assert!((bvh.selection_pmf(p, n, k as u32) - 1.0 / 3.0).abs() < 1e-6);
+        }
+        let bvh_part = bvh.selection_pmf(p, n, 0) + bvh.selection_pmf(p, n, 1);
+        assert!((bvh_part - 1.0 / 3.0).abs() < 1e-5, "{bvh_part}");
+
+        let power = LightSampler::with_kind(&scene, LightSamplerKind::Power);
+        let (_, pmf) = power.power_cdf();
+        let r = scene_radius(&scene) as f64;
+        let disc = std::f64::consts::PI * r * r;
+        let watts = [
+            4.0 * std::f64::consts::PI,
+            4.0 * spot_power(0.3, 0.5),
+            disc,
+            3.0 * disc,
+        ];
+        let total: f64 = watts.iter().sum();
+        for (k, w) in watts.iter().enumerate() {
+            assert!((pmf[k] as f64 - w / total).abs() < 1e-6, "light {k}: {pmf:?}");
+        }
+        assert_eq!(power.directional(), (2, 0.0));
+    }
+}

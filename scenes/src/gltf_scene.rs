@@ -890,9 +890,13 @@ fn punctual_lights(placed: &[(gltf::Node, Affine3A)]) -> Result<PunctualLights, 
     let mut lights = PunctualLights::default();
     for (node, world) in placed {
         let Some(light) = node.light() else { continue };
+        let at = match node.name() {
+            Some(n) => format!("node '{n}'"),
+            None => format!("node {}", node.index()),
+        };
         let label = match light.name() {
-            Some(n) => format!("'{n}' (light {}, node {})", light.index(), node_label(node)),
-            None => format!("{} (node {})", light.index(), node_label(node)),
+            Some(n) => format!("'{n}' (light {}, {at})", light.index()),
+            None => format!("{} ({at})", light.index()),
         };
         let bad = |reason: String| GltfProblem::Light {
             light: label.clone(),

@@ -9,7 +9,8 @@
 
 Each scene of tests/data/conformance/suite.toml is converted from rayflow's TOML scene file
 (the subset the suite uses: box and sphere shapes, OBJ/MTL files, transforms, prototype meshes
-and their instances, TOML materials and MTL overrides, point and quad lights, pinhole or thin
+and their instances, TOML materials and MTL overrides, point, spot, directional and quad
+lights, pinhole or thin
 lens camera, shutter) into a Mitsuba scene that means the same:
 
 - camera: `perspective` (or `thinlens` with `aperture_radius` = rayflow's lens radius
@@ -28,7 +29,12 @@ lens camera, shutter) into a Mitsuba scene that means the same:
   (`int_ior` = ior, `ext_ior` = 1);
 - lights: `Ke` and quad lights are `area` emitters of radiance Ke on the front
   (counter-clockwise) face only, their BSDF black unless the material has Kd; point lights
-  are `point` emitters of intensity (W/sr) as given;
+  are `point` emitters of intensity (W/sr) as given; a spot light is a `spot` of that
+  intensity on the axis, `to_world` turning +z onto its direction, and only a hard-edged
+  cone converts (inner within 1e-4 rad of outer, `beam_width` = `cutoff_angle` = outer):
+  Mitsuba's falloff is linear in the angle between the cones, glTF's (rayflow's) the square
+  of a ramp in cos θ, and both are the step only where the cones meet; a directional light
+  is a `directional` of that `irradiance` (W/m²) travelling along `direction`;
 - textures: an OBJ's `vt` and its MTL's `map_Kd` (with Kd 1) become a `bitmap` reflectance
   (sRGB decoded, bilinear, repeat), the OBJ written with its `vt` as read (both renderers turn
   OBJ's v-up into v-down);
@@ -589,6 +595,24 @@ def mitsuba_scene(scene, fraction, tmp):
     for light in scene.lights:
         if light["type"] == "point":
             d[f"light{len(d)}"] = {"type": "point", "position": [float(x) for x in light["position"]], "intensity": rgb(light["intensity"])}
+        elif light["type"] == "spot":
+            pos = np.asarray(light["position"], float)
+            axis = np.asarray(light["direction"], float)
+            axis = axis / np.linalg.norm(axis)
+            inner, outer = float(light.get("inner_angle", 0.0)), float(light.get("outer_angle", 45.0))
+            if abs(math.radians(outer - inner)) > 1e-4:
+                sys.exit(f"spot light: inner_angle {inner} and outer_angle {outer} differ: only a hard-edged cone converts (Mitsuba's falloff is not glTF's)")
+            up = [0.0, 1.0, 0.0] if abs(axis[1]) < 0.99 else [1.0, 0.0, 0.0]
+            d[f"light{len(d)}"] = {
+                "type": "spot",
+                "to_world": mi.ScalarTransform4f().look_at(origin=pos.tolist(), target=(pos + axis).tolist(), up=up),
+                "intensity": rgb(light["intensity"]),
+                "cutoff_angle": outer,
+                "beam_width": outer,
+            }
+        elif light["type"] == "directional":
+            axis = np.asarray(light["direction"], float)
+            d[f"light{len(d)}"] = {"type": "directional", "direction": (axis / np.linalg.norm(axis)).tolist(), "irradiance": rgb(light["irradiance"])}
         elif light["type"] == "quad":
             c, e1, e2 = (np.asarray(light[k], float) for k in ("corner", "edge1", "edge2"))
             pos = np.array([c, c + e1, c + e1 + e2, c + e2])
