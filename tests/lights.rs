@@ -219,7 +219,13 @@ fn gltf_spot_and_directional_lights_load_as_their_toml_twins() {
     let dir = tmp_dir("load");
     let gltf = load_scene(lit_scene().write_gltf(&dir, "scene").to_str().unwrap()).unwrap();
     let twin = load_scene(toml_twin(&dir).to_str().unwrap()).unwrap();
-    assert!(gltf.warnings.iter().all(|w| !w.contains("light")), "{:?}", gltf.warnings);
+    // Nothing about the lights is skipped or approximated (the only warning is the
+    // materials' mapping).
+    assert!(
+        gltf.warnings.iter().all(|w| w.contains("materials approximated")),
+        "{:?}",
+        gltf.warnings
+    );
     assert_eq!(gltf.spot_lights.len(), 1);
     assert_eq!(gltf.directional_lights.len(), 1);
     assert_eq!(gltf.features(), twin.features());
