@@ -19,7 +19,7 @@ use rayflow::kernels::lights::{LightRef, LightSampler};
 use rayflow::kernels::{KernelSettings, SceneResources};
 use rayflow::pipeline::gpu::bytemuck;
 use rayflow::render::render;
-use rayflow::scenes::{PointLight, Scene, Vec3};
+use rayflow::scenes::{PointLight, Scene, SpotLight, Vec3};
 
 use gpu_common::Rng;
 
@@ -125,6 +125,32 @@ fn random_lights_scene() -> Scene {
     s
 }
 
+/// [`random_lights_scene`] with four spot lights of random positions, axes and cones (some
+/// hard-edged), which the BVH holds with pbrt-v4's spot bounds.
+fn spot_lights_scene() -> Scene {
+    let mut s = random_lights_scene();
+    let mut rng = Rng(7);
+    for k in 0..4 {
+        let position = Vec3::new(
+            25.0 + 500.0 * rng.unit(),
+            100.0 + 440.0 * rng.unit(),
+            25.0 + 500.0 * rng.unit(),
+        );
+        let direction =
+            Vec3::new(rng.unit() - 0.5, -0.2 - rng.unit(), rng.unit() - 0.5).normalize();
+        let outer = 0.15 + 1.3 * rng.unit();
+        let inner = if k % 2 == 0 { outer } else { outer * rng.unit() };
+        s.spot_lights.push(SpotLight {
+            position,
+            direction,
+            intensity: Vec3::splat(20000.0 * (k + 1) as f32),
+            inner_angle: inner,
+            outer_angle: outer,
+        });
+    }
+    s
+}
+
 fn conference() -> Option<Scene> {
     let dir = common::shared_file("scenes/conference")?;
     Some(rayflow::scenes::load_scene(dir.to_str().unwrap()).expect("conference"))
@@ -223,10 +249,20 @@ fn check_pmfs_at(what: &str, scene: &Scene, lights: &LightSampler, p: Vec3, nrm:
 }
 
 /// A light of pmf 0 at `p` must give nothing there: an emissive triangle whose front `p`
-/// cannot see (every point of it sees `p` behind its plane). Point lights always can.
+/// cannot see (every point of it sees `p` behind its plane), or a spot light whose cone
+/// leaves `p` out. Point and directional lights always can.
 fn assert_cannot_reach(what: &str, scene: &Scene, light: LightRef, p: Vec3) {
     match light {
         LightRef::Point(i) => panic!("{what}: point light {i} has pmf 0 at {p}"),
+        LightRef::Directional(i) => panic!("{what}: directional light {i} has pmf 0 at {p}"),
+        LightRef::Spot(i) => {
+            let s = &scene.spot_lights[i as usize];
+            let cos = (p - s.position).normalize().dot(s.direction);
+            assert!(
+                cos <= s.outer_angle.cos() + 1e-4,
+                "{what}: spot light {i} has pmf 0 at {p} but shines towards it"
+            );
+        }
         LightRef::Triangle(t) => {
             let (v, n) = triangle_normal(scene, t);
             let mut rng = Rng(t as u64);
@@ -288,6 +324,11 @@ fn check_pmfs(what: &str, scene: &Scene, points: usize) {
 #[test]
 fn pmfs_match_select_in_a_scene_of_random_emitters() {
     check_pmfs("random emitters", &random_lights_scene(), 40);
+}
+
+#[test]
+fn pmfs_match_select_with_spot_lights() {
+    check_pmfs("spot lights", &spot_lights_scene(), 40);
 }
 
 #[test]
@@ -366,6 +407,11 @@ fn compare_estimators(what: &str, scene: &Scene, points: usize, samples: usize) 
 #[test]
 fn bvh_estimator_agrees_with_power_in_a_scene_of_random_emitters() {
     compare_estimators("random emitters", &random_lights_scene(), 16, 20000);
+}
+
+#[test]
+fn bvh_estimator_agrees_with_power_with_spot_lights() {
+    compare_estimators("spot lights", &spot_lights_scene(), 16, 20000);
 }
 
 #[test]
@@ -546,6 +592,11 @@ fn gpu_select_matches_cpu(what: &str, scene: Scene, points: usize) {
 #[test]
 fn gpu_selection_matches_cpu_random_emitters() {
     gpu_select_matches_cpu("random emitters", random_lights_scene(), 4000);
+}
+
+#[test]
+fn gpu_selection_matches_cpu_with_spot_lights() {
+    gpu_select_matches_cpu("spot lights", spot_lights_scene(), 4000);
 }
 
 #[test]

@@ -567,11 +567,14 @@ mod tests {
                 let ls = got.unwrap_or_else(|| panic!("{kind:?}, {deg}°: no sample"));
                 assert!(ls.delta && ls.pdf == 0.0);
                 let e = ls.radiance * ls.wi.dot(Vec3::Y);
+                // f32 rounding, and near the outer cone the rounding of cos θ (a few 1e-8)
+                // relative to cos θ − cos outer, which the square doubles.
+                let tol = 2e-5 + 4e-7 / (cos - outer.cos()).max(1e-3);
                 for c in 0..3 {
                     let want_c = want * intensity[c] as f64;
                     let rel = (e[c] as f64 - want_c).abs() / want_c;
                     assert!(
-                        rel < 2e-5,
+                        rel < tol,
                         "{kind:?}, {deg}°, channel {c}: irradiance {} against {want_c} (rel {rel:.1e})",
                         e[c]
                     );
