@@ -139,7 +139,11 @@ fn spot_lights_scene() -> Scene {
         let direction =
             Vec3::new(rng.unit() - 0.5, -0.2 - rng.unit(), rng.unit() - 0.5).normalize();
         let outer = 0.15 + 1.3 * rng.unit();
-        let inner = if k % 2 == 0 { outer } else { outer * rng.unit() };
+        let inner = if k % 2 == 0 {
+            outer
+        } else {
+            outer * rng.unit()
+        };
         s.spot_lights.push(SpotLight {
             position,
             direction,

@@ -222,7 +222,9 @@ fn gltf_spot_and_directional_lights_load_as_their_toml_twins() {
     // Nothing about the lights is skipped or approximated (the only warning is the
     // materials' mapping).
     assert!(
-        gltf.warnings.iter().all(|w| w.contains("materials approximated")),
+        gltf.warnings
+            .iter()
+            .all(|w| w.contains("materials approximated")),
         "{:?}",
         gltf.warnings
     );
@@ -272,7 +274,14 @@ fn each_light_alone_lights_the_scene_on_cpu_and_gpu() {
     for (what, s) in [("spot", spot), ("directional", sun)] {
         for sampler in ["power", "bvh"] {
             let cpu = render_on(&s, Backend::Cpu, sampler, 8);
-            let mean = cpu.film.image().data.iter().map(|p| p[1] as f64).sum::<f64>() / 1600.0;
+            let mean = cpu
+                .film
+                .image()
+                .data
+                .iter()
+                .map(|p| p[1] as f64)
+                .sum::<f64>()
+                / 1600.0;
             assert!(mean > 1e-2, "{what} {sampler}: mean {mean}");
             let Some(_ctx) = gpu_or_skip!() else { continue };
             let gpu = render_on(&s, Backend::Gpu, sampler, 8);
@@ -427,7 +436,11 @@ fn bad_gltf_spot_and_directional_lights_are_errors_naming_the_file_and_the_light
             "order",
             json!({ "type": "spot", "name": "torch", "spot": { "innerConeAngle": 0.6, "outerConeAngle": 0.4 } }),
             json!({ "name": "t" }),
-            vec!["light 'torch'", "innerConeAngle 0.6", "must not exceed the outer angle"],
+            vec![
+                "light 'torch'",
+                "innerConeAngle 0.6",
+                "must not exceed the outer angle",
+            ],
         ),
         (
             "wide",
@@ -458,7 +471,10 @@ fn bad_gltf_spot_and_directional_lights_are_errors_naming_the_file_and_the_light
             Ok(_) => panic!("{name}: loaded"),
             Err(e) => e.to_string(),
         };
-        assert!(e.contains(&p.display().to_string()), "{name}: names the file: {e}");
+        assert!(
+            e.contains(&p.display().to_string()),
+            "{name}: names the file: {e}"
+        );
         for n in &needles {
             assert!(e.contains(n), "{name}: error lacks {n:?}: {e}");
         }

@@ -500,7 +500,11 @@ mod tests {
     ) -> Scene {
         // One triangle, no emitter: the scene's bounds for the directional lights' power.
         let geometry = Geometry::from_mesh(
-            vec![Vec3::new(-1.0, 0.0, -1.0), Vec3::new(1.0, 0.0, -1.0), Vec3::Z],
+            vec![
+                Vec3::new(-1.0, 0.0, -1.0),
+                Vec3::new(1.0, 0.0, -1.0),
+                Vec3::Z,
+            ],
             Vec::new(),
             vec![[0, 1, 2]],
             0,
@@ -552,7 +556,9 @@ mod tests {
             let lights = LightSampler::with_kind(&scene, kind);
             assert_eq!(lights.len(), 1);
             let mut lit = 0;
-            for deg in [0.0, 10.0, 19.0, 22.0, 25.0, 30.0, 35.0, 38.0, 39.5, 41.0, 60.0] {
+            for deg in [
+                0.0, 10.0, 19.0, 22.0, 25.0, 30.0, 35.0, 38.0, 39.5, 41.0, 60.0,
+            ] {
                 let theta = (deg as f64).to_radians();
                 let r = h * theta.tan();
                 let x = Vec3::new((r * 0.6) as f32, 0.0, (r * 0.8) as f32);
@@ -677,7 +683,10 @@ mod tests {
             seen[light as usize] += 1.0 / m as f64;
         }
         for k in [2, 3] {
-            assert!((seen[k] - 1.0 / 3.0).abs() < 1e-3, "directional {k}: {seen:?}");
+            assert!(
+                (seen[k] - 1.0 / 3.0).abs() < 1e-3,
+                "directional {k}: {seen:?}"
+            );
             assert!((bvh.selection_pmf(p, n, k as u32) - 1.0 / 3.0).abs() < 1e-6);
         }
         let bvh_part = bvh.selection_pmf(p, n, 0) + bvh.selection_pmf(p, n, 1);
@@ -695,7 +704,10 @@ mod tests {
         ];
         let total: f64 = watts.iter().sum();
         for (k, w) in watts.iter().enumerate() {
-            assert!((pmf[k] as f64 - w / total).abs() < 1e-6, "light {k}: {pmf:?}");
+            assert!(
+                (pmf[k] as f64 - w / total).abs() < 1e-6,
+                "light {k}: {pmf:?}"
+            );
         }
         assert_eq!(power.directional(), (2, 0.0));
     }

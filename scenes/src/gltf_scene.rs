@@ -904,7 +904,9 @@ fn punctual_lights(placed: &[(gltf::Node, Affine3A)]) -> Result<PunctualLights, 
         };
         let intensity = light.intensity();
         if !(intensity.is_finite() && intensity >= 0.0) {
-            return Err(bad(format!("intensity {intensity} must be finite and >= 0")));
+            return Err(bad(format!(
+                "intensity {intensity} must be finite and >= 0"
+            )));
         }
         let color = Vec3::from_array(light.color());
         if !(color.is_finite() && color.min_element() >= 0.0) {

@@ -648,8 +648,12 @@ fn spot_light(
     let direction = light_direction(ctx, span, label, d)?;
     let inner = l.inner_angle.unwrap_or(0.0);
     let outer = l.outer_angle.unwrap_or(45.0);
-    crate::validate::spot_cone(inner.to_radians(), outer.to_radians())
-        .map_err(|why| ctx.err(span, format!("{label}: inner_angle {inner}, outer_angle {outer}: {why}")))?;
+    crate::validate::spot_cone(inner.to_radians(), outer.to_radians()).map_err(|why| {
+        ctx.err(
+            span,
+            format!("{label}: inner_angle {inner}, outer_angle {outer}: {why}"),
+        )
+    })?;
     Ok(SpotLight {
         position: v3(p),
         direction,

@@ -175,7 +175,9 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
             ));
         }
         if !unit(l.direction) {
-            return bad(format!("directional light {i}: direction must be a unit vector"));
+            return bad(format!(
+                "directional light {i}: direction must be a unit vector"
+            ));
         }
     }
     Ok(())

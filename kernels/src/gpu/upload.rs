@@ -122,7 +122,10 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
     let bvh = sampler.bvh();
     let (first_directional, _) = sampler.directional();
     let shift = sampler.len() as u32 - first_directional;
-    let node = |k: usize| bvh.filter(|_| k < first_directional as usize).map(|b| b.nodes[k]);
+    let node = |k: usize| {
+        bvh.filter(|_| k < first_directional as usize)
+            .map(|b| b.nodes[k])
+    };
     let record_of = |n: u32| if n >= first_directional { n + shift } else { n };
     let mut records: Vec<GpuLight> = sampler
         .lights()
@@ -166,12 +169,16 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
         })
         .collect();
     if let Some(b) = bvh {
-        records.extend(b.nodes[first_directional as usize..].iter().map(|n| GpuLight {
-            kind: LIGHT_NODE,
-            index: record_of(n.children[0]),
-            second: record_of(n.children[1]),
-            ..node_record(*n)
-        }));
+        records.extend(
+            b.nodes[first_directional as usize..]
+                .iter()
+                .map(|n| GpuLight {
+                    kind: LIGHT_NODE,
+                    index: record_of(n.children[0]),
+                    second: record_of(n.children[1]),
+                    ..node_record(*n)
+                }),
+        );
     }
     let code = match sampler.kind() {
         LightSamplerKind::Power => LIGHT_SAMPLER_POWER,
