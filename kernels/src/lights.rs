@@ -559,7 +559,7 @@ mod tests {
             for deg in [
                 0.0, 10.0, 19.0, 22.0, 25.0, 30.0, 35.0, 38.0, 39.5, 41.0, 60.0,
             ] {
-                let theta = (deg as f64).to_radians();
+                let theta = f64::to_radians(deg);
                 let r = h * theta.tan();
                 let x = Vec3::new((r * 0.6) as f32, 0.0, (r * 0.8) as f32);
                 let d2 = h * h + r * r;

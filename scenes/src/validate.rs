@@ -190,7 +190,7 @@ pub(crate) fn spot_cone(inner: f32, outer: f32) -> Result<(), &'static str> {
         Err("the cone angles must be finite")
     } else if !(outer > 0.0 && outer <= std::f32::consts::FRAC_PI_2 * (1.0 + 1e-6)) {
         Err("the outer angle must be in (0, 90] degrees")
-    } else if !(inner >= 0.0) {
+    } else if inner < 0.0 {
         Err("the inner angle must be >= 0")
     } else if inner > outer {
         Err("the inner angle must not exceed the outer angle")
