@@ -249,7 +249,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(l.axis), bitcast<u32>(l.phi)));
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(l.intensity), bitcast<u32>(l.cdf)));
         h = fnv(h, vec4<u32>(bitcast<u32>(l.cos_theta_o), bitcast<u32>(l.cos_theta_e), bitcast<u32>(l.pmf), l.kind));
-        h = fnv(h, vec4<u32>(l.index, l.second, l._pad0, l._pad1));
+        h = fnv(h, vec4<u32>(l.index, l.second, bitcast<u32>(l.cos_outer), bitcast<u32>(l.cos_inner)));
         add(4u, h);
     }
     if i == 0u {
