@@ -148,6 +148,12 @@ pub fn generate(
                         virtual_light(u[1], u[2])
                     } else {
                         match lights.sample(scene, p.point, p.normal, u[0], [u[1], u[2]]) {
+                            // The environment and directional lights lie beyond everything:
+                            // their shadow rays are unbounded, as the shadow stage traces them.
+                            Some(ls) if ls.dist.is_infinite() => {
+                                s.push(&Ray::with_range(p.origin, ls.wi, 0.0, f32::INFINITY));
+                                continue;
+                            }
                             Some(ls) => ls.point,
                             None => continue,
                         }
