@@ -24,8 +24,9 @@
 //!   light hit by BSDF sampling without a search; the depth limit keeps it in a `u32`.
 //!
 //! Records: light k is record k (its leaf), interior nodes follow from record n; the GPU
-//! table (kernels/src/gpu/upload.rs) stores them in this order and lights.wgsl walks them
-//! with the same arithmetic.
+//! table (kernels/src/gpu/upload.rs) stores them in this order, with the directional lights
+//! (which the tree does not hold) between the leaves and the interior nodes, and
+//! lights.wgsl walks them with the same arithmetic.
 
 use glam::Vec3;
 
