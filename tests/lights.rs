@@ -480,3 +480,45 @@ fn bad_gltf_spot_and_directional_lights_are_errors_naming_the_file_and_the_light
         }
     }
 }
+
+/// With an emitter beside them (MIS at its hits weighs the light sample's pmf, which with
+/// the BVH leaves the directional lights' share out), the BVH and the power CDF render the
+/// same image in expectation on the CPU, and the GPU agrees with the CPU under the BVH.
+#[test]
+fn with_an_emitter_beside_them_bvh_and_power_agree_and_the_gpu_agrees_with_the_cpu() {
+    let dir = tmp_dir("emitter");
+    let twin = toml_twin(&dir);
+    let mut text = std::fs::read_to_string(&twin).unwrap();
+    text.push_str(
+        "[[light]]\ntype = \"quad\"\ncorner = [-1.5, 2.0, -0.5]\nedge1 = [1.0, 0.0, 0.0]\n\
+         edge2 = [0.0, 0.0, 1.0]\nradiance = [3.0, 3.0, 3.0]\n",
+    );
+    let path = dir.join("with_quad.toml");
+    std::fs::write(&path, text).unwrap();
+    let s = load_scene(path.to_str().unwrap()).unwrap();
+    let f = s.features();
+    assert!(f.emissive_triangles > 0 && f.spot_lights == 1 && f.directional_lights == 1);
+    // The quad faces down (cross(edge1, edge2) = −y), onto the floor.
+    let mean = |r: &RenderReport| {
+        let img = r.film.image();
+        img.data
+            .iter()
+            .map(|p| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64)
+            .sum::<f64>()
+            / img.data.len() as f64
+    };
+    let spp = 64;
+    let power = render_on(&s, Backend::Cpu, "power", spp);
+    let bvh = render_on(&s, Backend::Cpu, "bvh", spp);
+    let sigma = common::mean_luminance_stderr(&power).hypot(common::mean_luminance_stderr(&bvh));
+    let (mp, mb) = (mean(&power), mean(&bvh));
+    eprintln!("power {mp:.6}, bvh {mb:.6}, sigma {sigma:.2e}");
+    assert!(mp > 1e-2, "the image is black");
+    assert!(
+        (mp - mb).abs() <= 4.0 * sigma,
+        "power {mp} and bvh {mb} differ by more than 4 sigma ({sigma})"
+    );
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let gpu = render_on(&s, Backend::Gpu, "bvh", spp);
+    gpu_common::compare_renders("emitter, bvh: gpu vs cpu", &bvh, &gpu);
+}
