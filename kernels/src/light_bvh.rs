@@ -24,8 +24,9 @@
 //!   light hit by BSDF sampling without a search; the depth limit keeps it in a `u32`.
 //!
 //! Records: light k is record k (its leaf), interior nodes follow from record n; the GPU
-//! table (kernels/src/gpu/upload.rs) stores them in this order and lights.wgsl walks them
-//! with the same arithmetic.
+//! table (kernels/src/gpu/upload.rs) stores them in this order, with the directional lights
+//! (which the tree does not hold) between the leaves and the interior nodes, and
+//! lights.wgsl walks them with the same arithmetic.
 
 use glam::Vec3;
 
@@ -81,6 +82,19 @@ impl LightBounds {
             w: Vec3::Z,
             cos_theta_o: -1.0,
             cos_theta_e: 0.0,
+        }
+    }
+
+    /// A spot light at `position` shining along `direction` (unit): pbrt-v4's
+    /// `SpotLight::Bounds`, θo the inner angle and θe the rest of the outer one.
+    pub fn spot(position: Vec3, direction: Vec3, inner: f32, outer: f32, phi: f32) -> LightBounds {
+        LightBounds {
+            lo: position,
+            hi: position,
+            phi,
+            w: direction,
+            cos_theta_o: inner.cos(),
+            cos_theta_e: (outer - inner).cos(),
         }
     }
 
