@@ -53,7 +53,7 @@ fn pod_structs_match_naga_layout() {
         (
             "GpuMaterial",
             size_of::<GpuMaterial>(),
-            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, kd_texture, normal_texture, opacity, alpha_mode, alpha_cutoff, _pad0),
+            fields!(GpuMaterial; kd, kind, ks, alpha, ke, ior, p_spec, emissive, kd_texture, normal_texture, opacity, alpha_mode, alpha_cutoff, texture_record),
         ),
         (
             "GpuLight",

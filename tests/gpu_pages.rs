@@ -240,7 +240,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(m.ks), bitcast<u32>(m.alpha)));
         h = fnv(h, vec4<u32>(bitcast<vec3<u32>>(m.ke), bitcast<u32>(m.ior)));
         h = fnv(h, vec4<u32>(bitcast<u32>(m.p_spec), m.emissive, m.kd_texture, m.normal_texture));
-        h = fnv(h, vec4<u32>(bitcast<u32>(m.opacity), m.alpha_mode, bitcast<u32>(m.alpha_cutoff), m._pad0));
+        h = fnv(h, vec4<u32>(bitcast<u32>(m.opacity), m.alpha_mode, bitcast<u32>(m.alpha_cutoff), m.texture_record));
         add(3u, h);
     }
     if i < count[4] {

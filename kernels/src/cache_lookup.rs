@@ -127,6 +127,7 @@ impl Stage<SceneResources> for CacheLookup {
         let (prim, bary) = (&*prim, &*bary);
         let scene = res.scene.as_ref();
         let schedule = self.schedule;
+        let spread = res.pixel_spread();
         let mut rad = ctx.write::<Vec4>(PATHS, "radiance")?;
         let mut miss = ctx.write::<u32>(CACHE_QUERIES, "miss")?;
         let (rad, miss) = (Scatter::new(&mut rad), Scatter::new(&mut miss));
@@ -158,7 +159,14 @@ impl Stage<SceneResources> for CacheLookup {
                 }
                 match cache.lookup(pos[p].truncate(), n) {
                     Some(e) => {
-                        let kd = crate::texture::hit_kd(scene, m, prim[p], bary[p]);
+                        // As shade reads it: a camera ray's footprint, level 0 after a bounce.
+                        let lod = if depth[p] == 0 {
+                            let t = pos[p].w;
+                            crate::texture::lod_base(scene, prim[p], t, -wo, spread)
+                        } else {
+                            crate::texture::NO_FOOTPRINT
+                        };
+                        let kd = crate::texture::hit_kd(scene, bsdf, m, prim[p], bary[p], lod);
                         let l = thr[p].truncate() * kd * FRAC_1_PI * e.irradiance;
                         // SAFETY: as above.
                         unsafe { *rad.get_mut(p) += l.extend(0.0) };

@@ -174,7 +174,8 @@ fn cache_lookup_kernel(i: u32) {
     }
     var kd = mat.kd;
     // #if TEXTURES
-    kd = texture_hit_kd(mat, hits_prim(p), hits_bary(p));
+    let lod = texture_hit_lod(hits_prim(p), surface_position(p).w, rays_dir_tmax(p).xyz, paths_depth(p));
+    kd = texture_hit_kd(mat, hits_prim(p), hits_bary(p), lod);
     // #endif
     let l = paths_throughput(p).xyz * kd * FRAC_1_PI * r.irradiance;
     set_paths_radiance(p, paths_radiance(p) + vec4<f32>(l, 0.0));

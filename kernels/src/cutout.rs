@@ -10,7 +10,7 @@ use glam::Vec2;
 use rayflow_accel::{Accel, Hit, Ray};
 use rayflow_scenes::{AlphaMode, Scene};
 
-use crate::texture::{hit_uv, sample_bilinear};
+use crate::texture::{hit_uv, sample};
 
 /// How many cut-out surfaces one ray passes at most; past that it stops at the next one.
 pub const MAX_CUTOUTS: u32 = 64;
@@ -47,7 +47,7 @@ pub fn passes_through(scene: &Scene, ray: &Ray, prim: u32, bary: Vec2) -> bool {
     }
     let mut opacity = m.opacity;
     if let Some(t) = m.kd_texture {
-        opacity *= sample_bilinear(&scene.textures[t as usize], hit_uv(scene, prim, bary)).w;
+        opacity *= sample(&scene.textures[t as usize], hit_uv(scene, prim, bary)).w;
     }
     match m.alpha_mode {
         AlphaMode::Opaque => false,

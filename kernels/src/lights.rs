@@ -16,6 +16,7 @@ use rayflow_scenes::Scene;
 use crate::environment::EnvLight;
 use crate::frame::{luminance, uniform_triangle};
 use crate::light_bvh::{LightBounds, LightBvh};
+use crate::texture::{emission_proxy, hit_emission, NO_FOOTPRINT};
 #[derive(Clone, Copy, Debug)]
 pub enum LightRef {
     /// Index into the scene's triangles.
@@ -78,6 +79,11 @@ impl LightSampler {
         let mut bounds = Vec::new();
         let mut tri_area = vec![0.0; g.triangles.len()];
         let mut tri_light = vec![NOT_A_LIGHT; g.triangles.len()];
+        let emission: Vec<Vec3> = scene
+            .materials
+            .iter()
+            .map(|m| emission_proxy(scene, m))
+            .collect();
         for (i, t) in g.triangles.iter().enumerate() {
             let m = &scene.materials[g.tri_material[i] as usize];
             if !m.is_emissive() {
@@ -88,7 +94,9 @@ impl LightSampler {
             let cross = (b - a).cross(c - a);
             let area = 0.5 * cross.length();
             tri_area[i] = area;
-            let p = area * luminance(m.ke);
+            // A textured emitter's power proxy takes the texture's mean; the sample's
+            // radiance is the texture at its point, so any positive proxy is unbiased.
+            let p = area * luminance(emission[g.tri_material[i] as usize]);
             // Zero-area (and overflowing) triangles emit nothing and are no lights.
             if p > 0.0 && p.is_finite() {
                 tri_light[i] = lights.len() as u32;
@@ -301,7 +309,9 @@ impl LightSampler {
                 if cos_l <= 0.0 {
                     return None;
                 }
-                let ke = scene.materials[g.tri_material[t as usize] as usize].ke;
+                // q's barycentrics as the hit's (b, c weights): the emission texture there.
+                let bary = glam::Vec2::new(b1, 1.0 - b0 - b1);
+                let ke = hit_emission(scene, g.tri_material[t as usize], t, bary, NO_FOOTPRINT);
                 Some(LightSample {
                     wi,
                     dist,

@@ -10,6 +10,9 @@
 // #if ENVIRONMENT
 // #import environment
 // #endif
+// #if TEXTURES
+// #import texture
+// #endif
 
 // light_bvh.rs's ZERO_MARGIN, IMPORTANCE_MAX and ONE_MINUS_EPSILON (0x3f7fffff).
 const LIGHT_ZERO_MARGIN: f32 = 1e-5;
@@ -293,7 +296,12 @@ fn light_sample(p: vec3<f32>, nrm: vec3<f32>, u_sel_in: f32, u: vec2<f32>) -> Li
         out.ok = true;
         out.wi = wi;
         out.dist = dist;
+        // #if TEXTURES
+        // q's barycentrics as a hit's (the weights of b and c): the emission texture there.
+        out.radiance = texture_hit_emission(materials_get(tri.material), l.index, vec2<f32>(bb.y, 1.0 - bb.x - bb.y), TEXTURE_NO_FOOTPRINT);
+        // #else
         out.radiance = materials_get(tri.material).ke;
+        // #endif
         out.pdf = pmf * dist2 / (cos_l * area);
         out.point = q;
         out.delta = false;

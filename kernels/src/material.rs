@@ -14,7 +14,7 @@ use crate::hybrid::{continuation, Continuation};
 use crate::resources::SceneResources;
 use crate::sampler::{bsdf_set, Sampler};
 use crate::slots::*;
-use crate::texture::hit_kd;
+use crate::texture::{bsdf_is_textured, hit_bsdf, lod_base, NO_FOOTPRINT};
 
 pub struct Material {
     pub rr: bool,
@@ -175,6 +175,7 @@ impl Stage<SceneResources> for Material {
             let bary = ctx.read::<Vec2>(HITS, "bary")?;
             let (prim, bary) = (&*prim, &*bary);
             let scene = res.scene.as_ref();
+            let spread = res.pixel_spread();
             let (live, pos, ng, ns, mat, pixel, sample) =
                 (&*live, &*pos, &*ng, &*ns, &*mat, &*pixel, &*sample);
             let miss_ref = if self.hybrid {
@@ -214,17 +215,28 @@ impl Stage<SceneResources> for Material {
                             *pfl.get_mut(p) |= flags::DONE;
                             return None;
                         }
+                        let wo = -dir.get_mut(p).truncate();
                         let textured;
-                        let bsdf = if scene.materials[m as usize].kd_texture.is_some() {
-                            textured = crate::bsdf::Bsdf {
-                                kd: hit_kd(scene, m, prim[p], bary[p]),
-                                ..res.bsdfs[m as usize]
+                        let bsdf = if bsdf_is_textured(&scene.materials[m as usize]) {
+                            // As shade reads it: at a camera ray's footprint (t in the
+                            // position's w), level 0 after a bounce.
+                            let lod = if d == 0 {
+                                lod_base(scene, prim[p], pos[p].w, -wo, spread)
+                            } else {
+                                NO_FOOTPRINT
                             };
+                            textured = hit_bsdf(
+                                scene,
+                                &res.bsdfs[m as usize],
+                                m,
+                                prim[p],
+                                bary[p],
+                                lod,
+                            );
                             &textured
                         } else {
                             &res.bsdfs[m as usize]
                         };
-                        let wo = -dir.get_mut(p).truncate();
                         let x = pos[p].truncate();
                         let n_geo = ng[p].truncate();
                         let mut n_sh = ns[p].truncate();

@@ -23,8 +23,8 @@ fn material_kernel(i: u32) {
         return;
     }
     // #if TEXTURES
-    var bsdf = materials_get(m);
-    bsdf.kd = texture_hit_kd(bsdf, hits_prim(p), hits_bary(p));
+    let lod = texture_hit_lod(hits_prim(p), surface_position(p).w, rays_dir_tmax(p).xyz, d);
+    let bsdf = texture_hit_bsdf(materials_get(m), hits_prim(p), hits_bary(p), lod);
     // #else
     let bsdf = materials_get(m);
     // #endif

@@ -23,6 +23,8 @@ pub struct KernelSettings {
     pub light_sampler: LightSamplerKind,
     /// `direct`: no bounce after the first hit.
     pub direct_only: bool,
+    /// `texture.mip`: primary hits read textures at their ray footprint's mip level.
+    pub texture_mips: bool,
 }
 
 impl KernelSettings {
@@ -36,6 +38,7 @@ impl KernelSettings {
             shadow_rays: v.shadow.rays,
             light_sampler: v.lights.sampler,
             direct_only: v.integrator == Integrator::Direct,
+            texture_mips: v.texture.mip,
         }
     }
 }
@@ -67,6 +70,17 @@ impl SceneResources {
             bsdfs,
             camera,
             settings,
+        }
+    }
+
+    /// The spread angle of a camera ray's cone (a pixel's height at unit distance along the
+    /// view axis), what a primary hit's texture lookups filter over (texture.rs's
+    /// `lod_base`); 0, level 0 everywhere, where `texture.mip` is off.
+    pub fn pixel_spread(&self) -> f32 {
+        if self.settings.texture_mips {
+            2.0 * self.camera.tan_half_y / self.camera.height as f32
+        } else {
+            0.0
         }
     }
 }

@@ -101,7 +101,9 @@ struct GpuMaterial {
     opacity: f32,
     alpha_mode: u32,
     alpha_cutoff: f32,
-    _pad0: u32,
+    // The offset from scene.tex_base of its emissive / metallic-roughness texture record, 0
+    // for none (texture.wgsl).
+    texture_record: u32,
 }
 
 // One record of the light table (kernels/src/gpu/types.rs): records 0..num_lights are the

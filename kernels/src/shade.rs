@@ -9,12 +9,13 @@ use crate::config::{Integrator, Variant};
 use rayflow_scenes::SceneFeatures;
 use rayon::prelude::*;
 
-use crate::bsdf::Bsdf;
 use crate::frame::{unpack_normal, Frame};
 use crate::hybrid::{continuation, Continuation};
 use crate::resources::SceneResources;
 use crate::slots::*;
-use crate::texture::hit_kd;
+use crate::texture::{
+    bsdf_is_textured, hit_bsdf, hit_emission, lod_base, material_is_textured, NO_FOOTPRINT,
+};
 
 pub struct Shade {
     pub shadow_rays: u32,
@@ -209,6 +210,7 @@ impl Shade {
         // (On the GPU the library's ENVIRONMENT flag compiles the same branch in.)
         let env = res.lights.environment();
         let direct = self.direct;
+        let spread = res.pixel_spread();
         live.par_iter().with_min_len(128).for_each(|&p| {
             let p = p as usize;
             let m = mat[p];
@@ -238,12 +240,15 @@ impl Shade {
                 return;
             }
             let material = &scene.materials[m as usize];
+            // Textures at a camera ray's footprint; level 0 after a bounce.
+            let lod = if depth[p] == 0 && material_is_textured(material) {
+                lod_base(scene, prim[p], t[p], rdir[p].truncate(), spread)
+            } else {
+                NO_FOOTPRINT
+            };
             let textured;
-            let bsdf = if material.kd_texture.is_some() {
-                textured = Bsdf {
-                    kd: hit_kd(scene, m, prim[p], bary[p]),
-                    ..res.bsdfs[m as usize]
-                };
+            let bsdf = if bsdf_is_textured(material) {
+                textured = hit_bsdf(scene, &res.bsdfs[m as usize], m, prim[p], bary[p], lod);
                 &textured
             } else {
                 &res.bsdfs[m as usize]
@@ -269,7 +274,7 @@ impl Shade {
                             .pdf_triangle_hit(from, n_from, prim[p], t[p], cos_l);
                         power_heuristic(1.0, bpdf[p], s_count as f32, pl)
                     };
-                    l += material.ke * w;
+                    l += hit_emission(scene, m, prim[p], bary[p], lod) * w;
                 }
             }
             // Direct light from the shadow rays.

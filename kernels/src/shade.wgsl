@@ -46,8 +46,8 @@ fn shade_kernel(i: u32) {
         return;
     }
     // #if TEXTURES
-    var mat = materials_get(m);
-    mat.kd = texture_hit_kd(mat, hits_prim(p), hits_bary(p));
+    let lod = texture_hit_lod(hits_prim(p), hits_t(p), rays_dir_tmax(p).xyz, paths_depth(p));
+    let mat = texture_hit_bsdf(materials_get(m), hits_prim(p), hits_bary(p), lod);
     // #else
     let mat = materials_get(m);
     // #endif
@@ -69,7 +69,11 @@ fn shade_kernel(i: u32) {
                 let pl = light_pdf_triangle_hit(origin, n_from, hits_prim(p), hits_t(p), cos_l);
                 w = power_heuristic(1.0, paths_bsdf_pdf(p), f32(SHADOW_RAYS), pl);
             }
+            // #if TEXTURES
+            l += texture_hit_emission(mat, hits_prim(p), hits_bary(p), lod) * w;
+            // #else
             l += mat.ke * w;
+            // #endif
         }
     }
     // #if DIRECT

@@ -1,13 +1,18 @@
 //! Texture lookups at a hit: the texture coordinates interpolated over the hit triangle's
-//! vertices (the hit's barycentrics, which a moving instance's local triangle shares), and
-//! a bilinear filter over the texels with the texture's wrap mode per axis. A material's
-//! `kd_texture` multiplies its `kd` there, and a normal map perturbs the shading normal in
-//! the tangent frame made from the triangle's positions and texture coordinates (generated
+//! vertices (the hit's barycentrics, which a moving instance's local triangle shares), mapped
+//! by the texture's uv transform, and a bilinear filter over the texels with the texture's
+//! wrap mode per axis. A material's `kd_texture` multiplies its `kd` there, its
+//! `emissive_texture` its `ke`, its metallic-roughness texture gives the glossy BSDF of the
+//! metallic and roughness there ([`hit_bsdf`]), and a normal map perturbs the shading normal
+//! in the tangent frame made from the triangle's positions and texture coordinates (generated
 //! tangents: the flattened triangle's, a moving instance's at shutter open). texture.wgsl
 //! mirrors this file.
 
 use glam::{Vec2, Vec3, Vec4};
-use rayflow_scenes::{Scene, Texture, Wrap};
+use rayflow_scenes::{Material, MaterialKind, Scene, Texture, Wrap};
+
+use crate::bsdf::Bsdf;
+use crate::frame::luminance;
 
 /// Texel index `i` of `n` under `wrap`.
 #[inline]
@@ -30,18 +35,99 @@ fn wrap_index(i: i64, n: u32, wrap: Wrap) -> u32 {
 
 /// Bilinear lookup at (u, v), texel centres at (i + ½) / size.
 pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
-    let x = uv.x * t.width as f32 - 0.5;
-    let y = uv.y * t.height as f32 - 0.5;
+    bilinear_level(t, 0, uv)
+}
+
+/// Bilinear lookup in mip level `k` of `t`.
+fn bilinear_level(t: &Texture, k: u32, uv: Vec2) -> Vec4 {
+    let (width, height, texels) = t.level(k);
+    let x = uv.x * width as f32 - 0.5;
+    let y = uv.y * height as f32 - 0.5;
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
     let texel = |i: f32, j: f32| {
-        let xi = wrap_index(i as i64, t.width, t.wrap[0]);
-        let yi = wrap_index(j as i64, t.height, t.wrap[1]);
-        Vec4::from_array(t.texels[(yi * t.width + xi) as usize])
+        let xi = wrap_index(i as i64, width, t.wrap[0]);
+        let yi = wrap_index(j as i64, height, t.wrap[1]);
+        Vec4::from_array(texels[(yi * width + xi) as usize])
     };
     let top = texel(x0, y0).lerp(texel(x0 + 1.0, y0), fx);
     let bottom = texel(x0, y0 + 1.0).lerp(texel(x0 + 1.0, y0 + 1.0), fx);
     top.lerp(bottom, fy)
+}
+
+/// Texture `t` at the hit's texture coordinates `uv` (its transform applied, then bilinear),
+/// at level 0.
+#[inline]
+pub fn sample(t: &Texture, uv: Vec2) -> Vec4 {
+    sample_bilinear(t, t.transform.apply(uv))
+}
+
+/// The level-of-detail of a hit without a footprint: every lookup reads level 0.
+pub const NO_FOOTPRINT: f32 = f32::NEG_INFINITY;
+
+/// The part of a texture lookup's level of detail that does not depend on the texture, at a
+/// hit at distance `t` along unit `dir` on flattened triangle `prim`, for a ray cone that
+/// leaves the camera with spread angle `spread` (its width at distance t is `spread` · t):
+/// log2(width / |cos θ|) + ½ log2(uv area / world area) of the triangle (Akenine-Möller et
+/// al. 2021, "Improved Shader and Texture Level of Detail Using Ray Cones"). A texture adds
+/// ½ log2(its texel count × its transform's area scale) ([`level_of_detail`]), so that a
+/// texel the size of the footprint is level 0. [`NO_FOOTPRINT`] where `spread` is 0 or the
+/// triangle's uv or world area is 0.
+pub fn lod_base(scene: &Scene, prim: u32, t: f32, dir: Vec3, spread: f32) -> f32 {
+    let g = &scene.geometry;
+    if spread <= 0.0 || g.uvs.is_empty() {
+        return NO_FOOTPRINT;
+    }
+    let tri = g.triangles[prim as usize];
+    let [a, b, c] = tri.map(|k| g.positions[k as usize]);
+    let [ua, ub, uc] = tri.map(|k| g.uvs[k as usize]);
+    let cross = (b - a).cross(c - a);
+    let world = cross.length();
+    let (d1, d2) = (ub - ua, uc - ua);
+    let uv = (d1.x * d2.y - d1.y * d2.x).abs();
+    let cos = (cross.dot(dir) / world).abs();
+    let lod = (spread * t / cos).log2() + 0.5 * (uv / world).log2();
+    if lod.is_nan() || uv == 0.0 || world == 0.0 {
+        NO_FOOTPRINT
+    } else {
+        lod
+    }
+}
+
+/// Texture `t`'s level of detail for a hit's [`lod_base`]: the mip level whose texel matches
+/// the footprint, clamped to the chain (fractional: trilinear).
+#[inline]
+pub fn level_of_detail(t: &Texture, lod_base: f32) -> f32 {
+    (lod_base + level_of_detail_term(t)).clamp(0.0, t.mips.len() as f32)
+}
+
+/// Texture `t`'s part of a level of detail: ½ log2(its texel count × its transform's area
+/// scale).
+pub fn level_of_detail_term(t: &Texture) -> f32 {
+    let texels = t.width as f32 * t.height as f32 * t.transform.area_scale();
+    0.5 * texels.log2()
+}
+
+/// Texture `t` at `uv` for a hit's [`lod_base`]: at level 0 where the footprint is no larger
+/// than a texel (exactly [`sample`]), else trilinear between the two levels around its
+/// level of detail.
+#[inline]
+pub fn sample_at(t: &Texture, uv: Vec2, lod_base: f32) -> Vec4 {
+    if lod_base == NO_FOOTPRINT || t.mips.is_empty() {
+        return sample(t, uv);
+    }
+    let lod = level_of_detail(t, lod_base);
+    if lod <= 0.0 {
+        return sample(t, uv);
+    }
+    let uv = t.transform.apply(uv);
+    let k = lod.floor();
+    let fine = bilinear_level(t, k as u32, uv);
+    let f = lod - k;
+    if f == 0.0 {
+        return fine;
+    }
+    fine.lerp(bilinear_level(t, k as u32 + 1, uv), f)
 }
 
 /// Texture coordinates of flattened triangle `prim` at barycentrics (u, v); (0, 0) for a
@@ -57,22 +143,93 @@ pub fn hit_uv(scene: &Scene, prim: u32, bary: Vec2) -> Vec2 {
     a * (1.0 - bary.x - bary.y) + b * bary.x + c * bary.y
 }
 
-/// The diffuse albedo of material `m` at the hit: `kd`, times its texture where it has one.
+/// Whether material `m` reads a texture where it is shaded (its BSDF or its emission): a
+/// hit on it needs its level of detail.
 #[inline]
-pub fn hit_kd(scene: &Scene, m: u32, prim: u32, bary: Vec2) -> Vec3 {
+pub fn material_is_textured(m: &Material) -> bool {
+    bsdf_is_textured(m) || m.emissive_texture.is_some()
+}
+
+/// Whether material `m`'s BSDF varies over its surface (a base colour or
+/// metallic-roughness texture), so that [`hit_bsdf`] must be asked at every hit.
+#[inline]
+pub fn bsdf_is_textured(m: &Material) -> bool {
+    m.kd_texture.is_some() || m.metal_rough.is_some()
+}
+
+/// The BSDF of material `m` at the hit, from `bsdf` (its constant BSDF, `Bsdf::from_material`),
+/// its textures read at the hit's level of detail `lod` ([`lod_base`], or [`NO_FOOTPRINT`]):
+/// with a metallic-roughness texture the glossy mapping of the factors times the texel
+/// (metallic × B, roughness × G: kd = base·(1 − m), ks = mix(0.04, base, m), α = max(r²,
+/// 0.001), the lobe chosen by the luminances of that kd and ks), then kd times the base
+/// colour texture.
+#[inline]
+pub fn hit_bsdf(scene: &Scene, bsdf: &Bsdf, m: u32, prim: u32, bary: Vec2, lod: f32) -> Bsdf {
     let mat = &scene.materials[m as usize];
-    match mat.kd_texture {
-        None => mat.kd,
+    let mut out = *bsdf;
+    if mat.kd_texture.is_none() && mat.metal_rough.is_none() {
+        return out;
+    }
+    let uv = hit_uv(scene, prim, bary);
+    if let Some(mr) = &mat.metal_rough {
+        let texel = sample_at(&scene.textures[mr.texture as usize], uv, lod);
+        let metallic = (mr.metallic * texel.z).clamp(0.0, 1.0);
+        let roughness = (mr.roughness * texel.y).clamp(0.0, 1.0);
+        let kd = mr.base * (1.0 - metallic);
+        let ks = Vec3::splat(0.04).lerp(mr.base, metallic);
+        let (ld, ls) = (luminance(kd), luminance(ks));
+        out = Bsdf {
+            kind: MaterialKind::Glossy,
+            kd,
+            ks,
+            alpha: (roughness * roughness).max(MIN_GLOSSY_ALPHA),
+            p_spec: if ld + ls > 0.0 { ls / (ld + ls) } else { 0.0 },
+            ..out
+        };
+    }
+    if let Some(t) = mat.kd_texture {
+        out.kd *= sample_at(&scene.textures[t as usize], uv, lod).truncate();
+    }
+    out
+}
+
+/// The GGX α a metallic-roughness texture's roughness is held above (glTF's mapping of
+/// docs/scenes.md: below it a factor-only metal is a mirror).
+pub const MIN_GLOSSY_ALPHA: f32 = 1e-3;
+
+/// The diffuse albedo of material `m` at the hit: `kd`, times its texture where it has one
+/// (the metallic-roughness texture's kd where it has one).
+#[inline]
+pub fn hit_kd(scene: &Scene, bsdf: &Bsdf, m: u32, prim: u32, bary: Vec2, lod: f32) -> Vec3 {
+    hit_bsdf(scene, bsdf, m, prim, bary, lod).kd
+}
+
+/// The radiance that stands for material `m`'s emission where one number must (a light's
+/// power for light selection): `ke`, times its emissive texture's mean RGB.
+pub fn emission_proxy(scene: &Scene, m: &Material) -> Vec3 {
+    match m.emissive_texture {
+        None => m.ke,
+        Some(t) => m.ke * scene.textures[t as usize].mean_rgb(),
+    }
+}
+
+/// The radiance material `m` emits at the hit: `ke`, times its emissive texture's RGB where
+/// it has one (at level of detail `lod`).
+#[inline]
+pub fn hit_emission(scene: &Scene, m: u32, prim: u32, bary: Vec2, lod: f32) -> Vec3 {
+    let mat = &scene.materials[m as usize];
+    match mat.emissive_texture {
+        None => mat.ke,
         Some(t) => {
             let tex = &scene.textures[t as usize];
-            mat.kd * sample_bilinear(tex, hit_uv(scene, prim, bary)).truncate()
+            mat.ke * sample_at(tex, hit_uv(scene, prim, bary), lod).truncate()
         }
     }
 }
 
 /// The shading normal `ns` at a hit of flattened triangle `prim` perturbed by material `m`'s
 /// normal map, if it has one. The tangent runs along increasing u and the bitangent along
-/// decreasing v (glTF's +y up in a top-left-origin image), both orthogonalised against `ns`;
+/// decreasing v of the map's (transformed) coordinates (glTF's +y up in a top-left-origin image), both orthogonalised against `ns`;
 /// a triangle whose texture coordinates span no area keeps `ns`.
 #[inline]
 pub fn normal_mapped(scene: &Scene, m: u32, prim: u32, bary: Vec2, ns: Vec3) -> Vec3 {
@@ -85,7 +242,10 @@ pub fn normal_mapped(scene: &Scene, m: u32, prim: u32, bary: Vec2, ns: Vec3) -> 
     }
     let tri = g.triangles[prim as usize];
     let [a, b, c] = tri.map(|k| g.positions[k as usize]);
-    let [ua, ub, uc] = tri.map(|k| g.uvs[k as usize]);
+    // The tangent frame follows the coordinates the map is read at: the map's transform
+    // applied to the vertices' (affine, so the same as transforming the interpolated uv).
+    let map = &scene.textures[t as usize];
+    let [ua, ub, uc] = tri.map(|k| map.transform.apply(g.uvs[k as usize]));
     let (dp1, dp2) = (b - a, c - a);
     let (duv1, duv2) = (ub - ua, uc - ua);
     let det = duv1.x * duv2.y - duv1.y * duv2.x;
@@ -99,7 +259,7 @@ pub fn normal_mapped(scene: &Scene, m: u32, prim: u32, bary: Vec2, ns: Vec3) -> 
     if tangent == Vec3::ZERO || bitangent == Vec3::ZERO {
         return ns;
     }
-    let texel = sample_bilinear(&scene.textures[t as usize], hit_uv(scene, prim, bary));
+    let texel = sample(map, hit_uv(scene, prim, bary));
     let local = texel.truncate() * 2.0 - Vec3::ONE;
     let n = (tangent * local.x + bitangent * local.y + ns * local.z).normalize_or_zero();
     if n == Vec3::ZERO {
@@ -120,6 +280,8 @@ mod tests {
             height: 1,
             texels: vec![[0.0, 0.0, 0.0, 1.0], [1.0, 0.5, 0.25, 1.0]],
             wrap: [wrap, wrap],
+            transform: Default::default(),
+            mips: Vec::new(),
         }
     }
 

@@ -21,11 +21,15 @@ use crate::error::GltfProblem;
 use crate::material::DEFAULT_IOR;
 use crate::{
     AlphaMode, Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose,
-    SceneError, Texture, Vec2, Vec3, Wrap,
+    MetalRough, SceneError, Texture, UvTransform, Vec2, Vec3, Wrap,
 };
 
 /// Extensions whose meaning the loader honours.
-const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
+const SUPPORTED_EXTENSIONS: &[&str] = &[
+    "KHR_lights_punctual",
+    "KHR_materials_emissive_strength",
+    "KHR_texture_transform",
+];
 
 /// GGX roughness (α = roughness²) below which a metal becomes a perfect mirror.
 const MIRROR_ALPHA: f32 = 1e-3;
@@ -95,7 +99,8 @@ pub(crate) fn load_gltf(
         made: Vec::new(),
         textures: Vec::new(),
     };
-    let (mut materials, material_notes) = map_materials(&gltf, &mut texture_set).map_err(&fail)?;
+    let (mut materials, uv_sets, material_notes) =
+        map_materials(&gltf, &mut texture_set).map_err(&fail)?;
     let textures = texture_set.textures;
     if !material_notes.is_empty() {
         warnings.push(format!(
@@ -173,8 +178,10 @@ pub(crate) fn load_gltf(
                 source: file.clone(),
             });
             mesh_object[mi] = Some(object);
-            local_meshes[mi] =
-                Some(mesh_geometry(&mesh, &buffers, default_material, object).map_err(&fail)?);
+            local_meshes[mi] = Some(
+                mesh_geometry(&mesh, &buffers, default_material, &uv_sets, object)
+                    .map_err(&fail)?,
+            );
         }
         let local = local_meshes[mi].as_ref().expect("built above");
         if local.triangles.is_empty() {
@@ -447,35 +454,113 @@ fn wrap_of(m: gltf::texture::WrappingMode) -> Wrap {
     }
 }
 
-/// The scene's textures, made on first use from the glTF's (texture index, sRGB).
+/// The scene's textures, made on first use from the glTF's (texture index, sRGB, uv
+/// transform).
 struct TextureSet<'a> {
     images: &'a [(String, Vec<u8>)],
-    made: Vec<((usize, bool), u32)>,
+    made: Vec<((usize, bool, [u32; 6]), u32)>,
     textures: Vec<Texture>,
 }
 
 impl TextureSet<'_> {
-    fn get(&mut self, t: &gltf::Texture, srgb: bool) -> Result<u32, GltfProblem> {
-        let key = (t.index(), srgb);
+    fn get(
+        &mut self,
+        t: &gltf::Texture,
+        srgb: bool,
+        transform: UvTransform,
+    ) -> Result<u32, GltfProblem> {
+        let [a, b] = transform.rows;
+        let bits = [a[0], a[1], a[2], b[0], b[1], b[2]].map(f32::to_bits);
+        let key = (t.index(), srgb, bits);
         if let Some(&(_, i)) = self.made.iter().find(|(k, _)| *k == key) {
             return Ok(i);
         }
-        let image = t.source().index();
-        let (label, bytes) = &self.images[image];
-        let sampler = t.sampler();
-        let wrap = [wrap_of(sampler.wrap_s()), wrap_of(sampler.wrap_t())];
-        let tex = Texture::decode(label, bytes, srgb, wrap).map_err(|reason| {
-            GltfProblem::NotAnImage {
-                index: image,
-                uri: label.clone(),
-                reason,
+        // The same image under another transform shares the decoded texels.
+        let decoded = self
+            .made
+            .iter()
+            .find(|((ti, s, _), _)| *ti == t.index() && *s == srgb)
+            .map(|&(_, i)| i);
+        let mut tex = match decoded {
+            Some(i) => self.textures[i as usize].clone(),
+            None => {
+                let image = t.source().index();
+                let (label, bytes) = &self.images[image];
+                let sampler = t.sampler();
+                let wrap = [wrap_of(sampler.wrap_s()), wrap_of(sampler.wrap_t())];
+                Texture::decode(label, bytes, srgb, wrap).map_err(|reason| {
+                    GltfProblem::NotAnImage {
+                        index: image,
+                        uri: label.clone(),
+                        reason,
+                    }
+                })?
             }
-        })?;
+        };
+        tex.transform = transform;
         let i = self.textures.len() as u32;
         self.textures.push(tex);
         self.made.push((key, i));
         Ok(i)
     }
+}
+
+/// A texture reference's `KHR_texture_transform`, as (transform, texCoord override).
+fn info_transform(info: &gltf::texture::Info) -> (UvTransform, Option<u32>) {
+    match info.texture_transform() {
+        Some(t) => (
+            UvTransform::offset_rotation_scale(t.offset(), t.rotation(), t.scale()),
+            t.tex_coord(),
+        ),
+        None => (UvTransform::IDENTITY, None),
+    }
+}
+
+/// `KHR_texture_transform` read from an extension object the `gltf` crate leaves untyped
+/// (the normal texture's); defaults as the extension gives them, a malformed field is an
+/// error naming it.
+fn json_transform(
+    value: Option<&gltf::json::Value>,
+    what: &str,
+) -> Result<(UvTransform, Option<u32>), GltfProblem> {
+    let Some(v) = value else {
+        return Ok((UvTransform::IDENTITY, None));
+    };
+    let bad = |field: &str| {
+        GltfProblem::Parse(format!(
+            "{what}: KHR_texture_transform {field} is not what the extension allows"
+        ))
+    };
+    let pair = |field: &str, default: [f32; 2]| -> Result<[f32; 2], GltfProblem> {
+        match v.get(field) {
+            None => Ok(default),
+            Some(x) => match x.as_array().map(|a| a.as_slice()) {
+                Some([a, b]) => match (a.as_f64(), b.as_f64()) {
+                    (Some(a), Some(b)) => Ok([a as f32, b as f32]),
+                    _ => Err(bad(field)),
+                },
+                _ => Err(bad(field)),
+            },
+        }
+    };
+    let offset = pair("offset", [0.0, 0.0])?;
+    let scale = pair("scale", [1.0, 1.0])?;
+    let rotation = match v.get("rotation") {
+        None => 0.0,
+        Some(x) => x.as_f64().ok_or_else(|| bad("rotation"))? as f32,
+    };
+    let tex_coord = match v.get("texCoord") {
+        None => None,
+        Some(x) => Some(
+            x.as_u64()
+                .and_then(|n| u32::try_from(n).ok())
+                .ok_or_else(|| bad("texCoord"))?,
+        ),
+    };
+    Ok((
+        UvTransform::offset_rotation_scale(offset, rotation, scale),
+        tex_coord,
+    ))
 }
 
 fn view_bytes<'a>(view: &gltf::buffer::View, buffers: &'a [Vec<u8>]) -> Option<&'a [u8]> {
@@ -548,10 +633,13 @@ fn check_accessor(
 }
 
 /// One glTF mesh in its own space: its primitives' triangles, per-triangle materials.
+/// The mesh's primitives; each reads the `TEXCOORD_n` set its material's textures name
+/// (`uv_sets`, per material; 0 without a material).
 fn mesh_geometry(
     mesh: &gltf::Mesh,
     buffers: &[Vec<u8>],
     default_material: u32,
+    uv_sets: &[u32],
     object: u32,
 ) -> Result<Geometry, GltfProblem> {
     let mesh_label = match mesh.name() {
@@ -605,18 +693,24 @@ fn mesh_geometry(
             }
             None => Vec::new(),
         };
-        let uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(0)) {
+        let uv_set = prim
+            .material()
+            .index()
+            .and_then(|i| uv_sets.get(i).copied())
+            .unwrap_or(0);
+        let uv_name = format!("TEXCOORD_{uv_set}");
+        let uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(uv_set)) {
             Some(acc) => {
                 let kinds = [
                     (DataType::F32, Dimensions::Vec2),
                     (DataType::U8, Dimensions::Vec2),
                     (DataType::U16, Dimensions::Vec2),
                 ];
-                check_accessor(&acc, &what("TEXCOORD_0"), &kinds, buffers)?;
+                check_accessor(&acc, &what(&uv_name), &kinds, buffers)?;
                 if acc.count() != positions.len() {
                     return Err(GltfProblem::Accessor {
                         index: acc.index(),
-                        what: what("TEXCOORD_0"),
+                        what: what(&uv_name),
                         reason: format!(
                             "has {} elements where POSITION has {}",
                             acc.count(),
@@ -625,9 +719,9 @@ fn mesh_geometry(
                     });
                 }
                 reader
-                    .read_tex_coords(0)
+                    .read_tex_coords(uv_set)
                     .ok_or_else(|| {
-                        GltfProblem::Parse(format!("{} is unreadable", what("TEXCOORD_0")))
+                        GltfProblem::Parse(format!("{} is unreadable", what(&uv_name)))
                     })?
                     .into_f32()
                     .map(Vec2::from_array)
@@ -696,13 +790,16 @@ fn mesh_geometry(
     Ok(geometry)
 }
 
-/// The glTF materials in order, and a note per kind of approximation made.
+/// The glTF materials in order, the `TEXCOORD_n` set each one's textures read, and a note
+/// per kind of approximation made.
+#[allow(clippy::type_complexity)]
 fn map_materials(
     gltf: &gltf::Gltf,
     textures: &mut TextureSet,
-) -> Result<(Vec<Material>, BTreeSet<String>), GltfProblem> {
+) -> Result<(Vec<Material>, Vec<u32>, BTreeSet<String>), GltfProblem> {
     let mut notes = BTreeSet::new();
     let mut out = Vec::new();
+    let mut uv_sets = Vec::new();
     for m in gltf.materials() {
         let name = m
             .name()
@@ -714,13 +811,31 @@ fn map_materials(
         let metallic = pbr.metallic_factor().clamp(0.0, 1.0);
         let roughness = pbr.roughness_factor().clamp(0.0, 1.0);
         let ke = Vec3::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
-        let base_texture = match pbr.base_color_texture() {
-            Some(info) => {
-                if info.tex_coord() != 0 {
-                    notes.insert("baseColorTexture reads TEXCOORD_0 whatever its texCoord".into());
-                }
-                Some(textures.get(&info.texture(), true)?)
+        // Every texture of the material with the coordinate set it reads: the primitive's
+        // texture coordinates are one set, so the first texture's set is the material's.
+        let mut sets: Vec<(&str, u32)> = Vec::new();
+        let mut texture = |slot: &'static str,
+                           t: gltf::Texture,
+                           tex_coord: u32,
+                           (transform, tex_coord_override): (UvTransform, Option<u32>),
+                           srgb: bool|
+         -> Result<u32, GltfProblem> {
+            if !transform.rows.iter().flatten().all(|x| x.is_finite()) {
+                return Err(GltfProblem::Parse(format!(
+                    "material '{name}': the {slot} KHR_texture_transform is not finite"
+                )));
             }
+            sets.push((slot, tex_coord_override.unwrap_or(tex_coord)));
+            textures.get(&t, srgb, transform)
+        };
+        let base_texture = match pbr.base_color_texture() {
+            Some(info) => Some(texture(
+                "baseColorTexture",
+                info.texture(),
+                info.tex_coord(),
+                info_transform(&info),
+                true,
+            )?),
             None => None,
         };
         let normal_texture = match m.normal_texture() {
@@ -728,33 +843,66 @@ fn map_materials(
                 if nt.scale() != 1.0 {
                     notes.insert("normalTexture scale is taken as 1".into());
                 }
-                if nt.tex_coord() != 0 {
-                    notes.insert("normalTexture reads TEXCOORD_0 whatever its texCoord".into());
-                }
-                Some(textures.get(&nt.texture(), false)?)
+                let transform = json_transform(
+                    nt.extension_value("KHR_texture_transform"),
+                    &format!("material '{name}' normalTexture"),
+                )?;
+                Some(texture(
+                    "normalTexture",
+                    nt.texture(),
+                    nt.tex_coord(),
+                    transform,
+                    false,
+                )?)
             }
             None => None,
         };
+        let emissive_texture = match m.emissive_texture() {
+            Some(info) => Some(texture(
+                "emissiveTexture",
+                info.texture(),
+                info.tex_coord(),
+                info_transform(&info),
+                true,
+            )?),
+            None => None,
+        };
+        let metal_rough_texture = match pbr.metallic_roughness_texture() {
+            Some(info) => Some(texture(
+                "metallicRoughnessTexture",
+                info.texture(),
+                info.tex_coord(),
+                info_transform(&info),
+                false,
+            )?),
+            None => None,
+        };
+        let uv_set = sets.first().map_or(0, |&(_, set)| set);
+        if let Some((slot, set)) = sets.iter().find(|&&(_, set)| set != uv_set) {
+            notes.insert(format!(
+                "a material's textures read one TEXCOORD set (material '{name}': {slot} asks for TEXCOORD_{set}, {} for TEXCOORD_{uv_set})",
+                sets[0].0
+            ));
+        }
+        uv_sets.push(uv_set);
         if base_texture.is_some() && metallic > 0.0 {
             notes.insert(
                 "the specular colour of metals takes baseColorFactor, not baseColorTexture".into(),
             );
         }
-        let textures = [
-            (
-                "metallicRoughnessTexture",
-                pbr.metallic_roughness_texture().is_some(),
-            ),
-            ("emissiveTexture", m.emissive_texture().is_some()),
-            ("occlusionTexture", m.occlusion_texture().is_some()),
-        ];
-        for (t, present) in textures {
-            if present {
-                notes.insert(format!("{t} ignored (factors only)"));
-            }
+        if m.occlusion_texture().is_some() {
+            notes.insert("occlusionTexture ignored".into());
         }
         let alpha = roughness * roughness;
-        let material = if metallic == 0.0 && roughness >= 1.0 {
+        let material = if metal_rough_texture.is_some() {
+            // The texture decides the lobes per hit: glossy everywhere (what the factors
+            // give where the texel is 1), the same mapping as the glossy case below.
+            notes.insert(
+                "the specular lobe is GGX with F0 = mix(0.04, base, metallic) at every angle (no Fresnel), added to the diffuse base·(1-metallic)"
+                    .into(),
+            );
+            glossy(name, base, metallic, alpha)
+        } else if metallic == 0.0 && roughness >= 1.0 {
             notes.insert("rough dielectrics (metallic 0, roughness 1) are Lambertian: their 4% specular is dropped".into());
             Material::diffuse(name, base)
         } else if metallic >= 1.0 && alpha < MIRROR_ALPHA {
@@ -772,18 +920,7 @@ fn map_materials(
                 "the specular lobe is GGX with F0 = mix(0.04, base, metallic) at every angle (no Fresnel), added to the diffuse base·(1-metallic)"
                     .into(),
             );
-            let alpha = alpha.max(MIRROR_ALPHA);
-            // Material::new derives α from the Phong exponent: invert α = sqrt(2/(ns+2)).
-            let ns = (2.0 / (alpha * alpha) - 2.0).max(0.0);
-            Material::new(
-                name,
-                MaterialKind::Glossy,
-                base * (1.0 - metallic),
-                Vec3::splat(0.04).lerp(base, metallic),
-                ns,
-                Vec3::ZERO,
-                DEFAULT_IOR,
-            )
+            glossy(name, base, metallic, alpha)
         };
         let mut material = material;
         material.ke = ke;
@@ -791,6 +928,13 @@ fn map_materials(
             material.kd_texture = base_texture;
         }
         material.normal_texture = normal_texture;
+        material.emissive_texture = emissive_texture;
+        material.metal_rough = metal_rough_texture.map(|texture| MetalRough {
+            texture,
+            base,
+            metallic,
+            roughness,
+        });
         material.opacity = opacity.clamp(0.0, 1.0);
         material.alpha_mode = match m.alpha_mode() {
             gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
@@ -803,7 +947,24 @@ fn map_materials(
         };
         out.push(material);
     }
-    Ok((out, notes))
+    Ok((out, uv_sets, notes))
+}
+
+/// The glossy mapping of base colour `base`, metallic `metallic` and GGX α `alpha`: kd =
+/// base·(1 − m), ks = mix(0.04, base, m), α at least [`MIRROR_ALPHA`].
+fn glossy(name: String, base: Vec3, metallic: f32, alpha: f32) -> Material {
+    let alpha = alpha.max(MIRROR_ALPHA);
+    // Material::new derives α from the Phong exponent: invert α = sqrt(2/(ns+2)).
+    let ns = (2.0 / (alpha * alpha) - 2.0).max(0.0);
+    Material::new(
+        name,
+        MaterialKind::Glossy,
+        base * (1.0 - metallic),
+        Vec3::splat(0.04).lerp(base, metallic),
+        ns,
+        Vec3::ZERO,
+        DEFAULT_IOR,
+    )
 }
 
 /// The camera `name` asks for, else the first perspective camera in node order.

@@ -93,7 +93,7 @@ pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
 pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
-pub use texture::{srgb_to_linear, Texture, Wrap};
+pub use texture::{srgb_to_linear, MipLevel, Texture, UvTransform, Wrap};
 
 /// A thin-lens camera; `aperture == 0` is a pinhole.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -153,9 +153,30 @@ pub struct Material {
     /// Index into `Scene::textures` of a tangent-space normal map (linear RGB, +x along
     /// increasing u, +y along decreasing v: glTF's convention) perturbing the shading normal.
     pub normal_texture: Option<u32>,
+    /// Index into `Scene::textures` whose RGB multiplies `ke` at the hit (glTF's
+    /// `emissiveTexture`, MTL's `map_Ke`; sRGB-decoded).
+    pub emissive_texture: Option<u32>,
+    /// glTF's `metallicRoughnessTexture` with the factors it multiplies; the BSDF at a hit
+    /// is then the glossy mapping of the factors times the texel (docs/scenes.md).
+    pub metal_rough: Option<MetalRough>,
     /// The opacity factor (glTF's base colour alpha); what it does says `alpha_mode`.
     pub opacity: f32,
     pub alpha_mode: AlphaMode,
+}
+
+/// A metallic-roughness texture (linear; G roughness, B metallic) and the glTF factors it
+/// multiplies. At a hit with metallic m = `metallic` × B and roughness r = `roughness` × G
+/// the material is glossy with kd = `base`·(1 − m) (times the base colour texture), ks =
+/// mix(0.04, `base`, m) and GGX α = max(r², 0.001); its lobe-selection probability follows
+/// from that kd (the factor's, without the base texture) and ks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetalRough {
+    /// Index into `Scene::textures`.
+    pub texture: u32,
+    /// `baseColorFactor`'s RGB.
+    pub base: Vec3,
+    pub metallic: f32,
+    pub roughness: f32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -47,6 +47,8 @@ impl Material {
             ior,
             kd_texture: None,
             normal_texture: None,
+            emissive_texture: None,
+            metal_rough: None,
             opacity: 1.0,
             alpha_mode: AlphaMode::Opaque,
         }
@@ -62,6 +64,33 @@ impl Material {
     pub fn with_normal_texture(mut self, t: Option<u32>) -> Material {
         self.normal_texture = t;
         self
+    }
+
+    /// The textures it reads (base colour, normal map, emission, metallic-roughness).
+    pub fn textures(&self) -> impl Iterator<Item = u32> {
+        [
+            self.kd_texture,
+            self.normal_texture,
+            self.emissive_texture,
+            self.metal_rough.map(|t| t.texture),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// Every texture index it holds moved by `offset` (its scene's textures appended after
+    /// `offset` others).
+    pub fn offset_textures(&mut self, offset: u32) {
+        for t in [
+            &mut self.kd_texture,
+            &mut self.normal_texture,
+            &mut self.emissive_texture,
+        ] {
+            *t = t.map(|t| t + offset);
+        }
+        if let Some(mr) = &mut self.metal_rough {
+            mr.texture += offset;
+        }
     }
 
     /// A Lambert material.

@@ -25,6 +25,7 @@ pub fn load_obj(path: &Path) -> Result<ObjData, SceneError> {
     for m in &mut materials {
         m.kd_texture = None;
         m.normal_texture = None;
+        m.emissive_texture = None;
     }
     Ok((geometry, materials, objects))
 }
@@ -40,8 +41,8 @@ fn load_obj_maps(path: &Path) -> Result<(ObjData, Vec<MapNames>), SceneError> {
     parse_obj_maps(&name, &text, &resolve, &name)
 }
 
-/// [`load_obj`] with the materials' `map_Kd` (sRGB) and `norm` / `map_Bump` / `bump`
-/// (read as tangent-space normal maps, linear) read from files beside the OBJ: the
+/// [`load_obj`] with the materials' `map_Kd` and `map_Ke` (sRGB) and `norm` / `map_Bump` /
+/// `bump` (read as tangent-space normal maps, linear) read from files beside the OBJ: the
 /// materials refer to the returned textures. Texture coordinates follow OBJ's convention
 /// (v up), turned into rayflow's (v down, row 0 at v = 0) when read.
 pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), SceneError> {
@@ -76,9 +77,12 @@ pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), 
         loaded.push((name.to_string(), srgb, i));
         Ok(i)
     };
-    for (m, (kd, norm)) in materials.iter_mut().zip(&maps) {
+    for (m, (kd, norm, ke)) in materials.iter_mut().zip(&maps) {
         if let Some(n) = kd {
             m.kd_texture = Some(get("map_Kd", &m.name, n, true)?);
+        }
+        if let Some(n) = ke {
+            m.emissive_texture = Some(get("map_Ke", &m.name, n, true)?);
         }
         if let Some(n) = norm {
             m.normal_texture = Some(get("normal map", &m.name, n, false)?);
@@ -87,8 +91,8 @@ pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), 
     Ok(((geometry, materials, objects), textures))
 }
 
-/// A material's map file names: (diffuse, normal).
-type MapNames = (Option<String>, Option<String>);
+/// A material's map file names: (diffuse, normal, emission).
+type MapNames = (Option<String>, Option<String>, Option<String>);
 
 /// The file of a map statement's value: its last word (options such as `-bm 1` come first).
 fn map_file(value: &Option<String>) -> Option<String> {
@@ -185,7 +189,8 @@ fn parse_obj_maps(
                 .get("norm")
                 .cloned()
                 .or_else(|| m.normal_texture.clone());
-            (map_file(&m.diffuse_texture), map_file(&norm))
+            let ke = m.unknown_param.get("map_Ke").cloned();
+            (map_file(&m.diffuse_texture), map_file(&norm), map_file(&ke))
         })
         .collect();
     let mut default_material: Option<u32> = None;
@@ -205,7 +210,7 @@ fn parse_obj_maps(
             Some(id) if id < materials.len() => id as u32,
             _ => *default_material.get_or_insert_with(|| {
                 materials.push(Material::default_grey());
-                maps.push((None, None));
+                maps.push((None, None, None));
                 (materials.len() - 1) as u32
             }),
         };

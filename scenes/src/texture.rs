@@ -1,8 +1,13 @@
 //! Textures as data: decoded images in linear RGBA (colour textures sRGB-decoded when read),
-//! with the wrap mode of their sampler per axis. The kernels filter them
-//! (kernels/src/texture.rs).
+//! with the wrap mode of their sampler per axis and the affine map of texture coordinates
+//! the material applies before the lookup (glTF's `KHR_texture_transform`). The kernels
+//! filter them (kernels/src/texture.rs). The transform lives with the texture rather than
+//! with the material because every lookup of a texture goes through it: an image that two
+//! materials read under different transforms is two textures. Each texture carries its mip
+//! chain, box-filtered when it is read, for lookups at a ray footprint.
 
-use crate::Vec3;
+use crate::{Vec2, Vec3};
+
 
 /// How texture coordinates outside [0, 1) map onto the image.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -23,6 +28,100 @@ pub struct Texture {
     pub texels: Vec<[f32; 4]>,
     /// Wrap along u and along v.
     pub wrap: [Wrap; 2],
+    /// Applied to the hit's texture coordinates before the lookup.
+    pub transform: UvTransform,
+    /// The mip chain below `texels` (level 0): level k + 1 is level k halved, rounded up,
+    /// down to 1 × 1, each texel the mean of the (up to four) texels of level k it covers.
+    pub mips: Vec<MipLevel>,
+}
+
+/// One level of a texture's mip chain.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MipLevel {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major linear RGBA.
+    pub texels: Vec<[f32; 4]>,
+}
+
+/// A box filter of `texels` (`width` × `height`) to half its size, rounded up: each texel the
+/// mean of the texels of the 2 × 2 block it covers that exist (fewer on an odd edge).
+fn halve(width: u32, height: u32, texels: &[[f32; 4]]) -> MipLevel {
+    let (w, h) = (width.div_ceil(2), height.div_ceil(2));
+    let mut out = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let mut sum = [0.0f32; 4];
+            let mut n = 0.0f32;
+            for yy in (2 * y)..(2 * y + 2).min(height) {
+                for xx in (2 * x)..(2 * x + 2).min(width) {
+                    let t = texels[(yy * width + xx) as usize];
+                    for c in 0..4 {
+                        sum[c] += t[c];
+                    }
+                    n += 1.0;
+                }
+            }
+            out.push(sum.map(|c| c / n));
+        }
+    }
+    MipLevel {
+        width: w,
+        height: h,
+        texels: out,
+    }
+}
+
+/// An affine map of texture coordinates: (u', v') = rows · (u, v, 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UvTransform {
+    pub rows: [[f32; 3]; 2],
+}
+
+impl Default for UvTransform {
+    fn default() -> UvTransform {
+        UvTransform::IDENTITY
+    }
+}
+
+impl UvTransform {
+    pub const IDENTITY: UvTransform = UvTransform {
+        rows: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+    };
+
+    /// `KHR_texture_transform`'s matrix, translation × rotation × scale: the coordinates are
+    /// scaled, then rotated by `rotation` radians (counter-clockwise in uv, so the image turns
+    /// clockwise), then offset.
+    pub fn offset_rotation_scale(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> UvTransform {
+        let (s, c) = rotation.sin_cos();
+        UvTransform {
+            rows: [
+                [c * scale[0], s * scale[1], offset[0]],
+                [-s * scale[0], c * scale[1], offset[1]],
+            ],
+        }
+    }
+
+    pub fn is_identity(&self) -> bool {
+        *self == UvTransform::IDENTITY
+    }
+
+    /// The transformed coordinates (the identity returns `uv` exactly).
+    #[inline]
+    pub fn apply(&self, uv: Vec2) -> Vec2 {
+        let [a, b] = self.rows;
+        Vec2::new(
+            a[0] * uv.x + a[1] * uv.y + a[2],
+            b[0] * uv.x + b[1] * uv.y + b[2],
+        )
+    }
+
+    /// The absolute value of the determinant of the linear part: how much the transform
+    /// scales areas of uv space (for a texel density over a triangle).
+    pub fn area_scale(&self) -> f32 {
+        let [a, b] = self.rows;
+        (a[0] * b[1] - a[1] * b[0]).abs()
+    }
 }
 
 /// sRGB transfer function to linear.
@@ -78,12 +177,47 @@ impl Texture {
             height,
             texels,
             wrap,
-        })
+            transform: UvTransform::IDENTITY,
+            mips: Vec::new(),
+        }
+        .with_mips())
     }
 
-    /// Bytes the texels take as rayflow keeps them (four f32 a texel).
+    /// This texture with its mip chain built from level 0.
+    pub fn with_mips(mut self) -> Texture {
+        self.mips.clear();
+        let (mut w, mut h) = (self.width, self.height);
+        while w > 1 || h > 1 {
+            let level = match self.mips.last() {
+                Some(l) => halve(w, h, &l.texels),
+                None => halve(w, h, &self.texels),
+            };
+            (w, h) = (level.width, level.height);
+            self.mips.push(level);
+        }
+        self
+    }
+
+    /// Levels of the mip chain, level 0 included.
+    pub fn levels(&self) -> u32 {
+        1 + self.mips.len() as u32
+    }
+
+    /// Level `k`'s size and texels (0: the image).
+    pub fn level(&self, k: u32) -> (u32, u32, &[[f32; 4]]) {
+        match k.checked_sub(1) {
+            None => (self.width, self.height, &self.texels),
+            Some(i) => {
+                let l = &self.mips[(i as usize).min(self.mips.len() - 1)];
+                (l.width, l.height, &l.texels)
+            }
+        }
+    }
+
+    /// Bytes the texels take as rayflow keeps them (four f32 a texel), the mip chain
+    /// included.
     pub fn bytes(&self) -> u64 {
-        self.texels.len() as u64 * 16
+        (self.texels.len() + self.mips.iter().map(|l| l.texels.len()).sum::<usize>()) as u64 * 16
     }
 
     /// The mean RGB (for messages and light power estimates).

@@ -242,7 +242,7 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         .kind
         .map(MaterialKind::from)
         .unwrap_or_else(|| derive_kind(kind_illum(orig.kind), ks));
-    Material::new(
+    let mut out = Material::new(
         orig.name.clone(),
         kind,
         m.kd.map(v3).unwrap_or(orig.kd),
@@ -252,7 +252,14 @@ fn override_material(orig: &Material, m: &MaterialSpec) -> Material {
         m.ior.unwrap_or(orig.ior),
     )
     .with_kd_texture(orig.kd_texture)
-    .with_normal_texture(orig.normal_texture)
+    .with_normal_texture(orig.normal_texture);
+    out.emissive_texture = orig.emissive_texture;
+    // A metallic-roughness texture decides kd, ks and α at every hit: it holds while the
+    // table leaves the BSDF alone.
+    if m.kind.is_none() && m.kd.is_none() && m.ks.is_none() && m.ns.is_none() {
+        out.metal_rough = orig.metal_rough;
+    }
+    out
 }
 
 fn environment_of(ctx: &Ctx, spec: &Spanned<EnvSpec>) -> Result<Environment, SceneError> {
@@ -609,8 +616,7 @@ pub(crate) fn load_toml(path: &Path) -> Result<Scene, SceneError> {
         textures.extend(piece.textures);
         let mut piece_materials = piece.materials;
         for m in &mut piece_materials {
-            m.kd_texture = m.kd_texture.map(|t| t + texture_offset);
-            m.normal_texture = m.normal_texture.map(|t| t + texture_offset);
+            m.offset_textures(texture_offset);
         }
         let object_offset = objects.len() as u32;
         objects.extend(piece.objects);

@@ -124,16 +124,10 @@ pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
                 m.name, m.ns, m.alpha
             ));
         }
-        if [m.kd_texture, m.normal_texture]
-            .iter()
-            .flatten()
-            .any(|&t| t as usize >= s.textures.len())
-        {
+        if let Some(t) = m.textures().find(|&t| t as usize >= s.textures.len()) {
             return bad(format!(
-                "material '{}': texture {:?} / normal map {:?} of {}",
+                "material '{}': texture {t} of {}",
                 m.name,
-                m.kd_texture,
-                m.normal_texture,
                 s.textures.len()
             ));
         }

@@ -85,6 +85,19 @@ impl GltfWriter {
         m
     }
 
+    /// Texture coordinates `uvs` as set `TEXCOORD_set` of mesh `m`'s primitive.
+    pub fn add_uv_set(&mut self, m: usize, set: u32, uvs: &[[f32; 2]]) {
+        let uv = self.vec2_accessor(uvs);
+        self.meshes[m]["primitives"][0]["attributes"][format!("TEXCOORD_{set}")] = json!(uv);
+    }
+
+    /// Lists `name` in `extensionsUsed`.
+    pub fn use_extension(&mut self, name: &'static str) {
+        if !self.extensions.contains(&name) {
+            self.extensions.push(name);
+        }
+    }
+
     /// A texture of image file `uri` with sampler wrap mode `wrap` (glTF's codes: 10497
     /// repeat, 33071 clamp, 33648 mirrored repeat) on both axes.
     pub fn texture(&mut self, uri: &str, wrap: u32) -> usize {

@@ -31,7 +31,8 @@ lens camera, shutter) into a Mitsuba scene that means the same:
   are `point` emitters of intensity (W/sr) as given;
 - textures: an OBJ's `vt` and its MTL's `map_Kd` (with Kd 1) become a `bitmap` reflectance
   (sRGB decoded, bilinear, repeat), the OBJ written with its `vt` as read (both renderers turn
-  OBJ's v-up into v-down);
+  OBJ's v-up into v-down); a `map_Ke` becomes the `area` emitter's `bitmap` radiance, Ke times
+  the sRGB-decoded texels written as a linear EXR (bilinear, repeat);
 - environment: `[environment]` becomes a `constant` emitter of radiance `radiance` × `scale`,
   or an `envmap` of the map times that, turned about +y by `rotation` degrees (`to_world`;
   both use u = atan2(x, -z)/2pi, v = acos(y)/pi in the environment's frame). rayflow holds a
@@ -286,8 +287,8 @@ def read_mtl(path):
             cur[t[0]] = float(t[1])
         elif cur is not None and t[0] == "illum":
             cur["illum"] = int(t[1])
-        elif cur is not None and t[0] == "map_Kd":
-            cur["map_Kd"] = os.path.join(os.path.dirname(path), t[-1])
+        elif cur is not None and t[0] in ("map_Kd", "map_Ke"):
+            cur[t[0]] = os.path.join(os.path.dirname(path), t[-1])
     out = {}
     for name, m in mats.items():
         ks = m.get("Ks", [0.0] * 3)
@@ -296,6 +297,8 @@ def read_mtl(path):
         out[name] = material(name, derive_kind(m.get("illum"), ks), kd, ks, ns, m.get("Ke", [0.0] * 3), m.get("Ni", DEFAULT_IOR))
         if "map_Kd" in m:
             out[name]["map_kd"] = m["map_Kd"]
+        if "map_Ke" in m:
+            out[name]["map_ke"] = m["map_Ke"]
     return out
 
 
@@ -569,6 +572,19 @@ def write_tiles_png(path, n=8):
     open(path, "wb").write(png)
 
 
+def emitter_radiance(m, tmp, k):
+    """An `area` emitter's radiance: Ke, or with a `map_Ke` Ke times the sRGB-decoded texels
+    (rayflow's emission), written as a linear EXR of the image's size and filtered bilinearly
+    with repeat as rayflow filters it."""
+    if "map_ke" not in m:
+        return rgb(m["ke"])
+    img = mi.Bitmap(m["map_ke"]).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, srgb_gamma=False)
+    img = np.array(img, dtype=np.float32) * np.asarray(m["ke"], np.float32)
+    fn = os.path.join(tmp, f"emission{k}.exr")
+    mi.Bitmap(img).write(fn)
+    return {"type": "bitmap", "filename": fn, "filter_type": "bilinear", "wrap_mode": "repeat", "raw": True}
+
+
 def mitsuba_scene(scene, fraction, tmp):
     cam = scene.camera
     eye, target = cam["eye"], cam["target"]
@@ -616,7 +632,7 @@ def mitsuba_scene(scene, fraction, tmp):
         write_obj(fn, mesh)
         shape = {"type": "obj", "filename": fn, "face_normals": mesh.normals is None, "bsdf": mitsuba_bsdf(mesh.material)}
         if max(mesh.material["ke"]) > 0:
-            shape["emitter"] = {"type": "area", "radiance": rgb(mesh.material["ke"])}
+            shape["emitter"] = {"type": "area", "radiance": emitter_radiance(mesh.material, tmp, k)}
         d[f"mesh{k}"] = shape
     return mi.load_dict(d)
 

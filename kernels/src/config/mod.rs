@@ -22,7 +22,8 @@ pub use rayflow_gi::cache::LookupKind;
 pub use rayflow_pipeline::WorkDistribution;
 pub use settings::{
     AdaptiveSettings, CacheSettings, GraphSettings, LightSettings, PathSettings, PoolSettings,
-    SamplerSettings, ShadowSettings, TraversalSettings, CACHE_QUAD_PER_SCALE, CACHE_SCALE_ROWS,
+    SamplerSettings, ShadowSettings, TextureSettings, TraversalSettings, CACHE_QUAD_PER_SCALE,
+    CACHE_SCALE_ROWS,
 };
 
 /// A variant that cannot be used: where (`file:line:column`, or `--set`), the key, and why.
@@ -54,6 +55,7 @@ pub struct Variant {
     pub graph: GraphSettings,
     pub cache: CacheSettings,
     pub adaptive: AdaptiveSettings,
+    pub texture: TextureSettings,
     /// GPUs of a GPU render: a count, or `"all"` (every hardware GPU).
     pub gpus: GpuCount,
 }
@@ -136,6 +138,7 @@ impl Default for Variant {
             graph: GraphSettings::default(),
             cache: CacheSettings::default(),
             adaptive: AdaptiveSettings::default(),
+            texture: TextureSettings::default(),
             gpus: GpuCount::N(1),
         }
     }

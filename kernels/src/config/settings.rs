@@ -47,6 +47,20 @@ impl Default for ShadowSettings {
     }
 }
 
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TextureSettings {
+    /// Camera rays read textures at the mip level of their footprint (a ray cone from the
+    /// pixel's spread angle), trilinearly; off: every lookup reads level 0, bilinearly.
+    pub mip: bool,
+}
+
+impl Default for TextureSettings {
+    fn default() -> Self {
+        TextureSettings { mip: true }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct LightSettings {

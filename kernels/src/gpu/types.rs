@@ -105,7 +105,9 @@ pub struct GpuMaterial {
     pub opacity: f32,
     pub alpha_mode: u32,
     pub alpha_cutoff: f32,
-    pub _pad0: u32,
+    /// Where its emissive and metallic-roughness textures are described: the offset of its
+    /// record from `GpuScene::tex_base` (kernels/src/gpu/upload.rs), 0 for none.
+    pub texture_record: u32,
 }
 
 pub const ALPHA_OPAQUE: u32 = 0;

@@ -158,36 +158,79 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
     (records, code, bvh.map_or(0, |b| b.root))
 }
 
-/// The words texture.wgsl reads from word `base` on, and where the triangles' texture
-/// coordinates start among them; nothing for a scene without a textured material.
-fn texture_words(scene: &Scene, base: u32) -> (Vec<[u32; 4]>, u32) {
-    if !scene
-        .materials
-        .iter()
-        .any(|m| m.kd_texture.is_some() || m.normal_texture.is_some())
-    {
-        return (Vec::new(), 0);
+/// The words texture.wgsl reads from word `base` on, where the triangles' texture
+/// coordinates start among them, and per material the offset from `base` of its texture
+/// record (0: none); nothing for a scene without a textured material.
+///
+/// From `base`: three words per texture (width, height, wrap u | wrap v << 4, first texel
+/// word; the uv transform's first row and ½ log2(texels × the transform's area scale), the
+/// level of detail's texture term; its second row and the mip levels uploaded), then two
+/// words per material with an emissive or metallic-roughness texture (emissive texture + 1,
+/// metallic-roughness texture + 1, metallic and roughness factor bits; base colour factor
+/// bits and 0), then the texels (level 0, then with `mips` the rest of the chain, finest
+/// first), then two words per triangle of texture coordinates.
+fn texture_words(scene: &Scene, base: u32, mips: bool) -> (Vec<[u32; 4]>, u32, Vec<u32>) {
+    let mut records = vec![0u32; scene.materials.len()];
+    if !scene.materials.iter().any(|m| m.textures().next().is_some()) {
+        return (Vec::new(), 0, records);
     }
     let wrap_code = |w: Wrap| match w {
         Wrap::Repeat => 0u32,
         Wrap::Clamp => 1,
         Wrap::Mirror => 2,
     };
-    let texels: usize = scene.textures.iter().map(|t| t.texels.len()).sum();
+    let f = f32::to_bits;
+    let levels = |t: &rayflow_scenes::Texture| if mips { t.levels() } else { 1 };
+    let texels: usize = scene
+        .textures
+        .iter()
+        .map(|t| (0..levels(t)).map(|k| t.level(k).2.len()).sum::<usize>())
+        .sum();
     let g = &scene.geometry;
-    let mut words = Vec::with_capacity(scene.textures.len() + texels + 2 * g.triangles.len());
-    let mut texel_base = base + scene.textures.len() as u32;
+    let mut words = Vec::with_capacity(
+        3 * scene.textures.len() + 2 * scene.materials.len() + texels + 2 * g.triangles.len(),
+    );
+    let n_records = scene
+        .materials
+        .iter()
+        .filter(|m| m.emissive_texture.is_some() || m.metal_rough.is_some())
+        .count();
+    let mut texel_base = base + 3 * scene.textures.len() as u32 + 2 * n_records as u32;
     for t in &scene.textures {
+        let [r0, r1] = t.transform.rows;
         words.push([
             t.width,
             t.height,
             wrap_code(t.wrap[0]) | wrap_code(t.wrap[1]) << 4,
             texel_base,
         ]);
-        texel_base += t.texels.len() as u32;
+        let lod_term = crate::texture::level_of_detail_term(t);
+        words.push([f(r0[0]), f(r0[1]), f(r0[2]), f(lod_term)]);
+        words.push([f(r1[0]), f(r1[1]), f(r1[2]), levels(t)]);
+        texel_base += (0..levels(t)).map(|k| t.level(k).2.len() as u32).sum::<u32>();
+    }
+    for (m, record) in scene.materials.iter().zip(&mut records) {
+        if m.emissive_texture.is_none() && m.metal_rough.is_none() {
+            continue;
+        }
+        *record = words.len() as u32;
+        let plus_one = |t: Option<u32>| t.map_or(0, |t| t + 1);
+        let mr = m.metal_rough;
+        let (metallic, roughness, factor) = mr.map_or((0.0, 0.0, Vec3::ZERO), |mr| {
+            (mr.metallic, mr.roughness, mr.base)
+        });
+        words.push([
+            plus_one(m.emissive_texture),
+            plus_one(mr.map(|mr| mr.texture)),
+            f(metallic),
+            f(roughness),
+        ]);
+        words.push([f(factor.x), f(factor.y), f(factor.z), 0]);
     }
     for t in &scene.textures {
-        words.extend(t.texels.iter().map(|c| c.map(f32::to_bits)));
+        for k in 0..levels(t) {
+            words.extend(t.level(k).2.iter().map(|c| c.map(f32::to_bits)));
+        }
     }
     let uv_base = base + words.len() as u32;
     let bits = |v: rayflow_scenes::Vec2| [v.x.to_bits(), v.y.to_bits()];
@@ -201,7 +244,7 @@ fn texture_words(scene: &Scene, base: u32) -> (Vec<[u32; 4]>, u32) {
         words.push([a[0], a[1], b[0], b[1]]);
         words.push([c[0], c[1], 0, 0]);
     }
-    (words, uv_base)
+    (words, uv_base, records)
 }
 
 /// The bounds importance reads, as a record.
@@ -280,7 +323,8 @@ impl<'a> SceneTables<'a> {
         let env_words = env_map_words.len();
         let env_base = nodes.len() as u32;
         let tex_base = env_base + env_words as u32;
-        let (texture_table, uv_base) = texture_words(scene, tex_base);
+        let (texture_table, uv_base, texture_records) =
+            texture_words(scene, tex_base, res.settings.texture_mips);
         let texture_words = texture_table.len();
         let nodes = if env_words == 0 && texture_words == 0 {
             nodes
@@ -304,7 +348,8 @@ impl<'a> SceneTables<'a> {
             .bsdfs
             .iter()
             .zip(&scene.materials)
-            .map(|(b, m)| GpuMaterial {
+            .zip(&texture_records)
+            .map(|((b, m), &texture_record)| GpuMaterial {
                 kd: b.kd.to_array(),
                 kind: kind_code(b.kind),
                 ks: b.ks.to_array(),
@@ -325,7 +370,7 @@ impl<'a> SceneTables<'a> {
                     AlphaMode::Mask(c) => c,
                     _ => 0.0,
                 },
-                ..Default::default()
+                texture_record,
             })
             .collect::<Vec<_>>();
         let c = &res.camera;

@@ -1,0 +1,347 @@
+//! glTF's metallic-roughness and emissive textures and `KHR_texture_transform`, each against
+//! an untextured or untransformed twin at the same seed (CPU), and the GPU against the CPU:
+//! a constant metallic-roughness texture renders as its factors multiplied in, a constant
+//! emissive texture as its colour in `emissiveFactor` (light sampling and BSDF hits alike), a
+//! transformed base colour and normal map (with a texCoord override to TEXCOORD_1) as the same
+//! maps read at coordinates transformed beforehand.
+
+mod common;
+#[path = "common/gltf_writer.rs"]
+mod gltf_writer;
+mod gpu_common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use gltf_writer::GltfWriter;
+use rayflow::config::Backend;
+use rayflow::render::{render, RenderReport};
+use rayflow::scenes::{load_scene, srgb_to_linear, Scene};
+use serde_json::{json, Value};
+
+const SIZE: u32 = 32;
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rayflow-mtex-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 3]) {
+    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb(f(x, y)));
+    img.save(path).unwrap();
+}
+
+fn render_on(scene: &Scene, backend: Backend, spp: u32) -> RenderReport {
+    let mut v = common::variant(&["integrator=path", "path.max_depth=4"]);
+    v.backend = backend;
+    render(
+        Arc::new(scene.clone()),
+        &v,
+        &common::spp_options(SIZE, SIZE, spp),
+    )
+    .expect("render")
+}
+
+/// The largest relative difference of two images' pixels.
+fn max_rel_diff(a: &RenderReport, b: &RenderReport) -> f32 {
+    let (ia, ib) = (a.film.image(), b.film.image());
+    ia.data
+        .iter()
+        .zip(&ib.data)
+        .flat_map(|(p, q)| {
+            (0..3).map(move |c| (p[c] - q[c]).abs() / p[c].abs().max(q[c].abs()).max(1e-6))
+        })
+        .fold(0.0, f32::max)
+}
+
+fn image_sum(r: &RenderReport) -> f64 {
+    r.film
+        .image()
+        .data
+        .iter()
+        .map(|p| (p[0] + p[1] + p[2]) as f64)
+        .sum()
+}
+
+const FLOOR: [[f32; 3]; 4] = [
+    [-1.0, 0.0, -1.0],
+    [-1.0, 0.0, 1.0],
+    [1.0, 0.0, 1.0],
+    [1.0, 0.0, -1.0],
+];
+const FLOOR_UV: [[f32; 2]; 4] = [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]];
+const TRIS: [[u32; 3]; 2] = [[0, 1, 2], [0, 2, 3]];
+
+/// A TOML scene around `floor.gltf`: the camera above, a point light to the side, and
+/// `extra` (an environment, say).
+fn scene_around(dir: &Path, extra: &str) -> Scene {
+    let toml = format!(
+        "[camera]\neye = [0, 3, 0.01]\ntarget = [0, 0, 0]\nvfov = 40\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"floor.gltf\"\n[[light]]\ntype = \"point\"\nposition = [1.5, 2, 0.5]\nintensity = [4, 4, 4]\n{extra}"
+    );
+    std::fs::write(dir.join("scene.toml"), toml).unwrap();
+    load_scene(dir.join("scene.toml").to_str().unwrap()).expect("scene")
+}
+
+/// The floor quad with material `pbr` (its `pbrMetallicRoughness`), its metallic-roughness
+/// texture `mr_png` where given.
+fn glossy_floor(dir: &Path, mut pbr: Value, mr_png: Option<&str>) -> Scene {
+    let mut w = GltfWriter::new();
+    if let Some(uri) = mr_png {
+        let t = w.texture(uri, 10497);
+        pbr["metallicRoughnessTexture"] = json!({ "index": t });
+    }
+    let m = w.material(json!({ "name": "floor", "pbrMetallicRoughness": pbr }));
+    let mesh = w.mesh_uv("floor", &FLOOR, &FLOOR_UV, &TRIS, Some(m));
+    w.node(json!({ "mesh": mesh }), true);
+    w.write_gltf(dir, "floor");
+    scene_around(dir, "[environment]\nradiance = [0.5, 0.5, 0.5]\n")
+}
+
+#[test]
+fn a_constant_metallic_roughness_texture_renders_as_its_factors() {
+    // G = roughness, B = metallic (R unused), linear.
+    let code = [90u8, 51, 153];
+    let (metallic_f, roughness_f) = (0.8f32, 0.9f32);
+    let metallic = metallic_f * (code[2] as f32 / 255.0);
+    let roughness = roughness_f * (code[1] as f32 / 255.0);
+    let base = [0.8, 0.5, 0.3, 1.0];
+    let dir = tmp_dir("mr");
+    write_png(&dir.join("mr.png"), 4, 4, |_, _| code);
+    let textured = glossy_floor(
+        &dir,
+        json!({ "baseColorFactor": base, "metallicFactor": metallic_f, "roughnessFactor": roughness_f }),
+        Some("mr.png"),
+    );
+    assert!(textured.materials.iter().any(|m| m.metal_rough.is_some()));
+    assert!(
+        !textured.warnings.iter().any(|w| w.contains("metallicRoughnessTexture")),
+        "{:?}",
+        textured.warnings
+    );
+    let twin = glossy_floor(
+        &tmp_dir("mr-twin"),
+        json!({ "baseColorFactor": base, "metallicFactor": metallic, "roughnessFactor": roughness }),
+        None,
+    );
+    let factors_only = glossy_floor(
+        &tmp_dir("mr-factors"),
+        json!({ "baseColorFactor": base, "metallicFactor": metallic_f, "roughnessFactor": roughness_f }),
+        None,
+    );
+    let spp = 16;
+    let (t, p, f) = (
+        render_on(&textured, Backend::Cpu, spp),
+        render_on(&twin, Backend::Cpu, spp),
+        render_on(&factors_only, Backend::Cpu, spp),
+    );
+    let d = max_rel_diff(&t, &p);
+    eprintln!(
+        "cpu metallic-roughness texture vs its factors: largest relative pixel difference {d:.2e}; sums {:.4} / {:.4}, the factors alone {:.4}",
+        image_sum(&t),
+        image_sum(&p),
+        image_sum(&f)
+    );
+    assert!(d < 1e-3, "textured and factors differ by {d}");
+    assert!(
+        (image_sum(&t) - image_sum(&f)).abs() > 0.02 * image_sum(&f),
+        "the texture changes nothing"
+    );
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let g = render_on(&textured, Backend::Gpu, spp);
+    gpu_common::compare_renders("gpu vs cpu, constant metallic-roughness", &t, &g);
+    // A varying texture: metal and rough dielectric in a checker.
+    let dir = tmp_dir("mr-checker");
+    write_png(&dir.join("mr.png"), 4, 4, |x, y| {
+        if (x + y) % 2 == 0 {
+            [0, 40, 255]
+        } else {
+            [0, 255, 0]
+        }
+    });
+    let checker = glossy_floor(
+        &dir,
+        json!({ "baseColorFactor": base, "metallicFactor": 1.0, "roughnessFactor": 1.0 }),
+        Some("mr.png"),
+    );
+    let (c, g) = (
+        render_on(&checker, Backend::Cpu, spp),
+        render_on(&checker, Backend::Gpu, spp),
+    );
+    gpu_common::compare_renders("gpu vs cpu, metallic-roughness checker", &c, &g);
+}
+
+/// A diffuse floor under an emissive quad facing down, its emission `emissive_factor` times
+/// the texture `emissive_png` where given; both in view.
+fn lit_by_emitter(dir: &Path, emissive_factor: [f32; 3], emissive_png: Option<&str>) -> Scene {
+    let mut w = GltfWriter::new();
+    let floor = w.material(json!({
+        "name": "floor",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.7, 0.7, 0.7, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 }
+    }));
+    let mut light = json!({
+        "name": "light",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
+        "emissiveFactor": emissive_factor
+    });
+    if let Some(uri) = emissive_png {
+        let t = w.texture(uri, 10497);
+        light["emissiveTexture"] = json!({ "index": t });
+    }
+    let light = w.material(light);
+    let fm = w.mesh_uv("floor", &FLOOR, &FLOOR_UV, &TRIS, Some(floor));
+    // A quad at y = 1 facing down (its triangles counter-clockwise seen from below), off to
+    // one side so the camera sees its front at an angle.
+    let q = [
+        [0.2, 1.0, -0.4],
+        [0.8, 1.0, -0.4],
+        [0.8, 1.0, 0.4],
+        [0.2, 1.0, 0.4],
+    ];
+    let lm = w.mesh_uv("light", &q, &FLOOR_UV, &TRIS, Some(light));
+    w.node(json!({ "mesh": fm }), true);
+    w.node(json!({ "mesh": lm }), true);
+    w.write_gltf(dir, "floor");
+    let toml = format!(
+        "[camera]\neye = [-1.2, 0.4, 1.6]\ntarget = [0.2, 0.4, 0]\nvfov = 60\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"floor.gltf\"\n"
+    );
+    std::fs::write(dir.join("scene.toml"), toml).unwrap();
+    load_scene(dir.join("scene.toml").to_str().unwrap()).expect("scene")
+}
+
+#[test]
+fn a_constant_emissive_texture_renders_as_its_colour_in_the_factor() {
+    let srgb = [200u8, 120, 40];
+    let linear = srgb.map(|c| srgb_to_linear(c as f32 / 255.0));
+    let factor = [3.0, 2.0, 4.0];
+    let dir = tmp_dir("emissive");
+    write_png(&dir.join("glow.png"), 4, 4, |_, _| srgb);
+    let textured = lit_by_emitter(&dir, factor, Some("glow.png"));
+    assert!(textured.materials.iter().any(|m| m.emissive_texture.is_some()));
+    let product = [0, 1, 2].map(|c| factor[c] * linear[c]);
+    let twin = lit_by_emitter(&tmp_dir("emissive-twin"), product, None);
+    let spp = 16;
+    let (t, p) = (
+        render_on(&textured, Backend::Cpu, spp),
+        render_on(&twin, Backend::Cpu, spp),
+    );
+    let d = max_rel_diff(&t, &p);
+    eprintln!(
+        "cpu emissive texture vs factor: largest relative pixel difference {d:.2e}; sums {:.4} / {:.4}",
+        image_sum(&t),
+        image_sum(&p)
+    );
+    assert!(image_sum(&t) > 0.0);
+    assert!(d < 1e-4, "textured and plain emitters differ by {d}");
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let g = render_on(&textured, Backend::Gpu, spp);
+    gpu_common::compare_renders("gpu vs cpu, constant emissive texture", &t, &g);
+}
+
+/// `KHR_texture_transform` as the test uses it: offset, rotation and scale, read at
+/// TEXCOORD_1.
+const OFFSET: [f32; 2] = [0.25, 0.1];
+const ROTATION: f32 = 0.3;
+const SCALE: [f32; 2] = [2.0, 1.5];
+
+fn transformed(uv: [f32; 2]) -> [f32; 2] {
+    let (s, c) = ROTATION.sin_cos();
+    let (x, y) = (uv[0] * SCALE[0], uv[1] * SCALE[1]);
+    [c * x + s * y + OFFSET[0], -s * x + c * y + OFFSET[1]]
+}
+
+/// The floor with a base colour texture and a normal map, lit by the point light: with
+/// `transform`, both read through the transform at TEXCOORD_1 (TEXCOORD_0 all zero);
+/// without, at TEXCOORD_0 = `uvs`.
+fn mapped_floor(dir: &Path, transform: bool, uvs: [[f32; 2]; 4]) -> Scene {
+    write_png(&dir.join("colour.png"), 4, 4, |x, y| {
+        [(40 + 60 * x) as u8, (30 + 50 * y) as u8, ((x * 7 + y * 3) % 4 * 60) as u8]
+    });
+    write_png(&dir.join("normal.png"), 4, 4, |_, _| [180, 150, 220]);
+    let mut w = GltfWriter::new();
+    let colour = w.texture("colour.png", 10497);
+    let normal = w.texture("normal.png", 10497);
+    let (mut base_info, mut normal_info) = (json!({ "index": colour }), json!({ "index": normal }));
+    if transform {
+        w.use_extension("KHR_texture_transform");
+        let ext = json!({ "KHR_texture_transform": {
+            "offset": OFFSET, "rotation": ROTATION, "scale": SCALE, "texCoord": 1
+        }});
+        base_info["extensions"] = ext.clone();
+        normal_info["extensions"] = ext;
+    }
+    let m = w.material(json!({
+        "name": "floor",
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0,
+            "baseColorTexture": base_info
+        },
+        "normalTexture": normal_info
+    }));
+    let mesh = if transform {
+        let mesh = w.mesh_uv("floor", &FLOOR, &[[0.0, 0.0]; 4], &TRIS, Some(m));
+        w.add_uv_set(mesh, 1, &FLOOR_UV);
+        mesh
+    } else {
+        w.mesh_uv("floor", &FLOOR, &uvs, &TRIS, Some(m))
+    };
+    w.node(json!({ "mesh": mesh }), true);
+    w.write_gltf(dir, "floor");
+    scene_around(dir, "")
+}
+
+#[test]
+fn a_transformed_texture_renders_as_the_texture_at_transformed_coordinates() {
+    let t = mapped_floor(&tmp_dir("transform"), true, FLOOR_UV);
+    assert!(
+        !t.warnings.iter().any(|w| w.contains("KHR_texture_transform")),
+        "{:?}",
+        t.warnings
+    );
+    let p = mapped_floor(&tmp_dir("transform-twin"), false, FLOOR_UV.map(transformed));
+    let spp = 16;
+    let (rt, rp) = (
+        render_on(&t, Backend::Cpu, spp),
+        render_on(&p, Backend::Cpu, spp),
+    );
+    let d = max_rel_diff(&rt, &rp);
+    // The maps read at the untransformed coordinates: the transform must show.
+    let u = mapped_floor(&tmp_dir("transform-none"), false, FLOOR_UV);
+    let ru = render_on(&u, Backend::Cpu, spp);
+    eprintln!(
+        "cpu transformed vs pre-transformed coordinates: largest relative pixel difference {d:.2e}; sums {:.4} / {:.4}",
+        image_sum(&rt),
+        image_sum(&rp)
+    );
+    assert!(d < 1e-3, "transformed and pre-transformed differ by {d}");
+    let du = max_rel_diff(&rt, &ru);
+    assert!(du > 0.1, "the transform changes nothing ({du})");
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    let g = render_on(&t, Backend::Gpu, spp);
+    gpu_common::compare_renders("gpu vs cpu, KHR_texture_transform", &rt, &g);
+}
+
+#[test]
+fn a_malformed_texture_transform_is_an_error_naming_it() {
+    let dir = tmp_dir("transform-bad");
+    write_png(&dir.join("normal.png"), 2, 2, |_, _| [128, 128, 255]);
+    let mut w = GltfWriter::new();
+    let normal = w.texture("normal.png", 10497);
+    w.use_extension("KHR_texture_transform");
+    let m = w.material(json!({
+        "name": "floor",
+        "normalTexture": { "index": normal, "extensions": { "KHR_texture_transform": { "scale": [1.0, "two"] } } }
+    }));
+    let mesh = w.mesh_uv("floor", &FLOOR, &FLOOR_UV, &TRIS, Some(m));
+    w.node(json!({ "mesh": mesh }), true);
+    let path = w.write_gltf(&dir, "floor");
+    let err = load_scene(path.to_str().unwrap()).expect_err("a malformed transform loads");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("floor.gltf") && msg.contains("normalTexture") && msg.contains("scale"),
+        "{msg}"
+    );
+}
