@@ -117,7 +117,10 @@ fn a_constant_metallic_roughness_texture_renders_as_its_factors() {
     );
     assert!(textured.materials.iter().any(|m| m.metal_rough.is_some()));
     assert!(
-        !textured.warnings.iter().any(|w| w.contains("metallicRoughnessTexture")),
+        !textured
+            .warnings
+            .iter()
+            .any(|w| w.contains("metallicRoughnessTexture")),
         "{:?}",
         textured.warnings
     );
@@ -220,7 +223,10 @@ fn a_constant_emissive_texture_renders_as_its_colour_in_the_factor() {
     let dir = tmp_dir("emissive");
     write_png(&dir.join("glow.png"), 4, 4, |_, _| srgb);
     let textured = lit_by_emitter(&dir, factor, Some("glow.png"));
-    assert!(textured.materials.iter().any(|m| m.emissive_texture.is_some()));
+    assert!(textured
+        .materials
+        .iter()
+        .any(|m| m.emissive_texture.is_some()));
     let product = [0, 1, 2].map(|c| factor[c] * linear[c]);
     let twin = lit_by_emitter(&tmp_dir("emissive-twin"), product, None);
     let spp = 16;
@@ -258,7 +264,11 @@ fn transformed(uv: [f32; 2]) -> [f32; 2] {
 /// without, at TEXCOORD_0 = `uvs`.
 fn mapped_floor(dir: &Path, transform: bool, uvs: [[f32; 2]; 4]) -> Scene {
     write_png(&dir.join("colour.png"), 4, 4, |x, y| {
-        [(40 + 60 * x) as u8, (30 + 50 * y) as u8, ((x * 7 + y * 3) % 4 * 60) as u8]
+        [
+            (40 + 60 * x) as u8,
+            (30 + 50 * y) as u8,
+            ((x * 7 + y * 3) % 4 * 60) as u8,
+        ]
     });
     write_png(&dir.join("normal.png"), 4, 4, |_, _| [180, 150, 220]);
     let mut w = GltfWriter::new();
@@ -297,7 +307,9 @@ fn mapped_floor(dir: &Path, transform: bool, uvs: [[f32; 2]; 4]) -> Scene {
 fn a_transformed_texture_renders_as_the_texture_at_transformed_coordinates() {
     let t = mapped_floor(&tmp_dir("transform"), true, FLOOR_UV);
     assert!(
-        !t.warnings.iter().any(|w| w.contains("KHR_texture_transform")),
+        !t.warnings
+            .iter()
+            .any(|w| w.contains("KHR_texture_transform")),
         "{:?}",
         t.warnings
     );

@@ -112,11 +112,17 @@ fn a_fronto_parallel_texture_at_one_texel_per_pixel_reads_level_0() {
     let two = checker_quad(&tmp_dir("two"), corners, 1.0, 64, 4, &camera, (32, 32));
     let lod2 = centre_level(&two, d);
     eprintln!("two texels per pixel: level of detail {lod2:.4}");
-    assert!((lod2 - 1.0).abs() < 1e-3, "level {lod2} at two texels per pixel");
+    assert!(
+        (lod2 - 1.0).abs() < 1e-3,
+        "level {lod2} at two texels per pixel"
+    );
     // The texture repeated four times each way: four times the texels per pixel, level 2.
     let four = checker_quad(&tmp_dir("four"), corners, 4.0, 64, 4, &camera, (64, 64));
     let lod4 = centre_level(&four, d);
-    assert!((lod4 - 2.0).abs() < 1e-3, "level {lod4} with the texture repeated 4×4");
+    assert!(
+        (lod4 - 2.0).abs() < 1e-3,
+        "level {lod4} with the texture repeated 4×4"
+    );
 }
 
 #[test]
@@ -138,14 +144,23 @@ fn mips_bring_a_grazing_checkerboard_closer_to_its_supersampled_image() {
     let reference = common::image(&reference);
     let (mut with, mut without) = (0.0, 0.0);
     for seed in [1, 2, 3] {
-        let m = rel_mse(&common::image(&render_on(&scene, Backend::Cpu, 8, true, seed)), &reference);
-        let n = rel_mse(&common::image(&render_on(&scene, Backend::Cpu, 8, false, seed)), &reference);
+        let m = rel_mse(
+            &common::image(&render_on(&scene, Backend::Cpu, 8, true, seed)),
+            &reference,
+        );
+        let n = rel_mse(
+            &common::image(&render_on(&scene, Backend::Cpu, 8, false, seed)),
+            &reference,
+        );
         eprintln!("seed {seed}, 8 spp: relMSE with mips {m:.3e}, without {n:.3e}");
         with += m / 3.0;
         without += n / 3.0;
     }
     eprintln!("8 spp, mean of 3 seeds: relMSE with mips {with:.3e}, without {without:.3e} (1,024-spp supersampled reference)");
-    assert!(with < without, "mips {with} are no closer than level 0 {without}");
+    assert!(
+        with < without,
+        "mips {with} are no closer than level 0 {without}"
+    );
     let Some(_ctx) = gpu_or_skip!() else { return };
     let cpu = render_on(&scene, Backend::Cpu, 8, true, 1);
     let gpu = render_on(&scene, Backend::Gpu, 8, true, 1);

@@ -225,14 +225,8 @@ impl Stage<SceneResources> for Material {
                             } else {
                                 NO_FOOTPRINT
                             };
-                            textured = hit_bsdf(
-                                scene,
-                                &res.bsdfs[m as usize],
-                                m,
-                                prim[p],
-                                bary[p],
-                                lod,
-                            );
+                            textured =
+                                hit_bsdf(scene, &res.bsdfs[m as usize], m, prim[p], bary[p], lod);
                             &textured
                         } else {
                             &res.bsdfs[m as usize]

@@ -286,6 +286,28 @@ mod tests {
     }
 
     #[test]
+    fn sample_at_reads_level_0_without_a_footprint_and_blends_two_levels_with_one() {
+        let t = Texture {
+            source: "test".into(),
+            width: 2,
+            height: 2,
+            texels: vec![[1.0; 4], [0.0; 4], [0.0; 4], [1.0; 4]],
+            wrap: [Wrap::Repeat; 2],
+            transform: Default::default(),
+            mips: Vec::new(),
+        }
+        .with_mips();
+        let uv = Vec2::new(0.25, 0.25);
+        assert_eq!(sample_at(&t, uv, NO_FOOTPRINT), sample(&t, uv));
+        // level_of_detail_term is ½ log2(4) = 1: a base of −1 is level 0, −0.5 half way to
+        // level 1 (the mean, 0.5), 0 and above level 1.
+        assert_eq!(level_of_detail(&t, -1.0), 0.0);
+        assert_eq!(sample_at(&t, uv, -1.0).x, 1.0);
+        assert!((sample_at(&t, uv, -0.5).x - 0.75).abs() < 1e-6);
+        assert!((sample_at(&t, uv, 5.0).x - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
     fn bilinear_interpolates_between_texel_centres_and_wraps() {
         let t = tex(Wrap::Repeat);
         // At a texel centre: the texel.

@@ -20,8 +20,8 @@ use crate::camera::DEFAULT_FILM;
 use crate::error::GltfProblem;
 use crate::material::DEFAULT_IOR;
 use crate::{
-    AlphaMode, Camera, Geometry, Instance, Material, MaterialKind, ObjectInfo, PointLight, Pose,
-    MetalRough, SceneError, Texture, UvTransform, Vec2, Vec3, Wrap,
+    AlphaMode, Camera, Geometry, Instance, Material, MaterialKind, MetalRough, ObjectInfo,
+    PointLight, Pose, SceneError, Texture, UvTransform, Vec2, Vec3, Wrap,
 };
 
 /// Extensions whose meaning the loader honours.
@@ -99,8 +99,11 @@ pub(crate) fn load_gltf(
         made: Vec::new(),
         textures: Vec::new(),
     };
-    let (mut materials, uv_sets, material_notes) =
-        map_materials(&gltf, &mut texture_set).map_err(&fail)?;
+    let MappedMaterials {
+        mut materials,
+        uv_sets,
+        notes: material_notes,
+    } = map_materials(&gltf, &mut texture_set).map_err(&fail)?;
     let textures = texture_set.textures;
     if !material_notes.is_empty() {
         warnings.push(format!(
@@ -454,11 +457,14 @@ fn wrap_of(m: gltf::texture::WrappingMode) -> Wrap {
     }
 }
 
+/// A texture made from the glTF's: (texture index, sRGB, the uv transform's bits).
+type TextureKey = (usize, bool, [u32; 6]);
+
 /// The scene's textures, made on first use from the glTF's (texture index, sRGB, uv
 /// transform).
 struct TextureSet<'a> {
     images: &'a [(String, Vec<u8>)],
-    made: Vec<((usize, bool, [u32; 6]), u32)>,
+    made: Vec<(TextureKey, u32)>,
     textures: Vec<Texture>,
 }
 
@@ -720,9 +726,7 @@ fn mesh_geometry(
                 }
                 reader
                     .read_tex_coords(uv_set)
-                    .ok_or_else(|| {
-                        GltfProblem::Parse(format!("{} is unreadable", what(&uv_name)))
-                    })?
+                    .ok_or_else(|| GltfProblem::Parse(format!("{} is unreadable", what(&uv_name))))?
                     .into_f32()
                     .map(Vec2::from_array)
                     .collect()
@@ -790,13 +794,20 @@ fn mesh_geometry(
     Ok(geometry)
 }
 
-/// The glTF materials in order, the `TEXCOORD_n` set each one's textures read, and a note
-/// per kind of approximation made.
-#[allow(clippy::type_complexity)]
+/// The glTF materials mapped onto rayflow's.
+struct MappedMaterials {
+    /// In the glTF's order.
+    materials: Vec<Material>,
+    /// Per material, the `TEXCOORD_n` set its textures read.
+    uv_sets: Vec<u32>,
+    /// A note per kind of approximation made.
+    notes: BTreeSet<String>,
+}
+
 fn map_materials(
     gltf: &gltf::Gltf,
     textures: &mut TextureSet,
-) -> Result<(Vec<Material>, Vec<u32>, BTreeSet<String>), GltfProblem> {
+) -> Result<MappedMaterials, GltfProblem> {
     let mut notes = BTreeSet::new();
     let mut out = Vec::new();
     let mut uv_sets = Vec::new();
@@ -947,7 +958,11 @@ fn map_materials(
         };
         out.push(material);
     }
-    Ok((out, uv_sets, notes))
+    Ok(MappedMaterials {
+        materials: out,
+        uv_sets,
+        notes,
+    })
 }
 
 /// The glossy mapping of base colour `base`, metallic `metallic` and GGX α `alpha`: kd =

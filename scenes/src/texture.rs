@@ -8,7 +8,6 @@
 
 use crate::{Vec2, Vec3};
 
-
 /// How texture coordinates outside [0, 1) map onto the image.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Wrap {
@@ -227,5 +226,58 @@ impl Texture {
             .iter()
             .fold(Vec3::ZERO, |a, t| a + Vec3::new(t[0], t[1], t[2]))
             / n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn texture(width: u32, height: u32) -> Texture {
+        Texture {
+            source: "test".into(),
+            width,
+            height,
+            texels: (0..width * height)
+                .map(|i| [i as f32, 1.0, 0.0, 1.0])
+                .collect(),
+            wrap: [Wrap::Repeat; 2],
+            transform: UvTransform::IDENTITY,
+            mips: Vec::new(),
+        }
+        .with_mips()
+    }
+
+    #[test]
+    fn the_mip_chain_halves_rounding_up_and_box_filters() {
+        let t = texture(5, 2);
+        let sizes: Vec<(u32, u32)> = t.mips.iter().map(|l| (l.width, l.height)).collect();
+        assert_eq!(sizes, [(3, 1), (2, 1), (1, 1)]);
+        assert_eq!(t.levels(), 4);
+        // Level 1 texel 0 averages texels 0, 1, 5, 6; texel 2 only 4 and 9 (the odd edge).
+        assert_eq!(t.mips[0].texels[0][0], (0.0 + 1.0 + 5.0 + 6.0) / 4.0);
+        assert_eq!(t.mips[0].texels[2][0], (4.0 + 9.0) / 2.0);
+        assert!(t.mips.iter().all(|l| l.texels.iter().all(|x| x[1] == 1.0)));
+        assert_eq!(t.level(0).0, 5);
+        assert_eq!(t.level(2).0, 2);
+        assert_eq!(texture(1, 1).levels(), 1);
+    }
+
+    #[test]
+    fn khr_texture_transform_scales_then_rotates_then_offsets() {
+        // The extension's example: rotation by π/2 maps (1, 0) to (0, −1) (counter-clockwise
+        // in uv, v down), after scale (2, 3), then the offset.
+        let t = UvTransform::offset_rotation_scale(
+            [0.5, 0.25],
+            std::f32::consts::FRAC_PI_2,
+            [2.0, 3.0],
+        );
+        let p = t.apply(Vec2::new(1.0, 0.0));
+        assert!((p - Vec2::new(0.5, -1.75)).length() < 1e-6, "{p}");
+        let q = t.apply(Vec2::new(0.0, 1.0));
+        assert!((q - Vec2::new(3.5, 0.25)).length() < 1e-6, "{q}");
+        assert!((t.area_scale() - 6.0).abs() < 1e-5);
+        let uv = Vec2::new(-0.3, 7.25);
+        assert_eq!(UvTransform::IDENTITY.apply(uv), uv);
     }
 }

@@ -171,7 +171,11 @@ pub fn light_records(scene: &Scene, sampler: &LightSampler) -> (Vec<GpuLight>, u
 /// first), then two words per triangle of texture coordinates.
 fn texture_words(scene: &Scene, base: u32, mips: bool) -> (Vec<[u32; 4]>, u32, Vec<u32>) {
     let mut records = vec![0u32; scene.materials.len()];
-    if !scene.materials.iter().any(|m| m.textures().next().is_some()) {
+    if !scene
+        .materials
+        .iter()
+        .any(|m| m.textures().next().is_some())
+    {
         return (Vec::new(), 0, records);
     }
     let wrap_code = |w: Wrap| match w {
@@ -207,7 +211,9 @@ fn texture_words(scene: &Scene, base: u32, mips: bool) -> (Vec<[u32; 4]>, u32, V
         let lod_term = crate::texture::level_of_detail_term(t);
         words.push([f(r0[0]), f(r0[1]), f(r0[2]), f(lod_term)]);
         words.push([f(r1[0]), f(r1[1]), f(r1[2]), levels(t)]);
-        texel_base += (0..levels(t)).map(|k| t.level(k).2.len() as u32).sum::<u32>();
+        texel_base += (0..levels(t))
+            .map(|k| t.level(k).2.len() as u32)
+            .sum::<u32>();
     }
     for (m, record) in scene.materials.iter().zip(&mut records) {
         if m.emissive_texture.is_none() && m.metal_rough.is_none() {
