@@ -158,7 +158,7 @@ fn a_constant_metallic_roughness_texture_renders_as_its_factors() {
     // A varying texture: metal and rough dielectric in a checker.
     let dir = tmp_dir("mr-checker");
     write_png(&dir.join("mr.png"), 4, 4, |x, y| {
-        if (x + y) % 2 == 0 {
+        if (x + y).is_multiple_of(2) {
             [0, 40, 255]
         } else {
             [0, 255, 0]

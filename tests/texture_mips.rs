@@ -41,7 +41,7 @@ fn checker_quad(
     (width, height): (u32, u32),
 ) -> Scene {
     let img = image::RgbImage::from_fn(n, n, |x, y| {
-        if (x / check + y / check) % 2 == 0 {
+        if (x / check + y / check).is_multiple_of(2) {
             image::Rgb([255, 255, 255])
         } else {
             image::Rgb([90, 90, 90])
