@@ -3,7 +3,8 @@
 //! a constant metallic-roughness texture renders as its factors multiplied in, a constant
 //! emissive texture as its colour in `emissiveFactor` (light sampling and BSDF hits alike), a
 //! transformed base colour and normal map (with a texCoord override to TEXCOORD_1) as the same
-//! maps read at coordinates transformed beforehand.
+//! maps read at coordinates transformed beforehand; every integrator, the cache's included,
+//! renders a scene with all of them on the GPU as on the CPU.
 
 mod common;
 #[path = "common/gltf_writer.rs"]
@@ -356,4 +357,121 @@ fn a_malformed_texture_transform_is_an_error_naming_it() {
         msg.contains("floor.gltf") && msg.contains("normalTexture") && msg.contains("scale"),
         "{msg}"
     );
+}
+
+/// Pixels whose values differ by more than float rounding (relative 1e-4 of the larger, plus
+/// 1e-6 absolute), as tests/gpu_matrix.rs counts them.
+fn pixels_beyond_rounding(a: &RenderReport, b: &RenderReport) -> usize {
+    let (ia, ib) = (a.film.image(), b.film.image());
+    ia.data
+        .iter()
+        .zip(&ib.data)
+        .filter(|(p, q)| {
+            p.iter()
+                .zip(q.iter())
+                .any(|(x, y)| (x - y).abs() > 1e-4 * x.abs().max(y.abs()) + 1e-6)
+        })
+        .count()
+}
+
+/// Every integrator reads every kind of texture on the GPU as on the CPU (the cache's lookup
+/// takes the textured albedo, its gathers see the textured emitter): a floor with a base
+/// colour, a metallic-roughness and a transformed texture under a checker emitter, a grey
+/// wall behind.
+#[test]
+fn every_integrator_reads_the_textures_on_the_gpu_as_on_the_cpu() {
+    let dir = tmp_dir("integrators");
+    write_png(&dir.join("glow.png"), 4, 4, |x, y| {
+        [(60 * x + 40) as u8, (60 * y + 40) as u8, 200]
+    });
+    write_png(&dir.join("colour.png"), 4, 4, |x, y| {
+        [(40 + 60 * x) as u8, 180, (30 + 50 * y) as u8]
+    });
+    write_png(&dir.join("mr.png"), 4, 4, |x, _| {
+        [0, 100 + 40 * x as u8, 120]
+    });
+    let mut w = GltfWriter::new();
+    w.use_extension("KHR_texture_transform");
+    let (colour, mr, glow) = (
+        w.texture("colour.png", 10497),
+        w.texture("mr.png", 10497),
+        w.texture("glow.png", 10497),
+    );
+    let floor = w.material(json!({
+        "name": "floor",
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [0.9, 0.9, 0.9, 1.0], "metallicFactor": 0.5, "roughnessFactor": 1.0,
+            "baseColorTexture": { "index": colour, "extensions": { "KHR_texture_transform": { "scale": [3.0, 2.0], "rotation": 0.4 } } },
+            "metallicRoughnessTexture": { "index": mr }
+        }
+    }));
+    let light = w.material(json!({
+        "name": "light",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
+        "emissiveFactor": [3.0, 3.0, 3.0],
+        "emissiveTexture": { "index": glow }
+    }));
+    let fm = w.mesh_uv("floor", &FLOOR, &FLOOR_UV, &TRIS, Some(floor));
+    let q = [
+        [0.2, 1.0, -0.4],
+        [0.8, 1.0, -0.4],
+        [0.8, 1.0, 0.4],
+        [0.2, 1.0, 0.4],
+    ];
+    let lm = w.mesh_uv("light", &q, &FLOOR_UV, &TRIS, Some(light));
+    // A grey wall behind, so that the floor has indirect light for the cache to hold.
+    let wall = w.material(json!({
+        "name": "wall",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.7, 0.7, 0.7, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 }
+    }));
+    let back = [
+        [-1.0, 0.0, -1.0],
+        [1.0, 0.0, -1.0],
+        [1.0, 1.5, -1.0],
+        [-1.0, 1.5, -1.0],
+    ];
+    let wm = w.mesh_uv("wall", &back, &FLOOR_UV, &TRIS, Some(wall));
+    w.node(json!({ "mesh": fm }), true);
+    w.node(json!({ "mesh": lm }), true);
+    w.node(json!({ "mesh": wm }), true);
+    w.write_gltf(&dir, "floor");
+    let toml = format!(
+        "[camera]\neye = [-1.2, 0.6, 1.6]\ntarget = [0.2, 0.2, 0]\nvfov = 60\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"floor.gltf\"\n"
+    );
+    std::fs::write(dir.join("scene.toml"), toml).unwrap();
+    let scene = load_scene(dir.join("scene.toml").to_str().unwrap()).expect("scene");
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    for integrator in ["path", "direct", "direct+cache", "hybrid"] {
+        let on = |backend: Backend| {
+            let sets = [
+                format!("integrator=\"{integrator}\""),
+                "cache.sectors_theta=4".into(),
+                "cache.sectors_phi=12".into(),
+                "seed=5".into(),
+            ];
+            let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+            let mut v = common::variant(&sets);
+            v.backend = backend;
+            render(
+                Arc::new(scene.clone()),
+                &v,
+                &common::spp_options(SIZE, SIZE, 8),
+            )
+            .unwrap_or_else(|e| panic!("{integrator} on {backend:?}: {e:#}"))
+        };
+        let (cpu, gpu) = (on(Backend::Cpu), on(Backend::Gpu));
+        let apart = pixels_beyond_rounding(&cpu, &gpu);
+        let pixels = (SIZE * SIZE) as usize;
+        eprintln!(
+            "{integrator}: {apart} of {pixels} pixels beyond float rounding; sums cpu {:.4} gpu {:.4}",
+            image_sum(&cpu),
+            image_sum(&gpu)
+        );
+        assert!(image_sum(&cpu) > 0.0, "{integrator}: a black image");
+        assert!(
+            apart <= pixels / 50,
+            "{integrator}: {apart} pixels beyond float rounding of the CPU's"
+        );
+    }
 }
