@@ -475,3 +475,88 @@ fn every_integrator_reads_the_textures_on_the_gpu_as_on_the_cpu() {
         );
     }
 }
+
+/// Light selection weighs a textured emitter's triangles by the texture's mean over each: an
+/// emitter of 8 × 8 cells whose texture is black over its two left columns of cells gives
+/// those cells no light, so it renders as the same emitter without them (the same lights,
+/// the same samples), which it would not if every cell took the texture's overall mean.
+#[test]
+fn light_selection_weighs_each_emitter_triangle_by_its_texture() {
+    let emitter = |dir: &Path, cells: std::ops::Range<u32>| -> Scene {
+        // Texels 0..6 of 16 black: u below 0.25 reads black alone (bilinear), cells 0 and 1.
+        write_png(&dir.join("half.png"), 16, 16, |x, _| {
+            if x < 6 {
+                [0, 0, 0]
+            } else {
+                [255, 220, 180]
+            }
+        });
+        let mut w = GltfWriter::new();
+        let floor = w.material(json!({
+            "name": "floor",
+            "pbrMetallicRoughness": { "baseColorFactor": [0.7, 0.7, 0.7, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 }
+        }));
+        let t = w.texture("half.png", 33071);
+        let light = w.material(json!({
+            "name": "light",
+            "pbrMetallicRoughness": { "baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
+            "emissiveFactor": [2.0, 2.0, 2.0],
+            "emissiveTexture": { "index": t }
+        }));
+        // Cells over x in [-0.5, 0.5], z in [-0.5, 0.5] at y = 1, facing down, u along x.
+        let (mut p, mut uv, mut tris) = (Vec::new(), Vec::new(), Vec::new());
+        for j in 0..8u32 {
+            for i in cells.clone() {
+                let k = p.len() as u32;
+                for (di, dj) in [(0, 0), (1, 0), (1, 1), (0, 1)] {
+                    let (x, z) = ((i + di) as f32 / 8.0, (j + dj) as f32 / 8.0);
+                    p.push([x - 0.5, 1.0, z - 0.5]);
+                    uv.push([x, z]);
+                }
+                tris.push([k, k + 1, k + 2]);
+                tris.push([k, k + 2, k + 3]);
+            }
+        }
+        let fm = w.mesh_uv("floor", &FLOOR, &FLOOR_UV, &TRIS, Some(floor));
+        let lm = w.mesh_uv("light", &p, &uv, &tris, Some(light));
+        w.node(json!({ "mesh": fm }), true);
+        w.node(json!({ "mesh": lm }), true);
+        w.write_gltf(dir, "floor");
+        let toml = format!(
+            "[camera]\neye = [0, 0.5, 2.5]\ntarget = [0, 0.3, 0]\nvfov = 50\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+             [[mesh]]\nfile = \"floor.gltf\"\n"
+        );
+        std::fs::write(dir.join("scene.toml"), toml).unwrap();
+        load_scene(dir.join("scene.toml").to_str().unwrap()).expect("scene")
+    };
+    let whole = emitter(&tmp_dir("proxy"), 0..8);
+    let lit = emitter(&tmp_dir("proxy-lit"), 2..8);
+    let lights = |s: &Scene| rayflow::kernels::lights::LightSampler::new(s).len();
+    eprintln!(
+        "lights: {} of 128 emitter triangles, {} of 96 without the black cells",
+        lights(&whole),
+        lights(&lit)
+    );
+    assert_eq!(lights(&whole), 96, "the black cells are no lights");
+    assert_eq!(lights(&lit), 96);
+    // Level 0 only: a camera ray's mip level would blend the lit texels into the black cells
+    // it sees directly.
+    let level0 = |s: &Scene| {
+        let v = common::variant(&["integrator=path", "path.max_depth=4", "texture.mip=false"]);
+        render(
+            Arc::new(s.clone()),
+            &v,
+            &common::spp_options(SIZE, SIZE, 16),
+        )
+        .expect("render")
+    };
+    let (a, b) = (level0(&whole), level0(&lit));
+    let d = max_rel_diff(&a, &b);
+    eprintln!(
+        "whole emitter vs its lit cells: largest relative pixel difference {d:.2e}; sums {:.4} / {:.4}",
+        image_sum(&a),
+        image_sum(&b)
+    );
+    assert!(image_sum(&a) > 0.0);
+    assert!(d < 1e-4, "the emitter and its lit cells differ by {d}");
+}

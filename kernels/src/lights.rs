@@ -79,11 +79,6 @@ impl LightSampler {
         let mut bounds = Vec::new();
         let mut tri_area = vec![0.0; g.triangles.len()];
         let mut tri_light = vec![NOT_A_LIGHT; g.triangles.len()];
-        let emission: Vec<Vec3> = scene
-            .materials
-            .iter()
-            .map(|m| emission_proxy(scene, m))
-            .collect();
         for (i, t) in g.triangles.iter().enumerate() {
             let m = &scene.materials[g.tri_material[i] as usize];
             if !m.is_emissive() {
@@ -94,9 +89,9 @@ impl LightSampler {
             let cross = (b - a).cross(c - a);
             let area = 0.5 * cross.length();
             tri_area[i] = area;
-            // A textured emitter's power proxy takes the texture's mean; the sample's
-            // radiance is the texture at its point, so any positive proxy is unbiased.
-            let p = area * luminance(emission[g.tri_material[i] as usize]);
+            // A textured emitter's power proxy takes the texture's mean over the triangle;
+            // the sample's radiance is the texture at its point, so any proxy is unbiased.
+            let p = area * luminance(emission_proxy(scene, m, i as u32));
             // Zero-area (and overflowing) triangles emit nothing and are no lights.
             if p > 0.0 && p.is_finite() {
                 tri_light[i] = lights.len() as u32;

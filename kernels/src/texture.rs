@@ -12,7 +12,7 @@ use glam::{Vec2, Vec3, Vec4};
 use rayflow_scenes::{Material, MaterialKind, Scene, Texture, Wrap};
 
 use crate::bsdf::Bsdf;
-use crate::frame::luminance;
+use crate::frame::{luminance, uniform_triangle};
 
 /// Texel index `i` of `n` under `wrap`.
 #[inline]
@@ -204,13 +204,34 @@ pub fn hit_kd(scene: &Scene, bsdf: &Bsdf, m: u32, prim: u32, bary: Vec2, lod: f3
     hit_bsdf(scene, bsdf, m, prim, bary, lod).kd
 }
 
-/// The radiance that stands for material `m`'s emission where one number must (a light's
-/// power for light selection): `ke`, times its emissive texture's mean RGB.
-pub fn emission_proxy(scene: &Scene, m: &Material) -> Vec3 {
-    match m.emissive_texture {
-        None => m.ke,
-        Some(t) => m.ke * scene.textures[t as usize].mean_rgb(),
+/// The radiance that stands for material `m`'s emission over flattened triangle `prim` where
+/// one number must (its power for light selection): `ke`, times its emissive texture's mean
+/// over the triangle, estimated from 16 stratified points at the mip level whose texels are
+/// a sixteenth of the triangle's uv area (so the points average what lies between them).
+pub fn emission_proxy(scene: &Scene, m: &Material, prim: u32) -> Vec3 {
+    let Some(t) = m.emissive_texture else {
+        return m.ke;
+    };
+    let g = &scene.geometry;
+    let tex = &scene.textures[t as usize];
+    if g.uvs.is_empty() {
+        return m.ke * sample(tex, Vec2::ZERO).truncate();
     }
+    let [ua, ub, uc] = g.triangles[prim as usize].map(|k| g.uvs[k as usize]);
+    let (d1, d2) = (ub - ua, uc - ua);
+    let uv_area = 0.5 * (d1.x * d2.y - d1.y * d2.x).abs();
+    let lod = 0.5 * (uv_area / 16.0).log2();
+    let lod = if lod.is_finite() { lod } else { NO_FOOTPRINT };
+    let mut sum = Vec3::ZERO;
+    for i in 0..4 {
+        for j in 0..4 {
+            let (b0, b1) = uniform_triangle([(i as f32 + 0.5) / 4.0, (j as f32 + 0.5) / 4.0]);
+            // The point a·b0 + b·b1 + c·(1 − b0 − b1) as the hit's barycentrics.
+            let uv = ua * b0 + ub * b1 + uc * (1.0 - b0 - b1);
+            sum += sample_at(tex, uv, lod).truncate();
+        }
+    }
+    m.ke * sum / 16.0
 }
 
 /// The radiance material `m` emits at the hit: `ke`, times its emissive texture's RGB where
