@@ -89,8 +89,11 @@ impl UvTransform {
     };
 
     /// `KHR_texture_transform`'s matrix, translation × rotation × scale: the coordinates are
-    /// scaled, then rotated by `rotation` radians (counter-clockwise in uv, so the image turns
-    /// clockwise), then offset.
+    /// scaled, then rotated by `rotation` radians counter-clockwise as seen in uv space with v
+    /// down (u' = cos·u + sin·v, v' = −sin·u + cos·v; the image turns clockwise), then
+    /// offset. That is the direction of the extension's sample model and of its
+    /// implementations (Babylon.js, three.js, Blender); the GLSL listing in the extension's
+    /// text has the transpose (KhronosGroup/glTF issue 1563).
     pub fn offset_rotation_scale(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> UvTransform {
         let (s, c) = rotation.sin_cos();
         UvTransform {
