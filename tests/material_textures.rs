@@ -560,3 +560,81 @@ fn light_selection_weighs_each_emitter_triangle_by_its_texture() {
     assert!(image_sum(&a) > 0.0);
     assert!(d < 1e-4, "the emitter and its lit cells differ by {d}");
 }
+
+/// An OBJ emitter's `map_Ke` renders as the glTF `emissiveTexture` of the same quad (its
+/// `vt` in OBJ's v-up convention turned over), and a `map_Ke` that is missing is an error
+/// naming the OBJ, the material and the file.
+#[test]
+fn obj_map_ke_renders_as_the_gltf_emissive_texture_and_a_missing_map_is_named() {
+    let dir = tmp_dir("map-ke");
+    // Four distinct texels: any flip or swap of u and v changes the image.
+    write_png(&dir.join("glow.png"), 2, 2, |x, y| match (x, y) {
+        (0, 0) => [250, 30, 30],
+        (1, 0) => [30, 250, 30],
+        (0, 1) => [30, 30, 250],
+        _ => [250, 250, 30],
+    });
+    // The glTF quad: z = 0 across [-1, 1]², facing +z, u along +x, v down.
+    let mut w = GltfWriter::new();
+    let t = w.texture("glow.png", 10497);
+    let m = w.material(json!({
+        "name": "glow",
+        "pbrMetallicRoughness": { "baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
+        "emissiveFactor": [2.0, 2.0, 2.0],
+        "emissiveTexture": { "index": t }
+    }));
+    let p = [
+        [-1.0, 1.0, 0.0],
+        [-1.0, -1.0, 0.0],
+        [1.0, -1.0, 0.0],
+        [1.0, 1.0, 0.0],
+    ];
+    let uv = [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]];
+    let mesh = w.mesh_uv("glow", &p, &uv, &TRIS, Some(m));
+    w.node(json!({ "mesh": mesh }), true);
+    w.write_gltf(&dir, "glow");
+    // The OBJ quad: the same vertices, vt = (u, 1 − v).
+    let obj = "mtllib glow.mtl\nusemtl glow\n\
+               v -1 1 0\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\n\
+               vt 0 1\nvt 0 0\nvt 1 0\nvt 1 1\n\
+               f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+    std::fs::write(dir.join("glow.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("glow.mtl"),
+        "newmtl glow\nKd 0 0 0\nKe 2 2 2\nmap_Ke glow.png\n",
+    )
+    .unwrap();
+    let scene = |file: &str| {
+        let toml = format!(
+            "[camera]\neye = [0.3, -0.2, 3]\ntarget = [0, 0, 0]\nvfov = 45\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+             [[mesh]]\nfile = \"{file}\"\n"
+        );
+        let name = format!("{file}.toml");
+        std::fs::write(dir.join(&name), toml).unwrap();
+        load_scene(dir.join(&name).to_str().unwrap())
+    };
+    let gltf = scene("glow.gltf").expect("glTF scene");
+    let objs = scene("glow.obj").expect("OBJ scene");
+    assert!(objs.materials.iter().any(|m| m.emissive_texture.is_some()));
+    let (a, b) = (
+        render_on(&gltf, Backend::Cpu, 8),
+        render_on(&objs, Backend::Cpu, 8),
+    );
+    let d = max_rel_diff(&a, &b);
+    eprintln!("OBJ map_Ke vs glTF emissiveTexture: largest relative pixel difference {d:.2e}");
+    assert!(image_sum(&a) > 0.0);
+    assert!(d < 1e-4, "the OBJ and glTF emitters differ by {d}");
+    std::fs::write(
+        dir.join("glow.mtl"),
+        "newmtl glow\nKd 0 0 0\nKe 2 2 2\nmap_Ke gone.png\n",
+    )
+    .unwrap();
+    let e = scene("glow.obj").unwrap_err().to_string();
+    assert!(
+        e.contains("glow.obj")
+            && e.contains("material 'glow'")
+            && e.contains("map_Ke")
+            && e.contains("gone.png"),
+        "{e}"
+    );
+}
