@@ -425,3 +425,93 @@ fn a_blended_quad_lets_through_one_minus_its_opacity_to_camera_and_shadow_rays()
         &render_on(&shaded, Backend::Gpu, 64),
     );
 }
+
+/// The glTF cut-out quad of [`cutout_quad`] as OBJ/MTL (`map_d`, or `d`) in [`cutout_view`].
+fn obj_cutout_quad(dir: &Path, mtl: &str) -> Scene {
+    let obj = "mtllib leaf.mtl\nusemtl leaf\n\
+               v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n\
+               vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n\
+               f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+    std::fs::write(dir.join("leaf.obj"), obj).unwrap();
+    std::fs::write(dir.join("leaf.mtl"), mtl).unwrap();
+    let toml = format!(
+        "[camera]\neye = [0, 0, 1]\ntarget = [0, 0, 0]\nvfov = 90\n[film]\nwidth = {SIZE}\nheight = {SIZE}\n\
+         [[mesh]]\nfile = \"leaf.obj\"\n[environment]\nradiance = [1, 1, 1]\n"
+    );
+    std::fs::write(dir.join("view.toml"), toml).unwrap();
+    load_scene(dir.join("view.toml").to_str().unwrap()).expect("scene")
+}
+
+/// OBJ's `map_d` cuts out like glTF's `MASK` (a grey mask, black on its left texel: the
+/// left half of the quad lets the environment through, exactly), on the CPU and the GPU;
+/// `d` below 1 is a stochastic cut-out of that opacity; a `d` out of range or a missing
+/// `map_d` is an error naming the file.
+#[test]
+fn obj_map_d_and_d_cut_out_like_gltf_mask_and_blend() {
+    let dir = tmp_dir("obj-map-d");
+    write_png(&dir.join("half.png"), 2, 1, |x, _| {
+        if x == 0 {
+            [0, 0, 0]
+        } else {
+            [255, 255, 255]
+        }
+    });
+    let mut s = obj_cutout_quad(&dir, "newmtl leaf\nKd 0 0 0\nmap_d half.png\n");
+    assert!(s.features().has_cutouts);
+    assert_eq!(s.textures.len(), 1, "the mask is the base texture's alpha");
+    // OBJ repeats; the glTF quad of the MASK test clamps, which puts the cut exactly at
+    // the middle.
+    s.textures[0].wrap = [rayflow::scenes::Wrap::Clamp; 2];
+    let r = render_on(&s, Backend::Cpu, 4);
+    let img = r.film.image();
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            let v = img.data[(y * SIZE + x) as usize][1];
+            let want = if x < SIZE / 2 { 1.0 } else { 0.0 };
+            assert_eq!(v, want, "map_d: pixel ({x}, {y})");
+        }
+    }
+
+    let dir_d = tmp_dir("obj-d");
+    let s_d = obj_cutout_quad(&dir_d, "newmtl leaf\nKd 0 0 0\nd 0.25\n");
+    let r_d = render_on(&s_d, Backend::Cpu, 16);
+    let (mean, sigma) = mean_and_sigma(&r_d);
+    eprintln!("OBJ d 0.25: mean {mean:.5} (expected 0.75, sigma {sigma:.2e})");
+    assert!(
+        (mean - 0.75).abs() <= 4.5 * sigma,
+        "mean {mean}, sigma {sigma}"
+    );
+
+    std::fs::write(dir_d.join("leaf.mtl"), "newmtl leaf\nKd 0 0 0\nd 1.5\n").unwrap();
+    let e = load_scene(dir_d.join("view.toml").to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("leaf.mtl") && e.contains("d 1.5"), "{e}");
+    std::fs::write(
+        dir_d.join("leaf.mtl"),
+        "newmtl leaf\nKd 0 0 0\nmap_d gone.png\n",
+    )
+    .unwrap();
+    let e = load_scene(dir_d.join("view.toml").to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("leaf.obj")
+            && e.contains("material 'leaf'")
+            && e.contains("map_d")
+            && e.contains("gone.png"),
+        "{e}"
+    );
+
+    let Some(_ctx) = gpu_or_skip!() else { return };
+    assert_eq!(
+        render_on(&s, Backend::Gpu, 4).film.image().data,
+        img.data,
+        "GPU and CPU cut the same half"
+    );
+    gpu_common::compare_renders(
+        "gpu vs cpu, OBJ d",
+        &r_d,
+        &render_on(&s_d, Backend::Gpu, 16),
+    );
+}

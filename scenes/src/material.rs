@@ -148,5 +148,18 @@ pub(crate) fn from_tobj(m: &tobj::Material) -> Material {
     let kind = derive_kind(m.illumination_model, ks);
     let ns = m.shininess.unwrap_or(DEFAULT_NS);
     let ior = m.optical_density.unwrap_or(DEFAULT_IOR);
-    Material::new(m.name.clone(), kind, kd, ks, ns, ke, ior)
+    let mut material = Material::new(m.name.clone(), kind, kd, ks, ns, ke, ior);
+    // MTL's dissolve (`d`, or 1 − `Tr`) below 1 is a see-through surface: a stochastic
+    // cut-out of that opacity. Glass is see-through by its BSDF already, and exporters put
+    // d < 1 on it too, so a dielectric keeps its opacity of 1.
+    let tr = m
+        .unknown_param
+        .get("Tr")
+        .and_then(|t| t.trim().parse::<f32>().ok());
+    let dissolve = m.dissolve.or(tr.map(|t| 1.0 - t));
+    if let Some(d) = dissolve.filter(|&d| d < 1.0 && kind != MaterialKind::Dielectric) {
+        material.opacity = d;
+        material.alpha_mode = AlphaMode::Blend;
+    }
+    material
 }

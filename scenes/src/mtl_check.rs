@@ -61,6 +61,9 @@ pub(crate) fn check_mtl(file: &str, text: &str) -> Result<String, SceneError> {
                 if kw == "Ni" && x <= 0.0 {
                     return Err(err(format!("Ni {x} must be positive")));
                 }
+                if matches!(kw, "d" | "Tr") && !(0.0..=1.0).contains(&x) {
+                    return Err(err(format!("{kw} {x} is outside 0..1")));
+                }
                 out.push_str(&format!("{kw} {x}"));
             }
             "illum" => {

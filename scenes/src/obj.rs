@@ -9,7 +9,7 @@ use crate::load::read_text;
 use crate::material::from_tobj;
 use crate::mtl_check::check_mtl;
 use crate::obj_check::{check_obj, sanitize};
-use crate::{Geometry, Material, ObjectInfo, SceneError, Texture, Vec2, Vec3, Wrap};
+use crate::{AlphaMode, Geometry, Material, ObjectInfo, SceneError, Texture, Vec2, Vec3, Wrap};
 
 /// Finds a material library by its `mtllib` name: (name for messages, text).
 pub(crate) type MtlResolver<'a> = &'a dyn Fn(&str) -> Result<(String, String), SceneError>;
@@ -41,8 +41,9 @@ fn load_obj_maps(path: &Path) -> Result<(ObjData, Vec<MapNames>), SceneError> {
     parse_obj_maps(&name, &text, &resolve, &name)
 }
 
-/// [`load_obj`] with the materials' `map_Kd` and `map_Ke` (sRGB) and `norm` / `map_Bump` /
-/// `bump` (read as tangent-space normal maps, linear) read from files beside the OBJ: the
+/// [`load_obj`] with the materials' `map_Kd` and `map_Ke` (sRGB), `norm` / `map_Bump` /
+/// `bump` (read as tangent-space normal maps, linear) and `map_d` (a cut-out mask, linear,
+/// in the base texture's alpha) read from files beside the OBJ: the
 /// materials refer to the returned textures. Texture coordinates follow OBJ's convention
 /// (v up), turned into rayflow's (v down, row 0 at v = 0) when read.
 pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), SceneError> {
@@ -77,7 +78,8 @@ pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), 
         loaded.push((name.to_string(), srgb, i));
         Ok(i)
     };
-    for (m, (kd, norm, ke)) in materials.iter_mut().zip(&maps) {
+    let mut masks: Vec<Option<u32>> = vec![None; materials.len()];
+    for ((m, (kd, norm, ke, dissolve)), mask) in materials.iter_mut().zip(&maps).zip(&mut masks) {
         if let Some(n) = kd {
             m.kd_texture = Some(get("map_Kd", &m.name, n, true)?);
         }
@@ -87,12 +89,92 @@ pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), 
         if let Some(n) = norm {
             m.normal_texture = Some(get("normal map", &m.name, n, false)?);
         }
+        if let Some(n) = dissolve {
+            *mask = Some(get("map_d", &m.name, n, false)?);
+        }
+    }
+    // A `map_d` goes into the alpha of the material's base texture (a white one where it
+    // has no map_Kd), which is where the renderer reads opacity: the combined texture takes
+    // the mask's slot (another slot where two materials share one mask).
+    let mask_images: HashMap<u32, Texture> = masks
+        .iter()
+        .flatten()
+        .map(|&i| (i, textures[i as usize].clone()))
+        .collect();
+    let mut free_slots: Vec<u32> = mask_images.keys().copied().collect();
+    for (m, mask) in materials.iter_mut().zip(&masks) {
+        let Some(mask) = *mask else { continue };
+        let cut = with_alpha_mask(
+            m.kd_texture.map(|i| &textures[i as usize]),
+            &mask_images[&mask],
+        );
+        let slot = match free_slots.iter().position(|&s| s == mask) {
+            Some(k) => {
+                free_slots.swap_remove(k);
+                textures[mask as usize] = cut;
+                mask
+            }
+            None => {
+                textures.push(cut);
+                textures.len() as u32 - 1
+            }
+        };
+        m.kd_texture = Some(slot);
+        m.alpha_mode = AlphaMode::Mask(MAP_D_CUTOFF);
     }
     Ok(((geometry, materials, objects), textures))
 }
 
-/// A material's map file names: (diffuse, normal, emission).
-type MapNames = (Option<String>, Option<String>, Option<String>);
+/// A material's map file names: (diffuse, normal, emission, dissolve).
+type MapNames = (
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+);
+
+/// `map_d` cuts out where its value is below this (glTF's default `alphaCutoff`).
+pub(crate) const MAP_D_CUTOFF: f32 = 0.5;
+
+/// `base` (or white) with its alpha multiplied by `mask`'s value: the mask's alpha where it
+/// has one that is not opaque everywhere, else its red channel (a grey image's value).
+/// A mask of another size than `base` is read at `base`'s texel centres, nearest texel.
+fn with_alpha_mask(base: Option<&Texture>, mask: &Texture) -> Texture {
+    let use_alpha = mask.texels.iter().any(|t| t[3] < 1.0);
+    let value = |x: u32, y: u32| {
+        let t = mask.texels[(y * mask.width + x) as usize];
+        if use_alpha {
+            t[3]
+        } else {
+            t[0]
+        }
+    };
+    let (w, h) = base.map_or((mask.width, mask.height), |b| (b.width, b.height));
+    let texels = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let mx = ((x as u64 * mask.width as u64 + mask.width as u64 / 2) / w as u64) as u32;
+            let my = ((y as u64 * mask.height as u64 + mask.height as u64 / 2) / h as u64) as u32;
+            let v = value(mx.min(mask.width - 1), my.min(mask.height - 1));
+            let t = base.map_or([1.0; 4], |b| b.texels[(y * w + x) as usize]);
+            [t[0], t[1], t[2], t[3] * v]
+        })
+        .collect();
+    Texture {
+        source: format!(
+            "{} with map_d {}",
+            base.map_or("white", |b| b.source.as_str()),
+            mask.source
+        ),
+        width: w,
+        height: h,
+        texels,
+        wrap: base.map_or(mask.wrap, |b| b.wrap),
+        transform: base.map_or(mask.transform, |b| b.transform),
+        mips: Vec::new(),
+    }
+    .with_mips()
+}
 
 /// The file of a map statement's value: its last word (options such as `-bm 1` come first).
 fn map_file(value: &Option<String>) -> Option<String> {
@@ -190,7 +272,12 @@ fn parse_obj_maps(
                 .cloned()
                 .or_else(|| m.normal_texture.clone());
             let ke = m.unknown_param.get("map_Ke").cloned();
-            (map_file(&m.diffuse_texture), map_file(&norm), map_file(&ke))
+            (
+                map_file(&m.diffuse_texture),
+                map_file(&norm),
+                map_file(&ke),
+                map_file(&m.dissolve_texture),
+            )
         })
         .collect();
     let mut default_material: Option<u32> = None;
@@ -210,7 +297,7 @@ fn parse_obj_maps(
             Some(id) if id < materials.len() => id as u32,
             _ => *default_material.get_or_insert_with(|| {
                 materials.push(Material::default_grey());
-                maps.push((None, None, None));
+                maps.push((None, None, None, None));
                 (materials.len() - 1) as u32
             }),
         };
