@@ -297,23 +297,52 @@ pub struct LightBvh {
 
 impl LightBvh {
     /// One leaf per light, in the order of `bounds`.
+    ///
+    /// Subtrees of more than [`PARALLEL_ITEMS`] lights are built in parallel (rayon), and
+    /// the binning of such a node runs its three axes in parallel. The tree does not depend
+    /// on the thread count: a node over m lights has m − 1 interior nodes below and at it,
+    /// so each subtree's interior records are a range fixed before it is built (post-order:
+    /// the first child's, the second's, then the node), and every split is computed from
+    /// the same items in the same order whichever thread runs it.
     pub fn build(bounds: &[LightBounds]) -> LightBvh {
         let n = bounds.len();
         assert!(
             (n as u64) <= 1u64 << MAX_DEPTH,
             "light BVH: {n} lights are more than 2^{MAX_DEPTH}"
         );
+        let mut nodes: Vec<LightNode> = bounds.iter().map(|b| LightNode::new(b, [0, 0])).collect();
+        let mut root = 0;
+        if n > 1 {
+            let mut items: Vec<u32> = (0..n as u32).collect();
+            let mut interior = vec![LightNode::new(&bounds[0], [0, 0]); n - 1];
+            root = build_subtree(bounds, &mut items, 0, &mut interior, n as u32).0;
+            nodes.extend(interior);
+        }
         let mut bvh = LightBvh {
-            nodes: bounds.iter().map(|b| LightNode::new(b, [0, 0])).collect(),
-            root: 0,
+            nodes,
+            root,
             trails: vec![0; n],
             num_lights: n as u32,
         };
-        if n > 0 {
-            let mut items: Vec<u32> = (0..n as u32).collect();
-            bvh.root = bvh.build_node(bounds, &mut items, 0, 0).0;
-        }
+        bvh.fill_trails();
         bvh
+    }
+
+    /// Each light's root-to-leaf choices, from the finished tree.
+    fn fill_trails(&mut self) {
+        if self.num_lights <= 1 {
+            return;
+        }
+        let mut stack = vec![(self.root, 0u32, 0u32)];
+        while let Some((record, depth, trail)) = stack.pop() {
+            if self.is_leaf(record) {
+                self.trails[record as usize] = trail;
+                continue;
+            }
+            let [a, b] = self.nodes[record as usize].children;
+            stack.push((a, depth + 1, trail));
+            stack.push((b, depth + 1, trail | 1 << depth));
+        }
     }
 
     pub fn num_lights(&self) -> u32 {
@@ -322,28 +351,6 @@ impl LightBvh {
 
     pub fn is_leaf(&self, record: u32) -> bool {
         record < self.num_lights
-    }
-
-    /// Builds the subtree over `items` at `depth` whose root-to-here choices are `trail`;
-    /// returns its record and bounds.
-    fn build_node(
-        &mut self,
-        bounds: &[LightBounds],
-        items: &mut [u32],
-        depth: u32,
-        trail: u32,
-    ) -> (u32, LightBounds) {
-        if let [k] = items {
-            self.trails[*k as usize] = trail;
-            return (*k, bounds[*k as usize]);
-        }
-        let mid = split(bounds, items, depth);
-        let (first, second) = items.split_at_mut(mid);
-        let (a, ba) = self.build_node(bounds, first, depth + 1, trail);
-        let (b, bb) = self.build_node(bounds, second, depth + 1, trail | 1 << depth);
-        let union = ba.union(&bb);
-        self.nodes.push(LightNode::new(&union, [a, b]));
-        ((self.nodes.len() - 1) as u32, union)
     }
 
     /// An interior node's two children and their importance at `p` (normal `n`): the one
@@ -481,6 +488,44 @@ impl LightBvh {
 }
 
 /// ⌈log2 n⌉ for n ≥ 1: the depth of a balanced tree over n leaves.
+/// Subtrees over more lights than this are built in parallel.
+const PARALLEL_ITEMS: usize = 4096;
+
+/// Builds the subtree over `items` (≥ 2) at `depth` into `out`, its m − 1 interior nodes in
+/// post-order, `out[0]` being record `base`; returns its root's record and bounds.
+fn build_subtree(
+    bounds: &[LightBounds],
+    items: &mut [u32],
+    depth: u32,
+    out: &mut [LightNode],
+    base: u32,
+) -> (u32, LightBounds) {
+    debug_assert_eq!(out.len() + 1, items.len());
+    let mid = split(bounds, items, depth);
+    let (first, second) = items.split_at_mut(mid);
+    let (out_first, rest) = out.split_at_mut(mid - 1);
+    let (out_second, out_node) = rest.split_at_mut(second.len() - 1);
+    let child = |items: &mut [u32], out: &mut [LightNode], base: u32| match items {
+        [k] => (*k, bounds[*k as usize]),
+        _ => build_subtree(bounds, items, depth + 1, out, base),
+    };
+    let base_second = base + out_first.len() as u32;
+    let ((a, ba), (b, bb)) = if first.len() + second.len() > PARALLEL_ITEMS {
+        rayon::join(
+            || child(first, out_first, base),
+            || child(second, out_second, base_second),
+        )
+    } else {
+        (
+            child(first, out_first, base),
+            child(second, out_second, base_second),
+        )
+    };
+    let union = ba.union(&bb);
+    out_node[0] = LightNode::new(&union, [a, b]);
+    (base + out.len() as u32 - 1, union)
+}
+
 fn ceil_log2(n: usize) -> u32 {
     usize::BITS - (n.max(1) - 1).leading_zeros()
 }
@@ -521,6 +566,12 @@ fn centroid_bounds(bounds: &[LightBounds], items: &[u32]) -> (Vec3, Vec3) {
 
 /// pbrt's SAOH over 12 buckets per axis; None when no split has a positive cost or both
 /// sides non-empty. On success `items` is partitioned and the split point returned.
+///
+/// The bounds on either side of each of the 11 splits come from one sweep from each end
+/// (pbrt unions the buckets afresh for every split), and a split whose last bucket is empty
+/// is the previous split again, so it is not costed twice. Over more than
+/// [`PARALLEL_ITEMS`] lights the three axes are binned in parallel; the first axis with the
+/// lowest cost wins either way.
 fn saoh_split(bounds: &[LightBounds], items: &mut [u32]) -> Option<usize> {
     let (clo, chi) = centroid_bounds(bounds, items);
     let (blo, bhi) = items
@@ -534,10 +585,10 @@ fn saoh_split(bounds: &[LightBounds], items: &mut [u32]) -> Option<usize> {
         let t = (c - clo[axis]) / (chi[axis] - clo[axis]);
         ((t * SAOH_BUCKETS as f32) as usize).min(SAOH_BUCKETS - 1)
     };
-    let mut best: Option<(f64, usize, usize)> = None; // (cost, axis, last bucket of side 1)
-    for axis in 0..3 {
+    // The cheapest split along `axis`: (cost, last bucket of side 1).
+    let best_on = |axis: usize| -> Option<(f64, usize)> {
         if chi[axis] <= clo[axis] {
-            continue;
+            return None;
         }
         let mut buckets: [Option<LightBounds>; SAOH_BUCKETS] = [None; SAOH_BUCKETS];
         for &k in items.iter() {
@@ -545,20 +596,48 @@ fn saoh_split(bounds: &[LightBounds], items: &mut [u32]) -> Option<usize> {
             let kb = bounds[k as usize];
             *b = Some(b.map_or(kb, |x| x.union(&kb)));
         }
-        let merge = |range: std::ops::Range<usize>| {
-            buckets[range]
-                .iter()
-                .flatten()
-                .fold(None, |acc: Option<LightBounds>, b| {
-                    Some(acc.map_or(*b, |a| a.union(b)))
-                })
+        let join = |acc: Option<LightBounds>, b: &Option<LightBounds>| match (acc, b) {
+            (Some(a), Some(b)) => Some(a.union(b)),
+            (a, b) => a.or(*b),
         };
+        // below[i]: buckets 0..=i; above[i]: buckets i..
+        let mut below = [None; SAOH_BUCKETS];
+        let mut above = [None; SAOH_BUCKETS + 1];
+        let mut acc = None;
+        for i in 0..SAOH_BUCKETS {
+            acc = join(acc, &buckets[i]);
+            below[i] = acc;
+        }
+        acc = None;
+        for i in (0..SAOH_BUCKETS).rev() {
+            acc = join(acc, &buckets[i]);
+            above[i] = acc;
+        }
+        let mut best: Option<(f64, usize)> = None;
         for last in 0..SAOH_BUCKETS - 1 {
-            let (Some(a), Some(b)) = (merge(0..last + 1), merge(last + 1..SAOH_BUCKETS)) else {
+            if buckets[last].is_none() {
+                continue;
+            }
+            let (Some(a), Some(b)) = (below[last], above[last + 1]) else {
                 continue;
             };
             let cost = a.saoh_cost(extent, axis) + b.saoh_cost(extent, axis);
-            if cost > 0.0 && cost.is_finite() && best.is_none_or(|(c, _, _)| cost < c) {
+            if cost > 0.0 && cost.is_finite() && best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, last));
+            }
+        }
+        best
+    };
+    let per_axis: [Option<(f64, usize)>; 3] = if items.len() > PARALLEL_ITEMS {
+        let (x, (y, z)) = rayon::join(|| best_on(0), || rayon::join(|| best_on(1), || best_on(2)));
+        [x, y, z]
+    } else {
+        [best_on(0), best_on(1), best_on(2)]
+    };
+    let mut best: Option<(f64, usize, usize)> = None; // (cost, axis, last bucket of side 1)
+    for (axis, found) in per_axis.into_iter().enumerate() {
+        if let Some((cost, last)) = found {
+            if best.is_none_or(|(c, _, _)| cost < c) {
                 best = Some((cost, axis, last));
             }
         }
@@ -619,6 +698,47 @@ mod tests {
         assert_eq!(cone_union((Vec3::Y, 1.0), (-Vec3::Y, 1.0)).1, -1.0);
         // Equal axes: unchanged.
         assert_eq!(cone_union(a, a), a);
+    }
+
+    #[test]
+    fn the_tree_does_not_depend_on_the_thread_count() {
+        // More lights than PARALLEL_ITEMS, so that subtrees and the axes' binning run on
+        // several threads; the same tree must come out of one thread and of four.
+        let mut s = 7u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s >> 8) as f32 / (1 << 24) as f32
+        };
+        let bounds: Vec<LightBounds> = (0..5 * PARALLEL_ITEMS)
+            .map(|_| {
+                let c = Vec3::new(rnd(), rnd() * 0.1, rnd()) * 40.0;
+                let n = (Vec3::new(rnd(), rnd(), rnd()) - 0.5).normalize();
+                tri(c, n, 0.05 + rnd() * 0.1, 0.1 + rnd())
+            })
+            .collect();
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| LightBvh::build(&bounds))
+        };
+        let (one, four) = (on(1), on(4));
+        assert_eq!(one.root, four.root);
+        assert_eq!(one.trails, four.trails);
+        assert_eq!(one.nodes, four.nodes);
+        // Post-order: an interior node's children come before it.
+        let n = bounds.len() as u32;
+        for (i, node) in one.nodes.iter().enumerate().skip(n as usize) {
+            assert!(node.children.iter().all(|&c| (c as usize) < i), "node {i}");
+        }
+        assert_eq!(one.root as usize, one.nodes.len() - 1);
+        // Every trail leads to its light (leaf_depth checks it).
+        for light in (0..n).step_by(97) {
+            assert!(one.leaf_depth(light) <= MAX_DEPTH);
+        }
     }
 
     #[test]
