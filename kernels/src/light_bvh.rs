@@ -124,8 +124,8 @@ impl LightBounds {
 /// pbrt's `Union(DirectionCone, DirectionCone)`: the smallest cone around both.
 fn cone_union(a: (Vec3, f32), b: (Vec3, f32)) -> (Vec3, f32) {
     let pi = std::f32::consts::PI;
-    let theta_a = a.1.clamp(-1.0, 1.0).acos();
-    let theta_b = b.1.clamp(-1.0, 1.0).acos();
+    let theta_a = cone_angle(a.1);
+    let theta_b = cone_angle(b.1);
     let theta_d = angle_between(a.0, b.0);
     if (theta_d + theta_b).min(pi) <= theta_a {
         return a;
@@ -146,6 +146,17 @@ fn cone_union(a: (Vec3, f32), b: (Vec3, f32)) -> (Vec3, f32) {
     let theta_r = theta_o - theta_a;
     let w = (a.0 * theta_r.cos() + k.cross(a.0) * theta_r.sin()).normalize();
     (w, theta_o.cos())
+}
+
+/// acos of a cone's cosine, clamped. A single emitter's cone (cos 1) is the common case of
+/// the build's unions, and acos(1) is exactly 0, so it skips the libm call.
+#[inline]
+fn cone_angle(cos: f32) -> f32 {
+    if cos >= 1.0 {
+        0.0
+    } else {
+        cos.clamp(-1.0, 1.0).acos()
+    }
 }
 
 /// pbrt's numerically careful angle between unit vectors.
