@@ -1,6 +1,7 @@
 //! rayflow-scenes: the scene model (camera, materials, flattened world-space triangles,
-//! point lights), loaders for Wavefront OBJ/MTL (also `.obj.gz`), TOML scene files and scene
-//! folders, the built-in scenes, and `SceneFeatures` (what a scene needs from the pipeline).
+//! point, spot and directional lights), loaders for Wavefront OBJ/MTL (also `.obj.gz`), TOML
+//! scene files and scene folders, the built-in scenes, and `SceneFeatures` (what a scene
+//! needs from the pipeline).
 //!
 //! Conventions (DESIGN §6): right-handed, y up; `Ke` is emitted from the front face only,
 //! front = counter-clockwise winding seen from the viewer; reflection is two-sided.
@@ -54,6 +55,17 @@
 //! [[light]]
 //! type = "point"                    # position, intensity (W/sr)
 //! [[light]]
+//! type = "spot"                     # a point shining into a cone, glTF's smooth falloff
+//! position = [0, 5, 0]
+//! direction = [0, -1, 0]            # the way it shines (any length > 0)
+//! intensity = [100, 100, 100]       # W/sr on the axis
+//! inner_angle = 0                   # degrees from the axis: full intensity inside, optional
+//! outer_angle = 45                  # none beyond; 0 <= inner <= outer <= 90, outer > 0
+//! [[light]]
+//! type = "directional"              # parallel light from infinitely far
+//! direction = [0, -1, 0]            # the way the light travels (any length > 0)
+//! irradiance = [2, 2, 2]            # W/m² on a surface facing the light
+//! [[light]]
 //! type = "quad"                     # two emissive triangles facing cross(edge1, edge2)
 //! corner = [213, 548.7, 227]
 //! edge1 = [130, 0, 0]
@@ -93,7 +105,7 @@ pub use instance::{Instance, Instancing, Pose};
 pub use load::load_scene;
 pub use obj::{load_obj, load_obj_str, ObjData};
 pub use shapes::{box_mesh, uv_sphere};
-pub use texture::{srgb_to_linear, Texture, Wrap};
+pub use texture::{srgb_to_linear, MipLevel, Texture, UvTransform, Wrap};
 
 /// A thin-lens camera; `aperture == 0` is a pinhole.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -153,9 +165,30 @@ pub struct Material {
     /// Index into `Scene::textures` of a tangent-space normal map (linear RGB, +x along
     /// increasing u, +y along decreasing v: glTF's convention) perturbing the shading normal.
     pub normal_texture: Option<u32>,
+    /// Index into `Scene::textures` whose RGB multiplies `ke` at the hit (glTF's
+    /// `emissiveTexture`, MTL's `map_Ke`; sRGB-decoded).
+    pub emissive_texture: Option<u32>,
+    /// glTF's `metallicRoughnessTexture` with the factors it multiplies; the BSDF at a hit
+    /// is then the glossy mapping of the factors times the texel (docs/scenes.md).
+    pub metal_rough: Option<MetalRough>,
     /// The opacity factor (glTF's base colour alpha); what it does says `alpha_mode`.
     pub opacity: f32,
     pub alpha_mode: AlphaMode,
+}
+
+/// A metallic-roughness texture (linear; G roughness, B metallic) and the glTF factors it
+/// multiplies. At a hit with metallic m = `metallic` × B and roughness r = `roughness` × G
+/// the material is glossy with kd = `base`·(1 − m) (times the base colour texture), ks =
+/// mix(0.04, `base`, m) and GGX α = max(r², 0.001); its lobe-selection probability follows
+/// from that kd (the factor's, without the base texture) and ks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetalRough {
+    /// Index into `Scene::textures`.
+    pub texture: u32,
+    /// `baseColorFactor`'s RGB.
+    pub base: Vec3,
+    pub metallic: f32,
+    pub roughness: f32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -163,6 +196,56 @@ pub struct PointLight {
     pub position: Vec3,
     /// Radiant intensity, W/sr per channel.
     pub intensity: Vec3,
+}
+
+/// A point light that shines into a cone about `direction` (glTF's `KHR_lights_punctual`
+/// spot): `intensity` × [`SpotLight::falloff`] W/sr towards a direction at angle θ from the axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpotLight {
+    pub position: Vec3,
+    /// Unit axis of the cone, the way the light shines.
+    pub direction: Vec3,
+    /// Radiant intensity on the axis, W/sr per channel.
+    pub intensity: Vec3,
+    /// Angles from the axis, radians, 0 ≤ inner ≤ outer ≤ π/2 and outer > 0: full
+    /// intensity inside `inner_angle`, none beyond `outer_angle`.
+    pub inner_angle: f32,
+    pub outer_angle: f32,
+}
+
+impl SpotLight {
+    /// glTF's smooth falloff at cos θ from the axis: with s = 1 / (cos inner − cos outer)
+    /// and o = −cos outer · s (the spec's lightAngleScale and lightAngleOffset),
+    /// clamp(cos θ · s + o, 0, 1)². At inner = outer it is the step at the cone's edge (the
+    /// spec's 1e-3 floor on cos inner − cos outer is a real-time guard left out here).
+    pub fn falloff(&self, cos_theta: f32) -> f32 {
+        spot_falloff(cos_theta, self.outer_angle.cos(), self.inner_angle.cos())
+    }
+}
+
+/// [`SpotLight::falloff`] from the cones' cosines; the kernels evaluate the same
+/// operations (kernels/src/lights.rs, lights.wgsl).
+#[inline]
+pub fn spot_falloff(cos_theta: f32, cos_outer: f32, cos_inner: f32) -> f32 {
+    if cos_theta <= cos_outer {
+        0.0
+    } else if cos_theta >= cos_inner {
+        1.0
+    } else {
+        let scale = 1.0 / (cos_inner - cos_outer);
+        let offset = -cos_outer * scale;
+        let t = (cos_theta * scale + offset).clamp(0.0, 1.0);
+        t * t
+    }
+}
+
+/// Parallel light from infinitely far (glTF's `KHR_lights_punctual` directional).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DirectionalLight {
+    /// Unit direction the light travels, from the light into the scene.
+    pub direction: Vec3,
+    /// Irradiance on a surface facing the light, W/m² per channel.
+    pub irradiance: Vec3,
 }
 
 /// World-space geometry of the whole scene, flattened (transforms applied).
@@ -202,6 +285,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectInfo>,
     pub point_lights: Vec<PointLight>,
+    pub spot_lights: Vec<SpotLight>,
+    pub directional_lights: Vec<DirectionalLight>,
     /// The textures materials refer to.
     pub textures: Vec<Texture>,
     /// Radiance from rays that leave the scene; None: black (the kernels that sample it are

@@ -9,7 +9,8 @@
 
 Each scene of tests/data/conformance/suite.toml is converted from rayflow's TOML scene file
 (the subset the suite uses: box and sphere shapes, OBJ/MTL files, transforms, prototype meshes
-and their instances, TOML materials and MTL overrides, point and quad lights, pinhole or thin
+and their instances, TOML materials and MTL overrides, point, spot, directional and quad
+lights, pinhole or thin
 lens camera, shutter) into a Mitsuba scene that means the same:
 
 - camera: `perspective` (or `thinlens` with `aperture_radius` = rayflow's lens radius
@@ -28,10 +29,16 @@ lens camera, shutter) into a Mitsuba scene that means the same:
   (`int_ior` = ior, `ext_ior` = 1);
 - lights: `Ke` and quad lights are `area` emitters of radiance Ke on the front
   (counter-clockwise) face only, their BSDF black unless the material has Kd; point lights
-  are `point` emitters of intensity (W/sr) as given;
+  are `point` emitters of intensity (W/sr) as given; a spot light is a `spot` of that
+  intensity on the axis, `to_world` turning +z onto its direction, and only a hard-edged
+  cone converts (inner within 1e-4 rad of outer, `beam_width` = `cutoff_angle` = outer):
+  Mitsuba's falloff is linear in the angle between the cones, glTF's (rayflow's) the square
+  of a ramp in cos θ, and both are the step only where the cones meet; a directional light
+  is a `directional` of that `irradiance` (W/m²) travelling along `direction`;
 - textures: an OBJ's `vt` and its MTL's `map_Kd` (with Kd 1) become a `bitmap` reflectance
   (sRGB decoded, bilinear, repeat), the OBJ written with its `vt` as read (both renderers turn
-  OBJ's v-up into v-down);
+  OBJ's v-up into v-down); a `map_Ke` becomes the `area` emitter's `bitmap` radiance, Ke times
+  the sRGB-decoded texels written as a linear EXR (bilinear, repeat);
 - environment: `[environment]` becomes a `constant` emitter of radiance `radiance` × `scale`,
   or an `envmap` of the map times that, turned about +y by `rotation` degrees (`to_world`;
   both use u = atan2(x, -z)/2pi, v = acos(y)/pi in the environment's frame). rayflow holds a
@@ -286,8 +293,8 @@ def read_mtl(path):
             cur[t[0]] = float(t[1])
         elif cur is not None and t[0] == "illum":
             cur["illum"] = int(t[1])
-        elif cur is not None and t[0] == "map_Kd":
-            cur["map_Kd"] = os.path.join(os.path.dirname(path), t[-1])
+        elif cur is not None and t[0] in ("map_Kd", "map_Ke"):
+            cur[t[0]] = os.path.join(os.path.dirname(path), t[-1])
     out = {}
     for name, m in mats.items():
         ks = m.get("Ks", [0.0] * 3)
@@ -296,6 +303,8 @@ def read_mtl(path):
         out[name] = material(name, derive_kind(m.get("illum"), ks), kd, ks, ns, m.get("Ke", [0.0] * 3), m.get("Ni", DEFAULT_IOR))
         if "map_Kd" in m:
             out[name]["map_kd"] = m["map_Kd"]
+        if "map_Ke" in m:
+            out[name]["map_ke"] = m["map_Ke"]
     return out
 
 
@@ -569,6 +578,19 @@ def write_tiles_png(path, n=8):
     open(path, "wb").write(png)
 
 
+def emitter_radiance(m, tmp, k):
+    """An `area` emitter's radiance: Ke, or with a `map_Ke` Ke times the sRGB-decoded texels
+    (rayflow's emission), written as a linear EXR of the image's size and filtered bilinearly
+    with repeat as rayflow filters it."""
+    if "map_ke" not in m:
+        return rgb(m["ke"])
+    img = mi.Bitmap(m["map_ke"]).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, srgb_gamma=False)
+    img = np.array(img, dtype=np.float32) * np.asarray(m["ke"], np.float32)
+    fn = os.path.join(tmp, f"emission{k}.exr")
+    mi.Bitmap(img).write(fn)
+    return {"type": "bitmap", "filename": fn, "filter_type": "bilinear", "wrap_mode": "repeat", "raw": True}
+
+
 def mitsuba_scene(scene, fraction, tmp):
     cam = scene.camera
     eye, target = cam["eye"], cam["target"]
@@ -589,6 +611,24 @@ def mitsuba_scene(scene, fraction, tmp):
     for light in scene.lights:
         if light["type"] == "point":
             d[f"light{len(d)}"] = {"type": "point", "position": [float(x) for x in light["position"]], "intensity": rgb(light["intensity"])}
+        elif light["type"] == "spot":
+            pos = np.asarray(light["position"], float)
+            axis = np.asarray(light["direction"], float)
+            axis = axis / np.linalg.norm(axis)
+            inner, outer = float(light.get("inner_angle", 0.0)), float(light.get("outer_angle", 45.0))
+            if abs(math.radians(outer - inner)) > 1e-4:
+                sys.exit(f"spot light: inner_angle {inner} and outer_angle {outer} differ: only a hard-edged cone converts (Mitsuba's falloff is not glTF's)")
+            up = [0.0, 1.0, 0.0] if abs(axis[1]) < 0.99 else [1.0, 0.0, 0.0]
+            d[f"light{len(d)}"] = {
+                "type": "spot",
+                "to_world": mi.ScalarTransform4f().look_at(origin=pos.tolist(), target=(pos + axis).tolist(), up=up),
+                "intensity": rgb(light["intensity"]),
+                "cutoff_angle": outer,
+                "beam_width": outer,
+            }
+        elif light["type"] == "directional":
+            axis = np.asarray(light["direction"], float)
+            d[f"light{len(d)}"] = {"type": "directional", "direction": (axis / np.linalg.norm(axis)).tolist(), "irradiance": rgb(light["irradiance"])}
         elif light["type"] == "quad":
             c, e1, e2 = (np.asarray(light[k], float) for k in ("corner", "edge1", "edge2"))
             pos = np.array([c, c + e1, c + e1 + e2, c + e2])
@@ -616,7 +656,7 @@ def mitsuba_scene(scene, fraction, tmp):
         write_obj(fn, mesh)
         shape = {"type": "obj", "filename": fn, "face_normals": mesh.normals is None, "bsdf": mitsuba_bsdf(mesh.material)}
         if max(mesh.material["ke"]) > 0:
-            shape["emitter"] = {"type": "area", "radiance": rgb(mesh.material["ke"])}
+            shape["emitter"] = {"type": "area", "radiance": emitter_radiance(mesh.material, tmp, k)}
         d[f"mesh{k}"] = shape
     return mi.load_dict(d)
 
