@@ -215,10 +215,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         obj.insert("cache".into(), serde_json::to_value(&c.report)?);
     }
     // The GPU's summary (adapter, peak memory, pool, syncs, per-stage GPU times).
-    if let (Some(g), Some(obj)) = (
-        crate::render_gpu::take_last_info(),
-        sidecar_json.as_object_mut(),
-    ) {
+    if let (Some(g), Some(obj)) = (outcome.gpu.first(), sidecar_json.as_object_mut()) {
         obj.insert("gpu".into(), g.to_json(&report));
     }
     image_io::write_sidecar(&sidecar, &sidecar_json)?;

@@ -1,21 +1,19 @@
-//! One CPU render session: the scene's accel and kernel resources, an executor for an
-//! integrator's graph, and the film. Every CPU driver (progressive, adaptive, cache passes)
-//! builds one and feeds it (pixel, sample) work items; only the order and the stopping rule
-//! differ between drivers.
+//! The CPU session: the scene's accel and kernel resources, the CPU executor for one
+//! graph, and the film, behind the [`Session`] trait that the render's one loop drives.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use glam::Vec4;
-use rayflow_accel::AccelStats;
 use rayflow_kernels::config::Variant;
 use rayflow_kernels::{slots, KernelSettings, SceneResources};
+use rayflow_pipeline::timed_batches::slice_of_budget;
 use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph};
 use rayflow_scenes::Scene;
 
 use crate::render::{Film, HandedOff, RenderReport};
-use crate::session::{Session, TimeLeft};
+use crate::session::{GraphReport, Session, TimeLeft};
 use rayflow_gi::adaptive::{tile_error, Criterion, Pass, PixelSums, TileScheduler};
 
 /// Validate the scene, build the variant's accel over it and the kernels' resources at
@@ -61,11 +59,7 @@ pub struct CpuSession {
     pub res: SceneResources,
     pub exec: CpuExecutor<SceneResources>,
     pub pool: usize,
-    pub width: u32,
-    pub height: u32,
-    pub build_time: Duration,
-    pub accel: AccelStats,
-    pub graph_text: String,
+    pub graph: GraphReport,
     /// Where the render hands off to path tracing ([`CpuSession::hand_off_at`]).
     hand_off: Option<CpuHandOff>,
 }
@@ -89,7 +83,13 @@ impl CpuSession {
     ) -> CpuSession {
         let pixels = (width * height) as usize;
         let pool = pool_size(variant, pixels);
-        let graph_text = graph.to_text();
+        let report = GraphReport::new(
+            (width, height),
+            "cpu",
+            build_time,
+            res.accel.stats(),
+            &graph,
+        );
         let sizes = Sizes {
             path_pool: pool,
             pixels,
@@ -99,16 +99,11 @@ impl CpuSession {
         for c in slots::CACHE_COUNTERS {
             exec.store.add_counter(c);
         }
-        let accel = res.accel.stats().clone();
         CpuSession {
             res,
             exec,
             pool,
-            width,
-            height,
-            build_time,
-            accel,
-            graph_text,
+            graph: report,
             hand_off: None,
         }
     }
@@ -125,32 +120,31 @@ impl CpuSession {
     /// Trace `items` (pixel, sample index) in pool-sized batches, in the given order.
     pub fn trace(&mut self, items: &[(u32, u32)]) -> Result<()> {
         for chunk in items.chunks(self.pool) {
-            {
-                let mut px = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
-                let mut sm = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
-                for (k, &(p, s)) in chunk.iter().enumerate() {
-                    px[k] = p;
-                    sm[k] = s;
-                }
-            }
-            self.exec.store.set_queue_len(slots::WORK, chunk.len())?;
-            self.exec.run_batch(&self.res)?;
+            self.run_batch(chunk.len(), |k| chunk[k])?;
         }
         Ok(())
     }
 
-    /// The film's odd and even sums (for per-tile convergence), borrowed.
-    pub fn with_odd_even<T>(&self, f: impl FnOnce(&[Vec4], &[Vec4]) -> T) -> Result<T> {
-        let odd = self.exec.store.get::<Vec4>(slots::FILM, "sum_odd")?;
-        let even = self.exec.store.get::<Vec4>(slots::FILM, "sum_even")?;
-        Ok(f(&odd, &even))
+    /// One batch of `n` work items, item k (pixel, sample index) `item(k)`.
+    fn run_batch(&mut self, n: usize, item: impl Fn(usize) -> (u32, u32)) -> Result<()> {
+        {
+            let mut px = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
+            let mut sm = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
+            for k in 0..n {
+                (px[k], sm[k]) = item(k);
+            }
+        }
+        self.exec.store.set_queue_len(slots::WORK, n)?;
+        Ok(self.exec.run_batch(&self.res)?)
     }
 
+    /// The film's sums as they stand (without the hand-off's part kept apart).
     pub fn film(&self) -> Result<Film> {
         let s = &self.exec.store;
+        let (width, height) = self.graph.size;
         Ok(Film {
-            width: self.width,
-            height: self.height,
+            width,
+            height,
             sum: s.get::<Vec4>(slots::FILM, "sum")?.to_vec(),
             sum_odd: s.get::<Vec4>(slots::FILM, "sum_odd")?.to_vec(),
             sum_even: s.get::<Vec4>(slots::FILM, "sum_even")?.to_vec(),
@@ -158,53 +152,16 @@ impl CpuSession {
             handed_off: None,
         })
     }
-
-    /// The report of what this session traced: `spp` is the mean samples per pixel.
-    pub fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        let pixels = (self.width * self.height) as usize;
-        let film_bytes = pixels * (3 * 16 + 4);
-        let s = &self.exec.store;
-        let mut film = self.film()?;
-        if let Some(CpuHandOff {
-            from,
-            at_hand_off: Some(before),
-        }) = &self.hand_off
-        {
-            film.handed_off = Some(Box::new(HandedOff {
-                from: *from,
-                film: film.minus(before),
-            }));
-        }
-        Ok(RenderReport {
-            spp,
-            film,
-            elapsed,
-            build_time: self.build_time,
-            rays_traced: s.counter(slots::COUNT_RAYS),
-            shadow_rays: s.counter(slots::COUNT_SHADOW_RAYS),
-            paths: s.counter(slots::COUNT_PATHS),
-            bad_samples: s.counter(slots::COUNT_BAD_SAMPLES),
-            timings: self.exec.timings.clone(),
-            accel: self.accel.clone(),
-            backend: "cpu",
-            pool_bytes: s.bytes().saturating_sub(film_bytes),
-            graph_text: self.graph_text.clone(),
-        })
-    }
 }
 
 impl Session for CpuSession {
     fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
-    }
-
-    fn prepare(&mut self, _order: &[u32], _total: Option<u64>, _time: Option<f64>) -> Result<()> {
-        Ok(())
+        self.graph.size
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
         match time {
-            Some(t) => time_budget_batch(t, done, self.pool),
+            Some(t) => slice_of_budget(t.budget, t.elapsed, done, self.pool),
             None => self.pool,
         }
     }
@@ -225,18 +182,10 @@ impl Session for CpuSession {
                 return self.trace_range(order, start, (next + n as u64 - start) as usize);
             }
         }
-        {
-            let mut items = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
-            let mut samples = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
-            for k in 0..n {
-                let g = next + k as u64;
-                items[k] = order[(g % pixels) as usize];
-                samples[k] = (g / pixels) as u32;
-            }
-        }
-        self.exec.store.set_queue_len(slots::WORK, n)?;
-        self.exec.run_batch(&self.res)?;
-        Ok(())
+        self.run_batch(n, |k| {
+            let g = next + k as u64;
+            (order[(g % pixels) as usize], (g / pixels) as u32)
+        })
     }
 
     fn pool(&self) -> usize {
@@ -256,26 +205,26 @@ impl Session for CpuSession {
         let mut work = Vec::new();
         sched.work_items(&pass, &mut work);
         self.trace(&work)?;
-        let errors = self.with_odd_even(|odd, even| {
-            tiles
-                .iter()
-                .map(|&(t, k)| {
-                    let ts = &sched.tiles[t];
-                    let samples = ts.samples + k;
-                    tile_error(
-                        criterion,
-                        ts.pixels.iter().map(|&p| {
-                            let (o, e) = (odd[p as usize], even[p as usize]);
-                            PixelSums {
-                                sum_odd: [o.x, o.y, o.z],
-                                sum_even: [e.x, e.y, e.z],
-                                samples,
-                            }
-                        }),
-                    )
-                })
-                .collect()
-        })?;
+        let odd = self.exec.store.get::<Vec4>(slots::FILM, "sum_odd")?;
+        let even = self.exec.store.get::<Vec4>(slots::FILM, "sum_even")?;
+        let errors = tiles
+            .iter()
+            .map(|&(t, k)| {
+                let ts = &sched.tiles[t];
+                let samples = ts.samples + k;
+                tile_error(
+                    criterion,
+                    ts.pixels.iter().map(|&p| {
+                        let (o, e) = (odd[p as usize], even[p as usize]);
+                        PixelSums {
+                            sum_odd: [o.x, o.y, o.z],
+                            sum_even: [e.x, e.y, e.z],
+                            samples,
+                        }
+                    }),
+                )
+            })
+            .collect();
         Ok((work.len() as u64, errors))
     }
 
@@ -283,12 +232,8 @@ impl Session for CpuSession {
         Some((self.exec.store.bytes() / self.pool.max(1)) as u64)
     }
 
-    fn finish(&mut self) -> Result<()> {
-        Ok(())
-    }
-
     fn load_film(&mut self, f: &Film) -> Result<()> {
-        let (w, h) = (self.width, self.height);
+        let (w, h) = self.graph.size;
         let n = (w * h) as usize;
         if f.width != w
             || f.height != h
@@ -318,27 +263,28 @@ impl Session for CpuSession {
         Ok(())
     }
 
+    /// The report of what this session traced: `spp` is the mean samples per pixel.
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        CpuSession::report(self, spp, elapsed)
+        let mut film = self.film()?;
+        if let Some(CpuHandOff {
+            from,
+            at_hand_off: Some(before),
+        }) = &self.hand_off
+        {
+            film.handed_off = Some(Box::new(HandedOff {
+                from: *from,
+                film: film.minus(before),
+            }));
+        }
+        let s = &self.exec.store;
+        let timings = self.exec.timings.clone();
+        let counter = |c: &str| s.counter(c);
+        let report = self
+            .graph
+            .report(film, spp, elapsed, counter, timings, s.bytes() as u64);
+        Ok(report)
     }
     fn counter(&self, name: &str) -> u64 {
         self.exec.store.counter(name)
     }
-}
-
-/// Paths in the next CPU batch under a time budget, `done` paths in: the budget is only
-/// checked between batches, so a batch is kept to about an eighth of the budget (and to
-/// the time left) at the rate measured so far, or a full pool of 131072 paths would overrun
-/// a 0.1 s budget several times on a small CPU. The first batch, before any rate is known,
-/// is 1024 paths.
-fn time_budget_batch(t: TimeLeft, done: u64, pool: usize) -> usize {
-    const FIRST: usize = 1024;
-    if done == 0 || t.elapsed <= 0.0 {
-        return FIRST.min(pool);
-    }
-    let rate = done as f64 / t.elapsed;
-    let slice = (t.budget / 8.0)
-        .min((t.budget - t.elapsed).max(0.0))
-        .max(1e-3);
-    ((rate * slice) as usize).clamp(256.min(pool), pool)
 }

@@ -49,18 +49,28 @@ fn build(
 
 /// The pipeline graph of the variant's integrator for a scene, validated and pruned.
 pub fn build_graph(features: &SceneFeatures, variant: &Variant) -> GraphResult {
-    let empty_cache = || {
-        Arc::new(IrradianceCache::empty(
-            variant.cache.lookup,
-            ward_params(variant),
-        ))
+    build_graph_with(features, variant, None)
+}
+
+/// The one dispatch from the variant's integrator to its graph, for every render and
+/// backend: `direct+cache` and `hybrid` over `cache` (the cache is built at render time;
+/// without one, as `rayflow graph` shows it, over an empty one), `path` and `direct` without.
+pub fn build_graph_with(
+    features: &SceneFeatures,
+    variant: &Variant,
+    cache: Option<Arc<IrradianceCache>>,
+) -> GraphResult {
+    let cache = || {
+        cache.unwrap_or_else(|| {
+            Arc::new(IrradianceCache::empty(
+                variant.cache.lookup,
+                ward_params(variant),
+            ))
+        })
     };
     match variant.integrator {
-        // The cache is built at render time; the graph alone shows an empty one.
-        Integrator::DirectCache => {
-            return build_direct_cache_graph(features, variant, empty_cache())
-        }
-        Integrator::Hybrid => return build_hybrid_graph(features, variant, empty_cache(), None),
+        Integrator::DirectCache => return build_direct_cache_graph(features, variant, cache()),
+        Integrator::Hybrid => return build_hybrid_graph(features, variant, cache(), None),
         Integrator::Path | Integrator::Direct => {}
     }
     let mut spec = GraphSpec {

@@ -23,7 +23,6 @@ pub mod render;
 pub mod render_adaptive;
 pub mod render_cache;
 pub mod render_gpu;
-pub mod render_hybrid;
 pub mod session;
 pub mod setup;
 pub mod stress;

@@ -19,8 +19,8 @@ use crate::cpu_session::{scene_resources, CpuSession};
 use crate::integrators;
 use crate::render_adaptive::{adaptive_passes, AdaptiveReport};
 use crate::render_cache::BuiltCache;
-use crate::render_gpu::{GpuInfo, GpuSession, SessionGraph};
-use crate::render_hybrid::MissPass;
+use crate::render_cache::MissPass;
+use crate::render_gpu::{GpuInfo, GpuSession};
 use crate::session::{Devices, HandOff, Session, TimeLeft};
 
 /// How long to render: a sample count per pixel or a wall-time budget.
@@ -37,16 +37,6 @@ impl Budget {
         match self {
             Budget::Seconds(s) => Budget::Seconds((s - spent).max(1e-3)),
             b => b,
-        }
-    }
-
-    /// Whether a time budget started at `t0` is spent with `done` work items of a
-    /// `pixels`-pixel image traced: its seconds have passed and the first pass is done
-    /// (every pixel has a sample, however short the budget). Never for a sample budget.
-    pub fn time_spent(self, t0: Instant, done: u64, pixels: usize) -> bool {
-        match self {
-            Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && done >= pixels as u64,
-            Budget::Spp(_) => false,
         }
     }
 }
@@ -403,12 +393,14 @@ pub fn render_resources(
         .map_or(0.0, |c| c.seconds);
     let mut render_opts = opts.clone();
     render_opts.budget = opts.budget.after(cache_seconds);
-    let graph = match (variant.integrator, built.as_ref()) {
-        (Integrator::Hybrid, Some((c, _))) => SessionGraph::Hybrid(c.clone()),
-        (Integrator::DirectCache, Some((c, _))) => SessionGraph::DirectCache(c.clone()),
-        _ => SessionGraph::Integrator,
-    };
-    let mut session = sessions(target, (res, build_time), graph, variant, &render_opts)?;
+    let graph_cache = built.as_ref().map(|b| b.0.clone());
+    let mut session = sessions(
+        target,
+        (res, build_time),
+        graph_cache,
+        variant,
+        &render_opts,
+    )?;
     if let Some(part) = opts.part {
         anyhow::ensure!(
             !variant.adaptive.enabled && matches!(opts.budget, Budget::Spp(_)),
@@ -422,12 +414,12 @@ pub fn render_resources(
         )?);
     }
     let adaptive = match variant.adaptive.enabled {
-        true => Some(adaptive_passes(&mut session, variant, &render_opts)?),
+        true => Some(adaptive_passes(&mut *session, variant, &render_opts)?),
         false => None,
     };
     let mut report = match &adaptive {
         Some(ad) => ad.report.clone(),
-        None => render_passes(&mut session, &render_opts, resume)?,
+        None => render_passes(&mut *session, &render_opts, resume)?,
     };
     let cache = built.and_then(|b| b.1);
     if let Some(c) = &cache {
@@ -458,9 +450,6 @@ pub fn render_resources(
     for info in &gpu {
         eprintln!("{}", crate::render_gpu::describe(info, &report));
     }
-    if let Some(i) = gpu.first() {
-        crate::render_gpu::set_last_info(i);
-    }
     Ok(RenderOutcome {
         report,
         cache,
@@ -469,30 +458,22 @@ pub fn render_resources(
     })
 }
 
-/// The session of a render on `target` with `graph`: a [`CpuSession`], one [`GpuSession`],
-/// or a [`Devices`] composite of one per GPU; a GPU hybrid whose render reaches
-/// `cache.path_from` is a [`HandOff`] to sessions of path tracing's own graph, set up here,
-/// before the render's clock, as the hybrid graph's are. The GPU sessions hold their own
-/// copies of everything, so the host's resources are dropped here.
+/// The session of a render on `target` of the variant's integrator's graph (over `cache`
+/// where it has one): a [`CpuSession`], one [`GpuSession`], or a [`Devices`] composite of
+/// one per GPU; a GPU hybrid whose render reaches `cache.path_from` is a [`HandOff`] to
+/// sessions of path tracing's own graph, set up here, before the render's clock, as the
+/// hybrid graph's are. The GPU sessions hold their own copies of everything, so the host's
+/// resources are dropped here.
 fn sessions(
     target: &Target,
     (res, build_time): (SceneResources, Duration),
-    graph: SessionGraph,
+    cache: Option<Arc<IrradianceCache>>,
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<Box<dyn Session + Send>> {
-    let hybrid = matches!(graph, SessionGraph::Hybrid(_));
+    let hybrid = variant.integrator == Integrator::Hybrid && cache.is_some();
     let Target::Gpu { ctxs, options } = target else {
-        let features = res.scene.features();
-        let graph = match graph {
-            SessionGraph::Integrator => integrators::build_graph(&features, variant)?,
-            SessionGraph::Hybrid(c) => {
-                integrators::build_hybrid_graph(&features, variant, c, None)?
-            }
-            SessionGraph::DirectCache(c) => {
-                integrators::build_direct_cache_graph(&features, variant, c)?
-            }
-        };
+        let graph = integrators::build_graph_with(&res.scene.features(), variant, cache)?;
         let size = (opts.width, opts.height);
         let mut session = CpuSession::new(res, size, build_time, graph, variant);
         if hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
@@ -507,45 +488,44 @@ fn sessions(
     };
     // The work item where path tracing's graph takes over, when a plain render gets there.
     let from = variant.cache.path_from as u64 * pixels;
-    let hand_off = matches!(graph, SessionGraph::Hybrid(_))
-        && !variant.adaptive.enabled
-        && from > 0
-        && total.is_none_or(|t| t > from);
-    let make = |graph: &SessionGraph,
+    let hand_off =
+        hybrid && !variant.adaptive.enabled && from > 0 && total.is_none_or(|t| t > from);
+    let make = |cache: Option<&Arc<IrradianceCache>>,
                 v: &Variant,
                 total: Option<u64>|
      -> Result<Box<dyn Session + Send>> {
         let mut all = ctxs
             .iter()
-            .map(|ctx| {
-                GpuSession::from_resources(
+            .map(|ctx| -> Result<Box<dyn Session + Send>> {
+                let session = GpuSession::from_resources(
                     ctx.clone(),
                     (&res, build_time),
                     v,
                     options,
                     total.map(|t| t.div_ceil(ctxs.len() as u64)),
-                    graph.clone(),
-                )
-                .with_context(|| {
+                    cache.cloned(),
+                );
+                let what = || {
                     format!(
                         "building the {} GPU session on {}",
                         v.integrator,
                         ctx.describe()
                     )
-                })
+                };
+                Ok(Box::new(session.with_context(what)?))
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(match all.len() {
-            1 => Box::new(all.remove(0)),
+            1 => all.remove(0),
             _ => Box::new(Devices::new(all)?),
         })
     };
     let session = match hand_off {
-        false => make(&graph, variant, total)?,
+        false => make(cache.as_ref(), variant, total)?,
         true => {
-            let first = make(&graph, variant, total.map(|t| t.min(from)))?;
+            let first = make(cache.as_ref(), variant, total.map(|t| t.min(from)))?;
             let path = integrators::path_variant(variant);
-            let second = make(&SessionGraph::Integrator, &path, total.map(|t| t - from))?;
+            let second = make(None, &path, total.map(|t| t - from))?;
             Box::new(HandOff::new(first, second, variant.cache.path_from)?)
         }
     };

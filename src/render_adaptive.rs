@@ -16,15 +16,6 @@ use rayflow_gi::adaptive::{
 };
 use rayflow_kernels::config::{ConvergenceCriterion, Variant};
 
-/// The GPU's tile statistics and the batching of a pass's tiles, where they live (kernels
-/// and gi), under the names the renderer's callers use.
-pub mod gpu {
-    pub use rayflow_gi::adaptive::{
-        layer_batches, pass_batches, tile_batches, tile_job, Batch, TileJob, TileStatsParams,
-    };
-    pub use rayflow_kernels::gpu::tile_stats::GpuTileStats;
-}
-
 use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::session::Session;
 
@@ -83,30 +74,6 @@ pub fn scheduler_settings(
     }
 }
 
-/// The scheduler for a render: progressive rounds under a time budget (every tile gets
-/// its minimum passes before the budget may stop the render, then the cap doubles round by
-/// round; see `gi::adaptive::scheduler`), the paper's sample-budgeted scheduler otherwise.
-pub fn new_scheduler(
-    width: u32,
-    height: u32,
-    settings: SchedulerSettings,
-    budget: Budget,
-) -> TileScheduler {
-    let sched = TileScheduler::new(width, height, settings);
-    match budget {
-        Budget::Seconds(_) => sched.progressive(),
-        Budget::Spp(_) => sched,
-    }
-}
-
-/// A time budget stops the render once it is spent and the first round is done.
-pub fn time_is_up(sched: &TileScheduler, budget: Budget, t0: Instant) -> bool {
-    match budget {
-        Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && sched.first_round_done(),
-        Budget::Spp(_) => false,
-    }
-}
-
 /// The adaptive loop over `session` (one device's, or a [`Devices`](crate::session::Devices)
 /// composite that shares each pass's tiles among its devices) with an empty film of
 /// `opts.width` × `opts.height`: the scheduler (one, on the host) picks each pass's tiles,
@@ -132,7 +99,13 @@ pub fn adaptive_passes<S: Session + ?Sized>(
         let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
         settings.tmax = (session.pool() / per_tile.max(1)).max(1);
     }
-    let mut sched = new_scheduler(w, h, settings, opts.budget);
+    // A time budget's scheduler runs progressive rounds (every tile gets its minimum passes
+    // before the budget may stop the render, then the cap doubles round by round; see
+    // `gi::adaptive::scheduler`), a sample budget's is the paper's.
+    let mut sched = TileScheduler::new(w, h, settings);
+    if let Budget::Seconds(_) = opts.budget {
+        sched = sched.progressive();
+    }
     session.before_clock()?;
     let t0 = Instant::now();
     let mut samples = 0u64;
@@ -142,8 +115,11 @@ pub fn adaptive_passes<S: Session + ?Sized>(
             .with_context(|| format!("adaptive pass {}", pass.index))?;
         samples += n;
         sched.finish_pass(&pass, &errors);
-        if time_is_up(&sched, opts.budget, t0) {
-            break;
+        // A time budget stops the render once it is spent and the first round is done.
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s && sched.first_round_done() {
+                break;
+            }
         }
     }
     session.finish()?;

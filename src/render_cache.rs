@@ -2,19 +2,42 @@
 //! (`kernels::cache_build`, the backend-neutral build over the CPU's or the GPU's passes),
 //! the hybrid's miss passes after it, the instruments of `--cache-builds` and
 //! `--lookup-cost`, and the records overlay of `--records`.
+//!
+//! The hybrid renderer (the paper's complete method) takes the irradiance cache for the
+//! indirect light of diffuse lobes, (adaptive) path tracing for everything else:
+//! 1. The cache from the camera's G-buffer (screen-space placement, cache passes until the
+//!    G-buffer's misses fall below `cache.miss_fraction`).
+//! 2. Miss passes (`cache.render_miss_passes`, default 0): one sample per pixel with the
+//!    hybrid graph, logging where the lookup missed (points seen through mirrors, glass and
+//!    glossy reflections, which the G-buffer never saw), thinned to one per few footprints
+//!    and gathered as the next batch of records (batched insertion, neighbour clamping,
+//!    lookup structure rebuilt), until misses fall below `cache.miss_fraction` of the
+//!    lookups or that many passes ran (`kernels::cache_build::miss_passes`).
+//! 3. The render (`render::render_resources`): the hybrid graph through whole passes or the
+//!    adaptive tile scheduler, on the CPU or the GPU. Misses left continue as path-traced
+//!    paths, so they cost samples, never energy; on the GPU the samples from
+//!    `cache.path_from` on go to path tracing's own graph.
+//!
+//! A time budget (`--time T`) covers all three: the build may take `cache.budget_share` of
+//! it, and the render gets what the cache left.
+
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 pub use rayflow_gi::cache::{limit_translation_gradients, reliable, RejectedRecords};
 pub use rayflow_kernels::cache_build::cpu::{build_cache, cpu_misses, gather_at};
+pub use rayflow_kernels::cache_build::miss_passes::MissPass;
 pub use rayflow_kernels::cache_build::{
     build_cache_with, past, placement_params, profiling, radius_profile, rel_error_profile,
     BuiltCache, CacheBuildOptions, CachePass, CachePasses, CacheReport, GBuffer, PROFILE_LOG,
 };
 use rayflow_kernels::config::{Integrator, Variant};
+pub use rayflow_kernels::miss_log::thin_miss_points;
 use rayflow_kernels::SceneResources;
 
 use crate::image_io::RgbImage;
-use crate::render::{CacheOutcome, RenderOptions, Target};
+use crate::integrators;
+use crate::render::{Budget, CacheOutcome, RenderOptions, Target};
 
 /// The cache's passes on the GPU executor.
 pub mod gpu {
@@ -35,9 +58,18 @@ pub fn build_on(
     opts: &RenderOptions,
 ) -> Result<(SceneResources, CacheOutcome)> {
     let features = res.scene.features();
-    let build_opts = match variant.integrator {
-        Integrator::Hybrid => crate::render_hybrid::cache_options(variant, opts),
-        _ => CacheBuildOptions::default(),
+    let hybrid = variant.integrator == Integrator::Hybrid;
+    let budget_seconds = match opts.budget {
+        Budget::Seconds(s) => Some(s),
+        Budget::Spp(_) => None,
+    };
+    let build_opts = match hybrid {
+        true => CacheBuildOptions {
+            include_emitted: false,
+            time_limit: budget_seconds
+                .map(|s| Duration::from_secs_f64(s * variant.cache.budget_share as f64)),
+        },
+        false => CacheBuildOptions::default(),
     };
     let lookup_cost = crate::setup::current().lookup_cost;
     let mut built = match target {
@@ -69,11 +101,18 @@ pub fn build_on(
             built
         }
     };
-    let (res, miss_passes) = match variant.integrator {
-        Integrator::Hybrid => {
-            crate::render_hybrid::miss_passes(res, &features, variant, opts, &mut built)?
-        }
-        _ => (res, Vec::new()),
+    let miss_passes = match hybrid {
+        true => rayflow_kernels::cache_build::miss_passes::miss_passes(
+            &res,
+            &features,
+            variant,
+            (opts.width, opts.height),
+            crate::cpu_session::pool_size(variant, (opts.width * opts.height) as usize),
+            budget_seconds,
+            &|cache, log| integrators::build_hybrid_graph(&features, variant, cache, Some(log)),
+            &mut built,
+        )?,
+        false => Vec::new(),
     };
     let seconds = built.report.total_s + miss_passes.iter().map(|m| m.seconds).sum::<f64>();
     if opts.progress {

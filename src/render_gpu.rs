@@ -16,25 +16,29 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use rayflow_gi::adaptive::{tile_batches, tile_job, Criterion, TileScheduler};
+use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::config::PoolSettings;
 use rayflow_kernels::config::{GpuCount, TraversalScheme, Variant};
-use rayflow_kernels::{gpu as kgpu, slots};
+use rayflow_kernels::gpu::tile_stats::GpuTileStats;
+use rayflow_kernels::{gpu as kgpu, slots, SceneResources};
 use rayflow_pipeline::gpu::{
     AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
+use rayflow_pipeline::timed_batches::TimedBatches;
 use rayflow_pipeline::Sizes;
 use rayflow_scenes::Scene;
 
+use crate::cpu_session::pool_size;
 use crate::render::{Film, RenderOptions, RenderReport};
+use crate::session::{GraphReport, Session, TimeLeft};
 
 mod clock_warmup;
-mod timed_batches;
 
 pub(crate) use clock_warmup::warm_clocks_before_timing;
 pub use clock_warmup::{
     arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup, ClockWarmup, WarmClocksWhen,
 };
-pub use timed_batches::TimedBatches;
 
 /// Statistics the GPU kernels count.
 pub const STATS: &[&str] = &[
@@ -107,21 +111,6 @@ impl GpuInfo {
             "gpu_stage_seconds_total": if self.timestamps { Some(report.timings.total().as_secs_f64()) } else { None },
             "gpu_stage_seconds": stages,
         })
-    }
-}
-
-/// The summary of the last GPU render of this process, for the CLI's sidecar (the render
-/// entry points return the backend-neutral [`RenderReport`]).
-static LAST_INFO: std::sync::Mutex<Option<GpuInfo>> = std::sync::Mutex::new(None);
-
-/// Take the summary of the last GPU render (None after a CPU render).
-pub fn take_last_info() -> Option<GpuInfo> {
-    LAST_INFO.lock().ok().and_then(|mut g| g.take())
-}
-
-pub(crate) fn set_last_info(info: &GpuInfo) {
-    if let Ok(mut g) = LAST_INFO.lock() {
-        *g = Some(info.clone());
     }
 }
 
@@ -289,38 +278,24 @@ pub fn render_on(
     Ok((out.report, out.gpu.remove(0)))
 }
 
-/// The graph a session runs.
-#[derive(Clone)]
-pub enum SessionGraph {
-    /// The variant's integrator's own graph (`path`, `direct`).
-    Integrator,
-    /// The hybrid graph over this cache.
-    Hybrid(Arc<rayflow_gi::cache::IrradianceCache>),
-    /// The `direct+cache` graph over this cache.
-    DirectCache(Arc<rayflow_gi::cache::IrradianceCache>),
-}
-
 /// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated
-/// for a pool of paths. Drivers feed it batches of (pixel, sample) work items
-/// ([`run_items`](Self::run_items) or the executor directly) and read the film at the end.
+/// for a pool of paths. The render's loop feeds it through [`Session`]; a caller of its
+/// own feeds it batches of (pixel, sample) work items ([`run_items`](Self::run_items)) and
+/// reads the film at the end.
 pub struct GpuSession {
     pub ctx: Arc<GpuContext>,
-    pub exec: GpuExecutor<rayflow_kernels::SceneResources>,
+    pub exec: GpuExecutor<SceneResources>,
     pub pool: usize,
     pub pool_source: &'static str,
-    pub width: u32,
-    pub height: u32,
     pub batches: u64,
-    build_time: Duration,
-    accel_stats: rayflow_accel::AccelStats,
+    pub graph: GraphReport,
     texture_bytes: u64,
     environment_bytes: u64,
-    graph_text: String,
     /// The work of a render through [`render_passes`](crate::render::render_passes), from
     /// [`Session::prepare`].
     feed: Option<WorkFeed>,
     /// The tile statistics of an adaptive render, made at its first pass.
-    tile_stats: Option<rayflow_kernels::gpu::tile_stats::GpuTileStats>,
+    tile_stats: Option<GpuTileStats>,
 }
 
 /// How a [`GpuSession`] feeds the global work order to its device. A pool of whole passes
@@ -345,86 +320,45 @@ struct WorkFeed {
 }
 
 impl GpuSession {
-    /// Build the resources, the graph of the variant's integrator, the upload and the
-    /// executor; `total_items` (work items of the whole render, if known) caps the pool.
-    pub fn new(
-        ctx: Arc<GpuContext>,
-        scene: Arc<Scene>,
-        variant: &Variant,
-        (w, h): (u32, u32),
-        gpu_opts: &GpuOptions,
-        total_items: Option<u64>,
-    ) -> Result<GpuSession> {
-        // Before the accel is built: a scene whose tables cannot fit the device stops here.
-        kgpu::fit::check(
-            &scene.name,
-            kgpu::fit::lower_bound_lens(&scene.size()),
-            &kgpu::fit::DeviceFit::of(&ctx),
-            true,
-        )?;
-        let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
-        crate::memory::log("building the accel");
-        let session = Self::from_resources(
-            ctx,
-            (&res, build_time),
-            variant,
-            gpu_opts,
-            total_items,
-            SessionGraph::Integrator,
-        )?;
-        // The GPU has its own copy of everything the render reads.
-        drop(res);
-        crate::memory::log("dropping the host's accel");
-        Ok(session)
-    }
-
-    /// A session over resources already built (`build_time` their accel build; the image
-    /// is the resources' camera's) for `graph` ([`SessionGraph`]): the variant's integrator
-    /// graph, or a cached integrator's graph with the cache's records and structure
-    /// uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the cache's
-    /// lookup/miss counters (render_cache::gpu::CACHE_STATS).
+    /// A session over resources built by
+    /// [`scene_resources`](crate::cpu_session::scene_resources) (`build_time` their accel
+    /// build; the image is the resources' camera's) for the graph of the variant's
+    /// integrator ([`integrators::build_graph_with`]): over `cache`, where it has one, with
+    /// the cache's records and structure uploaded behind the scene's node words
+    /// (kernels/src/gpu/cache.rs) and the cache's lookup/miss counters
+    /// (render_cache::gpu::CACHE_STATS). `total_items` (work items of the whole render, if
+    /// known) caps the pool.
     pub fn from_resources(
         ctx: Arc<GpuContext>,
-        (res, build_time): (&rayflow_kernels::SceneResources, Duration),
+        (res, build_time): (&SceneResources, Duration),
         variant: &Variant,
         gpu_opts: &GpuOptions,
         total_items: Option<u64>,
-        graph: SessionGraph,
+        cache: Option<Arc<IrradianceCache>>,
     ) -> Result<GpuSession> {
         let (w, h) = (res.camera.width, res.camera.height);
-        let accel_stats = res.accel.stats().clone();
         let features = res.scene.features();
         let tables =
             kgpu::SceneTables::build_with(res, variant.accel).map_err(anyhow::Error::msg)?;
         let (texture_bytes, environment_bytes) =
             (tables.texture_bytes(), tables.environment_bytes());
-        let with_cache = |cache: &Arc<rayflow_gi::cache::IrradianceCache>| -> Result<_> {
-            kgpu::cache::CacheTables::build(cache)
-                .upload_with_scene(&ctx, &tables)
-                .context("uploading the scene and the irradiance cache to the GPU")
-        };
-        let cache_stats = crate::render_cache::gpu::CACHE_STATS;
-        let (graph, set, stats) = match graph {
-            SessionGraph::Integrator => (
-                crate::integrators::build_graph(&features, variant)?,
+        let graph = crate::integrators::build_graph_with(&features, variant, cache.clone())?;
+        let (set, stats) = match &cache {
+            None => (
                 tables
                     .upload(&ctx)
                     .context("uploading the scene to the GPU")?,
                 STATS,
             ),
-            SessionGraph::Hybrid(cache) => (
-                crate::integrators::build_hybrid_graph(&features, variant, cache.clone(), None)?,
-                with_cache(&cache)?,
-                cache_stats,
-            ),
-            SessionGraph::DirectCache(cache) => (
-                crate::integrators::build_direct_cache_graph(&features, variant, cache.clone())?,
-                with_cache(&cache)?,
-                cache_stats,
+            Some(cache) => (
+                kgpu::cache::CacheTables::build(cache)
+                    .upload_with_scene(&ctx, &tables)
+                    .context("uploading the scene and the irradiance cache to the GPU")?,
+                crate::render_cache::gpu::CACHE_STATS,
             ),
         };
         crate::memory::log("uploading the scene");
-        let graph_text = graph.to_text();
+        let report = GraphReport::new((w, h), "gpu", build_time, res.accel.stats(), &graph);
         let pixels = (w * h) as usize;
         let per_path = per_path_sizes(variant, &set)?;
         let (pool, pool_source) = choose_pool(
@@ -452,12 +386,8 @@ impl GpuSession {
             exec,
             pool,
             pool_source,
-            width: w,
-            height: h,
             batches: 0,
-            build_time,
-            accel_stats,
-            graph_text,
+            graph: report,
             texture_bytes,
             environment_bytes,
             feed: None,
@@ -478,32 +408,31 @@ impl GpuSession {
         if items.is_empty() {
             return Ok(());
         }
-        let exec = &mut self.exec;
-        exec.write_column(slots::WORK, "items", items)?;
-        exec.write_column(slots::WORK, "sample", samples)?;
-        exec.set_queue_len(slots::WORK, items.len())?;
-        exec.set_batch_words(&[period, 0])?;
-        exec.run_batch().with_context(|| {
-            format!(
-                "GPU batch {} ({} work items) on {}",
-                self.batches,
-                items.len(),
-                self.ctx.describe()
-            )
-        })?;
+        let n = items.len();
+        run_work(&mut self.exec, Some((items, samples)), n, [period, 0])
+            .with_context(|| self.batch_failed(format!("{n} work items")))?;
         self.batches += 1;
         Ok(())
     }
 
+    /// What a failed batch's error says first: its number, `what` it ran and the device.
+    fn batch_failed(&self, what: String) -> String {
+        format!(
+            "GPU batch {} ({what}) on {}",
+            self.batches,
+            self.ctx.describe()
+        )
+    }
+
     /// The film as it is on the GPU now (waits for the GPU).
     pub fn film(&self) -> Result<Film> {
-        read_film(&self.exec, self.width, self.height)
+        read_film(&self.exec, self.graph.size.0, self.graph.size.1)
     }
 
     /// The summary, after [`GpuExecutor::finish`].
     pub fn info(&self) -> GpuInfo {
         let exec = &self.exec;
-        let pixels = (self.width * self.height) as u64;
+        let pixels = self.graph.size.0 as u64 * self.graph.size.1 as u64;
         GpuInfo {
             adapter: self.ctx.describe(),
             gpu_bytes: exec.gpu_bytes(),
@@ -523,44 +452,28 @@ impl GpuSession {
             syncs: exec.syncs,
         }
     }
-
-    /// The render's report with `film` (default: the session's own film) after everything
-    /// ran; `spp` and `elapsed` from the driver.
-    pub fn report_with(
-        &self,
-        film: Film,
-        spp: f64,
-        elapsed: Duration,
-    ) -> Result<(RenderReport, GpuInfo)> {
-        let exec = &self.exec;
-        let pixels = (self.width * self.height) as usize;
-        let film_bytes = (pixels * (3 * 16 + 4)) as u64;
-        let report = RenderReport {
-            spp,
-            film,
-            elapsed,
-            build_time: self.build_time,
-            rays_traced: exec.counter(slots::COUNT_RAYS),
-            shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
-            paths: exec.counter(slots::COUNT_PATHS),
-            bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
-            timings: exec.timings.clone(),
-            accel: self.accel_stats.clone(),
-            backend: "gpu",
-            pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
-            graph_text: self.graph_text.clone(),
-        };
-        Ok((report, self.info()))
-    }
-
-    pub fn report(&self, spp: f64, elapsed: Duration) -> Result<(RenderReport, GpuInfo)> {
-        self.report_with(self.film()?, spp, elapsed)
-    }
 }
 
-impl crate::session::Session for GpuSession {
+/// One batch on `exec`: `n` work items, written first where `work` gives them (else the
+/// items written before), with the batch words `[store period, sample base]`.
+fn run_work(
+    exec: &mut GpuExecutor<SceneResources>,
+    work: Option<(&[u32], &[u32])>,
+    n: usize,
+    words: [u32; 2],
+) -> Result<()> {
+    if let Some((items, samples)) = work {
+        exec.write_column(slots::WORK, "items", items)?;
+        exec.write_column(slots::WORK, "sample", samples)?;
+    }
+    exec.set_queue_len(slots::WORK, n)?;
+    exec.set_batch_words(&words)?;
+    Ok(exec.run_batch()?)
+}
+
+impl Session for GpuSession {
     fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
+        self.graph.size
     }
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
@@ -612,7 +525,7 @@ impl crate::session::Session for GpuSession {
         Ok(())
     }
 
-    fn next_batch(&self, time: Option<crate::session::TimeLeft>, _done: u64) -> usize {
+    fn next_batch(&self, time: Option<TimeLeft>, _done: u64) -> usize {
         match (time, &self.feed) {
             (Some(t), Some(feed)) => feed.sizer.next_len(t.elapsed),
             (None, Some(feed)) => feed.pool,
@@ -633,41 +546,36 @@ impl crate::session::Session for GpuSession {
         let period = n.min(pixels) as u32;
         let after = next + n as u64;
         let exec = &mut self.exec;
-        if feed.whole_passes {
+        let ran = if feed.whole_passes {
             let base =
                 u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, base])?;
-            exec.run_batch()
+            run_work(exec, None, n, [period, base])
         } else {
             if feed.filled_from != Some(next) {
                 fill_work(order, next, n, &mut feed.items, &mut feed.samples);
             }
-            exec.write_column(slots::WORK, "items", &feed.items[..n])?;
-            exec.write_column(slots::WORK, "sample", &feed.samples[..n])?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, 0])?;
             let m = feed.len_at(pool, after);
-            let (next_items, next_samples) = (&mut feed.next_items, &mut feed.next_samples);
+            let WorkFeed {
+                items,
+                samples,
+                next_items,
+                next_samples,
+                ..
+            } = &mut *feed;
             let ran = std::thread::scope(|sc| {
                 sc.spawn(|| fill_work(order, after, m, next_items, next_samples));
-                exec.run_batch()
+                run_work(exec, Some((&items[..n], &samples[..n])), n, [period, 0])
             });
-            std::mem::swap(&mut feed.items, &mut feed.next_items);
-            std::mem::swap(&mut feed.samples, &mut feed.next_samples);
+            std::mem::swap(items, next_items);
+            std::mem::swap(samples, next_samples);
             feed.filled_from = Some(after);
             ran
-        }
-        .with_context(|| {
-            format!(
-                "GPU batch {} (work items {next}..{after}) on {}",
-                self.batches,
-                self.ctx.describe()
-            )
-        })?;
+        };
+        let t_log = feed.t0;
         feed.sizer.record(n, t_batch.elapsed().as_secs_f64());
+        ran.with_context(|| self.batch_failed(format!("work items {next}..{after}")))?;
         if batch_log_enabled() {
-            log_batch(self.batches, n, pixels, t_batch, feed.t0);
+            log_batch(self.batches, n, pixels, t_batch, t_log);
         }
         self.batches += 1;
         Ok(())
@@ -679,12 +587,10 @@ impl crate::session::Session for GpuSession {
 
     fn trace_tiles(
         &mut self,
-        sched: &rayflow_gi::adaptive::TileScheduler,
+        sched: &TileScheduler,
         tiles: &[(usize, u32)],
-        criterion: rayflow_gi::adaptive::Criterion,
+        criterion: Criterion,
     ) -> Result<(u64, Vec<f32>)> {
-        use rayflow_gi::adaptive::{tile_batches, tile_job};
-        use rayflow_kernels::gpu::tile_stats::GpuTileStats;
         let mut n = 0u64;
         for (items, samples, period) in tile_batches(sched, tiles, self.pool) {
             self.run_items(&items, &samples, period)?;
@@ -696,7 +602,7 @@ impl crate::session::Session for GpuSession {
             None => GpuTileStats::new(self.ctx.clone(), sched.tiles.len())?,
         };
         let jobs: Vec<_> = tiles.iter().map(|&(t, k)| tile_job(sched, t, k)).collect();
-        let errors = stats.compute(&self.exec, self.width, &jobs, criterion);
+        let errors = stats.compute(&self.exec, self.graph.size.0, &jobs, criterion);
         self.tile_stats = Some(stats);
         Ok((n, errors?))
     }
@@ -711,13 +617,15 @@ impl crate::session::Session for GpuSession {
             .with_context(|| format!("finishing the GPU render on {}", self.ctx.describe()))
     }
 
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("resuming a render (a reference) needs backend cpu")
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        let (exec, film) = (&self.exec, self.film()?);
+        let counter = |c: &str| exec.counter(c);
+        let timings = exec.timings.clone();
+        Ok(self
+            .graph
+            .report(film, spp, elapsed, counter, timings, exec.slot_bytes()))
     }
 
-    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        Ok(GpuSession::report(self, spp, elapsed)?.0)
-    }
     fn counter(&self, name: &str) -> u64 {
         self.exec.counter(name)
     }
@@ -769,12 +677,11 @@ fn choose_pool(
     total_items: Option<u64>,
     resource_buffers: u32,
 ) -> Result<(usize, &'static str)> {
-    let small = |p: usize| p.min(pixels.max(64) * 64).max(64);
     if variant.pool.gpu_paths > 0 {
         return Ok((variant.pool.gpu_paths, "variant pool.gpu_paths"));
     }
     if ctx.is_software() || variant.pool.paths != PoolSettings::default().paths {
-        return Ok((small(variant.pool.paths), "variant pool.paths"));
+        return Ok((pool_size(variant, pixels), "variant pool.paths"));
     }
     let budget = variant.pool.gpu_mib << 20;
     let per_path = |n: usize| -> Option<ArenaLayout> {
@@ -799,7 +706,7 @@ fn choose_pool(
     };
     let probe = 1usize << 16;
     let Some(l) = per_path(probe) else {
-        return Ok((small(variant.pool.paths), "variant pool.paths"));
+        return Ok((pool_size(variant, pixels), "variant pool.paths"));
     };
     let film = per_path(0).map(|f| f.bytes()).unwrap_or(0);
     let bytes_per_path = (l.bytes().saturating_sub(film) / probe as u64).max(1);

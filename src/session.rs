@@ -17,7 +17,10 @@
 use std::time::Duration;
 
 use anyhow::Result;
+use rayflow_accel::AccelStats;
 use rayflow_gi::adaptive::{Criterion, TileScheduler};
+use rayflow_kernels::slots;
+use rayflow_pipeline::{StageGraph, StageTimings};
 
 use crate::render::{Film, HandedOff, RenderReport};
 use crate::render_gpu::GpuInfo;
@@ -37,12 +40,10 @@ pub trait Session {
     /// Before the render's clock starts: what every batch of a render over `order` shares
     /// (`total`: when its budget is a sample count, the global work item where the render
     /// ends, its work items counted from the first).
-    fn prepare(
-        &mut self,
-        order: &[u32],
-        total: Option<u64>,
-        time_budget: Option<f64>,
-    ) -> Result<()>;
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        let _ = (order, total, time);
+        Ok(())
+    }
 
     /// Work items of the next batch, `done` items into the render (the caller caps them by
     /// what a sample budget has left). `time`: under a time budget, the time left to this
@@ -78,10 +79,14 @@ pub trait Session {
     }
 
     /// After the last batch: wait for the device.
-    fn finish(&mut self) -> Result<()>;
+    fn finish(&mut self) -> Result<()> {
+        Ok(())
+    }
 
-    /// Start from an earlier render's film sums (a resumed reference).
-    fn load_film(&mut self, film: &Film) -> Result<()>;
+    /// Start from an earlier render's film sums (a resumed reference: one CPU session).
+    fn load_film(&mut self, _film: &Film) -> Result<()> {
+        anyhow::bail!("resuming a render (a reference) needs one CPU session")
+    }
 
     /// The report of what the session traced: `spp` mean samples per pixel, `elapsed` the
     /// render's time.
@@ -93,6 +98,64 @@ pub trait Session {
     /// The GPU summaries of the devices the session ran on (none on the CPU).
     fn gpu_infos(&self) -> Vec<GpuInfo> {
         Vec::new()
+    }
+}
+
+/// What a session of one graph reports beside its executor's counters, stage times and
+/// film: the film's size, the backend, the accel with its build time, and the graph.
+#[derive(Clone, Debug)]
+pub struct GraphReport {
+    pub size: (u32, u32),
+    pub backend: &'static str,
+    pub build_time: Duration,
+    pub accel: AccelStats,
+    pub graph_text: String,
+}
+
+impl GraphReport {
+    pub fn new<R>(
+        size: (u32, u32),
+        backend: &'static str,
+        build_time: Duration,
+        accel: &AccelStats,
+        graph: &StageGraph<R>,
+    ) -> GraphReport {
+        GraphReport {
+            size,
+            backend,
+            build_time,
+            accel: accel.clone(),
+            graph_text: graph.to_text(),
+        }
+    }
+
+    /// The report of a session that traced `film`: its executor's counters
+    /// (`slots::COUNT_*`) and stage times, and its slots' bytes less the film's as the pool's.
+    pub fn report(
+        &self,
+        film: Film,
+        spp: f64,
+        elapsed: Duration,
+        counter: impl Fn(&str) -> u64,
+        timings: StageTimings,
+        slot_bytes: u64,
+    ) -> RenderReport {
+        let film_bytes = self.size.0 as u64 * self.size.1 as u64 * (3 * 16 + 4);
+        RenderReport {
+            film,
+            spp,
+            elapsed,
+            build_time: self.build_time,
+            rays_traced: counter(slots::COUNT_RAYS),
+            shadow_rays: counter(slots::COUNT_SHADOW_RAYS),
+            paths: counter(slots::COUNT_PATHS),
+            bad_samples: counter(slots::COUNT_BAD_SAMPLES),
+            timings,
+            accel: self.accel.clone(),
+            backend: self.backend,
+            pool_bytes: slot_bytes.saturating_sub(film_bytes) as usize,
+            graph_text: self.graph_text.clone(),
+        }
     }
 }
 
@@ -119,23 +182,32 @@ pub fn on_each<S: Send, T: Send>(
     })
 }
 
+/// The first error of [`on_each`]'s results, if any.
+fn all_ok(results: Vec<Result<()>>) -> Result<()> {
+    results.into_iter().collect()
+}
+
 /// A render handed from one session to another at a sample index: work items of samples
 /// `0 .. from` go to `first`, later ones to `second`, and the films add. The hybrid on
 /// the GPU renders its samples from `cache.path_from` on (where its lookup schedule stops
 /// looking the cache up) through path tracing's own graph: the hybrid graph would still
 /// run its cache-lookup stage and the hybrid shading at every bounce of those paths.
 /// Whole passes only (the one render loop); an adaptive render keeps one graph.
-pub struct HandOff<A, B> {
-    pub first: A,
-    pub second: B,
+pub struct HandOff {
+    pub first: Box<dyn Session + Send>,
+    pub second: Box<dyn Session + Send>,
     /// The first sample index `second` takes.
     pub from: u32,
     /// Pixels of a pass, from the order [`Session::prepare`] gives.
     pixels: u64,
 }
 
-impl<A: Session, B: Session> HandOff<A, B> {
-    pub fn new(first: A, second: B, from: u32) -> Result<Self> {
+impl HandOff {
+    pub fn new(
+        first: Box<dyn Session + Send>,
+        second: Box<dyn Session + Send>,
+        from: u32,
+    ) -> Result<Self> {
         anyhow::ensure!(
             first.size() == second.size(),
             "a hand-off from a {:?} session to a {:?} one",
@@ -156,7 +228,7 @@ impl<A: Session, B: Session> HandOff<A, B> {
     }
 }
 
-impl<A: Session, B: Session> Session for HandOff<A, B> {
+impl Session for HandOff {
     fn size(&self) -> (u32, u32) {
         self.first.size()
     }
@@ -212,10 +284,6 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
         self.second.finish()
     }
 
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("a hand-off session does not resume a film")
-    }
-
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         let mut report = self.first.report(spp, elapsed)?;
         let after = self.second.report(spp, elapsed)?;
@@ -238,53 +306,6 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
     }
 }
 
-impl<S: Session + ?Sized> Session for Box<S> {
-    fn size(&self) -> (u32, u32) {
-        (**self).size()
-    }
-    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
-        (**self).prepare(order, total, time)
-    }
-    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
-        (**self).next_batch(time, done)
-    }
-    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
-        (**self).trace_range(order, next, n)
-    }
-    fn pool(&self) -> usize {
-        (**self).pool()
-    }
-    fn trace_tiles(
-        &mut self,
-        sched: &TileScheduler,
-        tiles: &[(usize, u32)],
-        criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)> {
-        (**self).trace_tiles(sched, tiles, criterion)
-    }
-    fn host_bytes_per_path(&self) -> Option<u64> {
-        (**self).host_bytes_per_path()
-    }
-    fn before_clock(&mut self) -> Result<()> {
-        (**self).before_clock()
-    }
-    fn finish(&mut self) -> Result<()> {
-        (**self).finish()
-    }
-    fn load_film(&mut self, film: &Film) -> Result<()> {
-        (**self).load_film(film)
-    }
-    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        (**self).report(spp, elapsed)
-    }
-    fn counter(&self, name: &str) -> u64 {
-        (**self).counter(name)
-    }
-    fn gpu_infos(&self) -> Vec<GpuInfo> {
-        (**self).gpu_infos()
-    }
-}
-
 /// Runs of the global order per device: about eight per device, dealt out in turn, so
 /// that each device's share is spread over the image.
 const RUNS_PER_DEVICE: usize = 8;
@@ -299,8 +320,8 @@ const RUNS_PER_DEVICE: usize = 8;
 ///
 /// The same dealing makes a part of a render (`--part K/N`, [`Devices::part`]): one session
 /// that takes share K of N, the pixels device K of N would trace.
-pub struct Devices<S> {
-    pub sessions: Vec<S>,
+pub struct Devices {
+    pub sessions: Vec<Box<dyn Session + Send>>,
     /// Shares the global order is dealt into, and the share each session takes.
     shares: usize,
     share_of: Vec<usize>,
@@ -314,8 +335,8 @@ pub struct Devices<S> {
     owner: Vec<Option<usize>>,
 }
 
-impl<S: Session + Send> Devices<S> {
-    pub fn new(sessions: Vec<S>) -> Result<Self> {
+impl Devices {
+    pub fn new(sessions: Vec<Box<dyn Session + Send>>) -> Result<Self> {
         anyhow::ensure!(!sessions.is_empty(), "a render over no devices");
         let size = sessions[0].size();
         anyhow::ensure!(
@@ -335,7 +356,7 @@ impl<S: Session + Send> Devices<S> {
 
     /// Share `index` of `count` through `session` alone: part `index` of a render split into
     /// `count` parts.
-    pub fn part(session: S, index: usize, count: usize) -> Result<Self> {
+    pub fn part(session: Box<dyn Session + Send>, index: usize, count: usize) -> Result<Self> {
         anyhow::ensure!(index < count, "part {index} of {count}");
         let mut d = Devices::new(vec![session])?;
         d.shares = count;
@@ -350,7 +371,7 @@ impl<S: Session + Send> Devices<S> {
     }
 }
 
-impl<S: Session + Send> Session for Devices<S> {
+impl Session for Devices {
     fn size(&self) -> (u32, u32) {
         self.sessions[0].size()
     }
@@ -380,13 +401,12 @@ impl<S: Session + Send> Session for Devices<S> {
         let p = order.len() as u64;
         let totals: Vec<Option<u64>> = (0..n).map(|d| total.map(|t| self.local(d, t, p))).collect();
         let orders = &self.orders;
-        on_each(&mut self.sessions, |d, s| match orders[d].is_empty() {
-            true => Ok(()),
-            false => s.prepare(&orders[d], totals[d], time),
-        })
-        .into_iter()
-        .collect::<Result<Vec<()>>>()?;
-        Ok(())
+        all_ok(on_each(&mut self.sessions, |d, s| {
+            match orders[d].is_empty() {
+                true => Ok(()),
+                false => s.prepare(&orders[d], totals[d], time),
+            }
+        }))
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
@@ -423,13 +443,10 @@ impl<S: Session + Send> Session for Devices<S> {
             })
             .collect();
         let orders = &self.orders;
-        on_each(&mut self.sessions, |d, s| match ranges[d] {
+        all_ok(on_each(&mut self.sessions, |d, s| match ranges[d] {
             (_, 0) => Ok(()),
             (a, m) => s.trace_range(&orders[d], a, m),
-        })
-        .into_iter()
-        .collect::<Result<Vec<()>>>()?;
-        Ok(())
+        }))
     }
 
     fn pool(&self) -> usize {
@@ -482,14 +499,7 @@ impl<S: Session + Send> Session for Devices<S> {
     }
 
     fn finish(&mut self) -> Result<()> {
-        on_each(&mut self.sessions, |_, s| s.finish())
-            .into_iter()
-            .collect::<Result<Vec<()>>>()?;
-        Ok(())
-    }
-
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("resuming a render over several devices")
+        all_ok(on_each(&mut self.sessions, |_, s| s.finish()))
     }
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {

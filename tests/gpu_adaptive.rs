@@ -11,14 +11,13 @@ use std::sync::Arc;
 use common::render_adaptive;
 use rayflow::config::{Backend, Variant};
 use rayflow::gi::adaptive::{
-    tile_error, Criterion, PixelSums, SchedulerSettings, TileScheduler, TILE_STATS_WGSL,
+    pass_batches, tile_error, tile_job, Criterion, PixelSums, SchedulerSettings, TileJob,
+    TileScheduler, TileStatsParams, TILE_STATS_WGSL,
 };
+use rayflow::kernels::gpu::tile_stats::GpuTileStats;
 use rayflow::pipeline::gpu::wgpu::naga;
 use rayflow::pipeline::gpu::{validate_wgsl, GpuOptions, ShaderLibrary};
 use rayflow::render::{Budget, RenderOptions};
-use rayflow::render_adaptive::gpu::{
-    pass_batches, tile_job, GpuTileStats, TileJob, TileStatsParams,
-};
 use rayflow::render_gpu::GpuSession;
 
 #[test]
@@ -88,8 +87,16 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
         ..Variant::default()
     };
     let (w, h) = (40, 24);
-    let mut session =
-        GpuSession::new(ctx.clone(), scene, &v, (w, h), &GpuOptions::default(), None).unwrap();
+    let res = rayflow::cpu_session::scene_resources(scene, &v, w, h).unwrap();
+    let mut session = GpuSession::from_resources(
+        ctx.clone(),
+        (&res.0, res.1),
+        &v,
+        &GpuOptions::default(),
+        None,
+        None,
+    )
+    .unwrap();
     let settings = SchedulerSettings {
         tmax: 100,
         rays_per_pixel: 5,
@@ -112,7 +119,7 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
             .map(|&(t, k)| tile_job(&sched, t, k))
             .collect();
         let gpu = stats
-            .compute(&session.exec, session.width, &jobs, crit)
+            .compute(&session.exec, session.graph.size.0, &jobs, crit)
             .unwrap();
         let cpu: Vec<f32> = pass
             .tiles
@@ -145,7 +152,7 @@ fn gpu_tile_statistics_equal_cpu_tile_error() {
         }
         let one: Vec<TileJob> = jobs.iter().map(|j| TileJob { samples: 1, ..*j }).collect();
         let inf = stats
-            .compute(&session.exec, session.width, &one, crit)
+            .compute(&session.exec, session.graph.size.0, &one, crit)
             .unwrap();
         assert!(inf.iter().all(|e| e.is_infinite()), "{inf:?}");
     }

@@ -11,6 +11,7 @@ pub mod scatter;
 pub mod slot;
 pub mod stage;
 pub mod store;
+pub mod timed_batches;
 
 pub use cpu::{CpuExecutor, StageTimings};
 pub use gpu::{

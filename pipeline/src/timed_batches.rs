@@ -1,16 +1,35 @@
-//! Batch sizes of a GPU render under a time budget.
+//! Batch sizes of a render under a time budget: the budget is only checked between
+//! batches, so each batch is sized to end in time. Two planners, one per kind of pool.
 //!
-//! A hardware GPU's pool holds several whole passes (11 at 1024×768 in 2 GiB of slots), and
-//! one such batch takes tens of milliseconds, so a 0.06-s budget that ran a whole pool
-//! would stop far past its time. [`TimedBatches`] starts with one pass (every pixel gets a
-//! sample, and its time gives the rate), then gives each batch the whole passes that the
-//! remaining time holds at the cost the batches so far ran at: a fixed part per batch (the
-//! bounce loop's tail, its syncs and read-backs) plus a part per pass ([`BatchCost`]). At
-//! least one pass, never more than the pool. A cost per pass alone (the fixed part folded
-//! in) gave a 256×256 render after a 20-ms cache build four one-pass batches of 7–10 ms
-//! each, where one batch of all four passes takes about as long as one.
+//! [`TimedBatches`], for a pool of whole passes (a GPU's). A hardware GPU's pool holds
+//! several whole passes (11 at 1024×768 in 2 GiB of slots), and one such batch takes tens
+//! of milliseconds, so a 0.06-s budget that ran a whole pool would stop far past its time.
+//! It starts with one pass (every pixel gets a sample, and its time gives the rate), then
+//! gives each batch the whole passes that the remaining time holds at the cost the batches
+//! so far ran at: a fixed part per batch (the bounce loop's tail, its syncs and read-backs)
+//! plus a part per pass ([`BatchCost`]). At least one pass, never more than the pool. A cost
+//! per pass alone (the fixed part folded in) gave a 256×256 render after a 20-ms cache
+//! build four one-pass batches of 7–10 ms each, where one batch of all four passes takes
+//! about as long as one.
+//!
+//! [`slice_of_budget`], for a pool whose batches cost in proportion to their size.
 
 use crate::batch_cost::BatchCost;
+
+/// Work items of the next batch from a pool of `pool` under a time budget, `done` items
+/// into the render, for a pool that holds no whole pass or whose batches cost in proportion
+/// to their size (the CPU's): about an eighth of the budget (and no more than the time left)
+/// at the rate measured so far, or a full pool of 131072 paths would overrun a 0.1 s budget
+/// several times on a small CPU. The first batch, before any rate is known, is 1024 items.
+pub fn slice_of_budget(budget: f64, elapsed: f64, done: u64, pool: usize) -> usize {
+    const FIRST: usize = 1024;
+    if done == 0 || elapsed <= 0.0 {
+        return FIRST.min(pool);
+    }
+    let rate = done as f64 / elapsed;
+    let slice = (budget / 8.0).min((budget - elapsed).max(0.0)).max(1e-3);
+    ((rate * slice) as usize).clamp(256.min(pool), pool)
+}
 
 /// See the module documentation.
 #[derive(Clone, Debug)]
