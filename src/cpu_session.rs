@@ -235,29 +235,28 @@ impl Session for CpuSession {
     fn load_film(&mut self, f: &Film) -> Result<()> {
         let (w, h) = self.graph.size;
         let n = (w * h) as usize;
-        if f.width != w
-            || f.height != h
-            || [
-                f.sum.len(),
-                f.sum_odd.len(),
-                f.sum_even.len(),
-                f.count.len(),
-            ] != [n; 4]
-        {
-            anyhow::bail!(
-                "resuming: the earlier film is {}x{} with {} pixels, this render is {w}x{h}",
-                f.width,
-                f.height,
-                f.count.len()
-            );
-        }
+        let lens = [
+            f.sum.len(),
+            f.sum_odd.len(),
+            f.sum_even.len(),
+            f.count.len(),
+        ];
+        anyhow::ensure!(
+            (f.width, f.height) == (w, h) && lens == [n; 4],
+            "resuming: the earlier film is {}x{} with {} pixels, this render is {w}x{h}",
+            f.width,
+            f.height,
+            f.count.len()
+        );
         let st = &mut self.exec.store;
-        st.get_mut::<Vec4>(slots::FILM, "sum")?
-            .copy_from_slice(&f.sum);
-        st.get_mut::<Vec4>(slots::FILM, "sum_odd")?
-            .copy_from_slice(&f.sum_odd);
-        st.get_mut::<Vec4>(slots::FILM, "sum_even")?
-            .copy_from_slice(&f.sum_even);
+        for (column, sums) in [
+            ("sum", &f.sum),
+            ("sum_odd", &f.sum_odd),
+            ("sum_even", &f.sum_even),
+        ] {
+            st.get_mut::<Vec4>(slots::FILM, column)?
+                .copy_from_slice(sums);
+        }
         st.get_mut::<u32>(slots::FILM, "count")?
             .copy_from_slice(&f.count);
         Ok(())

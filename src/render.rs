@@ -114,15 +114,7 @@ impl RenderReport {
         self.paths += other.paths;
         self.bad_samples += other.bad_samples;
         self.pool_bytes += other.pool_bytes;
-        for (n, d, c) in &other.timings.stages {
-            match self.timings.stages.iter_mut().find(|e| e.0 == *n) {
-                Some(e) => {
-                    e.1 += *d;
-                    e.2 += *c;
-                }
-                None => self.timings.stages.push((n, *d, *c)),
-            }
-        }
+        self.timings.merge(&other.timings);
     }
 
     pub fn mrays_per_s(&self) -> f64 {
@@ -183,47 +175,29 @@ impl Target {
     /// one); `auto`, a real GPU when there is one, else the CPU. The flag says whether
     /// `auto` chose the GPU (a render the GPU refuses then falls back to the CPU).
     pub fn of(variant: &Variant) -> Result<(Target, bool)> {
-        let several = variant.gpu_count() != GpuCount::N(1);
-        let gpus = |first: Arc<GpuContext>| -> Result<Target> {
-            let ctxs = match several {
-                true => {
-                    drop(first);
-                    crate::render_gpu::contexts(variant)?
-                }
-                false => vec![first],
-            };
-            Ok(Target::Gpu {
-                ctxs,
-                options: crate::render_gpu::gpu_options(),
-            })
-        };
-        match variant.backend {
-            Backend::Cpu => Ok((Target::Cpu, false)),
-            Backend::Gpu => {
-                let t = gpus(crate::render_gpu::gpu_context()?)?;
-                eprintln!("backend gpu: {} on {}", variant.integrator, t.describe());
-                Ok((t, false))
-            }
+        let first = match variant.backend {
+            Backend::Cpu => return Ok((Target::Cpu, false)),
+            Backend::Gpu => crate::render_gpu::gpu_context()?,
             Backend::Auto => match crate::render_gpu::auto_context() {
-                Some(ctx) => {
-                    let t = gpus(ctx)?;
-                    eprintln!("backend auto: {} on {}", variant.integrator, t.describe());
-                    Ok((t, true))
-                }
+                Some(ctx) => ctx,
                 None => {
                     eprintln!("backend auto: no hardware GPU adapter, using the CPU");
-                    Ok((Target::Cpu, false))
+                    return Ok((Target::Cpu, false));
                 }
             },
-        }
-    }
-
-    /// One GPU with the installed setup's executor options.
-    pub fn gpu(ctx: Arc<GpuContext>) -> Target {
-        Target::Gpu {
-            ctxs: vec![ctx],
-            options: crate::render_gpu::gpu_options(),
-        }
+        };
+        let ctxs = match variant.gpu_count() != GpuCount::N(1) {
+            true => {
+                drop(first);
+                crate::render_gpu::contexts(variant)?
+            }
+            false => vec![first],
+        };
+        let options = crate::render_gpu::gpu_options();
+        let target = Target::Gpu { ctxs, options };
+        let (backend, integrator) = (variant.backend, variant.integrator);
+        eprintln!("backend {backend}: {integrator} on {}", target.describe());
+        Ok((target, backend == Backend::Auto))
     }
 
     /// The devices, for messages: the CPU, one adapter's name, or how many.
@@ -585,12 +559,8 @@ pub fn render_passes<S: Session + ?Sized>(
                 {
                     break;
                 }
-                let p = pixels as u64;
-                pass_end = Some(if next == first {
-                    first + p
-                } else {
-                    next.div_ceil(p) * p
-                });
+                // The end of the pass in progress (or of the first, not begun).
+                pass_end = Some((next + 1).div_ceil(pixels as u64) * pixels as u64);
                 continue;
             }
         }

@@ -48,8 +48,9 @@ pub const STATS: &[&str] = &[
     slots::COUNT_PATHS,
 ];
 
-/// What a GPU render reports beyond [`RenderReport`].
-#[derive(Clone, Debug)]
+/// What a GPU render reports beyond [`RenderReport`] (the sidecar's `gpu` object, under
+/// the names given).
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct GpuInfo {
     pub adapter: String,
     /// Sum of the sizes of every buffer the render allocated on the GPU: all are allocated
@@ -57,11 +58,14 @@ pub struct GpuInfo {
     pub gpu_bytes: u64,
     /// Peak GPU memory: `gpu_bytes` and the largest readback buffer of the film (one film
     /// column at a time is read back at the end).
+    #[serde(rename = "peak_gpu_bytes")]
     pub peak_bytes: u64,
     pub slot_bytes: u64,
     /// Bytes of the scene's tables (bind group 1) and the storage buffers they take: one per
     /// table, more where a table is split into pages of the adapter's binding.
+    #[serde(rename = "scene_table_bytes")]
     pub table_bytes: u64,
+    #[serde(rename = "scene_storage_buffers")]
     pub table_buffers: u32,
     /// Of the tables' bytes: the textures (with the triangles' texture coordinates) and the
     /// environment map; 0 where the scene has none.
@@ -70,6 +74,7 @@ pub struct GpuInfo {
     /// The adapter's largest device-local memory heap, where Vulkan reports it.
     pub device_local_bytes: Option<u64>,
     /// Paths in flight per batch, and how it was chosen.
+    #[serde(rename = "pool_paths")]
     pub pool: usize,
     pub pool_source: &'static str,
     pub batches: u64,
@@ -82,91 +87,42 @@ pub struct GpuInfo {
 }
 
 impl GpuInfo {
-    /// The `gpu` object of the JSON sidecar.
+    /// The `gpu` object of the JSON sidecar: these fields, the paths per second and the
+    /// per-stage GPU times of `report`.
     pub fn to_json(&self, report: &RenderReport) -> serde_json::Value {
-        let stages: Vec<serde_json::Value> = report
-            .timings
-            .stages
-            .iter()
+        let t = &report.timings;
+        let stages: Vec<serde_json::Value> = t.stages.iter()
             .map(|(n, d, c)| serde_json::json!({"stage": n, "gpu_seconds": d.as_secs_f64(), "dispatches": c}))
             .collect();
-        serde_json::json!({
-            "adapter": self.adapter,
-            "gpu_bytes": self.gpu_bytes,
-            "peak_gpu_bytes": self.peak_bytes,
-            "slot_bytes": self.slot_bytes,
-            "scene_table_bytes": self.table_bytes,
-            "scene_storage_buffers": self.table_buffers,
-            "texture_bytes": self.texture_bytes,
-            "environment_bytes": self.environment_bytes,
-            "device_local_bytes": self.device_local_bytes,
-            "pool_paths": self.pool,
-            "pool_source": self.pool_source,
-            "batches": self.batches,
-            "loop_iterations": self.loop_iterations,
-            "loop_iterations_needed": self.loop_iterations_needed,
-            "syncs": self.syncs,
-            "paths_per_s": report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9),
-            "timestamps": self.timestamps,
-            "gpu_stage_seconds_total": if self.timestamps { Some(report.timings.total().as_secs_f64()) } else { None },
-            "gpu_stage_seconds": stages,
-        })
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(o) = v.as_object_mut() {
+            let paths_per_s = report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9);
+            let total = self.timestamps.then(|| t.total().as_secs_f64());
+            o.insert("paths_per_s".into(), paths_per_s.into());
+            o.insert("gpu_stage_seconds_total".into(), total.into());
+            o.insert("gpu_stage_seconds".into(), stages.into());
+        }
+        v
     }
 }
 
-/// The one context of a process that runs many renders (`rayflow bench`), once
-/// [`share_gpu_context`] asked for it: on an H200 a bench that opened a fresh Vulkan instance
-/// and device per run found no adapter at all after 29 runs.
-static SHARED_CONTEXT: std::sync::Mutex<Option<Arc<GpuContext>>> = std::sync::Mutex::new(None);
-static SHARE_CONTEXT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// From now on [`gpu_context`] hands out one shared context (`rayflow bench`; each render
+/// still has its own buffers and pipelines); single renders and the tests keep a fresh one.
+pub use rayflow_pipeline::gpu::context::share_context as share_gpu_context;
 
-/// From now on `gpu_context` hands out one shared context (each render still has its own
-/// buffers and pipelines); single renders and the tests keep a fresh one each.
-pub fn share_gpu_context() {
-    SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// Between the runs of one process (`rayflow bench`): wait for the shared context's queue,
-/// then one tiny real submission, waited for ([`GpuContext::probe_latency`]): it lets wgpu
-/// free the finished run's buffers now rather than during the next run's batches.
-/// Without `probe` (`rayflow bench --no-settle-probe`) it only waits. Returns the probe's
-/// seconds; a no-op without a shared context. In one bench process (an H200), `path` at
-/// 0.08 s after a cache build rendered 3 spp without the probe and 26 with it (0.4–0.9 ms
-/// each).
+/// Between the runs of one process (`rayflow bench`): settle the shared context
+/// ([`settle_shared_context`](rayflow_pipeline::gpu::context::settle_shared_context); without
+/// `probe`, `rayflow bench --no-settle-probe`, it only waits). Returns the probe's seconds.
 pub fn settle_shared_gpu_context(probe: bool) -> Result<f64> {
-    let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
-    let Some(ctx) = ctx else {
-        return Ok(0.0);
-    };
-    let what = || format!("settling {} between renders", ctx.describe());
-    if !probe {
-        ctx.wait().with_context(what)?;
-        return Ok(0.0);
-    }
-    // The probe waits for everything submitted before it too.
-    ctx.probe_latency().with_context(what)
+    rayflow_pipeline::gpu::context::settle_shared_context(probe)
+        .context("settling the shared GPU context between renders")
 }
 
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error;
 /// opened with the installed setup's [`ContextOptions`](rayflow_pipeline::gpu::ContextOptions).
 pub fn gpu_context() -> Result<Arc<GpuContext>> {
-    let shared = SHARE_CONTEXT.load(std::sync::atomic::Ordering::Relaxed);
-    if shared {
-        if let Some(c) = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone()) {
-            return Ok(c);
-        }
-    }
-    let options = crate::setup::current().context;
-    let ctx = match GpuContext::with_options(AdapterPolicy::Any, &options)? {
-        Some(c) => Arc::new(c),
-        None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
-    };
-    if shared {
-        if let Ok(mut g) = SHARED_CONTEXT.lock() {
-            *g = Some(ctx.clone());
-        }
-    }
-    Ok(ctx)
+    GpuContext::any_shared(&crate::setup::current().context)?
+        .context("backend 'gpu': no Vulkan adapter")
 }
 
 /// The devices of the variant's `gpus` key, opened with the installed setup's context
@@ -250,14 +206,8 @@ pub fn gpu_options() -> GpuOptions {
 /// A render the GPU cannot take at all (over its limits), as opposed to one that failed.
 pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
-        matches!(
-            c.downcast_ref::<GpuError>(),
-            Some(
-                GpuError::TooLarge { .. }
-                    | GpuError::TooManyBindings { .. }
-                    | GpuError::SceneTooLarge(_)
-            )
-        )
+        c.downcast_ref::<GpuError>()
+            .is_some_and(GpuError::is_refusal)
     })
 }
 

@@ -64,7 +64,10 @@ pub trait Session {
         sched: &TileScheduler,
         tiles: &[(usize, u32)],
         criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)>;
+    ) -> Result<(u64, Vec<f32>)> {
+        let _ = (sched, tiles, criterion);
+        anyhow::bail!("this session renders whole passes, not adaptive tiles")
+    }
 
     /// Bytes of the pool per path in flight where the pool lives in host memory (sizes an
     /// adaptive render's TMAX from `adaptive.memory_mb`); `None` where the device chose its
@@ -268,15 +271,6 @@ impl Session for HandOff {
 
     fn pool(&self) -> usize {
         self.first.pool().max(self.second.pool())
-    }
-
-    fn trace_tiles(
-        &mut self,
-        _sched: &TileScheduler,
-        _tiles: &[(usize, u32)],
-        _criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)> {
-        anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
     }
 
     fn finish(&mut self) -> Result<()> {

@@ -16,7 +16,13 @@
 //! GPU's limits on a big one; the tests use them). wgpu's
 //! validation errors and device loss are captured (not panics) and surface as [`GpuError`]
 //! from [`GpuContext::check`] and [`GpuContext::wait`].
+//!
+//! A process that runs many pieces of work one after another (a benchmark) can share one
+//! context among them ([`share_context`], [`GpuContext::any_shared`]): on an H200 a bench
+//! that opened a fresh Vulkan instance and device per run found no adapter at all after 29
+//! runs.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::error::GpuError;
@@ -167,7 +173,47 @@ fn describe(a: &wgpu::AdapterInfo) -> String {
     format!("{} ({:?}, {:?})", a.name, a.device_type, a.backend)
 }
 
+/// The process's shared context, once [`share_context`] asked for one and it was opened.
+static SHARED: Mutex<Option<Arc<GpuContext>>> = Mutex::new(None);
+static SHARING: AtomicBool = AtomicBool::new(false);
+
+/// From now on [`GpuContext::any_shared`] hands out one shared context (each piece of work
+/// still has its own buffers and pipelines); until then each call opens a fresh one.
+pub fn share_context() {
+    SHARING.store(true, Ordering::Relaxed);
+}
+
+/// Between two pieces of work on the shared context: wait for its queue, then, with
+/// `probe`, one tiny real submission, waited for ([`GpuContext::probe_latency`]), which lets
+/// wgpu free the finished work's buffers now rather than during the next one's batches.
+/// Returns the probe's seconds; a no-op without a shared context. In one bench process (an
+/// H200), a 0.08-s render after a cache build took 3 samples per pixel without the probe
+/// and 26 with it (0.4–0.9 ms each).
+pub fn settle_shared_context(probe: bool) -> Result<f64, GpuError> {
+    let ctx = SHARED.lock().ok().and_then(|g| g.clone());
+    match (ctx, probe) {
+        (None, _) => Ok(0.0),
+        (Some(ctx), false) => ctx.wait().map(|()| 0.0),
+        // The probe waits for everything submitted before it too.
+        (Some(ctx), true) => ctx.probe_latency(),
+    }
+}
+
 impl GpuContext {
+    /// A context on any adapter ([`AdapterPolicy::Any`], `options`): once [`share_context`]
+    /// was called, the process's shared one (opened at the first such call).
+    pub fn any_shared(options: &ContextOptions) -> Result<Option<Arc<GpuContext>>, GpuError> {
+        let sharing = SHARING.load(Ordering::Relaxed);
+        if let (true, Some(c)) = (sharing, SHARED.lock().ok().and_then(|g| g.clone())) {
+            return Ok(Some(c));
+        }
+        let ctx = Self::with_options(AdapterPolicy::Any, options)?.map(Arc::new);
+        if let (true, Ok(mut g)) = (sharing, SHARED.lock()) {
+            g.clone_from(&ctx);
+        }
+        Ok(ctx)
+    }
+
     /// Find an adapter for the policy and open a device on it with the default
     /// [`ContextOptions`] (see [`with_options`](Self::with_options)).
     pub fn new(policy: AdapterPolicy) -> Result<Option<GpuContext>, GpuError> {

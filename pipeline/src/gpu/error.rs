@@ -41,6 +41,19 @@ pub enum GpuError {
     Other(String),
 }
 
+impl GpuError {
+    /// Whether this is work the device cannot take at all (over its limits), as opposed to
+    /// work that failed on it.
+    pub fn is_refusal(&self) -> bool {
+        matches!(
+            self,
+            GpuError::TooLarge { .. }
+                | GpuError::TooManyBindings { .. }
+                | GpuError::SceneTooLarge(_)
+        )
+    }
+}
+
 fn mib(b: u64) -> String {
     format!("{:.1} MiB", b as f64 / (1024.0 * 1024.0))
 }
