@@ -12,8 +12,8 @@ use rayflow_pipeline::timed_batches::slice_of_budget;
 use rayflow_pipeline::{CpuExecutor, Sizes, StageGraph};
 use rayflow_scenes::Scene;
 
-use crate::render::{Film, HandedOff, RenderReport};
-use crate::session::{GraphReport, Session, TimeLeft};
+use crate::render::{Film, RenderReport};
+use crate::session::{fill_work, GraphReport, Session, TimeLeft};
 use rayflow_gi::adaptive::{tile_error, Criterion, Pass, PixelSums, TileScheduler};
 
 /// Validate the scene, build the variant's accel over it and the kernels' resources at
@@ -60,16 +60,6 @@ pub struct CpuSession {
     pub exec: CpuExecutor<SceneResources>,
     pub pool: usize,
     pub graph: GraphReport,
-    /// Where the render hands off to path tracing ([`CpuSession::hand_off_at`]).
-    hand_off: Option<CpuHandOff>,
-}
-
-/// A hybrid render's hand-off on the CPU: one graph traces every sample (the lookup
-/// schedule stops looking the cache up from `from` on), and the film as it stood at the
-/// hand-off is kept, so the report can tell the samples after it apart (crate::film).
-struct CpuHandOff {
-    from: u32,
-    at_hand_off: Option<Film>,
 }
 
 impl CpuSession {
@@ -104,41 +94,32 @@ impl CpuSession {
             exec,
             pool,
             graph: report,
-            hand_off: None,
         }
-    }
-
-    /// Keep the samples from sample index `from` on apart in the report's film, as a
-    /// hand-off to path tracing's own sessions does on the GPU.
-    pub fn hand_off_at(&mut self, from: u32) {
-        self.hand_off = Some(CpuHandOff {
-            from,
-            at_hand_off: None,
-        });
     }
 
     /// Trace `items` (pixel, sample index) in pool-sized batches, in the given order.
     pub fn trace(&mut self, items: &[(u32, u32)]) -> Result<()> {
         for chunk in items.chunks(self.pool) {
-            self.run_batch(chunk.len(), |k| chunk[k])?;
+            self.run_batch(chunk.len(), |px, sm| {
+                for (k, &item) in chunk.iter().enumerate() {
+                    (px[k], sm[k]) = item;
+                }
+            })?;
         }
         Ok(())
     }
 
-    /// One batch of `n` work items, item k (pixel, sample index) `item(k)`.
-    fn run_batch(&mut self, n: usize, item: impl Fn(usize) -> (u32, u32)) -> Result<()> {
+    /// One batch of `n` work items, their pixels and sample indices written by `fill`.
+    fn run_batch(&mut self, n: usize, fill: impl FnOnce(&mut [u32], &mut [u32])) -> Result<()> {
         {
             let mut px = self.exec.store.get_mut::<u32>(slots::WORK, "items")?;
             let mut sm = self.exec.store.get_mut::<u32>(slots::WORK, "sample")?;
-            for k in 0..n {
-                (px[k], sm[k]) = item(k);
-            }
+            fill(&mut px[..n], &mut sm[..n]);
         }
         self.exec.store.set_queue_len(slots::WORK, n)?;
         Ok(self.exec.run_batch(&self.res)?)
     }
 
-    /// The film's sums as they stand (without the hand-off's part kept apart).
     pub fn film(&self) -> Result<Film> {
         let s = &self.exec.store;
         let (width, height) = self.graph.size;
@@ -167,25 +148,7 @@ impl Session for CpuSession {
     }
 
     fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
-        let pixels = order.len() as u64;
-        if let Some(h) = &self.hand_off {
-            let b = h.from as u64 * pixels;
-            if h.at_hand_off.is_none() && next + n as u64 > b {
-                if next < b {
-                    self.trace_range(order, next, (b - next) as usize)?;
-                }
-                let film = self.film()?;
-                if let Some(h) = &mut self.hand_off {
-                    h.at_hand_off = Some(film);
-                }
-                let start = next.max(b);
-                return self.trace_range(order, start, (next + n as u64 - start) as usize);
-            }
-        }
-        self.run_batch(n, |k| {
-            let g = next + k as u64;
-            (order[(g % pixels) as usize], (g / pixels) as u32)
-        })
+        self.run_batch(n, |px, sm| fill_work(order, next, px, sm))
     }
 
     fn pool(&self) -> usize {
@@ -264,17 +227,7 @@ impl Session for CpuSession {
 
     /// The report of what this session traced: `spp` is the mean samples per pixel.
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        let mut film = self.film()?;
-        if let Some(CpuHandOff {
-            from,
-            at_hand_off: Some(before),
-        }) = &self.hand_off
-        {
-            film.handed_off = Some(Box::new(HandedOff {
-                from: *from,
-                film: film.minus(before),
-            }));
-        }
+        let film = self.film()?;
         let s = &self.exec.store;
         let timings = self.exec.timings.clone();
         let counter = |c: &str| s.counter(c);

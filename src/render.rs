@@ -449,11 +449,13 @@ fn sessions(
     let Target::Gpu { ctxs, options } = target else {
         let graph = integrators::build_graph_with(&res.scene.features(), variant, cache)?;
         let size = (opts.width, opts.height);
-        let mut session = CpuSession::new(res, size, build_time, graph, variant);
-        if hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
-            session.hand_off_at(variant.cache.path_from);
-        }
-        return Ok(Box::new(session));
+        let session = Box::new(CpuSession::new(res, size, build_time, graph, variant));
+        return Ok(
+            match hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
+                true => Box::new(HandOff::new(session, None, variant.cache.path_from)?),
+                false => session,
+            },
+        );
     };
     let pixels = (opts.width * opts.height) as u64;
     let total: Option<u64> = match opts.budget {
@@ -500,7 +502,7 @@ fn sessions(
             let first = make(cache.as_ref(), variant, total.map(|t| t.min(from)))?;
             let path = integrators::path_variant(variant);
             let second = make(None, &path, total.map(|t| t - from))?;
-            Box::new(HandOff::new(first, second, variant.cache.path_from)?)
+            Box::new(HandOff::new(first, Some(second), variant.cache.path_from)?)
         }
     };
     drop(res);

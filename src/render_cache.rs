@@ -24,15 +24,12 @@
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-pub use rayflow_gi::cache::{limit_translation_gradients, reliable, RejectedRecords};
-pub use rayflow_kernels::cache_build::cpu::{build_cache, cpu_misses, gather_at};
+pub use rayflow_kernels::cache_build::cpu::{build_cache, cpu_misses};
 pub use rayflow_kernels::cache_build::miss_passes::MissPass;
 pub use rayflow_kernels::cache_build::{
-    build_cache_with, past, placement_params, profiling, radius_profile, rel_error_profile,
-    BuiltCache, CacheBuildOptions, CachePass, CachePasses, CacheReport, GBuffer, PROFILE_LOG,
+    placement_params, BuiltCache, CacheBuildOptions, CachePasses,
 };
 use rayflow_kernels::config::{Integrator, Variant};
-pub use rayflow_kernels::miss_log::thin_miss_points;
 use rayflow_kernels::SceneResources;
 
 use crate::image_io::RgbImage;

@@ -31,7 +31,7 @@ use rayflow_scenes::Scene;
 
 use crate::cpu_session::pool_size;
 use crate::render::{Film, RenderOptions, RenderReport};
-use crate::session::{GraphReport, Session, TimeLeft};
+use crate::session::{fill_work, GraphReport, Session, TimeLeft};
 
 mod clock_warmup;
 
@@ -456,7 +456,7 @@ impl Session for GpuSession {
         if whole_passes {
             let n = feed.len_at(pool, 0);
             let (mut items, mut samples) = (vec![0; pool], vec![0; pool]);
-            fill_work(order, 0, n, &mut items, &mut samples);
+            fill_work(order, 0, &mut items[..n], &mut samples[..n]);
             self.exec.write_column(slots::WORK, "items", &items)?;
             self.exec.write_column(slots::WORK, "sample", &samples)?;
             self.ctx
@@ -502,7 +502,7 @@ impl Session for GpuSession {
             run_work(exec, None, n, [period, base])
         } else {
             if feed.filled_from != Some(next) {
-                fill_work(order, next, n, &mut feed.items, &mut feed.samples);
+                fill_work(order, next, &mut feed.items[..n], &mut feed.samples[..n]);
             }
             let m = feed.len_at(pool, after);
             let WorkFeed {
@@ -513,7 +513,7 @@ impl Session for GpuSession {
                 ..
             } = &mut *feed;
             let ran = std::thread::scope(|sc| {
-                sc.spawn(|| fill_work(order, after, m, next_items, next_samples));
+                sc.spawn(|| fill_work(order, after, &mut next_items[..m], &mut next_samples[..m]));
                 run_work(exec, Some((&items[..n], &samples[..n])), n, [period, 0])
             });
             std::mem::swap(items, next_items);
@@ -671,22 +671,6 @@ fn choose_pool(
         n -= n % pixels;
     }
     Ok((n.max(64), "sized from the GPU memory budget"))
-}
-
-/// Work items `next .. next + n` of the render's global order: pixel `order[g % P]`, sample
-/// `g / P` (the CPU driver's layout), without a division per item.
-fn fill_work(order: &[u32], next: u64, n: usize, items: &mut [u32], samples: &mut [u32]) {
-    let p = order.len() as u64;
-    let (mut j, mut s) = ((next % p) as usize, (next / p) as u32);
-    for k in 0..n {
-        items[k] = order[j];
-        samples[k] = s;
-        j += 1;
-        if j == order.len() {
-            j = 0;
-            s += 1;
-        }
-    }
 }
 
 /// One line for stderr: adapter, GPU memory, per-stage GPU time.

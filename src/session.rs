@@ -162,6 +162,21 @@ impl GraphReport {
     }
 }
 
+/// Work items `next .. next + items.len()` of a render's global order: pixel
+/// `order[g % P]`, sample `g / P`, without a division per item.
+pub fn fill_work(order: &[u32], next: u64, items: &mut [u32], samples: &mut [u32]) {
+    let p = order.len() as u64;
+    let (mut j, mut s) = ((next % p) as usize, (next / p) as u32);
+    for (item, sample) in items.iter_mut().zip(samples) {
+        (*item, *sample) = (order[j], s);
+        j += 1;
+        if j == order.len() {
+            j = 0;
+            s += 1;
+        }
+    }
+}
+
 /// Run `work` on every session at once, each on a thread of its own (one per device), and
 /// return their results in the sessions' order; a thread that panicked gives an error.
 pub fn on_each<S: Send, T: Send>(
@@ -190,42 +205,50 @@ fn all_ok(results: Vec<Result<()>>) -> Result<()> {
     results.into_iter().collect()
 }
 
-/// A render handed from one session to another at a sample index: work items of samples
-/// `0 .. from` go to `first`, later ones to `second`, and the films add. The hybrid on
-/// the GPU renders its samples from `cache.path_from` on (where its lookup schedule stops
-/// looking the cache up) through path tracing's own graph: the hybrid graph would still
-/// run its cache-lookup stage and the hybrid shading at every bounce of those paths.
-/// Whole passes only (the one render loop); an adaptive render keeps one graph.
+/// A render handed from one session to another at a sample index, so that the samples
+/// from `cache.path_from` on (where the hybrid's lookup schedule stops looking the cache up)
+/// are told apart, and the image weighs the cache's samples and path tracing's by their
+/// errors (crate::film). With a `second` session (the GPU's: path tracing's own graph, as
+/// the hybrid graph would still run its cache-lookup stage and the hybrid shading at every
+/// bounce of those paths), work items of samples `0 .. from` go to `first`, later ones to
+/// `second`, and the films add. Without one (the CPU's one graph), `first` traces them all
+/// and its film at the hand-off is kept. Whole passes only (the one render loop); an
+/// adaptive render keeps one graph.
 pub struct HandOff {
     pub first: Box<dyn Session + Send>,
-    pub second: Box<dyn Session + Send>,
-    /// The first sample index `second` takes.
+    pub second: Option<Box<dyn Session + Send>>,
+    /// The first sample index after the hand-off.
     pub from: u32,
     /// Pixels of a pass, from the order [`Session::prepare`] gives.
     pixels: u64,
+    /// Without `second`: `first`'s film when it reached the hand-off.
+    at_hand_off: Option<Film>,
 }
 
 impl HandOff {
     pub fn new(
         first: Box<dyn Session + Send>,
-        second: Box<dyn Session + Send>,
+        second: Option<Box<dyn Session + Send>>,
         from: u32,
     ) -> Result<Self> {
-        anyhow::ensure!(
-            first.size() == second.size(),
-            "a hand-off from a {:?} session to a {:?} one",
-            first.size(),
-            second.size()
-        );
+        if let Some(second) = &second {
+            anyhow::ensure!(
+                first.size() == second.size(),
+                "a hand-off from a {:?} session to a {:?} one",
+                first.size(),
+                second.size()
+            );
+        }
         Ok(HandOff {
             first,
             second,
             from,
             pixels: 0,
+            at_hand_off: None,
         })
     }
 
-    /// The global work item where `second` takes over.
+    /// The global work item where the samples after the hand-off start.
     fn boundary(&self) -> u64 {
         self.from as u64 * self.pixels
     }
@@ -239,18 +262,24 @@ impl Session for HandOff {
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
         // A pass is the order's pixels: the whole film's, or a part's (`Devices::part`).
         self.pixels = order.len() as u64;
-        // `total` is where the render's work ends (items are global indices): the first
-        // session's ends at the boundary at the latest.
+        // `total` is where the render's work ends (items are global indices): with a second
+        // session, the first one's ends at the boundary at the latest.
         let b = self.boundary();
-        self.first.prepare(order, total.map(|t| t.min(b)), time)?;
-        self.second.prepare(order, total, time)
+        match &mut self.second {
+            Some(second) => {
+                self.first.prepare(order, total.map(|t| t.min(b)), time)?;
+                second.prepare(order, total, time)
+            }
+            None => self.first.prepare(order, total, time),
+        }
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
         let b = self.boundary();
-        match done < b {
-            true => self.first.next_batch(time, done).min((b - done) as usize),
-            false => self.second.next_batch(time, done),
+        match (done < b, &self.second) {
+            (true, _) => self.first.next_batch(time, done).min((b - done) as usize),
+            (false, Some(second)) => second.next_batch(time, done),
+            (false, None) => self.first.next_batch(time, done),
         }
     }
 
@@ -262,37 +291,51 @@ impl Session for HandOff {
                 .trace_range(order, next, (end.min(b) - next) as usize)?;
         }
         if end > b {
-            let start = next.max(b);
-            self.second
-                .trace_range(order, start, (end - start) as usize)?;
+            let (start, first) = (next.max(b), &mut self.first);
+            let after = match &mut self.second {
+                Some(second) => second,
+                None => {
+                    if self.at_hand_off.is_none() {
+                        self.at_hand_off = Some(first.report(0.0, Duration::ZERO)?.film);
+                    }
+                    first
+                }
+            };
+            after.trace_range(order, start, (end - start) as usize)?;
         }
         Ok(())
     }
 
     fn pool(&self) -> usize {
-        self.first.pool().max(self.second.pool())
+        let second = self.second.as_ref().map_or(0, |s| s.pool());
+        self.first.pool().max(second)
     }
 
     fn finish(&mut self) -> Result<()> {
         self.first.finish()?;
-        self.second.finish()
+        self.second.as_mut().map_or(Ok(()), |s| s.finish())
     }
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         let mut report = self.first.report(spp, elapsed)?;
-        let after = self.second.report(spp, elapsed)?;
-        report.add_counters(&after);
-        report.film.add(&after.film);
-        // Kept apart as well, so that the image weighs the cache's samples and path
-        // tracing's by their errors (crate::film).
-        report.film.handed_off = Some(Box::new(HandedOff {
-            from: self.from,
-            film: after.film,
-        }));
+        let after = match (&self.second, &self.at_hand_off) {
+            (Some(second), _) => {
+                let after = second.report(spp, elapsed)?;
+                report.add_counters(&after);
+                report.film.add(&after.film);
+                after.film
+            }
+            (None, Some(before)) => report.film.minus(before),
+            (None, None) => return Ok(report),
+        };
+        let from = self.from;
+        report.film.handed_off = Some(Box::new(HandedOff { from, film: after }));
         Ok(report)
     }
+
     fn counter(&self, name: &str) -> u64 {
-        self.first.counter(name) + self.second.counter(name)
+        let second = self.second.as_ref().map_or(0, |s| s.counter(name));
+        self.first.counter(name) + second
     }
 
     fn gpu_infos(&self) -> Vec<GpuInfo> {
