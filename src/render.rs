@@ -387,7 +387,7 @@ pub fn render_resources(
             part.count as usize,
         )?);
     }
-    let adaptive = match variant.adaptive.enabled {
+    let mut adaptive = match variant.adaptive.enabled {
         true => Some(adaptive_passes(&mut *session, variant, &render_opts)?),
         false => None,
     };
@@ -400,11 +400,9 @@ pub fn render_resources(
         report.elapsed += Duration::from_secs_f64(c.seconds);
         report.rays_traced += c.built.report.gather_rays;
     }
-    let adaptive = adaptive.map(|mut ad| {
-        ad.report.elapsed = report.elapsed;
-        ad.report.rays_traced = report.rays_traced;
-        ad
-    });
+    if let Some(ad) = &mut adaptive {
+        ad.report = report.clone();
+    }
     if opts.progress && variant.integrator.has_cache() {
         let (lookups, misses) = (
             session.counter(slots::COUNT_CACHE_LOOKUPS),

@@ -41,39 +41,6 @@ pub fn criterion(c: ConvergenceCriterion) -> Criterion {
     }
 }
 
-/// The scheduler settings of `variant` for a render with `budget`; `bytes_per_path` sizes
-/// TMAX from `adaptive.memory_mb` when `adaptive.tmax` is 0.
-pub fn scheduler_settings(
-    variant: &Variant,
-    budget: Budget,
-    bytes_per_path: u64,
-) -> SchedulerSettings {
-    let a = &variant.adaptive;
-    let tmax = if a.tmax > 0 {
-        a.tmax as usize
-    } else {
-        tmax_from_budget(
-            (a.memory_mb as u64) << 20,
-            bytes_per_path,
-            a.tile,
-            a.rays_per_pixel,
-        )
-    };
-    SchedulerSettings {
-        tile_size: a.tile,
-        tmax,
-        rays_per_pixel: a.rays_per_pixel,
-        max_rays_per_pixel: a.max_rays_per_pixel,
-        min_passes: a.min_passes,
-        max_spp: match budget {
-            Budget::Spp(n) => n.max(2),
-            Budget::Seconds(_) => a.max_spp,
-        },
-        epsilon: a.epsilon,
-        criterion: criterion(a.criterion),
-    }
-}
-
 /// The adaptive loop over `session` (one device's, or a [`Devices`](crate::session::Devices)
 /// composite that shares each pass's tiles among its devices) with an empty film of
 /// `opts.width` × `opts.height`: the scheduler (one, on the host) picks each pass's tiles,
@@ -93,12 +60,32 @@ pub fn adaptive_passes<S: Session + ?Sized>(
         "a session of {sw}x{sh} for an adaptive render of {w}x{h}"
     );
     let a = &variant.adaptive;
-    let bytes_per_path = session.host_bytes_per_path();
-    let mut settings = scheduler_settings(variant, opts.budget, bytes_per_path.unwrap_or(1));
-    if a.tmax == 0 && bytes_per_path.is_none() {
-        let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
-        settings.tmax = (session.pool() / per_tile.max(1)).max(1);
-    }
+    let tmax = match (a.tmax, session.host_bytes_per_path()) {
+        (0, Some(bytes_per_path)) => tmax_from_budget(
+            (a.memory_mb as u64) << 20,
+            bytes_per_path,
+            a.tile,
+            a.rays_per_pixel,
+        ),
+        (0, None) => {
+            let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
+            (session.pool() / per_tile.max(1)).max(1)
+        }
+        (t, _) => t as usize,
+    };
+    let settings = SchedulerSettings {
+        tile_size: a.tile,
+        tmax,
+        rays_per_pixel: a.rays_per_pixel,
+        max_rays_per_pixel: a.max_rays_per_pixel,
+        min_passes: a.min_passes,
+        max_spp: match opts.budget {
+            Budget::Spp(n) => n.max(2),
+            Budget::Seconds(_) => a.max_spp,
+        },
+        epsilon: a.epsilon,
+        criterion: criterion(a.criterion),
+    };
     // A time budget's scheduler runs progressive rounds (every tile gets its minimum passes
     // before the budget may stop the render, then the cap doubles round by round; see
     // `gi::adaptive::scheduler`), a sample budget's is the paper's.

@@ -27,10 +27,9 @@ use rayflow_pipeline::gpu::{
 };
 use rayflow_pipeline::timed_batches::TimedBatches;
 use rayflow_pipeline::Sizes;
-use rayflow_scenes::Scene;
 
 use crate::cpu_session::pool_size;
-use crate::render::{Film, RenderOptions, RenderReport};
+use crate::render::{Film, RenderReport};
 use crate::session::{fill_work, GraphReport, Session, TimeLeft};
 
 mod clock_warmup;
@@ -209,23 +208,6 @@ pub fn is_refusal(e: &anyhow::Error) -> bool {
         c.downcast_ref::<GpuError>()
             .is_some_and(GpuError::is_refusal)
     })
-}
-
-/// Render `scene` with `variant` on `ctx` with the executor options `gpu_opts`
-/// ([`render::render_on`](crate::render::render_on) on that one device).
-pub fn render_on(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-    gpu_opts: &GpuOptions,
-) -> Result<(RenderReport, GpuInfo)> {
-    let target = crate::render::Target::Gpu {
-        ctxs: vec![ctx],
-        options: gpu_opts.clone(),
-    };
-    let mut out = crate::render::render_on(&target, scene, variant, opts)?;
-    Ok((out.report, out.gpu.remove(0)))
 }
 
 /// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated

@@ -447,27 +447,20 @@ impl Session for Devices {
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
-        // The passes every device's next batch holds (all take the same ones).
-        let p = self.pixels;
-        let passes = (0..self.sessions.len())
-            .filter(|&d| !self.orders[d].is_empty())
+        // Each device's next batch and pixels, and the passes every device's next batch
+        // holds (all take the same ones).
+        let lens: Vec<(usize, usize)> = (0..self.sessions.len())
             .map(|d| {
-                let own = self.orders[d].len();
-                self.sessions[d].next_batch(time, self.local(d, done, p)) / own
+                let n = self.sessions[d].next_batch(time, self.local(d, done, self.pixels));
+                (n, self.orders[d].len())
             })
-            .min()
-            .unwrap_or(1);
-        match passes {
-            0 => {
-                // A device's pool holds less than its share of a pass: batches of the
-                // smallest pool, which no device's share of a range exceeds.
-                (0..self.sessions.len())
-                    .map(|d| self.sessions[d].next_batch(time, self.local(d, done, p)))
-                    .min()
-                    .unwrap_or(1)
-                    .max(1)
-            }
-            k => k * p as usize,
+            .collect();
+        let active = lens.iter().filter(|l| l.1 > 0);
+        match active.map(|&(n, own)| n / own).min().unwrap_or(1) {
+            // A device's pool holds less than its share of a pass: batches of the smallest
+            // pool, which no device's share of a range exceeds.
+            0 => lens.iter().map(|l| l.0).min().unwrap_or(1).max(1),
+            k => k * self.pixels as usize,
         }
     }
 

@@ -302,7 +302,7 @@ fn gpu_path_conforms_to_mitsuba_on_every_feature() {
     let Some(ctx) = gpu_or_skip!() else { return };
     let ctx: Arc<GpuContext> = ctx;
     run_suite("gpu", |scene, variant, opts| {
-        rayflow::render_gpu::render_on(ctx.clone(), scene, variant, opts, &GpuOptions::default())
+        gpu_common::render_on(ctx.clone(), scene, variant, opts, &GpuOptions::default())
             .expect("gpu render")
             .0
     });

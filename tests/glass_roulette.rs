@@ -19,9 +19,9 @@
 mod common;
 mod gpu_common;
 
+use gpu_common::render_on;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, RenderReport};
-use rayflow::render_gpu::render_on;
 
 const SIZE: u32 = 24;
 const SPP: u32 = 64;

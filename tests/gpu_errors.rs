@@ -220,7 +220,7 @@ fn lost_device_is_an_error_not_a_panic() {
         part: None,
     };
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        rayflow::render_gpu::render_on(
+        gpu_common::render_on(
             ctx.clone(),
             scene,
             &Variant::default(),

@@ -33,14 +33,9 @@ fn gpu_hybrid_whose_lookups_all_miss_is_gpu_path_bit_for_bit() {
         let size = 24;
         let o = common::spp_options(size, size, 4);
         let pv = common::variant(&[]);
-        let (path, _) = rayflow::render_gpu::render_on(
-            ctx.clone(),
-            scene.clone(),
-            &pv,
-            &o,
-            &GpuOptions::default(),
-        )
-        .expect("gpu path");
+        let (path, _) =
+            gpu_common::render_on(ctx.clone(), scene.clone(), &pv, &o, &GpuOptions::default())
+                .expect("gpu path");
         let hv = common::variant(&["integrator=hybrid"]);
         let empty = Arc::new(IrradianceCache::empty(
             hv.cache.lookup,

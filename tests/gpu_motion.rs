@@ -207,8 +207,7 @@ fn moving_scene_render_matches_cpu() {
     let variant = Variant::default();
     let cpu = render(scene.clone(), &variant, &o).unwrap();
     let (gpu, _) =
-        rayflow::render_gpu::render_on(ctx, scene.clone(), &variant, &o, &GpuOptions::default())
-            .unwrap();
+        gpu_common::render_on(ctx, scene.clone(), &variant, &o, &GpuOptions::default()).unwrap();
     assert_eq!(gpu.backend, "gpu");
     gpu_common::assert_images_agree("moving scene", &cpu, &gpu);
     // The bound has power: the same scene at rest (shutter closed at open) differs.

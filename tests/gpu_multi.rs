@@ -10,12 +10,12 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use gpu_common::render_on;
 use rayflow::config::{Backend, Variant};
 use rayflow::gi::cache::IrradianceCache;
 use rayflow::pipeline::gpu::{GpuContext, GpuOptions};
 use rayflow::render::{Budget, RenderOptions, RenderOutcome, RenderReport, Target};
 use rayflow::render_adaptive::AdaptiveReport;
-use rayflow::render_gpu::render_on;
 use rayflow::scenes::Scene;
 
 /// Adaptive settings that converge some pixels within a few passes of 2 rays a pixel.

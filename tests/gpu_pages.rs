@@ -9,12 +9,12 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use gpu_common::render_on;
 use rayflow::config::{Accel, Variant};
 use rayflow::kernels::gpu::pages::{NODES, TRIANGLES, TRIS};
 use rayflow::kernels::gpu::SceneTables;
 use rayflow::pipeline::gpu::{AdapterPolicy, ContextOptions, GpuContext, GpuOptions};
 use rayflow::render::{Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on;
 use rayflow::scenes::Scene;
 
 /// A device on the tests' adapter with `max_storage_buffer_binding_size` lowered to `bytes`,

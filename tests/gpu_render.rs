@@ -12,10 +12,10 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use gpu_common::render_on;
 use rayflow::config::Variant;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, Budget, RenderOptions};
-use rayflow::render_gpu::render_on;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
     RenderOptions {

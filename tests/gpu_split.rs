@@ -9,10 +9,11 @@ mod gpu_common;
 
 use std::sync::Arc;
 
+use gpu_common::render_on;
 use rayflow::config::Variant;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::{render_on, GpuInfo};
+use rayflow::render_gpu::GpuInfo;
 
 fn opts(size: u32, spp: u32) -> RenderOptions {
     RenderOptions {

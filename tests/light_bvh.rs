@@ -570,8 +570,7 @@ fn gpu_path_render_with_bvh_sampler_matches_cpu() {
     let variant = common::variant(&["lights.sampler=bvh", "seed=5"]);
     let o = options(32, 16);
     let cpu = render(scene.clone(), &variant, &o).unwrap();
-    let (gpu, info) =
-        rayflow::render_gpu::render_on(ctx, scene, &variant, &o, &Default::default()).unwrap();
+    let (gpu, info) = gpu_common::render_on(ctx, scene, &variant, &o, &Default::default()).unwrap();
     eprintln!("bvh path: {}", rayflow::render_gpu::describe(&info, &gpu));
     assert_eq!(gpu.backend, "gpu");
     gpu_common::compare_renders("bvh path", &cpu, &gpu);
@@ -658,7 +657,7 @@ fn gpu_renders_a_scene_without_lights() {
         let variant = common::variant(&[&format!("lights.sampler={sampler}"), "seed=5"]);
         let o = options(16, 2);
         let cpu = render(scene.clone(), &variant, &o).unwrap();
-        let (gpu, _) = rayflow::render_gpu::render_on(
+        let (gpu, _) = gpu_common::render_on(
             ctx.clone(),
             scene.clone(),
             &variant,

@@ -14,10 +14,10 @@ mod gpu_common;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use gpu_common::render_on;
 use rayflow::config::Variant;
 use rayflow::pipeline::gpu::GpuOptions;
 use rayflow::render::{render, Budget, RenderOptions, RenderReport};
-use rayflow::render_gpu::render_on;
 
 const SIZE: u32 = 64;
 

@@ -403,3 +403,16 @@ pub fn target(
         options: g.clone(),
     }
 }
+
+/// A render of `scene` on `ctx` alone with executor options `g` (the one driver,
+/// `render::render_on`): its report and the device's summary.
+pub fn render_on(
+    ctx: Arc<GpuContext>,
+    scene: Arc<rayflow::scenes::Scene>,
+    v: &rayflow::config::Variant,
+    o: &rayflow::render::RenderOptions,
+    g: &rayflow::pipeline::gpu::GpuOptions,
+) -> anyhow::Result<(RenderReport, rayflow::render_gpu::GpuInfo)> {
+    let mut out = rayflow::render::render_on(&target(&ctx, g), scene, v, o)?;
+    Ok((out.report, out.gpu.remove(0)))
+}
