@@ -282,9 +282,8 @@ pub fn render_resumed(
         "{}: key 'backend': resuming a render (a reference) needs backend cpu",
         variant.source
     );
-    let (res, build_time) = scene_resources(scene, variant, opts.width, opts.height)?;
-    let report = render_resources(&Target::Cpu, (res, build_time), None, variant, opts, resume)?;
-    Ok(report.report)
+    let res = scene_resources(scene, variant, opts.width, opts.height)?;
+    Ok(render_resources(&Target::Cpu, res, None, variant, opts, resume)?.report)
 }
 
 /// Render `scene` with `variant` on `target`: the scene's resources (after a check that
@@ -353,28 +352,22 @@ pub fn render_resources(
         opts.width,
         opts.height
     );
-    let (res, built) = match (variant.integrator.has_cache(), cache) {
-        (false, _) => (res, None),
-        (true, Some(c)) => (res, Some((c, None))),
+    let has_cache = variant.integrator.has_cache();
+    let (res, built) = match (has_cache, &cache) {
         (true, None) => {
-            let (res, outcome) = crate::render_cache::build_on(target, res, variant, opts)?;
-            (res, Some((outcome.built.cache.clone(), Some(outcome))))
+            let (res, built) = crate::render_cache::build_on(target, res, variant, opts)?;
+            (res, Some(built))
         }
+        _ => (res, None),
     };
-    let cache_seconds = built
-        .as_ref()
-        .and_then(|b| b.1.as_ref())
-        .map_or(0.0, |c| c.seconds);
+    let cache = match has_cache {
+        true => cache.or_else(|| built.as_ref().map(|b| b.built.cache.clone())),
+        false => None,
+    };
+    let cache_seconds = built.as_ref().map_or(0.0, |c| c.seconds);
     let mut render_opts = opts.clone();
     render_opts.budget = opts.budget.after(cache_seconds);
-    let graph_cache = built.as_ref().map(|b| b.0.clone());
-    let mut session = sessions(
-        target,
-        (res, build_time),
-        graph_cache,
-        variant,
-        &render_opts,
-    )?;
+    let mut session = sessions(target, (res, build_time), cache, variant, &render_opts)?;
     if let Some(part) = opts.part {
         anyhow::ensure!(
             !variant.adaptive.enabled && matches!(opts.budget, Budget::Spp(_)),
@@ -395,15 +388,14 @@ pub fn render_resources(
         Some(ad) => ad.report.clone(),
         None => render_passes(&mut *session, &render_opts, resume)?,
     };
-    let cache = built.and_then(|b| b.1);
-    if let Some(c) = &cache {
+    if let Some(c) = &built {
         report.elapsed += Duration::from_secs_f64(c.seconds);
         report.rays_traced += c.built.report.gather_rays;
     }
     if let Some(ad) = &mut adaptive {
         ad.report = report.clone();
     }
-    if opts.progress && variant.integrator.has_cache() {
+    if opts.progress && has_cache {
         let (lookups, misses) = (
             session.counter(slots::COUNT_CACHE_LOOKUPS),
             session.counter(slots::COUNT_CACHE_MISSES),
@@ -412,7 +404,7 @@ pub fn render_resources(
             "{} on {}: {} records, cache {:.3} s, render {:.3} s, {misses} of {lookups} lookups missed ({:.3} %)",
             variant.integrator,
             target.describe(),
-            cache.as_ref().map_or(0, |c| c.built.cache.records.len()),
+            built.as_ref().map_or(0, |c| c.built.cache.records.len()),
             cache_seconds,
             report.elapsed.as_secs_f64() - cache_seconds,
             100.0 * misses as f64 / lookups.max(1) as f64
@@ -424,7 +416,7 @@ pub fn render_resources(
     }
     Ok(RenderOutcome {
         report,
-        cache,
+        cache: built,
         adaptive,
         gpu,
     })

@@ -34,13 +34,6 @@ pub struct AdaptiveReport {
     pub tmax: usize,
 }
 
-pub fn criterion(c: ConvergenceCriterion) -> Criterion {
-    match c {
-        ConvergenceCriterion::OddEven => Criterion::OddEvenMax,
-        ConvergenceCriterion::Normalised => Criterion::Normalised,
-    }
-}
-
 /// The adaptive loop over `session` (one device's, or a [`Devices`](crate::session::Devices)
 /// composite that shares each pass's tiles among its devices) with an empty film of
 /// `opts.width` × `opts.height`: the scheduler (one, on the host) picks each pass's tiles,
@@ -84,7 +77,10 @@ pub fn adaptive_passes<S: Session + ?Sized>(
             Budget::Seconds(_) => a.max_spp,
         },
         epsilon: a.epsilon,
-        criterion: criterion(a.criterion),
+        criterion: match a.criterion {
+            ConvergenceCriterion::OddEven => Criterion::OddEvenMax,
+            ConvergenceCriterion::Normalised => Criterion::Normalised,
+        },
     };
     // A time budget's scheduler runs progressive rounds (every tile gets its minimum passes
     // before the budget may stop the render, then the cap doubles round by round; see

@@ -69,35 +69,32 @@ pub fn build_on(
         false => CacheBuildOptions::default(),
     };
     let lookup_cost = crate::setup::current().lookup_cost;
-    let mut built = match target {
+    let (mut built, costs) = match target {
         Target::Cpu => {
             let built = build_cache(&res, &features, variant, &build_opts)?;
-            if lookup_cost {
-                crate::study::lookup_cost::cpu(&built)
-                    .iter()
-                    .for_each(|l| eprintln!("{l}"));
-            }
-            built
+            let costs = lookup_cost.then(|| crate::study::lookup_cost::cpu(&built));
+            (built, costs)
         }
         Target::Gpu { ctxs, options } => {
             let ctx = ctxs.first().context("a GPU render over no devices")?;
-            crate::render_gpu::warm_clocks_before_timing(&[ctx.as_ref()])?;
+            crate::render_gpu::warm_clocks_before_timing(ctx)?;
             let builds = crate::setup::current().cache_builds.max(1);
+            let building = "building the irradiance cache on the GPU";
             let mut passes = gpu::GpuPasses::new(ctx.clone(), &res, variant, &build_opts, options)
-                .context("building the irradiance cache on the GPU")?;
-            let mut built = passes
-                .build(&build_opts, builds)
-                .context("building the irradiance cache on the GPU")?;
-            if lookup_cost {
+                .context(building)?;
+            let mut built = passes.build(&build_opts, builds).context(building)?;
+            let costs = match lookup_cost {
                 // The lookup-cost report queries at every usable pixel, on the host too.
-                built.gbuffer = passes.read_gbuffer()?;
-                crate::study::lookup_cost::gpu(ctx, &built)?
-                    .iter()
-                    .for_each(|l| eprintln!("{l}"));
-            }
-            built
+                true => {
+                    built.gbuffer = passes.read_gbuffer()?;
+                    Some(crate::study::lookup_cost::gpu(ctx, &built)?)
+                }
+                false => None,
+            };
+            (built, costs)
         }
     };
+    costs.iter().flatten().for_each(|l| eprintln!("{l}"));
     let miss_passes = match hybrid {
         true => rayflow_kernels::cache_build::miss_passes::miss_passes(
             &res,

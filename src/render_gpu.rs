@@ -39,13 +39,9 @@ pub use clock_warmup::{
     arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup, ClockWarmup, WarmClocksWhen,
 };
 
-/// Statistics the GPU kernels count.
-pub const STATS: &[&str] = &[
-    slots::COUNT_RAYS,
-    slots::COUNT_SHADOW_RAYS,
-    slots::COUNT_BAD_SAMPLES,
-    slots::COUNT_PATHS,
-];
+/// Statistics the GPU kernels count without a cache: the cached render's counters but the
+/// cache's lookups and misses, its last two.
+pub const STATS: &[&str] = slots::CACHE_COUNTERS.split_at(4).0;
 
 /// What a GPU render reports beyond [`RenderReport`] (the sidecar's `gpu` object, under
 /// the names given).
@@ -358,7 +354,18 @@ impl GpuSession {
 
     /// The film as it is on the GPU now (waits for the GPU).
     pub fn film(&self) -> Result<Film> {
-        read_film(&self.exec, self.graph.size.0, self.graph.size.1)
+        let f = slots::FILM;
+        let columns = [(f, "sum"), (f, "sum_odd"), (f, "sum_even"), (f, "count")];
+        let cols = self.exec.read_columns_bytes(&columns)?;
+        Ok(Film {
+            width: self.graph.size.0,
+            height: self.graph.size.1,
+            sum: bytemuck::pod_collect_to_vec(&cols[0]),
+            sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
+            sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
+            count: bytemuck::pod_collect_to_vec(&cols[3]),
+            handed_off: None,
+        })
     }
 
     /// The summary, after [`GpuExecutor::finish`].
@@ -449,7 +456,7 @@ impl Session for GpuSession {
         // the same for every batch (set-up, like the scene's upload), and filling and
         // uploading a 2 GiB pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s
         // budget's render. A partial pool's batches fill their own items, inside the clock.
-        warm_clocks_before_timing(&[self.ctx.as_ref()])?;
+        warm_clocks_before_timing(&self.ctx)?;
         self.feed = Some(WorkFeed {
             t0: Instant::now(),
             ..feed
@@ -540,7 +547,7 @@ impl Session for GpuSession {
     }
 
     fn before_clock(&mut self) -> Result<()> {
-        warm_clocks_before_timing(&[self.ctx.as_ref()])
+        warm_clocks_before_timing(&self.ctx)
     }
 
     fn finish(&mut self) -> Result<()> {
@@ -683,21 +690,4 @@ pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
         s.push_str("; per-stage GPU times: off (--gpu-timestamps, where the adapter has timestamp queries)");
     }
     s
-}
-
-/// The film slot of a GPU executor read back (waits for the GPU): the sums, odd/even sums
-/// and counts of a `width`×`height` render.
-pub fn read_film<R>(exec: &GpuExecutor<R>, width: u32, height: u32) -> Result<Film> {
-    let f = slots::FILM;
-    let cols =
-        exec.read_columns_bytes(&[(f, "sum"), (f, "sum_odd"), (f, "sum_even"), (f, "count")])?;
-    Ok(Film {
-        width,
-        height,
-        sum: bytemuck::pod_collect_to_vec(&cols[0]),
-        sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
-        sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
-        count: bytemuck::pod_collect_to_vec(&cols[3]),
-        handed_off: None,
-    })
 }

@@ -69,9 +69,9 @@ pub fn disarm_clock_warmup() {
     ARMED.store(false, Ordering::Relaxed);
 }
 
-/// Called just before a timed GPU loop starts its clock: warms `ctxs` if armed (taking the
+/// Called just before a timed GPU loop starts its clock: warms `ctx` if armed (taking the
 /// arm) or if the warm-up is `always`.
-pub(crate) fn warm_clocks_before_timing(ctxs: &[&GpuContext]) -> Result<()> {
+pub(crate) fn warm_clocks_before_timing(ctx: &GpuContext) -> Result<()> {
     let armed = ARMED.swap(false, Ordering::Relaxed);
     let settings = crate::setup::current().warm_clocks;
     let warm = match settings.when {
@@ -88,22 +88,20 @@ pub(crate) fn warm_clocks_before_timing(ctxs: &[&GpuContext]) -> Result<()> {
         max_s: settings.max_s.max(settings.min_s),
         ..WarmClocks::default()
     };
-    for ctx in ctxs {
-        let r = ctx
-            .warm_clocks(w)
-            .with_context(|| format!("warming the clocks of {}", ctx.describe()))?;
-        if super::batch_log_enabled() && !r.skipped {
-            let ms: Vec<String> = r.times.iter().map(|t| format!("{:.2}", t * 1e3)).collect();
-            tracing::debug!(
-                target: super::BATCH_LOG,
-                "gpu clocks warmed: {} submissions in {:.3} s, {:.2} -> {:.2} ms each ({} ms)",
-                r.times.len(),
-                r.seconds,
-                r.first_s() * 1e3,
-                r.last_s() * 1e3,
-                ms.join(" ")
-            );
-        }
+    let r = ctx
+        .warm_clocks(w)
+        .with_context(|| format!("warming the clocks of {}", ctx.describe()))?;
+    if super::batch_log_enabled() && !r.skipped {
+        let ms: Vec<String> = r.times.iter().map(|t| format!("{:.2}", t * 1e3)).collect();
+        tracing::debug!(
+            target: super::BATCH_LOG,
+            "gpu clocks warmed: {} submissions in {:.3} s, {:.2} -> {:.2} ms each ({} ms)",
+            r.times.len(),
+            r.seconds,
+            r.first_s() * 1e3,
+            r.last_s() * 1e3,
+            ms.join(" ")
+        );
     }
     Ok(())
 }
