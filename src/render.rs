@@ -193,7 +193,8 @@ impl Target {
             }
             false => vec![first],
         };
-        let options = crate::render_gpu::gpu_options();
+        // The executor options the installed setup gives (the global `--gpu-*` flags).
+        let options = crate::setup::current().executor;
         let target = Target::Gpu { ctxs, options };
         let (backend, integrator) = (variant.backend, variant.integrator);
         eprintln!("backend {backend}: {integrator} on {}", target.describe());

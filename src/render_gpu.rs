@@ -6,8 +6,9 @@
 //!
 //! What the command line sets beyond the variant ([`crate::setup::Setup`], from the global
 //! `--gpu-*` flags) reaches the contexts opened here (adapter, lowered limits, logical
-//! devices) and the executor options of [`gpu_options`] (trusted shaders, bounces per sync,
-//! persistent workgroups, timestamps, slot clearing); the variant's `pool.gpu_paths` and
+//! devices) and the executor options of `render::Target::of` (trusted shaders, bounces per
+//! sync, persistent workgroups, timestamps, slot clearing; each session sets `distribution`
+//! from its variant); the variant's `pool.gpu_paths` and
 //! `pool.gpu_mib` size the path pool (`choose_pool`). Each batch's wall time is a debug
 //! event of [`BATCH_LOG`] (where a short time budget goes: the first batches of a render
 //! run on idle clocks and cold caches).
@@ -129,14 +130,11 @@ pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
     };
     let options = crate::setup::current().context;
     let ctxs = GpuContext::open_many(AdapterPolicy::Any, n, &options).map_err(|e| {
-        let hint = matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices;
-        let e = anyhow::Error::new(e);
-        match hint {
-            true => e.context(
-                "opening the GPUs (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
-            ),
-            false => e.context("opening the GPUs"),
-        }
+        let hint = match matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices {
+            true => " (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
+            false => "",
+        };
+        anyhow::Error::new(e).context(format!("opening the GPUs{hint}"))
     })?;
     Ok(ctxs.into_iter().map(Arc::new).collect())
 }
@@ -175,27 +173,9 @@ pub fn preflight(scene: &str, size: &rayflow_scenes::SceneSize) -> Result<()> {
 /// rayflow::gpu::batches=debug`).
 pub const BATCH_LOG: &str = "rayflow::gpu::batches";
 
-/// Whether the batch log is on (its lines cost a format per batch only then).
+/// Whether the batch log is on (the clock warm-up's line is assembled only then).
 pub(crate) fn batch_log_enabled() -> bool {
     tracing::enabled!(target: BATCH_LOG, tracing::Level::DEBUG)
-}
-
-/// One line of the batch log: batch `index` of `n` work items started at `t_batch`, the
-/// render at `t0`.
-pub(crate) fn log_batch(index: u64, n: usize, pixels: usize, t_batch: Instant, t0: Instant) {
-    tracing::debug!(
-        target: BATCH_LOG,
-        "gpu batch {index}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
-        n as f64 / pixels as f64,
-        t_batch.elapsed().as_secs_f64(),
-        t0.elapsed().as_secs_f64()
-    );
-}
-
-/// The GPU executor's options the installed setup gives (the global `--gpu-*` flags); each
-/// render sets `distribution` from its variant.
-pub fn gpu_options() -> GpuOptions {
-    crate::setup::current().executor
 }
 
 /// A render the GPU cannot take at all (over its limits), as opposed to one that failed.
@@ -513,9 +493,14 @@ impl Session for GpuSession {
         let t_log = feed.t0;
         feed.sizer.record(n, t_batch.elapsed().as_secs_f64());
         ran.with_context(|| self.batch_failed(format!("work items {next}..{after}")))?;
-        if batch_log_enabled() {
-            log_batch(self.batches, n, pixels, t_batch, t_log);
-        }
+        tracing::debug!(
+            target: BATCH_LOG,
+            "gpu batch {}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
+            self.batches,
+            n as f64 / pixels as f64,
+            t_batch.elapsed().as_secs_f64(),
+            t_log.elapsed().as_secs_f64()
+        );
         self.batches += 1;
         Ok(())
     }

@@ -12,7 +12,8 @@
 //! session through the tile scheduler's passes with the same trait: it traces its tiles
 //! and returns their errors (computed on the host on the CPU, on the device on the GPU).
 //! Two composites make several sessions one: [`Devices`] (one per GPU) and [`HandOff`]
-//! (the GPU hybrid's later samples on path tracing's graph).
+//! (the hybrid's samples from `cache.path_from` on kept apart; on the GPU, on path
+//! tracing's graph).
 
 use std::time::Duration;
 
