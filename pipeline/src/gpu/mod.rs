@@ -26,6 +26,6 @@ pub use executor::{
     compose_graph, compose_stage, encode_dispatch, layout_entries, BindKind, GpuExecutor,
     GpuOptions, GpuResourceSet, WorkDistribution,
 };
-pub use pass::{ComputePass, PassBinding};
+pub use pass::{ComputePass, PassBinding, PassOptions};
 pub use probe::{run_probe, Probe};
 pub use wgpu;

@@ -1,5 +1,5 @@
 //! A compute pass outside a stage graph (the cache build's kernels over the G-buffer, its
-//! miss lookups, the tile statistics): one WGSL entry point whose own resources are the
+//! miss lookups, the tile statistics, the ray-set tracer's kernels): one WGSL entry point whose own resources are the
 //! buffers its module declares at group 0. The declaration is the WGSL: the pass reads its
 //! bindings (name, read / read-write storage or uniform) from the module naga parsed, lays
 //! out group 0 from them, and binds buffers by those names, so a kernel's Rust side cannot
@@ -11,8 +11,54 @@ use std::sync::Arc;
 use wgpu::naga;
 
 use super::compose::{validate_wgsl, Composed};
-use super::executor::{create_pipeline, encode_dispatch, BindKind};
+use super::executor::{create_pipeline_with, encode_dispatch, BindKind};
+use super::spirv::{create_pipeline_spirv, SpirvOptions};
 use super::{GpuContext, GpuError};
+
+/// How a pass's pipeline is created. The default: checked shader modules, workgroup
+/// memory zero-initialised, every variable as WGSL initialises it.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PassOptions<'a> {
+    /// Shader modules without runtime bounds checks.
+    pub trusted: bool,
+    /// Workgroup memory left uninitialised (a kernel that writes every workgroup word
+    /// before it reads it).
+    pub uninit_workgroup: bool,
+    /// Private variables left without WGSL's zero fill: the module then goes to the driver
+    /// as SPIR-V with their initialisers removed (spirv.rs), which needs the adapter's
+    /// SPIR-V passthrough.
+    pub uninitialised: &'a [&'a str],
+}
+
+impl PassOptions<'_> {
+    fn create(
+        &self,
+        ctx: &GpuContext,
+        label: &str,
+        composed: &Composed,
+        entry: &str,
+        layout: &wgpu::PipelineLayout,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        let (source, zero_workgroup) = (&composed.source, !self.uninit_workgroup);
+        if self.uninitialised.is_empty() {
+            return create_pipeline_with(
+                ctx,
+                label,
+                source,
+                entry,
+                layout,
+                self.trusted,
+                zero_workgroup,
+            );
+        }
+        let o = SpirvOptions {
+            trusted: self.trusted,
+            zero_initialize_workgroup_memory: zero_workgroup,
+            uninitialised: self.uninitialised,
+        };
+        create_pipeline_spirv(ctx, label, source, entry, layout, &o)
+    }
+}
 
 /// One resource of a pass's group 0, as its WGSL declares it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -82,6 +128,18 @@ impl ComputePass {
         entry: &str,
         shared: &[&wgpu::BindGroupLayout],
     ) -> Result<ComputePass, GpuError> {
+        Self::with_options(ctx, label, composed, entry, shared, &PassOptions::default())
+    }
+
+    /// [`new`](Self::new), its pipeline created with `options`.
+    pub fn with_options(
+        ctx: Arc<GpuContext>,
+        label: &str,
+        composed: &Composed,
+        entry: &str,
+        shared: &[&wgpu::BindGroupLayout],
+        options: &PassOptions<'_>,
+    ) -> Result<ComputePass, GpuError> {
         let shader_error = |msg: String| GpuError::Shader {
             stage: label.into(),
             msg,
@@ -113,14 +171,7 @@ impl ComputePass {
                 bind_group_layouts: &groups,
                 immediate_size: 0,
             });
-        let pipeline = create_pipeline(
-            &ctx,
-            label,
-            &composed.source,
-            entry,
-            &pipeline_layout,
-            false,
-        )?;
+        let pipeline = options.create(&ctx, label, composed, entry, &pipeline_layout)?;
         Ok(ComputePass {
             ctx,
             label: label.into(),
@@ -146,13 +197,13 @@ impl ComputePass {
                 self.label
             )));
         }
-        self.pipeline = create_pipeline(
+        let options = PassOptions::default();
+        self.pipeline = options.create(
             &self.ctx,
             &self.label,
-            &composed.source,
+            composed,
             entry,
             &self.pipeline_layout,
-            false,
         )?;
         Ok(())
     }
@@ -223,6 +274,16 @@ impl ComputePass {
         workgroups: u32,
     ) {
         encode_dispatch(enc, &self.label, &self.pipeline, groups, workgroups);
+    }
+
+    /// Set the pass's pipeline and `groups` (group 0 from [`Self::bind`]) on `pass`, a
+    /// compute pass the caller has open (several kernels timed as one, dispatches whose
+    /// sizes a kernel before them wrote): the caller dispatches.
+    pub fn set_on(&self, pass: &mut wgpu::ComputePass<'_>, groups: &[&wgpu::BindGroup]) {
+        pass.set_pipeline(&self.pipeline);
+        for (i, g) in groups.iter().enumerate() {
+            pass.set_bind_group(i as u32, *g, &[]);
+        }
     }
 }
 
