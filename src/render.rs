@@ -19,8 +19,8 @@ use crate::cpu_session::{scene_resources, CpuSession};
 use crate::integrators;
 use crate::render_adaptive::{adaptive_passes, AdaptiveReport};
 use crate::render_cache::BuiltCache;
-use crate::render_gpu::{GpuInfo, GpuSession, SessionGraph};
-use crate::render_hybrid::MissPass;
+use crate::render_cache::MissPass;
+use crate::render_gpu::{GpuInfo, GpuSession};
 use crate::session::{Devices, HandOff, Session, TimeLeft};
 
 /// How long to render: a sample count per pixel or a wall-time budget.
@@ -37,16 +37,6 @@ impl Budget {
         match self {
             Budget::Seconds(s) => Budget::Seconds((s - spent).max(1e-3)),
             b => b,
-        }
-    }
-
-    /// Whether a time budget started at `t0` is spent with `done` work items of a
-    /// `pixels`-pixel image traced: its seconds have passed and the first pass is done
-    /// (every pixel has a sample, however short the budget). Never for a sample budget.
-    pub fn time_spent(self, t0: Instant, done: u64, pixels: usize) -> bool {
-        match self {
-            Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && done >= pixels as u64,
-            Budget::Spp(_) => false,
         }
     }
 }
@@ -124,15 +114,7 @@ impl RenderReport {
         self.paths += other.paths;
         self.bad_samples += other.bad_samples;
         self.pool_bytes += other.pool_bytes;
-        for (n, d, c) in &other.timings.stages {
-            match self.timings.stages.iter_mut().find(|e| e.0 == *n) {
-                Some(e) => {
-                    e.1 += *d;
-                    e.2 += *c;
-                }
-                None => self.timings.stages.push((n, *d, *c)),
-            }
-        }
+        self.timings.merge(&other.timings);
     }
 
     pub fn mrays_per_s(&self) -> f64 {
@@ -193,47 +175,30 @@ impl Target {
     /// one); `auto`, a real GPU when there is one, else the CPU. The flag says whether
     /// `auto` chose the GPU (a render the GPU refuses then falls back to the CPU).
     pub fn of(variant: &Variant) -> Result<(Target, bool)> {
-        let several = variant.gpu_count() != GpuCount::N(1);
-        let gpus = |first: Arc<GpuContext>| -> Result<Target> {
-            let ctxs = match several {
-                true => {
-                    drop(first);
-                    crate::render_gpu::contexts(variant)?
-                }
-                false => vec![first],
-            };
-            Ok(Target::Gpu {
-                ctxs,
-                options: crate::render_gpu::gpu_options(),
-            })
-        };
-        match variant.backend {
-            Backend::Cpu => Ok((Target::Cpu, false)),
-            Backend::Gpu => {
-                let t = gpus(crate::render_gpu::gpu_context()?)?;
-                eprintln!("backend gpu: {} on {}", variant.integrator, t.describe());
-                Ok((t, false))
-            }
+        let first = match variant.backend {
+            Backend::Cpu => return Ok((Target::Cpu, false)),
+            Backend::Gpu => crate::render_gpu::gpu_context()?,
             Backend::Auto => match crate::render_gpu::auto_context() {
-                Some(ctx) => {
-                    let t = gpus(ctx)?;
-                    eprintln!("backend auto: {} on {}", variant.integrator, t.describe());
-                    Ok((t, true))
-                }
+                Some(ctx) => ctx,
                 None => {
                     eprintln!("backend auto: no hardware GPU adapter, using the CPU");
-                    Ok((Target::Cpu, false))
+                    return Ok((Target::Cpu, false));
                 }
             },
-        }
-    }
-
-    /// One GPU with the installed setup's executor options.
-    pub fn gpu(ctx: Arc<GpuContext>) -> Target {
-        Target::Gpu {
-            ctxs: vec![ctx],
-            options: crate::render_gpu::gpu_options(),
-        }
+        };
+        let ctxs = match variant.gpu_count() != GpuCount::N(1) {
+            true => {
+                drop(first);
+                crate::render_gpu::contexts(variant)?
+            }
+            false => vec![first],
+        };
+        // The executor options the installed setup gives (the global `--gpu-*` flags).
+        let options = crate::setup::current().executor;
+        let target = Target::Gpu { ctxs, options };
+        let (backend, integrator) = (variant.backend, variant.integrator);
+        eprintln!("backend {backend}: {integrator} on {}", target.describe());
+        Ok((target, backend == Backend::Auto))
     }
 
     /// The devices, for messages: the CPU, one adapter's name, or how many.
@@ -318,9 +283,8 @@ pub fn render_resumed(
         "{}: key 'backend': resuming a render (a reference) needs backend cpu",
         variant.source
     );
-    let (res, build_time) = scene_resources(scene, variant, opts.width, opts.height)?;
-    let report = render_resources(&Target::Cpu, (res, build_time), None, variant, opts, resume)?;
-    Ok(report.report)
+    let res = scene_resources(scene, variant, opts.width, opts.height)?;
+    Ok(render_resources(&Target::Cpu, res, None, variant, opts, resume)?.report)
 }
 
 /// Render `scene` with `variant` on `target`: the scene's resources (after a check that
@@ -389,26 +353,22 @@ pub fn render_resources(
         opts.width,
         opts.height
     );
-    let (res, built) = match (variant.integrator.has_cache(), cache) {
-        (false, _) => (res, None),
-        (true, Some(c)) => (res, Some((c, None))),
+    let has_cache = variant.integrator.has_cache();
+    let (res, built) = match (has_cache, &cache) {
         (true, None) => {
-            let (res, outcome) = crate::render_cache::build_on(target, res, variant, opts)?;
-            (res, Some((outcome.built.cache.clone(), Some(outcome))))
+            let (res, built) = crate::render_cache::build_on(target, res, variant, opts)?;
+            (res, Some(built))
         }
+        _ => (res, None),
     };
-    let cache_seconds = built
-        .as_ref()
-        .and_then(|b| b.1.as_ref())
-        .map_or(0.0, |c| c.seconds);
+    let cache = match has_cache {
+        true => cache.or_else(|| built.as_ref().map(|b| b.built.cache.clone())),
+        false => None,
+    };
+    let cache_seconds = built.as_ref().map_or(0.0, |c| c.seconds);
     let mut render_opts = opts.clone();
     render_opts.budget = opts.budget.after(cache_seconds);
-    let graph = match (variant.integrator, built.as_ref()) {
-        (Integrator::Hybrid, Some((c, _))) => SessionGraph::Hybrid(c.clone()),
-        (Integrator::DirectCache, Some((c, _))) => SessionGraph::DirectCache(c.clone()),
-        _ => SessionGraph::Integrator,
-    };
-    let mut session = sessions(target, (res, build_time), graph, variant, &render_opts)?;
+    let mut session = sessions(target, (res, build_time), cache, variant, &render_opts)?;
     if let Some(part) = opts.part {
         anyhow::ensure!(
             !variant.adaptive.enabled && matches!(opts.budget, Budget::Spp(_)),
@@ -421,25 +381,22 @@ pub fn render_resources(
             part.count as usize,
         )?);
     }
-    let adaptive = match variant.adaptive.enabled {
-        true => Some(adaptive_passes(&mut session, variant, &render_opts)?),
+    let mut adaptive = match variant.adaptive.enabled {
+        true => Some(adaptive_passes(&mut *session, variant, &render_opts)?),
         false => None,
     };
     let mut report = match &adaptive {
         Some(ad) => ad.report.clone(),
-        None => render_passes(&mut session, &render_opts, resume)?,
+        None => render_passes(&mut *session, &render_opts, resume)?,
     };
-    let cache = built.and_then(|b| b.1);
-    if let Some(c) = &cache {
+    if let Some(c) = &built {
         report.elapsed += Duration::from_secs_f64(c.seconds);
         report.rays_traced += c.built.report.gather_rays;
     }
-    let adaptive = adaptive.map(|mut ad| {
-        ad.report.elapsed = report.elapsed;
-        ad.report.rays_traced = report.rays_traced;
-        ad
-    });
-    if opts.progress && variant.integrator.has_cache() {
+    if let Some(ad) = &mut adaptive {
+        ad.report = report.clone();
+    }
+    if opts.progress && has_cache {
         let (lookups, misses) = (
             session.counter(slots::COUNT_CACHE_LOOKUPS),
             session.counter(slots::COUNT_CACHE_MISSES),
@@ -448,7 +405,7 @@ pub fn render_resources(
             "{} on {}: {} records, cache {:.3} s, render {:.3} s, {misses} of {lookups} lookups missed ({:.3} %)",
             variant.integrator,
             target.describe(),
-            cache.as_ref().map_or(0, |c| c.built.cache.records.len()),
+            built.as_ref().map_or(0, |c| c.built.cache.records.len()),
             cache_seconds,
             report.elapsed.as_secs_f64() - cache_seconds,
             100.0 * misses as f64 / lookups.max(1) as f64
@@ -458,47 +415,38 @@ pub fn render_resources(
     for info in &gpu {
         eprintln!("{}", crate::render_gpu::describe(info, &report));
     }
-    if let Some(i) = gpu.first() {
-        crate::render_gpu::set_last_info(i);
-    }
     Ok(RenderOutcome {
         report,
-        cache,
+        cache: built,
         adaptive,
         gpu,
     })
 }
 
-/// The session of a render on `target` with `graph`: a [`CpuSession`], one [`GpuSession`],
-/// or a [`Devices`] composite of one per GPU; a GPU hybrid whose render reaches
-/// `cache.path_from` is a [`HandOff`] to sessions of path tracing's own graph, set up here,
-/// before the render's clock, as the hybrid graph's are. The GPU sessions hold their own
-/// copies of everything, so the host's resources are dropped here.
+/// The session of a render on `target` of the variant's integrator's graph (over `cache`
+/// where it has one): a [`CpuSession`], one [`GpuSession`], or a [`Devices`] composite of
+/// one per GPU; a GPU hybrid whose render reaches `cache.path_from` is a [`HandOff`] to
+/// sessions of path tracing's own graph, set up here, before the render's clock, as the
+/// hybrid graph's are. The GPU sessions hold their own copies of everything, so the host's
+/// resources are dropped here.
 fn sessions(
     target: &Target,
     (res, build_time): (SceneResources, Duration),
-    graph: SessionGraph,
+    cache: Option<Arc<IrradianceCache>>,
     variant: &Variant,
     opts: &RenderOptions,
 ) -> Result<Box<dyn Session + Send>> {
-    let hybrid = matches!(graph, SessionGraph::Hybrid(_));
+    let hybrid = variant.integrator == Integrator::Hybrid && cache.is_some();
     let Target::Gpu { ctxs, options } = target else {
-        let features = res.scene.features();
-        let graph = match graph {
-            SessionGraph::Integrator => integrators::build_graph(&features, variant)?,
-            SessionGraph::Hybrid(c) => {
-                integrators::build_hybrid_graph(&features, variant, c, None)?
-            }
-            SessionGraph::DirectCache(c) => {
-                integrators::build_direct_cache_graph(&features, variant, c)?
-            }
-        };
+        let graph = integrators::build_graph_with(&res.scene.features(), variant, cache)?;
         let size = (opts.width, opts.height);
-        let mut session = CpuSession::new(res, size, build_time, graph, variant);
-        if hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
-            session.hand_off_at(variant.cache.path_from);
-        }
-        return Ok(Box::new(session));
+        let session = Box::new(CpuSession::new(res, size, build_time, graph, variant));
+        return Ok(
+            match hybrid && !variant.adaptive.enabled && variant.cache.path_from > 0 {
+                true => Box::new(HandOff::new(session, None, variant.cache.path_from)?),
+                false => session,
+            },
+        );
     };
     let pixels = (opts.width * opts.height) as u64;
     let total: Option<u64> = match opts.budget {
@@ -507,46 +455,45 @@ fn sessions(
     };
     // The work item where path tracing's graph takes over, when a plain render gets there.
     let from = variant.cache.path_from as u64 * pixels;
-    let hand_off = matches!(graph, SessionGraph::Hybrid(_))
-        && !variant.adaptive.enabled
-        && from > 0
-        && total.is_none_or(|t| t > from);
-    let make = |graph: &SessionGraph,
+    let hand_off =
+        hybrid && !variant.adaptive.enabled && from > 0 && total.is_none_or(|t| t > from);
+    let make = |cache: Option<&Arc<IrradianceCache>>,
                 v: &Variant,
                 total: Option<u64>|
      -> Result<Box<dyn Session + Send>> {
         let mut all = ctxs
             .iter()
-            .map(|ctx| {
-                GpuSession::from_resources(
+            .map(|ctx| -> Result<Box<dyn Session + Send>> {
+                let session = GpuSession::from_resources(
                     ctx.clone(),
                     (&res, build_time),
                     v,
                     options,
                     total.map(|t| t.div_ceil(ctxs.len() as u64)),
-                    graph.clone(),
-                )
-                .with_context(|| {
+                    cache.cloned(),
+                );
+                let what = || {
                     format!(
                         "building the {} GPU session on {}",
                         v.integrator,
                         ctx.describe()
                     )
-                })
+                };
+                Ok(Box::new(session.with_context(what)?))
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(match all.len() {
-            1 => Box::new(all.remove(0)),
+            1 => all.remove(0),
             _ => Box::new(Devices::new(all)?),
         })
     };
     let session = match hand_off {
-        false => make(&graph, variant, total)?,
+        false => make(cache.as_ref(), variant, total)?,
         true => {
-            let first = make(&graph, variant, total.map(|t| t.min(from)))?;
+            let first = make(cache.as_ref(), variant, total.map(|t| t.min(from)))?;
             let path = integrators::path_variant(variant);
-            let second = make(&SessionGraph::Integrator, &path, total.map(|t| t - from))?;
-            Box::new(HandOff::new(first, second, variant.cache.path_from)?)
+            let second = make(None, &path, total.map(|t| t - from))?;
+            Box::new(HandOff::new(first, Some(second), variant.cache.path_from)?)
         }
     };
     drop(res);
@@ -605,12 +552,8 @@ pub fn render_passes<S: Session + ?Sized>(
                 {
                     break;
                 }
-                let p = pixels as u64;
-                pass_end = Some(if next == first {
-                    first + p
-                } else {
-                    next.div_ceil(p) * p
-                });
+                // The end of the pass in progress (or of the first, not begun).
+                pass_end = Some((next + 1).div_ceil(pixels as u64) * pixels as u64);
                 continue;
             }
         }

@@ -16,15 +16,6 @@ use rayflow_gi::adaptive::{
 };
 use rayflow_kernels::config::{ConvergenceCriterion, Variant};
 
-/// The GPU's tile statistics and the batching of a pass's tiles, where they live (kernels
-/// and gi), under the names the renderer's callers use.
-pub mod gpu {
-    pub use rayflow_gi::adaptive::{
-        layer_batches, pass_batches, tile_batches, tile_job, Batch, TileJob, TileStatsParams,
-    };
-    pub use rayflow_kernels::gpu::tile_stats::GpuTileStats;
-}
-
 use crate::render::{Budget, RenderOptions, RenderReport};
 use crate::session::Session;
 
@@ -41,70 +32,6 @@ pub struct AdaptiveReport {
     /// Tiles still active when the time budget ran out.
     pub unfinished: usize,
     pub tmax: usize,
-}
-
-pub fn criterion(c: ConvergenceCriterion) -> Criterion {
-    match c {
-        ConvergenceCriterion::OddEven => Criterion::OddEvenMax,
-        ConvergenceCriterion::Normalised => Criterion::Normalised,
-    }
-}
-
-/// The scheduler settings of `variant` for a render with `budget`; `bytes_per_path` sizes
-/// TMAX from `adaptive.memory_mb` when `adaptive.tmax` is 0.
-pub fn scheduler_settings(
-    variant: &Variant,
-    budget: Budget,
-    bytes_per_path: u64,
-) -> SchedulerSettings {
-    let a = &variant.adaptive;
-    let tmax = if a.tmax > 0 {
-        a.tmax as usize
-    } else {
-        tmax_from_budget(
-            (a.memory_mb as u64) << 20,
-            bytes_per_path,
-            a.tile,
-            a.rays_per_pixel,
-        )
-    };
-    SchedulerSettings {
-        tile_size: a.tile,
-        tmax,
-        rays_per_pixel: a.rays_per_pixel,
-        max_rays_per_pixel: a.max_rays_per_pixel,
-        min_passes: a.min_passes,
-        max_spp: match budget {
-            Budget::Spp(n) => n.max(2),
-            Budget::Seconds(_) => a.max_spp,
-        },
-        epsilon: a.epsilon,
-        criterion: criterion(a.criterion),
-    }
-}
-
-/// The scheduler for a render: progressive rounds under a time budget (every tile gets
-/// its minimum passes before the budget may stop the render, then the cap doubles round by
-/// round; see `gi::adaptive::scheduler`), the paper's sample-budgeted scheduler otherwise.
-pub fn new_scheduler(
-    width: u32,
-    height: u32,
-    settings: SchedulerSettings,
-    budget: Budget,
-) -> TileScheduler {
-    let sched = TileScheduler::new(width, height, settings);
-    match budget {
-        Budget::Seconds(_) => sched.progressive(),
-        Budget::Spp(_) => sched,
-    }
-}
-
-/// A time budget stops the render once it is spent and the first round is done.
-pub fn time_is_up(sched: &TileScheduler, budget: Budget, t0: Instant) -> bool {
-    match budget {
-        Budget::Seconds(s) => t0.elapsed().as_secs_f64() >= s && sched.first_round_done(),
-        Budget::Spp(_) => false,
-    }
 }
 
 /// The adaptive loop over `session` (one device's, or a [`Devices`](crate::session::Devices)
@@ -126,13 +53,42 @@ pub fn adaptive_passes<S: Session + ?Sized>(
         "a session of {sw}x{sh} for an adaptive render of {w}x{h}"
     );
     let a = &variant.adaptive;
-    let bytes_per_path = session.host_bytes_per_path();
-    let mut settings = scheduler_settings(variant, opts.budget, bytes_per_path.unwrap_or(1));
-    if a.tmax == 0 && bytes_per_path.is_none() {
-        let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
-        settings.tmax = (session.pool() / per_tile.max(1)).max(1);
+    let tmax = match (a.tmax, session.host_bytes_per_path()) {
+        (0, Some(bytes_per_path)) => tmax_from_budget(
+            (a.memory_mb as u64) << 20,
+            bytes_per_path,
+            a.tile,
+            a.rays_per_pixel,
+        ),
+        (0, None) => {
+            let per_tile = (a.tile as usize).pow(2) * a.rays_per_pixel.max(1) as usize;
+            (session.pool() / per_tile.max(1)).max(1)
+        }
+        (t, _) => t as usize,
+    };
+    let settings = SchedulerSettings {
+        tile_size: a.tile,
+        tmax,
+        rays_per_pixel: a.rays_per_pixel,
+        max_rays_per_pixel: a.max_rays_per_pixel,
+        min_passes: a.min_passes,
+        max_spp: match opts.budget {
+            Budget::Spp(n) => n.max(2),
+            Budget::Seconds(_) => a.max_spp,
+        },
+        epsilon: a.epsilon,
+        criterion: match a.criterion {
+            ConvergenceCriterion::OddEven => Criterion::OddEvenMax,
+            ConvergenceCriterion::Normalised => Criterion::Normalised,
+        },
+    };
+    // A time budget's scheduler runs progressive rounds (every tile gets its minimum passes
+    // before the budget may stop the render, then the cap doubles round by round; see
+    // `gi::adaptive::scheduler`), a sample budget's is the paper's.
+    let mut sched = TileScheduler::new(w, h, settings);
+    if let Budget::Seconds(_) = opts.budget {
+        sched = sched.progressive();
     }
-    let mut sched = new_scheduler(w, h, settings, opts.budget);
     session.before_clock()?;
     let t0 = Instant::now();
     let mut samples = 0u64;
@@ -142,8 +98,11 @@ pub fn adaptive_passes<S: Session + ?Sized>(
             .with_context(|| format!("adaptive pass {}", pass.index))?;
         samples += n;
         sched.finish_pass(&pass, &errors);
-        if time_is_up(&sched, opts.budget, t0) {
-            break;
+        // A time budget stops the render once it is spent and the first round is done.
+        if let Budget::Seconds(s) = opts.budget {
+            if t0.elapsed().as_secs_f64() >= s && sched.first_round_done() {
+                break;
+            }
         }
     }
     session.finish()?;

@@ -6,8 +6,9 @@
 //!
 //! What the command line sets beyond the variant ([`crate::setup::Setup`], from the global
 //! `--gpu-*` flags) reaches the contexts opened here (adapter, lowered limits, logical
-//! devices) and the executor options of [`gpu_options`] (trusted shaders, bounces per sync,
-//! persistent workgroups, timestamps, slot clearing); the variant's `pool.gpu_paths` and
+//! devices) and the executor options of `render::Target::of` (trusted shaders, bounces per
+//! sync, persistent workgroups, timestamps, slot clearing; each session sets `distribution`
+//! from its variant); the variant's `pool.gpu_paths` and
 //! `pool.gpu_mib` size the path pool (`choose_pool`). Each batch's wall time is a debug
 //! event of [`BATCH_LOG`] (where a short time budget goes: the first batches of a render
 //! run on idle clocks and cold caches).
@@ -16,36 +17,36 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use rayflow_gi::adaptive::{tile_batches, tile_job, Criterion, TileScheduler};
+use rayflow_gi::cache::IrradianceCache;
 use rayflow_kernels::config::PoolSettings;
 use rayflow_kernels::config::{GpuCount, TraversalScheme, Variant};
-use rayflow_kernels::{gpu as kgpu, slots};
+use rayflow_kernels::gpu::tile_stats::GpuTileStats;
+use rayflow_kernels::{gpu as kgpu, slots, SceneResources};
 use rayflow_pipeline::gpu::{
     AdapterPolicy, ArenaLayout, GpuContext, GpuError, GpuExecutor, GpuOptions,
 };
+use rayflow_pipeline::timed_batches::TimedBatches;
 use rayflow_pipeline::Sizes;
-use rayflow_scenes::Scene;
 
-use crate::render::{Film, RenderOptions, RenderReport};
+use crate::cpu_session::pool_size;
+use crate::render::{Film, RenderReport};
+use crate::session::{fill_work, GraphReport, Session, TimeLeft};
 
 mod clock_warmup;
-mod timed_batches;
 
 pub(crate) use clock_warmup::warm_clocks_before_timing;
 pub use clock_warmup::{
     arm_clock_warmup, clock_warmups_taken, disarm_clock_warmup, ClockWarmup, WarmClocksWhen,
 };
-pub use timed_batches::TimedBatches;
 
-/// Statistics the GPU kernels count.
-pub const STATS: &[&str] = &[
-    slots::COUNT_RAYS,
-    slots::COUNT_SHADOW_RAYS,
-    slots::COUNT_BAD_SAMPLES,
-    slots::COUNT_PATHS,
-];
+/// Statistics the GPU kernels count without a cache: the cached render's counters but the
+/// cache's lookups and misses, its last two.
+pub const STATS: &[&str] = slots::CACHE_COUNTERS.split_at(4).0;
 
-/// What a GPU render reports beyond [`RenderReport`].
-#[derive(Clone, Debug)]
+/// What a GPU render reports beyond [`RenderReport`] (the sidecar's `gpu` object, under
+/// the names given).
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct GpuInfo {
     pub adapter: String,
     /// Sum of the sizes of every buffer the render allocated on the GPU: all are allocated
@@ -53,11 +54,14 @@ pub struct GpuInfo {
     pub gpu_bytes: u64,
     /// Peak GPU memory: `gpu_bytes` and the largest readback buffer of the film (one film
     /// column at a time is read back at the end).
+    #[serde(rename = "peak_gpu_bytes")]
     pub peak_bytes: u64,
     pub slot_bytes: u64,
     /// Bytes of the scene's tables (bind group 1) and the storage buffers they take: one per
     /// table, more where a table is split into pages of the adapter's binding.
+    #[serde(rename = "scene_table_bytes")]
     pub table_bytes: u64,
+    #[serde(rename = "scene_storage_buffers")]
     pub table_buffers: u32,
     /// Of the tables' bytes: the textures (with the triangles' texture coordinates) and the
     /// environment map; 0 where the scene has none.
@@ -66,6 +70,7 @@ pub struct GpuInfo {
     /// The adapter's largest device-local memory heap, where Vulkan reports it.
     pub device_local_bytes: Option<u64>,
     /// Paths in flight per batch, and how it was chosen.
+    #[serde(rename = "pool_paths")]
     pub pool: usize,
     pub pool_source: &'static str,
     pub batches: u64,
@@ -78,106 +83,42 @@ pub struct GpuInfo {
 }
 
 impl GpuInfo {
-    /// The `gpu` object of the JSON sidecar.
+    /// The `gpu` object of the JSON sidecar: these fields, the paths per second and the
+    /// per-stage GPU times of `report`.
     pub fn to_json(&self, report: &RenderReport) -> serde_json::Value {
-        let stages: Vec<serde_json::Value> = report
-            .timings
-            .stages
-            .iter()
+        let t = &report.timings;
+        let stages: Vec<serde_json::Value> = t.stages.iter()
             .map(|(n, d, c)| serde_json::json!({"stage": n, "gpu_seconds": d.as_secs_f64(), "dispatches": c}))
             .collect();
-        serde_json::json!({
-            "adapter": self.adapter,
-            "gpu_bytes": self.gpu_bytes,
-            "peak_gpu_bytes": self.peak_bytes,
-            "slot_bytes": self.slot_bytes,
-            "scene_table_bytes": self.table_bytes,
-            "scene_storage_buffers": self.table_buffers,
-            "texture_bytes": self.texture_bytes,
-            "environment_bytes": self.environment_bytes,
-            "device_local_bytes": self.device_local_bytes,
-            "pool_paths": self.pool,
-            "pool_source": self.pool_source,
-            "batches": self.batches,
-            "loop_iterations": self.loop_iterations,
-            "loop_iterations_needed": self.loop_iterations_needed,
-            "syncs": self.syncs,
-            "paths_per_s": report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9),
-            "timestamps": self.timestamps,
-            "gpu_stage_seconds_total": if self.timestamps { Some(report.timings.total().as_secs_f64()) } else { None },
-            "gpu_stage_seconds": stages,
-        })
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(o) = v.as_object_mut() {
+            let paths_per_s = report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9);
+            let total = self.timestamps.then(|| t.total().as_secs_f64());
+            o.insert("paths_per_s".into(), paths_per_s.into());
+            o.insert("gpu_stage_seconds_total".into(), total.into());
+            o.insert("gpu_stage_seconds".into(), stages.into());
+        }
+        v
     }
 }
 
-/// The summary of the last GPU render of this process, for the CLI's sidecar (the render
-/// entry points return the backend-neutral [`RenderReport`]).
-static LAST_INFO: std::sync::Mutex<Option<GpuInfo>> = std::sync::Mutex::new(None);
+/// From now on [`gpu_context`] hands out one shared context (`rayflow bench`; each render
+/// still has its own buffers and pipelines); single renders and the tests keep a fresh one.
+pub use rayflow_pipeline::gpu::context::share_context as share_gpu_context;
 
-/// Take the summary of the last GPU render (None after a CPU render).
-pub fn take_last_info() -> Option<GpuInfo> {
-    LAST_INFO.lock().ok().and_then(|mut g| g.take())
-}
-
-pub(crate) fn set_last_info(info: &GpuInfo) {
-    if let Ok(mut g) = LAST_INFO.lock() {
-        *g = Some(info.clone());
-    }
-}
-
-/// The one context of a process that runs many renders (`rayflow bench`), once
-/// [`share_gpu_context`] asked for it: on an H200 a bench that opened a fresh Vulkan instance
-/// and device per run found no adapter at all after 29 runs.
-static SHARED_CONTEXT: std::sync::Mutex<Option<Arc<GpuContext>>> = std::sync::Mutex::new(None);
-static SHARE_CONTEXT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// From now on `gpu_context` hands out one shared context (each render still has its own
-/// buffers and pipelines); single renders and the tests keep a fresh one each.
-pub fn share_gpu_context() {
-    SHARE_CONTEXT.store(true, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// Between the runs of one process (`rayflow bench`): wait for the shared context's queue,
-/// then one tiny real submission, waited for ([`GpuContext::probe_latency`]): it lets wgpu
-/// free the finished run's buffers now rather than during the next run's batches.
-/// Without `probe` (`rayflow bench --no-settle-probe`) it only waits. Returns the probe's
-/// seconds; a no-op without a shared context. In one bench process (an H200), `path` at
-/// 0.08 s after a cache build rendered 3 spp without the probe and 26 with it (0.4–0.9 ms
-/// each).
+/// Between the runs of one process (`rayflow bench`): settle the shared context
+/// ([`settle_shared_context`](rayflow_pipeline::gpu::context::settle_shared_context); without
+/// `probe`, `rayflow bench --no-settle-probe`, it only waits). Returns the probe's seconds.
 pub fn settle_shared_gpu_context(probe: bool) -> Result<f64> {
-    let ctx = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone());
-    let Some(ctx) = ctx else {
-        return Ok(0.0);
-    };
-    let what = || format!("settling {} between renders", ctx.describe());
-    if !probe {
-        ctx.wait().with_context(what)?;
-        return Ok(0.0);
-    }
-    // The probe waits for everything submitted before it too.
-    ctx.probe_latency().with_context(what)
+    rayflow_pipeline::gpu::context::settle_shared_context(probe)
+        .context("settling the shared GPU context between renders")
 }
 
 /// A context for `backend = "gpu"`: any Vulkan adapter (lavapipe included), else an error;
 /// opened with the installed setup's [`ContextOptions`](rayflow_pipeline::gpu::ContextOptions).
 pub fn gpu_context() -> Result<Arc<GpuContext>> {
-    let shared = SHARE_CONTEXT.load(std::sync::atomic::Ordering::Relaxed);
-    if shared {
-        if let Some(c) = SHARED_CONTEXT.lock().ok().and_then(|g| g.clone()) {
-            return Ok(c);
-        }
-    }
-    let options = crate::setup::current().context;
-    let ctx = match GpuContext::with_options(AdapterPolicy::Any, &options)? {
-        Some(c) => Arc::new(c),
-        None => anyhow::bail!("backend 'gpu': no Vulkan adapter"),
-    };
-    if shared {
-        if let Ok(mut g) = SHARED_CONTEXT.lock() {
-            *g = Some(ctx.clone());
-        }
-    }
-    Ok(ctx)
+    GpuContext::any_shared(&crate::setup::current().context)?
+        .context("backend 'gpu': no Vulkan adapter")
 }
 
 /// The devices of the variant's `gpus` key, opened with the installed setup's context
@@ -189,14 +130,11 @@ pub fn contexts(variant: &Variant) -> Result<Vec<Arc<GpuContext>>> {
     };
     let options = crate::setup::current().context;
     let ctxs = GpuContext::open_many(AdapterPolicy::Any, n, &options).map_err(|e| {
-        let hint = matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices;
-        let e = anyhow::Error::new(e);
-        match hint {
-            true => e.context(
-                "opening the GPUs (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
-            ),
-            false => e.context("opening the GPUs"),
-        }
+        let hint = match matches!(e, GpuError::NoAdapter(_)) && !options.logical_devices {
+            true => " (--gpu-logical-devices opens those asked for beyond the adapters found as logical devices on the first)",
+            false => "",
+        };
+        anyhow::Error::new(e).context(format!("opening the GPUs{hint}"))
     })?;
     Ok(ctxs.into_iter().map(Arc::new).collect())
 }
@@ -235,92 +173,37 @@ pub fn preflight(scene: &str, size: &rayflow_scenes::SceneSize) -> Result<()> {
 /// rayflow::gpu::batches=debug`).
 pub const BATCH_LOG: &str = "rayflow::gpu::batches";
 
-/// Whether the batch log is on (its lines cost a format per batch only then).
+/// Whether the batch log is on (the clock warm-up's line is assembled only then).
 pub(crate) fn batch_log_enabled() -> bool {
     tracing::enabled!(target: BATCH_LOG, tracing::Level::DEBUG)
-}
-
-/// One line of the batch log: batch `index` of `n` work items started at `t_batch`, the
-/// render at `t0`.
-pub(crate) fn log_batch(index: u64, n: usize, pixels: usize, t_batch: Instant, t0: Instant) {
-    tracing::debug!(
-        target: BATCH_LOG,
-        "gpu batch {index}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
-        n as f64 / pixels as f64,
-        t_batch.elapsed().as_secs_f64(),
-        t0.elapsed().as_secs_f64()
-    );
-}
-
-/// The GPU executor's options the installed setup gives (the global `--gpu-*` flags); each
-/// render sets `distribution` from its variant.
-pub fn gpu_options() -> GpuOptions {
-    crate::setup::current().executor
 }
 
 /// A render the GPU cannot take at all (over its limits), as opposed to one that failed.
 pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
-        matches!(
-            c.downcast_ref::<GpuError>(),
-            Some(
-                GpuError::TooLarge { .. }
-                    | GpuError::TooManyBindings { .. }
-                    | GpuError::SceneTooLarge(_)
-            )
-        )
+        c.downcast_ref::<GpuError>()
+            .is_some_and(GpuError::is_refusal)
     })
 }
 
-/// Render `scene` with `variant` on `ctx` with the executor options `gpu_opts`
-/// ([`render::render_on`](crate::render::render_on) on that one device).
-pub fn render_on(
-    ctx: Arc<GpuContext>,
-    scene: Arc<Scene>,
-    variant: &Variant,
-    opts: &RenderOptions,
-    gpu_opts: &GpuOptions,
-) -> Result<(RenderReport, GpuInfo)> {
-    let target = crate::render::Target::Gpu {
-        ctxs: vec![ctx],
-        options: gpu_opts.clone(),
-    };
-    let mut out = crate::render::render_on(&target, scene, variant, opts)?;
-    Ok((out.report, out.gpu.remove(0)))
-}
-
-/// The graph a session runs.
-#[derive(Clone)]
-pub enum SessionGraph {
-    /// The variant's integrator's own graph (`path`, `direct`).
-    Integrator,
-    /// The hybrid graph over this cache.
-    Hybrid(Arc<rayflow_gi::cache::IrradianceCache>),
-    /// The `direct+cache` graph over this cache.
-    DirectCache(Arc<rayflow_gi::cache::IrradianceCache>),
-}
-
 /// One render's GPU state: the scene uploaded, every stage compiled, the slots allocated
-/// for a pool of paths. Drivers feed it batches of (pixel, sample) work items
-/// ([`run_items`](Self::run_items) or the executor directly) and read the film at the end.
+/// for a pool of paths. The render's loop feeds it through [`Session`]; a caller of its
+/// own feeds it batches of (pixel, sample) work items ([`run_items`](Self::run_items)) and
+/// reads the film at the end.
 pub struct GpuSession {
     pub ctx: Arc<GpuContext>,
-    pub exec: GpuExecutor<rayflow_kernels::SceneResources>,
+    pub exec: GpuExecutor<SceneResources>,
     pub pool: usize,
     pub pool_source: &'static str,
-    pub width: u32,
-    pub height: u32,
     pub batches: u64,
-    build_time: Duration,
-    accel_stats: rayflow_accel::AccelStats,
+    pub graph: GraphReport,
     texture_bytes: u64,
     environment_bytes: u64,
-    graph_text: String,
     /// The work of a render through [`render_passes`](crate::render::render_passes), from
     /// [`Session::prepare`].
     feed: Option<WorkFeed>,
     /// The tile statistics of an adaptive render, made at its first pass.
-    tile_stats: Option<rayflow_kernels::gpu::tile_stats::GpuTileStats>,
+    tile_stats: Option<GpuTileStats>,
 }
 
 /// How a [`GpuSession`] feeds the global work order to its device. A pool of whole passes
@@ -345,86 +228,45 @@ struct WorkFeed {
 }
 
 impl GpuSession {
-    /// Build the resources, the graph of the variant's integrator, the upload and the
-    /// executor; `total_items` (work items of the whole render, if known) caps the pool.
-    pub fn new(
-        ctx: Arc<GpuContext>,
-        scene: Arc<Scene>,
-        variant: &Variant,
-        (w, h): (u32, u32),
-        gpu_opts: &GpuOptions,
-        total_items: Option<u64>,
-    ) -> Result<GpuSession> {
-        // Before the accel is built: a scene whose tables cannot fit the device stops here.
-        kgpu::fit::check(
-            &scene.name,
-            kgpu::fit::lower_bound_lens(&scene.size()),
-            &kgpu::fit::DeviceFit::of(&ctx),
-            true,
-        )?;
-        let (res, build_time) = crate::cpu_session::scene_resources(scene, variant, w, h)?;
-        crate::memory::log("building the accel");
-        let session = Self::from_resources(
-            ctx,
-            (&res, build_time),
-            variant,
-            gpu_opts,
-            total_items,
-            SessionGraph::Integrator,
-        )?;
-        // The GPU has its own copy of everything the render reads.
-        drop(res);
-        crate::memory::log("dropping the host's accel");
-        Ok(session)
-    }
-
-    /// A session over resources already built (`build_time` their accel build; the image
-    /// is the resources' camera's) for `graph` ([`SessionGraph`]): the variant's integrator
-    /// graph, or a cached integrator's graph with the cache's records and structure
-    /// uploaded behind the scene's node words (kernels/src/gpu/cache.rs) and the cache's
-    /// lookup/miss counters (render_cache::gpu::CACHE_STATS).
+    /// A session over resources built by
+    /// [`scene_resources`](crate::cpu_session::scene_resources) (`build_time` their accel
+    /// build; the image is the resources' camera's) for the graph of the variant's
+    /// integrator ([`integrators::build_graph_with`]): over `cache`, where it has one, with
+    /// the cache's records and structure uploaded behind the scene's node words
+    /// (kernels/src/gpu/cache.rs) and the cache's lookup/miss counters
+    /// (render_cache::gpu::CACHE_STATS). `total_items` (work items of the whole render, if
+    /// known) caps the pool.
     pub fn from_resources(
         ctx: Arc<GpuContext>,
-        (res, build_time): (&rayflow_kernels::SceneResources, Duration),
+        (res, build_time): (&SceneResources, Duration),
         variant: &Variant,
         gpu_opts: &GpuOptions,
         total_items: Option<u64>,
-        graph: SessionGraph,
+        cache: Option<Arc<IrradianceCache>>,
     ) -> Result<GpuSession> {
         let (w, h) = (res.camera.width, res.camera.height);
-        let accel_stats = res.accel.stats().clone();
         let features = res.scene.features();
         let tables =
             kgpu::SceneTables::build_with(res, variant.accel).map_err(anyhow::Error::msg)?;
         let (texture_bytes, environment_bytes) =
             (tables.texture_bytes(), tables.environment_bytes());
-        let with_cache = |cache: &Arc<rayflow_gi::cache::IrradianceCache>| -> Result<_> {
-            kgpu::cache::CacheTables::build(cache)
-                .upload_with_scene(&ctx, &tables)
-                .context("uploading the scene and the irradiance cache to the GPU")
-        };
-        let cache_stats = crate::render_cache::gpu::CACHE_STATS;
-        let (graph, set, stats) = match graph {
-            SessionGraph::Integrator => (
-                crate::integrators::build_graph(&features, variant)?,
+        let graph = crate::integrators::build_graph_with(&features, variant, cache.clone())?;
+        let (set, stats) = match &cache {
+            None => (
                 tables
                     .upload(&ctx)
                     .context("uploading the scene to the GPU")?,
                 STATS,
             ),
-            SessionGraph::Hybrid(cache) => (
-                crate::integrators::build_hybrid_graph(&features, variant, cache.clone(), None)?,
-                with_cache(&cache)?,
-                cache_stats,
-            ),
-            SessionGraph::DirectCache(cache) => (
-                crate::integrators::build_direct_cache_graph(&features, variant, cache.clone())?,
-                with_cache(&cache)?,
-                cache_stats,
+            Some(cache) => (
+                kgpu::cache::CacheTables::build(cache)
+                    .upload_with_scene(&ctx, &tables)
+                    .context("uploading the scene and the irradiance cache to the GPU")?,
+                crate::render_cache::gpu::CACHE_STATS,
             ),
         };
         crate::memory::log("uploading the scene");
-        let graph_text = graph.to_text();
+        let report = GraphReport::new((w, h), "gpu", build_time, res.accel.stats(), &graph);
         let pixels = (w * h) as usize;
         let per_path = per_path_sizes(variant, &set)?;
         let (pool, pool_source) = choose_pool(
@@ -452,12 +294,8 @@ impl GpuSession {
             exec,
             pool,
             pool_source,
-            width: w,
-            height: h,
             batches: 0,
-            build_time,
-            accel_stats,
-            graph_text,
+            graph: report,
             texture_bytes,
             environment_bytes,
             feed: None,
@@ -478,32 +316,42 @@ impl GpuSession {
         if items.is_empty() {
             return Ok(());
         }
-        let exec = &mut self.exec;
-        exec.write_column(slots::WORK, "items", items)?;
-        exec.write_column(slots::WORK, "sample", samples)?;
-        exec.set_queue_len(slots::WORK, items.len())?;
-        exec.set_batch_words(&[period, 0])?;
-        exec.run_batch().with_context(|| {
-            format!(
-                "GPU batch {} ({} work items) on {}",
-                self.batches,
-                items.len(),
-                self.ctx.describe()
-            )
-        })?;
+        let n = items.len();
+        run_work(&mut self.exec, Some((items, samples)), n, [period, 0])
+            .with_context(|| self.batch_failed(format!("{n} work items")))?;
         self.batches += 1;
         Ok(())
     }
 
+    /// What a failed batch's error says first: its number, `what` it ran and the device.
+    fn batch_failed(&self, what: String) -> String {
+        format!(
+            "GPU batch {} ({what}) on {}",
+            self.batches,
+            self.ctx.describe()
+        )
+    }
+
     /// The film as it is on the GPU now (waits for the GPU).
     pub fn film(&self) -> Result<Film> {
-        read_film(&self.exec, self.width, self.height)
+        let f = slots::FILM;
+        let columns = [(f, "sum"), (f, "sum_odd"), (f, "sum_even"), (f, "count")];
+        let cols = self.exec.read_columns_bytes(&columns)?;
+        Ok(Film {
+            width: self.graph.size.0,
+            height: self.graph.size.1,
+            sum: bytemuck::pod_collect_to_vec(&cols[0]),
+            sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
+            sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
+            count: bytemuck::pod_collect_to_vec(&cols[3]),
+            handed_off: None,
+        })
     }
 
     /// The summary, after [`GpuExecutor::finish`].
     pub fn info(&self) -> GpuInfo {
         let exec = &self.exec;
-        let pixels = (self.width * self.height) as u64;
+        let pixels = self.graph.size.0 as u64 * self.graph.size.1 as u64;
         GpuInfo {
             adapter: self.ctx.describe(),
             gpu_bytes: exec.gpu_bytes(),
@@ -523,44 +371,28 @@ impl GpuSession {
             syncs: exec.syncs,
         }
     }
-
-    /// The render's report with `film` (default: the session's own film) after everything
-    /// ran; `spp` and `elapsed` from the driver.
-    pub fn report_with(
-        &self,
-        film: Film,
-        spp: f64,
-        elapsed: Duration,
-    ) -> Result<(RenderReport, GpuInfo)> {
-        let exec = &self.exec;
-        let pixels = (self.width * self.height) as usize;
-        let film_bytes = (pixels * (3 * 16 + 4)) as u64;
-        let report = RenderReport {
-            spp,
-            film,
-            elapsed,
-            build_time: self.build_time,
-            rays_traced: exec.counter(slots::COUNT_RAYS),
-            shadow_rays: exec.counter(slots::COUNT_SHADOW_RAYS),
-            paths: exec.counter(slots::COUNT_PATHS),
-            bad_samples: exec.counter(slots::COUNT_BAD_SAMPLES),
-            timings: exec.timings.clone(),
-            accel: self.accel_stats.clone(),
-            backend: "gpu",
-            pool_bytes: exec.slot_bytes().saturating_sub(film_bytes) as usize,
-            graph_text: self.graph_text.clone(),
-        };
-        Ok((report, self.info()))
-    }
-
-    pub fn report(&self, spp: f64, elapsed: Duration) -> Result<(RenderReport, GpuInfo)> {
-        self.report_with(self.film()?, spp, elapsed)
-    }
 }
 
-impl crate::session::Session for GpuSession {
+/// One batch on `exec`: `n` work items, written first where `work` gives them (else the
+/// items written before), with the batch words `[store period, sample base]`.
+fn run_work(
+    exec: &mut GpuExecutor<SceneResources>,
+    work: Option<(&[u32], &[u32])>,
+    n: usize,
+    words: [u32; 2],
+) -> Result<()> {
+    if let Some((items, samples)) = work {
+        exec.write_column(slots::WORK, "items", items)?;
+        exec.write_column(slots::WORK, "sample", samples)?;
+    }
+    exec.set_queue_len(slots::WORK, n)?;
+    exec.set_batch_words(&words)?;
+    Ok(exec.run_batch()?)
+}
+
+impl Session for GpuSession {
     fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
+        self.graph.size
     }
 
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
@@ -593,7 +425,7 @@ impl crate::session::Session for GpuSession {
         if whole_passes {
             let n = feed.len_at(pool, 0);
             let (mut items, mut samples) = (vec![0; pool], vec![0; pool]);
-            fill_work(order, 0, n, &mut items, &mut samples);
+            fill_work(order, 0, &mut items[..n], &mut samples[..n]);
             self.exec.write_column(slots::WORK, "items", &items)?;
             self.exec.write_column(slots::WORK, "sample", &samples)?;
             self.ctx
@@ -604,7 +436,7 @@ impl crate::session::Session for GpuSession {
         // the same for every batch (set-up, like the scene's upload), and filling and
         // uploading a 2 GiB pool's 8.6 M of them took 66 ms on an H100, more than a 0.1-s
         // budget's render. A partial pool's batches fill their own items, inside the clock.
-        warm_clocks_before_timing(&[self.ctx.as_ref()])?;
+        warm_clocks_before_timing(&self.ctx)?;
         self.feed = Some(WorkFeed {
             t0: Instant::now(),
             ..feed
@@ -612,7 +444,7 @@ impl crate::session::Session for GpuSession {
         Ok(())
     }
 
-    fn next_batch(&self, time: Option<crate::session::TimeLeft>, _done: u64) -> usize {
+    fn next_batch(&self, time: Option<TimeLeft>, _done: u64) -> usize {
         match (time, &self.feed) {
             (Some(t), Some(feed)) => feed.sizer.next_len(t.elapsed),
             (None, Some(feed)) => feed.pool,
@@ -633,42 +465,42 @@ impl crate::session::Session for GpuSession {
         let period = n.min(pixels) as u32;
         let after = next + n as u64;
         let exec = &mut self.exec;
-        if feed.whole_passes {
+        let ran = if feed.whole_passes {
             let base =
                 u32::try_from(next / pixels as u64).context("more than 2^32 samples per pixel")?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, base])?;
-            exec.run_batch()
+            run_work(exec, None, n, [period, base])
         } else {
             if feed.filled_from != Some(next) {
-                fill_work(order, next, n, &mut feed.items, &mut feed.samples);
+                fill_work(order, next, &mut feed.items[..n], &mut feed.samples[..n]);
             }
-            exec.write_column(slots::WORK, "items", &feed.items[..n])?;
-            exec.write_column(slots::WORK, "sample", &feed.samples[..n])?;
-            exec.set_queue_len(slots::WORK, n)?;
-            exec.set_batch_words(&[period, 0])?;
             let m = feed.len_at(pool, after);
-            let (next_items, next_samples) = (&mut feed.next_items, &mut feed.next_samples);
+            let WorkFeed {
+                items,
+                samples,
+                next_items,
+                next_samples,
+                ..
+            } = &mut *feed;
             let ran = std::thread::scope(|sc| {
-                sc.spawn(|| fill_work(order, after, m, next_items, next_samples));
-                exec.run_batch()
+                sc.spawn(|| fill_work(order, after, &mut next_items[..m], &mut next_samples[..m]));
+                run_work(exec, Some((&items[..n], &samples[..n])), n, [period, 0])
             });
-            std::mem::swap(&mut feed.items, &mut feed.next_items);
-            std::mem::swap(&mut feed.samples, &mut feed.next_samples);
+            std::mem::swap(items, next_items);
+            std::mem::swap(samples, next_samples);
             feed.filled_from = Some(after);
             ran
-        }
-        .with_context(|| {
-            format!(
-                "GPU batch {} (work items {next}..{after}) on {}",
-                self.batches,
-                self.ctx.describe()
-            )
-        })?;
+        };
+        let t_log = feed.t0;
         feed.sizer.record(n, t_batch.elapsed().as_secs_f64());
-        if batch_log_enabled() {
-            log_batch(self.batches, n, pixels, t_batch, feed.t0);
-        }
+        ran.with_context(|| self.batch_failed(format!("work items {next}..{after}")))?;
+        tracing::debug!(
+            target: BATCH_LOG,
+            "gpu batch {}: {n} work items ({:.2} spp) in {:.4} s, {:.4} s since the start",
+            self.batches,
+            n as f64 / pixels as f64,
+            t_batch.elapsed().as_secs_f64(),
+            t_log.elapsed().as_secs_f64()
+        );
         self.batches += 1;
         Ok(())
     }
@@ -679,12 +511,10 @@ impl crate::session::Session for GpuSession {
 
     fn trace_tiles(
         &mut self,
-        sched: &rayflow_gi::adaptive::TileScheduler,
+        sched: &TileScheduler,
         tiles: &[(usize, u32)],
-        criterion: rayflow_gi::adaptive::Criterion,
+        criterion: Criterion,
     ) -> Result<(u64, Vec<f32>)> {
-        use rayflow_gi::adaptive::{tile_batches, tile_job};
-        use rayflow_kernels::gpu::tile_stats::GpuTileStats;
         let mut n = 0u64;
         for (items, samples, period) in tile_batches(sched, tiles, self.pool) {
             self.run_items(&items, &samples, period)?;
@@ -696,13 +526,13 @@ impl crate::session::Session for GpuSession {
             None => GpuTileStats::new(self.ctx.clone(), sched.tiles.len())?,
         };
         let jobs: Vec<_> = tiles.iter().map(|&(t, k)| tile_job(sched, t, k)).collect();
-        let errors = stats.compute(&self.exec, self.width, &jobs, criterion);
+        let errors = stats.compute(&self.exec, self.graph.size.0, &jobs, criterion);
         self.tile_stats = Some(stats);
         Ok((n, errors?))
     }
 
     fn before_clock(&mut self) -> Result<()> {
-        warm_clocks_before_timing(&[self.ctx.as_ref()])
+        warm_clocks_before_timing(&self.ctx)
     }
 
     fn finish(&mut self) -> Result<()> {
@@ -711,13 +541,15 @@ impl crate::session::Session for GpuSession {
             .with_context(|| format!("finishing the GPU render on {}", self.ctx.describe()))
     }
 
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("resuming a render (a reference) needs backend cpu")
+    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
+        let (exec, film) = (&self.exec, self.film()?);
+        let counter = |c: &str| exec.counter(c);
+        let timings = exec.timings.clone();
+        Ok(self
+            .graph
+            .report(film, spp, elapsed, counter, timings, exec.slot_bytes()))
     }
 
-    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        Ok(GpuSession::report(self, spp, elapsed)?.0)
-    }
     fn counter(&self, name: &str) -> u64 {
         self.exec.counter(name)
     }
@@ -769,12 +601,11 @@ fn choose_pool(
     total_items: Option<u64>,
     resource_buffers: u32,
 ) -> Result<(usize, &'static str)> {
-    let small = |p: usize| p.min(pixels.max(64) * 64).max(64);
     if variant.pool.gpu_paths > 0 {
         return Ok((variant.pool.gpu_paths, "variant pool.gpu_paths"));
     }
     if ctx.is_software() || variant.pool.paths != PoolSettings::default().paths {
-        return Ok((small(variant.pool.paths), "variant pool.paths"));
+        return Ok((pool_size(variant, pixels), "variant pool.paths"));
     }
     let budget = variant.pool.gpu_mib << 20;
     let per_path = |n: usize| -> Option<ArenaLayout> {
@@ -799,7 +630,7 @@ fn choose_pool(
     };
     let probe = 1usize << 16;
     let Some(l) = per_path(probe) else {
-        return Ok((small(variant.pool.paths), "variant pool.paths"));
+        return Ok((pool_size(variant, pixels), "variant pool.paths"));
     };
     let film = per_path(0).map(|f| f.bytes()).unwrap_or(0);
     let bytes_per_path = (l.bytes().saturating_sub(film) / probe as u64).max(1);
@@ -814,22 +645,6 @@ fn choose_pool(
         n -= n % pixels;
     }
     Ok((n.max(64), "sized from the GPU memory budget"))
-}
-
-/// Work items `next .. next + n` of the render's global order: pixel `order[g % P]`, sample
-/// `g / P` (the CPU driver's layout), without a division per item.
-fn fill_work(order: &[u32], next: u64, n: usize, items: &mut [u32], samples: &mut [u32]) {
-    let p = order.len() as u64;
-    let (mut j, mut s) = ((next % p) as usize, (next / p) as u32);
-    for k in 0..n {
-        items[k] = order[j];
-        samples[k] = s;
-        j += 1;
-        if j == order.len() {
-            j = 0;
-            s += 1;
-        }
-    }
 }
 
 /// One line for stderr: adapter, GPU memory, per-stage GPU time.
@@ -860,21 +675,4 @@ pub fn describe(info: &GpuInfo, report: &RenderReport) -> String {
         s.push_str("; per-stage GPU times: off (--gpu-timestamps, where the adapter has timestamp queries)");
     }
     s
-}
-
-/// The film slot of a GPU executor read back (waits for the GPU): the sums, odd/even sums
-/// and counts of a `width`×`height` render.
-pub fn read_film<R>(exec: &GpuExecutor<R>, width: u32, height: u32) -> Result<Film> {
-    let f = slots::FILM;
-    let cols =
-        exec.read_columns_bytes(&[(f, "sum"), (f, "sum_odd"), (f, "sum_even"), (f, "count")])?;
-    Ok(Film {
-        width,
-        height,
-        sum: bytemuck::pod_collect_to_vec(&cols[0]),
-        sum_odd: bytemuck::pod_collect_to_vec(&cols[1]),
-        sum_even: bytemuck::pod_collect_to_vec(&cols[2]),
-        count: bytemuck::pod_collect_to_vec(&cols[3]),
-        handed_off: None,
-    })
 }

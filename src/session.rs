@@ -12,12 +12,16 @@
 //! session through the tile scheduler's passes with the same trait: it traces its tiles
 //! and returns their errors (computed on the host on the CPU, on the device on the GPU).
 //! Two composites make several sessions one: [`Devices`] (one per GPU) and [`HandOff`]
-//! (the GPU hybrid's later samples on path tracing's graph).
+//! (the hybrid's samples from `cache.path_from` on kept apart; on the GPU, on path
+//! tracing's graph).
 
 use std::time::Duration;
 
 use anyhow::Result;
+use rayflow_accel::AccelStats;
 use rayflow_gi::adaptive::{Criterion, TileScheduler};
+use rayflow_kernels::slots;
+use rayflow_pipeline::{StageGraph, StageTimings};
 
 use crate::render::{Film, HandedOff, RenderReport};
 use crate::render_gpu::GpuInfo;
@@ -37,12 +41,10 @@ pub trait Session {
     /// Before the render's clock starts: what every batch of a render over `order` shares
     /// (`total`: when its budget is a sample count, the global work item where the render
     /// ends, its work items counted from the first).
-    fn prepare(
-        &mut self,
-        order: &[u32],
-        total: Option<u64>,
-        time_budget: Option<f64>,
-    ) -> Result<()>;
+    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
+        let _ = (order, total, time);
+        Ok(())
+    }
 
     /// Work items of the next batch, `done` items into the render (the caller caps them by
     /// what a sample budget has left). `time`: under a time budget, the time left to this
@@ -63,7 +65,10 @@ pub trait Session {
         sched: &TileScheduler,
         tiles: &[(usize, u32)],
         criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)>;
+    ) -> Result<(u64, Vec<f32>)> {
+        let _ = (sched, tiles, criterion);
+        anyhow::bail!("this session renders whole passes, not adaptive tiles")
+    }
 
     /// Bytes of the pool per path in flight where the pool lives in host memory (sizes an
     /// adaptive render's TMAX from `adaptive.memory_mb`); `None` where the device chose its
@@ -78,10 +83,14 @@ pub trait Session {
     }
 
     /// After the last batch: wait for the device.
-    fn finish(&mut self) -> Result<()>;
+    fn finish(&mut self) -> Result<()> {
+        Ok(())
+    }
 
-    /// Start from an earlier render's film sums (a resumed reference).
-    fn load_film(&mut self, film: &Film) -> Result<()>;
+    /// Start from an earlier render's film sums (a resumed reference: one CPU session).
+    fn load_film(&mut self, _film: &Film) -> Result<()> {
+        anyhow::bail!("resuming a render (a reference) needs one CPU session")
+    }
 
     /// The report of what the session traced: `spp` mean samples per pixel, `elapsed` the
     /// render's time.
@@ -93,6 +102,79 @@ pub trait Session {
     /// The GPU summaries of the devices the session ran on (none on the CPU).
     fn gpu_infos(&self) -> Vec<GpuInfo> {
         Vec::new()
+    }
+}
+
+/// What a session of one graph reports beside its executor's counters, stage times and
+/// film: the film's size, the backend, the accel with its build time, and the graph.
+#[derive(Clone, Debug)]
+pub struct GraphReport {
+    pub size: (u32, u32),
+    pub backend: &'static str,
+    pub build_time: Duration,
+    pub accel: AccelStats,
+    pub graph_text: String,
+}
+
+impl GraphReport {
+    pub fn new<R>(
+        size: (u32, u32),
+        backend: &'static str,
+        build_time: Duration,
+        accel: &AccelStats,
+        graph: &StageGraph<R>,
+    ) -> GraphReport {
+        GraphReport {
+            size,
+            backend,
+            build_time,
+            accel: accel.clone(),
+            graph_text: graph.to_text(),
+        }
+    }
+
+    /// The report of a session that traced `film`: its executor's counters
+    /// (`slots::COUNT_*`) and stage times, and its slots' bytes less the film's as the pool's.
+    pub fn report(
+        &self,
+        film: Film,
+        spp: f64,
+        elapsed: Duration,
+        counter: impl Fn(&str) -> u64,
+        timings: StageTimings,
+        slot_bytes: u64,
+    ) -> RenderReport {
+        let film_bytes = self.size.0 as u64 * self.size.1 as u64 * (3 * 16 + 4);
+        RenderReport {
+            film,
+            spp,
+            elapsed,
+            build_time: self.build_time,
+            rays_traced: counter(slots::COUNT_RAYS),
+            shadow_rays: counter(slots::COUNT_SHADOW_RAYS),
+            paths: counter(slots::COUNT_PATHS),
+            bad_samples: counter(slots::COUNT_BAD_SAMPLES),
+            timings,
+            accel: self.accel.clone(),
+            backend: self.backend,
+            pool_bytes: slot_bytes.saturating_sub(film_bytes) as usize,
+            graph_text: self.graph_text.clone(),
+        }
+    }
+}
+
+/// Work items `next .. next + items.len()` of a render's global order: pixel
+/// `order[g % P]`, sample `g / P`, without a division per item.
+pub fn fill_work(order: &[u32], next: u64, items: &mut [u32], samples: &mut [u32]) {
+    let p = order.len() as u64;
+    let (mut j, mut s) = ((next % p) as usize, (next / p) as u32);
+    for (item, sample) in items.iter_mut().zip(samples) {
+        (*item, *sample) = (order[j], s);
+        j += 1;
+        if j == order.len() {
+            j = 0;
+            s += 1;
+        }
     }
 }
 
@@ -119,44 +201,61 @@ pub fn on_each<S: Send, T: Send>(
     })
 }
 
-/// A render handed from one session to another at a sample index: work items of samples
-/// `0 .. from` go to `first`, later ones to `second`, and the films add. The hybrid on
-/// the GPU renders its samples from `cache.path_from` on (where its lookup schedule stops
-/// looking the cache up) through path tracing's own graph: the hybrid graph would still
-/// run its cache-lookup stage and the hybrid shading at every bounce of those paths.
-/// Whole passes only (the one render loop); an adaptive render keeps one graph.
-pub struct HandOff<A, B> {
-    pub first: A,
-    pub second: B,
-    /// The first sample index `second` takes.
+/// The first error of [`on_each`]'s results, if any.
+fn all_ok(results: Vec<Result<()>>) -> Result<()> {
+    results.into_iter().collect()
+}
+
+/// A render handed from one session to another at a sample index, so that the samples
+/// from `cache.path_from` on (where the hybrid's lookup schedule stops looking the cache up)
+/// are told apart, and the image weighs the cache's samples and path tracing's by their
+/// errors (crate::film). With a `second` session (the GPU's: path tracing's own graph, as
+/// the hybrid graph would still run its cache-lookup stage and the hybrid shading at every
+/// bounce of those paths), work items of samples `0 .. from` go to `first`, later ones to
+/// `second`, and the films add. Without one (the CPU's one graph), `first` traces them all
+/// and its film at the hand-off is kept. Whole passes only (the one render loop); an
+/// adaptive render keeps one graph.
+pub struct HandOff {
+    pub first: Box<dyn Session + Send>,
+    pub second: Option<Box<dyn Session + Send>>,
+    /// The first sample index after the hand-off.
     pub from: u32,
     /// Pixels of a pass, from the order [`Session::prepare`] gives.
     pixels: u64,
+    /// Without `second`: `first`'s film when it reached the hand-off.
+    at_hand_off: Option<Film>,
 }
 
-impl<A: Session, B: Session> HandOff<A, B> {
-    pub fn new(first: A, second: B, from: u32) -> Result<Self> {
-        anyhow::ensure!(
-            first.size() == second.size(),
-            "a hand-off from a {:?} session to a {:?} one",
-            first.size(),
-            second.size()
-        );
+impl HandOff {
+    pub fn new(
+        first: Box<dyn Session + Send>,
+        second: Option<Box<dyn Session + Send>>,
+        from: u32,
+    ) -> Result<Self> {
+        if let Some(second) = &second {
+            anyhow::ensure!(
+                first.size() == second.size(),
+                "a hand-off from a {:?} session to a {:?} one",
+                first.size(),
+                second.size()
+            );
+        }
         Ok(HandOff {
             first,
             second,
             from,
             pixels: 0,
+            at_hand_off: None,
         })
     }
 
-    /// The global work item where `second` takes over.
+    /// The global work item where the samples after the hand-off start.
     fn boundary(&self) -> u64 {
         self.from as u64 * self.pixels
     }
 }
 
-impl<A: Session, B: Session> Session for HandOff<A, B> {
+impl Session for HandOff {
     fn size(&self) -> (u32, u32) {
         self.first.size()
     }
@@ -164,18 +263,24 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
     fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
         // A pass is the order's pixels: the whole film's, or a part's (`Devices::part`).
         self.pixels = order.len() as u64;
-        // `total` is where the render's work ends (items are global indices): the first
-        // session's ends at the boundary at the latest.
+        // `total` is where the render's work ends (items are global indices): with a second
+        // session, the first one's ends at the boundary at the latest.
         let b = self.boundary();
-        self.first.prepare(order, total.map(|t| t.min(b)), time)?;
-        self.second.prepare(order, total, time)
+        match &mut self.second {
+            Some(second) => {
+                self.first.prepare(order, total.map(|t| t.min(b)), time)?;
+                second.prepare(order, total, time)
+            }
+            None => self.first.prepare(order, total, time),
+        }
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
         let b = self.boundary();
-        match done < b {
-            true => self.first.next_batch(time, done).min((b - done) as usize),
-            false => self.second.next_batch(time, done),
+        match (done < b, &self.second) {
+            (true, _) => self.first.next_batch(time, done).min((b - done) as usize),
+            (false, Some(second)) => second.next_batch(time, done),
+            (false, None) => self.first.next_batch(time, done),
         }
     }
 
@@ -187,101 +292,55 @@ impl<A: Session, B: Session> Session for HandOff<A, B> {
                 .trace_range(order, next, (end.min(b) - next) as usize)?;
         }
         if end > b {
-            let start = next.max(b);
-            self.second
-                .trace_range(order, start, (end - start) as usize)?;
+            let (start, first) = (next.max(b), &mut self.first);
+            let after = match &mut self.second {
+                Some(second) => second,
+                None => {
+                    if self.at_hand_off.is_none() {
+                        self.at_hand_off = Some(first.report(0.0, Duration::ZERO)?.film);
+                    }
+                    first
+                }
+            };
+            after.trace_range(order, start, (end - start) as usize)?;
         }
         Ok(())
     }
 
     fn pool(&self) -> usize {
-        self.first.pool().max(self.second.pool())
-    }
-
-    fn trace_tiles(
-        &mut self,
-        _sched: &TileScheduler,
-        _tiles: &[(usize, u32)],
-        _criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)> {
-        anyhow::bail!("a hand-off session renders whole passes, not adaptive tiles")
+        let second = self.second.as_ref().map_or(0, |s| s.pool());
+        self.first.pool().max(second)
     }
 
     fn finish(&mut self) -> Result<()> {
         self.first.finish()?;
-        self.second.finish()
-    }
-
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("a hand-off session does not resume a film")
+        self.second.as_mut().map_or(Ok(()), |s| s.finish())
     }
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
         let mut report = self.first.report(spp, elapsed)?;
-        let after = self.second.report(spp, elapsed)?;
-        report.add_counters(&after);
-        report.film.add(&after.film);
-        // Kept apart as well, so that the image weighs the cache's samples and path
-        // tracing's by their errors (crate::film).
-        report.film.handed_off = Some(Box::new(HandedOff {
-            from: self.from,
-            film: after.film,
-        }));
+        let after = match (&self.second, &self.at_hand_off) {
+            (Some(second), _) => {
+                let after = second.report(spp, elapsed)?;
+                report.add_counters(&after);
+                report.film.add(&after.film);
+                after.film
+            }
+            (None, Some(before)) => report.film.minus(before),
+            (None, None) => return Ok(report),
+        };
+        let from = self.from;
+        report.film.handed_off = Some(Box::new(HandedOff { from, film: after }));
         Ok(report)
     }
+
     fn counter(&self, name: &str) -> u64 {
-        self.first.counter(name) + self.second.counter(name)
+        let second = self.second.as_ref().map_or(0, |s| s.counter(name));
+        self.first.counter(name) + second
     }
 
     fn gpu_infos(&self) -> Vec<GpuInfo> {
         self.first.gpu_infos()
-    }
-}
-
-impl<S: Session + ?Sized> Session for Box<S> {
-    fn size(&self) -> (u32, u32) {
-        (**self).size()
-    }
-    fn prepare(&mut self, order: &[u32], total: Option<u64>, time: Option<f64>) -> Result<()> {
-        (**self).prepare(order, total, time)
-    }
-    fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
-        (**self).next_batch(time, done)
-    }
-    fn trace_range(&mut self, order: &[u32], next: u64, n: usize) -> Result<()> {
-        (**self).trace_range(order, next, n)
-    }
-    fn pool(&self) -> usize {
-        (**self).pool()
-    }
-    fn trace_tiles(
-        &mut self,
-        sched: &TileScheduler,
-        tiles: &[(usize, u32)],
-        criterion: Criterion,
-    ) -> Result<(u64, Vec<f32>)> {
-        (**self).trace_tiles(sched, tiles, criterion)
-    }
-    fn host_bytes_per_path(&self) -> Option<u64> {
-        (**self).host_bytes_per_path()
-    }
-    fn before_clock(&mut self) -> Result<()> {
-        (**self).before_clock()
-    }
-    fn finish(&mut self) -> Result<()> {
-        (**self).finish()
-    }
-    fn load_film(&mut self, film: &Film) -> Result<()> {
-        (**self).load_film(film)
-    }
-    fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
-        (**self).report(spp, elapsed)
-    }
-    fn counter(&self, name: &str) -> u64 {
-        (**self).counter(name)
-    }
-    fn gpu_infos(&self) -> Vec<GpuInfo> {
-        (**self).gpu_infos()
     }
 }
 
@@ -299,8 +358,8 @@ const RUNS_PER_DEVICE: usize = 8;
 ///
 /// The same dealing makes a part of a render (`--part K/N`, [`Devices::part`]): one session
 /// that takes share K of N, the pixels device K of N would trace.
-pub struct Devices<S> {
-    pub sessions: Vec<S>,
+pub struct Devices {
+    pub sessions: Vec<Box<dyn Session + Send>>,
     /// Shares the global order is dealt into, and the share each session takes.
     shares: usize,
     share_of: Vec<usize>,
@@ -314,8 +373,8 @@ pub struct Devices<S> {
     owner: Vec<Option<usize>>,
 }
 
-impl<S: Session + Send> Devices<S> {
-    pub fn new(sessions: Vec<S>) -> Result<Self> {
+impl Devices {
+    pub fn new(sessions: Vec<Box<dyn Session + Send>>) -> Result<Self> {
         anyhow::ensure!(!sessions.is_empty(), "a render over no devices");
         let size = sessions[0].size();
         anyhow::ensure!(
@@ -335,7 +394,7 @@ impl<S: Session + Send> Devices<S> {
 
     /// Share `index` of `count` through `session` alone: part `index` of a render split into
     /// `count` parts.
-    pub fn part(session: S, index: usize, count: usize) -> Result<Self> {
+    pub fn part(session: Box<dyn Session + Send>, index: usize, count: usize) -> Result<Self> {
         anyhow::ensure!(index < count, "part {index} of {count}");
         let mut d = Devices::new(vec![session])?;
         d.shares = count;
@@ -350,7 +409,7 @@ impl<S: Session + Send> Devices<S> {
     }
 }
 
-impl<S: Session + Send> Session for Devices<S> {
+impl Session for Devices {
     fn size(&self) -> (u32, u32) {
         self.sessions[0].size()
     }
@@ -380,37 +439,29 @@ impl<S: Session + Send> Session for Devices<S> {
         let p = order.len() as u64;
         let totals: Vec<Option<u64>> = (0..n).map(|d| total.map(|t| self.local(d, t, p))).collect();
         let orders = &self.orders;
-        on_each(&mut self.sessions, |d, s| match orders[d].is_empty() {
-            true => Ok(()),
-            false => s.prepare(&orders[d], totals[d], time),
-        })
-        .into_iter()
-        .collect::<Result<Vec<()>>>()?;
-        Ok(())
+        all_ok(on_each(&mut self.sessions, |d, s| {
+            match orders[d].is_empty() {
+                true => Ok(()),
+                false => s.prepare(&orders[d], totals[d], time),
+            }
+        }))
     }
 
     fn next_batch(&self, time: Option<TimeLeft>, done: u64) -> usize {
-        // The passes every device's next batch holds (all take the same ones).
-        let p = self.pixels;
-        let passes = (0..self.sessions.len())
-            .filter(|&d| !self.orders[d].is_empty())
+        // Each device's next batch and pixels, and the passes every device's next batch
+        // holds (all take the same ones).
+        let lens: Vec<(usize, usize)> = (0..self.sessions.len())
             .map(|d| {
-                let own = self.orders[d].len();
-                self.sessions[d].next_batch(time, self.local(d, done, p)) / own
+                let n = self.sessions[d].next_batch(time, self.local(d, done, self.pixels));
+                (n, self.orders[d].len())
             })
-            .min()
-            .unwrap_or(1);
-        match passes {
-            0 => {
-                // A device's pool holds less than its share of a pass: batches of the
-                // smallest pool, which no device's share of a range exceeds.
-                (0..self.sessions.len())
-                    .map(|d| self.sessions[d].next_batch(time, self.local(d, done, p)))
-                    .min()
-                    .unwrap_or(1)
-                    .max(1)
-            }
-            k => k * p as usize,
+            .collect();
+        let active = lens.iter().filter(|l| l.1 > 0);
+        match active.map(|&(n, own)| n / own).min().unwrap_or(1) {
+            // A device's pool holds less than its share of a pass: batches of the smallest
+            // pool, which no device's share of a range exceeds.
+            0 => lens.iter().map(|l| l.0).min().unwrap_or(1).max(1),
+            k => k * self.pixels as usize,
         }
     }
 
@@ -423,13 +474,10 @@ impl<S: Session + Send> Session for Devices<S> {
             })
             .collect();
         let orders = &self.orders;
-        on_each(&mut self.sessions, |d, s| match ranges[d] {
+        all_ok(on_each(&mut self.sessions, |d, s| match ranges[d] {
             (_, 0) => Ok(()),
             (a, m) => s.trace_range(&orders[d], a, m),
-        })
-        .into_iter()
-        .collect::<Result<Vec<()>>>()?;
-        Ok(())
+        }))
     }
 
     fn pool(&self) -> usize {
@@ -482,14 +530,7 @@ impl<S: Session + Send> Session for Devices<S> {
     }
 
     fn finish(&mut self) -> Result<()> {
-        on_each(&mut self.sessions, |_, s| s.finish())
-            .into_iter()
-            .collect::<Result<Vec<()>>>()?;
-        Ok(())
-    }
-
-    fn load_film(&mut self, _film: &Film) -> Result<()> {
-        anyhow::bail!("resuming a render over several devices")
+        all_ok(on_each(&mut self.sessions, |_, s| s.finish()))
     }
 
     fn report(&self, spp: f64, elapsed: Duration) -> Result<RenderReport> {
