@@ -56,6 +56,8 @@ pub struct LightBounds {
     /// Cone of emission normals: axis and cos of its half-angle θo.
     pub w: Vec3,
     pub cos_theta_o: f32,
+    /// θo itself, kept beside its cosine so that the build's unions need no acos.
+    pub theta_o: f32,
     /// Cos of the angle beyond the normals at which emission falls to zero (θe).
     pub cos_theta_e: f32,
 }
@@ -69,6 +71,7 @@ impl LightBounds {
             phi,
             w: normal,
             cos_theta_o: 1.0,
+            theta_o: 0.0,
             cos_theta_e: 0.0, // cos(π/2): cosine falloff
         }
     }
@@ -81,6 +84,7 @@ impl LightBounds {
             phi,
             w: Vec3::Z,
             cos_theta_o: -1.0,
+            theta_o: std::f32::consts::PI,
             cos_theta_e: 0.0,
         }
     }
@@ -94,6 +98,7 @@ impl LightBounds {
             phi,
             w: direction,
             cos_theta_o: inner.cos(),
+            theta_o: inner,
             cos_theta_e: (outer - inner).cos(),
         }
     }
@@ -104,13 +109,17 @@ impl LightBounds {
 
     /// pbrt's `Union(LightBounds, LightBounds)`.
     pub fn union(&self, o: &LightBounds) -> LightBounds {
-        let (w, cos_theta_o) = cone_union((self.w, self.cos_theta_o), (o.w, o.cos_theta_o));
+        let (w, cos_theta_o, theta_o) = cone_union_theta(
+            (self.w, self.cos_theta_o, self.theta_o),
+            (o.w, o.cos_theta_o, o.theta_o),
+        );
         LightBounds {
             lo: self.lo.min(o.lo),
             hi: self.hi.max(o.hi),
             phi: self.phi + o.phi,
             w,
             cos_theta_o,
+            theta_o,
             cos_theta_e: self.cos_theta_e.min(o.cos_theta_e),
         }
     }
@@ -120,7 +129,7 @@ impl LightBounds {
     fn saoh_cost(&self, node_extent: Vec3, axis: usize) -> f64 {
         use std::f64::consts::PI;
         let cos_o = self.cos_theta_o as f64;
-        let theta_o = cos_o.clamp(-1.0, 1.0).acos();
+        let theta_o = self.theta_o as f64;
         let theta_e = (self.cos_theta_e as f64).clamp(-1.0, 1.0).acos();
         let theta_w = (theta_o + theta_e).min(PI);
         let sin_o = (1.0 - cos_o * cos_o).max(0.0).sqrt();
@@ -135,11 +144,18 @@ impl LightBounds {
     }
 }
 
-/// pbrt's `Union(DirectionCone, DirectionCone)`: the smallest cone around both.
+/// pbrt's `Union(DirectionCone, DirectionCone)`: the smallest cone around both, cones as
+/// (axis, cos θ).
+#[cfg(test)]
 fn cone_union(a: (Vec3, f32), b: (Vec3, f32)) -> (Vec3, f32) {
+    let (w, cos, _) = cone_union_theta((a.0, a.1, cone_angle(a.1)), (b.0, b.1, cone_angle(b.1)));
+    (w, cos)
+}
+
+/// [`cone_union`] on cones given as (axis, cos θ, θ), returning the same.
+fn cone_union_theta(a: (Vec3, f32, f32), b: (Vec3, f32, f32)) -> (Vec3, f32, f32) {
     let pi = std::f32::consts::PI;
-    let theta_a = cone_angle(a.1);
-    let theta_b = cone_angle(b.1);
+    let (theta_a, theta_b) = (a.2, b.2);
     let theta_d = angle_between(a.0, b.0);
     if (theta_d + theta_b).min(pi) <= theta_a {
         return a;
@@ -149,22 +165,21 @@ fn cone_union(a: (Vec3, f32), b: (Vec3, f32)) -> (Vec3, f32) {
     }
     let theta_o = (theta_a + theta_d + theta_b) / 2.0;
     if theta_o >= pi {
-        return (a.0, -1.0);
+        return (a.0, -1.0, pi);
     }
     let axis = a.0.cross(b.0);
     if axis.length_squared() == 0.0 {
-        return (a.0, -1.0);
+        return (a.0, -1.0, pi);
     }
     // Rotate a's axis towards b's by θo − θa (Rodrigues, the axis ⟂ a.w).
     let k = axis.normalize();
     let theta_r = theta_o - theta_a;
     let w = (a.0 * theta_r.cos() + k.cross(a.0) * theta_r.sin()).normalize();
-    (w, theta_o.cos())
+    (w, theta_o.cos(), theta_o)
 }
 
-/// acos of a cone's cosine, clamped. A single emitter's cone (cos 1) is the common case of
-/// the build's unions, and acos(1) is exactly 0, so it skips the libm call.
-#[inline]
+/// acos of a cone's cosine, clamped.
+#[cfg(test)]
 fn cone_angle(cos: f32) -> f32 {
     if cos >= 1.0 {
         0.0
