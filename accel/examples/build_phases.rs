@@ -1,14 +1,17 @@
 //! Where a BVH2 build's time goes: builds a mesh (an OBJ, default the Conference room of
 //! ../shared/scenes) several times for the CPU and prints each build's phases, then the
 //! fastest total and the process's CPU seconds per build (all threads: on a machine shared
-//! with other work, the figure that other processes inflate least). `cargo run --release -p rayflow-accel --example build_phases -- [OBJ] [RUNS]`
+//! with other work, the figure that other processes inflate least). MESH is an OBJ path or
+//! `sphere:N` (a noisy cube-sphere of about N triangles, like `rayflow study build`'s).
+//! BUILDER is `chunked` (the default) or `ploc` ([`rayflow_accel::Bvh2Builder`]).
+//! `cargo run --release -p rayflow-accel --example build_phases -- [MESH] [RUNS] [BUILDER]`
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 use std::path::PathBuf;
 
-use rayflow_accel::{Accel, Bvh2, Bvh2Quality};
+use rayflow_accel::{Accel, AccelUse, Bvh2, Bvh2Builder, Bvh2Quality, Vec3};
 
 /// User + system CPU seconds of this process so far (Linux `/proc/self/stat`, clock ticks).
 fn process_cpu_seconds() -> f64 {
@@ -28,9 +31,52 @@ fn process_cpu_seconds() -> f64 {
     }
 }
 
+/// A closed, noisy cube-sphere of 12·m² triangles, m = round(sqrt(target / 12)).
+fn noisy_sphere(target: usize) -> common::Mesh {
+    let m = ((target as f64 / 12.0).sqrt().round() as usize).max(1);
+    let noise = |p: Vec3| {
+        let h = (p.x * 12.9898 + p.y * 78.233 + p.z * 37.719).sin() * 43758.547;
+        1.0 + 0.1 * (7.0 * p.x).sin() * (9.0 * p.y).sin() * (11.0 * p.z).sin()
+            + 0.01 * (h - h.floor() - 0.5)
+    };
+    let mut mesh = common::Mesh {
+        name: format!("sphere:{target}"),
+        ..Default::default()
+    };
+    for axis in 0..3 {
+        for sign in [-1.0f32, 1.0] {
+            let base = mesh.positions.len() as u32;
+            for i in 0..=m {
+                for j in 0..=m {
+                    let mut c = [0.0f32; 3];
+                    c[axis] = sign;
+                    c[(axis + 1) % 3] = -1.0 + 2.0 * i as f32 / m as f32;
+                    c[(axis + 2) % 3] = -1.0 + 2.0 * j as f32 / m as f32;
+                    let d = Vec3::from_array(c).normalize();
+                    mesh.positions.push(d * noise(d));
+                }
+            }
+            let id = |i: usize, j: usize| base + (i * (m + 1) + j) as u32;
+            for i in 0..m {
+                for j in 0..m {
+                    let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                    if sign > 0.0 {
+                        mesh.triangles.extend([[a, b, c], [a, c, d]]);
+                    } else {
+                        mesh.triangles.extend([[a, c, b], [a, d, c]]);
+                    }
+                }
+            }
+        }
+    }
+    mesh
+}
+
 fn main() {
     let mut args = std::env::args().skip(1);
-    let path = args.next().map(PathBuf::from).unwrap_or_else(|| {
+    let arg = args.next();
+    let sphere = arg.as_deref().and_then(|a| a.strip_prefix("sphere:"));
+    let path = arg.as_deref().map(PathBuf::from).unwrap_or_else(|| {
         PathBuf::from(common::WORKSPACE).join("../shared/scenes/conference/conference.obj.gz")
     });
     let runs: usize = match args.next() {
@@ -43,9 +89,29 @@ fn main() {
         },
         None => 7,
     };
-    let Some(mesh) = common::load_obj(&path) else {
-        eprintln!("cannot read {}", path.display());
-        std::process::exit(2);
+    let builder = match args.next().as_deref() {
+        None | Some("chunked") => Bvh2Builder::CHUNKED,
+        Some("ploc") => Bvh2Builder::Ploc,
+        Some(b) => {
+            eprintln!("BUILDER is chunked or ploc, not '{b}'");
+            std::process::exit(2);
+        }
+    };
+    let mesh = match sphere {
+        Some(n) => match n.parse::<usize>() {
+            Ok(n) if n >= 12 => noisy_sphere(n),
+            _ => {
+                eprintln!("sphere:N needs N >= 12, not '{n}'");
+                std::process::exit(2);
+            }
+        },
+        None => match common::load_obj(&path) {
+            Some(m) => m,
+            None => {
+                eprintln!("cannot read {}", path.display());
+                std::process::exit(2);
+            }
+        },
     };
     println!(
         "{}: {} triangles, {} rayon threads",
@@ -56,7 +122,13 @@ fn main() {
     let mut best = f64::INFINITY;
     let cpu0 = process_cpu_seconds();
     for _ in 0..runs {
-        let bvh = match Bvh2::build(Bvh2Quality::Fast, &mesh.positions, &mesh.triangles) {
+        let bvh = match Bvh2::build_with(
+            builder,
+            Bvh2Quality::Fast,
+            &mesh.positions,
+            &mesh.triangles,
+            AccelUse::Cpu,
+        ) {
             Ok(b) => b,
             Err(e) => {
                 eprintln!("build failed: {e}");

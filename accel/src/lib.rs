@@ -29,7 +29,7 @@ pub mod two_level;
 pub use glam::Vec3;
 
 pub use brute::{brute_force_all_hits, brute_force_intersect, brute_force_occluded, BruteAccel};
-pub use bvh2::{Bvh2, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
+pub use bvh2::{Bvh2, Bvh2Builder, Bvh2Node, Bvh2Quality, BvhBuildParams, TriVerts, MAX_DEPTH};
 pub use kdtree::{KdBuildParams, KdNode, KdTree, KD_MAX_DEPTH};
 pub use offset::{offset_ray_origin, offset_ray_origin_tri, tri_abs_max};
 pub use ray::{Hit, Ray, TraversalCounters};
@@ -81,6 +81,9 @@ pub enum AccelKind {
     Bvh2Fast,
     /// BVH2, obvhs `slow_build()` (spatial pre-splits).
     Bvh2Hq,
+    /// BVH2, obvhs `fast_build()` over all triangles at once ([`Bvh2Builder::Ploc`]; `bvh2` is
+    /// the chunked build of the same settings), for comparisons.
+    Bvh2Ploc,
     /// Every triangle for every ray (reference).
     Brute,
     /// SAH kd-tree (Wald & Havran), triangles referenced by their boxes.
@@ -96,6 +99,7 @@ impl AccelKind {
         match name.trim().to_ascii_lowercase().as_str() {
             "bvh2" | "bvh2-fast" | "bvh2_fast" | "bvh2fast" => Some(AccelKind::Bvh2Fast),
             "bvh2-hq" | "bvh2_hq" | "bvh2hq" => Some(AccelKind::Bvh2Hq),
+            "bvh2-ploc" | "bvh2_ploc" => Some(AccelKind::Bvh2Ploc),
             "brute" | "brute-force" | "brute_force" => Some(AccelKind::Brute),
             "kdtree" | "kd-tree" | "kd" => Some(AccelKind::KdTree),
             "kdtree-clip" | "kdtree_clip" | "kd-tree-clip" => Some(AccelKind::KdTreeClip),
@@ -107,6 +111,7 @@ impl AccelKind {
         match self {
             AccelKind::Bvh2Fast => "bvh2",
             AccelKind::Bvh2Hq => "bvh2-hq",
+            AccelKind::Bvh2Ploc => "bvh2-ploc",
             AccelKind::Brute => "brute",
             AccelKind::KdTree => "kdtree",
             AccelKind::KdTreeClip => "kdtree-clip",
@@ -159,25 +164,35 @@ pub fn validate_input(positions: &[Vec3], triangles: &[[u32; 3]]) -> Result<(), 
     if triangles.len() >= u32::MAX as usize {
         return Err(AccelError::TooManyTriangles(triangles.len()));
     }
-    for (i, t) in triangles.iter().enumerate() {
-        for &idx in t {
-            let Some(p) = positions.get(idx as usize) else {
-                return Err(AccelError::IndexOutOfRange {
-                    triangle: i,
-                    index: idx,
-                    vertex_count: positions.len(),
-                });
-            };
-            if !p.is_finite() {
-                return Err(AccelError::NonFiniteVertex {
-                    triangle: i,
-                    index: idx,
-                    position: p.to_array(),
-                });
+    use rayon::prelude::*;
+    const BLOCK: usize = 1 << 14;
+    // The first bad triangle, whichever thread finds it.
+    let first_error = triangles
+        .par_chunks(BLOCK)
+        .enumerate()
+        .find_map_first(|(b, ts)| {
+            for (j, t) in ts.iter().enumerate() {
+                let i = b * BLOCK + j;
+                for &idx in t {
+                    let Some(p) = positions.get(idx as usize) else {
+                        return Some(AccelError::IndexOutOfRange {
+                            triangle: i,
+                            index: idx,
+                            vertex_count: positions.len(),
+                        });
+                    };
+                    if !p.is_finite() {
+                        return Some(AccelError::NonFiniteVertex {
+                            triangle: i,
+                            index: idx,
+                            position: p.to_array(),
+                        });
+                    }
+                }
             }
-        }
-    }
-    Ok(())
+            None
+        });
+    first_error.map_or(Ok(()), Err)
 }
 
 /// Who traces the accel a build makes.
@@ -211,6 +226,13 @@ pub fn build_accel_for(
     Ok(match kind {
         AccelKind::Bvh2Fast => Box::new(bvh2(Bvh2Quality::Fast)?),
         AccelKind::Bvh2Hq => Box::new(bvh2(Bvh2Quality::High)?),
+        AccelKind::Bvh2Ploc => Box::new(Bvh2::build_with(
+            Bvh2Builder::Ploc,
+            Bvh2Quality::Fast,
+            positions,
+            triangles,
+            user,
+        )?),
         AccelKind::Brute => Box::new(BruteAccel::build(positions, triangles)?),
         AccelKind::KdTree => Box::new(KdTree::build(
             "kdtree",

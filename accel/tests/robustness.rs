@@ -362,12 +362,29 @@ fn deep_input_is_depth_bounded() {
     }
     let rays = test_rays(&m, 4000, 77);
     let reference = brute_reference(&m, &rays);
-    for kind in [AccelKind::Bvh2Fast, AccelKind::Bvh2Hq] {
-        let a = build_accel(kind, &m.positions, &m.triangles).unwrap();
+    // The chunked builder cut into chunks of 4: a chain of pieces under the top too.
+    let chunked = Bvh2::build_with(
+        Bvh2Builder::Chunked { max_chunk: 4 },
+        Bvh2Quality::Fast,
+        &m.positions,
+        &m.triangles,
+        AccelUse::Cpu,
+    )
+    .unwrap();
+    println!("chunks of 4: {}", chunked.stats());
+    assert!(chunked.stats().max_depth <= MAX_DEPTH);
+    check_structure(&chunked, &m, false);
+    let mut accels: Vec<Box<dyn Accel>> = [AccelKind::Bvh2Fast, AccelKind::Bvh2Hq]
+        .iter()
+        .map(|&k| build_accel(k, &m.positions, &m.triangles).unwrap())
+        .collect();
+    accels.push(Box::new(chunked));
+    for a in &accels {
         let c = compare_with_brute(&m, a.as_ref(), &rays, &reference);
         assert!(
             c.failures.is_empty(),
-            "{:?}",
+            "{}: {:?}",
+            a.stats().backend,
             &c.failures[..c.failures.len().min(5)]
         );
     }

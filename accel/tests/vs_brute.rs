@@ -1,6 +1,7 @@
 //! Every backend returns the brute-force closest hit (t within 1e-5 relative, same prim up to
 //! exact ties) and the same any-hit answer, on the Cornell scenes, the bunny and generated
-//! stress sets, over >= 20k rays per scene.
+//! stress sets, over >= 20k rays per scene; so does the chunked BVH2 builder cut into many
+//! chunks.
 
 mod common;
 
@@ -20,6 +21,7 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
     let builds = AccelKind::all()
         .iter()
         .map(|&k| (k, AccelUse::Cpu))
+        .chain([AccelKind::Bvh2Ploc].map(|k| (k, AccelUse::Cpu)))
         .chain([AccelKind::Bvh2Fast, AccelKind::Bvh2Hq].map(|k| (k, AccelUse::Gpu)));
     for (kind, user) in builds {
         let accel = build_accel_for(kind, &mesh.positions, &mesh.triangles, user).unwrap();
@@ -33,30 +35,61 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
         } else {
             rays.len()
         };
-        let c = compare_with_brute(mesh, accel.as_ref(), &rays[..n], &reference[..n]);
-        println!(
-            "{:<22} {:<8} {user:?} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
-            mesh.name,
-            kind.name(),
-            c.rays,
-            c.hits,
-            c.occluded,
-            c.ties,
-            c.failures.len(),
-            accel.stats()
-        );
-        for f in c.failures.iter().take(10) {
-            println!("  FAIL {f}");
-        }
-        assert!(
-            c.failures.is_empty(),
-            "{} / {}: {} failures",
-            mesh.name,
-            kind.name(),
-            c.failures.len()
-        );
-        assert!(c.hits > 0, "ray set produced no hits");
+        let label = format!("{} {user:?}", kind.name());
+        check_hits(mesh, accel.as_ref(), &rays[..n], &reference[..n], &label);
     }
+    // The chunked builder with chunks small enough to cut these meshes into many (the
+    // default keeps them whole): about 40 chunks, and chunks of 7 triangles (every chunk's
+    // root a piece of the top, most pieces single leaves).
+    let n = mesh.triangles.len();
+    for (max_chunk, user) in [
+        (n / 80 + 1, AccelUse::Cpu),
+        (n / 80 + 1, AccelUse::Gpu),
+        (7, AccelUse::Cpu),
+    ] {
+        let builder = Bvh2Builder::Chunked { max_chunk };
+        let bvh = Bvh2::build_with(
+            builder,
+            Bvh2Quality::Fast,
+            &mesh.positions,
+            &mesh.triangles,
+            user,
+        )
+        .unwrap();
+        check_structure(&bvh, mesh, false);
+        let label = format!("bvh2 chunks of {max_chunk} {user:?}");
+        check_hits(mesh, &bvh, &rays, &reference, &label);
+    }
+}
+
+fn check_hits(
+    mesh: &Mesh,
+    accel: &dyn Accel,
+    rays: &[Ray],
+    reference: &[(Hit, bool)],
+    label: &str,
+) {
+    let c = compare_with_brute(mesh, accel, rays, reference);
+    println!(
+        "{:<22} {label:<26} rays {:>6} hits {:>6} occluded {:>6} ties {:>4} failures {:>3} | {}",
+        mesh.name,
+        c.rays,
+        c.hits,
+        c.occluded,
+        c.ties,
+        c.failures.len(),
+        accel.stats()
+    );
+    for f in c.failures.iter().take(10) {
+        println!("  FAIL {f}");
+    }
+    assert!(
+        c.failures.is_empty(),
+        "{} / {label}: {} failures",
+        mesh.name,
+        c.failures.len()
+    );
+    assert!(c.hits > 0, "ray set produced no hits");
 }
 
 fn scene(rel: &str) -> Mesh {

@@ -109,6 +109,9 @@ pub struct BuildRow {
     pub depth: u32,
     pub sah_cost: f64,
     pub runs: u32,
+    /// Wall milliseconds of the fastest build's phases, in order (empty where the builder
+    /// does not time them).
+    pub phases: Vec<(String, f64)>,
 }
 
 pub fn run(a: &BuildStudyArgs) -> Result<()> {
@@ -153,10 +156,19 @@ pub fn run(a: &BuildStudyArgs) -> Result<()> {
                 depth: st.max_depth,
                 sah_cost: st.sah_cost as f64,
                 runs,
+                phases: st
+                    .build_phases
+                    .iter()
+                    .map(|&(name, ms)| (name.to_string(), ms))
+                    .collect(),
             };
             eprintln!(
-                "study build: {} {} tris {:.1} ms ({:.0} ns/tri)",
-                row.backend, nt, ms, ns_per_tri
+                "study build: {} {} tris {:.1} ms ({:.0} ns/tri){}",
+                row.backend,
+                nt,
+                ms,
+                ns_per_tri,
+                phase_list(&row.phases)
             );
             rows.push(row);
         }
@@ -215,6 +227,18 @@ pub fn run(a: &BuildStudyArgs) -> Result<()> {
     Ok(())
 }
 
+/// ` [ms: name 1.0, ...]`, or nothing where a build has no phases.
+fn phase_list(phases: &[(String, f64)]) -> String {
+    if phases.is_empty() {
+        return String::new();
+    }
+    let items: Vec<String> = phases
+        .iter()
+        .map(|(name, ms)| format!("{name} {ms:.1}"))
+        .collect();
+    format!(" [ms: {}]", items.join(", "))
+}
+
 fn markdown(rows: &[BuildRow], kinds: &[String]) -> String {
     let mut s = format!(
         "# Build scaling (noisy cube-spheres), {} rayon threads\n\n| backend | triangles | build ms | ns/tri | ns/(tri·log2 N) | nodes | MiB | depth | SAH | runs |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
@@ -234,6 +258,22 @@ fn markdown(rows: &[BuildRow], kinds: &[String]) -> String {
             r.sah_cost,
             r.runs
         ));
+    }
+    if rows.iter().any(|r| !r.phases.is_empty()) {
+        s.push_str("\nPhases of the fastest build (wall ms; their sum is at most the build time):\n\n| backend | triangles | phases |\n|---|---:|---|\n");
+        for r in rows.iter().filter(|r| !r.phases.is_empty()) {
+            let items: Vec<String> = r
+                .phases
+                .iter()
+                .map(|(name, ms)| format!("{name} {ms:.1}"))
+                .collect();
+            s.push_str(&format!(
+                "| {} | {} | {} |\n",
+                r.backend,
+                r.triangles,
+                items.join(", ")
+            ));
+        }
     }
     s.push_str("\nGrowth from the smallest to the largest N (O(N log N) means time/tri grows by at most the log2 N ratio):\n\n");
     for k in kinds {

@@ -87,10 +87,10 @@ fn obvhs_build(
             config.search_depth_threshold,
         )
     } else {
-        PlocBuilder::with_capacity(tris.len()).build(
+        PlocBuilder::with_capacity(aabbs.len()).build(
             config.ploc_search_distance,
             aabbs,
-            (0..tris.len() as u32).collect::<Vec<_>>(),
+            (0..aabbs.len() as u32).collect::<Vec<_>>(),
             config.sort_precision,
             config.search_depth_threshold,
         )
@@ -123,7 +123,8 @@ fn obvhs_build(
     (bvh2, None)
 }
 
-/// The obvhs tree's reachable nodes laid out in the flattening's own order (a node's child
+/// The obvhs tree's nodes under the given roots (the roots first, in order) laid out in the
+/// flattening's own order (a node's child
 /// pair is placed when the node is visited, the left subtree first): every later pass then
 /// reads memory front to back instead of chasing the reinsertion-scrambled obvhs indices, and
 /// children always follow their parent.
@@ -133,11 +134,11 @@ struct DfsTree<'a> {
     uses_splits: bool,
 }
 
-fn dfs_tree(ob: &ObBvh2) -> DfsTree<'_> {
+fn dfs_tree<'a>(ob: &'a ObBvh2, roots: &[u32]) -> DfsTree<'a> {
     let mut nodes: Vec<ObNode> = Vec::with_capacity(ob.nodes.len());
-    nodes.push(ob.nodes[0]);
+    nodes.extend(roots.iter().map(|&r| ob.nodes[r as usize]));
     let mut stack: Vec<(u32, usize)> = Vec::with_capacity(256);
-    stack.push((0, 0));
+    stack.extend(roots.iter().enumerate().rev().map(|(i, &r)| (r, i)));
     while let Some((n, i)) = stack.pop() {
         let node = &ob.nodes[n as usize];
         if node.is_leaf() {
@@ -202,9 +203,11 @@ fn shape(tree: &DfsTree<'_>, collapse: Option<LeafCollapse>) -> Shape {
     Shape { height, leaf_prims }
 }
 
-/// Appends the primitive indices under node `n` of `tree`, left subtree first.
-fn gather_prims(tree: &DfsTree<'_>, n: u32, out: &mut Vec<u32>) {
-    let mut s = vec![n];
+/// Appends the primitive indices under node `n` of `tree`, left subtree first (`s`: a
+/// scratch stack).
+fn gather_prims(tree: &DfsTree<'_>, n: u32, out: &mut Vec<u32>, s: &mut Vec<u32>) {
+    s.clear();
+    s.push(n);
     while let Some(m) = s.pop() {
         let mn = &tree.nodes[m as usize];
         if mn.is_leaf() {
@@ -262,8 +265,14 @@ fn tri_bounds(t: &Triangle) -> Bounds {
 }
 
 enum Task {
-    /// Flatten obvhs node `ob` into output node `out`.
-    Ob { ob: u32, out: usize, depth: u32 },
+    /// Flatten obvhs node `ob` into output node `out`; a subtree at depth `rebuild_at` too
+    /// tall for [`MAX_DEPTH`] is rebuilt balanced.
+    Ob {
+        ob: u32,
+        out: usize,
+        depth: u32,
+        rebuild_at: u32,
+    },
     /// Build a balanced subtree over these original prim indices into output node `out`.
     Balanced {
         prims: Vec<u32>,
@@ -346,13 +355,17 @@ impl Flattener<'_> {
     }
 }
 
-/// Flatten an obvhs BVH2 into our layout.
+/// Flatten the subtrees of an obvhs BVH2 under `roots` (obvhs node, depth of its root in the
+/// final tree) into our layout: output node `i` is root `i` (the first `roots.len()` nodes,
+/// rounded up to even, hold the roots), the other nodes follow in sibling pairs.
 fn flatten<'a>(
     ob: &ObBvh2,
     ob_tris: &'a [Triangle],
     collapse: Option<LeafCollapse>,
+    roots: &[(u32, u32)],
 ) -> (Flattener<'a>, usize) {
-    let tree = dfs_tree(ob);
+    let root_ids: Vec<u32> = roots.iter().map(|r| r.0).collect();
+    let tree = dfs_tree(ob, &root_ids);
     let mut f = Flattener {
         ob_tris,
         nodes: Vec::with_capacity(tree.nodes.len() + 2),
@@ -362,28 +375,40 @@ fn flatten<'a>(
         leaves: 0,
         max_depth: 0,
     };
-    f.alloc_pair(); // root + padding
+    for _ in 0..roots.len().div_ceil(2) {
+        f.alloc_pair(); // the roots (+ padding)
+    }
     let Shape { height, leaf_prims } = shape(&tree, collapse);
     let mut rebuilt = 0usize;
     let mut scratch: Vec<u32> = Vec::with_capacity(256);
-    let mut stack = vec![Task::Ob {
-        ob: 0,
-        out: 0,
-        depth: 0,
-    }];
+    let mut gather_stack: Vec<u32> = Vec::with_capacity(64);
+    let mut stack: Vec<Task> = (0..roots.len())
+        .rev()
+        .map(|i| Task::Ob {
+            ob: i as u32,
+            out: i,
+            depth: roots[i].1,
+            rebuild_at: REBUILD_DEPTH.max(roots[i].1),
+        })
+        .collect();
     while let Some(task) = stack.pop() {
         match task {
-            Task::Ob { ob: n, out, depth } => {
+            Task::Ob {
+                ob: n,
+                out,
+                depth,
+                rebuild_at,
+            } => {
                 let node = &tree.nodes[n as usize];
                 if leaf_prims[n as usize] > 0 {
                     scratch.clear();
-                    gather_prims(&tree, n, &mut scratch);
+                    gather_prims(&tree, n, &mut scratch, &mut gather_stack);
                     let b = f.leaf_bounds(&scratch, node.aabb());
                     f.emit_leaf(out, &mut scratch, b, depth);
-                } else if depth == REBUILD_DEPTH && height[n as usize] > MAX_DEPTH - REBUILD_DEPTH {
+                } else if depth == rebuild_at && height[n as usize] > MAX_DEPTH - depth {
                     // Too tall: gather the subtree's primitives and rebuild it balanced.
                     let mut prims = Vec::new();
-                    gather_prims(&tree, n, &mut prims);
+                    gather_prims(&tree, n, &mut prims, &mut gather_stack);
                     prims.sort_unstable();
                     prims.dedup();
                     rebuilt += 1;
@@ -397,11 +422,13 @@ fn flatten<'a>(
                         ob: node.first_index + 1,
                         out: j + 1,
                         depth: depth + 1,
+                        rebuild_at,
                     });
                     stack.push(Task::Ob {
                         ob: node.first_index,
                         out: j,
                         depth: depth + 1,
+                        rebuild_at,
                     });
                 }
             }
@@ -461,8 +488,13 @@ fn flatten<'a>(
 /// Inner boxes = union of children. Children always have larger indices than their parent,
 /// so one reverse sweep suffices. Index 1 is padding.
 fn refit(nodes: &mut [Bvh2Node]) {
+    refit_nodes(nodes, true);
+}
+
+/// [`refit`], skipping node 1 where it is padding.
+fn refit_nodes(nodes: &mut [Bvh2Node], padding_at_1: bool) {
     for i in (0..nodes.len()).rev() {
-        if i == 1 || nodes[i].is_leaf() {
+        if (padding_at_1 && i == 1) || nodes[i].is_leaf() {
             continue;
         }
         let c = nodes[i].left_or_first as usize;
@@ -546,7 +578,7 @@ pub(crate) fn build_flat(
     let (ob, fused_collapse) = obvhs_build(&ob_tris, &aabbs, config, &mut phases);
     drop(aabbs);
     clock = Instant::now();
-    let (f, rebuilt) = flatten(&ob, &ob_tris, fused_collapse);
+    let (f, rebuilt) = flatten(&ob, &ob_tris, fused_collapse, &[(0, 0)]);
     let Flattener {
         mut nodes,
         tris,
@@ -569,6 +601,421 @@ pub(crate) fn build_flat(
         tris,
         prim_ids,
         nodes: node_count,
+        leaves,
+        max_depth,
+        sah_cost: sah,
+        phases,
+        rebuilt_subtrees: rebuilt,
+    }
+}
+
+/// 63-bit Morton code of `p` in the box `lo + [0, 1]·1/inv_ext` (21 bits per axis).
+fn morton63(p: Vec3A, lo: Vec3A, inv_ext: Vec3A) -> u64 {
+    fn spread(x: u64) -> u64 {
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x001f_0000_0000_ffff;
+        x = (x | x << 16) & 0x001f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
+    }
+    let q = ((p - lo) * inv_ext).clamp(Vec3A::ZERO, Vec3A::ONE) * 2_097_151.0;
+    spread(q.x as u64) << 2 | spread(q.y as u64) << 1 | spread(q.z as u64)
+}
+
+/// Cuts `keys` (sorted, distinct) into ranges of at most `max` keys, in order: a range is
+/// split at the highest bit in which its first and last keys differ.
+fn chunk_ranges(keys: &[u64], max: usize) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut stack = vec![0..keys.len()];
+    while let Some(r) = stack.pop() {
+        if r.len() <= max {
+            out.push(r);
+            continue;
+        }
+        let bit = 63 - (keys[r.start] ^ keys[r.end - 1]).leading_zeros();
+        let split = r.start + keys[r.clone()].partition_point(|k| (k >> bit) & 1 == 0);
+        // Left last, so it is cut first and the ranges come out in order.
+        stack.push(split..r.end);
+        stack.push(r.start..split);
+    }
+    out
+}
+
+/// Depth in a chunk's obvhs tree of the subtrees ("pieces") that the top is built over: the
+/// chunk's own nodes above it are dropped, so the top of the final tree is built over all the
+/// chunks' pieces at once (and a large triangle near a chunk's root, a piece of its own, is
+/// placed among all of them, not only within its chunk).
+const PIECE_DEPTH: u32 = 6;
+
+/// The top of a chunked tree: its inner nodes (root at 0, padding at 1, children after their
+/// parent; the pieces' slots left empty) and where each piece's root goes, with its depth.
+struct Top {
+    nodes: Vec<Bvh2Node>,
+    slots: Vec<(usize, u32)>,
+}
+
+fn top_from_obvhs(ob: &ObBvh2, pieces: usize) -> Top {
+    let mut nodes = vec![Bvh2Node::default(); 2];
+    let mut slots = vec![(0usize, 0u32); pieces];
+    let mut stack = vec![(0u32, 0usize, 0u32)];
+    while let Some((n, out, depth)) = stack.pop() {
+        let node = &ob.nodes[n as usize];
+        if node.is_leaf() {
+            // One piece per leaf: the top tree is never collapsed.
+            slots[ob.primitive_indices[node.first_index as usize] as usize] = (out, depth);
+            continue;
+        }
+        let j = nodes.len();
+        nodes.extend([Bvh2Node::default(); 2]);
+        nodes[out].left_or_first = j as u32;
+        stack.push((node.first_index + 1, j + 1, depth + 1));
+        stack.push((node.first_index, j, depth + 1));
+    }
+    Top { nodes, slots }
+}
+
+/// A balanced top over the pieces in order, for the rare obvhs top too deep for the pieces
+/// to fit [`MAX_DEPTH`] below it.
+fn top_balanced(pieces: usize) -> Top {
+    let mut nodes = vec![Bvh2Node::default(); 2];
+    let mut slots = vec![(0usize, 0u32); pieces];
+    let mut stack = vec![(0..pieces, 0usize, 0u32)];
+    while let Some((r, out, depth)) = stack.pop() {
+        if r.len() == 1 {
+            slots[r.start] = (out, depth);
+            continue;
+        }
+        let mid = r.start + r.len() / 2;
+        let j = nodes.len();
+        nodes.extend([Bvh2Node::default(); 2]);
+        nodes[out].left_or_first = j as u32;
+        stack.push((mid..r.end, j + 1, depth + 1));
+        stack.push((r.start..mid, j, depth + 1));
+    }
+    Top { nodes, slots }
+}
+
+/// A chunk's obvhs tree (primitive indices already the original triangle indices) and its
+/// pieces: the nodes at [`PIECE_DEPTH`] and the leaves above it, left to right.
+struct ChunkTree {
+    ob: ObBvh2,
+    collapse: Option<LeafCollapse>,
+    pieces: Vec<u32>,
+}
+
+fn pieces_of(ob: &ObBvh2) -> Vec<u32> {
+    let mut pieces = Vec::new();
+    let mut stack = vec![(0u32, 0u32)];
+    while let Some((n, depth)) = stack.pop() {
+        let node = &ob.nodes[n as usize];
+        if node.is_leaf() || depth == PIECE_DEPTH {
+            pieces.push(n);
+        } else {
+            stack.push((node.first_index + 1, depth + 1));
+            stack.push((node.first_index, depth + 1));
+        }
+    }
+    pieces
+}
+
+/// SAH cost of a finished node array (see [`sah_cost`]), summed in fixed blocks so that the
+/// figure does not depend on the thread count.
+fn sah_cost_par(nodes: &[Bvh2Node]) -> f32 {
+    use rayon::prelude::*;
+    let root_area = node_area(&nodes[0]);
+    // As in `sah_cost`: all ratios 1 for a root of zero (or overflowing) area.
+    let inv = if root_area > 0.0 {
+        1.0 / root_area as f64
+    } else {
+        0.0
+    };
+    let block: Vec<f64> = nodes
+        .par_chunks(1 << 16)
+        .enumerate()
+        .map(|(b, ns)| {
+            let mut cost = 0.0f64;
+            for (i, n) in ns.iter().enumerate() {
+                if b == 0 && i == 1 {
+                    continue;
+                }
+                let rel = if inv > 0.0 {
+                    node_area(n) as f64 * inv
+                } else {
+                    1.0
+                };
+                cost += if n.is_leaf() {
+                    rel * n.count as f64
+                } else {
+                    rel
+                };
+            }
+            cost
+        })
+        .collect();
+    block.iter().sum::<f64>() as f32
+}
+
+/// Bits that hold any index below `n`.
+fn index_bits(n: usize) -> u32 {
+    (u64::BITS - (n as u64).leading_zeros()).max(1)
+}
+
+/// One sorted u64 per box: the Morton code of its centre (in the centres' bounds), its
+/// leading bits above the box's index ([`index_bits`]). The chunks need only this coarse
+/// order: obvhs sorts each chunk again by its own codes.
+fn morton_keys(aabbs: &[Aabb]) -> Vec<u64> {
+    use rayon::prelude::*;
+    let centres = aabbs
+        .par_chunks(1 << 14)
+        .map(|c| {
+            let mut b = Aabb::empty();
+            for a in c {
+                b.extend(a.center());
+            }
+            b
+        })
+        .reduce(Aabb::empty, |a, b| a.union(&b));
+    let ext = centres.max - centres.min;
+    let inv_ext = Vec3A::select(ext.cmpgt(Vec3A::ZERO), ext.recip(), Vec3A::ZERO);
+    let idx_bits = index_bits(aabbs.len());
+    let mut keys: Vec<u64> = aabbs
+        .par_iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let code = morton63(a.center(), centres.min, inv_ext) >> (idx_bits - 1);
+            code << idx_bits | i as u64
+        })
+        .collect();
+    keys.par_sort_unstable();
+    keys
+}
+
+/// Chunked build: Morton-sort the triangles and cut them into Morton-cell chunks of at most
+/// `max_chunk` (one chunk, obvhs' own tree, for at most `2·max_chunk`); build each chunk with obvhs (PLOC, reinsertion) in parallel; build the
+/// top with obvhs over all the chunks' pieces (their subtrees at [`PIECE_DEPTH`]) with
+/// reinsertion over all its nodes; flatten each chunk's pieces (leaf collapse, depth bound,
+/// refit) in parallel and copy them into place. Only the top's build, over one box per piece
+/// (about one per thousand triangles), is not spread over the threads. Not for spatial splits
+/// (`config.pre_split` is ignored).
+pub(crate) fn build_flat_chunked(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    config: BvhBuildParams,
+    max_chunk: usize,
+) -> Flat {
+    use rayon::prelude::*;
+    if triangles.is_empty() {
+        return build_flat(positions, triangles, config);
+    }
+    let max_chunk = max_chunk.max(1);
+    let config = BvhBuildParams {
+        pre_split: false,
+        ..config
+    };
+    let mut phases = Vec::new();
+    let mut clock = Instant::now();
+    let mut lap = |name: &'static str, phases: &mut Vec<(&'static str, f64)>| {
+        phases.push((name, clock.elapsed().as_secs_f64() * 1e3));
+        clock = Instant::now();
+    };
+    let (ob_tris, aabbs): (Vec<Triangle>, Vec<Aabb>) = triangles
+        .par_iter()
+        .map(|t| {
+            let tri = Triangle {
+                v0: positions[t[0] as usize].into(),
+                v1: positions[t[1] as usize].into(),
+                v2: positions[t[2] as usize].into(),
+            };
+            (tri, tri.aabb())
+        })
+        .unzip();
+    lap("triangles", &mut phases);
+    let chunks: Vec<ChunkTree> = if triangles.len() <= 2 * max_chunk {
+        // One chunk: obvhs over the triangles in their own order, one piece (its root).
+        let (ob, collapse) = obvhs_build(&[], &aabbs, config, &mut Vec::new());
+        vec![ChunkTree {
+            ob,
+            collapse,
+            pieces: vec![0],
+        }]
+    } else {
+        let keys = morton_keys(&aabbs);
+        let idx_mask = (1u64 << index_bits(aabbs.len())) - 1;
+        let ranges = chunk_ranges(&keys, max_chunk);
+        lap("sort", &mut phases);
+        ranges
+            .par_iter()
+            .map(|r| {
+                let keys = &keys[r.clone()];
+                let chunk_aabbs: Vec<Aabb> = keys
+                    .iter()
+                    .map(|k| aabbs[(k & idx_mask) as usize])
+                    .collect();
+                let (mut ob, collapse) = obvhs_build(&[], &chunk_aabbs, config, &mut Vec::new());
+                for p in ob.primitive_indices.iter_mut() {
+                    *p = (keys[*p as usize] & idx_mask) as u32;
+                }
+                let pieces = pieces_of(&ob);
+                ChunkTree {
+                    ob,
+                    collapse,
+                    pieces,
+                }
+            })
+            .collect()
+    };
+    drop(aabbs);
+    lap("chunks", &mut phases);
+    let piece_boxes: Vec<Aabb> = chunks
+        .iter()
+        .flat_map(|c| c.pieces.iter().map(|&n| *c.ob.nodes[n as usize].aabb()))
+        .collect();
+    let top = if piece_boxes.len() == 1 {
+        Top {
+            nodes: vec![Bvh2Node::default(); 2],
+            slots: vec![(0, 0)],
+        }
+    } else {
+        // Every top node is a reinsertion candidate: the top holds about one node per
+        // thousand triangles and decides most of the SAH cost.
+        let (top_ob, _) = obvhs_build(
+            &[],
+            &piece_boxes,
+            BvhBuildParams {
+                max_prims_per_leaf: 1,
+                reinsertion_batch_ratio: 1.0,
+                post_collapse_reinsertion_batch_ratio_multiplier: 0.0,
+                ..config
+            },
+            &mut Vec::new(),
+        );
+        let top = top_from_obvhs(&top_ob, piece_boxes.len());
+        // Deeper than this, a piece (at most `max_chunk` triangles, a balanced rebuild of
+        // fewer than log2(max_chunk) levels) might not fit MAX_DEPTH: then a balanced top.
+        let top_max_depth = MAX_DEPTH - (usize::BITS - (max_chunk - 1).leading_zeros()).max(1);
+        if top.slots.iter().any(|s| s.1 > top_max_depth) {
+            top_balanced(piece_boxes.len())
+        } else {
+            top
+        }
+    };
+    lap("top", &mut phases);
+    let mut first_piece = Vec::with_capacity(chunks.len());
+    let mut np = 0usize;
+    for c in &chunks {
+        first_piece.push(np);
+        np += c.pieces.len();
+    }
+    let flats: Vec<(Flattener<'_>, usize)> = chunks
+        .into_par_iter()
+        .enumerate()
+        .map(|(ci, c)| {
+            let roots: Vec<(u32, u32)> = c
+                .pieces
+                .iter()
+                .enumerate()
+                .map(|(i, &n)| (n, top.slots[first_piece[ci] + i].1))
+                .collect();
+            let (mut f, rebuilt) = flatten(&c.ob, &ob_tris, c.collapse, &roots);
+            drop(c);
+            // Node 1 is a piece's root here where the chunk has two pieces or more.
+            refit_nodes(&mut f.nodes, roots.len() < 2);
+            (f, rebuilt)
+        })
+        .collect();
+    lap("flatten", &mut phases);
+    // Chunk c's pairs (all its nodes but its pieces' roots) follow the top's nodes and the
+    // chunks before it; its triangles follow theirs; its pieces' roots go to their slots.
+    let top_len = top.nodes.len();
+    let root_block = |pieces: usize| pieces.div_ceil(2) * 2;
+    let pieces_in: Vec<usize> = (0..flats.len())
+        .map(|c| first_piece.get(c + 1).copied().unwrap_or(np) - first_piece[c])
+        .collect();
+    let mut node_base = Vec::with_capacity(flats.len());
+    let mut tri_base = Vec::with_capacity(flats.len());
+    let (mut nb, mut tb) = (top_len, 0usize);
+    for (c, (f, _)) in flats.iter().enumerate() {
+        node_base.push(nb);
+        tri_base.push(tb);
+        nb += f.nodes.len() - root_block(pieces_in[c]);
+        tb += f.tris.len();
+    }
+    let (node_total, tri_total) = (nb, tb);
+    debug_assert!(node_total.is_multiple_of(2));
+    let mut pairs: Vec<NodePair> = bytemuck::zeroed_vec(node_total / 2);
+    let mut tris: Vec<TriVerts> = bytemuck::zeroed_vec(tri_total);
+    let mut prim_ids: Vec<u32> = bytemuck::zeroed_vec(tri_total);
+    let nodes: &mut [Bvh2Node] = bytemuck::cast_slice_mut(&mut pairs);
+    let (top_out, mut rest) = nodes.split_at_mut(top_len);
+    top_out.copy_from_slice(&top.nodes);
+    let mut tris_rest: &mut [TriVerts] = &mut tris;
+    let mut ids_rest: &mut [u32] = &mut prim_ids;
+    let mut parts = Vec::with_capacity(flats.len());
+    for (c, (f, _)) in flats.iter().enumerate() {
+        let (n, r) = rest.split_at_mut(f.nodes.len() - root_block(pieces_in[c]));
+        rest = r;
+        let (t, tr) = tris_rest.split_at_mut(f.tris.len());
+        tris_rest = tr;
+        let (i, ir) = ids_rest.split_at_mut(f.tris.len());
+        ids_rest = ir;
+        parts.push((n, t, i));
+    }
+    let reloc = |n: &Bvh2Node, root_block: usize, node_base: usize, tri_base: usize| {
+        let mut m = *n;
+        if m.is_leaf() {
+            m.left_or_first += tri_base as u32;
+        } else {
+            m.left_or_first = (m.left_or_first as usize - root_block + node_base) as u32;
+        }
+        m
+    };
+    let roots: Vec<Vec<Bvh2Node>> = flats
+        .par_iter()
+        .zip(parts.into_par_iter())
+        .enumerate()
+        .map(|(c, ((f, _), (n, t, i)))| {
+            let rb = root_block(pieces_in[c]);
+            for (o, s) in n.iter_mut().zip(&f.nodes[rb..]) {
+                *o = reloc(s, rb, node_base[c], tri_base[c]);
+            }
+            t.copy_from_slice(&f.tris);
+            i.copy_from_slice(&f.prim_ids);
+            f.nodes[..pieces_in[c]]
+                .iter()
+                .map(|r| reloc(r, rb, node_base[c], tri_base[c]))
+                .collect()
+        })
+        .collect();
+    let mut is_slot = vec![false; top_len];
+    for (root, &(slot, _)) in roots.iter().flatten().zip(&top.slots) {
+        nodes[slot] = *root;
+        is_slot[slot] = true;
+    }
+    // The top's inner nodes from the pieces' roots up (children follow their parent).
+    for i in (0..top_len).rev() {
+        if i == 1 || is_slot[i] {
+            continue;
+        }
+        let c = nodes[i].left_or_first as usize;
+        let (a, b) = (nodes[c], nodes[c + 1]);
+        for k in 0..3 {
+            nodes[i].min[k] = a.min[k].min(b.min[k]);
+            nodes[i].max[k] = a.max[k].max(b.max[k]);
+        }
+    }
+    let sah = sah_cost_par(nodes);
+    let leaves = flats.iter().map(|(f, _)| f.leaves).sum();
+    let max_depth = flats.iter().map(|(f, _)| f.max_depth).max().unwrap_or(0);
+    let rebuilt = flats.iter().map(|(_, r)| r).sum();
+    drop(flats);
+    lap("assemble", &mut phases);
+    Flat {
+        pairs,
+        tris,
+        prim_ids,
+        nodes: node_total - 1,
         leaves,
         max_depth,
         sah_cost: sah,

@@ -46,6 +46,27 @@ impl Bvh2Quality {
     }
 }
 
+/// How the tree over the triangles is made (both flatten into the same [`layout`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bvh2Builder {
+    /// obvhs over all the triangles at once (PLOC, reinsertion, leaf collapse), flattened in
+    /// one walk. Parts of obvhs' PLOC and reinsertion and the whole flattening run on one
+    /// thread.
+    Ploc,
+    /// The triangles Morton-sorted and cut into Morton-cell chunks of at most `max_chunk`,
+    /// each built by obvhs and flattened on its own thread, under a top built by obvhs over
+    /// the chunks' upper subtrees ([`build::build_flat_chunked`]). A mesh of at most
+    /// `2·max_chunk` triangles is one chunk: the tree of [`Bvh2Builder::Ploc`]. For spatial
+    /// splits (`Bvh2Quality::High`) it is [`Bvh2Builder::Ploc`].
+    Chunked { max_chunk: usize },
+}
+
+impl Bvh2Builder {
+    /// The default: chunks of at most 2^18 triangles, so meshes of up to 2^19 (the
+    /// Conference room, the dragon) keep obvhs' tree and larger ones spread over the threads.
+    pub const CHUNKED: Bvh2Builder = Bvh2Builder::Chunked { max_chunk: 1 << 18 };
+}
+
 /// A flattened BVH2 (see [`layout`] for the conventions of `nodes()` and `tris()`).
 pub struct Bvh2 {
     pairs: Vec<NodePair>,
@@ -77,26 +98,47 @@ impl Bvh2 {
         triangles: &[[u32; 3]],
         user: crate::AccelUse,
     ) -> Result<Bvh2, AccelError> {
-        let name = match quality {
-            Bvh2Quality::Fast => "bvh2",
-            Bvh2Quality::High => "bvh2-hq",
-        };
-        Self::build_with_params_for(name, quality.params(), positions, triangles, user)
+        Self::build_with(Bvh2Builder::CHUNKED, quality, positions, triangles, user)
     }
 
-    /// Build with explicit obvhs parameters (for experiments); `name` goes to the stats.
+    /// Validate the input and build with `builder` for `user`.
+    pub fn build_with(
+        builder: Bvh2Builder,
+        quality: Bvh2Quality,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        user: crate::AccelUse,
+    ) -> Result<Bvh2, AccelError> {
+        let (name, builder) = match (quality, builder) {
+            (Bvh2Quality::Fast, b @ Bvh2Builder::Chunked { .. }) => ("bvh2", b),
+            (Bvh2Quality::Fast, Bvh2Builder::Ploc) => ("bvh2-ploc", Bvh2Builder::Ploc),
+            (Bvh2Quality::High, _) => ("bvh2-hq", Bvh2Builder::Ploc),
+        };
+        Self::build_with_params_for(name, quality.params(), builder, positions, triangles, user)
+    }
+
+    /// Build with explicit obvhs parameters (for experiments) by [`Bvh2Builder::Ploc`];
+    /// `name` goes to the stats.
     pub fn build_with_params(
         name: &str,
         params: BvhBuildParams,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
     ) -> Result<Bvh2, AccelError> {
-        Self::build_with_params_for(name, params, positions, triangles, crate::AccelUse::Cpu)
+        Self::build_with_params_for(
+            name,
+            params,
+            Bvh2Builder::Ploc,
+            positions,
+            triangles,
+            crate::AccelUse::Cpu,
+        )
     }
 
     fn build_with_params_for(
         name: &str,
         params: BvhBuildParams,
+        builder: Bvh2Builder,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
         user: crate::AccelUse,
@@ -104,7 +146,12 @@ impl Bvh2 {
         let t0 = Instant::now();
         validate_input(positions, triangles)?;
         let mut phases = vec![("validate", t0.elapsed().as_secs_f64() * 1e3)];
-        let flat = build::build_flat(positions, triangles, params);
+        let flat = match builder {
+            Bvh2Builder::Chunked { max_chunk } if !params.pre_split => {
+                build::build_flat_chunked(positions, triangles, params, max_chunk)
+            }
+            _ => build::build_flat(positions, triangles, params),
+        };
         phases.extend_from_slice(&flat.phases);
         let t_wide = Instant::now();
         let wide = match user {

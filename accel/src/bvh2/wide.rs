@@ -135,74 +135,172 @@ fn area(n: &Bvh2Node) -> f32 {
     d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 }
 
+/// Below this many binary nodes the collapse runs on one thread.
+const PARALLEL_NODES: usize = 1 << 16;
+/// The parallel collapse opens the top breadth-first until this many subtrees are pending,
+/// then collapses those on their own threads (a fixed count, so the layout does not depend
+/// on the thread count).
+const PARALLEL_SUBTREES: usize = 256;
+
+/// Makes the 4-wide node of binary inner node `bin`: its leaves' triangles go to `blocks`,
+/// each inner child gets an empty slot in `out` and is passed to `inner` with it.
+fn open_node(
+    nodes: &[Bvh2Node],
+    tris: &[TriVerts],
+    bin: u32,
+    out: &mut Vec<Node4>,
+    blocks: &mut Vec<Tri4>,
+    mut inner: impl FnMut(u32, usize),
+) -> Node4 {
+    let n = &nodes[bin as usize];
+    let mut kids = [n.left_or_first, n.left_or_first + 1, 0, 0];
+    let mut len = 2usize;
+    while len < 4 {
+        // The inner child of largest area, the last of equals.
+        let mut best: Option<usize> = None;
+        for (i, &k) in kids[..len].iter().enumerate() {
+            let kn = &nodes[k as usize];
+            if kn.count != 0 {
+                continue;
+            }
+            if best.is_none_or(|b| area(kn).total_cmp(&area(&nodes[kids[b] as usize])).is_ge()) {
+                best = Some(i);
+            }
+        }
+        let Some(i) = best else { break };
+        let c = nodes[kids[i] as usize].left_or_first;
+        // Replace kid i by its two children, in place.
+        kids.copy_within(i + 1..len, i + 2);
+        kids[i] = c;
+        kids[i + 1] = c + 1;
+        len += 1;
+    }
+    let kids = &kids[..len];
+    let mut node = Node4::zeroed();
+    for lane in 0..4 {
+        if lane < kids.len() {
+            let k = &nodes[kids[lane] as usize];
+            node.bounds[0][lane] = k.min[0];
+            node.bounds[1][lane] = k.max[0];
+            node.bounds[2][lane] = k.min[1];
+            node.bounds[3][lane] = k.max[1];
+            node.bounds[4][lane] = k.min[2];
+            node.bounds[5][lane] = k.max[2];
+            if k.count == 0 {
+                let idx = out.len();
+                out.push(Node4::zeroed());
+                node.child[lane] = idx as u32;
+                node.count[lane] = 0;
+                inner(kids[lane], idx);
+            } else {
+                let (f, c) = (k.left_or_first as usize, k.count as usize);
+                node.child[lane] = push_blocks(blocks, &tris[f..f + c]);
+                node.count[lane] = k.count;
+            }
+        } else {
+            // Unused lane: any box (it is masked out), no reference.
+            node.child[lane] = 0;
+            node.count[lane] = EMPTY;
+        }
+    }
+    node
+}
+
+/// Collapses the subtree of binary inner node `root` depth-first; its 4-wide root is node 0.
+fn collapse_subtree(nodes: &[Bvh2Node], tris: &[TriVerts], root: u32) -> Wide {
+    let mut blocks: Vec<Tri4> = Vec::new();
+    let mut out: Vec<Node4> = vec![Node4::zeroed()];
+    // (binary inner node, output slot)
+    let mut stack: Vec<(u32, usize)> = vec![(root, 0)];
+    while let Some((bin, slot)) = stack.pop() {
+        let node = open_node(nodes, tris, bin, &mut out, &mut blocks, |k, idx| {
+            stack.push((k, idx))
+        });
+        out[slot] = node;
+    }
+    Wide { nodes: out, blocks }
+}
+
 /// Collapse the binary nodes (root inner) into 4-wide nodes (node 0 is the root) and copy
-/// the leaves' triangles into SoA blocks.
+/// the leaves' triangles into SoA blocks. Large trees: the top is opened breadth-first and
+/// the subtrees below it are collapsed in parallel, then appended in order.
 pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
+    use rayon::prelude::*;
     if nodes.is_empty() || nodes[0].count != 0 {
         return Wide {
             nodes: Vec::new(),
             blocks: Vec::new(),
         };
     }
-    let mut blocks: Vec<Tri4> = Vec::with_capacity(tris.len() / 3 + 1);
-    let mut out: Vec<Node4> = Vec::with_capacity(nodes.len() / 3 + 1);
-    out.push(Node4::zeroed());
-    // (binary inner node, output slot)
-    let mut stack: Vec<(u32, usize)> = vec![(0, 0)];
-    while let Some((bin, slot)) = stack.pop() {
-        let n = &nodes[bin as usize];
-        let mut kids = [n.left_or_first, n.left_or_first + 1, 0, 0];
-        let mut len = 2usize;
-        while len < 4 {
-            // The inner child of largest area, the last of equals.
-            let mut best: Option<usize> = None;
-            for (i, &k) in kids[..len].iter().enumerate() {
-                let kn = &nodes[k as usize];
-                if kn.count != 0 {
-                    continue;
-                }
-                if best.is_none_or(|b| area(kn).total_cmp(&area(&nodes[kids[b] as usize])).is_ge())
-                {
-                    best = Some(i);
-                }
-            }
-            let Some(i) = best else { break };
-            let c = nodes[kids[i] as usize].left_or_first;
-            // Replace kid i by its two children, in place.
-            kids.copy_within(i + 1..len, i + 2);
-            kids[i] = c;
-            kids[i + 1] = c + 1;
-            len += 1;
-        }
-        let kids = &kids[..len];
-        let mut node = Node4::zeroed();
-        for lane in 0..4 {
-            if lane < kids.len() {
-                let k = &nodes[kids[lane] as usize];
-                node.bounds[0][lane] = k.min[0];
-                node.bounds[1][lane] = k.max[0];
-                node.bounds[2][lane] = k.min[1];
-                node.bounds[3][lane] = k.max[1];
-                node.bounds[4][lane] = k.min[2];
-                node.bounds[5][lane] = k.max[2];
-                if k.count == 0 {
-                    let idx = out.len();
-                    out.push(Node4::zeroed());
-                    node.child[lane] = idx as u32;
-                    node.count[lane] = 0;
-                    stack.push((kids[lane], idx));
-                } else {
-                    let (f, c) = (k.left_or_first as usize, k.count as usize);
-                    node.child[lane] = push_blocks(&mut blocks, &tris[f..f + c]);
-                    node.count[lane] = k.count;
-                }
-            } else {
-                // Unused lane: any box (it is masked out), no reference.
-                node.child[lane] = 0;
-                node.count[lane] = EMPTY;
-            }
-        }
+    if nodes.len() < PARALLEL_NODES {
+        return collapse_subtree(nodes, tris, 0);
+    }
+    let mut blocks: Vec<Tri4> = Vec::new();
+    let mut out: Vec<Node4> = vec![Node4::zeroed()];
+    let mut pending: std::collections::VecDeque<(u32, usize)> = [(0u32, 0usize)].into();
+    while pending.len() < PARALLEL_SUBTREES {
+        let Some((bin, slot)) = pending.pop_front() else {
+            break;
+        };
+        let node = open_node(nodes, tris, bin, &mut out, &mut blocks, |k, idx| {
+            pending.push_back((k, idx))
+        });
         out[slot] = node;
+    }
+    let pending: Vec<(u32, usize)> = pending.into();
+    let subs: Vec<Wide> = pending
+        .par_iter()
+        .map(|&(bin, _)| collapse_subtree(nodes, tris, bin))
+        .collect();
+    // Subtree s: its root goes to its slot, its other nodes after the top's and the earlier
+    // subtrees', its blocks after theirs.
+    let mut node_base = Vec::with_capacity(subs.len());
+    let mut block_base = Vec::with_capacity(subs.len());
+    let (mut nb, mut bb) = (out.len(), blocks.len());
+    for w in &subs {
+        node_base.push(nb);
+        block_base.push(bb);
+        nb += w.nodes.len() - 1;
+        bb += w.blocks.len();
+    }
+    let top_nodes = out.len();
+    out.resize(nb, Node4::zeroed());
+    blocks.resize(bb, Tri4::zeroed());
+    let reloc = |n: &Node4, node_base: usize, block_base: usize| -> Node4 {
+        let mut m = *n;
+        for lane in 0..4 {
+            match m.count[lane] {
+                EMPTY => {}
+                0 => m.child[lane] = (m.child[lane] as usize - 1 + node_base) as u32,
+                _ => m.child[lane] += block_base as u32,
+            }
+        }
+        m
+    };
+    let (top_out, mut rest) = out.split_at_mut(top_nodes);
+    let mut blocks_rest = &mut blocks[block_base.first().copied().unwrap_or(bb)..];
+    let mut parts = Vec::with_capacity(subs.len());
+    for w in &subs {
+        let (n, r) = rest.split_at_mut(w.nodes.len() - 1);
+        rest = r;
+        let (b, br) = blocks_rest.split_at_mut(w.blocks.len());
+        blocks_rest = br;
+        parts.push((n, b));
+    }
+    let roots: Vec<Node4> = subs
+        .par_iter()
+        .zip(parts.into_par_iter())
+        .enumerate()
+        .map(|(s, (w, (n, b)))| {
+            for (o, src) in n.iter_mut().zip(&w.nodes[1..]) {
+                *o = reloc(src, node_base[s], block_base[s]);
+            }
+            b.copy_from_slice(&w.blocks);
+            reloc(&w.nodes[0], node_base[s], block_base[s])
+        })
+        .collect();
+    for (root, &(_, slot)) in roots.iter().zip(&pending) {
+        top_out[slot] = *root;
     }
     Wide { nodes: out, blocks }
 }
