@@ -122,6 +122,7 @@ impl AccelKind {
         &[
             AccelKind::Bvh2Fast,
             AccelKind::Bvh2Hq,
+            AccelKind::Bvh2Ploc,
             AccelKind::Brute,
             AccelKind::KdTree,
             AccelKind::KdTreeClip,

@@ -21,7 +21,6 @@ fn run_scene(mesh: &Mesh, extra_rays: Vec<Ray>, seed: u64) {
     let builds = AccelKind::all()
         .iter()
         .map(|&k| (k, AccelUse::Cpu))
-        .chain([AccelKind::Bvh2Ploc].map(|k| (k, AccelUse::Cpu)))
         .chain([AccelKind::Bvh2Fast, AccelKind::Bvh2Hq].map(|k| (k, AccelUse::Gpu)));
     for (kind, user) in builds {
         let accel = build_accel_for(kind, &mesh.positions, &mesh.triangles, user).unwrap();

@@ -649,6 +649,10 @@ fn chunk_ranges(keys: &[u64], max: usize) -> Vec<std::ops::Range<usize>> {
 /// placed among all of them, not only within its chunk).
 const PIECE_DEPTH: u32 = 6;
 
+/// The largest reinsertion batch of the chunked build's top (obvhs' first batch; the
+/// later ones shrink).
+const TOP_REINSERTION: usize = 2048;
+
 /// The top of a chunked tree: its inner nodes (root at 0, padding at 1, children after their
 /// parent; the pieces' slots left empty) and where each piece's root goes, with its depth.
 struct Top {
@@ -878,14 +882,16 @@ pub(crate) fn build_flat_chunked(
             slots: vec![(0, 0)],
         }
     } else {
-        // Every top node is a reinsertion candidate: the top holds about one node per
-        // thousand triangles and decides most of the SAH cost.
+        // Reinsertion batches of up to TOP_REINSERTION nodes: all of a small top's (it
+        // decides most of the SAH cost), a bounded share of a big one's (each candidate's
+        // search may visit the whole top).
+        let top_nodes = 2 * piece_boxes.len() - 1;
         let (top_ob, _) = obvhs_build(
             &[],
             &piece_boxes,
             BvhBuildParams {
                 max_prims_per_leaf: 1,
-                reinsertion_batch_ratio: 1.0,
+                reinsertion_batch_ratio: (TOP_REINSERTION as f32 / top_nodes as f32).min(1.0),
                 post_collapse_reinsertion_batch_ratio_multiplier: 0.0,
                 ..config
             },

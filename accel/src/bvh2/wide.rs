@@ -225,6 +225,17 @@ fn collapse_subtree(nodes: &[Bvh2Node], tris: &[TriVerts], root: u32) -> Wide {
 /// the leaves' triangles into SoA blocks. Large trees: the top is opened breadth-first and
 /// the subtrees below it are collapsed in parallel, then appended in order.
 pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
+    collapse_with(nodes, tris, PARALLEL_NODES, PARALLEL_SUBTREES)
+}
+
+/// [`collapse`] with its thresholds: serial below `parallel_nodes` binary nodes, else
+/// `subtrees` subtrees collapsed in parallel.
+fn collapse_with(
+    nodes: &[Bvh2Node],
+    tris: &[TriVerts],
+    parallel_nodes: usize,
+    subtrees: usize,
+) -> Wide {
     use rayon::prelude::*;
     if nodes.is_empty() || nodes[0].count != 0 {
         return Wide {
@@ -232,13 +243,13 @@ pub(crate) fn collapse(nodes: &[Bvh2Node], tris: &[TriVerts]) -> Wide {
             blocks: Vec::new(),
         };
     }
-    if nodes.len() < PARALLEL_NODES {
+    if nodes.len() < parallel_nodes {
         return collapse_subtree(nodes, tris, 0);
     }
     let mut blocks: Vec<Tri4> = Vec::new();
     let mut out: Vec<Node4> = vec![Node4::zeroed()];
     let mut pending: std::collections::VecDeque<(u32, usize)> = [(0u32, 0usize)].into();
-    while pending.len() < PARALLEL_SUBTREES {
+    while pending.len() < subtrees {
         let Some((bin, slot)) = pending.pop_front() else {
             break;
         };
@@ -830,4 +841,63 @@ pub(crate) fn traverse4_dispatch<const ANY: bool, const COUNT: bool>(
         }
     }
     traverse4::<ANY, COUNT>(view, ray, counters)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Bvh2, Bvh2Quality, Vec3};
+
+    /// The parallel collapse (its top opened breadth-first, the subtrees appended) lays the
+    /// nodes out differently from the serial one but holds the same nodes: every ray gets
+    /// the same hit from both.
+    #[test]
+    fn parallel_collapse_gives_the_serial_hits() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        for i in 0..6000u32 {
+            let c = Vec3::new(next(), next(), next()) * 10.0;
+            for _ in 0..3 {
+                positions.push(c + Vec3::new(next(), next(), next()) * 0.3);
+            }
+            triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        let bvh = Bvh2::build(Bvh2Quality::Fast, &positions, &triangles).unwrap();
+        let (nodes, tris) = (bvh.nodes(), bvh.tris());
+        let serial = collapse_with(nodes, tris, usize::MAX, 1);
+        let parallel = collapse_with(nodes, tris, 0, 16);
+        assert_eq!(serial.nodes.len(), parallel.nodes.len());
+        assert_eq!(serial.blocks.len(), parallel.blocks.len());
+        fn view(w: &Wide, scene_abs_max: f32) -> View4<'_> {
+            View4 {
+                nodes: &w.nodes,
+                blocks: &w.blocks,
+                scene_abs_max,
+            }
+        }
+        let m = bvh.scene_abs_max();
+        let (vs, vp) = (view(&serial, m), view(&parallel, m));
+        let mut hits = 0;
+        for _ in 0..4000 {
+            let o = Vec3::new(next(), next(), next()) * 12.0 - 1.0;
+            let d = Vec3::new(next(), next(), next()) * 2.0 - 1.0;
+            let ray = Ray::new(o, d);
+            let mut c = TraversalCounters::default();
+            let a = traverse4_dispatch::<false, false>(&vs, &ray, &mut c);
+            let b = traverse4_dispatch::<false, false>(&vp, &ray, &mut c);
+            assert_eq!(a, b, "{ray:?}");
+            let oa = traverse4_dispatch::<true, false>(&vs, &ray, &mut c).is_hit();
+            let ob = traverse4_dispatch::<true, false>(&vp, &ray, &mut c).is_hit();
+            assert_eq!(oa, ob, "{ray:?}");
+            hits += a.is_hit() as usize;
+        }
+        assert!(hits > 100, "{hits} hits");
+    }
 }
