@@ -1,6 +1,9 @@
 //! BVH2 construction: obvhs (PLOC + reinsertion + leaf collapse, optional spatial pre-splits)
 //! builds the tree, then we flatten it into our layout ([`super::layout`]) with recomputed,
-//! conservative boxes and a bounded depth.
+//! conservative boxes and a bounded depth. [`build_flat`] hands obvhs all triangles at once;
+//! [`build_flat_chunked`] hands it Morton chunks and the top over them, so that every phase
+//! but the top's build runs on all threads (obvhs' PLOC merge pass and reinsertion are partly
+//! serial within one tree).
 
 use std::time::Instant;
 
@@ -797,12 +800,13 @@ fn morton_keys(aabbs: &[Aabb]) -> Vec<u64> {
 }
 
 /// Chunked build: Morton-sort the triangles and cut them into Morton-cell chunks of at most
-/// `max_chunk` (one chunk, obvhs' own tree, for at most `2·max_chunk`); build each chunk with obvhs (PLOC, reinsertion) in parallel; build the
-/// top with obvhs over all the chunks' pieces (their subtrees at [`PIECE_DEPTH`]) with
-/// reinsertion over all its nodes; flatten each chunk's pieces (leaf collapse, depth bound,
-/// refit) in parallel and copy them into place. Only the top's build, over one box per piece
-/// (about one per thousand triangles), is not spread over the threads. Not for spatial splits
-/// (`config.pre_split` is ignored).
+/// `max_chunk` (one chunk, obvhs' own tree, for at most `2·max_chunk`); build each chunk with
+/// obvhs (PLOC, reinsertion) in parallel; build the top with obvhs over all the chunks' pieces
+/// (their subtrees at [`PIECE_DEPTH`]), reinsertion batches of up to [`TOP_REINSERTION`] of
+/// its nodes; flatten each chunk's pieces (leaf collapse, depth bound, refit) in parallel and
+/// copy them into place. Only the top's build, over one box per piece (about one per thousand
+/// triangles), is not spread over the threads. Not for spatial splits (`config.pre_split` is
+/// ignored).
 pub(crate) fn build_flat_chunked(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
