@@ -631,7 +631,8 @@ fn morton63(p: Vec3A, lo: Vec3A, inv_ext: Vec3A) -> u64 {
 /// split at the highest bit in which its first and last keys differ.
 fn chunk_ranges(keys: &[u64], max: usize) -> Vec<std::ops::Range<usize>> {
     let mut out = Vec::new();
-    let mut stack = vec![0..keys.len()];
+    let mut stack: Vec<std::ops::Range<usize>> = Vec::with_capacity(64);
+    stack.push(0..keys.len());
     while let Some(r) = stack.pop() {
         if r.len() <= max {
             out.push(r);
