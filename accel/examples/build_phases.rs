@@ -3,8 +3,10 @@
 //! fastest total and the process's CPU seconds per build (all threads: on a machine shared
 //! with other work, the figure that other processes inflate least). MESH is an OBJ path or
 //! `sphere:N` (a noisy cube-sphere of about N triangles, like `rayflow study build`'s).
-//! BUILDER is `chunked` (the default) or `ploc` ([`rayflow_accel::Bvh2Builder`]).
-//! `cargo run --release -p rayflow-accel --example build_phases -- [MESH] [RUNS] [BUILDER]`
+//! MESH may also be `field:N` (`stress:big`'s shape: spheres of 80 triangles on a grid over a
+//! ground quad, under a light quad). BUILDER is `chunked` (the default; MAX_CHUNK its chunk
+//! size) or `ploc` ([`rayflow_accel::Bvh2Builder`]).
+//! `cargo run --release -p rayflow-accel --example build_phases -- [MESH] [RUNS] [BUILDER [MAX_CHUNK]]`
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -29,6 +31,58 @@ fn process_cpu_seconds() -> f64 {
     } else {
         f64::NAN
     }
+}
+
+/// `stress:big`'s shape: about N triangles as spheres of 80 (8×6 segments; radius 0.5 to
+/// 1.4) on a jittered grid of spacing 3 over a ground quad, under a light quad as large.
+fn sphere_field(n: usize) -> common::Mesh {
+    let count = ((n - 4) / 80).max(1);
+    let side = (count as f64).sqrt().ceil() as usize;
+    let extent = side as f32 * 3.0;
+    let mut mesh = common::Mesh {
+        name: format!("field:{n}"),
+        ..Default::default()
+    };
+    let (lo, hi) = (-10.0, extent + 10.0);
+    for y in [0.0, 0.25 * extent + 40.0] {
+        let q = [
+            Vec3::new(lo, y, lo),
+            Vec3::new(hi, y, lo),
+            Vec3::new(hi, y, hi),
+            Vec3::new(lo, y, hi),
+        ];
+        mesh.push_tri(q[0], q[1], q[2]);
+        mesh.push_tri(q[0], q[2], q[3]);
+    }
+    let mut rng = common::Rng::new(14);
+    for k in 0..count {
+        let (i, j) = (k % side, k / side);
+        let r = rng.range(0.5, 1.4);
+        let c = Vec3::new(
+            (i as f32 + 0.5) * 3.0 + rng.range(-0.05, 0.05),
+            r + 0.01,
+            (j as f32 + 0.5) * 3.0 + rng.range(-0.05, 0.05),
+        );
+        let p = |a: usize, b: usize| {
+            let (th, ph) = (
+                std::f32::consts::PI * a as f32 / 6.0,
+                std::f32::consts::TAU * b as f32 / 8.0,
+            );
+            c + r * Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin())
+        };
+        for a in 0..6 {
+            for b in 0..8 {
+                let (p00, p01, p10, p11) = (p(a, b), p(a, b + 1), p(a + 1, b), p(a + 1, b + 1));
+                if a > 0 {
+                    mesh.push_tri(p00, p10, p01);
+                }
+                if a < 5 {
+                    mesh.push_tri(p01, p10, p11);
+                }
+            }
+        }
+    }
+    mesh
 }
 
 /// A closed, noisy cube-sphere of 12·m² triangles, m = round(sqrt(target / 12)).
@@ -76,6 +130,7 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let arg = args.next();
     let sphere = arg.as_deref().and_then(|a| a.strip_prefix("sphere:"));
+    let field = arg.as_deref().and_then(|a| a.strip_prefix("field:"));
     let path = arg.as_deref().map(PathBuf::from).unwrap_or_else(|| {
         PathBuf::from(common::WORKSPACE).join("../shared/scenes/conference/conference.obj.gz")
     });
@@ -90,27 +145,41 @@ fn main() {
         None => 7,
     };
     let builder = match args.next().as_deref() {
-        None | Some("chunked") => Bvh2Builder::CHUNKED,
+        None | Some("chunked") => match args.next().map(|c| c.parse::<usize>()) {
+            None => Bvh2Builder::CHUNKED,
+            Some(Ok(max_chunk)) if max_chunk > 0 => Bvh2Builder::Chunked { max_chunk },
+            Some(_) => {
+                eprintln!("MAX_CHUNK must be a positive integer");
+                std::process::exit(2);
+            }
+        },
         Some("ploc") => Bvh2Builder::Ploc,
         Some(b) => {
             eprintln!("BUILDER is chunked or ploc, not '{b}'");
             std::process::exit(2);
         }
     };
-    let mesh = match sphere {
-        Some(n) => match n.parse::<usize>() {
-            Ok(n) if n >= 12 => noisy_sphere(n),
-            _ => {
-                eprintln!("sphere:N needs N >= 12, not '{n}'");
-                std::process::exit(2);
-            }
-        },
-        None => match common::load_obj(&path) {
-            Some(m) => m,
-            None => {
-                eprintln!("cannot read {}", path.display());
-                std::process::exit(2);
-            }
+    let mesh = match field.map(|n| n.parse::<usize>()) {
+        Some(Ok(n)) if n >= 100 => sphere_field(n),
+        Some(_) => {
+            eprintln!("field:N needs N >= 100");
+            std::process::exit(2);
+        }
+        None => match sphere {
+            Some(n) => match n.parse::<usize>() {
+                Ok(n) if n >= 12 => noisy_sphere(n),
+                _ => {
+                    eprintln!("sphere:N needs N >= 12, not '{n}'");
+                    std::process::exit(2);
+                }
+            },
+            None => match common::load_obj(&path) {
+                Some(m) => m,
+                None => {
+                    eprintln!("cannot read {}", path.display());
+                    std::process::exit(2);
+                }
+            },
         },
     };
     println!(

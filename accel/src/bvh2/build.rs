@@ -60,6 +60,7 @@ fn obvhs_build(
     tris: &[Triangle],
     aabbs: &[Aabb],
     config: BvhBuildParams,
+    cubic: bool,
     phases: &mut Vec<(&'static str, f64)>,
 ) -> (ObBvh2, Option<LeafCollapse>) {
     let mut clock = Instant::now();
@@ -89,6 +90,8 @@ fn obvhs_build(
             config.sort_precision,
             config.search_depth_threshold,
         )
+    } else if cubic {
+        ploc_cubic(aabbs, &config)
     } else {
         PlocBuilder::with_capacity(aabbs.len()).build(
             config.ploc_search_distance,
@@ -124,6 +127,46 @@ fn obvhs_build(
     reinsertion.run(&mut bvh2, post_ratio, None);
     lap("reinsert2", phases);
     (bvh2, None)
+}
+
+/// obvhs' PLOC over `aabbs` (no splits) with its Morton codes taken in the cube around their
+/// bounds. obvhs' own `build` scales each axis to its extent, so on a flat set (a chunk of a
+/// field of objects on a ground) the short axis weighs as much as the long ones and the
+/// Morton order, which PLOC's neighbour search follows, strings far-apart triangles together.
+fn ploc_cubic(aabbs: &[Aabb], config: &BvhBuildParams) -> ObBvh2 {
+    use obvhs::ploc::PlocSearchDistance as D;
+    let n = aabbs.len();
+    let mut bvh = ObBvh2::zeroed(n);
+    bvh.reset_for_reuse(n, Some((0..n as u32).collect()));
+    let mut b = PlocBuilder::with_capacity(n);
+    let mut total = Aabb::empty();
+    b.current_nodes.clear();
+    b.current_nodes
+        .extend(aabbs.iter().enumerate().map(|(i, a)| {
+            total = total.union(a);
+            ObNode::new(*a, 1, i as u32)
+        }));
+    let half = (total.max - total.min).max_element() * 0.5;
+    let half = if half > 0.0 && half.is_finite() {
+        half
+    } else {
+        1.0
+    };
+    let c = total.center();
+    let cube = Aabb {
+        min: c - Vec3A::splat(half),
+        max: c + Vec3A::splat(half),
+    };
+    let (sp, sdt) = (config.sort_precision, config.search_depth_threshold);
+    match config.ploc_search_distance {
+        D::Minimum => b.build_ploc_from_leaves::<1, false>(&mut bvh, cube, sp, sdt),
+        D::VeryLow => b.build_ploc_from_leaves::<2, false>(&mut bvh, cube, sp, sdt),
+        D::Low => b.build_ploc_from_leaves::<6, false>(&mut bvh, cube, sp, sdt),
+        D::Medium => b.build_ploc_from_leaves::<14, false>(&mut bvh, cube, sp, sdt),
+        D::High => b.build_ploc_from_leaves::<24, false>(&mut bvh, cube, sp, sdt),
+        D::VeryHigh => b.build_ploc_from_leaves::<32, false>(&mut bvh, cube, sp, sdt),
+    }
+    bvh
 }
 
 /// The obvhs tree's nodes under the given roots (the roots first, in order) laid out in the
@@ -578,7 +621,7 @@ pub(crate) fn build_flat(
         })
         .unzip();
     phases.push(("triangles", clock.elapsed().as_secs_f64() * 1e3));
-    let (ob, fused_collapse) = obvhs_build(&ob_tris, &aabbs, config, &mut phases);
+    let (ob, fused_collapse) = obvhs_build(&ob_tris, &aabbs, config, false, &mut phases);
     drop(aabbs);
     clock = Instant::now();
     let (f, rebuilt) = flatten(&ob, &ob_tris, fused_collapse, &[(0, 0)]);
@@ -648,10 +691,11 @@ fn chunk_ranges(keys: &[u64], max: usize) -> Vec<std::ops::Range<usize>> {
 }
 
 /// Depth in a chunk's obvhs tree of the subtrees ("pieces") that the top is built over: the
-/// chunk's own nodes above it are dropped, so the top of the final tree is built over all the
-/// chunks' pieces at once (and a large triangle near a chunk's root, a piece of its own, is
-/// placed among all of them, not only within its chunk).
-const PIECE_DEPTH: u32 = 6;
+/// chunk's root is dropped, so a large triangle merged last in its chunk (a ground quad) is a
+/// piece of its own, placed among all the chunks' halves rather than stretching its chunk's
+/// root. (Depth 1 against 0, 3, 6 and 10 on `stress:big`'s shape at 2 M triangles: SAH 30.1
+/// against 30.5, 30.9, 31.0 and 32.1; on the noisy sphere at 4 M about equal.)
+const PIECE_DEPTH: u32 = 1;
 
 /// The largest reinsertion batch of the chunked build's top (obvhs' first batch; the
 /// later ones shrink).
@@ -770,9 +814,9 @@ fn index_bits(n: usize) -> u32 {
     (u64::BITS - (n as u64).leading_zeros()).max(1)
 }
 
-/// One sorted u64 per box: the Morton code of its centre (in the centres' bounds), its
-/// leading bits above the box's index ([`index_bits`]). The chunks need only this coarse
-/// order: obvhs sorts each chunk again by its own codes.
+/// One sorted u64 per box: the Morton code of its centre (in the cube around the centres,
+/// see [`ploc_cubic`]), its leading bits above the box's index ([`index_bits`]). The chunks
+/// need only this coarse order: obvhs sorts each chunk again by its own codes.
 fn morton_keys(aabbs: &[Aabb]) -> Vec<u64> {
     use rayon::prelude::*;
     let centres = aabbs
@@ -785,8 +829,8 @@ fn morton_keys(aabbs: &[Aabb]) -> Vec<u64> {
             b
         })
         .reduce(Aabb::empty, |a, b| a.union(&b));
-    let ext = centres.max - centres.min;
-    let inv_ext = Vec3A::select(ext.cmpgt(Vec3A::ZERO), ext.recip(), Vec3A::ZERO);
+    let ext = (centres.max - centres.min).max_element();
+    let inv_ext = Vec3A::splat(if ext > 0.0 { 1.0 / ext } else { 0.0 });
     let idx_bits = index_bits(aabbs.len());
     let mut keys: Vec<u64> = aabbs
         .par_iter()
@@ -805,9 +849,9 @@ fn morton_keys(aabbs: &[Aabb]) -> Vec<u64> {
 /// obvhs (PLOC, reinsertion) in parallel; build the top with obvhs over all the chunks' pieces
 /// (their subtrees at [`PIECE_DEPTH`]), reinsertion batches of up to [`TOP_REINSERTION`] of
 /// its nodes; flatten each chunk's pieces (leaf collapse, depth bound, refit) in parallel and
-/// copy them into place. Only the top's build, over one box per piece (about one per thousand
-/// triangles), is not spread over the threads. Not for spatial splits (`config.pre_split` is
-/// ignored).
+/// copy them into place. Only the top's build, over one box per piece (two per chunk), is not
+/// spread over the threads. Obvhs' Morton codes are taken in cubes ([`ploc_cubic`]). Not for
+/// spatial splits (`config.pre_split` is ignored).
 pub(crate) fn build_flat_chunked(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
@@ -843,7 +887,7 @@ pub(crate) fn build_flat_chunked(
     lap("triangles", &mut phases);
     let chunks: Vec<ChunkTree> = if triangles.len() <= 2 * max_chunk {
         // One chunk: obvhs over the triangles in their own order, one piece (its root).
-        let (ob, collapse) = obvhs_build(&[], &aabbs, config, &mut Vec::new());
+        let (ob, collapse) = obvhs_build(&[], &aabbs, config, false, &mut Vec::new());
         vec![ChunkTree {
             ob,
             collapse,
@@ -862,7 +906,8 @@ pub(crate) fn build_flat_chunked(
                     .iter()
                     .map(|k| aabbs[(k & idx_mask) as usize])
                     .collect();
-                let (mut ob, collapse) = obvhs_build(&[], &chunk_aabbs, config, &mut Vec::new());
+                let (mut ob, collapse) =
+                    obvhs_build(&[], &chunk_aabbs, config, true, &mut Vec::new());
                 for p in ob.primitive_indices.iter_mut() {
                     *p = (keys[*p as usize] & idx_mask) as u32;
                 }
@@ -900,6 +945,7 @@ pub(crate) fn build_flat_chunked(
                 post_collapse_reinsertion_batch_ratio_multiplier: 0.0,
                 ..config
             },
+            true,
             &mut Vec::new(),
         );
         let top = top_from_obvhs(&top_ob, piece_boxes.len());

@@ -55,7 +55,7 @@ pub enum Bvh2Builder {
     Ploc,
     /// The triangles Morton-sorted and cut into Morton-cell chunks of at most `max_chunk`,
     /// each built by obvhs and flattened on its own thread, under a top built by obvhs over
-    /// the chunks' subtrees six levels down (`build.rs`: `build_flat_chunked`). A mesh of at most
+    /// the chunks' halves (`build.rs`: `build_flat_chunked`). A mesh of at most
     /// `2·max_chunk` triangles is one chunk: the tree of [`Bvh2Builder::Ploc`]. For spatial
     /// splits (`Bvh2Quality::High`) it is [`Bvh2Builder::Ploc`].
     Chunked { max_chunk: usize },
