@@ -79,6 +79,8 @@ def main():
     ap.add_argument("--texture-size", type=int, default=4096)
     ap.add_argument("--no-emission", action="store_true",
                     help="leave out the emissive texture (so no triangle is an emitter)")
+    ap.add_argument("--constant-emission", action="store_true",
+                    help="emissiveFactor without the emissive texture (every triangle an emitter)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
 
@@ -149,6 +151,8 @@ def main():
                        "normalTexture": {"index": 1},
                        "emissiveTexture": {"index": 3}, "emissiveFactor": [2.0, 2.0, 2.0]}],
     }
+    if a.constant_emission:
+        del gltf["materials"][0]["emissiveTexture"]
     if a.no_emission:
         for key in ("emissiveTexture", "emissiveFactor"):
             del gltf["materials"][0][key]
