@@ -283,6 +283,12 @@ pub struct RenderArgs {
     /// one-process image, bit for bit.
     #[arg(long, requires = "exr", requires = "spp")]
     pub part: Option<crate::render::Part>,
+    /// Render samples A to B (A included, B not) of every pixel, with --exr: a sample-range
+    /// part (for references) whose film `rayflow merge` adds to the others' (`path` or
+    /// `direct` on the CPU, as a resumed reference renders). Instead of --spp.
+    #[arg(long, value_name = "A..B", value_parser = parse_sample_range, requires = "exr",
+          conflicts_with_all = ["spp", "time", "part"])]
+    pub samples: Option<(u32, u32)>,
     /// PNG exposure in stops.
     #[arg(long, default_value_t = 0.0)]
     pub exposure: f32,
@@ -328,6 +334,21 @@ pub fn parse_seconds(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
         _ => Err(format!("'{s}': expected seconds, a finite number >= 0")),
+    }
+}
+
+/// `A..B` with A < B: samples A (included) to B (not).
+pub fn parse_sample_range(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("'{s}': expected A..B with 0 <= A < B (samples A to B, B not included)");
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let (a, b): (u32, u32) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a < b {
+        Ok((a, b))
+    } else {
+        Err(bad())
     }
 }
 

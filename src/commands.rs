@@ -92,6 +92,10 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     }
     let (width, height) = a.size.unwrap_or((scene.width, scene.height));
     let budget = match (a.spp, a.time) {
+        _ if a.samples.is_some() => {
+            let (first, end) = a.samples.unwrap_or_default();
+            Budget::Spp(end - first)
+        }
         (_, Some(t)) => {
             anyhow::ensure!(
                 t > 0.0 && t.is_finite(),
@@ -122,7 +126,26 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         a.cache_records.is_none() || integrator_has_cache,
         "--cache-records needs --integrator direct+cache or hybrid"
     );
-    let outcome = crate::render::render_outcome(scene.clone(), &variant, &opts)?;
+    let outcome = match a.samples {
+        // A sample-range part continues the render at sample A, as a resumed reference.
+        Some((first, _)) => crate::render::RenderOutcome {
+            report: crate::render::render_resumed(
+                scene.clone(),
+                &variant,
+                &opts,
+                &crate::render::Resume {
+                    start_sample: first,
+                    film: None,
+                    whole_passes: false,
+                },
+            )
+            .with_context(|| format!("--samples {first}.."))?,
+            cache: None,
+            adaptive: None,
+            gpu: Vec::new(),
+        },
+        None => crate::render::render_outcome(scene.clone(), &variant, &opts)?,
+    };
     let (report, adaptive) = (outcome.report, outcome.adaptive);
     if let (Some(c), Integrator::Hybrid) = (&outcome.cache, variant.integrator) {
         println!(
@@ -197,7 +220,7 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
     if let Some(p) = &a.exr {
         image_io::write_exr(p, &image)?;
     }
-    if let (Some(_), Some(exr)) = (a.part, &a.exr) {
+    if let (true, Some(exr)) = (a.part.is_some() || a.samples.is_some(), &a.exr) {
         // The raw sums `rayflow merge` adds.
         crate::reference::write_film(&crate::reference::film_path(exr), &report.film)?;
         println!("wrote {}", crate::reference::film_path(exr).display());
@@ -209,6 +232,12 @@ fn cmd_render(a: RenderArgs) -> Result<()> {
         obj.insert(
             "part".into(),
             crate::parts::part_json(part, &scene, &variant, &report),
+        );
+    }
+    if let (Some(range), Some(obj)) = (a.samples, sidecar_json.as_object_mut()) {
+        obj.insert(
+            "part".into(),
+            crate::parts::sample_part_json(range, &scene, &variant, &report),
         );
     }
     if let (Some(c), Some(obj)) = (&cache, sidecar_json.as_object_mut()) {

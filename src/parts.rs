@@ -6,7 +6,9 @@
 //! one render (one identity, every K of N exactly once, no pixel in two parts) before it
 //! writes anything, then adds their films: every pixel's samples were added on one part in
 //! ascending order and the other parts hold exact zeros there, so the merged image is the
-//! one-process render's, bit for bit.
+//! one-process render's, bit for bit. `rayflow render … --samples A..B --exr range.exr`
+//! renders samples A..B of every pixel instead (for references); the merge of such ranges
+//! checks that they cover 0..N once each and adds their sums.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -47,11 +49,33 @@ pub fn part_json(part: Part, scene: &Scene, variant: &Variant, report: &RenderRe
     })
 }
 
-/// One part as read back: its file, index, count and identity, and its film.
+/// The `part` object of a sample-range part's sidecar (`render --samples A..B`): the range
+/// and the render's identity, which has no sample count (each range has its own).
+pub fn sample_part_json(
+    (first, end): (u32, u32),
+    scene: &Scene,
+    variant: &Variant,
+    report: &RenderReport,
+) -> Value {
+    json!({
+        "samples": [first, end],
+        "identity": {
+            "scene_fingerprint": format!("{:016x}", scene_fingerprint(scene)),
+            "width": report.film.width,
+            "height": report.film.height,
+            "variant": serde_json::to_value(variant).unwrap_or(Value::Null),
+        },
+    })
+}
+
+/// One part as read back: its file, index, count (or sample range) and identity, and its
+/// film.
 struct PartFile {
     exr: PathBuf,
     index: u64,
     count: u64,
+    /// A sample-range part's samples A..B; None for a part of the image.
+    samples: Option<(u64, u64)>,
     identity: Value,
     film: Film,
 }
@@ -74,7 +98,26 @@ fn read_part(exr: &Path) -> Result<PartFile> {
             .and_then(Value::as_u64)
             .with_context(|| format!("{}: 'part.{k}' missing or not a count", sidecar.display()))
     };
-    let (index, count) = (num("index")?, num("count")?);
+    let samples = match part.get("samples") {
+        None => None,
+        Some(r) => {
+            let r = r.as_array().filter(|r| r.len() == 2);
+            let (a, b) = r
+                .and_then(|r| Some((r[0].as_u64()?, r[1].as_u64()?)))
+                .filter(|(a, b)| a < b)
+                .with_context(|| {
+                    format!(
+                        "{}: 'part.samples' is not [A, B] with A < B",
+                        sidecar.display()
+                    )
+                })?;
+            Some((a, b))
+        }
+    };
+    let (index, count) = match samples {
+        Some(_) => (0, 0),
+        None => (num("index")?, num("count")?),
+    };
     let identity = part
         .get("identity")
         .cloned()
@@ -85,6 +128,7 @@ fn read_part(exr: &Path) -> Result<PartFile> {
         exr: exr.to_path_buf(),
         index,
         count,
+        samples,
         identity,
         film,
     })
@@ -130,6 +174,9 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
     let mut parts = vec![first];
     for p in &paths[1..] {
         parts.push(read_part(p)?);
+    }
+    if parts.iter().any(|p| p.samples.is_some()) {
+        return merge_sample_ranges(parts, film);
     }
     for p in &parts {
         if p.count != count || p.identity != identity {
@@ -191,6 +238,65 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
             parts.len(),
             missing.join(", ")
         );
+    }
+    Ok((film, identity))
+}
+
+/// The film of sample-range parts (`render --samples A..B`): one identity, the ranges
+/// covering 0..N once each, their sums added. Unlike the parts of an image, every pixel's
+/// sums come from several parts, so the merge agrees with the one-process film up to the
+/// float rounding of adding partial sums.
+fn merge_sample_ranges(mut parts: Vec<PartFile>, mut film: Film) -> Result<(Film, Value)> {
+    let identity = parts[0].identity.clone();
+    for p in &parts {
+        let Some(_) = p.samples else {
+            bail!(
+                "{}: a part of the image among sample-range parts ({}): merge one kind",
+                p.exr.display(),
+                parts[0].exr.display()
+            );
+        };
+        if p.identity != identity {
+            let mut diff = Vec::new();
+            differences(&p.identity, &identity, "", &mut diff);
+            bail!(
+                "{}: not a part of the same render as {}: {}",
+                p.exr.display(),
+                parts[0].exr.display(),
+                diff.join(", ")
+            );
+        }
+        let f = &p.film;
+        if (f.width, f.height) != (film.width, film.height) || f.count.len() != film.count.len() {
+            bail!(
+                "{}: a film of {}x{} in a render of {}x{}",
+                p.exr.display(),
+                f.width,
+                f.height,
+                film.width,
+                film.height
+            );
+        }
+    }
+    parts.sort_by_key(|p| p.samples);
+    let mut end = 0;
+    for (k, p) in parts.iter().enumerate() {
+        let (a, b) = p.samples.unwrap_or_default();
+        if a < end {
+            bail!(
+                "{}: samples {a}..{b} overlap {} (samples up to {end})",
+                p.exr.display(),
+                parts[k - 1].exr.display()
+            );
+        }
+        if a > end {
+            bail!(
+                "{}: samples {end}..{a} are missing before it",
+                p.exr.display()
+            );
+        }
+        end = b;
+        film.add(&p.film);
     }
     Ok((film, identity))
 }

@@ -3,7 +3,8 @@
 //! `direct+cache` and `hybrid` on the CPU and of `path` and `hybrid` on the GPU (lavapipe
 //! here); through the CLI the merged EXR is the one-process EXR byte for byte; parts of
 //! different renders, a missing part and a part given twice are errors naming the file,
-//! exit 1, with no output written; adaptive and timed renders do not split.
+//! exit 1, with no output written; adaptive and timed renders do not split; sample ranges
+//! (`--samples A..B`) merge to the one-process render within float rounding.
 
 mod common;
 mod gpu_common;
@@ -197,5 +198,93 @@ fn the_cli_merges_parts_into_the_one_process_exr_and_refuses_parts_of_other_rend
         assert!(err.contains(names), "{what}: the error names it: {err}");
         assert!(!bad.exists(), "{what}: an output was written");
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `render --samples A..B` renders samples A..B of every pixel: three ranges merge to the
+/// one-process render within float rounding (each pixel's sums are added from three
+/// parts), and a gap, an overlap, a range of another seed and a mix with an image part are
+/// errors naming a file, with no output written.
+#[test]
+fn sample_ranges_merge_to_the_one_process_render_and_gaps_are_named() {
+    let dir = std::env::temp_dir().join(format!("rayflow-samples-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let range = |name: &str, extra: &[&str]| -> PathBuf {
+        let exr = dir.join(name);
+        let mut args = vec![
+            "render",
+            "cornell",
+            "--backend",
+            "cpu",
+            "--size",
+            "40x24",
+            "--quiet",
+        ];
+        let e = s(&exr);
+        args.extend_from_slice(&["--exr", &e]);
+        args.extend_from_slice(extra);
+        let (ok, err) = rayflow(&args);
+        assert!(ok, "rayflow {args:?}: {err}");
+        exr
+    };
+    let whole = range("whole.exr", &["--spp", "8"]);
+    let parts: Vec<PathBuf> = [(0, 3), (3, 5), (5, 8)]
+        .iter()
+        .map(|(a, b)| range(&format!("s{a}.exr"), &["--samples", &format!("{a}..{b}")]))
+        .collect();
+    let merged = dir.join("merged.exr");
+    let (ok, err) = rayflow(&[
+        "merge",
+        &s(&parts[2]),
+        &s(&parts[0]),
+        &s(&parts[1]),
+        "-o",
+        &s(&merged),
+    ]);
+    assert!(ok, "merge: {err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args(["compare", &s(&merged), &s(&whole)])
+        .output()
+        .expect("compare");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let rel_mse: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("relMSE"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no relMSE in {text}"));
+    eprintln!("three sample ranges against the one-process render: relMSE {rel_mse:e}");
+    assert!(rel_mse < 1e-10, "relMSE {rel_mse}");
+
+    let gap = range("gap.exr", &["--samples", "4..8"]);
+    let overlap = range("overlap.exr", &["--samples", "2..8"]);
+    let seed = range("seed.exr", &["--samples", "3..8", "--seed", "5"]);
+    let image_part = range("p.exr", &["--spp", "8", "--part", "0/2"]);
+    let bad = dir.join("bad.exr");
+    for (what, list, names) in [
+        ("a gap", vec![&parts[0], &gap], "samples 3..4 are missing"),
+        ("an overlap", vec![&parts[0], &overlap], "overlap.exr"),
+        ("another seed", vec![&parts[0], &seed], "seed.exr"),
+        ("a part of the image", vec![&parts[0], &image_part], "p.exr"),
+    ] {
+        let mut args = vec!["merge".to_string()];
+        args.extend(list.iter().map(|p| s(p)));
+        args.extend(["-o".to_string(), s(&bad)]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (ok, err) = rayflow(&args);
+        assert!(!ok, "{what}: merged");
+        assert!(err.contains(names), "{what}: the error names it: {err}");
+        assert!(!bad.exists(), "{what}: an output was written");
+    }
+    // An empty range is refused by the argument parser (clap's usage error).
+    let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))
+        .args(["render", "cornell", "--samples", "5..5", "--exr", &s(&bad)])
+        .output()
+        .expect("rayflow");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("5..5") && !bad.exists(),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
