@@ -179,19 +179,15 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
         return merge_sample_ranges(parts, film);
     }
     for p in &parts {
-        if p.count != count || p.identity != identity {
-            let mut diff = Vec::new();
-            if p.count != count {
-                diff.push(format!("the part count ({} against {count})", p.count));
-            }
-            differences(&p.identity, &identity, "", &mut diff);
+        if p.count != count {
             bail!(
-                "{}: not a part of the same render as {}: {}",
+                "{}: not a part of the same render as {}: the part count ({} against {count})",
                 p.exr.display(),
                 parts[0].exr.display(),
-                diff.join(", ")
+                p.count
             );
         }
+        check_same_render(p, &parts[0], &film)?;
         if p.index >= count {
             bail!(
                 "{}: part {} of {count} is out of range",
@@ -208,16 +204,6 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
             );
         }
         let f = &p.film;
-        if (f.width, f.height) != (film.width, film.height) || f.count.len() != film.count.len() {
-            bail!(
-                "{}: a film of {}x{} in a render of {}x{}",
-                p.exr.display(),
-                f.width,
-                f.height,
-                film.width,
-                film.height
-            );
-        }
         if let Some(i) = (0..f.count.len()).find(|&i| f.count[i] > 0 && film.count[i] > 0) {
             bail!(
                 "{}: pixel ({}, {}) was traced by another part too",
@@ -242,42 +228,49 @@ pub fn merge(paths: &[PathBuf]) -> Result<(Film, Value)> {
     Ok((film, identity))
 }
 
+/// `p` belongs to the render of `first`: the same identity (else the keys that differ) and
+/// a film of `film`'s size.
+fn check_same_render(p: &PartFile, first: &PartFile, film: &Film) -> Result<()> {
+    if p.identity != first.identity {
+        let mut diff = Vec::new();
+        differences(&p.identity, &first.identity, "", &mut diff);
+        bail!(
+            "{}: not a part of the same render as {}: {}",
+            p.exr.display(),
+            first.exr.display(),
+            diff.join(", ")
+        );
+    }
+    let f = &p.film;
+    if (f.width, f.height) != (film.width, film.height) || f.count.len() != film.count.len() {
+        bail!(
+            "{}: a film of {}x{} in a render of {}x{}",
+            p.exr.display(),
+            f.width,
+            f.height,
+            film.width,
+            film.height
+        );
+    }
+    Ok(())
+}
+
 /// The film of sample-range parts (`render --samples A..B`): one identity, the ranges
 /// covering 0..N once each, their sums added. Unlike the parts of an image, every pixel's
 /// sums come from several parts, so the merge agrees with the one-process film up to the
 /// float rounding of adding partial sums.
 fn merge_sample_ranges(mut parts: Vec<PartFile>, mut film: Film) -> Result<(Film, Value)> {
-    let identity = parts[0].identity.clone();
     for p in &parts {
-        let Some(_) = p.samples else {
+        if p.samples.is_none() {
             bail!(
                 "{}: a part of the image among sample-range parts ({}): merge one kind",
                 p.exr.display(),
                 parts[0].exr.display()
             );
-        };
-        if p.identity != identity {
-            let mut diff = Vec::new();
-            differences(&p.identity, &identity, "", &mut diff);
-            bail!(
-                "{}: not a part of the same render as {}: {}",
-                p.exr.display(),
-                parts[0].exr.display(),
-                diff.join(", ")
-            );
         }
-        let f = &p.film;
-        if (f.width, f.height) != (film.width, film.height) || f.count.len() != film.count.len() {
-            bail!(
-                "{}: a film of {}x{} in a render of {}x{}",
-                p.exr.display(),
-                f.width,
-                f.height,
-                film.width,
-                film.height
-            );
-        }
+        check_same_render(p, &parts[0], &film)?;
     }
+    let identity = parts[0].identity.clone();
     parts.sort_by_key(|p| p.samples);
     let mut end = 0;
     for (k, p) in parts.iter().enumerate() {

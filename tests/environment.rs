@@ -21,10 +21,7 @@ const ALBEDO: f32 = 0.6;
 const L: [f32; 3] = [0.8, 1.0, 1.3];
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rayflow-env-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("env", name)
 }
 
 /// The furnace scene: a unit sphere seen from 4 units away, `environment` its TOML table.

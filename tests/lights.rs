@@ -11,6 +11,7 @@ mod common;
 mod gltf_writer;
 mod gpu_common;
 
+use common::assert_same_image;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -24,10 +25,7 @@ use rayflow::scenes::{load_scene, Scene};
 use serde_json::json;
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rayflow-lights-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("lights", name)
 }
 
 const SPOT_POSITION: [f32; 3] = [0.4, 2.5, 1.0];
@@ -187,31 +185,6 @@ fn render_on(scene: &Scene, backend: Backend, sampler: &str, spp: u32) -> Render
         &common::spp_options(40, 40, spp),
     )
     .expect("render")
-}
-
-/// `b` is `a` up to float rounding: 98 % of the pixels within 1e-3 relative, the means
-/// within 1e-3.
-fn assert_same_image(what: &str, a: &RenderReport, b: &RenderReport) {
-    let (ia, ib) = (a.film.image(), b.film.image());
-    let lum = |p: &[f32; 3]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
-    let n = ia.data.len();
-    let mut close = 0;
-    let (mut ma, mut mb) = (0.0, 0.0);
-    for (p, q) in ia.data.iter().zip(&ib.data) {
-        let (x, y) = (lum(p), lum(q));
-        ma += x / n as f64;
-        mb += y / n as f64;
-        if (x - y).abs() <= 1e-3 * x.abs().max(y.abs()) + 1e-6 {
-            close += 1;
-        }
-    }
-    eprintln!("{what}: {close} of {n} pixels equal within 1e-3; mean {ma:.6} vs {mb:.6}");
-    assert!(ma > 1e-3, "{what}: the image is black");
-    assert!(
-        close as f64 >= 0.98 * n as f64,
-        "{what}: only {close} of {n} pixels agree"
-    );
-    assert!((ma - mb).abs() <= 1e-3 * ma, "{what}: means {ma} vs {mb}");
 }
 
 #[test]

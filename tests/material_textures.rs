@@ -11,6 +11,7 @@ mod common;
 mod gltf_writer;
 mod gpu_common;
 
+use common::{max_rel_diff, write_png};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -23,15 +24,7 @@ use serde_json::{json, Value};
 const SIZE: u32 = 32;
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rayflow-mtex-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 3]) {
-    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb(f(x, y)));
-    img.save(path).unwrap();
+    common::fresh_dir("mtex", name)
 }
 
 fn render_on(scene: &Scene, backend: Backend, spp: u32) -> RenderReport {
@@ -43,18 +36,6 @@ fn render_on(scene: &Scene, backend: Backend, spp: u32) -> RenderReport {
         &common::spp_options(SIZE, SIZE, spp),
     )
     .expect("render")
-}
-
-/// The largest relative difference of two images' pixels.
-fn max_rel_diff(a: &RenderReport, b: &RenderReport) -> f32 {
-    let (ia, ib) = (a.film.image(), b.film.image());
-    ia.data
-        .iter()
-        .zip(&ib.data)
-        .flat_map(|(p, q)| {
-            (0..3).map(move |c| (p[c] - q[c]).abs() / p[c].abs().max(q[c].abs()).max(1e-6))
-        })
-        .fold(0.0, f32::max)
 }
 
 fn image_sum(r: &RenderReport) -> f64 {

@@ -145,6 +145,19 @@ fn render_cli(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     exr
 }
 
+/// `rayflow merge LIST -o bad` fails (exit 1), its error contains `names`, and `bad` is
+/// not written.
+fn assert_merge_refused(what: &str, list: &[&PathBuf], bad: &Path, names: &str) {
+    let mut args = vec!["merge".to_string()];
+    args.extend(list.iter().map(|p| p.to_string_lossy().into_owned()));
+    args.extend(["-o".to_string(), bad.to_string_lossy().into_owned()]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, err) = rayflow(&args);
+    assert!(!ok, "{what}: merged");
+    assert!(err.contains(names), "{what}: the error names it: {err}");
+    assert!(!bad.exists(), "{what}: an output was written");
+}
+
 #[test]
 fn the_cli_merges_parts_into_the_one_process_exr_and_refuses_parts_of_other_renders() {
     let dir = std::env::temp_dir().join(format!("rayflow-parts-{}", std::process::id()));
@@ -189,14 +202,7 @@ fn the_cli_merges_parts_into_the_one_process_exr_and_refuses_parts_of_other_rend
             "whole.exr",
         ),
     ] {
-        let mut args = vec!["merge".to_string()];
-        args.extend(list.iter().map(|p| s(p)));
-        args.extend(["-o".to_string(), s(&bad)]);
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let (ok, err) = rayflow(&args);
-        assert!(!ok, "{what}: merged");
-        assert!(err.contains(names), "{what}: the error names it: {err}");
-        assert!(!bad.exists(), "{what}: an output was written");
+        assert_merge_refused(what, &list, &bad, names);
     }
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -267,14 +273,7 @@ fn sample_ranges_merge_to_the_one_process_render_and_gaps_are_named() {
         ("another seed", vec![&parts[0], &seed], "seed.exr"),
         ("a part of the image", vec![&parts[0], &image_part], "p.exr"),
     ] {
-        let mut args = vec!["merge".to_string()];
-        args.extend(list.iter().map(|p| s(p)));
-        args.extend(["-o".to_string(), s(&bad)]);
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let (ok, err) = rayflow(&args);
-        assert!(!ok, "{what}: merged");
-        assert!(err.contains(names), "{what}: the error names it: {err}");
-        assert!(!bad.exists(), "{what}: an output was written");
+        assert_merge_refused(what, &list, &bad, names);
     }
     // An empty range is refused by the argument parser (clap's usage error).
     let out = Command::new(env!("CARGO_BIN_EXE_rayflow"))

@@ -23,10 +23,7 @@ use rayflow::scenes::{load_scene, Scene};
 use serde_json::json;
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rayflow-mips-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir("mips", name)
 }
 
 /// A quad with an emissive checker texture (`n` × `n` texels, squares of `check` texels) and

@@ -8,6 +8,7 @@ mod common;
 mod gltf_writer;
 mod gpu_common;
 
+use common::{max_rel_diff, write_png};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -20,15 +21,7 @@ use serde_json::json;
 const SIZE: u32 = 32;
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rayflow-tex-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 3]) {
-    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb(f(x, y)));
-    img.save(path).unwrap();
+    common::fresh_dir("tex", name)
 }
 
 /// A floor quad (texture coordinates 0..`repeat`) seen from above, as glTF, inside a TOML
@@ -68,17 +61,6 @@ fn render_on(scene: &Scene, backend: Backend, spp: u32) -> RenderReport {
         &common::spp_options(SIZE, SIZE, spp),
     )
     .expect("render")
-}
-
-fn max_rel_diff(a: &RenderReport, b: &RenderReport) -> f32 {
-    let (ia, ib) = (a.film.image(), b.film.image());
-    ia.data
-        .iter()
-        .zip(&ib.data)
-        .flat_map(|(p, q)| {
-            (0..3).map(move |c| (p[c] - q[c]).abs() / p[c].abs().max(q[c].abs()).max(1e-6))
-        })
-        .fold(0.0, f32::max)
 }
 
 #[test]

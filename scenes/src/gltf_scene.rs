@@ -843,16 +843,18 @@ fn map_materials(
             sets.push((slot, tex_coord_override.unwrap_or(tex_coord)));
             textures.get(&t, srgb, transform)
         };
-        let base_texture = match pbr.base_color_texture() {
-            Some(info) => Some(texture(
-                "baseColorTexture",
-                info.texture(),
-                info.tex_coord(),
-                info_transform(&info),
-                true,
-            )?),
-            None => None,
-        };
+        let base_texture = pbr
+            .base_color_texture()
+            .map(|i| {
+                texture(
+                    "baseColorTexture",
+                    i.texture(),
+                    i.tex_coord(),
+                    info_transform(&i),
+                    true,
+                )
+            })
+            .transpose()?;
         let normal_texture = match m.normal_texture() {
             Some(nt) => {
                 if nt.scale() != 1.0 {
@@ -872,26 +874,30 @@ fn map_materials(
             }
             None => None,
         };
-        let emissive_texture = match m.emissive_texture() {
-            Some(info) => Some(texture(
-                "emissiveTexture",
-                info.texture(),
-                info.tex_coord(),
-                info_transform(&info),
-                true,
-            )?),
-            None => None,
-        };
-        let metal_rough_texture = match pbr.metallic_roughness_texture() {
-            Some(info) => Some(texture(
-                "metallicRoughnessTexture",
-                info.texture(),
-                info.tex_coord(),
-                info_transform(&info),
-                false,
-            )?),
-            None => None,
-        };
+        let emissive_texture = m
+            .emissive_texture()
+            .map(|i| {
+                texture(
+                    "emissiveTexture",
+                    i.texture(),
+                    i.tex_coord(),
+                    info_transform(&i),
+                    true,
+                )
+            })
+            .transpose()?;
+        let metal_rough_texture = pbr
+            .metallic_roughness_texture()
+            .map(|i| {
+                texture(
+                    "metallicRoughnessTexture",
+                    i.texture(),
+                    i.tex_coord(),
+                    info_transform(&i),
+                    false,
+                )
+            })
+            .transpose()?;
         let uv_set = sets.first().map_or(0, |&(_, set)| set);
         if let Some((slot, set)) = sets.iter().find(|&&(_, set)| set != uv_set) {
             notes.insert(format!(

@@ -96,31 +96,27 @@ pub(crate) fn load_obj_textured(path: &Path) -> Result<(ObjData, Vec<Texture>), 
     // A `map_d` goes into the alpha of the material's base texture (a white one where it
     // has no map_Kd), which is where the renderer reads opacity: the combined texture takes
     // the mask's slot (another slot where two materials share one mask).
-    let mask_images: HashMap<u32, Texture> = masks
+    let cuts: Vec<(usize, u32, Texture)> = masks
         .iter()
-        .flatten()
-        .map(|&i| (i, textures[i as usize].clone()))
+        .enumerate()
+        .filter_map(|(k, mask)| {
+            let mask = (*mask)?;
+            let base = materials[k].kd_texture.map(|i| &textures[i as usize]);
+            Some((k, mask, with_alpha_mask(base, &textures[mask as usize])))
+        })
         .collect();
-    let mut free_slots: Vec<u32> = mask_images.keys().copied().collect();
-    for (m, mask) in materials.iter_mut().zip(&masks) {
-        let Some(mask) = *mask else { continue };
-        let cut = with_alpha_mask(
-            m.kd_texture.map(|i| &textures[i as usize]),
-            &mask_images[&mask],
-        );
-        let slot = match free_slots.iter().position(|&s| s == mask) {
-            Some(k) => {
-                free_slots.swap_remove(k);
-                textures[mask as usize] = cut;
-                mask
-            }
-            None => {
-                textures.push(cut);
-                textures.len() as u32 - 1
-            }
+    let mut taken: Vec<u32> = Vec::new();
+    for (k, mask, cut) in cuts {
+        let slot = if taken.contains(&mask) {
+            textures.push(cut);
+            textures.len() as u32 - 1
+        } else {
+            taken.push(mask);
+            textures[mask as usize] = cut;
+            mask
         };
-        m.kd_texture = Some(slot);
-        m.alpha_mode = AlphaMode::Mask(MAP_D_CUTOFF);
+        materials[k].kd_texture = Some(slot);
+        materials[k].alpha_mode = AlphaMode::Mask(MAP_D_CUTOFF);
     }
     Ok(((geometry, materials, objects), textures))
 }

@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use rayflow::config::Variant;
@@ -165,4 +165,55 @@ pub fn render_adaptive(
     let out = rayflow::render::render_outcome(scene, v, o)?;
     out.adaptive
         .ok_or_else(|| anyhow::anyhow!("{}: not an adaptive render", v.source))
+}
+
+/// An empty directory of its own for one test: `rayflow-PREFIX-PID-NAME` in the temp dir.
+pub fn fresh_dir(prefix: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rayflow-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A `w` × `h` RGB PNG whose texel (x, y) is `f(x, y)`.
+pub fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 3]) {
+    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb(f(x, y)));
+    img.save(path).unwrap();
+}
+
+/// The largest relative difference of two renders' pixels (channel by channel).
+pub fn max_rel_diff(a: &RenderReport, b: &RenderReport) -> f32 {
+    let (ia, ib) = (a.film.image(), b.film.image());
+    ia.data
+        .iter()
+        .zip(&ib.data)
+        .flat_map(|(p, q)| {
+            (0..3).map(move |c| (p[c] - q[c]).abs() / p[c].abs().max(q[c].abs()).max(1e-6))
+        })
+        .fold(0.0, f32::max)
+}
+
+/// `b` is `a` up to float rounding: 98 % of the pixels within 1e-3 relative (the rest are
+/// pixels whose rays graze an edge that moved by a rounding step), the means within 1e-3.
+pub fn assert_same_image(what: &str, a: &RenderReport, b: &RenderReport) {
+    let (ia, ib) = (a.film.image(), b.film.image());
+    let lum = |p: &[f32; 3]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+    let n = ia.data.len();
+    let mut close = 0;
+    let (mut ma, mut mb) = (0.0, 0.0);
+    for (p, q) in ia.data.iter().zip(&ib.data) {
+        let (x, y) = (lum(p), lum(q));
+        ma += x / n as f64;
+        mb += y / n as f64;
+        if (x - y).abs() <= 1e-3 * x.abs().max(y.abs()) + 1e-6 {
+            close += 1;
+        }
+    }
+    eprintln!("{what}: {close} of {n} pixels equal within 1e-3; mean {ma:.6} vs {mb:.6}");
+    assert!(ma > 1e-3, "{what}: the image is black");
+    assert!(
+        close as f64 >= 0.98 * n as f64,
+        "{what}: only {close} of {n} pixels agree"
+    );
+    assert!((ma - mb).abs() <= 1e-3 * ma, "{what}: means {ma} vs {mb}");
 }

@@ -554,29 +554,39 @@ fn refit_nodes(nodes: &mut [Bvh2Node], padding_at_1: bool) {
 
 /// SAH cost with C_trav = 1, C_isect = 1, areas relative to the root box.
 fn sah_cost(nodes: &[Bvh2Node]) -> f32 {
+    let inv = inverse_root_area(nodes);
+    let mut cost = 0.0f64;
+    for (i, n) in nodes.iter().enumerate() {
+        if i != 1 {
+            cost += sah_term(n, inv);
+        }
+    }
+    cost as f32
+}
+
+/// 1 / the root's area; 0 for a root of zero (or overflowing) area, whose ratios are all 1.
+fn inverse_root_area(nodes: &[Bvh2Node]) -> f64 {
     let root_area = node_area(&nodes[0]);
-    let inv = if root_area > 0.0 {
+    if root_area > 0.0 {
         1.0 / root_area as f64
     } else {
         0.0
-    };
-    let mut cost = 0.0f64;
-    for (i, n) in nodes.iter().enumerate() {
-        if i == 1 {
-            continue;
-        }
-        let rel = if inv > 0.0 {
-            node_area(n) as f64 * inv
-        } else {
-            1.0
-        };
-        cost += if n.is_leaf() {
-            rel * n.count as f64
-        } else {
-            rel
-        };
     }
-    cost as f32
+}
+
+/// One node's part of the SAH cost: its area relative to the root's (`inv`), times its
+/// triangle count for a leaf.
+fn sah_term(n: &Bvh2Node, inv: f64) -> f64 {
+    let rel = if inv > 0.0 {
+        node_area(n) as f64 * inv
+    } else {
+        1.0
+    };
+    if n.is_leaf() {
+        rel * n.count as f64
+    } else {
+        rel
+    }
 }
 
 /// Build and flatten. Inputs must be validated (finite, in range) by the caller.
@@ -776,34 +786,15 @@ fn pieces_of(ob: &ObBvh2) -> Vec<u32> {
 /// figure does not depend on the thread count.
 fn sah_cost_par(nodes: &[Bvh2Node]) -> f32 {
     use rayon::prelude::*;
-    let root_area = node_area(&nodes[0]);
-    // As in `sah_cost`: all ratios 1 for a root of zero (or overflowing) area.
-    let inv = if root_area > 0.0 {
-        1.0 / root_area as f64
-    } else {
-        0.0
-    };
+    let inv = inverse_root_area(nodes);
     let block: Vec<f64> = nodes
         .par_chunks(1 << 16)
         .enumerate()
         .map(|(b, ns)| {
-            let mut cost = 0.0f64;
-            for (i, n) in ns.iter().enumerate() {
-                if b == 0 && i == 1 {
-                    continue;
-                }
-                let rel = if inv > 0.0 {
-                    node_area(n) as f64 * inv
-                } else {
-                    1.0
-                };
-                cost += if n.is_leaf() {
-                    rel * n.count as f64
-                } else {
-                    rel
-                };
-            }
-            cost
+            ns.iter()
+                .enumerate()
+                .filter(|&(i, _)| b != 0 || i != 1)
+                .fold(0.0f64, |cost, (_, n)| cost + sah_term(n, inv))
         })
         .collect();
     block.iter().sum::<f64>() as f32

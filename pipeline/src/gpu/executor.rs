@@ -300,19 +300,14 @@ pub fn create_pipeline_with(
     } else {
         ctx.device.create_shader_module(desc)
     };
-    let pipeline = ctx
-        .device
-        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(label),
-            layout: Some(layout),
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: wgpu::PipelineCompilationOptions {
-                zero_initialize_workgroup_memory,
-                ..Default::default()
-            },
-            cache: None,
-        });
+    let pipeline = compute_pipeline(
+        ctx,
+        label,
+        layout,
+        &module,
+        entry,
+        zero_initialize_workgroup_memory,
+    );
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(GpuError::Shader {
             stage: label.to_string(),
@@ -321,6 +316,29 @@ pub fn create_pipeline_with(
     }
     ctx.check()?;
     Ok(pipeline)
+}
+
+/// The compute pipeline of `module`'s `entry` under `layout` (WGSL or SPIR-V modules alike).
+pub(crate) fn compute_pipeline(
+    ctx: &GpuContext,
+    label: &str,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    zero_initialize_workgroup_memory: bool,
+) -> wgpu::ComputePipeline {
+    ctx.device
+        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: Some(layout),
+            module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                zero_initialize_workgroup_memory,
+                ..Default::default()
+            },
+            cache: None,
+        })
 }
 
 /// The complete WGSL of one stage: its constants, the generated slot accessors, the

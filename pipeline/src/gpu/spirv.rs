@@ -155,19 +155,14 @@ pub fn create_pipeline_spirv(
                 ..Default::default()
             })
     };
-    let pipeline = ctx
-        .device
-        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(label),
-            layout: Some(layout),
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: wgpu::PipelineCompilationOptions {
-                zero_initialize_workgroup_memory: o.zero_initialize_workgroup_memory,
-                ..Default::default()
-            },
-            cache: None,
-        });
+    let pipeline = super::executor::compute_pipeline(
+        ctx,
+        label,
+        layout,
+        &module,
+        entry,
+        o.zero_initialize_workgroup_memory,
+    );
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(GpuError::Shader {
             stage: label.to_string(),
