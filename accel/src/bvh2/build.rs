@@ -589,6 +589,22 @@ fn sah_term(n: &Bvh2Node, inv: f64) -> f64 {
     }
 }
 
+/// The triangles as obvhs takes them, and their boxes (in parallel).
+fn obvhs_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<Triangle>, Vec<Aabb>) {
+    use rayon::prelude::*;
+    triangles
+        .par_iter()
+        .map(|t| {
+            let tri = Triangle {
+                v0: positions[t[0] as usize].into(),
+                v1: positions[t[1] as usize].into(),
+                v2: positions[t[2] as usize].into(),
+            };
+            (tri, tri.aabb())
+        })
+        .unzip()
+}
+
 /// Build and flatten. Inputs must be validated (finite, in range) by the caller.
 pub(crate) fn build_flat(
     positions: &[Vec3],
@@ -616,20 +632,9 @@ pub(crate) fn build_flat(
             rebuilt_subtrees: 0,
         };
     }
-    use rayon::prelude::*;
     let mut phases = Vec::new();
     let mut clock = Instant::now();
-    let (ob_tris, aabbs): (Vec<Triangle>, Vec<Aabb>) = triangles
-        .par_iter()
-        .map(|t| {
-            let tri = Triangle {
-                v0: positions[t[0] as usize].into(),
-                v1: positions[t[1] as usize].into(),
-                v2: positions[t[2] as usize].into(),
-            };
-            (tri, tri.aabb())
-        })
-        .unzip();
+    let (ob_tris, aabbs) = obvhs_triangles(positions, triangles);
     phases.push(("triangles", clock.elapsed().as_secs_f64() * 1e3));
     let (ob, fused_collapse) = obvhs_build(&ob_tris, &aabbs, config, false, &mut phases);
     drop(aabbs);
@@ -864,17 +869,7 @@ pub(crate) fn build_flat_chunked(
         phases.push((name, clock.elapsed().as_secs_f64() * 1e3));
         clock = Instant::now();
     };
-    let (ob_tris, aabbs): (Vec<Triangle>, Vec<Aabb>) = triangles
-        .par_iter()
-        .map(|t| {
-            let tri = Triangle {
-                v0: positions[t[0] as usize].into(),
-                v1: positions[t[1] as usize].into(),
-                v2: positions[t[2] as usize].into(),
-            };
-            (tri, tri.aabb())
-        })
-        .unzip();
+    let (ob_tris, aabbs) = obvhs_triangles(positions, triangles);
     lap("triangles", &mut phases);
     let chunks: Vec<ChunkTree> = if triangles.len() <= 2 * max_chunk {
         // One chunk: obvhs over the triangles in their own order, one piece (its root).
